@@ -7,7 +7,12 @@ BIN    := $(VENV)/bin
 OUT    ?= demo_out
 LINT   := rigctl tests $(wildcard benchmarks analysis)
 
-.PHONY: demo test lint typecheck venv clean
+# pytest workers: the suite is CPU-bound, so one per core (measured on 2 cores: -n 2 and
+# -n auto are the same there; more workers than cores only adds start-up)
+WORKERS ?= auto
+PYTEST  := $(BIN)/python -m pytest -n $(WORKERS)
+
+.PHONY: demo test test-fast lint typecheck venv clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,9 +42,14 @@ lint: $(VENV)/.installed-test
 typecheck: $(VENV)/.installed-test
 	$(BIN)/mypy
 
-## The whole suite: lint, types, import layering, tests.
+## The whole suite: lint, types, import layering, tests (and the 15 slowest tests, to keep it fast).
 test: lint typecheck
-	$(BIN)/python -m pytest
+	$(PYTEST) --durations=15
+
+## The inner loop: tests only, without the full procedures and long simulations (-m slow).
+## Narrow it further with ARGS, e.g. `make test-fast ARGS="-x tests/procedure"`.
+test-fast: $(VENV)/.installed-test
+	$(PYTEST) -q -m "not slow" $(ARGS)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache

@@ -5,15 +5,15 @@ import re
 from rigctl import __version__
 
 
-def test_version(cli):
-    result = cli("--version")
+def test_version(cli_process):
+    result = cli_process("--version")
     assert result.returncode == 0
     assert result.stdout.strip() == f"rigctl {__version__}"
     assert re.fullmatch(r"\d+\.\d+\.\d+.*", __version__)
 
 
-def test_help_lists_units_and_sign_convention(cli):
-    result = cli("--help")
+def test_help_lists_units_and_sign_convention(cli_process):
+    result = cli_process("--help")
     assert result.returncode == 0
     assert "positive in compression" in result.stdout
 

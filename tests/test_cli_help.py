@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from tests.conftest import run_cli
+from tests.conftest import run_cli, run_cli_process
 
 COMMANDS = [
     (),
@@ -53,7 +53,7 @@ def test_help_at_80_columns_is_wrapped_to_the_terminal(command):
 
 
 def test_command_list_shows_one_sentence_per_command():
-    result = run_cli("--help", columns=80)
+    result = run_cli_process("--help", columns=80)
     assert result.returncode == 0
     commands = result.stdout[result.stdout.index("Commands") :]
     # inspect and recover say in a sentence what they do; the details are in their own help
