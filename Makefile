@@ -10,7 +10,9 @@ LINT   := rigctl tests $(wildcard benchmarks analysis)
 # pytest workers: the suite is CPU-bound, so one per core (measured on 2 cores: -n 2 and
 # -n auto are the same there; more workers than cores only adds start-up)
 WORKERS ?= auto
-PYTEST  := $(BIN)/python -m pytest -n $(WORKERS)
+# --dist loadscope: a module's tests run on one worker, so its module-scoped fixtures (simulated
+# and recorded runs) are made once, not once per worker
+PYTEST  := $(BIN)/python -m pytest -n $(WORKERS) --dist loadscope
 
 .PHONY: demo test test-fast lint typecheck venv clean
 

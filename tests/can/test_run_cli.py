@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rigctl.recording import load_run
-from tests.conftest import run_cli
+from tests.conftest import run_cli, run_cli_process
 
 PROCEDURE = """
 name = "can-short"
@@ -59,7 +59,9 @@ def _args(procedure, out, channel, *extra):
 
 def test_run_over_can_records_everything(procedure, tmp_path, channel):
     out = tmp_path / "runs"
-    r = run_cli(*_args(procedure, out, channel, "--log-frames", "--seed", "4"))
+    # a real process: host and node exchange frames in real time under a 100 ms watchdog, not
+    # inside the test session's interpreter (its other threads and its garbage collector)
+    r = run_cli_process(*_args(procedure, out, channel, "--log-frames", "--seed", "4"))
     assert r.returncode == 0, r.stderr
     files = list(out.glob("*.mcap"))
     assert len(files) == 1 and str(files[0].name) in r.stdout
@@ -88,7 +90,7 @@ def test_run_over_can_records_everything(procedure, tmp_path, channel):
 
 def test_stalled_node_aborts_the_run_and_keeps_the_file(procedure, tmp_path, channel):
     out = tmp_path / "runs"
-    r = run_cli(*_args(procedure, out, channel, "--fault", "can-stall:at_s=0.1"))
+    r = run_cli_process(*_args(procedure, out, channel, "--fault", "can-stall:at_s=0.1"))
     assert r.returncode == 3, r.stdout + r.stderr
     assert "no telemetry from the node" in r.stderr and "Traceback" not in r.stderr
     (path,) = out.glob("*.mcap")

@@ -1,13 +1,13 @@
-"""The CLI run in-process (typer's runner), for the many bad-input cases: the same command
-function and error formatting as a subprocess, without paying the interpreter start-up and
-the compiled model's loading for every case."""
+"""The CLI run in-process (tests/conftest.py run_cli), for the many bad-input cases: the same
+command function and error formatting as a subprocess, without paying the interpreter start-up
+and the compiled model's loading for every case."""
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
 
-from typer.testing import CliRunner
+from tests.conftest import run_cli
 
 
 @dataclass
@@ -19,9 +19,6 @@ class Result:
 
 
 def run_inprocess(*args: str | os.PathLike[str]) -> Result:
-    from rigctl.cli import app
-
-    result = CliRunner().invoke(app, [str(a) for a in args], env={"COLUMNS": "200"})
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        raise result.exception
-    return Result(result.exit_code, result.stdout, " ".join(result.stderr.split()))
+    # 200 columns: the messages name long temporary paths, which rich would wrap mid-path
+    result = run_cli(*args, columns=200)
+    return Result(result.returncode, result.stdout, " ".join(result.stderr.split()))

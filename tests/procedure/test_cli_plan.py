@@ -113,7 +113,7 @@ def test_plan_refusal_through_the_cli(cli, tmp_path):
     assert "Traceback" not in result.stderr
     err = result.stderr
     assert "plan refused: 3 of 3 segments" in err
-    assert "nothing was moved" in err
+    assert "nothing was moved" in " ".join(err.split())  # wherever a long tmp path wraps it
     lines = [ln.strip() for ln in err.splitlines() if ln.strip().startswith("segment ")]
     # one line per offending segment, each with the step's file line and the limit
     assert len(lines) == 3
