@@ -14,13 +14,15 @@ Public API:
   ``report.html`` and optionally ``analysis.mat``;
 * ``compare_tables(analyses, names)``, ``write_compare(analyses, names, out_dir)``.
 
-Modules: ``extract`` (velocity, regions, F–V; no matplotlib), ``characteristics`` (blow-off,
-friction, spring, loops), ``comparison`` (the model), ``pipeline``, ``report``, ``compare``,
+Modules: ``findings``, ``conditioning`` (channel alignment, velocity), ``regions``
+(constant-velocity regions and their segments), ``fv`` (F–V points), ``characteristics``
+(blow-off, friction, spring, loops), ``model_comparison`` (measurement against the reference
+model), ``pipeline``, ``report``, ``compare_runs`` (runs side by side, ``rigctl compare``),
 ``plots`` (the only place matplotlib is imported).
 """
 
-from rigctl.analysis.compare import compare_tables, write_compare
-from rigctl.analysis.extract import Finding
+from rigctl.analysis.compare_runs import compare_tables, write_compare
+from rigctl.analysis.findings import Finding
 from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_run, analyze_samples
 from rigctl.analysis.report import write_analysis
 

@@ -2,7 +2,7 @@
 flutter (thesis 4.1.5.2, fig. 4.8, 4.9), friction (4.2, fig. 4.11), spring curves (4.4,
 fig. 4.17a, 4.18) and force–displacement loops with their dissipated energy (fig. 4.17b-d).
 
-Pure numpy/pandas; every function takes tables produced by ``rigctl.analysis.extract`` and
+Pure numpy/pandas; every function takes tables produced by ``rigctl.analysis.fv`` and
 returns a table plus the ``Finding``s the reader must see.
 """
 
@@ -17,14 +17,8 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import minimize_scalar
 
-from rigctl.analysis.extract import (
-    ChannelView,
-    Finding,
-    RangeStats,
-    accumulator_label,
-    downstream_pressure,
-    iter_rows,
-)
+from rigctl.analysis.findings import Finding, iter_rows
+from rigctl.analysis.fv import ChannelView, RangeStats, accumulator_label, downstream_pressure
 
 # --- blow-off ----------------------------------------------------------------------------------
 
@@ -146,7 +140,7 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
     """Blow-off point and flutter indicator per direction, CVV current and accumulator selection.
 
     Forces and velocities are signed (rebound negative); the fit is on the valve-flow velocity
-    (``extract.fv_points``), as the valve's characteristic is a function of its flow. The
+    (``fv.fv_points``), as the valve's characteristic is a function of its flow. The
     flutter indicator (fig. 4.9) is the largest pressure-drop fluctuation, as a force
     (std × A_piston), among the points within ±15 % of the blow-off force, and its ratio to the
     median fluctuation of the other points.

@@ -1,9 +1,10 @@
 """One recorded run in, every characteristic out: ``analyze_run`` (no files, no printing).
 
 Order of the work (each step's method is in its module): clipped readings out and channels
-aligned for their filter delays, velocity and constant-velocity regions (``extract``), friction,
-F–V points (at the valve-flow velocity), blow-off and flutter (``characteristics``), the
-reference model driven by the measurement and its error figures (``comparison``), spring curves
+aligned for their filter delays and the velocity (``conditioning``), constant-velocity regions
+(``regions``), friction, F–V points at the valve-flow velocity (``fv``), blow-off and flutter
+(``characteristics``), the reference model driven by the measurement and its error figures
+(``model_comparison``), spring curves
 and force–displacement loops.
 
 Everything the reader must know about the data (gaps, missing channels, an aborted run,
@@ -23,9 +24,17 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis import characteristics as C
-from rigctl.analysis import comparison as M
-from rigctl.analysis import extract as E
-from rigctl.analysis.extract import Finding, iter_rows
+from rigctl.analysis import model_comparison as M
+from rigctl.analysis.conditioning import (
+    DEFAULT_VELOCITY_BANDWIDTH_HZ,
+    Kinematics,
+    condition_channels,
+    kinematics,
+    nominal_rate_hz,
+)
+from rigctl.analysis.findings import Finding, iter_rows
+from rigctl.analysis.fv import fv_points
+from rigctl.analysis.regions import RegionSettings, find_regions_two_pass, match_segments
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
 from rigctl.recording.schema import FLAG_DROPOUT, PRESSURE_FIELDS
@@ -40,8 +49,8 @@ Progress = Callable[[str], None]
 
 @dataclass
 class AnalysisOptions:
-    bandwidth_hz: float = E.DEFAULT_VELOCITY_BANDWIDTH_HZ
-    regions: E.RegionSettings = field(default_factory=E.RegionSettings)
+    bandwidth_hz: float = DEFAULT_VELOCITY_BANDWIDTH_HZ
+    regions: RegionSettings = field(default_factory=RegionSettings)
     model: bool = True
     #: gas-charge record text (JSON) and where it came from
     charge_record: str | None = None
@@ -58,7 +67,7 @@ class Analysis:
     metadata: dict[str, dict[str, str]]
     rate_hz: float
     piston_area_m2: float
-    kinematics: E.Kinematics
+    kinematics: Kinematics
     regions: pd.DataFrame
     fv: pd.DataFrame
     blowoff: pd.DataFrame
@@ -306,8 +315,8 @@ def analyze_samples(
     setup = M.model_setup(metadata, opt.charge_record, opt.charge_source)
     params = setup.params
     area = piston_area(metadata, params)
-    rate = E.nominal_rate_hz(samples["daq_time_ns"].to_numpy(), metadata)
-    samples, f = E.condition_channels(samples, metadata, rate)
+    rate = nominal_rate_hz(samples["daq_time_ns"].to_numpy(), metadata)
+    samples, f = condition_channels(samples, metadata, rate)
     findings += f
     compliance = (
         params.oil_volume_m3 / params.oil_bulk_modulus_Pa
@@ -316,11 +325,11 @@ def analyze_samples(
     )
 
     say("velocity")
-    kin = E.kinematics(samples, rate, opt.bandwidth_hz)
+    kin = kinematics(samples, rate, opt.bandwidth_hz)
     lap("velocity")
     say("constant-velocity regions")
-    regions, _slow_kin = E.find_regions_two_pass(samples, kin, opt.regions)
-    regions, f = E.match_segments(regions, seg)
+    regions, _slow_kin = find_regions_two_pass(samples, kin, opt.regions)
+    regions, f = match_segments(regions, seg)
     findings += f
     if len(regions) == 0:
         findings.append(
@@ -334,7 +343,7 @@ def analyze_samples(
     say("force–velocity points")
     from rigctl.model.friction import friction_force
 
-    fv, f = E.fv_points(samples, regions, area, lambda v: friction_force(v, params), compliance)
+    fv, f = fv_points(samples, regions, area, lambda v: friction_force(v, params), compliance)
     findings += f
     say("blow-off")
     blowoff, f = C.blowoff_table(fv, area)

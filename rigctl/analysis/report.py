@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from rigctl import __version__
-from rigctl.analysis.extract import Finding
+from rigctl.analysis.findings import Finding
 from rigctl.errors import AnalysisError
 
 #: report tables show at most this many rows (the CSV files have them all)

@@ -111,7 +111,7 @@ def _f(value: Any, scale: float = 1.0, digits: int = 1) -> str:
 
 
 def _summary(an: Analysis) -> None:
-    from rigctl.analysis.extract import iter_rows
+    from rigctl.analysis.findings import iter_rows
 
     warnings = an.warnings
     if warnings:
@@ -304,8 +304,8 @@ def compare(
     accumulators and velocity (within 5 %); blow-off force; dynamic friction; spring force per
     2 mm bin. Forces in N.
     """
-    from rigctl.analysis.compare import write_compare
-    from rigctl.analysis.extract import iter_rows
+    from rigctl.analysis.compare_runs import write_compare
+    from rigctl.analysis.findings import iter_rows
     from rigctl.analysis.pipeline import AnalysisOptions
 
     if len(runs) < 2:

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from rigctl.analysis.characteristics import valve_velocity
-from rigctl.analysis.comparison import params_from_record
+from rigctl.analysis.model_comparison import params_from_record
 from rigctl.analysis.pipeline import AnalysisOptions, analyze_run
 from rigctl.model.damping import blowoff_points, damping_force
 from rigctl.model.friction import friction_force

@@ -9,8 +9,9 @@ import pandas as pd
 import pytest
 
 from rigctl.analysis import characteristics as C
-from rigctl.analysis import extract as E
+from rigctl.analysis.conditioning import kinematics
 from rigctl.analysis.pipeline import valve_open_states
+from rigctl.analysis.regions import find_regions, match_segments
 from rigctl.model.damping import damping_force
 from rigctl.model.params import StrutParams
 
@@ -81,8 +82,8 @@ def test_blowoff_table_signs_and_flutter():
 def synth():
     samples, segments = S.make_run([0.01, 0.05, 0.2, 0.5], stroke=0.08)
     samples = valve_open_states(samples, {})[0]
-    kin = E.kinematics(samples, S.RATE_HZ, 50.0)
-    regions, _ = E.match_segments(E.find_regions(samples, kin), segments)
+    kin = kinematics(samples, S.RATE_HZ, 50.0)
+    regions, _ = match_segments(find_regions(samples, kin), segments)
     return samples, segments, regions
 
 

@@ -10,8 +10,24 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rigctl.analysis import extract as E
+from rigctl.analysis.conditioning import (
+    DEFAULT_VELOCITY_BANDWIDTH_HZ,
+    _bandwidth,
+    block_ids,
+    butterworth_group_delay_s,
+    condition_channels,
+    design_differentiator,
+    kinematics,
+    smooth_derivative,
+)
+from rigctl.analysis.fv import _line_fit, fv_points
 from rigctl.analysis.pipeline import valve_open_states
+from rigctl.analysis.regions import (
+    DEFAULT_SWITCH_SETTLE_S,
+    find_regions,
+    find_regions_two_pass,
+    match_segments,
+)
 from rigctl.errors import AnalysisError
 
 from . import _synth as S
@@ -33,16 +49,16 @@ def run():
 @pytest.fixture(scope="module")
 def extracted(run):
     samples, segments = run
-    kin = E.kinematics(samples, S.RATE_HZ, E.DEFAULT_VELOCITY_BANDWIDTH_HZ)
-    regions, findings = E.match_segments(E.find_regions(samples, kin), segments)
+    kin = kinematics(samples, S.RATE_HZ, DEFAULT_VELOCITY_BANDWIDTH_HZ)
+    regions, findings = match_segments(find_regions(samples, kin), segments)
     return kin, regions, findings
 
 
 def test_differentiator_meets_its_bandwidth():
-    d = E.design_differentiator(2000.0, 50.0)
+    d = design_differentiator(2000.0, 50.0)
     assert d.bandwidth_hz <= 50.0
     # one sample shorter would exceed the requested bandwidth: the window is the smallest
-    assert E._bandwidth(d.window - 2, d.polyorder, 2000.0) > 50.0
+    assert _bandwidth(d.window - 2, d.polyorder, 2000.0) > 50.0
     # Schafer 2011: f_c/(fs/2) ~ (N+1)/(3.2 M - 4.6) for the smoothing filter; the derivative's
     # bandwidth is of the same order: M between 10 and 30 at 2 kHz and 50 Hz
     assert 21 <= d.window <= 61
@@ -50,17 +66,17 @@ def test_differentiator_meets_its_bandwidth():
 
 def test_differentiator_rejects_impossible_bandwidth():
     with pytest.raises(AnalysisError, match="bandwidth"):
-        E.design_differentiator(2000.0, 900.0)
+        design_differentiator(2000.0, 900.0)
 
 
 def test_velocity_of_a_slow_sine_is_accurate():
     # 2 Hz, 20 mm amplitude: peak velocity 2*pi*2*0.02 = 0.2513 m/s, far inside the bandwidth
     rate = 2000.0
-    d = E.design_differentiator(rate, 50.0)
+    d = design_differentiator(rate, 50.0)
     t = np.arange(4000) / rate
     x = 0.02 * np.sin(2 * np.pi * 2 * t)
     ids = np.zeros(t.size, dtype=np.int64)
-    v = E.smooth_derivative(x, ids, d)
+    v = smooth_derivative(x, ids, d)
     expected = 0.02 * 2 * np.pi * 2 * np.cos(2 * np.pi * 2 * t)
     # interior: the local quadratic misses only the cubic term, (2 pi f)^2 M^2/10 relative
     half = d.window // 2
@@ -73,10 +89,10 @@ def test_noise_is_attenuated_not_amplified():
     # a first difference turns 10 um white noise into 10e-6*sqrt(2)*2000 = 28 mm/s of noise;
     # the differentiator's gain (sqrt(sum h^2)) must be far lower, and match the measured std
     rate = 2000.0
-    d = E.design_differentiator(rate, 50.0)
+    d = design_differentiator(rate, 50.0)
     rng = np.random.default_rng(1)
     x = rng.normal(0, 1e-5, 200_000)
-    v = E.smooth_derivative(x, np.zeros(x.size, dtype=np.int64), d)
+    v = smooth_derivative(x, np.zeros(x.size, dtype=np.int64), d)
     assert np.std(v) == pytest.approx(1e-5 * d.noise_gain(), rel=0.05)
     assert np.std(v) < 0.05 * 1e-5 * math.sqrt(2) * rate
 
@@ -90,10 +106,10 @@ def test_noise_is_attenuated_not_amplified():
 def test_velocity_exact_for_quadratic_motion(slope, curvature, offset):
     # a quadratic is fitted exactly by the order-2 local polynomial, edges included
     rate = 2000.0
-    d = E.design_differentiator(rate, 50.0)
+    d = design_differentiator(rate, 50.0)
     t = np.arange(300) / rate
     x = offset + slope * t + 0.5 * curvature * t * t
-    v = E.smooth_derivative(x, np.zeros(t.size, dtype=np.int64), d)
+    v = smooth_derivative(x, np.zeros(t.size, dtype=np.int64), d)
     np.testing.assert_allclose(v, slope + curvature * t, atol=1e-9)
 
 
@@ -108,11 +124,11 @@ def test_gaps_and_nan_are_not_bridged():
     seq[400:] += 20
     x[400:] += 0.001
     x[700:710] = np.nan
-    ids = E.block_ids(t_ns, seq, np.isfinite(x), rate)
+    ids = block_ids(t_ns, seq, np.isfinite(x), rate)
     assert len({*ids[:400]}) == 1 and ids[399] != ids[400]
     assert (ids[700:710] == -1).all() and ids[699] != ids[710]
-    d = E.design_differentiator(rate, 50.0)
-    v = E.smooth_derivative(x, ids, d)
+    d = design_differentiator(rate, 50.0)
+    v = smooth_derivative(x, ids, d)
     # each block is differentiated on its own: the 1 mm jump leaves no trace
     ok = np.isfinite(v)
     np.testing.assert_allclose(v[ok], 0.1, rtol=1e-9)
@@ -121,12 +137,12 @@ def test_gaps_and_nan_are_not_bridged():
 
 def test_short_blocks_have_no_velocity():
     rate = 2000.0
-    d = E.design_differentiator(rate, 50.0)
+    d = design_differentiator(rate, 50.0)
     x = np.linspace(0, 0.001, 100)
     ids = np.zeros(100, dtype=np.int64)
     ids[:10] = 0
     ids[10:] = 1
-    v = E.smooth_derivative(x, ids, d)
+    v = smooth_derivative(x, ids, d)
     assert np.isnan(v[:10]).all() and np.isfinite(v[10:]).all()
 
 
@@ -154,8 +170,8 @@ def test_disagreement_with_segment_markers_is_reported(run):
     wrong = segments.copy()
     wrong.loc[4, "nominal_velocity_m_s"] = 0.25  # recorded as 0.25, driven at 0.2 m/s
     wrong = wrong.drop(index=7)  # the 0.5 m/s rebound marker lost
-    kin = E.kinematics(samples, S.RATE_HZ, 50.0)
-    regions, findings = E.match_segments(E.find_regions(samples, kin), wrong)
+    kin = kinematics(samples, S.RATE_HZ, 50.0)
+    regions, findings = match_segments(find_regions(samples, kin), wrong)
     text = "\n".join(f.message for f in findings)
     assert "segment 4: measured +200.0 mm/s, nominal +250.0 mm/s" in text
     assert "outside every recorded segment" in text
@@ -166,8 +182,8 @@ def test_segment_without_region_is_reported():
     # 1 m/s over 40 mm: 33 ms ramps leave too short a cruise for a region
     samples, segments = S.make_run([0.05, 1.0], stroke=0.035)
     samples = open_states(samples)
-    kin = E.kinematics(samples, S.RATE_HZ, 50.0)
-    _, findings = E.match_segments(E.find_regions(samples, kin), segments)
+    kin = kinematics(samples, S.RATE_HZ, 50.0)
+    _, findings = match_segments(find_regions(samples, kin), segments)
     messages = [f.message for f in findings]
     assert any(
         "segment 2 (+1000.0 mm/s" in m and "no constant-velocity region" in m for m in messages
@@ -177,7 +193,7 @@ def test_segment_without_region_is_reported():
 def test_fv_points_recover_the_damper(extracted, run):
     samples, _ = run
     _, regions, _ = extracted
-    fv, findings = E.fv_points(samples, regions, S.AREA_M2, S.friction)
+    fv, findings = fv_points(samples, regions, S.AREA_M2, S.friction)
     true = S.damping(fv["velocity_m_s"].to_numpy())
     tol = np.maximum(0.01 * np.abs(true), 5.0)
     assert (np.abs(fv["force_pressure_N"] - true) < tol).all()
@@ -195,7 +211,7 @@ def test_missing_oil_side_pressure_falls_back_to_gas_side(extracted, run):
     _, regions, _ = extracted
     s = samples.copy()
     s["p_acc2_oil"] = np.nan
-    fv, findings = E.fv_points(s, regions, S.AREA_M2)
+    fv, findings = fv_points(s, regions, S.AREA_M2)
     assert any("p_acc2_oil missing: used p_acc2_gas" in f.message for f in findings)
     true = S.damping(fv["velocity_m_s"].to_numpy())
     assert (np.abs(fv["force_pressure_N"] - true) < np.maximum(0.01 * np.abs(true), 5.0)).all()
@@ -208,7 +224,7 @@ def test_missing_accumulator_pressures_give_no_number(extracted, run):
     s = samples.copy()
     s["p_acc2_oil"] = np.nan
     s["p_acc2_gas"] = np.nan
-    fv, findings = E.fv_points(s, regions, S.AREA_M2)
+    fv, findings = fv_points(s, regions, S.AREA_M2)
     assert fv["force_pressure_N"].isna().all() and fv["force_N"].isna().all()
     assert (fv["force_source"] == "none").all()
     assert any("p_acc2_oil and p_acc2_gas missing" in f.message for f in findings)
@@ -219,7 +235,7 @@ def test_locked_strut_has_no_valve_block_force(extracted, run):
     _, regions, _ = extracted
     s = samples.copy()
     s["valve2"] = False
-    fv, _ = E.fv_points(s, regions, S.AREA_M2)
+    fv, _ = fv_points(s, regions, S.AREA_M2)
     assert fv["force_pressure_N"].isna().all()
     assert (fv["accumulators"] == "none").all()
     assert fv["notes"].str.contains("both valves closed").all()
@@ -233,12 +249,12 @@ def test_valve_switch_splits_and_settles_regions(run):
     t_switch = 0.5 * (seg.t_start_s + seg.t_end_s)
     i_switch = int(np.searchsorted(s["time_s"], t_switch))
     s.loc[i_switch:, "valve1"] = True
-    kin = E.kinematics(s, S.RATE_HZ, 50.0)
-    regions = E.find_regions(s, kin)
+    kin = kinematics(s, S.RATE_HZ, 50.0)
+    regions = find_regions(s, kin)
     inside = regions[(regions.t_start_s >= seg.t_start_s) & (regions.t_end_s <= seg.t_end_s)]
     assert len(inside) == 2
     after = inside.iloc[1]
-    assert after.start - i_switch >= int(E.DEFAULT_SWITCH_SETTLE_S * S.RATE_HZ)
+    assert after.start - i_switch >= int(DEFAULT_SWITCH_SETTLE_S * S.RATE_HZ)
 
 
 @settings(max_examples=25, deadline=None)
@@ -258,7 +274,7 @@ def test_line_fit_agrees_with_least_squares(n, slope, noise, with_nan):
     k = np.arange(n)[ok]
     coef = np.polyfit(k, y[ok], 1)
     resid = y[ok] - np.polyval(coef, k)
-    got_slope, got_std = E._line_fit(y)
+    got_slope, got_std = _line_fit(y)
     assert got_slope == pytest.approx(coef[0], rel=1e-6, abs=1e-9)
     # the closed form subtracts the line's share from the variance: its rounding is relative to
     # the signal's span, not to the (possibly tiny) residual
@@ -270,8 +286,8 @@ def test_fast_and_per_region_paths_agree(extracted, run):
     # the prefix-sum path (clean regions) must give the numbers of the per-region path
     samples, _ = run
     _, regions, _ = extracted
-    fast, _ = E.fv_points(samples, regions, S.AREA_M2, S.friction, 2e-13)
-    slow, _ = E.fv_points(samples, regions, S.AREA_M2, S.friction, 2e-13, vectorised=False)
+    fast, _ = fv_points(samples, regions, S.AREA_M2, S.friction, 2e-13)
+    slow, _ = fv_points(samples, regions, S.AREA_M2, S.friction, 2e-13, vectorised=False)
     assert len(fast) == len(slow) == len(regions)
     for col in (
         "force_pressure_N",
@@ -294,10 +310,10 @@ def test_slow_strokes_found_by_the_second_pass():
     # tolerance), found by the 5 Hz pass, at the right speed; the fast strokes stay main-pass
     samples, segments = S.make_run([0.002, 0.2], stroke=0.02, noise_x=2e-5)
     samples = open_states(samples)
-    kin = E.kinematics(samples, S.RATE_HZ, 50.0)
-    assert len(E.find_regions(samples, kin)) == 2  # the main pass alone: only 0.2 m/s
-    regions, slow_kin = E.find_regions_two_pass(samples, kin)
-    regions, findings = E.match_segments(regions, segments)
+    kin = kinematics(samples, S.RATE_HZ, 50.0)
+    assert len(find_regions(samples, kin)) == 2  # the main pass alone: only 0.2 m/s
+    regions, slow_kin = find_regions_two_pass(samples, kin)
+    regions, findings = match_segments(regions, segments)
     assert not findings, findings
     assert slow_kin is not None and slow_kin.differentiator.window > 5 * kin.differentiator.window
     assert sorted(regions["segment"]) == [0, 1, 2, 3]
@@ -313,7 +329,7 @@ def test_channels_advanced_by_their_filter_delay_and_clipping_removed():
     n = 400
     t_ns = (np.arange(n) * 1e9 / rate).astype(np.int64)
     delay = math.sqrt(2) / (2 * math.pi * 256.0)
-    assert E.butterworth_group_delay_s(256.0, 2) == pytest.approx(delay, rel=1e-12)
+    assert butterworth_group_delay_s(256.0, 2) == pytest.approx(delay, rel=1e-12)
     true = 2e6 + 1e6 * np.arange(n) / rate  # Pa: from 2 MPa, rising 1 MPa/s
     samples = pd.DataFrame(
         {
@@ -332,7 +348,7 @@ def test_channels_advanced_by_their_filter_delay_and_clipping_removed():
             "p_strut.range_max": "5e7",
         }
     }
-    out, findings = E.condition_channels(samples, meta, rate)
+    out, findings = condition_channels(samples, meta, rate)
     y = out["p_strut"].to_numpy()
     ok = np.isfinite(y)
     np.testing.assert_allclose(y[ok], true[ok], rtol=0, atol=1e-6 * 1e6)

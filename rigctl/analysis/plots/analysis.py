@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from rigctl.analysis.characteristics import valve_velocity
-from rigctl.analysis.extract import iter_rows
+from rigctl.analysis.findings import iter_rows
 from rigctl.analysis.plots._mpl import COMPRESSION, REBOUND, new_figure, save
 
 #: most points drawn per line (files stay small, drawing stays fast for a one-hour run)

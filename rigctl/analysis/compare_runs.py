@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rigctl.analysis.extract import iter_rows
+from rigctl.analysis.findings import iter_rows
 from rigctl.analysis.report import _CSS, _embed, findings_html, html_table, write_tables
 from rigctl.errors import AnalysisError
 

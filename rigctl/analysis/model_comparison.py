@@ -1,7 +1,7 @@
 """The reference model driven by the measurement, and how far it is from it (thesis 4.4).
 
 The model (``rigctl.model.strut.StrutModel``) takes the *measured* displacement, the velocity
-from ``extract`` (as the thesis fed its model the feedback displacement and velocity), the
+from ``conditioning`` (as the thesis fed its model the feedback displacement and velocity), the
 recorded CVV current and valve states. Its parameters are the run's nominal model (metadata
 record ``model`` or ``model_nominal``; the package defaults when absent) with the gas-charge
 record's actual charge applied (``model_overrides``) when given.
@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.characteristics import valve_velocity
-from rigctl.analysis.extract import Finding, iter_rows
+from rigctl.analysis.findings import Finding, iter_rows
 from rigctl.errors import AnalysisError, RigctlError
 from rigctl.model.params import StrutParams
 
@@ -294,7 +294,7 @@ def comparison_table(
     only. ``fv_points`` scope: each F–V point's force vs the model's steady damping force at the
     point's velocity and current (``rigctl.model.damping.damping_force``).
     """
-    from rigctl.analysis.extract import ChannelView
+    from rigctl.analysis.fv import ChannelView
 
     t = samples["time_s"].to_numpy(dtype=float)
     kinds = segment_kind_of_samples(t, segments)

@@ -1,0 +1,350 @@
+"""Signal conditioning and differentiation: channel alignment, clipping, contiguous blocks and
+the velocity from the displacement (thesis section 3.3, step 1 of the recipe in
+``rigctl.analysis.fv``).
+
+Velocity (step 1)
+-----------------
+A Savitzky–Golay differentiator (local least-squares polynomial of order 2, its slope at the
+centre) on each *contiguous* block of samples. A block ends at a sequence-counter jump, a time
+step off the nominal DAQ period, or a NaN displacement: differentiation never bridges a gap, the
+samples at the edges of a block are fitted with a one-sided polynomial (``mode="interp"``), and a
+block shorter than one window has no velocity (NaN).
+
+The window is sized from the DAQ rate for a stated bandwidth: the smallest odd window whose
+derivative response falls to 1/√2 of the ideal ``j·2πf`` at ``bandwidth_hz`` or below. The default
+50 Hz sits well below the 400 Hz low-pass of the LVDT channel (so the sensor noise the filter
+passes is not amplified: the differentiator's gain falls off above its bandwidth instead of
+rising with f) and above the 40 Hz servo bandwidth of the actuator, so a reversal is resolved
+in about 10 ms. At 2 kHz this is a 41-sample (20 ms) window. Reference for the filter and its
+cut-off: R. W. Schafer, "What is a Savitzky-Golay filter?", IEEE Signal Processing Magazine
+28(4), 2011 (cut-off ≈ (N+1)/(3.2M-4.6) of Nyquist for order N, half-width M).
+
+Channel alignment and clipping (before step 1)
+----------------------------------------------
+The channels pass different analogue low-passes before the DAQ (thesis 3.2: 400 Hz for
+displacement and force, 256 Hz for the pressures). At low frequency a filter is a pure delay,
+its group delay at DC; for a Butterworth of order n and cut-off ω_c it is Σ_k Re(-1/p_k) over
+its poles p_k (0.56 ms at 400 Hz and 0.88 ms at 256 Hz for order 2). The difference looks like
+force where there is none: the spring force of a stroke rises at tens of N per ms, so 0.3 ms of
+skew between the load cell and the strut pressure reads as ~10 N of friction. Each channel whose
+filter the run records (``calibration`` metadata: ``<channel>.filter_Hz``, ``.filter_order``) is
+therefore advanced by its own group delay (linear interpolation between samples, inside one
+contiguous block; the last samples of a block, which would need samples after it, become NaN).
+A reading at the end of a sensor's range (``.range_min``/``.range_max``) is clipped, not
+measured: it is set to NaN and counted in the findings.
+
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.signal import savgol_coeffs, savgol_filter
+
+from rigctl.analysis.findings import Finding
+from rigctl.errors import AnalysisError
+
+#: default velocity bandwidth [Hz]: below the 400 Hz LVDT low-pass, above the 40 Hz servo
+#: (thesis 3.2)
+DEFAULT_VELOCITY_BANDWIDTH_HZ = 50.0
+#: order of the local polynomial; 2 keeps the slope unbiased through constant acceleration
+SAVGOL_POLYORDER = 2
+#: a step between samples more than this fraction off the nominal period ends a block
+_PERIOD_TOLERANCE = 0.25
+
+
+@dataclass(frozen=True)
+class Differentiator:
+    """A Savitzky–Golay differentiator sized for a DAQ rate and a bandwidth."""
+
+    rate_hz: float
+    window: int
+    polyorder: int
+    bandwidth_hz: float  # -3 dB point of |H(f)| / (2πf), computed from the coefficients
+
+    @property
+    def window_s(self) -> float:
+        return self.window / self.rate_hz
+
+    def noise_gain(self) -> float:
+        """Std of the velocity [m/s] per 1 m std of white displacement noise."""
+        h = savgol_coeffs(self.window, self.polyorder, deriv=1, delta=1.0 / self.rate_hz)
+        return float(np.sqrt(np.sum(h * h)))
+
+
+def _bandwidth(window: int, polyorder: int, rate_hz: float, f_max: float | None = None) -> float:
+    """-3 dB frequency [Hz] of a SG derivative relative to the ideal differentiator (searched
+    below ``f_max``, default Nyquist)."""
+    dt = 1.0 / rate_hz
+    h = savgol_coeffs(window, polyorder, deriv=1, delta=dt, use="dot")
+    half = window // 2
+    k = np.arange(-half, half + 1)
+    top = rate_hz / 2.0 if f_max is None else min(f_max, rate_hz / 2.0)
+    f = np.linspace(top / 2000.0, top, 2000)
+    response = np.abs(np.exp(1j * 2 * np.pi * np.outer(f, k) * dt) @ h) / (2 * np.pi * f)
+    below = np.nonzero(response < 1.0 / math.sqrt(2.0))[0]
+    return float(f[below[0]]) if below.size else top
+
+
+@functools.lru_cache(maxsize=32)
+def design_differentiator(
+    rate_hz: float,
+    bandwidth_hz: float = DEFAULT_VELOCITY_BANDWIDTH_HZ,
+    polyorder: int = SAVGOL_POLYORDER,
+) -> Differentiator:
+    """The smallest odd SG window at ``rate_hz`` [Hz] whose bandwidth is <= ``bandwidth_hz`` [Hz].
+
+    Valid for 0 < bandwidth_hz < rate_hz / 4.
+    """
+    if not (rate_hz > 0 and 0 < bandwidth_hz < rate_hz / 4):
+        raise AnalysisError(
+            "velocity bandwidth must be positive and below a quarter of the DAQ rate",
+            field="bandwidth_hz",
+            value=bandwidth_hz,
+            allowed=f"0 < bandwidth_hz < {rate_hz / 4:g} Hz",
+        )
+    # the bandwidth falls monotonically as the window grows: bisect on the half-width, between
+    # the shortest window and twice Schafer's estimate for the smoothing filter (which has the
+    # lower cut-off of the two at equal length)
+    f_max = 8.0 * bandwidth_hz
+    lo = polyorder // 2 + 1
+    hi = max(lo + 1, int(2 * ((polyorder + 1) / (bandwidth_hz / (rate_hz / 2)) + 4.6) / 3.2))
+    while _bandwidth(2 * hi + 1, polyorder, rate_hz, f_max) > bandwidth_hz:
+        hi *= 2
+    if _bandwidth(2 * lo + 1, polyorder, rate_hz, f_max) <= bandwidth_hz:
+        hi = lo
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if _bandwidth(2 * mid + 1, polyorder, rate_hz, f_max) <= bandwidth_hz:
+            hi = mid
+        else:
+            lo = mid
+    window = 2 * hi + 1
+    return Differentiator(rate_hz, window, polyorder, _bandwidth(window, polyorder, rate_hz))
+
+
+def butterworth_group_delay_s(cutoff_hz: float, order: int) -> float:
+    """Group delay at DC [s] of an analogue Butterworth low-pass: Σ Re(-1/p_k) over its poles.
+
+    Valid for order >= 1 and cutoff_hz > 0 (order 2: √2/ω_c).
+    """
+    k = np.arange(order)
+    poles = 2 * np.pi * cutoff_hz * np.exp(1j * np.pi * (2 * k + order + 1) / (2 * order))
+    return float(np.sum((-1.0 / poles).real))
+
+
+#: channels that may be aligned / checked for clipping (sample field names)
+SENSOR_CHANNELS = (
+    "displacement",
+    "force",
+    "p_strut",
+    "p_acc1_oil",
+    "p_acc1_gas",
+    "p_acc2_oil",
+    "p_acc2_gas",
+)
+#: a reading within this fraction of the span from a range end counts as clipped
+CLIP_FRACTION = 1e-4
+
+
+def condition_channels(
+    samples: pd.DataFrame, metadata: Mapping[str, Mapping[str, str]], rate_hz: float
+) -> tuple[pd.DataFrame, list[Finding]]:
+    """Clipped readings to NaN and each channel advanced by its filter delay (docstring above)."""
+    cal = metadata.get("calibration", {})
+    findings: list[Finding] = []
+    t = samples["daq_time_ns"].to_numpy()
+    seq = samples["seq"].to_numpy()
+    ids = block_ids(t, seq, np.ones(len(samples), dtype=bool), rate_hz)
+    new: dict[str, np.ndarray] = {}
+    delays: list[str] = []
+    for name in SENSOR_CHANNELS:
+        if name not in samples.columns:
+            continue
+        y = samples[name].to_numpy(dtype=float)
+        lo, hi = _cal_float(cal, f"{name}.range_min"), _cal_float(cal, f"{name}.range_max")
+        if math.isfinite(lo) and math.isfinite(hi) and hi > lo:
+            margin = CLIP_FRACTION * (hi - lo)
+            clipped = np.isfinite(y) & ((y <= lo + margin) | (y >= hi - margin))
+            k = int(clipped.sum())
+            if k:
+                y = np.where(clipped, np.nan, y)
+                new[f"{name}_clipped"] = clipped
+                first = float(samples["time_s"].to_numpy()[np.argmax(clipped)])
+                findings.append(
+                    Finding(
+                        "warning",
+                        "channel",
+                        f"{name}: {k} readings at the end of the sensor's range "
+                        f"[{lo:g}, {hi:g}] (clipped, first at t = {first:.3f} s): left out",
+                        first,
+                    )
+                )
+        fc = _cal_float(cal, f"{name}.filter_Hz")
+        order = _cal_float(cal, f"{name}.filter_order")
+        if math.isfinite(fc) and fc > 0 and math.isfinite(order) and order >= 1:
+            delay = butterworth_group_delay_s(fc, int(order))
+            y = _advance(y, ids, delay * rate_hz)
+            delays.append(f"{name} {delay * 1e3:.2f} ms")
+        new[name] = y
+    if delays:
+        findings.append(
+            Finding(
+                "info",
+                "channel",
+                "channels advanced by their filter's group delay: " + ", ".join(delays),
+            )
+        )
+    elif cal == {}:
+        findings.append(
+            Finding(
+                "info",
+                "channel",
+                "no calibration record: channel filter delays not compensated (the pressures lag "
+                "the load cell by about 0.3 ms on the thesis bench)",
+            )
+        )
+    return samples.assign(**new), findings
+
+
+def _cal_float(cal: Mapping[str, str], key: str) -> float:
+    try:
+        return float(cal.get(key, "nan"))
+    except ValueError:
+        return math.nan
+
+
+def _advance(y: np.ndarray, ids: np.ndarray, shift: float) -> np.ndarray:
+    """y(t + shift samples) by linear interpolation within each block; NaN where the needed
+    sample lies beyond the block's end."""
+    n = y.size
+    k = math.floor(shift)
+    f = shift - k
+    out = np.full(n, np.nan)
+    if n <= k + 1:
+        return out
+    m = n - k - 1
+    out[:m] = (1.0 - f) * y[k : k + m] + f * y[k + 1 : k + 1 + m]
+    # a block boundary within the next k + 1 samples: the value would come from another block
+    out[:m][ids[k + 1 : k + 1 + m] != ids[:m]] = np.nan
+    return out
+
+
+# --- contiguity ------------------------------------------------------------------------------
+
+
+def nominal_rate_hz(time_ns: np.ndarray, metadata: Mapping[str, Mapping[str, str]]) -> float:
+    """The DAQ rate [Hz]: from the rig metadata when recorded, else the median sample step."""
+    rig = metadata.get("rig", {})
+    if "daq_rate_Hz" in rig:
+        try:
+            rate = float(rig["daq_rate_Hz"])
+            if rate > 0:
+                return rate
+        except ValueError:
+            pass
+    if time_ns.size < 2:
+        raise AnalysisError("too few samples to find the DAQ rate", value=int(time_ns.size))
+    step = float(np.median(np.diff(time_ns)))
+    if step <= 0:
+        raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
+    return 1e9 / step
+
+
+def block_ids(
+    time_ns: np.ndarray, seq: np.ndarray, valid: np.ndarray, rate_hz: float
+) -> np.ndarray:
+    """Contiguous-block number of every sample, -1 where ``valid`` is False.
+
+    A block breaks at a sequence jump (mod 2**32), a time step more than 25 % off the nominal
+    period, and around invalid samples.
+    """
+    n = time_ns.size
+    ids = np.full(n, -1, dtype=np.int64)
+    if n == 0:
+        return ids
+    period_ns = 1e9 / rate_hz
+    # uint32 differences wrap exactly as the counter does (mod 2**32)
+    seq_u: np.ndarray = np.asarray(seq, dtype=np.uint32)
+    time_i: np.ndarray = np.asarray(time_ns, dtype=np.int64)
+    dseq = np.diff(seq_u) != 1
+    dt = np.diff(time_i)
+    tol = _PERIOD_TOLERANCE * period_ns
+    dtime = (dt < period_ns - tol) | (dt > period_ns + tol)
+    brk = np.empty(n, dtype=bool)
+    brk[0] = True
+    brk[1:] = dseq | dtime | ~valid[1:] | ~valid[:-1]
+    counter = np.cumsum(brk) - 1
+    ids[valid] = counter[valid]
+    return ids
+
+
+def _block_slices(ids: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of each block (ids >= 0) in sample order."""
+    valid = ids >= 0
+    if not valid.any():
+        return []
+    idx = np.nonzero(valid)[0]
+    change = np.nonzero(np.diff(ids[idx]) != 0)[0]
+    starts = np.concatenate(([idx[0]], idx[change + 1]))
+    stops = np.concatenate((idx[change] + 1, [idx[-1] + 1]))
+    return list(zip(starts.tolist(), stops.tolist(), strict=True))
+
+
+def smooth_derivative(
+    x: np.ndarray, ids: np.ndarray, diff: Differentiator, deriv: int = 1
+) -> np.ndarray:
+    """SG-smoothed value (deriv=0) or derivative (deriv=1) of ``x`` per block; NaN elsewhere."""
+    out = np.full(x.size, np.nan)
+    dt = 1.0 / diff.rate_hz
+    for start, stop in _block_slices(ids):
+        if stop - start < diff.window:
+            continue
+        out[start:stop] = savgol_filter(
+            x[start:stop], diff.window, diff.polyorder, deriv=deriv, delta=dt, mode="interp"
+        )
+    return out
+
+
+@dataclass
+class Kinematics:
+    """Velocity and its provenance."""
+
+    velocity: np.ndarray  # [m/s], NaN where not computable
+    block: np.ndarray  # contiguous block id, -1 invalid
+    differentiator: Differentiator
+    noise_std_m_s: float  # estimated velocity noise [m/s]
+    displacement_noise_m: float  # estimated displacement noise [m]
+
+
+def kinematics(samples: pd.DataFrame, rate_hz: float, bandwidth_hz: float) -> Kinematics:
+    """Velocity from displacement (module docstring, "Velocity")."""
+    x = samples["displacement"].to_numpy(dtype=float)
+    t = samples["daq_time_ns"].to_numpy()
+    seq = samples["seq"].to_numpy()
+    diff = design_differentiator(rate_hz, bandwidth_hz)
+    ids = block_ids(t, seq, np.isfinite(x), rate_hz)
+    v = smooth_derivative(x, ids, diff, 1)
+    noise_x = _displacement_noise(x, ids, diff)
+    return Kinematics(v, ids, diff, noise_x * diff.noise_gain(), noise_x)
+
+
+def _displacement_noise(x: np.ndarray, ids: np.ndarray, diff: Differentiator) -> float:
+    """Robust std [m] of the displacement about its local quadratic fit (MAD × 1.4826).
+
+    The residual of a smooth motion about the SG fit is tiny except at reversals; the median
+    ignores those. A short polynomial window sees the sensor noise above its low-pass corner
+    only partly, so this is a lower bound, scaled up by NOISE_TOL_FACTOR where it is used.
+    """
+    smooth = smooth_derivative(x, ids, diff, 0)
+    resid = (x - smooth)[np.isfinite(smooth)]
+    if resid.size == 0:
+        return 0.0
+    if resid.size > 400_000:  # the median of a subsample is as good and much faster
+        resid = resid[:: resid.size // 200_000]
+    return float(1.4826 * np.median(np.abs(resid - np.median(resid))))
