@@ -7,8 +7,8 @@ BIN    := $(VENV)/bin
 OUT    ?= demo_out
 LINT   := rigctl tests $(wildcard benchmarks analysis)
 
-# pytest workers: the suite is CPU-bound, so one per core (measured on 2 cores: -n 2 and
-# -n auto are the same there; more workers than cores only adds start-up)
+# pytest workers: one per core (-n auto; on 2 cores that is -n 2). The real-time CAN tests
+# keep 100 ms watchdogs, which more workers than cores would starve. WORKERS=0: no workers.
 WORKERS ?= auto
 # --dist loadscope: a module's tests run on one worker, so its module-scoped fixtures (simulated
 # and recorded runs) are made once, not once per worker
