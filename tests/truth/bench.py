@@ -1,0 +1,698 @@
+"""Recorded runs of the analytic truth strut on an imagined bench, written as real rigctl MCAP
+files, with the exact truth of every characteristic.
+
+The bench (all of it written here; nothing from ``rigctl.rig``):
+
+* **Motion**: the plan's setpoint (``plan``), followed by the actuator with a pure servo lag
+  ``SERVO_LAG_S`` (4 ms). The physics runs on a fine grid, ``OVERSAMPLE_HZ`` (≥ 8 kHz) or
+  more, an integer multiple of the DAQ rate.
+* **Coil current**: the driver's current follows the command through the coil's L/R time
+  constant (first order, ``COIL_TAU_S``); the valve sees that current. The DAQ records the
+  *measured* current: that plus PWM ripple (a triangle of ``ripple_A_pp`` at ``ripple_Hz``,
+  only while the driver is on) plus white noise (``current_noise_A`` rms, a current shunt).
+* **Analogue filters**: each channel passes its own Butterworth low-pass (order and cut-off in
+  ``FILTERS``), simulated exactly for the piecewise-linear interpolant of the fine grid
+  (first-order-hold discretisation of the analogue transfer function). At low frequency a
+  Butterworth of order n and cut-off ω_c delays by ``τ = 1 / (ω_c · sin(π / 2n))`` (its
+  denominator's s-coefficient over ω_c; Butterworth polynomials have a_1 = 1/sin(π/2n)).
+* **DAQ**: white noise per channel (``NOISE``), 16-bit quantisation over the sensor's range,
+  readings clipped at the range ends; ``seq`` counts samples; ``daq_time_ns`` = k / rate.
+* **Artefacts**, each switchable and seeded (``Artefacts``): load-cell spikes (EMI, one
+  sample of ±2-4 kN), samples lost in transfer (``seq`` gaps, with ``gap`` events as rigctl's
+  CAN backend writes them), an abort (a spike beyond the force limit trips it; the file then
+  has the runner's limit and abort events, the safe-state command and the cut segment; after
+  it the actuator either holds or runs away at 0.6 m/s in rebound to 70 mm), and missing
+  metadata (no rig record, no calibration record, no segment markers: then no segment
+  events, commands or procedure record either, as another logger's file).
+
+Files are written with ``rigctl.recording.RunWriter`` in the layout of
+``rigctl.procedure.runner``: metadata records (rig, calibration, procedure, software,
+conventions, run, backend), blocks of 50 ms of samples, after each block its events and the
+segment markers (the plan segment's record with ``phase`` start/end, ``velocity_m_s``, and
+``completed`` on the end), submit commands ahead of the segments, the safe state at the end and
+0.2 s of samples after it. Sample ``valve1``/``valve2`` are the SV10 coil commands (valve 1
+normally open, valve 2 normally closed); segment ``valve1``/``valve2`` are open states.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import signal
+
+from tests.truth.plan import PLAN_START_S, Plan, Segment
+from tests.truth.strut import SELECTIONS, TRUTH, TruthStrut, gas_pressure
+
+SERVO_LAG_S = 0.004
+COIL_TAU_S = 0.008
+OVERSAMPLE_HZ = 8_000.0
+BLOCK_S = 0.05
+SETTLE_S = 0.2
+QUEUE_DEPTH = 4
+
+#: channel -> (Butterworth order, cut-off [Hz]); not the thesis bench's 2nd-order 400/256 Hz
+FILTERS: dict[str, tuple[int, float]] = {
+    "displacement": (3, 300.0),
+    "force": (2, 350.0),
+    "p_strut": (4, 200.0),
+    "p_acc1_oil": (4, 200.0),
+    "p_acc1_gas": (4, 200.0),
+    "p_acc2_oil": (4, 200.0),
+    "p_acc2_gas": (4, 200.0),
+}
+#: channel -> white noise std at the DAQ (SI)
+NOISE: dict[str, float] = {
+    "displacement": 5e-6,
+    "force": 4.0,
+    "p_strut": 3e3,
+    "p_acc1_oil": 3e3,
+    "p_acc1_gas": 3e3,
+    "p_acc2_oil": 3e3,
+    "p_acc2_gas": 3e3,
+}
+#: channel -> sensor range (SI)
+RANGES: dict[str, tuple[float, float]] = {
+    "displacement": (-0.125, 0.125),
+    "force": (-50_000.0, 50_000.0),
+    "p_strut": (0.0, 50e6),
+    "p_acc1_oil": (0.0, 50e6),
+    "p_acc1_gas": (0.0, 50e6),
+    "p_acc2_oil": (0.0, 50e6),
+    "p_acc2_gas": (0.0, 50e6),
+}
+UNITS = {"displacement": "m", "force": "N"}
+ADC_BITS = 16
+FORCE_LIMIT_N = 22_000.0
+
+#: the run's sign conventions, as rigctl's runner words them (this generator follows them)
+CONVENTIONS: dict[str, str] = {
+    "displacement": "positive in compression (strut shortening); 0 = charge position",
+    "velocity": "positive in compression",
+    "force": "positive when the strut pushes back in compression",
+    "pressure": "gauge",
+    "valve_segments": "segment valve1/valve2 = accumulator connected (valve open)",
+    "valve_samples": "sample valve1/valve2 = SV10 coil energised (valve 1 normally open, "
+    "valve 2 normally closed)",
+    "time": "log_time = DAQ time [ns], publish_time = host receive time [ns]",
+}
+
+
+def butterworth_delay_s(order: int, cutoff_hz: float) -> float:
+    """Low-frequency group delay [s] of an analogue Butterworth: 1 / (ω_c·sin(π/2n))."""
+    return 1.0 / (2 * math.pi * cutoff_hz * math.sin(math.pi / (2 * order)))
+
+
+@dataclass(frozen=True)
+class Abort:
+    """Trip the force limit ``fraction`` of the way through the cruise of stroke ``stroke``
+    (the n-th stroke segment, 0-based); afterwards ``"hold"`` or ``"runaway"``."""
+
+    stroke: int
+    fraction: float = 0.5
+    after: str = "hold"
+
+
+@dataclass(frozen=True)
+class Artefacts:
+    noise: bool = True
+    current_noise_A: float = 1e-3
+    ripple_A_pp: float = 4e-3
+    ripple_Hz: float = 2340.0
+    spikes_per_s: float = 0.0
+    spike_N: tuple[float, float] = (2000.0, 4000.0)
+    gaps: int = 0
+    gap_samples: tuple[int, int] = (5, 60)
+    abort: Abort | None = None
+    rig_record: bool = True
+    calibration_record: bool = True
+    segment_markers: bool = True
+
+
+@dataclass
+class Window:
+    """A constant-velocity stretch of a measuring stroke, as the truth knows it."""
+
+    segment: int
+    t_start_s: float
+    t_end_s: float
+    direction: str
+    velocity_m_s: float
+    current_A: float
+    selection: str
+
+
+@dataclass
+class GeneratedRun:
+    """A generated file and its truth. Times are seconds from the first sample."""
+
+    path: Path
+    plan: Plan
+    strut: TruthStrut
+    rate_hz: float
+    artefacts: Artefacts
+    seed: int
+    n_samples: int
+    abort_s: float | None = None  # the limit event
+    safe_s: float | None = None  # the safe state
+    gaps: list[tuple[float, int]] = field(default_factory=list)  # (time, samples lost)
+    spikes_s: list[float] = field(default_factory=list)
+    channels: dict[str, np.ndarray] = field(default_factory=dict)  # the DAQ samples written
+
+    # --- truth ------------------------------------------------------------------------------
+
+    def windows(self, kinds: Iterable[str] = ("stroke",)) -> list[Window]:
+        """The constant-velocity windows of the plan's segments of ``kinds`` (strokes: the
+        measurements) that ran under control: up to the limit event, in actuator time (the
+        setpoint's cruise shifted by the servo lag)."""
+        out = []
+        for s in self.plan.segments:
+            w = s.cv_window()
+            if s.kind not in kinds or w is None:
+                continue
+            a, b = w[0] + SERVO_LAG_S, w[1] + SERVO_LAG_S
+            if self.abort_s is not None:
+                b = min(b, self.abort_s)
+            if b <= a:
+                continue
+            out.append(
+                Window(s.index, a, b, s.direction, s.nominal_velocity_m_s, s.current_A, s.selection)
+            )
+        return out
+
+    def segment_at(self, t_s: float) -> Segment | None:
+        for s in self.plan.segments:
+            if s.t_start_s <= t_s < s.t_end_s:
+                return s
+        return None
+
+    def window_of(self, t0: float, t1: float, tol_s: float = 0.015) -> Window | None:
+        """The measuring window containing [t0, t1] (within ``tol_s``), if any."""
+        for w in self.windows():
+            if t0 >= w.t_start_s - tol_s and t1 <= w.t_end_s + tol_s:
+                return w
+        return None
+
+    def conditions(self) -> list[tuple[str, float, str]]:
+        """(direction, commanded current, selection) of every measuring stroke."""
+        return sorted({(w.direction, w.current_A, w.selection) for w in self.windows()})
+
+    def sine_tests(self) -> list[dict[str, Any]]:
+        """Per sine segment: amplitude, frequency, peak velocity, current, selection, and the
+        peak-velocity F–V truth per direction: ``damping_N`` (pressure drop × area) and
+        ``crank_N`` (load cell minus the gas force at the same displacement: damping plus
+        friction, the crank-dyno convention)."""
+        out = []
+        for s in self.plan.segments:
+            if s.kind != "sine":
+                continue
+            vp = 2 * math.pi * s.frequency_Hz * s.amplitude_m
+            row: dict[str, Any] = {
+                "segment": s.index,
+                "amplitude_m": s.amplitude_m,
+                "frequency_Hz": s.frequency_Hz,
+                "peak_velocity_m_s": vp,
+                "current_A": s.current_A,
+                "selection": s.selection,
+                "cycles": s.cycles,
+                "settle_cycles": s.settle_cycles,
+                "t_start_s": s.t_start_s + SERVO_LAG_S,
+                "t_end_s": s.t_start_s + s.motion_s + SERVO_LAG_S,
+            }
+            for direction, v in (("compression", vp), ("rebound", -vp)):
+                d = float(self.strut.damping_force(v, s.current_A))
+                row[f"{direction}_damping_N"] = d
+                row[f"{direction}_crank_N"] = d + float(self.strut.friction(v))
+            out.append(row)
+        return out
+
+
+# --- the physics on the fine grid -----------------------------------------------------------
+
+
+def _setpoint(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(position, velocity, commanded current, segment index) at absolute times ``t`` (sorted)."""
+    segs = plan.segments
+    starts = np.array([s.t_start_s for s in segs])
+    idx = np.searchsorted(starts, t, side="right") - 1
+    x = np.zeros(t.shape)
+    v = np.zeros(t.shape)
+    cur = np.array([s.current_A for s in segs])[np.maximum(idx, 0)]
+    bounds = np.searchsorted(t, np.append(starts, math.inf))
+    for s, a, b in zip(segs, bounds[:-1], bounds[1:], strict=True):
+        local = t[a:b] - s.t_start_s
+        x[a:b], v[a:b] = s.position(local), s.velocity(local)
+    return x, v, cur, idx
+
+
+def _selection_codes(plan: Plan, idx: np.ndarray) -> np.ndarray:
+    names = list(SELECTIONS)
+    codes = np.array([names.index(s.selection) for s in plan.segments])
+    return np.where(idx >= 0, codes[np.maximum(idx, 0)], codes[0])
+
+
+def _gas(
+    strut: TruthStrut, x: np.ndarray, sel: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Absolute pressures (accumulator 1, accumulator 2, connected) along the path, piecewise
+    per constant selection (``strut`` module: polytropic, equal pressures when connecting)."""
+    names = list(SELECTIONS)
+    n = x.size
+    p1, p2, pc = np.empty(n), np.empty(n), np.empty(n)
+    p0 = strut.charge_pressure_Pa + strut.atmospheric_Pa
+    state = {1: [p0, strut.acc1_volume_m3], 2: [p0, strut.acc2_volume_m3]}
+    brk = np.flatnonzero(np.diff(sel)) + 1
+    starts = np.concatenate(([0], brk))
+    stops = np.concatenate((brk, [n]))
+    for a, b in zip(starts, stops, strict=True):
+        o1, o2 = SELECTIONS[names[int(sel[a])]]
+        conn = [k for k, on in ((1, o1), (2, o2)) if on]
+        if not conn:
+            if np.any(np.abs(x[a:b] - x[a]) > 1e-9):
+                raise ValueError("the strut moved with both accumulators closed")
+            p1[a:b], p2[a:b] = state[1][0], state[2][0]
+            pc[a:b] = np.nan
+            continue
+        ps = [state[k][0] for k in conn]
+        if max(ps) - min(ps) > 1e-6 * max(ps):
+            raise ValueError("accumulators at different pressures connected")
+        vs = sum(state[k][1] for k in conn)
+        p = gas_pressure(x[a:b], float(x[a]), ps[0], vs, strut.area_m2, strut.polytropic_n)
+        pc[a:b] = p
+        for k in (1, 2):
+            (p1 if k == 1 else p2)[a:b] = p if k in conn else state[k][0]
+        # the state at the end of the stretch, for the next switch
+        for k in conn:
+            state[k] = [
+                float(p[-1]),
+                state[k][1] * (ps[0] / float(p[-1])) ** (1 / strut.polytropic_n),
+            ]
+    return p1, p2, pc
+
+
+@functools.lru_cache(maxsize=64)
+def _discrete_butterworth(order: int, cutoff_hz: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    b, a = signal.butter(order, 2 * math.pi * cutoff_hz, analog=True)
+    bd, ad, _ = signal.cont2discrete((b, a), dt, method="foh")
+    return np.squeeze(bd), ad
+
+
+def _butterworth(y: np.ndarray, order: int, cutoff_hz: float, dt: float) -> np.ndarray:
+    """The analogue Butterworth low-pass applied to the piecewise-linear ``y`` (FOH exact),
+    starting at rest at ``y[0]``."""
+    bd, ad = _discrete_butterworth(order, cutoff_hz, dt)
+    zi = signal.lfilter_zi(bd, ad) * y[0]
+    return signal.lfilter(bd, ad, y, zi=zi)[0]
+
+
+def _post_abort(
+    x: np.ndarray, v: np.ndarray, t: np.ndarray, k0: int, mode: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Motion after the safe state at fine index ``k0``: ``hold`` decelerates at 20 m/s² and
+    stands; ``runaway`` accelerates at 30 m/s² to 0.6 m/s in rebound until 70 mm, then stops."""
+    x, v = x.copy(), v.copy()
+    dt = float(t[1] - t[0])
+    xi, vi = float(x[k0]), float(v[k0])
+    for k in range(k0 + 1, t.size):
+        if mode == "hold":
+            vi = math.copysign(max(abs(vi) - 20.0 * dt, 0.0), vi)
+        elif xi > -0.07:
+            vi = max(vi - 30.0 * dt, -0.6)
+        else:
+            vi = min(vi + 300.0 * dt, 0.0)
+        xi += vi * dt
+        x[k], v[k] = xi, vi
+    return x, v
+
+
+def generate(
+    path: str | Path,
+    plan: Plan,
+    rate_hz: float = 2000.0,
+    artefacts: Artefacts | None = None,
+    strut: TruthStrut = TRUTH,
+    seed: int = 0,
+) -> GeneratedRun:
+    """Simulate ``plan`` on the truth strut at ``rate_hz`` and write the MCAP to ``path``."""
+    art = artefacts or Artefacts()
+    rng = np.random.default_rng(seed)
+    k_over = max(1, math.ceil(OVERSAMPLE_HZ / rate_hz))
+    dt_f = 1.0 / (rate_hz * k_over)
+    abort_s = safe_s = None
+    if art.abort is not None:
+        strokes = [s for s in plan.segments if s.kind == "stroke"]
+        seg = strokes[art.abort.stroke]
+        w = seg.cv_window()
+        assert w is not None
+        # the limit trips on a DAQ sample; the safe state comes at the end of that block
+        k_lim = math.ceil((w[0] + art.abort.fraction * (w[1] - w[0])) * rate_hz)
+        abort_s = k_lim / rate_hz
+        safe_s = (math.floor(abort_s / BLOCK_S) + 1) * BLOCK_S
+        end_s = safe_s + SETTLE_S
+    else:
+        end_s = plan.end_s + SETTLE_S
+    n = math.floor(end_s * rate_hz) + 1
+    t = np.arange((n - 1) * k_over + 1) * dt_f
+    sp, _, cur_cmd, idx = _setpoint(plan, t)
+    x, v, _, _ = _setpoint(plan, t - SERVO_LAG_S)
+    x[t < SERVO_LAG_S], v[t < SERVO_LAG_S] = 0.0, 0.0
+    sel = _selection_codes(plan, idx)
+    if safe_s is not None:
+        k0 = round(safe_s / dt_f)
+        x, v = _post_abort(x, v, t, k0, art.abort.after if art.abort else "hold")
+        cur_cmd[k0:] = 0.0
+        sel[k0:] = list(SELECTIONS).index("1")
+        sp[k0:] = x[k0:] if art.abort and art.abort.after == "hold" else sp[k0]
+    # coil: first order, exact for the steps of the command
+    alpha = math.exp(-dt_f / COIL_TAU_S)
+    cur = signal.lfilter([1 - alpha], [1, -alpha], cur_cmd, zi=[alpha * cur_cmd[0]])[0]
+    p1, p2, pc = _gas(strut, x, sel)
+    atm = strut.atmospheric_Pa
+    damping = strut.damping_force(v, cur)
+    p_strut = np.where(np.isfinite(pc), pc - atm, p1 - atm) + damping / strut.area_m2
+    force = strut.area_m2 * p_strut + strut.friction(v)
+    g1, g2 = p1 - atm, p2 - atm
+    analogue = {
+        "displacement": x,
+        "force": force,
+        "p_strut": p_strut,
+        "p_acc1_oil": g1,
+        "p_acc1_gas": g1,
+        "p_acc2_oil": g2,
+        "p_acc2_gas": g2,
+    }
+    daq: dict[str, np.ndarray] = {}
+    filtered: dict[int, np.ndarray] = {}  # the oil and gas side of an accumulator read alike
+    for name, y in analogue.items():
+        order, fc = FILTERS[name]
+        if id(y) not in filtered:
+            filtered[id(y)] = _butterworth(y, order, fc, dt_f)[::k_over]
+        yf = filtered[id(y)]
+        if art.noise:
+            yf = yf + rng.normal(0.0, NOISE[name], yf.size)
+        daq[name] = yf
+    td = t[::k_over]
+    spikes: list[float] = []
+    if art.spikes_per_s > 0:
+        count = rng.poisson(art.spikes_per_s * td[-1])
+        ks = np.sort(rng.integers(int(0.2 * rate_hz), n - 1, count))
+        amp = rng.uniform(*art.spike_N, count) * rng.choice([-1.0, 1.0], count)
+        daq["force"][ks] += amp
+        spikes = (ks / rate_hz).tolist()
+    if abort_s is not None:
+        daq["force"][k_lim] = FORCE_LIMIT_N + 6000.0  # the EMI spike that trips the limit
+    for name, y in daq.items():
+        lo, hi = RANGES[name]
+        step = (hi - lo) / (2**ADC_BITS - 1)
+        daq[name] = np.clip(lo + np.round((y - lo) / step) * step, lo, hi)
+    meas = cur[::k_over].copy()
+    on = cur_cmd[::k_over] > 0
+    phase = (td * art.ripple_Hz) % 1.0
+    meas += on * art.ripple_A_pp * (2 * np.abs(2 * phase - 1) - 1) / 2
+    meas += rng.normal(0.0, art.current_noise_A, n) if art.current_noise_A > 0 else 0.0
+    daq["cvv_current"] = meas
+    daq["setpoint"] = sp[::k_over]
+    names = list(SELECTIONS)
+    sel_d = sel[::k_over]
+    open1 = np.array([SELECTIONS[names[c]][0] for c in sel_d])
+    open2 = np.array([SELECTIONS[names[c]][1] for c in sel_d])
+    daq["valve1"] = (~open1).astype(np.uint8)  # coil energised = valve 1 closed
+    daq["valve2"] = open2.astype(np.uint8)  # coil energised = valve 2 open
+    daq["seq"] = np.arange(n, dtype=np.uint32)
+    daq["daq_time_ns"] = np.arange(n, dtype=np.int64) * round(1e9 / rate_hz)
+    keep = np.ones(n, dtype=bool)
+    gaps: list[tuple[float, int]] = []
+    if art.gaps:
+        starts = np.sort(
+            rng.choice(
+                np.arange(int(0.3 * rate_hz), n - int(0.3 * rate_hz)), art.gaps, replace=False
+            )
+        )
+        for k in starts:
+            length = int(rng.integers(art.gap_samples[0], art.gap_samples[1] + 1))
+            keep[k : k + length] = False
+        runs = np.flatnonzero(np.diff(keep.astype(np.int8)) == -1) + 1
+        for k in runs:
+            stop = k + int(np.argmax(keep[k:]))
+            gaps.append((k / rate_hz, stop - k))
+    run = GeneratedRun(
+        Path(path), plan, strut, rate_hz, art, seed, int(keep.sum()), abort_s, safe_s, gaps, spikes
+    )
+    run.channels = {k: v[keep] for k, v in daq.items()}
+    _write(run, daq, keep)
+    return run
+
+
+# --- the file -------------------------------------------------------------------------------
+
+
+def _calibration(rate_hz: float) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for name, (order, fc) in FILTERS.items():
+        lo, hi = RANGES[name]
+        p = f"{name}."
+        out |= {
+            p + "present": "true",
+            p + "unit": UNITS.get(name, "Pa"),
+            p + "range_min": f"{lo:g}",
+            p + "range_max": f"{hi:g}",
+            p + "noise_std": f"{NOISE[name]:g}",
+            p + "offset": "0",
+            p + "filter_Hz": f"{fc:g}",
+            p + "filter_order": str(order),
+            p + "adc_bits": str(ADC_BITS),
+            p + "calibration_gain": "1",
+            p + "calibration_offset": "0",
+        }
+    return out
+
+
+def _rig(strut: TruthStrut, rate_hz: float) -> dict[str, str]:
+    return {
+        "name": "analytic truth strut (tests/truth), 36 mm plunger",
+        "source": "tests/truth/bench.py",
+        "daq_rate_Hz": f"{rate_hz:g}",
+        "piston_area_m2": repr(strut.area_m2),
+        "stroke_min_m": "-0.1",
+        "stroke_max_m": "0.1",
+        "actuator_velocity_max_m_s": "1.2",
+        "actuator_force_max_N": "25000",
+        "limit_force_max_N": f"{FORCE_LIMIT_N:g}",
+        "limit_displacement_min_m": "-0.095",
+        "limit_displacement_max_m": "0.095",
+        "limit_pressure_max_Pa": "3.5e+07",
+        "limit_velocity_max_m_s": "1.1",
+        "limit_cvv_current_max_A": "1.5",
+        "sensors_present": ",".join(FILTERS),
+    }
+
+
+def _metadata(run: GeneratedRun) -> dict[str, dict[str, str]]:
+    art = run.artefacts
+    meta: dict[str, dict[str, str]] = {}
+    if art.rig_record:
+        meta["rig"] = _rig(run.strut, run.rate_hz)
+    if art.calibration_record:
+        meta["calibration"] = _calibration(run.rate_hz)
+    if art.segment_markers:  # without markers the file is as another logger writes it
+        meta["procedure"] = {
+            "name": run.plan.name,
+            "description": run.plan.description,
+            "source": "",
+            "segments": str(len(run.plan.segments)),
+            "duration_s": f"{run.plan.end_s - PLAN_START_S:.6g}",
+            "start_m": "0",
+        }
+    meta["software"] = {"generator": "tests/truth (analytic truth strut)"}
+    meta["conventions"] = dict(CONVENTIONS)
+    meta["run"] = {
+        "started_utc": "2026-12-01T09:00:00+00:00",
+        "backend": "truth-generator",
+        "seed": str(run.seed),
+        "daq_rate_Hz": f"{run.rate_hz:g}",
+        "planned_duration_s": f"{run.plan.end_s - PLAN_START_S:.6g}",
+    }
+    meta["backend"] = {"backend": "truth-generator", "seed": str(run.seed)}
+    return meta
+
+
+def _ns(t_s: float, rate_hz: float) -> int:
+    """DAQ time [ns] of the sample at or after ``t_s``."""
+    return math.ceil(t_s * rate_hz - 1e-9) * round(1e9 / rate_hz)
+
+
+def _write(
+    run: GeneratedRun,
+    daq: dict[str, np.ndarray],
+    keep: np.ndarray,
+) -> None:
+    from rigctl.recording import RunWriter
+    from rigctl.recording.schema import SAMPLE_DTYPE, empty_samples
+
+    art, rate = run.artefacts, run.rate_hz
+    n = keep.size
+    block_all = empty_samples(n)
+    for name in SAMPLE_DTYPE.names:
+        if name in daq:
+            block_all[name] = daq[name]
+    # events (daq_time_ns, order, kind, payload) in DAQ time order
+    events: list[tuple[int, int, str, dict[str, Any]]] = [
+        (0, 0, "event", _event(0, "state", "armed: servo on, tracking the current position"))
+    ]
+    segs = run.plan.segments
+    started: list[Segment] = []
+    for s in segs:
+        t0 = _ns(s.t_start_s, rate)
+        if run.safe_s is not None and s.t_start_s >= run.safe_s:
+            break
+        started.append(s)
+        events.append((t0, 2, "start", {"segment": s}))
+        ends_at = s.t_end_s
+        if run.safe_s is not None and ends_at > run.safe_s:
+            continue
+        events.append((_ns(ends_at, rate), 1, "end", {"segment": s, "completed": True}))
+    for t_gap, lost in run.gaps:
+        k = round(t_gap * rate)
+        events.append(
+            (
+                _ns(t_gap, rate),
+                3,
+                "event",
+                _event(
+                    _ns(t_gap, rate),
+                    "gap",
+                    f"{lost} samples lost on the CAN link (seq {k}-{k + lost - 1})",
+                    "warning",
+                    {"first_seq": k, "lost": lost},
+                ),
+            )
+        )
+    if run.abort_s is not None and run.safe_s is not None:
+        t_lim, t_safe = _ns(run.abort_s, rate), _ns(run.safe_s, rate)
+        value = float(daq["force"][round(run.abort_s * rate)])
+        reason = (
+            f"limit exceeded: force {value * 1e-3:.4g} kN exceeds the limit "
+            f"{FORCE_LIMIT_N * 1e-3:g} kN"
+        )
+        cut = started[-1]
+        events += [
+            (t_lim, 4, "event", _event(t_lim, "limit", reason, "error", {
+                "quantity": "force", "field": "force", "value": value,
+                "allowed": f"|force| <= {FORCE_LIMIT_N:g} N"})),
+            (t_lim, 5, "event", _event(t_lim, "abort", f"run aborted: {reason}", "error",
+                                       {"reason": reason, "cause": "limit"})),
+            (t_safe - 1, 6, "command", {"daq_time_ns": t_safe - round(1e9 / rate),
+                                        "kind": "safe_state", "reason": reason}),
+            (t_safe, 7, "end", {"segment": cut, "completed": False}),
+            (t_safe, 8, "event", _event(t_safe, "state",
+                                        "safe state: actuator held, CVV 0 A, SV10 de-energised "
+                                        f"({reason})", "info", {"reason": reason})),
+        ]  # fmt: skip
+        closed = f"run aborted: {reason}"
+    else:
+        t_end = _ns(run.plan.end_s, rate)
+        events += [
+            (t_end, 6, "command", {"daq_time_ns": t_end, "kind": "safe_state",
+                                   "reason": "run complete"}),
+            (t_end, 8, "event", _event(t_end, "state", "safe state: actuator held, CVV 0 A, "
+                                       "SV10 de-energised (run complete)", "info",
+                                       {"reason": "run complete"})),
+        ]  # fmt: skip
+        closed = "normally"
+    # submit commands: the queue is kept QUEUE_DEPTH segments ahead of the one running
+    submits: list[tuple[int, int, str, dict[str, Any]]] = []
+    for i, s in enumerate(segs):
+        when = 0 if i < QUEUE_DEPTH else _ns(segs[i - QUEUE_DEPTH].t_start_s, rate)
+        if run.safe_s is not None and when > _ns(run.safe_s, rate):
+            break
+        submits.append((when, 0, "command", _submit(s, when)))
+    events = sorted(events + submits, key=lambda e: (e[0], e[1]))
+    with RunWriter(run.path) as writer:
+        for name, record in _metadata(run).items():
+            writer.add_metadata(name, record)
+        if art.segment_markers:
+            writer.write_command({"daq_time_ns": 0, "kind": "arm"})
+        t_ns = block_all["daq_time_ns"]
+        per_block = max(1, round(BLOCK_S * rate))
+        e = 0
+        for a in range(0, n, per_block):
+            b = min(n, a + per_block)
+            part = block_all[a:b][keep[a:b]]
+            last_ns = int(t_ns[b - 1])
+            if part.size:
+                writer.write_samples(part, np.full(part.size, last_ns + 2_000_000, np.int64))
+            while e < len(events) and events[e][0] <= last_ns:
+                _emit(writer, events[e], art)
+                e += 1
+        for ev in events[e:]:
+            _emit(writer, ev, art)
+        writer.finish(closed=closed[:500])
+
+
+def _event(
+    t_ns: int, kind: str, message: str, severity: str = "info", data: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    return {
+        "daq_time_ns": t_ns,
+        "kind": kind,
+        "message": message,
+        "severity": severity,
+        "data": dict(data or {}),
+    }
+
+
+def _submit(s: Segment, t_ns: int) -> dict[str, Any]:
+    v1, v2 = SELECTIONS[s.selection]
+    return {
+        "daq_time_ns": t_ns,
+        "kind": "submit",
+        "index": s.index,
+        "target_m": s.target_m,
+        "velocity_m_s": s.speed_m_s,
+        "accel_m_s2": s.accel_m_s2,
+        "dwell_s": s.dwell_s,
+        "cvv_current_A": s.current_A,
+        "valve1": v1,
+        "valve2": v2,
+        "actions": [],
+    }
+
+
+def _emit(writer: Any, ev: tuple[int, int, str, dict[str, Any]], art: Artefacts) -> None:
+    t_ns, _, what, payload = ev
+    if what == "event":
+        writer.write_event(payload)
+    elif what == "command":
+        if art.segment_markers:
+            writer.write_command(payload)
+    elif art.segment_markers:  # a segment start or end: the bench's event and the marker
+        s: Segment = payload["segment"]
+        phase = what
+        if phase == "start":
+            writer.write_event(_event(t_ns, "segment_start", f"segment {s.index} started",
+                                      data={"index": s.index}))  # fmt: skip
+        else:
+            done = bool(payload["completed"])
+            writer.write_event(
+                _event(
+                    t_ns,
+                    "segment_end",
+                    f"segment {s.index} ended" if done else
+                    f"segment {s.index} cut short by the safe state",
+                    "info" if done else "warning",
+                    {"index": s.index, "completed": done},
+                )
+            )  # fmt: skip
+        record = s.record() | {
+            "daq_time_ns": t_ns,
+            "phase": phase,
+            "velocity_m_s": s.nominal_velocity_m_s,
+        }
+        if phase == "end":
+            record["completed"] = bool(payload["completed"])
+        writer.write_segment(record)

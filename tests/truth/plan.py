@@ -1,0 +1,438 @@
+"""Test plans for the truth generator: timed segments (strokes, positioning moves, holds, sine
+cycles) with their motion, written here from scratch (not ``rigctl.procedure`` or
+``rigctl.rig.trajectory``).
+
+A stroke or move is a trapezoid: constant acceleration ``a`` to the speed ``V``, cruise, constant
+deceleration, then the dwell at the target (inside the segment, as rigctl's plans have it). When
+the distance is too short for the speed the profile is a triangle. A sine segment is a
+scotch-yoke motion ``x = x_c - A·cos(2π f t)`` from the bottom of its stroke (at rest) for a
+whole number of cycles, then its dwell; a hold stands still. Each segment has a CVV current and
+an accumulator selection; valves switch only at the charge position (the gas model's
+requirement, ``strut`` module).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from tests.truth.strut import SELECTIONS
+
+#: the first segment starts here [s] after the first sample (the bench arming, as rigctl runs)
+PLAN_START_S = 0.05
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One plan segment. SI units; velocities signed (+ compression)."""
+
+    kind: str  # "stroke" | "move" | "hold" | "sine"
+    label: str
+    start_m: float
+    target_m: float
+    speed_m_s: float  # |V| of a stroke/move; peak velocity of a sine
+    accel_m_s2: float
+    dwell_s: float
+    current_A: float
+    selection: str
+    group: str = ""
+    repeat: int = 0
+    duration_hold_s: float = 0.0
+    amplitude_m: float = 0.0
+    frequency_Hz: float = 0.0
+    cycles: int = 0
+    settle_cycles: int = 0
+    index: int = -1
+    t_start_s: float = math.nan
+
+    # --- motion ---------------------------------------------------------------------------
+
+    @property
+    def direction(self) -> str:
+        if self.kind == "sine":
+            return "both"
+        d = self.target_m - self.start_m
+        return "compression" if d > 0 else "rebound" if d < 0 else "none"
+
+    @property
+    def sign(self) -> float:
+        d = self.target_m - self.start_m
+        return 1.0 if d > 0 else -1.0 if d < 0 else 0.0
+
+    def _trapezoid(self) -> tuple[float, float, float]:
+        """(peak speed, accel time, cruise time)."""
+        dist = abs(self.target_m - self.start_m)
+        v, a = self.speed_m_s, self.accel_m_s2
+        if dist == 0:
+            return 0.0, 0.0, 0.0
+        if dist >= v * v / a:
+            return v, v / a, (dist - v * v / a) / v
+        vp = math.sqrt(dist * a)
+        return vp, vp / a, 0.0
+
+    @property
+    def motion_s(self) -> float:
+        if self.kind == "hold":
+            return 0.0
+        if self.kind == "sine":
+            return self.cycles / self.frequency_Hz
+        _, ta, tc = self._trapezoid()
+        return 2 * ta + tc
+
+    @property
+    def duration_s(self) -> float:
+        if self.kind == "hold":
+            return self.duration_hold_s
+        return self.motion_s + self.dwell_s
+
+    @property
+    def t_end_s(self) -> float:
+        return self.t_start_s + self.duration_s
+
+    @property
+    def nominal_velocity_m_s(self) -> float:
+        """Signed cruise velocity of a stroke/move; 0 for a hold; NaN for a sine."""
+        if self.kind == "hold":
+            return 0.0
+        if self.kind == "sine":
+            return math.nan
+        return self.sign * self.speed_m_s
+
+    def cv_window(self) -> tuple[float, float] | None:
+        """Absolute times [s] of the setpoint's constant-velocity cruise (strokes and moves)."""
+        if self.kind not in ("stroke", "move"):
+            return None
+        vp, ta, tc = self._trapezoid()
+        if tc <= 0 or vp < self.speed_m_s:
+            return None
+        return self.t_start_s + ta, self.t_start_s + ta + tc
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        """Setpoint [m] at local times ``t`` [s] (0 = segment start)."""
+        t = np.asarray(t, dtype=float)
+        if self.kind == "hold":
+            return np.full(t.shape, self.start_m)
+        if self.kind == "sine":
+            w = 2 * math.pi * self.frequency_Hz
+            tt = np.clip(t, 0.0, self.motion_s)
+            return self.start_m + self.amplitude_m * (1.0 - np.cos(w * tt))
+        vp, ta, tc = self._trapezoid()
+        a, s = self.accel_m_s2, self.sign
+        tm = 2 * ta + tc
+        tt = np.clip(t, 0.0, tm)
+        d = np.where(
+            tt < ta,
+            0.5 * a * tt * tt,
+            np.where(
+                tt < ta + tc,
+                0.5 * a * ta * ta + vp * (tt - ta),
+                abs(self.target_m - self.start_m) - 0.5 * a * (tm - tt) ** 2,
+            ),
+        )
+        return self.start_m + s * d
+
+    def velocity(self, t: np.ndarray) -> np.ndarray:
+        """Setpoint velocity [m/s] at local times ``t`` [s]."""
+        t = np.asarray(t, dtype=float)
+        if self.kind == "hold":
+            return np.zeros(t.shape)
+        if self.kind == "sine":
+            w = 2 * math.pi * self.frequency_Hz
+            inside = (t >= 0) & (t <= self.motion_s)
+            return np.where(inside, self.amplitude_m * w * np.sin(w * t), 0.0)
+        vp, ta, tc = self._trapezoid()
+        a, s = self.accel_m_s2, self.sign
+        tm = 2 * ta + tc
+        v = np.where(
+            t < 0,
+            0.0,
+            np.where(t < ta, a * t, np.where(t < ta + tc, vp, np.maximum(a * (tm - t), 0.0))),
+        )
+        return s * v
+
+    def record(self) -> dict[str, object]:
+        """The segment's fields as rigctl's runner writes them on the segments channel
+        (valve1/valve2 = accumulator connected)."""
+        v1, v2 = SELECTIONS[self.selection]
+        rec: dict[str, object] = {
+            "index": self.index,
+            "kind": self.kind,
+            "label": self.label,
+            "nominal_velocity_m_s": self.nominal_velocity_m_s,
+            "start_m": self.start_m,
+            "target_m": self.target_m,
+            "stroke_m": abs(self.target_m - self.start_m),
+            "direction": self.direction,
+            "cvv_current_A": self.current_A,
+            "valve1": v1,
+            "valve2": v2,
+            "accumulators": self.selection,
+            "accel_m_s2": self.accel_m_s2,
+            "dwell_s": self.dwell_s,
+            "duration_s": self.duration_s,
+            "t_start_s": self.t_start_s - PLAN_START_S,
+            "group": self.group,
+            "point": 0,
+            "repeat": self.repeat,
+            "step": 1,
+            "line": 0,
+            "actions": [],
+        }
+        if self.kind == "sine":
+            rec |= {
+                "stroke_m": 2 * self.amplitude_m,
+                "amplitude_m": self.amplitude_m,
+                "frequency_Hz": self.frequency_Hz,
+                "peak_velocity_m_s": self.speed_m_s,
+                "cycles": self.cycles,
+                "settle_cycles": self.settle_cycles,
+            }
+        return rec
+
+
+@dataclass(frozen=True)
+class Plan:
+    name: str
+    description: str
+    segments: tuple[Segment, ...]
+
+    @property
+    def end_s(self) -> float:
+        return self.segments[-1].t_end_s
+
+
+def timed(name: str, description: str, segments: list[Segment]) -> Plan:
+    """Number the segments and lay them end to end from ``PLAN_START_S``; check that each one
+    starts where the previous ended and that valves switch only at the charge position."""
+    out = []
+    t = PLAN_START_S
+    x = 0.0
+    sel = segments[0].selection
+    for i, s in enumerate(segments):
+        if abs(s.start_m - x) > 1e-12:
+            raise ValueError(f"segment {i} ({s.label}) starts at {s.start_m} m, not at {x} m")
+        if s.selection != sel and abs(x) > 1e-12:
+            raise ValueError(f"segment {i} switches valves away from the charge position")
+        if s.selection == "none" and s.kind != "hold":
+            raise ValueError("a locked strut (no accumulator) cannot move")
+        out.append(replace(s, index=i, t_start_s=t))
+        t += s.duration_s
+        x = s.target_m
+        sel = s.selection
+    return Plan(name, description, tuple(out))
+
+
+# --- the procedures -------------------------------------------------------------------------
+
+#: stroke acceleration [m/s²] and the planned constant-velocity time of a stroke [s]
+STROKE_ACCEL = 25.0
+CRUISE_S = 0.1
+#: the longest stroke [m]; strokes run from BASE_M upwards and back
+MAX_STROKE_M = 0.09
+BASE_M = -0.045
+MOVE_SPEED = 0.1
+MOVE_ACCEL = 2.0
+
+DAMPING_VELOCITIES = (0.03, 0.06, 0.09, 0.13, 0.18, 0.24, 0.30, 0.37, 0.45, 0.55, 0.70)
+DAMPING_CURRENTS = (0.0, 0.75, 1.5)
+
+
+def _move(x0: float, x1: float, current: float, sel: str, group: str) -> Segment:
+    return Segment(
+        "move",
+        f"{group}: move to {x1 * 1e3:+.0f} mm",
+        x0,
+        x1,
+        MOVE_SPEED,
+        MOVE_ACCEL,
+        0.1,
+        current,
+        sel,
+        group,
+    )
+
+
+def _hold(x: float, seconds: float, current: float, sel: str, group: str) -> Segment:
+    return Segment(
+        "hold",
+        f"{group}: hold",
+        x,
+        x,
+        0.0,
+        1.0,
+        0.0,
+        current,
+        sel,
+        group,
+        duration_hold_s=seconds,
+    )
+
+
+def damping_plan(
+    velocities: tuple[float, ...] = DAMPING_VELOCITIES,
+    currents: tuple[float, ...] = DAMPING_CURRENTS,
+    selection: str = "1",
+    dwell_s: float = 0.08,
+    moves: bool = True,
+) -> Plan:
+    """Per current: hold at 0 (the current and valves change), positioning move to the base,
+    a compression and a rebound stroke at each velocity, move back to 0.
+
+    ``moves=False`` leaves out the positioning moves and holds (the strokes then start at the
+    base position from the first segment: one approach move remains, a plan must start at 0).
+    """
+    segs: list[Segment] = []
+    first = True
+    for cur in currents:
+        group = f"{cur:g} A, accumulator {selection}"
+        if moves or first:
+            segs.append(_hold(0.0, 0.25, cur, selection, group))
+            segs.append(_move(0.0, BASE_M, cur, selection, group))
+        first = False
+        for v in velocities:
+            stroke = min(MAX_STROKE_M, v * CRUISE_S + v * v / STROKE_ACCEL)
+            for sign in (1.0, -1.0):
+                x0 = BASE_M if sign > 0 else BASE_M + stroke
+                x1 = BASE_M + stroke if sign > 0 else BASE_M
+                name = "compression" if sign > 0 else "rebound"
+                segs.append(
+                    Segment(
+                        "stroke",
+                        f"{group}: {name} {v * 1e3:g} mm/s",
+                        x0,
+                        x1,
+                        v,
+                        STROKE_ACCEL,
+                        dwell_s,
+                        cur,
+                        selection,
+                        group,
+                    )
+                )
+        if moves:
+            segs.append(_move(BASE_M, 0.0, cur, selection, group))
+    return timed("truth-damping", "damping envelope of the analytic truth strut", segs)
+
+
+FRICTION_SLOW = ((0.002, 0.004), (0.005, 0.005))  # (speed, stroke)
+FRICTION_FAST = (0.05, 0.1, 0.2, 0.35)
+
+
+def friction_plan(current: float = 1.5, selection: str = "1") -> Plan:
+    """Slow strokes (2 and 5 mm/s, gentle reversals at 0.5 m/s²) for the breakaway friction,
+    then 40 mm strokes at 0.05-0.35 m/s for the dynamic level."""
+    group = f"friction, {current:g} A"
+    segs = [_hold(0.0, 0.2, current, selection, group)]
+    x = 0.0
+    for v, stroke in FRICTION_SLOW:
+        for sign in (1.0, -1.0):
+            x1 = x + sign * stroke
+            segs.append(
+                Segment(
+                    "stroke",
+                    f"{group}: {v * 1e3:g} mm/s",
+                    x,
+                    x1,
+                    v,
+                    0.5,
+                    0.2,
+                    current,
+                    selection,
+                    group,
+                )
+            )
+            x = x1
+    segs.append(_move(x, -0.02, current, selection, group))
+    x = -0.02
+    for v in FRICTION_FAST:
+        for sign in (1.0, -1.0):
+            x1 = x + sign * 0.04
+            segs.append(
+                Segment(
+                    "stroke",
+                    f"{group}: {v * 1e3:g} mm/s",
+                    x,
+                    x1,
+                    v,
+                    STROKE_ACCEL,
+                    0.08,
+                    current,
+                    selection,
+                    group,
+                )
+            )
+            x = x1
+    segs.append(_move(x, 0.0, current, selection, group))
+    return timed("truth-friction", "friction of the analytic truth strut", segs)
+
+
+SPRING_SPEED = 0.018
+SPRING_STROKES = {"1": 0.02, "both": 0.02, "2": 0.012}
+
+
+def spring_plan(current: float = 1.5, strokes: dict[str, float] | None = None) -> Plan:
+    """Per selection: hold at 0 (valves switch), one slow cycle 0 → +L → -L → 0 at 18 mm/s."""
+    segs: list[Segment] = []
+    for sel, length in (strokes or SPRING_STROKES).items():
+        group = f"spring, accumulator {sel}"
+        segs.append(_hold(0.0, 0.3, current, sel, group))
+        for x0, x1 in ((0.0, length), (length, -length), (-length, 0.0)):
+            segs.append(
+                Segment(
+                    "stroke",
+                    f"{group}: {x0 * 1e3:+.0f} → {x1 * 1e3:+.0f} mm",
+                    x0,
+                    x1,
+                    SPRING_SPEED,
+                    0.5,
+                    0.1,
+                    current,
+                    sel,
+                    group,
+                )
+            )
+    return timed("truth-spring", "gas spring of the analytic truth strut", segs)
+
+
+SINE_TESTS = ((0.015, 1.0), (0.015, 2.0), (0.015, 4.0), (0.03, 2.0), (0.03, 4.0))
+
+
+def sine_plan(
+    tests: tuple[tuple[float, float], ...] = SINE_TESTS,
+    current: float = 0.75,
+    selection: str = "1",
+    cycles: int = 3,
+    settle_cycles: int = 1,
+    centre_m: float = 0.0,
+) -> Plan:
+    """Crank-dyno tests: per (amplitude, frequency) a move to the bottom of the stroke and
+    ``cycles`` sine cycles (the first ``settle_cycles`` for settling), then back to the centre."""
+    segs: list[Segment] = [_hold(0.0, 0.2, current, selection, "sine")]
+    x = 0.0
+    for amp, freq in tests:
+        group = f"sine {amp * 1e3:g} mm {freq:g} Hz"
+        bottom = centre_m - amp
+        segs.append(_move(x, bottom, current, selection, group))
+        segs.append(
+            Segment(
+                "sine",
+                f"{group}, {current:g} A",
+                bottom,
+                bottom,
+                2 * math.pi * freq * amp,
+                0.0,
+                0.1,
+                current,
+                selection,
+                group,
+                amplitude_m=amp,
+                frequency_Hz=freq,
+                cycles=cycles,
+                settle_cycles=settle_cycles,
+            )
+        )
+        x = bottom
+    segs.append(_move(x, 0.0, current, selection, "sine"))
+    return timed("truth-sine", "sinusoidal (crank-dyno) tests of the analytic truth strut", segs)

@@ -1,0 +1,75 @@
+"""The generated runs the tests share, each made once per test session.
+
+``get(name, tmp_path_factory)`` returns the ``GeneratedRun`` of one entry of ``SPECS`` (plan,
+rate, artefacts, seed), writing its MCAP file into a session folder the first time. Entries are
+short: the whole set is written in a few seconds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from tests.truth import plan as P
+from tests.truth.bench import Abort, Artefacts, GeneratedRun, generate
+
+#: no noise of any kind: for checks of the physics against the formulas
+QUIET = Artefacts(noise=False, current_noise_A=0.0, ripple_A_pp=0.0)
+#: the realistic default: sensor noise, measured current with 1 mA noise and PWM ripple
+REAL = Artefacts()
+
+
+@dataclass(frozen=True)
+class Spec:
+    plan: Callable[[], P.Plan]
+    rate_hz: float
+    artefacts: Artefacts
+    seed: int
+
+
+SPECS: dict[str, Spec] = {
+    "damping-1k": Spec(P.damping_plan, 1000.0, REAL, 1),
+    "damping-2k": Spec(P.damping_plan, 2000.0, REAL, 2),
+    "damping-5k": Spec(P.damping_plan, 5000.0, REAL, 3),
+    "damping-2k-no-markers": Spec(P.damping_plan, 2000.0, Artefacts(segment_markers=False), 4),
+    "damping-2k-spikes-gaps": Spec(P.damping_plan, 2000.0, Artefacts(spikes_per_s=2.0, gaps=6), 5),
+    "damping-2k-no-calibration": Spec(
+        P.damping_plan, 2000.0, Artefacts(calibration_record=False), 6
+    ),
+    "damping-2k-no-rig": Spec(P.damping_plan, 2000.0, Artefacts(rig_record=False), 7),
+    "abort-runaway": Spec(
+        lambda: P.damping_plan(currents=(0.75, 1.5)),
+        2000.0,
+        Artefacts(abort=Abort(stroke=19, after="runaway")),
+        8,
+    ),
+    "abort-hold": Spec(
+        lambda: P.damping_plan(currents=(0.75, 1.5)),
+        2000.0,
+        Artefacts(abort=Abort(stroke=30, after="hold")),
+        9,
+    ),
+    "friction-2k": Spec(P.friction_plan, 2000.0, REAL, 10),
+    "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
+    "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
+    "quiet-2k": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,)), 2000.0, QUIET, 13
+    ),
+    "sine-1k": Spec(P.sine_plan, 1000.0, REAL, 14),
+    "sine-5k": Spec(P.sine_plan, 5000.0, REAL, 15),
+}
+
+_CACHE: dict[str, GeneratedRun] = {}
+
+
+def get(name: str, tmp_path_factory: Any) -> GeneratedRun:
+    """The run ``name`` of ``SPECS``, generated on first use in this session."""
+    if name not in _CACHE:
+        spec = SPECS[name]
+        folder = tmp_path_factory.getbasetemp() / "truth-runs"
+        folder.mkdir(exist_ok=True)
+        _CACHE[name] = generate(
+            folder / f"{name}.mcap", spec.plan(), spec.rate_hz, spec.artefacts, seed=spec.seed
+        )
+    return _CACHE[name]

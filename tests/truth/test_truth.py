@@ -1,0 +1,309 @@
+"""The truth generator checked against its own formulas and against textbook numbers, so that
+the accuracy tests built on it compare the analysis with something that is right.
+
+Files are read back with ``rigctl.recording.load_run`` (the generator writes real MCAP files);
+no analysis code is used here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from rigctl.recording import load_run
+from tests.truth import bench as B
+from tests.truth import plan as P
+from tests.truth import runs
+from tests.truth.strut import SELECTIONS, TRUTH
+
+# --- the strut --------------------------------------------------------------------------------
+
+
+def test_piston_area_is_that_of_a_36_mm_plunger():
+    assert TRUTH.area_m2 == pytest.approx(1.01788e-3, rel=1e-5)
+
+
+@pytest.mark.parametrize("direction", ["compression", "rebound"])
+@pytest.mark.parametrize("current", [0.0, 0.4, 0.75, 1.5])
+def test_damping_is_continuous_at_the_knee_and_bends_there(direction, current):
+    fk, uk = TRUTH.knee(direction, current)
+    sign = math.copysign(1.0, uk)
+    h = 1e-7
+    below, at, above = TRUTH.fv(direction, current, np.array([uk - sign * h, uk, uk + sign * h]))
+    assert at == pytest.approx(fk, rel=1e-12)
+    assert below == pytest.approx(fk, abs=1e-2) and above == pytest.approx(fk, abs=1e-2)
+    branch = TRUTH.compression if direction == "compression" else TRUTH.rebound
+    slope_below = (at - below) / h
+    slope_above = (above - at) / h
+    assert slope_above / slope_below == pytest.approx(branch.slope_ratio, rel=1e-3)
+
+
+def test_knee_values_by_hand_at_0_A():
+    # 0 A: a(I) = 1, compression c1 = 17000, c2 = 22000, F_k = 2600 N:
+    # u = (-17000 + sqrt(17000² + 4·22000·2600)) / (2·22000) = 0.130800 m/s
+    fk, uk = TRUTH.knee("compression", 0.0)
+    assert fk == 2600.0
+    assert uk == pytest.approx((-17000 + math.sqrt(17000**2 + 4 * 22000 * 2600)) / 44000, rel=1e-12)
+    # rebound is linear below its knee: u_k = F_k / c1
+    fk, uk = TRUTH.knee("rebound", 0.0)
+    assert (fk, uk) == (pytest.approx(-2200.0), pytest.approx(-2200.0 / 17000.0))
+    # 1.5 A: knee force 2600·(1 - 0.45) and bleed area 1 + 0.75 + 2.7
+    assert TRUTH.knee("compression", 1.5)[0] == pytest.approx(1430.0)
+    assert TRUTH.bleed_area_factor(1.5) == pytest.approx(4.45)
+
+
+def test_damping_opposes_motion_and_softens_with_current():
+    v = np.linspace(-0.8, 0.8, 161)
+    for cur in (0.0, 0.75, 1.5):
+        f = TRUTH.damping_force(v, cur)
+        assert np.all(f * v >= 0)
+        assert np.all(np.diff(f) > 0)  # monotonic in velocity
+    hard, soft = TRUTH.damping_force(v, 0.0), TRUTH.damping_force(v, 1.5)
+    assert np.all(np.abs(soft) <= np.abs(hard))
+
+
+def test_friction_law():
+    s = TRUTH.friction_compression
+    # far above the Stribeck velocity: Coulomb plus viscous
+    assert TRUTH.friction(0.5) == pytest.approx(s.coulomb_N + 8.0 * 0.5, abs=1e-9)
+    # at v_S the Stribeck term has fallen to 1/e
+    expected = s.coulomb_N + (s.static_N - s.coulomb_N) / math.e + 8.0 * s.stribeck_m_s
+    assert TRUTH.friction(s.stribeck_m_s) == pytest.approx(expected, rel=1e-9)
+    assert TRUTH.friction_static("compression") == pytest.approx(125.0, abs=0.5)
+    assert TRUTH.friction_static("rebound") == pytest.approx(-170.0, abs=0.5)
+    assert TRUTH.friction_dynamic("rebound") == -72.0
+
+
+def test_polytropic_spring_by_hand():
+    # accumulator 2 alone: the gas volume halves at x = V2 / (2 A); p_abs doubles^n
+    x = TRUTH.acc2_volume_m3 / (2 * TRUTH.area_m2)
+    p_abs = (6.8e6 + 101_325.0) * 2.0**1.15
+    assert TRUTH.spring_pressure(x, "2") == pytest.approx(p_abs - 101_325.0, rel=1e-12)
+    assert TRUTH.spring_force(0.0, "both") == pytest.approx(6.8e6 * TRUTH.area_m2, rel=1e-12)
+    # the stiffer the smaller the volume
+    k = {sel: TRUTH.spring_force(0.01, sel) - TRUTH.spring_force(0.0, sel) for sel in ("1", "2")}
+    assert k["2"] > 3 * k["1"]
+
+
+# --- the bench --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("order", "cutoff"), [(2, 350.0), (3, 300.0), (4, 200.0)])
+def test_filter_delay_as_designed(order, cutoff):
+    """A ramp through the simulated analogue filter lags by 1/(ω_c sin(π/2n)), which is also
+    the sum over the Butterworth poles of Re(-1/p) (two textbook forms of one number)."""
+    dt = 1 / 16_000
+    t = np.arange(0, 0.2, dt)
+    y = B._butterworth(t, order, cutoff, dt)
+    lag = t[-1] - y[-1]
+    assert lag == pytest.approx(B.butterworth_delay_s(order, cutoff), rel=1e-6)
+    _, poles, _ = signal.buttap(order)
+    assert lag == pytest.approx(float(np.sum((-1 / (poles * 2 * np.pi * cutoff)).real)), rel=1e-6)
+
+
+def test_generated_force_and_pressures_equal_the_analytic_sum(tmp_path_factory):
+    """No noise: mid-cruise, each recorded channel is the strut's formula at the actuator's
+    position and velocity one filter delay earlier (to the ADC's quantisation step)."""
+    run = runs.get("quiet-2k", tmp_path_factory)
+    s = load_run(run.path).samples
+    t = s["time_s"].to_numpy()
+    area = TRUTH.area_m2
+    checked = 0
+    for w in run.windows():
+        seg = run.plan.segments[w.segment]
+        k = int(np.searchsorted(t, 0.5 * (w.t_start_s + w.t_end_s)))
+
+        def state(channel, seg=seg, k=k):
+            local = t[k] - B.butterworth_delay_s(*B.FILTERS[channel]) - B.SERVO_LAG_S
+            local -= seg.t_start_s
+            return seg.position(np.array([local]))[0], seg.velocity(np.array([local]))[0]
+
+        x, v = state("force")
+        force = TRUTH.spring_force(x, "1") + TRUTH.damping_force(v, 0.75) + TRUTH.friction(v)
+        assert s["force"].iat[k] == pytest.approx(float(force), abs=1.5)
+        x, v = state("p_strut")
+        ps = TRUTH.spring_pressure(x, "1") + TRUTH.damping_force(v, 0.75) / area
+        assert s["p_strut"].iat[k] == pytest.approx(float(ps), abs=800.0)
+        assert s["p_acc1_oil"].iat[k] == pytest.approx(
+            float(TRUTH.spring_pressure(x, "1")), abs=800
+        )
+        # accumulator 2 is shut off at its charge
+        assert s["p_acc2_gas"].iat[k] == pytest.approx(6.8e6, abs=800.0)
+        x, _ = state("displacement")
+        assert s["displacement"].iat[k] == pytest.approx(x, abs=4e-6)
+        checked += 1
+    assert checked == 4
+
+
+def test_file_has_the_recorded_layout(tmp_path_factory):
+    run = runs.get("quiet-2k", tmp_path_factory)
+    r = load_run(run.path)
+    for name in ("rig", "calibration", "procedure", "conventions", "run", "recording"):
+        assert name in r.metadata, name
+    assert float(r.metadata["rig"]["piston_area_m2"]) == TRUTH.area_m2
+    assert r.metadata["calibration"]["p_strut.filter_order"] == "4"
+    assert r.metadata["recording"]["closed"] == "normally"
+    assert len(r.segments) == len(run.plan.segments)
+    assert set(r.segments["kind"]) == {"hold", "move", "stroke"}
+    assert r.segments["completed"].all()
+    np.testing.assert_allclose(
+        r.segments["t_start_s"], [s.t_start_s for s in run.plan.segments], atol=1e-3
+    )
+    # selection "1": the segment says accumulator 1 open; the samples carry coil commands
+    # (valve 1 normally open: not energised; valve 2 normally closed: not energised)
+    assert r.segments["valve1"].all() and not r.segments["valve2"].any()
+    assert (r.samples["valve1"] == 0).all() and (r.samples["valve2"] == 0).all()
+    assert set(r.events["kind"]) >= {"state", "segment_start", "segment_end"}
+    assert (r.commands["kind"] == "submit").sum() == len(run.plan.segments)
+    assert len(r.gaps) == 0 and len(r.samples) == run.n_samples
+
+
+def test_compression_stroke_shortens_the_strut_and_pushes_back(tmp_path_factory):
+    run = runs.get("quiet-2k", tmp_path_factory)
+    s = load_run(run.path).samples
+    w = next(w for w in run.windows() if w.direction == "compression")
+    m = (s["time_s"] > w.t_start_s) & (s["time_s"] < w.t_end_s)
+    x = s.loc[m, "displacement"].to_numpy()
+    assert x[-1] > x[0]  # + compression
+    assert (s.loc[m, "p_strut"] > s.loc[m, "p_acc1_oil"]).all()  # flow into the accumulator
+
+
+def test_measured_current_has_1_mA_noise_and_ripple_about_the_command(tmp_path_factory):
+    run = runs.get("damping-2k", tmp_path_factory)
+    s = load_run(run.path).samples
+    for w in run.windows():
+        m = ((s["time_s"] > w.t_start_s) & (s["time_s"] < w.t_end_s)).to_numpy()
+        i = s.loc[m, "cvv_current"].to_numpy()
+        assert abs(i.mean() - w.current_A) < 1.5e-3
+        # white 1 mA plus, while driven, a 4 mA peak-to-peak triangle (rms 4/√12 mA)
+        expected = math.hypot(1e-3, 4e-3 / math.sqrt(12)) if w.current_A > 0 else 1e-3
+        assert i.std() == pytest.approx(expected, rel=0.35)
+    levels = np.unique(np.round(s["cvv_current"].to_numpy(), 4))
+    assert levels.size > 50  # not an echo of three commanded values
+
+
+def test_gaps_spikes_and_their_events(tmp_path_factory):
+    run = runs.get("damping-2k-spikes-gaps", tmp_path_factory)
+    r = load_run(run.path)
+    assert len(run.gaps) >= 1
+    assert int(r.gaps["missing"].sum()) == sum(n for _, n in run.gaps)
+    assert (r.events["kind"] == "gap").sum() == len(run.gaps)
+    assert len(run.spikes_s) >= 10
+    f = r.samples["force"].to_numpy()
+    jumps = np.abs(np.diff(f))
+    assert (jumps > 1500).sum() >= len(run.spikes_s)
+
+
+@pytest.mark.parametrize("name", ["abort-runaway", "abort-hold"])
+def test_abort_is_recorded_as_the_runner_records_it(tmp_path_factory, name):
+    run = runs.get(name, tmp_path_factory)
+    r = load_run(run.path)
+    kinds = list(r.events["kind"])
+    assert "limit" in kinds and "abort" in kinds
+    lim = r.events[r.events["kind"] == "limit"].iloc[0]
+    assert lim["t_s"] == pytest.approx(run.abort_s, abs=1e-6)
+    assert "safe_state" in set(r.commands["kind"])
+    assert not r.segments["completed"].iloc[-1]
+    assert r.metadata["recording"]["closed"].startswith("run aborted")
+    assert r.samples["time_s"].iloc[-1] == pytest.approx(run.safe_s + B.SETTLE_S, abs=1e-3)
+    after = r.samples[r.samples["time_s"] > run.safe_s + 8 * B.COIL_TAU_S]
+    assert (after["cvv_current"].abs() < 0.01).all()
+    x = after["displacement"].to_numpy()
+    if name == "abort-runaway":
+        assert x.min() < -0.06  # it ran away in rebound
+    else:
+        assert np.ptp(x[len(x) // 2 :]) < 1e-4  # it holds
+    # no stroke window reaches past the limit event
+    assert max(w.t_end_s for w in run.windows()) <= run.abort_s
+
+
+def test_metadata_can_be_left_out(tmp_path_factory):
+    assert "rig" not in load_run(runs.get("damping-2k-no-rig", tmp_path_factory).path).metadata
+    r = load_run(runs.get("damping-2k-no-calibration", tmp_path_factory).path)
+    assert "calibration" not in r.metadata and "rig" in r.metadata
+    r = load_run(runs.get("damping-2k-no-markers", tmp_path_factory).path)
+    assert len(r.segments) == 0 and len(r.commands) == 0
+    assert not set(r.events["kind"]) & {"segment_start", "segment_end"}
+
+
+def test_valves_switch_only_at_the_charge_position_and_every_selection_is_a_spring():
+    plan = P.spring_plan()
+    assert {s.selection for s in plan.segments} == {"1", "2", "both"}
+    bad = [
+        P.Segment("stroke", "a", 0.0, 0.01, 0.01, 0.5, 0.1, 0.0, "1"),
+        P.Segment("stroke", "b", 0.01, 0.0, 0.01, 0.5, 0.1, 0.0, "2"),
+    ]
+    with pytest.raises(ValueError, match="charge position"):
+        P.timed("bad", "", bad)
+    assert set(SELECTIONS) == {"1", "2", "both", "none"}
+
+
+def test_spring_run_pressures_follow_the_polytropic_law(tmp_path_factory):
+    run = runs.get("spring-2k", tmp_path_factory)
+    r = load_run(run.path)
+    s = r.samples
+    lag = B.butterworth_delay_s(*B.FILTERS["p_acc2_oil"])
+    for w in run.windows():
+        if w.selection != "2":
+            continue
+        seg = run.plan.segments[w.segment]
+        m = ((s["time_s"] > w.t_start_s + 0.02) & (s["time_s"] < w.t_end_s - 0.02)).to_numpy()
+        local = s.loc[m, "time_s"].to_numpy() - lag - B.SERVO_LAG_S - seg.t_start_s
+        p = TRUTH.spring_pressure(seg.position(local), "2")
+        np.testing.assert_allclose(s.loc[m, "p_acc2_oil"], p, rtol=2e-3)
+
+
+def test_knee_is_resolvable_from_the_planned_velocities():
+    """A shape-agnostic fit (two continuous quadratic regimes with a free break) of the exact
+    F–V points at the planned velocities finds every knee within 1.5 %: the 3 % bar of the
+    accuracy tests can be met from these points."""
+    u = np.array(P.DAMPING_VELOCITIES)
+
+    def fit(f):
+        def sse(b):
+            lo, hi = np.minimum(u, b), np.maximum(u - b, 0.0)
+            x = np.column_stack([lo, lo * lo, hi, hi * hi])
+            c, *_ = np.linalg.lstsq(x, f, rcond=None)
+            return float(np.sum((f - x @ c) ** 2)), c
+
+        grid = np.linspace(u[2], u[-3], 2000)
+        b = grid[int(np.argmin([sse(g)[0] for g in grid]))]
+        c = sse(b)[1]
+        return b, c[0] * b + c[1] * b * b
+
+    for direction in ("compression", "rebound"):
+        sign = 1.0 if direction == "compression" else -1.0
+        for cur in P.DAMPING_CURRENTS:
+            fk, uk = TRUTH.knee(direction, cur)
+            ub, fb = fit(sign * TRUTH.fv(direction, cur, sign * u))
+            assert ub == pytest.approx(abs(uk), rel=0.015)
+            assert fb == pytest.approx(abs(fk), rel=0.015)
+            below = (u < abs(uk)).sum()
+            assert below >= 3 and u.size - below >= 3
+
+
+def test_sine_run_truth(tmp_path_factory):
+    run = runs.get("sine-1k", tmp_path_factory)
+    r = load_run(run.path)
+    s = r.samples
+    tests = run.sine_tests()
+    assert len(tests) == len(P.SINE_TESTS)
+    assert set(r.segments["kind"]) == {"hold", "move", "sine"}
+    for row in tests:
+        m = ((s["time_s"] > row["t_start_s"]) & (s["time_s"] < row["t_end_s"])).to_numpy()
+        x = s.loc[m, "displacement"].to_numpy()
+        assert np.ptp(x) == pytest.approx(2 * row["amplitude_m"], abs=2e-4)
+        # least-squares sine at the known frequency: amplitude × ω is the peak velocity
+        w = 2 * math.pi * row["frequency_Hz"]
+        tt = s.loc[m, "time_s"].to_numpy()
+        basis = np.column_stack([np.ones_like(tt), np.sin(w * tt), np.cos(w * tt)])
+        c, *_ = np.linalg.lstsq(basis, x, rcond=None)
+        assert math.hypot(c[1], c[2]) * w == pytest.approx(row["peak_velocity_m_s"], rel=2e-3)
+        vp = row["peak_velocity_m_s"]
+        assert row["compression_damping_N"] == float(TRUTH.damping_force(vp, row["current_A"]))
+        assert row["rebound_crank_N"] == pytest.approx(
+            float(TRUTH.damping_force(-vp, row["current_A"]) + TRUTH.friction(-vp))
+        )
