@@ -191,9 +191,11 @@ class GeneratedRun:
                 return s
         return None
 
-    def window_of(self, t0: float, t1: float, tol_s: float = 0.015) -> Window | None:
-        """The measuring window containing [t0, t1] (within ``tol_s``), if any."""
-        for w in self.windows():
+    def window_of(
+        self, t0: float, t1: float, tol_s: float = 0.015, kinds: Iterable[str] = ("stroke",)
+    ) -> Window | None:
+        """The window (of a segment of ``kinds``) containing [t0, t1] within ``tol_s``."""
+        for w in self.windows(kinds):
             if t0 >= w.t_start_s - tol_s and t1 <= w.t_end_s + tol_s:
                 return w
         return None

@@ -28,10 +28,13 @@ class Spec:
     seed: int
 
 
+#: a few fast strokes: enough for the constants that matter at speed (filter delays, area)
+FAST = (0.13, 0.3, 0.55, 0.7)
+
 SPECS: dict[str, Spec] = {
-    "damping-1k": Spec(P.damping_plan, 1000.0, REAL, 1),
+    "damping-1k": Spec(lambda: P.damping_plan(currents=(0.0, 1.5)), 1000.0, REAL, 1),
     "damping-2k": Spec(P.damping_plan, 2000.0, REAL, 2),
-    "damping-5k": Spec(P.damping_plan, 5000.0, REAL, 3),
+    "damping-5k": Spec(lambda: P.damping_plan(currents=(0.0, 1.5)), 5000.0, REAL, 3),
     "damping-2k-no-markers": Spec(P.damping_plan, 2000.0, Artefacts(segment_markers=False), 4),
     "damping-2k-spikes-gaps": Spec(P.damping_plan, 2000.0, Artefacts(spikes_per_s=2.0, gaps=6), 5),
     "damping-2k-no-calibration": Spec(

@@ -1,0 +1,224 @@
+"""Accuracy of ``rigctl.analysis`` on runs of the independent truth strut (``tests/truth``): an
+analytic strut that is not the reference model, on a bench with its own filters, a measured
+CVV current, spikes, gaps, aborts, moves and holds, and missing metadata.
+
+The bars are issue 9's: F–V within max(2 %, 20 N), friction within 10 N, spring within 1 %,
+blow-off within 3 %; and no result is "ok" that misses its bar. Tests the analysis does not
+pass yet are ``xfail(strict=True)`` with the reason, so each shows when it starts to pass.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.analysis import _independent as T
+
+DAMPING = ["damping-1k", "damping-2k", "damping-5k"]
+ALL = [
+    *DAMPING,
+    "damping-2k-no-markers",
+    "damping-2k-spikes-gaps",
+    "damping-2k-no-calibration",
+    "abort-runaway",
+    "abort-hold",
+    "friction-2k",
+    "friction-2k-spikes",
+    "spring-2k",
+]
+
+
+def xfail(reason: str) -> pytest.MarkDecorator:
+    return pytest.mark.xfail(strict=True, reason=f"issue 9: {reason}")
+
+
+MEASURED_CURRENT = "regions end at every step of the measured CVV current (1 mA noise, ripple)"
+MOVES = "positioning moves and post-abort motion become F–V points"
+STATIC = "static friction is a region's value (ok), not the breakaway peak"
+KNEE = "the blow-off fit assumes the orifice shape and the default oil compliance"
+
+
+# --- F–V --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "damping-1k",
+        "damping-2k",
+        pytest.param("damping-5k", marks=xfail(MEASURED_CURRENT + ": no point is left at 5 kHz")),
+        "damping-2k-no-markers",
+        "damping-2k-spikes-gaps",
+        pytest.param("abort-hold", marks=xfail(MEASURED_CURRENT + ": no point is left")),
+    ],
+)
+def test_fv_points_of_measuring_strokes_are_within_max_2pct_20N(tmp_path_factory, name):
+    run, an = T.analysed(name, tmp_path_factory)
+    fv = an.fv[T.claims_ok(an.fv)]
+    inside = [i for i, r in enumerate(fv.itertuples()) if run.window_of(r.t_start_s, r.t_end_s)]
+    assert inside, "no F–V point inside a measuring stroke"
+    misses = T.fv_misses(run, fv.iloc[inside])
+    assert not misses, misses
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=xfail(MEASURED_CURRENT))
+        for n in [*DAMPING, "damping-2k-no-markers", "damping-2k-spikes-gaps"]
+    ],
+)
+def test_every_measuring_stroke_gives_one_fv_point(tmp_path_factory, name):
+    """Each stroke's constant-velocity part is one region, one F–V point (a gap may cost the
+    stroke it falls into, nothing else)."""
+    run, an = T.analysed(name, tmp_path_factory)
+    fv = an.fv[T.claims_ok(an.fv)]
+    hit: dict[int, int] = {}
+    for r in fv.itertuples():
+        w = run.window_of(r.t_start_s, r.t_end_s)
+        if w is not None:
+            hit[w.segment] = hit.get(w.segment, 0) + 1
+    gapped = {
+        w.segment
+        for w in run.windows()
+        for t, n in run.gaps
+        if w.t_start_s - 0.05 <= t <= w.t_end_s + n / run.rate_hz
+    }
+    wanted = {w.segment for w in run.windows()} - gapped
+    assert set(hit) >= wanted, f"strokes without a point: {sorted(wanted - set(hit))}"
+    assert all(n == 1 for n in hit.values()), {k: n for k, n in hit.items() if n > 1}
+
+
+@pytest.mark.parametrize(
+    "name",
+    [pytest.param(n, marks=xfail(MOVES)) for n in ["damping-2k", "abort-runaway"]]
+    + [pytest.param("abort-hold", marks=xfail(MEASURED_CURRENT + ": no point is left"))],
+)
+def test_regions_come_only_from_strokes_under_control(tmp_path_factory, name):
+    """No F–V point or friction region from a positioning move, a hold, or the motion after
+    an abort. (Without segment markers a move cannot be told from a stroke: not asked.)"""
+    run, an = T.analysed(name, tmp_path_factory)
+    outside = [
+        f"{r.t_start_s:.3f}-{r.t_end_s:.3f} s {r.velocity_m_s * 1e3:+.0f} mm/s"
+        for r in an.fv.itertuples()
+        if run.window_of(r.t_start_s, r.t_end_s) is None
+    ]
+    outside += [
+        f"friction region at {r.t_start_s:.3f} s"
+        for r in an.friction.itertuples()
+        if run.window_of(r.t_start_s, r.t_start_s) is None
+    ]
+    assert not outside, outside
+    assert len(an.fv) > 0, "no F–V point at all"
+    if run.abort_s is not None:
+        assert (an.fv["t_end_s"] <= run.abort_s).all()
+
+
+# --- blow-off ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=xfail(KNEE + "; " + MEASURED_CURRENT))
+        for n in ["damping-1k", "damping-2k", "damping-2k-no-markers"]
+    ]
+    + [pytest.param("damping-5k", marks=xfail(MEASURED_CURRENT + ": no point is left at 5 kHz"))],
+)
+def test_blowoff_knee_within_3pct_per_current_and_direction(tmp_path_factory, name):
+    run, an = T.analysed(name, tmp_path_factory)
+    table = an.blowoff
+    ok = table[T.claims_ok(table)]
+    misses = T.blowoff_misses(run, ok)
+    assert not misses, misses
+    found = {(str(r.direction), T.nearest_current(run, r.cvv_current_A)) for r in ok.itertuples()}
+    wanted = {(d, c) for d, c, _ in run.conditions()}
+    assert found >= wanted, f"no ok knee for {sorted(wanted - found)}"
+
+
+# --- friction ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["damping-1k", "damping-2k", "damping-2k-spikes-gaps"])
+def test_friction_of_each_stroke_within_10N(tmp_path_factory, name):
+    """Load cell minus strut pressure × area per region, against F_f(v): the channels' own
+    filter delays (from the calibration record) must be compensated to get there."""
+    run, an = T.analysed(name, tmp_path_factory)
+    table = an.friction[T.claims_ok(an.friction)]
+    inside = [
+        i for i, r in enumerate(table.itertuples()) if run.window_of(r.t_start_s, r.t_start_s)
+    ]
+    assert inside, "no friction value inside a measuring stroke"
+    misses = T.friction_misses(run, table.iloc[inside])
+    assert not misses, misses
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param("friction-2k", marks=xfail(MEASURED_CURRENT)),
+        pytest.param(
+            "friction-2k-spikes",
+            marks=xfail(MEASURED_CURRENT + "; a load-cell spike moves a region's friction"),
+        ),
+    ],
+)
+def test_friction_within_10N(tmp_path_factory, name):
+    """Per region against F_f(v), and the breakaway (static) and Coulomb (dynamic) values per
+    direction, both claimed ok."""
+    run, an = T.analysed(name, tmp_path_factory)
+    misses = T.friction_misses(run, an.friction[T.claims_ok(an.friction)])
+    summary = an.friction_summary
+    misses += T.friction_summary_misses(run, summary)
+    assert not misses, misses
+    assert T.claims_ok(summary).all(), summary[["direction", "status"]].to_dict("records")
+    assert set(summary["direction"]) == {"compression", "rebound"}
+
+
+# --- spring -----------------------------------------------------------------------------------
+
+
+@xfail(MEASURED_CURRENT)
+def test_spring_within_1pct_for_every_selection(tmp_path_factory):
+    run, an = T.analysed("spring-2k", tmp_path_factory)
+    spring = an.spring[T.claims_ok(an.spring)]
+    misses = T.spring_misses(run, spring)
+    assert not misses, misses
+    for sel, length in {"1": 0.02, "2": 0.012, "both": 0.02}.items():
+        x = spring.loc[spring["accumulators"] == sel, "displacement_m"].to_numpy()
+        # the curve covers most of the stroke in 2 mm bins
+        assert x.size and np.ptp(x) > 1.5 * length, (sel, x)
+
+
+# --- no result is "ok" that misses its bar ----------------------------------------------------
+
+
+#: runs on which the analysis today presents a wrong value as good, and which one
+NOT_OK = {
+    "damping-1k": MOVES,
+    "damping-2k": MOVES,
+    "damping-2k-no-markers": STATIC + "; " + KNEE,
+    "damping-2k-spikes-gaps": MOVES + "; " + STATIC,
+    "damping-2k-no-calibration": MOVES,
+    "abort-runaway": MOVES + "; " + STATIC,
+}
+
+
+def _not_ok(name: str) -> object:
+    return pytest.param(name, marks=xfail(NOT_OK[name])) if name in NOT_OK else name
+
+
+@pytest.mark.parametrize("name", [_not_ok(n) for n in ALL])
+def test_no_result_is_ok_that_misses_its_bar(tmp_path_factory, name):
+    """Every F–V point, friction value, spring bin and blow-off point the analysis presents as
+    good (status "ok", or no status at all) is within its bar of the truth."""
+    run, an = T.analysed(name, tmp_path_factory)
+    misses = [f"fv: {m}" for m in T.fv_misses(run, an.fv[T.claims_ok(an.fv)])]
+    misses += [
+        f"friction: {m}" for m in T.friction_misses(run, an.friction[T.claims_ok(an.friction)])
+    ]
+    summary = an.friction_summary[T.claims_ok(an.friction_summary)]
+    misses += [f"friction summary: {m}" for m in T.friction_summary_misses(run, summary)]
+    misses += [f"spring: {m}" for m in T.spring_misses(run, an.spring[T.claims_ok(an.spring)])]
+    misses += [f"blow-off: {m}" for m in T.blowoff_misses(run, an.blowoff[T.claims_ok(an.blowoff)])]
+    assert not misses, misses
