@@ -1,0 +1,75 @@
+"""`rigctl analyze` as a user runs it (a subprocess) on independent truth runs (``tests/truth``):
+the CSV tables it writes against the exact truth, what it says, and what it refuses.
+
+Tests the command does not pass yet are ``xfail(strict=True)`` with the issue 9 reason.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pandas as pd
+import pytest
+
+from tests.analysis import _independent as T
+from tests.conftest import run_cli
+from tests.truth import runs
+
+
+def xfail(reason: str) -> pytest.MarkDecorator:
+    return pytest.mark.xfail(strict=True, reason=f"issue 9: {reason}")
+
+
+@pytest.fixture(scope="module")
+def aborted(tmp_path_factory):
+    """An aborted run (limit, then a runaway in rebound) at 0 A, analysed by the command."""
+    run = runs.get("abort-runaway", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "aborted.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--out", out)
+    return run, res, out
+
+
+def test_analyze_of_an_aborted_run_writes_tables_and_says_it_was_aborted(aborted):
+    _, res, out = aborted
+    assert res.returncode == 0, res.stderr
+    assert (out / "fv.csv").is_file() and (out / "report.html").is_file()
+    said = res.stdout + res.stderr
+    assert re.search(r"abort", said, re.IGNORECASE), said
+
+
+@xfail("regions end at every step of the measured CVV current (1 mA noise): no point is left")
+def test_analyze_fv_csv_within_max_2pct_20N_of_the_truth(aborted):
+    run, _, out = aborted
+    fv = pd.read_csv(out / "fv.csv")
+    inside = [i for i, r in enumerate(fv.itertuples()) if run.window_of(r.t_start_s, r.t_end_s)]
+    assert inside, "no F–V point inside a measuring stroke"
+    misses = T.fv_misses(run, fv.iloc[inside])
+    assert not misses, misses
+
+
+@xfail("the runaway after the abort becomes an F–V point")
+def test_analyze_has_no_fv_point_after_the_abort(aborted):
+    run, _, out = aborted
+    fv = pd.read_csv(out / "fv.csv")
+    assert (fv["t_end_s"] <= run.abort_s).all(), fv.loc[fv["t_end_s"] > run.abort_s].to_dict()
+
+
+@xfail("a measured 0 A prints as -0.00")
+def test_analyze_prints_a_measured_0_A_as_0_00(aborted):
+    _, res, out = aborted
+    assert "-0.00" not in res.stdout
+    for name in ("fv.csv", "blowoff.csv"):
+        text = (out / name).read_text()
+        assert not re.search(r"(^|,)-0(\.0*)?(e[-+]?\d+)?(,|$)", text, re.MULTILINE), name
+
+
+@xfail("a file without a rig record is analysed with the thesis' 32 mm piston")
+def test_analyze_refuses_a_run_without_rig_record_naming_the_piston_area(tmp_path_factory):
+    run = runs.get("damping-2k-no-rig", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "norig.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--out", out)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "Traceback" not in res.stderr
+    said = res.stderr.lower()
+    assert "piston" in said, res.stderr
+    assert "--rig" in res.stderr, res.stderr  # how to give it
