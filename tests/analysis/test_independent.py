@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rigctl.errors import AnalysisError
 from tests.analysis import _independent as T
 
 DAMPING = ["damping-1k", "damping-2k", "damping-5k"]
@@ -211,8 +212,14 @@ def _not_ok(name: str) -> object:
 @pytest.mark.parametrize("name", [_not_ok(n) for n in ALL])
 def test_no_result_is_ok_that_misses_its_bar(tmp_path_factory, name):
     """Every F–V point, friction value, spring bin and blow-off point the analysis presents as
-    good (status "ok", or no status at all) is within its bar of the truth."""
-    run, an = T.analysed(name, tmp_path_factory)
+    good (status "ok", or no status at all) is within its bar of the truth. (A file without
+    calibration records may also be refused whole: then nothing is claimed.)"""
+    try:
+        run, an = T.analysed(name, tmp_path_factory)
+    except AnalysisError:
+        if name == "damping-2k-no-calibration":
+            return
+        raise
     misses = [f"fv: {m}" for m in T.fv_misses(run, an.fv[T.claims_ok(an.fv)])]
     misses += [
         f"friction: {m}" for m in T.friction_misses(run, an.friction[T.claims_ok(an.friction)])
