@@ -54,8 +54,9 @@ def test_analyze_has_no_fv_point_after_the_abort(aborted):
     assert (fv["t_end_s"] <= run.abort_s).all(), fv.loc[fv["t_end_s"] > run.abort_s].to_dict()
 
 
-@xfail("a measured 0 A prints as -0.00")
-def test_analyze_prints_a_measured_0_A_as_0_00(aborted):
+def test_analyze_never_prints_a_measured_0_A_as_minus_0_00(aborted):
+    """The measured current at 0 A is noise about zero (1 mA rms): its mean may be negative,
+    and it must not read -0.00 (nor -0 in a CSV)."""
     _, res, out = aborted
     assert "-0.00" not in res.stdout
     for name in ("fv.csv", "blowoff.csv"):

@@ -120,6 +120,9 @@ class Abort:
 
 @dataclass(frozen=True)
 class Artefacts:
+    """What of a real bench a run has. Defaults: sensor noise and a measured CVV current with
+    1 mA rms noise and 4 mA peak-to-peak PWM ripple; no spikes, gaps or abort; all metadata."""
+
     noise: bool = True
     current_noise_A: float = 1e-3
     ripple_A_pp: float = 4e-3
