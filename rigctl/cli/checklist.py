@@ -21,10 +21,23 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from rigctl.errors import ChecklistError, RigctlError
+from rigctl.cli._options import (
+    BACKENDS_HELP,
+    BackendSettings,
+    Bitrate,
+    Channel,
+    Fd,
+    Interface,
+    Realtime,
+    Seed,
+    WithSimNode,
+    bench_options,
+)
+from rigctl.errors import ChecklistError, ConfigError, RigctlError
 
 if TYPE_CHECKING:
     from rigctl.checklist import Prompt, Step, Values
+    from rigctl.rig import BackendOptions
 
 #: exit code after Ctrl-C / a closed terminal (the shell's convention for SIGINT)
 EXIT_INTERRUPTED = 130
@@ -166,38 +179,17 @@ def register(app: typer.Typer) -> None:
             typer.Option(
                 "--backend",
                 help="Bench to execute piston moves (5 mm/s) and SV10 switches on, after you "
-                "confirm each: sim | can. Without it rigctl moves nothing.",
+                f"confirm each: {BACKENDS_HELP} Without it rigctl moves nothing.",
             ),
         ] = None,
-        seed: Annotated[
-            int | None,
-            typer.Option("--seed", help="sim backend: noise seed (default: the rig file's)."),
-        ] = None,
-        realtime: Annotated[
-            bool, typer.Option("--realtime", help="sim backend: run at wall-clock pace.")
-        ] = False,
-        interface: Annotated[
-            str | None,
-            typer.Option(
-                "--interface", help="can backend: python-can interface (default: rig file)."
-            ),
-        ] = None,
-        channel: Annotated[
-            str | None,
-            typer.Option("--channel", help="can backend: CAN channel (default: rig file)."),
-        ] = None,
-        bitrate: Annotated[
-            int | None,
-            typer.Option("--bitrate", help="can backend: bit rate in bit/s (default: rig file)."),
-        ] = None,
-        with_sim_node: Annotated[
-            bool,
-            typer.Option(
-                "--with-sim-node",
-                help="can backend: run the simulated bench as the CAN node in this process "
-                "(rehearsal and tests, e.g. with --interface virtual).",
-            ),
-        ] = False,
+        seed: Seed = None,
+        realtime: Realtime = False,
+        interface: Interface = None,
+        channel: Channel = None,
+        bitrate: Bitrate = None,
+        fd: Fd = None,
+        with_sim_node: WithSimNode = False,
+        backend_settings: BackendSettings = None,
     ) -> None:
         """Oil fill and nitrogen charge of the strut, step by step (thesis 3.4.1).
 
@@ -216,14 +208,17 @@ def register(app: typer.Typer) -> None:
         Exit codes: 0 record complete, 2 bad input (answers file, rig file, record), 3 bench
         failure, 4 a bench limit exceeded, 130 interrupted (the record keeps every answer given).
         """
-        can_options: dict[str, Any] = {
-            "interface": interface,
-            "channel": channel,
-            "bitrate": bitrate,
-            "with_sim_node": with_sim_node,
-            "seed": seed,
-        }
-        _gas_charge(rig, operator, out, resume, answers, backend, seed, realtime, can_options)
+        options = bench_options(
+            seed=seed,
+            realtime=realtime,
+            interface=interface,
+            channel=channel,
+            bitrate=bitrate,
+            fd=fd,
+            with_sim_node=with_sim_node,
+            settings=backend_settings,
+        )
+        _gas_charge(rig, operator, out, resume, answers, backend, options)
 
     app.add_typer(checklist, name="checklist")
 
@@ -235,9 +230,7 @@ def _gas_charge(
     resume: Path | None,
     answers_path: Path | None,
     backend_name: str | None,
-    seed: int | None,
-    realtime: bool,
-    can_options: dict[str, Any],
+    options: BackendOptions,
 ) -> None:
     from rigctl.checklist import (
         STEPS,
@@ -251,15 +244,24 @@ def _gas_charge(
         rehearse,
         resume_record,
     )
-    from rigctl.rig import backend_class
+    from rigctl.rig import OPTION_FLAGS, open_backend
     from rigctl.rig.config import load_rig
 
     console = Console(highlight=False)
     err = Console(stderr=True, highlight=False)
 
+    given = options.given()
+    if backend_name is None and given:
+        raise ConfigError(
+            f"{', '.join(OPTION_FLAGS[n] for n in given)}: bench options, they need --backend",
+            field="--backend",
+            hint="without --backend rigctl moves nothing and opens no bench",
+        )
     if resume is not None and rig_path is None:
         rig_path = Path(ChargeRecord.load(resume, STEPS).data["rig"]["path"])
     rig = load_rig(rig_path)
+    # an unknown backend, or an option it does not take, is refused before anything else
+    backend = None if backend_name is None else open_backend(backend_name, rig, options)
     answers = AnswersFile.load(answers_path, STEPS) if answers_path else None
 
     if resume is not None:
@@ -283,14 +285,8 @@ def _gas_charge(
         rehearse(rig, answers, record, with_bench=backend_name is not None)
 
     bench = None
-    if backend_name is not None:
-        cls = backend_class(backend_name)
-        kwargs: dict[str, Any] = {}
-        if backend_name == "sim":
-            kwargs = {"seed": seed, "realtime": realtime}
-        else:
-            kwargs = {k: v for k, v in can_options.items() if v not in (None, False)}
-        bench = Bench(cls(rig, **kwargs), rig, progress=lambda text: console.print(escape(text)))
+    if backend is not None:
+        bench = Bench(backend, rig, progress=lambda text: console.print(escape(text)))
 
     op: Any
     if answers is not None:

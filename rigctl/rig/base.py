@@ -24,12 +24,15 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Self
 
 import numpy as np
 
 from rigctl.recording.schema import SAMPLE_DTYPE
 from rigctl.rig.config import RigConfig
+
+if TYPE_CHECKING:
+    from rigctl.rig import BackendOptions
 
 
 @dataclass(frozen=True)
@@ -109,9 +112,19 @@ class RigBackend(ABC):
     name: ClassVar[str] = ""
     #: how many segments may be submitted ahead of the one executing
     queue_depth: int = 4
+    #: the ``rigctl.rig.BackendOptions`` this backend takes (``seed``, ``interface``,
+    #: ``settings``, ...); ``open_backend`` refuses any other option the user gives
+    accepts: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, config: RigConfig) -> None:
         self.config = config
+
+    @classmethod
+    def from_options(cls, config: RigConfig, options: BackendOptions) -> Self:
+        """The backend for ``config`` built from what the user gave (only options named in
+        ``accepts`` are set). ``rigctl.rig.open_backend`` calls this; a backend with options
+        overrides it. Raise ``ConfigError`` for a bad option value, naming the option."""
+        return cls(config)
 
     @abstractmethod
     def open(self) -> None:

@@ -46,7 +46,7 @@ from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -72,6 +72,9 @@ from rigctl.rig._servo import Servo
 from rigctl.rig.base import RigBackend, RigEvent, TelemetryBlock, TrajectorySegment
 from rigctl.rig.config import RigConfig
 from rigctl.rig.trajectory import Profile, profile
+
+if TYPE_CHECKING:
+    from rigctl.rig import BackendOptions
 
 __all__ = ["FAULT_KINDS", "GRAMMAR_HELP", "Fault", "SimRig", "parse_fault", "parse_faults"]
 
@@ -126,6 +129,7 @@ class SimRig(RigBackend):
 
     name = "sim"
     queue_depth = 4
+    accepts = frozenset({"seed", "realtime", "faults"})
 
     def __init__(
         self,
@@ -155,6 +159,13 @@ class SimRig(RigBackend):
         self._model_override = model
         self._state = "new"  # new | open | armed | safe | closed
         self._reset()
+
+    @classmethod
+    def from_options(cls, config: RigConfig, options: BackendOptions) -> SimRig:
+        """``--seed`` (default: the rig file's ``[sim] seed``), ``--realtime``, ``--fault``."""
+        return cls(
+            config, seed=options.seed, realtime=bool(options.realtime), faults=options.faults
+        )
 
     # --- lifecycle -------------------------------------------------------------------------
 

@@ -34,7 +34,7 @@ import heapq
 import threading
 import time
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 import numpy as np
@@ -47,6 +47,9 @@ from rigctl.rig.can._faults import split_faults
 from rigctl.rig.can.busload import bus_load, check_bus
 from rigctl.rig.can.node import OUTPUTS_INDEX, BenchNode, check_interface, make_node, open_bus
 from rigctl.rig.config import RigConfig
+
+if TYPE_CHECKING:
+    from rigctl.rig import BackendOptions
 
 #: how long an early packet waits for the ones before it before they are declared lost [s]
 REORDER_HOLD_S = 0.02
@@ -94,6 +97,9 @@ class CanRig(RigBackend):
 
     name = "can"
     queue_depth = 4
+    accepts = frozenset(
+        {"interface", "channel", "bitrate", "fd", "with_sim_node", "log_frames", "seed", "faults"}
+    )
 
     def __init__(
         self,
@@ -173,6 +179,23 @@ class CanRig(RigBackend):
         self._ack_sent = -1
         self._grant_time = 0.0
         self._rx_tick = time.monotonic()
+
+    @classmethod
+    def from_options(cls, config: RigConfig, options: BackendOptions) -> CanRig:
+        """``--interface``, ``--channel``, ``--bitrate``, ``--fd`` (each defaulting to the rig
+        file's ``[can]``), ``--with-sim-node``, ``--log-frames``, and for the simulated node
+        ``--seed`` and ``--fault``."""
+        return cls(
+            config,
+            interface=options.interface,
+            channel=options.channel,
+            bitrate=options.bitrate,
+            fd=options.fd,
+            with_sim_node=bool(options.with_sim_node),
+            log_frames=bool(options.log_frames),
+            seed=options.seed,
+            faults=options.faults,
+        )
 
     # --- lifecycle ---------------------------------------------------------------------------
 

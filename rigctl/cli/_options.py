@@ -1,0 +1,134 @@
+"""The bench options, declared once for every command that opens a bench.
+
+``rigctl run`` and ``rigctl checklist gas-charge`` take the same options with the same help, and
+turn them into one ``rigctl.rig.BackendOptions`` (``bench_options``) for
+``rigctl.rig.open_backend``, which refuses what the chosen backend does not take (``--interface``
+without ``--backend can``) the same way for both. A command declares a parameter with one of the
+types below and its default::
+
+    def run(..., interface: Interface = None, fd: Fd = None, ...) -> None:
+        options = bench_options(interface=interface, fd=fd, ...)
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from rigctl.errors import ConfigError
+from rigctl.rig import BackendOptions
+
+#: the backends, for the help of --backend (a package may register more: docs/backends.md)
+BACKENDS_HELP = (
+    "sim (simulated bench), can (CAN gateway), or a backend another installed package "
+    "registers (docs/backends.md)."
+)
+
+Seed = Annotated[
+    int | None,
+    typer.Option(
+        "--seed", min=0, help="Seed of the simulated bench's noise (default: the rig file's)."
+    ),
+]
+Realtime = Annotated[
+    bool,
+    typer.Option(
+        "--realtime",
+        help="Pace the simulated bench to the wall clock (default: as fast as it computes).",
+    ),
+]
+Faults = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--fault",
+        metavar="SPEC",
+        help="Inject a fault into the simulated bench (repeatable). SPEC is "
+        "KIND[:KEY=VALUE,...]; times in s of DAQ time since arming. The kinds and their keys "
+        "are listed above.",
+    ),
+]
+Interface = Annotated[
+    str | None,
+    typer.Option(
+        "--interface",
+        help="CAN: python-can interface (socketcan, virtual, ...). Default: rig file.",
+    ),
+]
+Channel = Annotated[
+    str | None,
+    typer.Option("--channel", help="CAN: channel (can0, a virtual bus name). Default: rig file."),
+]
+Bitrate = Annotated[
+    int | None,
+    typer.Option("--bitrate", help="CAN: nominal bitrate in bit/s. Default: rig file."),
+]
+Fd = Annotated[
+    bool | None,
+    typer.Option("--fd/--no-fd", help="CAN: use CAN FD frames. Default: rig file."),
+]
+WithSimNode = Annotated[
+    bool,
+    typer.Option(
+        "--with-sim-node",
+        help="CAN: run the simulated bench as a CAN node in this process (virtual bus).",
+    ),
+]
+LogFrames = Annotated[
+    bool,
+    typer.Option("--log-frames", help="CAN: also record every raw frame in the MCAP file."),
+]
+BackendSettings = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--backend-option",
+        metavar="KEY=VALUE",
+        help="A setting of the chosen backend itself (repeatable), for a backend another "
+        "package provides: an address, a port (docs/backends.md). sim and can take none.",
+    ),
+]
+
+
+def parse_settings(items: list[str] | None) -> dict[str, str]:
+    """``--backend-option KEY=VALUE`` items as a mapping; a malformed or repeated key is
+    refused."""
+    settings: dict[str, str] = {}
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError("a backend option is KEY=VALUE", field="--backend-option", value=item)
+        if key in settings:
+            raise ConfigError(
+                f"backend option {key!r} given twice", field="--backend-option", value=item
+            )
+        settings[key] = value
+    return settings
+
+
+def bench_options(
+    *,
+    seed: int | None = None,
+    realtime: bool = False,
+    faults: list[str] | None = None,
+    interface: str | None = None,
+    channel: str | None = None,
+    bitrate: int | None = None,
+    fd: bool | None = None,
+    with_sim_node: bool = False,
+    log_frames: bool = False,
+    settings: list[str] | None = None,
+) -> BackendOptions:
+    """The bench options as the user gave them (flags not given are ``None``)."""
+    return BackendOptions(
+        seed=seed,
+        realtime=realtime or None,
+        faults=tuple(faults or ()),
+        interface=interface,
+        channel=channel,
+        bitrate=bitrate,
+        fd=fd,
+        with_sim_node=with_sim_node or None,
+        log_frames=log_frames or None,
+        settings=parse_settings(settings),
+    )
