@@ -170,7 +170,11 @@ def test_invalid_charge_record_json(tmp_path):
 
 
 def test_limit_abort_exits_4_with_a_finished_file_and_the_charge_record(tmp_path):
-    record = {"operator": "A. N.", "model_overrides": {"acc2_charge_pressure_Pa": 6.45e6}}
+    record = {
+        "operator": "A. N.",
+        "status": "complete",
+        "model_overrides": {"acc2_charge_pressure_Pa": 6.45e6},
+    }
     charge = tmp_path / "charge.json"
     charge.write_text(json.dumps(record, indent=1))
     hold = tmp_path / "hold.toml"

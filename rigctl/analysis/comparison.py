@@ -18,7 +18,6 @@ and counted in the findings: the comparison never scores a bridged sample.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -27,9 +26,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rigctl._charge_record import override_rejected
+from rigctl._charge_record import parse as parse_charge_record
 from rigctl.analysis.characteristics import valve_velocity
 from rigctl.analysis.extract import Finding, iter_rows
-from rigctl.errors import AnalysisError, RigctlError
+from rigctl.errors import AnalysisError, ChecklistError, RigctlError
 from rigctl.model.params import StrutParams
 
 #: samples this long after a gap or a bridged stretch are not scored [s] (the model's oil and
@@ -81,22 +82,17 @@ def params_from_record(
 
 
 def charge_overrides(text: str, source: str) -> dict[str, float]:
-    """``model_overrides`` of a gas-charge record (JSON text); AnalysisError when malformed."""
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise AnalysisError(
-            f"gas-charge record is not valid JSON: {exc.msg}", file=source, line=exc.lineno
-        ) from None
-    overrides = data.get("model_overrides") if isinstance(data, dict) else None
-    if not isinstance(overrides, dict):
-        raise AnalysisError(
+    """``model_overrides`` of a gas-charge record (JSON text, read by ``rigctl._charge_record``);
+    ``ChecklistError`` when malformed or without a ``model_overrides`` table."""
+    charge = parse_charge_record(text, source)
+    if not charge.has_overrides:
+        raise ChecklistError(
             "gas-charge record has no model_overrides table",
             file=source,
             field="model_overrides",
             hint="write it with `rigctl checklist gas-charge`",
         )
-    return overrides
+    return charge.model_overrides
 
 
 @dataclass
@@ -131,13 +127,7 @@ def model_setup(
         try:
             params = params.replace(overrides, file=where)
         except RigctlError as exc:
-            raise AnalysisError(
-                f"gas-charge override rejected: {exc.message}",
-                file=where,
-                field=exc.field,
-                value=exc.value,
-                allowed=exc.allowed,
-            ) from None
+            raise override_rejected(parse_charge_record(text, where), exc) from None
         source += f" with the actual charge from {where}"
     return ModelSetup(params, source, {k: float(v) for k, v in overrides.items()})
 

@@ -1,25 +1,7 @@
-"""The gas-charge record: a versioned JSON document written after every answer.
+"""The gas-charge record being written: a versioned JSON document written after every answer.
 
-Layout (``format`` = ``rigctl.gas-charge-record``, ``version`` = 1)::
-
-    operator, rig {name, path, sha256}, software {rigctl, python}, backend (or null),
-    started_utc, ended_utc, status ("complete" | "incomplete"), first_unfinished_step,
-    reference_temperature_K, atmospheric_pressure_Pa,
-    steps: [{id, title, thesis, status ("pending" | "in_progress" | "done"), started_utc,
-             finished_utc, answers {name: {value, unit, shown, raw, source, time_utc}},
-             passes [{pass, answers {...}}], computed {name: {value, unit, label, shown}},
-             overrides [{input, value, unit, allowed, reason, time_utc}],
-             notes [{text, source, time_utc}], warnings [text],
-             action {...} (bench action: start, target, read-back, checks; or by hand),
-             declined_actions [...] (read-backs the operator did not accept)}],
-    computed {name: {...}}   (every value known at the last write),
-    overrides [{step, input, ...}]   (all of them, for a reader in a hurry),
-    model_overrides {StrutParams name: SI value}   (the actual charge; see Values.model_overrides)
-    sessions [{started_utc, ended_utc, resumed}]   (each sitting, interrupted or not)
-    bench_log {safe_states [{time_utc, reason}], events [...]}   (with a bench connected)
-
-Values in ``answers`` and ``computed`` are SI (``unit``); ``shown`` is what the operator saw and
-``raw`` what was typed (or written in the answers file).
+The format (layout, status, ``model_overrides``) and its reading are ``rigctl._charge_record``,
+shared with ``rigctl run`` and the analysis; this module creates, resumes and saves a record.
 
 Writes are atomic (a temporary file in the same folder, fsync, rename), so Ctrl-C, a closed
 terminal or a crash at any moment leaves either the previous or the new record, never a torn one.
@@ -38,12 +20,12 @@ from pathlib import Path
 from typing import Any
 
 from rigctl import __version__
+from rigctl._charge_record import RECORD_FORMAT, RECORD_VERSION, read, require_identity
 from rigctl.checklist._steps import Step
 from rigctl.errors import ChecklistError
 from rigctl.rig.config import RigConfig
 
-RECORD_FORMAT = "rigctl.gas-charge-record"
-RECORD_VERSION = 1
+__all__ = ["RECORD_FORMAT", "RECORD_VERSION", "ChargeRecord", "utc_now", "write_json_atomic"]
 
 
 def utc_now() -> str:
@@ -110,34 +92,9 @@ class ChargeRecord:
     @classmethod
     def load(cls, path: Path, steps: Iterable[Step]) -> ChargeRecord:
         """Read a record to resume it; an unreadable or foreign file is a ``ChecklistError``."""
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ChecklistError("record not found", file=path) from None
-        except OSError as exc:
-            raise ChecklistError(f"cannot read the record: {exc.strerror}", file=path) from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ChecklistError(
-                f"not a JSON record: {exc.msg}", file=path, line=exc.lineno
-            ) from None
-        if not isinstance(data, dict) or data.get("format") != RECORD_FORMAT:
-            raise ChecklistError(
-                "not a gas-charge record",
-                file=path,
-                field="format",
-                value=data.get("format") if isinstance(data, dict) else None,
-                allowed=RECORD_FORMAT,
-            )
-        if data.get("version") != RECORD_VERSION:
-            raise ChecklistError(
-                "record version not supported",
-                file=path,
-                field="version",
-                value=data.get("version"),
-                allowed=str(RECORD_VERSION),
-            )
+        charge = read(path)
+        require_identity(charge)
+        data = charge.data
         ids = [s.id for s in steps]
         have = [s.get("id") for s in data.get("steps", [])]
         if have != ids:

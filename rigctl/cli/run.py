@@ -15,17 +15,25 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from rigctl.cli import console, err_console
+from rigctl.cli._options import (
+    BACKENDS_HELP,
+    BackendSettings,
+    Bitrate,
+    Channel,
+    Faults,
+    Fd,
+    Interface,
+    LogFrames,
+    Realtime,
+    Seed,
+    WithSimNode,
+    bench_options,
+)
 from rigctl.errors import RigctlError
 
 if TYPE_CHECKING:
     from rigctl.procedure.runner import RunProgress, RunResult
-    from rigctl.rig.base import RigBackend
-
-_FAULT_HELP = (
-    "Inject a fault into the simulated bench (repeatable). SPEC is KIND[:KEY=VALUE,...]; times "
-    "in s of DAQ time since arming. The kinds and their keys are listed above."
-)
-
+    from rigctl.rig.config import RigConfig
 
 #: longest procedure-name part of a run file name (file systems allow 255 bytes in all)
 _NAME_MAX = 80
@@ -74,70 +82,40 @@ def run(
             "--out", help="Directory for the run file <UTC timestamp>-<procedure name>.mcap."
         ),
     ] = Path("runs"),
-    realtime: Annotated[
-        bool,
-        typer.Option(
-            "--realtime",
-            help="Pace the simulated bench to the wall clock (default: as fast as it computes).",
-        ),
-    ] = False,
-    seed: Annotated[
-        int | None,
-        typer.Option(
-            "--seed", min=0, help="Seed of the simulated bench's noise (default: the rig file's)."
-        ),
-    ] = None,
-    faults: Annotated[
-        list[str] | None, typer.Option("--fault", metavar="SPEC", help=_FAULT_HELP)
-    ] = None,
+    realtime: Realtime = False,
+    seed: Seed = None,
+    faults: Faults = None,
     charge_record: Annotated[
         Path | None,
         typer.Option(
             "--charge-record",
             help="Gas-charge record (JSON from `rigctl checklist gas-charge`), stored whole in "
-            "the run's metadata (record 'gas_charge') and attached; its model_overrides must "
-            "name model parameters with physical values. It documents the strut: the simulated "
-            "bench keeps the rig file's sim.truth parameters.",
+            "the run's metadata (record 'gas_charge', with each charge value and whether it "
+            "is the record's or the rig file's nominal one) and attached; its model_overrides "
+            "must name model parameters with physical values, and it must be complete. It "
+            "documents the strut: the simulated bench keeps the rig file's sim.truth "
+            "parameters.",
         ),
     ] = None,
+    allow_incomplete_charge: Annotated[
+        bool,
+        typer.Option(
+            "--allow-incomplete-charge",
+            help="Accept a gas-charge record that is not complete (the charge stopped "
+            "halfway): the run records which charge values the record gives and which are the "
+            "rig file's nominal ones.",
+        ),
+    ] = False,
     backend_name: Annotated[
-        str,
-        typer.Option(
-            "--backend", help="Bench backend: sim (simulated bench) or can (CAN gateway)."
-        ),
+        str, typer.Option("--backend", help=f"Bench backend: {BACKENDS_HELP}")
     ] = "sim",
-    interface: Annotated[
-        str | None,
-        typer.Option(
-            "--interface",
-            help="CAN: python-can interface (socketcan, virtual, ...). Default: rig file.",
-        ),
-    ] = None,
-    channel: Annotated[
-        str | None,
-        typer.Option(
-            "--channel", help="CAN: channel (can0, a virtual bus name). Default: rig file."
-        ),
-    ] = None,
-    bitrate: Annotated[
-        int | None,
-        typer.Option("--bitrate", help="CAN: nominal bitrate in bit/s. Default: rig file."),
-    ] = None,
-    fd: Annotated[
-        bool | None,
-        typer.Option("--fd/--no-fd", help="CAN: use CAN FD frames. Default: rig file."),
-    ] = None,
-    with_sim_node: Annotated[
-        bool,
-        typer.Option(
-            "--with-sim-node",
-            help="CAN: run the simulated bench as a CAN node in this process (virtual bus).",
-        ),
-    ] = False,
-    log_frames: Annotated[
-        bool,
-        typer.Option("--log-frames", help="CAN: also record every raw frame in the MCAP file."),
-    ] = False,
+    interface: Interface = None,
+    channel: Channel = None,
+    bitrate: Bitrate = None,
+    fd: Fd = None,
+    with_sim_node: WithSimNode = False,
+    log_frames: LogFrames = False,
+    backend_settings: BackendSettings = None,
     no_progress: Annotated[
         bool, typer.Option("--no-progress", help="Do not show the live progress display.")
     ] = False,
@@ -176,9 +154,9 @@ def run(
         model_available,
         require_within_envelope,
     )
-    from rigctl.procedure.runner import RunResult, charge_record_text, run_plan
+    from rigctl.procedure.runner import RunResult, run_plan
     from rigctl.recording import RunWriter
-    from rigctl.rig import backend_class
+    from rigctl.rig import open_backend
     from rigctl.rig.config import load_rig
 
     # --- everything that can be wrong with the input, before anything moves ----------------
@@ -187,49 +165,21 @@ def run(
     plan = build_plan(proc, rig)
     charge_text = None
     if charge_record is not None:
-        charge_text = charge_record_text(str(charge_record))
-        _check_overrides(charge_text, charge_record, rig)
-    can_opts = {
-        "--interface": interface,
-        "--channel": channel,
-        "--bitrate": bitrate,
-        "--fd": fd,
-        "--with-sim-node": with_sim_node or None,
-        "--log-frames": log_frames or None,
-    }
-    from rigctl.errors import ConfigError
-    from rigctl.rig import BACKENDS
-
-    if backend_name not in BACKENDS:
-        raise ConfigError(
-            "unknown backend", field="--backend", value=backend_name, allowed=" | ".join(BACKENDS)
-        )
-    if backend_name != "can":
-        given = [k for k, v in can_opts.items() if v is not None]
-        if given:
-            raise ConfigError(
-                f"{', '.join(given)}: CAN options, they apply only to --backend can",
-                field="--backend",
-                value=backend_name,
-            )
+        charge_text = _read_charge(charge_record, rig, allow_incomplete=allow_incomplete_charge)
+    options = bench_options(
+        seed=seed,
+        realtime=realtime,
+        faults=faults,
+        interface=interface,
+        channel=channel,
+        bitrate=bitrate,
+        fd=fd,
+        with_sim_node=with_sim_node,
+        log_frames=log_frames,
+        settings=backend_settings,
+    )
+    backend = open_backend(backend_name, rig, options)
     _check_out_dir(out)
-    cls = backend_class(backend_name)
-    fault_specs = tuple(faults or ())
-    backend: RigBackend
-    if backend_name == "sim":
-        backend = cls(rig, seed=seed, realtime=realtime, faults=fault_specs)  # type: ignore[call-arg]
-    else:
-        backend = cls(  # type: ignore[call-arg]
-            rig,
-            interface=interface or rig.can.interface,
-            channel=channel or rig.can.channel,
-            bitrate=bitrate,
-            fd=fd,
-            with_sim_node=with_sim_node,
-            log_frames=log_frames,
-            seed=seed,
-            faults=fault_specs,
-        )
     with err_console.status("checking the plan against the rig's envelope and limits"):
         require_within_envelope(plan, rig, predict_peaks=model_available())
 
@@ -292,25 +242,40 @@ def _check_out_dir(out: Path) -> None:
         raise _out_error(out, f"cannot create it: {parent} is not writable")
 
 
-def _check_overrides(text: str, path: Path, rig: object) -> None:
-    """The record's model_overrides must name real parameters with physical values."""
-    import json
-
+def _read_charge(path: Path, rig: RigConfig, *, allow_incomplete: bool) -> str:
+    """The gas-charge record's text, once it is known to be a record whose model_overrides
+    name real parameters with physical values, and complete (or accepted incomplete)."""
+    from rigctl._charge_record import override_rejected, read
     from rigctl.errors import ChecklistError, ParameterError
 
-    overrides = json.loads(text).get("model_overrides") or {}
-    if not overrides:
-        return
-    try:
-        rig.model.replace(overrides)  # type: ignore[attr-defined]
-    except ParameterError as exc:
-        raise ChecklistError(
-            f"gas-charge record: {exc.message}",
-            file=path,
-            field=f"model_overrides.{exc.field}" if exc.field else "model_overrides",
-            value=exc.value,
-            allowed=exc.allowed,
-        ) from None
+    charge = read(path)
+    if charge.model_overrides:
+        try:
+            rig.model.replace(charge.model_overrides)
+        except ParameterError as exc:
+            raise override_rejected(charge, exc) from None
+    missing = charge.incomplete()
+    if missing is not None:
+        if not allow_incomplete:
+            raise ChecklistError(
+                f"the gas-charge record is not complete: {missing}",
+                file=path,
+                field="status",
+                hint="finish the charge (rigctl checklist gas-charge --resume "
+                f"{path}), or give --allow-incomplete-charge to run with what it has",
+            )
+        from rich.markup import escape
+
+        given = ", ".join(charge.model_overrides) or "none"
+        err_console.print(
+            f"[bold yellow]warning:[/] gas-charge record not complete ({escape(missing)}); "
+            "accepted with --allow-incomplete-charge. Charge values from the record: "
+            f"{escape(given)}; the others are the rig file's nominal ones (all recorded in the "
+            "run's 'gas_charge' metadata).",
+            highlight=False,
+            markup=True,
+        )
+    return charge.text
 
 
 #: shortest time between two updates of the live display [s]

@@ -32,7 +32,6 @@ velocity beyond the limit shows within 5 ms).
 
 from __future__ import annotations
 
-import json
 import math
 import platform
 import signal
@@ -48,6 +47,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from rigctl import __version__
+from rigctl._charge_record import CHARGE_PARAMETERS
+from rigctl._charge_record import parse as parse_charge_record
 from rigctl.errors import LimitExceeded, RigctlError, RigError, RunAborted
 from rigctl.procedure._plan import Plan, PlanSegment
 from rigctl.recording.schema import PRESSURE_FIELDS
@@ -364,6 +365,29 @@ def _strings(mapping: Mapping[str, Any]) -> dict[str, str]:
     return {str(k): v if isinstance(v, str) else repr(v) for k, v in mapping.items()}
 
 
+def charge_metadata(text: str, rig: RigConfig) -> dict[str, str]:
+    """The run's ``gas_charge`` record: the record whole (``json``), whether it is complete
+    (``status``, ``complete``, ``incomplete`` saying what it lacks), and each charge value the
+    run stands for with its source: ``NAME`` (SI, repr) and ``NAME.source``, the record's
+    ``model_overrides`` or, for what the record does not give, the rig file's nominal model."""
+    charge = parse_charge_record(text, "gas-charge record")
+    out = {
+        "json": text,
+        "status": charge.status or "not stated",
+        "complete": str(charge.complete).lower(),
+        "incomplete": charge.incomplete() or "",
+    }
+    names = [*CHARGE_PARAMETERS, *(n for n in charge.model_overrides if n not in CHARGE_PARAMETERS)]
+    for name in names:
+        if name in charge.model_overrides:
+            out[name] = repr(charge.model_overrides[name])
+            out[f"{name}.source"] = "gas-charge record (model_overrides)"
+        else:
+            out[name] = repr(float(getattr(rig.model, name)))
+            out[f"{name}.source"] = "rig file (nominal; not in the gas-charge record)"
+    return out
+
+
 def run_metadata(
     plan: Plan,
     backend: RigBackend,
@@ -419,7 +443,7 @@ def run_metadata(
     if backend.name == "sim":
         records["sim_truth"] = {name: repr(value) for name, value, _ in rig.sim_truth.items()}
     if charge_record is not None:
-        records["gas_charge"] = {"json": charge_record}
+        records["gas_charge"] = charge_metadata(charge_record, rig)
     for name, data in (extra or {}).items():
         records[name] = dict(data)
     return records
@@ -443,7 +467,8 @@ def run_plan(
     """Execute ``plan`` on the open ``backend``, recording to ``writer`` (see the module doc).
 
     ``charge_record`` is the gas-charge record's JSON text (stored whole, metadata
-    ``gas_charge``/``json``); ``metadata`` adds records; ``path`` is only reported back.
+    ``gas_charge``/``json``, with the charge values it gives: ``charge_metadata``);
+    ``metadata`` adds records; ``path`` is only reported back.
     ``result``: a ``RunResult`` to fill in (so that a caller still has the facts of a run that
     ended in an exception).
     Returns the ``RunResult`` of a completed run; raises ``LimitExceeded``, ``RigError`` or
@@ -811,41 +836,3 @@ class _Loop:
                         "data": {},
                     }
                 )
-
-
-def charge_record_text(path: str) -> str:
-    """Read a gas-charge record (JSON from ``rigctl checklist gas-charge``) and check it is a
-    JSON object whose ``model_overrides``, if present, maps names to numbers."""
-    from pathlib import Path
-
-    from rigctl.errors import ChecklistError
-
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ChecklistError("gas-charge record not found", file=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ChecklistError(f"cannot read the gas-charge record: {exc}", file=p) from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ChecklistError(
-            f"the gas-charge record is not valid JSON: {exc.msg}", file=p, line=exc.lineno
-        ) from None
-    if not isinstance(data, dict):
-        raise ChecklistError(
-            "the gas-charge record must be a JSON object", file=p, value=type(data).__name__
-        )
-    overrides = data.get("model_overrides", {})
-    if not isinstance(overrides, dict) or not all(
-        isinstance(k, str) and isinstance(v, int | float) and not isinstance(v, bool)
-        for k, v in overrides.items()
-    ):
-        raise ChecklistError(
-            "model_overrides must map parameter names to numbers",
-            file=p,
-            field="model_overrides",
-            value=overrides if not isinstance(overrides, dict) else None,
-        )
-    return text

@@ -251,7 +251,7 @@ def test_resume_of_something_else_is_an_error(tmp_path: Path):
     result = run_inprocess("checklist", "gas-charge", "--resume", bad)
     assert result.returncode == 2
     assert f"{bad}:3" in result.stderr
-    assert "not a JSON record" in result.stderr
+    assert "not valid JSON" in result.stderr
     other = tmp_path / "other.json"
     other.write_text('{"format": "something"}', encoding="utf-8")
     result = run_inprocess("checklist", "gas-charge", "--resume", other)
