@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    ?= demo_out
-LINT   := rigctl tests $(wildcard benchmarks analysis)
+LINT   := rigctl tests $(wildcard benchmarks analysis examples)
 
 .PHONY: demo test lint typecheck venv clean
 
