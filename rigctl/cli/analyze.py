@@ -76,12 +76,9 @@ def _option_error(exc: AnalysisError) -> AnalysisError:
 def _read_charge(path: Path | None) -> tuple[str | None, str]:
     if path is None:
         return None, ""
-    try:
-        return path.read_text(encoding="utf-8"), str(path)
-    except OSError as exc:
-        raise AnalysisError(
-            f"cannot read the gas-charge record: {exc.strerror}", file=path
-        ) from None
+    from rigctl._charge_record import read_text
+
+    return read_text(path), str(path)
 
 
 def _analyse_with_progress(run: Path, options: Any) -> Analysis:
