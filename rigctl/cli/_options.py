@@ -28,7 +28,10 @@ BACKENDS_HELP = (
 Seed = Annotated[
     int | None,
     typer.Option(
-        "--seed", min=0, help="Seed of the simulated bench's noise (default: the rig file's)."
+        "--seed",
+        min=0,
+        metavar="N",
+        help="Seed of the simulated bench's noise (default: the rig file's).",
     ),
 ]
 Realtime = Annotated[
