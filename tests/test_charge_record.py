@@ -147,7 +147,7 @@ def test_one_reading_of_the_record_for_the_run_and_the_analysis(
 ):
     """The same bad record is the same error (ChecklistError, exit 2) whether the run or the
     analysis reads it."""
-    from rigctl.analysis.comparison import model_setup
+    from rigctl.analysis.model_comparison import model_setup
 
     path = tmp_path / "charge.json"
     path.write_text(json.dumps(record))
