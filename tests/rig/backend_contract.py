@@ -10,6 +10,10 @@ fixture: a callable returning a *new, unopened* backend for the packaged prototy
                 return MyRig(load_rig(), ...)
             return make
 
+A backend from another package is tested the same way, made through the registry that finds
+it by its entry point (``open_backend("mybench", load_rig(), BackendOptions(...))``; see
+``docs/backends.md`` and ``tests/rig/test_example_backend.py``).
+
 The suite only uses the public interface, with short segments (a few hundred ms of DAQ time),
 so it runs in seconds against the simulated bench and against the CAN backend on a virtual bus.
 """
