@@ -98,6 +98,7 @@ class ExampleRig(RigBackend):
         self._queue: deque[TrajectorySegment] = deque()
         self._running: _Running | None = None
         self._hold = 0.0  # the setpoint when no segment runs
+        self._last_setpoint = 0.0  # the newest setpoint the controller was given
         self._cvv = 0.0
         self._open1, self._open2 = True, False
         self._events: list[RigEvent] = []
@@ -135,7 +136,7 @@ class ExampleRig(RigBackend):
             raise RigError("the example bench was closed; make a new one")
         if self._state == "new":
             self.controller.connect()
-            self._hold = self.controller.position_m
+            self._hold = self._last_setpoint = self.controller.position_m
             self._state = "open"
 
     def arm(self) -> None:
@@ -158,7 +159,7 @@ class ExampleRig(RigBackend):
             return  # never opened, already safe, or closed: nothing moves
         self._queue.clear()
         if self._running is not None:
-            self._hold = float(self._running.profile.position(self._since(self._running)))
+            self._hold = self._last_setpoint  # held where the setpoint is, not at the target
             self._event(
                 "segment_end",
                 f"segment {self._running.segment.index} cut short by the safe state",
@@ -199,7 +200,10 @@ class ExampleRig(RigBackend):
             k = self._k + i
             self._advance_segments(k)
             run = self._running
-            setpoint[i] = self._hold if run is None else run.profile.position(self._since(run, k))
+            if run is None:
+                setpoint[i] = self._hold
+            else:
+                setpoint[i] = run.profile.position(np.asarray(self._since(run, k)))
             block["cvv_current"][i] = self._cvv
             block["valve1"][i] = 0 if self._open1 else 1  # valve 1: energised = closed
             block["valve2"][i] = 1 if self._open2 else 0  # valve 2: energised = open
@@ -207,6 +211,7 @@ class ExampleRig(RigBackend):
         block["daq_time_ns"] = ks * self._period[0] // self._period[1]
         block["seq"] = (ks & 0xFFFFFFFF).astype(np.uint32)
         block["setpoint"] = setpoint
+        self._last_setpoint = float(setpoint[-1])
         block["displacement"], block["force"] = self.controller.play(setpoint)
         self._k += n
         events, self._events = self._events, []
@@ -239,9 +244,9 @@ class ExampleRig(RigBackend):
             _, action = run.actions.pop(0)
             self._cvv, self._open1, self._open2 = action.cvv_current_A, action.valve1, action.valve2
 
-    def _since(self, run: _Running, k: int | None = None) -> float:
-        """Time since the segment started [s] (at sample ``k``, or at the next sample)."""
-        return ((self._k if k is None else k) - run.start_k) / self.rate
+    def _since(self, run: _Running, k: int) -> float:
+        """Time since the segment started at sample ``k`` [s]."""
+        return (k - run.start_k) / self.rate
 
     def _event(self, kind: str, message: str, *, k: int | None = None, **data: object) -> None:
         at = self._k if k is None else k
