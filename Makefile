@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    ?= demo_out
-LINT   := rigctl tests $(wildcard benchmarks analysis)
+LINT   := rigctl tests $(wildcard benchmarks analysis examples)
 
 # pytest workers: one per core (-n auto; on 2 cores that is -n 2). The real-time CAN tests
 # keep 100 ms watchdogs, which more workers than cores would starve. WORKERS=0: no workers.
