@@ -90,6 +90,15 @@ class RecordingError(RigctlError):
     """An MCAP run file cannot be written, read or recovered."""
 
 
+class StorageError(RecordingError):
+    """The run file could not be written during a run (disk full, folder removed, I/O error).
+
+    A bench failure like any other: the bench was made safe and the file finished as far as
+    the storage allowed."""
+
+    exit_code: ClassVar[int] = 3
+
+
 class AnalysisError(RigctlError):
     """A run cannot be analysed as asked (missing channel, no usable region, ...)."""
 

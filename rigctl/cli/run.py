@@ -15,11 +15,14 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from rigctl.cli import console, err_console
-from rigctl.errors import RigctlError
+from rigctl.errors import RigctlError, RunAborted
 
 if TYPE_CHECKING:
+    from rigctl.procedure._plan import Plan
     from rigctl.procedure.runner import RunProgress, RunResult
+    from rigctl.recording import RunWriter
     from rigctl.rig.base import RigBackend
+    from rigctl.rig.config import RigConfig
 
 _FAULT_HELP = (
     "Inject a fault into the simulated bench (repeatable). SPEC is KIND[:KEY=VALUE,...]; times "
@@ -46,15 +49,35 @@ def _file_name(name: str, when: datetime) -> str:
     return f"{when.strftime('%Y%m%dT%H%M%SZ')}-{safe}.mcap"
 
 
-def _run_path(out: Path, name: str, when: datetime) -> Path:
-    """A new file in ``out``: a second run of the same procedure within the same second gets
-    ``-2``, ``-3``, ... rather than being refused (a recorded run is never overwritten)."""
-    path = out / _file_name(name, when)
-    n = 2
-    while path.exists():
-        path = out / f"{_file_name(name, when).removesuffix('.mcap')}-{n}.mcap"
-        n += 1
-    return path
+#: how many names ``_start_writer`` tries before giving up (each taken by another run)
+_NAME_TRIES = 1000
+
+
+def _run_path(out: Path, name: str, when: datetime, n: int = 1) -> Path:
+    """The ``n``-th candidate for a new file in ``out``: ``<time>-<name>.mcap``, then
+    ``-2``, ``-3``, ... for other runs of the same procedure within the same second."""
+    base = _file_name(name, when)
+    return out / (base if n == 1 else f"{base.removesuffix('.mcap')}-{n}.mcap")
+
+
+def _start_writer(out: Path, name: str, when: datetime) -> RunWriter:
+    """Create this run's file: the first free candidate name, taken atomically (the file is
+    created exclusively, so two runs started in the same second into one folder never get
+    one name, nor does either report the other's file)."""
+    from rigctl.recording import RunWriter
+
+    for n in range(1, _NAME_TRIES + 1):
+        writer = RunWriter(_run_path(out, name, when, n))
+        if writer.path.exists():
+            continue
+        try:
+            writer.start()
+        except RigctlError:
+            if writer.state == "new" and writer.path.exists():
+                continue  # another run took the name between the look and the creation
+            raise
+        return writer
+    raise _out_error(out, f"{_NAME_TRIES} runs of {name!r} in one second")
 
 
 def run(
@@ -176,8 +199,7 @@ def run(
         model_available,
         require_within_envelope,
     )
-    from rigctl.procedure.runner import RunResult, charge_record_text, run_plan
-    from rigctl.recording import RunWriter
+    from rigctl.procedure.runner import RunResult, SignalGuard, charge_record_text, run_plan
     from rigctl.rig import backend_class
     from rigctl.rig.config import load_rig
 
@@ -237,13 +259,20 @@ def run(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise _out_error(out, exc.strerror or str(exc)) from None
-    path = _run_path(out, plan.name, datetime.now(UTC))
-    writer = RunWriter(path)
-    result = RunResult(str(path), 0, 0.0, 0, len(plan))
+    _check_free_space(out, plan, rig, charge_text)
+    result = RunResult(None, 0, 0.0, 0, len(plan))
     display = _Display(plan.duration_s, enabled=not no_progress)
     error: RigctlError | None = None
-    with backend:
-        try:
+    writer: RunWriter | None = None
+    # from here to the exit any number of SIGINT/SIGTERM/SIGHUP, at any moment, end the run
+    # the orderly way (safe state, file finished) and the command with exit 130; the handlers
+    # stay until the process ends, so a late signal cannot kill it after the file is done
+    guard = SignalGuard()
+    guard.install()
+    try:
+        with backend:
+            writer = _start_writer(out, plan.name, datetime.now(UTC))
+            result.path = str(writer.path)
             with display:
                 run_plan(
                     plan,
@@ -252,14 +281,50 @@ def run(
                     progress=display.update,
                     seed=getattr(backend, "seed", seed),
                     charge_record=charge_text,
-                    path=str(path),
+                    path=str(writer.path),
                     result=result,
+                    signal_guard=guard,
                 )
-        except RigctlError as exc:
-            error = exc
-    _summary(result, path, error)
+    except RigctlError as exc:
+        error = exc
+    _summary(result, writer, error)
+    if guard.interrupted and not isinstance(error, RunAborted):
+        error = RunAborted(
+            guard.reason() + " after the run"
+            if error is None
+            else f"{guard.reason()}; the run had ended: {error.message}"
+        )
     if error is not None:
         raise error
+
+
+def _check_free_space(out: Path, plan: Plan, rig: RigConfig, charge_text: str | None) -> None:
+    """Refuse a run whose file would not fit in ``out`` (``predicted_file_bytes``), before
+    anything moves."""
+    import shutil
+
+    from rigctl.errors import ConfigError
+    from rigctl.procedure.runner import DEFAULT_SETTLE_S
+    from rigctl.recording import predicted_file_bytes
+
+    # the plan, the settle after the safe state, and a second of position reading at the start
+    seconds = plan.duration_s + DEFAULT_SETTLE_S + 1.0
+    samples = round(seconds * rig.daq_rate_hz)
+    other = len(plan.source_text) + len(rig.source_text) + 2 * len(charge_text or "") + 16_384
+    need = predicted_file_bytes(samples, other_bytes=other, rate_hz=rig.daq_rate_hz)
+    try:
+        free = shutil.disk_usage(out).free
+    except OSError as exc:
+        raise _out_error(out, exc.strerror or str(exc)) from None
+    if free < need:
+        raise ConfigError(
+            f"not enough free space for the run file: {free / 1e6:.1f} MB free, the run needs "
+            f"up to {need / 1e6:.1f} MB ({seconds:.0f} s at {rig.daq_rate_hz:g} Hz, "
+            f"{samples} samples)",
+            file=out,
+            field="--out",
+            hint="free space on that disk, or choose another --out folder",
+        )
 
 
 def _out_error(out: Path, why: str) -> RigctlError:
@@ -400,7 +465,7 @@ class _Display:
         )
 
 
-def _summary(result: RunResult, path: Path, error: RigctlError | None) -> None:
+def _summary(result: RunResult, writer: RunWriter | None, error: RigctlError | None) -> None:
     import math
 
     def kn(v: float) -> str:
@@ -411,20 +476,26 @@ def _summary(result: RunResult, path: Path, error: RigctlError | None) -> None:
 
     status = "[bold green]completed[/]" if error is None else "[bold red]aborted[/]"
     n_warn = sum(1 for e in result.events if e.get("severity") in ("warning", "error"))
+    # this run's own file, and only if something of it is on the disk
+    path = None if writer is None else writer.final_path
     lines = [
-        f"run {status}: {path}" if path.exists() else f"run {status}: no file written",
+        f"run {status}: {path}" if path is not None else f"run {status}: no file written",
         f"  duration {result.duration_s:.2f} s, {result.samples} samples"
         + (f" ({result.lost_samples} lost)" if result.lost_samples else ""),
         f"  segments {result.segments_done}/{result.segments_total}, "
         f"{len(result.events)} events ({n_warn} warnings or errors)",
         f"  peak force {kn(result.peak_force_N)}, peak pressure {mpa(result.peak_pressure_Pa)}",
     ]
-    if error is not None and path.exists():
+    if writer is not None and writer.outcome and (error is not None or writer.outcome_text):
         # the reason follows as the error line; say what became of the recording
-        lines.append(
-            "  the file is finished and readable: everything recorded up to the safe state is "
-            "in it (rigctl inspect, rigctl analyze)"
-        )
+        text = writer.outcome_text
+        if writer.outcome == "complete":
+            if error is None:
+                text = ""
+            else:
+                text += " (rigctl inspect, rigctl analyze)"
+        if text:
+            lines.append(f"  {text}")
     target = console if error is None else err_console
     target.print("\n".join(lines), highlight=False)
 

@@ -14,11 +14,16 @@ that has not been started. In order it
 4. ends when the bench reports the end of the last segment.
 
 Any way out other than the normal end (a limit, a bench fault, a lost link, Ctrl-C or SIGTERM,
-an exception anywhere) puts the bench in its safe state, records the reason as an event,
-finishes the file properly and raises a domain error (``LimitExceeded``, ``RigError``,
-``RunAborted``) carrying the reason; the normal end also leaves the bench in its safe state.
-While the file is being finished, further SIGINT/SIGTERM are deferred, so a second Ctrl-C cannot
-corrupt it. Samples already written are never dropped: the writer is finished on every path.
+a storage failure, an exception anywhere) puts the bench in its safe state, records the reason
+as an event, finishes the file properly and raises a domain error (``LimitExceeded``,
+``RigError``, ``RunAborted``, ``StorageError``) carrying the reason; the normal end also leaves
+the bench in its safe state. While the file is being finished, further SIGINT/SIGTERM/SIGHUP
+are only counted, so a second Ctrl-C cannot corrupt it; a caller that passes its own
+``signal_guard`` (the CLI) keeps them counted until the process ends. Samples already written
+are never dropped: the writer is finished on every path. A storage failure (disk full, the
+file or its folder removed) is a bench failure like any other: the writer raises
+``StorageError`` once, the bench goes safe, and the writer's ``outcome`` after finishing says
+what the storage took (a run that completed but could not be written whole is not "ok").
 
 A bench event with severity ``error`` is a bench fault and aborts the run. Injected faults of the
 simulated bench are ``warning`` events: the run goes on, and what they cause (a limit tripped by
@@ -48,7 +53,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from rigctl import __version__
-from rigctl.errors import LimitExceeded, RigctlError, RigError, RunAborted
+from rigctl.errors import LimitExceeded, RigctlError, RigError, RunAborted, StorageError
 from rigctl.procedure._plan import Plan, PlanSegment
 from rigctl.recording.schema import PRESSURE_FIELDS
 from rigctl.rig.base import RigBackend, RigEvent, TelemetryBlock, TrajectorySegment
@@ -274,9 +279,10 @@ _GUARDED_SIGNALS = tuple(
 )
 
 
-class _SignalGuard:
+class SignalGuard:
     """SIGINT/SIGTERM/SIGHUP become a flag the run loop checks; while finishing they are
-    deferred."""
+    deferred. ``install`` it for as long as any number of signals, at any moment, must end
+    in the orderly way (the CLI holds one until it exits)."""
 
     def __init__(self) -> None:
         self.signals: list[int] = []
@@ -439,13 +445,16 @@ def run_plan(
     poll_s: float = DEFAULT_POLL_S,
     settle_s: float = DEFAULT_SETTLE_S,
     result: RunResult | None = None,
+    signal_guard: SignalGuard | None = None,
 ) -> RunResult:
     """Execute ``plan`` on the open ``backend``, recording to ``writer`` (see the module doc).
 
     ``charge_record`` is the gas-charge record's JSON text (stored whole, metadata
     ``gas_charge``/``json``); ``metadata`` adds records; ``path`` is only reported back.
     ``result``: a ``RunResult`` to fill in (so that a caller still has the facts of a run that
-    ended in an exception).
+    ended in an exception). ``signal_guard``: an installed ``SignalGuard`` the caller keeps
+    (signals before and after the run are then the caller's); by default the run installs its
+    own and restores the previous handlers when the file is finished.
     Returns the ``RunResult`` of a completed run; raises ``LimitExceeded``, ``RigError`` or
     ``RunAborted`` (after finishing the file) otherwise.
     """
@@ -455,10 +464,12 @@ def run_plan(
     monitor = LimitMonitor(rig.limits, rig.daq_rate_hz)
     if result is None:
         result = RunResult(path, 0, 0.0, 0, len(segments))
-    guard = _SignalGuard()
+    own_guard = signal_guard is None
+    guard = SignalGuard() if signal_guard is None else signal_guard
     run = _Loop(plan, backend, writer, monitor, result, by_index, progress)
     error: RigctlError | None = None
-    guard.install()
+    if own_guard:
+        guard.install()
     try:
         if getattr(writer, "state", "new") == "new":
             writer.start()
@@ -482,6 +493,9 @@ def run_plan(
     except _Abort as abort:
         error = abort.error
         run.record_abort(abort.kind, str(error), abort.daq_time_ns, abort.data)
+    except StorageError as exc:
+        error = exc
+        run.record_abort("fault", exc.message, None, {"source": "storage"})
     except RigctlError as exc:
         error = exc
         run.record_abort("", f"{type(exc).__name__}: {exc}", None)
@@ -504,7 +518,15 @@ def run_plan(
                 closed = "normally" if error is None else f"run aborted: {error.message}"
                 writer.finish(closed=closed[:500])
             finally:
-                guard.restore()
+                if own_guard:
+                    guard.restore()
+    outcome = getattr(writer, "outcome", "complete")
+    if error is None and outcome not in ("", "complete"):
+        # the bench did its part, the storage did not: not a completed run
+        error = StorageError(
+            f"the run file could not be written whole: {getattr(writer, 'outcome_text', '')}",
+            file=path,
+        )
     if error is not None:
         result.aborted = str(error.message)
         raise error
@@ -550,10 +572,11 @@ class _Loop:
         self.safe = False
         self.link_ok = True
         self.last_seq: int | None = None
+        self.storage_error: StorageError | None = None
 
     # --- the loop ----------------------------------------------------------------------------
 
-    def loop(self, guard: _SignalGuard, watchdog_s: float, poll_s: float) -> None:
+    def loop(self, guard: SignalGuard, watchdog_s: float, poll_s: float) -> None:
         segs = self.plan.segments
         self.backend.arm()
         self.armed = True
@@ -595,7 +618,7 @@ class _Loop:
             if guard.interrupted:
                 raise _Abort(RunAborted(guard.reason()), "abort")
 
-    def _check_start_position(self, guard: _SignalGuard, watchdog_s: float, poll_s: float) -> None:
+    def _check_start_position(self, guard: SignalGuard, watchdog_s: float, poll_s: float) -> None:
         """Refuse to start a plan from a position the actuator is not at.
 
         The plan (durations, predicted forces and pressures) was made from the procedure's
@@ -635,10 +658,10 @@ class _Loop:
         """Write one block, then act on what it says."""
         samples = block.samples
         if samples.size:
-            self.writer.write_samples(samples, block.host_time_ns)
+            self._write(self.writer.write_samples, samples, block.host_time_ns)
             frames = getattr(block, "frames", None)
             if frames and hasattr(self.writer, "write_frames"):
-                self.writer.write_frames(frames)
+                self._write(self.writer.write_frames, frames)
             self.result.samples += int(samples.size)
             t = samples["daq_time_ns"]
             if self.first_ns is None:
@@ -648,7 +671,7 @@ class _Loop:
             self.result.duration_s = (self.last_ns - self.first_ns) * 1e-9
             self._count_lost(samples["seq"])
         elif block.frames and hasattr(self.writer, "write_frames"):
-            self.writer.write_frames(block.frames)
+            self._write(self.writer.write_frames, block.frames)
         fault: RigEvent | None = None
         for e in block.events:
             self._write_event(_event_dict(e))
@@ -663,6 +686,9 @@ class _Loop:
             self.progress(self._snapshot())
         if not check:
             return
+        if self.storage_error is not None:
+            error, self.storage_error = self.storage_error, None
+            raise _Abort(error, "fault", self.last_ns, {"source": "storage"})
         if violation is not None:
             raise _Abort(
                 # the value is in the message with its unit (the SI figure is in the
@@ -692,9 +718,18 @@ class _Loop:
         self.result.lost_samples += max(lost, 0)
         self.last_seq = last
 
+    def _write(self, method: Callable[..., None], *args: Any) -> None:
+        """A write whose storage failure is acted on after the whole block is recorded (the
+        writer keeps what it was given in memory), so a block's events are not lost with it."""
+        try:
+            method(*args)
+        except StorageError as exc:
+            if self.storage_error is None:
+                self.storage_error = exc
+
     def _write_event(self, event: dict[str, Any]) -> None:
-        self.writer.write_event(event)
         self.result.events.append(event)
+        self._write(self.writer.write_event, event)
 
     def _segment_marker(self, e: RigEvent) -> None:
         index = int(e.data.get("index", -1))
@@ -708,7 +743,7 @@ class _Loop:
         }
         if phase == "end":
             record["completed"] = bool(e.data.get("completed", True))
-        self.writer.write_segment(record)
+        self._write(self.writer.write_segment, record)
         if phase == "start":
             self.started.add(index)
             self.current = seg

@@ -118,6 +118,10 @@ def encode_message_index(channel_id: int, times: np.ndarray, offsets: np.ndarray
     return RECORD_PREFIX.pack(Opcode.MESSAGE_INDEX, len(body)) + body
 
 
+#: what ``McapSink.mark`` returns: committed bytes, index counts, message counts and times
+SinkMark = tuple[int, int, int, int, dict[int, int], int | None, int | None]
+
+
 class McapSink:
     """Writes one MCAP file record by record and keeps what its summary section needs.
 
@@ -130,6 +134,9 @@ class McapSink:
     def __init__(self, stream: BinaryIO) -> None:
         self._stream = stream
         self._pos = 0
+        #: end of the last complete record group (the last ``flush``): what ``rollback``
+        #: returns to after a failed write
+        self.committed = 0
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.chunk_indexes: list[ChunkIndex] = []
@@ -147,12 +154,49 @@ class McapSink:
 
     def _write(self, data: bytes | bytearray | memoryview) -> int:
         offset = self._pos
-        self._stream.write(data)
+        view = memoryview(data).cast("B")
+        while view:  # an unbuffered stream may take part of a write (a nearly full disk)
+            n = self._stream.write(view)
+            if n is None or n >= len(view):
+                break
+            view = view[n:]
         self._pos += len(data)
         return offset
 
     def flush(self) -> None:
         self._stream.flush()
+        self.committed = self._pos
+
+    def mark(self) -> SinkMark:
+        """The file's committed state, to return to with ``reset``."""
+        return (
+            self.committed,
+            len(self.chunk_indexes),
+            len(self.attachment_indexes),
+            len(self.metadata_indexes),
+            dict(self.message_counts),
+            self.message_start_time,
+            self.message_end_time,
+        )
+
+    def reset(self, mark: SinkMark) -> None:
+        """Forget everything written after ``mark`` and cut the file back to it."""
+        committed, chunks, attachments, metadata, counts, start, end = mark
+        del self.chunk_indexes[chunks:]
+        del self.attachment_indexes[attachments:]
+        del self.metadata_indexes[metadata:]
+        self.message_counts = defaultdict(int, counts)
+        self.message_start_time, self.message_end_time = start, end
+        self.committed = committed
+        self.rollback()
+
+    def rollback(self) -> None:
+        """Cut the file back to the end of the last complete record group, so that a write
+        that failed half-way (disk full) leaves no partial record; ``OSError`` if even that
+        is impossible."""
+        self._stream.truncate(self.committed)
+        self._stream.seek(self.committed)
+        self._pos = self.committed
 
     def start(self, profile: str, library: str) -> None:
         self._write(MAGIC)
@@ -165,8 +209,8 @@ class McapSink:
         """Write a schema; ids are assigned 1, 2, ... unless given (recovery keeps them)."""
         schema_id = len(self.schemas) + 1 if schema_id is None else schema_id
         schema = Schema(id=schema_id, name=name, encoding=encoding, data=data)
-        self.schemas[schema.id] = schema
         self._write(encode_record(schema))
+        self.schemas[schema.id] = schema
         return schema.id
 
     def add_channel(
@@ -185,8 +229,8 @@ class McapSink:
             schema_id=schema_id,
             metadata=dict(metadata),
         )
-        self.channels[channel.id] = channel
         self._write(encode_record(channel))
+        self.channels[channel.id] = channel
         return channel.id
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
@@ -252,7 +296,10 @@ class McapSink:
             offsets[channel_id] = self._write(
                 encode_message_index(channel_id, times[order], positions[order])
             )
-            self.message_counts[channel_id] += len(times)
+        self.flush()
+        # the chunk is on its way to the disk: only now does the summary count it
+        for channel_id in indexes:
+            self.message_counts[channel_id] += len(indexes[channel_id][0])
         self.chunk_indexes.append(
             ChunkIndex(
                 message_start_time=start_time,
@@ -270,7 +317,6 @@ class McapSink:
             self.message_start_time = start_time
         if self.message_end_time is None or end_time > self.message_end_time:
             self.message_end_time = end_time
-        self.flush()
 
     def finish(self) -> None:
         """Data end, the summary section (schemas, channels, statistics, indexes, offsets), the

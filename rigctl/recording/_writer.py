@@ -21,6 +21,17 @@ with its message indexes and flushed to the operating system at once, so a write
 moment loses at most the chunk it was filling (about one second); ``recover`` rebuilds the rest.
 Metadata and attachments are written and flushed when added.
 
+Storage failures (disk full, the file or its folder removed, an I/O error) are faults like any
+other. The first one raises ``StorageError`` (exit 3) from the write that met it, so the runner
+makes the bench safe; from then on the writer keeps what it is given in memory, and ``finish``
+writes as much as the storage takes: a write that failed half-way is cut back to the last
+complete record (``McapSink.rollback``), then every record kept in memory, or failing that only
+the segments, events and commands, is written with the summary and footer. What could not be
+written, and whether the file still has its footer, is in ``outcome`` / ``outcome_text``. A file
+removed while recording is noticed within ``STORAGE_CHECK_S`` (its inode has no link left, or
+the path now names another file), finished in the still-open inode and copied back to its path
+(the folder is made again if it went too).
+
 Writing is vectorised: a block of samples becomes its MCAP message records with a handful of
 numpy assignments into a structured array (``_mcapio.SAMPLE_RECORD_DTYPE``), never a Python loop
 per sample; at 2 kHz and 50x real time the writer must take 100 000 samples a second in stride.
@@ -30,12 +41,14 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
 import signal
 import threading
 import time
 from collections import defaultdict
 from collections.abc import Iterable, Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
@@ -43,7 +56,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from rigctl import __version__
-from rigctl.errors import RecordingError
+from rigctl.errors import RecordingError, StorageError
 from rigctl.recording import _mcapio
 from rigctl.recording.schema import (
     CDR_HEADER,
@@ -75,9 +88,88 @@ TIME_CONVENTION = "log_time = DAQ time of the sample [ns]; publish_time = host r
 
 #: wall clock for closing chunks a slow bench leaves open (not for any recorded time)
 _wall_clock = time.monotonic
+#: how often (wall clock) the writer checks that its file is still where it was made [s]
+STORAGE_CHECK_S = 0.5
 
 _FRAME_FIXED = "<I??xxI"  # arbitration_id, is_fd, is_rx, padding to 4, data length
 _CLOSED_TEXT_MAX = 500  # characters of the exception kept in the "recording" metadata
+
+
+#: compressed / raw size of a chunk of samples, an upper bound for the free-space check:
+#: the sample runs compress to 0.30-0.35 at zstd level -1 (noisy float64 readings); 0.5 leaves
+#: room for noisier sensors (the estimate is then about 1.5x the smoke run's file)
+_SAMPLE_COMPRESSION_BOUND = 0.5
+#: per-chunk bytes besides the messages (chunk header, index headers, chunk index) [B]
+_CHUNK_OVERHEAD_BYTES = 400
+#: the file's fixed part: header, schemas, channels, summary, footer [B]
+_FILE_OVERHEAD_BYTES = 64 * 1024
+
+
+def predicted_file_bytes(
+    samples: int, *, other_bytes: int = 0, chunk_duration_s: float = 1.0, rate_hz: float
+) -> int:
+    """An upper estimate of a run file's size [B]: ``samples`` sample messages (each one
+    compressed record and one uncompressed 16-byte index entry), one chunk per
+    ``chunk_duration_s`` at ``rate_hz``, and ``other_bytes`` of metadata and attachments."""
+    record = _mcapio.SAMPLE_RECORD_DTYPE.itemsize * _SAMPLE_COMPRESSION_BOUND
+    chunks = samples / max(rate_hz * chunk_duration_s, 1.0) + 1
+    return int(
+        samples * (record + _mcapio.MESSAGE_INDEX_ENTRY_SIZE)
+        + chunks * _CHUNK_OVERHEAD_BYTES
+        + other_bytes
+        + _FILE_OVERHEAD_BYTES
+    )
+
+
+#: space kept allocated beyond the end of the file for finishing it, at least [B]
+_RESERVE_MIN_BYTES = 256 * 1024
+#: summary bytes per chunk (its chunk index) [B], for the reserve
+_SUMMARY_BYTES_PER_CHUNK = 160
+_FALLOC_FL_KEEP_SIZE = 1  # linux/falloc.h
+
+
+def _reserve(fd: int, offset: int, length: int) -> bool:
+    """Allocate ``length`` bytes from ``offset`` without changing the file size (Linux
+    ``fallocate(FALLOC_FL_KEEP_SIZE)``); False where the system or file system cannot, and
+    ``OSError`` (ENOSPC) when the disk has not that much left."""
+    global _fallocate
+    if _fallocate is None:
+        return False
+    if _fallocate is _UNSET:
+        try:
+            import ctypes
+            import sys
+
+            if not sys.platform.startswith("linux"):
+                raise OSError
+            libc = ctypes.CDLL(None, use_errno=True)
+            func = libc.fallocate
+            func.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int64, ctypes.c_int64]
+            func.restype = ctypes.c_int
+            _fallocate = func
+        except (OSError, AttributeError):
+            _fallocate = None
+            return False
+    import ctypes
+
+    if _fallocate(fd, _FALLOC_FL_KEEP_SIZE, offset, length) == 0:  # type: ignore[operator]
+        return True
+    errno = ctypes.get_errno()
+    import errno as _errno
+
+    if errno in (_errno.ENOSPC, _errno.EDQUOT):
+        raise OSError(errno, os.strerror(errno))
+    return False  # EOPNOTSUPP and the like: no reserve on this file system
+
+
+_UNSET: Any = object()
+_fallocate: Any = _UNSET
+
+
+def _os_text(exc: OSError) -> str:
+    """``No space left on device (errno 28)``: what an operating-system error says."""
+    text = exc.strerror or str(exc)
+    return f"{text} (errno {exc.errno})" if exc.errno else text
 
 
 def _json_default(value: Any) -> Any:
@@ -141,6 +233,8 @@ class _Chunk:
 
     def __init__(self) -> None:
         self.pieces: list[bytes] = []
+        #: (channel id, record bytes, log times, offsets within the bytes) per ``add``
+        self.parts: list[tuple[int, bytes, np.ndarray, np.ndarray]] = []
         self.size = 0
         self.count = 0
         #: DAQ time that opened the chunk (samples and JSON records only; frames run on the
@@ -155,6 +249,7 @@ class _Chunk:
     def add(self, channel_id: int, data: bytes, times: np.ndarray, offsets: np.ndarray) -> None:
         if self.count == 0:
             self.opened = _wall_clock()
+        self.parts.append((channel_id, data, times, offsets))
         self.times[channel_id].append(times)
         self.offsets[channel_id].append(offsets + self.size)
         self.pieces.append(data)
@@ -163,6 +258,17 @@ class _Chunk:
         low, high = int(times.min()), int(times.max())
         self.start_time = low if self.start_time is None else min(self.start_time, low)
         self.end_time = high if self.end_time is None else max(self.end_time, high)
+
+    def messages(self, channel_id: int) -> int:
+        return sum(len(t) for t in self.times.get(channel_id, ()))
+
+    def without(self, channel_id: int) -> _Chunk:
+        """The same chunk without the messages of one channel."""
+        out = _Chunk()
+        for cid, data, times, offsets in self.parts:
+            if cid != channel_id:
+                out.add(cid, data, times, offsets)
+        return out
 
 
 class RunWriter:
@@ -209,6 +315,28 @@ class RunWriter:
         self._pending_frames: list[tuple[int, int, bytes, bool, bool]] = []
         self.sample_count = 0
         self.chunk_count = 0
+        #: the first storage failure, in words (None while the storage is fine)
+        self.failure: str | None = None
+        self._failure_to_raise: StorageError | None = None
+        #: complete chunks and metadata the storage did not take, for ``finish`` to retry
+        self._unwritten: list[_Chunk] = []
+        self._unwritten_metadata: list[tuple[str, dict[str, str]]] = []
+        self._vanished = False
+        #: keep space allocated past the end of the file for finishing it (see ``_keep_reserve``)
+        self._reserving = True
+        self._largest_chunk = 0
+        self._inode: tuple[int, int] | None = None
+        self._checked = _wall_clock()
+        #: after ``finish``: "complete" (footer, nothing lost), "partial" (footer, some samples
+        #: lost to the storage), "unfinished" (no footer: ``rigctl recover`` rebuilds it),
+        #: "none" (no file: nothing could be written) or "" before
+        self.outcome = ""
+        #: the outcome in words, for the operator
+        self.outcome_text = ""
+        #: samples given to the writer that are not in the file
+        self.samples_lost = 0
+        #: where the file is after ``finish`` (a removed file is copied back; see the module)
+        self.final_path: Path | None = None
 
     # --- state machine -------------------------------------------------------------------------
 
@@ -230,7 +358,9 @@ class RunWriter:
         if self._state != "new":
             raise RecordingError(f"cannot start: writer is {self._state}", file=self.path)
         try:
-            self._file = open(self.path, "wb" if self._overwrite else "xb")  # noqa: SIM115
+            # unbuffered: every write reaches the operating system at once, and a failed one
+            # leaves nothing behind in a buffer to fail again at close
+            self._file = open(self.path, "w+b" if self._overwrite else "x+b", buffering=0)  # noqa: SIM115
         except FileExistsError:
             raise RecordingError(
                 "file exists; refusing to overwrite a recorded run",
@@ -241,9 +371,33 @@ class RunWriter:
             raise RecordingError(
                 f"cannot create the run file: {exc.strerror}", file=self.path
             ) from None
+        try:
+            self._start(self._file)
+        except OSError as exc:
+            # not even the file's header fits: there is nothing to keep
+            self._file.close()
+            self._file, self._sink = None, None
+            self.path.unlink(missing_ok=True)
+            self._state = "finished"
+            self.failure = _os_text(exc)
+            self.outcome = "none"
+            self.outcome_text = f"no file written: the storage failed at the start ({self.failure})"
+            raise StorageError(
+                f"cannot start the run file: {self.failure}",
+                file=self.path,
+                hint="free space on the disk, or choose another --out folder",
+            ) from None
+        stat = os.fstat(self._file.fileno())
+        self._inode = (stat.st_dev, stat.st_ino)
+        self._state = "recording"
+        self._keep_reserve()
+        self._raise_failure()
+        return self
+
+    def _start(self, stream: BinaryIO) -> None:
         import mcap
 
-        sink = _mcapio.McapSink(self._file)
+        sink = _mcapio.McapSink(stream)
         self._sink = sink
         sink.start(profile="", library=f"rigctl {__version__}; mcap {mcap.__version__}")
         sample_schema = sink.add_schema(SAMPLE_SCHEMA_NAME, "ros2msg", SAMPLE_SCHEMA_TEXT.encode())
@@ -271,38 +425,117 @@ class RunWriter:
                 },
             )
         sink.flush()
-        self._state = "recording"
-        return self
 
     def finish(self, *, closed: str = "normally") -> None:
-        """Write the last chunk, the summary and the footer, and close the file. Idempotent."""
+        """Write the last chunk, the summary and the footer, and close the file. Idempotent.
+
+        Never raises for the storage: what it could write is in ``outcome`` (see ``__init__``),
+        ``outcome_text`` and ``samples_lost``."""
         if self._state != "recording" or self._sink is None or self._file is None:
             self._state = "finished"
             return
         self._state = "finished"
-        sink, stream = self._sink, self._file
+        stream = self._file
         with _sigint_deferred():
             try:
-                self._flush_frames(self._host_offset_ns or 0)
-                self._close_chunk(sink)
-                sink.add_metadata(
-                    "recording",
-                    {
-                        "closed": closed,
-                        "chunk_duration_s": repr(self.chunk_duration_s),
-                        "samples": str(self.sample_count),
-                        "writer": f"rigctl {__version__}",
-                    },
-                )
-                sink.finish()
-            except OSError as exc:
-                raise RecordingError(
-                    f"cannot finish the run file: {exc.strerror}",
-                    file=self.path,
-                    hint="run `rigctl recover` on it",
-                ) from None
+                self._check_storage(force=True)
+                self._finish_file(closed)
+                if self._vanished:
+                    self._rescue(stream)
             finally:
-                stream.close()
+                with suppress(OSError):
+                    stream.close()
+
+    def _finish_file(self, closed: str) -> None:
+        sink = self._sink
+        assert sink is not None
+        self._flush_frames(self._host_offset_ns or 0)
+        self._close_chunk(sink)
+        pending, self._unwritten = self._unwritten, []
+        sample_id = self._channels[SAMPLES_TOPIC]
+        attempts = [pending]
+        if any(c.messages(sample_id) for c in pending):
+            # if the samples do not fit, the segments, events and commands (a few kB) may
+            attempts.append([c.without(sample_id) for c in pending])
+        if self.failure is not None:
+            with suppress(OSError):
+                sink.rollback()
+        mark = sink.mark()
+        for chunks in attempts:
+            lost = sum(c.messages(sample_id) for c in pending) - sum(
+                c.messages(sample_id) for c in chunks
+            )
+            try:
+                if self.failure is not None:
+                    sink.reset(mark)
+                for name, data in self._unwritten_metadata:
+                    sink.add_metadata(name, data)
+                for chunk in chunks:
+                    self._write_chunk(sink, chunk)
+                record = {
+                    "closed": closed,
+                    "chunk_duration_s": repr(self.chunk_duration_s),
+                    "samples": str(self.sample_count - lost),
+                    "writer": f"rigctl {__version__}",
+                }
+                if self.failure is not None:
+                    record["storage_failure"] = self.failure
+                    record["samples_lost"] = str(lost)
+                sink.add_metadata("recording", record)
+                sink.finish()
+                sink.rollback()  # frees the reserve past the end (a no-op cut otherwise)
+            except OSError as exc:
+                self._note_failure(exc)
+                continue
+            self._unwritten_metadata = []
+            self.samples_lost = lost
+            self.outcome = "partial" if lost else "complete"
+            self.outcome_text = (
+                "the file is finished and readable: everything recorded up to the safe state "
+                "is in it"
+                if not lost
+                else f"the file is finished and readable, but the storage took only part of "
+                f"it: the last {lost} samples are not in it ({self.failure})"
+            )
+            self.final_path = self.path
+            return
+        with suppress(OSError):
+            sink.reset(mark)
+        self.samples_lost = sum(c.messages(sample_id) for c in pending)
+        self.outcome = "unfinished"
+        self.outcome_text = (
+            f"the file has no footer ({self.failure}): its first "
+            f"{self.sample_count - self.samples_lost} samples are in it; "
+            f"`rigctl recover {self.path}` rebuilds it once there is space"
+        )
+        self.final_path = self.path
+
+    def _rescue(self, stream: BinaryIO) -> None:
+        """The file was removed while recording: copy the finished inode (still open) back to
+        its path, or beside it if something else is there now."""
+        target = self.path
+        if target.exists():
+            target = target.with_name(target.name.removesuffix(".mcap") + ".rescued.mcap")
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            stream.seek(0)
+            with open(target, "xb") as out:
+                shutil.copyfileobj(stream, out)
+        except OSError as exc:
+            self.outcome = "none"
+            self.final_path = None
+            self.outcome_text = (
+                f"the run file was removed while recording and could not be written back "
+                f"to {target}: {_os_text(exc)}"
+            )
+            return
+        self.final_path = target
+        self.outcome_text = (
+            f"the run file was removed while recording; it was finished and written back "
+            f"to {target}"
+            + (f" without its last {self.samples_lost} samples" if self.samples_lost else "")
+            + ("" if self.outcome != "unfinished" else " (no footer: run `rigctl recover`)")
+        )
 
     def __enter__(self) -> RunWriter:
         if self._state == "new":
@@ -334,7 +567,15 @@ class RunWriter:
                     value=value,
                     hint="format numbers with repr() and structures with json.dumps()",
                 )
-        sink.add_metadata(name, dict(data))
+        if self.failure is not None:
+            self._unwritten_metadata.append((name, dict(data)))
+            return
+        try:
+            sink.add_metadata(name, dict(data))
+        except OSError as exc:
+            self._note_failure(exc)
+            self._unwritten_metadata.append((name, dict(data)))
+        self._raise_failure()
 
     def add_attachment(
         self, name: str, data: bytes, media_type: str = "application/octet-stream"
@@ -347,9 +588,19 @@ class RunWriter:
             raise RecordingError(
                 "attachment data must be bytes", field=name, value=type(data).__name__
             )
-        sink.add_attachment(
-            name, media_type, bytes(data), log_time=self._last_daq_ns, create_time=time.time_ns()
-        )
+        if self.failure is not None:
+            return  # the attachments are copies of input files the operator still has
+        try:
+            sink.add_attachment(
+                name,
+                media_type,
+                bytes(data),
+                log_time=self._last_daq_ns,
+                create_time=time.time_ns(),
+            )
+        except OSError as exc:
+            self._note_failure(exc)
+        self._raise_failure()
 
     def write_samples(self, block: np.ndarray, host_time_ns: np.ndarray) -> None:
         """Record a block of samples (``SAMPLE_DTYPE``) with the host receive time of each
@@ -418,6 +669,7 @@ class RunWriter:
         if self._pending_frames:
             self._flush_frames(self._host_offset_ns)
         self._maybe_close_chunk()
+        self._raise_failure()
 
     def write_segment(self, record: Mapping[str, Any]) -> None:
         """A segment marker: ``daq_time_ns``, ``index``, ``phase`` ("start" or "end") and the
@@ -476,6 +728,7 @@ class RunWriter:
             )
         if self._host_offset_ns is not None:
             self._flush_frames(self._host_offset_ns)
+        self._raise_failure()
 
     def _flush_frames(self, offset_ns: int) -> None:
         import struct
@@ -558,6 +811,7 @@ class RunWriter:
             np.zeros(1, dtype=np.int64),
         )
         self._maybe_close_chunk()
+        self._raise_failure()
 
     def _maybe_close_chunk(self) -> None:
         """Close the chunk when it is large, or has been open a chunk duration of wall time
@@ -567,26 +821,105 @@ class RunWriter:
             chunk.size >= MAX_CHUNK_BYTES or _wall_clock() - chunk.opened >= self.chunk_duration_s
         ):
             self._close_chunk(self._sink)
+        self._check_storage()
 
     def _close_chunk(self, sink: _mcapio.McapSink | None) -> None:
+        """Write the chunk being filled; after a storage failure keep it for ``finish``."""
         chunk = self._chunk
         self._chunk = _Chunk()
         if sink is None or chunk.count == 0:
+            return
+        if self.failure is not None:
+            self._unwritten.append(chunk)
+            return
+        try:
+            self._write_chunk(sink, chunk)
+        except OSError as exc:
+            self._note_failure(exc)
+            self._unwritten.append(chunk)
+
+    def _write_chunk(self, sink: _mcapio.McapSink, chunk: _Chunk) -> None:
+        if chunk.count == 0:
             return
         assert chunk.start_time is not None and chunk.end_time is not None
         indexes = {
             cid: (np.concatenate(chunk.times[cid]), np.concatenate(chunk.offsets[cid]))
             for cid in chunk.times
         }
-        try:
-            sink.write_chunk(
-                b"".join(chunk.pieces),
-                start_time=chunk.start_time,
-                end_time=chunk.end_time,
-                indexes=indexes,
-            )
-        except OSError as exc:
-            raise RecordingError(
-                f"cannot write to the run file: {exc.strerror}", file=self.path
-            ) from None
+        before = sink.position
+        sink.write_chunk(
+            b"".join(chunk.pieces),
+            start_time=chunk.start_time,
+            end_time=chunk.end_time,
+            indexes=indexes,
+        )
         self.chunk_count += 1
+        self._largest_chunk = max(self._largest_chunk, sink.position - before)
+        if self._state == "recording" and self.failure is None:
+            self._keep_reserve()
+
+    def _keep_reserve(self) -> None:
+        """Keep room past the end of the file for two more of the largest chunks and the
+        summary. When the disk cannot give that any more, that is the storage failure: the
+        run stops while the reserve still holds what ``finish`` needs, so a full disk ends
+        in a finished file rather than one without a footer."""
+        if not self._reserving or self._file is None or self._sink is None:
+            return
+        need = max(
+            _RESERVE_MIN_BYTES,
+            2 * self._largest_chunk + _SUMMARY_BYTES_PER_CHUNK * (self.chunk_count + 1) + 64 * 1024,
+        )
+        try:
+            self._reserving = _reserve(self._file.fileno(), self._sink.position, need)
+        except OSError as exc:
+            self._note_failure(
+                f"the disk is full: less than {need / 1e3:.0f} kB left "
+                f"({_os_text(exc)}); stopped with that space kept to finish the file"
+            )
+
+    # --- storage failures ----------------------------------------------------------------------
+
+    def _note_failure(self, exc: OSError | str) -> None:
+        """Remember the first storage failure and arrange for it to be raised once."""
+        if self.failure is not None:
+            return
+        self.failure = exc if isinstance(exc, str) else _os_text(exc)
+        if self._sink is not None and not self._vanished:
+            with suppress(OSError):
+                self._sink.rollback()  # no half-written record stays in the file
+        self._failure_to_raise = StorageError(
+            f"the run file cannot be written: {self.failure}",
+            file=self.path,
+            hint="what was recorded is written back to this path as the run ends"
+            if self._vanished
+            else "free space on the disk, or choose another --out folder, then run again",
+        )
+
+    def _raise_failure(self) -> None:
+        error, self._failure_to_raise = self._failure_to_raise, None
+        if error is not None:
+            raise error
+
+    def _check_storage(self, *, force: bool = False) -> None:
+        """Is the file still where it was made? Checked every ``STORAGE_CHECK_S`` of wall
+        time: a removed file (or folder) leaves an inode with no link, a replaced one another
+        inode at the path."""
+        now = _wall_clock()
+        if (
+            self._vanished
+            or self._file is None
+            or (not force and now - self._checked < STORAGE_CHECK_S)
+        ):
+            return
+        self._checked = now
+        try:
+            linked = os.fstat(self._file.fileno()).st_nlink > 0
+            stat = os.stat(self.path)
+            same = (stat.st_dev, stat.st_ino) == self._inode
+        except OSError:
+            linked = same = False
+        if linked and same:
+            return
+        self._vanished = True
+        what = "folder" if not self.path.parent.exists() else "file"
+        self._note_failure(f"the run {what} was removed while recording")
