@@ -288,6 +288,7 @@ def run(
     except RigctlError as exc:
         error = exc
     _summary(result, writer, error)
+    guard.ignore()  # the outcome is decided: a signal from here on must not end the process
     if guard.interrupted and not isinstance(error, RunAborted):
         error = RunAborted(
             guard.reason() + " after the run"

@@ -307,6 +307,16 @@ class SignalGuard:
         for sig in _GUARDED_SIGNALS:
             self._previous[sig] = signal.signal(sig, self._handler)
 
+    def ignore(self) -> None:
+        """From now on ignore these signals (the exit code is decided). Python puts back the
+        default action, which ends the process by the signal, for every signal with a Python
+        handler while it shuts down; an ignored signal stays ignored."""
+        if not self.active:
+            return
+        for sig in _GUARDED_SIGNALS:
+            previous = signal.signal(sig, signal.SIG_IGN)
+            self._previous.setdefault(sig, previous)
+
     def restore(self) -> None:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
