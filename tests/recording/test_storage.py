@@ -43,9 +43,8 @@ def small_disk(tmp_path):
 def _fill(disk: Path, leave: int = 0) -> None:
     """Take the free space of ``disk`` but ``leave`` bytes, as another program would."""
     free = shutil.disk_usage(disk).free - leave
-    with open(disk / "filler", "wb") as f:
-        with contextlib.suppress(OSError):
-            f.write(b"\0" * max(free, 0))
+    with open(disk / "filler", "wb") as f, contextlib.suppress(OSError):
+        f.write(b"\0" * max(free, 0))
 
 
 def _record_until_failure(writer: RunWriter, *, fill_after: int, disk: Path) -> np.ndarray:
@@ -114,7 +113,7 @@ def test_disk_full_at_the_start_leaves_no_file_and_says_so(small_disk):
     _fill(small_disk, leave=100)
     path = small_disk / "run.mcap"
     writer = RunWriter(path)
-    with pytest.raises(StorageError, match="No space left|disk is full"):
+    with pytest.raises(StorageError, match=r"No space left|disk is full"):
         writer.start()
     writer.finish()
     assert writer.outcome == "none"
