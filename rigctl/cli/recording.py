@@ -301,7 +301,25 @@ def _print_report(report: RecoveryReport) -> None:
     partial = report.partial_chunk_s
     rows = [
         ("source", f"{report.source} ({report.source_bytes} bytes)"),
-        ("source was complete", "yes" if report.source_complete else "no (no footer)"),
+        (
+            "source was complete",
+            "yes (footer intact)" if report.source_complete else "no (no footer)",
+        ),
+        (
+            "damaged in the middle",
+            "no"
+            if not report.damaged_ranges
+            else f"{len(report.damaged_ranges)} range(s), "
+            + ", ".join(f"bytes {a}-{b}" for a, b in report.damaged_ranges)
+            + "; the records after each were kept",
+        ),
+        (
+            "repeats dropped",
+            f"{report.duplicate_chunks} chunk(s), {report.duplicate_samples} samples (same seq "
+            "and DAQ time as an earlier one)"
+            if report.duplicate_chunks or report.duplicate_samples
+            else "none",
+        ),
         ("samples kept", str(report.samples_kept)),
         ("time span kept [s]", f"{report.span_s:.3f}"),
         ("chunks kept", str(report.chunks_kept)),
@@ -330,11 +348,12 @@ def _print_report(report: RecoveryReport) -> None:
     console.print(table)
     for problem in report.problems:
         console.print(f"  note: {escape(problem)}", highlight=False)
-    console.print(
-        "samples the writer held in memory when it was killed (at most one chunk, about "
-        "1 s) are not in the source and cannot be recovered.",
-        highlight=False,
-    )
+    if not report.source_complete:
+        console.print(
+            "samples the writer held in memory when it was killed (at most one chunk, about "
+            "1 s) are not in the source and cannot be recovered.",
+            highlight=False,
+        )
     console.print(f"written: {report.destination} ({report.destination_bytes} bytes)")
 
 

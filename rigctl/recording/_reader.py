@@ -602,11 +602,28 @@ def build_run(path: Path, scanner: Scanner, *, file_size: int) -> Run:
     columns = scanner.samples.finish()
     daq = columns["daq_time_ns"]
     warnings: list[str] = []
-    if len(daq) > 1 and not bool(np.all(daq[1:] >= daq[:-1])):
-        order = np.argsort(daq, kind="stable")
-        columns = {name: column[order] for name, column in columns.items()}
-        daq = columns["daq_time_ns"]
-        warnings.append("samples were not in DAQ-time order in the file; sorted")
+    if len(daq) > 1 and not bool(np.all(daq[1:] > daq[:-1])):
+        ordered = bool(np.all(daq[1:] >= daq[:-1]))
+        if not ordered:
+            order = np.lexsort((columns["seq"], daq))  # stable: first in the file first
+            columns = {name: column[order] for name, column in columns.items()}
+            daq = columns["daq_time_ns"]
+        seq = columns["seq"]
+        repeat = np.zeros(len(daq), bool)
+        # a sample is a repeat when one with its seq and DAQ time came before it (after the
+        # sort, equal DAQ times are adjacent; equal seqs among them are, too)
+        repeat[1:] = (daq[1:] == daq[:-1]) & (seq[1:] == seq[:-1])
+        if repeat.any():
+            keep = ~repeat
+            columns = {name: column[keep] for name, column in columns.items()}
+            daq = columns["daq_time_ns"]
+            warnings.append(
+                f"{int(repeat.sum())} samples repeated in the file (same seq and DAQ time as "
+                "an earlier one, e.g. a chunk written twice) were dropped; the first of each "
+                "is kept"
+            )
+        if not ordered:
+            warnings.append("samples were not in DAQ-time order in the file; sorted")
     by_topic = {ch.topic: ch.id for ch in c.channels.values()}
     json_times = [
         log
