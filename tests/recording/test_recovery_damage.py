@@ -80,7 +80,7 @@ def test_garbage_over_a_chunk_header_is_skipped_to_the_next_chunk(finished, tmp_
 
 
 def test_a_cut_file_is_a_missing_footer_not_a_damaged_middle(finished, tmp_path):
-    path, written, chunks = finished
+    path, _, chunks = finished
     start, length = chunks[4]
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(path.read_bytes()[: start + length // 2])
@@ -122,7 +122,7 @@ def test_repeated_samples_are_never_returned_by_load_run(tmp_path, monkeypatch):
     path = tmp_path / "twice.mcap"
     with RunWriter(path) as writer:
         for start in (0, 1000, 2000, 1500, 3000):  # 1500-1999 and 2000-2499 come twice
-            b = block(start, 1000 if start != 1500 else 1000)
+            b = block(start, 1000)
             writer.write_samples(b, host_times(b))
     run = load_run(path)
     np.testing.assert_array_equal(run.samples["seq"].to_numpy(), np.arange(4000))
