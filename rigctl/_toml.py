@@ -260,10 +260,14 @@ class Table:
         minimum_si: float | None = None,
         maximum_si: float | None = None,
         exclusive_minimum: bool = False,
+        unit_hint: bool = True,
     ) -> Any:
         """A value given as ``<stem>_<unit>`` with any one of ``units``; returned in SI.
 
-        Bounds are given in SI and reported in the unit the user wrote.
+        Bounds are given in SI and reported in the unit the user wrote. Out of range, the
+        refusal names the unit in which the number would fit (``unit_slip_hint``), unless
+        ``unit_hint`` is False (bounds that come from another field of the file, which may
+        be the wrong one).
         """
         present = [u for u in units if f"{stem}_{u}" in self.data]
         if len(present) > 1:
@@ -282,7 +286,15 @@ class Table:
         scale = UNIT_SCALE[unit]
         lo = None if minimum_si is None else minimum_si / scale
         hi = None if maximum_si is None else maximum_si / scale
-        return self.number(key, minimum=lo, maximum=hi, exclusive_minimum=exclusive_minimum) * scale
+        try:
+            value = self.number(key, minimum=lo, maximum=hi, exclusive_minimum=exclusive_minimum)
+        except RigctlError as exc:
+            if unit_hint and exc.message == "value out of range" and exc.hint is None:
+                exc.hint = unit_slip_hint(
+                    stem, unit, exc.value, minimum_si, maximum_si, exclusive_minimum
+                )
+            raise
+        return value * scale
 
     def _number(
         self, key: str, value: Any, minimum: float | None, maximum: float | None, exclusive: bool
@@ -418,6 +430,58 @@ class Table:
             if close:
                 err.hint = f"did you mean {close[0]!r}?"
             raise err
+
+
+#: units of one dimension a person may mix up (a factor of 10**3 or so between them)
+_UNIT_FAMILIES: tuple[tuple[str, ...], ...] = (
+    ("m", "mm"),
+    ("m_s", "mm_s"),
+    ("m_s2", "mm_s2"),
+    ("s", "ms"),
+    ("Hz", "kHz"),
+    ("N", "kN"),
+    ("Pa", "kPa", "MPa", "bar", "mbar"),
+)
+
+
+def unit_slip_hint(
+    stem: str,
+    unit: str,
+    value: Any,
+    minimum_si: float | None,
+    maximum_si: float | None,
+    exclusive_minimum: bool = False,
+) -> str | None:
+    """For a value out of range in ``unit``: the unit of its family in which the same number
+    would be in range, as a hint (``velocity_m_s = 50``: "as velocity_mm_s = 50 it would be
+    in range: was mm_s meant?"); None when no other unit fits."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        return None
+    for family in _UNIT_FAMILIES:
+        if unit not in family:
+            continue
+        for other in family:
+            if other == unit:
+                continue
+            si = float(value) * UNIT_SCALE[other]
+            low_ok = minimum_si is None or (
+                si > minimum_si if exclusive_minimum else si >= minimum_si
+            )
+            if low_ok and (maximum_si is None or si <= maximum_si):
+                return (
+                    f"{value:g} {unit_text(unit)} is out of range, {value:g} "
+                    f"{unit_text(other)} would not be: was {stem}_{other} meant?"
+                )
+    return None
+
+
+def unit_text(unit: str) -> str:
+    """A key's unit suffix as people write it: ``mm_s`` -> ``mm/s``, ``m_s2`` -> ``m/s²``."""
+    if unit.endswith("_s2"):
+        return unit[:-3] + "/s²"
+    if unit.endswith("_s"):
+        return unit[:-2] + "/s"
+    return unit
 
 
 def _range_text(

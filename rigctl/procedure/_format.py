@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rigctl._toml import Table, TomlDoc
+from rigctl._toml import Table, TomlDoc, unit_slip_hint, unit_text
 from rigctl.errors import ProcedureError
 
 #: CVV current range of the Hydraforce ZL72-30 (thesis 4.1.2: 0-1.5 A); a rig may limit it further
@@ -82,6 +82,10 @@ _TIME = ("s", "ms")
 #: generous sanity bounds applied while reading; the rig's envelope is checked on the plan
 _POSITION_ABS_MAX_M = 1.0
 _VELOCITY_MAX_M_S = 10.0
+#: below this a constant-velocity stroke cannot be told from standing still: the runner's
+#: velocity estimate has about 3 mm/s of noise (LVDT 10 µm over 5 ms), and a 60 mm stroke
+#: would take a minute. A step whose every velocity is slower looks like m/s typed as mm/s.
+_VELOCITY_MIN_PLAUSIBLE_M_S = 1e-3
 _ACCEL_MAX_M_S2 = 1000.0
 _TIME_MAX_S = 24 * 3600.0
 _REPEAT_MAX = 10_000
@@ -495,10 +499,33 @@ def _quantity_values(
             raise t.fail(key, "must be a number", v, allowed)
         if not lo < v <= hi:
             err = t.fail(key, "value out of range", v, allowed)
-            if v <= 0:
-                err.hint = hint
+            err.hint = hint if v <= 0 else unit_slip_hint(stem, unit, v, minimum, maximum, True)
             raise err
-    return tuple(float(v) * scale for v in values)
+    si = tuple(float(v) * scale for v in values)
+    if stem == "velocity" and si and max(si) < _VELOCITY_MIN_PLAUSIBLE_M_S:
+        other = "m_s" if unit == "mm_s" else "mm_s"
+        as_other = [float(v) * {"mm_s": 1e-3, "m_s": 1.0}[other] for v in values]
+        fits = all(minimum < v <= maximum for v in as_other)
+        raise t.fail(
+            key,
+            f"every velocity is below {_VELOCITY_MIN_PLAUSIBLE_M_S / scale:g} "
+            f"{unit_text(unit)}: too slow to measure a constant-velocity stroke",
+            values if len(values) > 1 else values[0],
+            f"{_VELOCITY_MIN_PLAUSIBLE_M_S / scale:g} to {hi:g} {unit_text(unit)}",
+            hint=(
+                f"these look like m/s written as mm/s: {stem}_{unit} = "
+                f"{_scaled_list(values, 1e3)} (or {stem}_{other} = {_scaled_list(values, 1.0)})"
+                if fits and unit == "mm_s"
+                else None
+            ),
+        )
+    return si
+
+
+def _scaled_list(values: list[Any], factor: float) -> str:
+    scaled = [float(v) * factor for v in values]
+    text = ", ".join(f"{v:g}" for v in scaled)
+    return text if len(scaled) == 1 else f"[{text}]"
 
 
 def _values(t: Table, key: str, raw: Any, sweep: bool) -> list[Any]:

@@ -29,6 +29,19 @@ _UNIT_SCALE = {"mm": 1e-3, "N": 1.0, "MPa": 1e6}
 #: the usual 16-bit DAQ (Diamond Systems Helios, thesis 3.2)
 _DEFAULT_ADC_BITS = 16
 
+# Plausible ranges of what a rig file states, far beyond the thesis bench (25 kN, ±100 mm,
+# 1.2 m/s) yet tight enough that a slipped unit or exponent is refused, not run:
+#: an actuator stroke end [m] (a suspension strut bench moves some 100 mm either way)
+_STROKE_ABS_MAX_M = 1.0
+#: an actuator's top velocity [m/s] (servo-hydraulic damper benches reach 2-4 m/s)
+_VELOCITY_MAX_M_S = 10.0
+#: an actuator's top acceleration [m/s²] (100 g)
+_ACCEL_MAX_M_S2 = 1000.0
+#: an actuator's force rating [N] (1 MN: a large structural test frame)
+_FORCE_MAX_N = 1e6
+#: a sensor whose noise is this fraction of its measuring range measures nothing
+_NOISE_MAX_OF_SPAN = 0.1
+
 
 @dataclass(frozen=True)
 class SensorConfig:
@@ -172,15 +185,33 @@ def parse_rig(doc: TomlDoc) -> RigConfig:
     act = top.sub("actuator", required=True)
     assert act is not None
     actuator = ActuatorConfig(
-        stroke_min_m=act.quantity("stroke_min", ("mm", "m")),
-        stroke_max_m=act.quantity("stroke_max", ("mm", "m")),
+        stroke_min_m=act.quantity(
+            "stroke_min", ("mm", "m"), minimum_si=-_STROKE_ABS_MAX_M, maximum_si=_STROKE_ABS_MAX_M
+        ),
+        stroke_max_m=act.quantity(
+            "stroke_max", ("mm", "m"), minimum_si=-_STROKE_ABS_MAX_M, maximum_si=_STROKE_ABS_MAX_M
+        ),
         velocity_max_m_s=act.quantity(
-            "velocity_max", ("mm_s", "m_s"), minimum_si=0.0, exclusive_minimum=True
+            "velocity_max",
+            ("mm_s", "m_s"),
+            minimum_si=0.0,
+            maximum_si=_VELOCITY_MAX_M_S,
+            exclusive_minimum=True,
         ),
         accel_max_m_s2=act.quantity(
-            "accel_max", ("mm_s2", "m_s2"), minimum_si=0.0, exclusive_minimum=True
+            "accel_max",
+            ("mm_s2", "m_s2"),
+            minimum_si=0.0,
+            maximum_si=_ACCEL_MAX_M_S2,
+            exclusive_minimum=True,
         ),
-        force_max_N=act.quantity("force_max", ("kN", "N"), minimum_si=0.0, exclusive_minimum=True),
+        force_max_N=act.quantity(
+            "force_max",
+            ("kN", "N"),
+            minimum_si=0.0,
+            maximum_si=_FORCE_MAX_N,
+            exclusive_minimum=True,
+        ),
         servo_bandwidth_hz=act.quantity(
             "servo_bandwidth", ("Hz",), 40.0, minimum_si=0.1, maximum_si=1000.0
         ),
@@ -217,18 +248,21 @@ def parse_rig(doc: TomlDoc) -> RigConfig:
             minimum_si=0.0,
             maximum_si=actuator.force_max_N,
             exclusive_minimum=True,
+            unit_hint=False,
         ),
         displacement_min_m=lim.quantity(
             "displacement_min",
             ("mm", "m"),
             minimum_si=actuator.stroke_min_m,
             maximum_si=actuator.stroke_max_m,
+            unit_hint=False,
         ),
         displacement_max_m=lim.quantity(
             "displacement_max",
             ("mm", "m"),
             minimum_si=actuator.stroke_min_m,
             maximum_si=actuator.stroke_max_m,
+            unit_hint=False,
         ),
         pressure_max_Pa=lim.quantity(
             "pressure_max",
@@ -236,6 +270,7 @@ def parse_rig(doc: TomlDoc) -> RigConfig:
             minimum_si=0.0,
             maximum_si=50e6,
             exclusive_minimum=True,
+            unit_hint=False,
         ),
         velocity_max_m_s=lim.quantity(
             "velocity_max",
@@ -243,6 +278,7 @@ def parse_rig(doc: TomlDoc) -> RigConfig:
             minimum_si=0.0,
             maximum_si=actuator.velocity_max_m_s,
             exclusive_minimum=True,
+            unit_hint=False,
         ),
         cvv_current_max_A=lim.quantity(
             "cvv_current_max",
@@ -271,7 +307,7 @@ def parse_rig(doc: TomlDoc) -> RigConfig:
         )
 
     sensors_table = top.sub("sensors")
-    sensors = _sensors(sensors_table)
+    sensors = _sensors(sensors_table, rate)
 
     can_table = top.sub("can")
     can = CanConfig()
@@ -338,7 +374,10 @@ def _params(doc: TomlDoc, table: Table | None, base: StrutParams) -> StrutParams
         raise
 
 
-def _sensors(table: Table | None) -> dict[str, SensorConfig]:
+def _sensors(table: Table | None, rate_hz: float) -> dict[str, SensorConfig]:
+    """``[sensors.*]``; each number in a plausible range: noise at most a tenth of the
+    measuring range, offsets within the range's span, the anti-aliasing filter below half
+    the DAQ rate (Nyquist), a calibration gain within a factor of two."""
     names = tuple(_SENSOR_UNITS)
     given: dict[str, Table] = {}
     if table is not None:
@@ -367,18 +406,64 @@ def _sensors(table: Table | None) -> dict[str, SensorConfig]:
                 "range must be [low, high] with low < high",
                 [r / scale for r in rng],
             )
+        span = (rng[1] - rng[0]) / scale  # in the file's unit
+        nyquist = rate_hz / 2
         out[name] = SensorConfig(
             name=name,
             present=t.boolean("present", True),
             range_min=rng[0],
             range_max=rng[1],
-            noise_std=t.number(f"noise_{unit}", 0.0, minimum=0.0, scale=scale),
-            offset=t.number(f"offset_{unit}", 0.0, scale=scale),
-            filter_hz=t.number("filter_Hz", 400.0, minimum=1.0, maximum=5000.0),
+            noise_std=_ranged(
+                t,
+                f"noise_{unit}",
+                0.0,
+                0.0,
+                _NOISE_MAX_OF_SPAN * span,
+                scale,
+                f"at most a tenth of the sensor's range ({span:g} {unit})",
+            ),
+            offset=_ranged(
+                t, f"offset_{unit}", 0.0, -span, span, scale, f"within the range's span {span:g}"
+            ),
+            filter_hz=_ranged(
+                t,
+                "filter_Hz",
+                400.0,
+                1.0,
+                nyquist,
+                1.0,
+                f"below half the DAQ rate of {rate_hz:g} Hz (an anti-aliasing filter)",
+            ),
             filter_order=t.integer("filter_order", 2, minimum=1, maximum=8),
             adc_bits=t.integer("adc_bits", _DEFAULT_ADC_BITS, minimum=8, maximum=24),
             calibration_gain=t.number("calibration_gain", 1.0, minimum=0.5, maximum=2.0),
-            calibration_offset=t.number(f"calibration_offset_{unit}", 0.0, scale=scale),
+            calibration_offset=_ranged(
+                t,
+                f"calibration_offset_{unit}",
+                0.0,
+                -span,
+                span,
+                scale,
+                f"within the range's span {span:g}",
+            ),
         )
         t.finish()
     return out
+
+
+def _ranged(
+    t: Table, key: str, default: float, low: float, high: float, scale: float, why: str
+) -> float:
+    unit = key.rsplit("_", 1)[-1]
+    """A number of the file's unit within [low, high] (that unit), in SI; the refusal says
+    why the range is what it is."""
+    value: float = t.number(key, default, scale=1.0)
+    if not low <= value <= high:
+        raise t.fail(
+            key,
+            "value out of range",
+            value,
+            f"{low:g} to {high:g} {unit}: {why}",
+            hint="check the unit in the key and the exponent",
+        )
+    return value * scale
