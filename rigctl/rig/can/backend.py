@@ -85,6 +85,8 @@ class LinkStats:
     late_packets: int = 0
     corrupt_packets: int = 0
     orphan_frames: int = 0
+    #: classic packets with a frame lost whose other sample was kept
+    partial_packets: int = 0
     corrupt_frames: int = 0
     error_frames: int = 0
 
@@ -543,6 +545,7 @@ class CanRig(RigBackend):
                 a.corrupt_packets,
                 a.orphan_frames,
             )
+            self.stats.partial_packets = a.partial_packets
             if packet is not None:
                 self._on_packet(packet, now)
             self._last_rx = now

@@ -437,15 +437,20 @@ class BenchNode:
             frames = [*frames[:k], (fid, bytes(b)), *frames[k + 1 :]]
             self.injected.corrupted_packets += 1
             self.injected.corrupted_seqs += seqs
-        lost = False
-        for fid, data in frames:
+        dropped: set[int] = set()
+        for k, (fid, data) in enumerate(frames):
             if f.loss and self._rng.random() < f.loss:
                 self.injected.dropped_frames += 1
-                lost = True
+                dropped.add(k)
                 continue
             self._send(fid, data)
-        if lost:
-            self.injected.dropped_seqs += seqs
+        if dropped:
+            # the samples a part of which was in a dropped frame (an FD frame holds them all)
+            self.injected.dropped_seqs += [
+                seq
+                for slot, seq in enumerate(seqs)
+                if self.fd or P.CLASSIC_SLOT_FRAMES[slot] & dropped
+            ]
 
     def _packet_count(self, frames: list[tuple[int, bytes]]) -> int:
         if self.fd:

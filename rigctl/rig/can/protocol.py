@@ -311,16 +311,32 @@ class PacketStats:
     orphan_frames: int = 0
     #: packets (or FD frames) discarded for a CRC mismatch or undecodable content
     corrupt_packets: int = 0
+    #: classic packets with one frame missing whose other sample was kept (see below)
+    partial_packets: int = 0
+
+
+#: which of the five classic frames (0 = 0x100 ... 4 = 0x104) hold a part of each sample slot:
+#: slot 0 has its pressures 1-3 and the sequence number in 0x100, its motion in 0x101, its
+#: pressures 4-5 in 0x102 and its flags in 0x104; slot 1 the sequence number in 0x100,
+#: pressures 1-2 in 0x102, its motion in 0x103 and the rest in 0x104
+CLASSIC_SLOT_FRAMES: tuple[frozenset[int], ...] = (frozenset({0, 1, 2, 4}), frozenset({0, 2, 3, 4}))
 
 
 class SampleAssembler:
     """Reassembles sample packets from frames (classic: five frames sent in id order; FD: one
-    frame). A missing or out-of-place frame discards the packet it belongs to; a CRC mismatch
-    discards the packet. Nothing is repaired, nothing is invented."""
+    frame). Nothing is repaired, nothing is invented.
+
+    A complete classic packet is checked against its CRC-8. A lost frame costs only the samples
+    it carries a part of: 0x101 (motion of slot 0) and 0x103 (motion of slot 1) each carry one
+    sample, so when one of them is missing the other sample of the packet, all of whose frames
+    arrived, is kept; the packet's CRC-8 cannot be checked then, and each of those frames rests
+    on the CAN controller's own CRC-15 (``partial_packets`` counts them). A lost 0x100, 0x102 or
+    0x104 carries a part of both samples and costs both. A frame out of its place, or a CRC
+    mismatch, discards the packet."""
 
     def __init__(self) -> None:
         self.stats = PacketStats()
-        self._frames: list[bytes] = []
+        self._frames: dict[int, bytes] = {}
         self._fd = codec(FD_SAMPLE_ID)
         # a merged view of the five classic codecs under the FD signal names
         self._classic = [codec(fid) for fid in CLASSIC_SAMPLE_IDS]
@@ -339,18 +355,20 @@ class SampleAssembler:
             self.stats.packets += 1
             return SamplePacket(raw["SeqLow"], _decode_slots(self._fd, raw, count), host_time_ns)
         k = frame_id - CLASSIC_SAMPLE_IDS[0]
-        if k == 0:
-            self.stats.orphan_frames += len(self._frames)
-            self._frames = [data]
-            return None
-        if k != len(self._frames):  # a frame of this packet went missing
-            self.stats.orphan_frames += len(self._frames) + 1
-            self._frames = []
-            return None
-        self._frames.append(data)
-        if len(self._frames) < len(CLASSIC_SAMPLE_IDS):
-            return None
-        frames, self._frames = self._frames, []
+        out: SamplePacket | None = None
+        if k == 0 or (self._frames and k <= max(self._frames)):
+            # a new packet begins: what is left of the previous one is as complete as it gets
+            out = self._partial(host_time_ns)
+        self._frames[k] = data
+        if len(self._frames) == len(CLASSIC_SAMPLE_IDS):
+            return self._complete(host_time_ns)
+        if k == len(CLASSIC_SAMPLE_IDS) - 1:  # the packet's last frame: it cannot grow
+            return self._partial(host_time_ns) or out
+        return out
+
+    def _complete(self, host_time_ns: int) -> SamplePacket | None:
+        frames = [self._frames[k] for k in range(len(CLASSIC_SAMPLE_IDS))]
+        self._frames = {}
         if any(len(f) != 8 for f in frames):
             self.stats.corrupt_packets += 1
             return None
@@ -358,12 +376,42 @@ class SampleAssembler:
         if body[-1] != frame_crc(CLASSIC_SAMPLE_IDS[0], body[:-1]):
             self.stats.corrupt_packets += 1
             return None
-        merged: dict[str, int] = {}
-        for c, f in zip(self._classic, frames, strict=True):
-            merged |= c.decode_raw(f, check_crc=False)
+        merged = self._merge(frames)
         count = 2 if merged["Pair"] else 1
         self.stats.packets += 1
         return SamplePacket(merged["SeqLow"], _decode_slots(self._fd, merged, count), host_time_ns)
+
+    def _partial(self, host_time_ns: int) -> SamplePacket | None:
+        """The samples of an incomplete packet whose every frame arrived, else None."""
+        got, self._frames = self._frames, {}
+        if not got:
+            return None
+        if any(len(f) != 8 for f in got.values()):
+            self.stats.corrupt_packets += 1
+            return None
+        frames = [got.get(k, bytes(8)) for k in range(len(CLASSIC_SAMPLE_IDS))]
+        merged = self._merge(frames)
+        count = 2 if merged["Pair"] else 1
+        have = frozenset(got)
+        slots = [s for s in range(count) if CLASSIC_SLOT_FRAMES[s] <= have]
+        self.stats.orphan_frames += sum(
+            1 for k in got if not any(k in CLASSIC_SLOT_FRAMES[s] for s in slots)
+        )
+        if len(slots) != 1:  # none whole (or a "packet" of one frame gone missing)
+            if slots:  # both slots whole yet frames missing: not a packet we sent
+                self.stats.orphan_frames += len(got)
+            return None
+        slot = slots[0]
+        self.stats.partial_packets += 1
+        one = _decode_slots(self._fd, merged, count)[slot : slot + 1].copy()
+        mask = (1 << L.CLASSIC_SEQ_BITS) - 1
+        return SamplePacket((merged["SeqLow"] + slot) & mask, one, host_time_ns)
+
+    def _merge(self, frames: list[bytes]) -> dict[str, int]:
+        merged: dict[str, int] = {}
+        for c, f in zip(self._classic, frames, strict=True):
+            merged |= c.decode_raw(f, check_crc=False)
+        return merged
 
 
 def unwrap(low: int, bits: int, reference: int) -> int:
