@@ -252,7 +252,7 @@ def test_clock_offset_and_jitter_are_reported_after_the_safe_state(channel):
 
 
 def test_clock_fit_recovers_a_known_drift_and_jitter():
-    from rigctl.rig.can.backend import _clock_fit
+    from rigctl.rig.can._clock import fit_clock as _clock_fit
 
     rng = np.random.default_rng(0)
     daq = np.arange(0, 10_000) * 1_000_000  # 10 s of packets every ms

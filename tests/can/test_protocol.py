@@ -121,15 +121,29 @@ def test_a_flipped_bit_anywhere_discards_the_packet(fd):
         assert got == [] and asm.stats.corrupt_packets == 1, bit
 
 
-def test_a_missing_frame_loses_exactly_its_packet():
+def test_a_missing_frame_loses_exactly_the_samples_it_carries():
+    """0x101 holds only slot 0's motion, 0x103 only slot 1's: losing one of them keeps the
+    other sample of the packet (bit for bit); 0x100, 0x102 and 0x104 hold parts of both."""
     block = _block(6, np.random.default_rng(2))
     packets = P.encode_samples(block, fd=False)
+    kept = {1: 3, 3: 2}  # dropped frame -> the seq of the sample that survives
+    whole, _ = _decode_all([list(p) for p in packets], False)
+    decoded = np.concatenate([p.samples for p in whole])  # what the frames carry, quantised
     for drop in range(5):
         pk = [list(p) for p in packets]
         del pk[1][drop]
         got, asm = _decode_all(pk, False)
-        assert [p.seq_low for p in got] == [0, 4], drop
-        assert asm.stats.orphan_frames == 4
+        expected = [0, kept[drop], 4] if drop in kept else [0, 4]
+        assert [p.seq_low for p in got] == expected, drop
+        assert [len(p.samples) for p in got] == ([2, 1, 2] if drop in kept else [2, 2])
+        if drop in kept:
+            one, original = got[1].samples[0], decoded[kept[drop]]
+            for name in one.dtype.names:
+                if name not in ("seq", "daq_time_ns"):  # set by the receiver
+                    assert one[name] == original[name] or np.isnan(original[name]), name
+            assert asm.stats.partial_packets == 1 and asm.stats.orphan_frames == 0
+        else:
+            assert asm.stats.orphan_frames == 4 and asm.stats.partial_packets == 0
 
 
 def test_unwrap_seq():

@@ -9,15 +9,16 @@ The host side of the protocol (``rigctl.rig.can.protocol``; the DBC in ``rigctl/
   handle on the same channel first (python-can's virtual bus: threads in this process).
 * ``arm``, ``submit`` and ``safe_state`` are commands the node acknowledges; ``submit`` refuses
   what the node refuses, with its reason.
-* ``poll`` hands over the samples in sequence order. A packet that arrives early is held for a
-  short reorder window (``REORDER_HOLD_S``); a sequence number that never arrives is a *gap*: a
-  ``gap`` event with the first missing sequence number and the count, never an invented or
-  interpolated sample. A packet that arrives after its gap was declared is discarded and
-  counted. Packets with a bad CRC and frames of incomplete packets are discarded and counted.
+* ``poll`` hands over the samples in sequence order (``_receive.PacketOrder``, pure logic). A
+  packet that arrives early is held for a short reorder window (``REORDER_HOLD_S``); a sequence
+  number that never arrives is a *gap*: a ``gap`` event with the first missing sequence number
+  and the count, never an invented or interpolated sample. A packet that arrives after its gap
+  was declared is discarded and counted. Packets with a bad CRC are discarded and counted; a
+  lost frame costs only the samples it carries a part of (``protocol.SampleAssembler``).
 * Time: ``daq_time_ns`` from the node's DAQ clock law (exact); ``host_time_ns`` is when the
   packet's last frame was received (the interface's timestamp). The offset between the two
-  clocks and its jitter are reported in a ``note`` event after the safe state, and in
-  ``clock_stats()``.
+  clocks and its jitter (``_clock.fit_clock``, pure) are reported in a ``note`` event after
+  the safe state, and in ``clock_stats()``.
 * Watchdogs: the heartbeat (with a counter and the newest sample consumed, which is also the
   node's flow-control credit) goes out every ``heartbeat_period_s``; if telemetry stops for
   ``watchdog_s`` while the node owes samples, ``poll`` raises ``RigError``. Error frames, bus
@@ -30,7 +31,6 @@ Nothing here knows whether the node is simulated.
 from __future__ import annotations
 
 import contextlib
-import heapq
 import threading
 import time
 from dataclasses import asdict, dataclass
@@ -43,7 +43,9 @@ from rigctl.errors import RigError
 from rigctl.recording.schema import SAMPLE_DTYPE, empty_samples
 from rigctl.rig.base import RawFrame, RigBackend, RigEvent, TelemetryBlock, TrajectorySegment
 from rigctl.rig.can import protocol as P
+from rigctl.rig.can._clock import fit_clock
 from rigctl.rig.can._faults import split_faults
+from rigctl.rig.can._receive import Gap, PacketOrder
 from rigctl.rig.can.busload import bus_load, check_bus
 from rigctl.rig.can.node import OUTPUTS_INDEX, BenchNode, check_interface, make_node, open_bus
 from rigctl.rig.config import RigConfig
@@ -152,10 +154,7 @@ class CanRig(RigBackend):
         self._fatal: str | None = None
         self._fatal_raised = False
         # receive side, under _lock
-        self._heap: list[tuple[int, int, np.ndarray, int]] = []  # (first seq, n, samples, t)
-        self._heap_since: dict[int, float] = {}
-        self._next_seq: int | None = None  # next sample to hand over (unwrapped)
-        self._ref_seq = 0  # newest unwrapped seq seen, for unwrapping
+        self._order = PacketOrder(P.seq_bits(self.fd), REORDER_HOLD_S)
         self._ready: list[tuple[np.ndarray, np.ndarray]] = []
         self._events: list[tuple[int | None, RigEvent]] = []  # (seq it waits for, event)
         self._frames: list[RawFrame] = []
@@ -403,7 +402,7 @@ class CanRig(RigBackend):
                         None,
                         RigEvent(
                             "note",
-                            self._time_of(self._next_seq),
+                            self._time_of(self._order.next_seq),
                             f"safe state ({reason}) not acknowledged by the node; its heartbeat "
                             "watchdog puts the bench in its safe state when the host stops",
                             "warning",
@@ -627,7 +626,7 @@ class CanRig(RigBackend):
         self._events.append((wait, RigEvent(kind, self._time_of(seq), message, severity, data)))
 
     def _unwrap(self, low: int, bits: int) -> int:
-        return P.unwrap(low, bits, self._ref_seq)
+        return self._order.unwrap(low, bits)
 
     def _time_of(self, seq: int | None) -> int:
         if self._law is None or seq is None:
@@ -635,59 +634,44 @@ class CanRig(RigBackend):
         return self._law.time_ns(seq)
 
     def _on_packet(self, packet: P.SamplePacket, now: float) -> None:
-        first = self._unwrap(packet.seq_low, P.seq_bits(self.fd))
-        n = len(packet.samples)
-        self._ref_seq = max(self._ref_seq, first + n - 1)
+        order = self._order
+        order.push(packet.seq_low, packet.samples, packet.host_time_ns, now)
         self._last_sample_rx = now
-        self.stats.packets += 1
-        if self._next_seq is None:
-            self._next_seq = first
-        if first < self._next_seq:
-            self.stats.late_packets += 1  # its gap was already declared: not re-inserted
-            return
-        if self._heap and first < self._heap[0][0]:
-            self.stats.reordered_packets += 1
-        heapq.heappush(self._heap, (first, n, packet.samples, packet.host_time_ns))
-        self._heap_since.setdefault(first, now)
+        self.stats.packets = order.packets
+        self.stats.late_packets = order.late
+        self.stats.reordered_packets = order.reordered
 
     def _release(self, now: float) -> None:
         """Hand over in-order samples; declare gaps once the reorder window has passed."""
         law = self._law
         if law is None:
             return
-        while self._heap:
-            first, n, samples, host_ns = self._heap[0]
-            assert self._next_seq is not None
-            if first > self._next_seq:
-                waited = now - self._heap_since.get(first, now)
-                if waited < REORDER_HOLD_S:
-                    break
-                missing = first - self._next_seq
+        for item in self._order.release(now):
+            if isinstance(item, Gap):
                 self.stats.gaps += 1
-                self.stats.lost_samples += missing
+                self.stats.lost_samples += item.count
                 self._events.append(
                     (
                         None,
                         RigEvent(
                             "gap",
-                            law.time_ns(self._next_seq),
-                            f"{missing} samples lost on the CAN link "
-                            f"(seq {self._next_seq}-{first - 1})",
+                            law.time_ns(item.first_seq),
+                            f"{item.count} samples lost on the CAN link "
+                            f"(seq {item.first_seq}-{item.first_seq + item.count - 1})",
                             "warning",
-                            {"first_seq": self._next_seq & 0xFFFFFFFF, "lost": missing},
+                            {"first_seq": item.first_seq & 0xFFFFFFFF, "lost": item.count},
                         ),
                     )
                 )
-                self._next_seq = first
-            heapq.heappop(self._heap)
-            self._heap_since.pop(first, None)
-            seq = np.arange(first, first + n, dtype=np.int64)
+                continue
+            samples, n = item.samples, len(item.samples)
+            seq = np.arange(item.first_seq, item.first_seq + n, dtype=np.int64)
             samples["seq"] = (seq & 0xFFFFFFFF).astype(np.uint32)
             samples["daq_time_ns"] = law.times_ns(seq)
-            self._ready.append((samples, np.full(n, host_ns, np.int64)))
-            self._clock.append((int(samples["daq_time_ns"][-1]), host_ns))
-            self._next_seq = first + n
+            self._ready.append((samples, np.full(n, item.host_time_ns, np.int64)))
+            self._clock.append((int(samples["daq_time_ns"][-1]), item.host_time_ns))
             self.stats.samples += n
+        self.stats.late_packets = self._order.late
         self._lock.notify_all()
 
     def _set_fatal(self, reason: str) -> None:
@@ -750,7 +734,7 @@ class CanRig(RigBackend):
             if self._armed_at is not None and now - self._armed_at > START_TIMEOUT_S:
                 self._set_fatal(f"no samples from the node within {START_TIMEOUT_S:g} s of arming")
             return
-        received = (self._next_seq or 0) - 1 + sum(n for _, n, _, _ in self._heap)
+        received = (self._order.next_seq or 0) - 1 + self._order.held
         owes = received - self._ack_sent < MIN_WINDOW_S * self.config.daq_rate_hz
         silent = now - max(self._last_sample_rx, self._grant_time)
         if owes and silent > self.watchdog_s:
@@ -763,7 +747,8 @@ class CanRig(RigBackend):
         return any(self._event_due(seq) for seq, _ in self._events)
 
     def _event_due(self, seq: int | None) -> bool:
-        return seq is None or (self._next_seq is not None and seq <= self._next_seq) or (
+        next_seq = self._order.next_seq
+        return seq is None or (next_seq is not None and seq <= next_seq) or (
             self._fatal is not None
         )  # fmt: skip
 
@@ -775,7 +760,7 @@ class CanRig(RigBackend):
             samples, host = empty_samples(0), np.zeros(0, np.int64)
         self._ready.clear()
         if samples.size:
-            self._consumed_seq = (self._next_seq or 1) - 1
+            self._consumed_seq = (self._order.next_seq or 1) - 1
         events: list[RigEvent] = []
         keep: list[tuple[int | None, RigEvent]] = []
         for seq, e in self._events:
@@ -816,12 +801,12 @@ class CanRig(RigBackend):
         delivery jitter."""
         with self._lock:
             pairs = np.asarray(self._clock, dtype=np.int64).reshape(-1, 2)
-        return _clock_fit(pairs)
+        return fit_clock(pairs)
 
     def _clock_event(self, samples: np.ndarray) -> RigEvent:
-        stats = _clock_fit(np.asarray(self._clock, dtype=np.int64).reshape(-1, 2))
+        stats = fit_clock(np.asarray(self._clock, dtype=np.int64).reshape(-1, 2))
         data: dict[str, Any] = dict(stats) | asdict(self.stats)
-        t = int(samples["daq_time_ns"][-1]) if samples.size else self._time_of(self._next_seq)
+        t = int(samples["daq_time_ns"][-1]) if samples.size else self._time_of(self._order.next_seq)
         return RigEvent(
             "note",
             t,
@@ -833,25 +818,6 @@ class CanRig(RigBackend):
             "info",
             data,
         )
-
-
-def _clock_fit(pairs: np.ndarray) -> dict[str, float]:
-    if len(pairs) < 2:
-        return {}
-    daq = (pairs[:, 0] - pairs[0, 0]).astype(np.float64)
-    host = (pairs[:, 1] - pairs[0, 1]).astype(np.float64)
-    if np.ptp(daq) == 0:
-        return {}
-    rate, intercept = np.polyfit(daq, host, 1)
-    resid = host - (rate * daq + intercept)
-    return {
-        "packets": float(len(pairs)),
-        "offset_ns": float(pairs[0, 1] - pairs[0, 0] + intercept),
-        "rate": float(rate),
-        "drift_ppm": float((rate - 1.0) * 1e6),
-        "jitter_std_ns": float(np.std(resid)),
-        "jitter_p99_ns": float(np.percentile(np.abs(resid), 99)),
-    }
 
 
 def _sha256(text: str) -> str:
