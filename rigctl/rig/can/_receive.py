@@ -6,9 +6,10 @@ synthetic packets.
 
 * Sequence numbers arrive as their low ``seq_bits`` bits and are unwrapped against the newest
   one seen (``rigctl.rig.can.protocol.unwrap``).
-* A packet that arrives before the ones ahead of it waits up to ``hold_s`` for them; a gap that
-  is still open after that is declared (``Gap``: the first missing sequence number and the
-  count), never filled: no sample is invented or interpolated.
+* A packet that arrives before the ones ahead of it waits up to ``hold_s`` for them (in the
+  caller's arrival time: the interface's timestamps, so a reader that falls behind does not
+  shorten the window); a gap that is still open after that is declared (``Gap``: the first
+  missing sequence number and the count), never filled: no sample is invented or interpolated.
 * A packet that arrives after its gap was declared is discarded and counted (``late``); one
   that arrives after a later one and is put back in order is counted (``reordered``).
 """
@@ -58,6 +59,8 @@ class PacketOrder:
         self.packets = 0
         self.reordered = 0
         self.late = 0
+        #: the latest arrival time given to ``push`` [s]
+        self.newest_arrival = -float("inf")
 
     def unwrap(self, low: int, bits: int) -> int:
         """The unwrapped sequence number nearest the newest one seen whose low ``bits`` are
@@ -65,7 +68,9 @@ class PacketOrder:
         return unwrap(low, bits, self.newest)
 
     def push(self, seq_low: int, samples: np.ndarray, host_time_ns: int, now: float) -> None:
-        """Take one packet (``seq_low``: its first sample's low sequence bits) at time ``now``."""
+        """Take one packet (``seq_low``: its first sample's low sequence bits) that arrived at
+        ``now`` [s] (the time it reached the interface, not when it was read)."""
+        self.newest_arrival = max(self.newest_arrival, now)
         first = self.unwrap(seq_low, self.seq_bits)
         n = len(samples)
         self.newest = max(self.newest, first + n - 1)

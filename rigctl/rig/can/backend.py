@@ -5,8 +5,9 @@ The host side of the protocol (``rigctl.rig.can.protocol``; the DBC in ``rigctl/
 * ``open`` refuses a bus that cannot carry the DAQ rate (``busload.check_bus``), opens
   ``can.Bus(interface=..., channel=..., bitrate=..., fd=...)``, starts a receive thread and the
   heartbeat thread, and waits for the node's status and DAQ clock (``RigError`` if no node
-  answers). With ``with_sim_node=True`` the simulated bench is started as a node on its own bus
-  handle on the same channel first (python-can's virtual bus: threads in this process).
+  answers). With ``with_sim_node=True`` a ``node.HostedNode`` (the simulated bench as a node,
+  on its own bus handle of the same channel) is opened first and started with the link;
+  beyond starting and stopping it the host speaks to it only through the protocol.
 * ``arm``, ``submit`` and ``safe_state`` are commands the node acknowledges; ``submit`` refuses
   what the node refuses, with its reason.
 * ``poll`` hands over the samples in sequence order (``_receive.PacketOrder``, pure logic). A
@@ -47,7 +48,7 @@ from rigctl.rig.can._clock import fit_clock
 from rigctl.rig.can._faults import split_faults
 from rigctl.rig.can._receive import Gap, PacketOrder
 from rigctl.rig.can.busload import bus_load, check_bus
-from rigctl.rig.can.node import OUTPUTS_INDEX, BenchNode, check_interface, make_node, open_bus
+from rigctl.rig.can.node import OUTPUTS_INDEX, BenchNode, HostedNode, check_interface, open_bus
 from rigctl.rig.config import RigConfig
 
 #: how long an early packet waits for the ones before it before they are declared lost [s]
@@ -115,8 +116,6 @@ class CanRig(RigBackend):
         sim_model: Any = None,
     ) -> None:
         super().__init__(config)
-        #: a stand-in strut model for the simulated node's bench (tests only)
-        self._sim_model = sim_model
         c = config.can
         self.interface = c.interface if interface is None else interface
         check_interface(self.interface)  # a typo is refused before anything opens
@@ -136,7 +135,23 @@ class CanRig(RigBackend):
                 field="--fault",
                 hint="add --with-sim-node, or start `rigctl rig serve-sim --fault ...`",
             )
-        self.node: BenchNode | None = None
+        #: the simulated bench as a node in this process, started and stopped with the link
+        self.hosted: HostedNode | None = (
+            HostedNode(
+                config,
+                interface=self.interface,
+                channel=self.channel,
+                bitrate=self.bitrate,
+                fd=self.fd,
+                data_bitrate=self.data_bitrate,
+                seed=seed,
+                bench_faults=tuple(self._bench_faults),
+                link_faults=self.link_faults,
+                model=sim_model,
+            )
+            if with_sim_node
+            else None
+        )
         self.stats = LinkStats()
         self._bus: can.BusABC | None = None
         self._state = "new"  # new | open | armed | safe | closed
@@ -189,24 +204,8 @@ class CanRig(RigBackend):
             data_bitrate=self.data_bitrate if self.fd else None,
             heartbeat_period_s=self.heartbeat_period_s,
         )
-        if self.with_sim_node:
-            node_bus = open_bus(
-                self.interface,
-                self.channel,
-                bitrate=self.bitrate,
-                fd=self.fd,
-                data_bitrate=self.data_bitrate,
-            )
-            faults = (*self._bench_faults, *self._node_fault_specs())
-            self.node = make_node(
-                self.config,
-                node_bus,
-                fd=self.fd,
-                seed=self.seed,
-                faults=faults,
-                own_bus=True,
-                model=self._sim_model,
-            )
+        if self.hosted is not None:
+            self.hosted.open()
         self._bus = open_bus(
             self.interface,
             self.channel,
@@ -215,8 +214,8 @@ class CanRig(RigBackend):
             data_bitrate=self.data_bitrate,
         )
         self._state = "open"
-        if self.node is not None:
-            self.node.start()
+        if self.hosted is not None:
+            self.hosted.start()
         for target, name in ((self._rx_loop, "rx"), (self._heartbeat_loop, "heartbeat")):
             t = threading.Thread(target=target, name=f"rigctl-can-{name}", daemon=True)
             t.start()
@@ -248,18 +247,10 @@ class CanRig(RigBackend):
                 allowed="fd" if self._framing else "classic",
             )
 
-    def _node_fault_specs(self) -> tuple[str, ...]:
-        f = self.link_faults
-        out = []
-        if f.loss:
-            out.append(f"can-loss:fraction={f.loss!r},seed={f.seed}")
-        if f.reorder:
-            out.append(f"can-reorder:fraction={f.reorder!r},seed={f.seed}")
-        if f.corrupt:
-            out.append(f"can-corrupt:fraction={f.corrupt!r},seed={f.seed}")
-        if f.node_stall_at_s is not None:
-            out.append(f"can-stall:at_s={f.node_stall_at_s!r}")
-        return tuple(out)
+    @property
+    def node(self) -> BenchNode | None:
+        """The in-process node, if this backend hosts one (tests look at what it injected)."""
+        return None if self.hosted is None else self.hosted.node
 
     def close(self) -> None:
         if self._state == "closed":
@@ -269,8 +260,8 @@ class CanRig(RigBackend):
         for t in self._threads:
             t.join(timeout=2.0)
         self._threads.clear()
-        if self.node is not None:
-            self.node.stop()
+        if self.hosted is not None:
+            self.hosted.stop()
         if self._bus is not None:
             self._bus.shutdown()
             self._bus = None
@@ -302,9 +293,8 @@ class CanRig(RigBackend):
             "with_sim_node": str(self.with_sim_node).lower(),
             "log_frames": str(self.log_frames).lower(),
         }
-        if self.node is not None:
-            out["sim_node_faults"] = "; ".join(self._node_fault_specs())
-            out |= {f"sim_{k}": v for k, v in self.node.bench.info().items() if k != "backend"}
+        if self.hosted is not None:
+            out |= self.hosted.info()
         if self.link_faults.heartbeat_stall_at_s is not None:
             out["host_fault"] = f"heartbeat-stall:at_s={self.link_faults.heartbeat_stall_at_s:g}"
         return out
@@ -520,7 +510,11 @@ class CanRig(RigBackend):
                 self._rx_tick = now
                 if msg is not None:
                     self._on_frame(msg)
-                self._release(now)
+                # the reorder window runs on arrival times (the interface's timestamps): a
+                # starved receive thread reads a late packet's successors before it from the
+                # queue, and must not declare it lost for that; with the queue empty the wall
+                # clock is the arrival time of anything still to come
+                self._release(self._order.newest_arrival if msg is not None else time.time())
 
     def _on_frame(self, msg: can.Message) -> None:
         now = time.monotonic()
@@ -635,7 +629,7 @@ class CanRig(RigBackend):
 
     def _on_packet(self, packet: P.SamplePacket, now: float) -> None:
         order = self._order
-        order.push(packet.seq_low, packet.samples, packet.host_time_ns, now)
+        order.push(packet.seq_low, packet.samples, packet.host_time_ns, packet.host_time_ns * 1e-9)
         self._last_sample_rx = now
         self.stats.packets = order.packets
         self.stats.late_packets = order.late
@@ -693,7 +687,7 @@ class CanRig(RigBackend):
         with self._lock:
             while True:
                 now = time.monotonic()
-                self._release(now)
+                self._release(self._order.newest_arrival)  # the receive thread drains the rest
                 self._check_watchdog(now)
                 ready = sum(x.size for x, _ in self._ready)
                 if ready >= batch or self._fatal or self._releasable_events():

@@ -517,6 +517,82 @@ def make_node(
     )
 
 
+def node_fault_specs(f: LinkFaults) -> tuple[str, ...]:
+    """The node-side link faults as ``--fault`` specs for ``make_node``."""
+    out = []
+    if f.loss:
+        out.append(f"can-loss:fraction={f.loss!r},seed={f.seed}")
+    if f.reorder:
+        out.append(f"can-reorder:fraction={f.reorder!r},seed={f.seed}")
+    if f.corrupt:
+        out.append(f"can-corrupt:fraction={f.corrupt!r},seed={f.seed}")
+    if f.node_stall_at_s is not None:
+        out.append(f"can-stall:at_s={f.node_stall_at_s!r}")
+    return tuple(out)
+
+
+class HostedNode:
+    """The simulated bench as a CAN node inside this process (``--with-sim-node``), on its own
+    bus handle of the host's channel (python-can's virtual bus: threads in this process).
+
+    ``open`` makes the node (the bench warmed up, so its first compile does not stall the
+    link); ``start`` lets it answer; ``stop`` ends it. The host backend starts and stops it
+    and learns nothing else of it: the link between them is the CAN protocol only.
+    """
+
+    def __init__(
+        self,
+        config: RigConfig,
+        *,
+        interface: str,
+        channel: str,
+        bitrate: int,
+        fd: bool,
+        data_bitrate: int | None,
+        seed: int | None,
+        bench_faults: tuple[Any, ...],
+        link_faults: LinkFaults,
+        model: Any = None,
+    ) -> None:
+        self.config = config
+        self._bus_args = (interface, channel, bitrate, fd, data_bitrate)
+        self.seed = seed
+        self.fault_specs = node_fault_specs(link_faults)
+        self._faults = (*bench_faults, *self.fault_specs)
+        self._model = model
+        self.node: BenchNode | None = None
+
+    def open(self) -> None:
+        if self.node is not None:
+            return
+        interface, channel, bitrate, fd, data_bitrate = self._bus_args
+        bus = open_bus(interface, channel, bitrate=bitrate, fd=fd, data_bitrate=data_bitrate)
+        self.node = make_node(
+            self.config,
+            bus,
+            fd=fd,
+            seed=self.seed,
+            faults=self._faults,
+            own_bus=True,
+            model=self._model,
+        )
+
+    def start(self) -> None:
+        if self.node is not None:
+            self.node.start()
+
+    def stop(self) -> None:
+        if self.node is not None:
+            self.node.stop()
+
+    def info(self) -> dict[str, str]:
+        """What the run file records of the node: its faults and its bench's facts."""
+        out = {"sim_node_faults": "; ".join(self.fault_specs)}
+        if self.node is not None:
+            out |= {f"sim_{k}": v for k, v in self.node.bench.info().items() if k != "backend"}
+        return out
+
+
 def check_interface(interface: str) -> None:
     """``RigctlError`` (bad input, exit 2) when python-can has no interface of this name.
 
