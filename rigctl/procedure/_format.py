@@ -505,7 +505,7 @@ def _quantity_values(
     if stem == "velocity" and si and max(si) < _VELOCITY_MIN_PLAUSIBLE_M_S:
         other = "m_s" if unit == "mm_s" else "mm_s"
         as_other = [float(v) * {"mm_s": 1e-3, "m_s": 1.0}[other] for v in values]
-        fits = all(minimum < v <= maximum for v in as_other)
+        fits = all(_VELOCITY_MIN_PLAUSIBLE_M_S <= v <= maximum for v in as_other)
         raise t.fail(
             key,
             f"every velocity is below {_VELOCITY_MIN_PLAUSIBLE_M_S / scale:g} "

@@ -226,17 +226,20 @@ def test_csv_that_cannot_be_written_is_an_error_not_a_traceback(cli, tmp_path, w
 
 
 def test_a_plan_longer_than_a_day_is_refused_before_the_prediction(cli, tmp_path):
-    # 80 mm at 0.0001 mm/s is 800 000 s one way: a unit slip; predicting it at 2 kHz would
-    # have needed 24 GiB (it died with MemoryError and a traceback)
+    # 1000 cycles of 80 mm each way at 1 mm/s: 160 000 s; predicting a plan that long at
+    # 2 kHz would need gigabytes (a slower one died with MemoryError and a traceback).
+    # (Velocities below 1 mm/s are refused on their own as a unit slip.)
     slow = tmp_path / "slow.toml"
     slow.write_text(
-        'name = "slow"\n[[step]]\nkind = "cycle"\nbetween_mm = [-40, 40]\nvelocity_mm_s = 0.0001\n'
+        'name = "slow"\n[[step]]\nkind = "cycle"\nbetween_mm = [-40, 40]\nvelocity_mm_s = 1\n'
+        "repeat = 1000\n"
     )
     result = cli("plan", slow, timeout=60)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
-    assert f"{slow}:2: step 1: the plan would take 1600004 s" in result.stderr
-    assert "at most 86400 s" in result.stderr
+    text = " ".join(result.stderr.split())
+    assert re.search(rf"{re.escape(str(slow))}:2: step 1: the plan would take 16\d{{4}} s", text)
+    assert "at most 86400 s" in text
 
 
 @pytest.mark.parametrize("columns", [80, 120, 160])
