@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: the program name click derives for ``python -m rigctl`` (usage lines name it)
 _PROG_NAME = "python -m rigctl"
 
-#: the handlers a command may install and must put back
+#: the handlers a command may install (put back after each in-process command)
 _SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 #: what rich.Console reads from the environment and the terminal when it is built; the CLI's
@@ -151,8 +151,11 @@ def _run_in_process(
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         # an unexpected exception: a real process prints its traceback and exits 1
         stderr += "".join(traceback.format_exception(*result.exc_info))
-    # a command must leave nothing behind that a later command (or test) would see
-    assert {s: signal.getsignal(s) for s in _SIGNALS} == handlers, f"{argv}: signal handlers"
+    # the process would end here, and its signal handlers with it: `rigctl run` ignores
+    # SIGINT/SIGTERM/SIGHUP from the moment its exit code is decided until it exits
+    for s, handler in handlers.items():
+        signal.signal(s, handler)
+    # a command must leave nothing else behind that a later command (or test) would see
     assert dict(os.environ) == environ, f"{argv}: environment changed"
     left = [t for t in threading.enumerate() if t not in threads]
     for t in left:  # rich's display refresh and the bench threads are told to stop, not joined

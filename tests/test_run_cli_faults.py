@@ -113,7 +113,8 @@ def test_a_run_that_would_not_fit_is_refused_with_the_numbers(tmp_path):
         proc = run_cli("run", ROOT / "procedures" / "smoke.toml", "--out", disk)
         assert proc.returncode == 2, proc.stderr
         assert "not enough free space" in proc.stderr
-        assert "MB free, the run needs up to" in proc.stderr
+        # wherever a long temporary path makes rich wrap the line
+        assert "MB free, the run needs up to" in " ".join(proc.stderr.split())
         assert not _runs(disk)
 
 
