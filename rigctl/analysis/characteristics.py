@@ -15,101 +15,207 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import minimize_scalar
+from scipy.ndimage import median_filter
+from scipy.optimize import brentq, minimize_scalar
 
 from rigctl.analysis.findings import Finding, iter_rows
-from rigctl.analysis.fv import ChannelView, RangeStats, accumulator_label, downstream_pressure
+from rigctl.analysis.fv import (
+    ChannelView,
+    accumulator_label,
+    downstream_pressure,
+    robust_mean,
+)
 
 # --- blow-off ----------------------------------------------------------------------------------
 
-#: fewest points a branch of the blow-off fit needs (two determine its area with a check)
+#: fewest distinct velocities on each side of the knee (two fix a branch, a third would check
+#: it; the lower branch also passes through the origin)
 MIN_POINTS_PER_BRANCH = 2
-#: the two-branch fit must explain the points this much better than one orifice (SSE ratio)
-KNEE_SSE_RATIO = 0.25
-#: a point counts as above the knee only when its force exceeds F_b by this fraction (a knee
-#: placed on a point would otherwise "fit" one point with a branch of its own)
-KNEE_MARGIN = 0.01
-#: one orifice must miss the points by at least this relative RMS in velocity for a knee to be
-#: claimed (steady F–V points are repeatable to ~0.1 %; a real blow-off bends the curve by tens
-#: of per cent)
-KNEE_MIN_BEND = 0.01
+#: velocities within this fraction of each other are one test velocity (repeats)
+DISTINCT_VELOCITY_REL = 0.02
+#: a knee is "ok" only when its 95 % interval is within this fraction of the knee force
+KNEE_CI_FRACTION = 0.05
+#: the two-regime fit must beat one smooth curve (a cubic through the origin) at this level
+KNEE_SIGNIFICANCE = 0.01
 #: points within this fraction of the blow-off force count as "near" it for the flutter indicator
 FLUTTER_BAND = 0.15
+#: break-point candidates per fit (then refined by a bounded scalar search)
+_KNEE_GRID = 200
 
 
 @dataclass(frozen=True)
 class KneeFit:
-    """The piecewise orifice fit of one branch of the characteristic (see :func:`fit_blowoff`)."""
+    """The two-regime fit of one branch of the characteristic (see :func:`fit_blowoff`)."""
 
-    force_N: float  # magnitude of the blow-off force
+    force_N: float  # magnitude of the knee force, NaN when not resolved
     velocity_m_s: float  # magnitude of the velocity at the knee
-    c_below: float  # [m/s / sqrt(N)]
-    c_above: float
+    force_ci_N: tuple[float, float]  # 95 % profile-likelihood interval of the knee force
+    velocity_ci_m_s: tuple[float, float]
+    n_points: int
+    n_below: int  # distinct velocities below / above the knee
+    n_above: int
     sse: float
-    sse_single: float
+    sse_single: float  # of the one-regime curve
+    p_value: float  # of the F-test two regimes vs one
+    status: str  # "ok" or why not
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
 
 
-def _branch_design(force: np.ndarray, f_b: float) -> np.ndarray:
-    return np.column_stack((np.sqrt(np.minimum(force, f_b)), np.sqrt(np.maximum(force - f_b, 0.0))))
+def _knee_design(v: np.ndarray, vb: float, upper_quadratic: bool) -> np.ndarray:
+    lo = np.minimum(v, vb)
+    hi = np.maximum(v - vb, 0.0)
+    cols = [lo, lo * lo, hi]
+    if upper_quadratic:
+        cols.append(hi * hi)
+    return np.column_stack(cols)
 
 
-def _sse(force: np.ndarray, speed: np.ndarray, f_b: float) -> tuple[float, np.ndarray]:
-    x = _branch_design(force, f_b)
-    coef, *_ = np.linalg.lstsq(x, speed, rcond=None)
-    resid = speed - x @ coef
-    return float(resid @ resid), coef
+def _knee_sse(v: np.ndarray, f: np.ndarray, vb: float, upper_quadratic: bool) -> float:
+    x = _knee_design(v, vb, upper_quadratic)
+    coef, *_ = np.linalg.lstsq(x, f, rcond=None)
+    r = f - x @ coef
+    return float(r @ r)
 
 
-def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit | None:
+def _knee_force(v: np.ndarray, f: np.ndarray, vb: float, upper_quadratic: bool) -> float:
+    coef, *_ = np.linalg.lstsq(_knee_design(v, vb, upper_quadratic), f, rcond=None)
+    return float(coef[0] * vb + coef[1] * vb * vb)
+
+
+def _distinct(v: np.ndarray) -> np.ndarray:
+    """Representative values of ``v`` (sorted) with repeats within DISTINCT_VELOCITY_REL merged."""
+    out: list[float] = []
+    for x in np.sort(v):
+        if not out or x > out[-1] * (1.0 + DISTINCT_VELOCITY_REL):
+            out.append(float(x))
+    return np.asarray(out)
+
+
+def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     """Blow-off point of one direction's F–V points (magnitudes ``speed`` [m/s], ``force`` [N]).
 
-    The fit follows the valve's physics (eq. 4.21 as ``rigctl.model.damping`` reads it): below the
-    blow-off force ``F_b`` the flow passes fixed orifices, ``v = c_1·sqrt(F)``; above it those keep
-    their blow-off flow and the opening annulus adds its own orifice::
+    Shape-agnostic: two regimes joined at a free break point ``v_b`` (the valve opening), the
+    closed regime a general curve through the origin, the open one a line (a parabola when
+    three or more velocities lie above the knee) continuous with it::
 
-        v = c_1·sqrt(min(F, F_b)) + c_2·sqrt(max(F - F_b, 0))
+        F(v) = a_1·min(v, v_b) + a_2·min(v, v_b)² + c_1·max(v - v_b, 0) [+ c_2·max(v - v_b, 0)²]
 
-    For a given ``F_b`` the model is linear in ``c_1, c_2`` (least squares); ``F_b`` is the value
-    that minimises the residual: a grid over the span of the measured forces, refined by a bounded
-    scalar search. The knee is the force where the characteristic changes slope (the thesis'
-    "blow-off point"). Returns None (not reached / not resolved) when fewer than two points lie on
-    either side (above: by more than ``KNEE_MARGIN``), when one orifice already fits the points
-    (relative RMS below ``KNEE_MIN_BEND``), when the opening branch has no positive area, or when
-    the two-branch fit is not clearly better than one orifice (SSE ratio above
-    ``KNEE_SSE_RATIO``).
-    Valid for the steady F–V points of one CVV current and one direction.
+    (laminar, orifice and mixed passages all fit the closed regime; nothing assumes the valve's
+    square-root law). For a given ``v_b`` the model is linear (least squares); ``v_b`` minimises
+    the residual sum of squares S over a grid between the second and the second-last distinct
+    velocity, refined by a bounded scalar search. The knee force is F(v_b). Its 95 % interval is
+    the profile-likelihood set {v_b : S(v_b) <= S_min·(1 + F_{1,n-p}(0.95)/(n - p))} (p the
+    number of parameters with v_b), mapped to F(v_b) (Bates & Watts, *Nonlinear Regression
+    Analysis*, 1988, ch. 6). The two regimes must explain the points better than one smooth
+    curve, a cubic through the origin, by an F-test at ``KNEE_SIGNIFICANCE``.
+
+    ``status`` is "ok" only when the knee is resolved: at least ``MIN_POINTS_PER_BRANCH``
+    distinct velocities on each side, a residual degree of freedom left, a significant bend,
+    and an interval within ``KNEE_CI_FRACTION`` of the knee force that does not reach the end of
+    the searched range. Valid for the steady F–V points of one CVV current and one direction.
     """
+    from scipy.stats import f as f_dist
+
     ok = np.isfinite(speed) & np.isfinite(force) & (force > 0) & (speed > 0)
-    s, f = speed[ok], force[ok]
-    if s.size < 2 * MIN_POINTS_PER_BRANCH:
-        return None
-    order = np.argsort(f)
-    s, f = s[order], f[order]
-    c0, *_ = np.linalg.lstsq(np.sqrt(f)[:, None], s, rcond=None)
-    sse_single = float(np.sum((s - np.sqrt(f) * c0[0]) ** 2))
-    lo, hi = f[MIN_POINTS_PER_BRANCH - 1], f[-MIN_POINTS_PER_BRANCH]
-    if not hi > lo:
-        return None
-    grid = np.linspace(lo, hi, 200)
-    sses = np.array([_sse(f, s, g)[0] for g in grid])
+    v, f = speed[ok], force[ok]
+    n = int(v.size)
+    nan2 = (math.nan, math.nan)
+
+    def refused(status: str, **kw: Any) -> KneeFit:
+        base: dict[str, Any] = dict(
+            force_N=math.nan,
+            velocity_m_s=math.nan,
+            force_ci_N=nan2,
+            velocity_ci_m_s=nan2,
+            n_points=n,
+            n_below=0,
+            n_above=0,
+            sse=math.nan,
+            sse_single=math.nan,
+            p_value=math.nan,
+            status=status,
+        )
+        base.update(kw)
+        return KneeFit(**base)
+
+    distinct = _distinct(v)
+    if distinct.size < 2 * MIN_POINTS_PER_BRANCH:
+        return refused(
+            f"not resolved: {distinct.size} distinct velocities, a knee needs "
+            f"{2 * MIN_POINTS_PER_BRANCH}"
+        )
+    upper_quadratic = distinct.size >= 2 * MIN_POINTS_PER_BRANCH + 2
+    p = 5 if upper_quadratic else 4
+    if n - p < 1:
+        return refused(f"not resolved: {n} points leave no degree of freedom for {p} parameters")
+    # one smooth curve through the origin: the alternative to a knee
+    x1 = np.column_stack((v, v * v, v**3))
+    c1, *_ = np.linalg.lstsq(x1, f, rcond=None)
+    sse_single = float(np.sum((f - x1 @ c1) ** 2))
+    lo, hi = float(distinct[MIN_POINTS_PER_BRANCH - 1]), float(distinct[-MIN_POINTS_PER_BRANCH])
+    grid = np.linspace(lo, hi, _KNEE_GRID)
+    sses = np.array([_knee_sse(v, f, g, upper_quadratic) for g in grid])
     k = int(np.argmin(sses))
     a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-    res = minimize_scalar(lambda g: _sse(f, s, g)[0], bounds=(a, b), method="bounded")
-    f_b = float(res.x) if res.success else float(grid[k])
-    sse, coef = _sse(f, s, f_b)
-    below = int(np.sum(f <= f_b))
-    above = int(np.sum(f > f_b * (1.0 + KNEE_MARGIN)))
-    if below < MIN_POINTS_PER_BRANCH or above < MIN_POINTS_PER_BRANCH:
-        return None
-    if math.sqrt(sse_single / s.size) < KNEE_MIN_BEND * float(np.mean(s)):
-        return None
-    if coef[1] <= 0 or coef[0] <= 0:
-        return None
-    if sse_single > 0 and sse / sse_single > KNEE_SSE_RATIO:
-        return None
-    return KneeFit(
-        f_b, float(coef[0] * math.sqrt(f_b)), float(coef[0]), float(coef[1]), sse, sse_single
+    res = minimize_scalar(
+        lambda g: _knee_sse(v, f, g, upper_quadratic), bounds=(a, b), method="bounded"
     )
+    vb = float(res.x) if res.success and res.fun <= sses[k] else float(grid[k])
+    sse = min(_knee_sse(v, f, vb, upper_quadratic), float(sses[k]))
+    fb = _knee_force(v, f, vb, upper_quadratic)
+    below = int(np.sum(distinct < vb))
+    above = int(np.sum(distinct > vb))
+    dof = n - p
+    extra = p - 3
+    if sse > 0 and sse_single > sse:
+        fstat = ((sse_single - sse) / extra) / (sse / dof)
+        p_value = float(f_dist.sf(fstat, extra, dof))
+    else:
+        p_value = 0.0 if sse <= 0 < sse_single else 1.0
+    # profile-likelihood interval of v_b: the grid points inside, its edges found by bisection
+    # between the outermost inside point and the next one out
+    limit = sse * (1.0 + float(f_dist.ppf(0.95, 1, dof)) / dof)
+    inside = sses <= limit
+    inside_v = np.append(grid[inside], vb)
+    edges = []
+    for edge, step in ((float(inside_v.min()), -1), (float(inside_v.max()), 1)):
+        j = int(np.searchsorted(grid, edge)) + step
+        if 0 <= j < grid.size and sses[j] > limit:
+            edge = float(
+                brentq(lambda g: _knee_sse(v, f, g, upper_quadratic) - limit, edge, grid[j])
+                if step > 0
+                else brentq(lambda g: _knee_sse(v, f, g, upper_quadratic) - limit, grid[j], edge)
+            )
+        edges.append(edge)
+    fine_v = np.concatenate((inside_v, edges))
+    forces = np.array([_knee_force(v, f, g, upper_quadratic) for g in fine_v])
+    v_ci = (float(fine_v.min()), float(fine_v.max()))
+    f_ci = (float(forces.min()), float(forces.max()))
+    common = dict(n_below=below, n_above=above, sse=sse, sse_single=sse_single, p_value=p_value)
+    if below < MIN_POINTS_PER_BRANCH or above < MIN_POINTS_PER_BRANCH:
+        return refused(
+            f"not resolved: {below} distinct velocities below and {above} above the best "
+            f"break, {MIN_POINTS_PER_BRANCH} needed on each side",
+            **common,
+        )
+    if not p_value < KNEE_SIGNIFICANCE:
+        return refused(
+            f"not reached or not resolved: no significant change of slope (p = {p_value:.2g})",
+            **common,
+        )
+    status = "ok"
+    half = 0.5 * (f_ci[1] - f_ci[0])
+    if bool(inside[0]) or bool(inside[-1]):
+        status = "not resolved: the interval reaches the end of the tested velocities"
+    elif not (fb > 0 and half <= KNEE_CI_FRACTION * fb):
+        status = (
+            f"uncertain: 95 % interval ±{half:.3g} N is more than {KNEE_CI_FRACTION:.0%} "
+            "of the knee force"
+        )
+    return KneeFit(fb, vb, f_ci, v_ci, n, status=status, **common)  # type: ignore[arg-type]
 
 
 BLOWOFF_COLUMNS = [
@@ -117,9 +223,16 @@ BLOWOFF_COLUMNS = [
     "cvv_current_A",
     "accumulators",
     "n_points",
+    "n_below",
+    "n_above",
     "blowoff_force_N",
+    "blowoff_force_ci_low_N",
+    "blowoff_force_ci_high_N",
     "blowoff_velocity_m_s",
+    "blowoff_velocity_ci_low_m_s",
+    "blowoff_velocity_ci_high_m_s",
     "fit_sse_ratio",
+    "fit_p_value",
     "flutter_N",
     "flutter_baseline_N",
     "flutter_ratio",
@@ -139,8 +252,9 @@ def valve_velocity(fv: pd.DataFrame) -> np.ndarray:
 def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame, list[Finding]]:
     """Blow-off point and flutter indicator per direction, CVV current and accumulator selection.
 
-    Forces and velocities are signed (rebound negative); the fit is on the valve-flow velocity
-    (``fv.fv_points``), as the valve's characteristic is a function of its flow. The
+    Forces and velocities are signed (rebound negative); the fit (``fit_blowoff``) is on the
+    valve-flow velocity (``fv.fv_points``), as the valve's characteristic is a function of its
+    flow, and uses only the F–V points whose ``status`` is "ok". The
     flutter indicator (fig. 4.9) is the largest pressure-drop fluctuation, as a force
     (std × A_piston), among the points within ±15 % of the blow-off force, and its ratio to the
     median fluctuation of the other points.
@@ -148,6 +262,9 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
     rows: list[dict[str, Any]] = []
     findings: list[Finding] = []
     pts = fv[np.isfinite(fv["force_N"])] if len(fv) else fv
+    if "status" in pts.columns and len(pts):
+        # only points that earned their "ok" (enough samples, small uncertainty) enter a fit
+        pts = pts[pts["status"] == "ok"]
     if len(pts) == 0:
         return pd.DataFrame(columns=BLOWOFF_COLUMNS), findings
     cur = pts["cvv_current_A"].round(2)
@@ -163,27 +280,25 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
             "cvv_current_A": float(current),
             "accumulators": accs,
             "n_points": len(grp),
-            "blowoff_force_N": math.nan,
-            "blowoff_velocity_m_s": math.nan,
-            "fit_sse_ratio": math.nan,
+            "n_below": fit.n_below,
+            "n_above": fit.n_above,
+            "blowoff_force_N": sign * fit.force_N,
+            "blowoff_force_ci_low_N": sign * (fit.force_ci_N[0] if sign > 0 else fit.force_ci_N[1]),
+            "blowoff_force_ci_high_N": sign
+            * (fit.force_ci_N[1] if sign > 0 else fit.force_ci_N[0]),
+            "blowoff_velocity_m_s": sign * fit.velocity_m_s,
+            "blowoff_velocity_ci_low_m_s": sign
+            * (fit.velocity_ci_m_s[0] if sign > 0 else fit.velocity_ci_m_s[1]),
+            "blowoff_velocity_ci_high_m_s": sign
+            * (fit.velocity_ci_m_s[1] if sign > 0 else fit.velocity_ci_m_s[0]),
+            "fit_sse_ratio": fit.sse / fit.sse_single if fit.sse_single > 0 else math.nan,
+            "fit_p_value": fit.p_value,
             "flutter_N": math.nan,
             "flutter_baseline_N": math.nan,
             "flutter_ratio": math.nan,
-            "status": "",
+            "status": fit.status,
         }
-        if fit is None:
-            row["status"] = (
-                "not resolved: too few points"
-                if len(grp) < 2 * MIN_POINTS_PER_BRANCH
-                else "not reached or not resolved (no clear change of slope)"
-            )
-        else:
-            row.update(
-                blowoff_force_N=sign * fit.force_N,
-                blowoff_velocity_m_s=sign * fit.velocity_m_s,
-                fit_sse_ratio=fit.sse / fit.sse_single if fit.sse_single > 0 else 0.0,
-                status="ok",
-            )
+        if math.isfinite(fit.force_N):
             near = np.abs(force - fit.force_N) <= FLUTTER_BAND * fit.force_N
             if near.any() and np.isfinite(fluct[near]).any():
                 row["flutter_N"] = float(np.nanmax(fluct[near]))
@@ -200,12 +315,34 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
 #: above this speed [m/s] friction has settled at its dynamic value (fig. 4.11: the static peak
 #: decays within about 0.1-0.2 m/s)
 DYNAMIC_FRICTION_MIN_M_S = 0.2
+#: the dynamic level is taken over the regions from the slowest speed above the minimum up to
+#: this multiple of it (low speed: the filter-delay residue of friction grows with velocity)
+DYNAMIC_FRICTION_SPEED_SPAN = 2.5
+#: the breakaway is looked for from one differentiator window before the onset of motion ...
+BREAKAWAY_PRE_S = 0.02
+#: ... to the start of the constant-velocity region or the first sample faster than this [m/s]
+#: (the stick-slip peak sits within the first few mm/s, fig. 4.11; beyond, the seals slide) ...
+BREAKAWAY_MAX_SPEED_M_S = 0.05
+#: ... and the onset at most this long before the region [s]
+BREAKAWAY_MAX_S = 0.5
+#: ... over a trace this long after the onset [s]
+BREAKAWAY_POST_S = 0.05
+#: with fewer traces than MIN_FRICTION_COUNT (whose median would not stop a spike), each trace
+#: first passes a running median this long [samples]: a one-sample spike cannot pass it
+BREAKAWAY_MEDIAN_SAMPLES = 3
+#: fewest breakaways / regions behind an "ok" static / dynamic friction
+MIN_FRICTION_COUNT = 3
+#: largest standard error [N] of an "ok" friction value
+MAX_FRICTION_SE_N = 5.0
 
 FRICTION_COLUMNS = [
     "direction",
     "velocity_m_s",
     "friction_N",
     "friction_std_N",
+    "friction_se_N",
+    "n_used",
+    "n_rejected",
     "cvv_current_A",
     "accumulators",
     "region",
@@ -214,25 +351,45 @@ FRICTION_COLUMNS = [
 FRICTION_SUMMARY_COLUMNS = [
     "direction",
     "static_N",
+    "static_se_N",
+    "static_n_breakaways",
     "static_velocity_m_s",
+    "static_status",
     "dynamic_N",
+    "dynamic_se_N",
     "dynamic_n_regions",
     "dynamic_min_speed_m_s",
+    "dynamic_max_speed_m_s",
+    "dynamic_status",
     "status",
 ]
 
 
 def friction_tables(
-    samples: pd.DataFrame, regions: pd.DataFrame, piston_area_m2: float
+    samples: pd.DataFrame,
+    regions: pd.DataFrame,
+    piston_area_m2: float,
+    velocity: np.ndarray | None = None,
+    controlled: np.ndarray | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, list[Finding]]:
     """Friction per constant-velocity region and its static/dynamic values per direction.
 
     Friction = load cell - p_strut · A_piston (thesis 4.2): the load cell carries the whole strut
     force, the strut pressure times the piston area its hydraulic part (eq. 4.20), the rest is
     seal friction (and the inertia of the rod, zero at constant velocity). Signed: positive in
-    compression. Static value: the largest magnitude over the regions of that direction (the
-    stick-slip peak of fig. 4.11, as far as the velocities tested resolve it); dynamic value: the
-    median over regions faster than ``DYNAMIC_FRICTION_MIN_M_S``.
+    compression. Per region: ``fv.robust_mean`` (outliers rejected by its MAD rule and counted,
+    standard error with the effective sample size).
+
+    Static friction is the breakaway peak (fig. 4.11's stick-slip peak): for each region, the
+    onset of its motion is the last sample before it at standstill or of the other sign of
+    ``velocity`` [m/s] (the samples around it must be finite and ``controlled``); the peak is
+    that of the median of the onsets' friction traces (``breakaway_peaks``), its standard error
+    1.2533·1.4826·MAD/√n of the single traces' values at the peak. Dynamic friction is the
+    level at low constant velocity: the median of the region values from the slowest speed at
+    or above ``DYNAMIC_FRICTION_MIN_M_S`` up to ``DYNAMIC_FRICTION_SPEED_SPAN`` times it, with the
+    same kind of standard error (at least that of the region averages). A value is "ok" when it
+    rests on ``MIN_FRICTION_COUNT`` or more breakaways / regions and its standard error is
+    within ``MAX_FRICTION_SE_N``.
     """
     findings: list[Finding] = []
     ch = ChannelView.of(samples)
@@ -241,44 +398,32 @@ def friction_tables(
         if "p_strut_clipped" in samples.columns
         else np.zeros(len(samples), dtype=bool)
     )
-    # prefix sums: one pass over the run whatever the number of regions
     fr_all = ch.force - ch.p_strut * piston_area_m2
-    if len(regions):
-        a = regions["start"].to_numpy(dtype=np.int64)
-        b = regions["stop"].to_numpy(dtype=np.int64)
-        stats = RangeStats(fr_all, a, b)
-        count = stats.count
-        clipped = RangeStats(clip.astype(float), a, b, with_std=False).s1 if clip.any() else 0.0
-        keep = (count >= 0.9 * (b - a)) & (np.asarray(clipped) == 0) & (count >= 2)
-        idx = np.nonzero(keep)[0]
-        full = count[keep] == (b - a)[keep]
-        mean, std = stats.mean_std()
-        mean, std = mean[keep], std[keep]
-        a, b = a[keep], b[keep]
-        # regions with a few missing samples: computed on their own
-        for j in np.nonzero(~full)[0]:
-            seg = fr_all[a[j] : b[j]]
-            seg = seg[np.isfinite(seg)]
-            mean[j], std[j] = float(np.mean(seg)), float(np.std(seg))
-        cur_mean = RangeStats(ch.current, a, b, with_std=False).mean_std()[0]
-        sub = regions.iloc[idx]
-        table = pd.DataFrame(
+    rows = []
+    for i, r in enumerate(iter_rows(regions)):
+        a, b = int(r.start), int(r.stop)
+        seg = fr_all[a:b]
+        if b - a < 3 or clip[a:b].any() or np.isfinite(seg).mean() < 0.9:
+            continue
+        est = robust_mean(seg)
+        kept = seg[np.isfinite(seg)]
+        rows.append(
             {
-                "direction": sub["direction"].to_numpy(),
-                "velocity_m_s": sub["velocity_m_s"].to_numpy(dtype=float),
-                "friction_N": mean,
-                "friction_std_N": std,
-                "cvv_current_A": cur_mean,
-                "accumulators": [_accs(ch, int(k)) for k in a],
-                "region": idx,
-                "t_start_s": sub["t_start_s"].to_numpy(dtype=float),
-            },
-            columns=FRICTION_COLUMNS,
+                "direction": str(r.direction),
+                "velocity_m_s": float(r.velocity_m_s),
+                "friction_N": est.value,
+                "friction_std_N": float(np.std(kept)) if est.n_rejected == 0 else _kept_std(seg),
+                "friction_se_N": est.se,
+                "n_used": est.n_used,
+                "n_rejected": est.n_rejected,
+                "cvv_current_A": float(np.nanmean(ch.current[a:b])),
+                "accumulators": _accs(ch, a),
+                "region": i,
+                "t_start_s": float(r.t_start_s),
+            }
         )
-    else:
-        table = pd.DataFrame(columns=FRICTION_COLUMNS)
-    rows = table
-    if len(regions) and not len(rows):
+    table = pd.DataFrame(rows, columns=FRICTION_COLUMNS)
+    if len(regions) and not len(table):
         findings.append(
             Finding(
                 "warning",
@@ -286,36 +431,185 @@ def friction_tables(
                 "no friction values: the load cell or the strut pressure is missing",
             )
         )
+    peaks = (
+        breakaway_peaks(fr_all, regions, velocity, controlled)
+        if velocity is not None and len(regions)
+        else pd.DataFrame(columns=["direction", "peak_N", "velocity_m_s", "onset", "static_N"])
+    )
     summary = []
-    for direction, sign in (("compression", 1.0), ("rebound", -1.0)):
+    for direction in ("compression", "rebound"):
         d = table[table["direction"] == direction]
-        row: dict[str, Any] = {
-            "direction": direction,
-            "static_N": math.nan,
-            "static_velocity_m_s": math.nan,
-            "dynamic_N": math.nan,
-            "dynamic_n_regions": 0,
-            "dynamic_min_speed_m_s": DYNAMIC_FRICTION_MIN_M_S,
-            "status": "",
-        }
-        if len(d) == 0:
+        p = peaks[peaks["direction"] == direction]
+        row: dict[str, Any] = {"direction": direction}
+        _, static_se, n_static = _median_se(p["peak_N"].to_numpy(dtype=float))
+        static = float(p["static_N"].iat[0]) if len(p) else math.nan
+        row.update(
+            static_N=static,
+            static_se_N=static_se,
+            static_n_breakaways=n_static,
+            static_velocity_m_s=float(np.median(p["velocity_m_s"])) if len(p) else math.nan,
+            static_status=_friction_status(static, static_se, n_static, "breakaway")
+            if velocity is not None
+            else "no velocity: breakaway not looked for",
+        )
+        speed = np.abs(d["velocity_m_s"].to_numpy(dtype=float))
+        fast = speed >= DYNAMIC_FRICTION_MIN_M_S
+        v_lo = float(speed[fast].min()) if fast.any() else math.nan
+        band = fast & (speed <= DYNAMIC_FRICTION_SPEED_SPAN * v_lo) if fast.any() else fast
+        dyn, dyn_se, n_dyn = _median_se(d["friction_N"].to_numpy(dtype=float)[band])
+        if n_dyn:
+            region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
+            floor = float(np.sqrt(np.nanmean(region_se**2) / n_dyn))
+            dyn_se = max(dyn_se, floor) if math.isfinite(dyn_se) else floor
+        row.update(
+            dynamic_N=dyn,
+            dynamic_se_N=dyn_se,
+            dynamic_n_regions=n_dyn,
+            dynamic_min_speed_m_s=v_lo if fast.any() else DYNAMIC_FRICTION_MIN_M_S,
+            dynamic_max_speed_m_s=float(speed[band].max()) if n_dyn else math.nan,
+            dynamic_status=_friction_status(dyn, dyn_se, n_dyn, "region")
+            if fast.any()
+            else f"no region at or faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s",
+        )
+        if len(d) == 0 and len(p) == 0:
             row["status"] = "no constant-velocity region in this direction"
-            summary.append(row)
-            continue
-        k = int(np.argmax(sign * d["friction_N"].to_numpy()))
-        row["static_N"] = float(d["friction_N"].iat[k])
-        row["static_velocity_m_s"] = float(d["velocity_m_s"].iat[k])
-        fast = d[np.abs(d["velocity_m_s"]) >= DYNAMIC_FRICTION_MIN_M_S]
-        if len(fast):
-            row["dynamic_N"] = float(np.median(fast["friction_N"]))
-            row["dynamic_n_regions"] = len(fast)
+        elif row["static_status"] == "ok" and row["dynamic_status"] == "ok":
             row["status"] = "ok"
         else:
-            row["status"] = (
-                f"no region faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s: dynamic value unknown"
+            row["status"] = "; ".join(
+                f"{what}: {row[f'{what}_status']}"
+                for what in ("static", "dynamic")
+                if row[f"{what}_status"] != "ok"
             )
         summary.append(row)
     return table, pd.DataFrame(summary, columns=FRICTION_SUMMARY_COLUMNS), findings
+
+
+def breakaway_peaks(
+    friction: np.ndarray,
+    regions: pd.DataFrame,
+    velocity: np.ndarray,
+    controlled: np.ndarray | None = None,
+) -> pd.DataFrame:
+    """The breakaway friction per direction from the onsets of motion (see ``friction_tables``).
+
+    Every onset gives a trace of friction from ``BREAKAWAY_PRE_S`` before it to
+    ``BREAKAWAY_POST_S`` after it (samples past ``BREAKAWAY_MAX_SPEED_M_S`` left out). The
+    traces of one direction are aligned at their onsets; the peak is the largest value, in the
+    direction of motion, of their sample-by-sample median where at least ``MIN_FRICTION_COUNT``
+    traces are left (noise falls by about √n, and a spike or a disturbed stroke in one trace
+    does not move it; with fewer than
+    ``MIN_FRICTION_COUNT`` traces each first passes a ``BREAKAWAY_MEDIAN_SAMPLES`` running
+    median). The maximum of a noisy trace lies above its mean by about one to two standard
+    deviations of the median trace (a few N on the thesis bench): a bias of the method, not in
+    the standard error. Returns one row per onset: ``direction``,
+    ``peak_N`` (that onset's own value at the time of the median peak, for the spread),
+    ``velocity_m_s`` there, ``onset`` (sample) and ``static_N`` (the median trace's peak, the
+    same for every row of a direction).
+    """
+    n = friction.size
+    ok = np.isfinite(velocity) & np.isfinite(friction)
+    if controlled is not None:
+        ok &= controlled
+    bad_idx = np.nonzero(~ok)[0]
+    traces: dict[str, list[tuple[int, np.ndarray, np.ndarray]]] = {"compression": [], "rebound": []}
+    seen: set[int] = set()
+    for r in iter_rows(regions):
+        a = int(r.start)
+        sign = 1.0 if float(r.velocity_m_s) > 0 else -1.0
+        if a <= 0 or a >= n:
+            continue
+        rate = _rate_of(r)
+        lo = max(0, a - int(BREAKAWAY_MAX_S * rate))
+        still = np.nonzero(~(sign * velocity[lo:a] > _still_of(r)))[0]
+        if still.size == 0:
+            continue  # no onset within reach: the region follows a long motion
+        onset = lo + int(still[-1])
+        pre = onset - round(BREAKAWAY_PRE_S * rate)
+        post = onset + round(BREAKAWAY_POST_S * rate)
+        if pre < 0 or post > n or onset in seen:
+            continue
+        k = np.searchsorted(bad_idx, pre)
+        if k < bad_idx.size and bad_idx[k] < post:
+            continue  # a gap, a NaN or the end of control inside the window
+        seen.add(onset)
+        trace = friction[pre:post].copy()
+        vel = velocity[pre:post]
+        trace = np.where(sign * vel > BREAKAWAY_MAX_SPEED_M_S, np.nan, trace)
+        traces["compression" if sign > 0 else "rebound"].append((onset, trace, vel))
+    rows = []
+    for direction, items in traces.items():
+        if not items:
+            continue
+        sign = 1.0 if direction == "compression" else -1.0
+        length = min(t.size for _, t, _ in items)
+        stack = np.vstack([t[:length] for _, t, _ in items])
+        if len(items) < MIN_FRICTION_COUNT:
+            stack = median_filter(stack, size=(1, BREAKAWAY_MEDIAN_SAMPLES), mode="nearest")
+        with np.errstate(all="ignore"):
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                med = np.nanmedian(stack, axis=0)
+        # the median of one or two traces where the others have ended is no median
+        count = np.isfinite(stack).sum(axis=0)
+        med = np.where(count >= min(MIN_FRICTION_COUNT, len(items)), med, np.nan)
+        if not np.isfinite(med).any():
+            continue
+        j = int(np.nanargmax(sign * med))
+        for (onset, _, vel), trace in zip(items, stack, strict=True):
+            rows.append(
+                {
+                    "direction": direction,
+                    "peak_N": float(trace[j]),
+                    "velocity_m_s": float(vel[j]),
+                    "onset": onset,
+                    "static_N": float(med[j]),
+                }
+            )
+    return pd.DataFrame(rows, columns=["direction", "peak_N", "velocity_m_s", "onset", "static_N"])
+
+
+def _rate_of(region: Any) -> float:
+    span = float(region.t_end_s) - float(region.t_start_s)
+    return (int(region.n_samples) - 1) / span if span > 0 else 1.0
+
+
+def _still_of(region: Any) -> float:
+    """Standstill threshold [m/s] for the onset before a region: a tenth of its speed, at most
+    the regions' still-stand threshold's 5 mm/s ceiling, at least 0.5 mm/s."""
+    return min(max(0.1 * abs(float(region.velocity_m_s)), 0.5e-3), 5e-3)
+
+
+def _median_se(values: np.ndarray) -> tuple[float, float, int]:
+    """(median, its standard error 1.2533·1.4826·MAD/√n, n) of the finite values."""
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return math.nan, math.nan, 0
+    med = float(np.median(v))
+    if v.size < 2:
+        return med, math.nan, 1
+    mad = 1.4826 * float(np.median(np.abs(v - med)))
+    sd = mad if mad > 0 else float(np.std(v, ddof=1))
+    return med, 1.2533 * sd / math.sqrt(v.size), int(v.size)
+
+
+def _friction_status(value: float, se: float, n: int, what: str) -> str:
+    if n == 0 or not math.isfinite(value):
+        return f"no {what}"
+    if n < MIN_FRICTION_COUNT:
+        return f"too few: {n} {what}(s) < {MIN_FRICTION_COUNT}"
+    if not se <= MAX_FRICTION_SE_N:
+        return f"uncertain (standard error {se:.3g} N > {MAX_FRICTION_SE_N:g} N)"
+    return "ok"
+
+
+def _kept_std(y: np.ndarray) -> float:
+    est = robust_mean(y)
+    r = y[np.isfinite(y)] - est.value
+    sd = 1.4826 * float(np.median(np.abs(r))) if r.size else math.nan
+    return sd
 
 
 def dynamic_friction(summary: pd.DataFrame) -> dict[str, float]:

@@ -13,12 +13,27 @@ recipe for one force–velocity point (section 3.3, steps 1-5):
 
 Step 1 is ``rigctl.analysis.conditioning``, step 2 ``rigctl.analysis.regions``; this module does
 steps 3-5.
+
+Robust averages with their uncertainty (step 3)
+-----------------------------------------------
+Every average over a region is ``robust_mean``: the samples are compared with a robust line
+through them (the slope from the medians of the two halves, the level from the median of what
+is left), the scale is the MAD of the residuals (σ = 1.4826·MAD), and a sample further than
+``OUTLIER_SIGMAS`` σ from the line is rejected and counted (a load-cell spike, a pressure
+glitch). The value is the mean of the rest. Its standard error is the std of the kept samples
+about their least-squares line over √n_eff, with the effective sample size of an AR(1) process,
+``n_eff = n·(1 - ρ₁)/(1 + ρ₁)`` (ρ₁ the lag-1 autocorrelation of those residuals, ≥ 0): the
+analogue low-passes make neighbouring samples alike, and the plain √n would claim several times
+too small an error (H. von Storch, F. W. Zwiers, *Statistical Analysis in Climate Research*,
+1999, section 6.6.8). A point is "ok" only when it rests on at least ``MIN_EFFECTIVE_SAMPLES``
+effective samples and its standard error is within ``max(MAX_REL_SE·|F|, MAX_ABS_SE_N)``; else
+its ``status`` says which.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,6 +41,89 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.findings import Finding, iter_rows
+
+#: a sample further than this many robust standard deviations from the region's robust line is
+#: an outlier (5σ: a Gaussian sample crosses it once in 1.7 million)
+OUTLIER_SIGMAS = 5.0
+#: fewest effective samples behind an "ok" average
+MIN_EFFECTIVE_SAMPLES = 10.0
+#: largest standard error of an "ok" force, relative ...
+MAX_REL_SE = 0.01
+#: ... or absolute [N], whichever is larger
+MAX_ABS_SE_N = 5.0
+#: measured and commanded CVV current differ (tracking error) by more than this [A] ...
+TRACKING_TOL_A = 0.01
+#: ... and this fraction of the commanded current
+TRACKING_REL_TOL = 0.02
+
+
+@dataclass(frozen=True)
+class RobustMean:
+    """A robust average over one region (module docstring, step 3)."""
+
+    value: float
+    se: float  # standard error, autocorrelation accounted for
+    n: int  # finite samples considered
+    n_used: int  # samples kept
+    n_rejected: int  # outliers rejected
+    n_eff: float  # effective number of independent samples
+
+    @classmethod
+    def empty(cls, n: int = 0) -> RobustMean:
+        return cls(math.nan, math.nan, n, 0, 0, 0.0)
+
+
+def robust_mean(y: np.ndarray) -> RobustMean:
+    """Outlier-rejected mean of ``y`` with its standard error (module docstring, step 3).
+
+    NaN samples are left out; fewer than 3 finite samples give NaN.
+    """
+    finite = np.isfinite(y)
+    k_all = np.nonzero(finite)[0].astype(float)
+    yy = y[finite]
+    n = yy.size
+    if n < 3:
+        return RobustMean.empty(n)
+    h = n // 2
+    kc = k_all - float(np.median(k_all))
+    m1 = float(np.median(yy[:h]))
+    m2 = float(np.median(yy[n - h :]))
+    dk = float(np.median(k_all[n - h :]) - np.median(k_all[:h]))
+    slope = (m2 - m1) / dk if dk > 0 else 0.0
+    level = float(np.median(yy - slope * kc))
+    r = yy - level - slope * kc
+    sigma = 1.4826 * float(np.median(np.abs(r)))
+    # more than half the samples exactly on the line (a quantised reading): the plain std
+    scale = sigma if sigma > 0 else float(np.std(r))
+    keep = np.abs(r) <= OUTLIER_SIGMAS * scale if scale > 0 else np.ones(n, dtype=bool)
+    kept = yy[keep]
+    m = kept.size
+    if m < 3:
+        return RobustMean(float(np.mean(kept)) if m else math.nan, math.nan, n, m, n - m, float(m))
+    value = float(np.mean(kept))
+    kk = kc[keep]
+    kk = kk - kk.mean()
+    skk = float(kk @ kk)
+    b = float(kk @ (kept - value)) / skk if skk > 0 else 0.0
+    e = kept - value - b * kk
+    var = float(e @ e) / max(m - 2, 1)
+    denom = float(e @ e)
+    rho = float(e[1:] @ e[:-1]) / denom if denom > 0 else 0.0
+    rho = min(max(rho, 0.0), 0.99)
+    n_eff = max(1.0, min(float(m), m * (1.0 - rho) / (1.0 + rho)))
+    return RobustMean(value, math.sqrt(var / n_eff), n, m, n - m, n_eff)
+
+
+def point_status(force: RobustMean) -> str:
+    """ "ok", or why a force average is not good enough (module docstring, step 3)."""
+    if not math.isfinite(force.value):
+        return "no value"
+    if force.n_eff < MIN_EFFECTIVE_SAMPLES:
+        return f"too few samples ({force.n_eff:.0f} effective < {MIN_EFFECTIVE_SAMPLES:g})"
+    limit = max(MAX_REL_SE * abs(force.value), MAX_ABS_SE_N)
+    if not force.se <= limit:
+        return f"uncertain (standard error {force.se:.3g} N > {limit:.3g} N)"
+    return "ok"
 
 
 def accumulator_label(valve1: bool, valve2: bool) -> str:
@@ -126,6 +224,8 @@ FV_COLUMNS = [
     "repeat",
     "direction",
     "cvv_current_A",
+    "cvv_current_source",
+    "cvv_current_measured_A",
     "valve1",
     "valve2",
     "accumulators",
@@ -140,15 +240,23 @@ FV_COLUMNS = [
     "displacement_mean_m",
     "force_pressure_N",
     "force_pressure_std_N",
+    "force_pressure_se_N",
     "force_loadcell_N",
     "force_loadcell_std_N",
+    "force_loadcell_se_N",
     "force_N",
+    "force_se_N",
     "force_source",
+    "n_used",
+    "n_rejected",
+    "n_effective",
     "friction_N",
+    "friction_se_N",
     "p_strut_mean_Pa",
     "p_downstream_mean_Pa",
     "p_strut_fluctuation_Pa",
     "agrees_with_segment",
+    "status",
     "notes",
 ]
 
@@ -158,23 +266,29 @@ def fv_points(
     regions: pd.DataFrame,
     piston_area_m2: float,
     friction_model: Callable[[np.ndarray], np.ndarray] | None = None,
-    oil_compliance_m3_Pa: float = 0.0,
-    *,
-    vectorised: bool = True,
+    oil_compliance_m3_Pa: float | None = None,
 ) -> tuple[pd.DataFrame, list[Finding]]:
     """One force–velocity point per region (module docstring, steps 3-5).
 
-    ``vectorised``: regions with every channel present go through prefix sums (one pass over
-    the run, for hour-long runs); False computes every region on its own (same numbers).
+    Every average is a ``robust_mean``: ``force_se_N`` (and ``force_pressure_se_N``,
+    ``force_loadcell_se_N``, ``friction_se_N``) its standard error, ``n_used`` the samples
+    behind the force, ``n_rejected`` the outliers left out, ``n_effective`` the effective sample
+    size; ``status`` is "ok" or why not (``point_status``; a point with a note is not "ok").
+
+    ``cvv_current_A`` is the commanded current when the run records one
+    (``cvv_current_source`` = "commanded"), else the measured one ("measured");
+    ``cvv_current_measured_A`` is always the measured mean. A region whose measured current
+    differs from the commanded by more than ``max(TRACKING_TOL_A, TRACKING_REL_TOL·I)`` is a
+    tracking-error finding.
 
     ``valve_velocity_m_s`` is the flow through the valve block divided by the piston area: the
     piston's displacement rate less what the oil between piston and valve block takes up as it
     is compressed, ``v - (V_oil/β)·(dp_strut/dt)/A_piston`` (eq. 4.7; ``oil_compliance_m3_Pa`` =
-    V_oil/β [m³/Pa] of the run's model, 0 when compressibility is off). The valve's
-    characteristic ΔP(q) is a function of that flow; on a stiff spring (the 0.04 l accumulator)
-    the pressure rises by tens of MPa/s during a stroke and the two velocities differ by several
-    per cent. ``p_strut_rate_Pa_s`` is the least-squares slope of the strut pressure over the
-    region.
+    V_oil/β [m³/Pa], given by the caller from a declared source; 0 when compressibility is off;
+    None when unknown: no correction, and a finding says so). The valve's characteristic ΔP(q)
+    is a function of that flow; on a stiff spring (the 0.04 l accumulator) the pressure rises by
+    tens of MPa/s during a stroke and the two velocities differ by several per cent.
+    ``p_strut_rate_Pa_s`` is the least-squares slope of the strut pressure over the region.
 
     ``force_pressure_N`` = mean of (p_strut - p_downstream) · A_piston (eq. 3.2).
     ``force_loadcell_N`` = mean of (F_loadcell - p_downstream · A_piston) - F_friction(v): the
@@ -193,6 +307,16 @@ def fv_points(
     findings: list[Finding] = []
     rows = []
     missing_reported: set[str] = set()
+    if oil_compliance_m3_Pa is None and len(regions):
+        findings.append(
+            Finding(
+                "info",
+                "fv",
+                "oil compliance not given: valve-flow velocity = piston velocity (no "
+                "compressibility correction, eq. 4.7)",
+            )
+        )
+    compliance = oil_compliance_m3_Pa if oil_compliance_m3_Pa is not None else 0.0
     # a region touching a clipped pressure reading has no valid pressure force
     clip_cols = [
         f"{name}_clipped"
@@ -205,12 +329,9 @@ def fv_points(
         if friction_model is not None and len(regions)
         else None
     )
-    fast, clean = _fv_fast(
-        ch, regions, samples_clip, piston_area_m2, friction_all, oil_compliance_m3_Pa
-    )
+    tracking: list[tuple[float, float, float]] = []
+    rejected_total = 0
     for i, r in enumerate(iter_rows(regions)):
-        if clean[i]:
-            continue
         a, b = int(r.start), int(r.stop)
         notes: list[str] = []
         down = downstream_pressure(ch, a, b)
@@ -221,57 +342,68 @@ def fv_points(
                 findings.append(Finding("warning", "channel", note, float(r.t_start_s)))
         ps = ch.p_strut[a:b]
         f = ch.force[a:b]
-        dp_force = (ps - down.values) * piston_area_m2
-        ok_p = np.isfinite(dp_force)
+        dp = ps - down.values
+        ok_p = np.isfinite(dp)
         clipped = [c for c in clip_cols if samples_clip[c][a:b].any()]
         if clipped:
             notes.append(
                 "clipped at the sensor range: " + ", ".join(c[: -len("_clipped")] for c in clipped)
             )
         if ok_p.mean() >= 0.9 and not clipped:
-            fp = float(np.mean(dp_force[ok_p]))
-            fp_std = float(np.std(dp_force[ok_p]))
+            fp = robust_mean(dp * piston_area_m2)
         else:
-            fp = fp_std = math.nan
+            fp = RobustMean.empty(int(ok_p.sum()))
             if down.source.startswith("none"):
                 notes.append("both valves closed: no flow through the valve block")
             elif not np.isfinite(ps).any():
                 notes.append("p_strut missing")
-        direction = str(r.direction)
         fr = float(friction_all[i]) if friction_all is not None else None
         lc = f - down.values * piston_area_m2
         ok_l = np.isfinite(lc)
-        if ok_l.mean() >= 0.9:
-            fl = float(np.mean(lc[ok_l]))
-            fl_std = float(np.std(lc[ok_l]))
+        fl = robust_mean(lc) if ok_l.mean() >= 0.9 else RobustMean.empty(int(ok_l.sum()))
+        fl_value = fl.value
+        if math.isfinite(fl_value):
             if fr is not None and math.isfinite(fr):
-                fl -= fr
+                fl_value -= fr
             else:
                 notes.append("load-cell force includes friction (no friction estimate)")
+        if math.isfinite(fp.value):
+            force, force_stat, source = fp.value, fp, "pressure"
+        elif math.isfinite(fl_value):
+            force, force_stat, source = fl_value, fl, "loadcell"
         else:
-            fl = fl_std = math.nan
-        if math.isfinite(fp):
-            force, source = fp, "pressure"
-        elif math.isfinite(fl):
-            force, source = fl, "loadcell"
-        else:
-            force, source = math.nan, "none"
+            force, force_stat, source = math.nan, RobustMean.empty(), "none"
         friction = f - ps * piston_area_m2
         ok_f = np.isfinite(friction)
-        fric = float(np.mean(friction[ok_f])) if ok_f.mean() >= 0.9 else math.nan
+        fric = robust_mean(friction) if ok_f.mean() >= 0.9 else RobustMean.empty()
         # pressure drop when the downstream side is known (the spring's rise cancels), else p_strut
-        dp = ps - down.values
-        if np.isfinite(dp).mean() >= 0.9:
-            fluct = _detrended_std(dp)
+        if ok_p.mean() >= 0.9:
+            fluct = _detrended_std(_without_outliers(dp))
         elif np.isfinite(ps).mean() >= 0.9:
-            fluct = _detrended_std(ps)
+            fluct = _detrended_std(_without_outliers(ps))
         else:
             fluct = math.nan
-        rate = _slope_per_s(ps, piston_rate_hz(r))
+        rate = _slope_per_s(_without_outliers(ps), piston_rate_hz(r))
         v_valve = float(r.velocity_m_s)
         if math.isfinite(rate):
-            v_valve -= oil_compliance_m3_Pa * rate / piston_area_m2
-        cur = ch.current[a:b]
+            v_valve -= compliance * rate / piston_area_m2
+        cur = robust_mean(ch.current[a:b])
+        command = float(getattr(r, "cvv_current_command_A", math.nan))
+        if math.isfinite(command):
+            current, current_source = command, "commanded"
+            if math.isfinite(cur.value) and abs(cur.value - command) > max(
+                TRACKING_TOL_A, TRACKING_REL_TOL * abs(command)
+            ):
+                tracking.append((float(r.t_start_s), command, cur.value))
+                notes.append(f"measured CVV current {cur.value:.3f} A, commanded {command:.3f} A")
+        else:
+            current, current_source = cur.value, "measured"
+        status = point_status(force_stat)
+        if status == "ok" and notes and source != "pressure":
+            status = "see notes"
+        elif status == "ok" and clipped:
+            status = "clipped"
+        rejected_total += force_stat.n_rejected
         rows.append(
             {
                 "region": i,
@@ -280,8 +412,10 @@ def fv_points(
                 "label": str(getattr(r, "label", "")),
                 "group": str(getattr(r, "group", "")),
                 "repeat": int(getattr(r, "repeat", -1)),
-                "direction": direction,
-                "cvv_current_A": float(np.nanmedian(cur)) if np.isfinite(cur).any() else math.nan,
+                "direction": str(r.direction),
+                "cvv_current_A": current,
+                "cvv_current_source": current_source,
+                "cvv_current_measured_A": cur.value,
                 "valve1": bool(ch.valve1[a]),
                 "valve2": bool(ch.valve2[a]),
                 "accumulators": accumulator_label(ch.valve1[a], ch.valve2[a]),
@@ -294,28 +428,84 @@ def fv_points(
                 "t_end_s": float(r.t_end_s),
                 "n_samples": int(r.n_samples),
                 "displacement_mean_m": float(np.nanmean(ch.displacement[a:b])),
-                "force_pressure_N": fp,
-                "force_pressure_std_N": fp_std,
-                "force_loadcell_N": fl,
-                "force_loadcell_std_N": fl_std,
+                "force_pressure_N": fp.value,
+                "force_pressure_std_N": _std(dp * piston_area_m2)
+                if math.isfinite(fp.value)
+                else math.nan,
+                "force_pressure_se_N": fp.se,
+                "force_loadcell_N": fl_value,
+                "force_loadcell_std_N": _std(lc) if math.isfinite(fl.value) else math.nan,
+                "force_loadcell_se_N": fl.se,
                 "force_N": force,
+                "force_se_N": force_stat.se,
                 "force_source": source,
-                "friction_N": fric,
+                "n_used": force_stat.n_used,
+                "n_rejected": force_stat.n_rejected,
+                "n_effective": force_stat.n_eff,
+                "friction_N": fric.value,
+                "friction_se_N": fric.se,
                 "p_strut_mean_Pa": float(np.nanmean(ps)) if np.isfinite(ps).any() else math.nan,
                 "p_downstream_mean_Pa": float(np.nanmean(down.values))
                 if np.isfinite(down.values).any()
                 else math.nan,
                 "p_strut_fluctuation_Pa": fluct,
                 "agrees_with_segment": bool(getattr(r, "agrees", True)),
+                "status": status,
                 "notes": "; ".join(notes),
             }
         )
-    slow = pd.DataFrame(rows, columns=FV_COLUMNS)
-    parts = [p for p in (fast, slow) if len(p)]
-    if not parts:
-        return pd.DataFrame(columns=FV_COLUMNS), findings
-    out = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
-    return out.sort_values("region").reset_index(drop=True)[FV_COLUMNS], findings
+    if tracking:
+        worst = max(tracking, key=lambda x: abs(x[2] - x[1]))
+        findings.append(
+            Finding(
+                "warning",
+                "fv",
+                f"CVV current tracking error in {len(tracking)} region(s): measured differs "
+                f"from commanded by more than max({TRACKING_TOL_A * 1e3:g} mA, "
+                f"{TRACKING_REL_TOL:.0%}); worst {worst[2]:.3f} A for {worst[1]:.3f} A at "
+                f"t = {worst[0]:.3f} s",
+                worst[0],
+            )
+        )
+    if rejected_total:
+        findings.append(
+            Finding(
+                "info",
+                "fv",
+                f"{rejected_total} force samples rejected as outliers (further than "
+                f"{OUTLIER_SIGMAS:g} robust σ from their region's line)",
+            )
+        )
+    out = pd.DataFrame(rows, columns=FV_COLUMNS)
+    return out, findings
+
+
+def _std(y: np.ndarray) -> float:
+    y = _without_outliers(y)
+    y = y[np.isfinite(y)]
+    return float(np.std(y)) if y.size else math.nan
+
+
+def _without_outliers(y: np.ndarray) -> np.ndarray:
+    """``y`` with the outliers of ``robust_mean``'s rule set to NaN."""
+    finite = np.isfinite(y)
+    n = int(finite.sum())
+    if n < 3:
+        return y
+    k = np.nonzero(finite)[0].astype(float)
+    yy = y[finite]
+    h = n // 2
+    kc = k - float(np.median(k))
+    dk = float(np.median(k[n - h :]) - np.median(k[:h]))
+    slope = (float(np.median(yy[n - h :])) - float(np.median(yy[:h]))) / dk if dk > 0 else 0.0
+    r = yy - float(np.median(yy - slope * kc)) - slope * kc
+    sigma = 1.4826 * float(np.median(np.abs(r)))
+    if not sigma > 0:
+        return y
+    out = y.copy()
+    idx = np.nonzero(finite)[0]
+    out[idx[np.abs(r) > OUTLIER_SIGMAS * sigma]] = np.nan
+    return out
 
 
 class RangeStats:
@@ -375,114 +565,6 @@ class RangeStats:
             slope = np.where(n >= 3, sky / skk, np.nan)
             var = self.s2 / n - m1 * m1 - slope * slope * skk / n
         return slope, np.where(n >= 3, np.sqrt(np.maximum(var, 0.0)), np.nan)
-
-
-def _fv_fast(
-    ch: ChannelView,
-    regions: pd.DataFrame,
-    clip: Mapping[str, np.ndarray],
-    area: float,
-    friction_all: np.ndarray | None,
-    compliance: float,
-) -> tuple[pd.DataFrame, np.ndarray]:
-    """F–V points of the *clean* regions (every needed channel finite, nothing clipped, a valve
-    open, oil-side pressures present) by prefix sums: the same numbers as the per-region path,
-    in one pass over the run. Returns the rows and which regions they cover."""
-    m = len(regions)
-    clean = np.zeros(m, dtype=bool)
-    if m == 0 or friction_all is None:
-        return pd.DataFrame(columns=FV_COLUMNS), clean
-    a = regions["start"].to_numpy(dtype=np.int64)
-    b = regions["stop"].to_numpy(dtype=np.int64)
-    v1 = ch.valve1[a]
-    v2 = ch.valve2[a]
-    down = np.where(
-        ch.valve1 & ch.valve2,
-        0.5 * (ch.p_acc1_oil + ch.p_acc2_oil),
-        np.where(ch.valve1, ch.p_acc1_oil, np.where(ch.valve2, ch.p_acc2_oil, np.nan)),
-    )
-    dp = ch.p_strut - down
-    length = (b - a).astype(float)
-    every = (
-        np.isfinite(dp)
-        & np.isfinite(ch.force)
-        & np.isfinite(ch.displacement)
-        & np.isfinite(ch.current)
-    )
-    idx = np.empty(2 * m, dtype=np.int64)
-    idx[0::2], idx[1::2] = a, b
-    count = np.add.reduceat(np.concatenate((every.astype(np.int32), [0])), idx)[0::2]
-    clean = (v1 | v2) & (length >= 3) & (count == length)
-    for mask in clip.values():
-        hits = np.add.reduceat(np.concatenate((mask.astype(np.int32), [0])), idx)[0::2]
-        clean &= hits == 0
-    if not clean.any():
-        return pd.DataFrame(columns=FV_COLUMNS), clean
-    a, b = a[clean], b[clean]
-    sub = regions[clean]
-    dp_stats = RangeStats(dp, a, b, with_slope=True)
-    dp_mean, dp_std = dp_stats.mean_std()
-    _, dp_detr = dp_stats.line()
-    ps_stats = RangeStats(ch.p_strut, a, b, with_slope=True)
-    ps_mean, _ = ps_stats.mean_std()
-    ps_slope, _ = ps_stats.line()
-    lc_mean, lc_std = RangeStats(ch.force - down * area, a, b).mean_std()
-    fr_mean, _ = RangeStats(ch.force - ch.p_strut * area, a, b, with_std=False).mean_std()
-    down_mean, _ = RangeStats(down, a, b, with_std=False).mean_std()
-    x_mean, _ = RangeStats(ch.displacement, a, b, with_std=False).mean_std()
-    cur_mean, _ = RangeStats(ch.current, a, b, with_std=False).mean_std()
-    t0 = sub["t_start_s"].to_numpy(dtype=float)
-    t1 = sub["t_end_s"].to_numpy(dtype=float)
-    n = sub["n_samples"].to_numpy(dtype=float)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rate_hz = np.where(t1 > t0, (n - 1) / (t1 - t0), np.nan)
-    rate = ps_slope * rate_hz
-    v = sub["velocity_m_s"].to_numpy(dtype=float)
-    fp = dp_mean * area
-    fl = lc_mean - friction_all[clean]
-
-    def col(name: str, default: Any) -> Any:
-        return sub[name].to_numpy() if name in sub.columns else np.full(len(sub), default)
-
-    out = pd.DataFrame(
-        {
-            "region": np.nonzero(clean)[0],
-            "segment": col("segment", -1).astype(np.int64),
-            "kind": col("kind", "").astype(str),
-            "label": col("label", "").astype(str),
-            "group": col("group", "").astype(str),
-            "repeat": col("repeat", -1).astype(np.int64),
-            "direction": sub["direction"].to_numpy().astype(str),
-            "cvv_current_A": cur_mean,
-            "valve1": v1[clean],
-            "valve2": v2[clean],
-            "accumulators": [
-                accumulator_label(p, q) for p, q in zip(v1[clean], v2[clean], strict=True)
-            ],
-            "velocity_m_s": v,
-            "velocity_std_m_s": sub["velocity_std_m_s"].to_numpy(dtype=float),
-            "valve_velocity_m_s": np.where(np.isfinite(rate), v - compliance * rate / area, v),
-            "p_strut_rate_Pa_s": rate,
-            "nominal_velocity_m_s": col("nominal_velocity_m_s", math.nan).astype(float),
-            "t_start_s": t0,
-            "t_end_s": t1,
-            "n_samples": n.astype(np.int64),
-            "displacement_mean_m": x_mean,
-            "force_pressure_N": fp,
-            "force_pressure_std_N": dp_std * area,
-            "force_loadcell_N": fl,
-            "force_loadcell_std_N": lc_std,
-            "force_N": fp,
-            "force_source": "pressure",
-            "friction_N": fr_mean,
-            "p_strut_mean_Pa": ps_mean,
-            "p_downstream_mean_Pa": down_mean,
-            "p_strut_fluctuation_Pa": dp_detr,
-            "agrees_with_segment": col("agrees", True).astype(bool),
-            "notes": "",
-        }
-    )
-    return out[FV_COLUMNS], clean
 
 
 def piston_rate_hz(region: Any) -> float:

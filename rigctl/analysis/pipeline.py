@@ -34,7 +34,12 @@ from rigctl.analysis.conditioning import (
 )
 from rigctl.analysis.findings import Finding, iter_rows
 from rigctl.analysis.fv import fv_points
-from rigctl.analysis.regions import RegionSettings, find_regions_two_pass, match_segments
+from rigctl.analysis.regions import (
+    RegionSettings,
+    find_regions_two_pass,
+    match_segments,
+    measurement_mask,
+)
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
 from rigctl.recording.schema import FLAG_DROPOUT, PRESSURE_FIELDS
@@ -268,6 +273,7 @@ def analyze_samples(
     metadata: dict[str, dict[str, str]],
     *,
     events: pd.DataFrame | None = None,
+    commands: pd.DataFrame | None = None,
     gaps: pd.DataFrame | None = None,
     reader_warnings: list[str] | None = None,
     path: Path | None = None,
@@ -318,17 +324,24 @@ def analyze_samples(
     rate = nominal_rate_hz(samples["daq_time_ns"].to_numpy(), metadata)
     samples, f = condition_channels(samples, metadata, rate)
     findings += f
+    # the valve-velocity correction only with a compliance the run declares (its model record)
     compliance = (
-        params.oil_volume_m3 / params.oil_bulk_modulus_Pa
-        if params.oil_compressibility_enabled
-        else 0.0
+        (
+            params.oil_volume_m3 / params.oil_bulk_modulus_Pa
+            if params.oil_compressibility_enabled
+            else 0.0
+        )
+        if any(metadata.get(name) for name in M.MODEL_RECORDS)
+        else None
     )
 
     say("velocity")
     kin = kinematics(samples, rate, opt.bandwidth_hz)
     lap("velocity")
     say("constant-velocity regions")
-    regions, _slow_kin = find_regions_two_pass(samples, kin, opt.regions)
+    measurable = measurement_mask(samples, seg, events, commands)
+    findings += measurable.findings
+    regions, _slow_kin = find_regions_two_pass(samples, kin, opt.regions, measurable)
     regions, f = match_segments(regions, seg)
     findings += f
     if len(regions) == 0:
@@ -338,7 +351,10 @@ def analyze_samples(
     lap("regions")
 
     say("friction")
-    friction, friction_summary, f = C.friction_tables(samples, regions, area)
+    controlled = samples["time_s"].to_numpy(dtype=float) < measurable.controlled_until_s
+    friction, friction_summary, f = C.friction_tables(
+        samples, regions, area, kin.velocity, controlled
+    )
     findings += f
     say("force–velocity points")
     from rigctl.model.friction import friction_force
@@ -442,6 +458,7 @@ def analyze_run(
         run.segments,
         run.metadata,
         events=run.events,
+        commands=run.commands,
         gaps=run.gaps,
         reader_warnings=list(getattr(run, "warnings", []) or []),
         path=Path(path),

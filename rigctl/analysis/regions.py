@@ -1,25 +1,58 @@
 """Constant-velocity regions: found in the data and matched to the recorded segments (thesis
 section 3.3, step 2 of the recipe in ``rigctl.analysis.fv``).
 
-----------------------------------
-Found from the data alone: a sample is *steady* when, over a centred window of one
-differentiator length, the velocity varies by less than ``max(rel_tol·|v|, abs_tol)`` and
-``|v|`` exceeds the still-stand threshold; ``abs_tol`` is raised to a multiple of the velocity
-noise estimated from the displacement residual, so noisy data cannot produce false plateaux.
-Contiguous runs of steady samples with one CVV current and one valve state form a region; each
-region is trimmed by ``trim_s`` at both ends (the reversal transient, the 256 Hz pressure filter
-and the SV10 delay after a switch are outside the average) and kept when at least
-``min_duration_s`` remains. The regions are then cross-checked with the recorded segment markers:
-a region outside any segment, a region whose velocity differs from its segment's nominal velocity,
-and a constant-velocity segment with no region are reported as ``Finding``s, never dropped
-silently. Strokes of a few mm/s (the friction procedure) are below the main pass' noise floor; a
-second pass with a tenth of the bandwidth finds them (``find_regions_two_pass``).
+Only measurements are measured
+------------------------------
+A region may only lie where the bench ran under control and the plan asked for a constant
+velocity (``measurement_mask``):
+
+* nothing after the end of control: the first ``abort``, ``limit`` or ``safe state`` (event or
+  command), an event of severity ``error``, a ``fault`` event after the first segment started (a
+  fault's onset; faults announced before the first segment are conditions of the whole run and
+  stay findings), or the first sample flagged ``limit``/``fault``;
+* with segment markers, only inside the commanded constant-velocity phase of a ``stroke``
+  segment: from its start plus the acceleration time ``|v|/a`` to the end of its cruise
+  ``(d - a·t_a²)/|v|`` later (trajectory profile of ``rigctl.rig.trajectory``; the whole
+  segment when the marker lacks ``accel_m_s2`` or ``stroke_m``). ``move``, ``hold`` and ``dwell``
+  segments position the strut; they are never F–V points (``moves_table`` lists them apart);
+* nothing across a gap (a region never spans two contiguous blocks).
+
+Without segment markers the same rules apply to what the data shows (the events and flags for
+the end of control, velocity plateaus for the strokes), and a finding says the regions were found
+from the data alone.
+
+Conditions (CVV current, valves)
+--------------------------------
+A region has one CVV current and one valve state. With segment markers the current is the
+*commanded* one (the segment's ``cvv_current_A``, changed at the position of an ``actions``
+entry), the valves are the recorded SV10 commands. Without them the current is the measured
+one, and a level detector splits it (``current_levels``): the mean over the ``LEVEL_WINDOW_S``
+after a sample against the mean over the same time before it; a change of more than half of
+``CURRENT_STEP_A`` is a new level, placed at the largest difference. Over 25 ms at 2 kHz the
+difference of two means has 0.3 mA of noise for 1 mA rms of shunt noise, and PWM ripple above
+a few tens of Hz averages out, so neither noise nor ripple make levels (a sample-to-sample step
+test would break at every quantisation step).
+
+Regions in the data
+-------------------
+A sample is *steady* when, over a centred window of one differentiator length, the velocity
+varies by less than ``max(rel_tol·|v|, abs_tol)`` and ``|v|`` exceeds the still-stand threshold;
+``abs_tol`` is raised to a multiple of the velocity noise estimated from the displacement
+residual, so noisy data cannot produce false plateaux. Contiguous runs of steady, allowed samples
+with one condition form a region; each region is trimmed by ``trim_s`` at both ends (the
+reversal transient, the 256 Hz pressure filter and the SV10 delay after a switch are outside the
+average) and kept when at least ``min_duration_s`` remains. The regions are then cross-checked
+with the recorded segment markers: a region outside any segment, a region whose velocity differs
+from its segment's nominal velocity, and a constant-velocity segment with no region are reported
+as ``Finding``s, never dropped silently. Strokes of a few mm/s (the friction procedure) are below
+the main pass' noise floor; a second pass with a tenth of the bandwidth finds them
+(``find_regions_two_pass``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -28,6 +61,7 @@ from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 from rigctl.analysis.conditioning import Kinematics, design_differentiator, smooth_derivative
 from rigctl.analysis.findings import Finding
+from rigctl.recording.schema import FLAG_FAULT, FLAG_LIMIT
 
 #: relative velocity tolerance of a plateau (the thesis' regions are constant to a few %)
 DEFAULT_REL_TOL = 0.03
@@ -48,6 +82,11 @@ DEFAULT_SWITCH_SETTLE_S = 0.1
 DEFAULT_MIN_DURATION_S = 0.02
 #: a CVV current change larger than this [A] starts a new region
 CURRENT_STEP_A = 0.01
+#: the level detector compares the mean current over this time [s] after a sample with the mean
+#: over the same time before it
+LEVEL_WINDOW_S = 0.025
+#: segment kinds that are measurements (the others position the strut)
+MEASURING_KINDS = ("stroke",)
 #: region velocity vs segment nominal: reported when off by more than this fraction ...
 NOMINAL_REL_TOL = 0.05
 #: ... and more than this [m/s]
@@ -64,19 +103,267 @@ class RegionSettings:
     min_duration_s: float = DEFAULT_MIN_DURATION_S
 
 
-def condition_ids(samples: pd.DataFrame) -> np.ndarray:
-    """A number that changes whenever the CVV current (by > 10 mA) or a valve state changes."""
-    cur = samples["cvv_current"].to_numpy(dtype=float)
+def condition_ids(
+    samples: pd.DataFrame,
+    commanded_current: np.ndarray | None = None,
+    rate_hz: float | None = None,
+) -> np.ndarray:
+    """A number that changes whenever the CVV current or a valve state changes.
+
+    The current is ``commanded_current`` [A] per sample when given (exact values: any change
+    counts), else the measured ``cvv_current`` split by ``current_levels`` (``rate_hz`` needed,
+    else the median sample step).
+    """
     v1 = samples["valve1"].to_numpy()
     v2 = samples["valve2"].to_numpy()
-    n = cur.size
+    n = v1.size
     brk = np.zeros(n, dtype=bool)
-    if n > 1:
-        cur_f = np.where(np.isfinite(cur), cur, -1.0)
-        # a step between consecutive samples (the DAQ rate is far above any current ramp)
-        steps = np.abs(np.diff(cur_f)) > CURRENT_STEP_A / 4
-        brk[1:] = (v1[1:] != v1[:-1]) | (v2[1:] != v2[:-1]) | steps
+    if n < 2:
+        return np.cumsum(brk)
+    brk[1:] = (v1[1:] != v1[:-1]) | (v2[1:] != v2[:-1])
+    if commanded_current is not None:
+        cur = np.where(np.isfinite(commanded_current), commanded_current, -1.0)
+        brk[1:] |= np.abs(np.diff(cur)) > 1e-9
+    else:
+        if rate_hz is None:
+            step = float(np.median(np.diff(samples["daq_time_ns"].to_numpy())))
+            rate_hz = 1e9 / step if step > 0 else 1.0
+        levels = current_levels(samples["cvv_current"].to_numpy(dtype=float), rate_hz)
+        brk[1:] |= levels[1:] != levels[:-1]
     return np.cumsum(brk)
+
+
+def current_levels(
+    current: np.ndarray, rate_hz: float, step_a: float = CURRENT_STEP_A
+) -> np.ndarray:
+    """Level number of every sample of a measured CVV current (module docstring, "Conditions").
+
+    A new level starts where the mean over ``LEVEL_WINDOW_S`` after a sample differs from the
+    mean over the same time before it by more than ``step_a / 2``, at the sample of the largest
+    difference within each such stretch. NaN readings are left out of the means.
+    """
+    n = current.size
+    if n < 2:
+        return np.zeros(n, dtype=np.int64)
+    h = max(2, round(LEVEL_WINDOW_S * rate_hz))
+    finite = np.isfinite(current)
+    cs = np.concatenate(([0.0], np.cumsum(np.where(finite, current, 0.0))))
+    ws = np.concatenate(([0], np.cumsum(finite.astype(np.int64))))
+    k = np.arange(n)
+    lo = np.maximum(k - h, 0)
+    hi = np.minimum(k + h, n)
+    n_before = ws[k] - ws[lo]
+    n_after = ws[hi] - ws[k]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d = (cs[hi] - cs[k]) / n_after - (cs[k] - cs[lo]) / n_before
+    enough = (n_before >= h // 2) & (n_after >= h // 2)
+    over = enough & (np.abs(np.where(np.isfinite(d), d, 0.0)) > step_a / 2)
+    brk = np.zeros(n, dtype=bool)
+    if over.any():
+        change = np.diff(np.concatenate(([0], over.astype(np.int8), [0])))
+        starts = np.nonzero(change == 1)[0]
+        stops = np.nonzero(change == -1)[0]
+        ad = np.abs(np.where(np.isfinite(d), d, 0.0))
+        for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
+            brk[a + int(np.argmax(ad[a:b]))] = True
+    brk[0] = False
+    return np.cumsum(brk)
+
+
+@dataclass
+class Measurable:
+    """Which samples may carry a measurement (module docstring, "Only measurements")."""
+
+    allowed: np.ndarray  # bool per sample
+    commanded_current: np.ndarray | None  # [A] per sample (NaN outside segments), or None
+    controlled_until_s: float  # time_s where control ended (inf: to the end of the run)
+    end_reason: str  # what ended control ("" when it ran to the end)
+    from_markers: bool  # True: segment markers chose the strokes; False: the data alone
+    findings: list[Finding] = field(default_factory=list)
+
+
+def end_of_control(
+    events: pd.DataFrame | None,
+    commands: pd.DataFrame | None,
+    samples: pd.DataFrame,
+    segments: pd.DataFrame | None = None,
+) -> tuple[float, str]:
+    """(time_s, reason) of the first moment the bench was no longer under control; (inf, "")."""
+    t = samples["time_s"].to_numpy(dtype=float)
+    t0_ns = int(samples["daq_time_ns"].iat[0]) if len(samples) else 0
+    first_segment = (
+        float(np.nanmin(segments["t_start_s"].to_numpy(dtype=float)))
+        if segments is not None and len(segments) and "t_start_s" in segments.columns
+        else -math.inf
+    )
+    best, reason = math.inf, ""
+
+    def when(r: Any) -> float:
+        ns = getattr(r, "daq_time_ns", None)
+        if ns is not None and not (isinstance(ns, float) and math.isnan(ns)):
+            return (int(ns) - t0_ns) * 1e-9 + (float(t[0]) if t.size else 0.0)
+        return float(getattr(r, "t_s", math.nan))
+
+    for table, source in ((events, "event"), (commands, "command")):
+        if table is None or len(table) == 0 or "kind" not in table.columns:
+            continue
+        for r in table.itertuples(index=False):
+            kind = str(getattr(r, "kind", ""))
+            message = str(getattr(r, "message", "") or "")
+            severity = str(getattr(r, "severity", "") or "")
+            ts = when(r)
+            if not math.isfinite(ts):
+                continue
+            cut = ""
+            if kind in ("abort", "limit", "safe_state"):
+                cut = kind.replace("_", " ")
+            elif source == "event" and kind == "state" and message.startswith("safe state"):
+                cut = "safe state"
+            elif source == "event" and kind == "fault" and ts > first_segment:
+                cut = "fault"
+            elif source == "event" and severity == "error":
+                cut = f"{kind} (error)"
+            if cut and ts < best:
+                detail = message or str(getattr(r, "reason", "") or "")
+                best, reason = ts, f"{cut} at t = {ts:.3f} s" + (f": {detail}" if detail else "")
+    if "flags" in samples.columns and len(samples):
+        flagged = (samples["flags"].to_numpy().astype(np.int64) & (FLAG_LIMIT | FLAG_FAULT)) != 0
+        if flagged.any():
+            k = int(np.argmax(flagged))
+            if float(t[k]) < best:
+                best, reason = float(t[k]), f"sample flagged limit/fault at t = {t[k]:.3f} s"
+    return best, reason
+
+
+def measurement_mask(
+    samples: pd.DataFrame,
+    segments: pd.DataFrame | None,
+    events: pd.DataFrame | None = None,
+    commands: pd.DataFrame | None = None,
+) -> Measurable:
+    """The samples a region may use, and the commanded CVV current (module docstring)."""
+    n = len(samples)
+    t = samples["time_s"].to_numpy(dtype=float)
+    findings: list[Finding] = []
+    until, reason = end_of_control(events, commands, samples, segments)
+    allowed = t < until
+    seg = segments if segments is not None else pd.DataFrame()
+    has_seg = len(seg) > 0 and "t_start_s" in seg.columns
+    stroke = _stroke_mask(seg, t) if has_seg else np.zeros(len(t), dtype=bool)
+    # a run that ends normally safe-states after its last segment: only a cut that loses
+    # measurements (or, without markers, more than a second of data) is worth a warning
+    cut_loses = (
+        bool((stroke & ~allowed).any())
+        if has_seg
+        else int((~allowed).sum()) > 0
+        and (not reason.startswith("safe state") or float(t[-1] - until) > 1.0)
+    )
+    if math.isfinite(until) and cut_loses:
+        lost = int((~allowed).sum())
+        findings.append(
+            Finding(
+                "warning",
+                "regions",
+                f"control ended ({reason}): the {lost} samples after it are not measurements "
+                "and give no region",
+                until,
+            )
+        )
+    if not has_seg:
+        findings.append(
+            Finding(
+                "warning",
+                "regions",
+                "the run has no segment markers: regions were found from the data alone "
+                "(velocity plateaus, CVV current levels); strokes and positioning moves cannot "
+                "be told apart",
+            )
+        )
+        return Measurable(allowed, None, until, reason, False, findings)
+    x = samples["displacement"].to_numpy(dtype=float)
+    has_current = "cvv_current_A" in seg.columns
+    commanded = np.full(n, np.nan) if has_current else None
+    skipped: dict[str, int] = {}
+    for r in seg.sort_values("t_start_s").itertuples(index=False):
+        t_start = float(getattr(r, "t_start_s", math.nan))
+        t_end = float(getattr(r, "t_end_s", math.nan))
+        if not math.isfinite(t_start):
+            continue
+        if not math.isfinite(t_end):
+            t_end = math.inf
+        a = int(np.searchsorted(t, t_start))
+        b = int(np.searchsorted(t, t_end))
+        if commanded is not None:
+            cur = _float(getattr(r, "cvv_current_A", math.nan))
+            commanded[a:b] = cur
+            for act in _actions(getattr(r, "actions", None)):
+                pos = _float(act.get("at_position_m", math.nan))
+                new = _float(act.get("cvv_current_A", math.nan))
+                sign = math.copysign(1.0, _float(getattr(r, "nominal_velocity_m_s", 0.0)) or 1.0)
+                if math.isfinite(pos) and math.isfinite(new) and b > a:
+                    past = np.nonzero(sign * (x[a:b] - pos) >= 0)[0]
+                    if past.size:
+                        commanded[a + int(past[0]) : b] = new
+        kind = str(getattr(r, "kind", "") or "")
+        if not is_measuring(kind, _float(getattr(r, "nominal_velocity_m_s", math.nan))):
+            skipped[kind or "still"] = skipped.get(kind or "still", 0) + 1
+    if skipped:
+        what = ", ".join(f"{k} {kind}" for kind, k in sorted(skipped.items()))
+        findings.append(
+            Finding(
+                "info",
+                "regions",
+                f"segments that position the strut are not measured ({what}): no F–V point "
+                "comes from them",
+            )
+        )
+    return Measurable(allowed & stroke, commanded, until, reason, True, findings)
+
+
+def is_measuring(kind: str, nominal_velocity_m_s: float) -> bool:
+    """Whether a segment is a measurement: a ``stroke`` (or, unnamed, any motion) at a speed."""
+    moving = math.isfinite(nominal_velocity_m_s) and nominal_velocity_m_s != 0.0
+    return moving and (kind in MEASURING_KINDS or kind == "")
+
+
+def _stroke_mask(seg: pd.DataFrame, t: np.ndarray) -> np.ndarray:
+    """Samples in the commanded constant-velocity phase of a measuring segment."""
+    stroke = np.zeros(t.size, dtype=bool)
+    for r in seg.itertuples(index=False):
+        t_start = _float(getattr(r, "t_start_s", math.nan))
+        t_end = _float(getattr(r, "t_end_s", math.nan))
+        v = _float(getattr(r, "nominal_velocity_m_s", math.nan))
+        if not math.isfinite(t_start) or not is_measuring(str(getattr(r, "kind", "") or ""), v):
+            continue
+        lo, hi = _cruise(r, t_start, t_end if math.isfinite(t_end) else math.inf, abs(v))
+        stroke[int(np.searchsorted(t, lo)) : int(np.searchsorted(t, hi))] = True
+    return stroke
+
+
+def _cruise(r: Any, t_start: float, t_end: float, speed: float) -> tuple[float, float]:
+    """Commanded constant-velocity phase [s] of a stroke segment (trapezoidal profile)."""
+    accel = _float(getattr(r, "accel_m_s2", math.nan))
+    dist = _float(getattr(r, "stroke_m", math.nan))
+    if not (math.isfinite(accel) and accel > 0 and math.isfinite(dist) and dist > 0):
+        return t_start, t_end
+    t_acc = speed / accel
+    if accel * t_acc * t_acc >= dist:  # a triangle: never at constant velocity
+        return t_start, t_start
+    t_cruise = (dist - accel * t_acc * t_acc) / speed
+    return t_start + t_acc, min(t_start + t_acc + t_cruise, t_end)
+
+
+def _float(value: Any) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _actions(value: Any) -> list[dict[str, Any]]:
+    if isinstance(value, list | tuple):
+        return [a for a in value if isinstance(a, dict)]
+    return []
 
 
 def find_regions(
@@ -84,12 +371,16 @@ def find_regions(
     kin: Kinematics,
     settings: RegionSettings | None = None,
     cond: np.ndarray | None = None,
+    measurable: Measurable | None = None,
 ) -> pd.DataFrame:
-    """Constant-velocity regions found from the data (module docstring, "regions").
+    """Constant-velocity regions found from the data (module docstring, "Regions in the data").
 
+    ``measurable`` (``measurement_mask``) limits them to the samples that may carry a
+    measurement and gives the commanded current; without it every sample may.
     Returns one row per region: ``start``, ``stop`` (sample indices, stop exclusive),
     ``t_start_s``, ``t_end_s``, ``velocity_m_s`` (mean), ``velocity_std_m_s``, ``direction``
-    ("compression" | "rebound"), ``n_samples``.
+    ("compression" | "rebound"), ``n_samples``, ``cvv_current_command_A`` (NaN when the run
+    records no commanded current).
     """
     s = settings or RegionSettings()
     v = kin.velocity
@@ -105,10 +396,13 @@ def find_regions(
     tol = np.maximum(s.rel_tol * np.abs(vf), abs_tol)
     moving = finite & (np.abs(vf) > s.still_m_s)
     steady = moving & (spread < tol)
+    commanded = measurable.commanded_current if measurable is not None else None
     if cond is None:
-        cond = condition_ids(samples)
+        cond = condition_ids(samples, commanded, rate)
     sign = np.sign(vf).astype(np.int64)
     steady = _fill_short_holes(steady, moving, win, kin.block, cond, sign)
+    if measurable is not None:
+        steady &= measurable.allowed
     # one region never spans a gap, a direction change or a change of CVV current / valves
     key = steady.astype(np.int8)
     brk = np.ones(n, dtype=bool)
@@ -156,6 +450,9 @@ def find_regions(
                     "velocity_std_m_s": float(np.std(seg)),
                     "direction": "compression" if mean > 0 else "rebound",
                     "n_samples": b2 - a2,
+                    "cvv_current_command_A": float(commanded[a2])
+                    if commanded is not None
+                    else math.nan,
                 }
             )
     return pd.DataFrame(
@@ -169,6 +466,7 @@ def find_regions(
             "velocity_std_m_s",
             "direction",
             "n_samples",
+            "cvv_current_command_A",
         ],
     )
 
@@ -220,6 +518,7 @@ def find_regions_two_pass(
     samples: pd.DataFrame,
     kin: Kinematics,
     settings: RegionSettings | None = None,
+    measurable: Measurable | None = None,
 ) -> tuple[pd.DataFrame, Kinematics | None]:
     """Regions from the main differentiator plus the slow strokes it cannot resolve.
 
@@ -231,8 +530,10 @@ def find_regions_two_pass(
     merged regions (with ``pass`` = "main" | "slow") and the slow pass' kinematics.
     """
     s = settings or RegionSettings()
-    cond = condition_ids(samples)
-    main = find_regions(samples, kin, s, cond)
+    cond = condition_ids(
+        samples, measurable.commanded_current if measurable else None, kin.differentiator.rate_hz
+    )
+    main = find_regions(samples, kin, s, cond, measurable)
     main["pass"] = "main"
     d = kin.differentiator
     bw = d.bandwidth_hz * SLOW_PASS_BANDWIDTH_FRACTION
@@ -259,7 +560,7 @@ def find_regions_two_pass(
         kin.displacement_noise_m * slow_diff.noise_gain(),
         kin.displacement_noise_m,
     )
-    slow = find_regions(samples, slow_kin, s, cond)
+    slow = find_regions(samples, slow_kin, s, cond, measurable)
     slow = slow[np.abs(slow["velocity_m_s"]) < limit]
     if len(slow) and len(main):
         starts, stops = main["start"].to_numpy(), main["stop"].to_numpy()
@@ -294,7 +595,11 @@ def match_segments(
     if segments is None or len(segments) == 0:
         if n:
             findings.append(
-                Finding("warning", "regions", "the run has no segment markers: regions unchecked")
+                Finding(
+                    "info",
+                    "regions",
+                    "no segment markers: the regions are not checked against a plan",
+                )
             )
         out["segment"], out["kind"], out["label"] = seg_idx, kinds, labels
         out["nominal_velocity_m_s"], out["group"], out["repeat"] = nominal, group, repeat
@@ -357,7 +662,7 @@ def match_segments(
     found = set(seg_idx[seg_idx >= 0].tolist())
     for j in range(len(seg)):
         idx = int(_value(seg, "index", j, j))
-        if np.isfinite(s_nom[j]) and s_nom[j] != 0.0 and idx not in found:
+        if is_measuring(str(_value(seg, "kind", j, "")), float(s_nom[j])) and idx not in found:
             findings.append(
                 Finding(
                     "warning",

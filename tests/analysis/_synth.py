@@ -42,6 +42,7 @@ def make_run(
     noise_p: float = 4e3,
     current: float = 0.6,
     seed: int = 0,
+    accel: float = ACCEL,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Cycles -stroke/2 -> +stroke/2 -> -stroke/2 at each velocity: (samples, segments)."""
     rng = np.random.default_rng(seed)
@@ -52,14 +53,14 @@ def make_run(
     index = 0
     for vel in velocities:
         for sign in (1.0, -1.0):
-            t_acc = vel / ACCEL
-            d_acc = 0.5 * ACCEL * t_acc**2
+            t_acc = vel / accel
+            d_acc = 0.5 * accel * t_acc**2
             t_cruise = (stroke - 2 * d_acc) / vel
             t_move = 2 * t_acc + t_cruise
             n = int(np.ceil(t_move * RATE_HZ))
             tt = np.arange(n) * dt
             speed = np.minimum.reduce(
-                [ACCEL * tt, np.full(n, vel), np.maximum(ACCEL * (t_move - tt), 0.0)]
+                [accel * tt, np.full(n, vel), np.maximum(accel * (t_move - tt), 0.0)]
             )
             hold = np.zeros(int(dwell * RATE_HZ))
             v_parts += [sign * speed, hold]

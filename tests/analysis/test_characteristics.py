@@ -29,7 +29,7 @@ def test_hand_numbers():
     assert pytest.approx(2947.6, abs=0.1) == BLOWOFF_REBOUND_N
 
 
-@pytest.mark.parametrize("current", [0.0, 0.3, 0.6])
+@pytest.mark.parametrize("current", [0.0, 0.3])
 def test_blowoff_force_from_noisy_points(current):
     p = StrutParams()
     rng = np.random.default_rng(int(current * 10))
@@ -37,16 +37,17 @@ def test_blowoff_force_from_noisy_points(current):
         force = sign * damping_force(sign * SPEEDS, current, p)
         noisy = force * (1 + rng.normal(0, 0.01, force.size))
         fit = C.fit_blowoff(SPEEDS, noisy)
-        assert fit is not None
+        assert fit.status == "ok"
         assert fit.force_N == pytest.approx(expected, rel=0.03)
+        assert fit.force_ci_N[0] <= fit.force_N <= fit.force_ci_N[1]
 
 
-@pytest.mark.parametrize("current", [1.0, 1.5])
+@pytest.mark.parametrize("current", [0.6, 1.0, 1.5])
 def test_blowoff_not_reached_is_not_invented(current):
-    # at 1.0 A only the 1 m/s point is (just) past the knee, at 1.5 A none: no blow-off number
+    # at 0.6 and 1.0 A at most the 1 m/s point is past the knee, at 1.5 A none: never "ok"
     p = StrutParams()
     force = damping_force(SPEEDS, current, p)
-    assert C.fit_blowoff(SPEEDS, force) is None
+    assert C.fit_blowoff(SPEEDS, force).status != "ok"
 
 
 def test_blowoff_table_signs_and_flutter():
@@ -84,32 +85,41 @@ def synth():
     samples = valve_open_states(samples, {})[0]
     kin = kinematics(samples, S.RATE_HZ, 50.0)
     regions, _ = match_segments(find_regions(samples, kin), segments)
-    return samples, segments, regions
+    return samples, segments, regions, kin
 
 
 def test_friction_static_and_dynamic(synth):
-    samples, _, regions = synth
-    table, summary, findings = C.friction_tables(samples, regions, S.AREA_M2)
+    samples, _, regions, kin = synth
+    table, summary, findings = C.friction_tables(samples, regions, S.AREA_M2, kin.velocity)
     assert not findings
     by = summary.set_index("direction")
     # Coulomb friction by construction: 30 N compression, -80 N rebound at every speed
     assert by.loc["compression", "dynamic_N"] == pytest.approx(S.FRICTION_C_N, abs=2)
     assert by.loc["rebound", "dynamic_N"] == pytest.approx(-S.FRICTION_R_N, abs=2)
+    # Coulomb friction has no stick-slip peak: the breakaway is the same 30 N / -80 N
     assert by.loc["compression", "static_N"] == pytest.approx(S.FRICTION_C_N, abs=3)
+    assert by.loc["rebound", "static_N"] == pytest.approx(-S.FRICTION_R_N, abs=3)
     assert C.dynamic_friction(summary)["rebound"] == pytest.approx(-S.FRICTION_R_N, abs=2)
     assert len(table) == len(regions)
+    # one breakaway per stroke (4 speeds, one stroke each way)
+    assert list(by["static_n_breakaways"]) == [4, 4]
+    assert (by["static_se_N"] > 0).all() and (by["dynamic_se_N"] > 0).all()
+    # one region per direction at each of 0.2 and 0.5 m/s: too few for an "ok" dynamic value
+    assert (by["dynamic_n_regions"] < C.MIN_FRICTION_COUNT).all()
+    assert (by["status"] != "ok").all()
 
 
 def test_friction_without_fast_regions_says_so(synth):
-    samples, _, regions = synth
+    samples, _, regions, kin = synth
     slow = regions[np.abs(regions.velocity_m_s) < 0.1]
-    _, summary, _ = C.friction_tables(samples, slow, S.AREA_M2)
+    _, summary, _ = C.friction_tables(samples, slow, S.AREA_M2, kin.velocity)
     assert summary["dynamic_N"].isna().all()
-    assert summary["status"].str.contains("dynamic value unknown").all()
+    assert summary["dynamic_status"].str.contains("no region at or faster than 0.2").all()
+    assert (summary["status"] != "ok").all()
 
 
 def test_spring_table_matches_the_gas_law(synth):
-    samples, _, regions = synth
+    samples, _, regions, _ = synth
     table, _ = C.spring_table(samples, regions, S.AREA_M2)
     assert set(table["accumulators"]) == {"2"}
     expected = S.spring_pressure(table["displacement_m"].to_numpy()) * S.AREA_M2
@@ -123,7 +133,7 @@ def test_spring_table_matches_the_gas_law(synth):
 
 
 def test_loop_energy_is_friction_plus_damping_work(synth):
-    samples, segments, _ = synth
+    samples, segments, _, _ = synth
     table, findings = C.loop_table(samples, segments)
     assert not findings
     assert list(table["status"]) == ["ok"] * 4
@@ -137,9 +147,139 @@ def test_loop_energy_is_friction_plus_damping_work(synth):
 
 
 def test_loop_with_a_gap_has_no_energy(synth):
-    samples, segments, _ = synth
+    samples, segments, _, _ = synth
     s = samples.drop(index=range(5000, 5010)).reset_index(drop=True)
     table, findings = C.loop_table(s, segments)
     assert "gap" in table.loc[0, "status"]
     assert math.isnan(table.loc[0, "energy_J"])
     assert any("cycle 0" in f.message for f in findings)
+
+
+# --- Stribeck friction, spikes, blow-off of other shapes ----------------------------------------
+
+#: a Stribeck law unlike the reference model's look-up: |F| = tanh(|v|/V_EPS) ·
+#: (F_D + (F_S - F_D)·exp(-|v|/V_S)) [N]
+STRIBECK = {"compression": (110.0, 35.0), "rebound": (160.0, 75.0)}  # (F_S, F_D)
+V_S = 0.03
+V_EPS = 1e-3
+
+
+def stribeck(v: np.ndarray) -> np.ndarray:
+    fs = np.where(v >= 0, STRIBECK["compression"][0], STRIBECK["rebound"][0])
+    fd = np.where(v >= 0, STRIBECK["compression"][1], STRIBECK["rebound"][1])
+    return np.sign(v) * np.tanh(np.abs(v) / V_EPS) * (fd + (fs - fd) * np.exp(-np.abs(v) / V_S))
+
+
+def stribeck_peak(direction: str) -> float:
+    """The largest |F| of the law, on a fine grid of the formula (the breakaway truth)."""
+    v = np.linspace(1e-5, 0.05, 200_001) * (1 if direction == "compression" else -1)
+    return float(np.max(np.abs(stribeck(v))))
+
+
+@pytest.fixture(scope="module")
+def stribeck_run():
+    """_synth's strut with the Stribeck law instead of Coulomb friction, at 5 m/s² (thesis
+    bench), two cycles per speed."""
+    samples, segments = S.make_run([0.05, 0.2, 0.3, 0.05, 0.2, 0.3], stroke=0.06, accel=5.0)
+    x = samples["setpoint"].to_numpy()
+    v = np.concatenate(([0.0], np.diff(x) * S.RATE_HZ))
+    force = samples["force"].to_numpy() - S.friction(v) + stribeck(v)
+    samples = valve_open_states(samples.assign(force=force), {})[0]
+    kin = kinematics(samples, S.RATE_HZ, 50.0)
+    regions, _ = match_segments(find_regions(samples, kin), segments)
+    return samples, regions, kin
+
+
+def test_static_friction_is_the_breakaway_peak(stribeck_run):
+    samples, regions, kin = stribeck_run
+    _, summary, _ = C.friction_tables(samples, regions, S.AREA_M2, kin.velocity)
+    by = summary.set_index("direction")
+    for direction, sign in (("compression", 1), ("rebound", -1)):
+        assert by.loc[direction, "static_N"] == pytest.approx(
+            sign * stribeck_peak(direction), abs=10
+        )
+        # dynamic: the law at the slowest speed >= 0.2 m/s (the exp term is e^-6.7 there)
+        f_d = STRIBECK[direction][1] + (STRIBECK[direction][0] - STRIBECK[direction][1]) * (
+            math.exp(-0.2 / V_S)
+        )
+        assert by.loc[direction, "dynamic_N"] == pytest.approx(sign * f_d, abs=3)
+        assert by.loc[direction, "static_n_breakaways"] == 6
+        assert by.loc[direction, "status"] == "ok"
+
+
+def test_a_load_cell_spike_moves_friction_by_a_few_newton(stribeck_run):
+    samples, regions, kin = stribeck_run
+    table0, summary0, _ = C.friction_tables(samples, regions, S.AREA_M2, kin.velocity)
+    force = samples["force"].to_numpy().copy()
+    # one 4 kN spike inside the first region, one inside the first breakaway window
+    r = regions.iloc[0]
+    force[(int(r.start) + int(r.stop)) // 2] += 4000.0
+    force[int(r.start) - 30] += 4000.0
+    spiked = samples.assign(force=force)
+    table1, summary1, _ = C.friction_tables(spiked, regions, S.AREA_M2, kin.velocity)
+    assert table1["friction_N"].iat[0] == pytest.approx(table0["friction_N"].iat[0], abs=1.0)
+    assert table1["n_rejected"].iat[0] >= table0["n_rejected"].iat[0] + 1
+    for col in ("static_N", "dynamic_N"):
+        np.testing.assert_allclose(summary1[col], summary0[col], atol=2.0)
+
+
+def orifice_free_curve(v: np.ndarray, f_b: float, v_b: float) -> np.ndarray:
+    """A damper that is not of the orifice shape: laminar + turbulent passage below the knee,
+    a softening valve above (its slope falls with opening)."""
+    k1, k2 = 0.6 * f_b / v_b, 0.4 * f_b / v_b**2
+    above = f_b + 0.3 * f_b / v_b * (v - v_b) - 0.05 * f_b / v_b**2 * (v - v_b) ** 2
+    return np.where(v <= v_b, k1 * v + k2 * v * v, above)
+
+
+ENVELOPE_SPEEDS = np.array([0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0])
+
+
+@pytest.mark.parametrize(("f_b", "v_b"), [(1170.0, 0.12), (2000.0, 0.25), (3090.0, 0.45)])
+def test_blowoff_of_a_curve_that_is_not_orifice_shaped(f_b, v_b):
+    rng = np.random.default_rng(int(f_b))
+    force = orifice_free_curve(ENVELOPE_SPEEDS, f_b, v_b)
+    noisy = force + rng.normal(0, 2.0, force.size)
+    fit = C.fit_blowoff(ENVELOPE_SPEEDS, noisy)
+    assert fit.status == "ok", fit.status
+    assert fit.force_N == pytest.approx(f_b, rel=0.03)
+    assert fit.velocity_m_s == pytest.approx(v_b, rel=0.05)
+    assert fit.force_ci_N[1] - fit.force_ci_N[0] <= 2 * C.KNEE_CI_FRACTION * fit.force_N
+
+
+def test_spring_run_points_give_no_blowoff():
+    # four points at 5 and 20 mm/s (a spring run): two velocities cannot show a knee
+    v = np.array([0.005, 0.005, 0.02, 0.02])
+    f = np.array([0.3, 0.25, 1.1, 1.2])
+    fit = C.fit_blowoff(v, f)
+    assert fit.status != "ok"
+    assert "distinct velocities" in fit.status
+
+
+def test_blowoff_on_a_straight_line_is_not_claimed():
+    # a linear damper: no knee anywhere
+    fit = C.fit_blowoff(ENVELOPE_SPEEDS, 3000.0 * ENVELOPE_SPEEDS)
+    assert fit.status != "ok"
+
+
+def test_blowoff_table_leaves_out_points_that_are_not_ok():
+    rows = []
+    for v in ENVELOPE_SPEEDS:
+        rows.append(
+            {
+                "direction": "compression",
+                "cvv_current_A": 0.6,
+                "accumulators": "1",
+                "velocity_m_s": v,
+                "force_N": float(orifice_free_curve(np.array([v]), 2000.0, 0.25)[0]),
+                "p_strut_fluctuation_Pa": 5e3,
+                "status": "ok",
+            }
+        )
+    # an aborted stroke's wild point, marked as not a measurement
+    rows.append({**rows[-1], "velocity_m_s": 1.2, "force_N": 28600.0, "status": "no value"})
+    table, _ = C.blowoff_table(pd.DataFrame(rows), S.AREA_M2)
+    row = table.iloc[0]
+    assert row.n_points == len(ENVELOPE_SPEEDS)
+    assert row.blowoff_force_N == pytest.approx(2000.0, rel=0.03)
+    assert row.status == "ok"
+    assert row.blowoff_force_ci_low_N <= row.blowoff_force_N <= row.blowoff_force_ci_high_N

@@ -193,7 +193,8 @@ def test_segment_without_region_is_reported():
 def test_fv_points_recover_the_damper(extracted, run):
     samples, _ = run
     _, regions, _ = extracted
-    fv, findings = fv_points(samples, regions, S.AREA_M2, S.friction)
+    # the synthetic strut's oil is rigid: compliance 0, given explicitly
+    fv, findings = fv_points(samples, regions, S.AREA_M2, S.friction, 0.0)
     true = S.damping(fv["velocity_m_s"].to_numpy())
     tol = np.maximum(0.01 * np.abs(true), 5.0)
     assert (np.abs(fv["force_pressure_N"] - true) < tol).all()
@@ -280,29 +281,6 @@ def test_line_fit_agrees_with_least_squares(n, slope, noise, with_nan):
     # the signal's span, not to the (possibly tiny) residual
     span = float(np.ptp(y[ok]))
     assert got_std == pytest.approx(np.std(resid), rel=1e-5, abs=1e-6 * (span + 1.0))
-
-
-def test_fast_and_per_region_paths_agree(extracted, run):
-    # the prefix-sum path (clean regions) must give the numbers of the per-region path
-    samples, _ = run
-    _, regions, _ = extracted
-    fast, _ = fv_points(samples, regions, S.AREA_M2, S.friction, 2e-13)
-    slow, _ = fv_points(samples, regions, S.AREA_M2, S.friction, 2e-13, vectorised=False)
-    assert len(fast) == len(slow) == len(regions)
-    for col in (
-        "force_pressure_N",
-        "force_loadcell_N",
-        "friction_N",
-        "valve_velocity_m_s",
-        "p_strut_fluctuation_Pa",
-        "force_pressure_std_N",
-        "force_loadcell_std_N",
-        "displacement_mean_m",
-        "p_strut_mean_Pa",
-        "cvv_current_A",
-    ):
-        np.testing.assert_allclose(fast[col], slow[col], rtol=1e-7, atol=1e-6, err_msg=col)
-    assert (fast["force_source"] == slow["force_source"]).all()
 
 
 def test_slow_strokes_found_by_the_second_pass():
