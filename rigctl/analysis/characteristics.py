@@ -20,6 +20,10 @@ from scipy.optimize import brentq, minimize_scalar
 
 from rigctl.analysis.findings import Finding, iter_rows
 from rigctl.analysis.fv import (
+    MAX_ABS_SE_N,
+    MAX_REL_SE,
+    MIN_EFFECTIVE_SAMPLES,
+    OUTLIER_SIGMAS,
     ChannelView,
     accumulator_label,
     downstream_pressure,
@@ -643,6 +647,11 @@ SPRING_COLUMNS = [
     "n_samples",
     "spring_force_N",
     "spring_force_std_N",
+    "spring_force_se_N",
+    "n_used",
+    "n_rejected",
+    "n_effective",
+    "status",
     "loadcell_force_N",
     "model_isothermal_N",
     "model_energy_N",
@@ -665,6 +674,12 @@ def spring_table(
     driven by the measured displacement (energy equation, eq. 4.13) when ``model_spring_force`` is
     given; ``model_isothermal_N``: ``isothermal[accumulators](displacement)`` (a callable) when
     given. Bins of ``SPRING_BIN_M``. Locked strut ("none"): only the load cell.
+
+    Per bin, the spring force is the mean of the samples left after the outlier rule of
+    ``fv.robust_mean`` (residuals about the bin's least-squares line in displacement beyond
+    ``OUTLIER_SIGMAS`` robust σ, counted in ``n_rejected``); ``spring_force_se_N`` is the
+    standard error of the line at the bin's mean displacement, with the AR(1) effective sample
+    size of the residuals (``n_effective``); ``status`` as for an F–V point.
     """
     findings: list[Finding] = []
     ch = ChannelView.of(samples)
@@ -718,7 +733,19 @@ def spring_table(
             var = (sq - n * m * m) / (n - 1)
         return np.where(n > 0, m, np.nan), np.sqrt(np.maximum(np.where(n > 1, var, np.nan), 0))
 
-    spring_mean, spring_std = mean(springs)
+    spring_mean, spring_std, spring_se, n_used, n_rejected, n_eff = _bin_line_stats(
+        inv, uniq.size, np.concatenate(xs), np.concatenate(springs)
+    )
+    limit = np.maximum(MAX_REL_SE * np.abs(spring_mean), MAX_ABS_SE_N)
+    status = np.where(
+        ~np.isfinite(spring_mean),
+        "no value",
+        np.where(
+            n_eff < MIN_EFFECTIVE_SAMPLES,
+            "too few samples",
+            np.where(spring_se <= limit, "ok", "uncertain"),
+        ),
+    )
     sel_dir = uniq // _BIN_SPAN
     table = pd.DataFrame(
         {
@@ -728,6 +755,11 @@ def spring_table(
             "n_samples": count,
             "spring_force_N": spring_mean,
             "spring_force_std_N": spring_std,
+            "spring_force_se_N": spring_se,
+            "n_used": n_used,
+            "n_rejected": n_rejected,
+            "n_effective": n_eff,
+            "status": status,
             "loadcell_force_N": mean(loads)[0],
             "model_energy_N": mean(models)[0],
         }
@@ -748,6 +780,55 @@ def spring_table(
             )
         )
     return table[SPRING_COLUMNS], findings
+
+
+def _bin_line_stats(
+    inv: np.ndarray, nbins: int, x: np.ndarray, y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per bin (``inv`` the bin of each sample, in sample order): mean of y after outlier
+    rejection about the bin's line y(x), std, standard error, n kept, n rejected, n_eff."""
+    good = np.isfinite(y) & np.isfinite(x)
+
+    def line(keep: np.ndarray) -> tuple[np.ndarray, ...]:
+        w = keep.astype(float)
+        xx, yy = np.where(keep, x, 0.0), np.where(keep, y, 0.0)
+        n = np.bincount(inv, weights=w, minlength=nbins)
+        sx = np.bincount(inv, weights=xx, minlength=nbins)
+        sy = np.bincount(inv, weights=yy, minlength=nbins)
+        sxx = np.bincount(inv, weights=xx * xx, minlength=nbins)
+        sxy = np.bincount(inv, weights=xx * yy, minlength=nbins)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mx, my = sx / n, sy / n
+            dxx = sxx - n * mx * mx
+            slope = np.where(dxx > 0, (sxy - n * mx * my) / dxx, 0.0)
+        resid = np.where(keep, y - my[inv] - slope[inv] * (x - mx[inv]), np.nan)
+        return n, my, resid
+
+    n, my, resid = line(good)
+    scale = pd.Series(np.abs(resid)).groupby(inv).median().reindex(range(nbins)).to_numpy()
+    sigma = 1.4826 * scale
+    keep = good & ~(np.abs(np.nan_to_num(resid)) > OUTLIER_SIGMAS * sigma[inv])
+    keep &= good
+    n, my, resid = line(keep)
+    e = np.nan_to_num(resid)
+    ss = np.bincount(inv, weights=e * e, minlength=nbins)
+    same = (inv[1:] == inv[:-1]) & keep[1:] & keep[:-1]
+    lag = np.bincount(inv[1:][same], weights=(e[1:] * e[:-1])[same], minlength=nbins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho = np.clip(np.where(ss > 0, lag / ss, 0.0), 0.0, 0.99)
+        n_eff = np.clip(n * (1 - rho) / (1 + rho), 1.0, np.maximum(n, 1.0))
+        var = np.where(n > 2, ss / (n - 2), np.nan)
+        se = np.sqrt(var / n_eff)
+        std = np.where(n > 1, np.sqrt(ss / np.maximum(n - 1, 1)), np.nan)
+    rejected = np.bincount(inv, weights=(good & ~keep).astype(float), minlength=nbins)
+    return (
+        np.where(n > 0, my, np.nan),
+        std,
+        se,
+        n.astype(np.int64),
+        rejected.astype(np.int64),
+        n_eff,
+    )
 
 
 # --- force–displacement loops -------------------------------------------------------------------

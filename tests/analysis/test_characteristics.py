@@ -283,3 +283,24 @@ def test_blowoff_table_leaves_out_points_that_are_not_ok():
     assert row.blowoff_force_N == pytest.approx(2000.0, rel=0.03)
     assert row.status == "ok"
     assert row.blowoff_force_ci_low_N <= row.blowoff_force_N <= row.blowoff_force_ci_high_N
+
+
+def test_spring_bins_reject_a_pressure_spike_and_carry_their_error(synth):
+    samples, _, regions, _ = synth
+    table0, _ = C.spring_table(samples, regions, S.AREA_M2)
+    slow = regions[np.abs(regions.velocity_m_s) <= C.SPRING_MAX_SPEED_M_S].iloc[0]
+    k = (int(slow.start) + int(slow.stop)) // 2
+    p = samples["p_acc2_oil"].to_numpy().copy()
+    p[k] += 5e6  # 5 MPa glitch on the accumulator transducer: 4 kN as a spring force
+    table1, _ = C.spring_table(samples.assign(p_acc2_oil=p), regions, S.AREA_M2)
+    np.testing.assert_allclose(table1["spring_force_N"], table0["spring_force_N"], atol=0.5)
+    assert table1["n_rejected"].sum() == table0["n_rejected"].sum() + 1
+    # white noise of 4 kPa on p_acc2_oil: σ·A/√n per bin (±25 % for a residual-based estimate)
+    # where the gas spring is nearly straight over a 2 mm bin; never below it (where it curves,
+    # the residuals about the bin's line grow and the error with them)
+    expected = 4e3 * S.AREA_M2 / np.sqrt(table0["n_used"].to_numpy())
+    se = table0["spring_force_se_N"].to_numpy()
+    straight = table0["displacement_m"].to_numpy() < 0.008
+    np.testing.assert_allclose(se[straight], expected[straight], rtol=0.25)
+    assert (se >= 0.75 * expected).all()
+    assert (table0["status"] == "ok").all()

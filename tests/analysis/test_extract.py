@@ -335,3 +335,193 @@ def test_channels_advanced_by_their_filter_delay_and_clipping_removed():
     text = " ".join(f.message for f in findings)
     assert "p_strut: 1 readings at the end of the sensor's range" in text
     assert "p_strut 0.88 ms" in text
+
+
+# --- only measurements, current levels, robust averages (real-bench artefacts) ---------------
+
+META = {"rig": {"daq_rate_Hz": f"{S.RATE_HZ:g}", "piston_area_m2": f"{S.AREA_M2:.9g}"}}
+
+
+def analyse(samples, segments, events=None):
+    from rigctl.analysis.pipeline import AnalysisOptions, analyze_samples
+
+    return analyze_samples(
+        samples, segments, META, events=events, options=AnalysisOptions(model=False)
+    )
+
+
+def aborted_run():
+    """Strokes at 0.05 and 0.2 m/s; in the 0.2 m/s compression a limit aborts the run and the
+    actuator runs away uncontrolled: ±1.2 m/s plateaus of 60 ms with 28.6 kN on the load cell
+    and the strut pressure (what a plain plateau finder would take for two F–V points)."""
+    samples, segments = S.make_run([0.05, 0.2], stroke=0.06)
+    seg = segments.iloc[2]
+    t_abort = 0.5 * (seg.t_start_s + seg.t_end_s)
+    t = samples["time_s"].to_numpy()
+    after = t >= t_abort
+    k0 = int(np.argmax(after))
+    x = samples["displacement"].to_numpy().copy()
+    v = np.zeros(len(t))
+    n_run = int(0.06 * S.RATE_HZ)
+    v[k0 : k0 + n_run] = 1.2
+    v[k0 + n_run : k0 + 2 * n_run] = -1.2
+    x[after] = x[k0] + np.cumsum(v[after]) / S.RATE_HZ
+    wild = np.zeros(len(t))
+    wild[k0 : k0 + 2 * n_run] = 28.6e3
+    samples = samples.assign(
+        displacement=x,
+        force=samples["force"] + wild,
+        p_strut=samples["p_strut"] + wild / S.AREA_M2,
+    )
+    segments = segments.iloc[:3].copy()
+    segments.loc[segments.index[-1], "t_end_s"] = np.nan  # cut short
+    events = pd.DataFrame(
+        {
+            "daq_time_ns": [round(t_abort * 1e9)],
+            "t_s": [t_abort],
+            "kind": ["abort"],
+            "severity": ["error"],
+            "message": ["run aborted: force limit exceeded"],
+        }
+    )
+    return samples, segments, events, t_abort
+
+
+@pytest.mark.parametrize("markers", [True, False])
+def test_nothing_after_an_abort_is_measured(markers):
+    samples, segments, events, t_abort = aborted_run()
+    an = analyse(samples, segments if markers else None, events)
+    fv = an.fv
+    assert len(fv) >= 2
+    assert (fv["t_end_s"] < t_abort).all()
+    # the strut's own force at the fastest planned speed: C·v², nothing near 28.6 kN
+    assert np.abs(fv["force_N"]).max() < S.C_DAMP * 0.2**2 * 1.05
+    assert np.abs(fv["velocity_m_s"]).max() < 0.2 * 1.05
+    texts = [f.message for f in an.findings]
+    assert any("control ended (abort" in m for m in texts)
+    assert any("data alone" in m for m in texts) is (not markers)
+
+
+def test_positioning_moves_are_not_fv_points():
+    samples, segments = S.make_run([0.05, 0.2], stroke=0.06)
+    segments = segments.copy()
+    segments.loc[0, "kind"] = "move"  # the first stroke becomes a positioning move
+    an = analyse(samples, segments)
+    assert len(an.fv) == 2 * 2 - 1
+    assert (an.fv["kind"] == "stroke").all()
+    first = segments.iloc[0]
+    assert not ((an.fv["t_start_s"] >= first.t_start_s) & (an.fv["t_end_s"] <= first.t_end_s)).any()
+    assert any("1 move" in f.message and "not measured" in f.message for f in an.findings)
+
+
+def shunt_current(n, level, seed=0):
+    """A measured CVV current as a shunt gives it: 1 mA rms noise, 15 mA of PWM ripple at 1.37 kHz
+    (aliased by the 2 kHz DAQ to 630 Hz) and an ADC step of 2.5 mA."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / S.RATE_HZ
+    raw = level + rng.normal(0, 1e-3, n) + 15e-3 * np.sin(2 * np.pi * 1370.0 * t)
+    return np.round(raw / 2.5e-3) * 2.5e-3
+
+
+@pytest.mark.parametrize("markers", [True, False])
+def test_a_noisy_measured_current_keeps_one_region_per_stroke(markers):
+    samples, segments = S.make_run(VELOCITIES, stroke=0.08)
+    samples = samples.assign(cvv_current=shunt_current(len(samples), 0.6))
+    an = analyse(samples, segments if markers else None)
+    fv = an.fv
+    assert len(fv) == 2 * len(VELOCITIES)
+    # the measured mean of 0.6 A with ripple and noise: within a tenth of the ADC step
+    np.testing.assert_allclose(fv["cvv_current_measured_A"], 0.6, atol=0.3e-3)
+    if markers:
+        assert (fv["cvv_current_A"] == 0.6).all()
+        assert (fv["cvv_current_source"] == "commanded").all()
+    else:
+        assert (fv["cvv_current_source"] == "measured").all()
+
+
+def test_a_real_current_step_without_markers_starts_a_new_region():
+    samples, _ = S.make_run([0.01], stroke=0.04)
+    n = len(samples)
+    level = np.where(np.arange(n) < n // 4, 0.6, 0.8)  # inside the 4 s compression stroke
+    current = shunt_current(n, 0.0) + level
+    samples = samples.assign(cvv_current=current)
+    an = analyse(samples, None)
+    comp = an.fv[an.fv["direction"] == "compression"]
+    assert len(comp) == 2
+    np.testing.assert_allclose(sorted(comp["cvv_current_A"]), [0.6, 0.8], atol=1e-3)
+    step_t = samples["time_s"].iat[n // 4]
+    assert ((comp["t_end_s"] < step_t) | (comp["t_start_s"] > step_t)).all()
+
+
+def test_a_tracking_error_is_reported():
+    samples, segments = S.make_run([0.05, 0.2], stroke=0.06)
+    samples = samples.assign(cvv_current=shunt_current(len(samples), 0.65))
+    an = analyse(samples, segments)  # segments command 0.6 A
+    assert (an.fv["cvv_current_A"] == 0.6).all()
+    np.testing.assert_allclose(an.fv["cvv_current_measured_A"], 0.65, atol=0.5e-3)
+    assert any("tracking error" in f.message for f in an.findings)
+    assert an.fv["notes"].str.contains("commanded 0.600 A").all()
+
+
+def test_spikes_do_not_move_a_point_and_are_counted(extracted, run):
+    samples, _ = run
+    _, regions, _ = extracted
+    fv0, _ = fv_points(samples, regions, S.AREA_M2, S.friction, 0.0)
+    r = regions.iloc[3]
+    mid = (int(r.start) + int(r.stop)) // 2
+    force = samples["force"].to_numpy().copy()
+    p_strut = samples["p_strut"].to_numpy().copy()
+    force[mid] += 4000.0  # a load-cell spike of 4 kN
+    p_strut[mid + 7] += 5e6  # and a 5 MPa pressure glitch
+    spiked = samples.assign(force=force, p_strut=p_strut)
+    fv1, findings = fv_points(spiked, regions, S.AREA_M2, S.friction, 0.0)
+    for col in ("force_pressure_N", "force_loadcell_N", "friction_N"):
+        assert fv1[col].iat[3] == pytest.approx(fv0[col].iat[3], abs=2.0), col
+    assert fv1["n_rejected"].iat[3] >= fv0["n_rejected"].iat[3] + 1
+    assert any("rejected as outliers" in f.message for f in findings)
+
+
+def test_no_region_spans_a_gap(run):
+    samples, _ = run
+    kin0 = kinematics(samples, S.RATE_HZ, 50.0)
+    r = find_regions(samples, kin0).iloc[2]
+    cut = (int(r.start) + int(r.stop)) // 2
+    gappy = samples.drop(index=range(cut, cut + 5)).reset_index(drop=True)
+    kin = kinematics(gappy, S.RATE_HZ, 50.0)
+    regions = find_regions(gappy, kin)
+    seq = gappy["seq"].to_numpy().astype(np.int64)
+    for q in regions.itertuples():
+        assert (np.diff(seq[q.start : q.stop]) == 1).all()
+
+
+def test_standard_error_accounts_for_correlated_noise():
+    from rigctl.analysis.fv import robust_mean
+
+    # AR(1) noise as a low-pass makes it: the variance of a mean of n samples is
+    # σ²/n·(1 + ρ)/(1 - ρ) for large n (von Storch & Zwiers 6.6.8)
+    rng = np.random.default_rng(3)
+    rho, sigma, n, reps = 0.8, 5.0, 1000, 300
+    means, ses = [], []
+    for _ in range(reps):
+        e = rng.normal(0, sigma * math.sqrt(1 - rho**2), n)
+        y = np.empty(n)
+        y[0] = rng.normal(0, sigma)
+        for k in range(1, n):
+            y[k] = rho * y[k - 1] + e[k]
+        est = robust_mean(100.0 + y)
+        means.append(est.value)
+        ses.append(est.se)
+    expected = sigma / math.sqrt(n) * math.sqrt((1 + rho) / (1 - rho))
+    assert np.std(means) == pytest.approx(expected, rel=0.15)
+    assert np.mean(ses) == pytest.approx(expected, rel=0.15)
+    # the plain √n would claim three times less
+    assert sigma / math.sqrt(n) < 0.4 * expected
+
+
+def test_a_point_on_too_few_samples_is_not_ok():
+    from rigctl.analysis.fv import point_status, robust_mean
+
+    rng = np.random.default_rng(0)
+    assert point_status(robust_mean(1000.0 + rng.normal(0, 1.0, 400))) == "ok"
+    assert point_status(robust_mean(1000.0 + rng.normal(0, 1.0, 8))).startswith("too few")
+    assert point_status(robust_mean(100.0 + rng.normal(0, 200.0, 400))).startswith("uncertain")
