@@ -32,15 +32,21 @@ from rigctl.analysis.fv import (
 
 # --- blow-off ----------------------------------------------------------------------------------
 
-#: fewest distinct velocities on each side of the knee (two fix a branch, a third would check
-#: it; the lower branch also passes through the origin)
-MIN_POINTS_PER_BRANCH = 2
+#: fewest distinct velocities on each side of the knee (two fix a branch, the third checks its
+#: shape: with two, the knee is where two guessed curves cross)
+MIN_POINTS_PER_BRANCH = 3
 #: velocities within this fraction of each other are one test velocity (repeats)
 DISTINCT_VELOCITY_REL = 0.02
 #: a knee is "ok" only when its 95 % interval is within this fraction of the knee force
 KNEE_CI_FRACTION = 0.05
-#: the two-regime fit must beat one smooth curve (a cubic through the origin) at this level
+#: the two-regime fit must beat one smooth curve (a cubic through the origin) at this level ...
 KNEE_SIGNIFICANCE = 0.01
+#: ... the slope above the knee be at most this fraction of the slope below (a valve that opens
+#: takes a large part of the slope away) ...
+KNEE_SLOPE_RATIO = 0.7
+#: ... and one smooth curve miss the points by at least this relative RMS (steady F–V points
+#: are repeatable to ~0.1 %; a real blow-off bends the curve by tens of per cent)
+KNEE_MIN_BEND = 0.01
 #: points within this fraction of the blow-off force count as "near" it for the flutter indicator
 FLUTTER_BAND = 0.15
 #: break-point candidates per fit (then refined by a bounded scalar search)
@@ -98,28 +104,81 @@ def _distinct(v: np.ndarray) -> np.ndarray:
     return np.asarray(out)
 
 
+@dataclass(frozen=True)
+class _Knee:
+    vb: float
+    fb: float
+    sse: float
+    upper_quadratic: bool
+    grid: np.ndarray
+    sses: np.ndarray
+    slope_ratio: float  # slope above / slope below the knee
+
+
+def _fit_knee(v: np.ndarray, f: np.ndarray, grid_n: int = _KNEE_GRID) -> _Knee | None:
+    """The least-squares two-regime fit (see ``fit_blowoff``); None with too few velocities."""
+    distinct = _distinct(v)
+    n = v.size
+    if distinct.size < 4 or n - 4 < 1:
+        return None
+    lo = float(distinct[1])
+
+    def profile(uq: bool) -> tuple[float, float, np.ndarray, np.ndarray]:
+        # a parabola above the knee needs three velocities there
+        hi = float(distinct[-3 if uq else -2])
+        grid = np.linspace(lo, hi, grid_n)
+        sses = np.array([_knee_sse(v, f, g, uq) for g in grid])
+        k = int(np.argmin(sses))
+        a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        res = minimize_scalar(lambda g: _knee_sse(v, f, g, uq), bounds=(a, b), method="bounded")
+        vb = float(res.x) if res.success and res.fun <= sses[k] else float(grid[k])
+        return vb, min(_knee_sse(v, f, vb, uq), float(sses[k])), grid, sses
+
+    def bic(sse: float, p: int) -> float:
+        return n * math.log(max(sse, 1e-300) / n) + p * math.log(n)
+
+    uq = False
+    vb, sse, grid, sses = profile(False)
+    if distinct.size >= 5 and n - 5 >= 1 and float(distinct[-3]) > lo:
+        q = profile(True)
+        if bic(q[1], 5) < bic(sse, 4):
+            uq = True
+            vb, sse, grid, sses = q
+    coef, *_ = np.linalg.lstsq(_knee_design(v, vb, uq), f, rcond=None)
+    fb = float(coef[0] * vb + coef[1] * vb * vb)
+    below_slope = float(coef[0] + 2 * coef[1] * vb)
+    ratio = float(coef[2]) / below_slope if below_slope > 0 else math.inf
+    return _Knee(vb, fb, sse, uq, grid, sses, ratio)
+
+
 def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     """Blow-off point of one direction's F–V points (magnitudes ``speed`` [m/s], ``force`` [N]).
 
     Shape-agnostic: two regimes joined at a free break point ``v_b`` (the valve opening), the
-    closed regime a general curve through the origin, the open one a line (a parabola when
-    three or more velocities lie above the knee) continuous with it::
+    closed regime a general curve through the origin, the open one a line or, when three or more
+    velocities lie above the knee and the Bayesian information criterion prefers it, a
+    parabola, continuous with it::
 
         F(v) = a_1·min(v, v_b) + a_2·min(v, v_b)² + c_1·max(v - v_b, 0) [+ c_2·max(v - v_b, 0)²]
 
     (laminar, orifice and mixed passages all fit the closed regime; nothing assumes the valve's
     square-root law). For a given ``v_b`` the model is linear (least squares); ``v_b`` minimises
     the residual sum of squares S over a grid between the second and the second-last distinct
-    velocity, refined by a bounded scalar search. The knee force is F(v_b). Its 95 % interval is
-    the profile-likelihood set {v_b : S(v_b) <= S_min·(1 + F_{1,n-p}(0.95)/(n - p))} (p the
-    number of parameters with v_b), mapped to F(v_b) (Bates & Watts, *Nonlinear Regression
-    Analysis*, 1988, ch. 6). The two regimes must explain the points better than one smooth
-    curve, a cubic through the origin, by an F-test at ``KNEE_SIGNIFICANCE``.
+    velocity, refined by a bounded scalar search. The knee force is F(v_b).
+
+    Its 95 % interval is the profile-likelihood set
+    {v_b : S(v_b) <= S_min·(1 + F_{1,n-p}(0.95)/(n - p))} (p the number of parameters with v_b)
+    mapped to F(v_b) (Bates & Watts, *Nonlinear Regression Analysis*, 1988, ch. 6). It covers
+    the scatter of the points, not a branch whose shape the fit does not follow; three
+    velocities per side keep that small (with two, the knee is where two guessed curves cross).
 
     ``status`` is "ok" only when the knee is resolved: at least ``MIN_POINTS_PER_BRANCH``
-    distinct velocities on each side, a residual degree of freedom left, a significant bend,
-    and an interval within ``KNEE_CI_FRACTION`` of the knee force that does not reach the end of
-    the searched range. Valid for the steady F–V points of one CVV current and one direction.
+    distinct velocities on each side, a residual degree of freedom, a bend that matters (the
+    slope above the knee at most ``KNEE_SLOPE_RATIO`` of the slope below, and one smooth curve
+    missing the points by at least ``KNEE_MIN_BEND`` relative RMS) and is significant (F-test
+    against a cubic through the origin at ``KNEE_SIGNIFICANCE``), and an interval within
+    ``KNEE_CI_FRACTION`` of the knee force that does not reach the end of the searched range.
+    Valid for the steady F–V points of one CVV current and one direction.
     """
     from scipy.stats import f as f_dist
 
@@ -128,7 +187,7 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     n = int(v.size)
     nan2 = (math.nan, math.nan)
 
-    def refused(status: str, **kw: Any) -> KneeFit:
+    def result(status: str, **kw: Any) -> KneeFit:
         base: dict[str, Any] = dict(
             force_N=math.nan,
             velocity_m_s=math.nan,
@@ -147,79 +206,80 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
 
     distinct = _distinct(v)
     if distinct.size < 2 * MIN_POINTS_PER_BRANCH:
-        return refused(
+        return result(
             f"not resolved: {distinct.size} distinct velocities, a knee needs "
             f"{2 * MIN_POINTS_PER_BRANCH}"
         )
-    upper_quadratic = distinct.size >= 2 * MIN_POINTS_PER_BRANCH + 2
-    p = 5 if upper_quadratic else 4
-    if n - p < 1:
-        return refused(f"not resolved: {n} points leave no degree of freedom for {p} parameters")
+    knee = _fit_knee(v, f)
+    if knee is None:
+        return result(f"not resolved: {n} points leave no degree of freedom for 4 parameters")
     # one smooth curve through the origin: the alternative to a knee
     x1 = np.column_stack((v, v * v, v**3))
     c1, *_ = np.linalg.lstsq(x1, f, rcond=None)
     sse_single = float(np.sum((f - x1 @ c1) ** 2))
-    lo, hi = float(distinct[MIN_POINTS_PER_BRANCH - 1]), float(distinct[-MIN_POINTS_PER_BRANCH])
-    grid = np.linspace(lo, hi, _KNEE_GRID)
-    sses = np.array([_knee_sse(v, f, g, upper_quadratic) for g in grid])
-    k = int(np.argmin(sses))
-    a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-    res = minimize_scalar(
-        lambda g: _knee_sse(v, f, g, upper_quadratic), bounds=(a, b), method="bounded"
-    )
-    vb = float(res.x) if res.success and res.fun <= sses[k] else float(grid[k])
-    sse = min(_knee_sse(v, f, vb, upper_quadratic), float(sses[k]))
-    fb = _knee_force(v, f, vb, upper_quadratic)
-    below = int(np.sum(distinct < vb))
-    above = int(np.sum(distinct > vb))
+    p = 5 if knee.upper_quadratic else 4
     dof = n - p
-    extra = p - 3
+    sse = knee.sse
     if sse > 0 and sse_single > sse:
-        fstat = ((sse_single - sse) / extra) / (sse / dof)
-        p_value = float(f_dist.sf(fstat, extra, dof))
+        fstat = ((sse_single - sse) / (p - 3)) / (sse / dof)
+        p_value = float(f_dist.sf(fstat, p - 3, dof))
     else:
         p_value = 0.0 if sse <= 0 < sse_single else 1.0
-    # profile-likelihood interval of v_b: the grid points inside, its edges found by bisection
-    # between the outermost inside point and the next one out
-    limit = sse * (1.0 + float(f_dist.ppf(0.95, 1, dof)) / dof)
-    inside = sses <= limit
-    inside_v = np.append(grid[inside], vb)
-    edges = []
-    for edge, step in ((float(inside_v.min()), -1), (float(inside_v.max()), 1)):
-        j = int(np.searchsorted(grid, edge)) + step
-        if 0 <= j < grid.size and sses[j] > limit:
-            edge = float(
-                brentq(lambda g: _knee_sse(v, f, g, upper_quadratic) - limit, edge, grid[j])
-                if step > 0
-                else brentq(lambda g: _knee_sse(v, f, g, upper_quadratic) - limit, grid[j], edge)
-            )
-        edges.append(edge)
-    fine_v = np.concatenate((inside_v, edges))
-    forces = np.array([_knee_force(v, f, g, upper_quadratic) for g in fine_v])
-    v_ci = (float(fine_v.min()), float(fine_v.max()))
-    f_ci = (float(forces.min()), float(forces.max()))
-    common = dict(n_below=below, n_above=above, sse=sse, sse_single=sse_single, p_value=p_value)
+    below = int(np.sum(distinct < knee.vb))
+    above = int(np.sum(distinct > knee.vb))
+    common: dict[str, Any] = dict(
+        n_below=below, n_above=above, sse=sse, sse_single=sse_single, p_value=p_value
+    )
     if below < MIN_POINTS_PER_BRANCH or above < MIN_POINTS_PER_BRANCH:
-        return refused(
+        return result(
             f"not resolved: {below} distinct velocities below and {above} above the best "
             f"break, {MIN_POINTS_PER_BRANCH} needed on each side",
             **common,
         )
-    if not p_value < KNEE_SIGNIFICANCE:
-        return refused(
-            f"not reached or not resolved: no significant change of slope (p = {p_value:.2g})",
+    bend = math.sqrt(sse_single / n) / float(np.mean(f))
+    if not (
+        p_value < KNEE_SIGNIFICANCE
+        and knee.slope_ratio <= KNEE_SLOPE_RATIO
+        and bend >= KNEE_MIN_BEND
+    ):
+        return result(
+            "not reached or not resolved: no clear change of slope "
+            f"(slope ratio {knee.slope_ratio:.2f}, p = {p_value:.2g})",
             **common,
         )
+    # profile-likelihood interval of v_b: the grid points inside, its edges by bisection
+    uq, grid, sses = knee.upper_quadratic, knee.grid, knee.sses
+    limit = sse * (1.0 + float(f_dist.ppf(0.95, 1, dof)) / dof)
+    inside = sses <= limit
+    inside_v = np.append(grid[inside], knee.vb)
+    edges = []
+    for edge, step in ((float(inside_v.min()), -1), (float(inside_v.max()), 1)):
+        j = int(np.searchsorted(grid, edge)) + step
+        if 0 <= j < grid.size and sses[j] > limit:
+            a, b = (edge, float(grid[j])) if step > 0 else (float(grid[j]), edge)
+            edge = float(brentq(lambda g: _knee_sse(v, f, g, uq) - limit, a, b))
+        edges.append(edge)
+    fine_v = np.concatenate((inside_v, edges))
+    forces = np.array([_knee_force(v, f, g, uq) for g in fine_v])
+    f_lo, f_hi = float(forces.min()), float(forces.max())
+    v_ci = (float(fine_v.min()), float(fine_v.max()))
     status = "ok"
-    half = 0.5 * (f_ci[1] - f_ci[0])
+    half = 0.5 * (f_hi - f_lo)
     if bool(inside[0]) or bool(inside[-1]):
         status = "not resolved: the interval reaches the end of the tested velocities"
-    elif not (fb > 0 and half <= KNEE_CI_FRACTION * fb):
+    elif not (knee.fb > 0 and half <= KNEE_CI_FRACTION * knee.fb):
         status = (
             f"uncertain: 95 % interval ±{half:.3g} N is more than {KNEE_CI_FRACTION:.0%} "
             "of the knee force"
         )
-    return KneeFit(fb, vb, f_ci, v_ci, n, status=status, **common)  # type: ignore[arg-type]
+    return result(
+        status,
+        force_N=knee.fb,
+        velocity_m_s=knee.vb,
+        force_ci_N=(f_lo, f_hi),
+        velocity_ci_m_s=v_ci,
+        **common,
+    )
 
 
 BLOWOFF_COLUMNS = [

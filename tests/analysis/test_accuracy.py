@@ -58,7 +58,7 @@ accumulators = "both"
 kind = "sweep"
 label = "fv"
 between_mm = [-45, 45]
-velocity_mm_s = [30, 60, 150, 300, 600, 1000]
+velocity_mm_s = [30, 50, 70, 90, 150, 300, 450, 600, 800, 1000]
 cvv_current_A = [0.0, 0.6]
 order = ["accumulators", "cvv_current", "velocity"]
 """
@@ -203,13 +203,13 @@ def test_fv_points_match_the_true_model(analyses):
     an = analyses["fv"]
     truth = _truth(an)
     fv = an.fv
-    assert len(fv) >= 24  # 6 velocities x 2 directions x 2 currents (+ the approach move)
+    assert len(fv) >= 38  # 10 velocities x 2 directions x 2 currents (no approach move)
     # points whose strut pressure clipped (cavitating rebound, next test) are flagged, not scored:
     # there the strut is outside what a valve characteristic describes
     clipped = fv["notes"].str.contains("clipped")
     assert clipped.sum() <= 2
     fast = fv[(np.abs(fv["velocity_m_s"]) >= 0.05) & ~clipped]
-    assert len(fast) >= 18
+    assert len(fast) >= 30
     true = damping_force(valve_velocity(fast), fast["cvv_current_A"].to_numpy(), truth)
     err = np.abs(fast["force_N"].to_numpy() - true)
     assert np.all(err <= _fv_tolerance(true)), fast.assign(true=true, err=err).to_string()
@@ -232,7 +232,8 @@ def test_blowoff_forces_match_eq_4_4(analyses):
     an = analyses["fv"]
     truth = _truth(an)
     table = an.blowoff[an.blowoff["status"] == "ok"]
-    assert len(table) == 4  # both directions at 0 A and 0.6 A
+    # both directions at 0 A and 0.6 A: three velocities on each side of every knee
+    assert len(table) == 4, an.blowoff.to_string()
     for r in table.itertuples():
         comp, reb = blowoff_points(r.cvv_current_A, truth)
         expected = comp.force_N if r.direction == "compression" else reb.force_N

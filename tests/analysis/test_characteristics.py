@@ -22,6 +22,8 @@ from . import _synth as S
 BLOWOFF_COMPRESSION_N = 21.99e3 * 0.60e-3 / 3e-6 * math.pi / 4 * 0.032**2
 BLOWOFF_REBOUND_N = 21.99e3 * 0.50e-3 / 3e-6 * math.pi / 4 * 0.032**2
 SPEEDS = np.array([0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.8, 1.0])
+#: an envelope with three velocities below the 0 A knees (about 0.1 m/s)
+KNEE_SPEEDS = np.array([0.02, 0.04, 0.06, 0.08, 0.15, 0.2, 0.3, 0.5, 0.8, 1.0])
 
 
 def test_hand_numbers():
@@ -34,9 +36,9 @@ def test_blowoff_force_from_noisy_points(current):
     p = StrutParams()
     rng = np.random.default_rng(int(current * 10))
     for sign, expected in ((1.0, BLOWOFF_COMPRESSION_N), (-1.0, BLOWOFF_REBOUND_N)):
-        force = sign * damping_force(sign * SPEEDS, current, p)
+        force = sign * damping_force(sign * KNEE_SPEEDS, current, p)
         noisy = force * (1 + rng.normal(0, 0.01, force.size))
-        fit = C.fit_blowoff(SPEEDS, noisy)
+        fit = C.fit_blowoff(KNEE_SPEEDS, noisy)
         assert fit.status == "ok"
         assert fit.force_N == pytest.approx(expected, rel=0.03)
         assert fit.force_ci_N[0] <= fit.force_N <= fit.force_ci_N[1]
@@ -44,7 +46,7 @@ def test_blowoff_force_from_noisy_points(current):
 
 @pytest.mark.parametrize("current", [0.6, 1.0, 1.5])
 def test_blowoff_not_reached_is_not_invented(current):
-    # at 0.6 and 1.0 A at most the 1 m/s point is past the knee, at 1.5 A none: never "ok"
+    # at 0.6 and 1.0 A two points at most are past the knee, at 1.5 A none: never "ok"
     p = StrutParams()
     force = damping_force(SPEEDS, current, p)
     assert C.fit_blowoff(SPEEDS, force).status != "ok"
@@ -55,7 +57,7 @@ def test_blowoff_table_signs_and_flutter():
     area = p.piston_area_m2
     rows = []
     for sign, direction in ((1.0, "compression"), (-1.0, "rebound")):
-        for v in SPEEDS:
+        for v in KNEE_SPEEDS:
             f = float(damping_force(sign * v, 0.0, p))
             # 50 kPa of fluctuation near the knee, 5 kPa elsewhere
             near = abs(abs(f) - (BLOWOFF_COMPRESSION_N if sign > 0 else BLOWOFF_REBOUND_N)) < 400
@@ -231,7 +233,7 @@ def orifice_free_curve(v: np.ndarray, f_b: float, v_b: float) -> np.ndarray:
     return np.where(v <= v_b, k1 * v + k2 * v * v, above)
 
 
-ENVELOPE_SPEEDS = np.array([0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0])
+ENVELOPE_SPEEDS = np.array([0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0])
 
 
 @pytest.mark.parametrize(("f_b", "v_b"), [(1170.0, 0.12), (2000.0, 0.25), (3090.0, 0.45)])
