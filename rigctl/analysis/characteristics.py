@@ -90,6 +90,25 @@ def _knee_sse(v: np.ndarray, f: np.ndarray, vb: float, upper_quadratic: bool) ->
     return float(r @ r)
 
 
+def _knee_sse_grid(v: np.ndarray, f: np.ndarray, grid: np.ndarray, uq: bool) -> np.ndarray:
+    """``_knee_sse`` at every break point of ``grid`` in one batched solve of the normal
+    equations (a few parameters, well-conditioned after scaling by the column norms)."""
+    lo = np.minimum(v[None, :], grid[:, None])
+    hi = np.maximum(v[None, :] - grid[:, None], 0.0)
+    cols = [lo, lo * lo, hi] + ([hi * hi] if uq else [])
+    x = np.stack(cols, axis=2)  # (G, n, p)
+    norm = np.sqrt(np.sum(x * x, axis=1, keepdims=True))
+    norm = np.where(norm > 0, norm, 1.0)
+    xs = x / norm
+    xtx = np.einsum("gnp,gnq->gpq", xs, xs)
+    xty = np.einsum("gnp,n->gp", xs, f)
+    p = xtx.shape[-1]
+    xtx = xtx + 1e-12 * np.eye(p)[None, :, :]
+    coef = np.linalg.solve(xtx, xty[..., None])[..., 0]
+    r = f[None, :] - np.einsum("gnp,gp->gn", xs, coef)
+    return np.einsum("gn,gn->g", r, r)
+
+
 def _knee_force(v: np.ndarray, f: np.ndarray, vb: float, upper_quadratic: bool) -> float:
     coef, *_ = np.linalg.lstsq(_knee_design(v, vb, upper_quadratic), f, rcond=None)
     return float(coef[0] * vb + coef[1] * vb * vb)
@@ -127,7 +146,7 @@ def _fit_knee(v: np.ndarray, f: np.ndarray, grid_n: int = _KNEE_GRID) -> _Knee |
         # a parabola above the knee needs three velocities there
         hi = float(distinct[-3 if uq else -2])
         grid = np.linspace(lo, hi, grid_n)
-        sses = np.array([_knee_sse(v, f, g, uq) for g in grid])
+        sses = _knee_sse_grid(v, f, grid, uq)
         k = int(np.argmin(sses))
         a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
         res = minimize_scalar(lambda g: _knee_sse(v, f, g, uq), bounds=(a, b), method="bounded")

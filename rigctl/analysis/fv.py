@@ -67,10 +67,28 @@ class RobustMean:
     n_used: int  # samples kept
     n_rejected: int  # outliers rejected
     n_eff: float  # effective number of independent samples
+    std: float = math.nan  # of the kept samples about their mean
+    std_line: float = math.nan  # of the kept samples about their least-squares line
+    slope: float = math.nan  # of that line, per sample
 
     @classmethod
     def empty(cls, n: int = 0) -> RobustMean:
         return cls(math.nan, math.nan, n, 0, 0, 0.0)
+
+    def scaled(self, factor: float) -> RobustMean:
+        """The same average of ``factor·y``."""
+        a = abs(factor)
+        return RobustMean(
+            self.value * factor,
+            self.se * a,
+            self.n,
+            self.n_used,
+            self.n_rejected,
+            self.n_eff,
+            self.std * a,
+            self.std_line * a,
+            self.slope * factor,
+        )
 
 
 def robust_mean(y: np.ndarray) -> RobustMean:
@@ -103,15 +121,24 @@ def robust_mean(y: np.ndarray) -> RobustMean:
     value = float(np.mean(kept))
     kk = kc[keep]
     kk = kk - kk.mean()
-    skk = float(kk @ kk)
-    b = float(kk @ (kept - value)) / skk if skk > 0 else 0.0
+    skk = _dot(kk, kk)
+    b = _dot(kk, kept - value) / skk if skk > 0 else 0.0
     e = kept - value - b * kk
-    var = float(e @ e) / max(m - 2, 1)
-    denom = float(e @ e)
-    rho = float(e[1:] @ e[:-1]) / denom if denom > 0 else 0.0
+    denom = _dot(e, e)
+    var = denom / max(m - 2, 1)
+    rho = _dot(e[1:], e[:-1]) / denom if denom > 0 else 0.0
     rho = min(max(rho, 0.0), 0.99)
     n_eff = max(1.0, min(float(m), m * (1.0 - rho) / (1.0 + rho)))
-    return RobustMean(value, math.sqrt(var / n_eff), n, m, n - m, n_eff)
+    std = math.sqrt(max(_dot(kept - value, kept - value) / m, 0.0))
+    return RobustMean(
+        value, math.sqrt(var / n_eff), n, m, n - m, n_eff, std, math.sqrt(denom / m), b
+    )
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """Σ a·b without BLAS (whose threads, for long vectors on a busy machine, cost more than
+    the sum)."""
+    return float(np.einsum("i,i->", a, b))
 
 
 def point_status(force: RobustMean) -> str:
@@ -349,8 +376,9 @@ def fv_points(
             notes.append(
                 "clipped at the sensor range: " + ", ".join(c[: -len("_clipped")] for c in clipped)
             )
+        dp_stat = robust_mean(dp) if ok_p.mean() >= 0.9 else RobustMean.empty()
         if ok_p.mean() >= 0.9 and not clipped:
-            fp = robust_mean(dp * piston_area_m2)
+            fp = dp_stat.scaled(piston_area_m2)
         else:
             fp = RobustMean.empty(int(ok_p.sum()))
             if down.source.startswith("none"):
@@ -377,13 +405,9 @@ def fv_points(
         ok_f = np.isfinite(friction)
         fric = robust_mean(friction) if ok_f.mean() >= 0.9 else RobustMean.empty()
         # pressure drop when the downstream side is known (the spring's rise cancels), else p_strut
-        if ok_p.mean() >= 0.9:
-            fluct = _detrended_std(_without_outliers(dp))
-        elif np.isfinite(ps).mean() >= 0.9:
-            fluct = _detrended_std(_without_outliers(ps))
-        else:
-            fluct = math.nan
-        rate = _slope_per_s(_without_outliers(ps), piston_rate_hz(r))
+        ps_stat = robust_mean(ps) if np.isfinite(ps).mean() >= 0.9 else RobustMean.empty()
+        fluct = dp_stat.std_line if ok_p.mean() >= 0.9 else ps_stat.std_line
+        rate = ps_stat.slope * piston_rate_hz(r)
         v_valve = float(r.velocity_m_s)
         if math.isfinite(rate):
             v_valve -= compliance * rate / piston_area_m2
@@ -429,12 +453,10 @@ def fv_points(
                 "n_samples": int(r.n_samples),
                 "displacement_mean_m": float(np.nanmean(ch.displacement[a:b])),
                 "force_pressure_N": fp.value,
-                "force_pressure_std_N": _std(dp * piston_area_m2)
-                if math.isfinite(fp.value)
-                else math.nan,
+                "force_pressure_std_N": fp.std,
                 "force_pressure_se_N": fp.se,
                 "force_loadcell_N": fl_value,
-                "force_loadcell_std_N": _std(lc) if math.isfinite(fl.value) else math.nan,
+                "force_loadcell_std_N": fl.std,
                 "force_loadcell_se_N": fl.se,
                 "force_N": force,
                 "force_se_N": force_stat.se,
@@ -478,34 +500,6 @@ def fv_points(
         )
     out = pd.DataFrame(rows, columns=FV_COLUMNS)
     return out, findings
-
-
-def _std(y: np.ndarray) -> float:
-    y = _without_outliers(y)
-    y = y[np.isfinite(y)]
-    return float(np.std(y)) if y.size else math.nan
-
-
-def _without_outliers(y: np.ndarray) -> np.ndarray:
-    """``y`` with the outliers of ``robust_mean``'s rule set to NaN."""
-    finite = np.isfinite(y)
-    n = int(finite.sum())
-    if n < 3:
-        return y
-    k = np.nonzero(finite)[0].astype(float)
-    yy = y[finite]
-    h = n // 2
-    kc = k - float(np.median(k))
-    dk = float(np.median(k[n - h :]) - np.median(k[:h]))
-    slope = (float(np.median(yy[n - h :])) - float(np.median(yy[:h]))) / dk if dk > 0 else 0.0
-    r = yy - float(np.median(yy - slope * kc)) - slope * kc
-    sigma = 1.4826 * float(np.median(np.abs(r)))
-    if not sigma > 0:
-        return y
-    out = y.copy()
-    idx = np.nonzero(finite)[0]
-    out[idx[np.abs(r) > OUTLIER_SIGMAS * sigma]] = np.nan
-    return out
 
 
 class RangeStats:
@@ -586,7 +580,7 @@ def _line_fit(y: np.ndarray) -> tuple[float, float]:
         k = np.arange(n, dtype=float) - 0.5 * (n - 1)
         ym = float(y.mean())
         skk = n * (n * n - 1) / 12.0
-        slope = float(k @ y) / skk
+        slope = _dot(k, y) / skk
         var = float(np.mean((y - ym) ** 2)) - slope * slope * skk / n
         return slope, math.sqrt(max(var, 0.0))
     if finite.sum() < 3:
@@ -594,17 +588,5 @@ def _line_fit(y: np.ndarray) -> tuple[float, float]:
     k = np.arange(n, dtype=float)[finite]
     yy = y[finite]
     kc = k - k.mean()
-    slope = float(kc @ (yy - yy.mean())) / float(kc @ kc)
+    slope = _dot(kc, yy - yy.mean()) / _dot(kc, kc)
     return slope, float(np.std(yy - yy.mean() - slope * kc))
-
-
-def _slope_per_s(y: np.ndarray, rate_hz: float) -> float:
-    """Least-squares slope of ``y`` per second over evenly spaced samples; NaN if too few."""
-    if not math.isfinite(rate_hz):
-        return math.nan
-    return _line_fit(y)[0] * rate_hz
-
-
-def _detrended_std(y: np.ndarray) -> float:
-    """Std of ``y`` about its least-squares line (the spring's slow pressure rise removed)."""
-    return _line_fit(y)[1]
