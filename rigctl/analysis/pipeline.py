@@ -373,6 +373,8 @@ def analyze_samples(
         say("reference model")
         model_run, f = M.run_model(samples, kin.velocity, kin.block, setup, rate)
         findings += f
+        # what happened after the end of control is not a measurement: not scored either
+        model_run.scored = model_run.scored & controlled
         findings.append(Finding("info", "model", f"model parameters: {setup.source}"))
         lap("model")
         model_fv = M.model_fv(fv, setup.params)
