@@ -45,6 +45,8 @@ from rigctl.analysis.findings import Finding, iter_rows
 #: a sample further than this many robust standard deviations from the region's robust line is
 #: an outlier (5σ: a Gaussian sample crosses it once in 1.7 million)
 OUTLIER_SIGMAS = 5.0
+#: the medians of ``robust_mean`` use about this many samples of a longer region
+_ROBUST_SUBSAMPLE = 2000
 #: fewest effective samples behind an "ok" average
 MIN_EFFECTIVE_SAMPLES = 10.0
 #: largest standard error of an "ok" force, relative ...
@@ -104,13 +106,15 @@ def robust_mean(y: np.ndarray) -> RobustMean:
         return RobustMean.empty(n)
     h = n // 2
     kc = k_all - float(np.median(k_all))
-    m1 = float(np.median(yy[:h]))
-    m2 = float(np.median(yy[n - h :]))
+    # the robust line and scale from at most ~2000 evenly spread samples (as good, much faster)
+    step = max(1, n // _ROBUST_SUBSAMPLE)
+    m1 = float(np.median(yy[:h:step]))
+    m2 = float(np.median(yy[n - h :: step]))
     dk = float(np.median(k_all[n - h :]) - np.median(k_all[:h]))
     slope = (m2 - m1) / dk if dk > 0 else 0.0
-    level = float(np.median(yy - slope * kc))
+    level = float(np.median((yy - slope * kc)[::step]))
     r = yy - level - slope * kc
-    sigma = 1.4826 * float(np.median(np.abs(r)))
+    sigma = 1.4826 * float(np.median(np.abs(r[::step])))
     # more than half the samples exactly on the line (a quantised reading): the plain std
     scale = sigma if sigma > 0 else float(np.std(r))
     keep = np.abs(r) <= OUTLIER_SIGMAS * scale if scale > 0 else np.ones(n, dtype=bool)
