@@ -395,26 +395,40 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
 
 # --- friction ----------------------------------------------------------------------------------
 
-#: above this speed [m/s] friction has settled at its dynamic value (fig. 4.11: the static peak
-#: decays within about 0.1-0.2 m/s)
-DYNAMIC_FRICTION_MIN_M_S = 0.2
-#: the dynamic level is taken over the regions from the slowest speed above the minimum up to
-#: this multiple of it (low speed: the filter-delay residue of friction grows with velocity)
-DYNAMIC_FRICTION_SPEED_SPAN = 2.5
+#: dynamic friction is looked for between these speeds [m/s]: above the first few mm/s of the
+#: stick-slip peak (fig. 4.11), below the speeds where the filter-delay residue of
+#: "load cell - p_strut·A" grows
+DYNAMIC_FRICTION_MIN_M_S = 0.04
+DYNAMIC_FRICTION_MAX_M_S = 0.5
+#: the speed groups whose median friction lies within this [N] of the lowest are the plateau
+#: (the Stribeck decay is over, the viscous rise has not begun)
+FRICTION_PLATEAU_N = 2.0
+#: region speeds within this fraction of each other are one speed group
+SPEED_GROUP_REL = 0.05
 #: the breakaway is looked for from one differentiator window before the onset of motion ...
 BREAKAWAY_PRE_S = 0.02
 #: ... to the start of the constant-velocity region or the first sample faster than this [m/s]
 #: (the stick-slip peak sits within the first few mm/s, fig. 4.11; beyond, the seals slide) ...
 BREAKAWAY_MAX_SPEED_M_S = 0.05
 #: ... and the onset at most this long before the region [s]
-BREAKAWAY_MAX_S = 0.5
+BREAKAWAY_MAX_S = 2.0
 #: ... over a trace this long after the onset [s]
 BREAKAWAY_POST_S = 0.05
+#: an onset counts only when its acceleration is at most this [m/s²]: then the first 10 mm/s,
+#: where the stick-slip peak lies (fig. 4.11), last 10 ms or more, several time constants of
+#: the 400 Hz load-cell and 256 Hz pressure low-passes
+BREAKAWAY_MAX_ACCEL_M_S2 = 1.0
+#: the acceleration is the segment's commanded one; without it, the speed this long after the
+#: onset over this time [s] (a lower bound once the stroke cruises)
+BREAKAWAY_ACCEL_S = 0.02
 #: with fewer traces than MIN_FRICTION_COUNT (whose median would not stop a spike), each trace
 #: first passes a running median this long [samples]: a one-sample spike cannot pass it
 BREAKAWAY_MEDIAN_SAMPLES = 3
-#: fewest breakaways / regions behind an "ok" static / dynamic friction
+#: fewest regions behind an "ok" dynamic friction (and traces for a median that stops a spike)
 MIN_FRICTION_COUNT = 3
+#: fewest resolved breakaways behind an "ok" static friction (a friction procedure starts two
+#: gentle strokes each way from rest)
+MIN_BREAKAWAYS = 2
 #: largest standard error [N] of an "ok" friction value
 MAX_FRICTION_SE_N = 5.0
 
@@ -467,10 +481,12 @@ def friction_tables(
     onset of its motion is the last sample before it at standstill or of the other sign of
     ``velocity`` [m/s] (the samples around it must be finite and ``controlled``); the peak is
     that of the median of the onsets' friction traces (``breakaway_peaks``), its standard error
-    1.2533·1.4826·MAD/√n of the single traces' values at the peak. Dynamic friction is the
-    level at low constant velocity: the median of the region values from the slowest speed at
-    or above ``DYNAMIC_FRICTION_MIN_M_S`` up to ``DYNAMIC_FRICTION_SPEED_SPAN`` times it, with the
-    same kind of standard error (at least that of the region averages). A value is "ok" when it
+    1.2533·1.4826·MAD/√n of the single traces' own peaks (``MIN_BREAKAWAYS`` needed). Dynamic
+    friction is the level at low constant velocity: the median of the region values on the
+    plateau (``_friction_plateau``: the speed groups between ``DYNAMIC_FRICTION_MIN_M_S`` and
+    ``DYNAMIC_FRICTION_MAX_M_S`` within ``FRICTION_PLATEAU_N`` of the lowest), with the same kind
+    of standard error (at least that
+    of the region averages). A value is "ok" when it
     rests on ``MIN_FRICTION_COUNT`` or more breakaways / regions and its standard error is
     within ``MAX_FRICTION_SE_N``.
     """
@@ -517,12 +533,13 @@ def friction_tables(
     peaks = (
         breakaway_peaks(fr_all, regions, velocity, controlled)
         if velocity is not None and len(regions)
-        else pd.DataFrame(columns=["direction", "peak_N", "velocity_m_s", "onset", "static_N"])
+        else pd.DataFrame(columns=BREAKAWAY_COLUMNS)
     )
     summary = []
     for direction in ("compression", "rebound"):
         d = table[table["direction"] == direction]
-        p = peaks[peaks["direction"] == direction]
+        all_p = peaks[peaks["direction"] == direction]
+        p = all_p[all_p["resolved"].astype(bool)]
         row: dict[str, Any] = {"direction": direction}
         _, static_se, n_static = _median_se(p["peak_N"].to_numpy(dtype=float))
         static = float(p["static_N"].iat[0]) if len(p) else math.nan
@@ -531,15 +548,22 @@ def friction_tables(
             static_se_N=static_se,
             static_n_breakaways=n_static,
             static_velocity_m_s=float(np.median(p["velocity_m_s"])) if len(p) else math.nan,
-            static_status=_friction_status(static, static_se, n_static, "breakaway")
-            if velocity is not None
-            else "no velocity: breakaway not looked for",
+            static_status=_friction_status(static, static_se, n_static, "breakaway", MIN_BREAKAWAYS)
+            if velocity is not None and (len(p) or not len(all_p))
+            else "no velocity: breakaway not looked for"
+            if velocity is None
+            else f"not resolved: {len(all_p)} onset(s) faster than "
+            f"{BREAKAWAY_MAX_ACCEL_M_S2:g} m/s² (the sensors' low-passes flatten the peak); "
+            "strokes from rest at a gentle acceleration are needed",
         )
         speed = np.abs(d["velocity_m_s"].to_numpy(dtype=float))
-        fast = speed >= DYNAMIC_FRICTION_MIN_M_S
-        v_lo = float(speed[fast].min()) if fast.any() else math.nan
-        band = fast & (speed <= DYNAMIC_FRICTION_SPEED_SPAN * v_lo) if fast.any() else fast
-        dyn, dyn_se, n_dyn = _median_se(d["friction_N"].to_numpy(dtype=float)[band])
+        values = d["friction_N"].to_numpy(dtype=float)
+        fast = (speed >= DYNAMIC_FRICTION_MIN_M_S * (1.0 - SPEED_GROUP_REL)) & (
+            speed <= DYNAMIC_FRICTION_MAX_M_S * (1.0 + SPEED_GROUP_REL)
+        )
+        band = _friction_plateau(speed, values, fast)
+        v_lo = float(speed[band].min()) if band.any() else math.nan
+        dyn, dyn_se, n_dyn = _median_se(values[band])
         if n_dyn:
             region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
             floor = float(np.sqrt(np.nanmean(region_se**2) / n_dyn))
@@ -548,11 +572,12 @@ def friction_tables(
             dynamic_N=dyn,
             dynamic_se_N=dyn_se,
             dynamic_n_regions=n_dyn,
-            dynamic_min_speed_m_s=v_lo if fast.any() else DYNAMIC_FRICTION_MIN_M_S,
+            dynamic_min_speed_m_s=v_lo if band.any() else DYNAMIC_FRICTION_MIN_M_S,
             dynamic_max_speed_m_s=float(speed[band].max()) if n_dyn else math.nan,
             dynamic_status=_friction_status(dyn, dyn_se, n_dyn, "region")
             if fast.any()
-            else f"no region at or faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s",
+            else f"no region between {DYNAMIC_FRICTION_MIN_M_S:g} and "
+            f"{DYNAMIC_FRICTION_MAX_M_S:g} m/s",
         )
         if len(d) == 0 and len(p) == 0:
             row["status"] = "no constant-velocity region in this direction"
@@ -568,6 +593,17 @@ def friction_tables(
     return table, pd.DataFrame(summary, columns=FRICTION_SUMMARY_COLUMNS), findings
 
 
+BREAKAWAY_COLUMNS = [
+    "direction",
+    "peak_N",
+    "velocity_m_s",
+    "onset",
+    "static_N",
+    "accel_m_s2",
+    "resolved",
+]
+
+
 def breakaway_peaks(
     friction: np.ndarray,
     regions: pd.DataFrame,
@@ -576,7 +612,9 @@ def breakaway_peaks(
 ) -> pd.DataFrame:
     """The breakaway friction per direction from the onsets of motion (see ``friction_tables``).
 
-    Every onset gives a trace of friction from ``BREAKAWAY_PRE_S`` before it to
+    Onsets faster than ``BREAKAWAY_MAX_ACCEL_M_S2`` cannot show the peak through the sensors'
+    low-passes; they are listed (``resolved`` False) but give no trace. Every other onset gives
+    a trace of friction from ``BREAKAWAY_PRE_S`` before it to
     ``BREAKAWAY_POST_S`` after it (samples past ``BREAKAWAY_MAX_SPEED_M_S`` left out). The
     traces of one direction are aligned at their onsets; the peak is the largest value, in the
     direction of motion, of their sample-by-sample median where at least ``MIN_FRICTION_COUNT``
@@ -586,9 +624,11 @@ def breakaway_peaks(
     median). The maximum of a noisy trace lies above its mean by about one to two standard
     deviations of the median trace (a few N on the thesis bench): a bias of the method, not in
     the standard error. Returns one row per onset: ``direction``,
-    ``peak_N`` (that onset's own value at the time of the median peak, for the spread),
+    ``peak_N`` (that onset's own peak),
     ``velocity_m_s`` there, ``onset`` (sample) and ``static_N`` (the median trace's peak, the
     same for every row of a direction).
+
+    ``peak_N`` is each trace's own maximum: their spread is the static value's uncertainty.
     """
     n = friction.size
     ok = np.isfinite(velocity) & np.isfinite(friction)
@@ -596,6 +636,7 @@ def breakaway_peaks(
         ok &= controlled
     bad_idx = np.nonzero(~ok)[0]
     traces: dict[str, list[tuple[int, np.ndarray, np.ndarray]]] = {"compression": [], "rebound": []}
+    too_fast: list[dict[str, Any]] = []
     seen: set[int] = set()
     for r in iter_rows(regions):
         a = int(r.start)
@@ -616,11 +657,24 @@ def breakaway_peaks(
         if k < bad_idx.size and bad_idx[k] < post:
             continue  # a gap, a NaN or the end of control inside the window
         seen.add(onset)
+        # the onset's acceleration, from the speed one window later (a lower bound once the
+        # stroke cruises): too fast, and the sensors' low-passes flatten the peak
+        accel = float(getattr(r, "accel_m_s2", math.nan))
+        if not math.isfinite(accel):  # no commanded acceleration: estimated, a lower bound
+            later = min(onset + round(BREAKAWAY_ACCEL_S * rate), n - 1)
+            accel = abs(float(velocity[later])) / BREAKAWAY_ACCEL_S
+        direction = "compression" if sign > 0 else "rebound"
+        if not accel <= BREAKAWAY_MAX_ACCEL_M_S2:
+            too_fast.append({"direction": direction, "onset": onset, "accel_m_s2": accel})
+            continue
         trace = friction[pre:post].copy()
         vel = velocity[pre:post]
         trace = np.where(sign * vel > BREAKAWAY_MAX_SPEED_M_S, np.nan, trace)
-        traces["compression" if sign > 0 else "rebound"].append((onset, trace, vel))
-    rows = []
+        traces[direction].append((onset, trace, vel))
+    rows: list[dict[str, Any]] = [
+        {**r, "peak_N": math.nan, "velocity_m_s": math.nan, "static_N": math.nan, "resolved": False}
+        for r in too_fast
+    ]
     for direction, items in traces.items():
         if not items:
             continue
@@ -642,16 +696,19 @@ def breakaway_peaks(
             continue
         j = int(np.nanargmax(sign * med))
         for (onset, _, vel), trace in zip(items, stack, strict=True):
+            own = sign * trace
             rows.append(
                 {
                     "direction": direction,
-                    "peak_N": float(trace[j]),
+                    "peak_N": sign * float(np.nanmax(own)) if np.isfinite(own).any() else math.nan,
                     "velocity_m_s": float(vel[j]),
                     "onset": onset,
                     "static_N": float(med[j]),
+                    "accel_m_s2": math.nan,
+                    "resolved": True,
                 }
             )
-    return pd.DataFrame(rows, columns=["direction", "peak_N", "velocity_m_s", "onset", "static_N"])
+    return pd.DataFrame(rows, columns=BREAKAWAY_COLUMNS)
 
 
 def _rate_of(region: Any) -> float:
@@ -663,6 +720,28 @@ def _still_of(region: Any) -> float:
     """Standstill threshold [m/s] for the onset before a region: a tenth of its speed, at most
     the regions' still-stand threshold's 5 mm/s ceiling, at least 0.5 mm/s."""
     return min(max(0.1 * abs(float(region.velocity_m_s)), 0.5e-3), 5e-3)
+
+
+def _friction_plateau(speed: np.ndarray, values: np.ndarray, candidate: np.ndarray) -> np.ndarray:
+    """The regions of the speed groups (``SPEED_GROUP_REL``) whose median |friction| lies within
+    ``FRICTION_PLATEAU_N`` of the lowest group's: the dynamic level's plateau."""
+    out = np.zeros(speed.size, dtype=bool)
+    idx = np.nonzero(candidate & np.isfinite(values))[0]
+    if idx.size == 0:
+        return out
+    order = idx[np.argsort(speed[idx])]
+    groups: list[list[int]] = []
+    for i in order:
+        if groups and speed[i] <= speed[groups[-1][0]] * (1.0 + SPEED_GROUP_REL):
+            groups[-1].append(int(i))
+        else:
+            groups.append([int(i)])
+    level = [float(np.median(np.abs(values[g]))) for g in groups]
+    low = min(level)
+    for g, lv in zip(groups, level, strict=True):
+        if lv <= low + FRICTION_PLATEAU_N:
+            out[g] = True
+    return out
 
 
 def _median_se(values: np.ndarray) -> tuple[float, float, int]:
@@ -678,11 +757,13 @@ def _median_se(values: np.ndarray) -> tuple[float, float, int]:
     return med, 1.2533 * sd / math.sqrt(v.size), int(v.size)
 
 
-def _friction_status(value: float, se: float, n: int, what: str) -> str:
+def _friction_status(
+    value: float, se: float, n: int, what: str, least: int = MIN_FRICTION_COUNT
+) -> str:
     if n == 0 or not math.isfinite(value):
         return f"no {what}"
-    if n < MIN_FRICTION_COUNT:
-        return f"too few: {n} {what}(s) < {MIN_FRICTION_COUNT}"
+    if n < least:
+        return f"too few: {n} {what}(s) < {least}"
     if not se <= MAX_FRICTION_SE_N:
         return f"uncertain (standard error {se:.3g} N > {MAX_FRICTION_SE_N:g} N)"
     return "ok"

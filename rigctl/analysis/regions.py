@@ -580,7 +580,8 @@ def match_segments(
     """Attach each region to the recorded segment containing it; report disagreements.
 
     Adds ``segment`` (index, -1 when none), ``kind``, ``label``, ``nominal_velocity_m_s``,
-    ``group``, ``repeat`` and ``agrees`` (bool) to a copy of ``regions``.
+    ``accel_m_s2`` (commanded, NaN when not recorded), ``group``, ``repeat`` and ``agrees``
+    (bool) to a copy of ``regions``.
     """
     out = regions.copy()
     findings: list[Finding] = []
@@ -604,11 +605,14 @@ def match_segments(
         out["segment"], out["kind"], out["label"] = seg_idx, kinds, labels
         out["nominal_velocity_m_s"], out["group"], out["repeat"] = nominal, group, repeat
         out["agrees"] = agrees
+        out["accel_m_s2"] = np.full(n, np.nan)
         return out, findings
     seg = segments.sort_values("t_start_s").reset_index(drop=True)
     s_start = seg["t_start_s"].to_numpy(dtype=float)
     s_end = seg["t_end_s"].to_numpy(dtype=float)
     s_nom = _column(seg, "nominal_velocity_m_s", np.nan).astype(float)
+    s_acc = _column(seg, "accel_m_s2", np.nan).astype(float)
+    accel = np.full(n, np.nan)
     mid = 0.5 * (out["t_start_s"].to_numpy(dtype=float) + out["t_end_s"].to_numpy(dtype=float))
     pos = np.searchsorted(s_start, mid, side="right") - 1
     for i in range(n):
@@ -633,6 +637,7 @@ def match_segments(
         group[i] = str(_value(seg, "group", j, ""))
         repeat[i] = int(_value(seg, "repeat", j, -1))
         nominal[i] = s_nom[j]
+        accel[i] = s_acc[j]
         vm = float(out["velocity_m_s"].iat[i])
         if np.isfinite(s_nom[j]) and s_nom[j] != 0.0:
             tol = max(NOMINAL_REL_TOL * abs(s_nom[j]), NOMINAL_ABS_TOL_M_S)
@@ -676,6 +681,7 @@ def match_segments(
     out["segment"], out["kind"], out["label"] = seg_idx, kinds, labels
     out["nominal_velocity_m_s"], out["group"], out["repeat"] = nominal, group, repeat
     out["agrees"] = agrees
+    out["accel_m_s2"] = accel
     return out, findings
 
 

@@ -98,25 +98,26 @@ def test_friction_static_and_dynamic(synth):
     # Coulomb friction by construction: 30 N compression, -80 N rebound at every speed
     assert by.loc["compression", "dynamic_N"] == pytest.approx(S.FRICTION_C_N, abs=2)
     assert by.loc["rebound", "dynamic_N"] == pytest.approx(-S.FRICTION_R_N, abs=2)
-    # Coulomb friction has no stick-slip peak: the breakaway is the same 30 N / -80 N
-    assert by.loc["compression", "static_N"] == pytest.approx(S.FRICTION_C_N, abs=3)
-    assert by.loc["rebound", "static_N"] == pytest.approx(-S.FRICTION_R_N, abs=3)
     assert C.dynamic_friction(summary)["rebound"] == pytest.approx(-S.FRICTION_R_N, abs=2)
     assert len(table) == len(regions)
-    # one breakaway per stroke (4 speeds, one stroke each way)
-    assert list(by["static_n_breakaways"]) == [4, 4]
-    assert (by["static_se_N"] > 0).all() and (by["dynamic_se_N"] > 0).all()
-    # one region per direction at each of 0.2 and 0.5 m/s: too few for an "ok" dynamic value
-    assert (by["dynamic_n_regions"] < C.MIN_FRICTION_COUNT).all()
+    # the strokes start at 30 m/s² (not recorded in these markers): only the 10 mm/s strokes,
+    # which cruise within the 20 ms the acceleration is estimated over, pass as gentle; one
+    # breakaway each way is too few for a static value
+    assert list(by["static_n_breakaways"]) == [1, 1]
+    assert (by["static_status"] != "ok").all()
+    # Coulomb friction is flat: the plateau spans 0.05, 0.2 and 0.5 m/s, one region each
+    assert list(by["dynamic_n_regions"]) == [3, 3]
+    assert (by["dynamic_se_N"] > 0).all()
+    assert (by["dynamic_status"] == "ok").all()
     assert (by["status"] != "ok").all()
 
 
 def test_friction_without_fast_regions_says_so(synth):
     samples, _, regions, kin = synth
-    slow = regions[np.abs(regions.velocity_m_s) < 0.1]
-    _, summary, _ = C.friction_tables(samples, slow, S.AREA_M2, kin.velocity)
+    slowest = regions[np.abs(regions.velocity_m_s) < 0.02]
+    _, summary, _ = C.friction_tables(samples, slowest, S.AREA_M2, kin.velocity)
     assert summary["dynamic_N"].isna().all()
-    assert summary["dynamic_status"].str.contains("no region at or faster than 0.2").all()
+    assert summary["dynamic_status"].str.contains("no region between 0.04 and 0.5").all()
     assert (summary["status"] != "ok").all()
 
 
@@ -180,9 +181,9 @@ def stribeck_peak(direction: str) -> float:
 
 @pytest.fixture(scope="module")
 def stribeck_run():
-    """_synth's strut with the Stribeck law instead of Coulomb friction, at 5 m/s² (thesis
-    bench), two cycles per speed."""
-    samples, segments = S.make_run([0.05, 0.2, 0.3, 0.05, 0.2, 0.3], stroke=0.06, accel=5.0)
+    """_synth's strut with the Stribeck law instead of Coulomb friction, strokes from rest at
+    0.5 m/s² (a friction procedure's gentle start), two cycles per speed."""
+    samples, segments = S.make_run([0.05, 0.1, 0.15, 0.05, 0.1, 0.15], stroke=0.06, accel=0.5)
     x = samples["setpoint"].to_numpy()
     v = np.concatenate(([0.0], np.diff(x) * S.RATE_HZ))
     force = samples["force"].to_numpy() - S.friction(v) + stribeck(v)
@@ -200,13 +201,14 @@ def test_static_friction_is_the_breakaway_peak(stribeck_run):
         assert by.loc[direction, "static_N"] == pytest.approx(
             sign * stribeck_peak(direction), abs=10
         )
-        # dynamic: the law at the slowest speed >= 0.2 m/s (the exp term is e^-6.7 there)
+        # dynamic: the plateau of the law over the tested 0.05, 0.1, 0.15 m/s is at 0.15 m/s
+        # (0.1 m/s is 2.2 N above it, outside the 2 N plateau); the exp term is e^-5 there
         f_d = STRIBECK[direction][1] + (STRIBECK[direction][0] - STRIBECK[direction][1]) * (
-            math.exp(-0.2 / V_S)
+            math.exp(-0.15 / V_S)
         )
         assert by.loc[direction, "dynamic_N"] == pytest.approx(sign * f_d, abs=3)
         assert by.loc[direction, "static_n_breakaways"] == 6
-        assert by.loc[direction, "status"] == "ok"
+        assert by.loc[direction, "static_status"] == "ok"
 
 
 def test_a_load_cell_spike_moves_friction_by_a_few_newton(stribeck_run):
