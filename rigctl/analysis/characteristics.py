@@ -421,9 +421,9 @@ BREAKAWAY_MAX_ACCEL_M_S2 = 1.0
 #: the acceleration is the segment's commanded one; without it, the speed this long after the
 #: onset over this time [s] (a lower bound once the stroke cruises)
 BREAKAWAY_ACCEL_S = 0.02
-#: with fewer traces than MIN_FRICTION_COUNT (whose median would not stop a spike), each trace
-#: first passes a running median this long [samples]: a one-sample spike cannot pass it
-BREAKAWAY_MEDIAN_SAMPLES = 3
+#: a trace's samples further than OUTLIER_SIGMAS robust σ from its running median over this many
+#: samples are spikes (left out); the breakaway of a gentle onset lasts far longer
+BREAKAWAY_MEDIAN_SAMPLES = 9
 #: fewest regions behind an "ok" dynamic friction (and traces for a median that stops a spike)
 MIN_FRICTION_COUNT = 3
 #: fewest resolved breakaways behind an "ok" static friction (a friction procedure starts two
@@ -616,19 +616,16 @@ def breakaway_peaks(
     low-passes; they are listed (``resolved`` False) but give no trace. Every other onset gives
     a trace of friction from ``BREAKAWAY_PRE_S`` before it to
     ``BREAKAWAY_POST_S`` after it (samples past ``BREAKAWAY_MAX_SPEED_M_S`` left out). The
-    traces of one direction are aligned at their onsets; the peak is the largest value, in the
-    direction of motion, of their sample-by-sample median where at least ``MIN_FRICTION_COUNT``
-    traces are left (noise falls by about √n, and a spike or a disturbed stroke in one trace
-    does not move it; with fewer than
-    ``MIN_FRICTION_COUNT`` traces each first passes a ``BREAKAWAY_MEDIAN_SAMPLES`` running
-    median). The maximum of a noisy trace lies above its mean by about one to two standard
-    deviations of the median trace (a few N on the thesis bench): a bias of the method, not in
-    the standard error. Returns one row per onset: ``direction``,
-    ``peak_N`` (that onset's own peak),
-    ``velocity_m_s`` there, ``onset`` (sample) and ``static_N`` (the median trace's peak, the
-    same for every row of a direction).
-
-    ``peak_N`` is each trace's own maximum: their spread is the static value's uncertainty.
+    traces of one direction are aligned at their onsets; spikes are left out of each
+    (``_despike``: beyond ``OUTLIER_SIGMAS`` robust σ of its ``BREAKAWAY_MEDIAN_SAMPLES`` running
+    median); the peak is the largest value, in the direction of motion, of their
+    sample-by-sample median where at least ``MIN_FRICTION_COUNT`` traces (or all, when fewer)
+    are left (noise falls by about √n, a disturbed stroke does not move it). The maximum of a
+    noisy trace lies above its mean by about one to two standard deviations of the median trace
+    (a few N on the thesis bench): a bias of the method, not in the standard error. Returns one
+    row per onset: ``direction``, ``peak_N`` (that onset's own peak: their spread is the static
+    value's uncertainty), ``velocity_m_s`` there, ``onset`` (sample), ``static_N`` (the median
+    trace's peak, the same for every row of a direction), ``accel_m_s2`` and ``resolved``.
     """
     n = friction.size
     ok = np.isfinite(velocity) & np.isfinite(friction)
@@ -667,7 +664,7 @@ def breakaway_peaks(
         if not accel <= BREAKAWAY_MAX_ACCEL_M_S2:
             too_fast.append({"direction": direction, "onset": onset, "accel_m_s2": accel})
             continue
-        trace = friction[pre:post].copy()
+        trace = _despike(friction[pre:post])
         vel = velocity[pre:post]
         trace = np.where(sign * vel > BREAKAWAY_MAX_SPEED_M_S, np.nan, trace)
         traces[direction].append((onset, trace, vel))
@@ -681,8 +678,6 @@ def breakaway_peaks(
         sign = 1.0 if direction == "compression" else -1.0
         length = min(t.size for _, t, _ in items)
         stack = np.vstack([t[:length] for _, t, _ in items])
-        if len(items) < MIN_FRICTION_COUNT:
-            stack = median_filter(stack, size=(1, BREAKAWAY_MEDIAN_SAMPLES), mode="nearest")
         with np.errstate(all="ignore"):
             import warnings
 
@@ -709,6 +704,17 @@ def breakaway_peaks(
                 }
             )
     return pd.DataFrame(rows, columns=BREAKAWAY_COLUMNS)
+
+
+def _despike(y: np.ndarray) -> np.ndarray:
+    """``y`` with the samples beyond OUTLIER_SIGMAS robust σ of its running median set to NaN."""
+    if y.size < BREAKAWAY_MEDIAN_SAMPLES or not np.isfinite(y).all():
+        return y.copy()
+    r = y - median_filter(y, size=BREAKAWAY_MEDIAN_SAMPLES, mode="nearest")
+    sigma = 1.4826 * float(np.median(np.abs(r)))
+    if not sigma > 0:
+        return y.copy()
+    return np.where(np.abs(r) > OUTLIER_SIGMAS * sigma, np.nan, y)
 
 
 def _rate_of(region: Any) -> float:
