@@ -444,6 +444,7 @@ FRICTION_COLUMNS = [
     "accumulators",
     "region",
     "t_start_s",
+    "status",
 ]
 FRICTION_SUMMARY_COLUMNS = [
     "direction",
@@ -475,7 +476,8 @@ def friction_tables(
     force, the strut pressure times the piston area its hydraulic part (eq. 4.20), the rest is
     seal friction (and the inertia of the rod, zero at constant velocity). Signed: positive in
     compression. Per region: ``fv.robust_mean`` (outliers rejected by its MAD rule and counted,
-    standard error with the effective sample size).
+    standard error with the effective sample size), "ok" with ``MIN_EFFECTIVE_SAMPLES`` effective
+    samples and a standard error within ``MAX_FRICTION_SE_N``.
 
     Static friction is the breakaway peak (fig. 4.11's stick-slip peak): for each region, the
     onset of its motion is the last sample before it at standstill or of the other sign of
@@ -519,6 +521,11 @@ def friction_tables(
                 "accumulators": _accs(ch, a),
                 "region": i,
                 "t_start_s": float(r.t_start_s),
+                "status": "ok"
+                if est.n_eff >= MIN_EFFECTIVE_SAMPLES and est.se <= MAX_FRICTION_SE_N
+                else "too few samples"
+                if est.n_eff < MIN_EFFECTIVE_SAMPLES
+                else "uncertain",
             }
         )
     table = pd.DataFrame(rows, columns=FRICTION_COLUMNS)
