@@ -33,12 +33,6 @@ def xfail(reason: str) -> pytest.MarkDecorator:
     return pytest.mark.xfail(strict=True, reason=f"issue 9: {reason}")
 
 
-MEASURED_CURRENT = "regions end at every step of the measured CVV current (1 mA noise, ripple)"
-MOVES = "positioning moves and post-abort motion become F–V points"
-STATIC = "static friction is a region's value (ok), not the breakaway peak"
-KNEE = "the blow-off fit assumes the orifice shape and the default oil compliance"
-
-
 # --- F–V --------------------------------------------------------------------------------------
 
 
@@ -47,10 +41,10 @@ KNEE = "the blow-off fit assumes the orifice shape and the default oil complianc
     [
         "damping-1k",
         "damping-2k",
-        pytest.param("damping-5k", marks=xfail(MEASURED_CURRENT + ": no point is left at 5 kHz")),
+        "damping-5k",
         "damping-2k-no-markers",
         "damping-2k-spikes-gaps",
-        pytest.param("abort-hold", marks=xfail(MEASURED_CURRENT + ": no point is left")),
+        "abort-hold",
     ],
 )
 def test_fv_points_of_measuring_strokes_are_within_max_2pct_20N(tmp_path_factory, name):
@@ -64,10 +58,7 @@ def test_fv_points_of_measuring_strokes_are_within_max_2pct_20N(tmp_path_factory
 
 @pytest.mark.parametrize(
     "name",
-    [
-        pytest.param(n, marks=xfail(MEASURED_CURRENT))
-        for n in [*DAMPING, "damping-2k-no-markers", "damping-2k-spikes-gaps"]
-    ],
+    [*DAMPING, "damping-2k-no-markers", "damping-2k-spikes-gaps"],
 )
 def test_every_measuring_stroke_gives_one_fv_point(tmp_path_factory, name):
     """Each stroke's constant-velocity part is one region, one F–V point (a gap may cost the
@@ -92,8 +83,7 @@ def test_every_measuring_stroke_gives_one_fv_point(tmp_path_factory, name):
 
 @pytest.mark.parametrize(
     "name",
-    [pytest.param(n, marks=xfail(MOVES)) for n in ["damping-2k", "abort-runaway"]]
-    + [pytest.param("abort-hold", marks=xfail(MEASURED_CURRENT + ": no point is left"))],
+    ["damping-2k", "abort-runaway", "abort-hold"],
 )
 def test_regions_come_only_from_strokes_under_control(tmp_path_factory, name):
     """No F–V point or friction region from a positioning move, a hold, or the motion after
@@ -120,11 +110,7 @@ def test_regions_come_only_from_strokes_under_control(tmp_path_factory, name):
 
 @pytest.mark.parametrize(
     "name",
-    [
-        pytest.param(n, marks=xfail(KNEE + "; " + MEASURED_CURRENT))
-        for n in ["damping-1k", "damping-2k", "damping-2k-no-markers"]
-    ]
-    + [pytest.param("damping-5k", marks=xfail(MEASURED_CURRENT + ": no point is left at 5 kHz"))],
+    ["damping-1k", "damping-2k", "damping-2k-no-markers", "damping-5k"],
 )
 def test_blowoff_knee_within_3pct_per_current_and_direction(tmp_path_factory, name):
     run, an = T.analysed(name, tmp_path_factory)
@@ -156,13 +142,7 @@ def test_friction_of_each_stroke_within_10N(tmp_path_factory, name):
 
 @pytest.mark.parametrize(
     "name",
-    [
-        pytest.param("friction-2k", marks=xfail(MEASURED_CURRENT)),
-        pytest.param(
-            "friction-2k-spikes",
-            marks=xfail(MEASURED_CURRENT + "; a load-cell spike moves a region's friction"),
-        ),
-    ],
+    ["friction-2k", "friction-2k-spikes"],
 )
 def test_friction_within_10N(tmp_path_factory, name):
     """Per region against F_f(v), and the breakaway (static) and Coulomb (dynamic) values per
@@ -179,7 +159,6 @@ def test_friction_within_10N(tmp_path_factory, name):
 # --- spring -----------------------------------------------------------------------------------
 
 
-@xfail(MEASURED_CURRENT)
 def test_spring_within_1pct_for_every_selection(tmp_path_factory):
     run, an = T.analysed("spring-2k", tmp_path_factory)
     spring = an.spring[T.claims_ok(an.spring)]
@@ -196,12 +175,8 @@ def test_spring_within_1pct_for_every_selection(tmp_path_factory):
 
 #: runs on which the analysis today presents a wrong value as good, and which one
 NOT_OK = {
-    "damping-1k": MOVES,
-    "damping-2k": MOVES,
-    "damping-2k-no-markers": STATIC + "; " + KNEE,
-    "damping-2k-spikes-gaps": MOVES + "; " + STATIC,
-    "damping-2k-no-calibration": MOVES,
-    "abort-runaway": MOVES + "; " + STATIC,
+    "damping-2k-no-calibration": "without the calibration records the filter delays are not "
+    "compensated and friction at speed is off by 10-20 N, still claimed ok",
 }
 
 

@@ -37,7 +37,6 @@ def test_analyze_of_an_aborted_run_writes_tables_and_says_it_was_aborted(aborted
     assert re.search(r"abort", said, re.IGNORECASE), said
 
 
-@xfail("regions end at every step of the measured CVV current (1 mA noise): no point is left")
 def test_analyze_fv_csv_within_max_2pct_20N_of_the_truth(aborted):
     run, _, out = aborted
     fv = pd.read_csv(out / "fv.csv")
@@ -47,7 +46,6 @@ def test_analyze_fv_csv_within_max_2pct_20N_of_the_truth(aborted):
     assert not misses, misses
 
 
-@xfail("the runaway after the abort becomes an F–V point")
 def test_analyze_has_no_fv_point_after_the_abort(aborted):
     run, _, out = aborted
     fv = pd.read_csv(out / "fv.csv")
