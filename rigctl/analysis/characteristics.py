@@ -15,100 +15,289 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import minimize_scalar
+from scipy.ndimage import median_filter
+from scipy.optimize import brentq, minimize_scalar
 
 from rigctl.analysis.findings import Finding, iter_rows
-from rigctl.analysis.fv import ChannelView, RangeStats, accumulator_label, downstream_pressure
+from rigctl.analysis.fv import (
+    MAX_ABS_SE_N,
+    MAX_REL_SE,
+    MIN_EFFECTIVE_SAMPLES,
+    OUTLIER_SIGMAS,
+    ChannelView,
+    accumulator_label,
+    downstream_pressure,
+    robust_mean,
+)
 
 # --- blow-off ----------------------------------------------------------------------------------
 
-#: fewest points a branch of the blow-off fit needs (two determine its area with a check)
-MIN_POINTS_PER_BRANCH = 2
-#: the two-branch fit must explain the points this much better than one orifice (SSE ratio)
-KNEE_SSE_RATIO = 0.25
-#: a point counts as above the knee only when its force exceeds F_b by this fraction (a knee
-#: placed on a point would otherwise "fit" one point with a branch of its own)
-KNEE_MARGIN = 0.01
-#: one orifice must miss the points by at least this relative RMS in velocity for a knee to be
-#: claimed (steady F–V points are repeatable to ~0.1 %; a real blow-off bends the curve by tens
-#: of per cent)
+#: fewest distinct velocities on each side of the knee (two fix a branch, the third checks its
+#: shape: with two, the knee is where two guessed curves cross)
+MIN_POINTS_PER_BRANCH = 3
+#: velocities within this fraction of each other are one test velocity (repeats)
+DISTINCT_VELOCITY_REL = 0.02
+#: a knee is "ok" only when its 95 % interval is within this fraction of the knee force
+KNEE_CI_FRACTION = 0.05
+#: the two-regime fit must beat one smooth curve (a cubic through the origin) at this level ...
+KNEE_SIGNIFICANCE = 0.01
+#: ... the slope above the knee be at most this fraction of the slope below (a valve that opens
+#: takes a large part of the slope away) ...
+KNEE_SLOPE_RATIO = 0.7
+#: ... and one smooth curve miss the points by at least this relative RMS (steady F–V points
+#: are repeatable to ~0.1 %; a real blow-off bends the curve by tens of per cent)
 KNEE_MIN_BEND = 0.01
 #: points within this fraction of the blow-off force count as "near" it for the flutter indicator
 FLUTTER_BAND = 0.15
+#: break-point candidates per fit (then refined by a bounded scalar search)
+_KNEE_GRID = 200
 
 
 @dataclass(frozen=True)
 class KneeFit:
-    """The piecewise orifice fit of one branch of the characteristic (see :func:`fit_blowoff`)."""
+    """The two-regime fit of one branch of the characteristic (see :func:`fit_blowoff`)."""
 
-    force_N: float  # magnitude of the blow-off force
+    force_N: float  # magnitude of the knee force, NaN when not resolved
     velocity_m_s: float  # magnitude of the velocity at the knee
-    c_below: float  # [m/s / sqrt(N)]
-    c_above: float
+    force_ci_N: tuple[float, float]  # 95 % profile-likelihood interval of the knee force
+    velocity_ci_m_s: tuple[float, float]
+    n_points: int
+    n_below: int  # distinct velocities below / above the knee
+    n_above: int
     sse: float
-    sse_single: float
+    sse_single: float  # of the one-regime curve
+    p_value: float  # of the F-test two regimes vs one
+    status: str  # "ok" or why not
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
 
 
-def _branch_design(force: np.ndarray, f_b: float) -> np.ndarray:
-    return np.column_stack((np.sqrt(np.minimum(force, f_b)), np.sqrt(np.maximum(force - f_b, 0.0))))
+def _knee_design(v: np.ndarray, vb: float, upper_quadratic: bool) -> np.ndarray:
+    lo = np.minimum(v, vb)
+    hi = np.maximum(v - vb, 0.0)
+    cols = [lo, lo * lo, hi]
+    if upper_quadratic:
+        cols.append(hi * hi)
+    return np.column_stack(cols)
 
 
-def _sse(force: np.ndarray, speed: np.ndarray, f_b: float) -> tuple[float, np.ndarray]:
-    x = _branch_design(force, f_b)
-    coef, *_ = np.linalg.lstsq(x, speed, rcond=None)
-    resid = speed - x @ coef
-    return float(resid @ resid), coef
+def _knee_sse(v: np.ndarray, f: np.ndarray, vb: float, upper_quadratic: bool) -> float:
+    x = _knee_design(v, vb, upper_quadratic)
+    coef, *_ = np.linalg.lstsq(x, f, rcond=None)
+    r = f - x @ coef
+    return float(r @ r)
 
 
-def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit | None:
+def _knee_sse_grid(v: np.ndarray, f: np.ndarray, grid: np.ndarray, uq: bool) -> np.ndarray:
+    """``_knee_sse`` at every break point of ``grid`` in one batched solve of the normal
+    equations (a few parameters, well-conditioned after scaling by the column norms)."""
+    lo = np.minimum(v[None, :], grid[:, None])
+    hi = np.maximum(v[None, :] - grid[:, None], 0.0)
+    cols = [lo, lo * lo, hi] + ([hi * hi] if uq else [])
+    x = np.stack(cols, axis=2)  # (G, n, p)
+    norm = np.sqrt(np.sum(x * x, axis=1, keepdims=True))
+    norm = np.where(norm > 0, norm, 1.0)
+    xs = x / norm
+    xtx = np.einsum("gnp,gnq->gpq", xs, xs)
+    xty = np.einsum("gnp,n->gp", xs, f)
+    p = xtx.shape[-1]
+    xtx = xtx + 1e-12 * np.eye(p)[None, :, :]
+    coef = np.linalg.solve(xtx, xty[..., None])[..., 0]
+    r = f[None, :] - np.einsum("gnp,gp->gn", xs, coef)
+    return np.einsum("gn,gn->g", r, r)
+
+
+def _knee_force(v: np.ndarray, f: np.ndarray, vb: float, upper_quadratic: bool) -> float:
+    coef, *_ = np.linalg.lstsq(_knee_design(v, vb, upper_quadratic), f, rcond=None)
+    return float(coef[0] * vb + coef[1] * vb * vb)
+
+
+def _distinct(v: np.ndarray) -> np.ndarray:
+    """Representative values of ``v`` (sorted) with repeats within DISTINCT_VELOCITY_REL merged."""
+    out: list[float] = []
+    for x in np.sort(v):
+        if not out or x > out[-1] * (1.0 + DISTINCT_VELOCITY_REL):
+            out.append(float(x))
+    return np.asarray(out)
+
+
+@dataclass(frozen=True)
+class _Knee:
+    vb: float
+    fb: float
+    sse: float
+    upper_quadratic: bool
+    grid: np.ndarray
+    sses: np.ndarray
+    slope_ratio: float  # slope above / slope below the knee
+
+
+def _fit_knee(v: np.ndarray, f: np.ndarray, grid_n: int = _KNEE_GRID) -> _Knee | None:
+    """The least-squares two-regime fit (see ``fit_blowoff``); None with too few velocities."""
+    distinct = _distinct(v)
+    n = v.size
+    if distinct.size < 4 or n - 4 < 1:
+        return None
+    lo = float(distinct[1])
+
+    def profile(uq: bool) -> tuple[float, float, np.ndarray, np.ndarray]:
+        # a parabola above the knee needs three velocities there
+        hi = float(distinct[-3 if uq else -2])
+        grid = np.linspace(lo, hi, grid_n)
+        sses = _knee_sse_grid(v, f, grid, uq)
+        k = int(np.argmin(sses))
+        a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        res = minimize_scalar(lambda g: _knee_sse(v, f, g, uq), bounds=(a, b), method="bounded")
+        vb = float(res.x) if res.success and res.fun <= sses[k] else float(grid[k])
+        return vb, min(_knee_sse(v, f, vb, uq), float(sses[k])), grid, sses
+
+    def bic(sse: float, p: int) -> float:
+        return n * math.log(max(sse, 1e-300) / n) + p * math.log(n)
+
+    uq = False
+    vb, sse, grid, sses = profile(False)
+    if distinct.size >= 5 and n - 5 >= 1 and float(distinct[-3]) > lo:
+        q = profile(True)
+        if bic(q[1], 5) < bic(sse, 4):
+            uq = True
+            vb, sse, grid, sses = q
+    coef, *_ = np.linalg.lstsq(_knee_design(v, vb, uq), f, rcond=None)
+    fb = float(coef[0] * vb + coef[1] * vb * vb)
+    below_slope = float(coef[0] + 2 * coef[1] * vb)
+    ratio = float(coef[2]) / below_slope if below_slope > 0 else math.inf
+    return _Knee(vb, fb, sse, uq, grid, sses, ratio)
+
+
+def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     """Blow-off point of one direction's F–V points (magnitudes ``speed`` [m/s], ``force`` [N]).
 
-    The fit follows the valve's physics (eq. 4.21 as ``rigctl.model.damping`` reads it): below the
-    blow-off force ``F_b`` the flow passes fixed orifices, ``v = c_1·sqrt(F)``; above it those keep
-    their blow-off flow and the opening annulus adds its own orifice::
+    Shape-agnostic: two regimes joined at a free break point ``v_b`` (the valve opening), the
+    closed regime a general curve through the origin, the open one a line or, when three or more
+    velocities lie above the knee and the Bayesian information criterion prefers it, a
+    parabola, continuous with it::
 
-        v = c_1·sqrt(min(F, F_b)) + c_2·sqrt(max(F - F_b, 0))
+        F(v) = a_1·min(v, v_b) + a_2·min(v, v_b)² + c_1·max(v - v_b, 0) [+ c_2·max(v - v_b, 0)²]
 
-    For a given ``F_b`` the model is linear in ``c_1, c_2`` (least squares); ``F_b`` is the value
-    that minimises the residual: a grid over the span of the measured forces, refined by a bounded
-    scalar search. The knee is the force where the characteristic changes slope (the thesis'
-    "blow-off point"). Returns None (not reached / not resolved) when fewer than two points lie on
-    either side (above: by more than ``KNEE_MARGIN``), when one orifice already fits the points
-    (relative RMS below ``KNEE_MIN_BEND``), when the opening branch has no positive area, or when
-    the two-branch fit is not clearly better than one orifice (SSE ratio above
-    ``KNEE_SSE_RATIO``).
+    (laminar, orifice and mixed passages all fit the closed regime; nothing assumes the valve's
+    square-root law). For a given ``v_b`` the model is linear (least squares); ``v_b`` minimises
+    the residual sum of squares S over a grid between the second and the second-last distinct
+    velocity, refined by a bounded scalar search. The knee force is F(v_b).
+
+    Its 95 % interval is the profile-likelihood set
+    {v_b : S(v_b) <= S_min·(1 + F_{1,n-p}(0.95)/(n - p))} (p the number of parameters with v_b)
+    mapped to F(v_b) (Bates & Watts, *Nonlinear Regression Analysis*, 1988, ch. 6). It covers
+    the scatter of the points, not a branch whose shape the fit does not follow; three
+    velocities per side keep that small (with two, the knee is where two guessed curves cross).
+
+    ``status`` is "ok" only when the knee is resolved: at least ``MIN_POINTS_PER_BRANCH``
+    distinct velocities on each side, a residual degree of freedom, a bend that matters (the
+    slope above the knee at most ``KNEE_SLOPE_RATIO`` of the slope below, and one smooth curve
+    missing the points by at least ``KNEE_MIN_BEND`` relative RMS) and is significant (F-test
+    against a cubic through the origin at ``KNEE_SIGNIFICANCE``), and an interval within
+    ``KNEE_CI_FRACTION`` of the knee force that does not reach the end of the searched range.
     Valid for the steady F–V points of one CVV current and one direction.
     """
+    from scipy.stats import f as f_dist
+
     ok = np.isfinite(speed) & np.isfinite(force) & (force > 0) & (speed > 0)
-    s, f = speed[ok], force[ok]
-    if s.size < 2 * MIN_POINTS_PER_BRANCH:
-        return None
-    order = np.argsort(f)
-    s, f = s[order], f[order]
-    c0, *_ = np.linalg.lstsq(np.sqrt(f)[:, None], s, rcond=None)
-    sse_single = float(np.sum((s - np.sqrt(f) * c0[0]) ** 2))
-    lo, hi = f[MIN_POINTS_PER_BRANCH - 1], f[-MIN_POINTS_PER_BRANCH]
-    if not hi > lo:
-        return None
-    grid = np.linspace(lo, hi, 200)
-    sses = np.array([_sse(f, s, g)[0] for g in grid])
-    k = int(np.argmin(sses))
-    a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-    res = minimize_scalar(lambda g: _sse(f, s, g)[0], bounds=(a, b), method="bounded")
-    f_b = float(res.x) if res.success else float(grid[k])
-    sse, coef = _sse(f, s, f_b)
-    below = int(np.sum(f <= f_b))
-    above = int(np.sum(f > f_b * (1.0 + KNEE_MARGIN)))
+    v, f = speed[ok], force[ok]
+    n = int(v.size)
+    nan2 = (math.nan, math.nan)
+
+    def result(status: str, **kw: Any) -> KneeFit:
+        base: dict[str, Any] = dict(
+            force_N=math.nan,
+            velocity_m_s=math.nan,
+            force_ci_N=nan2,
+            velocity_ci_m_s=nan2,
+            n_points=n,
+            n_below=0,
+            n_above=0,
+            sse=math.nan,
+            sse_single=math.nan,
+            p_value=math.nan,
+            status=status,
+        )
+        base.update(kw)
+        return KneeFit(**base)
+
+    distinct = _distinct(v)
+    if distinct.size < 2 * MIN_POINTS_PER_BRANCH:
+        return result(
+            f"not resolved: {distinct.size} distinct velocities, a knee needs "
+            f"{2 * MIN_POINTS_PER_BRANCH}"
+        )
+    knee = _fit_knee(v, f)
+    if knee is None:
+        return result(f"not resolved: {n} points leave no degree of freedom for 4 parameters")
+    # one smooth curve through the origin: the alternative to a knee
+    x1 = np.column_stack((v, v * v, v**3))
+    c1, *_ = np.linalg.lstsq(x1, f, rcond=None)
+    sse_single = float(np.sum((f - x1 @ c1) ** 2))
+    p = 5 if knee.upper_quadratic else 4
+    dof = n - p
+    sse = knee.sse
+    if sse > 0 and sse_single > sse:
+        fstat = ((sse_single - sse) / (p - 3)) / (sse / dof)
+        p_value = float(f_dist.sf(fstat, p - 3, dof))
+    else:
+        p_value = 0.0 if sse <= 0 < sse_single else 1.0
+    below = int(np.sum(distinct < knee.vb))
+    above = int(np.sum(distinct > knee.vb))
+    common: dict[str, Any] = dict(
+        n_below=below, n_above=above, sse=sse, sse_single=sse_single, p_value=p_value
+    )
     if below < MIN_POINTS_PER_BRANCH or above < MIN_POINTS_PER_BRANCH:
-        return None
-    if math.sqrt(sse_single / s.size) < KNEE_MIN_BEND * float(np.mean(s)):
-        return None
-    if coef[1] <= 0 or coef[0] <= 0:
-        return None
-    if sse_single > 0 and sse / sse_single > KNEE_SSE_RATIO:
-        return None
-    return KneeFit(
-        f_b, float(coef[0] * math.sqrt(f_b)), float(coef[0]), float(coef[1]), sse, sse_single
+        return result(
+            f"not resolved: {below} distinct velocities below and {above} above the best "
+            f"break, {MIN_POINTS_PER_BRANCH} needed on each side",
+            **common,
+        )
+    bend = math.sqrt(sse_single / n) / float(np.mean(f))
+    if not (
+        p_value < KNEE_SIGNIFICANCE
+        and knee.slope_ratio <= KNEE_SLOPE_RATIO
+        and bend >= KNEE_MIN_BEND
+    ):
+        return result(
+            "not reached or not resolved: no clear change of slope "
+            f"(slope ratio {knee.slope_ratio:.2f}, p = {p_value:.2g})",
+            **common,
+        )
+    # profile-likelihood interval of v_b: the grid points inside, its edges by bisection
+    uq, grid, sses = knee.upper_quadratic, knee.grid, knee.sses
+    limit = sse * (1.0 + float(f_dist.ppf(0.95, 1, dof)) / dof)
+    inside = sses <= limit
+    inside_v = np.append(grid[inside], knee.vb)
+    edges = []
+    for edge, step in ((float(inside_v.min()), -1), (float(inside_v.max()), 1)):
+        j = int(np.searchsorted(grid, edge)) + step
+        if 0 <= j < grid.size and sses[j] > limit:
+            a, b = (edge, float(grid[j])) if step > 0 else (float(grid[j]), edge)
+            edge = float(brentq(lambda g: _knee_sse(v, f, g, uq) - limit, a, b))
+        edges.append(edge)
+    fine_v = np.concatenate((inside_v, edges))
+    forces = np.array([_knee_force(v, f, g, uq) for g in fine_v])
+    f_lo, f_hi = float(forces.min()), float(forces.max())
+    v_ci = (float(fine_v.min()), float(fine_v.max()))
+    status = "ok"
+    half = 0.5 * (f_hi - f_lo)
+    if bool(inside[0]) or bool(inside[-1]):
+        status = "not resolved: the interval reaches the end of the tested velocities"
+    elif not (knee.fb > 0 and half <= KNEE_CI_FRACTION * knee.fb):
+        status = (
+            f"uncertain: 95 % interval ±{half:.3g} N is more than {KNEE_CI_FRACTION:.0%} "
+            "of the knee force"
+        )
+    return result(
+        status,
+        force_N=knee.fb,
+        velocity_m_s=knee.vb,
+        force_ci_N=(f_lo, f_hi),
+        velocity_ci_m_s=v_ci,
+        **common,
     )
 
 
@@ -117,9 +306,16 @@ BLOWOFF_COLUMNS = [
     "cvv_current_A",
     "accumulators",
     "n_points",
+    "n_below",
+    "n_above",
     "blowoff_force_N",
+    "blowoff_force_ci_low_N",
+    "blowoff_force_ci_high_N",
     "blowoff_velocity_m_s",
+    "blowoff_velocity_ci_low_m_s",
+    "blowoff_velocity_ci_high_m_s",
     "fit_sse_ratio",
+    "fit_p_value",
     "flutter_N",
     "flutter_baseline_N",
     "flutter_ratio",
@@ -139,8 +335,9 @@ def valve_velocity(fv: pd.DataFrame) -> np.ndarray:
 def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame, list[Finding]]:
     """Blow-off point and flutter indicator per direction, CVV current and accumulator selection.
 
-    Forces and velocities are signed (rebound negative); the fit is on the valve-flow velocity
-    (``fv.fv_points``), as the valve's characteristic is a function of its flow. The
+    Forces and velocities are signed (rebound negative); the fit (``fit_blowoff``) is on the
+    valve-flow velocity (``fv.fv_points``), as the valve's characteristic is a function of its
+    flow, and uses only the F–V points whose ``status`` is "ok". The
     flutter indicator (fig. 4.9) is the largest pressure-drop fluctuation, as a force
     (std × A_piston), among the points within ±15 % of the blow-off force, and its ratio to the
     median fluctuation of the other points.
@@ -148,6 +345,9 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
     rows: list[dict[str, Any]] = []
     findings: list[Finding] = []
     pts = fv[np.isfinite(fv["force_N"])] if len(fv) else fv
+    if "status" in pts.columns and len(pts):
+        # only points that earned their "ok" (enough samples, small uncertainty) enter a fit
+        pts = pts[pts["status"] == "ok"]
     if len(pts) == 0:
         return pd.DataFrame(columns=BLOWOFF_COLUMNS), findings
     cur = pts["cvv_current_A"].round(2)
@@ -163,27 +363,25 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
             "cvv_current_A": float(current),
             "accumulators": accs,
             "n_points": len(grp),
-            "blowoff_force_N": math.nan,
-            "blowoff_velocity_m_s": math.nan,
-            "fit_sse_ratio": math.nan,
+            "n_below": fit.n_below,
+            "n_above": fit.n_above,
+            "blowoff_force_N": sign * fit.force_N,
+            "blowoff_force_ci_low_N": sign * (fit.force_ci_N[0] if sign > 0 else fit.force_ci_N[1]),
+            "blowoff_force_ci_high_N": sign
+            * (fit.force_ci_N[1] if sign > 0 else fit.force_ci_N[0]),
+            "blowoff_velocity_m_s": sign * fit.velocity_m_s,
+            "blowoff_velocity_ci_low_m_s": sign
+            * (fit.velocity_ci_m_s[0] if sign > 0 else fit.velocity_ci_m_s[1]),
+            "blowoff_velocity_ci_high_m_s": sign
+            * (fit.velocity_ci_m_s[1] if sign > 0 else fit.velocity_ci_m_s[0]),
+            "fit_sse_ratio": fit.sse / fit.sse_single if fit.sse_single > 0 else math.nan,
+            "fit_p_value": fit.p_value,
             "flutter_N": math.nan,
             "flutter_baseline_N": math.nan,
             "flutter_ratio": math.nan,
-            "status": "",
+            "status": fit.status,
         }
-        if fit is None:
-            row["status"] = (
-                "not resolved: too few points"
-                if len(grp) < 2 * MIN_POINTS_PER_BRANCH
-                else "not reached or not resolved (no clear change of slope)"
-            )
-        else:
-            row.update(
-                blowoff_force_N=sign * fit.force_N,
-                blowoff_velocity_m_s=sign * fit.velocity_m_s,
-                fit_sse_ratio=fit.sse / fit.sse_single if fit.sse_single > 0 else 0.0,
-                status="ok",
-            )
+        if math.isfinite(fit.force_N):
             near = np.abs(force - fit.force_N) <= FLUTTER_BAND * fit.force_N
             if near.any() and np.isfinite(fluct[near]).any():
                 row["flutter_N"] = float(np.nanmax(fluct[near]))
@@ -197,42 +395,102 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
 
 # --- friction ----------------------------------------------------------------------------------
 
-#: above this speed [m/s] friction has settled at its dynamic value (fig. 4.11: the static peak
-#: decays within about 0.1-0.2 m/s)
-DYNAMIC_FRICTION_MIN_M_S = 0.2
+#: dynamic friction is looked for between these speeds [m/s]: above the first few mm/s of the
+#: stick-slip peak (fig. 4.11), below the speeds where the filter-delay residue of
+#: "load cell - p_strut·A" grows
+DYNAMIC_FRICTION_MIN_M_S = 0.04
+DYNAMIC_FRICTION_MAX_M_S = 0.5
+#: the speed groups whose median friction lies within this [N] of the lowest are the plateau
+#: (the Stribeck decay is over, the viscous rise has not begun)
+FRICTION_PLATEAU_N = 2.0
+#: region speeds within this fraction of each other are one speed group
+SPEED_GROUP_REL = 0.05
+#: the breakaway is looked for from one differentiator window before the onset of motion ...
+BREAKAWAY_PRE_S = 0.02
+#: ... to the start of the constant-velocity region or the first sample faster than this [m/s]
+#: (the stick-slip peak sits within the first few mm/s, fig. 4.11; beyond, the seals slide) ...
+BREAKAWAY_MAX_SPEED_M_S = 0.05
+#: ... and the onset at most this long before the region [s]
+BREAKAWAY_MAX_S = 2.0
+#: ... over a trace this long after the onset [s]
+BREAKAWAY_POST_S = 0.05
+#: an onset counts only when its acceleration is at most this [m/s²]: then the first 10 mm/s,
+#: where the stick-slip peak lies (fig. 4.11), last 10 ms or more, several time constants of
+#: the 400 Hz load-cell and 256 Hz pressure low-passes
+BREAKAWAY_MAX_ACCEL_M_S2 = 1.0
+#: the acceleration is the segment's commanded one; without it, the speed this long after the
+#: onset over this time [s] (a lower bound once the stroke cruises)
+BREAKAWAY_ACCEL_S = 0.02
+#: a trace's samples further than OUTLIER_SIGMAS robust σ from its running median over this many
+#: samples are spikes (left out); the breakaway of a gentle onset lasts far longer
+BREAKAWAY_MEDIAN_SAMPLES = 9
+#: fewest regions behind an "ok" dynamic friction (and traces for a median that stops a spike)
+MIN_FRICTION_COUNT = 3
+#: fewest resolved breakaways behind an "ok" static friction (a friction procedure starts two
+#: gentle strokes each way from rest)
+MIN_BREAKAWAYS = 2
+#: largest standard error [N] of an "ok" friction value
+MAX_FRICTION_SE_N = 5.0
 
 FRICTION_COLUMNS = [
     "direction",
     "velocity_m_s",
     "friction_N",
     "friction_std_N",
+    "friction_se_N",
+    "n_used",
+    "n_rejected",
     "cvv_current_A",
     "accumulators",
     "region",
     "t_start_s",
+    "status",
 ]
 FRICTION_SUMMARY_COLUMNS = [
     "direction",
     "static_N",
+    "static_se_N",
+    "static_n_breakaways",
     "static_velocity_m_s",
+    "static_status",
     "dynamic_N",
+    "dynamic_se_N",
     "dynamic_n_regions",
     "dynamic_min_speed_m_s",
+    "dynamic_max_speed_m_s",
+    "dynamic_status",
     "status",
 ]
 
 
 def friction_tables(
-    samples: pd.DataFrame, regions: pd.DataFrame, piston_area_m2: float
+    samples: pd.DataFrame,
+    regions: pd.DataFrame,
+    piston_area_m2: float,
+    velocity: np.ndarray | None = None,
+    controlled: np.ndarray | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, list[Finding]]:
     """Friction per constant-velocity region and its static/dynamic values per direction.
 
     Friction = load cell - p_strut · A_piston (thesis 4.2): the load cell carries the whole strut
     force, the strut pressure times the piston area its hydraulic part (eq. 4.20), the rest is
     seal friction (and the inertia of the rod, zero at constant velocity). Signed: positive in
-    compression. Static value: the largest magnitude over the regions of that direction (the
-    stick-slip peak of fig. 4.11, as far as the velocities tested resolve it); dynamic value: the
-    median over regions faster than ``DYNAMIC_FRICTION_MIN_M_S``.
+    compression. Per region: ``fv.robust_mean`` (outliers rejected by its MAD rule and counted,
+    standard error with the effective sample size), "ok" with ``MIN_EFFECTIVE_SAMPLES`` effective
+    samples and a standard error within ``MAX_FRICTION_SE_N``.
+
+    Static friction is the breakaway peak (fig. 4.11's stick-slip peak): for each region, the
+    onset of its motion is the last sample before it at standstill or of the other sign of
+    ``velocity`` [m/s] (the samples around it must be finite and ``controlled``); the peak is
+    that of the median of the onsets' friction traces (``breakaway_peaks``), its standard error
+    1.2533·1.4826·MAD/√n of the single traces' own peaks (``MIN_BREAKAWAYS`` needed). Dynamic
+    friction is the level at low constant velocity: the median of the region values on the
+    plateau (``_friction_plateau``: the speed groups between ``DYNAMIC_FRICTION_MIN_M_S`` and
+    ``DYNAMIC_FRICTION_MAX_M_S`` within ``FRICTION_PLATEAU_N`` of the lowest), with the same kind
+    of standard error (at least that
+    of the region averages). A value is "ok" when it
+    rests on ``MIN_FRICTION_COUNT`` or more breakaways / regions and its standard error is
+    within ``MAX_FRICTION_SE_N``.
     """
     findings: list[Finding] = []
     ch = ChannelView.of(samples)
@@ -241,44 +499,37 @@ def friction_tables(
         if "p_strut_clipped" in samples.columns
         else np.zeros(len(samples), dtype=bool)
     )
-    # prefix sums: one pass over the run whatever the number of regions
     fr_all = ch.force - ch.p_strut * piston_area_m2
-    if len(regions):
-        a = regions["start"].to_numpy(dtype=np.int64)
-        b = regions["stop"].to_numpy(dtype=np.int64)
-        stats = RangeStats(fr_all, a, b)
-        count = stats.count
-        clipped = RangeStats(clip.astype(float), a, b, with_std=False).s1 if clip.any() else 0.0
-        keep = (count >= 0.9 * (b - a)) & (np.asarray(clipped) == 0) & (count >= 2)
-        idx = np.nonzero(keep)[0]
-        full = count[keep] == (b - a)[keep]
-        mean, std = stats.mean_std()
-        mean, std = mean[keep], std[keep]
-        a, b = a[keep], b[keep]
-        # regions with a few missing samples: computed on their own
-        for j in np.nonzero(~full)[0]:
-            seg = fr_all[a[j] : b[j]]
-            seg = seg[np.isfinite(seg)]
-            mean[j], std[j] = float(np.mean(seg)), float(np.std(seg))
-        cur_mean = RangeStats(ch.current, a, b, with_std=False).mean_std()[0]
-        sub = regions.iloc[idx]
-        table = pd.DataFrame(
+    rows = []
+    for i, r in enumerate(iter_rows(regions)):
+        a, b = int(r.start), int(r.stop)
+        seg = fr_all[a:b]
+        if b - a < 3 or clip[a:b].any() or np.isfinite(seg).mean() < 0.9:
+            continue
+        est = robust_mean(seg)
+        kept = seg[np.isfinite(seg)]
+        rows.append(
             {
-                "direction": sub["direction"].to_numpy(),
-                "velocity_m_s": sub["velocity_m_s"].to_numpy(dtype=float),
-                "friction_N": mean,
-                "friction_std_N": std,
-                "cvv_current_A": cur_mean,
-                "accumulators": [_accs(ch, int(k)) for k in a],
-                "region": idx,
-                "t_start_s": sub["t_start_s"].to_numpy(dtype=float),
-            },
-            columns=FRICTION_COLUMNS,
+                "direction": str(r.direction),
+                "velocity_m_s": float(r.velocity_m_s),
+                "friction_N": est.value,
+                "friction_std_N": float(np.std(kept)) if est.n_rejected == 0 else _kept_std(seg),
+                "friction_se_N": est.se,
+                "n_used": est.n_used,
+                "n_rejected": est.n_rejected,
+                "cvv_current_A": float(np.nanmean(ch.current[a:b])),
+                "accumulators": _accs(ch, a),
+                "region": i,
+                "t_start_s": float(r.t_start_s),
+                "status": "ok"
+                if est.n_eff >= MIN_EFFECTIVE_SAMPLES and est.se <= MAX_FRICTION_SE_N
+                else "too few samples"
+                if est.n_eff < MIN_EFFECTIVE_SAMPLES
+                else "uncertain",
+            }
         )
-    else:
-        table = pd.DataFrame(columns=FRICTION_COLUMNS)
-    rows = table
-    if len(regions) and not len(rows):
+    table = pd.DataFrame(rows, columns=FRICTION_COLUMNS)
+    if len(regions) and not len(table):
         findings.append(
             Finding(
                 "warning",
@@ -286,36 +537,256 @@ def friction_tables(
                 "no friction values: the load cell or the strut pressure is missing",
             )
         )
+    peaks = (
+        breakaway_peaks(fr_all, regions, velocity, controlled)
+        if velocity is not None and len(regions)
+        else pd.DataFrame(columns=BREAKAWAY_COLUMNS)
+    )
     summary = []
-    for direction, sign in (("compression", 1.0), ("rebound", -1.0)):
+    for direction in ("compression", "rebound"):
         d = table[table["direction"] == direction]
-        row: dict[str, Any] = {
-            "direction": direction,
-            "static_N": math.nan,
-            "static_velocity_m_s": math.nan,
-            "dynamic_N": math.nan,
-            "dynamic_n_regions": 0,
-            "dynamic_min_speed_m_s": DYNAMIC_FRICTION_MIN_M_S,
-            "status": "",
-        }
-        if len(d) == 0:
+        all_p = peaks[peaks["direction"] == direction]
+        p = all_p[all_p["resolved"].astype(bool)]
+        row: dict[str, Any] = {"direction": direction}
+        _, static_se, n_static = _median_se(p["peak_N"].to_numpy(dtype=float))
+        static = float(p["static_N"].iat[0]) if len(p) else math.nan
+        row.update(
+            static_N=static,
+            static_se_N=static_se,
+            static_n_breakaways=n_static,
+            static_velocity_m_s=float(np.median(p["velocity_m_s"])) if len(p) else math.nan,
+            static_status=_friction_status(static, static_se, n_static, "breakaway", MIN_BREAKAWAYS)
+            if velocity is not None and (len(p) or not len(all_p))
+            else "no velocity: breakaway not looked for"
+            if velocity is None
+            else f"not resolved: {len(all_p)} onset(s) faster than "
+            f"{BREAKAWAY_MAX_ACCEL_M_S2:g} m/s² (the sensors' low-passes flatten the peak); "
+            "strokes from rest at a gentle acceleration are needed",
+        )
+        speed = np.abs(d["velocity_m_s"].to_numpy(dtype=float))
+        values = d["friction_N"].to_numpy(dtype=float)
+        fast = (speed >= DYNAMIC_FRICTION_MIN_M_S * (1.0 - SPEED_GROUP_REL)) & (
+            speed <= DYNAMIC_FRICTION_MAX_M_S * (1.0 + SPEED_GROUP_REL)
+        )
+        band = _friction_plateau(speed, values, fast)
+        v_lo = float(speed[band].min()) if band.any() else math.nan
+        dyn, dyn_se, n_dyn = _median_se(values[band])
+        if n_dyn:
+            region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
+            floor = float(np.sqrt(np.nanmean(region_se**2) / n_dyn))
+            dyn_se = max(dyn_se, floor) if math.isfinite(dyn_se) else floor
+        row.update(
+            dynamic_N=dyn,
+            dynamic_se_N=dyn_se,
+            dynamic_n_regions=n_dyn,
+            dynamic_min_speed_m_s=v_lo if band.any() else DYNAMIC_FRICTION_MIN_M_S,
+            dynamic_max_speed_m_s=float(speed[band].max()) if n_dyn else math.nan,
+            dynamic_status=_friction_status(dyn, dyn_se, n_dyn, "region")
+            if fast.any()
+            else f"no region between {DYNAMIC_FRICTION_MIN_M_S:g} and "
+            f"{DYNAMIC_FRICTION_MAX_M_S:g} m/s",
+        )
+        if len(d) == 0 and len(p) == 0:
             row["status"] = "no constant-velocity region in this direction"
-            summary.append(row)
-            continue
-        k = int(np.argmax(sign * d["friction_N"].to_numpy()))
-        row["static_N"] = float(d["friction_N"].iat[k])
-        row["static_velocity_m_s"] = float(d["velocity_m_s"].iat[k])
-        fast = d[np.abs(d["velocity_m_s"]) >= DYNAMIC_FRICTION_MIN_M_S]
-        if len(fast):
-            row["dynamic_N"] = float(np.median(fast["friction_N"]))
-            row["dynamic_n_regions"] = len(fast)
+        elif row["static_status"] == "ok" and row["dynamic_status"] == "ok":
             row["status"] = "ok"
         else:
-            row["status"] = (
-                f"no region faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s: dynamic value unknown"
+            row["status"] = "; ".join(
+                f"{what}: {row[f'{what}_status']}"
+                for what in ("static", "dynamic")
+                if row[f"{what}_status"] != "ok"
             )
         summary.append(row)
     return table, pd.DataFrame(summary, columns=FRICTION_SUMMARY_COLUMNS), findings
+
+
+BREAKAWAY_COLUMNS = [
+    "direction",
+    "peak_N",
+    "velocity_m_s",
+    "onset",
+    "static_N",
+    "accel_m_s2",
+    "resolved",
+]
+
+
+def breakaway_peaks(
+    friction: np.ndarray,
+    regions: pd.DataFrame,
+    velocity: np.ndarray,
+    controlled: np.ndarray | None = None,
+) -> pd.DataFrame:
+    """The breakaway friction per direction from the onsets of motion (see ``friction_tables``).
+
+    Onsets faster than ``BREAKAWAY_MAX_ACCEL_M_S2`` cannot show the peak through the sensors'
+    low-passes; they are listed (``resolved`` False) but give no trace. Every other onset gives
+    a trace of friction from ``BREAKAWAY_PRE_S`` before it to
+    ``BREAKAWAY_POST_S`` after it (samples past ``BREAKAWAY_MAX_SPEED_M_S`` left out). The
+    traces of one direction are aligned at their onsets; spikes are left out of each
+    (``_despike``: beyond ``OUTLIER_SIGMAS`` robust σ of its ``BREAKAWAY_MEDIAN_SAMPLES`` running
+    median); the peak is the largest value, in the direction of motion, of their
+    sample-by-sample median where at least ``MIN_FRICTION_COUNT`` traces (or all, when fewer)
+    are left (noise falls by about √n, a disturbed stroke does not move it). The maximum of a
+    noisy trace lies above its mean by about one to two standard deviations of the median trace
+    (a few N on the thesis bench): a bias of the method, not in the standard error. Returns one
+    row per onset: ``direction``, ``peak_N`` (that onset's own peak: their spread is the static
+    value's uncertainty), ``velocity_m_s`` there, ``onset`` (sample), ``static_N`` (the median
+    trace's peak, the same for every row of a direction), ``accel_m_s2`` and ``resolved``.
+    """
+    n = friction.size
+    ok = np.isfinite(velocity) & np.isfinite(friction)
+    if controlled is not None:
+        ok &= controlled
+    bad_idx = np.nonzero(~ok)[0]
+    traces: dict[str, list[tuple[int, np.ndarray, np.ndarray]]] = {"compression": [], "rebound": []}
+    too_fast: list[dict[str, Any]] = []
+    seen: set[int] = set()
+    for r in iter_rows(regions):
+        a = int(r.start)
+        sign = 1.0 if float(r.velocity_m_s) > 0 else -1.0
+        if a <= 0 or a >= n:
+            continue
+        rate = _rate_of(r)
+        lo = max(0, a - int(BREAKAWAY_MAX_S * rate))
+        still = np.nonzero(~(sign * velocity[lo:a] > _still_of(r)))[0]
+        if still.size == 0:
+            continue  # no onset within reach: the region follows a long motion
+        onset = lo + int(still[-1])
+        pre = onset - round(BREAKAWAY_PRE_S * rate)
+        post = onset + round(BREAKAWAY_POST_S * rate)
+        if pre < 0 or post > n or onset in seen:
+            continue
+        k = np.searchsorted(bad_idx, pre)
+        if k < bad_idx.size and bad_idx[k] < post:
+            continue  # a gap, a NaN or the end of control inside the window
+        seen.add(onset)
+        # the onset's acceleration, from the speed one window later (a lower bound once the
+        # stroke cruises): too fast, and the sensors' low-passes flatten the peak
+        accel = float(getattr(r, "accel_m_s2", math.nan))
+        if not math.isfinite(accel):  # no commanded acceleration: estimated, a lower bound
+            later = min(onset + round(BREAKAWAY_ACCEL_S * rate), n - 1)
+            accel = abs(float(velocity[later])) / BREAKAWAY_ACCEL_S
+        direction = "compression" if sign > 0 else "rebound"
+        if not accel <= BREAKAWAY_MAX_ACCEL_M_S2:
+            too_fast.append({"direction": direction, "onset": onset, "accel_m_s2": accel})
+            continue
+        trace = _despike(friction[pre:post])
+        vel = velocity[pre:post]
+        trace = np.where(sign * vel > BREAKAWAY_MAX_SPEED_M_S, np.nan, trace)
+        traces[direction].append((onset, trace, vel))
+    rows: list[dict[str, Any]] = [
+        {**r, "peak_N": math.nan, "velocity_m_s": math.nan, "static_N": math.nan, "resolved": False}
+        for r in too_fast
+    ]
+    for direction, items in traces.items():
+        if not items:
+            continue
+        sign = 1.0 if direction == "compression" else -1.0
+        length = min(t.size for _, t, _ in items)
+        stack = np.vstack([t[:length] for _, t, _ in items])
+        with np.errstate(all="ignore"):
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                med = np.nanmedian(stack, axis=0)
+        # the median of one or two traces where the others have ended is no median
+        count = np.isfinite(stack).sum(axis=0)
+        med = np.where(count >= min(MIN_FRICTION_COUNT, len(items)), med, np.nan)
+        if not np.isfinite(med).any():
+            continue
+        j = int(np.nanargmax(sign * med))
+        for (onset, _, vel), trace in zip(items, stack, strict=True):
+            own = sign * trace
+            rows.append(
+                {
+                    "direction": direction,
+                    "peak_N": sign * float(np.nanmax(own)) if np.isfinite(own).any() else math.nan,
+                    "velocity_m_s": float(vel[j]),
+                    "onset": onset,
+                    "static_N": float(med[j]),
+                    "accel_m_s2": math.nan,
+                    "resolved": True,
+                }
+            )
+    return pd.DataFrame(rows, columns=BREAKAWAY_COLUMNS)
+
+
+def _despike(y: np.ndarray) -> np.ndarray:
+    """``y`` with the samples beyond OUTLIER_SIGMAS robust σ of its running median set to NaN."""
+    if y.size < BREAKAWAY_MEDIAN_SAMPLES or not np.isfinite(y).all():
+        return y.copy()
+    r = y - median_filter(y, size=BREAKAWAY_MEDIAN_SAMPLES, mode="nearest")
+    sigma = 1.4826 * float(np.median(np.abs(r)))
+    if not sigma > 0:
+        return y.copy()
+    return np.where(np.abs(r) > OUTLIER_SIGMAS * sigma, np.nan, y)
+
+
+def _rate_of(region: Any) -> float:
+    span = float(region.t_end_s) - float(region.t_start_s)
+    return (int(region.n_samples) - 1) / span if span > 0 else 1.0
+
+
+def _still_of(region: Any) -> float:
+    """Standstill threshold [m/s] for the onset before a region: a tenth of its speed, at most
+    the regions' still-stand threshold's 5 mm/s ceiling, at least 0.5 mm/s."""
+    return min(max(0.1 * abs(float(region.velocity_m_s)), 0.5e-3), 5e-3)
+
+
+def _friction_plateau(speed: np.ndarray, values: np.ndarray, candidate: np.ndarray) -> np.ndarray:
+    """The regions of the speed groups (``SPEED_GROUP_REL``) whose median |friction| lies within
+    ``FRICTION_PLATEAU_N`` of the lowest group's: the dynamic level's plateau."""
+    out = np.zeros(speed.size, dtype=bool)
+    idx = np.nonzero(candidate & np.isfinite(values))[0]
+    if idx.size == 0:
+        return out
+    order = idx[np.argsort(speed[idx])]
+    groups: list[list[int]] = []
+    for i in order:
+        if groups and speed[i] <= speed[groups[-1][0]] * (1.0 + SPEED_GROUP_REL):
+            groups[-1].append(int(i))
+        else:
+            groups.append([int(i)])
+    level = [float(np.median(np.abs(values[g]))) for g in groups]
+    low = min(level)
+    for g, lv in zip(groups, level, strict=True):
+        if lv <= low + FRICTION_PLATEAU_N:
+            out[g] = True
+    return out
+
+
+def _median_se(values: np.ndarray) -> tuple[float, float, int]:
+    """(median, its standard error 1.2533·1.4826·MAD/√n, n) of the finite values."""
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return math.nan, math.nan, 0
+    med = float(np.median(v))
+    if v.size < 2:
+        return med, math.nan, 1
+    mad = 1.4826 * float(np.median(np.abs(v - med)))
+    sd = mad if mad > 0 else float(np.std(v, ddof=1))
+    return med, 1.2533 * sd / math.sqrt(v.size), int(v.size)
+
+
+def _friction_status(
+    value: float, se: float, n: int, what: str, least: int = MIN_FRICTION_COUNT
+) -> str:
+    if n == 0 or not math.isfinite(value):
+        return f"no {what}"
+    if n < least:
+        return f"too few: {n} {what}(s) < {least}"
+    if not se <= MAX_FRICTION_SE_N:
+        return f"uncertain (standard error {se:.3g} N > {MAX_FRICTION_SE_N:g} N)"
+    return "ok"
+
+
+def _kept_std(y: np.ndarray) -> float:
+    est = robust_mean(y)
+    r = y[np.isfinite(y)] - est.value
+    sd = 1.4826 * float(np.median(np.abs(r))) if r.size else math.nan
+    return sd
 
 
 def dynamic_friction(summary: pd.DataFrame) -> dict[str, float]:
@@ -349,6 +820,11 @@ SPRING_COLUMNS = [
     "n_samples",
     "spring_force_N",
     "spring_force_std_N",
+    "spring_force_se_N",
+    "n_used",
+    "n_rejected",
+    "n_effective",
+    "status",
     "loadcell_force_N",
     "model_isothermal_N",
     "model_energy_N",
@@ -371,6 +847,12 @@ def spring_table(
     driven by the measured displacement (energy equation, eq. 4.13) when ``model_spring_force`` is
     given; ``model_isothermal_N``: ``isothermal[accumulators](displacement)`` (a callable) when
     given. Bins of ``SPRING_BIN_M``. Locked strut ("none"): only the load cell.
+
+    Per bin, the spring force is the mean of the samples left after the outlier rule of
+    ``fv.robust_mean`` (residuals about the bin's least-squares line in displacement beyond
+    ``OUTLIER_SIGMAS`` robust σ, counted in ``n_rejected``); ``spring_force_se_N`` is the
+    standard error of the line at the bin's mean displacement, with the AR(1) effective sample
+    size of the residuals (``n_effective``); ``status`` as for an F–V point.
     """
     findings: list[Finding] = []
     ch = ChannelView.of(samples)
@@ -424,7 +906,19 @@ def spring_table(
             var = (sq - n * m * m) / (n - 1)
         return np.where(n > 0, m, np.nan), np.sqrt(np.maximum(np.where(n > 1, var, np.nan), 0))
 
-    spring_mean, spring_std = mean(springs)
+    spring_mean, spring_std, spring_se, n_used, n_rejected, n_eff = _bin_line_stats(
+        inv, uniq.size, np.concatenate(xs), np.concatenate(springs)
+    )
+    limit = np.maximum(MAX_REL_SE * np.abs(spring_mean), MAX_ABS_SE_N)
+    status = np.where(
+        ~np.isfinite(spring_mean),
+        "no value",
+        np.where(
+            n_eff < MIN_EFFECTIVE_SAMPLES,
+            "too few samples",
+            np.where(spring_se <= limit, "ok", "uncertain"),
+        ),
+    )
     sel_dir = uniq // _BIN_SPAN
     table = pd.DataFrame(
         {
@@ -434,6 +928,11 @@ def spring_table(
             "n_samples": count,
             "spring_force_N": spring_mean,
             "spring_force_std_N": spring_std,
+            "spring_force_se_N": spring_se,
+            "n_used": n_used,
+            "n_rejected": n_rejected,
+            "n_effective": n_eff,
+            "status": status,
             "loadcell_force_N": mean(loads)[0],
             "model_energy_N": mean(models)[0],
         }
@@ -454,6 +953,55 @@ def spring_table(
             )
         )
     return table[SPRING_COLUMNS], findings
+
+
+def _bin_line_stats(
+    inv: np.ndarray, nbins: int, x: np.ndarray, y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per bin (``inv`` the bin of each sample, in sample order): mean of y after outlier
+    rejection about the bin's line y(x), std, standard error, n kept, n rejected, n_eff."""
+    good = np.isfinite(y) & np.isfinite(x)
+
+    def line(keep: np.ndarray) -> tuple[np.ndarray, ...]:
+        w = keep.astype(float)
+        xx, yy = np.where(keep, x, 0.0), np.where(keep, y, 0.0)
+        n = np.bincount(inv, weights=w, minlength=nbins)
+        sx = np.bincount(inv, weights=xx, minlength=nbins)
+        sy = np.bincount(inv, weights=yy, minlength=nbins)
+        sxx = np.bincount(inv, weights=xx * xx, minlength=nbins)
+        sxy = np.bincount(inv, weights=xx * yy, minlength=nbins)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mx, my = sx / n, sy / n
+            dxx = sxx - n * mx * mx
+            slope = np.where(dxx > 0, (sxy - n * mx * my) / dxx, 0.0)
+        resid = np.where(keep, y - my[inv] - slope[inv] * (x - mx[inv]), np.nan)
+        return n, my, resid
+
+    n, my, resid = line(good)
+    scale = pd.Series(np.abs(resid)).groupby(inv).median().reindex(range(nbins)).to_numpy()
+    sigma = 1.4826 * scale
+    keep = good & ~(np.abs(np.nan_to_num(resid)) > OUTLIER_SIGMAS * sigma[inv])
+    keep &= good
+    n, my, resid = line(keep)
+    e = np.nan_to_num(resid)
+    ss = np.bincount(inv, weights=e * e, minlength=nbins)
+    same = (inv[1:] == inv[:-1]) & keep[1:] & keep[:-1]
+    lag = np.bincount(inv[1:][same], weights=(e[1:] * e[:-1])[same], minlength=nbins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho = np.clip(np.where(ss > 0, lag / ss, 0.0), 0.0, 0.99)
+        n_eff = np.clip(n * (1 - rho) / (1 + rho), 1.0, np.maximum(n, 1.0))
+        var = np.where(n > 2, ss / (n - 2), np.nan)
+        se = np.sqrt(var / n_eff)
+        std = np.where(n > 1, np.sqrt(ss / np.maximum(n - 1, 1)), np.nan)
+    rejected = np.bincount(inv, weights=(good & ~keep).astype(float), minlength=nbins)
+    return (
+        np.where(n > 0, my, np.nan),
+        std,
+        se,
+        n.astype(np.int64),
+        rejected.astype(np.int64),
+        n_eff,
+    )
 
 
 # --- force–displacement loops -------------------------------------------------------------------
