@@ -7,9 +7,38 @@ import pytest
 from rigctl.errors import ConfigError
 from rigctl.rig.config import default_rig_path, load_rig
 
-MINIMAL = """
+#: every channel declared: three sensors fitted, the accumulators' pressures not
+SENSORS = """
+[sensors.displacement]
+range_mm = [-125, 125]
+filter_Hz = 400
+filter_order = 2
+[sensors.force]
+range_N = [-49000, 49000]
+filter_Hz = 400
+filter_order = 2
+[sensors.p_strut]
+range_MPa = [0, 50]
+filter_Hz = 256
+filter_order = 2
+[sensors.p_acc1_oil]
+present = false
+[sensors.p_acc1_gas]
+present = false
+[sensors.p_acc2_oil]
+present = false
+[sensors.p_acc2_gas]
+present = false
+"""
+#: lines the sensor block adds before the rest of MINIMAL
+_S = SENSORS.count("\n") - 1
+
+MINIMAL = (
+    """
 name = "minimal"
-[actuator]
+"""
+    + SENSORS[1:]
+    + """[actuator]
 stroke_min_mm = -100
 stroke_max_mm = 100
 velocity_max_mm_s = 1000
@@ -24,6 +53,7 @@ displacement_max_mm = 90
 pressure_max_MPa = 30
 velocity_max_mm_s = 1000
 """
+)
 
 
 def test_default_rig_is_the_thesis_prototype():
@@ -45,7 +75,7 @@ def test_units_are_converted_once(tmp_path):
     assert rig.limits.displacement_max_m == pytest.approx(0.09)
     assert rig.limits.pressure_max_Pa == pytest.approx(30e6)
     assert rig.limits.force_max_N == pytest.approx(20e3)
-    assert not rig.sensors["p_acc2_gas"].present  # not in the file: not fitted
+    assert not rig.sensors["p_acc2_gas"].present  # declared present = false
 
 
 @pytest.mark.parametrize(
@@ -61,7 +91,7 @@ def test_bad_keys_name_file_line_and_field(tmp_path, extra, field, line):
     with pytest.raises(ConfigError) as info:
         load_rig(path)
     assert info.value.field == field
-    assert info.value.line == line
+    assert info.value.line == line + _S
     assert str(path) in str(info.value)
 
 
@@ -80,7 +110,7 @@ def test_a_unit_not_accepted_says_which_are(tmp_path):
     with pytest.raises(ConfigError) as info:
         load_rig(path)
     assert info.value.field == "limits.pressure_max_psi"
-    assert info.value.line == 15
+    assert info.value.line == 15 + _S
     assert info.value.allowed == "pressure_max_MPa | pressure_max_bar | pressure_max_Pa"
 
 
@@ -90,5 +120,5 @@ def test_a_misspelt_required_key_is_reported_where_it_is(tmp_path):
     with pytest.raises(ConfigError) as info:
         load_rig(path)
     assert info.value.field == "actuator.velocty_max_mm_s"
-    assert info.value.line == 6
+    assert info.value.line == 6 + _S
     assert info.value.hint == "did you mean 'velocity_max_mm_s'?"

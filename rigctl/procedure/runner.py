@@ -377,26 +377,10 @@ def run_metadata(
     import numpy
     import scipy
 
-    calibration: dict[str, str] = {}
-    for name, s in rig.sensors.items():
-        prefix = f"{name}."
-        calibration |= {
-            prefix + "present": str(s.present).lower(),
-            prefix + "unit": s.unit,
-            prefix + "range_min": f"{s.range_min:g}",
-            prefix + "range_max": f"{s.range_max:g}",
-            prefix + "noise_std": f"{s.noise_std:g}",
-            prefix + "offset": f"{s.offset:g}",
-            prefix + "filter_Hz": f"{s.filter_hz:g}",
-            prefix + "filter_order": str(s.filter_order),
-            prefix + "adc_bits": str(s.adc_bits),
-            prefix + "calibration_gain": f"{s.calibration_gain:g}",
-            prefix + "calibration_offset": f"{s.calibration_offset:g}",
-        }
     info = backend.info()
     records: dict[str, dict[str, str]] = {
         "rig": rig.metadata(),
-        "calibration": calibration,
+        "calibration": rig.calibration_metadata(),
         "procedure": plan.metadata(),
         "software": {
             "rigctl": __version__,

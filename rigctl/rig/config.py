@@ -9,6 +9,7 @@ errors naming the file and line.
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -142,6 +143,31 @@ class RigConfig:
         }
         return out
 
+    def calibration_metadata(self) -> dict[str, str]:
+        """Flat string map for MCAP metadata (``calibration`` record): per sensor
+        ``<name>.present``, unit, range, noise, offset, filter cut-off and order, ADC bits and
+        calibration. A sensor not fitted has only ``<name>.present = false``: it has no range or
+        filter to record."""
+        out: dict[str, str] = {}
+        for name, s in self.sensors.items():
+            prefix = f"{name}."
+            out[prefix + "present"] = str(s.present).lower()
+            if not s.present:
+                continue
+            out |= {
+                prefix + "unit": s.unit,
+                prefix + "range_min": f"{s.range_min:g}",
+                prefix + "range_max": f"{s.range_max:g}",
+                prefix + "noise_std": f"{s.noise_std:g}",
+                prefix + "offset": f"{s.offset:g}",
+                prefix + "filter_Hz": f"{s.filter_hz:g}",
+                prefix + "filter_order": str(s.filter_order),
+                prefix + "adc_bits": str(s.adc_bits),
+                prefix + "calibration_gain": f"{s.calibration_gain:g}",
+                prefix + "calibration_offset": f"{s.calibration_offset:g}",
+            }
+        return out
+
 
 def default_rig_path() -> Path:
     """The packaged rig file of the thesis prototype."""
@@ -271,7 +297,7 @@ def parse_rig(doc: TomlDoc) -> RigConfig:
         )
 
     sensors_table = top.sub("sensors")
-    sensors = _sensors(sensors_table)
+    sensors = _sensors(sensors_table, doc)
 
     can_table = top.sub("can")
     can = CanConfig()
@@ -338,47 +364,79 @@ def _params(doc: TomlDoc, table: Table | None, base: StrutParams) -> StrutParams
         raise
 
 
-def _sensors(table: Table | None) -> dict[str, SensorConfig]:
+#: how the rig file says a channel has no sensor fitted
+_ABSENT_HINT = "a channel without a sensor is declared with present = false"
+
+
+def _sensors(table: Table | None, doc: TomlDoc) -> dict[str, SensorConfig]:
+    """Every channel's sensor, declared: fitted (range, filter cut-off and order) or not
+    (``present = false``). A missing ``[sensors.<name>]`` section is an error, never read as
+    "not fitted": the analysis takes which sensors exist, and each filter, from here."""
     names = tuple(_SENSOR_UNITS)
-    given: dict[str, Table] = {}
-    if table is not None:
-        for key in list(table.keys()):
-            if key not in _SENSOR_UNITS:
-                raise table.fail(key, "unknown sensor", allowed=", ".join(names))
-            sub = table.sub(key)
-            assert sub is not None
-            given[key] = sub
-        table.finish()
-    out: dict[str, SensorConfig] = {}
-    for name in names:
-        unit = _SENSOR_UNITS[name]
-        scale = _UNIT_SCALE[unit]
-        t = given.get(name)
-        if t is None:
-            # a sensor not in the rig file is not fitted: its channel reads NaN
-            out[name] = SensorConfig(
-                name, False, 0.0, 1.0, 0.0, 0.0, 400.0, 2, _DEFAULT_ADC_BITS, 1.0, 0.0
-            )
-            continue
-        rng = t.numbers(f"range_{unit}", length=2, scale=scale)
-        if rng[0] >= rng[1]:
-            raise t.fail(
-                f"range_{unit}",
-                "range must be [low, high] with low < high",
-                [r / scale for r in rng],
-            )
-        out[name] = SensorConfig(
-            name=name,
-            present=t.boolean("present", True),
-            range_min=rng[0],
-            range_max=rng[1],
-            noise_std=t.number(f"noise_{unit}", 0.0, minimum=0.0, scale=scale),
-            offset=t.number(f"offset_{unit}", 0.0, scale=scale),
-            filter_hz=t.number("filter_Hz", 400.0, minimum=1.0, maximum=5000.0),
-            filter_order=t.integer("filter_order", 2, minimum=1, maximum=8),
-            adc_bits=t.integer("adc_bits", _DEFAULT_ADC_BITS, minimum=8, maximum=24),
-            calibration_gain=t.number("calibration_gain", 1.0, minimum=0.5, maximum=2.0),
-            calibration_offset=t.number(f"calibration_offset_{unit}", 0.0, scale=scale),
+    if table is None:
+        raise ConfigError(
+            "required table [sensors] is missing: every channel's sensor must be declared",
+            file=doc.path,
+            field="sensors",
+            allowed=", ".join(f"[sensors.{n}]" for n in names),
+            hint=_ABSENT_HINT,
         )
-        t.finish()
+    given: dict[str, Table] = {}
+    for key in list(table.keys()):
+        if key not in _SENSOR_UNITS:
+            raise table.fail(key, "unknown sensor", allowed=", ".join(names))
+        sub = table.sub(key)
+        assert sub is not None
+        given[key] = sub
+    table.finish()
+    missing = [n for n in names if n not in given]
+    if missing:
+        more = f" (and {', '.join(missing[1:])})" if missing[1:] else ""
+        raise ConfigError(
+            f"required table [sensors.{missing[0]}] is missing{more}",
+            file=doc.path,
+            field=f"sensors.{missing[0]}",
+            allowed=", ".join(f"[sensors.{n}]" for n in names),
+            hint=f"{_ABSENT_HINT}: [sensors.{missing[0]}] then present = false",
+        )
+    return {name: _sensor(name, given[name]) for name in names}
+
+
+def _sensor(name: str, t: Table) -> SensorConfig:
+    unit = _SENSOR_UNITS[name]
+    scale = _UNIT_SCALE[unit]
+    present = t.boolean("present", True)
+    # a fitted sensor states its range and its analogue filter (the analysis compensates the
+    # filter's delay and flags readings at the range ends); a channel not fitted needs neither
+    need: Any = ... if present else None
+    try:
+        rng = t.numbers(f"range_{unit}", need, length=2, scale=scale)
+        filter_hz = t.number("filter_Hz", need, minimum=1.0, maximum=5000.0)
+        filter_order = t.integer("filter_order", need, minimum=1, maximum=8)
+    except ConfigError as exc:
+        if exc.hint is None and "missing" in exc.message:
+            exc.hint = f"a fitted sensor states its range and filter; {_ABSENT_HINT}"
+        raise
+    if rng is None:
+        rng = [math.nan, math.nan]
+    elif rng[0] >= rng[1]:
+        raise t.fail(
+            f"range_{unit}",
+            "range must be [low, high] with low < high",
+            [r / scale for r in rng],
+        )
+    out = SensorConfig(
+        name=name,
+        present=present,
+        range_min=rng[0],
+        range_max=rng[1],
+        noise_std=t.number(f"noise_{unit}", 0.0, minimum=0.0, scale=scale),
+        offset=t.number(f"offset_{unit}", 0.0, scale=scale),
+        filter_hz=math.nan if filter_hz is None else filter_hz,
+        filter_order=0 if filter_order is None else filter_order,
+        adc_bits=t.integer("adc_bits", _DEFAULT_ADC_BITS, minimum=8, maximum=24),
+        calibration_gain=t.number("calibration_gain", 1.0, minimum=0.5, maximum=2.0),
+        calibration_offset=t.number(f"calibration_offset_{unit}", 0.0, scale=scale),
+    )
+    t.finish()
     return out
