@@ -94,5 +94,12 @@ class AnalysisError(RigctlError):
     """A run cannot be analysed as asked (missing channel, no usable region, ...)."""
 
 
+class OutputError(AnalysisError):
+    """The storage failed while an analysis was written (disk full, I/O error): nothing was
+    kept. A folder the user cannot write to is an ``AnalysisError`` (choose another one)."""
+
+    exit_code: ClassVar[int] = 3
+
+
 class ChecklistError(RigctlError):
     """A checklist record or answers file is malformed or inconsistent."""

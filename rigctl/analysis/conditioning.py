@@ -27,11 +27,11 @@ its group delay at DC; for a Butterworth of order n and cut-off ω_c it is Σ_k 
 its poles p_k (0.56 ms at 400 Hz and 0.88 ms at 256 Hz for order 2). The difference looks like
 force where there is none: the spring force of a stroke rises at tens of N per ms, so 0.3 ms of
 skew between the load cell and the strut pressure reads as ~10 N of friction. Each channel whose
-filter the run records (``calibration`` metadata: ``<channel>.filter_Hz``, ``.filter_order``) is
-therefore advanced by its own group delay (linear interpolation between samples, inside one
-contiguous block; the last samples of a block, which would need samples after it, become NaN).
-A reading at the end of a sensor's range (``.range_min``/``.range_max``) is clipped, not
-measured: it is set to NaN and counted in the findings.
+filter is known (the run's ``calibration`` record or the rig file, resolved by
+``rigctl.analysis.constants``) is therefore advanced by its own group delay (linear
+interpolation between samples, inside one contiguous block; the last samples of a block, which
+would need samples after it, become NaN). A reading at the end of a sensor's range (from the
+same sources) is clipped, not measured: it is set to NaN and counted in the findings.
 
 """
 
@@ -153,10 +153,19 @@ CLIP_FRACTION = 1e-4
 
 
 def condition_channels(
-    samples: pd.DataFrame, metadata: Mapping[str, Mapping[str, str]], rate_hz: float
+    samples: pd.DataFrame,
+    rate_hz: float,
+    *,
+    filters: Mapping[str, tuple[float, int]],
+    ranges: Mapping[str, tuple[float, float]],
 ) -> tuple[pd.DataFrame, list[Finding]]:
-    """Clipped readings to NaN and each channel advanced by its filter delay (docstring above)."""
-    cal = metadata.get("calibration", {})
+    """Clipped readings to NaN and each channel advanced by its filter delay (docstring above).
+
+    ``filters``: channel -> (Butterworth cut-off [Hz], order) of every channel to align;
+    ``ranges``: channel -> (low, high) sensor range [SI] of every channel to check for clipping.
+    Both come from ``rigctl.analysis.constants`` (the run's calibration record or the rig file);
+    a channel in neither is left as recorded (the caller states why).
+    """
     findings: list[Finding] = []
     t = samples["daq_time_ns"].to_numpy()
     seq = samples["seq"].to_numpy()
@@ -167,8 +176,8 @@ def condition_channels(
         if name not in samples.columns:
             continue
         y = samples[name].to_numpy(dtype=float)
-        lo, hi = _cal_float(cal, f"{name}.range_min"), _cal_float(cal, f"{name}.range_max")
-        if math.isfinite(lo) and math.isfinite(hi) and hi > lo:
+        if name in ranges:
+            lo, hi = ranges[name]
             margin = CLIP_FRACTION * (hi - lo)
             clipped = np.isfinite(y) & ((y <= lo + margin) | (y >= hi - margin))
             k = int(clipped.sum())
@@ -185,9 +194,8 @@ def condition_channels(
                         first,
                     )
                 )
-        fc = _cal_float(cal, f"{name}.filter_Hz")
-        order = _cal_float(cal, f"{name}.filter_order")
-        if math.isfinite(fc) and fc > 0 and math.isfinite(order) and order >= 1:
+        if name in filters:
+            fc, order = filters[name]
             delay = butterworth_group_delay_s(fc, int(order))
             y = _advance(y, ids, delay * rate_hz)
             delays.append(f"{name} {delay * 1e3:.2f} ms")
@@ -200,23 +208,7 @@ def condition_channels(
                 "channels advanced by their filter's group delay: " + ", ".join(delays),
             )
         )
-    elif cal == {}:
-        findings.append(
-            Finding(
-                "info",
-                "channel",
-                "no calibration record: channel filter delays not compensated (the pressures lag "
-                "the load cell by about 0.3 ms on the thesis bench)",
-            )
-        )
     return samples.assign(**new), findings
-
-
-def _cal_float(cal: Mapping[str, str], key: str) -> float:
-    try:
-        return float(cal.get(key, "nan"))
-    except ValueError:
-        return math.nan
 
 
 def _advance(y: np.ndarray, ids: np.ndarray, shift: float) -> np.ndarray:
@@ -236,24 +228,6 @@ def _advance(y: np.ndarray, ids: np.ndarray, shift: float) -> np.ndarray:
 
 
 # --- contiguity ------------------------------------------------------------------------------
-
-
-def nominal_rate_hz(time_ns: np.ndarray, metadata: Mapping[str, Mapping[str, str]]) -> float:
-    """The DAQ rate [Hz]: from the rig metadata when recorded, else the median sample step."""
-    rig = metadata.get("rig", {})
-    if "daq_rate_Hz" in rig:
-        try:
-            rate = float(rig["daq_rate_Hz"])
-            if rate > 0:
-                return rate
-        except ValueError:
-            pass
-    if time_ns.size < 2:
-        raise AnalysisError("too few samples to find the DAQ rate", value=int(time_ns.size))
-    step = float(np.median(np.diff(time_ns)))
-    if step <= 0:
-        raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
-    return 1e9 / step
 
 
 def block_ids(

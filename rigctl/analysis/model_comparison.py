@@ -2,9 +2,9 @@
 
 The model (``rigctl.model.strut.StrutModel``) takes the *measured* displacement, the velocity
 from ``conditioning`` (as the thesis fed its model the feedback displacement and velocity), the
-recorded CVV current and valve states. Its parameters are the run's nominal model (metadata
-record ``model`` or ``model_nominal``; the package defaults when absent) with the gas-charge
-record's actual charge applied (``model_overrides``) when given.
+recorded CVV current and valve states. Its parameters come resolved, with their sources, from
+``rigctl.analysis.constants`` (the run's model record or ``--rig FILE``, with the gas-charge
+record's values applied): ``ModelSetup``.
 
 The model starts where the bench starts: at rest at the first recorded displacement, in the
 safe valve state (valve 1 open, valve 2 closed), gas at ambient temperature; the recorded valve
@@ -18,7 +18,6 @@ and counted in the findings: the comparison never scores a bridged sample.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -29,7 +28,7 @@ import pandas as pd
 
 from rigctl.analysis.characteristics import valve_velocity
 from rigctl.analysis.findings import Finding, iter_rows
-from rigctl.errors import AnalysisError, RigctlError
+from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
 
 #: samples this long after a gap or a bridged stretch are not scored [s] (the model's oil and
@@ -40,9 +39,6 @@ GAP_GUARD_S = 0.05
 #: the valves' open states in the bench's safe state, where every run starts (DESIGN.md)
 SAFE_VALVE1_OPEN = True
 SAFE_VALVE2_OPEN = False
-
-#: metadata records that hold the nominal model of the strut, in order of preference
-MODEL_RECORDS = ("model", "model_nominal")
 
 COMPARISON_COLUMNS = [
     "scope",
@@ -80,66 +76,11 @@ def params_from_record(
     return base.replace(overrides)
 
 
-def charge_overrides(text: str, source: str) -> dict[str, float]:
-    """``model_overrides`` of a gas-charge record (JSON text); AnalysisError when malformed."""
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise AnalysisError(
-            f"gas-charge record is not valid JSON: {exc.msg}", file=source, line=exc.lineno
-        ) from None
-    overrides = data.get("model_overrides") if isinstance(data, dict) else None
-    if not isinstance(overrides, dict):
-        raise AnalysisError(
-            "gas-charge record has no model_overrides table",
-            file=source,
-            field="model_overrides",
-            hint="write it with `rigctl checklist gas-charge`",
-        )
-    return overrides
-
-
 @dataclass
 class ModelSetup:
     params: StrutParams
     source: str  # where the parameters came from, in words
     overrides: dict[str, float]
-
-
-def model_setup(
-    metadata: Mapping[str, Mapping[str, str]], charge_record: str | None, charge_source: str
-) -> ModelSetup:
-    """The model the run is compared with: nominal record + actual gas charge."""
-    name = next((n for n in MODEL_RECORDS if metadata.get(n)), None)
-    try:
-        params = params_from_record(metadata.get(name) if name else None)
-    except RigctlError as exc:
-        raise AnalysisError(
-            f"the run's model record is invalid: {exc.message}",
-            field=exc.field,
-            value=exc.value,
-            allowed=exc.allowed,
-        ) from None
-    source = f"run metadata '{name}'" if name else "package defaults (no model record in the run)"
-    overrides: dict[str, float] = {}
-    text = charge_record
-    where = charge_source
-    if text is None and "gas_charge" in metadata and "json" in metadata["gas_charge"]:
-        text, where = metadata["gas_charge"]["json"], "run metadata 'gas_charge'"
-    if text is not None:
-        overrides = charge_overrides(text, where)
-        try:
-            params = params.replace(overrides, file=where)
-        except RigctlError as exc:
-            raise AnalysisError(
-                f"gas-charge override rejected: {exc.message}",
-                file=where,
-                field=exc.field,
-                value=exc.value,
-                allowed=exc.allowed,
-            ) from None
-        source += f" with the actual charge from {where}"
-    return ModelSetup(params, source, {k: float(v) for k, v in overrides.items()})
 
 
 @dataclass

@@ -30,10 +30,11 @@ from rigctl.analysis.conditioning import (
     Kinematics,
     condition_channels,
     kinematics,
-    nominal_rate_hz,
 )
+from rigctl.analysis.constants import Constant, Constants, RigFile, resolve_constants
 from rigctl.analysis.findings import Finding, iter_rows
 from rigctl.analysis.fv import fv_points
+from rigctl.analysis.headline import Headline, headline
 from rigctl.analysis.regions import RegionSettings, find_regions_two_pass, match_segments
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
@@ -43,18 +44,33 @@ from rigctl.recording.schema import FLAG_DROPOUT, PRESSURE_FIELDS
 MIN_SAMPLES = 100
 #: list at most this many individual gaps; the rest are summarised
 MAX_LISTED_GAPS = 10
+#: the headline's reference velocities [m/s] unless the user names others (a spread over the
+#: thesis' 0.05-1 m/s test range, fig. 4.7)
+REFERENCE_VELOCITIES_M_S = (0.05, 0.1, 0.3, 0.5, 1.0)
 
 Progress = Callable[[str], None]
 
 
 @dataclass
 class AnalysisOptions:
+    """How to analyse. Physical constants are not options: they come from the run's records or
+    ``rig_file`` (``rigctl.analysis.constants``)."""
+
     bandwidth_hz: float = DEFAULT_VELOCITY_BANDWIDTH_HZ
     regions: RegionSettings = field(default_factory=RegionSettings)
     model: bool = True
     #: gas-charge record text (JSON) and where it came from
     charge_record: str | None = None
     charge_source: str = ""
+    #: the rig file the user named (``--rig FILE``); it wins over the run's records
+    rig_file: RigFile | None = None
+    #: where ``bandwidth_hz`` came from (the provenance table says)
+    bandwidth_source: str = "rigctl default"
+    #: velocities [m/s] of the headline's force table, and where they came from
+    reference_velocities_m_s: tuple[float, ...] = REFERENCE_VELOCITIES_M_S
+    reference_source: str = "rigctl default"
+    #: CVV currents [A] the F–V figure shows (nearest measured level); None: all
+    plot_currents_A: tuple[float, ...] | None = None
 
 
 @dataclass
@@ -67,6 +83,9 @@ class Analysis:
     metadata: dict[str, dict[str, str]]
     rate_hz: float
     piston_area_m2: float
+    constants: Constants
+    headline: Headline
+    plot_currents_A: tuple[float, ...] | None
     kinematics: Kinematics
     regions: pd.DataFrame
     fv: pd.DataFrame
@@ -97,6 +116,11 @@ class Analysis:
             "spring": self.spring,
             "loops": self.loops,
             "findings": findings_table(self.findings),
+            "headline_fv": self.headline.fv,
+            "spring_rate": self.headline.spring,
+            "constants": pd.DataFrame(
+                self.constants.table_rows(), columns=["name", "value", "unit", "source", "used_for"]
+            ),
         }
         if self.comparison is not None:
             out["comparison"] = self.comparison
@@ -111,18 +135,6 @@ def findings_table(findings: list[Finding]) -> pd.DataFrame:
         ],
         columns=["severity", "topic", "t_s", "message"],
     )
-
-
-def piston_area(metadata: dict[str, dict[str, str]], params: StrutParams | None) -> float:
-    """A_piston [m²] from the rig record; the model's value when the run has none."""
-    rig = metadata.get("rig", {})
-    try:
-        value = float(rig.get("piston_area_m2", "nan"))
-    except ValueError:
-        value = math.nan
-    if math.isfinite(value) and value > 0:
-        return value
-    return (params or StrutParams()).piston_area_m2
 
 
 def valve_open_states(
@@ -155,6 +167,15 @@ def valve_open_states(
     )
 
 
+def planned_segments(metadata: dict[str, dict[str, str]]) -> int | None:
+    """The plan's segment count from the run's ``procedure`` record (None when not recorded)."""
+    try:
+        value = int(metadata.get("procedure", {}).get("segments", ""))
+    except ValueError:
+        return None
+    return value if value >= 0 else None
+
+
 def normalise_segments(segments: pd.DataFrame | None) -> pd.DataFrame:
     """Segments with ``nominal_velocity_m_s`` (the record may call it ``velocity_m_s``)."""
     if segments is None:
@@ -174,16 +195,12 @@ def run_findings(
     events: pd.DataFrame | None,
     gaps: pd.DataFrame | None,
     reader_warnings: list[str],
-    metadata: dict[str, dict[str, str]] | None = None,
+    planned_segments: int | None = None,
 ) -> list[Finding]:
-    """What the data itself says about its completeness.
-
-    A channel that is NaN throughout is a warning (a sensor lost), unless the rig record says
-    no such sensor is fitted (``rig.sensors_present``).
-    """
+    """What the data itself says about its completeness: gaps, dropouts, aborts, and how much of
+    the plan ran (``planned_segments``: the procedure record's segment count; a run killed and
+    recovered has segment records only for those that started)."""
     out: list[Finding] = [Finding("warning", "recording", w) for w in reader_warnings]
-    listed = (metadata or {}).get("rig", {}).get("sensors_present")
-    present = set(listed.split(",")) if listed is not None else None
     n = len(samples)
     if gaps is not None and len(gaps):
         lost = int(gaps["missing"].clip(lower=0).sum()) if "missing" in gaps.columns else 0
@@ -206,27 +223,6 @@ def run_findings(
                     float(getattr(r, "t_s", math.nan)),
                 )
             )
-    for name in ("displacement", "force", *PRESSURE_FIELDS):
-        if name not in samples.columns:
-            out.append(Finding("warning", "channel", f"{name}: not recorded"))
-            continue
-        bad = ~np.isfinite(samples[name].to_numpy(dtype=float))
-        k = int(bad.sum())
-        if k == n and n and present is not None and name not in present:
-            out.append(Finding("info", "channel", f"{name}: no sensor fitted on this rig"))
-        elif k == n and n:
-            out.append(Finding("warning", "channel", f"{name}: missing for the whole run (NaN)"))
-        elif k:
-            t = samples["time_s"].to_numpy()
-            out.append(
-                Finding(
-                    "warning",
-                    "channel",
-                    f"{name}: {k} samples NaN ({100.0 * k / n:.3g} %), first at "
-                    f"t = {float(t[np.argmax(bad)]):.3f} s; those samples are left out",
-                    float(t[np.argmax(bad)]),
-                )
-            )
     if "flags" in samples.columns:
         drop = (samples["flags"].to_numpy() & FLAG_DROPOUT) != 0
         if drop.any():
@@ -246,17 +242,72 @@ def run_findings(
                         float(getattr(r, "t_s", math.nan)),
                     )
                 )
-    if len(segments) and "t_end_s" in segments.columns:
+    out += _plan_findings(segments, planned_segments)
+    return out
+
+
+def _plan_findings(segments: pd.DataFrame, planned: int | None) -> list[Finding]:
+    """How much of the plan ran: segments never started, and the one the run ended in."""
+    started = len(segments)
+    unfinished = pd.DataFrame()
+    if started and "t_end_s" in segments.columns:
         unfinished = segments[~np.isfinite(segments["t_end_s"].to_numpy(dtype=float))]
-        if len(unfinished):
-            first = unfinished.iloc[0]
+    never = planned - started if planned is not None and planned > started else 0
+    if not len(unfinished) and not never:
+        return []
+    parts = []
+    if len(unfinished):
+        first = unfinished.iloc[0]
+        parts.append(
+            f"the run ended inside segment {int(first.get('index', -1))} "
+            f"({first.get('label', '')}): {len(unfinished)} segment(s) started and not finished"
+        )
+    else:
+        parts.append("the run ended between segments")
+    if planned is not None:
+        parts.append(
+            f"{never} of {planned} planned segments never ran"
+            + (f" (the last recorded is #{started - 1})" if started else "")
+        )
+    else:
+        parts.append("the run records no planned segment count (procedure record)")
+    return [Finding("warning", "run", "; ".join(parts) + "; the analysis covers what was recorded")]
+
+
+def sensor_findings(samples: pd.DataFrame, present: frozenset[str] | None) -> list[Finding]:
+    """Channels lost or partly missing. A channel NaN throughout is a warning (a sensor lost)
+    unless ``present`` (``rigctl.analysis.constants``) says no sensor is fitted there."""
+    out: list[Finding] = []
+    n = len(samples)
+    for name in ("displacement", "force", *PRESSURE_FIELDS):
+        if name not in samples.columns:
+            out.append(Finding("warning", "channel", f"{name}: not recorded"))
+            continue
+        bad = ~np.isfinite(samples[name].to_numpy(dtype=float))
+        k = int(bad.sum())
+        if present is not None and name not in present:
+            if k < n:
+                out.append(
+                    Finding(
+                        "warning",
+                        "channel",
+                        f"{name}: declared not fitted, yet {n - k} samples hold values; "
+                        "they are not used",
+                    )
+                )
+            else:
+                out.append(Finding("info", "channel", f"{name}: no sensor fitted on this rig"))
+        elif k == n and n:
+            out.append(Finding("warning", "channel", f"{name}: missing for the whole run (NaN)"))
+        elif k:
+            t = samples["time_s"].to_numpy()
             out.append(
                 Finding(
                     "warning",
-                    "run",
-                    f"the run ended inside segment {int(first.get('index', -1))} "
-                    f"({first.get('label', '')}): {len(unfinished)} segment(s) unfinished; "
-                    "the analysis covers what was recorded",
+                    "channel",
+                    f"{name}: {k} samples NaN ({100.0 * k / n:.3g} %), first at "
+                    f"t = {float(t[np.argmax(bad)]):.3f} s; those samples are left out",
+                    float(t[np.argmax(bad)]),
                 )
             )
     return out
@@ -305,24 +356,39 @@ def analyze_samples(
         t_ns = samples["daq_time_ns"].to_numpy()
         samples = samples.assign(time_s=(t_ns - t_ns[0]) * 1e-9)
     seg = normalise_segments(segments)
-    findings = run_findings(samples, seg, events, gaps, reader_warnings or [], metadata)
+    findings = run_findings(
+        samples, seg, events, gaps, reader_warnings or [], planned_segments(metadata)
+    )
     samples, note = valve_open_states(samples, metadata)
     if note is not None:
         findings.append(note)
 
-    say("model parameters")
-    # the nominal parameters serve the extraction too (oil compliance); the model run is optional
-    setup = M.model_setup(metadata, opt.charge_record, opt.charge_source)
-    params = setup.params
-    area = piston_area(metadata, params)
-    rate = nominal_rate_hz(samples["daq_time_ns"].to_numpy(), metadata)
-    samples, f = condition_channels(samples, metadata, rate)
-    findings += f
-    compliance = (
-        params.oil_volume_m3 / params.oil_bulk_modulus_Pa
-        if params.oil_compressibility_enabled
-        else 0.0
+    say("constants")
+    # every constant from the run's records or the rig file named, with its source; refused
+    # (AnalysisError) when a result needs one neither gives
+    consts = resolve_constants(
+        metadata,
+        samples["daq_time_ns"].to_numpy(),
+        rig_file=opt.rig_file,
+        model=opt.model,
+        charge_record=opt.charge_record,
+        charge_source=opt.charge_source,
     )
+    findings += consts.findings
+    findings += [Finding("warning", "constants", text) for text in consts.skipped]
+    findings += sensor_findings(samples, consts.present)
+    params = consts.params
+    area = consts.piston_area_m2
+    rate = consts.rate_hz
+    samples, f = condition_channels(
+        samples,
+        rate,
+        filters={name: (c.cutoff_hz, c.order) for name, c in consts.filters.items()},
+        ranges=consts.ranges,
+    )
+    findings += f
+    # unknown compliance: no correction (consts.skipped says so), the piston velocity stands
+    compliance = consts.oil_compliance_m3_Pa or 0.0
 
     say("velocity")
     kin = kinematics(samples, rate, opt.bandwidth_hz)
@@ -343,7 +409,14 @@ def analyze_samples(
     say("force–velocity points")
     from rigctl.model.friction import friction_force
 
-    fv, f = fv_points(samples, regions, area, lambda v: friction_force(v, params), compliance)
+    friction_model = None
+    if params is not None:
+        known = params
+
+        def friction_model(v: np.ndarray) -> np.ndarray:
+            return friction_force(v, known)
+
+    fv, f = fv_points(samples, regions, area, friction_model, compliance)
     findings += f
     say("blow-off")
     blowoff, f = C.blowoff_table(fv, area)
@@ -353,18 +426,20 @@ def analyze_samples(
     model_run = None
     comparison = None
     model_fv = None
-    if opt.model:
+    if opt.model and params is not None:
         say("reference model")
+        setup = M.ModelSetup(params, consts.params_source, dict(consts.charge.overrides))
         model_run, f = M.run_model(samples, kin.velocity, kin.block, setup, rate)
         findings += f
         findings.append(Finding("info", "model", f"model parameters: {setup.source}"))
+        findings.append(Finding("info", "charge", consts.charge.summary))
         lap("model")
         model_fv = M.model_fv(fv, setup.params)
         comparison = M.comparison_table(samples, seg, fv, model_run, area)
         lap("comparison")
 
     say("spring and loops")
-    iso = _isothermal_curves(params if opt.model else None, findings)
+    iso = _isothermal_curves(params if model_run is not None else None, findings)
     spring, f = C.spring_table(
         samples, regions, area, model_run.spring_force if model_run else None, iso
     )
@@ -372,6 +447,23 @@ def analyze_samples(
     loops, f = C.loop_table(samples, seg, model_run.force if model_run else None)
     findings += f
     lap("spring_loops")
+    consts.table += [
+        Constant(
+            "velocity_bandwidth",
+            opt.bandwidth_hz,
+            "Hz",
+            opt.bandwidth_source,
+            "velocity differentiation (an analysis setting)",
+        ),
+        Constant(
+            "reference_velocities",
+            ", ".join(f"{v:g}" for v in opt.reference_velocities_m_s),
+            "m/s",
+            opt.reference_source,
+            "headline force table (an analysis setting)",
+        ),
+    ]
+    top = headline(fv, spring, consts, opt.reference_velocities_m_s)
     return Analysis(
         path=path,
         samples=samples,
@@ -379,6 +471,9 @@ def analyze_samples(
         metadata=metadata,
         rate_hz=rate,
         piston_area_m2=area,
+        constants=consts,
+        headline=top,
+        plot_currents_A=opt.plot_currents_A,
         kinematics=kin,
         regions=regions,
         fv=fv,

@@ -21,6 +21,7 @@ from rigctl.cli import console, err_console
 from rigctl.errors import AnalysisError
 
 if TYPE_CHECKING:
+    from rigctl.analysis.constants import RigFile
     from rigctl.analysis.pipeline import Analysis
 
 
@@ -41,14 +42,42 @@ def _default_out(run: Path) -> Path:
 _BANDWIDTH_OPTION = "--velocity-bandwidth-hz"
 
 
-def _check_out_dir(out: Path) -> None:
-    """Refuse an ``--out`` that exists and is not a folder, before any work is done."""
-    if out.exists() and not out.is_dir():
+def read_rig_file(path: Path | None) -> RigFile | None:
+    """``--rig FILE`` read as the run would have recorded it (``rigctl.analysis.constants``)."""
+    if path is None:
+        return None
+    import tomllib
+
+    from rigctl.analysis.constants import RigFile
+    from rigctl.rig.config import load_rig
+
+    rig = load_rig(path)
+    model = tomllib.loads(rig.source_text).get("model", {})
+    return RigFile(
+        str(path),
+        rig.metadata(),
+        rig.calibration_metadata(),
+        rig.model,
+        frozenset(model) if isinstance(model, dict) else frozenset(),
+    )
+
+
+def _numbers(text: str | None, option: str, unit: str, scale: float) -> tuple[float, ...] | None:
+    """A comma-separated list of non-negative numbers given to ``option``, times ``scale``."""
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) * scale for v in text.split(",") if v.strip())
+    except ValueError:
+        values = ()
+    if not values or not all(math.isfinite(v) and v >= 0 for v in values):
         raise AnalysisError(
-            "is an existing file, not a folder; give a folder (created when missing)",
-            file=out,
-            field="--out",
+            "must be a comma-separated list of numbers >= 0",
+            field=option,
+            value=text,
+            allowed=f"e.g. 0,0.5,1.5 [{unit}]",
         )
+    return values
 
 
 def _check_bandwidth(bandwidth_hz: float) -> None:
@@ -110,9 +139,37 @@ def _f(value: Any, scale: float = 1.0, digits: int = 1) -> str:
     return "–" if not math.isfinite(value) else f"{value * scale:.{digits}f}"
 
 
-def _summary(an: Analysis) -> None:
-    from rigctl.analysis.findings import iter_rows
+def _frame_table(df: Any, title: str, caption: str | None = None) -> Table:
+    """A rich table of a frame of display strings (``rigctl.analysis.headline``)."""
+    table = Table(title=title, caption=caption, title_justify="left")
+    for col in df.columns:
+        table.add_column(str(col), justify="right")
+    for row in df.itertuples(index=False):
+        table.add_row(*[str(v) for v in row])
+    return table
 
+
+def force_title(fv: Any) -> str:
+    """What the F–V forces are, from how they were measured (``force_source``)."""
+    sources = set(fv["force_source"]) if len(fv) and "force_source" in fv.columns else set()
+    if sources == {"pressure"}:
+        return "pressure drop × piston area"
+    if sources == {"loadcell"}:
+        return "load cell − spring (p_acc × A) − friction; no strut pressure"
+    if sources:
+        return "pressure drop × piston area, load cell where the strut pressure is missing"
+    return "no force"
+
+
+def _summary(an: Analysis) -> None:
+    from rigctl.analysis.headline import (
+        blowoff_rows,
+        damping_pivot,
+        friction_rows,
+        spring_rows,
+    )
+
+    res = an.constants.current_resolution_A
     warnings = an.warnings
     if warnings:
         err_console.print(f"[bold yellow]{len(warnings)} warning(s):[/]")
@@ -120,82 +177,34 @@ def _summary(an: Analysis) -> None:
             err_console.print(f"  [yellow]{w.topic}[/]: {w.message}", highlight=False)
         if len(warnings) > 20:
             err_console.print(f"  ... {len(warnings) - 20} more in findings.csv / report.html")
-    table = Table(title="Force–velocity points (force: pressure drop × piston area)")
-    for col in (
-        "dir.",
-        "current [A]",
-        "acc.",
-        "velocity [mm/s]",
-        "n",
-        "force [N]",
-        "± std [N]",
-        "load cell [N]",
-        "model [N]",
+    pivot = damping_pivot(an.headline, res)
+    if len(pivot):
+        more = ""
+        if len(pivot) > MAX_SUMMARY_ROWS:
+            more = f"; {len(pivot) - MAX_SUMMARY_ROWS} more rows in headline_fv.csv"
+            pivot = pivot.head(MAX_SUMMARY_ROWS)
+        console.print(
+            _frame_table(
+                pivot,
+                f"Damping force at the reference velocities [N] ({force_title(an.fv)})",
+                f"± standard uncertainty ({an.headline.uncertainty_method}); C compression, "
+                f"R rebound; currents as measured{more}",
+            )
+        )
+    else:
+        console.print("no F–V point: no damping table", highlight=False)
+    for df, title in (
+        (blowoff_rows(an.blowoff, res), "Blow-off per CVV current"),
+        (friction_rows(an.friction_summary), "Friction"),
+        (spring_rows(an.headline.spring), "Spring rate at the charge position"),
     ):
-        table.add_column(col, justify="right")
-    fv = an.fv.assign(
-        model=an.model_fv if an.model_fv is not None else math.nan,
-        key_v=an.fv["nominal_velocity_m_s"].fillna(an.fv["velocity_m_s"]).round(4),
-        key_i=an.fv["cvv_current_A"].round(2),
-    )
-    # one row per condition (repeats averaged): an hour-long run has thousands of points
-    grouped = (
-        fv.groupby(["direction", "key_i", "accumulators", "key_v"], sort=True)
-        .agg(
-            velocity=("velocity_m_s", "mean"),
-            n=("velocity_m_s", "size"),
-            force=("force_N", "mean"),
-            std=("force_pressure_std_N", "mean"),
-            loadcell=("force_loadcell_N", "mean"),
-            model=("model", "mean"),
-        )
-        .reset_index()
-    )
-    for r in iter_rows(grouped.head(MAX_SUMMARY_ROWS)):
-        table.add_row(
-            "C" if r.direction == "compression" else "R",
-            f"{r.key_i:.2f}",
-            str(r.accumulators),
-            _f(r.velocity, 1e3),
-            str(r.n),
-            _f(r.force, 1, 0),
-            _f(r.std, 1, 0),
-            _f(r.loadcell, 1, 0),
-            _f(r.model, 1, 0),
-        )
-    if len(grouped) > MAX_SUMMARY_ROWS:
-        table.caption = f"{len(grouped) - MAX_SUMMARY_ROWS} more conditions in fv.csv"
-    console.print(table)
-    small = Table(title="Blow-off, friction")
-    for col in ("quantity", "direction", "current [A]", "acc.", "value [N]", "note"):
-        small.add_column(col, justify="right")
-    for r in iter_rows(an.blowoff):
-        small.add_row(
-            "blow-off",
-            str(r.direction),
-            f"{r.cvv_current_A:.2f}",
-            str(r.accumulators),
-            _f(r.blowoff_force_N, 1, 0),
-            str(r.status),
-        )
-    for r in iter_rows(an.friction_summary):
-        small.add_row(
-            "friction static",
-            str(r.direction),
-            "",
-            "",
-            _f(r.static_N, 1, 1),
-            f"at {_f(r.static_velocity_m_s, 1e3)} mm/s",
-        )
-        small.add_row(
-            "friction dynamic", str(r.direction), "", "", _f(r.dynamic_N, 1, 1), str(r.status)
-        )
-    console.print(small)
+        if len(df):
+            console.print(_frame_table(df, title))
     if an.comparison is not None and len(an.comparison):
-        cmp = Table(title="Model comparison (measured - model)")
+        cmp = Table(title="Model comparison (measured - model)", title_justify="left")
         for col in ("scope", "quantity", "segments", "n", "RMS [N]", "NRMS", "max [N]"):
             cmp.add_column(col, justify="right")
-        for r in iter_rows(an.comparison):
+        for r in an.comparison.itertuples(index=False):
             cmp.add_row(
                 str(r.scope),
                 str(r.quantity),
@@ -213,6 +222,15 @@ def analyze(
     out: Annotated[
         Path | None,
         typer.Option("--out", help="Output folder. Default: next to the run, <run>.analysis/."),
+    ] = None,
+    rig: Annotated[
+        Path | None,
+        typer.Option(
+            "--rig",
+            help="Rig file the run was made on: its piston area, sensors (which are fitted, "
+            "filters, ranges) and [model] replace the run's own records. Needed for a run "
+            "that records none.",
+        ),
     ] = None,
     fmt: Annotated[
         PlotFormat, typer.Option("--format", help="Figure file format (png or svg).")
@@ -234,30 +252,72 @@ def analyze(
         typer.Option("--mat", help="Also write analysis.mat (raw channels + tables, SI units)."),
     ] = False,
     bandwidth: Annotated[
-        float,
+        float | None,
         typer.Option(
             "--velocity-bandwidth-hz",
             help="Bandwidth of the velocity "
             "differentiation [Hz] (default 50: below the 400 Hz LVDT filter).",
         ),
-    ] = 50.0,
+    ] = None,
+    ref_velocities: Annotated[
+        str | None,
+        typer.Option(
+            "--ref-velocities-mm-s",
+            help="Reference velocities of the headline table [mm/s], comma-separated "
+            "(default 50,100,300,500,1000).",
+        ),
+    ] = None,
+    plot_currents: Annotated[
+        str | None,
+        typer.Option(
+            "--plot-currents",
+            help="CVV currents [A] the F–V figure shows, comma-separated (the nearest measured "
+            "level of each). Default: every current. The tables always hold every current.",
+        ),
+    ] = None,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force", help="Replace an analysis of another run that is in the --out folder."
+        ),
+    ] = False,
 ) -> None:
     """Characteristics of a recorded run (F–V, blow-off, friction, spring, loops) vs the model.
 
     Writes CSV tables (SI: m, m/s, N, Pa, A, J), figures and one self-contained report.html, and
-    prints a summary. Warnings (gaps, missing channels, an aborted run, disagreements with the
-    segment markers) are stated, never hidden.
+    prints the headline numbers. Every constant used (piston area, filters, sensor ranges, oil
+    compliance, charge) comes from the run's records or --rig FILE; constants.csv and the
+    report say which. A result whose constant neither gives is refused (exit 2). Warnings
+    (gaps, missing channels, an aborted run, corrections left out) are stated, never hidden.
+
+    The folder is written complete or not at all (a temporary folder renamed when done); an
+    earlier analysis of the same run is replaced, one of another run only with --force.
     """
+    from rigctl.analysis._output import RunIdentity, check_destination, write_folder
+    from rigctl.analysis.conditioning import DEFAULT_VELOCITY_BANDWIDTH_HZ
     from rigctl.analysis.pipeline import AnalysisOptions
     from rigctl.analysis.report import write_analysis
 
     out_dir = out or _default_out(run)
-    _check_out_dir(out_dir)
-    _check_bandwidth(bandwidth)
+    identity = [RunIdentity.of(run)]
+    check_destination(out_dir, identity, "analysis", force=force)
+    if bandwidth is not None:
+        _check_bandwidth(bandwidth)
+    refs = _numbers(ref_velocities, "--ref-velocities-mm-s", "mm/s", 1e-3)
+    currents = _numbers(plot_currents, "--plot-currents", "A", 1.0)
     text, source = _read_charge(charge_record)
     options = AnalysisOptions(
-        bandwidth_hz=bandwidth, model=not no_model, charge_record=text, charge_source=source
+        bandwidth_hz=DEFAULT_VELOCITY_BANDWIDTH_HZ if bandwidth is None else bandwidth,
+        bandwidth_source="rigctl default" if bandwidth is None else "--velocity-bandwidth-hz",
+        model=not no_model,
+        charge_record=text,
+        charge_source=source,
+        rig_file=read_rig_file(rig),
+        plot_currents_A=currents,
     )
+    if refs is not None:
+        options.reference_velocities_m_s = tuple(v for v in refs if v > 0)
+        options.reference_source = "--ref-velocities-mm-s"
     try:
         an = _analyse_with_progress(run, options)
     except AnalysisError as exc:
@@ -268,7 +328,9 @@ def analyze(
         else contextlib.nullcontext()  # a spinner on a pipe only leaves an empty line
     )
     with writing:
-        files = write_analysis(an, out_dir, fmt.value, mat)
+        files = write_folder(
+            out_dir, identity, "analysis", lambda tmp: write_analysis(an, tmp, fmt.value, mat)
+        )
     _summary(an)
     console.print(
         f"wrote {len(files)} files to {out_dir}/ (report: {files['report']})", highlight=False
@@ -286,6 +348,12 @@ def compare(
             "--out", help="Output folder. Default: compare.analysis/ next to the first run."
         ),
     ] = None,
+    rig: Annotated[
+        Path | None,
+        typer.Option(
+            "--rig", help="Rig file for runs that record no rig, calibration or model record."
+        ),
+    ] = None,
     fmt: Annotated[
         PlotFormat, typer.Option("--format", help="Figure file format (png or svg).")
     ] = PlotFormat.png,
@@ -297,13 +365,18 @@ def compare(
             "(slower; the comparison itself does not need it).",
         ),
     ] = False,
+    force: Annotated[
+        bool,
+        typer.Option("--force", help="Replace a comparison of other runs in the --out folder."),
+    ] = False,
 ) -> None:
     """Overlay the characteristics of several runs and tabulate their differences.
 
     Differences are to the first run: F–V force at matching direction, CVV current,
     accumulators and velocity (within 5 %); blow-off force; dynamic friction; spring force per
-    2 mm bin. Forces in N.
+    2 mm bin. Forces in N. The folder is written complete or not at all.
     """
+    from rigctl.analysis._output import RunIdentity, check_destination, write_folder
     from rigctl.analysis.compare_runs import write_compare
     from rigctl.analysis.findings import iter_rows
     from rigctl.analysis.pipeline import AnalysisOptions
@@ -311,13 +384,19 @@ def compare(
     if len(runs) < 2:
         raise AnalysisError("compare needs at least two runs", value=len(runs), allowed=">= 2")
     out_dir = out or runs[0].with_name("compare.analysis")
-    _check_out_dir(out_dir)
-    options = AnalysisOptions(model=model)
+    identity = [RunIdentity.of(r) for r in runs]
+    check_destination(out_dir, identity, "comparison", force=force)
+    options = AnalysisOptions(model=model, rig_file=read_rig_file(rig))
     analyses = [_analyse_with_progress(r, options) for r in runs]
     names = [r.stem for r in runs]
     if len(set(names)) < len(names):
         names = [f"{i}:{n}" for i, n in enumerate(names)]
-    files = write_compare(analyses, names, out_dir, fmt.value)
+    files = write_folder(
+        out_dir,
+        identity,
+        "comparison",
+        lambda tmp: write_compare(analyses, names, tmp, fmt.value),
+    )
     diff = files["compare_fv"]
     import pandas as pd
 
@@ -329,7 +408,7 @@ def compare(
     for c in cols:
         t.add_column(c, justify="right")
     for row in iter_rows(table[cols].head(MAX_SUMMARY_ROWS)):
-        t.add_row(*[f"{v:.4g}" if isinstance(v, float) else str(v) for v in row])
+        t.add_row(*[_cell(v) for v in row])
     if len(table) > MAX_SUMMARY_ROWS:
         t.caption = f"{len(table) - MAX_SUMMARY_ROWS} more rows in {diff.name}"
     console.print(t)
@@ -339,6 +418,16 @@ def compare(
     console.print(
         f"wrote {len(files)} files to {out_dir}/ (report: {files['report']})", highlight=False
     )
+
+
+def _cell(value: Any) -> str:
+    """A table cell: a float to 4 significant digits, never ``-0``."""
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "–"
+        text = f"{value:.4g}"
+        return "0" if float(text) == 0 else text
+    return str(value)
 
 
 def register(app: typer.Typer) -> None:

@@ -8,9 +8,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from rigctl.rig.config import default_rig_path
 from tests.conftest import run_cli
 
 from . import _synth as S
+
+#: the packaged rig file: the synthetic runs' 32 mm piston, and a [model] for the comparison
+PROTOTYPE = default_rig_path()
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +108,9 @@ def test_bad_charge_record_is_a_clear_error(runs, tmp_path):
     _, good, _, _ = runs
     record = tmp_path / "charge.json"
     record.write_text('{"model_overrides": {"acc1_charge_pressure_Pa": -5}}')
-    res = run_cli("analyze", good, "--out", tmp_path / "o", "--charge-record", record)
+    res = run_cli(
+        "analyze", good, "--out", tmp_path / "o", "--rig", PROTOTYPE, "--charge-record", record
+    )
     assert res.returncode != 0
     assert "error:" in res.stderr and "acc1_charge_pressure_Pa" in res.stderr
     assert "Traceback" not in res.stderr

@@ -340,15 +340,9 @@ def test_channels_advanced_by_their_filter_delay_and_clipping_removed():
         }
     )
     samples.loc[50, "p_strut"] = 0.0  # at the sensor's range end: clipped
-    meta = {
-        "calibration": {
-            "p_strut.filter_Hz": "256",
-            "p_strut.filter_order": "2",
-            "p_strut.range_min": "0",
-            "p_strut.range_max": "5e7",
-        }
-    }
-    out, findings = condition_channels(samples, meta, rate)
+    out, findings = condition_channels(
+        samples, rate, filters={"p_strut": (256.0, 2)}, ranges={"p_strut": (0.0, 5e7)}
+    )
     y = out["p_strut"].to_numpy()
     ok = np.isfinite(y)
     np.testing.assert_allclose(y[ok], true[ok], rtol=0, atol=1e-6 * 1e6)

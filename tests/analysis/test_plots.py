@@ -16,6 +16,7 @@ import rigctl.analysis.plots.analysis as P
 import rigctl.analysis.plots.model as PM
 from rigctl.analysis.pipeline import AnalysisOptions, analyze_run
 from rigctl.analysis.plots import _mpl
+from rigctl.model.params import StrutParams
 
 from . import _synth as S
 
@@ -27,7 +28,9 @@ def noisy_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("plots")
     samples, segments = S.make_run([0.01, 0.3], stroke=0.04, noise_f=150.0, current=0.0)
     samples["cvv_current"] = samples["cvv_current"] - 0.002
-    path = S.write_mcap(samples, segments, d / "noisy.mcap")
+    # the run records the model it is compared with (the thesis prototype's parameters)
+    model = {name: repr(value) for name, value, _ in StrutParams().items()}
+    path = S.write_mcap(samples, segments, d / "noisy.mcap", {"model_nominal": model})
     return analyze_run(path, AnalysisOptions(model=True))
 
 

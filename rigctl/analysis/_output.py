@@ -1,0 +1,191 @@
+"""An analysis folder is complete or absent: written into a temporary folder beside it and
+renamed into place when every file is there.
+
+``check_destination`` runs before any work: ``--out`` must be a new folder, an empty one, or
+an earlier analysis of the same run(s) (its manifest ``analysis.json`` says which); an analysis
+of another run is replaced only with ``force``; a folder holding anything else is never touched.
+``write_folder`` then writes into ``.<name>.partial-<pid>`` (same parent, so the final rename
+is atomic on one file system), writes the manifest last, and swaps the folder in. Ctrl-C or an
+error on the way removes the partial folder; a process killed outright leaves only a hidden
+``.partial`` folder, which nothing takes for an analysis (the next write removes it when its
+process is gone).
+
+Output errors are one line each: a folder that cannot be written (read-only, permissions, not a
+folder) is ``AnalysisError`` (exit 2, choose another ``--out``); a full disk or an I/O error is
+``OutputError`` (exit 3).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import errno
+import json
+import os
+import shutil
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rigctl import __version__
+from rigctl.errors import AnalysisError, OutputError
+
+#: the manifest every analysis folder holds, written last
+MANIFEST = "analysis.json"
+PARTIAL = ".partial-"
+_STORAGE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EFBIG}
+
+
+@dataclass(frozen=True)
+class RunIdentity:
+    """What makes two analyses "of the same run": the run file's name and size."""
+
+    name: str
+    size: int
+    path: str
+
+    @classmethod
+    def of(cls, path: Path) -> RunIdentity:
+        try:
+            size = path.stat().st_size
+        except OSError:
+            size = -1
+        return cls(path.name, size, str(path.resolve()))
+
+    def same(self, other: Mapping[str, Any]) -> bool:
+        return (other.get("name"), other.get("size")) == (self.name, self.size) or other.get(
+            "path"
+        ) == self.path
+
+    def record(self) -> dict[str, Any]:
+        return {"name": self.name, "size": self.size, "path": self.path}
+
+
+def output_error(exc: OSError, path: Path, what: str) -> AnalysisError:
+    """One-line error for an ``OSError`` while writing ``path``."""
+    reason = exc.strerror or str(exc)
+    where = Path(exc.filename) if getattr(exc, "filename", None) else path
+    if exc.errno in _STORAGE_ERRNOS:
+        return OutputError(f"cannot write {what}: {reason}; nothing was kept", file=where)
+    return AnalysisError(
+        f"cannot write {what}: {reason}; give another --out (nothing was written)", file=where
+    )
+
+
+def _manifest(folder: Path) -> dict[str, Any] | None:
+    try:
+        data = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def check_destination(
+    out_dir: Path, runs: Sequence[RunIdentity], kind: str, *, force: bool
+) -> None:
+    """Refuse an ``--out`` that may not be (over)written, before any work (module docstring)."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise AnalysisError(
+            "is an existing file, not a folder; give a folder (created when missing)",
+            file=out_dir,
+            field="--out",
+        )
+    if not out_dir.is_dir():
+        return
+    try:
+        entries = [p for p in out_dir.iterdir()]
+    except OSError as exc:
+        raise output_error(exc, out_dir, "the output folder") from None
+    if not entries:
+        return
+    manifest = _manifest(out_dir)
+    if manifest is None:
+        raise AnalysisError(
+            f"holds {len(entries)} file(s) and no {MANIFEST}: not a folder rigctl wrote; "
+            "give a new or empty folder (nothing in it is replaced)",
+            file=out_dir,
+            field="--out",
+        )
+    theirs = [r for r in manifest.get("runs", []) if isinstance(r, dict)]
+    same = (
+        manifest.get("kind") == kind
+        and len(theirs) == len(runs)
+        and all(mine.same(r) for mine, r in zip(runs, theirs, strict=True))
+    )
+    if not same and not force:
+        names = ", ".join(str(r.get("name", "?")) for r in theirs) or "unknown runs"
+        raise AnalysisError(
+            f"holds the {manifest.get('kind', 'analysis')} of {names}: not replaced; "
+            "give another --out, or --force to replace it",
+            file=out_dir,
+            field="--out",
+        )
+
+
+def _remove_stale(parent: Path, name: str) -> None:
+    """Partial folders of ``name`` whose writing process is gone."""
+    for p in parent.glob(f".{name}{PARTIAL}*"):
+        pid = p.name.rsplit("-", 1)[-1]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
+
+
+def write_folder(
+    out_dir: Path,
+    runs: Sequence[RunIdentity],
+    kind: str,
+    write: Callable[[Path], dict[str, Path]],
+) -> dict[str, Path]:
+    """``write(tmp)`` into a temporary folder, then that folder renamed to ``out_dir``.
+
+    Returns ``write``'s name -> path map, the paths inside ``out_dir``. ``check_destination``
+    must have passed.
+    """
+    parent = out_dir.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(exc, parent, "the output folder") from None
+    _remove_stale(parent, out_dir.name)
+    tmp = parent / f".{out_dir.name}{PARTIAL}{os.getpid()}"
+    old = parent / f".{out_dir.name}.replaced-{os.getpid()}"
+    try:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir()
+        files = write(tmp)
+        manifest = {
+            "kind": kind,
+            "complete": True,
+            "rigctl": __version__,
+            "written_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "runs": [r.record() for r in runs],
+            "files": sorted(p.name for p in files.values()),
+        }
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+        if out_dir.exists():
+            out_dir.rename(old)
+        tmp.rename(out_dir)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old.exists() and not out_dir.exists():
+            old.rename(out_dir)  # the earlier analysis stays as it was
+        raise output_error(exc, out_dir, "the analysis") from None
+    except BaseException:
+        # Ctrl-C, an analysis error while drawing: nothing half-written stays behind
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old.exists() and not out_dir.exists():
+            old.rename(out_dir)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+    return {k: out_dir / p.relative_to(tmp) for k, p in files.items()}

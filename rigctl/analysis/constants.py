@@ -1,0 +1,537 @@
+"""Where every physical constant of an analysis comes from: the run's metadata, the rig file the
+user names (``rigctl analyze --rig FILE``) or the gas-charge record, and nothing else.
+
+``resolve_constants`` reads them once, before any work, into ``Constants``: the values the
+extraction is given as explicit arguments, and ``Constants.table`` (name, value, unit, source,
+what it is used for), which the report and ``constants.csv`` show. Nothing falls back to the
+thesis prototype in silence:
+
+* a constant a result cannot do without (the piston area for every force; the strut's
+  parameters for the reference model) that neither source gives is an ``AnalysisError``
+  (exit 2) naming it and how to give it;
+* a correction that can be left out (the filter-delay alignment of the channels, the
+  oil-compliance correction of the valve-flow velocity, flagging readings at a sensor's range
+  end, the friction look-up removed from the load-cell force) is left out when its constants
+  are unknown, and ``Constants.skipped`` says so for the report's headline.
+
+Precedence: the rig file the user names wins over the run's records (an explicit choice, like
+``--charge-record`` over the run's own charge record); where both give a value and they differ,
+a finding says so. A rig file's ``[model]`` table that leaves a parameter out means the thesis
+prototype value (``rigctl/data/prototype.toml``); the source column says that too.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rigctl.analysis.findings import Finding
+from rigctl.errors import AnalysisError, RigctlError
+from rigctl.model.params import StrutParams
+
+#: the sensor channels, in the order the rig file and the calibration record list them
+SENSOR_CHANNELS = (
+    "displacement",
+    "force",
+    "p_strut",
+    "p_acc1_oil",
+    "p_acc1_gas",
+    "p_acc2_oil",
+    "p_acc2_gas",
+)
+#: metadata records holding the strut's nominal parameters, in order of preference
+MODEL_RECORDS = ("model", "model_nominal")
+#: the StrutParams a gas-charge record may set (``checklist.Values.model_overrides``)
+CHARGE_PARAMS = (
+    "acc1_charge_pressure_Pa",
+    "acc1_gas_volume_m3",
+    "acc2_charge_pressure_Pa",
+    "acc2_gas_volume_m3",
+    "charge_temperature_K",
+)
+#: the friction look-up's parameters (fig. 4.11), removed from the load-cell force
+FRICTION_PARAMS = (
+    "friction_enabled",
+    "friction_static_compression_N",
+    "friction_static_rebound_N",
+    "friction_dynamic_compression_N",
+    "friction_dynamic_rebound_N",
+    "friction_peak_velocity_m_s",
+    "friction_decay_velocity_m_s",
+)
+#: the bench protocol carries the CVV current in steps of 1 mA (``rigctl/data/rig.dbc``,
+#: CvvCurrent signals): the resolution currents are printed to when a run records none
+PROTOCOL_CURRENT_RESOLUTION_A = 1e-3
+PROTOCOL_CURRENT_SOURCE = "bench protocol (rig.dbc: CvvCurrent in 1 mA steps)"
+
+RIG_HINT = "give the rig file the run was made on: rigctl analyze RUN --rig FILE"
+
+
+@dataclass(frozen=True)
+class Constant:
+    """One row of the provenance table."""
+
+    name: str
+    value: Any
+    unit: str
+    source: str
+    used_for: str
+
+
+@dataclass(frozen=True)
+class RigFile:
+    """What ``--rig FILE`` gives, in the form a run records it (``RigConfig.metadata()``,
+    ``RigConfig.calibration_metadata()``) plus the nominal model and which of its parameters
+    the file's ``[model]`` table sets."""
+
+    path: str
+    rig: Mapping[str, str]
+    calibration: Mapping[str, str]
+    model: StrutParams
+    model_keys: frozenset[str] = frozenset()
+
+    @property
+    def source(self) -> str:
+        return f"--rig {self.path}"
+
+    def model_source(self, name: str) -> str:
+        if name in self.model_keys:
+            return f"{self.source} [model]"
+        return f"{self.source} (thesis prototype value: its [model] does not set it)"
+
+
+@dataclass(frozen=True)
+class ChannelFilter:
+    """A sensor's analogue low-pass, as recorded: Butterworth cut-off [Hz] and order."""
+
+    cutoff_hz: float
+    order: int
+
+
+@dataclass
+class ChargeUse:
+    """Which gas-charge values the model uses, and from where."""
+
+    #: the record's source ("run metadata 'gas_charge'", a path), None without a record
+    source: str | None
+    #: the record's status ("complete", "incomplete", "" when it has none)
+    status: str
+    #: the StrutParams overrides taken from the record
+    overrides: dict[str, float]
+    #: what the report says about it, in one sentence
+    summary: str
+
+
+@dataclass
+class Constants:
+    """The resolved constants (SI) and where each came from."""
+
+    piston_area_m2: float
+    rate_hz: float
+    #: per channel, its filter; only when every fitted channel's filter is known (else empty)
+    filters: dict[str, ChannelFilter]
+    #: per channel, its range (low, high) [SI]; channels without a recorded range are absent
+    ranges: dict[str, tuple[float, float]]
+    #: the channels with a sensor fitted; None when neither source says
+    present: frozenset[str] | None
+    #: the strut's parameters (nominal, with the charge record applied); None when unknown
+    params: StrutParams | None
+    params_source: str
+    #: V_oil/β [m³/Pa] for the valve-flow velocity; None when unknown (correction skipped)
+    oil_compliance_m3_Pa: float | None
+    current_resolution_A: float
+    charge: ChargeUse
+    table: list[Constant] = field(default_factory=list)
+    #: corrections left out for want of a constant, in words (the report's headline)
+    skipped: list[str] = field(default_factory=list)
+    findings: list[Finding] = field(default_factory=list)
+
+    def table_rows(self) -> list[dict[str, Any]]:
+        return [
+            {
+                "name": c.name,
+                "value": c.value,
+                "unit": c.unit,
+                "source": c.source,
+                "used_for": c.used_for,
+            }
+            for c in self.table
+        ]
+
+
+def _float(record: Mapping[str, str] | None, key: str) -> float:
+    if not record or key not in record:
+        return math.nan
+    try:
+        return float(record[key])
+    except ValueError:
+        return math.nan
+
+
+def _parse(value: str) -> Any:
+    text = value.strip()
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def model_from_record(record: Mapping[str, str]) -> tuple[StrutParams, list[str]]:
+    """StrutParams from a metadata record of ``name -> str(value)``, and the parameters the
+    record lacks (a run written before they existed; they keep the package's thesis value, and
+    their source says so). Unknown keys are ignored (a record may carry descriptive entries)."""
+    specs = StrutParams.specs()
+    missing = [name for name in specs if name not in record]
+    try:
+        params = StrutParams().replace({k: _parse(v) for k, v in record.items() if k in specs})
+    except RigctlError as exc:
+        raise AnalysisError(
+            f"the run's model record is invalid: {exc.message}",
+            field=exc.field,
+            value=exc.value,
+            allowed=exc.allowed,
+        ) from None
+    return params, missing
+
+
+def _charge(
+    metadata: Mapping[str, Mapping[str, str]], text: str | None, where: str
+) -> tuple[str | None, str, dict[str, Any]]:
+    """(source, text, parsed JSON) of the charge record: the one given, else the run's own."""
+    if text is None and "json" in metadata.get("gas_charge", {}):
+        text, where = metadata["gas_charge"]["json"], "run metadata 'gas_charge'"
+    if text is None:
+        return None, "", {}
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise AnalysisError(
+            f"gas-charge record is not valid JSON: {exc.msg}", file=where, line=exc.lineno
+        ) from None
+    if not isinstance(data, dict) or not isinstance(data.get("model_overrides"), dict):
+        raise AnalysisError(
+            "gas-charge record has no model_overrides table",
+            file=where,
+            field="model_overrides",
+            hint="write it with `rigctl checklist gas-charge`",
+        )
+    return where, text, data
+
+
+def resolve_constants(
+    metadata: Mapping[str, Mapping[str, str]],
+    time_ns: np.ndarray,
+    *,
+    rig_file: RigFile | None = None,
+    model: bool = True,
+    charge_record: str | None = None,
+    charge_source: str = "",
+) -> Constants:
+    """Every constant of the analysis, with its source (module docstring).
+
+    ``time_ns``: the samples' DAQ times, for the rate of a run that records none.
+    ``model``: the reference model is wanted (its parameters are then required).
+    ``AnalysisError`` (exit 2) for a required constant that no source gives.
+    """
+    table: list[Constant] = []
+    skipped: list[str] = []
+    findings: list[Finding] = []
+    run_rig = metadata.get("rig", {})
+    run_cal = metadata.get("calibration", {})
+
+    def row(name: str, value: Any, unit: str, source: str, used_for: str) -> None:
+        table.append(Constant(name, value, unit, source, used_for))
+
+    def disagree(name: str, run_value: Any, used: Any, unit: str) -> None:
+        if rig_file is None:
+            return
+        findings.append(
+            Finding(
+                "warning",
+                "constants",
+                f"{name}: the run records {run_value:g} {unit}, {rig_file.source} gives "
+                f"{used:g} {unit}; the rig file's value is used",
+            )
+        )
+
+    # --- the strut's parameters (the model, oil compliance, friction look-up) ------------------
+    record_name = next((n for n in MODEL_RECORDS if metadata.get(n)), None)
+    params: StrutParams | None = None
+    param_source: dict[str, str] = {}
+    if rig_file is not None:
+        params = rig_file.model
+        param_source = {name: rig_file.model_source(name) for name in StrutParams.specs()}
+        params_source = f"{rig_file.source} [model]"
+    elif record_name is not None:
+        params, lacking = model_from_record(metadata[record_name])
+        where = f"run metadata '{record_name}'"
+        param_source = dict.fromkeys(StrutParams.specs(), where)
+        for name in lacking:
+            param_source[name] = f"thesis prototype value (not in the run's '{record_name}')"
+        if lacking:
+            findings.append(
+                Finding(
+                    "info",
+                    "constants",
+                    f"the run's '{record_name}' record lacks {', '.join(lacking)}: "
+                    "the thesis prototype values are used",
+                )
+            )
+        params_source = where
+    else:
+        params_source = "none: the run has no model record and no --rig FILE was given"
+    if model and params is None:
+        raise AnalysisError(
+            "the reference model needs the strut's parameters: the run has no model record "
+            "(metadata 'model_nominal')",
+            field="model_nominal",
+            hint="give them with --rig FILE (its [model] table), or leave the comparison out "
+            "with --no-model",
+        )
+
+    # --- piston area: every force from a pressure -----------------------------------------
+    area_run = _float(run_rig, "piston_area_m2")
+    if rig_file is not None:
+        area = _float(rig_file.rig, "piston_area_m2")
+        area_source = rig_file.model_source("piston_diameter_m")
+        if math.isfinite(area_run) and not math.isclose(area_run, area, rel_tol=1e-6):
+            disagree("piston area", area_run * 1e6, area * 1e6, "mm²")
+    elif math.isfinite(area_run) and area_run > 0:
+        area, area_source = area_run, "run metadata 'rig'"
+    elif params is not None and record_name is not None:
+        area = params.piston_area_m2
+        area_source = f"run metadata '{record_name}' (piston_diameter_m)"
+    else:
+        raise AnalysisError(
+            "the piston area is not known: the run has no 'rig' record with piston_area_m2 and "
+            "no model record; every force from a pressure needs it",
+            field="piston_area_m2",
+            hint=RIG_HINT,
+        )
+    row("piston_area", area, "m2", area_source, "every force from a pressure (eq. 3.2)")
+
+    # --- DAQ rate ---------------------------------------------------------------------------
+    rate_rig = _float(rig_file.rig, "daq_rate_Hz") if rig_file is not None else math.nan
+    rate_run = _float(run_rig, "daq_rate_Hz")
+    if math.isfinite(rate_rig) and rate_rig > 0:
+        rate, rate_source = rate_rig, rig_file.source if rig_file else ""
+        if math.isfinite(rate_run) and not math.isclose(rate_run, rate_rig):
+            disagree("DAQ rate", rate_run, rate_rig, "Hz")
+    elif math.isfinite(rate_run) and rate_run > 0:
+        rate, rate_source = rate_run, "run metadata 'rig'"
+    else:
+        if time_ns.size < 2:
+            raise AnalysisError("too few samples to find the DAQ rate", value=int(time_ns.size))
+        step = float(np.median(np.diff(time_ns)))
+        if step <= 0:
+            raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
+        rate, rate_source = 1e9 / step, "median step of the samples' DAQ times"
+    row("daq_rate", rate, "Hz", rate_source, "velocity, contiguity, filter delays")
+
+    # --- sensors: which are fitted, their filters and ranges -------------------------------
+    cal = dict(rig_file.calibration) if rig_file is not None else dict(run_cal)
+    cal_source = (
+        f"{rig_file.source} [sensors]" if rig_file is not None else "run metadata 'calibration'"
+    )
+    present = _present(cal, rig_file.rig if rig_file is not None else run_rig)
+    if present is None:
+        row(
+            "sensors_fitted",
+            "unknown",
+            "",
+            "none: the run has no rig or calibration record",
+            "a channel that reads NaN throughout is reported as lost",
+        )
+    else:
+        row(
+            "sensors_fitted",
+            ", ".join(c for c in SENSOR_CHANNELS if c in present) or "none",
+            "",
+            cal_source if cal else "run metadata 'rig' (sensors_present)",
+            "which channels exist (an absent one is not a lost one)",
+        )
+    fitted = [c for c in SENSOR_CHANNELS if present is None or c in present]
+    filters: dict[str, ChannelFilter] = {}
+    unknown_filter: list[str] = []
+    for name in fitted:
+        fc, order = _float(cal, f"{name}.filter_Hz"), _float(cal, f"{name}.filter_order")
+        if math.isfinite(fc) and fc > 0 and math.isfinite(order) and order >= 1:
+            filters[name] = ChannelFilter(fc, int(order))
+            row(f"{name}.filter_cutoff", fc, "Hz", cal_source, "filter-delay alignment")
+            row(f"{name}.filter_order", int(order), "", cal_source, "filter-delay alignment")
+        else:
+            unknown_filter.append(name)
+    if unknown_filter:
+        # aligning some channels and not others skews them against each other: all or none
+        filters = {}
+        what = (
+            "the run has no calibration record"
+            if not cal
+            else f"no filter recorded for {', '.join(unknown_filter)}"
+        )
+        skipped.append(
+            f"channel filter delays not compensated: {what} ({RIG_HINT}); the pressures then "
+            "lag the load cell by a fraction of a millisecond, which reads as friction at high "
+            "velocity"
+        )
+    ranges: dict[str, tuple[float, float]] = {}
+    unknown_range: list[str] = []
+    for name in fitted:
+        lo, hi = _float(cal, f"{name}.range_min"), _float(cal, f"{name}.range_max")
+        if math.isfinite(lo) and math.isfinite(hi) and hi > lo:
+            ranges[name] = (lo, hi)
+            row(f"{name}.range", f"[{lo:g}, {hi:g}]", _unit(name), cal_source, "clipped readings")
+        else:
+            unknown_range.append(name)
+    if unknown_range:
+        skipped.append(
+            "readings at the end of a sensor's range not flagged for "
+            f"{', '.join(unknown_range)}: no range recorded ({RIG_HINT})"
+        )
+
+    # --- charge record ---------------------------------------------------------------------
+    charge_where, _text, data = _charge(metadata, charge_record, charge_source)
+    charge = ChargeUse(None, "", {}, "no gas-charge record: the model uses the nominal charge")
+    if charge_where is not None:
+        status = str(data.get("status", ""))
+        overrides = {k: v for k, v in data["model_overrides"].items()}
+        if params is not None and overrides:
+            try:
+                params = params.replace(overrides, file=charge_where)
+            except RigctlError as exc:
+                raise AnalysisError(
+                    f"gas-charge override rejected: {exc.message}",
+                    file=charge_where,
+                    field=exc.field,
+                    value=exc.value,
+                    allowed=exc.allowed,
+                ) from None
+        for name in overrides:
+            state = f" ({status})" if status else ""
+            param_source[name] = f"charge record {charge_where}{state}"
+        charge = ChargeUse(charge_where, status, {k: float(v) for k, v in overrides.items()}, "")
+        charge.summary = _charge_summary(charge, data)
+        if status != "complete":
+            findings.append(Finding("warning", "charge", charge.summary))
+        if overrides:
+            params_source += f", charge values from {charge_where}"
+    if params is not None:
+        for name in CHARGE_PARAMS:
+            spec = StrutParams.specs()[name]
+            row(name, getattr(params, name), spec.unit, param_source[name], "reference model")
+
+    # --- oil compliance and the friction look-up -------------------------------------------
+    compliance: float | None = None
+    if params is not None:
+        if params.oil_compressibility_enabled:
+            compliance = params.oil_volume_m3 / params.oil_bulk_modulus_Pa
+            for name in ("oil_volume_m3", "oil_bulk_modulus_Pa"):
+                spec = StrutParams.specs()[name]
+                row(name, getattr(params, name), spec.unit, param_source[name], "valve velocity")
+        else:
+            compliance = 0.0
+            row(
+                "oil_compressibility_enabled",
+                False,
+                "",
+                param_source["oil_compressibility_enabled"],
+                "valve velocity = piston velocity",
+            )
+        for name in FRICTION_PARAMS:
+            spec = StrutParams.specs()[name]
+            row(
+                name,
+                getattr(params, name),
+                spec.unit,
+                param_source[name],
+                "friction look-up removed from the load-cell force",
+            )
+    else:
+        skipped.append(
+            "F–V velocity is the piston velocity, not the valve-flow velocity: the oil "
+            f"compliance (oil volume and bulk modulus) is unknown ({RIG_HINT})"
+        )
+        skipped.append(
+            "the load-cell force estimate keeps the friction: no friction look-up is known "
+            f"({RIG_HINT})"
+        )
+
+    # --- CVV current resolution (how currents are printed) ---------------------------------
+    res = _float(run_rig, "cvv_current_resolution_A")
+    if rig_file is not None and math.isfinite(_float(rig_file.rig, "cvv_current_resolution_A")):
+        res, res_source = _float(rig_file.rig, "cvv_current_resolution_A"), rig_file.source
+    elif math.isfinite(res) and res > 0:
+        res_source = "run metadata 'rig'"
+    else:
+        res, res_source = PROTOCOL_CURRENT_RESOLUTION_A, PROTOCOL_CURRENT_SOURCE
+    row("cvv_current_resolution", res, "A", res_source, "currents as printed")
+
+    return Constants(
+        piston_area_m2=area,
+        rate_hz=rate,
+        filters=filters,
+        ranges=ranges,
+        present=present,
+        params=params,
+        params_source=params_source,
+        oil_compliance_m3_Pa=compliance,
+        current_resolution_A=res,
+        charge=charge,
+        table=table,
+        skipped=skipped,
+        findings=findings,
+    )
+
+
+def _unit(channel: str) -> str:
+    return {"displacement": "m", "force": "N"}.get(channel, "Pa")
+
+
+def _present(cal: Mapping[str, str], rig: Mapping[str, str]) -> frozenset[str] | None:
+    """The fitted channels: from the calibration record's ``<name>.present``, else the rig
+    record's ``sensors_present``; None when neither says."""
+    flags = {c: cal.get(f"{c}.present") for c in SENSOR_CHANNELS}
+    if all(v is not None for v in flags.values()):
+        return frozenset(c for c, v in flags.items() if str(v).lower() == "true")
+    listed = rig.get("sensors_present")
+    if listed is not None:
+        return frozenset(s for s in listed.split(",") if s)
+    return None
+
+
+def _charge_summary(charge: ChargeUse, data: Mapping[str, Any]) -> str:
+    """One sentence: which charge values the model uses and why (the record's status)."""
+    values = _values_text(charge.overrides.items())
+    if charge.status == "complete":
+        head = f"gas-charge record {charge.source} (complete)"
+    else:
+        step = data.get("first_unfinished_step")
+        head = f"gas-charge record {charge.source} is {charge.status or 'without a status'}" + (
+            f" (next step: {step})" if step else ""
+        )
+    if not charge.overrides:
+        return f"{head}: it holds no charge values; the model uses the nominal charge"
+    rest = [n for n in CHARGE_PARAMS if n not in charge.overrides]
+    tail = f"; nominal for {', '.join(rest)}" if rest else ""
+    return f"{head}: the model uses {values}{tail}"
+
+
+def _values_text(items: Iterable[tuple[str, float]]) -> str:
+    out = []
+    for name, value in items:
+        if name.endswith("_Pa"):
+            out.append(f"{name} = {value / 1e6:.4g} MPa")
+        elif name.endswith("_m3"):
+            out.append(f"{name} = {value * 1e3:.4g} l")
+        elif name.endswith("_K"):
+            out.append(f"{name} = {value:.5g} K")
+        else:
+            out.append(f"{name} = {value:g}")
+    return ", ".join(out)

@@ -1,0 +1,441 @@
+"""The numbers an engineer reads first: the headline tables of the terminal summary and of the top
+of the report, each value with its uncertainty, the count behind it and a status.
+
+* **F–V at reference velocities**, per CVV current level, accumulator selection and direction:
+  the force at each reference velocity, interpolated linearly between the two measured
+  conditions that bracket it (a condition within ``REF_MATCH_REL`` of it is taken as it is;
+  nothing is extrapolated), and the damping coefficient c = F/v there [N·s/m].
+  Uncertainty: the points' standard errors carried through the interpolation,
+  u = √(w₁²u₁² + w₂²u₂²).
+* **Blow-off** per current: force and velocity of the knee, with the interval the blow-off
+  table gives.
+* **Friction** static and dynamic per direction.
+* **Spring rate** [N/mm] per accumulator selection: the slope at the charge position (x = 0)
+  of a quadratic fitted to the spring table's bins within ``SPRING_RATE_HALF_SPAN_M`` of it,
+  one intercept per direction (the friction and the gas hysteresis shift compression and
+  rebound apart, not the slope); uncertainty from the fit's covariance scaled by its residual.
+
+A value is "ok" only when it rests on measured points on both sides (or one within
+``REF_MATCH_REL``), every point it uses is itself "ok" (where the extraction says), and its
+uncertainty is within ``OK_REL`` of it or ``OK_ABS_N``. Currents are the measured levels,
+printed to the driver's resolution (``Constants.current_resolution_A``).
+
+The points' own uncertainty is the extraction's standard error when it gives one
+(``force_se_N``); otherwise the within-region standard deviation over √n_eff, with n_eff the
+number of independent samples the force channel's low-pass allows in the region
+(duration · 2 · f_c; all samples when no filter is known), and the table says which.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from rigctl.analysis.constants import Constants
+from rigctl.analysis.findings import iter_rows
+
+#: a measured condition within this fraction of a reference velocity is taken as it is
+REF_MATCH_REL = 0.03
+#: "ok" needs the uncertainty within this fraction of the value ...
+OK_REL = 0.02
+#: ... or within this many N (the issue's accuracy bar: max(2 %, 20 N))
+OK_ABS_N = 20.0
+#: half-width of the displacement window of the spring-rate fit [m]
+SPRING_RATE_HALF_SPAN_M = 10e-3
+#: the spring-rate fit needs at least this many bins
+SPRING_MIN_BINS = 5
+#: two current readings closer than this many resolution steps are one level ...
+LEVEL_GAP_STEPS = 5
+#: ... and never closer than this [A]
+LEVEL_GAP_MIN_A = 5e-3
+
+HEADLINE_FV_COLUMNS = [
+    "direction",
+    "cvv_current_A",
+    "accumulators",
+    "reference_velocity_m_s",
+    "force_N",
+    "force_u_N",
+    "damping_Ns_m",
+    "damping_u_Ns_m",
+    "n_points",
+    "n_samples",
+    "status",
+]
+SPRING_RATE_COLUMNS = [
+    "accumulators",
+    "rate_N_mm",
+    "rate_u_N_mm",
+    "at_displacement_m",
+    "n_bins",
+    "n_samples",
+    "status",
+]
+
+
+@dataclass
+class Headline:
+    fv: pd.DataFrame
+    spring: pd.DataFrame
+    #: how the points' uncertainty was obtained, in words
+    uncertainty_method: str
+    reference_velocities_m_s: tuple[float, ...]
+    notes: list[str] = field(default_factory=list)
+
+
+def amps(current_A: float, resolution_A: float) -> str:
+    """A current rounded to ``resolution_A``, never ``-0``: ``0.600``, ``0.000``."""
+    if not math.isfinite(current_A):
+        return "–"
+    digits = max(0, -math.floor(math.log10(resolution_A) + 1e-9)) if resolution_A > 0 else 3
+    value = round(round(current_A / resolution_A) * resolution_A, digits) + 0.0
+    return f"{value:.{digits}f}"
+
+
+def current_levels(currents: np.ndarray, resolution_A: float) -> np.ndarray:
+    """Each reading's level: the mean of its cluster (readings sorted, split where neighbours
+    are more than ``LEVEL_GAP_STEPS`` resolution steps apart), rounded to the resolution."""
+    c = np.asarray(currents, dtype=float)
+    out = np.full(c.shape, np.nan)
+    ok = np.isfinite(c)
+    if not ok.any():
+        return out
+    order = np.argsort(c[ok])
+    values = c[ok][order]
+    gap = max(LEVEL_GAP_STEPS * resolution_A, LEVEL_GAP_MIN_A)
+    cluster = np.concatenate([[0], np.cumsum(np.diff(values) > gap)])
+    means = np.bincount(cluster, weights=values) / np.bincount(cluster)
+    level = np.round(means[cluster] / resolution_A) * resolution_A + 0.0
+    placed = np.empty_like(values)
+    placed[order] = level
+    out[ok] = placed
+    return out
+
+
+def _point_uncertainty(fv: pd.DataFrame, consts: Constants) -> tuple[np.ndarray, str]:
+    if "force_se_N" in fv.columns:
+        return fv["force_se_N"].to_numpy(dtype=float), "the extraction's standard error"
+    std = fv["force_pressure_std_N"].to_numpy(dtype=float)
+    if "force_source" in fv.columns:
+        lc = (fv["force_source"] == "loadcell").to_numpy()
+        std = np.where(lc, fv["force_loadcell_std_N"].to_numpy(dtype=float), std)
+    n = fv["n_samples"].to_numpy(dtype=float)
+    duration = (fv["t_end_s"] - fv["t_start_s"]).to_numpy(dtype=float)
+    cutoffs = [f.cutoff_hz for f in consts.filters.values()]
+    if cutoffs:
+        fc = min(cutoffs)
+        n_eff = np.clip(duration * 2.0 * fc, 1.0, n)
+        how = (
+            f"within-region std / √n_eff, n_eff = duration · 2 · {fc:g} Hz (the slowest "
+            "channel filter)"
+        )
+    else:
+        n_eff = np.maximum(n, 1.0)
+        how = "within-region std / √n (no filter known: samples taken as independent)"
+    return std / np.sqrt(n_eff), how
+
+
+def _ok_points(fv: pd.DataFrame) -> np.ndarray:
+    if "status" in fv.columns:
+        return (fv["status"].astype(str) == "ok").to_numpy()
+    ok = np.isfinite(fv["force_N"].to_numpy(dtype=float))
+    if "agrees_with_segment" in fv.columns:
+        ok &= fv["agrees_with_segment"].to_numpy(dtype=bool)
+    return ok
+
+
+def _conditions(g: pd.DataFrame) -> pd.DataFrame:
+    """One row per measured velocity of a group (repeats combined): |v|, |F|, u, n, ok."""
+    key = g["nominal_velocity_m_s"].where(np.isfinite(g["nominal_velocity_m_s"]), g["v"])
+    g = g.assign(key=np.abs(key).round(4))
+    rows = []
+    for _, c in g.groupby("key"):
+        u = c["u"].to_numpy()
+        k = len(c)
+        # repeats: their mean; its uncertainty the larger of the propagated and the scatter's
+        prop = math.sqrt(float(np.sum(u**2))) / k
+        scatter = float(np.std(c["f"], ddof=1)) / math.sqrt(k) if k > 1 else 0.0
+        rows.append(
+            {
+                "v": float(np.mean(c["v"])),
+                "f": float(np.mean(c["f"])),
+                "u": max(prop, scatter),
+                "n": int(c["n_samples"].sum()),
+                "k": k,
+                "ok": bool(c["ok"].all()),
+            }
+        )
+    return pd.DataFrame(rows).sort_values("v").reset_index(drop=True)
+
+
+def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, int, int, bool, str]:
+    """(F, u, points, samples, ok, status) at |v| = v_ref from the group's conditions."""
+    v = cond["v"].to_numpy()
+    near = np.abs(v - v_ref) <= REF_MATCH_REL * v_ref
+    if near.any():
+        j = int(np.argmin(np.abs(v - v_ref)))
+        r = cond.iloc[j]
+        return float(r.f), float(r.u), int(r.k), int(r.n), bool(r.ok), ""
+    lo = np.nonzero(v < v_ref)[0]
+    hi = np.nonzero(v > v_ref)[0]
+    if not len(lo) or not len(hi):
+        return math.nan, math.nan, 0, 0, False, "outside the measured range"
+    a, b = cond.iloc[lo[-1]], cond.iloc[hi[0]]
+    w = (v_ref - a.v) / (b.v - a.v)
+    f = (1 - w) * a.f + w * b.f
+    u = math.hypot((1 - w) * a.u, w * b.u)
+    return f, u, int(a.k + b.k), int(a.n + b.n), bool(a.ok and b.ok), "interpolated"
+
+
+def _status(f: float, u: float, ok: bool, how: str) -> str:
+    if not math.isfinite(f):
+        return how or "not measured"
+    if not ok:
+        return "point not ok"
+    if not (math.isfinite(u) and u <= max(OK_REL * abs(f), OK_ABS_N)):
+        return "uncertain"
+    return "ok"
+
+
+def fv_headline(
+    fv: pd.DataFrame, consts: Constants, references: Sequence[float]
+) -> tuple[pd.DataFrame, str]:
+    """Force and damping coefficient at each reference velocity (module docstring)."""
+    if not len(fv):
+        return pd.DataFrame(columns=HEADLINE_FV_COLUMNS), ""
+    u, how = _point_uncertainty(fv, consts)
+    from rigctl.analysis.characteristics import valve_velocity
+
+    pts = fv.assign(
+        v=np.abs(valve_velocity(fv)),
+        f=np.abs(fv["force_N"].to_numpy(dtype=float)),
+        u=u,
+        ok=_ok_points(fv),
+        level=current_levels(fv["cvv_current_A"].to_numpy(), consts.current_resolution_A),
+    )
+    pts = pts[np.isfinite(pts["f"]) & np.isfinite(pts["v"])]
+    rows = []
+    for (direction, level, accs), g in pts.groupby(
+        ["direction", "level", "accumulators"], sort=True
+    ):
+        cond = _conditions(g)
+        sign = 1.0 if direction == "compression" else -1.0
+        for v_ref in references:
+            f, uf, k, n, ok, note = _at(cond, v_ref)
+            rows.append(
+                {
+                    "direction": direction,
+                    "cvv_current_A": float(level),
+                    "accumulators": accs,
+                    "reference_velocity_m_s": sign * v_ref,
+                    "force_N": sign * f,
+                    "force_u_N": uf,
+                    "damping_Ns_m": f / v_ref,
+                    "damping_u_Ns_m": uf / v_ref,
+                    "n_points": k,
+                    "n_samples": n,
+                    "status": _status(f, uf, ok, note),
+                }
+            )
+    return pd.DataFrame(rows, columns=HEADLINE_FV_COLUMNS), how
+
+
+def spring_rates(spring: pd.DataFrame) -> pd.DataFrame:
+    """Spring rate [N/mm] at the charge position per accumulator selection (module docstring)."""
+    rows = []
+    if not len(spring):
+        return pd.DataFrame(columns=SPRING_RATE_COLUMNS)
+    for accs, g in spring.groupby("accumulators", sort=True):
+        force = g["spring_force_N"].where(np.isfinite(g["spring_force_N"]), g["loadcell_force_N"])
+        g = g.assign(force=force)
+        g = g[np.isfinite(g["force"]) & np.isfinite(g["displacement_m"])]
+        if not len(g):
+            continue
+        x = g["displacement_m"].to_numpy()
+        inside = x.min() <= 0.0 <= x.max()
+        x0 = 0.0 if inside else float(np.median(x))
+        w = g[np.abs(x - x0) <= SPRING_RATE_HALF_SPAN_M]
+        row: dict[str, Any] = {
+            "accumulators": accs,
+            "rate_N_mm": math.nan,
+            "rate_u_N_mm": math.nan,
+            "at_displacement_m": x0,
+            "n_bins": len(w),
+            "n_samples": int(w["n_samples"].sum()) if len(w) else 0,
+            "status": "",
+        }
+        dirs = sorted(set(w["direction"]))
+        if len(w) < SPRING_MIN_BINS + len(dirs):
+            row["status"] = f"too few bins near x = {x0 * 1e3:.0f} mm ({len(w)})"
+            rows.append(row)
+            continue
+        dx = w["displacement_m"].to_numpy() - x0
+        cols = [(w["direction"] == d).to_numpy(dtype=float) for d in dirs]
+        design = np.column_stack([*cols, dx, dx**2])
+        weights = np.sqrt(w["n_samples"].to_numpy(dtype=float))
+        y = w["force"].to_numpy()
+        coef, *_ = np.linalg.lstsq(design * weights[:, None], y * weights, rcond=None)
+        resid = (y - design @ coef) * weights
+        dof = max(len(y) - design.shape[1], 1)
+        s2 = float(resid @ resid) / dof
+        wd = design * weights[:, None]
+        cov = s2 * np.linalg.pinv(wd.T @ wd)
+        k = len(dirs)
+        rate = float(coef[k]) * 1e-3
+        u = math.sqrt(max(float(cov[k, k]), 0.0)) * 1e-3
+        row["rate_N_mm"] = rate
+        row["rate_u_N_mm"] = u
+        if not inside:
+            row["status"] = "charge position not in the measured range: rate at the median"
+        elif u <= OK_REL * abs(rate):
+            row["status"] = "ok"
+        else:
+            row["status"] = "uncertain"
+        rows.append(row)
+    return pd.DataFrame(rows, columns=SPRING_RATE_COLUMNS)
+
+
+def headline(
+    fv: pd.DataFrame,
+    spring: pd.DataFrame,
+    consts: Constants,
+    references: Sequence[float],
+) -> Headline:
+    table, how = fv_headline(fv, consts, references)
+    return Headline(table, spring_rates(spring), how, tuple(references))
+
+
+def damping_pivot(h: Headline, resolution_A: float) -> pd.DataFrame:
+    """The F–V headline as one row per (current, accumulators, direction), one column per
+    reference velocity: ``F ± u`` in N, status mark (for the terminal and the report)."""
+    if not len(h.fv):
+        return pd.DataFrame()
+    rows = []
+    for (level, accs, direction), g in h.fv.groupby(
+        ["cvv_current_A", "accumulators", "direction"], sort=True
+    ):
+        row: dict[str, Any] = {
+            "current [A]": amps(float(level), resolution_A),  # type: ignore[arg-type]
+            "acc.": accs,
+            "dir.": "C" if direction == "compression" else "R",
+        }
+        for r in iter_rows(g):
+            label = f"{abs(r.reference_velocity_m_s) * 1e3:g} mm/s"
+            row[label] = _pm(r.force_N, r.force_u_N, r.status)
+        first = g.iloc[0]
+        row[f"c at {abs(first.reference_velocity_m_s) * 1e3:g} mm/s [N·s/m]"] = _pm(
+            first.damping_Ns_m, first.damping_u_Ns_m, first.status
+        )
+        row["n (samples)"] = int(g["n_samples"].sum())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _pm(value: float, u: float, status: str) -> str:
+    if not math.isfinite(value):
+        return "–"
+    text = f"{_num(value, 0)} ± {_num(u, 0)}" if math.isfinite(u) else _num(value, 0)
+    return text if status == "ok" else f"{text} ({status})"
+
+
+def _u(row: Any, base: str) -> float:
+    """The uncertainty of ``row.<base>_N`` as the extraction names it (standard error, or half
+    a confidence interval); NaN when it gives none."""
+    for name in (f"{base}_u_N", f"{base}_se_N"):
+        value = getattr(row, name, None)
+        if value is not None:
+            return float(value)
+    lo, hi = getattr(row, f"{base}_lo_N", None), getattr(row, f"{base}_hi_N", None)
+    if lo is not None and hi is not None:
+        return 0.5 * (float(hi) - float(lo))
+    return math.nan
+
+
+def _status_of(row: Any, u: float, value: float) -> str:
+    status = str(getattr(row, "status", "") or "")
+    if status == "ok" and not math.isfinite(u):
+        # "ok" is earned: a value without an uncertainty is not one
+        return "no uncertainty"
+    return status or ("ok" if math.isfinite(value) else "not resolved")
+
+
+def blowoff_rows(blowoff: pd.DataFrame, resolution_A: float) -> pd.DataFrame:
+    """Blow-off force and velocity per direction and current, for reading."""
+    rows = []
+    for r in iter_rows(blowoff):
+        f = float(r.blowoff_force_N)
+        u = _u(r, "blowoff_force")
+        rows.append(
+            {
+                "dir.": "C" if r.direction == "compression" else "R",
+                "current [A]": amps(float(r.cvv_current_A), resolution_A),
+                "acc.": str(r.accumulators),
+                "force [N]": _pm(f, u, "ok"),
+                "velocity [mm/s]": _num(float(r.blowoff_velocity_m_s) * 1e3, 0),
+                "n (points)": int(getattr(r, "n_points", 0) or 0),
+                "status": _status_of(r, u, f),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def friction_rows(summary: pd.DataFrame) -> pd.DataFrame:
+    """Static and dynamic friction per direction, for reading."""
+    rows = []
+    for r in iter_rows(summary):
+        for kind in ("static", "dynamic"):
+            value = float(getattr(r, f"{kind}_N"))
+            u = _u(r, kind)
+            n = getattr(r, f"{kind}_n", None)
+            if n is None and kind == "dynamic":
+                n = getattr(r, "dynamic_n_regions", None)
+            where = ""
+            if kind == "static" and math.isfinite(float(getattr(r, "static_velocity_m_s", 0))):
+                where = f"at {float(r.static_velocity_m_s) * 1e3:.0f} mm/s"
+            rows.append(
+                {
+                    "friction": kind,
+                    "dir.": "C" if r.direction == "compression" else "R",
+                    "force [N]": _pm1(value, u),
+                    "n": "" if n is None or pd.isna(n) else str(int(n)),
+                    "where": where,
+                    "status": _status_of(r, u, value),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def spring_rows(rates: pd.DataFrame) -> pd.DataFrame:
+    """Spring rate per accumulator selection, for reading."""
+    rows = []
+    for r in iter_rows(rates):
+        rows.append(
+            {
+                "acc.": str(r.accumulators),
+                "rate [N/mm]": _pm1(float(r.rate_N_mm), float(r.rate_u_N_mm)),
+                "at x [mm]": _num(float(r.at_displacement_m) * 1e3, 0),
+                "n (bins / samples)": f"{int(r.n_bins)} / {int(r.n_samples)}",
+                "status": str(r.status),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _num(value: float, digits: int) -> str:
+    if not math.isfinite(value):
+        return "–"
+    text = f"{value:.{digits}f}"
+    return text[1:] if float(text) == 0 and text.startswith("-") else text
+
+
+def _pm1(value: float, u: float) -> str:
+    if not math.isfinite(value):
+        return "–"
+    if not math.isfinite(u):
+        return _num(value, 1)
+    return f"{_num(value, 1)} ± {_num(u, 1)}"
