@@ -271,7 +271,7 @@ def spring_rates(spring: pd.DataFrame) -> pd.DataFrame:
         }
         dirs = sorted(set(w["direction"]))
         if len(w) < SPRING_MIN_BINS + len(dirs):
-            row["status"] = f"too few bins near x = {x0 * 1e3:.0f} mm ({len(w)})"
+            row["status"] = f"too few bins near x = {_num(x0 * 1e3, 0)} mm ({len(w)})"
             rows.append(row)
             continue
         dx = w["displacement_m"].to_numpy() - x0
@@ -320,27 +320,44 @@ def damping_pivot(h: Headline, resolution_A: float) -> pd.DataFrame:
         ["cvv_current_A", "accumulators", "direction"], sort=True
     ):
         row: dict[str, Any] = {
-            "current [A]": amps(float(level), resolution_A),  # type: ignore[arg-type]
+            "I [A]": amps(float(level), resolution_A),  # type: ignore[arg-type]
             "acc.": accs,
             "dir.": "C" if direction == "compression" else "R",
         }
         for r in iter_rows(g):
-            label = f"{abs(r.reference_velocity_m_s) * 1e3:g} mm/s"
-            row[label] = _pm(r.force_N, r.force_u_N, r.status)
+            row[f"{abs(r.reference_velocity_m_s) * 1e3:g}"] = _pm(r.force_N, r.force_u_N, r.status)
         first = g.iloc[0]
-        row[f"c at {abs(first.reference_velocity_m_s) * 1e3:g} mm/s [N·s/m]"] = _pm(
-            first.damping_Ns_m, first.damping_u_Ns_m, first.status
-        )
-        row["n (samples)"] = int(g["n_samples"].sum())
+        row["c [N·s/m]"] = _pm(first.damping_Ns_m, first.damping_u_Ns_m, first.status)
+        row["n"] = int(g["n_samples"].sum())
         rows.append(row)
     return pd.DataFrame(rows)
 
 
+#: short marks of a headline value that is not "ok" (the CSV has the words)
+_MARKS = {"uncertain": "?", "point not ok": "!", "outside the measured range": "–"}
+
+
 def _pm(value: float, u: float, status: str) -> str:
+    """``F±u`` in N (u to 0.1 N below 10 N), with a mark when the status is not ok."""
     if not math.isfinite(value):
         return "–"
-    text = f"{_num(value, 0)} ± {_num(u, 0)}" if math.isfinite(u) else _num(value, 0)
-    return text if status == "ok" else f"{text} ({status})"
+    text = _num(value, 0)
+    if math.isfinite(u):
+        text += f"±{_num(u, 1 if u < 10 else 0)}"
+    return text if status == "ok" else f"{text}{_MARKS.get(status, '?')}"
+
+
+def force_title(fv: pd.DataFrame) -> str:
+    """What the F–V forces are, from how they were measured (``force_source``): a run without
+    a strut pressure sensor has no pressure drop to speak of."""
+    sources = set(fv["force_source"]) if len(fv) and "force_source" in fv.columns else set()
+    if sources == {"pressure"}:
+        return "pressure drop × piston area"
+    if sources == {"loadcell"}:
+        return "load cell − spring (p_acc × A) − friction look-up; no strut pressure"
+    if sources - {"none"}:
+        return "pressure drop × piston area; load cell where the strut pressure is missing"
+    return "no force measured"
 
 
 def _u(row: Any, base: str) -> float:
@@ -434,8 +451,10 @@ def _num(value: float, digits: int) -> str:
 
 
 def _pm1(value: float, u: float) -> str:
+    """``value ± u`` with u to two significant digits (at least one decimal)."""
     if not math.isfinite(value):
         return "–"
     if not math.isfinite(u):
         return _num(value, 1)
-    return f"{_num(value, 1)} ± {_num(u, 1)}"
+    digits = 1 if u <= 0 else min(max(1, 1 - math.floor(math.log10(u))), 4)
+    return f"{_num(value, digits)} ± {_num(u, digits)}"

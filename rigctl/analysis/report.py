@@ -20,6 +20,13 @@ import pandas as pd
 
 from rigctl import __version__
 from rigctl.analysis.findings import Finding
+from rigctl.analysis.headline import (
+    blowoff_rows,
+    damping_pivot,
+    force_title,
+    friction_rows,
+    spring_rows,
+)
 from rigctl.errors import AnalysisError
 
 #: report tables show at most this many rows (the CSV files have them all)
@@ -39,12 +46,30 @@ img{max-width:100%;border:1px solid #eee;margin:0.5em 0}
 """
 
 
+#: currents (columns ending in ``_A``) are written to this resolution [A]: a 0 A level computed
+#: as a median of readings may come out as -1.1e-16, which is 0
+CURRENT_RESOLUTION_A = 1e-9
+
+
+def clean_table(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` without negative zeros, currents rounded to ``CURRENT_RESOLUTION_A``."""
+    out = df.copy()
+    for col in out.columns:
+        if not pd.api.types.is_float_dtype(out[col]):
+            continue
+        values = out[col].to_numpy(dtype=float)
+        if str(col).endswith("_A"):
+            values = np.round(values / CURRENT_RESOLUTION_A) * CURRENT_RESOLUTION_A
+        out[col] = values + 0.0  # + 0.0 turns -0.0 into 0.0
+    return out
+
+
 def write_tables(tables: dict[str, pd.DataFrame], out_dir: Path) -> dict[str, Path]:
     """Each table as ``<name>.csv`` (SI units; column names carry them)."""
     out = {}
     for name, table in tables.items():
         path = out_dir / f"{name}.csv"
-        table.to_csv(path, index=False, float_format="%.9g")
+        clean_table(table).to_csv(path, index=False, float_format="%.9g")
         out[name] = path
     return out
 
@@ -65,7 +90,8 @@ def _fmt(value: Any) -> str:
         v = float(value)
         if math.isnan(v):
             return "–"
-        return f"{v:.4g}"
+        text = f"{v:.4g}"
+        return "0" if float(text) == 0 else text
     return html.escape(str(value))
 
 
@@ -73,7 +99,8 @@ def html_table(df: pd.DataFrame, columns: Sequence[str] | None = None) -> str:
     if df is None or len(df) == 0:
         return '<p class="small">(empty)</p>'
     cols = [c for c in (columns or df.columns) if c in df.columns]
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
+    df = clean_table(df[cols])
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in cols)
     body = []
     for row in df[cols].head(MAX_TABLE_ROWS).itertuples(index=False):
         cells = []
@@ -106,6 +133,51 @@ def findings_html(findings: Sequence[Finding]) -> str:
     if infos:
         items = "".join(f"<li>{html.escape(f.topic)}: {html.escape(f.message)}</li>" for f in infos)
         parts.append(f'<ul class="small">{items}</ul>')
+    return "".join(parts)
+
+
+def _frame_html(df: pd.DataFrame) -> str:
+    """A table of display strings (``rigctl.analysis.headline``)."""
+    if df is None or len(df) == 0:
+        return '<p class="small">(none)</p>'
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in row) + "</tr>"
+        for row in df.itertuples(index=False)
+    )
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def headline_html(an: Any) -> str:
+    """The top of the report: what was left out, the charge used, the numbers an engineer
+    reads first (``rigctl.analysis.headline``)."""
+    res = an.constants.current_resolution_A
+    h = an.headline
+    parts = ["<h2>Headline</h2>"]
+    if an.constants.skipped:
+        items = "".join(f"<li>{html.escape(t)}</li>" for t in an.constants.skipped)
+        parts.append(
+            '<div class="warn"><b>Corrections left out for want of a constant</b>'
+            f"<ul>{items}</ul></div>"
+        )
+    charge = an.constants.charge.summary if an.model is not None else "model not run"
+    parts.append(f"<p><b>Gas charge:</b> {html.escape(charge)}</p>")
+    refs = ", ".join(f"{v * 1e3:g}" for v in h.reference_velocities_m_s)
+    parts += [
+        f"<h3>Damping force at {refs} mm/s [N]: {html.escape(force_title(an.fv))}</h3>",
+        f'<p class="small">Interpolated between the measured velocities that bracket each '
+        "reference (never extrapolated); ± standard uncertainty "
+        f"({html.escape(h.uncertainty_method)}); c = F/v at the lowest reference velocity; "
+        "C compression, R rebound; currents as measured, to the driver's resolution "
+        f"({res * 1e3:g} mA). Every cell: headline_fv.csv.</p>",
+        _frame_html(damping_pivot(h, res)),
+        "<h3>Blow-off per CVV current</h3>",
+        _frame_html(blowoff_rows(an.blowoff, res)),
+        "<h3>Friction</h3>",
+        _frame_html(friction_rows(an.friction_summary)),
+        "<h3>Spring rate at the charge position [N/mm]</h3>",
+        _frame_html(spring_rows(h.spring)),
+    ]
     return "".join(parts)
 
 
@@ -155,18 +227,25 @@ def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -
         f'<p class="small">rigctl {__version__}, written '
         f"{_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}. SI units; sign: "
         "displacement, velocity and force positive in compression.</p>",
+        headline_html(an),
         "<h2>Gaps, warnings and how the numbers were made</h2>",
         findings_html(an.findings),
         html_table(meta_rows),
+        "<h2>Where each constant came from</h2>",
+        "<p>Every physical constant this analysis used, its value (SI) and its source: the "
+        "run's metadata records, the rig file given with --rig, the gas-charge record, or an "
+        "analysis setting. Also in constants.csv.</p>",
+        html_table(an.tables()["constants"]),
         "<h2>Run overview</h2>",
         _embed(figures["overview"]) if "overview" in figures else "",
-        "<h2>Force–velocity (fig. 4.7)</h2>",
+        f"<h2>Force–velocity (fig. 4.7): {html.escape(force_title(an.fv))}</h2>",
         "<p>One point per constant-velocity region: mean of (p_strut - accumulator-side oil "
-        "pressure) × piston area (eq. 3.2); the load-cell value has the gas spring "
-        "(p_acc × A) and the model's friction look-up (fig. 4.11) removed. Plotted against the "
-        "valve-flow velocity: the piston velocity less the oil the strut's compressed oil "
-        "volume takes up (eq. 4.7), which the valve's characteristic depends on. Error bars: "
-        "±1 std over the region.</p>",
+        "pressure) × piston area (eq. 3.2) where the strut pressure is measured; the load-cell "
+        "value has the gas spring (p_acc × A) and the model's friction look-up (fig. 4.11) "
+        "removed (force_source says which each point is). Plotted against the valve-flow "
+        "velocity: the piston velocity less the oil the strut's compressed oil volume takes up "
+        "(eq. 4.7), which the valve's characteristic depends on (the piston velocity when the "
+        "oil compliance is unknown). Error bars: ±1 std over the region.</p>",
         _embed(figures["fv_envelope"]) if "fv_envelope" in figures else "",
         html_table(an.fv, FV_REPORT_COLUMNS),
         "<h2>Blow-off and flutter (fig. 4.8, 4.9)</h2>",

@@ -141,30 +141,26 @@ def _f(value: Any, scale: float = 1.0, digits: int = 1) -> str:
 
 def _frame_table(df: Any, title: str, caption: str | None = None) -> Table:
     """A rich table of a frame of display strings (``rigctl.analysis.headline``)."""
-    table = Table(title=title, caption=caption, title_justify="left")
+    from rich.markup import escape
+
+    table = Table(
+        title=escape(title),
+        caption=escape(caption) if caption else None,
+        title_justify="left",
+        caption_justify="left",
+    )
     for col in df.columns:
-        table.add_column(str(col), justify="right")
+        table.add_column(escape(str(col)), justify="right")
     for row in df.itertuples(index=False):
-        table.add_row(*[str(v) for v in row])
+        table.add_row(*[escape(str(v)) for v in row])
     return table
-
-
-def force_title(fv: Any) -> str:
-    """What the F–V forces are, from how they were measured (``force_source``)."""
-    sources = set(fv["force_source"]) if len(fv) and "force_source" in fv.columns else set()
-    if sources == {"pressure"}:
-        return "pressure drop × piston area"
-    if sources == {"loadcell"}:
-        return "load cell − spring (p_acc × A) − friction; no strut pressure"
-    if sources:
-        return "pressure drop × piston area, load cell where the strut pressure is missing"
-    return "no force"
 
 
 def _summary(an: Analysis) -> None:
     from rigctl.analysis.headline import (
         blowoff_rows,
         damping_pivot,
+        force_title,
         friction_rows,
         spring_rows,
     )
@@ -186,9 +182,10 @@ def _summary(an: Analysis) -> None:
         console.print(
             _frame_table(
                 pivot,
-                f"Damping force at the reference velocities [N] ({force_title(an.fv)})",
-                f"± standard uncertainty ({an.headline.uncertainty_method}); C compression, "
-                f"R rebound; currents as measured{more}",
+                "Damping force [N] at velocity [mm/s]: " + force_title(an.fv),
+                f"± standard uncertainty ({an.headline.uncertainty_method}); ? uncertain, "
+                "! from a point not ok; c = F/v at the lowest velocity; C compression, "
+                f"R rebound; I as measured{more}",
             )
         )
     else:

@@ -16,6 +16,7 @@ import numpy as np
 from rigctl.analysis.characteristics import valve_velocity
 from rigctl.analysis.findings import iter_rows
 from rigctl.analysis.plots._mpl import COMPRESSION, REBOUND, new_figure, save
+from rigctl.model.damping import damping_force
 
 #: most points drawn per line (files stay small, drawing stays fast for a one-hour run)
 MAX_POINTS = 20_000
@@ -56,42 +57,88 @@ def _current_colours(currents: Sequence[float]) -> dict[float, Any]:
     return {c: cmap(i / max(len(uniq) - 1, 1)) for i, c in enumerate(uniq)}
 
 
-def fv_envelope(an: Any, path: Path) -> Path:
-    """Damping force against velocity for every CVV current (fig. 4.7), model dashed."""
-    fig, ax = new_figure()
-    fv = an.fv[np.isfinite(an.fv["force_N"])] if len(an.fv) else an.fv
-    if len(fv):
-        cur = fv["cvv_current_A"].round(2)
-        colours = _current_colours(list(cur))
-        for (c, accs), grp in fv.groupby([cur, "accumulators"]):
-            g = grp.assign(vq=valve_velocity(grp)).sort_values("vq")
-            ax.errorbar(
-                g["vq"],
-                g["force_N"] / 1e3,
-                yerr=g["force_pressure_std_N"].fillna(0) / 1e3,
-                fmt="o",
-                ms=4,
-                color=colours[c],
-                label=f"{_amps(c)}, {_accs(accs)}",
-            )
-            if an.model is not None:
-                from rigctl.model.damping import damping_force
+#: accumulator selections get these markers in the F–V figure (one colour per current)
+_ACC_MARKERS = {"1": "o", "2": "s", "both": "D", "none": "^"}
+#: with at most this many curves per panel the F–V figure has a legend; above, a colour bar
+MAX_LEGEND_CURRENTS = 8
 
-                params = an.model.setup.params
-                lo, hi = float(g["vq"].min()), float(g["vq"].max())
-                for a, b in ((min(lo, 0.0), 0.0), (0.0, max(hi, 0.0))):
-                    if b > a:
-                        v = np.linspace(a, b, 200)
-                        c_ok = min(max(float(c), 0.0), params.cvv_max_current_A)
-                        ax.plot(
-                            v, damping_force(v, c_ok, params) / 1e3, "--", color=colours[c], lw=1
-                        )
-        ax.legend(fontsize=7, ncol=2, title="CVV current (model dashed)", loc="best")
-    ax.axhline(0, color="k", lw=0.5)
-    ax.axvline(0, color="k", lw=0.5)
-    ax.set_xlabel("valve-flow velocity q/A_piston [m/s]  (+ compression; oil compression removed)")
-    ax.set_ylabel("damping force [kN]")
-    ax.set_title("Damping envelope (thesis fig. 4.7)")
+
+def pick_currents(levels: Sequence[float], wanted: Sequence[float] | None) -> list[float]:
+    """The measured levels to draw: all, or the nearest level to each current ``wanted``."""
+    uniq = sorted(set(levels))
+    if not wanted or not uniq:
+        return uniq
+    arr = np.asarray(uniq)
+    return sorted({float(arr[int(np.argmin(np.abs(arr - w)))]) for w in wanted})
+
+
+def fv_envelope(an: Any, path: Path) -> Path:
+    """Damping force against velocity (fig. 4.7): a compression and a rebound panel, |F| over
+    |v|, one colour per CVV current (a colour bar above ``MAX_LEGEND_CURRENTS``), a marker per
+    accumulator selection, the model as a smooth curve per current over each panel's measured
+    velocity span. ``an.plot_currents_A`` draws a subset (the nearest measured levels)."""
+    import matplotlib as mpl
+
+    from rigctl.analysis.headline import amps, current_levels, force_title
+
+    fig, axes = new_figure(10, 4.6, ncols=2, sharey=True)
+    fv = an.fv[np.isfinite(an.fv["force_N"])] if len(an.fv) else an.fv
+    res = an.constants.current_resolution_A
+    title = "Damping envelope (thesis fig. 4.7)"
+    if len(fv):
+        fv = fv.assign(
+            level=current_levels(fv["cvv_current_A"].to_numpy(), res),
+            vq=np.abs(valve_velocity(fv)),
+            f_abs=np.abs(fv["force_N"].to_numpy(dtype=float)),
+        )
+        all_levels = sorted(set(fv["level"].dropna()))
+        shown = pick_currents(all_levels, getattr(an, "plot_currents_A", None))
+        fv = fv[fv["level"].isin(shown)]
+        if len(shown) < len(all_levels):
+            title += f": {len(shown)} of {len(all_levels)} currents"
+        cmap = mpl.colormaps["viridis"]
+        lo, hi = (min(shown), max(shown)) if shown else (0.0, 1.0)
+        norm = mpl.colors.Normalize(lo, hi if hi > lo else lo + 1.0)
+        params = an.model.setup.params if an.model is not None else None
+        legend = len(shown) <= MAX_LEGEND_CURRENTS
+        for ax, direction in zip(axes, ("compression", "rebound"), strict=True):
+            d = fv[fv["direction"] == direction]
+            for (level, accs), g in d.groupby(["level", "accumulators"]):
+                g = g.sort_values("vq")
+                colour = cmap(norm(level))
+                ax.errorbar(
+                    g["vq"],
+                    g["f_abs"] / 1e3,
+                    yerr=g["force_pressure_std_N"].fillna(0) / 1e3,
+                    fmt=_ACC_MARKERS.get(str(accs), "o"),
+                    ms=3.5,
+                    color=colour,
+                    lw=0,
+                    elinewidth=0.8,
+                    label=f"{amps(level, res)} A, {_accs(accs)}" if legend else None,
+                )
+                if params is not None and len(g):
+                    # the model's own curve over the measured span, not a line through points
+                    v = np.linspace(0.0, float(g["vq"].max()), 200)
+                    sign = 1.0 if direction == "compression" else -1.0
+                    current = min(max(float(level), 0.0), params.cvv_max_current_A)
+                    model = np.abs(damping_force(sign * v, current, params))
+                    ax.plot(v, model / 1e3, "-", color=colour, lw=0.9, alpha=0.8)
+            ax.set_title(direction)
+            ax.set_xlabel("|valve-flow velocity| q/A_piston [m/s]")
+            ax.set_xlim(left=0.0)
+            ax.set_ylim(bottom=0.0)
+        axes[0].set_ylabel("|damping force| [kN]")
+        title += f"\nforce: {force_title(an.fv)}"
+        if legend and shown:
+            axes[1].legend(fontsize=7, title="model: solid lines", loc="upper left")
+        elif shown:
+            cax = axes[1].inset_axes((1.03, 0.0, 0.035, 1.0))
+            bar = fig.colorbar(mpl.cm.ScalarMappable(norm=norm, cmap=cmap), cax=cax)
+            bar.set_label("CVV current [A] (model: solid lines)")
+    else:
+        axes[0].text(0.5, 0.5, "no F–V point", ha="center", transform=axes[0].transAxes)
+    fig.suptitle(title, fontsize=10)
     return save(fig, path)
 
 
@@ -183,57 +230,64 @@ def friction(an: Any, path: Path) -> Path:
     return save(fig, path)
 
 
+#: one colour per accumulator selection in the spring figure (tab10, readable on white)
+SELECTION_COLOURS = {"1": "#1f77b4", "both": "#2ca02c", "2": "#d62728", "none": "#7f7f7f"}
+
+
 def spring(an: Any, path: Path) -> Path:
-    """Spring force against displacement per accumulator selection, model overlaid
-    (fig. 4.17a, 4.18)."""
-    fig, ax = new_figure(6, 4.5)
+    """Spring force against displacement per accumulator selection (fig. 4.17a, 4.18): one
+    colour per selection; compression dots, rebound crosses; the model (energy equation, solid;
+    isothermal, dotted) in the selection's colour over that selection's measured span only."""
+    fig, ax = new_figure(7, 4.8)
     sp = an.spring
     if len(sp):
-        for (accs, direction), d in sp.groupby(["accumulators", "direction"]):
-            d = d.sort_values("displacement_m")
-            colour = COMPRESSION if direction == "compression" else REBOUND
-            ax.plot(
-                d["displacement_m"] * 1e3,
-                d["spring_force_N"] / 1e3,
-                ".",
-                color=colour,
-                label=f"{accs} {direction} (p_acc · A)",
+        for accs, sel in sp.groupby("accumulators", sort=False):
+            colour = SELECTION_COLOURS.get(str(accs), "k")
+            force = sel["spring_force_N"].where(
+                np.isfinite(sel["spring_force_N"]), sel["loadcell_force_N"]
             )
-            if d["model_energy_N"].notna().any():
+            for direction, d in sel.assign(force=force).groupby("direction"):
+                d = d.sort_values("displacement_m")
                 ax.plot(
                     d["displacement_m"] * 1e3,
-                    d["model_energy_N"] / 1e3,
-                    "-",
+                    d["force"] / 1e3,
+                    "." if direction == "compression" else "x",
+                    ms=4,
                     color=colour,
-                    lw=1,
-                    label=f"{accs} model, energy eq.",
+                    label=f"{_accs(accs)}, {direction}",
                 )
-        if an.model is not None:
-            # fig. 4.18: the isothermal characteristic of every selection over the measured span
-            from rigctl.model.gas import spring_curve
+                if d["model_energy_N"].notna().any():
+                    ax.plot(
+                        d["displacement_m"] * 1e3,
+                        d["model_energy_N"] / 1e3,
+                        "-",
+                        color=colour,
+                        lw=0.9,
+                    )
+            if an.model is not None and str(accs) in ("1", "2", "both"):
+                from rigctl.model.gas import spring_curve
 
-            xs = np.linspace(sp["displacement_m"].min(), sp["displacement_m"].max(), 60)
-            selections: tuple[tuple[Any, str], ...] = (("1", ":"), ("2", "--"), ("both", "-."))
-            for accs, style in selections:
-                curve = spring_curve(an.model.setup.params, accs, "isothermal", xs)
-                ax.plot(
-                    xs * 1e3,
-                    np.asarray(curve["force_N"]) / 1e3,
-                    style,
-                    color="0.4",
-                    lw=0.8,
-                    label=f"model, isothermal, accumulators {accs}",
-                )
-        ax.legend(fontsize=6)
+                # fig. 4.18: the isothermal characteristic, clipped to this selection's span
+                x = sel["displacement_m"].to_numpy()
+                xs = np.linspace(float(np.nanmin(x)), float(np.nanmax(x)), 60)
+                selection: Any = str(accs)
+                curve = spring_curve(an.model.setup.params, selection, "isothermal", xs)
+                ax.plot(xs * 1e3, np.asarray(curve["force_N"]) / 1e3, ":", color=colour, lw=1.2)
+        handles, labels = ax.get_legend_handles_labels()
+        if an.model is not None:
+            from matplotlib.lines import Line2D
+
+            handles += [
+                Line2D([], [], color="k", lw=0.9, ls="-"),
+                Line2D([], [], color="k", lw=1.2, ls=":"),
+            ]
+            labels += ["model, energy equation", "model, isothermal"]
+        ax.legend(handles, labels, fontsize=7, loc="upper left")
     else:
         ax.text(0.5, 0.5, "no slow region: no spring curve", ha="center", transform=ax.transAxes)
     ax.set_xlabel("displacement [mm]  (+ compression)")
-    ax.set_ylabel("spring force [kN]")
-    ax.set_title(
-        "Gas spring (thesis fig. 4.17a, 4.18): measured, model with energy equation "
-        "(solid), isothermal (grey)",
-        fontsize=8,
-    )
+    ax.set_ylabel("spring force [kN]  (p_acc · A; load cell where missing)")
+    ax.set_title("Gas spring (thesis fig. 4.17a, 4.18)")
     return save(fig, path)
 
 
