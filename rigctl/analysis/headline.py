@@ -11,9 +11,12 @@ of the report, each value with its uncertainty, the count behind it and a status
   table gives.
 * **Friction** static and dynamic per direction.
 * **Spring rate** [N/mm] per accumulator selection: the slope at the charge position (x = 0)
-  of a quadratic fitted to the spring table's bins within ``SPRING_RATE_HALF_SPAN_M`` of it,
-  one intercept per direction (the friction and the gas hysteresis shift compression and
-  rebound apart, not the slope); uncertainty from the fit's covariance scaled by its residual.
+  of a cubic fitted to the spring table's bins within ``SPRING_RATE_HALF_SPAN_M`` of it, one
+  intercept per direction (the friction and the gas hysteresis shift compression and rebound
+  apart, not the slope); uncertainty from the fit's covariance scaled by its residual. A cubic,
+  not a quadratic: over a symmetric window the cubic term of a gas spring's curve would leak
+  into a quadratic's slope by (3/5)·(A·h/V₀)² of it (2.4 % for 0.04 l, ±10 mm), the quartic
+  does not.
 
 A value is "ok" only when it rests on measured points on both sides (or one within
 ``REF_MATCH_REL``), every point it uses is itself "ok" (where the extraction says), and its
@@ -47,8 +50,8 @@ OK_REL = 0.02
 OK_ABS_N = 20.0
 #: half-width of the displacement window of the spring-rate fit [m]
 SPRING_RATE_HALF_SPAN_M = 10e-3
-#: the spring-rate fit needs at least this many bins
-SPRING_MIN_BINS = 5
+#: the spring-rate fit needs at least this many bins beyond its coefficients
+SPRING_MIN_BINS = 3
 #: two current readings closer than this many resolution steps are one level ...
 LEVEL_GAP_STEPS = 5
 #: ... and never closer than this [A]
@@ -270,13 +273,13 @@ def spring_rates(spring: pd.DataFrame) -> pd.DataFrame:
             "status": "",
         }
         dirs = sorted(set(w["direction"]))
-        if len(w) < SPRING_MIN_BINS + len(dirs):
+        if len(w) < SPRING_MIN_BINS + 3 + len(dirs):
             row["status"] = f"too few bins near x = {_num(x0 * 1e3, 0)} mm ({len(w)})"
             rows.append(row)
             continue
         dx = w["displacement_m"].to_numpy() - x0
         cols = [(w["direction"] == d).to_numpy(dtype=float) for d in dirs]
-        design = np.column_stack([*cols, dx, dx**2])
+        design = np.column_stack([*cols, dx, dx**2, dx**3])
         weights = np.sqrt(w["n_samples"].to_numpy(dtype=float))
         y = w["force"].to_numpy()
         coef, *_ = np.linalg.lstsq(design * weights[:, None], y * weights, rcond=None)

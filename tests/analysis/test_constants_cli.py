@@ -1,0 +1,200 @@
+"""`rigctl analyze` takes every constant from the run's records or `--rig FILE` and says where
+each came from; a result whose constant neither gives is refused (exit 2), a skippable
+correction is left out and said so. Real MCAP files, the CLI as a user runs it.
+
+The truth is the hand-built strut of ``_synth`` (quadratic damper, isothermal ideal-gas spring,
+Coulomb friction): formulas written in that module, not in rigctl.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rigctl.model.params import StrutParams
+from rigctl.rig.config import default_rig_path, load_rig
+from tests.conftest import run_cli
+
+from . import _synth as S
+
+PROTOTYPE = default_rig_path()
+#: the velocities of the hand-built run [m/s]: a slow cycle for the spring, three F–V speeds
+VELOCITIES = [0.01, 0.05, 0.2, 0.5]
+
+
+def _calibration(**absent: bool) -> dict[str, str]:
+    """The prototype's calibration record with the named channels declared not fitted."""
+    text = PROTOTYPE.read_text(encoding="utf-8")
+    for name in absent:
+        text = re.sub(
+            rf"\[sensors\.{name}\]\n(?:[^\[\n].*\n)*",
+            f"[sensors.{name}]\npresent = false\n",
+            text,
+        )
+    return load_rig_text(text).calibration_metadata()
+
+
+def load_rig_text(text: str):
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "rig.toml"
+        path.write_text(text, encoding="utf-8")
+        return load_rig(path)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("constants")
+    samples, segments = S.make_run(VELOCITIES, stroke=0.04)
+    # a file that says nothing about its rig: no piston area, no sensors, no model
+    bare = S.write_mcap(samples, segments, d / "bare.mcap", {"rig": {"daq_rate_Hz": "2000"}})
+    # the same strut without a strut pressure sensor, declared so in the run's records
+    no_p = samples.assign(p_strut=np.nan)
+    model = {name: repr(value) for name, value, _ in StrutParams().items()}
+    declared = S.write_mcap(
+        no_p,
+        segments,
+        d / "no_strut_pressure.mcap",
+        {
+            "calibration": _calibration(p_strut=True, p_acc1_oil=True, p_acc1_gas=True),
+            "model_nominal": model,
+        },
+    )
+    # 0 A that reads as -1.1e-16 A (a current computed from a calibrated reading)
+    zero, zseg = S.make_run([0.05, 0.2], stroke=0.04, current=0.0)
+    zero["cvv_current"] = -1.11e-16
+    zero_path = S.write_mcap(zero, zseg, d / "zero_current.mcap")
+    return d, bare, declared, zero_path
+
+
+def test_a_run_without_a_piston_area_is_refused_with_how_to_give_it(runs):
+    d, bare, _, _ = runs
+    out = d / "bare.out"
+    res = run_cli("analyze", bare, "--out", out, "--no-model")
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.startswith("error:")
+    assert "piston_area_m2" in res.stderr and "--rig FILE" in res.stderr
+    assert "Traceback" not in res.stderr
+    assert not out.exists()  # refused before anything was written
+
+
+def test_the_model_is_refused_without_the_struts_parameters(runs):
+    d, _, _, zero = runs
+    # the run records its rig (piston area) but no model; --rig FILE would give one
+    res = run_cli("analyze", zero, "--out", d / "zero.model")
+    assert res.returncode == 2
+    assert "model_nominal" in res.stderr and "--no-model" in res.stderr
+
+
+def test_rig_file_gives_the_constants_and_the_report_says_so(runs):
+    d, bare, _, _ = runs
+    out = d / "bare.rig"
+    res = run_cli("analyze", bare, "--out", out, "--rig", PROTOTYPE, "--no-model")
+    assert res.returncode == 0, res.stderr
+    consts = pd.read_csv(out / "constants.csv").set_index("name")
+    # the rig file's [model] is empty: the 32 mm piston is the thesis value it stands for
+    area = consts.loc["piston_area"]
+    assert float(area["value"]) == pytest.approx(math.pi / 4 * 0.032**2, rel=1e-9)
+    assert area["source"].startswith(f"--rig {PROTOTYPE}")
+    assert "thesis prototype value" in area["source"]
+    assert float(consts.loc["p_strut.filter_cutoff", "value"]) == 256.0  # thesis 3.2
+    assert consts.loc["p_strut.filter_cutoff", "source"] == f"--rig {PROTOTYPE} [sensors]"
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert "Where each constant came from" in page and "thesis prototype value" in page
+    # the forces against the hand-built damper F = C·v·|v| (within the accuracy bar)
+    fv = pd.read_csv(out / "fv.csv")
+    fast = fv[np.abs(fv["velocity_m_s"]) > 0.03]
+    true = S.damping(fast["velocity_m_s"].to_numpy())
+    assert np.all(np.abs(fast["force_N"] - true) < np.maximum(0.02 * np.abs(true), 20.0))
+
+
+def test_without_a_calibration_record_the_filter_correction_is_left_out_and_said(runs):
+    d, bare, _, _ = runs
+    out = d / "bare.nocal"
+    model = {name: repr(v) for name, v, _ in StrutParams().items()}
+    path = d / "nocal.mcap"
+    samples, segments = S.make_run(VELOCITIES, stroke=0.04)
+    S.write_mcap(samples, segments, path, {"model_nominal": model})
+    res = run_cli("analyze", path, "--out", out, "--no-model")
+    assert res.returncode == 0, res.stderr
+    assert "filter delays not compensated" in res.stderr
+    page = (out / "report.html").read_text(encoding="utf-8")
+    head = page[: page.index("Gaps, warnings")]
+    assert "Corrections left out" in head and "filter delays not compensated" in head
+    consts = pd.read_csv(out / "constants.csv")
+    assert not consts["name"].str.endswith("filter_cutoff").any()
+    assert consts.set_index("name").loc["piston_area", "source"] == "run metadata 'rig'"
+
+
+def test_no_strut_pressure_sensor_is_not_titled_pressure_drop(runs):
+    d, _, declared, _ = runs
+    out = d / "declared.out"
+    res = run_cli("analyze", declared, "--out", out, "--no-model")
+    assert res.returncode == 0, res.stderr
+    assert "pressure drop" not in res.stdout
+    assert "load cell" in res.stdout
+    # a sensor declared absent is not a lost one
+    assert "p_strut: missing for the whole run" not in res.stderr
+    findings = pd.read_csv(out / "findings.csv")
+    assert findings["message"].str.contains("p_strut: no sensor fitted").any()
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert "Force–velocity (fig. 4.7): pressure drop" not in page
+    fv = pd.read_csv(out / "fv.csv")
+    assert set(fv["force_source"]) == {"loadcell"}
+    # the load-cell force: spring (p_acc2 · A) and the model's friction look-up removed; the
+    # hand-built strut's friction is Coulomb (30 / 80 N), the look-up's dynamic level 30 / 80 N
+    fast = fv[np.abs(fv["velocity_m_s"]) > 0.15]
+    true = S.damping(fast["velocity_m_s"].to_numpy())
+    assert np.all(np.abs(fast["force_N"] - true) < np.maximum(0.02 * np.abs(true), 20.0))
+
+
+def test_zero_current_is_never_negative_zero(runs):
+    d, _, _, zero = runs
+    out = d / "zero.out"
+    res = run_cli("analyze", zero, "--out", out, "--no-model", "--rig", PROTOTYPE)
+    assert res.returncode == 0, res.stderr
+    for name in ("fv.csv", "blowoff.csv", "headline_fv.csv"):
+        written = pd.read_csv(out / name, dtype=str)  # as the file spells them
+        assert len(written) and (written["cvv_current_A"] == "0").all(), name
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert "-0.00" not in page and "e-16" not in page and ">-0<" not in page
+    assert "0.000" in res.stdout and "-0.000" not in res.stdout
+
+
+def _record(tmp_path, status: str, overrides: dict[str, float]) -> str:
+    path = tmp_path / f"charge-{status}.json"
+    data = {"status": status, "first_unfinished_step": "acc2" if overrides else "oil"}
+    path.write_text(json.dumps(data | {"model_overrides": overrides}), encoding="utf-8")
+    return str(path)
+
+
+def test_the_report_says_exactly_which_charge_values_were_used(runs, tmp_path):
+    d, bare, _, _ = runs
+    out = tmp_path / "partial"
+    record = _record(tmp_path, "incomplete", {"acc1_charge_pressure_Pa": 6.4e6})
+    res = run_cli("analyze", bare, "--out", out, "--rig", PROTOTYPE, "--charge-record", record)
+    assert res.returncode == 0, res.stderr
+    page = (out / "report.html").read_text(encoding="utf-8")
+    head = page[: page.index("Gaps, warnings")]
+    assert "is incomplete" in head and "acc1_charge_pressure_Pa = 6.4 MPa" in head
+    assert "nominal for acc1_gas_volume_m3" in head
+    consts = pd.read_csv(out / "constants.csv").set_index("name")
+    assert float(consts.loc["acc1_charge_pressure_Pa", "value"]) == 6.4e6
+    assert consts.loc["acc1_charge_pressure_Pa", "source"] == f"charge record {record} (incomplete)"
+    assert consts.loc["acc2_charge_pressure_Pa", "source"].startswith(f"--rig {PROTOTYPE}")
+    assert "is incomplete" in res.stderr  # a warning in the terminal too
+    # an incomplete record without values: the nominal charge, and the report says so
+    empty = _record(tmp_path, "incomplete", {})
+    out2 = tmp_path / "empty"
+    res = run_cli("analyze", bare, "--out", out2, "--rig", PROTOTYPE, "--charge-record", empty)
+    assert res.returncode == 0, res.stderr
+    page = (out2 / "report.html").read_text(encoding="utf-8")
+    assert "holds no charge values; the model uses the nominal charge" in page
+    assert "actual charge" not in page
