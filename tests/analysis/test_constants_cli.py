@@ -116,7 +116,7 @@ def test_rig_file_gives_the_constants_and_the_report_says_so(runs):
 
 
 def test_without_a_calibration_record_the_filter_correction_is_left_out_and_said(runs):
-    d, bare, _, _ = runs
+    d, _, _, _ = runs
     out = d / "bare.nocal"
     model = {name: repr(v) for name, v, _ in StrutParams().items()}
     path = d / "nocal.mcap"
@@ -176,7 +176,7 @@ def _record(tmp_path, status: str, overrides: dict[str, float]) -> str:
 
 
 def test_the_report_says_exactly_which_charge_values_were_used(runs, tmp_path):
-    d, bare, _, _ = runs
+    _, bare, _, _ = runs
     out = tmp_path / "partial"
     record = _record(tmp_path, "incomplete", {"acc1_charge_pressure_Pa": 6.4e6})
     res = run_cli("analyze", bare, "--out", out, "--rig", PROTOTYPE, "--charge-record", record)
