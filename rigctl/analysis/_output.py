@@ -61,15 +61,19 @@ class RunIdentity:
         return {"name": self.name, "size": self.size, "path": self.path}
 
 
-def output_error(exc: OSError, path: Path, what: str) -> AnalysisError:
-    """One-line error for an ``OSError`` while writing ``path``."""
+def output_error(exc: OSError, path: Path, what: str, tmp: Path | None = None) -> AnalysisError:
+    """One-line error for an ``OSError`` while writing ``what`` to ``path``; a file inside the
+    temporary folder ``tmp`` is named by where it was going (``path``)."""
     reason = exc.strerror or str(exc)
-    where = Path(exc.filename) if getattr(exc, "filename", None) else path
+    where = path
+    name = getattr(exc, "filename", None)
+    if name and tmp is not None and Path(name).is_relative_to(tmp):
+        where = path / Path(name).relative_to(tmp)
+    elif name and tmp is None:
+        where = Path(name)
     if exc.errno in _STORAGE_ERRNOS:
         return OutputError(f"cannot write {what}: {reason}; nothing was kept", file=where)
-    return AnalysisError(
-        f"cannot write {what}: {reason}; give another --out (nothing was written)", file=where
-    )
+    return AnalysisError(f"cannot write {what}: {reason}; choose another --out", file=where)
 
 
 def _manifest(folder: Path) -> dict[str, Any] | None:
@@ -155,7 +159,7 @@ def write_folder(
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise output_error(exc, parent, "the output folder") from None
+        raise output_error(exc, out_dir, f"the {kind}", parent) from None
     _remove_stale(parent, out_dir.name)
     tmp = parent / f".{out_dir.name}{PARTIAL}{os.getpid()}"
     old = parent / f".{out_dir.name}.replaced-{os.getpid()}"
@@ -180,7 +184,7 @@ def write_folder(
         shutil.rmtree(tmp, ignore_errors=True)
         if old.exists() and not out_dir.exists():
             old.rename(out_dir)  # the earlier analysis stays as it was
-        raise output_error(exc, out_dir, "the analysis") from None
+        raise output_error(exc, out_dir, f"the {kind}", tmp) from None
     except BaseException:
         # Ctrl-C, an analysis error while drawing: nothing half-written stays behind
         shutil.rmtree(tmp, ignore_errors=True)
