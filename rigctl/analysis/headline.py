@@ -2,13 +2,15 @@
 of the report, each value with its uncertainty, the count behind it and a status.
 
 * **F–V at reference velocities**, per CVV current level, accumulator selection and direction:
-  the force at each reference velocity, interpolated linearly between the two measured
+  the force at each reference *piston* velocity (what a procedure commands and a damper
+  specification quotes; the F–V figure's valve-flow velocity differs from it by the oil
+  compliance's share), interpolated linearly between the two measured
   conditions that bracket it (a condition within ``REF_MATCH_REL`` of it is taken as it is;
   nothing is extrapolated), and the damping coefficient c = F/v there [N·s/m].
   Uncertainty: the points' standard errors carried through the interpolation,
   u = √(w₁²u₁² + w₂²u₂²).
-* **Blow-off** per current: force and velocity of the knee, with the interval the blow-off
-  table gives.
+* **Blow-off** per current: force and velocity of the knee, ± half the confidence interval
+  the blow-off table gives.
 * **Friction** static and dynamic per direction.
 * **Spring rate** [N/mm] per accumulator selection: the slope at the charge position (x = 0)
   of a cubic fitted to the spring table's bins within ``SPRING_RATE_HALF_SPAN_M`` of it, one
@@ -20,8 +22,10 @@ of the report, each value with its uncertainty, the count behind it and a status
 
 A value is "ok" only when it rests on measured points on both sides (or one within
 ``REF_MATCH_REL``), every point it uses is itself "ok" (where the extraction says), and its
-uncertainty is within ``OK_REL`` of it or ``OK_ABS_N``. Currents are the measured levels,
-printed to the driver's resolution (``Constants.current_resolution_A``).
+uncertainty is within ``OK_REL`` of it or ``OK_ABS_N``. Conditions are grouped by current level
+(the commanded current where the extraction gives it, else clusters of the measured one);
+each is printed as measured (the median over its points), to the driver's resolution
+(``Constants.current_resolution_A``).
 
 The points' own uncertainty is the extraction's standard error when it gives one
 (``force_se_N``); otherwise the within-region standard deviation over √n_eff, with n_eff the
@@ -60,6 +64,7 @@ LEVEL_GAP_MIN_A = 5e-3
 HEADLINE_FV_COLUMNS = [
     "direction",
     "cvv_current_A",
+    "cvv_current_measured_A",
     "accumulators",
     "reference_velocity_m_s",
     "force_N",
@@ -212,10 +217,10 @@ def fv_headline(
     if not len(fv):
         return pd.DataFrame(columns=HEADLINE_FV_COLUMNS), ""
     u, how = _point_uncertainty(fv, consts)
-    from rigctl.analysis.characteristics import valve_velocity
-
+    measured = fv.get("cvv_current_measured_A", fv["cvv_current_A"])
     pts = fv.assign(
-        v=np.abs(valve_velocity(fv)),
+        measured=measured.to_numpy(dtype=float),
+        v=np.abs(fv["velocity_m_s"].to_numpy(dtype=float)),
         f=np.abs(fv["force_N"].to_numpy(dtype=float)),
         u=u,
         ok=_ok_points(fv),
@@ -228,12 +233,14 @@ def fv_headline(
     ):
         cond = _conditions(g)
         sign = 1.0 if direction == "compression" else -1.0
+        shown = float(np.nanmedian(g["measured"])) if np.isfinite(g["measured"]).any() else level
         for v_ref in references:
             f, uf, k, n, ok, note = _at(cond, v_ref)
             rows.append(
                 {
                     "direction": direction,
                     "cvv_current_A": float(level),
+                    "cvv_current_measured_A": shown,
                     "accumulators": accs,
                     "reference_velocity_m_s": sign * v_ref,
                     "force_N": sign * f,
@@ -257,6 +264,8 @@ def spring_rates(spring: pd.DataFrame) -> pd.DataFrame:
         force = g["spring_force_N"].where(np.isfinite(g["spring_force_N"]), g["loadcell_force_N"])
         g = g.assign(force=force)
         g = g[np.isfinite(g["force"]) & np.isfinite(g["displacement_m"])]
+        if "status" in g.columns:
+            g = g[g["status"].astype(str) == "ok"]
         if not len(g):
             continue
         x = g["displacement_m"].to_numpy()
@@ -319,11 +328,11 @@ def damping_pivot(h: Headline, resolution_A: float) -> pd.DataFrame:
     if not len(h.fv):
         return pd.DataFrame()
     rows = []
-    for (level, accs, direction), g in h.fv.groupby(
+    for (_level, accs, direction), g in h.fv.groupby(
         ["cvv_current_A", "accumulators", "direction"], sort=True
     ):
         row: dict[str, Any] = {
-            "I [A]": amps(float(level), resolution_A),  # type: ignore[arg-type]
+            "I [A]": amps(float(g["cvv_current_measured_A"].iloc[0]), resolution_A),
             "acc.": accs,
             "dir.": "C" if direction == "compression" else "R",
         }
@@ -370,14 +379,17 @@ def _u(row: Any, base: str) -> float:
         value = getattr(row, name, None)
         if value is not None:
             return float(value)
-    lo, hi = getattr(row, f"{base}_lo_N", None), getattr(row, f"{base}_hi_N", None)
-    if lo is not None and hi is not None:
-        return 0.5 * (float(hi) - float(lo))
+    for low, high in ((f"{base}_lo_N", f"{base}_hi_N"), (f"{base}_ci_low_N", f"{base}_ci_high_N")):
+        lo, hi = getattr(row, low, None), getattr(row, high, None)
+        if lo is not None and hi is not None:
+            return 0.5 * (float(hi) - float(lo))
     return math.nan
 
 
-def _status_of(row: Any, u: float, value: float) -> str:
-    status = str(getattr(row, "status", "") or "")
+def _status_of(row: Any, u: float, value: float, kind: str = "") -> str:
+    status = str(getattr(row, f"{kind}_status" if kind else "status", None) or "")
+    if not status and kind:
+        status = str(getattr(row, "status", "") or "")
     if status == "ok" and not math.isfinite(u):
         # "ok" is earned: a value without an uncertainty is not one
         return "no uncertainty"
@@ -396,12 +408,21 @@ def blowoff_rows(blowoff: pd.DataFrame, resolution_A: float) -> pd.DataFrame:
                 "current [A]": amps(float(r.cvv_current_A), resolution_A),
                 "acc.": str(r.accumulators),
                 "force [N]": _pm(f, u, "ok"),
-                "velocity [mm/s]": _num(float(r.blowoff_velocity_m_s) * 1e3, 0),
+                "velocity [mm/s]": _velocity_pm(r),
                 "n (points)": int(getattr(r, "n_points", 0) or 0),
                 "status": _status_of(r, u, f),
             }
         )
     return pd.DataFrame(rows)
+
+
+def _velocity_pm(row: Any) -> str:
+    v = float(row.blowoff_velocity_m_s) * 1e3
+    lo = getattr(row, "blowoff_velocity_ci_low_m_s", None)
+    hi = getattr(row, "blowoff_velocity_ci_high_m_s", None)
+    if lo is None or hi is None or not math.isfinite(v):
+        return _num(v, 0)
+    return f"{_num(v, 0)} ± {_num(0.5 * (float(hi) - float(lo)) * 1e3, 0)}"
 
 
 def friction_rows(summary: pd.DataFrame) -> pd.DataFrame:
@@ -411,9 +432,11 @@ def friction_rows(summary: pd.DataFrame) -> pd.DataFrame:
         for kind in ("static", "dynamic"):
             value = float(getattr(r, f"{kind}_N"))
             u = _u(r, kind)
-            n = getattr(r, f"{kind}_n", None)
-            if n is None and kind == "dynamic":
-                n = getattr(r, "dynamic_n_regions", None)
+            counts = {
+                "static": ("static_n", "static_n_breakaways"),
+                "dynamic": ("dynamic_n", "dynamic_n_regions"),
+            }
+            n = next((getattr(r, c) for c in counts[kind] if getattr(r, c, None) is not None), None)
             where = ""
             if kind == "static" and math.isfinite(float(getattr(r, "static_velocity_m_s", 0))):
                 where = f"at {float(r.static_velocity_m_s) * 1e3:.0f} mm/s"
@@ -424,7 +447,7 @@ def friction_rows(summary: pd.DataFrame) -> pd.DataFrame:
                     "force [N]": _pm1(value, u),
                     "n": "" if n is None or pd.isna(n) else str(int(n)),
                     "where": where,
-                    "status": _status_of(r, u, value),
+                    "status": _status_of(r, u, value, kind),
                 }
             )
     return pd.DataFrame(rows)

@@ -113,6 +113,38 @@ def test_rig_file_gives_the_constants_and_the_report_says_so(runs):
     fast = fv[np.abs(fv["velocity_m_s"]) > 0.03]
     true = S.damping(fast["velocity_m_s"].to_numpy())
     assert np.all(np.abs(fast["force_N"] - true) < np.maximum(0.02 * np.abs(true), 20.0))
+    _check_headline(out, res.stdout)
+
+
+def _check_headline(out, stdout: str) -> None:
+    """The headline against the hand-built strut: F = C·v·|v| where measured, the straight line
+    between two measured velocities where not, nothing beyond; the isothermal spring's rate."""
+    head = pd.read_csv(out / "headline_fv.csv")
+    comp = head[head["direction"] == "compression"].set_index("reference_velocity_m_s")
+    reb = head[head["direction"] == "rebound"].set_index("reference_velocity_m_s")
+    for v in (0.05, 0.5):  # measured there
+        assert comp.loc[v, "force_N"] == pytest.approx(
+            S.C_DAMP * v**2, abs=max(0.02 * S.C_DAMP * v**2, 20)
+        )
+        assert reb.loc[-v, "force_N"] == pytest.approx(
+            -S.C_DAMP * v**2, abs=max(0.02 * S.C_DAMP * v**2, 20)
+        )
+        assert comp.loc[v, "status"] == "ok" and comp.loc[v, "force_u_N"] > 0
+        assert comp.loc[v, "damping_Ns_m"] == pytest.approx(comp.loc[v, "force_N"] / v)
+    # 0.3 m/s lies between the 0.2 and 0.5 m/s strokes: the chord of the parabola there
+    chord = S.C_DAMP * (0.2**2 + (0.3 - 0.2) / (0.5 - 0.2) * (0.5**2 - 0.2**2))
+    assert comp.loc[0.3, "force_N"] == pytest.approx(chord, abs=0.02 * chord)
+    assert comp.loc[1.0, "status"] == "outside the measured range"
+    assert np.isnan(comp.loc[1.0, "force_N"])
+    assert comp["n_samples"].loc[0.05] > 0
+    rates = pd.read_csv(out / "spring_rate.csv", dtype={"accumulators": str})
+    rate = rates.set_index("accumulators").loc["2"]
+    # p = p0·V0/(V0 - A·x): dF/dx at x = 0 is p0·A²/V0
+    true_rate = S.P0_PA * S.AREA_M2**2 / S.V0_M3 * 1e-3
+    assert rate["rate_N_mm"] == pytest.approx(true_rate, rel=0.01)
+    assert rate["rate_u_N_mm"] < 0.01 * true_rate and rate["n_samples"] > 1000
+    assert "Damping force [N] at velocity [mm/s]" in stdout
+    assert "Spring rate" in stdout and f"{rate['rate_N_mm']:.4g}"[:4] in stdout
 
 
 def test_without_a_calibration_record_the_filter_correction_is_left_out_and_said(runs):
