@@ -92,9 +92,80 @@ def test_compression_arrow_points_to_rising_displacement(noisy_run, captured, tm
 
 def test_fv_envelope_never_shows_negative_zero_current(noisy_run, captured, tmp_path):
     P.fv_envelope(noisy_run, tmp_path / "fv.png")
-    labels = _legend_texts(captured[0].axes[0])
-    assert labels and all("-0.00" not in s for s in labels), labels
-    assert labels[0].startswith("0.00 A")
+    labels = [t for ax in captured[0].axes for t in _legend_texts(ax)]
+    assert labels and all("-0.000" not in s for s in labels), labels
+    # the current as measured, to the driver's 1 mA: the sensor's -2 mA offset shows
+    assert labels[0].startswith("-0.002 A")
+
+
+@pytest.fixture(scope="module")
+def many_currents(tmp_path_factory):
+    """A real MCAP run of 19 CVV currents, two speeds each way, with its model record."""
+    import pandas as pd
+
+    parts, segs = [], []
+    t0, k0 = 0.0, 0
+    for i, current in enumerate(np.round(np.linspace(0.0, 1.5, 19), 3)):
+        samples, segments = S.make_run([0.2, 0.5], stroke=0.03, current=float(current), seed=i)
+        n = len(samples)
+        samples["daq_time_ns"] += round(t0 * 1e9)
+        samples["time_s"] += t0
+        samples["seq"] = np.arange(k0, k0 + n, dtype=np.uint32)
+        segments[["t_start_s", "t_end_s"]] += t0
+        segments["index"] += sum(len(s) for s in segs)
+        parts.append(samples)
+        segs.append(segments)
+        t0 += n / S.RATE_HZ
+        k0 += n
+    model = {name: repr(value) for name, value, _ in StrutParams().items()}
+    path = S.write_mcap(
+        pd.concat(parts, ignore_index=True),
+        pd.concat(segs, ignore_index=True),
+        tmp_path_factory.mktemp("currents") / "currents.mcap",
+        {"model_nominal": model},
+    )
+    return analyze_run(path, AnalysisOptions(model=True))
+
+
+def test_fv_envelope_at_19_currents_has_two_panels_a_colour_bar_and_smooth_models(
+    many_currents, captured, tmp_path
+):
+    P.fv_envelope(many_currents, tmp_path / "fv.png")
+    (fig,) = captured
+    panels = [ax for ax in fig.axes if ax.get_title() in ("compression", "rebound")]
+    assert [ax.get_title() for ax in panels] == ["compression", "rebound"]
+    # 19 legend entries are unreadable: a colour bar names the currents instead
+    assert all(ax.get_legend() is None for ax in panels)
+    bars = [ax for panel in panels for ax in panel.child_axes]
+    assert len(bars) == 1 and "CVV current [A]" in bars[0].get_ylabel()
+    for ax in panels:
+        measured = [ln for ln in ax.lines if ln.get_linestyle() == "None"]
+        models = [ln for ln in ax.lines if ln.get_linestyle() == "-"]
+        assert len(models) == 19  # one model curve per current, not a line through points
+        reach = {}
+        for ln in measured:
+            key = mcolors.to_hex(ln.get_color())
+            reach[key] = max(reach.get(key, 0.0), float(np.max(ln.get_xdata())))
+        for ln in models:
+            x = np.asarray(ln.get_xdata(), dtype=float)
+            assert len(x) >= 100 and np.all(np.diff(x) > 0) and x.min() == 0.0
+            # over that current's measured span only
+            assert x.max() == pytest.approx(reach[mcolors.to_hex(ln.get_color())])
+        assert ax.get_ylim()[0] == 0.0
+    colours = {mcolors.to_hex(ln.get_color()) for ln in panels[0].lines}
+    assert len(colours) == 19
+
+
+def test_fv_envelope_draws_a_subset_of_currents_when_asked(many_currents, captured, tmp_path):
+    from dataclasses import replace
+
+    subset = replace(many_currents, plot_currents_A=(0.0, 0.74, 1.5))
+    P.fv_envelope(subset, tmp_path / "fv.png")
+    (fig,) = captured
+    assert "3 of 19 currents" in fig._suptitle.get_text()
+    labels = [t for ax in fig.axes for t in _legend_texts(ax)]
+    # the nearest measured levels: 0.75 A is the closest to 0.74 A
+    assert [t.split(",")[0] for t in labels] == ["0.000 A", "0.750 A", "1.500 A"]
 
 
 @given(st.floats(min_value=-0.004999, max_value=0.0, allow_nan=False))
@@ -141,3 +212,21 @@ def test_plot_functions_return_the_path_written(tmp_path, name):
     assert written.is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == [written.name]
     assert written.suffix in (".png", ".svg")
+
+
+def test_spring_is_one_colour_per_selection_with_models_clipped(noisy_run, captured, tmp_path):
+    P.spring(noisy_run, tmp_path / "spring.png")
+    (fig,) = captured
+    (ax,) = fig.axes
+    colour = P.SELECTION_COLOURS["2"]  # the hand-built run connects accumulator 2 alone
+    drawn = [ln for ln in ax.lines if len(ln.get_xdata())]
+    assert drawn and {mcolors.to_hex(ln.get_color()) for ln in drawn} == {colour}
+    measured = np.concatenate(
+        [np.asarray(ln.get_xdata(), dtype=float) for ln in drawn if ln.get_marker() in (".", "x")]
+    )
+    for ln in drawn:
+        if ln.get_linestyle() in ("-", ":"):
+            x = np.asarray(ln.get_xdata(), dtype=float)
+            assert measured.min() - 1e-9 <= x.min() and x.max() <= measured.max() + 1e-9
+    labels = _legend_texts(ax)
+    assert "acc. 2, compression" in labels and "model, isothermal" in labels
