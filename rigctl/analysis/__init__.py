@@ -9,12 +9,16 @@ Public API:
 
 * ``analyze_run(path, options=None, progress=None) -> Analysis``; ``analyze_samples(...)`` for
   tables already in memory; ``AnalysisOptions`` (velocity bandwidth, region settings, model on
-  or off, gas-charge record);
+  or off, gas-charge record, the ``RigFile`` of ``--rig FILE``, reference velocities, the F–V
+  figure's currents);
+* ``resolve_constants(metadata, time_ns, ...) -> Constants``: every physical constant with its
+  source (the run's records or the rig file); refused when a result needs one neither gives;
 * ``write_analysis(analysis, out_dir, fmt="png", mat=False)``: CSV tables, figures,
   ``report.html`` and optionally ``analysis.mat``;
 * ``compare_tables(analyses, names)``, ``write_compare(analyses, names, out_dir)``.
 
-Modules: ``findings``, ``conditioning`` (channel alignment, velocity), ``regions``
+Modules: ``constants`` (where every constant comes from), ``headline`` (the numbers read
+first), ``findings``, ``conditioning`` (channel alignment, velocity), ``regions``
 (constant-velocity regions and their segments), ``fv`` (F–V points), ``characteristics``
 (blow-off, friction, spring, loops), ``model_comparison`` (measurement against the reference
 model), ``pipeline``, ``report``, ``compare_runs`` (runs side by side, ``rigctl compare``),
@@ -22,6 +26,7 @@ model), ``pipeline``, ``report``, ``compare_runs`` (runs side by side, ``rigctl 
 """
 
 from rigctl.analysis.compare_runs import compare_tables, write_compare
+from rigctl.analysis.constants import Constants, RigFile, resolve_constants
 from rigctl.analysis.findings import Finding
 from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_run, analyze_samples
 from rigctl.analysis.report import write_analysis
@@ -29,10 +34,13 @@ from rigctl.analysis.report import write_analysis
 __all__ = [
     "Analysis",
     "AnalysisOptions",
+    "Constants",
     "Finding",
+    "RigFile",
     "analyze_run",
     "analyze_samples",
     "compare_tables",
+    "resolve_constants",
     "write_analysis",
     "write_compare",
 ]

@@ -171,6 +171,14 @@ def write_compare(
 
     out_dir.mkdir(parents=True, exist_ok=True)
     tables = compare_tables(analyses, names)
+    # each run's constants and their sources, side by side (the runs may differ in them)
+    tables["compare_constants"] = pd.concat(
+        [
+            an.tables()["constants"].assign(run=name)
+            for an, name in zip(analyses, names, strict=True)
+        ],
+        ignore_index=True,
+    )
     files = dict(write_tables(tables, out_dir))
     figs = {
         "compare_fv": compare_fv(analyses, names, out_dir / f"compare_fv.{fmt}"),
@@ -180,6 +188,10 @@ def write_compare(
     parts = ['<h1>Comparison of runs</h1><p class="small">Reference: the first run. SI units.</p>']
     for an, name in zip(analyses, names, strict=True):
         parts.append(f"<h2>{html.escape(name)}: findings</h2>{findings_html(an.findings)}")
+        parts.append(
+            f"<h3>{html.escape(name)}: where each constant came from</h3>"
+            + html_table(an.tables()["constants"])
+        )
     parts += [
         "<h2>F–V points</h2>",
         _embed(figs["compare_fv"]),

@@ -262,16 +262,20 @@ def _plan_findings(segments: pd.DataFrame, planned: int | None) -> list[Finding]
             f"the run ended inside segment {int(first.get('index', -1))} "
             f"({first.get('label', '')}): {len(unfinished)} segment(s) started and not finished"
         )
-    else:
-        parts.append("the run ended between segments")
     if planned is not None:
         parts.append(
             f"{never} of {planned} planned segments never ran"
-            + (f" (the last recorded is #{started - 1})" if started else "")
+            + (f" (the last recorded is #{_last_index(segments)})" if started else "")
         )
     else:
         parts.append("the run records no planned segment count (procedure record)")
     return [Finding("warning", "run", "; ".join(parts) + "; the analysis covers what was recorded")]
+
+
+def _last_index(segments: pd.DataFrame) -> int:
+    if "index" in segments.columns and len(segments):
+        return int(pd.to_numeric(segments["index"], errors="coerce").max())
+    return len(segments) - 1
 
 
 def sensor_findings(samples: pd.DataFrame, present: frozenset[str] | None) -> list[Finding]:
