@@ -103,7 +103,11 @@ def generate(path: Path, minutes: float, seed: int = 0) -> int:
     # accumulator 2 alone = both energised (valve 1 normally open, valve 2 normally closed)
     block["valve1"] = v2
     block["valve2"] = v2
-    meta = {"rig": {"daq_rate_Hz": f"{RATE_HZ:g}", "piston_area_m2": f"{area:.9g}"}}
+    meta = {
+        "rig": {"daq_rate_Hz": f"{RATE_HZ:g}", "piston_area_m2": f"{area:.9g}"},
+        # the model the run is compared with: analyze takes it from the run, never by default
+        "model_nominal": {name: repr(value) for name, value, _ in params.items()},
+    }
     chunk = int(RATE_HZ)  # one second per write, as the runner does
     with RunWriter(path) as w:
         for name, rec in meta.items():
