@@ -230,3 +230,28 @@ def test_the_report_says_exactly_which_charge_values_were_used(runs, tmp_path):
     page = (out2 / "report.html").read_text(encoding="utf-8")
     assert "holds no charge values; the model uses the nominal charge" in page
     assert "actual charge" not in page
+
+
+def test_a_rig_file_missing_a_sensor_section_is_refused_before_any_work(runs, tmp_path):
+    _, bare, _, _ = runs
+    rig = tmp_path / "rig.toml"
+    text = PROTOTYPE.read_text(encoding="utf-8")
+    rig.write_text(re.sub(r"\[sensors\.p_strut\]\n(?:[^\[\n].*\n)*\n?", "", text))
+    out = tmp_path / "o"
+    res = run_cli("analyze", bare, "--out", out, "--rig", rig)
+    assert res.returncode == 2
+    assert res.stderr.startswith(f"error: {rig}: sensors.p_strut:")
+    assert "[sensors.p_strut] is missing" in res.stderr and "present = false" in res.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [("--plot-currents", "0.5,abc"), ("--ref-velocities-mm-s", "-50"), ("--plot-currents", "")],
+)
+def test_bad_lists_name_the_option(runs, tmp_path, option, value):
+    _, bare, _, _ = runs
+    res = run_cli("analyze", bare, "--out", tmp_path / "o", "--rig", PROTOTYPE, option, value)
+    assert res.returncode == 2
+    assert res.stderr.startswith(f"error: {option}:"), res.stderr
+    assert not (tmp_path / "o").exists()
