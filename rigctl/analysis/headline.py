@@ -408,7 +408,7 @@ def blowoff_rows(blowoff: pd.DataFrame, resolution_A: float) -> pd.DataFrame:
                 "current [A]": amps(float(r.cvv_current_A), resolution_A),
                 "acc.": str(r.accumulators),
                 "force [N]": _pm(f, u, "ok"),
-                "velocity [mm/s]": _velocity_pm(r),
+                "velocity [mm/s]": _velocity_pm(r),  # ± half the interval, as the force
                 "n (points)": int(getattr(r, "n_points", 0) or 0),
                 "status": _status_of(r, u, f),
             }
@@ -417,12 +417,13 @@ def blowoff_rows(blowoff: pd.DataFrame, resolution_A: float) -> pd.DataFrame:
 
 
 def _velocity_pm(row: Any) -> str:
+    """The knee's velocity [mm/s] ± half its interval (two significant digits)."""
     v = float(row.blowoff_velocity_m_s) * 1e3
     lo = getattr(row, "blowoff_velocity_ci_low_m_s", None)
     hi = getattr(row, "blowoff_velocity_ci_high_m_s", None)
     if lo is None or hi is None or not math.isfinite(v):
         return _num(v, 0)
-    return f"{_num(v, 0)} ± {_num(0.5 * (float(hi) - float(lo)) * 1e3, 0)}"
+    return _pm1(v, 0.5 * (float(hi) - float(lo)) * 1e3)
 
 
 def friction_rows(summary: pd.DataFrame) -> pd.DataFrame:
@@ -482,5 +483,5 @@ def _pm1(value: float, u: float) -> str:
         return "–"
     if not math.isfinite(u):
         return _num(value, 1)
-    digits = 1 if u <= 0 else min(max(1, 1 - math.floor(math.log10(u))), 4)
+    digits = 1 if not u > 0 else min(max(1, 1 - math.floor(math.log10(u))), 4)
     return f"{_num(value, digits)} ± {_num(u, digits)}"

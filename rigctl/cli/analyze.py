@@ -191,7 +191,7 @@ def _summary(an: Analysis) -> None:
     else:
         console.print("no F–V point: no damping table", highlight=False)
     for df, title in (
-        (blowoff_rows(an.blowoff, res), "Blow-off per CVV current"),
+        (blowoff_rows(an.blowoff, res), "Blow-off per CVV current (± half its interval)"),
         (friction_rows(an.friction_summary), "Friction"),
         (spring_rows(an.headline.spring), "Spring rate at the charge position"),
     ):
