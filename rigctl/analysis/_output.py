@@ -8,7 +8,7 @@ of another run is replaced only with ``force``; a folder holding anything else i
 is atomic on one file system), writes the manifest last, and swaps the folder in. Ctrl-C or an
 error on the way removes the partial folder; a process killed outright leaves only a hidden
 ``.partial`` folder, which nothing takes for an analysis (the next write removes it when its
-process is gone).
+process is gone). SIGTERM or SIGHUP while writing is handled as Ctrl-C.
 
 Output errors are one line each: a folder that cannot be written (read-only, permissions, not a
 folder) is ``AnalysisError`` (exit 2, choose another ``--out``); a full disk or an I/O error is
@@ -22,7 +22,10 @@ import errno
 import json
 import os
 import shutil
-from collections.abc import Callable, Mapping, Sequence
+import signal
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -163,6 +166,37 @@ def write_folder(
     _remove_stale(parent, out_dir.name)
     tmp = parent / f".{out_dir.name}{PARTIAL}{os.getpid()}"
     old = parent / f".{out_dir.name}.replaced-{os.getpid()}"
+    with _terminate_as_interrupt():
+        return _write(out_dir, tmp, old, runs, kind, write)
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM and SIGHUP (a closing terminal) while writing end it like Ctrl-C: the partial
+    folder is removed. Only in the main thread, where Python delivers signals."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(_signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _write(
+    out_dir: Path,
+    tmp: Path,
+    old: Path,
+    runs: Sequence[RunIdentity],
+    kind: str,
+    write: Callable[[Path], dict[str, Path]],
+) -> dict[str, Path]:
     try:
         if tmp.exists():
             shutil.rmtree(tmp)
