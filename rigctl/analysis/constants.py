@@ -22,7 +22,6 @@ prototype value (``rigctl/data/prototype.toml``); the source column says that to
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -30,8 +29,10 @@ from typing import Any
 
 import numpy as np
 
+from rigctl._charge_record import CHARGE_PARAMETERS, GasCharge, override_rejected
+from rigctl._charge_record import parse as parse_charge_record
 from rigctl.analysis.findings import Finding
-from rigctl.errors import AnalysisError, RigctlError
+from rigctl.errors import AnalysisError, ChecklistError, RigctlError
 from rigctl.model.params import StrutParams
 
 #: the sensor channels, in the order the rig file and the calibration record list them
@@ -46,14 +47,6 @@ SENSOR_CHANNELS = (
 )
 #: metadata records holding the strut's nominal parameters, in order of preference
 MODEL_RECORDS = ("model", "model_nominal")
-#: the StrutParams a gas-charge record may set (``checklist.Values.model_overrides``)
-CHARGE_PARAMS = (
-    "acc1_charge_pressure_Pa",
-    "acc1_gas_volume_m3",
-    "acc2_charge_pressure_Pa",
-    "acc2_gas_volume_m3",
-    "charge_temperature_K",
-)
 #: the friction look-up's parameters (fig. 4.11), removed from the load-cell force
 FRICTION_PARAMS = (
     "friction_enabled",
@@ -203,26 +196,22 @@ def model_from_record(record: Mapping[str, str]) -> tuple[StrutParams, list[str]
 
 def _charge(
     metadata: Mapping[str, Mapping[str, str]], text: str | None, where: str
-) -> tuple[str | None, str, dict[str, Any]]:
-    """(source, text, parsed JSON) of the charge record: the one given, else the run's own."""
+) -> GasCharge | None:
+    """The charge record (``rigctl._charge_record``): the one given, else the run's own; a
+    record without a ``model_overrides`` table is refused (it cannot say what was charged)."""
     if text is None and "json" in metadata.get("gas_charge", {}):
         text, where = metadata["gas_charge"]["json"], "run metadata 'gas_charge'"
     if text is None:
-        return None, "", {}
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise AnalysisError(
-            f"gas-charge record is not valid JSON: {exc.msg}", file=where, line=exc.lineno
-        ) from None
-    if not isinstance(data, dict) or not isinstance(data.get("model_overrides"), dict):
-        raise AnalysisError(
+        return None
+    charge = parse_charge_record(text, where)
+    if not charge.has_overrides:
+        raise ChecklistError(
             "gas-charge record has no model_overrides table",
             file=where,
             field="model_overrides",
             hint="write it with `rigctl checklist gas-charge`",
         )
-    return where, text, data
+    return charge
 
 
 def resolve_constants(
@@ -397,33 +386,27 @@ def resolve_constants(
         )
 
     # --- charge record ---------------------------------------------------------------------
-    charge_where, _text, data = _charge(metadata, charge_record, charge_source)
+    record = _charge(metadata, charge_record, charge_source)
     charge = ChargeUse(None, "", {}, "no gas-charge record: the model uses the nominal charge")
-    if charge_where is not None:
-        status = str(data.get("status", ""))
-        overrides = {k: v for k, v in data["model_overrides"].items()}
+    if record is not None:
+        status = record.status or ""
+        overrides = dict(record.model_overrides)
         if params is not None and overrides:
             try:
-                params = params.replace(overrides, file=charge_where)
+                params = params.replace(overrides, file=record.source)
             except RigctlError as exc:
-                raise AnalysisError(
-                    f"gas-charge override rejected: {exc.message}",
-                    file=charge_where,
-                    field=exc.field,
-                    value=exc.value,
-                    allowed=exc.allowed,
-                ) from None
+                raise override_rejected(record, exc) from None
         for name in overrides:
             state = f" ({status})" if status else ""
-            param_source[name] = f"charge record {charge_where}{state}"
-        charge = ChargeUse(charge_where, status, {k: float(v) for k, v in overrides.items()}, "")
-        charge.summary = _charge_summary(charge, data)
-        if status != "complete":
+            param_source[name] = f"charge record {record.source}{state}"
+        charge = ChargeUse(record.source, status, overrides, "")
+        charge.summary = _charge_summary(charge, record)
+        if not record.complete:
             findings.append(Finding("warning", "charge", charge.summary))
         if overrides:
-            params_source += f", charge values from {charge_where}"
+            params_source += f", charge values from {record.source}"
     if params is not None:
-        for name in CHARGE_PARAMS:
+        for name in CHARGE_PARAMETERS:
             spec = StrutParams.specs()[name]
             row(name, getattr(params, name), spec.unit, param_source[name], "reference model")
 
@@ -506,19 +489,18 @@ def _present(cal: Mapping[str, str], rig: Mapping[str, str]) -> frozenset[str] |
     return None
 
 
-def _charge_summary(charge: ChargeUse, data: Mapping[str, Any]) -> str:
+def _charge_summary(charge: ChargeUse, record: GasCharge) -> str:
     """One sentence: which charge values the model uses and why (the record's status)."""
     values = _values_text(charge.overrides.items())
-    if charge.status == "complete":
-        head = f"gas-charge record {charge.source} (complete)"
-    else:
-        step = data.get("first_unfinished_step")
-        head = f"gas-charge record {charge.source} is {charge.status or 'without a status'}" + (
-            f" (next step: {step})" if step else ""
-        )
+    lacking = record.incomplete()
+    head = (
+        f"gas-charge record {charge.source} (complete)"
+        if lacking is None
+        else f"gas-charge record {charge.source} is incomplete ({lacking})"
+    )
     if not charge.overrides:
         return f"{head}: it holds no charge values; the model uses the nominal charge"
-    rest = [n for n in CHARGE_PARAMS if n not in charge.overrides]
+    rest = [n for n in CHARGE_PARAMETERS if n not in charge.overrides]
     tail = f"; nominal for {', '.join(rest)}" if rest else ""
     return f"{head}: the model uses {values}{tail}"
 

@@ -105,12 +105,9 @@ def _option_error(exc: AnalysisError) -> AnalysisError:
 def _read_charge(path: Path | None) -> tuple[str | None, str]:
     if path is None:
         return None, ""
-    try:
-        return path.read_text(encoding="utf-8"), str(path)
-    except OSError as exc:
-        raise AnalysisError(
-            f"cannot read the gas-charge record: {exc.strerror}", file=path
-        ) from None
+    from rigctl._charge_record import read_text
+
+    return read_text(path), str(path)
 
 
 def _analyse_with_progress(run: Path, options: Any) -> Analysis:
@@ -290,8 +287,8 @@ def analyze(
     The folder is written complete or not at all (a temporary folder renamed when done); an
     earlier analysis of the same run is replaced, one of another run only with --force.
     """
-    from rigctl.analysis._output import RunIdentity, check_destination, write_folder
     from rigctl.analysis.conditioning import DEFAULT_VELOCITY_BANDWIDTH_HZ
+    from rigctl.analysis.output import RunIdentity, check_destination, write_folder
     from rigctl.analysis.pipeline import AnalysisOptions
     from rigctl.analysis.report import write_analysis
 
@@ -373,9 +370,9 @@ def compare(
     accumulators and velocity (within 5 %); blow-off force; dynamic friction; spring force per
     2 mm bin. Forces in N. The folder is written complete or not at all.
     """
-    from rigctl.analysis._output import RunIdentity, check_destination, write_folder
     from rigctl.analysis.compare_runs import write_compare
     from rigctl.analysis.findings import iter_rows
+    from rigctl.analysis.output import RunIdentity, check_destination, write_folder
     from rigctl.analysis.pipeline import AnalysisOptions
 
     if len(runs) < 2:

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from rigctl.analysis._output import MANIFEST
+from rigctl.analysis.output import MANIFEST
 from tests.conftest import ROOT, run_cli
 
 from . import _synth as S
