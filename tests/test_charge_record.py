@@ -147,7 +147,10 @@ def test_one_reading_of_the_record_for_the_run_and_the_analysis(
 ):
     """The same bad record is the same error (ChecklistError, exit 2) whether the run or the
     analysis reads it."""
-    from rigctl.analysis.model_comparison import model_setup
+    import numpy as np
+
+    from rigctl.analysis.constants import resolve_constants
+    from tests.analysis._rigfile import prototype_rig_file
 
     path = tmp_path / "charge.json"
     path.write_text(json.dumps(record))
@@ -156,5 +159,11 @@ def test_one_reading_of_the_record_for_the_run_and_the_analysis(
     assert message in result.stderr
     assert not (tmp_path / "runs").exists()
     with pytest.raises(ChecklistError) as err:
-        model_setup({}, path.read_text(), str(path))
+        resolve_constants(
+            {},
+            np.arange(10) * 500_000,
+            rig_file=prototype_rig_file(),
+            charge_record=path.read_text(),
+            charge_source=str(path),
+        )
     assert message in str(err.value)
