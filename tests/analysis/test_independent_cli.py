@@ -64,7 +64,6 @@ def test_analyze_never_prints_a_measured_0_A_as_minus_0_00(aborted):
         assert not re.search(r"(^|,)-0(\.0*)?(e[-+]?\d+)?(,|$)", text, re.MULTILINE), name
 
 
-@xfail("a file without a rig record is analysed with the thesis' 32 mm piston")
 def test_analyze_refuses_a_run_without_rig_record_naming_the_piston_area(tmp_path_factory):
     run = runs.get("damping-2k-no-rig", tmp_path_factory)
     out = tmp_path_factory.mktemp("cli") / "norig.analysis"
