@@ -96,3 +96,8 @@ class AnalysisError(RigctlError):
 
 class ChecklistError(RigctlError):
     """A checklist record or answers file is malformed or inconsistent."""
+
+
+class SourceDataError(RigctlError):
+    """A file to import (CSV, MDF4, another logger's MCAP) cannot be read as its map says, or
+    its data is inconsistent (an unparseable number, time that goes back or repeats)."""

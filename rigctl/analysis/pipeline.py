@@ -344,7 +344,18 @@ def analyze_samples(
     model_run = None
     comparison = None
     model_fv = None
-    if opt.model:
+    model_on = opt.model
+    if model_on and not np.isfinite(samples["cvv_current"].to_numpy(dtype=float)).any():
+        model_on = False
+        findings.append(
+            Finding(
+                "warning",
+                "model",
+                "reference model not run: the run has no CVV current (an imported run whose "
+                "map gives none); the comparison is unavailable",
+            )
+        )
+    if model_on:
         say("reference model")
         model_run, f = M.run_model(samples, kin.velocity, kin.block, setup, rate)
         findings += f
@@ -355,7 +366,7 @@ def analyze_samples(
         lap("comparison")
 
     say("spring and loops")
-    iso = _isothermal_curves(params if opt.model else None, findings)
+    iso = _isothermal_curves(params if model_on else None, findings)
     spring, f = C.spring_table(
         samples, regions, area, model_run.spring_force if model_run else None, iso
     )

@@ -35,6 +35,7 @@ from rigctl.recording import _mcapio
 from rigctl.recording._mcapio import Opcode
 from rigctl.recording.schema import (
     COMMANDS_TOPIC,
+    CONDITIONS_TOPIC,
     EVENTS_TOPIC,
     FRAMES_TOPIC,
     SAMPLE_DTYPE,
@@ -108,6 +109,9 @@ class Run:
     library: str = ""
     file_size: int = 0
     warnings: list[str] = field(default_factory=list)
+    #: slow test conditions (``/rig/conditions``: ``t_s``, ``temperature_K``, ...); empty when
+    #: the run has none
+    conditions: pd.DataFrame | None = None
 
     def __repr__(self) -> str:
         return (
@@ -620,7 +624,7 @@ def build_run(path: Path, scanner: Scanner, *, file_size: int) -> Run:
     samples = pd.DataFrame(frame, copy=False)
 
     json_records: dict[str, list[dict[str, Any]]] = {}
-    for topic in (SEGMENTS_TOPIC, EVENTS_TOPIC, COMMANDS_TOPIC):
+    for topic in (SEGMENTS_TOPIC, EVENTS_TOPIC, COMMANDS_TOPIC, CONDITIONS_TOPIC):
         records = []
         for _, log_time, _publish_time, data in c.messages.get(by_topic.get(topic, -1), []):
             try:
@@ -673,6 +677,7 @@ def build_run(path: Path, scanner: Scanner, *, file_size: int) -> Run:
         library=c.header_library,
         file_size=file_size,
         warnings=warnings,
+        conditions=_timed(json_records[CONDITIONS_TOPIC], t0),
     )
 
 

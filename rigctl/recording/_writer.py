@@ -48,6 +48,7 @@ from rigctl.recording import _mcapio
 from rigctl.recording.schema import (
     CDR_HEADER,
     COMMANDS_TOPIC,
+    CONDITIONS_TOPIC,
     EVENTS_TOPIC,
     FRAME_SCHEMA_NAME,
     FRAME_SCHEMA_TEXT,
@@ -445,6 +446,24 @@ class RunWriter:
         """A command sent to the bench (``daq_time_ns``, ``kind`` and its fields)."""
         self._require_recording("write a command")
         self._write_json(COMMANDS_TOPIC, record)
+
+    def write_condition(self, record: Mapping[str, Any]) -> None:
+        """A slow test condition (``schema.CONDITION_FIELDS``: daq_time_ns, window_s, samples,
+        temperature_K). The ``/rig/conditions`` channel is added with the first record."""
+        sink = self._require_recording("write a condition")
+        if CONDITIONS_TOPIC not in self._channels:
+            name, schema = json_channel_schema(CONDITIONS_TOPIC)
+            schema_id = sink.add_schema(name, "jsonschema", json.dumps(schema).encode())
+            self._channels[CONDITIONS_TOPIC] = sink.add_channel(
+                CONDITIONS_TOPIC,
+                "json",
+                schema_id,
+                {
+                    "units": json.dumps(json_channel_units(CONDITIONS_TOPIC)),
+                    "time": "log_time = daq_time_ns of the window's first sample [ns]",
+                },
+            )
+        self._write_json(CONDITIONS_TOPIC, record)
 
     def write_frames(self, frames: Iterable[Any]) -> None:
         """Raw CAN frames: objects (or tuples in this order) with ``host_time_ns``,

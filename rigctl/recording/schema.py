@@ -88,6 +88,8 @@ SEGMENTS_TOPIC = "/rig/segments"
 EVENTS_TOPIC = "/rig/events"
 COMMANDS_TOPIC = "/rig/commands"
 FRAMES_TOPIC = "/can/frames"
+#: slow test conditions that are not sample fields (oil temperature of an imported run)
+CONDITIONS_TOPIC = "/rig/conditions"
 
 #: a segment record marks the start or the end of one plan segment; the reader joins the two
 #: markers of an index into one row. (field, JSON type, unit, description)
@@ -124,10 +126,19 @@ COMMAND_FIELDS: tuple[tuple[str, str, str, str], ...] = (
     ("kind", "string", "", "submit, cvv, valves, arm, safe_state, ..."),
 )
 
+#: a test condition averaged over a window of samples (written only when there is one)
+CONDITION_FIELDS: tuple[tuple[str, str, str, str], ...] = (
+    ("daq_time_ns", "integer", "ns", "DAQ time of the window's first sample"),
+    ("window_s", "number", "s", "length of the averaging window"),
+    ("samples", "integer", "", "finite readings averaged"),
+    ("temperature_K", "number", "K", "oil temperature, mean over the window"),
+)
+
 _JSON_CHANNEL_FIELDS = {
     SEGMENTS_TOPIC: ("rigctl/Segment", "segment start/end marker", SEGMENT_FIELDS),
     EVENTS_TOPIC: ("rigctl/Event", "bench or run event", EVENT_FIELDS),
     COMMANDS_TOPIC: ("rigctl/Command", "command sent to the bench", COMMAND_FIELDS),
+    CONDITIONS_TOPIC: ("rigctl/Condition", "test condition over a window", CONDITION_FIELDS),
 }
 
 
