@@ -34,7 +34,9 @@ def import_(
             "ranges, model parameters (recorded in the run with where each came from).",
         ),
     ],
-    out: Annotated[Path, typer.Option("--out", help="Run file to write (.mcap); never overwritten.")],
+    out: Annotated[
+        Path, typer.Option("--out", help="Run file to write (.mcap); never overwritten.")
+    ],
 ) -> None:
     """Import data from another bench into a run file that `rigctl analyze` reads.
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -187,7 +187,7 @@ def _print_table(the_plan: Plan, prediction: Prediction | None, bad: set[int]) -
         cells = [
             str(s.index),
             s.kind,
-            f"{s.nominal_velocity_m_s * 1e3:+.0f}" if s.kind != "hold" else "",
+            _velocity_cell(s),
             f"{s.stroke_m * 1e3:.1f}" if s.kind != "hold" else "",
             s.direction,
             "".join(cvv),
@@ -272,6 +272,15 @@ def _write_csv(the_plan: Plan, prediction: Prediction | None, path: Path) -> Non
             hint="give a file in an existing, writable folder, or '-' for stdout",
         ) from None
     err_console.print(f"segment table written to {path}")
+
+
+def _velocity_cell(s: Any) -> str:
+    """Nominal signed velocity [mm/s]; a sine segment's peak as ±; blank for a hold."""
+    if s.kind == "hold":
+        return ""
+    if s.segment.is_sine:
+        return f"±{s.segment.velocity_m_s * 1e3:.0f}"
+    return f"{s.nominal_velocity_m_s * 1e3:+.0f}"
 
 
 def register(app: typer.Typer) -> None:

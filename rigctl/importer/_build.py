@@ -29,6 +29,7 @@ import platform
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -165,10 +166,8 @@ def build_samples(
                     hint="a valve state must be 0 or 1 on every row",
                 )
             on = raw != 0
-            if ch.states == "open":  # open -> coil: valve 1 is normally open, 2 normally closed
-                coil = ~on if name == "valve1" else on
-            else:
-                coil = on
+            # open -> coil: valve 1 is normally open (open = de-energised), valve 2 normally closed
+            coil = ~on if ch.states == "open" and name == "valve1" else on
             block[name] = coil.astype(np.uint8)
             continue
         si = (raw * ch.scale + ch.offset) * ch.unit.factor + ch.unit.offset
@@ -186,7 +185,9 @@ def build_samples(
     return block, nan_counts, temperature
 
 
-def _temperature_records(t_ns: np.ndarray, temp: np.ndarray, rate: float) -> list[dict[str, object]]:
+def _temperature_records(
+    t_ns: np.ndarray, temp: np.ndarray, rate: float
+) -> list[dict[str, Any]]:
     """Means of temperature over windows of ``TEMPERATURE_WINDOW_S`` [K]."""
     per = max(1, round(TEMPERATURE_WINDOW_S * rate))
     n = temp.size
@@ -364,4 +365,3 @@ def import_run(
         nan_counts=nan_counts,
         notes=notes + ([] if math.isfinite(rate) else ["rate unknown"]),
     )
-

@@ -1,4 +1,6 @@
-"""The import map: which source column is which rigctl channel, in which unit (``docs/import-map.md``).
+"""The import map: which source column is which rigctl channel, in which unit.
+
+The format is documented for users in ``docs/import-map.md``.
 
 A map is TOML, read strictly (``rigctl._toml``): an unknown key, table or channel name is an
 error naming the map's line, and so is a unit string ``_units.UNITS`` does not know or a unit of
@@ -37,7 +39,12 @@ VALVE_STATES = ("open", "energised")
 FORMATS = ("csv", "mcap", "mdf")
 SUFFIX_FORMATS = {".csv": "csv", ".txt": "csv", ".mcap": "mcap", ".mf4": "mdf", ".mdf": "mdf"}
 #: valve states by the accumulators connected, as procedures name them
-ACCUMULATORS = {"1": (True, False), "2": (False, True), "both": (True, True), "none": (False, False)}
+ACCUMULATORS = {
+    "1": (True, False),
+    "2": (False, True),
+    "both": (True, True),
+    "none": (False, False),
+}
 TIME_FORMATS = ("iso8601",)
 
 
@@ -130,7 +137,9 @@ def _unit(table: Table, key: str, quantity: str) -> Unit:
     if unit is None:
         raise table.fail(key, "unknown unit", name, allowed)
     if unit.quantity != quantity:
-        raise table.fail(key, f"{name!r} is a {unit.quantity} unit, not a {quantity}", name, allowed)
+        raise table.fail(
+            key, f"{name!r} is a {unit.quantity} unit, not a {quantity}", name, allowed
+        )
     return unit
 
 
@@ -175,7 +184,7 @@ def load_map(path: str | Path) -> ImportMap:
     elif column is None:
         raise tt.fail(
             None,
-            "[time] needs a column (with unit = \"s\" or \"ms\", or format = \"iso8601\") or a "
+            '[time] needs a column (with unit = "s" or "ms", or format = "iso8601") or a '
             "fixed rate_Hz",
         )
     elif iso:
@@ -195,9 +204,7 @@ def load_map(path: str | Path) -> ImportMap:
     assert chan is not None
     for name in list(chan.keys()):
         if name not in CHANNEL_QUANTITIES:
-            raise chan.fail(
-                name, "unknown rigctl channel", name, ", ".join(CHANNEL_QUANTITIES)
-            )
+            raise chan.fail(name, "unknown rigctl channel", name, ", ".join(CHANNEL_QUANTITIES))
         sub = chan.sub(name)
         assert sub is not None
         line = doc.line_of(("channel", name), None)

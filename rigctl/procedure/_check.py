@@ -238,7 +238,7 @@ def check_plan(
                 )
             )
 
-        for x in (seg.start_m, seg.target_m):
+        for x in (seg.start_m, seg.target_m, *seg.extent_m):
             if x > lim.displacement_max_m:
                 add("displacement", x, lim.displacement_max_m, "above")
                 break

@@ -31,6 +31,12 @@ Step kinds (the keys each takes beyond ``label``, ``cvv_current_A``, ``accumulat
 * ``cycle``: ``between_mm = [a, b]``, ``velocity_mm_s``, ``repeat``, ``[[step.switch]]``. The
   strokes a -> b and b -> a, ``repeat`` times.
 * ``hold``: ``duration_s``. Rest in place (CVV and valves may change at its start).
+* ``sine``: ``centre_mm``, ``amplitude_mm``, ``frequency_Hz`` or ``peak_velocity_mm_s`` (peak
+  velocity = 2π f A), ``cycles`` (measured), ``settling_cycles`` (run first, not measured;
+  default 1), ``cvv_current_A``, ``accumulators``; frequency or peak velocity, current and
+  valve state may each be a list or a range: a sweep (crank-dyno practice: a sweep over peak
+  velocities). Each point is an approach to the rebound end ``centre - amplitude`` and one sine
+  segment of ``settling_cycles + cycles`` cycles, compression first.
 * ``sweep``: ``between_mm``, ``velocity_mm_s``, ``cvv_current_A``, ``accumulators`` each a
   value, a list or (numbers) a range ``{ from = 0.3, to = 1.0, step = 0.1 }``; ``order`` (outer
   to inner, default ``["accumulators", "cvv_current", "velocity"]``); ``repeat`` (cycles per
@@ -55,7 +61,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rigctl._toml import Table, TomlDoc
+from rigctl._toml import UNIT_SCALE, Table, TomlDoc
 from rigctl.errors import ProcedureError
 
 #: CVV current range of the Hydraforce ZL72-30 (thesis 4.1.2: 0-1.5 A); a rig may limit it further
@@ -70,7 +76,7 @@ ACCUMULATORS: dict[str, tuple[bool, bool]] = {
     "none": (False, False),
 }
 
-STEP_KINDS = ("move", "stroke", "cycle", "hold", "sweep")
+STEP_KINDS = ("move", "stroke", "cycle", "hold", "sweep", "sine")
 SWEEP_AXES = ("accumulators", "cvv_current", "velocity")
 
 # accepted units per quantity stem (the first is the one error messages suggest)
@@ -85,6 +91,13 @@ _VELOCITY_MAX_M_S = 10.0
 _ACCEL_MAX_M_S2 = 1000.0
 _TIME_MAX_S = 24 * 3600.0
 _REPEAT_MAX = 10_000
+#: the most cycles one sine point may run
+_CYCLES_MAX = 10_000
+#: sine frequency range [Hz]: a crank dyno runs 0.1-20 Hz; above 100 Hz the servo (and a
+#: 2 kHz DAQ, at 20 samples a cycle) cannot follow
+_FREQUENCY_MAX_HZ = 100.0
+#: settling cycles when the step names none (the first cycle starts from rest)
+DEFAULT_SETTLING_CYCLES = 1
 #: the most sweep points one step may expand into (a typo in a range must not make 10^6 strokes)
 _SWEEP_POINTS_MAX = 5_000
 
@@ -166,6 +179,13 @@ class Step:
     accumulator_list: tuple[str, ...] = ()
     order: tuple[str, ...] = SWEEP_AXES
     switches: tuple[Switch, ...] = ()
+    # sine: centre and amplitude [m], cycles measured and settling; ``velocities_m_s`` holds the
+    # peak velocities (2π f A) and ``sine_by`` says which the file gave
+    centre_m: float = 0.0
+    amplitude_m: float = 0.0
+    cycles: int = 0
+    settling_cycles: int = 0
+    sine_by: str = ""
 
     @property
     def n_points(self) -> int:
@@ -336,6 +356,15 @@ _KIND_KEYS: dict[str, tuple[str, ...]] = {
     "cycle": ("between", "velocity", "repeat", "switch"),
     "hold": ("duration",),
     "sweep": ("between", "velocity", "repeat", "order", "switch"),
+    "sine": (
+        "centre",
+        "amplitude",
+        "frequency",
+        "peak_velocity",
+        "cycles",
+        "settling_cycles",
+        "order",
+    ),
 }
 
 
@@ -352,6 +381,10 @@ def _step(t: Table, number: int, defaults: Defaults) -> Step:
         "between": _POSITION,
         "duration": _TIME,
         "cvv_current": ("A",),
+        "centre": _POSITION,
+        "amplitude": _POSITION,
+        "frequency": ("Hz",),
+        "peak_velocity": _VELOCITY,
     }
     # a quantity in the wrong unit is reported before anything it makes look missing
     t.check_units(units)
@@ -373,7 +406,7 @@ def _step(t: Table, number: int, defaults: Defaults) -> Step:
     label = t.string("label", f"step {number}")
     accel = _accel(t, defaults.accel_m_s2)
     dwell = defaults.dwell_s if kind == "hold" else _dwell(t, defaults.dwell_s)
-    sweep = kind == "sweep"
+    sweep = kind in ("sweep", "sine")
 
     def velocity_values(default: Any = ...) -> tuple[float, ...]:
         return _quantity_values(
@@ -399,7 +432,10 @@ def _step(t: Table, number: int, defaults: Defaults) -> Step:
         if "duration" in keys
         else 0.0
     )
-    if kind == "move":
+    sine: dict[str, Any] = {}
+    if kind == "sine":
+        sine, velocities = _sine(t, sweep)
+    elif kind == "move":
         velocities = velocity_values((defaults.move_velocity_m_s,))
     elif "velocity" in keys:
         velocities = velocity_values()
@@ -451,7 +487,71 @@ def _step(t: Table, number: int, defaults: Defaults) -> Step:
         accumulator_list=accs,
         order=order,
         switches=switches,
+        **sine,
     )
+
+
+def _sine(t: Table, sweep: bool) -> tuple[dict[str, Any], tuple[float, ...]]:
+    """The keys of a sine step: (Step fields, peak velocities [m/s])."""
+    centre = _position(t, "centre")
+    amplitude = t.quantity(
+        "amplitude",
+        _POSITION,
+        minimum_si=0.0,
+        maximum_si=_POSITION_ABS_MAX_M,
+        exclusive_minimum=True,
+    )
+    by_f = t.unit_key("frequency", ("Hz",))
+    by_v = t.unit_key("peak_velocity", _VELOCITY)
+    if (by_f is None) == (by_v is None):
+        raise t.fail(
+            by_f[0] if by_f else None,
+            "a sine step needs its frequency or its peak velocity (one of them)",
+            allowed="frequency_Hz | peak_velocity_mm_s",
+        )
+    if by_f is not None:
+        freqs = _quantity_values(
+            t,
+            "frequency",
+            ("Hz",),
+            ...,
+            sweep=sweep,
+            minimum=0.0,
+            maximum=_FREQUENCY_MAX_HZ,
+            hint="a frequency is positive",
+        )
+        peaks = tuple(2.0 * math.pi * f * amplitude for f in freqs)
+    else:
+        peaks = _quantity_values(
+            t,
+            "peak_velocity",
+            _VELOCITY,
+            ...,
+            sweep=sweep,
+            minimum=0.0,
+            maximum=_VELOCITY_MAX_M_S,
+            hint="velocities are magnitudes",
+        )
+        for v in peaks:
+            f = v / (2.0 * math.pi * amplitude)
+            if f > _FREQUENCY_MAX_HZ:
+                key = by_v[0] if by_v else "peak_velocity_mm_s"
+                raise t.fail(
+                    key,
+                    f"{v * 1e3:g} mm/s at {amplitude * 1e3:g} mm amplitude is {f:.4g} Hz",
+                    v * 1e3,
+                    f"a frequency <= {_FREQUENCY_MAX_HZ:g} Hz",
+                )
+    cycles = t.integer("cycles", minimum=1, maximum=_CYCLES_MAX)
+    settling = t.integer("settling_cycles", DEFAULT_SETTLING_CYCLES, minimum=0, maximum=_CYCLES_MAX)
+    fields = {
+        "centre_m": centre,
+        "amplitude_m": amplitude,
+        "cycles": cycles,
+        "settling_cycles": settling,
+        "sine_by": "frequency" if by_f is not None else "peak_velocity",
+    }
+    return fields, peaks
 
 
 def _between(t: Table) -> tuple[float, float]:
@@ -485,7 +585,7 @@ def _quantity_values(
             raise t.missing(f"{stem}_{units[0]}", [f"{stem}_{u}" for u in units], {stem: units})
         return tuple(default)
     key, unit = found
-    scale = {"mm_s": 1e-3, "m_s": 1.0}[unit]
+    scale = UNIT_SCALE[unit]
     raw = t.raw(key)
     values = _values(t, key, raw, sweep)
     lo, hi = minimum / scale, maximum / scale

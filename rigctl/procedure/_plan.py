@@ -29,14 +29,14 @@ from rigctl.procedure._format import (
 )
 from rigctl.rig.base import SegmentAction, TrajectorySegment
 from rigctl.rig.config import RigConfig
-from rigctl.rig.trajectory import Profile, profile
+from rigctl.rig.trajectory import Motion, profile
 
 #: positions closer than this are the same position (the LVDT resolves about 4 µm, 16 bit on
 #: ±125 mm); avoids approach moves of rounding-error length
 _SAME_POSITION_M = 1e-9
 
-KINDS = ("move", "stroke", "hold")
-DIRECTIONS = ("compression", "rebound", "hold")
+KINDS = ("move", "stroke", "hold", "sine")
+DIRECTIONS = ("compression", "rebound", "hold", "sine")
 
 
 class Setpoint(NamedTuple):
@@ -77,7 +77,9 @@ class PlanSegment:
     repeat: int
     step: int
     line: int | None
-    profile: Profile = field(repr=False, compare=False)
+    profile: Motion = field(repr=False, compare=False)
+    #: sine segments: how many of the first cycles are settling (not measured)
+    settling_cycles: int = 0
 
     @property
     def index(self) -> int:
@@ -89,7 +91,14 @@ class PlanSegment:
 
     @property
     def stroke_m(self) -> float:
+        if self.segment.is_sine:
+            return 2.0 * self.segment.sine_amplitude_m
         return abs(self.segment.target_m - self.start_m)
+
+    @property
+    def extent_m(self) -> tuple[float, float]:
+        """Lowest and highest setpoint of the segment's motion [m]."""
+        return self.profile.extent
 
     @property
     def t_end_s(self) -> float:
@@ -162,6 +171,21 @@ class PlanSegment:
                 }
                 for a in self.actions
             ],
+        } | self.sine_record()
+
+    def sine_record(self) -> dict[str, Any]:
+        """The sine fields of a sine segment's record (empty for other kinds): amplitude,
+        frequency, centre, peak velocity, cycles in all and the settling ones among them."""
+        seg = self.segment
+        if not seg.is_sine:
+            return {}
+        return {
+            "sine_amplitude_m": seg.sine_amplitude_m,
+            "sine_frequency_Hz": seg.sine_frequency_hz,
+            "sine_centre_m": self.start_m + seg.sine_amplitude_m,
+            "sine_peak_velocity_m_s": 2.0 * math.pi * seg.sine_frequency_hz * seg.sine_amplitude_m,
+            "sine_cycles": seg.sine_cycles,
+            "sine_settling_cycles": self.settling_cycles,
         }
 
 
@@ -279,8 +303,11 @@ class _Builder:
         actions: tuple[SegmentAction, ...] = (),
         point: int = 0,
         repeat: int = 0,
+        sine: tuple[float, float, int, int] | None = None,
     ) -> None:
+        """``sine``: (amplitude [m], frequency [Hz], cycles in all, settling cycles)."""
         start = self.position
+        amplitude, frequency, cycles, settling = sine or (0.0, 0.0, 0, 0)
         seg = TrajectorySegment(
             index=len(self.segments),
             target_m=target,
@@ -291,10 +318,15 @@ class _Builder:
             valve1=state.valve1,
             valve2=state.valve2,
             actions=actions,
+            sine_amplitude_m=amplitude,
+            sine_frequency_hz=frequency,
+            sine_cycles=cycles,
         )
         prof = profile(start, seg)
         if kind == "hold":
             direction, nominal = "hold", 0.0
+        elif kind == "sine":  # no constant velocity: the analysis finds no region to expect
+            direction, nominal = "sine", math.nan
         else:
             direction = "compression" if target > start else "rebound"
             nominal = speed if target > start else -speed
@@ -314,6 +346,7 @@ class _Builder:
                 step=step.number,
                 line=step.line,
                 profile=prof,
+                settling_cycles=settling,
             )
         )
         self.t += prof.duration
@@ -373,6 +406,38 @@ class _Builder:
             actions=actions,
             point=point,
             repeat=repeat,
+        )
+
+    def sine(self, step: Step, state: ValveState, peak: float, point: int) -> None:
+        """One sine point: an approach to the rebound end, then the cycles."""
+        a = step.amplitude_m
+        frequency = peak / (2.0 * math.pi * a)
+        start = step.centre_m - a
+        self.approach(step, start, 0, point)
+        axes = "".join(
+            part
+            for part, n in (
+                (f"acc {state.accumulators}, ", len(step.accumulator_list)),
+                (f"{state.cvv_current_A:.2f} A, ", len(step.currents_A)),
+            )
+            if n > 1
+        )
+        speed = (
+            f"{frequency:g} Hz ({peak * 1e3:.4g} mm/s peak)"
+            if step.sine_by == "frequency"
+            else f"{peak * 1e3:g} mm/s peak ({frequency:.4g} Hz)"
+        )
+        self.add(
+            step,
+            kind="sine",
+            label=f"{step.label}: {axes}sine ±{a * 1e3:g} mm {speed}",
+            target=start,
+            speed=peak,
+            accel=peak * 2.0 * math.pi * frequency,
+            dwell=step.dwell_s,
+            state=state,
+            point=point,
+            sine=(a, frequency, step.settling_cycles + step.cycles, step.settling_cycles),
         )
 
 
@@ -472,6 +537,9 @@ def build_plan(procedure: Procedure, rig: RigConfig) -> Plan:
                 if step.from_m is not None:
                     b.approach(step, step.from_m, r)
                 b.stroke(step, step.to_m, step.velocities_m_s[0], state, 0, r, "")
+        elif step.kind == "sine":
+            for p, (accs, current, peak) in enumerate(step.points()):
+                b.sine(step, _state(current, accs), peak, p)
         else:  # cycle, sweep
             assert step.between_m is not None
             a, z = step.between_m

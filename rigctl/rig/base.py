@@ -49,6 +49,13 @@ class TrajectorySegment:
     start; ``actions`` change them on the way (e.g. an SV10 switch in mid-stroke).
 
     A hold is a segment whose target is where the actuator already is.
+
+    A sine segment (``sine_cycles > 0``, as on a crank or scotch-yoke dyno) moves
+    ``x(t) = x0 + A (1 - cos 2πft)`` for ``sine_cycles`` whole cycles from where the actuator is
+    (the rebound end of the motion, centre ``x0 + A``) and ends there, at rest; then it dwells.
+    Its ``target_m`` is that start and end position, ``velocity_m_s`` the peak velocity
+    ``2πfA`` and ``accel_m_s2`` the peak acceleration ``(2πf)² A``, so that envelope checks
+    read it like any other segment.
     """
 
     index: int
@@ -60,6 +67,14 @@ class TrajectorySegment:
     valve1: bool
     valve2: bool
     actions: tuple[SegmentAction, ...] = ()
+    #: sine motion: amplitude A [m], frequency f [Hz], whole cycles (0 = trapezoidal motion)
+    sine_amplitude_m: float = 0.0
+    sine_frequency_hz: float = 0.0
+    sine_cycles: int = 0
+
+    @property
+    def is_sine(self) -> bool:
+        return self.sine_cycles > 0
 
 
 @dataclass(frozen=True)

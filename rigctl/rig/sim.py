@@ -71,7 +71,7 @@ from rigctl.rig._sensors import SensorBank
 from rigctl.rig._servo import Servo
 from rigctl.rig.base import RigBackend, RigEvent, TelemetryBlock, TrajectorySegment
 from rigctl.rig.config import RigConfig
-from rigctl.rig.trajectory import Profile, profile
+from rigctl.rig.trajectory import Motion, profile
 
 __all__ = ["FAULT_KINDS", "GRAMMAR_HELP", "Fault", "SimRig", "parse_fault", "parse_faults"]
 
@@ -107,7 +107,7 @@ class _Running:
     """The segment being executed."""
 
     segment: TrajectorySegment
-    profile: Profile
+    profile: Motion
     start_k: int
     end_k: int
     #: (sample index, cvv, valve1 open, valve2 open) of each action, in time order

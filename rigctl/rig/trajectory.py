@@ -7,6 +7,15 @@ A segment moves from ``x0`` to ``target`` with velocity magnitude at most ``v`` 
 magnitude at most ``a``: accelerate at ``a``, cruise at ``v``, decelerate at ``a`` (a triangle when
 the distance is too short to reach ``v``), then dwell. Every profile starts and ends at rest, so
 reversals always have bounded acceleration.
+
+A sine segment (``TrajectorySegment.is_sine``) becomes a ``SineProfile`` instead:
+``x(t) = x0 + A (1 - cos ωt)``, ``ω = 2πf``, for a whole number of cycles from the rebound end
+``x0`` (centre ``x0 + A``), so it too starts and ends at rest at ``x0``; its velocity is
+``A ω sin ωt`` (peak ``A ω`` at the centre, compression first) and its acceleration
+``A ω² cos ωt`` (peak ``A ω²`` at the ends, a step of that size at the start and the end).
+Both profiles offer the same interface (``position``, ``velocity``, ``time_at``, ``duration``,
+``target``, ``v_peak``, ``accel``, ``extent``), so the plan, the simulated bench and the CAN node
+use either without asking which.
 """
 
 from __future__ import annotations
@@ -42,6 +51,11 @@ class Profile:
     @property
     def duration(self) -> float:
         return self.t_move + self.dwell
+
+    @property
+    def extent(self) -> tuple[float, float]:
+        """Lowest and highest setpoint of the motion [m]."""
+        return min(self.x0, self.target), max(self.x0, self.target)
 
     def position(self, t: np.ndarray) -> np.ndarray:
         """Setpoint [m] at times ``t`` [s] (clipped to the segment)."""
@@ -92,8 +106,85 @@ class Profile:
         return ta + tc + (vp - math.sqrt(disc)) / a
 
 
-def profile(x0: float, segment: TrajectorySegment) -> Profile:
-    """The trapezoidal profile of ``segment`` starting at rest at ``x0``."""
+@dataclass(frozen=True)
+class SineProfile:
+    """Sine motion of one segment from ``x0`` (module docstring); times in s from its start."""
+
+    x0: float
+    amplitude: float  # A [m]
+    frequency: float  # f [Hz]
+    cycles: int
+    dwell: float
+
+    @property
+    def omega(self) -> float:
+        return 2.0 * math.pi * self.frequency
+
+    @property
+    def target(self) -> float:
+        return self.x0
+
+    @property
+    def v_peak(self) -> float:
+        return self.amplitude * self.omega
+
+    @property
+    def accel(self) -> float:
+        return self.amplitude * self.omega**2
+
+    @property
+    def t_cruise(self) -> float:
+        return 0.0
+
+    @property
+    def t_move(self) -> float:
+        return self.cycles / self.frequency
+
+    @property
+    def duration(self) -> float:
+        return self.t_move + self.dwell
+
+    @property
+    def centre(self) -> float:
+        return self.x0 + self.amplitude
+
+    @property
+    def extent(self) -> tuple[float, float]:
+        return self.x0, self.x0 + 2.0 * self.amplitude
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        """Setpoint [m] at times ``t`` [s]: ``x0 + A (1 - cos ωt)``, ``x0`` outside the motion."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.t_move)
+        return self.x0 + self.amplitude * (1.0 - np.cos(self.omega * t))
+
+    def velocity(self, t: np.ndarray) -> np.ndarray:
+        """Setpoint velocity [m/s]: ``A ω sin ωt``, 0 outside the motion."""
+        t = np.asarray(t, dtype=float)
+        inside = (t >= 0.0) & (t < self.t_move)
+        return np.where(inside, self.v_peak * np.sin(self.omega * t), 0.0)
+
+    def time_at(self, x: float) -> float | None:
+        """First time [s] the setpoint passes ``x`` (on the first compression half-cycle)."""
+        lo, hi = self.extent
+        if not lo <= x <= hi or self.amplitude <= 0.0:
+            return None
+        return math.acos(1.0 - (x - self.x0) / self.amplitude) / self.omega
+
+
+#: the motion of one segment
+Motion = Profile | SineProfile
+
+
+def profile(x0: float, segment: TrajectorySegment) -> Motion:
+    """The motion of ``segment`` starting at rest at ``x0``: its sine or trapezoidal profile."""
+    if segment.is_sine:
+        return SineProfile(
+            x0,
+            segment.sine_amplitude_m,
+            segment.sine_frequency_hz,
+            segment.sine_cycles,
+            segment.dwell_s,
+        )
     return make_profile(
         x0, segment.target_m, segment.velocity_m_s, segment.accel_m_s2, segment.dwell_s
     )

@@ -409,6 +409,16 @@ MAX_ACTIONS = 14
 
 def check_segment(segment: TrajectorySegment) -> None:
     """Refuse (``RigError``) a segment the protocol cannot carry exactly enough."""
+    if segment.is_sine:
+        # the segment frames carry a trapezoidal move (target, velocity and acceleration
+        # limits); a gateway told those would drive a trapezoid, not the sine asked for
+        raise RigError(
+            "the CAN protocol has no frame for sine motion: sine steps run on the simulated "
+            "bench only",
+            field=f"segment {segment.index}",
+            value=f"sine {segment.sine_amplitude_m * 1e3:g} mm at {segment.sine_frequency_hz:g} Hz",
+            hint="run this procedure with --backend sim",
+        )
     head, tail = codec(ID_SEGMENT_HEAD), codec(ID_SEGMENT_TAIL)
     checks = (
         ("index", segment.index, 0, 0xFFFE, head, "Index"),
