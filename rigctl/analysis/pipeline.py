@@ -25,6 +25,7 @@ import pandas as pd
 from rigctl.analysis import characteristics as C
 from rigctl.analysis import comparison as M
 from rigctl.analysis import extract as E
+from rigctl.analysis import sine as S
 from rigctl.analysis.extract import Finding, iter_rows
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
@@ -72,6 +73,8 @@ class Analysis:
     findings: list[Finding]
     gaps: pd.DataFrame
     timings_s: dict[str, float] = field(default_factory=dict)
+    #: sinusoidal tests (``analysis.sine``); None when the run has no sine motion
+    sine: S.SineResult | None = None
 
     @property
     def warnings(self) -> list[Finding]:
@@ -91,6 +94,8 @@ class Analysis:
         }
         if self.comparison is not None:
             out["comparison"] = self.comparison
+        if self.sine is not None:
+            out |= self.sine.tables()
         return out
 
 
@@ -264,6 +269,7 @@ def analyze_samples(
     path: Path | None = None,
     options: AnalysisOptions | None = None,
     progress: Progress | None = None,
+    conditions: pd.DataFrame | None = None,
 ) -> Analysis:
     """The analysis of already loaded tables (``analyze_run`` loads them from a file)."""
     import time
@@ -320,6 +326,11 @@ def analyze_samples(
     lap("velocity")
     say("constant-velocity regions")
     regions, _slow_kin = E.find_regions_two_pass(samples, kin, opt.regions)
+    say("sine cycles")
+    sine = S.analyze_sine(samples, seg, kin.velocity, conditions)
+    if sine is not None:
+        findings += sine.findings
+        regions = S.without_sine_regions(regions, sine)
     regions, f = E.match_segments(regions, seg)
     findings += f
     if len(regions) == 0:
@@ -395,6 +406,7 @@ def analyze_samples(
         findings=findings,
         gaps=gaps if gaps is not None else pd.DataFrame(),
         timings_s=timings,
+        sine=sine,
     )
 
 
@@ -449,4 +461,5 @@ def analyze_run(
         path=Path(path),
         options=options,
         progress=progress,
+        conditions=run.conditions,
     )

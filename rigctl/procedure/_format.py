@@ -33,7 +33,8 @@ Step kinds (the keys each takes beyond ``label``, ``cvv_current_A``, ``accumulat
 * ``hold``: ``duration_s``. Rest in place (CVV and valves may change at its start).
 * ``sine``: ``centre_mm``, ``amplitude_mm``, ``frequency_Hz`` or ``peak_velocity_mm_s`` (peak
   velocity = 2π f A), ``cycles`` (measured), ``settling_cycles`` (run first, not measured;
-  default 1), ``cvv_current_A``, ``accumulators``; frequency or peak velocity, current and
+  default 1), ``static_hold_s`` (rest at the centre before each point, where the analysis
+  measures the static gas force; default 0: none), ``cvv_current_A``, ``accumulators``; frequency or peak velocity, current and
   valve state may each be a list or a range: a sweep (crank-dyno practice: a sweep over peak
   velocities). Each point is an approach to the rebound end ``centre - amplitude`` and one sine
   segment of ``settling_cycles + cycles`` cycles, compression first.
@@ -186,6 +187,7 @@ class Step:
     cycles: int = 0
     settling_cycles: int = 0
     sine_by: str = ""
+    static_hold_s: float = 0.0
 
     @property
     def n_points(self) -> int:
@@ -363,6 +365,7 @@ _KIND_KEYS: dict[str, tuple[str, ...]] = {
         "peak_velocity",
         "cycles",
         "settling_cycles",
+        "static_hold",
         "order",
     ),
 }
@@ -385,6 +388,7 @@ def _step(t: Table, number: int, defaults: Defaults) -> Step:
         "amplitude": _POSITION,
         "frequency": ("Hz",),
         "peak_velocity": _VELOCITY,
+        "static_hold": _TIME,
     }
     # a quantity in the wrong unit is reported before anything it makes look missing
     t.check_units(units)
@@ -544,7 +548,9 @@ def _sine(t: Table, sweep: bool) -> tuple[dict[str, Any], tuple[float, ...]]:
                 )
     cycles = t.integer("cycles", minimum=1, maximum=_CYCLES_MAX)
     settling = t.integer("settling_cycles", DEFAULT_SETTLING_CYCLES, minimum=0, maximum=_CYCLES_MAX)
+    hold = t.quantity("static_hold", _TIME, 0.0, minimum_si=0.0, maximum_si=_TIME_MAX_S)
     fields = {
+        "static_hold_s": hold,
         "centre_m": centre,
         "amplitude_m": amplitude,
         "cycles": cycles,

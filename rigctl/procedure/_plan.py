@@ -413,6 +413,21 @@ class _Builder:
         a = step.amplitude_m
         frequency = peak / (2.0 * math.pi * a)
         start = step.centre_m - a
+        if step.static_hold_s > 0.0:
+            # at rest at the centre in the point's valve state: the static (gas) force the
+            # analysis subtracts, as crank-dyno practice does
+            self.approach(step, step.centre_m, 0, point)
+            self.add(
+                step,
+                kind="hold",
+                label=f"{step.label}: static force at {step.centre_m * 1e3:g} mm",
+                target=step.centre_m,
+                speed=0.0,
+                accel=step.accel_m_s2,
+                dwell=step.static_hold_s,
+                state=state,
+                point=point,
+            )
         self.approach(step, start, 0, point)
         axes = "".join(
             part

@@ -1,0 +1,545 @@
+"""Sinusoidal (crank / scotch-yoke dyno) tests: peak-velocity F–V points, loops, energy per cycle.
+
+Cycles. A cycle runs from one rebound end (a displacement minimum) to the next: the velocity
+(``extract.kinematics``) goes from below ``-V_HYSTERESIS_M_S`` to above ``+V_HYSTERESIS_M_S``,
+and the boundary is the lowest displacement in between. In every cycle the displacement is
+fitted by least squares with a sine of the cycle's own frequency ``ω = 2π / T``::
+
+    x(t) ≈ c + a cos ω(t - t_mid) + b sin ω(t - t_mid),   amplitude X = √(a² + b²)
+
+and the cycle is *sinusoidal* when the RMS residual of that fit is at most
+``MAX_RESIDUAL_FRACTION`` of ``X``; any other cycle is excluded and counted (a trapezoidal stroke
+of a constant-velocity test leaves about 8 % of X: a triangle wave's harmonics). A run with
+segment markers is looked at only inside its ``sine`` segments, whose records say which cycles
+are settling cycles (``sine_settling_cycles``); a run without markers (an imported file) is
+searched whole, consecutive sinusoidal cycles of one frequency, amplitude, CVV current and valve
+state (within ``TRAIN_TOLERANCE``) form one test point, and the first ``settling_cycles``
+(``SineSettings``, stated in the findings) of each point are settling.
+
+Peak velocity. The fitted sine gives the instants of peak compression and rebound velocity
+(the centre crossings) and the peak velocities ``±ωX``. The force there is the value at that
+instant of a quadratic fitted to the force over ``±PEAK_WINDOW_DEG`` of phase around it (which
+averages the noise without the bias a plain mean over the window would have), or the linear
+interpolation at the instant when the window holds fewer than three samples (low sample rates).
+
+Static (gas) force. A hydro-pneumatic strut or a gas damper pushes with its gas force at rest;
+crank-dyno practice measures it with the damper at rest at mid-stroke and subtracts it from every
+force reading ("gas force compensation"). Here it is the mean force of the last rest before the
+point (velocity within ``V_REST_M_S`` for at least ``REST_MIN_S``) whose position is within
+``REST_POSITION_TOLERANCE`` of the sine's centre and whose valve state is the point's. Without
+such a rest the force is reported as measured, and the point says so (``static_removed`` False).
+Both peak forces of a cycle are taken at the centre, so the spring force there is the same in
+compression and rebound.
+
+Energy. The energy dissipated in a cycle is the loop area ``∮ F dx`` [J] (trapezoidal sum over
+the cycle's samples; the static force integrates to zero over a closed loop).
+
+Points. Per point and direction: mean peak velocity and force over the settled, sinusoidal
+cycles, the force's standard deviation and its standard error, the cycle count, the mean energy
+per cycle and, with a temperature channel (``/rig/conditions``), the mean temperature and the
+slope of peak force against cycle temperature with its standard error (the F–V drift with
+temperature, from at least ``MIN_CYCLES_FOR_DRIFT`` cycles spanning at least ``MIN_DRIFT_SPAN_K``).
+
+Reference: J. C. Dixon, *The Shock Absorber Handbook*, 2nd ed., Wiley 2007, §9 (testing: sine
+excitation, peak-velocity plots, work loops and gas-force compensation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from rigctl.analysis.extract import Finding, accumulator_label
+
+#: velocity hysteresis of the cycle detection [m/s]: far above the velocity noise of the bench
+#: (~3 mm/s at 50 Hz bandwidth), far below any crank-dyno peak velocity (>= 25 mm/s)
+V_HYSTERESIS_M_S = 0.01
+#: a cycle is sinusoidal when its RMS fit residual is at most this fraction of its amplitude
+MAX_RESIDUAL_FRACTION = 0.02
+#: shortest amplitude looked at [m]: 20 LVDT noise levels (10 µm)
+MIN_AMPLITUDE_M = 2e-4
+#: half-width of the phase window around a peak-velocity instant [deg]
+PEAK_WINDOW_DEG = 10.0
+#: rest: |v| below this for at least REST_MIN_S [m/s], [s]
+V_REST_M_S = 0.002
+REST_MIN_S = 0.2
+#: a rest counts as at the sine's centre within max(this × amplitude, REST_POSITION_MIN_M)
+REST_POSITION_TOLERANCE = 0.05
+REST_POSITION_MIN_M = 5e-4
+#: cycles of one train agree within this fraction in frequency and amplitude
+TRAIN_TOLERANCE = 0.03
+#: CVV currents closer than this are the same condition [A]
+CURRENT_TOLERANCE_A = 0.01
+MIN_CYCLES_FOR_DRIFT = 3
+MIN_DRIFT_SPAN_K = 0.5
+
+
+@dataclass
+class SineSettings:
+    """Settings of the sine analysis that are choices, not physics (stated in the findings)."""
+
+    #: settling cycles of each point when the run has no segment markers saying so
+    settling_cycles: int = 1
+    max_residual_fraction: float = MAX_RESIDUAL_FRACTION
+
+
+@dataclass
+class SineResult:
+    """Per-cycle and per-point tables (SI: s, m, m/s, N, J, K, A)."""
+
+    cycles: pd.DataFrame
+    points: pd.DataFrame
+    loops: pd.DataFrame
+    static: pd.DataFrame
+    findings: list[Finding] = field(default_factory=list)
+
+    def tables(self) -> dict[str, pd.DataFrame]:
+        return {
+            "sine_fv": self.points,
+            "sine_cycles": self.cycles,
+            "sine_loops": self.loops,
+            "sine_static": self.static,
+        }
+
+
+# --- cycles ------------------------------------------------------------------------------------
+
+
+def cycle_bounds(v: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) sample of each candidate cycle, rebound end to rebound end.
+
+    At each turn from rebound to compression (velocity from below ``-V_HYSTERESIS_M_S`` to above
+    ``+V_HYSTERESIS_M_S``, or to the end of the data) the previous cycle ends at the first sample with v >= 0 and the next
+    begins at the last sample with v <= 0: the same instant in a continuous sine, the two ends
+    of the rest when the motion stops in between.
+    """
+    state = np.zeros(v.size, dtype=np.int8)
+    state[v > V_HYSTERESIS_M_S] = 1
+    state[v < -V_HYSTERESIS_M_S] = -1
+    idx = np.flatnonzero(state)
+    if idx.size < 2:
+        return []
+    s = state[idx]
+    up = np.flatnonzero((s[:-1] == -1) & (s[1:] == 1))  # last below, first above
+    pairs = [(int(idx[k]), int(idx[k + 1])) for k in up]
+    if s[-1] == -1:  # the data ends in rebound or at rest after it: that ends a cycle too
+        pairs.append((int(idx[-1]), v.size - 1))
+    turns = []
+    for lo, hi in pairs:
+        vv = v[lo : hi + 1]
+        first = lo + int(np.argmax(vv >= 0.0))
+        last = hi - int(np.argmax(vv[::-1] <= 0.0))
+        turns.append((first, last))
+    return [(a[1], b[0]) for a, b in zip(turns[:-1], turns[1:], strict=True)]
+
+
+@dataclass
+class _Fit:
+    centre: float
+    amplitude: float
+    phase: float  # x = c + X cos(ω(t - t_mid) - phase)
+    omega: float
+    t_mid: float
+    residual: float  # RMS [m]
+
+
+def fit_cycle(t: np.ndarray, x: np.ndarray) -> _Fit | None:
+    """Least-squares sine of the cycle's own frequency (module docstring)."""
+    ok = np.isfinite(x)
+    if ok.sum() < 8:
+        return None
+    t, x = t[ok], x[ok]
+    period = t[-1] - t[0]
+    if period <= 0:
+        return None
+    omega = 2.0 * math.pi / period
+    t_mid = 0.5 * (t[0] + t[-1])
+    ph = omega * (t - t_mid)
+    design = np.column_stack([np.ones_like(ph), np.cos(ph), np.sin(ph)])
+    coef, *_ = np.linalg.lstsq(design, x, rcond=None)
+    c, a, b = (float(v) for v in coef)
+    resid = x - design @ coef
+    return _Fit(
+        c, math.hypot(a, b), math.atan2(b, a), omega, t_mid, float(np.sqrt(np.mean(resid**2)))
+    )
+
+
+def _peak_force(t: np.ndarray, f: np.ndarray, t_peak: float, omega: float) -> tuple[float, int]:
+    """Force at ``t_peak`` (module docstring) and the samples it used."""
+    half = math.radians(PEAK_WINDOW_DEG) / omega
+    sel = (np.abs(t - t_peak) <= half) & np.isfinite(f)
+    n = int(sel.sum())
+    if n >= 3:
+        dt = t[sel] - t_peak
+        coef = np.polyfit(dt, f[sel], 2)
+        return float(coef[-1]), n
+    ok = np.isfinite(f)
+    if ok.sum() < 2 or not (t[ok][0] <= t_peak <= t[ok][-1]):
+        return math.nan, 0
+    return float(np.interp(t_peak, t[ok], f[ok])), 2
+
+
+def _rests(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end) sample ranges at rest for at least ``REST_MIN_S``."""
+    still = np.isfinite(v) & (np.abs(v) < V_REST_M_S) & np.isfinite(x)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(np.int8), [0]])))
+    out = []
+    for s, e in zip(edges[::2], edges[1::2], strict=True):
+        if e - s >= 2 and t[e - 1] - t[s] >= REST_MIN_S:
+            out.append((int(s), int(e)))
+    return out
+
+
+def analyze_sine(
+    samples: pd.DataFrame,
+    segments: pd.DataFrame,
+    velocity: np.ndarray,
+    conditions: pd.DataFrame | None = None,
+    settings: SineSettings | None = None,
+) -> SineResult | None:
+    """The sine analysis of a run (module docstring); None when the run has no sine motion.
+
+    ``samples`` as the pipeline conditions them (``time_s``, ``displacement``, ``force``,
+    ``cvv_current``, ``valve1``/``valve2`` as open states); ``velocity`` [m/s] per sample.
+    """
+    cfg = settings or SineSettings()
+    findings: list[Finding] = []
+    t = samples["time_s"].to_numpy(dtype=float)
+    x = samples["displacement"].to_numpy(dtype=float)
+    f = (
+        samples["force"].to_numpy(dtype=float)
+        if "force" in samples.columns
+        else np.full(t.size, np.nan)
+    )
+    cur = samples["cvv_current"].to_numpy(dtype=float)
+    v1 = samples["valve1"].to_numpy().astype(bool)
+    v2 = samples["valve2"].to_numpy().astype(bool)
+    v = np.asarray(velocity, dtype=float)
+
+    seg = segments if segments is not None else pd.DataFrame()
+    has_markers = len(seg) > 0 and "t_start_s" in seg.columns
+    sine_segs = (
+        seg[seg["kind"].astype(str) == "sine"].reset_index(drop=True)
+        if has_markers and "kind" in seg.columns
+        else pd.DataFrame()
+    )
+    if has_markers and len(sine_segs) == 0:
+        return None
+
+    rows: list[dict[str, Any]] = []
+    excluded = 0
+    for i0, i1 in cycle_bounds(v):
+        seg_index, cycle_no, settling = -1, -1, -1
+        if len(sine_segs):
+            # the whole cycle inside the segment, give or take a quarter period of servo lag
+            freqs = sine_segs["sine_frequency_Hz"].to_numpy(dtype=float)
+            inside = (sine_segs["t_start_s"].to_numpy(dtype=float) - 0.25 / freqs <= t[i0]) & (
+                t[i1] <= sine_segs["t_end_s"].to_numpy(dtype=float) + 0.25 / freqs
+            )
+            if not inside.any():
+                continue
+            j = int(np.argmax(inside))
+            freq = float(freqs[j])
+            seg_index = int(sine_segs["index"].iat[j])
+            cycle_no = int(math.floor((t[i0] - float(sine_segs["t_start_s"].iat[j])) * freq + 0.5))
+            settling = int(sine_segs["sine_settling_cycles"].iat[j])
+        fit = fit_cycle(t[i0 : i1 + 1], x[i0 : i1 + 1])
+        if fit is None or fit.amplitude < MIN_AMPLITUDE_M:
+            continue
+        frac = fit.residual / fit.amplitude
+        row: dict[str, Any] = {
+            "t_start_s": t[i0],
+            "t_end_s": t[i1],
+            "segment": seg_index,
+            "cycle": cycle_no,
+            "frequency_Hz": fit.omega / (2.0 * math.pi),
+            "amplitude_m": fit.amplitude,
+            "centre_m": fit.centre,
+            "residual_fraction": frac,
+            "sinusoidal": frac <= cfg.max_residual_fraction,
+            "cvv_current_A": float(np.nanmean(cur[i0:i1]))
+            if np.isfinite(cur[i0:i1]).any()
+            else math.nan,
+            "valve1": bool(v1[i0]),
+            "valve2": bool(v2[i0]),
+            "uniform_state": bool((v1[i0:i1] == v1[i0]).all() and (v2[i0:i1] == v2[i0]).all()),
+            "settling": cycle_no >= 0 and cycle_no < settling,
+        }
+        if not row["sinusoidal"] or not row["uniform_state"]:
+            excluded += 1
+        # peak compression velocity where ω(t - t_mid) - phase = -π/2 (x rising through c)
+        tt, ff = t[i0 : i1 + 1], f[i0 : i1 + 1]
+        period = 2.0 * math.pi / fit.omega
+        for direction, target in (("compression", -0.5 * math.pi), ("rebound", 0.5 * math.pi)):
+            tp = fit.t_mid + (target + fit.phase) / fit.omega
+            tp = tt[0] + (tp - tt[0]) % period
+            force, n_used = _peak_force(tt, ff, tp, fit.omega)
+            sign = 1.0 if direction == "compression" else -1.0
+            row[f"t_peak_{direction}_s"] = tp
+            row[f"velocity_{direction}_m_s"] = sign * fit.omega * fit.amplitude
+            row[f"force_{direction}_N"] = force
+            row[f"force_samples_{direction}"] = n_used
+        dx = np.diff(x[i0 : i1 + 1])
+        fm = 0.5 * (ff[1:] + ff[:-1])
+        ok = np.isfinite(dx) & np.isfinite(fm)
+        row["energy_J"] = float(np.sum(fm[ok] * dx[ok])) if ok.all() else math.nan
+        rows.append(row)
+
+    cycles = pd.DataFrame(rows)
+    if not len(cycles) or not cycles["sinusoidal"].any():
+        if len(sine_segs):
+            findings.append(
+                Finding(
+                    "warning",
+                    "sine",
+                    f"{len(sine_segs)} sine segment(s) but no cycle sinusoidal within "
+                    f"{100 * cfg.max_residual_fraction:g} % of its amplitude "
+                    f"({len(cycles)} cycles looked at): no peak-velocity F–V points",
+                )
+            )
+            return SineResult(cycles, pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), findings)
+        return None
+
+    # test points: sine segments, or trains of like cycles found in the data
+    if has_markers:
+        cycles["point"] = cycles["segment"]
+    else:
+        cycles = cycles[cycles["sinusoidal"]].reset_index(drop=True)
+        point = np.zeros(len(cycles), dtype=np.int64)
+        for k in range(1, len(cycles)):
+            a, b = cycles.iloc[k - 1], cycles.iloc[k]
+            same = (
+                abs(b.frequency_Hz - a.frequency_Hz) <= TRAIN_TOLERANCE * a.frequency_Hz
+                and abs(b.amplitude_m - a.amplitude_m) <= TRAIN_TOLERANCE * a.amplitude_m
+                and abs(b.t_start_s - a.t_end_s) < 0.5 / a.frequency_Hz
+                and (b.valve1, b.valve2) == (a.valve1, a.valve2)
+                and (
+                    (math.isnan(a.cvv_current_A) and math.isnan(b.cvv_current_A))
+                    or abs(b.cvv_current_A - a.cvv_current_A) <= CURRENT_TOLERANCE_A
+                )
+            )
+            point[k] = point[k - 1] + (0 if same else 1)
+        cycles["point"] = point
+        cycles["cycle"] = cycles.groupby("point").cumcount()
+        cycles["settling"] = cycles["cycle"] < cfg.settling_cycles
+        findings.append(
+            Finding(
+                "info",
+                "sine",
+                "no segment markers: sine cycles found in the data; the first "
+                f"{cfg.settling_cycles} cycle(s) of each point count as settling",
+            )
+        )
+    cycles["used"] = cycles["sinusoidal"] & cycles["uniform_state"] & ~cycles["settling"]
+
+    temp_t, temp_k = _temperature(conditions)
+    if temp_t is not None:
+        cycles["temperature_K"] = [
+            _mean_between(temp_t, temp_k, a, b)
+            for a, b in zip(cycles["t_start_s"], cycles["t_end_s"], strict=True)
+        ]
+
+    static = _static_forces(t, x, v, f, v1, v2, cycles)
+    points = _points(cycles, static, temp_t is not None)
+    loops = _loops(t, x, v, f, cycles, static)
+    bad = ~cycles["settling"] & ~(cycles["sinusoidal"] & cycles["uniform_state"])
+    n_bad = int(bad.sum()) if has_markers else excluded
+    findings.append(
+        Finding(
+            "info" if n_bad == 0 else "warning",
+            "sine",
+            f"sine cycles: {int(cycles['used'].sum())} used, "
+            f"{int(cycles['settling'].sum())} settling (not averaged), "
+            f"{n_bad} excluded as not sinusoidal (RMS fit residual above "
+            f"{100 * cfg.max_residual_fraction:g} % of the amplitude) or with a valve change",
+        )
+    )
+    removed = static[static["found"]] if len(static) else static
+    if len(static):
+        findings.append(
+            Finding(
+                "info" if len(removed) == len(static) else "warning",
+                "sine",
+                f"static (gas) force subtracted from the peak forces as crank-dyno practice does "
+                f"(measured at rest at the sine centre) for {len(removed)} of {len(static)} "
+                "point(s); the others are total forces (static_removed = false)",
+            )
+        )
+    return SineResult(cycles, points, loops, static, findings)
+
+
+def _temperature(
+    conditions: pd.DataFrame | None,
+) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
+    if conditions is None or "temperature_K" not in getattr(conditions, "columns", ()):
+        return None, None
+    tk = pd.to_numeric(conditions["temperature_K"], errors="coerce").to_numpy(dtype=float)
+    ts = conditions["t_s"].to_numpy(dtype=float)
+    ok = np.isfinite(tk)
+    if not ok.any():
+        return None, None
+    return ts[ok], tk[ok]
+
+
+def _mean_between(ts: np.ndarray, vals: np.ndarray, a: float, b: float) -> float:
+    sel = (ts >= a) & (ts < b)
+    if sel.any():
+        return float(vals[sel].mean())
+    return float(np.interp(0.5 * (a + b), ts, vals))
+
+
+def _static_forces(
+    t: np.ndarray,
+    x: np.ndarray,
+    v: np.ndarray,
+    f: np.ndarray,
+    v1: np.ndarray,
+    v2: np.ndarray,
+    cycles: pd.DataFrame,
+) -> pd.DataFrame:
+    """Per point: the static force of the last rest at its centre before it (module doc)."""
+    rests = _rests(t, x, v)
+    rows = []
+    for point, grp in cycles.groupby("point", sort=True):
+        t0 = float(grp["t_start_s"].min())
+        centre = float(grp["centre_m"].median())
+        amp = float(grp["amplitude_m"].median())
+        tol = max(REST_POSITION_TOLERANCE * amp, REST_POSITION_MIN_M)
+        state = (bool(grp["valve1"].iloc[0]), bool(grp["valve2"].iloc[0]))
+        best = None
+        for s, e in rests:
+            if t[s] >= t0:
+                break
+            xs = float(np.nanmean(x[s:e]))
+            if abs(xs - centre) <= tol and (bool(v1[s]), bool(v2[s])) == state:
+                fs = f[s:e][np.isfinite(f[s:e])]
+                if fs.size:
+                    best = (s, e, xs, fs)
+        row: dict[str, Any] = {"point": point, "centre_m": centre, "found": best is not None}
+        if best is not None:
+            s, e, xs, fs = best
+            row |= {
+                "t_start_s": t[s],
+                "t_end_s": t[e - 1],
+                "position_m": xs,
+                "force_N": float(fs.mean()),
+                "force_std_N": float(fs.std(ddof=1)) if fs.size > 1 else math.nan,
+                "samples": int(fs.size),
+            }
+        else:
+            row |= {"force_N": math.nan, "samples": 0}
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) -> pd.DataFrame:
+    by_point = {int(r.point): r for r in static.itertuples(index=False)}
+    rows = []
+    for point, grp in cycles.groupby("point", sort=True):
+        used = grp[grp["used"]]
+        st = by_point.get(int(point))
+        f0 = float(st.force_N) if st is not None and bool(st.found) else 0.0
+        removed = st is not None and bool(st.found)
+        for direction in ("compression", "rebound"):
+            forces = used[f"force_{direction}_N"].to_numpy(dtype=float) - f0
+            ok = np.isfinite(forces)
+            forces = forces[ok]
+            n = int(forces.size)
+            vel = used[f"velocity_{direction}_m_s"].to_numpy(dtype=float)[ok]
+            std = float(forces.std(ddof=1)) if n > 1 else math.nan
+            row: dict[str, Any] = {
+                "point": int(point),
+                "segment": int(grp["segment"].iloc[0]),
+                "direction": direction,
+                "cvv_current_A": float(grp["cvv_current_A"].mean()),
+                "accumulators": accumulator_label(
+                    bool(grp["valve1"].iloc[0]), bool(grp["valve2"].iloc[0])
+                ),
+                "frequency_Hz": float(used["frequency_Hz"].mean()) if n else math.nan,
+                "amplitude_m": float(used["amplitude_m"].mean()) if n else math.nan,
+                "velocity_m_s": float(vel.mean()) if n else math.nan,
+                "velocity_std_m_s": float(vel.std(ddof=1)) if n > 1 else math.nan,
+                "force_N": float(forces.mean()) if n else math.nan,
+                "force_std_N": std,
+                "force_sem_N": std / math.sqrt(n) if n > 1 else math.nan,
+                "cycles": n,
+                "cycles_excluded": int(
+                    (~grp["settling"] & ~(grp["sinusoidal"] & grp["uniform_state"])).sum()
+                ),
+                "cycles_settling": int(grp["settling"].sum()),
+                "static_force_N": f0 if removed else math.nan,
+                "static_removed": removed,
+                "energy_per_cycle_J": float(used["energy_J"].mean()) if n else math.nan,
+                "energy_std_J": float(used["energy_J"].std(ddof=1)) if n > 1 else math.nan,
+            }
+            if with_temperature:
+                temps = used["temperature_K"].to_numpy(dtype=float)[ok]
+                row["temperature_K"] = float(np.mean(temps)) if n else math.nan
+                row |= _drift(temps, forces)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _drift(temps: np.ndarray, forces: np.ndarray) -> dict[str, float]:
+    """Slope of peak force against temperature [N/K] and its standard error."""
+    ok = np.isfinite(temps) & np.isfinite(forces)
+    tk, fk = temps[ok], forces[ok]
+    if tk.size < MIN_CYCLES_FOR_DRIFT or np.ptp(tk) < MIN_DRIFT_SPAN_K:
+        return {"force_temperature_slope_N_K": math.nan, "force_temperature_slope_se_N_K": math.nan}
+    coef, cov = np.polyfit(tk, fk, 1, cov=True) if tk.size > 3 else (np.polyfit(tk, fk, 1), None)
+    se = float(math.sqrt(cov[0, 0])) if cov is not None else math.nan
+    return {"force_temperature_slope_N_K": float(coef[0]), "force_temperature_slope_se_N_K": se}
+
+
+def _loops(
+    t: np.ndarray,
+    x: np.ndarray,
+    v: np.ndarray,
+    f: np.ndarray,
+    cycles: pd.DataFrame,
+    static: pd.DataFrame,
+) -> pd.DataFrame:
+    """F–D and F–V loops: the middle used cycle of each point, static force removed."""
+    by_point = {int(r.point): r for r in static.itertuples(index=False)}
+    parts = []
+    for point, grp in cycles.groupby("point", sort=True):
+        used = grp[grp["used"]]
+        if not len(used):
+            continue
+        c = used.iloc[len(used) // 2]
+        sel = (t >= c.t_start_s) & (t <= c.t_end_s)
+        st = by_point.get(int(point))
+        f0 = float(st.force_N) if st is not None and bool(st.found) else 0.0
+        parts.append(
+            pd.DataFrame(
+                {
+                    "point": int(point),
+                    "cycle": int(c.cycle),
+                    "frequency_Hz": float(c.frequency_Hz),
+                    "cvv_current_A": float(c.cvv_current_A),
+                    "time_s": t[sel],
+                    "displacement_m": x[sel],
+                    "velocity_m_s": v[sel],
+                    "force_N": f[sel] - f0,
+                }
+            )
+        )
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+
+
+def without_sine_regions(regions: pd.DataFrame, sine: SineResult) -> pd.DataFrame:
+    """Constant-velocity regions minus those inside sine cycles (a sine's velocity is nearly
+    constant around its peak, but that is the peak-velocity point, not a stroke)."""
+    if not len(regions) or not len(sine.cycles):
+        return regions
+    mid = 0.5 * (
+        regions["t_start_s"].to_numpy(dtype=float) + regions["t_end_s"].to_numpy(dtype=float)
+    )
+    starts = sine.cycles["t_start_s"].to_numpy(dtype=float)
+    ends = sine.cycles["t_end_s"].to_numpy(dtype=float)
+    inside = ((mid[:, None] >= starts[None, :]) & (mid[:, None] <= ends[None, :])).any(axis=1)
+    return regions[~inside].reset_index(drop=True)
