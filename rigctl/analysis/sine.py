@@ -1,7 +1,7 @@
 """Sinusoidal (crank / scotch-yoke dyno) tests: peak-velocity F–V points, loops, energy per cycle.
 
 Cycles. A cycle runs from one rebound end (a displacement minimum) to the next: the velocity
-(``extract.kinematics``) goes from below ``-V_HYSTERESIS_M_S`` to above ``+V_HYSTERESIS_M_S``,
+(``conditioning.kinematics``) goes from below ``-V_HYSTERESIS_M_S`` to above ``+V_HYSTERESIS_M_S``,
 and the boundary is the lowest displacement in between. In every cycle the displacement is
 fitted by least squares with a sine of the cycle's own frequency ``ω = 2π / T``::
 
@@ -46,6 +46,7 @@ excitation, peak-velocity plots, work loops and gas-force compensation).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -53,7 +54,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rigctl.analysis.extract import Finding, accumulator_label
+from rigctl.analysis.findings import Finding
+from rigctl.analysis.fv import accumulator_label
 
 #: velocity hysteresis of the cycle detection [m/s]: far above the velocity noise of the bench
 #: (~3 mm/s at 50 Hz bandwidth), far below any crank-dyno peak velocity (>= 25 mm/s)
@@ -113,9 +115,9 @@ def cycle_bounds(v: np.ndarray) -> list[tuple[int, int]]:
     """(first, last) sample of each candidate cycle, rebound end to rebound end.
 
     At each turn from rebound to compression (velocity from below ``-V_HYSTERESIS_M_S`` to above
-    ``+V_HYSTERESIS_M_S``, or to the end of the data) the previous cycle ends at the first sample with v >= 0 and the next
-    begins at the last sample with v <= 0: the same instant in a continuous sine, the two ends
-    of the rest when the motion stops in between.
+    ``+V_HYSTERESIS_M_S``, or to the end of the data) the previous cycle ends at the first
+    sample with v >= 0 and the next begins at the last sample with v <= 0: the same instant in a
+    continuous sine, the two ends of the rest when the motion stops in between.
     """
     state = np.zeros(v.size, dtype=np.int8)
     state[v > V_HYSTERESIS_M_S] = 1
@@ -134,7 +136,7 @@ def cycle_bounds(v: np.ndarray) -> list[tuple[int, int]]:
         first = lo + int(np.argmax(vv >= 0.0))
         last = hi - int(np.argmax(vv[::-1] <= 0.0))
         turns.append((first, last))
-    return [(a[1], b[0]) for a, b in zip(turns[:-1], turns[1:], strict=True)]
+    return [(a[1], b[0]) for a, b in itertools.pairwise(turns)]
 
 
 @dataclass
@@ -245,7 +247,7 @@ def analyze_sine(
             j = int(np.argmax(inside))
             freq = float(freqs[j])
             seg_index = int(sine_segs["index"].iat[j])
-            cycle_no = int(math.floor((t[i0] - float(sine_segs["t_start_s"].iat[j])) * freq + 0.5))
+            cycle_no = math.floor((t[i0] - float(sine_segs["t_start_s"].iat[j])) * freq + 0.5)
             settling = int(sine_segs["sine_settling_cycles"].iat[j])
         fit = fit_cycle(t[i0 : i1 + 1], x[i0 : i1 + 1])
         if fit is None or fit.amplitude < MIN_AMPLITUDE_M:

@@ -185,9 +185,7 @@ def build_samples(
     return block, nan_counts, temperature
 
 
-def _temperature_records(
-    t_ns: np.ndarray, temp: np.ndarray, rate: float
-) -> list[dict[str, Any]]:
+def _temperature_records(t_ns: np.ndarray, temp: np.ndarray, rate: float) -> list[dict[str, Any]]:
     """Means of temperature over windows of ``TEMPERATURE_WINDOW_S`` [K]."""
     per = max(1, round(TEMPERATURE_WINDOW_S * rate))
     n = temp.size

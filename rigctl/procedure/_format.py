@@ -34,10 +34,11 @@ Step kinds (the keys each takes beyond ``label``, ``cvv_current_A``, ``accumulat
 * ``sine``: ``centre_mm``, ``amplitude_mm``, ``frequency_Hz`` or ``peak_velocity_mm_s`` (peak
   velocity = 2π f A), ``cycles`` (measured), ``settling_cycles`` (run first, not measured;
   default 1), ``static_hold_s`` (rest at the centre before each point, where the analysis
-  measures the static gas force; default 0: none), ``cvv_current_A``, ``accumulators``; frequency or peak velocity, current and
-  valve state may each be a list or a range: a sweep (crank-dyno practice: a sweep over peak
-  velocities). Each point is an approach to the rebound end ``centre - amplitude`` and one sine
-  segment of ``settling_cycles + cycles`` cycles, compression first.
+  measures the static gas force; default 0: none), ``cvv_current_A``, ``accumulators``;
+  frequency or peak velocity, current and valve state may each be a list or a range: a sweep
+  (crank-dyno practice: a sweep over peak velocities). Each point is an approach to the
+  rebound end ``centre - amplitude`` and one sine segment of ``settling_cycles + cycles``
+  cycles, compression first.
 * ``sweep``: ``between_mm``, ``velocity_mm_s``, ``cvv_current_A``, ``accumulators`` each a
   value, a list or (numbers) a range ``{ from = 0.3, to = 1.0, step = 0.1 }``; ``order`` (outer
   to inner, default ``["accumulators", "cvv_current", "velocity"]``); ``repeat`` (cycles per
