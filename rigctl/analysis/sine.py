@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rigctl.analysis.findings import Finding
+from rigctl.analysis.findings import Finding, iter_rows
 from rigctl.analysis.fv import accumulator_label
 
 #: velocity hysteresis of the cycle detection [m/s]: far above the velocity noise of the bench
@@ -339,7 +339,7 @@ def analyze_sine(
     cycles["used"] = cycles["sinusoidal"] & cycles["uniform_state"] & ~cycles["settling"]
 
     temp_t, temp_k = _temperature(conditions)
-    if temp_t is not None:
+    if temp_t is not None and temp_k is not None:
         cycles["temperature_K"] = [
             _mean_between(temp_t, temp_k, a, b)
             for a, b in zip(cycles["t_start_s"], cycles["t_end_s"], strict=True)
@@ -406,7 +406,8 @@ def _static_forces(
     """Per point: the static force of the last rest at its centre before it (module doc)."""
     rests = _rests(t, x, v)
     rows = []
-    for point, grp in cycles.groupby("point", sort=True):
+    for key, grp in cycles.groupby("point", sort=True):
+        point: Any = key
         t0 = float(grp["t_start_s"].min())
         centre = float(grp["centre_m"].median())
         amp = float(grp["amplitude_m"].median())
@@ -439,9 +440,10 @@ def _static_forces(
 
 
 def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) -> pd.DataFrame:
-    by_point = {int(r.point): r for r in static.itertuples(index=False)}
+    by_point: dict[int, Any] = {int(r.point): r for r in iter_rows(static)}
     rows = []
-    for point, grp in cycles.groupby("point", sort=True):
+    for key, grp in cycles.groupby("point", sort=True):
+        point: Any = key
         used = grp[grp["used"]]
         st = by_point.get(int(point))
         f0 = float(st.force_N) if st is not None and bool(st.found) else 0.0
@@ -506,13 +508,14 @@ def _loops(
     static: pd.DataFrame,
 ) -> pd.DataFrame:
     """F–D and F–V loops: the middle used cycle of each point, static force removed."""
-    by_point = {int(r.point): r for r in static.itertuples(index=False)}
+    by_point: dict[int, Any] = {int(r.point): r for r in iter_rows(static)}
     parts = []
-    for point, grp in cycles.groupby("point", sort=True):
+    for key, grp in cycles.groupby("point", sort=True):
+        point: Any = key
         used = grp[grp["used"]]
         if not len(used):
             continue
-        c = used.iloc[len(used) // 2]
+        c: Any = used.iloc[len(used) // 2]
         sel = (t >= c.t_start_s) & (t <= c.t_end_s)
         st = by_point.get(int(point))
         f0 = float(st.force_N) if st is not None and bool(st.found) else 0.0
