@@ -2,8 +2,9 @@
 
 Cycles. A cycle runs from one rebound end (a displacement minimum) to the next: the velocity
 (``conditioning.kinematics``) goes from below ``-V_HYSTERESIS_M_S`` to above ``+V_HYSTERESIS_M_S``,
-and the boundary is the lowest displacement in between. In every cycle the displacement is
-fitted by least squares with a sine of the cycle's own frequency ``ω = 2π / T``::
+and the cycle boundaries are where the velocity changes sign (``cycle_bounds``). In every cycle
+the displacement is fitted by least squares with a sine of the cycle's own frequency (``ω`` near
+``2π / T`` and refined with the fit)::
 
     x(t) ≈ c + a cos ω(t - t_mid) + b sin ω(t - t_mid),   amplitude X = √(a² + b²)
 
@@ -18,9 +19,10 @@ state (within ``TRAIN_TOLERANCE``) form one test point, and the first ``settling
 
 Peak velocity. The fitted sine gives the instants of peak compression and rebound velocity
 (the centre crossings) and the peak velocities ``±ωX``. The force there is the value at that
-instant of a quadratic fitted to the force over ``±PEAK_WINDOW_DEG`` of phase around it (which
-averages the noise without the bias a plain mean over the window would have), or the linear
-interpolation at the instant when the window holds fewer than three samples (low sample rates).
+instant of a quadratic fitted to the force over ``±PEAK_WINDOW_DEG`` of phase around it (at least
+``PEAK_WINDOW_MIN_SAMPLES`` sample periods either side), which averages the noise without the bias
+a plain mean over the window would have; the linear interpolation at the instant when the window
+still holds fewer than three samples.
 
 Static (gas) force. A hydro-pneumatic strut or a gas damper pushes with its gas force at rest;
 crank-dyno practice measures it with the damper at rest at mid-stroke and subtracts it from every
@@ -64,8 +66,12 @@ V_HYSTERESIS_M_S = 0.01
 MAX_RESIDUAL_FRACTION = 0.02
 #: shortest amplitude looked at [m]: 20 LVDT noise levels (10 µm)
 MIN_AMPLITUDE_M = 2e-4
-#: half-width of the phase window around a peak-velocity instant [deg]
+#: half-width of the phase window around a peak-velocity instant [deg] (at least
+#: ``PEAK_WINDOW_MIN_SAMPLES`` sample periods, so that the quadratic has three points)
 PEAK_WINDOW_DEG = 10.0
+PEAK_WINDOW_MIN_SAMPLES = 1.6
+#: the fitted ω is searched within this fraction of 2π / (cycle length)
+OMEGA_SEARCH = 0.1
 #: rest: |v| below this for at least REST_MIN_S [m/s], [s]
 V_REST_M_S = 0.002
 REST_MIN_S = 0.2
@@ -74,6 +80,12 @@ REST_POSITION_TOLERANCE = 0.05
 REST_POSITION_MIN_M = 5e-4
 #: cycles of one train agree within this fraction in frequency and amplitude
 TRAIN_TOLERANCE = 0.03
+#: a cycle continues a train when it starts within this many periods (plus samples) of the
+#: end of the train's last cycle and lasts one period within TRAIN_LENGTH_TOLERANCE (a
+#: distorted cycle is still a cycle of the train)
+TRAIN_GAP_PERIODS = 0.02
+TRAIN_GAP_SAMPLES = 3
+TRAIN_LENGTH_TOLERANCE = 0.25
 #: CVV currents closer than this are the same condition [A]
 CURRENT_TOLERANCE_A = 0.01
 MIN_CYCLES_FOR_DRIFT = 3
@@ -149,25 +161,60 @@ class _Fit:
     residual: float  # RMS [m]
 
 
-def fit_cycle(t: np.ndarray, x: np.ndarray) -> _Fit | None:
-    """Least-squares sine of the cycle's own frequency (module docstring)."""
-    ok = np.isfinite(x)
-    if ok.sum() < 8:
-        return None
-    t, x = t[ok], x[ok]
-    period = t[-1] - t[0]
-    if period <= 0:
-        return None
-    omega = 2.0 * math.pi / period
-    t_mid = 0.5 * (t[0] + t[-1])
+def _fit_at(t: np.ndarray, x: np.ndarray, omega: float, t_mid: float) -> tuple[np.ndarray, float]:
+    """Coefficients (c, a, b) and RMS residual of the linear fit at a given ω."""
     ph = omega * (t - t_mid)
     design = np.column_stack([np.ones_like(ph), np.cos(ph), np.sin(ph)])
     coef, *_ = np.linalg.lstsq(design, x, rcond=None)
-    c, a, b = (float(v) for v in coef)
     resid = x - design @ coef
-    return _Fit(
-        c, math.hypot(a, b), math.atan2(b, a), omega, t_mid, float(np.sqrt(np.mean(resid**2)))
+    return coef, float(np.sqrt(np.mean(resid**2)))
+
+
+def _fit_window(t: np.ndarray, x: np.ndarray, omega0: float) -> _Fit:
+    """The sine fit over the samples given, ω searched near ``omega0``."""
+    from scipy.optimize import minimize_scalar
+
+    t_mid = 0.5 * (t[0] + t[-1])
+    best = minimize_scalar(
+        lambda w: _fit_at(t, x, w, t_mid)[1],
+        bounds=(omega0 * (1.0 - OMEGA_SEARCH), omega0 * (1.0 + OMEGA_SEARCH)),
+        method="bounded",
+        options={"xatol": omega0 * 1e-6},
     )
+    omega = float(best.x)
+    coef, resid = _fit_at(t, x, omega, t_mid)
+    c, a, b = (float(v) for v in coef)
+    return _Fit(c, math.hypot(a, b), math.atan2(b, a), omega, t_mid, resid)
+
+
+def fit_cycle(t: np.ndarray, x: np.ndarray, i0: int, i1: int) -> tuple[_Fit, int, int] | None:
+    """Least-squares sine of the cycle cut at samples ``[i0, i1]`` of ``t``, ``x`` (module
+    docstring), and the cycle's samples after the ends were moved to the fitted minima.
+
+    ω starts at 2π over the cut's length and is refined (bounded scalar minimisation of the
+    residual within ±``OMEGA_SEARCH``): the cut's ends are found to a sample, which at 30 samples
+    a cycle would leave ω a few per cent off. A velocity filter smears a stop, so the cut may
+    also hold a few samples of rest: the ends are moved to the fitted minima and the sine is
+    fitted once more over exactly one fitted period.
+    """
+    tt, xx = t[i0 : i1 + 1], x[i0 : i1 + 1]
+    ok = np.isfinite(xx)
+    if ok.sum() < 8 or tt[-1] <= tt[0]:
+        return None
+    first = _fit_window(tt[ok], xx[ok], 2.0 * math.pi / (tt[-1] - tt[0]))
+    if first.amplitude <= 0.0:
+        return None
+    period = 2.0 * math.pi / first.omega
+    t_min = first.t_mid + (first.phase + math.pi) / first.omega  # a fitted minimum
+    t_min -= round((t_min - tt[0]) / period) * period  # the one nearest the cut's start
+    half_step = 0.5 * (tt[1] - tt[0])
+    j0 = max(int(np.searchsorted(t, t_min - half_step)), 0)
+    j1 = min(int(np.searchsorted(t, t_min + period + half_step)) - 1, t.size - 1)
+    tt, xx = t[j0 : j1 + 1], x[j0 : j1 + 1]
+    ok = np.isfinite(xx)
+    if ok.sum() < 8:
+        return None
+    return _fit_window(tt[ok], xx[ok], first.omega), j0, j1
 
 
 def _peak_force(t: np.ndarray, f: np.ndarray, t_peak: float, omega: float) -> tuple[float, int]:
@@ -233,7 +280,6 @@ def analyze_sine(
         return None
 
     rows: list[dict[str, Any]] = []
-    excluded = 0
     for i0, i1 in cycle_bounds(v):
         seg_index, cycle_no, settling = -1, -1, -1
         if len(sine_segs):
@@ -249,9 +295,10 @@ def analyze_sine(
             seg_index = int(sine_segs["index"].iat[j])
             cycle_no = math.floor((t[i0] - float(sine_segs["t_start_s"].iat[j])) * freq + 0.5)
             settling = int(sine_segs["sine_settling_cycles"].iat[j])
-        fit = fit_cycle(t[i0 : i1 + 1], x[i0 : i1 + 1])
-        if fit is None or fit.amplitude < MIN_AMPLITUDE_M:
+        found = fit_cycle(t, x, i0, i1)
+        if found is None or found[0].amplitude < MIN_AMPLITUDE_M:
             continue
+        fit, i0, i1 = found
         frac = fit.residual / fit.amplitude
         row: dict[str, Any] = {
             "t_start_s": t[i0],
@@ -271,8 +318,6 @@ def analyze_sine(
             "uniform_state": bool((v1[i0:i1] == v1[i0]).all() and (v2[i0:i1] == v2[i0]).all()),
             "settling": cycle_no >= 0 and cycle_no < settling,
         }
-        if not row["sinusoidal"] or not row["uniform_state"]:
-            excluded += 1
         # peak compression velocity where ω(t - t_mid) - phase = -π/2 (x rising through c)
         tt, ff = t[i0 : i1 + 1], f[i0 : i1 + 1]
         period = 2.0 * math.pi / fit.omega
@@ -310,22 +355,30 @@ def analyze_sine(
     if has_markers:
         cycles["point"] = cycles["segment"]
     else:
-        cycles = cycles[cycles["sinusoidal"]].reset_index(drop=True)
-        point = np.zeros(len(cycles), dtype=np.int64)
-        for k in range(1, len(cycles)):
-            a, b = cycles.iloc[k - 1], cycles.iloc[k]
-            same = (
-                abs(b.frequency_Hz - a.frequency_Hz) <= TRAIN_TOLERANCE * a.frequency_Hz
-                and abs(b.amplitude_m - a.amplitude_m) <= TRAIN_TOLERANCE * a.amplitude_m
-                and abs(b.t_start_s - a.t_end_s) < 0.5 / a.frequency_Hz
-                and (b.valve1, b.valve2) == (a.valve1, a.valve2)
-                and (
-                    (math.isnan(a.cvv_current_A) and math.isnan(b.cvv_current_A))
-                    or abs(b.cvv_current_A - a.cvv_current_A) <= CURRENT_TOLERANCE_A
-                )
+        point = np.full(len(cycles), -1, dtype=np.int64)
+        ref: Any = None  # the train's last sinusoidal cycle
+        step = float(np.median(np.diff(t)))
+        last_end, current = -math.inf, -1
+        for k, b in enumerate(iter_rows(cycles)):
+            # the next cycle of a train starts where the last ended and lasts about as long
+            joins = (
+                ref is not None
+                and abs(b.t_start_s - last_end)
+                <= TRAIN_GAP_PERIODS / ref.frequency_Hz + TRAIN_GAP_SAMPLES * step
+                and abs((b.t_end_s - b.t_start_s) * ref.frequency_Hz - 1.0) < TRAIN_LENGTH_TOLERANCE
             )
-            point[k] = point[k - 1] + (0 if same else 1)
+            if b.sinusoidal:
+                if not (joins and _alike(ref, b)):
+                    current += 1
+                ref = b
+                point[k] = current
+            elif joins:  # a distorted cycle inside a train: counted there, not used
+                point[k] = current
+            else:
+                ref = None
+            last_end = b.t_end_s
         cycles["point"] = point
+        cycles = cycles[cycles["point"] >= 0].reset_index(drop=True)
         cycles["cycle"] = cycles.groupby("point").cumcount()
         cycles["settling"] = cycles["cycle"] < cfg.settling_cycles
         findings.append(
@@ -349,7 +402,7 @@ def analyze_sine(
     points = _points(cycles, static, temp_t is not None)
     loops = _loops(t, x, v, f, cycles, static)
     bad = ~cycles["settling"] & ~(cycles["sinusoidal"] & cycles["uniform_state"])
-    n_bad = int(bad.sum()) if has_markers else excluded
+    n_bad = int(bad.sum())
     findings.append(
         Finding(
             "info" if n_bad == 0 else "warning",
@@ -372,6 +425,19 @@ def analyze_sine(
             )
         )
     return SineResult(cycles, points, loops, static, findings)
+
+
+def _alike(a: Any, b: Any) -> bool:
+    """Two sinusoidal cycles of one test point: frequency, amplitude, valves and current."""
+    return bool(
+        abs(b.frequency_Hz - a.frequency_Hz) <= TRAIN_TOLERANCE * a.frequency_Hz
+        and abs(b.amplitude_m - a.amplitude_m) <= TRAIN_TOLERANCE * a.amplitude_m
+        and (b.valve1, b.valve2) == (a.valve1, a.valve2)
+        and (
+            (math.isnan(a.cvv_current_A) and math.isnan(b.cvv_current_A))
+            or abs(b.cvv_current_A - a.cvv_current_A) <= CURRENT_TOLERANCE_A
+        )
+    )
 
 
 def _temperature(

@@ -1,0 +1,122 @@
+"""Sine tests analysed: peak-velocity F–V of an analytic damper (not the rigctl model) from a
+lab's CSV and from another logger's MCAP, and a sine sweep run on the simulated bench."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rigctl.analysis import AnalysisOptions, analyze_run
+from rigctl.importer import import_run
+from tests.conftest import run_cli
+from tests.importer import _dyno as D
+
+RIG = Path(__file__).parents[2] / "rigctl" / "data" / "prototype.toml"
+SPEEDS = [0.05, 0.2, 0.6, 1.2]  # m/s: 0.4 to 9.5 Hz at 20 mm
+
+
+def _tolerance(truth: float) -> float:
+    return max(0.02 * abs(truth), 20.0)
+
+
+def _analyse_csv(tmp: Path, frame: pd.DataFrame, name: str):
+    frame.to_csv(tmp / f"{name}.csv", index=False)
+    (tmp / "map.toml").write_text(D.MAP_TOML)
+    import_run(tmp / f"{name}.csv", tmp / "map.toml", RIG, tmp / f"{name}.mcap")
+    return analyze_run(tmp / f"{name}.mcap", AnalysisOptions(model=False))
+
+
+@pytest.mark.parametrize("rate_hz", [300.0, 1000.0, 5000.0])
+def test_peak_velocity_fv_of_an_analytic_damper(rate_hz, tmp_path):
+    an = _analyse_csv(tmp_path, D.dyno_frame(SPEEDS, rate_hz, seed=int(rate_hz)), "dyno")
+    assert an.sine is not None
+    pts = an.sine.points
+    assert len(pts) == 2 * len(SPEEDS)
+    for r in pts.itertuples(index=False):
+        assert r.cycles == 3 and r.cycles_settling == 1 and r.cycles_excluded == 0
+        assert r.static_removed
+        assert r.static_force_N == pytest.approx(D.F_STATIC_N, abs=5.0)
+        nominal = SPEEDS[r.point] * (1 if r.direction == "compression" else -1)
+        assert r.velocity_m_s == pytest.approx(nominal, rel=0.01)
+        truth = float(D.damping_force(np.array([r.velocity_m_s]))[0])
+        assert abs(r.force_N - truth) <= _tolerance(truth), (rate_hz, r)
+        assert np.isfinite(r.force_std_N) and r.force_sem_N < _tolerance(truth)
+        # energy per cycle: ∮F dx of the damping law over the sine, by quadrature here
+        omega = SPEEDS[r.point] / D.AMPLITUDE_M
+        ph = np.linspace(0, 2 * np.pi, 20001)
+        v = D.AMPLITUDE_M * omega * np.sin(ph)
+        e_true = np.trapezoid(D.damping_force(v) * v, ph / omega)
+        assert r.energy_per_cycle_J == pytest.approx(e_true, rel=0.03)
+        # temperature: the logger's ramp, 40 °C + 2 K/min, averaged over the used cycles
+        assert 313.0 < r.temperature_K < 313.15 + 2.0 * an.samples["time_s"].iat[-1] / 60.0 + 0.1
+    loops = an.sine.loops
+    assert set(loops["point"]) == set(range(len(SPEEDS)))
+    assert {"displacement_m", "velocity_m_s", "force_N"} <= set(loops.columns)
+    assert any(
+        f.topic == "sine" and "static (gas) force subtracted" in f.message for f in an.findings
+    )
+
+
+def test_a_distorted_cycle_is_excluded_and_counted(tmp_path):
+    rate = 1000.0
+    frame = D.dyno_frame([0.3], rate, temperature=False)
+    t, _, _ = D.motion([0.3], rate)
+    # the third sine cycle: a 3rd harmonic of 6 % of the amplitude on the displacement
+    omega = 0.3 / D.AMPLITUDE_M
+    t_sine = 0.6 + 0.4 + 0.2
+    period = 2 * np.pi / omega
+    sel = (t >= t_sine + 2 * period) & (t < t_sine + 3 * period)
+    bump = 0.06 * D.AMPLITUDE_M * np.sin(3 * omega * (t[sel] - t_sine))
+    frame.loc[sel, "Pos [mm]"] += bump * 1e3
+    (tmp_path / "map.toml").write_text(
+        D.MAP_TOML.split("[channel.temperature]")[0] + "[conditions]\ncvv_current_A = 0.6\n"
+        'accumulators = "1"\n'
+    )
+    frame.to_csv(tmp_path / "d.csv", index=False)
+    import_run(tmp_path / "d.csv", tmp_path / "map.toml", RIG, tmp_path / "d.mcap")
+    an = analyze_run(tmp_path / "d.mcap", AnalysisOptions(model=False))
+    pts = an.sine.points
+    assert (pts["cycles"] == 2).all()  # 4 cycles: 1 settling, 1 excluded, 2 used
+    finding = next(f for f in an.findings if f.message.startswith("sine cycles"))
+    assert "1 excluded as not sinusoidal" in finding.message
+    assert "temperature_K" not in pts.columns  # no temperature channel: no temperature column
+
+
+def test_csv_and_its_mcap_import_give_the_same_numbers(tmp_path):
+    """The same test, as a CSV and as another logger's MCAP, analysed: the same F–V points."""
+    from mcap_ros2.writer import Writer
+
+    frame = D.dyno_frame(SPEEDS[:2], 1000.0, temperature=False)
+    frame.to_csv(tmp_path / "d.csv", index=False)
+    base = D.MAP_TOML.split("[channel.temperature]")[0] + (
+        '[conditions]\ncvv_current_A = 0.6\naccumulators = "1"\n'
+    )
+    (tmp_path / "csv.toml").write_text(base)
+    res = run_cli(
+        "import", tmp_path / "d.csv", "--map", tmp_path / "csv.toml", "--rig", RIG,
+        "--out", tmp_path / "csv.mcap",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    with open(tmp_path / "logger.mcap", "wb") as f:
+        w = Writer(f)
+        schema = w.register_msgdef("dyno/State", "float64 t\nfloat64 pos\nfloat64 load")
+        for t, x, fk in frame[["Time [s]", "Pos [mm]", "Load [kN]"]].itertuples(index=False):
+            w.write_message(
+                "/dyno", schema, {"t": t, "pos": x, "load": fk}, log_time=round(t * 1e9)
+            )
+        w.finish()
+    (tmp_path / "mcap.toml").write_text(
+        base.replace('"Time [s]"', '"t"').replace('"Pos [mm]"', '"pos"')
+        .replace('"Load [kN]"', '"load"') + '\n[source]\ntopic = "/dyno"\n'
+    )  # fmt: skip
+    import_run(tmp_path / "logger.mcap", tmp_path / "mcap.toml", RIG, tmp_path / "mcap.mcap")
+    out = {}
+    for name in ("csv", "mcap"):
+        res = run_cli("analyze", tmp_path / f"{name}.mcap", "--out", tmp_path / name, "--no-model")
+        assert res.returncode == 0, res.stderr
+        out[name] = pd.read_csv(tmp_path / name / "sine_fv.csv")
+    pd.testing.assert_frame_equal(out["csv"], out["mcap"])
+    assert len(out["csv"]) == 4 and (out["csv"]["cycles"] == 3).all()
