@@ -113,10 +113,49 @@ def test_csv_and_its_mcap_import_give_the_same_numbers(tmp_path):
         .replace('"Load [kN]"', '"load"') + '\n[source]\ntopic = "/dyno"\n'
     )  # fmt: skip
     import_run(tmp_path / "logger.mcap", tmp_path / "mcap.toml", RIG, tmp_path / "mcap.mcap")
-    out = {}
-    for name in ("csv", "mcap"):
-        res = run_cli("analyze", tmp_path / f"{name}.mcap", "--out", tmp_path / name, "--no-model")
-        assert res.returncode == 0, res.stderr
-        out[name] = pd.read_csv(tmp_path / name / "sine_fv.csv")
-    pd.testing.assert_frame_equal(out["csv"], out["mcap"])
+    out = {
+        name: analyze_run(tmp_path / f"{name}.mcap", AnalysisOptions(model=False)).sine.points
+        for name in ("csv", "mcap")
+    }
+    pd.testing.assert_frame_equal(out["csv"], out["mcap"], check_exact=True)
     assert len(out["csv"]) == 4 and (out["csv"]["cycles"] == 3).all()
+
+
+@pytest.mark.slow
+def test_sine_sweep_on_the_simulated_bench(tmp_path):
+    """A sine procedure run with `rigctl run` and read with `rigctl analyze`: the segment markers
+    say which cycles settle; the static force is the gas force at the centre."""
+    (tmp_path / "sine.toml").write_text(
+        """
+name = "sine-short"
+[[step]]
+kind = "sine"
+centre_mm = 0
+amplitude_mm = 10
+peak_velocity_mm_s = [100, 300]
+cycles = 3
+settling_cycles = 1
+static_hold_s = 0.4
+cvv_current_A = 0.6
+"""
+    )
+    res = run_cli("run", tmp_path / "sine.toml", "--out", tmp_path / "runs")
+    assert res.returncode == 0, res.stderr
+    (run,) = (tmp_path / "runs").glob("*.mcap")
+    res = run_cli("analyze", run, "--out", tmp_path / "an", "--no-model")
+    assert res.returncode == 0, res.stderr
+    fv = pd.read_csv(tmp_path / "an" / "sine_fv.csv")
+    cycles = pd.read_csv(tmp_path / "an" / "sine_cycles.csv")
+    assert len(fv) == 4
+    assert (fv["cycles"] == 3).all() and (fv["cycles_settling"] == 1).all()
+    assert (fv["cycles_excluded"] == 0).all() and fv["static_removed"].all()
+    assert (cycles["segment"] >= 0).all()
+    # 6.5 MPa on a 32 mm piston: 5.23 kN (the thesis' "static force of 5 kN")
+    assert fv["static_force_N"].to_numpy() == pytest.approx(6.5e6 * np.pi / 4 * 0.032**2, rel=0.03)
+    comp = fv[fv["direction"] == "compression"].sort_values("velocity_m_s")
+    reb = fv[fv["direction"] == "rebound"].sort_values("velocity_m_s")
+    assert comp["velocity_m_s"].to_numpy() == pytest.approx([0.1, 0.3], rel=0.02)
+    assert (comp["force_N"] > 0).all() and (reb["force_N"] < 0).all()
+    assert comp["force_N"].is_monotonic_increasing and reb["force_N"].is_monotonic_increasing
+    assert (fv["energy_per_cycle_J"] > 0).all()
+    assert len(pd.read_csv(tmp_path / "an" / "regions.csv")) <= 8  # only the approach moves
