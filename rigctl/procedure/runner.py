@@ -101,7 +101,7 @@ class RunProgress:
     segments: int
     label: str
     kind: str
-    velocity_m_s: float  # nominal signed velocity of the segment
+    velocity_m_s: float  # nominal signed velocity of the segment (a sine's: its peak)
     cvv_current_A: float  # last sample's
     valve1: bool  # accumulator 1 connected (last sample)
     valve2: bool
@@ -324,6 +324,13 @@ class _Abort(Exception):
         self.kind = kind
         self.daq_time_ns = daq_time_ns
         self.data = data or {}
+
+
+def _display_velocity(seg: PlanSegment | None) -> float:
+    """The segment's nominal signed velocity; a sine's peak velocity (it has no constant one)."""
+    if seg is None:
+        return 0.0
+    return seg.segment.velocity_m_s if seg.kind == "sine" else seg.nominal_velocity_m_s
 
 
 def _event_dict(e: RigEvent) -> dict[str, Any]:
@@ -734,7 +741,7 @@ class _Loop:
             segments=len(self.plan.segments),
             label=seg.label if seg else "",
             kind=seg.kind if seg else "",
-            velocity_m_s=seg.nominal_velocity_m_s if seg else 0.0,
+            velocity_m_s=_display_velocity(seg),
             cvv_current_A=float(s["cvv_current"]),
             valve1=not bool(s["valve1"]),  # coil energised = valve 1 closed
             valve2=bool(s["valve2"]),
