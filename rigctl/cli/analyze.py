@@ -191,6 +191,8 @@ def _summary(an: Analysis) -> None:
             "friction dynamic", str(r.direction), "", "", _f(r.dynamic_N, 1, 1), str(r.status)
         )
     console.print(small)
+    if an.sine is not None and len(an.sine.points):
+        _sine_summary(an)
     if an.comparison is not None and len(an.comparison):
         cmp = Table(title="Model comparison (measured - model)")
         for col in ("scope", "quantity", "segments", "n", "RMS [N]", "NRMS", "max [N]"):
@@ -206,6 +208,38 @@ def _summary(an: Analysis) -> None:
                 _f(r.max_abs_N, 1, 0),
             )
         console.print(cmp)
+
+
+def _sine_summary(an: Analysis) -> None:
+    """The peak-velocity F–V points of the sine tests (every column is in sine_fv.csv)."""
+    from rigctl.analysis.findings import iter_rows
+
+    assert an.sine is not None
+    pts = an.sine.points
+    removed = bool(pts["static_removed"].all())
+    table = Table(
+        title="Sine tests: force at peak velocity"
+        + (" (static force removed)" if removed else " (static force removed where measured)")
+    )
+    for col in ("dir.", "current [A]", "acc.", "f [Hz]", "velocity [mm/s]", "n", "force [N]",
+                "± std [N]", "static [N]", "energy [J]"):  # fmt: skip
+        table.add_column(col, justify="right")
+    for r in iter_rows(pts.head(MAX_SUMMARY_ROWS)):
+        table.add_row(
+            "C" if r.direction == "compression" else "R",
+            _f(r.cvv_current_A, 1, 2),
+            str(r.accumulators),
+            _f(r.frequency_Hz, 1, 3),
+            _f(r.velocity_m_s, 1e3),
+            str(r.cycles),
+            _f(r.force_N, 1, 0),
+            _f(r.force_std_N, 1, 0),
+            _f(r.static_force_N, 1, 0) if r.static_removed else "not removed",
+            _f(r.energy_per_cycle_J, 1, 2),
+        )
+    if len(pts) > MAX_SUMMARY_ROWS:
+        table.caption = f"{len(pts) - MAX_SUMMARY_ROWS} more points in sine_fv.csv"
+    console.print(table)
 
 
 def analyze(
