@@ -113,11 +113,16 @@ def test_csv_and_its_mcap_import_give_the_same_numbers(tmp_path):
         .replace('"Load [kN]"', '"load"') + '\n[source]\ntopic = "/dyno"\n'
     )  # fmt: skip
     import_run(tmp_path / "logger.mcap", tmp_path / "mcap.toml", RIG, tmp_path / "mcap.mcap")
+    # the CSV's run as a user reads it, the MCAP's in-process: the same points
+    res = run_cli("analyze", tmp_path / "csv.mcap", "--out", tmp_path / "an", "--no-model")
+    assert res.returncode == 0, res.stderr
+    assert "Sine tests: force at peak velocity" in res.stdout
+    assert "reference model not run: the run has no CVV current" not in res.stderr
     out = {
-        name: analyze_run(tmp_path / f"{name}.mcap", AnalysisOptions(model=False)).sine.points
-        for name in ("csv", "mcap")
+        "csv": pd.read_csv(tmp_path / "an" / "sine_fv.csv"),
+        "mcap": analyze_run(tmp_path / "mcap.mcap", AnalysisOptions(model=False)).sine.points,
     }
-    pd.testing.assert_frame_equal(out["csv"], out["mcap"], check_exact=True)
+    pd.testing.assert_frame_equal(out["csv"], out["mcap"], check_exact=False, rtol=1e-12)
     assert len(out["csv"]) == 4 and (out["csv"]["cycles"] == 3).all()
 
 
@@ -159,3 +164,18 @@ cvv_current_A = 0.6
     assert comp["force_N"].is_monotonic_increasing and reb["force_N"].is_monotonic_increasing
     assert (fv["energy_per_cycle_J"] > 0).all()
     assert len(pd.read_csv(tmp_path / "an" / "regions.csv")) <= 8  # only the approach moves
+
+
+def test_force_drift_with_oil_temperature(tmp_path):
+    """Damping that falls 1 % per kelvin while the oil warms 60 K a minute: the slope of peak
+    force against cycle temperature is -1 % of the force per kelvin."""
+    frame = D.dyno_frame([0.2], 1000.0, cycles=10, warming_K_min=60.0, thinning_per_K=0.01)
+    an = _analyse_csv(tmp_path, frame, "warm")
+    for r in an.sine.points.itertuples(index=False):
+        assert r.cycles == 9
+        force_40 = float(D.damping_force(np.array([r.velocity_m_s]))[0])
+        truth = -0.01 * force_40
+        assert abs(r.force_temperature_slope_N_K - truth) <= max(
+            3 * r.force_temperature_slope_se_N_K, 0.05 * abs(truth)
+        ), r
+        assert r.force_temperature_slope_se_N_K < 0.1 * abs(truth)

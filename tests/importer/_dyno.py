@@ -72,19 +72,26 @@ def dyno_frame(
     noise_x_m: float = 1e-5,
     noise_f_n: float = 5.0,
     temperature: bool = True,
+    cycles: int = 4,
+    warming_K_min: float = 2.0,
+    thinning_per_K: float = 0.0,
 ) -> pd.DataFrame:
     """The logger's table: ``Time [s]``, ``Pos [mm]``, ``Load [kN]`` counted positive in
-    tension (so the map needs scale = -1), ``Oil T [degC]`` rising 2 K a minute."""
+    tension (so the map needs scale = -1), ``Oil T [degC]`` rising from 40 °C by
+    ``warming_K_min``; the damping force falls by ``thinning_per_K`` (a fraction) per kelvin
+    above 40 °C, as warm oil thins."""
     rng = np.random.default_rng(seed)
-    t, x, v = motion(speeds, rate_hz)
-    f = F_STATIC_N + K_SPRING_N_M * (x - CENTRE_M) + damping_force(v)
+    t, x, v = motion(speeds, rate_hz, cycles)
+    temp_c = 40.0 + t * (warming_K_min / 60.0)
+    thin = 1.0 - thinning_per_K * (temp_c - 40.0)
+    f = F_STATIC_N + K_SPRING_N_M * (x - CENTRE_M) + thin * damping_force(v)
     frame = {
         "Time [s]": t,
         "Pos [mm]": (x + rng.normal(0, noise_x_m, x.size)) * 1e3,
         "Load [kN]": -(f + rng.normal(0, noise_f_n, x.size)) * 1e-3,
     }
     if temperature:
-        frame["Oil T [degC]"] = 40.0 + t * (2.0 / 60.0)
+        frame["Oil T [degC]"] = temp_c
     return pd.DataFrame(frame)
 
 
