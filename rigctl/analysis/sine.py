@@ -70,8 +70,9 @@ MIN_AMPLITUDE_M = 2e-4
 #: ``PEAK_WINDOW_MIN_SAMPLES`` sample periods, so that the quadratic has three points)
 PEAK_WINDOW_DEG = 10.0
 PEAK_WINDOW_MIN_SAMPLES = 1.6
-#: the fitted ω is searched within this fraction of 2π / (cycle length)
+#: the fitted ω is searched within this fraction of 2π / (cycle length), on this many samples
 OMEGA_SEARCH = 0.1
+SEARCH_SAMPLES = 500
 #: rest: |v| below this for at least REST_MIN_S [m/s], [s]
 V_REST_M_S = 0.002
 REST_MIN_S = 0.2
@@ -162,12 +163,28 @@ class _Fit:
 
 
 def _fit_at(t: np.ndarray, x: np.ndarray, omega: float, t_mid: float) -> tuple[np.ndarray, float]:
-    """Coefficients (c, a, b) and RMS residual of the linear fit at a given ω."""
+    """Coefficients (c, a, b) and RMS residual of the linear fit at a given ω.
+
+    Solved through its 3 × 3 normal equations (a handful of dot products: the ω search calls
+    this some 30 times per cycle); ``x`` is taken about its mean for conditioning.
+    """
     ph = omega * (t - t_mid)
-    design = np.column_stack([np.ones_like(ph), np.cos(ph), np.sin(ph)])
-    coef, *_ = np.linalg.lstsq(design, x, rcond=None)
-    resid = x - design @ coef
-    return coef, float(np.sqrt(np.mean(resid**2)))
+    c, s = np.cos(ph), np.sin(ph)
+    x_mean = float(x.mean())
+    y = x - x_mean
+    n = float(y.size)
+    sc, ss = float(c.sum()), float(s.sum())
+    normal = np.array(
+        [[n, sc, ss], [sc, float(c @ c), float(c @ s)], [ss, float(c @ s), float(s @ s)]]
+    )
+    rhs = np.array([0.0, float(y @ c), float(y @ s)])
+    try:
+        coef = np.linalg.solve(normal, rhs)
+    except np.linalg.LinAlgError:
+        return np.array([x_mean, 0.0, 0.0]), math.inf
+    sse = max(float(y @ y) - float(coef @ rhs), 0.0)
+    coef[0] += x_mean
+    return coef, math.sqrt(sse / n)
 
 
 def _fit_window(t: np.ndarray, x: np.ndarray, omega0: float) -> _Fit:
@@ -175,8 +192,12 @@ def _fit_window(t: np.ndarray, x: np.ndarray, omega0: float) -> _Fit:
     from scipy.optimize import minimize_scalar
 
     t_mid = 0.5 * (t[0] + t[-1])
+    # the ω search on at most SEARCH_SAMPLES of the cycle (plenty to place a residual
+    # minimum); the final fit on every sample
+    k = max(1, t.size // SEARCH_SAMPLES)
+    ts, xs = t[::k], x[::k]
     best = minimize_scalar(
-        lambda w: _fit_at(t, x, w, t_mid)[1],
+        lambda w: _fit_at(ts, xs, w, t_mid)[1],
         bounds=(omega0 * (1.0 - OMEGA_SEARCH), omega0 * (1.0 + OMEGA_SEARCH)),
         method="bounded",
         options={"xatol": omega0 * 1e-6},

@@ -113,16 +113,18 @@ def test_csv_and_its_mcap_import_give_the_same_numbers(tmp_path):
         .replace('"Load [kN]"', '"load"') + '\n[source]\ntopic = "/dyno"\n'
     )  # fmt: skip
     import_run(tmp_path / "logger.mcap", tmp_path / "mcap.toml", RIG, tmp_path / "mcap.mcap")
-    # the CSV's run as a user reads it, the MCAP's in-process: the same points
+    # the CSV's run as a user reads it (sine_fv.csv, 6 decimals), the MCAP's in-process
     res = run_cli("analyze", tmp_path / "csv.mcap", "--out", tmp_path / "an", "--no-model")
     assert res.returncode == 0, res.stderr
     assert "Sine tests: force at peak velocity" in res.stdout
     assert "reference model not run: the run has no CVV current" not in res.stderr
     out = {
-        "csv": pd.read_csv(tmp_path / "an" / "sine_fv.csv"),
+        "csv": pd.read_csv(tmp_path / "an" / "sine_fv.csv", dtype={"accumulators": str}),
         "mcap": analyze_run(tmp_path / "mcap.mcap", AnalysisOptions(model=False)).sine.points,
     }
-    pd.testing.assert_frame_equal(out["csv"], out["mcap"], check_exact=False, rtol=1e-12)
+    pd.testing.assert_frame_equal(
+        out["csv"], out["mcap"], check_exact=False, rtol=1e-6, atol=1e-6, check_dtype=False
+    )
     assert len(out["csv"]) == 4 and (out["csv"]["cycles"] == 3).all()
 
 
