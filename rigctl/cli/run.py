@@ -15,17 +15,27 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from rigctl.cli import console, err_console
-from rigctl.errors import RigctlError
+from rigctl.cli._options import (
+    BACKENDS_HELP,
+    BackendSettings,
+    Bitrate,
+    Channel,
+    Faults,
+    Fd,
+    Interface,
+    LogFrames,
+    Realtime,
+    Seed,
+    WithSimNode,
+    bench_options,
+)
+from rigctl.errors import RigctlError, RunAborted
 
 if TYPE_CHECKING:
+    from rigctl.procedure import Plan
     from rigctl.procedure.runner import RunProgress, RunResult
-    from rigctl.rig.base import RigBackend
-
-_FAULT_HELP = (
-    "Inject a fault into the simulated bench (repeatable). SPEC is KIND[:KEY=VALUE,...]; times "
-    "in s of DAQ time since arming. The kinds and their keys are listed above."
-)
-
+    from rigctl.recording import RunWriter
+    from rigctl.rig.config import RigConfig
 
 #: longest procedure-name part of a run file name (file systems allow 255 bytes in all)
 _NAME_MAX = 80
@@ -46,15 +56,35 @@ def _file_name(name: str, when: datetime) -> str:
     return f"{when.strftime('%Y%m%dT%H%M%SZ')}-{safe}.mcap"
 
 
-def _run_path(out: Path, name: str, when: datetime) -> Path:
-    """A new file in ``out``: a second run of the same procedure within the same second gets
-    ``-2``, ``-3``, ... rather than being refused (a recorded run is never overwritten)."""
-    path = out / _file_name(name, when)
-    n = 2
-    while path.exists():
-        path = out / f"{_file_name(name, when).removesuffix('.mcap')}-{n}.mcap"
-        n += 1
-    return path
+#: how many names ``_start_writer`` tries before giving up (each taken by another run)
+_NAME_TRIES = 1000
+
+
+def _run_path(out: Path, name: str, when: datetime, n: int = 1) -> Path:
+    """The ``n``-th candidate for a new file in ``out``: ``<time>-<name>.mcap``, then
+    ``-2``, ``-3``, ... for other runs of the same procedure within the same second."""
+    base = _file_name(name, when)
+    return out / (base if n == 1 else f"{base.removesuffix('.mcap')}-{n}.mcap")
+
+
+def _start_writer(out: Path, name: str, when: datetime) -> RunWriter:
+    """Create this run's file: the first free candidate name, taken atomically (the file is
+    created exclusively, so two runs started in the same second into one folder never get
+    one name, nor does either report the other's file)."""
+    from rigctl.recording import RunWriter
+
+    for n in range(1, _NAME_TRIES + 1):
+        writer = RunWriter(_run_path(out, name, when, n))
+        if writer.path.exists():
+            continue
+        try:
+            writer.start()
+        except RigctlError:
+            if writer.state == "new" and writer.path.exists():
+                continue  # another run took the name between the look and the creation
+            raise
+        return writer
+    raise _out_error(out, f"{_NAME_TRIES} runs of {name!r} in one second")
 
 
 def run(
@@ -74,70 +104,40 @@ def run(
             "--out", help="Directory for the run file <UTC timestamp>-<procedure name>.mcap."
         ),
     ] = Path("runs"),
-    realtime: Annotated[
-        bool,
-        typer.Option(
-            "--realtime",
-            help="Pace the simulated bench to the wall clock (default: as fast as it computes).",
-        ),
-    ] = False,
-    seed: Annotated[
-        int | None,
-        typer.Option(
-            "--seed", min=0, help="Seed of the simulated bench's noise (default: the rig file's)."
-        ),
-    ] = None,
-    faults: Annotated[
-        list[str] | None, typer.Option("--fault", metavar="SPEC", help=_FAULT_HELP)
-    ] = None,
+    realtime: Realtime = False,
+    seed: Seed = None,
+    faults: Faults = None,
     charge_record: Annotated[
         Path | None,
         typer.Option(
             "--charge-record",
             help="Gas-charge record (JSON from `rigctl checklist gas-charge`), stored whole in "
-            "the run's metadata (record 'gas_charge') and attached; its model_overrides must "
-            "name model parameters with physical values. It documents the strut: the simulated "
-            "bench keeps the rig file's sim.truth parameters.",
+            "the run's metadata (record 'gas_charge', with each charge value and whether it "
+            "is the record's or the rig file's nominal one) and attached; its model_overrides "
+            "must name model parameters with physical values, and it must be complete. It "
+            "documents the strut: the simulated bench keeps the rig file's sim.truth "
+            "parameters.",
         ),
     ] = None,
+    allow_incomplete_charge: Annotated[
+        bool,
+        typer.Option(
+            "--allow-incomplete-charge",
+            help="Accept a gas-charge record that is not complete (the charge stopped "
+            "halfway): the run records which charge values the record gives and which are the "
+            "rig file's nominal ones.",
+        ),
+    ] = False,
     backend_name: Annotated[
-        str,
-        typer.Option(
-            "--backend", help="Bench backend: sim (simulated bench) or can (CAN gateway)."
-        ),
+        str, typer.Option("--backend", help=f"Bench backend: {BACKENDS_HELP}")
     ] = "sim",
-    interface: Annotated[
-        str | None,
-        typer.Option(
-            "--interface",
-            help="CAN: python-can interface (socketcan, virtual, ...). Default: rig file.",
-        ),
-    ] = None,
-    channel: Annotated[
-        str | None,
-        typer.Option(
-            "--channel", help="CAN: channel (can0, a virtual bus name). Default: rig file."
-        ),
-    ] = None,
-    bitrate: Annotated[
-        int | None,
-        typer.Option("--bitrate", help="CAN: nominal bitrate in bit/s. Default: rig file."),
-    ] = None,
-    fd: Annotated[
-        bool | None,
-        typer.Option("--fd/--no-fd", help="CAN: use CAN FD frames. Default: rig file."),
-    ] = None,
-    with_sim_node: Annotated[
-        bool,
-        typer.Option(
-            "--with-sim-node",
-            help="CAN: run the simulated bench as a CAN node in this process (virtual bus).",
-        ),
-    ] = False,
-    log_frames: Annotated[
-        bool,
-        typer.Option("--log-frames", help="CAN: also record every raw frame in the MCAP file."),
-    ] = False,
+    interface: Interface = None,
+    channel: Channel = None,
+    bitrate: Bitrate = None,
+    fd: Fd = None,
+    with_sim_node: WithSimNode = False,
+    log_frames: LogFrames = False,
+    backend_settings: BackendSettings = None,
     no_progress: Annotated[
         bool, typer.Option("--no-progress", help="Do not show the live progress display.")
     ] = False,
@@ -176,9 +176,8 @@ def run(
         model_available,
         require_within_envelope,
     )
-    from rigctl.procedure.runner import RunResult, charge_record_text, run_plan
-    from rigctl.recording import RunWriter
-    from rigctl.rig import backend_class
+    from rigctl.procedure.runner import RunResult, SignalGuard, run_plan
+    from rigctl.rig import open_backend
     from rigctl.rig.config import load_rig
 
     # --- everything that can be wrong with the input, before anything moves ----------------
@@ -187,49 +186,21 @@ def run(
     plan = build_plan(proc, rig)
     charge_text = None
     if charge_record is not None:
-        charge_text = charge_record_text(str(charge_record))
-        _check_overrides(charge_text, charge_record, rig)
-    can_opts = {
-        "--interface": interface,
-        "--channel": channel,
-        "--bitrate": bitrate,
-        "--fd": fd,
-        "--with-sim-node": with_sim_node or None,
-        "--log-frames": log_frames or None,
-    }
-    from rigctl.errors import ConfigError
-    from rigctl.rig import BACKENDS
-
-    if backend_name not in BACKENDS:
-        raise ConfigError(
-            "unknown backend", field="--backend", value=backend_name, allowed=" | ".join(BACKENDS)
-        )
-    if backend_name != "can":
-        given = [k for k, v in can_opts.items() if v is not None]
-        if given:
-            raise ConfigError(
-                f"{', '.join(given)}: CAN options, they apply only to --backend can",
-                field="--backend",
-                value=backend_name,
-            )
+        charge_text = _read_charge(charge_record, rig, allow_incomplete=allow_incomplete_charge)
+    options = bench_options(
+        seed=seed,
+        realtime=realtime,
+        faults=faults,
+        interface=interface,
+        channel=channel,
+        bitrate=bitrate,
+        fd=fd,
+        with_sim_node=with_sim_node,
+        log_frames=log_frames,
+        settings=backend_settings,
+    )
+    backend = open_backend(backend_name, rig, options)
     _check_out_dir(out)
-    cls = backend_class(backend_name)
-    fault_specs = tuple(faults or ())
-    backend: RigBackend
-    if backend_name == "sim":
-        backend = cls(rig, seed=seed, realtime=realtime, faults=fault_specs)  # type: ignore[call-arg]
-    else:
-        backend = cls(  # type: ignore[call-arg]
-            rig,
-            interface=interface or rig.can.interface,
-            channel=channel or rig.can.channel,
-            bitrate=bitrate,
-            fd=fd,
-            with_sim_node=with_sim_node,
-            log_frames=log_frames,
-            seed=seed,
-            faults=fault_specs,
-        )
     with err_console.status("checking the plan against the rig's envelope and limits"):
         require_within_envelope(plan, rig, predict_peaks=model_available())
 
@@ -237,13 +208,20 @@ def run(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise _out_error(out, exc.strerror or str(exc)) from None
-    path = _run_path(out, plan.name, datetime.now(UTC))
-    writer = RunWriter(path)
-    result = RunResult(str(path), 0, 0.0, 0, len(plan))
+    _check_free_space(out, plan, rig, charge_text)
+    result = RunResult(None, 0, 0.0, 0, len(plan))
     display = _Display(plan.duration_s, enabled=not no_progress)
     error: RigctlError | None = None
-    with backend:
-        try:
+    writer: RunWriter | None = None
+    # from here to the exit any number of SIGINT/SIGTERM/SIGHUP, at any moment, end the run
+    # the orderly way (safe state, file finished) and the command with exit 130; the handlers
+    # stay until the process ends, so a late signal cannot kill it after the file is done
+    guard = SignalGuard()
+    guard.install()
+    try:
+        with backend:
+            writer = _start_writer(out, plan.name, datetime.now(UTC))
+            result.path = str(writer.path)
             with display:
                 run_plan(
                     plan,
@@ -252,14 +230,51 @@ def run(
                     progress=display.update,
                     seed=getattr(backend, "seed", seed),
                     charge_record=charge_text,
-                    path=str(path),
+                    path=str(writer.path),
                     result=result,
+                    signal_guard=guard,
                 )
-        except RigctlError as exc:
-            error = exc
-    _summary(result, path, error)
+    except RigctlError as exc:
+        error = exc
+    _summary(result, writer, error)
+    guard.ignore()  # the outcome is decided: a signal from here on must not end the process
+    if guard.interrupted and not isinstance(error, RunAborted):
+        error = RunAborted(
+            guard.reason() + " after the run"
+            if error is None
+            else f"{guard.reason()}; the run had ended: {error.message}"
+        )
     if error is not None:
         raise error
+
+
+def _check_free_space(out: Path, plan: Plan, rig: RigConfig, charge_text: str | None) -> None:
+    """Refuse a run whose file would not fit in ``out`` (``predicted_file_bytes``), before
+    anything moves."""
+    import shutil
+
+    from rigctl.errors import ConfigError
+    from rigctl.procedure.runner import DEFAULT_SETTLE_S
+    from rigctl.recording import predicted_file_bytes
+
+    # the plan, the settle after the safe state, and a second of position reading at the start
+    seconds = plan.duration_s + DEFAULT_SETTLE_S + 1.0
+    samples = round(seconds * rig.daq_rate_hz)
+    other = len(plan.source_text) + len(rig.source_text) + 2 * len(charge_text or "") + 16_384
+    need = predicted_file_bytes(samples, other_bytes=other, rate_hz=rig.daq_rate_hz)
+    try:
+        free = shutil.disk_usage(out).free
+    except OSError as exc:
+        raise _out_error(out, exc.strerror or str(exc)) from None
+    if free < need:
+        raise ConfigError(
+            f"not enough free space for the run file: {free / 1e6:.1f} MB free, the run needs "
+            f"up to {need / 1e6:.1f} MB ({seconds:.0f} s at {rig.daq_rate_hz:g} Hz, "
+            f"{samples} samples)",
+            file=out,
+            field="--out",
+            hint="free space on that disk, or choose another --out folder",
+        )
 
 
 def _out_error(out: Path, why: str) -> RigctlError:
@@ -292,25 +307,40 @@ def _check_out_dir(out: Path) -> None:
         raise _out_error(out, f"cannot create it: {parent} is not writable")
 
 
-def _check_overrides(text: str, path: Path, rig: object) -> None:
-    """The record's model_overrides must name real parameters with physical values."""
-    import json
-
+def _read_charge(path: Path, rig: RigConfig, *, allow_incomplete: bool) -> str:
+    """The gas-charge record's text, once it is known to be a record whose model_overrides
+    name real parameters with physical values, and complete (or accepted incomplete)."""
+    from rigctl._charge_record import override_rejected, read
     from rigctl.errors import ChecklistError, ParameterError
 
-    overrides = json.loads(text).get("model_overrides") or {}
-    if not overrides:
-        return
-    try:
-        rig.model.replace(overrides)  # type: ignore[attr-defined]
-    except ParameterError as exc:
-        raise ChecklistError(
-            f"gas-charge record: {exc.message}",
-            file=path,
-            field=f"model_overrides.{exc.field}" if exc.field else "model_overrides",
-            value=exc.value,
-            allowed=exc.allowed,
-        ) from None
+    charge = read(path)
+    if charge.model_overrides:
+        try:
+            rig.model.replace(charge.model_overrides)
+        except ParameterError as exc:
+            raise override_rejected(charge, exc) from None
+    missing = charge.incomplete()
+    if missing is not None:
+        if not allow_incomplete:
+            raise ChecklistError(
+                f"the gas-charge record is not complete: {missing}",
+                file=path,
+                field="status",
+                hint="finish the charge (rigctl checklist gas-charge --resume "
+                f"{path}), or give --allow-incomplete-charge to run with what it has",
+            )
+        from rich.markup import escape
+
+        given = ", ".join(charge.model_overrides) or "none"
+        err_console.print(
+            f"[bold yellow]warning:[/] gas-charge record not complete ({escape(missing)}); "
+            "accepted with --allow-incomplete-charge. Charge values from the record: "
+            f"{escape(given)}; the others are the rig file's nominal ones (all recorded in the "
+            "run's 'gas_charge' metadata).",
+            highlight=False,
+            markup=True,
+        )
+    return charge.text
 
 
 #: shortest time between two updates of the live display [s]
@@ -400,7 +430,7 @@ class _Display:
         )
 
 
-def _summary(result: RunResult, path: Path, error: RigctlError | None) -> None:
+def _summary(result: RunResult, writer: RunWriter | None, error: RigctlError | None) -> None:
     import math
 
     def kn(v: float) -> str:
@@ -411,20 +441,26 @@ def _summary(result: RunResult, path: Path, error: RigctlError | None) -> None:
 
     status = "[bold green]completed[/]" if error is None else "[bold red]aborted[/]"
     n_warn = sum(1 for e in result.events if e.get("severity") in ("warning", "error"))
+    # this run's own file, and only if something of it is on the disk
+    path = None if writer is None else writer.final_path
     lines = [
-        f"run {status}: {path}" if path.exists() else f"run {status}: no file written",
+        f"run {status}: {path}" if path is not None else f"run {status}: no file written",
         f"  duration {result.duration_s:.2f} s, {result.samples} samples"
         + (f" ({result.lost_samples} lost)" if result.lost_samples else ""),
         f"  segments {result.segments_done}/{result.segments_total}, "
         f"{len(result.events)} events ({n_warn} warnings or errors)",
         f"  peak force {kn(result.peak_force_N)}, peak pressure {mpa(result.peak_pressure_Pa)}",
     ]
-    if error is not None and path.exists():
+    if writer is not None and writer.outcome and (error is not None or writer.outcome_text):
         # the reason follows as the error line; say what became of the recording
-        lines.append(
-            "  the file is finished and readable: everything recorded up to the safe state is "
-            "in it (rigctl inspect, rigctl analyze)"
-        )
+        text = writer.outcome_text
+        if writer.outcome == "complete":
+            if error is None:
+                text = ""
+            else:
+                text += " (rigctl inspect, rigctl analyze)"
+        if text:
+            lines.append(f"  {text}")
     target = console if error is None else err_console
     target.print("\n".join(lines), highlight=False)
 
