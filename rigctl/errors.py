@@ -112,3 +112,8 @@ class OutputError(AnalysisError):
 
 class ChecklistError(RigctlError):
     """A checklist record or answers file is malformed or inconsistent."""
+
+
+class SourceDataError(RigctlError):
+    """A file to import (CSV, MDF4, another logger's MCAP) cannot be read as its map says, or
+    its data is inconsistent (an unparseable number, time that goes back or repeats)."""

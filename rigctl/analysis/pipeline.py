@@ -25,6 +25,7 @@ import pandas as pd
 
 from rigctl.analysis import characteristics as C
 from rigctl.analysis import model_comparison as M
+from rigctl.analysis import sine as S
 from rigctl.analysis.conditioning import (
     DEFAULT_VELOCITY_BANDWIDTH_HZ,
     Kinematics,
@@ -105,6 +106,8 @@ class Analysis:
     findings: list[Finding]
     gaps: pd.DataFrame
     timings_s: dict[str, float] = field(default_factory=dict)
+    #: sinusoidal tests (``analysis.sine``); None when the run has no sine motion
+    sine: S.SineResult | None = None
 
     @property
     def warnings(self) -> list[Finding]:
@@ -129,6 +132,8 @@ class Analysis:
         }
         if self.comparison is not None:
             out["comparison"] = self.comparison
+        if self.sine is not None:
+            out |= self.sine.tables()
         return out
 
 
@@ -334,6 +339,7 @@ def analyze_samples(
     path: Path | None = None,
     options: AnalysisOptions | None = None,
     progress: Progress | None = None,
+    conditions: pd.DataFrame | None = None,
 ) -> Analysis:
     """The analysis of already loaded tables (``analyze_run`` loads them from a file)."""
     import time
@@ -407,6 +413,11 @@ def analyze_samples(
     measurable = measurement_mask(samples, seg, events, commands)
     findings += measurable.findings
     regions, _slow_kin = find_regions_two_pass(samples, kin, opt.regions, measurable)
+    say("sine cycles")
+    sine = S.analyze_sine(samples, seg, kin.velocity, conditions)
+    if sine is not None:
+        findings += sine.findings
+        regions = S.without_sine_regions(regions, sine)
     regions, f = match_segments(regions, seg)
     findings += f
     if len(regions) == 0:
@@ -441,7 +452,18 @@ def analyze_samples(
     model_run = None
     comparison = None
     model_fv = None
-    if opt.model and params is not None:
+    model_on = opt.model and params is not None
+    if model_on and not np.isfinite(samples["cvv_current"].to_numpy(dtype=float)).any():
+        model_on = False
+        findings.append(
+            Finding(
+                "warning",
+                "model",
+                "reference model not run: the run has no CVV current (an imported run whose "
+                "map gives none); the comparison is unavailable",
+            )
+        )
+    if model_on and params is not None:
         say("reference model")
         setup = M.ModelSetup(params, consts.params_source, dict(consts.charge.overrides))
         model_run, f = M.run_model(samples, kin.velocity, kin.block, setup, rate)
@@ -456,7 +478,7 @@ def analyze_samples(
         lap("comparison")
 
     say("spring and loops")
-    iso = _isothermal_curves(params if model_run is not None else None, findings)
+    iso = _isothermal_curves(params if model_on else None, findings)
     spring, f = C.spring_table(
         samples, regions, area, model_run.spring_force if model_run else None, iso
     )
@@ -505,6 +527,7 @@ def analyze_samples(
         findings=findings,
         gaps=gaps if gaps is not None else pd.DataFrame(),
         timings_s=timings,
+        sine=sine,
     )
 
 
@@ -560,4 +583,5 @@ def analyze_run(
         path=Path(path),
         options=options,
         progress=progress,
+        conditions=run.conditions,
     )
