@@ -50,6 +50,7 @@ import numpy as np
 from rigctl import __version__
 from rigctl.errors import LimitExceeded, RigctlError, RigError, RunAborted
 from rigctl.procedure._plan import Plan, PlanSegment
+from rigctl.procedure._plausibility import PlausibilityMonitor
 from rigctl.recording.schema import PRESSURE_FIELDS
 from rigctl.rig.base import RigBackend, RigEvent, TelemetryBlock, TrajectorySegment
 from rigctl.rig.config import Limits, RigConfig
@@ -176,8 +177,11 @@ class Violation:
 class LimitMonitor:
     """Checks blocks of samples against the rig's limits, vectorised; tracks peaks."""
 
-    def __init__(self, limits: Limits, rate_hz: float) -> None:
+    def __init__(self, limits: Limits, rate_hz: float, cvv_tolerance_A: float = 0.0) -> None:
         self.limits = limits
+        #: the CVV current sample is the measured coil current (ripple, noise, lag): it trips
+        #: the limit only beyond this much above it (the plausibility bound on the current)
+        self.cvv_tolerance_A = cvv_tolerance_A
         self._window_n = max(1, round(VELOCITY_WINDOW_S * rate_hz))
         self._tail_t = np.zeros(0, np.int64)
         self._tail_x = np.zeros(0)
@@ -226,7 +230,7 @@ class LimitMonitor:
             bad_force = abs_force > lim.force_max_N
             bad_x = (x > lim.displacement_max_m) | (x < lim.displacement_min_m)
             bad_v = np.abs(v) > lim.velocity_max_m_s
-            bad_cvv = cvv > lim.cvv_current_max_A
+            bad_cvv = cvv > lim.cvv_current_max_A + self.cvv_tolerance_A
             bad_p = p_max > lim.pressure_max_Pa
         if not (bad_force.any() or bad_x.any() or bad_v.any() or bad_cvv.any() or bad_p.any()):
             return None
@@ -415,6 +419,7 @@ def run_metadata(
         },
         "model_nominal": {name: repr(value) for name, value, _ in rig.model.items()},
         "backend": dict(info),
+        "plausibility": PlausibilityMonitor(rig).metadata(),
     }
     if backend.name == "sim":
         records["sim_truth"] = {name: repr(value) for name, value, _ in rig.sim_truth.items()}
@@ -452,7 +457,7 @@ def run_plan(
     rig = backend.config
     segments: tuple[PlanSegment, ...] = plan.segments
     by_index = {s.index: s for s in segments}
-    monitor = LimitMonitor(rig.limits, rig.daq_rate_hz)
+    monitor = LimitMonitor(rig.limits, rig.daq_rate_hz, rig.plausibility.current_error_A)
     if result is None:
         result = RunResult(path, 0, 0.0, 0, len(segments))
     guard = _SignalGuard()
@@ -550,6 +555,7 @@ class _Loop:
         self.safe = False
         self.link_ok = True
         self.last_seq: int | None = None
+        self.plausibility = PlausibilityMonitor(backend.config)
 
     # --- the loop ----------------------------------------------------------------------------
 
@@ -657,12 +663,28 @@ class _Loop:
             if e.severity == "error" and e.kind in ("fault", "limit", "abort") and fault is None:
                 fault = e
         violation = self.monitor.check(samples)
+        # live plausibility checks (rigctl.procedure._plausibility): events, and the first
+        # unsafe one aborts the run like a bench fault
+        self.plausibility.observe(block.events, self.by_index)
+        implausible = None
+        for finding in self.plausibility.check(samples):
+            self._write_event(finding.event())
+            if finding.unsafe and implausible is None:
+                implausible = finding
         self.result.peak_force_N = self.monitor.peak_force
         self.result.peak_pressure_Pa = self.monitor.peak_pressure
         if self.progress is not None and samples.size:
             self.progress(self._snapshot())
         if not check:
             return
+        if implausible is not None and (
+            violation is None or implausible.daq_time_ns <= violation.daq_time_ns
+        ):
+            raise _Abort(
+                RigError(f"implausible data: {implausible.message}", field=implausible.sensor),
+                "",
+                implausible.daq_time_ns,
+            )
         if violation is not None:
             raise _Abort(
                 # the value is in the message with its unit (the SI figure is in the

@@ -21,6 +21,16 @@ Grammar (one fault per ``--fault`` option, repeat the option for several)::
         an invented value
     stall[:at_s=0]
         the bench stops delivering telemetry altogether (a lost link)
+    coil-open[:at_s=0][,duration_s=inf]
+        the CVV coil's circuit breaks: no current flows (the monitor reads 0 A and noise), the
+        valve closes behind its spool lag (0 A is the hardest damping)
+    drift:channel=force,rate_pct_min=1[,at_s=0]
+        a sensor's zero drifts (temperature, a bridge going bad): its reading moves by
+        rate_pct_min percent of the sensor's range per minute from at_s on, before the ADC
+    spikes:channel=force,rate_per_s=2,amplitude_pct=5[,at_s=0][,duration_s=inf]
+        electromagnetic interference (a contactor, the hydraulic pump's motor): single-sample
+        spikes at random instants (Poisson, rate_per_s on average) of amplitude_pct percent of
+        the sensor's range with random sign, before the ADC (a spike can clip at the range)
 
 Times are seconds of DAQ time since the bench was armed. Channels are the sample fields of the
 sensors: displacement, force, p_strut, p_acc1_oil, p_acc1_gas, p_acc2_oil, p_acc2_gas.
@@ -77,8 +87,22 @@ _NUMERIC: dict[str, dict[str, tuple[bool, float, float, float]]] = {
         "duration_s": (False, math.inf, 0.0, math.inf),
     },
     "stall": {"at_s": (False, 0.0, 0.0, math.inf)},
+    "coil-open": {
+        "at_s": (False, 0.0, 0.0, math.inf),
+        "duration_s": (False, math.inf, 0.0, math.inf),
+    },
+    "drift": {
+        "rate_pct_min": (True, 0.0, -100.0, 100.0),
+        "at_s": (False, 0.0, 0.0, math.inf),
+    },
+    "spikes": {
+        "rate_per_s": (True, 0.0, 0.0, 1000.0),
+        "amplitude_pct": (True, 0.0, 0.0, 100.0),
+        "at_s": (False, 0.0, 0.0, math.inf),
+        "duration_s": (False, math.inf, 0.0, math.inf),
+    },
 }
-_CHANNEL_KINDS = ("dropout", "stuck")
+_CHANNEL_KINDS = ("dropout", "stuck", "drift", "spikes")
 
 FAULT_KINDS: tuple[str, ...] = tuple(_NUMERIC)
 
@@ -89,7 +113,10 @@ GRAMMAR_HELP = (
     "stuck:channel=C[,at_s=T][,duration_s=D] (frozen value + flag); "
     "over-pressure:peak_MPa=P[,at_s=T][,rise_s=0.02][,duration_s=0.1] (strut pressure excursion); "
     "lost-samples:fraction=F[,at_s=T][,duration_s=D] (samples never delivered: seq gaps); "
-    "stall[:at_s=T] (telemetry stops). "
+    "stall[:at_s=T] (telemetry stops); "
+    "coil-open[:at_s=T][,duration_s=D] (no CVV coil current); "
+    "drift:channel=C,rate_pct_min=R[,at_s=T] (zero drifts R % of range per min); "
+    "spikes:channel=C,rate_per_s=N,amplitude_pct=A[,at_s=T][,duration_s=D] (EMI spikes). "
     "Channels: " + ", ".join(SENSOR_CHANNELS) + "."
 )
 
@@ -108,6 +135,11 @@ class Fault:
     peak_Pa: float = 0.0  # over-pressure
     rise_s: float = 0.0
     fraction: float = 0.0  # lost-samples
+    #: drift: fraction of the sensor's range per second; spikes: mean spikes per second
+    drift_per_s: float = 0.0
+    spikes_per_s: float = 0.0
+    #: spikes: amplitude as a fraction of the sensor's range
+    amplitude: float = 0.0
     extra: dict[str, float] = field(default_factory=dict, compare=False)
 
     @property
@@ -125,6 +157,11 @@ class Fault:
             "over-pressure": f"strut over-pressure excursion to {self.peak_Pa / 1e6:g} MPa",
             "lost-samples": f"{self.fraction * 100:g} % of samples lost",
             "stall": "telemetry stalled",
+            "coil-open": "CVV coil open circuit",
+            "drift": f"zero drift on {self.channel}: "
+            f"{self.drift_per_s * 6000:g} % of its range per min",
+            "spikes": f"EMI spikes on {self.channel}: {self.spikes_per_s:g}/s of "
+            f"{self.amplitude * 100:g} % of its range",
         }[self.kind]
 
 
@@ -201,6 +238,9 @@ def parse_fault(spec: str) -> Fault:
         peak_Pa=numbers.get("peak_MPa", 0.0) * 1e6,
         rise_s=numbers.get("rise_s", 0.0),
         fraction=numbers.get("fraction", 0.0),
+        drift_per_s=numbers.get("rate_pct_min", 0.0) / 100.0 / 60.0,
+        spikes_per_s=numbers.get("rate_per_s", 0.0),
+        amplitude=numbers.get("amplitude_pct", 0.0) / 100.0,
     )
 
 

@@ -10,7 +10,8 @@ For each channel of the rig file (``SensorConfig``), in this order (thesis 3.2):
    at exactly the configured frequency. Its state is carried from block to block, and it starts
    in steady state on the first value (a bench that has been powered up for a while);
 3. electrical noise at the DAQ input, white and Gaussian with standard deviation ``noise_std``
-   (added after the filter so that the configured figure is what a user measures at rest);
+   (added after the filter so that the configured figure is what a user measures at rest), and
+   whatever else enters the line after the filter (``post``: EMI spikes of a fault);
 4. the ADC over the sensor's range (16 bit by default): values clip at the range ends and are
    rounded to the quantum (range / 2**bits);
 5. the calibration the DAQ applies: reported = calibration_gain · adc + calibration_offset.
@@ -48,6 +49,7 @@ def _chain(
     started: np.ndarray,  # (channels,) bool, updated in place
     zi_unit: np.ndarray,  # (channels, sections, 2): steady state for a unit input
     par: np.ndarray,  # (channels, _N_PARAMS)
+    post: np.ndarray,  # (channels, n): added after the filter [SI]
     out: np.ndarray,  # (channels, n)
 ) -> None:
     n_ch, n = true.shape
@@ -72,7 +74,7 @@ def _chain(
                 y = b0 * x + zi[c, s, 0]
                 zi[c, s, 0] = b1 * x - a1 * y + zi[c, s, 1]
                 zi[c, s, 1] = b2 * x - a2 * y
-            y += par[c, _P_NOISE] * noise[c, i]
+            y += par[c, _P_NOISE] * noise[c, i] + post[c, i]
             if y < lo:
                 y = lo
             elif y > hi:
@@ -126,11 +128,14 @@ class SensorBank:
                 c.calibration_offset,
             )
 
-    def measure(self, true: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    def measure(
+        self, true: np.ndarray, noise: np.ndarray, post: np.ndarray | None = None
+    ) -> np.ndarray:
         """Readings [SI], shape (channels, n), for ``true`` values of that shape; ``noise`` is
-        standard-normal, same shape."""
+        standard-normal, same shape; ``post`` (same shape, SI) enters after the filter."""
         true = np.ascontiguousarray(true, dtype=np.float64)
         out = np.empty_like(true)
+        post = np.zeros_like(true) if post is None else np.ascontiguousarray(post, np.float64)
         _chain(
             true,
             np.ascontiguousarray(noise, dtype=np.float64),
@@ -140,6 +145,7 @@ class SensorBank:
             self._started,
             self._zi_unit,
             self._par,
+            post,
             out,
         )
         return out

@@ -12,7 +12,8 @@ it within two saturations:
 * force: |F_act| ≤ the actuator's rated force (25 kN, thesis 3.1); with the strut pushing back
   with F_strut, what is left for accelerating the moving mass is bounded, and the actuator
   stalls when the strut force reaches the rating;
-* velocity: |ẋ| ≤ the servo valve's flow limit (the rig file's ``velocity_max``).
+* velocity: |ẋ| ≤ the servo valve's flow limit (the rig file's ``velocity_max``);
+* stroke: the cylinder's end stops (``stroke``) hold the position within the stroke.
 
 Without velocity feed-forward a position loop lags a ramp by 2ζ/ωn · v (5.6 mm at 1 m/s and
 40 Hz): the "realistic lag" a real bench shows and the analysis must cope with.
@@ -54,6 +55,8 @@ def _servo_block(
     force_max: float,
     velocity_max: float,
     strut_force: float,
+    x_min: float,
+    x_max: float,
     x_out: np.ndarray,
     v_out: np.ndarray,
 ) -> tuple[float, float]:
@@ -81,6 +84,13 @@ def _servo_block(
             elif v < -velocity_max:
                 v = -velocity_max
             x += 0.5 * (v_old + v) * h  # trapezoidal: no half-step lead of the position
+            # the cylinder's end stops: the actuator cannot leave its stroke
+            if x > x_max:
+                x = x_max
+                v = min(v, 0.0)
+            elif x < x_min:
+                x = x_min
+                v = max(v, 0.0)
         x_out[i] = x
         v_out[i] = v
         r_prev = r_next
@@ -100,6 +110,7 @@ class Servo:
         x0: float = 0.0,
         zeta: float = SERVO_DAMPING_RATIO,
         mass: float = ACTUATOR_MOVING_MASS_KG,
+        stroke: tuple[float, float] = (-math.inf, math.inf),
     ) -> None:
         self.dt = dt
         self.omega_n = 2.0 * math.pi * bandwidth_hz
@@ -107,6 +118,7 @@ class Servo:
         self.mass = mass
         self.force_max = force_max
         self.velocity_max = velocity_max
+        self.stroke = stroke
         self.x = x0
         self.v = 0.0
         #: the last setpoint sample, where the next block's interpolation starts
@@ -129,6 +141,8 @@ class Servo:
                 self.force_max,
                 self.velocity_max,
                 0.0 if not math.isfinite(strut_force) else strut_force,
+                self.stroke[0],
+                self.stroke[1],
                 x_out,
                 v_out,
             )

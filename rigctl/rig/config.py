@@ -18,6 +18,12 @@ from rigctl._toml import Table, TomlDoc
 from rigctl.errors import ConfigError
 from rigctl.model.params import StrutParams
 from rigctl.recording.schema import PRESSURE_FIELDS
+from rigctl.rig._bench_config import (
+    BenchEffects,
+    PlausibilityConfig,
+    parse_effects,
+    parse_plausibility,
+)
 
 DEFAULT_RIG_NAME = "prototype.toml"
 
@@ -111,6 +117,13 @@ class RigConfig:
     can: CanConfig
     source_path: str
     source_text: str = field(repr=False)
+    #: what the simulated bench adds to its true strut (``[sim.coil]``, ``[sim.cvv]``, ...)
+    sim_effects: BenchEffects = field(default_factory=BenchEffects)
+    #: ``[sim] truth_draw_seed``: the true strut was drawn around ``model`` with this seed
+    #: (``rigctl.rig.truth.draw``), None when it was not
+    sim_truth_draw_seed: int | None = None
+    #: bounds of the live plausibility checks (``[plausibility]``)
+    plausibility: PlausibilityConfig = field(default_factory=PlausibilityConfig)
 
     @property
     def sha256(self) -> str:
@@ -164,10 +177,20 @@ def parse_rig(doc: TomlDoc) -> RigConfig:
     sim = top.sub("sim")
     seed = 0
     truth = model
+    draw_seed: int | None = None
+    effects = BenchEffects()
     if sim is not None:
         seed = sim.integer("seed", 0, minimum=0)
-        truth = _params(doc, sim.sub("truth"), model)
+        if "truth_draw_seed" in sim:
+            from rigctl.rig.truth import draw
+
+            draw_seed = int(sim.integer("truth_draw_seed", minimum=0))
+            truth = draw(draw_seed, model)
+        # explicit [sim.truth] values win over a drawn strut
+        truth = _params(doc, sim.sub("truth"), truth)
+        effects = parse_effects(sim)
         sim.finish()
+    plausibility = parse_plausibility(top.sub("plausibility"))
 
     act = top.sub("actuator", required=True)
     assert act is not None
@@ -310,6 +333,9 @@ def parse_rig(doc: TomlDoc) -> RigConfig:
         can=can,
         source_path=str(doc.path),
         source_text=doc.text,
+        sim_effects=effects,
+        sim_truth_draw_seed=draw_seed,
+        plausibility=plausibility,
     )
 
 

@@ -10,11 +10,19 @@ runs, block by block (one ``poll`` advances ``block_s`` of DAQ time, 50 ms by de
    segment's end is the next one's start). CVV current and valve states switch at the segment's
    first sample; a ``SegmentAction`` switches them at the first sample at which the setpoint has
    passed its position;
-2. the servo-controlled actuator (``rigctl.rig._servo``) tracking that setpoint with the lag and
-   saturations of a real position loop;
-3. the strut: ``rigctl.model.strut.StrutModel`` with the rig file's *true* parameters
-   (``[sim.truth]``), driven by the actuator's displacement and velocity and the commanded CVV
-   current and valve states;
+2. the CVV current driver (``rigctl.rig._coil``, ``[sim.coil]``): the coil current lags the
+   command by L/R, with PWM ripple and monitor noise; the ``cvv_current`` sample field is that
+   *measured* current (the commands channel keeps the set point). The CVV (``rigctl.rig._cvv``,
+   ``[sim.cvv]``): the spool lags the current, and the real area curve is not eq. 4.3;
+3. actuator and strut. With any of ``[sim.blowoff]``, ``[sim.valve_block]`` or
+   ``[sim.actuator]`` on (the packaged rig: all), the bench's own compiled loop
+   (``rigctl.rig._bench_strut``): a valve-controlled actuator with moving mass, oil column,
+   force rating and end stops, coupled sub-step by sub-step to a strut with a compressible
+   strut chamber and poppet blow-off plates, on the reference model's gas spring and friction
+   with the rig file's *true* parameters (``[sim.truth]``). Otherwise the servo of
+   ``rigctl.rig._servo`` (the strut force of the previous block) and
+   ``rigctl.model.strut.StrutModel`` with the true parameters, driven by the current at which
+   eq. 4.3 gives the real area (with every effect off: the reference model exactly);
 4. the sensors (``rigctl.rig._sensors``): offset, analogue low-pass, noise, 16-bit ADC,
    calibration; unfitted channels read NaN;
 5. injected faults (``rigctl.rig._faults``, ``--fault SPEC``).
@@ -67,6 +75,8 @@ from rigctl.rig._faults import (
     parse_fault,
     parse_faults,
 )
+from rigctl.rig._coil import CoilDriver
+from rigctl.rig._cvv import CvvValve
 from rigctl.rig._sensors import SensorBank
 from rigctl.rig._servo import Servo
 from rigctl.rig.base import RigBackend, RigEvent, TelemetryBlock, TrajectorySegment
@@ -180,10 +190,22 @@ class SimRig(RigBackend):
             bandwidth_hz=cfg.actuator.servo_bandwidth_hz,
             force_max=cfg.actuator.force_max_N,
             velocity_max=cfg.actuator.velocity_max_m_s,
+            stroke=(cfg.actuator.stroke_min_m, cfg.actuator.stroke_max_m),
         )
-        seeds = np.random.SeedSequence(self.seed).spawn(2)
+        eff = cfg.sim_effects
+        self._use_bench = self._model_override is None and (
+            eff.blowoff is not None or eff.valve_block is not None or eff.actuator is not None
+        )
+        self._bench: Any = None
+        #: the actuator's own force over the last block [N] (bench loop only; tests read it)
+        self.last_actuator_force = np.zeros(0)
+        self._coil = CoilDriver(eff.coil, self.rate) if eff.coil is not None else None
+        # the spawned streams 0 and 1 are those of a bench without the later ones
+        seeds = np.random.SeedSequence(self.seed).spawn(4)
         self._noise_rng = np.random.default_rng(seeds[0])
         self._loss_rng = np.random.default_rng(seeds[1])
+        self._coil_rng = np.random.default_rng(seeds[2])
+        self._spike_rng = np.random.default_rng(seeds[3])
         self._sensors = SensorBank([cfg.sensors[name] for name in SENSOR_CHANNELS], self.rate)
         self._fault_started = [False] * len(self.faults)
         self._stuck_values: dict[int, float] = {}
@@ -196,12 +218,22 @@ class SimRig(RigBackend):
             raise RigError("the simulated bench was closed; make a new one")
         if self._state != "new":
             return
-        self._model = (
-            self._model_override
-            if self._model_override is not None
-            else _default_model(self.config)
+        from rigctl.model.damping import damping_params
+
+        self._cvv_valve = CvvValve(
+            self.config.sim_effects.cvv, damping_params(self.config.sim_truth), self.rate
         )
-        self._strut = self._model.initial_state(valve1=True, valve2=False)
+        if self._use_bench:
+            from rigctl.rig._bench_strut import BenchStrut
+
+            self._bench = BenchStrut(self.config)
+        else:
+            self._model = (
+                self._model_override
+                if self._model_override is not None
+                else _default_model(self.config)
+            )
+            self._strut = self._model.initial_state(valve1=True, valve2=False)
         self._state = "open"
         self._wall0 = time.monotonic()
 
@@ -211,7 +243,8 @@ class SimRig(RigBackend):
         if self._state == "armed":
             return
         self._stop = None
-        self._hold = self._last_sp if self._arm_k is not None else self._servo.x
+        x_now = self._bench.x if self._use_bench else self._servo.x
+        self._hold = self._last_sp if self._arm_k is not None else x_now
         self._last_sp = self._hold
         if self._arm_k is None:
             self._arm_k = self._k
@@ -270,6 +303,13 @@ class SimRig(RigBackend):
         self._state = "closed"
 
     def info(self) -> dict[str, str]:
+        if self._model_override is not None:
+            strut = type(self._model_override).__name__
+        elif self._use_bench:
+            strut = "rigctl.rig._bench_strut.BenchStrut(sim_truth, sim effects)"
+        else:
+            strut = "rigctl.model.strut.StrutModel(sim_truth)"
+        effects = {f"sim.{k}": v for k, v in self.config.sim_effects.metadata().items()}
         return {
             "backend": self.name,
             "seed": str(self.seed),
@@ -278,10 +318,11 @@ class SimRig(RigBackend):
             "daq_rate_Hz": f"{self.rate:g}",
             "block_s": f"{self._block_n / self.rate:g}",
             "servo_bandwidth_Hz": f"{self.config.actuator.servo_bandwidth_hz:g}",
-            "strut_model": "rigctl.model.strut.StrutModel(sim_truth)"
-            if self._model_override is None
-            else type(self._model_override).__name__,
-        }
+            "strut_model": strut,
+            "truth_draw_seed": ""
+            if self.config.sim_truth_draw_seed is None
+            else str(self.config.sim_truth_draw_seed),
+        } | effects
 
     # --- time ------------------------------------------------------------------------------
 
@@ -364,30 +405,53 @@ class SimRig(RigBackend):
         cfg = self.config
         t_ns = self._times_ns(k0, n)
         sp, sp_v, cvv, v1, v2 = self._trajectory(k0, n)
-        x, v = self._servo.step(sp, self._last_force)
-        self._apply_leaks(k0, n)
         t_s = t_ns.astype(np.float64) * 1e-9
-        result, self._strut = self._model.run(self._strut, t_s, x, cvv, v1, v2, v=v)
-        force = np.asarray(result.force, dtype=float)
-        p_strut = np.asarray(result.p_strut, dtype=float)
-        p_acc1 = np.asarray(result.p_acc1, dtype=float)
-        p_acc2 = np.asarray(result.p_acc2, dtype=float)
         flags = np.zeros(n, np.uint8)
-        force, p_strut = self._apply_over_pressure(k0, n, force, p_strut, flags)
+        coil_open = self._coil_open_mask(k0, n)
+        if self._coil is not None:
+            i_mean, i_measured = self._coil.step(
+                cvv, t_s, coil_open, self._coil_rng.standard_normal(n)
+            )
+        else:
+            i_mean = np.where(coil_open, 0.0, cvv)
+            i_measured = i_mean
+        _, area = self._cvv_valve.step(i_mean)
+        self._apply_leaks(k0, n)
+        if self._use_bench:
+            fault_w, fault_peak = self._over_pressure_profile(k0, n, flags)
+            res = self._bench.run(sp, area, v1, v2, fault_w, fault_peak)
+            x, force, p_strut = res.x, res.force, res.p_strut
+            p_acc1, p_acc2 = res.p_acc1, res.p_acc2
+            self.last_actuator_force = res.actuator_force
+        else:
+            x, v = self._servo.step(sp, self._last_force)
+            eff = cfg.sim_effects
+            current = (
+                self._cvv_valve.equivalent_current(area)
+                if eff.coil is not None or eff.cvv is not None or coil_open.any()
+                else cvv
+            )
+            result, self._strut = self._model.run(self._strut, t_s, x, current, v1, v2, v=v)
+            force = np.asarray(result.force, dtype=float)
+            p_strut = np.asarray(result.p_strut, dtype=float)
+            p_acc1 = np.asarray(result.p_acc1, dtype=float)
+            p_acc2 = np.asarray(result.p_acc2, dtype=float)
+            force, p_strut = self._apply_over_pressure(k0, n, force, p_strut, flags)
         self._last_force = float(force[-1])
         # rows in SENSOR_CHANNELS order; the oil and gas sides of a floating piston are at
         # the same pressure (its seal friction is not modelled)
         true = np.vstack((x, force, p_strut, p_acc1, p_acc1, p_acc2, p_acc2))
         # sample-major draw: the noise sequence does not depend on how samples are blocked
         noise = self._noise_rng.standard_normal((n, len(SENSOR_CHANNELS))).T
-        readings = self._sensors.measure(true, noise)
+        post = self._drift_and_spikes(k0, n, true)
+        readings = self._sensors.measure(true, noise, post)
         block = empty_samples(n)
         block["daq_time_ns"] = t_ns
         block["seq"] = (np.arange(k0, k0 + n, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
         for i, name in enumerate(SENSOR_CHANNELS):
             block[name] = readings[i]
         block["setpoint"] = sp
-        block["cvv_current"] = cvv
+        block["cvv_current"] = i_measured
         # coil commands: valve 1 is energised to close it, valve 2 to open it
         block["valve1"] = (~v1).astype(np.uint8)
         block["valve2"] = v2.astype(np.uint8)
@@ -406,7 +470,9 @@ class SimRig(RigBackend):
         events.sort(key=lambda e: e.daq_time_ns)
         if keep is not None:
             block, host = block[keep], host[keep]
-        if not math.isfinite(self._last_force) or abs(self._last_force) > cfg.actuator.force_max_N:
+        if not math.isfinite(self._last_force) or (
+            not self._use_bench and abs(self._last_force) > cfg.actuator.force_max_N
+        ):
             events.append(
                 RigEvent(
                     "fault",
@@ -549,7 +615,7 @@ class SimRig(RigBackend):
             index = gas.GAS_MASS1 if f.acc == 1 else gas.GAS_MASS2
             # the strut state's gas vector (rigctl.model.strut.StrutState.gas); the model
             # returns a new state every block, so this one is ours to change
-            state: np.ndarray = self._strut.gas
+            state: np.ndarray = self._bench.gas if self._use_bench else self._strut.gas
             m0 = self._leak_m0.setdefault(i, float(state[index]))
             # applied once per block: the gas leaves at rate · m0 for this block's duration
             state[index] = max(state[index] - f.rate_per_s * m0 * (i1 - i0) / self.rate, 0.0)
@@ -576,6 +642,70 @@ class SimRig(RigBackend):
             force[i0:i1] += extra * area
             flags[i0:i1] |= FLAG_FAULT
         return force, p_strut
+
+    def _over_pressure_profile(
+        self, k0: int, n: int, flags: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The excursions' weight (0..1) and peak [Pa gauge] per sample, for the bench loop."""
+        w = np.zeros(n)
+        peak = np.zeros(n)
+        for i, f in enumerate(self.faults):
+            if f.kind != "over-pressure":
+                continue
+            i0, i1 = self._window(f, k0, n)
+            if i1 <= i0:
+                continue
+            self._start_fault(i, f, k0 + i0)
+            assert self._arm_k is not None
+            t = (np.arange(k0 + i0, k0 + i1) - self._arm_k) / self.rate - f.at_s
+            rise, hold = f.rise_s, f.duration_s
+            wi = np.clip(np.minimum(t / rise, (2.0 * rise + hold - t) / rise), 0.0, 1.0)
+            w[i0:i1] = np.maximum(w[i0:i1], wi)
+            peak[i0:i1] = np.maximum(peak[i0:i1], f.peak_Pa)
+            flags[i0:i1] |= FLAG_FAULT
+        return w, peak
+
+    def _drift_and_spikes(self, k0: int, n: int, true: np.ndarray) -> np.ndarray | None:
+        """Drift (added to ``true``: a zero shift before the filter) and EMI spikes (returned:
+        they enter after the filter) of the sensor faults, rows in ``SENSOR_CHANNELS`` order."""
+        post: np.ndarray | None = None
+        for i, f in enumerate(self.faults):
+            if f.kind not in ("drift", "spikes"):
+                continue
+            row = SENSOR_CHANNELS.index(f.channel)
+            cfg = self.config.sensors[f.channel]
+            span = cfg.range_max - cfg.range_min
+            if f.kind == "spikes":
+                # drawn for every block so that the pattern does not depend on the window
+                hit = self._spike_rng.random(n) < f.spikes_per_s / self.rate
+                sign = np.where(self._spike_rng.random(n) < 0.5, -1.0, 1.0)
+            i0, i1 = self._window(f, k0, n)
+            if i1 <= i0:
+                continue
+            self._start_fault(i, f, k0 + i0)
+            assert self._arm_k is not None
+            if f.kind == "drift":
+                t = (np.arange(k0 + i0, k0 + i1) - self._arm_k) / self.rate - f.at_s
+                true[row, i0:i1] += f.drift_per_s * span * t
+            else:
+                if post is None:
+                    post = np.zeros_like(true)
+                sel = np.zeros(n, bool)
+                sel[i0:i1] = hit[i0:i1]
+                post[row, sel] += sign[sel] * f.amplitude * span
+        return post
+
+    def _coil_open_mask(self, k0: int, n: int) -> np.ndarray:
+        mask = np.zeros(n, bool)
+        for i, f in enumerate(self.faults):
+            if f.kind != "coil-open":
+                continue
+            i0, i1 = self._window(f, k0, n)
+            if i1 <= i0:
+                continue
+            self._start_fault(i, f, k0 + i0)
+            mask[i0:i1] = True
+        return mask
 
     def _apply_sensor_faults(self, k0: int, n: int, block: np.ndarray, flags: np.ndarray) -> None:
         for i, f in enumerate(self.faults):
@@ -628,6 +758,7 @@ class SimRig(RigBackend):
     def _limit_flags(self, block: np.ndarray) -> np.ndarray:
         """The DAQ's own limit flag: a reading beyond the rig file's limits."""
         lim = self.config.limits
+        cfg_p = self.config.plausibility
         p_max = block[PRESSURE_FIELDS[0]]
         for name in PRESSURE_FIELDS[1:]:
             p_max = np.fmax(p_max, block[name])
@@ -637,7 +768,8 @@ class SimRig(RigBackend):
                 (np.abs(block["force"]) > lim.force_max_N)
                 | (x > lim.displacement_max_m)
                 | (x < lim.displacement_min_m)
-                | (block["cvv_current"] > lim.cvv_current_max_A)
+                # the measured current: ripple and noise within the plausibility bound
+                | (block["cvv_current"] > lim.cvv_current_max_A + cfg_p.current_error_A)
                 | (p_max > lim.pressure_max_Pa)
             )
         return over.astype(np.uint8) * np.uint8(FLAG_LIMIT)

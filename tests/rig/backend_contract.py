@@ -180,8 +180,10 @@ class BackendContract:
         )
         seg0 = samples[samples["daq_time_ns"] < start1]
         seg1 = samples[samples["daq_time_ns"] >= start1]
+        # the samples carry the measured coil current: it settles at the command (a real
+        # coil lags it by L/R, ~14 ms on the packaged rig, so only the segments' ends are held)
         assert np.allclose(seg0["cvv_current"][-10:], 0.2, atol=0.01)
-        assert np.allclose(seg1["cvv_current"], 0.0, atol=0.01)
+        assert np.allclose(seg1["cvv_current"][-10:], 0.0, atol=0.01)
         # coil states: accumulator 2 connected = valve 2 energised
         assert (seg1["valve2"] == 1).all()
         assert (seg0["valve2"][-10:] == 0).all()
@@ -224,7 +226,8 @@ class BackendContract:
         s = np.concatenate(after)
         assert s.size > 0  # the DAQ keeps streaming in the safe state
         tail = s[-max(s.size // 4, 1) :]
-        assert (tail["cvv_current"] == 0.0).all()
+        # the measured coil current (monitor noise on the simulated bench)
+        assert np.allclose(tail["cvv_current"], 0.0, atol=0.01)
         assert (tail["valve1"] == 0).all() and (tail["valve2"] == 0).all()
         # the setpoint has stopped
         assert np.ptp(tail["setpoint"]) < 1e-6

@@ -18,6 +18,7 @@ from rigctl.rig._servo import SERVO_DAMPING_RATIO
 from rigctl.rig.base import SegmentAction, TrajectorySegment
 from rigctl.rig.config import load_rig
 from rigctl.rig.sim import SimRig
+from tests.helpers.rigs import without_effects
 from tests.helpers.strut import LinearStrut
 from tests.rig.backend_contract import collect, ended
 
@@ -199,10 +200,11 @@ def test_noise_does_not_depend_on_the_block_size(rig):
 
 
 def test_action_applied_when_the_setpoint_passes_its_position(rig):
+    # without the coil's lag and noise the sample field shows the exact sample of the switch
     seg = TrajectorySegment(
         0, 0.02, 0.05, 5.0, 0.1, 0.2, True, False, (SegmentAction(0.01, 0.8, True, True),)
     )
-    s, _, events = _run(_bench(rig), seg)
+    s, _, events = _run(_bench(without_effects(rig)), seg)
     switched = np.flatnonzero(s["cvv_current"] == 0.8)
     assert switched.size and (s["valve2"][switched] == 1).all()
     first = switched[0]

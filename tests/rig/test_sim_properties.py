@@ -14,10 +14,13 @@ from rigctl.rig.base import TrajectorySegment
 from rigctl.rig.config import load_rig
 from rigctl.rig.sim import SimRig
 from rigctl.rig.trajectory import profile
+from tests.helpers.rigs import without_effects
 from tests.helpers.strut import LinearStrut
 from tests.rig.backend_contract import collect, ended
 
 RIG = load_rig()
+#: the interpolator's current switches, seen exactly: no coil lag or monitor noise
+RIG_EXACT = without_effects(RIG)
 
 segments = st.lists(
     st.tuples(
@@ -35,7 +38,7 @@ segments = st.lists(
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(segments, st.sampled_from([0.005, 0.02, 0.05]))
 def test_interpolator_executes_segments_back_to_back(specs, block_s):
-    bench = SimRig(RIG, seed=0, block_s=block_s, model=LinearStrut())
+    bench = SimRig(RIG_EXACT, seed=0, block_s=block_s, model=LinearStrut())
     bench.open()
     bench.arm()
     segs = [
