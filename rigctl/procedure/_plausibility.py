@@ -214,6 +214,12 @@ class PlausibilityMonitor:
                     self.command_A = self._actions.pop(0)
                 self._changes.append((int(e.daq_time_ns), self.command_A))
 
+    def safe_state(self, daq_time_ns: int) -> None:
+        """The bench was sent to its safe state: CVV 0 A from then on."""
+        self.command_A = 0.0
+        self._actions = []
+        self._changes.append((int(daq_time_ns), 0.0))
+
     def check(self, block: np.ndarray) -> list[Finding]:
         """The new findings in ``block`` (earliest first)."""
         if block.size == 0:

@@ -801,6 +801,7 @@ class _Loop:
         if self.safe:
             return
         self.safe = True
+        self.plausibility.safe_state(self.last_ns)
         try:
             self.backend.safe_state(reason)
         finally:
