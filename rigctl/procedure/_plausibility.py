@@ -45,9 +45,8 @@ import numpy as np
 from numba import njit
 
 from rigctl.recording.schema import PRESSURE_FIELDS
-from rigctl.rig._bench_config import PlausibilityConfig
 from rigctl.rig.base import RigEvent
-from rigctl.rig.config import RigConfig
+from rigctl.rig.config import PlausibilityConfig, RigConfig
 
 #: channels checked for freezing; a frozen one of the first three leaves the run unsafe
 FROZEN_CHANNELS: tuple[str, ...] = ("displacement", "force", *PRESSURE_FIELDS)
@@ -246,7 +245,8 @@ class PlausibilityMonitor:
         )  # fmt: skip
         out: list[Finding] = []
         c = self.config
-        for r in np.flatnonzero(self._hit[:, 1] >= 0):
+        for row in np.flatnonzero(self._hit[:, 1] >= 0):
+            r = int(row)
             since, at, i = (int(v) for v in self._hit[r])
             held = f"since {since * 1e-9:.3f} s"
             if r < len(self.frozen):

@@ -170,8 +170,9 @@ def parse_effects(sim: Table | None) -> BenchEffects:
                 time_constant_s=t.quantity(
                     "time_constant", ("ms", "s"), minimum_si=1e-4, maximum_si=2.0
                 ),
-                current_offset_A=t.number("current_offset_mA", minimum=-200.0, maximum=200.0,
-                                          scale=1e-3),  # fmt: skip
+                current_offset_A=t.number(
+                    "current_offset_mA", minimum=-200.0, maximum=200.0, scale=1e-3
+                ),
                 area_gain=t.number("area_gain", minimum=0.5, maximum=1.5),
             )
         t.finish()

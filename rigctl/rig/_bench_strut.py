@@ -164,10 +164,7 @@ def _solve_dp(r: float, a: float, g: float) -> float:
 def _flow_421(d: float, g0: float, gv: float, p_vfc: float) -> float:
     """Eq. 4.21 for signed Δ (g0 = (C_d·A_p + A_CVD)·sqrt(2/ρ), gv = A_v·sqrt(2/ρ))."""
     m = abs(d)
-    if m <= p_vfc:
-        q = g0 * math.sqrt(m)
-    else:
-        q = gv * math.sqrt(m - p_vfc) + g0 * math.sqrt(p_vfc)
+    q = g0 * math.sqrt(m) if m <= p_vfc else gv * math.sqrt(m - p_vfc) + g0 * math.sqrt(p_vfc)
     return q if d >= 0.0 else -q
 
 

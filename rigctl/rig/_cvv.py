@@ -50,10 +50,7 @@ def _cvv_block(
 ) -> float:
     i_s = i_s0
     for k in range(current.size):
-        if lag_on:
-            i_s = current[k] + (i_s - current[k]) * decay
-        else:
-            i_s = current[k]
+        i_s = current[k] + (i_s - current[k]) * decay if lag_on else current[k]
         spool_out[k] = i_s
         area_out[k] = gain * cvv_area_core(i_s - offset, dp)
     return i_s

@@ -25,6 +25,19 @@ from rigctl.rig._bench_config import (
     parse_plausibility,
 )
 
+__all__ = [
+    "ActuatorConfig",
+    "BenchEffects",
+    "CanConfig",
+    "Limits",
+    "PlausibilityConfig",
+    "RigConfig",
+    "SensorConfig",
+    "default_rig_path",
+    "load_rig",
+    "parse_rig",
+]
+
 DEFAULT_RIG_NAME = "prototype.toml"
 
 #: the unit each sensor's keys are written in, by the physical quantity it measures

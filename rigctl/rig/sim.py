@@ -67,6 +67,8 @@ from rigctl.recording.schema import (
     PRESSURE_FIELDS,
     empty_samples,
 )
+from rigctl.rig._coil import CoilDriver
+from rigctl.rig._cvv import CvvValve
 from rigctl.rig._faults import (
     FAULT_KINDS,
     GRAMMAR_HELP,
@@ -75,8 +77,6 @@ from rigctl.rig._faults import (
     parse_fault,
     parse_faults,
 )
-from rigctl.rig._coil import CoilDriver
-from rigctl.rig._cvv import CvvValve
 from rigctl.rig._sensors import SensorBank
 from rigctl.rig._servo import Servo
 from rigctl.rig.base import RigBackend, RigEvent, TelemetryBlock, TrajectorySegment

@@ -83,7 +83,5 @@ def within_bands(truth: StrutParams, nominal: StrutParams) -> dict[str, float]:
     t = {name: value for name, value, _ in truth.items()}
     n = {name: value for name, value, _ in nominal.items()}
     return {
-        name: float(t[name]) / float(n[name]) - 1.0
-        for group in BANDS
-        for name in group.split(",")
+        name: float(t[name]) / float(n[name]) - 1.0 for group in BANDS for name in group.split(",")
     }

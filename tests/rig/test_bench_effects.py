@@ -76,7 +76,7 @@ def test_measured_current_is_noisy_and_lags_the_command(rig):
     n = 4000
     t = np.arange(n) / RATE
     noise = np.random.default_rng(1).standard_normal(n)
-    mean, measured = coil.step(np.full(n, 0.6), t, np.zeros(n, bool), noise)
+    _mean, measured = coil.step(np.full(n, 0.6), t, np.zeros(n, bool), noise)
     settled = measured[400:]
     assert np.mean(settled) == pytest.approx(0.6, abs=1e-4)
     ripple_rms = coil.ripple_gain * coil.ripple_peak_to_peak_A(0.6) / math.sqrt(12)
