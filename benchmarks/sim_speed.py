@@ -1,13 +1,16 @@
 """How much faster than real time the simulated bench runs the damping-envelope procedure at 2 kHz.
 
-Runs ``procedures/damping-envelope.toml`` on ``SimRig`` (the packaged prototype rig, 2 kHz DAQ)
-twice: the bench alone (poll until the last segment ends, samples discarded), and the full run
-through the runner with every sample checked against the limits and recorded to MCAP. Prints
-simulated time / wall time for each (target: at least 50 times real time, issue 3), the cost of
-recording relative to the bench alone (the baseline measured in the same run), and samples per
-second last. Exits non-zero when a target is missed.
+Runs ``procedures/damping-envelope.toml`` on ``SimRig`` (the packaged prototype rig, 2 kHz DAQ,
+every ``[sim.*]`` effect on: coil, spool, poppet blow-off, strut chamber, valve-controlled
+actuator, sub-stepped at 50 µs) twice: the bench alone (poll until the last segment ends,
+samples discarded), and the full run through the runner with every sample checked against the
+limits and the plausibility checks and recorded to MCAP. Prints simulated time / wall time for
+each (targets: the bench alone at least 100 times real time, the recorded run at least 50
+times, issue 10), the cost of recording relative to the bench alone (the baseline measured in
+the same run), and samples per second last. Exits non-zero when a target is missed. The
+machine's load matters: compare with a run of the previous version at the same time.
 
-    .venv/bin/python benchmarks/sim_speed.py [--procedure PATH] [--target 50]
+    .venv/bin/python benchmarks/sim_speed.py [--procedure PATH] [--target 50] [--bench-target 100]
 """
 
 from __future__ import annotations
@@ -26,7 +29,12 @@ def main() -> int:
     parser.add_argument(
         "--procedure", type=Path, default=ROOT / "procedures" / "damping-envelope.toml"
     )
-    parser.add_argument("--target", type=float, default=50.0, help="required speed-up [x]")
+    parser.add_argument(
+        "--target", type=float, default=50.0, help="required speed-up with recording [x]"
+    )
+    parser.add_argument(
+        "--bench-target", type=float, default=100.0, help="required speed-up, bench alone [x]"
+    )
     args = parser.parse_args()
 
     from rigctl.procedure import build_plan, load_procedure
@@ -90,9 +98,12 @@ def main() -> int:
     print(f"recording and checks cost {wall_full / wall_bench:.2f}x the bench alone")
     print(f"samples per second: bench {samples / wall_bench:,.0f}, "
           f"recorded run {result.samples / wall_full:,.0f}")  # fmt: skip
-    ok = min(ratio_bench, ratio_full) >= args.target
-    print(f"target {args.target:g}x real time: {'met' if ok else 'MISSED'}")
-    return 0 if ok else 1
+    ok_full = ratio_full >= args.target
+    ok_bench = ratio_bench >= args.bench_target
+    print(f"target {args.bench_target:g}x real time, bench alone: "
+          f"{'met' if ok_bench else 'MISSED'}")  # fmt: skip
+    print(f"target {args.target:g}x real time, with recording: {'met' if ok_full else 'MISSED'}")
+    return 0 if ok_full and ok_bench else 1
 
 
 if __name__ == "__main__":

@@ -190,7 +190,8 @@ def test_limit_abort_exits_4_with_a_finished_file_and_the_charge_record(tmp_path
     # the actuator was held: the setpoint did not move after the abort
     t_abort = run.events.loc[run.events["kind"] == "abort", "t_s"].iloc[0]
     after = run.samples[run.samples["time_s"] >= t_abort]
-    assert np.ptp(after["setpoint"]) < 1e-9 and (after["cvv_current"] == 0).all()
+    # the measured coil current: 0 A within the current monitor's noise
+    assert np.ptp(after["setpoint"]) < 1e-9 and np.allclose(after["cvv_current"], 0, atol=0.005)
 
 
 def _start_realtime(tmp_path: Path) -> tuple[subprocess.Popen[str], Path]:

@@ -17,7 +17,8 @@ PWM ripple: within a period the current rises at ``(V_s − R·i)/L`` for ``D/f`
 ``ΔI = V_s·D·(1 − D) / (L·f)`` around the mean (largest at D = 0.5). The current monitor passes
 it through its anti-aliasing low-pass (2nd-order Butterworth at ``monitor_filter_Hz``: the
 triangle's fundamental is attenuated by ``1/sqrt(1 + (f/f_c)⁴)``, the harmonics more, which is
-neglected) and adds white noise ``noise_mA``. The DAQ samples that monitor: the ``cvv_current``
+neglected) and adds white noise ``noise_mA``; the monitor is unipolar (0-2 A into the DAQ), so
+it reads no less than 0 A. The DAQ samples that monitor: the ``cvv_current``
 sample field is the *measured* current; the commands channel keeps the set point. What the
 valve's spool sees is the mean current (its own lag, ``rigctl.rig._cvv``, filters the ripple).
 
@@ -58,7 +59,7 @@ def _coil_block(
         if open_circuit[k]:
             i = 0.0
             mean_out[k] = 0.0
-            measured_out[k] = noise_a * noise[k]
+            measured_out[k] = max(noise_a * noise[k], 0.0)
             continue
         duty = min(max(r_ohm * command[k] / v_s, 0.0), 1.0)
         i_ss = duty * v_s / r_ohm
@@ -69,7 +70,7 @@ def _coil_block(
         ph -= math.floor(ph)
         tri = 2.0 * abs(ph - 0.5) - 0.5
         mean_out[k] = i
-        measured_out[k] = i + ripple_gain * pp * tri + noise_a * noise[k]
+        measured_out[k] = max(i + ripple_gain * pp * tri + noise_a * noise[k], 0.0)
     return i
 
 

@@ -276,7 +276,8 @@ def test_outputs_command_sets_cvv_and_valves_while_holding(channel):
     b.safe_state("done")
     b.close()
     tail = samples[-20:]
-    assert np.allclose(tail["cvv_current"], 0.8)
+    # the measured coil current: the command within the current monitor's noise
+    assert np.allclose(tail["cvv_current"], 0.8, atol=0.005)
     assert (tail["valve1"] == 1).all() and (tail["valve2"] == 1).all()  # coils energised
     assert not [e for e in events if e.kind.startswith("segment")]  # no phantom segments
 

@@ -19,6 +19,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,12 @@ class MockRig(RigBackend):
     queue_depth = 2
 
     def __init__(self, config: RigConfig, *, block_s: float = 0.05) -> None:
+        # its sensors read constants: say so, or the runner's plausibility checks would
+        # (rightly) call every channel frozen
+        config = replace(
+            config,
+            sensors={n: replace(s, noise_std=0.0) for n, s in config.sensors.items()},
+        )
         super().__init__(config)
         self.rate = config.daq_rate_hz
         self.block_n = max(1, round(block_s * self.rate))
