@@ -166,6 +166,9 @@ def run(
       excursion to P MPa
     - lost-samples:fraction=F[,at_s=T][,duration_s=D] — fraction F (0-1) never delivered
     - stall[:at_s=T] — telemetry stops; the watchdog aborts
+    - coil-open[:at_s=T][,duration_s=D] — no CVV coil current (the valve closes)
+    - drift:channel=C,rate_pct_min=R[,at_s=T] — the sensor's zero drifts R % of range per min
+    - spikes:channel=C,rate_per_s=N,amplitude_pct=A[,at_s=T][,duration_s=D] — EMI spikes
 
     Channels C: displacement, force, p_strut, p_acc1_oil, p_acc1_gas, p_acc2_oil, p_acc2_gas.
     Example: --fault gas-leak:acc=1,rate_pct_s=0.5 --fault dropout:channel=p_strut,at_s=5
