@@ -4,8 +4,9 @@ The reference model (``[model]``, ``[sim.truth]``) is what the thesis wrote down
 shows more. Each section below switches one such effect on and gives its magnitudes; its physics
 is in its own module (named in each dataclass). A section that is absent leaves its effect off
 (the bench then behaves like the model there) and the run's ``backend`` metadata says so; a
-section that is present must give every magnitude (no value is made up), ``enabled`` defaults to
-true. The packaged rig file has every effect on at the magnitudes stated in its comments.
+section that is present must give every magnitude (no value is made up; also with
+``enabled = false``, so that switching an effect off and on again is one line), ``enabled``
+defaults to true. The packaged rig file has every effect on at the magnitudes stated in its comments.
 
 ``[plausibility]`` (top level, not under ``[sim]``: a real bench runs these checks too) holds the
 bounds of the live plausibility checks (``rigctl.procedure._plausibility``); without the section
@@ -148,82 +149,90 @@ def parse_effects(sim: Table | None) -> BenchEffects:
     ``[sim.actuator]`` sections (see the module docstring)."""
     if sim is None:
         return BenchEffects()
-    coil = cvv = blowoff = block = act = None
+    coil: CoilConfig | None = None
+    cvv: CvvConfig | None = None
+    blowoff: BlowoffConfig | None = None
+    block: ValveBlockConfig | None = None
+    act: ActuatorDynamicsConfig | None = None
     t = sim.sub("coil")
     if t is not None:
-        if _enabled(t):
-            coil = CoilConfig(
-                resistance_ohm=t.number("resistance_ohm", minimum=0.1, maximum=1000.0),
-                inductance_H=t.number("inductance_mH", minimum=0.01, maximum=10_000.0, scale=1e-3),
-                supply_V=t.number("supply_V", minimum=1.0, maximum=100.0),
-                pwm_Hz=t.quantity("pwm", ("Hz", "kHz"), minimum_si=10.0, maximum_si=1e6),
-                monitor_filter_Hz=t.quantity(
-                    "monitor_filter", ("Hz", "kHz"), minimum_si=1.0, maximum_si=1e5
-                ),
-                noise_A=t.number("noise_mA", minimum=0.0, maximum=100.0, scale=1e-3),
-            )
+        on = _enabled(t)
+        # every key is read (and checked) also when the effect is switched off
+        coil = CoilConfig(
+            resistance_ohm=t.number("resistance_ohm", minimum=0.1, maximum=1000.0),
+            inductance_H=t.number("inductance_mH", minimum=0.01, maximum=10_000.0, scale=1e-3),
+            supply_V=t.number("supply_V", minimum=1.0, maximum=100.0),
+            pwm_Hz=t.quantity("pwm", ("Hz", "kHz"), minimum_si=10.0, maximum_si=1e6),
+            monitor_filter_Hz=t.quantity(
+                "monitor_filter", ("Hz", "kHz"), minimum_si=1.0, maximum_si=1e5
+            ),
+            noise_A=t.number("noise_mA", minimum=0.0, maximum=100.0, scale=1e-3),
+        )
+        coil = coil if on else None
         t.finish()
     t = sim.sub("cvv")
     if t is not None:
-        if _enabled(t):
-            cvv = CvvConfig(
-                time_constant_s=t.quantity(
-                    "time_constant", ("ms", "s"), minimum_si=1e-4, maximum_si=2.0
-                ),
-                current_offset_A=t.number(
-                    "current_offset_mA", minimum=-200.0, maximum=200.0, scale=1e-3
-                ),
-                area_gain=t.number("area_gain", minimum=0.5, maximum=1.5),
-            )
+        on = _enabled(t)
+        cvv = CvvConfig(
+            time_constant_s=t.quantity(
+                "time_constant", ("ms", "s"), minimum_si=1e-4, maximum_si=2.0
+            ),
+            current_offset_A=t.number(
+                "current_offset_mA", minimum=-200.0, maximum=200.0, scale=1e-3
+            ),
+            area_gain=t.number("area_gain", minimum=0.5, maximum=1.5),
+        )
+        cvv = cvv if on else None
         t.finish()
     t = sim.sub("blowoff")
     if t is not None:
-        if _enabled(t):
-            blowoff = BlowoffConfig(
-                mass_kg=t.quantity("mass", ("g", "kg"), minimum_si=1e-4, maximum_si=1.0),
-                damping_N_s_m=t.number("damping_N_s_m", minimum=0.0, maximum=1e4),
-                pressure_area_ratio=t.number("pressure_area_ratio", minimum=0.5, maximum=3.0),
-                full_opening_m=t.quantity(
-                    "full_opening", ("mm", "m"), minimum_si=1e-6, maximum_si=5e-3
-                ),
-                stop_m=t.quantity("stop", ("mm", "m"), minimum_si=1e-6, maximum_si=1e-2),
-                flow_force_coefficient=t.number("flow_force_coefficient", minimum=0.0, maximum=2.0),
+        on = _enabled(t)
+        blowoff = BlowoffConfig(
+            mass_kg=t.quantity("mass", ("g", "kg"), minimum_si=1e-4, maximum_si=1.0),
+            damping_N_s_m=t.number("damping_N_s_m", minimum=0.0, maximum=1e4),
+            pressure_area_ratio=t.number("pressure_area_ratio", minimum=0.5, maximum=3.0),
+            full_opening_m=t.quantity(
+                "full_opening", ("mm", "m"), minimum_si=1e-6, maximum_si=5e-3
+            ),
+            stop_m=t.quantity("stop", ("mm", "m"), minimum_si=1e-6, maximum_si=1e-2),
+            flow_force_coefficient=t.number("flow_force_coefficient", minimum=0.0, maximum=2.0),
+        )
+        if blowoff.stop_m < blowoff.full_opening_m:
+            raise t.fail(
+                "stop_mm",
+                "the travel stop must not be below the full opening",
+                blowoff.stop_m * 1e3,
+                f">= {blowoff.full_opening_m * 1e3:g} mm",
             )
-            if blowoff.stop_m < blowoff.full_opening_m:
-                raise t.fail(
-                    "stop_mm",
-                    "the travel stop must not be below the full opening",
-                    blowoff.stop_m * 1e3,
-                    f">= {blowoff.full_opening_m * 1e3:g} mm",
-                )
+        blowoff = blowoff if on else None
         t.finish({"mass": ("g", "kg"), "full_opening": ("mm", "m"), "stop": ("mm", "m")})
     t = sim.sub("valve_block")
     if t is not None:
-        if _enabled(t):
-            block = ValveBlockConfig(
-                strut_oil_volume_m3=t.quantity(
-                    "strut_oil_volume", ("ml", "l"), minimum_si=1e-6, maximum_si=10e-3
-                )
+        on = _enabled(t)
+        block = ValveBlockConfig(
+            strut_oil_volume_m3=t.quantity(
+                "strut_oil_volume", ("ml", "l"), minimum_si=1e-6, maximum_si=10e-3
             )
+        )
+        block = block if on else None
         t.finish({"strut_oil_volume": ("ml", "l")})
     t = sim.sub("actuator")
     if t is not None:
-        if _enabled(t):
-            act = ActuatorDynamicsConfig(
-                moving_mass_kg=t.quantity("moving_mass", ("kg",), minimum_si=0.1, maximum_si=1e4),
-                supply_pressure_Pa=t.quantity(
-                    "supply_pressure", ("MPa", "bar"), minimum_si=1e6, maximum_si=50e6
-                ),
-                hydraulic_frequency_Hz=t.quantity(
-                    "hydraulic_frequency", ("Hz",), minimum_si=5.0, maximum_si=2000.0
-                ),
-                hydraulic_damping_ratio=t.number(
-                    "hydraulic_damping_ratio", minimum=0.01, maximum=2.0
-                ),
-                integral_time_s=t.quantity(
-                    "integral_time", ("ms", "s"), minimum_si=1e-3, maximum_si=100.0
-                ),
-            )
+        on = _enabled(t)
+        act = ActuatorDynamicsConfig(
+            moving_mass_kg=t.quantity("moving_mass", ("kg",), minimum_si=0.1, maximum_si=1e4),
+            supply_pressure_Pa=t.quantity(
+                "supply_pressure", ("MPa", "bar"), minimum_si=1e6, maximum_si=50e6
+            ),
+            hydraulic_frequency_Hz=t.quantity(
+                "hydraulic_frequency", ("Hz",), minimum_si=5.0, maximum_si=2000.0
+            ),
+            hydraulic_damping_ratio=t.number("hydraulic_damping_ratio", minimum=0.01, maximum=2.0),
+            integral_time_s=t.quantity(
+                "integral_time", ("ms", "s"), minimum_si=1e-3, maximum_si=100.0
+            ),
+        )
+        act = act if on else None
         t.finish({"moving_mass": ("kg",), "supply_pressure": ("MPa", "bar"),
                   "hydraulic_frequency": ("Hz",), "integral_time": ("ms", "s")})  # fmt: skip
     return BenchEffects(coil, cvv, blowoff, block, act)

@@ -191,3 +191,24 @@ def test_runner_counts_the_lost_samples_the_file_shows(rig, tmp_path):
     assert int(run.gaps["missing"].sum()) == result.lost_samples
     assert len(run.samples) == result.samples
     assert (run.events["kind"] == "gap").sum() >= 1
+
+
+def test_emi_spikes_come_at_their_rate_with_their_amplitude(rig):
+    # 40 spikes/s of 5 % of the load cell's 98 kN (4.9 kN): Poisson, 40/s over the hold
+    s, _, events = _hold(rig, "spikes:channel=force,rate_per_s=40,amplitude_pct=5", seed=4)
+    expected = 40 * s.size / rig.daq_rate_hz
+    jump = np.abs(s["force"] - np.median(s["force"]))
+    spikes = jump > 2e3  # the noise is 4 N: nothing else comes near
+    n = int(spikes.sum())
+    assert expected - 3 * expected**0.5 < n < expected + 3 * expected**0.5
+    assert np.median(jump[spikes]) == pytest.approx(0.05 * 98e3, rel=0.02)
+    assert any(e.kind == "fault" and e.data.get("kind") == "spikes" for e in events)
+
+
+def test_drift_moves_the_zero_at_its_rate(rig):
+    # 6 % of the 50 MPa range per minute = 50 kPa/s on a strut at rest
+    s, _, _ = _hold(rig, "drift:channel=p_acc1_gas,rate_pct_min=6,at_s=0.5")
+    t = s["daq_time_ns"] * 1e-9
+    late = t > 0.6
+    slope = np.polyfit(t[late], s["p_acc1_gas"][late] - s["p_acc1_oil"][late], 1)[0]
+    assert slope == pytest.approx(0.06 * 50e6 / 60, rel=0.05)
