@@ -6,7 +6,8 @@ is in its own module (named in each dataclass). A section that is absent leaves 
 (the bench then behaves like the model there) and the run's ``backend`` metadata says so; a
 section that is present must give every magnitude (no value is made up; also with
 ``enabled = false``, so that switching an effect off and on again is one line), ``enabled``
-defaults to true. The packaged rig file has every effect on at the magnitudes stated in its comments.
+defaults to true. The packaged rig file has every effect on at the magnitudes stated in its
+comments.
 
 ``[plausibility]`` (top level, not under ``[sim]``: a real bench runs these checks too) holds the
 bounds of the live plausibility checks (``rigctl.procedure._plausibility``); without the section

@@ -188,7 +188,7 @@ def test_over_pressure_during_a_move_stops_it_safely():
     bench.open()
     # 45 MPa on the piston (36 kN) is beyond the actuator's 25 kN: it yields and the strut
     # pressure stays near 31 MPa, so the force limit (22 kN) is the one that trips
-    with pytest.raises(LimitExceeded, match="(pressure|force) limit"):
+    with pytest.raises(LimitExceeded, match=r"(pressure|force) limit"):
         bench.move(-0.05, valve1=True, valve2=False)
     assert backend.safe_reasons and "LimitExceeded" in backend.safe_reasons[0]
     assert bench.safe_states[0]["reason"] == backend.safe_reasons[0]
@@ -230,6 +230,6 @@ def test_limits_are_watched_between_actions_too():
         time.sleep(0.05)
     assert backend.safe_reasons, "the keep-alive never saw the over-pressure"
     assert "between actions" in backend.safe_reasons[0]
-    with pytest.raises(LimitExceeded, match="(pressure|force) limit"):
+    with pytest.raises(LimitExceeded, match=r"(pressure|force) limit"):
         bench.set_valves(valve1=True, valve2=False)
     bench.close()
