@@ -217,3 +217,36 @@ def test_over_pressure_is_held_within_the_force_rating_and_stroke(rig):
     assert np.max(s["force"]) < 0.85 * 45e6 * area
     t = s["daq_time_ns"] * 1e-9
     assert np.max(s["force"][t > 0.6]) <= rig.actuator.force_max_N
+
+
+def test_current_step_gives_a_force_response_of_two_lags_in_series(rig):
+    # a small step (0.50 -> 0.53 A) at the start of a 0.2 m/s compression: the damping force
+    # follows the spool, which lags the coil (L/R) and itself (τ_v); the same stroke without
+    # the step (same seed) removes the spring and the noise
+    from rigctl.rig.base import SegmentAction
+
+    def stroke(step):
+        b = SimRig(rig, seed=3)
+        b.open()
+        b.arm()
+        acts = (SegmentAction(0.0, 0.53, True, False),) if step else ()
+        b.submit(TrajectorySegment(0, -0.04, 0.3, 20.0, 0.2, 0.5, True, False))
+        b.submit(TrajectorySegment(1, 0.04, 0.2, 20.0, 0.2, 0.5, True, False, acts))
+        return collect(b, ended(1))
+
+    s, _, events = stroke(True)
+    ref, _, _ = stroke(False)
+    t0 = next(e.daq_time_ns for e in events if e.data.get("cvv_current_A") == 0.53) * 1e-9
+    t = s["daq_time_ns"] * 1e-9
+    window = (t >= t0) & (t < t0 + 0.2)
+    drop = (ref["force"] - s["force"])[window]
+    tt = t[window] - t0
+    final = np.mean(drop[-40:])
+    assert final > 100.0  # a softer valve: less force
+    t1, t2 = rig.sim_effects.coil.time_constant_s, rig.sim_effects.cvv.time_constant_s
+    x = np.linspace(0, 0.2, 20001)
+    cascade = 1 - (t1 * np.exp(-x / t1) - t2 * np.exp(-x / t2)) / (t1 - t2)
+    for level, rel in ((0.1, 0.35), (0.632, 0.12), (0.9, 0.12)):
+        measured = tt[int(np.argmax(drop >= level * final))]
+        expected = x[int(np.argmax(cascade >= level))]
+        assert measured == pytest.approx(expected, rel=rel), level
