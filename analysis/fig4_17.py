@@ -12,6 +12,15 @@ measured displacement, and the energy each loop dissipates.
 
 Writes DIR/fig4_17.png, DIR/fig4_17_loops.csv and DIR/fig4_17_spring.csv (SI units) and
 prints the comparison. Default DIR: analysis/out/ (not committed).
+
+The simulated bench runs a strut and a bench that are not the reference model (the rig file's
+``[sim.*]`` sections, listed in the run's ``backend`` metadata and printed first): the CVV's
+coil and spool lag and its real area curve, blow-off plates with mass (cracking below eq. 4.4,
+fluttering), a compressible strut chamber and a valve-controlled actuator. So the comparison
+measures what the thesis measured, a model against a strut it does not describe exactly; the
+force residual is printed apart for the cruise (|v| ≥ 90 % of 0.5 m/s) and the transitions
+at the reversals (10-90 %: the actuator decelerating and accelerating), where the thesis saw
+the model "lack in the prediction of the transition".
 """
 
 from __future__ import annotations
@@ -20,6 +29,8 @@ import argparse
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 PROCEDURE = HERE / "fig4_17.toml"
@@ -71,6 +82,14 @@ def main() -> int:
     an.spring.to_csv(args.out / "fig4_17_spring.csv", index=False)
 
     print(f"run: {run}")
+    backend = an.metadata.get("backend", {})
+    effects = sorted(
+        {k.split(".")[1] for k, v in backend.items() if k.endswith(".enabled") and v == "true"}
+    )
+    print(
+        "simulated bench effects the model does not have: "
+        + (", ".join(effects) if effects else "none (the bench ran the reference model)")
+    )
     for w in an.warnings:
         print(f"warning: {w.topic}: {w.message}")
     sp = an.spring.dropna(subset=["spring_force_N", "model_energy_N"])
@@ -94,8 +113,35 @@ def main() -> int:
                 f"force over the strokes: RMS {row.rms_N.iat[0]:.0f} N "
                 f"({row.nrms.iat[0] * 100:.2f} % of the range), max {row.max_abs_N.iat[0]:.0f} N"
             )
+    _transition_residual(an)
     print(f"figure: {fig}")
     return 0
+
+
+def _transition_residual(an: object) -> None:
+    """RMS of measured − model force in the 0.5 m/s strokes: cruise against transitions."""
+    model = getattr(an, "model", None)
+    if model is None:
+        return
+    samples = an.samples  # type: ignore[attr-defined]
+    segs = an.segments  # type: ignore[attr-defined]
+    v = np.asarray(an.kinematics.velocity, dtype=float)  # type: ignore[attr-defined]
+    t = samples["time_s"].to_numpy(dtype=float)
+    fast = segs[(segs["kind"] == "stroke") & (segs["velocity_m_s"].abs() > 0.4)]
+    inside = np.zeros(t.size, bool)
+    for r in fast.itertuples():
+        inside |= (t >= r.t_start_s) & (t < r.t_end_s)
+    resid = samples["force"].to_numpy(dtype=float) - model.force
+    ok = inside & model.scored & np.isfinite(resid) & np.isfinite(v)
+    v_nom = float(fast["velocity_m_s"].abs().median()) if len(fast) else 0.5
+    for name, sel in (
+        ("cruise", ok & (np.abs(v) >= 0.9 * v_nom)),
+        ("transitions", ok & (np.abs(v) > 0.1 * v_nom) & (np.abs(v) < 0.9 * v_nom)),
+    ):
+        n = int(sel.sum())
+        if n:
+            rms = float(np.sqrt(np.mean(resid[sel] ** 2)))
+            print(f"force residual, {name}: RMS {rms:.0f} N over {n} samples")
 
 
 if __name__ == "__main__":

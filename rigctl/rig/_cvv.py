@@ -15,7 +15,7 @@ Area curve (thesis 4.4: eq. 4.3 "was fitted to limited experimental data", fig. 
 
 with the true strut's eq. 4.3 coefficients, ``g = area_gain`` and ``δI = current_offset_mA``
 (a positive offset: the spool's overlap makes the real valve open later than the polynomial).
-The packaged rig: 25 mA later, 6 % less area.
+The packaged rig: 10 mA later, 2 % less area.
 
 With ``[sim.cvv]`` off the area is eq. 4.3 at the mean coil current, at once (the model's CVV).
 ``equivalent_current`` inverts eq. 4.3 so that the model's stepper (which takes a current) can be

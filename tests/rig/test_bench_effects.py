@@ -95,10 +95,10 @@ def test_spool_t63_is_its_time_constant_and_area_is_the_documented_deviation(rig
     assert _crossing(ts, spool, 0.8 * (1 - math.exp(-1))) == pytest.approx(
         cfg.time_constant_s, rel=1e-3
     )
-    # eq. 4.3 with the thesis' coefficients, 25 mA later and 6 % smaller (the rig file)
-    i = spool[-1] - 0.025
+    # eq. 4.3 with the thesis' coefficients, 10 mA later and 2 % smaller (the rig file)
+    i = spool[-1] - 0.010
     poly = -5.044e-6 * i**3 + 1.1997e-5 * i**2 + 5.065e-8 * i - 3.33e-8
-    assert area[-1] == pytest.approx(0.94 * poly, rel=1e-6)
+    assert area[-1] == pytest.approx(0.98 * poly, rel=1e-6)
 
 
 def _hp(rig, **changes):
@@ -134,7 +134,7 @@ def test_blowoff_cracks_below_eq_4_4_by_the_pressure_area_ratio(rig):
     hp = _hp(rig, H_KFLOW=0.0)
     p_vfc = 21990 * 0.6e-3 / 3e-6  # eq. 4.4, compression preload: 4.398 MPa
     assert hp[bs.H_PVFC_C] == pytest.approx(p_vfc)
-    crack = p_vfc / 1.2
+    crack = p_vfc / 1.1
     for dp, opens in ((0.99 * crack, False), (1.01 * crack, True)):
         st = np.zeros(bs.S_SIZE)
         lift = 0.0
