@@ -496,6 +496,10 @@ class BenchStrut:
     def x(self) -> float:
         return float(self.state[S_X])
 
+    @property
+    def v(self) -> float:
+        return float(self.state[S_V])
+
     def run(
         self,
         setpoint: FloatArray,

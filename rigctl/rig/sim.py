@@ -31,7 +31,12 @@ Time: sample ``k`` (counted from ``open``) is at exactly ``k · 1e9 / rate`` ns,
 nothing in the physics reads the wall clock. By default the bench runs as fast as the computer
 allows; ``realtime=True`` paces it to the wall clock (then ``poll`` waits for samples to "arrive").
 The DAQ streams from ``arm`` on, and keeps streaming after ``safe_state`` (the actuator is
-decelerating and then holding: that is worth recording) until ``close``.
+decelerating and then holding: that is worth recording) until ``close``. The safe state's
+setpoint starts at the actuator's true position, with the velocity setpoint and actuator share
+(the smaller of the two when they agree in sign, else none), and decelerates at the rig file's
+``accel_max`` to a stop (clipped to the stroke), where the servo holds it: an actuator that
+lagged behind its setpoint, or was pushed back beyond its force rating, is neither sent on to
+where the setpoint had got nor carried further by the push.
 
 Sign convention: displacement, velocity and force positive in compression. Valve states: a
 ``TrajectorySegment``'s ``valve1``/``valve2`` are the *open* states (True = that accumulator is
@@ -290,7 +295,14 @@ class SimRig(RigBackend):
                 data={"index": self._running.segment.index, "completed": False},
             )
             self._running = None
-        self._stop = (self._k, self._last_sp, self._last_sp_v)
+        # decelerate from where the actuator *is* and how fast it moves, not from the setpoint:
+        # an actuator held back (at its force rating, say) must not lurch to a setpoint ahead
+        # and only the motion setpoint and actuator share: one pushed back against its
+        # setpoint is held where it is
+        x_act, v_act = self.actuator_state
+        v_sp = self._last_sp_v
+        v0 = math.copysign(min(abs(v_act), abs(v_sp)), v_sp) if v_act * v_sp > 0.0 else 0.0
+        self._stop = (self._k, x_act, v0)
         self._cvv, self._v1, self._v2 = 0.0, True, False
         self._state = "safe"
         self._event(
@@ -298,6 +310,13 @@ class SimRig(RigBackend):
             f"safe state: actuator held, CVV 0 A, SV10 de-energised ({reason})",
             data={"reason": reason},
         )
+
+    @property
+    def actuator_state(self) -> tuple[float, float]:
+        """The actuator's true position [m] and velocity [m/s] at the last sample."""
+        if self._use_bench and self._bench is not None:
+            return self._bench.x, self._bench.v
+        return self._servo.x, self._servo.v
 
     def close(self) -> None:
         self._state = "closed"

@@ -8,7 +8,7 @@ acceleration limit, the actuator follows it and holds; what the strut does is ph
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from rigctl.rig.base import TrajectorySegment
@@ -26,6 +26,8 @@ ACT = RIG.actuator
     st.booleans(),  # with an over-pressure excursion just before the abort
     st.sampled_from([0.0, 1.0]),  # CVV current [A]
 )
+# pushed back by the excursion while the setpoint runs ahead at 1 m/s: held where it is
+@example(1.0, 1, True, 0.0)
 def test_abort_holds_the_actuator(v, blocks, excursion, current):
     t_abort = blocks * 0.05
     faults = [f"over-pressure:peak_MPa=45,at_s={max(t_abort - 0.03, 0.0):g}"] if excursion else []

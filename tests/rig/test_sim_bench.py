@@ -254,9 +254,10 @@ def test_safe_state_stops_a_fast_stroke_within_its_braking_distance(rig):
     b.submit(TrajectorySegment(0, 0.08, 0.5, 25.0, 0.0, 0.0, True, False))
     s = np.concatenate([b.poll(0.05).samples for _ in range(2)])  # 100 ms: cruising
     assert np.diff(s["setpoint"][-2:])[0] * rig.daq_rate_hz == pytest.approx(0.5)
-    at = s["setpoint"][-1]
+    at, v_at = b.actuator_state  # the stop starts where the actuator is, at its speed
     b.safe_state("test")
     after = np.concatenate([b.poll(0.05).samples for _ in range(10)])
+    assert v_at == pytest.approx(0.5, rel=1e-3)
     braking = 0.5**2 / (2 * rig.actuator.accel_max_m_s2)
     assert braking == pytest.approx(4.17e-3, abs=1e-5)
     assert after["setpoint"][-1] - at == pytest.approx(braking, abs=0.3e-3)
