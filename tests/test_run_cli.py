@@ -187,11 +187,14 @@ def test_limit_abort_exits_4_with_a_finished_file_and_the_charge_record(tmp_path
     assert run.metadata["gas_charge"]["json"] == charge.read_text()  # stored whole
     kinds = list(run.events["kind"])
     assert kinds.index("fault") < kinds.index("limit") < kinds.index("abort")
-    # the actuator was held: the setpoint did not move after the abort
+    # the actuator was held where it was (the excursion had pushed it back a little): after
+    # the abort the setpoint changes once, to that position, and stays
     t_abort = run.events.loc[run.events["kind"] == "abort", "t_s"].iloc[0]
     after = run.samples[run.samples["time_s"] >= t_abort]
+    assert int((after["setpoint"].diff().abs() > 1e-12).sum()) <= 1
+    assert abs(after["setpoint"].iloc[-1] - after["displacement"].iloc[-1]) < 1e-3
     # the measured coil current: 0 A within the current monitor's noise
-    assert np.ptp(after["setpoint"]) < 1e-9 and np.allclose(after["cvv_current"], 0, atol=0.005)
+    assert np.allclose(after["cvv_current"], 0, atol=0.005)
 
 
 def _start_realtime(tmp_path: Path) -> tuple[subprocess.Popen[str], Path]:

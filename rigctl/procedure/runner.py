@@ -50,7 +50,6 @@ import numpy as np
 from rigctl import __version__
 from rigctl.errors import LimitExceeded, RigctlError, RigError, RunAborted
 from rigctl.procedure._plan import Plan, PlanSegment
-from rigctl.procedure._plausibility import PlausibilityMonitor
 from rigctl.recording.schema import PRESSURE_FIELDS
 from rigctl.rig.base import RigBackend, RigEvent, TelemetryBlock, TrajectorySegment
 from rigctl.rig.config import Limits, RigConfig
@@ -368,6 +367,14 @@ def _strings(mapping: Mapping[str, Any]) -> dict[str, str]:
     return {str(k): v if isinstance(v, str) else repr(v) for k, v in mapping.items()}
 
 
+def _plausibility_monitor(rig: RigConfig) -> Any:
+    """The live plausibility checks (imported here: their compiled scan loads numba, which a
+    command that never runs a plan should not wait for)."""
+    from rigctl.procedure._plausibility import PlausibilityMonitor
+
+    return PlausibilityMonitor(rig)
+
+
 def run_metadata(
     plan: Plan,
     backend: RigBackend,
@@ -419,7 +426,7 @@ def run_metadata(
         },
         "model_nominal": {name: repr(value) for name, value, _ in rig.model.items()},
         "backend": dict(info),
-        "plausibility": PlausibilityMonitor(rig).metadata(),
+        "plausibility": _plausibility_monitor(rig).metadata(),
     }
     if backend.name == "sim":
         records["sim_truth"] = {name: repr(value) for name, value, _ in rig.sim_truth.items()}
@@ -555,7 +562,7 @@ class _Loop:
         self.safe = False
         self.link_ok = True
         self.last_seq: int | None = None
-        self.plausibility = PlausibilityMonitor(backend.config)
+        self.plausibility = _plausibility_monitor(backend.config)
 
     # --- the loop ----------------------------------------------------------------------------
 
