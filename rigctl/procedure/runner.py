@@ -14,11 +14,16 @@ that has not been started. In order it
 4. ends when the bench reports the end of the last segment.
 
 Any way out other than the normal end (a limit, a bench fault, a lost link, Ctrl-C or SIGTERM,
-an exception anywhere) puts the bench in its safe state, records the reason as an event,
-finishes the file properly and raises a domain error (``LimitExceeded``, ``RigError``,
-``RunAborted``) carrying the reason; the normal end also leaves the bench in its safe state.
-While the file is being finished, further SIGINT/SIGTERM are deferred, so a second Ctrl-C cannot
-corrupt it. Samples already written are never dropped: the writer is finished on every path.
+a storage failure, an exception anywhere) puts the bench in its safe state, records the reason
+as an event, finishes the file properly and raises a domain error (``LimitExceeded``,
+``RigError``, ``RunAborted``, ``StorageError``) carrying the reason; the normal end also leaves
+the bench in its safe state. While the file is being finished, further SIGINT/SIGTERM/SIGHUP
+are only counted, so a second Ctrl-C cannot corrupt it; a caller that passes its own
+``signal_guard`` (the CLI) keeps them counted until the process ends. Samples already written
+are never dropped: the writer is finished on every path. A storage failure (disk full, the
+file or its folder removed) is a bench failure like any other: the writer raises
+``StorageError`` once, the bench goes safe, and the writer's ``outcome`` after finishing says
+what the storage took (a run that completed but could not be written whole is not "ok").
 
 A bench event with severity ``error`` is a bench fault and aborts the run. Injected faults of the
 simulated bench are ``warning`` events: the run goes on, and what they cause (a limit tripped by
@@ -32,7 +37,6 @@ velocity beyond the limit shows within 5 ms).
 
 from __future__ import annotations
 
-import json
 import math
 import platform
 import signal
@@ -48,7 +52,9 @@ from typing import Any, Protocol
 import numpy as np
 
 from rigctl import __version__
-from rigctl.errors import LimitExceeded, RigctlError, RigError, RunAborted
+from rigctl._charge_record import CHARGE_PARAMETERS
+from rigctl._charge_record import parse as parse_charge_record
+from rigctl.errors import LimitExceeded, RigctlError, RigError, RunAborted, StorageError
 from rigctl.procedure._plan import Plan, PlanSegment
 from rigctl.recording.schema import PRESSURE_FIELDS
 from rigctl.rig.base import RigBackend, RigEvent, TelemetryBlock, TrajectorySegment
@@ -277,9 +283,10 @@ _GUARDED_SIGNALS = tuple(
 )
 
 
-class _SignalGuard:
+class SignalGuard:
     """SIGINT/SIGTERM/SIGHUP become a flag the run loop checks; while finishing they are
-    deferred."""
+    deferred. ``install`` it for as long as any number of signals, at any moment, must end
+    in the orderly way (the CLI holds one until it exits)."""
 
     def __init__(self) -> None:
         self.signals: list[int] = []
@@ -303,6 +310,16 @@ class _SignalGuard:
             return
         for sig in _GUARDED_SIGNALS:
             self._previous[sig] = signal.signal(sig, self._handler)
+
+    def ignore(self) -> None:
+        """From now on ignore these signals (the exit code is decided). Python puts back the
+        default action, which ends the process by the signal, for every signal with a Python
+        handler while it shuts down; an ignored signal stays ignored."""
+        if not self.active:
+            return
+        for sig in _GUARDED_SIGNALS:
+            previous = signal.signal(sig, signal.SIG_IGN)
+            self._previous.setdefault(sig, previous)
 
     def restore(self) -> None:
         for sig, handler in self._previous.items():
@@ -375,6 +392,29 @@ def _plausibility_monitor(rig: RigConfig) -> Any:
     return PlausibilityMonitor(rig)
 
 
+def charge_metadata(text: str, rig: RigConfig) -> dict[str, str]:
+    """The run's ``gas_charge`` record: the record whole (``json``), whether it is complete
+    (``status``, ``complete``, ``incomplete`` saying what it lacks), and each charge value the
+    run stands for with its source: ``NAME`` (SI, repr) and ``NAME.source``, the record's
+    ``model_overrides`` or, for what the record does not give, the rig file's nominal model."""
+    charge = parse_charge_record(text, "gas-charge record")
+    out = {
+        "json": text,
+        "status": charge.status or "not stated",
+        "complete": str(charge.complete).lower(),
+        "incomplete": charge.incomplete() or "",
+    }
+    names = [*CHARGE_PARAMETERS, *(n for n in charge.model_overrides if n not in CHARGE_PARAMETERS)]
+    for name in names:
+        if name in charge.model_overrides:
+            out[name] = repr(charge.model_overrides[name])
+            out[f"{name}.source"] = "gas-charge record (model_overrides)"
+        else:
+            out[name] = repr(float(getattr(rig.model, name)))
+            out[f"{name}.source"] = "rig file (nominal; not in the gas-charge record)"
+    return out
+
+
 def run_metadata(
     plan: Plan,
     backend: RigBackend,
@@ -431,7 +471,7 @@ def run_metadata(
     if backend.name == "sim":
         records["sim_truth"] = {name: repr(value) for name, value, _ in rig.sim_truth.items()}
     if charge_record is not None:
-        records["gas_charge"] = {"json": charge_record}
+        records["gas_charge"] = charge_metadata(charge_record, rig)
     for name, data in (extra or {}).items():
         records[name] = dict(data)
     return records
@@ -451,13 +491,17 @@ def run_plan(
     poll_s: float = DEFAULT_POLL_S,
     settle_s: float = DEFAULT_SETTLE_S,
     result: RunResult | None = None,
+    signal_guard: SignalGuard | None = None,
 ) -> RunResult:
     """Execute ``plan`` on the open ``backend``, recording to ``writer`` (see the module doc).
 
     ``charge_record`` is the gas-charge record's JSON text (stored whole, metadata
-    ``gas_charge``/``json``); ``metadata`` adds records; ``path`` is only reported back.
+    ``gas_charge``/``json``, with the charge values it gives: ``charge_metadata``);
+    ``metadata`` adds records; ``path`` is only reported back.
     ``result``: a ``RunResult`` to fill in (so that a caller still has the facts of a run that
-    ended in an exception).
+    ended in an exception). ``signal_guard``: an installed ``SignalGuard`` the caller keeps
+    (signals before and after the run are then the caller's); by default the run installs its
+    own and restores the previous handlers when the file is finished.
     Returns the ``RunResult`` of a completed run; raises ``LimitExceeded``, ``RigError`` or
     ``RunAborted`` (after finishing the file) otherwise.
     """
@@ -467,10 +511,12 @@ def run_plan(
     monitor = LimitMonitor(rig.limits, rig.daq_rate_hz, rig.plausibility.current_error_A)
     if result is None:
         result = RunResult(path, 0, 0.0, 0, len(segments))
-    guard = _SignalGuard()
+    own_guard = signal_guard is None
+    guard = SignalGuard() if signal_guard is None else signal_guard
     run = _Loop(plan, backend, writer, monitor, result, by_index, progress)
     error: RigctlError | None = None
-    guard.install()
+    if own_guard:
+        guard.install()
     try:
         if getattr(writer, "state", "new") == "new":
             writer.start()
@@ -494,6 +540,9 @@ def run_plan(
     except _Abort as abort:
         error = abort.error
         run.record_abort(abort.kind, str(error), abort.daq_time_ns, abort.data)
+    except StorageError as exc:
+        error = exc
+        run.record_abort("fault", exc.message, None, {"source": "storage"})
     except RigctlError as exc:
         error = exc
         run.record_abort("", f"{type(exc).__name__}: {exc}", None)
@@ -516,7 +565,15 @@ def run_plan(
                 closed = "normally" if error is None else f"run aborted: {error.message}"
                 writer.finish(closed=closed[:500])
             finally:
-                guard.restore()
+                if own_guard:
+                    guard.restore()
+    outcome = getattr(writer, "outcome", "complete")
+    if error is None and outcome not in ("", "complete"):
+        # the bench did its part, the storage did not: not a completed run
+        error = StorageError(
+            f"the run file could not be written whole: {getattr(writer, 'outcome_text', '')}",
+            file=path,
+        )
     if error is not None:
         result.aborted = str(error.message)
         raise error
@@ -563,10 +620,11 @@ class _Loop:
         self.link_ok = True
         self.last_seq: int | None = None
         self.plausibility = _plausibility_monitor(backend.config)
+        self.storage_error: StorageError | None = None
 
     # --- the loop ----------------------------------------------------------------------------
 
-    def loop(self, guard: _SignalGuard, watchdog_s: float, poll_s: float) -> None:
+    def loop(self, guard: SignalGuard, watchdog_s: float, poll_s: float) -> None:
         segs = self.plan.segments
         self.backend.arm()
         self.armed = True
@@ -608,7 +666,7 @@ class _Loop:
             if guard.interrupted:
                 raise _Abort(RunAborted(guard.reason()), "abort")
 
-    def _check_start_position(self, guard: _SignalGuard, watchdog_s: float, poll_s: float) -> None:
+    def _check_start_position(self, guard: SignalGuard, watchdog_s: float, poll_s: float) -> None:
         """Refuse to start a plan from a position the actuator is not at.
 
         The plan (durations, predicted forces and pressures) was made from the procedure's
@@ -648,10 +706,10 @@ class _Loop:
         """Write one block, then act on what it says."""
         samples = block.samples
         if samples.size:
-            self.writer.write_samples(samples, block.host_time_ns)
+            self._write(self.writer.write_samples, samples, block.host_time_ns)
             frames = getattr(block, "frames", None)
             if frames and hasattr(self.writer, "write_frames"):
-                self.writer.write_frames(frames)
+                self._write(self.writer.write_frames, frames)
             self.result.samples += int(samples.size)
             t = samples["daq_time_ns"]
             if self.first_ns is None:
@@ -661,7 +719,7 @@ class _Loop:
             self.result.duration_s = (self.last_ns - self.first_ns) * 1e-9
             self._count_lost(samples["seq"])
         elif block.frames and hasattr(self.writer, "write_frames"):
-            self.writer.write_frames(block.frames)
+            self._write(self.writer.write_frames, block.frames)
         fault: RigEvent | None = None
         for e in block.events:
             self._write_event(_event_dict(e))
@@ -684,6 +742,9 @@ class _Loop:
             self.progress(self._snapshot())
         if not check:
             return
+        if self.storage_error is not None:
+            error, self.storage_error = self.storage_error, None
+            raise _Abort(error, "fault", self.last_ns, {"source": "storage"})
         if implausible is not None and (
             violation is None or implausible.daq_time_ns <= violation.daq_time_ns
         ):
@@ -721,9 +782,18 @@ class _Loop:
         self.result.lost_samples += max(lost, 0)
         self.last_seq = last
 
+    def _write(self, method: Callable[..., None], *args: Any) -> None:
+        """A write whose storage failure is acted on after the whole block is recorded (the
+        writer keeps what it was given in memory), so a block's events are not lost with it."""
+        try:
+            method(*args)
+        except StorageError as exc:
+            if self.storage_error is None:
+                self.storage_error = exc
+
     def _write_event(self, event: dict[str, Any]) -> None:
-        self.writer.write_event(event)
         self.result.events.append(event)
+        self._write(self.writer.write_event, event)
 
     def _segment_marker(self, e: RigEvent) -> None:
         index = int(e.data.get("index", -1))
@@ -737,7 +807,7 @@ class _Loop:
         }
         if phase == "end":
             record["completed"] = bool(e.data.get("completed", True))
-        self.writer.write_segment(record)
+        self._write(self.writer.write_segment, record)
         if phase == "start":
             self.started.add(index)
             self.current = seg
@@ -841,41 +911,3 @@ class _Loop:
                         "data": {},
                     }
                 )
-
-
-def charge_record_text(path: str) -> str:
-    """Read a gas-charge record (JSON from ``rigctl checklist gas-charge``) and check it is a
-    JSON object whose ``model_overrides``, if present, maps names to numbers."""
-    from pathlib import Path
-
-    from rigctl.errors import ChecklistError
-
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ChecklistError("gas-charge record not found", file=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ChecklistError(f"cannot read the gas-charge record: {exc}", file=p) from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ChecklistError(
-            f"the gas-charge record is not valid JSON: {exc.msg}", file=p, line=exc.lineno
-        ) from None
-    if not isinstance(data, dict):
-        raise ChecklistError(
-            "the gas-charge record must be a JSON object", file=p, value=type(data).__name__
-        )
-    overrides = data.get("model_overrides", {})
-    if not isinstance(overrides, dict) or not all(
-        isinstance(k, str) and isinstance(v, int | float) and not isinstance(v, bool)
-        for k, v in overrides.items()
-    ):
-        raise ChecklistError(
-            "model_overrides must map parameter names to numbers",
-            file=p,
-            field="model_overrides",
-            value=overrides if not isinstance(overrides, dict) else None,
-        )
-    return text

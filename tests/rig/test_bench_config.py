@@ -49,7 +49,7 @@ def test_a_section_switched_off_records_the_command_exactly(tmp_path):
         ("resistance_ohm = 7.2\n", "", "sim.coil.resistance_ohm", "missing"),
         ("mass_g = 12.0", "mass_g = 0.01", "sim.blowoff.mass_g", "out of range"),
         ("stop_mm = 0.5", "stop_mm = 0.1", "sim.blowoff.stop_mm", "travel stop"),
-        ("area_gain = 0.94", "area_gain = 0.94\nareagain = 1", "sim.cvv.areagain", "unknown key"),
+        ("area_gain = 0.98", "area_gain = 0.98\nareagain = 1", "sim.cvv.areagain", "unknown key"),
         (
             "integral_time_ms = 200.0",
             "integral_time_Hz = 5",
