@@ -6,7 +6,9 @@ file's ``[plausibility]``; without the section the defaults of ``PlausibilityCon
 run's ``plausibility`` metadata says which):
 
 ``frozen``
-    a channel reads the identical value for ``frozen_ms`` or longer. A live sensor's noise (the
+    a channel reads the identical value for ``frozen_ms`` or longer while the setpoint moves
+    (at rest a noise-free backend may legitimately read constants; a stuck sensor is harmless
+    until the actuator moves, and found as soon as it does). A live sensor's noise (the
     rig file's ``noise_*`` against the ADC quantum) moves its reading nearly every sample: with
     the LVDT's 10 µm against its 3.8 µm quantum two consecutive readings agree with probability
     ≈ 0.15, 100 in a row (50 ms at 2 kHz) about 1e-82. A channel whose configured noise is below
@@ -93,7 +95,7 @@ def _scan(
     values: np.ndarray,  # (frozen channels, n)
     lo: np.ndarray,
     hi: np.ndarray,
-    last: np.ndarray,  # (frozen channels,), updated
+    last: np.ndarray,  # (frozen channels + 1,), updated: last readings, last setpoint
     setpoint: np.ndarray,
     x: np.ndarray,
     current: np.ndarray,
@@ -117,10 +119,13 @@ def _scan(
         hit[r, 1] = -1
         hit[r, 2] = -1
     for i in range(t.size):
+        # a channel can only be judged frozen while the actuator is being moved
+        moving = setpoint[i] != last[n_f]
+        last[n_f] = setpoint[i]
         for r in range(rows):
             if r < n_f:
                 v = values[r, i]
-                bad = v == last[r] and lo[r] < v < hi[r]  # NaN is never equal
+                bad = moving and v == last[r] and lo[r] < v < hi[r]  # NaN is never equal
                 last[r] = v
             elif r - n_f == _TRACK:
                 bad = abs(setpoint[i] - x[i]) > bounds[_TRACK]
@@ -161,7 +166,7 @@ class PlausibilityMonitor:
         #: readings within a quantum of a range end are clipped, not frozen
         self._lo = np.array([c.range_min + c.quantum for c in sensors])
         self._hi = np.array([c.range_max - c.quantum for c in sensors])
-        self._last = np.full(len(self.frozen), np.nan)
+        self._last = np.full(len(self.frozen) + 1, np.nan)
         rows = len(self.frozen) + 3
         holds = [cfg.frozen_s] * len(self.frozen) + [
             cfg.tracking_s,

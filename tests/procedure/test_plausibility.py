@@ -27,8 +27,10 @@ def _block(n: int, k0: int = 0, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed + k0)
     b = empty_samples(n)
     b["daq_time_ns"] = (np.arange(k0, k0 + n) * 1e9 / RATE).astype(np.int64)
-    b["setpoint"] = 0.01
-    b["displacement"] = 0.01 + 1e-5 * rng.standard_normal(n)
+    # a slow ramp (10 mm/s): the actuator moves, so a frozen channel can be judged
+    b["setpoint"] = 0.01 + 0.01 * np.arange(k0, k0 + n) / RATE
+    b["displacement"] = b["setpoint"] - 1e-4
+    b["displacement"] += 1e-5 * rng.standard_normal(n)
     for name in ("p_strut", "p_acc1_oil", "p_acc1_gas", "p_acc2_oil", "p_acc2_gas"):
         b[name] = 6.5e6 + 4e3 * rng.standard_normal(n)
     b["force"] = b["p_strut"] * AREA + 4.0 * rng.standard_normal(n)
@@ -79,7 +81,7 @@ def test_clipped_reading_is_not_frozen():
 
 def test_tracking_error_beyond_its_bound_is_unsafe():
     b = _block(400)
-    b["setpoint"][200:] = 0.025  # 15 mm off from sample 200 on
+    b["setpoint"][200:] += 0.015  # 15 mm off from sample 200 on
     found = _run_blocks(_monitor(), [b])
     assert [(f.check, f.unsafe) for f in found] == [("tracking", True)]
     assert found[0].since_ns == round(200 / RATE * 1e9)
