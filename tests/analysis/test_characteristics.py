@@ -22,6 +22,8 @@ from . import _synth as S
 BLOWOFF_COMPRESSION_N = 21.99e3 * 0.60e-3 / 3e-6 * math.pi / 4 * 0.032**2
 BLOWOFF_REBOUND_N = 21.99e3 * 0.50e-3 / 3e-6 * math.pi / 4 * 0.032**2
 SPEEDS = np.array([0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.8, 1.0])
+#: an envelope with three velocities below the 0 A knees (about 0.1 m/s)
+KNEE_SPEEDS = np.array([0.02, 0.04, 0.06, 0.08, 0.15, 0.2, 0.3, 0.5, 0.8, 1.0])
 
 
 def test_hand_numbers():
@@ -29,24 +31,25 @@ def test_hand_numbers():
     assert pytest.approx(2947.6, abs=0.1) == BLOWOFF_REBOUND_N
 
 
-@pytest.mark.parametrize("current", [0.0, 0.3, 0.6])
+@pytest.mark.parametrize("current", [0.0, 0.3])
 def test_blowoff_force_from_noisy_points(current):
     p = StrutParams()
     rng = np.random.default_rng(int(current * 10))
     for sign, expected in ((1.0, BLOWOFF_COMPRESSION_N), (-1.0, BLOWOFF_REBOUND_N)):
-        force = sign * damping_force(sign * SPEEDS, current, p)
+        force = sign * damping_force(sign * KNEE_SPEEDS, current, p)
         noisy = force * (1 + rng.normal(0, 0.01, force.size))
-        fit = C.fit_blowoff(SPEEDS, noisy)
-        assert fit is not None
+        fit = C.fit_blowoff(KNEE_SPEEDS, noisy)
+        assert fit.status == "ok"
         assert fit.force_N == pytest.approx(expected, rel=0.03)
+        assert fit.force_ci_N[0] <= fit.force_N <= fit.force_ci_N[1]
 
 
-@pytest.mark.parametrize("current", [1.0, 1.5])
+@pytest.mark.parametrize("current", [0.6, 1.0, 1.5])
 def test_blowoff_not_reached_is_not_invented(current):
-    # at 1.0 A only the 1 m/s point is (just) past the knee, at 1.5 A none: no blow-off number
+    # at 0.6 and 1.0 A two points at most are past the knee, at 1.5 A none: never "ok"
     p = StrutParams()
     force = damping_force(SPEEDS, current, p)
-    assert C.fit_blowoff(SPEEDS, force) is None
+    assert C.fit_blowoff(SPEEDS, force).status != "ok"
 
 
 def test_blowoff_table_signs_and_flutter():
@@ -54,7 +57,7 @@ def test_blowoff_table_signs_and_flutter():
     area = p.piston_area_m2
     rows = []
     for sign, direction in ((1.0, "compression"), (-1.0, "rebound")):
-        for v in SPEEDS:
+        for v in KNEE_SPEEDS:
             f = float(damping_force(sign * v, 0.0, p))
             # 50 kPa of fluctuation near the knee, 5 kPa elsewhere
             near = abs(abs(f) - (BLOWOFF_COMPRESSION_N if sign > 0 else BLOWOFF_REBOUND_N)) < 400
@@ -84,32 +87,42 @@ def synth():
     samples = valve_open_states(samples, {})[0]
     kin = kinematics(samples, S.RATE_HZ, 50.0)
     regions, _ = match_segments(find_regions(samples, kin), segments)
-    return samples, segments, regions
+    return samples, segments, regions, kin
 
 
 def test_friction_static_and_dynamic(synth):
-    samples, _, regions = synth
-    table, summary, findings = C.friction_tables(samples, regions, S.AREA_M2)
+    samples, _, regions, kin = synth
+    table, summary, findings = C.friction_tables(samples, regions, S.AREA_M2, kin.velocity)
     assert not findings
     by = summary.set_index("direction")
     # Coulomb friction by construction: 30 N compression, -80 N rebound at every speed
     assert by.loc["compression", "dynamic_N"] == pytest.approx(S.FRICTION_C_N, abs=2)
     assert by.loc["rebound", "dynamic_N"] == pytest.approx(-S.FRICTION_R_N, abs=2)
-    assert by.loc["compression", "static_N"] == pytest.approx(S.FRICTION_C_N, abs=3)
     assert C.dynamic_friction(summary)["rebound"] == pytest.approx(-S.FRICTION_R_N, abs=2)
     assert len(table) == len(regions)
+    # the strokes start at 30 m/s² (not recorded in these markers): only the 10 mm/s strokes,
+    # which cruise within the 20 ms the acceleration is estimated over, pass as gentle; one
+    # breakaway each way is too few for a static value
+    assert list(by["static_n_breakaways"]) == [1, 1]
+    assert (by["static_status"] != "ok").all()
+    # Coulomb friction is flat: the plateau spans 0.05, 0.2 and 0.5 m/s, one region each
+    assert list(by["dynamic_n_regions"]) == [3, 3]
+    assert (by["dynamic_se_N"] > 0).all()
+    assert (by["dynamic_status"] == "ok").all()
+    assert (by["status"] != "ok").all()
 
 
 def test_friction_without_fast_regions_says_so(synth):
-    samples, _, regions = synth
-    slow = regions[np.abs(regions.velocity_m_s) < 0.1]
-    _, summary, _ = C.friction_tables(samples, slow, S.AREA_M2)
+    samples, _, regions, kin = synth
+    slowest = regions[np.abs(regions.velocity_m_s) < 0.02]
+    _, summary, _ = C.friction_tables(samples, slowest, S.AREA_M2, kin.velocity)
     assert summary["dynamic_N"].isna().all()
-    assert summary["status"].str.contains("dynamic value unknown").all()
+    assert summary["dynamic_status"].str.contains("no region between 0.04 and 0.5").all()
+    assert (summary["status"] != "ok").all()
 
 
 def test_spring_table_matches_the_gas_law(synth):
-    samples, _, regions = synth
+    samples, _, regions, _ = synth
     table, _ = C.spring_table(samples, regions, S.AREA_M2)
     assert set(table["accumulators"]) == {"2"}
     expected = S.spring_pressure(table["displacement_m"].to_numpy()) * S.AREA_M2
@@ -123,7 +136,7 @@ def test_spring_table_matches_the_gas_law(synth):
 
 
 def test_loop_energy_is_friction_plus_damping_work(synth):
-    samples, segments, _ = synth
+    samples, segments, _, _ = synth
     table, findings = C.loop_table(samples, segments)
     assert not findings
     assert list(table["status"]) == ["ok"] * 4
@@ -137,9 +150,161 @@ def test_loop_energy_is_friction_plus_damping_work(synth):
 
 
 def test_loop_with_a_gap_has_no_energy(synth):
-    samples, segments, _ = synth
+    samples, segments, _, _ = synth
     s = samples.drop(index=range(5000, 5010)).reset_index(drop=True)
     table, findings = C.loop_table(s, segments)
     assert "gap" in table.loc[0, "status"]
     assert math.isnan(table.loc[0, "energy_J"])
     assert any("cycle 0" in f.message for f in findings)
+
+
+# --- Stribeck friction, spikes, blow-off of other shapes ----------------------------------------
+
+#: a Stribeck law unlike the reference model's look-up: |F| = tanh(|v|/V_EPS) ·
+#: (F_D + (F_S - F_D)·exp(-|v|/V_S)) [N]
+STRIBECK = {"compression": (110.0, 35.0), "rebound": (160.0, 75.0)}  # (F_S, F_D)
+V_S = 0.03
+V_EPS = 1e-3
+
+
+def stribeck(v: np.ndarray) -> np.ndarray:
+    fs = np.where(v >= 0, STRIBECK["compression"][0], STRIBECK["rebound"][0])
+    fd = np.where(v >= 0, STRIBECK["compression"][1], STRIBECK["rebound"][1])
+    return np.sign(v) * np.tanh(np.abs(v) / V_EPS) * (fd + (fs - fd) * np.exp(-np.abs(v) / V_S))
+
+
+def stribeck_peak(direction: str) -> float:
+    """The largest |F| of the law, on a fine grid of the formula (the breakaway truth)."""
+    v = np.linspace(1e-5, 0.05, 200_001) * (1 if direction == "compression" else -1)
+    return float(np.max(np.abs(stribeck(v))))
+
+
+@pytest.fixture(scope="module")
+def stribeck_run():
+    """_synth's strut with the Stribeck law instead of Coulomb friction, strokes from rest at
+    0.5 m/s² (a friction procedure's gentle start), two cycles per speed."""
+    samples, segments = S.make_run([0.05, 0.1, 0.15, 0.05, 0.1, 0.15], stroke=0.06, accel=0.5)
+    x = samples["setpoint"].to_numpy()
+    v = np.concatenate(([0.0], np.diff(x) * S.RATE_HZ))
+    force = samples["force"].to_numpy() - S.friction(v) + stribeck(v)
+    samples = valve_open_states(samples.assign(force=force), {})[0]
+    kin = kinematics(samples, S.RATE_HZ, 50.0)
+    regions, _ = match_segments(find_regions(samples, kin), segments)
+    return samples, regions, kin
+
+
+def test_static_friction_is_the_breakaway_peak(stribeck_run):
+    samples, regions, kin = stribeck_run
+    _, summary, _ = C.friction_tables(samples, regions, S.AREA_M2, kin.velocity)
+    by = summary.set_index("direction")
+    for direction, sign in (("compression", 1), ("rebound", -1)):
+        assert by.loc[direction, "static_N"] == pytest.approx(
+            sign * stribeck_peak(direction), abs=10
+        )
+        # dynamic: the plateau of the law over the tested 0.05, 0.1, 0.15 m/s is at 0.15 m/s
+        # (0.1 m/s is 2.2 N above it, outside the 2 N plateau); the exp term is e^-5 there
+        f_d = STRIBECK[direction][1] + (STRIBECK[direction][0] - STRIBECK[direction][1]) * (
+            math.exp(-0.15 / V_S)
+        )
+        assert by.loc[direction, "dynamic_N"] == pytest.approx(sign * f_d, abs=3)
+        assert by.loc[direction, "static_n_breakaways"] == 6
+        assert by.loc[direction, "static_status"] == "ok"
+
+
+def test_a_load_cell_spike_moves_friction_by_a_few_newton(stribeck_run):
+    samples, regions, kin = stribeck_run
+    table0, summary0, _ = C.friction_tables(samples, regions, S.AREA_M2, kin.velocity)
+    force = samples["force"].to_numpy().copy()
+    # one 4 kN spike inside the first region, one inside the first breakaway window
+    r = regions.iloc[0]
+    force[(int(r.start) + int(r.stop)) // 2] += 4000.0
+    force[int(r.start) - 30] += 4000.0
+    spiked = samples.assign(force=force)
+    table1, summary1, _ = C.friction_tables(spiked, regions, S.AREA_M2, kin.velocity)
+    assert table1["friction_N"].iat[0] == pytest.approx(table0["friction_N"].iat[0], abs=1.0)
+    assert table1["n_rejected"].iat[0] >= table0["n_rejected"].iat[0] + 1
+    for col in ("static_N", "dynamic_N"):
+        np.testing.assert_allclose(summary1[col], summary0[col], atol=2.0)
+
+
+def orifice_free_curve(v: np.ndarray, f_b: float, v_b: float) -> np.ndarray:
+    """A damper that is not of the orifice shape: laminar + turbulent passage below the knee,
+    a softening valve above (its slope falls with opening)."""
+    k1, k2 = 0.6 * f_b / v_b, 0.4 * f_b / v_b**2
+    above = f_b + 0.3 * f_b / v_b * (v - v_b) - 0.05 * f_b / v_b**2 * (v - v_b) ** 2
+    return np.where(v <= v_b, k1 * v + k2 * v * v, above)
+
+
+ENVELOPE_SPEEDS = np.array([0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0])
+
+
+@pytest.mark.parametrize(("f_b", "v_b"), [(1170.0, 0.12), (2000.0, 0.25), (3090.0, 0.45)])
+def test_blowoff_of_a_curve_that_is_not_orifice_shaped(f_b, v_b):
+    rng = np.random.default_rng(int(f_b))
+    force = orifice_free_curve(ENVELOPE_SPEEDS, f_b, v_b)
+    noisy = force + rng.normal(0, 2.0, force.size)
+    fit = C.fit_blowoff(ENVELOPE_SPEEDS, noisy)
+    assert fit.status == "ok", fit.status
+    assert fit.force_N == pytest.approx(f_b, rel=0.03)
+    assert fit.velocity_m_s == pytest.approx(v_b, rel=0.05)
+    assert fit.force_ci_N[1] - fit.force_ci_N[0] <= 2 * C.KNEE_CI_FRACTION * fit.force_N
+
+
+def test_spring_run_points_give_no_blowoff():
+    # four points at 5 and 20 mm/s (a spring run): two velocities cannot show a knee
+    v = np.array([0.005, 0.005, 0.02, 0.02])
+    f = np.array([0.3, 0.25, 1.1, 1.2])
+    fit = C.fit_blowoff(v, f)
+    assert fit.status != "ok"
+    assert "distinct velocities" in fit.status
+
+
+def test_blowoff_on_a_straight_line_is_not_claimed():
+    # a linear damper: no knee anywhere
+    fit = C.fit_blowoff(ENVELOPE_SPEEDS, 3000.0 * ENVELOPE_SPEEDS)
+    assert fit.status != "ok"
+
+
+def test_blowoff_table_leaves_out_points_that_are_not_ok():
+    rows = []
+    for v in ENVELOPE_SPEEDS:
+        rows.append(
+            {
+                "direction": "compression",
+                "cvv_current_A": 0.6,
+                "accumulators": "1",
+                "velocity_m_s": v,
+                "force_N": float(orifice_free_curve(np.array([v]), 2000.0, 0.25)[0]),
+                "p_strut_fluctuation_Pa": 5e3,
+                "status": "ok",
+            }
+        )
+    # an aborted stroke's wild point, marked as not a measurement
+    rows.append({**rows[-1], "velocity_m_s": 1.2, "force_N": 28600.0, "status": "no value"})
+    table, _ = C.blowoff_table(pd.DataFrame(rows), S.AREA_M2)
+    row = table.iloc[0]
+    assert row.n_points == len(ENVELOPE_SPEEDS)
+    assert row.blowoff_force_N == pytest.approx(2000.0, rel=0.03)
+    assert row.status == "ok"
+    assert row.blowoff_force_ci_low_N <= row.blowoff_force_N <= row.blowoff_force_ci_high_N
+
+
+def test_spring_bins_reject_a_pressure_spike_and_carry_their_error(synth):
+    samples, _, regions, _ = synth
+    table0, _ = C.spring_table(samples, regions, S.AREA_M2)
+    slow = regions[np.abs(regions.velocity_m_s) <= C.SPRING_MAX_SPEED_M_S].iloc[0]
+    k = (int(slow.start) + int(slow.stop)) // 2
+    p = samples["p_acc2_oil"].to_numpy().copy()
+    p[k] += 5e6  # 5 MPa glitch on the accumulator transducer: 4 kN as a spring force
+    table1, _ = C.spring_table(samples.assign(p_acc2_oil=p), regions, S.AREA_M2)
+    np.testing.assert_allclose(table1["spring_force_N"], table0["spring_force_N"], atol=0.5)
+    assert table1["n_rejected"].sum() == table0["n_rejected"].sum() + 1
+    # white noise of 4 kPa on p_acc2_oil: σ·A/√n per bin (±25 % for a residual-based estimate)
+    # where the gas spring is nearly straight over a 2 mm bin; never below it (where it curves,
+    # the residuals about the bin's line grow and the error with them)
+    expected = 4e3 * S.AREA_M2 / np.sqrt(table0["n_used"].to_numpy())
+    se = table0["spring_force_se_N"].to_numpy()
+    straight = table0["displacement_m"].to_numpy() < 0.008
+    np.testing.assert_allclose(se[straight], expected[straight], rtol=0.25)
+    assert (se >= 0.75 * expected).all()
+    assert (table0["status"] == "ok").all()
