@@ -431,6 +431,12 @@ MIN_FRICTION_COUNT = 3
 MIN_BREAKAWAYS = 2
 #: largest standard error [N] of an "ok" friction value
 MAX_FRICTION_SE_N = 5.0
+#: when the channels' filter delays are not compensated (no filter recorded), the pressures may
+#: lag the load cell by up to this [s]: the group delay at DC of the slowest analogue filter of
+#: the thesis bench (pressures, 256 Hz; a 2nd-order Butterworth's is √2/(2π·256 Hz) = 0.88 ms),
+#: rounded up. A region whose hydraulic force changes fast enough for that lag to move its
+#: friction by more than ``MAX_FRICTION_SE_N`` is not "ok"; the status says so.
+UNALIGNED_LAG_BOUND_S = 1e-3
 
 FRICTION_COLUMNS = [
     "direction",
@@ -469,6 +475,8 @@ def friction_tables(
     piston_area_m2: float,
     velocity: np.ndarray | None = None,
     controlled: np.ndarray | None = None,
+    *,
+    delays_compensated: bool,
 ) -> tuple[pd.DataFrame, pd.DataFrame, list[Finding]]:
     """Friction per constant-velocity region and its static/dynamic values per direction.
 
@@ -490,10 +498,14 @@ def friction_tables(
     of standard error (at least that
     of the region averages). A value is "ok" when it
     rests on ``MIN_FRICTION_COUNT`` or more breakaways / regions and its standard error is
-    within ``MAX_FRICTION_SE_N``.
+    within ``MAX_FRICTION_SE_N``. With ``delays_compensated`` false (the run records no channel
+    filters), a region is "ok" only if a lag of ``UNALIGNED_LAG_BOUND_S`` between the load cell
+    and the pressure moves its friction by no more than ``MAX_FRICTION_SE_N``: the change of
+    p_strut · A over the region [N/s] times that lag.
     """
     findings: list[Finding] = []
     ch = ChannelView.of(samples)
+    t_all = samples["time_s"].to_numpy(dtype=float)
     clip = (
         samples["p_strut_clipped"].to_numpy(dtype=bool)
         if "p_strut_clipped" in samples.columns
@@ -528,6 +540,14 @@ def friction_tables(
                 else "uncertain",
             }
         )
+        if not delays_compensated and rows[-1]["status"] == "ok":
+            lag_n = _lag_error_N(t_all[a:b], ch.p_strut[a:b] * piston_area_m2)
+            if not lag_n <= MAX_FRICTION_SE_N:
+                rows[-1]["status"] = (
+                    "uncertain: filter delays not compensated; a "
+                    f"{UNALIGNED_LAG_BOUND_S * 1e3:g} ms lag of the pressure moves this value "
+                    f"by up to {lag_n:.0f} N"
+                )
     table = pd.DataFrame(rows, columns=FRICTION_COLUMNS)
     if len(regions) and not len(table):
         findings.append(
@@ -768,6 +788,16 @@ def _median_se(values: np.ndarray) -> tuple[float, float, int]:
     mad = 1.4826 * float(np.median(np.abs(v - med)))
     sd = mad if mad > 0 else float(np.std(v, ddof=1))
     return med, 1.2533 * sd / math.sqrt(v.size), int(v.size)
+
+
+def _lag_error_N(t: np.ndarray, hydraulic_force: np.ndarray) -> float:
+    """How far a lag of ``UNALIGNED_LAG_BOUND_S`` moves ``load cell − hydraulic_force`` [N]: the
+    fitted slope of the hydraulic force over the region [N/s] times the lag (NaN: unknown)."""
+    ok = np.isfinite(t) & np.isfinite(hydraulic_force)
+    if ok.sum() < 3 or np.ptp(t[ok]) <= 0:
+        return math.nan
+    slope = np.polyfit(t[ok] - t[ok][0], hydraulic_force[ok], 1)[0]
+    return abs(float(slope)) * UNALIGNED_LAG_BOUND_S
 
 
 def _friction_status(

@@ -429,7 +429,7 @@ def analyze_samples(
     say("friction")
     controlled = samples["time_s"].to_numpy(dtype=float) < measurable.controlled_until_s
     friction, friction_summary, f = C.friction_tables(
-        samples, regions, area, kin.velocity, controlled
+        samples, regions, area, kin.velocity, controlled, delays_compensated=bool(consts.filters)
     )
     findings += f
     say("force–velocity points")

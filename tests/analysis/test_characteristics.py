@@ -92,7 +92,9 @@ def synth():
 
 def test_friction_static_and_dynamic(synth):
     samples, _, regions, kin = synth
-    table, summary, findings = C.friction_tables(samples, regions, S.AREA_M2, kin.velocity)
+    table, summary, findings = C.friction_tables(
+        samples, regions, S.AREA_M2, kin.velocity, delays_compensated=True
+    )
     assert not findings
     by = summary.set_index("direction")
     # Coulomb friction by construction: 30 N compression, -80 N rebound at every speed
@@ -115,7 +117,9 @@ def test_friction_static_and_dynamic(synth):
 def test_friction_without_fast_regions_says_so(synth):
     samples, _, regions, kin = synth
     slowest = regions[np.abs(regions.velocity_m_s) < 0.02]
-    _, summary, _ = C.friction_tables(samples, slowest, S.AREA_M2, kin.velocity)
+    _, summary, _ = C.friction_tables(
+        samples, slowest, S.AREA_M2, kin.velocity, delays_compensated=True
+    )
     assert summary["dynamic_N"].isna().all()
     assert summary["dynamic_status"].str.contains("no region between 0.04 and 0.5").all()
     assert (summary["status"] != "ok").all()
@@ -195,7 +199,9 @@ def stribeck_run():
 
 def test_static_friction_is_the_breakaway_peak(stribeck_run):
     samples, regions, kin = stribeck_run
-    _, summary, _ = C.friction_tables(samples, regions, S.AREA_M2, kin.velocity)
+    _, summary, _ = C.friction_tables(
+        samples, regions, S.AREA_M2, kin.velocity, delays_compensated=True
+    )
     by = summary.set_index("direction")
     for direction, sign in (("compression", 1), ("rebound", -1)):
         assert by.loc[direction, "static_N"] == pytest.approx(
@@ -213,14 +219,18 @@ def test_static_friction_is_the_breakaway_peak(stribeck_run):
 
 def test_a_load_cell_spike_moves_friction_by_a_few_newton(stribeck_run):
     samples, regions, kin = stribeck_run
-    table0, summary0, _ = C.friction_tables(samples, regions, S.AREA_M2, kin.velocity)
+    table0, summary0, _ = C.friction_tables(
+        samples, regions, S.AREA_M2, kin.velocity, delays_compensated=True
+    )
     force = samples["force"].to_numpy().copy()
     # one 4 kN spike inside the first region, one inside the first breakaway window
     r = regions.iloc[0]
     force[(int(r.start) + int(r.stop)) // 2] += 4000.0
     force[int(r.start) - 30] += 4000.0
     spiked = samples.assign(force=force)
-    table1, summary1, _ = C.friction_tables(spiked, regions, S.AREA_M2, kin.velocity)
+    table1, summary1, _ = C.friction_tables(
+        spiked, regions, S.AREA_M2, kin.velocity, delays_compensated=True
+    )
     assert table1["friction_N"].iat[0] == pytest.approx(table0["friction_N"].iat[0], abs=1.0)
     assert table1["n_rejected"].iat[0] >= table0["n_rejected"].iat[0] + 1
     for col in ("static_N", "dynamic_N"):

@@ -3,8 +3,7 @@ analytic strut that is not the reference model, on a bench with its own filters,
 CVV current, spikes, gaps, aborts, moves and holds, and missing metadata.
 
 The bars are issue 9's: F–V within max(2 %, 20 N), friction within 10 N, spring within 1 %,
-blow-off within 3 %; and no result is "ok" that misses its bar. Tests the analysis does not
-pass yet are ``xfail(strict=True)`` with the reason, so each shows when it starts to pass.
+blow-off within 3 %; and no result is "ok" that misses its bar.
 """
 
 from __future__ import annotations
@@ -27,10 +26,6 @@ ALL = [
     "friction-2k-spikes",
     "spring-2k",
 ]
-
-
-def xfail(reason: str) -> pytest.MarkDecorator:
-    return pytest.mark.xfail(strict=True, reason=f"issue 9: {reason}")
 
 
 # --- F–V --------------------------------------------------------------------------------------
@@ -173,18 +168,7 @@ def test_spring_within_1pct_for_every_selection(tmp_path_factory):
 # --- no result is "ok" that misses its bar ----------------------------------------------------
 
 
-#: runs on which the analysis today presents a wrong value as good, and which one
-NOT_OK = {
-    "damping-2k-no-calibration": "without the calibration records the filter delays are not "
-    "compensated and friction at speed is off by 10-20 N, still claimed ok",
-}
-
-
-def _not_ok(name: str) -> object:
-    return pytest.param(name, marks=xfail(NOT_OK[name])) if name in NOT_OK else name
-
-
-@pytest.mark.parametrize("name", [_not_ok(n) for n in ALL])
+@pytest.mark.parametrize("name", ALL)
 def test_no_result_is_ok_that_misses_its_bar(tmp_path_factory, name):
     """Every F–V point, friction value, spring bin and blow-off point the analysis presents as
     good (status "ok", or no status at all) is within its bar of the truth. (A file without

@@ -1,7 +1,5 @@
 """`rigctl analyze` as a user runs it (a subprocess) on independent truth runs (``tests/truth``):
 the CSV tables it writes against the exact truth, what it says, and what it refuses.
-
-Tests the command does not pass yet are ``xfail(strict=True)`` with the issue 9 reason.
 """
 
 from __future__ import annotations
@@ -14,10 +12,6 @@ import pytest
 from tests.analysis import _independent as T
 from tests.conftest import run_cli
 from tests.truth import runs
-
-
-def xfail(reason: str) -> pytest.MarkDecorator:
-    return pytest.mark.xfail(strict=True, reason=f"issue 9: {reason}")
 
 
 @pytest.fixture(scope="module")
