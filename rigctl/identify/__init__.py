@@ -1,0 +1,253 @@
+"""Identification: the strut's own model parameters from its bench runs (``rigctl identify``).
+
+Each group of parameters is identified from the runs that excite it, from the analysis' public
+results (``rigctl.analysis.pipeline.analyze_run``) and, for the gas spring, the reference model
+driven by the measured inputs:
+
+* ``gas``: ``acc{1,2}_charge_pressure_Pa`` and ``thermal_time_constant_s``, from the gas
+  pressures of spring runs (``_gas``);
+* ``friction``: ``friction_{static,dynamic}_{compression,rebound}_N``, from the friction table
+  (``_friction``);
+* ``blowoff``: ``blowoff_preload_{compression,rebound}_m`` (the opening pressure of eq. 4.4),
+  from the blow-off knees (``_blowoff``);
+* ``cvv``: the effective area at each CVV current (a table) and ``blowoff_parallel_area_m2``
+  from the F–V points below blow-off by the orifice law (``_cvv``).
+
+Every identified value carries its standard error, its 95 % interval, the runs it came from and
+the residual of its fit (``Estimate``); a parameter the runs do not determine stays nominal and
+is listed with the reason (``Undetermined``). ``write_results`` writes the parameter file that
+``--params`` reads (``StrutParams.from_toml``: flat ``name = value``; everything else is TOML
+comments) and, in ``<out>.identify/``, every value as CSV and the correlations.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+from rigctl.errors import ParameterError
+from rigctl.identify._blowoff import identify_blowoff
+from rigctl.identify._cvv import identify_cvv
+from rigctl.identify._friction import identify_friction
+from rigctl.identify._gas import identify_gas
+from rigctl.identify._result import (
+    CONFIDENCE,
+    GROUPS,
+    Estimate,
+    GroupResult,
+    Undetermined,
+)
+from rigctl.identify._runs import IdentifyError, Run, load_runs
+from rigctl.model.params import StrutParams
+
+__all__ = [
+    "CONFIDENCE",
+    "GROUPS",
+    "Estimate",
+    "GroupResult",
+    "Identification",
+    "IdentifyError",
+    "Undetermined",
+    "companion_dir",
+    "identify",
+    "parse_fix",
+    "write_results",
+]
+
+_IDENTIFIERS: dict[str, Callable[[list[Run], dict[str, float]], GroupResult]] = {
+    "gas": identify_gas,
+    "friction": identify_friction,
+    "blowoff": identify_blowoff,
+    "cvv": identify_cvv,
+}
+
+
+@dataclass
+class Identification:
+    """The result of one ``identify`` call."""
+
+    runs: list[str]
+    nominal: StrutParams
+    nominal_source: str
+    groups: list[GroupResult]
+    fixed: dict[str, float]
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def estimates(self) -> list[Estimate]:
+        return [e for g in self.groups for e in g.estimates]
+
+
+def parse_fix(items: Sequence[str]) -> dict[str, float]:
+    """``NAME=VALUE`` strings -> {name: value}; names and ranges those of ``StrutParams``."""
+    specs = StrutParams.specs()
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise IdentifyError(
+                "--fix takes NAME=VALUE",
+                field="--fix",
+                value=item,
+                allowed="e.g. --fix thermal_time_constant_s=6.5",
+            )
+        if name not in specs:
+            raise ParameterError(
+                "unknown parameter (`rigctl model params` lists them)", field="--fix", value=name
+            )
+        try:
+            value = float(text)
+        except ValueError:
+            raise IdentifyError(
+                "not a number", field=f"--fix {name}", value=text, allowed=specs[name].allowed()
+            ) from None
+        if not specs[name].check(value):
+            raise ParameterError(
+                "outside the parameter's range",
+                field=f"--fix {name}",
+                value=value,
+                allowed=specs[name].allowed(),
+            )
+        out[name] = value
+    return out
+
+
+def identify(
+    paths: Sequence[Path],
+    *,
+    fix: dict[str, float] | None = None,
+    only: Sequence[str] = (),
+    progress: Callable[[str], None] | None = None,
+) -> Identification:
+    """Identify every group (or those in ``only``) from ``paths`` (module docstring)."""
+    for g in only:
+        if g not in GROUPS:
+            raise IdentifyError("unknown group", field="--only", value=g, allowed=", ".join(GROUPS))
+    fixed = dict(fix or {})
+    runs, notes = load_runs(list(paths), progress)
+    say = progress or (lambda _s: None)
+    groups: list[GroupResult] = []
+    for name in GROUPS:
+        if only and name not in only:
+            groups.append(GroupResult(name, "skipped", "not asked for (--only)"))
+            continue
+        identifier = _IDENTIFIERS.get(name)
+        if identifier is None:
+            groups.append(
+                GroupResult(
+                    name,
+                    "not available",
+                    "this group is not identified yet by this version: its parameters stay nominal",
+                )
+            )
+            continue
+        say(f"identifying {name}")
+        groups.append(identifier(runs, fixed))
+    return Identification(
+        [r.name for r in runs], runs[0].nominal, runs[0].nominal_source, groups, fixed, notes
+    )
+
+
+def companion_dir(out: Path) -> Path:
+    """``strut.toml`` -> ``strut.identify/`` (the tables beside the parameter file)."""
+    return out.with_name(out.stem + ".identify")
+
+
+def _g(value: float) -> str:
+    return "n/a" if not math.isfinite(value) else f"{value:.6g}"
+
+
+def write_results(result: Identification, out: Path) -> list[Path]:
+    """Write the parameter file and its companion tables; returns the paths written.
+
+    The parameter file is read back with ``StrutParams.from_toml`` before this returns: what is
+    written is what ``--params`` accepts.
+    """
+    if not result.estimates and not result.fixed:
+        raise IdentifyError(
+            "nothing identified: no group is excited by these runs (see the groups above); "
+            "no parameter file written",
+            file=out,
+        )
+    out = Path(out)
+    lines = [
+        "# Strut parameters identified by `rigctl identify`, "
+        + datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        f"# from {len(result.runs)} run(s): " + ", ".join(result.runs),
+        f"# nominal model: {result.nominal_source} of {result.runs[0]}",
+        "# Read by --params (flat `name = value`); the comments are for people and are ignored.",
+        f"# Each value: standard error (SE), {CONFIDENCE:.0%} interval, runs, fit residual.",
+        "# A parameter not written here keeps its nominal value (the reasons are listed).",
+        f"# Every value as CSV and the correlations: {companion_dir(out).name}/",
+    ]
+    lines += [f"# note: {n}" for n in result.notes]
+    for name, value in result.fixed.items():
+        lines += ["", f"# {name}: fixed by --fix (not identified)", f"{name} = {value!r}"]
+    for g in result.groups:
+        lines += ["", f"# --- {g.group}: {g.status}. {g.message}"]
+        for e in g.estimates:
+            lines.append(
+                f"# {e.name}: SE {_g(e.se)} {e.unit}, {CONFIDENCE:.0%} interval "
+                f"[{_g(e.low)}, {_g(e.high)}] {e.unit}, nominal {_g(e.nominal)} {e.unit}; "
+                f"runs: {', '.join(e.runs)}; residual: {e.residual}"
+                + (f"; {e.note}" if e.note else "")
+            )
+            if e.name in StrutParams.specs():
+                lines.append(f"{e.name} = {e.value!r}")
+            else:  # a table value (e.g. the CVV area at one current): no --params name
+                lines.append(f"#   {e.name} = {e.value!r}  (table value, not read by --params)")
+        for u in g.undetermined:
+            lines.append(f"# {u.name}: stays nominal ({_g(u.nominal)} {u.unit}): {u.reason}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # written beside, read back as --params will, then moved over any older file: a failure
+    # leaves the old file as it was
+    tmp = out.with_name(out.name + ".partial")
+    tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    try:
+        StrutParams.from_toml(tmp)
+    except ParameterError:
+        tmp.unlink()
+        raise
+    tmp.replace(out)
+    comp = companion_dir(out)
+    comp.mkdir(exist_ok=True)
+    params_csv = comp / "parameters.csv"
+    with params_csv.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(
+            [
+                "group", "parameter", "status", "value", "unit", "se", "ci95_low", "ci95_high",
+                "nominal", "runs", "residual", "n", "note",
+            ]
+        )  # fmt: skip
+        for name, value in result.fixed.items():
+            w.writerow(["", name, "fixed", repr(value), "", "", "", "", "", "", "", "", "--fix"])
+        for g in result.groups:
+            for e in g.estimates:
+                w.writerow(
+                    [
+                        g.group, e.name, "identified", repr(e.value), e.unit, repr(e.se),
+                        repr(e.low), repr(e.high), repr(e.nominal), ";".join(e.runs),
+                        e.residual, e.n, e.note,
+                    ]
+                )  # fmt: skip
+            for u in g.undetermined:
+                w.writerow(
+                    [g.group, u.name, "nominal", repr(u.nominal), u.unit, "", "", "",
+                     repr(u.nominal), "", "", 0, u.reason]
+                )  # fmt: skip
+    corr_csv = comp / "correlations.csv"
+    with corr_csv.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["group", "parameter_a", "parameter_b", "correlation"])
+        for g in result.groups:
+            c = g.correlation
+            for a in c.index:
+                for b in c.columns:
+                    w.writerow([g.group, a, b, repr(float(c.loc[a, b]))])
+    return [out, params_csv, corr_csv]

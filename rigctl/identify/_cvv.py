@@ -1,0 +1,234 @@
+"""Group ``cvv``: the valve block's effective orifice area at each CVV current (eq. 4.2, 4.3).
+
+Below blow-off the valve block is the parallel orifice C_d·A_p and the CVV (eq. 4.21 as
+``rigctl.model.damping`` reads it), one orifice of area A_tot(I) = C_d·A_p + A_CVV(I):
+
+    Q = A_tot·sqrt(2ΔP/ρ),   Q = A_piston·v_valve,   ΔP = F/A_piston
+
+so each F–V point (the analysis' ``fv`` table, valve-flow velocity ``valve_velocity``) below the
+knee lies on v = c·sqrt(|F|), c = (A_tot/A_piston)·sqrt(2/(A_piston·ρ)). Per current, both
+directions together: c by least squares through the origin, c = Σv·√F / ΣF, its standard error
+s/√ΣF with s² = Σ(v − c√F)²/(n − 1), and
+
+    A_tot = c·A_piston·sqrt(A_piston·ρ/2),    A_CVV = A_tot − C_d·A_p
+
+with ρ, C_d and A_p of the nominal model (stated). "Below the knee": |F| < ``KNEE_FRACTION`` ×
+the knee force of that direction and current where the analysis found one, else × the nominal
+opening pressure × A_piston (the message says which). Points whose strut pressure clipped
+(cavitation) and points slower than ``MIN_SPEED_M_S`` (friction and compressibility dominate)
+are left out.
+
+What is written: the area at each current (companion table and comments); at 0 A (CVV shut)
+A_tot is C_d·A_p, so ``blowoff_parallel_area_m2`` = A_tot(0)/C_d is identified; with areas at
+four or more currents above 0 A the eq. 4.3 cubic is fitted (weighted by 1/SE²) and its
+coefficients written; with fewer, the coefficients stay nominal and the message says so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from rigctl.analysis.characteristics import valve_velocity
+from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
+from rigctl.identify._runs import Run
+
+KNEE_FRACTION = 0.85
+MIN_SPEED_M_S = 0.02
+#: CVV currents closer than this are one setting [A]
+CURRENT_ROUND = 2
+
+_COEFFS = ("cvv_area_c3_m2_A3", "cvv_area_c2_m2_A2", "cvv_area_c1_m2_A", "cvv_area_c0_m2")
+_UNITS = ("m2/A3", "m2/A2", "m2/A", "m2")
+
+
+@dataclass(frozen=True)
+class _Area:
+    current: float
+    a_tot: float
+    se: float
+    n: int
+    rel_rms: float
+    runs: tuple[str, ...]
+
+
+def _points(runs: list[Run]) -> tuple[pd.DataFrame, list[str]]:
+    notes: list[str] = []
+    parts = []
+    for run in runs:
+        fv = run.analysis.fv
+        if fv is None or not len(fv):
+            continue
+        area = run.analysis.piston_area_m2
+        nom = run.nominal
+        from rigctl.model.damping import blowoff_points
+
+        knees = run.analysis.blowoff
+        ok = knees[knees["status"] == "ok"] if len(knees) else knees
+        cur = fv["cvv_current_A"].round(CURRENT_ROUND)
+        limit = np.empty(len(fv))
+        for j, (direction, c, accs) in enumerate(
+            zip(fv["direction"], cur, fv["accumulators"], strict=True)
+        ):
+            k = (
+                ok[
+                    (ok["direction"] == direction)
+                    & (ok["cvv_current_A"].round(CURRENT_ROUND) == c)
+                    & (ok["accumulators"] == accs)
+                ]
+                if len(ok)
+                else ok
+            )
+            if len(k):
+                limit[j] = abs(float(k["blowoff_force_N"].iat[0]))
+            else:
+                comp, reb = blowoff_points(min(float(c), nom.cvv_max_current_A), nom)
+                limit[j] = abs(comp.force_N if direction == "compression" else reb.force_N)
+                note = (
+                    f"no knee at {c:g} A {direction}: the nominal opening pressure bounds "
+                    "the points below blow-off there"
+                )
+                if note not in notes:
+                    notes.append(note)
+        v = np.abs(valve_velocity(fv))
+        f = np.abs(fv["force_N"].to_numpy(dtype=float))
+        clipped = fv["notes"].astype(str).str.contains("clipped").to_numpy()
+        keep = (f < KNEE_FRACTION * limit) & (v >= MIN_SPEED_M_S) & ~clipped & np.isfinite(v * f)
+        if keep.any():
+            parts.append(
+                pd.DataFrame(
+                    {
+                        "current": cur.to_numpy()[keep],
+                        "v": v[keep],
+                        "f": f[keep],
+                        "area": area,
+                        "run": run.name,
+                    }
+                )
+            )
+    return (pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()), notes
+
+
+def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
+    """Effective area per current, A_p from 0 A, eq. 4.3 when four currents (module docstring)."""
+    nominal = runs[0].nominal
+    pts, notes = _points(runs)
+    rho, cd = nominal.oil_density_kg_m3, nominal.discharge_coefficient
+    a_par = cd * nominal.blowoff_parallel_area_m2
+    names = ["blowoff_parallel_area_m2", *_COEFFS]
+    if pts.empty:
+        return GroupResult(
+            "cvv",
+            "not excited",
+            "not excited by these runs: no F–V point below blow-off faster than "
+            f"{MIN_SPEED_M_S:g} m/s (a damping-envelope run excites it)",
+            undetermined=[
+                Undetermined(n, "cvv", getattr(nominal, n), "", "not excited by these runs")
+                for n in names
+                if n not in fixed
+            ],
+        )
+    rows: list[_Area] = []
+    for current, g in pts.groupby("current"):  # current: the group key, a float
+        n = len(g)
+        if n < 2:
+            continue
+        v, sf = g["v"].to_numpy(), np.sqrt(g["f"].to_numpy())
+        area = float(g["area"].iat[0])
+        c = float(v @ sf / (sf @ sf))
+        s = float(np.sqrt(np.sum((v - c * sf) ** 2) / (n - 1)))
+        scale = area * math.sqrt(area * rho / 2.0)
+        rows.append(
+            _Area(
+                float(current),  # type: ignore[arg-type]
+                c * scale,
+                s / math.sqrt(float(sf @ sf)) * scale,
+                n,
+                s / float(np.mean(v)),
+                tuple(sorted(set(g["run"]))),
+            )
+        )
+    if not rows:
+        return GroupResult(
+            "cvv", "not excited", "fewer than two F–V points below blow-off at every current"
+        )
+    estimates: list[Estimate] = []
+    undetermined: list[Undetermined] = []
+    lines = []
+    for r in rows:
+        a_cvv = r.a_tot - a_par
+        low, high = interval(a_cvv, r.se, r.n - 1)
+        lines.append(
+            f"A_CVV({r.current:g} A) = {a_cvv * 1e6:.4g} mm2 (SE {r.se * 1e6:.3g} mm2, "
+            f"95 % {low * 1e6:.4g}..{high * 1e6:.4g} mm2, {r.n} points)"
+        )
+        estimates.append(
+            Estimate(
+                f"cvv_area_at_{r.current:g}A_m2",
+                "cvv",
+                a_cvv,
+                r.se,
+                low,
+                high,
+                float(_nominal_area(nominal, r.current)),
+                "m2",
+                r.runs,
+                f"relative RMS {r.rel_rms:.2%} of the valve velocity over {r.n} points",
+                r.n,
+                f"A_tot - C_d*A_p with the nominal C_d*A_p = {a_par:g} m2, rho = {rho:g} kg/m3; "
+                "a table value, not a --params name",
+            )
+        )
+    zero = [r for r in rows if r.current == 0.0]
+    name = "blowoff_parallel_area_m2"
+    if zero and name not in fixed:
+        r = zero[0]
+        value = r.a_tot / cd
+        low, high = interval(value, r.se / cd, r.n - 1)
+        estimates.append(
+            Estimate(
+                name,
+                "cvv",
+                value,
+                r.se / cd,
+                low,
+                high,
+                nominal.blowoff_parallel_area_m2,
+                "m2",
+                r.runs,
+                f"relative RMS {r.rel_rms:.2%} over {r.n} points at 0 A",
+                r.n,
+                f"A_tot(0 A)/C_d, C_d = {cd:g} nominal (the CVV is shut at 0 A)",
+            )
+        )
+    elif name not in fixed:
+        undetermined.append(
+            Undetermined(name, "cvv", nominal.blowoff_parallel_area_m2, "m2", "no run at 0 A")
+        )
+    above = [r for r in rows if r.current > 0.0]
+    coeff_reason = (
+        f"eq. 4.3 needs areas at four or more currents above 0 A; these runs give {len(above)}"
+    )
+    for coeff, unit in zip(_COEFFS, _UNITS, strict=True):
+        if coeff not in fixed:
+            undetermined.append(
+                Undetermined(coeff, "cvv", getattr(nominal, coeff), unit, coeff_reason)
+            )
+    message = "; ".join(lines + notes)
+    return GroupResult(
+        "cvv",
+        "partial" if undetermined else "identified",
+        message,
+        estimates,
+        undetermined,
+        runs=tuple(sorted(set(pts["run"]))),
+    )
+
+
+def _nominal_area(params: object, current: float) -> float:
+    from rigctl.model.damping import cvv_area
+
+    return float(cvv_area(current, params))  # type: ignore[arg-type]

@@ -1,0 +1,329 @@
+"""Group ``gas``: charge pressure per accumulator and the thermal time constant τ.
+
+The reference model's strut (``rigctl.model.strut.StrutModel``: BWR nitrogen, energy equation
+eq. 4.13, oil compressibility, flow split, SV10 delay) is driven by each run's measured
+displacement, CVV current and valve states, from the same start the analysis uses (gas at
+ambient at the first sample's displacement, the safe valve state; ``model_comparison.run_model``).
+Its gas pressures ``p_acc1``, ``p_acc2`` are compared with the gas-side transducers
+``p_acc1_gas``, ``p_acc2_gas``; the parameters θ = (p_charge,1, p_charge,2, τ) minimise
+
+    S(θ) = Σ_runs Σ_k Σ_i (p_model,k(t_i; θ) − p_meas,k(t_i))²
+
+(``scipy.optimize.least_squares``, trust-region reflective within the bounds below, forward
+difference Jacobian J). Samples are taken every ``DECIMATE`` samples: the transducers are
+low-passed at 256 Hz, so neighbouring samples at 2 kHz are not independent errors.
+
+Uncertainty: s² = S/(n − p), covariance C = s²·(JᵀJ)⁻¹ (Gauss–Newton; e.g. Seber & Wild,
+Nonlinear Regression, 2003, ch. 2), standard error √C_jj, 95 % interval θ_j ± t(0.975, n − p)·SE,
+correlation C_jk/√(C_jj·C_kk). It covers the transducer noise and any misfit of the model as if
+random; a misfit shows in the residual RMS written beside each value.
+
+Identifiability: a parameter whose relative standard error exceeds ``MAX_RELATIVE_SE`` (the runs
+barely change the pressures when it changes: e.g. τ from strokes so slow that the gas stays
+isothermal) is not determined: it is dropped, kept at its nominal value, and the fit repeated.
+A parameter's accumulator is excited when its gas transducer has data and its valve was open
+while the piston moved (``MIN_STROKE_M``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import optimize
+
+from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
+from rigctl.identify._runs import Run
+
+#: every DECIMATE-th sample is a residual (2 kHz sampling, 256 Hz transducer filter)
+DECIMATE = 8
+#: a parameter with a larger relative standard error is "not determined by these runs"
+MAX_RELATIVE_SE = 0.2
+#: an accumulator is excited when its valve was open over at least this displacement range [m]
+MIN_STROKE_M = 2e-3
+#: identification bounds, as fractions of the nominal value (well inside StrutParams' ranges);
+#: a result on a bound is reported, not written as identified
+BOUNDS = {
+    "acc1_charge_pressure_Pa": (0.5, 1.5),
+    "acc2_charge_pressure_Pa": (0.5, 1.5),
+    "thermal_time_constant_s": (0.05, 20.0),
+}
+PARAMETERS = tuple(BOUNDS)
+#: a value this close (relative to the bound interval) to a bound counts as at the bound
+_AT_BOUND = 1e-3
+
+
+@dataclass
+class _Series:
+    run: Run
+    t: np.ndarray
+    x: np.ndarray
+    current: np.ndarray
+    valve1: np.ndarray
+    valve2: np.ndarray
+    #: measured gas pressures at the decimated samples, per accumulator (NaN where missing)
+    meas: dict[int, np.ndarray]
+    pick: np.ndarray
+
+
+def _series(run: Run) -> _Series | None:
+    s = run.analysis.samples
+    t = s["time_s"].to_numpy(dtype=float)
+    x = s["displacement"].to_numpy(dtype=float)
+    if not np.isfinite(x).all():
+        ok = np.isfinite(x)
+        if ok.sum() < 2:
+            return None
+        x = np.interp(np.arange(x.size), np.nonzero(ok)[0], x[ok])
+    cur = np.nan_to_num(s["cvv_current"].to_numpy(dtype=float), nan=0.0)
+    cur = np.clip(cur, 0.0, run.nominal.cvv_max_current_A)
+    v1 = s["valve1"].to_numpy().astype(bool)
+    v2 = s["valve2"].to_numpy().astype(bool)
+    pick = np.arange(0, t.size, DECIMATE)
+    meas = {}
+    for k in (1, 2):
+        col = f"p_acc{k}_gas"
+        if col in s.columns:
+            meas[k] = s[col].to_numpy(dtype=float)[pick]
+    # keep only strictly increasing times (the model refuses repeated stamps)
+    return _Series(run, t, x, cur, v1, v2, meas, pick)
+
+
+def _excited(series: list[_Series]) -> dict[int, list[str]]:
+    """accumulator -> runs in which it was connected while the piston moved and measured."""
+    out: dict[int, list[str]] = {1: [], 2: []}
+    for s in series:
+        for k, valve in ((1, s.valve1), (2, s.valve2)):
+            m = s.meas.get(k)
+            if m is None or not np.isfinite(m).any() or not valve.any():
+                continue
+            x = s.x[valve]
+            if float(np.ptp(x)) >= MIN_STROKE_M:
+                out[k].append(s.run.name)
+    return out
+
+
+def _model_pressures(s: _Series, params: Any) -> dict[int, np.ndarray]:
+    from rigctl.analysis.model_comparison import SAFE_VALVE1_OPEN, SAFE_VALVE2_OPEN
+    from rigctl.model.strut import StrutModel
+
+    model = StrutModel(params)
+    state = model.initial_state(
+        valve1=SAFE_VALVE1_OPEN, valve2=SAFE_VALVE2_OPEN, displacement_m=float(s.x[0])
+    )
+    result, _ = model.run(state, s.t, s.x, s.current, s.valve1, s.valve2)
+    return {
+        1: np.asarray(result.p_acc1, dtype=float)[s.pick],
+        2: np.asarray(result.p_acc2, dtype=float)[s.pick],
+    }
+
+
+def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
+    """Fit charge pressures and τ (module docstring); ``fixed``: user values held constant."""
+    series = [s for s in (_series(r) for r in runs) if s is not None]
+    excited = _excited(series)
+    nominal = runs[0].nominal.replace({k: v for k, v in fixed.items() if k in PARAMETERS})
+    used = sorted({n for names in excited.values() for n in names})
+    undetermined: list[Undetermined] = []
+    free: list[str] = []
+    specs = nominal.specs()
+    for k in (1, 2):
+        name = f"acc{k}_charge_pressure_Pa"
+        if name in fixed:
+            continue
+        if excited[k]:
+            free.append(name)
+        else:
+            undetermined.append(
+                Undetermined(
+                    name,
+                    "gas",
+                    getattr(nominal, name),
+                    "Pa",
+                    f"not excited by these runs: no run strokes accumulator {k} with its gas "
+                    f"pressure p_acc{k}_gas recorded",
+                )
+            )
+    tau = "thermal_time_constant_s"
+    if tau not in fixed:
+        if free:
+            free.append(tau)
+        else:
+            undetermined.append(
+                Undetermined(
+                    tau,
+                    "gas",
+                    nominal.thermal_time_constant_s,
+                    "s",
+                    "not excited: no spring stroke",
+                )
+            )
+    if not free:
+        return GroupResult(
+            "gas",
+            "not excited",
+            "not excited by these runs: no accumulator was stroked with its gas pressure "
+            "recorded (a spring run, procedures/spring.toml, excites it)",
+            undetermined=undetermined,
+        )
+    active = [s for s in series if s.run.name in used]
+    while True:
+        fit = _fit(active, nominal, free)
+        if isinstance(fit, str):
+            return GroupResult("gas", "refused", fit, undetermined=undetermined, runs=tuple(used))
+        weak = [
+            n
+            for n, rel in zip(free, fit.rel_se, strict=True)
+            if not (rel <= MAX_RELATIVE_SE)  # also NaN: singular Jacobian
+        ]
+        if not weak:
+            break
+        for n in weak:
+            free.remove(n)
+            undetermined.append(
+                Undetermined(
+                    n,
+                    "gas",
+                    getattr(nominal, n),
+                    specs[n].unit,
+                    "not determined by these runs: the measured pressures hardly depend on it "
+                    f"(relative standard error above {MAX_RELATIVE_SE:.0%}"
+                    + (
+                        "; strokes faster than the gas's heat exchange and holds after them "
+                        "determine τ)"
+                        if n == tau
+                        else ")"
+                    ),
+                )
+            )
+        if not free:
+            return GroupResult(
+                "gas",
+                "not excited",
+                "no gas parameter is determined by these runs",
+                undetermined=undetermined,
+                runs=tuple(used),
+            )
+    return _result(fit, free, nominal, undetermined, used)
+
+
+@dataclass
+class _Fit:
+    value: np.ndarray
+    se: np.ndarray
+    rel_se: np.ndarray
+    corr: np.ndarray
+    rms: float
+    n: int
+    dof: int
+    at_bound: list[str]
+    message: str
+
+
+def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
+    x0 = np.array([getattr(nominal, n) for n in free])
+    lo = np.array([BOUNDS[n][0] * getattr(nominal, n) for n in free])
+    hi = np.array([BOUNDS[n][1] * getattr(nominal, n) for n in free])
+
+    def residuals(theta: np.ndarray) -> np.ndarray:
+        params = nominal.replace(dict(zip(free, map(float, theta), strict=True)))
+        out = []
+        for s in series:
+            model = _model_pressures(s, params)
+            for k, meas in s.meas.items():
+                ok = np.isfinite(meas)
+                out.append((model[k] - meas)[ok])
+        return np.concatenate(out)
+
+    try:
+        sol = optimize.least_squares(
+            residuals,
+            x0,
+            bounds=(lo, hi),
+            x_scale=np.abs(x0),
+            diff_step=1e-4,
+            method="trf",
+            max_nfev=60,
+        )
+    except (ValueError, ArithmeticError) as exc:
+        return f"the gas fit failed: {exc}"
+    if not sol.success and sol.status == 0:
+        return (
+            f"the gas fit did not converge in {sol.nfev} model evaluations "
+            f"(scipy: {sol.message}); no value is written"
+        )
+    r = sol.fun
+    n, p = r.size, len(free)
+    if n <= p:
+        return f"too few samples for the gas fit ({n} for {p} parameters)"
+    s2 = float(r @ r) / (n - p)
+    jac = np.asarray(sol.jac)
+    try:
+        cov = s2 * np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        cov = np.full((p, p), np.nan)
+    var = np.diag(cov)
+    se = np.sqrt(np.where(var >= 0, var, np.nan))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+        rel = se / np.abs(sol.x)
+    span = hi - lo
+    at_bound = [
+        n
+        for n, v, a, b, w in zip(free, sol.x, lo, hi, span, strict=True)
+        if (v - a) <= _AT_BOUND * w or (b - v) <= _AT_BOUND * w
+    ]
+    return _Fit(sol.x, se, rel, corr, math.sqrt(s2), n, n - p, at_bound, str(sol.message))
+
+
+def _result(
+    fit: _Fit, free: list[str], nominal: Any, undetermined: list[Undetermined], used: list[str]
+) -> GroupResult:
+    import pandas as pd
+
+    specs = nominal.specs()
+    residual = f"RMS {fit.rms / 1e3:.2f} kPa of the gas pressures over {fit.n} samples"
+    estimates = []
+    refused = []
+    for j, name in enumerate(free):
+        if name in fit.at_bound:
+            lo, hi = BOUNDS[name]
+            refused.append(
+                f"{name} ran to its identification bound ({fit.value[j]:.6g} {specs[name].unit}, "
+                f"allowed {lo:g}-{hi:g} x nominal): the model cannot follow these runs with it; "
+                "it stays nominal"
+            )
+            undetermined.append(
+                Undetermined(
+                    name,
+                    "gas",
+                    getattr(nominal, name),
+                    specs[name].unit,
+                    "at its bound: " + refused[-1],
+                )
+            )
+            continue
+        low, high = interval(float(fit.value[j]), float(fit.se[j]), fit.dof)
+        estimates.append(
+            Estimate(
+                name=name,
+                group="gas",
+                value=float(fit.value[j]),
+                se=float(fit.se[j]),
+                low=low,
+                high=high,
+                nominal=float(getattr(nominal, name)),
+                unit=specs[name].unit,
+                runs=tuple(used),
+                residual=residual,
+                n=fit.n,
+            )
+        )
+    corr = pd.DataFrame(fit.corr, index=free, columns=free)
+    status = "identified" if not refused and not undetermined else "partial"
+    message = f"least squares on the gas pressures: {residual}"
+    if refused:
+        message += "; " + "; ".join(refused)
+    return GroupResult("gas", status, message, estimates, undetermined, corr, tuple(used))

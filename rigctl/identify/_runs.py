@@ -1,0 +1,93 @@
+"""The runs identification reads: analysed once each, all from one rig and one strut."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from rigctl.analysis.model_comparison import model_setup
+from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_run
+from rigctl.errors import RigctlError
+from rigctl.model.params import StrutParams
+
+#: rig metadata that must agree between the runs of one identification: the same bench and
+#: strut geometry (a different rig file hash alone is allowed and reported: a rig file is edited)
+RIG_IDENTITY = ("name", "piston_area_m2")
+
+
+class IdentifyError(RigctlError):
+    """The runs given cannot be identified together, or a --fix / --only is malformed."""
+
+
+@dataclass
+class Run:
+    """One analysed run and the nominal model it was recorded against."""
+
+    path: Path
+    analysis: Analysis
+    nominal: StrutParams
+    nominal_source: str
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+
+def load_runs(
+    paths: Sequence[Path], progress: Callable[[str], None] | None = None
+) -> tuple[list[Run], list[str]]:
+    """Analyse every run (no model comparison) and check they come from one rig.
+
+    Returns the runs and notes (e.g. a rig file edited between runs). ``IdentifyError`` for
+    runs of different rigs, or whose nominal models differ (the prior would be ambiguous).
+    """
+    if not paths:
+        raise IdentifyError("no run given", allowed="one or more RUN.mcap files")
+    say = progress or (lambda _s: None)
+    runs: list[Run] = []
+    notes: list[str] = []
+    seen: set[Path] = set()
+    for path in paths:
+        path = Path(path)
+        if path.resolve() in seen:
+            raise IdentifyError("the same run is given twice", file=path)
+        seen.add(path.resolve())
+        say(f"analysing {path.name}")
+        analysis = analyze_run(path, AnalysisOptions(model=False))
+        setup = model_setup(analysis.metadata, None, "")
+        runs.append(Run(path, analysis, setup.params, setup.source))
+    first = runs[0]
+    rig0 = first.analysis.metadata.get("rig", {})
+    for run in runs[1:]:
+        rig = run.analysis.metadata.get("rig", {})
+        for key in RIG_IDENTITY:
+            if rig.get(key) != rig0.get(key):
+                raise IdentifyError(
+                    "runs of another rig: identification needs the runs of one strut on one "
+                    f"bench ({first.name} has {key} = {rig0.get(key)!r})",
+                    file=run.path,
+                    field=f"rig.{key}",
+                    value=rig.get(key),
+                    allowed=repr(rig0.get(key)),
+                )
+        if rig.get("sha256") != rig0.get("sha256"):
+            notes.append(
+                f"{run.name}: recorded with a different rig file than {first.name} "
+                "(same rig name and piston; the file was edited between the runs)"
+            )
+        diff = [
+            n
+            for n, value, _spec in run.nominal.items()
+            if getattr(first.nominal, n) != value and not n.endswith("_charge_pressure_Pa")
+        ]
+        if diff:
+            raise IdentifyError(
+                "the run's nominal model differs from that of the first run "
+                f"({first.name}); the nominal values would be ambiguous",
+                file=run.path,
+                field=diff[0],
+                value=getattr(run.nominal, diff[0]),
+                allowed=repr(getattr(first.nominal, diff[0])),
+            )
+    return runs, notes
