@@ -12,7 +12,12 @@ s/√ΣF with s² = Σ(v − c√F)²/(n − 1), and
 
     A_tot = c·A_piston·sqrt(A_piston·ρ/2),    A_CVV = A_tot − C_d·A_p
 
-with ρ, C_d and A_p of the nominal model (stated). "Below the knee": |F| < ``KNEE_FRACTION`` ×
+with ρ, C_d and A_p of the nominal model (stated). The regression's standard error only sees
+the scatter of the points about the orifice law; the analysis' F–V forces also carry a
+systematic error, stated as 2 % (``tests/analysis/test_accuracy.py`` holds the F–V points to
+2 % or 20 N of the true model). A force error of ±2 % is an area error of ±1 % (A ∝ F^−½); taken
+as uniform within it, its standard deviation ``FV_AREA_SYSTEMATIC`` = 1 %/√3 is added in
+quadrature to the regression's. "Below the knee": |F| < ``KNEE_FRACTION`` ×
 the knee force of that direction and current where the analysis found one, else × the nominal
 opening pressure × A_piston (the message says which). Points whose strut pressure clipped
 (cavitation) and points slower than ``MIN_SPEED_M_S`` (friction and compressibility dominate)
@@ -37,6 +42,8 @@ from rigctl.identify._result import Estimate, GroupResult, Undetermined, interva
 from rigctl.identify._runs import Run
 
 KNEE_FRACTION = 0.85
+#: relative standard deviation of an area from the F–V force accuracy of the analysis (docstring)
+FV_AREA_SYSTEMATIC = 0.01 / math.sqrt(3.0)
 MIN_SPEED_M_S = 0.02
 #: CVV currents closer than this are one setting [A]
 CURRENT_ROUND = 2
@@ -145,7 +152,7 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             _Area(
                 float(current),  # type: ignore[arg-type]
                 c * scale,
-                s / math.sqrt(float(sf @ sf)) * scale,
+                math.hypot(s / math.sqrt(float(sf @ sf)), FV_AREA_SYSTEMATIC * c) * scale,
                 n,
                 s / float(np.mean(v)),
                 tuple(sorted(set(g["run"]))),

@@ -1,0 +1,324 @@
+"""`rigctl identify` on runs of the simulated bench whose true strut we set.
+
+The rig file's [sim.truth] makes the simulated strut differ from the nominal model in every
+group identified (gas charge and τ, friction, blow-off preloads, the parallel orifice). Three
+short procedures excite the groups (spring strokes at three speeds with holds; friction strokes
+at the peak velocity and fast cycles; F–V sweeps through the blow-off knees at two currents),
+run through `rigctl run` as a user does. The identified values are compared with the truth of
+the rig file (and of the run's own ``sim_truth`` record), never with an earlier output of
+identify, at the tolerances of issue 11: τ ±10 %, charge pressure ±0.5 %, friction ±10 N,
+blow-off opening pressure ±3 %, CVV area ±3 %; and the truth must lie in each 95 % interval.
+
+The runs are made once per session, side by side.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rigctl.analysis.model_comparison import params_from_record
+from rigctl.model.damping import blowoff_pressure, cvv_area
+from rigctl.model.params import StrutParams
+from rigctl.recording import load_run
+from rigctl.rig.config import default_rig_path
+from tests.conftest import ROOT, run_cli
+
+pytestmark = pytest.mark.slow
+
+TRUTH = {
+    "acc1_charge_pressure_Pa": 6.30e6,
+    "acc2_charge_pressure_Pa": 6.62e6,
+    "thermal_time_constant_s": 5.2,
+    "blowoff_parallel_area_m2": 1.40e-6,
+    "blowoff_preload_compression_m": 0.55e-3,
+    "blowoff_preload_rebound_m": 0.46e-3,
+    "friction_static_compression_N": 112.0,
+    "friction_static_rebound_N": 140.0,
+    "friction_dynamic_compression_N": 34.0,
+    "friction_dynamic_rebound_N": 74.0,
+}
+
+GAS = """
+name = "id-gas"
+description = "Spring strokes at three speeds with holds, each accumulator"
+start_mm = 0
+[defaults]
+accel_m_s2 = 5.0
+dwell_s = 2.0
+cvv_current_A = 1.5
+[[step]]
+kind = "cycle"
+label = "accumulator 1 slow"
+between_mm = [-30, 30]
+velocity_mm_s = 20
+accumulators = "1"
+[[step]]
+kind = "cycle"
+label = "accumulator 1 fast"
+between_mm = [-30, 30]
+velocity_mm_s = 200
+accumulators = "1"
+[[step]]
+kind = "cycle"
+label = "accumulator 2"
+between_mm = [-8, 8]
+velocity_mm_s = 50
+accumulators = "2"
+"""
+
+FRICTION = """
+name = "id-friction"
+description = "Slow strokes at the friction peak and fast cycles, accumulator 2"
+start_mm = 0
+[defaults]
+accel_m_s2 = 0.5
+dwell_s = 0.3
+cvv_current_A = 1.5
+accumulators = "2"
+[[step]]
+kind = "sweep"
+label = "friction"
+between_mm = [-10, 10]
+velocity_mm_s = [5, 15]
+[[step]]
+kind = "cycle"
+label = "dynamic friction"
+between_mm = [-15, 15]
+velocity_mm_s = 300
+accel_m_s2 = 25.0
+repeat = 2
+"""
+
+FV = """
+name = "id-fv"
+description = "F-V points at two CVV currents through the blow-off knees"
+start_mm = 0
+[defaults]
+accel_m_s2 = 30.0
+dwell_s = 0.2
+accumulators = "both"
+[[step]]
+kind = "sweep"
+label = "fv"
+between_mm = [-45, 45]
+velocity_mm_s = [30, 60, 150, 300, 600, 1000]
+cvv_current_A = [0.0, 0.6]
+order = ["accumulators", "cvv_current", "velocity"]
+"""
+
+OTHER_RIG = """
+name = "id-other"
+description = "A short stroke on another rig"
+start_mm = 0
+[defaults]
+accel_m_s2 = 5.0
+dwell_s = 0.2
+cvv_current_A = 1.5
+accumulators = "1"
+[[step]]
+kind = "cycle"
+label = "stroke"
+between_mm = [-5, 5]
+velocity_mm_s = 50
+"""
+
+
+def _rig_file(path: Path, name: str | None = None) -> Path:
+    text = default_rig_path().read_text()
+    head, rest = text.split("[sim.truth]", 1)
+    _, after = rest.split("\n[actuator]", 1)
+    if name is not None:
+        head = head.replace('name = "4S4-CVD prototype, thesis set-up 2"', f'name = "{name}"')
+        assert name in head
+    truth = "\n".join(f"{k} = {v!r}" for k, v in TRUTH.items())
+    path.write_text(f"{head}[sim.truth]\n{truth}\n\n[actuator]{after}")
+    return path
+
+
+def _start(tmp: Path, name: str, procedure: str, seed: int, rig: Path) -> subprocess.Popen[str]:
+    proc = tmp / f"{name}.toml"
+    proc.write_text(procedure)
+    args = ["run", proc, "--rig", rig, "--out", tmp / name, "--seed", str(seed), "--no-progress"]
+    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
+    return subprocess.Popen(
+        [sys.executable, "-m", "rigctl", *map(str, args)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+@pytest.fixture(scope="session")
+def sim_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("identify")
+    rig = _rig_file(tmp / "rig.toml")
+    other = _rig_file(tmp / "other-rig.toml", name="another bench")
+    procs = {
+        "gas": _start(tmp, "gas", GAS, 3, rig),
+        "friction": _start(tmp, "friction", FRICTION, 4, rig),
+        "fv": _start(tmp, "fv", FV, 5, rig),
+        "other": _start(tmp, "other", OTHER_RIG, 6, other),
+    }
+    runs = {}
+    for name, p in procs.items():
+        _, err = p.communicate(timeout=400)
+        assert p.returncode == 0, err
+        runs[name] = sorted((tmp / name).glob("*.mcap"))[-1]
+    return runs
+
+
+@pytest.fixture(scope="session")
+def identified(sim_runs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("identified") / "strut.toml"
+    res = run_cli("identify", sim_runs["gas"], sim_runs["friction"], sim_runs["fv"], "--out", out)
+    assert res.returncode == 0, res.stderr + res.stdout
+    with (out.parent / "strut.identify" / "parameters.csv").open() as fh:
+        rows = {r["parameter"]: r for r in csv.DictReader(fh)}
+    return out, rows, res.stdout
+
+
+def _truth() -> StrutParams:
+    return StrutParams().replace(TRUTH)
+
+
+def test_the_runs_simulated_our_truth(sim_runs):
+    # the truth is the run's own record of what it simulated, not only what the test wrote
+    recorded = params_from_record(load_run(sim_runs["gas"]).metadata["sim_truth"])
+    for k, v in TRUTH.items():
+        assert getattr(recorded, k) == pytest.approx(v)
+
+
+def _check(rows, name, true, *, rel=None, abs_=None):
+    row = rows[name]
+    assert row["status"] == "identified", row
+    value, low, high = float(row["value"]), float(row["ci95_low"]), float(row["ci95_high"])
+    assert value == pytest.approx(true, rel=rel, abs=abs_), row
+    assert low <= true <= high, row  # the truth inside the 95 % interval
+    assert float(row["se"]) > 0 and int(row["n"]) > 1 and row["runs"]
+
+
+def test_gas_charge_and_thermal_time_constant(identified):
+    _, rows, _ = identified
+    _check(rows, "acc1_charge_pressure_Pa", TRUTH["acc1_charge_pressure_Pa"], rel=0.005)
+    _check(rows, "acc2_charge_pressure_Pa", TRUTH["acc2_charge_pressure_Pa"], rel=0.005)
+    _check(rows, "thermal_time_constant_s", TRUTH["thermal_time_constant_s"], rel=0.10)
+    assert "kPa of the gas pressures" in rows["thermal_time_constant_s"]["residual"]
+
+
+def test_friction_static_and_dynamic(identified):
+    _, rows, _ = identified
+    for name in (
+        "friction_static_compression_N",
+        "friction_static_rebound_N",
+        "friction_dynamic_compression_N",
+        "friction_dynamic_rebound_N",
+    ):
+        _check(rows, name, TRUTH[name], abs_=10.0)
+
+
+def test_blowoff_opening_pressure(identified):
+    _, rows, _ = identified
+    truth = _truth()
+    k, am = truth.blowoff_spring_rate_N_m, truth.blowoff_seat_area_m2
+    for direction in ("compression", "rebound"):
+        name = f"blowoff_preload_{direction}_m"
+        # opening pressure, eq. 4.4 by hand: K · preload / A_m
+        true_p = k * TRUTH[name] / am
+        assert true_p == pytest.approx(blowoff_pressure(k, TRUTH[name], am))
+        identified_p = k * float(rows[name]["value"]) / am
+        assert identified_p == pytest.approx(true_p, rel=0.03)
+        _check(rows, name, TRUTH[name], rel=0.03)
+
+
+def test_cvv_areas(identified):
+    _, rows, _ = identified
+    truth = _truth()
+    for current in (0.6,):
+        row = rows[f"cvv_area_at_{current:g}A_m2"]
+        true = float(cvv_area(current, truth))
+        assert float(row["value"]) == pytest.approx(true, rel=0.03)
+        assert float(row["ci95_low"]) <= true <= float(row["ci95_high"])
+    _check(rows, "blowoff_parallel_area_m2", TRUTH["blowoff_parallel_area_m2"], rel=0.03)
+
+
+def test_parameter_file_is_what_params_reads(identified):
+    out, rows, _ = identified
+    params = StrutParams.from_toml(out)
+    for name, row in rows.items():
+        if row["status"] == "identified" and name in StrutParams.specs():
+            assert getattr(params, name) == pytest.approx(float(row["value"]))
+    text = out.read_text()
+    # what the runs do not determine is said, and stays nominal
+    assert "cvv_area_c3_m2_A3: stays nominal" in text
+    assert params.cvv_area_c3_m2_A3 == StrutParams().cvv_area_c3_m2_A3
+    corr = (out.parent / "strut.identify" / "correlations.csv").read_text()
+    assert "gas,acc1_charge_pressure_Pa,thermal_time_constant_s," in corr
+    # the model commands take it as every other parameter file
+    res = run_cli("model", "params", "--params", out)
+    assert res.returncode == 0, res.stderr
+
+
+def test_runs_of_another_rig_are_refused(sim_runs, tmp_path):
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", sim_runs["gas"], sim_runs["other"], "--out", out)
+    assert res.returncode == 2
+    assert "runs of another rig" in res.stderr and "another bench" in res.stderr
+    assert "Traceback" not in res.stderr
+    assert not out.exists()
+
+
+def test_group_not_excited_is_stated_and_nothing_written(sim_runs, tmp_path):
+    # the friction run has no blow-off knee: asking for blow-off only identifies nothing
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", sim_runs["friction"], "--only", "blowoff", "--out", out)
+    assert res.returncode == 2, res.stdout
+    assert "blowoff: not excited" in res.stdout
+    assert "nothing identified" in res.stderr
+    assert not out.exists()
+
+
+def test_fix_holds_a_parameter_and_bad_fix_is_refused(sim_runs, tmp_path):
+    out = tmp_path / "strut.toml"
+    res = run_cli(
+        "identify", sim_runs["gas"], "--only", "gas", "--fix", "thermal_time_constant_s=5.2",
+        "--out", out,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    params = StrutParams.from_toml(out)
+    assert params.thermal_time_constant_s == 5.2
+    assert "fixed by --fix" in out.read_text()
+    assert params.acc1_charge_pressure_Pa == pytest.approx(
+        TRUTH["acc1_charge_pressure_Pa"], rel=0.005
+    )
+    for bad, words in (
+        ("thermal_time_constant_s", "NAME=VALUE"),
+        ("no_such_parameter=1", "unknown parameter"),
+        ("thermal_time_constant_s=-1", "outside the parameter's range"),
+        ("thermal_time_constant_s=fast", "not a number"),
+    ):
+        res = run_cli("identify", sim_runs["gas"], "--fix", bad, "--out", out)
+        assert res.returncode == 2 and words in res.stderr, (bad, res.stderr)
+    res = run_cli("identify", sim_runs["gas"], "--only", "oil", "--out", out)
+    assert res.returncode == 2 and "unknown group" in res.stderr
+
+
+def test_a_parameter_at_its_bound_stays_nominal(sim_runs, monkeypatch):
+    # bounds that exclude the true τ (5.2 s; nominal 6.5 s, allowed 6.0-7.0 s): the fit runs
+    # to the bound, and the result says so instead of writing the bound as identified
+    from rigctl.identify import _gas, identify
+
+    monkeypatch.setitem(_gas.BOUNDS, "thermal_time_constant_s", (6.0 / 6.5, 7.0 / 6.5))
+    result = identify([sim_runs["gas"]], only=["gas"])
+    gas = result.groups[0]
+    assert "thermal_time_constant_s" not in [e.name for e in gas.estimates]
+    stuck = [u for u in gas.undetermined if u.name == "thermal_time_constant_s"]
+    assert stuck and "bound" in stuck[0].reason and stuck[0].nominal == 6.5
+    assert gas.status == "partial"
