@@ -16,8 +16,8 @@ from rich.table import Table
 from rigctl.cli import console, err_console
 
 
-def _g(value: float, unit: str) -> str:
-    return "–" if not math.isfinite(value) else f"{value:.6g} {unit}".strip()
+def _g(value: float, unit: str = "", digits: int = 6) -> str:
+    return "–" if not math.isfinite(value) else f"{value:.{digits}g} {unit}".strip()
 
 
 def identify(
@@ -84,21 +84,20 @@ def identify(
     for note in result.notes:
         err_console.print(f"[yellow]note:[/] {note}", highlight=False)
     table = Table(title=f"identified from {len(result.runs)} run(s)")
-    for col in ("group", "parameter", "value", "SE", "95 % interval", "nominal", "status"):
-        table.add_column(col)
+    table.add_column("parameter", no_wrap=True)
+    for col in ("value", "SE", "95 % interval", "nominal"):
+        table.add_column(col, justify="right")
     for g in result.groups:
         for e in g.estimates:
             table.add_row(
-                g.group,
                 e.name,
                 _g(e.value, e.unit),
-                _g(e.se, e.unit),
-                f"{_g(e.low, '')} … {_g(e.high, '')}",
-                _g(e.nominal, e.unit),
-                "identified",
+                _g(e.se, digits=2),
+                f"{_g(e.low, digits=5)} … {_g(e.high, digits=5)}",
+                _g(e.nominal, digits=4),
             )
         for u in g.undetermined:
-            table.add_row(g.group, u.name, "–", "", "", _g(u.nominal, u.unit), "stays nominal")
+            table.add_row(u.name, "(nominal)", "", "", _g(u.nominal, u.unit, 4))
     console.print(table)
     for g in result.groups:
         style = "green" if g.status == "identified" else "yellow"

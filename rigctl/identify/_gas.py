@@ -51,6 +51,8 @@ BOUNDS = {
     "thermal_time_constant_s": (0.05, 20.0),
 }
 PARAMETERS = tuple(BOUNDS)
+#: model evaluations the fit may take (each runs every spring run through the model once)
+MAX_NFEV = 60
 #: a value this close (relative to the bound interval) to a bound counts as at the bound
 _AT_BOUND = 1e-3
 
@@ -245,7 +247,7 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
             x_scale=np.abs(x0),
             diff_step=1e-4,
             method="trf",
-            max_nfev=60,
+            max_nfev=MAX_NFEV,
         )
     except (ValueError, ArithmeticError) as exc:
         return f"the gas fit failed: {exc}"

@@ -322,3 +322,12 @@ def test_a_parameter_at_its_bound_stays_nominal(sim_runs, monkeypatch):
     stuck = [u for u in gas.undetermined if u.name == "thermal_time_constant_s"]
     assert stuck and "bound" in stuck[0].reason and stuck[0].nominal == 6.5
     assert gas.status == "partial"
+
+
+def test_a_fit_that_does_not_converge_writes_no_value(sim_runs, monkeypatch):
+    from rigctl.identify import _gas, identify
+
+    monkeypatch.setattr(_gas, "MAX_NFEV", 2)
+    gas = identify([sim_runs["gas"]], only=["gas"]).groups[0]
+    assert gas.status == "refused" and "did not converge" in gas.message
+    assert gas.estimates == []
