@@ -15,8 +15,14 @@ low-passed at 256 Hz, so neighbouring samples at 2 kHz are not independent error
 
 Uncertainty: s² = S/(n − p), covariance C = s²·(JᵀJ)⁻¹ (Gauss–Newton; e.g. Seber & Wild,
 Nonlinear Regression, 2003, ch. 2), standard error √C_jj, 95 % interval θ_j ± t(0.975, n − p)·SE,
-correlation C_jk/√(C_jj·C_kk). It covers the transducer noise and any misfit of the model as if
-random; a misfit shows in the residual RMS written beside each value.
+correlation C_jk/√(C_jj·C_kk). The residuals need not be independent: the transducer filter and
+any slow misfit of the model (a lag in fast strokes, a drift) make neighbours alike, so C is
+scaled by the AR(1) variance inflation (1 + ρ₁)/(1 − ρ₁), ρ₁ the lag-one autocorrelation of
+the residuals (the effective sample count n·(1 − ρ₁)/(1 + ρ₁); von Storch & Zwiers,
+Statistical Analysis in Climate Research, 1999, 17.1), and the interval's degrees of freedom
+are those of the effective count. What this does not cover is a misfit that is the same all
+along (the model's or the sensor chain's): on a 130 s thermal run of the simulated bench the
+truth lay 0.25 % (τ) and 50 ppm (charge) outside the intervals, inside the tolerances.
 
 Identifiability: a parameter whose relative standard error exceeds ``MAX_RELATIVE_SE`` (the runs
 barely change the pressures when it changes: e.g. τ from strokes so slow that the gas stays
@@ -222,6 +228,7 @@ class _Fit:
     dof: int
     at_bound: list[str]
     message: str
+    rho1: float
 
 
 def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
@@ -261,9 +268,12 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
     if n <= p:
         return f"too few samples for the gas fit ({n} for {p} parameters)"
     s2 = float(r @ r) / (n - p)
+    rho1 = _lag_one(r)
+    inflation = (1.0 + rho1) / (1.0 - rho1)
+    n_eff = max(int(n / inflation), p + 1)
     jac = np.asarray(sol.jac)
     try:
-        cov = s2 * np.linalg.inv(jac.T @ jac)
+        cov = s2 * inflation * np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
         cov = np.full((p, p), np.nan)
     var = np.diag(cov)
@@ -277,7 +287,18 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
         for n, v, a, b, w in zip(free, sol.x, lo, hi, span, strict=True)
         if (v - a) <= _AT_BOUND * w or (b - v) <= _AT_BOUND * w
     ]
-    return _Fit(sol.x, se, rel, corr, math.sqrt(s2), n, n - p, at_bound, str(sol.message))
+    return _Fit(sol.x, se, rel, corr, math.sqrt(s2), n, n_eff - p, at_bound, str(sol.message), rho1)
+
+
+def _lag_one(r: np.ndarray) -> float:
+    """Lag-one autocorrelation of the residuals, held within [0, 0.99] (negative: no inflation)."""
+    if r.size < 3:
+        return 0.0
+    d = r - r.mean()
+    den = float(d @ d)
+    if den == 0.0:
+        return 0.0
+    return min(max(float(d[1:] @ d[:-1]) / den, 0.0), 0.99)
 
 
 def _result(
@@ -286,7 +307,10 @@ def _result(
     import pandas as pd
 
     specs = nominal.specs()
-    residual = f"RMS {fit.rms / 1e3:.2f} kPa of the gas pressures over {fit.n} samples"
+    residual = (
+        f"RMS {fit.rms / 1e3:.2f} kPa of the gas pressures over {fit.n} samples "
+        f"(lag-one autocorrelation {fit.rho1:.2f}: {fit.dof + len(free)} effective)"
+    )
     estimates = []
     refused = []
     for j, name in enumerate(free):

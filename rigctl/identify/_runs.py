@@ -6,8 +6,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from rigctl.analysis.model_comparison import model_setup
-from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_run
+from rigctl.analysis.model_comparison import ModelSetup, model_setup
+from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_samples
 from rigctl.errors import RigctlError
 from rigctl.model.params import StrutParams
 
@@ -37,15 +37,18 @@ class Run:
 def load_runs(
     paths: Sequence[Path], progress: Callable[[str], None] | None = None
 ) -> tuple[list[Run], list[str]]:
-    """Analyse every run (no model comparison) and check they come from one rig.
+    """Check the runs come from one rig, then analyse each (no model comparison).
 
     Returns the runs and notes (e.g. a rig file edited between runs). ``IdentifyError`` for
-    runs of different rigs, or whose nominal models differ (the prior would be ambiguous).
+    runs of different rigs, or whose nominal models differ (the prior would be ambiguous),
+    before any run is analysed.
     """
+    from rigctl.recording import load_run
+
     if not paths:
         raise IdentifyError("no run given", allowed="one or more RUN.mcap files")
     say = progress or (lambda _s: None)
-    runs: list[Run] = []
+    loaded = []
     notes: list[str] = []
     seen: set[Path] = set()
     for path in paths:
@@ -53,14 +56,49 @@ def load_runs(
         if path.resolve() in seen:
             raise IdentifyError("the same run is given twice", file=path)
         seen.add(path.resolve())
+        say(f"reading {path.name}")
+        loaded.append((path, load_run(path)))
+    runs = [
+        _Pending(path, rec.metadata, model_setup(rec.metadata, None, "")) for path, rec in loaded
+    ]
+    _check_one_rig(runs, notes)
+    out: list[Run] = []
+    for (path, rec), pending in zip(loaded, runs, strict=True):
         say(f"analysing {path.name}")
-        analysis = analyze_run(path, AnalysisOptions(model=False))
-        setup = model_setup(analysis.metadata, None, "")
-        runs.append(Run(path, analysis, setup.params, setup.source))
+        analysis = analyze_samples(
+            rec.samples,
+            rec.segments,
+            rec.metadata,
+            events=rec.events,
+            gaps=rec.gaps,
+            reader_warnings=list(getattr(rec, "warnings", []) or []),
+            path=path,
+            options=AnalysisOptions(model=False),
+        )
+        out.append(Run(path, analysis, pending.setup.params, pending.setup.source))
+    return out, notes
+
+
+@dataclass
+class _Pending:
+    path: Path
+    metadata: dict[str, dict[str, str]]
+    setup: ModelSetup
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    @property
+    def nominal(self) -> StrutParams:
+        return self.setup.params
+
+
+def _check_one_rig(runs: list[_Pending], notes: list[str]) -> None:
     first = runs[0]
-    rig0 = first.analysis.metadata.get("rig", {})
+    rig0 = first.metadata.get("rig", {})
     for run in runs[1:]:
-        rig = run.analysis.metadata.get("rig", {})
+        rig = run.metadata.get("rig", {})
         for key in RIG_IDENTITY:
             if rig.get(key) != rig0.get(key):
                 raise IdentifyError(
@@ -90,4 +128,3 @@ def load_runs(
                 value=getattr(run.nominal, diff[0]),
                 allowed=repr(getattr(first.nominal, diff[0])),
             )
-    return runs, notes

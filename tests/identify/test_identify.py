@@ -285,49 +285,65 @@ def test_group_not_excited_is_stated_and_nothing_written(sim_runs, tmp_path):
     assert not out.exists()
 
 
-def test_fix_holds_a_parameter_and_bad_fix_is_refused(sim_runs, tmp_path):
+def test_fix_holds_a_parameter_and_bad_fix_is_refused(gas_run, sim_runs, tmp_path):
+    from rigctl.identify import Identification, _gas, write_results
+
+    fixed = {"thermal_time_constant_s": 5.2}
+    gas = _gas.identify_gas(gas_run, fixed)
+    assert "thermal_time_constant_s" not in [e.name for e in gas.estimates]
+    result = Identification([gas_run[0].name], gas_run[0].nominal, "test", [gas], fixed)
     out = tmp_path / "strut.toml"
-    res = run_cli(
-        "identify", sim_runs["gas"], "--only", "gas", "--fix", "thermal_time_constant_s=5.2",
-        "--out", out,
-    )  # fmt: skip
-    assert res.returncode == 0, res.stderr
+    write_results(result, out)
     params = StrutParams.from_toml(out)
     assert params.thermal_time_constant_s == 5.2
     assert "fixed by --fix" in out.read_text()
     assert params.acc1_charge_pressure_Pa == pytest.approx(
         TRUTH["acc1_charge_pressure_Pa"], rel=0.005
     )
+    from rigctl.errors import RigctlError
+    from rigctl.identify import parse_fix
+
     for bad, words in (
         ("thermal_time_constant_s", "NAME=VALUE"),
         ("no_such_parameter=1", "unknown parameter"),
         ("thermal_time_constant_s=-1", "outside the parameter's range"),
         ("thermal_time_constant_s=fast", "not a number"),
     ):
-        res = run_cli("identify", sim_runs["gas"], "--fix", bad, "--out", out)
-        assert res.returncode == 2 and words in res.stderr, (bad, res.stderr)
+        with pytest.raises(RigctlError, match=words) as info:
+            parse_fix([bad])
+        assert info.value.exit_code == 2
+    res = run_cli("identify", sim_runs["gas"], "--fix", "tau=1", "--out", out)
+    assert res.returncode == 2 and "unknown parameter" in res.stderr and "tau" in res.stderr
     res = run_cli("identify", sim_runs["gas"], "--only", "oil", "--out", out)
     assert res.returncode == 2 and "unknown group" in res.stderr
 
 
-def test_a_parameter_at_its_bound_stays_nominal(sim_runs, monkeypatch):
+@pytest.fixture(scope="session")
+def gas_run(sim_runs):
+    """The spring run read and analysed once, for the tests that change the fit's settings."""
+    from rigctl.identify._runs import load_runs
+
+    runs, _ = load_runs([sim_runs["gas"]])
+    return runs
+
+
+def test_a_parameter_at_its_bound_stays_nominal(gas_run, monkeypatch):
     # bounds that exclude the true τ (5.2 s; nominal 6.5 s, allowed 6.0-7.0 s): the fit runs
     # to the bound, and the result says so instead of writing the bound as identified
-    from rigctl.identify import _gas, identify
+    from rigctl.identify import _gas
 
     monkeypatch.setitem(_gas.BOUNDS, "thermal_time_constant_s", (6.0 / 6.5, 7.0 / 6.5))
-    result = identify([sim_runs["gas"]], only=["gas"])
-    gas = result.groups[0]
+    gas = _gas.identify_gas(gas_run, {})
     assert "thermal_time_constant_s" not in [e.name for e in gas.estimates]
     stuck = [u for u in gas.undetermined if u.name == "thermal_time_constant_s"]
     assert stuck and "bound" in stuck[0].reason and stuck[0].nominal == 6.5
     assert gas.status == "partial"
 
 
-def test_a_fit_that_does_not_converge_writes_no_value(sim_runs, monkeypatch):
-    from rigctl.identify import _gas, identify
+def test_a_fit_that_does_not_converge_writes_no_value(gas_run, monkeypatch):
+    from rigctl.identify import _gas
 
     monkeypatch.setattr(_gas, "MAX_NFEV", 2)
-    gas = identify([sim_runs["gas"]], only=["gas"]).groups[0]
+    gas = _gas.identify_gas(gas_run, {})
     assert gas.status == "refused" and "did not converge" in gas.message
     assert gas.estimates == []
