@@ -9,7 +9,9 @@ the rig file (and of the run's own ``sim_truth`` record), never with an earlier 
 identify, at the tolerances of issue 11: τ ±10 %, charge pressure ±0.5 %, friction ±10 N,
 blow-off opening pressure ±3 %, CVV area ±3 %; and the truth must lie in each 95 % interval.
 
-The runs are made once per session, side by side.
+Only [sim.truth] is set in the test's rig file (every other [sim.*] section is left out): the
+simulated strut is then the reference model with the true parameters, so the identified values
+can be held to the truth itself. The runs are made once per session, side by side.
 """
 
 from __future__ import annotations
