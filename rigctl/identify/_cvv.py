@@ -25,8 +25,9 @@ are left out.
 
 What is written: the area at each current (companion table and comments); at 0 A (CVV shut)
 A_tot is C_d·A_p, so ``blowoff_parallel_area_m2`` = A_tot(0)/C_d is identified; with areas at
-four or more currents above 0 A the eq. 4.3 cubic is fitted (weighted by 1/SE²) and its
-coefficients written; with fewer, the coefficients stay nominal and the message says so.
+four or more currents above 0 A the eq. 4.3 cubic is fitted (weighted by 1/SE) and its
+coefficients written; with fewer, the coefficients stay nominal and the message says so. (The
+cubic through exactly four currents has no residual to check it by: its chi-square is 0.)
 """
 
 from __future__ import annotations
@@ -216,14 +217,20 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             Undetermined(name, "cvv", nominal.blowoff_parallel_area_m2, "m2", "no run at 0 A")
         )
     above = [r for r in rows if r.current > 0.0]
-    coeff_reason = (
-        f"eq. 4.3 needs areas at four or more currents above 0 A; these runs give {len(above)}"
-    )
-    for coeff, unit in zip(_COEFFS, _UNITS, strict=True):
-        if coeff not in fixed:
-            undetermined.append(
-                Undetermined(coeff, "cvv", getattr(nominal, coeff), unit, coeff_reason)
-            )
+    free = [c for c in _COEFFS if c not in fixed]
+    if len(above) >= 4 and len(free) == len(_COEFFS):
+        estimates += _cubic(above, a_par, nominal)
+    else:
+        reason = (
+            f"eq. 4.3 needs areas at four or more currents above 0 A; these runs give {len(above)}"
+            if len(above) < 4
+            else "a coefficient is fixed by --fix: the cubic is fitted only as a whole"
+        )
+        for coeff, unit in zip(_COEFFS, _UNITS, strict=True):
+            if coeff not in fixed:
+                undetermined.append(
+                    Undetermined(coeff, "cvv", getattr(nominal, coeff), unit, reason)
+                )
     message = "; ".join(lines + notes)
     return GroupResult(
         "cvv",
@@ -239,3 +246,38 @@ def _nominal_area(params: object, current: float) -> float:
     from rigctl.model.damping import cvv_area
 
     return float(cvv_area(current, params))  # type: ignore[arg-type]
+
+
+def _cubic(above: list[_Area], a_par: float, nominal: object) -> list[Estimate]:
+    """Eq. 4.3 through the areas above 0 A, weighted by 1/SE (``numpy.polyfit``).
+
+    The covariance is the unscaled one (the SEs are taken as known), so the intervals use the
+    normal quantile (``interval`` with a large dof).
+    """
+    cur = np.array([r.current for r in above])
+    area = np.array([r.a_tot - a_par for r in above])
+    se = np.array([r.se for r in above])
+    coef, cov = np.polyfit(cur, area, 3, w=1.0 / se, cov="unscaled")
+    sd = np.sqrt(np.diag(cov))
+    chi = float(np.sum(((np.polyval(coef, cur) - area) / se) ** 2))
+    runs = tuple(sorted({n for r in above for n in r.runs}))
+    out = []
+    for name, unit, c, e in zip(_COEFFS, _UNITS, coef, sd, strict=True):
+        low, high = interval(float(c), float(e), 10**6)
+        out.append(
+            Estimate(
+                name,
+                "cvv",
+                float(c),
+                float(e),
+                low,
+                high,
+                float(getattr(nominal, name)),
+                unit,
+                runs,
+                f"chi-square {chi:.2f} over {len(above)} currents (4 coefficients)",
+                len(above),
+                "eq. 4.3 weighted by 1/SE of each current's area",
+            )
+        )
+    return out
