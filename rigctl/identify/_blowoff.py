@@ -12,9 +12,10 @@ seat area A_m and spring rate K of the nominal model (written beside the value: 
 identified, only their product with the preload is).
 
 With k ≥ 2 knees of a direction: P_vfc is their mean, its standard error their standard
-deviation over √k, the 95 % interval mean ± t(0.975, k − 1)·SE. With one knee the value is
-written with "uncertainty unknown" (a single knee has no spread to estimate it from): give
-runs at two or more CVV currents, or repeats, for an interval.
+deviation over √k, the 95 % interval mean ± t(0.975, k − 1)·SE. With one knee the interval is the
+analysis' own 95 % interval of that knee (``blowoff_force_ci_low_N``/``_high_N``, SE taken as
+its half-width / 1.96); without one the value is written with "uncertainty unknown": give runs
+at two or more CVV currents, or repeats.
 """
 
 from __future__ import annotations
@@ -86,6 +87,12 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 "runs at two or more CVV currents give one"
             )
         low, high = interval(p_open, se_p, k - 1)
+        ci = _knee_interval(d)
+        if k == 1 and ci is not None:
+            # one knee: the analysis' own 95 % interval of it (its fit's profile)
+            low, high = ci
+            se_p = (high - low) / (2 * 1.96)
+            note = "one knee: the interval is the analysis' 95 % interval of that knee"
         estimates.append(
             Estimate(
                 name,
@@ -122,3 +129,14 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         undetermined,
         runs=tuple(sorted(set(knees["run"]))),
     )
+
+
+def _knee_interval(d: pd.DataFrame) -> tuple[float, float] | None:
+    """The analysis' 95 % interval of a single knee as opening pressures [Pa], if it has one."""
+    if not {"blowoff_force_ci_low_N", "blowoff_force_ci_high_N"} <= set(d.columns):
+        return None
+    lo = abs(float(d["blowoff_force_ci_low_N"].iat[0])) / float(d["area"].iat[0])
+    hi = abs(float(d["blowoff_force_ci_high_N"].iat[0])) / float(d["area"].iat[0])
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo == hi:
+        return None
+    return min(lo, hi), max(lo, hi)

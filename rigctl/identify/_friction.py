@@ -12,7 +12,8 @@ output), so each measured region value is turned into the level it implies:
   as far as the velocities tested resolve it), ``F_s = |F|·v_p/|v|`` (|v| <= v_p) or
   ``F_s = F_d + (|F| − F_d)/e(v)`` above; a region far from v_p leaves F_s resting on v_p, v_d
   (the note gives the velocity). Its standard error is the region's sample standard deviation over
-  √(n/``SAMPLES_PER_INDEPENDENT``): the load cell is low-passed at 400 Hz, at 2 kHz about
+  √(n/``SAMPLES_PER_INDEPENDENT``) (the analysis' own ``friction_se_N`` where its table has
+  one): the load cell is low-passed at 400 Hz, at 2 kHz about
   every 2.5th sample is an independent error; 5 is taken to stay on the safe side.
 * dynamic, per direction: the mean over the regions faster than
   ``DYNAMIC_FRICTION_MIN_M_S`` of ``F_d = (|F| − F_s·e(v))/(1 − e(v))`` (the remaining decay of
@@ -226,7 +227,12 @@ def _dynamic(fast: pd.DataFrame, f_s: float, nominal: StrutParams) -> np.ndarray
 
 
 def _region_se(row: pd.Series) -> tuple[float, int]:
+    """The region's standard error: the analysis' own (``friction_se_N``, from its effective
+    sample count) where the table has it, else SD/√(n/``SAMPLES_PER_INDEPENDENT``)."""
     n_eff = int(row["n_samples"]) // SAMPLES_PER_INDEPENDENT
     if n_eff < 2:
         return math.nan, 0
-    return float(row["friction_std_N"]) / math.sqrt(n_eff), n_eff - 1
+    se = float(row["friction_se_N"]) if "friction_se_N" in row.index else math.nan
+    if not math.isfinite(se):
+        se = float(row["friction_std_N"]) / math.sqrt(n_eff)
+    return se, n_eff - 1

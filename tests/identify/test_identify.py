@@ -99,7 +99,7 @@ repeat = 2
 
 FV = """
 name = "id-fv"
-description = "F-V points at two CVV currents through the blow-off knees"
+description = "F-V points at two CVV currents, three or more velocities each side of the knees"
 start_mm = 0
 [defaults]
 accel_m_s2 = 30.0
@@ -109,7 +109,7 @@ accumulators = "both"
 kind = "sweep"
 label = "fv"
 between_mm = [-45, 45]
-velocity_mm_s = [30, 60, 150, 300, 600, 1000]
+velocity_mm_s = [30, 50, 80, 150, 250, 350, 600, 800, 1000]
 cvv_current_A = [0.0, 0.6]
 order = ["accumulators", "cvv_current", "velocity"]
 """
