@@ -5,9 +5,10 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from rigctl.analysis.model_comparison import ModelSetup, model_setup
-from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_samples
+from rigctl.analysis.constants import resolve_constants
+from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_run
 from rigctl.errors import RigctlError
 from rigctl.model.params import StrutParams
 
@@ -58,40 +59,39 @@ def load_runs(
         seen.add(path.resolve())
         say(f"reading {path.name}")
         loaded.append((path, load_run(path)))
-    runs = [
-        _Pending(path, rec.metadata, model_setup(rec.metadata, None, "")) for path, rec in loaded
-    ]
+    runs = [_pending(path, rec) for path, rec in loaded]
     _check_one_rig(runs, notes)
     out: list[Run] = []
-    for (path, rec), pending in zip(loaded, runs, strict=True):
-        say(f"analysing {path.name}")
-        analysis = analyze_samples(
-            rec.samples,
-            rec.segments,
-            rec.metadata,
-            events=rec.events,
-            gaps=rec.gaps,
-            reader_warnings=list(getattr(rec, "warnings", []) or []),
-            path=path,
-            options=AnalysisOptions(model=False),
-        )
-        out.append(Run(path, analysis, pending.setup.params, pending.setup.source))
+    del loaded  # the analysis reads each file itself
+    for pending in runs:
+        say(f"analysing {pending.name}")
+        analysis = analyze_run(pending.path, AnalysisOptions(model=False))
+        out.append(Run(pending.path, analysis, pending.nominal, pending.source))
     return out, notes
+
+
+def _pending(path: Path, rec: Any) -> _Pending:
+    """The run's nominal model (its model record, with its gas-charge record applied)."""
+    consts = resolve_constants(rec.metadata, rec.samples["daq_time_ns"].to_numpy(), model=True)
+    if consts.params is None:
+        raise IdentifyError(
+            "the run records no model of the strut: there is no nominal to identify against",
+            file=path,
+            field="model_nominal",
+        )
+    return _Pending(path, rec.metadata, consts.params, consts.params_source)
 
 
 @dataclass
 class _Pending:
     path: Path
     metadata: dict[str, dict[str, str]]
-    setup: ModelSetup
+    nominal: StrutParams
+    source: str
 
     @property
     def name(self) -> str:
         return self.path.name
-
-    @property
-    def nominal(self) -> StrutParams:
-        return self.setup.params
 
 
 def _check_one_rig(runs: list[_Pending], notes: list[str]) -> None:
