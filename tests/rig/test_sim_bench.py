@@ -18,6 +18,7 @@ from rigctl.rig._servo import SERVO_DAMPING_RATIO
 from rigctl.rig.base import SegmentAction, TrajectorySegment
 from rigctl.rig.config import load_rig
 from rigctl.rig.sim import SimRig
+from tests.helpers.rigs import without_effects
 from tests.helpers.strut import LinearStrut
 from tests.rig.backend_contract import collect, ended
 
@@ -199,10 +200,11 @@ def test_noise_does_not_depend_on_the_block_size(rig):
 
 
 def test_action_applied_when_the_setpoint_passes_its_position(rig):
+    # without the coil's lag and noise the sample field shows the exact sample of the switch
     seg = TrajectorySegment(
         0, 0.02, 0.05, 5.0, 0.1, 0.2, True, False, (SegmentAction(0.01, 0.8, True, True),)
     )
-    s, _, events = _run(_bench(rig), seg)
+    s, _, events = _run(_bench(without_effects(rig)), seg)
     switched = np.flatnonzero(s["cvv_current"] == 0.8)
     assert switched.size and (s["valve2"][switched] == 1).all()
     first = switched[0]
@@ -252,9 +254,10 @@ def test_safe_state_stops_a_fast_stroke_within_its_braking_distance(rig):
     b.submit(TrajectorySegment(0, 0.08, 0.5, 25.0, 0.0, 0.0, True, False))
     s = np.concatenate([b.poll(0.05).samples for _ in range(2)])  # 100 ms: cruising
     assert np.diff(s["setpoint"][-2:])[0] * rig.daq_rate_hz == pytest.approx(0.5)
-    at = s["setpoint"][-1]
+    at, v_at = b.actuator_state  # the stop starts where the actuator is, at its speed
     b.safe_state("test")
     after = np.concatenate([b.poll(0.05).samples for _ in range(10)])
+    assert v_at == pytest.approx(0.5, rel=1e-3)
     braking = 0.5**2 / (2 * rig.actuator.accel_max_m_s2)
     assert braking == pytest.approx(4.17e-3, abs=1e-5)
     assert after["setpoint"][-1] - at == pytest.approx(braking, abs=0.3e-3)
