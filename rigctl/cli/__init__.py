@@ -131,9 +131,19 @@ def _reflow_help(typer_app: typer.Typer) -> None:
 
 
 def _register_all() -> None:
-    from rigctl.cli import analyze, checklist, importing, model, plan, recording, rig, run
+    from rigctl.cli import (
+        analyze,
+        checklist,
+        identify,
+        importing,
+        model,
+        plan,
+        recording,
+        rig,
+        run,
+    )
 
-    for module in (model, plan, run, recording, rig, analyze, importing, checklist):
+    for module in (model, plan, run, recording, rig, analyze, identify, importing, checklist):
         module.register(app)
     _reflow_help(app)
 
