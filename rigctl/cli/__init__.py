@@ -131,9 +131,9 @@ def _reflow_help(typer_app: typer.Typer) -> None:
 
 
 def _register_all() -> None:
-    from rigctl.cli import analyze, checklist, export, model, plan, recording, rig, run
+    from rigctl.cli import _runs, analyze, checklist, export, model, plan, recording, rig, run
 
-    for module in (model, plan, run, recording, export, rig, analyze, checklist):
+    for module in (model, plan, run, _runs, recording, export, rig, analyze, checklist):
         module.register(app)
     _reflow_help(app)
 

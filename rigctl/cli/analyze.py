@@ -206,7 +206,14 @@ def _summary(an: Analysis) -> None:
 
 
 def analyze(
-    run: Annotated[Path, typer.Argument(help="Recorded run (.mcap) to analyse.")],
+    run: Annotated[Path | None, typer.Argument(help="Recorded run (.mcap) to analyse.")] = None,
+    last: Annotated[
+        bool,
+        typer.Option(
+            "--last",
+            help="The newest run of the run folder (rigctl.toml's out, else runs/) instead of RUN.",
+        ),
+    ] = False,
     out: Annotated[
         Path | None,
         typer.Option("--out", help="Output folder. Default: next to the run, <run>.analysis/."),
@@ -223,7 +230,7 @@ def analyze(
             "--charge-record",
             help="Gas-charge record (JSON from `rigctl checklist gas-charge`): its actual charge "
             "(model_overrides, SI: Pa, K, m3) replaces the nominal one in the model. Default: "
-            "the run's own gas_charge record when it has one.",
+            "rigctl.toml's charge_record, else the run's own gas_charge record when it has one.",
         ),
     ] = None,
     mat: Annotated[
@@ -247,7 +254,13 @@ def analyze(
     """
     from rigctl.analysis.pipeline import AnalysisOptions
     from rigctl.analysis.report import write_analysis
+    from rigctl.cli._defaults import pick
+    from rigctl.cli._runs import choose
 
+    run = choose(run, last)
+    charge_record = pick(
+        "charge_record", charge_record, none="the run's own gas_charge record, if it has one"
+    )
     out_dir = out or _default_out(run)
     _check_out_dir(out_dir)
     _check_bandwidth(bandwidth)

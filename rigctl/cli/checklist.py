@@ -140,13 +140,16 @@ def register(app: typer.Typer) -> None:
             typer.Option(
                 "--rig",
                 help="Rig file (TOML); the strokes, gas masses, forces and expected pressures "
-                "are computed from it. Default: the packaged thesis prototype (or, with "
-                "--resume, the record's rig file).",
+                "are computed from it. Default: rigctl.toml's rig, else the packaged thesis "
+                "prototype (or, with --resume, the record's rig file).",
             ),
         ] = None,
         operator: Annotated[
             str | None,
-            typer.Option("--operator", help="Who does the charge (recorded). Asked if not given."),
+            typer.Option(
+                "--operator",
+                help="Who does the charge (recorded). Default: rigctl.toml's operator, else asked.",
+            ),
         ] = None,
         out: Annotated[
             Path | None,
@@ -208,6 +211,11 @@ def register(app: typer.Typer) -> None:
         Exit codes: 0 record complete, 2 bad input (answers file, rig file, record), 3 bench
         failure, 4 a bench limit exceeded, 130 interrupted (the record keeps every answer given).
         """
+        from rigctl.cli._defaults import pick
+
+        if resume is None:
+            rig = pick("rig", rig, none="the packaged thesis prototype")
+        operator = pick("operator", operator, none="asked")
         options = bench_options(
             seed=seed,
             realtime=realtime,

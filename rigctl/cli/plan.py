@@ -28,7 +28,10 @@ def plan(
     ],
     rig_file: Annotated[
         Path | None,
-        typer.Option("--rig", help="Rig file (TOML). Default: the packaged thesis prototype."),
+        typer.Option(
+            "--rig",
+            help="Rig file (TOML). Default: rigctl.toml's rig, else the packaged thesis prototype.",
+        ),
     ] = None,
     csv_path: Annotated[
         Path | None,
@@ -57,6 +60,9 @@ def plan(
     envelope (displacement, velocity, acceleration, CVV current) or the predicted force or
     pressure exceeds the rig's limits.
     """
+    from rigctl.cli._defaults import pick
+
+    rig_file = pick("rig", rig_file, none="the packaged thesis prototype")
     import numpy as np
 
     from rigctl.procedure import (

@@ -257,7 +257,17 @@ def _print_run(run: Run, max_rows: int) -> None:
 
 
 def inspect(
-    run_file: Annotated[Path, typer.Argument(help="Run file (.mcap) written by `rigctl run`.")],
+    run_file: Annotated[
+        Path | None, typer.Argument(help="Run file (.mcap) written by `rigctl run`.")
+    ] = None,
+    last: Annotated[
+        bool,
+        typer.Option(
+            "--last",
+            help="The newest run of the run folder (rigctl.toml's out, else runs/) instead of "
+            "RUN_FILE.",
+        ),
+    ] = False,
     as_json: Annotated[
         bool,
         typer.Option(
@@ -282,8 +292,10 @@ def inspect(
     A file that is not MCAP, truncated (its writer was killed: use `rigctl recover`) or
     malformed is an error with a non-zero exit.
     """
+    from rigctl.cli._runs import choose
     from rigctl.recording import load_run
 
+    run_file = choose(run_file, last)
     with err_console.status(f"reading {escape(str(run_file))}"):
         run = load_run(run_file)
     if as_json:

@@ -13,8 +13,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
+from rich.markup import escape
 
 from rigctl.cli import console, err_console
+from rigctl.cli._defaults import Setting
 from rigctl.cli._options import (
     BACKENDS_HELP,
     BackendSettings,
@@ -74,14 +76,19 @@ def run(
     ],
     rig_file: Annotated[
         Path | None,
-        typer.Option("--rig", help="Rig file (TOML). Default: the packaged thesis prototype."),
+        typer.Option(
+            "--rig",
+            help="Rig file (TOML). Default: rigctl.toml's rig, else the packaged thesis prototype.",
+        ),
     ] = None,
     out: Annotated[
-        Path,
+        Path | None,
         typer.Option(
-            "--out", help="Directory for the run file <UTC timestamp>-<procedure name>.mcap."
+            "--out",
+            help="Directory for the run file <UTC timestamp>-<procedure name>.mcap. Default: "
+            "rigctl.toml's out, else runs/ here.",
         ),
-    ] = Path("runs"),
+    ] = None,
     realtime: Realtime = False,
     seed: Seed = None,
     faults: Faults = None,
@@ -94,7 +101,7 @@ def run(
             "is the record's or the rig file's nominal one) and attached; its model_overrides "
             "must name model parameters with physical values, and it must be complete. It "
             "documents the strut: the simulated bench keeps the rig file's sim.truth "
-            "parameters.",
+            "parameters. Default: rigctl.toml's charge_record, else none.",
         ),
     ] = None,
     allow_incomplete_charge: Annotated[
@@ -160,6 +167,7 @@ def run(
     from rigctl.rig.config import load_rig
 
     # --- everything that can be wrong with the input, before anything moves ----------------
+    settings, rig_file, out_dir, charge_record = _settings(rig_file, out, charge_record)
     rig = load_rig(rig_file)
     proc = load_procedure(procedure)
     plan = build_plan(proc, rig)
@@ -179,15 +187,15 @@ def run(
         settings=backend_settings,
     )
     backend = open_backend(backend_name, rig, options)
-    _check_out_dir(out)
+    _check_out_dir(out_dir)
     with err_console.status("checking the plan against the rig's envelope and limits"):
         require_within_envelope(plan, rig, predict_peaks=model_available())
 
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise _out_error(out, exc.strerror or str(exc)) from None
-    path = _run_path(out, plan.name, datetime.now(UTC))
+        raise _out_error(out_dir, exc.strerror or str(exc)) from None
+    path = _run_path(out_dir, plan.name, datetime.now(UTC))
     writer = RunWriter(path)
     result = RunResult(str(path), 0, 0.0, 0, len(plan))
     display = _Display(plan.duration_s, enabled=not no_progress)
@@ -202,6 +210,7 @@ def run(
                     progress=display.update,
                     seed=getattr(backend, "seed", seed),
                     charge_record=charge_text,
+                    metadata={"settings": {k: v.describe(k) for k, v in settings.items()}},
                     path=str(path),
                     result=result,
                 )
@@ -210,6 +219,34 @@ def run(
     _summary(result, path, error)
     if error is not None:
         raise error
+
+
+def _settings(
+    rig_file: Path | None, out: Path | None, charge_record: Path | None
+) -> tuple[dict[str, Setting], Path | None, Path, Path | None]:
+    """Rig file, run folder and gas-charge record, each with where it came from (the command
+    line, rigctl.toml or the built-in default), printed and recorded in the run's metadata.
+    Returns the settings by name, then the rig file (None: the packaged prototype), the run
+    folder and the gas-charge record (None: none)."""
+    from rigctl.cli import _defaults
+
+    rig = _defaults.resolve("rig", rig_file)
+    folder = _defaults.resolve("out", out, default=Path("runs"), default_source="built-in default")
+    charge = _defaults.resolve("charge_record", charge_record)
+    assert folder is not None
+    settings = {
+        "rig file": rig or Setting("the packaged thesis prototype", "built-in default"),
+        "run folder": folder,
+        "gas-charge record": charge or Setting("none", "no --charge-record, none in rigctl.toml"),
+    }
+    for what, setting in settings.items():
+        err_console.print(escape(setting.describe(what)), highlight=False)
+    return (
+        settings,
+        None if rig is None else Path(rig.value),
+        Path(folder.value),
+        None if charge is None else Path(charge.value),
+    )
 
 
 def _out_error(out: Path, why: str) -> RigctlError:
