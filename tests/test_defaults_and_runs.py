@@ -145,7 +145,6 @@ def test_inspect_and_analyze_last_take_the_newest_run(bench, tmp_path):
     r = run_cli("analyze", "--last", "--out", out, "--no-model", cwd=work)
     assert r.returncode == 0, r.stderr
     assert (out / "report.html").is_file()
-    assert "gas-charge record: the run's own" in r.stderr
 
 
 def test_last_without_runs_or_with_a_file_is_refused(tmp_path):

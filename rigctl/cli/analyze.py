@@ -252,18 +252,23 @@ def analyze(
     prints a summary. Warnings (gaps, missing channels, an aborted run, disagreements with the
     segment markers) are stated, never hidden.
     """
+    from rich.markup import escape
+
     from rigctl.analysis.pipeline import AnalysisOptions
     from rigctl.analysis.report import write_analysis
-    from rigctl.cli._defaults import pick
+    from rigctl.cli._defaults import resolve
     from rigctl.cli._runs import choose
 
     run = choose(run, last)
-    charge_record = pick(
-        "charge_record", charge_record, none="the run's own gas_charge record, if it has one"
-    )
     out_dir = out or _default_out(run)
     _check_out_dir(out_dir)
     _check_bandwidth(bandwidth)
+    # said only when one is given (option or rigctl.toml); without, the analysis reports
+    # the run's own record as the source of the charge
+    setting = resolve("charge_record", charge_record)
+    if setting is not None:
+        err_console.print(escape(setting.describe("gas-charge record")), highlight=False)
+        charge_record = Path(setting.value)
     text, source = _read_charge(charge_record)
     options = AnalysisOptions(
         bandwidth_hz=bandwidth, model=not no_model, charge_record=text, charge_source=source
