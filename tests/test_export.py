@@ -223,3 +223,20 @@ def test_bad_input_is_refused_without_losing_anything(sim_run, tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
     r = run_cli("export", sim_run, "--to", "csv", "--out", tmp_path / "no" / "such" / "dir")
     assert r.returncode == 2 and "does not exist" in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("fmt", "package", "extra"), [("parquet", "pyarrow", "parquet"), ("mf4", "asammdf", "mdf")]
+)
+def test_missing_optional_package_says_what_to_install(
+    sim_run, tmp_path, monkeypatch, fmt, package, extra
+):
+    shadow = tmp_path / "shadow" / package
+    shadow.mkdir(parents=True)  # a package that cannot be imported, first on the path
+    (shadow / "__init__.py").write_text(f"raise ImportError('no {package} here')\n")
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path / "shadow"))
+    out = tmp_path / f"run.{fmt}"
+    r = run_cli("export", sim_run, "--to", fmt, "--out", out)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert f"pip install 'rigctl[{extra}]'" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists() and not list(tmp_path.glob(".*part*"))
