@@ -217,6 +217,9 @@ def run(
     except OSError as exc:
         raise _out_error(out, exc.strerror or str(exc)) from None
     _check_free_space(out, plan, rig, charge_text)
+    # the input is sound: say where each setting came from, then run
+    for what, setting in settings.items():
+        err_console.print(escape(setting.describe(what)), highlight=False)
     result = RunResult(None, 0, 0.0, 0, len(plan))
     display = _Display(plan.duration_s, enabled=not no_progress)
     error: RigctlError | None = None
@@ -261,7 +264,8 @@ def _settings(
     rig_file: Path | None, out: Path | None, charge_record: Path | None
 ) -> tuple[dict[str, Setting], Path | None, Path, Path | None]:
     """Rig file, run folder and gas-charge record, each with where it came from (the command
-    line, rigctl.toml or the built-in default), printed and recorded in the run's metadata.
+    line, rigctl.toml or the built-in default), printed when the run starts and recorded in
+    the run's metadata.
     Returns the settings by name, then the rig file (None: the packaged prototype), the run
     folder and the gas-charge record (None: none)."""
     from rigctl.cli import _defaults
@@ -275,8 +279,6 @@ def _settings(
         "run folder": folder,
         "gas-charge record": charge or Setting("none", "no --charge-record, none in rigctl.toml"),
     }
-    for what, setting in settings.items():
-        err_console.print(escape(setting.describe(what)), highlight=False)
     return (
         settings,
         None if rig is None else Path(rig.value),
