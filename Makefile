@@ -7,7 +7,14 @@ BIN    := $(VENV)/bin
 OUT    ?= demo_out
 LINT   := rigctl tests $(wildcard benchmarks analysis examples)
 
-.PHONY: demo test lint typecheck venv clean
+# pytest workers: one per core (-n auto; on 2 cores that is -n 2). The real-time CAN tests
+# keep 100 ms watchdogs, which more workers than cores would starve. WORKERS=0: no workers.
+WORKERS ?= auto
+# --dist loadscope: a module's tests run on one worker, so its module-scoped fixtures (simulated
+# and recorded runs) are made once, not once per worker
+PYTEST  := $(BIN)/python -m pytest -n $(WORKERS) --dist loadscope
+
+.PHONY: demo test test-fast lint typecheck venv clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,9 +44,14 @@ lint: $(VENV)/.installed-test
 typecheck: $(VENV)/.installed-test
 	$(BIN)/mypy
 
-## The whole suite: lint, types, import layering, tests.
+## The whole suite: lint, types, import layering, tests (and the 15 slowest tests, to keep it fast).
 test: lint typecheck
-	$(BIN)/python -m pytest
+	$(PYTEST) --durations=15
+
+## The inner loop: tests only, without the full procedures and long simulations (-m slow).
+## Narrow it further with ARGS, e.g. `make test-fast ARGS="-x tests/procedure"`.
+test-fast: $(VENV)/.installed-test
+	$(PYTEST) -q -m "not slow" $(ARGS)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache

@@ -103,5 +103,17 @@ class AnalysisError(RigctlError):
     """A run cannot be analysed as asked (missing channel, no usable region, ...)."""
 
 
+class OutputError(AnalysisError):
+    """The storage failed while an analysis was written (disk full, I/O error): nothing was
+    kept. A folder the user cannot write to is an ``AnalysisError`` (choose another one)."""
+
+    exit_code: ClassVar[int] = 3
+
+
 class ChecklistError(RigctlError):
     """A checklist record or answers file is malformed or inconsistent."""
+
+
+class SourceDataError(RigctlError):
+    """A file to import (CSV, MDF4, another logger's MCAP) cannot be read as its map says, or
+    its data is inconsistent (an unparseable number, time that goes back or repeats)."""

@@ -107,7 +107,7 @@ class RunProgress:
     segments: int
     label: str
     kind: str
-    velocity_m_s: float  # nominal signed velocity of the segment
+    velocity_m_s: float  # nominal signed velocity of the segment (a sine's: its peak)
     cvv_current_A: float  # last sample's
     valve1: bool  # accumulator 1 connected (last sample)
     valve2: bool
@@ -343,6 +343,13 @@ class _Abort(Exception):
         self.data = data or {}
 
 
+def _display_velocity(seg: PlanSegment | None) -> float:
+    """The segment's nominal signed velocity; a sine's peak velocity (it has no constant one)."""
+    if seg is None:
+        return 0.0
+    return seg.segment.velocity_m_s if seg.kind == "sine" else seg.nominal_velocity_m_s
+
+
 def _event_dict(e: RigEvent) -> dict[str, Any]:
     return {
         "daq_time_ns": int(e.daq_time_ns),
@@ -417,26 +424,10 @@ def run_metadata(
     import numpy
     import scipy
 
-    calibration: dict[str, str] = {}
-    for name, s in rig.sensors.items():
-        prefix = f"{name}."
-        calibration |= {
-            prefix + "present": str(s.present).lower(),
-            prefix + "unit": s.unit,
-            prefix + "range_min": f"{s.range_min:g}",
-            prefix + "range_max": f"{s.range_max:g}",
-            prefix + "noise_std": f"{s.noise_std:g}",
-            prefix + "offset": f"{s.offset:g}",
-            prefix + "filter_Hz": f"{s.filter_hz:g}",
-            prefix + "filter_order": str(s.filter_order),
-            prefix + "adc_bits": str(s.adc_bits),
-            prefix + "calibration_gain": f"{s.calibration_gain:g}",
-            prefix + "calibration_offset": f"{s.calibration_offset:g}",
-        }
     info = backend.info()
     records: dict[str, dict[str, str]] = {
         "rig": rig.metadata(),
-        "calibration": calibration,
+        "calibration": rig.calibration_metadata(),
         "procedure": plan.metadata(),
         "software": {
             "rigctl": __version__,
@@ -804,7 +795,7 @@ class _Loop:
             segments=len(self.plan.segments),
             label=seg.label if seg else "",
             kind=seg.kind if seg else "",
-            velocity_m_s=seg.nominal_velocity_m_s if seg else 0.0,
+            velocity_m_s=_display_velocity(seg),
             cvv_current_A=float(s["cvv_current"]),
             valve1=not bool(s["valve1"]),  # coil energised = valve 1 closed
             valve2=bool(s["valve2"]),

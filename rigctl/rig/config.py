@@ -9,6 +9,7 @@ errors naming the file and line.
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -153,6 +154,31 @@ class RigConfig:
             "limit_cvv_current_max_A": f"{lim.cvv_current_max_A:g}",
             "sensors_present": ",".join(self.present_sensors()),
         }
+        return out
+
+    def calibration_metadata(self) -> dict[str, str]:
+        """Flat string map for MCAP metadata (``calibration`` record): per sensor
+        ``<name>.present``, unit, range, noise, offset, filter cut-off and order, ADC bits and
+        calibration. A sensor not fitted has only ``<name>.present = false``: it has no range or
+        filter to record."""
+        out: dict[str, str] = {}
+        for name, s in self.sensors.items():
+            prefix = f"{name}."
+            out[prefix + "present"] = str(s.present).lower()
+            if not s.present:
+                continue
+            out |= {
+                prefix + "unit": s.unit,
+                prefix + "range_min": f"{s.range_min:g}",
+                prefix + "range_max": f"{s.range_max:g}",
+                prefix + "noise_std": f"{s.noise_std:g}",
+                prefix + "offset": f"{s.offset:g}",
+                prefix + "filter_Hz": f"{s.filter_hz:g}",
+                prefix + "filter_order": str(s.filter_order),
+                prefix + "adc_bits": str(s.adc_bits),
+                prefix + "calibration_gain": f"{s.calibration_gain:g}",
+                prefix + "calibration_offset": f"{s.calibration_offset:g}",
+            }
         return out
 
 
@@ -307,7 +333,7 @@ def parse_rig(doc: TomlDoc) -> RigConfig:
         )
 
     sensors_table = top.sub("sensors")
-    sensors = _sensors(sensors_table, rate)
+    sensors = _sensors(sensors_table, doc, rate)
 
     can_table = top.sub("can")
     can = CanConfig()
@@ -374,80 +400,118 @@ def _params(doc: TomlDoc, table: Table | None, base: StrutParams) -> StrutParams
         raise
 
 
-def _sensors(table: Table | None, rate_hz: float) -> dict[str, SensorConfig]:
-    """``[sensors.*]``; each number in a plausible range: noise at most a tenth of the
-    measuring range, offsets within the range's span, the anti-aliasing filter below half
-    the DAQ rate (Nyquist), a calibration gain within a factor of two."""
+#: how the rig file says a channel has no sensor fitted
+_ABSENT_HINT = "a channel without a sensor is declared with present = false"
+
+
+def _sensors(table: Table | None, doc: TomlDoc, rate_hz: float) -> dict[str, SensorConfig]:
+    """Every channel's sensor, declared: fitted (range, filter cut-off and order) or not
+    (``present = false``). A missing ``[sensors.<name>]`` section is an error, never read as
+    "not fitted": the analysis takes which sensors exist, and each filter, from here. Each
+    number in a plausible range: noise at most a tenth of the measuring range, offsets within
+    the range's span, the anti-aliasing filter below half the DAQ rate (Nyquist), a
+    calibration gain within a factor of two."""
     names = tuple(_SENSOR_UNITS)
+    if table is None:
+        raise ConfigError(
+            "required table [sensors] is missing: every channel's sensor must be declared",
+            file=doc.path,
+            field="sensors",
+            allowed=", ".join(f"[sensors.{n}]" for n in names),
+            hint=_ABSENT_HINT,
+        )
     given: dict[str, Table] = {}
-    if table is not None:
-        for key in list(table.keys()):
-            if key not in _SENSOR_UNITS:
-                raise table.fail(key, "unknown sensor", allowed=", ".join(names))
-            sub = table.sub(key)
-            assert sub is not None
-            given[key] = sub
-        table.finish()
-    out: dict[str, SensorConfig] = {}
-    for name in names:
-        unit = _SENSOR_UNITS[name]
-        scale = _UNIT_SCALE[unit]
-        t = given.get(name)
-        if t is None:
-            # a sensor not in the rig file is not fitted: its channel reads NaN
-            out[name] = SensorConfig(
-                name, False, 0.0, 1.0, 0.0, 0.0, 400.0, 2, _DEFAULT_ADC_BITS, 1.0, 0.0
-            )
-            continue
-        rng = t.numbers(f"range_{unit}", length=2, scale=scale)
-        if rng[0] >= rng[1]:
-            raise t.fail(
-                f"range_{unit}",
-                "range must be [low, high] with low < high",
-                [r / scale for r in rng],
-            )
-        span = (rng[1] - rng[0]) / scale  # in the file's unit
-        nyquist = rate_hz / 2
-        out[name] = SensorConfig(
-            name=name,
-            present=t.boolean("present", True),
-            range_min=rng[0],
-            range_max=rng[1],
-            noise_std=_ranged(
-                t,
-                f"noise_{unit}",
-                0.0,
-                0.0,
-                _NOISE_MAX_OF_SPAN * span,
-                scale,
-                f"at most a tenth of the sensor's range ({span:g} {unit})",
-            ),
-            offset=_ranged(
-                t, f"offset_{unit}", 0.0, -span, span, scale, f"within the range's span {span:g}"
-            ),
-            filter_hz=_ranged(
-                t,
-                "filter_Hz",
-                400.0,
-                1.0,
-                nyquist,
-                1.0,
-                f"below half the DAQ rate of {rate_hz:g} Hz (an anti-aliasing filter)",
-            ),
-            filter_order=t.integer("filter_order", 2, minimum=1, maximum=8),
-            adc_bits=t.integer("adc_bits", _DEFAULT_ADC_BITS, minimum=8, maximum=24),
-            calibration_gain=t.number("calibration_gain", 1.0, minimum=0.5, maximum=2.0),
-            calibration_offset=_ranged(
-                t,
-                f"calibration_offset_{unit}",
-                0.0,
-                -span,
-                span,
-                scale,
-                f"within the range's span {span:g}",
-            ),
+    for key in list(table.keys()):
+        if key not in _SENSOR_UNITS:
+            raise table.fail(key, "unknown sensor", allowed=", ".join(names))
+        sub = table.sub(key)
+        assert sub is not None
+        given[key] = sub
+    table.finish()
+    missing = [n for n in names if n not in given]
+    if missing:
+        more = f" (and {', '.join(missing[1:])})" if missing[1:] else ""
+        raise ConfigError(
+            f"required table [sensors.{missing[0]}] is missing{more}",
+            file=doc.path,
+            field=f"sensors.{missing[0]}",
+            allowed=", ".join(f"[sensors.{n}]" for n in names),
+            hint=f"{_ABSENT_HINT}: [sensors.{missing[0]}] then present = false",
+        )
+    return {name: _sensor(name, given[name], rate_hz) for name in names}
+
+
+def _sensor(name: str, t: Table, rate_hz: float) -> SensorConfig:
+    unit = _SENSOR_UNITS[name]
+    scale = _UNIT_SCALE[unit]
+    present = t.boolean("present", True)
+    # a fitted sensor states its range and its analogue filter (the analysis compensates the
+    # filter's delay and flags readings at the range ends); a channel not fitted needs neither
+    need: Any = ... if present else None
+    try:
+        rng = t.numbers(f"range_{unit}", need, length=2, scale=scale)
+        filter_hz = t.number("filter_Hz", need)
+        filter_order = t.integer("filter_order", need, minimum=1, maximum=8)
+    except ConfigError as exc:
+        if exc.hint is None and "missing" in exc.message:
+            exc.hint = f"a fitted sensor states its range and filter; {_ABSENT_HINT}"
+        raise
+    if rng is None:
+        # not fitted: nothing to measure, nothing to check against a range
+        out = SensorConfig(
+            name, False, math.nan, math.nan, 0.0, 0.0, math.nan, 0, _DEFAULT_ADC_BITS, 1.0, 0.0
         )
         t.finish()
+        return out
+    if rng[0] >= rng[1]:
+        raise t.fail(
+            f"range_{unit}",
+            "range must be [low, high] with low < high",
+            [r / scale for r in rng],
+        )
+    span = (rng[1] - rng[0]) / scale  # in the file's unit
+    nyquist = rate_hz / 2
+    filter_hz = _ranged(
+        t,
+        "filter_Hz",
+        filter_hz,
+        1.0,
+        nyquist,
+        1.0,
+        f"below half the DAQ rate of {rate_hz:g} Hz (an anti-aliasing filter)",
+    )
+    out = SensorConfig(
+        name=name,
+        present=present,
+        range_min=rng[0],
+        range_max=rng[1],
+        noise_std=_ranged(
+            t,
+            f"noise_{unit}",
+            0.0,
+            0.0,
+            _NOISE_MAX_OF_SPAN * span,
+            scale,
+            f"at most a tenth of the sensor's range ({span:g} {unit})",
+        ),
+        offset=_ranged(
+            t, f"offset_{unit}", 0.0, -span, span, scale, f"within the range's span {span:g}"
+        ),
+        filter_hz=filter_hz,
+        filter_order=filter_order,
+        adc_bits=t.integer("adc_bits", _DEFAULT_ADC_BITS, minimum=8, maximum=24),
+        calibration_gain=t.number("calibration_gain", 1.0, minimum=0.5, maximum=2.0),
+        calibration_offset=_ranged(
+            t,
+            f"calibration_offset_{unit}",
+            0.0,
+            -span,
+            span,
+            scale,
+            f"within the range's span {span:g}",
+        ),
+    )
+    t.finish()
     return out
 
 
