@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from mcap.reader import make_reader
 
-from tests.conftest import run_cli
+from tests.conftest import run_cli, run_cli_process
 
 PROCEDURE = """
 name = "export-short"
@@ -236,7 +236,7 @@ def test_missing_optional_package_says_what_to_install(
     (shadow / "__init__.py").write_text(f"raise ImportError('no {package} here')\n")
     monkeypatch.setenv("PYTHONPATH", str(tmp_path / "shadow"))
     out = tmp_path / f"run.{fmt}"
-    r = run_cli("export", sim_run, "--to", fmt, "--out", out)
+    r = run_cli_process("export", sim_run, "--to", fmt, "--out", out)  # a new interpreter
     assert r.returncode == 2, r.stdout + r.stderr
     assert f"pip install 'rigctl[{extra}]'" in r.stderr and "Traceback" not in r.stderr
     assert not out.exists() and not list(tmp_path.glob(".*part*"))
