@@ -182,8 +182,11 @@ class Violation:
 class LimitMonitor:
     """Checks blocks of samples against the rig's limits, vectorised; tracks peaks."""
 
-    def __init__(self, limits: Limits, rate_hz: float) -> None:
+    def __init__(self, limits: Limits, rate_hz: float, cvv_tolerance_A: float = 0.0) -> None:
         self.limits = limits
+        #: the CVV current sample is the measured coil current (ripple, noise, lag): it trips
+        #: the limit only beyond this much above it (the plausibility bound on the current)
+        self.cvv_tolerance_A = cvv_tolerance_A
         self._window_n = max(1, round(VELOCITY_WINDOW_S * rate_hz))
         self._tail_t = np.zeros(0, np.int64)
         self._tail_x = np.zeros(0)
@@ -232,7 +235,7 @@ class LimitMonitor:
             bad_force = abs_force > lim.force_max_N
             bad_x = (x > lim.displacement_max_m) | (x < lim.displacement_min_m)
             bad_v = np.abs(v) > lim.velocity_max_m_s
-            bad_cvv = cvv > lim.cvv_current_max_A
+            bad_cvv = cvv > lim.cvv_current_max_A + self.cvv_tolerance_A
             bad_p = p_max > lim.pressure_max_Pa
         if not (bad_force.any() or bad_x.any() or bad_v.any() or bad_cvv.any() or bad_p.any()):
             return None
@@ -388,6 +391,14 @@ def _strings(mapping: Mapping[str, Any]) -> dict[str, str]:
     return {str(k): v if isinstance(v, str) else repr(v) for k, v in mapping.items()}
 
 
+def _plausibility_monitor(rig: RigConfig) -> Any:
+    """The live plausibility checks (imported here: their compiled scan loads numba, which a
+    command that never runs a plan should not wait for)."""
+    from rigctl.procedure._plausibility import PlausibilityMonitor
+
+    return PlausibilityMonitor(rig)
+
+
 def charge_metadata(text: str, rig: RigConfig) -> dict[str, str]:
     """The run's ``gas_charge`` record: the record whole (``json``), whether it is complete
     (``status``, ``complete``, ``incomplete`` saying what it lacks), and each charge value the
@@ -446,6 +457,7 @@ def run_metadata(
         },
         "model_nominal": {name: repr(value) for name, value, _ in rig.model.items()},
         "backend": dict(info),
+        "plausibility": _plausibility_monitor(rig).metadata(),
     }
     if backend.name == "sim":
         records["sim_truth"] = {name: repr(value) for name, value, _ in rig.sim_truth.items()}
@@ -487,7 +499,7 @@ def run_plan(
     rig = backend.config
     segments: tuple[PlanSegment, ...] = plan.segments
     by_index = {s.index: s for s in segments}
-    monitor = LimitMonitor(rig.limits, rig.daq_rate_hz)
+    monitor = LimitMonitor(rig.limits, rig.daq_rate_hz, rig.plausibility.current_error_A)
     if result is None:
         result = RunResult(path, 0, 0.0, 0, len(segments))
     own_guard = signal_guard is None
@@ -598,6 +610,7 @@ class _Loop:
         self.safe = False
         self.link_ok = True
         self.last_seq: int | None = None
+        self.plausibility = _plausibility_monitor(backend.config)
         self.storage_error: StorageError | None = None
 
     # --- the loop ----------------------------------------------------------------------------
@@ -706,6 +719,14 @@ class _Loop:
             if e.severity == "error" and e.kind in ("fault", "limit", "abort") and fault is None:
                 fault = e
         violation = self.monitor.check(samples)
+        # live plausibility checks (rigctl.procedure._plausibility): events, and the first
+        # unsafe one aborts the run like a bench fault
+        self.plausibility.observe(block.events, self.by_index)
+        implausible = None
+        for finding in self.plausibility.check(samples):
+            self._write_event(finding.event())
+            if finding.unsafe and implausible is None:
+                implausible = finding
         self.result.peak_force_N = self.monitor.peak_force
         self.result.peak_pressure_Pa = self.monitor.peak_pressure
         if self.progress is not None and samples.size:
@@ -715,6 +736,14 @@ class _Loop:
         if self.storage_error is not None:
             error, self.storage_error = self.storage_error, None
             raise _Abort(error, "fault", self.last_ns, {"source": "storage"})
+        if implausible is not None and (
+            violation is None or implausible.daq_time_ns <= violation.daq_time_ns
+        ):
+            raise _Abort(
+                RigError(f"implausible data: {implausible.message}", field=implausible.sensor),
+                "",
+                implausible.daq_time_ns,
+            )
         if violation is not None:
             raise _Abort(
                 # the value is in the message with its unit (the SI figure is in the
@@ -840,6 +869,7 @@ class _Loop:
         if self.safe:
             return
         self.safe = True
+        self.plausibility.safe_state(self.last_ns)
         try:
             self.backend.safe_state(reason)
         finally:
