@@ -132,8 +132,10 @@ def _reflow_help(typer_app: typer.Typer) -> None:
 
 def _register_all() -> None:
     from rigctl.cli import (
+        _runs,
         analyze,
         checklist,
+        export,
         identify,
         importing,
         model,
@@ -143,7 +145,19 @@ def _register_all() -> None:
         run,
     )
 
-    for module in (model, plan, run, recording, rig, analyze, identify, importing, checklist):
+    for module in (
+        model,
+        plan,
+        run,
+        _runs,
+        recording,
+        export,
+        rig,
+        analyze,
+        identify,
+        importing,
+        checklist,
+    ):
         module.register(app)
     _reflow_help(app)
 

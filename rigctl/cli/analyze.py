@@ -246,7 +246,14 @@ def _sine_summary(an: Analysis) -> None:
 
 
 def analyze(
-    run: Annotated[Path, typer.Argument(help="Recorded run (.mcap) to analyse.")],
+    run: Annotated[Path | None, typer.Argument(help="Recorded run (.mcap) to analyse.")] = None,
+    last: Annotated[
+        bool,
+        typer.Option(
+            "--last",
+            help="The newest run of the run folder (rigctl.toml's out, else runs/) instead of RUN.",
+        ),
+    ] = False,
     out: Annotated[
         Path | None,
         typer.Option("--out", help="Output folder. Default: next to the run, <run>.analysis/."),
@@ -272,7 +279,7 @@ def analyze(
             "--charge-record",
             help="Gas-charge record (JSON from `rigctl checklist gas-charge`): its actual charge "
             "(model_overrides, SI: Pa, K, m3) replaces the nominal one in the model. Default: "
-            "the run's own gas_charge record when it has one.",
+            "rigctl.toml's charge_record, else the run's own gas_charge record when it has one.",
         ),
     ] = None,
     mat: Annotated[
@@ -321,11 +328,16 @@ def analyze(
     The folder is written complete or not at all (a temporary folder renamed when done); an
     earlier analysis of the same run is replaced, one of another run only with --force.
     """
+    from rich.markup import escape
+
     from rigctl.analysis.conditioning import DEFAULT_VELOCITY_BANDWIDTH_HZ
     from rigctl.analysis.output import RunIdentity, check_destination, write_folder
     from rigctl.analysis.pipeline import AnalysisOptions
     from rigctl.analysis.report import write_analysis
+    from rigctl.cli._defaults import resolve
+    from rigctl.cli._runs import choose
 
+    run = choose(run, last)
     out_dir = out or _default_out(run)
     identity = [RunIdentity.of(run)]
     check_destination(out_dir, identity, "analysis", force=force)
@@ -333,6 +345,12 @@ def analyze(
         _check_bandwidth(bandwidth)
     refs = _numbers(ref_velocities, "--ref-velocities-mm-s", "mm/s", 1e-3)
     currents = _numbers(plot_currents, "--plot-currents", "A", 1.0)
+    # said only when one is given (option or rigctl.toml); without, the analysis reports
+    # the run's own record as the source of the charge
+    setting = resolve("charge_record", charge_record)
+    if setting is not None:
+        err_console.print(escape(setting.describe("gas-charge record")), highlight=False)
+        charge_record = Path(setting.value)
     text, source = _read_charge(charge_record)
     options = AnalysisOptions(
         bandwidth_hz=DEFAULT_VELOCITY_BANDWIDTH_HZ if bandwidth is None else bandwidth,
