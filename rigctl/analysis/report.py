@@ -269,6 +269,20 @@ def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -
         _embed(figures["loops"]) if "loops" in figures else "",
         html_table(an.loops.drop(columns=["start", "stop"], errors="ignore")),
     ]
+    if "sine_fv" in figures:
+        sections += [
+            "<h2>Sine tests: peak-velocity F–V and loops</h2>",
+            "<p>Crank-dyno style sine tests (sine_fv.csv, sine_cycles.csv, sine_loops.csv): per "
+            "point and direction the mean peak velocity ωX and the force at the peak-velocity "
+            "instant over the settled sinusoidal cycles, static (gas) force removed where a rest "
+            "at the centre measured it (static_removed). Sign: compression > 0. Error bars: ±1 "
+            "std over the cycles (force_std_N, velocity_std_m_s); force_sem_N is the mean's "
+            "standard error. Loops: the middle used cycle of each point, one colour per peak "
+            "speed, a column per CVV current.</p>",
+            _embed(figures["sine_fv"]),
+            _embed(figures["sine_loops"]) if "sine_loops" in figures else "",
+            html_table(an.sine.points),
+        ]
     if an.comparison is not None:
         sections += [
             "<h2>Model comparison</h2>",

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 import rigctl.analysis.plots.analysis as P
 import rigctl.analysis.plots.model as PM
+import rigctl.analysis.plots.sine as PS
 from rigctl.analysis.pipeline import AnalysisOptions, analyze_run
 from rigctl.analysis.plots import _mpl
 from rigctl.model.params import StrutParams
@@ -46,6 +47,7 @@ def captured(monkeypatch):
 
     monkeypatch.setattr(P, "save", keep)
     monkeypatch.setattr(PM, "save", keep)
+    monkeypatch.setattr(PS, "save", keep)
     return figs
 
 
@@ -230,3 +232,96 @@ def test_spring_is_one_colour_per_selection_with_models_clipped(noisy_run, captu
             assert measured.min() - 1e-9 <= x.min() and x.max() <= measured.max() + 1e-9
     labels = _legend_texts(ax)
     assert "acc. 2, compression" in labels and "model, isothermal" in labels
+
+
+@pytest.fixture(scope="module")
+def sine_run(tmp_path_factory):
+    """A crank-dyno test of an analytic damper (``tests.importer._dyno``, no rigctl code) at
+    three speeds, imported from the lab's CSV and analysed."""
+    from pathlib import Path
+
+    from rigctl.importer import import_run
+    from tests.importer import _dyno as D
+
+    d = tmp_path_factory.mktemp("sine_plots")
+    D.dyno_frame([0.1, 0.4, 1.0], 1000.0, seed=3, cycles=3).to_csv(d / "dyno.csv", index=False)
+    (d / "map.toml").write_text(D.MAP_TOML)
+    rig = Path(__file__).parents[2] / "rigctl" / "data" / "prototype.toml"
+    import_run(d / "dyno.csv", d / "map.toml", rig, d / "dyno.mcap")
+    return analyze_run(d / "dyno.mcap", AnalysisOptions(model=False))
+
+
+def test_sine_figures_are_written_and_in_the_report(sine_run, tmp_path):
+    import base64
+
+    from rigctl.analysis.report import write_analysis
+
+    files = write_analysis(sine_run, tmp_path / "an")
+    html = (tmp_path / "an" / "report.html").read_text()
+    for name in ("sine_fv", "sine_loops"):
+        png = files[f"plot:{name}"]
+        assert png == tmp_path / "an" / f"{name}.png" and png.read_bytes()[:4] == b"\x89PNG"
+        assert base64.b64encode(png.read_bytes()).decode() in html
+    assert (tmp_path / "an" / "sine_fv.csv").exists()
+
+
+def test_no_sine_figures_without_sine_points(noisy_run, tmp_path):
+    assert noisy_run.sine is None or not len(noisy_run.sine.points)
+    written = P.write_all(noisy_run, tmp_path, "png")
+    assert "sine_fv" not in written and "sine_loops" not in written
+    assert not (tmp_path / "sine_fv.png").exists()
+
+
+def test_sine_fv_draws_the_table(sine_run, captured, tmp_path):
+    PS.sine_fv(sine_run, tmp_path / "fv.png")
+    (fig,) = captured
+    (ax,) = fig.axes
+    pts = sine_run.sine.points
+    assert len(pts) == 6 and set(pts["direction"]) == {"compression", "rebound"}
+    assert ax.get_xlabel() == "peak velocity [m/s] (compression > 0)"
+    assert "(compression > 0)" in ax.get_ylabel()
+    assert {"compression", "rebound"} <= {t.get_text() for t in ax.texts}
+    drawn = {c.get_label(): c for c in ax.containers}
+    assert len(drawn) == 2  # one current, one accumulator selection, two directions
+    for direction in ("compression", "rebound"):
+        (label,) = [k for k in drawn if k.endswith(direction)]
+        assert label.startswith("0.60 A")
+        table = pts[pts["direction"] == direction].sort_values("velocity_m_s")
+        data_line, _, bars = drawn[label].lines
+        xy = np.asarray(data_line.get_xydata(), dtype=float)
+        np.testing.assert_allclose(xy[:, 0], table["velocity_m_s"].to_numpy(dtype=float))
+        np.testing.assert_allclose(xy[:, 1], table["force_N"].to_numpy(dtype=float) / 1e3)
+        # vertical bars: ±force_std_N; horizontal: ±velocity_std_m_s
+        assert len(bars) == 2
+        for col in bars:
+            seg = np.asarray(col.get_segments())
+            if np.allclose(seg[:, 0, 0], seg[:, 1, 0]):
+                half = (seg[:, 1, 1] - seg[:, 0, 1]) / 2 * 1e3
+                np.testing.assert_allclose(np.abs(half), table["force_std_N"], rtol=1e-9)
+            else:
+                half = (seg[:, 1, 0] - seg[:, 0, 0]) / 2
+                np.testing.assert_allclose(np.abs(half), table["velocity_std_m_s"], rtol=1e-9)
+        assert (table["force_std_N"] > 0).all() and (table["cycles"] >= 2).all()
+
+
+def test_sine_loops_draw_the_loops_table(sine_run, captured, tmp_path):
+    PS.sine_loops(sine_run, tmp_path / "loops.png")
+    (fig,) = captured
+    fd, fv = fig.axes  # one current: a column of F–D over F–V
+    assert fd.get_xlabel() == "displacement [mm] (compression > 0)"
+    assert fv.get_xlabel() == "velocity [m/s] (compression > 0)"
+    assert fd.get_ylabel() == fv.get_ylabel() == "force [kN] (compression > 0)"
+    loops, pts = sine_run.sine.loops, sine_run.sine.points
+    comp = pts[pts["direction"] == "compression"].set_index("point")
+    colours = set()
+    for ax, col, scale in ((fd, "displacement_m", 1e3), (fv, "velocity_m_s", 1.0)):
+        lines = [ln for ln in ax.lines if not ln.get_label().startswith("_")]
+        assert len(lines) == 3
+        for ln, (point, g) in zip(lines, loops.groupby("point", sort=True), strict=True):
+            assert ln.get_label() == f"{comp.loc[point, 'velocity_m_s']:.3g} m/s"
+            xy = np.asarray(ln.get_xydata(), dtype=float)
+            np.testing.assert_allclose(xy[:, 0], g[col].to_numpy(dtype=float) * scale)
+            np.testing.assert_allclose(xy[:, 1], g["force_N"].to_numpy(dtype=float) / 1e3)
+            colours.add(mcolors.to_hex(ln.get_color()))
+        assert {"compression", "rebound"} <= {t.get_text().split(" ")[0] for t in ax.texts}
+    assert len(colours) == 3  # one colour per speed, the same in both rows

@@ -472,6 +472,12 @@ def write_all(an: Any, out_dir: Path, fmt: str) -> dict[str, Path]:
     }
     if an.model is not None:
         figures["residuals"] = residuals
+    sine = getattr(an, "sine", None)
+    if sine is not None and len(sine.points):
+        from rigctl.analysis.plots.sine import sine_fv, sine_loops
+
+        figures["sine_fv"] = sine_fv
+        figures["sine_loops"] = sine_loops
     return {name: fn(an, out_dir / f"{name}.{fmt}") for name, fn in figures.items()}
 
 
