@@ -14,7 +14,12 @@ process and on the same file:
   which shows how much of the gain is the library's ordering heap.
 
 Prints both as samples per second, their ratio (target >= 50), the file size and the peak memory
-of ``load_run`` (tracemalloc). Exits non-zero when the ratio misses the target.
+of ``load_run`` (tracemalloc). Then, on the same file and interleaved with the whole read (so
+each median sees the same machine), what reading only what is asked gives: two columns of the
+whole run (``columns=["displacement", "force"]``), and every column of one ``--window-s``
+window in the middle of the run (only its chunks are decompressed), each as samples per second
+and as a ratio to the whole read; the rate of each is checked against ``--min-rate`` (10 M
+samples/s). Exits non-zero when the ratio or the whole read's rate misses its target.
 
     .venv/bin/python benchmarks/load_speed.py                 # one hour at 2 kHz (minutes)
     .venv/bin/python benchmarks/load_speed.py --duration-s 300
@@ -120,6 +125,10 @@ def main() -> int:
     parser.add_argument(
         "--file-order", action="store_true", help="also time the reader in file order"
     )
+    parser.add_argument(
+        "--min-rate", type=float, default=10e6, help="required load_run rate [samples/s]"
+    )
+    parser.add_argument("--window-s", type=float, default=60.0, help="window length [s]")
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -168,6 +177,26 @@ def main() -> int:
         fast_s = statistics.median(w for w, _ in loads)
         fast_cpu = statistics.median(c for _, c in loads)
 
+        # reading only what is asked, each variant interleaved with a whole read
+        middle = max(0.0, args.duration_s / 2 - args.window_s / 2)
+        variants = {
+            "whole run, every column": {},
+            "whole run, 2 columns": {"columns": ["displacement", "force"]},
+            f"{args.window_s:g} s window, every column": {
+                "start_s": middle,
+                "end_s": middle + args.window_s,
+            },
+        }
+        times: dict[str, list[float]] = {name: [] for name in variants}
+        rows: dict[str, int] = {}
+        for _ in range(args.repeat):
+            for name, kwargs in variants.items():
+                wall = time.perf_counter()
+                part = load_run(path, **kwargs)
+                times[name].append(time.perf_counter() - wall)
+                rows[name] = len(part.samples)
+                del part
+
     ratio = slow_s / fast_s
     print(
         f"load_run peak memory: {peak / 1e6:.0f} MB "
@@ -190,10 +219,28 @@ def main() -> int:
     if file_order_s is not None:
         print(f"speed-up over file order: {file_order_s / fast_s:.0f}x")
     print(f"speed-up (wall clock): {ratio:.0f}x (target >= {args.target:g}x)")
+    print(f"reading only what is asked (median of {args.repeat}, interleaved):")
+    whole_name = next(iter(variants))
+    whole_s = statistics.median(times[whole_name])
+    for name, values in times.items():
+        median = statistics.median(values)
+        rate = rows[name] / median
+        print(
+            f"  {name}: {rows[name]} samples in {median:.3f} s, {rate:,.0f} samples/s "
+            f"({whole_s / median:.2f}x the whole read's speed; "
+            f"{'meets' if rate >= args.min_rate else 'below'} {args.min_rate:,.0f})"
+        )
+    failed = False
     if ratio < args.target:
         print("FAIL: below target", file=sys.stderr)
-        return 1
-    return 0
+        failed = True
+    if n / fast_s < args.min_rate:
+        print(
+            f"FAIL: load_run reads {n / fast_s:,.0f} samples/s, below {args.min_rate:,.0f}",
+            file=sys.stderr,
+        )
+        failed = True
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -4,7 +4,10 @@
   ``write_segment``, ``write_event``, ``write_command``, ``write_frames``, ``finish``; a context
   manager that finishes the file on any way out.
 * ``load_run(path) -> Run``: samples, segments, events, commands, frames (pandas), metadata,
-  attachments, gaps, channels.
+  attachments, gaps, channels; ``load_run(path, columns=[...], start_s=..., end_s=...)`` reads
+  only those columns in that window (only the chunks that meet it are decompressed).
+* ``iter_samples(path, columns=[...], block_s=...)``: the samples in blocks of ``block_s``
+  seconds, for runs of any length in bounded memory.
 * ``recover(src, dst=None) -> RecoveryReport``: rebuild a file whose writer was killed.
 * ``predicted_file_bytes(samples, rate_hz=...)``: an upper estimate of a run file's size.
 
@@ -12,15 +15,25 @@ The sample layout and the channel conventions are in ``schema``. This package kn
 the rig: the rig and the runner import it, never the other way round.
 """
 
-from rigctl.recording._reader import ChannelInfo, Run, load_run
+from rigctl.recording._reader import (
+    COLUMN_NAMES,
+    ChannelInfo,
+    Run,
+    SampleBlock,
+    iter_samples,
+    load_run,
+)
 from rigctl.recording._recovery import RecoveryReport, recover
 from rigctl.recording._writer import RunWriter, predicted_file_bytes
 
 __all__ = [
+    "COLUMN_NAMES",
     "ChannelInfo",
     "RecoveryReport",
     "Run",
     "RunWriter",
+    "SampleBlock",
+    "iter_samples",
     "load_run",
     "predicted_file_bytes",
     "recover",

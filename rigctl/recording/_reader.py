@@ -21,9 +21,11 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import mmap
 import re
 from collections import defaultdict
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -152,16 +154,22 @@ class SampleColumns:
     """Sample fields gathered from record runs: into preallocated columns when the count is
     known, else kept as views and concatenated at the end."""
 
-    def __init__(self, capacity: int | None, *, keep: bool = True) -> None:
+    def __init__(
+        self, capacity: int | None, *, keep: bool = True, fields: tuple[str, ...] | None = None
+    ) -> None:
         self.count = 0
         self._keep = keep
+        #: the sample fields kept (all by default) and whether the host time is
+        self.fields: tuple[str, ...] = tuple(
+            name for name in SAMPLE_DTYPE.names or () if fields is None or name in fields
+        )
+        self.host = fields is None or _HOST in fields
         self._runs: list[np.ndarray] = []
         self._columns: dict[str, np.ndarray] | None = None
         if capacity:
-            self._columns = {
-                name: np.empty(capacity, SAMPLE_DTYPE[name]) for name in SAMPLE_DTYPE.names or ()
-            }
-            self._columns[_HOST] = np.empty(capacity, np.int64)
+            self._columns = {name: np.empty(capacity, SAMPLE_DTYPE[name]) for name in self.fields}
+            if self.host:
+                self._columns[_HOST] = np.empty(capacity, np.int64)
 
     def add(self, records: np.ndarray) -> None:
         k = len(records)
@@ -169,19 +177,23 @@ class SampleColumns:
             self.count += k
             return
         columns = self._columns
-        if columns is not None and self.count + k > len(columns[_HOST]):
+        if columns is not None and self.count + k > (self.preallocated or 0):
             # more samples than the summary said: fall back to keeping views
             self._runs = [self._as_records(columns, self.count)]
             self._columns = columns = None
         if columns is None:
             self._runs.append(records)
         else:
-            i = self.count
-            sample = records["sample"]
-            for name in SAMPLE_DTYPE.names or ():
-                columns[name][i : i + k] = sample[name]
-            columns[_HOST][i : i + k] = records["publish_time"]
+            self._copy(columns, self.count, records)
         self.count += k
+
+    def _copy(self, columns: dict[str, np.ndarray], i: int, records: np.ndarray) -> None:
+        k = len(records)
+        sample = records["sample"]
+        for name in self.fields:
+            columns[name][i : i + k] = sample[name]
+        if self.host:
+            columns[_HOST][i : i + k] = records["publish_time"]
 
     def put(self, start: int, runs: list[tuple[int, np.ndarray]]) -> int:
         """Copy runs into the preallocated columns from row ``start`` (callers give disjoint
@@ -190,42 +202,41 @@ class SampleColumns:
         assert columns is not None
         i = start
         for _, records in runs:
-            k = len(records)
-            sample = records["sample"]
-            for name in SAMPLE_DTYPE.names or ():
-                columns[name][i : i + k] = sample[name]
-            columns[_HOST][i : i + k] = records["publish_time"]
-            i += k
+            self._copy(columns, i, records)
+            i += len(records)
         return i - start
 
     @property
     def preallocated(self) -> int | None:
         """Rows preallocated (None when gathering views)."""
-        return None if self._columns is None else len(self._columns[_HOST])
+        if self._columns is None:
+            return None
+        return len(next(iter(self._columns.values()))) if self._columns else 0
 
-    @staticmethod
-    def _as_records(columns: dict[str, np.ndarray], n: int) -> np.ndarray:
-        records = np.empty(n, _mcapio.SAMPLE_RECORD_DTYPE)
-        for name in SAMPLE_DTYPE.names or ():
+    def _as_records(self, columns: dict[str, np.ndarray], n: int) -> np.ndarray:
+        records = np.zeros(n, _mcapio.SAMPLE_RECORD_DTYPE)  # fields not kept stay 0, unread
+        for name in self.fields:
             records["sample"][name] = columns[name][:n]
-        records["publish_time"] = columns[_HOST][:n]
+        if self.host:
+            records["publish_time"] = columns[_HOST][:n]
         return records
 
     def finish(self) -> dict[str, np.ndarray]:
         if self._columns is not None:
             return {name: column[: self.count] for name, column in self._columns.items()}
         out: dict[str, np.ndarray] = {}
-        for name in SAMPLE_DTYPE.names or ():
+        for name in self.fields:
             out[name] = (
                 np.concatenate([run["sample"][name] for run in self._runs])
                 if self._runs
                 else np.empty(0, SAMPLE_DTYPE[name])
             )
-        out[_HOST] = (
-            np.concatenate([run["publish_time"] for run in self._runs])
-            if self._runs
-            else np.empty(0, np.int64)
-        )
+        if self.host:
+            out[_HOST] = (
+                np.concatenate([run["publish_time"] for run in self._runs])
+                if self._runs
+                else np.empty(0, np.int64)
+            )
         return out
 
 
@@ -463,75 +474,343 @@ def _read_summary(path: Path, buf: memoryview) -> tuple[int, dict[int, int], dic
     return summary_start, counts, channels
 
 
-def load_run(path: str | Path, *, validate_crc: bool = False) -> Run:
+def load_run(
+    path: str | Path,
+    *,
+    columns: Sequence[str] | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    validate_crc: bool = False,
+) -> Run:
     """Load a complete run file. ``validate_crc`` also checks each chunk's CRC-32 (zstd's own
     frame checksum is always checked).
 
+    ``columns`` (names of ``COLUMN_NAMES``) and a window ``start_s <= time_s < end_s`` [s, from
+    the first sample, as ``time_s``] read only what is asked: only the chunks whose time span
+    (chunk header, the same as the summary's chunk index) meets the window are decompressed,
+    and only the asked sample fields are copied out of them. ``samples`` then holds ``time_s``,
+    ``daq_time_ns`` (always: it is the time base) and the asked columns; segment markers,
+    events, commands and frames are those whose time is in the window; ``gaps`` and the
+    warnings are those of the window. Each row equals the same row of the whole read.
+    With neither, the whole file is read (every column, every record).
+
     ``RecordingError`` (with the file and what is wrong) for a missing, empty, non-MCAP,
-    truncated or malformed file, or one without the ``/rig/samples`` channel.
+    truncated or malformed file, one without the ``/rig/samples`` channel, an unknown column
+    or a window that ends before it starts.
     """
     path = Path(path)
+    wanted = _check_columns(path, columns)
+    window = _check_window(path, start_s, end_s)
     mapped, buf = open_mapped(path)
     try:
-        check_magic(path, buf)
-        data_end, counts, summary_channels = _read_summary(path, buf)
-        capacity = None
-        for cid, channel in summary_channels.items():
-            if channel.topic == SAMPLES_TOPIC:
-                capacity = counts.get(cid)
-        scanner = Scanner(path, capacity, validate_crc=validate_crc)
-        ended = False
-        at = len(_mcapio.MAGIC)
-        chunks: list[tuple[int, _mcapio.ChunkRecord]] = []
-        chunk_samples: list[int | None] = []  # per chunk, from its message index
-        try:
-            # the records outside chunks first (few: header, schemas, channels, metadata,
-            # attachments), then the chunks, decompressed ahead in threads (zstd releases the GIL)
-            for record in _mcapio.iter_records(buf, len(_mcapio.MAGIC), data_end):
-                at = record.offset
-                if record.opcode == Opcode.DATA_END:
-                    ended = True
-                    break
-                if record.opcode == Opcode.CHUNK:
-                    chunks.append((record.offset, _mcapio.parse_chunk(record.content)))
-                    chunk_samples.append(None)
-                elif record.opcode == Opcode.MESSAGE_INDEX and chunks:
-                    # the index after a chunk says how many samples it holds: with that,
-                    # each chunk's rows are known before it is decompressed
-                    channel_id, length = _mcapio.MESSAGE_INDEX_HEADER.unpack_from(record.content)
-                    if channel_id == scanner.contents.sample_channel_id:
-                        chunk_samples[-1] = length // _mcapio.MESSAGE_INDEX_ENTRY_SIZE
-                else:
-                    scanner.record(record, buf)
-            sample_id = scanner.contents.sample_channel_id
-            if chunks and sample_id is None:
-                # channels written inside chunks (not by rigctl): no look-ahead split
-                for chunk_at, chunk in chunks:
-                    at = chunk_at
-                    scanner.chunk(chunk)
-            elif _can_fill_in_parallel(scanner, chunk_samples, len(chunks)):
-                _fill_in_parallel(scanner, chunks, chunk_samples, validate_crc=validate_crc)
-            else:
-                for chunk_at, (data, runs, others) in _mcapio.decompress_chunks(
-                    chunks, validate_crc=validate_crc, sample_channel_id=sample_id
-                ):
-                    at = chunk_at
-                    scanner.chunk_data(data, runs, others)
-        except _mcapio.ScanError as exc:
-            raise RecordingError(
-                f"malformed MCAP: {exc} (at byte {exc.offset})", file=path
-            ) from None
-        except ValueError as exc:
-            raise RecordingError(
-                f"malformed MCAP: {exc} (record at byte {at})", file=path
-            ) from None
-        if not ended:
-            raise RecordingError("malformed MCAP: no data-end record", file=path)
-        run = build_run(path, scanner, file_size=len(buf))
+        if wanted is None and window is None:
+            run = _load_whole(path, buf, validate_crc=validate_crc)
+        else:
+            plan = _walk(path, buf, capacity=None, sample_times=True)
+            run = _load_window(plan, buf, wanted, window, validate_crc=validate_crc)
     finally:
         del buf
         close_mapped(mapped)
     return run
+
+
+@dataclass(frozen=True)
+class SampleBlock:
+    """One block of ``iter_samples``: the samples with ``start_s <= time_s < end_s`` [s]."""
+
+    start_s: float
+    end_s: float
+    #: as ``Run.samples`` of ``load_run(path, columns=..., start_s=..., end_s=...)``
+    samples: pd.DataFrame
+    #: the sample counter's jumps inside the block (``Run.gaps``)
+    gaps: pd.DataFrame
+    warnings: list[str]
+
+
+def iter_samples(
+    path: str | Path,
+    *,
+    columns: Sequence[str] | None = None,
+    block_s: float = 60.0,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    validate_crc: bool = False,
+) -> Iterator[SampleBlock]:
+    """The samples of a run in consecutive blocks of ``block_s`` seconds of ``time_s``, so that
+    a run of any length is processed in bounded memory: the file's data section is walked
+    once, then each block decompresses only the chunks that meet it (a chunk across a block
+    boundary is read for both blocks) and copies only the asked ``columns``.
+
+    The blocks cover ``[start_s, end_s)`` (default: the whole run) up to the last sample;
+    concatenated, their samples equal ``load_run(path, columns=..., start_s=..., end_s=...)``
+    row for row. A file whose chunks have no sample message index (not rigctl's) comes as one
+    block. ``RecordingError`` as ``load_run``, and for a block length that is not positive.
+    """
+    path = Path(path)
+    wanted = _check_columns(path, columns)
+    if not (isinstance(block_s, (int, float)) and math.isfinite(block_s) and block_s > 0):
+        raise RecordingError(
+            "block length must be positive",
+            file=path,
+            field="block_s",
+            value=block_s,
+            allowed="> 0 [s]",
+        )
+    window = _check_window(path, start_s, end_s) or (-math.inf, math.inf)
+    mapped, buf = open_mapped(path)
+    try:
+        plan = _walk(path, buf, capacity=None, sample_times=True)
+        t0 = plan.t0_ns
+        times = [t for t in plan.chunk_times if t is not None]
+        if t0 is None or not times:
+            run = _load_window(plan, buf, wanted, window, validate_crc=validate_crc)
+            yield SampleBlock(window[0], window[1], run.samples, run.gaps, run.warnings)
+            return
+        last_s = (max(t[1] for t in times) - t0) * _NS
+        lo = max(window[0], 0.0)  # t0 is the first sample: none has a negative time
+        k = 0
+        while True:
+            block_lo = lo + k * block_s
+            if block_lo > last_s or block_lo >= window[1]:
+                break
+            block_hi = min(lo + (k + 1) * block_s, window[1])
+            run = _load_window(plan, buf, wanted, (block_lo, block_hi), validate_crc=validate_crc)
+            yield SampleBlock(block_lo, block_hi, run.samples, run.gaps, run.warnings)
+            del run
+            k += 1
+    finally:
+        del buf
+        close_mapped(mapped)
+
+
+@dataclass
+class _Plan:
+    """A walk of a file's data section: every record outside chunks taken by ``scanner``, the
+    chunks found (not yet decompressed) and, per chunk, what its sample message index says."""
+
+    path: Path
+    scanner: Scanner
+    chunks: list[tuple[int, _mcapio.ChunkRecord]]
+    #: per chunk: samples it holds, and the first and last sample DAQ time [ns] (None: no index)
+    chunk_samples: list[int | None]
+    chunk_times: list[tuple[int, int] | None]
+
+    @property
+    def t0_ns(self) -> int | None:
+        """DAQ time of the first sample (that of the whole read), from the message indexes
+        alone; None when a chunk has no sample index (then only reading it would tell)."""
+        if any(n is None for n in self.chunk_samples):
+            return None
+        times = [t[0] for t in self.chunk_times if t is not None]
+        if self.scanner.samples.count:  # samples outside chunks (not rigctl's files)
+            return None
+        return min(times) if times else None
+
+
+def _walk(path: Path, buf: memoryview, *, capacity: int | None, sample_times: bool) -> _Plan:
+    """Walk the data section of a complete file: records outside chunks into a scanner, chunk
+    headers and their sample message indexes (``sample_times``: also their first and last
+    times) collected. ``RecordingError`` for a truncated or malformed file."""
+    check_magic(path, buf)
+    data_end, counts, summary_channels = _read_summary(path, buf)
+    if capacity is None and not sample_times:
+        for cid, channel in summary_channels.items():
+            if channel.topic == SAMPLES_TOPIC:
+                capacity = counts.get(cid)
+    scanner = Scanner(path, capacity, validate_crc=False)
+    ended = False
+    at = len(_mcapio.MAGIC)
+    chunks: list[tuple[int, _mcapio.ChunkRecord]] = []
+    chunk_samples: list[int | None] = []  # per chunk, from its message index
+    chunk_times: list[tuple[int, int] | None] = []
+    try:
+        # the records outside chunks (few: header, schemas, channels, metadata, attachments)
+        for record in _mcapio.iter_records(buf, len(_mcapio.MAGIC), data_end):
+            at = record.offset
+            if record.opcode == Opcode.DATA_END:
+                ended = True
+                break
+            if record.opcode == Opcode.CHUNK:
+                chunks.append((record.offset, _mcapio.parse_chunk(record.content)))
+                chunk_samples.append(None)
+                chunk_times.append(None)
+            elif record.opcode == Opcode.MESSAGE_INDEX and chunks:
+                # the index after a chunk says how many samples it holds: with that,
+                # each chunk's rows are known before it is decompressed
+                channel_id, length = _mcapio.MESSAGE_INDEX_HEADER.unpack_from(record.content)
+                if channel_id == scanner.contents.sample_channel_id:
+                    n = length // _mcapio.MESSAGE_INDEX_ENTRY_SIZE
+                    chunk_samples[-1] = n
+                    if sample_times and n:
+                        entries = np.frombuffer(
+                            record.content,
+                            "<u8",
+                            count=2 * n,
+                            offset=_mcapio.MESSAGE_INDEX_HEADER.size,
+                        )
+                        times = entries[::2]  # (log time, offset) pairs; log time = DAQ time
+                        chunk_times[-1] = (int(times.min()), int(times.max()))
+            else:
+                scanner.record(record, buf)
+    except _mcapio.ScanError as exc:
+        raise RecordingError(f"malformed MCAP: {exc} (at byte {exc.offset})", file=path) from None
+    except ValueError as exc:
+        raise RecordingError(f"malformed MCAP: {exc} (record at byte {at})", file=path) from None
+    if not ended:
+        raise RecordingError("malformed MCAP: no data-end record", file=path)
+    return _Plan(path, scanner, chunks, chunk_samples, chunk_times)
+
+
+def _decode(
+    plan: _Plan,
+    scanner: Scanner,
+    chunks: list[tuple[int, _mcapio.ChunkRecord]],
+    chunk_samples: list[int | None],
+    *,
+    validate_crc: bool,
+) -> None:
+    """Decompress ``chunks`` into ``scanner`` (in threads when every count is known)."""
+    path = plan.path
+    sample_id = scanner.contents.sample_channel_id
+    at = chunks[0][0] if chunks else 0
+    try:
+        if chunks and sample_id is None:
+            # channels written inside chunks (not by rigctl): no look-ahead split
+            for chunk_at, chunk in chunks:
+                at = chunk_at
+                scanner.chunk(chunk)
+        elif _can_fill_in_parallel(scanner, chunk_samples, len(chunks)):
+            _fill_in_parallel(scanner, chunks, chunk_samples, validate_crc=validate_crc)
+        else:
+            for chunk_at, (data, runs, others) in _mcapio.decompress_chunks(
+                chunks, validate_crc=validate_crc, sample_channel_id=sample_id
+            ):
+                at = chunk_at
+                scanner.chunk_data(data, runs, others)
+    except _mcapio.ScanError as exc:
+        raise RecordingError(f"malformed MCAP: {exc} (at byte {exc.offset})", file=path) from None
+    except ValueError as exc:
+        raise RecordingError(f"malformed MCAP: {exc} (record at byte {at})", file=path) from None
+
+
+def _load_whole(path: Path, buf: memoryview, *, validate_crc: bool) -> Run:
+    plan = _walk(path, buf, capacity=None, sample_times=False)
+    plan.scanner.validate_crc = validate_crc
+    _decode(plan, plan.scanner, plan.chunks, plan.chunk_samples, validate_crc=validate_crc)
+    return build_run(path, plan.scanner, file_size=len(buf))
+
+
+#: margin [ns] around a window when choosing chunks (float seconds -> ns rounding)
+_WINDOW_MARGIN_NS = 1_000
+
+
+def _load_window(
+    plan: _Plan,
+    buf: memoryview,
+    wanted: tuple[str, ...] | None,
+    window: tuple[float, float] | None,
+    *,
+    validate_crc: bool,
+) -> Run:
+    """The ``Run`` of ``window`` (all of it when None) with the ``wanted`` columns (all when
+    None): only the chunks meeting the window are decompressed."""
+    t0 = plan.t0_ns
+    chunks, counts = plan.chunks, plan.chunk_samples
+    if window is not None and t0 is not None:
+        lo = t0 + math.floor(window[0] * 1e9) - _WINDOW_MARGIN_NS
+        hi = t0 + math.ceil(min(window[1], 1e12) * 1e9) + _WINDOW_MARGIN_NS
+        picked = [
+            i
+            for i, (_, chunk) in enumerate(chunks)
+            if chunk.message_end_time >= lo and chunk.message_start_time <= hi
+        ]
+        chunks = [chunks[i] for i in picked]
+        counts = [counts[i] for i in picked]
+    scanner = _window_scanner(plan, wanted, counts)
+    _decode(plan, scanner, chunks, counts, validate_crc=validate_crc)
+    return build_run(
+        plan.path, scanner, file_size=len(buf), t0_ns=t0, window=window, columns_asked=wanted
+    )
+
+
+def _window_scanner(
+    plan: _Plan, wanted: tuple[str, ...] | None, counts: list[int | None]
+) -> Scanner:
+    """A scanner that starts from what the walk found outside chunks and keeps the ``wanted``
+    sample fields (with the DAQ time and ``seq``, which ordering, repeats and gaps need)."""
+    walked = plan.scanner
+    fields = None if wanted is None else (*wanted, "daq_time_ns", "seq")
+    known = walked.samples.count == 0 and all(n is not None for n in counts)
+    capacity = sum(n or 0 for n in counts) if known else None
+    scanner = Scanner(plan.path, capacity, validate_crc=False)
+    scanner.samples = SampleColumns(capacity, fields=fields)
+    c, w = scanner.contents, walked.contents
+    c.header_library = w.header_library
+    c.schemas = dict(w.schemas)
+    c.channels = dict(w.channels)
+    c.metadata = list(w.metadata)
+    c.attachments = list(w.attachments)
+    c.sample_channel_id = w.sample_channel_id
+    for channel_id, messages in w.messages.items():
+        c.messages[channel_id] = list(messages)
+    if walked.samples.count:  # samples outside chunks (not rigctl's files): taken again
+        scanner.samples.add(_outside_samples(walked))
+    return scanner
+
+
+def _outside_samples(walked: Scanner) -> np.ndarray:
+    columns = walked.samples.finish()
+    n = walked.samples.count
+    records = np.zeros(n, _mcapio.SAMPLE_RECORD_DTYPE)
+    for name in SAMPLE_DTYPE.names or ():
+        records["sample"][name] = columns[name][:n]
+    records["publish_time"] = columns[_HOST][:n]
+    return records
+
+
+def _check_columns(path: Path, columns: Sequence[str] | None) -> tuple[str, ...] | None:
+    """The asked sample columns, in the order asked (``time_s`` is always there)."""
+    if columns is None:
+        return None
+    if isinstance(columns, str):
+        columns = [columns]
+    out: list[str] = []
+    for name in columns:
+        if name == "time_s":
+            continue
+        if name not in COLUMN_NAMES:
+            raise RecordingError(
+                "unknown sample column",
+                file=path,
+                field="columns",
+                value=name,
+                allowed=", ".join(("time_s", *COLUMN_NAMES)),
+            )
+        if name not in out:
+            out.append(name)
+    return tuple(out)
+
+
+def _check_window(
+    path: Path, start_s: float | None, end_s: float | None
+) -> tuple[float, float] | None:
+    """(start, end) [s] of a window, or None for the whole run."""
+    if start_s is None and end_s is None:
+        return None
+    for name, value in (("start_s", start_s), ("end_s", end_s)):
+        if value is not None and (not isinstance(value, (int, float)) or math.isnan(value)):
+            raise RecordingError("window bound is not a number", file=path, field=name, value=value)
+    lo = -math.inf if start_s is None else float(start_s)
+    hi = math.inf if end_s is None else float(end_s)
+    if hi < lo:
+        raise RecordingError(
+            "window ends before it starts",
+            file=path,
+            field="end_s",
+            value=end_s,
+            allowed=f">= start_s ({start_s})",
+        )
+    return lo, hi
 
 
 def close_mapped(mapped: Any) -> None:
@@ -587,8 +866,18 @@ def _fill_in_parallel(
 # --- DataFrames ----------------------------------------------------------------------------------
 
 
-def build_run(path: Path, scanner: Scanner, *, file_size: int) -> Run:
-    """The ``Run`` of a finished scan."""
+def build_run(
+    path: Path,
+    scanner: Scanner,
+    *,
+    file_size: int,
+    t0_ns: int | None = None,
+    window: tuple[float, float] | None = None,
+    columns_asked: tuple[str, ...] | None = None,
+) -> Run:
+    """The ``Run`` of a finished scan. A ``window`` keeps the samples and records whose time
+    from ``t0_ns`` (the whole run's first sample; from what was read when None) is in it;
+    ``columns_asked``: the sample columns besides ``time_s`` and ``daq_time_ns`` (all when None)."""
     import pandas as pd
 
     c = scanner.contents
@@ -600,6 +889,8 @@ def build_run(path: Path, scanner: Scanner, *, file_size: int) -> Run:
             + (", ".join(ch.topic for ch in c.channels.values()) or "none"),
         )
     columns = scanner.samples.finish()
+    if window is not None:
+        columns, t0_ns = _in_window(c, columns, window, t0_ns)
     daq = columns["daq_time_ns"]
     warnings: list[str] = []
     if len(daq) > 1 and not bool(np.all(daq[1:] > daq[:-1])):
@@ -630,10 +921,17 @@ def build_run(path: Path, scanner: Scanner, *, file_size: int) -> Run:
         for topic in (SEGMENTS_TOPIC, EVENTS_TOPIC, COMMANDS_TOPIC)
         for _, log, _, _ in c.messages.get(by_topic.get(topic, -1), [])
     ]
-    t0 = int(daq[0]) if len(daq) else min(json_times) if json_times else 0
+    if t0_ns is not None:
+        t0 = t0_ns
+    else:
+        t0 = int(daq[0]) if len(daq) else min(json_times) if json_times else 0
     time_s = (daq - t0) * _NS
     frame: dict[str, np.ndarray] = {"time_s": time_s}
-    frame.update(columns)
+    if columns_asked is None:
+        frame.update(columns)
+    else:
+        frame["daq_time_ns"] = daq
+        frame.update({name: columns[name] for name in columns_asked})
     samples = pd.DataFrame(frame, copy=False)
 
     json_records: dict[str, list[dict[str, Any]]] = {}
@@ -691,6 +989,29 @@ def build_run(path: Path, scanner: Scanner, *, file_size: int) -> Run:
         file_size=file_size,
         warnings=warnings,
     )
+
+
+def _in_window(
+    contents: Contents,
+    columns: dict[str, np.ndarray],
+    window: tuple[float, float],
+    t0_ns: int | None,
+) -> tuple[dict[str, np.ndarray], int]:
+    """The samples and messages whose time from ``t0_ns`` [s] is in ``window`` (half open),
+    computed as ``time_s`` is; and ``t0_ns`` (from what was read when None)."""
+    daq = columns["daq_time_ns"]
+    if t0_ns is None:
+        json_times = [log for msgs in contents.messages.values() for _, log, _, _ in msgs]
+        t0_ns = int(daq.min()) if len(daq) else min(json_times) if json_times else 0
+    t = (daq - t0_ns) * _NS
+    inside = (t >= window[0]) & (t < window[1])
+    if not inside.all():
+        columns = {name: column[inside] for name, column in columns.items()}
+    for channel_id, messages in list(contents.messages.items()):
+        contents.messages[channel_id] = [
+            m for m in messages if window[0] <= (m[1] - t0_ns) * _NS < window[1]
+        ]
+    return columns, t0_ns
 
 
 def gaps_table(seq: np.ndarray, time_s: np.ndarray) -> pd.DataFrame:
