@@ -131,9 +131,9 @@ def _reflow_help(typer_app: typer.Typer) -> None:
 
 
 def _register_all() -> None:
-    from rigctl.cli import analyze, checklist, model, plan, recording, rig, run
+    from rigctl.cli import analyze, batch, checklist, model, plan, recording, rig, run
 
-    for module in (model, plan, run, recording, rig, analyze, checklist):
+    for module in (model, plan, run, recording, rig, analyze, batch, checklist):
         module.register(app)
     _reflow_help(app)
 

@@ -1,0 +1,105 @@
+"""How much faster `rigctl batch analyze` is on a 2-worker LocalCluster than the serial loop.
+
+Copies ``--runs`` run files (default 20, cycling through the complete sample runs of
+``sample_runs/``) into a temporary folder, then, on the same files and in the same process:
+
+* the serial loop: ``analyze_one`` (the batch's task: ``analyze_run`` + ``write_analysis`` +
+  the characteristics file) on each run in turn, after one untimed warm-up analysis so that its
+  imports and compiled code are ready (which favours the loop: the workers pay theirs), and
+* the cluster: a ``LocalCluster`` of ``--workers`` (default 2) processes on loopback, one task
+  per run, timed from the cluster's start to the last result, and the dataset written.
+
+Both analyse every run (``force``). Prints both wall times and their ratio (target <= 0.65);
+exits non-zero when the ratio misses the target.
+
+    .venv/bin/python benchmarks/batch_speed.py                    # 20 runs (minutes)
+    .venv/bin/python benchmarks/batch_speed.py --runs 6 --no-model
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rigctl.cli._batch import Job, analyze_one, options_dict, write_dataset
+
+ROOT = Path(__file__).resolve().parents[1]
+#: complete sample runs (the aborted smoke run is left out: it analyses in a fraction of the time)
+SAMPLE_RUNS = (
+    "20261213T184322Z-smoke.mcap",
+    "20261213T184324Z-spring-short.mcap",
+    "20261213T184326Z-damping-short.mcap",
+    "20261213T184328Z-damping-short.mcap",
+)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=20, help="run files to analyse")
+    parser.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
+    parser.add_argument("--no-model", action="store_true", help="skip the model comparison")
+    parser.add_argument("--target", type=float, default=0.65, help="required time ratio")
+    args = parser.parse_args()
+    from dask.distributed import Client, LocalCluster
+
+    options = options_dict(fmt="png", model=not args.no_model, mat=False, bandwidth_hz=50.0)
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = Path(tmp) / "runs"
+        runs.mkdir()
+        for i in range(args.runs):
+            shutil.copy(
+                ROOT / "sample_runs" / SAMPLE_RUNS[i % len(SAMPLE_RUNS)], runs / f"{i}.mcap"
+            )
+
+        def jobs(out: str) -> list[Job]:
+            return [
+                Job(str(runs / f"{i}.mcap"), str(Path(tmp) / out / f"{i}.analysis"), str(i))
+                for i in range(args.runs)
+            ]
+
+        warm = analyze_one(jobs("warm-up")[0], options, True)
+        assert warm.status == "analysed", warm
+        t = time.perf_counter()
+        serial = [analyze_one(job, options, True) for job in jobs("serial")]
+        serial_s = time.perf_counter() - t
+        assert all(o.status == "analysed" for o in serial), serial
+
+        t = time.perf_counter()
+        with (
+            LocalCluster(
+                n_workers=args.workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            ) as cluster,
+            Client(cluster) as client,
+        ):
+            cluster_jobs = jobs("cluster")
+            futures = [
+                client.submit(analyze_one, job, options, True, pure=False) for job in cluster_jobs
+            ]
+            outcomes = client.gather(futures)
+        write_dataset(Path(tmp) / "cluster", [Path(job.out_dir) for job in cluster_jobs])
+        cluster_s = time.perf_counter() - t
+        assert all(o.status == "analysed" for o in outcomes), outcomes
+
+    ratio = cluster_s / serial_s
+    print(f"runs: {args.runs} (model {'off' if args.no_model else 'on'})")
+    print(f"serial loop: {serial_s:.1f} s ({serial_s / args.runs:.2f} s per run)")
+    print(f"LocalCluster of {args.workers} worker processes: {cluster_s:.1f} s (with its start)")
+    print(f"ratio cluster / serial: {ratio:.2f} (target <= {args.target:g})")
+    if ratio > args.target:
+        print("FAIL: above target", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,212 @@
+"""The work of ``rigctl batch analyze``: one task per run, and the characteristics dataset.
+
+``analyze_one`` is what a ``dask.distributed`` worker runs for one run file: it is the same
+analysis as ``rigctl analyze`` (``AnalysisOptions`` → ``analyze_run`` → ``write_analysis``,
+the functions that command calls) into the run's own analysis folder, followed by the run's
+characteristics as ``characteristics.parquet`` and a manifest, ``batch.json``, written last:
+
+    {"file": ..., "sha256": ..., "rigctl": ..., "options": {...}, "analysed_utc": ...}
+
+A run is up to date, and skipped, when its manifest has the file's SHA-256, this rigctl's
+version and the same options, and its characteristics file is there. The manifest is removed
+before a run is analysed again, so a run whose analysis fails or is killed half-way is never
+taken for up to date. A task never raises: a bad file comes back as a ``failed`` outcome with
+the reason in one line.
+
+``write_dataset`` gathers every run's characteristics into one Parquet dataset, partitioned by
+rig and procedure (hive layout ``rig=.../procedure=...``, readable by pandas, Dask, DuckDB and
+Spark): one row per F–V point, friction summary direction, spring point and blow-off result,
+with the run's id, file, rig, procedure and start time. It is derived data, rebuilt whole
+from the per-run files each time.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from dataclasses import asdict, dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from rigctl import __version__
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+MANIFEST = "batch.json"
+CHARACTERISTICS = "characteristics.parquet"
+DATASET = "characteristics"
+#: the tables of an analysis that go into the dataset, as ``Analysis.tables()`` names them
+CHARACTERISTIC_TABLES = ("fv", "friction_summary", "spring", "blowoff")
+#: columns that identify the run on every row of the dataset
+ID_COLUMNS = ("run_id", "file", "rig", "procedure", "started_utc", "characteristic")
+_HASH_BLOCK = 1 << 20
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run to analyse: its file, its analysis folder and its id (the file's path relative
+    to the batch's root, without ``.mcap``)."""
+
+    path: str
+    out_dir: str
+    run_id: str
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What became of one run: ``analysed``, ``skipped`` (up to date) or ``failed``."""
+
+    run_id: str
+    path: str
+    status: str
+    message: str = ""
+    seconds: float = 0.0
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        while block := stream.read(_HASH_BLOCK):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _manifest_of(job: Job, sha256: str, options: dict[str, Any]) -> dict[str, Any]:
+    return {"file": job.path, "sha256": sha256, "rigctl": __version__, "options": options}
+
+
+def is_up_to_date(job: Job, sha256: str, options: dict[str, Any]) -> bool:
+    """The manifest in the run's analysis folder matches the file, rigctl and the options."""
+    out = Path(job.out_dir)
+    try:
+        manifest = json.loads((out / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return False
+    wanted = _manifest_of(job, sha256, options)
+    same = all(manifest.get(key) == wanted[key] for key in ("sha256", "rigctl", "options"))
+    return same and (out / CHARACTERISTICS).is_file()
+
+
+def analyze_one(job: Job, options: dict[str, Any], force: bool = False) -> Outcome:
+    """Analyse one run as ``rigctl analyze`` does, unless it is up to date; never raises."""
+    import time
+
+    start = time.perf_counter()
+    try:
+        sha256 = file_sha256(Path(job.path))
+        if not force and is_up_to_date(job, sha256, options):
+            return Outcome(job.run_id, job.path, "skipped")
+        _analyze(job, sha256, options)
+    except Exception as exc:  # a bad file (or anything else) never stops the batch
+        from rigctl.errors import RigctlError
+
+        message = str(exc) if isinstance(exc, RigctlError) else f"{type(exc).__name__}: {exc}"
+        message = message.removeprefix(f"{job.path}: ")  # the outcome names the file
+        return Outcome(job.run_id, job.path, "failed", " ".join(message.split()))
+    return Outcome(job.run_id, job.path, "analysed", seconds=time.perf_counter() - start)
+
+
+def _analyze(job: Job, sha256: str, options: dict[str, Any]) -> None:
+    from rigctl.analysis.pipeline import AnalysisOptions, analyze_run
+    from rigctl.analysis.report import write_analysis
+
+    out = Path(job.out_dir)
+    (out / MANIFEST).unlink(missing_ok=True)  # stale from here until the new one is written
+    (out / CHARACTERISTICS).unlink(missing_ok=True)
+    an = analyze_run(
+        job.path,
+        AnalysisOptions(bandwidth_hz=options["velocity_bandwidth_hz"], model=options["model"]),
+    )
+    write_analysis(an, out, options["format"], options["mat"])
+    table = characteristics(an.tables(), an.metadata, job)
+    table.to_parquet(out / CHARACTERISTICS, index=False)
+    manifest = _manifest_of(job, sha256, options)
+    manifest["analysed_utc"] = datetime.now(UTC).isoformat(timespec="seconds")
+    manifest["status"] = "ok"
+    temporary = out / (MANIFEST + ".tmp")
+    temporary.write_text(json.dumps(manifest, indent=2) + "\n")
+    temporary.replace(out / MANIFEST)
+
+
+def run_identity(metadata: dict[str, dict[str, str]]) -> dict[str, str]:
+    """Rig, procedure and start time from a run's metadata records (empty when absent)."""
+    return {
+        "rig": metadata.get("rig", {}).get("name", ""),
+        "procedure": metadata.get("procedure", {}).get("name", ""),
+        "started_utc": metadata.get("run", {}).get("started_utc", ""),
+    }
+
+
+def characteristics(
+    tables: dict[str, pd.DataFrame], metadata: dict[str, dict[str, str]], job: Job
+) -> pd.DataFrame:
+    """One long table of a run's characteristics: the rows of each table of
+    ``CHARACTERISTIC_TABLES`` under ``characteristic`` = its name, the run's identity on each
+    row, columns a table lacks left empty. Values are those of the analysis' CSV files."""
+    import pandas as pd
+
+    identity: dict[str, Any] = {"run_id": job.run_id, "file": job.path}
+    identity.update(run_identity(metadata))
+    # a time stamp (UTC), so that the dataset can be queried by date; missing: NaT
+    started = str(identity["started_utc"])
+    identity["started_utc"] = pd.to_datetime(started, utc=True) if started else pd.NaT
+    parts = []
+    for name in CHARACTERISTIC_TABLES:
+        table = tables.get(name)
+        if table is None or table.empty:
+            continue
+        part = table.copy()
+        for column in reversed(ID_COLUMNS):
+            value = name if column == "characteristic" else identity[column]
+            if column in part.columns:
+                part = part.rename(columns={column: f"{name}_{column}"})
+            part.insert(0, column, value)
+        parts.append(part)
+    if not parts:
+        return pd.DataFrame({column: pd.Series(dtype="object") for column in ID_COLUMNS})
+    return pd.concat(parts, ignore_index=True, sort=False)
+
+
+def write_dataset(out: Path, run_dirs: list[Path]) -> tuple[Path, int]:
+    """(dataset folder, rows): the characteristics of ``run_dirs`` as one Parquet dataset
+    under ``out``, partitioned by rig and procedure; the previous dataset is replaced."""
+    import pyarrow as pa
+    import pyarrow.dataset as ds
+    import pyarrow.parquet as pq
+
+    tables = [
+        pq.read_table(d / CHARACTERISTICS) for d in run_dirs if (d / CHARACTERISTICS).is_file()
+    ]
+    tables = [t for t in tables if t.num_rows]
+    target = out / DATASET
+    staging = out / (DATASET + ".new")
+    shutil.rmtree(staging, ignore_errors=True)
+    rows = 0
+    if tables:
+        table = pa.concat_tables(tables, promote_options="permissive")
+        rows = table.num_rows
+        ds.write_dataset(
+            table,
+            staging,
+            format="parquet",
+            partitioning=["rig", "procedure"],
+            partitioning_flavor="hive",
+            basename_template="part-{i}.parquet",
+        )
+    else:
+        staging.mkdir(parents=True)
+    shutil.rmtree(target, ignore_errors=True)
+    staging.replace(target)
+    return target, rows
+
+
+def options_dict(*, fmt: str, model: bool, mat: bool, bandwidth_hz: float) -> dict[str, Any]:
+    """The options that change an analysis' results, as the manifest keeps them."""
+    return {"format": fmt, "model": model, "mat": mat, "velocity_bandwidth_hz": bandwidth_hz}
+
+
+def outcome_dict(outcome: Outcome) -> dict[str, Any]:
+    return asdict(outcome)

@@ -1,0 +1,279 @@
+"""`rigctl batch analyze`: the analysis of `rigctl analyze` on many runs, on a Dask cluster.
+
+typer + rich here; each run is one task (``rigctl.cli._batch.analyze_one``) on a
+``dask.distributed`` cluster: a ``LocalCluster`` of worker processes on loopback, one per core
+unless ``--workers`` says otherwise, or the scheduler given with ``--scheduler``. The workers of
+a cluster given must see the run files and ``--out`` at the same paths (a shared file system)
+and have the same rigctl installed.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+from rigctl.cli import console, err_console
+from rigctl.cli.analyze import PlotFormat, _check_bandwidth, _check_out_dir
+from rigctl.errors import AnalysisError, RigctlError
+
+if TYPE_CHECKING:
+    from rigctl.cli._batch import Job, Outcome
+
+_GLOB_CHARS = set("*?[")
+#: how long to wait for the scheduler given with --scheduler [s]
+CONNECT_TIMEOUT_S = 10
+
+
+def _missing_dask() -> RigctlError:
+    return RigctlError(
+        "batch needs dask.distributed, which is not installed",
+        hint="install rigctl[batch]: pip install 'rigctl[batch]'",
+    )
+
+
+def _root_of(pattern: str) -> Path:
+    """The folder part of a pattern before its first wildcard (run ids are relative to it)."""
+    parts = Path(pattern).parts
+    fixed = []
+    for part in parts:
+        if _GLOB_CHARS & set(part):
+            break
+        fixed.append(part)
+    else:  # no wildcard: a file (its folder) or a folder
+        root = Path(pattern)
+        return root if root.is_dir() else root.parent
+    return Path(*fixed) if fixed else Path(".")
+
+
+def find_runs(patterns: list[str], out: Path) -> list[Job]:
+    """Every ``.mcap`` file the patterns match (a folder: the files in it and below), each
+    with its analysis folder ``out/<run id>.analysis``; ``AnalysisError`` when none match."""
+    from rigctl.cli._batch import Job
+
+    jobs: dict[Path, Job] = {}
+    for pattern in patterns:
+        root = _root_of(pattern)
+        if Path(pattern).is_dir():
+            matches = sorted(glob.glob(os.path.join(pattern, "**", "*.mcap"), recursive=True))
+        else:
+            matches = sorted(glob.glob(pattern, recursive=True))
+        for match in matches:
+            path = Path(match)
+            if not path.is_file() or path.resolve() in jobs:
+                continue
+            relative = path.relative_to(root) if path.is_relative_to(root) else Path(path.name)
+            run_id = relative.with_suffix("").as_posix()
+            jobs[path.resolve()] = Job(str(path), str(out / f"{run_id}.analysis"), run_id)
+    if not jobs:
+        raise AnalysisError(
+            "no run file matches",
+            value=" ".join(patterns),
+            hint='quote the pattern so that rigctl expands it: "runs/**/*.mcap"',
+        )
+    ids = [job.run_id for job in jobs.values()]
+    if len(set(ids)) < len(ids):
+        twice = sorted({i for i in ids if ids.count(i) > 1})
+        raise AnalysisError(
+            "two run files would share one analysis folder",
+            value=twice[0],
+            hint="give one pattern per folder tree, or patterns with distinct roots",
+        )
+    return sorted(jobs.values(), key=lambda job: job.run_id)
+
+
+def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any, str]:
+    """(client, local cluster or None, what it is, in words)."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise _missing_dask() from None
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise RigctlError(
+                f"cannot reach the Dask scheduler ({' '.join(str(exc).split())[:200]})",
+                field="--scheduler",
+                value=scheduler,
+                allowed="the address of a running scheduler, e.g. tcp://HOST:8786",
+            ) from None
+        n = len(client.scheduler_info().get("workers", {}))
+        return client, None, f"scheduler {scheduler} ({n} workers)"
+    import logging
+
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,  # the analysis is CPU-bound Python: one process per core
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    return Client(cluster), cluster, f"local cluster of {n} worker processes on 127.0.0.1"
+
+
+def _run_all(client: Any, jobs: list[Job], options: dict[str, Any], force: bool) -> list[Outcome]:
+    from dask.distributed import as_completed
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from rigctl.cli._batch import Outcome, analyze_one
+
+    futures = {
+        client.submit(analyze_one, job, options, force, pure=False, key=f"analyze-{i}"): job
+        for i, job in enumerate(jobs)
+    }
+    outcomes: list[Outcome] = []
+    with Progress(
+        TextColumn("runs"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.description}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        disable=not err_console.is_terminal,
+    ) as progress:
+        task = progress.add_task("", total=len(jobs))
+        for future in as_completed(futures):
+            job = futures[future]
+            try:
+                outcome = future.result()
+            except Exception as exc:  # the worker itself failed (killed, out of memory)
+                outcome = Outcome(job.run_id, job.path, "failed", f"{type(exc).__name__}: {exc}")
+            outcomes.append(outcome)
+            if outcome.status == "failed":
+                progress.console.print(
+                    f"[bold red]failed[/] {outcome.path}: {outcome.message}",
+                    highlight=False,
+                    markup=True,
+                    soft_wrap=True,
+                )
+            failed = sum(o.status == "failed" for o in outcomes)
+            progress.update(task, advance=1, description=f"{failed} failed" if failed else "")
+    return sorted(outcomes, key=lambda o: o.run_id)
+
+
+def analyze(
+    patterns: Annotated[
+        list[str],
+        typer.Argument(
+            help='Run files: glob patterns (quoted, ** for folders below: "runs/**/*.mcap") or '
+            "folders (every .mcap below)."
+        ),
+    ],
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out", help="Results folder: <run id>.analysis/ per run and characteristics/."
+        ),
+    ],
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler",
+            help="Address of a running Dask scheduler (tcp://HOST:8786). Default: a local "
+            "cluster on this machine.",
+        ),
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(
+            "--workers", min=1, help="Worker processes of the local cluster. Default: one per core."
+        ),
+    ] = None,
+    fmt: Annotated[
+        PlotFormat, typer.Option("--format", help="Figure file format (png or svg).")
+    ] = PlotFormat.png,
+    no_model: Annotated[
+        bool, typer.Option("--no-model", help="Skip the reference-model comparison.")
+    ] = False,
+    mat: Annotated[
+        bool,
+        typer.Option("--mat", help="Also write analysis.mat (raw channels + tables, SI units)."),
+    ] = False,
+    bandwidth: Annotated[
+        float,
+        typer.Option(
+            "--velocity-bandwidth-hz",
+            help="Bandwidth of the velocity differentiation [Hz] (default 50).",
+        ),
+    ] = 50.0,
+    force: Annotated[
+        bool, typer.Option("--force", help="Analyse every run again, even when up to date.")
+    ] = False,
+) -> None:
+    """The analysis of `rigctl analyze` on every run, as tasks on a Dask cluster.
+
+    Each run gets its analysis folder as `rigctl analyze --out` writes it (tables, figures,
+    report.html), plus characteristics.parquet and a manifest (batch.json: file SHA-256, rigctl
+    version, options). A run whose manifest matches is up to date and skipped. A run that fails
+    is reported in one line and the batch goes on. Then every run's F–V points, friction,
+    spring and blow-off results are gathered into one Parquet dataset, <out>/characteristics/,
+    partitioned by rig and procedure, with the run's id, file, rig, procedure and start time.
+
+    Exit 0 when every run is analysed or up to date, 2 when a run failed or the input is bad.
+    """
+    from rigctl.cli._batch import options_dict, write_dataset
+
+    if scheduler is not None and workers is not None:
+        raise RigctlError(
+            "--workers sizes the local cluster; a cluster given with --scheduler has its own",
+            field="--workers",
+            value=workers,
+        )
+    _check_out_dir(out)
+    _check_bandwidth(bandwidth)
+    jobs = find_runs(patterns, out)
+    options = options_dict(fmt=fmt.value, model=not no_model, mat=mat, bandwidth_hz=bandwidth)
+    client, cluster, where = _client(scheduler, workers)
+    try:
+        err_console.print(f"{len(jobs)} run(s) on a {where}", highlight=False)
+        outcomes = _run_all(client, jobs, options, force)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    done = [o for o in outcomes if o.status != "failed"]
+    by_id = {job.run_id: job for job in jobs}
+    dataset, rows = write_dataset(out, [Path(by_id[o.run_id].out_dir) for o in done])
+    _write_outcomes(out, outcomes)
+    counts = {s: sum(o.status == s for o in outcomes) for s in ("analysed", "skipped", "failed")}
+    console.print(
+        f"{counts['analysed']} analysed, {counts['skipped']} up to date (skipped), "
+        f"{counts['failed']} failed; characteristics of {len(done)} run(s): {rows} rows in "
+        f"{dataset}/ (partitioned by rig, procedure); outcomes in {out / 'batch.csv'}",
+        highlight=False,
+    )
+    if counts["failed"]:
+        raise typer.Exit(2)
+
+
+def _write_outcomes(out: Path, outcomes: list[Outcome]) -> None:
+    import pandas as pd
+
+    from rigctl.cli._batch import outcome_dict
+
+    pd.DataFrame([outcome_dict(o) for o in outcomes]).to_csv(out / "batch.csv", index=False)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``batch`` group to the top-level app."""
+    batch = typer.Typer(
+        name="batch",
+        no_args_is_help=True,
+        help="Many runs at once, on a Dask cluster (install rigctl[batch]).",
+    )
+    batch.command("analyze")(analyze)
+    app.add_typer(batch)

@@ -1,0 +1,188 @@
+"""`rigctl batch analyze` as a user runs it, on a real 2-worker Dask LocalCluster on loopback.
+
+Three runs: two sample runs (a damping and a spring procedure, in two folders) and a truncated
+file. The truth for each good run is `rigctl analyze` on it, run separately: every table the
+batch writes must be byte for byte the same, and the Parquet dataset must hold the same values.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tests.conftest import ROOT, run_cli
+
+pytestmark = pytest.mark.slow
+
+SAMPLES = ROOT / "sample_runs"
+RUNS = {
+    "a/damping-short": SAMPLES / "20261213T184326Z-damping-short.mcap",
+    "b/spring-short": SAMPLES / "20261213T184324Z-spring-short.mcap",
+}
+TABLES = ("fv", "friction_summary", "spring", "blowoff")
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory):
+    """(folder, first batch, `rigctl analyze` folder per run id)."""
+    root = tmp_path_factory.mktemp("batch")
+    for run_id, source in RUNS.items():
+        (root / "runs" / run_id).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(source, root / "runs" / f"{run_id}.mcap")
+    smoke = (SAMPLES / "20261213T184322Z-smoke.mcap").read_bytes()
+    (root / "runs" / "b" / "broken.mcap").write_bytes(smoke[: len(smoke) // 2])
+    # the truth: `rigctl analyze` on each good run, in parallel with the batch
+    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
+    singles = {
+        run_id: subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "rigctl",
+                "analyze",
+                root / "runs" / f"{run_id}.mcap",
+                "--out",
+                root / "single" / run_id,
+                "--no-model",
+            ],
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for run_id in RUNS
+    }
+    first = run_cli(
+        "batch", "analyze", root / "runs" / "**" / "*.mcap", "--out", root / "results",
+        "--workers", "2", "--no-model",
+    )  # fmt: skip
+    for run_id, proc in singles.items():
+        _, stderr = proc.communicate(timeout=600)
+        assert proc.returncode == 0, (run_id, stderr)
+    return root, first, {run_id: root / "single" / run_id for run_id in RUNS}
+
+
+def test_a_bad_file_is_one_line_and_the_others_are_analysed(batch):
+    root, first, _ = batch
+    assert first.returncode == 2, first.stderr
+    failed = [line for line in first.stderr.splitlines() if line.startswith("failed")]
+    assert len(failed) == 1
+    assert "broken.mcap" in failed[0] and "truncated MCAP" in failed[0]
+    assert "2 analysed, 0 up to date (skipped), 1 failed" in " ".join(first.stdout.split())
+    assert "Traceback" not in first.stderr
+    outcomes = pd.read_csv(root / "results" / "batch.csv")
+    assert dict(zip(outcomes["run_id"], outcomes["status"], strict=True)) == {
+        "a/damping-short": "analysed",
+        "b/broken": "failed",
+        "b/spring-short": "analysed",
+    }
+
+
+def test_each_run_has_exactly_the_tables_of_rigctl_analyze(batch):
+    root, _, singles = batch
+    for run_id, single in singles.items():
+        folder = root / "results" / f"{run_id}.analysis"
+        csvs = sorted(p.name for p in single.glob("*.csv"))
+        assert csvs and csvs == sorted(p.name for p in folder.glob("*.csv"))
+        for name in csvs:
+            assert (folder / name).read_bytes() == (single / name).read_bytes(), (run_id, name)
+        assert sorted(p.name for p in single.iterdir()) == sorted(
+            p.name
+            for p in folder.iterdir()
+            if p.name not in ("batch.json", "characteristics.parquet")
+        )
+
+
+def test_the_dataset_holds_every_runs_characteristics_by_rig_and_procedure(batch):
+    root, _, singles = batch
+    dataset = root / "results" / "characteristics"
+    parts = sorted(p.relative_to(dataset).parts[1] for p in dataset.rglob("*.parquet"))
+    assert parts == ["procedure=damping-short", "procedure=spring-short"]
+    table = pd.read_parquet(dataset)
+    assert sorted(table["run_id"].unique()) == sorted(singles)
+    for run_id, single in singles.items():
+        rows = table[table["run_id"] == run_id]
+        metadata = json.loads((root / "results" / f"{run_id}.analysis" / "batch.json").read_text())
+        assert metadata["file"].endswith(f"{run_id}.mcap")
+        assert set(rows["procedure"].astype(str)) == {run_id.split("/")[1]}
+        assert rows["rig"].astype(str).str.startswith("4S4-CVD prototype").all()
+        assert rows["started_utc"].notna().all()
+        for name in TABLES:
+            csv = pd.read_csv(single / f"{name}.csv")
+            part = rows[rows["characteristic"] == name].reset_index(drop=True)
+            assert len(part) == len(csv), (run_id, name)
+            for column in csv.columns:
+                got, want = part[column], csv[column]
+                if pd.api.types.is_numeric_dtype(want) and pd.api.types.is_numeric_dtype(got):
+                    np.testing.assert_allclose(got, want, rtol=1e-8, err_msg=f"{name}.{column}")
+                else:
+                    # as the CSV writes them: an empty text and a missing value are both ""
+                    text = got.fillna("").astype(str).tolist()
+                    assert text == want.fillna("").astype(str).tolist(), (name, column)
+
+
+def test_a_second_batch_skips_the_runs_that_are_up_to_date(batch):
+    root, _, _ = batch
+    folder = root / "results" / "a" / "damping-short.analysis"
+    before = {p.name: p.stat().st_mtime_ns for p in folder.iterdir()}
+    again = run_cli(
+        "batch", "analyze", root / "runs", "--out", root / "results", "--workers", "2",
+        "--no-model",
+    )  # fmt: skip
+    assert again.returncode == 2, again.stderr  # the broken file still fails, and says so
+    assert "0 analysed, 2 up to date (skipped), 1 failed" in " ".join(again.stdout.split())
+    assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before
+
+
+def test_up_to_date_needs_the_same_file_rigctl_and_options(batch):
+    from rigctl.cli._batch import Job, file_sha256, is_up_to_date, options_dict
+
+    root, _, _ = batch
+    path = root / "runs" / "a" / "damping-short.mcap"
+    job = Job(str(path), str(root / "results" / "a" / "damping-short.analysis"), "a/damping-short")
+    manifest = json.loads(
+        (root / "results" / "a" / "damping-short.analysis" / "batch.json").read_text()
+    )
+    options = options_dict(fmt="png", model=False, mat=False, bandwidth_hz=50.0)
+    sha = file_sha256(path)
+    assert manifest["sha256"] == sha and is_up_to_date(job, sha, options)
+    assert not is_up_to_date(job, sha, options | {"velocity_bandwidth_hz": 40.0})
+    assert not is_up_to_date(job, sha, options | {"model": True})
+    assert not is_up_to_date(job, "0" * 64, options)
+
+
+def test_bad_input_is_refused_before_any_work(tmp_path):
+    none = run_cli("batch", "analyze", tmp_path / "*.mcap", "--out", tmp_path / "out")
+    assert none.returncode == 2 and "no run file matches" in none.stderr
+    both = run_cli(
+        "batch", "analyze", tmp_path, "--out", tmp_path / "out", "--scheduler",
+        "tcp://127.0.0.1:8786", "--workers", "2",
+    )  # fmt: skip
+    assert both.returncode == 2 and "--workers" in both.stderr
+    (tmp_path / "file").write_text("x")
+    clash = run_cli("batch", "analyze", tmp_path, "--out", tmp_path / "file")
+    assert clash.returncode == 2 and "not a folder" in clash.stderr
+
+
+def test_without_dask_the_message_says_what_to_install(tmp_path):
+    shutil.copy(RUNS["a/damping-short"], tmp_path / "run.mcap")
+    blocker = tmp_path / "no_dask" / "dask"
+    blocker.mkdir(parents=True)
+    (blocker / "__init__.py").write_text("raise ImportError('dask hidden for this test')\n")
+    env = dict(os.environ, PYTHONPATH=str(blocker.parent), NO_COLOR="1")
+    proc = subprocess.run(
+        [sys.executable, "-m", "rigctl", "batch", "analyze", tmp_path / "run.mcap", "--out",
+         tmp_path / "out"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert "install rigctl[batch]" in " ".join(proc.stderr.split())
+    assert not (tmp_path / "out").exists()
