@@ -124,9 +124,12 @@ def test_the_dataset_holds_every_runs_characteristics_by_rig_and_procedure(batch
                 if pd.api.types.is_numeric_dtype(want) and pd.api.types.is_numeric_dtype(got):
                     np.testing.assert_allclose(got, want, rtol=1e-8, err_msg=f"{name}.{column}")
                 else:
-                    # as the CSV writes them: an empty text and a missing value are both ""
-                    text = got.fillna("").astype(str).tolist()
-                    assert text == want.fillna("").astype(str).tolist(), (name, column)
+                    assert _text(got) == _text(want), (name, column)
+
+
+def _text(values: pd.Series) -> list[str]:
+    """Values as the CSV writes them: an empty text and a missing value are both ""."""
+    return ["" if pd.isna(v) else str(v) for v in values]
 
 
 def test_a_second_batch_skips_the_runs_that_are_up_to_date(batch):

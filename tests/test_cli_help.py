@@ -17,6 +17,8 @@ COMMANDS = [
     ("recover",),
     ("analyze",),
     ("compare",),
+    ("batch",),
+    ("batch", "analyze"),
     ("checklist", "gas-charge"),
     ("model",),
     ("model", "damping"),

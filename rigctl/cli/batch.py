@@ -190,7 +190,7 @@ def analyze(
     workers: Annotated[
         int | None,
         typer.Option(
-            "--workers", min=1, help="Worker processes of the local cluster. Default: one per core."
+            "--workers", help="Worker processes of the local cluster (>= 1). Default: one per core."
         ),
     ] = None,
     fmt: Annotated[
@@ -220,8 +220,9 @@ def analyze(
     report.html), plus characteristics.parquet and a manifest (batch.json: file SHA-256, rigctl
     version, options). A run whose manifest matches is up to date and skipped. A run that fails
     is reported in one line and the batch goes on. Then every run's F–V points, friction,
-    spring and blow-off results are gathered into one Parquet dataset, <out>/characteristics/,
-    partitioned by rig and procedure, with the run's id, file, rig, procedure and start time.
+    spring and blow-off results go into one Parquet dataset (the characteristics folder in
+    --out), partitioned by rig and procedure, with the run's id, file, rig, procedure and start
+    time.
 
     Exit 0 when every run is analysed or up to date, 2 when a run failed or the input is bad.
     """
@@ -232,6 +233,13 @@ def analyze(
             "--workers sizes the local cluster; a cluster given with --scheduler has its own",
             field="--workers",
             value=workers,
+        )
+    if workers is not None and workers < 1:
+        raise RigctlError(
+            "a local cluster needs at least one worker",
+            field="--workers",
+            value=workers,
+            allowed=">= 1",
         )
     _check_out_dir(out)
     _check_bandwidth(bandwidth)
@@ -273,7 +281,7 @@ def register(app: typer.Typer) -> None:
     batch = typer.Typer(
         name="batch",
         no_args_is_help=True,
-        help="Many runs at once, on a Dask cluster (install rigctl[batch]).",
+        help="Many runs at once, on a Dask cluster (needs the rigctl\\[batch] extra).",
     )
     batch.command("analyze")(analyze)
     app.add_typer(batch)
