@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import logging
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -81,6 +82,7 @@ def main() -> int:
             ) as cluster,
             Client(cluster) as client,
         ):
+            started_s = time.perf_counter() - t
             cluster_jobs = jobs("cluster")
             futures = [
                 client.submit(analyze_one, job, options, True, pure=False) for job in cluster_jobs
@@ -93,7 +95,18 @@ def main() -> int:
     ratio = cluster_s / serial_s
     print(f"runs: {args.runs} (model {'off' if args.no_model else 'on'})")
     print(f"serial loop: {serial_s:.1f} s ({serial_s / args.runs:.2f} s per run)")
-    print(f"LocalCluster of {args.workers} worker processes: {cluster_s:.1f} s (with its start)")
+    print(
+        f"LocalCluster of {args.workers} worker processes: {cluster_s:.1f} s, of which "
+        f"{started_s:.1f} s starting the cluster"
+    )
+    task_s = sorted(o.seconds for o in outcomes)
+    print(
+        "  task seconds on the workers: "
+        + ", ".join(f"{s:.1f}" for s in task_s)
+        + f" (median {statistics.median(task_s):.1f}; serial median "
+        f"{statistics.median(o.seconds for o in serial):.1f}: the first task of each worker "
+        "pays its imports)"
+    )
     print(f"ratio cluster / serial: {ratio:.2f} (target <= {args.target:g})")
     if ratio > args.target:
         print("FAIL: above target", file=sys.stderr)
