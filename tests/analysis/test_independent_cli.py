@@ -37,7 +37,6 @@ def test_analyze_of_an_aborted_run_writes_tables_and_says_it_was_aborted(aborted
     assert re.search(r"abort", said, re.IGNORECASE), said
 
 
-@xfail("regions end at every step of the measured CVV current (1 mA noise): no point is left")
 def test_analyze_fv_csv_within_max_2pct_20N_of_the_truth(aborted):
     run, _, out = aborted
     fv = pd.read_csv(out / "fv.csv")
@@ -47,7 +46,6 @@ def test_analyze_fv_csv_within_max_2pct_20N_of_the_truth(aborted):
     assert not misses, misses
 
 
-@xfail("the runaway after the abort becomes an F–V point")
 def test_analyze_has_no_fv_point_after_the_abort(aborted):
     run, _, out = aborted
     fv = pd.read_csv(out / "fv.csv")
@@ -64,7 +62,6 @@ def test_analyze_never_prints_a_measured_0_A_as_minus_0_00(aborted):
         assert not re.search(r"(^|,)-0(\.0*)?(e[-+]?\d+)?(,|$)", text, re.MULTILINE), name
 
 
-@xfail("a file without a rig record is analysed with the thesis' 32 mm piston")
 def test_analyze_refuses_a_run_without_rig_record_naming_the_piston_area(tmp_path_factory):
     run = runs.get("damping-2k-no-rig", tmp_path_factory)
     out = tmp_path_factory.mktemp("cli") / "norig.analysis"
