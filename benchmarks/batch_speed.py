@@ -48,7 +48,7 @@ def main() -> int:
     args = parser.parse_args()
     from dask.distributed import Client, LocalCluster
 
-    options = options_dict(fmt="png", model=not args.no_model, mat=False, bandwidth_hz=50.0)
+    options = options_dict(fmt="png", model=not args.no_model, mat=False, bandwidth_hz=None)
     with tempfile.TemporaryDirectory() as tmp:
         runs = Path(tmp) / "runs"
         runs.mkdir()

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests.conftest import ROOT, run_cli
+from tests.conftest import ROOT, run_cli, run_cli_process
 
 pytestmark = pytest.mark.slow
 
@@ -60,7 +60,8 @@ def batch(tmp_path_factory):
         )
         for run_id in RUNS
     }
-    first = run_cli(
+    # a real process: the batch starts its cluster's worker processes, as for a user
+    first = run_cli_process(
         "batch", "analyze", root / "runs" / "**" / "*.mcap", "--out", root / "results",
         "--workers", "2", "--no-model",
     )  # fmt: skip
@@ -136,7 +137,7 @@ def test_a_second_batch_skips_the_runs_that_are_up_to_date(batch):
     root, _, _ = batch
     folder = root / "results" / "a" / "damping-short.analysis"
     before = {p.name: p.stat().st_mtime_ns for p in folder.iterdir()}
-    again = run_cli(
+    again = run_cli_process(
         "batch", "analyze", root / "runs", "--out", root / "results", "--workers", "2",
         "--no-model",
     )  # fmt: skip
@@ -154,7 +155,7 @@ def test_up_to_date_needs_the_same_file_rigctl_and_options(batch):
     manifest = json.loads(
         (root / "results" / "a" / "damping-short.analysis" / "batch.json").read_text()
     )
-    options = options_dict(fmt="png", model=False, mat=False, bandwidth_hz=50.0)
+    options = options_dict(fmt="png", model=False, mat=False, bandwidth_hz=None)
     sha = file_sha256(path)
     assert manifest["sha256"] == sha and is_up_to_date(job, sha, options)
     assert not is_up_to_date(job, sha, options | {"velocity_bandwidth_hz": 40.0})

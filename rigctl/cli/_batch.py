@@ -3,15 +3,15 @@
 ``analyze_one`` is what a ``dask.distributed`` worker runs for one run file: it is the same
 analysis as ``rigctl analyze`` (``AnalysisOptions`` → ``analyze_run`` → ``write_analysis``,
 the functions that command calls) into the run's own analysis folder, followed by the run's
-characteristics as ``characteristics.parquet`` and a manifest, ``batch.json``, written last:
+characteristics as ``characteristics.parquet`` and a manifest, ``batch.json``, all written
+into a temporary folder that is renamed into place when complete (``write_folder``):
 
     {"file": ..., "sha256": ..., "rigctl": ..., "options": {...}, "analysed_utc": ...}
 
 A run is up to date, and skipped, when its manifest has the file's SHA-256, this rigctl's
-version and the same options, and its characteristics file is there. The manifest is removed
-before a run is analysed again, so a run whose analysis fails or is killed half-way is never
-taken for up to date. A task never raises: a bad file comes back as a ``failed`` outcome with
-the reason in one line.
+version and the same options, and its characteristics file is there. A run whose analysis
+fails or is killed half-way leaves its earlier folder as it was. A task never raises: a bad
+file comes back as a ``failed`` outcome with the reason in one line.
 
 ``write_dataset`` gathers every run's characteristics into one Parquet dataset, partitioned by
 rig and procedure (hive layout ``rig=.../procedure=...``, readable by pandas, Dask, DuckDB and
@@ -110,25 +110,37 @@ def analyze_one(job: Job, options: dict[str, Any], force: bool = False) -> Outco
 
 
 def _analyze(job: Job, sha256: str, options: dict[str, Any]) -> None:
+    """What ``rigctl analyze RUN --out FOLDER`` does with the batch's options (the same
+    options, the same ``write_folder``), with the characteristics and the batch manifest
+    written into the same temporary folder, so that the folder is swapped in whole."""
+    from rigctl.analysis.conditioning import DEFAULT_VELOCITY_BANDWIDTH_HZ
+    from rigctl.analysis.output import RunIdentity, check_destination, write_folder
     from rigctl.analysis.pipeline import AnalysisOptions, analyze_run
     from rigctl.analysis.report import write_analysis
 
-    out = Path(job.out_dir)
-    (out / MANIFEST).unlink(missing_ok=True)  # stale from here until the new one is written
-    (out / CHARACTERISTICS).unlink(missing_ok=True)
+    run, out = Path(job.path), Path(job.out_dir)
+    identity = [RunIdentity.of(run)]
+    check_destination(out, identity, "analysis", force=False)
+    bandwidth = options["velocity_bandwidth_hz"]
     an = analyze_run(
-        job.path,
-        AnalysisOptions(bandwidth_hz=options["velocity_bandwidth_hz"], model=options["model"]),
+        run,
+        AnalysisOptions(
+            bandwidth_hz=DEFAULT_VELOCITY_BANDWIDTH_HZ if bandwidth is None else bandwidth,
+            bandwidth_source="rigctl default" if bandwidth is None else "--velocity-bandwidth-hz",
+            model=options["model"],
+        ),
     )
-    write_analysis(an, out, options["format"], options["mat"])
-    table = characteristics(an.tables(), an.metadata, job)
-    table.to_parquet(out / CHARACTERISTICS, index=False)
-    manifest = _manifest_of(job, sha256, options)
-    manifest["analysed_utc"] = datetime.now(UTC).isoformat(timespec="seconds")
-    manifest["status"] = "ok"
-    temporary = out / (MANIFEST + ".tmp")
-    temporary.write_text(json.dumps(manifest, indent=2) + "\n")
-    temporary.replace(out / MANIFEST)
+
+    def write(tmp: Path) -> dict[str, Path]:
+        files = write_analysis(an, tmp, options["format"], options["mat"])
+        table = characteristics(an.tables(), an.metadata, job)
+        table.to_parquet(tmp / CHARACTERISTICS, index=False)
+        manifest = _manifest_of(job, sha256, options)
+        manifest["analysed_utc"] = datetime.now(UTC).isoformat(timespec="seconds")
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
+        return {**files, "characteristics": tmp / CHARACTERISTICS, "batch": tmp / MANIFEST}
+
+    write_folder(out, identity, "analysis", write)
 
 
 def run_identity(metadata: dict[str, dict[str, str]]) -> dict[str, str]:
@@ -203,7 +215,7 @@ def write_dataset(out: Path, run_dirs: list[Path]) -> tuple[Path, int]:
     return target, rows
 
 
-def options_dict(*, fmt: str, model: bool, mat: bool, bandwidth_hz: float) -> dict[str, Any]:
+def options_dict(*, fmt: str, model: bool, mat: bool, bandwidth_hz: float | None) -> dict[str, Any]:
     """The options that change an analysis' results, as the manifest keeps them."""
     return {"format": fmt, "model": model, "mat": mat, "velocity_bandwidth_hz": bandwidth_hz}
 

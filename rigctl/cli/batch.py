@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from rigctl.cli import console, err_console
-from rigctl.cli.analyze import PlotFormat, _check_bandwidth, _check_out_dir
+from rigctl.cli.analyze import PlotFormat, _check_bandwidth
 from rigctl.errors import AnalysisError, RigctlError
 
 if TYPE_CHECKING:
@@ -204,12 +204,12 @@ def analyze(
         typer.Option("--mat", help="Also write analysis.mat (raw channels + tables, SI units)."),
     ] = False,
     bandwidth: Annotated[
-        float,
+        float | None,
         typer.Option(
             "--velocity-bandwidth-hz",
-            help="Bandwidth of the velocity differentiation [Hz] (default 50).",
+            help="Bandwidth of the velocity differentiation [Hz] (default 50, as analyze).",
         ),
-    ] = 50.0,
+    ] = None,
     force: Annotated[
         bool, typer.Option("--force", help="Analyse every run again, even when up to date.")
     ] = False,
@@ -241,8 +241,14 @@ def analyze(
             value=workers,
             allowed=">= 1",
         )
-    _check_out_dir(out)
-    _check_bandwidth(bandwidth)
+    if out.exists() and not out.is_dir():
+        raise AnalysisError(
+            "is an existing file, not a folder; give a folder (created when missing)",
+            file=out,
+            field="--out",
+        )
+    if bandwidth is not None:
+        _check_bandwidth(bandwidth)
     jobs = find_runs(patterns, out)
     options = options_dict(fmt=fmt.value, model=not no_model, mat=mat, bandwidth_hz=bandwidth)
     client, cluster, where = _client(scheduler, workers)
