@@ -32,10 +32,10 @@ from rigctl.cli._batch import Job, analyze_one, options_dict, write_dataset
 ROOT = Path(__file__).resolve().parents[1]
 #: complete sample runs (the aborted smoke run is left out: it analyses in a fraction of the time)
 SAMPLE_RUNS = (
-    "20261213T184322Z-smoke.mcap",
-    "20261213T184324Z-spring-short.mcap",
-    "20261213T184326Z-damping-short.mcap",
-    "20261213T184328Z-damping-short.mcap",
+    "20261216T190022Z-smoke.mcap",
+    "20261216T190053Z-spring-short.mcap",
+    "20261216T190120Z-damping-short.mcap",
+    "20261216T190151Z-damping-short.mcap",
 )
 
 

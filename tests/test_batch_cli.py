@@ -23,8 +23,8 @@ pytestmark = pytest.mark.slow
 
 SAMPLES = ROOT / "sample_runs"
 RUNS = {
-    "a/damping-short": SAMPLES / "20261213T184326Z-damping-short.mcap",
-    "b/spring-short": SAMPLES / "20261213T184324Z-spring-short.mcap",
+    "a/damping-short": SAMPLES / "20261216T190120Z-damping-short.mcap",
+    "b/spring-short": SAMPLES / "20261216T190053Z-spring-short.mcap",
 }
 TABLES = ("fv", "friction_summary", "spring", "blowoff")
 
@@ -36,7 +36,7 @@ def batch(tmp_path_factory):
     for run_id, source in RUNS.items():
         (root / "runs" / run_id).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(source, root / "runs" / f"{run_id}.mcap")
-    smoke = (SAMPLES / "20261213T184322Z-smoke.mcap").read_bytes()
+    smoke = (SAMPLES / "20261216T190022Z-smoke.mcap").read_bytes()
     (root / "runs" / "b" / "broken.mcap").write_bytes(smoke[: len(smoke) // 2])
     # the truth: `rigctl analyze` on each good run, in parallel with the batch
     env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
