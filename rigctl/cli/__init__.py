@@ -132,9 +132,12 @@ def _reflow_help(typer_app: typer.Typer) -> None:
 
 def _register_all() -> None:
     from rigctl.cli import (
+        _runs,
         analyze,
         batch,
         checklist,
+        export,
+        identify,
         importing,
         model,
         plan,
@@ -143,7 +146,20 @@ def _register_all() -> None:
         run,
     )
 
-    for module in (model, plan, run, recording, rig, analyze, importing, batch, checklist):
+    for module in (
+        model,
+        plan,
+        run,
+        _runs,
+        recording,
+        export,
+        rig,
+        analyze,
+        batch,
+        identify,
+        importing,
+        checklist,
+    ):
         module.register(app)
     _reflow_help(app)
 

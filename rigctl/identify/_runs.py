@@ -1,0 +1,130 @@
+"""The runs identification reads: analysed once each, all from one rig and one strut."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rigctl.analysis.constants import resolve_constants
+from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_run
+from rigctl.errors import RigctlError
+from rigctl.model.params import StrutParams
+
+#: rig metadata that must agree between the runs of one identification: the same bench and
+#: strut geometry (a different rig file hash alone is allowed and reported: a rig file is edited)
+RIG_IDENTITY = ("name", "piston_area_m2")
+
+
+class IdentifyError(RigctlError):
+    """The runs given cannot be identified together, or a --fix / --only is malformed."""
+
+
+@dataclass
+class Run:
+    """One analysed run and the nominal model it was recorded against."""
+
+    path: Path
+    analysis: Analysis
+    nominal: StrutParams
+    nominal_source: str
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+
+def load_runs(
+    paths: Sequence[Path], progress: Callable[[str], None] | None = None
+) -> tuple[list[Run], list[str]]:
+    """Check the runs come from one rig, then analyse each (no model comparison).
+
+    Returns the runs and notes (e.g. a rig file edited between runs). ``IdentifyError`` for
+    runs of different rigs, or whose nominal models differ (the prior would be ambiguous),
+    before any run is analysed.
+    """
+    from rigctl.recording import load_run
+
+    if not paths:
+        raise IdentifyError("no run given", allowed="one or more RUN.mcap files")
+    say = progress or (lambda _s: None)
+    loaded = []
+    notes: list[str] = []
+    seen: set[Path] = set()
+    for path in paths:
+        path = Path(path)
+        if path.resolve() in seen:
+            raise IdentifyError("the same run is given twice", file=path)
+        seen.add(path.resolve())
+        say(f"reading {path.name}")
+        loaded.append((path, load_run(path)))
+    runs = [_pending(path, rec) for path, rec in loaded]
+    _check_one_rig(runs, notes)
+    out: list[Run] = []
+    del loaded  # the analysis reads each file itself
+    for pending in runs:
+        say(f"analysing {pending.name}")
+        analysis = analyze_run(pending.path, AnalysisOptions(model=False))
+        out.append(Run(pending.path, analysis, pending.nominal, pending.source))
+    return out, notes
+
+
+def _pending(path: Path, rec: Any) -> _Pending:
+    """The run's nominal model (its model record, with its gas-charge record applied)."""
+    consts = resolve_constants(rec.metadata, rec.samples["daq_time_ns"].to_numpy(), model=True)
+    if consts.params is None:
+        raise IdentifyError(
+            "the run records no model of the strut: there is no nominal to identify against",
+            file=path,
+            field="model_nominal",
+        )
+    return _Pending(path, rec.metadata, consts.params, consts.params_source)
+
+
+@dataclass
+class _Pending:
+    path: Path
+    metadata: dict[str, dict[str, str]]
+    nominal: StrutParams
+    source: str
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+
+def _check_one_rig(runs: list[_Pending], notes: list[str]) -> None:
+    first = runs[0]
+    rig0 = first.metadata.get("rig", {})
+    for run in runs[1:]:
+        rig = run.metadata.get("rig", {})
+        for key in RIG_IDENTITY:
+            if rig.get(key) != rig0.get(key):
+                raise IdentifyError(
+                    "runs of another rig: identification needs the runs of one strut on one "
+                    f"bench ({first.name} has {key} = {rig0.get(key)!r})",
+                    file=run.path,
+                    field=f"rig.{key}",
+                    value=rig.get(key),
+                    allowed=repr(rig0.get(key)),
+                )
+        if rig.get("sha256") != rig0.get("sha256"):
+            notes.append(
+                f"{run.name}: recorded with a different rig file than {first.name} "
+                "(same rig name and piston; the file was edited between the runs)"
+            )
+        diff = [
+            n
+            for n, value, _spec in run.nominal.items()
+            if getattr(first.nominal, n) != value and not n.endswith("_charge_pressure_Pa")
+        ]
+        if diff:
+            raise IdentifyError(
+                "the run's nominal model differs from that of the first run "
+                f"({first.name}); the nominal values would be ambiguous",
+                file=run.path,
+                field=diff[0],
+                value=getattr(run.nominal, diff[0]),
+                allowed=repr(getattr(first.nominal, diff[0])),
+            )
