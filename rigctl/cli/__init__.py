@@ -134,6 +134,7 @@ def _register_all() -> None:
     from rigctl.cli import (
         _runs,
         analyze,
+        batch,
         checklist,
         export,
         identify,
@@ -154,6 +155,7 @@ def _register_all() -> None:
         export,
         rig,
         analyze,
+        batch,
         identify,
         importing,
         checklist,
