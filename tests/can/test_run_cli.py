@@ -92,7 +92,11 @@ def test_stalled_node_aborts_the_run_and_keeps_the_file(procedure, tmp_path, cha
     out = tmp_path / "runs"
     r = run_cli_process(*_args(procedure, out, channel, "--fault", "can-stall:at_s=0.1"))
     assert r.returncode == 3, r.stdout + r.stderr
-    assert "no telemetry from the node" in r.stderr and "Traceback" not in r.stderr
+    # the stall is caught by whichever wait notices it first: the telemetry watchdog while the
+    # node owes samples, or the acknowledgement of a command sent just before it stalled
+    stalls = ("no telemetry from the node", "the node stopped answering")
+    assert any(text in r.stderr for text in stalls), r.stderr
+    assert "Traceback" not in r.stderr
     (path,) = out.glob("*.mcap")
     run = load_run(path)
     assert len(run.samples) > 50  # what came before the stall is all there
