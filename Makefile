@@ -45,8 +45,11 @@ typecheck: $(VENV)/.installed-test
 	$(BIN)/mypy
 
 ## The whole suite: lint, types, import layering, tests (and the 15 slowest tests, to keep it fast).
+## The wall-clock tests (-m realtime) run afterwards on their own: a parallel worker's load would
+## starve their 100 ms watchdogs and pacing bounds.
 test: lint typecheck
-	$(PYTEST) --durations=15
+	$(PYTEST) --durations=15 -m "not realtime"
+	$(BIN)/python -m pytest -q -m realtime
 
 ## The inner loop: tests only, without the full procedures and long simulations (-m slow).
 ## Narrow it further with ARGS, e.g. `make test-fast ARGS="-x tests/procedure"`.

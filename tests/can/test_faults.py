@@ -129,6 +129,7 @@ def test_corrupted_payloads_are_discarded_and_counted(channel):
 LONG = (TrajectorySegment(0, 0.04, 0.005, 2.0, 0.0, 0.3, True, False),)
 
 
+@pytest.mark.realtime
 def test_stalled_node_aborts_the_run_within_the_watchdog(channel):
     b = _run(channel, ["can-stall:at_s=0.2"], rig=load_rig(), segments=LONG)
     with pytest.raises(RigError, match="no telemetry from the node") as err:
@@ -143,6 +144,7 @@ def test_stalled_node_aborts_the_run_within_the_watchdog(channel):
     assert "watchdog 100 ms" in str(err.value)
 
 
+@pytest.mark.realtime
 def test_stalled_host_heartbeat_sends_the_node_to_its_safe_state(channel):
     b = _run(channel, ["heartbeat-stall:at_s=0.2"], rig=load_rig(), segments=LONG)
     samples, _, events = collect(
@@ -233,6 +235,7 @@ def test_raw_frames_are_logged_when_asked(channel):
     assert all(len(f.data) == 8 and f.host_time_ns > 0 for f in rx if f.arbitration_id >= 0x100)
 
 
+@pytest.mark.realtime
 def test_clock_offset_and_jitter_are_reported_after_the_safe_state(channel):
     b = _run(channel, [], segments=STROKES[:1])
     collect(b, ended(0), max_polls=2000)
@@ -320,6 +323,7 @@ def test_samples_the_bench_itself_lost_are_gaps_too(channel):
     assert (np.diff(samples["daq_time_ns"]) == 500_000 * np.diff(seq)).all()
 
 
+@pytest.mark.realtime
 def test_real_time_node_started_by_serve_and_a_host_without_a_node_of_its_own(channel):
     """``rigctl rig serve-sim``'s node (real-time pace) and a plain host on the same bus."""
     from rigctl.rig.can.node import serve

@@ -57,6 +57,7 @@ def _args(procedure, out, channel, *extra):
     )  # fmt: skip
 
 
+@pytest.mark.realtime
 def test_run_over_can_records_everything(procedure, tmp_path, channel):
     out = tmp_path / "runs"
     # a real process: host and node exchange frames in real time under a 100 ms watchdog, not
@@ -88,6 +89,7 @@ def test_run_over_can_records_everything(procedure, tmp_path, channel):
     assert set(f["direction"]) == {"rx", "tx"}
 
 
+@pytest.mark.realtime
 def test_stalled_node_aborts_the_run_and_keeps_the_file(procedure, tmp_path, channel):
     out = tmp_path / "runs"
     r = run_cli_process(*_args(procedure, out, channel, "--fault", "can-stall:at_s=0.1"))

@@ -195,6 +195,7 @@ def test_over_pressure_during_a_move_stops_it_safely():
     bench.close()
 
 
+@pytest.mark.realtime
 def test_valve_switch_over_can_on_the_virtual_bus():
     """The same actions through the CAN backend, with the simulated bench as the node on
     python-can's virtual bus."""
