@@ -112,7 +112,9 @@ def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any, str]:
         processes=True,
         host="127.0.0.1",
         dashboard_address=None,
-        silence_logs=logging.ERROR,
+        # a worker stopping with the cluster can log a heartbeat traceback at ERROR; a task's
+        # own failure still comes back through its future, one line per run
+        silence_logs=logging.CRITICAL,
     )
     return Client(cluster), cluster, f"local cluster of {n} worker processes on 127.0.0.1"
 
