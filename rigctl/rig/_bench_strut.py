@@ -169,11 +169,19 @@ def _flow_421(d: float, g0: float, gv: float, p_vfc: float) -> float:
 
 
 @njit(cache=True)
-def _valve_step(
-    hp: FloatArray, st: FloatArray, p_oil: float, a_cvv: float, q_p: float, h: float
-) -> tuple[float, float]:
-    """One implicit step of the strut chamber; returns (Δ, Q through the block). Updates
-    ``st[S_PS]`` and ``st[S_CAV]``."""
+def _valve_core(
+    hp: FloatArray,
+    p_old: float,
+    cav: float,
+    y_c: float,
+    y_r: float,
+    p_oil: float,
+    a_cvv: float,
+    q_p: float,
+    h: float,
+) -> tuple[float, float, float, float]:
+    """One implicit step of the strut chamber from pressure ``p_old`` and cavity ``cav``;
+    returns (Δ, Q through the block, new chamber pressure, new cavity volume)."""
     sq = hp[H_SQ]
     cs = hp[H_CS]
     a = cs / h
@@ -181,22 +189,19 @@ def _valve_step(
     cav_on = hp[H_CAV_ON] != 0.0
     if hp[H_DAMP_ON] == 0.0:
         # no damping: the block passes anything at no pressure drop
-        st[S_PS] = p_oil
-        st[S_CAV] = 0.0
-        return 0.0, q_p
+        return 0.0, q_p, p_oil, 0.0
     g_par = (hp[H_APAR] + a_cvv) * sq
-    p_old = st[S_PS]
     d_old = p_old - p_oil
     rhs = a * d_old + q_p
     pop = hp[H_POP_ON] != 0.0
-    if st[S_CAV] > 0.0:
+    if cav > 0.0:
         d = p_floor - p_oil
     else:
         if pop:
             if rhs >= 0.0:
-                g = g_par + _gap(st[S_YC], hp[H_YFULL], hp[H_AVC]) * sq
+                g = g_par + _gap(y_c, hp[H_YFULL], hp[H_AVC]) * sq
             else:
-                g = g_par + _gap(st[S_YR], hp[H_YFULL], hp[H_AVR]) * sq
+                g = g_par + _gap(y_r, hp[H_YFULL], hp[H_AVR]) * sq
             d = _solve_dp(rhs, a, g)
         else:
             d = _solve_dp(rhs, a, g_par)
@@ -208,42 +213,50 @@ def _valve_step(
                 d = math.copysign(p_vfc + w * w, rhs)
     if pop:
         if d >= 0.0:
-            g = g_par + _gap(st[S_YC], hp[H_YFULL], hp[H_AVC]) * sq
+            g = g_par + _gap(y_c, hp[H_YFULL], hp[H_AVC]) * sq
         else:
-            g = g_par + _gap(st[S_YR], hp[H_YFULL], hp[H_AVR]) * sq
+            g = g_par + _gap(y_r, hp[H_YFULL], hp[H_AVR]) * sq
         q = g * math.copysign(math.sqrt(abs(d)), d)
     else:
         p_vfc = hp[H_PVFC_C] if d >= 0.0 else hp[H_PVFC_R]
         gv = (hp[H_AVC] if d >= 0.0 else hp[H_AVR]) * sq
         q = _flow_421(d, g_par, gv, p_vfc)
     p_new = p_oil + d
-    if cav_on and (st[S_CAV] > 0.0 or p_new < p_floor):
+    if cav_on and (cav > 0.0 or p_new < p_floor):
         if p_new < p_floor:
             p_new = p_floor
             d = p_floor - p_oil
             if pop:
-                gg = g_par + _gap(st[S_YR] if d < 0.0 else st[S_YC], hp[H_YFULL],
+                gg = g_par + _gap(y_r if d < 0.0 else y_c, hp[H_YFULL],
                                   hp[H_AVR] if d < 0.0 else hp[H_AVC]) * sq  # fmt: skip
                 q = gg * math.copysign(math.sqrt(abs(d)), d)
             else:
                 p_vfc = hp[H_PVFC_C] if d >= 0.0 else hp[H_PVFC_R]
                 gv = (hp[H_AVC] if d >= 0.0 else hp[H_AVR]) * sq
                 q = _flow_421(d, g_par, gv, p_vfc)
-        cav = st[S_CAV] + q * h + cs * (p_new - p_old) - q_p * h
+        cav = cav + q * h + cs * (p_new - p_old) - q_p * h
         if cav < 0.0:
             cav = 0.0  # filled: the rest compresses the oil from the next sub-step on
-        st[S_CAV] = cav
-    st[S_PS] = p_new
+    return d, q, p_new, cav
+
+
+@njit(cache=True)
+def _valve_step(
+    hp: FloatArray, st: FloatArray, p_oil: float, a_cvv: float, q_p: float, h: float
+) -> tuple[float, float]:
+    """``_valve_core`` on the packed state: returns (Δ, Q through the block), updates
+    ``st[S_PS]`` and ``st[S_CAV]``."""
+    d, q, st[S_PS], st[S_CAV] = _valve_core(
+        hp, st[S_PS], st[S_CAV], st[S_YC], st[S_YR], p_oil, a_cvv, q_p, h
+    )
     return d, q
 
 
 @njit(cache=True)
-def _plate(hp: FloatArray, st: FloatArray, iy: int, iv: int, dp_dir: float, y0: float,
-           a_v: float, h: float) -> None:  # fmt: skip
-    """Advance one blocking plate by ``h`` (semi-implicit Euler); ``dp_dir`` the pressure drop
-    in its opening direction."""
-    y = st[iy]
-    v = st[iv]
+def _plate_core(hp: FloatArray, y: float, v: float, dp_dir: float, y0: float, a_v: float,
+                h: float) -> tuple[float, float]:  # fmt: skip
+    """Advance one blocking plate at opening ``y`` and speed ``v`` by ``h`` (semi-implicit
+    Euler); ``dp_dir`` the pressure drop in its opening direction. Returns (y, v)."""
     f = (
         hp[H_RATIO] * hp[H_AM] * dp_dir
         - hp[H_K] * (y0 + y)
@@ -251,9 +264,7 @@ def _plate(hp: FloatArray, st: FloatArray, iy: int, iv: int, dp_dir: float, y0: 
         - hp[H_KFLOW] * _gap(y, hp[H_YFULL], a_v) * max(dp_dir, 0.0)
     )
     if y <= 0.0 and f <= 0.0:
-        st[iy] = 0.0
-        st[iv] = 0.0
-        return
+        return 0.0, 0.0
     v += h * f / hp[H_MPOP]
     y += h * v
     if y <= 0.0:
@@ -262,34 +273,46 @@ def _plate(hp: FloatArray, st: FloatArray, iy: int, iv: int, dp_dir: float, y0: 
     elif y >= hp[H_YSTOP]:
         y = hp[H_YSTOP]
         v = min(v, 0.0)
-    st[iy] = y
-    st[iv] = v
+    return y, v
 
 
 @njit(cache=True)
-def _actuator(hp: FloatArray, st: FloatArray, r: float, f_strut: float, h: float) -> float:
-    """Advance the actuator by ``h``; returns its force [N]."""
-    x = st[S_X]
-    v = st[S_V]
+def _plate(hp: FloatArray, st: FloatArray, iy: int, iv: int, dp_dir: float, y0: float,
+           a_v: float, h: float) -> None:  # fmt: skip
+    """``_plate_core`` on the packed state (plate ``st[iy]``, ``st[iv]``)."""
+    st[iy], st[iv] = _plate_core(hp, st[iy], st[iv], dp_dir, y0, a_v, h)
+
+
+@njit(cache=True)
+def _actuator_core(
+    hp: FloatArray,
+    x: float,
+    v: float,
+    pl: float,
+    integral: float,
+    r: float,
+    f_strut: float,
+    h: float,
+) -> tuple[float, float, float, float, float]:
+    """Advance the actuator at (x, v, load pressure ``pl``, controller ``integral``) towards
+    setpoint ``r`` by ``h``; returns the new (x, v, pl, integral) and its force [N]."""
     if hp[H_ACT_MODE] != 0.0:
         aa = hp[H_AA]
         e = r - x
-        q_cmd = hp[H_KV] * aa * (e + st[S_INT] / hp[H_TI])
+        q_cmd = hp[H_KV] * aa * (e + integral / hp[H_TI])
         q_max = aa * hp[H_VMAX]
         if q_cmd > q_max:
             q_cmd = q_max
         elif q_cmd < -q_max:
             q_cmd = -q_max
         else:
-            st[S_INT] += h * e  # no wind-up while the valve is saturated
-        pl = st[S_PL]
+            integral += h * e  # no wind-up while the valve is saturated
         pl += h * (q_cmd - hp[H_KC] * pl - aa * v) / hp[H_CH]
         ps = hp[H_PS]
         if pl > ps:
             pl = ps
         elif pl < -ps:
             pl = -ps
-        st[S_PL] = pl
         f_act = aa * pl
     else:
         w = hp[H_OMEGA]
@@ -313,8 +336,15 @@ def _actuator(hp: FloatArray, st: FloatArray, r: float, f_strut: float, h: float
     elif x < hp[H_XMIN]:
         x = hp[H_XMIN]
         v = max(v, 0.0)
-    st[S_X] = x
-    st[S_V] = v
+    return x, v, pl, integral, f_act
+
+
+@njit(cache=True)
+def _actuator(hp: FloatArray, st: FloatArray, r: float, f_strut: float, h: float) -> float:
+    """``_actuator_core`` on the packed state; returns the actuator's force [N]."""
+    st[S_X], st[S_V], st[S_PL], st[S_INT], f_act = _actuator_core(
+        hp, st[S_X], st[S_V], st[S_PL], st[S_INT], r, f_strut, h
+    )
     return f_act
 
 
@@ -335,14 +365,20 @@ def _bench_loop(
     out: FloatArray,
 ) -> None:
     """The per-sample loop (module docstring); ``out`` rows as ``N_OUT`` says. ``gas_state``
-    and ``st`` are updated in place."""
+    and ``st`` are updated in place. The state lives in local variables over the block (the
+    sub-step loop then touches no array), and goes back to ``st`` at the block's end."""
     n = setpoint.size
     nsub = int(hp[H_NSUB])
     h = dt / nsub
     area = hp[H_AREA]
     cs = hp[H_CS]
+    pop_on = hp[H_POP_ON] != 0.0
+    y0c, y0r, avc, avr = hp[H_Y0C], hp[H_Y0R], hp[H_AVC], hp[H_AVR]
+    x, v, pl, integral = st[S_X], st[S_V], st[S_PL], st[S_INT]
+    ps, cav = st[S_PS], st[S_CAV]
+    yc, vc, yr, vr = st[S_YC], st[S_VC], st[S_YR], st[S_VR]
+    r0, fx0, fon, f_strut = st[S_R], st[S_FX0], st[S_FON], st[S_FSTRUT]
     for i in range(n):
-        r0 = st[S_R]
         r1 = setpoint[i]
         p_oil = gas_state[gas.GAS_P_OIL]
         dv_acc = 0.0
@@ -350,39 +386,45 @@ def _bench_loop(
         # an over-pressure excursion (a blocked passage traps the chamber's oil): the chamber
         # pressure is raised towards the peak, less what extending the strut gives back
         w = fault_w[i]
-        if w > 0.0 and st[S_FON] == 0.0:
-            st[S_FON] = 1.0
-            st[S_FX0] = st[S_X]
+        if w > 0.0 and fon == 0.0:
+            fon = 1.0
+            fx0 = x
         elif w <= 0.0:
-            st[S_FON] = 0.0
+            fon = 0.0
+        peak = fault_peak[i]
+        a_i = a_cvv[i]
         p_x = 0.0
         for j in range(nsub):
             r = r0 + (r1 - r0) * (j + 1) / nsub
-            f_act = _actuator(hp, st, r, st[S_FSTRUT], h)
-            q_p = area * st[S_V]
-            d, q = _valve_step(hp, st, p_oil, a_cvv[i], q_p, h)
+            x, v, pl, integral, f_act = _actuator_core(hp, x, v, pl, integral, r, f_strut, h)
+            q_p = area * v
+            d, q, ps, cav = _valve_core(hp, ps, cav, yc, yr, p_oil, a_i, q_p, h)
             dv_acc += q * h
-            if hp[H_POP_ON] != 0.0:
-                _plate(hp, st, S_YC, S_VC, d, hp[H_Y0C], hp[H_AVC], h)
-                _plate(hp, st, S_YR, S_VR, -d, hp[H_Y0R], hp[H_AVR], h)
+            if pop_on:
+                yc, vc = _plate_core(hp, yc, vc, d, y0c, avc, h)
+                yr, vr = _plate_core(hp, yr, vr, -d, y0r, avr, h)
             p_x = 0.0
             if w > 0.0:
-                relief = area / cs * max(st[S_FX0] - st[S_X], 0.0) if cs > 0.0 else 0.0
-                p_x = max(w * (fault_peak[i] - st[S_PS]) - relief, 0.0)
-            st[S_FSTRUT] = (st[S_PS] + p_x) * area + friction_force_core(st[S_V], fp)
-        st[S_R] = r1
+                relief = area / cs * max(fx0 - x, 0.0) if cs > 0.0 else 0.0
+                p_x = max(w * (peak - ps) - relief, 0.0)
+            f_strut = (ps + p_x) * area + friction_force_core(v, fp)
+        r0 = r1
         p_new = gas.gas_step(gas_state, gp, dv_acc, dt, valve1[i], valve2[i])
-        out[0, i] = st[S_X]
-        out[1, i] = st[S_V]
-        out[2, i] = st[S_FSTRUT]
-        out[3, i] = st[S_PS] + p_x
+        out[0, i] = x
+        out[1, i] = v
+        out[2, i] = f_strut
+        out[3, i] = ps + p_x
         out[4, i] = gas_state[gas.GAS_P1]
         out[5, i] = gas_state[gas.GAS_P2]
         out[6, i] = dv_acc / dt
-        out[7, i] = st[S_YC]
-        out[8, i] = st[S_YR]
+        out[7, i] = yc
+        out[8, i] = yr
         out[9, i] = f_act
         out[10, i] = p_new
+    st[S_X], st[S_V], st[S_PL], st[S_INT] = x, v, pl, integral
+    st[S_PS], st[S_CAV] = ps, cav
+    st[S_YC], st[S_VC], st[S_YR], st[S_VR] = yc, vc, yr, vr
+    st[S_R], st[S_FX0], st[S_FON], st[S_FSTRUT] = r0, fx0, fon, f_strut
 
 
 def bench_params(config: RigConfig) -> FloatArray:
