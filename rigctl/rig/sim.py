@@ -57,11 +57,12 @@ import math
 import time
 from collections import deque
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+from numba import njit
 
 from rigctl.errors import RigError
 from rigctl.recording.schema import (
@@ -70,6 +71,7 @@ from rigctl.recording.schema import (
     FLAG_LIMIT,
     FLAG_STUCK,
     PRESSURE_FIELDS,
+    SAMPLE_DTYPE,
     empty_samples,
 )
 from rigctl.rig._coil import CoilDriver
@@ -101,6 +103,74 @@ _REALTIME_MIN_BLOCK_S = 0.01
 _REALTIME_MAX_BLOCK_S = 0.25
 #: a second's worth of nanoseconds
 _NS = 1_000_000_000
+#: samples of a segment's setpoint evaluated in one go (the profile costs per call, not per
+#: sample; about a second at 2 kHz)
+_SETPOINT_CHUNK = 2048
+
+
+#: the sample layout ``_pack_block`` writes, field by field (rigctl.recording.schema)
+_PACKED_FIELDS = (
+    "daq_time_ns",
+    *SENSOR_CHANNELS,
+    "setpoint",
+    "cvv_current",
+    "seq",
+    "valve1",
+    "valve2",
+    "flags",
+)
+if SAMPLE_DTYPE.names != _PACKED_FIELDS or SENSOR_CHANNELS[2:] != PRESSURE_FIELDS:
+    raise ImportError(f"rigctl.rig.sim packs {_PACKED_FIELDS}; the schema has {SAMPLE_DTYPE.names}")
+#: the DAQ's limit flag: entries of ``SimRig._limits``
+_L_FORCE, _L_X_MAX, _L_X_MIN, _L_CURRENT, _L_PRESSURE = range(5)
+
+
+@njit(cache=True)
+def _pack_block(
+    block: np.ndarray,
+    t_ns: np.ndarray,
+    k0: int,
+    readings: np.ndarray,
+    setpoint: np.ndarray,
+    current: np.ndarray,
+    valve1_open: np.ndarray,
+    valve2_open: np.ndarray,
+    flags: np.ndarray,
+    limits: np.ndarray,
+) -> None:
+    """Fill every field of the sample records ``block`` (``SAMPLE_DTYPE``): the readings (rows in
+    ``SENSOR_CHANNELS`` order), setpoint, measured current, sequence counter, the SV10 *coil*
+    commands (valve 1 is energised to close it, valve 2 to open it) and ``flags`` with the DAQ's
+    own limit flag added: a reading beyond the rig file's limits (NaN is beyond none)."""
+    for i in range(block.shape[0]):
+        s = block[i]
+        x = readings[0, i]
+        f = readings[1, i]
+        s.daq_time_ns = t_ns[i]
+        s.displacement = x
+        s.force = f
+        s.p_strut = readings[2, i]
+        s.p_acc1_oil = readings[3, i]
+        s.p_acc1_gas = readings[4, i]
+        s.p_acc2_oil = readings[5, i]
+        s.p_acc2_gas = readings[6, i]
+        s.setpoint = setpoint[i]
+        s.cvv_current = current[i]
+        s.seq = np.uint32((k0 + i) & 0xFFFFFFFF)
+        s.valve1 = np.uint8(0 if valve1_open[i] else 1)
+        s.valve2 = np.uint8(1 if valve2_open[i] else 0)
+        p_max = -np.inf
+        for row in range(2, 7):
+            if readings[row, i] > p_max:
+                p_max = readings[row, i]
+        over = (
+            abs(f) > limits[_L_FORCE]
+            or x > limits[_L_X_MAX]
+            or x < limits[_L_X_MIN]
+            or current[i] > limits[_L_CURRENT]
+            or p_max > limits[_L_PRESSURE]
+        )
+        s.flags = flags[i] | np.uint8(FLAG_LIMIT) if over else flags[i]
 
 
 class StrutLike(Protocol):
@@ -130,6 +200,10 @@ class _Running:
     end_k: int
     #: (sample index, cvv, valve1 open, valve2 open) of each action, in time order
     actions: list[tuple[int, float, bool, bool]]
+    #: setpoint and setpoint velocity from sample ``cache_k`` on, evaluated a chunk at a time
+    cache_k: int = 0
+    cache_sp: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    cache_v: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def _default_model(config: RigConfig) -> StrutLike:
@@ -213,6 +287,14 @@ class SimRig(RigBackend):
             eff.blowoff is not None or eff.valve_block is not None or eff.actuator is not None
         )
         self._bench: Any = None
+        lim = cfg.limits
+        self._limits = np.empty(5)
+        self._limits[_L_FORCE] = lim.force_max_N
+        self._limits[_L_X_MAX] = lim.displacement_max_m
+        self._limits[_L_X_MIN] = lim.displacement_min_m
+        # the measured current: ripple and noise within the plausibility bound
+        self._limits[_L_CURRENT] = lim.cvv_current_max_A + cfg.plausibility.current_error_A
+        self._limits[_L_PRESSURE] = lim.pressure_max_Pa
         #: the actuator's own force over the last block [N] (bench loop only; tests read it)
         self.last_actuator_force = np.zeros(0)
         self._coil = CoilDriver(eff.coil, self.rate) if eff.coil is not None else None
@@ -470,24 +552,16 @@ class SimRig(RigBackend):
         self._last_force = float(force[-1])
         # rows in SENSOR_CHANNELS order; the oil and gas sides of a floating piston are at
         # the same pressure (its seal friction is not modelled)
-        true = np.vstack((x, force, p_strut, p_acc1, p_acc1, p_acc2, p_acc2))
+        true = np.empty((len(SENSOR_CHANNELS), n))
+        for row, values in enumerate((x, force, p_strut, p_acc1, p_acc1, p_acc2, p_acc2)):
+            true[row] = values
         # sample-major draw: the noise sequence does not depend on how samples are blocked
         noise = self._noise_rng.standard_normal((n, len(SENSOR_CHANNELS))).T
         post = self._drift_and_spikes(k0, n, true)
         readings = self._sensors.measure(true, noise, post)
-        block = empty_samples(n)
-        block["daq_time_ns"] = t_ns
-        block["seq"] = (np.arange(k0, k0 + n, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
-        for i, name in enumerate(SENSOR_CHANNELS):
-            block[name] = readings[i]
-        block["setpoint"] = sp
-        block["cvv_current"] = i_measured
-        # coil commands: valve 1 is energised to close it, valve 2 to open it
-        block["valve1"] = (~v1).astype(np.uint8)
-        block["valve2"] = v2.astype(np.uint8)
-        self._apply_sensor_faults(k0, n, block, flags)
-        flags |= self._limit_flags(block)
-        block["flags"] = flags
+        self._apply_sensor_faults(k0, n, readings, flags)
+        block = np.empty(n, SAMPLE_DTYPE)
+        _pack_block(block, t_ns, k0, readings, sp, i_measured, v1, v2, flags, self._limits)
         self._k = k0 + n
         self._last_sp = float(sp[-1])
         self._last_sp_v = float(sp_v[-1])
@@ -558,9 +632,7 @@ class SimRig(RigBackend):
                 break
             j = min(n, run.end_k - k0)
             if j > i:
-                tt = (np.arange(k, k0 + j) - run.start_k) / self.rate
-                sp[i:j] = run.profile.position(tt)
-                sp_v[i:j] = run.profile.velocity(tt)
+                sp[i:j], sp_v[i:j] = self._setpoint(run, k, k0 + j)
                 cvv[i:j], v1[i:j], v2[i:j] = self._cvv, self._v1, self._v2
                 while run.actions and run.actions[0][0] < k0 + j:
                     ka, c, a1, a2 = run.actions.pop(0)
@@ -588,8 +660,23 @@ class SimRig(RigBackend):
         # the actuator cannot be commanded past its stroke (a safe-state stop at speed near an
         # end would otherwise run on by v²/2a)
         act = self.config.actuator
-        np.clip(sp, act.stroke_min_m, act.stroke_max_m, out=sp)
+        np.minimum(sp, act.stroke_max_m, out=sp)
+        np.maximum(sp, act.stroke_min_m, out=sp)
         return sp, sp_v, cvv, v1, v2
+
+    def _setpoint(self, run: _Running, ka: int, kb: int) -> tuple[np.ndarray, np.ndarray]:
+        """Setpoint and its velocity of samples ``[ka, kb)`` of the running segment, from its
+        profile evaluated ``_SETPOINT_CHUNK`` samples (or the rest of the segment) at a time."""
+        a = ka - run.cache_k
+        if a < 0 or kb - run.cache_k > run.cache_sp.shape[0]:
+            kc = min(run.end_k, ka + max(kb - ka, _SETPOINT_CHUNK))
+            tt = (np.arange(ka, kc) - run.start_k) / self.rate
+            run.cache_k = ka
+            run.cache_sp = run.profile.position(tt)
+            run.cache_v = run.profile.velocity(tt)
+            a = 0
+        b = a + kb - ka
+        return run.cache_sp[a:b], run.cache_v[a:b]
 
     def _fill_idle(self, k: int, sp: np.ndarray, sp_v: np.ndarray) -> None:
         if self._stop is None:
@@ -737,7 +824,10 @@ class SimRig(RigBackend):
             mask[i0:i1] = True
         return mask
 
-    def _apply_sensor_faults(self, k0: int, n: int, block: np.ndarray, flags: np.ndarray) -> None:
+    def _apply_sensor_faults(
+        self, k0: int, n: int, readings: np.ndarray, flags: np.ndarray
+    ) -> None:
+        """Dropouts and stuck sensors on the readings (rows in ``SENSOR_CHANNELS`` order)."""
         for i, f in enumerate(self.faults):
             if f.kind not in ("dropout", "stuck"):
                 continue
@@ -745,12 +835,13 @@ class SimRig(RigBackend):
             if i1 <= i0:
                 continue
             self._start_fault(i, f, k0 + i0)
+            row = readings[SENSOR_CHANNELS.index(f.channel)]
             if f.kind == "dropout":
-                block[f.channel][i0:i1] = np.nan
+                row[i0:i1] = np.nan
                 flags[i0:i1] |= FLAG_DROPOUT
             else:
-                value = self._stuck_values.setdefault(i, float(block[f.channel][i0]))
-                block[f.channel][i0:i1] = value
+                value = self._stuck_values.setdefault(i, float(row[i0]))
+                row[i0:i1] = value
                 flags[i0:i1] |= FLAG_STUCK
 
     def _lost_mask(self, k0: int, n: int) -> np.ndarray | None:
@@ -784,22 +875,3 @@ class SimRig(RigBackend):
             )
             return keep
         return None
-
-    def _limit_flags(self, block: np.ndarray) -> np.ndarray:
-        """The DAQ's own limit flag: a reading beyond the rig file's limits."""
-        lim = self.config.limits
-        cfg_p = self.config.plausibility
-        p_max = block[PRESSURE_FIELDS[0]]
-        for name in PRESSURE_FIELDS[1:]:
-            p_max = np.fmax(p_max, block[name])
-        x = block["displacement"]
-        with np.errstate(invalid="ignore"):
-            over = (
-                (np.abs(block["force"]) > lim.force_max_N)
-                | (x > lim.displacement_max_m)
-                | (x < lim.displacement_min_m)
-                # the measured current: ripple and noise within the plausibility bound
-                | (block["cvv_current"] > lim.cvv_current_max_A + cfg_p.current_error_A)
-                | (p_max > lim.pressure_max_Pa)
-            )
-        return over.astype(np.uint8) * np.uint8(FLAG_LIMIT)
