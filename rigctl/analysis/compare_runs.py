@@ -1,17 +1,33 @@
 """Several analysed runs side by side (``rigctl compare``): the same characteristics, and their
 differences against the first run (the reference, e.g. "before" a change).
 
+Each run has a short key (``A`` for the reference, ``B``, ``C``, ...) used in every column name,
+figure legend and terminal header, and a label: ``--label`` as given, or the procedure name and
+the UTC start from the file's ``procedure`` and ``run`` records, or the file name when the file
+records neither. ``compare_runs.csv`` is the legend (key, label, where the label came from,
+file, procedure, start, rig).
+
 F–V points are matched by direction, CVV current (to 10 mA), accumulator selection and velocity
 (within ``VELOCITY_MATCH_REL`` of each other, the nominal velocity when recorded); spring bins by
 accumulator selection, direction and displacement bin; blow-off and friction by their keys. A
 point of one run with no partner in another is listed with an empty partner, not dropped.
+Repeated strokes at one condition are averaged: the mean of the k points, its standard
+uncertainty u = sqrt(sum u_i²) / k from each point's standard error (the within-region noise;
+stroke-to-stroke scatter is not in it) and the samples used, summed. A difference d = F_X - F_A
+carries u_d = sqrt(u_A² + u_X²) (GUM, uncorrelated inputs).
+
+The runs' rigs are compared by the ``rig`` record's ``name`` and ``sha256`` (the rig file's
+hash): runs of different rigs, or of one rig name with different rig files, give a warning; a
+file that records neither cannot be placed, and the warning says so.
 """
 
 from __future__ import annotations
 
+import datetime as _dt
 import html
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,11 +35,202 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.findings import iter_rows
-from rigctl.analysis.report import _CSS, _embed, findings_html, html_table, write_tables
+from rigctl.analysis.report import (
+    embed,
+    findings_html,
+    html_table,
+    page_html,
+    section,
+    write_tables,
+)
 from rigctl.errors import AnalysisError
 
 #: two F–V points are "the same velocity" within this fraction
 VELOCITY_MATCH_REL = 0.05
+#: spring forces are compared in displacement bins of this width [m]
+SPRING_BIN_M = 2e-3
+#: a label given with --label is at most this long (it heads legends and tables)
+MAX_LABEL_CHARS = 60
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """One compared run: its key in column names and legends, its label, and what its file says
+    about where it was recorded."""
+
+    key: str
+    label: str
+    #: "--label", "procedure + start (file metadata)" or "file name (...)"
+    label_source: str
+    file: str
+    procedure: str | None
+    started_utc: str | None
+    rig_name: str | None
+    rig_sha256: str | None
+
+    @property
+    def legend(self) -> str:
+        """``A: label`` as in the figures' legends."""
+        return f"{self.key}: {self.label}"
+
+
+def run_key(i: int) -> str:
+    """The key of the ``i``-th run (from 0): A … Z, then AA, AB, … (as spreadsheet columns)."""
+    key = ""
+    i += 1
+    while i:
+        i, r = divmod(i - 1, 26)
+        key = chr(ord("A") + r) + key
+    return key
+
+
+def _record(metadata: dict[str, dict[str, str]], record: str, field: str) -> str | None:
+    value = (metadata.get(record) or {}).get(field, "").strip()
+    return value or None
+
+
+def _start_text(started_utc: str) -> str:
+    """``2026-12-16T19:01:20+00:00`` as ``2026-12-16 19:01:20 UTC`` (as written when it does
+    not parse)."""
+    try:
+        t = _dt.datetime.fromisoformat(started_utc)
+    except ValueError:
+        return started_utc
+    if t.tzinfo is not None:
+        t = t.astimezone(_dt.UTC)
+    return t.strftime("%Y-%m-%d %H:%M:%S") + (" UTC" if t.tzinfo is not None else "")
+
+
+def check_labels(labels: Sequence[str] | None, n_runs: int) -> list[str] | None:
+    """``--label`` values, once per run, distinct and not empty; None when none was given."""
+    if not labels:
+        return None
+    if len(labels) != n_runs:
+        raise AnalysisError(
+            f"given {len(labels)} time(s) for {n_runs} runs",
+            field="--label",
+            value=len(labels),
+            allowed=f"once per run, in the order of the runs ({n_runs} times), or not at all",
+        )
+    clean = [lab.strip() for lab in labels]
+    for lab in clean:
+        if not lab or len(lab) > MAX_LABEL_CHARS or not lab.isprintable():
+            raise AnalysisError(
+                "a label must be printable text",
+                field="--label",
+                value=lab,
+                allowed=f"1 to {MAX_LABEL_CHARS} printable characters",
+            )
+    seen = {lab for lab in clean if clean.count(lab) > 1}
+    if seen:
+        raise AnalysisError(
+            "two runs with one label cannot be told apart",
+            field="--label",
+            value=sorted(seen)[0],
+            allowed="a different label per run",
+        )
+    return clean
+
+
+def run_infos(
+    analyses: Sequence[Any], files: Sequence[str | Path], labels: Sequence[str] | None = None
+) -> list[RunInfo]:
+    """The key, label and rig identity of each run (``labels``: ``check_labels``'s)."""
+    out = []
+    for i, (an, file) in enumerate(zip(analyses, files, strict=True)):
+        meta = an.metadata
+        procedure = _record(meta, "procedure", "name")
+        started = _record(meta, "run", "started_utc")
+        if labels is not None:
+            label, source = labels[i], "--label"
+        elif procedure and started:
+            label = f"{procedure} {_start_text(started)}"
+            source = "procedure + start (file metadata)"
+        else:
+            lacks = " and ".join(
+                w for w, v in (("procedure name", procedure), ("start time", started)) if not v
+            )
+            label, source = Path(file).stem, f"file name (the file records no {lacks})"
+        out.append(
+            RunInfo(
+                run_key(i),
+                label,
+                source,
+                str(file),
+                procedure,
+                started,
+                _record(meta, "rig", "name"),
+                _record(meta, "rig", "sha256"),
+            )
+        )
+    # two derived labels alike (one file given twice, two runs started in one second)
+    labs = [r.label for r in out]
+    return [
+        r if labs.count(r.label) == 1 else _replace_label(r, f"{r.label} ({r.key})") for r in out
+    ]
+
+
+def _replace_label(info: RunInfo, label: str) -> RunInfo:
+    from dataclasses import replace
+
+    return replace(info, label=label)
+
+
+def legend_table(infos: Sequence[RunInfo]) -> pd.DataFrame:
+    """``compare_runs.csv``: which run each key stands for."""
+    return pd.DataFrame(
+        [
+            {
+                "key": r.key,
+                "label": r.label,
+                "label_source": r.label_source,
+                "reference": i == 0,
+                "file": r.file,
+                "procedure": r.procedure or "(not recorded)",
+                "started_utc": r.started_utc or "(not recorded)",
+                "rig_name": r.rig_name or "(not recorded)",
+                "rig_sha256": r.rig_sha256 or "(not recorded)",
+            }
+            for i, r in enumerate(infos)
+        ]
+    )
+
+
+def _short_hash(sha: str | None) -> str:
+    return f"sha256 {sha[:12]}…" if sha else "no sha256"
+
+
+def rig_warnings(infos: Sequence[RunInfo]) -> list[str]:
+    """Why the runs may not be comparable as recorded on one rig: runs of different rig names
+    or rig files (``rig`` record ``name``/``sha256``), and runs whose file does not say."""
+    out = []
+    unknown = [r for r in infos if not (r.rig_name and r.rig_sha256)]
+    for r in unknown:
+        lacks = " or ".join(
+            w for w, v in (("rig name", r.rig_name), ("rig file hash", r.rig_sha256)) if not v
+        )
+        out.append(
+            f"cannot tell whether run {r.key} ({Path(r.file).name}) comes from the same rig as "
+            f"the others: its file records no {lacks} (metadata 'rig')"
+        )
+    groups: dict[tuple[str, str], list[str]] = {}
+    for r in infos:
+        if r.rig_name and r.rig_sha256:
+            groups.setdefault((r.rig_name, r.rig_sha256), []).append(r.key)
+    if len(groups) > 1:
+        names = {name for name, _ in groups}
+        what = "different rig files of the rig" if len(names) == 1 else "different rigs"
+        parts = "; ".join(
+            f"{', '.join(keys)}: '{name}' ({_short_hash(sha)})"
+            for (name, sha), keys in groups.items()
+        )
+        hint = (
+            " (calibration, limits, sensors or model may differ between them)"
+            if len(names) == 1
+            else ""
+        )
+        out.append(f"the runs come from {what}{hint}: {parts}")
+    return out
 
 
 def _fv_key(fv: pd.DataFrame) -> pd.DataFrame:
@@ -38,47 +245,63 @@ def _fv_key(fv: pd.DataFrame) -> pd.DataFrame:
             "velocity_key_m_s": v,
             "velocity_m_s": fv["velocity_m_s"],
             "force_N": fv["force_N"],
+            "force_var": fv["force_se_N"].astype(float) ** 2,
+            "n_used": fv["n_used"],
         }
     )
-    # repeated strokes at one condition: their mean
-    return (
+    # repeated strokes at one condition: their mean, u = sqrt(sum u_i^2) / k
+    g = (
         out.groupby(["direction", "cvv_current_A", "accumulators", "velocity_key_m_s"])
         .agg(
             velocity_m_s=("velocity_m_s", "mean"),
             force_N=("force_N", "mean"),
-            n=("force_N", "size"),
+            force_var=("force_var", "sum"),
+            n_used=("n_used", "sum"),
+            k=("force_N", "size"),
         )
         .reset_index()
     )
+    g["force_u_N"] = np.sqrt(g["force_var"]) / g["k"]
+    return g.drop(columns=["force_var"])
 
 
-def fv_differences(analyses: Sequence[Any], names: Sequence[str]) -> pd.DataFrame:
+def fv_differences(analyses: Sequence[Any], keys: Sequence[str]) -> pd.DataFrame:
     """One row per F–V condition of the reference run (first) and of the others' unmatched ones:
-    the force of every run, and each run's difference to the reference [N] and [%]."""
-    keys = [_fv_key(an.fv) for an in analyses]
-    ref = keys[0]
+    per run X its force ``force_N[X]``, standard uncertainty ``force_u_N[X]``, samples used
+    ``n[X]``; per run X after the first its difference to the reference ``diff_N[X]``, the
+    difference's uncertainty ``diff_u_N[X]`` and ``diff_pct[X]`` (of |F_A|)."""
+    tables = [_fv_key(an.fv) for an in analyses]
+    ref = tables[0]
     rows = []
     used: list[set[int]] = [set() for _ in analyses]
+
+    def point(row: dict[str, Any], key: str, r: Any | None) -> None:
+        row[f"force_N[{key}]"] = r.force_N if r is not None else math.nan
+        row[f"force_u_N[{key}]"] = r.force_u_N if r is not None else math.nan
+        row[f"n[{key}]"] = int(r.n_used) if r is not None else 0
+
     for i, r in enumerate(iter_rows(ref)):
         row: dict[str, Any] = {
             "direction": r.direction,
             "cvv_current_A": r.cvv_current_A,
             "accumulators": r.accumulators,
             "velocity_m_s": r.velocity_m_s,
-            f"force_N[{names[0]}]": r.force_N,
         }
+        point(row, keys[0], r)
         used[0].add(i)
         for k in range(1, len(analyses)):
-            j = _match(keys[k], r, used[k])
-            f = float(keys[k]["force_N"].iat[j]) if j is not None else math.nan
-            row[f"force_N[{names[k]}]"] = f
-            row[f"diff_N[{names[k]}]"] = f - r.force_N
-            row[f"diff_pct[{names[k]}]"] = (
+            j = _match(tables[k], r, used[k])
+            other = next(iter_rows(tables[k].iloc[[j]])) if j is not None else None
+            point(row, keys[k], other)
+            f = row[f"force_N[{keys[k]}]"]
+            row[f"diff_N[{keys[k]}]"] = f - r.force_N
+            row[f"diff_u_N[{keys[k]}]"] = math.hypot(r.force_u_N, row[f"force_u_N[{keys[k]}]"])
+            row[f"diff_pct[{keys[k]}]"] = (
                 100.0 * (f - r.force_N) / abs(r.force_N) if r.force_N else math.nan
             )
         rows.append(row)
     for k in range(1, len(analyses)):
-        for j, r in enumerate(iter_rows(keys[k])):
+        for j, r in enumerate(iter_rows(tables[k])):
             if j in used[k]:
                 continue
             row = {
@@ -86,11 +309,19 @@ def fv_differences(analyses: Sequence[Any], names: Sequence[str]) -> pd.DataFram
                 "cvv_current_A": r.cvv_current_A,
                 "accumulators": r.accumulators,
                 "velocity_m_s": r.velocity_m_s,
-                f"force_N[{names[0]}]": math.nan,
-                f"force_N[{names[k]}]": r.force_N,
             }
+            for m in range(len(analyses)):
+                point(row, keys[m], r if m == k else None)
             rows.append(row)
-    return pd.DataFrame(rows)
+    return _order_columns(pd.DataFrame(rows), keys, 4)
+
+
+def _order_columns(df: pd.DataFrame, keys: Sequence[str], n_fixed: int) -> pd.DataFrame:
+    """The key columns, then every run's values, then the differences, run by run."""
+    fixed = list(df.columns[:n_fixed])
+    values = [c for k in keys for c in df.columns if c.endswith(f"[{k}]") and "diff" not in c]
+    diffs = [c for k in keys[1:] for c in df.columns if c.endswith(f"[{k}]") and "diff" in c]
+    return df.reindex(columns=fixed + values + diffs)
 
 
 def _match(table: pd.DataFrame, r: Any, used: set[int]) -> int | None:
@@ -113,102 +344,201 @@ def _match(table: pd.DataFrame, r: Any, used: set[int]) -> int | None:
 
 
 def keyed_differences(
-    tables: Sequence[pd.DataFrame], names: Sequence[str], keys: list[str], value: str
+    tables: Sequence[pd.DataFrame],
+    keys: Sequence[str],
+    by: list[str],
+    value: str,
+    u: str | None = None,
+    n: str | None = None,
 ) -> pd.DataFrame:
-    """Outer join of ``value`` by ``keys`` over the runs, with differences to the first."""
+    """Outer join of ``value`` by the columns ``by`` over the runs: ``value[X]`` (the mean of
+    the rows at one key), with its uncertainty ``u[X]`` (column ``u``, as for F–V points) and
+    count ``n[X]`` (column ``n``, summed) where the tables have them, and per run after the first
+    ``diff[X]`` = X - A with ``diff_u[X]``."""
     merged: Any = None
-    for t, name in zip(tables, names, strict=True):
+    for t, key in zip(tables, keys, strict=True):
+        cols = [f"{value}[{key}]"] + ([f"u[{key}]"] if u else []) + ([f"n[{key}]"] if n else [])
         if len(t) == 0 or value not in t.columns:
-            part = pd.DataFrame(columns=[*keys, f"{value}[{name}]"])
+            part = pd.DataFrame(columns=[*by, *cols])
         else:
-            part = t[[*keys, value]].copy()
-            for k in keys:
+            part = t[by].copy()
+            for k in by:
                 if part[k].dtype.kind == "f":
                     part[k] = part[k].round(4)
-            part = part.groupby(keys, as_index=False).agg({value: "mean"})
-            part = part.rename(columns={value: f"{value}[{name}]"})
-        merged = part if merged is None else merged.merge(part, on=keys, how="outer")
+            part["_v"] = t[value].astype(float)
+            part["_var"] = t[u].astype(float) ** 2 if u and u in t.columns else math.nan
+            part["_n"] = t[n] if n and n in t.columns else 0
+            g = part.groupby(by, as_index=False).agg(
+                _v=("_v", "mean"), _var=("_var", "sum"), _k=("_v", "size"), _n=("_n", "sum")
+            )
+            g = g.rename(columns={"_v": f"{value}[{key}]"})
+            if u:
+                g[f"u[{key}]"] = np.sqrt(g["_var"]) / g["_k"]
+            if n:
+                g[f"n[{key}]"] = g["_n"]
+            part = g[[*by, *cols]]
+        merged = part if merged is None else merged.merge(part, on=by, how="outer")
     assert merged is not None
-    ref = f"{value}[{names[0]}]"
-    for name in names[1:]:
-        merged[f"diff[{name}]"] = merged[f"{value}[{name}]"] - merged[ref]
-    return merged
+    ref = f"{value}[{keys[0]}]"
+    for key in keys[1:]:
+        merged[f"diff[{key}]"] = merged[f"{value}[{key}]"] - merged[ref]
+        if u:
+            merged[f"diff_u[{key}]"] = np.hypot(merged[f"u[{keys[0]}]"], merged[f"u[{key}]"])
+    return _order_columns(merged, keys, len(by))
 
 
-def compare_tables(analyses: Sequence[Any], names: Sequence[str]) -> dict[str, pd.DataFrame]:
+def _blowoff_u(t: pd.DataFrame) -> pd.DataFrame:
+    """Blow-off with a standard uncertainty: half the knee's confidence interval (as the
+    headline quotes it)."""
+    if len(t) == 0 or "blowoff_force_ci_low_N" not in t.columns:
+        return t
+    half = (t["blowoff_force_ci_high_N"] - t["blowoff_force_ci_low_N"]) / 2.0
+    return t.assign(blowoff_force_u_N=half)
+
+
+def compare_tables(analyses: Sequence[Any], keys: Sequence[str]) -> dict[str, pd.DataFrame]:
     if len(analyses) < 2:
         raise AnalysisError("compare needs at least two runs", value=len(analyses), allowed=">= 2")
     spring = []
     for an in analyses:
         sp = an.spring.copy()
         if len(sp):
-            sp["bin_m"] = (sp["displacement_m"] / 2e-3).round() * 2e-3
+            sp["bin_m"] = (sp["displacement_m"] / SPRING_BIN_M).round() * SPRING_BIN_M
         else:
             sp["bin_m"] = []
         spring.append(sp)
     return {
-        "compare_fv": fv_differences(analyses, names),
+        "compare_fv": fv_differences(analyses, keys),
         "compare_blowoff": keyed_differences(
-            [an.blowoff for an in analyses],
-            names,
+            [_blowoff_u(an.blowoff) for an in analyses],
+            keys,
             ["direction", "cvv_current_A", "accumulators"],
             "blowoff_force_N",
+            u="blowoff_force_u_N",
+            n="n_points",
         ),
         "compare_friction": keyed_differences(
-            [an.friction_summary for an in analyses], names, ["direction"], "dynamic_N"
+            [an.friction_summary for an in analyses],
+            keys,
+            ["direction"],
+            "dynamic_N",
+            u="dynamic_se_N",
+            n="dynamic_n_regions",
         ),
         "compare_spring": keyed_differences(
-            spring, names, ["accumulators", "direction", "bin_m"], "spring_force_N"
+            spring,
+            keys,
+            ["accumulators", "direction", "bin_m"],
+            "spring_force_N",
+            u="spring_force_se_N",
+            n="n_used",
         ),
     }
+
+
+def _legend_html(infos: Sequence[RunInfo]) -> str:
+    rows = "".join(
+        f'<tr><td class="t"><b>{html.escape(r.key)}</b>{" (reference)" if i == 0 else ""}</td>'
+        f'<td class="t">{html.escape(r.label)}</td><td class="t">{html.escape(r.label_source)}'
+        f'</td><td class="t wrap">{html.escape(r.file)}</td>'
+        f'<td class="t">{html.escape(r.rig_name or "(not recorded)")}</td>'
+        f'<td class="t">{html.escape(_short_hash(r.rig_sha256))}</td></tr>'
+        for i, r in enumerate(infos)
+    )
+    return (
+        '<div class="scroll"><table><tr><th>key</th><th>label</th><th>label from</th>'
+        f"<th>file</th><th>rig</th><th>rig file</th></tr>{rows}</table></div>"
+    )
 
 
 def write_compare(
-    analyses: Sequence[Any], names: Sequence[str], out_dir: Path, fmt: str = "png"
+    analyses: Sequence[Any],
+    infos: Sequence[RunInfo],
+    out_dir: Path,
+    fmt: str = "png",
 ) -> dict[str, Path]:
-    """Tables, overlay figures and ``compare.html`` into ``out_dir``."""
-    from rigctl.analysis.plots.analysis import compare_fv, compare_spring
+    """Tables (``compare_*.csv``, the legend ``compare_runs.csv``), overlay and difference
+    figures and ``compare.html`` into ``out_dir``."""
+    from rigctl.analysis.plots.analysis import (
+        compare_fv,
+        compare_fv_diff,
+        compare_spring,
+        compare_spring_diff,
+    )
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    tables = compare_tables(analyses, names)
+    keys = [r.key for r in infos]
+    tables = compare_tables(analyses, keys)
     # each run's constants and their sources, side by side (the runs may differ in them)
     tables["compare_constants"] = pd.concat(
-        [
-            an.tables()["constants"].assign(run=name)
-            for an, name in zip(analyses, names, strict=True)
-        ],
+        [an.tables()["constants"].assign(run=key) for an, key in zip(analyses, keys, strict=True)],
         ignore_index=True,
     )
+    tables["compare_runs"] = legend_table(infos)
     files = dict(write_tables(tables, out_dir))
     figs = {
-        "compare_fv": compare_fv(analyses, names, out_dir / f"compare_fv.{fmt}"),
-        "compare_spring": compare_spring(analyses, names, out_dir / f"compare_spring.{fmt}"),
+        "compare_fv": compare_fv(analyses, infos, out_dir / f"compare_fv.{fmt}"),
+        "compare_fv_diff": compare_fv_diff(
+            tables["compare_fv"], infos, out_dir / f"compare_fv_diff.{fmt}"
+        ),
+        "compare_spring": compare_spring(analyses, infos, out_dir / f"compare_spring.{fmt}"),
+        "compare_spring_diff": compare_spring_diff(
+            tables["compare_spring"], infos, out_dir / f"compare_spring_diff.{fmt}"
+        ),
     }
     files.update({f"plot:{k}": v for k, v in figs.items()})
-    parts = ['<h1>Comparison of runs</h1><p class="small">Reference: the first run. SI units.</p>']
-    for an, name in zip(analyses, names, strict=True):
-        parts.append(f"<h2>{html.escape(name)}: findings</h2>{findings_html(an.findings)}")
-        parts.append(
-            f"<h3>{html.escape(name)}: where each constant came from</h3>"
-            + html_table(an.tables()["constants"])
-        )
-    parts += [
-        "<h2>F–V points</h2>",
-        _embed(figs["compare_fv"]),
-        html_table(tables["compare_fv"]),
-        "<h2>Blow-off</h2>",
-        html_table(tables["compare_blowoff"]),
-        "<h2>Dynamic friction</h2>",
-        html_table(tables["compare_friction"]),
-        "<h2>Spring</h2>",
-        _embed(figs["compare_spring"]),
-        html_table(tables["compare_spring"]),
+    rig = rig_warnings(infos)
+    ref = infos[0]
+    head = [
+        "<h1>Comparison of runs</h1>",
+        f'<p class="small">Reference: run {html.escape(ref.key)} ({html.escape(ref.label)}); '
+        "every difference is that run's value less the reference's, ± its standard "
+        "uncertainty. Column names carry the run's key, e.g. force_N[B]. SI units.</p>",
     ]
-    page = (
-        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>rigctl compare'
-        f"</title><style>{_CSS}</style></head><body>{''.join(parts)}</body></html>\n"
-    )
+    if rig:
+        items = "".join(f"<li>{html.escape(w)}</li>" for w in rig)
+        head.append(f'<div class="warn"><b>Rigs</b><ul>{items}</ul></div>')
+    else:
+        head.append(
+            f'<div class="ok">All {len(infos)} runs record one rig: '
+            f"'{html.escape(ref.rig_name or '')}' ({html.escape(_short_hash(ref.rig_sha256))})."
+            "</div>"
+        )
+    sections = [
+        section("runs", "Runs", _legend_html(infos)),
+        section(
+            "fv",
+            "F–V points",
+            '<p class="small">Overlay: one colour per CVV current, one marker per run, a panel '
+            "per direction (and per accumulator selection). Differences: F_X − F_A at matching "
+            "direction, current, accumulators and velocity (within "
+            f"{VELOCITY_MATCH_REL:.0%}), error bars ± u_d.</p>",
+            embed(figs["compare_fv"]),
+            embed(figs["compare_fv_diff"]),
+            html_table(tables["compare_fv"]),
+        ),
+        section("blowoff", "Blow-off", html_table(tables["compare_blowoff"])),
+        section("friction", "Dynamic friction", html_table(tables["compare_friction"])),
+        section(
+            "spring",
+            "Spring",
+            f'<p class="small">Spring force per {SPRING_BIN_M * 1e3:g} mm displacement bin.</p>',
+            embed(figs["compare_spring"]),
+            embed(figs["compare_spring_diff"]),
+            html_table(tables["compare_spring"]),
+        ),
+    ]
+    for an, r in zip(analyses, infos, strict=True):
+        sections.append(
+            section(
+                f"run-{r.key}",
+                f"Run {r.key}: findings and constants",
+                f"<p>{html.escape(r.label)}</p>",
+                findings_html(an.findings),
+                html_table(an.tables()["constants"], title="where each constant came from"),
+            )
+        )
     path = out_dir / "compare.html"
-    path.write_text(page, encoding="utf-8")
+    path.write_text(page_html("rigctl compare", head, sections), encoding="utf-8")
     files["report"] = path
     return files

@@ -118,6 +118,8 @@ class ChargeUse:
     overrides: dict[str, float]
     #: what the report says about it, in one sentence
     summary: str
+    #: the record itself (operator, pressures, overrides: the report's gas-charge section)
+    record: GasCharge | None = None
 
 
 @dataclass
@@ -399,7 +401,7 @@ def resolve_constants(
         for name in overrides:
             state = f" ({status})" if status else ""
             param_source[name] = f"charge record {record.source}{state}"
-        charge = ChargeUse(record.source, status, overrides, "")
+        charge = ChargeUse(record.source, status, overrides, "", record)
         charge.summary = _charge_summary(charge, record)
         if not record.complete:
             findings.append(Finding("warning", "charge", charge.summary))

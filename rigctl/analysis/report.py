@@ -12,6 +12,7 @@ import datetime as _dt
 import html
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,17 +32,32 @@ from rigctl.errors import AnalysisError
 
 #: report tables show at most this many rows (the CSV files have them all)
 MAX_TABLE_ROWS = 200
+#: a table longer than this is folded away (``<details>``), its size in the summary line
+COLLAPSE_ROWS = 20
 
-_CSS = """
-body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em;max-width:72em;
-color:#222}
+#: the page's style: its width bounded (72em of text, within 1280 px with the margins), every
+#: table in its own horizontally scrolling box, figures scaled to the page, long words (paths,
+#: hashes) broken rather than widening the page
+CSS = """
+*,*::before,*::after{box-sizing:border-box}
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em auto;
+max-width:72em;padding:0 1em;color:#222}
 h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;margin-top:2em}
-table{border-collapse:collapse;font-size:0.8em;margin:0.5em 0}
-td,th{border:1px solid #ddd;padding:2px 6px;text-align:right}th{background:#f3f3f3}
-td.t{text-align:left}
+p,li,dd,summary,h1,h2,h3{overflow-wrap:anywhere}
+.scroll{max-width:100%;overflow-x:auto;margin:0.5em 0}
+table{border-collapse:collapse;font-size:0.8em;margin:0}
+td,th{border:1px solid #ddd;padding:2px 6px;text-align:right;vertical-align:top}
+th{background:#f3f3f3;position:sticky;top:0}
+td.t{text-align:left}td.wrap{overflow-wrap:anywhere;min-width:12em}
 .warn{background:#fff3cd;border:1px solid #e0c060;padding:0.6em 1em;margin:0.5em 0}
 .ok{background:#e8f5e9;border:1px solid #8c8;padding:0.6em 1em}
-img{max-width:100%;border:1px solid #eee;margin:0.5em 0}
+.absent{background:#f3f3f3;border:1px solid #ccc;padding:0.6em 1em;margin:0.5em 0}
+img{max-width:100%;height:auto;border:1px solid #eee;margin:0.5em 0}
+pre{white-space:pre-wrap;overflow-wrap:anywhere;background:#f8f8f8;padding:0.5em}
+details{margin:0.5em 0}summary{cursor:pointer;color:#036}
+details .scroll{max-height:40em;overflow-y:auto}
+nav.toc{border:1px solid #ddd;padding:0.3em 1em;margin:1em 0;columns:2 20em}
+nav.toc ol{margin:0.3em 0}
 .small{font-size:0.8em;color:#555}
 """
 
@@ -74,7 +90,8 @@ def write_tables(tables: dict[str, pd.DataFrame], out_dir: Path) -> dict[str, Pa
     return out
 
 
-def _embed(path: Path) -> str:
+def embed(path: Path) -> str:
+    """A figure file as an ``<img>`` with its data inline (the page opens offline)."""
     data = path.read_bytes()
     mime = "image/svg+xml" if path.suffix == ".svg" else "image/png"
     return (
@@ -95,9 +112,23 @@ def _fmt(value: Any) -> str:
     return html.escape(str(value))
 
 
-def html_table(df: pd.DataFrame, columns: Sequence[str] | None = None) -> str:
+def scroll_box(table: str) -> str:
+    """A table in its own box that scrolls sideways, so a wide table never widens the page."""
+    return f'<div class="scroll">{table}</div>'
+
+
+def collapsible(summary: str, body: str, n_rows: int) -> str:
+    """``body`` inside ``<details>`` (closed) when it has more than ``COLLAPSE_ROWS`` rows."""
+    if n_rows <= COLLAPSE_ROWS:
+        return body
+    return f"<details><summary>{html.escape(summary)}</summary>{body}</details>"
+
+
+def html_table(df: pd.DataFrame, columns: Sequence[str] | None = None, title: str = "table") -> str:
+    """``df`` as an HTML table in a scrolling box (at most ``MAX_TABLE_ROWS`` rows, the CSV
+    files have them all), folded away under ``title`` when longer than ``COLLAPSE_ROWS``."""
     if df is None or len(df) == 0:
-        return '<p class="small">(empty)</p>'
+        return f'<p class="small">{html.escape(title)}: (empty)</p>'
     cols = [c for c in (columns or df.columns) if c in df.columns]
     df = clean_table(df[cols])
     head = "".join(f"<th>{html.escape(str(c))}</th>" for c in cols)
@@ -113,7 +144,8 @@ def html_table(df: pd.DataFrame, columns: Sequence[str] | None = None) -> str:
         if len(df) > MAX_TABLE_ROWS
         else ""
     )
-    return f"<table><tr>{head}</tr>{''.join(body)}</table>{more}"
+    table = scroll_box(f"<table><tr>{head}</tr>{''.join(body)}</table>") + more
+    return collapsible(f"{title}: {len(df)} rows (show)", table, len(df))
 
 
 def findings_html(findings: Sequence[Finding]) -> str:
@@ -145,7 +177,7 @@ def _frame_html(df: pd.DataFrame) -> str:
         "<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in row) + "</tr>"
         for row in df.itertuples(index=False)
     )
-    return f"<table><tr>{head}</tr>{body}</table>"
+    return scroll_box(f"<table><tr>{head}</tr>{body}</table>")
 
 
 def headline_html(an: Any) -> str:
@@ -153,7 +185,7 @@ def headline_html(an: Any) -> str:
     reads first (``rigctl.analysis.headline``)."""
     res = an.constants.current_resolution_A
     h = an.headline
-    parts = ["<h2>Headline</h2>"]
+    parts = []
     if an.constants.skipped:
         items = "".join(f"<li>{html.escape(t)}</li>" for t in an.constants.skipped)
         parts.append(
@@ -199,15 +231,263 @@ FV_REPORT_COLUMNS = [
 ]
 
 
+@dataclass(frozen=True)
+class Section:
+    """One numbered part of a report: its anchor, its title in the table of contents, its
+    HTML."""
+
+    id: str
+    title: str
+    body: str
+
+
+def section(anchor: str, title: str, *parts: str) -> Section:
+    return Section(anchor, title, "".join(parts))
+
+
+def page_html(title: str, head: Sequence[str], sections: Sequence[Section]) -> str:
+    """A whole self-contained page: ``head`` (title, warnings), a table of contents linking
+    every section, the sections."""
+    toc = "".join(
+        f'<li><a href="#{html.escape(s.id)}">{html.escape(s.title)}</a></li>' for s in sections
+    )
+    body = "".join(head) + f'<nav class="toc"><b>Contents</b><ol>{toc}</ol></nav>'
+    body += "\n".join(
+        f'<section id="{html.escape(s.id)}"><h2>{html.escape(s.title)}</h2>{s.body}</section>'
+        for s in sections
+    )
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f"<title>{html.escape(title)}</title><style>{CSS}</style></head>"
+        f"<body>{body}</body></html>\n"
+    )
+
+
+def _absent(text: str) -> str:
+    return f'<div class="absent">{html.escape(text)}</div>'
+
+
+def _items(rows: Sequence[tuple[str, Any]], title: str) -> str:
+    return html_table(pd.DataFrame(list(rows), columns=["item", "value"]), title=title)
+
+
+#: the ``procedure`` record's entries in words (any other entry is listed under its own name)
+_PROCEDURE_ITEMS = {
+    "name": "procedure",
+    "description": "description",
+    "source": "procedure file",
+    "sha256": "procedure file sha256",
+    "segments": "segments planned",
+    "duration_s": "planned duration [s]",
+    "start_m": "start position [m]",
+}
+
+
+def procedure_html(an: Any) -> str:
+    """What was run, from the file's ``procedure`` and ``run`` records and what it holds."""
+    meta = an.metadata
+    proc = meta.get("procedure") or {}
+    run = meta.get("run") or {}
+    parts = []
+    if proc:
+        rows = [(_PROCEDURE_ITEMS.get(k, k), v) for k, v in proc.items()]
+        parts.append(_items(rows, "procedure record"))
+    else:
+        parts.append(
+            _absent(
+                "The file records no procedure (metadata record 'procedure' absent): the "
+                "procedure's name, file and plan are unknown."
+            )
+        )
+    recorded = [
+        ("run file", str(an.path) if an.path else "–"),
+        ("segments recorded", f"{len(an.segments)}"),
+        ("samples", f"{len(an.samples)}"),
+        ("recorded duration", f"{an.samples['time_s'].iat[-1]:.2f} s" if len(an.samples) else "–"),
+        *[(f"run: {k}", v) for k, v in run.items()],
+        *[(f"recording: {k}", v) for k, v in (meta.get("recording") or {}).items()],
+    ]
+    if not run:
+        recorded.append(("run", "not recorded (metadata record 'run' absent): start unknown"))
+    parts.append("<h3>The run</h3>" + _items(recorded, "run record"))
+    return "".join(parts)
+
+
+def rig_html(an: Any) -> str:
+    """The rig the file says it was recorded on (``rig``, ``calibration``, ``software``
+    records)."""
+    meta = an.metadata
+    rig = meta.get("rig") or {}
+    parts = []
+    if rig:
+        parts.append(_items(list(rig.items()), "rig record"))
+        if not rig.get("name") or not rig.get("sha256"):
+            parts.append(
+                _absent(
+                    "The rig record names no "
+                    + " and no ".join(w for w in ("name", "sha256") if not rig.get(w))
+                    + ": which rig file the run was recorded with is unknown."
+                )
+            )
+    else:
+        parts.append(
+            _absent(
+                "The file records no rig (metadata record 'rig' absent): the rig's name, file "
+                "and limits are unknown. The constants the analysis needed came from the "
+                "sources listed under 'Where each constant came from'."
+            )
+        )
+    calibration = meta.get("calibration") or {}
+    if calibration:
+        per: dict[str, dict[str, str]] = {}
+        for key, value in calibration.items():
+            sensor, _, what = key.partition(".")
+            per.setdefault(sensor, {})[what or "value"] = value
+        table = pd.DataFrame([{"sensor": s, **fields} for s, fields in per.items()])
+        parts.append("<h3>Sensors and calibration</h3>" + html_table(table, title="sensors"))
+    else:
+        parts.append(_absent("The file records no sensor calibration (metadata 'calibration')."))
+    software = meta.get("software") or {}
+    if software:
+        parts.append("<h3>Software</h3>" + _items(list(software.items()), "software record"))
+    return "".join(parts)
+
+
+def _si_shown(name: str, value: float) -> str:
+    """A charge value the model uses, in the unit an engineer reads it in."""
+    if name.endswith("_Pa"):
+        return f"{value / 1e6:.4f} MPa"
+    if name.endswith("_m3"):
+        return f"{value * 1e6:.3f} ml"
+    if name.endswith("_K"):
+        return f"{value - 273.15:.2f} °C ({value:g} K)"
+    return f"{value:g}"
+
+
+def charge_html(an: Any) -> str:
+    """The gas charge: the record the analysis used (``--charge-record`` or the file's
+    ``gas_charge``): operator, pressures, the charge values the model uses, every reading
+    accepted against its range with the reason; or that there is none."""
+    charge = an.constants.charge
+    record = getattr(charge, "record", None)
+    stored = an.metadata.get("gas_charge") or {}
+    if record is None:
+        where = (
+            "the run's file has none (metadata record 'gas_charge' absent)"
+            if not stored
+            else "the run's file has a 'gas_charge' record without the record itself ('json')"
+        )
+        return _absent(
+            f"No gas-charge record: {where}, and none was given with --charge-record. The "
+            "operator, the charge pressures and any overridden reading are unknown. "
+            f"{charge.summary}."
+        )
+    data = record.data
+
+    def said(key: str) -> Any:
+        value = data.get(key)
+        return "not in the record" if value is None or value == "" else value
+
+    rig = data.get("rig") if isinstance(data.get("rig"), dict) else {}
+    run_sha = (an.metadata.get("rig") or {}).get("sha256")
+    if not rig.get("sha256"):
+        rig_match = "cannot tell: the record names no rig file hash"
+    elif not run_sha:
+        rig_match = "cannot tell: the run records no rig file hash"
+    elif rig["sha256"] == run_sha:
+        rig_match = "the run's rig file (same sha256)"
+    else:
+        rig_match = f"a different rig file than the run's (sha256 {run_sha[:12]}… in the run)"
+    rows = [
+        ("record", record.source),
+        ("status", record.status or "not in the record"),
+        ("what it lacks", record.incomplete() or "nothing (complete)"),
+        ("operator", said("operator")),
+        ("started (UTC)", said("started_utc")),
+        ("ended (UTC)", said("ended_utc")),
+        ("rig in the record", f"{rig.get('name') or '–'} (sha256 {rig.get('sha256') or '–'})"),
+        ("that rig file is", rig_match),
+        ("reference temperature [K]", said("reference_temperature_K")),
+        ("atmospheric pressure [Pa]", said("atmospheric_pressure_Pa")),
+        ("the model uses", charge.summary),
+    ]
+    parts = [_items(rows, "gas-charge record")]
+    if not record.complete:
+        parts.append(f'<div class="warn">Incomplete record: {html.escape(charge.summary)}</div>')
+    if record.model_overrides:
+        used = pd.DataFrame(
+            [
+                {
+                    "parameter": name,
+                    "value_SI": value,
+                    "shown": _si_shown(name, value),
+                    "source": stored.get(f"{name}.source", record.source),
+                }
+                for name, value in record.model_overrides.items()
+            ]
+        )
+        parts.append("<h3>Charge values the model uses</h3>" + html_table(used, title="charge"))
+    else:
+        parts.append(_absent("The record gives no charge value (model_overrides empty)."))
+    computed = data.get("computed")
+    if isinstance(computed, dict):
+        pressures = pd.DataFrame(
+            [
+                {
+                    "name": name,
+                    "what": c.get("label", ""),
+                    "value_Pa": c.get("value"),
+                    "shown": c.get("shown", ""),
+                }
+                for name, c in computed.items()
+                if isinstance(c, dict) and c.get("unit") == "Pa"
+            ]
+        )
+        parts.append(
+            "<h3>Pressures of the charge</h3>"
+            '<p class="small">Gauge pressures the checklist computed or the operator read, as '
+            "the record keeps them.</p>" + html_table(pressures, title="pressures")
+        )
+    else:
+        parts.append(_absent("The record keeps no computed pressures ('computed' absent)."))
+    overrides = data.get("overrides")
+    if isinstance(overrides, list) and overrides:
+        table = pd.DataFrame(
+            [
+                {
+                    k: o.get(k)
+                    for k in ("step", "input", "value", "unit", "allowed", "reason", "time_utc")
+                }
+                for o in overrides
+                if isinstance(o, dict)
+            ]
+        )
+        parts.append(
+            "<h3>Readings accepted outside their range (overrides)</h3>"
+            + html_table(table, title="overrides")
+        )
+    elif isinstance(overrides, list):
+        parts.append("<p>No reading was accepted outside its range (overrides: none).</p>")
+    else:
+        parts.append(
+            _absent(
+                "The record has no 'overrides' list: whether any reading was accepted outside "
+                "its range is unknown."
+            )
+        )
+    parts.append(
+        "<details><summary>The record as stored (JSON)</summary>"
+        f"<pre>{html.escape(record.text)}</pre></details>"
+    )
+    return "".join(parts)
+
+
 def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -> Path:
     """``report.html`` for one analysis."""
     d = an.kinematics.differentiator
-    run_meta = an.metadata.get("run", {})
     meta_rows = pd.DataFrame(
         [
-            ("run file", str(an.path) if an.path else "–"),
-            ("samples", f"{len(an.samples)}"),
-            ("duration", f"{an.samples['time_s'].iat[-1]:.2f} s"),
             ("DAQ rate", f"{an.rate_hz:g} Hz"),
             ("piston area", f"{an.piston_area_m2 * 1e6:.2f} mm²"),
             (
@@ -218,87 +498,119 @@ def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -
             ),
             ("regions", f"{len(an.regions)} constant-velocity regions"),
             ("model", an.model.setup.source if an.model is not None else "not run (--no-model)"),
-            *[(f"run: {k}", v) for k, v in run_meta.items()],
         ],
         columns=["item", "value"],
     )
-    sections = [
+
+    def fig(name: str) -> str:
+        return embed(figures[name]) if name in figures else ""
+
+    head = [
         f"<h1>{html.escape(title)}</h1>",
         f'<p class="small">rigctl {__version__}, written '
         f"{_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}. SI units; sign: "
         "displacement, velocity and force positive in compression.</p>",
-        headline_html(an),
-        "<h2>Gaps, warnings and how the numbers were made</h2>",
-        findings_html(an.findings),
-        html_table(meta_rows),
-        "<h2>Where each constant came from</h2>",
-        "<p>Every physical constant this analysis used, its value (SI) and its source: the "
-        "run's metadata records, the rig file given with --rig, the gas-charge record, or an "
-        "analysis setting. Also in constants.csv.</p>",
-        html_table(an.tables()["constants"]),
-        "<h2>Run overview</h2>",
-        _embed(figures["overview"]) if "overview" in figures else "",
-        f"<h2>Force–velocity (fig. 4.7): {html.escape(force_title(an.fv))}</h2>",
-        "<p>One point per constant-velocity region: mean of (p_strut - accumulator-side oil "
-        "pressure) × piston area (eq. 3.2) where the strut pressure is measured; the load-cell "
-        "value has the gas spring (p_acc × A) and the model's friction look-up (fig. 4.11) "
-        "removed (force_source says which each point is). Plotted against the valve-flow "
-        "velocity: the piston velocity less the oil the strut's compressed oil volume takes up "
-        "(eq. 4.7), which the valve's characteristic depends on (the piston velocity when the "
-        "oil compliance is unknown). Error bars: ±1 std over the region.</p>",
-        _embed(figures["fv_envelope"]) if "fv_envelope" in figures else "",
-        html_table(an.fv, FV_REPORT_COLUMNS),
-        "<h2>Blow-off and flutter (fig. 4.8, 4.9)</h2>",
-        "<p>Blow-off force: the knee of a piecewise orifice fit, "
-        "v = c1·√min(F, F_b) + c2·√max(F - F_b, 0), per direction and current. Flutter: "
-        "largest pressure-drop fluctuation (as a force) within ±15 % of F_b, and its ratio to "
-        "the other points' median.</p>",
-        _embed(figures["blowoff"]) if "blowoff" in figures else "",
-        _embed(figures["flutter"]) if "flutter" in figures else "",
-        html_table(an.blowoff),
-        "<h2>Friction (fig. 4.11)</h2>",
-        "<p>Load cell - p_strut × piston area, per constant-velocity region. Static: the "
-        "largest value per direction (as far as the velocities tested resolve the peak); "
-        "dynamic: median above 0.2 m/s.</p>",
-        _embed(figures["friction"]) if "friction" in figures else "",
-        html_table(an.friction_summary),
-        "<h2>Spring (fig. 4.17a, 4.18)</h2>",
-        _embed(figures["spring"]) if "spring" in figures else "",
-        html_table(an.spring),
-        "<h2>Force–displacement loops (fig. 4.17b–d)</h2>",
-        _embed(figures["loops"]) if "loops" in figures else "",
-        html_table(an.loops.drop(columns=["start", "stop"], errors="ignore")),
+    ]
+    sections = [
+        section("headline", "Headline", headline_html(an)),
+        section(
+            "findings",
+            "Gaps, warnings and how the numbers were made",
+            findings_html(an.findings),
+            html_table(meta_rows, title="method"),
+        ),
+        section("procedure", "Procedure", procedure_html(an)),
+        section("rig", "Rig", rig_html(an)),
+        section("charge", "Gas charge", charge_html(an)),
+        section(
+            "constants",
+            "Where each constant came from",
+            "<p>Every physical constant this analysis used, its value (SI) and its source: the "
+            "run's metadata records, the rig file given with --rig, the gas-charge record, or "
+            "an analysis setting. Also in constants.csv.</p>",
+            html_table(an.tables()["constants"], title="constants.csv"),
+        ),
+        section("overview", "Run overview", fig("overview")),
+        section(
+            "fv",
+            f"Force–velocity (fig. 4.7): {force_title(an.fv)}",
+            "<p>One point per constant-velocity region: mean of (p_strut - accumulator-side oil "
+            "pressure) × piston area (eq. 3.2) where the strut pressure is measured; the "
+            "load-cell value has the gas spring (p_acc × A) and the model's friction look-up "
+            "(fig. 4.11) removed (force_source says which each point is). Plotted against the "
+            "valve-flow velocity: the piston velocity less the oil the strut's compressed oil "
+            "volume takes up (eq. 4.7), which the valve's characteristic depends on (the piston "
+            "velocity when the oil compliance is unknown). Error bars: ±1 std over the "
+            "region.</p>",
+            fig("fv_envelope"),
+            html_table(an.fv, FV_REPORT_COLUMNS, title="fv.csv"),
+        ),
+        section(
+            "blowoff",
+            "Blow-off and flutter (fig. 4.8, 4.9)",
+            "<p>Blow-off force: the knee of a piecewise orifice fit, "
+            "v = c1·√min(F, F_b) + c2·√max(F - F_b, 0), per direction and current. Flutter: "
+            "largest pressure-drop fluctuation (as a force) within ±15 % of F_b, and its ratio "
+            "to the other points' median.</p>",
+            fig("blowoff"),
+            fig("flutter"),
+            html_table(an.blowoff, title="blowoff.csv"),
+        ),
+        section(
+            "friction",
+            "Friction (fig. 4.11)",
+            "<p>Load cell - p_strut × piston area, per constant-velocity region. Static: the "
+            "largest value per direction (as far as the velocities tested resolve the peak); "
+            "dynamic: median above 0.2 m/s.</p>",
+            fig("friction"),
+            html_table(an.friction_summary, title="friction_summary.csv"),
+        ),
+        section(
+            "spring",
+            "Spring (fig. 4.17a, 4.18)",
+            fig("spring"),
+            html_table(an.spring, title="spring.csv"),
+        ),
+        section(
+            "loops",
+            "Force–displacement loops (fig. 4.17b–d)",
+            fig("loops"),
+            html_table(
+                an.loops.drop(columns=["start", "stop"], errors="ignore"), title="loops.csv"
+            ),
+        ),
     ]
     if "sine_fv" in figures:
-        sections += [
-            "<h2>Sine tests: peak-velocity F–V and loops</h2>",
-            "<p>Crank-dyno style sine tests (sine_fv.csv, sine_cycles.csv, sine_loops.csv): per "
-            "point and direction the mean peak velocity ωX and the force at the peak-velocity "
-            "instant over the settled sinusoidal cycles, static (gas) force removed where a rest "
-            "at the centre measured it (static_removed). Sign: compression > 0. Error bars: ±1 "
-            "std over the cycles (force_std_N, velocity_std_m_s); force_sem_N is the mean's "
-            "standard error. Loops: the middle used cycle of each point, one colour per peak "
-            "speed, a column per CVV current.</p>",
-            _embed(figures["sine_fv"]),
-            _embed(figures["sine_loops"]) if "sine_loops" in figures else "",
-            html_table(an.sine.points),
-        ]
+        sections.append(
+            section(
+                "sine",
+                "Sine tests: peak-velocity F–V and loops",
+                "<p>Crank-dyno style sine tests (sine_fv.csv, sine_cycles.csv, sine_loops.csv): "
+                "per point and direction the mean peak velocity ωX and the force at the "
+                "peak-velocity instant over the settled sinusoidal cycles, static (gas) force "
+                "removed where a rest at the centre measured it (static_removed). Sign: "
+                "compression > 0. Error bars: ±1 std over the cycles (force_std_N, "
+                "velocity_std_m_s); force_sem_N is the mean's standard error. Loops: the middle "
+                "used cycle of each point, one colour per peak speed, a column per CVV "
+                "current.</p>",
+                fig("sine_fv"),
+                fig("sine_loops"),
+                html_table(an.sine.points, title="sine_fv.csv"),
+            )
+        )
     if an.comparison is not None:
-        sections += [
-            "<h2>Model comparison</h2>",
-            "<p>The reference model driven by the measured displacement, velocity, CVV current "
-            "and valve states. nrms = RMS / measured range.</p>",
-            html_table(an.comparison),
-            _embed(figures["residuals"]) if "residuals" in figures else "",
-        ]
-    body = "\n".join(sections)
-    page = (
-        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head>"
-        f"<body>{body}</body></html>\n"
-    )
+        sections.append(
+            section(
+                "model",
+                "Model comparison",
+                "<p>The reference model driven by the measured displacement, velocity, CVV "
+                "current and valve states. nrms = RMS / measured range.</p>",
+                html_table(an.comparison, title="comparison.csv"),
+                fig("residuals"),
+            )
+        )
     path = out_dir / "report.html"
-    path.write_text(page, encoding="utf-8")
+    path.write_text(page_html(title, head, sections), encoding="utf-8")
     return path
 
 

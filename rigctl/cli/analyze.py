@@ -10,17 +10,20 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+from collections.abc import Sequence
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from rigctl.cli import console, err_console
 from rigctl.errors import AnalysisError
 
 if TYPE_CHECKING:
+    from rigctl.analysis.compare_runs import RunInfo
     from rigctl.analysis.constants import RigFile
     from rigctl.analysis.pipeline import Analysis
 
@@ -394,6 +397,14 @@ def compare(
             "--out", help="Output folder. Default: compare.analysis/ next to the first run."
         ),
     ] = None,
+    label: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--label",
+            help="A run's label in legends and the report, once per run in the order of the "
+            "runs. Default: the procedure and start time the file records (else its name).",
+        ),
+    ] = None,
     rig: Annotated[
         Path | None,
         typer.Option(
@@ -418,52 +429,100 @@ def compare(
 ) -> None:
     """Overlay the characteristics of several runs and tabulate their differences.
 
-    Differences are to the first run: F–V force at matching direction, CVV current,
-    accumulators and velocity (within 5 %); blow-off force; dynamic friction; spring force per
-    2 mm bin. Forces in N. The folder is written complete or not at all.
+    Runs are keyed A (the reference), B, C, ... in every table, figure and header;
+    compare_runs.csv is the legend. Differences are to run A: F–V force at matching direction,
+    CVV current, accumulators and velocity (within 5 %); blow-off force; dynamic friction;
+    spring force per 2 mm bin; each ± its standard uncertainty. Forces in N. A warning says when
+    the runs come from different rigs, or when a file does not say. The folder is written
+    complete or not at all.
     """
-    from rigctl.analysis.compare_runs import write_compare
-    from rigctl.analysis.findings import iter_rows
+    from rigctl.analysis.compare_runs import check_labels, rig_warnings, run_infos, write_compare
     from rigctl.analysis.output import RunIdentity, check_destination, write_folder
     from rigctl.analysis.pipeline import AnalysisOptions
 
     if len(runs) < 2:
         raise AnalysisError("compare needs at least two runs", value=len(runs), allowed=">= 2")
+    labels = check_labels(label, len(runs))
     out_dir = out or runs[0].with_name("compare.analysis")
     identity = [RunIdentity.of(r) for r in runs]
     check_destination(out_dir, identity, "comparison", force=force)
     options = AnalysisOptions(model=model, rig_file=read_rig_file(rig))
     analyses = [_analyse_with_progress(r, options) for r in runs]
-    names = [r.stem for r in runs]
-    if len(set(names)) < len(names):
-        names = [f"{i}:{n}" for i, n in enumerate(names)]
+    infos = run_infos(analyses, runs, labels)
     files = write_folder(
         out_dir,
         identity,
         "comparison",
-        lambda tmp: write_compare(analyses, names, tmp, fmt.value),
+        lambda tmp: write_compare(analyses, infos, tmp, fmt.value),
     )
-    diff = files["compare_fv"]
-    import pandas as pd
-
-    table = pd.read_csv(diff)
-    t = Table(title=f"F–V force differences to {names[0]} [N]")
-    cols = ["direction", "cvv_current_A", "accumulators", "velocity_m_s"] + [
-        c for c in table.columns if c.startswith(("force_N[", "diff_N["))
-    ]
-    for c in cols:
-        t.add_column(c, justify="right")
-    for row in iter_rows(table[cols].head(MAX_SUMMARY_ROWS)):
-        t.add_row(*[_cell(v) for v in row])
-    if len(table) > MAX_SUMMARY_ROWS:
-        t.caption = f"{len(table) - MAX_SUMMARY_ROWS} more rows in {diff.name}"
-    console.print(t)
-    for an, name in zip(analyses, names, strict=True):
+    for text in rig_warnings(infos):
+        err_console.print(f"[bold yellow]warning:[/] {escape(text)}", highlight=False)
+    _compare_summary(files["compare_fv"], infos)
+    for an, info in zip(analyses, infos, strict=True):
         if an.warnings:
-            err_console.print(f"[yellow]{name}: {len(an.warnings)} warning(s), see the report[/]")
+            err_console.print(
+                f"[yellow]run {info.key}: {len(an.warnings)} warning(s), see the report[/]",
+                highlight=False,
+            )
     console.print(
         f"wrote {len(files)} files to {out_dir}/ (report: {files['report']})", highlight=False
     )
+
+
+def _compare_summary(diff_csv: Path, infos: Sequence[RunInfo]) -> None:
+    """The runs' legend and the F–V differences as a terminal table with short headers (the
+    run keys); columns that do not fit the terminal are left to the CSV file, and the caption
+    says which."""
+    import pandas as pd
+
+    legend = Table(box=None, show_header=False, pad_edge=False)
+    legend.add_column(style="bold", no_wrap=True)
+    legend.add_column(overflow="fold")
+    for i, r in enumerate(infos):
+        ref = " (reference)" if i == 0 else ""
+        legend.add_row(r.key, escape(f"{r.label}{ref}  ({Path(r.file).name})"))
+    console.print(legend, highlight=False)
+    table = pd.read_csv(diff_csv)
+    ref = infos[0].key
+    others = [r.key for r in infos[1:]]
+    cond = [
+        ("direction", "direction"),
+        ("cvv_current_A", "I [A]"),
+        ("accumulators", "acc."),
+        ("velocity_m_s", "v [m/s]"),
+    ]
+    forces = [(f"force_N[{k}]", f"F {k} [N]") for k in (ref, *others)]
+    diffs = [(f"diff_N[{k}]", f"ΔF {k} [N]") for k in others]
+    uncert = [(f"diff_u_N[{k}]", f"±u {k}") for k in others]
+    # the widest layout that fits: everything, then without the uncertainties, then the
+    # reference's force and the differences only
+    layouts = [
+        (cond + forces + [c for pair in zip(diffs, uncert, strict=True) for c in pair], ""),
+        (cond + forces + diffs, "±u"),
+        (cond + forces[:1] + diffs, f"±u and the forces of {', '.join(others)}"),
+    ]
+    cols, left_out = layouts[-1]
+    for cols, left_out in layouts:  # noqa: B007 (the layout that fits is used after the loop)
+        t = _fv_table(table, cols, ref)
+        if console.measure(t).maximum <= console.width:
+            break
+    if left_out:
+        t.caption = f"{left_out} left out to fit the terminal: all in {diff_csv.name}"
+    if len(table) > MAX_SUMMARY_ROWS:
+        more = f"{len(table) - MAX_SUMMARY_ROWS} more rows in {diff_csv.name}"
+        t.caption = f"{t.caption}; {more}" if t.caption else more
+    console.print(t)
+
+
+def _fv_table(table: Any, cols: Sequence[tuple[str, str]], ref: str) -> Table:
+    from rigctl.analysis.findings import iter_rows
+
+    t = Table(title=f"F–V force differences to run {ref} [N]")
+    for _, header in cols:
+        t.add_column(escape(header), justify="right", no_wrap=True)
+    for row in iter_rows(table[[c for c, _ in cols]].head(MAX_SUMMARY_ROWS)):
+        t.add_row(*[_cell(v) for v in row])
+    return t
 
 
 def _cell(value: Any) -> str:

@@ -481,46 +481,285 @@ def write_all(an: Any, out_dir: Path, fmt: str) -> dict[str, Path]:
     return {name: fn(an, out_dir / f"{name}.{fmt}") for name, fn in figures.items()}
 
 
-def compare_fv(analyses: Sequence[Any], names: Sequence[str], path: Path) -> Path:
-    """F–V points of several runs overlaid."""
-    fig, ax = new_figure()
-    markers = "os^vD<>p*h"
-    for k, (an, name) in enumerate(zip(analyses, names, strict=True)):
-        fv = an.fv[np.isfinite(an.fv["force_N"])] if len(an.fv) else an.fv
-        ax.plot(
-            fv["velocity_m_s"],
-            fv["force_N"] / 1e3,
-            markers[k % len(markers)],
-            ms=4,
-            label=name,
-            alpha=0.8,
+#: one marker per compared run (A, B, C, ...), drawn hollow so that no run hides another
+RUN_MARKERS = "osD^v<>ph*"
+#: ... and a line style per run for the lines joining a run's points at one current
+RUN_LINES = ("-", "--", ":", "-.")
+
+
+def _run_style(k: int) -> tuple[str, str]:
+    return RUN_MARKERS[k % len(RUN_MARKERS)], RUN_LINES[k % len(RUN_LINES)]
+
+
+def _two_legends(ax: Any, colours: dict[float, Any], infos: Sequence[Any], first: int = 0) -> None:
+    """A legend of the currents (colours) and one of the runs (markers), outside the axes;
+    ``infos`` are the runs from the ``first``-th (their markers by their place in the
+    comparison)."""
+    from matplotlib.lines import Line2D
+
+    currents = [
+        Line2D([], [], color=c, marker="s", lw=0, ms=6, label=_amps(i))
+        for i, c in sorted(colours.items())
+    ]
+    runs = [
+        Line2D(
+            [],
+            [],
+            color="0.3",
+            marker=_run_style(k)[0],
+            ls=_run_style(k)[1],
+            mfc="none",
+            lw=0.8,
+            label=_short(r.legend),
         )
-    ax.legend(fontsize=7)
-    ax.set_xlabel("velocity [m/s]")
-    ax.set_ylabel("damping force [kN]")
-    ax.set_title("F–V points of the compared runs")
+        for k, r in enumerate(infos, start=first)
+    ]
+    top = ax.legend(
+        handles=currents,
+        title="CVV current",
+        fontsize=7,
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1),
+    )
+    ax.add_artist(top)
+    ax.legend(handles=runs, title="run", fontsize=7, loc="lower left", bbox_to_anchor=(1.02, 0))
+
+
+#: legend entries are cut to this many characters (compare_runs.csv has the whole label)
+LEGEND_CHARS = 40
+
+
+def _short(text: str) -> str:
+    return text if len(text) <= LEGEND_CHARS else text[: LEGEND_CHARS - 1] + "…"
+
+
+def _panels(accs: Sequence[Any], width: float = 11.0) -> tuple[Any, Any]:
+    """A row of (compression, rebound) panels per accumulator selection."""
+    fig, axes = new_figure(
+        width,
+        3.6 * max(len(accs), 1) + 0.6,
+        nrows=max(len(accs), 1),
+        ncols=2,
+        squeeze=False,
+        sharex="col",
+    )
+    return fig, axes
+
+
+def compare_fv(analyses: Sequence[Any], infos: Sequence[Any], path: Path) -> Path:
+    """F–V points of several runs overlaid: |F| over |v| (piston velocity, as the comparison
+    matches them), a panel per direction and a row per accumulator selection, one colour per
+    CVV current (to 10 mA, as compared), one hollow marker and line style per run."""
+    fvs = []
+    for an in analyses:
+        fv = an.fv[np.isfinite(an.fv["force_N"])] if len(an.fv) else an.fv
+        fvs.append(fv.assign(current=fv["cvv_current_A"].astype(float).round(2)) if len(fv) else fv)
+    currents = sorted({float(c) for fv in fvs if len(fv) for c in fv["current"]})
+    accs = sorted({str(a) for fv in fvs if len(fv) for a in fv["accumulators"]})
+    colours = _current_colours(currents)
+    fig, axes = _panels(accs)
+    for row, acc in enumerate(accs):
+        for col, direction in enumerate(("compression", "rebound")):
+            ax = axes[row][col]
+            for k, fv in enumerate(fvs):
+                if not len(fv):
+                    continue
+                marker, line = _run_style(k)
+                d = fv[(fv["direction"] == direction) & (fv["accumulators"].astype(str) == acc)]
+                for current, g in d.groupby("current"):
+                    g = g.sort_values("velocity_m_s", key=np.abs)
+                    ax.plot(
+                        np.abs(g["velocity_m_s"]),
+                        np.abs(g["force_N"]) / 1e3,
+                        marker=marker,
+                        ls=line,
+                        lw=0.8,
+                        ms=5,
+                        mfc="none",
+                        mew=1.1,
+                        color=colours[float(current)],
+                    )
+            ax.set_title(f"{direction}, {_accs(acc)}", fontsize=9)
+            ax.set_xlim(left=0.0)
+            ax.set_ylim(bottom=0.0)
+            ax.grid(alpha=0.3)
+        axes[row][0].set_ylabel("|damping force| [kN]")
+    if accs:
+        for ax in axes[-1]:
+            ax.set_xlabel("|piston velocity| [m/s]")
+        _two_legends(axes[0][1], colours, infos)
+    else:
+        axes[0][0].text(0.5, 0.5, "no F–V point", ha="center", transform=axes[0][0].transAxes)
+    fig.suptitle("F–V points of the compared runs", fontsize=10)
     return save(fig, path)
 
 
-def compare_spring(analyses: Sequence[Any], names: Sequence[str], path: Path) -> Path:
-    """Spring curves of several runs overlaid."""
-    fig, ax = new_figure(6, 4.5)
-    for an, name in zip(analyses, names, strict=True):
+def compare_fv_diff(table: Any, infos: Sequence[Any], path: Path) -> Path:
+    """The F–V differences to the reference (``compare_fv.csv``): F_X − F_A [N] over |v|, error
+    bars ± u_d, a panel per direction, a row per accumulator selection, one colour per current,
+    one marker per run (the reference is the zero line)."""
+    ref = infos[0]
+    if len(table) and len(infos) > 1:
+        # only the conditions that some run matched
+        matched = np.zeros(len(table), dtype=bool)
+        for r in infos[1:]:
+            matched |= np.isfinite(table[f"diff_N[{r.key}]"].to_numpy(dtype=float))
+        table = table[matched]
+    has = len(table) > 0 and len(infos) > 1
+    accs = sorted({str(a) for a in table["accumulators"]}) if has else []
+    currents = sorted({float(c) for c in table["cvv_current_A"]}) if has else []
+    colours = _current_colours(currents)
+    fig, axes = _panels(accs)
+    for row, acc in enumerate(accs):
+        for col, direction in enumerate(("compression", "rebound")):
+            ax = axes[row][col]
+            ax.axhline(0.0, color="0.4", lw=0.8)
+            d = table[
+                (table["direction"] == direction) & (table["accumulators"].astype(str) == acc)
+            ]
+            for k, r in enumerate(infos[1:], start=1):
+                marker, line = _run_style(k)
+                for current, g in d.groupby("cvv_current_A"):
+                    g = g[np.isfinite(g[f"diff_N[{r.key}]"])]
+                    if not len(g):
+                        continue
+                    g = g.sort_values("velocity_m_s", key=np.abs)
+                    ax.errorbar(
+                        np.abs(g["velocity_m_s"]),
+                        g[f"diff_N[{r.key}]"],
+                        yerr=g[f"diff_u_N[{r.key}]"].fillna(0.0),
+                        marker=marker,
+                        ls=line,
+                        lw=0.8,
+                        ms=5,
+                        mfc="none",
+                        mew=1.1,
+                        elinewidth=0.8,
+                        capsize=2,
+                        color=colours[float(current)],
+                    )
+            ax.set_title(f"{direction}, {_accs(acc)}", fontsize=9)
+            ax.set_xlim(left=0.0)
+            ax.grid(alpha=0.3)
+        axes[row][0].set_ylabel(f"F − F[{ref.key}] [N]")
+    if accs:
+        for ax in axes[-1]:
+            ax.set_xlabel("|piston velocity| [m/s]")
+        _two_legends(axes[0][1], colours, infos[1:], first=1)
+    else:
+        axes[0][0].text(
+            0.5, 0.5, "no matched F–V point", ha="center", transform=axes[0][0].transAxes
+        )
+    fig.suptitle(
+        f"F–V force of each run less the reference's ({_short(ref.legend)}), ± u", fontsize=10
+    )
+    return save(fig, path)
+
+
+def _spring_colours(pairs: Sequence[tuple[str, str]]) -> dict[tuple[str, str], Any]:
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10"]
+    return {p: cmap(i % 10) for i, p in enumerate(sorted(set(pairs)))}
+
+
+def compare_spring(analyses: Sequence[Any], infos: Sequence[Any], path: Path) -> Path:
+    """Spring curves of several runs overlaid: one colour per accumulator selection and
+    direction, one hollow marker and line style per run."""
+    from matplotlib.lines import Line2D
+
+    fig, ax = new_figure(8, 4.5)
+    pairs = [
+        (str(a), str(d))
+        for an in analyses
+        if len(an.spring)
+        for a, d in zip(an.spring["accumulators"], an.spring["direction"], strict=True)
+    ]
+    colours = _spring_colours(pairs)
+    for k, an in enumerate(analyses):
         sp = an.spring
+        marker, line = _run_style(k)
         for (accs, direction), d in sp.groupby(["accumulators", "direction"]) if len(sp) else []:
             d = d.sort_values("displacement_m")
             ax.plot(
                 d["displacement_m"] * 1e3,
                 d["spring_force_N"] / 1e3,
-                ".-",
-                ms=3,
+                marker=marker,
+                ls=line,
+                ms=3.5,
+                mfc="none",
                 lw=0.7,
-                label=f"{name}: {accs} {direction}",
+                color=colours[(str(accs), str(direction))],
             )
-    ax.legend(fontsize=6)
+    if colours:
+        what = [
+            Line2D([], [], color=c, marker="s", lw=0, label=f"{_accs(a)}, {d}")
+            for (a, d), c in colours.items()
+        ]
+        first = ax.legend(handles=what, fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1))
+        ax.add_artist(first)
+        runs = [
+            Line2D(
+                [],
+                [],
+                color="0.3",
+                marker=_run_style(k)[0],
+                ls=_run_style(k)[1],
+                mfc="none",
+                label=_short(r.legend),
+            )
+            for k, r in enumerate(infos)
+        ]
+        ax.legend(handles=runs, title="run", fontsize=7, loc="lower left", bbox_to_anchor=(1.02, 0))
+    else:
+        ax.text(0.5, 0.5, "no spring curve", ha="center", transform=ax.transAxes)
     ax.set_xlabel("displacement [mm]")
     ax.set_ylabel("spring force [kN]")
     ax.set_title("Spring curves of the compared runs")
+    return save(fig, path)
+
+
+def compare_spring_diff(table: Any, infos: Sequence[Any], path: Path) -> Path:
+    """Spring force of each run less the reference's per displacement bin
+    (``compare_spring.csv``), ± u."""
+    fig, ax = new_figure(8, 4.5)
+    ref = infos[0]
+    ax.axhline(0.0, color="0.4", lw=0.8)
+    has = len(table) > 0 and len(infos) > 1
+    pairs = (
+        [(str(a), str(d)) for a, d in zip(table["accumulators"], table["direction"], strict=True)]
+        if has
+        else []
+    )
+    colours = _spring_colours(pairs)
+    drawn = False
+    for k, r in enumerate(infos[1:], start=1):
+        marker, line = _run_style(k)
+        for (accs, direction), d in table.groupby(["accumulators", "direction"]) if has else []:
+            d = d[np.isfinite(d[f"diff[{r.key}]"].astype(float))].sort_values("bin_m")
+            if not len(d):
+                continue
+            drawn = True
+            ax.errorbar(
+                d["bin_m"] * 1e3,
+                d[f"diff[{r.key}]"],
+                yerr=d[f"diff_u[{r.key}]"].astype(float).fillna(0.0),
+                marker=marker,
+                ls=line,
+                ms=3.5,
+                mfc="none",
+                lw=0.7,
+                elinewidth=0.7,
+                color=colours[(str(accs), str(direction))],
+                label=f"{r.key}: {_accs(accs)}, {direction}",
+            )
+    if drawn:
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1))
+    else:
+        ax.text(0.5, 0.5, "no spring bin in two runs", ha="center", transform=ax.transAxes)
+    ax.set_xlabel("displacement bin [mm]")
+    ax.set_ylabel(f"spring force − [{ref.key}] [N]")
+    ax.set_title(f"Spring force of each run less the reference's ({_short(ref.legend)})")
     return save(fig, path)
 
 
