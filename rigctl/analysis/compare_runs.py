@@ -269,7 +269,8 @@ def fv_differences(analyses: Sequence[Any], keys: Sequence[str]) -> pd.DataFrame
     """One row per F–V condition of the reference run (first) and of the others' unmatched ones:
     per run X its force ``force_N[X]``, standard uncertainty ``force_u_N[X]``, samples used
     ``n[X]``; per run X after the first its difference to the reference ``diff_N[X]``, the
-    difference's uncertainty ``diff_u_N[X]`` and ``diff_pct[X]`` (of |F_A|)."""
+    difference's uncertainty ``diff_u_N[X]`` and ``diff_pct[X]`` = 100·(F_X - F_A)/F_A (+5 %:
+    5 % more force than A in that direction, compression or rebound)."""
     tables = [_fv_key(an.fv) for an in analyses]
     ref = tables[0]
     rows = []
@@ -297,7 +298,7 @@ def fv_differences(analyses: Sequence[Any], keys: Sequence[str]) -> pd.DataFrame
             row[f"diff_N[{keys[k]}]"] = f - r.force_N
             row[f"diff_u_N[{keys[k]}]"] = math.hypot(r.force_u_N, row[f"force_u_N[{keys[k]}]"])
             row[f"diff_pct[{keys[k]}]"] = (
-                100.0 * (f - r.force_N) / abs(r.force_N) if r.force_N else math.nan
+                100.0 * (f - r.force_N) / r.force_N if r.force_N else math.nan
             )
         rows.append(row)
     for k in range(1, len(analyses)):

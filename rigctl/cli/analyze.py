@@ -35,6 +35,8 @@ class PlotFormat(StrEnum):
 
 #: the terminal summary lists at most this many F–V conditions (fv.csv has every point)
 MAX_SUMMARY_ROWS = 40
+#: a width no terminal has: a table measured within it is measured at its natural width
+UNBOUNDED_WIDTH = 1_000_000
 
 
 def _default_out(run: Path) -> Path:
@@ -474,6 +476,7 @@ def _compare_summary(diff_csv: Path, infos: Sequence[RunInfo]) -> None:
     run keys); columns that do not fit the terminal are left to the CSV file, and the caption
     says which."""
     import pandas as pd
+    from rich.measure import Measurement
 
     legend = Table(box=None, show_header=False, pad_edge=False)
     legend.add_column(style="bold", no_wrap=True)
@@ -504,7 +507,9 @@ def _compare_summary(diff_csv: Path, infos: Sequence[RunInfo]) -> None:
     cols, left_out = layouts[-1]
     for cols, left_out in layouts:  # noqa: B007 (the layout that fits is used after the loop)
         t = _fv_table(table, cols, ref)
-        if console.measure(t).maximum <= console.width:
+        # measured unbounded (the console's own measure caps at its width)
+        wide = Measurement.get(console, console.options.update_width(UNBOUNDED_WIDTH), t)
+        if wide.maximum <= console.width:
             break
     if left_out:
         t.caption = f"{left_out} left out to fit the terminal: all in {diff_csv.name}"
