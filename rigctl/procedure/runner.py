@@ -82,7 +82,8 @@ SIGN_CONVENTIONS: dict[str, str] = {
     "valve_segments": "segment valve1/valve2 = accumulator connected (valve open)",
     "valve_samples": "sample valve1/valve2 = SV10 coil energised (valve 1 normally open, "
     "valve 2 normally closed)",
-    "time": "log_time = DAQ time [ns], publish_time = host receive time [ns]",
+    "time": "log_time = DAQ time + the time_base record's offset_ns [ns] (UTC), "
+    "publish_time = host receive time [ns]",
 }
 
 

@@ -46,6 +46,7 @@ from rigctl.recording.schema import (
     SAMPLE_UNITS,
     SAMPLES_TOPIC,
     SEGMENTS_TOPIC,
+    time_base_offset_ns,
 )
 
 if TYPE_CHECKING:
@@ -114,6 +115,9 @@ class Run:
     #: slow test conditions (``/rig/conditions``: ``t_s``, ``temperature_K``, ...); empty when
     #: the run has none
     conditions: pd.DataFrame | None = None
+    #: ``log_time - DAQ time`` of the file's messages [ns] (``schema.time_base_offset_ns``):
+    #: UTC since 1970 minus DAQ time for layout 2, 0 for layout 1 (log time = DAQ time)
+    log_time_offset_ns: int = 0
 
     def __repr__(self) -> str:
         return (
@@ -278,6 +282,14 @@ class Contents:
     )
     chunk_count: int = 0
     sample_channel_id: int | None = None
+
+    def log_offset_ns(self, path: Path) -> int:
+        """``log_time - DAQ time`` [ns] from the ``time_base`` record (0 without one: layout
+        1); ``RecordingError`` for a record that does not say it."""
+        try:
+            return time_base_offset_ns(dict(self.metadata))
+        except ValueError as exc:
+            raise RecordingError(f"malformed run metadata: {exc}", file=path) from None
 
 
 class Scanner:
@@ -598,6 +610,8 @@ class _Plan:
     #: per chunk: samples it holds, and the first and last sample DAQ time [ns] (None: no index)
     chunk_samples: list[int | None]
     chunk_times: list[tuple[int, int] | None]
+    #: ``log_time - DAQ time`` [ns] (``Contents.log_offset_ns``)
+    log_offset_ns: int = 0
 
     @property
     def t0_ns(self) -> int | None:
@@ -652,7 +666,7 @@ def _walk(path: Path, buf: memoryview, *, capacity: int | None, sample_times: bo
                             count=2 * n,
                             offset=_mcapio.MESSAGE_INDEX_HEADER.size,
                         )
-                        times = entries[::2]  # (log time, offset) pairs; log time = DAQ time
+                        times = entries[::2]  # (log time, offset) pairs
                         chunk_times[-1] = (int(times.min()), int(times.max()))
             else:
                 scanner.record(record, buf)
@@ -662,7 +676,10 @@ def _walk(path: Path, buf: memoryview, *, capacity: int | None, sample_times: bo
         raise RecordingError(f"malformed MCAP: {exc} (record at byte {at})", file=path) from None
     if not ended:
         raise RecordingError("malformed MCAP: no data-end record", file=path)
-    return _Plan(path, scanner, chunks, chunk_samples, chunk_times)
+    # the message indexes hold log times: on the DAQ clock by the file's time base
+    offset = scanner.contents.log_offset_ns(path)
+    chunk_times = [None if t is None else (t[0] - offset, t[1] - offset) for t in chunk_times]
+    return _Plan(path, scanner, chunks, chunk_samples, chunk_times, offset)
 
 
 def _decode(
@@ -721,8 +738,9 @@ def _load_window(
     t0 = plan.t0_ns
     chunks, counts = plan.chunks, plan.chunk_samples
     if window is not None and t0 is not None:
-        lo = t0 + math.floor(window[0] * 1e9) - _WINDOW_MARGIN_NS
-        hi = t0 + math.ceil(min(window[1], 1e12) * 1e9) + _WINDOW_MARGIN_NS
+        # chunk headers hold log times: the window's DAQ times on the file's time base
+        lo = t0 + plan.log_offset_ns + math.floor(window[0] * 1e9) - _WINDOW_MARGIN_NS
+        hi = t0 + plan.log_offset_ns + math.ceil(min(window[1], 1e12) * 1e9) + _WINDOW_MARGIN_NS
         picked = [
             i
             for i, (_, chunk) in enumerate(chunks)
@@ -893,8 +911,9 @@ def build_run(
             + (", ".join(ch.topic for ch in c.channels.values()) or "none"),
         )
     columns = scanner.samples.finish()
+    offset = c.log_offset_ns(path)
     if window is not None:
-        columns, t0_ns = _in_window(c, columns, window, t0_ns)
+        columns, t0_ns = _in_window(c, columns, window, t0_ns, offset)
     daq = columns["daq_time_ns"]
     warnings: list[str] = []
     if len(daq) > 1 and not bool(np.all(daq[1:] > daq[:-1])):
@@ -921,7 +940,7 @@ def build_run(
             warnings.append("samples were not in DAQ-time order in the file; sorted")
     by_topic = {ch.topic: ch.id for ch in c.channels.values()}
     json_times = [
-        log
+        log - offset
         for topic in (SEGMENTS_TOPIC, EVENTS_TOPIC, COMMANDS_TOPIC)
         for _, log, _, _ in c.messages.get(by_topic.get(topic, -1), [])
     ]
@@ -954,7 +973,7 @@ def build_run(
                 raise RecordingError(
                     f"malformed MCAP: a {topic} message is not an object", file=path
                 )
-            record.setdefault("daq_time_ns", log_time)
+            record.setdefault("daq_time_ns", log_time - offset)
             records.append(record)
         json_records[topic] = records
 
@@ -981,7 +1000,7 @@ def build_run(
         segments=_segments(json_records[SEGMENTS_TOPIC], t0),
         events=_timed(json_records[EVENTS_TOPIC], t0),
         commands=_timed(json_records[COMMANDS_TOPIC], t0),
-        frames=_frames(c.messages.get(by_topic.get(FRAMES_TOPIC, -1), []), t0),
+        frames=_frames(c.messages.get(by_topic.get(FRAMES_TOPIC, -1), []), t0, offset),
         metadata=metadata,
         attachments={a.name: a.data for a in c.attachments},
         attachment_media_types={a.name: a.media_type for a in c.attachments},
@@ -993,6 +1012,7 @@ def build_run(
         file_size=file_size,
         warnings=warnings,
         conditions=_timed(json_records[CONDITIONS_TOPIC], t0),
+        log_time_offset_ns=offset,
     )
 
 
@@ -1001,20 +1021,25 @@ def _in_window(
     columns: dict[str, np.ndarray],
     window: tuple[float, float],
     t0_ns: int | None,
+    offset_ns: int,
 ) -> tuple[dict[str, np.ndarray], int]:
     """The samples and messages whose time from ``t0_ns`` [s] is in ``window`` (half open),
-    computed as ``time_s`` is; and ``t0_ns`` (from what was read when None)."""
+    computed as ``time_s`` is; and ``t0_ns`` (from what was read when None). Messages are
+    placed by their log time on the DAQ clock (log time - ``offset_ns``)."""
     daq = columns["daq_time_ns"]
     if t0_ns is None:
-        json_times = [log for msgs in contents.messages.values() for _, log, _, _ in msgs]
+        json_times = [
+            log - offset_ns for msgs in contents.messages.values() for _, log, _, _ in msgs
+        ]
         t0_ns = int(daq.min()) if len(daq) else min(json_times) if json_times else 0
     t = (daq - t0_ns) * _NS
     inside = (t >= window[0]) & (t < window[1])
     if not inside.all():
         columns = {name: column[inside] for name, column in columns.items()}
+    origin = t0_ns + offset_ns
     for channel_id, messages in list(contents.messages.items()):
         contents.messages[channel_id] = [
-            m for m in messages if window[0] <= (m[1] - t0_ns) * _NS < window[1]
+            m for m in messages if window[0] <= (m[1] - origin) * _NS < window[1]
         ]
     return columns, t0_ns
 
@@ -1081,7 +1106,8 @@ def _segments(records: list[dict[str, Any]], t0: int) -> pd.DataFrame:
     return pd.DataFrame.from_records([rows[i] for i in sorted(rows)])
 
 
-def _frames(messages: list[tuple[int, int, int, bytes]], t0: int) -> pd.DataFrame:
+def _frames(messages: list[tuple[int, int, int, bytes]], t0: int, offset: int) -> pd.DataFrame:
+    """The frames' table; a frame's DAQ time is its log time on the DAQ clock."""
     import struct
 
     import pandas as pd
@@ -1091,13 +1117,14 @@ def _frames(messages: list[tuple[int, int, int, bytes]], t0: int) -> pd.DataFram
     for _, log_time, publish_time, data in messages:
         if len(data) < 4 + fixed.size:
             continue
+        daq_time = log_time - offset
         arbitration_id, is_fd, is_rx, length = fixed.unpack_from(data, 4)
         payload = data[4 + fixed.size : 4 + fixed.size + length]
         rows.append(
             (
-                (log_time - t0) * _NS,
+                (daq_time - t0) * _NS,
                 publish_time,
-                log_time,
+                daq_time,
                 arbitration_id,
                 is_fd,
                 "rx" if is_rx else "tx",

@@ -44,6 +44,7 @@ from rigctl.recording._reader import (
     gaps_table,
     open_mapped,
 )
+from rigctl.recording.schema import CDR_HEADER
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -70,7 +71,8 @@ class RecoveryReport:
     partial_record: bool
     #: bytes of the source not carried over (partial last record, damaged chunks)
     bytes_lost: int
-    #: DAQ time span the partial chunk covered, when its header survived [ns]
+    #: (start, end) log time of the partial chunk, when its header survived [ns]: its span
+    #: is the DAQ time it covered
     partial_chunk_span_ns: tuple[int, int] | None
     messages_kept: dict[str, int]
     metadata_kept: list[str]
@@ -450,7 +452,7 @@ def _rebuild(src: Path, dst: Path, buf: memoryview, stream: Any) -> RecoveryRepo
                 if channel_id == scanner.contents.sample_channel_id:
                     one = np.frombuffer(raw, _mcapio.SAMPLE_RECORD_DTYPE, count=1)
                     seqs.append(one["sequence"].copy())
-                    times.append(one["log_time"].copy())
+                    times.append(one["sample"]["daq_time_ns"].copy())
                 loose.append((log_time, raw))
             elif op == Opcode.CHUNK:
                 dup = next(dup_masks, None)
@@ -560,13 +562,24 @@ def _chunk_sample_keys(record: _mcapio.RawRecord, sample_id: int | None) -> np.n
     chunk = _mcapio.parse_chunk(record.content)
     data = _mcapio.decompress_chunk(chunk, validate_crc=True)
     runs, others = _mcapio.split_chunk(data, sample_id)
-    parts = [np.stack([r["sequence"].astype(np.int64), r["log_time"]], axis=1) for _, r in runs]
+    parts = [
+        np.stack([r["sequence"].astype(np.int64), r["sample"]["daq_time_ns"]], axis=1)
+        for _, r in runs
+    ]
     for other in others:
         if other.opcode == Opcode.MESSAGE:
-            channel_id, sequence, log_time, _, _ = _mcapio.parse_message(other.content)
+            channel_id, sequence, _, _, data = _mcapio.parse_message(other.content)
             if channel_id == sample_id:
-                parts.append(np.array([[sequence, log_time]], np.int64))
+                parts.append(np.array([[sequence, _payload_daq_time(data)]], np.int64))
     return np.concatenate(parts) if parts else np.zeros((0, 2), np.int64)
+
+
+def _payload_daq_time(data: bytes) -> int:
+    """The ``daq_time_ns`` of one sample message's data (after its CDR header): the sample's
+    own DAQ time, whatever the file's time base."""
+    if len(data) < len(CDR_HEADER) + 8:
+        raise ValueError("sample message too short for its DAQ time")
+    return int.from_bytes(data[len(CDR_HEADER) : len(CDR_HEADER) + 8], "little", signed=True)
 
 
 def _keep_chunk(
@@ -618,18 +631,18 @@ def _keep_chunk(
             entry[1].append(offset + np.arange(len(run), dtype=np.int64) * item)
             log_times += [int(run["log_time"].min()), int(run["log_time"].max())]
             seqs.append(run["sequence"].copy())
-            times.append(run["log_time"].astype(np.int64))
+            times.append(run["sample"]["daq_time_ns"].astype(np.int64))
         for other in others:
             if other.opcode != Opcode.MESSAGE:
                 continue
-            channel_id, sequence, log_time, _, _ = _mcapio.parse_message(other.content)
+            channel_id, sequence, log_time, _, payload = _mcapio.parse_message(other.content)
             entry = indexes.setdefault(channel_id, ([], []))
             entry[0].append(np.array([log_time], np.int64))
             entry[1].append(np.array([other.offset], np.int64))
             log_times.append(log_time)
             if channel_id == sample_id:  # a sample outside a run (another writer's layout)
                 seqs.append(np.array([sequence], np.uint32))
-                times.append(np.array([log_time], np.int64))
+                times.append(np.array([_payload_daq_time(payload)], np.int64))
     except ValueError as exc:
         problems.append(f"damaged chunk at byte {record.offset} dropped: {exc}")
         return "damaged"
@@ -683,7 +696,7 @@ def _without_samples(
 
 
 def _partial_chunk_span(buf: memoryview, offset: int) -> tuple[int, int] | None:
-    """(start, end) DAQ time of a cut-off chunk whose header survived, else None."""
+    """(start, end) log time of a cut-off chunk whose header survived, else None."""
     head = _mcapio.RECORD_PREFIX.size + 16  # the chunk's message_start_time, message_end_time
     if len(buf) - offset < head:
         return None

@@ -3,23 +3,42 @@
 Channels (see ``schema``):
 
 ``/rig/samples``   every DAQ sample one ros2msg/CDR message (``rigctl_msgs/msg/Sample``);
-                   log time = ``daq_time_ns``, publish time = host receive time, MCAP message
-                   sequence = the sample's ``seq``. Units in the channel metadata (``units``).
+                   log time = ``daq_time_ns`` on the file's time base (below), publish time =
+                   host receive time, MCAP message sequence = the sample's ``seq``. Units in the
+                   channel metadata (``units``).
 ``/rig/segments``  JSON: a ``phase="start"`` and a ``phase="end"`` marker per plan segment,
                    each with ``index`` and the segment's fields (``schema.SEGMENT_FIELDS``).
 ``/rig/events``    JSON: limits, faults, aborts, gaps, state changes, notes.
 ``/rig/commands``  JSON: what the host sent to the bench.
-``/can/frames``    optional raw CAN frames (``write_frames``), log time = host time of the frame.
+``/can/frames``    optional raw CAN frames (``write_frames``), log time = host time of the frame
+                   on the DAQ clock.
 
 Metadata records carry the rig, calibration, procedure (with its hash), software, conventions,
-seed, ...; attachments carry the procedure and rig files. The writer itself adds one metadata
-record, ``recording``, when it finishes (how the file was closed, chunk length).
+seed, ...; attachments carry the procedure and rig files. The writer itself adds two metadata
+records: ``time_base`` with the first sample, and ``recording`` when it finishes (how the file
+was closed, chunk length).
+
+Time base (file layout 2, ``schema.time_base_offset_ns``): every log time is the message's DAQ
+time plus one integer offset, ``log_time = daq_time_ns + offset_ns``, so the file sits on the
+wall clock (UTC) and every DAQ interval stays exact to the nanosecond. The offset is fixed when
+the first sample block comes: by default the host's system clock then, against that block's
+latest sample (``utc_clock``: another clock, the UTC of the first sample when it is known, or
+None for log time = DAQ time), and written as the ``time_base`` record before the first chunk.
+
+Message order: every message is written in log-time order, across all channels (``mcap doctor
+--strict-message-order`` is clean). The runner writes a block's segment markers, events and
+commands after the block's samples, with DAQ times inside the block, so a chunk is written only
+once the block after its end has come: the messages given so far wait in ``_Pending`` and a
+chunk is built from those before its end time, sorted by log time (a record at a sample's time
+after the sample). A message that comes later still than that (a sample older than a chunk
+already written) is written with the latest log time in the file, never dropped: its own DAQ
+time stays in its payload (``daq_time_ns``), which is what the reader uses.
 
 Crash safety: messages are gathered into chunks of ``chunk_duration_s`` of DAQ time (at 2 kHz
 one chunk is 2000 samples, about 240 kB before zstd). A complete chunk is compressed, written
 with its message indexes and flushed to the operating system at once, so a writer killed at any
-moment loses at most the chunk it was filling (about one second); ``recover`` rebuilds the rest.
-Metadata and attachments are written and flushed when added.
+moment loses at most the chunk it was filling and the block after it (about one second);
+``recover`` rebuilds the rest. Metadata and attachments are written and flushed when added.
 
 Storage failures (disk full, the file or its folder removed, an I/O error) are faults like any
 other. The first one raises ``StorageError`` (exit 3) from the write that met it, so the runner
@@ -34,7 +53,9 @@ the path now names another file), finished in the still-open inode and copied ba
 
 Writing is vectorised: a block of samples becomes its MCAP message records with a handful of
 numpy assignments into a structured array (``_mcapio.SAMPLE_RECORD_DTYPE``), never a Python loop
-per sample; at 2 kHz and 50x real time the writer must take 100 000 samples a second in stride.
+per sample; a chunk is rebased, ordered and joined with a few numpy operations and one join per
+record that is not a sample. At 2 kHz and 50x real time the writer must take 100 000 samples a
+second in stride.
 """
 
 from __future__ import annotations
@@ -47,7 +68,7 @@ import signal
 import threading
 import time
 from collections import defaultdict
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager, suppress
 from pathlib import Path
 from types import TracebackType
@@ -73,8 +94,11 @@ from rigctl.recording.schema import (
     SAMPLES_TOPIC,
     SEGMENT_PHASES,
     SEGMENTS_TOPIC,
+    TIME_BASE_LAYOUT,
+    TIME_BASE_METADATA,
     json_channel_schema,
     json_channel_units,
+    utc_text,
 )
 
 #: a chunk is closed at this size even inside its time span (a 10 kHz DAQ gives 1.2 MB/s)
@@ -85,7 +109,14 @@ SIGN_CONVENTION = (
     "displacement, velocity and force positive in compression (strut shortening); "
     "displacement 0 at the charge position"
 )
-TIME_CONVENTION = "log_time = DAQ time of the sample [ns]; publish_time = host receive time [ns]"
+TIME_CONVENTION = (
+    "log_time = daq_time_ns + time_base.offset_ns [ns] (UTC since 1970 when time_base.log_time "
+    "is utc; DAQ intervals exact); publish_time = host receive time [ns]"
+)
+#: the channel metadata ``time`` of the JSON channels
+RECORD_TIME_CONVENTION = "log_time = daq_time_ns of the record + time_base.offset_ns [ns]"
+#: a DAQ time later than any run's [ns]
+_END_OF_TIME = 2**63 - 1
 
 #: wall clock for closing chunks a slow bench leaves open (not for any recorded time)
 _wall_clock = time.monotonic
@@ -229,47 +260,200 @@ def _sigint_deferred() -> Iterator[None]:
             signal.raise_signal(signal.SIGINT)
 
 
-class _Chunk:
-    """The chunk being filled: record bytes, per-channel (log time, offset) lists."""
+#: a message that is not a sample, waiting for its chunk: (DAQ-clock time [ns], channel id,
+#: sequence, publish time [ns], data)
+_Other = tuple[int, int, int, int, bytes]
+
+
+class _Pending:
+    """Messages given to the writer and not yet in a chunk, on the DAQ clock (``log_time`` =
+    DAQ time until ``_Chunk.build`` rebases it): sample records as arrays, the rest one by one."""
 
     def __init__(self) -> None:
-        self.pieces: list[bytes] = []
-        #: (channel id, record bytes, log times, offsets within the bytes) per ``add``
-        self.parts: list[tuple[int, bytes, np.ndarray, np.ndarray]] = []
+        self.samples: list[np.ndarray] = []  # of SAMPLE_RECORD_DTYPE
+        self.others: list[_Other] = []
         self.size = 0
         self.count = 0
-        #: DAQ time that opened the chunk (samples and JSON records only; frames run on the
-        #: host clock and never decide when a chunk is complete)
+        #: earliest DAQ time held (the chunk's start once it is written)
         self.t0: int | None = None
-        self.start_time: int | None = None
-        self.end_time: int | None = None
-        self.times: dict[int, list[np.ndarray]] = defaultdict(list)
-        self.offsets: dict[int, list[np.ndarray]] = defaultdict(list)
         self.opened = _wall_clock()
 
-    def add(self, channel_id: int, data: bytes, times: np.ndarray, offsets: np.ndarray) -> None:
+    def _seen(self, low: int, n: int, size: int) -> None:
         if self.count == 0:
             self.opened = _wall_clock()
-        self.parts.append((channel_id, data, times, offsets))
-        self.times[channel_id].append(times)
-        self.offsets[channel_id].append(offsets + self.size)
-        self.pieces.append(data)
-        self.size += len(data)
-        self.count += len(times)
-        low, high = int(times.min()), int(times.max())
-        self.start_time = low if self.start_time is None else min(self.start_time, low)
-        self.end_time = high if self.end_time is None else max(self.end_time, high)
+        self.t0 = low if self.t0 is None else min(self.t0, low)
+        self.count += n
+        self.size += size
+
+    def add_samples(self, records: np.ndarray, low: int) -> None:
+        self.samples.append(records)
+        self._seen(low, len(records), records.nbytes)
+
+    def add_other(self, other: _Other) -> None:
+        self.others.append(other)
+        self._seen(other[0], 1, len(other[4]) + _OTHER_OVERHEAD)
+
+    def split(self, cut: int | None) -> _Pending:
+        """Take the messages before DAQ time ``cut`` (all when None) out of this one."""
+        taken = _Pending()
+        taken.opened = self.opened
+        if cut is None:
+            taken.samples, taken.others = self.samples, self.others
+            self.samples, self.others = [], []
+        else:
+            records = (
+                self.samples[0]
+                if len(self.samples) == 1
+                else np.concatenate(self.samples)
+                if self.samples
+                else None
+            )
+            self.samples = []
+            if records is not None:
+                times = records["log_time"]
+                if len(times) < 2 or bool(np.all(times[1:] >= times[:-1])):
+                    k = int(np.searchsorted(times, cut, side="left"))
+                    head, tail = records[:k], records[k:]  # views: no copy of the rest
+                else:
+                    before = times < cut
+                    head, tail = records[before], records[~before]
+                taken.samples = [head] if len(head) else []
+                self.samples = [tail] if len(tail) else []
+            taken.others = [o for o in self.others if o[0] < cut]
+            self.others = [o for o in self.others if o[0] >= cut]
+        for pending in (taken, self):
+            pending.count = sum(len(r) for r in pending.samples) + len(pending.others)
+            pending.size = sum(r.nbytes for r in pending.samples) + sum(
+                len(o[4]) + _OTHER_OVERHEAD for o in pending.others
+            )
+            lows = [int(r["log_time"].min()) for r in pending.samples if len(r)]
+            lows += [o[0] for o in pending.others]
+            pending.t0 = min(lows) if lows else None
+        self.opened = _wall_clock()
+        return taken
+
+
+#: bytes of a message record besides its data (prefix and message header)
+_OTHER_OVERHEAD = _mcapio.RECORD_PREFIX.size + _mcapio.MESSAGE_HEADER.size
+
+
+class _Chunk:
+    """One chunk's records, built in log-time order, with its message indexes.
+
+    ``build`` rebases the DAQ-clock times on the file's time base (``log_time = DAQ time +
+    offset``, exact integers), raises any time below ``floor`` (the latest log time already in
+    the file) to it, so that the file's messages never go back in time, and interleaves the
+    other messages with the sample records by log time (a record at the time of a sample comes
+    after it)."""
+
+    def __init__(
+        self,
+        data: bytes,
+        indexes: dict[int, tuple[np.ndarray, np.ndarray]],
+        start_time: int,
+        end_time: int,
+        samples: int,
+        others: list[tuple[int, int, bytes]],
+    ) -> None:
+        self.data = data
+        self.indexes = indexes
+        self.start_time = start_time
+        self.end_time = end_time
+        self.sample_messages = samples
+        #: the other messages' (channel id, log time, record bytes), in order
+        self.others = others
+        self.count = samples + len(others)
+
+    @classmethod
+    def build(
+        cls, pending: _Pending, offset_ns: int, floor: int, sample_channel: int
+    ) -> _Chunk | None:
+        if pending.samples:
+            records = (
+                pending.samples[0] if len(pending.samples) == 1 else np.concatenate(pending.samples)
+            )
+        else:
+            records = np.zeros(0, _mcapio.SAMPLE_RECORD_DTYPE)
+        n = len(records)
+        if n == 0 and not pending.others:
+            return None
+        if not records.flags.writeable or records.base is not None:
+            records = records.copy()
+        times = records["log_time"]
+        if n > 1 and not bool(np.all(times[1:] >= times[:-1])):
+            records = records[np.argsort(times, kind="stable")]
+            times = records["log_time"]
+        times += offset_ns
+        np.maximum(times, floor, out=times)
+        others = sorted(pending.others, key=lambda o: o[0])
+        item = records.itemsize
+        body = records.tobytes()
+        if not others:
+            offsets = np.arange(n, dtype=np.int64) * item
+            start = int(times[0])
+            end = int(times[-1])
+            indexes = {sample_channel: (times.copy(), offsets)}
+            return cls(body, indexes, start, end, n, [])
+        other_times = [max(t + offset_ns, floor) for t, *_ in others]
+        encoded = [
+            _mcapio.encode_message(cid, seq, log, publish, data)
+            for log, (_, cid, seq, publish, data) in zip(other_times, others, strict=True)
+        ]
+        at = np.searchsorted(times, np.asarray(other_times, dtype=np.int64), side="right")
+        lengths = np.fromiter((len(e) for e in encoded), np.int64, len(encoded))
+        before = np.concatenate(([0], np.cumsum(lengths)))  # other bytes before other j
+        # each sample moves by the bytes of the other messages placed before it
+        shift = before[np.searchsorted(at, np.arange(n), side="right")]
+        sample_offsets = np.arange(n, dtype=np.int64) * item + shift
+        other_offsets = at * item + before[:-1]
+        pieces: list[bytes] = []
+        previous = 0
+        for j, k in enumerate(at.tolist()):
+            if k > previous:
+                pieces.append(body[previous * item : k * item])
+                previous = k
+            pieces.append(encoded[j])
+        pieces.append(body[previous * item :])
+        grouped: dict[int, tuple[list[int], list[int]]] = {}
+        for j, (_, cid, *_rest) in enumerate(others):
+            entry = grouped.setdefault(cid, ([], []))
+            entry[0].append(other_times[j])
+            entry[1].append(int(other_offsets[j]))
+        indexes = {
+            cid: (np.asarray(t, np.int64), np.asarray(o, np.int64))
+            for cid, (t, o) in grouped.items()
+        }
+        if n:
+            indexes[sample_channel] = (times.copy(), sample_offsets)
+        lows = [other_times[0]] + ([int(times[0])] if n else [])
+        highs = [other_times[-1]] + ([int(times[-1])] if n else [])
+        kept = [(others[j][1], other_times[j], encoded[j]) for j in range(len(others))]
+        return cls(b"".join(pieces), indexes, min(lows), max(highs), n, kept)
 
     def messages(self, channel_id: int) -> int:
-        return sum(len(t) for t in self.times.get(channel_id, ()))
+        index = self.indexes.get(channel_id)
+        return 0 if index is None else len(index[0])
 
-    def without(self, channel_id: int) -> _Chunk:
-        """The same chunk without the messages of one channel."""
-        out = _Chunk()
-        for cid, data, times, offsets in self.parts:
-            if cid != channel_id:
-                out.add(cid, data, times, offsets)
-        return out
+    def without(self, channel_id: int) -> _Chunk | None:
+        """The same chunk without the messages of one channel (samples are never among the
+        others), or None when nothing is left."""
+        kept = [o for o in self.others if o[0] != channel_id]
+        if not kept:
+            return None
+        grouped: dict[int, tuple[list[int], list[int]]] = {}
+        pieces: list[bytes] = []
+        size = 0
+        for cid, log, record in kept:
+            entry = grouped.setdefault(cid, ([], []))
+            entry[0].append(log)
+            entry[1].append(size)
+            pieces.append(record)
+            size += len(record)
+        indexes = {
+            cid: (np.asarray(t, np.int64), np.asarray(o, np.int64))
+            for cid, (t, o) in grouped.items()
+        }
+        return _Chunk(b"".join(pieces), indexes, kept[0][1], kept[-1][1], 0, kept)
 
 
 class RunWriter:
@@ -283,6 +467,10 @@ class RunWriter:
 
     ``chunk_duration_s``: DAQ time per chunk [s], the most a killed writer loses.
     ``overwrite``: replace an existing file (by default an existing file is never touched).
+    ``utc_clock``: where the file's time base comes from (module docstring): a function giving
+    UTC now [ns] (the system clock by default, read when the first sample block comes), the
+    UTC of the first sample [ns] when it is known (an imported run), or None (no wall clock:
+    log time = DAQ time; the ``time_base`` record says so).
     """
 
     def __init__(
@@ -291,6 +479,7 @@ class RunWriter:
         *,
         chunk_duration_s: float = 1.0,
         overwrite: bool = False,
+        utc_clock: Callable[[], int] | int | None = time.time_ns,
     ) -> None:
         low, high = CHUNK_DURATION_RANGE_S
         if not (low <= chunk_duration_s <= high):
@@ -307,13 +496,30 @@ class RunWriter:
         self._state = "new"
         self._file: BinaryIO | None = None
         self._sink: _mcapio.McapSink | None = None
-        self._chunk = _Chunk()
+        self._pending = _Pending()
         self._channels: dict[str, int] = {}
         self._sequence: dict[int, int] = defaultdict(int)
         self._last_daq_ns = 0
         #: host - DAQ time of the latest sample [ns]; None before the first sample
         self._host_offset_ns: int | None = None
         self._pending_frames: list[tuple[int, int, bytes, bool, bool]] = []
+        if not (utc_clock is None or callable(utc_clock)) and (
+            isinstance(utc_clock, bool) or not isinstance(utc_clock, int) or utc_clock < 0
+        ):
+            raise RecordingError(
+                "the UTC of the first sample must be a non-negative integer [ns]",
+                field="utc_clock",
+                value=utc_clock,
+            )
+        self._utc_clock = utc_clock
+        #: log_time - DAQ time [ns], the file's time base (None until the first sample)
+        self._offset_ns: int | None = None
+        #: DAQ time before which every message has been given (the latest block's first)
+        self._settled_ns: int | None = None
+        #: the latest log time in the file: no message is written with an earlier one
+        self._floor_ns = 0
+        #: wall clock when the latest sample block came
+        self._samples_wall = _wall_clock()
         self.sample_count = 0
         self.chunk_count = 0
         #: the first storage failure, in words (None while the storage is fine)
@@ -422,7 +628,7 @@ class RunWriter:
                 schema_id,
                 {
                     "units": json.dumps(json_channel_units(topic)),
-                    "time": "log_time = daq_time_ns of the record [ns]",
+                    "time": RECORD_TIME_CONVENTION,
                 },
             )
         sink.flush()
@@ -451,13 +657,15 @@ class RunWriter:
         sink = self._sink
         assert sink is not None
         self._flush_frames(self._host_offset_ns or 0)
-        self._close_chunk(sink)
+        self._settled_ns = _END_OF_TIME  # nothing more comes: every chunk is complete
+        self._close_full_chunks()
+        self._close_chunk(sink, self._pending.split(None))
         pending, self._unwritten = self._unwritten, []
         sample_id = self._channels[SAMPLES_TOPIC]
         attempts = [pending]
         if any(c.messages(sample_id) for c in pending):
             # if the samples do not fit, the segments, events and commands (a few kB) may
-            attempts.append([c.without(sample_id) for c in pending])
+            attempts.append([k for c in pending if (k := c.without(sample_id)) is not None])
         if self.failure is not None:
             with suppress(OSError):
                 sink.rollback()
@@ -568,15 +776,19 @@ class RunWriter:
                     value=value,
                     hint="format numbers with repr() and structures with json.dumps()",
                 )
+        self._add_metadata(sink, name, dict(data))
+        self._raise_failure()
+
+    def _add_metadata(self, sink: _mcapio.McapSink, name: str, data: dict[str, str]) -> None:
+        """Write a metadata record, or keep it for ``finish`` after a storage failure."""
         if self.failure is not None:
-            self._unwritten_metadata.append((name, dict(data)))
+            self._unwritten_metadata.append((name, data))
             return
         try:
-            sink.add_metadata(name, dict(data))
+            sink.add_metadata(name, data)
         except OSError as exc:
             self._note_failure(exc)
-            self._unwritten_metadata.append((name, dict(data)))
-        self._raise_failure()
+            self._unwritten_metadata.append((name, data))
 
     def add_attachment(
         self, name: str, data: bytes, media_type: str = "application/octet-stream"
@@ -596,17 +808,63 @@ class RunWriter:
                 name,
                 media_type,
                 bytes(data),
-                log_time=self._last_daq_ns,
+                log_time=self._log_time_now(),
                 create_time=time.time_ns(),
             )
         except OSError as exc:
             self._note_failure(exc)
         self._raise_failure()
 
+    def _log_time_now(self) -> int:
+        """The log time of "now" for an attachment: the latest sample's, rebased, once the
+        time base is known; before it the wall clock (or the DAQ time without one)."""
+        if self._offset_ns is not None:
+            return max(0, self._last_daq_ns + self._offset_ns)
+        if callable(self._utc_clock):
+            return int(self._utc_clock())
+        return self._last_daq_ns if self._utc_clock is None else self._utc_clock
+
+    def _set_time_base(self, *, first_daq_ns: int, latest_daq_ns: int) -> None:
+        """Fix ``log_time = DAQ time + offset`` and write it as the ``time_base`` metadata
+        record, before any chunk that uses it (the reader tells the file layouts apart by
+        this record; see ``schema.time_base_offset_ns``)."""
+        clock = self._utc_clock
+        if clock is None:
+            offset, kind = 0, "daq"
+            source = "none given: log_time is the DAQ time"
+        elif callable(clock):
+            # the block just received: its latest sample is "now" to within the bench's
+            # block latency (10-50 ms), and one offset for the whole file keeps every DAQ
+            # interval exact
+            offset, kind = int(clock()) - latest_daq_ns, "utc"
+            source = (
+                "the host's system clock (UTC) when the first sample block reached the "
+                "writer, taken as the time of its latest sample"
+            )
+        else:
+            offset, kind = clock - first_daq_ns, "utc"
+            source = "given with the recording: the UTC of the first sample"
+        self._offset_ns = offset
+        first_log = max(0, first_daq_ns + offset)
+        record = {
+            "layout": TIME_BASE_LAYOUT,
+            "log_time": kind,
+            "offset_ns": str(offset),
+            "first_daq_time_ns": str(first_daq_ns),
+            "first_log_time_ns": str(first_log),
+            "source": source,
+        }
+        if kind == "utc":
+            record["first_utc"] = utc_text(first_log)
+        assert self._sink is not None
+        self._add_metadata(self._sink, TIME_BASE_METADATA, record)
+
     def write_samples(self, block: np.ndarray, host_time_ns: np.ndarray) -> None:
         """Record a block of samples (``SAMPLE_DTYPE``) with the host receive time of each
-        [ns]. Samples normally come in DAQ-time order; a late one is kept where it came (the
-        reader sorts by DAQ time), never dropped."""
+        [ns]. Samples normally come in DAQ-time order; a late one is sorted into place in its
+        chunk, or, older than a chunk already written, written at the file's latest log time
+        (the reader sorts by DAQ time): never dropped. The segment markers, events and commands
+        of a block come after its samples (see the module docstring)."""
         self._require_recording("write samples")
         if not isinstance(block, np.ndarray) or block.dtype != SAMPLE_DTYPE or block.ndim != 1:
             raise RecordingError(
@@ -634,39 +892,22 @@ class RunWriter:
         records["length"] = _mcapio.SAMPLE_RECORD_LENGTH
         records["channel_id"] = self._channels[SAMPLES_TOPIC]
         records["sequence"] = block["seq"]
-        records["log_time"] = block["daq_time_ns"]
+        records["log_time"] = block["daq_time_ns"]  # DAQ time until the chunk is built
         records["publish_time"] = host
         records["cdr_header"] = _mcapio.CDR_HEADER_U32
         records["sample"] = block
         times = records["log_time"]
-        ordered = n < 2 or bool(np.all(times[1:] >= times[:-1]))
-        item = records.itemsize
-        channel_id = self._channels[SAMPLES_TOPIC]
-        i = 0
-        while i < n:
-            chunk = self._chunk
-            if chunk.t0 is None:
-                chunk.t0 = int(times[i])
-            limit = chunk.t0 + self._chunk_ns
-            if ordered:
-                cut = int(np.searchsorted(times[i:], limit, side="left"))
-            else:
-                beyond = times[i:] >= limit
-                cut = int(np.argmax(beyond)) if beyond.any() else n - i
-            if cut:
-                part = records[i : i + cut]
-                chunk.add(
-                    channel_id,
-                    part.tobytes(),
-                    times[i : i + cut].copy(),
-                    np.arange(cut, dtype=np.int64) * item,
-                )
-                i += cut
-            if i < n:
-                self._close_chunk(self._sink)
+        low, last = int(times.min()), int(times[-1])
+        if self._offset_ns is None:
+            self._set_time_base(first_daq_ns=low, latest_daq_ns=int(times.max()))
+        # every message before this block is complete now: write the chunks that are full
+        self._settled_ns = low if self._settled_ns is None else max(self._settled_ns, low)
+        self._close_full_chunks()
+        self._pending.add_samples(records, low)
+        self._samples_wall = _wall_clock()
         self.sample_count += n
-        self._last_daq_ns = int(times[-1])
-        self._host_offset_ns = int(host[-1]) - self._last_daq_ns
+        self._last_daq_ns = last
+        self._host_offset_ns = int(host[-1]) - last
         if self._pending_frames:
             self._flush_frames(self._host_offset_ns)
         self._maybe_close_chunk()
@@ -765,32 +1006,19 @@ class RunWriter:
                 schema_id,
                 {
                     "time": "publish_time = host time of the frame [ns]; log_time = that host "
-                    "time on the DAQ clock (offset from the latest sample)"
+                    "time on the DAQ clock (offset from the latest sample) + time_base.offset_ns"
                 },
             )
             self._channels[FRAMES_TOPIC] = channel_id
         fixed = struct.Struct(_FRAME_FIXED)
-        pieces: list[bytes] = []
-        times: list[int] = []
-        offsets: list[int] = []
-        size = 0
         sequence = self._sequence[channel_id]
+        pending = self._pending
         for host_time_ns, arbitration_id, payload, is_fd, is_rx in frames:
             body = CDR_HEADER + fixed.pack(arbitration_id, is_fd, is_rx, len(payload)) + payload
-            log_time = max(0, host_time_ns - offset_ns)
-            record = _mcapio.encode_message(channel_id, sequence, log_time, host_time_ns, body)
+            daq_time = max(0, host_time_ns - offset_ns)
+            pending.add_other((daq_time, channel_id, sequence, host_time_ns, body))
             sequence += 1
-            pieces.append(record)
-            times.append(log_time)
-            offsets.append(size)
-            size += len(record)
         self._sequence[channel_id] = sequence
-        self._chunk.add(
-            channel_id,
-            b"".join(pieces),
-            np.asarray(times, dtype=np.int64),
-            np.asarray(offsets, dtype=np.int64),
-        )
         self._maybe_close_chunk()
 
     # --- chunks --------------------------------------------------------------------------------
@@ -803,51 +1031,71 @@ class RunWriter:
             raise RecordingError(
                 f"{topic} record needs an integer 'daq_time_ns' [ns]", value=daq_time
             )
-        log_time = int(daq_time)
-        host = record.get("host_time_ns", log_time)
-        if log_time < 0 or not isinstance(host, (int, np.integer)) or host < 0:
+        daq_time = int(daq_time)
+        host = record.get("host_time_ns", daq_time)
+        if daq_time < 0 or not isinstance(host, (int, np.integer)) or host < 0:
             raise RecordingError(
                 f"{topic} record times must be non-negative integers [ns]",
                 field="daq_time_ns",
-                value=(log_time, host),
+                value=(daq_time, host),
             )
         data = encode_json(record, topic)
         channel_id = self._channels[topic]
-        chunk = self._chunk
-        if chunk.t0 is not None and log_time >= chunk.t0 + self._chunk_ns:
-            self._close_chunk(self._sink)
-            chunk = self._chunk
-        if chunk.t0 is None:
-            chunk.t0 = log_time
-        message = _mcapio.encode_message(
-            channel_id, self._sequence[channel_id], log_time, int(host), data
-        )
+        self._pending.add_other((daq_time, channel_id, self._sequence[channel_id], int(host), data))
         self._sequence[channel_id] += 1
-        chunk.add(
-            channel_id,
-            message,
-            np.array([log_time], dtype=np.int64),
-            np.zeros(1, dtype=np.int64),
-        )
         self._maybe_close_chunk()
         self._raise_failure()
 
+    def _close_full_chunks(self) -> None:
+        """Write every chunk whose time span is complete: the messages of one chunk duration
+        from the earliest one held, once a sample block at or past its end has come (the
+        records of a block are written after its samples, so a chunk is complete only when
+        the next block starts)."""
+        pending = self._pending
+        settled = self._settled_ns
+        while settled is not None and pending.t0 is not None:
+            if settled - pending.t0 < self._chunk_ns:
+                if pending.size < MAX_CHUNK_BYTES:
+                    return
+                cut = settled  # a large chunk: everything before the latest block
+            else:
+                cut = pending.t0 + self._chunk_ns
+            taken = pending.split(cut)
+            if taken.count == 0:
+                return
+            self._close_chunk(self._sink, taken)
+
     def _maybe_close_chunk(self) -> None:
         """Close the chunk when it is large, or has been open a chunk duration of wall time
-        (a slow or stalled bench must not hold recorded messages back)."""
-        chunk = self._chunk
-        if chunk.count and (
-            chunk.size >= MAX_CHUNK_BYTES or _wall_clock() - chunk.opened >= self.chunk_duration_s
-        ):
-            self._close_chunk(self._sink)
+        (a slow or stalled bench must not hold recorded messages back): up to the latest
+        sample block while blocks keep coming, everything once none came for a chunk
+        duration (wall time)."""
+        pending = self._pending
+        if pending.count:
+            now = _wall_clock()
+            if pending.size >= MAX_CHUNK_BYTES:
+                self._close_full_chunks()
+            elif now - pending.opened >= self.chunk_duration_s:
+                stalled = now - self._samples_wall >= self.chunk_duration_s
+                cut = None if stalled or self._settled_ns is None else self._settled_ns
+                taken = pending.split(cut)
+                if taken.count:
+                    self._close_chunk(self._sink, taken)
         self._check_storage()
 
-    def _close_chunk(self, sink: _mcapio.McapSink | None) -> None:
-        """Write the chunk being filled; after a storage failure keep it for ``finish``."""
-        chunk = self._chunk
-        self._chunk = _Chunk()
-        if sink is None or chunk.count == 0:
+    def _close_chunk(self, sink: _mcapio.McapSink | None, taken: _Pending) -> None:
+        """Build a chunk of ``taken`` and write it; after a storage failure keep it for
+        ``finish``."""
+        if sink is None or taken.count == 0:
             return
+        if self._offset_ns is None:  # records and no sample: the time base from the records
+            daq = [o[0] for o in taken.others]
+            self._set_time_base(first_daq_ns=min(daq), latest_daq_ns=max(daq))
+        assert self._offset_ns is not None
+        chunk = _Chunk.build(taken, self._offset_ns, self._floor_ns, self._channels[SAMPLES_TOPIC])
+        if chunk is None:
+            return
+        self._floor_ns = max(self._floor_ns, chunk.end_time)
         if self.failure is not None:
             self._unwritten.append(chunk)
             return
@@ -860,17 +1108,12 @@ class RunWriter:
     def _write_chunk(self, sink: _mcapio.McapSink, chunk: _Chunk) -> None:
         if chunk.count == 0:
             return
-        assert chunk.start_time is not None and chunk.end_time is not None
-        indexes = {
-            cid: (np.concatenate(chunk.times[cid]), np.concatenate(chunk.offsets[cid]))
-            for cid in chunk.times
-        }
         before = sink.position
         sink.write_chunk(
-            b"".join(chunk.pieces),
+            chunk.data,
             start_time=chunk.start_time,
             end_time=chunk.end_time,
-            indexes=indexes,
+            indexes=chunk.indexes,
         )
         self.chunk_count += 1
         self._largest_chunk = max(self._largest_chunk, sink.position - before)

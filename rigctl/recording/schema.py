@@ -81,8 +81,9 @@ def empty_samples(n: int) -> np.ndarray:
 #
 # Segments, events and commands are few (a handful per second at most), so they are JSON
 # messages with a JSON Schema: Foxglove decodes them without a plug-in and a person can read them.
-# Every record carries ``daq_time_ns`` (the DAQ time it refers to, which is also the message's
-# log time). Keys that carry a physical quantity end in their unit (``velocity_m_s``).
+# Every record carries ``daq_time_ns`` (the DAQ time it refers to; the message's log time is
+# that DAQ time on the file's time base, below). Keys that carry a physical quantity end in their
+# unit (``velocity_m_s``).
 
 SEGMENTS_TOPIC = "/rig/segments"
 EVENTS_TOPIC = "/rig/events"
@@ -169,7 +170,8 @@ def json_channel_units(topic: str) -> dict[str, str]:
 
 # --- raw CAN frames (optional, ``--log-frames``) -------------------------------------------------
 #
-# One frame per message; log time = publish time = host time of the frame. CDR layout after the
+# One frame per message; publish time = host time of the frame, log time = that host time on the
+# DAQ clock, on the file's time base. CDR layout after the
 # 4-byte header: uint32 arbitration_id @0, bool is_fd @4, bool is_rx @5, 2 bytes padding,
 # uint32 data length @8, data bytes @12.
 
@@ -182,3 +184,54 @@ FRAME_SCHEMA_TEXT = "\n".join(
         "uint8[] data  # frame payload (0-64 bytes)",
     )
 )
+
+
+# --- the time base: what a message's log time is ------------------------------------------------
+#
+# File layout 2 (this one): every message's ``log_time`` is its DAQ time plus one integer offset
+# for the whole file, ``log_time = daq_time_ns + offset_ns``, so that log times are UTC (MCAP
+# tools and Foxglove place the run on its date) while every DAQ interval stays exact; every
+# message is written in log-time order (``mcap doctor --strict-message-order`` is clean). The
+# offset is in the ``time_base`` metadata record, written before the first chunk. The DAQ time
+# itself stays in every sample (``daq_time_ns``) and every JSON record.
+#
+# File layout 1 (rigctl files written before the ``time_base`` record existed): ``log_time`` is
+# the DAQ time itself (the run starts near 1970-01-01), and records may come after the chunk of
+# samples they belong to. Such a file has no ``time_base`` record; the reader reads it with an
+# offset of 0.
+
+TIME_BASE_METADATA = "time_base"
+TIME_BASE_LAYOUT = "2"
+#: the values of the record's ``log_time``: UTC on the wall clock, or the DAQ time itself
+TIME_BASE_KINDS = ("utc", "daq")
+
+
+def time_base_offset_ns(metadata: dict[str, dict[str, str]]) -> int:
+    """``log_time - DAQ time`` [ns] of a run file, from its ``time_base`` metadata record; 0
+    for a file of layout 1 (no such record: log time is DAQ time). ``ValueError`` for a record
+    that does not say it."""
+    record = metadata.get(TIME_BASE_METADATA)
+    if record is None:
+        return 0
+    text = record.get("offset_ns", "")
+    try:
+        offset = int(text)
+    except ValueError:
+        raise ValueError(
+            f"metadata {TIME_BASE_METADATA}.offset_ns is {text!r}, not an integer [ns]"
+        ) from None
+    if record.get("log_time", "") not in TIME_BASE_KINDS:
+        raise ValueError(
+            f"metadata {TIME_BASE_METADATA}.log_time is {record.get('log_time')!r}, "
+            f"not one of {', '.join(TIME_BASE_KINDS)}"
+        )
+    return offset
+
+
+def utc_text(ns: int) -> str:
+    """ISO 8601 UTC with nanoseconds: ``2026-12-16T19:00:22.123456789Z``."""
+    import datetime as _dt
+
+    seconds, rest = divmod(int(ns), 1_000_000_000)
+    moment = _dt.datetime.fromtimestamp(seconds, _dt.UTC)
+    return f"{moment:%Y-%m-%dT%H:%M:%S}.{rest:09d}Z"

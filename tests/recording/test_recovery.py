@@ -161,7 +161,7 @@ def test_a_cut_inside_a_chunk_keeps_every_chunk_before_it(finished, tmp_path, cu
     run = load_run(report.destination)
     assert np.array_equal(run.samples["seq"].to_numpy(), written["seq"][:6000])
     assert np.array_equal(run.samples["force"].to_numpy(), written["force"][:6000], equal_nan=True)
-    assert set(run.metadata) == {"rig", "procedure", "recovery"}
+    assert set(run.metadata) == {"rig", "procedure", "time_base", "recovery"}
 
 
 def test_a_damaged_chunk_is_dropped_and_shows_as_a_gap(finished, tmp_path):

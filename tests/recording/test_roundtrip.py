@@ -146,11 +146,13 @@ def test_samples_decode_independently_with_foxgloves_ros2_decoder(tmp_path):
     with open(path, "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         decoded = list(reader.iter_decoded_messages(topics=[SAMPLES_TOPIC]))
+        time_base = {m.name: m.metadata for m in reader.iter_metadata()}["time_base"]
+    offset = int(time_base["offset_ns"])  # log_time = DAQ time + offset, on the wall clock
     assert len(decoded) == len(written)
     for (schema, channel, message, value), expected in zip(decoded, written, strict=True):
         assert schema is not None and schema.name == SAMPLE_SCHEMA_NAME
         assert channel.message_encoding == "cdr"
-        assert message.log_time == expected["daq_time_ns"]
+        assert message.log_time == expected["daq_time_ns"] + offset
         assert message.sequence == expected["seq"]
         for name, _, _, _ in SAMPLE_FIELDS:
             got, want = getattr(value, name), expected[name].item()
@@ -423,4 +425,4 @@ def test_a_late_sample_is_kept_and_sorted_into_place(tmp_path):
     assert np.array_equal(run.samples["seq"].to_numpy(), b["seq"])
     assert_same(run.samples["force"].to_numpy(), b["force"], "force")
     assert run.gaps.empty  # in DAQ-time order the counter is continuous
-    assert run.warnings == ["samples were not in DAQ-time order in the file; sorted"]
+    assert run.warnings == []  # sorted into place in its chunk: the file is in order
