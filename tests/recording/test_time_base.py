@@ -193,9 +193,10 @@ def test_records_written_after_their_samples_land_in_order(tmp_path):
             writer.write_event({"daq_time_ns": int(t[3]), "kind": "note", "message": str(k)})
             writer.write_segment({"daq_time_ns": int(t[10]), "index": k, "phase": "start"})
             writer.write_command({"daq_time_ns": int(t[-1]), "kind": "submit"})
+            hosts = host_times(b)[::20]
             writer.write_frames(
-                [(int(h), 0x100 + j, bytes([j]), False, "rx") for j, h in enumerate(host_times(b)[::20])]
-            )  # fmt: skip
+                [(int(h), 0x100 + j, bytes([j]), False, "rx") for j, h in enumerate(hosts)]
+            )
             given.append(b)
     assert order_problems(path) == []
     samples = np.concatenate(given)
