@@ -332,7 +332,10 @@ def import_run(
 
     part = out.with_name(f".{out.name}.{os.getpid()}.part")
     try:
-        with RunWriter(part, overwrite=True) as writer:
+        # an ISO 8601 time column says when the run was recorded: log times on that clock;
+        # other time bases say nothing of the date, and the log time stays the DAQ time
+        utc = int(pandas.Timestamp(first_time).value) if mp.time.iso8601 else None
+        with RunWriter(part, overwrite=True, utc_clock=utc) as writer:
             for name, data in records.items():
                 writer.add_metadata(name, data)
             writer.add_attachment(mp.path.name, mp.text.encode(), "application/toml")
@@ -341,12 +344,16 @@ def import_run(
                 rig.source_text.encode(),
                 "application/toml",
             )
+            conditions = (
+                [] if temperature is None else _temperature_records(t_ns, temperature, rate)
+            )
             for i in range(0, src.n, BLOCK_SAMPLES):
                 part_block = block[i : i + BLOCK_SAMPLES]
                 writer.write_samples(part_block, part_block["daq_time_ns"])
-            if temperature is not None:
-                for rec in _temperature_records(t_ns, temperature, rate):
-                    writer.write_condition(rec)
+                # each block's conditions after its samples: the file stays in time order
+                end = int(part_block["daq_time_ns"][-1])
+                while conditions and conditions[0]["daq_time_ns"] <= end:
+                    writer.write_condition(conditions.pop(0))
         os.replace(part, out)
     except BaseException:
         part.unlink(missing_ok=True)
