@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import errno
+import functools
 import json
 import os
 import shutil
@@ -227,3 +228,104 @@ def _write(
         raise
     shutil.rmtree(old, ignore_errors=True)
     return {k: out_dir / p.relative_to(tmp) for k, p in files.items()}
+
+
+# --- analysis.mat ---------------------------------------------------------------------------------
+
+#: what each struct of analysis.mat holds (the file's ``about`` struct, and the --mat help)
+MAT_ABOUT = {
+    "samples": "the channels as recorded in the run file, not delay-aligned, named as in "
+    "docs/export.md: valve1/valve2 are the SV10 coil commands (1 = energised)",
+    "conditioned": "the channels the analysis used: readings outside a sensor's range NaN, "
+    "each channel advanced by its filter's group delay; velocity differentiated; "
+    "acc1_connected/acc2_connected = accumulator connected (1 = valve open), valve1/valve2 "
+    "the coil commands as in samples",
+    "tables": "one struct per CSV table of the analysis, <table>.<column>; a missing number "
+    "(e.g. findings.t_s of a finding without a time) is NaN, a missing text ''",
+    "units": "units.<struct>.<column>: SI unit of every column ('' for counts, codes, text)",
+}
+#: the conditioned channels' names in analysis.mat, where they differ from the analysis'
+_CONDITIONED_NAMES = {
+    "time_s": "t_s",
+    "valve1": "acc1_connected",
+    "valve2": "acc2_connected",
+    "valve1_coil": "valve1",
+    "valve2_coil": "valve2",
+}
+
+
+def _mat_values(column: Any) -> Any:
+    """One column as MATLAB takes it: numbers (missing -> NaN) or text (missing -> '')."""
+    import numpy as np
+    import pandas as pd
+
+    if column.dtype.kind in "iufb":
+        return column.to_numpy()
+    if str(column.dtype) in ("Int64", "boolean", "Float64"):
+        return column.astype(float).to_numpy()
+    present = [v for v in column if not _missing(v)]
+    if all(isinstance(v, (int, float, np.integer, np.floating)) for v in present):
+        return pd.to_numeric(column, errors="coerce").astype(float).to_numpy()
+    out = np.empty(len(column), dtype=object)
+    for i, v in enumerate(column):
+        out[i] = "" if _missing(v) else str(v)
+    return out
+
+
+def _missing(value: Any) -> bool:
+    import math
+
+    import pandas as pd
+
+    return value is None or value is pd.NA or (isinstance(value, float) and math.isnan(value))
+
+
+def write_mat(an: Any, path: Path) -> Path:
+    """MATLAB file of one analysis (``MAT_ABOUT``): ``samples`` (the run file's channels as
+    recorded), ``conditioned`` (what the analysis used), every table, ``units``, ``about``.
+
+    The raw channels are read again from the run file (``an.path``); an analysis without one
+    is refused (``AnalysisError``) rather than given conditioned values under the raw names."""
+    from scipy.io import savemat
+
+    from rigctl.recording import load_run
+    from rigctl.recording.export import mat_name, tables, unit_of
+
+    if an.path is None:
+        raise AnalysisError(
+            "analysis.mat needs the run file: its samples are the channels as recorded",
+            file=path,
+        )
+    raw = tables(load_run(an.path))["samples"]
+    content: dict[str, Any] = {}
+    units: dict[str, Any] = {}
+
+    def put(name: str, frame: Any, unit: Callable[[str], str]) -> None:
+        content[name] = {mat_name(c): _mat_values(frame[c]) for c in frame.columns}
+        units[name] = {mat_name(c): unit(c) for c in frame.columns}
+
+    put("samples", raw, lambda c: unit_of("samples", c))
+    conditioned = an.samples.rename(columns=_CONDITIONED_NAMES)
+    conditioned = conditioned.assign(velocity=an.kinematics.velocity)
+    put(
+        "conditioned",
+        conditioned,
+        lambda c: "m/s" if c == "velocity" else unit_of("samples", c),
+    )
+    for name, table in an.tables().items():
+        put(mat_name(name), table, functools.partial(unit_of, name))
+    if an.model is not None:
+        content["model"] = {
+            "force": an.model.force,
+            "delta_p": an.model.delta_p,
+            "scored": an.model.scored,
+        }
+        units["model"] = {"force": "N", "delta_p": "Pa", "scored": ""}
+    content["units"] = units
+    content["about"] = dict(MAT_ABOUT)
+    content["source"] = an.path.name
+    try:
+        savemat(path, content, do_compression=True, long_field_names=True, oned_as="column")
+    except (ValueError, OSError) as exc:
+        raise AnalysisError(f"cannot write the MATLAB file: {exc}", file=path) from None
+    return path

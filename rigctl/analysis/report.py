@@ -302,43 +302,6 @@ def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -
     return path
 
 
-def write_mat(an: Any, path: Path) -> Path:
-    """MATLAB file: the raw channels (``samples.<field>``, plus ``velocity``) and every table
-    (``<table>.<column>``), SI units."""
-    from scipy.io import savemat
-
-    def struct(df: pd.DataFrame) -> dict[str, np.ndarray]:
-        out = {}
-        for col in df.columns:
-            values = df[col].to_numpy()
-            if values.dtype == object:
-                values = np.array([str(v) for v in values], dtype=object)
-            out[_matname(col)] = values
-        return out
-
-    raw = struct(an.samples)
-    raw["velocity"] = an.kinematics.velocity
-    content: dict[str, Any] = {"samples": raw}
-    for name, table in an.tables().items():
-        content[_matname(name)] = struct(table)
-    if an.model is not None:
-        content["model"] = {
-            "force": an.model.force,
-            "delta_p": an.model.delta_p,
-            "scored": an.model.scored,
-        }
-    try:
-        savemat(path, content, do_compression=True, long_field_names=True)
-    except (ValueError, OSError) as exc:
-        raise AnalysisError(f"cannot write the MATLAB file: {exc}", file=path) from None
-    return path
-
-
-def _matname(name: str) -> str:
-    clean = "".join(c if c.isalnum() or c == "_" else "_" for c in name)
-    return clean if clean[:1].isalpha() else f"x_{clean}"
-
-
 def write_analysis(an: Any, out_dir: Path, fmt: str = "png", mat: bool = False) -> dict[str, Path]:
     """Every output file of one analysis into ``out_dir``; name -> path."""
     from rigctl.analysis.plots.analysis import write_all
@@ -357,5 +320,7 @@ def write_analysis(an: Any, out_dir: Path, fmt: str = "png", mat: bool = False) 
     title = f"Analysis of {an.path.name}" if an.path else "Analysis"
     files["report"] = write_report(an, out_dir, figures, title)
     if mat:
+        from rigctl.analysis.output import write_mat
+
         files["mat"] = write_mat(an, out_dir / "analysis.mat")
     return files

@@ -284,7 +284,12 @@ def analyze(
     ] = None,
     mat: Annotated[
         bool,
-        typer.Option("--mat", help="Also write analysis.mat (raw channels + tables, SI units)."),
+        typer.Option(
+            "--mat",
+            help="Also write analysis.mat: samples (the channels as recorded, "
+            "not delay-aligned; valve1/valve2 = coil commands), conditioned (what the "
+            "analysis used; acc1/acc2_connected), every table, units (SI).",
+        ),
     ] = False,
     bandwidth: Annotated[
         float | None,
