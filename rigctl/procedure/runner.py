@@ -42,7 +42,7 @@ import platform
 import signal
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import suppress
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -97,6 +97,84 @@ class Writer(Protocol):
     def write_event(self, record: Mapping[str, Any]) -> None: ...
     def write_command(self, record: Mapping[str, Any]) -> None: ...
     def finish(self, *, closed: str = "normally") -> None: ...
+
+
+class Tap(Protocol):
+    """A subscriber to what the run records (the live view, ``rigctl.recording.live``): it is
+    handed every block of samples, segment marker, event and command right after the writer,
+    and must neither block nor raise. ``close`` (before the file is finished) returns metadata
+    records for the file (e.g. how many messages each live client got)."""
+
+    def write_samples(self, block: np.ndarray, host_time_ns: np.ndarray) -> None: ...
+    def write_segment(self, record: Mapping[str, Any]) -> None: ...
+    def write_event(self, record: Mapping[str, Any]) -> None: ...
+    def write_command(self, record: Mapping[str, Any]) -> None: ...
+    def close(self) -> Mapping[str, Mapping[str, str]]: ...
+
+
+class _Tee:
+    """The writer, with every record also handed to the taps after the writer took it (also
+    when the writer raised: it keeps what it was given). A tap that raises is handed nothing
+    more, and still closed. Everything else is the writer's (``state``, ``outcome``, ...)."""
+
+    def __init__(self, writer: Writer, taps: Sequence[Tap]) -> None:
+        self._writer = writer
+        self._taps = list(taps)
+        self._active = list(taps)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._writer, name)
+
+    def start(self) -> Any:
+        return self._writer.start()
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        self._writer.add_metadata(name, data)
+
+    def add_attachment(self, name: str, data: bytes, media_type: str) -> None:
+        self._writer.add_attachment(name, data, media_type)
+
+    def finish(self, *, closed: str = "normally") -> None:
+        self._writer.finish(closed=closed)
+
+    def _hand(self, method: str, *args: Any) -> None:
+        for tap in list(self._active):
+            try:
+                getattr(tap, method)(*args)
+            except Exception:  # the tap's failure must not reach the run
+                self._active.remove(tap)
+
+    def write_samples(self, block: np.ndarray, host_time_ns: np.ndarray) -> None:
+        try:
+            self._writer.write_samples(block, host_time_ns)
+        finally:
+            self._hand("write_samples", block, host_time_ns)
+
+    def write_segment(self, record: Mapping[str, Any]) -> None:
+        try:
+            self._writer.write_segment(record)
+        finally:
+            self._hand("write_segment", record)
+
+    def write_event(self, record: Mapping[str, Any]) -> None:
+        try:
+            self._writer.write_event(record)
+        finally:
+            self._hand("write_event", record)
+
+    def write_command(self, record: Mapping[str, Any]) -> None:
+        try:
+            self._writer.write_command(record)
+        finally:
+            self._hand("write_command", record)
+
+    def close_taps(self) -> None:
+        """Close the taps and add the metadata they return to the file; never raises."""
+        taps, self._taps, self._active = self._taps, [], []
+        for tap in taps:
+            with suppress(Exception):
+                for name, data in tap.close().items():
+                    self._writer.add_metadata(name, dict(data))
 
 
 @dataclass(frozen=True)
@@ -483,6 +561,7 @@ def run_plan(
     settle_s: float = DEFAULT_SETTLE_S,
     result: RunResult | None = None,
     signal_guard: SignalGuard | None = None,
+    taps: Sequence[Tap] = (),
 ) -> RunResult:
     """Execute ``plan`` on the open ``backend``, recording to ``writer`` (see the module doc).
 
@@ -492,7 +571,8 @@ def run_plan(
     ``result``: a ``RunResult`` to fill in (so that a caller still has the facts of a run that
     ended in an exception). ``signal_guard``: an installed ``SignalGuard`` the caller keeps
     (signals before and after the run are then the caller's); by default the run installs its
-    own and restores the previous handlers when the file is finished.
+    own and restores the previous handlers when the file is finished. ``taps``: subscribers
+    to every record (``Tap``: the live view), closed before the file is finished.
     Returns the ``RunResult`` of a completed run; raises ``LimitExceeded``, ``RigError`` or
     ``RunAborted`` (after finishing the file) otherwise.
     """
@@ -504,6 +584,9 @@ def run_plan(
         result = RunResult(path, 0, 0.0, 0, len(segments))
     own_guard = signal_guard is None
     guard = SignalGuard() if signal_guard is None else signal_guard
+    tee = _Tee(writer, taps) if taps else None
+    if tee is not None:
+        writer = tee
     run = _Loop(plan, backend, writer, monitor, result, by_index, progress)
     error: RigctlError | None = None
     if own_guard:
@@ -553,6 +636,8 @@ def run_plan(
             run.finish(error, settle_s)
         finally:
             try:
+                if tee is not None:
+                    tee.close_taps()
                 closed = "normally" if error is None else f"run aborted: {error.message}"
                 writer.finish(closed=closed[:500])
             finally:
