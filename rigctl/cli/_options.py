@@ -135,3 +135,53 @@ def bench_options(
         log_frames=log_frames or None,
         settings=parse_settings(settings),
     )
+
+
+# --- the live view (`rigctl run --live`) ---------------------------------------------------------
+
+Live = Annotated[
+    bool,
+    typer.Option(
+        "--live",
+        help="Stream the run live to Foxglove (a Foxglove WebSocket server; the same channels "
+        "as the file). Needs: pip install 'rigctl[live]'. Layout and how-to: docs/live-view.md.",
+    ),
+]
+LivePort = Annotated[
+    int | None,
+    typer.Option(
+        "--live-port",
+        min=0,
+        max=65535,
+        metavar="N",
+        help="Port of the live view (default 8765, Foxglove's; 0: a free port, printed).",
+    ),
+]
+LiveHost = Annotated[
+    str | None,
+    typer.Option(
+        "--live-host",
+        metavar="ADDRESS",
+        help="Address the live view listens on (default 127.0.0.1: this computer only; "
+        "0.0.0.0 lets other computers connect, without any authentication).",
+    ),
+]
+LiveRate = Annotated[
+    float | None,
+    typer.Option(
+        "--live-rate",
+        metavar="HZ",
+        help="Also stream /rig/samples/decimated: every k-th sample, k = DAQ rate / HZ "
+        "rounded (for a slow link; samples are picked, not filtered).",
+    ),
+]
+LiveWait = Annotated[
+    float | None,
+    typer.Option(
+        "--live-wait",
+        min=0.0,
+        metavar="S",
+        help="Before the bench moves, wait up to S seconds for a client to subscribe to the "
+        "samples, so it sees the whole run (the run starts anyway after S, with a warning).",
+    ),
+]

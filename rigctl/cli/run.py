@@ -25,6 +25,11 @@ from rigctl.cli._options import (
     Faults,
     Fd,
     Interface,
+    Live,
+    LiveHost,
+    LivePort,
+    LiveRate,
+    LiveWait,
     LogFrames,
     Realtime,
     Seed,
@@ -35,8 +40,10 @@ from rigctl.errors import RigctlError, RunAborted
 
 if TYPE_CHECKING:
     from rigctl.procedure import Plan
-    from rigctl.procedure.runner import RunProgress, RunResult
+    from rigctl.procedure.runner import RunProgress, RunResult, SignalGuard
     from rigctl.recording import RunWriter
+    from rigctl.recording.live import LiveServer
+    from rigctl.rig.base import RigBackend
     from rigctl.rig.config import RigConfig
 
 #: longest procedure-name part of a run file name (file systems allow 255 bytes in all)
@@ -148,6 +155,11 @@ def run(
     no_progress: Annotated[
         bool, typer.Option("--no-progress", help="Do not show the live progress display.")
     ] = False,
+    live: Live = False,
+    live_port: LivePort = None,
+    live_host: LiveHost = None,
+    live_rate: LiveRate = None,
+    live_wait: LiveWait = None,
 ) -> None:
     """Run PROCEDURE on the bench and record every channel to one MCAP file.
 
@@ -163,6 +175,11 @@ def run(
     state (actuator held, CVV 0 A, both SV10 de-energised), the reason is recorded as an event,
     the file is finished properly, and rigctl exits non-zero with the reason (3 bench fault,
     4 limit exceeded, 130 interrupted); bad input exits 2 before anything moves.
+
+    With --live the run is also streamed to Foxglove (ws://127.0.0.1:8765 by default; the
+    address is printed): samples, segments, events and commands, as in the file. A client that
+    connects late, lags or goes away never affects the run; the file's 'live' metadata and the
+    summary say how many messages each client got (docs/live-view.md).
 
     Faults for --fault (simulated bench; T, D in s of DAQ time since arming):
 
@@ -186,7 +203,6 @@ def run(
         model_available,
         require_within_envelope,
     )
-    from rigctl.procedure.runner import RunResult, SignalGuard, run_plan
     from rigctl.rig import open_backend
     from rigctl.rig.config import load_rig
 
@@ -210,6 +226,9 @@ def run(
         log_frames=log_frames,
         settings=backend_settings,
     )
+    live_server = _live_server(
+        live, port=live_port, host=live_host, rate=live_rate, wait=live_wait, rig=rig, plan=plan
+    )
     backend = open_backend(backend_name, rig, options)
     _check_out_dir(out)
     with err_console.status("checking the plan against the rig's envelope and limits"):
@@ -220,9 +239,39 @@ def run(
     except OSError as exc:
         raise _out_error(out, exc.strerror or str(exc)) from None
     _check_free_space(out, plan, rig, charge_text)
+    if live_server is not None:
+        live_server.start()  # a port in use is refused here, before anything moves
+    try:
+        _run(plan, backend, out, settings, charge_text, seed, no_progress, live_server, live_wait)
+    finally:
+        if live_server is not None:
+            live_server.stop()
+
+
+def _run(
+    plan: Plan,
+    backend: RigBackend,
+    out: Path,
+    settings: dict[str, Setting],
+    charge_text: str | None,
+    seed: int | None,
+    no_progress: bool,
+    live_server: LiveServer | None,
+    live_wait: float | None,
+) -> None:
+    """The run itself, once the input is known to be sound."""
+    from rigctl.procedure.runner import RunResult, SignalGuard, run_plan
+
     # the input is sound: say where each setting came from, then run
     for what, setting in settings.items():
         err_console.print(escape(setting.describe(what)), highlight=False)
+    if live_server is not None:
+        err_console.print(
+            f"live view: {live_server.address} (Foxglove: Open connection, Foxglove WebSocket; "
+            "layout docs/foxglove-layout.json)",
+            highlight=False,
+            markup=False,
+        )
     result = RunResult(None, 0, 0.0, 0, len(plan))
     display = _Display(plan.duration_s, enabled=not no_progress)
     error: RigctlError | None = None
@@ -233,6 +282,8 @@ def run(
     guard = SignalGuard()
     guard.install()
     try:
+        if live_server is not None and live_wait:
+            _wait_for_client(live_server, live_wait, guard)
         with backend:
             writer = _start_writer(out, plan.name, datetime.now(UTC))
             result.path = str(writer.path)
@@ -248,10 +299,13 @@ def run(
                     path=str(writer.path),
                     result=result,
                     signal_guard=guard,
+                    taps=() if live_server is None else (live_server,),
                 )
     except RigctlError as exc:
         error = exc
-    _summary(result, writer, error)
+    if live_server is not None:
+        live_server.stop()
+    _summary(result, writer, error, live_server)
     guard.ignore()  # the outcome is decided: a signal from here on must not end the process
     if guard.interrupted and not isinstance(error, RunAborted):
         error = RunAborted(
@@ -261,6 +315,72 @@ def run(
         )
     if error is not None:
         raise error
+
+
+def _live_server(
+    live: bool,
+    *,
+    port: int | None,
+    host: str | None,
+    rate: float | None,
+    wait: float | None,
+    rig: RigConfig,
+    plan: Plan,
+) -> LiveServer | None:
+    """The live view the options ask for (not started yet), or None; ``ConfigError`` (exit 2)
+    for a --live-* option without --live, a decimated rate the DAQ rate cannot give, or the
+    foxglove-sdk package missing."""
+    from rigctl.errors import ConfigError
+    from rigctl.recording.live import (
+        DEFAULT_HOST,
+        DEFAULT_PORT,
+        LiveServer,
+        decimation,
+        require_sdk,
+    )
+
+    given = {"--live-port": port, "--live-host": host, "--live-rate": rate, "--live-wait": wait}
+    if not live:
+        stray = [name for name, value in given.items() if value is not None]
+        if stray:
+            raise ConfigError(
+                f"{stray[0]} is an option of the live view", field=stray[0], hint="add --live"
+            )
+        return None
+    require_sdk()
+    every = None if rate is None else decimation(rig.daq_rate_hz, rate)
+    return LiveServer(
+        rig.daq_rate_hz,
+        host=DEFAULT_HOST if host is None else host,
+        port=DEFAULT_PORT if port is None else port,
+        every=every,
+        name=f"rigctl run {plan.name}",
+        warn=lambda text: err_console.print(
+            f"[bold yellow]warning:[/] {escape(text)}", highlight=False
+        ),
+    )
+
+
+def _wait_for_client(live_server: LiveServer, wait_s: float, guard: SignalGuard) -> None:
+    """Hold the start until a client subscribes to the samples, at most ``wait_s``; Ctrl-C
+    while waiting ends the command with nothing moved and no file."""
+    import time
+
+    deadline = time.monotonic() + wait_s
+    with err_console.status(
+        f"waiting up to {wait_s:g} s for a live client on {live_server.address}"
+    ):
+        while time.monotonic() < deadline:
+            if guard.interrupted:
+                raise RunAborted(guard.reason() + " while waiting for a live client")
+            if live_server.wait_for_client(min(0.1, max(deadline - time.monotonic(), 0.0))):
+                err_console.print("live view: a client subscribed; starting", highlight=False)
+                return
+    err_console.print(
+        f"[bold yellow]warning:[/] no live client subscribed within {wait_s:g} s; "
+        "starting the run anyway",
+        highlight=False,
+    )
 
 
 def _settings(
@@ -472,7 +592,12 @@ class _Display:
         )
 
 
-def _summary(result: RunResult, writer: RunWriter | None, error: RigctlError | None) -> None:
+def _summary(
+    result: RunResult,
+    writer: RunWriter | None,
+    error: RigctlError | None,
+    live_server: LiveServer | None = None,
+) -> None:
     import math
 
     def kn(v: float) -> str:
@@ -503,6 +628,8 @@ def _summary(result: RunResult, writer: RunWriter | None, error: RigctlError | N
                 text += " (rigctl inspect, rigctl analyze)"
         if text:
             lines.append(f"  {text}")
+    if live_server is not None:
+        lines.extend(f"  {line}" for line in live_server.report())
     target = console if error is None else err_console
     target.print("\n".join(lines), highlight=False)
 
