@@ -559,3 +559,147 @@ _TOPICS = {
     "event": EVENTS_TOPIC,
     "command": COMMANDS_TOPIC,
 }
+
+
+# --- the Foxglove layout (docs/foxglove-layout.json) ---------------------------------------------
+
+#: the user script of the layout's event log: Foxglove's Log panel shows ``foxglove.Log``
+#: messages, so each ``/rig/events`` record becomes one (severity info/warning/error -> the log
+#: level of the same name, the event's kind as the log's name); it runs in the app, on the live
+#: stream and on a recorded file alike
+_EVENT_LOG_SCRIPT = """\
+// /rig/events as log messages for the Log panel (rigctl's Foxglove layout)
+import { Input } from "./types";
+import { Log } from "@foxglove/schemas";
+
+export const inputs = ["/rig/events"];
+export const output = "/foxglove_script/rig_events_log";
+
+// rigctl's severities as foxglove.Log levels (INFO 2, WARNING 3, ERROR 4; UNKNOWN 0)
+const LEVELS: Record<string, Log["level"]> = { info: 2, warning: 3, error: 4 };
+
+export default function script(event: Input<"/rig/events">): Log {
+  const e = event.message;
+  return {
+    timestamp: event.receiveTime,
+    level: LEVELS[String(e.severity)] ?? 0,
+    message: String(e.message),
+    name: String(e.kind),
+    file: "",
+    line: 0,
+  };
+}
+"""
+EVENT_LOG_TOPIC = "/foxglove_script/rig_events_log"
+
+
+def foxglove_layout() -> str:
+    """The Foxglove layout of ``docs/foxglove-layout.json`` (JSON text), made with the
+    foxglove-sdk's layout classes: time plots of force [N], the five pressures [Pa], the CVV
+    current [A], and displacement with its setpoint [m]; the F–D loop (force against displacement,
+    an XY plot); the event log (``/rig/events`` through a user script into a Log panel); the
+    latest segment marker. It reads ``/rig/samples``: on a slow link, replace that topic with
+    ``/rig/samples/decimated`` (``--live-rate``) in the panels' settings."""
+    import foxglove.layouts as fl
+
+    s = SAMPLES_TOPIC
+
+    def time_plot(title: str, label: str, series: list[tuple[str, str]]) -> Any:
+        return fl.PlotPanel(
+            title=title,
+            config=fl.PlotConfig(
+                paths=[fl.PlotSeries(value=f"{s}.{name}", label=text) for name, text in series],
+                x_axis_val="timestamp",
+                y_axis_label=label,
+                show_legend=True,
+                legend_display="top",
+                is_synced=True,
+                time_window_mode="automatic",
+            ),
+        )
+
+    force = time_plot("Force", "force [N]", [("force", "force [N], + compression")])
+    pressures = time_plot(
+        "Pressures",
+        "pressure [Pa], gauge",
+        [
+            ("p_strut", "strut [Pa]"),
+            ("p_acc1_oil", "accumulator 1 oil [Pa]"),
+            ("p_acc1_gas", "accumulator 1 gas [Pa]"),
+            ("p_acc2_oil", "accumulator 2 oil [Pa]"),
+            ("p_acc2_gas", "accumulator 2 gas [Pa]"),
+        ],
+    )
+    current = time_plot("CVV current", "current [A]", [("cvv_current", "CVV current [A]")])
+    displacement = time_plot(
+        "Displacement",
+        "displacement [m]",
+        [("displacement", "LVDT [m], + compression"), ("setpoint", "setpoint [m]")],
+    )
+    force_displacement = fl.PlotPanel(
+        title="F–D",
+        config=fl.PlotConfig(
+            paths=[fl.PlotSeries(value=f"{s}.force", label="force [N]", show_line=True)],
+            x_axis_val="custom",
+            x_axis_path=fl.PlotXAxisPath(value=f"{s}.displacement"),
+            x_axis_label="displacement [m], + compression",
+            y_axis_label="force [N], + compression",
+            time_range="all",
+            show_legend=False,
+        ),
+    )
+    event_log = fl.LogPanel(
+        title="Events",
+        config=fl.LogConfig(
+            topic_to_render=EVENT_LOG_TOPIC,
+            show_level=True,
+            show_time=True,
+            show_name=True,
+        ),
+    )
+    segment = fl.RawMessagesPanel(
+        title="Segment",
+        config=fl.RawMessagesConfig(topic_path=SEGMENTS_TOPIC, expansion="all"),
+    )
+    layout = fl.Layout(
+        content=fl.SplitContainer(
+            direction="row",
+            items=[
+                fl.SplitItem(
+                    proportion=3,
+                    content=fl.SplitContainer(
+                        direction="column",
+                        items=[
+                            fl.SplitItem(content=force),
+                            fl.SplitItem(content=pressures),
+                            fl.SplitItem(content=current),
+                            fl.SplitItem(content=displacement),
+                        ],
+                    ),
+                ),
+                fl.SplitItem(
+                    proportion=2,
+                    content=fl.SplitContainer(
+                        direction="column",
+                        items=[
+                            fl.SplitItem(proportion=3, content=force_displacement),
+                            fl.SplitItem(proportion=2, content=event_log),
+                            fl.SplitItem(proportion=1, content=segment),
+                        ],
+                    ),
+                ),
+            ],
+        ),
+        user_scripts={
+            "rig-events-log": fl.UserScript(
+                name="rigctl events as log", source_code=_EVENT_LOG_SCRIPT
+            )
+        },
+    )
+    return json.dumps(json.loads(layout.to_json()), indent=2, ensure_ascii=False) + "\n"
+
+
+if __name__ == "__main__":  # python -m rigctl.recording.live > docs/foxglove-layout.json
+    import sys
+
+    sys.stdout.write(foxglove_layout())
