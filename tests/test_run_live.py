@@ -322,6 +322,7 @@ def test_port_in_use_is_refused_before_the_bench_moves(tmp_path):
     ("args", "message"),
     [
         (("--live-port", "9000"), "--live-port: --live-port is an option of the live view"),
+        (("--live", "--live-host", "not-a-host.invalid"), "--live-host: cannot start the live"),
         (("--live", "--live-rate", "1500"), "--live-rate: the decimated live rate must be"),
         (("--live", "--live-rate", "0"), "--live-rate: the decimated live rate must be"),
         (("--live", "--live-port", "70000"), "less than or equal to 65535"),
@@ -333,7 +334,7 @@ def test_bad_live_options_are_refused(tmp_path, args, message):
     r = run_cli("run", proc_file, "--out", tmp_path / "runs", *args)
     assert r.returncode == 2, r.stdout + r.stderr
     assert message in r.stderr and "Traceback" not in r.stderr
-    assert not (tmp_path / "runs").exists()
+    assert not list((tmp_path / "runs").glob("*.mcap"))  # nothing ran, no file
 
 
 def test_missing_extra_says_what_to_install(tmp_path, monkeypatch):

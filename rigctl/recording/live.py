@@ -219,7 +219,9 @@ class LiveServer:
 
     @property
     def address(self) -> str:
-        return f"ws://{self.host}:{self.port}"
+        """``ws://HOST:PORT`` (an IPv6 address in brackets), what a client connects to."""
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"ws://{host}:{self.port}"
 
     def start(self) -> LiveServer:
         """Bind the server and advertise the channels; ``ConfigError`` (exit 2) when the SDK is
@@ -245,11 +247,19 @@ class LiveServer:
         except Exception as exc:  # the SDK raises RuntimeError("FoxgloveError: ...")
             self._unhook_logging()
             why = str(exc).removeprefix("FoxgloveError: ")
+            if "in use" in why:
+                raise ConfigError(
+                    f"cannot start the live view on {self.host}:{self.requested_port}: {why}",
+                    field="--live-port",
+                    value=self.requested_port,
+                    hint="choose another --live-port (0 picks a free one), or stop what uses it",
+                ) from None
             raise ConfigError(
                 f"cannot start the live view on {self.host}:{self.requested_port}: {why}",
-                field="--live-port",
-                value=self.requested_port,
-                hint="choose another --live-port (0 picks a free one), or stop what uses it",
+                field="--live-host",
+                value=self.host,
+                hint="an address of this computer: 127.0.0.1 (this computer only), 0.0.0.0 "
+                "(every network it is on), or one of its own addresses",
             ) from None
         self._context = context
         self._bound_port = int(self._server.port)
