@@ -7,7 +7,10 @@ oil between piston and valve block, and the real bench an actuator with a moving
 column and a servo valve. This module integrates those together, sub-stepped (``substeps`` per
 DAQ sample, at most 50 µs each), in one compiled loop (``_bench_loop``); the gas spring, the SV10
 valves and the friction look-up are the model's own compiled cores (``rigctl.model.gas``,
-``friction``), called once per sample and once per sub-step.
+``friction``), called once per sample and once per sub-step. The sub-step's parts (actuator,
+chamber, plates) are compiled into the loop (``inline="always"``) and pass their state as
+scalars, so the state stays in registers over a block; ``_actuator``, ``_valve_step`` and
+``_plate`` are the same parts on the packed state array, for tests.
 
 Strut chamber (``[sim.valve_block]``): oil volume ``V_s`` with compliance ``C_s = V_s/β``
 (β the true strut's bulk modulus; the model's lumped compliance on the accumulator side is
@@ -146,21 +149,27 @@ S_SIZE = 14
 N_OUT = 11
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _gap(y: float, y_full: float, a_v: float) -> float:
     return a_v * min(y / y_full, 1.0) if y > 0.0 else 0.0
 
 
-@njit(cache=True)
-def _solve_dp(r: float, a: float, g: float) -> float:
-    """u = sign(Δ)·sqrt|Δ| of ``a·u|u| + g·u = r`` (a, g ≥ 0, a + g > 0); returns Δ."""
+@njit(cache=True, inline="always")
+def _solve_u(r: float, a: float, g: float) -> float:
+    """u = sign(Δ)·sqrt|Δ| of ``a·u|u| + g·u = r`` (a, g ≥ 0, a + g > 0)."""
     if r == 0.0:
         return 0.0
-    u = 2.0 * r / (g + math.sqrt(g * g + 4.0 * a * abs(r)))
+    return 2.0 * r / (g + math.sqrt(g * g + 4.0 * a * abs(r)))
+
+
+@njit(cache=True)
+def _solve_dp(r: float, a: float, g: float) -> float:
+    """Δ = u·|u| of ``_solve_u``."""
+    u = _solve_u(r, a, g)
     return u * abs(u)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _flow_421(d: float, g0: float, gv: float, p_vfc: float) -> float:
     """Eq. 4.21 for signed Δ (g0 = (C_d·A_p + A_CVD)·sqrt(2/ρ), gv = A_v·sqrt(2/ρ))."""
     m = abs(d)
@@ -168,7 +177,7 @@ def _flow_421(d: float, g0: float, gv: float, p_vfc: float) -> float:
     return q if d >= 0.0 else -q
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _valve_core(
     hp: FloatArray,
     p_old: float,
@@ -196,13 +205,17 @@ def _valve_core(
     pop = hp[H_POP_ON] != 0.0
     if cav > 0.0:
         d = p_floor - p_oil
+        q = 0.0
     else:
         if pop:
             if rhs >= 0.0:
                 g = g_par + _gap(y_c, hp[H_YFULL], hp[H_AVC]) * sq
             else:
                 g = g_par + _gap(y_r, hp[H_YFULL], hp[H_AVR]) * sq
-            d = _solve_dp(rhs, a, g)
+            u = _solve_u(rhs, a, g)
+            d = u * abs(u)
+            # Q = g·sign(Δ)·sqrt|Δ| = g·u: sqrt(u·u) is |u| in binary floating point
+            q = g * u
         else:
             d = _solve_dp(rhs, a, g_par)
             p_vfc = hp[H_PVFC_C] if rhs >= 0.0 else hp[H_PVFC_R]
@@ -212,11 +225,12 @@ def _valve_core(
                 w = 2.0 * c / (gv + math.sqrt(gv * gv + 4.0 * a * c)) if c > 0.0 else 0.0
                 d = math.copysign(p_vfc + w * w, rhs)
     if pop:
-        if d >= 0.0:
-            g = g_par + _gap(y_c, hp[H_YFULL], hp[H_AVC]) * sq
-        else:
-            g = g_par + _gap(y_r, hp[H_YFULL], hp[H_AVR]) * sq
-        q = g * math.copysign(math.sqrt(abs(d)), d)
+        if cav > 0.0:
+            if d >= 0.0:
+                g = g_par + _gap(y_c, hp[H_YFULL], hp[H_AVC]) * sq
+            else:
+                g = g_par + _gap(y_r, hp[H_YFULL], hp[H_AVR]) * sq
+            q = g * math.copysign(math.sqrt(abs(d)), d)
     else:
         p_vfc = hp[H_PVFC_C] if d >= 0.0 else hp[H_PVFC_R]
         gv = (hp[H_AVC] if d >= 0.0 else hp[H_AVR]) * sq
@@ -252,7 +266,7 @@ def _valve_step(
     return d, q
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _plate_core(hp: FloatArray, y: float, v: float, dp_dir: float, y0: float, a_v: float,
                 h: float) -> tuple[float, float]:  # fmt: skip
     """Advance one blocking plate at opening ``y`` and speed ``v`` by ``h`` (semi-implicit
@@ -283,7 +297,7 @@ def _plate(hp: FloatArray, st: FloatArray, iy: int, iv: int, dp_dir: float, y0: 
     st[iy], st[iv] = _plate_core(hp, st[iy], st[iv], dp_dir, y0, a_v, h)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _actuator_core(
     hp: FloatArray,
     x: float,
