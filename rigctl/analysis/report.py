@@ -380,8 +380,8 @@ def charge_html(an: Any) -> str:
         )
         return _absent(
             f"No gas-charge record: {where}, and none was given with --charge-record. The "
-            "operator, the charge pressures and any overridden reading are unknown. "
-            f"{charge.summary}."
+            "operator, the charge pressures and any overridden reading are unknown"
+            + (". The model used the rig file's nominal charge." if an.model is not None else ".")
         )
     data = record.data
 
@@ -410,7 +410,10 @@ def charge_html(an: Any) -> str:
         ("that rig file is", rig_match),
         ("reference temperature [K]", said("reference_temperature_K")),
         ("atmospheric pressure [Pa]", said("atmospheric_pressure_Pa")),
-        ("the model uses", charge.summary),
+        (
+            "the model",
+            charge.summary if an.model is not None else f"not run (--no-model); {charge.summary}",
+        ),
     ]
     parts = [_items(rows, "gas-charge record")]
     if not record.complete:

@@ -19,6 +19,7 @@ import pytest
 from tests.conftest import run_cli
 
 from . import _synth as S
+from ._html import assert_fits, chromium, measure_in_chromium, parse
 
 #: run B's damping relative to run A's
 SCALE_B = 1.05
@@ -291,3 +292,19 @@ def test_overlay_has_one_colour_per_current_and_one_marker_per_run(runs, monkeyp
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_compare_page_has_contents_and_boxed_tables(three):
+    _, out = three
+    page = parse(out / "compare.html")
+    assert page.toc == [f"#{i}" for i in page.sections]
+    assert {"runs", "fv", "blowoff", "friction", "spring", "run-A", "run-C"} <= set(page.sections)
+    assert page.tables and all(t["in_scroll"] for t in page.tables)
+    assert "A (reference)" in " ".join(page.sections["runs"].split())
+
+
+@pytest.mark.skipif(chromium() is None, reason="no headless Chromium (Debian package chromium)")
+def test_compare_page_fits_1280_px_in_chromium(three, tmp_path):
+    _, out = three
+    states = measure_in_chromium(out / "compare.html", tmp_path)
+    assert_fits(states)
