@@ -75,8 +75,12 @@ _BACKLOG_OTHER = 1024
 QUEUE_BLOCKS = 1024
 #: how long ``close`` waits for the sending thread to send what is queued [s]
 DRAIN_S = 5.0
-#: how long ``stop`` keeps the server up after the run, so the clients' backlogs empty [s]
+#: how long ``stop`` keeps the server up after the run while a client is subscribed, so its
+#: backlog can empty (stopping the server drops what it holds) [s]: at least LINGER_S, and as
+#: long as the stream ran ahead of the wall clock (a simulated bench faster than real time),
+#: at most LINGER_MAX_S
 LINGER_S = 0.5
+LINGER_MAX_S = 3.0
 #: the loggers of the foxglove SDK's server (its warnings become the view's warnings)
 _SDK_LOGGERS = ("foxglove", "tungstenite")
 
@@ -199,6 +203,8 @@ class LiveServer:
         self._thread: threading.Thread | None = None
         self._closing = threading.Event()
         self._offset_ns: int | None = None
+        self._first_daq = self._last_daq = 0
+        self._first_wall: float | None = None
         self._held: list[tuple[str, bytes, int]] = []
         #: messages handed over but not streamed (queue full, or the view failed), per topic
         self.not_streamed: dict[str, int] = {}
@@ -358,13 +364,17 @@ class LiveServer:
         self._closed_report = record
         return {"live": record}
 
-    def stop(self, linger_s: float = LINGER_S) -> None:
-        """Close the server (after ``linger_s``, so the clients' backlogs can empty). Idempotent;
-        never raises."""
+    def stop(self, linger_s: float | None = None) -> None:
+        """Close the server, after ``linger_s`` (default: see ``LINGER_S``) if a client is still
+        subscribed, so that its backlog can empty. Idempotent; never raises."""
         self.close()
         server, self._server = self._server, None
         if server is None:
             return
+        with self._lock:
+            subscribed = any(c.subscribed for c in self._clients.values())
+        if linger_s is None:
+            linger_s = min(max(LINGER_S, self._ahead_s()), LINGER_MAX_S) if subscribed else 0.0
         if linger_s > 0:
             time.sleep(linger_s)
         try:
@@ -372,6 +382,13 @@ class LiveServer:
         except Exception as exc:
             self._fail(f"stopping the server failed: {exc}")
         self._unhook_logging()
+
+    def _ahead_s(self) -> float:
+        """How far the stream ran ahead of the wall clock [s]: DAQ time streamed minus the wall
+        time since the first sample (0 for a bench at real time)."""
+        if self._first_wall is None:
+            return 0.0
+        return (self._last_daq - self._first_daq) * 1e-9 - (time.monotonic() - self._first_wall)
 
     def report(self) -> list[str]:
         """The view in a few lines for the run summary."""
@@ -460,7 +477,9 @@ class LiveServer:
         daq = block["daq_time_ns"].astype(np.int64)
         if self._offset_ns is None:
             self._offset_ns = int(host_first[0]) - int(daq[0])
+            self._first_daq, self._first_wall = int(daq[0]), time.monotonic()
             self._flush_held(None)
+        self._last_daq = int(daq[-1])
         times = daq + self._offset_ns
         self._log_samples(SAMPLES_TOPIC, block, times)
         if self.every:
