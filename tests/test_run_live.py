@@ -348,3 +348,43 @@ def test_missing_extra_says_what_to_install(tmp_path, monkeypatch):
     assert r.returncode == 2, r.stdout + r.stderr
     assert "pip install 'rigctl[live]'" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "runs").exists()
+
+
+def test_no_client_within_the_wait_starts_the_run_anyway(tmp_path):
+    proc_file = tmp_path / "live-tiny.toml"
+    proc_file.write_text(TINY)
+    out = tmp_path / "runs"
+    r = run_cli("run", proc_file, "--out", out, "--live", "--live-port", "0", "--live-wait", "0.3")
+    assert r.returncode == 0, r.stderr
+    assert "no live client subscribed within 0.3 s; starting the run anyway" in r.stderr
+    assert "0 client(s)" in r.stdout
+    (path,) = out.glob("*.mcap")
+    live = _mcap_metadata(path)["live"]
+    assert live["clients"] == "0" and live["failure"] == ""
+    assert live["address"].startswith("ws://127.0.0.1:")
+
+
+def test_ctrl_c_while_waiting_for_a_client_moves_nothing(tmp_path):
+    import signal
+
+    proc_file = tmp_path / "live-tiny.toml"
+    proc_file.write_text(TINY)
+    out = tmp_path / "runs"
+    cmd = [sys.executable, "-m", "rigctl", "run", str(proc_file), "--out", str(out)]
+    cmd += ["--no-progress", "--live", "--live-port", "0", "--live-wait", "120"]
+    env = dict(os.environ, COLUMNS="200", NO_COLOR="1", TERM="dumb")
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        lines.append(line)
+        if "live view: ws://" in line:
+            break
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    rest = proc.communicate(timeout=120)[1]
+    stderr = "".join(lines) + rest
+    assert proc.returncode == 130, stderr
+    assert "interrupted by the operator (Ctrl-C) while waiting for a live client" in stderr
+    assert "Traceback" not in stderr
+    assert not list(out.glob("*.mcap"))  # the bench never moved: no run, no file

@@ -144,7 +144,7 @@ Live = Annotated[
     typer.Option(
         "--live",
         help="Stream the run live to Foxglove (a Foxglove WebSocket server; the same channels "
-        "as the file). Needs: pip install 'rigctl[live]'. Layout and how-to: docs/live-view.md.",
+        "as the file). Needs: pip install 'rigctl\\[live]'. Layout and how-to: docs/live-view.md.",
     ),
 ]
 LivePort = Annotated[
@@ -171,8 +171,8 @@ LiveRate = Annotated[
     typer.Option(
         "--live-rate",
         metavar="HZ",
-        help="Also stream /rig/samples/decimated: every k-th sample, k = DAQ rate / HZ "
-        "rounded (for a slow link; samples are picked, not filtered).",
+        help="Also stream every k-th sample, k = DAQ rate / HZ rounded, on a decimated topic "
+        "beside /rig/samples, for a slow link (picked, not filtered; docs/live-view.md).",
     ),
 ]
 LiveWait = Annotated[
