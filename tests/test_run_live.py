@@ -31,8 +31,8 @@ from tests.conftest import ROOT, run_cli, run_cli_process  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
-#: a stroke and a hold, 2.4 s of plan: long enough at wall-clock pace for a client to join
-#: late and one to leave mid-run, short enough for the suite
+#: a stroke and a hold, 4.9 s of plan: long enough at wall-clock pace, on a busy machine, for
+#: a client to join late (after 1 s) and one to leave mid-run, short enough for the suite
 TINY = """
 name = "live-tiny"
 description = "a short stroke and a hold, for the live view's tests"
@@ -49,7 +49,7 @@ velocity_mm_s = 20
 [[step]]
 kind = "hold"
 label = "hold"
-duration_s = 0.5
+duration_s = 3.0
 """
 
 SAMPLES = "/rig/samples"
@@ -212,25 +212,25 @@ def test_a_client_there_from_the_start_gets_every_message_of_the_file(live_run):
     file_samples = mcap[SAMPLES]
     got = run.first.received[SAMPLES]
     # the count and every value: the payloads are the file's, byte for byte
-    assert len(got) == len(file_samples) > 4000
+    assert len(got) == len(file_samples) > 9000
     assert [p for _, p in got] == [p for _, _, p in file_samples]
-    # DAQ intervals are exact on the live clock too (one offset for the whole run)
+    # the times are the file's log times (DAQ time on the file's UTC time base), exactly
     live_t = np.array([t for t, _ in got], dtype=np.int64)
     file_t = np.array([t for t, _, _ in file_samples], dtype=np.int64)
-    assert np.array_equal(live_t - live_t[0], file_t - file_t[0])
-    # ... and that offset is the wall clock of the run (within the run's own length)
+    assert np.array_equal(live_t, file_t)
+    # ... which is the wall clock of the run (to within the start's few seconds)
     started = _mcap_metadata(run.files[0])["run"]["started_utc"]
     from datetime import datetime
 
     start_ns = int(datetime.fromisoformat(started).timestamp() * 1e9)
-    assert abs(live_t[0] - start_ns) < 120e9
+    assert abs(live_t[0] - start_ns) < 60e9
     # the decimated channel: exactly the file's samples whose seq is a multiple of 20
     expected = [p for _, seq, p in file_samples if seq % EVERY == 0]
     assert [p for _, p in run.first.received[DECIMATED]] == expected
     assert len(expected) == pytest.approx(len(file_samples) / EVERY, abs=2)
     # segments, events and commands: the file's JSON records, in the same order
     for topic in JSON_TOPICS:
-        assert [p for _, p in run.first.received[topic]] == [p for _, _, p in mcap[topic]], topic
+        assert run.first.received[topic] == [(t, p) for t, _, p in mcap[topic]], topic
         assert mcap[topic], topic
 
 

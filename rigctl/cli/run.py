@@ -287,6 +287,8 @@ def _run(
         with backend:
             writer = _start_writer(out, plan.name, datetime.now(UTC))
             result.path = str(writer.path)
+            if live_server is not None:  # live messages get the file's log times
+                live_server.time_base = lambda w=writer: w.log_time_offset_ns
             with display:
                 run_plan(
                     plan,

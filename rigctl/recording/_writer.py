@@ -552,6 +552,12 @@ class RunWriter:
         """``new``, ``recording`` or ``finished``."""
         return self._state
 
+    @property
+    def log_time_offset_ns(self) -> int | None:
+        """The file's ``log_time - DAQ time`` [ns] (its ``time_base`` record), None until the
+        first sample fixed it: what a live view uses to give its messages the file's times."""
+        return self._offset_ns
+
     def _require_recording(self, what: str) -> _mcapio.McapSink:
         if self._state != "recording" or self._sink is None:
             hint = "call start() first" if self._state == "new" else "the file is already finished"

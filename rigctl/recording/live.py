@@ -8,10 +8,11 @@ payload is the file's payload byte for byte; a JSON record is the file's JSON te
 WebSocket protocol and the server are the ``foxglove-sdk`` package's (an optional extra:
 ``pip install 'rigctl[live]'``); the Foxglove app connects to ``ws://HOST:PORT``.
 
-Times. A live message's time is the wall clock: the host time of the run's first sample plus
-the DAQ time since that sample, ``log_time = host_0 + (daq_time_ns - daq_0)``, so DAQ intervals
-stay exact and the plots show the time of day. Records that come before the first sample (the
-``arm`` command) wait for it.
+Times. A live message's log time is the run file's: ``daq_time_ns`` plus the file's one offset
+(its ``time_base`` record, the host's UTC at the first sample block), so DAQ intervals stay
+exact, the plots show the time of day, and a moment in the live view is the same moment in the
+file. Without a file's offset, the host time of the first sample sets it. Records that come
+before the first sample (the ``arm`` command) wait for it.
 
 The run is never held up by the view. The runner hands each record over (``write_samples``,
 ``write_segment``, ``write_event``, ``write_command``: a ``put_nowait`` into a bounded queue of
@@ -85,7 +86,7 @@ LINGER_MAX_S = 3.0
 _SDK_LOGGERS = ("foxglove", "tungstenite")
 
 TIME_CONVENTION = (
-    "live: log_time = host time of the run's first sample + DAQ time since that sample [ns]"
+    "live: log_time = daq_time_ns + the run file's time_base.offset_ns [ns] (UTC since 1970)"
 )
 
 #: the sample message: the 4-byte CDR header, then the sample's bytes (schema.SAMPLE_DTYPE)
@@ -166,7 +167,10 @@ class LiveServer:
     ``rate_hz``: the DAQ rate (sizes the backlogs); ``host``, ``port`` (0: any free port);
     ``every``: also serve ``/rig/samples/decimated`` with every ``every``-th sample (None: not);
     ``name``: the server's name in the Foxglove app; ``warn``: called (from the sending thread)
-    with the first failure of the view, in words.
+    with the first failure of the view, in words; ``time_base``: gives the run file's
+    ``log_time - DAQ time`` [ns] once the first sample fixed it (``RunWriter.log_time_offset_ns``),
+    so that live and file times are the same; without it (or while it gives None) the host
+    time of the first sample sets the offset.
     Lifecycle: ``start`` (binds; ``ConfigError`` if it cannot), the ``write_*`` hand-overs,
     ``close`` (sends what is queued, returns the ``live`` metadata), ``stop`` (closes the server).
     """
@@ -180,6 +184,7 @@ class LiveServer:
         every: int | None = None,
         name: str = "rigctl",
         warn: Callable[[str], None] | None = None,
+        time_base: Callable[[], int | None] | None = None,
     ) -> None:
         self.rate_hz = float(rate_hz)
         self.host = host
@@ -187,6 +192,8 @@ class LiveServer:
         self.every = every
         self.name = name
         self._warn = warn
+        #: the run file's offset, when it has one (see the class doc)
+        self.time_base = time_base
         #: messages per client backlog: BACKLOG_S of samples (and the decimated share), plus room
         #: for the JSON channels
         share = 1.0 + (1.0 / every if every else 0.0)
@@ -301,7 +308,7 @@ class LiveServer:
                     "json",
                     {
                         "units": json.dumps(json_channel_units(topic)),
-                        "time": TIME_CONVENTION.replace("DAQ time", "daq_time_ns"),
+                        "time": TIME_CONVENTION,
                     },
                 )
             )
@@ -476,7 +483,8 @@ class LiveServer:
     def _send_samples(self, block: np.ndarray, host_first: np.ndarray) -> None:
         daq = block["daq_time_ns"].astype(np.int64)
         if self._offset_ns is None:
-            self._offset_ns = int(host_first[0]) - int(daq[0])
+            offset = None if self.time_base is None else self.time_base()
+            self._offset_ns = int(host_first[0]) - int(daq[0]) if offset is None else int(offset)
             self._first_daq, self._first_wall = int(daq[0]), time.monotonic()
             self._flush_held(None)
         self._last_daq = int(daq[-1])
