@@ -45,7 +45,9 @@ def bench(tmp_path_factory, user_config):
     folder, an empty user config folder, and one run made with those defaults."""
     work = tmp_path_factory.mktemp("bench")
     shutil.copy(ROOT / "rigctl" / "data" / "prototype.toml", work / "bench2.toml")
-    (work / "rigctl.toml").write_text('rig = "bench2.toml"\nout = "lab-runs"\n')
+    (work / "rigctl.toml").write_text(
+        'rig = "bench2.toml"\nout = "lab-runs"\noperator = "A. Engineer"\n'
+    )
     (work / "short.toml").write_text(PROCEDURE)
     r = run_cli("run", "short.toml", "--seed", "2", "--no-progress", cwd=work)
     assert r.returncode == 0, r.stderr
@@ -58,10 +60,12 @@ def test_run_takes_rig_and_folder_from_rigctl_toml_and_says_so(bench):
     assert "rig file:" in r.stderr and "(from ./rigctl.toml:1)" in r.stderr
     assert "run folder:" in r.stderr and "(from ./rigctl.toml:2)" in r.stderr
     assert "gas-charge record: none" in r.stderr
+    assert "operator: A. Engineer (from ./rigctl.toml:3)" in r.stderr
     run = load_run(path)
     settings = run.metadata["settings"]
     assert settings["rig file"].endswith("bench2.toml (from ./rigctl.toml:1)")
     assert settings["run folder"].endswith("lab-runs (from ./rigctl.toml:2)")
+    assert settings["operator"] == "operator: A. Engineer (from ./rigctl.toml:3)"
     # the rig file used is the one named: its text is the copy's
     assert run.metadata["rig"]  # recorded as every run records it
 
@@ -132,6 +136,23 @@ def test_runs_lists_from_metadata_and_summary(bench):
     assert first["samples"] == len(load_run(path).samples)
     assert first["result"] == "completed"
     assert entries[1]["result"].startswith("unfinished")
+
+
+def test_runs_index_and_list_find_the_run_by_its_operator(bench):
+    work, _ = bench
+    (path,) = (work / "lab-runs").glob("*.mcap")
+    r = run_cli("runs", "index", cwd=work)  # the run folder of rigctl.toml
+    assert r.returncode == 0, r.stderr
+    assert (work / "lab-runs" / "catalogue.parquet").is_file()
+    r = run_cli("runs", "list", "--operator", "a. engineer", "--json", cwd=work)
+    assert r.returncode == 0, r.stderr
+    (entry,) = json.loads(r.stdout)
+    assert entry["file"] == path.name and entry["operator"] == "A. Engineer"
+    assert entry["procedure"] == "defaults-short" and entry["result"] == "completed"
+    r = run_cli("runs", "list", "--operator", "B*", "--json", cwd=work)
+    assert json.loads(r.stdout) == []
+    r = run_cli("runs", "--json", cwd=work)  # the plain listing is as it was
+    assert [e["file"] for e in json.loads(r.stdout)] == [path.name]
 
 
 def test_inspect_and_analyze_last_take_the_newest_run(bench, tmp_path):

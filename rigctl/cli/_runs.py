@@ -11,7 +11,7 @@ import json
 import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.markup import escape
@@ -81,40 +81,24 @@ class RunEntry:
 
 def entry(path: Path) -> RunEntry:
     """What the listing shows of one file, from its summary and metadata only."""
-    from mcap.reader import make_reader
+    from rigctl.recording.catalogue import read_header, result_of, samples_of
 
-    try:
-        with path.open("rb") as stream:
-            reader = make_reader(stream)
-            summary = reader.get_summary()
-            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-    except Exception:  # no summary: a file whose writer was killed, or not MCAP at all
-        return RunEntry(path.name, "", "", None, None, "unfinished or unreadable (rigctl recover)")
-    stats = summary.statistics if summary is not None else None
-    duration = samples = None
-    if stats is not None and stats.message_count:
-        duration = (stats.message_end_time - stats.message_start_time) * 1e-9
-    recording = metadata.get("recording", {})
-    if "samples" in recording and recording["samples"].isdigit():
-        samples = int(recording["samples"])
-    closed = recording.get("closed")
-    if closed is None:
-        result = "unfinished (rigctl recover)"
-    elif closed == "normally":
-        result = "completed"
-    else:
-        result = closed.replace("run aborted:", "aborted:", 1)
+    head = read_header(path)
+    if head.problem:
+        return RunEntry(path.name, "", "", None, None, head.problem)
+    metadata = head.metadata
     return RunEntry(
         path.name,
         metadata.get("procedure", {}).get("name", ""),
         metadata.get("run", {}).get("started_utc", ""),
-        duration,
-        samples,
-        result,
+        head.duration_s,
+        samples_of(metadata),
+        result_of(metadata),
     )
 
 
 def runs(
+    ctx: typer.Context,
     folder: Annotated[
         Path | None,
         typer.Option("--dir", help="Run folder. Default: rigctl.toml's out, else runs/ here."),
@@ -125,7 +109,18 @@ def runs(
 ) -> None:
     """List the runs of the run folder, oldest first: procedure, UTC start, duration in s
     (first to last message, DAQ time), samples and result (completed, aborted and why, or
-    unfinished). Reads only each file's summary and metadata, never the samples."""
+    unfinished). Reads only each file's summary and metadata, never the samples.
+
+    `rigctl runs index FOLDER` writes a catalogue of every run below a folder (Parquet) and
+    `rigctl runs list` queries it by procedure, date, rig, result and operator."""
+    if ctx.invoked_subcommand is not None:
+        if folder is not None or as_json:
+            raise ConfigError(
+                f"--dir and --json of `rigctl runs` list the run folder; give the options of "
+                f"`rigctl runs {ctx.invoked_subcommand}` after it",
+                field="--dir" if folder is not None else "--json",
+            )
+        return
     from rich.table import Table
 
     path = run_folder(folder)
@@ -158,6 +153,221 @@ def runs(
     console.print(table)
 
 
+def _catalogue_path(folder: Path, catalogue: Path | None) -> Path:
+    from rigctl.recording.catalogue import CATALOGUE
+
+    return catalogue if catalogue is not None else folder / CATALOGUE
+
+
+def index(
+    folder: Annotated[
+        Path | None,
+        typer.Argument(
+            help="Folder of run files (every .mcap in it and below). Default: the run folder "
+            "(rigctl.toml's out, else runs/ here)."
+        ),
+    ] = None,
+    catalogue: Annotated[
+        Path | None,
+        typer.Option("--catalogue", help="Catalogue file. Default: FOLDER/catalogue.parquet."),
+    ] = None,
+    rebuild: Annotated[
+        bool, typer.Option("--rebuild", help="Read every file again, even when unchanged.")
+    ] = False,
+) -> None:
+    """Write the run catalogue of a folder: one row per run file (procedure, rig, UTC start,
+    duration, samples, result, operator, charge operator, backend, seed, DAQ rate, rigctl
+    version) from each file's summary and metadata records only, never its samples. Files
+    unchanged since the last index (same size and modification time) are not read again.
+    Query it with `rigctl runs list`; it is Parquet, for pandas, DuckDB or Spark too."""
+    from rigctl.recording import catalogue as cat
+
+    path = run_folder(None) if folder is None else folder
+    _files(path)  # the folder must exist and be a folder
+    target = _catalogue_path(path, catalogue)
+    if target.is_dir():
+        raise ConfigError("is a folder; give a file for the catalogue", file=target,
+                          field="--catalogue")  # fmt: skip
+    previous = None
+    if target.is_file() and not rebuild:
+        try:
+            previous = cat.read(target)
+        except Exception:  # damaged or foreign: rebuilt whole
+            err_console.print(
+                f"{escape(str(target))} is not a readable catalogue: reading every file",
+                highlight=False,
+            )
+    table, counts = cat.index(path, previous)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        cat.write(table, target)
+    except OSError as exc:
+        raise ConfigError(f"cannot write the catalogue ({exc.strerror or exc})", file=target) \
+            from None  # fmt: skip
+    bad = int(table["result"].str.startswith("unfinished").sum())
+    console.print(
+        f"{len(table)} run(s) in {escape(str(target))}: {counts.read} read, {counts.kept} "
+        f"unchanged, {counts.dropped} gone since the last index"
+        + (f"; {bad} unfinished or unreadable (rigctl recover)" if bad else ""),
+        highlight=False,
+    )
+
+
+def _since(text: str | None, option: str, end_of_day: bool = False) -> Any:
+    """A UTC time stamp from YYYY-MM-DD or an ISO 8601 time (UTC unless it says otherwise)."""
+    import pandas as pd
+
+    if text is None:
+        return None
+    try:
+        stamp = pd.Timestamp(text)
+    except ValueError:
+        stamp = None
+    if stamp is None or pd.isna(stamp):
+        raise ConfigError(
+            "is not a date", field=option, value=text,
+            allowed="YYYY-MM-DD or an ISO 8601 time, e.g. 2026-12-01 or 2026-12-01T14:30Z",
+        )  # fmt: skip
+    stamp = stamp.tz_localize("UTC") if stamp.tzinfo is None else stamp.tz_convert("UTC")
+    if end_of_day and len(text.strip()) == 10:  # a date: to the end of that day
+        stamp = stamp + pd.Timedelta(days=1)
+    return stamp
+
+
+def _matches(values: Any, pattern: str | None) -> Any:
+    """Case-insensitive shell-style match (``*``, ``?``, ``[...]``), whole text."""
+    import fnmatch
+
+    if pattern is None:
+        return True
+    rx = re.compile(fnmatch.translate(pattern.lower()))
+    return values.astype(str).str.lower().map(lambda v: rx.fullmatch(v) is not None)
+
+
+RESULTS = ("completed", "aborted", "unfinished")
+
+
+def list_runs(
+    folder: Annotated[
+        Path | None,
+        typer.Argument(
+            help="Indexed folder, or a catalogue file. Default: the run folder's catalogue."
+        ),
+    ] = None,
+    procedure: Annotated[
+        str | None, typer.Option("--procedure", help="Procedure name (wildcards * ? allowed).")
+    ] = None,
+    since: Annotated[
+        str | None, typer.Option("--since", help="Runs started on or after this UTC date/time.")
+    ] = None,
+    until: Annotated[
+        str | None,
+        typer.Option("--until", help="Runs started before this UTC time (a date: to its end)."),
+    ] = None,
+    rig: Annotated[
+        str | None, typer.Option("--rig", help='Rig name (wildcards allowed: "4S4*").')
+    ] = None,
+    result: Annotated[
+        str | None,
+        typer.Option("--result", help="completed, aborted or unfinished."),
+    ] = None,
+    operator: Annotated[
+        str | None,
+        typer.Option(
+            "--operator",
+            help="Who ran it (rigctl.toml's operator) or did its gas charge (wildcards allowed).",
+        ),
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the runs as JSON on stdout.")
+    ] = False,
+) -> None:
+    """The runs of a catalogue (`rigctl runs index`) that match every filter given, oldest
+    first. Reads only the catalogue."""
+    import pandas as pd
+    from rich.table import Table
+
+    from rigctl.recording import catalogue as cat
+
+    if result is not None and result.lower() not in RESULTS:
+        raise ConfigError("unknown result", field="--result", value=result,
+                          allowed=", ".join(RESULTS))  # fmt: skip
+    start, end = _since(since, "--since"), _since(until, "--until", end_of_day=True)
+    if start is not None and end is not None and end <= start:
+        raise ConfigError("ends before it starts", field="--until", value=until,
+                          allowed=f"after --since {since}")  # fmt: skip
+    if folder is not None and folder.suffix == ".parquet":
+        path = folder
+    else:
+        path = _catalogue_path(run_folder(None) if folder is None else folder, None)
+    if not path.is_file():
+        raise ConfigError(
+            "no run catalogue" if not path.exists() else "is not a file",
+            file=path,
+            hint=f"write it with `rigctl runs index {escape(str(path.parent))}`",
+        )
+    try:
+        table = cat.read(path)
+    except Exception as exc:
+        raise ConfigError(f"cannot read the run catalogue ({' '.join(str(exc).split())[:160]})",
+                          file=path, hint="write it again with `rigctl runs index --rebuild`") \
+            from None  # fmt: skip
+    keep = pd.Series(True, index=table.index)
+    keep &= _matches(table["procedure"], procedure)
+    keep &= _matches(table["rig"], rig)
+    if operator is not None:
+        keep &= _matches(table["operator"], operator) | _matches(table["charge_operator"], operator)
+    if result is not None:
+        keep &= table["result"].str.lower().str.startswith(result.lower())
+    started = pd.to_datetime(table["started_utc"], utc=True)
+    if start is not None:
+        keep &= started.notna() & (started >= start)
+    if end is not None:
+        keep &= started.notna() & (started < end)
+    hits = table[keep.to_numpy(dtype=bool)]
+    if as_json:
+        out = hits.assign(
+            started_utc=[None if pd.isna(t) else t.isoformat() for t in hits["started_utc"]]
+        )
+        typer.echo(out.to_json(orient="records", indent=2))
+        return
+    shown = Table(
+        title=f"{len(hits)} of {len(table)} run(s) in {escape(str(path))}", title_justify="left"
+    )
+    for name, justify in (
+        ("file", "left"),
+        ("procedure", "left"),
+        ("rig", "left"),
+        ("started (UTC)", "left"),
+        ("duration [s]", "right"),
+        ("samples", "right"),
+        ("result", "left"),
+        ("operator", "left"),
+    ):
+        shown.add_column(escape(name), justify=justify, overflow="fold")  # type: ignore[arg-type]
+    for r in hits.itertuples():
+        shown.add_row(
+            escape(str(r.file)),
+            escape(str(r.procedure)),
+            escape(str(r.rig)),
+            "" if pd.isna(r.started_utc) else f"{r.started_utc:%Y-%m-%d %H:%M:%S}",
+            "" if pd.isna(r.duration_s) else f"{r.duration_s:.3f}",
+            "" if pd.isna(r.samples) else str(r.samples),
+            escape(str(r.result)),
+            escape(str(r.operator or r.charge_operator)),
+        )
+    console.print(shown)
+
+
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to the top-level app."""
-    app.command("runs")(runs)
+    """Add this module's commands to the top-level app: ``runs`` (the run folder's listing)
+    with ``runs index`` and ``runs list`` (the catalogue)."""
+    group = typer.Typer(
+        name="runs",
+        invoke_without_command=True,
+        help="The runs of the run folder; with index/list, a run catalogue.",
+    )
+    group.callback()(runs)
+    group.command("index")(index)
+    group.command("list")(list_runs)
+    app.add_typer(group)

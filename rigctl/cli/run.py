@@ -266,9 +266,9 @@ def run(
 def _settings(
     rig_file: Path | None, out: Path | None, charge_record: Path | None
 ) -> tuple[dict[str, Setting], Path | None, Path, Path | None]:
-    """Rig file, run folder and gas-charge record, each with where it came from (the command
-    line, rigctl.toml or the built-in default), printed when the run starts and recorded in
-    the run's metadata.
+    """Rig file, run folder, gas-charge record and the operator (when rigctl.toml names one),
+    each with where it came from (the command line, rigctl.toml or the built-in default),
+    printed when the run starts and recorded in the run's metadata.
     Returns the settings by name, then the rig file (None: the packaged prototype), the run
     folder and the gas-charge record (None: none)."""
     from rigctl.cli import _defaults
@@ -276,12 +276,15 @@ def _settings(
     rig = _defaults.resolve("rig", rig_file)
     folder = _defaults.resolve("out", out, default=Path("runs"), default_source="built-in default")
     charge = _defaults.resolve("charge_record", charge_record)
+    operator = _defaults.resolve("operator", None)
     assert folder is not None
     settings = {
         "rig file": rig or Setting("the packaged thesis prototype", "built-in default"),
         "run folder": folder,
         "gas-charge record": charge or Setting("none", "no --charge-record, none in rigctl.toml"),
     }
+    if operator is not None:  # who ran it, for the run catalogue (`rigctl runs list --operator`)
+        settings["operator"] = operator
     return (
         settings,
         None if rig is None else Path(rig.value),
