@@ -10,9 +10,13 @@ knee lies on v = c·sqrt(|F|), c = (A_tot/A_piston)·sqrt(2/(A_piston·ρ)). Per
 directions together: c by least squares through the origin, c = Σv·√F / ΣF, its standard error
 s/√ΣF with s² = Σ(v − c√F)²/(n − 1), and
 
-    A_tot = c·A_piston·sqrt(A_piston·ρ/2),    A_CVV = A_tot − C_d·A_p
+    A_tot = c·A_piston·sqrt(A_piston·ρ/2),    A_CVV(I) = A_tot(I) − A_tot(0 A)
 
-with ρ, C_d and A_p of the nominal model (stated). The regression's standard error only sees
+with ρ of the nominal model (stated). At 0 A the CVV is shut (eq. 4.3 clipped at zero area), so
+A_tot(0 A) is the parallel orifice C_d·A_p as these runs measure it; without F–V points at 0 A
+the nominal C_d·A_p is taken instead, and the note says so (a strut's parallel drilling is
+known to some ±8 %, 0.07 mm², which then goes into every CVV area unseen). The SE of
+A_CVV(I) is that of A_tot(I) and A_tot(0 A) in quadrature. The regression's standard error only sees
 the scatter of the points about the orifice law; the analysis' F–V forces also carry a
 systematic error, stated as 2 % (``tests/analysis/test_accuracy.py`` holds the F–V points to
 2 % or 20 N of the true model). A force error of ±2 % is an area error of ±1 % (A ∝ F^−½); taken
@@ -23,8 +27,8 @@ opening pressure × A_piston (the message says which). Points whose strut pressu
 (cavitation) and points slower than ``MIN_SPEED_M_S`` (friction and compressibility dominate)
 are left out.
 
-What is written: the area at each current (companion table and comments); at 0 A (CVV shut)
-A_tot is C_d·A_p, so ``blowoff_parallel_area_m2`` = A_tot(0)/C_d is identified; with areas at
+What is written: the area at each current above 0 A (companion table and comments); at 0 A
+(CVV shut) ``blowoff_parallel_area_m2`` = A_tot(0)/C_d is identified (C_d nominal); with areas at
 four or more currents above 0 A the eq. 4.3 cubic is fitted (weighted by 1/SE) and its
 coefficients written; with fewer, the coefficients stay nominal and the message says so. (The
 cubic through exactly four currents has no residual to check it by: its chi-square is 0.)
@@ -120,26 +124,11 @@ def _points(runs: list[Run]) -> tuple[pd.DataFrame, list[str]]:
     return (pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()), notes
 
 
-def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
-    """Effective area per current, A_p from 0 A, eq. 4.3 when four currents (module docstring)."""
-    nominal = runs[0].nominal
-    pts, notes = _points(runs)
-    rho, cd = nominal.oil_density_kg_m3, nominal.discharge_coefficient
-    a_par = cd * nominal.blowoff_parallel_area_m2
-    names = ["blowoff_parallel_area_m2", *_COEFFS]
-    if pts.empty:
-        return GroupResult(
-            "cvv",
-            "not excited",
-            "not excited by these runs: no F–V point below blow-off faster than "
-            f"{MIN_SPEED_M_S:g} m/s (a damping-envelope run excites it)",
-            undetermined=[
-                Undetermined(n, "cvv", getattr(nominal, n), "", "not excited by these runs")
-                for n in names
-                if n not in fixed
-            ],
-        )
+def total_areas(pts: pd.DataFrame, rho: float) -> list[_Area]:
+    """A_tot per current from the points below blow-off (``_points``), module docstring."""
     rows: list[_Area] = []
+    if pts.empty:
+        return rows
     for current, g in pts.groupby("current"):  # current: the group key, a float
         n = len(g)
         if n < 2:
@@ -159,6 +148,64 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 tuple(sorted(set(g["run"]))),
             )
         )
+    return rows
+
+
+def points_above(runs: list[Run], direction: str, p_open: float, margin: float) -> pd.DataFrame:
+    """F–V points of ``direction`` whose pressure drop exceeds (1 + margin)·``p_open`` [Pa]:
+    current (rounded), |valve velocity|, |force|, piston area, run; cavitated points left out."""
+    parts = []
+    for run in runs:
+        fv = run.analysis.fv
+        if fv is None or not len(fv):
+            continue
+        area = run.analysis.piston_area_m2
+        v = np.abs(valve_velocity(fv))
+        f = np.abs(fv["force_N"].to_numpy(dtype=float))
+        clipped = fv["notes"].astype(str).str.contains("clipped").to_numpy()
+        ok = fv["status"].to_numpy() == "ok" if "status" in fv.columns else np.ones(len(fv), bool)
+        keep = (
+            (fv["direction"].to_numpy() == direction)
+            & (f > (1.0 + margin) * p_open * area)
+            & ~clipped
+            & ok
+            & np.isfinite(v * f)
+        )
+        if keep.any():
+            parts.append(
+                pd.DataFrame(
+                    {
+                        "current": fv["cvv_current_A"].round(CURRENT_ROUND).to_numpy()[keep],
+                        "v": v[keep],
+                        "f": f[keep],
+                        "area": area,
+                        "run": run.name,
+                    }
+                )
+            )
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+
+
+def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
+    """Effective area per current, A_p from 0 A, eq. 4.3 when four currents (module docstring)."""
+    nominal = runs[0].nominal
+    pts, notes = _points(runs)
+    rho, cd = nominal.oil_density_kg_m3, nominal.discharge_coefficient
+    a_par = cd * nominal.blowoff_parallel_area_m2
+    names = ["blowoff_parallel_area_m2", *_COEFFS]
+    if pts.empty:
+        return GroupResult(
+            "cvv",
+            "not excited",
+            "not excited by these runs: no F–V point below blow-off faster than "
+            f"{MIN_SPEED_M_S:g} m/s (a damping-envelope run excites it)",
+            undetermined=[
+                Undetermined(n, "cvv", getattr(nominal, n), "", "not excited by these runs")
+                for n in names
+                if n not in fixed
+            ],
+        )
+    rows = total_areas(pts, rho)
     if not rows:
         return GroupResult(
             "cvv", "not excited", "fewer than two F–V points below blow-off at every current"
@@ -166,11 +213,29 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     estimates: list[Estimate] = []
     undetermined: list[Undetermined] = []
     lines = []
+    zero = [r for r in rows if r.current == 0.0]
+    if zero:
+        base, base_se = zero[0].a_tot, zero[0].se
+        base_note = (
+            f"A_tot(I) - A_tot(0 A), A_tot(0 A) = {base:.4g} m2 measured in these runs "
+            f"(the parallel orifice), rho = {rho:g} kg/m3"
+        )
+    else:
+        base, base_se = a_par, 0.0
+        base_note = (
+            f"A_tot(I) - C_d*A_p with the nominal C_d*A_p = {a_par:g} m2 (no F-V points at "
+            f"0 A measure it; its error is not in the SE), rho = {rho:g} kg/m3"
+        )
+    above: list[_Area] = []
     for r in rows:
-        a_cvv = r.a_tot - a_par
-        low, high = interval(a_cvv, r.se, r.n - 1)
+        if r.current == 0.0:
+            continue
+        a_cvv = r.a_tot - base
+        se = math.hypot(r.se, base_se)
+        above.append(_Area(r.current, a_cvv, se, r.n, r.rel_rms, r.runs))
+        low, high = interval(a_cvv, se, r.n - 1)
         lines.append(
-            f"A_CVV({r.current:g} A) = {a_cvv * 1e6:.4g} mm2 (SE {r.se * 1e6:.3g} mm2, "
+            f"A_CVV({r.current:g} A) = {a_cvv * 1e6:.4g} mm2 (SE {se * 1e6:.3g} mm2, "
             f"95 % {low * 1e6:.4g}..{high * 1e6:.4g} mm2, {r.n} points)"
         )
         estimates.append(
@@ -178,7 +243,7 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 f"cvv_area_at_{r.current:g}A_m2",
                 "cvv",
                 a_cvv,
-                r.se,
+                se,
                 low,
                 high,
                 float(_nominal_area(nominal, r.current)),
@@ -186,16 +251,15 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 r.runs,
                 f"relative RMS {r.rel_rms:.2%} of the valve velocity over {r.n} points",
                 r.n,
-                f"A_tot - C_d*A_p with the nominal C_d*A_p = {a_par:g} m2, rho = {rho:g} kg/m3; "
-                "a table value, not a --params name",
+                base_note + "; a table value, not a --params name",
             )
         )
-    zero = [r for r in rows if r.current == 0.0]
     name = "blowoff_parallel_area_m2"
     if zero and name not in fixed:
         r = zero[0]
         value = r.a_tot / cd
         low, high = interval(value, r.se / cd, r.n - 1)
+        lines.insert(0, f"C_d*A_p = A_tot(0 A) = {r.a_tot * 1e6:.4g} mm2 ({r.n} points)")
         estimates.append(
             Estimate(
                 name,
@@ -216,10 +280,9 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         undetermined.append(
             Undetermined(name, "cvv", nominal.blowoff_parallel_area_m2, "m2", "no run at 0 A")
         )
-    above = [r for r in rows if r.current > 0.0]
     free = [c for c in _COEFFS if c not in fixed]
     if len(above) >= 4 and len(free) == len(_COEFFS):
-        estimates += _cubic(above, a_par, nominal)
+        estimates += _cubic(above, nominal)
     else:
         reason = (
             f"eq. 4.3 needs areas at four or more currents above 0 A; these runs give {len(above)}"
@@ -248,14 +311,15 @@ def _nominal_area(params: object, current: float) -> float:
     return float(cvv_area(current, params))  # type: ignore[arg-type]
 
 
-def _cubic(above: list[_Area], a_par: float, nominal: object) -> list[Estimate]:
-    """Eq. 4.3 through the areas above 0 A, weighted by 1/SE (``numpy.polyfit``).
+def _cubic(above: list[_Area], nominal: object) -> list[Estimate]:
+    """Eq. 4.3 through the CVV areas above 0 A (``a_tot`` holds A_CVV here), weighted by 1/SE
+    (``numpy.polyfit``).
 
     The covariance is the unscaled one (the SEs are taken as known), so the intervals use the
     normal quantile (``interval`` with a large dof).
     """
     cur = np.array([r.current for r in above])
-    area = np.array([r.a_tot - a_par for r in above])
+    area = np.array([r.a_tot for r in above])
     se = np.array([r.se for r in above])
     coef, cov = np.polyfit(cur, area, 3, w=1.0 / se, cov="unscaled")
     sd = np.sqrt(np.diag(cov))

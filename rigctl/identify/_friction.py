@@ -15,14 +15,21 @@ output), so each measured region value is turned into the level it implies:
   √(n/``SAMPLES_PER_INDEPENDENT``) (the analysis' own ``friction_se_N`` where its table has
   one): the load cell is low-passed at 400 Hz, at 2 kHz about
   every 2.5th sample is an independent error; 5 is taken to stay on the safe side.
-* dynamic, per direction: the mean over the regions faster than
-  ``DYNAMIC_FRICTION_MIN_M_S`` of ``F_d = (|F| − F_s·e(v))/(1 − e(v))`` (the remaining decay of
-  the peak removed: 1.5 N at 0.2 m/s with the thesis scales), averaged first per test
-  condition (run, accumulator selection, CVV current: the extraction's small error depends on
-  the pressure level and its rate, 1-2 N between conditions on the simulated bench) and then
-  over the k conditions; its standard error the standard deviation of the condition means
-  over √k (k ≥ 2; with one condition, that of its regions; with one region, the region's own
-  standard error as for static).
+* dynamic, per direction: from the regions faster than ``DYNAMIC_FRICTION_MIN_M_S``, each
+  turned into the level it implies, ``F_d,i = (|F_i| − F_s·e(v_i))/(1 − e(v_i))`` (the
+  remaining decay of the peak removed: 1.5 N at 0.2 m/s with the thesis scales). Friction is
+  the load cell less p_strut·A_piston, two channels through different filters; what their
+  delay compensation leaves is a small relative time shift δ, and with it an error
+  δ·A·ṗ_strut that grows with the pressure rate of the region (on the simulated bench
+  δ ≈ 35 µs: +1 to +2 N at 30-50 kN/s, the same sign as the friction in both directions).
+  So the levels are regressed on the region's |A·ṗ_strut| (its least-squares slope over the
+  region), ``F_d,i = F_d + β·|A·ṗ_strut,i|``, and F_d is the intercept (the level at zero
+  pressure rate) with its regression standard error, dof = k − 2. This needs three or more
+  regions whose rates differ by ``MIN_RATE_SPREAD`` or more; otherwise the mean of the levels
+  per test condition (run, accumulator selection, CVV current), its SE the SD of the k
+  condition means over √k (k ≥ 2; with one condition, that of its regions; with one region,
+  the region's own standard error as for static), and the note says the rate error is not
+  removed.
 
 95 % intervals: value ± t(0.975, dof)·SE with dof = k − 1 (dynamic, k ≥ 2), else n/5 − 1.
 """
@@ -40,6 +47,9 @@ from rigctl.identify._runs import Run
 from rigctl.model.params import StrutParams
 
 SAMPLES_PER_INDEPENDENT = 5
+#: the dynamic friction is regressed on the pressure rate when the regions' largest rate is at
+#: least this many times their smallest (else the rate's slope is not determined)
+MIN_RATE_SPREAD = 1.5
 
 _SIGN = {"compression": 1.0, "rebound": -1.0}
 
@@ -52,8 +62,15 @@ def _table(runs: list[Run]) -> pd.DataFrame:
             continue
         reg = run.analysis.regions
         idx = fr["region"].to_numpy(dtype=int)
-        n = (reg["stop"].to_numpy()[idx] - reg["start"].to_numpy()[idx]).astype(int)
-        parts.append(fr.assign(run=run.name, n_samples=n))
+        start = reg["start"].to_numpy()[idx].astype(int)
+        stop = reg["stop"].to_numpy()[idx].astype(int)
+        parts.append(
+            fr.assign(
+                run=run.name,
+                n_samples=stop - start,
+                force_rate=_force_rates(run, start, stop),
+            )
+        )
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
 
@@ -144,11 +161,27 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 )
                 continue
             vals = _dynamic(fast, f_s, nominal)
+            rates = np.abs(fast["force_rate"].to_numpy(dtype=float))
+            fit = _rate_fit(vals, rates)
             cond = fast.assign(
                 level=vals, cur=fast["cvv_current_A"].astype(float).round(2)
             ).groupby(["run", "accumulators", "cur"])["level"]
             means = cond.mean().to_numpy(dtype=float)
-            if len(means) >= 2:
+            how = f"mean over {len(vals)} region(s) faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s"
+            if fit is not None:
+                value, se, beta, s_res = fit
+                dof = len(vals) - 2
+                residual = (
+                    f"SD {s_res:.1f} N about the line over {len(vals)} regions "
+                    f"(|A*dp/dt| {rates.min() / 1e3:.3g}-{rates.max() / 1e3:.3g} kN/s)"
+                )
+                how = (
+                    f"intercept at zero pressure rate of the levels of {len(vals)} region(s) "
+                    f"faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s, slope "
+                    f"{beta * 1e6:.3g} N per MN/s (a load-cell/pressure timing skew of "
+                    f"{beta * 1e6:.3g} us)"
+                )
+            elif len(means) >= 2:
                 value = float(np.mean(means))
                 se = float(np.std(means, ddof=1) / math.sqrt(len(means)))
                 dof = len(means) - 1
@@ -156,11 +189,13 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     f"SD {np.std(means, ddof=1):.1f} N between {len(means)} test conditions "
                     f"({len(vals)} regions)"
                 )
+                how += "; the pressure-rate error is not removed (too little spread of rates)"
             elif len(vals) >= 2:
                 value = float(np.mean(vals))
                 se = float(np.std(vals, ddof=1) / math.sqrt(len(vals)))
                 dof = len(vals) - 1
                 residual = f"SD {np.std(vals, ddof=1):.1f} N between {len(vals)} regions"
+                how += "; the pressure-rate error is not removed (too little spread of rates)"
             else:
                 value = float(vals[0])
                 se, dof = _region_se(fast.iloc[0])
@@ -179,7 +214,7 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     tuple(sorted(set(fast["run"]))),
                     residual,
                     int(fast["n_samples"].sum()),
-                    f"mean over {len(vals)} region(s) faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s",
+                    how,
                 )
             )
     status = "identified" if not undetermined else ("partial" if estimates else "not excited")
@@ -224,6 +259,36 @@ def _dynamic(fast: pd.DataFrame, f_s: float, nominal: StrutParams) -> np.ndarray
     mag = np.abs(fast["friction_N"].to_numpy(dtype=float))
     e = _decay(speed, nominal)
     return np.asarray((mag - f_s * e) / (1.0 - e), dtype=float)
+
+
+def _force_rates(run: Run, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
+    """A_piston·dp_strut/dt over each region (least-squares slope) [N/s]; NaN without it."""
+    samples = run.analysis.samples
+    out = np.full(start.size, math.nan)
+    if "p_strut" not in samples.columns:
+        return out
+    t = samples["time_s"].to_numpy(dtype=float)
+    p = samples["p_strut"].to_numpy(dtype=float)
+    for j, (a, b) in enumerate(zip(start, stop, strict=True)):
+        ok = np.isfinite(p[a:b])
+        if ok.sum() >= 3:
+            out[j] = np.polyfit(t[a:b][ok], p[a:b][ok], 1)[0] * run.analysis.piston_area_m2
+    return out
+
+
+def _rate_fit(levels: np.ndarray, rates: np.ndarray) -> tuple[float, float, float, float] | None:
+    """levels = F_d + β·rates by least squares: (F_d, SE(F_d), β, residual SD), or None when
+    the rates do not determine β (fewer than 3 regions, too little spread, a rate unknown)."""
+    if levels.size < 3 or not np.isfinite(rates).all() or rates.min() <= 0:
+        return None
+    if rates.max() < MIN_RATE_SPREAD * rates.min():
+        return None
+    x = np.column_stack([np.ones(levels.size), rates])
+    coef, *_ = np.linalg.lstsq(x, levels, rcond=None)
+    res = levels - x @ coef
+    s2 = float(res @ res) / (levels.size - 2)
+    cov = s2 * np.linalg.inv(x.T @ x)
+    return float(coef[0]), float(math.sqrt(cov[0, 0])), float(coef[1]), math.sqrt(s2)
 
 
 def _region_se(row: pd.Series) -> tuple[float, int]:

@@ -13,16 +13,36 @@ Its gas pressures ``p_acc1``, ``p_acc2`` are compared with the gas-side transduc
 difference Jacobian J). Samples are taken every ``DECIMATE`` samples: the transducers are
 low-passed at 256 Hz, so neighbouring samples at 2 kHz are not independent errors.
 
-Uncertainty: s² = S/(n − p), covariance C = s²·(JᵀJ)⁻¹ (Gauss–Newton; e.g. Seber & Wild,
-Nonlinear Regression, 2003, ch. 2), standard error √C_jj, 95 % interval θ_j ± t(0.975, n − p)·SE,
-correlation C_jk/√(C_jj·C_kk). The residuals need not be independent: the transducer filter and
-any slow misfit of the model (a lag in fast strokes, a drift) make neighbours alike, so C is
-scaled by the AR(1) variance inflation (1 + ρ₁)/(1 − ρ₁), ρ₁ the lag-one autocorrelation of
-the residuals (the effective sample count n·(1 − ρ₁)/(1 + ρ₁); von Storch & Zwiers,
-Statistical Analysis in Climate Research, 1999, 17.1), and the interval's degrees of freedom
-are those of the effective count. What this does not cover is a misfit that is the same all
-along (the model's or the sensor chain's): on a 130 s thermal run of the simulated bench the
-truth lay 0.25 % (τ) and 50 ppm (charge) outside the intervals, inside the tolerances.
+Uncertainty, three parts, added as covariances:
+
+1. noise: s² = S/(n − p), C_GN = s²·(JᵀJ)⁻¹ (Gauss–Newton; e.g. Seber & Wild, Nonlinear
+   Regression, 2003, ch. 2), scaled by the AR(1) variance inflation (1 + ρ₁)/(1 − ρ₁), ρ₁ the
+   lag-one autocorrelation of the residuals (the effective sample count n·(1 − ρ₁)/(1 + ρ₁);
+   von Storch & Zwiers, Statistical Analysis in Climate Research, 1999, 17.1);
+2. slow misfit: the residuals are not white noise about the model. A lag in fast strokes, the
+   SV10 switches, a drift make whole stretches alike, and those stretches are where τ and the
+   charge are read. The cluster-robust ("sandwich") covariance over blocks of ``BLOCK_S``
+   seconds of each pressure channel, C_CR = G/(G − 1)·(JᵀJ)⁻¹ (Σ_g J_gᵀ r_g r_gᵀ J_g)(JᵀJ)⁻¹
+   (G blocks; Liang & Zeger, Biometrika 73, 1986; Cameron & Miller, J. Human Resources 50,
+   2015), sees that misfit in the fitted parameters; per parameter the larger of the two
+   variances is taken (a white residual gives C_CR ≈ C_GN, a structured one a larger C_CR);
+3. timing: the gas-side pressures and the displacement come through different analogue
+   filters whose delays the analysis removes as a pure group delay (``analysis.conditioning``);
+   what is left is taken as a relative time shift δ, uniform within ± half a DAQ sample
+   (the run's own rate: SD 1/(2·√3·rate)). Its effect on θ is linear,
+   ∂θ/∂δ = (JᵀJ)⁻¹Jᵀ·ṗ_meas (a shift δ of the measured pressure moves each residual by
+   −ṗ_meas·δ), so C_δ = (∂θ/∂δ)(∂θ/∂δ)ᵀ·SD². On simulated runs a shift of a quarter of a
+   millisecond moves τ by about 0.2 % and the charge pressures by a few ppm;
+4. zero: a constant error of a gas-pressure channel smaller than its ADC quantum
+   q = range/2^bits (the run's calibration record) is not seen in the data but moves the
+   charge pressure one for one; it is taken as uniform within ± q/2 per channel (SD q/√12,
+   220 Pa for 16 bits over 50 MPa), ∂θ/∂b_k = −(JᵀJ)⁻¹Jᵀ·1_k,
+   C_b = Σ_k (∂θ/∂b_k)(∂θ/∂b_k)ᵀ·q_k²/12. On simulated runs the charge pressure of the larger
+   accumulator came out 100-150 Pa high (20 ppm) on every strut: within this, outside the
+   noise part alone. A channel without an ADC record gets no such term (said in the note).
+
+Standard error √C_jj, 95 % interval θ_j ± t(0.975, dof)·SE with dof the smaller of the
+effective sample count less p and the block count less p, correlation C_jk/√(C_jj·C_kk).
 
 Identifiability: a parameter whose relative standard error exceeds ``MAX_RELATIVE_SE`` (the runs
 barely change the pressures when it changes: e.g. τ from strokes so slow that the gas stays
@@ -57,6 +77,8 @@ BOUNDS = {
     "thermal_time_constant_s": (0.05, 20.0),
 }
 PARAMETERS = tuple(BOUNDS)
+#: length of the blocks of the cluster-robust covariance [s] (longer than a stroke's misfit)
+BLOCK_S = 1.0
 #: model evaluations the fit may take (each runs every spring run through the model once)
 MAX_NFEV = 60
 #: a value this close (relative to the bound interval) to a bound counts as at the bound
@@ -74,6 +96,10 @@ class _Series:
     #: measured gas pressures at the decimated samples, per accumulator (NaN where missing)
     meas: dict[int, np.ndarray]
     pick: np.ndarray
+    #: DAQ sample rate of the run [Hz] (from its sample times)
+    rate_hz: float
+    #: ADC quantum of each gas-pressure channel [Pa] (NaN: not recorded)
+    quantum: dict[int, float]
 
 
 def _series(run: Run) -> _Series | None:
@@ -95,8 +121,23 @@ def _series(run: Run) -> _Series | None:
         col = f"p_acc{k}_gas"
         if col in s.columns:
             meas[k] = s[col].to_numpy(dtype=float)[pick]
-    # keep only strictly increasing times (the model refuses repeated stamps)
-    return _Series(run, t, x, cur, v1, v2, meas, pick)
+    dt = np.diff(t)
+    rate = 1.0 / float(np.median(dt)) if dt.size else math.nan
+    return _Series(run, t, x, cur, v1, v2, meas, pick, rate, _quanta(run))
+
+
+def _quanta(run: Run) -> dict[int, float]:
+    """ADC quantum range/2^bits of each gas-pressure channel from the calibration record."""
+    cal = run.analysis.metadata.get("calibration", {})
+    out = {}
+    for k in (1, 2):
+        name = f"p_acc{k}_gas"
+        try:
+            span = float(cal[f"{name}.range_max"]) - float(cal[f"{name}.range_min"])
+            out[k] = span / 2.0 ** int(cal[f"{name}.adc_bits"])
+        except (KeyError, ValueError):
+            out[k] = math.nan
+    return out
 
 
 def _excited(series: list[_Series]) -> dict[int, list[str]]:
@@ -229,6 +270,14 @@ class _Fit:
     at_bound: list[str]
     message: str
     rho1: float
+    #: blocks of the cluster-robust covariance, and which part set each SE (noise/blocks)
+    blocks: int
+    #: the timing part of each parameter's standard error (same unit as the value)
+    se_timing: np.ndarray
+    timing_sd_s: float
+    #: the zero part of each standard error, and the channels without an ADC record
+    se_zero: np.ndarray
+    no_quantum: list[str]
 
 
 def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
@@ -245,6 +294,32 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
                 ok = np.isfinite(meas)
                 out.append((model[k] - meas)[ok])
         return np.concatenate(out)
+
+    # per residual: its block (run, channel, BLOCK_S of time) and the measured pressure's rate
+    # and its channel (run, accumulator), with that channel's ADC quantum
+    blocks: list[np.ndarray] = []
+    rates: list[np.ndarray] = []
+    channels: list[np.ndarray] = []
+    quanta: list[float] = []
+    no_quantum: list[str] = []
+    next_block = 0
+    for s in series:
+        tp = s.t[s.pick]
+        for k, meas in s.meas.items():
+            ok = np.isfinite(meas)
+            b = np.floor((tp - tp[0]) / BLOCK_S).astype(np.int64)
+            blocks.append(b[ok] + next_block)
+            next_block += int(b.max()) + 1 if b.size else 0
+            rates.append(_rate(tp, meas)[ok])
+            channels.append(np.full(int(ok.sum()), len(quanta)))
+            q = s.quantum.get(k, math.nan)
+            if not math.isfinite(q):
+                no_quantum.append(f"{s.run.name} p_acc{k}_gas")
+            quanta.append(q if math.isfinite(q) else 0.0)
+    block = np.concatenate(blocks) if blocks else np.zeros(0, np.int64)
+    rate = np.concatenate(rates) if rates else np.zeros(0)
+    channel = np.concatenate(channels) if channels else np.zeros(0, np.int64)
+    timing_sd = max(0.5 / (math.sqrt(3.0) * s.rate_hz) for s in series)
 
     try:
         sol = optimize.least_squares(
@@ -272,10 +347,32 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
     inflation = (1.0 + rho1) / (1.0 - rho1)
     n_eff = max(int(n / inflation), p + 1)
     jac = np.asarray(sol.jac)
+    ids, inverse = np.unique(block, return_inverse=True)
+    g = int(ids.size) if r.size == block.size else 0
     try:
-        cov = s2 * inflation * np.linalg.inv(jac.T @ jac)
+        inv = np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
-        cov = np.full((p, p), np.nan)
+        inv = np.full((p, p), np.nan)
+    cov_noise = s2 * inflation * inv
+    cov = cov_noise
+    if g > p:
+        scores = np.zeros((g, p))
+        np.add.at(scores, inverse, jac * r[:, None])
+        cov_cr = g / (g - 1.0) * inv @ (scores.T @ scores) @ inv
+        # per parameter the larger variance; correlations from the covariance that gave it
+        d_noise, d_cr = np.diag(cov_noise), np.diag(cov_cr)
+        scale = np.sqrt(np.maximum(d_noise, d_cr) / np.where(d_cr > 0, d_cr, np.nan))
+        cov = cov_cr * np.outer(scale, scale)
+    sens = inv @ (jac.T @ rate) if rate.size == r.size else np.full(p, np.nan)
+    se_timing = np.abs(sens) * timing_sd
+    cov = cov + np.outer(sens, sens) * timing_sd**2
+    cov_zero = np.zeros((p, p))
+    if channel.size == r.size:
+        for c, q in enumerate(quanta):
+            d = inv @ jac[channel == c].sum(axis=0)
+            cov_zero += np.outer(d, d) * q**2 / 12.0
+    se_zero = np.sqrt(np.diag(cov_zero))
+    cov = cov + cov_zero
     var = np.diag(cov)
     se = np.sqrt(np.where(var >= 0, var, np.nan))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -287,7 +384,18 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
         for n, v, a, b, w in zip(free, sol.x, lo, hi, span, strict=True)
         if (v - a) <= _AT_BOUND * w or (b - v) <= _AT_BOUND * w
     ]
-    return _Fit(sol.x, se, rel, corr, math.sqrt(s2), n, n_eff - p, at_bound, str(sol.message), rho1)
+    dof = min(n_eff, g if g > p else n_eff) - p
+    return _Fit(
+        sol.x, se, rel, corr, math.sqrt(s2), n, max(dof, 1), at_bound, str(sol.message), rho1,
+        g, se_timing, timing_sd, se_zero, no_quantum,
+    )  # fmt: skip
+
+
+def _rate(t: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """dp/dt of a measured series (central differences; NaN stretches give NaN) [Pa/s]."""
+    if p.size < 2:
+        return np.zeros_like(p)
+    return np.nan_to_num(np.gradient(p, t), nan=0.0)
 
 
 def _lag_one(r: np.ndarray) -> float:
@@ -309,7 +417,7 @@ def _result(
     specs = nominal.specs()
     residual = (
         f"RMS {fit.rms / 1e3:.2f} kPa of the gas pressures over {fit.n} samples "
-        f"(lag-one autocorrelation {fit.rho1:.2f}: {fit.dof + len(free)} effective)"
+        f"(lag-one autocorrelation {fit.rho1:.2f}; {fit.blocks} blocks of {BLOCK_S:g} s)"
     )
     estimates = []
     refused = []
@@ -345,6 +453,19 @@ def _result(
                 runs=tuple(used),
                 residual=residual,
                 n=fit.n,
+                note=(
+                    f"SE includes {fit.se_timing[j]:.3g} {specs[name].unit} for a "
+                    f"pressure-displacement timing uncertainty of "
+                    f"{fit.timing_sd_s * 1e3:.3g} ms SD (half a DAQ sample), "
+                    f"{fit.se_zero[j]:.3g} {specs[name].unit} for the gas transducers' zero "
+                    "within half an ADC quantum, and the misfit between blocks "
+                    "(cluster-robust)"
+                    + (
+                        f"; no ADC record for {', '.join(fit.no_quantum)}: no zero term there"
+                        if fit.no_quantum
+                        else ""
+                    )
+                ),
             )
         )
     corr = pd.DataFrame(fit.corr, index=free, columns=free)

@@ -12,14 +12,12 @@ THESIS = (-5.044e-6, 1.1997e-5, 5.065e-8, -3.33e-8)
 
 
 def test_cubic_through_areas_at_five_currents_gives_eq_4_3():
-    a_par = 0.62 * 1.33e-6  # C_d·A_p, eq. 4.21
     currents = (0.3, 0.6, 0.9, 1.2, 1.5)
     c3, c2, c1, c0 = THESIS
     rows = [
-        _Area(i, c3 * i**3 + c2 * i**2 + c1 * i + c0 + a_par, 1e-9, 8, 0.0, ("run.mcap",))
-        for i in currents
+        _Area(i, c3 * i**3 + c2 * i**2 + c1 * i + c0, 1e-9, 8, 0.0, ("run.mcap",)) for i in currents
     ]
-    est = _cubic(rows, a_par, StrutParams())
+    est = _cubic(rows, StrutParams())
     assert [e.name for e in est] == [
         "cvv_area_c3_m2_A3",
         "cvv_area_c2_m2_A2",

@@ -1,0 +1,200 @@
+"""Coverage of `rigctl identify` over struts it has not seen: several seeds of the truth draw.
+
+Each seed's rig file asks the simulated bench for a strut drawn at random around the nominal
+one (``[sim] truth_draw_seed``, ``rigctl.rig.truth.draw``: charges ±3 %, τ ±35 %, friction
+±30 %, blow-off and orifices ±5-10 %, the CVV curve ±5 %), with only that section under [sim]:
+the bench's strut is then the reference model with the drawn parameters, behind the sensors
+(noise, filters, ADC), so the drawn values are the truth to hold the identified ones to. One
+short run per seed (spring strokes with holds, slow friction strokes, an F–V sweep through the
+blow-off knees at 0 and 0.6 A), made by `rigctl run` as a user does, all seeds side by side and
+once per session.
+
+What is checked, at the tolerances of issue 11 (τ ±10 %, charge pressure ±0.5 %, friction
+±10 N, blow-off opening pressure ±3 %, CVV area ±3 % at each current, the parallel orifice
+±3 %): every identified value of every seed within its tolerance of the truth, and the truth
+inside the value's own 95 % interval in at least 90 % of all (seed, parameter) cases. The
+truth is the run's own ``sim_truth`` record (checked against ``draw(seed)``), never an earlier
+output of identify.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rigctl.analysis.model_comparison import params_from_record
+from rigctl.model.damping import cvv_area
+from rigctl.model.params import StrutParams
+from rigctl.recording import load_run
+from rigctl.rig.config import default_rig_path
+from rigctl.rig.truth import draw
+from tests.conftest import ROOT
+
+pytestmark = pytest.mark.slow
+
+SEEDS = (1, 2, 3, 4, 5)
+
+#: at least this share of all (seed, parameter) intervals must hold the truth
+COVERAGE = 0.90
+
+PROCEDURE = """
+name = "id-coverage"
+description = "Spring strokes with holds, slow friction strokes, F-V through the knees"
+start_mm = 0
+[defaults]
+accel_m_s2 = 5.0
+dwell_s = 2.0
+cvv_current_A = 1.5
+[[step]]
+kind = "cycle"
+label = "accumulator 1 slow"
+between_mm = [-30, 30]
+velocity_mm_s = 20
+accumulators = "1"
+[[step]]
+kind = "cycle"
+label = "accumulator 1 fast"
+between_mm = [-30, 30]
+velocity_mm_s = 200
+accumulators = "1"
+[[step]]
+kind = "cycle"
+label = "accumulator 2"
+between_mm = [-8, 8]
+velocity_mm_s = 50
+accumulators = "2"
+[[step]]
+kind = "sweep"
+label = "friction"
+between_mm = [-6, 6]
+velocity_mm_s = [5]
+accumulators = "2"
+accel_m_s2 = 0.5
+dwell_s = 0.3
+[[step]]
+kind = "sweep"
+label = "fv"
+between_mm = [-45, 45]
+velocity_mm_s = [30, 50, 80, 150, 250, 350, 600, 800, 1000]
+cvv_current_A = [0.0, 0.6]
+accumulators = "both"
+accel_m_s2 = 30.0
+dwell_s = 0.2
+order = ["accumulators", "cvv_current", "velocity"]
+"""
+
+
+def _rig_file(path: Path, seed: int) -> Path:
+    """The packaged rig with [sim] reduced to a seeded truth draw (no other bench effect)."""
+    text = default_rig_path().read_text()
+    head, rest = text.split("\n[sim]\n", 1)
+    _, after = rest.split("\n[actuator]", 1)
+    path.write_text(f"{head}\n[sim]\nseed = {seed}\ntruth_draw_seed = {seed}\n\n[actuator]{after}")
+    return path
+
+
+@pytest.fixture(scope="session")
+def coverage_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("coverage")
+    proc = tmp / "coverage.toml"
+    proc.write_text(PROCEDURE)
+    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
+    runs: dict[int, Path] = {}
+    pending = list(SEEDS)
+    while pending:  # two at a time: the machine has two cores
+        batch, pending = pending[:2], pending[2:]
+        started = {}
+        for seed in batch:
+            rig = _rig_file(tmp / f"rig-{seed}.toml", seed)
+            args = ["run", proc, "--rig", rig, "--out", tmp / f"s{seed}", "--seed", str(seed)]
+            started[seed] = subprocess.Popen(
+                [sys.executable, "-m", "rigctl", *map(str, args), "--no-progress"],
+                cwd=ROOT,
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        for seed, p in started.items():
+            _, err = p.communicate(timeout=500)
+            assert p.returncode == 0, err
+            runs[seed] = sorted((tmp / f"s{seed}").glob("*.mcap"))[-1]
+    return runs
+
+
+@pytest.fixture(scope="session")
+def coverage_results(coverage_runs):
+    from rigctl.identify import identify
+
+    out = {}
+    for seed, path in coverage_runs.items():
+        truth = params_from_record(load_run(path).metadata["sim_truth"])
+        out[seed] = (identify([path]), truth)
+    return out
+
+
+def _true_value(name: str, truth: StrutParams, nominal: StrutParams) -> tuple[float, float]:
+    """(true value of what ``name`` identifies, its tolerance) at the issue's tolerances."""
+    if name.startswith("cvv_area_at_"):
+        current = float(name.removeprefix("cvv_area_at_").removesuffix("A_m2"))
+        true = float(cvv_area(current, truth))
+        return true, 0.03 * true
+    true = float(getattr(truth, name))
+    if name.startswith("blowoff_preload_"):
+        # the opening pressure K·preload/A_m (eq. 4.4) is what the knee determines; identify
+        # writes it as a preload on the nominal spring and seat: compare like with like
+        p_open = truth.blowoff_spring_rate_N_m * true / truth.blowoff_seat_area_m2
+        as_written = p_open * nominal.blowoff_seat_area_m2 / nominal.blowoff_spring_rate_N_m
+        return as_written, 0.03 * as_written
+    if name.endswith("_charge_pressure_Pa"):
+        return true, 0.005 * true
+    if name == "thermal_time_constant_s":
+        return true, 0.10 * true
+    if name.startswith("friction_"):
+        return true, 10.0
+    return true, 0.03 * abs(true)
+
+
+def test_the_runs_simulate_the_drawn_struts(coverage_results):
+    for seed, (_, truth) in coverage_results.items():
+        drawn = draw(seed)
+        for name, value, _spec in drawn.items():
+            assert getattr(truth, name) == pytest.approx(value), (seed, name)
+        assert truth != StrutParams()  # a drawn strut, not the nominal one
+
+
+def test_every_value_within_tolerance_and_intervals_cover_the_truth(coverage_results):
+    cases, missed, off = 0, [], []
+    for seed, (result, truth) in coverage_results.items():
+        names = {e.name for e in result.estimates}
+        # every group is identified from these runs (a group that fell out would hide here)
+        for needed in (
+            "acc1_charge_pressure_Pa",
+            "acc2_charge_pressure_Pa",
+            "thermal_time_constant_s",
+            "friction_static_compression_N",
+            "friction_dynamic_rebound_N",
+            "blowoff_preload_compression_m",
+            "blowoff_preload_rebound_m",
+            "blowoff_parallel_area_m2",
+            "cvv_area_at_0.6A_m2",
+        ):
+            assert needed in names, (seed, needed, [g.message for g in result.groups])
+        for e in result.estimates:
+            true, tol = _true_value(e.name, truth, result.nominal)
+            cases += 1
+            if abs(e.value - true) > tol:
+                off.append(f"seed {seed} {e.name}: {e.value:.6g} vs true {true:.6g} (±{tol:.3g})")
+            if not (e.low <= true <= e.high):
+                missed.append(
+                    f"seed {seed} {e.name}: true {true:.6g} outside [{e.low:.6g}, {e.high:.6g}]"
+                )
+    assert not off, "\n".join(off)
+    assert cases >= 10 * len(SEEDS)
+    assert (cases - len(missed)) / cases >= COVERAGE, (
+        f"{len(missed)} of {cases} intervals miss the truth:\n" + "\n".join(missed)
+    )
