@@ -194,3 +194,29 @@ def cli():
 @pytest.fixture
 def cli_process():
     return run_cli_process
+
+
+#: numba's cache indexes of the strut stepper and of the bench's block packer: present once the
+#: model and the bench were compiled in this tree (``tests/_warm_up.py``)
+_COMPILED = (
+    (ROOT / "rigctl" / "model" / "__pycache__", "strut._strut_loop-*.nbi"),
+    (ROOT / "rigctl" / "rig" / "__pycache__", "sim._pack_block-*.nbi"),
+)
+
+
+def _compiled() -> bool:
+    return all(any(folder.glob(pattern)) for folder, pattern in _COMPILED)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """With workers (``-n``), compile the model and the bench once before they start, when
+    this tree has no numba cache yet (a fresh clone): otherwise every worker, and every
+    ``rigctl run`` a fixture starts beside another, compiles them itself (~30 s CPU each)."""
+    config = session.config
+    workers = getattr(config.option, "numprocesses", None)
+    if not workers or hasattr(config, "workerinput") or _compiled():
+        return
+    from tests._warm_up import warm_up
+
+    warm_up()
