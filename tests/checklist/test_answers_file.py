@@ -9,7 +9,6 @@ import re
 from pathlib import Path
 
 import pytest
-from CoolProp.CoolProp import PropsSI
 
 from rigctl import __version__
 from rigctl.model.params import StrutParams
@@ -17,6 +16,7 @@ from rigctl.rig.config import default_rig_path
 from tests.checklist._answers_data import full, write_answers
 from tests.checklist._cli import run_inprocess
 from tests.conftest import run_cli
+from tests.helpers.coolprop import PropsSI
 
 
 def _run(tmp_path: Path, answers: dict, *extra: str, operator: str | None = "A. Tester"):

@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from CoolProp.CoolProp import PropsSI
 
 from rigctl.checklist import Bench
 from rigctl.errors import LimitExceeded, RigError
@@ -18,6 +17,7 @@ from rigctl.rig.sim import SimRig
 from tests.checklist._answers_data import full, write_answers
 from tests.checklist._cli import run_inprocess
 from tests.conftest import run_cli
+from tests.helpers.coolprop import PropsSI
 
 #: steps with a bench action: with a bench, `execute` replaces the by-hand `done`
 ACTION_STEPS = (

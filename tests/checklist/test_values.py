@@ -6,7 +6,6 @@ import math
 from pathlib import Path
 
 import pytest
-from CoolProp.CoolProp import PropsSI
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -19,6 +18,7 @@ from rigctl.checklist import (
     static_force_N,
 )
 from rigctl.rig.config import default_rig_path, load_rig
+from tests.helpers.coolprop import PropsSI
 
 P_ATM = 101_325.0
 T_REF = 293.15

@@ -18,8 +18,8 @@ from rigctl.errors import ParameterError
 from rigctl.model import gas
 from rigctl.model import nitrogen as n2
 from rigctl.model.params import DEFAULT_PARAMS as P
+from tests.helpers.coolprop import CP
 
-CP = pytest.importorskip("CoolProp.CoolProp")
 A = P.piston_area_m2
 P_ATM = P.atmospheric_pressure_Pa
 T_AMB = P.ambient_temperature_K

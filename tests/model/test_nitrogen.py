@@ -13,8 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rigctl.model import nitrogen as n2
+from tests.helpers.coolprop import CP
 
-CP = pytest.importorskip("CoolProp.CoolProp")
 FLUID = "Nitrogen"
 
 PRESSURES = np.linspace(1e6, 30e6, 30)
