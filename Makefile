@@ -47,7 +47,15 @@ typecheck: $(VENV)/.installed-test
 ## The whole suite: lint, types, import layering, tests (and the 15 slowest tests, to keep it fast).
 ## The wall-clock tests (-m realtime) run afterwards on their own: a parallel worker's load would
 ## starve their 100 ms watchdogs and pacing bounds.
-test: lint typecheck
+## mypy (one core, ~40 s on a fresh clone: no cache) and the first compile of the model and the
+## bench (tests/_warm_up.py, the other core) run side by side, so no worker compiles them.
+## Bytecode caches are written (even under PYTHONDONTWRITEBYTECODE): each of the ~100 `rigctl`
+## processes the tests start then reads rigctl's modules instead of compiling them again.
+test: export PYTHONDONTWRITEBYTECODE =
+test: lint $(VENV)/.installed-test
+	$(BIN)/python -m tests._warm_up & warm=$$!; \
+	$(BIN)/mypy; typed=$$?; \
+	wait $$warm && exit $$typed
 	$(PYTEST) --durations=15 -m "not realtime"
 	$(BIN)/python -m pytest -q -m realtime
 
