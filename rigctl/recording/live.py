@@ -126,10 +126,10 @@ def decimation(rate_hz: float, live_rate_hz: float) -> int:
 
 @dataclass
 class _Client:
-    """One client of the server, as the listener sees it."""
+    """One client of the server, as the listener sees it (from its first subscription)."""
 
     id: int
-    connected_utc: str
+    subscribed_utc: str
     subscribed: set[int] = field(default_factory=set)
     sent: dict[str, int] = field(default_factory=dict)
     gone: bool = False
@@ -352,7 +352,7 @@ class LiveServer:
                 n = len(payload) if kind == "samples" else 1
                 self._count(self.not_streamed, _TOPICS[kind], n)
             clients = {
-                str(c.id): {"connected_utc": c.connected_utc, "messages": dict(c.sent)}
+                str(c.id): {"subscribed_utc": c.subscribed_utc, "messages": dict(c.sent)}
                 for c in self._clients.values()
             }
         if left:
