@@ -49,7 +49,8 @@ def _chain(
     started: np.ndarray,  # (channels,) bool, updated in place
     zi_unit: np.ndarray,  # (channels, sections, 2): steady state for a unit input
     par: np.ndarray,  # (channels, _N_PARAMS)
-    post: np.ndarray,  # (channels, n): added after the filter [SI]
+    has_post: bool,
+    post: np.ndarray,  # (channels, n): added after the filter [SI], if has_post
     out: np.ndarray,  # (channels, n)
 ) -> None:
     n_ch, n = true.shape
@@ -64,23 +65,32 @@ def _chain(
                 zi[c, s, 0] = zi_unit[c, s, 0] * (true[c, 0] + offset)
                 zi[c, s, 1] = zi_unit[c, s, 1] * (true[c, 0] + offset)
             started[c] = True
-        lo, hi, q = par[c, _P_LO], par[c, _P_HI], par[c, _P_Q]
         for i in range(n):
-            y = true[c, i] + offset
-            for s in range(n_sections[c]):
-                b0, b1, b2 = sos[c, s, 0], sos[c, s, 1], sos[c, s, 2]
-                a1, a2 = sos[c, s, 4], sos[c, s, 5]
-                x = y
-                y = b0 * x + zi[c, s, 0]
-                zi[c, s, 0] = b1 * x - a1 * y + zi[c, s, 1]
-                zi[c, s, 1] = b2 * x - a2 * y
-            y += par[c, _P_NOISE] * noise[c, i] + post[c, i]
+            out[c, i] = true[c, i] + offset
+        # one section at a time over the block, its state in local variables (the same
+        # recursion, sample by sample, as passing each sample through all sections)
+        for s in range(n_sections[c]):
+            b0, b1, b2 = sos[c, s, 0], sos[c, s, 1], sos[c, s, 2]
+            a1, a2 = sos[c, s, 4], sos[c, s, 5]
+            z0, z1 = zi[c, s, 0], zi[c, s, 1]
+            for i in range(n):
+                x = out[c, i]
+                y = b0 * x + z0
+                z0 = b1 * x - a1 * y + z1
+                z1 = b2 * x - a2 * y
+                out[c, i] = y
+            zi[c, s, 0], zi[c, s, 1] = z0, z1
+        lo, hi, q = par[c, _P_LO], par[c, _P_HI], par[c, _P_Q]
+        noise_std, gain, cal = par[c, _P_NOISE], par[c, _P_GAIN], par[c, _P_CAL]
+        for i in range(n):
+            y = out[c, i]
+            y += noise_std * noise[c, i] + (post[c, i] if has_post else 0.0)
             if y < lo:
                 y = lo
             elif y > hi:
                 y = hi
             y = lo + np.floor((y - lo) / q + 0.5) * q
-            out[c, i] = par[c, _P_GAIN] * y + par[c, _P_CAL]
+            out[c, i] = gain * y + cal
 
 
 class SensorBank:
@@ -135,7 +145,6 @@ class SensorBank:
         standard-normal, same shape; ``post`` (same shape, SI) enters after the filter."""
         true = np.ascontiguousarray(true, dtype=np.float64)
         out = np.empty_like(true)
-        post = np.zeros_like(true) if post is None else np.ascontiguousarray(post, np.float64)
         _chain(
             true,
             np.ascontiguousarray(noise, dtype=np.float64),
@@ -145,7 +154,8 @@ class SensorBank:
             self._started,
             self._zi_unit,
             self._par,
-            post,
+            post is not None,
+            true if post is None else np.ascontiguousarray(post, np.float64),
             out,
         )
         return out
