@@ -145,8 +145,8 @@ S_INT = 13  # the controller's integral of the position error [m·s]
 S_SIZE = 14
 
 #: rows of the loop's output: x, v, force, p_strut, p_acc1, p_acc2, q_valve, y_c, y_r,
-#: actuator force, p_oil
-N_OUT = 11
+#: actuator force (last sub-step), p_oil, actuator force of largest magnitude over the sub-steps
+N_OUT = 12
 
 
 @njit(cache=True, inline="always")
@@ -397,6 +397,7 @@ def _bench_loop(
         p_oil = gas_state[gas.GAS_P_OIL]
         dv_acc = 0.0
         f_act = 0.0
+        f_peak = 0.0
         # an over-pressure excursion (a blocked passage traps the chamber's oil): the chamber
         # pressure is raised towards the peak, less what extending the strut gives back
         w = fault_w[i]
@@ -411,6 +412,8 @@ def _bench_loop(
         for j in range(nsub):
             r = r0 + (r1 - r0) * (j + 1) / nsub
             x, v, pl, integral, f_act = _actuator_core(hp, x, v, pl, integral, r, f_strut, h)
+            if abs(f_act) > abs(f_peak):
+                f_peak = f_act
             q_p = area * v
             d, q, ps, cav = _valve_core(hp, ps, cav, yc, yr, p_oil, a_i, q_p, h)
             dv_acc += q * h
@@ -435,6 +438,7 @@ def _bench_loop(
         out[8, i] = yr
         out[9, i] = f_act
         out[10, i] = p_new
+        out[11, i] = f_peak
     st[S_X], st[S_V], st[S_PL], st[S_INT] = x, v, pl, integral
     st[S_PS], st[S_CAV] = ps, cav
     st[S_YC], st[S_VC], st[S_YR], st[S_VR] = yc, vc, yr, vr
@@ -501,7 +505,9 @@ def bench_params(config: RigConfig) -> FloatArray:
 
 @dataclass
 class BenchResult:
-    """One block of the bench strut (SI arrays, one value per sample)."""
+    """One block of the bench strut (SI arrays, one value per sample; the actuator's force
+    at the sample instant and, ``actuator_force_peak``, the largest in magnitude over the
+    sample's sub-steps, signed)."""
 
     x: FloatArray
     v: FloatArray
@@ -513,6 +519,7 @@ class BenchResult:
     plate_compression: FloatArray
     plate_rebound: FloatArray
     actuator_force: FloatArray
+    actuator_force_peak: FloatArray
 
 
 class BenchStrut:
@@ -583,4 +590,5 @@ class BenchStrut:
                 np.ascontiguousarray(fault_peak, dtype=np.float64),
                 out,
             )
-        return BenchResult(*(out[i] for i in range(10)))
+        x, v, force, p_strut, p_acc1, p_acc2, q_valve, y_c, y_r, f_act, _, f_peak = out
+        return BenchResult(x, v, force, p_strut, p_acc1, p_acc2, q_valve, y_c, y_r, f_act, f_peak)

@@ -38,6 +38,14 @@ setpoint starts at the actuator's true position, with the velocity setpoint and 
 lagged behind its setpoint, or was pushed back beyond its force rating, is neither sent on to
 where the setpoint had got nor carried further by the push.
 
+The load cell reads the strut's force (its chamber pressure times the piston area, plus seal
+friction), which is what the strut pushes on the actuator, not the actuator's own force. An
+over-pressure excursion can make it read more than the actuator's rating (45 MPa on the
+prototype's 8.04 cm² piston: 36 kN on a 25 kN actuator); the actuator's force then sits at its
+rating (the relief of its load pressure, every sub-step) and the difference pushes it back into
+rebound, ``m_a·ẍ = F_act − F_strut``, until the excursion passes and the servo brings it to the
+stop. Tests read the actuator's force as ``last_actuator_force(_peak)``.
+
 Sign convention: displacement, velocity and force positive in compression. Valve states: a
 ``TrajectorySegment``'s ``valve1``/``valve2`` are the *open* states (True = that accumulator is
 connected); the sample fields ``valve1``/``valve2`` are the *coil* commands (1 = energised), as
@@ -295,8 +303,10 @@ class SimRig(RigBackend):
         # the measured current: ripple and noise within the plausibility bound
         self._limits[_L_CURRENT] = lim.cvv_current_max_A + cfg.plausibility.current_error_A
         self._limits[_L_PRESSURE] = lim.pressure_max_Pa
-        #: the actuator's own force over the last block [N] (bench loop only; tests read it)
+        #: the actuator's own force over the last block [N] (bench loop only; tests read it):
+        #: at each sample, and the largest in magnitude over each sample's sub-steps
         self.last_actuator_force = np.zeros(0)
+        self.last_actuator_force_peak = np.zeros(0)
         self._coil = CoilDriver(eff.coil, self.rate) if eff.coil is not None else None
         # the spawned streams 0 and 1 are those of a bench without the later ones
         seeds = np.random.SeedSequence(self.seed).spawn(4)
@@ -535,6 +545,7 @@ class SimRig(RigBackend):
             x, force, p_strut = res.x, res.force, res.p_strut
             p_acc1, p_acc2 = res.p_acc1, res.p_acc2
             self.last_actuator_force = res.actuator_force
+            self.last_actuator_force_peak = res.actuator_force_peak
         else:
             x, v = self._servo.step(sp, self._last_force)
             eff = cfg.sim_effects
