@@ -90,6 +90,7 @@ def _summary(run: Run) -> dict[str, Any]:
         "duration_s": run.duration_s,
         "sample_rate_Hz": _plain(run.sample_rate_hz),
         "t0_ns": run.t0_ns,
+        "log_time": _log_time(run),
         "channels": [
             {
                 "topic": c.topic,
@@ -118,6 +119,16 @@ def _summary(run: Run) -> dict[str, Any]:
     }
 
 
+def _log_time(run: Run) -> str:
+    """What the file's MCAP log times are (``docs/architecture.md``, run file layout)."""
+    base = run.metadata.get("time_base")
+    if base is None:
+        return "DAQ time (file layout 1: no time_base record)"
+    if base.get("log_time") == "daq":
+        return "DAQ time (no wall clock: " + base.get("source", "") + ")"
+    return f"UTC, first sample at {base.get('first_utc', '?')} ({base.get('source', '')})"
+
+
 def _add(table: Any, *cells: str) -> None:
     """A table row of plain text (labels and messages may contain [brackets])."""
     table.add_row(*(escape(cell) for cell in cells))
@@ -141,6 +152,7 @@ def _print_run(run: Run, max_rows: int) -> None:
         f"rate: {'n/a' if rate is None else f'{rate:.1f} Hz'} (measured)   "
         f"written by: {escape(run.library)}"
     )
+    console.print(escape(f"log time: {info['log_time']}"), highlight=False)
 
     channels = Table(title="channels", title_justify="left")
     for name in ("topic", "schema", "encoding", "messages"):

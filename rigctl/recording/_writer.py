@@ -267,16 +267,62 @@ _Other = tuple[int, int, int, int, bytes]
 
 class _Pending:
     """Messages given to the writer and not yet in a chunk, on the DAQ clock (``log_time`` =
-    DAQ time until ``_Chunk.build`` rebases it): sample records as arrays, the rest one by one."""
+    DAQ time until ``_Chunk.build`` rebases it): the sample records in one buffer of
+    ``SAMPLE_RECORD_DTYPE`` rows, the other messages one by one.
 
-    def __init__(self) -> None:
-        self.samples: list[np.ndarray] = []  # of SAMPLE_RECORD_DTYPE
+    The buffer is allocated with the fields every sample record shares (opcode, length,
+    channel, CDR header) already set, and reused: a block only copies in its sample bytes, its
+    ``seq``, DAQ and host times (a few strided copies, no structured-dtype conversion)."""
+
+    def __init__(self, sample_channel: int = 0) -> None:
+        self.sample_channel = sample_channel
+        self._allocate(0)
+        self.n = 0  # sample records held
+        #: the records held are in DAQ-time order (then a cut is a binary search)
+        self.ordered = True
         self.others: list[_Other] = []
         self.size = 0
         self.count = 0
         #: earliest DAQ time held (the chunk's start once it is written)
         self.t0: int | None = None
         self.opened = _wall_clock()
+
+    def _allocate(self, capacity: int) -> None:
+        buf = np.empty(capacity, dtype=_mcapio.SAMPLE_RECORD_DTYPE)
+        buf["opcode"] = _mcapio.Opcode.MESSAGE
+        buf["length"] = _mcapio.SAMPLE_RECORD_LENGTH
+        buf["channel_id"] = self.sample_channel
+        buf["cdr_header"] = _mcapio.CDR_HEADER_U32
+        self._buf = buf
+        self._rows = buf.view(_ROW_DTYPE)  # whole records as opaque bytes, for moving rows
+        self._body = self._rows["body"]
+        self._seq = buf["sequence"]
+        self._log = buf["log_time"]
+        self._pub = buf["publish_time"]
+
+    def records(self) -> np.ndarray:
+        """The sample records held (a view of the buffer)."""
+        return self._buf[: self.n]
+
+    def add_samples(self, block: np.ndarray, host: np.ndarray, low: int, ordered: bool) -> None:
+        """Copy a block in; ``low``: its earliest DAQ time, ``ordered``: in DAQ-time order."""
+        n = len(block)
+        a, b = self.n, self.n + n
+        if b > len(self._buf):
+            rows = self._rows[:a].copy()
+            self._allocate(max(b, 2 * len(self._buf), _SAMPLE_BUFFER_ROWS))
+            self._rows[:a] = rows
+        if not block.flags.c_contiguous:
+            block = np.ascontiguousarray(block)
+        times = block["daq_time_ns"]
+        self._body[a:b] = block.view(self._body.dtype)
+        self._seq[a:b] = block["seq"]
+        self._log[a:b] = times
+        self._pub[a:b] = host
+        if self.ordered and (not ordered or (a and int(times[0]) < int(self._log[a - 1]))):
+            self.ordered = False
+        self.n = b
+        self._seen(low, n, n * _mcapio.SAMPLE_RECORD_DTYPE.itemsize)
 
     def _seen(self, low: int, n: int, size: int) -> None:
         if self.count == 0:
@@ -285,52 +331,73 @@ class _Pending:
         self.count += n
         self.size += size
 
-    def add_samples(self, records: np.ndarray, low: int) -> None:
-        self.samples.append(records)
-        self._seen(low, len(records), records.nbytes)
-
     def add_other(self, other: _Other) -> None:
         self.others.append(other)
         self._seen(other[0], 1, len(other[4]) + _OTHER_OVERHEAD)
 
     def split(self, cut: int | None) -> _Pending:
         """Take the messages before DAQ time ``cut`` (all when None) out of this one."""
-        taken = _Pending()
+        taken = _Pending(self.sample_channel)
         taken.opened = self.opened
+        n = self.n
+        log = self._log[:n]
         if cut is None:
-            taken.samples, taken.others = self.samples, self.others
-            self.samples, self.others = [], []
+            keep = np.zeros(n, bool) if not self.ordered else None
+            k = n
+        elif self.ordered:
+            keep, k = None, int(np.searchsorted(log, cut, side="left"))
         else:
-            records = (
-                self.samples[0]
-                if len(self.samples) == 1
-                else np.concatenate(self.samples)
-                if self.samples
-                else None
-            )
-            self.samples = []
-            if records is not None:
-                times = records["log_time"]
-                if len(times) < 2 or bool(np.all(times[1:] >= times[:-1])):
-                    k = int(np.searchsorted(times, cut, side="left"))
-                    head, tail = records[:k], records[k:]  # views: no copy of the rest
-                else:
-                    before = times < cut
-                    head, tail = records[before], records[~before]
-                taken.samples = [head] if len(head) else []
-                self.samples = [tail] if len(tail) else []
+            keep = log >= cut
+            k = n - int(np.count_nonzero(keep))
+        if keep is None:
+            taken._adopt(self._buf[:k].copy(), ordered=True)
+            rest = self._rows[k:n].copy() if k < n else None
+        else:
+            taken._adopt(self._buf[:n][~keep], ordered=False)
+            rest = self._rows[:n][keep] if k < n else None
+        self.n = 0 if rest is None else len(rest)
+        if rest is not None:
+            self._rows[: self.n] = rest
+            times = self._log[: self.n]
+            self.ordered = self.n < 2 or bool(np.all(times[1:] >= times[:-1]))
+        else:
+            self.ordered = True
+        if cut is None:
+            taken.others, self.others = self.others, []
+        else:
             taken.others = [o for o in self.others if o[0] < cut]
             self.others = [o for o in self.others if o[0] >= cut]
         for pending in (taken, self):
-            pending.count = sum(len(r) for r in pending.samples) + len(pending.others)
-            pending.size = sum(r.nbytes for r in pending.samples) + sum(
+            pending.count = pending.n + len(pending.others)
+            pending.size = pending.n * _mcapio.SAMPLE_RECORD_DTYPE.itemsize + sum(
                 len(o[4]) + _OTHER_OVERHEAD for o in pending.others
             )
-            lows = [int(r["log_time"].min()) for r in pending.samples if len(r)]
+            lows = [int(pending._log[: pending.n].min())] if pending.n else []
             lows += [o[0] for o in pending.others]
             pending.t0 = min(lows) if lows else None
         self.opened = _wall_clock()
         return taken
+
+    def _adopt(self, records: np.ndarray, *, ordered: bool) -> None:
+        """Hold exactly ``records`` (a chunk's samples, owned)."""
+        self._buf = records
+        self._log = records["log_time"]
+        self.n = len(records)
+        self.ordered = ordered or self.n < 2 or bool(np.all(self._log[1:] >= self._log[:-1]))
+
+
+#: sample records the buffer starts with (about 4 s at 2 kHz)
+_SAMPLE_BUFFER_ROWS = 8192
+#: a sample record as its header and its CDR body, both opaque bytes
+_HEAD_BYTES = _mcapio.SAMPLE_RECORD_DTYPE.itemsize - SAMPLE_DTYPE.itemsize
+_ROW_DTYPE = np.dtype(
+    {
+        "names": ["head", "body"],
+        "formats": [f"V{_HEAD_BYTES}", f"V{SAMPLE_DTYPE.itemsize}"],
+        "offsets": [0, _HEAD_BYTES],
+        "itemsize": _mcapio.SAMPLE_RECORD_DTYPE.itemsize,
+    }
+)
 
 
 #: bytes of a message record besides its data (prefix and message header)
@@ -368,19 +435,12 @@ class _Chunk:
     def build(
         cls, pending: _Pending, offset_ns: int, floor: int, sample_channel: int
     ) -> _Chunk | None:
-        if pending.samples:
-            records = (
-                pending.samples[0] if len(pending.samples) == 1 else np.concatenate(pending.samples)
-            )
-        else:
-            records = np.zeros(0, _mcapio.SAMPLE_RECORD_DTYPE)
+        records = pending.records()  # owned by ``pending`` (``_Pending.split``)
         n = len(records)
         if n == 0 and not pending.others:
             return None
-        if not records.flags.writeable or records.base is not None:
-            records = records.copy()
         times = records["log_time"]
-        if n > 1 and not bool(np.all(times[1:] >= times[:-1])):
+        if not pending.ordered:
             records = records[np.argsort(times, kind="stable")]
             times = records["log_time"]
         times += offset_ns
@@ -608,7 +668,7 @@ class RunWriter:
         self._sink = sink
         sink.start(profile="", library=f"rigctl {__version__}; mcap {mcap.__version__}")
         sample_schema = sink.add_schema(SAMPLE_SCHEMA_NAME, "ros2msg", SAMPLE_SCHEMA_TEXT.encode())
-        self._channels[SAMPLES_TOPIC] = sink.add_channel(
+        self._channels[SAMPLES_TOPIC] = self._pending.sample_channel = sink.add_channel(
             SAMPLES_TOPIC,
             "cdr",
             sample_schema,
@@ -881,29 +941,24 @@ class RunWriter:
         n = len(block)
         if n == 0:
             return
-        if int(block["daq_time_ns"].min()) < 0 or int(host.min()) < 0:
+        times = block["daq_time_ns"]
+        ordered = n < 2 or bool(np.all(times[1:] >= times[:-1]))
+        low, last = int(times[0]), int(times[-1])
+        high = last
+        if not ordered:
+            low, high = int(times.min()), int(times.max())
+        if low < 0 or int(host.min()) < 0:
             raise RecordingError(
                 "sample times must not be negative (MCAP times are unsigned nanoseconds)",
                 field="daq_time_ns",
-                value=int(min(block["daq_time_ns"].min(), host.min())),
+                value=min(low, int(host.min())),
             )
-        records = np.empty(n, dtype=_mcapio.SAMPLE_RECORD_DTYPE)
-        records["opcode"] = _mcapio.Opcode.MESSAGE
-        records["length"] = _mcapio.SAMPLE_RECORD_LENGTH
-        records["channel_id"] = self._channels[SAMPLES_TOPIC]
-        records["sequence"] = block["seq"]
-        records["log_time"] = block["daq_time_ns"]  # DAQ time until the chunk is built
-        records["publish_time"] = host
-        records["cdr_header"] = _mcapio.CDR_HEADER_U32
-        records["sample"] = block
-        times = records["log_time"]
-        low, last = int(times.min()), int(times[-1])
         if self._offset_ns is None:
-            self._set_time_base(first_daq_ns=low, latest_daq_ns=int(times.max()))
+            self._set_time_base(first_daq_ns=low, latest_daq_ns=high)
         # every message before this block is complete now: write the chunks that are full
         self._settled_ns = low if self._settled_ns is None else max(self._settled_ns, low)
         self._close_full_chunks()
-        self._pending.add_samples(records, low)
+        self._pending.add_samples(block, host, low, ordered)
         self._samples_wall = _wall_clock()
         self.sample_count += n
         self._last_daq_ns = last

@@ -165,6 +165,14 @@ def test_log_time_is_daq_time_on_the_wall_clock(recorded):
     np.testing.assert_array_equal(run.samples["daq_time_ns"].to_numpy(), np.sort(daq))
 
 
+def test_inspect_says_what_the_log_times_are(recorded):
+    path, _, _ = recorded
+    result = run_cli("inspect", path)
+    assert result.returncode == 0, result.stderr
+    first = _metadata(path)["time_base"]["first_utc"]
+    assert f"log time: UTC, first sample at {first}" in " ".join(result.stdout.split())
+
+
 def test_a_windowed_read_finds_its_chunks_on_the_wall_clock_file(recorded):
     path, _, _ = recorded
     whole = load_run(path)
@@ -382,6 +390,7 @@ def test_the_commands_read_an_old_file(both_layouts, tmp_path):
     old, _ = both_layouts
     inspect = run_cli("inspect", old)
     assert inspect.returncode == 0, inspect.stderr
+    assert "log time: DAQ time (file layout 1" in " ".join(inspect.stdout.split())
     exported = run_cli("export", old, "--to", "csv", "--out", tmp_path / "csv")
     assert exported.returncode == 0, exported.stderr
     table = pd.read_csv(tmp_path / "csv" / "samples.csv")
