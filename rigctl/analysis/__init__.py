@@ -15,7 +15,9 @@ Public API:
   source (the run's records or the rig file); refused when a result needs one neither gives;
 * ``write_analysis(analysis, out_dir, fmt="png", mat=False)``: CSV tables, figures,
   ``report.html`` and optionally ``analysis.mat``;
-* ``compare_tables(analyses, names)``, ``write_compare(analyses, names, out_dir)``.
+* ``run_infos(analyses, files, labels=None)`` (each run's key A, B, ..., label and rig),
+  ``rig_warnings(infos)``, ``compare_tables(analyses, keys)``,
+  ``write_compare(analyses, infos, out_dir)``.
 
 Modules: ``constants`` (where every constant comes from), ``headline`` (the numbers read
 first), ``findings``, ``conditioning`` (channel alignment, velocity), ``regions``
@@ -25,7 +27,7 @@ model), ``pipeline``, ``report``, ``compare_runs`` (runs side by side, ``rigctl 
 ``plots`` (the only place matplotlib is imported).
 """
 
-from rigctl.analysis.compare_runs import compare_tables, write_compare
+from rigctl.analysis.compare_runs import compare_tables, rig_warnings, run_infos, write_compare
 from rigctl.analysis.constants import Constants, RigFile, resolve_constants
 from rigctl.analysis.findings import Finding
 from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_run, analyze_samples
@@ -41,6 +43,8 @@ __all__ = [
     "analyze_samples",
     "compare_tables",
     "resolve_constants",
+    "rig_warnings",
+    "run_infos",
     "write_analysis",
     "write_compare",
 ]

@@ -179,16 +179,17 @@ def test_labels_given_with_label(runs):
         "--label",
         "before",
         "--label",
-        "after rework",
+        "after rework [$2_b]",
         "--out",
         out,
         columns=120,
     )
     assert res.returncode == 0, res.stderr
     legend = pd.read_csv(out / "compare_runs.csv")
-    assert list(legend["label"]) == ["before", "after rework"]
+    assert list(legend["label"]) == ["before", "after rework [$2_b]"]
     assert set(legend["label_source"]) == {"--label"}
-    assert "after rework" in (out / "compare.html").read_text(encoding="utf-8")
+    assert "after rework [$2_b]" in (out / "compare.html").read_text(encoding="utf-8")
+    assert "after rework [$2_b]" in res.stdout  # the legend, not read as rich markup
 
 
 @pytest.mark.parametrize(
@@ -256,7 +257,7 @@ def test_a_file_that_does_not_say_its_rig_cannot_be_placed(runs, tmp_path):
 
 
 def _short(text: str) -> str:
-    return text if len(text) <= 40 else text[:39] + "…"
+    return (text if len(text) <= 40 else text[:39] + "…").replace("$", "\\$")
 
 
 def test_overlay_has_one_colour_per_current_and_one_marker_per_run(runs, monkeypatch):

@@ -530,7 +530,10 @@ LEGEND_CHARS = 40
 
 
 def _short(text: str) -> str:
-    return text if len(text) <= LEGEND_CHARS else text[: LEGEND_CHARS - 1] + "…"
+    """A run's legend entry, cut to ``LEGEND_CHARS``; a ``$`` in a label is a dollar sign, not
+    the start of matplotlib's math text."""
+    short = text if len(text) <= LEGEND_CHARS else text[: LEGEND_CHARS - 1] + "…"
+    return short.replace("$", r"\$")
 
 
 def _panels(accs: Sequence[Any], width: float = 11.0) -> tuple[Any, Any]:
