@@ -198,6 +198,7 @@ def test_labels_given_with_label(runs):
         (["only one"], "given 1 time(s) for 2 runs"),
         (["same", "same"], "two runs with one label cannot be told apart"),
         (["ok", "  "], "a label must be printable text"),
+        (["ok", "x" * 61], "a label must be printable text"),
     ],
 )
 def test_bad_labels_are_refused_before_any_work(runs, tmp_path, labels, message):
@@ -257,7 +258,7 @@ def test_a_file_that_does_not_say_its_rig_cannot_be_placed(runs, tmp_path):
 
 
 def _short(text: str) -> str:
-    return (text if len(text) <= 40 else text[:39] + "…").replace("$", "\\$")
+    return (text if len(text) <= 48 else text[:47] + "…").replace("$", "\\$")
 
 
 def test_overlay_has_one_colour_per_current_and_one_marker_per_run(runs, monkeypatch):

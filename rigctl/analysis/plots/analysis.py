@@ -526,7 +526,7 @@ def _two_legends(ax: Any, colours: dict[float, Any], infos: Sequence[Any], first
 
 
 #: legend entries are cut to this many characters (compare_runs.csv has the whole label)
-LEGEND_CHARS = 40
+LEGEND_CHARS = 48
 
 
 def _short(text: str) -> str:
@@ -761,8 +761,11 @@ def compare_spring_diff(table: Any, infos: Sequence[Any], path: Path) -> Path:
     else:
         ax.text(0.5, 0.5, "no spring bin in two runs", ha="center", transform=ax.transAxes)
     ax.set_xlabel("displacement bin [mm]")
-    ax.set_ylabel(f"spring force − [{ref.key}] [N]")
-    ax.set_title(f"Spring force of each run less the reference's ({_short(ref.legend)})")
+    ax.set_ylabel(f"F − F[{ref.key}] [N]")
+    ax.set_title(
+        f"Spring force of each run less the reference's\n({_short(ref.legend)}), ± u",
+        fontsize=10,
+    )
     return save(fig, path)
 
 
