@@ -8,10 +8,11 @@ payload is the file's payload byte for byte; a JSON record is the file's JSON te
 WebSocket protocol and the server are the ``foxglove-sdk`` package's (an optional extra:
 ``pip install 'rigctl[live]'``); the Foxglove app connects to ``ws://HOST:PORT``.
 
-Times. A live message's time is the wall clock: the host time of the run's first sample plus
-the DAQ time since that sample, ``log_time = host_0 + (daq_time_ns - daq_0)``, so DAQ intervals
-stay exact and the plots show the time of day. Records that come before the first sample (the
-``arm`` command) wait for it.
+Times. A live message's log time is the run file's: ``daq_time_ns`` plus the file's one offset
+(its ``time_base`` record, the host's UTC at the first sample block), so DAQ intervals stay
+exact, the plots show the time of day, and a moment in the live view is the same moment in the
+file. Without a file's offset, the host time of the first sample sets it. Records that come
+before the first sample (the ``arm`` command) wait for it.
 
 The run is never held up by the view. The runner hands each record over (``write_samples``,
 ``write_segment``, ``write_event``, ``write_command``: a ``put_nowait`` into a bounded queue of
@@ -75,13 +76,17 @@ _BACKLOG_OTHER = 1024
 QUEUE_BLOCKS = 1024
 #: how long ``close`` waits for the sending thread to send what is queued [s]
 DRAIN_S = 5.0
-#: how long ``stop`` keeps the server up after the run, so the clients' backlogs empty [s]
+#: how long ``stop`` keeps the server up after the run while a client is subscribed, so its
+#: backlog can empty (stopping the server drops what it holds) [s]: at least LINGER_S, and as
+#: long as the stream ran ahead of the wall clock (a simulated bench faster than real time),
+#: at most LINGER_MAX_S
 LINGER_S = 0.5
+LINGER_MAX_S = 3.0
 #: the loggers of the foxglove SDK's server (its warnings become the view's warnings)
 _SDK_LOGGERS = ("foxglove", "tungstenite")
 
 TIME_CONVENTION = (
-    "live: log_time = host time of the run's first sample + DAQ time since that sample [ns]"
+    "live: log_time = daq_time_ns + the run file's time_base.offset_ns [ns] (UTC since 1970)"
 )
 
 #: the sample message: the 4-byte CDR header, then the sample's bytes (schema.SAMPLE_DTYPE)
@@ -162,7 +167,10 @@ class LiveServer:
     ``rate_hz``: the DAQ rate (sizes the backlogs); ``host``, ``port`` (0: any free port);
     ``every``: also serve ``/rig/samples/decimated`` with every ``every``-th sample (None: not);
     ``name``: the server's name in the Foxglove app; ``warn``: called (from the sending thread)
-    with the first failure of the view, in words.
+    with the first failure of the view, in words; ``time_base``: gives the run file's
+    ``log_time - DAQ time`` [ns] once the first sample fixed it (``RunWriter.log_time_offset_ns``),
+    so that live and file times are the same; without it (or while it gives None) the host
+    time of the first sample sets the offset.
     Lifecycle: ``start`` (binds; ``ConfigError`` if it cannot), the ``write_*`` hand-overs,
     ``close`` (sends what is queued, returns the ``live`` metadata), ``stop`` (closes the server).
     """
@@ -176,6 +184,7 @@ class LiveServer:
         every: int | None = None,
         name: str = "rigctl",
         warn: Callable[[str], None] | None = None,
+        time_base: Callable[[], int | None] | None = None,
     ) -> None:
         self.rate_hz = float(rate_hz)
         self.host = host
@@ -183,6 +192,8 @@ class LiveServer:
         self.every = every
         self.name = name
         self._warn = warn
+        #: the run file's offset, when it has one (see the class doc)
+        self.time_base = time_base
         #: messages per client backlog: BACKLOG_S of samples (and the decimated share), plus room
         #: for the JSON channels
         share = 1.0 + (1.0 / every if every else 0.0)
@@ -199,6 +210,8 @@ class LiveServer:
         self._thread: threading.Thread | None = None
         self._closing = threading.Event()
         self._offset_ns: int | None = None
+        self._first_daq = self._last_daq = 0
+        self._first_wall: float | None = None
         self._held: list[tuple[str, bytes, int]] = []
         #: messages handed over but not streamed (queue full, or the view failed), per topic
         self.not_streamed: dict[str, int] = {}
@@ -295,7 +308,7 @@ class LiveServer:
                     "json",
                     {
                         "units": json.dumps(json_channel_units(topic)),
-                        "time": TIME_CONVENTION.replace("DAQ time", "daq_time_ns"),
+                        "time": TIME_CONVENTION,
                     },
                 )
             )
@@ -358,13 +371,17 @@ class LiveServer:
         self._closed_report = record
         return {"live": record}
 
-    def stop(self, linger_s: float = LINGER_S) -> None:
-        """Close the server (after ``linger_s``, so the clients' backlogs can empty). Idempotent;
-        never raises."""
+    def stop(self, linger_s: float | None = None) -> None:
+        """Close the server, after ``linger_s`` (default: see ``LINGER_S``) if a client is still
+        subscribed, so that its backlog can empty. Idempotent; never raises."""
         self.close()
         server, self._server = self._server, None
         if server is None:
             return
+        with self._lock:
+            subscribed = any(c.subscribed for c in self._clients.values())
+        if linger_s is None:
+            linger_s = min(max(LINGER_S, self._ahead_s()), LINGER_MAX_S) if subscribed else 0.0
         if linger_s > 0:
             time.sleep(linger_s)
         try:
@@ -372,6 +389,13 @@ class LiveServer:
         except Exception as exc:
             self._fail(f"stopping the server failed: {exc}")
         self._unhook_logging()
+
+    def _ahead_s(self) -> float:
+        """How far the stream ran ahead of the wall clock [s]: DAQ time streamed minus the wall
+        time since the first sample (0 for a bench at real time)."""
+        if self._first_wall is None:
+            return 0.0
+        return (self._last_daq - self._first_daq) * 1e-9 - (time.monotonic() - self._first_wall)
 
     def report(self) -> list[str]:
         """The view in a few lines for the run summary."""
@@ -459,8 +483,11 @@ class LiveServer:
     def _send_samples(self, block: np.ndarray, host_first: np.ndarray) -> None:
         daq = block["daq_time_ns"].astype(np.int64)
         if self._offset_ns is None:
-            self._offset_ns = int(host_first[0]) - int(daq[0])
+            offset = None if self.time_base is None else self.time_base()
+            self._offset_ns = int(host_first[0]) - int(daq[0]) if offset is None else int(offset)
+            self._first_daq, self._first_wall = int(daq[0]), time.monotonic()
             self._flush_held(None)
+        self._last_daq = int(daq[-1])
         times = daq + self._offset_ns
         self._log_samples(SAMPLES_TOPIC, block, times)
         if self.every:
