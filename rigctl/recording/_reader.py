@@ -417,6 +417,32 @@ def check_magic(path: Path, buf: memoryview) -> None:
         )
 
 
+@contextlib.contextmanager
+def small_pages() -> Iterator[None]:
+    """Arrays allocated meanwhile on ordinary 4 kB pages, as without numpy's hint.
+
+    numpy advises the kernel to back every allocation of 4 MB or more with transparent huge
+    pages (``madvise(MADV_HUGEPAGE)``; ``NUMPY_MADVISE_HUGEPAGE`` in numpy's documentation).
+    Where the kernel's THP ``defrag`` setting is ``madvise`` (the default of many
+    distributions), each such fault compacts memory synchronously: filling the 750 MB of
+    columns of a one-hour run took 0.8-1.3 s of system time that way and 0.26 s on 4 kB
+    pages (a 2-core VM). The hint is process-wide; it is set back when the block ends.
+    """
+    setter = None
+    for module in ("numpy._core.multiarray", "numpy.core.multiarray"):
+        with contextlib.suppress(ImportError):
+            setter = getattr(__import__(module, fromlist=["_"]), "_set_madvise_hugepage", None)
+            break
+    if setter is None:
+        yield
+        return
+    before = setter(False)
+    try:
+        yield
+    finally:
+        setter(before)
+
+
 def open_mapped(path: Path) -> tuple[Any, memoryview]:
     """(file, read-only memory view of it); ``RecordingError`` for a missing or unreadable file."""
     path = Path(path)
@@ -507,11 +533,12 @@ def load_run(
     window = _check_window(path, start_s, end_s)
     mapped, buf = open_mapped(path)
     try:
-        if wanted is None and window is None:
-            run = _load_whole(path, buf, validate_crc=validate_crc)
-        else:
-            plan = _walk(path, buf, capacity=None, sample_times=True)
-            run = _load_window(plan, buf, wanted, window, validate_crc=validate_crc)
+        with small_pages():
+            if wanted is None and window is None:
+                run = _load_whole(path, buf, validate_crc=validate_crc)
+            else:
+                plan = _walk(path, buf, capacity=None, sample_times=True)
+                run = _load_window(plan, buf, wanted, window, validate_crc=validate_crc)
     finally:
         del buf
         close_mapped(mapped)
@@ -578,7 +605,10 @@ def iter_samples(
             if block_lo > last_s or block_lo >= window[1]:
                 break
             block_hi = min(lo + (k + 1) * block_s, window[1])
-            run = _load_window(plan, buf, wanted, (block_lo, block_hi), validate_crc=validate_crc)
+            with small_pages():
+                run = _load_window(
+                    plan, buf, wanted, (block_lo, block_hi), validate_crc=validate_crc
+                )
             yield SampleBlock(block_lo, block_hi, run.samples, run.gaps, run.warnings)
             del run
             k += 1
