@@ -21,6 +21,34 @@ measures what the thesis measured, a model against a strut it does not describe 
 force residual is printed apart for the cruise (|v| ≥ 90 % of 0.5 m/s) and the transitions
 at the reversals (10-90 %: the actuator decelerating and accelerating), where the thesis saw
 the model "lack in the prediction of the transition".
+
+What makes the loops differ (seed 1, the packaged rig; loop energy, model against bench, at
+0.4 / 0.7 / 1.0 A; each ``[sim.*]`` section switched off in turn with ``enabled = false``, or
+left on alone). Every effect on: +21.6 / −18.3 / −13.2 %. Every effect off (the bench runs the
+reference model with the ``[sim.truth]`` parameters): −0.1 / −0.5 / −1.0 %, so the true
+strut's parameters alone hardly move the loops. The effects do not add up linearly; in order of
+their share:
+
+* the CVV (``[sim.cvv]``: the real area curve opens 10 mA later with 2 % less area than eq. 4.3,
+  the spool lags 20 ms): without it +10.3 / −3.5 / −1.9 %, alone +5.1 / −11.9 / −8.8 %. The real
+  valve passes less than eq. 4.3 says at a current, so the strut damps harder than the model
+  predicts: the largest part of the −18 and −13 %.
+* the blow-off poppet (``[sim.blowoff]``: cracks at P_vfc / 1.1, flutters): without it
+  +13.4 / −19.5 / −13.2 %. It is the +8 points at 0.4 A, where the CVV's smaller area drives
+  the pressure drop to blow-off and the real valve opens 9 % earlier than eq. 4.4: the strut
+  dissipates less than the model there, and nothing at the softer settings.
+* where the oil's compliance sits. The model takes the compression flow of its whole oil
+  volume out of the flow through the valve block (``rigctl.model.strut``: ``A·v`` less the oil
+  compression), as if all of it were between piston and valve block; the bench puts the strut
+  chamber (``[sim.valve_block]``, 120 ml) there and the rest on the accumulator side, so more
+  oil passes its valves at the same velocity. The bench's own loop with a 0 ml chamber (the
+  blow-off or the actuator alone): −1 / −9 / −6 %; with the 120 ml chamber alone:
+  +1.9 / −3.6 / −1.9 %. Worth about 4 points at 0.7 A.
+* the actuator (``[sim.actuator]``): without it +20.7 / −18.2 / −12.8 %. The model is driven
+  by the measured displacement, so the actuator's lag does not enter the loop energy; it shows
+  in the force residual of the transitions.
+* the coil (``[sim.coil]``) alone: −0.1 / −0.5 / −1.0 %, as with every effect off. The model
+  is driven by the measured current, which already carries the coil's L/R lag.
 """
 
 from __future__ import annotations

@@ -13,8 +13,10 @@ scalars, so the state stays in registers over a block; ``_actuator``, ``_valve_s
 ``_plate`` are the same parts on the packed state array, for tests.
 
 Strut chamber (``[sim.valve_block]``): oil volume ``V_s`` with compliance ``C_s = V_s/β``
-(β the true strut's bulk modulus; the model's lumped compliance on the accumulator side is
-reduced by the same amount, so the oil is not counted twice)::
+(β the true strut's bulk modulus; the model's lumped compliance is reduced by the same amount,
+so the oil is not counted twice, and the rest sits on the accumulator side of the valve block:
+the model instead takes its whole oil's compression flow out of the flow through the block,
+as if all of it were on the strut side, which ``analysis/fig4_17.py`` quantifies)::
 
     C_s · dp_s/dt = A·ẋ − Q_valve(p_s − p_oil)
 
