@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -26,7 +27,7 @@ RUNS = {
     "a/damping-short": SAMPLES / "20261216T190120Z-damping-short.mcap",
     "b/spring-short": SAMPLES / "20261216T190053Z-spring-short.mcap",
 }
-TABLES = ("fv", "friction_summary", "spring", "blowoff")
+TABLES = ("fv", "friction_summary", "spring", "blowoff", "headline_fv", "spring_rate")
 
 
 @pytest.fixture(scope="module")
@@ -161,6 +162,28 @@ def test_up_to_date_needs_the_same_file_rigctl_and_options(batch):
     assert not is_up_to_date(job, sha, options | {"velocity_bandwidth_hz": 40.0})
     assert not is_up_to_date(job, sha, options | {"model": True})
     assert not is_up_to_date(job, "0" * 64, options)
+    older = root / "older"
+    shutil.copytree(Path(job.out_dir), older)
+    (older / "batch.json").write_text(json.dumps(manifest | {"characteristics_layout": 1}))
+    assert not is_up_to_date(Job(job.path, str(older), job.run_id), sha, options)
+
+
+def test_the_dataset_holds_each_accumulators_pressure_at_rest(batch):
+    from mcap.reader import make_reader
+
+    root, _, singles = batch
+    table = pd.read_parquet(root / "results" / "characteristics")
+    for run_id in singles:
+        rest = table[(table["run_id"] == run_id) & (table["characteristic"] == "rest_pressure")]
+        with (root / "runs" / f"{run_id}.mcap").open("rb") as stream:
+            meta = {m.name: dict(m.metadata) for m in make_reader(stream).iter_metadata()}
+        for k in (1, 2):
+            row = rest[rest["accumulator"] == k].iloc[0]
+            charge = float(meta["sim_truth"][f"acc{k}_charge_pressure_Pa"])
+            assert row["status"] == "ok"
+            # 4 kPa sensor noise over the 50 ms at rest before the first motion
+            assert abs(row["pressure_Pa"] - charge) < 3e3, (run_id, k)
+            assert 0 < row["pressure_u_Pa"] < 2e3 and row["n_samples"] >= 20
 
 
 def test_bad_input_is_refused_before_any_work(tmp_path):

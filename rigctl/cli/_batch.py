@@ -6,17 +6,20 @@ the functions that command calls) into the run's own analysis folder, followed b
 characteristics as ``characteristics.parquet`` and a manifest, ``batch.json``, all written
 into a temporary folder that is renamed into place when complete (``write_folder``):
 
-    {"file": ..., "sha256": ..., "rigctl": ..., "options": {...}, "analysed_utc": ...}
+    {"file": ..., "sha256": ..., "rigctl": ..., "characteristics_layout": 2,
+     "options": {...}, "analysed_utc": ...}
 
 A run is up to date, and skipped, when its manifest has the file's SHA-256, this rigctl's
-version and the same options, and its characteristics file is there. A run whose analysis
-fails or is killed half-way leaves its earlier folder as it was. A task never raises: a bad
-file comes back as a ``failed`` outcome with the reason in one line.
+version, the same characteristics layout and the same options, and its characteristics file is
+there. A run whose analysis fails or is killed half-way leaves its earlier folder as it was.
+A task never raises: a bad file comes back as a ``failed`` outcome with the reason in one line.
 
 ``write_dataset`` gathers every run's characteristics into one Parquet dataset, partitioned by
 rig and procedure (hive layout ``rig=.../procedure=...``, readable by pandas, Dask, DuckDB and
-Spark): one row per F–V point, friction summary direction, spring point and blow-off result,
-with the run's id, file, rig, procedure and start time. It is derived data, rebuilt whole
+Spark): one row per F–V point, friction summary direction, spring point, blow-off result,
+headline force at a reference velocity, spring rate and accumulator rest pressure (the
+``characteristic`` column names the table), with the run's id, file, rig, procedure and start
+time. It is derived data, rebuilt whole
 from the per-run files each time.
 """
 
@@ -39,7 +42,21 @@ MANIFEST = "batch.json"
 CHARACTERISTICS = "characteristics.parquet"
 DATASET = "characteristics"
 #: the tables of an analysis that go into the dataset, as ``Analysis.tables()`` names them
-CHARACTERISTIC_TABLES = ("fv", "friction_summary", "spring", "blowoff")
+CHARACTERISTIC_TABLES = (
+    "fv",
+    "friction_summary",
+    "spring",
+    "blowoff",
+    "headline_fv",
+    "spring_rate",
+    "rest_pressure",
+)
+#: the one table that is not a CSV of ``rigctl analyze``: each accumulator's gas pressure at
+#: rest at the charge position before the first motion (``rigctl.analysis.rest``)
+REST_TABLE = "rest_pressure"
+#: the layout of ``characteristics.parquet`` (which tables it holds); a run analysed for an
+#: older layout is not up to date. 2: headline F–V, spring rates and rest pressures added
+CHARACTERISTICS_LAYOUT = 2
 #: columns that identify the run on every row of the dataset
 ID_COLUMNS = ("run_id", "file", "rig", "procedure", "started_utc", "characteristic")
 _HASH_BLOCK = 1 << 20
@@ -66,6 +83,47 @@ class Outcome:
     seconds: float = 0.0
 
 
+#: Dask settings of the local cluster. Measured on 2 cores (benchmarks/batch_speed.py): the
+#: worker's statistical profiler (a stack sample of the task thread every 10 ms) cost the
+#: workers 40 % more CPU than the task itself; nothing here reads its profiles. The event
+#: loop's health tick and the system monitor (dashboard plots, no dashboard here) wake less
+#: often. Workers are forked from a forkserver that has imported the analysis once
+#: (``rigctl.cli._batch_preload``) instead of each importing it (about 10 s of CPU each).
+LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.multiprocessing-method": "forkserver",
+}
+#: what the forkserver imports before it forks a worker
+FORKSERVER_PRELOAD = ("distributed", "rigctl.cli._batch_preload")
+
+
+def local_cluster(n_workers: int) -> Any:
+    """A ``LocalCluster`` of ``n_workers`` single-threaded worker processes on loopback, set
+    up for the batch (``LOCAL_CLUSTER_CONFIG``); no dashboard. The caller closes it."""
+    import logging
+
+    import dask
+    from dask.distributed import LocalCluster
+    from distributed.utils import get_mp_context
+
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        # dask sets its own preload list on first use of the forkserver context; ours replaces
+        # it (set before the forkserver starts: it starts with the first worker)
+        get_mp_context().set_forkserver_preload(list(FORKSERVER_PRELOAD))
+        return LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,  # the analysis is CPU-bound Python: one process per core
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            # a worker stopping with the cluster can log a heartbeat traceback at ERROR; a
+            # task's own failure still comes back through its future, one line per run
+            silence_logs=logging.CRITICAL,
+        )
+
+
 def file_sha256(path: Path) -> str:
     digest = hashlib.sha256()
     with open(path, "rb") as stream:
@@ -75,7 +133,13 @@ def file_sha256(path: Path) -> str:
 
 
 def _manifest_of(job: Job, sha256: str, options: dict[str, Any]) -> dict[str, Any]:
-    return {"file": job.path, "sha256": sha256, "rigctl": __version__, "options": options}
+    return {
+        "file": job.path,
+        "sha256": sha256,
+        "rigctl": __version__,
+        "characteristics_layout": CHARACTERISTICS_LAYOUT,
+        "options": options,
+    }
 
 
 def is_up_to_date(job: Job, sha256: str, options: dict[str, Any]) -> bool:
@@ -86,7 +150,8 @@ def is_up_to_date(job: Job, sha256: str, options: dict[str, Any]) -> bool:
     except (OSError, ValueError):
         return False
     wanted = _manifest_of(job, sha256, options)
-    same = all(manifest.get(key) == wanted[key] for key in ("sha256", "rigctl", "options"))
+    keys = ("sha256", "rigctl", "characteristics_layout", "options")
+    same = all(manifest.get(key) == wanted[key] for key in keys)
     return same and (out / CHARACTERISTICS).is_file()
 
 
@@ -131,9 +196,11 @@ def _analyze(job: Job, sha256: str, options: dict[str, Any]) -> None:
         ),
     )
 
+    rest = _rest_pressure(run, an)
+
     def write(tmp: Path) -> dict[str, Path]:
         files = write_analysis(an, tmp, options["format"], options["mat"])
-        table = characteristics(an.tables(), an.metadata, job)
+        table = characteristics(an.tables() | {REST_TABLE: rest}, an.metadata, job)
         table.to_parquet(tmp / CHARACTERISTICS, index=False)
         manifest = _manifest_of(job, sha256, options)
         manifest["analysed_utc"] = datetime.now(UTC).isoformat(timespec="seconds")
@@ -141,6 +208,18 @@ def _analyze(job: Job, sha256: str, options: dict[str, Any]) -> None:
         return {**files, "characteristics": tmp / CHARACTERISTICS, "batch": tmp / MANIFEST}
 
     write_folder(out, identity, "analysis", write)
+
+
+def _rest_pressure(run: Path, an: Any) -> pd.DataFrame:
+    """The run's ``rest_pressure`` table, from the samples before its first motion only."""
+    from rigctl.analysis.rest import COLUMNS, first_motion_s, rest_pressures
+    from rigctl.recording import load_run
+
+    start = first_motion_s(an.segments)
+    if start is None:
+        return rest_pressures(an.samples.iloc[:0], None, an.metadata)
+    window = load_run(run, columns=list(COLUMNS), start_s=0.0, end_s=start)
+    return rest_pressures(window.samples, start, an.metadata)
 
 
 def run_identity(metadata: dict[str, dict[str, str]]) -> dict[str, str]:

@@ -88,7 +88,7 @@ def find_runs(patterns: list[str], out: Path) -> list[Job]:
 def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any, str]:
     """(client, local cluster or None, what it is, in words)."""
     try:
-        from dask.distributed import Client, LocalCluster
+        from dask.distributed import Client
     except ImportError:
         raise _missing_dask() from None
     if scheduler is not None:
@@ -103,19 +103,10 @@ def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any, str]:
             ) from None
         n = len(client.scheduler_info().get("workers", {}))
         return client, None, f"scheduler {scheduler} ({n} workers)"
-    import logging
+    from rigctl.cli._batch import local_cluster
 
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,  # the analysis is CPU-bound Python: one process per core
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        # a worker stopping with the cluster can log a heartbeat traceback at ERROR; a task's
-        # own failure still comes back through its future, one line per run
-        silence_logs=logging.CRITICAL,
-    )
+    cluster = local_cluster(n)
     return Client(cluster), cluster, f"local cluster of {n} worker processes on 127.0.0.1"
 
 
@@ -145,6 +136,7 @@ def _run_all(client: Any, jobs: list[Job], options: dict[str, Any], force: bool)
         TimeElapsedColumn(),
         TimeRemainingColumn(),
         console=err_console,
+        refresh_per_second=2,  # runs take seconds each; a redraw every 0.5 s is enough
         disable=not err_console.is_terminal,
     ) as progress:
         task = progress.add_task("", total=len(jobs))
@@ -284,6 +276,107 @@ def _write_outcomes(out: Path, outcomes: list[Outcome]) -> None:
     pd.DataFrame([outcome_dict(o) for o in outcomes]).to_csv(out / "batch.csv", index=False)
 
 
+def trends(
+    results: Annotated[
+        Path,
+        typer.Argument(
+            help="Results folder of `rigctl batch analyze` (--out), or its "
+            "characteristics/ dataset."
+        ),
+    ],
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            help="Folder for trends.html, the CSV files and figures. Default: RESULTS/trends/.",
+        ),
+    ] = None,
+    fmt: Annotated[
+        PlotFormat, typer.Option("--format", help="Figure file format (png or svg).")
+    ] = PlotFormat.png,
+) -> None:
+    """Each headline value of each rig over the runs' start times, from the characteristics
+    dataset of `rigctl batch analyze`: force at the reference velocities per current, static
+    and dynamic friction, blow-off per direction, spring rate per accumulator selection and
+    each accumulator's gas pressure at rest at the charge position, each with its uncertainty.
+
+    A run is flagged outside the spread when |z| > 3.5, z = (x - median) / sqrt((1.4826 MAD)^2
+    + u^2) over the series' runs; a series of fewer than 5 runs is "not enough runs to judge"
+    and never flagged. A trend (Theil-Sen slope) is rising or falling when its 95 % interval
+    excludes 0: a leaking accumulator seal shows as a falling rest pressure.
+
+    Writes trends.html, trends.csv (every run's value, z and flag), trend_series.csv and one
+    figure per rig and group. Exit 0, 2 for a missing or unreadable dataset.
+    """
+    from rigctl.analysis.trends import MIN_RUNS, Z_FLAG, write_trends
+    from rigctl.cli._batch import DATASET
+
+    if (results / DATASET).is_dir():
+        dataset = results / DATASET
+    elif results.is_dir() and next(results.glob("**/*.parquet"), None) is not None:
+        dataset = results  # the dataset folder itself
+    else:
+        raise AnalysisError(
+            "no characteristics dataset here" if results.exists() else "does not exist",
+            file=results,
+            hint="give the --out folder of `rigctl batch analyze`",
+        )
+    target = (
+        out if out is not None else (results if dataset != results else dataset.parent) / "trends"
+    )
+    if target.exists() and not target.is_dir():
+        raise AnalysisError("is an existing file, not a folder", file=target, field="--out")
+    data = _read_dataset(dataset)
+    files = write_trends(data, target, fmt.value, source=str(dataset))
+    import pandas as pd
+
+    series = pd.read_csv(files["trend_series"])
+    points = pd.read_csv(files["trends"])
+    judged = series[series["n_runs"] >= MIN_RUNS]
+    console.print(
+        f"{data['run_id'].nunique()} run(s), {len(series)} series of "
+        f"{series['rig'].nunique()} rig(s); {len(judged)} with >= {MIN_RUNS} runs judged, "
+        f"{len(series) - len(judged)} not enough runs to judge",
+        highlight=False,
+    )
+    for row in points[points["flagged"]].to_dict("records"):
+        console.print(
+            f"[bold red]outside the spread[/] {row['rig']} / {row['series']}: run "
+            f"{row['run_id']} {row['value']:.6g} ± {row['u']:.2g} {row['unit']} "
+            f"(|z| = {abs(row['z']):.1f} > {Z_FLAG:g})",
+            highlight=False,
+        )
+    for s in series[series["trend"].isin(["rising", "falling"])].to_dict("records"):
+        console.print(
+            f"[bold]{s['trend']}[/] {s['rig']} / {s['series']}: {s['change_over_span']:+.4g} "
+            f"{s['unit']} over {s['n_runs']} runs ({s['slope_low_per_day']:.3g} to "
+            f"{s['slope_high_per_day']:.3g} {s['unit']}/day, 95 %)",
+            highlight=False,
+        )
+    console.print(f"trends in {files['html']}", highlight=False)
+
+
+def _read_dataset(dataset: Path) -> Any:
+    try:
+        import pandas as pd
+
+        data = pd.read_parquet(dataset)
+    except ImportError:
+        raise _missing_dask() from None
+    except Exception as exc:  # a damaged or foreign Parquet file
+        raise AnalysisError(
+            f"cannot read the characteristics dataset ({' '.join(str(exc).split())[:200]})",
+            file=dataset,
+        ) from None
+    for column in ("run_id", "rig", "characteristic", "started_utc"):
+        if column not in data.columns:
+            raise AnalysisError(
+                f"is not a characteristics dataset of rigctl batch analyze (no {column} column)",
+                file=dataset,
+            )
+    return data
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``batch`` group to the top-level app."""
     batch = typer.Typer(
@@ -292,4 +385,5 @@ def register(app: typer.Typer) -> None:
         help="Many runs at once, on a Dask cluster (needs the rigctl\\[batch] extra).",
     )
     batch.command("analyze")(analyze)
+    batch.command("trends")(trends)
     app.add_typer(batch)

@@ -1,0 +1,64 @@
+"""The rules of `rigctl batch trends` against independent implementations: scipy's median
+absolute deviation (scaled to a normal standard deviation) for the spread, and an exact line
+for the Theil–Sen slope."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import median_abs_deviation
+
+from rigctl.analysis.trends import MIN_RUNS, Z_FLAG, judge, trend
+
+DAY_S = 86400.0
+
+
+def test_the_spread_is_the_normal_scaled_mad_and_one_far_run_is_flagged():
+    values = np.array([10.0, 10.1, 9.9, 10.0, 10.2, 13.0])
+    z, median, spread, text = judge(values, np.zeros(values.size))
+    assert median == np.median(values)
+    # scipy's 'normal' scale is 1/Φ⁻¹(3/4) = 1.4826...
+    assert spread == pytest.approx(median_abs_deviation(values, scale="normal"), rel=1e-4)
+    np.testing.assert_allclose(z, (values - median) / spread)
+    assert list(np.abs(z) > Z_FLAG) == [False] * 5 + [True]
+    assert text.startswith("1 of 6 runs outside the spread")
+
+
+def test_a_run_is_not_flagged_by_less_than_its_own_uncertainty():
+    values = np.array([10.0, 10.1, 9.9, 10.0, 10.2, 13.0])
+    z, _, spread, text = judge(values, np.full(values.size, 1.0))
+    assert z[-1] == pytest.approx((13.0 - 10.05) / np.hypot(spread, 1.0))
+    assert not (np.abs(z) > Z_FLAG).any() and text.startswith("all 6 runs within")
+
+
+def test_fewer_runs_than_the_minimum_are_not_judged():
+    values = np.array([1.0, 1.0, 1.0, 50.0])[: MIN_RUNS - 1]
+    z, _, _, text = judge(values, np.zeros(values.size))
+    assert np.isnan(z).all()
+    assert text == f"not enough runs to judge: {values.size} run(s), {MIN_RUNS} needed"
+    assert trend(np.arange(values.size) * DAY_S, values, np.zeros(values.size))["trend"].startswith(
+        "not enough runs"
+    )
+
+
+def test_a_steady_loss_is_a_falling_trend_with_its_slope():
+    t = np.array([0.0, 1.0, 2.5, 4.0, 7.0, 9.0]) * DAY_S
+    values = 6.5 - 0.01 * t / DAY_S  # 10 kPa a day, in MPa
+    out = trend(t, values, np.full(t.size, 0.001))
+    assert out["trend"] == "falling"
+    assert out["slope_per_day"] == pytest.approx(-0.01)
+    assert out["change_over_span"] == pytest.approx(-0.09)
+    assert out["slope_high_per_day"] < 0
+
+
+def test_a_drift_within_one_runs_uncertainty_is_not_a_trend():
+    t = np.arange(6) * DAY_S
+    values = 100.0 + 0.01 * np.arange(6)  # 0.05 over the span, each run ±0.4
+    out = trend(t, values, np.full(6, 0.4))
+    assert out["trend"].startswith("no trend (a change of +0.05 is within one run's")
+
+
+def test_one_low_run_is_not_a_trend():
+    t = np.arange(6) * DAY_S
+    values = np.array([6.55, 6.55, 6.55, 6.55, 6.20, 6.55])
+    assert trend(t, values, np.full(6, 0.0006))["trend"].startswith("no trend")
