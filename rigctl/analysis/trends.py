@@ -381,7 +381,7 @@ def write_trends(
     import html
 
     from rigctl.analysis.plots import trends as plots
-    from rigctl.analysis.report import _CSS, _embed, html_table
+    from rigctl.analysis.report import CSS, embed, html_table
 
     out_dir.mkdir(parents=True, exist_ok=True)
     pts, series = trends(data)
@@ -416,7 +416,9 @@ def write_trends(
         flagged = rig_points[rig_points["flagged"]]
         if len(flagged):
             body.append('<div class="warn"><b>Runs outside the spread</b>')
-            body.append(html_table(flagged, ["run_id", "series", "value", "u", "unit", "z"]))
+            body.append(
+                html_table(flagged, ["run_id", "series", "value", "u", "unit", "z"], "runs outside")
+            )
             body.append("</div>")
         body.append(
             html_table(
@@ -432,6 +434,7 @@ def write_trends(
                     "change_over_span",
                     "span_days",
                 ],
+                "series",
             )
         )
         for group in dict.fromkeys(rig_series["group"]):
@@ -445,11 +448,11 @@ def write_trends(
                 path,
             )
             files[written.stem] = written
-            body.append(f"<h3>{html.escape(str(group))}</h3>{_embed(written)}")
+            body.append(f"<h3>{html.escape(str(group))}</h3>{embed(written)}")
     page = out_dir / "trends.html"
     page.write_text(
         '<!DOCTYPE html><html><head><meta charset="utf-8">'
-        f"<title>rigctl trends</title><style>{_CSS}</style></head><body>"
+        f"<title>rigctl trends</title><style>{CSS}</style></head><body>"
         + "\n".join(body)
         + "</body></html>\n",
         encoding="utf-8",
