@@ -367,7 +367,10 @@ def _read_dataset(dataset: Path) -> Any:
 
         data = pd.read_parquet(dataset)
     except ImportError:
-        raise _missing_dask() from None
+        raise RigctlError(
+            "batch trends reads Parquet with pyarrow, which is not installed",
+            hint="install rigctl[batch]: pip install 'rigctl[batch]'",
+        ) from None
     except Exception as exc:  # a damaged or foreign Parquet file
         raise AnalysisError(
             f"cannot read the characteristics dataset ({' '.join(str(exc).split())[:200]})",
