@@ -77,6 +77,10 @@ class Differentiator:
         return float(np.sqrt(np.sum(h * h)))
 
 
+#: frequencies of the bandwidth search evaluated at once
+_BANDWIDTH_SLICE = 100
+
+
 def _bandwidth(window: int, polyorder: int, rate_hz: float, f_max: float | None = None) -> float:
     """-3 dB frequency [Hz] of a SG derivative relative to the ideal differentiator (searched
     below ``f_max``, default Nyquist)."""
@@ -86,9 +90,15 @@ def _bandwidth(window: int, polyorder: int, rate_hz: float, f_max: float | None 
     k = np.arange(-half, half + 1)
     top = rate_hz / 2.0 if f_max is None else min(f_max, rate_hz / 2.0)
     f = np.linspace(top / 2000.0, top, 2000)
-    response = np.abs(np.exp(1j * 2 * np.pi * np.outer(f, k) * dt) @ h) / (2 * np.pi * f)
-    below = np.nonzero(response < 1.0 / math.sqrt(2.0))[0]
-    return float(f[below[0]]) if below.size else top
+    # the grid in slices from the bottom, up to the first one that crosses: the same values
+    # as the whole grid at once, and the crossing is usually in the first tenth
+    for a in range(0, f.size, _BANDWIDTH_SLICE):
+        fs = f[a : a + _BANDWIDTH_SLICE]
+        response = np.abs(np.exp(1j * 2 * np.pi * np.outer(fs, k) * dt) @ h) / (2 * np.pi * fs)
+        below = np.nonzero(response < 1.0 / math.sqrt(2.0))[0]
+        if below.size:
+            return float(fs[below[0]])
+    return top
 
 
 @functools.lru_cache(maxsize=32)
