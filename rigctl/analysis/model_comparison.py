@@ -204,11 +204,16 @@ def _stats(measured: np.ndarray, predicted: np.ndarray) -> dict[str, float]:
     }
 
 
-def segment_kind_of_samples(time_s: np.ndarray, segments: pd.DataFrame) -> np.ndarray:
-    """Kind of the segment each sample belongs to ("" outside every segment)."""
-    kinds = np.full(time_s.size, "", dtype=object)
+def segment_kind_of_samples(
+    time_s: np.ndarray, segments: pd.DataFrame
+) -> tuple[np.ndarray, list[str]]:
+    """Kind of the segment each sample belongs to, as (code per sample, kind of each code):
+    code 0 is "" (outside every segment); a later segment overrides an earlier one."""
+    codes = np.zeros(time_s.size, dtype=np.int32)
+    names = [""]
     if segments is None or len(segments) == 0 or "kind" not in segments.columns:
-        return kinds
+        return codes, names
+    code_of = {"": 0}
     for r in iter_rows(segments):
         t0, t1 = float(r.t_start_s), float(r.t_end_s)
         if not math.isfinite(t0):
@@ -217,8 +222,12 @@ def segment_kind_of_samples(time_s: np.ndarray, segments: pd.DataFrame) -> np.nd
             t1 = float(time_s[-1]) if time_s.size else t0
         a = int(np.searchsorted(time_s, t0))
         b = int(np.searchsorted(time_s, t1, side="right"))
-        kinds[a:b] = str(r.kind)
-    return kinds
+        kind = str(r.kind)
+        if kind not in code_of:
+            code_of[kind] = len(names)
+            names.append(kind)
+        codes[a:b] = code_of[kind]
+    return codes, names
 
 
 def comparison_table(
@@ -238,7 +247,9 @@ def comparison_table(
     from rigctl.analysis.fv import ChannelView
 
     t = samples["time_s"].to_numpy(dtype=float)
-    kinds = segment_kind_of_samples(t, segments)
+    codes, names = segment_kind_of_samples(t, segments)
+    counts = np.bincount(codes, minlength=len(names))
+    present = sorted({name for name, k in zip(names, counts.tolist(), strict=True) if name and k})
     meas_f = samples["force"].to_numpy(dtype=float)
     ch = ChannelView.of(samples)
     down = np.where(
@@ -260,8 +271,8 @@ def comparison_table(
                 **_stats(m[sel_all], p[sel_all]),
             }
         )
-        for kind in sorted({k for k in kinds if k}):
-            sel = sel_all & (kinds == kind)
+        for kind in present:
+            sel = sel_all & (codes == names.index(kind))
             rows.append(
                 {
                     "scope": "samples",
