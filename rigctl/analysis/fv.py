@@ -105,16 +105,17 @@ def robust_mean(y: np.ndarray) -> RobustMean:
     if n < 3:
         return RobustMean.empty(n)
     h = n // 2
-    kc = k_all - float(np.median(k_all))
+    # k_all ascends: its medians are its middle elements
+    kc = k_all - _sorted_median(k_all)
     # the robust line and scale from at most ~2000 evenly spread samples (as good, much faster)
     step = max(1, n // _ROBUST_SUBSAMPLE)
-    m1 = float(np.median(yy[:h:step]))
-    m2 = float(np.median(yy[n - h :: step]))
-    dk = float(np.median(k_all[n - h :]) - np.median(k_all[:h]))
+    m1 = _median(yy[:h:step])
+    m2 = _median(yy[n - h :: step])
+    dk = _sorted_median(k_all[n - h :]) - _sorted_median(k_all[:h])
     slope = (m2 - m1) / dk if dk > 0 else 0.0
-    level = float(np.median((yy - slope * kc)[::step]))
+    level = _median(yy[::step] - slope * kc[::step])
     r = yy - level - slope * kc
-    sigma = 1.4826 * float(np.median(np.abs(r[::step])))
+    sigma = 1.4826 * _median(np.abs(r[::step]))
     # more than half the samples exactly on the line (a quantised reading): the plain std
     scale = sigma if sigma > 0 else float(np.std(r))
     keep = np.abs(r) <= OUTLIER_SIGMAS * scale if scale > 0 else np.ones(n, dtype=bool)
@@ -137,6 +138,26 @@ def robust_mean(y: np.ndarray) -> RobustMean:
     return RobustMean(
         value, math.sqrt(var / n_eff), n, m, n - m, n_eff, std, math.sqrt(denom / m), b
     )
+
+
+def _median(a: np.ndarray) -> float:
+    """``np.median`` of a 1-D float array, without its generic machinery (the same order
+    statistics from ``np.partition``, the same mean of the middle two; NaN when one is NaN)."""
+    n = a.size
+    if n == 0:
+        return float(np.median(a))
+    h = n // 2
+    # the last position too, as np.median does: a NaN sorts last
+    part = np.partition(a, (h, n - 1) if n % 2 else (h - 1, h, n - 1))
+    if np.isnan(part[-1]):
+        return math.nan
+    return float(part[h]) if n % 2 else float((part[h - 1] + part[h]) / 2)
+
+
+def _sorted_median(a: np.ndarray) -> float:
+    """``np.median`` of an ascending 1-D array without NaN (its middle element or two)."""
+    h = a.size // 2
+    return float(a[h]) if a.size % 2 else float((a[h - 1] + a[h]) / 2)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> float:
