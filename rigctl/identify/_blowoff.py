@@ -15,20 +15,44 @@ With k ≥ 2 knees of a direction: P_vfc is their mean, its standard error their
 deviation over √k, the 95 % interval mean ± t(0.975, k − 1)·SE. With one knee the interval is the
 analysis' own 95 % interval of that knee (``blowoff_force_ci_low_N``/``_high_N``, SE taken as
 its half-width / 1.96); without one the value is written with "uncertainty unknown": give runs
-at two or more CVV currents, or repeats.
+at two or more CVV currents, or repeats. Every knee force is an F–V force, and those carry the
+analysis' systematic error, stated as 2 % (``tests/analysis/test_accuracy.py``; the same as in
+``_cvv``), common to all knees: taken as uniform, SD 2 %/√3 of P_vfc, it is added in
+quadrature to the SE, and to the interval as ±1.96 of it beside the t-quantile of the spread.
+
+The opening gradient: above the knee the annular gap adds its own orifice to the parallel
+paths (eq. 4.21 as ``rigctl.model.damping`` reads it),
+
+    Q = A_v·sqrt(2(ΔP − P_vfc)/ρ) + A_tot(I)·sqrt(2·P_vfc/ρ),    Q = A_piston·v_valve,
+
+so with P_vfc of the direction (above) and A_tot(I) of the points below the knee at the same
+current (``_cvv.total_areas``), each F–V point with ΔP = |F|/A_piston above
+(1 + ``ABOVE_MARGIN``)·P_vfc gives y = Q − A_tot(I)·sqrt(2P_vfc/ρ) against
+x = sqrt(2(ΔP − P_vfc)/ρ), and ``blowoff_area_{compression,rebound}_m2`` is the least-squares
+slope through the origin, A_v = Σxy/Σx². Its standard error: the regression's (s/√Σx²,
+s² = Σ(y − A_v·x)²/(n − 1)) and, in quadrature, what moving P_vfc by its SE and all A_tot(I) by
+theirs (together: one force calibration) does to A_v. ρ is the nominal model's (stated).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from rigctl.identify._cvv import FV_AREA_SYSTEMATIC
 from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
 from rigctl.identify._runs import Run
 
 _DIRECTIONS = ("compression", "rebound")
+#: relative SD of a knee force from the analysis' F–V force accuracy (2 %, uniform; docstring)
+FV_FORCE_SYSTEMATIC = 2.0 * FV_AREA_SYSTEMATIC
+#: F–V points this far (relative) above the opening pressure determine the opening gradient
+ABOVE_MARGIN = 0.02
+#: fewest F–V points above the knee for the opening gradient of a direction
+MIN_ABOVE_POINTS = 3
 
 
 def _knees(runs: list[Run]) -> pd.DataFrame:
@@ -93,6 +117,20 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             low, high = ci
             se_p = (high - low) / (2 * 1.96)
             note = "one knee: the interval is the analysis' 95 % interval of that knee"
+        if math.isfinite(se_p):
+            sys_p = FV_FORCE_SYSTEMATIC * p_open
+            half_low, half_high = p_open - low, high - p_open
+            low = p_open - math.hypot(half_low, 1.96 * sys_p)
+            high = p_open + math.hypot(half_high, 1.96 * sys_p)
+            se_p = math.hypot(se_p, sys_p)
+            note = (note + "; " if note else "") + (
+                f"SE and interval include the F-V force systematic {FV_FORCE_SYSTEMATIC:.2%}"
+            )
+        gradient = _opening_area(runs, direction, p_open, se_p, nominal, fixed)
+        if isinstance(gradient, Estimate):
+            estimates.append(gradient)
+        elif gradient is not None:
+            undetermined.append(gradient)
         estimates.append(
             Estimate(
                 name,
@@ -128,6 +166,75 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         estimates,
         undetermined,
         runs=tuple(sorted(set(knees["run"]))),
+    )
+
+
+def _opening_area(
+    runs: list[Run],
+    direction: str,
+    p_open: float,
+    se_p: float,
+    nominal: Any,
+    fixed: dict[str, float],
+) -> Estimate | Undetermined | None:
+    """A_v of ``direction`` from the F–V points above the knee (module docstring)."""
+    from rigctl.identify._cvv import _points, points_above, total_areas
+
+    name = f"blowoff_area_{direction}_m2"
+    if name in fixed:
+        return None
+    rho = nominal.oil_density_kg_m3
+    below, _ = _points(runs)
+    a_tot = {r.current: r for r in total_areas(below, rho)}
+    pts = points_above(runs, direction, p_open, ABOVE_MARGIN)
+    if len(pts):
+        pts = pts[pts["current"].isin(list(a_tot))]
+    if len(pts) < MIN_ABOVE_POINTS:
+        return Undetermined(
+            name,
+            "blowoff",
+            getattr(nominal, name),
+            "m2",
+            f"not excited: fewer than {MIN_ABOVE_POINTS} {direction} F–V points above "
+            f"{1 + ABOVE_MARGIN:g} x the opening pressure at a current whose area below the "
+            "knee is measured (a damping-envelope run excites it)",
+        )
+
+    def fit(p: float, a_scale: float) -> tuple[float, float, int]:
+        q = pts["area"].to_numpy() * pts["v"].to_numpy()
+        dp = pts["f"].to_numpy() / pts["area"].to_numpy()
+        a = np.array([a_tot[c].a_tot for c in pts["current"]]) * a_scale
+        y = q - a * math.sqrt(2.0 * p / rho)
+        x = np.sqrt(2.0 * np.clip(dp - p, 0.0, None) / rho)
+        av = float(x @ y / (x @ x))
+        n = len(x)
+        s = float(np.sqrt(np.sum((y - av * x) ** 2) / (n - 1)))
+        return av, s / math.sqrt(float(x @ x)), n
+
+    value, se_reg, n = fit(p_open, 1.0)
+    parts = [se_reg]
+    if math.isfinite(se_p):
+        parts.append(abs(fit(p_open + se_p, 1.0)[0] - value))
+    rel_a = max(r.se / r.a_tot for r in a_tot.values() if r.a_tot > 0)
+    parts.append(abs(fit(p_open, 1.0 + rel_a)[0] - value))
+    se = float(np.sqrt(np.sum(np.square(parts))))
+    low, high = interval(value, se, n - 1)
+    currents = ", ".join(f"{c:g}" for c in sorted(set(pts["current"])))
+    return Estimate(
+        name,
+        "blowoff",
+        value,
+        se,
+        low,
+        high,
+        float(getattr(nominal, name)),
+        "m2",
+        tuple(sorted(set(pts["run"]))),
+        f"regression SE {se_reg:.3g} m2 over {n} F–V points above the knee at {currents} A",
+        n,
+        f"slope of eq. 4.21 above the opening pressure {p_open / 1e6:.4g} MPa, with the "
+        f"measured A_tot(I) below the knee and rho = {rho:g} kg/m3; the SE includes the "
+        "opening pressure's and the areas' errors",
     )
 
 

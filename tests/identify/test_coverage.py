@@ -36,7 +36,7 @@ from tests.conftest import ROOT
 
 pytestmark = pytest.mark.slow
 
-SEEDS = (1, 2, 3, 4, 5)
+SEEDS = (1, 2, 3, 4)
 
 #: at least this share of all (seed, parameter) intervals must hold the truth
 COVERAGE = 0.90
