@@ -222,9 +222,12 @@ def resolve_constants(
     model: bool = True,
     charge_record: str | None = None,
     charge_source: str = "",
+    params_file: str | None = None,
 ) -> Constants:
     """Every constant of the analysis, with its source (module docstring).
 
+    ``params_file``: a parameter file (``--params``, e.g. written by ``rigctl identify``) whose
+    values win over the run's model and the charge record; each says it came from there.
     ``time_ns``: the samples' DAQ times, for the rate of a run that records none.
     ``model``: the reference model is wanted (its parameters are then required).
     ``AnalysisError`` (exit 2) for a required constant that no source gives.
@@ -405,6 +408,13 @@ def resolve_constants(
             findings.append(Finding("warning", "charge", charge.summary))
         if overrides:
             params_source += f", charge values from {record.source}"
+    if params_file is not None and params is not None:
+        from rigctl.model.params import read_param_file
+
+        params = StrutParams.from_toml(params_file, base=params)
+        for name in read_param_file(params_file)[0]:
+            param_source[name] = f"--params {params_file}"
+        params_source += f", values of --params {params_file}"
     if params is not None:
         for name in CHARGE_PARAMETERS:
             spec = StrutParams.specs()[name]

@@ -70,6 +70,8 @@ class AnalysisOptions:
     charge_source: str = ""
     #: the rig file the user named (``--rig FILE``); it wins over the run's records
     rig_file: RigFile | None = None
+    #: a parameter file (``--params FILE``); its values win over the model of the run/rig file
+    params_file: str | None = None
     #: where ``bandwidth_hz`` came from (the provenance table says)
     bandwidth_source: str = "rigctl default"
     #: velocities [m/s] of the headline's force table, and where they came from
@@ -389,6 +391,7 @@ def analyze_samples(
         model=opt.model,
         charge_record=opt.charge_record,
         charge_source=opt.charge_source,
+        params_file=opt.params_file,
     )
     findings += consts.findings
     findings += [Finding("warning", "constants", text) for text in consts.skipped]

@@ -282,6 +282,15 @@ def analyze(
             "rigctl.toml's charge_record, else the run's own gas_charge record when it has one.",
         ),
     ] = None,
+    params: Annotated[
+        Path | None,
+        typer.Option(
+            "--params",
+            help="Parameter file (flat `name = value`, SI; e.g. from `rigctl identify`): its "
+            "values replace those of the run's model (and of --rig, --charge-record) in the "
+            "comparison; constants.csv says which came from it.",
+        ),
+    ] = None,
     mat: Annotated[
         bool,
         typer.Option("--mat", help="Also write analysis.mat (raw channels + tables, SI units)."),
@@ -360,6 +369,7 @@ def analyze(
         charge_source=source,
         rig_file=read_rig_file(rig),
         plot_currents_A=currents,
+        params_file=None if params is None else str(params),
     )
     if refs is not None:
         options.reference_velocities_m_s = tuple(v for v in refs if v > 0)

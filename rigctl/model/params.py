@@ -547,15 +547,24 @@ class StrutParams:
     def from_toml(cls, path: str | Path, base: StrutParams | None = None) -> StrutParams:
         """Defaults (or ``base``) overridden by the flat ``name = value`` table in ``path``."""
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ParameterError(f"cannot read parameter file: {exc.strerror}", file=path) from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"not valid TOML: {exc}", file=path) from None
-        return (base or cls()).replace(_flatten(data, path, text), file=path, text=text)
+        values, text = read_param_file(path)
+        return (base or cls()).replace(values, file=path, text=text)
+
+
+def read_param_file(path: str | Path) -> tuple[dict[str, Any], str]:
+    """The ``name = value`` table of a parameter file (unchecked) and the file's text.
+
+    ``ParameterError`` for an unreadable file, bad TOML, or a nested table."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError(f"cannot read parameter file: {exc.strerror}", file=path) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"not valid TOML: {exc}", file=path) from None
+    return _flatten(data, path, text), text
 
 
 def _flatten(data: Mapping[str, Any], path: Path, text: str) -> dict[str, Any]:
