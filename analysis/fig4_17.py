@@ -43,12 +43,16 @@ their share:
   chamber (``[sim.valve_block]``, 120 ml) there and the rest on the accumulator side, so more
   oil passes its valves at the same velocity. The bench's own loop with a 0 ml chamber (the
   blow-off or the actuator alone): −1 / −9 / −6 %; with the 120 ml chamber alone:
-  +1.9 / −3.6 / −1.9 %. Worth about 4 points at 0.7 A.
+  +1.9 / −3.6 / −1.9 %; every effect but the chamber: +10.6 / −22.8 / −17.1 %. So the chamber
+  brings the bench's 0.7 and 1.0 A loops about 4 points closer to the model, and at 0.4 A it
+  is half of the +22 %: its oil and the poppet plate ring together at blow-off.
 * the actuator (``[sim.actuator]``): without it +20.7 / −18.2 / −12.8 %. The model is driven
   by the measured displacement, so the actuator's lag does not enter the loop energy; it shows
   in the force residual of the transitions.
-* the coil (``[sim.coil]``) alone: −0.1 / −0.5 / −1.0 %, as with every effect off. The model
-  is driven by the measured current, which already carries the coil's L/R lag.
+* the coil (``[sim.coil]``) alone: −0.1 / −0.5 / −1.0 %, as with every effect off (the model
+  is driven by the measured current, which carries the coil's L/R lag); without it
+  +16.7 / −15.1 / −10.2 %: only together with the spool's own lag, which the model lacks, does
+  it move the loops, by 3 to 5 points.
 """
 
 from __future__ import annotations
