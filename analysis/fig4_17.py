@@ -45,7 +45,8 @@ their share:
   blow-off or the actuator alone): −1 / −9 / −6 %; with the 120 ml chamber alone:
   +1.9 / −3.6 / −1.9 %; every effect but the chamber: +10.6 / −22.8 / −17.1 %. So the chamber
   brings the bench's 0.7 and 1.0 A loops about 4 points closer to the model, and at 0.4 A it
-  is half of the +22 %: its oil and the poppet plate ring together at blow-off.
+  is half of the +22 % (with the 0.4 A loop at blow-off, its oil and the poppet plate make
+  the oscillator that flutters there, ``rigctl.rig._bench_strut``).
 * the actuator (``[sim.actuator]``): without it +20.7 / −18.2 / −12.8 %. The model is driven
   by the measured displacement, so the actuator's lag does not enter the loop energy; it shows
   in the force residual of the transitions.
