@@ -128,8 +128,8 @@ _CLOSED_TEXT_MAX = 500  # characters of the exception kept in the "recording" me
 
 
 #: compressed / raw size of a chunk of samples, an upper bound for the free-space check:
-#: the sample runs compress to 0.30-0.35 at zstd level -1 (noisy float64 readings); 0.5 leaves
-#: room for noisier sensors (the estimate is then about 1.5x the smoke run's file)
+#: the sample runs of the realistic bench compress to 0.39 at zstd level -1 (noisy float64
+#: readings; 0.40 for the 2 kHz damping envelope); 0.5 leaves room for noisier sensors
 _SAMPLE_COMPRESSION_BOUND = 0.5
 #: per-chunk bytes besides the messages (chunk header, index headers, chunk index) [B]
 _CHUNK_OVERHEAD_BYTES = 400
@@ -359,7 +359,7 @@ class _Pending:
         if rest is not None:
             self._rows[: self.n] = rest
             times = self._log[: self.n]
-            self.ordered = self.n < 2 or bool(np.all(times[1:] >= times[:-1]))
+            self.ordered = self.n < 2 or bool((times[1:] >= times[:-1]).all())
         else:
             self.ordered = True
         if cut is None:
@@ -383,7 +383,7 @@ class _Pending:
         self._buf = records
         self._log = records["log_time"]
         self.n = len(records)
-        self.ordered = ordered or self.n < 2 or bool(np.all(self._log[1:] >= self._log[:-1]))
+        self.ordered = ordered or self.n < 2 or bool((self._log[1:] >= self._log[:-1]).all())
 
 
 #: sample records the buffer starts with (about 4 s at 2 kHz)
@@ -948,7 +948,7 @@ class RunWriter:
         if n == 0:
             return
         times = block["daq_time_ns"]
-        ordered = n < 2 or bool(np.all(times[1:] >= times[:-1]))
+        ordered = n < 2 or bool((times[1:] >= times[:-1]).all())
         low, last = int(times[0]), int(times[-1])
         high = last
         if not ordered:
