@@ -29,8 +29,9 @@ series is "not enough runs to judge" and no run is flagged.
 **Trend** (Theil–Sen: the median of the pairwise slopes, robust to the runs flagged above;
 Sen 1968, scipy.stats.theilslopes, with its 95 % interval): the change over the runs' time
 span is slope · span; rising or falling when n >= MIN_RUNS, the 95 % interval of the slope
-excludes 0 and the change exceeds the 95 % half-width of one run's value (1.96 · the median
-u; a drift smaller than what one run resolves is not called a trend). A leaking accumulator
+excludes 0, and both that change and the range of the values exceed the 95 % half-width of
+one run's value (1.96 · the median u: a drift smaller than what one run resolves is not called
+a trend, nor a slope extrapolated from runs close together in time). A leaking accumulator
 seal shows as a falling rest pressure.
 """
 
@@ -298,8 +299,12 @@ def trend(t_s: np.ndarray, values: np.ndarray, u: np.ndarray) -> dict[str, Any]:
     finite_u = u[np.isfinite(u)]
     resolved = Z95 * float(np.median(finite_u)) if finite_u.size else 0.0
     verdict = "no trend (the 95 % interval of the slope includes 0)"
-    if (low > 0 or high < 0) and abs(change) <= resolved:
-        verdict = f"no trend (a change of {change:+.3g} is within one run's ±{resolved:.3g})"
+    spanned = float(np.max(values) - np.min(values))
+    if (low > 0 or high < 0) and min(abs(change), spanned) <= resolved:
+        verdict = (
+            f"no trend (a change of {change:+.3g}, values over {spanned:.3g}, is within one "
+            f"run's ±{resolved:.3g})"
+        )
     elif low > 0:
         verdict = "rising"
     elif high < 0:
@@ -337,7 +342,9 @@ def trends(data: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
         pts.loc[part.index, "flagged"] = flagged
         if undated:
             judgement += f"; {undated} run(s) without a start time left out"
-        t_s = (part["started_utc"].astype("int64").to_numpy() / 1e9) if len(part) else np.array([])
+        # seconds since the epoch, whatever the stored time unit (ns, us or ms)
+        epoch = pd.Timestamp(0, tz="UTC")
+        t_s = (part["started_utc"] - epoch).dt.total_seconds().to_numpy(dtype=float)
         rows.append(
             {
                 "rig": rig,
@@ -367,8 +374,9 @@ RULE = (
     f"√((1.4826·MAD)² + u²) over the series' runs (the modified z-score of Iglewicz and Hoaglin "
     f"with the run's own uncertainty u added); a series with fewer than {MIN_RUNS} runs is not "
     "judged and no run of it is flagged. Trend: the Theil–Sen slope over the runs' start "
-    "times; rising or falling when its 95 % interval excludes 0 and the change over the runs "
-    "exceeds one run's 95 % half-width (1.96 · median u). Bars: ±1 standard "
+    "times; rising or falling when its 95 % interval excludes 0 and both the change over the "
+    "runs and the range of their values exceed one run's 95 % half-width (1.96 · median u). "
+    "Bars: ±1 standard "
     "uncertainty (the blow-off knee's 95 % interval / 1.96)."
 )
 

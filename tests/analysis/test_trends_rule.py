@@ -55,7 +55,50 @@ def test_a_drift_within_one_runs_uncertainty_is_not_a_trend():
     t = np.arange(6) * DAY_S
     values = 100.0 + 0.01 * np.arange(6)  # 0.05 over the span, each run ±0.4
     out = trend(t, values, np.full(6, 0.4))
-    assert out["trend"].startswith("no trend (a change of +0.05 is within one run's")
+    assert out["trend"].startswith("no trend (a change of +0.05, values over 0.05, is within")
+
+
+def test_a_slope_from_runs_close_in_time_is_not_extrapolated_into_a_trend():
+    # one run, then five a second apart a minute later: their 0.02/s drift over the 84 s span
+    # would be a change of 1.1, but the values only span 0.12 (each ±0.38)
+    t = np.array([0.0, 79.0, 80.0, 81.0, 83.0, 84.0])
+    values = np.array([-147.805, -147.836, -147.862, -147.892, -147.901, -147.922])
+    out = trend(t, values, np.full(6, 0.38))
+    assert abs(out["change_over_span"]) > 1.96 * 0.38
+    assert out["trend"].startswith("no trend")
+
+
+def test_start_times_in_any_unit_give_the_same_trend():
+    import pandas as pd
+
+    from rigctl.analysis.trends import trends
+
+    rows = []
+    for i, p in enumerate([6.50, 6.47, 6.44, 6.41, 6.38, 6.35]):
+        for k in (1, 2):
+            rows.append(
+                {
+                    "run_id": f"r{i}",
+                    "file": f"r{i}.mcap",
+                    "rig": "bench",
+                    "procedure": "leak",
+                    "started_utc": pd.Timestamp("2026-12-01", tz="UTC") + pd.Timedelta(days=i),
+                    "characteristic": "rest_pressure",
+                    "accumulator": k,
+                    "pressure_Pa": (p if k == 1 else 6.55) * 1e6,
+                    "pressure_u_Pa": 800.0,
+                    "n_samples": 50,
+                    "status": "ok",
+                }
+            )
+    data = pd.DataFrame(rows)
+    got = []
+    for unit in ("ns", "us", "ms", "s"):
+        frame = data.assign(started_utc=data["started_utc"].astype(f"datetime64[{unit}, UTC]"))
+        _, series = trends(frame)
+        acc1 = series[series["series"].str.endswith("accumulator 1")].iloc[0]
+        got.append((acc1["trend"], round(acc1["slope_per_day"], 6), acc1["span_days"]))
+    assert got == [("falling", -0.03, 5.0)] * 4
 
 
 def test_one_low_run_is_not_a_trend():
