@@ -185,7 +185,8 @@ def condition_channels(
     for name in SENSOR_CHANNELS:
         if name not in samples.columns:
             continue
-        y = samples[name].to_numpy(dtype=float)
+        recorded = samples[name]
+        y = recorded.to_numpy(dtype=float)
         if name in ranges:
             lo, hi = ranges[name]
             margin = CLIP_FRACTION * (hi - lo)
@@ -209,7 +210,8 @@ def condition_channels(
             delay = butterworth_group_delay_s(fc, int(order))
             y = _advance(y, ids, delay * rate_hz)
             delays.append(f"{name} {delay * 1e3:.2f} ms")
-        new[name] = y
+        if recorded.dtype != np.float64 or not np.may_share_memory(y, recorded.to_numpy()):
+            new[name] = y  # a channel neither clipped nor advanced stays the recorded column
     if delays:
         findings.append(
             Finding(

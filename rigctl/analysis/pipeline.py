@@ -342,7 +342,41 @@ def analyze_samples(
     conditions: pd.DataFrame | None = None,
 ) -> Analysis:
     """The analysis of already loaded tables (``analyze_run`` loads them from a file)."""
+    return _analyze(
+        [samples],
+        segments,
+        metadata,
+        events=events,
+        commands=commands,
+        gaps=gaps,
+        reader_warnings=reader_warnings,
+        path=path,
+        options=options,
+        progress=progress,
+        conditions=conditions,
+    )
+
+
+def _analyze(
+    held: list[pd.DataFrame],
+    segments: pd.DataFrame | None,
+    metadata: dict[str, dict[str, str]],
+    *,
+    events: pd.DataFrame | None = None,
+    commands: pd.DataFrame | None = None,
+    gaps: pd.DataFrame | None = None,
+    reader_warnings: list[str] | None = None,
+    path: Path | None = None,
+    options: AnalysisOptions | None = None,
+    progress: Progress | None = None,
+    conditions: pd.DataFrame | None = None,
+) -> Analysis:
+    """``analyze_samples`` of the one table in ``held``, taken out of it: when the caller keeps
+    no other reference (``analyze_run``), the recorded channels are freed as soon as their
+    conditioned copies exist (for an hour at 2 kHz, 58 MB a channel)."""
     import time
+
+    samples = held.pop()
 
     opt = options or AnalysisOptions()
     say = progress or (lambda _step: None)
@@ -572,8 +606,10 @@ def analyze_run(
     say = progress or (lambda _step: None)
     say("loading the run")
     run = load_run(path)
-    return analyze_samples(
-        run.samples,
+    held = [run.samples]
+    run.samples = run.samples.iloc[:0]  # the analysis holds the only reference to the table
+    return _analyze(
+        held,
         run.segments,
         run.metadata,
         events=run.events,
