@@ -322,6 +322,18 @@ class StrutParams:
         1.5,
         **_p("A", "thesis 4.1.2: ZL72-30 range 0-1.5 A", "largest CVV current", 0.0, 1.5),
     )
+    cvv_time_constant_s: float = _field(
+        0.0,
+        **_p(
+            "s",
+            "thesis 4.3.3 models none (0: the area follows the current at once); "
+            "recommendation 1 asks for it measured (rigctl identify, CVV steps)",
+            "first-order lag of the CVV spool (its area) behind the measured coil current",
+            0.0,
+            0.5,
+            minimum_inclusive=True,
+        ),
+    )
 
     # --- SV10-24 switching delay (eq. 4.18) ----------------------------------------------------
     sv10_delay_c2_s_MPa2: float = _field(

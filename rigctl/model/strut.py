@@ -80,8 +80,14 @@ mid-stroke does not begin with an artificial jump. :meth:`StrutModel.simulate` s
 first sample's displacement with the first sample's valve states.
 
 Valve switches in mid-stroke are the gas side's business (SV10 delay, eq. 4.18-4.19): the
-commands go to ``gas_step`` sample by sample. The CVV is taken to follow its current
-immediately (the thesis models no CVV delay, 4.3.3).
+commands go to ``gas_step`` sample by sample. The CVV follows its current immediately when
+``cvv_time_constant_s`` is 0 (the thesis models no CVV delay, 4.3.3); otherwise the current that
+sets the area (eq. 4.3) is the spool's, a first-order lag τ_v of the given (measured coil)
+current, exact for a current held over each sample (zero-order hold):
+``i_s[k] = i[k] + (i_s[k−1] − i[k])·exp(−(t[k] − t[k−1])/τ_v)``; a fresh state's spool
+starts settled at the first sample's current, and the spool current travels in the state, so
+running in blocks gives the one-shot result. (Thesis recommendation 1: the valve's response
+"needs to be confirmed"; ``rigctl identify`` fits τ_v to CVV current steps.)
 
 Units: SI throughout (s, m, m/s, A, Pa gauge, K, m³/s, m³, N); ``cavitation_pressure_Pa`` is
 absolute.
@@ -90,6 +96,7 @@ absolute.
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -119,7 +126,9 @@ _LAST_X = 0
 _LAST_T = 1
 _LAST_STARTED = 2
 _LAST_CAVITY = 3
-_LAST_SIZE = 4
+#: spool current of the CVV lag [A] (NaN: not started, settles at the first sample's current)
+_LAST_SPOOL = 4
+_LAST_SIZE = 5
 
 #: rows of the loop's output array (velocity ... friction, cavity volume, valve flow; see
 #: ``_strut_loop``)
@@ -355,6 +364,25 @@ def _cavitating_step(
 
 
 @njit(cache=True)
+def _spool_current(current: FloatArray, t: FloatArray, last: FloatArray, tau: float) -> FloatArray:
+    """The CVV spool's current: a first-order lag ``tau`` [s] of ``current`` (module docstring);
+    updates ``last[_LAST_SPOOL]``."""
+    out = np.empty(current.size)
+    i_s = last[_LAST_SPOOL]
+    t_prev = last[_LAST_T]
+    for k in range(current.size):
+        if math.isnan(i_s):
+            i_s = current[k]
+        else:
+            dt = t[k] - t_prev
+            i_s = current[k] + (i_s - current[k]) * math.exp(-dt / tau)
+        out[k] = i_s
+        t_prev = t[k]
+    last[_LAST_SPOOL] = i_s
+    return out
+
+
+@njit(cache=True)
 def _strut_loop(
     gas_state: FloatArray,
     last: FloatArray,
@@ -542,6 +570,7 @@ class StrutModel:
         last[_LAST_T] = 0.0
         last[_LAST_STARTED] = 0.0
         last[_LAST_CAVITY] = 0.0
+        last[_LAST_SPOOL] = np.nan
         return state
 
     def _preroll(self, state: StrutState, x0: float, valve1: bool, valve2: bool) -> None:
@@ -620,6 +649,8 @@ class StrutModel:
                 allowed=f"> {state.last[_LAST_T]:g} s",
             )
         new = state.copy()
+        if self.params.cvv_time_constant_s > 0.0:
+            i_arr = _spool_current(i_arr, t_arr, new.last, self.params.cvv_time_constant_s)
         out = np.empty((N_LOOP_OUTPUTS, n))
         _strut_loop(
             new.gas,
