@@ -46,7 +46,8 @@ def identify(
         typer.Option(
             "--only",
             metavar="GROUP",
-            help="Identify only this group (gas, friction, blowoff, cvv); repeatable.",
+            help="Identify only this group (gas, friction, blowoff, cvv, cvv_response); "
+            "repeatable.",
         ),
     ] = None,
 ) -> None:

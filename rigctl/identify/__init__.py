@@ -11,7 +11,10 @@ driven by the measured inputs:
 * ``blowoff``: ``blowoff_preload_{compression,rebound}_m`` (the opening pressure of eq. 4.4),
   from the blow-off knees (``_blowoff``);
 * ``cvv``: the effective area at each CVV current (a table) and ``blowoff_parallel_area_m2``
-  from the F–V points below blow-off by the orifice law (``_cvv``).
+  from the F–V points below blow-off by the orifice law (``_cvv``);
+* ``cvv_response``: ``cvv_time_constant_s`` (the spool's lag behind the coil current) and the
+  measured t10/t63/t90 of the force, from CVV current switches inside constant-velocity
+  strokes (``_cvv_step``).
 
 Every identified value carries its standard error, its 95 % interval, the runs it came from and
 the residual of its fit (``Estimate``); a parameter the runs do not determine stays nominal and
@@ -32,6 +35,7 @@ from pathlib import Path
 from rigctl.errors import ParameterError
 from rigctl.identify._blowoff import identify_blowoff
 from rigctl.identify._cvv import identify_cvv
+from rigctl.identify._cvv_step import identify_cvv_response
 from rigctl.identify._friction import identify_friction
 from rigctl.identify._gas import identify_gas
 from rigctl.identify._result import (
@@ -63,6 +67,7 @@ _IDENTIFIERS: dict[str, Callable[[list[Run], dict[str, float]], GroupResult]] = 
     "friction": identify_friction,
     "blowoff": identify_blowoff,
     "cvv": identify_cvv,
+    "cvv_response": identify_cvv_response,
 }
 
 

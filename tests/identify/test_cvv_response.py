@@ -1,0 +1,76 @@
+"""`rigctl identify` of the CVV's response time from `procedures/identify-cvv-step.toml`.
+
+The simulated bench's CVV (``rigctl.rig._cvv``, ``[sim.cvv]``) lags its coil current by a
+first-order spool lag we set here (27 ms, not the packaged 20 ms), behind the coil's own L/R
+lag and PWM (``[sim.coil]``, on as packaged); its area curve is eq. 4.3 itself (offset 0, gain
+1) so that the lag is the only difference from the model's CVV. The run is made by `rigctl run`
+with the packaged procedure, the identification by `rigctl identify` as a user runs it; the
+spool lag must come out within ±2 ms of the rig file's (issue 11), inside its own 95 %
+interval, and the force's t10 < t63 < t90 from the command must be there with their spread.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+
+import pytest
+
+from rigctl.rig.config import default_rig_path
+from tests.conftest import ROOT, run_cli
+
+pytestmark = pytest.mark.slow
+
+TRUE_LAG_MS = 27.0
+
+
+def _rig(path):
+    text = default_rig_path().read_text()
+    head, rest = text.split("\n[sim]\n", 1)
+    sim, after = rest.split("\n[actuator]", 1)
+    sections = re.split(r"\n(?=\[sim\.)", "[sim]\n" + sim)
+    keep = [s for s in sections if s.split("\n", 1)[0] in ("[sim]", "[sim.truth]", "[sim.coil]")]
+    cvv = f"[sim.cvv]\ntime_constant_ms = {TRUE_LAG_MS}\ncurrent_offset_mA = 0.0\narea_gain = 1.0\n"
+    path.write_text(head + "\n" + "\n".join(keep) + "\n" + cvv + "\n[actuator]" + after)
+    return path
+
+
+@pytest.fixture(scope="module")
+def step_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("cvv-step")
+    rig = _rig(tmp / "rig.toml")
+    proc = ROOT / "procedures" / "identify-cvv-step.toml"
+    res = run_cli("run", proc, "--rig", rig, "--out", tmp, "--seed", "7", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    return sorted(tmp.glob("*.mcap"))[-1]
+
+
+def test_spool_lag_and_response_times(step_run, tmp_path):
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", step_run, "--only", "cvv_response", "--out", out)
+    assert res.returncode == 0, res.stderr + res.stdout
+    with (tmp_path / "strut.identify" / "parameters.csv").open() as fh:
+        rows = {r["parameter"]: r for r in csv.DictReader(fh)}
+    lag = rows["cvv_time_constant_s"]
+    assert lag["status"] == "identified"
+    value = float(lag["value"])
+    assert value == pytest.approx(TRUE_LAG_MS * 1e-3, abs=2e-3)
+    assert float(lag["ci95_low"]) <= TRUE_LAG_MS * 1e-3 <= float(lag["ci95_high"])
+    t = [float(rows[f"cvv_force_{k}_s"]["value"]) for k in ("t10", "t63", "t90")]
+    assert 0 < t[0] < t[1] < t[2] < 0.25
+    # the force lags the command by more than the spool alone (the coil's L/R is in front)
+    assert t[1] > value
+    assert all(float(rows[f"cvv_force_{k}_s"]["se"]) > 0 for k in ("t10", "t63", "t90"))
+    # --params reads the lag back into the model
+    from rigctl.model.params import StrutParams
+
+    assert StrutParams.from_toml(out).cvv_time_constant_s == pytest.approx(value)
+
+
+def test_run_without_current_steps_is_not_excited(tmp_path):
+    run = ROOT / "sample_runs" / "20261216T190053Z-spring-short.mcap"
+    res = run_cli("identify", run, "--only", "cvv_response", "--out", tmp_path / "s.toml")
+    assert res.returncode == 2
+    assert "cvv_response: not excited" in res.stdout
+    assert "identify-cvv-step.toml" in res.stdout
+    assert not (tmp_path / "s.toml").exists()
