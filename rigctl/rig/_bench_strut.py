@@ -7,11 +7,16 @@ oil between piston and valve block, and the real bench an actuator with a moving
 column and a servo valve. This module integrates those together, sub-stepped (``substeps`` per
 DAQ sample, at most 50 µs each), in one compiled loop (``_bench_loop``); the gas spring, the SV10
 valves and the friction look-up are the model's own compiled cores (``rigctl.model.gas``,
-``friction``), called once per sample and once per sub-step.
+``friction``), called once per sample and once per sub-step. The sub-step's parts (actuator,
+chamber, plates) are compiled into the loop (``inline="always"``) and pass their state as
+scalars, so the state stays in registers over a block; ``_actuator``, ``_valve_step`` and
+``_plate`` are the same parts on the packed state array, for tests.
 
 Strut chamber (``[sim.valve_block]``): oil volume ``V_s`` with compliance ``C_s = V_s/β``
-(β the true strut's bulk modulus; the model's lumped compliance on the accumulator side is
-reduced by the same amount, so the oil is not counted twice)::
+(β the true strut's bulk modulus; the model's lumped compliance is reduced by the same amount,
+so the oil is not counted twice, and the rest sits on the accumulator side of the valve block:
+the model instead takes its whole oil's compression flow out of the flow through the block,
+as if all of it were on the strut side, which ``analysis/fig4_17.py`` quantifies)::
 
     C_s · dp_s/dt = A·ẋ − Q_valve(p_s − p_oil)
 
@@ -142,25 +147,31 @@ S_INT = 13  # the controller's integral of the position error [m·s]
 S_SIZE = 14
 
 #: rows of the loop's output: x, v, force, p_strut, p_acc1, p_acc2, q_valve, y_c, y_r,
-#: actuator force, p_oil
-N_OUT = 11
+#: actuator force (last sub-step), p_oil, actuator force of largest magnitude over the sub-steps
+N_OUT = 12
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _gap(y: float, y_full: float, a_v: float) -> float:
     return a_v * min(y / y_full, 1.0) if y > 0.0 else 0.0
 
 
-@njit(cache=True)
-def _solve_dp(r: float, a: float, g: float) -> float:
-    """u = sign(Δ)·sqrt|Δ| of ``a·u|u| + g·u = r`` (a, g ≥ 0, a + g > 0); returns Δ."""
+@njit(cache=True, inline="always")
+def _solve_u(r: float, a: float, g: float) -> float:
+    """u = sign(Δ)·sqrt|Δ| of ``a·u|u| + g·u = r`` (a, g ≥ 0, a + g > 0)."""
     if r == 0.0:
         return 0.0
-    u = 2.0 * r / (g + math.sqrt(g * g + 4.0 * a * abs(r)))
+    return 2.0 * r / (g + math.sqrt(g * g + 4.0 * a * abs(r)))
+
+
+@njit(cache=True)
+def _solve_dp(r: float, a: float, g: float) -> float:
+    """Δ = u·|u| of ``_solve_u``."""
+    u = _solve_u(r, a, g)
     return u * abs(u)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _flow_421(d: float, g0: float, gv: float, p_vfc: float) -> float:
     """Eq. 4.21 for signed Δ (g0 = (C_d·A_p + A_CVD)·sqrt(2/ρ), gv = A_v·sqrt(2/ρ))."""
     m = abs(d)
@@ -168,7 +179,7 @@ def _flow_421(d: float, g0: float, gv: float, p_vfc: float) -> float:
     return q if d >= 0.0 else -q
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _valve_core(
     hp: FloatArray,
     p_old: float,
@@ -196,13 +207,17 @@ def _valve_core(
     pop = hp[H_POP_ON] != 0.0
     if cav > 0.0:
         d = p_floor - p_oil
+        q = 0.0
     else:
         if pop:
             if rhs >= 0.0:
                 g = g_par + _gap(y_c, hp[H_YFULL], hp[H_AVC]) * sq
             else:
                 g = g_par + _gap(y_r, hp[H_YFULL], hp[H_AVR]) * sq
-            d = _solve_dp(rhs, a, g)
+            u = _solve_u(rhs, a, g)
+            d = u * abs(u)
+            # Q = g·sign(Δ)·sqrt|Δ| = g·u: sqrt(u·u) is |u| in binary floating point
+            q = g * u
         else:
             d = _solve_dp(rhs, a, g_par)
             p_vfc = hp[H_PVFC_C] if rhs >= 0.0 else hp[H_PVFC_R]
@@ -212,11 +227,12 @@ def _valve_core(
                 w = 2.0 * c / (gv + math.sqrt(gv * gv + 4.0 * a * c)) if c > 0.0 else 0.0
                 d = math.copysign(p_vfc + w * w, rhs)
     if pop:
-        if d >= 0.0:
-            g = g_par + _gap(y_c, hp[H_YFULL], hp[H_AVC]) * sq
-        else:
-            g = g_par + _gap(y_r, hp[H_YFULL], hp[H_AVR]) * sq
-        q = g * math.copysign(math.sqrt(abs(d)), d)
+        if cav > 0.0:
+            if d >= 0.0:
+                g = g_par + _gap(y_c, hp[H_YFULL], hp[H_AVC]) * sq
+            else:
+                g = g_par + _gap(y_r, hp[H_YFULL], hp[H_AVR]) * sq
+            q = g * math.copysign(math.sqrt(abs(d)), d)
     else:
         p_vfc = hp[H_PVFC_C] if d >= 0.0 else hp[H_PVFC_R]
         gv = (hp[H_AVC] if d >= 0.0 else hp[H_AVR]) * sq
@@ -252,7 +268,7 @@ def _valve_step(
     return d, q
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _plate_core(hp: FloatArray, y: float, v: float, dp_dir: float, y0: float, a_v: float,
                 h: float) -> tuple[float, float]:  # fmt: skip
     """Advance one blocking plate at opening ``y`` and speed ``v`` by ``h`` (semi-implicit
@@ -283,7 +299,7 @@ def _plate(hp: FloatArray, st: FloatArray, iy: int, iv: int, dp_dir: float, y0: 
     st[iy], st[iv] = _plate_core(hp, st[iy], st[iv], dp_dir, y0, a_v, h)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _actuator_core(
     hp: FloatArray,
     x: float,
@@ -383,6 +399,7 @@ def _bench_loop(
         p_oil = gas_state[gas.GAS_P_OIL]
         dv_acc = 0.0
         f_act = 0.0
+        f_peak = 0.0
         # an over-pressure excursion (a blocked passage traps the chamber's oil): the chamber
         # pressure is raised towards the peak, less what extending the strut gives back
         w = fault_w[i]
@@ -397,6 +414,8 @@ def _bench_loop(
         for j in range(nsub):
             r = r0 + (r1 - r0) * (j + 1) / nsub
             x, v, pl, integral, f_act = _actuator_core(hp, x, v, pl, integral, r, f_strut, h)
+            if abs(f_act) > abs(f_peak):
+                f_peak = f_act
             q_p = area * v
             d, q, ps, cav = _valve_core(hp, ps, cav, yc, yr, p_oil, a_i, q_p, h)
             dv_acc += q * h
@@ -421,6 +440,7 @@ def _bench_loop(
         out[8, i] = yr
         out[9, i] = f_act
         out[10, i] = p_new
+        out[11, i] = f_peak
     st[S_X], st[S_V], st[S_PL], st[S_INT] = x, v, pl, integral
     st[S_PS], st[S_CAV] = ps, cav
     st[S_YC], st[S_VC], st[S_YR], st[S_VR] = yc, vc, yr, vr
@@ -487,7 +507,9 @@ def bench_params(config: RigConfig) -> FloatArray:
 
 @dataclass
 class BenchResult:
-    """One block of the bench strut (SI arrays, one value per sample)."""
+    """One block of the bench strut (SI arrays, one value per sample; the actuator's force
+    at the sample instant and, ``actuator_force_peak``, the largest in magnitude over the
+    sample's sub-steps, signed)."""
 
     x: FloatArray
     v: FloatArray
@@ -499,6 +521,7 @@ class BenchResult:
     plate_compression: FloatArray
     plate_rebound: FloatArray
     actuator_force: FloatArray
+    actuator_force_peak: FloatArray
 
 
 class BenchStrut:
@@ -569,4 +592,5 @@ class BenchStrut:
                 np.ascontiguousarray(fault_peak, dtype=np.float64),
                 out,
             )
-        return BenchResult(*(out[i] for i in range(10)))
+        x, v, force, p_strut, p_acc1, p_acc2, q_valve, y_c, y_r, f_act, _, f_peak = out
+        return BenchResult(x, v, force, p_strut, p_acc1, p_acc2, q_valve, y_c, y_r, f_act, f_peak)

@@ -19,6 +19,7 @@ import pytest
 from tests.conftest import run_cli
 
 from . import _synth as S
+from ._html import assert_fits, chromium, measure_in_chromium, parse
 
 #: run B's damping relative to run A's
 SCALE_B = 1.05
@@ -178,16 +179,17 @@ def test_labels_given_with_label(runs):
         "--label",
         "before",
         "--label",
-        "after rework",
+        "after rework [$2_b]",
         "--out",
         out,
         columns=120,
     )
     assert res.returncode == 0, res.stderr
     legend = pd.read_csv(out / "compare_runs.csv")
-    assert list(legend["label"]) == ["before", "after rework"]
+    assert list(legend["label"]) == ["before", "after rework [$2_b]"]
     assert set(legend["label_source"]) == {"--label"}
-    assert "after rework" in (out / "compare.html").read_text(encoding="utf-8")
+    assert "after rework [$2_b]" in (out / "compare.html").read_text(encoding="utf-8")
+    assert "after rework [$2_b]" in res.stdout  # the legend, not read as rich markup
 
 
 @pytest.mark.parametrize(
@@ -196,6 +198,7 @@ def test_labels_given_with_label(runs):
         (["only one"], "given 1 time(s) for 2 runs"),
         (["same", "same"], "two runs with one label cannot be told apart"),
         (["ok", "  "], "a label must be printable text"),
+        (["ok", "x" * 61], "a label must be printable text"),
     ],
 )
 def test_bad_labels_are_refused_before_any_work(runs, tmp_path, labels, message):
@@ -255,7 +258,7 @@ def test_a_file_that_does_not_say_its_rig_cannot_be_placed(runs, tmp_path):
 
 
 def _short(text: str) -> str:
-    return text if len(text) <= 40 else text[:39] + "…"
+    return (text if len(text) <= 48 else text[:47] + "…").replace("$", "\\$")
 
 
 def test_overlay_has_one_colour_per_current_and_one_marker_per_run(runs, monkeypatch):
@@ -291,3 +294,19 @@ def test_overlay_has_one_colour_per_current_and_one_marker_per_run(runs, monkeyp
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_compare_page_has_contents_and_boxed_tables(three):
+    _, out = three
+    page = parse(out / "compare.html")
+    assert page.toc == [f"#{i}" for i in page.sections]
+    assert {"runs", "fv", "blowoff", "friction", "spring", "run-A", "run-C"} <= set(page.sections)
+    assert page.tables and all(t["in_scroll"] for t in page.tables)
+    assert "A (reference)" in " ".join(page.sections["runs"].split())
+
+
+@pytest.mark.skipif(chromium() is None, reason="no headless Chromium (Debian package chromium)")
+def test_compare_page_fits_1280_px_in_chromium(three, tmp_path):
+    _, out = three
+    states = measure_in_chromium(out / "compare.html", tmp_path)
+    assert_fits(states)
