@@ -55,8 +55,7 @@ duration_s = 3.0
 SAMPLES = "/rig/samples"
 DECIMATED = "/rig/samples/decimated"
 JSON_TOPICS = ("/rig/segments", "/rig/events", "/rig/commands")
-#: the DAQ rate of the packaged rig [Hz] and the decimated rate asked for: every 20th sample
-DAQ_HZ = 2000.0
+#: the decimated rate asked for: every 20th sample of the packaged rig's 2000 Hz
 LIVE_HZ = 100.0
 EVERY = 20
 
@@ -121,16 +120,16 @@ class Client(threading.Thread):
                     return
 
 
-def _mcap_messages(path: Path) -> dict[str, list[tuple[int, int, bytes]]]:
-    """(log time, sequence, payload) per topic, in file order, by the mcap package's reader."""
+def _mcap_messages(path: Path, publish: bool = False) -> dict[str, list[tuple[int, int, bytes]]]:
+    """(log time, sequence, payload) per topic, in file order, by the mcap package's reader;
+    with ``publish`` the publish time instead of the log time."""
     from mcap.reader import make_reader
 
     out: dict[str, list[tuple[int, int, bytes]]] = {}
     with open(path, "rb") as f:
         for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
-            out.setdefault(channel.topic, []).append(
-                (message.log_time, message.sequence, bytes(message.data))
-            )
+            t = message.publish_time if publish else message.log_time
+            out.setdefault(channel.topic, []).append((t, message.sequence, bytes(message.data)))
     return out
 
 
@@ -187,7 +186,10 @@ def live_run(tmp_path_factory):
         first.subscribed.wait(30)
         dropper = Client(url, (SAMPLES,), drop_after=400)
         dropper.start()
-        _wait_for(lambda: first.samples() >= 2000 or not first.is_alive(), 120, "1 s of run")
+        # a second of the run on the wall clock (the bench is paced to it), not 2000 samples
+        # read by the first client, which may lag behind the run on a busy machine
+        _wait_for(lambda: first.samples() > 0 or not first.is_alive(), 120, "the first sample")
+        time.sleep(1.0)
         late = Client(url, (SAMPLES, "/rig/events"))
         late.start()
         stdout, _ = proc.communicate(timeout=240)
@@ -293,9 +295,13 @@ def test_the_run_records_what_each_client_got(live_run):
     # the first client: exactly what it received, per topic
     received = {t: len(v) for t, v in run.first.received.items()}
     assert received in counts
-    # the late client subscribed mid-block: counted per block of the bench (<= 50 ms)
+    # the late client subscribed mid-block: counted per block the bench delivered, so to
+    # within the largest block (the samples of a block share their host receive time, the
+    # file's publish time)
+    publish = np.array([t for t, _, _ in _mcap_messages(run.files[0], publish=True)[SAMPLES]])
+    largest_block = int(np.unique(publish, return_counts=True)[1].max())
     late_count = next(c for c in counts if set(c) == {SAMPLES, "/rig/events"})
-    assert abs(late_count[SAMPLES] - run.late.samples()) <= 0.05 * DAQ_HZ
+    assert abs(late_count[SAMPLES] - run.late.samples()) <= largest_block
     # the dropped client: at least what it read before it went
     drop_count = next(c for c in counts if set(c) == {SAMPLES})
     assert drop_count[SAMPLES] >= run.dropper.samples()
