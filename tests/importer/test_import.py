@@ -178,6 +178,9 @@ def test_iso_timestamps_and_a_fixed_rate(dyno, tmp_path):
     run = load_run(tmp_path / "iso.mcap")
     np.testing.assert_array_equal(run.samples["daq_time_ns"], np.arange(500) * 1_000_000)
     assert run.metadata["run"]["started_utc"].startswith("2026-03-01T08:00:00")
+    # the file's log times are on that date: the first sample at the first stamp
+    assert run.metadata["time_base"]["first_utc"] == "2026-03-01T08:00:00.000000000Z"
+    assert run.log_time_offset_ns == t0.astype(np.int64)
     (tmp_path / "rate.toml").write_text(
         D.MAP_TOML.replace('column = "Time [s]"\nunit = "s"', "rate_Hz = 250")
     )
@@ -185,6 +188,17 @@ def test_iso_timestamps_and_a_fixed_rate(dyno, tmp_path):
     assert res.returncode == 0, res.stderr
     run = load_run(tmp_path / "rate.mcap")
     np.testing.assert_array_equal(run.samples["daq_time_ns"], np.arange(500) * 4_000_000)
+    # a rate says nothing of the date: log time is the time from the first row
+    assert run.metadata["time_base"]["log_time"] == "daq" and run.log_time_offset_ns == 0
+
+
+def test_an_imported_run_is_in_log_time_order(imported):
+    from tests.recording.test_time_base import order_problems
+
+    out, _ = imported
+    run = load_run(out)
+    assert len(run.conditions) > 10  # the temperature windows, among the samples
+    assert order_problems(out) == []
 
 
 def _logger_mcap_json(frame, path: Path) -> None:
