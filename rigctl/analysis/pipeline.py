@@ -70,6 +70,8 @@ class AnalysisOptions:
     charge_source: str = ""
     #: the rig file the user named (``--rig FILE``); it wins over the run's records
     rig_file: RigFile | None = None
+    #: a parameter file (``--params FILE``); its values win over the model of the run/rig file
+    params_file: str | None = None
     #: where ``bandwidth_hz`` came from (the provenance table says)
     bandwidth_source: str = "rigctl default"
     #: velocities [m/s] of the headline's force table, and where they came from
@@ -342,7 +344,41 @@ def analyze_samples(
     conditions: pd.DataFrame | None = None,
 ) -> Analysis:
     """The analysis of already loaded tables (``analyze_run`` loads them from a file)."""
+    return _analyze(
+        [samples],
+        segments,
+        metadata,
+        events=events,
+        commands=commands,
+        gaps=gaps,
+        reader_warnings=reader_warnings,
+        path=path,
+        options=options,
+        progress=progress,
+        conditions=conditions,
+    )
+
+
+def _analyze(
+    held: list[pd.DataFrame],
+    segments: pd.DataFrame | None,
+    metadata: dict[str, dict[str, str]],
+    *,
+    events: pd.DataFrame | None = None,
+    commands: pd.DataFrame | None = None,
+    gaps: pd.DataFrame | None = None,
+    reader_warnings: list[str] | None = None,
+    path: Path | None = None,
+    options: AnalysisOptions | None = None,
+    progress: Progress | None = None,
+    conditions: pd.DataFrame | None = None,
+) -> Analysis:
+    """``analyze_samples`` of the one table in ``held``, taken out of it: when the caller keeps
+    no other reference (``analyze_run``), the recorded channels are freed as soon as their
+    conditioned copies exist (for an hour at 2 kHz, 58 MB a channel)."""
     import time
+
+    samples = held.pop()
 
     opt = options or AnalysisOptions()
     say = progress or (lambda _step: None)
@@ -389,6 +425,7 @@ def analyze_samples(
         model=opt.model,
         charge_record=opt.charge_record,
         charge_source=opt.charge_source,
+        params_file=opt.params_file,
     )
     findings += consts.findings
     findings += [Finding("warning", "constants", text) for text in consts.skipped]
@@ -572,8 +609,10 @@ def analyze_run(
     say = progress or (lambda _step: None)
     say("loading the run")
     run = load_run(path)
-    return analyze_samples(
-        run.samples,
+    held = [run.samples]
+    run.samples = run.samples.iloc[:0]  # the analysis holds the only reference to the table
+    return _analyze(
+        held,
         run.segments,
         run.metadata,
         events=run.events,

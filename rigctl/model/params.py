@@ -322,6 +322,18 @@ class StrutParams:
         1.5,
         **_p("A", "thesis 4.1.2: ZL72-30 range 0-1.5 A", "largest CVV current", 0.0, 1.5),
     )
+    cvv_time_constant_s: float = _field(
+        0.0,
+        **_p(
+            "s",
+            "thesis 4.3.3 models none (0: the area follows the current at once); "
+            "recommendation 1 asks for it measured (rigctl identify, CVV steps)",
+            "first-order lag of the CVV spool (its area) behind the measured coil current",
+            0.0,
+            0.5,
+            minimum_inclusive=True,
+        ),
+    )
 
     # --- SV10-24 switching delay (eq. 4.18) ----------------------------------------------------
     sv10_delay_c2_s_MPa2: float = _field(
@@ -547,15 +559,24 @@ class StrutParams:
     def from_toml(cls, path: str | Path, base: StrutParams | None = None) -> StrutParams:
         """Defaults (or ``base``) overridden by the flat ``name = value`` table in ``path``."""
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ParameterError(f"cannot read parameter file: {exc.strerror}", file=path) from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"not valid TOML: {exc}", file=path) from None
-        return (base or cls()).replace(_flatten(data, path, text), file=path, text=text)
+        values, text = read_param_file(path)
+        return (base or cls()).replace(values, file=path, text=text)
+
+
+def read_param_file(path: str | Path) -> tuple[dict[str, Any], str]:
+    """The ``name = value`` table of a parameter file (unchecked) and the file's text.
+
+    ``ParameterError`` for an unreadable file, bad TOML, or a nested table."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError(f"cannot read parameter file: {exc.strerror}", file=path) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"not valid TOML: {exc}", file=path) from None
+    return _flatten(data, path, text), text
 
 
 def _flatten(data: Mapping[str, Any], path: Path, text: str) -> dict[str, Any]:
