@@ -17,6 +17,7 @@ gives the analysis as a multiple of it, which is steadier than seconds on a shar
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -169,22 +170,28 @@ def main() -> int:
             StrutModel(StrutParams()).simulate(
                 tt, 0.01 * tt, np.full(200, 0.6), np.ones(200, bool), np.zeros(200, bool)
             )
-        baseline, total = [], []
+        baseline, total, cpu0, cpu = [], [], [], []
         an = None
         for _ in range(args.repeat):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             load_run(run)
             baseline.append(time.perf_counter() - t)
-            t = time.perf_counter()
+            cpu0.append(time.process_time() - c)
+            t, c = time.perf_counter(), time.process_time()
             an = analyze_run(run, options)
             write_analysis(an, base / "out", "png", mat=False)
             total.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
         assert an is not None
         med, med0 = statistics.median(total), statistics.median(baseline)
-        print(f"load_run alone (baseline): {med0:.2f} s")
+        print(f"load_run alone (baseline): {med0:.2f} s (CPU {statistics.median(cpu0):.2f} s)")
         print(
             f"analyze end to end:        {med:.2f} s  = {med / med0:.1f} x load_run, "
             f"{n / med / 1e6:.2f} M samples/s   (target < {TARGET_S:g} s)"
+        )
+        print(
+            f"  CPU time (all threads): {statistics.median(cpu):.2f} s; load average "
+            f"{os.getloadavg()[0]:.1f} (on a busy machine the wall time is the CPU time's share)"
         )
         for step, seconds in an.timings_s.items():
             print(f"  {step:<16} {seconds:6.2f} s")
