@@ -1,8 +1,8 @@
 """How fast is `rigctl analyze` on a one-hour run at 2 kHz (7.2 million samples)?
 
-Target (issue 5): end to end (load, velocity, regions, characteristics, the reference model
-driven by the whole hour, the comparison, CSV, figures and report) in under 30 s on the lab
-machine.
+Target (issue 15; issue 5 asked for 30 s): end to end (load, velocity, regions,
+characteristics, the reference model driven by the whole hour, the comparison, CSV, figures and
+report) in under 10 s on a 2-core machine.
 
 The hour is generated outside the timed part and recorded with ``rigctl.recording.RunWriter``:
 constant-velocity cycles over ±40 mm at 0.01-1 m/s for five CVV currents and two accumulator
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 RATE_HZ = 2000.0
-TARGET_S = 30.0
+TARGET_S = 10.0
 STROKE_M = 0.08
 ACCEL_M_S2 = 30.0
 DWELL_S = 0.2
