@@ -107,6 +107,8 @@ def identify(
             console.print(f"  {u.name} stays nominal: {u.reason}", highlight=False)
     files = write_results(result, out)
     console.print(f"wrote {files[0]} and {files[1].parent}/", highlight=False)
+    if len(files) > 3:
+        console.print(f"report: {files[3]}", highlight=False)
 
 
 def register(app: typer.Typer) -> None:

@@ -20,7 +20,8 @@ Every identified value carries its standard error, its 95 % interval, the runs i
 the residual of its fit (``Estimate``); a parameter the runs do not determine stays nominal and
 is listed with the reason (``Undetermined``). ``write_results`` writes the parameter file that
 ``--params`` reads (``StrutParams.from_toml``: flat ``name = value``; everything else is TOML
-comments) and, in ``<out>.identify/``, every value as CSV and the correlations.
+comments) and, in ``<out>.identify/``, every value as CSV, the correlations and
+``report.html`` (each fit: data, identified and nominal model, residuals; ``_report``).
 """
 
 from __future__ import annotations
@@ -81,6 +82,8 @@ class Identification:
     groups: list[GroupResult]
     fixed: dict[str, float]
     notes: list[str] = field(default_factory=list)
+    #: the analysed runs (for the report's figures; not written)
+    loaded: list[Run] = field(default_factory=list, repr=False)
 
     @property
     def estimates(self) -> list[Estimate]:
@@ -154,7 +157,7 @@ def identify(
         say(f"identifying {name}")
         groups.append(identifier(runs, fixed))
     return Identification(
-        [r.name for r in runs], runs[0].nominal, runs[0].nominal_source, groups, fixed, notes
+        [r.name for r in runs], runs[0].nominal, runs[0].nominal_source, groups, fixed, notes, runs
     )
 
 
@@ -255,4 +258,9 @@ def write_results(result: Identification, out: Path) -> list[Path]:
             for a in c.index:
                 for b in c.columns:
                     w.writerow([g.group, a, b, repr(float(c.loc[a, b]))])
-    return [out, params_csv, corr_csv]
+    written = [out, params_csv, corr_csv]
+    if result.loaded:
+        from rigctl.identify._report import write_report
+
+        written.append(write_report(result, result.loaded, comp / "report.html"))
+    return written

@@ -65,6 +65,8 @@ def test_spool_lag_and_response_times(step_run, tmp_path):
     from rigctl.model.params import StrutParams
 
     assert StrutParams.from_toml(out).cvv_time_constant_s == pytest.approx(value)
+    report = (tmp_path / "strut.identify" / "report.html").read_text()
+    assert "step 1, 0.3 -> 1 A" in report and "time after the command [ms]" in report
 
 
 def test_run_without_current_steps_is_not_excited(tmp_path):

@@ -268,6 +268,23 @@ def test_parameter_file_is_what_params_reads(identified):
     assert res.returncode == 0, res.stderr
 
 
+def test_report_shows_each_fit(identified):
+    out, rows, stdout = identified
+    report = out.parent / "strut.identify" / "report.html"
+    assert f"report: {report}" in stdout
+    text = report.read_text()
+    for group in ("gas", "friction", "blowoff", "cvv"):
+        assert f"<h2>{group}: " in text
+    # data, identified and nominal model, residuals: one figure pair per fit drawn
+    assert "accumulator 1 gas pressure" in text and "friction of each constant-velocity" in text
+    assert "F–V points at 0.6 A" in text
+    assert text.count("<svg") >= 8 and "measured - identified" in text
+    assert "figure not drawn" not in text
+    # the table beside the figures is the parameter file's
+    value = float(rows["thermal_time_constant_s"]["value"])
+    assert f"<td>thermal_time_constant_s</td><td>{value:.6g}</td>" in text
+
+
 def test_runs_of_another_rig_are_refused(sim_runs, tmp_path):
     out = tmp_path / "strut.toml"
     res = run_cli("identify", sim_runs["gas"], sim_runs["other"], "--out", out)
