@@ -331,7 +331,7 @@ def test_port_in_use_is_refused_before_the_bench_moves(tmp_path):
         (("--live", "--live-host", "not-a-host.invalid"), "--live-host: cannot start the live"),
         (("--live", "--live-rate", "1500"), "--live-rate: the decimated live rate must be"),
         (("--live", "--live-rate", "0"), "--live-rate: the decimated live rate must be"),
-        (("--live", "--live-port", "70000"), "less than or equal to 65535"),
+        (("--live", "--live-port", "70000"), "not a TCP port (allowed: 0 to 65535)"),
     ],
 )
 def test_bad_live_options_are_refused(tmp_path, args, message):

@@ -139,6 +139,15 @@ def bench_options(
 
 # --- the live view (`rigctl run --live`) ---------------------------------------------------------
 
+
+def _port_in_range(value: int | None) -> int | None:
+    """A TCP port, 0 to 65535 (checked here, not by typer's ``max=``: its range would widen
+    the help's metavar column until 80-column help cuts option names)."""
+    if value is not None and not 0 <= value <= 65535:
+        raise typer.BadParameter(f"{value} is not a TCP port (allowed: 0 to 65535)")
+    return value
+
+
 Live = Annotated[
     bool,
     typer.Option(
@@ -151,10 +160,10 @@ LivePort = Annotated[
     int | None,
     typer.Option(
         "--live-port",
-        min=0,
-        max=65535,
         metavar="N",
-        help="Port of the live view (default 8765, Foxglove's; 0: a free port, printed).",
+        callback=_port_in_range,
+        help="Port of the live view, 0 to 65535 (default 8765, Foxglove's; 0: a free port, "
+        "printed).",
     ),
 ]
 LiveHost = Annotated[
