@@ -27,7 +27,7 @@ import datetime as _dt
 import html
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -166,14 +166,8 @@ def run_infos(
     # two derived labels alike (one file given twice, two runs started in one second)
     labs = [r.label for r in out]
     return [
-        r if labs.count(r.label) == 1 else _replace_label(r, f"{r.label} ({r.key})") for r in out
+        r if labs.count(r.label) == 1 else replace(r, label=f"{r.label} ({r.key})") for r in out
     ]
-
-
-def _replace_label(info: RunInfo, label: str) -> RunInfo:
-    from dataclasses import replace
-
-    return replace(info, label=label)
 
 
 def legend_table(infos: Sequence[RunInfo]) -> pd.DataFrame:

@@ -158,7 +158,8 @@ def test_without_a_calibration_record_the_filter_correction_is_left_out_and_said
     assert res.returncode == 0, res.stderr
     assert "filter delays not compensated" in res.stderr
     page = (out / "report.html").read_text(encoding="utf-8")
-    head = page[: page.index("Gaps, warnings")]
+    # the headline: the first section, above the gaps and warnings
+    head = page[page.index('<section id="headline">') : page.index('<section id="findings">')]
     assert "Corrections left out" in head and "filter delays not compensated" in head
     consts = pd.read_csv(out / "constants.csv")
     assert not consts["name"].str.endswith("filter_cutoff").any()
@@ -214,7 +215,8 @@ def test_the_report_says_exactly_which_charge_values_were_used(runs, tmp_path):
     res = run_cli("analyze", bare, "--out", out, "--rig", PROTOTYPE, "--charge-record", record)
     assert res.returncode == 0, res.stderr
     page = (out / "report.html").read_text(encoding="utf-8")
-    head = page[: page.index("Gaps, warnings")]
+    # the headline: the first section, above the gaps and warnings
+    head = page[page.index('<section id="headline">') : page.index('<section id="findings">')]
     assert "is incomplete" in head and "acc1_charge_pressure_Pa = 6.4 MPa" in head
     assert "nominal for acc1_gas_volume_m3" in head
     consts = pd.read_csv(out / "constants.csv").set_index("name")
