@@ -11,13 +11,17 @@ driven by the measured inputs:
 * ``blowoff``: ``blowoff_preload_{compression,rebound}_m`` (the opening pressure of eq. 4.4),
   from the blow-off knees (``_blowoff``);
 * ``cvv``: the effective area at each CVV current (a table) and ``blowoff_parallel_area_m2``
-  from the F–V points below blow-off by the orifice law (``_cvv``).
+  from the F–V points below blow-off by the orifice law (``_cvv``);
+* ``cvv_response``: ``cvv_time_constant_s`` (the spool's lag behind the coil current) and the
+  measured t10/t63/t90 of the force, from CVV current switches inside constant-velocity
+  strokes (``_cvv_step``).
 
 Every identified value carries its standard error, its 95 % interval, the runs it came from and
 the residual of its fit (``Estimate``); a parameter the runs do not determine stays nominal and
 is listed with the reason (``Undetermined``). ``write_results`` writes the parameter file that
 ``--params`` reads (``StrutParams.from_toml``: flat ``name = value``; everything else is TOML
-comments) and, in ``<out>.identify/``, every value as CSV and the correlations.
+comments) and, in ``<out>.identify/``, every value as CSV, the correlations and
+``report.html`` (each fit: data, identified and nominal model, residuals; ``_report``).
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from pathlib import Path
 from rigctl.errors import ParameterError
 from rigctl.identify._blowoff import identify_blowoff
 from rigctl.identify._cvv import identify_cvv
+from rigctl.identify._cvv_step import identify_cvv_response
 from rigctl.identify._friction import identify_friction
 from rigctl.identify._gas import identify_gas
 from rigctl.identify._result import (
@@ -63,6 +68,7 @@ _IDENTIFIERS: dict[str, Callable[[list[Run], dict[str, float]], GroupResult]] = 
     "friction": identify_friction,
     "blowoff": identify_blowoff,
     "cvv": identify_cvv,
+    "cvv_response": identify_cvv_response,
 }
 
 
@@ -76,6 +82,8 @@ class Identification:
     groups: list[GroupResult]
     fixed: dict[str, float]
     notes: list[str] = field(default_factory=list)
+    #: the analysed runs (for the report's figures; not written)
+    loaded: list[Run] = field(default_factory=list, repr=False)
 
     @property
     def estimates(self) -> list[Estimate]:
@@ -149,7 +157,7 @@ def identify(
         say(f"identifying {name}")
         groups.append(identifier(runs, fixed))
     return Identification(
-        [r.name for r in runs], runs[0].nominal, runs[0].nominal_source, groups, fixed, notes
+        [r.name for r in runs], runs[0].nominal, runs[0].nominal_source, groups, fixed, notes, runs
     )
 
 
@@ -250,4 +258,9 @@ def write_results(result: Identification, out: Path) -> list[Path]:
             for a in c.index:
                 for b in c.columns:
                     w.writerow([g.group, a, b, repr(float(c.loc[a, b]))])
-    return [out, params_csv, corr_csv]
+    written = [out, params_csv, corr_csv]
+    if result.loaded:
+        from rigctl.identify._report import write_report
+
+        written.append(write_report(result, result.loaded, comp / "report.html"))
+    return written
