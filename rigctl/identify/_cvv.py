@@ -22,10 +22,11 @@ systematic error, stated as 2 % (``tests/analysis/test_accuracy.py`` holds the F
 2 % or 20 N of the true model). A force error of ±2 % is an area error of ±1 % (A ∝ F^−½); taken
 as uniform within it, its standard deviation ``FV_AREA_SYSTEMATIC`` = 1 %/√3 is added in
 quadrature to the regression's. "Below the knee": |F| < ``KNEE_FRACTION`` ×
-the knee force of that direction and current where the analysis found one, else × the nominal
-opening pressure × A_piston (the message says which). Points whose strut pressure clipped
-(cavitation) and points slower than ``MIN_SPEED_M_S`` (friction and compressibility dominate)
-are left out.
+the knee force of that direction and current where the analysis found one, else × the mean
+knee force of that direction at the other currents (the knee force does not depend on the
+current), else × the nominal opening pressure × A_piston (the message says which). Points
+whose strut pressure clipped (cavitation) and points slower than ``MIN_SPEED_M_S`` (friction
+and compressibility dominate) are left out.
 
 What is written: the area at each current above 0 A (companion table and comments); at 0 A
 (CVV shut) ``blowoff_parallel_area_m2`` = A_tot(0)/C_d is identified (C_d nominal); with areas at
@@ -70,6 +71,14 @@ class _Area:
 def _points(runs: list[Run]) -> tuple[pd.DataFrame, list[str]]:
     notes: list[str] = []
     parts = []
+    # the knee force does not depend on the current (eq. 4.21): a direction's knees at other
+    # currents bound the points below blow-off where a current has none of its own
+    every = [r.analysis.blowoff for r in runs if r.analysis.blowoff is not None]
+    every = [k[k["status"] == "ok"] for k in every if len(k)]
+    other = {
+        d: [abs(float(f)) for k in every for f in k[k["direction"] == d]["blowoff_force_N"]]
+        for d in ("compression", "rebound")
+    }
     for run in runs:
         fv = run.analysis.fv
         if fv is None or not len(fv):
@@ -96,6 +105,14 @@ def _points(runs: list[Run]) -> tuple[pd.DataFrame, list[str]]:
             )
             if len(k):
                 limit[j] = abs(float(k["blowoff_force_N"].iat[0]))
+            elif other[direction]:
+                limit[j] = float(np.mean(other[direction]))
+                note = (
+                    f"no knee at {c:g} A {direction}: the knees at the other currents bound the "
+                    "points below blow-off there"
+                )
+                if note not in notes:
+                    notes.append(note)
             else:
                 comp, reb = blowoff_points(min(float(c), nom.cvv_max_current_A), nom)
                 limit[j] = abs(comp.force_N if direction == "compression" else reb.force_N)
