@@ -62,10 +62,18 @@ def sim_run(tmp_path_factory):
 def can_run(tmp_path_factory):
     import os
 
+    from rigctl.rig.config import default_rig_path
+
     channel = f"rigctl-export-{os.getpid()}"
+    tmp = tmp_path_factory.mktemp("export-can")
+    # 1 s CAN watchdogs instead of 100 ms: node and host share this worker's interpreter beside
+    # the other workers (tests/can/conftest.py relaxed_rig); the frames are what is checked here
+    rig = tmp / "rig.toml"
+    text = default_rig_path().read_text(encoding="utf-8")
+    rig.write_text(text.replace("\n[can]\n", "\n[can]\nwatchdog_s = 1.0\n", 1), encoding="utf-8")
     return _run(
-        tmp_path_factory.mktemp("export-can"),
-        "--backend", "can", "--interface", "virtual", "--channel", channel,
+        tmp,
+        "--rig", rig, "--backend", "can", "--interface", "virtual", "--channel", channel,
         "--with-sim-node", "--log-frames",
     )  # fmt: skip
 
