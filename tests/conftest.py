@@ -12,6 +12,18 @@ help as a user's shell prints it, signals, terminals, ``python -m rigctl`` itsel
 
 ``RIGCTL_TEST_CLI=process`` makes ``run_cli`` start a real process too (the whole suite as a
 user's shell would run every command; several times slower).
+
+Keeping the suite fast (``make test`` under 2 minutes on 2 cores):
+
+- Make a simulated or recorded run once, in a ``scope="module"`` (or ``"session"``) fixture, and
+  keep it short; ``make test`` runs a module's tests on one worker (``--dist loadscope``), so a
+  module-scoped run is made once. Start several ``rigctl run`` side by side with
+  ``subprocess.Popen`` when a fixture needs several (``tests/analysis/test_accuracy.py``).
+- Use ``run_cli`` (in-process) unless the test is about the process itself.
+- Import a heavy library a few tests need (CoolProp: ``tests/helpers/coolprop.py``) where it
+  is used, not at the top of the module: every worker imports every test module.
+- The model and the bench are compiled once per tree before the workers start
+  (``pytest_sessionstart`` below, ``tests/_warm_up.py``); nothing to do in a test.
 """
 
 from __future__ import annotations
