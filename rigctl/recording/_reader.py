@@ -769,7 +769,7 @@ def _load_window(
     chunks, counts = plan.chunks, plan.chunk_samples
     if window is not None and t0 is not None:
         # chunk headers hold log times: the window's DAQ times on the file's time base
-        lo = t0 + plan.log_offset_ns + math.floor(window[0] * 1e9) - _WINDOW_MARGIN_NS
+        lo = t0 + plan.log_offset_ns + math.floor(max(window[0], -1e12) * 1e9) - _WINDOW_MARGIN_NS
         hi = t0 + plan.log_offset_ns + math.ceil(min(window[1], 1e12) * 1e9) + _WINDOW_MARGIN_NS
         picked = [
             i

@@ -45,11 +45,15 @@ def _rows(whole: pd.DataFrame, start_s: float, end_s: float) -> pd.DataFrame:
         (2.25, 4.75),  # inside chunks at both ends
         (0.0, SECONDS),  # everything
         (4.9995, 100.0),  # the last sample only, window past the end
+        (None, 2.25),  # open at the start: from the first sample
+        (2.25, None),  # open at the end: to the last sample
     ],
 )
 def test_a_window_holds_exactly_the_samples_in_it(written, start_s, end_s):
     path, samples, whole = written
     run = load_run(path, start_s=start_s, end_s=end_s)
+    start_s = -np.inf if start_s is None else start_s
+    end_s = np.inf if end_s is None else end_s
     truth = _truth(samples, start_s, end_s)
     assert len(truth)  # the cases all hold samples
     assert run.sample_count == len(truth)
