@@ -4,16 +4,19 @@ The case of thesis 4.3.2: 10 000 samples at 1 kHz of a constant-velocity stroke,
 (flow split with both SV10 valves open, BWR gas with the energy equation, oil compressibility,
 valve-block damping, friction). The thesis needed 0.9 s for it (13 min with Newton's method).
 
-Two timings in the same run, each the median of several repeats after a warm-up:
+Two timings in the same run, each the median CPU time (user + sys of this process,
+``time.process_time``: fairer than wall time on a shared machine) of several repeats after a
+warm-up:
 
 * ``StrutModel.run`` (the public call: input checks plus the compiled ``@njit`` loop);
 * the same per-sample loop run as plain Python: ``_strut_loop.py_func`` with every compiled
   function it calls (gas stepper, BWR, damping, friction cores) replaced by its own ``py_func``,
   recursively, so no compiled code runs in the baseline.
 
-Targets (issue 2): at most 10 ms, and at least 50 times the Python loop, both judged on the
-medians (the best time is printed too: on a shared, loaded machine the median can be twice
-it). Prints samples per second last; exits 1 when a target is missed.
+Targets: at most 1 ms (issue 11: the fits of ``rigctl identify`` need many model evaluations;
+issue 2 asked for 10 ms), and at least 50 times the Python loop, both judged on the medians
+(the best time is printed too: on a shared, loaded machine the median can be twice it). Prints
+the load average, and samples per second last; exits 1 when a target is missed.
 
     .venv/bin/python benchmarks/model_speed.py [--repeats N] [--python-repeats N]
 """
@@ -21,6 +24,7 @@ it). Prints samples per second last; exits 1 when a target is missed.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -37,7 +41,7 @@ VELOCITY_M_S = 0.01
 X_START_M = -0.05
 CVV_CURRENT_A = 0.6
 THESIS_S = 0.9
-TARGET_S = 10e-3
+TARGET_S = 1e-3
 TARGET_RATIO = 50.0
 
 
@@ -75,12 +79,12 @@ def _module_proxy(module: types.ModuleType, memo: dict[int, Callable[..., Any]])
 
 
 def timings(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
-    """(median, best) wall time of ``repeats`` calls [s]."""
+    """(median, best) CPU time of ``repeats`` calls [s]."""
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return statistics.median(times), min(times)
 
 
@@ -139,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
           f"both accumulators (flow split), energy equation, CVV {CVV_CURRENT_A:g} A")  # fmt: skip
     print(f"force range: {result.force.min():.0f} .. {result.force.max():.0f} N; "
           f"Python loop gives the same force: {same}")  # fmt: skip
+    load = os.getloadavg()
+    print(f"load average (1/5/15 min): {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; CPU times")
     print(f"StrutModel.run (compiled, median of {args.repeats}): {t_model * 1e3:.3f} ms "
           f"(best {best_model * 1e3:.3f} ms)")  # fmt: skip
     print(f"compiled loop alone (median of {args.repeats}):     {t_loop * 1e3:.3f} ms")

@@ -277,7 +277,7 @@ def gas_initial_state(
 # ----------------------------------------------------------------------------------------------
 # compiled kernel
 # ----------------------------------------------------------------------------------------------
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _end_state(
     v0: float, t0: float, v: float, t_guess: float, h: float, t_s: float, energy: float
 ) -> tuple[float, float, float, float]:
@@ -291,16 +291,24 @@ def _end_state(
         return t0, p, p_v, 0.0
     vm = 0.5 * (v0 + v)
     tm = 0.5 * (t0 + t_guess)
-    g = n2.heating_coefficient_s(vm, tm)
+    g, gam_m, e_m = n2.heating_terms_s(vm, tm)
     dv = v - v0
-    den = 1.0 + 0.5 * h + 0.5 * g * dv
-    t1 = (t0 * (1.0 - 0.5 * h - 0.5 * g * dv) + h * t_s) / den
-    p, p_v, p_t = n2.pressure_derivs_s(v, t1)
-    dt_dv = -g * 0.5 * (t0 + t1) / den
+    inv_den = 1.0 / (1.0 + 0.5 * h + 0.5 * g * dv)
+    t1 = (t0 * (1.0 - 0.5 * h - 0.5 * g * dv) + h * t_s) * inv_den
+    # exp(−γ/v²) from the midpoint's: e_m · exp(d), d = γ/vm² − γ/v² (|d| ~ 1e-6 per step), by
+    # its Taylor series when |d| < 1e-3 (remainder d⁶/720 < 2e-21, below rounding)
+    iv = 1.0 / v
+    d = gam_m - n2.GAMMA * (iv * iv)
+    if abs(d) < 1.0e-3:
+        e = e_m * (1.0 + d * (1.0 + d * (0.5 + d * (1.0 / 6.0 + d * (1.0 / 24.0 + d / 120.0)))))
+    else:
+        e = math.exp(-n2.GAMMA * (iv * iv))
+    p, p_v, p_t = n2.pressure_derivs_e_s(v, t1, e)
+    dt_dv = -g * 0.5 * (t0 + t1) * inv_den
     return t1, p, p_v + p_t * dt_dv, dt_dv
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _closed_temperature(t0: float, h: float, t_s: float, energy: float) -> float:
     """Trapezoidal relaxation at constant volume."""
     if energy == 0.0:
@@ -401,7 +409,7 @@ def _bracketed_step(
     return p, v1, t1, v2, t2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _solve_step(
     v10, t10, m1, phi1, v1min, v1max, v1guess, t1guess,
     v20, t20, m2, phi2, v2min, v2max, v2guess, t2guess,
@@ -414,8 +422,10 @@ def _solve_step(
     previous step's increments carried forward); with a good guess one evaluation suffices.
     """
     flags = 0
-    p10 = n2.pressure_s(v10, t10)
-    p20 = n2.pressure_s(v20, t20)
+    # an accumulator's start pressure enters only through a partly open valve (eq. 4.19): with
+    # φ = 1 the target p10 + φ (P − p10) is P itself, so p10 = 0 there (and no BWR evaluation)
+    p10 = n2.pressure_s(v10, t10) if 0.0 < phi1 < 1.0 else 0.0
+    p20 = n2.pressure_s(v20, t20) if 0.0 < phi2 < 1.0 else 0.0
     mode1 = _MODE_ACTIVE if phi1 > 0.0 else _MODE_CLOSED
     mode2 = _MODE_ACTIVE if phi2 > 0.0 else _MODE_CLOSED
     # closed accumulators: constant volume, relaxing temperature
@@ -452,6 +462,7 @@ def _solve_step(
             den = c
             r1 = r2 = 0.0
             d1 = d2 = -1.0
+            inv_d1 = inv_d2 = -1.0
             g1 = g2 = 0.0
             dt1 = dt2 = 0.0
             if mode1 == _MODE_ACTIVE:
@@ -459,8 +470,9 @@ def _solve_step(
                 t1, f1, d1, g1 = _end_state(v10, t10, v1, t1, h, t_s, energy)
                 dt1 = t1 - t_used
                 r1 = f1 - (p10 + phi1 * (p - p10))
-                num -= m1 * r1 / d1
-                den -= m1 * phi1 / d1
+                inv_d1 = 1.0 / d1
+                num -= m1 * r1 * inv_d1
+                den -= m1 * phi1 * inv_d1
             if mode1 != _MODE_CLOSED:
                 r0 += m1 * (v10 - v1)
             if mode2 == _MODE_ACTIVE:
@@ -468,15 +480,16 @@ def _solve_step(
                 t2, f2, d2, g2 = _end_state(v20, t20, v2, t2, h, t_s, energy)
                 dt2 = t2 - t_used
                 r2 = f2 - (p20 + phi2 * (p - p20))
-                num -= m2 * r2 / d2
-                den -= m2 * phi2 / d2
+                inv_d2 = 1.0 / d2
+                num -= m2 * r2 * inv_d2
+                den -= m2 * phi2 * inv_d2
             if mode2 != _MODE_CLOSED:
                 r0 += m2 * (v20 - v2)
             dp = (num - r0) / den
             p += dp
             dv1 = dv2 = 0.0
             if mode1 == _MODE_ACTIVE:
-                v_new = min(max(v1 + (-r1 + phi1 * dp) / d1, v1min), v1max)
+                v_new = min(max(v1 + (-r1 + phi1 * dp) * inv_d1, v1min), v1max)
                 dv1 = v_new - v1
                 v1 = v_new
                 # first-order carry of T and P to the updated volume (the next evaluation, or
@@ -484,7 +497,7 @@ def _solve_step(
                 t1 += g1 * dv1
                 f1 += d1 * dv1
             if mode2 == _MODE_ACTIVE:
-                v_new = min(max(v2 + (-r2 + phi2 * dp) / d2, v2min), v2max)
+                v_new = min(max(v2 + (-r2 + phi2 * dp) * inv_d2, v2min), v2max)
                 dv2 = v_new - v2
                 v2 = v_new
                 t2 += g2 * dv2
@@ -539,7 +552,7 @@ def _solve_step(
     return p, v1, t1, f1, v2, t2, f2, iters, flags
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _update_valve(state, gp, k_open, k_cmd, k_rate, cmd, dp_valve, dt):  # type: ignore[no-untyped-def]
     """Advance one valve's opening fraction by dt after applying command ``cmd`` (1/0)."""
     if cmd != state[k_cmd]:

@@ -104,8 +104,10 @@ __all__ = [
     "dp_dT",
     "dp_dv",
     "heating_coefficient_s",
+    "heating_terms_s",
     "mass_for_charge",
     "pressure",
+    "pressure_derivs_e_s",
     "pressure_derivs_s",
     "specific_volume",
     "temperature_rate",
@@ -154,7 +156,7 @@ _MAX_ITER = 100
 # ----------------------------------------------------------------------------------------------
 # scalar cores (compiled)
 # ----------------------------------------------------------------------------------------------
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def pressure_s(v: float, T: float) -> float:
     """BWR pressure P [Pa abs] at specific volume v [m³/kg] and temperature T [K], eq. 4.14."""
     v2 = v * v
@@ -195,12 +197,18 @@ def pressure_derivs_s(v: float, T: float) -> tuple[float, float, float]:
     The gas stepper's hot path; the same formulas as ``pressure_s``, ``dp_dv_s``, ``dp_dT_s``.
     """
     iv = 1.0 / v
+    return pressure_derivs_e_s(v, T, math.exp(-GAMMA * (iv * iv)))
+
+
+@numba.njit(cache=True, inline="always")
+def pressure_derivs_e_s(v: float, T: float, e: float) -> tuple[float, float, float]:
+    """``pressure_derivs_s`` given its exponential e = exp(−γ/v²) (the stepper has it already)."""
+    iv = 1.0 / v
     iv2 = iv * iv
     iv3 = iv2 * iv
     iv4 = iv2 * iv2
     iv6 = iv3 * iv3
     g = GAMMA * iv2
-    e = math.exp(-g)
     iT = 1.0 / T
     iT2 = iT * iT
     rt = R_SPECIFIC * T
@@ -232,10 +240,17 @@ def heating_coefficient_s(v: float, T: float) -> float:
     One pass for the gas stepper (two exponentials, two divisions); the same formulas as
     ``dp_dT_s`` and ``cv_s``.
     """
+    return heating_terms_s(v, T)[0]
+
+
+@numba.njit(cache=True, inline="always")
+def heating_terms_s(v: float, T: float) -> tuple[float, float, float]:
+    """(``heating_coefficient_s``, γ/v², exp(−γ/v²)): the exponential for a nearby volume."""
     iv = 1.0 / v
     iv2 = iv * iv
     iv3 = iv2 * iv
-    e = math.exp(-GAMMA * iv2)
+    g = GAMMA * iv2
+    e = math.exp(-g)
     iT = 1.0 / T
     iT2 = iT * iT
     iT3 = iT2 * iT
@@ -243,7 +258,7 @@ def heating_coefficient_s(v: float, T: float) -> float:
         R_SPECIFIC * iv
         + (B0 * R_SPECIFIC + 2.0 * C0 * iT3) * iv2
         + b * R_SPECIFIC * iv3
-        - 2.0 * C * (1.0 + GAMMA * iv2) * e * iv3 * iT3
+        - 2.0 * C * (1.0 + g) * e * iv3 * iT3
     )
     y = _N9 * iT
     ey = math.exp(y)
@@ -257,7 +272,7 @@ def heating_coefficient_s(v: float, T: float) -> float:
         + _N8 * y * y * ey / (em1 * em1)
     )
     cv = cv0 + 6.0 * iT3 * (C0 * iv - C / GAMMA) + 3.0 * C * iT3 * (2.0 / GAMMA + iv2) * e
-    return p_t / cv
+    return p_t / cv, g, e
 
 
 @numba.njit(cache=True)
