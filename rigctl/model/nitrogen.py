@@ -156,7 +156,7 @@ _MAX_ITER = 100
 # ----------------------------------------------------------------------------------------------
 # scalar cores (compiled)
 # ----------------------------------------------------------------------------------------------
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def pressure_s(v: float, T: float) -> float:
     """BWR pressure P [Pa abs] at specific volume v [m³/kg] and temperature T [K], eq. 4.14."""
     v2 = v * v
@@ -200,7 +200,7 @@ def pressure_derivs_s(v: float, T: float) -> tuple[float, float, float]:
     return pressure_derivs_e_s(v, T, math.exp(-GAMMA * (iv * iv)))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def pressure_derivs_e_s(v: float, T: float, e: float) -> tuple[float, float, float]:
     """``pressure_derivs_s`` given its exponential e = exp(−γ/v²) (the stepper has it already)."""
     iv = 1.0 / v
@@ -243,7 +243,7 @@ def heating_coefficient_s(v: float, T: float) -> float:
     return heating_terms_s(v, T)[0]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def heating_terms_s(v: float, T: float) -> tuple[float, float, float]:
     """(``heating_coefficient_s``, γ/v², exp(−γ/v²)): the exponential for a nearby volume."""
     iv = 1.0 / v

@@ -66,7 +66,7 @@ BLEND_REFERENCE_DT_S = 1e-3
 _PA_PER_MPA = 1e6
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def switching_delay_s(delta_p_Pa: float, c2_s_MPa2: float, c1_s_MPa: float, c0_s: float) -> float:
     """SV10-24 switching delay T [s] for a pressure drop ``delta_p_Pa`` [Pa] over the valve.
 
@@ -76,7 +76,7 @@ def switching_delay_s(delta_p_Pa: float, c2_s_MPa2: float, c1_s_MPa: float, c0_s
     return c2_s_MPa2 * dp * dp + c1_s_MPa * dp + c0_s
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def blend_factor_s(fraction: float, dt: float) -> float:
     """Per-sample blend φ of eq. 4.19 for opening fraction ``fraction`` and step ``dt`` [s].
 
