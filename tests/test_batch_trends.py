@@ -17,25 +17,11 @@ import pytest
 from mcap.reader import make_reader
 
 from tests.conftest import ROOT, run_cli, run_cli_process
+from tests.helpers.procedures import short_cycle
 
 pytestmark = pytest.mark.slow
 
-PROCEDURE = """
-name = "leak-check"
-description = "one cycle at 100 mm/s over +-10 mm, CVV 0.6 A, accumulator 1 (about 1.5 s)"
-
-[defaults]
-accel_m_s2 = 5.0
-dwell_s = 0.1
-cvv_current_A = 0.6
-accumulators = "1"
-
-[[step]]
-kind = "cycle"
-label = "0.6 A, accumulator 1"
-between_mm = [-10, 10]
-velocity_mm_s = 100
-"""
+PROCEDURE = short_cycle("leak-check", half_stroke_mm=10)
 #: [sim.truth] charges [MPa] of the runs, in the order they are made
 ACC1_MPA = (6.50, 6.47, 6.44, 6.41, 6.38, 6.35)
 ACC2_MPA = (6.55, 6.55, 6.55, 6.55, 6.20, 6.55)

@@ -11,23 +11,9 @@ from mcap.reader import make_reader
 
 from rigctl.recording import load_run
 from tests.conftest import ROOT, run_cli
+from tests.helpers.procedures import short_cycle
 
-PROCEDURE = """
-name = "defaults-short"
-description = "one short cycle, about 1.5 s"
-
-[defaults]
-accel_m_s2 = 5.0
-dwell_s = 0.1
-cvv_current_A = 0.6
-accumulators = "1"
-
-[[step]]
-kind = "cycle"
-label = "0.6 A, accumulator 1"
-between_mm = [-5, 5]
-velocity_mm_s = 100
-"""
+PROCEDURE = short_cycle("defaults-short")
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -12,23 +12,9 @@ import pytest
 from mcap.reader import make_reader
 
 from tests.conftest import run_cli, run_cli_process
+from tests.helpers.procedures import short_cycle
 
-PROCEDURE = """
-name = "export-short"
-description = "one short cycle, about 1.5 s"
-
-[defaults]
-accel_m_s2 = 5.0
-dwell_s = 0.1
-cvv_current_A = 0.6
-accumulators = "1"
-
-[[step]]
-kind = "cycle"
-label = "0.6 A, accumulator 1"
-between_mm = [-5, 5]
-velocity_mm_s = 100
-"""
+PROCEDURE = short_cycle("export-short")
 
 
 def _decoded(path, topic):

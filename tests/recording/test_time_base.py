@@ -33,26 +33,12 @@ from rigctl.recording.schema import (
     SEGMENTS_TOPIC,
 )
 from tests.conftest import ROOT, run_cli
+from tests.helpers.procedures import short_cycle
 from tests.recording._samples import DT_NS, T0_NS, block, host_times
 
 SAMPLE_RUNS = sorted((ROOT / "sample_runs").glob("*.mcap"))
 
-PROCEDURE = """
-name = "time-base-short"
-description = "one short cycle"
-
-[defaults]
-accel_m_s2 = 5.0
-dwell_s = 0.1
-cvv_current_A = 0.6
-accumulators = "1"
-
-[[step]]
-kind = "cycle"
-label = "0.6 A, accumulator 1"
-between_mm = [-5, 5]
-velocity_mm_s = 100
-"""
+PROCEDURE = short_cycle("time-base-short")
 
 
 def order_problems(path: Path) -> list[str]:
