@@ -238,7 +238,7 @@ def test_raw_frames_are_logged_when_asked(channel):
 @pytest.mark.realtime
 def test_clock_offset_and_jitter_are_reported_after_the_safe_state(channel):
     b = _run(channel, [], segments=STROKES[:1])
-    collect(b, ended(0), max_polls=2000)
+    samples, host, _ = collect(b, ended(0), max_polls=2000)
     b.safe_state("done")
     events = []
     for _ in range(20):
@@ -250,8 +250,12 @@ def test_clock_offset_and_jitter_are_reported_after_the_safe_state(channel):
     assert {"lost_samples", "gaps", "corrupt_packets"} <= set(note.data)
     stats = b.clock_stats()
     assert stats["packets"] >= note.data["packets"]
-    # the simulated node runs faster than real time: less than a host second per DAQ second
-    assert 0 < stats["rate"] < 1.5
+    # the rate is host seconds per DAQ second: the slope of the packets' arrival times against
+    # their DAQ times (an unpaced node runs faster than real time on a quiet machine and
+    # slower on a busy one, so the value itself is not fixed; its meaning is)
+    daq = samples["daq_time_ns"].astype(np.float64)
+    slope = np.polyfit(daq - daq[0], (host - host[0]).astype(np.float64), 1)[0]
+    assert stats["rate"] == pytest.approx(slope, rel=0.2)
 
 
 def test_clock_fit_recovers_a_known_drift_and_jitter():
