@@ -241,8 +241,11 @@ def test_clock_offset_and_jitter_are_reported_after_the_safe_state(channel):
     samples, host, _ = collect(b, ended(0), max_polls=2000)
     b.safe_state("done")
     events = []
+    blocks = [(samples, host)]
     for _ in range(20):
-        events += b.poll(0.02).events
+        block = b.poll(0.02)
+        events += block.events
+        blocks.append((block.samples, block.host_time_ns))
     b.close()
     note = next(e for e in events if e.kind == "note" and "CAN clocks" in e.message)
     assert note.data["packets"] > 100
@@ -250,12 +253,13 @@ def test_clock_offset_and_jitter_are_reported_after_the_safe_state(channel):
     assert {"lost_samples", "gaps", "corrupt_packets"} <= set(note.data)
     stats = b.clock_stats()
     assert stats["packets"] >= note.data["packets"]
-    # the rate is host seconds per DAQ second: the slope of the packets' arrival times against
-    # their DAQ times (an unpaced node runs faster than real time on a quiet machine and
-    # slower on a busy one, so the value itself is not fixed; its meaning is)
-    daq = samples["daq_time_ns"].astype(np.float64)
-    slope = np.polyfit(daq - daq[0], (host - host[0]).astype(np.float64), 1)[0]
-    assert stats["rate"] == pytest.approx(slope, rel=0.2)
+    # the rate is host seconds per DAQ second: the slope of every sample's arrival time against
+    # its DAQ time (an unpaced node runs faster than real time on a quiet machine and slower
+    # on a busy one, so the value itself is not fixed; its meaning is)
+    daq = np.concatenate([s["daq_time_ns"] for s, _ in blocks]).astype(np.float64)
+    arrival = np.concatenate([h for _, h in blocks]).astype(np.float64)
+    slope = np.polyfit(daq - daq[0], arrival - arrival[0], 1)[0]
+    assert stats["rate"] == pytest.approx(slope, rel=0.02)
 
 
 def test_clock_fit_recovers_a_known_drift_and_jitter():
