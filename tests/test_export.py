@@ -187,9 +187,9 @@ def test_can_frames_as_a_can_log_sorted_by_time(can_run, tmp_path, fmt):
     times = np.array([m.timestamp for m in messages])
     assert (np.diff(times) >= 0).all()
     # python-can carries time as float seconds: at 1.8e9 s since 1970 one step is 0.24 µs, so
-    # an interval is good to 2 steps. ASC prints µs since a start date written to 10 ms
+    # an interval is good to 2 steps. ASC prints µs since a start date written to 1 ms
     np.testing.assert_allclose(times - times[0], (host - host[0]) * 1e-9, atol=1e-6, rtol=0)
-    np.testing.assert_allclose(times, host * 1e-9, atol=0.01 if fmt == "asc" else 3e-7, rtol=0)
+    np.testing.assert_allclose(times, host * 1e-9, atol=1.1e-3 if fmt == "asc" else 3e-7, rtol=0)
     assert f"{len(messages)} CAN frames" in r.stdout
     by_key = sorted((v.arbitration_id, bytes(v.data), v.is_rx) for _, _, v in frames)
     got = sorted((m.arbitration_id, bytes(m.data), m.is_rx) for m in messages)
@@ -234,3 +234,28 @@ def test_missing_optional_package_says_what_to_install(
     assert r.returncode == 2, r.stdout + r.stderr
     assert f"pip install 'rigctl[{extra}]'" in r.stderr and "Traceback" not in r.stderr
     assert not out.exists() and not list(tmp_path.glob(".*part*"))
+
+
+@pytest.mark.parametrize("fraction_ns", [75_223_400, 5_000_000, 999_000_000])
+def test_an_asc_log_keeps_absolute_times_whatever_the_start_milliseconds(tmp_path, fraction_ns):
+    """A run starting 75 ms into a second must not read back as starting 750 ms into it."""
+    import can
+
+    from rigctl.rig.can.canlog import write_can_log
+
+    start = 1_797_462_324_000_000_000 + fraction_ns
+    host = start + np.array([0, 1_000_000, 250_000_000], np.int64)
+    frames = pd.DataFrame(
+        {
+            "host_time_ns": host,
+            "arbitration_id": [0x100, 0x020, 0x100],
+            "is_fd": [False] * 3,
+            "direction": ["rx", "tx", "rx"],
+            "data": [b"\x01\x02", b"\x03", b"\x04\x05\x06"],
+        }
+    )
+    out = tmp_path / "run.asc"
+    assert write_can_log(frames, out, "asc") == 3
+    times = np.array([m.timestamp for m in can.ASCReader(out, relative_timestamp=False)])
+    # the header date is written to 1 ms and the offsets to 1 µs
+    np.testing.assert_allclose(times, host * 1e-9, atol=1.1e-3, rtol=0)

@@ -20,6 +20,9 @@ import numpy as np
 from rigctl.errors import RecordingError
 
 if TYPE_CHECKING:
+    from datetime import datetime
+
+    import can
     import pandas as pd
 
 #: CAN log formats and their python-can writer
@@ -27,6 +30,22 @@ FORMATS = ("blf", "asc")
 #: the channel every frame is written on (BLF and ASC count channels from 1)
 LOG_CHANNEL = 1
 _MAX_STANDARD_ID = 0x7FF
+
+
+def _asc_writer(path: Path) -> can.ASCWriter:
+    """python-can's ASC writer, with the milliseconds of the header dates zero-padded.
+
+    python-can 4.6 writes the milliseconds of ``date`` and ``Begin Triggerblock`` unpadded
+    (75 ms as ``:37.75``), which its own reader, and any reader of the ASC format, takes as
+    750 ms: absolute times were then off by up to 0.9 s whenever a run started in the first
+    tenth of a second."""
+    import can
+
+    class _PaddedASCWriter(can.ASCWriter):
+        def _format_header_datetime(self, dt: datetime) -> str:
+            return dt.strftime(self.FORMAT_DATE.format(f"{dt.microsecond // 1000:03d}"))
+
+    return _PaddedASCWriter(path)
 
 
 def write_can_log(frames: pd.DataFrame, path: Path, fmt: str) -> int:
@@ -48,7 +67,7 @@ def write_can_log(frames: pd.DataFrame, path: Path, fmt: str) -> int:
     rx = (frames["direction"].to_numpy(str) == "rx")[order]
     data = frames["data"].to_numpy(object)[order]
     writer: can.io.generic.MessageWriter
-    writer = can.BLFWriter(path) if fmt == "blf" else can.ASCWriter(path)
+    writer = can.BLFWriter(path) if fmt == "blf" else _asc_writer(path)
     try:
         for i in range(len(order)):
             payload = bytes(data[i])
