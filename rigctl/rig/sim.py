@@ -64,7 +64,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import TYPE_CHECKING, Any, Protocol
@@ -748,10 +748,12 @@ class SimRig(RigBackend):
             # applied once per block: the gas leaves at rate · m0 for this block's duration
             state[index] = max(state[index] - f.rate_per_s * m0 * (i1 - i0) / self.rate, 0.0)
 
-    def _apply_over_pressure(
-        self, k0: int, n: int, force: np.ndarray, p_strut: np.ndarray, flags: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        area = self.config.sim_truth.piston_area_m2
+    def _over_pressure_windows(
+        self, k0: int, n: int, flags: np.ndarray
+    ) -> Iterator[tuple[int, int, np.ndarray, float]]:
+        """Each over-pressure excursion in this block: its sample range ``i0:i1``, its weight
+        (0..1: a linear rise, the hold, a linear fall) there, and its peak [Pa gauge]. The
+        samples are flagged as faulted."""
         for i, f in enumerate(self.faults):
             if f.kind != "over-pressure":
                 continue
@@ -763,12 +765,19 @@ class SimRig(RigBackend):
             t = (np.arange(k0 + i0, k0 + i1) - self._arm_k) / self.rate - f.at_s
             rise, hold = f.rise_s, f.duration_s
             w = np.clip(np.minimum(t / rise, (2.0 * rise + hold - t) / rise), 0.0, 1.0)
-            extra = w * np.maximum(f.peak_Pa - p_strut[i0:i1], 0.0)
+            flags[i0:i1] |= FLAG_FAULT
+            yield i0, i1, w, f.peak_Pa
+
+    def _apply_over_pressure(
+        self, k0: int, n: int, force: np.ndarray, p_strut: np.ndarray, flags: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        area = self.config.sim_truth.piston_area_m2
+        for i0, i1, w, peak in self._over_pressure_windows(k0, n, flags):
+            extra = w * np.maximum(peak - p_strut[i0:i1], 0.0)
             p_strut = p_strut.copy()
             force = force.copy()
             p_strut[i0:i1] += extra
             force[i0:i1] += extra * area
-            flags[i0:i1] |= FLAG_FAULT
         return force, p_strut
 
     def _over_pressure_profile(
@@ -777,20 +786,9 @@ class SimRig(RigBackend):
         """The excursions' weight (0..1) and peak [Pa gauge] per sample, for the bench loop."""
         w = np.zeros(n)
         peak = np.zeros(n)
-        for i, f in enumerate(self.faults):
-            if f.kind != "over-pressure":
-                continue
-            i0, i1 = self._window(f, k0, n)
-            if i1 <= i0:
-                continue
-            self._start_fault(i, f, k0 + i0)
-            assert self._arm_k is not None
-            t = (np.arange(k0 + i0, k0 + i1) - self._arm_k) / self.rate - f.at_s
-            rise, hold = f.rise_s, f.duration_s
-            wi = np.clip(np.minimum(t / rise, (2.0 * rise + hold - t) / rise), 0.0, 1.0)
+        for i0, i1, wi, peak_Pa in self._over_pressure_windows(k0, n, flags):
             w[i0:i1] = np.maximum(w[i0:i1], wi)
-            peak[i0:i1] = np.maximum(peak[i0:i1], f.peak_Pa)
-            flags[i0:i1] |= FLAG_FAULT
+            peak[i0:i1] = np.maximum(peak[i0:i1], peak_Pa)
         return w, peak
 
     def _drift_and_spikes(self, k0: int, n: int, true: np.ndarray) -> np.ndarray | None:
