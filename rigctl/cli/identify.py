@@ -46,12 +46,12 @@ def identify(
         typer.Option(
             "--only",
             metavar="GROUP",
-            help="Identify only this group (gas, friction, blowoff, cvv, cvv_response); "
-            "repeatable.",
+            help="Identify only this group (gas, friction, blowoff, cvv, cvv_response, sv10, "
+            "oil); repeatable.",
         ),
     ] = None,
 ) -> None:
-    """Identify the strut's parameters (gas charge and τ, friction, blow-off) from its runs.
+    """Identify the strut's parameters (gas, friction, blow-off, CVV, SV10, oil) from its runs.
 
     Each group is identified from the runs that excite it; every value is written with its
     standard error, its 95 % interval, the runs it came from and the fit residual. A parameter

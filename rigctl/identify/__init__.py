@@ -14,7 +14,12 @@ driven by the measured inputs:
   from the F–V points below blow-off by the orifice law (``_cvv``);
 * ``cvv_response``: ``cvv_time_constant_s`` (the spool's lag behind the coil current) and the
   measured t10/t63/t90 of the force, from CVV current switches inside constant-velocity
-  strokes (``_cvv_step``).
+  strokes (``_cvv_step``);
+* ``sv10``: ``sv10_delay_{c2,c1,c0}`` (eq. 4.18, the switching delay against the pressure drop)
+  and the delay at round drops, from valves opened onto an accumulator at another pressure
+  (``_sv10``);
+* ``oil``: ``oil_bulk_modulus_Pa`` (the compliance V_oil/β, with V_oil nominal), from strokes of
+  the locked strut (``_oil``).
 
 Every identified value carries its standard error, its 95 % interval, the runs it came from and
 the residual of its fit (``Estimate``); a parameter the runs do not determine stays nominal and
@@ -39,6 +44,7 @@ from rigctl.identify._cvv import identify_cvv
 from rigctl.identify._cvv_step import identify_cvv_response
 from rigctl.identify._friction import identify_friction
 from rigctl.identify._gas import identify_gas
+from rigctl.identify._oil import identify_oil
 from rigctl.identify._result import (
     CONFIDENCE,
     GROUPS,
@@ -47,6 +53,7 @@ from rigctl.identify._result import (
     Undetermined,
 )
 from rigctl.identify._runs import IdentifyError, Run, load_runs
+from rigctl.identify._sv10 import identify_sv10
 from rigctl.model.params import StrutParams
 
 __all__ = [
@@ -69,6 +76,8 @@ _IDENTIFIERS: dict[str, Callable[[list[Run], dict[str, float]], GroupResult]] = 
     "blowoff": identify_blowoff,
     "cvv": identify_cvv,
     "cvv_response": identify_cvv_response,
+    "sv10": identify_sv10,
+    "oil": identify_oil,
 }
 
 

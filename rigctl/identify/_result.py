@@ -9,7 +9,7 @@ import pandas as pd
 from scipy import stats
 
 #: the groups, in the order they are identified and written
-GROUPS = ("gas", "friction", "blowoff", "cvv", "cvv_response")
+GROUPS = ("gas", "friction", "blowoff", "cvv", "cvv_response", "sv10", "oil")
 
 #: confidence level of every interval written
 CONFIDENCE = 0.95

@@ -1,0 +1,193 @@
+"""Group ``oil``: the effective oil compliance from strokes of the locked strut (eq. 4.7).
+
+With both SV10 closed the oil between the piston and the valves is the only spring: the model
+(``rigctl.model.gas``) raises the oil pressure by ΔP = A·Δx / C per step, C = V_oil / β the
+oil's compliance (``oil_volume_m3`` / ``oil_bulk_modulus_Pa``). Only the ratio is seen: a
+stroke that displaces A·Δx of oil cannot tell a larger volume from a softer oil. So what is
+identified is C; it is written as ``oil_bulk_modulus_Pa`` = V_oil / C with ``oil_volume_m3``
+kept at its nominal value (said in the note), which gives the model the same compliance.
+
+What excites it: strokes with both valves closed (``accumulators = "none"``: the locked cycle
+of ``procedures/spring.toml`` and ``procedures/identify-sv10.toml``). The samples used are
+those locked for at least ``SETTLE_S`` (the valves close over their switching delay, ~42 ms,
+eq. 4.18) and moving (the set point) at more than ``MIN_SPEED_M_S``; each stretch of one
+direction over at least ``MIN_SPAN_M`` is a stroke. The strut-side pressure ``p_strut`` (the
+strut chamber: at these speeds the damping valves' drop is a constant per stroke) against the
+displacement,
+
+    p = a_s + k·x   (a_s per stroke: the damping drop and the start pressure; k common),
+
+is fitted by least squares (the slope within strokes), k = A / C with A the run's piston area.
+SE of k: s²/Σ(x − x̄_s)² with the AR(1) inflation (1 + ρ₁)/(1 − ρ₁) of the residuals (the
+256 Hz transducer filter makes neighbouring samples at 2 kHz alike; as ``_gas``), dof the
+effective sample count less the stroke count less one; C = A/k, SE(C) = C·SE(k)/k, and
+β = V_oil/C with the same relative SE. Displacement noise biases k low by its variance over
+the strokes' (0.01 mm over ±1 mm: 3e-4 relative), and a gain error of the pressure transducer
+or the LVDT moves k one for one; neither is seen in the data (stated in the note).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
+from rigctl.identify._runs import Run
+
+GROUP = "oil"
+NAME = "oil_bulk_modulus_Pa"
+#: samples count once the strut has been locked this long [s] (5x the SV10 delay at no drop)
+SETTLE_S = 0.2
+#: a sample is in a stroke when the strut moves faster than this [m/s]
+MIN_SPEED_M_S = 0.2e-3
+#: smoothing of the displacement for a stroke's direction when the run has no set point [s]
+SMOOTH_S = 0.05
+#: a stroke spans at least this much displacement [m]
+MIN_SPAN_M = 0.3e-3
+#: a slope with a larger relative SE is not determined [-]
+MAX_RELATIVE_SE = 0.1
+
+
+def _lag_one(r: np.ndarray) -> float:
+    d = r - r.mean()
+    den = float(d @ d)
+    if r.size < 3 or den == 0.0:
+        return 0.0
+    return min(max(float(d[1:] @ d[:-1]) / den, 0.0), 0.99)
+
+
+def strokes(runs: list[Run]) -> tuple[list[tuple[str, np.ndarray, np.ndarray]], int]:
+    """(run, displacement, p_strut) of each locked stroke; and the runs with a locked stretch
+    but no strut pressure."""
+    out: list[tuple[str, np.ndarray, np.ndarray]] = []
+    no_pressure = 0
+    for run in runs:
+        s = run.analysis.samples
+        locked = ~s["valve1"].to_numpy().astype(bool) & ~s["valve2"].to_numpy().astype(bool)
+        if not locked.any():
+            continue
+        if "p_strut" not in s.columns or not np.isfinite(s["p_strut"].to_numpy(float)).any():
+            no_pressure += 1
+            continue
+        rate = float(run.analysis.rate_hz)
+        settle = math.ceil(SETTLE_S * rate)
+        # samples locked for at least `settle` samples in a row
+        run_len = np.zeros(locked.size, dtype=int)
+        count = 0
+        for i, lk in enumerate(locked):
+            count = count + 1 if lk else 0
+            run_len[i] = count
+        ok = run_len > settle
+        x = s["displacement"].to_numpy(dtype=float)
+        p = s["p_strut"].to_numpy(dtype=float)
+        # the direction from the set point (noise-free); the measured velocity's noise at
+        # 1 mm/s flips its sign (the LVDT's 0.01 mm through the differentiator). Without a set
+        # point (an imported run): the displacement's slope over ``SMOOTH_S``
+        if "setpoint" in s.columns and np.isfinite(s["setpoint"].to_numpy(float)).all():
+            ref = s["setpoint"].to_numpy(dtype=float)
+        else:
+            width = max(int(SMOOTH_S * rate), 1)
+            ref = np.convolve(np.nan_to_num(x), np.ones(width) / width, mode="same")
+        v = np.gradient(ref, 1.0 / rate)
+        direction = np.where(v > MIN_SPEED_M_S, 1, np.where(v < -MIN_SPEED_M_S, -1, 0))
+        use = ok & (direction != 0) & np.isfinite(x) & np.isfinite(p)
+        idx = np.nonzero(use)[0]
+        if not idx.size:
+            continue
+        # split where the samples stop being consecutive or the direction changes
+        cut = np.nonzero((np.diff(idx) != 1) | (np.diff(direction[idx]) != 0))[0] + 1
+        for part in np.split(idx, cut):
+            if part.size < 10 or float(np.ptp(x[part])) < MIN_SPAN_M:
+                continue
+            out.append((run.name, x[part], p[part]))
+    return out, no_pressure
+
+
+def identify_oil(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
+    """C = V_oil/β from the locked strokes (module docstring)."""
+    nominal = runs[0].nominal
+    found, no_pressure = strokes(runs)
+    undetermined = (
+        []
+        if NAME in fixed
+        else [Undetermined(NAME, GROUP, nominal.oil_bulk_modulus_Pa, "Pa", "not excited")]
+    )
+    if not found:
+        return GroupResult(
+            GROUP,
+            "not excited",
+            "not excited by these runs: no stroke with both SV10 closed (accumulators = "
+            '"none": the locked cycle of procedures/spring.toml or identify-sv10.toml)'
+            + (
+                f"; {no_pressure} run(s) locked but without a strut-pressure channel"
+                if no_pressure
+                else ""
+            ),
+            undetermined=undetermined,
+        )
+    if NAME in fixed:
+        return GroupResult(GROUP, "skipped", f"{NAME} fixed by --fix")
+    xs = [x - x.mean() for _, x, _ in found]
+    ps = [p - p.mean() for _, _, p in found]
+    sxx = float(sum(float(x @ x) for x in xs))
+    k = float(sum(float(x @ p) for x, p in zip(xs, ps, strict=True))) / sxx
+    r = np.concatenate([p - k * x for x, p in zip(xs, ps, strict=True)])
+    n = r.size
+    s2 = float(r @ r) / (n - len(found) - 1)
+    rho = _lag_one(r)
+    infl = (1 + rho) / (1 - rho)
+    se_k = math.sqrt(s2 * infl / sxx)
+    dof = max(int(n / infl) - len(found) - 1, 1)
+    used = tuple(sorted({name for name, _, _ in found}))
+    area = nominal.piston_area_m2
+    span = max(float(np.ptp(x)) for _, x, _ in found)
+    resid = (
+        f"RMS {math.sqrt(s2) / 1e3:.2g} kPa of p_strut about the line over {n} samples in "
+        f"{len(found)} locked strokes (lag-one autocorrelation {rho:.2f})"
+    )
+    if k <= 0.0 or se_k / k > MAX_RELATIVE_SE:
+        return GroupResult(
+            GROUP,
+            "refused",
+            f"{len(found)} locked stroke(s), but the pressure does not rise with compression "
+            f"as a locked strut's does (slope {k / 1e9:.3g} ± {se_k / 1e9:.2g} MPa/mm): "
+            "not a locked stroke, or the valves leak",
+            undetermined=[
+                Undetermined(NAME, GROUP, nominal.oil_bulk_modulus_Pa, "Pa", "slope not determined")
+            ],
+            runs=used,
+        )
+    comp = area / k
+    comp_se = comp * se_k / k
+    beta = nominal.oil_volume_m3 / comp
+    beta_se = beta * se_k / k
+    c_lo, c_hi = interval(comp, comp_se, dof)
+    b_lo, b_hi = interval(beta, beta_se, dof)
+    nom_c = nominal.oil_volume_m3 / nominal.oil_bulk_modulus_Pa
+    caveat = (
+        "displacement noise biases the slope low by ~(noise/span)²; a gain error of p_strut "
+        "or of the LVDT moves it one for one (not seen in the data)"
+    )
+    estimates = [
+        Estimate(
+            NAME, GROUP, beta, beta_se, b_lo, b_hi, nominal.oil_bulk_modulus_Pa, "Pa", used,
+            resid, n,
+            f"from the compliance V_oil/beta with oil_volume_m3 kept at its nominal "
+            f"{nominal.oil_volume_m3 * 1e3:g} l (only the ratio is seen); {caveat}",
+        ),
+        Estimate(
+            "oil_compliance_m3_Pa", GROUP, comp, comp_se, c_lo, c_hi, nom_c, "m3/Pa", used,
+            resid, n,
+            f"locked pressure rate {k / 1e9:.4g} MPa/mm over strokes of up to "
+            f"{span * 1e3:.2g} mm; a table value (V_oil/beta), not a --params name",
+        ),
+    ]  # fmt: skip
+    return GroupResult(
+        GROUP,
+        "identified",
+        f"{len(found)} locked stroke(s): {k / 1e9:.4g} ± {se_k / 1e9:.2g} MPa/mm, compliance "
+        f"{comp:.4g} m3/Pa (nominal {nom_c:.4g})",
+        estimates,
+        runs=used,
+    )
