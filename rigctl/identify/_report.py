@@ -12,7 +12,12 @@ identified: the data the group used, the identified model, the nominal model, an
   valve block's steady characteristic (``rigctl.model.damping.damping_force``) with the
   identified and the nominal parameters;
 * cvv_response: the force around each current switch, and the model with the identified and
-  the nominal spool lag.
+  the nominal spool lag;
+* sv10: each valve opening's delay against its pressure drop, with eq. 4.18 identified and
+  nominal, and the pressure difference across the first openings with the valve law at the
+  identified and the nominal delay (``_sv10``);
+* oil: the strut pressure of the locked strokes against displacement, with the identified and
+  the nominal oil compliance.
 
 The plots are drawn here as SVG polylines (matplotlib belongs to ``rigctl.analysis.plots``);
 long series are thinned to ``MAX_POINTS`` per line for the figure only.
@@ -214,6 +219,74 @@ def _cvv_response(runs: list[Any], result: Any) -> list[str]:
     return parts
 
 
+def _sv10(runs: list[Any], result: Any) -> list[str]:
+    from rigctl.identify import _sv10
+    from rigctl.model.valves import switching_delay
+
+    found, _ = _sv10.switches(runs)
+    fitted = [sw for sw in found if _sv10._fit_switch(sw)]
+    if not fitted:
+        return []
+    params = _identified(result)
+    coef = [getattr(params, n) for n in _sv10.NAMES]
+    nom = [getattr(result.nominal, n) for n in _sv10.NAMES]
+    drop = np.array([abs(sw.drop_Pa) for sw in fitted])
+    delay = np.array([sw.delay_s for sw in fitted])
+    grid = np.linspace(0.0, float(drop.max()) * 1.05, 200)
+    parts = [
+        "<h3>switching delay of each valve opening against its pressure drop</h3>",
+        svg_plot([
+            (drop / 1e6, delay * 1e3, "openings", "data", "dots"),
+            (grid / 1e6, switching_delay(grid, *coef) * 1e3, "identified", "identified", "line"),
+            (grid / 1e6, switching_delay(grid, *nom) * 1e3, "nominal", "nominal", "line"),
+        ], "pressure drop [MPa]", "delay [ms]"),
+        svg_plot([(drop / 1e6, (delay - switching_delay(drop, *coef)) * 1e3,
+                   "opening - identified", "residual", "dots")],
+                 "pressure drop [MPa]", "residual [ms]"),
+    ]  # fmt: skip
+    for sw in fitted[:6]:
+        t = sw.t * 1e3
+        lines = [(t, (sw.a - sw.b) / 1e6, "measured", "data", "line")]
+        for label, p in (("identified", coef), ("nominal", nom)):
+            y0, w = _sv10._simulate(sw, float(switching_delay(sw.drop_Pa, *p)))
+            lines.append((t, (sw.a - y0 - sw.zero_Pa * (1.0 - w)) / 1e6, label, label, "line"))
+        parts.append(
+            f"<h3>{html.escape(sw.run)}: valve {sw.valve} opens at {sw.t_cmd:.3f} s, "
+            f"{sw.drop_Pa / 1e6:.3g} MPa</h3>"
+        )
+        parts.append(svg_plot(lines, "time after the command [ms]", "p_open - p_opening [MPa]"))
+    return parts
+
+
+def _oil(runs: list[Any], result: Any) -> list[str]:
+    from rigctl.identify import _oil
+
+    found, _ = _oil.strokes(runs)
+    est = {e.name: e for e in result.estimates}
+    if not found or _oil.NAME not in est:
+        return []
+    params = _identified(result)
+    k = result.nominal.piston_area_m2 * params.oil_bulk_modulus_Pa / params.oil_volume_m3
+    k_nom = (
+        result.nominal.piston_area_m2
+        * result.nominal.oil_bulk_modulus_Pa
+        / result.nominal.oil_volume_m3
+    )
+    dx = np.concatenate([x - x.mean() for _, x, _ in found])
+    dp = np.concatenate([p - p.mean() for _, _, p in found])
+    grid = np.array([float(dx.min()), float(dx.max())])
+    return [
+        "<h3>strut pressure of the locked strokes, each about its own mean</h3>",
+        svg_plot([
+            (dx * 1e3, dp / 1e6, "locked strokes", "data", "dots"),
+            (grid * 1e3, k * grid / 1e6, "identified", "identified", "line"),
+            (grid * 1e3, k_nom * grid / 1e6, "nominal", "nominal", "line"),
+        ], "displacement - stroke mean [mm]", "p_strut - stroke mean [MPa]"),
+        svg_plot([(dx * 1e3, (dp - k * dx) / 1e3, "measured - identified", "residual", "dots")],
+                 "displacement - stroke mean [mm]", "residual [kPa]"),
+    ]  # fmt: skip
+
+
 def _identified(result: Any) -> Any:
     from rigctl.model.params import StrutParams
 
@@ -228,6 +301,8 @@ _SECTIONS = {
     "friction": _friction,
     "blowoff": _fv,
     "cvv_response": _cvv_response,
+    "sv10": _sv10,
+    "oil": _oil,
 }
 
 

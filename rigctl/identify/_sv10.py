@@ -283,13 +283,18 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     if failed:
         left["no fit (delay at the end of its search interval)"] = failed
     free = [n for n in NAMES if n not in fixed]
-    if len(fitted) < 2 or not free:
-        return _not_excited(
+    if not free:
+        return GroupResult(GROUP, "skipped", "every coefficient fixed by --fix")
+    if len(fitted) < 2:
+        result = _not_excited(
             nominal,
             fixed,
-            f"{len(fitted)} switch(es) fitted: too few for eq. 4.18's coefficients (at least "
-            "2; procedures/identify-sv10.toml has 9 at 1-10 MPa)" + _left_text(left),
+            f"{len(found)} opening(s) found, {len(fitted)} switch(es) fitted: too few for "
+            "eq. 4.18's coefficients (at least 2; procedures/identify-sv10.toml has 10 at "
+            "1-10 MPa); they stay nominal" + _left_text(left),
         )
+        result.status = "refused"
+        return result
     drops = np.array([abs(sw.drop_Pa) / _PA_PER_MPA for sw in fitted])
     y = np.array([sw.delay_s for sw in fitted])
     se = np.array([sw.se_s for sw in fitted])

@@ -1,0 +1,139 @@
+"""`rigctl identify --only sv10` on the shipped SV10 procedure, on the packaged bench.
+
+The rig file is the packaged one (every bench effect on: actuator with moving mass and oil
+column, strut chamber and valve block, poppet blow-off plates, coil and spool), with
+[sim.truth] adding SV10 delay coefficients away from eq. 4.18's: the truth is the run's own
+``sim_truth`` record, the delay the bench's valves ramp over. ``procedures/identify-sv10.toml``
+is run by `rigctl run` as a user does, once per module; the identified delay must be within
+±3 ms of the true one at every drop reported (issue 11) and inside its own 95 % interval.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import pytest
+
+from rigctl.analysis.model_comparison import params_from_record
+from rigctl.model.valves import switching_delay
+from rigctl.recording import load_run
+from rigctl.rig.config import default_rig_path
+from tests.conftest import ROOT, run_cli
+from tests.helpers.procedures import short_cycle
+
+pytestmark = pytest.mark.slow
+
+#: a valve slower at no drop and steeper with it than eq. 4.18's (0.4212, 0.2038, 41.908)
+TRUTH = {
+    "sv10_delay_c2_s_MPa2": 0.50e-3,
+    "sv10_delay_c1_s_MPa": 0.10e-3,
+    "sv10_delay_c0_s": 36.0e-3,
+}
+TOLERANCE_S = 3e-3
+COEFFS = ("sv10_delay_c2_s_MPa2", "sv10_delay_c1_s_MPa", "sv10_delay_c0_s")
+
+
+def _rig_file(path: Path) -> Path:
+    text = default_rig_path().read_text()
+    extra = "".join(f"{k} = {v!r}\n" for k, v in TRUTH.items())
+    assert "[sim.truth]\n" in text
+    path.write_text(text.replace("[sim.truth]\n", "[sim.truth]\n" + extra, 1))
+    return path
+
+
+@pytest.fixture(scope="module")
+def sv10_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sv10")
+    rig = _rig_file(tmp / "rig.toml")
+    res = run_cli(
+        "run", ROOT / "procedures" / "identify-sv10.toml", "--rig", rig, "--out", tmp / "run",
+        "--seed", "11", "--no-progress",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr + res.stdout
+    return sorted((tmp / "run").glob("*.mcap"))[-1]
+
+
+@pytest.fixture(scope="module")
+def identified(sv10_run, tmp_path_factory):
+    out = tmp_path_factory.mktemp("sv10-id") / "strut.toml"
+    res = run_cli("identify", sv10_run, "--only", "sv10", "--out", out)
+    assert res.returncode == 0, res.stderr + res.stdout
+    with (out.parent / "strut.identify" / "parameters.csv").open() as fh:
+        rows = {r["parameter"]: r for r in csv.DictReader(fh)}
+    return out, rows, res.stdout
+
+
+def test_the_run_simulated_our_delays(sv10_run):
+    recorded = params_from_record(load_run(sv10_run).metadata["sim_truth"])
+    for k, v in TRUTH.items():
+        assert getattr(recorded, k) == pytest.approx(v)
+
+
+def test_delay_within_3_ms_of_the_truth_and_inside_its_interval(identified):
+    _, rows, stdout = identified
+    assert "sv10: identified" in stdout or "sv10: partial" in stdout, stdout
+    delays = {n: r for n, r in rows.items() if n.startswith("sv10_delay_at_")}
+    # the procedure covers 1-10 MPa: the delay is reported at 2, 4, 6, 8 MPa at least
+    assert {"sv10_delay_at_2MPa_s", "sv10_delay_at_4MPa_s", "sv10_delay_at_8MPa_s"} <= set(delays)
+    for name, r in delays.items():
+        drop = float(name.removeprefix("sv10_delay_at_").removesuffix("MPa_s")) * 1e6
+        true = float(switching_delay(drop, *(TRUTH[c] for c in COEFFS)))
+        value, low, high = float(r["value"]), float(r["ci95_low"]), float(r["ci95_high"])
+        assert abs(value - true) <= TOLERANCE_S, (name, value, true)
+        assert low <= true <= high, (name, low, true, high)
+        assert float(r["se"]) > 0 and int(r["n"]) >= 8
+
+
+def test_coefficients_written_for_params_with_their_interval(identified):
+    out, rows, _ = identified
+    text = out.read_text()
+    # the constant term is always determined by openings at 1-10 MPa
+    assert rows["sv10_delay_c0_s"]["status"] == "identified"
+    assert "sv10_delay_c0_s = " in text
+    for name in COEFFS:
+        r = rows[name]
+        if r["status"] == "identified":
+            assert float(r["ci95_low"]) <= TRUTH[name] <= float(r["ci95_high"]), (name, r)
+            assert f"{name} = " in text
+        else:
+            assert r["status"] == "nominal" and r["note"], r  # stays nominal, says why
+            assert f"{name} = " not in text
+
+
+def test_report_has_the_sv10_fit(identified):
+    out, _, _ = identified
+    html = (out.parent / "strut.identify" / "report.html").read_text()
+    assert "<h2>sv10: " in html
+    assert "switching delay" in html and "<svg" in html.split("<h2>sv10: ", 1)[1]
+
+
+def test_runs_without_a_valve_opening_are_refused_clearly(tmp_path):
+    proc = tmp_path / "cycle.toml"
+    proc.write_text(short_cycle("no-switch"))
+    res = run_cli("run", proc, "--out", tmp_path / "run", "--seed", "3", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    run = sorted((tmp_path / "run").glob("*.mcap"))[-1]
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", run, "--only", "sv10", "--out", out)
+    assert res.returncode == 2, res.stdout
+    assert "sv10: not excited" in res.stdout
+    assert "no SV10 opened under a pressure drop" in res.stdout
+    assert "identify-sv10.toml" in res.stdout
+    assert "nothing identified" in res.stderr and "Traceback" not in res.stderr
+    assert not out.exists()
+
+
+def test_a_switch_that_does_not_follow_the_law_gives_no_value(sv10_run, monkeypatch):
+    # every delay search ends on its bound: no switch fitted, nothing identified, said so
+    from rigctl.identify import _sv10
+    from rigctl.identify._runs import load_runs
+
+    runs, _ = load_runs([sv10_run])
+    monkeypatch.setattr(_sv10, "_best_delay", lambda sw, shift=0.0: (math.nan, False))
+    result = _sv10.identify_sv10(runs, {})
+    assert result.status == "refused"
+    assert not result.estimates
+    assert "0 switch(es) fitted" in result.message and "no fit" in result.message
+    assert {u.name for u in result.undetermined} == set(COEFFS)
