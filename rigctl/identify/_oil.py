@@ -17,13 +17,18 @@ displacement,
 
     p = a_s + k·x   (a_s per stroke: the damping drop and the start pressure; k common),
 
-is fitted by least squares (the slope within strokes), k = A / C with A the run's piston area.
-SE of k: s²/Σ(x − x̄_s)² with the AR(1) inflation (1 + ρ₁)/(1 − ρ₁) of the residuals (the
-256 Hz transducer filter makes neighbouring samples at 2 kHz alike; as ``_gas``), dof the
-effective sample count less the stroke count less one; C = A/k, SE(C) = C·SE(k)/k, and
-β = V_oil/C with the same relative SE. Displacement noise biases k low by its variance over
-the strokes' (0.01 mm over ±1 mm: 3e-4 relative), and a gain error of the pressure transducer
-or the LVDT moves k one for one; neither is seen in the data (stated in the note).
+is fitted with the sample time as the instrument (the slope within strokes,
+k = Σ(t − t̄_s)(p − p̄_s) / Σ(t − t̄_s)(x − x̄_s)), k = A / C with A the run's piston area.
+Ordinary least squares of p on x would be biased low by the LVDT's noise (0.01 mm against a
+±1 mm stroke: 3e-4 relative, ten times this fit's SE on a simulated run); time is not noisy,
+moves with the true displacement, and so leaves no such bias (instrumental variables, e.g.
+Wooldridge, Econometric Analysis of Cross Section and Panel Data, 2010, ch. 5).
+SE of k: s²·Σ(t − t̄_s)² / (Σ(t − t̄_s)(x − x̄_s))², s² the variance of p − k·x, with the
+AR(1) inflation (1 + ρ₁)/(1 − ρ₁) of those residuals (the 256 Hz transducer filter makes
+neighbouring samples at 2 kHz alike; as ``_gas``), dof the effective sample count less the
+stroke count less one; C = A/k, SE(C) = C·SE(k)/k, and β = V_oil/C with the same relative SE.
+A gain error of the pressure transducer or of the LVDT moves k one for one; it is not seen in
+the data (stated in the note).
 """
 
 from __future__ import annotations
@@ -57,10 +62,12 @@ def _lag_one(r: np.ndarray) -> float:
     return min(max(float(d[1:] @ d[:-1]) / den, 0.0), 0.99)
 
 
-def strokes(runs: list[Run]) -> tuple[list[tuple[str, np.ndarray, np.ndarray]], int]:
-    """(run, displacement, p_strut) of each locked stroke; and the runs with a locked stretch
-    but no strut pressure."""
-    out: list[tuple[str, np.ndarray, np.ndarray]] = []
+def strokes(
+    runs: list[Run],
+) -> tuple[list[tuple[str, np.ndarray, np.ndarray, np.ndarray]], int]:
+    """(run, displacement, p_strut, time) of each locked stroke; and the runs with a locked
+    stretch but no strut pressure."""
+    out: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
     no_pressure = 0
     for run in runs:
         s = run.analysis.samples
@@ -80,6 +87,7 @@ def strokes(runs: list[Run]) -> tuple[list[tuple[str, np.ndarray, np.ndarray]], 
             run_len[i] = count
         ok = run_len > settle
         x = s["displacement"].to_numpy(dtype=float)
+        time = s["time_s"].to_numpy(dtype=float)
         p = s["p_strut"].to_numpy(dtype=float)
         # the direction from the set point (noise-free); the measured velocity's noise at
         # 1 mm/s flips its sign (the LVDT's 0.01 mm through the differentiator). Without a set
@@ -100,7 +108,7 @@ def strokes(runs: list[Run]) -> tuple[list[tuple[str, np.ndarray, np.ndarray]], 
         for part in np.split(idx, cut):
             if part.size < 10 or float(np.ptp(x[part])) < MIN_SPAN_M:
                 continue
-            out.append((run.name, x[part], p[part]))
+            out.append((run.name, x[part], p[part], time[part]))
     return out, no_pressure
 
 
@@ -128,22 +136,25 @@ def identify_oil(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         )
     if NAME in fixed:
         return GroupResult(GROUP, "skipped", f"{NAME} fixed by --fix")
-    xs = [x - x.mean() for _, x, _ in found]
-    ps = [p - p.mean() for _, _, p in found]
-    sxx = float(sum(float(x @ x) for x in xs))
-    k = float(sum(float(x @ p) for x, p in zip(xs, ps, strict=True))) / sxx
+    xs = [x - x.mean() for _, x, _, _ in found]
+    ps = [p - p.mean() for _, _, p, _ in found]
+    ts = [t - t.mean() for _, _, _, t in found]
+    stt = float(sum(float(t @ t) for t in ts))
+    stx = float(sum(float(t @ x) for t, x in zip(ts, xs, strict=True)))
+    k = float(sum(float(t @ p) for t, p in zip(ts, ps, strict=True))) / stx
     r = np.concatenate([p - k * x for x, p in zip(xs, ps, strict=True)])
     n = r.size
     s2 = float(r @ r) / (n - len(found) - 1)
     rho = _lag_one(r)
     infl = (1 + rho) / (1 - rho)
-    se_k = math.sqrt(s2 * infl / sxx)
+    se_k = math.sqrt(s2 * infl * stt) / abs(stx)
     dof = max(int(n / infl) - len(found) - 1, 1)
-    used = tuple(sorted({name for name, _, _ in found}))
+    used = tuple(sorted({name for name, _, _, _ in found}))
     area = nominal.piston_area_m2
-    span = max(float(np.ptp(x)) for _, x, _ in found)
+    span = max(float(np.ptp(x)) for _, x, _, _ in found)
     resid = (
-        f"RMS {math.sqrt(s2) / 1e3:.2g} kPa of p_strut about the line over {n} samples in "
+        f"RMS {math.sqrt(s2) / 1e3:.2g} kPa of p_strut about the line (with the LVDT's noise "
+        f"times the slope) over {n} samples in "
         f"{len(found)} locked strokes (lag-one autocorrelation {rho:.2f})"
     )
     if k <= 0.0 or se_k / k > MAX_RELATIVE_SE:
@@ -165,10 +176,7 @@ def identify_oil(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     c_lo, c_hi = interval(comp, comp_se, dof)
     b_lo, b_hi = interval(beta, beta_se, dof)
     nom_c = nominal.oil_volume_m3 / nominal.oil_bulk_modulus_Pa
-    caveat = (
-        "displacement noise biases the slope low by ~(noise/span)²; a gain error of p_strut "
-        "or of the LVDT moves it one for one (not seen in the data)"
-    )
+    caveat = "a gain error of p_strut or of the LVDT moves it one for one (not seen in the data)"
     estimates = [
         Estimate(
             NAME, GROUP, beta, beta_se, b_lo, b_hi, nominal.oil_bulk_modulus_Pa, "Pa", used,

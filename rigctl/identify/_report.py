@@ -272,8 +272,8 @@ def _oil(runs: list[Any], result: Any) -> list[str]:
         * result.nominal.oil_bulk_modulus_Pa
         / result.nominal.oil_volume_m3
     )
-    dx = np.concatenate([x - x.mean() for _, x, _ in found])
-    dp = np.concatenate([p - p.mean() for _, _, p in found])
+    dx = np.concatenate([x - x.mean() for _, x, _, _ in found])
+    dp = np.concatenate([p - p.mean() for _, _, p, _ in found])
     grid = np.array([float(dx.min()), float(dx.max())])
     return [
         "<h3>strut pressure of the locked strokes, each about its own mean</h3>",
