@@ -24,11 +24,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rigctl.analysis.model_comparison import params_from_record
 from rigctl.model.damping import cvv_area
 from rigctl.model.params import StrutParams
+from rigctl.model.valves import switching_delay
 from rigctl.recording import load_run
 from rigctl.rig.config import default_rig_path
 from rigctl.rig.truth import draw
@@ -195,6 +197,138 @@ def test_every_value_within_tolerance_and_intervals_cover_the_truth(coverage_res
                 )
     assert not off, "\n".join(off)
     assert cases >= 10 * len(SEEDS)
+    assert (cases - len(missed)) / cases >= COVERAGE, (
+        f"{len(missed)} of {cases} intervals miss the truth:\n" + "\n".join(missed)
+    )
+
+
+# --- sv10 and oil: the shipped procedure on struts whose valves and oil are drawn too ---------
+
+#: the SV10 delay coefficients and the oil's bulk modulus are not among ``rigctl.rig.truth``'s
+#: bands; each seed's rig file draws them here (``[sim.truth]`` over the drawn strut), as
+#: factors uniform in [1 − band, 1 + band]: eq. 4.18 is one valve's fit (Els 2006), another
+#: valve of the type, its coil temperature and supply move the pull-in time (c0 ±15 %) and the
+#: pressure terms more (c2 ±25 %, c1 ±50 %); the oil's bulk modulus is only known to lie within
+#: 1.2-1.8 GPa (``StrutParams``: ±20 %)
+SV10_OIL_BANDS = {
+    "sv10_delay_c2_s_MPa2": 0.25,
+    "sv10_delay_c1_s_MPa": 0.50,
+    "sv10_delay_c0_s": 0.15,
+    "oil_bulk_modulus_Pa": 0.20,
+}
+#: issue 11: the SV10 delay within ±3 ms; the oil compliance within ±1 % (tests/identify/
+#: test_oil.py says why)
+SV10_TOLERANCE_S = 3e-3
+OIL_TOLERANCE = 0.01
+#: the largest pressure drop of procedures/identify-sv10.toml [MPa]: the delay tolerance there
+#: is what bounds the quadratic and linear terms
+SV10_MAX_DROP_MPA = 10.0
+
+
+def _sv10_oil_truth(seed: int) -> dict[str, float]:
+    nominal = StrutParams()
+    rng = np.random.default_rng(1000 + seed)
+    u = rng.uniform(-1.0, 1.0, len(SV10_OIL_BANDS))
+    return {
+        name: float(getattr(nominal, name)) * (1.0 + band * float(ui))
+        for (name, band), ui in zip(SV10_OIL_BANDS.items(), u, strict=True)
+    }
+
+
+def _sv10_rig_file(path: Path, seed: int) -> Path:
+    _rig_file(path, seed)
+    extra = "".join(f"{k} = {v!r}\n" for k, v in _sv10_oil_truth(seed).items())
+    text = path.read_text().replace("\n[actuator]", f"\n[sim.truth]\n{extra}\n[actuator]", 1)
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="session")
+def sv10_oil_results(tmp_path_factory):
+    from rigctl.identify import identify
+
+    tmp = tmp_path_factory.mktemp("coverage-sv10")
+    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
+    proc = ROOT / "procedures" / "identify-sv10.toml"
+    out = {}
+    pending = list(SEEDS)
+    while pending:  # two at a time: the machine has two cores
+        batch, pending = pending[:2], pending[2:]
+        started = {}
+        for seed in batch:
+            rig = _sv10_rig_file(tmp / f"rig-{seed}.toml", seed)
+            args = ["run", proc, "--rig", rig, "--out", tmp / f"s{seed}", "--seed", str(seed)]
+            started[seed] = subprocess.Popen(
+                [sys.executable, "-m", "rigctl", *map(str, args), "--no-progress"],
+                cwd=ROOT,
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        for seed, p in started.items():
+            _, err = p.communicate(timeout=500)
+            assert p.returncode == 0, err
+            path = sorted((tmp / f"s{seed}").glob("*.mcap"))[-1]
+            truth = params_from_record(load_run(path).metadata["sim_truth"])
+            out[seed] = (identify([path], only=("sv10", "oil")), truth)
+    return out
+
+
+def _sv10_oil_true_value(name: str, truth: StrutParams) -> tuple[float, float]:
+    """(true value of what ``name`` identifies, its tolerance)."""
+    coeffs = [getattr(truth, n) for n in ("sv10_delay_c2_s_MPa2", "sv10_delay_c1_s_MPa",
+                                          "sv10_delay_c0_s")]  # fmt: skip
+    if name.startswith("sv10_delay_at_"):
+        drop = float(name.removeprefix("sv10_delay_at_").removesuffix("MPa_s")) * 1e6
+        return float(switching_delay(drop, *coeffs)), SV10_TOLERANCE_S
+    if name == "sv10_delay_c0_s":
+        return truth.sv10_delay_c0_s, SV10_TOLERANCE_S
+    if name == "sv10_delay_c1_s_MPa":
+        return truth.sv10_delay_c1_s_MPa, SV10_TOLERANCE_S / SV10_MAX_DROP_MPA
+    if name == "sv10_delay_c2_s_MPa2":
+        return truth.sv10_delay_c2_s_MPa2, SV10_TOLERANCE_S / SV10_MAX_DROP_MPA**2
+    if name == "oil_compliance_m3_Pa":
+        true = truth.oil_volume_m3 / truth.oil_bulk_modulus_Pa
+        return true, OIL_TOLERANCE * true
+    if name == "oil_bulk_modulus_Pa":
+        # written with the nominal oil volume: the compliance is what the strokes determine
+        true = StrutParams().oil_volume_m3 * truth.oil_bulk_modulus_Pa / truth.oil_volume_m3
+        return true, OIL_TOLERANCE * true
+    raise AssertionError(f"no truth for {name}")
+
+
+def test_the_sv10_runs_simulate_the_drawn_valves_and_oil(sv10_oil_results):
+    for seed, (_, truth) in sv10_oil_results.items():
+        for name, value in _sv10_oil_truth(seed).items():
+            assert getattr(truth, name) == pytest.approx(value), (seed, name)
+            assert value != getattr(StrutParams(), name)
+
+
+def test_sv10_delay_and_oil_within_tolerance_and_intervals_cover_the_truth(sv10_oil_results):
+    cases, missed, off = 0, [], []
+    for seed, (result, truth) in sv10_oil_results.items():
+        names = {e.name for e in result.estimates}
+        for needed in (
+            "sv10_delay_c0_s",
+            "sv10_delay_at_2MPa_s",
+            "sv10_delay_at_4MPa_s",
+            "sv10_delay_at_8MPa_s",
+            "oil_bulk_modulus_Pa",
+            "oil_compliance_m3_Pa",
+        ):
+            assert needed in names, (seed, needed, [g.message for g in result.groups])
+        for e in result.estimates:
+            true, tol = _sv10_oil_true_value(e.name, truth)
+            cases += 1
+            if abs(e.value - true) > tol:
+                off.append(f"seed {seed} {e.name}: {e.value:.6g} vs true {true:.6g} (±{tol:.3g})")
+            if not (e.low <= true <= e.high):
+                missed.append(
+                    f"seed {seed} {e.name}: true {true:.6g} outside [{e.low:.6g}, {e.high:.6g}]"
+                )
+    assert not off, "\n".join(off)
+    assert cases >= 6 * len(SEEDS)
     assert (cases - len(missed)) / cases >= COVERAGE, (
         f"{len(missed)} of {cases} intervals miss the truth:\n" + "\n".join(missed)
     )
