@@ -114,6 +114,34 @@ def baseline_load(path: Path, *, log_time_order: bool = True) -> int:
     return len(table)
 
 
+def floor_cpu_s(path: Path, frame_bytes: int) -> tuple[float, float]:
+    """CPU seconds of the two costs no reader of this file into a new DataFrame avoids, each
+    measured alone: zstd decompression of every chunk (read with the mcap library's record
+    stream, decompressed by ``zstandard``), and the first touch of as much new memory as the
+    DataFrame takes, allocated as the reader allocates its columns (on 4 kB pages)."""
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    from rigctl.recording._reader import small_pages
+
+    with open(path, "rb") as stream:
+        reader = StreamReader(stream, emit_chunks=True)
+        chunks = [r for r in reader.records if isinstance(r, Chunk)]
+    decompressor = zstandard.ZstdDecompressor()
+    cpu = time.process_time()
+    for chunk in chunks:
+        decompressor.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    decompress_s = time.process_time() - cpu
+    with small_pages():
+        cpu = time.process_time()
+        memory = np.empty(frame_bytes, np.uint8)
+        memory.fill(1)
+        touch_s = time.process_time() - cpu
+    del memory
+    return decompress_s, touch_s
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration-s", type=float, default=3600.0, help="run length [s]")
@@ -188,14 +216,18 @@ def main() -> int:
             },
         }
         times: dict[str, list[float]] = {name: [] for name in variants}
+        cpus: dict[str, list[float]] = {name: [] for name in variants}
         rows: dict[str, int] = {}
+        floors: list[tuple[float, float]] = []
         for _ in range(args.repeat):
             for name, kwargs in variants.items():
-                wall = time.perf_counter()
+                wall, cpu = time.perf_counter(), time.process_time()
                 part = load_run(path, **kwargs)
                 times[name].append(time.perf_counter() - wall)
+                cpus[name].append(time.process_time() - cpu)
                 rows[name] = len(part.samples)
                 del part
+            floors.append(floor_cpu_s(path, int(frame_bytes)))
 
     ratio = slow_s / fast_s
     print(
@@ -225,11 +257,22 @@ def main() -> int:
     for name, values in times.items():
         median = statistics.median(values)
         rate = rows[name] / median
+        cpu_rate = rows[name] / statistics.median(cpus[name])
         print(
             f"  {name}: {rows[name]} samples in {median:.3f} s, {rate:,.0f} samples/s "
             f"({whole_s / median:.2f}x the whole read's speed; "
-            f"{'meets' if rate >= args.min_rate else 'below'} {args.min_rate:,.0f})"
+            f"{'meets' if rate >= args.min_rate else 'below'} {args.min_rate:,.0f}); "
+            f"{cpu_rate:,.0f} samples per CPU second"
         )
+    decompress_s = statistics.median(d for d, _ in floors)
+    touch_s = statistics.median(t for _, t in floors)
+    print(
+        f"floor per CPU second (median of {len(floors)}): zstd decompression alone "
+        f"{n / decompress_s:,.0f} samples/s, first touch of the DataFrame's "
+        f"{frame_bytes / 1e6:.0f} MB alone {n / touch_s:,.0f} samples/s; both together "
+        f"{n / (decompress_s + touch_s):,.0f} samples/s is the most any reader of this file into "
+        "a new DataFrame of every column reaches per CPU second on this machine"
+    )
     failed = False
     if ratio < args.target:
         print("FAIL: below target", file=sys.stderr)
