@@ -7,7 +7,8 @@
   attachments, gaps, channels; ``load_run(path, columns=[...], start_s=..., end_s=...)`` reads
   only those columns in that window (only the chunks that meet it are decompressed).
 * ``iter_samples(path, columns=[...], block_s=...)``: the samples in blocks of ``block_s``
-  seconds, for runs of any length in bounded memory.
+  seconds (or cut at given times, with an overlap for filters), for runs of any length in
+  bounded memory; ``load_records(path)``: every record but the samples, to plan such a pass.
 * ``recover(src, dst=None) -> RecoveryReport``: rebuild a file whose writer was killed.
 * ``predicted_file_bytes(samples, rate_hz=...)``: an upper estimate of a run file's size.
 
@@ -19,8 +20,10 @@ from rigctl.recording._reader import (
     COLUMN_NAMES,
     ChannelInfo,
     Run,
+    RunRecords,
     SampleBlock,
     iter_samples,
+    load_records,
     load_run,
 )
 from rigctl.recording._recovery import RecoveryReport, recover
@@ -31,9 +34,11 @@ __all__ = [
     "ChannelInfo",
     "RecoveryReport",
     "Run",
+    "RunRecords",
     "RunWriter",
     "SampleBlock",
     "iter_samples",
+    "load_records",
     "load_run",
     "predicted_file_bytes",
     "recover",

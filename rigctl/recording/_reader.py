@@ -20,6 +20,7 @@ refused with a pointer to ``rigctl recover``.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import mmap
@@ -559,15 +560,19 @@ def load_run(
 
 @dataclass(frozen=True)
 class SampleBlock:
-    """One block of ``iter_samples``: the samples with ``start_s <= time_s < end_s`` [s]."""
+    """One block of ``iter_samples``: the samples with ``start_s <= time_s < end_s`` [s], and
+    ``overlap_s`` more on each side when asked."""
 
     start_s: float
     end_s: float
-    #: as ``Run.samples`` of ``load_run(path, columns=..., start_s=..., end_s=...)``
+    #: as ``Run.samples`` of ``load_run(path, columns=..., start_s=..., end_s=...)`` over the
+    #: block and its overlaps
     samples: pd.DataFrame
-    #: the sample counter's jumps inside the block (``Run.gaps``)
+    #: the sample counter's jumps inside ``samples`` (``Run.gaps``)
     gaps: pd.DataFrame
     warnings: list[str]
+    #: the rows of ``samples`` inside the block itself (all of them without an overlap)
+    core: slice = field(default_factory=lambda: slice(None))
 
 
 def iter_samples(
@@ -578,16 +583,24 @@ def iter_samples(
     start_s: float | None = None,
     end_s: float | None = None,
     validate_crc: bool = False,
+    cuts_s: Sequence[float] | None = None,
+    overlap_s: float = 0.0,
 ) -> Iterator[SampleBlock]:
     """The samples of a run in consecutive blocks of ``block_s`` seconds of ``time_s``, so that
     a run of any length is processed in bounded memory: the file's data section is walked
     once, then each block decompresses only the chunks that meet it (a chunk across a block
     boundary is read for both blocks) and copies only the asked ``columns``.
 
+    ``cuts_s`` [s] puts the block boundaries there instead (e.g. at segment starts; those
+    outside the window are ignored). ``overlap_s`` [s] adds that much of the neighbouring
+    samples on each side (for filters that need them); ``SampleBlock.core`` says which rows are
+    the block's own.
+
     The blocks cover ``[start_s, end_s)`` (default: the whole run) up to the last sample;
-    concatenated, their samples equal ``load_run(path, columns=..., start_s=..., end_s=...)``
+    concatenated, their cores equal ``load_run(path, columns=..., start_s=..., end_s=...)``
     row for row. A file whose chunks have no sample message index (not rigctl's) comes as one
-    block. ``RecordingError`` as ``load_run``, and for a block length that is not positive.
+    block. ``RecordingError`` as ``load_run``, and for a block length that is not positive, a
+    cut that is not a number or an overlap that is negative.
     """
     path = Path(path)
     wanted = _check_columns(path, columns)
@@ -599,6 +612,17 @@ def iter_samples(
             value=block_s,
             allowed="> 0 [s]",
         )
+    if not (isinstance(overlap_s, (int, float)) and math.isfinite(overlap_s) and overlap_s >= 0):
+        raise RecordingError(
+            "block overlap must be zero or positive",
+            file=path,
+            field="overlap_s",
+            value=overlap_s,
+            allowed=">= 0 [s]",
+        )
+    cuts = None
+    if cuts_s is not None:
+        cuts = sorted(set(_check_cuts(path, cuts_s)))
     window = _check_window(path, start_s, end_s) or (-math.inf, math.inf)
     mapped, buf = open_mapped(path)
     try:
@@ -611,19 +635,158 @@ def iter_samples(
             return
         last_s = (max(t[1] for t in times) - t0) * _NS
         lo = max(window[0], 0.0)  # t0 is the first sample: none has a negative time
-        k = 0
-        while True:
-            block_lo = lo + k * block_s
-            if block_lo > last_s or block_lo >= window[1]:
-                break
-            block_hi = min(lo + (k + 1) * block_s, window[1])
+        for block_lo, block_hi in _block_bounds(lo, window[1], last_s, block_s, cuts):
+            read = (max(block_lo - overlap_s, window[0]), min(block_hi + overlap_s, window[1]))
             with small_pages():
-                run = _load_window(
-                    plan, buf, wanted, (block_lo, block_hi), validate_crc=validate_crc
+                run = _load_window(plan, buf, wanted, read, validate_crc=validate_crc)
+            core = slice(None)
+            if overlap_s:
+                t = run.samples["time_s"].to_numpy()
+                core = slice(
+                    int(np.searchsorted(t, block_lo, "left")),
+                    int(np.searchsorted(t, block_hi, "left")),
                 )
-            yield SampleBlock(block_lo, block_hi, run.samples, run.gaps, run.warnings)
+            yield SampleBlock(block_lo, block_hi, run.samples, run.gaps, run.warnings, core)
             del run
-            k += 1
+    finally:
+        del buf
+        close_mapped(mapped)
+
+
+def _check_cuts(path: Path, cuts_s: Sequence[float]) -> list[float]:
+    out = []
+    for value in cuts_s:
+        if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(
+            float(value)
+        ):
+            raise RecordingError(
+                "block boundary is not a finite number", file=path, field="cuts_s", value=value
+            )
+        out.append(float(value))
+    return out
+
+
+def _block_bounds(
+    lo: float, hi: float, last_s: float, block_s: float, cuts: list[float] | None
+) -> Iterator[tuple[float, float]]:
+    """(start, end) [s] of each block of ``[lo, hi)`` up to the last sample (``last_s``): at
+    ``cuts`` when given, else every ``block_s``."""
+    if cuts is not None:
+        if lo <= last_s and lo < hi:
+            inside = [c for c in cuts if lo < c < hi and c <= last_s]
+            yield from itertools.pairwise([lo, *inside, hi])
+        return
+    k = 0
+    while True:
+        block_lo = lo + k * block_s
+        if block_lo > last_s or block_lo >= hi:
+            return
+        yield block_lo, min(lo + (k + 1) * block_s, hi)
+        k += 1
+
+
+@dataclass(repr=False)
+class RunRecords:
+    """A run file's records without its samples (``load_records``): what a pass over a long
+    run in blocks needs to plan them. Times count from ``t0_ns``, as in ``Run``."""
+
+    path: Path
+    segments: pd.DataFrame
+    events: pd.DataFrame
+    commands: pd.DataFrame
+    conditions: pd.DataFrame
+    frames: pd.DataFrame
+    metadata: dict[str, dict[str, str]]
+    attachments: dict[str, bytes]
+    attachment_media_types: dict[str, str]
+    channels: dict[str, ChannelInfo]
+    #: DAQ time of the first sample [ns]
+    t0_ns: int
+    #: messages on the samples channel (a sample the file holds twice counts twice)
+    sample_messages: int
+    #: ``time_s`` of the last sample [s] (NaN without samples)
+    last_sample_s: float
+    chunk_count: int
+    library: str
+    file_size: int
+    log_time_offset_ns: int
+
+    def __repr__(self) -> str:
+        return (
+            f"<RunRecords {self.path.name}: {self.sample_messages} sample messages to "
+            f"{self.last_sample_s:.3f} s, {len(self.segments)} segments, {len(self.events)} "
+            f"events, metadata {sorted(self.metadata)}>"
+        )
+
+
+def load_records(path: str | Path, *, validate_crc: bool = False) -> RunRecords:
+    """Every record of a complete run file but its samples: the tables of ``load_run`` besides
+    ``samples`` and ``gaps``, equal to those of the whole read, in memory that does not grow
+    with the run's length (every chunk is decompressed, its samples only counted).
+
+    A file whose chunks have no sample message index (not rigctl's) has its DAQ times read to
+    find the first and last sample. ``RecordingError`` as ``load_run``.
+    """
+    path = Path(path)
+    mapped, buf = open_mapped(path)
+    try:
+        plan = _walk(path, buf, capacity=None, sample_times=True)
+        t0 = plan.t0_ns
+        if t0 is None:
+            run = _load_window(plan, buf, (), None, validate_crc=validate_crc)
+            t = run.samples["time_s"].to_numpy()
+            return RunRecords(
+                path=path,
+                segments=run.segments,
+                events=run.events,
+                commands=run.commands,
+                conditions=run.conditions if run.conditions is not None else _timed([], 0),
+                frames=run.frames,
+                metadata=run.metadata,
+                attachments=run.attachments,
+                attachment_media_types=run.attachment_media_types,
+                channels=run.channels,
+                t0_ns=run.t0_ns,
+                sample_messages=len(t),
+                last_sample_s=float(t[-1]) if len(t) else math.nan,
+                chunk_count=run.chunk_count,
+                library=run.library,
+                file_size=len(buf),
+                log_time_offset_ns=run.log_time_offset_ns,
+            )
+        counts: list[int | None] = [None] * len(plan.chunks)  # counted, not copied
+        scanner = _window_scanner(plan, (), counts)
+        scanner.samples = SampleColumns(None, keep=False)
+        _decode(plan, scanner, plan.chunks, counts, validate_crc=validate_crc)
+        c = scanner.contents
+        if c.sample_channel_id is None:
+            raise RecordingError(
+                f"not a rigctl run: no {SAMPLES_TOPIC} channel",
+                file=path,
+                hint="topics in the file: "
+                + (", ".join(ch.topic for ch in c.channels.values()) or "none"),
+            )
+        tables = _record_tables(path, c, t0, plan.log_offset_ns, scanner.samples.count)
+        times = [t for t in plan.chunk_times if t is not None]
+        return RunRecords(
+            path=path,
+            segments=tables.segments,
+            events=tables.events,
+            commands=tables.commands,
+            conditions=tables.conditions,
+            frames=tables.frames,
+            metadata=tables.metadata,
+            attachments=tables.attachments,
+            attachment_media_types=tables.attachment_media_types,
+            channels=tables.channels,
+            t0_ns=t0,
+            sample_messages=scanner.samples.count,
+            last_sample_s=(max(t[1] for t in times) - t0) * _NS if times else math.nan,
+            chunk_count=c.chunk_count,
+            library=c.header_library,
+            file_size=len(buf),
+            log_time_offset_ns=plan.log_offset_ns,
+        )
     finally:
         del buf
         close_mapped(mapped)
@@ -987,6 +1150,45 @@ def build_run(
         frame.update({name: columns[name] for name in columns_asked})
     samples = pd.DataFrame(frame, copy=False)
 
+    tables = _record_tables(path, c, t0, offset, len(daq))
+    return Run(
+        path=path,
+        samples=samples,
+        segments=tables.segments,
+        events=tables.events,
+        commands=tables.commands,
+        frames=tables.frames,
+        metadata=tables.metadata,
+        attachments=tables.attachments,
+        attachment_media_types=tables.attachment_media_types,
+        gaps=gaps_table(columns["seq"], time_s),
+        channels=tables.channels,
+        t0_ns=t0,
+        chunk_count=c.chunk_count,
+        library=c.header_library,
+        file_size=file_size,
+        warnings=warnings,
+        conditions=tables.conditions,
+        log_time_offset_ns=offset,
+    )
+
+
+@dataclass
+class _Tables:
+    segments: pd.DataFrame
+    events: pd.DataFrame
+    commands: pd.DataFrame
+    conditions: pd.DataFrame
+    frames: pd.DataFrame
+    metadata: dict[str, dict[str, str]]
+    attachments: dict[str, bytes]
+    attachment_media_types: dict[str, str]
+    channels: dict[str, ChannelInfo]
+
+
+def _record_tables(path: Path, c: Contents, t0: int, offset: int, sample_count: int) -> _Tables:
+    """The tables of a scan's records besides the samples (times from ``t0``)."""
+    by_topic = {ch.topic: ch.id for ch in c.channels.values()}
     json_records: dict[str, list[dict[str, Any]]] = {}
     for topic in (SEGMENTS_TOPIC, EVENTS_TOPIC, COMMANDS_TOPIC, CONDITIONS_TOPIC):
         records = []
@@ -1010,7 +1212,7 @@ def build_run(
     channels: dict[str, ChannelInfo] = {}
     for ch in c.channels.values():
         schema = c.schemas.get(ch.schema_id)
-        count = len(daq) if ch.id == c.sample_channel_id else len(c.messages.get(ch.id, ()))
+        count = sample_count if ch.id == c.sample_channel_id else len(c.messages.get(ch.id, ()))
         channels[ch.topic] = ChannelInfo(
             id=ch.id,
             topic=ch.topic,
@@ -1024,25 +1226,16 @@ def build_run(
     metadata: dict[str, dict[str, str]] = {}
     for name, values in c.metadata:
         metadata[name] = values
-    return Run(
-        path=path,
-        samples=samples,
+    return _Tables(
         segments=_segments(json_records[SEGMENTS_TOPIC], t0),
         events=_timed(json_records[EVENTS_TOPIC], t0),
         commands=_timed(json_records[COMMANDS_TOPIC], t0),
+        conditions=_timed(json_records[CONDITIONS_TOPIC], t0),
         frames=_frames(c.messages.get(by_topic.get(FRAMES_TOPIC, -1), []), t0, offset),
         metadata=metadata,
         attachments={a.name: a.data for a in c.attachments},
         attachment_media_types={a.name: a.media_type for a in c.attachments},
-        gaps=gaps_table(columns["seq"], time_s),
         channels=channels,
-        t0_ns=t0,
-        chunk_count=c.chunk_count,
-        library=c.header_library,
-        file_size=file_size,
-        warnings=warnings,
-        conditions=_timed(json_records[CONDITIONS_TOPIC], t0),
-        log_time_offset_ns=offset,
     )
 
 
