@@ -15,10 +15,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +27,7 @@ from rigctl.analysis.pipeline import AnalysisOptions, analyze_run
 from rigctl.model.damping import blowoff_points, damping_force
 from rigctl.model.friction import friction_force
 from rigctl.rig.config import default_rig_path
-from tests.conftest import ROOT
+from tests.conftest import run_cli
 
 pytestmark = pytest.mark.slow
 
@@ -117,8 +114,8 @@ def _rig_file(path: Path) -> Path:
     return path
 
 
-def _start(tmp: Path, name: str, procedure: str, seed: int, *faults: str):
-    """Start ``rigctl run`` as a user types it (a subprocess, as tests/conftest.py run_cli)."""
+def _run(tmp: Path, name: str, procedure: str, seed: int, *faults: str):
+    """``rigctl run`` as a user types it (in this interpreter: tests/conftest.py run_cli)."""
     proc = tmp / f"{name}.toml"
     proc.write_text(procedure)
     args = [
@@ -134,26 +131,19 @@ def _start(tmp: Path, name: str, procedure: str, seed: int, *faults: str):
     ]
     for f in faults:
         args += ["--fault", f]
-    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
-    return subprocess.Popen(
-        [sys.executable, "-m", "rigctl", *map(str, args)],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    return run_cli(*args)
 
 
 @pytest.fixture(scope="session")
 def sim_runs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sim")
     _rig_file(tmp / "rig.toml")
-    # the four runs are independent: simulate them side by side, wait for all
-    procs = {
-        "fv": _start(tmp, "fv", FV_PROCEDURE, 3),
-        "slow": _start(tmp, "slow", SLOW_PROCEDURE, 4),
-        "lossy": _start(
+    # one after another in this process: the worker has numba and the bench loaded already,
+    # and the other worker keeps the second core busy
+    results = {
+        "fv": _run(tmp, "fv", FV_PROCEDURE, 3),
+        "slow": _run(tmp, "slow", SLOW_PROCEDURE, 4),
+        "lossy": _run(
             tmp,
             "lossy",
             FAULT_PROCEDURE,
@@ -161,16 +151,15 @@ def sim_runs(tmp_path_factory):
             "lost-samples:fraction=0.01",
             "dropout:channel=p_acc2_oil",
         ),
-        "aborted": _start(
+        "aborted": _run(
             tmp, "aborted", FAULT_PROCEDURE, 6, "dropout:channel=p_strut", "stall:at_s=2.5"
         ),
     }
     runs, codes = {}, {}
-    for name, p in procs.items():
-        _, err = p.communicate(timeout=300)
-        codes[name] = p.returncode
+    for name, r in results.items():
+        codes[name] = r.returncode
         files = sorted((tmp / name).glob("*.mcap"))
-        assert files, err
+        assert files, r.stderr
         runs[name] = files[-1]
     assert codes["fv"] == codes["slow"] == codes["lossy"] == 0, codes
     assert codes["aborted"] != 0  # the lost link aborts the run; the file is finished anyway
