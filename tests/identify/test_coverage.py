@@ -6,8 +6,8 @@ one (``[sim] truth_draw_seed``, ``rigctl.rig.truth.draw``: charges ±3 %, τ ±3
 the bench's strut is then the reference model with the drawn parameters, behind the sensors
 (noise, filters, ADC), so the drawn values are the truth to hold the identified ones to. One
 short run per seed (spring strokes with holds, slow friction strokes, an F–V sweep through the
-blow-off knees at 0 and 0.6 A), made by `rigctl run` as a user does, all seeds side by side and
-once per session.
+blow-off knees at 0 and 0.6 A), made by `rigctl run` as a user does (in the test's own
+interpreter), once per session.
 
 What is checked, at the tolerances of issue 11 (τ ±10 %, charge pressure ±0.5 %, friction
 ±10 N, blow-off opening pressure ±3 %, CVV area ±3 % at each current, the parallel orifice
@@ -19,9 +19,6 @@ output of identify.
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -32,7 +29,7 @@ from rigctl.model.params import StrutParams
 from rigctl.recording import load_run
 from rigctl.rig.config import default_rig_path
 from rigctl.rig.truth import draw
-from tests.conftest import ROOT
+from tests.conftest import run_cli
 
 pytestmark = pytest.mark.slow
 
@@ -102,27 +99,17 @@ def coverage_runs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("coverage")
     proc = tmp / "coverage.toml"
     proc.write_text(PROCEDURE)
-    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
     runs: dict[int, Path] = {}
-    pending = list(SEEDS)
-    while pending:  # two at a time: the machine has two cores
-        batch, pending = pending[:2], pending[2:]
-        started = {}
-        for seed in batch:
-            rig = _rig_file(tmp / f"rig-{seed}.toml", seed)
-            args = ["run", proc, "--rig", rig, "--out", tmp / f"s{seed}", "--seed", str(seed)]
-            started[seed] = subprocess.Popen(
-                [sys.executable, "-m", "rigctl", *map(str, args), "--no-progress"],
-                cwd=ROOT,
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-            )
-        for seed, p in started.items():
-            _, err = p.communicate(timeout=500)
-            assert p.returncode == 0, err
-            runs[seed] = sorted((tmp / f"s{seed}").glob("*.mcap"))[-1]
+    # one after another in this process (run_cli): the worker has the compiled model loaded,
+    # and a subprocess would spend ~3 s of CPU importing and loading it again
+    for seed in SEEDS:
+        rig = _rig_file(tmp / f"rig-{seed}.toml", seed)
+        r = run_cli(
+            "run", proc, "--rig", rig, "--out", tmp / f"s{seed}", "--seed", str(seed),
+            "--no-progress",
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        runs[seed] = sorted((tmp / f"s{seed}").glob("*.mcap"))[-1]
     return runs
 
 

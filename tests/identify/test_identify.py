@@ -11,15 +11,12 @@ blow-off opening pressure ±3 %, CVV area ±3 %; and the truth must lie in each 
 
 Only [sim.truth] is set in the test's rig file (every other [sim.*] section is left out): the
 simulated strut is then the reference model with the true parameters, so the identified values
-can be held to the truth itself. The runs are made once per session, side by side.
+can be held to the truth itself. The runs are made once per session.
 """
 
 from __future__ import annotations
 
 import csv
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -29,7 +26,7 @@ from rigctl.model.damping import blowoff_pressure, cvv_area
 from rigctl.model.params import StrutParams
 from rigctl.recording import load_run
 from rigctl.rig.config import default_rig_path
-from tests.conftest import ROOT, run_cli
+from tests.conftest import run_cli
 
 pytestmark = pytest.mark.slow
 
@@ -143,19 +140,15 @@ def _rig_file(path: Path, name: str | None = None) -> Path:
     return path
 
 
-def _start(tmp: Path, name: str, procedure: str, seed: int, rig: Path) -> subprocess.Popen[str]:
+def _run(tmp: Path, name: str, procedure: str, seed: int, rig: Path) -> Path:
+    """``rigctl run`` of ``procedure`` (in this interpreter, run_cli); the recorded file."""
     proc = tmp / f"{name}.toml"
     proc.write_text(procedure)
-    args = ["run", proc, "--rig", rig, "--out", tmp / name, "--seed", str(seed), "--no-progress"]
-    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
-    return subprocess.Popen(
-        [sys.executable, "-m", "rigctl", *map(str, args)],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    r = run_cli(
+        "run", proc, "--rig", rig, "--out", tmp / name, "--seed", str(seed), "--no-progress"
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return sorted((tmp / name).glob("*.mcap"))[-1]
 
 
 @pytest.fixture(scope="session")
@@ -163,18 +156,14 @@ def sim_runs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("identify")
     rig = _rig_file(tmp / "rig.toml")
     other = _rig_file(tmp / "other-rig.toml", name="another bench")
-    procs = {
-        "gas": _start(tmp, "gas", GAS, 3, rig),
-        "friction": _start(tmp, "friction", FRICTION, 4, rig),
-        "fv": _start(tmp, "fv", FV, 5, rig),
-        "other": _start(tmp, "other", OTHER_RIG, 6, other),
+    # one after another in this process: a subprocess would spend ~3 s of CPU importing and
+    # loading the compiled model again
+    return {
+        "gas": _run(tmp, "gas", GAS, 3, rig),
+        "friction": _run(tmp, "friction", FRICTION, 4, rig),
+        "fv": _run(tmp, "fv", FV, 5, rig),
+        "other": _run(tmp, "other", OTHER_RIG, 6, other),
     }
-    runs = {}
-    for name, p in procs.items():
-        _, err = p.communicate(timeout=400)
-        assert p.returncode == 0, err
-        runs[name] = sorted((tmp / name).glob("*.mcap"))[-1]
-    return runs
 
 
 @pytest.fixture(scope="session")
