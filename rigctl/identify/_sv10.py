@@ -33,7 +33,12 @@ AR(1) inflation (1 + ρ₁)/(1 − ρ₁) of the residuals (as ``_gas``), and th
 within its sample, uniform over one DAQ period (SD dt/√12: the bench latches the command at a
 sample; when in that sample the coil was switched is not recorded), ∂T/∂δ from the same
 search repeated with the ramp shifted by ±δ. The SE of ΔP (the pre-command levels, ~1 kPa) moves
-T by under 0.01 ms and is left out.
+T by under 0.01 ms and is left out. On the simulated bench the delays come out 0.4-1.5 ms short
+(four drawn struts, ``tests/identify/test_coverage.py``): its transducer filters are the
+bilinear transform of the 256 Hz Butterworth with the cut-off pre-warped, whose delay at DC is
+0.024 ms shorter than the analogue filter's that the analysis removes, so the pressures come
+0.024 ms early; ×(10-25) is the shortfall. With a 900 Hz filter the mismatch is 0.19 ms and the
+shortfall 2.5-7 ms: a real (analogue) filter has no such mismatch.
 
 The coefficients: weighted least squares of T_i on (ΔP_i², |ΔP_i|, 1) with weights 1/SE_i²,
 covariance (XᵀWX)⁻¹ scaled by the Birge ratio χ²/(n − p) when that exceeds 1 (switches that

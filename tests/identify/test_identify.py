@@ -333,8 +333,8 @@ def test_fix_holds_a_parameter_and_bad_fix_is_refused(gas_run, sim_runs, tmp_pat
         assert info.value.exit_code == 2
     res = run_cli("identify", sim_runs["gas"], "--fix", "tau=1", "--out", out)
     assert res.returncode == 2 and "unknown parameter" in res.stderr and "tau" in res.stderr
-    res = run_cli("identify", sim_runs["gas"], "--only", "oil", "--out", out)
-    assert res.returncode == 2 and "unknown group" in res.stderr
+    res = run_cli("identify", sim_runs["gas"], "--only", "tyre", "--out", out)
+    assert res.returncode == 2 and "unknown group" in res.stderr and "sv10, oil" in res.stderr
 
 
 @pytest.fixture(scope="session")
