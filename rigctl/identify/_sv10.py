@@ -337,6 +337,23 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         cov = cov0 * birge
         ses = np.sqrt(np.diag(cov))
         rel = [ses[j] / abs(coef[j]) if coef[j] != 0 else math.inf for j in range(len(free))]
+        negative = [j for j in range(len(free)) if coef[j] < 0.0 and rel[j] <= MAX_RELATIVE_SE]
+        if negative and len(free) > 1:
+            # a determined term below its bound: kept nominal (said so), the others refitted
+            j = min(negative, key=lambda i: coef[i] / ses[i])
+            name = free.pop(j)
+            undetermined.append(
+                Undetermined(
+                    name,
+                    GROUP,
+                    values[name],
+                    UNITS[name],
+                    f"driven below its bound 0 ({coef[j]:.3g} ± {ses[j]:.2g} {UNITS[name]}): "
+                    "the switches do not follow eq. 4.18 with a non-negative term; kept "
+                    "nominal and the others fitted again",
+                )
+            )
+            continue
         worst = int(np.argmax(rel))
         if rel[worst] <= MAX_RELATIVE_SE or len(free) == 1:
             break
@@ -359,9 +376,11 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         f"delays about eq. 4.18 (chi2/dof {chi2 / dof if dof else math.nan:.2g}); each switch "
         f"fitted to {np.median([sw.rms_Pa for sw in fitted]) / 1e3:.2g} kPa RMS (median)"
     )
+    below = False
     for j, name in enumerate(free):
         value, s_j = float(coef[j]), float(ses[j])
         if value < 0.0:
+            below = True
             undetermined.append(
                 Undetermined(
                     name,
@@ -369,7 +388,8 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     values[name],
                     UNITS[name],
                     f"driven below its bound 0 ({value:.3g} ± {s_j:.2g} {UNITS[name]}): the "
-                    "switches do not follow eq. 4.18 with a non-negative term; kept nominal",
+                    "switches do not follow eq. 4.18 with a non-negative term; kept nominal "
+                    "(no delay is written)",
                 )
             )
             continue
@@ -387,7 +407,7 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     # the delay itself at round drops inside the covered range
     idx = [NAMES.index(n) for n in free]
     for p_mpa in REPORT_DROPS_MPA:
-        if not (drops.min() - 1e-9 <= p_mpa <= drops.max() + 1e-9):
+        if below or not (drops.min() - 1e-9 <= p_mpa <= drops.max() + 1e-9):
             continue
         g = np.array([design_row(p_mpa)[i] for i in idx])
         val = float(switching_delay(p_mpa * _PA_PER_MPA, *(values[n] for n in NAMES)))

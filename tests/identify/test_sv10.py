@@ -137,3 +137,44 @@ def test_a_switch_that_does_not_follow_the_law_gives_no_value(sv10_run, monkeypa
     assert not result.estimates
     assert "0 switch(es) fitted" in result.message and "no fit" in result.message
     assert {u.name for u in result.undetermined} == set(COEFFS)
+
+
+@pytest.fixture(scope="module")
+def loaded(sv10_run):
+    from rigctl.identify._runs import load_runs
+
+    runs, _ = load_runs([sv10_run])
+    return runs
+
+
+def test_a_coefficient_driven_below_zero_stays_nominal_and_says_so(loaded, monkeypatch):
+    # a valve that switches faster the larger the drop: eq. 4.18's quadratic term would be
+    # negative, below its bound; it is not written, and the reason names the bound
+    from rigctl.identify import _sv10
+
+    real = _sv10._fit_switch
+
+    def faster_with_drop(sw):
+        ok = real(sw)
+        sw.delay_s = 0.060 - 0.0004 * (abs(sw.drop_Pa) / 1e6) ** 2
+        return ok
+
+    monkeypatch.setattr(_sv10, "_fit_switch", faster_with_drop)
+    result = _sv10.identify_sv10(loaded, {})
+    assert result.status == "partial"
+    names = {e.name for e in result.estimates}
+    assert "sv10_delay_c2_s_MPa2" not in names
+    (c2,) = [u for u in result.undetermined if u.name == "sv10_delay_c2_s_MPa2"]
+    assert "below its bound 0" in c2.reason
+    assert c2.nominal == pytest.approx(0.4212e-3)
+
+
+def test_fixed_coefficient_is_held_and_the_others_fitted(loaded):
+    from rigctl.identify import _sv10
+
+    result = _sv10.identify_sv10(loaded, {"sv10_delay_c1_s_MPa": TRUTH["sv10_delay_c1_s_MPa"]})
+    names = {e.name for e in result.estimates} | {u.name for u in result.undetermined}
+    assert "sv10_delay_c1_s_MPa" not in names  # --fix: neither identified nor "nominal"
+    (c0,) = [e for e in result.estimates if e.name == "sv10_delay_c0_s"]
+    assert abs(c0.value - TRUTH["sv10_delay_c0_s"]) <= TOLERANCE_S
+    assert c0.low <= TRUTH["sv10_delay_c0_s"] <= c0.high
