@@ -54,7 +54,8 @@ table value, not a ``--params`` name): the issue's target is on that delay (±3 
 Not used: closings (an open valve has no pressure drop over it: eq. 4.18 is then c0 alone, and
 at rest the pressures stay equal, nothing to see), openings from the locked state (the oil's
 small compliance meets the accumulator's pressure in the first step, whatever T is), a valve
-switched again within the window, and drops below ``MIN_DROP_PA``; the message counts them.
+switched within ``SETTLED_S`` before the window (it may not be fully open or closed yet) or
+again within it, and drops below ``MIN_DROP_PA``; the message counts them.
 """
 
 from __future__ import annotations
@@ -77,6 +78,9 @@ UNITS = {"sv10_delay_c2_s_MPa2": "s/MPa2", "sv10_delay_c1_s_MPa": "s/MPa", "sv10
 #: window before the command (levels and drift) and after it (the fit) [s]
 PRE_S = 0.02
 POST_S = 0.05
+#: both valves must have held their states this long before the window (fully open or closed:
+#: twice the delay at 10 MPa, five times at no drop) [s]
+SETTLED_S = 0.2
 #: smallest pressure drop of a switch used [Pa]: 50x the transducers' noise of the prototype
 MIN_DROP_PA = 0.2e6
 #: search interval of each switch's delay T [s]
@@ -194,7 +198,13 @@ def _fit_switch(sw: Switch) -> bool:
 def switches(runs: list[Run]) -> tuple[list[Switch], dict[str, int]]:
     """Every valve opened under a pressure drop, and the count of switches left out."""
     out: list[Switch] = []
-    left = {"closing": 0, "from the locked state": 0, "small drop": 0, "data": 0}
+    left = {
+        "closing": 0,
+        "from the locked state": 0,
+        "switched again": 0,
+        "small drop": 0,
+        "incomplete window": 0,
+    }
     for run in runs:
         s = run.analysis.samples
         if "p_acc1_gas" not in s.columns or "p_acc2_gas" not in s.columns:
@@ -203,6 +213,7 @@ def switches(runs: list[Run]) -> tuple[list[Switch], dict[str, int]]:
         rate = float(run.analysis.rate_hz)
         dt = 1.0 / rate
         pre, post = round(PRE_S * rate), round(POST_S * rate)
+        settle = round(SETTLED_S * rate)
         opened = {1: s["valve1"].to_numpy().astype(bool), 2: s["valve2"].to_numpy().astype(bool)}
         gas = {
             1: s["p_acc1_gas"].to_numpy(dtype=float),
@@ -217,19 +228,20 @@ def switches(runs: list[Run]) -> tuple[list[Switch], dict[str, int]]:
                 if not v[k0]:
                     left["closing"] += 1
                     continue
-                if k0 - pre < 0 or k0 + post > t.size:
-                    left["data"] += 1
+                if k0 - pre - settle < 0 or k0 + post > t.size:
+                    left["incomplete window"] += 1
                     continue
                 win = slice(k0 - pre, k0 + post)
-                if not o[win].all():
+                if not o[k0 - pre - settle : k0 + post].all():
+                    # the other valve closed, or opened too shortly before to be fully open
                     left["from the locked state"] += 1
                     continue
-                if v[k0 - pre : k0].any() or not v[k0 : k0 + post].all():
-                    left["data"] += 1  # switched again within the window
+                if v[k0 - pre - settle : k0].any() or not v[k0 : k0 + post].all():
+                    left["switched again"] += 1  # not fully closed, or closed again
                     continue
                 a_all, b_all = gas[other][win], gas[valve][win]
                 if not (np.isfinite(a_all).all() and np.isfinite(b_all).all()):
-                    left["data"] += 1
+                    left["incomplete window"] += 1
                     continue
                 tp = t[k0 - pre : k0] - t[k0 - 1]
                 ca = np.polyfit(tp, a_all[:pre], 1)

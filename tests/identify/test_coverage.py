@@ -141,6 +141,8 @@ def coverage_results(coverage_runs):
 
 def _true_value(name: str, truth: StrutParams, nominal: StrutParams) -> tuple[float, float]:
     """(true value of what ``name`` identifies, its tolerance) at the issue's tolerances."""
+    if name.startswith(("sv10_", "oil_")):
+        return _sv10_oil_true_value(name, truth)
     if name.startswith("cvv_area_at_"):
         current = float(name.removeprefix("cvv_area_at_").removesuffix("A_m2"))
         true = float(cvv_area(current, truth))
