@@ -21,6 +21,9 @@ driven by the measured inputs:
 * ``oil``: ``oil_bulk_modulus_Pa`` (the compliance V_oil/β, with V_oil nominal), from strokes of
   the locked strut (``_oil``).
 
+The sv10 and oil groups are identified first: the other groups' models (the gas fit drives the
+strut model through every valve switch and locked stroke of its runs) use their values.
+
 Every identified value carries its standard error, its 95 % interval, the runs it came from and
 the residual of its fit (``Estimate``); a parameter the runs do not determine stays nominal and
 is listed with the reason (``Undetermined``). ``write_results`` writes the parameter file that
@@ -34,7 +37,7 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -69,6 +72,19 @@ __all__ = [
     "parse_fix",
     "write_results",
 ]
+
+#: groups identified before the others, whose values (and --fix values of their parameters)
+#: the later groups' models use: a gas fit through SV10 switches and locked strokes with the
+#: nominal delays and oil read a drawn strut's charge 0.3-0.4 of its tolerance off, with the
+#: identified ones within 0.01 (tests/identify/test_coverage.py's struts, seed 1). Their SEs
+#: are not carried into the later fits: those take them as exact
+FIRST = ("sv10", "oil")
+_PRIOR_PARAMETERS = (
+    "sv10_delay_c2_s_MPa2",
+    "sv10_delay_c1_s_MPa",
+    "sv10_delay_c0_s",
+    "oil_bulk_modulus_Pa",
+)
 
 _IDENTIFIERS: dict[str, Callable[[list[Run], dict[str, float]], GroupResult]] = {
     "gas": identify_gas,
@@ -141,32 +157,55 @@ def identify(
     only: Sequence[str] = (),
     progress: Callable[[str], None] | None = None,
 ) -> Identification:
-    """Identify every group (or those in ``only``) from ``paths`` (module docstring)."""
+    """Identify every group (or those in ``only``) from ``paths`` (module docstring).
+
+    ``FIRST`` (sv10, oil) are identified before the others, whose models then use their values;
+    the groups are returned in ``GROUPS`` order."""
     for g in only:
         if g not in GROUPS:
             raise IdentifyError("unknown group", field="--only", value=g, allowed=", ".join(GROUPS))
     fixed = dict(fix or {})
     runs, notes = load_runs(list(paths), progress)
     say = progress or (lambda _s: None)
-    groups: list[GroupResult] = []
-    for name in GROUPS:
+    done: dict[str, GroupResult] = {}
+    #: values of the groups identified first, for the models of the groups after them
+    prior = {k: v for k, v in fixed.items() if k in _PRIOR_PARAMETERS}
+    for name in (*FIRST, *(g for g in GROUPS if g not in FIRST)):
         if only and name not in only:
-            groups.append(GroupResult(name, "skipped", "not asked for (--only)"))
+            done[name] = GroupResult(name, "skipped", "not asked for (--only)")
             continue
         identifier = _IDENTIFIERS.get(name)
         if identifier is None:
-            groups.append(
-                GroupResult(
-                    name,
-                    "not available",
-                    "this group is not identified yet by this version: its parameters stay nominal",
-                )
+            done[name] = GroupResult(
+                name,
+                "not available",
+                "this group is not identified yet by this version: its parameters stay nominal",
             )
             continue
         say(f"identifying {name}")
-        groups.append(identifier(runs, fixed))
+        if name in FIRST or not prior:
+            group_runs = runs
+        else:
+            group_runs = [replace(r, nominal=r.nominal.replace(prior)) for r in runs]
+        done[name] = identifier(group_runs, fixed)
+        if name in FIRST:
+            prior.update(
+                {e.name: e.value for e in done[name].estimates if e.name in _PRIOR_PARAMETERS}
+            )
+    identified_first = sorted(k for k in prior if k not in fixed)
+    if identified_first:
+        notes.append(
+            "the models of the other groups (the gas fit drives it through every valve switch "
+            "and locked stroke) used the identified " + ", ".join(identified_first)
+        )
     return Identification(
-        [r.name for r in runs], runs[0].nominal, runs[0].nominal_source, groups, fixed, notes, runs
+        [r.name for r in runs],
+        runs[0].nominal,
+        runs[0].nominal_source,
+        [done[name] for name in GROUPS],
+        fixed,
+        notes,
+        runs,
     )
 
 

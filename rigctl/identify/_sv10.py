@@ -204,10 +204,15 @@ def switches(runs: list[Run]) -> tuple[list[Switch], dict[str, int]]:
         "switched again": 0,
         "small drop": 0,
         "incomplete window": 0,
+        "runs without both gas-side pressures": 0,
     }
     for run in runs:
         s = run.analysis.samples
-        if "p_acc1_gas" not in s.columns or "p_acc2_gas" not in s.columns:
+        if any(
+            c not in s.columns or not np.isfinite(s[c].to_numpy(dtype=float)).any()
+            for c in ("p_acc1_gas", "p_acc2_gas")
+        ):
+            left["runs without both gas-side pressures"] += 1
             continue
         t = s["time_s"].to_numpy(dtype=float)
         rate = float(run.analysis.rate_hz)

@@ -178,3 +178,19 @@ def test_fixed_coefficient_is_held_and_the_others_fitted(loaded):
     (c0,) = [e for e in result.estimates if e.name == "sv10_delay_c0_s"]
     assert abs(c0.value - TRUTH["sv10_delay_c0_s"]) <= TOLERANCE_S
     assert c0.low <= TRUTH["sv10_delay_c0_s"] <= c0.high
+
+
+def test_gas_fit_through_the_switches_uses_the_identified_delays(sv10_run):
+    # the run's strokes and holds excite the gas group too; its model runs through every
+    # switch of the run, with the delays sv10 identified first (not eq. 4.18's nominal ones).
+    # Held to the tolerance only: the gas group's intervals take those delays as exact (their
+    # SE is not carried into the gas fit), and here acc2's came out 0.02 % high, 2.4 of its SEs
+    from rigctl.identify import identify
+
+    result = identify([sv10_run], only=("gas", "sv10"))
+    assert any("used the identified" in n and "sv10_delay_c0_s" in n for n in result.notes)
+    truth = params_from_record(load_run(sv10_run).metadata["sim_truth"])
+    found = {e.name: e for e in result.estimates}
+    for name in ("acc1_charge_pressure_Pa", "acc2_charge_pressure_Pa"):
+        e, true = found[name], getattr(truth, name)
+        assert abs(e.value / true - 1) <= 0.005, (name, e.value, true)  # issue 11: ±0.5 %
