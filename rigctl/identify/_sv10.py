@@ -33,7 +33,12 @@ AR(1) inflation (1 + ρ₁)/(1 − ρ₁) of the residuals (as ``_gas``), and th
 within its sample, uniform over one DAQ period (SD dt/√12: the bench latches the command at a
 sample; when in that sample the coil was switched is not recorded), ∂T/∂δ from the same
 search repeated with the ramp shifted by ±δ. The SE of ΔP (the pre-command levels, ~1 kPa) moves
-T by under 0.01 ms and is left out.
+T by under 0.01 ms and is left out. On the simulated bench the delays come out 0.4-1.5 ms short
+(four drawn struts, ``tests/identify/test_coverage.py``): its transducer filters are the
+bilinear transform of the 256 Hz Butterworth with the cut-off pre-warped, whose delay at DC is
+0.024 ms shorter than the analogue filter's that the analysis removes, so the pressures come
+0.024 ms early; ×(10-25) is the shortfall. With a 900 Hz filter the mismatch is 0.19 ms and the
+shortfall 2.5-7 ms: a real (analogue) filter has no such mismatch.
 
 The coefficients: weighted least squares of T_i on (ΔP_i², |ΔP_i|, 1) with weights 1/SE_i²,
 covariance (XᵀWX)⁻¹ scaled by the Birge ratio χ²/(n − p) when that exceeds 1 (switches that
@@ -49,7 +54,8 @@ table value, not a ``--params`` name): the issue's target is on that delay (±3 
 Not used: closings (an open valve has no pressure drop over it: eq. 4.18 is then c0 alone, and
 at rest the pressures stay equal, nothing to see), openings from the locked state (the oil's
 small compliance meets the accumulator's pressure in the first step, whatever T is), a valve
-switched again within the window, and drops below ``MIN_DROP_PA``; the message counts them.
+switched within ``SETTLED_S`` before the window (it may not be fully open or closed yet) or
+again within it, and drops below ``MIN_DROP_PA``; the message counts them.
 """
 
 from __future__ import annotations
@@ -72,6 +78,9 @@ UNITS = {"sv10_delay_c2_s_MPa2": "s/MPa2", "sv10_delay_c1_s_MPa": "s/MPa", "sv10
 #: window before the command (levels and drift) and after it (the fit) [s]
 PRE_S = 0.02
 POST_S = 0.05
+#: both valves must have held their states this long before the window (fully open or closed:
+#: twice the delay at 10 MPa, five times at no drop) [s]
+SETTLED_S = 0.2
 #: smallest pressure drop of a switch used [Pa]: 50x the transducers' noise of the prototype
 MIN_DROP_PA = 0.2e6
 #: search interval of each switch's delay T [s]
@@ -189,15 +198,27 @@ def _fit_switch(sw: Switch) -> bool:
 def switches(runs: list[Run]) -> tuple[list[Switch], dict[str, int]]:
     """Every valve opened under a pressure drop, and the count of switches left out."""
     out: list[Switch] = []
-    left = {"closing": 0, "from the locked state": 0, "small drop": 0, "data": 0}
+    left = {
+        "closing": 0,
+        "from the locked state": 0,
+        "switched again": 0,
+        "small drop": 0,
+        "incomplete window": 0,
+        "runs without both gas-side pressures": 0,
+    }
     for run in runs:
         s = run.analysis.samples
-        if "p_acc1_gas" not in s.columns or "p_acc2_gas" not in s.columns:
+        if any(
+            c not in s.columns or not np.isfinite(s[c].to_numpy(dtype=float)).any()
+            for c in ("p_acc1_gas", "p_acc2_gas")
+        ):
+            left["runs without both gas-side pressures"] += 1
             continue
         t = s["time_s"].to_numpy(dtype=float)
         rate = float(run.analysis.rate_hz)
         dt = 1.0 / rate
         pre, post = round(PRE_S * rate), round(POST_S * rate)
+        settle = round(SETTLED_S * rate)
         opened = {1: s["valve1"].to_numpy().astype(bool), 2: s["valve2"].to_numpy().astype(bool)}
         gas = {
             1: s["p_acc1_gas"].to_numpy(dtype=float),
@@ -212,19 +233,20 @@ def switches(runs: list[Run]) -> tuple[list[Switch], dict[str, int]]:
                 if not v[k0]:
                     left["closing"] += 1
                     continue
-                if k0 - pre < 0 or k0 + post > t.size:
-                    left["data"] += 1
+                if k0 - pre - settle < 0 or k0 + post > t.size:
+                    left["incomplete window"] += 1
                     continue
                 win = slice(k0 - pre, k0 + post)
-                if not o[win].all():
+                if not o[k0 - pre - settle : k0 + post].all():
+                    # the other valve closed, or opened too shortly before to be fully open
                     left["from the locked state"] += 1
                     continue
-                if v[k0 - pre : k0].any() or not v[k0 : k0 + post].all():
-                    left["data"] += 1  # switched again within the window
+                if v[k0 - pre - settle : k0].any() or not v[k0 : k0 + post].all():
+                    left["switched again"] += 1  # not fully closed, or closed again
                     continue
                 a_all, b_all = gas[other][win], gas[valve][win]
                 if not (np.isfinite(a_all).all() and np.isfinite(b_all).all()):
-                    left["data"] += 1
+                    left["incomplete window"] += 1
                     continue
                 tp = t[k0 - pre : k0] - t[k0 - 1]
                 ca = np.polyfit(tp, a_all[:pre], 1)
@@ -332,6 +354,23 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         cov = cov0 * birge
         ses = np.sqrt(np.diag(cov))
         rel = [ses[j] / abs(coef[j]) if coef[j] != 0 else math.inf for j in range(len(free))]
+        negative = [j for j in range(len(free)) if coef[j] < 0.0 and rel[j] <= MAX_RELATIVE_SE]
+        if negative and len(free) > 1:
+            # a determined term below its bound: kept nominal (said so), the others refitted
+            j = min(negative, key=lambda i: coef[i] / ses[i])
+            name = free.pop(j)
+            undetermined.append(
+                Undetermined(
+                    name,
+                    GROUP,
+                    values[name],
+                    UNITS[name],
+                    f"driven below its bound 0 ({coef[j]:.3g} ± {ses[j]:.2g} {UNITS[name]}): "
+                    "the switches do not follow eq. 4.18 with a non-negative term; kept "
+                    "nominal and the others fitted again",
+                )
+            )
+            continue
         worst = int(np.argmax(rel))
         if rel[worst] <= MAX_RELATIVE_SE or len(free) == 1:
             break
@@ -354,9 +393,11 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         f"delays about eq. 4.18 (chi2/dof {chi2 / dof if dof else math.nan:.2g}); each switch "
         f"fitted to {np.median([sw.rms_Pa for sw in fitted]) / 1e3:.2g} kPa RMS (median)"
     )
+    below = False
     for j, name in enumerate(free):
         value, s_j = float(coef[j]), float(ses[j])
         if value < 0.0:
+            below = True
             undetermined.append(
                 Undetermined(
                     name,
@@ -364,7 +405,8 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     values[name],
                     UNITS[name],
                     f"driven below its bound 0 ({value:.3g} ± {s_j:.2g} {UNITS[name]}): the "
-                    "switches do not follow eq. 4.18 with a non-negative term; kept nominal",
+                    "switches do not follow eq. 4.18 with a non-negative term; kept nominal "
+                    "(no delay is written)",
                 )
             )
             continue
@@ -382,7 +424,7 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     # the delay itself at round drops inside the covered range
     idx = [NAMES.index(n) for n in free]
     for p_mpa in REPORT_DROPS_MPA:
-        if not (drops.min() - 1e-9 <= p_mpa <= drops.max() + 1e-9):
+        if below or not (drops.min() - 1e-9 <= p_mpa <= drops.max() + 1e-9):
             continue
         g = np.array([design_row(p_mpa)[i] for i in idx])
         val = float(switching_delay(p_mpa * _PA_PER_MPA, *(values[n] for n in NAMES)))
