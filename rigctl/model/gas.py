@@ -277,35 +277,48 @@ def gas_initial_state(
 # ----------------------------------------------------------------------------------------------
 # compiled kernel
 # ----------------------------------------------------------------------------------------------
-@numba.njit(cache=True, inline="always")
-def _end_state(
+def _end_state_impl(
     v0: float, t0: float, v: float, t_guess: float, h: float, t_s: float, energy: float
 ) -> tuple[float, float, float, float]:
     """End of a step that takes v0 → v: (T [K], P [Pa abs], dP/dv and dT/dv along the step).
 
     Trapezoidal energy equation: T' − T = h (T_s − T̄) − T̄ g Δv, g = (∂P/∂T)_v / cv at the
     midpoint (T̄ from ``t_guess``, the caller's current estimate of T'), h = dt/τ.
+    Multiplied through by cv this is T' = a/b with a = T (cv (1 − h/2) − (∂P/∂T)_v Δv/2) +
+    h T_s cv and b = cv (1 + h/2) + (∂P/∂T)_v Δv/2 (the same value; any positive common
+    factor of cv and (∂P/∂T)_v cancels): one division, r = 1/(a b), gives T' = a² r, 1/T' =
+    b² r and dT/dv. The step's critical path is a chain of divisions and exponentials; this
+    keeps three divisions of the five out of it.
     """
+    iv = 1.0 / v
     if energy == 0.0:
-        p, p_v, _ = n2.pressure_derivs_s(v, t0)
+        p, p_v, _ = n2.pressure_derivs_inv_s(iv, t0, 1.0 / t0, math.exp(-n2.GAMMA * (iv * iv)))
         return t0, p, p_v, 0.0
     vm = 0.5 * (v0 + v)
     tm = 0.5 * (t0 + t_guess)
-    g, gam_m, e_m = n2.heating_terms_s(vm, tm)
+    pt_m, cv_m, gam_m, e_m = n2.heating_parts_inv_s(1.0 / vm, tm, 1.0 / tm)
     dv = v - v0
-    inv_den = 1.0 / (1.0 + 0.5 * h + 0.5 * g * dv)
-    t1 = (t0 * (1.0 - 0.5 * h - 0.5 * g * dv) + h * t_s) * inv_den
+    hp = 0.5 * pt_m * dv
+    a = t0 * (cv_m * (1.0 - 0.5 * h) - hp) + h * t_s * cv_m
+    bb = cv_m * (1.0 + 0.5 * h) + hp
+    r = 1.0 / (a * bb)
+    t1 = a * a * r
     # exp(−γ/v²) from the midpoint's: e_m · exp(d), d = γ/vm² − γ/v² (|d| ~ 1e-6 per step), by
     # its Taylor series when |d| < 1e-3 (remainder d⁶/720 < 2e-21, below rounding)
-    iv = 1.0 / v
     d = gam_m - n2.GAMMA * (iv * iv)
     if abs(d) < 1.0e-3:
         e = e_m * (1.0 + d * (1.0 + d * (0.5 + d * (1.0 / 6.0 + d * (1.0 / 24.0 + d / 120.0)))))
     else:
         e = math.exp(-n2.GAMMA * (iv * iv))
-    p, p_v, p_t = n2.pressure_derivs_e_s(v, t1, e)
-    dt_dv = -g * 0.5 * (t0 + t1) * inv_den
+    p, p_v, p_t = n2.pressure_derivs_inv_s(iv, t1, bb * bb * r, e)
+    # dT/dv = −g T̄ / (1 + h/2 + g Δv/2) = −T̄ (∂P/∂T)_v / b, and 1/b = a r
+    dt_dv = -0.5 * (t0 + t1) * pt_m * a * r
     return t1, p, p_v + p_t * dt_dv, dt_dv
+
+
+#: the step's own evaluations inline it (the hot path); the bracketed fallback calls it
+_end_state = numba.njit(cache=True, inline="always")(_end_state_impl)
+_end_state_call = numba.njit(cache=True)(_end_state_impl)
 
 
 @numba.njit(cache=True, inline="always")
@@ -331,12 +344,12 @@ def _inner_volume(
 
     Returns the bound when the target lies outside F's range (the piston is on a stop).
     """
-    t_lo, f_lo, _, _ = _end_state(v0, t0, vmin, t0, h, t_s, energy)
-    t_lo, f_lo, _, _ = _end_state(v0, t0, vmin, t_lo, h, t_s, energy)
+    t_lo, f_lo, _, _ = _end_state_call(v0, t0, vmin, t0, h, t_s, energy)
+    t_lo, f_lo, _, _ = _end_state_call(v0, t0, vmin, t_lo, h, t_s, energy)
     if f_lo <= target:
         return vmin, t_lo, f_lo
-    t_hi, f_hi, _, _ = _end_state(v0, t0, vmax, t0, h, t_s, energy)
-    t_hi, f_hi, _, _ = _end_state(v0, t0, vmax, t_hi, h, t_s, energy)
+    t_hi, f_hi, _, _ = _end_state_call(v0, t0, vmax, t0, h, t_s, energy)
+    t_hi, f_hi, _, _ = _end_state_call(v0, t0, vmax, t_hi, h, t_s, energy)
     if f_hi >= target:
         return vmax, t_hi, f_hi
     lo, hi = vmin, vmax
@@ -344,7 +357,7 @@ def _inner_volume(
     t1 = t0
     f = 0.0
     for _ in range(_BISECT_MAX_ITER):
-        t1, f, d, _ = _end_state(v0, t0, v, t1, h, t_s, energy)
+        t1, f, d, _ = _end_state_call(v0, t0, v, t1, h, t_s, energy)
         r = f - target
         if abs(r) <= _RTOL * target:
             break
@@ -430,16 +443,20 @@ def _solve_step(
     mode2 = _MODE_ACTIVE if phi2 > 0.0 else _MODE_CLOSED
     # closed accumulators: constant volume, relaxing temperature
     v1, v2 = v10, v20
-    t1 = _closed_temperature(t10, h, t_s, energy)
-    t2 = _closed_temperature(t20, h, t_s, energy)
-    f1 = n2.pressure_s(v1, t1) if mode1 == _MODE_CLOSED else p10
-    f2 = n2.pressure_s(v2, t2) if mode2 == _MODE_CLOSED else p20
-    if mode1 == _MODE_ACTIVE:
+    if mode1 == _MODE_CLOSED:
+        t1 = _closed_temperature(t10, h, t_s, energy)
+        f1 = n2.pressure_s(v1, t1)
+    else:
         v1 = min(max(v1guess, v1min), v1max)
         t1 = t1guess
-    if mode2 == _MODE_ACTIVE:
+        f1 = p10
+    if mode2 == _MODE_CLOSED:
+        t2 = _closed_temperature(t20, h, t_s, energy)
+        f2 = n2.pressure_s(v2, t2)
+    else:
         v2 = min(max(v2guess, v2min), v2max)
         t2 = t2guess
+        f2 = p20
     p = p_guess
     iters = 0
     for _pass in range(3):
@@ -458,11 +475,11 @@ def _solve_step(
         for _ in range(_NEWTON_MAX_ITER):
             iters += 1
             r0 = c * (p - p_oil0) - dv_piston
-            num = 0.0
-            den = c
             r1 = r2 = 0.0
-            d1 = d2 = -1.0
-            inv_d1 = inv_d2 = -1.0
+            # the slopes of the inactive accumulators are 1 and their terms 0 below
+            d1 = d2 = 1.0
+            w1 = w2 = 0.0
+            s1 = s2 = 0.0
             g1 = g2 = 0.0
             dt1 = dt2 = 0.0
             if mode1 == _MODE_ACTIVE:
@@ -470,9 +487,8 @@ def _solve_step(
                 t1, f1, d1, g1 = _end_state(v10, t10, v1, t1, h, t_s, energy)
                 dt1 = t1 - t_used
                 r1 = f1 - (p10 + phi1 * (p - p10))
-                inv_d1 = 1.0 / d1
-                num -= m1 * r1 * inv_d1
-                den -= m1 * phi1 * inv_d1
+                w1 = m1 * r1
+                s1 = m1 * phi1
             if mode1 != _MODE_CLOSED:
                 r0 += m1 * (v10 - v1)
             if mode2 == _MODE_ACTIVE:
@@ -480,12 +496,19 @@ def _solve_step(
                 t2, f2, d2, g2 = _end_state(v20, t20, v2, t2, h, t_s, energy)
                 dt2 = t2 - t_used
                 r2 = f2 - (p20 + phi2 * (p - p20))
-                inv_d2 = 1.0 / d2
-                num -= m2 * r2 * inv_d2
-                den -= m2 * phi2 * inv_d2
+                w2 = m2 * r2
+                s2 = m2 * phi2
             if mode2 != _MODE_CLOSED:
                 r0 += m2 * (v20 - v2)
-            dp = (num - r0) / den
+            # dp = (num − r0)/den with num = −Σ m r/d and den = c − Σ m φ/d (the Schur
+            # complement), both multiplied through by d1 d2; one division, q, gives dp, 1/d1
+            # and 1/d2 (three divisions in a row on the step's critical path otherwise)
+            d12 = d1 * d2
+            den = c * d12 - s1 * d2 - s2 * d1
+            q = 1.0 / (den * d12)
+            dp = (-w1 * d2 - w2 * d1 - r0 * d12) * d12 * q
+            inv_d1 = den * d2 * q
+            inv_d2 = den * d1 * q
             p += dp
             dv1 = dv2 = 0.0
             if mode1 == _MODE_ACTIVE:
@@ -599,20 +622,24 @@ def gas_step(state, gp, dV_piston, dt, valve1_cmd, valve2_cmd):  # type: ignore[
     phi2 = valves.blend_factor_s(state[GAS_OPEN2], dt_ramp if dt_ramp > 0.0 else 1e-3)
     m1 = max(state[GAS_MASS1], _MASS_FLOOR_KG)
     m2 = max(state[GAS_MASS2], _MASS_FLOOR_KG)
+    # one division per mass (and per step length) instead of one per quantity: a division
+    # costs ~15 cycles on the step's critical path, a multiplication 3-4
+    inv_m1 = 1.0 / m1
+    inv_m2 = 1.0 / m2
     vol1 = state[GAS_VOL1]
     vol2 = state[GAS_VOL2]
     h = dt_ramp * gp[GP_INV_TAU]
-    v10 = vol1 / m1
-    v20 = vol2 / m2
+    v10 = vol1 * inv_m1
+    v20 = vol2 * inv_m2
     # warm start: the previous step's changes carried forward
     t10 = state[GAS_T1]
     t20 = state[GAS_T2]
     p_oil0 = state[GAS_P_OIL] + p_atm
     p, v1, t1, f1, v2, t2, f2, iters, flags = _solve_step(
-        v10, t10, m1, phi1, gp[GP_VMIN1] / m1, gp[GP_VACC1] / m1,
-        v10 - state[GAS_Q1] * dt_ramp / m1, t10 + state[GAS_DT1],
-        v20, t20, m2, phi2, gp[GP_VMIN2] / m2, gp[GP_VACC2] / m2,
-        v20 - state[GAS_Q2] * dt_ramp / m2, t20 + state[GAS_DT2],
+        v10, t10, m1, phi1, gp[GP_VMIN1] * inv_m1, gp[GP_VACC1] * inv_m1,
+        v10 - state[GAS_Q1] * dt_ramp * inv_m1, t10 + state[GAS_DT1],
+        v20, t20, m2, phi2, gp[GP_VMIN2] * inv_m2, gp[GP_VACC2] * inv_m2,
+        v20 - state[GAS_Q2] * dt_ramp * inv_m2, t20 + state[GAS_DT2],
         p_oil0, p_oil0 + state[GAS_DP_OIL], gp[GP_C_OIL], gp[GP_C_LOCK], dV_piston, h,
         gp[GP_T_AMB], gp[GP_ENERGY], gp[GP_P_OIL_MIN],
     )  # fmt: skip
@@ -621,8 +648,9 @@ def gas_step(state, gp, dV_piston, dt, valve1_cmd, valve2_cmd):  # type: ignore[
     state[GAS_DT2] = t2 - t20
     new1 = v1 * m1
     new2 = v2 * m2
-    state[GAS_Q1] = (vol1 - new1) / dt if dt > 0.0 else 0.0
-    state[GAS_Q2] = (vol2 - new2) / dt if dt > 0.0 else 0.0
+    inv_dt = 1.0 / dt if dt > 0.0 else 0.0
+    state[GAS_Q1] = (vol1 - new1) * inv_dt
+    state[GAS_Q2] = (vol2 - new2) * inv_dt
     state[GAS_VOL1] = new1
     state[GAS_VOL2] = new2
     state[GAS_T1] = t1

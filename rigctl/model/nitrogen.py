@@ -197,19 +197,24 @@ def pressure_derivs_s(v: float, T: float) -> tuple[float, float, float]:
     The gas stepper's hot path; the same formulas as ``pressure_s``, ``dp_dv_s``, ``dp_dT_s``.
     """
     iv = 1.0 / v
-    return pressure_derivs_e_s(v, T, math.exp(-GAMMA * (iv * iv)))
+    return pressure_derivs_inv_s(iv, T, 1.0 / T, math.exp(-GAMMA * (iv * iv)))
 
 
 @numba.njit(cache=True)
 def pressure_derivs_e_s(v: float, T: float, e: float) -> tuple[float, float, float]:
     """``pressure_derivs_s`` given its exponential e = exp(−γ/v²) (the stepper has it already)."""
-    iv = 1.0 / v
+    return pressure_derivs_inv_s(1.0 / v, T, 1.0 / T, e)
+
+
+@numba.njit(cache=True, inline="always")
+def pressure_derivs_inv_s(iv: float, T: float, iT: float, e: float) -> tuple[float, float, float]:
+    """``pressure_derivs_s`` from 1/v, T, 1/T and e = exp(−γ/v²): no division (the stepper has
+    the reciprocals already; a division is the slowest step of the arithmetic)."""
     iv2 = iv * iv
     iv3 = iv2 * iv
     iv4 = iv2 * iv2
     iv6 = iv3 * iv3
     g = GAMMA * iv2
-    iT = 1.0 / T
     iT2 = iT * iT
     rt = R_SPECIFIC * T
     k2 = B0 * rt - A0 - C0 * iT2
@@ -237,7 +242,7 @@ def pressure_derivs_e_s(v: float, T: float, e: float) -> tuple[float, float, flo
 def heating_coefficient_s(v: float, T: float) -> float:
     """(∂P/∂T)_v / cv [kg K/m³]: in the energy equation dT = −T (∂P/∂T)_v / cv · dv.
 
-    One pass for the gas stepper (two exponentials, two divisions); the same formulas as
+    One pass (two exponentials, three divisions); the same formulas as
     ``dp_dT_s`` and ``cv_s``.
     """
     return heating_terms_s(v, T)[0]
@@ -247,11 +252,23 @@ def heating_coefficient_s(v: float, T: float) -> float:
 def heating_terms_s(v: float, T: float) -> tuple[float, float, float]:
     """(``heating_coefficient_s``, γ/v², exp(−γ/v²)): the exponential for a nearby volume."""
     iv = 1.0 / v
+    p_t, c_v, g, e = heating_parts_inv_s(iv, T, 1.0 / T)
+    return p_t / c_v, g, e
+
+
+@numba.njit(cache=True, inline="always")
+def heating_parts_inv_s(iv: float, T: float, iT: float) -> tuple[float, float, float, float]:
+    """(s·(∂P/∂T)_v, s·cv, γ/v², exp(−γ/v²)) from 1/v, T and 1/T, without a division.
+
+    Both are scaled by the same factor s = (1 − e^(−y))² > 0, y = N9/T, which clears the
+    denominator of cv0's Planck–Einstein term, y² eʸ/(eʸ − 1)² = y² e^(−y)/(1 − e^(−y))²
+    (the same value; e^(−y) never overflows): their ratio, the heating coefficient, is the
+    same, and the gas stepper needs only the ratio (it divides once for the whole step).
+    """
     iv2 = iv * iv
     iv3 = iv2 * iv
     g = GAMMA * iv2
     e = math.exp(-g)
-    iT = 1.0 / T
     iT2 = iT * iT
     iT3 = iT2 * iT
     p_t = (
@@ -261,18 +278,16 @@ def heating_terms_s(v: float, T: float) -> tuple[float, float, float]:
         - 2.0 * C * (1.0 + g) * e * iv3 * iT3
     )
     y = _N9 * iT
-    ey = math.exp(y)
-    em1 = ey - 1.0
-    cv0 = R_SPECIFIC * (
-        _N1 * iT3
-        + _N2 * iT2
-        + _N3 * iT
-        + (_N4 - 1.0)
-        + T * (_N5 + T * (_N6 + T * _N7))
-        + _N8 * y * y * ey / (em1 * em1)
+    u = math.exp(-y)
+    om = 1.0 - u
+    sc = om * om
+    cv_rest = (
+        R_SPECIFIC
+        * (_N1 * iT3 + _N2 * iT2 + _N3 * iT + (_N4 - 1.0) + T * (_N5 + T * (_N6 + T * _N7)))
+        + 6.0 * iT3 * (C0 * iv - C / GAMMA)
+        + 3.0 * C * iT3 * (2.0 / GAMMA + iv2) * e
     )
-    cv = cv0 + 6.0 * iT3 * (C0 * iv - C / GAMMA) + 3.0 * C * iT3 * (2.0 / GAMMA + iv2) * e
-    return p_t / cv, g, e
+    return sc * p_t, sc * cv_rest + R_SPECIFIC * _N8 * y * y * u, g, e
 
 
 @numba.njit(cache=True)
