@@ -15,7 +15,7 @@ disagreements between data and markers, fallbacks) is collected as ``Finding``s 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -624,3 +624,90 @@ def analyze_run(
         progress=progress,
         conditions=run.conditions,
     )
+
+
+# --- long runs in blocks ---------------------------------------------------------------------
+
+#: residuals ``conditioning._displacement_noise`` takes whole; above, every k-th of them so that
+#: about ``_NOISE_SUBSAMPLE`` are left (the same numbers as there: the same subsample)
+_NOISE_WHOLE = 400_000
+_NOISE_SUBSAMPLE = 200_000
+#: samples read beyond each side of a block: the differentiator's half window (its edge
+#: samples are fitted differently), and the delay shift of the filter alignment
+_BLOCK_MARGIN_WINDOWS = 2
+
+
+def block_overlap_s(consts: Constants, bandwidth_hz: float) -> float:
+    """Overlap [s] on each side of a block so that its own samples are conditioned and
+    differentiated as in the whole run: the slow pass' differentiator window (the longest
+    one), twice, plus the largest filter delay."""
+    from rigctl.analysis.conditioning import butterworth_group_delay_s, design_differentiator
+    from rigctl.analysis.regions import SLOW_PASS_BANDWIDTH_FRACTION
+
+    rate = consts.rate_hz
+    slow = design_differentiator(rate, bandwidth_hz * SLOW_PASS_BANDWIDTH_FRACTION)
+    delay = max(
+        (butterworth_group_delay_s(c.cutoff_hz, int(c.order)) for c in consts.filters.values()),
+        default=0.0,
+    )
+    return _BLOCK_MARGIN_WINDOWS * slow.window / rate + delay + 2.0 / rate
+
+
+def streamed_noise(
+    blocks: Callable[[], Iterator[Any]],
+    consts: Constants,
+    bandwidth_hz: float,
+) -> tuple[float, float]:
+    """(velocity noise [m/s], displacement noise [m]) of a whole run, as ``kinematics`` gives
+    them for the run in one piece, from its samples in blocks with an overlap
+    (``rigctl.recording.iter_samples``; ``blocks()`` starts a pass).
+
+    The displacement of each block is conditioned and fitted as ``kinematics`` does; the
+    residuals of its own rows are those of the whole run at the same places. The whole-run
+    estimate is the MAD of every residual, or of every k-th when there are more than
+    ``_NOISE_WHOLE`` (k from their number): a first pass keeps them while they are few, and
+    when they turn out more, a second pass takes every k-th. Memory: at most ``_NOISE_WHOLE``
+    residuals besides one block.
+    """
+    from rigctl.analysis.conditioning import (
+        block_ids,
+        condition_channels,
+        design_differentiator,
+        smooth_derivative,
+    )
+
+    rate = consts.rate_hz
+    diff = design_differentiator(rate, bandwidth_hz)
+    filters = {name: (c.cutoff_hz, c.order) for name, c in consts.filters.items()}
+    ranges = {k: v for k, v in consts.ranges.items() if k == "displacement"}
+
+    def residuals() -> Iterator[np.ndarray]:
+        for block in blocks():
+            samples, _ = condition_channels(block.samples, rate, filters=filters, ranges=ranges)
+            x = samples["displacement"].to_numpy(dtype=float)
+            t = samples["daq_time_ns"].to_numpy()
+            ids = block_ids(t, samples["seq"].to_numpy(), np.isfinite(x), rate)
+            smooth = smooth_derivative(x, ids, diff, 0)[block.core]
+            own = x[block.core]
+            yield (own - smooth)[np.isfinite(smooth)]
+
+    kept: list[np.ndarray] = []
+    count = 0
+    for r in residuals():
+        count += r.size
+        if count <= _NOISE_WHOLE:
+            kept.append(r)
+        else:
+            kept = []
+    if count == 0:
+        return 0.0, 0.0
+    if count > _NOISE_WHOLE:
+        step = count // _NOISE_SUBSAMPLE
+        at = 0  # index of this block's first residual in the whole run's
+        for r in residuals():
+            first = (-at) % step
+            kept.append(r[first::step])
+            at += r.size
+    resid = np.concatenate(kept)
+    noise_x = float(1.4826 * np.median(np.abs(resid - np.median(resid))))
+    return noise_x * diff.noise_gain(), noise_x

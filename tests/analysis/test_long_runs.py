@@ -101,3 +101,76 @@ def test_analyze_run_equals_analyze_samples_of_the_loaded_tables():
     for name, table in whole.tables().items():
         pd.testing.assert_frame_equal(handed_over.tables()[name], table, check_exact=True)
     assert len(run.samples) == len(whole.samples)  # the caller's table is left as it was
+
+
+# --- a run in blocks gives the whole run's numbers ----------------------------------------------
+
+
+def _blocks(path: Path, consts, bandwidth_hz: float, cuts_s):
+    from rigctl.analysis.pipeline import block_overlap_s
+    from rigctl.recording import iter_samples
+
+    overlap = block_overlap_s(consts, bandwidth_hz)
+    return lambda: iter_samples(
+        path, columns=["displacement", "seq"], cuts_s=cuts_s, overlap_s=overlap
+    )
+
+
+@pytest.mark.parametrize(
+    "name", ["20261216T190120Z-damping-short.mcap", "20261216T190151Z-damping-short.mcap"]
+)
+def test_the_noise_of_a_run_in_blocks_is_that_of_the_whole_run(name):
+    """Blocks cut at every segment start (the second run has gaps: 77 of them)."""
+    from rigctl.analysis.pipeline import AnalysisOptions, streamed_noise
+
+    path = SAMPLE_RUNS / name
+    whole = analyze_run(path, AnalysisOptions(model=False))
+    starts = list(load_run(path).segments["t_start_s"])
+    bw = AnalysisOptions().bandwidth_hz
+    blocks = _blocks(path, whole.constants, bw, starts)
+    assert len(list(blocks())) == len(starts) + 1  # the first block is before the first start
+    noise = streamed_noise(blocks, whole.constants, bw)
+    assert noise == (whole.kinematics.noise_std_m_s, whole.kinematics.displacement_noise_m)
+
+
+def test_the_noise_of_a_long_run_in_blocks_is_that_of_the_whole_run(tmp_path):
+    """More residuals than the estimate takes whole: the whole run takes every k-th, and so
+    must the blocks (k from their number, known only after a first pass)."""
+    from rigctl.analysis.conditioning import condition_channels, kinematics
+    from rigctl.analysis.constants import resolve_constants
+    from rigctl.analysis.pipeline import _NOISE_WHOLE, AnalysisOptions, streamed_noise
+    from rigctl.recording import RunWriter
+    from rigctl.recording.schema import empty_samples
+
+    rate = 2000.0
+    n = 460_000  # 230 s: more than _NOISE_WHOLE residuals
+    assert n > _NOISE_WHOLE
+    rng = np.random.default_rng(3)
+    path = tmp_path / "long.mcap"
+    with RunWriter(path) as writer:
+        writer.add_metadata("rig", {"daq_rate_Hz": "2000", "piston_area_m2": "0.0008"})
+        for start in range(0, n, 10_000):
+            b = empty_samples(10_000)
+            seq = np.arange(start, start + 10_000)
+            t = seq / rate
+            b["seq"] = seq
+            b["daq_time_ns"] = seq * 500_000
+            b["displacement"] = 0.04 * np.sin(2 * np.pi * 0.2 * t) + rng.normal(0, 1e-5, t.size)
+            if start == 200_000:
+                b = b[b["seq"] % 5000 != 17]  # a few samples lost: blocks break there
+            writer.write_samples(b, b["daq_time_ns"] + 1_000_000)
+    run = load_run(path)
+    consts = resolve_constants(run.metadata, run.samples["daq_time_ns"].to_numpy(), model=False)
+    conditioned, _ = condition_channels(
+        run.samples,
+        consts.rate_hz,
+        filters={k: (c.cutoff_hz, c.order) for k, c in consts.filters.items()},
+        ranges=consts.ranges,
+    )
+    bw = AnalysisOptions().bandwidth_hz
+    whole = kinematics(conditioned, consts.rate_hz, bw)
+    # cuts an odd number of samples apart: the k-th residuals of a block do not start at its first
+    blocks = _blocks(path, consts, bw, list(np.arange(7.0, 230.0, 13.0) + 0.0005))
+    noise = streamed_noise(blocks, consts, bw)
+    assert noise == (whole.noise_std_m_s, whole.displacement_noise_m)
+    assert noise[1] == pytest.approx(1e-5, rel=0.3)  # the generator's noise, roughly
