@@ -711,3 +711,227 @@ def streamed_noise(
     resid = np.concatenate(kept)
     noise_x = float(1.4826 * np.median(np.abs(resid - np.median(resid))))
     return noise_x * diff.noise_gain(), noise_x
+
+
+@dataclass
+class BlockCharacteristics:
+    """The constant-velocity regions, F–V points and blow-off of a whole run, computed block by
+    block (``characterise_in_blocks``): equal to ``Analysis.regions``, ``.fv`` and ``.blowoff``
+    of ``analyze_run``, in memory that holds one block of samples at a time."""
+
+    path: Path
+    constants: Constants
+    #: the whole run's velocity and displacement noise (``streamed_noise``)
+    noise_std_m_s: float
+    displacement_noise_m: float
+    #: (start, end) [s of ``time_s``] of each block, and the overlap read on each side [s]
+    blocks: list[tuple[float, float]]
+    overlap_s: float
+    regions: pd.DataFrame
+    fv: pd.DataFrame
+    blowoff: pd.DataFrame
+    #: those of matching the regions to the segments (the other steps' are not gathered yet)
+    findings: list[Finding]
+    #: most samples held at once (one block with its overlaps)
+    largest_block_samples: int
+
+
+#: a block is at least this long [s] unless the run ends first (``characterise_in_blocks``)
+DEFAULT_BLOCK_S = 600.0
+
+
+def block_cuts(segments: pd.DataFrame, block_s: float) -> list[float]:
+    """Block boundaries [s]: segment starts, each at least ``block_s`` after the one before
+    (and after 0), so that every segment lies in one block."""
+    starts = np.sort(_segment_starts(segments))
+    cuts: list[float] = []
+    last = 0.0
+    for start in starts.tolist():
+        if start - last >= block_s:
+            cuts.append(start)
+            last = start
+    return cuts
+
+
+def _segment_starts(segments: pd.DataFrame) -> np.ndarray:
+    if "t_start_s" not in segments.columns:
+        return np.zeros(0)
+    t = segments["t_start_s"].to_numpy(dtype=float)
+    return t[np.isfinite(t)]
+
+
+def characterise_in_blocks(
+    path: str | Path,
+    options: AnalysisOptions | None = None,
+    *,
+    block_s: float = DEFAULT_BLOCK_S,
+    progress: Progress | None = None,
+) -> BlockCharacteristics:
+    """The regions, F–V points and blow-off of the run file ``path`` as ``analyze_run`` finds
+    them, read and computed in blocks cut at segment starts (``block_cuts``), so that a run of
+    any length needs the memory of one block.
+
+    Three passes over the file: its records (``load_records``); the displacement for the
+    whole run's noise estimate and the first sample flagged limit/fault (``streamed_noise``;
+    twice for a long run); then each block with an overlap on each side (``block_overlap_s``),
+    conditioned, differentiated and searched for regions as the whole run is, keeping the
+    regions that start in the block's own rows. ``AnalysisError`` for a run that records no
+    DAQ rate (it would come from the median step of every sample), no segment markers, sine
+    segments (their analysis is not done in blocks yet), a block length that is not positive,
+    or a region that runs past the samples read for its block (then a whole-run analysis is
+    needed); ``RecordingError`` for an unreadable file.
+    """
+    from dataclasses import replace
+
+    from rigctl.recording import iter_samples, load_records
+    from rigctl.recording.schema import FLAG_FAULT, FLAG_LIMIT
+
+    opt = options or AnalysisOptions()
+    say = progress or (lambda _step: None)
+    path = Path(path)
+    if not (isinstance(block_s, int | float) and math.isfinite(block_s) and block_s > 0):
+        raise AnalysisError(
+            "block length must be positive", field="block_s", value=block_s, allowed="> 0 [s]"
+        )
+    say("reading the records")
+    records = load_records(path)
+    metadata = records.metadata
+    rig_rate = opt.rig_file.rig.get("daq_rate_Hz", "") if opt.rig_file is not None else ""
+    if not (_positive(rig_rate) or _positive(metadata.get("rig", {}).get("daq_rate_Hz", ""))):
+        raise AnalysisError(
+            "a run analysed in blocks needs its DAQ rate recorded (rig record daq_rate_Hz or "
+            "--rig FILE): the median step of every sample would need the whole run",
+            file=path,
+            field="daq_rate_Hz",
+        )
+    seg = normalise_segments(records.segments)
+    if not len(_segment_starts(seg)):
+        raise AnalysisError(
+            "a run analysed in blocks needs segment markers: blocks are cut at segment starts",
+            file=path,
+        )
+    if "kind" in seg.columns and (seg["kind"].astype(str) == "sine").any():
+        raise AnalysisError(
+            "sine segments are not analysed in blocks yet: analyse the run whole", file=path
+        )
+    consts = resolve_constants(
+        metadata,
+        np.zeros(0, np.int64),
+        rig_file=opt.rig_file,
+        model=opt.model,
+        charge_record=opt.charge_record,
+        charge_source=opt.charge_source,
+        params_file=opt.params_file,
+    )
+    rate, area = consts.rate_hz, consts.piston_area_m2
+    filters = {name: (c.cutoff_hz, c.order) for name, c in consts.filters.items()}
+    overlap = block_overlap_s(consts, opt.bandwidth_hz)
+    cuts = block_cuts(seg, block_s)
+
+    say("noise")
+    first_flag = [math.inf]  # time_s of the first sample flagged limit/fault
+
+    def noise_blocks() -> Iterator[Any]:
+        for block in iter_samples(
+            path, columns=["displacement", "seq", "flags"], cuts_s=cuts, overlap_s=overlap
+        ):
+            flags = block.samples["flags"].to_numpy()[block.core].astype(np.int64)
+            hit = (flags & (FLAG_LIMIT | FLAG_FAULT)) != 0
+            if hit.any():
+                t_hit = float(block.samples["time_s"].to_numpy()[block.core][np.argmax(hit)])
+                first_flag[0] = min(first_flag[0], t_hit)
+            yield block
+
+    noise_v, noise_x = streamed_noise(noise_blocks, consts, opt.bandwidth_hz)
+
+    friction_model = None
+    if consts.params is not None:
+        from rigctl.model.friction import friction_force
+
+        known = consts.params
+
+        def friction_model(v: np.ndarray) -> np.ndarray:
+            return friction_force(v, known)
+
+    compliance = consts.oil_compliance_m3_Pa or 0.0
+    regions_parts: list[pd.DataFrame] = []
+    fv_parts: list[pd.DataFrame] = []
+    spans: list[tuple[float, float]] = []
+    before = 0  # samples of the whole run before the block's own rows
+    n_regions = 0
+    largest = 0
+    for block in iter_samples(path, cuts_s=cuts, overlap_s=overlap):
+        say(f"block {block.start_s:.0f}-{block.end_s:.0f} s")
+        samples = block.samples
+        own = range(len(samples))[block.core]
+        largest = max(largest, len(samples))
+        samples, _ = valve_open_states(samples, metadata)
+        samples, _ = condition_channels(samples, rate, filters=filters, ranges=consts.ranges)
+        kin = replace(
+            kinematics(samples, rate, opt.bandwidth_hz),
+            noise_std_m_s=noise_v,
+            displacement_noise_m=noise_x,
+        )
+        measurable = measurement_mask(samples, seg, records.events, records.commands)
+        t = samples["time_s"].to_numpy(dtype=float)
+        # a flag in another block ends control there too, as in the whole run
+        measurable = replace(measurable, allowed=measurable.allowed & (t < first_flag[0]))
+        found, _ = find_regions_two_pass(samples, kin, opt.regions, measurable)
+        starts = found["start"].to_numpy()
+        mine = found[(starts >= own.start) & (starts < own.stop)].reset_index(drop=True)
+        edge = len(samples) - kin.differentiator.window
+        if len(mine) and int(mine["stop"].max()) > edge and own.stop < len(samples):
+            raise AnalysisError(
+                "a constant-velocity region runs past the samples read for its block (at "
+                f"t = {float(mine['t_start_s'].iat[-1]):.3f} s): analyse the run whole or "
+                "with longer blocks",
+                file=path,
+                field="block_s",
+                value=block_s,
+            )
+        # the F–V points need the segment of each region; the findings of matching (a
+        # segment without a region, ...) come from all regions together below
+        matched, _ = match_segments(mine, seg)
+        points, _ = fv_points(samples, matched, area, friction_model, compliance)
+        points["region"] = points["region"].to_numpy() + n_regions
+        shift = before - own.start
+        mine["start"] = mine["start"].to_numpy() + shift
+        mine["stop"] = mine["stop"].to_numpy() + shift
+        regions_parts.append(mine)
+        fv_parts.append(points)
+        n_regions += len(mine)
+        before += len(own)
+        spans.append((block.start_s, block.end_s))
+        del samples, kin, measurable, block
+    regions, findings = match_segments(_concat(regions_parts), seg)
+    fv = _concat(fv_parts)
+    blowoff, _ = C.blowoff_table(fv, area)
+    return BlockCharacteristics(
+        path=path,
+        constants=consts,
+        noise_std_m_s=noise_v,
+        displacement_noise_m=noise_x,
+        blocks=spans,
+        overlap_s=overlap,
+        regions=regions,
+        fv=fv,
+        blowoff=blowoff,
+        findings=findings,
+        largest_block_samples=largest,
+    )
+
+
+def _concat(parts: list[pd.DataFrame]) -> pd.DataFrame:
+    """The blocks' tables one after the other (the first block's columns when all are empty)."""
+    filled = [p for p in parts if len(p)]
+    if not filled:
+        return parts[0].iloc[:0].reset_index(drop=True) if parts else pd.DataFrame()
+    return pd.concat(filled, ignore_index=True)
+
+
+def _positive(text: str) -> bool:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        return False
+    return math.isfinite(value) and value > 0

@@ -174,3 +174,72 @@ def test_the_noise_of_a_long_run_in_blocks_is_that_of_the_whole_run(tmp_path):
     noise = streamed_noise(blocks, consts, bw)
     assert noise == (whole.noise_std_m_s, whole.displacement_noise_m)
     assert noise[1] == pytest.approx(1e-5, rel=0.3)  # the generator's noise, roughly
+
+
+BLOCK_RUNS = [
+    "20261216T190022Z-smoke.mcap",
+    "20261216T190053Z-spring-short.mcap",
+    "20261216T190120Z-damping-short.mcap",
+    "20261216T190151Z-damping-short.mcap",  # 77 gaps
+]
+
+
+@pytest.fixture(scope="module")
+def whole_analyses():
+    return {name: analyze_run(SAMPLE_RUNS / name) for name in BLOCK_RUNS}
+
+
+@pytest.mark.parametrize("block_s", [0.5, 5.0])
+@pytest.mark.parametrize("name", BLOCK_RUNS)
+def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
+    whole_analyses, name, block_s
+):
+    """Recorded runs cut into blocks at segment starts: every row of the regions, F–V and
+    blow-off tables equals the whole-run analysis' (as ``rigctl analyze`` computes it)."""
+    from rigctl.analysis.pipeline import characterise_in_blocks
+
+    whole = whole_analyses[name]
+    blocks = characterise_in_blocks(SAMPLE_RUNS / name, block_s=block_s)
+    assert len(blocks.blocks) >= 3  # really in blocks
+    assert blocks.largest_block_samples < 0.7 * len(whole.samples)
+    assert len(whole.regions) and len(whole.fv)
+    pd.testing.assert_frame_equal(blocks.regions, whole.regions, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.fv, whole.fv, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.blowoff, whole.blowoff, check_exact=True)
+    assert (blocks.noise_std_m_s, blocks.displacement_noise_m) == (
+        whole.kinematics.noise_std_m_s,
+        whole.kinematics.displacement_noise_m,
+    )
+    region_findings = [f for f in whole.findings if f.topic == "regions" and f.t_s is not None]
+    assert [f for f in blocks.findings if f.t_s is not None] == region_findings
+
+
+def test_a_run_that_cannot_be_cut_is_refused_with_the_reason(tmp_path):
+    from rigctl.analysis.pipeline import characterise_in_blocks
+    from rigctl.errors import AnalysisError
+    from rigctl.recording import RunWriter
+    from rigctl.recording.schema import empty_samples
+
+    def write(path: Path, rig: dict[str, str], segments: bool) -> Path:
+        with RunWriter(path) as writer:
+            writer.add_metadata("rig", rig)
+            b = empty_samples(2000)
+            b["seq"] = np.arange(2000)
+            b["daq_time_ns"] = np.arange(2000) * 1_000_000
+            b["displacement"] = 0.0
+            if segments:
+                writer.write_segment({"daq_time_ns": 0, "index": 0, "phase": "start"})
+            writer.write_samples(b, b["daq_time_ns"])
+        return path
+
+    area = {"piston_area_m2": "0.0008"}
+    no_rate = write(tmp_path / "no-rate.mcap", area, True)
+    with pytest.raises(AnalysisError, match="DAQ rate recorded") as info:
+        characterise_in_blocks(no_rate)
+    assert info.value.field == "daq_rate_Hz"
+    no_segments = write(tmp_path / "no-segments.mcap", {**area, "daq_rate_Hz": "1000"}, False)
+    with pytest.raises(AnalysisError, match="segment markers"):
+        characterise_in_blocks(no_segments)
+    with pytest.raises(AnalysisError, match="block length") as info:
+        characterise_in_blocks(SAMPLE_RUNS / BLOCK_RUNS[0], block_s=0.0)
+    assert info.value.field == "block_s"
