@@ -243,3 +243,55 @@ def test_a_run_that_cannot_be_cut_is_refused_with_the_reason(tmp_path):
     with pytest.raises(AnalysisError, match="block length") as info:
         characterise_in_blocks(SAMPLE_RUNS / BLOCK_RUNS[0], block_s=0.0)
     assert info.value.field == "block_s"
+
+
+def _strokes(path: Path, flagged_s: float | None) -> Path:
+    """Constant-velocity strokes at 1 kHz, one segment each: ±0.1 m/s for 0.6 s, force
+    proportional to velocity, optionally one sample flagged at a limit at ``flagged_s``."""
+    from rigctl.recording import RunWriter
+    from rigctl.recording.schema import FLAG_LIMIT, empty_samples
+
+    rate, stroke_s, area = 1000, 0.6, 8e-4
+    rng = np.random.default_rng(11)
+    n_stroke = round(stroke_s * rate)
+    x = 0.0
+    with RunWriter(path) as writer:
+        writer.add_metadata("rig", {"daq_rate_Hz": str(rate), "piston_area_m2": repr(area)})
+        for k in range(12):
+            v = 0.1 * (-1) ** k
+            i = np.arange(k * n_stroke, (k + 1) * n_stroke)
+            b = empty_samples(i.size)
+            b["seq"] = i
+            b["daq_time_ns"] = i * 1_000_000
+            noise = rng.normal(0, 2e-6, i.size)
+            b["displacement"] = x + v * np.arange(1, i.size + 1) / rate + noise
+            x += v * i.size / rate
+            force = 1500.0 * v / 0.1 + rng.normal(0, 5.0, i.size)
+            b["force"] = force
+            b["p_strut"] = force / area
+            b["cvv_current"] = 0.6
+            if flagged_s is not None:
+                b["flags"][b["daq_time_ns"] == round(flagged_s * 1e9)] = FLAG_LIMIT
+            record = {"index": k, "kind": "stroke", "velocity_m_s": v, "cvv_current_A": 0.6}
+            t = int(b["daq_time_ns"][0])
+            writer.write_segment({**record, "phase": "start", "daq_time_ns": t})
+            writer.write_samples(b, b["daq_time_ns"])
+            writer.write_segment({**record, "phase": "end", "daq_time_ns": t + i.size * 1_000_000})
+    return path
+
+
+def test_a_limit_flag_in_one_block_ends_the_measurements_of_every_later_block(tmp_path):
+    """One sample flagged at a limit ends control for the rest of the run: the later blocks,
+    which do not hold that sample, give no region either."""
+    from rigctl.analysis.pipeline import AnalysisOptions, characterise_in_blocks
+
+    options = AnalysisOptions(model=False)
+    plain = analyze_run(_strokes(tmp_path / "plain.mcap", None), options)
+    assert len(plain.regions) == 12  # one per stroke
+    path = _strokes(tmp_path / "flagged.mcap", 2.5)
+    whole = analyze_run(path, options)
+    assert whole.regions["t_end_s"].max() < 2.5 < plain.regions["t_end_s"].max()
+    blocks = characterise_in_blocks(path, options, block_s=1.0)
+    assert len(blocks.blocks) >= 4 and blocks.blocks[0][1] < 2.5 < blocks.blocks[-1][0]
+    pd.testing.assert_frame_equal(blocks.regions, whole.regions, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.fv, whole.fv, check_exact=True)
