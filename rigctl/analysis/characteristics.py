@@ -28,6 +28,7 @@ from rigctl.analysis.fv import (
     accumulator_label,
     downstream_pressure,
     robust_mean,
+    robust_means,
 )
 
 # --- blow-off ----------------------------------------------------------------------------------
@@ -513,12 +514,17 @@ def friction_tables(
     )
     fr_all = ch.force - ch.p_strut * piston_area_m2
     rows = []
+    ests = (
+        robust_means(fr_all, regions["start"].to_numpy(), regions["stop"].to_numpy())
+        if len(regions)
+        else []
+    )
     for i, r in enumerate(iter_rows(regions)):
         a, b = int(r.start), int(r.stop)
         seg = fr_all[a:b]
         if b - a < 3 or clip[a:b].any() or np.isfinite(seg).mean() < 0.9:
             continue
-        est = robust_mean(seg)
+        est = ests[i]
         kept = seg[np.isfinite(seg)]
         rows.append(
             {

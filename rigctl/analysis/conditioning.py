@@ -44,7 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from scipy.signal import savgol_coeffs, savgol_filter
+from scipy.ndimage import convolve1d
+from scipy.signal import savgol_coeffs
 
 from rigctl.analysis.findings import Finding
 from rigctl.errors import AnalysisError
@@ -285,16 +286,84 @@ def _block_slices(ids: np.ndarray) -> list[tuple[int, int]]:
 def smooth_derivative(
     x: np.ndarray, ids: np.ndarray, diff: Differentiator, deriv: int = 1
 ) -> np.ndarray:
-    """SG-smoothed value (deriv=0) or derivative (deriv=1) of ``x`` per block; NaN elsewhere."""
+    """SG-smoothed value (deriv=0) or derivative (deriv=1) of ``x`` per block; NaN elsewhere.
+
+    The same as ``scipy.signal.savgol_filter(..., mode="interp")`` on each block of at least one
+    window, all blocks at once: the samples at least half a window inside a block are one
+    convolution (each uses samples of its own block only, so the blocks may lie side by side),
+    the first and last half window of every block the one-sided polynomial fit of its first and
+    last window, a fixed linear map of those samples (``_edge_maps``). The edge values agree
+    with scipy's per-block fit to rounding (about 1e-15 of the signal's range per sample).
+    """
     out = np.full(x.size, np.nan)
+    window = diff.window
+    slices = [(a, b) for a, b in _block_slices(ids) if b - a >= window]
+    if not slices:
+        return out
+    xf = np.asarray(x, dtype=np.float64)
     dt = 1.0 / diff.rate_hz
-    for start, stop in _block_slices(ids):
-        if stop - start < diff.window:
-            continue
-        out[start:stop] = savgol_filter(
-            x[start:stop], diff.window, diff.polyorder, deriv=deriv, delta=dt, mode="interp"
-        )
+    starts = np.array([a for a, _ in slices], dtype=np.int64)
+    stops = np.array([b for _, b in slices], dtype=np.int64)
+    coeffs = savgol_coeffs(window, diff.polyorder, deriv=deriv, delta=dt)
+    covered = int(np.sum(stops - starts))
+    if covered >= x.size // 2:
+        # most of the run: one convolution over all of it, the samples outside blocks dropped
+        y = convolve1d(xf, coeffs, mode="constant")
+        inside = np.zeros(x.size + 1, dtype=np.int64)
+        np.add.at(inside, starts, 1)
+        np.add.at(inside, stops, -1)
+        keep = np.cumsum(inside[:-1]) > 0
+        out[keep] = y[keep]
+    else:
+        # a small part (the slow pass' candidate stretches): only the blocks, side by side
+        idx = _ranges(starts, stops)
+        out[idx] = convolve1d(xf[idx], coeffs, mode="constant")
+    half = window // 2
+    lo_map, hi_map = _edge_maps(window, diff.polyorder, deriv)
+    k = np.arange(window)
+    head = xf[starts[:, None] + k[None, :]]
+    tail = xf[(stops - window)[:, None] + k[None, :]]
+    scale = dt**deriv
+    h = np.arange(half)
+    for w, emap, at in ((head, lo_map, starts), (tail, hi_map, stops - half)):
+        ref = w[:, :1]
+        vals = (w - ref) @ emap.T
+        if deriv == 0:
+            vals = vals + ref
+        out[at[:, None] + h[None, :]] = vals / scale
     return out
+
+
+def _ranges(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """The indices of the ranges [start, stop), concatenated."""
+    lengths = stops - starts
+    offsets = np.repeat(starts - np.concatenate(([0], np.cumsum(lengths)[:-1])), lengths)
+    return np.arange(int(lengths.sum()), dtype=np.int64) + offsets
+
+
+@functools.lru_cache(maxsize=16)
+def _edge_maps(window: int, polyorder: int, deriv: int) -> tuple[np.ndarray, np.ndarray]:
+    """(first, last) half-window maps of ``savgol_filter``'s ``mode="interp"`` edge fit: row i
+    gives the ``deriv``-th derivative (per sample step) at the i-th edge position of the
+    least-squares polynomial of order ``polyorder`` through one window of samples, as weights
+    of those samples. The fit is scipy's: the Vandermonde columns scaled to unit norm."""
+    k = np.arange(window, dtype=float)
+    powers = np.arange(polyorder, -1, -1)
+    vander = k[:, None] ** powers[None, :]
+    col = np.sqrt(np.sum(vander * vander, axis=0))
+    coef_map = np.linalg.pinv(vander / col) / col[:, None]  # coefficients = coef_map @ samples
+    half = window // 2
+
+    def derivative_at(pos: np.ndarray) -> np.ndarray:
+        fall = np.ones(powers.size)
+        for j in range(deriv):
+            fall = fall * np.maximum(powers - j, 0)
+        expo = np.maximum(powers - deriv, 0)
+        return fall[None, :] * pos[:, None] ** expo[None, :]
+
+    lo = derivative_at(np.arange(half, dtype=float)) @ coef_map
+    hi = derivative_at(np.arange(window - half, window, dtype=float)) @ coef_map
+    return lo, hi
 
 
 @dataclass

@@ -77,6 +77,12 @@ class RobustMean:
     def empty(cls, n: int = 0) -> RobustMean:
         return cls(math.nan, math.nan, n, 0, 0, 0.0)
 
+    @classmethod
+    def from_row(cls, row: np.ndarray) -> RobustMean:
+        """From one row of ``robust_means`` (``_robust.FIELDS``)."""
+        value, se, n, n_used, n_rejected, n_eff, std, std_line, slope = row.tolist()
+        return cls(value, se, int(n), int(n_used), int(n_rejected), n_eff, std, std_line, slope)
+
     def scaled(self, factor: float) -> RobustMean:
         """The same average of ``factor·y``."""
         a = abs(factor)
@@ -138,6 +144,18 @@ def robust_mean(y: np.ndarray) -> RobustMean:
     return RobustMean(
         value, math.sqrt(var / n_eff), n, m, n - m, n_eff, std, math.sqrt(denom / m), b
     )
+
+
+def robust_means(y: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> list[RobustMean]:
+    """``robust_mean(y[a:b])`` for every range [a, b) of ``starts``/``stops``, in one compiled
+    pass (``rigctl.analysis._robust``: the same values; the means to the bit, the standard
+    errors and stds to rounding)."""
+    from rigctl.analysis._robust import robust_means as kernel
+
+    if len(starts) == 0:
+        return []
+    rows = kernel(y, starts, stops, _ROBUST_SUBSAMPLE, OUTLIER_SIGMAS)
+    return [RobustMean.from_row(row) for row in rows]
 
 
 def _median(a: np.ndarray) -> float:
@@ -383,10 +401,28 @@ def fv_points(
     )
     tracking: list[tuple[float, float, float]] = []
     rejected_total = 0
+    # the downstream pressure of every region first, then each channel's robust averages over
+    # all regions in one pass (``robust_means``); the loop below picks what each region needs
+    starts = regions["start"].to_numpy(dtype=np.int64) if len(regions) else np.zeros(0, int)
+    stops = regions["stop"].to_numpy(dtype=np.int64) if len(regions) else np.zeros(0, int)
+    downs = [downstream_pressure(ch, int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
+    down_all = np.full(ch.force.size, np.nan)
+    for a, b, d in zip(starts.tolist(), stops.tolist(), downs, strict=True):
+        down_all[a:b] = d.values
+    stat_dp = robust_means(ch.p_strut - down_all, starts, stops)
+    stat_lc = robust_means(ch.force - down_all * piston_area_m2, starts, stops)
+    stat_fr = robust_means(ch.force - ch.p_strut * piston_area_m2, starts, stops)
+    stat_ps = robust_means(ch.p_strut, starts, stops)
+    stat_cur = robust_means(ch.current, starts, stops)
+    from rigctl.analysis._robust import nanmeans
+
+    x_mean = nanmeans(ch.displacement, starts, stops)
+    ps_mean = nanmeans(ch.p_strut, starts, stops)
+    down_mean = nanmeans(down_all, starts, stops)
     for i, r in enumerate(iter_rows(regions)):
         a, b = int(r.start), int(r.stop)
         notes: list[str] = []
-        down = downstream_pressure(ch, a, b)
+        down = downs[i]
         notes += down.notes
         for note in down.notes:
             if note not in missing_reported:
@@ -401,7 +437,7 @@ def fv_points(
             notes.append(
                 "clipped at the sensor range: " + ", ".join(c[: -len("_clipped")] for c in clipped)
             )
-        dp_stat = robust_mean(dp) if ok_p.mean() >= 0.9 else RobustMean.empty()
+        dp_stat = stat_dp[i] if ok_p.mean() >= 0.9 else RobustMean.empty()
         if ok_p.mean() >= 0.9 and not clipped:
             fp = dp_stat.scaled(piston_area_m2)
         else:
@@ -413,7 +449,7 @@ def fv_points(
         fr = float(friction_all[i]) if friction_all is not None else None
         lc = f - down.values * piston_area_m2
         ok_l = np.isfinite(lc)
-        fl = robust_mean(lc) if ok_l.mean() >= 0.9 else RobustMean.empty(int(ok_l.sum()))
+        fl = stat_lc[i] if ok_l.mean() >= 0.9 else RobustMean.empty(int(ok_l.sum()))
         fl_value = fl.value
         if math.isfinite(fl_value):
             if fr is not None and math.isfinite(fr):
@@ -428,15 +464,15 @@ def fv_points(
             force, force_stat, source = math.nan, RobustMean.empty(), "none"
         friction = f - ps * piston_area_m2
         ok_f = np.isfinite(friction)
-        fric = robust_mean(friction) if ok_f.mean() >= 0.9 else RobustMean.empty()
+        fric = stat_fr[i] if ok_f.mean() >= 0.9 else RobustMean.empty()
         # pressure drop when the downstream side is known (the spring's rise cancels), else p_strut
-        ps_stat = robust_mean(ps) if np.isfinite(ps).mean() >= 0.9 else RobustMean.empty()
+        ps_stat = stat_ps[i] if np.isfinite(ps).mean() >= 0.9 else RobustMean.empty()
         fluct = dp_stat.std_line if ok_p.mean() >= 0.9 else ps_stat.std_line
         rate = ps_stat.slope * piston_rate_hz(r)
         v_valve = float(r.velocity_m_s)
         if math.isfinite(rate):
             v_valve -= compliance * rate / piston_area_m2
-        cur = robust_mean(ch.current[a:b])
+        cur = stat_cur[i]
         command = float(getattr(r, "cvv_current_command_A", math.nan))
         if math.isfinite(command):
             current, current_source = command, "commanded"
@@ -476,7 +512,7 @@ def fv_points(
                 "t_start_s": float(r.t_start_s),
                 "t_end_s": float(r.t_end_s),
                 "n_samples": int(r.n_samples),
-                "displacement_mean_m": float(np.nanmean(ch.displacement[a:b])),
+                "displacement_mean_m": float(x_mean[i]),
                 "force_pressure_N": fp.value,
                 "force_pressure_std_N": fp.std,
                 "force_pressure_se_N": fp.se,
@@ -491,10 +527,8 @@ def fv_points(
                 "n_effective": force_stat.n_eff,
                 "friction_N": fric.value,
                 "friction_se_N": fric.se,
-                "p_strut_mean_Pa": float(np.nanmean(ps)) if np.isfinite(ps).any() else math.nan,
-                "p_downstream_mean_Pa": float(np.nanmean(down.values))
-                if np.isfinite(down.values).any()
-                else math.nan,
+                "p_strut_mean_Pa": float(ps_mean[i]),
+                "p_downstream_mean_Pa": float(down_mean[i]),
                 "p_strut_fluctuation_Pa": fluct,
                 "agrees_with_segment": bool(getattr(r, "agrees", True)),
                 "status": status,

@@ -1,0 +1,234 @@
+"""``fv.robust_mean`` over many sample ranges of one channel at once, compiled (numba).
+
+The same steps as ``fv.robust_mean`` (its docstring has the method), range by range, without
+one round of numpy calls per range: a one-hour run has thousands of regions, and each call
+costs more in its overhead than in its arithmetic. The means are NumPy's pairwise sums
+(``_pairwise_sum``, the algorithm of ``np.add.reduce`` on a contiguous float64 array), so the
+averages themselves (``value``) are NumPy's to the bit; the sums of products behind the
+standard error, the stds and the slope are plain loops, equal to NumPy's ``einsum`` to
+rounding (about 1e-15 relative).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: columns of ``robust_means``' result
+FIELDS = ("value", "se", "n", "n_used", "n_rejected", "n_eff", "std", "std_line", "slope")
+
+
+@njit(cache=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - compiled
+    """NumPy's pairwise sum of a[lo:lo+n] for n <= 128 (one block: 8 accumulators)."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    stop = n - (n % 8)
+    while i < stop:
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - compiled
+    """Σ a[lo:lo+n] in the order of NumPy's pairwise summation: blocks of at most 128 summed
+    by ``_block_sum``, longer spans split in two halves (the first a multiple of 8) whose sums
+    are added. Iterative (a recursive compiled function cannot be cached)."""
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    # post-order walk of the split tree: (lo, n, children done?) nodes, partial sums
+    node_lo = np.empty(192, dtype=np.int64)
+    node_n = np.empty(192, dtype=np.int64)
+    node_done = np.empty(192, dtype=np.bool_)
+    sums = np.empty(128)
+    top, depth = 0, 0
+    node_lo[0], node_n[0], node_done[0] = lo, n, False
+    top = 1
+    while top > 0:
+        top -= 1
+        lo_, n_, done = node_lo[top], node_n[top], node_done[top]
+        if n_ <= 128:
+            sums[depth] = _block_sum(a, lo_, n_)
+            depth += 1
+        elif done:
+            depth -= 1
+            sums[depth - 1] = sums[depth - 1] + sums[depth]
+        else:
+            n2 = n_ // 2
+            n2 -= n2 % 8
+            node_lo[top], node_n[top], node_done[top] = lo_, n_, True
+            node_lo[top + 1], node_n[top + 1], node_done[top + 1] = lo_ + n2, n_ - n2, False
+            node_lo[top + 2], node_n[top + 2], node_done[top + 2] = lo_, n2, False
+            top += 3
+    return sums[0]
+
+
+@njit(cache=True)
+def _mean(a: np.ndarray) -> float:  # pragma: no cover - compiled
+    return _pairwise_sum(a, 0, a.size) / a.size
+
+
+@njit(cache=True)
+def _median(a: np.ndarray) -> float:  # pragma: no cover - compiled
+    """The median of finite values: the middle order statistic, or the mean of the middle two
+    (as ``np.median``)."""
+    return np.median(a)
+
+
+@njit(cache=True)
+def _sorted_median(a: np.ndarray) -> float:  # pragma: no cover - compiled
+    h = a.size // 2
+    if a.size % 2:
+        return a[h]
+    return (a[h - 1] + a[h]) / 2
+
+
+@njit(cache=True)
+def _robust_kernel(
+    y: np.ndarray, starts: np.ndarray, stops: np.ndarray, subsample: int, sigmas: float
+) -> np.ndarray:  # pragma: no cover - compiled
+    nr = starts.size
+    out = np.full((nr, 9), np.nan)
+    longest = int(np.max(stops - starts)) if nr else 0
+    kept = np.empty(longest)
+    kk = np.empty(longest)
+    for q in range(nr):
+        a, b = starts[q], stops[q]
+        seg = y[a:b]
+        finite = np.isfinite(seg)
+        n = int(finite.sum())
+        out[q, 2] = n
+        if n < 3:
+            out[q, 3] = 0
+            out[q, 4] = 0
+            out[q, 5] = 0.0
+            continue
+        if n == seg.size:
+            yy = seg
+            k_all = np.arange(n).astype(np.float64)
+        else:
+            yy = seg[finite]
+            k_all = np.nonzero(finite)[0].astype(np.float64)
+        h = n // 2
+        kmid = _sorted_median(k_all)
+        step = max(1, n // subsample)
+        m1 = _median(yy[:h:step])
+        m2 = _median(yy[n - h :: step])
+        dk = _sorted_median(k_all[n - h :]) - _sorted_median(k_all[:h])
+        slope = (m2 - m1) / dk if dk > 0 else 0.0
+        sub = np.empty((n + step - 1) // step)
+        for j in range(sub.size):
+            i = j * step
+            sub[j] = yy[i] - slope * (k_all[i] - kmid)
+        level = _median(sub)
+        for j in range(sub.size):
+            i = j * step
+            sub[j] = abs(yy[i] - level - slope * (k_all[i] - kmid))
+        sigma = 1.4826 * _median(sub)
+        if sigma > 0:
+            limit = sigmas * sigma
+        else:  # np.std of the residuals
+            r = yy - level - slope * (k_all - kmid)
+            d = r - _mean(r)
+            limit = sigmas * np.sqrt(_mean(d * d))
+        m = 0
+        for i in range(n):
+            kc = k_all[i] - kmid
+            if not limit > 0 or abs(yy[i] - level - slope * kc) <= limit:
+                kept[m] = yy[i]
+                kk[m] = kc
+                m += 1
+        out[q, 3] = m
+        out[q, 4] = n - m
+        if m < 3:
+            out[q, 0] = _pairwise_sum(kept, 0, m) / m if m else np.nan
+            out[q, 5] = float(m)
+            continue
+        value = _pairwise_sum(kept, 0, m) / m
+        kmean = _pairwise_sum(kk, 0, m) / m
+        skk = 0.0
+        sky = 0.0
+        for i in range(m):
+            kk[i] = kk[i] - kmean
+            skk += kk[i] * kk[i]
+            sky += kk[i] * (kept[i] - value)
+        bb = sky / skk if skk > 0 else 0.0
+        denom = 0.0
+        lag = 0.0
+        sdd = 0.0
+        prev = 0.0
+        for i in range(m):
+            dev = kept[i] - value
+            e = dev - bb * kk[i]
+            denom += e * e
+            if i:
+                lag += e * prev
+            prev = e
+            sdd += dev * dev
+        var = denom / max(m - 2, 1)
+        rho = lag / denom if denom > 0 else 0.0
+        rho = min(max(rho, 0.0), 0.99)
+        n_eff = max(1.0, min(float(m), m * (1.0 - rho) / (1.0 + rho)))
+        out[q, 0] = value
+        out[q, 1] = np.sqrt(var / n_eff)
+        out[q, 5] = n_eff
+        out[q, 6] = np.sqrt(max(sdd / m, 0.0))
+        out[q, 7] = np.sqrt(denom / m)
+        out[q, 8] = bb
+    return out
+
+
+@njit(cache=True)
+def _nanmean_kernel(
+    y: np.ndarray, starts: np.ndarray, stops: np.ndarray
+) -> np.ndarray:  # pragma: no cover - compiled
+    out = np.full(starts.size, np.nan)
+    for q in range(starts.size):
+        seg = y[starts[q] : stops[q]]
+        finite = np.isfinite(seg)
+        count = int(finite.sum())
+        if count:
+            out[q] = _pairwise_sum(np.where(finite, seg, 0.0), 0, seg.size) / count
+    return out
+
+
+def nanmeans(y: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """``np.nanmean(y[a:b])`` of every range, to the bit (NaN, silently, for a range without a
+    finite value)."""
+    return _nanmean_kernel(
+        np.ascontiguousarray(y, dtype=np.float64),
+        np.asarray(starts, dtype=np.int64),
+        np.asarray(stops, dtype=np.int64),
+    )
+
+
+def robust_means(
+    y: np.ndarray, starts: np.ndarray, stops: np.ndarray, subsample: int, sigmas: float
+) -> np.ndarray:
+    """One row of ``FIELDS`` per range ``y[start:stop]`` (``fv.robust_mean``'s values)."""
+    return _robust_kernel(
+        np.ascontiguousarray(y, dtype=np.float64),
+        np.asarray(starts, dtype=np.int64),
+        np.asarray(stops, dtype=np.int64),
+        int(subsample),
+        float(sigmas),
+    )
