@@ -204,7 +204,7 @@ def switches(runs: list[Run]) -> tuple[list[Switch], dict[str, int]]:
         "switched again": 0,
         "small drop": 0,
         "incomplete window": 0,
-        "runs without both gas-side pressures": 0,
+        "run(s) without both gas-side pressures": 0,
     }
     for run in runs:
         s = run.analysis.samples
@@ -212,7 +212,7 @@ def switches(runs: list[Run]) -> tuple[list[Switch], dict[str, int]]:
             c not in s.columns or not np.isfinite(s[c].to_numpy(dtype=float)).any()
             for c in ("p_acc1_gas", "p_acc2_gas")
         ):
-            left["runs without both gas-side pressures"] += 1
+            left["run(s) without both gas-side pressures"] += 1
             continue
         t = s["time_s"].to_numpy(dtype=float)
         rate = float(run.analysis.rate_hz)
@@ -316,6 +316,10 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             "1-10 MPa); they stay nominal" + _left_text(left),
         )
         result.status = "refused"
+        result.undetermined = [
+            Undetermined(u.name, GROUP, u.nominal, u.unit, "too few switches")
+            for u in result.undetermined
+        ]
         return result
     drops = np.array([abs(sw.drop_Pa) / _PA_PER_MPA for sw in fitted])
     y = np.array([sw.delay_s for sw in fitted])

@@ -194,3 +194,27 @@ def test_gas_fit_through_the_switches_uses_the_identified_delays(sv10_run):
     for name in ("acc1_charge_pressure_Pa", "acc2_charge_pressure_Pa"):
         e, true = found[name], getattr(truth, name)
         assert abs(e.value / true - 1) <= 0.005, (name, e.value, true)  # issue 11: ±0.5 %
+
+
+def test_a_run_without_a_gas_side_transducer_is_said_to_lack_it(tmp_path):
+    # one opening at about 2.5 MPa, on a rig whose accumulator 2 has no gas-side transducer
+    text = default_rig_path().read_text()
+    head, rest = text.split("[sensors.p_acc2_gas]\n", 1)
+    _, after = rest.split("\n\n", 1)
+    rig = tmp_path / "rig.toml"
+    rig.write_text(f"{head}[sensors.p_acc2_gas]\npresent = false\n\n{after}")
+    proc = tmp_path / "one.toml"
+    proc.write_text(
+        'name = "one-opening"\n[defaults]\naccel_m_s2 = 2.0\ndwell_s = 0.3\n'
+        'cvv_current_A = 1.5\naccumulators = "both"\n'
+        '[[step]]\nkind = "hold"\nduration_s = 0.3\naccumulators = "2"\n'
+        '[[step]]\nkind = "stroke"\nto_mm = 10\nvelocity_mm_s = 25\naccumulators = "2"\n'
+        '[[step]]\nkind = "hold"\nduration_s = 0.3\n'
+    )
+    res = run_cli("run", proc, "--rig", rig, "--out", tmp_path / "run", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    run = sorted((tmp_path / "run").glob("*.mcap"))[-1]
+    res = run_cli("identify", run, "--only", "sv10", "--out", tmp_path / "strut.toml")
+    assert res.returncode == 2, res.stdout
+    assert "sv10: not excited" in res.stdout
+    assert "1 run(s) without both gas-side pressures" in res.stdout.replace("\n", " ")
