@@ -31,7 +31,7 @@ from rigctl.model.valves import switching_delay
 from rigctl.recording import load_run
 from rigctl.rig.config import default_rig_path
 from rigctl.rig.truth import draw
-from tests.conftest import run_cli
+from tests.conftest import ROOT, run_cli
 
 pytestmark = pytest.mark.slow
 
@@ -237,30 +237,19 @@ def sv10_oil_results(tmp_path_factory):
     from rigctl.identify import identify
 
     tmp = tmp_path_factory.mktemp("coverage-sv10")
-    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
     proc = ROOT / "procedures" / "identify-sv10.toml"
     out = {}
-    pending = list(SEEDS)
-    while pending:  # two at a time: the machine has two cores
-        batch, pending = pending[:2], pending[2:]
-        started = {}
-        for seed in batch:
-            rig = _sv10_rig_file(tmp / f"rig-{seed}.toml", seed)
-            args = ["run", proc, "--rig", rig, "--out", tmp / f"s{seed}", "--seed", str(seed)]
-            started[seed] = subprocess.Popen(
-                [sys.executable, "-m", "rigctl", *map(str, args), "--no-progress"],
-                cwd=ROOT,
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-            )
-        for seed, p in started.items():
-            _, err = p.communicate(timeout=500)
-            assert p.returncode == 0, err
-            path = sorted((tmp / f"s{seed}").glob("*.mcap"))[-1]
-            truth = params_from_record(load_run(path).metadata["sim_truth"])
-            out[seed] = (identify([path], only=("sv10", "oil")), truth)
+    # in this process, one after another, as coverage_runs (the compiled model stays loaded)
+    for seed in SEEDS:
+        rig = _sv10_rig_file(tmp / f"rig-{seed}.toml", seed)
+        r = run_cli(
+            "run", proc, "--rig", rig, "--out", tmp / f"s{seed}", "--seed", str(seed),
+            "--no-progress",
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        path = sorted((tmp / f"s{seed}").glob("*.mcap"))[-1]
+        truth = params_from_record(load_run(path).metadata["sim_truth"])
+        out[seed] = (identify([path], only=("sv10", "oil")), truth)
     return out
 
 
