@@ -239,7 +239,7 @@ def sv10_oil_results(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("coverage-sv10")
     proc = ROOT / "procedures" / "identify-sv10.toml"
     out = {}
-    # one after another in this process (run_cli), as the coverage runs above
+    # in this process, one after another, as coverage_runs (the compiled model stays loaded)
     for seed in SEEDS:
         rig = _sv10_rig_file(tmp / f"rig-{seed}.toml", seed)
         r = run_cli(
