@@ -58,6 +58,8 @@ MAX_VELOCITY_SPREAD = 0.1
 MIN_STEP_N = 100.0
 #: search interval of τ_v [s]
 TAU_BOUNDS = (1e-4, 0.2)
+#: a τ_v with a larger relative standard error is not determined by the steps (as ``_sv10``)
+MAX_RELATIVE_SE = 0.5
 
 NAME = "cvv_time_constant_s"
 
@@ -263,26 +265,40 @@ def identify_cvv_response(runs: list[Run], fixed: dict[str, float]) -> GroupResu
             se = math.sqrt(s2 * infl / float(jac @ jac) + timing**2)
             dof = max(int(n / infl) - 1 - 2 * len(windows), 1)
             low, high = interval(tau, se, dof)
-            estimates.append(
-                Estimate(
-                    NAME,
-                    "cvv_response",
-                    tau,
-                    se,
-                    low,
-                    high,
-                    nominal.cvv_time_constant_s,
-                    "s",
-                    used,
-                    f"RMS {math.sqrt(s2):.1f} N of the force over {n} samples in "
-                    f"{len(windows)} windows (lag-one autocorrelation {rho:.2f})",
-                    n,
-                    f"spool t10/t63/t90 = {tau * math.log(10 / 9) * 1e3:.3g}/{tau * 1e3:.3g}/"
-                    f"{tau * math.log(10) * 1e3:.3g} ms behind the measured coil current; SE "
-                    f"includes {timing * 1e3:.2g} ms for the current-force timing",
+            if not math.isfinite(se) or se > MAX_RELATIVE_SE * tau:
+                undetermined.append(
+                    Undetermined(
+                        NAME,
+                        "cvv_response",
+                        nominal.cvv_time_constant_s,
+                        "s",
+                        f"not determined by these steps (fitted {tau * 1e3:.3g} ± "
+                        f"{se * 1e3:.2g} ms, relative SE above {MAX_RELATIVE_SE:g}, over "
+                        f"{len(windows)} step(s); procedures/identify-cvv-step.toml excites it)",
+                    )
                 )
-            )
-            lines.append(f"spool lag {tau * 1e3:.3g} ms (SE {se * 1e3:.2g} ms)")
+                lines.append(f"spool lag not determined ({tau * 1e3:.3g} ± {se * 1e3:.2g} ms)")
+            else:
+                estimates.append(
+                    Estimate(
+                        NAME,
+                        "cvv_response",
+                        tau,
+                        se,
+                        low,
+                        high,
+                        nominal.cvv_time_constant_s,
+                        "s",
+                        used,
+                        f"RMS {math.sqrt(s2):.1f} N of the force over {n} samples in "
+                        f"{len(windows)} windows (lag-one autocorrelation {rho:.2f})",
+                        n,
+                        f"spool t10/t63/t90 = {tau * math.log(10 / 9) * 1e3:.3g}/{tau * 1e3:.3g}/"
+                        f"{tau * math.log(10) * 1e3:.3g} ms behind the measured coil current; SE "
+                        f"includes {timing * 1e3:.2g} ms for the current-force timing",
+                    )
+                )
+                lines.append(f"spool lag {tau * 1e3:.3g} ms (SE {se * 1e3:.2g} ms)")
     times = [c for c in (_crossings(w) for w in windows) if c is not None]
     steps = sorted({(w.from_A, w.to_A) for w in windows})
     where = ", ".join(f"{a:g}->{b:g} A" for a, b in steps)

@@ -1,0 +1,40 @@
+"""`rigctl identify` as a new user first runs it: on the sample runs that ship with rigctl.
+
+The smoke sample run (``sample_runs/``) has one CVV current switch inside a stroke: too little
+to time the spool. Its spool lag must then be reported as not determined and left out of the
+parameter file, not written as identified with a standard error larger than the value.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+
+from tests.conftest import ROOT, run_cli
+
+SMOKE = ROOT / "sample_runs" / "20261216T190022Z-smoke.mcap"
+
+
+def _written(toml_text: str) -> dict[str, float]:
+    """The ``name = value`` lines that ``--params`` reads (comments left out)."""
+    out = {}
+    for line in toml_text.splitlines():
+        m = re.match(r"^([A-Za-z0-9_.]+)\s*=\s*(\S+)$", line)
+        if m:
+            out[m.group(1)] = float(m.group(2))
+    return out
+
+
+def test_spool_lag_from_one_step_is_not_determined(tmp_path):
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", SMOKE, "--only", "cvv_response", "--only", "friction", "--out", out)
+    assert res.returncode == 0, res.stderr + res.stdout
+    written = _written(out.read_text())
+    assert "cvv_time_constant_s" not in written
+    assert "friction_dynamic_compression_N" in written
+    assert "cvv_time_constant_s stays nominal: not determined by these steps" in " ".join(
+        res.stdout.split()
+    )
+    with (tmp_path / "strut.identify" / "parameters.csv").open() as fh:
+        rows = {r["parameter"]: r for r in csv.DictReader(fh)}
+    assert rows["cvv_time_constant_s"]["status"] != "identified"
