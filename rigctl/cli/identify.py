@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich import box
 from rich.table import Table
 
 from rigctl.cli import console, err_console
@@ -18,6 +19,27 @@ from rigctl.cli import console, err_console
 
 def _g(value: float, unit: str = "", digits: int = 6) -> str:
     return "–" if not math.isfinite(value) else f"{value:.{digits}g} {unit}".strip()
+
+
+def _c(value: float, digits: int, strip: bool = False) -> str:
+    """``value`` to ``digits`` significant digits, the exponent short (6.42e6, 9.5e-7);
+    ``strip``: without trailing zeros (a nominal value, not a measured one)."""
+    if math.isfinite(value) and value != 0 and not 1e-2 <= abs(value) < 1e5:
+        text = f"{value:.{digits - 1}e}"
+        if strip:
+            mantissa, _, exponent = text.partition("e")
+            text = f"{mantissa.rstrip('0').rstrip('.')}e{exponent}"
+    else:
+        text = _g(value, digits=digits)
+    mantissa, e, exponent = text.partition("e")
+    return f"{mantissa}e{int(exponent)}" if e else text
+
+
+def _digits(value: float, se: float) -> int:
+    """Significant digits that show ``value`` to the second digit of its standard error."""
+    if not (math.isfinite(value) and math.isfinite(se)) or value == 0 or se <= 0:
+        return 6
+    return min(8, max(2, math.floor(math.log10(abs(value))) - math.floor(math.log10(se)) + 2))
 
 
 def identify(
@@ -84,21 +106,36 @@ def identify(
         )
     for note in result.notes:
         err_console.print(f"[yellow]note:[/] {note}", highlight=False)
-    table = Table(title=f"identified from {len(result.runs)} run(s)")
+    # no vertical rules and numbers to the precision of their SE, so that the table fits a
+    # terminal (or a log, 80 columns) without a number cut off; the files keep full precision
+    # (each name ends in its unit, as in the parameter file)
+    table = Table(
+        title=f"identified from {len(result.runs)} run(s)",
+        box=box.SIMPLE_HEAD,
+        padding=(0, 0, 0, 1),
+        pad_edge=False,
+    )
     table.add_column("parameter", no_wrap=True)
-    for col in ("value", "SE", "95 % interval", "nominal"):
-        table.add_column(col, justify="right")
+    for col in ("value", "SE", "95 %", "nominal", "n"):
+        table.add_column(col, justify="right", overflow="fold")
     for g in result.groups:
         for e in g.estimates:
+            d = _digits(e.value, e.se)
+            half = (e.high - e.low) / 2
+            if math.isfinite(half) and math.isclose(e.low + half, e.value, rel_tol=1e-9):
+                ci = f"±{_c(half, 2)}"
+            else:
+                ci = f"{_c(e.low, d)} … {_c(e.high, d)}"
             table.add_row(
                 e.name,
-                _g(e.value, e.unit),
-                _g(e.se, digits=2),
-                f"{_g(e.low, digits=5)} … {_g(e.high, digits=5)}",
-                _g(e.nominal, digits=4),
+                _c(e.value, d),
+                _c(e.se, 2),
+                ci,
+                _c(e.nominal, 4, strip=True),
+                str(e.n),
             )
         for u in g.undetermined:
-            table.add_row(u.name, "(nominal)", "", "", _g(u.nominal, u.unit, 4))
+            table.add_row(u.name, "(nominal)", "", "", _c(u.nominal, 4, strip=True), "")
     console.print(table)
     for g in result.groups:
         style = "green" if g.status == "identified" else "yellow"

@@ -10,6 +10,8 @@ from __future__ import annotations
 import csv
 import re
 
+import pytest
+
 from tests.conftest import ROOT, run_cli
 
 SMOKE = ROOT / "sample_runs" / "20261216T190022Z-smoke.mcap"
@@ -38,3 +40,24 @@ def test_spool_lag_from_one_step_is_not_determined(tmp_path):
     with (tmp_path / "strut.identify" / "parameters.csv").open() as fh:
         rows = {r["parameter"]: r for r in csv.DictReader(fh)}
     assert rows["cvv_time_constant_s"]["status"] != "identified"
+
+
+def test_table_fits_80_columns_with_uncertainty_and_count(tmp_path):
+    """On an 80-column terminal (or a log) every value shows in full, with its SE, its 95 %
+    half-width and its sample count, to the precision of its SE."""
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", SMOKE, "--only", "friction", "--out", out, columns=80)
+    assert res.returncode == 0, res.stderr + res.stdout
+    assert "…" not in res.stdout
+    with (tmp_path / "strut.identify" / "parameters.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["status"] == "identified"]
+    assert len(rows) == 4
+    lines = {ln.split()[0]: ln.split() for ln in res.stdout.splitlines() if ln.strip()}
+    for r in rows:
+        _name, value, se, half, _nominal, n = lines[r["parameter"]]
+        assert float(value) == pytest.approx(float(r["value"]), abs=float(r["se"]) / 5)
+        assert float(se) == pytest.approx(float(r["se"]), rel=0.05)
+        width = (float(r["ci95_high"]) - float(r["ci95_low"])) / 2
+        assert half.startswith("±")
+        assert float(half[1:]) == pytest.approx(width, rel=0.05)
+        assert int(n) == int(r["n"]) > 0
