@@ -314,6 +314,7 @@ def write_report(result: Any, runs: list[Any], path: Path) -> Path:
         f"{html.escape(result.nominal_source)}. Red: identified model; blue: nominal; grey: "
         "data; green: residual (data − identified).</p>",
     ]
+    body += [f"<p><b>note:</b> {html.escape(n)}</p>" for n in getattr(result, "notes", [])]
     done: set[Any] = set()
     for g in result.groups:
         body.append(f"<h2>{html.escape(g.group)}: {html.escape(g.status)}</h2>")

@@ -59,6 +59,7 @@ def load_runs(
         seen.add(path.resolve())
         say(f"reading {path.name}")
         loaded.append((path, load_run(path)))
+        notes += _run_notes(path, loaded[-1][1])
     runs = [_pending(path, rec) for path, rec in loaded]
     _check_one_rig(runs, notes)
     out: list[Run] = []
@@ -68,6 +69,27 @@ def load_runs(
         analysis = analyze_run(pending.path, AnalysisOptions(model=False))
         out.append(Run(pending.path, analysis, pending.nominal, pending.source))
     return out, notes
+
+
+def _run_notes(path: Path, rec: Any) -> list[str]:
+    """What the run's events and backend record say about it that its values depend on: an
+    abort (the samples after it are the bench's safe state) and injected faults (the values
+    then describe the faulted bench, not the strut)."""
+    notes = []
+    events = rec.events
+    if len(events) and "kind" in events:
+        for _, ev in events[events["kind"] == "abort"].iterrows():
+            notes.append(
+                f"{path.name}: the run was aborted at {float(ev['t_s']):.3f} s ({ev['message']}); "
+                "its segments after the abort are the bench's safe state"
+            )
+    faults = rec.metadata.get("backend", {}).get("faults", "")
+    if faults:
+        notes.append(
+            f"{path.name}: recorded with injected faults ({faults}): what is identified from "
+            "it describes the faulted bench, not the strut"
+        )
+    return notes
 
 
 def _pending(path: Path, rec: Any) -> _Pending:

@@ -61,3 +61,29 @@ def test_table_fits_80_columns_with_uncertainty_and_count(tmp_path):
         assert half.startswith("±")
         assert float(half[1:]) == pytest.approx(width, rel=0.05)
         assert int(n) == int(r["n"]) > 0
+
+
+def test_an_aborted_run_with_an_injected_fault_is_said_to_be_so(tmp_path):
+    """The sample run whose injected over-pressure tripped the force limit (exit 4): the
+    identification says, in the terminal, the parameter file and the report, that the run was
+    aborted and carries an injected fault, so its values are not taken for the strut's."""
+    aborted = ROOT / "sample_runs" / "20261216T190220Z-smoke.mcap"
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", aborted, "--only", "friction", "--out", out, columns=200)
+    assert res.returncode == 0, res.stderr + res.stdout
+    said = " ".join(res.stderr.split())
+    assert f"{aborted.name}: the run was aborted at 6.013 s" in said
+    assert f"{aborted.name}: recorded with injected faults (over-pressure:peak_MPa=40" in said
+    text = out.read_text()
+    assert "# note: 20261216T190220Z-smoke.mcap: the run was aborted" in text
+    report = (tmp_path / "strut.identify" / "report.html").read_text()
+    assert "the run was aborted at 6.013 s" in report
+    assert "recorded with injected faults" in report
+
+
+def test_a_clean_run_has_no_such_note(tmp_path):
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", SMOKE, "--only", "friction", "--out", out, columns=200)
+    assert res.returncode == 0, res.stderr + res.stdout
+    assert "aborted" not in res.stderr
+    assert "injected faults" not in res.stderr
