@@ -336,3 +336,21 @@ def test_params_on_a_narrow_terminal_keeps_the_sources_readable(tmp_path):
     assert max(len(line) for line in lines) <= 80
     # the source sits under the name, not squeezed into a column a few characters wide
     assert any("thesis 3.4, 4.1.3: 32 mm" in line for line in lines)
+
+
+def test_damping_says_where_its_parameters_came_from(tmp_path: Path) -> None:
+    """With --params the command names the file and the parameters it set (an identified
+    strut.toml may set none that the damping curve uses); without, the thesis prototype's."""
+    path = tmp_path / "strut.toml"
+    path.write_text("friction_dynamic_rebound_N = 76.0\nblowoff_preload_rebound_m = 4e-4\n")
+    result = run_cli("model", "damping", "--current", "0.6", "--params", path, "--csv", "-")
+    _ok(result)
+    said = " ".join(result.stderr.split())
+    assert (
+        f"model parameters: 2 from {path} (blowoff_preload_rebound_m, "
+        "friction_dynamic_rebound_N), the others the thesis prototype's" in said
+    )
+    assert result.stdout.startswith("velocity_m_s,")  # stdout stays the CSV alone
+    nominal = run_cli("model", "damping", "--current", "0.6")
+    _ok(nominal)
+    assert "model parameters: the thesis prototype's (no --params)" in nominal.stderr

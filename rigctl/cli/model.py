@@ -71,9 +71,20 @@ def register(app: typer.Typer) -> None:
 
 # --- helpers ----------------------------------------------------------------------------------
 def _load_params(path: Path | None) -> StrutParams:
-    from rigctl.model.params import StrutParams
+    """The model's parameters; says on stderr where they came from (stdout may be a CSV)."""
+    from rigctl.model.params import StrutParams, read_param_file
 
-    return StrutParams() if path is None else StrutParams.from_toml(path)
+    if path is None:
+        err_console.print("model parameters: the thesis prototype's (no --params)")
+        return StrutParams()
+    params = StrutParams.from_toml(path)
+    names = sorted(read_param_file(path)[0])
+    err_console.print(
+        f"model parameters: {len(names)} from {path} ({', '.join(names) or 'none'}), "
+        "the others the thesis prototype's",
+        highlight=False,
+    )
+    return params
 
 
 def _write_csv(target: str, names: Sequence[str], columns: Sequence[Any], what: str) -> Path | None:
