@@ -276,7 +276,11 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         r = zero[0]
         value = r.a_tot / cd
         low, high = interval(value, r.se / cd, r.n - 1)
-        lines.insert(0, f"C_d*A_p = A_tot(0 A) = {r.a_tot * 1e6:.4g} mm2 ({r.n} points)")
+        lines.insert(
+            0,
+            f"C_d*A_p = A_tot(0 A) = {r.a_tot * 1e6:.4g} mm2 (SE {r.se * 1e6:.3g} mm2, "
+            f"{r.n} points)",
+        )
         estimates.append(
             Estimate(
                 name,

@@ -17,6 +17,7 @@ can be held to the truth itself. The runs are made once per session.
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 
 import pytest
@@ -355,3 +356,11 @@ def test_a_fit_that_does_not_converge_writes_no_value(gas_run, monkeypatch):
     gas = _gas.identify_gas(gas_run, {})
     assert gas.status == "refused" and "did not converge" in gas.message
     assert gas.estimates == []
+
+
+def test_zero_current_area_carries_its_standard_error(identified):
+    _out, _rows, stdout = identified
+    words = " ".join(stdout.split())
+    assert re.search(
+        r"C_d\*A_p = A_tot\(0 A\) = [\d.]+ mm2 \(SE [\d.e+-]+ mm2, \d+ points\)", words
+    )
