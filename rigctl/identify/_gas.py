@@ -54,7 +54,7 @@ while the piston moved (``MIN_STROKE_M``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -278,6 +278,8 @@ class _Fit:
     #: the zero part of each standard error, and the channels without an ADC record
     se_zero: np.ndarray
     no_quantum: list[str]
+    #: per run: its name, the RMS of its residuals [Pa] and their count
+    per_run: list[tuple[str, float, int]] = field(default_factory=list)
 
 
 def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
@@ -298,6 +300,7 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
     # per residual: its block (run, channel, BLOCK_S of time) and the measured pressure's rate
     # and its channel (run, accumulator), with that channel's ADC quantum
     blocks: list[np.ndarray] = []
+    counts: dict[str, int] = {}
     rates: list[np.ndarray] = []
     channels: list[np.ndarray] = []
     quanta: list[float] = []
@@ -307,6 +310,7 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
         tp = s.t[s.pick]
         for k, meas in s.meas.items():
             ok = np.isfinite(meas)
+            counts[s.run.name] = counts.get(s.run.name, 0) + int(ok.sum())
             b = np.floor((tp - tp[0]) / BLOCK_S).astype(np.int64)
             blocks.append(b[ok] + next_block)
             next_block += int(b.max()) + 1 if b.size else 0
@@ -385,9 +389,16 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
         if (v - a) <= _AT_BOUND * w or (b - v) <= _AT_BOUND * w
     ]
     dof = min(n_eff, g if g > p else n_eff) - p
+    per_run = []
+    if sum(counts.values()) == r.size:
+        start = 0
+        for name, c in counts.items():
+            part = r[start : start + c]
+            start += c
+            per_run.append((name, float(np.sqrt(np.mean(part**2))) if c else math.nan, c))
     return _Fit(
         sol.x, se, rel, corr, math.sqrt(s2), n, max(dof, 1), at_bound, str(sol.message), rho1,
-        g, se_timing, timing_sd, se_zero, no_quantum,
+        g, se_timing, timing_sd, se_zero, no_quantum, per_run,
     )  # fmt: skip
 
 
@@ -471,6 +482,10 @@ def _result(
     corr = pd.DataFrame(fit.corr, index=free, columns=free)
     status = "identified" if not refused and not undetermined else "partial"
     message = f"least squares on the gas pressures: {residual}"
+    if len(fit.per_run) > 1:
+        message += "; per run: " + ", ".join(
+            f"{name} RMS {rms / 1e3:.3g} kPa ({c} samples)" for name, rms, c in fit.per_run
+        )
     if refused:
         message += "; " + "; ".join(refused)
     return GroupResult("gas", status, message, estimates, undetermined, corr, tuple(used))

@@ -87,3 +87,17 @@ def test_a_clean_run_has_no_such_note(tmp_path):
     assert res.returncode == 0, res.stderr + res.stdout
     assert "aborted" not in res.stderr
     assert "injected faults" not in res.stderr
+
+
+def test_gas_fit_of_several_runs_gives_each_runs_misfit(tmp_path):
+    """One gas fit over several runs: the message gives each run's residual RMS and count
+    (the counts add up to the fit's), so a run the model does not follow can be found."""
+    spring = ROOT / "sample_runs" / "20261216T190053Z-spring-short.mcap"
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", SMOKE, spring, "--only", "gas", "--out", out, columns=400)
+    assert res.returncode == 0, res.stderr + res.stdout
+    gas = next(ln for ln in res.stdout.splitlines() if ln.startswith("gas: "))
+    total = int(re.search(r"RMS [\d.]+ kPa of the gas pressures over (\d+) samples", gas)[1])
+    per_run = dict(re.findall(r"(\S+\.mcap) RMS [\d.]+ kPa \((\d+) samples\)", gas))
+    assert set(per_run) == {SMOKE.name, spring.name}
+    assert sum(map(int, per_run.values())) == total
