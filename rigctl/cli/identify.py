@@ -137,6 +137,8 @@ def identify(
         for u in g.undetermined:
             table.add_row(u.name, "(nominal)", "", "", _c(u.nominal, 4, strip=True), "")
     console.print(table)
+    for name, value in fixed.items():
+        console.print(f"{name} = {value:g}: fixed by --fix (not identified)", highlight=False)
     for g in result.groups:
         style = "green" if g.status == "identified" else "yellow"
         console.print(f"[{style}]{g.group}: {g.status}[/]. {g.message}", highlight=False)

@@ -101,3 +101,14 @@ def test_gas_fit_of_several_runs_gives_each_runs_misfit(tmp_path):
     per_run = dict(re.findall(r"(\S+\.mcap) RMS [\d.]+ kPa \((\d+) samples\)", gas))
     assert set(per_run) == {SMOKE.name, spring.name}
     assert sum(map(int, per_run.values())) == total
+
+
+def test_a_fixed_parameter_is_said_to_be_fixed(tmp_path):
+    out = tmp_path / "strut.toml"
+    res = run_cli(
+        "identify", SMOKE, "--only", "friction", "--fix", "friction_static_compression_N=104",
+        "--out", out, columns=200,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr + res.stdout
+    assert "friction_static_compression_N = 104: fixed by --fix (not identified)" in res.stdout
+    assert _written(out.read_text())["friction_static_compression_N"] == 104.0
