@@ -548,9 +548,9 @@ def load_run(
     try:
         with small_pages():
             if wanted is None and window is None:
-                run = _load_whole(path, buf, validate_crc=validate_crc)
+                run = _load_whole(path, buf, validate_crc=validate_crc, mapped=mapped)
             else:
-                plan = _walk(path, buf, capacity=None, sample_times=True)
+                plan = _walk(path, buf, capacity=None, sample_times=True, mapped=mapped)
                 run = _load_window(plan, buf, wanted, window, validate_crc=validate_crc)
     finally:
         del buf
@@ -626,7 +626,8 @@ def iter_samples(
     window = _check_window(path, start_s, end_s) or (-math.inf, math.inf)
     mapped, buf = open_mapped(path)
     try:
-        plan = _walk(path, buf, capacity=None, sample_times=True)
+        plan = _walk(path, buf, capacity=None, sample_times=True, mapped=mapped)
+        drop_pages(mapped)  # the walk read every chunk's header and index (and pages around)
         t0 = plan.t0_ns
         times = [t for t in plan.chunk_times if t is not None]
         if t0 is None or not times:
@@ -646,8 +647,11 @@ def iter_samples(
                     int(np.searchsorted(t, block_lo, "left")),
                     int(np.searchsorted(t, block_hi, "left")),
                 )
-            yield SampleBlock(block_lo, block_hi, run.samples, run.gaps, run.warnings, core)
+            block = SampleBlock(block_lo, block_hi, run.samples, run.gaps, run.warnings, core)
             del run
+            drop_pages(mapped)  # the block's chunks are read: their file pages can go
+            yield block
+            del block
     finally:
         del buf
         close_mapped(mapped)
@@ -730,7 +734,8 @@ def load_records(path: str | Path, *, validate_crc: bool = False) -> RunRecords:
     path = Path(path)
     mapped, buf = open_mapped(path)
     try:
-        plan = _walk(path, buf, capacity=None, sample_times=True)
+        plan = _walk(path, buf, capacity=None, sample_times=True, mapped=mapped)
+        drop_pages(mapped)  # the walk read every chunk's header and index (and pages around)
         t0 = plan.t0_ns
         if t0 is None:
             run = _load_window(plan, buf, (), None, validate_crc=validate_crc)
@@ -757,7 +762,10 @@ def load_records(path: str | Path, *, validate_crc: bool = False) -> RunRecords:
         counts: list[int | None] = [None] * len(plan.chunks)  # counted, not copied
         scanner = _window_scanner(plan, (), counts)
         scanner.samples = SampleColumns(None, keep=False)
-        _decode(plan, scanner, plan.chunks, counts, validate_crc=validate_crc)
+        for first in range(0, len(plan.chunks), _CHUNKS_PER_DROP):
+            part = slice(first, first + _CHUNKS_PER_DROP)
+            _decode(plan, scanner, plan.chunks[part], counts[part], validate_crc=validate_crc)
+            drop_pages(mapped)
         c = scanner.contents
         if c.sample_channel_id is None:
             raise RecordingError(
@@ -805,6 +813,8 @@ class _Plan:
     chunk_times: list[tuple[int, int] | None]
     #: ``log_time - DAQ time`` [ns] (``Contents.log_offset_ns``)
     log_offset_ns: int = 0
+    #: the file's mapping, whose pages the passes over chunks let go as they go (``drop_pages``)
+    mapped: Any = None
 
     @property
     def t0_ns(self) -> int | None:
@@ -818,10 +828,21 @@ class _Plan:
         return min(times) if times else None
 
 
-def _walk(path: Path, buf: memoryview, *, capacity: int | None, sample_times: bool) -> _Plan:
+def _walk(
+    path: Path,
+    buf: memoryview,
+    *,
+    capacity: int | None,
+    sample_times: bool,
+    mapped: Any = None,
+) -> _Plan:
     """Walk the data section of a complete file: records outside chunks into a scanner, chunk
     headers and their sample message indexes (``sample_times``: also their first and last
-    times) collected. ``RecordingError`` for a truncated or malformed file."""
+    times) collected. ``RecordingError`` for a truncated or malformed file.
+
+    With the file's ``mapped`` mapping, the pages read are let go every ``_CHUNKS_PER_DROP``
+    chunks (``drop_pages``): reading a chunk's header and index maps the pages around them
+    too, most of the file by the end of the walk."""
     check_magic(path, buf)
     data_end, counts, summary_channels = _read_summary(path, buf)
     if capacity is None and not sample_times:
@@ -843,6 +864,8 @@ def _walk(path: Path, buf: memoryview, *, capacity: int | None, sample_times: bo
                 break
             if record.opcode == Opcode.CHUNK:
                 chunks.append((record.offset, _mcapio.parse_chunk(record.content)))
+                if mapped is not None and len(chunks) % _CHUNKS_PER_DROP == 0:
+                    drop_pages(mapped)
                 chunk_samples.append(None)
                 chunk_times.append(None)
             elif record.opcode == Opcode.MESSAGE_INDEX and chunks:
@@ -872,7 +895,7 @@ def _walk(path: Path, buf: memoryview, *, capacity: int | None, sample_times: bo
     # the message indexes hold log times: on the DAQ clock by the file's time base
     offset = scanner.contents.log_offset_ns(path)
     chunk_times = [None if t is None else (t[0] - offset, t[1] - offset) for t in chunk_times]
-    return _Plan(path, scanner, chunks, chunk_samples, chunk_times, offset)
+    return _Plan(path, scanner, chunks, chunk_samples, chunk_times, offset, mapped)
 
 
 def _decode(
@@ -894,23 +917,30 @@ def _decode(
                 at = chunk_at
                 scanner.chunk(chunk)
         elif _can_fill_in_parallel(scanner, chunk_samples, len(chunks)):
-            _fill_in_parallel(scanner, chunks, chunk_samples, validate_crc=validate_crc)
+            _fill_in_parallel(
+                scanner, chunks, chunk_samples, validate_crc=validate_crc, mapped=plan.mapped
+            )
         else:
-            for chunk_at, (data, runs, others) in _mcapio.decompress_chunks(
-                chunks, validate_crc=validate_crc, sample_channel_id=sample_id
+            for i, (chunk_at, (data, runs, others)) in enumerate(
+                _mcapio.decompress_chunks(
+                    chunks, validate_crc=validate_crc, sample_channel_id=sample_id
+                )
             ):
                 at = chunk_at
                 scanner.chunk_data(data, runs, others)
+                if plan.mapped is not None and i % _CHUNKS_PER_DROP == _CHUNKS_PER_DROP - 1:
+                    drop_pages(plan.mapped)
     except _mcapio.ScanError as exc:
         raise RecordingError(f"malformed MCAP: {exc} (at byte {exc.offset})", file=path) from None
     except ValueError as exc:
         raise RecordingError(f"malformed MCAP: {exc} (record at byte {at})", file=path) from None
 
 
-def _load_whole(path: Path, buf: memoryview, *, validate_crc: bool) -> Run:
-    plan = _walk(path, buf, capacity=None, sample_times=False)
+def _load_whole(path: Path, buf: memoryview, *, validate_crc: bool, mapped: Any = None) -> Run:
+    plan = _walk(path, buf, capacity=None, sample_times=False, mapped=mapped)
     plan.scanner.validate_crc = validate_crc
     _decode(plan, plan.scanner, plan.chunks, plan.chunk_samples, validate_crc=validate_crc)
+    drop_pages(mapped)
     return build_run(path, plan.scanner, file_size=len(buf))
 
 
@@ -1028,6 +1058,25 @@ def _check_window(
     return lo, hi
 
 
+def drop_pages(mapped: Any) -> None:
+    """Let the kernel take back the pages of the mapped file read so far.
+
+    Pages of a memory-mapped file that were read count in the process's resident set until the
+    mapping is closed: a pass over a long run in blocks would otherwise hold the whole file
+    (500 MB an hour at 2 kHz) by its end. ``MADV_DONTNEED`` unmaps them; they stay in the page
+    cache, and a later read of the same bytes maps them again. Nothing where ``madvise`` is
+    missing (not Linux or BSD).
+    """
+    if mapped is not None and hasattr(mmap, "MADV_DONTNEED"):
+        with contextlib.suppress(OSError, ValueError):
+            mapped.madvise(mmap.MADV_DONTNEED)
+
+
+#: chunks decompressed between two ``drop_pages`` of a pass that keeps no samples (about 70 MB
+#: of a 2 kHz run file)
+_CHUNKS_PER_DROP = 512
+
+
 def close_mapped(mapped: Any) -> None:
     """Close a mapping unless views of it are still alive (then garbage collection closes it)."""
     if mapped is not None:
@@ -1049,9 +1098,11 @@ def _fill_in_parallel(
     chunk_samples: list[int | None],
     *,
     validate_crc: bool,
+    mapped: Any = None,
 ) -> None:
     """Decompress, split and copy every chunk into its own rows, in worker threads; the few
-    other records are taken here, in file order."""
+    other records are taken here, in file order (and the file's pages let go every
+    ``_CHUNKS_PER_DROP`` chunks when ``mapped`` is given)."""
     sample_id = scanner.contents.sample_channel_id
     starts = np.concatenate([[0], np.cumsum([n or 0 for n in chunk_samples])]).astype(np.int64)
     jobs = [
@@ -1073,8 +1124,10 @@ def _fill_in_parallel(
         columns.put(start, runs)
         return data, others
 
-    for _, (data, others) in _mcapio.pipelined(jobs, work):
+    for i, (_, (data, others)) in enumerate(_mcapio.pipelined(jobs, work)):
         scanner.chunk_data(data, [], others)
+        if mapped is not None and i % _CHUNKS_PER_DROP == _CHUNKS_PER_DROP - 1:
+            drop_pages(mapped)
     scanner.samples.count = int(starts[-1])
 
 
