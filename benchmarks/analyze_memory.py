@@ -11,15 +11,19 @@ spring and the friction look-up, sensor noise), generated and recorded with the 
 ``RunWriter`` one cycle at a time, so that writing an 8-hour file needs little memory (it takes
 about as long per hour as the analysis).
 
-Printed: per case the peak [MB], the peak per hour of run, and the growth per hour fitted over
-the cases; the 8-hour peak measured, or projected from that fit when 8 h is not among the cases
-(``--hours 8`` writes a 3.9 GB file and, as long as the analysis holds the whole run, needs
-several GB). Each analysis runs under an address-space limit (``--limit-gb``) so that a case
-that would exhaust a shared machine fails instead (reported as over the limit). Exits non-zero
-when the 8-hour peak (measured or projected) is over ``--target-gb``.
+Two things are measured (``--mode``): ``rigctl analyze`` of the whole run, and the block-wise
+characterisation ``characterise_in_blocks`` (constant-velocity regions, F–V points, blow-off,
+equal to the whole analysis' tables, in memory of one block), the same way in its own process.
+Printed: per case and mode the peak [MB], the peak per hour of run, and the growth per hour
+fitted over the cases; the 8-hour peak measured, or projected from that fit when 8 h is not
+among the cases (``--hours 8`` writes a 3.9 GB file; ``rigctl analyze``, which holds the whole
+run, is measured only up to ``--cli-max-hours``). Each analysis runs under an address-space
+limit (``--limit-gb``) so that a case that would exhaust a shared machine fails instead
+(reported as over the limit). Exits non-zero when an 8-hour peak (measured or projected) is
+over ``--target-gb``.
 
     .venv/bin/python benchmarks/analyze_memory.py                   # 0.5, 1, 2 h
-    .venv/bin/python benchmarks/analyze_memory.py --hours 1 2 4 8
+    .venv/bin/python benchmarks/analyze_memory.py --hours 1 8 --mode blocks
 """
 
 from __future__ import annotations
@@ -140,14 +144,28 @@ def cached_run(cache: Path, hours: float) -> Path:
     return path
 
 
-def measure(run: Path, out: Path, limit_gb: float) -> tuple[int, float, float, float]:
-    """(exit code, peak RSS [MB], wall [s], CPU [s]) of `rigctl analyze RUN` in a new process."""
+#: the block-wise characterisation (regions, F–V points, blow-off) as a user calls it
+BLOCKS_CODE = (
+    "import sys; from rigctl.analysis.pipeline import characterise_in_blocks; "
+    "b = characterise_in_blocks(sys.argv[1]); "
+    "print(len(b.blocks), len(b.regions), len(b.fv), b.largest_block_samples)"
+)
+
+
+def measure(
+    run: Path, out: Path, limit_gb: float, mode: str = "cli"
+) -> tuple[int, float, float, float]:
+    """(exit code, peak RSS [MB], wall [s], CPU [s]) in a new process of `rigctl analyze RUN`
+    (``mode`` "cli") or of ``characterise_in_blocks(RUN)`` ("blocks")."""
     limit = int(limit_gb * 2**30)
 
     def cap() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
-    cmd = [sys.executable, "-m", "rigctl", "analyze", str(run), "--out", str(out), "--force"]
+    if mode == "blocks":
+        cmd = [sys.executable, "-c", BLOCKS_CODE, str(run)]
+    else:
+        cmd = [sys.executable, "-m", "rigctl", "analyze", str(run), "--out", str(out), "--force"]
     t = time.perf_counter()
     child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=cap)
     assert child.stderr is not None
@@ -173,44 +191,73 @@ def main() -> int:
     ap.add_argument(
         "--limit-gb", type=float, default=12.0, help="address-space limit of each analysis"
     )
+    ap.add_argument(
+        "--mode",
+        choices=["cli", "blocks", "both"],
+        default="both",
+        help="what is measured: `rigctl analyze` of the whole run (cli), the block-wise "
+        "characterisation (regions, F–V points, blow-off: characterise_in_blocks), or both",
+    )
+    ap.add_argument(
+        "--cli-max-hours",
+        type=float,
+        default=2.0,
+        help="longest run `rigctl analyze` is measured on (it holds the whole run: about "
+        "1.8 GB per hour)",
+    )
     args = ap.parse_args()
     hours = sorted(set(args.hours))
     if any(h <= 0 for h in hours):
         ap.error("--hours must be positive")
 
     print(f"runs in {args.cache} (generated once)")
-    rows: list[tuple[float, float]] = []
+    modes = ["cli", "blocks"] if args.mode == "both" else [args.mode]
+    results: dict[str, list[tuple[float, float]]] = {mode: [] for mode in modes}
     with tempfile.TemporaryDirectory() as tmp:
         for h in hours:
             run = cached_run(args.cache, h)
-            code, peak_mb, wall, cpu = measure(run, Path(tmp) / f"{h:g}h", args.limit_gb)
-            load = os.getloadavg()[0]
-            state = "ok" if code == 0 else f"FAILED (exit {code}; over the limit?)"
-            print(
-                f"{h:5g} h  {run.stat().st_size / 1e6:7.0f} MB file  peak RSS {peak_mb:7.0f} MB "
-                f"({peak_mb / h:5.0f} MB/h)  wall {wall:6.1f} s  CPU {cpu:6.1f} s  "
-                f"load {load:.1f}  {state}",
-                flush=True,
-            )
-            if code == 0:
-                rows.append((h, peak_mb))
+            for mode in modes:
+                if mode == "cli" and h > args.cli_max_hours:
+                    print(f"{h:5g} h  {mode:6s}  not measured (over --cli-max-hours)")
+                    continue
+                code, peak_mb, wall, cpu = measure(run, Path(tmp) / f"{h:g}h", args.limit_gb, mode)
+                load = os.getloadavg()[0]
+                state = "ok" if code == 0 else f"FAILED (exit {code}; over the limit?)"
+                print(
+                    f"{h:5g} h  {mode:6s}  {run.stat().st_size / 1e6:7.0f} MB file  peak RSS "
+                    f"{peak_mb:7.0f} MB ({peak_mb / h:5.0f} MB/h)  wall {wall:6.1f} s  "
+                    f"CPU {cpu:6.1f} s  load {load:.1f}  {state}",
+                    flush=True,
+                )
+                if code == 0:
+                    results[mode].append((h, peak_mb))
+    failed = False
+    for mode, rows in results.items():
+        what = "rigctl analyze" if mode == "cli" else "regions, F–V, blow-off in blocks"
+        print(f"{what}:")
+        failed |= _verdict(rows, args.target_gb)
+    return 1 if failed else 0
+
+
+def _verdict(rows: list[tuple[float, float]], target_gb: float) -> bool:
+    """Print the growth and the 8-hour figure of one mode; True when it fails the target."""
     if not rows:
-        print("FAIL: no case finished", file=sys.stderr)
-        return 1
+        print("  FAIL: no case finished")
+        return True
     at8 = dict(rows).get(8.0)
     if len(rows) >= 2:
         slope, base = np.polyfit([h for h, _ in rows], [m for _, m in rows], 1)
-        print(f"growth: {slope:.0f} MB per hour of run (fixed part {base:.0f} MB)")
+        print(f"  growth: {slope:.0f} MB per hour of run (fixed part {base:.0f} MB)")
         if at8 is None:
             at8 = base + 8 * slope
-            print(f"8 h projected from the fit: {at8:.0f} MB")
+            print(f"  8 h projected from the fit: {at8:.0f} MB")
     if at8 is None:
-        print("8 h: not measured (give two or more --hours to project it)")
-        return 0
-    ok = at8 <= args.target_gb * 1024
+        print("  8 h: not measured (give two or more --hours to project it)")
+        return False
+    ok = at8 <= target_gb * 1024
     verdict = "ok" if ok else "FAIL"
-    print(f"8 h peak: {at8:.0f} MB (target < {args.target_gb * 1024:.0f} MB): {verdict}")
-    return 0 if ok else 1
+    print(f"  8 h peak: {at8:.0f} MB (target < {target_gb * 1024:.0f} MB): {verdict}")
+    return not ok
 
 
 if __name__ == "__main__":
