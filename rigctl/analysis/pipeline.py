@@ -732,6 +732,8 @@ class BlockCharacteristics:
     blowoff: pd.DataFrame
     #: those of matching the regions to the segments (the other steps' are not gathered yet)
     findings: list[Finding]
+    #: the jumps of the sample counter (``Run.gaps`` of the whole read)
+    gaps: pd.DataFrame
     #: most samples held at once (one block with its overlaps)
     largest_block_samples: int
 
@@ -856,6 +858,7 @@ def characterise_in_blocks(
     compliance = consts.oil_compliance_m3_Pa or 0.0
     regions_parts: list[pd.DataFrame] = []
     fv_parts: list[pd.DataFrame] = []
+    gaps_parts: list[pd.DataFrame] = []
     spans: list[tuple[float, float]] = []
     before = 0  # samples of the whole run before the block's own rows
     n_regions = 0
@@ -898,6 +901,11 @@ def characterise_in_blocks(
         mine["start"] = mine["start"].to_numpy() + shift
         mine["stop"] = mine["stop"].to_numpy() + shift
         regions_parts.append(mine)
+        # a jump belongs to the block that holds the sample before it
+        jump_t = block.gaps["t_s"].to_numpy(dtype=float)
+        gaps_parts.append(
+            block.gaps[(jump_t >= block.start_s) & (jump_t < block.end_s)].reset_index(drop=True)
+        )
         fv_parts.append(points)
         n_regions += len(mine)
         before += len(own)
@@ -917,6 +925,7 @@ def characterise_in_blocks(
         fv=fv,
         blowoff=blowoff,
         findings=findings,
+        gaps=_concat(gaps_parts),
         largest_block_samples=largest,
     )
 

@@ -206,6 +206,7 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
     pd.testing.assert_frame_equal(blocks.regions, whole.regions, check_exact=True)
     pd.testing.assert_frame_equal(blocks.fv, whole.fv, check_exact=True)
     pd.testing.assert_frame_equal(blocks.blowoff, whole.blowoff, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.gaps, whole.gaps, check_exact=True)
     assert (blocks.noise_std_m_s, blocks.displacement_noise_m) == (
         whole.kinematics.noise_std_m_s,
         whole.kinematics.displacement_noise_m,
