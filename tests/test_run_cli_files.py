@@ -122,7 +122,7 @@ def test_ctrl_c_while_the_plan_is_checked_says_so_and_writes_nothing(tmp_path):
     finally:
         if p.poll() is None:
             p.kill()
-    assert p.returncode == 130, stderr
+    assert p.returncode == 130, (p.returncode, stderr)
     assert "Traceback" not in stderr
     assert "interrupted" in stderr
     assert not out.exists() or not list(out.iterdir())

@@ -157,6 +157,10 @@ def model_available() -> bool:
     return model_unavailable() is None
 
 
+#: samples of setpoint per call of the compiled model in :func:`predict` (0.1-0.2 s of CPU)
+PREDICT_BLOCK_SAMPLES = 200_000
+
+
 def predict(
     plan: Plan, rig: RigConfig, dt: float | None = None, *, keep_series: bool = False
 ) -> Prediction | None:
@@ -171,13 +175,23 @@ def predict(
     t0 = time.perf_counter()
     sp = plan.setpoint(dt)
     model = strut.StrutModel(rig.model)
-    result = model.simulate(sp.t, sp.x, sp.current, sp.valve1, sp.valve2, v=sp.v)
-    force = np.asarray(result.force, dtype=float)
-    p_strut = np.asarray(result.p_strut, dtype=float)
-    p_max = np.maximum(
-        p_strut,
-        np.maximum(np.asarray(result.p_acc1, dtype=float), np.asarray(result.p_acc2, dtype=float)),
-    )
+    n = sp.t.size
+    force = np.empty(n)
+    p_strut = np.empty(n)
+    p_max = np.empty(n)
+    state = model.initial_state(bool(sp.valve1[0]), bool(sp.valve2[0]), displacement_m=float(sp.x[0]))
+    # in blocks, each continuing from the last one's state (the same samples as one call): a
+    # Ctrl-C is seen between blocks, not only after hours of setpoint have been simulated
+    for i0 in range(0, n, PREDICT_BLOCK_SAMPLES):
+        i1 = min(i0 + PREDICT_BLOCK_SAMPLES, n)
+        part = slice(i0, i1)
+        result, state = model.run(
+            state, sp.t[part], sp.x[part], sp.current[part], sp.valve1[part], sp.valve2[part],
+            v=sp.v[part],
+        )  # fmt: skip
+        force[part] = result.force
+        p_strut[part] = result.p_strut
+        np.maximum(result.p_strut, np.maximum(result.p_acc1, result.p_acc2), out=p_max[part])
     starts = plan.sample_starts(sp.t.size, dt)
     # a segment shorter than dt owns no sample of its own: it takes the next one
     starts = np.minimum(starts, sp.t.size - 1)

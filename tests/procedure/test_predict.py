@@ -149,3 +149,22 @@ def test_damping_envelope_prediction_is_within_limits(rig):
     # 0 A, 1 m/s (thesis fig. 4.7: the hardest curve at the highest velocity)
     worst = plan.segments[pred.force_max_segment]
     assert worst.cvv_current_A == 0.0 and worst.nominal_velocity_m_s == pytest.approx(1.0)
+
+
+def test_the_prediction_in_blocks_is_the_prediction_in_one_call(plan_of, rig, monkeypatch):
+    """The model is driven block by block (a Ctrl-C is seen between blocks); each block goes
+    on from the last one's state, so block boundaries change no sample: an odd block length
+    that cuts strokes, valve switches and reversals anywhere gives the same series."""
+    import rigctl.procedure._check as check
+    from rigctl.model.strut import StrutModel
+
+    plan = build_plan(load_procedure(ROOT / "procedures" / "identify-sv10.toml"), rig)
+    monkeypatch.setattr(check, "PREDICT_BLOCK_SAMPLES", 997)
+    pred = predict(plan, rig, keep_series=True)
+    sp = plan.setpoint(pred.dt_s)
+    whole = StrutModel(rig.model).simulate(sp.t, sp.x, sp.current, sp.valve1, sp.valve2, v=sp.v)
+    assert sp.t.size > 20 * 997
+    np.testing.assert_array_equal(pred.series["force"], whole.force)
+    np.testing.assert_array_equal(pred.series["p_strut"], whole.p_strut)
+    p_max = np.maximum(whole.p_strut, np.maximum(whole.p_acc1, whole.p_acc2))
+    np.testing.assert_array_equal(pred.series["p_max"], p_max)
