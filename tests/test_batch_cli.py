@@ -39,36 +39,18 @@ def batch(tmp_path_factory):
         shutil.copy(source, root / "runs" / f"{run_id}.mcap")
     smoke = (SAMPLES / "20261216T190022Z-smoke.mcap").read_bytes()
     (root / "runs" / "b" / "broken.mcap").write_bytes(smoke[: len(smoke) // 2])
-    # the truth: `rigctl analyze` on each good run, in parallel with the batch
-    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
-    singles = {
-        run_id: subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "rigctl",
-                "analyze",
-                root / "runs" / f"{run_id}.mcap",
-                "--out",
-                root / "single" / run_id,
-                "--no-model",
-            ],
-            cwd=ROOT,
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for run_id in RUNS
-    }
     # a real process: the batch starts its cluster's worker processes, as for a user
     first = run_cli_process(
         "batch", "analyze", root / "runs" / "**" / "*.mcap", "--out", root / "results",
         "--workers", "2", "--no-model",
     )  # fmt: skip
-    for run_id, proc in singles.items():
-        _, stderr = proc.communicate(timeout=600)
-        assert proc.returncode == 0, (run_id, stderr)
+    # the truth: `rigctl analyze` on each good run (in this interpreter, run_cli)
+    for run_id in RUNS:
+        single = run_cli(
+            "analyze", root / "runs" / f"{run_id}.mcap", "--out", root / "single" / run_id,
+            "--no-model",
+        )  # fmt: skip
+        assert single.returncode == 0, (run_id, single.stderr)
     return root, first, {run_id: root / "single" / run_id for run_id in RUNS}
 
 
@@ -138,8 +120,9 @@ def test_a_second_batch_skips_the_runs_that_are_up_to_date(batch):
     root, _, _ = batch
     folder = root / "results" / "a" / "damping-short.analysis"
     before = {p.name: p.stat().st_mtime_ns for p in folder.iterdir()}
+    # one worker: the first batch ran on two; what is up to date does not depend on how many
     again = run_cli_process(
-        "batch", "analyze", root / "runs", "--out", root / "results", "--workers", "2",
+        "batch", "analyze", root / "runs", "--out", root / "results", "--workers", "1",
         "--no-model",
     )  # fmt: skip
     assert again.returncode == 2, again.stderr  # the broken file still fails, and says so
