@@ -11,8 +11,9 @@ LINT   := rigctl tests $(wildcard benchmarks analysis examples)
 # keep 100 ms watchdogs, which more workers than cores would starve. WORKERS=0: no workers.
 WORKERS ?= auto
 # --dist loadscope: a module's tests run on one worker, so its module-scoped fixtures (simulated
-# and recorded runs) are made once, not once per worker
-PYTEST  := $(BIN)/python -m pytest -n $(WORKERS) --dist loadscope
+# and recorded runs) are made once, not once per worker; --no-loadscope-reorder: the modules are
+# handed out in the order tests/conftest.py gives them (those with slow tests first)
+PYTEST  := $(BIN)/python -m pytest -n $(WORKERS) --dist loadscope --no-loadscope-reorder
 
 .PHONY: demo test test-fast lint typecheck venv clean
 
@@ -45,19 +46,25 @@ typecheck: $(VENV)/.installed-test
 	$(BIN)/mypy
 
 ## The whole suite: lint, types, import layering, tests (and the 15 slowest tests, to keep it fast).
-## The wall-clock tests (-m realtime) run afterwards on their own: a parallel worker's load would
-## starve their 100 ms watchdogs and pacing bounds.
-## mypy (one core, ~40 s on a fresh clone: no cache) and the first compile of the model and the
-## bench (tests/_warm_up.py, the other core) run side by side, so no worker compiles them.
-## Bytecode caches are written (even under PYTHONDONTWRITEBYTECODE): each of the ~100 `rigctl`
+## First the first compile of the model and the bench (tests/_warm_up.py, one core: no worker
+## compiles them then) beside lint and mypy (the other core; ~40 s on a fresh clone: no cache).
+## Then the wall-clock tests (-m realtime) beside the parallel run, whose workers yield the CPU
+## to them (nice): a worker at the same priority would starve their 100 ms watchdogs and pacing
+## bounds. Their output is printed when both are done.
+## Bytecode caches are written (even under PYTHONDONTWRITEBYTECODE): each of the `rigctl`
 ## processes the tests start then reads rigctl's modules instead of compiling them again.
 test: export PYTHONDONTWRITEBYTECODE =
-test: lint $(VENV)/.installed-test
+test: $(VENV)/.installed-test
 	$(BIN)/python -m tests._warm_up & warm=$$!; \
-	$(BIN)/mypy; typed=$$?; \
-	wait $$warm && exit $$typed
-	$(PYTEST) --durations=15 -m "not realtime"
-	$(BIN)/python -m pytest -q -m realtime
+	$(MAKE) --no-print-directory lint typecheck; checked=$$?; \
+	wait $$warm && exit $$checked
+	realtime=$$(mktemp); \
+	$(BIN)/python -m pytest -q -m realtime > $$realtime 2>&1 & timed=$$!; \
+	nice -n 10 $(PYTEST) --durations=15 -m "not realtime"; tested=$$?; \
+	wait $$timed; timed=$$?; \
+	echo "--- the wall-clock tests (-m realtime), run beside the others:"; \
+	cat $$realtime; rm -f $$realtime; \
+	exit $$(( tested || timed ))
 
 ## The inner loop: tests only, without the full procedures and long simulations (-m slow).
 ## Narrow it further with ARGS, e.g. `make test-fast ARGS="-x tests/procedure"`.

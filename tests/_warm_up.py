@@ -10,8 +10,10 @@ this first (beside mypy), and the test session's controller runs it before it st
 It runs what a user runs: ``rigctl plan`` (the model's peak prediction) and ``rigctl run`` of a
 short procedure on the simulated bench (the bench, the plan check and the recording), in this
 interpreter, and fails if either fails; then the model's array functions (the analysis' model
-comparison) once each. The bench with ``[sim.*]`` hydraulic effects is left out: only the tests
-of those effects use it, in one module.
+comparison) once each. The same procedure runs a second time on the rig with ``[sim]`` reduced
+to its seed: the servo and the CVV of a bench whose strut is the reference model (the accuracy
+and identification runs, the CAN bench of the real-time tests). The bench with ``[sim.*]``
+hydraulic effects is left out: only the tests of those effects use it, in one module.
 """
 
 from __future__ import annotations
@@ -56,7 +58,20 @@ def warm_up() -> None:
         proc.write_text(PROCEDURE, encoding="utf-8")
         _run(run_cli, "plan", proc)
         _run(run_cli, "run", proc, "--out", Path(d) / "runs", "--no-progress")
+        rig = _model_only_rig(Path(d) / "rig.toml")
+        _run(run_cli, "run", proc, "--rig", rig, "--out", Path(d) / "runs", "--no-progress")
     _model_arrays()
+
+
+def _model_only_rig(path: Path) -> Path:
+    """The packaged rig with [sim] reduced to its seed: the servo drives the reference model."""
+    from rigctl.rig.config import default_rig_path
+
+    text = default_rig_path().read_text(encoding="utf-8")
+    head, rest = text.split("\n[sim]\n", 1)
+    _, after = rest.split("\n[actuator]", 1)
+    path.write_text(f"{head}\n[sim]\nseed = 1\n\n[actuator]{after}", encoding="utf-8")
+    return path
 
 
 def _run(run_cli, *args) -> None:  # type: ignore[no-untyped-def]
@@ -69,14 +84,16 @@ def _run(run_cli, *args) -> None:  # type: ignore[no-untyped-def]
 
 
 def _model_arrays() -> None:
-    """The model's array functions, each once (the tests call them directly)."""
+    """The model's array functions, each once (the tests call them directly), and the CVV's
+    inversion of eq. 4.3 (the simulated bench with a CVV lag or an open coil)."""
     import numpy as np
 
     from rigctl.model import nitrogen
-    from rigctl.model.damping import cvv_area, damping_force, delta_p, valve_flow
+    from rigctl.model.damping import cvv_area, damping_force, damping_params, delta_p, valve_flow
     from rigctl.model.friction import friction_force
     from rigctl.model.gas import spring_curve
     from rigctl.model.params import StrutParams
+    from rigctl.rig._cvv import CvvValve
 
     params = StrutParams()
     v, t = np.array([1e-3, 2e-3]), np.array([293.15, 300.0])
@@ -92,6 +109,7 @@ def _model_arrays() -> None:
     valve_flow(np.array([-1e6, 1e6]), current, params)
     friction_force(speed, params)
     spring_curve(params, "both", "isothermal", np.linspace(-0.02, 0.02, 5))
+    CvvValve(None, damping_params(params), 1000.0).equivalent_current(np.array([0.0, 1e-6]))
 
 
 if __name__ == "__main__":

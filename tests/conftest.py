@@ -24,6 +24,9 @@ Keeping the suite fast (``make test`` under 2 minutes on 2 cores):
   is used, not at the top of the module: every worker imports every test module.
 - The model and the bench are compiled once per tree before the workers start
   (``pytest_sessionstart`` below, ``tests/_warm_up.py``); nothing to do in a test.
+- Mark a module that makes long runs ``slow``: its tests are handed out first
+  (``pytest_collection_modifyitems`` below), so that no worker starts one while the other has
+  nothing left to do.
 """
 
 from __future__ import annotations
@@ -232,3 +235,14 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     from tests._warm_up import warm_up
 
     warm_up()
+
+
+def pytest_collection_modifyitems(session: pytest.Session, items: list[pytest.Item]) -> None:
+    """The modules with a ``slow`` test first, each module's tests kept together and in order.
+
+    ``make test`` hands the modules to the workers in this order (``--dist loadscope
+    --no-loadscope-reorder``): the long ones start first and the short ones fill in around
+    them, instead of a long module starting last on one worker while the other is idle.
+    """
+    slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path not in slow)  # stable: the order is kept otherwise
