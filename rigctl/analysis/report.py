@@ -617,8 +617,13 @@ def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -
     return path
 
 
-def write_analysis(an: Any, out_dir: Path, fmt: str = "png", mat: bool = False) -> dict[str, Path]:
-    """Every output file of one analysis into ``out_dir``; name -> path."""
+def write_analysis(
+    an: Any, out_dir: Path, fmt: str = "png", mat: bool = False, figures: bool = True
+) -> dict[str, Path]:
+    """Every output file of one analysis into ``out_dir``; name -> path.
+
+    ``figures=False``: the tables and the report without figures (the report's title says so).
+    """
     from rigctl.analysis.plots.analysis import write_all
 
     if out_dir.exists() and not out_dir.is_dir():
@@ -630,10 +635,12 @@ def write_analysis(an: Any, out_dir: Path, fmt: str = "png", mat: bool = False) 
             f"cannot create the output folder: {exc.strerror}", file=out_dir
         ) from None
     files: dict[str, Path] = dict(write_tables(an.tables(), out_dir))
-    figures = write_all(an, out_dir, fmt)
-    files.update({f"plot:{k}": v for k, v in figures.items()})
+    drawn = write_all(an, out_dir, fmt) if figures else {}
+    files.update({f"plot:{k}": v for k, v in drawn.items()})
     title = f"Analysis of {an.path.name}" if an.path else "Analysis"
-    files["report"] = write_report(an, out_dir, figures, title)
+    if not figures:
+        title += " (figures left out)"
+    files["report"] = write_report(an, out_dir, drawn, title)
     if mat:
         from rigctl.analysis.output import write_mat
 

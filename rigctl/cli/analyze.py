@@ -335,6 +335,14 @@ def analyze(
             "--force", help="Replace an analysis of another run that is in the --out folder."
         ),
     ] = False,
+    figures: Annotated[
+        bool,
+        typer.Option(
+            "--figures/--no-figures",
+            help="Draw the figures (most of the time an analysis takes). --no-figures: the "
+            "tables and the report only; the report's title says the figures were left out.",
+        ),
+    ] = True,
 ) -> None:
     """Characteristics of a recorded run (F–V, blow-off, friction, spring, loops) vs the model.
 
@@ -389,17 +397,24 @@ def analyze(
     except AnalysisError as exc:
         raise _option_error(exc) from None
     writing = (
-        err_console.status("writing tables, figures and the report")
+        err_console.status(
+            "writing tables, figures and the report" if figures else "writing tables and the report"
+        )
         if err_console.is_terminal
         else contextlib.nullcontext()  # a spinner on a pipe only leaves an empty line
     )
     with writing:
         files = write_folder(
-            out_dir, identity, "analysis", lambda tmp: write_analysis(an, tmp, fmt.value, mat)
+            out_dir,
+            identity,
+            "analysis",
+            lambda tmp: write_analysis(an, tmp, fmt.value, mat, figures=figures),
         )
     _summary(an)
+    left_out = "" if figures else "; figures left out (--no-figures)"
     console.print(
-        f"wrote {len(files)} files to {out_dir}/ (report: {files['report']})", highlight=False
+        f"wrote {len(files)} files to {out_dir}/ (report: {files['report']}){left_out}",
+        highlight=False,
     )
 
 
