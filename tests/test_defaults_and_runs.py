@@ -149,7 +149,8 @@ def test_inspect_and_analyze_last_take_the_newest_run(bench, tmp_path):
     assert json.loads(r.stdout)["file"].endswith(path.name)
     assert f"newest run: {path}" in r.stderr.replace("\n", "")
     out = tmp_path / "analysis"
-    r = run_cli("analyze", "--last", "--out", out, "--no-model", cwd=work)
+    # (no figures: what is checked is which run is analysed)
+    r = run_cli("analyze", "--last", "--out", out, "--no-model", "--no-figures", cwd=work)
     assert r.returncode == 0, r.stderr
     assert (out / "report.html").is_file()
 

@@ -96,7 +96,8 @@ def test_the_model_is_refused_without_the_struts_parameters(runs):
 def test_rig_file_gives_the_constants_and_the_report_says_so(runs):
     d, bare, _, _ = runs
     out = d / "bare.rig"
-    res = run_cli("analyze", bare, "--out", out, "--rig", PROTOTYPE, "--no-model")
+    # (no figures: the bare run's are drawn with this rig file in the charge record's test)
+    res = run_cli("analyze", bare, "--out", out, "--rig", PROTOTYPE, "--no-model", "--no-figures")
     assert res.returncode == 0, res.stderr
     consts = pd.read_csv(out / "constants.csv").set_index("name")
     # the rig file's [model] is empty: the 32 mm piston is the thesis value it stands for
@@ -227,7 +228,10 @@ def test_the_report_says_exactly_which_charge_values_were_used(runs, tmp_path):
     # an incomplete record without values: the nominal charge, and the report says so
     empty = _record(tmp_path, "incomplete", {})
     out2 = tmp_path / "empty"
-    res = run_cli("analyze", bare, "--out", out2, "--rig", PROTOTYPE, "--charge-record", empty)
+    res = run_cli(
+        "analyze", bare, "--out", out2, "--rig", PROTOTYPE, "--charge-record", empty,
+        "--no-figures",  # drawn for this run, rig file and model just above
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
     page = (out2 / "report.html").read_text(encoding="utf-8")
     assert "holds no charge values; the model uses the nominal charge" in page

@@ -17,7 +17,8 @@ RUN = ROOT / "sample_runs" / "20261216T190120Z-damping-short.mcap"
 @pytest.fixture(scope="module")
 def mat(tmp_path_factory):
     out = tmp_path_factory.mktemp("mat") / "out"
-    result = run_cli("analyze", RUN, "--out", out, "--no-model", "--mat")
+    # no figures: the .mat is what is checked (the batch tests draw this run's figures)
+    result = run_cli("analyze", RUN, "--out", out, "--no-model", "--mat", "--no-figures")
     assert result.returncode == 0, result.stderr
     return loadmat(out / "analysis.mat", squeeze_me=True, struct_as_record=False)
 

@@ -60,11 +60,12 @@ def test_another_runs_analysis_is_replaced_only_with_force(two_runs):
     assert res.stderr.startswith("error:") and "a.mcap" in res.stderr and "--force" in res.stderr
     assert _snapshot(out) == before  # untouched
 
-    res = run_cli("analyze", b, "--out", out, "--no-model", "--force")
+    # (without figures from here: a's analysis above has them; what is replaced is the folder)
+    res = run_cli("analyze", b, "--out", out, "--no-model", "--force", "--no-figures")
     assert res.returncode == 0, res.stderr
     assert json.loads((out / MANIFEST).read_text())["runs"][0]["name"] == "b.mcap"
     # the same run again: its earlier analysis is simply replaced
-    res = run_cli("analyze", b, "--out", out, "--no-model")
+    res = run_cli("analyze", b, "--out", out, "--no-model", "--no-figures")
     assert res.returncode == 0, res.stderr
     assert _leftovers(d) == []
 
