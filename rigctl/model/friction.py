@@ -45,7 +45,9 @@ FR_DYNAMIC_C = 3
 FR_DYNAMIC_R = 4
 FR_V_PEAK = 5
 FR_V_DECAY = 6
-FR_SIZE = 7
+#: 1 / FR_V_DECAY [s/m] (a multiplication in the per-sample core instead of a division)
+FR_INV_DECAY = 7
+FR_SIZE = 8
 
 
 def friction_params(params: StrutParams) -> FloatArray:
@@ -58,6 +60,7 @@ def friction_params(params: StrutParams) -> FloatArray:
     out[FR_DYNAMIC_R] = params.friction_dynamic_rebound_N
     out[FR_V_PEAK] = params.friction_peak_velocity_m_s
     out[FR_V_DECAY] = params.friction_decay_velocity_m_s
+    out[FR_INV_DECAY] = 1.0 / params.friction_decay_velocity_m_s
     return out
 
 
@@ -75,7 +78,7 @@ def friction_force_core(velocity: float, fp: FloatArray) -> float:
     if speed <= v_p:
         f = f_s * speed / v_p
     else:
-        f = f_d + (f_s - f_d) * math.exp(-(speed - v_p) / fp[FR_V_DECAY])
+        f = f_d + (f_s - f_d) * math.exp(-(speed - v_p) * fp[FR_INV_DECAY])
     return f if velocity > 0.0 else -f
 
 

@@ -598,7 +598,9 @@ def _update_valve(state, gp, k_open, k_cmd, k_rate, cmd, dp_valve, dt):  # type:
         state[k_open] = f
 
 
-@numba.njit(cache=True)
+#: fused multiply-add (one rounding instead of two, never less accurate) is the one fast-math
+#: liberty taken: ~10 % of the step; no NaN/inf assumptions (the step checks for them)
+@numba.njit(cache=True, fastmath={"contract"})
 def gas_step(state, gp, dV_piston, dt, valve1_cmd, valve2_cmd):  # type: ignore[no-untyped-def]
     """Advance the gas spring by ``dt`` [s]; return the oil pressure at the valve block [Pa gauge].
 

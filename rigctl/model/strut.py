@@ -412,6 +412,7 @@ def _strut_loop(
     p_cav: float = gp[_GP_P_CAV]
     # the gas state before each step, to redo a cavitating one (one allocation per call)
     saved = np.empty_like(gas_state)
+    n_gas = gas_state.size
     first_dt: float = t[1] - t[0] if n > 1 else _SINGLE_SAMPLE_DT_S
     vel: float
     for i in range(n):
@@ -427,7 +428,9 @@ def _strut_loop(
             vel = 0.0
         dV_piston = area * dx
         if cav_on:
-            saved[:] = gas_state
+            # element by element: a slice assignment costs several times more per sample
+            for k in range(n_gas):
+                saved[k] = gas_state[k]
         # trial: the piston's volume, and first the cavity's (it fills before any oil moves
         # on); without a cavity this is the step of the model without cavitation
         dV = dV_piston - cavity
