@@ -512,7 +512,26 @@ def _drop_stale_caches() -> None:
 _drop_stale_caches()
 
 
-def _as_array(name: str, value: Any, n: int, dtype: Any) -> Any:
+@njit(cache=True)
+def _inputs_ok(t: FloatArray, x: FloatArray, current: FloatArray, v: FloatArray, imax: float,
+               t_last: float, started: bool) -> bool:  # fmt: skip
+    """One pass over a block's inputs: everything finite, the current within 0..``imax``, the
+    time increasing (also from ``t_last`` when ``started``). False: :meth:`StrutModel.run`'s
+    own checks then say what is wrong (the same checks, in numpy: several passes)."""
+    if started and not t[0] > t_last:
+        return False
+    for k in range(t.size):
+        c = current[k]
+        if not (math.isfinite(t[k]) and math.isfinite(x[k]) and math.isfinite(v[k])):
+            return False
+        if not (c >= 0.0 and c <= imax):
+            return False
+        if k > 0 and not t[k] > t[k - 1]:
+            return False
+    return True
+
+
+def _as_array(name: str, value: Any, n: int, dtype: Any, *, check: bool = True) -> Any:
     arr = np.asarray(value)
     if arr.ndim == 0:
         arr = np.full(n, arr.item())
@@ -526,7 +545,7 @@ def _as_array(name: str, value: Any, n: int, dtype: Any) -> Any:
     if dtype is np.bool_:
         return np.ascontiguousarray(arr.astype(np.bool_))
     out = np.ascontiguousarray(arr, dtype=np.float64)
-    if not np.all(np.isfinite(out)):
+    if check and not np.all(np.isfinite(out)):
         k = int(np.argmin(np.isfinite(out)))
         raise ParameterError(
             f"must be finite (sample {k})", field=name, value=float(out[k]), allowed="finite"
@@ -627,30 +646,25 @@ class StrutModel:
         n = t_arr.size
         if n == 0:
             raise ParameterError("no samples", field="t", allowed="at least one sample")
-        t_arr = _as_array("time_s", t_arr, n, np.float64)
-        x_arr = _as_array("displacement_m", x, n, np.float64)
-        i_arr = _as_array("cvv_current_A", current, n, np.float64)
-        check_current(i_arr, self.params, field="cvv_current_A")
-        v1 = _as_array("valve1", valve1, n, np.bool_)
-        v2 = _as_array("valve2", valve2, n, np.bool_)
         has_v = v is not None
-        v_arr = _as_array("velocity_m_s", v, n, np.float64) if has_v else np.zeros(n)
-        steps = np.diff(t_arr)
-        if np.any(steps <= 0.0):
-            k = int(np.argmax(steps <= 0.0)) + 1
-            raise ParameterError(
-                f"time must increase (sample {k})",
-                field="time_s",
-                value=float(t_arr[k]),
-                allowed=f"> {t_arr[k - 1]:g} s",
+        # the values are checked in one compiled pass; only when that (or a shape) finds
+        # something wrong do the checks of _check_inputs run, which say what, in their order
+        try:
+            x_arr = _as_array("displacement_m", x, n, np.float64, check=False)
+            i_arr = _as_array("cvv_current_A", current, n, np.float64, check=False)
+            v1 = _as_array("valve1", valve1, n, np.bool_)
+            v2 = _as_array("valve2", valve2, n, np.bool_)
+            v_arr = (
+                _as_array("velocity_m_s", v, n, np.float64, check=False) if has_v else np.zeros(n)
             )
-        if state.started and t_arr[0] <= state.last[_LAST_T]:
-            raise ParameterError(
-                "block starts before the previous one ended",
-                field="time_s",
-                value=float(t_arr[0]),
-                allowed=f"> {state.last[_LAST_T]:g} s",
-            )
+            ok = _inputs_ok(
+                t_arr, x_arr, i_arr, v_arr, float(self.params.cvv_max_current_A),
+                float(state.last[_LAST_T]), state.started,
+            )  # fmt: skip
+        except ParameterError:
+            ok = False
+        if not ok:
+            self._check_inputs(state, t_arr, x, current, valve1, valve2, v)
         new = state.copy()
         if self.params.cvv_time_constant_s > 0.0:
             i_arr = _spool_current(i_arr, t_arr, new.last, self.params.cvv_time_constant_s)
@@ -689,6 +703,43 @@ class StrutModel:
             q_valve=out[12],
         )
         return result, new
+
+    def _check_inputs(
+        self,
+        state: StrutState,
+        t_arr: FloatArray,
+        x: npt.ArrayLike,
+        current: npt.ArrayLike,
+        valve1: npt.ArrayLike,
+        valve2: npt.ArrayLike,
+        v: npt.ArrayLike | None,
+    ) -> None:
+        """Raise the ParameterError for the first thing wrong with a block's inputs."""
+        n = t_arr.size
+        _as_array("time_s", t_arr, n, np.float64)
+        _as_array("displacement_m", x, n, np.float64)
+        i_arr = _as_array("cvv_current_A", current, n, np.float64)
+        check_current(i_arr, self.params, field="cvv_current_A")
+        _as_array("valve1", valve1, n, np.bool_)
+        _as_array("valve2", valve2, n, np.bool_)
+        if v is not None:
+            _as_array("velocity_m_s", v, n, np.float64)
+        steps = np.diff(t_arr)
+        if np.any(steps <= 0.0):
+            k = int(np.argmax(steps <= 0.0)) + 1
+            raise ParameterError(
+                f"time must increase (sample {k})",
+                field="time_s",
+                value=float(t_arr[k]),
+                allowed=f"> {t_arr[k - 1]:g} s",
+            )
+        if state.started and t_arr[0] <= state.last[_LAST_T]:
+            raise ParameterError(
+                "block starts before the previous one ended",
+                field="time_s",
+                value=float(t_arr[0]),
+                allowed=f"> {state.last[_LAST_T]:g} s",
+            )
 
     def simulate(
         self,
