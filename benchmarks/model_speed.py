@@ -15,8 +15,10 @@ warm-up:
 
 Targets: at most 1 ms (issue 11: the fits of ``rigctl identify`` need many model evaluations;
 issue 2 asked for 10 ms), and at least 50 times the Python loop, both judged on the medians
-(the best time is printed too: on a shared, loaded machine the median can be twice it). Prints
-the load average, and samples per second last; exits 1 when a target is missed.
+(the best time is printed too: on a shared, loaded machine the median can be twice it). Also
+the parts alone over the same samples (the gas stepper, the damping and friction cores; the rest
+of the loop and ``run``'s own checks by difference): what bounds the whole. Prints the load
+average, and samples per second last; exits 1 when a target is missed.
 
     .venv/bin/python benchmarks/model_speed.py [--repeats N] [--python-repeats N]
 """
@@ -134,8 +136,33 @@ def main(argv: list[str] | None = None) -> int:
     loop_py(*args_py)
     same = np.allclose(out_py[1], result.force, rtol=1e-9, atol=1e-6)
 
+    # the parts, each alone over the same samples (what bounds the whole): the gas stepper
+    # driven by the same volume steps, the damping and friction cores over the same flows
+    from rigctl.model import damping, friction, gas
+
+    gp = np.ascontiguousarray(model._gp[: gas.GP_SIZE])
+    dv = np.diff(x, prepend=x[0]) * model._area
+    dt = 1.0 / RATE_HZ
+    q = dv / dt
+    p_out = np.empty(n)
+
+    def gas_only() -> Any:
+        gas._run(state0.gas.copy(), gp, dv, dt, v1, v2, p_out)
+
+    def damping_only() -> Any:
+        return damping._delta_p_many(q, cur, model._dp)
+
+    def friction_only() -> Any:
+        return friction._friction_many(q / model._area, model._fp)
+
+    for f in (gas_only, damping_only, friction_only):
+        f()
+
     t_model, best_model = timings(compiled, args.repeats)
     t_loop, _ = timings(compiled_loop, args.repeats)
+    t_gas, _ = timings(gas_only, args.repeats)
+    t_damp, _ = timings(damping_only, args.repeats)
+    t_fric, _ = timings(friction_only, args.repeats)
     t_python, _ = timings(python_loop, args.python_repeats)
     ratio = t_python / t_loop
 
@@ -148,6 +175,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"StrutModel.run (compiled, median of {args.repeats}): {t_model * 1e3:.3f} ms "
           f"(best {best_model * 1e3:.3f} ms)")  # fmt: skip
     print(f"compiled loop alone (median of {args.repeats}):     {t_loop * 1e3:.3f} ms")
+    print(f"  parts alone, per sample (medians): gas stepper {t_gas / n * 1e9:.0f} ns, damping "
+          f"{t_damp / n * 1e9:.0f} ns, friction {t_fric / n * 1e9:.0f} ns; the rest of the loop "
+          f"{(t_loop - t_gas - t_damp - t_fric) / n * 1e9:.0f} ns; run's input checks and "
+          f"result {(t_model - t_loop) / n * 1e9:.0f} ns")  # fmt: skip
     print(f"same loop as plain Python (median of {args.python_repeats}):    {t_python:.3f} s")
     print(f"speed-up over the Python loop: {ratio:.0f}x (target >= {TARGET_RATIO:g}x)")
     print(f"thesis (secant flow split): {THESIS_S:g} s -> {THESIS_S / t_model:.0f}x faster "
