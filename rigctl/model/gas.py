@@ -41,8 +41,12 @@ accumulator side; the damping valves (``rigctl.model.damping``) sit between it a
   its correction is below 1e-6 (relative; the error left is its square, ~1e-12) and the
   midpoint temperature has settled: 1 evaluation per step at constant velocity, 2 in
   accelerating strokes, 3–4 at a valve switch or a reversal. Cost (this machine, one core,
-  CPU time): about 150 ns per step for one accumulator at constant velocity, 300–400 ns with
-  both connected in a sinusoidal stroke. Every iterate is projected into the end stops. If Newton
+  CPU time, heavily shared): about 200 ns per step at constant velocity with one or both
+  accumulators connected, 290–400 ns with both in a sinusoidal stroke. What bounds it: each
+  evaluation is a chain, from the step's start values to its end, of three divisions, two
+  exponentials (BWR's exp(−γ/v²) and cv0's Planck–Einstein term, both at the midpoint) and the
+  BWR polynomials; the step is written to keep every other division off that chain (``_end_state``,
+  the Schur complement). Every iterate is projected into the end stops. If Newton
   has not converged in ``_NEWTON_MAX_ITER`` iterations, a bracketed solve takes over (bisection
   on P, in which the mass balance is monotone, with a bracketed Newton per accumulator) and the
   step is flagged ``FLAG_SOLVER_FALLBACK``. There are no secant steps: the thesis' secant
@@ -619,9 +623,13 @@ def gas_step(state, gp, dV_piston, dt, valve1_cmd, valve2_cmd):  # type: ignore[
     _update_valve(
         state, gp, GAS_OPEN2, GAS_CMD2, GAS_RATE2, cmd2, state[GAS_P_OIL] - state[GAS_P2], dt_ramp
     )
-    # a zero step still connects an open valve fully (quasi-static equality)
-    phi1 = valves.blend_factor_s(state[GAS_OPEN1], dt_ramp if dt_ramp > 0.0 else 1e-3)
-    phi2 = valves.blend_factor_s(state[GAS_OPEN2], dt_ramp if dt_ramp > 0.0 else 1e-3)
+    # a zero step still connects an open valve fully (quasi-static equality); a settled valve
+    # (fully open or shut, nearly every step) without the call
+    open1 = state[GAS_OPEN1]
+    open2 = state[GAS_OPEN2]
+    dt_blend = dt_ramp if dt_ramp > 0.0 else 1e-3
+    phi1 = 1.0 if open1 >= 1.0 else 0.0 if open1 <= 0.0 else valves.blend_factor_s(open1, dt_blend)
+    phi2 = 1.0 if open2 >= 1.0 else 0.0 if open2 <= 0.0 else valves.blend_factor_s(open2, dt_blend)
     m1 = max(state[GAS_MASS1], _MASS_FLOOR_KG)
     m2 = max(state[GAS_MASS2], _MASS_FLOOR_KG)
     # one division per mass (and per step length) instead of one per quantity: a division
