@@ -200,3 +200,16 @@ def test_fused_derivatives_agree_with_the_separate_ones():
         assert p_t == pytest.approx(float(n2.dp_dT(v, t)), rel=1e-12)
         g = float(n2.dp_dT(v, t) / n2.cv(v, t))
         assert n2.heating_coefficient_s(v, t) == pytest.approx(g, rel=1e-12)
+
+
+def test_scaled_heating_parts_keep_the_ratio_and_the_exponential():
+    """The gas stepper's division-free (s·∂P/∂T, s·cv): a positive common factor s, so their
+    ratio is the heating coefficient; e = exp(−γ/v²). Also far outside the working range, where
+    cv0's Planck–Einstein term is large (600 K) or vanishing (120 K)."""
+    for v, t in ((0.013, 293.15), (0.003, 260.0), (0.02, 390.0), (0.0005, 120.0), (0.05, 600.0)):
+        pt_s, cv_s, g, e = n2.heating_parts_inv_s(1.0 / v, t, 1.0 / t)
+        scale = pt_s / float(n2.dp_dT(v, t))
+        assert 0.0 < scale <= 1.0
+        assert cv_s / float(n2.cv(v, t)) == pytest.approx(scale, rel=1e-12)
+        assert g == pytest.approx(n2.GAMMA / v**2, rel=1e-14)
+        assert e == pytest.approx(math.exp(-n2.GAMMA / v**2), rel=1e-14)
