@@ -211,15 +211,17 @@ def friction(an: Any, path: Path) -> Path:
     if len(fr):
         for direction, colour in (("compression", COMPRESSION), ("rebound", REBOUND)):
             d = fr[fr["direction"] == direction]
-            ax.errorbar(
-                d["velocity_m_s"],
-                d["friction_N"],
-                yerr=d["friction_std_N"],
-                fmt="o",
-                ms=4,
-                color=colour,
-                label=direction,
-            )
+            v = d["velocity_m_s"].to_numpy(dtype=float)
+            y = d["friction_N"].to_numpy(dtype=float)
+            err = d["friction_std_N"].to_numpy(dtype=float)
+            # the error bars as one line broken by NaN (one path through the symlog scale,
+            # not one per point as errorbar's collection), the points on top
+            bars_x = np.column_stack((v, v, np.full(v.size, np.nan))).ravel()
+            bars_y = np.column_stack((y - err, y + err, np.full(v.size, np.nan))).ravel()
+            ax.plot(bars_x, bars_y, "-", color=colour, lw=1.0)
+            ax.plot(v, y, "o", ms=4, color=colour)
+            # the legend entry errorbar draws (point with bar), from an empty errorbar
+            ax.errorbar([], [], yerr=[], fmt="o", ms=4, color=colour, label=direction)
         for r in iter_rows(an.friction_summary):
             colour = COMPRESSION if r.direction == "compression" else REBOUND
             if np.isfinite(r.dynamic_N):
@@ -452,11 +454,42 @@ def overview(an: Any, path: Path) -> Path:
     axes[1].plot(t[::s], an.kinematics.velocity[::s], lw=0.7)
     axes[1].set_ylabel("velocity [m/s]")
     axes[1].set_xlabel("time [s]")
-    for r in an.regions.head(500).itertuples(index=False):
-        colour = COMPRESSION if r.direction == "compression" else REBOUND
-        axes[1].axvspan(r.t_start_s, r.t_end_s, color=colour, alpha=0.2, lw=0)
+    _shade_spans(axes[1], an.regions.head(500))
     axes[0].set_title("Run overview: constant-velocity regions shaded")
     return save(fig, path)
+
+
+def _shade_spans(ax: Any, regions: Any) -> None:
+    """Each region shaded over the full height of ``ax`` (as ``axvspan``), compression and
+    rebound one collection each: two artists, not one per region."""
+    from matplotlib.collections import PolyCollection
+    from matplotlib.transforms import blended_transform_factory
+
+    if not len(regions):
+        return
+    t0 = regions["t_start_s"].to_numpy(dtype=float)
+    t1 = regions["t_end_s"].to_numpy(dtype=float)
+    comp = (regions["direction"] == "compression").to_numpy()
+    trans = blended_transform_factory(ax.transData, ax.transAxes)
+    for sel, colour in ((comp, COMPRESSION), (~comp, REBOUND)):
+        if not sel.any():
+            continue
+        a, b = t0[sel], t1[sel]
+        verts = np.stack(
+            [
+                np.column_stack((a, np.zeros(a.size))),
+                np.column_stack((a, np.ones(a.size))),
+                np.column_stack((b, np.ones(a.size))),
+                np.column_stack((b, np.zeros(a.size))),
+            ],
+            axis=1,
+        )
+        ax.add_collection(
+            PolyCollection(
+                list(verts), facecolors=colour, alpha=0.2, linewidths=0, transform=trans
+            ),
+            autolim=False,
+        )
 
 
 def write_all(an: Any, out_dir: Path, fmt: str) -> dict[str, Path]:
