@@ -232,3 +232,87 @@ def robust_means(
         int(subsample),
         float(sigmas),
     )
+
+
+# --- per-bin sums of the spring table (``characteristics._bin_line_stats``) -------------------
+# Each sum is accumulated sample by sample in sample order, as ``np.bincount(inv, weights=...)``
+# does: the same additions in the same order, so the same bits, in one pass instead of one per
+# sum.
+
+
+@njit(cache=True)
+def line_sums(
+    inv: np.ndarray, keep: np.ndarray, x: np.ndarray, y: np.ndarray, nbins: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """Per bin: count, Σx, Σy, Σx², Σxy of the kept samples (the others add zeros)."""
+    n = np.zeros(nbins)
+    sx = np.zeros(nbins)
+    sy = np.zeros(nbins)
+    sxx = np.zeros(nbins)
+    sxy = np.zeros(nbins)
+    for i in range(inv.size):
+        b = inv[i]
+        if keep[i]:
+            w, xi, yi = 1.0, x[i], y[i]
+        else:
+            w, xi, yi = 0.0, 0.0, 0.0
+        n[b] += w
+        sx[b] += xi
+        sy[b] += yi
+        sxx[b] += xi * xi
+        sxy[b] += xi * yi
+    return n, sx, sy, sxx, sxy
+
+
+@njit(cache=True)
+def line_residuals(
+    inv: np.ndarray,
+    keep: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    mx: np.ndarray,
+    my: np.ndarray,
+    slope: np.ndarray,
+) -> np.ndarray:  # pragma: no cover - compiled
+    """y - my - slope·(x - mx) of each kept sample about its bin's line; NaN elsewhere."""
+    out = np.empty(inv.size)
+    for i in range(inv.size):
+        b = inv[i]
+        out[i] = y[i] - my[b] - slope[b] * (x[i] - mx[b]) if keep[i] else np.nan
+    return out
+
+
+@njit(cache=True)
+def residual_sums(
+    inv: np.ndarray, keep: np.ndarray, good: np.ndarray, e: np.ndarray, nbins: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """Per bin: Σe², Σ e_i·e_(i-1) over neighbours both kept in one bin, and the count of good
+    samples not kept."""
+    ss = np.zeros(nbins)
+    lag = np.zeros(nbins)
+    rejected = np.zeros(nbins)
+    for i in range(inv.size):
+        b = inv[i]
+        ss[b] += e[i] * e[i]
+        if i and inv[i] == inv[i - 1] and keep[i] and keep[i - 1]:
+            lag[b] += e[i] * e[i - 1]
+        rejected[b] += 1.0 if good[i] and not keep[i] else 0.0
+    return ss, lag, rejected
+
+
+@njit(cache=True)
+def finite_sums(
+    inv: np.ndarray, v: np.ndarray, nbins: int
+) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """Per bin: count and Σ of the finite values."""
+    n = np.zeros(nbins)
+    total = np.zeros(nbins)
+    for i in range(inv.size):
+        b = inv[i]
+        if np.isfinite(v[i]):
+            n[b] += 1.0
+            total[b] += v[i]
+        else:
+            n[b] += 0.0
+            total[b] += 0.0
+    return n, total

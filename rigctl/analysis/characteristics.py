@@ -927,20 +927,16 @@ def spring_table(
             if model_spring_force is not None
             else np.full(ok.sum(), np.nan)
         )
-    key = np.concatenate(keys)
-    uniq, inv = np.unique(key, return_inverse=True)
+    from rigctl.analysis import _robust
+
+    uniq, inv = _unique_inverse(np.concatenate(keys), _BIN_SPAN)
     count = np.bincount(inv)
 
-    def mean(values: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        v = np.concatenate(values)
-        good = np.isfinite(v)
-        n = np.bincount(inv, weights=good.astype(float), minlength=uniq.size)
-        total = np.bincount(inv, weights=np.where(good, v, 0.0), minlength=uniq.size)
-        sq = np.bincount(inv, weights=np.where(good, v * v, 0.0), minlength=uniq.size)
+    def mean(values: list[np.ndarray]) -> np.ndarray:
+        n, total = _robust.finite_sums(inv, np.concatenate(values), uniq.size)
         with np.errstate(invalid="ignore", divide="ignore"):
             m = total / n
-            var = (sq - n * m * m) / (n - 1)
-        return np.where(n > 0, m, np.nan), np.sqrt(np.maximum(np.where(n > 1, var, np.nan), 0))
+        return np.where(n > 0, m, np.nan)
 
     spring_mean, spring_std, spring_se, n_used, n_rejected, n_eff = _bin_line_stats(
         inv, uniq.size, np.concatenate(xs), np.concatenate(springs)
@@ -960,7 +956,7 @@ def spring_table(
         {
             "accumulators": [names[k // 2] for k in sel_dir],
             "direction": np.where(sel_dir % 2 == 0, "compression", "rebound"),
-            "displacement_m": mean(xs)[0],
+            "displacement_m": mean(xs),
             "n_samples": count,
             "spring_force_N": spring_mean,
             "spring_force_std_N": spring_std,
@@ -969,8 +965,8 @@ def spring_table(
             "n_rejected": n_rejected,
             "n_effective": n_eff,
             "status": status,
-            "loadcell_force_N": mean(loads)[0],
-            "model_energy_N": mean(models)[0],
+            "loadcell_force_N": mean(loads),
+            "model_energy_N": mean(models),
         }
     )
     iso = np.full(len(table), np.nan)
@@ -991,26 +987,43 @@ def spring_table(
     return table[SPRING_COLUMNS], findings
 
 
+def _unique_inverse(key: np.ndarray, span: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(key, return_inverse=True)`` of keys ``group·span + rest`` (0 <= rest <
+    span) with few groups and rests in a narrow range, without a sort: each key's place in the
+    (group, rest) grid counted, the present places numbered in order (the keys' order)."""
+    if key.size == 0:
+        return np.unique(key, return_inverse=True)
+    group = key // span
+    rest = key - group * span
+    g0, r0 = int(group.min()), int(rest.min())
+    width = int(rest.max()) - r0 + 1
+    cells = (int(group.max()) - g0 + 1) * width
+    if cells > 4 * key.size + 1_000_000:  # sparse keys: the sort is the cheaper
+        return np.unique(key, return_inverse=True)
+    code = (group - g0) * width + (rest - r0)
+    present = np.bincount(code, minlength=cells) > 0
+    rank = np.cumsum(present) - 1
+    cell = np.nonzero(present)[0]
+    return (cell // width + g0) * span + cell % width + r0, rank[code]
+
+
 def _bin_line_stats(
     inv: np.ndarray, nbins: int, x: np.ndarray, y: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per bin (``inv`` the bin of each sample, in sample order): mean of y after outlier
     rejection about the bin's line y(x), std, standard error, n kept, n rejected, n_eff."""
+    from rigctl.analysis import _robust
+
     good = np.isfinite(y) & np.isfinite(x)
 
     def line(keep: np.ndarray) -> tuple[np.ndarray, ...]:
-        w = keep.astype(float)
-        xx, yy = np.where(keep, x, 0.0), np.where(keep, y, 0.0)
-        n = np.bincount(inv, weights=w, minlength=nbins)
-        sx = np.bincount(inv, weights=xx, minlength=nbins)
-        sy = np.bincount(inv, weights=yy, minlength=nbins)
-        sxx = np.bincount(inv, weights=xx * xx, minlength=nbins)
-        sxy = np.bincount(inv, weights=xx * yy, minlength=nbins)
+        # the sums of np.bincount(inv, weights=...), all in one pass (same order, same bits)
+        n, sx, sy, sxx, sxy = _robust.line_sums(inv, keep, x, y, nbins)
         with np.errstate(invalid="ignore", divide="ignore"):
             mx, my = sx / n, sy / n
             dxx = sxx - n * mx * mx
             slope = np.where(dxx > 0, (sxy - n * mx * my) / dxx, 0.0)
-        resid = np.where(keep, y - my[inv] - slope[inv] * (x - mx[inv]), np.nan)
+        resid = _robust.line_residuals(inv, keep, x, y, mx, my, slope)
         return n, my, resid
 
     n, my, resid = line(good)
@@ -1020,16 +1033,13 @@ def _bin_line_stats(
     keep &= good
     n, my, resid = line(keep)
     e = np.nan_to_num(resid)
-    ss = np.bincount(inv, weights=e * e, minlength=nbins)
-    same = (inv[1:] == inv[:-1]) & keep[1:] & keep[:-1]
-    lag = np.bincount(inv[1:][same], weights=(e[1:] * e[:-1])[same], minlength=nbins)
+    ss, lag, rejected = _robust.residual_sums(inv, keep, good, e, nbins)
     with np.errstate(invalid="ignore", divide="ignore"):
         rho = np.clip(np.where(ss > 0, lag / ss, 0.0), 0.0, 0.99)
         n_eff = np.clip(n * (1 - rho) / (1 + rho), 1.0, np.maximum(n, 1.0))
         var = np.where(n > 2, ss / (n - 2), np.nan)
         se = np.sqrt(var / n_eff)
         std = np.where(n > 1, np.sqrt(ss / np.maximum(n - 1, 1)), np.nan)
-    rejected = np.bincount(inv, weights=(good & ~keep).astype(float), minlength=nbins)
     return (
         np.where(n > 0, my, np.nan),
         std,

@@ -613,6 +613,23 @@ def match_segments(
     s_nom = _column(seg, "nominal_velocity_m_s", np.nan).astype(float)
     s_acc = _column(seg, "accel_m_s2", np.nan).astype(float)
     accel = np.full(n, np.nan)
+    # the segment columns as lists, read once (not one pandas lookup per region and field)
+    listed = {
+        name: seg[name].tolist()
+        for name in ("index", "kind", "label", "group", "repeat")
+        if name in seg.columns
+    }
+
+    def _value(_df: pd.DataFrame, name: str, j: int, default: Any) -> Any:
+        if name not in listed:
+            return default
+        value = listed[name][j]
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            return default
+        return value
+
+    r_start = out["t_start_s"].to_numpy(dtype=float) if n else np.zeros(0)
+    r_vel = out["velocity_m_s"].to_numpy(dtype=float) if n else np.zeros(0)
     mid = 0.5 * (out["t_start_s"].to_numpy(dtype=float) + out["t_end_s"].to_numpy(dtype=float))
     pos = np.searchsorted(s_start, mid, side="right") - 1
     for i in range(n):
@@ -638,7 +655,7 @@ def match_segments(
         repeat[i] = int(_value(seg, "repeat", j, -1))
         nominal[i] = s_nom[j]
         accel[i] = s_acc[j]
-        vm = float(out["velocity_m_s"].iat[i])
+        vm = float(r_vel[i])
         if np.isfinite(s_nom[j]) and s_nom[j] != 0.0:
             tol = max(NOMINAL_REL_TOL * abs(s_nom[j]), NOMINAL_ABS_TOL_M_S)
             if abs(vm - s_nom[j]) > tol:
@@ -650,7 +667,7 @@ def match_segments(
                         f"segment {seg_idx[i]}: measured {vm * 1e3:+.1f} mm/s, nominal "
                         f"{s_nom[j] * 1e3:+.1f} mm/s (off by more than "
                         f"{tol * 1e3:.1f} mm/s)",
-                        float(out["t_start_s"].iat[i]),
+                        float(r_start[i]),
                     )
                 )
         elif np.isfinite(s_nom[j]) and s_nom[j] == 0.0:
@@ -660,7 +677,7 @@ def match_segments(
                     "warning",
                     "regions",
                     f"segment {seg_idx[i]} is nominally still but moves at {vm * 1e3:+.1f} mm/s",
-                    float(out["t_start_s"].iat[i]),
+                    float(r_start[i]),
                 )
             )
     # constant-velocity segments without a region
