@@ -179,8 +179,13 @@ def run_model(
     )
 
 
-def _stats(measured: np.ndarray, predicted: np.ndarray) -> dict[str, float]:
-    ok = np.isfinite(measured) & np.isfinite(predicted)
+def _stats(
+    measured: np.ndarray, predicted: np.ndarray, ok: np.ndarray | None = None
+) -> dict[str, float]:
+    """Error figures of ``predicted`` against ``measured`` over the samples where both are
+    finite; ``ok``: those samples, when the caller knows them (the same numbers)."""
+    if ok is None:
+        ok = np.isfinite(measured) & np.isfinite(predicted)
     n = int(ok.sum())
     if n == 0:
         return {
@@ -191,8 +196,9 @@ def _stats(measured: np.ndarray, predicted: np.ndarray) -> dict[str, float]:
             "bias_N": math.nan,
             "measured_range_N": math.nan,
         }
-    err = measured[ok] - predicted[ok]
-    rng = float(np.max(measured[ok]) - np.min(measured[ok]))
+    meas = measured[ok]
+    err = meas - predicted[ok]
+    rng = float(np.max(meas) - np.min(meas))
     rms = float(np.sqrt(np.mean(err * err)))
     return {
         "n": n,
@@ -261,24 +267,26 @@ def comparison_table(
     meas_d = (ch.p_strut - down) * piston_area_m2
     model_d = model.delta_p * piston_area_m2
     rows = []
+    of_kind = {kind: codes == names.index(kind) for kind in present}
     for quantity, m, p in (("force", meas_f, model.force), ("damping_force", meas_d, model_d)):
-        sel_all = model.scored
+        # the scored samples where both are finite: m[scored][ok] is m[valid], element for
+        # element, so the figures are those of _stats(m[scored], p[scored])
+        valid = model.scored & np.isfinite(m) & np.isfinite(p)
         rows.append(
             {
                 "scope": "samples",
                 "quantity": quantity,
                 "segment_kind": "all",
-                **_stats(m[sel_all], p[sel_all]),
+                **_stats(m, p, valid),
             }
         )
         for kind in present:
-            sel = sel_all & (codes == names.index(kind))
             rows.append(
                 {
                     "scope": "samples",
                     "quantity": quantity,
                     "segment_kind": kind,
-                    **_stats(m[sel], p[sel]),
+                    **_stats(m, p, valid & of_kind[kind]),
                 }
             )
     if len(fv):

@@ -560,7 +560,7 @@ def find_regions_two_pass(
         kin.displacement_noise_m * slow_diff.noise_gain(),
         kin.displacement_noise_m,
     )
-    slow = find_regions(samples, slow_kin, s, cond, measurable)
+    slow = _find_regions_within(samples, slow_kin, s, cond, measurable)
     slow = slow[np.abs(slow["velocity_m_s"]) < limit]
     if len(slow) and len(main):
         starts, stops = main["start"].to_numpy(), main["stop"].to_numpy()
@@ -572,6 +572,62 @@ def find_regions_two_pass(
     slow = slow.assign(**{"pass": "slow"})
     merged = pd.concat([main, slow], ignore_index=True) if len(main) else slow
     return merged.sort_values("start").reset_index(drop=True), slow_kin
+
+
+def _find_regions_within(
+    samples: pd.DataFrame,
+    kin: Kinematics,
+    settings: RegionSettings,
+    cond: np.ndarray,
+    measurable: Measurable | None,
+) -> pd.DataFrame:
+    """``find_regions`` where ``kin`` has a velocity only in a small part of the run (the slow
+    pass): the same regions, found on that part alone.
+
+    Every region lies inside a block with a velocity, and every test that decides one looks
+    at most a window (steadiness, short holes) or a valve-switch settling time beyond it; the
+    blocks, each with ``pad`` = the longer of the two (and a margin) of samples either side,
+    are laid side by side and searched, and the regions' sample indices mapped back. A sample
+    of a pad has no velocity, as in the whole run, so nothing of one block reaches another.
+    """
+    n = kin.velocity.size
+    rate = kin.differentiator.rate_hz
+    has_v = np.isfinite(kin.velocity)
+    pad = max(kin.differentiator.window, round(settings.switch_settle_s * rate)) + 2
+    if not has_v.any() or 4 * int(has_v.sum()) > n:
+        return find_regions(samples, kin, settings, cond, measurable)
+    # the samples within pad of a sample with a velocity, as index ranges
+    near = np.zeros(n + 1, dtype=np.int64)
+    idx = np.nonzero(has_v)[0]
+    np.add.at(near, np.maximum(idx - pad, 0), 1)
+    np.add.at(near, np.minimum(idx + pad + 1, n), -1)
+    keep = np.cumsum(near[:-1]) > 0
+    where = np.nonzero(keep)[0]
+    part = pd.DataFrame(
+        {name: samples[name].to_numpy()[where] for name in ("valve1", "valve2", "time_s")}
+    )
+    sub_kin = Kinematics(
+        kin.velocity[where],
+        kin.block[where],
+        kin.differentiator,
+        kin.noise_std_m_s,
+        kin.displacement_noise_m,
+    )
+    sub_meas = None
+    if measurable is not None:
+        commanded = measurable.commanded_current
+        sub_meas = Measurable(
+            measurable.allowed[where],
+            commanded[where] if commanded is not None else None,
+            measurable.controlled_until_s,
+            measurable.end_reason,
+            measurable.from_markers,
+        )
+    found = find_regions(part, sub_kin, settings, cond[where], sub_meas)
+    if len(found):
+        found["start"] = where[found["start"].to_numpy()]
+        found["stop"] = where[found["stop"].to_numpy() - 1] + 1
+    return found
 
 
 def match_segments(

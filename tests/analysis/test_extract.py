@@ -24,6 +24,9 @@ from rigctl.analysis.fv import _line_fit, fv_points
 from rigctl.analysis.pipeline import valve_open_states
 from rigctl.analysis.regions import (
     DEFAULT_SWITCH_SETTLE_S,
+    RegionSettings,
+    _find_regions_within,
+    condition_ids,
     find_regions,
     find_regions_two_pass,
     match_segments,
@@ -295,6 +298,28 @@ def test_slow_strokes_found_by_the_second_pass():
     assert not findings, findings
     assert slow_kin is not None and slow_kin.differentiator.window > 5 * kin.differentiator.window
     assert sorted(regions["segment"]) == [0, 1, 2, 3]
+    slow = regions[regions["pass"] == "slow"]
+    assert len(slow) == 2
+    np.testing.assert_allclose(np.abs(slow["velocity_m_s"]), 0.002, rtol=0.02)
+
+
+def test_slow_pass_searched_on_its_part_of_the_run_finds_what_the_whole_run_gives():
+    # a long run of 50 mm/s strokes with two 2 mm/s strokes among them: the slow pass has a
+    # velocity on a small part of the run only, and is searched on that part alone
+    # (_find_regions_within); its regions are those of find_regions over the whole run
+    samples, _ = S.make_run(
+        [0.05] * 150 + [0.002] + [0.05] * 50, stroke=0.02, dwell=0.05, noise_x=2e-5
+    )
+    samples = open_states(samples)
+    kin = kinematics(samples, S.RATE_HZ, 50.0)
+    regions, slow_kin = find_regions_two_pass(samples, kin)
+    assert slow_kin is not None
+    share = np.isfinite(slow_kin.velocity).mean()
+    assert 0 < share < 0.25, share  # the part alone is searched
+    cond = condition_ids(samples, None, S.RATE_HZ)
+    whole = find_regions(samples, slow_kin, RegionSettings(), cond)
+    part = _find_regions_within(samples, slow_kin, RegionSettings(), cond, None)
+    pd.testing.assert_frame_equal(part, whole, check_exact=True)
     slow = regions[regions["pass"] == "slow"]
     assert len(slow) == 2
     np.testing.assert_allclose(np.abs(slow["velocity_m_s"]), 0.002, rtol=0.02)
