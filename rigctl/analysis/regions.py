@@ -560,7 +560,7 @@ def find_regions_two_pass(
         kin.displacement_noise_m * slow_diff.noise_gain(),
         kin.displacement_noise_m,
     )
-    slow = find_regions(samples, slow_kin, s, cond, measurable)
+    slow = _find_regions_within(samples, slow_kin, s, cond, measurable)
     slow = slow[np.abs(slow["velocity_m_s"]) < limit]
     if len(slow) and len(main):
         starts, stops = main["start"].to_numpy(), main["stop"].to_numpy()
@@ -572,6 +572,62 @@ def find_regions_two_pass(
     slow = slow.assign(**{"pass": "slow"})
     merged = pd.concat([main, slow], ignore_index=True) if len(main) else slow
     return merged.sort_values("start").reset_index(drop=True), slow_kin
+
+
+def _find_regions_within(
+    samples: pd.DataFrame,
+    kin: Kinematics,
+    settings: RegionSettings,
+    cond: np.ndarray,
+    measurable: Measurable | None,
+) -> pd.DataFrame:
+    """``find_regions`` where ``kin`` has a velocity only in a small part of the run (the slow
+    pass): the same regions, found on that part alone.
+
+    Every region lies inside a block with a velocity, and every test that decides one looks
+    at most a window (steadiness, short holes) or a valve-switch settling time beyond it; the
+    blocks, each with ``pad`` = the longer of the two (and a margin) of samples either side,
+    are laid side by side and searched, and the regions' sample indices mapped back. A sample
+    of a pad has no velocity, as in the whole run, so nothing of one block reaches another.
+    """
+    n = kin.velocity.size
+    rate = kin.differentiator.rate_hz
+    has_v = np.isfinite(kin.velocity)
+    pad = max(kin.differentiator.window, round(settings.switch_settle_s * rate)) + 2
+    if not has_v.any() or 4 * int(has_v.sum()) > n:
+        return find_regions(samples, kin, settings, cond, measurable)
+    # the samples within pad of a sample with a velocity, as index ranges
+    near = np.zeros(n + 1, dtype=np.int64)
+    idx = np.nonzero(has_v)[0]
+    np.add.at(near, np.maximum(idx - pad, 0), 1)
+    np.add.at(near, np.minimum(idx + pad + 1, n), -1)
+    keep = np.cumsum(near[:-1]) > 0
+    where = np.nonzero(keep)[0]
+    part = pd.DataFrame(
+        {name: samples[name].to_numpy()[where] for name in ("valve1", "valve2", "time_s")}
+    )
+    sub_kin = Kinematics(
+        kin.velocity[where],
+        kin.block[where],
+        kin.differentiator,
+        kin.noise_std_m_s,
+        kin.displacement_noise_m,
+    )
+    sub_meas = None
+    if measurable is not None:
+        commanded = measurable.commanded_current
+        sub_meas = Measurable(
+            measurable.allowed[where],
+            commanded[where] if commanded is not None else None,
+            measurable.controlled_until_s,
+            measurable.end_reason,
+            measurable.from_markers,
+        )
+    found = find_regions(part, sub_kin, settings, cond[where], sub_meas)
+    if len(found):
+        found["start"] = where[found["start"].to_numpy()]
+        found["stop"] = where[found["stop"].to_numpy() - 1] + 1
+    return found
 
 
 def match_segments(
@@ -613,6 +669,23 @@ def match_segments(
     s_nom = _column(seg, "nominal_velocity_m_s", np.nan).astype(float)
     s_acc = _column(seg, "accel_m_s2", np.nan).astype(float)
     accel = np.full(n, np.nan)
+    # the segment columns as lists, read once (not one pandas lookup per region and field)
+    listed = {
+        name: seg[name].tolist()
+        for name in ("index", "kind", "label", "group", "repeat")
+        if name in seg.columns
+    }
+
+    def _value(_df: pd.DataFrame, name: str, j: int, default: Any) -> Any:
+        if name not in listed:
+            return default
+        value = listed[name][j]
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            return default
+        return value
+
+    r_start = out["t_start_s"].to_numpy(dtype=float) if n else np.zeros(0)
+    r_vel = out["velocity_m_s"].to_numpy(dtype=float) if n else np.zeros(0)
     mid = 0.5 * (out["t_start_s"].to_numpy(dtype=float) + out["t_end_s"].to_numpy(dtype=float))
     pos = np.searchsorted(s_start, mid, side="right") - 1
     for i in range(n):
@@ -638,7 +711,7 @@ def match_segments(
         repeat[i] = int(_value(seg, "repeat", j, -1))
         nominal[i] = s_nom[j]
         accel[i] = s_acc[j]
-        vm = float(out["velocity_m_s"].iat[i])
+        vm = float(r_vel[i])
         if np.isfinite(s_nom[j]) and s_nom[j] != 0.0:
             tol = max(NOMINAL_REL_TOL * abs(s_nom[j]), NOMINAL_ABS_TOL_M_S)
             if abs(vm - s_nom[j]) > tol:
@@ -650,7 +723,7 @@ def match_segments(
                         f"segment {seg_idx[i]}: measured {vm * 1e3:+.1f} mm/s, nominal "
                         f"{s_nom[j] * 1e3:+.1f} mm/s (off by more than "
                         f"{tol * 1e3:.1f} mm/s)",
-                        float(out["t_start_s"].iat[i]),
+                        float(r_start[i]),
                     )
                 )
         elif np.isfinite(s_nom[j]) and s_nom[j] == 0.0:
@@ -660,7 +733,7 @@ def match_segments(
                     "warning",
                     "regions",
                     f"segment {seg_idx[i]} is nominally still but moves at {vm * 1e3:+.1f} mm/s",
-                    float(out["t_start_s"].iat[i]),
+                    float(r_start[i]),
                 )
             )
     # constant-velocity segments without a region
