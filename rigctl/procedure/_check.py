@@ -179,16 +179,23 @@ def predict(
     force = np.empty(n)
     p_strut = np.empty(n)
     p_max = np.empty(n)
-    state = model.initial_state(bool(sp.valve1[0]), bool(sp.valve2[0]), displacement_m=float(sp.x[0]))
+    state = model.initial_state(
+        bool(sp.valve1[0]), bool(sp.valve2[0]), displacement_m=float(sp.x[0])
+    )
     # in blocks, each continuing from the last one's state (the same samples as one call): a
     # Ctrl-C is seen between blocks, not only after hours of setpoint have been simulated
     for i0 in range(0, n, PREDICT_BLOCK_SAMPLES):
         i1 = min(i0 + PREDICT_BLOCK_SAMPLES, n)
         part = slice(i0, i1)
         result, state = model.run(
-            state, sp.t[part], sp.x[part], sp.current[part], sp.valve1[part], sp.valve2[part],
+            state,
+            sp.t[part],
+            sp.x[part],
+            sp.current[part],
+            sp.valve1[part],
+            sp.valve2[part],
             v=sp.v[part],
-        )  # fmt: skip
+        )
         force[part] = result.force
         p_strut[part] = result.p_strut
         np.maximum(result.p_strut, np.maximum(result.p_acc1, result.p_acc2), out=p_max[part])
