@@ -7,6 +7,10 @@ aligned for their filter delays and the velocity (``conditioning``), constant-ve
 (``model_comparison``), spring curves
 and force–displacement loops.
 
+A run too long to hold whole is characterised block by block with ``characterise_in_blocks``
+(regions, F–V points, blow-off and gaps equal to ``analyze_run``'s, in memory of one block);
+the model, friction, spring, loop and sine steps and the report still need the whole run.
+
 Everything the reader must know about the data (gaps, missing channels, an aborted run,
 disagreements between data and markers, fallbacks) is collected as ``Finding``s in
 ``Analysis.findings``; the report shows them first.
