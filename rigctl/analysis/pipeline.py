@@ -7,6 +7,10 @@ aligned for their filter delays and the velocity (``conditioning``), constant-ve
 (``model_comparison``), spring curves
 and force–displacement loops.
 
+A run too long to hold whole is characterised block by block with ``characterise_in_blocks``
+(regions, F–V points, blow-off and gaps equal to ``analyze_run``'s, in memory of one block);
+the model, friction, spring, loop and sine steps and the report still need the whole run.
+
 Everything the reader must know about the data (gaps, missing channels, an aborted run,
 disagreements between data and markers, fallbacks) is collected as ``Finding``s in
 ``Analysis.findings``; the report shows them first.
@@ -732,6 +736,8 @@ class BlockCharacteristics:
     blowoff: pd.DataFrame
     #: those of matching the regions to the segments (the other steps' are not gathered yet)
     findings: list[Finding]
+    #: the jumps of the sample counter (``Run.gaps`` of the whole read)
+    gaps: pd.DataFrame
     #: most samples held at once (one block with its overlaps)
     largest_block_samples: int
 
@@ -856,6 +862,7 @@ def characterise_in_blocks(
     compliance = consts.oil_compliance_m3_Pa or 0.0
     regions_parts: list[pd.DataFrame] = []
     fv_parts: list[pd.DataFrame] = []
+    gaps_parts: list[pd.DataFrame] = []
     spans: list[tuple[float, float]] = []
     before = 0  # samples of the whole run before the block's own rows
     n_regions = 0
@@ -898,6 +905,11 @@ def characterise_in_blocks(
         mine["start"] = mine["start"].to_numpy() + shift
         mine["stop"] = mine["stop"].to_numpy() + shift
         regions_parts.append(mine)
+        # a jump belongs to the block that holds the sample before it
+        jump_t = block.gaps["t_s"].to_numpy(dtype=float)
+        gaps_parts.append(
+            block.gaps[(jump_t >= block.start_s) & (jump_t < block.end_s)].reset_index(drop=True)
+        )
         fv_parts.append(points)
         n_regions += len(mine)
         before += len(own)
@@ -917,6 +929,7 @@ def characterise_in_blocks(
         fv=fv,
         blowoff=blowoff,
         findings=findings,
+        gaps=_concat(gaps_parts),
         largest_block_samples=largest,
     )
 
