@@ -11,10 +11,11 @@ output), so each measured region value is turned into the level it implies:
 * static, per direction: from the region of largest friction magnitude (the stick-slip peak
   as far as the velocities tested resolve it), ``F_s = |F|·v_p/|v|`` (|v| <= v_p) or
   ``F_s = F_d + (|F| − F_d)/e(v)`` above; a region far from v_p leaves F_s resting on v_p, v_d
-  (the note gives the velocity). Its standard error is the region's sample standard deviation over
-  √(n/``SAMPLES_PER_INDEPENDENT``) (the analysis' own ``friction_se_N`` where its table has
-  one): the load cell is low-passed at 400 Hz, at 2 kHz about
-  every 2.5th sample is an independent error; 5 is taken to stay on the safe side.
+  (the note gives the velocity), and when it keeps less than ``MIN_PEAK_LEFT`` of the peak
+  (e(v) below it) F_s is not determined and stays nominal. Its standard error is the
+  region's sample standard deviation over √(n/``SAMPLES_PER_INDEPENDENT``) (the analysis' own
+  ``friction_se_N`` where its table has one): the load cell is low-passed at 400 Hz, at 2 kHz
+  about every 2.5th sample is an independent error; 5 is taken to stay on the safe side.
 * dynamic, per direction: from the regions faster than ``DYNAMIC_FRICTION_MIN_M_S``, each
   turned into the level it implies, ``F_d,i = (|F_i| − F_s·e(v_i))/(1 − e(v_i))`` (the
   remaining decay of the peak removed: 1.5 N at 0.2 m/s with the thesis scales). Friction is
@@ -50,6 +51,11 @@ SAMPLES_PER_INDEPENDENT = 5
 #: the dynamic friction is regressed on the pressure rate when the regions' largest rate is at
 #: least this many times their smallest (else the rate's slope is not determined)
 MIN_RATE_SPREAD = 1.5
+
+#: the static friction is identified from a region that keeps at least this fraction of the
+#: stick-slip peak over the dynamic level, e(v) = exp(−(|v| − v_p)/v_d); below it F_s would
+#: rest on the nominal v_d (a gain 1/e(v) on the region's value and on any error of v_d)
+MIN_PEAK_LEFT = 0.25
 
 _SIGN = {"compression": 1.0, "rebound": -1.0}
 
@@ -120,7 +126,28 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 f_s = _static(peak_row, f_d, nominal)
             if dynamic not in fixed and len(fast):
                 f_d = float(np.mean(_dynamic(fast, f_s, nominal)))
-        if static not in fixed:
+        peak_speed = abs(float(peak_row["velocity_m_s"]))
+        peak_left = float(_decay(np.array([peak_speed]), nominal)[0])
+        if (
+            static not in fixed
+            and peak_speed > nominal.friction_peak_velocity_m_s
+            and (peak_left < MIN_PEAK_LEFT)
+        ):
+            undetermined.append(
+                Undetermined(
+                    static,
+                    "friction",
+                    getattr(nominal, static),
+                    "N",
+                    f"not determined by these runs: their largest {direction} friction, "
+                    f"{abs(float(peak_row['friction_N'])):.1f} N at {peak_speed * 1e3:.3g} mm/s, "
+                    f"keeps {peak_left:.0%} of the stick-slip peak (the nominal v_d = "
+                    f"{nominal.friction_decay_velocity_m_s:g} m/s), under "
+                    f"{MIN_PEAK_LEFT:.0%}: F_s would rest on v_d, not on the data "
+                    "(slow strokes from rest, procedures/friction.toml, excite it)",
+                )
+            )
+        elif static not in fixed:
             row = peak_row
             value = f_s
             se, dof = _region_se(row)
