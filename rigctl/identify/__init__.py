@@ -226,8 +226,8 @@ def write_results(result: Identification, out: Path) -> list[Path]:
     """
     if not result.estimates and not result.fixed:
         raise IdentifyError(
-            "nothing identified: no group is excited by these runs (see the groups above); "
-            "no parameter file written",
+            "nothing identified: no group asked for is excited or determined by these runs "
+            "(see the groups above); no parameter file written",
             file=out,
         )
     out = Path(out)

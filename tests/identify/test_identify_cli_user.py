@@ -112,3 +112,35 @@ def test_a_fixed_parameter_is_said_to_be_fixed(tmp_path):
     assert res.returncode == 0, res.stderr + res.stdout
     assert "friction_static_compression_N = 104: fixed by --fix (not identified)" in res.stdout
     assert _written(out.read_text())["friction_static_compression_N"] == 104.0
+
+
+def test_static_friction_from_fast_strokes_only_is_not_determined(tmp_path):
+    """The damping sample run's slowest strokes are at 0.1 m/s: its largest friction keeps
+    under a quarter of the stick-slip peak (v_p 5 mm/s, v_d 50 mm/s: e = 15 %), so the static
+    friction would be the nominal v_d's, not the strut's: it stays nominal, said so."""
+    damping = ROOT / "sample_runs" / "20261216T190120Z-damping-short.mcap"
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", damping, "--only", "friction", "--out", out, columns=400)
+    assert res.returncode == 0, res.stderr + res.stdout
+    written = _written(out.read_text())
+    for direction in ("compression", "rebound"):
+        assert f"friction_static_{direction}_N" not in written
+        assert f"friction_dynamic_{direction}_N" in written
+        assert (
+            f"friction_static_{direction}_N stays nominal: not determined by these runs"
+            in res.stdout
+        )
+
+
+def test_nothing_determined_is_refused_with_exit_2(tmp_path):
+    """--only a group that these runs excite but do not determine (one CVV step): exit 2, one
+    line naming the file, no parameter file."""
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", SMOKE, "--only", "cvv_response", "--out", out, columns=400)
+    assert res.returncode == 2, res.stderr + res.stdout
+    assert "Traceback" not in res.stderr
+    assert (
+        f"error: {out}: nothing identified: no group asked for is excited or determined by "
+        "these runs" in res.stderr
+    )
+    assert not out.exists()
