@@ -14,6 +14,11 @@ class _CoolProp:
     """``CoolProp.CoolProp``, imported when an attribute is first read."""
 
     def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):
+            # what pytest's collection looks up on every module-level object (the fixture
+            # markers): CoolProp's own names are public, and importing it here would make
+            # every worker pay the import while collecting
+            raise AttributeError(name)
         import CoolProp.CoolProp
 
         return getattr(CoolProp.CoolProp, name)
