@@ -71,7 +71,8 @@ def reports(tmp_path_factory):
     for name, run, extra in (
         ("full", full_run, ()),
         ("bare", bare_run, ()),
-        ("given", bare_run, ("--charge-record", charge)),
+        # its figures would be the bare run's again: only its gas-charge section is read
+        ("given", bare_run, ("--charge-record", charge, "--no-figures")),
     ):
         out[name] = d / f"{name}.analysis"
         res = run_cli("analyze", run, "--out", out[name], "--no-model", *extra, columns=200)
