@@ -14,7 +14,15 @@ driven by the measured inputs:
   from the F–V points below blow-off by the orifice law (``_cvv``);
 * ``cvv_response``: ``cvv_time_constant_s`` (the spool's lag behind the coil current) and the
   measured t10/t63/t90 of the force, from CVV current switches inside constant-velocity
-  strokes (``_cvv_step``).
+  strokes (``_cvv_step``);
+* ``sv10``: ``sv10_delay_{c2,c1,c0}`` (eq. 4.18, the switching delay against the pressure drop)
+  and the delay at round drops, from valves opened onto an accumulator at another pressure
+  (``_sv10``);
+* ``oil``: ``oil_bulk_modulus_Pa`` (the compliance V_oil/β, with V_oil nominal), from strokes of
+  the locked strut (``_oil``).
+
+The sv10 and oil groups are identified first: the other groups' models (the gas fit drives the
+strut model through every valve switch and locked stroke of its runs) use their values.
 
 Every identified value carries its standard error, its 95 % interval, the runs it came from and
 the residual of its fit (``Estimate``); a parameter the runs do not determine stays nominal and
@@ -29,7 +37,7 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -39,6 +47,7 @@ from rigctl.identify._cvv import identify_cvv
 from rigctl.identify._cvv_step import identify_cvv_response
 from rigctl.identify._friction import identify_friction
 from rigctl.identify._gas import identify_gas
+from rigctl.identify._oil import identify_oil
 from rigctl.identify._result import (
     CONFIDENCE,
     GROUPS,
@@ -47,6 +56,7 @@ from rigctl.identify._result import (
     Undetermined,
 )
 from rigctl.identify._runs import IdentifyError, Run, load_runs
+from rigctl.identify._sv10 import identify_sv10
 from rigctl.model.params import StrutParams
 
 __all__ = [
@@ -63,12 +73,27 @@ __all__ = [
     "write_results",
 ]
 
+#: groups identified before the others, whose values (and --fix values of their parameters)
+#: the later groups' models use: a gas fit through SV10 switches and locked strokes with the
+#: nominal delays and oil read a drawn strut's charge 0.3-0.4 of its tolerance off, with the
+#: identified ones within 0.01 (tests/identify/test_coverage.py's struts, seed 1). Their SEs
+#: are not carried into the later fits: those take them as exact
+FIRST = ("sv10", "oil")
+_PRIOR_PARAMETERS = (
+    "sv10_delay_c2_s_MPa2",
+    "sv10_delay_c1_s_MPa",
+    "sv10_delay_c0_s",
+    "oil_bulk_modulus_Pa",
+)
+
 _IDENTIFIERS: dict[str, Callable[[list[Run], dict[str, float]], GroupResult]] = {
     "gas": identify_gas,
     "friction": identify_friction,
     "blowoff": identify_blowoff,
     "cvv": identify_cvv,
     "cvv_response": identify_cvv_response,
+    "sv10": identify_sv10,
+    "oil": identify_oil,
 }
 
 
@@ -132,32 +157,55 @@ def identify(
     only: Sequence[str] = (),
     progress: Callable[[str], None] | None = None,
 ) -> Identification:
-    """Identify every group (or those in ``only``) from ``paths`` (module docstring)."""
+    """Identify every group (or those in ``only``) from ``paths`` (module docstring).
+
+    ``FIRST`` (sv10, oil) are identified before the others, whose models then use their values;
+    the groups are returned in ``GROUPS`` order."""
     for g in only:
         if g not in GROUPS:
             raise IdentifyError("unknown group", field="--only", value=g, allowed=", ".join(GROUPS))
     fixed = dict(fix or {})
     runs, notes = load_runs(list(paths), progress)
     say = progress or (lambda _s: None)
-    groups: list[GroupResult] = []
-    for name in GROUPS:
+    done: dict[str, GroupResult] = {}
+    #: values of the groups identified first, for the models of the groups after them
+    prior = {k: v for k, v in fixed.items() if k in _PRIOR_PARAMETERS}
+    for name in (*FIRST, *(g for g in GROUPS if g not in FIRST)):
         if only and name not in only:
-            groups.append(GroupResult(name, "skipped", "not asked for (--only)"))
+            done[name] = GroupResult(name, "skipped", "not asked for (--only)")
             continue
         identifier = _IDENTIFIERS.get(name)
         if identifier is None:
-            groups.append(
-                GroupResult(
-                    name,
-                    "not available",
-                    "this group is not identified yet by this version: its parameters stay nominal",
-                )
+            done[name] = GroupResult(
+                name,
+                "not available",
+                "this group is not identified yet by this version: its parameters stay nominal",
             )
             continue
         say(f"identifying {name}")
-        groups.append(identifier(runs, fixed))
+        if name in FIRST or not prior:
+            group_runs = runs
+        else:
+            group_runs = [replace(r, nominal=r.nominal.replace(prior)) for r in runs]
+        done[name] = identifier(group_runs, fixed)
+        if name in FIRST:
+            prior.update(
+                {e.name: e.value for e in done[name].estimates if e.name in _PRIOR_PARAMETERS}
+            )
+    identified_first = sorted(k for k in prior if k not in fixed)
+    if identified_first:
+        notes.append(
+            "the models of the other groups (the gas fit drives it through every valve switch "
+            "and locked stroke) used the identified " + ", ".join(identified_first)
+        )
     return Identification(
-        [r.name for r in runs], runs[0].nominal, runs[0].nominal_source, groups, fixed, notes, runs
+        [r.name for r in runs],
+        runs[0].nominal,
+        runs[0].nominal_source,
+        [done[name] for name in GROUPS],
+        fixed,
+        notes,
+        runs,
     )
 
 
