@@ -15,6 +15,9 @@ WORKERS ?= auto
 # handed out in the order tests/conftest.py gives them (those with slow tests first)
 PYTEST  := $(BIN)/python -m pytest -n $(WORKERS) --dist loadscope --no-loadscope-reorder
 
+#: lint, as one shell command (make test runs it and mypy beside the first compile)
+LINT_CMDS := $(BIN)/ruff check $(LINT) && $(BIN)/ruff format --check $(LINT) && $(BIN)/lint-imports
+
 .PHONY: demo test test-fast lint typecheck venv clean
 
 $(BIN)/python:
@@ -38,33 +41,30 @@ demo: $(VENV)/.installed
 	$(BIN)/rigctl analyze "$$(ls -t $(OUT)/*.mcap | head -n 1)"
 
 lint: $(VENV)/.installed-test
-	$(BIN)/ruff check $(LINT)
-	$(BIN)/ruff format --check $(LINT)
-	$(BIN)/lint-imports
+	$(LINT_CMDS)
 
 typecheck: $(VENV)/.installed-test
 	$(BIN)/mypy
 
 ## The whole suite: lint, types, import layering, tests (and the 15 slowest tests, to keep it fast).
-## First the first compile of the model and the bench (tests/_warm_up.py, one core: no worker
-## compiles them then) beside lint and mypy (the other core; ~40 s on a fresh clone: no cache).
-## Then the wall-clock tests (-m realtime) beside the parallel run, whose workers yield the CPU
-## to them (nice): a worker at the same priority would starve their 100 ms watchdogs and pacing
-## bounds. Their output is printed when both are done.
+## First, on one core, the first compile of the model and the bench (tests/_warm_up.py: no worker
+## compiles them then) and the wall-clock tests (-m realtime); on the other, lint and mypy (~40 s
+## on a fresh clone: no cache), niced so that they yield the CPU to the real-time tests, whose
+## 100 ms watchdogs and pacing bounds the parallel run's workers would starve. The real-time
+## output is printed when both are done. Then the parallel run.
 ## Bytecode caches are written (even under PYTHONDONTWRITEBYTECODE): each of the `rigctl`
 ## processes the tests start then reads rigctl's modules instead of compiling them again.
 test: export PYTHONDONTWRITEBYTECODE =
 test: $(VENV)/.installed-test
-	$(BIN)/python -m tests._warm_up & warm=$$!; \
-	$(MAKE) --no-print-directory lint typecheck; checked=$$?; \
-	wait $$warm && exit $$checked
-	realtime=$$(mktemp); \
-	$(BIN)/python -m pytest -q -m realtime > $$realtime 2>&1 & timed=$$!; \
-	nice -n 10 $(PYTEST) --durations=15 -m "not realtime"; tested=$$?; \
-	wait $$timed; timed=$$?; \
-	echo "--- the wall-clock tests (-m realtime), run beside the others:"; \
-	cat $$realtime; rm -f $$realtime; \
-	exit $$(( tested || timed ))
+	@timed=$$(mktemp); \
+	{ $(BIN)/python -m tests._warm_up && $(BIN)/python -m pytest -q -m realtime; } \
+		> $$timed 2>&1 & first=$$!; \
+	nice -n 10 sh -xc '$(LINT_CMDS) && $(BIN)/mypy'; checked=$$?; \
+	wait $$first; realtime=$$?; \
+	echo "--- the first compile (tests/_warm_up.py), then the wall-clock tests (-m realtime):"; \
+	cat $$timed; rm -f $$timed; \
+	[ $$checked -eq 0 ] && [ $$realtime -eq 0 ]
+	$(PYTEST) --durations=15 -m "not realtime"
 
 ## The inner loop: tests only, without the full procedures and long simulations (-m slow).
 ## Narrow it further with ARGS, e.g. `make test-fast ARGS="-x tests/procedure"`.
