@@ -49,9 +49,10 @@ typecheck: $(VENV)/.installed-test
 ## The whole suite: lint, types, import layering, tests (and the 15 slowest tests, to keep it fast).
 ## First, on one core, the first compile of the model and the bench (tests/_warm_up.py: no worker
 ## compiles them then) and the wall-clock tests (-m realtime); on the other, lint and mypy (~40 s
-## on a fresh clone: no cache), niced so that they yield the CPU to the real-time tests, whose
-## 100 ms watchdogs and pacing bounds the parallel run's workers would starve. The real-time
-## output is printed when both are done. Then the parallel run.
+## on a fresh clone: no cache). Beside one other process the real-time tests have a core of their
+## own; the parallel run's two workers would starve their 100 ms watchdogs and pacing bounds.
+## (Not nice: on a shared machine a niced process loses its share to everyone else's.) The
+## real-time output is printed when both are done. Then the parallel run.
 ## Bytecode caches are written (even under PYTHONDONTWRITEBYTECODE): each of the `rigctl`
 ## processes the tests start then reads rigctl's modules instead of compiling them again.
 test: export PYTHONDONTWRITEBYTECODE =
@@ -59,7 +60,7 @@ test: $(VENV)/.installed-test
 	@timed=$$(mktemp); \
 	{ $(BIN)/python -m tests._warm_up && $(BIN)/python -m pytest -q -m realtime; } \
 		> $$timed 2>&1 & first=$$!; \
-	nice -n 10 sh -xc '$(LINT_CMDS) && $(BIN)/mypy'; checked=$$?; \
+	sh -xc '$(LINT_CMDS) && $(BIN)/mypy'; checked=$$?; \
 	wait $$first; realtime=$$?; \
 	echo "--- the first compile (tests/_warm_up.py), then the wall-clock tests (-m realtime):"; \
 	cat $$timed; rm -f $$timed; \
