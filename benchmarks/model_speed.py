@@ -90,6 +90,17 @@ def timings(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
     return statistics.median(times), min(times)
 
 
+def interleaved(fns: tuple[Callable[[], Any], ...], repeats: int) -> list[tuple[float, float]]:
+    """(median, best) CPU time of each of ``fns`` [s], called in turn ``repeats`` times."""
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            t0 = time.process_time()
+            fn()
+            times[k].append(time.process_time() - t0)
+    return [(statistics.median(t), min(t)) for t in times]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=21, help="repeats of the compiled model")
@@ -158,11 +169,11 @@ def main(argv: list[str] | None = None) -> int:
     for f in (gas_only, damping_only, friction_only):
         f()
 
-    t_model, best_model = timings(compiled, args.repeats)
-    t_loop, _ = timings(compiled_loop, args.repeats)
-    t_gas, _ = timings(gas_only, args.repeats)
-    t_damp, _ = timings(damping_only, args.repeats)
-    t_fric, _ = timings(friction_only, args.repeats)
+    # interleaved, repeat by repeat: a burst of load then shifts every figure alike, and the
+    # differences (the rest of the loop, run's own work) stay meaningful
+    (t_model, best_model), (t_loop, _), (t_gas, _), (t_damp, _), (t_fric, _) = interleaved(
+        (compiled, compiled_loop, gas_only, damping_only, friction_only), args.repeats
+    )
     t_python, _ = timings(python_loop, args.python_repeats)
     ratio = t_python / t_loop
 
