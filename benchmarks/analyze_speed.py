@@ -136,12 +136,37 @@ def generate(path: Path, minutes: float, seed: int = 0) -> int:
     return n
 
 
+def _profile(run: Path, options: object, out: Path, top: int) -> None:
+    """One more analysis under cProfile with a CPU-time clock; the ``top`` functions by
+    cumulative CPU time (the profiler's own cost inflates Python-heavy parts)."""
+    import cProfile
+    import pstats
+
+    from rigctl.analysis.pipeline import analyze_run
+    from rigctl.analysis.report import write_analysis
+
+    prof = cProfile.Profile(timer=time.process_time)
+    prof.enable()
+    write_analysis(analyze_run(run, options), out, "png", mat=False)  # type: ignore[arg-type]
+    prof.disable()
+    print(f"\ncProfile, CPU time, top {top} by cumulative time:")
+    pstats.Stats(prof, stream=sys.stdout).sort_stats("cumulative").print_stats(top)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--minutes", type=float, default=60.0, help="run length [min]")
     ap.add_argument("--repeat", type=int, default=1, help="timed repetitions (median reported)")
     ap.add_argument("--no-model", action="store_true", help="skip the reference model")
     ap.add_argument("--keep", type=Path, help="write the run and outputs here instead of a tmp dir")
+    ap.add_argument(
+        "--profile",
+        type=int,
+        default=0,
+        metavar="N",
+        help="after the timing, analyse once more under cProfile (CPU time) and print the N "
+        "functions with the most cumulative CPU time",
+    )
     args = ap.parse_args()
 
     from rigctl.analysis.pipeline import AnalysisOptions, analyze_run
@@ -161,15 +186,14 @@ def main() -> int:
             f"{time.perf_counter() - t:.1f} s: {run.stat().st_size / 1e6:.0f} MB"
         )
         options = AnalysisOptions(model=not args.no_model)
-        if options.model:
-            # numba compiles the model once (then caches it on disk): not the analysis' cost
-            from rigctl.model.params import StrutParams
-            from rigctl.model.strut import StrutModel
-
-            tt = np.arange(200) / RATE_HZ
-            StrutModel(StrutParams()).simulate(
-                tt, 0.01 * tt, np.full(200, 0.6), np.ones(200, bool), np.zeros(200, bool)
-            )
+        # numba compiles the model and the analysis' compiled loops once (then caches them on
+        # disk): not the analysis' cost. A short run analysed before the timing compiles them
+        # (no figures: importing matplotlib stays in the timing, as a user pays it each time).
+        warm = base / "warm-up.mcap"
+        if warm.exists():
+            warm.unlink()
+        generate(warm, 0.5)
+        analyze_run(warm, options)
         baseline, total, cpu0, cpu = [], [], [], []
         an = None
         for _ in range(args.repeat):
@@ -196,6 +220,8 @@ def main() -> int:
         for step, seconds in an.timings_s.items():
             print(f"  {step:<16} {seconds:6.2f} s")
         print(f"regions: {len(an.regions)}, F–V points: {len(an.fv)}, warnings: {len(an.warnings)}")
+        if args.profile:
+            _profile(run, options, base / "out-profile", args.profile)
         return 0 if med < TARGET_S else 1
 
 

@@ -316,3 +316,38 @@ def finite_sums(
             n[b] += 0.0
             total[b] += 0.0
     return n, total
+
+
+@njit(cache=True)
+def line_slopes(
+    t: np.ndarray, y: np.ndarray, starts: np.ndarray, stops: np.ndarray
+) -> np.ndarray:  # pragma: no cover - compiled
+    """Least-squares slope dy/dt over each range's samples where both are finite (time from
+    the first of them); NaN with fewer than 3 such samples or no time span."""
+    out = np.full(starts.size, np.nan)
+    for q in range(starts.size):
+        a, b = starts[q], stops[q]
+        m = 0
+        t0 = 0.0
+        t_lo, t_hi = np.inf, -np.inf
+        st, sy = 0.0, 0.0
+        for i in range(a, b):
+            if np.isfinite(t[i]) and np.isfinite(y[i]):
+                if m == 0:
+                    t0 = t[i]
+                m += 1
+                st += t[i] - t0
+                sy += y[i]
+                t_lo = min(t_lo, t[i])
+                t_hi = max(t_hi, t[i])
+        if m < 3 or not t_hi - t_lo > 0:
+            continue
+        tm, ym = st / m, sy / m
+        stt, sty = 0.0, 0.0
+        for i in range(a, b):
+            if np.isfinite(t[i]) and np.isfinite(y[i]):
+                dt = t[i] - t0 - tm
+                stt += dt * dt
+                sty += dt * (y[i] - ym)
+        out[q] = sty / stt
+    return out

@@ -514,10 +514,13 @@ def friction_tables(
     )
     fr_all = ch.force - ch.p_strut * piston_area_m2
     rows = []
-    ests = (
-        robust_means(fr_all, regions["start"].to_numpy(), regions["stop"].to_numpy())
-        if len(regions)
-        else []
+    starts = regions["start"].to_numpy(dtype=np.int64) if len(regions) else np.zeros(0, int)
+    stops = regions["stop"].to_numpy(dtype=np.int64) if len(regions) else np.zeros(0, int)
+    ests = robust_means(fr_all, starts, stops)
+    lags = (
+        _lag_errors_N(t_all, ch.p_strut * piston_area_m2, starts, stops)
+        if not delays_compensated
+        else None
     )
     for i, r in enumerate(iter_rows(regions)):
         a, b = int(r.start), int(r.stop)
@@ -547,7 +550,8 @@ def friction_tables(
             }
         )
         if not delays_compensated and rows[-1]["status"] == "ok":
-            lag_n = _lag_error_N(t_all[a:b], ch.p_strut[a:b] * piston_area_m2)
+            assert lags is not None
+            lag_n = float(lags[i])
             if not lag_n <= MAX_FRICTION_SE_N:
                 rows[-1]["status"] = (
                     "uncertain: filter delays not compensated; a "
@@ -804,6 +808,24 @@ def _lag_error_N(t: np.ndarray, hydraulic_force: np.ndarray) -> float:
         return math.nan
     slope = np.polyfit(t[ok] - t[ok][0], hydraulic_force[ok], 1)[0]
     return abs(float(slope)) * UNALIGNED_LAG_BOUND_S
+
+
+def _lag_errors_N(
+    t: np.ndarray, hydraulic_force: np.ndarray, starts: np.ndarray, stops: np.ndarray
+) -> np.ndarray:
+    """``_lag_error_N`` of every range [start, stop) at once (the slope in closed form, two
+    passes: equal to ``np.polyfit``'s to rounding)."""
+    from rigctl.analysis._robust import line_slopes
+
+    if len(starts) == 0:
+        return np.zeros(0)
+    slope = line_slopes(
+        np.ascontiguousarray(t, dtype=np.float64),
+        np.ascontiguousarray(hydraulic_force, dtype=np.float64),
+        np.asarray(starts, dtype=np.int64),
+        np.asarray(stops, dtype=np.int64),
+    )
+    return np.abs(slope) * UNALIGNED_LAG_BOUND_S
 
 
 def _friction_status(
@@ -1094,12 +1116,13 @@ def loop_table(
     x = samples["displacement"].to_numpy(dtype=float)
     f = samples["force"].to_numpy(dtype=float)
     seq = samples["seq"].to_numpy().astype(np.int64)
-    strokes = seg[seg["kind"] == "stroke"].reset_index(drop=True)
+    # the stroke segments as dicts (column -> value), read once: not a pandas row per lookup
+    strokes = seg[seg["kind"] == "stroke"].reset_index(drop=True).to_dict("records")
     rows = []
     j = 0
     cycle = 0
     while j + 1 < len(strokes):
-        s1, s2 = strokes.iloc[j], strokes.iloc[j + 1]
+        s1, s2 = strokes[j], strokes[j + 1]
         v1 = float(s1.get("nominal_velocity_m_s", math.nan))
         v2 = float(s2.get("nominal_velocity_m_s", math.nan))
         same = (

@@ -284,7 +284,11 @@ def _block_slices(ids: np.ndarray) -> list[tuple[int, int]]:
 
 
 def smooth_derivative(
-    x: np.ndarray, ids: np.ndarray, diff: Differentiator, deriv: int = 1
+    x: np.ndarray,
+    ids: np.ndarray,
+    diff: Differentiator,
+    deriv: int = 1,
+    slices: list[tuple[int, int]] | None = None,
 ) -> np.ndarray:
     """SG-smoothed value (deriv=0) or derivative (deriv=1) of ``x`` per block; NaN elsewhere.
 
@@ -297,7 +301,9 @@ def smooth_derivative(
     """
     out = np.full(x.size, np.nan)
     window = diff.window
-    slices = [(a, b) for a, b in _block_slices(ids) if b - a >= window]
+    if slices is None:
+        slices = _block_slices(ids)  # or the caller's, of the same ids
+    slices = [(a, b) for a, b in slices if b - a >= window]
     if not slices:
         return out
     xf = np.asarray(x, dtype=np.float64)
@@ -384,19 +390,25 @@ def kinematics(samples: pd.DataFrame, rate_hz: float, bandwidth_hz: float) -> Ki
     seq = samples["seq"].to_numpy()
     diff = design_differentiator(rate_hz, bandwidth_hz)
     ids = block_ids(t, seq, np.isfinite(x), rate_hz)
-    v = smooth_derivative(x, ids, diff, 1)
-    noise_x = _displacement_noise(x, ids, diff)
+    slices = _block_slices(ids)
+    v = smooth_derivative(x, ids, diff, 1, slices)
+    noise_x = _displacement_noise(x, ids, diff, slices)
     return Kinematics(v, ids, diff, noise_x * diff.noise_gain(), noise_x)
 
 
-def _displacement_noise(x: np.ndarray, ids: np.ndarray, diff: Differentiator) -> float:
+def _displacement_noise(
+    x: np.ndarray,
+    ids: np.ndarray,
+    diff: Differentiator,
+    slices: list[tuple[int, int]] | None = None,
+) -> float:
     """Robust std [m] of the displacement about its local quadratic fit (MAD × 1.4826).
 
     The residual of a smooth motion about the SG fit is tiny except at reversals; the median
     ignores those. A short polynomial window sees the sensor noise above its low-pass corner
     only partly, so this is a lower bound, scaled up by NOISE_TOL_FACTOR where it is used.
     """
-    smooth = smooth_derivative(x, ids, diff, 0)
+    smooth = smooth_derivative(x, ids, diff, 0, slices)
     resid = (x - smooth)[np.isfinite(smooth)]
     if resid.size == 0:
         return 0.0

@@ -144,7 +144,7 @@ def run_model(
             edge[s : s + guard] = True
     scored = ~bridged & ~edge
     n_b = int(bridged.sum())
-    n_blocks = int(np.unique(block[block >= 0]).size)
+    n_blocks = _distinct_count(block[block >= 0])
     if n_b:
         # the channel alignment leaves the last sample or two of every block without a value
         edge_only = n_b <= 2 * max(n_blocks, 1)
@@ -177,6 +177,17 @@ def run_model(
         ),
         findings,
     )
+
+
+def _distinct_count(ids: np.ndarray) -> int:
+    """``np.unique(ids).size``; without the sort when ``ids`` never decreases (block numbers
+    count up along the run)."""
+    if ids.size == 0:
+        return 0
+    step = np.diff(ids)
+    if (step >= 0).all():
+        return 1 + int(np.count_nonzero(step))
+    return int(np.unique(ids).size)
 
 
 def _stats(

@@ -428,14 +428,15 @@ def find_regions(
         pos = np.searchsorted(brk_idx, starts, side="right")
         stops = np.where(pos < brk_idx.size, brk_idx[np.minimum(pos, brk_idx.size - 1)], n)
         # a condition change also needs the SV10 delay / current settling: the trim covers it
-        for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
-            a2, b2 = a + trim, b - trim
-            # the valve really switches one SV10 delay after its command
-            k = np.searchsorted(switch_idx, a2, side="right") - 1
-            if k >= 0 and a2 - switch_idx[k] < settle:
-                a2 = int(switch_idx[k]) + settle
-            if b2 - a2 < min_len:
-                continue
+        first = starts + trim
+        last = stops - trim
+        # the valve really switches one SV10 delay after its command (all runs at once)
+        k = np.searchsorted(switch_idx, first, side="right") - 1
+        prev = switch_idx[np.maximum(k, 0)] if switch_idx.size else np.zeros_like(first)
+        late = (k >= 0) & (first - prev < settle)
+        first = np.where(late, prev + settle, first)
+        long_enough = last - first >= min_len
+        for a2, b2 in zip(first[long_enough].tolist(), last[long_enough].tolist(), strict=True):
             seg = v[a2:b2]
             mean = float(np.mean(seg))
             if abs(mean) < abs_tol:  # noise on a hold, not a motion
