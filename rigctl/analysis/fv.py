@@ -402,23 +402,34 @@ def fv_points(
     tracking: list[tuple[float, float, float]] = []
     rejected_total = 0
     # the downstream pressure of every region first, then each channel's robust averages over
-    # all regions in one pass (``robust_means``); the loop below picks what each region needs
-    starts = regions["start"].to_numpy(dtype=np.int64) if len(regions) else np.zeros(0, int)
-    stops = regions["stop"].to_numpy(dtype=np.int64) if len(regions) else np.zeros(0, int)
-    downs = [downstream_pressure(ch, int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
-    down_all = np.full(ch.force.size, np.nan)
-    for a, b, d in zip(starts.tolist(), stops.tolist(), downs, strict=True):
-        down_all[a:b] = d.values
-    stat_dp = robust_means(ch.p_strut - down_all, starts, stops)
-    stat_lc = robust_means(ch.force - down_all * piston_area_m2, starts, stops)
-    stat_fr = robust_means(ch.force - ch.p_strut * piston_area_m2, starts, stops)
-    stat_ps = robust_means(ch.p_strut, starts, stops)
-    stat_cur = robust_means(ch.current, starts, stops)
+    # all regions in one pass (``robust_means``) over the regions' samples laid side by side
+    # (regions may overlap); the loop below picks what each region needs
     from rigctl.analysis._robust import nanmeans
 
-    x_mean = nanmeans(ch.displacement, starts, stops)
-    ps_mean = nanmeans(ch.p_strut, starts, stops)
-    down_mean = nanmeans(down_all, starts, stops)
+    spans: list[tuple[int, int]] = (
+        list(zip(regions["start"].tolist(), regions["stop"].tolist(), strict=True))
+        if len(regions)
+        else []
+    )
+    spans = [(int(a), int(b)) for a, b in spans]
+    downs = [downstream_pressure(ch, a, b) for a, b in spans]
+    length = np.array([b - a for a, b in spans], dtype=np.int64)
+    ends = np.cumsum(length)
+    starts, stops = ends - length, ends
+
+    def side_by_side(y: np.ndarray) -> np.ndarray:
+        return np.concatenate([y[a:b] for a, b in spans]) if spans else np.zeros(0)
+
+    down_cat = np.concatenate([d.values for d in downs]) if downs else np.zeros(0)
+    ps_cat, f_cat = side_by_side(ch.p_strut), side_by_side(ch.force)
+    stat_dp = robust_means(ps_cat - down_cat, starts, stops)
+    stat_lc = robust_means(f_cat - down_cat * piston_area_m2, starts, stops)
+    stat_fr = robust_means(f_cat - ps_cat * piston_area_m2, starts, stops)
+    stat_ps = robust_means(ps_cat, starts, stops)
+    stat_cur = robust_means(side_by_side(ch.current), starts, stops)
+    x_mean = nanmeans(side_by_side(ch.displacement), starts, stops)
+    ps_mean = nanmeans(ps_cat, starts, stops)
+    down_mean = nanmeans(down_cat, starts, stops)
     for i, r in enumerate(iter_rows(regions)):
         a, b = int(r.start), int(r.stop)
         notes: list[str] = []

@@ -210,6 +210,35 @@ def test_fv_points_recover_the_damper(extracted, run):
     assert not findings
 
 
+def test_fv_point_of_a_region_does_not_depend_on_the_other_regions(extracted, run):
+    # every point is computed from its own region's samples: the same row alone and among all
+    # regions, and beside a region overlapping its second half whose oil-side pressure is
+    # mostly missing (that one falls back to the gas side over the shared samples, this one
+    # keeps the oil side)
+    samples, _ = run
+    _, regions, _ = extracted
+    r0 = regions.iloc[0]
+    a, b = int(r0.start), int(r0.stop)
+    length = b - a
+    s = samples.copy()
+    s.loc[b : b + length - 1, "p_acc2_oil"] = np.nan
+    overlap = regions.iloc[[0]].assign(start=a + length // 2, stop=b + length)
+    alone = fv_points(s, regions.iloc[[0]], S.AREA_M2, S.friction, 0.0)[0]
+    together = fv_points(s, regions, S.AREA_M2, S.friction, 0.0)[0]
+    beside = fv_points(
+        s, pd.concat([regions.iloc[[0]], overlap], ignore_index=True), S.AREA_M2, S.friction, 0.0
+    )[0]
+    single = fv_points(s, overlap, S.AREA_M2, S.friction, 0.0)[0]
+    cols = [c for c in alone.columns if c != "region"]
+    pd.testing.assert_frame_equal(alone[cols], together[cols].iloc[[0]], check_exact=True)
+    pd.testing.assert_frame_equal(alone[cols], beside[cols].iloc[[0]], check_exact=True)
+    pd.testing.assert_frame_equal(
+        single[cols], beside[cols].iloc[[1]].reset_index(drop=True), check_exact=True
+    )
+    assert "used p_acc2_gas" in str(beside["notes"].iat[1])
+    assert "p_acc2" not in str(beside["notes"].iat[0])
+
+
 def test_missing_oil_side_pressure_falls_back_to_gas_side(extracted, run):
     samples, _ = run
     _, regions, _ = extracted
