@@ -418,9 +418,10 @@ def residuals(an: Any, path: Path) -> Path:
     f = an.samples["force"].to_numpy()
     ax = axes[0]
     if an.model is not None:
-        res = np.where(an.model.scored, f - an.model.force, np.nan)
         s = _stride(t.size)
-        ax.plot(t[::s], res[::s], ",", color="k")
+        # the drawn samples only (the same values as the whole residual's every s-th)
+        res = np.where(an.model.scored[::s], f[::s] - an.model.force[::s], np.nan)
+        ax.plot(t[::s], res, ",", color="k")
         ax.set_title("measured - model force (scored samples)")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("residual [N]")
