@@ -1,0 +1,114 @@
+"""`rigctl identify` as a new user first runs it: on the sample runs that ship with rigctl.
+
+The smoke sample run (``sample_runs/``) has one CVV current switch inside a stroke: too little
+to time the spool. Its spool lag must then be reported as not determined and left out of the
+parameter file, not written as identified with a standard error larger than the value.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+
+import pytest
+
+from tests.conftest import ROOT, run_cli
+
+SMOKE = ROOT / "sample_runs" / "20261216T190022Z-smoke.mcap"
+
+
+def _written(toml_text: str) -> dict[str, float]:
+    """The ``name = value`` lines that ``--params`` reads (comments left out)."""
+    out = {}
+    for line in toml_text.splitlines():
+        m = re.match(r"^([A-Za-z0-9_.]+)\s*=\s*(\S+)$", line)
+        if m:
+            out[m.group(1)] = float(m.group(2))
+    return out
+
+
+def test_spool_lag_from_one_step_is_not_determined(tmp_path):
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", SMOKE, "--only", "cvv_response", "--only", "friction", "--out", out)
+    assert res.returncode == 0, res.stderr + res.stdout
+    written = _written(out.read_text())
+    assert "cvv_time_constant_s" not in written
+    assert "friction_dynamic_compression_N" in written
+    assert "cvv_time_constant_s stays nominal: not determined by these steps" in " ".join(
+        res.stdout.split()
+    )
+    with (tmp_path / "strut.identify" / "parameters.csv").open() as fh:
+        rows = {r["parameter"]: r for r in csv.DictReader(fh)}
+    assert rows["cvv_time_constant_s"]["status"] != "identified"
+
+
+def test_table_fits_80_columns_with_uncertainty_and_count(tmp_path):
+    """On an 80-column terminal (or a log) every value shows in full, with its SE, its 95 %
+    half-width and its sample count, to the precision of its SE."""
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", SMOKE, "--only", "friction", "--out", out, columns=80)
+    assert res.returncode == 0, res.stderr + res.stdout
+    assert "…" not in res.stdout
+    with (tmp_path / "strut.identify" / "parameters.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["status"] == "identified"]
+    assert len(rows) == 4
+    lines = {ln.split()[0]: ln.split() for ln in res.stdout.splitlines() if ln.strip()}
+    for r in rows:
+        _name, value, se, half, _nominal, n = lines[r["parameter"]]
+        assert float(value) == pytest.approx(float(r["value"]), abs=float(r["se"]) / 5)
+        assert float(se) == pytest.approx(float(r["se"]), rel=0.05)
+        width = (float(r["ci95_high"]) - float(r["ci95_low"])) / 2
+        assert half.startswith("±")
+        assert float(half[1:]) == pytest.approx(width, rel=0.05)
+        assert int(n) == int(r["n"]) > 0
+
+
+def test_an_aborted_run_with_an_injected_fault_is_said_to_be_so(tmp_path):
+    """The sample run whose injected over-pressure tripped the force limit (exit 4): the
+    identification says, in the terminal, the parameter file and the report, that the run was
+    aborted and carries an injected fault, so its values are not taken for the strut's."""
+    aborted = ROOT / "sample_runs" / "20261216T190220Z-smoke.mcap"
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", aborted, "--only", "friction", "--out", out, columns=200)
+    assert res.returncode == 0, res.stderr + res.stdout
+    said = " ".join(res.stderr.split())
+    assert f"{aborted.name}: the run was aborted at 6.013 s" in said
+    assert f"{aborted.name}: recorded with injected faults (over-pressure:peak_MPa=40" in said
+    text = out.read_text()
+    assert "# note: 20261216T190220Z-smoke.mcap: the run was aborted" in text
+    report = (tmp_path / "strut.identify" / "report.html").read_text()
+    assert "the run was aborted at 6.013 s" in report
+    assert "recorded with injected faults" in report
+
+
+def test_a_clean_run_has_no_such_note(tmp_path):
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", SMOKE, "--only", "friction", "--out", out, columns=200)
+    assert res.returncode == 0, res.stderr + res.stdout
+    assert "aborted" not in res.stderr
+    assert "injected faults" not in res.stderr
+
+
+def test_gas_fit_of_several_runs_gives_each_runs_misfit(tmp_path):
+    """One gas fit over several runs: the message gives each run's residual RMS and count
+    (the counts add up to the fit's), so a run the model does not follow can be found."""
+    spring = ROOT / "sample_runs" / "20261216T190053Z-spring-short.mcap"
+    out = tmp_path / "strut.toml"
+    res = run_cli("identify", SMOKE, spring, "--only", "gas", "--out", out, columns=400)
+    assert res.returncode == 0, res.stderr + res.stdout
+    gas = next(ln for ln in res.stdout.splitlines() if ln.startswith("gas: "))
+    total = int(re.search(r"RMS [\d.]+ kPa of the gas pressures over (\d+) samples", gas)[1])
+    per_run = dict(re.findall(r"(\S+\.mcap) RMS [\d.]+ kPa \((\d+) samples\)", gas))
+    assert set(per_run) == {SMOKE.name, spring.name}
+    assert sum(map(int, per_run.values())) == total
+
+
+def test_a_fixed_parameter_is_said_to_be_fixed(tmp_path):
+    out = tmp_path / "strut.toml"
+    res = run_cli(
+        "identify", SMOKE, "--only", "friction", "--fix", "friction_static_compression_N=104",
+        "--out", out, columns=200,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr + res.stdout
+    assert "friction_static_compression_N = 104: fixed by --fix (not identified)" in res.stdout
+    assert _written(out.read_text())["friction_static_compression_N"] == 104.0
