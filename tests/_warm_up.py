@@ -9,11 +9,13 @@ this first (beside mypy), and the test session's controller runs it before it st
 
 It runs what a user runs: ``rigctl plan`` (the model's peak prediction) and ``rigctl run`` of a
 short procedure on the simulated bench (the bench, the plan check and the recording), in this
-interpreter, and fails if either fails; then the model's array functions (the analysis' model
-comparison) once each. The same procedure runs a second time on the rig with ``[sim]`` reduced
-to its seed: the servo and the CVV of a bench whose strut is the reference model (the accuracy
-and identification runs, the CAN bench of the real-time tests). The bench with ``[sim.*]``
-hydraulic effects is left out: only the tests of those effects use it, in one module.
+interpreter, and fails if either fails; then ``rigctl analyze`` of that run and of the short
+sample runs (the analysis' compiled statistics and its model comparison), and the model's array
+functions once each.
+The same procedure runs a second time on the rig with ``[sim]`` reduced to its seed: the servo
+and the CVV of a bench whose strut is the reference model (the accuracy and identification
+runs, the CAN bench of the real-time tests). The bench with ``[sim.*]`` hydraulic effects is
+left out: only the tests of those effects use it, in one module.
 """
 
 from __future__ import annotations
@@ -51,13 +53,19 @@ PROCEDURE = textwrap.dedent(
 
 def warm_up() -> None:
     """Plan and run the short procedure; raise ``RuntimeError`` with the output if either fails."""
-    from tests.conftest import run_cli
+    from tests.conftest import ROOT, run_cli
 
     with tempfile.TemporaryDirectory(prefix="rigctl-warm-up-") as d:
         proc = Path(d) / "warm-up.toml"
         proc.write_text(PROCEDURE, encoding="utf-8")
         _run(run_cli, "plan", proc)
         _run(run_cli, "run", proc, "--out", Path(d) / "runs", "--no-progress")
+        (run,) = (Path(d) / "runs").glob("*.mcap")
+        # the analysis' compiled statistics and the model comparison (figures: no numba), on
+        # this run and on the sample runs of a spring and a damping procedure
+        samples = sorted((ROOT / "sample_runs").glob("*-short.mcap"))
+        for k, path in enumerate([run, *samples]):
+            _run(run_cli, "analyze", path, "--out", Path(d) / f"analysis{k}", "--no-figures")
         rig = _model_only_rig(Path(d) / "rig.toml")
         _run(run_cli, "run", proc, "--rig", rig, "--out", Path(d) / "runs", "--no-progress")
     _model_arrays()
