@@ -47,25 +47,19 @@ typecheck: $(VENV)/.installed-test
 	$(BIN)/mypy
 
 ## The whole suite: lint, types, import layering, tests (and the 15 slowest tests, to keep it fast).
-## First, on one core, the first compile of the model and the bench (tests/_warm_up.py: no worker
-## compiles them then) and the wall-clock tests (-m realtime); on the other, lint and mypy (~40 s
-## on a fresh clone: no cache). Beside one other process the real-time tests have a core of their
-## own; the parallel run's two workers would starve their 100 ms watchdogs and pacing bounds.
-## (Not nice: on a shared machine a niced process loses its share to everyone else's.) The
-## real-time output is printed when both are done. Then the parallel run.
+## The first compile of the model, the bench and the analysis (tests/_warm_up.py, one core: no
+## worker compiles them then) runs beside lint and mypy (the other; ~40 s on a fresh clone: no
+## cache). The wall-clock tests (-m realtime) run afterwards on their own: any other process on
+## the machine, a worker or mypy, starves their 100 ms watchdogs and pacing bounds.
 ## Bytecode caches are written (even under PYTHONDONTWRITEBYTECODE): each of the `rigctl`
 ## processes the tests start then reads rigctl's modules instead of compiling them again.
 test: export PYTHONDONTWRITEBYTECODE =
 test: $(VENV)/.installed-test
-	@timed=$$(mktemp); \
-	{ $(BIN)/python -m tests._warm_up && $(BIN)/python -m pytest -q -m realtime; } \
-		> $$timed 2>&1 & first=$$!; \
+	$(BIN)/python -m tests._warm_up & warm=$$!; \
 	sh -xc '$(LINT_CMDS) && $(BIN)/mypy'; checked=$$?; \
-	wait $$first; realtime=$$?; \
-	echo "--- the first compile (tests/_warm_up.py), then the wall-clock tests (-m realtime):"; \
-	cat $$timed; rm -f $$timed; \
-	[ $$checked -eq 0 ] && [ $$realtime -eq 0 ]
+	wait $$warm && exit $$checked
 	$(PYTEST) --durations=15 -m "not realtime"
+	$(BIN)/python -m pytest -q -m realtime
 
 ## The inner loop: tests only, without the full procedures and long simulations (-m slow).
 ## Narrow it further with ARGS, e.g. `make test-fast ARGS="-x tests/procedure"`.
