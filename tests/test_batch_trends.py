@@ -11,6 +11,7 @@ must fall, the one low accumulator 2 run must be flagged and nothing else.
 from __future__ import annotations
 
 import re
+import time
 
 import pandas as pd
 import pytest
@@ -46,12 +47,21 @@ def _sim_truth(path) -> dict[str, float]:
     return {k: float(truth[f"acc{k}_charge_pressure_Pa"]) * 1e-6 for k in (1, 2)}
 
 
+def _next_second() -> None:
+    """Wait for the clock's next second. A run records its start to the second; on an idle
+    machine one short run takes less than that, and runs that start in the same second have no
+    order in time (the trends then say so instead of judging them)."""
+    time.sleep(1.0 - time.time() % 1.0 + 0.01)
+
+
 @pytest.fixture(scope="module")
 def leak(tmp_path_factory):
     """(folder, truth charges [MPa] by run id, trends command result)."""
     root = tmp_path_factory.mktemp("leak")
     (root / "leak-check.toml").write_text(PROCEDURE)
     for i, (a1, a2) in enumerate(zip(ACC1_MPA, ACC2_MPA, strict=True)):
+        if i:
+            _next_second()
         (root / f"rig{i}.toml").write_text(_rig_file(a1, a2))
         r = run_cli(
             "run", "leak-check.toml", "--rig", f"rig{i}.toml", "--seed", "1", "--out", "runs",
