@@ -50,7 +50,10 @@ typecheck: $(VENV)/.installed-test
 ## The first compile of the model, the bench and the analysis (tests/_warm_up.py, one core: no
 ## worker compiles them then) runs beside lint and mypy (the other; ~40 s on a fresh clone: no
 ## cache). The wall-clock tests (-m realtime) run afterwards on their own: any other process on
-## the machine, a worker or mypy, starves their 100 ms watchdogs and pacing bounds.
+## the machine, a worker or mypy, starves their 100 ms watchdogs and pacing bounds. Their node
+## and host share one interpreter, and on a shared virtual machine that interpreter's threads
+## can wait over 100 ms for each other even at load 1 (a "stall" no fault caused): the tests that
+## failed run once more, on their own (--last-failed), and a test failing twice fails the suite.
 ## Bytecode caches are written (even under PYTHONDONTWRITEBYTECODE): each of the `rigctl`
 ## processes the tests start then reads rigctl's modules instead of compiling them again.
 test: export PYTHONDONTWRITEBYTECODE =
@@ -59,7 +62,9 @@ test: $(VENV)/.installed-test
 	sh -xc '$(LINT_CMDS) && $(BIN)/mypy'; checked=$$?; \
 	wait $$warm && exit $$checked
 	$(PYTEST) --durations=15 -m "not realtime"
-	$(BIN)/python -m pytest -q -m realtime
+	$(BIN)/python -m pytest -q -m realtime || \
+		{ echo "--- the wall-clock tests that failed, once more:"; \
+		  $(BIN)/python -m pytest -q -m realtime --last-failed --last-failed-no-failures none; }
 
 ## The inner loop: tests only, without the full procedures and long simulations (-m slow).
 ## Narrow it further with ARGS, e.g. `make test-fast ARGS="-x tests/procedure"`.

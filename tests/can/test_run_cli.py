@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from rigctl.recording import load_run
+from rigctl.rig.config import default_rig_path
 from tests.conftest import run_cli, run_cli_process
 
 PROCEDURE = """
@@ -60,9 +61,18 @@ def _args(procedure, out, channel, *extra):
 @pytest.mark.realtime
 def test_run_over_can_records_everything(procedure, tmp_path, channel):
     out = tmp_path / "runs"
-    # a real process: host and node exchange frames in real time under a 100 ms watchdog, not
-    # inside the test session's interpreter (its other threads and its garbage collector)
-    r = run_cli_process(*_args(procedure, out, channel, "--log-frames", "--seed", "4"))
+    # a real process: host and node exchange frames in real time, not inside the test session's
+    # interpreter (its other threads and its garbage collector). The rig's watchdog is 1 s, as
+    # relaxed_rig's: the in-process node shares the host's interpreter, whose threads can wait
+    # more than 100 ms for it on a shared machine (seen at load 1); the watchdogs themselves are
+    # measured at 100 ms in test_faults.py
+    rig = tmp_path / "rig.toml"
+    rig.write_text(
+        default_rig_path().read_text().replace("\n[can]\n", "\n[can]\nwatchdog_ms = 1000\n", 1)
+    )
+    r = run_cli_process(
+        *_args(procedure, out, channel, "--log-frames", "--seed", "4", "--rig", rig)
+    )
     assert r.returncode == 0, r.stderr
     files = list(out.glob("*.mcap"))
     assert len(files) == 1 and str(files[0].name) in r.stdout

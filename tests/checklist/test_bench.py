@@ -200,8 +200,10 @@ def test_valve_switch_over_can_on_the_virtual_bus():
     """The same actions through the CAN backend, with the simulated bench as the node on
     python-can's virtual bus."""
     from rigctl.rig.can import CanRig
+    from tests.can.conftest import relaxed_rig
 
-    rig = load_rig(None)
+    # 1 s watchdogs: the in-process node shares this interpreter (relaxed_rig's docstring)
+    rig = relaxed_rig()
     backend = CanRig(rig, interface="virtual", channel="checklist-test", with_sim_node=True)
     bench = Bench(backend, rig)
     here = bench.open()
