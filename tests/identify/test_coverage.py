@@ -158,25 +158,17 @@ def test_the_runs_simulate_the_drawn_struts(coverage_results):
         assert truth != StrutParams()  # a drawn strut, not the nominal one
 
 
-def test_every_value_within_tolerance_and_intervals_cover_the_truth(coverage_results):
+def _assert_within_tolerance_and_covered(results, needed, true_value, min_cases_per_seed):
+    """Every seed identifies each of ``needed``; every estimate is within its tolerance of the
+    truth (``true_value(name, truth, nominal)`` -> (true, tolerance)), and the truth is inside
+    the estimate's own 95 % interval in at least ``COVERAGE`` of all (seed, parameter) cases."""
     cases, missed, off = 0, [], []
-    for seed, (result, truth) in coverage_results.items():
+    for seed, (result, truth) in results.items():
         names = {e.name for e in result.estimates}
-        # every group is identified from these runs (a group that fell out would hide here)
-        for needed in (
-            "acc1_charge_pressure_Pa",
-            "acc2_charge_pressure_Pa",
-            "thermal_time_constant_s",
-            "friction_static_compression_N",
-            "friction_dynamic_rebound_N",
-            "blowoff_preload_compression_m",
-            "blowoff_preload_rebound_m",
-            "blowoff_parallel_area_m2",
-            "cvv_area_at_0.6A_m2",
-        ):
-            assert needed in names, (seed, needed, [g.message for g in result.groups])
+        for name in needed:
+            assert name in names, (seed, name, [g.message for g in result.groups])
         for e in result.estimates:
-            true, tol = _true_value(e.name, truth, result.nominal)
+            true, tol = true_value(e.name, truth, result.nominal)
             cases += 1
             if abs(e.value - true) > tol:
                 off.append(f"seed {seed} {e.name}: {e.value:.6g} vs true {true:.6g} (±{tol:.3g})")
@@ -185,10 +177,26 @@ def test_every_value_within_tolerance_and_intervals_cover_the_truth(coverage_res
                     f"seed {seed} {e.name}: true {true:.6g} outside [{e.low:.6g}, {e.high:.6g}]"
                 )
     assert not off, "\n".join(off)
-    assert cases >= 10 * len(SEEDS)
+    assert cases >= min_cases_per_seed * len(results)
     assert (cases - len(missed)) / cases >= COVERAGE, (
         f"{len(missed)} of {cases} intervals miss the truth:\n" + "\n".join(missed)
     )
+
+
+def test_every_value_within_tolerance_and_intervals_cover_the_truth(coverage_results):
+    # every group is identified from these runs (a group that fell out would hide here)
+    needed = (
+        "acc1_charge_pressure_Pa",
+        "acc2_charge_pressure_Pa",
+        "thermal_time_constant_s",
+        "friction_static_compression_N",
+        "friction_dynamic_rebound_N",
+        "blowoff_preload_compression_m",
+        "blowoff_preload_rebound_m",
+        "blowoff_parallel_area_m2",
+        "cvv_area_at_0.6A_m2",
+    )
+    _assert_within_tolerance_and_covered(coverage_results, needed, _true_value, 10)
 
 
 # --- sv10 and oil: the shipped procedure on struts whose valves and oil are drawn too ---------
@@ -284,29 +292,14 @@ def test_the_sv10_runs_simulate_the_drawn_valves_and_oil(sv10_oil_results):
 
 
 def test_sv10_delay_and_oil_within_tolerance_and_intervals_cover_the_truth(sv10_oil_results):
-    cases, missed, off = 0, [], []
-    for seed, (result, truth) in sv10_oil_results.items():
-        names = {e.name for e in result.estimates}
-        for needed in (
-            "sv10_delay_c0_s",
-            "sv10_delay_at_2MPa_s",
-            "sv10_delay_at_4MPa_s",
-            "sv10_delay_at_8MPa_s",
-            "oil_bulk_modulus_Pa",
-            "oil_compliance_m3_Pa",
-        ):
-            assert needed in names, (seed, needed, [g.message for g in result.groups])
-        for e in result.estimates:
-            true, tol = _sv10_oil_true_value(e.name, truth)
-            cases += 1
-            if abs(e.value - true) > tol:
-                off.append(f"seed {seed} {e.name}: {e.value:.6g} vs true {true:.6g} (±{tol:.3g})")
-            if not (e.low <= true <= e.high):
-                missed.append(
-                    f"seed {seed} {e.name}: true {true:.6g} outside [{e.low:.6g}, {e.high:.6g}]"
-                )
-    assert not off, "\n".join(off)
-    assert cases >= 6 * len(SEEDS)
-    assert (cases - len(missed)) / cases >= COVERAGE, (
-        f"{len(missed)} of {cases} intervals miss the truth:\n" + "\n".join(missed)
+    needed = (
+        "sv10_delay_c0_s",
+        "sv10_delay_at_2MPa_s",
+        "sv10_delay_at_4MPa_s",
+        "sv10_delay_at_8MPa_s",
+        "oil_bulk_modulus_Pa",
+        "oil_compliance_m3_Pa",
+    )
+    _assert_within_tolerance_and_covered(
+        sv10_oil_results, needed, lambda name, truth, _: _sv10_oil_true_value(name, truth), 6
     )
