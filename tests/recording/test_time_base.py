@@ -135,8 +135,11 @@ def test_log_time_is_daq_time_on_the_wall_clock(recorded):
     # one integer offset: every DAQ interval is exact in the log times
     np.testing.assert_array_equal(log - daq, np.full(len(log), offset))
     # the first sample is placed when the run was made (the simulated bench runs faster than
-    # real time, so only the start is on the wall clock)
-    assert before <= log[0] <= after
+    # real time, so only the start is on the wall clock): the first block's latest sample is
+    # "now" when the block reaches the writer, so its first sample may precede the start of
+    # the run by up to one block of DAQ time (the bench makes a block faster than real time)
+    block_ns = round(float(_metadata(path)["backend"]["block_s"]) * 1e9)
+    assert before - block_ns <= log[0] <= after
     assert base["first_log_time_ns"] == str(log[0])
     assert base["first_utc"].startswith(
         dt.datetime.fromtimestamp(log[0] // 10**9, dt.UTC).strftime("%Y-%m-%dT%H:%M:%S")
