@@ -64,6 +64,16 @@ class ConfigError(RigctlError):
     """A rig file is malformed or inconsistent."""
 
 
+@dataclass
+class ModelRangeError(RigctlError):
+    """The reference model was driven outside its physical range (a gas volume pushed to zero,
+    a gas temperature at or below absolute zero, a pressure beyond its equation of state):
+    its numbers there mean nothing, so none are given. ``sample`` is the index of the first
+    sample (or curve point) outside it."""
+
+    sample: int | None = None
+
+
 class ProcedureError(RigctlError):
     """A procedure file is malformed, or its plan is outside the rig's envelope."""
 

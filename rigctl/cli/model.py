@@ -24,7 +24,7 @@ import typer
 from rich.table import Table
 
 from rigctl.cli import console, err_console
-from rigctl.errors import ParameterError, RigctlError
+from rigctl.errors import ModelRangeError, ParameterError, RigctlError
 
 if TYPE_CHECKING:
     from rigctl.model.params import StrutParams
@@ -396,10 +396,13 @@ def spring(
         if exc.name != "rigctl.model.gas":
             raise
         raise RigctlError("the gas-spring model (rigctl.model.gas) is not installed") from None
+    from rigctl.model.strut import check_spring_curve
+
     curve = spring_curve(params, cast(Any, accumulators), cast(Any, process), x)
     pressure = np.asarray(curve["pressure_Pa"], dtype=np.float64)
     temperature = np.asarray(curve["temperature_K"], dtype=np.float64)
     force = np.asarray(curve["force_N"], dtype=np.float64)
+    check_spring_curve(params, accumulators, x, pressure, temperature)
 
     to_stdout = csv_out == "-"
     if csv_out is not None:
@@ -637,14 +640,19 @@ def simulate(
         from rigctl.model.strut import StrutModel
 
         model = StrutModel(params)
-        result = model.simulate(
-            data["time_s"],
-            data["displacement_m"],
-            data["cvv_current_A"],
-            data["valve1"] > 0.5,
-            data["valve2"] > 0.5,
-            v=data.get("velocity_m_s"),
-        )
+        try:
+            result = model.simulate(
+                data["time_s"],
+                data["displacement_m"],
+                data["cvv_current_A"],
+                data["valve1"] > 0.5,
+                data["valve2"] > 0.5,
+                v=data.get("velocity_m_s"),
+            )
+        except ModelRangeError as exc:
+            if exc.sample is not None:  # the input row of that sample (the header is line 1)
+                exc.file, exc.line = input_csv, exc.sample + 2
+            raise
     columns = result.columns()
     to_stdout = csv_out == "-"
     if csv_out is not None:

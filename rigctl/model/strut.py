@@ -89,6 +89,14 @@ starts settled at the first sample's current, and the spool current travels in t
 running in blocks gives the one-shot result. (Thesis recommendation 1: the valve's response
 "needs to be confirmed"; ``rigctl identify`` fits τ_v to CVV current steps.)
 
+Physical range. :meth:`StrutModel.simulate` (and ``check_spring_curve`` for the quasi-static
+curves) refuses, with a ``ModelRangeError`` naming the accumulator, the sample and the limit,
+a result in which a gas volume was pushed to the gas stepper's floor (the stroke asked for more
+oil than the gas makes room for: with incompressible oil, 0.04 l of gas fills 49.7 mm of
+stroke), a gas temperature fell to 0 K or below, or an absolute gas pressure passed
+``GAS_PRESSURE_LIMIT_PA`` or a temperature ``GAS_TEMPERATURE_LIMIT_K`` (where the nitrogen
+model stops being valid). The check reads the results only: every valid result is unchanged.
+
 Units: SI throughout (s, m, m/s, A, Pa gauge, K, m³/s, m³, N); ``cavitation_pressure_Pa`` is
 absolute.
 """
@@ -105,7 +113,7 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
-from rigctl.errors import ParameterError
+from rigctl.errors import ModelRangeError, ParameterError
 from rigctl.model import damping, friction, gas, nitrogen, valves
 from rigctl.model.damping import (
     DP_ENABLED,
@@ -158,6 +166,20 @@ _SINGLE_SAMPLE_DT_S = 1e-3
 _PREROLL_RAMP_STEPS = 200
 _PREROLL_SETTLE_STEPS = 200
 _PREROLL_DT_TAU = 0.05
+
+#: physical range of the model's results (``StrutModel.check_range``, ``check_spring_curve``).
+#: Highest absolute gas pressure [Pa]: BWR with the constants of Addendum B stays within 2.5 %
+#: of the reference equation of state for nitrogen (Span et al. 2000) up to 100 MPa over
+#: 250-600 K, and is 5-12 % off at 200 MPa, 20-50 % at 1 GPa (``tests/test_model_range.py``
+#: checks it against CoolProp)
+GAS_PRESSURE_LIMIT_PA = 100.0e6
+#: highest gas temperature [K]: eq. 4.11's ideal-gas cv0 (Jacobsen & Stewart 1973) is valid to
+#: 1000 K (``nitrogen.cv0``)
+GAS_TEMPERATURE_LIMIT_K = 1000.0
+#: a gas volume within this fraction above the gas stepper's floor (``gas.GP_VMIN1``, a small
+#: fraction of the charge volume) counts as held there: the stroke asked for less gas volume
+#: than the floor, down to zero or below, and the pressure no longer follows the stroke
+_FLOOR_RTOL = 1.0e-6
 
 #: StrutResult field -> CSV column name (SI suffix)
 COLUMN_NAMES: dict[str, str] = {
@@ -766,4 +788,170 @@ class StrutModel:
             displacement_m=float(x_arr[0]),
         )
         result, _ = self.run(state, t, x_arr, current, valve1, valve2, v)
+        self.check_range(result, state)
         return result
+
+    def check_range(self, result: StrutResult, state: StrutState) -> None:
+        """Raise ``ModelRangeError`` for the first sample of ``result`` (a block run from
+        ``state``) outside the model's physical range; the error's ``sample`` is that
+        sample's index. Per accumulator, in the order of the checks at one sample: its gas
+        volume held at the stepper's floor (the stroke pushed it to zero or below), a gas
+        temperature at or below 0 K, an absolute gas pressure above ``GAS_PRESSURE_LIMIT_PA``,
+        a gas temperature above ``GAS_TEMPERATURE_LIMIT_K``, a value that is not finite.
+
+        The gas volumes are the block's start volumes less the oil that flowed in, sample by
+        sample (``q_acc·dt``, the stepper's own volume changes over the steps it was given).
+        """
+        n = len(result)
+        if n == 0:
+            return
+        t = result.time
+        if state.started:
+            t_before = float(state.last[_LAST_T])
+        else:
+            t_before = float(t[0] - (t[1] - t[0] if n > 1 else _SINGLE_SAMPLE_DT_S))
+        dt = np.diff(t, prepend=t_before)
+        p_atm = self.params.atmospheric_pressure_Pa
+        first: tuple[int, int, int, str, str] | None = None
+        first_vmin = first_charge = 0.0
+        for acc, p, temp, q, vol0, vmin in (
+            (1, result.p_acc1, result.T_gas1, result.q_acc1, state.gas[gas.GAS_VOL1],
+             self._gp[gas.GP_VMIN1]),
+            (2, result.p_acc2, result.T_gas2, result.q_acc2, state.gas[gas.GAS_VOL2],
+             self._gp[gas.GP_VMIN2]),
+        ):  # fmt: skip
+            charge = float(getattr(self.params, f"acc{acc}_gas_volume_m3"))
+            volume = vol0 - np.cumsum(q * dt)
+            for rank, bad, what in (
+                (0, volume <= vmin * (1.0 + _FLOOR_RTOL), _VOLUME_TEXT),
+                (1, temp <= 0.0, "gas temperature at or below absolute zero"),
+                (2, p + p_atm > GAS_PRESSURE_LIMIT_PA, _PRESSURE_TEXT),
+                (3, temp > GAS_TEMPERATURE_LIMIT_K, _TEMPERATURE_TEXT),
+                (4, ~(np.isfinite(p) & np.isfinite(temp)), "not a finite number"),
+            ):
+                k = int(np.argmax(bad))
+                if bad[k] and (first is None or (k, rank) < (first[0], first[1])):
+                    value = _range_value(rank, float(p[k] + p_atm), float(temp[k]),
+                                         float(volume[k]), charge)  # fmt: skip
+                    first = (k, rank, acc, f"accumulator {acc}: {what}", value)
+                    first_vmin, first_charge = float(vmin), charge
+        if first is None:
+            return
+        k, rank, acc, what, value = first
+        raise ModelRangeError(
+            f"model result outside the physical range: {what}, at t = {t[k]:.6g} s, "
+            f"displacement {result.displacement[k] * 1e3:.3f} mm",
+            sample=k,
+            value=value,
+            allowed=_allowed(rank, first_vmin, first_charge),
+            hint=_stroke_hint(self.params, result.displacement, (acc,)),
+        )
+
+
+_VOLUME_TEXT = (
+    "gas volume pushed to the model's floor (the stroke leaves the gas less room; the gas "
+    "stepper holds it there, so its pressure no longer follows the stroke)"
+)
+_PRESSURE_TEXT = "gas pressure beyond the nitrogen equation of state's validity"
+_TEMPERATURE_TEXT = "gas temperature beyond the nitrogen model's validity"
+_RANGE_ALLOWED = (
+    "",  # the volume's depends on the accumulator: _allowed
+    "a gas temperature > 0 K",
+    f"absolute gas pressure <= {GAS_PRESSURE_LIMIT_PA / 1e6:g} MPa",
+    f"gas temperature <= {GAS_TEMPERATURE_LIMIT_K:g} K",
+    "finite values",
+)
+
+
+def _allowed(rank: int, vmin: float, charge: float) -> str:
+    """The range of check ``rank``; ``vmin`` the gas volume floor, ``charge`` the charge gas
+    volume [m³]."""
+    if rank == 0:
+        return f"gas volume > {vmin * 1e6:.4g} ml ({vmin / charge:.0%} of the charge volume)"
+    return _RANGE_ALLOWED[rank]
+
+
+def _range_value(rank: int, p_abs: float, temp: float, volume: float, charge: float) -> str:
+    """The offending value of check ``rank`` as a short text."""
+    if rank == 0:
+        return f"{volume * 1e6:.4g} ml, {volume / charge:.2%} of the {charge * 1e6:.4g} ml charge"
+    if rank in (1, 3):
+        return f"{temp:.6g} K"
+    if rank == 2:
+        return f"{p_abs / 1e6:.6g} MPa absolute"
+    return f"p {p_abs:g} Pa, T {temp:g} K"
+
+
+def _stroke_hint(params: StrutParams, displacement: FloatArray, accs: tuple[int, ...]) -> str:
+    """The largest compression against the stroke the accumulators' charge gas fills."""
+    gas_m3 = sum(getattr(params, f"acc{k}_gas_volume_m3") for k in accs)
+    names = " and ".join(str(k) for k in accs)
+    oil = "on" if params.oil_compressibility_enabled else "off"
+    return (
+        f"the stroke reaches {float(np.max(displacement)) * 1e3:.1f} mm of compression; the "
+        f"charge gas of accumulator{'s' if len(accs) > 1 else ''} {names} fills "
+        f"{gas_m3 / params.piston_area_m2 * 1e3:.1f} mm of stroke (oil compressibility {oil})"
+    )
+
+
+def check_spring_curve(
+    params: StrutParams,
+    accumulators: str,
+    displacement_m: FloatArray,
+    pressure_Pa: FloatArray,
+    temperature_K: FloatArray,
+) -> None:
+    """Raise ``ModelRangeError`` for the first point of a quasi-static spring curve
+    (``gas.spring_curve``) outside the model's physical range, as ``StrutModel.check_range``;
+    the error's ``sample`` is the point's index. ``accumulators``: "1", "2", "both" or "none"
+    (locked: no gas in the curve, nothing to check).
+
+    The connected gas volume at displacement x is the charge volume less the oil pushed in,
+    ``V = V0 − A·x + C_oil·(P − P0)`` (the oil compliance, when enabled, takes its share);
+    with both accumulators connected, the sum is compared with the sum of their floors.
+    """
+    accs = {"1": (1,), "2": (2,), "both": (1, 2)}.get(accumulators, ())
+    if not accs or displacement_m.size == 0:
+        return
+    gp = gas.gas_params(params)
+    p_atm = params.atmospheric_pressure_Pa
+    charge = gas.gas_initial_state(params, valve1=1 in accs, valve2=2 in accs)
+    vol0 = sum(float(charge[gas.GAS_VOL1 if k == 1 else gas.GAS_VOL2]) for k in accs)
+    charge_m3 = sum(float(getattr(params, f"acc{k}_gas_volume_m3")) for k in accs)
+    vmin = sum(float(gp[gas.GP_VMIN1 if k == 1 else gas.GP_VMIN2]) for k in accs)
+    volume = (
+        vol0
+        - gp[gas.GP_AREA] * displacement_m
+        + gp[gas.GP_C_OIL] * (pressure_Pa - charge[gas.GAS_P_OIL])
+    )
+    first: tuple[int, int] | None = None
+    for rank, bad in (
+        (0, volume <= vmin * (1.0 + _FLOOR_RTOL)),
+        (1, temperature_K <= 0.0),
+        (2, pressure_Pa + p_atm > GAS_PRESSURE_LIMIT_PA),
+        (3, temperature_K > GAS_TEMPERATURE_LIMIT_K),
+        (4, ~(np.isfinite(pressure_Pa) & np.isfinite(temperature_K))),
+    ):
+        k = int(np.argmax(bad))
+        if bad[k] and (first is None or (k, rank) < first):
+            first = (k, rank)
+    if first is None:
+        return
+    k, rank = first
+    what = (_VOLUME_TEXT, "gas temperature at or below absolute zero", _PRESSURE_TEXT,
+            _TEMPERATURE_TEXT, "not a finite number")[rank]  # fmt: skip
+    names = " and ".join(str(a) for a in accs)
+    raise ModelRangeError(
+        f"model result outside the physical range: accumulator{'s' if len(accs) > 1 else ''} "
+        f"{names}: {what}, at displacement {displacement_m[k] * 1e3:.3f} mm",
+        sample=k,
+        value=_range_value(
+            rank,
+            float(pressure_Pa[k] + p_atm),
+            float(temperature_K[k]),
+            float(volume[k]),
+            charge_m3,
+        ),
+        allowed=_allowed(rank, vmin, charge_m3),
+        hint=_stroke_hint(params, displacement_m, accs),
+    )
