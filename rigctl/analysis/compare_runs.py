@@ -451,16 +451,13 @@ def write_compare(
     infos: Sequence[RunInfo],
     out_dir: Path,
     fmt: str = "png",
+    figures: bool = True,
 ) -> dict[str, Path]:
     """Tables (``compare_*.csv``, the legend ``compare_runs.csv``), overlay and difference
-    figures and ``compare.html`` into ``out_dir``."""
-    from rigctl.analysis.plots.analysis import (
-        compare_fv,
-        compare_fv_diff,
-        compare_spring,
-        compare_spring_diff,
-    )
+    figures and ``compare.html`` into ``out_dir``.
 
+    ``figures=False``: the tables and the report without figures (the report's title says so).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     keys = [r.key for r in infos]
     tables = compare_tables(analyses, keys)
@@ -471,21 +468,13 @@ def write_compare(
     )
     tables["compare_runs"] = legend_table(infos)
     files = dict(write_tables(tables, out_dir))
-    figs = {
-        "compare_fv": compare_fv(analyses, infos, out_dir / f"compare_fv.{fmt}"),
-        "compare_fv_diff": compare_fv_diff(
-            tables["compare_fv"], infos, out_dir / f"compare_fv_diff.{fmt}"
-        ),
-        "compare_spring": compare_spring(analyses, infos, out_dir / f"compare_spring.{fmt}"),
-        "compare_spring_diff": compare_spring_diff(
-            tables["compare_spring"], infos, out_dir / f"compare_spring_diff.{fmt}"
-        ),
-    }
+    figs = _draw(analyses, infos, tables, out_dir, fmt) if figures else {}
     files.update({f"plot:{k}": v for k, v in figs.items()})
     rig = rig_warnings(infos)
     ref = infos[0]
+    title = "Comparison of runs" + ("" if figures else " (figures left out)")
     head = [
-        "<h1>Comparison of runs</h1>",
+        f"<h1>{title}</h1>",
         f'<p class="small">Reference: run {html.escape(ref.key)} ({html.escape(ref.label)}); '
         "every difference is that run's value less the reference's, ± its standard "
         "uncertainty. Column names carry the run's key, e.g. force_N[B]. SI units.</p>",
@@ -508,8 +497,7 @@ def write_compare(
             "per direction (and per accumulator selection). Differences: F_X − F_A at matching "
             "direction, current, accumulators and velocity (within "
             f"{VELOCITY_MATCH_REL:.0%}), error bars ± u_d.</p>",
-            embed(figs["compare_fv"]),
-            embed(figs["compare_fv_diff"]),
+            *(embed(figs[k]) for k in ("compare_fv", "compare_fv_diff") if k in figs),
             html_table(tables["compare_fv"]),
         ),
         section("blowoff", "Blow-off", html_table(tables["compare_blowoff"])),
@@ -518,8 +506,7 @@ def write_compare(
             "spring",
             "Spring",
             f'<p class="small">Spring force per {SPRING_BIN_M * 1e3:g} mm displacement bin.</p>',
-            embed(figs["compare_spring"]),
-            embed(figs["compare_spring_diff"]),
+            *(embed(figs[k]) for k in ("compare_spring", "compare_spring_diff") if k in figs),
             html_table(tables["compare_spring"]),
         ),
     ]
@@ -534,6 +521,34 @@ def write_compare(
             )
         )
     path = out_dir / "compare.html"
-    path.write_text(page_html("rigctl compare", head, sections), encoding="utf-8")
+    page_title = "rigctl compare" + ("" if figures else " (figures left out)")
+    path.write_text(page_html(page_title, head, sections), encoding="utf-8")
     files["report"] = path
     return files
+
+
+def _draw(
+    analyses: Sequence[Any],
+    infos: Sequence[RunInfo],
+    tables: dict[str, pd.DataFrame],
+    out_dir: Path,
+    fmt: str,
+) -> dict[str, Path]:
+    """The overlay and difference figures of a comparison."""
+    from rigctl.analysis.plots.analysis import (
+        compare_fv,
+        compare_fv_diff,
+        compare_spring,
+        compare_spring_diff,
+    )
+
+    return {
+        "compare_fv": compare_fv(analyses, infos, out_dir / f"compare_fv.{fmt}"),
+        "compare_fv_diff": compare_fv_diff(
+            tables["compare_fv"], infos, out_dir / f"compare_fv_diff.{fmt}"
+        ),
+        "compare_spring": compare_spring(analyses, infos, out_dir / f"compare_spring.{fmt}"),
+        "compare_spring_diff": compare_spring_diff(
+            tables["compare_spring"], infos, out_dir / f"compare_spring_diff.{fmt}"
+        ),
+    }

@@ -458,6 +458,14 @@ def compare(
         bool,
         typer.Option("--force", help="Replace a comparison of other runs in the --out folder."),
     ] = False,
+    figures: Annotated[
+        bool,
+        typer.Option(
+            "--figures/--no-figures",
+            help="Draw the figures (most of the time an analysis takes). --no-figures: the "
+            "tables and the report only; the report's title says the figures were left out.",
+        ),
+    ] = True,
 ) -> None:
     """Overlay the characteristics of several runs and tabulate their differences.
 
@@ -485,7 +493,7 @@ def compare(
         out_dir,
         identity,
         "comparison",
-        lambda tmp: write_compare(analyses, infos, tmp, fmt.value),
+        lambda tmp: write_compare(analyses, infos, tmp, fmt.value, figures=figures),
     )
     for text in rig_warnings(infos):
         err_console.print(f"[bold yellow]warning:[/] {escape(text)}", highlight=False)
@@ -496,8 +504,10 @@ def compare(
                 f"[yellow]run {info.key}: {len(an.warnings)} warning(s), see the report[/]",
                 highlight=False,
             )
+    left_out = "" if figures else "; figures left out (--no-figures)"
     console.print(
-        f"wrote {len(files)} files to {out_dir}/ (report: {files['report']})", highlight=False
+        f"wrote {len(files)} files to {out_dir}/ (report: {files['report']}){left_out}",
+        highlight=False,
     )
 
 
