@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich import box
 from rich.table import Table
+from typer.core import TyperArgument, TyperCommand
 
 from rigctl.cli import console, err_console
 
@@ -44,7 +45,8 @@ def _digits(value: float, se: float) -> int:
 
 def identify(
     runs: Annotated[
-        list[Path], typer.Argument(help="Recorded runs (.mcap) of one strut on one rig.")
+        list[Path],
+        typer.Argument(metavar="RUN.mcap", help="Recorded runs (.mcap) of one strut on one rig."),
     ],
     out: Annotated[
         Path,
@@ -150,6 +152,22 @@ def identify(
         console.print(f"report: {files[3]}", highlight=False)
 
 
+class _RunsCommand(TyperCommand):
+    """A command whose variadic run argument shows its element type in the help, ``<path>...``
+    beside ``RUN.mcap``, as a single path argument shows ``<path>`` (typer shows the
+    annotation, ``<list[Path]>``)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        for param in self.params:
+            if isinstance(param, TyperArgument) and param.nargs == -1:
+                param.display_type_rich = _paths_type  # type: ignore[method-assign]
+
+
+def _paths_type(ctx: Any) -> str:
+    return "<path>..."
+
+
 def register(app: typer.Typer) -> None:
     """Add ``identify`` to the top-level app."""
-    app.command("identify")(identify)
+    app.command("identify", cls=_RunsCommand)(identify)
