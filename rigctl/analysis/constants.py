@@ -122,6 +122,16 @@ class ChargeUse:
     record: GasCharge | None = None
 
 
+@dataclass(frozen=True)
+class ParamsFileUse:
+    """The parameter file given with ``--params``: which parameters it set, and where the
+    others came from (None: not used, the run has no parameters for the rest)."""
+
+    file: str
+    names: tuple[str, ...]
+    others: str | None
+
+
 @dataclass
 class Constants:
     """The resolved constants (SI) and where each came from."""
@@ -145,6 +155,8 @@ class Constants:
     #: corrections left out for want of a constant, in words (the report's headline)
     skipped: list[str] = field(default_factory=list)
     findings: list[Finding] = field(default_factory=list)
+    #: the ``--params`` file and the parameters it set (the headlines say so)
+    params_file: ParamsFileUse | None = None
 
     def table_rows(self) -> list[dict[str, Any]]:
         return [
@@ -410,11 +422,15 @@ def resolve_constants(
             findings.append(Finding("warning", "charge", charge.summary))
         if overrides:
             params_source += f", charge values from {record.source}"
-    if params_file is not None and params is not None:
+    file_use: ParamsFileUse | None = None
+    if params_file is not None:
         from rigctl.model.params import read_param_file
 
+        names = tuple(sorted(read_param_file(params_file)[0]))
+        file_use = ParamsFileUse(str(params_file), names, params_source if params else None)
+    if params_file is not None and params is not None:
         params = StrutParams.from_toml(params_file, base=params)
-        for name in read_param_file(params_file)[0]:
+        for name in names:
             param_source[name] = f"--params {params_file}"
         params_source += f", values of --params {params_file}"
     if params is not None:
@@ -482,6 +498,7 @@ def resolve_constants(
         table=table,
         skipped=skipped,
         findings=findings,
+        params_file=file_use,
     )
 
 

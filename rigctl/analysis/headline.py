@@ -322,6 +322,25 @@ def headline(
     return Headline(table, spring_rates(spring), how, tuple(references))
 
 
+def params_file_text(consts: Constants) -> str | None:
+    """What the ``--params`` file set, for the headlines, as ``rigctl model --params`` says it:
+    ``model parameters: 2 from strut.toml (a, b), the others from <source>``; None without one.
+    """
+    use = consts.params_file
+    if use is None:
+        return None
+    names = ", ".join(use.names) or "none"
+    if use.others is None:
+        return (
+            f"model parameters: {use.file} not used ({len(use.names)} given: {names}): the run "
+            "records no model parameters for the others and no --rig FILE gives them"
+        )
+    return (
+        f"model parameters: {len(use.names)} from {use.file} ({names}), the others from "
+        f"{use.others}"
+    )
+
+
 def damping_pivot(h: Headline, resolution_A: float) -> pd.DataFrame:
     """The F–V headline as one row per (current, accumulators, direction), one column per
     reference velocity: ``F ± u`` in N, status mark (for the terminal and the report)."""

@@ -26,6 +26,7 @@ from rigctl.analysis.headline import (
     damping_pivot,
     force_title,
     friction_rows,
+    params_file_text,
     spring_rows,
 )
 from rigctl.errors import AnalysisError
@@ -194,6 +195,8 @@ def headline_html(an: Any) -> str:
         )
     charge = an.constants.charge.summary if an.model is not None else "model not run"
     parts.append(f"<p><b>Gas charge:</b> {html.escape(charge)}</p>")
+    if (given := params_file_text(an.constants)) is not None:
+        parts.append(f"<p><b>Parameter file:</b> {html.escape(given)}</p>")
     refs = ", ".join(f"{v * 1e3:g}" for v in h.reference_velocities_m_s)
     parts += [
         f"<h3>Damping force at {refs} mm/s [N]: {html.escape(force_title(an.fv))}</h3>",

@@ -164,10 +164,13 @@ def _summary(an: Analysis) -> None:
         damping_pivot,
         force_title,
         friction_rows,
+        params_file_text,
         spring_rows,
     )
 
     res = an.constants.current_resolution_A
+    if (given := params_file_text(an.constants)) is not None:
+        console.print(escape(given), highlight=False)
     warnings = an.warnings
     if warnings:
         err_console.print(f"[bold yellow]{len(warnings)} warning(s):[/]")
