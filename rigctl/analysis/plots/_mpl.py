@@ -10,6 +10,8 @@ import matplotlib
 matplotlib.use("Agg")  # files only; never open a window, works without a display
 
 import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 #: typed loosely: matplotlib's stubs want a Literal key type for rc_context
@@ -27,6 +29,15 @@ STYLE: Any = {
 #: compression and rebound always have these colours
 COMPRESSION = "#1f77b4"
 REBOUND = "#d62728"
+
+#: the CVV current's colour map of the F–V figures: viridis up to this point. Its own end,
+#: yellow #fde725, has a contrast of 1.26:1 on white (WCAG 2.1 relative luminance), a thin
+#: model line there is hard to see; at 0.75 (a mid green, #5ec962) it is 2.1:1
+CURRENT_CMAP_END = 0.75
+CURRENT_CMAP = ListedColormap(
+    matplotlib.colormaps["viridis"](np.linspace(0.0, CURRENT_CMAP_END, 256)),
+    name="viridis_to_0.75",
+)
 
 
 def new_figure(width: float = 7.0, height: float = 4.5, **subplots: Any) -> tuple[Figure, Any]:

@@ -15,7 +15,7 @@ import numpy as np
 
 from rigctl.analysis.characteristics import valve_velocity
 from rigctl.analysis.findings import iter_rows
-from rigctl.analysis.plots._mpl import COMPRESSION, REBOUND, new_figure, save
+from rigctl.analysis.plots._mpl import COMPRESSION, CURRENT_CMAP, REBOUND, new_figure, save
 from rigctl.model.damping import damping_force
 
 #: most points drawn per line (files stay small, drawing stays fast for a one-hour run)
@@ -50,9 +50,7 @@ def _stride(n: int) -> int:
 
 
 def _current_colours(currents: Sequence[float]) -> dict[float, Any]:
-    import matplotlib
-
-    cmap = matplotlib.colormaps["viridis"]
+    cmap = CURRENT_CMAP
     uniq = sorted(set(currents))
     return {c: cmap(i / max(len(uniq) - 1, 1)) for i, c in enumerate(uniq)}
 
@@ -99,7 +97,7 @@ def fv_envelope(an: Any, path: Path) -> Path:
         fv = fv[fv["level"].isin(shown)]
         if len(shown) < len(all_levels):
             title += f": {len(shown)} of {len(all_levels)} currents"
-        cmap = mpl.colormaps["viridis"]
+        cmap = CURRENT_CMAP
         lo, hi = (min(shown), max(shown)) if shown else (0.0, 1.0)
         norm = mpl.colors.Normalize(lo, hi if hi > lo else lo + 1.0)
         params = an.model.setup.params if an.model is not None else None

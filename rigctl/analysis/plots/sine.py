@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rigctl.analysis.plots._mpl import new_figure, save
+from rigctl.analysis.plots._mpl import CURRENT_CMAP, new_figure, save
 from rigctl.analysis.sine import CURRENT_TOLERANCE_A
 
 #: at most this many current panels in the loops figure (spread over the measured currents)
@@ -36,9 +36,7 @@ def _amps(current_A: float) -> str:
 
 
 def _colours(values: Sequence[float]) -> dict[float, Any]:
-    import matplotlib
-
-    cmap = matplotlib.colormaps["viridis"]
+    cmap = CURRENT_CMAP
     uniq = sorted(set(values))
     return {c: cmap(i / max(len(uniq) - 1, 1)) for i, c in enumerate(uniq)}
 
