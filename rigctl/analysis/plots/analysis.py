@@ -453,7 +453,7 @@ def overview(an: Any, path: Path) -> Path:
     axes[1].plot(t[::s], an.kinematics.velocity[::s], lw=0.7)
     axes[1].set_ylabel("velocity [m/s]")
     axes[1].set_xlabel("time [s]")
-    _shade_spans(axes[1], an.regions.head(500))
+    _shade_spans(axes[1], an.regions)
     axes[0].set_title("Run overview: constant-velocity regions shaded")
     return save(fig, path)
 
