@@ -208,3 +208,12 @@ def test_the_pressure_limit_is_where_the_model_eos_holds() -> None:
             rho = PropsSI("D", "T", temp, "P", p, "Nitrogen")
             worst = max(worst, abs(float(nitrogen.pressure(1 / rho, temp)) / p - 1))
     assert worst < 0.025
+
+
+def test_the_help_states_the_limits_in_use():
+    from rigctl.model.strut import GAS_PRESSURE_LIMIT_PA, GAS_TEMPERATURE_LIMIT_K
+
+    for command in ("simulate", "spring"):
+        text = " ".join(run_cli("model", command, "--help", columns=200).stdout.split())
+        assert f"gas above {GAS_PRESSURE_LIMIT_PA / 1e6:g} MPa absolute" in text
+        assert f"or {GAS_TEMPERATURE_LIMIT_K:g} K) is refused (exit 2)" in text

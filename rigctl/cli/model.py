@@ -346,6 +346,9 @@ def spring(
     values). Pressures are gauge, temperatures in kelvin, force = oil pressure × piston area.
 
     CSV columns (SI): displacement_m, pressure_Pa, temperature_K, force_N.
+
+    A curve that leaves the model's physical range (a gas volume pushed to zero, gas above
+    100 MPa absolute or 1000 K) is refused (exit 2), naming the first point and the limit.
     """
     import numpy as np
 
@@ -629,6 +632,10 @@ def simulate(
     p_acc1_Pa, p_acc2_Pa (gauge), T_gas1_K, T_gas2_K, q_acc1_m3_s, q_acc2_m3_s, friction_N,
     cavity_volume_m3 (vapour cavity on the strut side; 0 while the oil is intact), q_valve_m3_s
     (flow through the valve block).
+
+    A result that leaves the model's physical range (a gas volume pushed to zero, a gas
+    temperature at or below 0 K, gas above 100 MPa absolute or 1000 K) is refused (exit 2),
+    naming the accumulator, the first input line and the limit; nothing is written.
     """
     params = _load_params(params_file)
     _check_plot_path(plot)
@@ -648,6 +655,7 @@ def simulate(
                 data["valve1"] > 0.5,
                 data["valve2"] > 0.5,
                 v=data.get("velocity_m_s"),
+                check=True,
             )
         except ModelRangeError as exc:
             if exc.sample is not None:  # the input row of that sample (the header is line 1)

@@ -89,13 +89,16 @@ starts settled at the first sample's current, and the spool current travels in t
 running in blocks gives the one-shot result. (Thesis recommendation 1: the valve's response
 "needs to be confirmed"; ``rigctl identify`` fits τ_v to CVV current steps.)
 
-Physical range. :meth:`StrutModel.simulate` (and ``check_spring_curve`` for the quasi-static
-curves) refuses, with a ``ModelRangeError`` naming the accumulator, the sample and the limit,
-a result in which a gas volume was pushed to the gas stepper's floor (the stroke asked for more
-oil than the gas makes room for: with incompressible oil, 0.04 l of gas fills 49.7 mm of
+Physical range. :meth:`StrutModel.check_range` (``simulate(..., check=True)``), and
+``check_spring_curve`` for the quasi-static curves, refuse with a ``ModelRangeError`` naming
+the accumulator, the sample and the limit (``rigctl model simulate`` and ``spring`` use them)
+a result in which a gas volume was pushed to the gas stepper's floor (the stroke asked for
+more oil than the gas makes room for: with incompressible oil, 0.04 l of gas fills 49.7 mm of
 stroke), a gas temperature fell to 0 K or below, or an absolute gas pressure passed
 ``GAS_PRESSURE_LIMIT_PA`` or a temperature ``GAS_TEMPERATURE_LIMIT_K`` (where the nitrogen
 model stops being valid). The check reads the results only: every valid result is unchanged.
+``run`` and ``simulate`` without ``check`` return every result, as the simulated bench needs
+(it watches its own limits).
 
 Units: SI throughout (s, m, m/s, A, Pa gauge, K, m³/s, m³, N); ``cavitation_pressure_Pa`` is
 absolute.
@@ -771,11 +774,14 @@ class StrutModel:
         valve1: npt.ArrayLike,
         valve2: npt.ArrayLike,
         v: npt.ArrayLike | None = None,
+        *,
+        check: bool = False,
     ) -> StrutResult:
         """The whole time series from rest at the first sample's displacement and valve states.
 
         Arguments as for :meth:`run`. Equivalent to ``run(initial_state(valve1[0], valve2[0],
-        displacement_m=x[0]), ...)``.
+        displacement_m=x[0]), ...)``. ``check``: refuse a result outside the physical range
+        (:meth:`check_range`, ``ModelRangeError``) instead of returning it.
         """
         x_arr = np.asarray(x, dtype=np.float64).ravel()
         v1 = np.asarray(valve1).ravel()
@@ -788,7 +794,8 @@ class StrutModel:
             displacement_m=float(x_arr[0]),
         )
         result, _ = self.run(state, t, x_arr, current, valve1, valve2, v)
-        self.check_range(result, state)
+        if check:
+            self.check_range(result, state)
         return result
 
     def check_range(self, result: StrutResult, state: StrutState) -> None:
