@@ -465,8 +465,9 @@ def compare(
         bool,
         typer.Option(
             "--figures/--no-figures",
-            help="Draw the figures (most of the time an analysis takes). --no-figures: the "
-            "tables and the report only; the report's title says the figures were left out.",
+            help="Draw the overlay figures (about a quarter of the time a comparison takes). "
+            "--no-figures: the tables and the report only; the report's title says the figures "
+            "were left out.",
         ),
     ] = True,
 ) -> None:
