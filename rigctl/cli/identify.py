@@ -136,6 +136,11 @@ def identify(
             )
         for u in g.undetermined:
             table.add_row(u.name, "(nominal)", "", "", _c(u.nominal, 4, strip=True), "")
+        for x in g.left_out:  # what a run left out of the fit gives alone, for comparison
+            for name, value, se, _unit in x.estimates:
+                d = _digits(value, se)
+                table.add_row(f"{name} ({x.run} alone, left out)", _c(value, d), _c(se, 2),
+                              "", "", "")  # fmt: skip
     console.print(table)
     for name, value in fixed.items():
         console.print(f"{name} = {value:g}: fixed by --fix (not identified)", highlight=False)
@@ -144,6 +149,8 @@ def identify(
         console.print(f"[{style}]{g.group}: {g.status}[/]. {g.message}", highlight=False)
         for u in g.undetermined:
             console.print(f"  {u.name} stays nominal: {u.reason}", highlight=False)
+        for x in g.left_out:
+            console.print(f"  left out {x.run}: {x.reason}; {x.rms}", highlight=False)
     files = write_results(result, out)
     console.print(f"wrote {files[0]} and {files[1].parent}/", highlight=False)
     if len(files) > 3:

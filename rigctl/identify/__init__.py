@@ -259,6 +259,12 @@ def write_results(result: Identification, out: Path) -> list[Path]:
                 lines.append(f"#   {e.name} = {e.value!r}  (table value, not read by --params)")
         for u in g.undetermined:
             lines.append(f"# {u.name}: stays nominal ({_g(u.nominal)} {u.unit}): {u.reason}")
+        for x in g.left_out:
+            alone = ", ".join(f"{n} {_g(v)} (SE {_g(s)}) {u}" for n, v, s, u in x.estimates)
+            lines.append(
+                f"# left out of the {g.group} fit: {x.run}: {x.reason}; {x.rms}"
+                + (f"; the run alone gives {alone}" if alone else "")
+            )
     out.parent.mkdir(parents=True, exist_ok=True)
     # written beside, read back as --params will, then moved over any older file: a failure
     # leaves the old file as it was

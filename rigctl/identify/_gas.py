@@ -25,7 +25,17 @@ Uncertainty, three parts, added as covariances:
    seconds of each pressure channel, C_CR = G/(G − 1)·(JᵀJ)⁻¹ (Σ_g J_gᵀ r_g r_gᵀ J_g)(JᵀJ)⁻¹
    (G blocks; Liang & Zeger, Biometrika 73, 1986; Cameron & Miller, J. Human Resources 50,
    2015), sees that misfit in the fitted parameters; per parameter the larger of the two
-   variances is taken (a white residual gives C_CR ≈ C_GN, a structured one a larger C_CR);
+   variances is taken (a white residual gives C_CR ≈ C_GN, a structured one a larger C_CR).
+   The blocks must be nearly independent of each other, so each channel's blocks are as long
+   as its residuals stay correlated: ``BLOCK_S``, or the lag at which the channel's residual
+   autocorrelation first falls below ``BLOCK_ACF``, if longer. A misfit of the heat exchange
+   lasts about τ: on the simulated bench the residuals of a thermal hold are correlated 0.25
+   at 10 s and fall below 0.1 at about 15 s, and 1 s blocks cut that misfit into pieces whose
+   scores look independent. With them the four identification runs (spring, thermal, CVV
+   steps, SV10) gave τ = 5.789 ± 0.0036 s for a true 5.8 s (3 SE off); with blocks as long as
+   the correlation, ± 0.011 s. This is the residual-block bootstrap's linearisation (the
+   sandwich is its limit for a linear model) without its refits; an effective sample size
+   from the lag-one autocorrelation alone (part 1) sees only the white part;
 3. timing: the gas-side pressures and the displacement come through different analogue
    filters whose delays the analysis removes as a pure group delay (``analysis.conditioning``);
    what is left is taken as a relative time shift δ, uniform within ± half a DAQ sample
@@ -44,6 +54,36 @@ Uncertainty, three parts, added as covariances:
 Standard error √C_jj, 95 % interval θ_j ± t(0.975, dof)·SE with dof the smaller of the
 effective sample count less p and the block count less p, correlation C_jk/√(C_jj·C_kk).
 
+Runs against each other (several runs): the model does not follow every run equally (the
+damping envelope's valve-block flow: the model takes all the oil's compression from it, the
+bench a 120 ml chamber; its gas pressures miss by 75 kPa RMS where the other runs' miss by the
+transducer noise), and one such run pulls the joint fit off the truth of all (the seven
+standard runs: the charge 28 SE off). So each run is also fitted on its own: one Gauss–Newton
+step from the joint solution on its residuals alone, in the parameters it determines alone
+(relative SE at most ``MAX_RELATIVE_SE``), with the covariance above from its own residuals
+(no model evaluation: the joint fit's Jacobian rows of the run). Then
+
+* a run whose residual RMS on a gas channel, fitted on its own, exceeds ``MAX_NOISE_RATIO``
+  times that transducer's stated noise SD (the run's calibration record; without one the run
+  is not judged so, and the message says the RMS only) is one the model cannot follow: left
+  out (misfit² = RMS² − noise²: at 3x the model's error has 8 times the noise's variance);
+* of the others, with three or more runs, the one whose own estimates differ most from those
+  of the other runs together (χ² = dᵀ(C_run + C_others)⁻¹d over the parameters both determine)
+  is left out when its χ² probability is below ``P_OUTLIER`` over the number of runs tested
+  (Bonferroni); one run at most: with two runs that disagree neither can be preferred;
+* the runs kept are fitted again together (from the step's values), and each parameter's own
+  estimates of the kept runs are tested against their weighted mean (Cochran's
+  χ² = Σ (θ_i − θ̄)²/σ_i², k − 1 dof). When the scatter exceeds the SEs, the SE is scaled by
+  S = √(χ²/(k − 1)) (the Particle Data Group's scale factor, Review of Particle Physics,
+  Introduction 5.2): the runs then say the SEs are too small by that much, and the interval
+  widens rather than exclude values the runs support. When the probability is below
+  ``P_INCONSISTENT`` the status is ``inconsistent``, not ``identified``: a scale factor that
+  large means the model does not describe the runs with one set of values, and the values,
+  written with the scaled SE, need the runs looked at.
+
+Every run left out is named with the reason, its RMS and what it gives alone (the message, the
+parameter file's comments, the terminal table, the report); never a silent drop.
+
 Identifiability: a parameter whose relative standard error exceeds ``MAX_RELATIVE_SE`` (the runs
 barely change the pressures when it changes: e.g. τ from strokes so slow that the gas stays
 isothermal) is not determined: it is dropped, kept at its nominal value, and the fit repeated.
@@ -54,13 +94,13 @@ while the piston moved (``MIN_STROKE_M``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy import optimize
+from scipy import optimize, stats
 
-from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
+from rigctl.identify._result import Estimate, GroupResult, LeftOut, Undetermined, interval
 from rigctl.identify._runs import Run
 
 #: every DECIMATE-th sample is a residual (2 kHz sampling, 256 Hz transducer filter)
@@ -77,8 +117,20 @@ BOUNDS = {
     "thermal_time_constant_s": (0.05, 20.0),
 }
 PARAMETERS = tuple(BOUNDS)
-#: length of the blocks of the cluster-robust covariance [s] (longer than a stroke's misfit)
+#: shortest block of the cluster-robust covariance [s] (longer than a stroke's misfit)
 BLOCK_S = 1.0
+#: a channel's blocks are at least as long as the lag at which its residuals' autocorrelation
+#: first falls below this
+BLOCK_ACF = 0.1
+#: a run whose residual RMS on a gas channel, the run fitted on its own, exceeds this many
+#: times that transducer's stated noise SD is one the model cannot follow: it is left out
+MAX_NOISE_RATIO = 3.0
+#: with three or more runs, the run whose own estimates disagree most with the others' is left
+#: out when the chi-square probability of the difference is below this over the runs tested
+P_OUTLIER = 1e-3
+#: the runs kept are inconsistent (status) when the chi-square probability of their own
+#: estimates of a parameter about their weighted mean is below this
+P_INCONSISTENT = 1e-3
 #: model evaluations the fit may take (each runs every spring run through the model once)
 MAX_NFEV = 60
 #: a value this close (relative to the bound interval) to a bound counts as at the bound
@@ -100,6 +152,8 @@ class _Series:
     rate_hz: float
     #: ADC quantum of each gas-pressure channel [Pa] (NaN: not recorded)
     quantum: dict[int, float]
+    #: stated noise SD of each gas-pressure channel [Pa] (calibration record; NaN: none)
+    noise: dict[int, float]
 
 
 def _series(run: Run) -> _Series | None:
@@ -123,21 +177,29 @@ def _series(run: Run) -> _Series | None:
             meas[k] = s[col].to_numpy(dtype=float)[pick]
     dt = np.diff(t)
     rate = 1.0 / float(np.median(dt)) if dt.size else math.nan
-    return _Series(run, t, x, cur, v1, v2, meas, pick, rate, _quanta(run))
+    quantum, noise = _channel_records(run)
+    return _Series(run, t, x, cur, v1, v2, meas, pick, rate, quantum, noise)
 
 
-def _quanta(run: Run) -> dict[int, float]:
-    """ADC quantum range/2^bits of each gas-pressure channel from the calibration record."""
+def _channel_records(run: Run) -> tuple[dict[int, float], dict[int, float]]:
+    """ADC quantum range/2^bits and stated noise SD of each gas-pressure channel [Pa], from
+    the run's calibration record (NaN where it does not say)."""
     cal = run.analysis.metadata.get("calibration", {})
-    out = {}
+    quantum, noise = {}, {}
     for k in (1, 2):
         name = f"p_acc{k}_gas"
         try:
             span = float(cal[f"{name}.range_max"]) - float(cal[f"{name}.range_min"])
-            out[k] = span / 2.0 ** int(cal[f"{name}.adc_bits"])
+            quantum[k] = span / 2.0 ** int(cal[f"{name}.adc_bits"])
         except (KeyError, ValueError):
-            out[k] = math.nan
-    return out
+            quantum[k] = math.nan
+        try:
+            noise[k] = float(cal[f"{name}.noise_std"])
+        except (KeyError, ValueError):
+            noise[k] = math.nan
+        if not (noise[k] > 0):
+            noise[k] = math.nan
+    return quantum, noise
 
 
 def _excited(series: list[_Series]) -> dict[int, list[str]]:
@@ -169,15 +231,14 @@ def _model_pressures(s: _Series, params: Any) -> dict[int, np.ndarray]:
     }
 
 
-def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
-    """Fit charge pressures and τ (module docstring); ``fixed``: user values held constant."""
-    series = [s for s in (_series(r) for r in runs) if s is not None]
+def _free_parameters(
+    series: list[_Series], fixed: dict[str, float], nominal: Any
+) -> tuple[list[str], list[Undetermined], list[str]]:
+    """The parameters these runs excite (not fixed), those they leave nominal, the runs used."""
     excited = _excited(series)
-    nominal = runs[0].nominal.replace({k: v for k, v in fixed.items() if k in PARAMETERS})
     used = sorted({n for names in excited.values() for n in names})
     undetermined: list[Undetermined] = []
     free: list[str] = []
-    specs = nominal.specs()
     for k in (1, 2):
         name = f"acc{k}_charge_pressure_Pa"
         if name in fixed:
@@ -209,6 +270,14 @@ def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     "not excited: no spring stroke",
                 )
             )
+    return free, undetermined, used
+
+
+def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
+    """Fit charge pressures and τ (module docstring); ``fixed``: user values held constant."""
+    series = [s for s in (_series(r) for r in runs) if s is not None]
+    nominal = runs[0].nominal.replace({k: v for k, v in fixed.items() if k in PARAMETERS})
+    free, undetermined, used = _free_parameters(series, fixed, nominal)
     if not free:
         return GroupResult(
             "gas",
@@ -218,8 +287,73 @@ def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             undetermined=undetermined,
         )
     active = [s for s in series if s.run.name in used]
+    fit = _fit_determined(active, nominal, free, undetermined, used, None)
+    if isinstance(fit, GroupResult):
+        return fit
+    left_out: list[LeftOut] = []
+    # both tests on the joint fit's linearisation (no model evaluation), the second among the
+    # runs the first keeps; then one fit of the runs kept
+    checks = _run_checks(fit)
+    drop = _to_leave_out(checks, "residual")
+    kept_checks = [c for c in checks if c.index not in {d.index for d in drop}]
+    drop += _to_leave_out(_against_others(fit, kept_checks), "estimates")
+    if drop:
+        left_out += [_left_out(c, fit, nominal) for c in drop]
+        gone = {c.name for c in drop}
+        kept = [s for s in active if s.run.name not in gone]
+        if not kept:
+            return GroupResult(
+                "gas",
+                "refused",
+                "the model cannot follow any run that excites the gas group (see the runs "
+                "left out); no value is written",
+                undetermined=undetermined,
+                runs=tuple(used),
+                left_out=left_out,
+            )
+        mask = np.isin(fit.rows.run, [i for i, s in enumerate(active) if s.run.name not in gone])
+        start = _determined(fit, mask)
+        guess = {fit.free[j]: float(v) for j, v in zip(start.cols, start.value, strict=True)}
+        free, undetermined, used = _free_parameters(kept, fixed, nominal)
+        for u in undetermined:
+            if u.name in fit.free:
+                undetermined[undetermined.index(u)] = replace(
+                    u, reason=u.reason + " (the runs that did were left out: see above)"
+                )
+        if not free:
+            return GroupResult(
+                "gas",
+                "refused",
+                "every run that excites the gas group was left out; no value is written",
+                undetermined=undetermined,
+                runs=tuple(used),
+                left_out=left_out,
+            )
+        active = kept
+        x0 = np.array([guess.get(n, getattr(nominal, n)) for n in free])
+        fit = _fit_determined(active, nominal, free, undetermined, used, x0)
+        if isinstance(fit, GroupResult):
+            fit.left_out = left_out
+            return fit
+        checks = _run_checks(fit)
+    return _result(fit, nominal, undetermined, used, left_out, checks)
+
+
+def _fit_determined(
+    active: list[_Series],
+    nominal: Any,
+    free: list[str],
+    undetermined: list[Undetermined],
+    used: list[str],
+    x0: np.ndarray | None,
+) -> _Fit | GroupResult:
+    """The fit in the parameters the runs determine (the others are dropped, stay nominal and
+    are added to ``undetermined``, and the fit repeated)."""
+    specs = nominal.specs()
+    tau = "thermal_time_constant_s"
+    free = list(free)
     while True:
-        fit = _fit(active, nominal, free)
+        fit = _fit(active, nominal, free, x0)
         if isinstance(fit, str):
             return GroupResult("gas", "refused", fit, undetermined=undetermined, runs=tuple(used))
         weak = [
@@ -228,8 +362,10 @@ def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             if not (rel <= MAX_RELATIVE_SE)  # also NaN: singular Jacobian
         ]
         if not weak:
-            break
+            return fit
         for n in weak:
+            if x0 is not None:
+                x0 = np.delete(x0, free.index(n))
             free.remove(n)
             undetermined.append(
                 Undetermined(
@@ -255,7 +391,117 @@ def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 undetermined=undetermined,
                 runs=tuple(used),
             )
-    return _result(fit, free, nominal, undetermined, used)
+
+
+@dataclass
+class _Rows:
+    """What each residual of a fit belongs to (one entry per residual, run-ordered)."""
+
+    #: index of the residual's series (run) in the fit's list
+    run: np.ndarray
+    #: its time from the start of its run [s]
+    time: np.ndarray
+    #: its block of the cluster-robust covariance (run, channel, a stretch of time as long as
+    #: the channel's residuals stay correlated: ``_blocks``)
+    block: np.ndarray
+    #: the measured pressure's rate there [Pa/s]
+    rate: np.ndarray
+    #: its channel (run, accumulator), an index into the lists below
+    channel: np.ndarray
+    #: per channel: "<run> p_acc<k>_gas", its ADC quantum and stated noise SD [Pa] (0 / NaN:
+    #: not recorded)
+    channel_name: list[str]
+    quantum: list[float]
+    noise: list[float]
+    no_quantum: list[str]
+    timing_sd_s: float
+
+
+def _rows(series: list[_Series]) -> _Rows:
+    runs, times, rates, channels = [], [], [], []
+    names: list[str] = []
+    quanta: list[float] = []
+    noise: list[float] = []
+    no_quantum: list[str] = []
+    for i, s in enumerate(series):
+        tp = s.t[s.pick]
+        for k, meas in s.meas.items():
+            ok = np.isfinite(meas)
+            times.append((tp - tp[0])[ok])
+            rates.append(_rate(tp, meas)[ok])
+            runs.append(np.full(int(ok.sum()), i))
+            channels.append(np.full(int(ok.sum()), len(quanta)))
+            names.append(f"{s.run.name} p_acc{k}_gas")
+            q = s.quantum.get(k, math.nan)
+            if not math.isfinite(q):
+                no_quantum.append(names[-1])
+            quanta.append(q if math.isfinite(q) else 0.0)
+            noise.append(s.noise.get(k, math.nan))
+
+    def cat(parts: list[np.ndarray], dtype: Any) -> np.ndarray:
+        return np.concatenate(parts) if parts else np.zeros(0, dtype)
+
+    return _Rows(
+        cat(runs, np.int64), cat(times, float), np.zeros(0, np.int64), cat(rates, float),
+        cat(channels, np.int64),
+        names, quanta, noise, no_quantum,
+        max(0.5 / (math.sqrt(3.0) * s.rate_hz) for s in series),
+    )  # fmt: skip
+
+
+@dataclass
+class _Cov:
+    """The covariance of a least-squares estimate from its Jacobian and residuals."""
+
+    cov: np.ndarray
+    #: the timing and zero parts of each standard error (the value's unit)
+    se_timing: np.ndarray
+    se_zero: np.ndarray
+    rho1: float
+    blocks: int
+    dof: int
+    s2: float
+
+
+def _covariance(jac: np.ndarray, r: np.ndarray, rows: _Rows, mask: np.ndarray) -> _Cov:
+    """Parts 1-4 of the module docstring for the residuals ``r`` (those of ``rows`` where
+    ``mask``) and their Jacobian ``jac`` (one row per residual)."""
+    n, p = jac.shape
+    s2 = float(r @ r) / max(n - p, 1)
+    rho1 = _lag_one(r)
+    inflation = (1.0 + rho1) / (1.0 - rho1)
+    n_eff = max(int(n / inflation), p + 1)
+    block = rows.block[mask]
+    size = int(block.max()) + 1 if block.size else 0
+    present = np.bincount(block, minlength=size) > 0
+    g = int(present.sum())
+    try:
+        inv = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        inv = np.full((p, p), np.nan)
+    cov_noise = s2 * inflation * inv
+    cov = cov_noise
+    if g > p:
+        scores = np.column_stack(
+            [np.bincount(block, weights=jac[:, j] * r, minlength=size)[present] for j in range(p)]
+        )
+        cov_cr = g / (g - 1.0) * inv @ (scores.T @ scores) @ inv
+        # per parameter the larger variance; correlations from the covariance that gave it
+        d_noise, d_cr = np.diag(cov_noise), np.diag(cov_cr)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.sqrt(np.maximum(d_noise, d_cr) / np.where(d_cr > 0, d_cr, np.nan))
+        cov = cov_cr * np.outer(scale, scale)
+    sens = inv @ (jac.T @ rows.rate[mask])
+    se_timing = np.abs(sens) * rows.timing_sd_s
+    cov = cov + np.outer(sens, sens) * rows.timing_sd_s**2
+    cov_zero = np.zeros((p, p))
+    channel = rows.channel[mask]
+    for c in np.unique(channel):
+        d = inv @ jac[channel == c].sum(axis=0)
+        cov_zero += np.outer(d, d) * rows.quantum[c] ** 2 / 12.0
+    cov = cov + cov_zero
+    dof = min(n_eff, g if g > p else n_eff) - p
+    return _Cov(cov, se_timing, np.sqrt(np.diag(cov_zero)), rho1, g, max(dof, 1), s2)
 
 
 @dataclass
@@ -270,7 +516,7 @@ class _Fit:
     at_bound: list[str]
     message: str
     rho1: float
-    #: blocks of the cluster-robust covariance, and which part set each SE (noise/blocks)
+    #: blocks of the cluster-robust covariance
     blocks: int
     #: the timing part of each parameter's standard error (same unit as the value)
     se_timing: np.ndarray
@@ -278,14 +524,27 @@ class _Fit:
     #: the zero part of each standard error, and the channels without an ADC record
     se_zero: np.ndarray
     no_quantum: list[str]
+    #: the fitted runs, their residuals at the solution, its Jacobian and what each row is
+    series: list[_Series]
+    r: np.ndarray
+    jac: np.ndarray
+    rows: _Rows
+    cov: np.ndarray
+    #: the fitted parameters' names, and each channel's block length [s]
+    free: list[str]
+    block_s: list[float]
     #: per run: its name, the RMS of its residuals [Pa] and their count
     per_run: list[tuple[str, float, int]] = field(default_factory=list)
 
 
-def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
-    x0 = np.array([getattr(nominal, n) for n in free])
+def _fit(
+    series: list[_Series], nominal: Any, free: list[str], x0: np.ndarray | None = None
+) -> _Fit | str:
+    start = np.array([getattr(nominal, n) for n in free])
     lo = np.array([BOUNDS[n][0] * getattr(nominal, n) for n in free])
     hi = np.array([BOUNDS[n][1] * getattr(nominal, n) for n in free])
+    # a start from an earlier fit of these parameters (inside the bounds)
+    x_start = start if x0 is None else np.clip(x0, lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
 
     def residuals(theta: np.ndarray) -> np.ndarray:
         params = nominal.replace(dict(zip(free, map(float, theta), strict=True)))
@@ -297,40 +556,13 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
                 out.append((model[k] - meas)[ok])
         return np.concatenate(out)
 
-    # per residual: its block (run, channel, BLOCK_S of time) and the measured pressure's rate
-    # and its channel (run, accumulator), with that channel's ADC quantum
-    blocks: list[np.ndarray] = []
-    counts: dict[str, int] = {}
-    rates: list[np.ndarray] = []
-    channels: list[np.ndarray] = []
-    quanta: list[float] = []
-    no_quantum: list[str] = []
-    next_block = 0
-    for s in series:
-        tp = s.t[s.pick]
-        for k, meas in s.meas.items():
-            ok = np.isfinite(meas)
-            counts[s.run.name] = counts.get(s.run.name, 0) + int(ok.sum())
-            b = np.floor((tp - tp[0]) / BLOCK_S).astype(np.int64)
-            blocks.append(b[ok] + next_block)
-            next_block += int(b.max()) + 1 if b.size else 0
-            rates.append(_rate(tp, meas)[ok])
-            channels.append(np.full(int(ok.sum()), len(quanta)))
-            q = s.quantum.get(k, math.nan)
-            if not math.isfinite(q):
-                no_quantum.append(f"{s.run.name} p_acc{k}_gas")
-            quanta.append(q if math.isfinite(q) else 0.0)
-    block = np.concatenate(blocks) if blocks else np.zeros(0, np.int64)
-    rate = np.concatenate(rates) if rates else np.zeros(0)
-    channel = np.concatenate(channels) if channels else np.zeros(0, np.int64)
-    timing_sd = max(0.5 / (math.sqrt(3.0) * s.rate_hz) for s in series)
-
+    rows = _rows(series)
     try:
         sol = optimize.least_squares(
             residuals,
-            x0,
+            x_start,
             bounds=(lo, hi),
-            x_scale=np.abs(x0),
+            x_scale=np.abs(start),
             diff_step=1e-4,
             method="trf",
             max_nfev=MAX_NFEV,
@@ -346,41 +578,13 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
     n, p = r.size, len(free)
     if n <= p:
         return f"too few samples for the gas fit ({n} for {p} parameters)"
-    s2 = float(r @ r) / (n - p)
-    rho1 = _lag_one(r)
-    inflation = (1.0 + rho1) / (1.0 - rho1)
-    n_eff = max(int(n / inflation), p + 1)
     jac = np.asarray(sol.jac)
-    ids, inverse = np.unique(block, return_inverse=True)
-    g = int(ids.size) if r.size == block.size else 0
-    try:
-        inv = np.linalg.inv(jac.T @ jac)
-    except np.linalg.LinAlgError:
-        inv = np.full((p, p), np.nan)
-    cov_noise = s2 * inflation * inv
-    cov = cov_noise
-    if g > p:
-        scores = np.zeros((g, p))
-        np.add.at(scores, inverse, jac * r[:, None])
-        cov_cr = g / (g - 1.0) * inv @ (scores.T @ scores) @ inv
-        # per parameter the larger variance; correlations from the covariance that gave it
-        d_noise, d_cr = np.diag(cov_noise), np.diag(cov_cr)
-        scale = np.sqrt(np.maximum(d_noise, d_cr) / np.where(d_cr > 0, d_cr, np.nan))
-        cov = cov_cr * np.outer(scale, scale)
-    sens = inv @ (jac.T @ rate) if rate.size == r.size else np.full(p, np.nan)
-    se_timing = np.abs(sens) * timing_sd
-    cov = cov + np.outer(sens, sens) * timing_sd**2
-    cov_zero = np.zeros((p, p))
-    if channel.size == r.size:
-        for c, q in enumerate(quanta):
-            d = inv @ jac[channel == c].sum(axis=0)
-            cov_zero += np.outer(d, d) * q**2 / 12.0
-    se_zero = np.sqrt(np.diag(cov_zero))
-    cov = cov + cov_zero
-    var = np.diag(cov)
+    rows.block, block_s = _blocks(rows, r)
+    c = _covariance(jac, r, rows, np.ones(n, bool))
+    var = np.diag(c.cov)
     se = np.sqrt(np.where(var >= 0, var, np.nan))
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(se, se)
+        corr = c.cov / np.outer(se, se)
         rel = se / np.abs(sol.x)
     span = hi - lo
     at_bound = [
@@ -388,18 +592,243 @@ def _fit(series: list[_Series], nominal: Any, free: list[str]) -> _Fit | str:
         for n, v, a, b, w in zip(free, sol.x, lo, hi, span, strict=True)
         if (v - a) <= _AT_BOUND * w or (b - v) <= _AT_BOUND * w
     ]
-    dof = min(n_eff, g if g > p else n_eff) - p
     per_run = []
-    if sum(counts.values()) == r.size:
-        start = 0
-        for name, c in counts.items():
-            part = r[start : start + c]
-            start += c
-            per_run.append((name, float(np.sqrt(np.mean(part**2))) if c else math.nan, c))
+    for i, s in enumerate(series):
+        part = r[rows.run == i]
+        if part.size:
+            per_run.append((s.run.name, float(np.sqrt(np.mean(part**2))), int(part.size)))
     return _Fit(
-        sol.x, se, rel, corr, math.sqrt(s2), n, max(dof, 1), at_bound, str(sol.message), rho1,
-        g, se_timing, timing_sd, se_zero, no_quantum, per_run,
+        sol.x, se, rel, corr, math.sqrt(c.s2), n, c.dof, at_bound, str(sol.message), c.rho1,
+        c.blocks, c.se_timing, rows.timing_sd_s, c.se_zero, rows.no_quantum, series, r, jac,
+        rows, c.cov, list(free), list(block_s.values()) or [BLOCK_S], per_run,
     )  # fmt: skip
+
+
+@dataclass
+class _Linear:
+    """A Gauss-Newton step from a fit on a subset of its residuals and parameters."""
+
+    cols: list[int]
+    value: np.ndarray
+    cov: np.ndarray
+    #: residuals after the step
+    r: np.ndarray
+
+
+def _linear(fit: _Fit, mask: np.ndarray, cols: list[int]) -> _Linear:
+    jac = fit.jac[mask][:, cols]
+    r = fit.r[mask]
+    try:  # the normal equations: a few well-scaled columns, many rows
+        step = np.linalg.solve(jac.T @ jac, -(jac.T @ r)) if cols else np.zeros(0)
+    except np.linalg.LinAlgError:
+        step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+    r_new = r + jac @ step
+    cov = _covariance(jac, r_new, fit.rows, mask).cov if cols else np.zeros((0, 0))
+    return _Linear(cols, fit.value[cols] + step, cov, r_new)
+
+
+def _determined(fit: _Fit, mask: np.ndarray) -> _Linear:
+    """The residuals in ``mask`` fitted on their own (one Gauss-Newton step from ``fit``), in
+    the parameters they determine (relative SE at most ``MAX_RELATIVE_SE``)."""
+    jac = fit.jac[mask]
+    cols = [j for j in range(jac.shape[1]) if np.any(jac[:, j] != 0.0)]
+    while True:
+        lin = _linear(fit, mask, cols)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rel = np.sqrt(np.diag(lin.cov)) / np.abs(lin.value)
+        keep = [c for c, x in zip(cols, rel, strict=True) if x <= MAX_RELATIVE_SE]
+        if keep == cols:
+            return lin
+        cols = keep
+
+
+@dataclass
+class _RunCheck:
+    """One run of a fit on its own (``_determined``) and against the other runs."""
+
+    index: int
+    name: str
+    #: the parameters (indices into the fit's) the run alone determines, its estimates of
+    #: them and their covariance
+    cols: list[int]
+    value: np.ndarray
+    cov: np.ndarray
+    #: RMS of its residuals fitted on its own [Pa]; the largest ratio of a channel's RMS to
+    #: that channel's stated noise (NaN: no noise recorded), and that channel's words
+    rms: float
+    ratio: float
+    worst: str
+    #: chi-square of its estimates against those of the other runs, degrees of freedom, p
+    chi2: float = math.nan
+    dof: int = 0
+    p: float = math.nan
+
+
+def _run_checks(fit: _Fit) -> list[_RunCheck]:
+    """Each run of ``fit`` on its own: a Gauss-Newton step from the joint solution on its
+    residuals alone (no model evaluation)."""
+    out = []
+    for i, s in enumerate(fit.series):
+        mask = fit.rows.run == i
+        if not mask.any():
+            continue
+        own = _determined(fit, mask)
+        channel = fit.rows.channel[mask]
+        ratio, worst, rms_all = math.nan, "", float(np.sqrt(np.mean(own.r**2)))
+        for c in np.unique(channel):
+            rms = float(np.sqrt(np.mean(own.r[channel == c] ** 2)))
+            noise = fit.rows.noise[c]
+            k = fit.rows.channel_name[c].rsplit(" ", 1)[1]
+            if math.isfinite(noise) and not (rms / noise <= ratio):
+                ratio = rms / noise
+                worst = (
+                    f"{k} RMS {rms / 1e3:.3g} kPa, {ratio:.1f}x its transducer's stated noise "
+                    f"{noise / 1e3:.3g} kPa (calibration record)"
+                )
+        if not worst:
+            worst = f"RMS {rms_all / 1e3:.3g} kPa (no noise in the calibration record)"
+        out.append(_RunCheck(i, s.run.name, own.cols, own.value, own.cov, rms_all, ratio, worst))
+    return out
+
+
+def _against_others(fit: _Fit, checks: list[_RunCheck]) -> list[_RunCheck]:
+    """``checks`` with each run's estimates tested against those of the other runs of
+    ``checks`` together (the chi-square of the difference)."""
+    among = np.isin(fit.rows.run, [c.index for c in checks])
+    out = []
+    for check in checks:
+        check = replace(check)
+        others = among & (fit.rows.run != check.index)
+        if check.cols and others.any():
+            rest = _determined(fit, others)
+            common = [c for c in check.cols if c in rest.cols]
+            if common:
+                a = [check.cols.index(c) for c in common]
+                b = [rest.cols.index(c) for c in common]
+                d = check.value[a] - rest.value[b]
+                cov = check.cov[np.ix_(a, a)] + rest.cov[np.ix_(b, b)]
+                try:
+                    check.chi2 = float(d @ np.linalg.solve(cov, d))
+                    check.dof = len(common)
+                    check.p = float(stats.chi2.sf(check.chi2, check.dof))
+                except np.linalg.LinAlgError:
+                    pass
+        out.append(check)
+    return out
+
+
+def _to_leave_out(checks: list[_RunCheck], stage: str) -> list[_RunCheck]:
+    """``residual``: the runs the model cannot follow (``MAX_NOISE_RATIO``); ``estimates``:
+    with three or more runs that determine a parameter, the one whose estimates disagree most
+    with the others', when their chi-square probability is below ``P_OUTLIER`` over the number
+    of runs tested (Bonferroni)."""
+    if stage == "residual":
+        return [c for c in checks if c.ratio > MAX_NOISE_RATIO]
+    tested = [c for c in checks if c.dof > 0 and math.isfinite(c.p)]
+    if len(tested) < 3:
+        return []
+    worst = min(tested, key=lambda c: c.p)
+    return [worst] if worst.p < P_OUTLIER / len(tested) else []
+
+
+def _own_words(check: _RunCheck, fit: _Fit, nominal: Any) -> str:
+    specs = nominal.specs()
+    se = np.sqrt(np.diag(check.cov))
+    parts = [
+        f"{fit.free[c]} {v:.6g} ± {e:.2g} {specs[fit.free[c]].unit}"
+        for c, v, e in zip(check.cols, check.value, se, strict=True)
+    ]
+    return ", ".join(parts) if parts else "no parameter determined by it alone"
+
+
+def _left_out(check: _RunCheck, fit: _Fit, nominal: Any) -> LeftOut:
+    specs = nominal.specs()
+    if check.ratio > MAX_NOISE_RATIO:
+        reason = (
+            "the model cannot follow its gas pressures: fitted on its own, "
+            f"{check.worst}, above {MAX_NOISE_RATIO:g}x"
+        )
+    else:
+        reason = (
+            "its estimates disagree with those of the other runs: chi-square "
+            f"{check.chi2:.1f} for {check.dof} parameter(s), p = {check.p:.2g}, below "
+            f"{P_OUTLIER:g} over the runs tested"
+        )
+    se = np.sqrt(np.diag(check.cov))
+    return LeftOut(
+        check.name,
+        reason,
+        f"RMS {check.rms / 1e3:.3g} kPa fitted on its own ({check.worst})",
+        tuple(
+            (fit.free[c], float(v), float(e), specs[fit.free[c]].unit)
+            for c, v, e in zip(check.cols, check.value, se, strict=True)
+        ),
+    )
+
+
+@dataclass
+class _Agreement:
+    """The runs' own estimates of one parameter against each other (Cochran's Q)."""
+
+    runs: int
+    chi2: float
+    p: float
+    #: the PDG scale factor sqrt(chi2/(runs − 1)), at least 1
+    scale: float
+    #: their weighted mean
+    mean: float
+
+
+def _agreement(checks: list[_RunCheck], j: int) -> _Agreement | None:
+    vals, var = [], []
+    for c in checks:
+        if j in c.cols:
+            k = c.cols.index(j)
+            vals.append(float(c.value[k]))
+            var.append(float(c.cov[k, k]))
+    v, w = np.array(vals), 1.0 / np.array(var)
+    if v.size < 2 or not np.isfinite(w).all() or (w <= 0).any():
+        return None
+    mean = float(np.sum(w * v) / w.sum())
+    chi2 = float(np.sum(w * (v - mean) ** 2))
+    dof = v.size - 1
+    return _Agreement(
+        v.size, chi2, float(stats.chi2.sf(chi2, dof)), max(1.0, math.sqrt(chi2 / dof)), mean
+    )
+
+
+def _blocks(rows: _Rows, r: np.ndarray) -> tuple[np.ndarray, dict[int, float]]:
+    """The block of each residual, and each channel's block length [s]: stretches of
+    ``BLOCK_S``, or longer, up to the lag at which the channel's residual autocorrelation first
+    falls below ``BLOCK_ACF`` (a misfit of the heat exchange lasts about τ)."""
+    block = np.zeros(r.size, np.int64)
+    length: dict[int, float] = {}
+    next_block = 0
+    for c in range(len(rows.channel_name)):
+        sel = np.nonzero(rows.channel == c)[0]
+        if not sel.size:
+            continue
+        t = rows.time[sel]
+        length[c] = max(BLOCK_S, _correlation_time(t, r[sel]))
+        b = np.floor((t - t[0]) / length[c]).astype(np.int64)
+        block[sel] = b + next_block
+        next_block += int(b.max()) + 1
+    return block, length
+
+
+def _correlation_time(t: np.ndarray, r: np.ndarray) -> float:
+    """The lag [s] at which the autocorrelation of ``r`` (samples at times ``t``, evenly
+    spaced) first falls below ``BLOCK_ACF`` (0 for a single sample)."""
+    if r.size < 3:
+        return 0.0
+    d = r - r.mean()
+    f = np.fft.rfft(d, 2 * d.size)
+    acf = np.fft.irfft(f * np.conj(f))[: d.size]
+    if acf[0] <= 0:
+        return 0.0
+    below = np.nonzero(acf / acf[0] < BLOCK_ACF)[0]
+    lag = int(below[0]) if below.size else d.size
+    return lag * float(np.median(np.diff(t)))
 
 
 def _rate(t: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -421,17 +850,26 @@ def _lag_one(r: np.ndarray) -> float:
 
 
 def _result(
-    fit: _Fit, free: list[str], nominal: Any, undetermined: list[Undetermined], used: list[str]
+    fit: _Fit,
+    nominal: Any,
+    undetermined: list[Undetermined],
+    used: list[str],
+    left_out: list[LeftOut],
+    checks: list[_RunCheck],
 ) -> GroupResult:
     import pandas as pd
 
+    free = fit.free
     specs = nominal.specs()
     residual = (
         f"RMS {fit.rms / 1e3:.2f} kPa of the gas pressures over {fit.n} samples "
-        f"(lag-one autocorrelation {fit.rho1:.2f}; {fit.blocks} blocks of {BLOCK_S:g} s)"
+        f"(lag-one autocorrelation {fit.rho1:.2f}; {fit.blocks} blocks of "
+        f"{min(fit.block_s):.3g}-{max(fit.block_s):.3g} s)"
     )
     estimates = []
     refused = []
+    disagree = []
+    agreement_words = []
     for j, name in enumerate(free):
         if name in fit.at_bound:
             lo, hi = BOUNDS[name]
@@ -450,13 +888,40 @@ def _result(
                 )
             )
             continue
-        low, high = interval(float(fit.value[j]), float(fit.se[j]), fit.dof)
+        agree = _agreement(checks, j)
+        se = float(fit.se[j])
+        scale_words = ""
+        if agree is not None:
+            # the joint fit weighs the runs by their samples, the mean by their SEs: a joint
+            # value that a run it does not follow pulls away from the others is seen here
+            shift = float(fit.value[j]) - agree.mean
+            z = abs(shift) / se if se > 0 else math.inf
+            words = (
+                f"{name}: {agree.runs} runs, chi-square {agree.chi2:.1f} for {agree.runs - 1} "
+                f"dof (p = {agree.p:.2g}), their weighted mean {agree.mean:.6g} "
+                f"{specs[name].unit}, {z:.1f} SE from the joint fit"
+            )
+            agreement_words.append(words)
+            if agree.p < P_INCONSISTENT or z > stats.norm.isf(P_INCONSISTENT / 2):
+                disagree.append(words)
+            if agree.scale > 1.0:
+                scale_words = (
+                    f"; SE scaled by {agree.scale:.2f} = sqrt(chi-square/dof) for the scatter "
+                    f"of the {agree.runs} runs' own estimates"
+                )
+            if z > 1.0:
+                scale_words += (
+                    f"; the joint value's {abs(shift):.3g} {specs[name].unit} from the runs' "
+                    "weighted mean added in quadrature"
+                )
+            se = math.hypot(se * agree.scale, shift if z > 1.0 else 0.0)
+        low, high = interval(float(fit.value[j]), se, fit.dof)
         estimates.append(
             Estimate(
                 name=name,
                 group="gas",
                 value=float(fit.value[j]),
-                se=float(fit.se[j]),
+                se=se,
                 low=low,
                 high=high,
                 nominal=float(getattr(nominal, name)),
@@ -476,16 +941,38 @@ def _result(
                         if fit.no_quantum
                         else ""
                     )
+                    + scale_words
+                    + ("; left out: " + ", ".join(x.run for x in left_out) if left_out else "")
                 ),
             )
         )
     corr = pd.DataFrame(fit.corr, index=free, columns=free)
-    status = "identified" if not refused and not undetermined else "partial"
+    if disagree:
+        status = "inconsistent"
+    else:
+        status = "identified" if not refused and not undetermined else "partial"
     message = f"least squares on the gas pressures: {residual}"
     if len(fit.per_run) > 1:
         message += "; per run: " + ", ".join(
             f"{name} RMS {rms / 1e3:.3g} kPa ({c} samples)" for name, rms, c in fit.per_run
         )
+    if len(checks) > 1:
+        message += "; each run fitted on its own: " + ", ".join(
+            f"{c.name} {c.worst if math.isfinite(c.ratio) else f'RMS {c.rms / 1e3:.3g} kPa'}"
+            f" ({_own_words(c, fit, nominal)})"
+            for c in checks
+        )
+    if agreement_words:
+        message += "; the runs' own estimates against each other: " + "; ".join(agreement_words)
+    if disagree:
+        message += (
+            f"; INCONSISTENT: the runs disagree beyond their uncertainties (p < "
+            f"{P_INCONSISTENT:g}) in {', '.join(w.split(':')[0] for w in disagree)}: the "
+            "model does not describe them all with one set of values; the SEs are scaled by "
+            "the scatter, but check the runs (the per-run estimates above)"
+        )
+    for x in left_out:
+        message += f"; LEFT OUT {x.run}: {x.reason}"
     if refused:
         message += "; " + "; ".join(refused)
-    return GroupResult("gas", status, message, estimates, undetermined, corr, tuple(used))
+    return GroupResult("gas", status, message, estimates, undetermined, corr, tuple(used), left_out)

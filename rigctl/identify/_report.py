@@ -112,6 +112,7 @@ def _gas(runs: list[Any], result: Any) -> list[str]:
     from rigctl.identify import _gas
 
     params = _identified(result)
+    left_out = {x.run for g in result.groups if g.group == "gas" for x in g.left_out}
     parts = []
     for run in runs:
         s = _gas._series(run)
@@ -123,7 +124,8 @@ def _gas(runs: list[Any], result: Any) -> list[str]:
         for k, meas in s.meas.items():
             if not np.isfinite(meas).any():
                 continue
-            parts.append(f"<h3>{html.escape(run.name)}: accumulator {k} gas pressure</h3>")
+            out = " (left out of the fit)" if run.name in left_out else ""
+            parts.append(f"<h3>{html.escape(run.name)}: accumulator {k} gas pressure{out}</h3>")
             parts.append(svg_plot([
                 (t, meas / 1e6, "measured", "data", "line"),
                 (t, ident[k] / 1e6, "identified", "identified", "line"),
@@ -332,6 +334,22 @@ def write_report(result: Any, runs: list[Any], path: Path) -> Path:
             body.append("</table>")
         for u in g.undetermined:
             body.append(f"<p>{html.escape(u.name)} stays nominal: {html.escape(u.reason)}</p>")
+        if g.left_out:
+            body.append(
+                "<p><b>Runs left out of the fit</b> (what each gives alone):</p>"
+                "<table border='1' cellpadding='3' style='border-collapse:collapse'>"
+                "<tr><th>run</th><th>why</th><th>residual</th><th>alone</th></tr>"
+            )
+            for x in g.left_out:
+                alone = "<br>".join(
+                    f"{html.escape(n)} {v:.6g} (SE {s:.3g}) {html.escape(u)}"
+                    for n, v, s, u in x.estimates
+                )
+                body.append(
+                    f"<tr><td>{html.escape(x.run)}</td><td>{html.escape(x.reason)}</td>"
+                    f"<td>{html.escape(x.rms)}</td><td>{alone}</td></tr>"
+                )
+            body.append("</table>")  # fmt: skip
         draw = _SECTIONS.get(g.group)
         if g.group == "cvv":
             draw = _fv

@@ -49,10 +49,22 @@ class Undetermined:
     reason: str
 
 
+@dataclass(frozen=True)
+class LeftOut:
+    """A run that excites a group but that its fit left out, and why: ``rms`` its residual in
+    words, ``estimates`` what the run alone gives, (name, value, se, unit) per parameter."""
+
+    run: str
+    reason: str
+    rms: str
+    estimates: tuple[tuple[str, float, float, str], ...] = ()
+
+
 @dataclass
 class GroupResult:
-    """The outcome of one group: ``status`` is one of identified, partial, not excited,
-    refused, skipped (``--only``); ``message`` says why in words a user can act on."""
+    """The outcome of one group: ``status`` is one of identified, partial, inconsistent (the
+    runs disagree beyond their uncertainties), not excited, refused, skipped (``--only``);
+    ``message`` says why in words a user can act on."""
 
     group: str
     status: str
@@ -63,6 +75,8 @@ class GroupResult:
     correlation: pd.DataFrame = field(default_factory=pd.DataFrame)
     #: the runs the group used (file names)
     runs: tuple[str, ...] = ()
+    #: runs that excite the group but were left out of its fit, each with the reason
+    left_out: list[LeftOut] = field(default_factory=list)
 
 
 def t_quantile(dof: int) -> float:

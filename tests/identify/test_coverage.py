@@ -303,3 +303,23 @@ def test_sv10_delay_and_oil_within_tolerance_and_intervals_cover_the_truth(sv10_
     _assert_within_tolerance_and_covered(
         sv10_oil_results, needed, lambda name, truth, _: _sv10_oil_true_value(name, truth), 6
     )
+
+
+def test_gas_intervals_cover_the_truth(coverage_results):
+    # the gas group on its own (its SEs carry the residuals' correlation in time: blocks as
+    # long as it lasts): its intervals must hold the drawn truth as often as every group's
+    gas = ("acc1_charge_pressure_Pa", "acc2_charge_pressure_Pa", "thermal_time_constant_s")
+    cases, missed = 0, []
+    for seed, (result, truth) in coverage_results.items():
+        group = next(g for g in result.groups if g.group == "gas")
+        assert group.status == "identified", (seed, group.message)
+        assert {e.name for e in group.estimates} == set(gas), seed
+        for e in group.estimates:
+            true, _tol = _true_value(e.name, truth, result.nominal)
+            cases += 1
+            if not (e.low <= true <= e.high):
+                missed.append(
+                    f"seed {seed} {e.name}: {true:.6g} not in [{e.low:.6g}, {e.high:.6g}]"
+                )
+    assert cases == len(gas) * len(coverage_results)
+    assert (cases - len(missed)) / cases >= COVERAGE, "\n".join(missed)
