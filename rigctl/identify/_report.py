@@ -5,7 +5,9 @@ identified: the data the group used, the identified model, the nominal model, an
 (data − identified) below:
 
 * gas: the gas-side pressures against time, per run and accumulator, and the reference model
-  with the identified and with the nominal charge and τ (``_gas._model_pressures``);
+  with the identified and with the nominal charge and τ (``_gas._model_pressures``); a run
+  left out of the fit is drawn too, its heading says so, and a table gives each such run's
+  reason, residual and what it gives alone;
 * friction: the friction of each constant-velocity region against its velocity, and the
   look-up (``rigctl.model.friction``) with the identified and the nominal levels;
 * blowoff / cvv: the F–V points below and above blow-off at each CVV current, and the
