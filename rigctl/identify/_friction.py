@@ -16,6 +16,12 @@ output), so each measured region value is turned into the level it implies:
   region's sample standard deviation over √(n/``SAMPLES_PER_INDEPENDENT``) (the analysis' own
   ``friction_se_N`` where its table has one): the load cell is low-passed at 400 Hz, at 2 kHz
   about every 2.5th sample is an independent error; 5 is taken to stay on the safe side.
+  That SE holds v_p and v_d at their nominal values: the runs do not determine them and the
+  model record states no uncertainty for them (its source: "read off fig. 4.11"), so no
+  number is made up for them here; the note gives dF_s/dv_p and dF_s/dv_d instead
+  (``_shape_sensitivity``), with which an uncertainty of v_p, v_d carries into F_s. From a
+  region far above v_p it is large: at 50 mm/s with the thesis scales F_s moves by about
+  12 N per 10 mm/s of v_d, against an SE of 0.4 N.
 * dynamic, per direction: from the regions faster than ``DYNAMIC_FRICTION_MIN_M_S``, each
   turned into the level it implies, ``F_d,i = (|F_i| − F_s·e(v_i))/(1 − e(v_i))`` (the
   remaining decay of the peak removed: 1.5 N at 0.2 m/s with the thesis scales). Friction is
@@ -56,6 +62,9 @@ MIN_RATE_SPREAD = 1.5
 #: stick-slip peak over the dynamic level, e(v) = exp(−(|v| − v_p)/v_d); below it F_s would
 #: rest on the nominal v_d (a gain 1/e(v) on the region's value and on any error of v_d)
 MIN_PEAK_LEFT = 0.25
+
+#: relative step of v_p and v_d for the sensitivity of F_s to them
+SHAPE_STEP = 0.01
 
 _SIGN = {"compression": 1.0, "rebound": -1.0}
 
@@ -171,7 +180,8 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     f"{abs(float(row['friction_N'])):.1f} N at "
                     f"{abs(float(row['velocity_m_s'])) * 1e3:.3g} mm/s, with the nominal "
                     f"v_p = {nominal.friction_peak_velocity_m_s:g} m/s, "
-                    f"v_d = {nominal.friction_decay_velocity_m_s:g} m/s",
+                    f"v_d = {nominal.friction_decay_velocity_m_s:g} m/s; "
+                    + _shape_words(row, f_d, nominal),
                 )
             )
         if dynamic not in fixed:
@@ -271,6 +281,33 @@ def _static(row: pd.Series, f_d: float, nominal: StrutParams) -> float:
     if speed <= v_p:
         return mag * v_p / speed
     return f_d + (mag - f_d) / float(_decay(np.array([speed]), nominal)[0])
+
+
+def _shape_sensitivity(row: pd.Series, f_d: float, nominal: StrutParams) -> tuple[float, float]:
+    """dF_s/dv_p and dF_s/dv_d [N per m/s] of ``_static`` at the nominal shape (central
+    differences of ``SHAPE_STEP`` relative; one-sided where v_p crosses the region's velocity
+    the kink of the look-up makes the two sides differ: the larger is taken)."""
+    out = []
+    for name in ("friction_peak_velocity_m_s", "friction_decay_velocity_m_s"):
+        v = float(getattr(nominal, name))
+        h = SHAPE_STEP * v
+        up = _static(row, f_d, nominal.replace({name: v + h}))
+        down = _static(row, f_d, nominal.replace({name: v - h}))
+        mid = _static(row, f_d, nominal)
+        out.append(max(abs(up - mid), abs(mid - down)) / h)
+    return out[0], out[1]
+
+
+def _shape_words(row: pd.Series, f_d: float, nominal: StrutParams) -> str:
+    """How F_s rests on the nominal v_p and v_d, in words: the runs do not determine them and
+    the model record states no uncertainty for them, so the SE is conditional on them; the
+    sensitivities let the user carry an uncertainty of their own into F_s."""
+    d_p, d_d = _shape_sensitivity(row, f_d, nominal)
+    return (
+        f"the SE holds v_p and v_d at their nominal values (the model record states no "
+        f"uncertainty for them): F_s changes by {d_p * 1e-3:.3g} N per mm/s of v_p and "
+        f"{d_d * 1e-2:.3g} N per 10 mm/s of v_d"
+    )
 
 
 def _static_gain(row: pd.Series, nominal: StrutParams) -> float:
