@@ -136,12 +136,22 @@ def identify(
             )
         for u in g.undetermined:
             table.add_row(u.name, "(nominal)", "", "", _c(u.nominal, 4, strip=True), "")
-        for x in g.left_out:  # what a run left out of the fit gives alone, for comparison
-            for name, value, se, _unit in x.estimates:
-                d = _digits(value, se)
-                table.add_row(f"{name} ({x.run} alone, left out)", _c(value, d), _c(se, 2),
-                              "", "", "")  # fmt: skip
     console.print(table)
+    for g in result.groups:
+        for x in g.left_out:  # what a run left out of the fit gives alone, for comparison
+            alone = Table(
+                title=f"left out of the {g.group} fit: {x.run} (alone)",
+                box=box.SIMPLE_HEAD,
+                padding=(0, 0, 0, 1),
+                pad_edge=False,
+            )
+            alone.add_column("parameter", no_wrap=True)
+            for col in ("value", "SE"):
+                alone.add_column(col, justify="right", overflow="fold")
+            for name, value, se, _unit in x.estimates:
+                alone.add_row(name, _c(value, _digits(value, se)), _c(se, 2))
+            if x.estimates:
+                console.print(alone)
     for name, value in fixed.items():
         console.print(f"{name} = {value:g}: fixed by --fix (not identified)", highlight=False)
     for g in result.groups:

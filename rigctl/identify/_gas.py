@@ -21,8 +21,8 @@ Uncertainty, three parts, added as covariances:
    von Storch & Zwiers, Statistical Analysis in Climate Research, 1999, 17.1);
 2. slow misfit: the residuals are not white noise about the model. A lag in fast strokes, the
    SV10 switches, a drift make whole stretches alike, and those stretches are where τ and the
-   charge are read. The cluster-robust ("sandwich") covariance over blocks of ``BLOCK_S``
-   seconds of each pressure channel, C_CR = G/(G − 1)·(JᵀJ)⁻¹ (Σ_g J_gᵀ r_g r_gᵀ J_g)(JᵀJ)⁻¹
+   charge are read. The cluster-robust ("sandwich") covariance over blocks of time of each
+   pressure channel, C_CR = G/(G − 1)·(JᵀJ)⁻¹ (Σ_g J_gᵀ r_g r_gᵀ J_g)(JᵀJ)⁻¹
    (G blocks; Liang & Zeger, Biometrika 73, 1986; Cameron & Miller, J. Human Resources 50,
    2015), sees that misfit in the fitted parameters; per parameter the larger of the two
    variances is taken (a white residual gives C_CR ≈ C_GN, a structured one a larger C_CR).
@@ -75,11 +75,20 @@ step from the joint solution on its residuals alone, in the parameters it determ
   estimates of the kept runs are tested against their weighted mean (Cochran's
   χ² = Σ (θ_i − θ̄)²/σ_i², k − 1 dof). When the scatter exceeds the SEs, the SE is scaled by
   S = √(χ²/(k − 1)) (the Particle Data Group's scale factor, Review of Particle Physics,
-  Introduction 5.2): the runs then say the SEs are too small by that much, and the interval
-  widens rather than exclude values the runs support. When the probability is below
-  ``P_INCONSISTENT`` the status is ``inconsistent``, not ``identified``: a scale factor that
-  large means the model does not describe the runs with one set of values, and the values,
-  written with the scaled SE, need the runs looked at.
+  Introduction, "unconstrained averaging"): the runs then say the SEs are too small by that
+  much, and the interval widens rather than exclude values the runs support. The joint fit
+  weighs the runs by their samples, the weighted mean by their SEs: when the two differ by
+  more than the joint SE (a run the model follows badly but not badly enough to be left out
+  pulls the joint value), the difference is added to the SE in quadrature. When S exceeds
+  ``MAX_SCALE``, or the difference exceeds ``MAX_SCALE`` joint SEs, the status is
+  ``inconsistent``, not ``identified``: the model does not
+  describe the runs with one set of values, and the values, written with the widened SE,
+  need the runs looked at (the message gives each run's own estimates). The test is on the
+  size of the widening, not on a probability: the runs' SEs rest on the model's misfit and
+  are seldom exact (on drawn struts behind the simulated bench's effects the four
+  identification runs give S ≈ 2.4 for τ with χ² probability 0.0007, and S-scaled intervals
+  that hold the truth); SEs that must grow more than ``MAX_SCALE`` times, or a joint value
+  further than that many of its SEs from the mean, are no longer a matter of width.
 
 Every run left out is named with the reason, its RMS and what it gives alone (the message, the
 parameter file's comments, the terminal table, the report); never a silent drop.
@@ -128,9 +137,10 @@ MAX_NOISE_RATIO = 3.0
 #: with three or more runs, the run whose own estimates disagree most with the others' is left
 #: out when the chi-square probability of the difference is below this over the runs tested
 P_OUTLIER = 1e-3
-#: the runs kept are inconsistent (status) when the chi-square probability of their own
-#: estimates of a parameter about their weighted mean is below this
-P_INCONSISTENT = 1e-3
+#: the runs kept are inconsistent (status) when their own estimates of a parameter scatter
+#: more than this many times their SEs (the scale factor S), or the joint value lies further
+#: than this many of its SEs from their weighted mean
+MAX_SCALE = 3.0
 #: model evaluations the fit may take (each runs every spring run through the model once)
 MAX_NFEV = 60
 #: a value this close (relative to the bound interval) to a bound counts as at the bound
@@ -755,10 +765,11 @@ def _left_out(check: _RunCheck, fit: _Fit, nominal: Any) -> LeftOut:
             f"{P_OUTLIER:g} over the runs tested"
         )
     se = np.sqrt(np.diag(check.cov))
+    rms = f"RMS {check.rms / 1e3:.3g} kPa over its gas channels, fitted on its own"
     return LeftOut(
         check.name,
         reason,
-        f"RMS {check.rms / 1e3:.3g} kPa fitted on its own ({check.worst})",
+        rms if check.ratio > MAX_NOISE_RATIO else f"{rms} ({check.worst})",
         tuple(
             (fit.free[c], float(v), float(e), specs[fit.free[c]].unit)
             for c, v, e in zip(check.cols, check.value, se, strict=True)
@@ -898,11 +909,11 @@ def _result(
             z = abs(shift) / se if se > 0 else math.inf
             words = (
                 f"{name}: {agree.runs} runs, chi-square {agree.chi2:.1f} for {agree.runs - 1} "
-                f"dof (p = {agree.p:.2g}), their weighted mean {agree.mean:.6g} "
-                f"{specs[name].unit}, {z:.1f} SE from the joint fit"
+                f"dof (p = {agree.p:.2g}, scale factor {agree.scale:.2f}), their weighted "
+                f"mean {agree.mean:.6g} {specs[name].unit}, {z:.1f} SE from the joint fit"
             )
             agreement_words.append(words)
-            if agree.p < P_INCONSISTENT or z > stats.norm.isf(P_INCONSISTENT / 2):
+            if agree.scale > MAX_SCALE or z > MAX_SCALE:
                 disagree.append(words)
             if agree.scale > 1.0:
                 scale_words = (
@@ -966,8 +977,8 @@ def _result(
         message += "; the runs' own estimates against each other: " + "; ".join(agreement_words)
     if disagree:
         message += (
-            f"; INCONSISTENT: the runs disagree beyond their uncertainties (p < "
-            f"{P_INCONSISTENT:g}) in {', '.join(w.split(':')[0] for w in disagree)}: the "
+            f"; INCONSISTENT: the runs disagree beyond their uncertainties (scale factor or "
+            f"distance above {MAX_SCALE:g}) in {', '.join(w.split(':')[0] for w in disagree)}: the "
             "model does not describe them all with one set of values; the SEs are scaled by "
             "the scatter, but check the runs (the per-run estimates above)"
         )

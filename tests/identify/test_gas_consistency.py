@@ -97,7 +97,10 @@ def test_the_run_the_model_cannot_follow_is_left_out_and_said_to_be(two_runs, id
     # the run's own estimates in the table
     assert f"left out {envelope}: the model cannot follow its gas pressures" in words
     assert "its transducer's stated noise 4 kPa (calibration record)" in words
-    assert f"acc1_charge_pressure_Pa ({envelope} alone, left out)" in words
+    assert f"left out of the gas fit: {envelope} (alone)" in words
+    alone = words.split(f"left out of the gas fit: {envelope} (alone)", 1)[1]
+    assert alone.split()[:3] == ["parameter", "value", "SE"]
+    assert "acc1_charge_pressure_Pa" in alone.split("gas: ")[0]
     # the parameter file and the report say it too
     text = out.read_text()
     assert f"# left out of the gas fit: {envelope}: the model cannot follow" in text
