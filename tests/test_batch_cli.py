@@ -19,6 +19,7 @@ import pandas as pd
 import pytest
 
 from tests.conftest import ROOT, run_cli, run_cli_process
+from tests.helpers.cluster import thread_cluster
 
 pytestmark = pytest.mark.slow
 
@@ -120,12 +121,17 @@ def test_a_second_batch_skips_the_runs_that_are_up_to_date(batch):
     root, _, _ = batch
     folder = root / "results" / "a" / "damping-short.analysis"
     before = {p.name: p.stat().st_mtime_ns for p in folder.iterdir()}
-    # one worker: the first batch ran on two; what is up to date does not depend on how many
-    again = run_cli_process(
-        "batch", "analyze", root / "runs", "--out", root / "results", "--workers", "1",
-        "--no-model",
-    )  # fmt: skip
+    # on a running cluster of one worker (--scheduler): the first batch ran on a local cluster
+    # of two; what is up to date depends neither on how many workers nor on whose cluster
+    with thread_cluster() as address:
+        again = run_cli(
+            "batch", "analyze", root / "runs", "--out", root / "results", "--scheduler",
+            address, "--no-model",
+        )  # fmt: skip
     assert again.returncode == 2, again.stderr  # the broken file still fails, and says so
+    assert f"3 run(s) on a scheduler {address} (1 workers)" in again.stderr
+    failed = [line for line in again.stderr.splitlines() if line.startswith("failed")]
+    assert len(failed) == 1 and "broken.mcap" in failed[0] and "truncated MCAP" in failed[0]
     assert "0 analysed, 2 up to date (skipped), 1 failed" in " ".join(again.stdout.split())
     assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before
 

@@ -3,7 +3,9 @@ loses gas from run to run (a leaking seal) and whose accumulator 2 is once charg
 
 Six short runs of the simulated bench, each with its own ``[sim.truth]`` charges (the rig file
 the bench runs; each run records them in its ``sim_truth`` metadata record, read back here with
-the mcap library), analysed by `rigctl batch analyze` on a 2-worker LocalCluster. The truth is
+the mcap library), analysed by `rigctl batch analyze` on a running Dask cluster (``--scheduler``:
+one worker thread in this interpreter, ``tests/helpers/cluster.py``; the batch's own local
+cluster of worker processes is tested in ``tests/test_batch_cli.py``). The truth is
 those recorded charges: the rest pressure of each run must read them, accumulator 1's series
 must fall, the one low accumulator 2 run must be flagged and nothing else.
 """
@@ -17,7 +19,8 @@ import pandas as pd
 import pytest
 from mcap.reader import make_reader
 
-from tests.conftest import ROOT, run_cli, run_cli_process
+from tests.conftest import ROOT, run_cli
+from tests.helpers.cluster import thread_cluster
 from tests.helpers.procedures import short_cycle
 
 pytestmark = pytest.mark.slow
@@ -71,11 +74,13 @@ def leak(tmp_path_factory):
     files = sorted((root / "runs").glob("*.mcap"))
     assert len(files) == len(ACC1_MPA)
     truth = {p.stem: _sim_truth(p) for p in files}
-    r = run_cli_process(
-        "batch", "analyze", root / "runs", "--out", root / "results", "--workers", "2",
-        "--no-model",
-    )  # fmt: skip
+    with thread_cluster() as address:
+        r = run_cli(
+            "batch", "analyze", root / "runs", "--out", root / "results", "--scheduler", address,
+            "--no-model",
+        )  # fmt: skip
     assert r.returncode == 0, r.stderr
+    assert "6 analysed, 0 up to date (skipped), 0 failed" in " ".join(r.stdout.split())
     trends = run_cli("batch", "trends", root / "results")
     assert trends.returncode == 0, trends.stderr
     return root, truth, trends
