@@ -112,7 +112,9 @@ def test_ctrl_c_while_writing_leaves_nothing_that_looks_complete(two_runs, tmp_p
 def test_ctrl_c_while_replacing_keeps_the_earlier_analysis(two_runs, tmp_path, monkeypatch):
     _, a, _ = two_runs
     out = tmp_path / "a.analysis"
-    assert _invoke(["analyze", a, "--out", out, "--no-model"]).exit_code == 0
+    # without figures: what is kept or replaced is the folder, whatever files it holds (the
+    # figures are interrupted in the test above)
+    assert _invoke(["analyze", a, "--out", out, "--no-model", "--no-figures"]).exit_code == 0
     before = _snapshot(out)
     import rigctl.analysis.report as report
 
@@ -120,7 +122,7 @@ def test_ctrl_c_while_replacing_keeps_the_earlier_analysis(two_runs, tmp_path, m
         raise KeyboardInterrupt
 
     monkeypatch.setattr(report, "write_report", interrupted)
-    res = _invoke(["analyze", a, "--out", out, "--no-model"])
+    res = _invoke(["analyze", a, "--out", out, "--no-model", "--no-figures"])
     assert res.exit_code == 130
     assert _snapshot(out) == before
     assert _leftovers(tmp_path) == []
@@ -220,6 +222,7 @@ def test_after_a_killed_run_analyze_counts_the_segments_that_never_ran(tmp_path)
     assert run_cli("recover", killed, "--out", fixed).returncode == 0
     started = len(load_run(fixed).segments)
     assert 0 < started < planned
-    res = run_cli("analyze", fixed, "--out", tmp_path / "an", "--no-model")
+    # the count is the analysis' own finding, the same with or without figures
+    res = run_cli("analyze", fixed, "--out", tmp_path / "an", "--no-model", "--no-figures")
     assert res.returncode == 0, res.stderr
     assert f"{planned - started} of {planned} planned segments never ran" in res.stderr
