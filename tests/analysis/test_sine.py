@@ -113,8 +113,11 @@ def test_csv_and_its_mcap_import_give_the_same_numbers(tmp_path):
         .replace('"Load [kN]"', '"load"') + '\n[source]\ntopic = "/dyno"\n'
     )  # fmt: skip
     import_run(tmp_path / "logger.mcap", tmp_path / "mcap.toml", RIG, tmp_path / "mcap.mcap")
-    # the CSV's run as a user reads it (sine_fv.csv, 6 decimals), the MCAP's in-process
-    res = run_cli("analyze", tmp_path / "csv.mcap", "--out", tmp_path / "an", "--no-model")
+    # the CSV's run as a user reads it (sine_fv.csv, 6 decimals), the MCAP's in-process;
+    # without figures: the numbers are compared (the sine figures: tests/analysis/test_plots.py)
+    res = run_cli(
+        "analyze", tmp_path / "csv.mcap", "--out", tmp_path / "an", "--no-model", "--no-figures"
+    )
     assert res.returncode == 0, res.stderr
     assert "Sine tests: force at peak velocity" in res.stdout
     assert "reference model not run: the run has no CVV current" not in res.stderr
@@ -149,7 +152,8 @@ cvv_current_A = 0.6
     res = run_cli("run", tmp_path / "sine.toml", "--out", tmp_path / "runs")
     assert res.returncode == 0, res.stderr
     (run,) = (tmp_path / "runs").glob("*.mcap")
-    res = run_cli("analyze", run, "--out", tmp_path / "an", "--no-model")
+    # (no figures: the tables are checked; the sine figures: tests/analysis/test_plots.py)
+    res = run_cli("analyze", run, "--out", tmp_path / "an", "--no-model", "--no-figures")
     assert res.returncode == 0, res.stderr
     fv = pd.read_csv(tmp_path / "an" / "sine_fv.csv")
     cycles = pd.read_csv(tmp_path / "an" / "sine_cycles.csv")

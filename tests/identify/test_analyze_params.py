@@ -28,7 +28,8 @@ def test_params_file_values_are_used_and_sourced(tmp_path):
         "acc1_charge_pressure_Pa = 6.41e6\n"
         "thermal_time_constant_s = 5.1\n"
     )
-    res = run_cli("analyze", RUN, "--params", params, "--out", tmp_path / "a")
+    # (no figures: what is checked is the constants the comparison used)
+    res = run_cli("analyze", RUN, "--params", params, "--out", tmp_path / "a", "--no-figures")
     assert res.returncode == 0, res.stderr + res.stdout
     rows = _constants(tmp_path / "a")
     assert float(rows["acc1_charge_pressure_Pa"]["value"]) == 6.41e6
