@@ -17,9 +17,13 @@ Keeping the suite fast (``make test`` under 2 minutes on 2 cores):
 
 - Make a simulated or recorded run once, in a ``scope="module"`` (or ``"session"``) fixture, and
   keep it short; ``make test`` runs a module's tests on one worker (``--dist loadscope``), so a
-  module-scoped run is made once. Start several ``rigctl run`` side by side with
-  ``subprocess.Popen`` when a fixture needs several (``tests/analysis/test_accuracy.py``).
+  module-scoped run is made once; several runs one after another in-process with ``run_cli``
+  (``tests/analysis/test_accuracy.py``): the worker has the compiled model loaded.
 - Use ``run_cli`` (in-process) unless the test is about the process itself.
+- ``rigctl analyze --no-figures`` where no figure is checked (they are most of its time).
+- A ``rigctl batch analyze`` that is not about the batch's own local cluster runs on one worker
+  thread in the test's interpreter (``tests/helpers/cluster.py``, ``--scheduler``): a local
+  cluster costs ~6 s of CPU (worker processes, a forkserver importing the analysis stack).
 - Import a heavy library a few tests need (CoolProp: ``tests/helpers/coolprop.py``) where it
   is used, not at the top of the module: every worker imports every test module.
 - The model and the bench are compiled once per tree before the workers start
