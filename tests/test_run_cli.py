@@ -269,30 +269,3 @@ def test_sighup_a_closed_terminal_stops_the_run_the_orderly_way(tmp_path):
     assert (run.events["kind"] == "abort").any()
     safe = run.events[run.events["message"].str.startswith("safe state")]
     assert len(safe) == 1
-
-
-def _recover_available() -> bool:
-    from rigctl.cli import app
-
-    return any(c.name == "recover" for c in app.registered_commands)
-
-
-def test_sigkill_then_recover(tmp_path):
-    if not _recover_available():
-        pytest.xfail("`rigctl recover` has not landed yet")
-    p, out = _start_realtime(tmp_path)
-    try:
-        path = _wait_for_samples(out, p, 1)
-        time.sleep(2.5)  # at least two complete one-second chunks are on disk
-        p.send_signal(signal.SIGKILL)
-        p.communicate(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
-    fixed = tmp_path / "recovered.mcap"
-    proc = run_cli("recover", path, "--out", fixed)
-    assert proc.returncode == 0, proc.stderr
-    run = load_run(fixed)
-    assert run.samples["time_s"].iloc[-1] >= 1.0
-    seq = run.samples["seq"].to_numpy().astype(np.int64)
-    assert (np.diff(seq) == 1).all()  # complete chunks only, nothing invented

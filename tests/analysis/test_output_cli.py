@@ -1,8 +1,9 @@
 """`rigctl analyze` / `rigctl compare` leave a complete analysis folder or none: written into a
 temporary folder and renamed when complete, never over another run's analysis without --force,
 never into a folder rigctl did not write; a full disk or a read-only folder is one line and
-exit 3 / exit 2; Ctrl-C leaves nothing that looks complete. And after a killed run, analyze says
-how many planned segments never ran.
+exit 3 / exit 2; Ctrl-C leaves nothing that looks complete. (After a killed run, analyze says
+how many planned segments never ran: ``tests/recording/test_bad_files.py``, on the killed run
+that `rigctl recover` rebuilds there.)
 
 Real MCAP files; the CLI as a user runs it (a subprocess), in-process with typer's runner where
 a fault is injected into the writing; a real tmpfs for the full and read-only disks.
@@ -12,10 +13,7 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
-import sys
-import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -23,7 +21,7 @@ import pytest
 from typer.testing import CliRunner
 
 from rigctl.analysis.output import MANIFEST
-from tests.conftest import ROOT, run_cli
+from tests.conftest import run_cli
 
 from . import _synth as S
 
@@ -188,41 +186,3 @@ def test_compare_into_a_read_only_folder_is_exit_2_in_one_line(two_runs, tmp_pat
         assert len(lines) == 1 and "Read-only file system" in lines[0], res.stderr
         assert ".partial" not in lines[0]  # the folder the user named, not the temporary one
         assert "Traceback" not in res.stderr
-
-
-def test_after_a_killed_run_analyze_counts_the_segments_that_never_ran(tmp_path):
-    from rigctl.procedure import build_plan, load_procedure
-    from rigctl.recording import load_run
-    from rigctl.rig.config import load_rig
-
-    procedure = ROOT / "procedures" / "smoke.toml"
-    planned = len(build_plan(load_procedure(procedure), load_rig()).segments)
-    out = tmp_path / "runs"
-    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
-    child = subprocess.Popen(
-        [sys.executable, "-m", "rigctl", "run", str(procedure), "--out", str(out), "--realtime"],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        deadline = time.monotonic() + 60
-        while not (out.exists() and any(out.glob("*.mcap"))) and time.monotonic() < deadline:
-            assert child.poll() is None, "rigctl run ended early"
-            time.sleep(0.1)
-        time.sleep(4.0)  # a few one-second chunks and segments at wall-clock pace
-        child.send_signal(signal.SIGKILL)
-        child.wait(timeout=30)
-    finally:
-        if child.poll() is None:
-            child.kill()
-    (killed,) = out.glob("*.mcap")
-    fixed = tmp_path / "recovered.mcap"
-    assert run_cli("recover", killed, "--out", fixed).returncode == 0
-    started = len(load_run(fixed).segments)
-    assert 0 < started < planned
-    # the count is the analysis' own finding, the same with or without figures
-    res = run_cli("analyze", fixed, "--out", tmp_path / "an", "--no-model", "--no-figures")
-    assert res.returncode == 0, res.stderr
-    assert f"{planned - started} of {planned} planned segments never ran" in res.stderr

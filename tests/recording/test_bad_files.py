@@ -1,5 +1,6 @@
 """Files that are not complete run files: a clear ``RecordingError`` from ``load_run`` and a
-one-line error with a non-zero exit from ``rigctl inspect`` (never a traceback)."""
+one-line error with a non-zero exit from ``rigctl inspect`` (never a traceback); the file of a
+killed `rigctl run`, recovered and analysed."""
 
 from __future__ import annotations
 
@@ -134,18 +135,26 @@ def test_recover_command_prints_the_report_and_writes_the_file(tmp_path):
 
 def test_sigkill_of_rigctl_run_then_rigctl_recover(tmp_path):
     """The whole path a user takes: a real run on the simulated bench at wall-clock pace is
-    killed; `rigctl recover` rebuilds what was on disk and the result loads."""
+    killed; `rigctl recover` rebuilds what was on disk, the result loads with complete chunks
+    only, and `rigctl analyze` counts the planned segments that never ran. (One killed run
+    for the three: each `rigctl run` process costs ~3.5 s of CPU before its first sample.)"""
     import signal
     import subprocess
     import sys
     import time
 
+    import numpy as np
+
+    from rigctl.procedure import build_plan, load_procedure
+    from rigctl.rig.config import load_rig
     from tests.conftest import ROOT
 
+    procedure = ROOT / "procedures" / "smoke.toml"
+    planned = len(build_plan(load_procedure(procedure), load_rig()).segments)
     out = tmp_path / "runs"
     child = subprocess.Popen(
-        [sys.executable, "-m", "rigctl", "run", "procedures/smoke.toml", "--out", out,
-         "--realtime", "--no-progress"],
+        [sys.executable, "-m", "rigctl", "run", procedure, "--out", out, "--realtime",
+         "--no-progress"],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     try:
@@ -166,12 +175,23 @@ def test_sigkill_of_rigctl_run_then_rigctl_recover(tmp_path):
     killed = files[0]
     refused = run_cli("inspect", killed, timeout=120)
     assert refused.returncode == 2 and "rigctl recover" in refused.stderr
-    result = run_cli("recover", killed, "--json", timeout=120)
+    fixed = tmp_path / "recovered.mcap"
+    result = run_cli("recover", killed, "--out", fixed, "--json", timeout=120)
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
+    assert Path(report["destination"]) == fixed
     assert report["chunks_kept"] >= 2 and report["span_s"] >= 1.0
-    run = load_run(report["destination"])
+    run = load_run(fixed)
     assert len(run.samples) == report["samples_kept"]
     assert run.metadata["procedure"]["name"] == "smoke"
     assert run.gaps.empty
     assert not run.segments.empty
+    assert run.samples["time_s"].iloc[-1] >= 1.0
+    seq = run.samples["seq"].to_numpy().astype(np.int64)
+    assert (np.diff(seq) == 1).all()  # complete chunks only, nothing invented
+    # what ran and what never did: the analysis' own finding (the same without figures)
+    started = len(run.segments)
+    assert 0 < started < planned
+    res = run_cli("analyze", fixed, "--out", tmp_path / "an", "--no-model", "--no-figures")
+    assert res.returncode == 0, res.stderr
+    assert f"{planned - started} of {planned} planned segments never ran" in res.stderr
