@@ -30,7 +30,10 @@ def thread_cluster() -> Iterator[str]:
         processes=False,
         protocol="tcp://",
         host="127.0.0.1",
-        dashboard_address=None,
+        # no dashboard; its HTTP server on a free port: the other worker of the suite may be
+        # running one of these too, and a taken default port is a warning (an error in pytest)
+        dashboard_address="127.0.0.1:0",
+        scheduler_kwargs={"dashboard": False},
     )
     try:
         # start the threads dask keeps for the rest of the process (the worker's task thread,
