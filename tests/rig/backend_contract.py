@@ -68,6 +68,18 @@ def ended(index: int) -> Callable[[list[RigEvent]], bool]:
     )
 
 
+def run_segments(backend: RigBackend) -> tuple[np.ndarray, np.ndarray, list[RigEvent]]:
+    """The two SEGMENTS run to completion on an open backend: (samples, host times, events)."""
+    backend.arm()
+    for seg in SEGMENTS:
+        backend.submit(seg)
+    return collect(backend, ended(SEGMENTS[-1].index))
+
+
+#: the finished run of each contract class, made by its first test that reads one
+_FINISHED: dict[type, tuple[RigBackend, np.ndarray, np.ndarray, list[RigEvent]]] = {}
+
+
 class BackendContract:
     """Tests any ``RigBackend`` must pass. Subclasses provide ``make_backend``."""
 
@@ -87,12 +99,24 @@ class BackendContract:
 
     @pytest.fixture
     def run(self, backend: RigBackend):
-        """The two SEGMENTS run to completion: (backend, samples, host times, events)."""
-        backend.arm()
-        for seg in SEGMENTS:
-            backend.submit(seg)
-        samples, host, events = collect(backend, ended(SEGMENTS[-1].index))
-        return backend, samples, host, events
+        """The two SEGMENTS run to completion: (backend, samples, host times, events); the
+        backend still open, for a test that goes on with it."""
+        return (backend, *run_segments(backend))
+
+    @pytest.fixture
+    def finished(self, request: pytest.FixtureRequest, make_backend: Callable[[], RigBackend]):
+        """``run`` for the tests that only read what it recorded, made once per class on a new
+        backend that is closed since (its ``config`` still says how it was set up): each run of
+        a real-time backend is a second or more of bench time, seven times over otherwise."""
+        if request.cls not in _FINISHED:
+            b = make_backend()
+            b.open()
+            try:
+                _FINISHED[request.cls] = (b, *run_segments(b))
+            finally:
+                b.safe_state("test over")
+                b.close()
+        return _FINISHED[request.cls]
 
     # --- lifecycle -------------------------------------------------------------------------
 
@@ -143,8 +167,8 @@ class BackendContract:
 
     # --- segments --------------------------------------------------------------------------
 
-    def test_segment_events_in_order(self, run):
-        _, _, _, events = run
+    def test_segment_events_in_order(self, finished):
+        _, _, _, events = finished
         marks = [
             (e.kind, e.data["index"]) for e in events if e.kind in ("segment_start", "segment_end")
         ]
@@ -157,10 +181,10 @@ class BackendContract:
         times = [e.daq_time_ns for e in events if e.kind in ("segment_start", "segment_end")]
         assert times == sorted(times)
 
-    def test_segment_duration_matches_the_profile(self, run):
+    def test_segment_duration_matches_the_profile(self, finished):
         from rigctl.rig.trajectory import profile
 
-        backend, _, _, events = run
+        backend, _, _, events = finished
         start = {e.data["index"]: e.daq_time_ns for e in events if e.kind == "segment_start"}
         end = {e.data["index"]: e.daq_time_ns for e in events if e.kind == "segment_end"}
         expected = profile(0.0, SEGMENTS[0]).duration
@@ -168,8 +192,8 @@ class BackendContract:
         measured = (end[0] - start[0]) * 1e-9
         assert abs(measured - expected) <= 2 * period
 
-    def test_setpoint_reaches_each_target(self, run):
-        _, samples, _, events = run
+    def test_setpoint_reaches_each_target(self, finished):
+        _, samples, _, events = finished
         end0 = next(e.daq_time_ns for e in events if e.kind == "segment_end")
         before = samples[samples["daq_time_ns"] < end0]
         assert before["setpoint"][-1] == pytest.approx(SEGMENTS[0].target_m, abs=1e-6)
@@ -177,8 +201,8 @@ class BackendContract:
         # the actuator follows: it has been within 1 mm of the 5 mm target
         assert np.nanmax(samples["displacement"]) == pytest.approx(0.005, abs=1e-3)
 
-    def test_commands_appear_in_samples(self, run):
-        _, samples, _, events = run
+    def test_commands_appear_in_samples(self, finished):
+        _, samples, _, events = finished
         start1 = next(
             e.daq_time_ns for e in events if e.kind == "segment_start" and e.data["index"] == 1
         )
@@ -194,14 +218,14 @@ class BackendContract:
 
     # --- samples ---------------------------------------------------------------------------
 
-    def test_samples_layout(self, run):
-        _, samples, host, _ = run
+    def test_samples_layout(self, finished):
+        _, samples, host, _ = finished
         assert samples.dtype == SAMPLE_DTYPE
         assert host.shape == samples.shape
         assert host.dtype == np.int64
 
-    def test_seq_and_time_monotonic_at_the_daq_rate(self, run):
-        backend, samples, _, _ = run
+    def test_seq_and_time_monotonic_at_the_daq_rate(self, finished):
+        backend, samples, _, _ = finished
         seq = samples["seq"].astype(np.int64)
         assert (np.diff(seq) == 1).all()  # no faults injected: nothing lost, nothing repeated
         t = samples["daq_time_ns"]
@@ -210,9 +234,9 @@ class BackendContract:
         assert (dt > 0).all()
         assert np.abs(dt - period_ns).max() <= 1.0  # integer ns, rounding only
 
-    def test_no_samples_invented(self, run):
+    def test_no_samples_invented(self, finished):
         # every sample has its own seq, and there are never more samples than seq values
-        _, samples, _, _ = run
+        _, samples, _, _ = finished
         seq = samples["seq"].astype(np.int64)
         assert np.unique(seq).size == seq.size
         assert seq.size <= seq[-1] - seq[0] + 1
