@@ -82,8 +82,22 @@ def test_unchanged_channels_are_not_copied():
     assert np.isnan(out["force"].to_numpy()).sum() >= 2  # both range ends read as clipped
 
 
-def test_analyze_run_equals_analyze_samples_of_the_loaded_tables():
-    path = SAMPLE_RUNS / "20261216T190151Z-damping-short.mcap"
+BLOCK_RUNS = [
+    "20261216T190022Z-smoke.mcap",
+    "20261216T190053Z-spring-short.mcap",
+    "20261216T190120Z-damping-short.mcap",
+    "20261216T190151Z-damping-short.mcap",  # 77 gaps
+]
+
+
+@pytest.fixture(scope="module")
+def whole_analyses():
+    return {name: analyze_run(SAMPLE_RUNS / name) for name in BLOCK_RUNS}
+
+
+def test_analyze_run_equals_analyze_samples_of_the_loaded_tables(whole_analyses):
+    name = "20261216T190151Z-damping-short.mcap"
+    path = SAMPLE_RUNS / name
     run = load_run(path)
     whole = analyze_samples(
         run.samples,
@@ -96,7 +110,7 @@ def test_analyze_run_equals_analyze_samples_of_the_loaded_tables():
         path=path,
         conditions=run.conditions,
     )
-    handed_over = analyze_run(path)
+    handed_over = whole_analyses[name]  # analyze_run(path), made once for the module
     pd.testing.assert_frame_equal(handed_over.samples, whole.samples, check_exact=True)
     for name, table in whole.tables().items():
         pd.testing.assert_frame_equal(handed_over.tables()[name], table, check_exact=True)
@@ -119,12 +133,12 @@ def _blocks(path: Path, consts, bandwidth_hz: float, cuts_s):
 @pytest.mark.parametrize(
     "name", ["20261216T190120Z-damping-short.mcap", "20261216T190151Z-damping-short.mcap"]
 )
-def test_the_noise_of_a_run_in_blocks_is_that_of_the_whole_run(name):
+def test_the_noise_of_a_run_in_blocks_is_that_of_the_whole_run(whole_analyses, name):
     """Blocks cut at every segment start (the second run has gaps: 77 of them)."""
     from rigctl.analysis.pipeline import AnalysisOptions, streamed_noise
 
     path = SAMPLE_RUNS / name
-    whole = analyze_run(path, AnalysisOptions(model=False))
+    whole = whole_analyses[name]  # analyze_run(path), made once for the module
     starts = list(load_run(path).segments["t_start_s"])
     bw = AnalysisOptions().bandwidth_hz
     blocks = _blocks(path, whole.constants, bw, starts)
@@ -174,19 +188,6 @@ def test_the_noise_of_a_long_run_in_blocks_is_that_of_the_whole_run(tmp_path):
     noise = streamed_noise(blocks, consts, bw)
     assert noise == (whole.noise_std_m_s, whole.displacement_noise_m)
     assert noise[1] == pytest.approx(1e-5, rel=0.3)  # the generator's noise, roughly
-
-
-BLOCK_RUNS = [
-    "20261216T190022Z-smoke.mcap",
-    "20261216T190053Z-spring-short.mcap",
-    "20261216T190120Z-damping-short.mcap",
-    "20261216T190151Z-damping-short.mcap",  # 77 gaps
-]
-
-
-@pytest.fixture(scope="module")
-def whole_analyses():
-    return {name: analyze_run(SAMPLE_RUNS / name) for name in BLOCK_RUNS}
 
 
 @pytest.mark.parametrize("block_s", [0.5, 5.0])
