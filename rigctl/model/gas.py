@@ -580,26 +580,41 @@ def _solve_step(
 
 
 @numba.njit(cache=True, inline="always")
-def _update_valve(state, gp, k_open, k_cmd, k_rate, cmd, dp_valve, dt):  # type: ignore[no-untyped-def]
-    """Advance one valve's opening fraction by dt after applying command ``cmd`` (1/0)."""
-    if cmd != state[k_cmd]:
-        state[k_cmd] = cmd
-        if gp[GP_DELAY] != 0.0:
-            delay = valves.switching_delay_s(
-                dp_valve, gp[GP_DELAY_C2], gp[GP_DELAY_C1], gp[GP_DELAY_C0]
-            )
-            state[k_rate] = (cmd - state[k_open]) / delay if delay > 0.0 else 0.0
+def _update_valve(
+    opening: float,
+    last_cmd: float,
+    rate: float,
+    cmd: float,
+    dp_valve: float,
+    dt: float,
+    delay_on: float,
+    c2: float,
+    c1: float,
+    c0: float,
+) -> tuple[float, float, float]:
+    """One valve's (opening fraction, last command, ramp rate) after applying command ``cmd``
+    (1/0) and advancing by dt.
+
+    Scalars in and out: an array passed to an inlined function costs a reference count
+    increment and decrement (two atomic operations) per call on the step's path.
+    """
+    if cmd != last_cmd:
+        last_cmd = cmd
+        if delay_on != 0.0:
+            delay = valves.switching_delay_s(dp_valve, c2, c1, c0)
+            rate = (cmd - opening) / delay if delay > 0.0 else 0.0
             if delay <= 0.0:
-                state[k_open] = cmd
+                opening = cmd
         else:
-            state[k_open] = cmd
-            state[k_rate] = 0.0
-    if state[k_rate] != 0.0:
-        f = state[k_open] + state[k_rate] * dt
-        if (state[k_rate] > 0.0 and f >= cmd) or (state[k_rate] < 0.0 and f <= cmd):
+            opening = cmd
+            rate = 0.0
+    if rate != 0.0:
+        f = opening + rate * dt
+        if (rate > 0.0 and f >= cmd) or (rate < 0.0 and f <= cmd):
             f = cmd
-            state[k_rate] = 0.0
-        state[k_open] = f
+            rate = 0.0
+        opening = f
+    return opening, last_cmd, rate
 
 
 #: fused multiply-add (one rounding instead of two, never less accurate) is the one fast-math
@@ -617,16 +632,26 @@ def gas_step(state, gp, dV_piston, dt, valve1_cmd, valve2_cmd):  # type: ignore[
     dt_ramp = dt if dt > 0.0 else 0.0
     cmd1 = 1.0 if valve1_cmd else 0.0
     cmd2 = 1.0 if valve2_cmd else 0.0
-    _update_valve(
-        state, gp, GAS_OPEN1, GAS_CMD1, GAS_RATE1, cmd1, state[GAS_P_OIL] - state[GAS_P1], dt_ramp
-    )
-    _update_valve(
-        state, gp, GAS_OPEN2, GAS_CMD2, GAS_RATE2, cmd2, state[GAS_P_OIL] - state[GAS_P2], dt_ramp
-    )
+    delay_on = gp[GP_DELAY]
+    c2 = gp[GP_DELAY_C2]
+    c1 = gp[GP_DELAY_C1]
+    c0 = gp[GP_DELAY_C0]
+    open1, last1, rate1 = _update_valve(
+        state[GAS_OPEN1], state[GAS_CMD1], state[GAS_RATE1], cmd1,
+        state[GAS_P_OIL] - state[GAS_P1], dt_ramp, delay_on, c2, c1, c0,
+    )  # fmt: skip
+    open2, last2, rate2 = _update_valve(
+        state[GAS_OPEN2], state[GAS_CMD2], state[GAS_RATE2], cmd2,
+        state[GAS_P_OIL] - state[GAS_P2], dt_ramp, delay_on, c2, c1, c0,
+    )  # fmt: skip
+    state[GAS_OPEN1] = open1
+    state[GAS_CMD1] = last1
+    state[GAS_RATE1] = rate1
+    state[GAS_OPEN2] = open2
+    state[GAS_CMD2] = last2
+    state[GAS_RATE2] = rate2
     # a zero step still connects an open valve fully (quasi-static equality); a settled valve
     # (fully open or shut, nearly every step) without the call
-    open1 = state[GAS_OPEN1]
-    open2 = state[GAS_OPEN2]
     dt_blend = dt_ramp if dt_ramp > 0.0 else 1e-3
     phi1 = 1.0 if open1 >= 1.0 else 0.0 if open1 <= 0.0 else valves.blend_factor_s(open1, dt_blend)
     phi2 = 1.0 if open2 >= 1.0 else 0.0 if open2 <= 0.0 else valves.blend_factor_s(open2, dt_blend)
