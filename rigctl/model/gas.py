@@ -306,7 +306,8 @@ def _end_state_impl(
     a = t0 * (cv_m * (1.0 - 0.5 * h) - hp) + h * t_s * cv_m
     bb = cv_m * (1.0 + 0.5 * h) + hp
     r = 1.0 / (a * bb)
-    t1 = a * a * r
+    ar = a * r
+    t1 = a * ar
     # exp(−γ/v²) from the midpoint's: e_m · exp(d), d = γ/vm² − γ/v² (|d| ~ 1e-6 per step), by
     # its Taylor series when |d| < 1e-3 (remainder d⁶/720 < 2e-21, below rounding)
     d = gam_m - n2.GAMMA * (iv * iv)
@@ -314,9 +315,11 @@ def _end_state_impl(
         e = e_m * (1.0 + d * (1.0 + d * (0.5 + d * (1.0 / 6.0 + d * (1.0 / 24.0 + d / 120.0)))))
     else:
         e = math.exp(-n2.GAMMA * (iv * iv))
-    p, p_v, p_t = n2.pressure_derivs_inv_s(iv, t1, bb * bb * r, e)
+    # P = T K_T(v) + K_0(v) + K_C(v)/T² exactly: the volume's terms do not wait for T'
+    k_t, k_0, k_c, k_tv, k_0v, k_cv = n2.pressure_parts_inv_s(iv, e)
+    p, p_v, p_t = n2.pressure_from_parts_s(k_t, k_0, k_c, k_tv, k_0v, k_cv, t1, bb * bb * r)
     # dT/dv = −g T̄ / (1 + h/2 + g Δv/2) = −T̄ (∂P/∂T)_v / b, and 1/b = a r
-    dt_dv = -0.5 * (t0 + t1) * pt_m * a * r
+    dt_dv = (-0.5 * pt_m * ar) * (t0 + t1)
     return t1, p, p_v + p_t * dt_dv, dt_dv
 
 

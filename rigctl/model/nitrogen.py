@@ -108,7 +108,10 @@ __all__ = [
     "mass_for_charge",
     "pressure",
     "pressure_derivs_e_s",
+    "pressure_derivs_inv_s",
     "pressure_derivs_s",
+    "pressure_from_parts_s",
+    "pressure_parts_inv_s",
     "specific_volume",
     "temperature_rate",
 ]
@@ -210,31 +213,45 @@ def pressure_derivs_e_s(v: float, T: float, e: float) -> tuple[float, float, flo
 def pressure_derivs_inv_s(iv: float, T: float, iT: float, e: float) -> tuple[float, float, float]:
     """``pressure_derivs_s`` from 1/v, T, 1/T and e = exp(−γ/v²): no division (the stepper has
     the reciprocals already; a division is the slowest step of the arithmetic)."""
+    k_t, k_0, k_c, k_tv, k_0v, k_cv = pressure_parts_inv_s(iv, e)
+    return pressure_from_parts_s(k_t, k_0, k_c, k_tv, k_0v, k_cv, T, iT)
+
+
+@numba.njit(cache=True, inline="always")
+def pressure_parts_inv_s(iv: float, e: float) -> tuple[float, float, float, float, float, float]:
+    """BWR's pressure as P = T·K_T(v) + K_0(v) + K_C(v)/T², exactly (eq. 4.14 regrouped by
+    its temperature terms): (K_T, K_0, K_C, dK_T/dv, dK_0/dv, dK_C/dv) from 1/v and
+    e = exp(−γ/v²), without a division.
+
+    Only the volume enters, so the gas stepper evaluates these while the step's temperature is
+    still being solved for; ``pressure_from_parts_s`` then needs a few multiplications.
+    """
     iv2 = iv * iv
     iv3 = iv2 * iv
     iv4 = iv2 * iv2
     iv6 = iv3 * iv3
     g = GAMMA * iv2
-    iT2 = iT * iT
-    rt = R_SPECIFIC * T
-    k2 = B0 * rt - A0 - C0 * iT2
-    k3 = b * rt - a
     aa = a * ALPHA
     ce = C * (1.0 + g) * e * iv3  # c (1 + γ/v²) e^(−γ/v²) / v³
-    p = rt * iv + k2 * iv2 + k3 * iv3 + aa * iv6 + ce * iT2
-    p_v = (
-        -rt * iv2
-        - 2.0 * k2 * iv3
-        - 3.0 * k3 * iv4
-        - 6.0 * aa * iv6 * iv
-        + C * e * (-3.0 - 3.0 * g + 2.0 * g * g) * iv4 * iT2
-    )
-    p_t = (
-        R_SPECIFIC * iv
-        + (B0 * R_SPECIFIC + 2.0 * C0 * iT2 * iT) * iv2
-        + b * R_SPECIFIC * iv3
-        - 2.0 * ce * iT2 * iT
-    )
+    k_t = R_SPECIFIC * (iv + B0 * iv2 + b * iv3)
+    k_0 = -A0 * iv2 - a * iv3 + aa * iv6
+    k_c = ce - C0 * iv2
+    # d/dv of each: d(1/vⁿ)/dv = −n/vⁿ⁺¹; d[(1 + γ/v²) e^(−γ/v²) / v³]/dv = e (−3 − 3g + 2g²)/v⁴
+    k_tv = -R_SPECIFIC * (iv2 + 2.0 * B0 * iv3 + 3.0 * b * iv4)
+    k_0v = 2.0 * A0 * iv3 + 3.0 * a * iv4 - 6.0 * aa * iv6 * iv
+    k_cv = C * e * (-3.0 - 3.0 * g + 2.0 * g * g) * iv4 + 2.0 * C0 * iv3
+    return k_t, k_0, k_c, k_tv, k_0v, k_cv
+
+
+@numba.njit(cache=True, inline="always")
+def pressure_from_parts_s(
+    k_t: float, k_0: float, k_c: float, k_tv: float, k_0v: float, k_cv: float, T: float, iT: float
+) -> tuple[float, float, float]:
+    """(P, (∂P/∂v)_T, (∂P/∂T)_v) at T (1/T = iT) from ``pressure_parts_inv_s``."""
+    iT2 = iT * iT
+    p = T * k_t + k_0 + k_c * iT2
+    p_v = T * k_tv + k_0v + k_cv * iT2
+    p_t = k_t - 2.0 * k_c * iT2 * iT
     return p, p_v, p_t
 
 
