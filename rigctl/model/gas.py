@@ -296,7 +296,7 @@ def _end_state_impl(
     """
     iv = 1.0 / v
     if energy == 0.0:
-        p, p_v, _ = n2.pressure_derivs_inv_s(iv, t0, 1.0 / t0, math.exp(-n2.GAMMA * (iv * iv)))
+        p, p_v, _ = n2.pressure_derivs_inv_s(iv, t0, 1.0 / t0, n2.exp_neg_s(n2.GAMMA * (iv * iv)))
         return t0, p, p_v, 0.0
     vm = 0.5 * (v0 + v)
     tm = 0.5 * (t0 + t_guess)
@@ -314,7 +314,7 @@ def _end_state_impl(
     if abs(d) < 1.0e-3:
         e = e_m * (1.0 + d * (1.0 + d * (0.5 + d * (1.0 / 6.0 + d * (1.0 / 24.0 + d / 120.0)))))
     else:
-        e = math.exp(-n2.GAMMA * (iv * iv))
+        e = n2.exp_neg_s(n2.GAMMA * (iv * iv))
     # P = T K_T(v) + K_0(v) + K_C(v)/T² exactly: the volume's terms do not wait for T'
     k_t, k_0, k_c, k_tv, k_0v, k_cv = n2.pressure_parts_inv_s(iv, e)
     p, p_v, p_t = n2.pressure_from_parts_s(k_t, k_0, k_c, k_tv, k_0v, k_cv, t1, bb * bb * r)

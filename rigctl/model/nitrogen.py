@@ -103,6 +103,7 @@ __all__ = [
     "cv0",
     "dp_dT",
     "dp_dv",
+    "exp_neg_s",
     "heating_coefficient_s",
     "heating_terms_s",
     "mass_for_charge",
@@ -159,6 +160,43 @@ _MAX_ITER = 100
 # ----------------------------------------------------------------------------------------------
 # scalar cores (compiled)
 # ----------------------------------------------------------------------------------------------
+#: ``exp_neg_s``: exp(−x) = exp(−k/16) · exp(k/16 − x) with k the nearest sixteenth, from a
+#: table of exp(−k/16) (k = 0..1024, to x = 64) and the degree-8 Taylor polynomial of exp on
+#: |k/16 − x| ≤ 1/32 (remainder (1/32)⁹/9! < 1e-19, far below rounding)
+_EXP_STEPS = 16.0
+_EXP_X_MAX = 64.0
+_EXP_TABLE = np.exp(-np.arange(int(_EXP_X_MAX * _EXP_STEPS) + 1) / _EXP_STEPS)
+
+
+@numba.njit(cache=True, inline="always")
+def exp_neg_s(x: float) -> float:
+    """exp(−x), inline: within 2 ulp of the exact value for 0 ≤ x < 64, ``math.exp`` elsewhere.
+
+    The gas stepper's two exponentials (exp(−γ/v²), cv0's exp(−θ/T)) are on its critical path;
+    a call to the C library's exp costs about as much and makes the compiled step save and
+    reload every value it holds in registers around it. k/16 − x is exact (Sterbenz), so the
+    error is the table's and the polynomial's rounding.
+    """
+    if 0.0 <= x < _EXP_X_MAX:
+        k = int(x * _EXP_STEPS + 0.5)
+        r = k * (1.0 / _EXP_STEPS) - x
+        r2 = r * r
+        r4 = r2 * r2
+        # Σ rⁿ/n!, n = 0..8, in Estrin's scheme (short dependency chain)
+        q = (
+            (1.0 + r)
+            + r2 * (0.5 + r * (1.0 / 6.0))
+            + r4
+            * (
+                (1.0 / 24.0 + r * (1.0 / 120.0))
+                + r2 * (1.0 / 720.0 + r * (1.0 / 5040.0))
+                + r4 * (1.0 / 40320.0)
+            )
+        )
+        return _EXP_TABLE[k] * q
+    return math.exp(-x)
+
+
 @numba.njit(cache=True)
 def pressure_s(v: float, T: float) -> float:
     """BWR pressure P [Pa abs] at specific volume v [m³/kg] and temperature T [K], eq. 4.14."""
@@ -285,7 +323,7 @@ def heating_parts_inv_s(iv: float, T: float, iT: float) -> tuple[float, float, f
     iv2 = iv * iv
     iv3 = iv2 * iv
     g = GAMMA * iv2
-    e = math.exp(-g)
+    e = exp_neg_s(g)
     iT2 = iT * iT
     iT3 = iT2 * iT
     p_t = (
@@ -295,7 +333,7 @@ def heating_parts_inv_s(iv: float, T: float, iT: float) -> tuple[float, float, f
         - 2.0 * C * (1.0 + g) * e * iv3 * iT3
     )
     y = _N9 * iT
-    u = math.exp(-y)
+    u = exp_neg_s(y)
     om = 1.0 - u
     sc = om * om
     cv_rest = (
