@@ -168,14 +168,16 @@ _EXP_X_MAX = 64.0
 _EXP_TABLE = np.exp(-np.arange(int(_EXP_X_MAX * _EXP_STEPS) + 1) / _EXP_STEPS)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def exp_neg_s(x: float) -> float:
     """exp(−x), inline: within 2 ulp of the exact value for 0 ≤ x < 64, ``math.exp`` elsewhere.
 
     The gas stepper's two exponentials (exp(−γ/v²), cv0's exp(−θ/T)) are on its critical path;
     a call to the C library's exp costs about as much and makes the compiled step save and
     reload every value it holds in registers around it. k/16 − x is exact (Sterbenz), so the
-    error is the table's and the polynomial's rounding.
+    error is the table's and the polynomial's rounding. Not ``inline="always"``: LLVM inlines
+    it into the step anyway, and numba's own inlining of its six uses there made the model's
+    first compile 25 % longer.
     """
     if 0.0 <= x < _EXP_X_MAX:
         k = int(x * _EXP_STEPS + 0.5)
