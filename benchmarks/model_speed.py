@@ -11,7 +11,9 @@ warm-up:
 * ``StrutModel.run`` (the public call: input checks plus the compiled ``@njit`` loop);
 * the same per-sample loop run as plain Python: ``_strut_loop.py_func`` with every compiled
   function it calls (gas stepper, BWR, damping, friction cores) replaced by its own ``py_func``,
-  recursively, so no compiled code runs in the baseline.
+  recursively, so no compiled code runs in the baseline; the compiled model's inline exp(−x)
+  (``nitrogen.exp_neg_s``) is ``math.exp`` there, as a Python version would have it (its
+  table and polynomial run in Python would slow the baseline and flatter the ratio).
 
 Targets: at most 1 ms (issue 11: the fits of ``rigctl identify`` need many model evaluations;
 issue 2 asked for 10 ms), and at least 50 times the Python loop, both judged on the medians
@@ -26,6 +28,7 @@ average, and samples per second last; exits 1 when a target is missed.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import sys
@@ -47,6 +50,16 @@ TARGET_S = 1e-3
 TARGET_RATIO = 50.0
 
 
+def _exp_neg(x: float) -> float:
+    return math.exp(-x)
+
+
+#: compiled helpers whose plain-Python form would be a slow way to a value that Python has a
+#: library call for: the baseline uses the call, as a Python version of the model would
+#: (``nitrogen.exp_neg_s`` is exp(−x) to 2 ulp, a table and a polynomial in Python)
+PYTHON_EQUIVALENTS: dict[str, Callable[[float], float]] = {"exp_neg_s": _exp_neg}
+
+
 def pure_python(func: Any, memo: dict[int, Callable[..., Any]] | None = None) -> Any:
     """``func`` (a numba dispatcher) as plain Python, with its compiled callees replaced too."""
     from numba.core.registry import CPUDispatcher
@@ -61,7 +74,9 @@ def pure_python(func: Any, memo: dict[int, Callable[..., Any]] | None = None) ->
     memo[key] = clone
     for name in py.__code__.co_names:
         value = new_globals.get(name)
-        if isinstance(value, CPUDispatcher):
+        if name in PYTHON_EQUIVALENTS:
+            new_globals[name] = PYTHON_EQUIVALENTS[name]
+        elif isinstance(value, CPUDispatcher):
             new_globals[name] = pure_python(value, memo)
         elif isinstance(value, types.ModuleType):
             new_globals[name] = _module_proxy(value, memo)
@@ -74,9 +89,14 @@ def _module_proxy(module: types.ModuleType, memo: dict[int, Callable[..., Any]])
 
     proxy = types.SimpleNamespace()
     for name, value in vars(module).items():
-        setattr(
-            proxy, name, pure_python(value, memo) if isinstance(value, CPUDispatcher) else value
-        )
+        if name in PYTHON_EQUIVALENTS:
+            setattr(proxy, name, PYTHON_EQUIVALENTS[name])
+        else:
+            setattr(
+                proxy,
+                name,
+                pure_python(value, memo) if isinstance(value, CPUDispatcher) else value,
+            )
     return proxy
 
 

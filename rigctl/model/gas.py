@@ -41,12 +41,16 @@ accumulator side; the damping valves (``rigctl.model.damping``) sit between it a
   its correction is below 1e-6 (relative; the error left is its square, ~1e-12) and the
   midpoint temperature has settled: 1 evaluation per step at constant velocity, 2 in
   accelerating strokes, 3–4 at a valve switch or a reversal. Cost (this machine, one core,
-  CPU time, heavily shared): about 200 ns per step at constant velocity with one or both
-  accumulators connected, 290–400 ns with both in a sinusoidal stroke. What bounds it: each
-  evaluation is a chain, from the step's start values to its end, of three divisions, two
-  exponentials (BWR's exp(−γ/v²) and cv0's Planck–Einstein term, both at the midpoint) and the
-  BWR polynomials; the step is written to keep every other division off that chain (``_end_state``,
-  the Schur complement). Every iterate is projected into the end stops. If Newton
+  CPU time, heavily shared): about 100–130 ns per step at constant velocity with both
+  accumulators connected (the thesis 4.3.2 case; the same step with a free ideal-gas EOS in
+  place of BWR takes about 40 ns). What bounds it: each step depends on the one before, so its
+  time is the latency of one evaluation's chain, from the step's start values to its end: three
+  divisions, two exponentials (BWR's exp(−γ/v²) and cv0's Planck–Einstein term, both at the
+  midpoint; inline, ``nitrogen.exp_neg_s``), the heating coefficient's polynomials and the
+  Schur complement. The step keeps everything else off that chain: the other divisions
+  (``_end_state``, the Schur complement), BWR's volume terms at the end state (evaluated while
+  the end temperature is solved for, ``nitrogen.pressure_parts_inv_s``), reference counting
+  (no array enters an inlined helper). Every iterate is projected into the end stops. If Newton
   has not converged in ``_NEWTON_MAX_ITER`` iterations, a bracketed solve takes over (bisection
   on P, in which the mass balance is monotone, with a bracketed Newton per accumulator) and the
   step is flagged ``FLAG_SOLVER_FALLBACK``. There are no secant steps: the thesis' secant

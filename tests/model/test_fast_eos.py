@@ -151,9 +151,7 @@ def test_thesis_stroke_satisfies_exact_bwr_and_energy_equation():
     x = -0.05 + 0.01 * np.arange(n) / 1000.0
     dv = np.diff(x, prepend=x[0]) * P.piston_area_m2
     ones = np.ones(n, dtype=bool)
-    worst_p, worst_t = _check_run_against_exact_bwr(
-        state, gas.gas_params(P), dv, 1e-3, ones, ones
-    )
+    worst_p, worst_t = _check_run_against_exact_bwr(state, gas.gas_params(P), dv, 1e-3, ones, ones)
     assert state[gas.GAS_T1] > 320.0  # the stroke did heat the gas
     assert worst_p <= 1e-10
     assert worst_t <= 1e-10
@@ -200,9 +198,7 @@ def test_envelope_edges_satisfy_exact_bwr_and_energy_equation(charge_Pa, ambient
     dv = np.diff(x, prepend=0.0) * params.piston_area_m2
     v1 = np.ones(x.size, dtype=bool)
     v2 = np.zeros(x.size, dtype=bool)
-    _, rec = gas.run_gas(
-        state.copy(), gp, dv, 1e-3, v1, v2, record=(gas.GAS_P1, gas.GAS_T1)
-    )
+    _, rec = gas.run_gas(state.copy(), gp, dv, 1e-3, v1, v2, record=(gas.GAS_P1, gas.GAS_T1))
     if stroke_m < 0:
         assert rec[:, 0].min() < 0.5e6 and rec[:, 1].min() < 200.0
     else:
