@@ -41,12 +41,16 @@ accumulator side; the damping valves (``rigctl.model.damping``) sit between it a
   its correction is below 1e-6 (relative; the error left is its square, ~1e-12) and the
   midpoint temperature has settled: 1 evaluation per step at constant velocity, 2 in
   accelerating strokes, 3–4 at a valve switch or a reversal. Cost (this machine, one core,
-  CPU time, heavily shared): about 200 ns per step at constant velocity with one or both
-  accumulators connected, 290–400 ns with both in a sinusoidal stroke. What bounds it: each
-  evaluation is a chain, from the step's start values to its end, of three divisions, two
-  exponentials (BWR's exp(−γ/v²) and cv0's Planck–Einstein term, both at the midpoint) and the
-  BWR polynomials; the step is written to keep every other division off that chain (``_end_state``,
-  the Schur complement). Every iterate is projected into the end stops. If Newton
+  CPU time, heavily shared): about 100–130 ns per step at constant velocity with both
+  accumulators connected (the thesis 4.3.2 case; the same step with a free ideal-gas EOS in
+  place of BWR takes about 40 ns). What bounds it: each step depends on the one before, so its
+  time is the latency of one evaluation's chain, from the step's start values to its end: three
+  divisions, two exponentials (BWR's exp(−γ/v²) and cv0's Planck–Einstein term, both at the
+  midpoint; inline, ``nitrogen.exp_neg_s``), the heating coefficient's polynomials and the
+  Schur complement. The step keeps everything else off that chain: the other divisions
+  (``_end_state``, the Schur complement), BWR's volume terms at the end state (evaluated while
+  the end temperature is solved for, ``nitrogen.pressure_parts_inv_s``), reference counting
+  (no array enters an inlined helper). Every iterate is projected into the end stops. If Newton
   has not converged in ``_NEWTON_MAX_ITER`` iterations, a bracketed solve takes over (bisection
   on P, in which the mass balance is monotone, with a bracketed Newton per accumulator) and the
   step is flagged ``FLAG_SOLVER_FALLBACK``. There are no secant steps: the thesis' secant
@@ -296,7 +300,7 @@ def _end_state_impl(
     """
     iv = 1.0 / v
     if energy == 0.0:
-        p, p_v, _ = n2.pressure_derivs_inv_s(iv, t0, 1.0 / t0, math.exp(-n2.GAMMA * (iv * iv)))
+        p, p_v, _ = n2.pressure_derivs_inv_s(iv, t0, 1.0 / t0, n2.exp_neg_s(n2.GAMMA * (iv * iv)))
         return t0, p, p_v, 0.0
     vm = 0.5 * (v0 + v)
     tm = 0.5 * (t0 + t_guess)
@@ -306,17 +310,20 @@ def _end_state_impl(
     a = t0 * (cv_m * (1.0 - 0.5 * h) - hp) + h * t_s * cv_m
     bb = cv_m * (1.0 + 0.5 * h) + hp
     r = 1.0 / (a * bb)
-    t1 = a * a * r
+    ar = a * r
+    t1 = a * ar
     # exp(−γ/v²) from the midpoint's: e_m · exp(d), d = γ/vm² − γ/v² (|d| ~ 1e-6 per step), by
     # its Taylor series when |d| < 1e-3 (remainder d⁶/720 < 2e-21, below rounding)
     d = gam_m - n2.GAMMA * (iv * iv)
     if abs(d) < 1.0e-3:
         e = e_m * (1.0 + d * (1.0 + d * (0.5 + d * (1.0 / 6.0 + d * (1.0 / 24.0 + d / 120.0)))))
     else:
-        e = math.exp(-n2.GAMMA * (iv * iv))
-    p, p_v, p_t = n2.pressure_derivs_inv_s(iv, t1, bb * bb * r, e)
+        e = n2.exp_neg_s(n2.GAMMA * (iv * iv))
+    # P = T K_T(v) + K_0(v) + K_C(v)/T² exactly: the volume's terms do not wait for T'
+    k_t, k_0, k_c, k_tv, k_0v, k_cv = n2.pressure_parts_inv_s(iv, e)
+    p, p_v, p_t = n2.pressure_from_parts_s(k_t, k_0, k_c, k_tv, k_0v, k_cv, t1, bb * bb * r)
     # dT/dv = −g T̄ / (1 + h/2 + g Δv/2) = −T̄ (∂P/∂T)_v / b, and 1/b = a r
-    dt_dv = -0.5 * (t0 + t1) * pt_m * a * r
+    dt_dv = (-0.5 * pt_m * ar) * (t0 + t1)
     return t1, p, p_v + p_t * dt_dv, dt_dv
 
 
@@ -580,26 +587,41 @@ def _solve_step(
 
 
 @numba.njit(cache=True, inline="always")
-def _update_valve(state, gp, k_open, k_cmd, k_rate, cmd, dp_valve, dt):  # type: ignore[no-untyped-def]
-    """Advance one valve's opening fraction by dt after applying command ``cmd`` (1/0)."""
-    if cmd != state[k_cmd]:
-        state[k_cmd] = cmd
-        if gp[GP_DELAY] != 0.0:
-            delay = valves.switching_delay_s(
-                dp_valve, gp[GP_DELAY_C2], gp[GP_DELAY_C1], gp[GP_DELAY_C0]
-            )
-            state[k_rate] = (cmd - state[k_open]) / delay if delay > 0.0 else 0.0
+def _update_valve(
+    opening: float,
+    last_cmd: float,
+    rate: float,
+    cmd: float,
+    dp_valve: float,
+    dt: float,
+    delay_on: float,
+    c2: float,
+    c1: float,
+    c0: float,
+) -> tuple[float, float, float]:
+    """One valve's (opening fraction, last command, ramp rate) after applying command ``cmd``
+    (1/0) and advancing by dt.
+
+    Scalars in and out: an array passed to an inlined function costs a reference count
+    increment and decrement (two atomic operations) per call on the step's path.
+    """
+    if cmd != last_cmd:
+        last_cmd = cmd
+        if delay_on != 0.0:
+            delay = valves.switching_delay_s(dp_valve, c2, c1, c0)
+            rate = (cmd - opening) / delay if delay > 0.0 else 0.0
             if delay <= 0.0:
-                state[k_open] = cmd
+                opening = cmd
         else:
-            state[k_open] = cmd
-            state[k_rate] = 0.0
-    if state[k_rate] != 0.0:
-        f = state[k_open] + state[k_rate] * dt
-        if (state[k_rate] > 0.0 and f >= cmd) or (state[k_rate] < 0.0 and f <= cmd):
+            opening = cmd
+            rate = 0.0
+    if rate != 0.0:
+        f = opening + rate * dt
+        if (rate > 0.0 and f >= cmd) or (rate < 0.0 and f <= cmd):
             f = cmd
-            state[k_rate] = 0.0
-        state[k_open] = f
+            rate = 0.0
+        opening = f
+    return opening, last_cmd, rate
 
 
 #: fused multiply-add (one rounding instead of two, never less accurate) is the one fast-math
@@ -617,16 +639,26 @@ def gas_step(state, gp, dV_piston, dt, valve1_cmd, valve2_cmd):  # type: ignore[
     dt_ramp = dt if dt > 0.0 else 0.0
     cmd1 = 1.0 if valve1_cmd else 0.0
     cmd2 = 1.0 if valve2_cmd else 0.0
-    _update_valve(
-        state, gp, GAS_OPEN1, GAS_CMD1, GAS_RATE1, cmd1, state[GAS_P_OIL] - state[GAS_P1], dt_ramp
-    )
-    _update_valve(
-        state, gp, GAS_OPEN2, GAS_CMD2, GAS_RATE2, cmd2, state[GAS_P_OIL] - state[GAS_P2], dt_ramp
-    )
+    delay_on = gp[GP_DELAY]
+    c2 = gp[GP_DELAY_C2]
+    c1 = gp[GP_DELAY_C1]
+    c0 = gp[GP_DELAY_C0]
+    open1, last1, rate1 = _update_valve(
+        state[GAS_OPEN1], state[GAS_CMD1], state[GAS_RATE1], cmd1,
+        state[GAS_P_OIL] - state[GAS_P1], dt_ramp, delay_on, c2, c1, c0,
+    )  # fmt: skip
+    open2, last2, rate2 = _update_valve(
+        state[GAS_OPEN2], state[GAS_CMD2], state[GAS_RATE2], cmd2,
+        state[GAS_P_OIL] - state[GAS_P2], dt_ramp, delay_on, c2, c1, c0,
+    )  # fmt: skip
+    state[GAS_OPEN1] = open1
+    state[GAS_CMD1] = last1
+    state[GAS_RATE1] = rate1
+    state[GAS_OPEN2] = open2
+    state[GAS_CMD2] = last2
+    state[GAS_RATE2] = rate2
     # a zero step still connects an open valve fully (quasi-static equality); a settled valve
     # (fully open or shut, nearly every step) without the call
-    open1 = state[GAS_OPEN1]
-    open2 = state[GAS_OPEN2]
     dt_blend = dt_ramp if dt_ramp > 0.0 else 1e-3
     phi1 = 1.0 if open1 >= 1.0 else 0.0 if open1 <= 0.0 else valves.blend_factor_s(open1, dt_blend)
     phi2 = 1.0 if open2 >= 1.0 else 0.0 if open2 <= 0.0 else valves.blend_factor_s(open2, dt_blend)
