@@ -94,6 +94,8 @@ class ModelRun:
     friction: np.ndarray
     scored: np.ndarray  # bool: not bridged, not within the guard after a gap
     setup: ModelSetup
+    #: where the model stands after these samples (to drive the next block from)
+    carry: ModelCarry | None = None
 
 
 def _fill(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -106,46 +108,161 @@ def _fill(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.interp(idx, idx[ok], values[ok]), ok
 
 
+#: the inputs bridged over missing samples, by the sample column they come from
+_DRIVEN = ("displacement", "velocity", "cvv_current")
+
+
+@dataclass
+class ModelCarry:
+    """Where a model driven block by block stands after one block (``run_model`` with
+    ``core``): the strut's state and what the next block needs to give the samples of one
+    whole-run call."""
+
+    state: Any  # rigctl.model.strut.StrutState
+    #: index in the whole run of the next sample to drive
+    at: int
+    #: per driven input: (index in the whole run, value) of its last finite sample so far
+    last_finite: dict[str, tuple[int, float]]
+    #: samples at the start of the next block still inside the guard after a block edge
+    guard_left: int
+    #: bridged samples and contiguous sample blocks so far (for the finding at the end)
+    bridged: int
+    blocks: int
+
+
+def _fill_part(
+    name: str, values: np.ndarray, core: slice, reach: int, carry: ModelCarry | None, final: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """``_fill`` of the whole run at the rows ``core`` of a block read with overlap: the
+    interpolation between the same finite neighbours, on index differences (exact whatever
+    the offset). The neighbour before the block comes from ``carry``, the one after from the
+    rows up to ``reach`` (those whose values are the whole run's; ``final``: the read ends the
+    run, and so does the last finite value). ``AnalysisError`` when a missing stretch runs
+    past them."""
+    ok = np.isfinite(values)
+    core_ok = ok[core]
+    if core_ok.all():
+        return values[core], core_ok
+    idx = np.arange(values.size, dtype=np.float64)
+    ahead = ok[core.start : reach]
+    xp = idx[core.start : reach][ahead]
+    fp = values[core.start : reach][ahead]
+    prior = carry.last_finite.get(name) if carry is not None else None
+    if prior is not None and carry is not None:
+        # the whole run's last finite value before the block, at its distance before the core
+        xp = np.concatenate(([float(prior[0] - carry.at + core.start)], xp))
+        fp = np.concatenate(([prior[1]], fp))
+    if xp.size == 0:
+        if carry is None and final:
+            raise AnalysisError(
+                "no finite displacement to drive the model with", field="displacement"
+            )
+        raise _past_block(name, core)
+    missing = np.nonzero(~core_ok)[0]
+    if not final and core.start + int(missing[-1]) > xp[-1]:
+        raise _past_block(name, core)
+    return np.interp(idx[core], xp, fp), core_ok
+
+
+def _past_block(name: str, core: slice) -> AnalysisError:
+    return AnalysisError(
+        f"missing {name} samples run past the samples read for a block (rows {core.start}-"
+        f"{core.stop} of the block read): the model cannot bridge them in blocks; analyse the "
+        "run whole or with longer blocks",
+        field=name,
+    )
+
+
 def run_model(
     samples: pd.DataFrame,
     velocity: np.ndarray,
     block: np.ndarray,
     setup: ModelSetup,
     rate_hz: float,
+    *,
+    core: slice | None = None,
+    reach: int | None = None,
+    carry: ModelCarry | None = None,
+    final: bool = True,
 ) -> tuple[ModelRun, list[Finding]]:
-    """Drive the reference model with the measured inputs (module docstring)."""
+    """Drive the reference model with the measured inputs (module docstring).
+
+    In blocks: ``samples``, ``velocity`` and ``block`` (contiguous-block numbers) of a block
+    read with an overlap on each side, ``core`` the block's own rows, ``reach`` the end of the
+    rows whose values are the whole run's (default: the core's end; the read's end when it
+    ends the run), ``carry`` what the previous block left (``ModelRun.carry``; None for the
+    first block) and ``final`` whether the block ends the run. The ModelRun then holds the
+    ``core`` rows, equal to those of one call over the whole run, and its ``carry`` continues
+    the next block; the finding on bridged samples comes with the final block.
+    """
     from rigctl.model.strut import StrutModel  # compiled model: import only when used
 
     findings: list[Finding] = []
-    t = samples["time_s"].to_numpy(dtype=float)
-    x, ok_x = _fill(samples["displacement"].to_numpy(dtype=float))
-    v, ok_v = _fill(np.where(np.isfinite(velocity), velocity, np.nan))
+    n_read = len(samples)
+    part = core if core is not None else slice(0, n_read)
+    if part.start > 0 and carry is None:
+        raise AnalysisError(
+            "a block after the first needs the carry of the block before it", field="carry"
+        )
+    t = samples["time_s"].to_numpy(dtype=float)[part]
     cur_raw = samples["cvv_current"].to_numpy(dtype=float)
-    cur, ok_c = _fill(cur_raw)
+    if core is None:
+        x, ok_x = _fill(samples["displacement"].to_numpy(dtype=float))
+        v, ok_v = _fill(np.where(np.isfinite(velocity), velocity, np.nan))
+        cur, ok_c = _fill(cur_raw)
+    else:
+        end = n_read if final else (part.stop if reach is None else reach)
+        x, ok_x = _fill_part(
+            "displacement", samples["displacement"].to_numpy(dtype=float), part, end, carry, final
+        )
+        v, ok_v = _fill_part(
+            "velocity", np.where(np.isfinite(velocity), velocity, np.nan), part, end, carry, final
+        )
+        cur, ok_c = _fill_part("cvv_current", cur_raw, part, end, carry, final)
     cur = np.clip(cur, 0.0, setup.params.cvv_max_current_A)
-    v1 = samples["valve1"].to_numpy().astype(bool)
-    v2 = samples["valve2"].to_numpy().astype(bool)
+    v1 = samples["valve1"].to_numpy()[part].astype(bool)
+    v2 = samples["valve2"].to_numpy()[part].astype(bool)
     model = StrutModel(setup.params)
-    # before a run the bench stands in its safe state (valve 1 open, valve 2 closed: DESIGN.md);
-    # the recorded first valve command takes effect one SV10 delay later, as on the bench, and
-    # the oil the accumulators exchange meanwhile shifts the spring for the rest of the run
-    state = model.initial_state(
-        valve1=SAFE_VALVE1_OPEN, valve2=SAFE_VALVE2_OPEN, displacement_m=float(x[0])
-    )
-    result, _ = model.run(state, t, x, cur, v1, v2, v=v)
+    if carry is None:
+        # before a run the bench stands in its safe state (valve 1 open, valve 2 closed:
+        # DESIGN.md); the recorded first valve command takes effect one SV10 delay later, as on
+        # the bench, and the oil the accumulators exchange meanwhile shifts the spring for the
+        # rest of the run
+        state = model.initial_state(
+            valve1=SAFE_VALVE1_OPEN, valve2=SAFE_VALVE2_OPEN, displacement_m=float(x[0])
+        )
+    else:
+        state = carry.state
+    result, state = model.run(state, t, x, cur, v1, v2, v=v)
     area = setup.params.piston_area_m2
     bridged = ~(ok_x & ok_v & ok_c)
     # samples after a block edge (gap or NaN) settle for GAP_GUARD_S
     guard = round(GAP_GUARD_S * rate_hz)
-    edge = np.zeros(t.size, dtype=bool)
-    if t.size > 1:
-        starts = np.nonzero(np.diff(block) != 0)[0] + 1
-        for s in starts:
-            edge[s : s + guard] = True
+    n = t.size
+    edge = np.zeros(n, dtype=bool)
+    guard_left = carry.guard_left if carry is not None else 0
+    edge[:guard_left] = True
+    # a block edge at a row of this part: its number differs from the row's before (the row
+    # before the part is read with it, or the part starts the run)
+    ids = np.asarray(block)
+    lo = max(part.start, 1)
+    starts = np.nonzero(ids[lo : part.stop] != ids[lo - 1 : part.stop - 1])[0] + (lo - part.start)
+    for s in starts.tolist():
+        edge[s : s + guard] = True
+    next_guard = max(guard_left - n, 0)
+    if starts.size:
+        next_guard = max(next_guard, int(starts[-1]) + guard - n)
     scored = ~bridged & ~edge
-    n_b = int(bridged.sum())
-    n_blocks = _distinct_count(block[block >= 0])
-    if n_b:
+    n_b = int(bridged.sum()) + (carry.bridged if carry is not None else 0)
+    own_ids = ids[part]
+    new_block = own_ids >= 0
+    if part.start > 0:
+        new_block[0] &= bool(ids[part.start] != ids[part.start - 1])
+    new_block[1:] &= own_ids[1:] != own_ids[:-1]
+    n_blocks = int(new_block.sum()) + (carry.blocks if carry is not None else 0)
+    if core is None:
+        n_blocks = _distinct_count(ids[ids >= 0])
+    if n_b and final:
         # the channel alignment leaves the last sample or two of every block without a value
         edge_only = n_b <= 2 * max(n_blocks, 1)
         findings.append(
@@ -161,6 +278,14 @@ def run_model(
                 ),
             )
         )
+    # the last finite input values so far, for the next block's bridging (x and v are the
+    # recorded values where finite; the current before clipping, as _fill sees it)
+    base = carry.at if carry is not None else 0
+    last_finite = dict(carry.last_finite) if carry is not None else {}
+    for name, ok, values in zip(_DRIVEN, (ok_x, ok_v, ok_c), (x, v, cur_raw[part]), strict=True):
+        hit = np.nonzero(ok)[0]
+        if hit.size:
+            last_finite[name] = (base + int(hit[-1]), float(values[hit[-1]]))
     p_acc1 = np.asarray(result.p_acc1, dtype=float)
     p_acc2 = np.asarray(result.p_acc2, dtype=float)
     down = np.where(v1 & v2, 0.5 * (p_acc1 + p_acc2), np.where(v2, p_acc2, p_acc1))
@@ -174,6 +299,14 @@ def run_model(
             friction=np.asarray(result.friction, dtype=float),
             scored=scored,
             setup=setup,
+            carry=ModelCarry(
+                state=state,
+                at=base + n,
+                last_finite=last_finite,
+                guard_left=next_guard,
+                bridged=n_b,
+                blocks=n_blocks,
+            ),
         ),
         findings,
     )
