@@ -323,6 +323,96 @@ def _distinct_count(ids: np.ndarray) -> int:
     return int(np.unique(ids).size)
 
 
+#: values summed in one piece (numpy's pairwise sum) for the mean of an error figure; longer
+#: series are summed in pieces of this many values in sample order, the pieces added in turn,
+#: so that a run in blocks and the run whole add the same pieces (2**20: about 9 min of
+#: scored samples at 2 kHz; a shorter run's figures are those of one ``np.mean``)
+SUM_PIECE = 2**20
+
+
+class _Sum:
+    """The sum of a series of values given in parts, in pieces of ``SUM_PIECE`` values (the
+    same sum whatever the parts): one ``np.add.reduce`` for a series of one piece."""
+
+    def __init__(self) -> None:
+        self.total: float | None = None
+        self.pending: list[np.ndarray] = []
+        self.n_pending = 0
+
+    def add(self, values: np.ndarray) -> None:
+        if not values.size:
+            return
+        self.pending.append(values)
+        self.n_pending += values.size
+        if self.n_pending < SUM_PIECE:
+            return
+        joined = np.concatenate(self.pending)
+        whole = joined.size // SUM_PIECE * SUM_PIECE
+        for k in range(0, whole, SUM_PIECE):
+            self._add_piece(joined[k : k + SUM_PIECE])
+        rest = joined[whole:]
+        self.pending = [rest.copy()] if rest.size else []
+        self.n_pending = rest.size
+
+    def _add_piece(self, piece: np.ndarray) -> None:
+        value = float(np.add.reduce(piece))
+        self.total = value if self.total is None else self.total + value
+
+    def value(self) -> float:
+        if self.pending:
+            self._add_piece(
+                np.concatenate(self.pending) if len(self.pending) > 1 else self.pending[0]
+            )
+            self.pending, self.n_pending = [], 0
+        return 0.0 if self.total is None else self.total
+
+
+class _ErrorStats:
+    """The error figures of ``_stats`` accumulated over parts of a series."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.err = _Sum()
+        self.err2 = _Sum()
+        self.max_abs = -math.inf
+        self.lo = math.inf
+        self.hi = -math.inf
+
+    def add(self, measured: np.ndarray, predicted: np.ndarray, ok: np.ndarray) -> None:
+        meas = measured[ok]
+        if not meas.size:
+            return
+        err = meas - predicted[ok]
+        self.n += meas.size
+        self.err.add(err)
+        self.err2.add(err * err)
+        self.max_abs = max(self.max_abs, float(np.max(np.abs(err))))
+        self.lo = min(self.lo, float(np.min(meas)))
+        self.hi = max(self.hi, float(np.max(meas)))
+
+    def figures(self) -> dict[str, float]:
+        n = self.n
+        if n == 0:
+            return {
+                "n": 0,
+                "rms_N": math.nan,
+                "nrms": math.nan,
+                "max_abs_N": math.nan,
+                "bias_N": math.nan,
+                "measured_range_N": math.nan,
+            }
+        rng = self.hi - self.lo
+        rms = math.sqrt(self.err2.value() / n)
+        return {
+            "n": n,
+            "rms_N": rms,
+            "nrms": rms / rng if rng > 0 else math.nan,
+            "max_abs_N": self.max_abs,
+            "bias_N": self.err.value() / n,
+            "measured_range_N": rng,
+        }
+
+
 def _stats(
     measured: np.ndarray, predicted: np.ndarray, ok: np.ndarray | None = None
 ) -> dict[str, float]:
@@ -330,28 +420,9 @@ def _stats(
     finite; ``ok``: those samples, when the caller knows them (the same numbers)."""
     if ok is None:
         ok = np.isfinite(measured) & np.isfinite(predicted)
-    n = int(ok.sum())
-    if n == 0:
-        return {
-            "n": 0,
-            "rms_N": math.nan,
-            "nrms": math.nan,
-            "max_abs_N": math.nan,
-            "bias_N": math.nan,
-            "measured_range_N": math.nan,
-        }
-    meas = measured[ok]
-    err = meas - predicted[ok]
-    rng = float(np.max(meas) - np.min(meas))
-    rms = float(np.sqrt(np.mean(err * err)))
-    return {
-        "n": n,
-        "rms_N": rms,
-        "nrms": rms / rng if rng > 0 else math.nan,
-        "max_abs_N": float(np.max(np.abs(err))),
-        "bias_N": float(np.mean(err)),
-        "measured_range_N": rng,
-    }
+    acc = _ErrorStats()
+    acc.add(measured, predicted, ok)
+    return acc.figures()
 
 
 def segment_kind_of_samples(
@@ -380,6 +451,84 @@ def segment_kind_of_samples(
     return codes, names
 
 
+class ComparisonStats:
+    """``comparison_table``'s sample figures accumulated block by block: ``add`` each block's
+    own rows (conditioned samples and the model's ``ModelRun`` of them, in run order), then
+    ``table`` with the run's F–V points. The figures are those of the run whole."""
+
+    def __init__(self, segments: pd.DataFrame, piston_area_m2: float) -> None:
+        self.segments = segments
+        self.area = piston_area_m2
+        self.kinds: dict[str, int] = {}  # kind -> samples of that kind so far
+        self.stats: dict[tuple[str, str], _ErrorStats] = {}
+        self.params: StrutParams | None = None
+
+    def _of(self, quantity: str, kind: str) -> _ErrorStats:
+        return self.stats.setdefault((quantity, kind), _ErrorStats())
+
+    def add(self, samples: pd.DataFrame, model: ModelRun) -> None:
+        from rigctl.analysis.fv import ChannelView
+
+        self.params = model.setup.params
+        t = samples["time_s"].to_numpy(dtype=float)
+        codes, names = segment_kind_of_samples(t, self.segments)
+        counts = np.bincount(codes, minlength=len(names))
+        for name, k in zip(names, counts.tolist(), strict=True):
+            if name and k:
+                self.kinds[name] = self.kinds.get(name, 0) + k
+        meas_f = samples["force"].to_numpy(dtype=float)
+        ch = ChannelView.of(samples)
+        down = np.where(
+            ch.valve1 & ch.valve2,
+            0.5 * (ch.p_acc1_oil + ch.p_acc2_oil),
+            np.where(ch.valve2, ch.p_acc2_oil, ch.p_acc1_oil),
+        )
+        down = np.where(~ch.valve1 & ~ch.valve2, np.nan, down)
+        meas_d = (ch.p_strut - down) * self.area
+        model_d = model.delta_p * self.area
+        for quantity, m, p in (("force", meas_f, model.force), ("damping_force", meas_d, model_d)):
+            valid = model.scored & np.isfinite(m) & np.isfinite(p)
+            self._of(quantity, "all").add(m, p, valid)
+            for code, kind in enumerate(names):
+                if kind:
+                    self._of(quantity, kind).add(m, p, valid & (codes == code))
+
+    def table(self, fv: pd.DataFrame, params: StrutParams | None = None) -> pd.DataFrame:
+        present = sorted(self.kinds)
+        rows = []
+        for quantity in ("force", "damping_force"):
+            for kind in ("all", *present):
+                rows.append(
+                    {
+                        "scope": "samples",
+                        "quantity": quantity,
+                        "segment_kind": kind,
+                        **self._of(quantity, kind).figures(),
+                    }
+                )
+        params = params if params is not None else self.params
+        if len(fv) and params is not None:
+            ok = np.isfinite(fv["force_N"].to_numpy()) & np.isfinite(fv["cvv_current_A"].to_numpy())
+            pts = fv[ok]
+            if len(pts):
+                pred = model_fv(pts, params)
+                for direction in ("all", "compression", "rebound"):
+                    sel = (
+                        np.ones(len(pts), bool)
+                        if direction == "all"
+                        else (pts["direction"] == direction).to_numpy()
+                    )
+                    rows.append(
+                        {
+                            "scope": "fv_points",
+                            "quantity": "damping_force",
+                            "segment_kind": direction,
+                            **_stats(pts["force_N"].to_numpy()[sel], pred[sel]),
+                        }
+                    )
+        return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
+
+
 def comparison_table(
     samples: pd.DataFrame,
     segments: pd.DataFrame,
@@ -392,67 +541,12 @@ def comparison_table(
     ``samples`` scope: measured load-cell force vs model force, and measured pressure-drop force
     (p_strut - downstream) · A vs the model's ΔP · A, per segment kind and overall, scored samples
     only. ``fv_points`` scope: each F–V point's force vs the model's steady damping force at the
-    point's velocity and current (``rigctl.model.damping.damping_force``).
+    point's velocity and current (``rigctl.model.damping.damping_force``). Means are sums in
+    pieces of ``SUM_PIECE`` values (``ComparisonStats`` gives the same block by block).
     """
-    from rigctl.analysis.fv import ChannelView
-
-    t = samples["time_s"].to_numpy(dtype=float)
-    codes, names = segment_kind_of_samples(t, segments)
-    counts = np.bincount(codes, minlength=len(names))
-    present = sorted({name for name, k in zip(names, counts.tolist(), strict=True) if name and k})
-    meas_f = samples["force"].to_numpy(dtype=float)
-    ch = ChannelView.of(samples)
-    down = np.where(
-        ch.valve1 & ch.valve2,
-        0.5 * (ch.p_acc1_oil + ch.p_acc2_oil),
-        np.where(ch.valve2, ch.p_acc2_oil, ch.p_acc1_oil),
-    )
-    down = np.where(~ch.valve1 & ~ch.valve2, np.nan, down)
-    meas_d = (ch.p_strut - down) * piston_area_m2
-    model_d = model.delta_p * piston_area_m2
-    rows = []
-    of_kind = {kind: codes == names.index(kind) for kind in present}
-    for quantity, m, p in (("force", meas_f, model.force), ("damping_force", meas_d, model_d)):
-        # the scored samples where both are finite: m[scored][ok] is m[valid], element for
-        # element, so the figures are those of _stats(m[scored], p[scored])
-        valid = model.scored & np.isfinite(m) & np.isfinite(p)
-        rows.append(
-            {
-                "scope": "samples",
-                "quantity": quantity,
-                "segment_kind": "all",
-                **_stats(m, p, valid),
-            }
-        )
-        for kind in present:
-            rows.append(
-                {
-                    "scope": "samples",
-                    "quantity": quantity,
-                    "segment_kind": kind,
-                    **_stats(m, p, valid & of_kind[kind]),
-                }
-            )
-    if len(fv):
-        ok = np.isfinite(fv["force_N"].to_numpy()) & np.isfinite(fv["cvv_current_A"].to_numpy())
-        pts = fv[ok]
-        if len(pts):
-            pred = model_fv(pts, model.setup.params)
-            for direction in ("all", "compression", "rebound"):
-                sel = (
-                    np.ones(len(pts), bool)
-                    if direction == "all"
-                    else (pts["direction"] == direction).to_numpy()
-                )
-                rows.append(
-                    {
-                        "scope": "fv_points",
-                        "quantity": "damping_force",
-                        "segment_kind": direction,
-                        **_stats(pts["force_N"].to_numpy()[sel], pred[sel]),
-                    }
-                )
-    return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
+    acc = ComparisonStats(segments, piston_area_m2)
+    acc.add(samples, model)
+    return acc.table(fv, model.setup.params)
 
 
 def model_fv(fv: pd.DataFrame, params: StrutParams) -> np.ndarray:

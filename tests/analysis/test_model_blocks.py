@@ -6,6 +6,7 @@ import itertools
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from rigctl.analysis import model_comparison as M
@@ -108,3 +109,40 @@ def test_a_stretch_past_the_rows_read_is_refused(runs):
     with pytest.raises(AnalysisError, match="run past the samples read") as info:
         _in_blocks(samples, velocity, block, setup, rate, [cut], overlap=40)
     assert info.value.field == "displacement"
+
+
+def _edges(n: int, n_blocks: int) -> list[int]:
+    return sorted({int(n * k / n_blocks) + 3 * k for k in range(1, n_blocks)})
+
+
+@pytest.mark.parametrize("piece", [None, 1000])
+@pytest.mark.parametrize("name", RUNS)
+def test_the_comparison_in_blocks_is_that_of_the_run_whole(runs, name, piece, monkeypatch):
+    """The error figures from the blocks' own rows equal the whole run's, also when the sums
+    run over several pieces (``piece``: a piece shorter than a block, so that pieces span
+    block edges); and those of the run in one piece are numpy's mean, max and range of the
+    scored errors."""
+    if piece is not None:
+        monkeypatch.setattr(M, "SUM_PIECE", piece)
+    an = runs[name]
+    samples, velocity, block, setup, rate = _inputs(an)
+    model, _ = M.run_model(samples, velocity, block, setup, rate)
+    whole = M.comparison_table(samples, an.segments, an.fv, model, an.piston_area_m2)
+    cuts = _edges(len(samples), 5)
+    parts, _ = _in_blocks(samples, velocity, block, setup, rate, cuts, overlap=40)
+    acc = M.ComparisonStats(an.segments, an.piston_area_m2)
+    for (a, b), part in zip(itertools.pairwise([0, *cuts, len(samples)]), parts, strict=True):
+        acc.add(samples.iloc[a:b], part)
+    pd.testing.assert_frame_equal(acc.table(an.fv), whole, check_exact=True)
+    # the figures themselves, from the definition (the overall load-cell force row)
+    row = whole[(whole["quantity"] == "force") & (whole["segment_kind"] == "all")].iloc[0]
+    meas = samples["force"].to_numpy(dtype=float)
+    ok = model.scored & np.isfinite(meas) & np.isfinite(model.force)
+    err = meas[ok] - model.force[ok]
+    assert row["n"] == ok.sum() > 0.5 * len(samples)
+    exact = piece is None
+    check = (lambda a, b: a == b) if exact else (lambda a, b: a == pytest.approx(b, rel=1e-12))
+    assert check(row["rms_N"], float(np.sqrt(np.mean(err * err))))
+    assert check(row["bias_N"], float(np.mean(err)))
+    assert row["max_abs_N"] == float(np.max(np.abs(err)))
+    assert row["measured_range_N"] == float(np.ptp(meas[ok]))
