@@ -30,6 +30,7 @@ from rigctl.analysis.fv import (
     robust_mean,
     robust_means,
 )
+from rigctl.errors import AnalysisError
 
 # --- blow-off ----------------------------------------------------------------------------------
 
@@ -504,7 +505,35 @@ def friction_tables(
     and the pressure moves its friction by no more than ``MAX_FRICTION_SE_N``: the change of
     p_strut · A over the region [N/s] times that lag.
     """
-    findings: list[Finding] = []
+    table = friction_rows(samples, regions, piston_area_m2, delays_compensated=delays_compensated)
+    fr_all = friction_trace(samples, piston_area_m2)
+    traces = (
+        breakaway_traces(fr_all, regions, velocity, controlled)
+        if velocity is not None and len(regions)
+        else None
+    )
+    summary, findings = friction_summary(
+        table, breakaway_table(traces), velocity is not None, bool(len(regions))
+    )
+    return table, summary, findings
+
+
+def friction_trace(samples: pd.DataFrame, piston_area_m2: float) -> np.ndarray:
+    """Friction at every sample [N]: load cell - p_strut · A_piston (``friction_tables``)."""
+    ch = ChannelView.of(samples)
+    return ch.force - ch.p_strut * piston_area_m2
+
+
+def friction_rows(
+    samples: pd.DataFrame,
+    regions: pd.DataFrame,
+    piston_area_m2: float,
+    *,
+    delays_compensated: bool,
+    first_region: int = 0,
+) -> pd.DataFrame:
+    """The friction table's row of each region (``friction_tables``); ``first_region``: the
+    number of the first of ``regions`` (a block's regions continue the run's count)."""
     ch = ChannelView.of(samples)
     t_all = samples["time_s"].to_numpy(dtype=float)
     clip = (
@@ -540,7 +569,7 @@ def friction_tables(
                 "n_rejected": est.n_rejected,
                 "cvv_current_A": float(np.nanmean(ch.current[a:b])),
                 "accumulators": _accs(ch, a),
-                "region": i,
+                "region": first_region + i,
                 "t_start_s": float(r.t_start_s),
                 "status": "ok"
                 if est.n_eff >= MIN_EFFECTIVE_SAMPLES and est.se <= MAX_FRICTION_SE_N
@@ -558,8 +587,16 @@ def friction_tables(
                     f"{UNALIGNED_LAG_BOUND_S * 1e3:g} ms lag of the pressure moves this value "
                     f"by up to {lag_n:.0f} N"
                 )
-    table = pd.DataFrame(rows, columns=FRICTION_COLUMNS)
-    if len(regions) and not len(table):
+    return pd.DataFrame(rows, columns=FRICTION_COLUMNS)
+
+
+def friction_summary(
+    table: pd.DataFrame, peaks: pd.DataFrame, with_velocity: bool, any_regions: bool
+) -> tuple[pd.DataFrame, list[Finding]]:
+    """Static and dynamic friction per direction (``friction_tables``) from the regions' rows
+    (``friction_rows``) and the breakaways (``breakaway_table``)."""
+    findings: list[Finding] = []
+    if any_regions and not len(table):
         findings.append(
             Finding(
                 "warning",
@@ -567,11 +604,6 @@ def friction_tables(
                 "no friction values: the load cell or the strut pressure is missing",
             )
         )
-    peaks = (
-        breakaway_peaks(fr_all, regions, velocity, controlled)
-        if velocity is not None and len(regions)
-        else pd.DataFrame(columns=BREAKAWAY_COLUMNS)
-    )
     summary = []
     for direction in ("compression", "rebound"):
         d = table[table["direction"] == direction]
@@ -586,9 +618,9 @@ def friction_tables(
             static_n_breakaways=n_static,
             static_velocity_m_s=float(np.median(p["velocity_m_s"])) if len(p) else math.nan,
             static_status=_friction_status(static, static_se, n_static, "breakaway", MIN_BREAKAWAYS)
-            if velocity is not None and (len(p) or not len(all_p))
+            if with_velocity and (len(p) or not len(all_p))
             else "no velocity: breakaway not looked for"
-            if velocity is None
+            if not with_velocity
             else f"not resolved: {len(all_p)} onset(s) faster than "
             f"{BREAKAWAY_MAX_ACCEL_M_S2:g} m/s² (the sensors' low-passes flatten the peak); "
             "strokes from rest at a gentle acceleration are needed",
@@ -627,7 +659,7 @@ def friction_tables(
                 if row[f"{what}_status"] != "ok"
             )
         summary.append(row)
-    return table, pd.DataFrame(summary, columns=FRICTION_SUMMARY_COLUMNS), findings
+    return pd.DataFrame(summary, columns=FRICTION_SUMMARY_COLUMNS), findings
 
 
 BREAKAWAY_COLUMNS = [
@@ -664,20 +696,63 @@ def breakaway_peaks(
     value's uncertainty), ``velocity_m_s`` there, ``onset`` (sample), ``static_N`` (the median
     trace's peak, the same for every row of a direction), ``accel_m_s2`` and ``resolved``.
     """
+    return breakaway_table(breakaway_traces(friction, regions, velocity, controlled))
+
+
+@dataclass
+class BreakawayTraces:
+    """The onsets of motion before the regions (``breakaway_peaks``), gathered region by
+    region (and block by block): those too fast to resolve, and the friction traces of the
+    others; ``seen``: the onsets taken [samples of the run]."""
+
+    too_fast: list[dict[str, Any]]
+    traces: dict[str, list[tuple[int, np.ndarray, np.ndarray]]]
+    seen: set[int]
+
+    @classmethod
+    def empty(cls) -> BreakawayTraces:
+        return cls([], {"compression": [], "rebound": []}, set())
+
+
+def breakaway_traces(
+    friction: np.ndarray,
+    regions: pd.DataFrame,
+    velocity: np.ndarray,
+    controlled: np.ndarray | None = None,
+    *,
+    into: BreakawayTraces | None = None,
+    offset: int = 0,
+    first_row: int = 0,
+) -> BreakawayTraces:
+    """The onsets before ``regions`` and their traces (``breakaway_peaks``), added to ``into``.
+
+    In blocks: the arrays are a block read with overlap, ``offset`` the run's sample number of
+    its first row and ``first_row`` the first row whose values are the run's; a region whose
+    onset search would reach before it (or before the run's start) is refused
+    (``AnalysisError``): a block after the first must be read with ``BREAKAWAY_MAX_S`` and
+    ``BREAKAWAY_PRE_S`` before its own rows.
+    """
+    out = into if into is not None else BreakawayTraces.empty()
+    traces, too_fast, seen = out.traces, out.too_fast, out.seen
     n = friction.size
     ok = np.isfinite(velocity) & np.isfinite(friction)
     if controlled is not None:
         ok &= controlled
     bad_idx = np.nonzero(~ok)[0]
-    traces: dict[str, list[tuple[int, np.ndarray, np.ndarray]]] = {"compression": [], "rebound": []}
-    too_fast: list[dict[str, Any]] = []
-    seen: set[int] = set()
     for r in iter_rows(regions):
         a = int(r.start)
         sign = 1.0 if float(r.velocity_m_s) > 0 else -1.0
-        if a <= 0 or a >= n:
+        if a + offset <= 0 or a >= n:
             continue
         rate = _rate_of(r)
+        reach = a - int(BREAKAWAY_MAX_S * rate) - round(BREAKAWAY_PRE_S * rate)
+        if offset and reach < first_row:
+            raise AnalysisError(
+                "the onset of motion before a region lies before the samples read for its "
+                f"block (region at t = {float(r.t_start_s):.3f} s)",
+                field="overlap_s",
+                allowed=f">= {BREAKAWAY_MAX_S + BREAKAWAY_PRE_S:g} s",
+            )
         lo = max(0, a - int(BREAKAWAY_MAX_S * rate))
         still = np.nonzero(~(sign * velocity[lo:a] > _still_of(r)))[0]
         if still.size == 0:
@@ -685,12 +760,12 @@ def breakaway_peaks(
         onset = lo + int(still[-1])
         pre = onset - round(BREAKAWAY_PRE_S * rate)
         post = onset + round(BREAKAWAY_POST_S * rate)
-        if pre < 0 or post > n or onset in seen:
+        if pre + offset < 0 or post > n or onset + offset in seen:
             continue
         k = np.searchsorted(bad_idx, pre)
         if k < bad_idx.size and bad_idx[k] < post:
             continue  # a gap, a NaN or the end of control inside the window
-        seen.add(onset)
+        seen.add(onset + offset)
         # the onset's acceleration, from the speed one window later (a lower bound once the
         # stroke cruises): too fast, and the sensors' low-passes flatten the peak
         accel = float(getattr(r, "accel_m_s2", math.nan))
@@ -699,12 +774,20 @@ def breakaway_peaks(
             accel = abs(float(velocity[later])) / BREAKAWAY_ACCEL_S
         direction = "compression" if sign > 0 else "rebound"
         if not accel <= BREAKAWAY_MAX_ACCEL_M_S2:
-            too_fast.append({"direction": direction, "onset": onset, "accel_m_s2": accel})
+            too_fast.append({"direction": direction, "onset": onset + offset, "accel_m_s2": accel})
             continue
         trace = _despike(friction[pre:post])
-        vel = velocity[pre:post]
+        vel = velocity[pre:post].copy()  # not a view: a block's array is not kept
         trace = np.where(sign * vel > BREAKAWAY_MAX_SPEED_M_S, np.nan, trace)
-        traces[direction].append((onset, trace, vel))
+        traces[direction].append((onset + offset, trace, vel))
+    return out
+
+
+def breakaway_table(gathered: BreakawayTraces | None) -> pd.DataFrame:
+    """One row per onset (``breakaway_peaks``) from the traces of every region."""
+    if gathered is None:
+        return pd.DataFrame(columns=BREAKAWAY_COLUMNS)
+    too_fast, traces = gathered.too_fast, gathered.traces
     rows: list[dict[str, Any]] = [
         {**r, "peak_N": math.nan, "velocity_m_s": math.nan, "static_N": math.nan, "resolved": False}
         for r in too_fast
