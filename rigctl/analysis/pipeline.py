@@ -8,8 +8,9 @@ aligned for their filter delays and the velocity (``conditioning``), constant-ve
 and force–displacement loops.
 
 A run too long to hold whole is characterised block by block with ``characterise_in_blocks``
-(regions, F–V points, blow-off and gaps equal to ``analyze_run``'s, in memory of one block);
-the model, friction, spring, loop and sine steps and the report still need the whole run.
+(regions, F–V points, blow-off, friction, the model comparison and gaps equal to
+``analyze_run``'s, in memory of one block and the result tables); the spring, loop and sine
+steps and the report still need the whole run.
 
 Everything the reader must know about the data (gaps, missing channels, an aborted run,
 disagreements between data and markers, fallbacks) is collected as ``Finding``s in
@@ -719,9 +720,9 @@ def streamed_noise(
 
 @dataclass
 class BlockCharacteristics:
-    """The constant-velocity regions, F–V points and blow-off of a whole run, computed block by
-    block (``characterise_in_blocks``): equal to ``Analysis.regions``, ``.fv`` and ``.blowoff``
-    of ``analyze_run``, in memory that holds one block of samples at a time."""
+    """The constant-velocity regions, F–V points, blow-off, friction and model comparison of a
+    whole run, computed block by block (``characterise_in_blocks``): equal to those tables of
+    ``analyze_run``, in memory that holds one block of samples at a time."""
 
     path: Path
     constants: Constants
@@ -734,7 +735,12 @@ class BlockCharacteristics:
     regions: pd.DataFrame
     fv: pd.DataFrame
     blowoff: pd.DataFrame
-    #: those of matching the regions to the segments (the other steps' are not gathered yet)
+    friction: pd.DataFrame
+    friction_summary: pd.DataFrame
+    #: the model comparison (None when the model is not run: ``analyze_run`` says why)
+    comparison: pd.DataFrame | None
+    #: those of matching the regions to the segments, of friction and of the model's
+    #: bridging (the other steps' are not gathered yet)
     findings: list[Finding]
     #: the jumps of the sample counter (``Run.gaps`` of the whole read)
     gaps: pd.DataFrame
@@ -773,19 +779,24 @@ def characterise_in_blocks(
     block_s: float = DEFAULT_BLOCK_S,
     progress: Progress | None = None,
 ) -> BlockCharacteristics:
-    """The regions, F–V points and blow-off of the run file ``path`` as ``analyze_run`` finds
-    them, read and computed in blocks cut at segment starts (``block_cuts``), so that a run of
-    any length needs the memory of one block.
+    """The regions, F–V points, blow-off, friction and model comparison of the run file
+    ``path`` as ``analyze_run`` finds them, read and computed in blocks cut at segment starts
+    (``block_cuts``), so that a run of any length needs the memory of one block besides the
+    result tables (and the breakaway traces of the friction summary, 70 ms per region).
 
     Three passes over the file: its records (``load_records``); the displacement for the
-    whole run's noise estimate and the first sample flagged limit/fault (``streamed_noise``;
-    twice for a long run); then each block with an overlap on each side (``block_overlap_s``),
-    conditioned, differentiated and searched for regions as the whole run is, keeping the
-    regions that start in the block's own rows. ``AnalysisError`` for a run that records no
-    DAQ rate (it would come from the median step of every sample), no segment markers, sine
+    whole run's noise estimate, the first sample flagged limit/fault and whether any CVV
+    current is recorded (``streamed_noise``; twice for a long run); then each block with an
+    overlap on each side (``block_overlap_s``), conditioned, differentiated and searched for
+    regions as the whole run is, keeping the regions that start in the block's own rows (read
+    ``BREAKAWAY_MAX_S`` longer on each side for the onsets of motion before them); the
+    reference model continues from block to block (``model_comparison.run_model``) and its
+    error figures accumulate (``ComparisonStats``). ``AnalysisError`` for a run that records
+    no DAQ rate (it would come from the median step of every sample), no segment markers, sine
     segments (their analysis is not done in blocks yet), a block length that is not positive,
-    or a region that runs past the samples read for its block (then a whole-run analysis is
-    needed); ``RecordingError`` for an unreadable file.
+    a region that runs past the samples read for its block or missing model inputs longer
+    than the overlap (then a whole-run analysis is needed); ``RecordingError`` for an
+    unreadable file.
     """
     from dataclasses import replace
 
@@ -832,20 +843,29 @@ def characterise_in_blocks(
     rate, area = consts.rate_hz, consts.piston_area_m2
     filters = {name: (c.cutoff_hz, c.order) for name, c in consts.filters.items()}
     overlap = block_overlap_s(consts, opt.bandwidth_hz)
+    # the rows read beyond that are the whole run's; a block's regions look for the onset of
+    # motion up to BREAKAWAY_MAX_S before them
+    lookback = C.BREAKAWAY_MAX_S + C.BREAKAWAY_PRE_S
     cuts = block_cuts(seg, block_s)
 
     say("noise")
     first_flag = [math.inf]  # time_s of the first sample flagged limit/fault
+    any_current = [False]  # whether the run has a finite CVV current (the model needs one)
 
     def noise_blocks() -> Iterator[Any]:
         for block in iter_samples(
-            path, columns=["displacement", "seq", "flags"], cuts_s=cuts, overlap_s=overlap
+            path,
+            columns=["displacement", "seq", "flags", "cvv_current"],
+            cuts_s=cuts,
+            overlap_s=overlap,
         ):
             flags = block.samples["flags"].to_numpy()[block.core].astype(np.int64)
             hit = (flags & (FLAG_LIMIT | FLAG_FAULT)) != 0
             if hit.any():
                 t_hit = float(block.samples["time_s"].to_numpy()[block.core][np.argmax(hit)])
                 first_flag[0] = min(first_flag[0], t_hit)
+            current = block.samples["cvv_current"].to_numpy(dtype=float)[block.core]
+            any_current[0] = any_current[0] or bool(np.isfinite(current).any())
             yield block
 
     noise_v, noise_x = streamed_noise(noise_blocks, consts, opt.bandwidth_hz)
@@ -860,18 +880,30 @@ def characterise_in_blocks(
             return friction_force(v, known)
 
     compliance = consts.oil_compliance_m3_Pa or 0.0
+    model_on = opt.model and consts.params is not None and any_current[0]
+    setup = (
+        M.ModelSetup(consts.params, consts.params_source, dict(consts.charge.overrides))
+        if model_on and consts.params is not None
+        else None
+    )
+    compared = M.ComparisonStats(seg, area) if setup is not None else None
+    carry: M.ModelCarry | None = None
     regions_parts: list[pd.DataFrame] = []
     fv_parts: list[pd.DataFrame] = []
     gaps_parts: list[pd.DataFrame] = []
+    friction_parts: list[pd.DataFrame] = []
+    onsets = C.BreakawayTraces.empty()
+    model_findings: list[Finding] = []
     spans: list[tuple[float, float]] = []
     before = 0  # samples of the whole run before the block's own rows
     n_regions = 0
     largest = 0
-    for block in iter_samples(path, cuts_s=cuts, overlap_s=overlap):
+    for k, block in enumerate(iter_samples(path, cuts_s=cuts, overlap_s=overlap + lookback)):
         say(f"block {block.start_s:.0f}-{block.end_s:.0f} s")
         samples = block.samples
         own = range(len(samples))[block.core]
         largest = max(largest, len(samples))
+        final = k == len(cuts)
         samples, _ = valve_open_states(samples, metadata)
         samples, _ = condition_channels(samples, rate, filters=filters, ranges=consts.ranges)
         kin = replace(
@@ -902,6 +934,45 @@ def characterise_in_blocks(
         points, _ = fv_points(samples, matched, area, friction_model, compliance)
         points["region"] = points["region"].to_numpy() + n_regions
         shift = before - own.start
+        # the rows from here on are conditioned and differentiated as in the whole run
+        trusted = int(np.searchsorted(t, t[0] + overlap)) if shift else 0
+        controlled = t < min(measurable.controlled_until_s, first_flag[0])
+        friction_parts.append(
+            C.friction_rows(
+                samples,
+                matched,
+                area,
+                delays_compensated=bool(consts.filters),
+                first_region=n_regions,
+            )
+        )
+        C.breakaway_traces(
+            C.friction_trace(samples, area),
+            matched,
+            kin.velocity,
+            controlled,
+            into=onsets,
+            offset=shift,
+            first_row=trusted,
+        )
+        if setup is not None and compared is not None:
+            reach = max(own.stop, int(np.searchsorted(t, t[-1] - overlap)))
+            part, f = M.run_model(
+                samples,
+                kin.velocity,
+                kin.block,
+                setup,
+                rate,
+                core=block.core,
+                reach=reach,
+                carry=carry,
+                final=final,
+            )
+            model_findings += f
+            carry = part.carry
+            part.scored = part.scored & controlled[block.core]
+            compared.add(samples.iloc[block.core], part)
+            del part
         mine["start"] = mine["start"].to_numpy() + shift
         mine["stop"] = mine["stop"].to_numpy() + shift
         regions_parts.append(mine)
@@ -918,16 +989,28 @@ def characterise_in_blocks(
     regions, findings = match_segments(_concat(regions_parts), seg)
     fv = _concat(fv_parts)
     blowoff, _ = C.blowoff_table(fv, area)
+    friction = _concat(friction_parts)
+    friction_summary, f = C.friction_summary(
+        friction,
+        C.breakaway_table(onsets if len(regions) else None),
+        True,
+        bool(len(regions)),
+    )
+    findings += f + model_findings
+    comparison = compared.table(fv) if compared is not None else None
     return BlockCharacteristics(
         path=path,
         constants=consts,
         noise_std_m_s=noise_v,
         displacement_noise_m=noise_x,
         blocks=spans,
-        overlap_s=overlap,
+        overlap_s=overlap + lookback,
         regions=regions,
         fv=fv,
         blowoff=blowoff,
+        friction=friction,
+        friction_summary=friction_summary,
+        comparison=comparison,
         findings=findings,
         gaps=_concat(gaps_parts),
         largest_block_samples=largest,

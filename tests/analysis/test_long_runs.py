@@ -201,12 +201,22 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
     whole = whole_analyses[name]
     blocks = characterise_in_blocks(SAMPLE_RUNS / name, block_s=block_s)
     assert len(blocks.blocks) >= 3  # really in blocks
-    assert blocks.largest_block_samples < 0.7 * len(whole.samples)
+    # one block and its overlaps held at a time
+    t_end = float(whole.samples["time_s"].iat[-1])
+    longest = max(min(end, t_end) - start for start, end in blocks.blocks)
+    held = whole.rate_hz * (longest + 2 * blocks.overlap_s)
+    assert blocks.largest_block_samples <= held + 2 < len(whole.samples)
     assert len(whole.regions) and len(whole.fv)
     pd.testing.assert_frame_equal(blocks.regions, whole.regions, check_exact=True)
     pd.testing.assert_frame_equal(blocks.fv, whole.fv, check_exact=True)
     pd.testing.assert_frame_equal(blocks.blowoff, whole.blowoff, check_exact=True)
     pd.testing.assert_frame_equal(blocks.gaps, whole.gaps, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.friction, whole.friction, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.friction_summary, whole.friction_summary, check_exact=True)
+    assert whole.comparison is not None and blocks.comparison is not None
+    pd.testing.assert_frame_equal(blocks.comparison, whole.comparison, check_exact=True)
+    bridged = [f for f in whole.findings if f.topic == "model" and "bridged" in f.message]
+    assert [f for f in blocks.findings if f.topic == "model"] == bridged
     assert (blocks.noise_std_m_s, blocks.displacement_noise_m) == (
         whole.kinematics.noise_std_m_s,
         whole.kinematics.displacement_noise_m,
