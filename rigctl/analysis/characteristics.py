@@ -1191,19 +1191,21 @@ def loop_table(
     a positive number). Only closed cycles (end within ``LOOP_CLOSURE_M`` of the start) and cycles
     without missing samples get a number; the others are listed with the reason.
     """
-    findings: list[Finding] = []
     if segments is None or len(segments) == 0 or "kind" not in segments.columns:
-        return pd.DataFrame(columns=LOOP_COLUMNS), findings
+        return pd.DataFrame(columns=LOOP_COLUMNS), []
+    table = loop_rows(samples, loop_cycles(segments), model_force)
+    return table, loop_findings(table)
+
+
+def loop_cycles(segments: pd.DataFrame) -> list[tuple[dict[Any, Any], dict[Any, Any]]]:
+    """The cycles of ``loop_table``: pairs of stroke segments (column -> value), in order."""
+    if segments is None or len(segments) == 0 or "kind" not in segments.columns:
+        return []
     seg = segments.sort_values("t_start_s").reset_index(drop=True)
-    t = samples["time_s"].to_numpy(dtype=float)
-    x = samples["displacement"].to_numpy(dtype=float)
-    f = samples["force"].to_numpy(dtype=float)
-    seq = samples["seq"].to_numpy().astype(np.int64)
     # the stroke segments as dicts (column -> value), read once: not a pandas row per lookup
     strokes = seg[seg["kind"] == "stroke"].reset_index(drop=True).to_dict("records")
-    rows = []
+    cycles = []
     j = 0
-    cycle = 0
     while j + 1 < len(strokes):
         s1, s2 = strokes[j], strokes[j + 1]
         v1 = float(s1.get("nominal_velocity_m_s", math.nan))
@@ -1220,6 +1222,29 @@ def loop_table(
         if not same:
             j += 1
             continue
+        cycles.append((s1, s2))
+        j += 2
+    return cycles
+
+
+def loop_rows(
+    samples: pd.DataFrame,
+    cycles: list[tuple[dict[Any, Any], dict[Any, Any]]],
+    model_force: np.ndarray | None = None,
+    *,
+    first_cycle: int = 0,
+    offset: int = 0,
+) -> pd.DataFrame:
+    """The ``loop_table`` rows of ``cycles`` (``loop_cycles``) over ``samples``; in blocks,
+    ``first_cycle`` numbers the first and ``offset`` is the run's sample number of the first
+    row (the block must hold every sample of its cycles)."""
+    t = samples["time_s"].to_numpy(dtype=float)
+    x = samples["displacement"].to_numpy(dtype=float)
+    f = samples["force"].to_numpy(dtype=float)
+    seq = samples["seq"].to_numpy().astype(np.int64)
+    rows = []
+    for cycle, (s1, s2) in enumerate(cycles, start=first_cycle):
+        v1 = float(s1.get("nominal_velocity_m_s", math.nan))
         a = int(np.searchsorted(t, float(s1["t_start_s"])))
         b = int(np.searchsorted(t, float(s2["t_end_s"]), side="right"))
         row: dict[str, Any] = {
@@ -1231,8 +1256,8 @@ def loop_table(
             "accumulators": _accs_of(bool(s1.get("valve1")), bool(s1.get("valve2"))),
             "t_start_s": float(s1["t_start_s"]),
             "t_end_s": float(s2["t_end_s"]),
-            "start": a,
-            "stop": b,
+            "start": a + offset,
+            "stop": b + offset,
             "stroke_m": math.nan,
             "energy_J": math.nan,
             "model_energy_J": math.nan,
@@ -1254,17 +1279,16 @@ def loop_table(
                 row["model_energy_J"] = float(np.trapezoid(model_force[a:b], xs))
             row["status"] = "ok"
         rows.append(row)
-        cycle += 1
-        j += 2
-    table = pd.DataFrame(rows, columns=LOOP_COLUMNS)
+    return pd.DataFrame(rows, columns=LOOP_COLUMNS)
+
+
+def loop_findings(table: pd.DataFrame) -> list[Finding]:
+    """A warning for each cycle of ``loop_rows`` without an energy, with the reason."""
     bad = table[table["status"] != "ok"]
-    for r in iter_rows(bad):
-        findings.append(
-            Finding(
-                "warning", "loops", f"cycle {r.cycle} ({r.group}): {r.status}", float(r.t_start_s)
-            )
-        )
-    return table, findings
+    return [
+        Finding("warning", "loops", f"cycle {r.cycle} ({r.group}): {r.status}", float(r.t_start_s))
+        for r in iter_rows(bad)
+    ]
 
 
 def _accs_of(valve1: bool, valve2: bool) -> str:

@@ -737,6 +737,7 @@ class BlockCharacteristics:
     blowoff: pd.DataFrame
     friction: pd.DataFrame
     friction_summary: pd.DataFrame
+    loops: pd.DataFrame
     #: the model comparison (None when the model is not run: ``analyze_run`` says why)
     comparison: pd.DataFrame | None
     #: those of matching the regions to the segments, of friction and of the model's
@@ -754,11 +755,22 @@ DEFAULT_BLOCK_S = 600.0
 
 def block_cuts(segments: pd.DataFrame, block_s: float) -> list[float]:
     """Block boundaries [s]: segment starts, each at least ``block_s`` after the one before
-    (and after 0), so that every segment lies in one block."""
+    (and after 0), so that every segment lies in one block; not inside a force–displacement
+    cycle (``characteristics.loop_cycles``: two strokes), so that every cycle does too."""
     starts = np.sort(_segment_starts(segments))
+    inside = [
+        (float(s1["t_start_s"]), float(s2["t_start_s"])) for s1, s2 in C.loop_cycles(segments)
+    ]
+    cycle_start = np.array([a for a, _ in inside])
+    cycle_second = np.array([b for _, b in inside])
     cuts: list[float] = []
     last = 0.0
     for start in starts.tolist():
+        # the last cycle starting before this start: is the start its second stroke's (or
+        # between its strokes)?
+        k = int(np.searchsorted(cycle_start, start, side="left")) - 1
+        if k >= 0 and start <= cycle_second[k]:
+            continue
         if start - last >= block_s:
             cuts.append(start)
             last = start
@@ -847,6 +859,8 @@ def characterise_in_blocks(
     # motion up to BREAKAWAY_MAX_S before them
     lookback = C.BREAKAWAY_MAX_S + C.BREAKAWAY_PRE_S
     cuts = block_cuts(seg, block_s)
+    cycles = C.loop_cycles(seg)
+    cycle_starts = np.array([float(s1["t_start_s"]) for s1, _ in cycles])
 
     say("noise")
     first_flag = [math.inf]  # time_s of the first sample flagged limit/fault
@@ -892,6 +906,8 @@ def characterise_in_blocks(
     fv_parts: list[pd.DataFrame] = []
     gaps_parts: list[pd.DataFrame] = []
     friction_parts: list[pd.DataFrame] = []
+    loop_parts: list[pd.DataFrame] = []
+    n_cycles = 0
     onsets = C.BreakawayTraces.empty()
     model_findings: list[Finding] = []
     spans: list[tuple[float, float]] = []
@@ -972,7 +988,42 @@ def characterise_in_blocks(
             carry = part.carry
             part.scored = part.scored & controlled[block.core]
             compared.add(samples.iloc[block.core], part)
+            model_force = np.full(len(samples), np.nan)
+            model_force[block.core] = part.force
             del part
+        # the cycles that start in the block's own rows (a cut is never inside one; the last
+        # may end on the first sample after them)
+        lo = 0 if k == 0 else int(np.searchsorted(cycle_starts, block.start_s, side="left"))
+        hi = int(np.searchsorted(cycle_starts, block.end_s, side="left"))
+        mine_cycles = cycles[lo:hi]
+        ends = [
+            int(np.searchsorted(t, float(s2["t_end_s"]), side="right")) for _, s2 in mine_cycles
+        ]
+        tail = max([own.stop, *ends])
+        if setup is not None and carry is not None and tail > own.stop:
+            # the model over those samples too, continued from the block's end
+            after, _ = M.run_model(
+                samples,
+                kin.velocity,
+                kin.block,
+                setup,
+                rate,
+                core=slice(own.stop, tail),
+                reach=max(reach, tail),
+                carry=carry,
+                final=final,
+            )
+            model_force[own.stop : tail] = after.force
+        loop_parts.append(
+            C.loop_rows(
+                samples,
+                mine_cycles,
+                model_force if setup is not None else None,
+                first_cycle=n_cycles,
+                offset=shift,
+            )
+        )
+        n_cycles += len(mine_cycles)
         mine["start"] = mine["start"].to_numpy() + shift
         mine["stop"] = mine["stop"].to_numpy() + shift
         regions_parts.append(mine)
@@ -996,7 +1047,8 @@ def characterise_in_blocks(
         True,
         bool(len(regions)),
     )
-    findings += f + model_findings
+    loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
+    findings += f + model_findings + C.loop_findings(loops)
     comparison = compared.table(fv) if compared is not None else None
     return BlockCharacteristics(
         path=path,
@@ -1010,6 +1062,7 @@ def characterise_in_blocks(
         blowoff=blowoff,
         friction=friction,
         friction_summary=friction_summary,
+        loops=loops,
         comparison=comparison,
         findings=findings,
         gaps=_concat(gaps_parts),

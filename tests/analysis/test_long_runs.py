@@ -212,6 +212,7 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
     pd.testing.assert_frame_equal(blocks.blowoff, whole.blowoff, check_exact=True)
     pd.testing.assert_frame_equal(blocks.gaps, whole.gaps, check_exact=True)
     pd.testing.assert_frame_equal(blocks.friction, whole.friction, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.loops, whole.loops, check_exact=True)
     pd.testing.assert_frame_equal(blocks.friction_summary, whole.friction_summary, check_exact=True)
     assert whole.comparison is not None and blocks.comparison is not None
     pd.testing.assert_frame_equal(blocks.comparison, whole.comparison, check_exact=True)
@@ -221,8 +222,8 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
         whole.kinematics.noise_std_m_s,
         whole.kinematics.displacement_noise_m,
     )
-    region_findings = [f for f in whole.findings if f.topic == "regions" and f.t_s is not None]
-    assert [f for f in blocks.findings if f.t_s is not None] == region_findings
+    timed = [f for f in whole.findings if f.topic in ("regions", "loops") and f.t_s is not None]
+    assert [f for f in blocks.findings if f.t_s is not None] == timed
 
 
 def test_a_run_that_cannot_be_cut_is_refused_with_the_reason(tmp_path):
