@@ -13,7 +13,8 @@ about as long per hour as the analysis).
 
 Two things are measured (``--mode``): ``rigctl analyze`` of the whole run, and the block-wise
 characterisation ``characterise_in_blocks`` (constant-velocity regions, F–V points, blow-off,
-equal to the whole analysis' tables, in memory of one block), the same way in its own process.
+friction, force–displacement loops and the model comparison, equal to the whole analysis'
+tables, in memory of one block), the same way in its own process.
 Printed: per case and mode the peak [MB], the peak per hour of run, and the growth per hour
 fitted over the cases; the 8-hour peak measured, or projected from that fit when 8 h is not
 among the cases (``--hours 8`` writes a 3.9 GB file; ``rigctl analyze``, which holds the whole
@@ -144,11 +145,13 @@ def cached_run(cache: Path, hours: float) -> Path:
     return path
 
 
-#: the block-wise characterisation (regions, F–V points, blow-off) as a user calls it
+#: the block-wise characterisation (regions, F–V points, blow-off, friction, loops, model
+#: comparison) as a user calls it
 BLOCKS_CODE = (
     "import sys; from rigctl.analysis.pipeline import characterise_in_blocks; "
     "b = characterise_in_blocks(sys.argv[1]); "
-    "print(len(b.blocks), len(b.regions), len(b.fv), b.largest_block_samples)"
+    "print(len(b.blocks), len(b.regions), len(b.fv), len(b.friction), len(b.loops), "
+    "b.comparison is not None, b.largest_block_samples)"
 )
 
 
@@ -196,7 +199,8 @@ def main() -> int:
         choices=["cli", "blocks", "both"],
         default="both",
         help="what is measured: `rigctl analyze` of the whole run (cli), the block-wise "
-        "characterisation (regions, F–V points, blow-off: characterise_in_blocks), or both",
+        "characterisation (regions, F–V points, blow-off, friction, loops, model comparison: "
+        "characterise_in_blocks), or both",
     )
     ap.add_argument(
         "--cli-max-hours",
@@ -233,7 +237,11 @@ def main() -> int:
                     results[mode].append((h, peak_mb))
     failed = False
     for mode, rows in results.items():
-        what = "rigctl analyze" if mode == "cli" else "regions, F–V, blow-off in blocks"
+        what = (
+            "rigctl analyze"
+            if mode == "cli"
+            else "regions, F–V, blow-off, friction, loops, model comparison in blocks"
+        )
         print(f"{what}:")
         failed |= _verdict(rows, args.target_gb)
     return 1 if failed else 0
