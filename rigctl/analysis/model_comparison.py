@@ -184,6 +184,7 @@ def run_model(
     reach: int | None = None,
     carry: ModelCarry | None = None,
     final: bool = True,
+    read_ends_run: bool | None = None,
 ) -> tuple[ModelRun, list[Finding]]:
     """Drive the reference model with the measured inputs (module docstring).
 
@@ -191,7 +192,9 @@ def run_model(
     read with an overlap on each side, ``core`` the block's own rows, ``reach`` the end of the
     rows whose values are the whole run's (default: the core's end; the read's end when it
     ends the run), ``carry`` what the previous block left (``ModelRun.carry``; None for the
-    first block) and ``final`` whether the block ends the run. The ModelRun then holds the
+    first block), ``final`` whether the block ends the run and ``read_ends_run`` whether the
+    rows read do (default: ``final``; a block driven in pieces has one final piece, but
+    every piece's missing inputs may run to the end of the run). The ModelRun then holds the
     ``core`` rows, equal to those of one call over the whole run, and its ``carry`` continues
     the next block; the finding on bridged samples comes with the final block.
     """
@@ -211,14 +214,15 @@ def run_model(
         v, ok_v = _fill(np.where(np.isfinite(velocity), velocity, np.nan))
         cur, ok_c = _fill(cur_raw)
     else:
-        end = n_read if final else (part.stop if reach is None else reach)
+        ends = final if read_ends_run is None else read_ends_run
+        end = n_read if ends else (part.stop if reach is None else reach)
         x, ok_x = _fill_part(
-            "displacement", samples["displacement"].to_numpy(dtype=float), part, end, carry, final
+            "displacement", samples["displacement"].to_numpy(dtype=float), part, end, carry, ends
         )
         v, ok_v = _fill_part(
-            "velocity", np.where(np.isfinite(velocity), velocity, np.nan), part, end, carry, final
+            "velocity", np.where(np.isfinite(velocity), velocity, np.nan), part, end, carry, ends
         )
-        cur, ok_c = _fill_part("cvv_current", cur_raw, part, end, carry, final)
+        cur, ok_c = _fill_part("cvv_current", cur_raw, part, end, carry, ends)
     cur = np.clip(cur, 0.0, setup.params.cvv_max_current_A)
     v1 = samples["valve1"].to_numpy()[part].astype(bool)
     v2 = samples["valve2"].to_numpy()[part].astype(bool)

@@ -751,6 +751,9 @@ class BlockCharacteristics:
 
 #: a block is at least this long [s] unless the run ends first (``characterise_in_blocks``)
 DEFAULT_BLOCK_S = 600.0
+#: samples of a block the reference model is driven over per call, each continuing the last
+#: (its outputs of 13 channels are held for these only; as ``procedure``'s plan check does)
+MODEL_PIECE_SAMPLES = 200_000
 
 
 def block_cuts(segments: pd.DataFrame, block_s: float) -> list[float]:
@@ -973,24 +976,28 @@ def characterise_in_blocks(
         )
         if setup is not None and compared is not None:
             reach = max(own.stop, int(np.searchsorted(t, t[-1] - overlap)))
-            part, f = M.run_model(
-                samples,
-                kin.velocity,
-                kin.block,
-                setup,
-                rate,
-                core=block.core,
-                reach=reach,
-                carry=carry,
-                final=final,
-            )
-            model_findings += f
-            carry = part.carry
-            part.scored = part.scored & controlled[block.core]
-            compared.add(samples.iloc[block.core], part)
             model_force = np.full(len(samples), np.nan)
-            model_force[block.core] = part.force
-            del part
+            # in pieces, each continuing the last: the model's outputs of a piece at a time
+            for p0 in range(own.start, own.stop, MODEL_PIECE_SAMPLES):
+                piece = slice(p0, min(p0 + MODEL_PIECE_SAMPLES, own.stop))
+                part, f = M.run_model(
+                    samples,
+                    kin.velocity,
+                    kin.block,
+                    setup,
+                    rate,
+                    core=piece,
+                    reach=reach,
+                    carry=carry,
+                    final=final and piece.stop == own.stop,
+                    read_ends_run=final,
+                )
+                model_findings += f
+                carry = part.carry
+                part.scored = part.scored & controlled[piece]
+                compared.add(samples.iloc[piece], part)
+                model_force[piece] = part.force
+                del part
         # the cycles that start in the block's own rows (a cut is never inside one; the last
         # may end on the first sample after them)
         lo = 0 if k == 0 else int(np.searchsorted(cycle_starts, block.start_s, side="left"))

@@ -189,15 +189,20 @@ def whole_analyses():
     return {name: analyze_run(SAMPLE_RUNS / name) for name in BLOCK_RUNS}
 
 
-@pytest.mark.parametrize("block_s", [0.5, 5.0])
+@pytest.mark.parametrize(("block_s", "model_piece"), [(0.5, None), (5.0, None), (5.0, 1000)])
 @pytest.mark.parametrize("name", BLOCK_RUNS)
 def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
-    whole_analyses, name, block_s
+    whole_analyses, name, block_s, model_piece, monkeypatch
 ):
-    """Recorded runs cut into blocks at segment starts: every row of the regions, F–V and
-    blow-off tables equals the whole-run analysis' (as ``rigctl analyze`` computes it)."""
+    """Recorded runs cut into blocks at segment starts: every row of the regions, F–V,
+    blow-off, friction, loops and model comparison tables equals the whole-run analysis' (as
+    ``rigctl analyze`` computes it); ``model_piece``: the model driven over a block in pieces
+    of that many samples."""
+    from rigctl.analysis import pipeline
     from rigctl.analysis.pipeline import characterise_in_blocks
 
+    if model_piece is not None:
+        monkeypatch.setattr(pipeline, "MODEL_PIECE_SAMPLES", model_piece)
     whole = whole_analyses[name]
     blocks = characterise_in_blocks(SAMPLE_RUNS / name, block_s=block_s)
     assert len(blocks.blocks) >= 3  # really in blocks

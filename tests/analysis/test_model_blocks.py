@@ -146,3 +146,35 @@ def test_the_comparison_in_blocks_is_that_of_the_run_whole(runs, name, piece, mo
     assert check(row["bias_N"], float(np.mean(err)))
     assert row["max_abs_N"] == float(np.max(np.abs(err)))
     assert row["measured_range_N"] == float(np.ptp(meas[ok]))
+
+
+def test_pieces_of_one_read_bridge_to_the_end_of_the_run_as_one_call(runs):
+    """A block driven in pieces: missing displacement from inside the first piece to the end
+    of the run is held at the last finite value, as in one call."""
+    an = runs[RUNS[0]]
+    _, velocity, block, setup, rate = _inputs(an)
+    n = len(an.samples)
+    samples = _with_missing(an, slice(n - 500, n), "displacement")
+    whole, whole_findings = M.run_model(samples, velocity, block, setup, rate)
+    edges = [0, n - 700, n - 300, n]
+    parts, carry, findings = [], None, []
+    for a, b in itertools.pairwise(edges):
+        run, f = M.run_model(
+            samples,
+            velocity,
+            block,
+            setup,
+            rate,
+            core=slice(a, b),
+            reach=n,
+            carry=carry,
+            final=b == n,
+            read_ends_run=True,
+        )
+        parts.append(run)
+        carry = run.carry
+        findings += f
+    for name_ in FIELDS:
+        joined = np.concatenate([getattr(p, name_) for p in parts])
+        np.testing.assert_array_equal(joined, getattr(whole, name_), err_msg=name_)
+    assert findings == whole_findings
