@@ -61,6 +61,27 @@ REFERENCE_VELOCITIES_M_S = (0.05, 0.1, 0.3, 0.5, 1.0)
 
 Progress = Callable[[str], None]
 
+#: samples drawn per time series of the run's figures: every s-th, s = n // DRAWN_POINTS
+#: (``plots.analysis``: drawing only, every number uses every sample)
+DRAWN_POINTS = 20_000
+
+
+def drawn_stride(n: int) -> int:
+    """The step s of the samples drawn of a run of ``n`` samples (``DRAWN_POINTS``)."""
+    return max(1, n // DRAWN_POINTS)
+
+
+@dataclass
+class Drawn:
+    """The samples the run's overview and residual figures draw: every ``drawn_stride``-th of
+    time, conditioned displacement, velocity and, with the model, measured - model force
+    where scored (NaN elsewhere)."""
+
+    time_s: np.ndarray
+    displacement: np.ndarray
+    velocity: np.ndarray
+    residual: np.ndarray | None
+
 
 @dataclass
 class AnalysisOptions:
@@ -115,6 +136,23 @@ class Analysis:
     timings_s: dict[str, float] = field(default_factory=dict)
     #: sinusoidal tests (``analysis.sine``); None when the run has no sine motion
     sine: S.SineResult | None = None
+    #: the samples the figures draw, when gathered in blocks (None: from ``samples``)
+    drawn: Drawn | None = None
+
+    def traces(self) -> Drawn:
+        """The samples the overview and residual figures draw (``Drawn``)."""
+        if self.drawn is not None:
+            return self.drawn
+        s = drawn_stride(len(self.samples))
+        force = self.samples["force"].to_numpy()[::s]
+        return Drawn(
+            time_s=self.samples["time_s"].to_numpy()[::s],
+            displacement=self.samples["displacement"].to_numpy()[::s],
+            velocity=self.kinematics.velocity[::s],
+            residual=np.where(self.model.scored[::s], force - self.model.force[::s], np.nan)
+            if self.model is not None
+            else None,
+        )
 
     @property
     def warnings(self) -> list[Finding]:
@@ -740,6 +778,8 @@ class BlockCharacteristics:
     loops: pd.DataFrame
     #: the model comparison (None when the model is not run: ``analyze_run`` says why)
     comparison: pd.DataFrame | None
+    #: the samples the overview and residual figures draw (``Analysis.traces``)
+    drawn: Drawn
     #: those of matching the regions to the segments, of friction and of the model's
     #: bridging (the other steps' are not gathered yet)
     findings: list[Finding]
@@ -868,6 +908,7 @@ def characterise_in_blocks(
     say("noise")
     first_flag = [math.inf]  # time_s of the first sample flagged limit/fault
     any_current = [False]  # whether the run has a finite CVV current (the model needs one)
+    n_samples = [0]  # the run's samples (the figures draw every drawn_stride(n)-th)
 
     def noise_blocks() -> Iterator[Any]:
         for block in iter_samples(
@@ -883,6 +924,7 @@ def characterise_in_blocks(
                 first_flag[0] = min(first_flag[0], t_hit)
             current = block.samples["cvv_current"].to_numpy(dtype=float)[block.core]
             any_current[0] = any_current[0] or bool(np.isfinite(current).any())
+            n_samples[0] += current.size
             yield block
 
     noise_v, noise_x = streamed_noise(noise_blocks, consts, opt.bandwidth_hz)
@@ -911,6 +953,8 @@ def characterise_in_blocks(
     friction_parts: list[pd.DataFrame] = []
     loop_parts: list[pd.DataFrame] = []
     n_cycles = 0
+    stride = drawn_stride(n_samples[0])
+    drawn_parts: list[tuple[np.ndarray, ...]] = []
     onsets = C.BreakawayTraces.empty()
     model_findings: list[Finding] = []
     spans: list[tuple[float, float]] = []
@@ -977,6 +1021,7 @@ def characterise_in_blocks(
         if setup is not None and compared is not None:
             reach = max(own.stop, int(np.searchsorted(t, t[-1] - overlap)))
             model_force = np.full(len(samples), np.nan)
+            scored = np.zeros(len(samples), dtype=bool)
             # in pieces, each continuing the last: the model's outputs of a piece at a time
             for p0 in range(own.start, own.stop, MODEL_PIECE_SAMPLES):
                 piece = slice(p0, min(p0 + MODEL_PIECE_SAMPLES, own.stop))
@@ -997,7 +1042,21 @@ def characterise_in_blocks(
                 part.scored = part.scored & controlled[piece]
                 compared.add(samples.iloc[piece], part)
                 model_force[piece] = part.force
+                scored[piece] = part.scored
                 del part
+        # the samples the figures draw: the run's every stride-th
+        pick = np.arange(own.start + (-before) % stride, own.stop, stride)
+        force = samples["force"].to_numpy()[pick]
+        drawn_parts.append(
+            (
+                t[pick],
+                samples["displacement"].to_numpy()[pick],
+                kin.velocity[pick],
+                np.where(scored[pick], force - model_force[pick], np.nan)
+                if setup is not None
+                else np.zeros(0),
+            )
+        )
         # the cycles that start in the block's own rows (a cut is never inside one; the last
         # may end on the first sample after them)
         lo = 0 if k == 0 else int(np.searchsorted(cycle_starts, block.start_s, side="left"))
@@ -1057,6 +1116,13 @@ def characterise_in_blocks(
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
     findings += f + model_findings + C.loop_findings(loops)
     comparison = compared.table(fv) if compared is not None else None
+    columns = [np.concatenate(c) for c in zip(*drawn_parts, strict=True)]
+    drawn = Drawn(
+        time_s=columns[0],
+        displacement=columns[1],
+        velocity=columns[2],
+        residual=columns[3] if setup is not None else None,
+    )
     return BlockCharacteristics(
         path=path,
         constants=consts,
@@ -1071,6 +1137,7 @@ def characterise_in_blocks(
         friction_summary=friction_summary,
         loops=loops,
         comparison=comparison,
+        drawn=drawn,
         findings=findings,
         gaps=_concat(gaps_parts),
         largest_block_samples=largest,

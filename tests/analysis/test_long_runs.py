@@ -196,13 +196,15 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
 ):
     """Recorded runs cut into blocks at segment starts: every row of the regions, F–V,
     blow-off, friction, loops and model comparison tables equals the whole-run analysis' (as
-    ``rigctl analyze`` computes it); ``model_piece``: the model driven over a block in pieces
-    of that many samples."""
+    ``rigctl analyze`` computes it), and so are the samples the figures draw; ``model_piece``:
+    the model driven over a block in pieces of that many samples."""
     from rigctl.analysis import pipeline
     from rigctl.analysis.pipeline import characterise_in_blocks
 
     if model_piece is not None:
         monkeypatch.setattr(pipeline, "MODEL_PIECE_SAMPLES", model_piece)
+        # the figures draw every 13th sample or so: not from each block's first
+        monkeypatch.setattr(pipeline, "DRAWN_POINTS", 997)
     whole = whole_analyses[name]
     blocks = characterise_in_blocks(SAMPLE_RUNS / name, block_s=block_s)
     assert len(blocks.blocks) >= 3  # really in blocks
@@ -221,6 +223,14 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
     pd.testing.assert_frame_equal(blocks.friction_summary, whole.friction_summary, check_exact=True)
     assert whole.comparison is not None and blocks.comparison is not None
     pd.testing.assert_frame_equal(blocks.comparison, whole.comparison, check_exact=True)
+    drawn, whole_drawn = blocks.drawn, whole.traces()
+    assert whole_drawn.residual is not None and drawn.residual is not None
+    for name_ in ("time_s", "displacement", "residual"):
+        np.testing.assert_array_equal(getattr(drawn, name_), getattr(whole_drawn, name_))
+    # the last half window of a contiguous stretch (before a gap, at the end) is the edge
+    # fit, a matrix product over every stretch of the samples at hand: its rounding depends on
+    # how many there are (conditioning.smooth_derivative: "to rounding")
+    np.testing.assert_allclose(drawn.velocity, whole_drawn.velocity, rtol=1e-12, atol=1e-15)
     bridged = [f for f in whole.findings if f.topic == "model" and "bridged" in f.message]
     assert [f for f in blocks.findings if f.topic == "model"] == bridged
     assert (blocks.noise_std_m_s, blocks.displacement_noise_m) == (

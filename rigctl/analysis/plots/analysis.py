@@ -15,11 +15,12 @@ import numpy as np
 
 from rigctl.analysis.characteristics import valve_velocity
 from rigctl.analysis.findings import iter_rows
+from rigctl.analysis.pipeline import DRAWN_POINTS
 from rigctl.analysis.plots._mpl import COMPRESSION, REBOUND, new_figure, save
 from rigctl.model.damping import damping_force
 
 #: most points drawn per line (files stay small, drawing stays fast for a one-hour run)
-MAX_POINTS = 20_000
+MAX_POINTS = DRAWN_POINTS
 #: at most this many force–displacement cycles are drawn
 MAX_LOOPS = 6
 #: the model's loop is drawn as means over this many samples (25 ms at 2 kHz: well above the
@@ -414,14 +415,10 @@ def loops(an: Any, path: Path) -> Path:
 def residuals(an: Any, path: Path) -> Path:
     """Model residuals: force over time, and F–V points against the model."""
     fig, axes = new_figure(9, 4, ncols=2)
-    t = an.samples["time_s"].to_numpy()
-    f = an.samples["force"].to_numpy()
+    drawn = an.traces()  # the drawn samples only (every s-th of the whole residual)
     ax = axes[0]
-    if an.model is not None:
-        s = _stride(t.size)
-        # the drawn samples only (the same values as the whole residual's every s-th)
-        res = np.where(an.model.scored[::s], f[::s] - an.model.force[::s], np.nan)
-        ax.plot(t[::s], res, ",", color="k")
+    if drawn.residual is not None:
+        ax.plot(drawn.time_s, drawn.residual, ",", color="k")
         ax.set_title("measured - model force (scored samples)")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("residual [N]")
@@ -448,11 +445,10 @@ def residuals(an: Any, path: Path) -> Path:
 def overview(an: Any, path: Path) -> Path:
     """Displacement and velocity over the run, constant-velocity regions shaded."""
     fig, axes = new_figure(9, 4.5, nrows=2, sharex=True)
-    t = an.samples["time_s"].to_numpy()
-    s = _stride(t.size)
-    axes[0].plot(t[::s], an.samples["displacement"].to_numpy()[::s] * 1e3, lw=0.7)
+    drawn = an.traces()
+    axes[0].plot(drawn.time_s, drawn.displacement * 1e3, lw=0.7)
     axes[0].set_ylabel("displacement [mm]")
-    axes[1].plot(t[::s], an.kinematics.velocity[::s], lw=0.7)
+    axes[1].plot(drawn.time_s, drawn.velocity, lw=0.7)
     axes[1].set_ylabel("velocity [m/s]")
     axes[1].set_xlabel("time [s]")
     _shade_spans(axes[1], an.regions.head(500))
