@@ -8,9 +8,11 @@ aligned for their filter delays and the velocity (``conditioning``), constant-ve
 and force–displacement loops.
 
 A run too long to hold whole is characterised block by block with ``characterise_in_blocks``
-(regions, F–V points, blow-off, friction, the model comparison and gaps equal to
-``analyze_run``'s, in memory of one block and the result tables); the spring, loop and sine
-steps and the report still need the whole run.
+(regions, F–V points, blow-off, friction, force–displacement loops, the model comparison,
+gaps and the samples the overview and residual figures draw, equal to ``analyze_run``'s, in
+memory of one block and the result tables); the spring table (its per-bin robust line needs
+every quasi-static sample), the findings, the headline, the sine steps, the loops figure and
+the report still need the whole run.
 
 Everything the reader must know about the data (gaps, missing channels, an aborted run,
 disagreements between data and markers, fallbacks) is collected as ``Finding``s in

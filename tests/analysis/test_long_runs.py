@@ -241,6 +241,35 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
     assert [f for f in blocks.findings if f.t_s is not None] == timed
 
 
+BLOCK_TABLES = ("regions", "fv", "blowoff", "friction", "friction_summary", "loops")
+
+
+@pytest.mark.parametrize(
+    ("name", "model"),
+    [
+        ("20261216T190220Z-smoke.mcap", True),  # aborted at a force limit 6 s in
+        ("20261216T190120Z-damping-short.mcap", False),
+    ],
+)
+def test_an_aborted_run_and_one_without_the_model_in_blocks_are_the_whole_run(name, model):
+    from rigctl.analysis.pipeline import AnalysisOptions, characterise_in_blocks
+
+    options = AnalysisOptions(model=model)
+    whole = analyze_run(SAMPLE_RUNS / name, options)
+    blocks = characterise_in_blocks(SAMPLE_RUNS / name, options, block_s=0.5)
+    assert len(blocks.blocks) >= 3
+    for table in BLOCK_TABLES:
+        pd.testing.assert_frame_equal(
+            getattr(blocks, table), getattr(whole, table), check_exact=True, obj=table
+        )
+    if model:
+        assert whole.comparison is not None and blocks.comparison is not None
+        pd.testing.assert_frame_equal(blocks.comparison, whole.comparison, check_exact=True)
+    else:
+        assert whole.comparison is None and blocks.comparison is None
+        assert blocks.drawn.residual is None
+
+
 def test_a_run_that_cannot_be_cut_is_refused_with_the_reason(tmp_path):
     from rigctl.analysis.pipeline import characterise_in_blocks
     from rigctl.errors import AnalysisError
