@@ -63,8 +63,9 @@ REFERENCE_VELOCITIES_M_S = (0.05, 0.1, 0.3, 0.5, 1.0)
 
 Progress = Callable[[str], None]
 
-#: samples drawn per time series of the run's figures: every s-th, s = n // DRAWN_POINTS
-#: (``plots.analysis``: drawing only, every number uses every sample)
+#: samples drawn per time series of the run's overview and residual figures: every s-th,
+#: s = n // DRAWN_POINTS (drawing only, every number uses every sample; as many as
+#: ``plots.analysis.MAX_POINTS`` per line of the other figures)
 DRAWN_POINTS = 20_000
 
 

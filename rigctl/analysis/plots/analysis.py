@@ -15,12 +15,11 @@ import numpy as np
 
 from rigctl.analysis.characteristics import valve_velocity
 from rigctl.analysis.findings import iter_rows
-from rigctl.analysis.pipeline import DRAWN_POINTS
 from rigctl.analysis.plots._mpl import COMPRESSION, REBOUND, new_figure, save
 from rigctl.model.damping import damping_force
 
 #: most points drawn per line (files stay small, drawing stays fast for a one-hour run)
-MAX_POINTS = DRAWN_POINTS
+MAX_POINTS = 20_000
 #: at most this many force–displacement cycles are drawn
 MAX_LOOPS = 6
 #: the model's loop is drawn as means over this many samples (25 ms at 2 kHz: well above the
