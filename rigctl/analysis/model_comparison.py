@@ -94,6 +94,8 @@ class ModelRun:
     friction: np.ndarray
     scored: np.ndarray  # bool: not bridged, not within the guard after a gap
     setup: ModelSetup
+    #: where the model stands after these samples (to drive the next block from)
+    carry: ModelCarry | None = None
 
 
 def _fill(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -106,46 +108,165 @@ def _fill(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.interp(idx, idx[ok], values[ok]), ok
 
 
+#: the inputs bridged over missing samples, by the sample column they come from
+_DRIVEN = ("displacement", "velocity", "cvv_current")
+
+
+@dataclass
+class ModelCarry:
+    """Where a model driven block by block stands after one block (``run_model`` with
+    ``core``): the strut's state and what the next block needs to give the samples of one
+    whole-run call."""
+
+    state: Any  # rigctl.model.strut.StrutState
+    #: index in the whole run of the next sample to drive
+    at: int
+    #: per driven input: (index in the whole run, value) of its last finite sample so far
+    last_finite: dict[str, tuple[int, float]]
+    #: samples at the start of the next block still inside the guard after a block edge
+    guard_left: int
+    #: bridged samples and contiguous sample blocks so far (for the finding at the end)
+    bridged: int
+    blocks: int
+
+
+def _fill_part(
+    name: str, values: np.ndarray, core: slice, reach: int, carry: ModelCarry | None, final: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """``_fill`` of the whole run at the rows ``core`` of a block read with overlap: the
+    interpolation between the same finite neighbours, on index differences (exact whatever
+    the offset). The neighbour before the block comes from ``carry``, the one after from the
+    rows up to ``reach`` (those whose values are the whole run's; ``final``: the read ends the
+    run, and so does the last finite value). ``AnalysisError`` when a missing stretch runs
+    past them."""
+    ok = np.isfinite(values)
+    core_ok = ok[core]
+    if core_ok.all():
+        return values[core], core_ok
+    idx = np.arange(values.size, dtype=np.float64)
+    ahead = ok[core.start : reach]
+    xp = idx[core.start : reach][ahead]
+    fp = values[core.start : reach][ahead]
+    prior = carry.last_finite.get(name) if carry is not None else None
+    if prior is not None and carry is not None:
+        # the whole run's last finite value before the block, at its distance before the core
+        xp = np.concatenate(([float(prior[0] - carry.at + core.start)], xp))
+        fp = np.concatenate(([prior[1]], fp))
+    if xp.size == 0:
+        if carry is None and final:
+            raise AnalysisError(
+                "no finite displacement to drive the model with", field="displacement"
+            )
+        raise _past_block(name, core)
+    missing = np.nonzero(~core_ok)[0]
+    if not final and core.start + int(missing[-1]) > xp[-1]:
+        raise _past_block(name, core)
+    return np.interp(idx[core], xp, fp), core_ok
+
+
+def _past_block(name: str, core: slice) -> AnalysisError:
+    return AnalysisError(
+        f"missing {name} samples run past the samples read for a block (rows {core.start}-"
+        f"{core.stop} of the block read): the model cannot bridge them in blocks; analyse the "
+        "run whole or with longer blocks",
+        field=name,
+    )
+
+
 def run_model(
     samples: pd.DataFrame,
     velocity: np.ndarray,
     block: np.ndarray,
     setup: ModelSetup,
     rate_hz: float,
+    *,
+    core: slice | None = None,
+    reach: int | None = None,
+    carry: ModelCarry | None = None,
+    final: bool = True,
+    read_ends_run: bool | None = None,
 ) -> tuple[ModelRun, list[Finding]]:
-    """Drive the reference model with the measured inputs (module docstring)."""
+    """Drive the reference model with the measured inputs (module docstring).
+
+    In blocks: ``samples``, ``velocity`` and ``block`` (contiguous-block numbers) of a block
+    read with an overlap on each side, ``core`` the block's own rows, ``reach`` the end of the
+    rows whose values are the whole run's (default: the core's end; the read's end when it
+    ends the run), ``carry`` what the previous block left (``ModelRun.carry``; None for the
+    first block), ``final`` whether the block ends the run and ``read_ends_run`` whether the
+    rows read do (default: ``final``; a block driven in pieces has one final piece, but
+    every piece's missing inputs may run to the end of the run). The ModelRun then holds the
+    ``core`` rows, equal to those of one call over the whole run, and its ``carry`` continues
+    the next block; the finding on bridged samples comes with the final block.
+    """
     from rigctl.model.strut import StrutModel  # compiled model: import only when used
 
     findings: list[Finding] = []
-    t = samples["time_s"].to_numpy(dtype=float)
-    x, ok_x = _fill(samples["displacement"].to_numpy(dtype=float))
-    v, ok_v = _fill(np.where(np.isfinite(velocity), velocity, np.nan))
+    n_read = len(samples)
+    part = core if core is not None else slice(0, n_read)
+    if part.start > 0 and carry is None:
+        raise AnalysisError(
+            "a block after the first needs the carry of the block before it", field="carry"
+        )
+    t = samples["time_s"].to_numpy(dtype=float)[part]
     cur_raw = samples["cvv_current"].to_numpy(dtype=float)
-    cur, ok_c = _fill(cur_raw)
+    if core is None:
+        x, ok_x = _fill(samples["displacement"].to_numpy(dtype=float))
+        v, ok_v = _fill(np.where(np.isfinite(velocity), velocity, np.nan))
+        cur, ok_c = _fill(cur_raw)
+    else:
+        ends = final if read_ends_run is None else read_ends_run
+        end = n_read if ends else (part.stop if reach is None else reach)
+        x, ok_x = _fill_part(
+            "displacement", samples["displacement"].to_numpy(dtype=float), part, end, carry, ends
+        )
+        v, ok_v = _fill_part(
+            "velocity", np.where(np.isfinite(velocity), velocity, np.nan), part, end, carry, ends
+        )
+        cur, ok_c = _fill_part("cvv_current", cur_raw, part, end, carry, ends)
     cur = np.clip(cur, 0.0, setup.params.cvv_max_current_A)
-    v1 = samples["valve1"].to_numpy().astype(bool)
-    v2 = samples["valve2"].to_numpy().astype(bool)
+    v1 = samples["valve1"].to_numpy()[part].astype(bool)
+    v2 = samples["valve2"].to_numpy()[part].astype(bool)
     model = StrutModel(setup.params)
-    # before a run the bench stands in its safe state (valve 1 open, valve 2 closed: DESIGN.md);
-    # the recorded first valve command takes effect one SV10 delay later, as on the bench, and
-    # the oil the accumulators exchange meanwhile shifts the spring for the rest of the run
-    state = model.initial_state(
-        valve1=SAFE_VALVE1_OPEN, valve2=SAFE_VALVE2_OPEN, displacement_m=float(x[0])
-    )
-    result, _ = model.run(state, t, x, cur, v1, v2, v=v)
+    if carry is None:
+        # before a run the bench stands in its safe state (valve 1 open, valve 2 closed:
+        # DESIGN.md); the recorded first valve command takes effect one SV10 delay later, as on
+        # the bench, and the oil the accumulators exchange meanwhile shifts the spring for the
+        # rest of the run
+        state = model.initial_state(
+            valve1=SAFE_VALVE1_OPEN, valve2=SAFE_VALVE2_OPEN, displacement_m=float(x[0])
+        )
+    else:
+        state = carry.state
+    result, state = model.run(state, t, x, cur, v1, v2, v=v)
     area = setup.params.piston_area_m2
     bridged = ~(ok_x & ok_v & ok_c)
     # samples after a block edge (gap or NaN) settle for GAP_GUARD_S
     guard = round(GAP_GUARD_S * rate_hz)
-    edge = np.zeros(t.size, dtype=bool)
-    if t.size > 1:
-        starts = np.nonzero(np.diff(block) != 0)[0] + 1
-        for s in starts:
-            edge[s : s + guard] = True
+    n = t.size
+    edge = np.zeros(n, dtype=bool)
+    guard_left = carry.guard_left if carry is not None else 0
+    edge[:guard_left] = True
+    # a block edge at a row of this part: its number differs from the row's before (the row
+    # before the part is read with it, or the part starts the run)
+    ids = np.asarray(block)
+    lo = max(part.start, 1)
+    starts = np.nonzero(ids[lo : part.stop] != ids[lo - 1 : part.stop - 1])[0] + (lo - part.start)
+    for s in starts.tolist():
+        edge[s : s + guard] = True
+    next_guard = max(guard_left - n, 0)
+    if starts.size:
+        next_guard = max(next_guard, int(starts[-1]) + guard - n)
     scored = ~bridged & ~edge
-    n_b = int(bridged.sum())
-    n_blocks = _distinct_count(block[block >= 0])
-    if n_b:
+    n_b = int(bridged.sum()) + (carry.bridged if carry is not None else 0)
+    own_ids = ids[part]
+    new_block = own_ids >= 0
+    if part.start > 0:
+        new_block[0] &= bool(ids[part.start] != ids[part.start - 1])
+    new_block[1:] &= own_ids[1:] != own_ids[:-1]
+    n_blocks = int(new_block.sum()) + (carry.blocks if carry is not None else 0)
+    if core is None:
+        n_blocks = _distinct_count(ids[ids >= 0])
+    if n_b and final:
         # the channel alignment leaves the last sample or two of every block without a value
         edge_only = n_b <= 2 * max(n_blocks, 1)
         findings.append(
@@ -161,6 +282,14 @@ def run_model(
                 ),
             )
         )
+    # the last finite input values so far, for the next block's bridging (x and v are the
+    # recorded values where finite; the current before clipping, as _fill sees it)
+    base = carry.at if carry is not None else 0
+    last_finite = dict(carry.last_finite) if carry is not None else {}
+    for name, ok, values in zip(_DRIVEN, (ok_x, ok_v, ok_c), (x, v, cur_raw[part]), strict=True):
+        hit = np.nonzero(ok)[0]
+        if hit.size:
+            last_finite[name] = (base + int(hit[-1]), float(values[hit[-1]]))
     p_acc1 = np.asarray(result.p_acc1, dtype=float)
     p_acc2 = np.asarray(result.p_acc2, dtype=float)
     down = np.where(v1 & v2, 0.5 * (p_acc1 + p_acc2), np.where(v2, p_acc2, p_acc1))
@@ -174,6 +303,14 @@ def run_model(
             friction=np.asarray(result.friction, dtype=float),
             scored=scored,
             setup=setup,
+            carry=ModelCarry(
+                state=state,
+                at=base + n,
+                last_finite=last_finite,
+                guard_left=next_guard,
+                bridged=n_b,
+                blocks=n_blocks,
+            ),
         ),
         findings,
     )
@@ -190,6 +327,96 @@ def _distinct_count(ids: np.ndarray) -> int:
     return int(np.unique(ids).size)
 
 
+#: values summed in one piece (numpy's pairwise sum) for the mean of an error figure; longer
+#: series are summed in pieces of this many values in sample order, the pieces added in turn,
+#: so that a run in blocks and the run whole add the same pieces (2**20: about 9 min of
+#: scored samples at 2 kHz; a shorter run's figures are those of one ``np.mean``)
+SUM_PIECE = 2**20
+
+
+class _Sum:
+    """The sum of a series of values given in parts, in pieces of ``SUM_PIECE`` values (the
+    same sum whatever the parts): one ``np.add.reduce`` for a series of one piece."""
+
+    def __init__(self) -> None:
+        self.total: float | None = None
+        self.pending: list[np.ndarray] = []
+        self.n_pending = 0
+
+    def add(self, values: np.ndarray) -> None:
+        if not values.size:
+            return
+        self.pending.append(values)
+        self.n_pending += values.size
+        if self.n_pending < SUM_PIECE:
+            return
+        joined = np.concatenate(self.pending)
+        whole = joined.size // SUM_PIECE * SUM_PIECE
+        for k in range(0, whole, SUM_PIECE):
+            self._add_piece(joined[k : k + SUM_PIECE])
+        rest = joined[whole:]
+        self.pending = [rest.copy()] if rest.size else []
+        self.n_pending = rest.size
+
+    def _add_piece(self, piece: np.ndarray) -> None:
+        value = float(np.add.reduce(piece))
+        self.total = value if self.total is None else self.total + value
+
+    def value(self) -> float:
+        if self.pending:
+            self._add_piece(
+                np.concatenate(self.pending) if len(self.pending) > 1 else self.pending[0]
+            )
+            self.pending, self.n_pending = [], 0
+        return 0.0 if self.total is None else self.total
+
+
+class _ErrorStats:
+    """The error figures of ``_stats`` accumulated over parts of a series."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.err = _Sum()
+        self.err2 = _Sum()
+        self.max_abs = -math.inf
+        self.lo = math.inf
+        self.hi = -math.inf
+
+    def add(self, measured: np.ndarray, predicted: np.ndarray, ok: np.ndarray) -> None:
+        meas = measured[ok]
+        if not meas.size:
+            return
+        err = meas - predicted[ok]
+        self.n += meas.size
+        self.err.add(err)
+        self.err2.add(err * err)
+        self.max_abs = max(self.max_abs, float(np.max(np.abs(err))))
+        self.lo = min(self.lo, float(np.min(meas)))
+        self.hi = max(self.hi, float(np.max(meas)))
+
+    def figures(self) -> dict[str, float]:
+        n = self.n
+        if n == 0:
+            return {
+                "n": 0,
+                "rms_N": math.nan,
+                "nrms": math.nan,
+                "max_abs_N": math.nan,
+                "bias_N": math.nan,
+                "measured_range_N": math.nan,
+            }
+        rng = self.hi - self.lo
+        rms = math.sqrt(self.err2.value() / n)
+        return {
+            "n": n,
+            "rms_N": rms,
+            "nrms": rms / rng if rng > 0 else math.nan,
+            "max_abs_N": self.max_abs,
+            "bias_N": self.err.value() / n,
+            "measured_range_N": rng,
+        }
+
+
 def _stats(
     measured: np.ndarray, predicted: np.ndarray, ok: np.ndarray | None = None
 ) -> dict[str, float]:
@@ -197,28 +424,9 @@ def _stats(
     finite; ``ok``: those samples, when the caller knows them (the same numbers)."""
     if ok is None:
         ok = np.isfinite(measured) & np.isfinite(predicted)
-    n = int(ok.sum())
-    if n == 0:
-        return {
-            "n": 0,
-            "rms_N": math.nan,
-            "nrms": math.nan,
-            "max_abs_N": math.nan,
-            "bias_N": math.nan,
-            "measured_range_N": math.nan,
-        }
-    meas = measured[ok]
-    err = meas - predicted[ok]
-    rng = float(np.max(meas) - np.min(meas))
-    rms = float(np.sqrt(np.mean(err * err)))
-    return {
-        "n": n,
-        "rms_N": rms,
-        "nrms": rms / rng if rng > 0 else math.nan,
-        "max_abs_N": float(np.max(np.abs(err))),
-        "bias_N": float(np.mean(err)),
-        "measured_range_N": rng,
-    }
+    acc = _ErrorStats()
+    acc.add(measured, predicted, ok)
+    return acc.figures()
 
 
 def segment_kind_of_samples(
@@ -247,6 +455,84 @@ def segment_kind_of_samples(
     return codes, names
 
 
+class ComparisonStats:
+    """``comparison_table``'s sample figures accumulated block by block: ``add`` each block's
+    own rows (conditioned samples and the model's ``ModelRun`` of them, in run order), then
+    ``table`` with the run's F–V points. The figures are those of the run whole."""
+
+    def __init__(self, segments: pd.DataFrame, piston_area_m2: float) -> None:
+        self.segments = segments
+        self.area = piston_area_m2
+        self.kinds: dict[str, int] = {}  # kind -> samples of that kind so far
+        self.stats: dict[tuple[str, str], _ErrorStats] = {}
+        self.params: StrutParams | None = None
+
+    def _of(self, quantity: str, kind: str) -> _ErrorStats:
+        return self.stats.setdefault((quantity, kind), _ErrorStats())
+
+    def add(self, samples: pd.DataFrame, model: ModelRun) -> None:
+        from rigctl.analysis.fv import ChannelView
+
+        self.params = model.setup.params
+        t = samples["time_s"].to_numpy(dtype=float)
+        codes, names = segment_kind_of_samples(t, self.segments)
+        counts = np.bincount(codes, minlength=len(names))
+        for name, k in zip(names, counts.tolist(), strict=True):
+            if name and k:
+                self.kinds[name] = self.kinds.get(name, 0) + k
+        meas_f = samples["force"].to_numpy(dtype=float)
+        ch = ChannelView.of(samples)
+        down = np.where(
+            ch.valve1 & ch.valve2,
+            0.5 * (ch.p_acc1_oil + ch.p_acc2_oil),
+            np.where(ch.valve2, ch.p_acc2_oil, ch.p_acc1_oil),
+        )
+        down = np.where(~ch.valve1 & ~ch.valve2, np.nan, down)
+        meas_d = (ch.p_strut - down) * self.area
+        model_d = model.delta_p * self.area
+        for quantity, m, p in (("force", meas_f, model.force), ("damping_force", meas_d, model_d)):
+            valid = model.scored & np.isfinite(m) & np.isfinite(p)
+            self._of(quantity, "all").add(m, p, valid)
+            for code, kind in enumerate(names):
+                if kind:
+                    self._of(quantity, kind).add(m, p, valid & (codes == code))
+
+    def table(self, fv: pd.DataFrame, params: StrutParams | None = None) -> pd.DataFrame:
+        present = sorted(self.kinds)
+        rows = []
+        for quantity in ("force", "damping_force"):
+            for kind in ("all", *present):
+                rows.append(
+                    {
+                        "scope": "samples",
+                        "quantity": quantity,
+                        "segment_kind": kind,
+                        **self._of(quantity, kind).figures(),
+                    }
+                )
+        params = params if params is not None else self.params
+        if len(fv) and params is not None:
+            ok = np.isfinite(fv["force_N"].to_numpy()) & np.isfinite(fv["cvv_current_A"].to_numpy())
+            pts = fv[ok]
+            if len(pts):
+                pred = model_fv(pts, params)
+                for direction in ("all", "compression", "rebound"):
+                    sel = (
+                        np.ones(len(pts), bool)
+                        if direction == "all"
+                        else (pts["direction"] == direction).to_numpy()
+                    )
+                    rows.append(
+                        {
+                            "scope": "fv_points",
+                            "quantity": "damping_force",
+                            "segment_kind": direction,
+                            **_stats(pts["force_N"].to_numpy()[sel], pred[sel]),
+                        }
+                    )
+        return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
+
+
 def comparison_table(
     samples: pd.DataFrame,
     segments: pd.DataFrame,
@@ -259,67 +545,12 @@ def comparison_table(
     ``samples`` scope: measured load-cell force vs model force, and measured pressure-drop force
     (p_strut - downstream) · A vs the model's ΔP · A, per segment kind and overall, scored samples
     only. ``fv_points`` scope: each F–V point's force vs the model's steady damping force at the
-    point's velocity and current (``rigctl.model.damping.damping_force``).
+    point's velocity and current (``rigctl.model.damping.damping_force``). Means are sums in
+    pieces of ``SUM_PIECE`` values (``ComparisonStats`` gives the same block by block).
     """
-    from rigctl.analysis.fv import ChannelView
-
-    t = samples["time_s"].to_numpy(dtype=float)
-    codes, names = segment_kind_of_samples(t, segments)
-    counts = np.bincount(codes, minlength=len(names))
-    present = sorted({name for name, k in zip(names, counts.tolist(), strict=True) if name and k})
-    meas_f = samples["force"].to_numpy(dtype=float)
-    ch = ChannelView.of(samples)
-    down = np.where(
-        ch.valve1 & ch.valve2,
-        0.5 * (ch.p_acc1_oil + ch.p_acc2_oil),
-        np.where(ch.valve2, ch.p_acc2_oil, ch.p_acc1_oil),
-    )
-    down = np.where(~ch.valve1 & ~ch.valve2, np.nan, down)
-    meas_d = (ch.p_strut - down) * piston_area_m2
-    model_d = model.delta_p * piston_area_m2
-    rows = []
-    of_kind = {kind: codes == names.index(kind) for kind in present}
-    for quantity, m, p in (("force", meas_f, model.force), ("damping_force", meas_d, model_d)):
-        # the scored samples where both are finite: m[scored][ok] is m[valid], element for
-        # element, so the figures are those of _stats(m[scored], p[scored])
-        valid = model.scored & np.isfinite(m) & np.isfinite(p)
-        rows.append(
-            {
-                "scope": "samples",
-                "quantity": quantity,
-                "segment_kind": "all",
-                **_stats(m, p, valid),
-            }
-        )
-        for kind in present:
-            rows.append(
-                {
-                    "scope": "samples",
-                    "quantity": quantity,
-                    "segment_kind": kind,
-                    **_stats(m, p, valid & of_kind[kind]),
-                }
-            )
-    if len(fv):
-        ok = np.isfinite(fv["force_N"].to_numpy()) & np.isfinite(fv["cvv_current_A"].to_numpy())
-        pts = fv[ok]
-        if len(pts):
-            pred = model_fv(pts, model.setup.params)
-            for direction in ("all", "compression", "rebound"):
-                sel = (
-                    np.ones(len(pts), bool)
-                    if direction == "all"
-                    else (pts["direction"] == direction).to_numpy()
-                )
-                rows.append(
-                    {
-                        "scope": "fv_points",
-                        "quantity": "damping_force",
-                        "segment_kind": direction,
-                        **_stats(pts["force_N"].to_numpy()[sel], pred[sel]),
-                    }
-                )
-    return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
+    acc = ComparisonStats(segments, piston_area_m2)
+    acc.add(samples, model)
+    return acc.table(fv, model.setup.params)
 
 
 def model_fv(fv: pd.DataFrame, params: StrutParams) -> np.ndarray:

@@ -8,8 +8,11 @@ aligned for their filter delays and the velocity (``conditioning``), constant-ve
 and force–displacement loops.
 
 A run too long to hold whole is characterised block by block with ``characterise_in_blocks``
-(regions, F–V points, blow-off and gaps equal to ``analyze_run``'s, in memory of one block);
-the model, friction, spring, loop and sine steps and the report still need the whole run.
+(regions, F–V points, blow-off, friction, force–displacement loops, the model comparison,
+gaps and the samples the overview and residual figures draw, equal to ``analyze_run``'s, in
+memory of one block and the result tables); the spring table (its per-bin robust line needs
+every quasi-static sample), the findings, the headline, the sine steps, the loops figure and
+the report still need the whole run.
 
 Everything the reader must know about the data (gaps, missing channels, an aborted run,
 disagreements between data and markers, fallbacks) is collected as ``Finding``s in
@@ -59,6 +62,28 @@ MAX_LISTED_GAPS = 10
 REFERENCE_VELOCITIES_M_S = (0.05, 0.1, 0.3, 0.5, 1.0)
 
 Progress = Callable[[str], None]
+
+#: samples drawn per time series of the run's overview and residual figures: every s-th,
+#: s = n // DRAWN_POINTS (drawing only, every number uses every sample; as many as
+#: ``plots.analysis.MAX_POINTS`` per line of the other figures)
+DRAWN_POINTS = 20_000
+
+
+def drawn_stride(n: int) -> int:
+    """The step s of the samples drawn of a run of ``n`` samples (``DRAWN_POINTS``)."""
+    return max(1, n // DRAWN_POINTS)
+
+
+@dataclass
+class Drawn:
+    """The samples the run's overview and residual figures draw: every ``drawn_stride``-th of
+    time, conditioned displacement, velocity and, with the model, measured - model force
+    where scored (NaN elsewhere)."""
+
+    time_s: np.ndarray
+    displacement: np.ndarray
+    velocity: np.ndarray
+    residual: np.ndarray | None
 
 
 @dataclass
@@ -114,6 +139,23 @@ class Analysis:
     timings_s: dict[str, float] = field(default_factory=dict)
     #: sinusoidal tests (``analysis.sine``); None when the run has no sine motion
     sine: S.SineResult | None = None
+    #: the samples the figures draw, when gathered in blocks (None: from ``samples``)
+    drawn: Drawn | None = None
+
+    def traces(self) -> Drawn:
+        """The samples the overview and residual figures draw (``Drawn``)."""
+        if self.drawn is not None:
+            return self.drawn
+        s = drawn_stride(len(self.samples))
+        force = self.samples["force"].to_numpy()[::s]
+        return Drawn(
+            time_s=self.samples["time_s"].to_numpy()[::s],
+            displacement=self.samples["displacement"].to_numpy()[::s],
+            velocity=self.kinematics.velocity[::s],
+            residual=np.where(self.model.scored[::s], force - self.model.force[::s], np.nan)
+            if self.model is not None
+            else None,
+        )
 
     @property
     def warnings(self) -> list[Finding]:
@@ -719,9 +761,9 @@ def streamed_noise(
 
 @dataclass
 class BlockCharacteristics:
-    """The constant-velocity regions, F–V points and blow-off of a whole run, computed block by
-    block (``characterise_in_blocks``): equal to ``Analysis.regions``, ``.fv`` and ``.blowoff``
-    of ``analyze_run``, in memory that holds one block of samples at a time."""
+    """The constant-velocity regions, F–V points, blow-off, friction and model comparison of a
+    whole run, computed block by block (``characterise_in_blocks``): equal to those tables of
+    ``analyze_run``, in memory that holds one block of samples at a time."""
 
     path: Path
     constants: Constants
@@ -734,7 +776,15 @@ class BlockCharacteristics:
     regions: pd.DataFrame
     fv: pd.DataFrame
     blowoff: pd.DataFrame
-    #: those of matching the regions to the segments (the other steps' are not gathered yet)
+    friction: pd.DataFrame
+    friction_summary: pd.DataFrame
+    loops: pd.DataFrame
+    #: the model comparison (None when the model is not run: ``analyze_run`` says why)
+    comparison: pd.DataFrame | None
+    #: the samples the overview and residual figures draw (``Analysis.traces``)
+    drawn: Drawn
+    #: those of matching the regions to the segments, of friction and of the model's
+    #: bridging (the other steps' are not gathered yet)
     findings: list[Finding]
     #: the jumps of the sample counter (``Run.gaps`` of the whole read)
     gaps: pd.DataFrame
@@ -744,15 +794,29 @@ class BlockCharacteristics:
 
 #: a block is at least this long [s] unless the run ends first (``characterise_in_blocks``)
 DEFAULT_BLOCK_S = 600.0
+#: samples of a block the reference model is driven over per call, each continuing the last
+#: (its outputs of 13 channels are held for these only; as ``procedure``'s plan check does)
+MODEL_PIECE_SAMPLES = 200_000
 
 
 def block_cuts(segments: pd.DataFrame, block_s: float) -> list[float]:
     """Block boundaries [s]: segment starts, each at least ``block_s`` after the one before
-    (and after 0), so that every segment lies in one block."""
+    (and after 0), so that every segment lies in one block; not inside a force–displacement
+    cycle (``characteristics.loop_cycles``: two strokes), so that every cycle does too."""
     starts = np.sort(_segment_starts(segments))
+    inside = [
+        (float(s1["t_start_s"]), float(s2["t_start_s"])) for s1, s2 in C.loop_cycles(segments)
+    ]
+    cycle_start = np.array([a for a, _ in inside])
+    cycle_second = np.array([b for _, b in inside])
     cuts: list[float] = []
     last = 0.0
     for start in starts.tolist():
+        # the last cycle starting before this start: is the start its second stroke's (or
+        # between its strokes)?
+        k = int(np.searchsorted(cycle_start, start, side="left")) - 1
+        if k >= 0 and start <= cycle_second[k]:
+            continue
         if start - last >= block_s:
             cuts.append(start)
             last = start
@@ -773,19 +837,24 @@ def characterise_in_blocks(
     block_s: float = DEFAULT_BLOCK_S,
     progress: Progress | None = None,
 ) -> BlockCharacteristics:
-    """The regions, F–V points and blow-off of the run file ``path`` as ``analyze_run`` finds
-    them, read and computed in blocks cut at segment starts (``block_cuts``), so that a run of
-    any length needs the memory of one block.
+    """The regions, F–V points, blow-off, friction and model comparison of the run file
+    ``path`` as ``analyze_run`` finds them, read and computed in blocks cut at segment starts
+    (``block_cuts``), so that a run of any length needs the memory of one block besides the
+    result tables (and the breakaway traces of the friction summary, 70 ms per region).
 
     Three passes over the file: its records (``load_records``); the displacement for the
-    whole run's noise estimate and the first sample flagged limit/fault (``streamed_noise``;
-    twice for a long run); then each block with an overlap on each side (``block_overlap_s``),
-    conditioned, differentiated and searched for regions as the whole run is, keeping the
-    regions that start in the block's own rows. ``AnalysisError`` for a run that records no
-    DAQ rate (it would come from the median step of every sample), no segment markers, sine
+    whole run's noise estimate, the first sample flagged limit/fault and whether any CVV
+    current is recorded (``streamed_noise``; twice for a long run); then each block with an
+    overlap on each side (``block_overlap_s``), conditioned, differentiated and searched for
+    regions as the whole run is, keeping the regions that start in the block's own rows (read
+    ``BREAKAWAY_MAX_S`` longer on each side for the onsets of motion before them); the
+    reference model continues from block to block (``model_comparison.run_model``) and its
+    error figures accumulate (``ComparisonStats``). ``AnalysisError`` for a run that records
+    no DAQ rate (it would come from the median step of every sample), no segment markers, sine
     segments (their analysis is not done in blocks yet), a block length that is not positive,
-    or a region that runs past the samples read for its block (then a whole-run analysis is
-    needed); ``RecordingError`` for an unreadable file.
+    a region that runs past the samples read for its block or missing model inputs longer
+    than the overlap (then a whole-run analysis is needed); ``RecordingError`` for an
+    unreadable file.
     """
     from dataclasses import replace
 
@@ -832,20 +901,33 @@ def characterise_in_blocks(
     rate, area = consts.rate_hz, consts.piston_area_m2
     filters = {name: (c.cutoff_hz, c.order) for name, c in consts.filters.items()}
     overlap = block_overlap_s(consts, opt.bandwidth_hz)
+    # the rows read beyond that are the whole run's; a block's regions look for the onset of
+    # motion up to BREAKAWAY_MAX_S before them
+    lookback = C.BREAKAWAY_MAX_S + C.BREAKAWAY_PRE_S
     cuts = block_cuts(seg, block_s)
+    cycles = C.loop_cycles(seg)
+    cycle_starts = np.array([float(s1["t_start_s"]) for s1, _ in cycles])
 
     say("noise")
     first_flag = [math.inf]  # time_s of the first sample flagged limit/fault
+    any_current = [False]  # whether the run has a finite CVV current (the model needs one)
+    n_samples = [0]  # the run's samples (the figures draw every drawn_stride(n)-th)
 
     def noise_blocks() -> Iterator[Any]:
         for block in iter_samples(
-            path, columns=["displacement", "seq", "flags"], cuts_s=cuts, overlap_s=overlap
+            path,
+            columns=["displacement", "seq", "flags", "cvv_current"],
+            cuts_s=cuts,
+            overlap_s=overlap,
         ):
             flags = block.samples["flags"].to_numpy()[block.core].astype(np.int64)
             hit = (flags & (FLAG_LIMIT | FLAG_FAULT)) != 0
             if hit.any():
                 t_hit = float(block.samples["time_s"].to_numpy()[block.core][np.argmax(hit)])
                 first_flag[0] = min(first_flag[0], t_hit)
+            current = block.samples["cvv_current"].to_numpy(dtype=float)[block.core]
+            any_current[0] = any_current[0] or bool(np.isfinite(current).any())
+            n_samples[0] += current.size
             yield block
 
     noise_v, noise_x = streamed_noise(noise_blocks, consts, opt.bandwidth_hz)
@@ -860,18 +942,34 @@ def characterise_in_blocks(
             return friction_force(v, known)
 
     compliance = consts.oil_compliance_m3_Pa or 0.0
+    model_on = opt.model and consts.params is not None and any_current[0]
+    setup = (
+        M.ModelSetup(consts.params, consts.params_source, dict(consts.charge.overrides))
+        if model_on and consts.params is not None
+        else None
+    )
+    compared = M.ComparisonStats(seg, area) if setup is not None else None
+    carry: M.ModelCarry | None = None
     regions_parts: list[pd.DataFrame] = []
     fv_parts: list[pd.DataFrame] = []
     gaps_parts: list[pd.DataFrame] = []
+    friction_parts: list[pd.DataFrame] = []
+    loop_parts: list[pd.DataFrame] = []
+    n_cycles = 0
+    stride = drawn_stride(n_samples[0])
+    drawn_parts: list[tuple[np.ndarray, ...]] = []
+    onsets = C.BreakawayTraces.empty()
+    model_findings: list[Finding] = []
     spans: list[tuple[float, float]] = []
     before = 0  # samples of the whole run before the block's own rows
     n_regions = 0
     largest = 0
-    for block in iter_samples(path, cuts_s=cuts, overlap_s=overlap):
+    for k, block in enumerate(iter_samples(path, cuts_s=cuts, overlap_s=overlap + lookback)):
         say(f"block {block.start_s:.0f}-{block.end_s:.0f} s")
         samples = block.samples
         own = range(len(samples))[block.core]
         largest = max(largest, len(samples))
+        final = k == len(cuts)
         samples, _ = valve_open_states(samples, metadata)
         samples, _ = condition_channels(samples, rate, filters=filters, ranges=consts.ranges)
         kin = replace(
@@ -902,6 +1000,99 @@ def characterise_in_blocks(
         points, _ = fv_points(samples, matched, area, friction_model, compliance)
         points["region"] = points["region"].to_numpy() + n_regions
         shift = before - own.start
+        # the rows from here on are conditioned and differentiated as in the whole run
+        trusted = int(np.searchsorted(t, t[0] + overlap)) if shift else 0
+        controlled = t < min(measurable.controlled_until_s, first_flag[0])
+        friction_parts.append(
+            C.friction_rows(
+                samples,
+                matched,
+                area,
+                delays_compensated=bool(consts.filters),
+                first_region=n_regions,
+            )
+        )
+        C.breakaway_traces(
+            C.friction_trace(samples, area),
+            matched,
+            kin.velocity,
+            controlled,
+            into=onsets,
+            offset=shift,
+            first_row=trusted,
+        )
+        if setup is not None and compared is not None:
+            reach = max(own.stop, int(np.searchsorted(t, t[-1] - overlap)))
+            model_force = np.full(len(samples), np.nan)
+            scored = np.zeros(len(samples), dtype=bool)
+            # in pieces, each continuing the last: the model's outputs of a piece at a time
+            for p0 in range(own.start, own.stop, MODEL_PIECE_SAMPLES):
+                piece = slice(p0, min(p0 + MODEL_PIECE_SAMPLES, own.stop))
+                part, f = M.run_model(
+                    samples,
+                    kin.velocity,
+                    kin.block,
+                    setup,
+                    rate,
+                    core=piece,
+                    reach=reach,
+                    carry=carry,
+                    final=final and piece.stop == own.stop,
+                    read_ends_run=final,
+                )
+                model_findings += f
+                carry = part.carry
+                part.scored = part.scored & controlled[piece]
+                compared.add(samples.iloc[piece], part)
+                model_force[piece] = part.force
+                scored[piece] = part.scored
+                del part
+        # the samples the figures draw: the run's every stride-th
+        pick = np.arange(own.start + (-before) % stride, own.stop, stride)
+        force = samples["force"].to_numpy()[pick]
+        drawn_parts.append(
+            (
+                t[pick],
+                samples["displacement"].to_numpy()[pick],
+                kin.velocity[pick],
+                np.where(scored[pick], force - model_force[pick], np.nan)
+                if setup is not None
+                else np.zeros(0),
+            )
+        )
+        # the cycles that start in the block's own rows (a cut is never inside one; the last
+        # may end on the first sample after them)
+        lo = 0 if k == 0 else int(np.searchsorted(cycle_starts, block.start_s, side="left"))
+        hi = int(np.searchsorted(cycle_starts, block.end_s, side="left"))
+        mine_cycles = cycles[lo:hi]
+        ends = [
+            int(np.searchsorted(t, float(s2["t_end_s"]), side="right")) for _, s2 in mine_cycles
+        ]
+        tail = max([own.stop, *ends])
+        if setup is not None and carry is not None and tail > own.stop:
+            # the model over those samples too, continued from the block's end
+            after, _ = M.run_model(
+                samples,
+                kin.velocity,
+                kin.block,
+                setup,
+                rate,
+                core=slice(own.stop, tail),
+                reach=max(reach, tail),
+                carry=carry,
+                final=final,
+            )
+            model_force[own.stop : tail] = after.force
+        loop_parts.append(
+            C.loop_rows(
+                samples,
+                mine_cycles,
+                model_force if setup is not None else None,
+                first_cycle=n_cycles,
+                offset=shift,
+            )
+        )
+        n_cycles += len(mine_cycles)
         mine["start"] = mine["start"].to_numpy() + shift
         mine["stop"] = mine["stop"].to_numpy() + shift
         regions_parts.append(mine)
@@ -918,16 +1109,38 @@ def characterise_in_blocks(
     regions, findings = match_segments(_concat(regions_parts), seg)
     fv = _concat(fv_parts)
     blowoff, _ = C.blowoff_table(fv, area)
+    friction = _concat(friction_parts)
+    friction_summary, f = C.friction_summary(
+        friction,
+        C.breakaway_table(onsets if len(regions) else None),
+        True,
+        bool(len(regions)),
+    )
+    loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
+    findings += f + model_findings + C.loop_findings(loops)
+    comparison = compared.table(fv) if compared is not None else None
+    columns = [np.concatenate(c) for c in zip(*drawn_parts, strict=True)]
+    drawn = Drawn(
+        time_s=columns[0],
+        displacement=columns[1],
+        velocity=columns[2],
+        residual=columns[3] if setup is not None else None,
+    )
     return BlockCharacteristics(
         path=path,
         constants=consts,
         noise_std_m_s=noise_v,
         displacement_noise_m=noise_x,
         blocks=spans,
-        overlap_s=overlap,
+        overlap_s=overlap + lookback,
         regions=regions,
         fv=fv,
         blowoff=blowoff,
+        friction=friction,
+        friction_summary=friction_summary,
+        loops=loops,
+        comparison=comparison,
+        drawn=drawn,
         findings=findings,
         gaps=_concat(gaps_parts),
         largest_block_samples=largest,

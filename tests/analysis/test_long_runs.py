@@ -190,30 +190,85 @@ def test_the_noise_of_a_long_run_in_blocks_is_that_of_the_whole_run(tmp_path):
     assert noise[1] == pytest.approx(1e-5, rel=0.3)  # the generator's noise, roughly
 
 
-@pytest.mark.parametrize("block_s", [0.5, 5.0])
+@pytest.mark.parametrize(("block_s", "model_piece"), [(0.5, None), (5.0, None), (5.0, 1000)])
 @pytest.mark.parametrize("name", BLOCK_RUNS)
 def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
-    whole_analyses, name, block_s
+    whole_analyses, name, block_s, model_piece, monkeypatch
 ):
-    """Recorded runs cut into blocks at segment starts: every row of the regions, F–V and
-    blow-off tables equals the whole-run analysis' (as ``rigctl analyze`` computes it)."""
+    """Recorded runs cut into blocks at segment starts: every row of the regions, F–V,
+    blow-off, friction, loops and model comparison tables equals the whole-run analysis' (as
+    ``rigctl analyze`` computes it), and so are the samples the figures draw; ``model_piece``:
+    the model driven over a block in pieces of that many samples."""
+    from rigctl.analysis import pipeline
     from rigctl.analysis.pipeline import characterise_in_blocks
 
+    if model_piece is not None:
+        monkeypatch.setattr(pipeline, "MODEL_PIECE_SAMPLES", model_piece)
+        # the figures draw every 13th sample or so: not from each block's first
+        monkeypatch.setattr(pipeline, "DRAWN_POINTS", 997)
     whole = whole_analyses[name]
     blocks = characterise_in_blocks(SAMPLE_RUNS / name, block_s=block_s)
     assert len(blocks.blocks) >= 3  # really in blocks
-    assert blocks.largest_block_samples < 0.7 * len(whole.samples)
+    # one block and its overlaps held at a time
+    t_end = float(whole.samples["time_s"].iat[-1])
+    longest = max(min(end, t_end) - start for start, end in blocks.blocks)
+    held = whole.rate_hz * (longest + 2 * blocks.overlap_s)
+    assert blocks.largest_block_samples <= held + 2 < len(whole.samples)
     assert len(whole.regions) and len(whole.fv)
     pd.testing.assert_frame_equal(blocks.regions, whole.regions, check_exact=True)
     pd.testing.assert_frame_equal(blocks.fv, whole.fv, check_exact=True)
     pd.testing.assert_frame_equal(blocks.blowoff, whole.blowoff, check_exact=True)
     pd.testing.assert_frame_equal(blocks.gaps, whole.gaps, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.friction, whole.friction, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.loops, whole.loops, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.friction_summary, whole.friction_summary, check_exact=True)
+    assert whole.comparison is not None and blocks.comparison is not None
+    pd.testing.assert_frame_equal(blocks.comparison, whole.comparison, check_exact=True)
+    drawn, whole_drawn = blocks.drawn, whole.traces()
+    assert whole_drawn.residual is not None and drawn.residual is not None
+    for name_ in ("time_s", "displacement", "residual"):
+        np.testing.assert_array_equal(getattr(drawn, name_), getattr(whole_drawn, name_))
+    # the last half window of a contiguous stretch (before a gap, at the end) is the edge
+    # fit, a matrix product over every stretch of the samples at hand: its rounding depends on
+    # how many there are (conditioning.smooth_derivative: "to rounding")
+    np.testing.assert_allclose(drawn.velocity, whole_drawn.velocity, rtol=1e-12, atol=1e-15)
+    bridged = [f for f in whole.findings if f.topic == "model" and "bridged" in f.message]
+    assert [f for f in blocks.findings if f.topic == "model"] == bridged
     assert (blocks.noise_std_m_s, blocks.displacement_noise_m) == (
         whole.kinematics.noise_std_m_s,
         whole.kinematics.displacement_noise_m,
     )
-    region_findings = [f for f in whole.findings if f.topic == "regions" and f.t_s is not None]
-    assert [f for f in blocks.findings if f.t_s is not None] == region_findings
+    timed = [f for f in whole.findings if f.topic in ("regions", "loops") and f.t_s is not None]
+    assert [f for f in blocks.findings if f.t_s is not None] == timed
+
+
+BLOCK_TABLES = ("regions", "fv", "blowoff", "friction", "friction_summary", "loops")
+
+
+@pytest.mark.parametrize(
+    ("name", "model"),
+    [
+        ("20261216T190220Z-smoke.mcap", True),  # aborted at a force limit 6 s in
+        ("20261216T190120Z-damping-short.mcap", False),
+    ],
+)
+def test_an_aborted_run_and_one_without_the_model_in_blocks_are_the_whole_run(name, model):
+    from rigctl.analysis.pipeline import AnalysisOptions, characterise_in_blocks
+
+    options = AnalysisOptions(model=model)
+    whole = analyze_run(SAMPLE_RUNS / name, options)
+    blocks = characterise_in_blocks(SAMPLE_RUNS / name, options, block_s=0.5)
+    assert len(blocks.blocks) >= 3
+    for table in BLOCK_TABLES:
+        pd.testing.assert_frame_equal(
+            getattr(blocks, table), getattr(whole, table), check_exact=True, obj=table
+        )
+    if model:
+        assert whole.comparison is not None and blocks.comparison is not None
+        pd.testing.assert_frame_equal(blocks.comparison, whole.comparison, check_exact=True)
+    else:
+        assert whole.comparison is None and blocks.comparison is None
+        assert blocks.drawn.residual is None
 
 
 def test_a_run_that_cannot_be_cut_is_refused_with_the_reason(tmp_path):

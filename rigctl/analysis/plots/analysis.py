@@ -412,14 +412,10 @@ def loops(an: Any, path: Path) -> Path:
 def residuals(an: Any, path: Path) -> Path:
     """Model residuals: force over time, and F–V points against the model."""
     fig, axes = new_figure(9, 4, ncols=2)
-    t = an.samples["time_s"].to_numpy()
-    f = an.samples["force"].to_numpy()
+    drawn = an.traces()  # the drawn samples only (every s-th of the whole residual)
     ax = axes[0]
-    if an.model is not None:
-        s = _stride(t.size)
-        # the drawn samples only (the same values as the whole residual's every s-th)
-        res = np.where(an.model.scored[::s], f[::s] - an.model.force[::s], np.nan)
-        ax.plot(t[::s], res, ",", color="k")
+    if drawn.residual is not None:
+        ax.plot(drawn.time_s, drawn.residual, ",", color="k")
         ax.set_title("measured - model force (scored samples)")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("residual [N]")
@@ -446,11 +442,10 @@ def residuals(an: Any, path: Path) -> Path:
 def overview(an: Any, path: Path) -> Path:
     """Displacement and velocity over the run, constant-velocity regions shaded."""
     fig, axes = new_figure(9, 4.5, nrows=2, sharex=True)
-    t = an.samples["time_s"].to_numpy()
-    s = _stride(t.size)
-    axes[0].plot(t[::s], an.samples["displacement"].to_numpy()[::s] * 1e3, lw=0.7)
+    drawn = an.traces()
+    axes[0].plot(drawn.time_s, drawn.displacement * 1e3, lw=0.7)
     axes[0].set_ylabel("displacement [mm]")
-    axes[1].plot(t[::s], an.kinematics.velocity[::s], lw=0.7)
+    axes[1].plot(drawn.time_s, drawn.velocity, lw=0.7)
     axes[1].set_ylabel("velocity [m/s]")
     axes[1].set_xlabel("time [s]")
     _shade_spans(axes[1], an.regions)
