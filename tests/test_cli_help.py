@@ -61,3 +61,42 @@ def test_command_list_shows_one_sentence_per_command():
     # inspect and recover say in a sentence what they do; the details are in their own help
     assert "Show what a run file holds, without changing it." in commands
     assert "attachments." not in commands
+
+
+def _commands() -> list[tuple[str, ...]]:
+    """Every command and group of rigctl, as a user types it (``("batch", "analyze")``)."""
+    import typer
+
+    from rigctl.cli import app
+
+    def walk(command: object, path: tuple[str, ...]) -> list[tuple[str, ...]]:
+        found = [path]
+        for name, sub in getattr(command, "commands", {}).items():
+            found += walk(sub, (*path, name))
+        return found
+
+    return walk(typer.main.get_command(app), ())
+
+
+def test_no_help_shows_a_list_annotation():
+    commands = _commands()
+    assert ("compare",) in commands and ("batch", "analyze") in commands
+    for command in commands:
+        result = run_cli(*command, "--help", columns=120)
+        assert result.returncode == 0, (command, result.stderr)
+        assert "<list[" not in result.stdout, " ".join(command)
+
+
+@pytest.mark.parametrize(
+    ("command", "argument", "shown"),
+    [
+        (("compare",), "runs...", "<path>..."),
+        (("identify",), "RUN.mcap", "<path>..."),
+        (("batch", "analyze"), "patterns...", "<str>..."),
+    ],
+)
+def test_a_list_argument_shows_its_elements_type(command, argument, shown):
+    result = run_cli(*command, "--help", columns=120)
+    assert result.returncode == 0, result.stderr
+    row = next(line for line in result.stdout.splitlines() if f" {argument} " in line)
+    assert row.split()[2:4] == [argument, shown], row

@@ -1,4 +1,5 @@
-"""The bench options, declared once for every command that opens a bench.
+"""The bench options, declared once for every command that opens a bench; the command
+class that shows a list parameter's type in the help (``ListParamsCommand``).
 
 ``rigctl run`` and ``rigctl checklist gas-charge`` take the same options with the same help, and
 turn them into one ``rigctl.rig.BackendOptions`` (``bench_options``) for
@@ -12,9 +13,11 @@ types below and its default::
 
 from __future__ import annotations
 
-from typing import Annotated
+from pathlib import Path
+from typing import Annotated, Any, get_args
 
 import typer
+from typer.core import TyperArgument, TyperCommand, TyperOption
 
 from rigctl.errors import ConfigError
 from rigctl.rig import BackendOptions
@@ -90,6 +93,39 @@ BackendSettings = Annotated[
         "package provides: an address, a port (docs/backends.md). sim and can take none.",
     ),
 ]
+
+
+class ListParamsCommand(TyperCommand):
+    """A command whose list parameters show their element's type in the help, as a single
+    parameter shows its type (typer shows the annotation, ``<list[Path]>``): a variadic
+    argument ``<path>...`` (``RUN.mcap <path>...``), a repeatable option ``<str>`` (one value
+    each time it is given). Declared with ``app.command(NAME, cls=ListParamsCommand)``."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        for param in self.params:
+            if not isinstance(param, TyperArgument | TyperOption):
+                continue
+            if not param.type_descriptor.is_list:
+                continue
+            if isinstance(param, TyperOption) and param.metavar is not None:
+                continue  # its metavar (NAME=VALUE) shows what it takes
+            desc = param.type_descriptor
+            (element,) = get_args(desc.annotation)
+            if isinstance(element, type) and issubclass(element, Path):
+                label = desc.path_type  # what a single path shows: path, file, directory
+            else:
+                label = getattr(element, "__name__", str(element))
+            variadic = isinstance(param, TyperArgument) and param.nargs == -1
+            shown = f"<{label}>..." if variadic else f"<{label}>"
+            param.display_type_rich = _shows(shown)  # type: ignore[method-assign]
+
+
+def _shows(text: str) -> Any:
+    def display_type_rich(ctx: Any) -> str:
+        return text
+
+    return display_type_rich
 
 
 def parse_settings(items: list[str] | None) -> dict[str, str]:

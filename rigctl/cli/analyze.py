@@ -586,5 +586,7 @@ def _cell(value: Any) -> str:
 
 def register(app: typer.Typer) -> None:
     """Add ``analyze`` and ``compare`` to the top-level app."""
+    from rigctl.cli._options import ListParamsCommand
+
     app.command("analyze")(analyze)
-    app.command("compare")(compare)
+    app.command("compare", cls=ListParamsCommand)(compare)

@@ -387,11 +387,13 @@ def _read_dataset(dataset: Path) -> Any:
 
 def register(app: typer.Typer) -> None:
     """Add the ``batch`` group to the top-level app."""
+    from rigctl.cli._options import ListParamsCommand
+
     batch = typer.Typer(
         name="batch",
         no_args_is_help=True,
         help="Many runs at once, on a Dask cluster (needs the rigctl\\[batch] extra).",
     )
-    batch.command("analyze")(analyze)
+    batch.command("analyze", cls=ListParamsCommand)(analyze)
     batch.command("trends")(trends)
     app.add_typer(batch)

@@ -8,14 +8,14 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 from rich import box
 from rich.table import Table
-from typer.core import TyperArgument, TyperCommand
 
 from rigctl.cli import console, err_console
+from rigctl.cli._options import ListParamsCommand
 
 
 def _g(value: float, unit: str = "", digits: int = 6) -> str:
@@ -169,22 +169,6 @@ def identify(
         console.print(f"report: {files[3]}", highlight=False)
 
 
-class _RunsCommand(TyperCommand):
-    """A command whose variadic run argument shows its element type in the help, ``<path>...``
-    beside ``RUN.mcap``, as a single path argument shows ``<path>`` (typer shows the
-    annotation, ``<list[Path]>``)."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        for param in self.params:
-            if isinstance(param, TyperArgument) and param.nargs == -1:
-                param.display_type_rich = _paths_type  # type: ignore[method-assign]
-
-
-def _paths_type(ctx: Any) -> str:
-    return "<path>..."
-
-
 def register(app: typer.Typer) -> None:
     """Add ``identify`` to the top-level app."""
-    app.command("identify", cls=_RunsCommand)(identify)
+    app.command("identify", cls=ListParamsCommand)(identify)

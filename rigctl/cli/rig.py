@@ -150,6 +150,7 @@ def serve_sim(
     fault: list[str] = typer.Option(  # noqa: B008 (typer's idiom)
         [],
         "--fault",
+        metavar="SPEC",
         help="Inject a fault (repeatable): a bench fault (see `rigctl run --help`) or a link "
         "fault: can-loss:fraction=F, can-reorder:fraction=F, can-corrupt:fraction=F, "
         "can-stall[:at_s=T] (T in seconds after arming).",
