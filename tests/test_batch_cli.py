@@ -151,10 +151,67 @@ def test_up_to_date_needs_the_same_file_rigctl_and_options(batch):
     assert not is_up_to_date(job, sha, options | {"velocity_bandwidth_hz": 40.0})
     assert not is_up_to_date(job, sha, options | {"model": True})
     assert not is_up_to_date(job, "0" * 64, options)
+    # a folder with figures serves a batch without them; one without, never a batch with
+    assert manifest["options"]["figures"] is True
+    assert is_up_to_date(job, sha, options | {"figures": False})
+    bare = root / "bare"
+    shutil.copytree(Path(job.out_dir), bare)
+    bare_job = Job(job.path, str(bare), job.run_id)
+    no_figures = manifest | {"options": manifest["options"] | {"figures": False}}
+    (bare / "batch.json").write_text(json.dumps(no_figures))
+    assert is_up_to_date(bare_job, sha, options | {"figures": False})
+    assert not is_up_to_date(bare_job, sha, options)
+    unsaid = {k: v for k, v in manifest["options"].items() if k != "figures"}
+    (bare / "batch.json").write_text(json.dumps(manifest | {"options": unsaid}))
+    assert not is_up_to_date(bare_job, sha, options | {"figures": False})
     older = root / "older"
     shutil.copytree(Path(job.out_dir), older)
     (older / "batch.json").write_text(json.dumps(manifest | {"characteristics_layout": 1}))
     assert not is_up_to_date(Job(job.path, str(older), job.run_id), sha, options)
+
+
+def _figures(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.suffix in (".png", ".svg"))
+
+
+def _title(folder: Path) -> str:
+    page = (folder / "report.html").read_text()
+    return page[page.index("<title>") + len("<title>") : page.index("</title>")]
+
+
+def test_no_figures_leaves_them_out_and_a_batch_with_figures_draws_them(tmp_path):
+    (tmp_path / "runs").mkdir()
+    shutil.copy(RUNS["a/damping-short"], tmp_path / "runs" / "damping-short.mcap")
+    folder = tmp_path / "results" / "damping-short.analysis"
+    dataset = tmp_path / "results" / "characteristics"
+
+    def batch(*options: str) -> tuple[str, dict[str, bytes]]:
+        r = run_cli(
+            "batch", "analyze", tmp_path / "runs", "--out", tmp_path / "results", "--scheduler",
+            address, "--no-model", *options,
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        tables = {p.name: p.read_bytes() for p in folder.glob("*.csv")}
+        tables |= {str(p.relative_to(dataset)): p.read_bytes() for p in dataset.rglob("*.parquet")}
+        return " ".join(r.stdout.split()), tables
+
+    with thread_cluster() as address:
+        bare, bare_tables = batch("--no-figures")
+        assert "1 analysed, 0 up to date" in bare and "figures left out (--no-figures)" in bare
+        assert _figures(folder) == [] and _title(folder).endswith("(figures left out)")
+        assert json.loads((folder / "batch.json").read_text())["options"]["figures"] is False
+        # a figure-less folder is not up to date for a batch that asks for figures
+        drawn, drawn_tables = batch()
+        assert "1 analysed, 0 up to date" in drawn and "figures left out" not in drawn
+        assert _figures(folder) and "figures left out" not in _title(folder)
+        # the other way round, the figures there serve a batch without them, and are kept
+        figures = _figures(folder)
+        again, _ = batch("--no-figures")
+        assert "0 analysed, 1 up to date" in again and _figures(folder) == figures
+    assert any(name.endswith(".parquet") for name in bare_tables)
+    assert sorted(bare_tables) == sorted(drawn_tables)
+    for name, data in bare_tables.items():
+        assert data == drawn_tables[name], name
 
 
 def test_the_dataset_holds_each_accumulators_pressure_at_rest(batch):

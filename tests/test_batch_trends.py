@@ -3,7 +3,8 @@ loses gas from run to run (a leaking seal) and whose accumulator 2 is once charg
 
 Six short runs of the simulated bench, each with its own ``[sim.truth]`` charges (the rig file
 the bench runs; each run records them in its ``sim_truth`` metadata record, read back here with
-the mcap library), analysed by `rigctl batch analyze` on a running Dask cluster (``--scheduler``:
+the mcap library), analysed by `rigctl batch analyze --no-figures` (no figure of a run's own
+analysis is checked here, only the trends' figures) on a running Dask cluster (``--scheduler``:
 one worker thread in this interpreter, ``tests/helpers/cluster.py``; the batch's own local
 cluster of worker processes is tested in ``tests/test_batch_cli.py``). The truth is
 those recorded charges: the rest pressure of each run must read them, accumulator 1's series
@@ -77,7 +78,7 @@ def leak(tmp_path_factory):
     with thread_cluster() as address:
         r = run_cli(
             "batch", "analyze", root / "runs", "--out", root / "results", "--scheduler", address,
-            "--no-model",
+            "--no-model", "--no-figures",
         )  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "6 analysed, 0 up to date (skipped), 0 failed" in " ".join(r.stdout.split())

@@ -11,7 +11,8 @@ into a temporary folder that is renamed into place when complete (``write_folder
 
 A run is up to date, and skipped, when its manifest has the file's SHA-256, this rigctl's
 version, the same characteristics layout and the same options, and its characteristics file is
-there. A run whose analysis fails or is killed half-way leaves its earlier folder as it was.
+there; for the figures, a folder with figures serves a batch without them, never the reverse.
+A run whose analysis fails or is killed half-way leaves its earlier folder as it was.
 A task never raises: a bad file comes back as a ``failed`` outcome with the reason in one line.
 
 ``write_dataset`` gathers every run's characteristics into one Parquet dataset, partitioned by
@@ -60,6 +61,8 @@ CHARACTERISTICS_LAYOUT = 2
 #: columns that identify the run on every row of the dataset
 ID_COLUMNS = ("run_id", "file", "rig", "procedure", "started_utc", "characteristic")
 _HASH_BLOCK = 1 << 20
+#: the option (a key of the manifest's options) that says whether the figures were drawn
+FIGURES = "figures"
 
 
 @dataclass(frozen=True)
@@ -143,16 +146,26 @@ def _manifest_of(job: Job, sha256: str, options: dict[str, Any]) -> dict[str, An
 
 
 def is_up_to_date(job: Job, sha256: str, options: dict[str, Any]) -> bool:
-    """The manifest in the run's analysis folder matches the file, rigctl and the options."""
+    """The manifest in the run's analysis folder matches the file, rigctl and the options.
+
+    The figures option matches when the folder has at least what is asked: a folder with
+    figures is up to date for a batch without (the tables are the same either way), a folder
+    without figures never for a batch with; a manifest that does not say is not up to date."""
     out = Path(job.out_dir)
     try:
         manifest = json.loads((out / MANIFEST).read_text())
     except (OSError, ValueError):
         return False
     wanted = _manifest_of(job, sha256, options)
-    keys = ("sha256", "rigctl", "characteristics_layout", "options")
+    keys = ("sha256", "rigctl", "characteristics_layout")
     same = all(manifest.get(key) == wanted[key] for key in keys)
-    return same and (out / CHARACTERISTICS).is_file()
+    had = manifest.get("options")
+    if not isinstance(had, dict) or not isinstance(had.get(FIGURES), bool):
+        return False
+    rest = {k: v for k, v in options.items() if k != FIGURES}
+    same = same and {k: v for k, v in had.items() if k != FIGURES} == rest
+    figures = had[FIGURES] or not options[FIGURES]
+    return same and figures and (out / CHARACTERISTICS).is_file()
 
 
 def analyze_one(job: Job, options: dict[str, Any], force: bool = False) -> Outcome:
@@ -199,7 +212,7 @@ def _analyze(job: Job, sha256: str, options: dict[str, Any]) -> None:
     rest = _rest_pressure(run, an)
 
     def write(tmp: Path) -> dict[str, Path]:
-        files = write_analysis(an, tmp, options["format"], options["mat"])
+        files = write_analysis(an, tmp, options["format"], options["mat"], figures=options[FIGURES])
         table = characteristics(an.tables() | {REST_TABLE: rest}, an.metadata, job)
         table.to_parquet(tmp / CHARACTERISTICS, index=False)
         manifest = _manifest_of(job, sha256, options)
@@ -294,9 +307,18 @@ def write_dataset(out: Path, run_dirs: list[Path]) -> tuple[Path, int]:
     return target, rows
 
 
-def options_dict(*, fmt: str, model: bool, mat: bool, bandwidth_hz: float | None) -> dict[str, Any]:
-    """The options that change an analysis' results, as the manifest keeps them."""
-    return {"format": fmt, "model": model, "mat": mat, "velocity_bandwidth_hz": bandwidth_hz}
+def options_dict(
+    *, fmt: str, model: bool, mat: bool, bandwidth_hz: float | None, figures: bool = True
+) -> dict[str, Any]:
+    """The options that change an analysis' results, as the manifest keeps them
+    (``figures``: as ``write_analysis`` takes it, figures drawn unless ``False``)."""
+    return {
+        "format": fmt,
+        "model": model,
+        "mat": mat,
+        "velocity_bandwidth_hz": bandwidth_hz,
+        FIGURES: figures,
+    }
 
 
 def outcome_dict(outcome: Outcome) -> dict[str, Any]:

@@ -26,6 +26,9 @@ if TYPE_CHECKING:
 _GLOB_CHARS = set("*?[")
 #: how long to wait for the scheduler given with --scheduler [s]
 CONNECT_TIMEOUT_S = 10
+#: the help panel of the figure options of `batch analyze`: beside the others, the column of
+#: --no-figures would narrow the option names' column until 80-column help cuts them
+_FIGURES_PANEL = "Figures"
 
 
 def _missing_dask() -> RigctlError:
@@ -188,7 +191,10 @@ def analyze(
         ),
     ] = None,
     fmt: Annotated[
-        PlotFormat, typer.Option("--format", help="Figure file format (png or svg).")
+        PlotFormat,
+        typer.Option(
+            "--format", help="Figure file format (png or svg).", rich_help_panel=_FIGURES_PANEL
+        ),
     ] = PlotFormat.png,
     no_model: Annotated[
         bool, typer.Option("--no-model", help="Skip the reference-model comparison.")
@@ -212,16 +218,27 @@ def analyze(
     force: Annotated[
         bool, typer.Option("--force", help="Analyse every run again, even when up to date.")
     ] = False,
+    figures: Annotated[
+        bool,
+        typer.Option(
+            "--figures/--no-figures",
+            help="Draw each run's figures (most of the time an analysis takes). --no-figures: "
+            "the tables and the report only; the report's title says the figures were left "
+            "out. A run analysed without figures is analysed again by a batch with them; one "
+            "with figures is up to date for a batch without (and keeps them).",
+            rich_help_panel=_FIGURES_PANEL,
+        ),
+    ] = True,
 ) -> None:
     """The analysis of `rigctl analyze` on every run, as tasks on a Dask cluster.
 
-    Each run gets its analysis folder as `rigctl analyze --out` writes it (tables, figures,
-    report.html), plus characteristics.parquet and a manifest (batch.json: file SHA-256, rigctl
-    version, options). A run whose manifest matches is up to date and skipped. A run that fails
-    is reported in one line and the batch goes on. Then every run's F–V points, friction,
-    spring and blow-off results go into one Parquet dataset (the characteristics folder in
-    --out), partitioned by rig and procedure, with the run's id, file, rig, procedure and start
-    time.
+    Each run gets its analysis folder as `rigctl analyze --out` writes it (tables, figures
+    unless --no-figures, report.html), plus characteristics.parquet and a manifest (batch.json:
+    file SHA-256, rigctl version, options). A run whose manifest matches is up to date and
+    skipped. A run that fails is reported in one line and the batch goes on. Then every run's
+    F–V points, friction, spring and blow-off results go into one Parquet dataset (the
+    characteristics folder in --out), partitioned by rig and procedure, with the run's id,
+    file, rig, procedure and start time.
 
     Exit 0 when every run is analysed or up to date, 2 when a run failed or the input is bad.
     """
@@ -249,7 +266,9 @@ def analyze(
     if bandwidth is not None:
         _check_bandwidth(bandwidth)
     jobs = find_runs(patterns, out)
-    options = options_dict(fmt=fmt.value, model=not no_model, mat=mat, bandwidth_hz=bandwidth)
+    options = options_dict(
+        fmt=fmt.value, model=not no_model, mat=mat, bandwidth_hz=bandwidth, figures=figures
+    )
     client, cluster, where = _client(scheduler, workers)
     try:
         err_console.print(f"{len(jobs)} run(s) on a {where}", highlight=False)
@@ -263,10 +282,12 @@ def analyze(
     dataset, rows = write_dataset(out, [Path(by_id[o.run_id].out_dir) for o in done])
     _write_outcomes(out, outcomes)
     counts = {s: sum(o.status == s for o in outcomes) for s in ("analysed", "skipped", "failed")}
+    left_out = "" if figures else "; figures left out (--no-figures)"
     console.print(
         f"{counts['analysed']} analysed, {counts['skipped']} up to date (skipped), "
         f"{counts['failed']} failed; characteristics of {len(done)} run(s): {rows} rows in "
-        f"{dataset}/ (partitioned by rig, procedure); outcomes in {out / 'batch.csv'}",
+        f"{dataset}/ (partitioned by rig, procedure); outcomes in {out / 'batch.csv'}"
+        f"{left_out}",
         highlight=False,
     )
     if counts["failed"]:
