@@ -64,10 +64,14 @@ def test_the_report_and_the_output_say_the_figures_were_left_out(both):
 
 
 def test_the_option_reads_as_in_analyze():
+    """The same option and the same --no-figures meaning; only what the figures cost differs
+    (most of an analysis, about a quarter of a comparison)."""
+
     def option_help(command: str) -> str:
         out = run_cli(command, "--help", columns=200).stdout
         text = " ".join(out.replace("│", " ").split())  # the table's borders out
         start = text.index("--figures --no-figures")
-        return text[start : text.index("figures were left out.", start)]
+        return text[text.index("--no-figures:", start) : text.index("left out.", start)]
 
     assert option_help("compare") == option_help("analyze")
+    assert "tables and the report only" in option_help("compare")
