@@ -7,6 +7,13 @@ costs more in its overhead than in its arithmetic. The means are NumPy's pairwis
 averages themselves (``value``) are NumPy's to the bit; the sums of products behind the
 standard error, the stds and the slope are plain loops, equal to NumPy's ``einsum`` to
 rounding (about 1e-15 relative).
+
+Each kernel is compiled for one set of argument types (numba compiles, and caches, one machine
+code per set, ~2 s each): the wrappers hand the kernels read-only views whether the caller's
+arrays are writable or not (pandas' columns are read-only), the medians are taken of
+contiguous writable arrays, and the two sums are compiled for the one signature they are
+declared with (numba would otherwise compile one for each call whose index is the literal ``0``
+or a count that starts at it: a literal is a type of its own to numba).
 """
 
 from __future__ import annotations
@@ -18,7 +25,11 @@ from numba import njit
 FIELDS = ("value", "se", "n", "n_used", "n_rejected", "n_eff", "std", "std_line", "slope")
 
 
-@njit(cache=True)
+#: ``_block_sum`` and ``_pairwise_sum``: a contiguous float64 array and two int64 indices
+_SUM_SIGNATURE = "float64(float64[::1], int64, int64)"
+
+
+@njit(_SUM_SIGNATURE, cache=True)
 def _block_sum(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - compiled
     """NumPy's pairwise sum of a[lo:lo+n] for n <= 128 (one block: 8 accumulators)."""
     if n < 8:
@@ -48,7 +59,7 @@ def _block_sum(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - c
     return res
 
 
-@njit(cache=True)
+@njit(_SUM_SIGNATURE, cache=True)
 def _pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - compiled
     """Σ a[lo:lo+n] in the order of NumPy's pairwise summation: blocks of at most 128 summed
     by ``_block_sum``, longer spans split in two halves (the first a multiple of 8) whose sums
@@ -108,7 +119,9 @@ def _robust_kernel(
 ) -> np.ndarray:  # pragma: no cover - compiled
     nr = starts.size
     out = np.full((nr, 9), np.nan)
-    longest = int(np.max(stops - starts)) if nr else 0
+    longest = 0  # np.max(stops - starts), as one loop
+    for q in range(nr):
+        longest = max(longest, stops[q] - starts[q])
     kept = np.empty(longest)
     kk = np.empty(longest)
     for q in range(nr):
@@ -131,8 +144,8 @@ def _robust_kernel(
         h = n // 2
         kmid = _sorted_median(k_all)
         step = max(1, n // subsample)
-        m1 = _median(yy[:h:step])
-        m2 = _median(yy[n - h :: step])
+        m1 = _median(yy[:h:step].copy())
+        m2 = _median(yy[n - h :: step].copy())
         dk = _sorted_median(k_all[n - h :]) - _sorted_median(k_all[:h])
         slope = (m2 - m1) / dk if dk > 0 else 0.0
         sub = np.empty((n + step - 1) // step)
@@ -203,11 +216,25 @@ def _nanmean_kernel(
 ) -> np.ndarray:  # pragma: no cover - compiled
     out = np.full(starts.size, np.nan)
     for q in range(starts.size):
-        seg = y[starts[q] : stops[q]]
-        finite = np.isfinite(seg)
-        count = int(finite.sum())
+        a, b = starts[q], stops[q]
+        zeroed = np.empty(b - a)  # np.where(np.isfinite(seg), seg, 0.0), as one loop
+        count = 0
+        for i in range(b - a):
+            v = y[a + i]
+            if np.isfinite(v):
+                zeroed[i] = v
+                count += 1
+            else:
+                zeroed[i] = 0.0
         if count:
-            out[q] = _pairwise_sum(np.where(finite, seg, 0.0), 0, seg.size) / count
+            out[q] = _pairwise_sum(zeroed, 0, zeroed.size) / count
+    return out
+
+
+def _read_only(a: np.ndarray, dtype: type) -> np.ndarray:
+    """``a`` as a contiguous read-only array of ``dtype`` (a view when it already is one)."""
+    out: np.ndarray = np.ascontiguousarray(a, dtype=dtype).view()
+    out.flags.writeable = False
     return out
 
 
@@ -215,9 +242,7 @@ def nanmeans(y: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray
     """``np.nanmean(y[a:b])`` of every range, to the bit (NaN, silently, for a range without a
     finite value)."""
     return _nanmean_kernel(
-        np.ascontiguousarray(y, dtype=np.float64),
-        np.asarray(starts, dtype=np.int64),
-        np.asarray(stops, dtype=np.int64),
+        _read_only(y, np.float64), _read_only(starts, np.int64), _read_only(stops, np.int64)
     )
 
 
@@ -226,9 +251,9 @@ def robust_means(
 ) -> np.ndarray:
     """One row of ``FIELDS`` per range ``y[start:stop]`` (``fv.robust_mean``'s values)."""
     return _robust_kernel(
-        np.ascontiguousarray(y, dtype=np.float64),
-        np.asarray(starts, dtype=np.int64),
-        np.asarray(stops, dtype=np.int64),
+        _read_only(y, np.float64),
+        _read_only(starts, np.int64),
+        _read_only(stops, np.int64),
         int(subsample),
         float(sigmas),
     )

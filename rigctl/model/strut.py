@@ -327,7 +327,8 @@ def _cavitating_step(
     side = 0
     p_oil = p_lo
     for _ in range(_CAV_MAX_ITER):
-        gas_state[:] = saved
+        for k in range(gas_state.size):  # not gas_state[:] = saved: its shape check
+            gas_state[k] = saved[k]  # compiles numba's string formatting (~2 s)
         p_oil = gas.gas_step(gas_state, gp, x, dt, cmd1, cmd2)
         q = _cavity_valve_flow(gas_state, x, dt)
         r = p_oil + delta_p_core(q, cur, dp) - p_cav
@@ -531,6 +532,12 @@ def _inputs_ok(t: FloatArray, x: FloatArray, current: FloatArray, v: FloatArray,
     return True
 
 
+def _writable(arr: FloatArray) -> FloatArray:
+    """``arr``, or a copy of it when it is read-only (a pandas column): the compiled loop is
+    built for writable arrays, and each other set of argument types would be compiled again."""
+    return arr if arr.flags.writeable else arr.copy()
+
+
 def _as_array(name: str, value: Any, n: int, dtype: Any, *, check: bool = True) -> Any:
     arr = np.asarray(value)
     if arr.ndim == 0:
@@ -544,7 +551,7 @@ def _as_array(name: str, value: Any, n: int, dtype: Any, *, check: bool = True) 
         )
     if dtype is np.bool_:
         return np.ascontiguousarray(arr.astype(np.bool_))
-    out = np.ascontiguousarray(arr, dtype=np.float64)
+    out = _writable(np.ascontiguousarray(arr, dtype=np.float64))
     if check and not np.all(np.isfinite(out)):
         k = int(np.argmin(np.isfinite(out)))
         raise ParameterError(
@@ -642,7 +649,7 @@ class StrutModel:
         A fresh state stands at the displacement given to :meth:`initial_state`; the first
         sample should be there too (a different ``x[0]`` is reached in one step, as a jump).
         """
-        t_arr = np.ascontiguousarray(np.asarray(t, dtype=np.float64).ravel())
+        t_arr = _writable(np.ascontiguousarray(np.asarray(t, dtype=np.float64).ravel()))
         n = t_arr.size
         if n == 0:
             raise ParameterError("no samples", field="t", allowed="at least one sample")
