@@ -622,10 +622,9 @@ def write_analysis(
 ) -> dict[str, Path]:
     """Every output file of one analysis into ``out_dir``; name -> path.
 
-    ``figures=False``: the tables and the report without figures (the report's title says so).
+    ``figures=False``: the tables and the report without figures (the report's title says so);
+    matplotlib is then not imported.
     """
-    from rigctl.analysis.plots.analysis import write_all
-
     if out_dir.exists() and not out_dir.is_dir():
         raise AnalysisError("is an existing file, not a folder", file=out_dir)
     try:
@@ -635,7 +634,11 @@ def write_analysis(
             f"cannot create the output folder: {exc.strerror}", file=out_dir
         ) from None
     files: dict[str, Path] = dict(write_tables(an.tables(), out_dir))
-    drawn = write_all(an, out_dir, fmt) if figures else {}
+    drawn: dict[str, Path] = {}
+    if figures:
+        from rigctl.analysis.plots.analysis import write_all
+
+        drawn = write_all(an, out_dir, fmt)
     files.update({f"plot:{k}": v for k, v in drawn.items()})
     title = f"Analysis of {an.path.name}" if an.path else "Analysis"
     if not figures:

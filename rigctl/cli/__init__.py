@@ -19,7 +19,6 @@ from rich.console import Console
 from rich.markup import escape
 from typer.core import TyperGroup
 
-from rigctl import __version__
 from rigctl.errors import RigctlError
 
 #: exit code after Ctrl-C (the shell's convention for SIGINT)
@@ -71,6 +70,8 @@ app = typer.Typer(
 
 def _version_callback(value: bool) -> None:
     if value:
+        from rigctl import __version__
+
         console.print(f"rigctl {__version__}")
         raise typer.Exit()
 

@@ -333,13 +333,6 @@ def _live_server(
     for a --live-* option without --live, a decimated rate the DAQ rate cannot give, or the
     foxglove-sdk package missing."""
     from rigctl.errors import ConfigError
-    from rigctl.recording.live import (
-        DEFAULT_HOST,
-        DEFAULT_PORT,
-        LiveServer,
-        decimation,
-        require_sdk,
-    )
 
     given = {"--live-port": port, "--live-host": host, "--live-rate": rate, "--live-wait": wait}
     if not live:
@@ -349,6 +342,14 @@ def _live_server(
                 f"{stray[0]} is an option of the live view", field=stray[0], hint="add --live"
             )
         return None
+    from rigctl.recording.live import (
+        DEFAULT_HOST,
+        DEFAULT_PORT,
+        LiveServer,
+        decimation,
+        require_sdk,
+    )
+
     require_sdk()
     every = None if rate is None else decimation(rig.daq_rate_hz, rate)
     return LiveServer(

@@ -14,20 +14,53 @@
 
 The sample layout and the channel conventions are in ``schema``. This package knows nothing of
 the rig: the rig and the runner import it, never the other way round.
+
+The names below are imported on first use (``rigctl.recording.load_run``): ``schema`` alone
+(the rig's sample layout, the CAN protocol) needs neither the MCAP reader nor the writer.
 """
 
-from rigctl.recording._reader import (
-    COLUMN_NAMES,
-    ChannelInfo,
-    Run,
-    RunRecords,
-    SampleBlock,
-    iter_samples,
-    load_records,
-    load_run,
-)
-from rigctl.recording._recovery import RecoveryReport, recover
-from rigctl.recording._writer import RunWriter, predicted_file_bytes
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from rigctl.recording._reader import (
+        COLUMN_NAMES,
+        ChannelInfo,
+        Run,
+        RunRecords,
+        SampleBlock,
+        iter_samples,
+        load_records,
+        load_run,
+    )
+    from rigctl.recording._recovery import RecoveryReport, recover
+    from rigctl.recording._writer import RunWriter, predicted_file_bytes
+
+#: public name -> module that defines it (imported on first access)
+_LAZY = {
+    "COLUMN_NAMES": "_reader",
+    "ChannelInfo": "_reader",
+    "Run": "_reader",
+    "RunRecords": "_reader",
+    "SampleBlock": "_reader",
+    "iter_samples": "_reader",
+    "load_records": "_reader",
+    "load_run": "_reader",
+    "RecoveryReport": "_recovery",
+    "recover": "_recovery",
+    "RunWriter": "_writer",
+    "predicted_file_bytes": "_writer",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        module = importlib.import_module(f"rigctl.recording.{_LAZY[name]}")
+        return getattr(module, name)
+    raise AttributeError(f"module 'rigctl.recording' has no attribute {name!r}")
+
 
 __all__ = [
     "COLUMN_NAMES",

@@ -23,7 +23,6 @@ from __future__ import annotations
 import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from importlib.metadata import entry_points
 from typing import TYPE_CHECKING, Any
 
 from rigctl.errors import ConfigError, RigError
@@ -109,6 +108,8 @@ def registered_backends() -> dict[str, str]:
     A package's entry point that claims a built-in name (``sim``, ``can``) does not replace it:
     ``--backend sim`` always means rigctl's simulated bench.
     """
+    from importlib.metadata import entry_points  # here: ~40 ms to import, at every start-up
+
     found = dict(BACKENDS)
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         found.setdefault(ep.name, ep.value)

@@ -24,7 +24,6 @@ from functools import cache
 from importlib import resources
 from typing import Any
 
-import cantools
 import numpy as np
 
 from rigctl.errors import RigError
@@ -131,6 +130,8 @@ def dbc_text() -> str:
 @cache
 def database() -> Any:
     """The protocol as a cantools database (loaded once)."""
+    import cantools  # here: cantools imports python-can (a second), `rigctl rig dbc` needs neither
+
     return cantools.database.load_string(dbc_text(), "dbc", strict=True)
 
 
