@@ -65,6 +65,27 @@ def test_damping_in_a_steady_stroke_is_the_orifice_equation() -> None:
     assert np.allclose(r.delta_p[1:], expected, rtol=1e-6)
 
 
+def test_damping_follows_the_current_sample_by_sample() -> None:
+    # a current held, stepped, ramped, and back to an earlier value: each sample's pressure
+    # drop is eq. 4.21 stage 1 at that sample's CVV area (eq. 4.3 with the thesis'
+    # coefficients, clamped at zero), written out; the valve block carries A·v (no oil
+    # compressibility), 0.05 m/s stays below blow-off at every current
+    params = P.replace({"oil_compressibility_enabled": False, "friction_enabled": False})
+    model = StrutModel(params)
+    v = 0.05
+    t, x = _stroke(v, 400)
+    current = np.concatenate(
+        [np.zeros(100), np.full(100, 1.5), np.linspace(0.0, 1.5, 100), np.full(50, 0.6),
+         np.zeros(50)]
+    )  # fmt: skip
+    r = model.simulate(t, x, current, True, False)
+    poly = ((-5.044e-6 * current + 1.1997e-5) * current + 5.065e-8) * current - 3.33e-8
+    a_par = CD_AP + np.maximum(poly, 0.0)
+    expected = 0.5 * RHO * (A_PISTON * v / a_par) ** 2
+    assert np.allclose(r.delta_p[1:], expected[1:], rtol=1e-6)
+    assert np.all(expected < 21.99e3 * 0.6e-3 / 3e-6)  # below P_vfc (eq. 4.4): stage 1
+
+
 def test_locked_strut_has_no_damping_and_is_stiff() -> None:
     t, x = _stroke(0.01, 200)  # 2 mm in 0.2 s, both valves closed: oil column only
     r = MODEL.simulate(t, x, 0.0, False, False)
