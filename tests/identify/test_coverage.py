@@ -32,6 +32,7 @@ from rigctl.recording import load_run
 from rigctl.rig.config import default_rig_path
 from rigctl.rig.truth import draw
 from tests.conftest import ROOT, run_cli
+from tests.identify._procedures import SPRING_STROKES
 
 pytestmark = pytest.mark.slow
 
@@ -40,33 +41,14 @@ SEEDS = (1, 2, 3, 4)
 #: at least this share of all (seed, parameter) intervals must hold the truth
 COVERAGE = 0.90
 
-PROCEDURE = """
+PROCEDURE = (
+    """
 name = "id-coverage"
 description = "Spring strokes with holds, slow friction strokes, F-V through the knees"
 start_mm = 0
-[defaults]
-accel_m_s2 = 5.0
-dwell_s = 2.0
-cvv_current_A = 1.5
-[[step]]
-kind = "cycle"
-label = "accumulator 1 slow"
-between_mm = [-30, 30]
-velocity_mm_s = 20
-accumulators = "1"
-[[step]]
-kind = "cycle"
-label = "accumulator 1 fast"
-between_mm = [-30, 30]
-velocity_mm_s = 200
-accumulators = "1"
-[[step]]
-kind = "cycle"
-label = "accumulator 2"
-between_mm = [-8, 8]
-velocity_mm_s = 50
-accumulators = "2"
-[[step]]
+"""
+    + SPRING_STROKES
+    + """[[step]]
 kind = "sweep"
 label = "friction"
 between_mm = [-6, 6]
@@ -85,6 +67,7 @@ accel_m_s2 = 30.0
 dwell_s = 0.2
 order = ["accumulators", "cvv_current", "velocity"]
 """
+)
 
 
 def _rig_file(path: Path, seed: int) -> Path:

@@ -21,36 +21,18 @@ import pytest
 from rigctl.analysis.model_comparison import params_from_record
 from rigctl.recording import load_run
 from tests.conftest import ROOT, run_cli
+from tests.identify._procedures import SPRING_STROKES
 
 pytestmark = pytest.mark.slow
 
-SPRING = """
+SPRING = (
+    """
 name = "gas-strokes"
 description = "Spring strokes at two speeds with holds, each accumulator"
 start_mm = 0
-[defaults]
-accel_m_s2 = 5.0
-dwell_s = 2.0
-cvv_current_A = 1.5
-[[step]]
-kind = "cycle"
-label = "accumulator 1 slow"
-between_mm = [-30, 30]
-velocity_mm_s = 20
-accumulators = "1"
-[[step]]
-kind = "cycle"
-label = "accumulator 1 fast"
-between_mm = [-30, 30]
-velocity_mm_s = 200
-accumulators = "1"
-[[step]]
-kind = "cycle"
-label = "accumulator 2"
-between_mm = [-8, 8]
-velocity_mm_s = 50
-accumulators = "2"
 """
+    + SPRING_STROKES
+)
 
 GAS = ("acc1_charge_pressure_Pa", "acc2_charge_pressure_Pa", "thermal_time_constant_s")
 TOLERANCE = {

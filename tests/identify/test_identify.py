@@ -28,6 +28,7 @@ from rigctl.model.params import StrutParams
 from rigctl.recording import load_run
 from rigctl.rig.config import default_rig_path
 from tests.conftest import run_cli
+from tests.identify._procedures import SPRING_STROKES
 
 pytestmark = pytest.mark.slow
 
@@ -44,33 +45,14 @@ TRUTH = {
     "friction_dynamic_rebound_N": 74.0,
 }
 
-GAS = """
+GAS = (
+    """
 name = "id-gas"
 description = "Spring strokes at three speeds with holds, each accumulator"
 start_mm = 0
-[defaults]
-accel_m_s2 = 5.0
-dwell_s = 2.0
-cvv_current_A = 1.5
-[[step]]
-kind = "cycle"
-label = "accumulator 1 slow"
-between_mm = [-30, 30]
-velocity_mm_s = 20
-accumulators = "1"
-[[step]]
-kind = "cycle"
-label = "accumulator 1 fast"
-between_mm = [-30, 30]
-velocity_mm_s = 200
-accumulators = "1"
-[[step]]
-kind = "cycle"
-label = "accumulator 2"
-between_mm = [-8, 8]
-velocity_mm_s = 50
-accumulators = "2"
 """
+    + SPRING_STROKES
+)
 
 FRICTION = """
 name = "id-friction"
