@@ -19,9 +19,9 @@ The model imports nothing of rigctl but ``rigctl.errors``.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from rigctl._lazy import lazy_exports
 from rigctl.model.params import DEFAULT_PARAMS, ParamSpec, StrutParams
 
 if TYPE_CHECKING:
@@ -52,12 +52,7 @@ _LAZY = {
     "StrutState": "strut",
 }
 
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        module = importlib.import_module(f"rigctl.model.{_LAZY[name]}")
-        return getattr(module, name)
-    raise AttributeError(f"module 'rigctl.model' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _LAZY)
 
 
 __all__ = [

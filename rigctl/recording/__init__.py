@@ -21,8 +21,9 @@ The names below are imported on first use (``rigctl.recording.load_run``): ``sch
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from rigctl._lazy import lazy_exports
 
 if TYPE_CHECKING:
     from rigctl.recording._reader import (
@@ -54,12 +55,7 @@ _LAZY = {
     "predicted_file_bytes": "_writer",
 }
 
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        module = importlib.import_module(f"rigctl.recording.{_LAZY[name]}")
-        return getattr(module, name)
-    raise AttributeError(f"module 'rigctl.recording' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _LAZY)
 
 
 __all__ = [

@@ -12,8 +12,9 @@ and ``rigctl rig busload``, using only the protocol's layout, need not pay.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from rigctl._lazy import lazy_exports
 
 if TYPE_CHECKING:
     from rigctl.rig.can.backend import CanRig, LinkStats
@@ -30,12 +31,7 @@ _LAZY = {
     "BenchNode": "node",
 }
 
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        module = importlib.import_module(f"rigctl.rig.can.{_LAZY[name]}")
-        return getattr(module, name)
-    raise AttributeError(f"module 'rigctl.rig.can' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _LAZY)
 
 
 __all__ = ["BenchNode", "BusLoad", "CanRig", "LinkStats", "bus_load", "check_bus"]
