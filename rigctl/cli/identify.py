@@ -74,6 +74,16 @@ def identify(
             "oil); repeatable.",
         ),
     ] = None,
+    params: Annotated[
+        Path | None,
+        typer.Option(
+            "--params",
+            help="Parameter file (as analyze --params) whose values the nominal model takes "
+            "over the runs' model record; its [standard_error] table (name = SE) states "
+            "uncertainties of nominal values: those of friction_peak_velocity_m_s and "
+            "friction_decay_velocity_m_s are carried into the static friction's SE.",
+        ),
+    ] = None,
 ) -> None:
     """Identify the strut's parameters (gas, friction, blow-off, CVV, SV10, oil) from its runs.
 
@@ -105,6 +115,7 @@ def identify(
             fix=fixed,
             only=only or (),
             progress=lambda s: progress.update(task, description=s),
+            params=params,
         )
     for note in result.notes:
         err_console.print(f"[yellow]note:[/] {note}", highlight=False)

@@ -156,8 +156,13 @@ def identify(
     fix: dict[str, float] | None = None,
     only: Sequence[str] = (),
     progress: Callable[[str], None] | None = None,
+    params: Path | None = None,
 ) -> Identification:
     """Identify every group (or those in ``only``) from ``paths`` (module docstring).
+
+    ``params``: a parameter file whose values the nominal model takes (over the runs' model
+    records) and whose ``[standard_error]`` table states uncertainties of nominal values that
+    the groups carry into their estimates (v_p and v_d into the static friction, ``_friction``).
 
     ``FIRST`` (sv10, oil) are identified before the others, whose models then use their values;
     the groups are returned in ``GROUPS`` order."""
@@ -165,7 +170,7 @@ def identify(
         if g not in GROUPS:
             raise IdentifyError("unknown group", field="--only", value=g, allowed=", ".join(GROUPS))
     fixed = dict(fix or {})
-    runs, notes = load_runs(list(paths), progress)
+    runs, notes = load_runs(list(paths), progress, params)
     say = progress or (lambda _s: None)
     done: dict[str, GroupResult] = {}
     #: values of the groups identified first, for the models of the groups after them

@@ -19,9 +19,19 @@ output), so each measured region value is turned into the level it implies:
   That SE holds v_p and v_d at their nominal values: the runs do not determine them and the
   model record states no uncertainty for them (its source: "read off fig. 4.11"), so no
   number is made up for them here; the note gives dF_s/dv_p and dF_s/dv_d instead
-  (``_shape_sensitivity``), with which an uncertainty of v_p, v_d carries into F_s. From a
+  (``_shape_sensitivity``), with which an uncertainty of v_p, v_d carries into F_s, and says
+  "not propagated: no uncertainty stated for v_p, v_d" and where none was found. From a
   region far above v_p it is large: at 50 mm/s with the thesis scales F_s moves by about
   12 N per 10 mm/s of v_d, against an SE of 0.4 N.
+  Where a standard error of v_p or v_d is stated (the ``[standard_error]`` table of the
+  parameter file, ``rigctl identify --params FILE``), it is carried into F_s to first order:
+  SE² = SE_stat² + (dF_s/dv_p·σ_vp)² + (dF_s/dv_d·σ_vd)², the derivatives central differences
+  (``_shape_gradient``, within 1e-4 of the look-up's own derivative) and F_d held (its own
+  dependence on F_s is the 1.5 N decay above).
+  No correlation of v_p and v_d is stated anywhere (identify does not identify them, so its
+  correlation table has none): they are taken as uncorrelated and the note says so. The note
+  gives each σ, its source and each term; the interval's dof is Welch-Satterthwaite's with
+  the stated σ as exactly known (its dof infinite): ν = SE⁴ / (SE_stat⁴ / ν_stat).
 * dynamic, per direction: from the regions faster than ``DYNAMIC_FRICTION_MIN_M_S``, each
   turned into the level it implies, ``F_d,i = (|F_i| − F_s·e(v_i))/(1 − e(v_i))`` (the
   remaining decay of the peak removed: 1.5 N at 0.2 m/s with the thesis scales). Friction is
@@ -50,7 +60,7 @@ import pandas as pd
 
 from rigctl.analysis.characteristics import DYNAMIC_FRICTION_MIN_M_S
 from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
-from rigctl.identify._runs import Run
+from rigctl.identify._runs import CARRIED_STANDARD_ERRORS, Run
 from rigctl.model.params import StrutParams
 
 SAMPLES_PER_INDEPENDENT = 5
@@ -130,9 +140,11 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         f_s = fixed.get(static, abs(float(peak_row["friction_N"])))
         f_d = fixed.get(dynamic, float(getattr(nominal, dynamic)))
         fast = d[np.abs(d["velocity_m_s"].to_numpy(dtype=float)) >= DYNAMIC_FRICTION_MIN_M_S]
+        f_d_static = f_d  # the dynamic level F_s was last solved with
         for _ in range(3):  # F_s and F_d each correct the other (a fixed point, settles fast)
             if static not in fixed:
                 f_s = _static(peak_row, f_d, nominal)
+                f_d_static = f_d
             if dynamic not in fixed and len(fast):
                 f_d = float(np.mean(_dynamic(fast, f_s, nominal)))
         peak_speed = abs(float(peak_row["velocity_m_s"]))
@@ -161,6 +173,7 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             value = f_s
             se, dof = _region_se(row)
             se *= _static_gain(row, nominal)
+            se, dof, shape = _shape_uncertainty(row, f_d, f_d_static, runs[0], se, dof)
             low, high = interval(value, se, dof)
             estimates.append(
                 Estimate(
@@ -180,8 +193,7 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     f"{abs(float(row['friction_N'])):.1f} N at "
                     f"{abs(float(row['velocity_m_s'])) * 1e3:.3g} mm/s, with the nominal "
                     f"v_p = {nominal.friction_peak_velocity_m_s:g} m/s, "
-                    f"v_d = {nominal.friction_decay_velocity_m_s:g} m/s; "
-                    + _shape_words(row, f_d, nominal),
+                    f"v_d = {nominal.friction_decay_velocity_m_s:g} m/s; " + shape,
                 )
             )
         if dynamic not in fixed:
@@ -283,31 +295,105 @@ def _static(row: pd.Series, f_d: float, nominal: StrutParams) -> float:
     return f_d + (mag - f_d) / float(_decay(np.array([speed]), nominal)[0])
 
 
+#: the look-up's shape parameters whose stated uncertainty carries into the static friction
+SHAPE = CARRIED_STANDARD_ERRORS
+_SYMBOL = {"friction_peak_velocity_m_s": "v_p", "friction_decay_velocity_m_s": "v_d"}
+
+
+def _one_sided(row: pd.Series, f_d: float, nominal: StrutParams, name: str) -> tuple[float, float]:
+    """dF_s/d(name) of ``_static`` [N per m/s], forward and backward differences of
+    ``SHAPE_STEP`` relative."""
+    v = float(getattr(nominal, name))
+    h = SHAPE_STEP * v
+    mid = _static(row, f_d, nominal)
+    up = (_static(row, f_d, nominal.replace({name: v + h})) - mid) / h
+    down = (mid - _static(row, f_d, nominal.replace({name: v - h}))) / h
+    return up, down
+
+
 def _shape_sensitivity(row: pd.Series, f_d: float, nominal: StrutParams) -> tuple[float, float]:
-    """dF_s/dv_p and dF_s/dv_d [N per m/s] of ``_static`` at the nominal shape (central
-    differences of ``SHAPE_STEP`` relative; one-sided where v_p crosses the region's velocity
-    the kink of the look-up makes the two sides differ: the larger is taken)."""
-    out = []
-    for name in ("friction_peak_velocity_m_s", "friction_decay_velocity_m_s"):
-        v = float(getattr(nominal, name))
-        h = SHAPE_STEP * v
-        up = _static(row, f_d, nominal.replace({name: v + h}))
-        down = _static(row, f_d, nominal.replace({name: v - h}))
-        mid = _static(row, f_d, nominal)
-        out.append(max(abs(up - mid), abs(mid - down)) / h)
+    """|dF_s/dv_p| and |dF_s/dv_d| [N per m/s] of ``_static`` at the nominal shape, in the
+    note's words: the larger of the one-sided differences (where v_p crosses the region's
+    velocity the kink of the look-up makes the two sides differ)."""
+    out = [max(abs(u), abs(d)) for u, d in (_one_sided(row, f_d, nominal, n) for n in SHAPE)]
     return out[0], out[1]
 
 
-def _shape_words(row: pd.Series, f_d: float, nominal: StrutParams) -> str:
-    """How F_s rests on the nominal v_p and v_d, in words: the runs do not determine them and
-    the model record states no uncertainty for them, so the SE is conditional on them; the
-    sensitivities let the user carry an uncertainty of their own into F_s."""
-    d_p, d_d = _shape_sensitivity(row, f_d, nominal)
-    return (
-        f"the SE holds v_p and v_d at their nominal values (the model record states no "
-        f"uncertainty for them): F_s changes by {d_p * 1e-3:.3g} N per mm/s of v_p and "
+def _shape_gradient(row: pd.Series, f_d: float, nominal: StrutParams) -> tuple[float, float]:
+    """dF_s/dv_p and dF_s/dv_d [N per m/s] of ``_static`` at the nominal shape, signed, for
+    carrying σ_vp, σ_vd into F_s: the central difference, or where the step of v_p crosses the
+    region's velocity (the look-up's kink) the one-sided difference of larger magnitude."""
+    speed = abs(float(row["velocity_m_s"]))
+    v_p = nominal.friction_peak_velocity_m_s
+    out = []
+    for name in SHAPE:
+        up, down = _one_sided(row, f_d, nominal, name)
+        kink = name == "friction_peak_velocity_m_s" and abs(speed - v_p) <= SHAPE_STEP * v_p
+        out.append((up if abs(up) >= abs(down) else down) if kink else (up + down) / 2)
+    return out[0], out[1]
+
+
+def _shape_uncertainty(
+    row: pd.Series, f_d: float, f_d_static: float, run: Run, se_stat: float, dof_stat: int
+) -> tuple[float, int, str]:
+    """The static friction's SE and dof with the stated uncertainties of v_p, v_d carried in
+    (module docstring), and how it rests on them, in words.
+
+    ``f_d_static``: the dynamic level the F_s written was solved with (the derivatives are
+    those of that F_s); ``f_d``: the last one, with which the words without a stated σ give
+    the sensitivities as they always have. Without a stated uncertainty the SE is
+    conditional on the nominal shape (as the words say) and the sensitivities let the user
+    carry an uncertainty of their own into F_s."""
+    nominal = run.nominal
+    stated = {n: run.stated_se[n] for n in SHAPE if n in run.stated_se}
+    grad = _shape_gradient(row, f_d_static, nominal)
+    # the words of a propagated SE give the derivatives it used; without one, as before
+    d_p, d_d = (abs(g) for g in grad) if stated else _shape_sensitivity(row, f_d, nominal)
+    changes = (
+        f"F_s changes by {d_p * 1e-3:.3g} N per mm/s of v_p and "
         f"{d_d * 1e-2:.3g} N per 10 mm/s of v_d"
     )
+    if run.params_file is None:
+        nowhere = f"{run.nominal_source}; no --params file"
+    elif run.stated_se:
+        nowhere = f"the [standard_error] table of --params {run.params_file} gives none"
+    else:
+        nowhere = f"--params {run.params_file} has no [standard_error] table"
+    if not stated:
+        return (
+            se_stat,
+            dof_stat,
+            "the SE holds v_p and v_d at their nominal values (the model record states no "
+            f"uncertainty for them): {changes}; not propagated: no uncertainty stated for "
+            f"v_p, v_d ({nowhere})",
+        )
+    terms = {n: g * stated[n] for n, g in zip(SHAPE, grad, strict=True) if n in stated}
+    se = math.sqrt(se_stat**2 + sum(t**2 for t in terms.values()))
+    # Welch-Satterthwaite with the stated sigmas exact: only the statistical part has a dof
+    dof = dof_stat
+    if math.isfinite(se) and se_stat > 0 and dof_stat >= 1:
+        dof = int(min(se**4 / (se_stat**4 / dof_stat), 10**6))
+    carried = " and ".join(
+        f"{_SYMBOL[n]} (σ {stated[n] * 1e3:.3g} mm/s, --params {run.params_file} [standard_error])"
+        for n in stated
+    )
+    parts = " + ".join(
+        [f"(statistical {se_stat:.3g} N)²"]
+        + [f"(dF_s/d{_SYMBOL[n]}·σ = {abs(t):.3g} N)²" for n, t in terms.items()]
+    )
+    words = (
+        f"the SE carries the stated uncertainty of {carried}: {changes}; "
+        f"SE² = {parts}, SE {se:.3g} N"
+    )
+    if len(stated) == 2:
+        words += "; v_p and v_d taken as uncorrelated (no correlation of them is stated)"
+    else:
+        (left,) = (_SYMBOL[n] for n in SHAPE if n not in stated)
+        words += (
+            f"; the SE holds {left} at its nominal value, not propagated: no uncertainty "
+            f"stated for {left} ({nowhere})"
+        )
+    return se, dof, words
 
 
 def _static_gain(row: pd.Series, nominal: StrutParams) -> float:

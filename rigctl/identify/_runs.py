@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -17,18 +17,27 @@ from rigctl.model.params import StrutParams
 RIG_IDENTITY = ("name", "piston_area_m2")
 
 
+#: nominal values whose stated standard error (``--params FILE`` [standard_error]) a group
+#: carries into its estimates: the friction look-up's shape, into the static friction
+CARRIED_STANDARD_ERRORS = ("friction_peak_velocity_m_s", "friction_decay_velocity_m_s")
+
+
 class IdentifyError(RigctlError):
     """The runs given cannot be identified together, or a --fix / --only is malformed."""
 
 
 @dataclass
 class Run:
-    """One analysed run and the nominal model it was recorded against."""
+    """One analysed run and the nominal model it was recorded against (with the values of
+    ``--params FILE`` where one is given); ``stated_se``: the standard errors of nominal values
+    that FILE's ``[standard_error]`` table states, ``params_file`` FILE (None without one)."""
 
     path: Path
     analysis: Analysis
     nominal: StrutParams
     nominal_source: str
+    stated_se: Mapping[str, float] = field(default_factory=dict)
+    params_file: str | None = None
 
     @property
     def name(self) -> str:
@@ -36,9 +45,15 @@ class Run:
 
 
 def load_runs(
-    paths: Sequence[Path], progress: Callable[[str], None] | None = None
+    paths: Sequence[Path],
+    progress: Callable[[str], None] | None = None,
+    params_file: Path | None = None,
 ) -> tuple[list[Run], list[str]]:
     """Check the runs come from one rig, then analyse each (no model comparison).
+
+    ``params_file``: a parameter file whose values the nominal model takes over the runs' model
+    records (as ``rigctl analyze --params``) and whose ``[standard_error]`` table states the
+    uncertainties of nominal values (``rigctl.model.params.read_standard_errors``).
 
     Returns the runs and notes (e.g. a rig file edited between runs). ``IdentifyError`` for
     runs of different rigs, or whose nominal models differ (the prior would be ambiguous),
@@ -48,9 +63,22 @@ def load_runs(
 
     if not paths:
         raise IdentifyError("no run given", allowed="one or more RUN.mcap files")
+    notes: list[str] = []
+    stated: dict[str, float] = {}
+    if params_file is not None:
+        from rigctl.model.params import read_standard_errors
+
+        stated = read_standard_errors(params_file)  # a bad file is refused before any run
+        unused = sorted(n for n in stated if n not in CARRIED_STANDARD_ERRORS)
+        if unused:
+            notes.append(
+                f"--params {params_file} [standard_error] states {', '.join(unused)}: "
+                "identification carries no uncertainty of these nominal values (only of "
+                + ", ".join(CARRIED_STANDARD_ERRORS)
+                + ", into the static friction)"
+            )
     say = progress or (lambda _s: None)
     loaded = []
-    notes: list[str] = []
     seen: set[Path] = set()
     for path in paths:
         path = Path(path)
@@ -60,14 +88,23 @@ def load_runs(
         say(f"reading {path.name}")
         loaded.append((path, load_run(path)))
         notes += _run_notes(path, loaded[-1][1])
-    runs = [_pending(path, rec) for path, rec in loaded]
+    runs = [_pending(path, rec, params_file) for path, rec in loaded]
     _check_one_rig(runs, notes)
     out: list[Run] = []
     del loaded  # the analysis reads each file itself
     for pending in runs:
         say(f"analysing {pending.name}")
         analysis = analyze_run(pending.path, AnalysisOptions(model=False))
-        out.append(Run(pending.path, analysis, pending.nominal, pending.source))
+        out.append(
+            Run(
+                pending.path,
+                analysis,
+                pending.nominal,
+                pending.source,
+                stated,
+                None if params_file is None else str(params_file),
+            )
+        )
     return out, notes
 
 
@@ -92,9 +129,15 @@ def _run_notes(path: Path, rec: Any) -> list[str]:
     return notes
 
 
-def _pending(path: Path, rec: Any) -> _Pending:
-    """The run's nominal model (its model record, with its gas-charge record applied)."""
-    consts = resolve_constants(rec.metadata, rec.samples["daq_time_ns"].to_numpy(), model=True)
+def _pending(path: Path, rec: Any, params_file: Path | None = None) -> _Pending:
+    """The run's nominal model (its model record, with its gas-charge record applied, and the
+    values of ``params_file``)."""
+    consts = resolve_constants(
+        rec.metadata,
+        rec.samples["daq_time_ns"].to_numpy(),
+        model=True,
+        params_file=None if params_file is None else str(params_file),
+    )
     if consts.params is None:
         raise IdentifyError(
             "the run records no model of the strut: there is no nominal to identify against",

@@ -12,6 +12,12 @@ state of DESIGN.md.
 The parameter file (``--params FILE.toml``) is flat: ``name = value`` with the names below, each
 ending in its SI unit. Any subset may be given; an unknown name, a wrong type or a value outside
 its physical range is a ``ParameterError`` naming the file, the line, the name and the range.
+
+A parameter file may also state the standard uncertainty of nominal values, in one
+``[standard_error]`` table after the values: ``name = SE`` with the same names and units (e.g.
+``friction_peak_velocity_m_s = 0.002``), a finite number >= 0 (``read_standard_errors``). It
+is read only by what carries an uncertainty of a nominal value into a result (``rigctl
+identify --params``: v_p and v_d into the static friction); the model itself takes the values.
 """
 
 from __future__ import annotations
@@ -563,11 +569,33 @@ class StrutParams:
         return (base or cls()).replace(values, file=path, text=text)
 
 
+#: the table of a parameter file that states standard uncertainties of its values
+STANDARD_ERROR_TABLE = "standard_error"
+
+
 def read_param_file(path: str | Path) -> tuple[dict[str, Any], str]:
     """The ``name = value`` table of a parameter file (unchecked) and the file's text.
 
-    ``ParameterError`` for an unreadable file, bad TOML, or a nested table."""
+    ``ParameterError`` for an unreadable file, bad TOML, a nested table, or a bad
+    ``[standard_error]`` table (``read_standard_errors``; it is not among the values)."""
     path = Path(path)
+    data, text = _load(path)
+    _standard_errors(data, path, text)
+    return _flatten(data, path, text), text
+
+
+def read_standard_errors(path: str | Path) -> dict[str, float]:
+    """The ``[standard_error]`` table of a parameter file: {parameter name: SE in its unit}.
+
+    Empty when the file has none. ``ParameterError`` (file, line, field
+    ``standard_error.NAME``, value, allowed range) for an unknown or switch name, a value that
+    is not a number, or one that is negative or not finite."""
+    path = Path(path)
+    data, text = _load(path)
+    return _standard_errors(data, path, text)
+
+
+def _load(path: Path) -> tuple[dict[str, Any], str]:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -576,11 +604,64 @@ def read_param_file(path: str | Path) -> tuple[dict[str, Any], str]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"not valid TOML: {exc}", file=path) from None
-    return _flatten(data, path, text), text
+    return data, text
+
+
+def _standard_errors(data: Mapping[str, Any], path: Path, text: str) -> dict[str, float]:
+    table = data.get(STANDARD_ERROR_TABLE)
+    if table is None:
+        return {}
+    if not isinstance(table, dict):
+        raise ParameterError(
+            f"must be a table: [{STANDARD_ERROR_TABLE}] with `name = SE` lines",
+            file=path,
+            line=_line_of(text, STANDARD_ERROR_TABLE),
+            field=STANDARD_ERROR_TABLE,
+            value=table,
+        )
+    specs = StrutParams.specs()
+    types = {f.name: f.type for f in dataclasses.fields(StrutParams)}
+    out: dict[str, float] = {}
+    for name, value in table.items():
+        line = _line_of(text, name, after=f"[{STANDARD_ERROR_TABLE}]")
+        field = f"{STANDARD_ERROR_TABLE}.{name}"
+        if name not in specs:
+            close = difflib.get_close_matches(name, specs, n=1)
+            raise ParameterError(
+                "a standard error of an unknown model parameter",
+                file=path,
+                line=line,
+                field=field,
+                value=value,
+                hint=f"did you mean {close[0]!r}?" if close else "see `rigctl model params`",
+            )
+        if types[name] in ("bool", bool):
+            raise ParameterError(
+                "a switch (true | false) has no standard error",
+                file=path,
+                line=line,
+                field=field,
+                value=value,
+            )
+        unit = f" [{specs[name].unit}]" if specs[name].unit else ""
+        allowed = f"0 <= SE of {name}{unit}, finite"
+        problem = ""
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            problem = "a standard error must be a number"
+        elif not (math.isfinite(value) and value >= 0):
+            problem = "a standard error must be finite and not negative"
+        if problem:
+            raise ParameterError(
+                problem, file=path, line=line, field=field, value=value, allowed=allowed
+            )
+        out[name] = float(value)
+    return out
 
 
 def _flatten(data: Mapping[str, Any], path: Path, text: str) -> dict[str, Any]:
-    """Accept the flat form, or the same keys under one ``[model]`` table."""
+    """Accept the flat form, or the same keys under one ``[model]`` table; the
+    ``[standard_error]`` table is not a value (``read_standard_errors``)."""
+    data = {k: v for k, v in data.items() if k != STANDARD_ERROR_TABLE}
     if set(data) == {"model"} and isinstance(data["model"], dict):
         data = data["model"]
     for key, value in data.items():
@@ -594,12 +675,19 @@ def _flatten(data: Mapping[str, Any], path: Path, text: str) -> dict[str, Any]:
     return dict(data)
 
 
-def _line_of(text: str | None, key: str) -> int | None:
-    """1-based line on which ``key`` is assigned in TOML ``text`` (tomllib keeps no positions)."""
+def _line_of(text: str | None, key: str, after: str | None = None) -> int | None:
+    """1-based line on which ``key`` is assigned in TOML ``text`` (tomllib keeps no positions);
+    ``after``: the first such line after the table header ``after`` (e.g. ``[standard_error]``)."""
     if not text:
         return None
+    start = 0
+    if after is not None:
+        header = re.compile(rf"^\s*{re.escape(after)}\s*(#.*)?$", re.MULTILINE).search(text)
+        if header is None:
+            return None
+        start = header.end()
     pattern = re.compile(rf"^\s*[\"']?{re.escape(key)}[\"']?\s*=", re.MULTILINE)
-    match = pattern.search(text)
+    match = pattern.search(text, start)
     return text.count("\n", 0, match.start()) + 1 if match else None
 
 
