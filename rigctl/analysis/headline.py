@@ -4,11 +4,23 @@ of the report, each value with its uncertainty, the count behind it and a status
 * **F–V at reference velocities**, per CVV current level, accumulator selection and direction:
   the force at each reference *piston* velocity (what a procedure commands and a damper
   specification quotes; the F–V figure's valve-flow velocity differs from it by the oil
-  compliance's share), interpolated linearly between the two measured
-  conditions that bracket it (a condition within ``REF_MATCH_REL`` of it is taken as it is;
-  nothing is extrapolated), and the damping coefficient c = F/v there [N·s/m].
-  Uncertainty: the points' standard errors carried through the interpolation,
-  u = √(w₁²u₁² + w₂²u₂²).
+  compliance's share), measured there (a condition within ``REF_MATCH_REL`` of it) or else
+  interpolated between the two measured conditions that bracket it (nothing is extrapolated),
+  and the damping coefficient c = F/v there [N·s/m]. Uncertainty: the points' standard errors
+  carried through, and for an interpolated value also the interpolation's own error.
+* **Interpolation** is by the power law through the two bracketing points, F = F₁·(v/v₁)ⁿ
+  (a straight line in log F against log v): a damper's force below its blow-off knee grows
+  about with v² (orifice flow), above it about with v, and a power law follows either, where a
+  straight line in F against v is a chord of the curve (on a v² curve between 50 and 200 mm/s
+  it reads 51 % high at 100 mm/s). Its error is estimated, not assumed away: with a third
+  measured condition next to the bracket, the difference between the power law and the
+  parabola in (log v, log F) through the three points (the curvature of the curve in log–log,
+  each neighbour tried, the larger taken); with none, the difference between the power law and
+  the straight line. It is added to the points' uncertainty in quadrature
+  (``force_interp_u_N`` in the CSV is the interpolation's part). An interpolated value is
+  never "ok": its status is "interpolated" (mark ``~``), or "uncertain" when its uncertainty
+  misses the bar below. Where a bracketing force is not positive the straight line is used and
+  its error is half the bracket.
 * **Blow-off** per current: force and velocity of the knee, ± half the confidence interval
   the blow-off table gives.
 * **Friction** static and dynamic per direction.
@@ -20,8 +32,8 @@ of the report, each value with its uncertainty, the count behind it and a status
   into a quadratic's slope by (3/5)·(A·h/V₀)² of it (2.4 % for 0.04 l, ±10 mm), the quartic
   does not.
 
-A value is "ok" only when it rests on measured points on both sides (or one within
-``REF_MATCH_REL``), every point it uses is itself "ok" (where the extraction says), and its
+A value is "ok" only when it rests on a measured condition within ``REF_MATCH_REL`` of the
+reference velocity, every point it uses is itself "ok" (where the extraction says), and its
 uncertainty is within ``OK_REL`` of it or ``OK_ABS_N``. Conditions are grouped by current level
 (the commanded current where the extraction gives it, else clusters of the measured one);
 each is printed as measured (the median over its points), to the driver's resolution
@@ -69,6 +81,7 @@ HEADLINE_FV_COLUMNS = [
     "reference_velocity_m_s",
     "force_N",
     "force_u_N",
+    "force_interp_u_N",
     "damping_Ns_m",
     "damping_u_Ns_m",
     "n_points",
@@ -181,23 +194,58 @@ def _conditions(g: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).sort_values("v").reset_index(drop=True)
 
 
-def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, int, int, bool, str]:
-    """(F, u, points, samples, ok, status) at |v| = v_ref from the group's conditions."""
+def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, float, int, int, bool, str]:
+    """(F, u, u_interp, points, samples, ok, how) at |v| = v_ref from the group's conditions:
+    ``u`` the whole uncertainty, ``u_interp`` its interpolation part (module docstring)."""
     v = cond["v"].to_numpy()
     near = np.abs(v - v_ref) <= REF_MATCH_REL * v_ref
     if near.any():
         j = int(np.argmin(np.abs(v - v_ref)))
         r = cond.iloc[j]
-        return float(r.f), float(r.u), int(r.k), int(r.n), bool(r.ok), ""
+        return float(r.f), float(r.u), 0.0, int(r.k), int(r.n), bool(r.ok), ""
     lo = np.nonzero(v < v_ref)[0]
     hi = np.nonzero(v > v_ref)[0]
     if not len(lo) or not len(hi):
-        return math.nan, math.nan, 0, 0, False, "outside the measured range"
-    a, b = cond.iloc[lo[-1]], cond.iloc[hi[0]]
+        return math.nan, math.nan, math.nan, 0, 0, False, "outside the measured range"
+    ia, ib = int(lo[-1]), int(hi[0])
+    a, b = cond.iloc[ia], cond.iloc[ib]
+    k, n, ok = int(a.k + b.k), int(a.n + b.n), bool(a.ok and b.ok)
     w = (v_ref - a.v) / (b.v - a.v)
-    f = (1 - w) * a.f + w * b.f
-    u = math.hypot((1 - w) * a.u, w * b.u)
-    return f, u, int(a.k + b.k), int(a.n + b.n), bool(a.ok and b.ok), "interpolated"
+    linear = (1 - w) * a.f + w * b.f
+    if not (a.v > 0 and a.f > 0 and b.f > 0):
+        u_stat = math.hypot((1 - w) * a.u, w * b.u)
+        u_int = 0.5 * abs(b.f - a.f)
+        return linear, math.hypot(u_stat, u_int), u_int, k, n, ok, "interpolated"
+    # the power law through both points: log F linear in log v
+    wl = math.log(v_ref / a.v) / math.log(b.v / a.v)
+    f = math.exp((1 - wl) * math.log(a.f) + wl * math.log(b.f))
+    u_stat = math.hypot((1 - wl) * f / a.f * a.u, wl * f / b.f * b.u)
+    # its error: against the log-log parabola through a neighbour of the bracket as well
+    third = [
+        cond.iloc[j]
+        for j in (ia - 1, ib + 1)
+        if 0 <= j < len(cond) and cond.iloc[j].v > 0 and cond.iloc[j].f > 0
+    ]
+    if third:
+        u_int = max(abs(_log_parabola((a, b, c), v_ref) - f) for c in third)
+    else:
+        u_int = abs(linear - f)
+    return f, math.hypot(u_stat, u_int), u_int, k, n, ok, "interpolated"
+
+
+def _log_parabola(points: Sequence[Any], v_ref: float) -> float:
+    """F at v_ref of the parabola in (log v, log F) through three conditions (Lagrange form)."""
+    x = [math.log(p.v) for p in points]
+    y = [math.log(p.f) for p in points]
+    t = math.log(v_ref)
+    total = 0.0
+    for i in range(3):
+        term = y[i]
+        for j in range(3):
+            if j != i:
+                term *= (t - x[j]) / (x[i] - x[j])
+        total += term
+    return math.exp(total)
 
 
 def _status(f: float, u: float, ok: bool, how: str) -> str:
@@ -207,7 +255,7 @@ def _status(f: float, u: float, ok: bool, how: str) -> str:
         return "point not ok"
     if not (math.isfinite(u) and u <= max(OK_REL * abs(f), OK_ABS_N)):
         return "uncertain"
-    return "ok"
+    return how or "ok"
 
 
 def fv_headline(
@@ -235,7 +283,7 @@ def fv_headline(
         sign = 1.0 if direction == "compression" else -1.0
         shown = float(np.nanmedian(g["measured"])) if np.isfinite(g["measured"]).any() else level
         for v_ref in references:
-            f, uf, k, n, ok, note = _at(cond, v_ref)
+            f, uf, u_int, k, n, ok, note = _at(cond, v_ref)
             rows.append(
                 {
                     "direction": direction,
@@ -245,6 +293,7 @@ def fv_headline(
                     "reference_velocity_m_s": sign * v_ref,
                     "force_N": sign * f,
                     "force_u_N": uf,
+                    "force_interp_u_N": u_int,
                     "damping_Ns_m": f / v_ref,
                     "damping_u_Ns_m": uf / v_ref,
                     "n_points": k,
@@ -365,7 +414,12 @@ def damping_pivot(h: Headline, resolution_A: float) -> pd.DataFrame:
 
 
 #: short marks of a headline value that is not "ok" (the CSV has the words)
-_MARKS = {"uncertain": "?", "point not ok": "!", "outside the measured range": "–"}
+_MARKS = {
+    "uncertain": "?",
+    "point not ok": "!",
+    "outside the measured range": "–",
+    "interpolated": "~",
+}
 
 
 def _pm(value: float, u: float, status: str) -> str:

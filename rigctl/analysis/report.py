@@ -200,9 +200,11 @@ def headline_html(an: Any) -> str:
     refs = ", ".join(f"{v * 1e3:g}" for v in h.reference_velocities_m_s)
     parts += [
         f"<h3>Damping force at {refs} mm/s [N]: {html.escape(force_title(an.fv))}</h3>",
-        f'<p class="small">Interpolated between the measured velocities that bracket each '
-        "reference (never extrapolated); ± standard uncertainty "
-        f"({html.escape(h.uncertainty_method)}); c = F/v at the lowest reference velocity; "
+        '<p class="small">Measured at the reference velocity, or marked ~: interpolated by '
+        "the power law through the measured velocities that bracket it (never extrapolated), "
+        "its estimated interpolation error included in the ±; ± standard uncertainty "
+        f"({html.escape(h.uncertainty_method)}); ? uncertain, ! from a point not ok; "
+        "c = F/v at the lowest reference velocity; "
         "C compression, R rebound; currents as measured, to the driver's resolution "
         f"({res * 1e3:g} mA). Every cell: headline_fv.csv.</p>",
         _frame_html(damping_pivot(h, res)),

@@ -188,7 +188,8 @@ def _summary(an: Analysis) -> None:
             _frame_table(
                 pivot,
                 "Damping force [N] at velocity [mm/s]: " + force_title(an.fv),
-                f"± standard uncertainty ({an.headline.uncertainty_method}); ? uncertain, "
+                f"± standard uncertainty ({an.headline.uncertainty_method}); ~ interpolated "
+                "(power law between the measured speeds, its error in the ±), ? uncertain, "
                 "! from a point not ok; c = F/v at the lowest velocity; C compression, "
                 f"R rebound; I as measured{more}",
             )

@@ -118,7 +118,7 @@ def test_rig_file_gives_the_constants_and_the_report_says_so(runs):
 
 
 def _check_headline(out, stdout: str) -> None:
-    """The headline against the hand-built strut: F = C·v·|v| where measured, the straight line
+    """The headline against the hand-built strut: F = C·v·|v| where measured, the power law
     between two measured velocities where not, nothing beyond; the isothermal spring's rate."""
     head = pd.read_csv(out / "headline_fv.csv")
     comp = head[head["direction"] == "compression"].set_index("reference_velocity_m_s")
@@ -132,9 +132,16 @@ def _check_headline(out, stdout: str) -> None:
         )
         assert comp.loc[v, "status"] == "ok" and comp.loc[v, "force_u_N"] > 0
         assert comp.loc[v, "damping_Ns_m"] == pytest.approx(comp.loc[v, "force_N"] / v)
-    # 0.3 m/s lies between the 0.2 and 0.5 m/s strokes: the chord of the parabola there
-    chord = S.C_DAMP * (0.2**2 + (0.3 - 0.2) / (0.5 - 0.2) * (0.5**2 - 0.2**2))
-    assert comp.loc[0.3, "force_N"] == pytest.approx(chord, abs=0.02 * chord)
+    # 0.3 m/s lies between the 0.2 and 0.5 m/s strokes: the power law through them is the
+    # parabola itself (F ∝ v² is one), where the straight line would read 22 % high
+    true = S.C_DAMP * 0.3**2
+    cell = comp.loc[0.3]
+    assert cell["force_N"] == pytest.approx(true, abs=0.02 * true)
+    assert cell["status"] == "interpolated"
+    # the stated error covers the truth, and the interpolation's part (the log-log curvature
+    # through the neighbouring 0.05 m/s condition, nil for a power law) is small but stated
+    assert abs(cell["force_N"] - true) <= 2 * cell["force_u_N"]
+    assert 0 <= cell["force_interp_u_N"] < 0.02 * true
     assert comp.loc[1.0, "status"] == "outside the measured range"
     assert np.isnan(comp.loc[1.0, "force_N"])
     assert comp["n_samples"].loc[0.05] > 0
