@@ -2,13 +2,17 @@
 
 Two runs of the packaged rig's simulated bench, every bench effect on (its [sim.*] sections),
 made by `rigctl run` as a user does: short spring strokes with holds (the model follows the gas
-pressures there to the transducer noise) and the packaged damping envelope, whose fast strokes
-through the valve block the model does not follow (the bench keeps the oil's compression in a
-120 ml chamber between piston and valve block, the model takes all of it from the valve-block
-flow). Fitted together without the check, the envelope pulled the charge of accumulator 1 far
-outside its interval. The truth is the run's own ``sim_truth`` record (the packaged rig's
-[sim.truth]), never an earlier output of identify; the tolerances are those of issue 11
-(charge ±0.5 %, τ ±10 %).
+pressures there to the transducer noise) and the packaged damping envelope's first two minutes
+(its velocity sweeps at the first six currents, 0-0.45 A), whose fast strokes through the valve
+block the model does not follow (the bench keeps the oil's compression in a 120 ml chamber
+between piston and valve block, the model takes all of it from the valve-block flow): over
+them the measured gas pressures fall further and further below the model's, ~150 kPa by the
+end. Fitted together without the check, the envelope pulled the charge of accumulator 1 far
+outside its interval. Both runs on the packaged rig with its DAQ at 1 kHz
+(``sample_runs/rig-1kHz.toml``): the gas fit runs the model over every sample of both runs
+dozens of times, and neither the misfit nor the spring run's values depend on the rate. The
+truth is the run's own ``sim_truth`` record (the packaged rig's [sim.truth]), never an earlier
+output of identify; the tolerances are those of issue 11 (charge ±0.5 %, τ ±10 %).
 """
 
 from __future__ import annotations
@@ -42,8 +46,28 @@ TOLERANCE = {
 }
 
 
+#: the packaged rig with the DAQ at 1 kHz, nothing else changed
+RIG = ROOT / "sample_runs" / "rig-1kHz.toml"
+#: the currents of the packaged damping envelope's first two minutes (its first six)
+ENVELOPE_CURRENTS_A = "cvv_current_A = [0.0, 0.15, 0.3, 0.35, 0.4, 0.45]"
+
+
+def _envelope() -> str:
+    """procedures/damping-envelope.toml with its sweep cut to its first six currents."""
+    text = (ROOT / "procedures" / "damping-envelope.toml").read_text()
+    text = text.replace(
+        "CVV 0-1.5 A (0.3-1 A in 0.05 A steps)", "CVV 0-0.45 A (its first two minutes)", 1
+    )
+    head, rest = text.split("cvv_current_A = [", 1)
+    _, tail = rest.split("]", 1)
+    return head + ENVELOPE_CURRENTS_A + tail
+
+
 def _run(tmp: Path, name: str, procedure: Path, seed: int) -> Path:
-    r = run_cli("run", procedure, "--out", tmp / name, "--seed", str(seed), "--no-progress")
+    r = run_cli(
+        "run", procedure, "--rig", RIG, "--out", tmp / name, "--seed", str(seed),
+        "--no-progress",
+    )  # fmt: skip
     assert r.returncode == 0, r.stderr
     return sorted((tmp / name).glob("*.mcap"))[-1]
 
@@ -53,9 +77,11 @@ def two_runs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("gas-consistency")
     spring = tmp / "spring.toml"
     spring.write_text(SPRING)
+    envelope = tmp / "damping-envelope.toml"
+    envelope.write_text(_envelope())
     return {
         "spring": _run(tmp, "spring", spring, 11),
-        "envelope": _run(tmp, "envelope", ROOT / "procedures" / "damping-envelope.toml", 12),
+        "envelope": _run(tmp, "envelope", envelope, 12),
     }
 
 
@@ -107,7 +133,8 @@ def test_values_hold_the_truth_with_the_envelope_given(two_runs, identified):
 
 def test_runs_that_disagree_are_not_identified(two_runs, monkeypatch):
     # with the residual check off, the envelope stays in; with two runs neither can be left
-    # out for its estimates, and their estimates disagree far beyond their SEs
+    # out for its estimates, and they disagree beyond their SEs: the joint fit, pulled by the
+    # envelope's samples, lies more than MAX_SCALE (3) of its SEs from the runs' weighted mean
     from rigctl.identify import _gas
     from rigctl.identify._runs import load_runs
 
