@@ -28,9 +28,9 @@ Keeping the suite fast (``make test`` under 2 minutes on 2 cores):
   is used, not at the top of the module: every worker imports every test module.
 - The model and the bench are compiled once per tree before the workers start
   (``pytest_sessionstart`` below, ``tests/_warm_up.py``); nothing to do in a test.
-- Mark a module that makes long runs ``slow``: its tests are handed out first
-  (``pytest_collection_modifyitems`` below), so that no worker starts one while the other has
-  nothing left to do.
+- Mark a module that makes long runs ``slow``: its tests are handed out first, then those of
+  the modules that start real processes (``pytest_collection_modifyitems`` below), so that no
+  worker starts one while the other has nothing left to do.
 """
 
 from __future__ import annotations
@@ -241,12 +241,28 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     warm_up()
 
 
+#: what a test module that starts real processes (``rigctl`` as a user's shell runs it, a
+#: pseudo-terminal) has among its names: each process costs seconds of CPU to start and the test
+#: waits on the wall clock for it
+_PROCESS_NAMES = frozenset({"run_cli_process", "subprocess", "pty", "pexpect"})
+
+
+def _starts_processes(item: pytest.Item) -> bool:
+    module = getattr(item, "module", None)
+    return "cli_process" in getattr(item, "fixturenames", ()) or (
+        module is not None and not _PROCESS_NAMES.isdisjoint(vars(module))
+    )
+
+
 def pytest_collection_modifyitems(session: pytest.Session, items: list[pytest.Item]) -> None:
-    """The modules with a ``slow`` test first, each module's tests kept together and in order.
+    """The modules with a ``slow`` test first, then those that start real processes, each
+    module's tests kept together and in order.
 
     ``make test`` hands the modules to the workers in this order (``--dist loadscope
     --no-loadscope-reorder``): the long ones start first and the short ones fill in around
     them, instead of a long module starting last on one worker while the other is idle.
     """
     slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
-    items.sort(key=lambda item: item.path not in slow)  # stable: the order is kept otherwise
+    processes = {item.path for item in items if _starts_processes(item)}
+    # stable: the order is kept otherwise
+    items.sort(key=lambda item: (item.path not in slow, item.path not in processes))
