@@ -69,14 +69,21 @@ def spawn(*args: str | os.PathLike[str]) -> pexpect.spawn:
         dimensions=(50, 200),
         timeout=30,
     )
+    # no pause before each keystroke: pexpect's default (50 ms) is for programs that turn the
+    # echo off after their prompt; this one reads plain lines, and every answer waits for its
+    # prompt anyway
+    child.delaybeforesend = None
     # everything the operator saw, for assertions on the screen's content
     child.logfile_read = io.StringIO()
     return child
 
 
 _ANSI = r"(?:\x1b\[[0-9;]*m)*"
-#: time for the program to reach its blocking read after printing a prompt
+#: time for the program to reach its blocking read after printing a prompt, where the system
+#: does not show what a process waits in (see ``_reading_the_terminal``)
 _SETTLE_S = 0.3
+#: the number of the read system call, by machine (the first field of /proc/PID/syscall)
+_READ_SYSCALL = {"x86_64": 0, "aarch64": 63}
 
 
 def see(child: pexpect.spawn, text: str) -> None:
@@ -91,21 +98,45 @@ def answer(child: pexpect.spawn, prompt: str, text: str) -> None:
     child.sendline(text)
 
 
+def _reading_the_terminal(pid: int) -> bool | None:
+    """Whether the program's main thread is blocked reading its standard input (None: this
+    system does not say)."""
+    number = _READ_SYSCALL.get(os.uname().machine)
+    try:
+        fields = Path(f"/proc/{pid}/syscall").read_text().split()
+    except OSError:
+        return None
+    if number is None or not fields:
+        return None
+    # "NR ARG1 ...": the call and its file descriptor; "running" while it runs
+    return fields[0] == str(number) and len(fields) > 1 and int(fields[1], 16) == 0
+
+
 def interrupt(child: pexpect.spawn) -> None:
     """Ctrl-C once the program waits at its prompt.
 
     CPython acts on a signal between bytecodes: one that lands after the prompt is printed but
     before the blocking read begins is only seen at the next keystroke. A person never types that
-    fast; a script does, so wait for the prompt's end and a moment more.
+    fast; a script does, so after the prompt's end wait until the program is blocked in its read
+    (or, where the system does not show it, a moment).
     """
     if child.after != "> ":
         child.expect_exact("> ")
-    time.sleep(_SETTLE_S)
+    deadline = time.monotonic() + 30
+    while not (reading := _reading_the_terminal(child.pid)):
+        if reading is None:
+            time.sleep(_SETTLE_S)
+            break
+        assert time.monotonic() < deadline, "the program never waited for the answer"
+        time.sleep(0.005)
     child.sendintr()
 
 
 def finish(child: pexpect.spawn) -> int:
+    """The program's exit code, once it has ended by itself (its output read to the end)."""
     child.expect(pexpect.EOF)
+    child.wait()
+    child.ptyproc.delayafterclose = 0  # ended and reaped: nothing to wait for
     child.close()
     assert child.exitstatus is not None, f"killed by signal {child.signalstatus}"
     return int(child.exitstatus)
@@ -269,9 +300,7 @@ def test_closed_terminal_keeps_the_answers(tmp_path: Path):
     child.expect_exact("Accumulator 1 (0.16 l): end cap")
     child.expect_exact("> ")
     child.kill(signal.SIGHUP)
-    child.expect(pexpect.EOF)
-    child.close()
-    assert child.exitstatus == 130
+    assert finish(child) == 130
     record = load(out)
     assert record["status"] == "incomplete"
     assert steps(record)["gas_vacuum"]["answers"]["vacuum_mbar"]["value"] == 16000.0
