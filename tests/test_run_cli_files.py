@@ -97,34 +97,38 @@ def test_inspect_on_a_narrow_terminal_keeps_one_line_per_segment(tmp_path):
 
 
 def test_ctrl_c_while_the_plan_is_checked_says_so_and_writes_nothing(tmp_path):
+    import io
     import os
-    import signal
-    import subprocess
     import sys
-    import time
+
+    import pexpect
 
     out = tmp_path / "runs"
-    env = dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="dumb")
     # a 2-hour hold: the reference-model prediction over it takes long enough to interrupt
     hold = tmp_path / "long.toml"
     hold.write_text('name = "long"\n[[step]]\nkind = "hold"\nduration_s = 7200\n')
-    p = subprocess.Popen(
-        [sys.executable, "-m", "rigctl", "run", str(hold), "--out", str(out), "--no-progress"],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+    # at a terminal, where the operator sees that the plan is being checked and presses Ctrl-C
+    child = pexpect.spawn(
+        sys.executable,
+        ["-m", "rigctl", "run", str(hold), "--out", str(out), "--no-progress"],
+        cwd=str(ROOT),
+        env=dict(os.environ, COLUMNS="160", NO_COLOR="1", TERM="xterm"),
+        encoding="utf-8",
+        dimensions=(50, 160),
+        timeout=60,
     )
+    child.logfile_read = io.StringIO()  # everything the operator saw
     try:
-        time.sleep(4.0)  # past the imports, inside the command
-        p.send_signal(signal.SIGINT)
-        _, stderr = p.communicate(timeout=60)
+        child.expect_exact("checking the plan against the rig's envelope and limits")
+        child.sendintr()
+        child.expect(pexpect.EOF)
+        child.wait()
     finally:
-        if p.poll() is None:
-            p.kill()
-    assert p.returncode == 130, (p.returncode, stderr)
-    assert "Traceback" not in stderr
-    assert "interrupted" in stderr
+        child.close(force=True)
+    screen = child.logfile_read.getvalue()
+    assert child.exitstatus == 130, (child.exitstatus, child.signalstatus, screen)
+    assert "Traceback" not in screen
+    assert "interrupted" in screen
     assert not out.exists() or not list(out.iterdir())
 
 

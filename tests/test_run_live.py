@@ -371,26 +371,31 @@ def test_no_client_within_the_wait_starts_the_run_anyway(tmp_path):
 
 
 def test_ctrl_c_while_waiting_for_a_client_moves_nothing(tmp_path):
-    import signal
+    import io
+
+    import pexpect
 
     proc_file = tmp_path / "live-tiny.toml"
     proc_file.write_text(TINY)
     out = tmp_path / "runs"
-    cmd = [sys.executable, "-m", "rigctl", "run", str(proc_file), "--out", str(out)]
-    cmd += ["--no-progress", "--live", "--live-port", "0", "--live-wait", "120"]
-    env = dict(os.environ, COLUMNS="200", NO_COLOR="1", TERM="dumb")
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
-    lines: list[str] = []
-    assert proc.stderr is not None
-    for line in proc.stderr:
-        lines.append(line)
-        if "live view: ws://" in line:
-            break
-    time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
-    rest = proc.communicate(timeout=120)[1]
-    stderr = "".join(lines) + rest
-    assert proc.returncode == 130, stderr
-    assert "interrupted by the operator (Ctrl-C) while waiting for a live client" in stderr
-    assert "Traceback" not in stderr
+    args = ["-m", "rigctl", "run", str(proc_file), "--out", str(out)]
+    args += ["--no-progress", "--live", "--live-port", "0", "--live-wait", "120"]
+    # at a terminal, where the operator sees the wait and presses Ctrl-C
+    env = dict(os.environ, COLUMNS="200", NO_COLOR="1", TERM="xterm")
+    child = pexpect.spawn(
+        sys.executable, args, cwd=str(ROOT), env=env, encoding="utf-8", dimensions=(50, 200),
+        timeout=120,
+    )  # fmt: skip
+    child.logfile_read = io.StringIO()  # everything the operator saw
+    try:
+        child.expect_exact("waiting up to 120 s for a live client on ws://")
+        child.sendintr()
+        child.expect(pexpect.EOF)
+        child.wait()
+    finally:
+        child.close(force=True)
+    screen = " ".join(child.logfile_read.getvalue().split())
+    assert child.exitstatus == 130, (child.exitstatus, child.signalstatus, screen)
+    assert "interrupted by the operator (Ctrl-C) while waiting for a live client" in screen
+    assert "Traceback" not in screen
     assert not list(out.glob("*.mcap"))  # the bench never moved: no run, no file
