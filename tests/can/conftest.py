@@ -10,6 +10,10 @@ import pytest
 
 _channels = itertools.count()
 
+#: the host's wait for the node's first answer in the tests where no node is on the bus [s]
+#: (rigctl's own is ANSWER_TIMEOUT_S, 2 s: nothing answers sooner for being waited on longer)
+NO_ANSWER_S = 0.2
+
 
 @pytest.fixture
 def channel() -> str:

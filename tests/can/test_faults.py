@@ -14,8 +14,9 @@ import pytest
 from rigctl.errors import RigctlError, RigError
 from rigctl.rig.base import TrajectorySegment
 from rigctl.rig.can import CanRig
+from rigctl.rig.can import backend as can_backend
 from rigctl.rig.config import load_rig
-from tests.can.conftest import relaxed_rig
+from tests.can.conftest import NO_ANSWER_S, relaxed_rig
 from tests.helpers.strut import LinearStrut
 from tests.rig.backend_contract import collect, ended
 
@@ -192,12 +193,15 @@ def test_vanished_node_ends_the_run(channel):
     b.close()
 
 
-def test_no_node_on_the_bus_is_a_clear_error(channel):
+def test_no_node_on_the_bus_is_a_clear_error(channel, monkeypatch):
+    # the host's wait for an answer (2 s) cut short: no node will ever answer here
+    monkeypatch.setattr(can_backend, "ANSWER_TIMEOUT_S", NO_ANSWER_S)
     b = CanRig(load_rig(), interface="virtual", channel=channel)
     t0 = time.monotonic()
-    with pytest.raises(RigError, match="no bench node on CAN virtual:"):
+    with pytest.raises(RigError, match="no bench node on CAN virtual:") as err:
         b.open()
     assert time.monotonic() - t0 < 5
+    assert f"no answer within {NO_ANSWER_S:g} s" in str(err.value)
     b.close()
 
 

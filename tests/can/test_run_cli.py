@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from rigctl.recording import load_run
+from rigctl.rig.can import backend as can_backend
 from rigctl.rig.config import default_rig_path
+from tests.can.conftest import NO_ANSWER_S
 from tests.conftest import run_cli, run_cli_process
 
 PROCEDURE = """
@@ -115,7 +117,9 @@ def test_stalled_node_aborts_the_run_and_keeps_the_file(procedure, tmp_path, cha
     assert (run.events["kind"] == "abort").any()
 
 
-def test_no_node_on_the_channel_is_a_clear_error(procedure, tmp_path, channel):
+def test_no_node_on_the_channel_is_a_clear_error(procedure, tmp_path, channel, monkeypatch):
+    # in this interpreter (run_cli), the host's wait for an answer (2 s) cut short
+    monkeypatch.setattr(can_backend, "ANSWER_TIMEOUT_S", NO_ANSWER_S)
     r = run_cli(
         "run", procedure, "--backend", "can", "--interface", "virtual", "--channel", channel,
         "--out", tmp_path,
