@@ -54,6 +54,8 @@ typecheck: $(VENV)/.installed-test
 ## and host share one interpreter, and on a shared virtual machine that interpreter's threads
 ## can wait over 100 ms for each other even at load 1 (a "stall" no fault caused): the tests that
 ## failed run once more, on their own (--last-failed), and a test failing twice fails the suite.
+## They are collected from tests/ only: rigctl's doctests carry no marker, and collecting them
+## imports every module of rigctl (~8 s of CPU on one core while the other has nothing to do).
 ## Bytecode caches are written (even under PYTHONDONTWRITEBYTECODE): each of the `rigctl`
 ## processes the tests start then reads rigctl's modules instead of compiling them again.
 test: export PYTHONDONTWRITEBYTECODE =
@@ -62,9 +64,9 @@ test: $(VENV)/.installed-test
 	sh -xc '$(LINT_CMDS) && $(BIN)/mypy'; checked=$$?; \
 	wait $$warm && exit $$checked
 	$(PYTEST) --durations=15 -m "not realtime"
-	$(BIN)/python -m pytest -q -m realtime || \
+	$(BIN)/python -m pytest -q -m realtime tests || \
 		{ echo "--- the wall-clock tests that failed, once more:"; \
-		  $(BIN)/python -m pytest -q -m realtime --last-failed --last-failed-no-failures none; }
+		  $(BIN)/python -m pytest -q -m realtime --last-failed --last-failed-no-failures none tests; }
 
 ## The inner loop: tests only, without the full procedures and long simulations (-m slow).
 ## Narrow it further with ARGS, e.g. `make test-fast ARGS="-x tests/procedure"`.
