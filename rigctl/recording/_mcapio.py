@@ -11,6 +11,7 @@ indexes and flushed as soon as they are complete, and a record scanner over an i
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from collections import defaultdict
 from collections.abc import Callable, Iterator
@@ -83,6 +84,19 @@ SAMPLE_RECORD_DTYPE = np.dtype(
 #: the ``length`` field of a sample record (everything after the 9-byte prefix)
 SAMPLE_RECORD_LENGTH = SAMPLE_RECORD_DTYPE.itemsize - RECORD_PREFIX.size
 CDR_HEADER_U32 = int.from_bytes(CDR_HEADER, "little")
+
+#: the constant bytes of a sample record as three little-endian words, to check a run of records
+#: in three comparisons: bytes 0-7 (the opcode and the low 7 bytes of the length), bytes 7-10
+#: (the length's top 2 bytes, zero, and the channel id), bytes 31-34 (the CDR header)
+_SAMPLE_KEY_DTYPE = np.dtype(
+    {
+        "names": ["head", "channel", "cdr_header"],
+        "formats": ["<u8", "<u4", "<u4"],
+        "offsets": [0, 7, 31],
+        "itemsize": SAMPLE_RECORD_DTYPE.itemsize,
+    }
+)
+_SAMPLE_HEAD = Opcode.MESSAGE | (SAMPLE_RECORD_LENGTH << 8)
 
 #: zstd's first "fast" level. Measured on noisy 2 kHz sample chunks against the default level 3:
 #: chunks 4 % larger, compression 2.4x and decompression about 4x faster (it skips entropy
@@ -446,11 +460,24 @@ def parse_chunk(content: memoryview) -> ChunkRecord:
     return ChunkRecord(start, end, size, crc, compression, content[pos : pos + data_length])
 
 
+_local = threading.local()
+
+
+def _zstd_decompressor() -> zstandard.ZstdDecompressor:
+    """This thread's decompressor: making one allocates zstd's context and window buffers,
+    which cost about a tenth of decompressing a 1 s chunk; one is not safe to share between
+    threads."""
+    decompressor: zstandard.ZstdDecompressor | None = getattr(_local, "zstd", None)
+    if decompressor is None:
+        decompressor = _local.zstd = zstandard.ZstdDecompressor()
+    return decompressor
+
+
 def decompress_chunk(chunk: ChunkRecord, *, validate_crc: bool) -> bytes:
     """The uncompressed records of a chunk; ``ValueError`` says what is wrong."""
     if chunk.compression == "zstd":
         try:
-            data = zstandard.ZstdDecompressor().decompress(
+            data = _zstd_decompressor().decompress(
                 chunk.data, max_output_size=chunk.uncompressed_size
             )
         except zstandard.ZstdError as exc:
@@ -567,16 +594,14 @@ def split_chunk(
     while pos < end:
         if sample_channel_id is not None and end - pos >= item:
             count = min((end - pos) // item, _RUN_WINDOW)
-            recs = np.frombuffer(data, dtype=SAMPLE_RECORD_DTYPE, count=count, offset=pos)
-            ok = (
-                (recs["opcode"] == Opcode.MESSAGE)
-                & (recs["length"] == SAMPLE_RECORD_LENGTH)
-                & (recs["channel_id"] == sample_channel_id)
-                & (recs["cdr_header"] == CDR_HEADER_U32)
-            )
+            keys = np.frombuffer(data, dtype=_SAMPLE_KEY_DTYPE, count=count, offset=pos)
+            ok = keys["head"] == _SAMPLE_HEAD
+            ok &= keys["channel"] == sample_channel_id << 16
+            ok &= keys["cdr_header"] == CDR_HEADER_U32
             good = count if ok.all() else int(np.argmin(ok))
             if good:
-                runs.append((pos, recs[:good]))
+                recs = np.frombuffer(data, dtype=SAMPLE_RECORD_DTYPE, count=good, offset=pos)
+                runs.append((pos, recs))
                 pos += good * item
                 continue
         if end - pos < prefix:
