@@ -1,7 +1,11 @@
 """``load_run``: a run file into pandas DataFrames, fast.
 
-The file is memory-mapped and its data section walked record by record (a one-hour run has a few
-thousand records outside chunks). Each chunk is decompressed and its records split by
+The file is memory-mapped. The summary's chunk index says where each chunk and its message
+indexes are: only the records between chunks (header, schemas, channels, metadata,
+attachments) are walked, a chunk's header is read when the chunk is, and its sample message
+index when its count or times are asked, so a window of a long run touches little beyond its
+own chunks. A file without a chunk index, or one whose index does not tile the data section,
+is walked record by record instead. Each chunk is decompressed and its records split by
 ``_mcapio.split_chunk``: runs of sample messages, which all have the same length, are viewed as
 one numpy structured array each and validated vectorially (opcode, length, channel, CDR header);
 the few other records (segments, events, commands, frames) are decoded one by one. Sample fields
@@ -9,7 +13,7 @@ are copied straight from those views into preallocated columns (the count comes 
 summary's statistics), and the DataFrame is built on the columns without another copy.
 
 When every chunk's message index says how many samples it holds (rigctl's files), each chunk's
-rows are known in advance and worker threads decompress, split and copy whole chunks at once
+rows are known in advance and worker threads decompress, split and copy a few chunks a job
 (zstd and numpy release the GIL); otherwise chunks are decompressed ahead in threads and copied
 in order. Decompression is most of the cost, which is why the writer uses zstd's fast level.
 
@@ -25,6 +29,7 @@ import json
 import math
 import mmap
 import re
+import struct
 from collections import defaultdict
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -476,9 +481,12 @@ def open_mapped(path: Path) -> tuple[Any, memoryview]:
     return mapped, memoryview(mapped)
 
 
-def _read_summary(path: Path, buf: memoryview) -> tuple[int, dict[int, int], dict[int, Any]]:
-    """(end of the data section, message count per channel, summary channels) of a complete
-    file; ``RecordingError`` for a truncated or malformed one."""
+def _read_summary(
+    path: Path, buf: memoryview
+) -> tuple[int, dict[int, int], dict[int, Any], list[memoryview]]:
+    """(end of the data section, message count per channel, summary channels, the contents of
+    the chunk index records) of a complete file; ``RecordingError`` for a truncated or
+    malformed one."""
     from mcap.records import Channel, Footer, Statistics
 
     size = len(buf)
@@ -502,11 +510,14 @@ def _read_summary(path: Path, buf: memoryview) -> tuple[int, dict[int, int], dic
         raise RecordingError("malformed MCAP: footer points outside the file", file=path)
     counts: dict[int, int] = {}
     channels: dict[int, Any] = {}
+    chunk_indexes: list[memoryview] = []
     if summary_start == 0:
-        return footer_at, counts, channels
+        return footer_at, counts, channels, chunk_indexes
     try:
         for record in _mcapio.iter_records(buf, summary_start, footer_at):
-            if record.opcode == Opcode.STATISTICS:
+            if record.opcode == Opcode.CHUNK_INDEX:
+                chunk_indexes.append(record.content)
+            elif record.opcode == Opcode.STATISTICS:
                 stats = _mcapio.read_record(Statistics, record.content)
                 counts = dict(stats.channel_message_counts)  # type: ignore[attr-defined]
             elif record.opcode == Opcode.CHANNEL:
@@ -514,7 +525,7 @@ def _read_summary(path: Path, buf: memoryview) -> tuple[int, dict[int, int], dic
                 channels[channel.id] = channel  # type: ignore[attr-defined]
     except (_mcapio.ScanError, ValueError) as exc:
         raise RecordingError(f"malformed MCAP summary: {exc}", file=path) from None
-    return summary_start, counts, channels
+    return summary_start, counts, channels, chunk_indexes
 
 
 def load_run(
@@ -629,12 +640,12 @@ def iter_samples(
         plan = _walk(path, buf, capacity=None, sample_times=True, mapped=mapped)
         drop_pages(mapped)  # the walk read every chunk's header and index (and pages around)
         t0 = plan.t0_ns
-        times = [t for t in plan.chunk_times if t is not None]
-        if t0 is None or not times:
+        last = plan.last_sample_ns
+        if t0 is None or last is None:
             run = _load_window(plan, buf, wanted, window, validate_crc=validate_crc)
             yield SampleBlock(window[0], window[1], run.samples, run.gaps, run.warnings)
             return
-        last_s = (max(t[1] for t in times) - t0) * _NS
+        last_s = (last - t0) * _NS
         lo = max(window[0], 0.0)  # t0 is the first sample: none has a negative time
         for block_lo, block_hi in _block_bounds(lo, window[1], last_s, block_s, cuts):
             read = (max(block_lo - overlap_s, window[0]), min(block_hi + overlap_s, window[1]))
@@ -759,12 +770,13 @@ def load_records(path: str | Path, *, validate_crc: bool = False) -> RunRecords:
                 file_size=len(buf),
                 log_time_offset_ns=run.log_time_offset_ns,
             )
-        counts: list[int | None] = [None] * len(plan.chunks)  # counted, not copied
+        counts: list[int | None] = [None] * len(plan.chunk_offsets)  # counted, not copied
         scanner = _window_scanner(plan, (), counts)
         scanner.samples = SampleColumns(None, keep=False)
-        for first in range(0, len(plan.chunks), _CHUNKS_PER_DROP):
+        chunks = plan.chunks
+        for first in range(0, len(chunks), _CHUNKS_PER_DROP):
             part = slice(first, first + _CHUNKS_PER_DROP)
-            _decode(plan, scanner, plan.chunks[part], counts[part], validate_crc=validate_crc)
+            _decode(plan, scanner, chunks[part], counts[part], validate_crc=validate_crc)
             drop_pages(mapped)
         c = scanner.contents
         if c.sample_channel_id is None:
@@ -775,7 +787,7 @@ def load_records(path: str | Path, *, validate_crc: bool = False) -> RunRecords:
                 + (", ".join(ch.topic for ch in c.channels.values()) or "none"),
             )
         tables = _record_tables(path, c, t0, plan.log_offset_ns, scanner.samples.count)
-        times = [t for t in plan.chunk_times if t is not None]
+        last = plan.last_sample_ns
         return RunRecords(
             path=path,
             segments=tables.segments,
@@ -789,7 +801,7 @@ def load_records(path: str | Path, *, validate_crc: bool = False) -> RunRecords:
             channels=tables.channels,
             t0_ns=t0,
             sample_messages=scanner.samples.count,
-            last_sample_s=(max(t[1] for t in times) - t0) * _NS if times else math.nan,
+            last_sample_s=(last - t0) * _NS if last is not None else math.nan,
             chunk_count=c.chunk_count,
             library=c.header_library,
             file_size=len(buf),
@@ -803,29 +815,169 @@ def load_records(path: str | Path, *, validate_crc: bool = False) -> RunRecords:
 @dataclass
 class _Plan:
     """A walk of a file's data section: every record outside chunks taken by ``scanner``, the
-    chunks found (not yet decompressed) and, per chunk, what its sample message index says."""
+    chunks found (their headers read when asked: ``chunk``) and, per chunk, what its sample
+    message index says."""
 
     path: Path
     scanner: Scanner
-    chunks: list[tuple[int, _mcapio.ChunkRecord]]
-    #: per chunk: samples it holds, and the first and last sample DAQ time [ns] (None: no index)
-    chunk_samples: list[int | None]
-    chunk_times: list[tuple[int, int] | None]
+    #: per chunk: offset of its record, length of its content, and its first and last message
+    #: log time (chunk header or chunk index)
+    chunk_offsets: list[int]
+    chunk_lengths: list[int]
+    spans: list[tuple[int, int]]
+    #: per chunk: where its sample message index record starts (None: it has none) and where
+    #: its message indexes end; the index is read when asked (``samples_in``, ``sample_span``)
+    index_at: list[int | None]
+    index_end: list[int]
+    buf: memoryview
     #: ``log_time - DAQ time`` [ns] (``Contents.log_offset_ns``)
     log_offset_ns: int = 0
     #: the file's mapping, whose pages the passes over chunks let go as they go (``drop_pages``)
     mapped: Any = None
+    parsed: dict[int, _mcapio.ChunkRecord] = field(default_factory=dict)
+    #: per chunk read so far: sample count and the index's (log time, offset) u64 entries
+    indexes: dict[int, tuple[int, memoryview]] = field(default_factory=dict)
+    _spans: dict[int, tuple[int, int] | None] = field(default_factory=dict)
+
+    def _index(self, i: int) -> tuple[int, memoryview] | None:
+        """(samples, entries) of chunk ``i``'s sample message index (None without one);
+        ``RecordingError`` if the record there is not one."""
+        at = self.index_at[i]
+        if at is None:
+            return None
+        known = self.indexes.get(i)
+        if known is None:
+            header = _INDEX_PREFIX.size - _mcapio.RECORD_PREFIX.size
+            bad = at + _INDEX_PREFIX.size > self.index_end[i]
+            if not bad:
+                opcode, size, channel_id, length = _INDEX_PREFIX.unpack_from(self.buf, at)
+                bad = (
+                    opcode != Opcode.MESSAGE_INDEX
+                    or channel_id != self.scanner.contents.sample_channel_id
+                    or length > size - header
+                    or at + _mcapio.RECORD_PREFIX.size + size > self.index_end[i]
+                )
+            if bad:
+                raise RecordingError(
+                    f"malformed MCAP: the chunk index points at byte {at}, where no message "
+                    "index of the samples channel is",
+                    file=self.path,
+                )
+            n = length // _mcapio.MESSAGE_INDEX_ENTRY_SIZE
+            first = at + _INDEX_PREFIX.size
+            known = self.indexes[i] = (
+                n,
+                self.buf[first : first + n * _mcapio.MESSAGE_INDEX_ENTRY_SIZE],
+            )
+        return known
+
+    def samples_in(self, indices: Sequence[int]) -> list[int | None]:
+        """Samples each of the chunks ``indices`` holds by its message index (None: none)."""
+        return [None if (index := self._index(i)) is None else index[0] for i in indices]
+
+    @property
+    def chunk_samples(self) -> list[int | None]:
+        return self.samples_in(range(len(self.chunk_offsets)))
+
+    def chunk(self, i: int) -> _mcapio.ChunkRecord:
+        """Chunk ``i``'s header (its data not read); ``RecordingError`` if it is malformed or
+        is not what the chunk index says."""
+        record = self.parsed.get(i)
+        if record is None:
+            at, length = self.chunk_offsets[i], self.chunk_lengths[i]
+            prefix = _mcapio.RECORD_PREFIX
+            opcode, size = prefix.unpack_from(self.buf, at)
+            if opcode != Opcode.CHUNK or size != length:
+                raise RecordingError(
+                    f"malformed MCAP: the chunk index points at byte {at}, where no chunk of "
+                    f"{length} bytes starts",
+                    file=self.path,
+                )
+            content = self.buf[at + prefix.size : at + prefix.size + length]
+            try:
+                record = _mcapio.parse_chunk(content)
+            except ValueError as exc:
+                raise RecordingError(
+                    f"malformed MCAP: {exc} (record at byte {at})", file=self.path
+                ) from None
+            if (record.message_start_time, record.message_end_time) != self.spans[i]:
+                raise RecordingError(
+                    f"malformed MCAP: the chunk at byte {at} holds messages from "
+                    f"{record.message_start_time} to {record.message_end_time} ns, its chunk "
+                    f"index says {self.spans[i][0]} to {self.spans[i][1]} ns",
+                    file=self.path,
+                )
+            self.parsed[i] = record
+        return record
+
+    def pick(self, indices: Sequence[int]) -> list[tuple[int, _mcapio.ChunkRecord]]:
+        """(offset, header) of the chunks ``indices``."""
+        return [(self.chunk_offsets[i], self.chunk(i)) for i in indices]
+
+    @property
+    def chunks(self) -> list[tuple[int, _mcapio.ChunkRecord]]:
+        return self.pick(range(len(self.chunk_offsets)))
+
+    def sample_span(self, i: int) -> tuple[int, int] | None:
+        """First and last sample DAQ time [ns] of chunk ``i`` by its message index (None
+        without one or without samples)."""
+        if i not in self._spans:
+            index = self._index(i)
+            span = None
+            if index is not None and index[0]:
+                times = np.frombuffer(index[1], "<u8")[::2]
+                span = (
+                    int(times.min()) - self.log_offset_ns,
+                    int(times.max()) - self.log_offset_ns,
+                )
+            self._spans[i] = span
+        return self._spans[i]
+
+    def _indexed(self) -> bool:
+        """Every chunk has a sample index and no sample is outside chunks (rigctl's files)."""
+        return self.scanner.samples.count == 0 and all(at is not None for at in self.index_at)
 
     @property
     def t0_ns(self) -> int | None:
         """DAQ time of the first sample (that of the whole read), from the message indexes
-        alone; None when a chunk has no sample index (then only reading it would tell)."""
-        if any(n is None for n in self.chunk_samples):
+        alone; None when a chunk has no sample index (then only reading it would tell).
+
+        Chunks are visited from the earliest message start time (chunk header), and the visit
+        stops at one that starts after the earliest sample found: none of its messages, nor
+        those of the chunks after it, can be earlier. In a file in log-time order that is the
+        first chunk with samples."""
+        if not self._indexed():
             return None
-        times = [t[0] for t in self.chunk_times if t is not None]
-        if self.scanner.samples.count:  # samples outside chunks (not rigctl's files)
+        best: int | None = None
+        order = sorted(range(len(self.spans)), key=lambda i: self.spans[i][0])
+        for i in order:
+            start = self.spans[i][0] - self.log_offset_ns
+            if best is not None and start > best:
+                break
+            span = self.sample_span(i)
+            if span is not None and (best is None or span[0] < best):
+                best = span[0]
+        return best
+
+    @property
+    def last_sample_ns(self) -> int | None:
+        """DAQ time of the last sample, as ``t0_ns`` (from the latest message end time)."""
+        if not self._indexed():
             return None
-        return min(times) if times else None
+        best: int | None = None
+        order = sorted(range(len(self.spans)), key=lambda i: -self.spans[i][1])
+        for i in order:
+            end = self.spans[i][1] - self.log_offset_ns
+            if best is not None and end < best:
+                break
+            span = self.sample_span(i)
+            if span is not None and (best is None or span[1] > best):
+                best = span[1]
+        return best
+
+
+#: a MessageIndex record's prefix and header in one: opcode, length, channel_id, entries length
+_INDEX_PREFIX = struct.Struct("<BQHI")
 
 
 def _walk(
@@ -837,65 +989,226 @@ def _walk(
     mapped: Any = None,
 ) -> _Plan:
     """Walk the data section of a complete file: records outside chunks into a scanner, chunk
-    headers and their sample message indexes (``sample_times``: also their first and last
-    times) collected. ``RecordingError`` for a truncated or malformed file.
+    headers and their sample message indexes collected. ``sample_times``: the columns are not
+    sized from the summary (a part of the file is read). ``RecordingError`` for a truncated or
+    malformed file.
 
-    With the file's ``mapped`` mapping, the pages read are let go every ``_CHUNKS_PER_DROP``
-    chunks (``drop_pages``): reading a chunk's header and index maps the pages around them
-    too, most of the file by the end of the walk."""
+    With a chunk index in the summary (rigctl's files), only the records between chunks are
+    read, and a chunk's header only when it is decompressed (``_Plan.chunk``): a window of a
+    long run reads the pages of its own chunks and few others. Without one, or when it does
+    not match the data section, every record is walked (``_walk_records``)."""
     check_magic(path, buf)
-    data_end, counts, summary_channels = _read_summary(path, buf)
+    data_end, counts, summary_channels, chunk_indexes = _read_summary(path, buf)
     if capacity is None and not sample_times:
         for cid, channel in summary_channels.items():
             if channel.topic == SAMPLES_TOPIC:
                 capacity = counts.get(cid)
+    plan = None
+    if chunk_indexes:
+        plan = _walk_by_index(path, buf, data_end, chunk_indexes, capacity, mapped)
+    if plan is None:
+        plan = _walk_records(path, buf, data_end, capacity, mapped)
+    # the message indexes hold log times: on the DAQ clock by the file's time base
+    plan.log_offset_ns = plan.scanner.contents.log_offset_ns(path)
+    return plan
+
+
+#: a ChunkIndex record's fixed start: message start and end time, chunk offset and length
+_CHUNK_INDEX_FIXED = struct.Struct("<QQQQ")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_INDEX_OFFSET = struct.Struct("<HQ")  # one entry of a chunk index's message index offsets
+
+
+class _NotIndexed(Exception):
+    """The chunk index does not describe the data section: walk every record instead."""
+
+
+def _parse_chunk_index(content: memoryview) -> tuple[int, int, int, int, dict[int, int], int]:
+    """(message start time, end time, chunk offset, chunk record length, message index offset
+    per channel, message index length) of a ChunkIndex record's content."""
+    try:
+        start, end, at, length = _CHUNK_INDEX_FIXED.unpack_from(content, 0)
+        pos = _CHUNK_INDEX_FIXED.size
+        (map_length,) = _U32.unpack_from(content, pos)
+        pos += 4
+        offsets = dict(_INDEX_OFFSET.iter_unpack(content[pos : pos + map_length]))
+        pos += map_length
+        (index_length,) = _U64.unpack_from(content, pos)
+    except struct.error:
+        raise _NotIndexed from None
+    return start, end, at, length, offsets, index_length
+
+
+def _walk_by_index(
+    path: Path,
+    buf: memoryview,
+    data_end: int,
+    chunk_indexes: list[memoryview],
+    capacity: int | None,
+    mapped: Any,
+) -> _Plan | None:
+    """The walk from the summary's chunk index: the records between the chunks (and their
+    message indexes) are walked, the chunks themselves skipped; None when the index does not
+    tile the data section (chunks out of order, overlapping or past its end, a chunk or a
+    message index between them), so that every record is walked instead."""
+    scanner = Scanner(path, capacity, validate_crc=False)
+    try:
+        entries = [_parse_chunk_index(content) for content in chunk_indexes]
+        pos = len(_mcapio.MAGIC)
+        for _, _, at, length, _, index_length in entries:
+            if at < pos or length < _mcapio.RECORD_PREFIX.size:
+                return None
+            _walk_between(path, buf, scanner, pos, at, last=False)
+            pos = at + length + index_length
+        if pos > data_end:
+            return None
+        _walk_between(path, buf, scanner, pos, data_end, last=True)
+    except _NotIndexed:
+        return None
+    sample_id = scanner.contents.sample_channel_id
+    index_at: list[int | None] = []
+    index_end: list[int] = []
+    for _, _, at, length, offsets, index_length in entries:
+        first, last = at + length, at + length + index_length
+        where = offsets.get(sample_id) if sample_id is not None else None
+        if where is not None and not first <= where < last:
+            return None
+        index_at.append(where)
+        index_end.append(last)
+    return _Plan(
+        path,
+        scanner,
+        chunk_offsets=[e[2] for e in entries],
+        chunk_lengths=[e[3] - _mcapio.RECORD_PREFIX.size for e in entries],
+        spans=[(e[0], e[1]) for e in entries],
+        index_at=index_at,
+        index_end=index_end,
+        buf=buf,
+        mapped=mapped,
+    )
+
+
+def _walk_between(
+    path: Path, buf: memoryview, scanner: Scanner, start: int, end: int, *, last: bool
+) -> None:
+    """The records of ``buf[start:end]`` between two chunks into ``scanner``; ``_NotIndexed``
+    at a chunk or a message index there (the chunk index left it out) and, for the ``last``
+    stretch, without a data-end record."""
+    at = start
+    try:
+        for record in _mcapio.iter_records(buf, start, end):
+            at = record.offset
+            if record.opcode in (Opcode.CHUNK, Opcode.MESSAGE_INDEX):
+                raise _NotIndexed
+            if record.opcode == Opcode.DATA_END:
+                if not last:
+                    raise _NotIndexed
+                return
+            scanner.record(record, buf)
+    except _mcapio.ScanError:
+        raise _NotIndexed from None  # walking every record says where and what
+    except ValueError as exc:
+        raise RecordingError(f"malformed MCAP: {exc} (record at byte {at})", file=path) from None
+    if last:
+        raise _NotIndexed
+
+
+#: a MessageIndex record's prefix and header in one: opcode, length, channel_id, entries length
+_INDEX_PREFIX = struct.Struct("<BQHI")
+
+
+def _walk_records(
+    path: Path, buf: memoryview, data_end: int, capacity: int | None, mapped: Any
+) -> _Plan:
+    """The walk of every record of the data section (files without a chunk index).
+
+    With the file's ``mapped`` mapping, the pages read are let go every ``_CHUNKS_PER_DROP``
+    chunks (``drop_pages``): reading a chunk's header and index maps the pages around them
+    too, most of the file by the end of the walk."""
     scanner = Scanner(path, capacity, validate_crc=False)
     ended = False
-    at = len(_mcapio.MAGIC)
-    chunks: list[tuple[int, _mcapio.ChunkRecord]] = []
-    chunk_samples: list[int | None] = []  # per chunk, from its message index
-    chunk_times: list[tuple[int, int] | None] = []
+    chunk_offsets: list[int] = []
+    chunk_lengths: list[int] = []
+    parsed: dict[int, _mcapio.ChunkRecord] = {}
+    index_at: list[int | None] = []  # per chunk, its sample message index
+    index_end: list[int] = []
+    indexes: dict[int, tuple[int, memoryview]] = {}
+    prefix = _mcapio.RECORD_PREFIX
+    unpack_prefix = prefix.unpack_from
+    unpack_index = _INDEX_PREFIX.unpack_from
+    index_header = _INDEX_PREFIX.size
+    entry_size = _mcapio.MESSAGE_INDEX_ENTRY_SIZE
+    pos = at = len(_mcapio.MAGIC)
     try:
-        # the records outside chunks (few: header, schemas, channels, metadata, attachments)
-        for record in _mcapio.iter_records(buf, len(_mcapio.MAGIC), data_end):
-            at = record.offset
-            if record.opcode == Opcode.DATA_END:
-                ended = True
-                break
-            if record.opcode == Opcode.CHUNK:
-                chunks.append((record.offset, _mcapio.parse_chunk(record.content)))
-                if mapped is not None and len(chunks) % _CHUNKS_PER_DROP == 0:
-                    drop_pages(mapped)
-                chunk_samples.append(None)
-                chunk_times.append(None)
-            elif record.opcode == Opcode.MESSAGE_INDEX and chunks:
+        # one chunk and its few message indexes per second of the run, the other records
+        # (header, schemas, channels, metadata, attachments) few: a plain loop
+        while pos < data_end:
+            at = pos
+            if data_end - pos < prefix.size:
+                raise _mcapio.ScanError(
+                    f"{data_end - pos} stray bytes at the end", pos, complete=False
+                )
+            opcode, length = unpack_prefix(buf, pos)
+            if length > data_end - pos - prefix.size:
+                raise _mcapio.ScanError(
+                    f"record (opcode 0x{opcode:02x}) of {length} bytes runs past the end",
+                    pos,
+                    complete=False,
+                )
+            content_at = pos + prefix.size
+            if opcode == Opcode.MESSAGE_INDEX and chunk_offsets:
                 # the index after a chunk says how many samples it holds: with that,
                 # each chunk's rows are known before it is decompressed
-                channel_id, length = _mcapio.MESSAGE_INDEX_HEADER.unpack_from(record.content)
+                if length < index_header - prefix.size:
+                    raise ValueError(f"message index record of {length} bytes is too short")
+                _, _, channel_id, entries = unpack_index(buf, pos)
+                if entries > length - (index_header - prefix.size):
+                    raise ValueError("message index entries run past the record")
+                index_end[-1] = content_at + length
                 if channel_id == scanner.contents.sample_channel_id:
-                    n = length // _mcapio.MESSAGE_INDEX_ENTRY_SIZE
-                    chunk_samples[-1] = n
-                    if sample_times and n:
-                        entries = np.frombuffer(
-                            record.content,
-                            "<u8",
-                            count=2 * n,
-                            offset=_mcapio.MESSAGE_INDEX_HEADER.size,
-                        )
-                        times = entries[::2]  # (log time, offset) pairs
-                        chunk_times[-1] = (int(times.min()), int(times.max()))
-            else:
+                    n = entries // entry_size
+                    index_at[-1] = pos
+                    first = pos + index_header
+                    indexes[len(index_at) - 1] = (n, buf[first : first + n * entry_size])
+            elif opcode == Opcode.CHUNK:
+                parsed[len(chunk_offsets)] = _mcapio.parse_chunk(
+                    buf[content_at : content_at + length]
+                )
+                chunk_offsets.append(pos)
+                chunk_lengths.append(length)
+                if mapped is not None and len(chunk_offsets) % _CHUNKS_PER_DROP == 0:
+                    drop_pages(mapped)
+                index_at.append(None)
+                index_end.append(content_at + length)
+            elif opcode == Opcode.DATA_END:
+                ended = True
+                break
+            elif opcode != Opcode.MESSAGE_INDEX:
+                record = _mcapio.RawRecord(
+                    opcode, pos, length, buf[content_at : content_at + length]
+                )
                 scanner.record(record, buf)
+            pos = content_at + length
     except _mcapio.ScanError as exc:
         raise RecordingError(f"malformed MCAP: {exc} (at byte {exc.offset})", file=path) from None
-    except ValueError as exc:
+    except (ValueError, struct.error) as exc:
         raise RecordingError(f"malformed MCAP: {exc} (record at byte {at})", file=path) from None
     if not ended:
         raise RecordingError("malformed MCAP: no data-end record", file=path)
-    # the message indexes hold log times: on the DAQ clock by the file's time base
-    offset = scanner.contents.log_offset_ns(path)
-    chunk_times = [None if t is None else (t[0] - offset, t[1] - offset) for t in chunk_times]
-    return _Plan(path, scanner, chunks, chunk_samples, chunk_times, offset, mapped)
+    return _Plan(
+        path,
+        scanner,
+        chunk_offsets=chunk_offsets,
+        chunk_lengths=chunk_lengths,
+        spans=[(parsed[i].message_start_time, parsed[i].message_end_time) for i in parsed],
+        index_at=index_at,
+        index_end=index_end,
+        buf=buf,
+        mapped=mapped,
+        parsed=parsed,
+        indexes=indexes,
+    )
 
 
 def _decode(
@@ -959,18 +1272,14 @@ def _load_window(
     """The ``Run`` of ``window`` (all of it when None) with the ``wanted`` columns (all when
     None): only the chunks meeting the window are decompressed."""
     t0 = plan.t0_ns
-    chunks, counts = plan.chunks, plan.chunk_samples
-    if window is not None and t0 is not None:
+    if window is None or t0 is None:
+        chunks, counts = plan.chunks, plan.chunk_samples
+    else:
         # chunk headers hold log times: the window's DAQ times on the file's time base
         lo = t0 + plan.log_offset_ns + math.floor(max(window[0], -1e12) * 1e9) - _WINDOW_MARGIN_NS
         hi = t0 + plan.log_offset_ns + math.ceil(min(window[1], 1e12) * 1e9) + _WINDOW_MARGIN_NS
-        picked = [
-            i
-            for i, (_, chunk) in enumerate(chunks)
-            if chunk.message_end_time >= lo and chunk.message_start_time <= hi
-        ]
-        chunks = [chunks[i] for i in picked]
-        counts = [counts[i] for i in picked]
+        picked = [i for i, (start, end) in enumerate(plan.spans) if end >= lo and start <= hi]
+        chunks, counts = plan.pick(picked), plan.samples_in(picked)
     scanner = _window_scanner(plan, wanted, counts)
     _decode(plan, scanner, chunks, counts, validate_crc=validate_crc)
     return build_run(
@@ -1092,6 +1401,11 @@ def _can_fill_in_parallel(scanner: Scanner, chunk_samples: list[int | None], n_c
     return sum(n or 0 for n in chunk_samples) == scanner.samples.preallocated
 
 
+#: uncompressed bytes of the chunks one worker job takes in a row (a few 1 s chunks at 2 kHz):
+#: fewer, longer jobs hand the GIL over less often than one job per chunk
+_JOB_BYTES = 1 << 20
+
+
 def _fill_in_parallel(
     scanner: Scanner,
     chunks: list[tuple[int, _mcapio.ChunkRecord]],
@@ -1100,19 +1414,23 @@ def _fill_in_parallel(
     validate_crc: bool,
     mapped: Any = None,
 ) -> None:
-    """Decompress, split and copy every chunk into its own rows, in worker threads; the few
-    other records are taken here, in file order (and the file's pages let go every
-    ``_CHUNKS_PER_DROP`` chunks when ``mapped`` is given)."""
+    """Decompress, split and copy every chunk into its own rows, in worker threads (a few
+    consecutive chunks a job); the few other records are taken here, in file order (and the
+    file's pages let go every ``_CHUNKS_PER_DROP`` chunks when ``mapped`` is given)."""
     sample_id = scanner.contents.sample_channel_id
     starts = np.concatenate([[0], np.cumsum([n or 0 for n in chunk_samples])]).astype(np.int64)
-    jobs = [
-        (at, (chunk, int(starts[i]), int(chunk_samples[i] or 0)))
-        for i, (at, chunk) in enumerate(chunks)
-    ]
+    Job = list[tuple[int, _mcapio.ChunkRecord, int, int]]  # (offset, chunk, first row, rows)
+    jobs: list[tuple[int, Job]] = []
+    size = _JOB_BYTES
+    for i, (at, chunk) in enumerate(chunks):
+        if size >= _JOB_BYTES:
+            jobs.append((at, []))
+            size = 0
+        jobs[-1][1].append((at, chunk, int(starts[i]), int(chunk_samples[i] or 0)))
+        size += chunk.uncompressed_size
     columns = scanner.samples
 
-    def work(job: tuple[_mcapio.ChunkRecord, int, int]) -> tuple[bytes, list[_mcapio.RawRecord]]:
-        chunk, start, expected = job
+    def one(chunk: _mcapio.ChunkRecord, start: int, expected: int) -> tuple[bytes, list]:
         data = _mcapio.decompress_chunk(chunk, validate_crc=validate_crc)
         runs, others = _mcapio.split_chunk(data, sample_id)
         got = sum(len(run) for _, run in runs)
@@ -1124,10 +1442,22 @@ def _fill_in_parallel(
         columns.put(start, runs)
         return data, others
 
-    for i, (_, (data, others)) in enumerate(_mcapio.pipelined(jobs, work)):
-        scanner.chunk_data(data, [], others)
-        if mapped is not None and i % _CHUNKS_PER_DROP == _CHUNKS_PER_DROP - 1:
-            drop_pages(mapped)
+    def work(job: Job) -> list[tuple[bytes, list[_mcapio.RawRecord]]]:
+        out = []
+        for at, chunk, start, expected in job:
+            try:
+                out.append(one(chunk, start, expected))
+            except ValueError as exc:  # located at its own chunk, not the job's first
+                raise _mcapio.ScanError(f"chunk: {exc}", at, complete=True) from None
+        return out
+
+    taken = 0
+    for _, done in _mcapio.pipelined(jobs, work):
+        for data, others in done:
+            scanner.chunk_data(data, [], others)
+            taken += 1
+            if mapped is not None and taken % _CHUNKS_PER_DROP == 0:
+                drop_pages(mapped)
     scanner.samples.count = int(starts[-1])
 
 
@@ -1194,7 +1524,7 @@ def build_run(
         t0 = t0_ns
     else:
         t0 = int(daq[0]) if len(daq) else min(json_times) if json_times else 0
-    time_s = (daq - t0) * _NS
+    time_s = seconds_since(daq, t0)
     frame: dict[str, np.ndarray] = {"time_s": time_s}
     if columns_asked is None:
         frame.update(columns)
@@ -1308,16 +1638,31 @@ def _in_window(
             log - offset_ns for msgs in contents.messages.values() for _, log, _, _ in msgs
         ]
         t0_ns = int(daq.min()) if len(daq) else min(json_times) if json_times else 0
-    t = (daq - t0_ns) * _NS
+    t = seconds_since(daq, t0_ns)
     inside = (t >= window[0]) & (t < window[1])
     if not inside.all():
-        columns = {name: column[inside] for name, column in columns.items()}
+        rows = np.flatnonzero(inside)
+        if len(rows) and rows[-1] - rows[0] + 1 == len(rows):
+            # the usual case (samples in order): one range, kept as views, not copied
+            part = slice(int(rows[0]), int(rows[-1]) + 1)
+            columns = {name: column[part] for name, column in columns.items()}
+        else:
+            columns = {name: column[inside] for name, column in columns.items()}
     origin = t0_ns + offset_ns
     for channel_id, messages in list(contents.messages.items()):
         contents.messages[channel_id] = [
             m for m in messages if window[0] <= (m[1] - origin) * _NS < window[1]
         ]
     return columns, t0_ns
+
+
+def seconds_since(daq: np.ndarray, t0: int) -> np.ndarray:
+    """``(daq - t0) * 1e-9`` [s], value for value, with one new array instead of two: the
+    integer difference is cast to float64 as it is written, then scaled in place."""
+    out = np.empty(len(daq), np.float64)
+    np.subtract(daq, t0, out=out, casting="unsafe")
+    out *= _NS
+    return out
 
 
 def gaps_table(seq: np.ndarray, time_s: np.ndarray) -> pd.DataFrame:
@@ -1328,7 +1673,8 @@ def gaps_table(seq: np.ndarray, time_s: np.ndarray) -> pd.DataFrame:
         idx = np.zeros(0, dtype=np.int64)
         step = np.zeros(0, dtype=np.int64)
     else:
-        steps = (seq[1:] - seq[:-1]).astype(np.uint32)  # modulo 2**32: wrap-around is a step of 1
+        # modulo 2**32: wrap-around is a step of 1 (seq is uint32 already: no copy)
+        steps = (seq[1:] - seq[:-1]).astype(np.uint32, copy=False)
         idx = np.flatnonzero(steps != 1)
         step = steps[idx].astype(np.int64)
         step[step >= 2**31] -= 2**32  # a step back: repeated or reordered samples

@@ -35,7 +35,7 @@ from rigctl.recording.schema import (
     SAMPLE_DTYPE,
     SAMPLES_TOPIC,
 )
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_cli
 from tests.recording._samples import block, host_times
 
 SAMPLE_RUNS = sorted((ROOT / "sample_runs").glob("*.mcap"))
@@ -255,3 +255,64 @@ def test_an_unfinished_file_is_refused_then_recovers_to_the_truth(tmp_path):
     report = recover(path, tmp_path / "recovered.mcap")
     for kwargs in SELECTIONS:
         check(report.destination, expected, **kwargs)
+
+
+def _chunk_index_records(data: bytes) -> list[int]:
+    """Offsets of the ChunkIndex records in a complete file's summary (by the MCAP layout:
+    the footer's summary start, then opcode u8 + length u64 records)."""
+    footer_at = len(data) - 8 - (9 + 20)  # the closing magic, the footer record before it
+    (summary_start,) = struct.unpack_from("<Q", data, footer_at + 9)
+    out, pos = [], summary_start
+    while pos < footer_at:
+        opcode, length = struct.unpack_from("<BQ", data, pos)
+        if opcode == 0x08:
+            out.append(pos)
+        pos += 9 + length
+    return out
+
+
+def test_a_chunk_left_out_of_the_chunk_index_is_still_read(troubled, tmp_path):
+    """The summary describes the chunks; where it does not tile the data section (a chunk it
+    does not list), every record is walked: nothing is lost."""
+    path, expected = troubled
+    data = bytearray(path.read_bytes())
+    records = _chunk_index_records(bytes(data))
+    assert len(records) > 5
+    data[records[3]] = 0x80  # an unknown record type, which readers skip
+    bad = tmp_path / "unlisted.mcap"
+    bad.write_bytes(bytes(data))
+    for kwargs in SELECTIONS[:4]:
+        check(bad, expected, **kwargs)
+
+
+def _with_index_field(path: Path, out: Path, chunk: int, field: int, delta: int) -> Path:
+    """A copy of ``path`` whose ``chunk``-th chunk index entry has the u64 at byte ``field``
+    of its content moved by ``delta``."""
+    data = bytearray(path.read_bytes())
+    at = _chunk_index_records(bytes(data))[chunk] + 9 + field
+    (value,) = struct.unpack_from("<Q", data, at)
+    struct.pack_into("<Q", data, at, value + delta)
+    out.write_bytes(bytes(data))
+    return out
+
+
+def test_a_chunk_index_offset_that_is_off_falls_back_to_every_record(troubled, tmp_path):
+    """An entry pointing a byte past its chunk (byte 16 of its content): the index does not
+    tile the data section, so every record is walked and the read is the truth."""
+    path, expected = troubled
+    bad = _with_index_field(path, tmp_path / "off.mcap", 4, 16, 1)
+    for kwargs in SELECTIONS[:4]:
+        check(bad, expected, **kwargs)
+
+
+def test_a_chunk_index_time_that_lies_is_refused_with_where(troubled, tmp_path):
+    """An entry whose start time (byte 0) is not its chunk's: the read that needs the chunk
+    says which chunk and both times, and the CLI prints it without a traceback."""
+    path, _ = troubled
+    bad = _with_index_field(path, tmp_path / "lying.mcap", 4, 0, 1)
+    with pytest.raises(RecordingError, match="its chunk index says") as raised:
+        load_run(bad)
+    assert raised.value.file == bad
+    result = run_cli("inspect", bad)
+    assert result.returncode != 0 and "Traceback" not in result.stderr
+    assert "its chunk index says" in result.stderr
