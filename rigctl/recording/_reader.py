@@ -1059,7 +1059,8 @@ def _walk_by_index(
         for _, _, at, length, _, index_length in entries:
             if at < pos or length < _mcapio.RECORD_PREFIX.size:
                 return None
-            _walk_between(path, buf, scanner, pos, at, last=False)
+            if at > pos:  # most chunks follow the previous one's indexes directly
+                _walk_between(path, buf, scanner, pos, at, last=False)
             pos = at + length + index_length
         if pos > data_end:
             return None
