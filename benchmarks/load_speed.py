@@ -19,7 +19,9 @@ each median sees the same machine), what reading only what is asked gives: two c
 whole run (``columns=["displacement", "force"]``), and every column of one ``--window-s``
 window in the middle of the run (only its chunks are decompressed), each as samples per second
 and as a ratio to the whole read; the rate of each is checked against ``--min-rate`` (10 M
-samples/s). Exits non-zero when the ratio or the whole read's rate misses its target.
+samples/s). Exits non-zero when the ratio, the whole read's rate or a variant's rate misses its
+target. Rates are wall clock, as a user waits for them; on a shared machine the figures per CPU
+second, printed beside them, are the ones to compare.
 
     .venv/bin/python benchmarks/load_speed.py                 # one hour at 2 kHz (minutes)
     .venv/bin/python benchmarks/load_speed.py --duration-s 300
@@ -242,7 +244,7 @@ def main() -> int:
         )
     print(
         f"load_run (median of {len(loads)}, before and after): {fast_s:.3f} s, "
-        f"{n / fast_s:,.0f} samples/s"
+        f"{n / fast_s:,.0f} samples/s; {n / fast_cpu:,.0f} samples per CPU second"
     )
     print(
         f"CPU time (all threads): reader {slow_cpu:.2f} s, load_run {fast_cpu:.3f} s, "
@@ -254,9 +256,12 @@ def main() -> int:
     print(f"reading only what is asked (median of {args.repeat}, interleaved):")
     whole_name = next(iter(variants))
     whole_s = statistics.median(times[whole_name])
+    slow_variants = []
     for name, values in times.items():
         median = statistics.median(values)
         rate = rows[name] / median
+        if rate < args.min_rate:
+            slow_variants.append(name)
         cpu_rate = rows[name] / statistics.median(cpus[name])
         print(
             f"  {name}: {rows[name]} samples in {median:.3f} s, {rate:,.0f} samples/s "
@@ -282,6 +287,9 @@ def main() -> int:
             f"FAIL: load_run reads {n / fast_s:,.0f} samples/s, below {args.min_rate:,.0f}",
             file=sys.stderr,
         )
+        failed = True
+    for name in slow_variants:
+        print(f"FAIL: {name}: below {args.min_rate:,.0f} samples/s", file=sys.stderr)
         failed = True
     return 1 if failed else 0
 
