@@ -30,6 +30,7 @@ import math
 import mmap
 import re
 import struct
+import zlib
 from collections import defaultdict
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -486,7 +487,8 @@ def _read_summary(
 ) -> tuple[int, dict[int, int], dict[int, Any], list[memoryview]]:
     """(end of the data section, message count per channel, summary channels, the contents of
     the chunk index records) of a complete file; ``RecordingError`` for a truncated or
-    malformed one."""
+    malformed one. The counts and chunk indexes are left out when the summary's CRC does not
+    match."""
     from mcap.records import Channel, Footer, Statistics
 
     size = len(buf)
@@ -513,11 +515,18 @@ def _read_summary(
     chunk_indexes: list[memoryview] = []
     if summary_start == 0:
         return footer_at, counts, channels, chunk_indexes
+    # the chunk index and the message counts (the columns' size) are trusted only if the
+    # summary is as written: its CRC (over the summary and the footer up to the CRC) matches,
+    # when the writer gave one
+    crc = footer.summary_crc  # type: ignore[attr-defined]
+    crc_end = content_at + _mcapio.FOOTER_CONTENT_SIZE - 4
+    intact = crc == 0 or zlib.crc32(buf[summary_start:crc_end]) == crc
     try:
         for record in _mcapio.iter_records(buf, summary_start, footer_at):
             if record.opcode == Opcode.CHUNK_INDEX:
-                chunk_indexes.append(record.content)
-            elif record.opcode == Opcode.STATISTICS:
+                if intact:
+                    chunk_indexes.append(record.content)
+            elif record.opcode == Opcode.STATISTICS and intact:
                 stats = _mcapio.read_record(Statistics, record.content)
                 counts = dict(stats.channel_message_counts)  # type: ignore[attr-defined]
             elif record.opcode == Opcode.CHANNEL:
@@ -835,6 +844,8 @@ class _Plan:
     #: the file's mapping, whose pages the passes over chunks let go as they go (``drop_pages``)
     mapped: Any = None
     parsed: dict[int, _mcapio.ChunkRecord] = field(default_factory=dict)
+    #: what the chunks hold uncompressed, together [bytes]
+    uncompressed_bytes: int = 0
     #: per chunk read so far: sample count and the index's (log time, offset) u64 entries
     indexes: dict[int, tuple[int, memoryview]] = field(default_factory=dict)
     _spans: dict[int, tuple[int, int] | None] = field(default_factory=dict)
@@ -1005,9 +1016,14 @@ def _walk(
                 capacity = counts.get(cid)
     plan = None
     if chunk_indexes:
-        plan = _walk_by_index(path, buf, data_end, chunk_indexes, capacity, mapped)
+        plan = _walk_by_index(path, buf, data_end, chunk_indexes, None, mapped)
     if plan is None:
-        plan = _walk_records(path, buf, data_end, capacity, mapped)
+        plan = _walk_records(path, buf, data_end, None, mapped)
+        plan.uncompressed_bytes = sum(chunk.uncompressed_size for chunk in plan.parsed.values())
+    # the summary's sample count sizes the columns, unless the chunks cannot hold that many
+    room = plan.uncompressed_bytes // _mcapio.SAMPLE_RECORD_DTYPE.itemsize
+    if capacity and capacity <= room and plan.scanner.samples.count == 0:
+        plan.scanner.samples = SampleColumns(capacity)
     # the message indexes hold log times: on the DAQ clock by the file's time base
     plan.log_offset_ns = plan.scanner.contents.log_offset_ns(path)
     return plan
@@ -1024,9 +1040,11 @@ class _NotIndexed(Exception):
     """The chunk index does not describe the data section: walk every record instead."""
 
 
-def _parse_chunk_index(content: memoryview) -> tuple[int, int, int, int, dict[int, int], int]:
+def _parse_chunk_index(
+    content: memoryview,
+) -> tuple[int, int, int, int, dict[int, int], int, int]:
     """(message start time, end time, chunk offset, chunk record length, message index offset
-    per channel, message index length) of a ChunkIndex record's content."""
+    per channel, message index length, uncompressed size) of a ChunkIndex record's content."""
     try:
         start, end, at, length = _CHUNK_INDEX_FIXED.unpack_from(content, 0)
         pos = _CHUNK_INDEX_FIXED.size
@@ -1035,9 +1053,13 @@ def _parse_chunk_index(content: memoryview) -> tuple[int, int, int, int, dict[in
         offsets = dict(_INDEX_OFFSET.iter_unpack(content[pos : pos + map_length]))
         pos += map_length
         (index_length,) = _U64.unpack_from(content, pos)
+        pos += 8
+        (name_length,) = _U32.unpack_from(content, pos)
+        pos += 4 + name_length + 8  # the compression's name, the compressed size
+        (uncompressed,) = _U64.unpack_from(content, pos)
     except struct.error:
         raise _NotIndexed from None
-    return start, end, at, length, offsets, index_length
+    return start, end, at, length, offsets, index_length, uncompressed
 
 
 def _walk_by_index(
@@ -1056,8 +1078,8 @@ def _walk_by_index(
     try:
         entries = [_parse_chunk_index(content) for content in chunk_indexes]
         pos = len(_mcapio.MAGIC)
-        for _, _, at, length, _, index_length in entries:
-            if at < pos or length < _mcapio.RECORD_PREFIX.size:
+        for start, end, at, length, _, index_length, _ in entries:
+            if at < pos or length < _mcapio.RECORD_PREFIX.size or end < start:
                 return None
             if at > pos:  # most chunks follow the previous one's indexes directly
                 _walk_between(path, buf, scanner, pos, at, last=False)
@@ -1070,7 +1092,7 @@ def _walk_by_index(
     sample_id = scanner.contents.sample_channel_id
     index_at: list[int | None] = []
     index_end: list[int] = []
-    for _, _, at, length, offsets, index_length in entries:
+    for _, _, at, length, offsets, index_length, _ in entries:
         first, last = at + length, at + length + index_length
         where = offsets.get(sample_id) if sample_id is not None else None
         if where is not None and not first <= where < last:
@@ -1087,6 +1109,7 @@ def _walk_by_index(
         index_end=index_end,
         buf=buf,
         mapped=mapped,
+        uncompressed_bytes=sum(e[6] for e in entries),
     )
 
 

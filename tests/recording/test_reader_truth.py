@@ -285,15 +285,36 @@ def test_a_chunk_left_out_of_the_chunk_index_is_still_read(troubled, tmp_path):
         check(bad, expected, **kwargs)
 
 
-def _with_index_field(path: Path, out: Path, chunk: int, field: int, delta: int) -> Path:
+def _with_index_field(
+    path: Path, out: Path, chunk: int, field: int, delta: int, *, crc: bool = True
+) -> Path:
     """A copy of ``path`` whose ``chunk``-th chunk index entry has the u64 at byte ``field``
-    of its content moved by ``delta``."""
+    of its content moved by ``delta``; ``crc``: the footer's summary CRC made to match (as a
+    writer that wrote a wrong index would), else left as it was (damage on disk)."""
+    import zlib
+
     data = bytearray(path.read_bytes())
     at = _chunk_index_records(bytes(data))[chunk] + 9 + field
     (value,) = struct.unpack_from("<Q", data, at)
     struct.pack_into("<Q", data, at, value + delta)
+    if crc:
+        footer_at = len(data) - 8 - (9 + 20)
+        (summary_start,) = struct.unpack_from("<Q", data, footer_at + 9)
+        crc_at = footer_at + 9 + 16  # the CRC covers the summary and the footer up to it
+        struct.pack_into("<I", data, crc_at, zlib.crc32(data[summary_start:crc_at]))
     out.write_bytes(bytes(data))
     return out
+
+
+@pytest.mark.parametrize("field, delta", [(0, 10**17), (8, -600_000_000), (16, 1)])
+def test_a_damaged_summary_does_not_hide_a_chunk(troubled, tmp_path, field, delta):
+    """A chunk index entry changed on disk (its start time, its end time 0.6 s early, its
+    offset) no longer matches the summary's CRC: the chunks are found by walking every
+    record, and a window over the end of that chunk holds all its samples."""
+    path, expected = troubled
+    bad = _with_index_field(path, tmp_path / "damaged.mcap", 3, field, delta, crc=False)
+    for kwargs in ({}, {"start_s": 2.0, "end_s": 5.0}, {"start_s": 3.5, "end_s": 4.0}):
+        check(bad, expected, **kwargs)
 
 
 def test_a_chunk_index_offset_that_is_off_falls_back_to_every_record(troubled, tmp_path):
@@ -316,3 +337,33 @@ def test_a_chunk_index_time_that_lies_is_refused_with_where(troubled, tmp_path):
     result = run_cli("inspect", bad)
     assert result.returncode != 0 and "Traceback" not in result.stderr
     assert "its chunk index says" in result.stderr
+
+
+@pytest.mark.parametrize("crc", [False, True], ids=["damaged", "written so"])
+def test_a_sample_count_the_chunks_cannot_hold_is_not_allocated(troubled, tmp_path, crc):
+    """The summary's per-channel message counts size the columns. Counts of 2**40 (damage on
+    disk, or a writer that wrote them with a matching CRC) are not believed: more samples
+    than the chunks' uncompressed bytes can hold. The read is the truth."""
+    import zlib
+
+    path, expected = troubled
+    data = bytearray(path.read_bytes())
+    footer_at = len(data) - 8 - (9 + 20)
+    (pos,) = struct.unpack_from("<Q", data, footer_at + 9)
+    while pos < footer_at:
+        opcode, length = struct.unpack_from("<BQ", data, pos)
+        if opcode == 0x0B:  # Statistics: the channel message counts map starts at byte 42
+            (size,) = struct.unpack_from("<I", data, pos + 9 + 42)
+            for entry in range(pos + 9 + 46, pos + 9 + 46 + size, 10):
+                struct.pack_into("<Q", data, entry + 2, 2**40)
+            break
+        pos += 9 + length
+    else:
+        pytest.fail("no statistics record")
+    if crc:
+        (summary_start,) = struct.unpack_from("<Q", data, footer_at + 9)
+        crc_at = footer_at + 9 + 16
+        struct.pack_into("<I", data, crc_at, zlib.crc32(data[summary_start:crc_at]))
+    bad = tmp_path / "counts.mcap"
+    bad.write_bytes(bytes(data))
+    check(bad, expected)
