@@ -9,51 +9,68 @@ The model's look-up (``rigctl.model.friction``) per direction is
 output), so each measured region value is turned into the level it implies:
 
 * static, per direction: from the region of largest friction magnitude (the stick-slip peak
-  as far as the velocities tested resolve it), ``F_s = |F|·v_p/|v|`` (|v| <= v_p) or
-  ``F_s = F_d + (|F| − F_d)/e(v)`` above; a region far from v_p leaves F_s resting on v_p, v_d
-  (the note gives the velocity), and when it keeps less than ``MIN_PEAK_LEFT`` of the peak
-  (e(v) below it) F_s is not determined and stays nominal. Its standard error is the
-  region's sample standard deviation over √(n/``SAMPLES_PER_INDEPENDENT``) (the analysis' own
-  ``friction_se_N`` where its table has one): the load cell is low-passed at 400 Hz, at 2 kHz
-  about every 2.5th sample is an independent error; 5 is taken to stay on the safe side.
-  That SE holds v_p and v_d at their nominal values: the runs do not determine them and the
-  model record states no uncertainty for them (its source: "read off fig. 4.11"), so no
-  number is made up for them here; the note gives dF_s/dv_p and dF_s/dv_d instead
-  (``_shape_sensitivity``), with which an uncertainty of v_p, v_d carries into F_s, and says
-  "not propagated: no uncertainty stated for v_p, v_d" and where none was found. From a
-  region far above v_p it is large: at 50 mm/s with the thesis scales F_s moves by about
-  12 N per 10 mm/s of v_d, against an SE of 0.4 N.
-  Where a standard error of v_p or v_d is stated (the ``[standard_error]`` table of the
-  parameter file, ``rigctl identify --params FILE``), it is carried into F_s to first order:
-  SE² = SE_stat² + (dF_s/dv_p·σ_vp)² + (dF_s/dv_d·σ_vd)², the derivatives central differences
-  (``_shape_gradient``, within 1e-4 of the look-up's own derivative) and F_d held (its own
-  dependence on F_s is the 1.5 N decay above).
-  No correlation of v_p and v_d is stated anywhere (identify does not identify them, so its
-  correlation table has none): they are taken as uncorrelated and the note says so. The note
-  gives each σ, its source and each term; the interval's dof is Welch-Satterthwaite's with
-  the stated σ as exactly known (its dof infinite): ν = SE⁴ / (SE_stat⁴ / ν_stat).
-* dynamic, per direction: from the regions faster than ``DYNAMIC_FRICTION_MIN_M_S``, each
-  turned into the level it implies, ``F_d,i = (|F_i| − F_s·e(v_i))/(1 − e(v_i))`` (the
-  remaining decay of the peak removed: 1.5 N at 0.2 m/s with the thesis scales). Friction is
-  the load cell less p_strut·A_piston, two channels through different filters; what their
-  delay compensation leaves is a small relative time shift δ, and with it an error
-  δ·A·ṗ_strut that grows with the pressure rate of the region (on the simulated bench
-  δ ≈ 35 µs: +1 to +2 N at 30-50 kN/s, the same sign as the friction in both directions).
-  So the levels are regressed on the region's |A·ṗ_strut| (its least-squares slope over the
-  region), ``F_d,i = F_d + β·|A·ṗ_strut,i|``, and F_d is the intercept (the level at zero
-  pressure rate) with its regression standard error, dof = k − 2. This needs three or more
-  regions whose rates differ by ``MIN_RATE_SPREAD`` or more; otherwise the mean of the levels
-  per test condition (run, accumulator selection, CVV current), its SE the SD of the k
-  condition means over √k (k ≥ 2; with one condition, that of its regions; with one region,
-  the region's own standard error as for static), and the note says the rate error is not
-  removed.
+  as far as the velocities tested resolve it), ``|F| = F_s·|v|/v_p`` (|v| <= v_p) or
+  ``|F| = F_s·e(v) + F_d·(1 − e(v))`` above; a region far from v_p leaves F_s resting on
+  v_p, v_d (the note gives the velocity), and when it keeps less than ``MIN_PEAK_LEFT`` of the
+  peak (e(v) below it) F_s is not determined and stays nominal (F_d is then solved with the
+  nominal F_s, and says so). The region's standard error is its sample standard deviation
+  over √(n/``SAMPLES_PER_INDEPENDENT``) (the analysis' own ``friction_se_N`` where its table
+  has one): the load cell is low-passed at 400 Hz, at 2 kHz about every 2.5th sample is an
+  independent error; 5 is taken to stay on the safe side.
+* dynamic, per direction: from the regions faster than ``DYNAMIC_FRICTION_MIN_M_S`` (and
+  above v_p: a region on the rising branch says nothing of F_d), each turned into the level
+  it implies, ``F_d,i = (|F_i| − F_s·e(v_i))/(1 − e(v_i))`` (the remaining decay of the peak
+  removed). Friction is the load cell less p_strut·A_piston, two channels through different
+  filters; what their delay compensation leaves is a small relative time shift δ, and with
+  it an error δ·A·ṗ_strut that grows with the pressure rate of the region (on the simulated
+  bench δ ≈ 35 µs: +1 to +2 N at 30-50 kN/s, the same sign as the friction in both
+  directions). So the levels are regressed on the region's |A·ṗ_strut| (its least-squares
+  slope over the region), ``F_d,i = F_d + β·|A·ṗ_strut,i|``, and F_d is the intercept (the
+  level at zero pressure rate) with its regression standard error, dof = k − 2. This needs
+  three or more regions whose rates differ by ``MIN_RATE_SPREAD`` or more; otherwise the
+  mean of the levels per test condition (run, accumulator selection, CVV current), its SE
+  the SD of the k condition means over √k (k ≥ 2; with one condition, that of its regions;
+  with one region, the region's own standard error over 1 − e(v)), and the note says the
+  rate error is not removed.
+* jointly: each estimator of F_d is linear in the levels (weights w_i, ``_level_weights``),
+  so for fixed v_p, v_d the two relations are linear in (F_s, F_d) (``_Relations``):
+  ``c_s·F_s + c_d·F_d = |F_p|`` and ``b·F_s + F_d = a`` with a = Σ w_i·|F_i|/(1 − e_i),
+  b = Σ w_i·e_i/(1 − e_i). They are solved directly as one 2x2 system (``_solve``): the
+  values written satisfy both exactly (to rounding), whatever their coupling
+  g = b·c_d/c_s (solving them in turn settles only as g^n: on the recorded smoke run g is
+  0.68 and 0.79, and three passes left F_s moving by up to a newton). The determinant is
+  c_s·(1 − g): each level moves 1/|1 − g| times the error of either relation, which the SE
+  carries (first order, ``_joint_covariance``: the peak region's SE and the estimator's,
+  correlated where the peak region is one of the fast ones; dof Welch-Satterthwaite's).
+  Over ``MAX_AMPLIFICATION`` (fast regions all near the peak region's speed) the runs do not
+  tell F_s and F_d apart: neither is identified, the status and the reason say so. With no
+  fast region F_d stays nominal, and an F_s above v_p (c_d > 0) would rest on it: it stays
+  nominal too, the reason gives the value it would have and ``--fix`` of F_d as the way to it.
+  A level given by ``--fix`` is held and the other solved from its relation alone.
+* the shape: the SEs hold v_p and v_d at their nominal values: the runs do not determine
+  them and the model record states no uncertainty for them (its source: "read off fig.
+  4.11"), so no number is made up for them here; the note gives the derivatives of the
+  level written with respect to them instead (``_derivatives`` of ``_Solver``: both
+  relations formed and solved again at v ± 1 %; for F_s also with F_d held, the static
+  relation's own), with which an uncertainty of v_p, v_d carries into the level, and says
+  "not propagated: no uncertainty stated for v_p, v_d" and where none was found. Where a
+  standard error of v_p or v_d is stated (the ``[standard_error]`` table of the parameter
+  file, ``rigctl identify --params FILE``), it is carried into F_s and F_d to first order:
+  SE² = SE_stat² + (dF/dv_p·σ_vp)² + (dF/dv_d·σ_vd)², the derivatives those of the joint
+  solution (central differences). No correlation of v_p and v_d is stated anywhere
+  (identify does not identify them, so its correlation table has none): they are taken as
+  uncorrelated and the note says so. The note gives each σ, its source and each term; the
+  interval's dof is Welch-Satterthwaite's with the stated σ as exactly known (its dof
+  infinite): ν = SE⁴ / (SE_stat⁴ / ν_stat).
 
-95 % intervals: value ± t(0.975, dof)·SE with dof = k − 1 (dynamic, k ≥ 2), else n/5 − 1.
+95 % intervals: value ± t(0.975, dof)·SE with the dof above (n/5 − 1 for one region).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -72,6 +89,11 @@ MIN_RATE_SPREAD = 1.5
 #: stick-slip peak over the dynamic level, e(v) = exp(−(|v| − v_p)/v_d); below it F_s would
 #: rest on the nominal v_d (a gain 1/e(v) on the region's value and on any error of v_d)
 MIN_PEAK_LEFT = 0.25
+
+#: F_s and F_d solved jointly move 1/|1 − g| times the error of either relation (g the
+#: coupling of the two, ``_coupling``): over this gain the runs do not tell them apart (fast
+#: regions all near the peak region's speed) and neither is written as identified
+MAX_AMPLIFICATION = 10.0
 
 #: relative step of v_p and v_d for the sensitivity of F_s to them
 SHAPE_STEP = 0.01
@@ -122,6 +144,7 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         )
     estimates: list[Estimate] = []
     undetermined: list[Undetermined] = []
+    ill: list[str] = []
     for direction, sign in _SIGN.items():
         d = table[table["direction"] == direction]
         static = f"friction_static_{direction}_N"
@@ -137,43 +160,106 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             continue
         k = int(np.argmax(sign * d["friction_N"].to_numpy(dtype=float)))
         peak_row = d.iloc[k]
-        f_s = fixed.get(static, abs(float(peak_row["friction_N"])))
-        f_d = fixed.get(dynamic, float(getattr(nominal, dynamic)))
-        fast = d[np.abs(d["velocity_m_s"].to_numpy(dtype=float)) >= DYNAMIC_FRICTION_MIN_M_S]
-        f_d_static = f_d  # the dynamic level F_s was last solved with
-        for _ in range(3):  # F_s and F_d each correct the other (a fixed point, settles fast)
-            if static not in fixed:
-                f_s = _static(peak_row, f_d, nominal)
-                f_d_static = f_d
-            if dynamic not in fixed and len(fast):
-                f_d = float(np.mean(_dynamic(fast, f_s, nominal)))
+        peak_pos = d.index[k]
+        speeds = np.abs(d["velocity_m_s"].to_numpy(dtype=float))
+        fast = d[
+            (speeds >= DYNAMIC_FRICTION_MIN_M_S) & (speeds > nominal.friction_peak_velocity_m_s)
+        ]
         peak_speed = abs(float(peak_row["velocity_m_s"]))
         peak_left = float(_decay(np.array([peak_speed]), nominal)[0])
+        # what each level is solved with when it is not solved for: --fix, or the nominal
+        # value of one the runs leave undetermined (said so below)
+        known_s = fixed.get(static)
+        known_d = fixed.get(dynamic)
+        static_free = static not in fixed
+        dynamic_free = dynamic not in fixed
+        weights = _level_weights(fast) if len(fast) else None
+        static_reason = ""
         if (
-            static not in fixed
+            static_free
             and peak_speed > nominal.friction_peak_velocity_m_s
             and (peak_left < MIN_PEAK_LEFT)
         ):
-            undetermined.append(
-                Undetermined(
-                    static,
-                    "friction",
-                    getattr(nominal, static),
-                    "N",
-                    f"not determined by these runs: their largest {direction} friction, "
-                    f"{abs(float(peak_row['friction_N'])):.1f} N at {peak_speed * 1e3:.3g} mm/s, "
-                    f"keeps {peak_left:.0%} of the stick-slip peak (the nominal v_d = "
-                    f"{nominal.friction_decay_velocity_m_s:g} m/s), under "
-                    f"{MIN_PEAK_LEFT:.0%}: F_s would rest on v_d, not on the data "
-                    "(slow strokes from rest, procedures/friction.toml, excite it)",
-                )
+            static_reason = (
+                f"not determined by these runs: their largest {direction} friction, "
+                f"{abs(float(peak_row['friction_N'])):.1f} N at {peak_speed * 1e3:.3g} mm/s, "
+                f"keeps {peak_left:.0%} of the stick-slip peak (the nominal v_d = "
+                f"{nominal.friction_decay_velocity_m_s:g} m/s), under "
+                f"{MIN_PEAK_LEFT:.0%}: F_s would rest on v_d, not on the data "
+                "(slow strokes from rest, procedures/friction.toml, excite it)"
             )
-        elif static not in fixed:
-            row = peak_row
+            known_s = float(getattr(nominal, static))
+        rel = _relations(peak_row, fast, weights, nominal)
+        if static_free and not static_reason and weights is None and known_d is None:
+            if rel.c_d > 0:
+                # one relation for two levels: F_s would rest on the nominal F_d
+                at_nominal = (rel.m_p - rel.c_d * float(getattr(nominal, dynamic))) / rel.c_s
+                static_reason = (
+                    f"not determined by these runs: their largest {direction} friction, "
+                    f"{rel.m_p:.1f} N at {peak_speed * 1e3:.3g} mm/s (above v_p = "
+                    f"{nominal.friction_peak_velocity_m_s:g} m/s), is F_s·e + F_d·(1 − e) with "
+                    f"e = {rel.c_s:.3g}, and no {direction} stroke faster than "
+                    f"{DYNAMIC_FRICTION_MIN_M_S:g} m/s gives F_d: one relation for two levels "
+                    f"(with the nominal F_d it would be {at_nominal:.1f} N; --fix {dynamic}="
+                    "VALUE solves F_s with a known F_d)"
+                )
+                known_s = float(getattr(nominal, static))
+            known_d = float(getattr(nominal, dynamic))
+        elif weights is None and known_d is None:
+            known_d = float(getattr(nominal, dynamic))
+        gain = _coupling(rel) if known_s is None and known_d is None else 0.0
+        amplification = 1.0 / abs(1.0 - gain) if gain != 1.0 else math.inf
+        if amplification > MAX_AMPLIFICATION:
+            reason = (
+                f"not separable by these runs (ill-conditioned): the {direction} regions "
+                f"faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s "
+                f"({_speeds_mm_s(fast)} mm/s) and the largest friction "
+                f"({rel.m_p:.1f} N at {peak_speed * 1e3:.3g} mm/s) say nearly the same of "
+                f"F_s and F_d (coupling {gain:.3f}): their joint solution would move "
+                f"{amplification:.3g} times the error of either relation, over the limit of "
+                f"{MAX_AMPLIFICATION:g} (strokes slower and faster than the ones run, or "
+                "--fix one of the two levels, separate them)"
+            )
+            ill.append(f"{direction} F_s and F_d ill-conditioned ({amplification:.3g}x)")
+            for n in (static, dynamic):
+                if n not in fixed:
+                    undetermined.append(
+                        Undetermined(n, "friction", getattr(nominal, n), "N", reason)
+                    )
+            continue
+        f_s, f_d = _solve(rel, known_s, known_d)
+        solve_words = _solve_words(rel, known_s, known_d, fixed, static, dynamic)
+        if static_reason:
+            undetermined.append(
+                Undetermined(static, "friction", getattr(nominal, static), "N", static_reason)
+            )
+        dyn = _level_estimate(fast, f_s, nominal) if len(fast) else None
+        cov, dofs = _joint_covariance(
+            rel,
+            known_s,
+            known_d,
+            _region_se(peak_row),
+            None if dyn is None else dyn[1],
+            fast,
+            peak_pos,
+            weights,
+        )
+        solve = _Solver(peak_row, fast, weights, known_s, known_d)
+
+        if static_free and not static_reason:
+            # solved jointly, F_s rests on the fast regions' runs too
+            static_runs = list(fast["run"]) if known_d is None else []
             value = f_s
-            se, dof = _region_se(row)
-            se *= _static_gain(row, nominal)
-            se, dof, shape = _shape_uncertainty(row, f_d, f_d_static, runs[0], se, dof)
+            se, dof = math.sqrt(cov[0]), dofs[0]
+            se, dof, shape = _shape_uncertainty(
+                "F_s",
+                solve.static,
+                solve.held(f_d) if known_d is None else None,
+                peak_speed,
+                runs[0],
+                se,
+                dof,
+            )
             low, high = interval(value, se, dof)
             estimates.append(
                 Estimate(
@@ -185,19 +271,22 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     high,
                     float(getattr(nominal, static)),
                     "N",
-                    (str(row["run"]),),
-                    f"sample SD {float(row['friction_std_N']):.1f} N over "
-                    f"{int(row['n_samples'])} samples of the region",
-                    int(row["n_samples"]),
+                    tuple(sorted({str(peak_row["run"]), *static_runs})),
+                    f"sample SD {float(peak_row['friction_std_N']):.1f} N over "
+                    f"{int(peak_row['n_samples'])} samples of the region",
+                    int(peak_row["n_samples"]),
                     f"from the largest {direction} friction over the velocities tested, "
-                    f"{abs(float(row['friction_N'])):.1f} N at "
-                    f"{abs(float(row['velocity_m_s'])) * 1e3:.3g} mm/s, with the nominal "
+                    f"{abs(float(peak_row['friction_N'])):.1f} N at "
+                    f"{peak_speed * 1e3:.3g} mm/s, with the nominal "
                     f"v_p = {nominal.friction_peak_velocity_m_s:g} m/s, "
-                    f"v_d = {nominal.friction_decay_velocity_m_s:g} m/s; " + shape,
+                    f"v_d = {nominal.friction_decay_velocity_m_s:g} m/s; "
+                    + solve_words
+                    + "; "
+                    + shape,
                 )
             )
-        if dynamic not in fixed:
-            if not len(fast):
+        if dynamic_free:
+            if dyn is None:
                 undetermined.append(
                     Undetermined(
                         dynamic,
@@ -209,46 +298,11 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     )
                 )
                 continue
-            vals = _dynamic(fast, f_s, nominal)
-            rates = np.abs(fast["force_rate"].to_numpy(dtype=float))
-            fit = _rate_fit(vals, rates)
-            cond = fast.assign(
-                level=vals, cur=fast["cvv_current_A"].astype(float).round(2)
-            ).groupby(["run", "accumulators", "cur"])["level"]
-            means = cond.mean().to_numpy(dtype=float)
-            how = f"mean over {len(vals)} region(s) faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s"
-            if fit is not None:
-                value, se, beta, s_res = fit
-                dof = len(vals) - 2
-                residual = (
-                    f"SD {s_res:.1f} N about the line over {len(vals)} regions "
-                    f"(|A*dp/dt| {rates.min() / 1e3:.3g}-{rates.max() / 1e3:.3g} kN/s)"
-                )
-                how = (
-                    f"intercept at zero pressure rate of the levels of {len(vals)} region(s) "
-                    f"faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s, slope "
-                    f"{beta * 1e6:.3g} N per MN/s (a load-cell/pressure timing skew of "
-                    f"{beta * 1e6:.3g} us)"
-                )
-            elif len(means) >= 2:
-                value = float(np.mean(means))
-                se = float(np.std(means, ddof=1) / math.sqrt(len(means)))
-                dof = len(means) - 1
-                residual = (
-                    f"SD {np.std(means, ddof=1):.1f} N between {len(means)} test conditions "
-                    f"({len(vals)} regions)"
-                )
-                how += "; the pressure-rate error is not removed (too little spread of rates)"
-            elif len(vals) >= 2:
-                value = float(np.mean(vals))
-                se = float(np.std(vals, ddof=1) / math.sqrt(len(vals)))
-                dof = len(vals) - 1
-                residual = f"SD {np.std(vals, ddof=1):.1f} N between {len(vals)} regions"
-                how += "; the pressure-rate error is not removed (too little spread of rates)"
-            else:
-                value = float(vals[0])
-                se, dof = _region_se(fast.iloc[0])
-                residual = f"sample SD {float(fast['friction_std_N'].iat[0]):.1f} N, one region"
+            value, _, residual, how = dyn
+            se, dof = math.sqrt(cov[1]), dofs[1]
+            se, dof, shape = _shape_uncertainty(
+                "F_d", solve.dynamic, None, peak_speed, runs[0], se, dof
+            )
             low, high = interval(value, se, dof)
             estimates.append(
                 Estimate(
@@ -263,15 +317,22 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     tuple(sorted(set(fast["run"]))),
                     residual,
                     int(fast["n_samples"].sum()),
-                    how,
+                    how + "; " + solve_words + "; " + shape,
                 )
             )
-    status = "identified" if not undetermined else ("partial" if estimates else "not excited")
+    if not undetermined:
+        status = "identified"
+    elif ill and not estimates:
+        status = "ill-conditioned"
+    else:
+        status = "partial" if estimates else "not excited"
     message = (
         f"{len(estimates)} friction value(s) from {len(table)} constant-velocity regions"
         if estimates
         else "no friction value determined by these runs"
     )
+    if ill:
+        message += "; " + "; ".join(ill) + ": see the reasons below"
     return GroupResult(
         "friction",
         status,
@@ -287,72 +348,174 @@ def _decay(speed: np.ndarray, nominal: StrutParams) -> np.ndarray:
     return np.exp(-(speed - v_p) / v_d)
 
 
-def _static(row: pd.Series, f_d: float, nominal: StrutParams) -> float:
-    speed, mag = abs(float(row["velocity_m_s"])), abs(float(row["friction_N"]))
-    v_p = nominal.friction_peak_velocity_m_s
+@dataclass(frozen=True)
+class _Relations:
+    """The two relations of one direction, linear in (F_s, F_d) for a fixed v_p, v_d:
+
+    * static, the region of largest friction |F_p|: ``c_s·F_s + c_d·F_d = m_p`` with
+      c_s = |v|/v_p, c_d = 0 up to v_p and c_s = e(v), c_d = 1 − e(v) above;
+    * dynamic, the fast regions: ``b·F_s + F_d = a``, the level estimator (linear in the
+      levels, weights w_i: ``_level_weights``) applied to F_d,i = (|F_i| − F_s·e_i)/(1 − e_i),
+      so a = Σ w_i·|F_i|/(1 − e_i), b = Σ w_i·e_i/(1 − e_i); NaN without a fast region.
+    """
+
+    c_s: float
+    c_d: float
+    m_p: float
+    b: float
+    a: float
+
+
+def _relations(
+    peak: pd.Series, fast: pd.DataFrame, weights: np.ndarray | None, shape: StrutParams
+) -> _Relations:
+    speed, mag = abs(float(peak["velocity_m_s"])), abs(float(peak["friction_N"]))
+    v_p = shape.friction_peak_velocity_m_s
     if speed <= v_p:
-        return mag * v_p / speed
-    return f_d + (mag - f_d) / float(_decay(np.array([speed]), nominal)[0])
+        c_s, c_d = speed / v_p, 0.0
+    else:
+        e_p = float(_decay(np.array([speed]), shape)[0])
+        c_s, c_d = e_p, 1.0 - e_p
+    b = a = math.nan
+    if weights is not None:
+        e = _decay(np.abs(fast["velocity_m_s"].to_numpy(dtype=float)), shape)
+        m = np.abs(fast["friction_N"].to_numpy(dtype=float))
+        b, a = float(weights @ (e / (1.0 - e))), float(weights @ (m / (1.0 - e)))
+    return _Relations(c_s, c_d, mag, b, a)
 
 
-#: the look-up's shape parameters whose stated uncertainty carries into the static friction
+def _coupling(rel: _Relations) -> float:
+    """g = b·c_d/c_s: the determinant of the two relations is c_s·(1 − g), so their joint
+    solution moves 1/|1 − g| times the error of either (g is also the gain of solving them in
+    turn, which settles only as g^n)."""
+    return rel.b * rel.c_d / rel.c_s
+
+
+def _solve(rel: _Relations, known_s: float | None, known_d: float | None) -> tuple[float, float]:
+    """(F_s, F_d) satisfying both relations (the 2x2 linear system, solved directly), or the
+    one relation left where a level is known (--fix, or nominal where the runs leave it)."""
+    if known_s is not None and known_d is not None:
+        return known_s, known_d
+    if known_d is not None:
+        return (rel.m_p - rel.c_d * known_d) / rel.c_s, known_d
+    if known_s is not None:
+        return known_s, rel.a - rel.b * known_s
+    x = np.linalg.solve(np.array([[rel.c_s, rel.c_d], [rel.b, 1.0]]), np.array([rel.m_p, rel.a]))
+    return float(x[0]), float(x[1])
+
+
+@dataclass(frozen=True)
+class _Solver:
+    """The levels of one direction as functions of the look-up's shape (v_p, v_d), both
+    relations formed and solved again at each: for the derivatives of the values written."""
+
+    peak: pd.Series
+    fast: pd.DataFrame
+    weights: np.ndarray | None
+    known_s: float | None
+    known_d: float | None
+
+    def _at(self, shape: StrutParams, known_d: float | None) -> tuple[float, float]:
+        rel = _relations(self.peak, self.fast, self.weights, shape)
+        return _solve(rel, self.known_s, known_d)
+
+    def static(self, shape: StrutParams) -> float:
+        return self._at(shape, self.known_d)[0]
+
+    def dynamic(self, shape: StrutParams) -> float:
+        return self._at(shape, self.known_d)[1]
+
+    def held(self, f_d: float) -> Callable[[StrutParams], float]:
+        """F_s with F_d held at ``f_d`` (the static relation alone)."""
+        return lambda shape: self._at(shape, f_d)[0]
+
+
+def _solve_words(
+    rel: _Relations,
+    known_s: float | None,
+    known_d: float | None,
+    fixed: dict[str, float],
+    static: str,
+    dynamic: str,
+) -> str:
+    if known_s is None and known_d is None:
+        gain = _coupling(rel)
+        return (
+            "F_s and F_d solved jointly and exactly (the 2x2 linear system of the largest "
+            "friction's relation and the fast regions' level): coupling "
+            f"{gain:.3g}, so each moves {1.0 / abs(1.0 - gain):.3g} times the error of either "
+            "relation (in the SE)"
+        )
+    if known_s is None:
+        if rel.c_d == 0.0:
+            return "F_s = |F|·v_p/|v| (the rising branch of the look-up: F_d does not enter)"
+        src = "--fix" if dynamic in fixed else "nominal: no region determines it"
+        return f"F_s solved with F_d = {known_d:g} N ({src})"
+    if known_d is None:
+        src = "--fix" if static in fixed else "nominal: not determined by these runs"
+        return f"F_d solved with F_s = {known_s:g} N ({src})"
+    return ""
+
+
+#: the look-up's shape parameters whose stated uncertainty carries into the friction levels
 SHAPE = CARRIED_STANDARD_ERRORS
 _SYMBOL = {"friction_peak_velocity_m_s": "v_p", "friction_decay_velocity_m_s": "v_d"}
 
 
-def _one_sided(row: pd.Series, f_d: float, nominal: StrutParams, name: str) -> tuple[float, float]:
-    """dF_s/d(name) of ``_static`` [N per m/s], forward and backward differences of
-    ``SHAPE_STEP`` relative."""
-    v = float(getattr(nominal, name))
-    h = SHAPE_STEP * v
-    mid = _static(row, f_d, nominal)
-    up = (_static(row, f_d, nominal.replace({name: v + h})) - mid) / h
-    down = (mid - _static(row, f_d, nominal.replace({name: v - h}))) / h
-    return up, down
-
-
-def _shape_sensitivity(row: pd.Series, f_d: float, nominal: StrutParams) -> tuple[float, float]:
-    """|dF_s/dv_p| and |dF_s/dv_d| [N per m/s] of ``_static`` at the nominal shape, in the
-    note's words: the larger of the one-sided differences (where v_p crosses the region's
-    velocity the kink of the look-up makes the two sides differ)."""
-    out = [max(abs(u), abs(d)) for u, d in (_one_sided(row, f_d, nominal, n) for n in SHAPE)]
-    return out[0], out[1]
-
-
-def _shape_gradient(row: pd.Series, f_d: float, nominal: StrutParams) -> tuple[float, float]:
-    """dF_s/dv_p and dF_s/dv_d [N per m/s] of ``_static`` at the nominal shape, signed, for
-    carrying σ_vp, σ_vd into F_s: the central difference, or where the step of v_p crosses the
-    region's velocity (the look-up's kink) the one-sided difference of larger magnitude."""
-    speed = abs(float(row["velocity_m_s"]))
+def _derivatives(
+    solved: Callable[[StrutParams], float], nominal: StrutParams, peak_speed: float
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """d(solved)/dv_p and d(solved)/dv_d [N per m/s] at the nominal shape, by differences of
+    ``SHAPE_STEP`` relative: (signed, for carrying σ: the central difference, or where the step
+    of v_p crosses the peak region's velocity, the look-up's kink, the one-sided difference of
+    larger magnitude), (magnitude for the note: the larger one-sided difference)."""
+    mid = solved(nominal)
+    grad, sens = [], []
     v_p = nominal.friction_peak_velocity_m_s
-    out = []
     for name in SHAPE:
-        up, down = _one_sided(row, f_d, nominal, name)
-        kink = name == "friction_peak_velocity_m_s" and abs(speed - v_p) <= SHAPE_STEP * v_p
-        out.append((up if abs(up) >= abs(down) else down) if kink else (up + down) / 2)
-    return out[0], out[1]
+        v = float(getattr(nominal, name))
+        h = SHAPE_STEP * v
+        up = (solved(nominal.replace({name: v + h})) - mid) / h
+        down = (mid - solved(nominal.replace({name: v - h}))) / h
+        kink = name == "friction_peak_velocity_m_s" and abs(peak_speed - v_p) <= SHAPE_STEP * v_p
+        grad.append((up if abs(up) >= abs(down) else down) if kink else (up + down) / 2)
+        sens.append(max(abs(up), abs(down)))
+    return (grad[0], grad[1]), (sens[0], sens[1])
 
 
 def _shape_uncertainty(
-    row: pd.Series, f_d: float, f_d_static: float, run: Run, se_stat: float, dof_stat: int
+    symbol: str,
+    solved: Callable[[StrutParams], float],
+    held: Callable[[StrutParams], float] | None,
+    peak_speed: float,
+    run: Run,
+    se_stat: float,
+    dof_stat: int,
 ) -> tuple[float, int, str]:
-    """The static friction's SE and dof with the stated uncertainties of v_p, v_d carried in
-    (module docstring), and how it rests on them, in words.
+    """A level's SE and dof with the stated uncertainties of v_p, v_d carried in (module
+    docstring), and how it rests on them, in words.
 
-    ``f_d_static``: the dynamic level the F_s written was solved with (the derivatives are
-    those of that F_s); ``f_d``: the last one, with which the words without a stated σ give
-    the sensitivities as they always have. Without a stated uncertainty the SE is
-    conditional on the nominal shape (as the words say) and the sensitivities let the user
-    carry an uncertainty of their own into F_s."""
+    ``solved``: the written level as a function of the shape (both relations solved again:
+    its derivatives are those of the value written); ``held``: F_s with F_d held at the value
+    solved, whose sensitivities the note gives first (the static relation's own). Without a
+    stated uncertainty the SE is conditional on the nominal shape (as the words say) and the
+    sensitivities let the user carry an uncertainty of their own into the level."""
     nominal = run.nominal
     stated = {n: run.stated_se[n] for n in SHAPE if n in run.stated_se}
-    grad = _shape_gradient(row, f_d_static, nominal)
-    # the words of a propagated SE give the derivatives it used; without one, as before
-    d_p, d_d = (abs(g) for g in grad) if stated else _shape_sensitivity(row, f_d, nominal)
-    changes = (
-        f"F_s changes by {d_p * 1e-3:.3g} N per mm/s of v_p and "
-        f"{d_d * 1e-2:.3g} N per 10 mm/s of v_d"
-    )
+    grad, sens = _derivatives(solved, nominal, peak_speed)
+    # the words of a propagated SE give the derivatives it used; without one, the larger side
+    d_p, d_d = (abs(g) for g in grad) if stated else sens
+    joint = f"{d_p * 1e-3:.3g} N per mm/s of v_p and {d_d * 1e-2:.3g} N per 10 mm/s of v_d"
+    if held is not None:
+        h_grad, h_sens = _derivatives(held, nominal, peak_speed)
+        h_p, h_d = (abs(g) for g in h_grad) if stated else h_sens
+        changes = (
+            f"{symbol} changes by {h_p * 1e-3:.3g} N per mm/s of v_p and "
+            f"{h_d * 1e-2:.3g} N per 10 mm/s of v_d with F_d held, and by {joint} with F_d "
+            "solved with it (the derivatives of the value written)"
+        )
+    else:
+        changes = f"{symbol} changes by {joint}"
     if run.params_file is None:
         nowhere = f"{run.nominal_source}; no --params file"
     elif run.stated_se:
@@ -379,7 +542,7 @@ def _shape_uncertainty(
     )
     parts = " + ".join(
         [f"(statistical {se_stat:.3g} N)²"]
-        + [f"(dF_s/d{_SYMBOL[n]}·σ = {abs(t):.3g} N)²" for n, t in terms.items()]
+        + [f"(d{symbol}/d{_SYMBOL[n]}·σ = {abs(t):.3g} N)²" for n, t in terms.items()]
     )
     words = (
         f"the SE carries the stated uncertainty of {carried}: {changes}; "
@@ -396,12 +559,61 @@ def _shape_uncertainty(
     return se, dof, words
 
 
-def _static_gain(row: pd.Series, nominal: StrutParams) -> float:
-    """dF_s/d|F| of ``_static``: how the region's error carries into F_s."""
-    speed, v_p = abs(float(row["velocity_m_s"])), nominal.friction_peak_velocity_m_s
-    if speed <= v_p:
-        return v_p / speed
-    return 1.0 / float(_decay(np.array([speed]), nominal)[0])
+def _welch(terms: list[tuple[float, int]]) -> int:
+    """Welch-Satterthwaite dof of a sum of variances [(variance, dof)] (0: unknown)."""
+    used = [(v, n) for v, n in terms if v > 0]
+    if not used or any(n < 1 or not math.isfinite(v) for v, n in used):
+        return 0
+    return int(min(sum(v for v, _ in used) ** 2 / sum(v**2 / n for v, n in used), 10**6))
+
+
+def _joint_covariance(
+    rel: _Relations,
+    known_s: float | None,
+    known_d: float | None,
+    static: tuple[float, int],
+    levels: tuple[float, int] | None,
+    fast: pd.DataFrame,
+    peak_pos: object,
+    weights: np.ndarray | None,
+) -> tuple[tuple[float, float], tuple[int, int]]:
+    """Variances and dofs of (F_s, F_d) as solved (``_solve``), to first order in the errors of
+    the two relations' right-hand sides: m_p (the peak region's SE ``static``) and a (the level
+    estimator's SE ``levels``, at the F_s solved), correlated through the peak region where it
+    is also one of the fast ones (weight w_p/(1 − e_p) in a)."""
+    s_p, n_p = static
+    s_a, n_a = levels if levels is not None else (math.nan, 0)
+    cov_pa = 0.0
+    if weights is not None and peak_pos in fast.index:
+        w_p = float(weights[list(fast.index).index(peak_pos)])
+        cov_pa = w_p / rel.c_d * s_p**2 if rel.c_d > 0 else 0.0
+        if math.isfinite(s_a):
+            cov_pa = max(-s_p * s_a, min(s_p * s_a, cov_pa))
+    if known_s is None and known_d is None:
+        jac = np.linalg.inv(np.array([[rel.c_s, rel.c_d], [rel.b, 1.0]]))
+    else:
+        jac = np.array(
+            [
+                [0.0 if known_s is not None else 1.0 / rel.c_s, 0.0],
+                [0.0, 0.0 if known_d is not None else 1.0],
+            ]
+        )
+    sigma = np.array([[s_p**2, cov_pa], [cov_pa, s_a**2 if math.isfinite(s_a) else 0.0]])
+    out_var, out_dof = [], []
+    for i in (0, 1):
+        j_p, j_a = float(jac[i, 0]), float(jac[i, 1])
+        if j_a != 0.0 and not math.isfinite(s_a):
+            out_var.append(math.nan)
+            out_dof.append(0)
+            continue
+        out_var.append(float(jac[i] @ sigma @ jac[i]))
+        out_dof.append(_welch([((j_p * s_p) ** 2, n_p), ((j_a * s_a) ** 2, n_a)]))
+    return (out_var[0], out_var[1]), (out_dof[0], out_dof[1])
+
+
+def _speeds_mm_s(fast: pd.DataFrame) -> str:
+    speeds = np.abs(fast["velocity_m_s"].to_numpy(dtype=float)) * 1e3
+    return f"{speeds.min():.3g}-{speeds.max():.3g}" if len(speeds) else "none"
 
 
 def _dynamic(fast: pd.DataFrame, f_s: float, nominal: StrutParams) -> np.ndarray:
@@ -409,6 +621,91 @@ def _dynamic(fast: pd.DataFrame, f_s: float, nominal: StrutParams) -> np.ndarray
     mag = np.abs(fast["friction_N"].to_numpy(dtype=float))
     e = _decay(speed, nominal)
     return np.asarray((mag - f_s * e) / (1.0 - e), dtype=float)
+
+
+def _conditions(fast: pd.DataFrame) -> np.ndarray:
+    """The test condition (run, accumulator selection, CVV current) of each fast region, as
+    group numbers."""
+    cur = fast["cvv_current_A"].astype(float).round(2)
+    return np.asarray(
+        fast.assign(cur=cur).groupby(["run", "accumulators", "cur"]).ngroup(), dtype=int
+    )
+
+
+def _estimator(fast: pd.DataFrame) -> str:
+    """Which level estimator the fast regions allow: "fit" (regressed on the pressure rate),
+    "conditions" (mean of the test conditions' means), "mean" or "one" (module docstring)."""
+    rates = np.abs(fast["force_rate"].to_numpy(dtype=float))
+    if _rates_determine_slope(rates):
+        return "fit"
+    if len(set(_conditions(fast))) >= 2:
+        return "conditions"
+    return "mean" if len(fast) >= 2 else "one"
+
+
+def _level_weights(fast: pd.DataFrame) -> np.ndarray:
+    """The weights w_i with which the level estimator (``_estimator``) gives F_d = Σ w_i·F_d,i:
+    each estimator is linear in the levels (and Σ w_i = 1)."""
+    kind = _estimator(fast)
+    n = len(fast)
+    if kind == "fit":
+        rates = np.abs(fast["force_rate"].to_numpy(dtype=float))
+        x = np.column_stack([np.ones(n), rates])
+        return np.asarray(np.linalg.pinv(x)[0], dtype=float)
+    if kind == "conditions":
+        groups = _conditions(fast)
+        counts = np.bincount(groups)
+        return np.asarray(1.0 / (len(counts) * counts[groups]), dtype=float)
+    return np.full(n, 1.0 / n)
+
+
+def _level_estimate(
+    fast: pd.DataFrame, f_s: float, nominal: StrutParams
+) -> tuple[float, tuple[float, int], str, str]:
+    """F_d from the fast regions' levels at ``f_s``: (value, (SE, dof) of the estimator at
+    that F_s, residual in words, how in words)."""
+    vals = _dynamic(fast, f_s, nominal)
+    rates = np.abs(fast["force_rate"].to_numpy(dtype=float))
+    kind = _estimator(fast)
+    how = f"mean over {len(vals)} region(s) faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s"
+    unremoved = "; the pressure-rate error is not removed (too little spread of rates)"
+    if kind == "fit":
+        fit = _rate_fit(vals, rates)
+        assert fit is not None  # _estimator checked the rates
+        value, se, beta, s_res = fit
+        dof = len(vals) - 2
+        residual = (
+            f"SD {s_res:.1f} N about the line over {len(vals)} regions "
+            f"(|A*dp/dt| {rates.min() / 1e3:.3g}-{rates.max() / 1e3:.3g} kN/s)"
+        )
+        how = (
+            f"intercept at zero pressure rate of the levels of {len(vals)} region(s) "
+            f"faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s, slope "
+            f"{beta * 1e6:.3g} N per MN/s (a load-cell/pressure timing skew of "
+            f"{beta * 1e6:.3g} us)"
+        )
+    elif kind == "conditions":
+        means = pd.Series(vals).groupby(_conditions(fast)).mean().to_numpy(dtype=float)
+        value = float(np.mean(means))
+        se = float(np.std(means, ddof=1) / math.sqrt(len(means)))
+        dof = len(means) - 1
+        residual = (
+            f"SD {np.std(means, ddof=1):.1f} N between {len(means)} test conditions "
+            f"({len(vals)} regions)"
+        )
+        how += unremoved
+    elif kind == "mean":
+        value = float(np.mean(vals))
+        se = float(np.std(vals, ddof=1) / math.sqrt(len(vals)))
+        dof = len(vals) - 1
+        residual = f"SD {np.std(vals, ddof=1):.1f} N between {len(vals)} regions"
+        how += unremoved
+    else:
+        value = float(vals[0])
+        se, dof = _region_se(fast.iloc[0])
+        se /= 1.0 - float(_decay(np.abs(fast["velocity_m_s"].to_numpy(dtype=float)), nominal)[0])
+        residual = f"sample SD {float(fast['friction_std_N'].iat[0]):.1f} N, one region"
+    return value, (se, dof), residual, how
 
 
 def _force_rates(run: Run, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
@@ -426,12 +723,18 @@ def _force_rates(run: Run, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
     return out
 
 
+def _rates_determine_slope(rates: np.ndarray) -> bool:
+    """Whether the pressure rates determine the slope β (3 or more regions, every rate known
+    and positive, a spread of ``MIN_RATE_SPREAD`` or more)."""
+    if rates.size < 3 or not np.isfinite(rates).all() or rates.min() <= 0:
+        return False
+    return bool(rates.max() >= MIN_RATE_SPREAD * rates.min())
+
+
 def _rate_fit(levels: np.ndarray, rates: np.ndarray) -> tuple[float, float, float, float] | None:
     """levels = F_d + β·rates by least squares: (F_d, SE(F_d), β, residual SD), or None when
-    the rates do not determine β (fewer than 3 regions, too little spread, a rate unknown)."""
-    if levels.size < 3 or not np.isfinite(rates).all() or rates.min() <= 0:
-        return None
-    if rates.max() < MIN_RATE_SPREAD * rates.min():
+    the rates do not determine β (``_rates_determine_slope``)."""
+    if not _rates_determine_slope(rates):
         return None
     x = np.column_stack([np.ones(levels.size), rates])
     coef, *_ = np.linalg.lstsq(x, levels, rcond=None)

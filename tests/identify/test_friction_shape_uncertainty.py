@@ -1,17 +1,24 @@
-"""A stated uncertainty of the look-up's shape (v_p, v_d) carries into the static friction.
+"""A stated uncertainty of the look-up's shape (v_p, v_d) carries into the friction levels.
 
 `rigctl identify RUN --params FILE` as a user runs it, on the recorded smoke run (sample_runs/),
-with FILE's ``[standard_error]`` table stating σ of v_p and v_d. The truth is written here by
-hand from the look-up (rigctl.model.friction, fig. 4.11) solved for F_s:
+with FILE's ``[standard_error]`` table stating σ of v_p and v_d. F_s and F_d are solved jointly
+from two relations linear in them (rigctl.identify._friction; tests/identify/
+test_friction_joint.py checks the values written satisfy both), so the derivatives carried are
+those of the joint solution, written here by hand by implicit differentiation of
 
-    |v| >  v_p:  F_s = F_d + (|F| − F_d)·E,  E = exp((|v| − v_p)/v_d)
-                 dF_s/dv_p = −(|F| − F_d)·E / v_d
-                 dF_s/dv_d = −(|F| − F_d)·E·(|v| − v_p) / v_d²
-    |v| <= v_p:  F_s = |F|·v_p/|v|,  dF_s/dv_p = |F|/|v|,  dF_s/dv_d = 0
+    static  (region of largest friction |F_p| at |v_p|):  e_p·F_s + (1 − e_p)·F_d = |F_p|
+    dynamic (fast regions, the intercept's weights w_i):  b·F_s + F_d = a,
+            a = Σ w_i·|F_i|/(1 − e_i),  b = Σ w_i·e_i/(1 − e_i),  e(v) = exp(−(|v| − v_p)/v_d)
 
-and first-order propagation, SE² = SE_stat² + (dF_s/dv_p·σ_vp)² + (dF_s/dv_d·σ_vd)², with
-SE_stat the SE the same command writes without a stated σ. |F| and |v| are the region's from
-the analysis' friction table, F_d the one the look-up and the F_s written imply.
+d(F_s, F_d)/dθ = A⁻¹·(dy/dθ − dA/dθ·(F_s, F_d)) with A = [[e_p, 1 − e_p], [b, 1]], y = (|F_p|, a),
+de/dv_p = e/v_d, de/dv_d = e·(|v| − v_p)/v_d²; w_i the first row of the pseudo-inverse of
+[1, |A·dp/dt|_i] (the intercept of the least-squares line, numpy here). Earlier the derivative
+held F_d fixed (the static relation alone); with F_d solved with F_s, F_d moves with v_p, v_d
+too, which the derivative of the value written includes. Below v_p the static relation,
+|F|·v_p/|v| = F_s, does not involve F_d: dF_s/dv_p = |F|/|v|, dF_s/dv_d = 0.
+
+First-order propagation, SE² = SE_stat² + (dF/dv_p·σ_vp)² + (dF/dv_d·σ_vd)², with SE_stat the
+SE the same command writes without a stated σ.
 """
 
 from __future__ import annotations
@@ -20,9 +27,11 @@ import csv
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.conftest import ROOT, run_cli
+from tests.identify._friction_regions import regions
 
 SMOKE = ROOT / "sample_runs" / "20261216T190022Z-smoke.mcap"
 STATIC = ("friction_static_compression_N", "friction_static_rebound_N")
@@ -43,29 +52,47 @@ def _identify(tmp_path: Path, name: str, params: str | None) -> dict[str, dict[s
 
 
 @pytest.fixture(scope="module")
-def peaks() -> dict[str, tuple[float, float]]:
-    """|F| and |v| of each direction's region of largest friction (the analysis' table)."""
-    from rigctl.identify._runs import load_runs
+def smoke_regions() -> dict[str, list[tuple[float, float, float]]]:
+    return regions(SMOKE)
 
-    runs, _ = load_runs([SMOKE])
-    table = runs[0].analysis.friction
+
+@pytest.fixture(scope="module")
+def peaks(smoke_regions) -> dict[str, tuple[float, float]]:
+    """|F| and |v| of each direction's region of largest friction (the analysis' table)."""
     out = {}
-    for name, sign in zip(STATIC, (1.0, -1.0), strict=True):
-        d = table[table["direction"] == name.split("_")[2]]
-        row = d.iloc[int((sign * d["friction_N"]).to_numpy().argmax())]
-        out[name] = (abs(float(row["friction_N"])), abs(float(row["velocity_m_s"])))
+    for name in STATIC:
+        speed, mag, _ = max(smoke_regions[name.split("_")[2]], key=lambda r: r[1])
+        out[name] = (mag, speed)
     return out
 
 
-def _derivatives(f_s: float, mag: float, speed: float, v_p: float, v_d: float):
-    if speed <= v_p:
-        return mag / speed, 0.0
-    e = math.exp((speed - v_p) / v_d)
-    f_d = (f_s - mag * e) / (1.0 - e)
-    return -(mag - f_d) * e / v_d, -(mag - f_d) * e * (speed - v_p) / v_d**2
+def _joint_derivatives(rows, f_s: float, f_d: float, v_p: float, v_d: float):
+    """((dF_s/dv_p, dF_s/dv_d), (dF_d/dv_p, dF_d/dv_d)) of the joint solution (docstring) from
+    one direction's regions (|v|, |F|, |A·dp/dt|)."""
+    s_p = max(rows, key=lambda r: r[1])[0]
+    fast = np.array([r for r in rows if r[0] >= 0.04 and r[0] > v_p])
+    s, m, rate = fast[:, 0], fast[:, 1], fast[:, 2]
+    w = np.linalg.pinv(np.column_stack([np.ones(len(s)), rate]))[0]
+    e_p = math.exp(-(s_p - v_p) / v_d)
+    e = np.exp(-(s - v_p) / v_d)
+    b = float(w @ (e / (1 - e)))
+    a_mat = np.array([[e_p, 1 - e_p], [b, 1.0]])
+    out = []
+    for de_p, de in (
+        (e_p / v_d, e / v_d),
+        (e_p * (s_p - v_p) / v_d**2, e * (s - v_p) / v_d**2),
+    ):
+        da = float(w @ (m * de / (1 - e) ** 2))
+        db = float(w @ (de / (1 - e) ** 2))
+        d_a = np.array([[de_p, -de_p], [db, 0.0]])
+        out.append(np.linalg.solve(a_mat, np.array([0.0, da]) - d_a @ np.array([f_s, f_d])))
+    (sp, dp), (sd, dd) = out
+    return (float(sp), float(sd)), (float(dp), float(dd))
 
 
-def test_stated_sigmas_of_v_p_and_v_d_are_carried_into_the_static_friction(tmp_path, peaks):
+def test_stated_sigmas_of_v_p_and_v_d_are_carried_into_the_friction_levels(
+    tmp_path, peaks, smoke_regions
+):
     sigma_p, sigma_d = 1.5e-3, 0.012
     plain = _identify(tmp_path, "plain", None)
     stated = _identify(
@@ -75,19 +102,25 @@ def test_stated_sigmas_of_v_p_and_v_d_are_carried_into_the_static_friction(tmp_p
     )
     only_d = _identify(tmp_path, "only-d", f"[standard_error]\n{V_D} = {sigma_d}\n")
     for name in STATIC:
-        mag, speed = peaks[name]
-        f_s = float(plain[name]["value"])
-        assert float(stated[name]["value"]) == f_s  # the value does not move, its SE does
-        d_p, d_d = _derivatives(f_s, mag, speed, 5e-3, 0.05)  # the run's nominal v_p, v_d
+        direction = name.split("_")[2]
+        dynamic = f"friction_dynamic_{direction}_N"
+        assert peaks[name][1] > 5e-3  # the decaying branch, where F_s and F_d are coupled
+        f_s, f_d = float(plain[name]["value"]), float(plain[dynamic]["value"])
+        for n in (name, dynamic):  # the values do not move, their SEs do
+            assert float(stated[n]["value"]) == float(plain[n]["value"])
+        # the run's nominal v_p, v_d
+        (s_p, s_d), (d_p, d_d) = _joint_derivatives(smoke_regions[direction], f_s, f_d, 5e-3, 0.05)
+        for n, (g_p, g_d) in ((name, (s_p, s_d)), (dynamic, (d_p, d_d))):
+            se0 = float(plain[n]["se"])
+            want = math.sqrt(se0**2 + (g_p * sigma_p) ** 2 + (g_d * sigma_d) ** 2)
+            assert float(stated[n]["se"]) == pytest.approx(want, rel=1e-3), n
+            want_d = math.sqrt(se0**2 + (g_d * sigma_d) ** 2)
+            assert float(only_d[n]["se"]) == pytest.approx(want_d, rel=1e-3), n
+            # the interval is the SE's, t at the Welch-Satterthwaite dof (σ exact)
+            half = (float(stated[n]["ci95_high"]) - float(stated[n]["ci95_low"])) / 2
+            assert half / float(stated[n]["se"]) == pytest.approx(1.96, abs=0.05)
         se0 = float(plain[name]["se"])
-        want = math.sqrt(se0**2 + (d_p * sigma_p) ** 2 + (d_d * sigma_d) ** 2)
-        assert float(stated[name]["se"]) == pytest.approx(want, rel=1e-3)
-        assert want > 10 * se0  # far above v_p the shape dominates (the case of the issue)
-        # the interval is the SE's, t at the Welch-Satterthwaite dof (σ exact): about 1.96
-        half = (float(stated[name]["ci95_high"]) - float(stated[name]["ci95_low"])) / 2
-        assert half / float(stated[name]["se"]) == pytest.approx(1.96, abs=0.01)
-        want_d = math.sqrt(se0**2 + (d_d * sigma_d) ** 2)
-        assert float(only_d[name]["se"]) == pytest.approx(want_d, rel=1e-3)
+        assert float(stated[name]["se"]) > 2 * se0  # far above v_p the shape dominates
         # the notes say where each σ came from, or that none was stated and where
         assert (
             "not propagated: no uncertainty stated for v_p, v_d (run metadata"
@@ -101,9 +134,6 @@ def test_stated_sigmas_of_v_p_and_v_d_are_carried_into_the_static_friction(tmp_p
             "not propagated: no uncertainty stated for v_p (the [standard_error] table"
             in (only_d[name]["note"])
         )
-    # the dynamic levels do not rest on a stated σ of v_p, v_d
-    for name in ("friction_dynamic_compression_N", "friction_dynamic_rebound_N"):
-        assert stated[name]["se"] == plain[name]["se"]
 
 
 def test_below_the_peak_velocity_only_v_p_counts(tmp_path, peaks):
