@@ -12,6 +12,7 @@ from typing import Annotated
 
 import typer
 from rich import box
+from rich.markup import escape
 from rich.table import Table
 
 from rigctl.cli import console, err_console
@@ -81,7 +82,8 @@ def identify(
             help="Parameter file (as analyze --params) whose values the nominal model takes "
             "over the runs' model record; its [standard_error] table (name = SE) states "
             "uncertainties of nominal values: those of friction_peak_velocity_m_s and "
-            "friction_decay_velocity_m_s are carried into the static friction's SE.",
+            "friction_decay_velocity_m_s are carried into the friction levels' SEs (F_s and "
+            "F_d are solved together). `identify --out` writes such a table of its own SEs.",
         ),
     ] = None,
 ) -> None:
@@ -118,7 +120,7 @@ def identify(
             params=params,
         )
     for note in result.notes:
-        err_console.print(f"[yellow]note:[/] {note}", highlight=False)
+        err_console.print(f"[yellow]note:[/] {escape(note)}", highlight=False)
     # no vertical rules and numbers to the precision of their SE, so that the table fits a
     # terminal (or a log, 80 columns) without a number cut off; the files keep full precision
     # (each name ends in its unit, as in the parameter file)
@@ -169,11 +171,11 @@ def identify(
         console.print(f"{name} = {value:g}: fixed by --fix (not identified)", highlight=False)
     for g in result.groups:
         style = "green" if g.status == "identified" else "yellow"
-        console.print(f"[{style}]{g.group}: {g.status}[/]. {g.message}", highlight=False)
+        console.print(f"[{style}]{g.group}: {g.status}[/]. {escape(g.message)}", highlight=False)
         for u in g.undetermined:
-            console.print(f"  {u.name} stays nominal: {u.reason}", highlight=False)
+            console.print(escape(f"  {u.name} stays nominal: {u.reason}"), highlight=False)
         for x in g.left_out:
-            console.print(f"  left out {x.run}: {x.reason}; {x.rms}", highlight=False)
+            console.print(escape(f"  left out {x.run}: {x.reason}; {x.rms}"), highlight=False)
     files = write_results(result, out)
     console.print(f"wrote {files[0]} and {files[1].parent}/", highlight=False)
     if len(files) > 3:

@@ -27,8 +27,9 @@ strut model through every valve switch and locked stroke of its runs) use their 
 Every identified value carries its standard error, its 95 % interval, the runs it came from and
 the residual of its fit (``Estimate``); a parameter the runs do not determine stays nominal and
 is listed with the reason (``Undetermined``). ``write_results`` writes the parameter file that
-``--params`` reads (``StrutParams.from_toml``: flat ``name = value``; everything else is TOML
-comments) and, in ``<out>.identify/``, every value as CSV, the correlations and
+``--params`` reads (``StrutParams.from_toml``: flat ``name = value``, then the standard error of
+each identified value in a ``[standard_error]`` table, ``read_standard_errors``; everything else
+is TOML comments) and, in ``<out>.identify/``, every value as CSV, the correlations and
 ``report.html`` (each fit: data, identified and nominal model, residuals; ``_report``).
 """
 
@@ -57,7 +58,7 @@ from rigctl.identify._result import (
 )
 from rigctl.identify._runs import IdentifyError, Run, load_runs
 from rigctl.identify._sv10 import identify_sv10
-from rigctl.model.params import StrutParams
+from rigctl.model.params import STANDARD_ERROR_TABLE, StrutParams, read_standard_errors
 
 __all__ = [
     "CONFIDENCE",
@@ -71,6 +72,7 @@ __all__ = [
     "identify",
     "parse_fix",
     "write_results",
+    "written_standard_errors",
 ]
 
 #: groups identified before the others, whose values (and --fix values of their parameters)
@@ -162,7 +164,7 @@ def identify(
 
     ``params``: a parameter file whose values the nominal model takes (over the runs' model
     records) and whose ``[standard_error]`` table states uncertainties of nominal values that
-    the groups carry into their estimates (v_p and v_d into the static friction, ``_friction``).
+    the groups carry into their estimates (v_p and v_d into the friction levels, ``_friction``).
 
     ``FIRST`` (sv10, oil) are identified before the others, whose models then use their values;
     the groups are returned in ``GROUPS`` order."""
@@ -223,6 +225,16 @@ def _g(value: float) -> str:
     return "n/a" if not math.isfinite(value) else f"{value:.6g}"
 
 
+def written_standard_errors(result: Identification) -> dict[str, float]:
+    """{name: SE} of the identified values the parameter file carries (``--params`` names),
+    for its ``[standard_error]`` table: values with a finite SE; not the fixed or nominal."""
+    return {
+        e.name: e.se
+        for e in result.estimates
+        if e.name in StrutParams.specs() and math.isfinite(e.se) and e.se >= 0
+    }
+
+
 def write_results(result: Identification, out: Path) -> list[Path]:
     """Write the parameter file and its companion tables; returns the paths written.
 
@@ -270,6 +282,17 @@ def write_results(result: Identification, out: Path) -> list[Path]:
                 f"# left out of the {g.group} fit: {x.run}: {x.reason}; {x.rms}"
                 + (f"; the run alone gives {alone}" if alone else "")
             )
+    standard_errors = written_standard_errors(result)
+    if standard_errors:
+        # a TOML table takes every line after its header: it comes last
+        lines += [
+            "",
+            "# The standard error of each identified value above, same name and unit, as",
+            "# `--params` reads it (rigctl.model.params.read_standard_errors); a fixed or nominal",
+            "# value has none, nor one whose SE is unknown (n/a above).",
+            f"[{STANDARD_ERROR_TABLE}]",
+        ]
+        lines += [f"{name} = {se!r}" for name, se in standard_errors.items()]
     out.parent.mkdir(parents=True, exist_ok=True)
     # written beside, read back as --params will, then moved over any older file: a failure
     # leaves the old file as it was
@@ -277,6 +300,7 @@ def write_results(result: Identification, out: Path) -> list[Path]:
     tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     try:
         StrutParams.from_toml(tmp)
+        read_standard_errors(tmp)
     except ParameterError:
         tmp.unlink()
         raise

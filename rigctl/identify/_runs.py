@@ -18,7 +18,7 @@ RIG_IDENTITY = ("name", "piston_area_m2")
 
 
 #: nominal values whose stated standard error (``--params FILE`` [standard_error]) a group
-#: carries into its estimates: the friction look-up's shape, into the static friction
+#: carries into its estimates: the friction look-up's shape, into the friction levels
 CARRIED_STANDARD_ERRORS = ("friction_peak_velocity_m_s", "friction_decay_velocity_m_s")
 
 
@@ -75,7 +75,7 @@ def load_runs(
                 f"--params {params_file} [standard_error] states {', '.join(unused)}: "
                 "identification carries no uncertainty of these nominal values (only of "
                 + ", ".join(CARRIED_STANDARD_ERRORS)
-                + ", into the static friction)"
+                + ", into the friction levels)"
             )
     say = progress or (lambda _s: None)
     loaded = []
