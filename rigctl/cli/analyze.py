@@ -158,6 +158,25 @@ def _frame_table(df: Any, title: str, caption: str | None = None) -> Table:
     return table
 
 
+def _stated_standard_errors(an: Analysis) -> None:
+    """Say which standard errors the --params file's [standard_error] table states: analyze
+    reads them (a bad table is refused) but carries none into its results."""
+    from rigctl.model.params import read_standard_errors
+
+    use = an.constants.params_file
+    if use is None:
+        return
+    stated = read_standard_errors(use.file)
+    if stated:
+        console.print(
+            escape(
+                f"standard errors: {len(stated)} read from {use.file} [standard_error] "
+                f"({', '.join(stated)}); analyze does not carry them into its results"
+            ),
+            highlight=False,
+        )
+
+
 def _summary(an: Analysis) -> None:
     from rigctl.analysis.headline import (
         blowoff_rows,
@@ -171,6 +190,7 @@ def _summary(an: Analysis) -> None:
     res = an.constants.current_resolution_A
     if (given := params_file_text(an.constants)) is not None:
         console.print(escape(given), highlight=False)
+        _stated_standard_errors(an)
     warnings = an.warnings
     if warnings:
         err_console.print(f"[bold yellow]{len(warnings)} warning(s):[/]")
