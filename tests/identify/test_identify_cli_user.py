@@ -69,7 +69,9 @@ def test_an_aborted_run_with_an_injected_fault_is_said_to_be_so(tmp_path):
     aborted and carries an injected fault, so its values are not taken for the strut's."""
     aborted = ROOT / "sample_runs" / "20261216T190220Z-smoke.mcap"
     out = tmp_path / "strut.toml"
-    res = run_cli("identify", aborted, "--only", "friction", "--out", out, columns=200)
+    # its strokes are all at one speed: F_s and F_d are told apart only with one of them fixed
+    fix = ("--fix", "friction_dynamic_compression_N=30", "--fix", "friction_dynamic_rebound_N=80")
+    res = run_cli("identify", aborted, "--only", "friction", *fix, "--out", out, columns=200)
     assert res.returncode == 0, res.stderr + res.stdout
     said = " ".join(res.stderr.split())
     assert f"{aborted.name}: the run was aborted at 6.013 s" in said
