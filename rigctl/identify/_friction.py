@@ -42,6 +42,8 @@ output), so each measured region value is turned into the level it implies:
   c_s·(1 − g): each level moves 1/|1 − g| times the error of either relation, which the SE
   carries (first order, ``_joint_covariance``: the peak region's SE and the estimator's,
   correlated where the peak region is one of the fast ones; dof Welch-Satterthwaite's).
+  Their correlation (and that of a stated shape σ carried into both) is the group's
+  correlation table (correlations.csv); the two directions' regions are apart: 0 between them.
   Over ``MAX_AMPLIFICATION`` (fast regions all near the peak region's speed) the runs do not
   tell F_s and F_d apart: neither is identified, the status and the reason say so. With no
   fast region F_d stays nominal, and an F_s above v_p (c_d > 0) would rest on it: it stays
@@ -145,6 +147,8 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     estimates: list[Estimate] = []
     undetermined: list[Undetermined] = []
     ill: list[str] = []
+    #: the correlation of F_s and F_d of one direction, solved together
+    pairs: list[tuple[str, str, float]] = []
     for direction, sign in _SIGN.items():
         d = table[table["direction"] == direction]
         static = f"friction_static_{direction}_N"
@@ -229,12 +233,33 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             continue
         f_s, f_d = _solve(rel, known_s, known_d)
         solve_words = _solve_words(rel, known_s, known_d, fixed, static, dynamic)
+        solved = {static: f_s} if known_s is None else {}
+        if known_d is None:
+            solved[dynamic] = f_d
+        specs = StrutParams.specs()
+        outside = {n: v for n, v in solved.items() if not specs[n].check(v)}
+        if outside:
+            reason = (
+                "the relations give no physical solution: "
+                + ", ".join(
+                    f"{n} = {v:.4g} N (allowed {specs[n].allowed()})" for n, v in outside.items()
+                )
+                + f" ({solve_words}; the largest {direction} friction {rel.m_p:.1f} N at "
+                f"{peak_speed * 1e3:.3g} mm/s)"
+            )
+            for n in solved:
+                undetermined.append(Undetermined(n, "friction", getattr(nominal, n), "N", reason))
+            if static_reason:
+                undetermined.append(
+                    Undetermined(static, "friction", getattr(nominal, static), "N", static_reason)
+                )
+            continue
         if static_reason:
             undetermined.append(
                 Undetermined(static, "friction", getattr(nominal, static), "N", static_reason)
             )
         dyn = _level_estimate(fast, f_s, nominal) if len(fast) else None
-        cov, dofs = _joint_covariance(
+        cov, dofs, cov_sd = _joint_covariance(
             rel,
             known_s,
             known_d,
@@ -251,7 +276,7 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             static_runs = list(fast["run"]) if known_d is None else []
             value = f_s
             se, dof = math.sqrt(cov[0]), dofs[0]
-            se, dof, shape = _shape_uncertainty(
+            se, dof, shape, terms_s = _shape_uncertainty(
                 "F_s",
                 solve.static,
                 solve.held(f_d) if known_d is None else None,
@@ -300,9 +325,14 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 continue
             value, _, residual, how = dyn
             se, dof = math.sqrt(cov[1]), dofs[1]
-            se, dof, shape = _shape_uncertainty(
+            se, dof, shape, terms_d = _shape_uncertainty(
                 "F_d", solve.dynamic, None, peak_speed, runs[0], se, dof
             )
+            if static_free and not static_reason:
+                # both from one solve: correlated through it (and through a stated shape σ)
+                se_s = estimates[-1].se
+                shared = sum(terms_s.get(n, 0.0) * t for n, t in terms_d.items())
+                pairs.append((static, dynamic, (cov_sd + shared) / (se_s * se)))
             low, high = interval(value, se, dof)
             estimates.append(
                 Estimate(
@@ -333,12 +363,19 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     )
     if ill:
         message += "; " + "; ".join(ill) + ": see the reasons below"
+    names_est = [e.name for e in estimates]
+    correlation = pd.DataFrame(
+        np.eye(len(names_est)), index=names_est, columns=names_est, dtype=float
+    )
+    for a, b, r in pairs:  # the two directions' regions are apart: uncorrelated
+        correlation.loc[a, b] = correlation.loc[b, a] = r
     return GroupResult(
         "friction",
         status,
         message,
         estimates,
         undetermined,
+        correlation if pairs else pd.DataFrame(),
         runs=tuple(sorted(set(table["run"]))),
     )
 
@@ -491,9 +528,9 @@ def _shape_uncertainty(
     run: Run,
     se_stat: float,
     dof_stat: int,
-) -> tuple[float, int, str]:
+) -> tuple[float, int, str, dict[str, float]]:
     """A level's SE and dof with the stated uncertainties of v_p, v_d carried in (module
-    docstring), and how it rests on them, in words.
+    docstring), how it rests on them, in words, and the carried terms dF/dθ·σ_θ (signed).
 
     ``solved``: the written level as a function of the shape (both relations solved again:
     its derivatives are those of the value written); ``held``: F_s with F_d held at the value
@@ -529,6 +566,7 @@ def _shape_uncertainty(
             "the SE holds v_p and v_d at their nominal values (the model record states no "
             f"uncertainty for them): {changes}; not propagated: no uncertainty stated for "
             f"v_p, v_d ({nowhere})",
+            {},
         )
     terms = {n: g * stated[n] for n, g in zip(SHAPE, grad, strict=True) if n in stated}
     se = math.sqrt(se_stat**2 + sum(t**2 for t in terms.values()))
@@ -556,7 +594,7 @@ def _shape_uncertainty(
             f"; the SE holds {left} at its nominal value, not propagated: no uncertainty "
             f"stated for {left} ({nowhere})"
         )
-    return se, dof, words
+    return se, dof, words, terms
 
 
 def _welch(terms: list[tuple[float, int]]) -> int:
@@ -576,11 +614,12 @@ def _joint_covariance(
     fast: pd.DataFrame,
     peak_pos: object,
     weights: np.ndarray | None,
-) -> tuple[tuple[float, float], tuple[int, int]]:
-    """Variances and dofs of (F_s, F_d) as solved (``_solve``), to first order in the errors of
-    the two relations' right-hand sides: m_p (the peak region's SE ``static``) and a (the level
-    estimator's SE ``levels``, at the F_s solved), correlated through the peak region where it
-    is also one of the fast ones (weight w_p/(1 − e_p) in a)."""
+) -> tuple[tuple[float, float], tuple[int, int], float]:
+    """Variances, dofs and the covariance of (F_s, F_d) as solved (``_solve``), to first order
+    in the errors of the two relations' right-hand sides: m_p (the peak region's SE
+    ``static``) and a (the level estimator's SE ``levels``, at the F_s solved), correlated
+    through the peak region where it is also one of the fast ones (weight w_p/(1 − e_p) in
+    a)."""
     s_p, n_p = static
     s_a, n_a = levels if levels is not None else (math.nan, 0)
     cov_pa = 0.0
@@ -599,7 +638,8 @@ def _joint_covariance(
             ]
         )
     sigma = np.array([[s_p**2, cov_pa], [cov_pa, s_a**2 if math.isfinite(s_a) else 0.0]])
-    out_var, out_dof = [], []
+    out_var: list[float] = []
+    out_dof: list[int] = []
     for i in (0, 1):
         j_p, j_a = float(jac[i, 0]), float(jac[i, 1])
         if j_a != 0.0 and not math.isfinite(s_a):
@@ -608,7 +648,7 @@ def _joint_covariance(
             continue
         out_var.append(float(jac[i] @ sigma @ jac[i]))
         out_dof.append(_welch([((j_p * s_p) ** 2, n_p), ((j_a * s_a) ** 2, n_a)]))
-    return (out_var[0], out_var[1]), (out_dof[0], out_dof[1])
+    return (out_var[0], out_var[1]), (out_dof[0], out_dof[1]), float(jac[0] @ sigma @ jac[1])
 
 
 def _speeds_mm_s(fast: pd.DataFrame) -> str:

@@ -96,9 +96,28 @@ def _levels(rows, direction: str) -> tuple[float, float, float, float]:
 
 
 @pytest.fixture(scope="module")
-def smoke(tmp_path_factory) -> dict[str, dict[str, str]]:
-    rows, _ = _identify(tmp_path_factory.mktemp("smoke"), SMOKE)
+def smoke_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("smoke")
+
+
+@pytest.fixture(scope="module")
+def smoke(smoke_dir) -> dict[str, dict[str, str]]:
+    rows, _ = _identify(smoke_dir, SMOKE)
     return rows
+
+
+def test_smoke_run_levels_of_one_direction_are_correlated_by_their_solve(smoke, smoke_dir):
+    # c_s·F_s + c_d·F_d = |F_p| with c_s, c_d > 0: an error moves them in opposite senses
+    with (smoke_dir / f"{SMOKE.stem}-strut.identify" / "correlations.csv").open() as fh:
+        corr = {
+            (r["parameter_a"], r["parameter_b"]): float(r["correlation"])
+            for r in csv.DictReader(fh)
+        }
+    for direction in SIGNS:
+        s, d = (f"friction_{k}_{direction}_N" for k in ("static", "dynamic"))
+        assert -1.0 <= corr[(s, d)] < 0.0 and corr[(s, d)] == corr[(d, s)]
+        assert corr[(s, s)] == 1.0
+    assert corr[("friction_static_compression_N", "friction_static_rebound_N")] == 0.0
 
 
 def test_smoke_run_static_and_dynamic_satisfy_both_relations(smoke):
@@ -168,3 +187,13 @@ def test_without_a_fast_stroke_the_static_level_is_not_printed_as_identified(tmp
         assert f"friction_static_{direction}_N stays nominal: not determined" in text
         assert "one relation for two levels" in text
         assert f"friction_dynamic_{direction}_N stays nominal: not excited" in text
+
+
+def test_a_fixed_level_with_no_physical_solution_for_the_other_is_refused(tmp_path):
+    # F_d = 150 N above the 61 N measured at 50 mm/s: the static relation would need F_s < 0
+    rows, out = _identify(tmp_path, SMOKE, "--fix", "friction_dynamic_compression_N=150")
+    row = rows["friction_static_compression_N"]
+    assert row["status"] == "nominal"
+    assert "no physical solution" in row["note"] and "(--fix)" in row["note"]
+    assert rows["friction_static_rebound_N"]["status"] == "identified"
+    assert "Traceback" not in out
