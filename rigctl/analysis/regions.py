@@ -57,9 +57,13 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
-from rigctl.analysis.conditioning import Kinematics, design_differentiator, smooth_derivative
+from rigctl.analysis.conditioning import (
+    Kinematics,
+    _ranges,
+    design_differentiator,
+    smooth_derivative,
+)
 from rigctl.analysis.findings import Finding
 from rigctl.recording.schema import FLAG_FAULT, FLAG_LIMIT
 
@@ -387,19 +391,14 @@ def find_regions(
     n = v.size
     win = kin.differentiator.window
     rate = kin.differentiator.rate_hz
-    finite = np.isfinite(v)
-    vf = np.where(finite, v, 0.0)
-    hi = maximum_filter1d(np.where(finite, vf, np.inf), win, mode="nearest")
-    lo = minimum_filter1d(np.where(finite, vf, -np.inf), win, mode="nearest")
-    spread = hi - lo
     abs_tol = max(s.abs_tol_m_s, NOISE_TOL_FACTOR * kin.noise_std_m_s)
-    tol = np.maximum(s.rel_tol * np.abs(vf), abs_tol)
-    moving = finite & (np.abs(vf) > s.still_m_s)
-    steady = moving & (spread < tol)
+    # the spread (max - min) over one window against max(rel_tol·|v|, abs_tol), compiled
+    from rigctl.analysis._steady import steady_samples
+
+    steady, moving, sign = steady_samples(v, win, s.rel_tol, abs_tol, s.still_m_s)
     commanded = measurable.commanded_current if measurable is not None else None
     if cond is None:
         cond = condition_ids(samples, commanded, rate)
-    sign = np.sign(vf).astype(np.int64)
     steady = _fill_short_holes(steady, moving, win, kin.block, cond, sign)
     if measurable is not None:
         steady &= measurable.allowed
@@ -495,18 +494,18 @@ def _fill_short_holes(
     stops = np.concatenate((change, [n]))
     hole = ~steady[starts] & (starts > 0) & (stops < n) & (stops - starts < length)
     a, b = starts[hole], stops[hole]
+    if a.size == 0:
+        return steady
     lo, hi = a - 1, b
-    not_moving = np.concatenate(([0], np.cumsum(~moving)))
-    ok = (
-        (block[lo] == block[hi])
-        & (cond[lo] == cond[hi])
-        & (sign[lo] == sign[hi])
-        & (not_moving[b] - not_moving[a] == 0)
-    )
-    marks = np.zeros(n + 1, dtype=np.int64)
-    np.add.at(marks, a[ok], 1)
-    np.add.at(marks, b[ok], -1)
-    return steady | (np.cumsum(marks[:n]) > 0)
+    # a hole with a sample standing still is no noise peak; the holes are short, so their
+    # samples alone are looked at (every hole has at least one)
+    still = ~moving[_ranges(a, b)]
+    lengths = b - a
+    still_in = np.logical_or.reduceat(still, np.cumsum(lengths) - lengths)
+    ok = (block[lo] == block[hi]) & (cond[lo] == cond[hi]) & (sign[lo] == sign[hi]) & ~still_in
+    out = steady.copy()
+    out[_ranges(a[ok], b[ok])] = True
+    return out
 
 
 #: the slow pass differentiates with this fraction of the main bandwidth
