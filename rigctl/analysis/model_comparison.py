@@ -292,8 +292,11 @@ def run_model(
             last_finite[name] = (base + int(hit[-1]), float(values[hit[-1]]))
     p_acc1 = np.asarray(result.p_acc1, dtype=float)
     p_acc2 = np.asarray(result.p_acc2, dtype=float)
-    down = np.where(v1 & v2, 0.5 * (p_acc1 + p_acc2), np.where(v2, p_acc2, p_acc1))
-    down = np.where(~v1 & ~v2, np.nan, down)
+    # the connected accumulators' pressure: their mean when both are, NaN when neither is
+    down = np.where(v2, p_acc2, p_acc1)
+    both = v1 & v2
+    down[both] = 0.5 * (p_acc1[both] + p_acc2[both])
+    down[~(v1 | v2)] = np.nan
     return (
         ModelRun(
             force=np.asarray(result.force, dtype=float),
@@ -350,7 +353,8 @@ class _Sum:
         self.n_pending += values.size
         if self.n_pending < SUM_PIECE:
             return
-        joined = np.concatenate(self.pending)
+        one = len(self.pending) == 1 and self.pending[0].flags.c_contiguous
+        joined = self.pending[0] if one else np.concatenate(self.pending)  # no copy of one part
         whole = joined.size // SUM_PIECE * SUM_PIECE
         for k in range(0, whole, SUM_PIECE):
             self._add_piece(joined[k : k + SUM_PIECE])
