@@ -325,19 +325,32 @@ def smooth_derivative(
         idx = _ranges(starts, stops)
         out[idx] = convolve1d(xf[idx], coeffs, mode="constant")
     half = window // 2
+    h = np.arange(half)
+    head, tail = _edge_values(xf, starts, stops, diff, deriv)
+    out[starts[:, None] + h[None, :]] = head
+    out[(stops - half)[:, None] + h[None, :]] = tail
+    return out
+
+
+def _edge_values(
+    xf: np.ndarray, starts: np.ndarray, stops: np.ndarray, diff: Differentiator, deriv: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """``smooth_derivative``'s values at the first and at the last half window of each block
+    [start, stop) (one row per block): the one-sided fits of ``_edge_maps``."""
+    window = diff.window
     lo_map, hi_map = _edge_maps(window, diff.polyorder, deriv)
     k = np.arange(window)
     head = xf[starts[:, None] + k[None, :]]
     tail = xf[(stops - window)[:, None] + k[None, :]]
-    scale = dt**deriv
-    h = np.arange(half)
-    for w, emap, at in ((head, lo_map, starts), (tail, hi_map, stops - half)):
+    scale = (1.0 / diff.rate_hz) ** deriv
+    out = []
+    for w, emap in ((head, lo_map), (tail, hi_map)):
         ref = w[:, :1]
         vals = (w - ref) @ emap.T
         if deriv == 0:
             vals = vals + ref
-        out[at[:, None] + h[None, :]] = vals / scale
-    return out
+        out.append(vals / scale)
+    return out[0], out[1]
 
 
 def _ranges(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
@@ -408,10 +421,55 @@ def _displacement_noise(
     ignores those. A short polynomial window sees the sensor noise above its low-pass corner
     only partly, so this is a lower bound, scaled up by NOISE_TOL_FACTOR where it is used.
     """
-    smooth = smooth_derivative(x, ids, diff, 0, slices)
-    resid = (x - smooth)[np.isfinite(smooth)]
+    if slices is None:
+        slices = _block_slices(ids)
+    # the smoothed value exists on every sample of a block of at least one window
+    whole = [(a, b) for a, b in slices if b - a >= diff.window]
+    covered = sum(b - a for a, b in whole)
+    if covered <= _NOISE_WHOLE:
+        smooth = smooth_derivative(x, ids, diff, 0, slices)
+        resid = (x - smooth)[np.isfinite(smooth)]
+    else:
+        # the median of a subsample is as good and much faster: every k-th residual, and
+        # only those computed (the same values as from the whole smoothed run)
+        resid = _subsampled_residuals(np.asarray(x, dtype=np.float64), whole, covered, diff)
     if resid.size == 0:
         return 0.0
-    if resid.size > 400_000:  # the median of a subsample is as good and much faster
-        resid = resid[:: resid.size // 200_000]
     return float(1.4826 * np.median(np.abs(resid - np.median(resid))))
+
+
+#: up to this many residuals the noise is their MAD; above, that of every k-th of them, k
+#: chosen so that about ``_NOISE_SUBSAMPLE`` are left
+_NOISE_WHOLE = 400_000
+_NOISE_SUBSAMPLE = 200_000
+
+
+def _subsampled_residuals(
+    x: np.ndarray, whole: list[tuple[int, int]], covered: int, diff: Differentiator
+) -> np.ndarray:
+    """``(x - smooth)[finite][:: covered // _NOISE_SUBSAMPLE]`` (smooth = ``smooth_derivative``
+    of order 0, finite on the ``whole`` blocks, ``covered`` samples), from the chosen samples
+    only: inside a block the convolution at each (``_pointwise``, scipy's arithmetic), near
+    its ends the edge fits, as ``smooth_derivative`` computes them."""
+    from rigctl.analysis._pointwise import convolve_at
+
+    step = covered // _NOISE_SUBSAMPLE
+    starts = np.array([a for a, _ in whole], dtype=np.int64)
+    stops = np.array([b for _, b in whole], dtype=np.int64)
+    lengths = stops - starts
+    ends = np.cumsum(lengths)
+    j = np.arange(0, covered, step, dtype=np.int64)  # index among the finite residuals
+    blk = np.searchsorted(ends, j, side="right")
+    offset = j - (ends[blk] - lengths[blk])
+    pos = starts[blk] + offset
+    half = diff.window // 2
+    head, tail = _edge_values(x, starts, stops, diff, 0)
+    smooth = np.empty(pos.size)
+    in_head = offset < half
+    in_tail = offset >= lengths[blk] - half
+    inner = ~(in_head | in_tail)
+    smooth[in_head] = head[blk[in_head], offset[in_head]]
+    smooth[in_tail] = tail[blk[in_tail], offset[in_tail] - (lengths[blk[in_tail]] - half)]
+    coeffs = savgol_coeffs(diff.window, diff.polyorder, deriv=0, delta=1.0 / diff.rate_hz)
+    smooth[inner] = convolve_at(x, coeffs, pos[inner])
+    return x[pos] - smooth
