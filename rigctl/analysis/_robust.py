@@ -376,3 +376,82 @@ def line_slopes(
                 sty += dt * (y[i] - ym)
         out[q] = sty / stt
     return out
+
+
+# --- the same per-bin sums carried from one chunk of samples to the next ----------------------
+# ``line_sums``, ``residual_sums`` and ``finite_sums`` with their accumulators passed in and
+# added to in place: the loop bodies are theirs, so the samples of a run fed chunk by chunk, in
+# sample order, give the bits of one call over all of them (the spring table of a run read in
+# blocks, ``analysis.spring_stream``).
+
+
+@njit(cache=True)
+def line_sums_into(
+    inv: np.ndarray,
+    keep: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    n: np.ndarray,
+    sx: np.ndarray,
+    sy: np.ndarray,
+    sxx: np.ndarray,
+    sxy: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """``line_sums`` of these samples added to the accumulators ``n, sx, sy, sxx, sxy``."""
+    for i in range(inv.size):
+        b = inv[i]
+        if keep[i]:
+            w, xi, yi = 1.0, x[i], y[i]
+        else:
+            w, xi, yi = 0.0, 0.0, 0.0
+        n[b] += w
+        sx[b] += xi
+        sy[b] += yi
+        sxx[b] += xi * xi
+        sxy[b] += xi * yi
+
+
+@njit(cache=True)
+def residual_sums_into(
+    inv: np.ndarray,
+    keep: np.ndarray,
+    good: np.ndarray,
+    e: np.ndarray,
+    ss: np.ndarray,
+    lag: np.ndarray,
+    rejected: np.ndarray,
+    last: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """``residual_sums`` of these samples added to ``ss, lag, rejected``. ``last`` carries the
+    sample before them: [count of samples so far (0: none), its bin, 1.0 if kept, its e]; it
+    is updated to this chunk's last sample."""
+    seen, prev_bin, prev_keep, prev_e = last[0], int(last[1]), last[2] > 0, last[3]
+    for i in range(inv.size):
+        b = inv[i]
+        ss[b] += e[i] * e[i]
+        if i:
+            prev_bin, prev_keep, prev_e = inv[i - 1], keep[i - 1], e[i - 1]
+        if (i or seen > 0) and b == prev_bin and keep[i] and prev_keep:
+            lag[b] += e[i] * prev_e
+        rejected[b] += 1.0 if good[i] and not keep[i] else 0.0
+    if inv.size:
+        j = inv.size - 1
+        last[0] = seen + inv.size
+        last[1] = float(inv[j])
+        last[2] = 1.0 if keep[j] else 0.0
+        last[3] = e[j]
+
+
+@njit(cache=True)
+def finite_sums_into(
+    inv: np.ndarray, v: np.ndarray, n: np.ndarray, total: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """``finite_sums`` of these values added to ``n, total``."""
+    for i in range(inv.size):
+        b = inv[i]
+        if np.isfinite(v[i]):
+            n[b] += 1.0
+            total[b] += v[i]
+        else:
+            n[b] += 0.0
+            total[b] += 0.0

@@ -994,26 +994,59 @@ def spring_table(
     ``OUTLIER_SIGMAS`` robust σ, counted in ``n_rejected``); ``spring_force_se_N`` is the
     standard error of the line at the bin's mean displacement, with the AR(1) effective sample
     size of the residuals (``n_effective``); ``status`` as for an F–V point.
+
+    A run read in blocks gets the same table, to the bit, from ``analysis.spring_stream``.
     """
-    findings: list[Finding] = []
-    ch = ChannelView.of(samples)
-    slow = (
-        regions[np.abs(regions["velocity_m_s"]) <= SPRING_MAX_SPEED_M_S]
-        if len(regions)
-        else regions
-    )
+    slow = spring_regions(regions)
     if len(slow) == 0:
-        if len(regions):
-            findings.append(
-                Finding(
-                    "info",
-                    "spring",
-                    f"no region at or below {SPRING_MAX_SPEED_M_S * 1e3:g} mm/s: no spring curve",
-                )
-            )
-        return pd.DataFrame(columns=SPRING_COLUMNS), findings
-    # vectorised binning: one integer key per (selection, direction, bin), sums by bincount
-    names = ("1", "2", "both", "none")
+        return pd.DataFrame(columns=SPRING_COLUMNS), spring_empty_findings(len(regions))
+    keys, xs, springs, loads, models = spring_samples(
+        samples, slow, piston_area_m2, model_spring_force
+    )
+    from rigctl.analysis import _robust
+
+    uniq, inv = _unique_inverse(keys, _BIN_SPAN)
+    count = np.bincount(inv)
+
+    def mean(values: np.ndarray) -> np.ndarray:
+        return finite_mean(*_robust.finite_sums(inv, values, uniq.size))
+
+    stats = _bin_line_stats(inv, uniq.size, xs, springs)
+    return spring_frame(uniq, count, mean(xs), stats, mean(loads), mean(models), isothermal)
+
+
+def spring_regions(regions: pd.DataFrame) -> pd.DataFrame:
+    """The quasi-static regions the spring table is made of (``SPRING_MAX_SPEED_M_S``)."""
+    if not len(regions):
+        return regions
+    return regions[np.abs(regions["velocity_m_s"]) <= SPRING_MAX_SPEED_M_S]
+
+
+def spring_empty_findings(n_regions: int) -> list[Finding]:
+    """What the spring table says when no region is slow enough (``n_regions`` found)."""
+    if not n_regions:
+        return []
+    return [
+        Finding(
+            "info",
+            "spring",
+            f"no region at or below {SPRING_MAX_SPEED_M_S * 1e3:g} mm/s: no spring curve",
+        )
+    ]
+
+
+def spring_samples(
+    samples: pd.DataFrame,
+    slow: pd.DataFrame,
+    piston_area_m2: float,
+    model_spring_force: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The samples of the ``slow`` regions with a displacement, in region and sample order:
+    (bin key, displacement, spring force, load cell, model spring force or NaN). The key is one
+    integer per (selection, direction, bin): ``(selection·2 + direction)·_BIN_SPAN + bin +
+    _BIN_SPAN/2``."""
+    ch = ChannelView.of(samples)
+    names = SPRING_SELECTIONS
     keys, xs, springs, loads, models = [], [], [], [], []
     for r in iter_rows(slow):
         a, b = int(r.start), int(r.stop)
@@ -1032,20 +1065,42 @@ def spring_table(
             if model_spring_force is not None
             else np.full(ok.sum(), np.nan)
         )
-    from rigctl.analysis import _robust
-
-    uniq, inv = _unique_inverse(np.concatenate(keys), _BIN_SPAN)
-    count = np.bincount(inv)
-
-    def mean(values: list[np.ndarray]) -> np.ndarray:
-        n, total = _robust.finite_sums(inv, np.concatenate(values), uniq.size)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            m = total / n
-        return np.where(n > 0, m, np.nan)
-
-    spring_mean, spring_std, spring_se, n_used, n_rejected, n_eff = _bin_line_stats(
-        inv, uniq.size, np.concatenate(xs), np.concatenate(springs)
+    if not keys:
+        empty = np.zeros(0)
+        return np.zeros(0, np.int64), empty, empty, empty, empty
+    return (
+        np.concatenate(keys),
+        np.concatenate(xs),
+        np.concatenate(springs),
+        np.concatenate(loads),
+        np.concatenate(models),
     )
+
+
+#: the accumulator selections in the order of the spring table's bin keys
+SPRING_SELECTIONS = ("1", "2", "both", "none")
+
+
+def finite_mean(n: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """Per bin: the mean of the finite values from their count and sum (NaN without one)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        m = total / n
+    return np.where(n > 0, m, np.nan)
+
+
+def spring_frame(
+    uniq: np.ndarray,
+    count: np.ndarray,
+    x_mean: np.ndarray,
+    stats: tuple[np.ndarray, ...],
+    load_mean: np.ndarray,
+    model_mean: np.ndarray,
+    isothermal: Mapping[str, Any] | None,
+) -> tuple[pd.DataFrame, list[Finding]]:
+    """The spring table of bins ``uniq`` (sorted keys) from their per-bin figures."""
+    findings: list[Finding] = []
+    names = SPRING_SELECTIONS
+    spring_mean, spring_std, spring_se, n_used, n_rejected, n_eff = stats
     limit = np.maximum(MAX_REL_SE * np.abs(spring_mean), MAX_ABS_SE_N)
     status = np.where(
         ~np.isfinite(spring_mean),
@@ -1061,7 +1116,7 @@ def spring_table(
         {
             "accumulators": [names[k // 2] for k in sel_dir],
             "direction": np.where(sel_dir % 2 == 0, "compression", "rebound"),
-            "displacement_m": mean(xs),
+            "displacement_m": x_mean,
             "n_samples": count,
             "spring_force_N": spring_mean,
             "spring_force_std_N": spring_std,
@@ -1070,8 +1125,8 @@ def spring_table(
             "n_rejected": n_rejected,
             "n_effective": n_eff,
             "status": status,
-            "loadcell_force_N": mean(loads),
-            "model_energy_N": mean(models),
+            "loadcell_force_N": load_mean,
+            "model_energy_N": model_mean,
         }
     )
     iso = np.full(len(table), np.nan)
@@ -1112,33 +1167,29 @@ def _unique_inverse(key: np.ndarray, span: int) -> tuple[np.ndarray, np.ndarray]
     return (cell // width + g0) * span + cell % width + r0, rank[code]
 
 
-def _bin_line_stats(
-    inv: np.ndarray, nbins: int, x: np.ndarray, y: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per bin (``inv`` the bin of each sample, in sample order): mean of y after outlier
-    rejection about the bin's line y(x), std, standard error, n kept, n rejected, n_eff."""
-    from rigctl.analysis import _robust
+def bin_line(
+    n: np.ndarray, sx: np.ndarray, sy: np.ndarray, sxx: np.ndarray, sxy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per bin: (mean x, mean y, slope) of the least-squares line from its sums."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mx, my = sx / n, sy / n
+        dxx = sxx - n * mx * mx
+        slope = np.where(dxx > 0, (sxy - n * mx * my) / dxx, 0.0)
+    return mx, my, slope
 
-    good = np.isfinite(y) & np.isfinite(x)
 
-    def line(keep: np.ndarray) -> tuple[np.ndarray, ...]:
-        # the sums of np.bincount(inv, weights=...), all in one pass (same order, same bits)
-        n, sx, sy, sxx, sxy = _robust.line_sums(inv, keep, x, y, nbins)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mx, my = sx / n, sy / n
-            dxx = sxx - n * mx * mx
-            slope = np.where(dxx > 0, (sxy - n * mx * my) / dxx, 0.0)
-        resid = _robust.line_residuals(inv, keep, x, y, mx, my, slope)
-        return n, my, resid
-
-    n, my, resid = line(good)
-    scale = pd.Series(np.abs(resid)).groupby(inv).median().reindex(range(nbins)).to_numpy()
-    sigma = 1.4826 * scale
-    keep = good & ~(np.abs(np.nan_to_num(resid)) > OUTLIER_SIGMAS * sigma[inv])
+def bin_keep(good: np.ndarray, resid: np.ndarray, sigma_of_sample: np.ndarray) -> np.ndarray:
+    """The samples the outlier rule keeps: good, and within ``OUTLIER_SIGMAS`` robust σ of
+    their bin's line (``sigma_of_sample``: the σ of each sample's bin)."""
+    keep = good & ~(np.abs(np.nan_to_num(resid)) > OUTLIER_SIGMAS * sigma_of_sample)
     keep &= good
-    n, my, resid = line(keep)
-    e = np.nan_to_num(resid)
-    ss, lag, rejected = _robust.residual_sums(inv, keep, good, e, nbins)
+    return keep
+
+
+def bin_line_finish(
+    n: np.ndarray, my: np.ndarray, ss: np.ndarray, lag: np.ndarray, rejected: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``_bin_line_stats``' figures from the kept samples' count, mean and residual sums."""
     with np.errstate(invalid="ignore", divide="ignore"):
         rho = np.clip(np.where(ss > 0, lag / ss, 0.0), 0.0, 0.99)
         n_eff = np.clip(n * (1 - rho) / (1 + rho), 1.0, np.maximum(n, 1.0))
@@ -1153,6 +1204,32 @@ def _bin_line_stats(
         rejected.astype(np.int64),
         n_eff,
     )
+
+
+def _bin_line_stats(
+    inv: np.ndarray, nbins: int, x: np.ndarray, y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per bin (``inv`` the bin of each sample, in sample order): mean of y after outlier
+    rejection about the bin's line y(x), std, standard error, n kept, n rejected, n_eff."""
+    from rigctl.analysis import _robust
+
+    good = np.isfinite(y) & np.isfinite(x)
+
+    def line(keep: np.ndarray) -> tuple[np.ndarray, ...]:
+        # the sums of np.bincount(inv, weights=...), all in one pass (same order, same bits)
+        n, sx, sy, sxx, sxy = _robust.line_sums(inv, keep, x, y, nbins)
+        mx, my, slope = bin_line(n, sx, sy, sxx, sxy)
+        resid = _robust.line_residuals(inv, keep, x, y, mx, my, slope)
+        return n, my, resid
+
+    n, my, resid = line(good)
+    scale = pd.Series(np.abs(resid)).groupby(inv).median().reindex(range(nbins)).to_numpy()
+    sigma = 1.4826 * scale
+    keep = bin_keep(good, resid, sigma[inv])
+    n, my, resid = line(keep)
+    e = np.nan_to_num(resid)
+    ss, lag, rejected = _robust.residual_sums(inv, keep, good, e, nbins)
+    return bin_line_finish(n, my, ss, lag, rejected)
 
 
 # --- force–displacement loops -------------------------------------------------------------------

@@ -8,11 +8,11 @@ aligned for their filter delays and the velocity (``conditioning``), constant-ve
 and force–displacement loops.
 
 A run too long to hold whole is characterised block by block with ``characterise_in_blocks``
-(regions, F–V points, blow-off, friction, force–displacement loops, the model comparison,
-gaps and the samples the overview and residual figures draw, equal to ``analyze_run``'s, in
-memory of one block and the result tables); the spring table (its per-bin robust line needs
-every quasi-static sample), the findings, the headline, the sine steps, the loops figure and
-the report still need the whole run.
+(regions, F–V points, blow-off, friction, force–displacement loops, the spring table, the
+model comparison, gaps and the samples the overview and residual figures draw, equal to
+``analyze_run``'s, in memory of one block and the result tables; the spring table's per-bin
+median goes through a scratch file, ``spring_stream``); the findings, the headline, the sine
+steps, the loops figure and the report still need the whole run.
 
 Everything the reader must know about the data (gaps, missing channels, an aborted run,
 disagreements between data and markers, fallbacks) is collected as ``Finding``s in
@@ -49,6 +49,7 @@ from rigctl.analysis.regions import (
     match_segments,
     measurement_mask,
 )
+from rigctl.analysis.spring_stream import SpringStream
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
 from rigctl.recording.schema import FLAG_DROPOUT, PRESSURE_FIELDS
@@ -779,6 +780,8 @@ class BlockCharacteristics:
     friction: pd.DataFrame
     friction_summary: pd.DataFrame
     loops: pd.DataFrame
+    #: the spring table (``spring_stream``: equal to ``characteristics.spring_table``'s)
+    spring: pd.DataFrame
     #: the model comparison (None when the model is not run: ``analyze_run`` says why)
     comparison: pd.DataFrame | None
     #: the samples the overview and residual figures draw (``Analysis.traces``)
@@ -837,9 +840,9 @@ def characterise_in_blocks(
     block_s: float = DEFAULT_BLOCK_S,
     progress: Progress | None = None,
 ) -> BlockCharacteristics:
-    """The regions, F–V points, blow-off, friction and model comparison of the run file
-    ``path`` as ``analyze_run`` finds them, read and computed in blocks cut at segment starts
-    (``block_cuts``), so that a run of any length needs the memory of one block besides the
+    """The regions, F–V points, blow-off, friction, spring table and model comparison of the
+    run file ``path`` as ``analyze_run`` finds them, read and computed in blocks cut at segment
+    starts (``block_cuts``), so that a run of any length needs the memory of one block besides the
     result tables (and the breakaway traces of the friction summary, 70 ms per region).
 
     Three passes over the file: its records (``load_records``); the displacement for the
@@ -950,6 +953,7 @@ def characterise_in_blocks(
     )
     compared = M.ComparisonStats(seg, area) if setup is not None else None
     carry: M.ModelCarry | None = None
+    spring = SpringStream(area)
     regions_parts: list[pd.DataFrame] = []
     fv_parts: list[pd.DataFrame] = []
     gaps_parts: list[pd.DataFrame] = []
@@ -1024,6 +1028,7 @@ def characterise_in_blocks(
         if setup is not None and compared is not None:
             reach = max(own.stop, int(np.searchsorted(t, t[-1] - overlap)))
             model_force = np.full(len(samples), np.nan)
+            model_spring = np.full(len(samples), np.nan)
             scored = np.zeros(len(samples), dtype=bool)
             # in pieces, each continuing the last: the model's outputs of a piece at a time
             for p0 in range(own.start, own.stop, MODEL_PIECE_SAMPLES):
@@ -1045,6 +1050,7 @@ def characterise_in_blocks(
                 part.scored = part.scored & controlled[piece]
                 compared.add(samples.iloc[piece], part)
                 model_force[piece] = part.force
+                model_spring[piece] = part.spring_force
                 scored[piece] = part.scored
                 del part
         # the samples the figures draw: the run's every stride-th
@@ -1068,7 +1074,9 @@ def characterise_in_blocks(
         ends = [
             int(np.searchsorted(t, float(s2["t_end_s"]), side="right")) for _, s2 in mine_cycles
         ]
-        tail = max([own.stop, *ends])
+        # and the slow regions, whose model spring force the spring table averages
+        slow_stops = C.spring_regions(matched)["stop"].tolist() if len(matched) else []
+        tail = max([own.stop, *ends, *slow_stops])
         if setup is not None and carry is not None and tail > own.stop:
             # the model over those samples too, continued from the block's end
             after, _ = M.run_model(
@@ -1083,6 +1091,8 @@ def characterise_in_blocks(
                 final=final,
             )
             model_force[own.stop : tail] = after.force
+            model_spring[own.stop : tail] = after.spring_force
+        spring.add(samples, matched, model_spring if setup is not None else None)
         loop_parts.append(
             C.loop_rows(
                 samples,
@@ -1119,6 +1129,9 @@ def characterise_in_blocks(
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
     findings += f + model_findings + C.loop_findings(loops)
     comparison = compared.table(fv) if compared is not None else None
+    iso = _isothermal_curves(consts.params if setup is not None else None, [])
+    spring_tab, f = spring.table(iso)
+    findings += f
     columns = [np.concatenate(c) for c in zip(*drawn_parts, strict=True)]
     drawn = Drawn(
         time_s=columns[0],
@@ -1139,6 +1152,7 @@ def characterise_in_blocks(
         friction=friction,
         friction_summary=friction_summary,
         loops=loops,
+        spring=spring_tab,
         comparison=comparison,
         drawn=drawn,
         findings=findings,

@@ -222,6 +222,7 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
     pd.testing.assert_frame_equal(blocks.friction, whole.friction, check_exact=True)
     pd.testing.assert_frame_equal(blocks.loops, whole.loops, check_exact=True)
     pd.testing.assert_frame_equal(blocks.friction_summary, whole.friction_summary, check_exact=True)
+    pd.testing.assert_frame_equal(blocks.spring, whole.spring, check_exact=True)
     assert whole.comparison is not None and blocks.comparison is not None
     pd.testing.assert_frame_equal(blocks.comparison, whole.comparison, check_exact=True)
     drawn, whole_drawn = blocks.drawn, whole.traces()
@@ -242,7 +243,7 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
     assert [f for f in blocks.findings if f.t_s is not None] == timed
 
 
-BLOCK_TABLES = ("regions", "fv", "blowoff", "friction", "friction_summary", "loops")
+BLOCK_TABLES = ("regions", "fv", "blowoff", "friction", "friction_summary", "loops", "spring")
 
 
 @pytest.mark.parametrize(
