@@ -259,8 +259,27 @@ def run_findings(
     """What the data itself says about its completeness: gaps, dropouts, aborts, and how much of
     the plan ran (``planned_segments``: the procedure record's segment count; a run killed and
     recovered has segment records only for those that started)."""
+    dropouts = None
+    if "flags" in samples.columns:
+        dropouts = int(((samples["flags"].to_numpy() & FLAG_DROPOUT) != 0).sum())
+    return counted_run_findings(
+        len(samples), dropouts, segments, events, gaps, reader_warnings, planned_segments
+    )
+
+
+def counted_run_findings(
+    n: int,
+    dropouts: int | None,
+    segments: pd.DataFrame,
+    events: pd.DataFrame | None,
+    gaps: pd.DataFrame | None,
+    reader_warnings: list[str],
+    planned_segments: int | None = None,
+) -> list[Finding]:
+    """``run_findings`` from the run's sample count ``n`` and its samples flagged dropout
+    (None: the run has no flags channel), as a run read in blocks counts them
+    (``SampleTally``)."""
     out: list[Finding] = [Finding("warning", "recording", w) for w in reader_warnings]
-    n = len(samples)
     if gaps is not None and len(gaps):
         lost = int(gaps["missing"].clip(lower=0).sum()) if "missing" in gaps.columns else 0
         out.append(
@@ -282,12 +301,8 @@ def run_findings(
                     float(getattr(r, "t_s", math.nan)),
                 )
             )
-    if "flags" in samples.columns:
-        drop = (samples["flags"].to_numpy() & FLAG_DROPOUT) != 0
-        if drop.any():
-            out.append(
-                Finding("warning", "channel", f"{int(drop.sum())} samples flagged sensor dropout")
-            )
+    if dropouts:
+        out.append(Finding("warning", "channel", f"{dropouts} samples flagged sensor dropout"))
     if events is not None and len(events) and "kind" in events.columns:
         for r in iter_rows(events):
             kind = str(getattr(r, "kind", ""))
@@ -340,40 +355,142 @@ def _last_index(segments: pd.DataFrame) -> int:
 def sensor_findings(samples: pd.DataFrame, present: frozenset[str] | None) -> list[Finding]:
     """Channels lost or partly missing. A channel NaN throughout is a warning (a sensor lost)
     unless ``present`` (``rigctl.analysis.constants``) says no sensor is fitted there."""
-    out: list[Finding] = []
-    n = len(samples)
-    for name in ("displacement", "force", *PRESSURE_FIELDS):
-        if name not in samples.columns:
-            out.append(Finding("warning", "channel", f"{name}: not recorded"))
-            continue
-        bad = ~np.isfinite(samples[name].to_numpy(dtype=float))
-        k = int(bad.sum())
-        if present is not None and name not in present:
-            if k < n:
+    tally = SampleTally()
+    tally.add(samples)
+    return tally.sensor_findings(present)
+
+
+#: the channels whose loss ``sensor_findings`` reports
+CHECKED_CHANNELS = ("displacement", "force", *PRESSURE_FIELDS)
+
+
+@dataclass
+class SampleTally:
+    """What the findings about the data need of every recorded sample, summed over the run's
+    samples given in order, a block at a time (``add``): their count, those flagged dropout,
+    and per checked channel the NaN readings and the time of the first; per channel with a
+    sensor range (``ranges``), the readings clipped at its ends (``conditioning``'s rule) and
+    the time of the first."""
+
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+    n: int = 0
+    dropouts: int | None = None
+    columns: tuple[str, ...] | None = None
+    nan: dict[str, int] = field(default_factory=dict)
+    first_nan_s: dict[str, float] = field(default_factory=dict)
+    clipped: dict[str, int] = field(default_factory=dict)
+    first_clipped_s: dict[str, float] = field(default_factory=dict)
+
+    def add(self, samples: pd.DataFrame) -> None:
+        """The next samples of the run (recorded values, before conditioning)."""
+        from rigctl.analysis.conditioning import CLIP_FRACTION, SENSOR_CHANNELS
+
+        if self.columns is None:
+            self.columns = tuple(samples.columns)
+        self.n += len(samples)
+        if "flags" in samples.columns:
+            drop = (samples["flags"].to_numpy() & FLAG_DROPOUT) != 0
+            self.dropouts = (self.dropouts or 0) + int(drop.sum())
+        t = samples["time_s"].to_numpy() if "time_s" in samples.columns else None
+        for name in CHECKED_CHANNELS:
+            if name in samples.columns:
+                bad = ~np.isfinite(samples[name].to_numpy(dtype=float))
+                self._count(self.nan, self.first_nan_s, name, bad, t)
+        for name in SENSOR_CHANNELS:
+            if name in samples.columns and name in self.ranges:
+                lo, hi = self.ranges[name]
+                y = samples[name].to_numpy(dtype=float)
+                margin = CLIP_FRACTION * (hi - lo)
+                hit = np.isfinite(y) & ((y <= lo + margin) | (y >= hi - margin))
+                self._count(self.clipped, self.first_clipped_s, name, hit, t)
+
+    @staticmethod
+    def _count(
+        counts: dict[str, int],
+        first: dict[str, float],
+        name: str,
+        hit: np.ndarray,
+        t: np.ndarray | None,
+    ) -> None:
+        k = int(hit.sum())
+        counts[name] = counts.get(name, 0) + k
+        if k and name not in first and t is not None:
+            first[name] = float(t[np.argmax(hit)])
+
+    def sensor_findings(self, present: frozenset[str] | None) -> list[Finding]:
+        """``sensor_findings`` of the samples added."""
+        out: list[Finding] = []
+        n = self.n
+        for name in CHECKED_CHANNELS:
+            if self.columns is None or name not in self.columns:
+                out.append(Finding("warning", "channel", f"{name}: not recorded"))
+                continue
+            k = self.nan.get(name, 0)
+            if present is not None and name not in present:
+                if k < n:
+                    out.append(
+                        Finding(
+                            "warning",
+                            "channel",
+                            f"{name}: declared not fitted, yet {n - k} samples hold values; "
+                            "they are not used",
+                        )
+                    )
+                else:
+                    out.append(Finding("info", "channel", f"{name}: no sensor fitted on this rig"))
+            elif k == n and n:
+                out.append(
+                    Finding("warning", "channel", f"{name}: missing for the whole run (NaN)")
+                )
+            elif k:
+                first = self.first_nan_s[name]
                 out.append(
                     Finding(
                         "warning",
                         "channel",
-                        f"{name}: declared not fitted, yet {n - k} samples hold values; "
-                        "they are not used",
+                        f"{name}: {k} samples NaN ({100.0 * k / n:.3g} %), first at "
+                        f"t = {first:.3f} s; those samples are left out",
+                        first,
                     )
                 )
-            else:
-                out.append(Finding("info", "channel", f"{name}: no sensor fitted on this rig"))
-        elif k == n and n:
-            out.append(Finding("warning", "channel", f"{name}: missing for the whole run (NaN)"))
-        elif k:
-            t = samples["time_s"].to_numpy()
+        return out
+
+    def conditioning_findings(self, filters: dict[str, tuple[float, int]]) -> list[Finding]:
+        """The findings of ``conditioning.condition_channels`` over the samples added: the
+        readings clipped per channel, then the channels advanced by their filter delay."""
+        from rigctl.analysis.conditioning import SENSOR_CHANNELS, butterworth_group_delay_s
+
+        out: list[Finding] = []
+        delays: list[str] = []
+        for name in SENSOR_CHANNELS:
+            if self.columns is None or name not in self.columns:
+                continue
+            k = self.clipped.get(name, 0)
+            if name in self.ranges and k:
+                lo, hi = self.ranges[name]
+                first = self.first_clipped_s[name]
+                out.append(
+                    Finding(
+                        "warning",
+                        "channel",
+                        f"{name}: {k} readings at the end of the sensor's range "
+                        f"[{lo:g}, {hi:g}] (clipped, first at t = {first:.3f} s): left out",
+                        first,
+                    )
+                )
+            if name in filters:
+                fc, order = filters[name]
+                delay = butterworth_group_delay_s(fc, int(order))
+                delays.append(f"{name} {delay * 1e3:.2f} ms")
+        if delays:
             out.append(
                 Finding(
-                    "warning",
+                    "info",
                     "channel",
-                    f"{name}: {k} samples NaN ({100.0 * k / n:.3g} %), first at "
-                    f"t = {float(t[np.argmax(bad)]):.3f} s; those samples are left out",
-                    float(t[np.argmax(bad)]),
+                    "channels advanced by their filter's group delay: " + ", ".join(delays),
                 )
             )
-    return out
+        return out
 
 
 def analyze_samples(
@@ -789,6 +906,11 @@ class BlockCharacteristics:
     #: those of matching the regions to the segments, of friction and of the model's
     #: bridging (the other steps' are not gathered yet)
     findings: list[Finding]
+    #: what the data says of itself, as ``analyze_run``'s findings begin (``run_findings``,
+    #: the valve convention, the constants, ``sensor_findings``, the conditioning's), from
+    #: sums over the samples (``SampleTally``); the reader's warnings are those of the blocks'
+    #: reads
+    data_findings: list[Finding]
     #: the jumps of the sample counter (``Run.gaps`` of the whole read)
     gaps: pd.DataFrame
     #: most samples held at once (one block with its overlaps)
@@ -954,6 +1076,8 @@ def characterise_in_blocks(
     compared = M.ComparisonStats(seg, area) if setup is not None else None
     carry: M.ModelCarry | None = None
     spring = SpringStream(area)
+    tally = SampleTally(ranges=dict(consts.ranges))
+    reader_warnings: list[str] = []
     regions_parts: list[pd.DataFrame] = []
     fv_parts: list[pd.DataFrame] = []
     gaps_parts: list[pd.DataFrame] = []
@@ -974,6 +1098,8 @@ def characterise_in_blocks(
         own = range(len(samples))[block.core]
         largest = max(largest, len(samples))
         final = k == len(cuts)
+        tally.add(samples.iloc[block.core])
+        reader_warnings += [w for w in block.warnings if w not in reader_warnings]
         samples, _ = valve_open_states(samples, metadata)
         samples, _ = condition_channels(samples, rate, filters=filters, ranges=consts.ranges)
         kin = replace(
@@ -1129,6 +1255,17 @@ def characterise_in_blocks(
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
     findings += f + model_findings + C.loop_findings(loops)
     comparison = compared.table(fv) if compared is not None else None
+    gaps = _concat(gaps_parts)
+    data_findings = counted_run_findings(
+        tally.n, tally.dropouts, seg, records.events, gaps, reader_warnings,
+        planned_segments(metadata),
+    )  # fmt: skip
+    _, note = valve_open_states(pd.DataFrame({"valve1": [], "valve2": []}), metadata)
+    data_findings += [note] if note is not None else []
+    data_findings += consts.findings
+    data_findings += [Finding("warning", "constants", text) for text in consts.skipped]
+    data_findings += tally.sensor_findings(consts.present)
+    data_findings += tally.conditioning_findings(filters)
     iso = _isothermal_curves(consts.params if setup is not None else None, [])
     spring_tab, f = spring.table(iso)
     findings += f
@@ -1156,7 +1293,8 @@ def characterise_in_blocks(
         comparison=comparison,
         drawn=drawn,
         findings=findings,
-        gaps=_concat(gaps_parts),
+        data_findings=data_findings,
+        gaps=gaps,
         largest_block_samples=largest,
     )
 

@@ -223,6 +223,7 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
     pd.testing.assert_frame_equal(blocks.loops, whole.loops, check_exact=True)
     pd.testing.assert_frame_equal(blocks.friction_summary, whole.friction_summary, check_exact=True)
     pd.testing.assert_frame_equal(blocks.spring, whole.spring, check_exact=True)
+    assert blocks.data_findings == whole.findings[: len(blocks.data_findings)]
     assert whole.comparison is not None and blocks.comparison is not None
     pd.testing.assert_frame_equal(blocks.comparison, whole.comparison, check_exact=True)
     drawn, whole_drawn = blocks.drawn, whole.traces()
