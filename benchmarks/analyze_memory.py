@@ -13,8 +13,9 @@ about as long per hour as the analysis).
 
 Two things are measured (``--mode``): ``rigctl analyze`` of the whole run, and the block-wise
 characterisation ``characterise_in_blocks`` (constant-velocity regions, F–V points, blow-off,
-friction, force–displacement loops and the model comparison, equal to the whole analysis'
-tables, in memory of one block), the same way in its own process.
+friction, force–displacement loops, the spring table, the model comparison and the findings
+about the data, equal to the whole analysis' tables, in memory of one block), the same way in
+its own process.
 Printed: per case and mode the peak [MB], the peak per hour of run, and the growth per hour
 fitted over the cases; the 8-hour peak measured, or projected from that fit when 8 h is not
 among the cases (``--hours 8`` writes a 3.9 GB file; ``rigctl analyze``, which holds the whole
@@ -145,13 +146,13 @@ def cached_run(cache: Path, hours: float) -> Path:
     return path
 
 
-#: the block-wise characterisation (regions, F–V points, blow-off, friction, loops, model
-#: comparison) as a user calls it
+#: the block-wise characterisation (regions, F–V points, blow-off, friction, loops, spring
+#: table, model comparison, findings about the data) as a user calls it
 BLOCKS_CODE = (
     "import sys; from rigctl.analysis.pipeline import characterise_in_blocks; "
     "b = characterise_in_blocks(sys.argv[1]); "
     "print(len(b.blocks), len(b.regions), len(b.fv), len(b.friction), len(b.loops), "
-    "b.comparison is not None, b.largest_block_samples)"
+    "len(b.spring), len(b.data_findings), b.comparison is not None, b.largest_block_samples)"
 )
 
 
@@ -240,7 +241,7 @@ def main() -> int:
         what = (
             "rigctl analyze"
             if mode == "cli"
-            else "regions, F–V, blow-off, friction, loops, model comparison in blocks"
+            else "regions, F–V, blow-off, friction, loops, spring, comparison in blocks"
         )
         print(f"{what}:")
         failed |= _verdict(rows, args.target_gb)

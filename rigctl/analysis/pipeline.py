@@ -41,10 +41,12 @@ from rigctl.analysis.conditioning import (
 )
 from rigctl.analysis.constants import Constant, Constants, RigFile, resolve_constants
 from rigctl.analysis.findings import Finding, iter_rows
-from rigctl.analysis.fv import fv_points
+from rigctl.analysis.fv import TRACKING_REL_TOL, TRACKING_TOL_A, fv_points
 from rigctl.analysis.headline import Headline, headline
 from rigctl.analysis.regions import (
     RegionSettings,
+    _stroke_mask,
+    end_of_control,
     find_regions_two_pass,
     match_segments,
     measurement_mask,
@@ -52,7 +54,7 @@ from rigctl.analysis.regions import (
 from rigctl.analysis.spring_stream import SpringStream
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
-from rigctl.recording.schema import FLAG_DROPOUT, PRESSURE_FIELDS
+from rigctl.recording.schema import FLAG_DROPOUT, FLAG_LIMIT, PRESSURE_FIELDS
 
 #: fewest samples worth analysing (one differentiator window and a margin)
 MIN_SAMPLES = 100
@@ -911,6 +913,8 @@ class BlockCharacteristics:
     #: sums over the samples (``SampleTally``); the reader's warnings are those of the blocks'
     #: reads
     data_findings: list[Finding]
+    #: every finding of ``analyze_run``, in its order
+    all_findings: list[Finding]
     #: the jumps of the sample counter (``Run.gaps`` of the whole read)
     gaps: pd.DataFrame
     #: most samples held at once (one block with its overlaps)
@@ -984,7 +988,7 @@ def characterise_in_blocks(
     from dataclasses import replace
 
     from rigctl.recording import iter_samples, load_records
-    from rigctl.recording.schema import FLAG_FAULT, FLAG_LIMIT
+    from rigctl.recording.schema import FLAG_FAULT
 
     opt = options or AnalysisOptions()
     say = progress or (lambda _step: None)
@@ -1038,7 +1042,11 @@ def characterise_in_blocks(
     any_current = [False]  # whether the run has a finite CVV current (the model needs one)
     n_samples = [0]  # the run's samples (the figures draw every drawn_stride(n)-th)
 
+    first_row: list[pd.DataFrame] = []  # the run's first sample (DAQ and run time)
+
     def noise_blocks() -> Iterator[Any]:
+        # a long run is read twice (streamed_noise): each pass counts afresh
+        n_samples[0] = 0
         for block in iter_samples(
             path,
             columns=["displacement", "seq", "flags", "cvv_current"],
@@ -1053,6 +1061,8 @@ def characterise_in_blocks(
             current = block.samples["cvv_current"].to_numpy(dtype=float)[block.core]
             any_current[0] = any_current[0] or bool(np.isfinite(current).any())
             n_samples[0] += current.size
+            if not first_row:
+                first_row.append(block.samples.iloc[block.core][["daq_time_ns", "time_s"]].head(1))
             yield block
 
     noise_v, noise_x = streamed_noise(noise_blocks, consts, opt.bandwidth_hz)
@@ -1067,6 +1077,24 @@ def characterise_in_blocks(
             return friction_force(v, known)
 
     compliance = consts.oil_compliance_m3_Pa or 0.0
+    # the end of control as the whole run's measurement_mask finds it: the events' and
+    # commands' (timed from the run's first sample) and the first sample flagged
+    flagged = pd.DataFrame(
+        {"time_s": [first_flag[0]], "flags": [FLAG_LIMIT]}
+        if math.isfinite(first_flag[0])
+        else {"time_s": [], "flags": []}
+    )
+    head = first_row[0] if first_row else pd.DataFrame({"daq_time_ns": [0], "time_s": [0.0]})
+    until, until_reason = end_of_control(
+        records.events,
+        records.commands,
+        pd.concat([head.assign(flags=0), flagged], ignore_index=True),
+        seg,
+    )
+    lost_after = 0  # samples at or after the end of control
+    cut_loses = False  # whether any of them lies in a stroke's constant-velocity phase
+    fv_channel_notes: list[Finding] = []
+    positioning: list[Finding] = []
     model_on = opt.model and consts.params is not None and any_current[0]
     setup = (
         M.ModelSetup(consts.params, consts.params_source, dict(consts.charge.overrides))
@@ -1111,6 +1139,15 @@ def characterise_in_blocks(
         t = samples["time_s"].to_numpy(dtype=float)
         # a flag in another block ends control there too, as in the whole run
         measurable = replace(measurable, allowed=measurable.allowed & (t < first_flag[0]))
+        if k == 0:
+            # which segments are not measured: from the segments alone, the same in any block
+            positioning = [
+                g for g in measurable.findings if g.message.startswith("segments that position")
+            ]
+        t_own = t[block.core]
+        past = ~(t_own < until)
+        lost_after += int(past.sum())
+        cut_loses = cut_loses or bool((_stroke_mask(seg, t_own) & past).any())
         found, _ = find_regions_two_pass(samples, kin, opt.regions, measurable)
         starts = found["start"].to_numpy()
         mine = found[(starts >= own.start) & (starts < own.stop)].reset_index(drop=True)
@@ -1127,7 +1164,11 @@ def characterise_in_blocks(
         # the F–V points need the segment of each region; the findings of matching (a
         # segment without a region, ...) come from all regions together below
         matched, _ = match_segments(mine, seg)
-        points, _ = fv_points(samples, matched, area, friction_model, compliance)
+        points, f = fv_points(samples, matched, area, friction_model, compliance)
+        # a missing channel is said once, at its first region; the counts are the whole run's
+        # (below)
+        seen = {g.message for g in fv_channel_notes}
+        fv_channel_notes += [g for g in f if g.topic == "channel" and g.message not in seen]
         points["region"] = points["region"].to_numpy() + n_regions
         shift = before - own.start
         # the rows from here on are conditioned and differentiated as in the whole run
@@ -1243,8 +1284,9 @@ def characterise_in_blocks(
         spans.append((block.start_s, block.end_s))
         del samples, kin, measurable, block
     regions, findings = match_segments(_concat(regions_parts), seg)
+    match_findings = list(findings)
     fv = _concat(fv_parts)
-    blowoff, _ = C.blowoff_table(fv, area)
+    blowoff, blowoff_findings = C.blowoff_table(fv, area)
     friction = _concat(friction_parts)
     friction_summary, f = C.friction_summary(
         friction,
@@ -1253,7 +1295,9 @@ def characterise_in_blocks(
         bool(len(regions)),
     )
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
-    findings += f + model_findings + C.loop_findings(loops)
+    friction_findings = list(f)
+    loop_findings = C.loop_findings(loops)
+    findings += f + model_findings + loop_findings
     comparison = compared.table(fv) if compared is not None else None
     gaps = _concat(gaps_parts)
     data_findings = counted_run_findings(
@@ -1266,9 +1310,44 @@ def characterise_in_blocks(
     data_findings += [Finding("warning", "constants", text) for text in consts.skipped]
     data_findings += tally.sensor_findings(consts.present)
     data_findings += tally.conditioning_findings(filters)
-    iso = _isothermal_curves(consts.params if setup is not None else None, [])
+    # every finding, in the order of analyze_run's
+    said = list(data_findings)
+    if math.isfinite(until) and cut_loses:
+        said.append(
+            Finding(
+                "warning",
+                "regions",
+                f"control ended ({until_reason}): the {lost_after} samples after it are not "
+                "measurements and give no region",
+                until,
+            )
+        )
+    said += positioning
+    said += match_findings
+    if len(regions) == 0:
+        said.append(
+            Finding("warning", "regions", "no constant-velocity region found: no F–V points")
+        )
+    said += friction_findings
+    said += fv_channel_notes + fv_summary_findings(fv)
+    said += blowoff_findings
+    if opt.model and consts.params is not None and not any_current[0]:
+        said.append(
+            Finding(
+                "warning",
+                "model",
+                "reference model not run: the run has no CVV current (an imported run whose "
+                "map gives none); the comparison is unavailable",
+            )
+        )
+    if setup is not None:
+        said += model_findings
+        said.append(Finding("info", "model", f"model parameters: {setup.source}"))
+        said.append(Finding("info", "charge", consts.charge.summary))
+    iso = _isothermal_curves(consts.params if setup is not None else None, said)
     spring_tab, f = spring.table(iso)
     findings += f
+    said += f + loop_findings
     columns = [np.concatenate(c) for c in zip(*drawn_parts, strict=True)]
     drawn = Drawn(
         time_s=columns[0],
@@ -1294,9 +1373,61 @@ def characterise_in_blocks(
         drawn=drawn,
         findings=findings,
         data_findings=data_findings,
+        all_findings=said,
         gaps=gaps,
         largest_block_samples=largest,
     )
+
+
+def fv_summary_findings(fv: pd.DataFrame) -> list[Finding]:
+    """The run-wide findings ``fv.fv_points`` ends with, from the F–V table of every region:
+    the regions whose measured CVV current differs from the commanded one beyond its
+    tolerance (the worst of them), and the force samples rejected as outliers."""
+    from rigctl.analysis.fv import OUTLIER_SIGMAS
+
+    out: list[Finding] = []
+    if not len(fv):
+        return out
+    command = fv["cvv_current_A"].to_numpy(dtype=float)
+    measured = fv["cvv_current_measured_A"].to_numpy(dtype=float)
+    commanded = (fv["cvv_current_source"] == "commanded").to_numpy()
+    with np.errstate(invalid="ignore"):
+        off = (
+            commanded
+            & np.isfinite(command)
+            & np.isfinite(measured)
+            & (
+                np.abs(measured - command)
+                > np.maximum(TRACKING_TOL_A, TRACKING_REL_TOL * np.abs(command))
+            )
+        )
+    if off.any():
+        k = np.nonzero(off)[0]
+        # the first of the largest differences, as max() over the regions in order
+        worst = int(k[np.argmax(np.abs(measured[k] - command[k]))])
+        t0 = float(fv["t_start_s"].iat[worst])
+        out.append(
+            Finding(
+                "warning",
+                "fv",
+                f"CVV current tracking error in {k.size} region(s): measured differs "
+                f"from commanded by more than max({TRACKING_TOL_A * 1e3:g} mA, "
+                f"{TRACKING_REL_TOL:.0%}); worst {measured[worst]:.3f} A for "
+                f"{command[worst]:.3f} A at t = {t0:.3f} s",
+                t0,
+            )
+        )
+    rejected = int(fv["n_rejected"].sum())
+    if rejected:
+        out.append(
+            Finding(
+                "info",
+                "fv",
+                f"{rejected} force samples rejected as outliers (further than "
+                f"{OUTLIER_SIGMAS:g} robust σ from their region's line)",
+            )
+        )
+    return out
 
 
 def _concat(parts: list[pd.DataFrame]) -> pd.DataFrame:

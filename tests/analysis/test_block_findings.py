@@ -86,6 +86,7 @@ def test_a_faulty_run_in_blocks_says_what_the_whole_run_says_of_its_data(tmp_pat
     assert len(blocks.blocks) >= 4
     said = blocks.data_findings
     assert said == whole.findings[: len(said)]
+    assert blocks.all_findings == whole.findings
     text = "\n".join(f.message for f in said)
     # each fault is said, with its count (the generator's)
     assert "1 gap(s) in the sample sequence, 30 samples lost" in text

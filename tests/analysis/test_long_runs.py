@@ -224,6 +224,7 @@ def test_a_run_in_blocks_has_the_regions_fv_points_and_blowoff_of_the_whole_run(
     pd.testing.assert_frame_equal(blocks.friction_summary, whole.friction_summary, check_exact=True)
     pd.testing.assert_frame_equal(blocks.spring, whole.spring, check_exact=True)
     assert blocks.data_findings == whole.findings[: len(blocks.data_findings)]
+    assert blocks.all_findings == whole.findings
     assert whole.comparison is not None and blocks.comparison is not None
     pd.testing.assert_frame_equal(blocks.comparison, whole.comparison, check_exact=True)
     drawn, whole_drawn = blocks.drawn, whole.traces()
@@ -265,6 +266,7 @@ def test_an_aborted_run_and_one_without_the_model_in_blocks_are_the_whole_run(na
         pd.testing.assert_frame_equal(
             getattr(blocks, table), getattr(whole, table), check_exact=True, obj=table
         )
+    assert blocks.all_findings == whole.findings
     if model:
         assert whole.comparison is not None and blocks.comparison is not None
         pd.testing.assert_frame_equal(blocks.comparison, whole.comparison, check_exact=True)
