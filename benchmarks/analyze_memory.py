@@ -18,11 +18,12 @@ about the data, equal to the whole analysis' tables, in memory of one block), th
 its own process.
 Printed: per case and mode the peak [MB], the peak per hour of run, and the growth per hour
 fitted over the cases; the 8-hour peak measured, or projected from that fit when 8 h is not
-among the cases (``--hours 8`` writes a 3.9 GB file; ``rigctl analyze``, which holds the whole
-run, is measured only up to ``--cli-max-hours``). Each analysis runs under an address-space
-limit (``--limit-gb``) so that a case that would exhaust a shared machine fails instead
-(reported as over the limit). Exits non-zero when an 8-hour peak (measured or projected) is
-over ``--target-gb``.
+among the cases (``--hours 8`` writes a 3.9 GB file). ``rigctl analyze`` reads a run whole
+while that fits its memory budget (``--read auto``, 2 GB: up to about half an hour here) and
+in blocks above; ``--cli-max-hours`` limits the runs it is measured on. Each analysis runs
+under an address-space limit (``--limit-gb``) so that a case that would exhaust a shared
+machine fails instead (reported as over the limit). Exits non-zero when an 8-hour peak
+(measured or projected) is over ``--target-gb``.
 
     .venv/bin/python benchmarks/analyze_memory.py                   # 0.5, 1, 2 h
     .venv/bin/python benchmarks/analyze_memory.py --hours 1 8 --mode blocks
@@ -206,9 +207,9 @@ def main() -> int:
     ap.add_argument(
         "--cli-max-hours",
         type=float,
-        default=2.0,
-        help="longest run `rigctl analyze` is measured on (it holds the whole run: about "
-        "1.8 GB per hour)",
+        default=8.0,
+        help="longest run `rigctl analyze` is measured on (read whole, about 1.8 GB per hour, "
+        "while that fits its 2 GB budget; in blocks above)",
     )
     args = ap.parse_args()
     hours = sorted(set(args.hours))

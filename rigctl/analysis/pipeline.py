@@ -7,12 +7,13 @@ aligned for their filter delays and the velocity (``conditioning``), constant-ve
 (``model_comparison``), spring curves
 and force–displacement loops.
 
-A run too long to hold whole is characterised block by block with ``characterise_in_blocks``
-(regions, F–V points, blow-off, friction, force–displacement loops, the spring table, the
-model comparison, gaps and the samples the overview and residual figures draw, equal to
-``analyze_run``'s, in memory of one block and the result tables; the spring table's per-bin
-median goes through a scratch file, ``spring_stream``); the findings, the headline, the sine
-steps, the loops figure and the report still need the whole run.
+A run too long to hold whole is analysed block by block with ``analyze_in_blocks``
+(``characterise_in_blocks``: regions, F–V points, blow-off, friction, force–displacement
+loops, the spring table, the model comparison, gaps, every finding and the samples the
+overview and residual figures draw, equal to ``analyze_run``'s, in memory of one block and
+the result tables; the spring table's per-bin median goes through a scratch file,
+``spring_stream``); the sine steps, the loops figure and the samples of ``--mat`` still need
+the whole run.
 
 Everything the reader must know about the data (gaps, missing channels, an aborted run,
 disagreements between data and markers, fallbacks) is collected as ``Finding``s in
@@ -144,6 +145,23 @@ class Analysis:
     sine: S.SineResult | None = None
     #: the samples the figures draw, when gathered in blocks (None: from ``samples``)
     drawn: Drawn | None = None
+    #: read in blocks (``analyze_in_blocks``): ``samples`` is empty, the model's outputs
+    #: per sample are not kept; the run's sample count and duration [s]
+    in_blocks: bool = False
+    run_samples: int = 0
+    run_duration_s: float = math.nan
+
+    @property
+    def n_samples(self) -> int:
+        """The run's samples analysed."""
+        return self.run_samples if self.in_blocks else len(self.samples)
+
+    @property
+    def duration_s(self) -> float:
+        """``time_s`` of the run's last sample (NaN without samples)."""
+        if self.in_blocks:
+            return self.run_duration_s
+        return float(self.samples["time_s"].iat[-1]) if len(self.samples) else math.nan
 
     def traces(self) -> Drawn:
         """The samples the overview and residual figures draw (``Drawn``)."""
@@ -689,22 +707,7 @@ def _analyze(
     loops, f = C.loop_table(samples, seg, model_run.force if model_run else None)
     findings += f
     lap("spring_loops")
-    consts.table += [
-        Constant(
-            "velocity_bandwidth",
-            opt.bandwidth_hz,
-            "Hz",
-            opt.bandwidth_source,
-            "velocity differentiation (an analysis setting)",
-        ),
-        Constant(
-            "reference_velocities",
-            ", ".join(f"{v:g}" for v in opt.reference_velocities_m_s),
-            "m/s",
-            opt.reference_source,
-            "headline force table (an analysis setting)",
-        ),
-    ]
+    consts.table += _setting_rows(opt)
     top = headline(fv, spring, consts, opt.reference_velocities_m_s)
     return Analysis(
         path=path,
@@ -919,6 +922,11 @@ class BlockCharacteristics:
     gaps: pd.DataFrame
     #: most samples held at once (one block with its overlaps)
     largest_block_samples: int
+    #: the run's samples and the ``time_s`` of its last
+    n_samples: int = 0
+    duration_s: float = math.nan
+    #: the model as driven (None when not run)
+    model_setup: M.ModelSetup | None = None
 
 
 #: a block is at least this long [s] unless the run ends first (``characterise_in_blocks``)
@@ -1095,6 +1103,7 @@ def characterise_in_blocks(
     cut_loses = False  # whether any of them lies in a stroke's constant-velocity phase
     fv_channel_notes: list[Finding] = []
     positioning: list[Finding] = []
+    last_t = math.nan
     model_on = opt.model and consts.params is not None and any_current[0]
     setup = (
         M.ModelSetup(consts.params, consts.params_source, dict(consts.charge.overrides))
@@ -1127,6 +1136,8 @@ def characterise_in_blocks(
         largest = max(largest, len(samples))
         final = k == len(cuts)
         tally.add(samples.iloc[block.core])
+        if len(own):
+            last_t = float(samples["time_s"].iat[own.stop - 1])
         reader_warnings += [w for w in block.warnings if w not in reader_warnings]
         samples, _ = valve_open_states(samples, metadata)
         samples, _ = condition_channels(samples, rate, filters=filters, ranges=consts.ranges)
@@ -1376,7 +1387,99 @@ def characterise_in_blocks(
         all_findings=said,
         gaps=gaps,
         largest_block_samples=largest,
+        n_samples=tally.n,
+        duration_s=last_t,
+        model_setup=setup,
     )
+
+
+def analyze_in_blocks(
+    path: str | Path,
+    options: AnalysisOptions | None = None,
+    progress: Progress | None = None,
+    *,
+    block_s: float = DEFAULT_BLOCK_S,
+) -> Analysis:
+    """``analyze_run`` of a run read block by block (``characterise_in_blocks``): the same
+    tables, findings and headline, in memory of one block and the result tables.
+
+    What it does not give: the samples (``Analysis.samples`` is empty, ``in_blocks`` is set),
+    the velocity and the model's outputs per sample (``kinematics`` and ``model`` hold the
+    differentiator, the noise figures and the model's setup only), so the force–displacement
+    loops figure and ``--mat`` need the whole run. ``AnalysisError`` as
+    ``characterise_in_blocks`` (sine segments, no DAQ rate recorded, no segment markers, ...).
+    """
+    from rigctl.analysis.conditioning import design_differentiator
+
+    opt = options or AnalysisOptions()
+    path = Path(path)
+    b = characterise_in_blocks(path, opt, block_s=block_s, progress=progress)
+    from rigctl.recording import load_records
+
+    records = load_records(path)
+    consts = b.constants
+    consts.table += _setting_rows(opt)
+    kin = Kinematics(
+        velocity=np.zeros(0),
+        block=np.zeros(0, np.int64),
+        differentiator=design_differentiator(consts.rate_hz, opt.bandwidth_hz),
+        noise_std_m_s=b.noise_std_m_s,
+        displacement_noise_m=b.displacement_noise_m,
+    )
+    model = None
+    model_fv = None
+    if b.model_setup is not None:
+        empty = np.zeros(0)
+        model = M.ModelRun(empty, empty, empty, empty, empty, np.zeros(0, bool), b.model_setup)
+        model_fv = M.model_fv(b.fv, b.model_setup.params)
+    return Analysis(
+        path=path,
+        samples=pd.DataFrame(),
+        segments=normalise_segments(records.segments),
+        metadata=records.metadata,
+        rate_hz=consts.rate_hz,
+        piston_area_m2=consts.piston_area_m2,
+        constants=consts,
+        headline=headline(b.fv, b.spring, consts, opt.reference_velocities_m_s),
+        plot_currents_A=opt.plot_currents_A,
+        kinematics=kin,
+        regions=b.regions,
+        fv=b.fv,
+        blowoff=b.blowoff,
+        friction=b.friction,
+        friction_summary=b.friction_summary,
+        spring=b.spring,
+        loops=b.loops,
+        comparison=b.comparison,
+        model=model,
+        model_fv=model_fv,
+        findings=b.all_findings,
+        gaps=b.gaps,
+        drawn=b.drawn,
+        in_blocks=True,
+        run_samples=b.n_samples,
+        run_duration_s=b.duration_s,
+    )
+
+
+def _setting_rows(opt: AnalysisOptions) -> list[Constant]:
+    """The analysis settings the constants table lists after the constants."""
+    return [
+        Constant(
+            "velocity_bandwidth",
+            opt.bandwidth_hz,
+            "Hz",
+            opt.bandwidth_source,
+            "velocity differentiation (an analysis setting)",
+        ),
+        Constant(
+            "reference_velocities",
+            ", ".join(f"{v:g}" for v in opt.reference_velocities_m_s),
+            "m/s",
+            opt.reference_source,
+            "headline force table (an analysis setting)",
+        ),
+    ]
 
 
 def fv_summary_findings(fv: pd.DataFrame) -> list[Finding]:

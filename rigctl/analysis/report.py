@@ -306,8 +306,8 @@ def procedure_html(an: Any) -> str:
     recorded = [
         ("run file", str(an.path) if an.path else "–"),
         ("segments recorded", f"{len(an.segments)}"),
-        ("samples", f"{len(an.samples)}"),
-        ("recorded duration", f"{an.samples['time_s'].iat[-1]:.2f} s" if len(an.samples) else "–"),
+        ("samples", f"{an.n_samples}"),
+        ("recorded duration", f"{an.duration_s:.2f} s" if an.n_samples else "–"),
         *[(f"run: {k}", v) for k, v in run.items()],
         *[(f"recording: {k}", v) for k, v in (meta.get("recording") or {}).items()],
     ]

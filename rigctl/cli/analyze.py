@@ -33,6 +33,20 @@ class PlotFormat(StrEnum):
     svg = "svg"
 
 
+class ReadMode(StrEnum):
+    auto = "auto"
+    whole = "whole"
+    blocks = "blocks"
+
+
+#: peak memory of an analysis that holds the whole run, per byte of its file: 1.8 GB for the
+#: 0.5 GB of an hour at 2 kHz (benchmarks/analyze_memory.py, mode cli), rounded up
+WHOLE_RUN_MEMORY_PER_FILE_BYTE = 4.0
+#: memory an analysis may take before ``--read auto`` reads the run in blocks [GB] (issue 15:
+#: an 8-hour run under 2 GB)
+MEMORY_BUDGET_GB = 2.0
+
+
 #: the terminal summary lists at most this many F–V conditions (fv.csv has every point)
 MAX_SUMMARY_ROWS = 40
 #: a width no terminal has: a table measured within it is measured at its natural width
@@ -115,10 +129,47 @@ def _read_charge(path: Path | None) -> tuple[str | None, str]:
     return read_text(path), str(path)
 
 
-def _analyse_with_progress(run: Path, options: Any) -> Analysis:
+def _read_mode(run: Path, mode: ReadMode, budget_gb: float, mat: bool) -> bool:
+    """Whether to read ``run`` in blocks; when it is, why, printed (stderr)."""
+    if not (math.isfinite(budget_gb) and budget_gb > 0):
+        raise AnalysisError(
+            "must be a positive number", field="--memory-budget-gb", value=budget_gb,
+            allowed="> 0 [GB]",
+        )  # fmt: skip
+    try:
+        size = run.stat().st_size
+    except OSError:
+        return mode is ReadMode.blocks  # no file to size: the analysis says what is wrong
+    need_gb = size * WHOLE_RUN_MEMORY_PER_FILE_BYTE / 1e9
+    estimate = (
+        f"held whole it needs about {need_gb:.3g} GB ({size / 1e9:.3g} GB file × "
+        f"{WHOLE_RUN_MEMORY_PER_FILE_BYTE:g})"
+    )
+    if mode is ReadMode.auto:
+        blocks = need_gb > budget_gb
+        why = f"{estimate}, {'over' if blocks else 'within'} the {budget_gb:g} GB budget"
+    else:
+        blocks = mode is ReadMode.blocks
+        why = f"--read {mode.value}; {estimate}"
+    if blocks and mat:
+        raise AnalysisError(
+            "--mat writes every sample, and a run read in blocks does not hold them (the MAT "
+            "writer writes each variable whole: it cannot be appended to block by block); "
+            f"{estimate}",
+            file=run,
+            field="--mat",
+            hint="leave out --mat and export the samples with `rigctl export RUN --to mat`, "
+            "or read the run whole (--read whole, or a --memory-budget-gb above the estimate)",
+        )
+    if blocks:  # a whole read is said by nothing, as before there were blocks
+        err_console.print(escape(f"{run.name}: read in blocks ({why})"), highlight=False)
+    return blocks
+
+
+def _analyse_with_progress(run: Path, options: Any, in_blocks: bool = False) -> Analysis:
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
-    from rigctl.analysis.pipeline import analyze_run
+    from rigctl.analysis.pipeline import analyze_in_blocks, analyze_run
 
     with Progress(
         SpinnerColumn(),
@@ -134,6 +185,8 @@ def _analyse_with_progress(run: Path, options: Any) -> Analysis:
         def step(name: str) -> None:
             progress.update(task, description=f"{run.name}: {name}")
 
+        if in_blocks:
+            return analyze_in_blocks(run, options, step)
         return analyze_run(run, options, step)
 
 
@@ -346,6 +399,25 @@ def analyze(
             "tables and the report only; the report's title says the figures were left out.",
         ),
     ] = True,
+    read: Annotated[
+        ReadMode,
+        typer.Option(
+            "--read",
+            case_sensitive=False,
+            help="How the run is read: whole (every sample held: about "
+            f"{WHOLE_RUN_MEMORY_PER_FILE_BYTE:g}× the file's size in memory), blocks (one "
+            "block of samples at a time: the same tables, findings and report, without the "
+            "force–displacement loops figure; not with --mat or sine segments), or auto: whole "
+            "when that fits --memory-budget-gb, else blocks. A read in blocks is said, with why.",
+        ),
+    ] = ReadMode.auto,
+    budget: Annotated[
+        float,
+        typer.Option(
+            "--memory-budget-gb",
+            help=f"Memory [GB] --read auto lets a whole read take (default {MEMORY_BUDGET_GB:g}).",
+        ),
+    ] = MEMORY_BUDGET_GB,
 ) -> None:
     """Characteristics of a recorded run (F–V, blow-off, friction, spring, loops) vs the model.
 
@@ -395,10 +467,29 @@ def analyze(
     if refs is not None:
         options.reference_velocities_m_s = tuple(v for v in refs if v > 0)
         options.reference_source = "--ref-velocities-mm-s"
+    in_blocks = _read_mode(run, read, budget, mat)
     try:
-        an = _analyse_with_progress(run, options)
+        an = _analyse_with_progress(run, options, in_blocks)
     except AnalysisError as exc:
+        if in_blocks and read is ReadMode.auto and exc.hint is None:
+            exc = dataclasses.replace(
+                exc,
+                hint="the run was read in blocks because held whole it would exceed "
+                "--memory-budget-gb; --read whole analyses it whole if the memory is there",
+            )
         raise _option_error(exc) from None
+    if in_blocks and figures:
+        from rigctl.analysis.findings import Finding
+
+        an.findings.append(
+            Finding(
+                "info",
+                "figures",
+                "no force–displacement loops figure: the run was read in blocks, which keeps "
+                "no samples to draw the cycles from (loops.csv has every cycle; --read whole "
+                "draws it)",
+            )
+        )
     writing = (
         err_console.status(
             "writing tables, figures and the report" if figures else "writing tables and the report"

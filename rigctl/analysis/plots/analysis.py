@@ -497,6 +497,8 @@ def write_all(an: Any, out_dir: Path, fmt: str) -> dict[str, Path]:
         "spring": spring,
         "loops": loops,
     }
+    if getattr(an, "in_blocks", False):  # read in blocks: no samples to draw the cycles from
+        del figures["loops"]
     if an.model is not None:
         figures["residuals"] = residuals
     sine = getattr(an, "sine", None)
