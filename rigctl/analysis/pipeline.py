@@ -1051,10 +1051,12 @@ def characterise_in_blocks(
     n_samples = [0]  # the run's samples (the figures draw every drawn_stride(n)-th)
 
     first_row: list[pd.DataFrame] = []  # the run's first sample (DAQ and run time)
+    valid_x = [0]  # samples with a displacement
 
     def noise_blocks() -> Iterator[Any]:
         # a long run is read twice (streamed_noise): each pass counts afresh
         n_samples[0] = 0
+        valid_x[0] = 0
         for block in iter_samples(
             path,
             columns=["displacement", "seq", "flags", "cvv_current"],
@@ -1069,11 +1071,26 @@ def characterise_in_blocks(
             current = block.samples["cvv_current"].to_numpy(dtype=float)[block.core]
             any_current[0] = any_current[0] or bool(np.isfinite(current).any())
             n_samples[0] += current.size
+            valid_x[0] += int(
+                np.isfinite(block.samples["displacement"].to_numpy()[block.core]).sum()
+            )
             if not first_row:
                 first_row.append(block.samples.iloc[block.core][["daq_time_ns", "time_s"]].head(1))
             yield block
 
     noise_v, noise_x = streamed_noise(noise_blocks, consts, opt.bandwidth_hz)
+    # refused as the whole run's analysis refuses it
+    if n_samples[0] < MIN_SAMPLES:
+        raise AnalysisError(
+            "too few samples to analyse", file=path, value=n_samples[0],
+            allowed=f">= {MIN_SAMPLES}",
+        )  # fmt: skip
+    if not valid_x[0]:
+        raise AnalysisError(
+            "the displacement channel has no valid sample: nothing can be extracted",
+            file=path,
+            field="displacement",
+        )
 
     friction_model = None
     if consts.params is not None:

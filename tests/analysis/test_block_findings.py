@@ -96,3 +96,33 @@ def test_a_faulty_run_in_blocks_says_what_the_whole_run_says_of_its_data(tmp_pat
     assert "p_acc2_gas: missing for the whole run (NaN)" in text
     assert "p_acc2_oil: no sensor fitted on this rig" in text
     assert "channels advanced by their filter's group delay: displacement" in text
+
+
+def test_a_run_without_a_displacement_is_refused_in_blocks_as_whole(tmp_path):
+    """Every displacement NaN: both reads refuse it with the same error (nothing written)."""
+    from rigctl.recording import RunWriter
+    from rigctl.recording.schema import empty_samples
+    from tests.conftest import run_cli
+
+    path = tmp_path / "no-x.mcap"
+    with RunWriter(path) as writer:
+        writer.add_metadata("rig", {"daq_rate_Hz": str(RATE_HZ), "piston_area_m2": "8e-4"})
+        for k in range(4):
+            i = np.arange(k * 600, (k + 1) * 600)
+            b = empty_samples(i.size)
+            b["seq"] = i
+            b["daq_time_ns"] = i * 1_000_000
+            b["displacement"] = np.nan
+            b["force"] = 1.0
+            b["cvv_current"] = 0.6
+            record = {"index": k, "kind": "stroke", "velocity_m_s": 0.1, "cvv_current_A": 0.6}
+            writer.write_segment({**record, "phase": "start", "daq_time_ns": int(i[0]) * 1_000_000})
+            writer.write_samples(b, b["daq_time_ns"])
+            writer.write_segment({**record, "phase": "end", "daq_time_ns": int(i[-1]) * 1_000_000})
+    said = []
+    for read in ("whole", "blocks"):
+        out = run_cli("analyze", path, "--no-model", "--read", read, "--out", tmp_path / read)
+        assert out.returncode == 2 and not (tmp_path / read).exists()
+        said.append(" ".join(out.stderr.split()).split("error: ")[-1])
+    assert said[0] == said[1]
+    assert "the displacement channel has no valid sample" in said[0]
