@@ -171,14 +171,13 @@ class SpringStream:
         line2 = [np.zeros(nbins) for _ in range(5)]
         for inv, x, y, _good, keep in self._kept(mx, my, slope, sigma):
             _robust.line_sums_into(inv, keep, x, y, *line2)
-        n2, _, my2, _, _ = line2
         mx2, my2, slope2 = C.bin_line(*line2)
         ss, lag, rejected = np.zeros(nbins), np.zeros(nbins), np.zeros(nbins)
         last = np.zeros(4)
         for inv, x, y, good, keep in self._kept(mx, my, slope, sigma):
             e = np.nan_to_num(_robust.line_residuals(inv, keep, x, y, mx2, my2, slope2))
             _robust.residual_sums_into(inv, keep, good, e, ss, lag, rejected, last)
-        return C.bin_line_finish(n2, my2, ss, lag, rejected)
+        return C.bin_line_finish(line2[0], my2, ss, lag, rejected)
 
     def _kept(
         self, mx: np.ndarray, my: np.ndarray, slope: np.ndarray, sigma: np.ndarray
