@@ -7,12 +7,13 @@ aligned for their filter delays and the velocity (``conditioning``), constant-ve
 (``model_comparison``), spring curves
 and force–displacement loops.
 
-A run too long to hold whole is characterised block by block with ``characterise_in_blocks``
-(regions, F–V points, blow-off, friction, force–displacement loops, the model comparison,
-gaps and the samples the overview and residual figures draw, equal to ``analyze_run``'s, in
-memory of one block and the result tables); the spring table (its per-bin robust line needs
-every quasi-static sample), the findings, the headline, the sine steps, the loops figure and
-the report still need the whole run.
+A run too long to hold whole is analysed block by block with ``analyze_in_blocks``
+(``characterise_in_blocks``: regions, F–V points, blow-off, friction, force–displacement
+loops, the spring table, the model comparison, gaps, every finding and the samples the
+overview and residual figures draw, equal to ``analyze_run``'s, in memory of one block and
+the result tables; the spring table's per-bin median goes through a scratch file,
+``spring_stream``); the sine steps, the loops figure and the samples of ``--mat`` still need
+the whole run.
 
 Everything the reader must know about the data (gaps, missing channels, an aborted run,
 disagreements between data and markers, fallbacks) is collected as ``Finding``s in
@@ -41,17 +42,20 @@ from rigctl.analysis.conditioning import (
 )
 from rigctl.analysis.constants import Constant, Constants, RigFile, resolve_constants
 from rigctl.analysis.findings import Finding, iter_rows
-from rigctl.analysis.fv import fv_points
+from rigctl.analysis.fv import TRACKING_REL_TOL, TRACKING_TOL_A, fv_points
 from rigctl.analysis.headline import Headline, headline
 from rigctl.analysis.regions import (
     RegionSettings,
+    _stroke_mask,
+    end_of_control,
     find_regions_two_pass,
     match_segments,
     measurement_mask,
 )
+from rigctl.analysis.spring_stream import SpringStream
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
-from rigctl.recording.schema import FLAG_DROPOUT, PRESSURE_FIELDS
+from rigctl.recording.schema import FLAG_DROPOUT, FLAG_LIMIT, PRESSURE_FIELDS
 
 #: fewest samples worth analysing (one differentiator window and a margin)
 MIN_SAMPLES = 100
@@ -141,6 +145,23 @@ class Analysis:
     sine: S.SineResult | None = None
     #: the samples the figures draw, when gathered in blocks (None: from ``samples``)
     drawn: Drawn | None = None
+    #: read in blocks (``analyze_in_blocks``): ``samples`` is empty, the model's outputs
+    #: per sample are not kept; the run's sample count and duration [s]
+    in_blocks: bool = False
+    run_samples: int = 0
+    run_duration_s: float = math.nan
+
+    @property
+    def n_samples(self) -> int:
+        """The run's samples analysed."""
+        return self.run_samples if self.in_blocks else len(self.samples)
+
+    @property
+    def duration_s(self) -> float:
+        """``time_s`` of the run's last sample (NaN without samples)."""
+        if self.in_blocks:
+            return self.run_duration_s
+        return float(self.samples["time_s"].iat[-1]) if len(self.samples) else math.nan
 
     def traces(self) -> Drawn:
         """The samples the overview and residual figures draw (``Drawn``)."""
@@ -258,8 +279,27 @@ def run_findings(
     """What the data itself says about its completeness: gaps, dropouts, aborts, and how much of
     the plan ran (``planned_segments``: the procedure record's segment count; a run killed and
     recovered has segment records only for those that started)."""
+    dropouts = None
+    if "flags" in samples.columns:
+        dropouts = int(((samples["flags"].to_numpy() & FLAG_DROPOUT) != 0).sum())
+    return counted_run_findings(
+        len(samples), dropouts, segments, events, gaps, reader_warnings, planned_segments
+    )
+
+
+def counted_run_findings(
+    n: int,
+    dropouts: int | None,
+    segments: pd.DataFrame,
+    events: pd.DataFrame | None,
+    gaps: pd.DataFrame | None,
+    reader_warnings: list[str],
+    planned_segments: int | None = None,
+) -> list[Finding]:
+    """``run_findings`` from the run's sample count ``n`` and its samples flagged dropout
+    (None: the run has no flags channel), as a run read in blocks counts them
+    (``SampleTally``)."""
     out: list[Finding] = [Finding("warning", "recording", w) for w in reader_warnings]
-    n = len(samples)
     if gaps is not None and len(gaps):
         lost = int(gaps["missing"].clip(lower=0).sum()) if "missing" in gaps.columns else 0
         out.append(
@@ -281,12 +321,8 @@ def run_findings(
                     float(getattr(r, "t_s", math.nan)),
                 )
             )
-    if "flags" in samples.columns:
-        drop = (samples["flags"].to_numpy() & FLAG_DROPOUT) != 0
-        if drop.any():
-            out.append(
-                Finding("warning", "channel", f"{int(drop.sum())} samples flagged sensor dropout")
-            )
+    if dropouts:
+        out.append(Finding("warning", "channel", f"{dropouts} samples flagged sensor dropout"))
     if events is not None and len(events) and "kind" in events.columns:
         for r in iter_rows(events):
             kind = str(getattr(r, "kind", ""))
@@ -339,40 +375,142 @@ def _last_index(segments: pd.DataFrame) -> int:
 def sensor_findings(samples: pd.DataFrame, present: frozenset[str] | None) -> list[Finding]:
     """Channels lost or partly missing. A channel NaN throughout is a warning (a sensor lost)
     unless ``present`` (``rigctl.analysis.constants``) says no sensor is fitted there."""
-    out: list[Finding] = []
-    n = len(samples)
-    for name in ("displacement", "force", *PRESSURE_FIELDS):
-        if name not in samples.columns:
-            out.append(Finding("warning", "channel", f"{name}: not recorded"))
-            continue
-        bad = ~np.isfinite(samples[name].to_numpy(dtype=float))
-        k = int(bad.sum())
-        if present is not None and name not in present:
-            if k < n:
+    tally = SampleTally()
+    tally.add(samples)
+    return tally.sensor_findings(present)
+
+
+#: the channels whose loss ``sensor_findings`` reports
+CHECKED_CHANNELS = ("displacement", "force", *PRESSURE_FIELDS)
+
+
+@dataclass
+class SampleTally:
+    """What the findings about the data need of every recorded sample, summed over the run's
+    samples given in order, a block at a time (``add``): their count, those flagged dropout,
+    and per checked channel the NaN readings and the time of the first; per channel with a
+    sensor range (``ranges``), the readings clipped at its ends (``conditioning``'s rule) and
+    the time of the first."""
+
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+    n: int = 0
+    dropouts: int | None = None
+    columns: tuple[str, ...] | None = None
+    nan: dict[str, int] = field(default_factory=dict)
+    first_nan_s: dict[str, float] = field(default_factory=dict)
+    clipped: dict[str, int] = field(default_factory=dict)
+    first_clipped_s: dict[str, float] = field(default_factory=dict)
+
+    def add(self, samples: pd.DataFrame) -> None:
+        """The next samples of the run (recorded values, before conditioning)."""
+        from rigctl.analysis.conditioning import CLIP_FRACTION, SENSOR_CHANNELS
+
+        if self.columns is None:
+            self.columns = tuple(samples.columns)
+        self.n += len(samples)
+        if "flags" in samples.columns:
+            drop = (samples["flags"].to_numpy() & FLAG_DROPOUT) != 0
+            self.dropouts = (self.dropouts or 0) + int(drop.sum())
+        t = samples["time_s"].to_numpy() if "time_s" in samples.columns else None
+        for name in CHECKED_CHANNELS:
+            if name in samples.columns:
+                bad = ~np.isfinite(samples[name].to_numpy(dtype=float))
+                self._count(self.nan, self.first_nan_s, name, bad, t)
+        for name in SENSOR_CHANNELS:
+            if name in samples.columns and name in self.ranges:
+                lo, hi = self.ranges[name]
+                y = samples[name].to_numpy(dtype=float)
+                margin = CLIP_FRACTION * (hi - lo)
+                hit = np.isfinite(y) & ((y <= lo + margin) | (y >= hi - margin))
+                self._count(self.clipped, self.first_clipped_s, name, hit, t)
+
+    @staticmethod
+    def _count(
+        counts: dict[str, int],
+        first: dict[str, float],
+        name: str,
+        hit: np.ndarray,
+        t: np.ndarray | None,
+    ) -> None:
+        k = int(hit.sum())
+        counts[name] = counts.get(name, 0) + k
+        if k and name not in first and t is not None:
+            first[name] = float(t[np.argmax(hit)])
+
+    def sensor_findings(self, present: frozenset[str] | None) -> list[Finding]:
+        """``sensor_findings`` of the samples added."""
+        out: list[Finding] = []
+        n = self.n
+        for name in CHECKED_CHANNELS:
+            if self.columns is None or name not in self.columns:
+                out.append(Finding("warning", "channel", f"{name}: not recorded"))
+                continue
+            k = self.nan.get(name, 0)
+            if present is not None and name not in present:
+                if k < n:
+                    out.append(
+                        Finding(
+                            "warning",
+                            "channel",
+                            f"{name}: declared not fitted, yet {n - k} samples hold values; "
+                            "they are not used",
+                        )
+                    )
+                else:
+                    out.append(Finding("info", "channel", f"{name}: no sensor fitted on this rig"))
+            elif k == n and n:
+                out.append(
+                    Finding("warning", "channel", f"{name}: missing for the whole run (NaN)")
+                )
+            elif k:
+                first = self.first_nan_s[name]
                 out.append(
                     Finding(
                         "warning",
                         "channel",
-                        f"{name}: declared not fitted, yet {n - k} samples hold values; "
-                        "they are not used",
+                        f"{name}: {k} samples NaN ({100.0 * k / n:.3g} %), first at "
+                        f"t = {first:.3f} s; those samples are left out",
+                        first,
                     )
                 )
-            else:
-                out.append(Finding("info", "channel", f"{name}: no sensor fitted on this rig"))
-        elif k == n and n:
-            out.append(Finding("warning", "channel", f"{name}: missing for the whole run (NaN)"))
-        elif k:
-            t = samples["time_s"].to_numpy()
+        return out
+
+    def conditioning_findings(self, filters: dict[str, tuple[float, int]]) -> list[Finding]:
+        """The findings of ``conditioning.condition_channels`` over the samples added: the
+        readings clipped per channel, then the channels advanced by their filter delay."""
+        from rigctl.analysis.conditioning import SENSOR_CHANNELS, butterworth_group_delay_s
+
+        out: list[Finding] = []
+        delays: list[str] = []
+        for name in SENSOR_CHANNELS:
+            if self.columns is None or name not in self.columns:
+                continue
+            k = self.clipped.get(name, 0)
+            if name in self.ranges and k:
+                lo, hi = self.ranges[name]
+                first = self.first_clipped_s[name]
+                out.append(
+                    Finding(
+                        "warning",
+                        "channel",
+                        f"{name}: {k} readings at the end of the sensor's range "
+                        f"[{lo:g}, {hi:g}] (clipped, first at t = {first:.3f} s): left out",
+                        first,
+                    )
+                )
+            if name in filters:
+                fc, order = filters[name]
+                delay = butterworth_group_delay_s(fc, int(order))
+                delays.append(f"{name} {delay * 1e3:.2f} ms")
+        if delays:
             out.append(
                 Finding(
-                    "warning",
+                    "info",
                     "channel",
-                    f"{name}: {k} samples NaN ({100.0 * k / n:.3g} %), first at "
-                    f"t = {float(t[np.argmax(bad)]):.3f} s; those samples are left out",
-                    float(t[np.argmax(bad)]),
+                    "channels advanced by their filter's group delay: " + ", ".join(delays),
                 )
             )
-    return out
+        return out
 
 
 def analyze_samples(
@@ -569,22 +707,7 @@ def _analyze(
     loops, f = C.loop_table(samples, seg, model_run.force if model_run else None)
     findings += f
     lap("spring_loops")
-    consts.table += [
-        Constant(
-            "velocity_bandwidth",
-            opt.bandwidth_hz,
-            "Hz",
-            opt.bandwidth_source,
-            "velocity differentiation (an analysis setting)",
-        ),
-        Constant(
-            "reference_velocities",
-            ", ".join(f"{v:g}" for v in opt.reference_velocities_m_s),
-            "m/s",
-            opt.reference_source,
-            "headline force table (an analysis setting)",
-        ),
-    ]
+    consts.table += _setting_rows(opt)
     top = headline(fv, spring, consts, opt.reference_velocities_m_s)
     return Analysis(
         path=path,
@@ -779,6 +902,8 @@ class BlockCharacteristics:
     friction: pd.DataFrame
     friction_summary: pd.DataFrame
     loops: pd.DataFrame
+    #: the spring table (``spring_stream``: equal to ``characteristics.spring_table``'s)
+    spring: pd.DataFrame
     #: the model comparison (None when the model is not run: ``analyze_run`` says why)
     comparison: pd.DataFrame | None
     #: the samples the overview and residual figures draw (``Analysis.traces``)
@@ -786,10 +911,22 @@ class BlockCharacteristics:
     #: those of matching the regions to the segments, of friction and of the model's
     #: bridging (the other steps' are not gathered yet)
     findings: list[Finding]
+    #: what the data says of itself, as ``analyze_run``'s findings begin (``run_findings``,
+    #: the valve convention, the constants, ``sensor_findings``, the conditioning's), from
+    #: sums over the samples (``SampleTally``); the reader's warnings are those of the blocks'
+    #: reads
+    data_findings: list[Finding]
+    #: every finding of ``analyze_run``, in its order
+    all_findings: list[Finding]
     #: the jumps of the sample counter (``Run.gaps`` of the whole read)
     gaps: pd.DataFrame
     #: most samples held at once (one block with its overlaps)
     largest_block_samples: int
+    #: the run's samples and the ``time_s`` of its last
+    n_samples: int = 0
+    duration_s: float = math.nan
+    #: the model as driven (None when not run)
+    model_setup: M.ModelSetup | None = None
 
 
 #: a block is at least this long [s] unless the run ends first (``characterise_in_blocks``)
@@ -837,9 +974,9 @@ def characterise_in_blocks(
     block_s: float = DEFAULT_BLOCK_S,
     progress: Progress | None = None,
 ) -> BlockCharacteristics:
-    """The regions, F–V points, blow-off, friction and model comparison of the run file
-    ``path`` as ``analyze_run`` finds them, read and computed in blocks cut at segment starts
-    (``block_cuts``), so that a run of any length needs the memory of one block besides the
+    """The regions, F–V points, blow-off, friction, spring table and model comparison of the
+    run file ``path`` as ``analyze_run`` finds them, read and computed in blocks cut at segment
+    starts (``block_cuts``), so that a run of any length needs the memory of one block besides the
     result tables (and the breakaway traces of the friction summary, 70 ms per region).
 
     Three passes over the file: its records (``load_records``); the displacement for the
@@ -859,7 +996,7 @@ def characterise_in_blocks(
     from dataclasses import replace
 
     from rigctl.recording import iter_samples, load_records
-    from rigctl.recording.schema import FLAG_FAULT, FLAG_LIMIT
+    from rigctl.recording.schema import FLAG_FAULT
 
     opt = options or AnalysisOptions()
     say = progress or (lambda _step: None)
@@ -913,7 +1050,13 @@ def characterise_in_blocks(
     any_current = [False]  # whether the run has a finite CVV current (the model needs one)
     n_samples = [0]  # the run's samples (the figures draw every drawn_stride(n)-th)
 
+    first_row: list[pd.DataFrame] = []  # the run's first sample (DAQ and run time)
+    valid_x = [0]  # samples with a displacement
+
     def noise_blocks() -> Iterator[Any]:
+        # a long run is read twice (streamed_noise): each pass counts afresh
+        n_samples[0] = 0
+        valid_x[0] = 0
         for block in iter_samples(
             path,
             columns=["displacement", "seq", "flags", "cvv_current"],
@@ -928,9 +1071,26 @@ def characterise_in_blocks(
             current = block.samples["cvv_current"].to_numpy(dtype=float)[block.core]
             any_current[0] = any_current[0] or bool(np.isfinite(current).any())
             n_samples[0] += current.size
+            valid_x[0] += int(
+                np.isfinite(block.samples["displacement"].to_numpy()[block.core]).sum()
+            )
+            if not first_row:
+                first_row.append(block.samples.iloc[block.core][["daq_time_ns", "time_s"]].head(1))
             yield block
 
     noise_v, noise_x = streamed_noise(noise_blocks, consts, opt.bandwidth_hz)
+    # refused as the whole run's analysis refuses it
+    if n_samples[0] < MIN_SAMPLES:
+        raise AnalysisError(
+            "too few samples to analyse", file=path, value=n_samples[0],
+            allowed=f">= {MIN_SAMPLES}",
+        )  # fmt: skip
+    if not valid_x[0]:
+        raise AnalysisError(
+            "the displacement channel has no valid sample: nothing can be extracted",
+            file=path,
+            field="displacement",
+        )
 
     friction_model = None
     if consts.params is not None:
@@ -942,6 +1102,25 @@ def characterise_in_blocks(
             return friction_force(v, known)
 
     compliance = consts.oil_compliance_m3_Pa or 0.0
+    # the end of control as the whole run's measurement_mask finds it: the events' and
+    # commands' (timed from the run's first sample) and the first sample flagged
+    flagged = pd.DataFrame(
+        {"time_s": [first_flag[0]], "flags": [FLAG_LIMIT]}
+        if math.isfinite(first_flag[0])
+        else {"time_s": [], "flags": []}
+    )
+    head = first_row[0] if first_row else pd.DataFrame({"daq_time_ns": [0], "time_s": [0.0]})
+    until, until_reason = end_of_control(
+        records.events,
+        records.commands,
+        pd.concat([head.assign(flags=0), flagged], ignore_index=True),
+        seg,
+    )
+    lost_after = 0  # samples at or after the end of control
+    cut_loses = False  # whether any of them lies in a stroke's constant-velocity phase
+    fv_channel_notes: list[Finding] = []
+    positioning: list[Finding] = []
+    last_t = math.nan
     model_on = opt.model and consts.params is not None and any_current[0]
     setup = (
         M.ModelSetup(consts.params, consts.params_source, dict(consts.charge.overrides))
@@ -950,6 +1129,9 @@ def characterise_in_blocks(
     )
     compared = M.ComparisonStats(seg, area) if setup is not None else None
     carry: M.ModelCarry | None = None
+    spring = SpringStream(area)
+    tally = SampleTally(ranges=dict(consts.ranges))
+    reader_warnings: list[str] = []
     regions_parts: list[pd.DataFrame] = []
     fv_parts: list[pd.DataFrame] = []
     gaps_parts: list[pd.DataFrame] = []
@@ -970,6 +1152,10 @@ def characterise_in_blocks(
         own = range(len(samples))[block.core]
         largest = max(largest, len(samples))
         final = k == len(cuts)
+        tally.add(samples.iloc[block.core])
+        if len(own):
+            last_t = float(samples["time_s"].iat[own.stop - 1])
+        reader_warnings += [w for w in block.warnings if w not in reader_warnings]
         samples, _ = valve_open_states(samples, metadata)
         samples, _ = condition_channels(samples, rate, filters=filters, ranges=consts.ranges)
         kin = replace(
@@ -981,6 +1167,15 @@ def characterise_in_blocks(
         t = samples["time_s"].to_numpy(dtype=float)
         # a flag in another block ends control there too, as in the whole run
         measurable = replace(measurable, allowed=measurable.allowed & (t < first_flag[0]))
+        if k == 0:
+            # which segments are not measured: from the segments alone, the same in any block
+            positioning = [
+                g for g in measurable.findings if g.message.startswith("segments that position")
+            ]
+        t_own = t[block.core]
+        past = ~(t_own < until)
+        lost_after += int(past.sum())
+        cut_loses = cut_loses or bool((_stroke_mask(seg, t_own) & past).any())
         found, _ = find_regions_two_pass(samples, kin, opt.regions, measurable)
         starts = found["start"].to_numpy()
         mine = found[(starts >= own.start) & (starts < own.stop)].reset_index(drop=True)
@@ -997,7 +1192,11 @@ def characterise_in_blocks(
         # the F–V points need the segment of each region; the findings of matching (a
         # segment without a region, ...) come from all regions together below
         matched, _ = match_segments(mine, seg)
-        points, _ = fv_points(samples, matched, area, friction_model, compliance)
+        points, f = fv_points(samples, matched, area, friction_model, compliance)
+        # a missing channel is said once, at its first region; the counts are the whole run's
+        # (below)
+        seen = {g.message for g in fv_channel_notes}
+        fv_channel_notes += [g for g in f if g.topic == "channel" and g.message not in seen]
         points["region"] = points["region"].to_numpy() + n_regions
         shift = before - own.start
         # the rows from here on are conditioned and differentiated as in the whole run
@@ -1024,6 +1223,7 @@ def characterise_in_blocks(
         if setup is not None and compared is not None:
             reach = max(own.stop, int(np.searchsorted(t, t[-1] - overlap)))
             model_force = np.full(len(samples), np.nan)
+            model_spring = np.full(len(samples), np.nan)
             scored = np.zeros(len(samples), dtype=bool)
             # in pieces, each continuing the last: the model's outputs of a piece at a time
             for p0 in range(own.start, own.stop, MODEL_PIECE_SAMPLES):
@@ -1045,6 +1245,7 @@ def characterise_in_blocks(
                 part.scored = part.scored & controlled[piece]
                 compared.add(samples.iloc[piece], part)
                 model_force[piece] = part.force
+                model_spring[piece] = part.spring_force
                 scored[piece] = part.scored
                 del part
         # the samples the figures draw: the run's every stride-th
@@ -1068,7 +1269,9 @@ def characterise_in_blocks(
         ends = [
             int(np.searchsorted(t, float(s2["t_end_s"]), side="right")) for _, s2 in mine_cycles
         ]
-        tail = max([own.stop, *ends])
+        # and the slow regions, whose model spring force the spring table averages
+        slow_stops = C.spring_regions(matched)["stop"].tolist() if len(matched) else []
+        tail = max([own.stop, *ends, *slow_stops])
         if setup is not None and carry is not None and tail > own.stop:
             # the model over those samples too, continued from the block's end
             after, _ = M.run_model(
@@ -1083,6 +1286,8 @@ def characterise_in_blocks(
                 final=final,
             )
             model_force[own.stop : tail] = after.force
+            model_spring[own.stop : tail] = after.spring_force
+        spring.add(samples, matched, model_spring if setup is not None else None)
         loop_parts.append(
             C.loop_rows(
                 samples,
@@ -1107,8 +1312,9 @@ def characterise_in_blocks(
         spans.append((block.start_s, block.end_s))
         del samples, kin, measurable, block
     regions, findings = match_segments(_concat(regions_parts), seg)
+    match_findings = list(findings)
     fv = _concat(fv_parts)
-    blowoff, _ = C.blowoff_table(fv, area)
+    blowoff, blowoff_findings = C.blowoff_table(fv, area)
     friction = _concat(friction_parts)
     friction_summary, f = C.friction_summary(
         friction,
@@ -1117,8 +1323,59 @@ def characterise_in_blocks(
         bool(len(regions)),
     )
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
-    findings += f + model_findings + C.loop_findings(loops)
+    friction_findings = list(f)
+    loop_findings = C.loop_findings(loops)
+    findings += f + model_findings + loop_findings
     comparison = compared.table(fv) if compared is not None else None
+    gaps = _concat(gaps_parts)
+    data_findings = counted_run_findings(
+        tally.n, tally.dropouts, seg, records.events, gaps, reader_warnings,
+        planned_segments(metadata),
+    )  # fmt: skip
+    _, note = valve_open_states(pd.DataFrame({"valve1": [], "valve2": []}), metadata)
+    data_findings += [note] if note is not None else []
+    data_findings += consts.findings
+    data_findings += [Finding("warning", "constants", text) for text in consts.skipped]
+    data_findings += tally.sensor_findings(consts.present)
+    data_findings += tally.conditioning_findings(filters)
+    # every finding, in the order of analyze_run's
+    said = list(data_findings)
+    if math.isfinite(until) and cut_loses:
+        said.append(
+            Finding(
+                "warning",
+                "regions",
+                f"control ended ({until_reason}): the {lost_after} samples after it are not "
+                "measurements and give no region",
+                until,
+            )
+        )
+    said += positioning
+    said += match_findings
+    if len(regions) == 0:
+        said.append(
+            Finding("warning", "regions", "no constant-velocity region found: no F–V points")
+        )
+    said += friction_findings
+    said += fv_channel_notes + fv_summary_findings(fv)
+    said += blowoff_findings
+    if opt.model and consts.params is not None and not any_current[0]:
+        said.append(
+            Finding(
+                "warning",
+                "model",
+                "reference model not run: the run has no CVV current (an imported run whose "
+                "map gives none); the comparison is unavailable",
+            )
+        )
+    if setup is not None:
+        said += model_findings
+        said.append(Finding("info", "model", f"model parameters: {setup.source}"))
+        said.append(Finding("info", "charge", consts.charge.summary))
+    iso = _isothermal_curves(consts.params if setup is not None else None, said)
+    spring_tab, f = spring.table(iso)
+    findings += f
+    said += f + loop_findings
     columns = [np.concatenate(c) for c in zip(*drawn_parts, strict=True)]
     drawn = Drawn(
         time_s=columns[0],
@@ -1139,12 +1396,158 @@ def characterise_in_blocks(
         friction=friction,
         friction_summary=friction_summary,
         loops=loops,
+        spring=spring_tab,
         comparison=comparison,
         drawn=drawn,
         findings=findings,
-        gaps=_concat(gaps_parts),
+        data_findings=data_findings,
+        all_findings=said,
+        gaps=gaps,
         largest_block_samples=largest,
+        n_samples=tally.n,
+        duration_s=last_t,
+        model_setup=setup,
     )
+
+
+def analyze_in_blocks(
+    path: str | Path,
+    options: AnalysisOptions | None = None,
+    progress: Progress | None = None,
+    *,
+    block_s: float = DEFAULT_BLOCK_S,
+) -> Analysis:
+    """``analyze_run`` of a run read block by block (``characterise_in_blocks``): the same
+    tables, findings and headline, in memory of one block and the result tables.
+
+    What it does not give: the samples (``Analysis.samples`` is empty, ``in_blocks`` is set),
+    the velocity and the model's outputs per sample (``kinematics`` and ``model`` hold the
+    differentiator, the noise figures and the model's setup only), so the force–displacement
+    loops figure and ``--mat`` need the whole run. ``AnalysisError`` as
+    ``characterise_in_blocks`` (sine segments, no DAQ rate recorded, no segment markers, ...).
+    """
+    from rigctl.analysis.conditioning import design_differentiator
+
+    opt = options or AnalysisOptions()
+    path = Path(path)
+    b = characterise_in_blocks(path, opt, block_s=block_s, progress=progress)
+    from rigctl.recording import load_records
+
+    records = load_records(path)
+    consts = b.constants
+    consts.table += _setting_rows(opt)
+    kin = Kinematics(
+        velocity=np.zeros(0),
+        block=np.zeros(0, np.int64),
+        differentiator=design_differentiator(consts.rate_hz, opt.bandwidth_hz),
+        noise_std_m_s=b.noise_std_m_s,
+        displacement_noise_m=b.displacement_noise_m,
+    )
+    model = None
+    model_fv = None
+    if b.model_setup is not None:
+        empty = np.zeros(0)
+        model = M.ModelRun(empty, empty, empty, empty, empty, np.zeros(0, bool), b.model_setup)
+        model_fv = M.model_fv(b.fv, b.model_setup.params)
+    return Analysis(
+        path=path,
+        samples=pd.DataFrame(),
+        segments=normalise_segments(records.segments),
+        metadata=records.metadata,
+        rate_hz=consts.rate_hz,
+        piston_area_m2=consts.piston_area_m2,
+        constants=consts,
+        headline=headline(b.fv, b.spring, consts, opt.reference_velocities_m_s),
+        plot_currents_A=opt.plot_currents_A,
+        kinematics=kin,
+        regions=b.regions,
+        fv=b.fv,
+        blowoff=b.blowoff,
+        friction=b.friction,
+        friction_summary=b.friction_summary,
+        spring=b.spring,
+        loops=b.loops,
+        comparison=b.comparison,
+        model=model,
+        model_fv=model_fv,
+        findings=b.all_findings,
+        gaps=b.gaps,
+        drawn=b.drawn,
+        in_blocks=True,
+        run_samples=b.n_samples,
+        run_duration_s=b.duration_s,
+    )
+
+
+def _setting_rows(opt: AnalysisOptions) -> list[Constant]:
+    """The analysis settings the constants table lists after the constants."""
+    return [
+        Constant(
+            "velocity_bandwidth",
+            opt.bandwidth_hz,
+            "Hz",
+            opt.bandwidth_source,
+            "velocity differentiation (an analysis setting)",
+        ),
+        Constant(
+            "reference_velocities",
+            ", ".join(f"{v:g}" for v in opt.reference_velocities_m_s),
+            "m/s",
+            opt.reference_source,
+            "headline force table (an analysis setting)",
+        ),
+    ]
+
+
+def fv_summary_findings(fv: pd.DataFrame) -> list[Finding]:
+    """The run-wide findings ``fv.fv_points`` ends with, from the F–V table of every region:
+    the regions whose measured CVV current differs from the commanded one beyond its
+    tolerance (the worst of them), and the force samples rejected as outliers."""
+    from rigctl.analysis.fv import OUTLIER_SIGMAS
+
+    out: list[Finding] = []
+    if not len(fv):
+        return out
+    command = fv["cvv_current_A"].to_numpy(dtype=float)
+    measured = fv["cvv_current_measured_A"].to_numpy(dtype=float)
+    commanded = (fv["cvv_current_source"] == "commanded").to_numpy()
+    with np.errstate(invalid="ignore"):
+        off = (
+            commanded
+            & np.isfinite(command)
+            & np.isfinite(measured)
+            & (
+                np.abs(measured - command)
+                > np.maximum(TRACKING_TOL_A, TRACKING_REL_TOL * np.abs(command))
+            )
+        )
+    if off.any():
+        k = np.nonzero(off)[0]
+        # the first of the largest differences, as max() over the regions in order
+        worst = int(k[np.argmax(np.abs(measured[k] - command[k]))])
+        t0 = float(fv["t_start_s"].iat[worst])
+        out.append(
+            Finding(
+                "warning",
+                "fv",
+                f"CVV current tracking error in {k.size} region(s): measured differs "
+                f"from commanded by more than max({TRACKING_TOL_A * 1e3:g} mA, "
+                f"{TRACKING_REL_TOL:.0%}); worst {measured[worst]:.3f} A for "
+                f"{command[worst]:.3f} A at t = {t0:.3f} s",
+                t0,
+            )
+        )
+    rejected = int(fv["n_rejected"].sum())
+    if rejected:
+        out.append(
+            Finding(
+                "info",
+                "fv",
+                f"{rejected} force samples rejected as outliers (further than "
+                f"{OUTLIER_SIGMAS:g} robust σ from their region's line)",
+            )
+        )
+    return out
 
 
 def _concat(parts: list[pd.DataFrame]) -> pd.DataFrame:
