@@ -425,6 +425,7 @@ def analyze(
         typer.Option(
             "--read",
             case_sensitive=False,
+            metavar="<mode>",
             help="How the run is read: whole (every sample held: about "
             f"{WHOLE_RUN_MEMORY_PER_FILE_BYTE:g}× the file's size in memory), blocks (one "
             "block of samples at a time: the same tables, findings and report, without the "
