@@ -139,7 +139,10 @@ def parse_settings(items: list[str] | None) -> dict[str, str]:
             raise ConfigError("a backend option is KEY=VALUE", field="--backend-option", value=item)
         if key in settings:
             raise ConfigError(
-                f"backend option {key!r} given twice", field="--backend-option", value=item
+                f"backend option {key!r} given twice, as {settings[key]!r} and {value!r}",
+                field="--backend-option",
+                value=item,
+                hint=f"give --backend-option {key}=VALUE once",
             )
         settings[key] = value
     return settings

@@ -10,6 +10,7 @@ import typer
 from rich.markup import escape
 
 from rigctl.cli import console, err_console
+from rigctl.errors import ConfigError
 
 
 class Format(StrEnum):
@@ -24,14 +25,15 @@ class Format(StrEnum):
 def export(
     run_file: Annotated[Path, typer.Argument(help="Run file (.mcap) written by `rigctl run`.")],
     to: Annotated[
-        Format,
+        list[Format],
         typer.Option(
             "--to",
             case_sensitive=False,
+            metavar="|".join(Format),
             help="parquet or csv: a folder with one file per table (samples, segments, "
             "events, commands, frames) and a channels table of units; mat: one MATLAB file; "
             "mf4: ASAM MDF4 with units; blf or asc: the raw CAN frames (runs recorded with "
-            "--log-frames).",
+            "--log-frames). Once: two different formats are refused.",
         ),
     ],
     out: Annotated[
@@ -57,7 +59,15 @@ def export(
     from rigctl.recording.export import default_out, write_atomically
     from rigctl.recording.export import export as write
 
-    fmt = to.value
+    formats = list(dict.fromkeys(f.value for f in to))
+    if len(formats) > 1:
+        # click keeps the last of a repeated option: which one was meant is not known
+        raise ConfigError(
+            f"given {len(formats)} times with different formats: {', '.join(formats)}",
+            field="--to",
+            hint="export one format per command",
+        )
+    fmt = formats[0]
     with err_console.status(f"reading {escape(str(run_file))}"):
         run = load_run(run_file)
     target = out if out is not None else default_out(run_file, fmt)

@@ -116,7 +116,9 @@ class Identification:
 
 
 def parse_fix(items: Sequence[str]) -> dict[str, float]:
-    """``NAME=VALUE`` strings -> {name: value}; names and ranges those of ``StrutParams``."""
+    """``NAME=VALUE`` strings -> {name: value}; names and ranges those of ``StrutParams``.
+
+    A name given twice with different values is refused (naming both), not the last taken."""
     specs = StrutParams.specs()
     out: dict[str, float] = {}
     for item in items:
@@ -145,6 +147,13 @@ def parse_fix(items: Sequence[str]) -> dict[str, float]:
                 field=f"--fix {name}",
                 value=value,
                 allowed=specs[name].allowed(),
+            )
+        if name in out and out[name] != value:
+            raise IdentifyError(
+                f"given twice, as {out[name]!r} and {value!r}: which one to hold is ambiguous",
+                field=f"--fix {name}",
+                value=item,
+                hint=f"give --fix {name}=VALUE once",
             )
         out[name] = value
     return out
