@@ -109,7 +109,8 @@ def runs(
 ) -> None:
     """List the runs of the run folder, oldest first: procedure, UTC start, duration in s
     (first to last message, DAQ time), samples and result (completed, aborted and why, or
-    unfinished). Reads only each file's summary and metadata, never the samples.
+    unfinished). Reads only each file's summary and metadata, never the samples. A folder
+    without run files is not an error: it says so, exit 0.
 
     `rigctl runs index FOLDER` writes a catalogue of every run below a folder (Parquet) and
     `rigctl runs list` queries it by procedure, date, rig, result and operator."""
@@ -179,7 +180,10 @@ def index(
     duration, samples, result, operator, charge operator, backend, seed, DAQ rate, rigctl
     version) from each file's summary and metadata records only, never its samples. Files
     unchanged since the last index (same size and modification time) are not read again.
-    Query it with `rigctl runs list`; it is Parquet, for pandas, DuckDB or Spark too."""
+    Query it with `rigctl runs list`; it is Parquet, for pandas, DuckDB or Spark too.
+
+    A folder without run files is not an error (exit 0, as `rigctl runs` of an empty run
+    folder): it says that no run files were found there and writes an empty catalogue."""
     from rigctl.recording import catalogue as cat
 
     path = run_folder(None) if folder is None else folder
@@ -204,6 +208,13 @@ def index(
     except OSError as exc:
         raise ConfigError(f"cannot write the catalogue ({exc.strerror or exc})", file=target) \
             from None  # fmt: skip
+    if table.empty:
+        console.print(
+            f"no run files (*.mcap) found in {escape(str(path))} or below: the catalogue "
+            f"{escape(str(target))} lists no runs",
+            highlight=False,
+        )
+        return
     bad = int(table["result"].str.startswith("unfinished").sum())
     console.print(
         f"{len(table)} run(s) in {escape(str(target))}: {counts.read} read, {counts.kept} "
@@ -283,7 +294,8 @@ def list_runs(
     ] = False,
 ) -> None:
     """The runs of a catalogue (`rigctl runs index`) that match every filter given, oldest
-    first. Reads only the catalogue."""
+    first. Reads only the catalogue. No run matching (or none in the catalogue) is not an
+    error: it says so, exit 0 (as `rigctl runs` and `rigctl runs index` of an empty folder)."""
     import pandas as pd
     from rich.table import Table
 
@@ -330,6 +342,14 @@ def list_runs(
             started_utc=[None if pd.isna(t) else t.isoformat() for t in hits["started_utc"]]
         )
         typer.echo(out.to_json(orient="records", indent=2))
+        return
+    if hits.empty:
+        console.print(
+            f"no runs in {escape(str(path))} (it lists none; `rigctl runs index` finds them)"
+            if table.empty
+            else f"no run of the {len(table)} in {escape(str(path))} matches the filters",
+            highlight=False,
+        )
         return
     shown = Table(
         title=f"{len(hits)} of {len(table)} run(s) in {escape(str(path))}", title_justify="left"
