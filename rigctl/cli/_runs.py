@@ -256,6 +256,31 @@ def _matches(values: Any, pattern: str | None) -> Any:
 
 
 RESULTS = ("completed", "aborted", "unfinished")
+#: how many near procedure names a --procedure that matches none is shown
+_SUGGESTIONS = 3
+
+
+def _suggest_procedure(pattern: str, procedures: Any, catalogue: Path) -> None:
+    """On stderr, when ``--procedure`` matches no procedure of the catalogue (a typo, most
+    likely): the nearest names it holds (difflib), else every name it holds."""
+    import difflib
+
+    if _matches(procedures, pattern).any():
+        return
+    known = sorted({str(p) for p in procedures if str(p)})
+    by_lower = {name.lower(): name for name in known}
+    close = difflib.get_close_matches(pattern.lower(), by_lower, n=_SUGGESTIONS, cutoff=0.6)
+    if close:
+        hint = "did you mean " + " or ".join(repr(by_lower[c]) for c in close) + "?"
+    elif known:
+        hint = "the procedures it holds: " + ", ".join(known)
+    else:
+        hint = "it holds no run with a procedure name"
+    err_console.print(
+        f"--procedure {escape(repr(pattern))}: no run in {escape(str(catalogue))} has this "
+        f"procedure; {escape(hint)}",
+        highlight=False,
+    )
 
 
 def list_runs(
@@ -266,7 +291,12 @@ def list_runs(
         ),
     ] = None,
     procedure: Annotated[
-        str | None, typer.Option("--procedure", help="Procedure name (wildcards * ? allowed).")
+        str | None,
+        typer.Option(
+            "--procedure",
+            help="Procedure name (wildcards * ? allowed); a name no run of the catalogue has "
+            "gets the nearest names it holds suggested.",
+        ),
     ] = None,
     since: Annotated[
         str | None, typer.Option("--since", help="Runs started on or after this UTC date/time.")
@@ -337,6 +367,8 @@ def list_runs(
     if end is not None:
         keep &= started.notna() & (started < end)
     hits = table[keep.to_numpy(dtype=bool)]
+    if procedure is not None:
+        _suggest_procedure(procedure, table["procedure"], path)
     if as_json:
         out = hits.assign(
             started_utc=[None if pd.isna(t) else t.isoformat() for t in hits["started_utc"]]
