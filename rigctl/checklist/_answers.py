@@ -60,6 +60,8 @@ class AnswersFile:
     step_lines: dict[str, dict[str, Any]] = field(default_factory=dict)
     #: free-text notes per step (``note = "..."`` or a list of them)
     notes: dict[str, list[str]] = field(default_factory=dict)
+    #: 1-based line of ``operator = ...`` (None: not given, or not found)
+    operator_line: int | None = None
 
     @classmethod
     def load(cls, path: str | Path, steps: tuple[Step, ...]) -> AnswersFile:
@@ -67,6 +69,8 @@ class AnswersFile:
         top = doc.table()
         operator = top.string("operator", None)
         out = cls(Path(path), operator)
+        if operator is not None:
+            out.operator_line = doc.line_of((), "operator")
         known = {s.id for s in steps}
         for key in top.data:
             if key != "operator" and key not in known:

@@ -37,6 +37,7 @@ from rigctl.errors import ChecklistError, ConfigError, RigctlError
 
 if TYPE_CHECKING:
     from rigctl.checklist import Prompt, Step, Values
+    from rigctl.cli._defaults import Setting
     from rigctl.rig import BackendOptions
 
 #: exit code after Ctrl-C / a closed terminal (the shell's convention for SIGINT)
@@ -148,7 +149,8 @@ def register(app: typer.Typer) -> None:
             str | None,
             typer.Option(
                 "--operator",
-                help="Who does the charge (recorded). Default: rigctl.toml's operator, else asked.",
+                help="Who does the charge (recorded). Default: rigctl.toml's operator, else the "
+                "answers file's, else asked; the line `operator: NAME (from SOURCE)` says which.",
             ),
         ] = None,
         out: Annotated[
@@ -211,11 +213,12 @@ def register(app: typer.Typer) -> None:
         Exit codes: 0 record complete, 2 bad input (answers file, rig file, record), 3 bench
         failure, 4 a bench limit exceeded, 130 interrupted (the record keeps every answer given).
         """
-        from rigctl.cli._defaults import pick
+        from rigctl.cli._defaults import pick, resolve
 
         if resume is None:
             rig = pick("rig", rig, none="the packaged thesis prototype")
-        operator = pick("operator", operator, none="asked")
+        # said once the answers file and the record are read: they may name the operator too
+        who = resolve("operator", operator)
         options = bench_options(
             seed=seed,
             realtime=realtime,
@@ -226,14 +229,18 @@ def register(app: typer.Typer) -> None:
             with_sim_node=with_sim_node,
             settings=backend_settings,
         )
-        _gas_charge(rig, operator, out, resume, answers, backend, options)
+        _gas_charge(rig, who, out, resume, answers, backend, options)
 
     app.add_typer(checklist, name="checklist")
 
 
+#: the operator line before the name is asked: where rigctl looked for one
+_ASKED = "asked (no --operator, none in rigctl.toml, the answers file or the record)"
+
+
 def _gas_charge(
     rig_path: Path | None,
-    operator: str | None,
+    who: Setting | None,
     out: Path | None,
     resume: Path | None,
     answers_path: Path | None,
@@ -272,12 +279,29 @@ def _gas_charge(
     backend = None if backend_name is None else open_backend(backend_name, rig, options)
     answers = AnswersFile.load(answers_path, STEPS) if answers_path else None
 
+    operator = who.value if who is not None else None
     if resume is not None:
         record = resume_record(resume, rig)
         if out is not None and out.resolve() != resume.resolve():
             record.path = out
+        first = record.data.get("operator")
+        if first and operator and operator != first:
+            said = f"{operator} (from {who.source if who else '?'}; the record's: {first})"
+        elif first:
+            said = f"{first} (from the resumed record {resume})"
+        else:
+            said = _ASKED
     else:
         name = operator or (answers.operator if answers else None)
+        if who is not None:
+            said = f"{name} (from {who.source})"
+            if answers is not None and answers.operator and answers.operator != name:
+                said += f"; the answers file's {answers.operator!r} is not taken"
+        elif name and answers is not None:
+            line = f":{answers.operator_line}" if answers.operator_line else ""
+            said = f"{name} (from the answers file {answers.path}{line})"
+        else:
+            said = _ASKED
         if not name and answers is not None:
             raise ChecklistError(
                 "who does the charge? give --operator NAME or `operator = ...` in the file",
@@ -307,6 +331,7 @@ def _gas_charge(
     else:
         op = TerminalOperator(console)
 
+    err.print(f"operator: {escape(said)}")
     console.print(
         f"gas-charge record: [bold]{escape(str(record.path))}[/] (written after every answer)"
     )
@@ -315,6 +340,7 @@ def _gas_charge(
     try:
         if not record.data.get("operator"):
             record.data["operator"] = _ask_operator(console)
+            err.print(f"operator: {escape(record.data['operator'])} (typed at the prompt)")
         elif operator and resume is not None and operator != record.data["operator"]:
             record.data.setdefault("operators", [record.data["operator"]]).append(operator)
         if bench is not None:
