@@ -141,12 +141,11 @@ def parse_fix(items: Sequence[str]) -> dict[str, float]:
             raise IdentifyError(
                 "not a number", field=f"--fix {name}", value=text, allowed=specs[name].allowed()
             ) from None
-        if not specs[name].check(value):
+        refused = specs[name].refusal(value)
+        if refused is not None:
+            problem, allowed, hint = refused
             raise ParameterError(
-                "outside the parameter's range",
-                field=f"--fix {name}",
-                value=value,
-                allowed=specs[name].allowed(),
+                problem, field=f"--fix {name}", value=value, allowed=allowed, hint=hint
             )
         if name in out and out[name] != value:
             raise IdentifyError(

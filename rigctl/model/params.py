@@ -12,6 +12,10 @@ state of DESIGN.md.
 The parameter file (``--params FILE.toml``) is flat: ``name = value`` with the names below, each
 ending in its SI unit. Any subset may be given; an unknown name, a wrong type or a value outside
 its physical range is a ``ParameterError`` naming the file, the line, the name and the range.
+So is a value outside the plausible range of a strut like this one (``ParamSpec``), in a
+parameter or rig file or ``--fix``: far more often a slip of unit (6.4 written for 6.4 MPa)
+than a real strut, so the error offers the readings of the value in the other units of the
+field's unit that would be plausible ("did you mean 6.4 MPa = 6.4e6 Pa?", ``OTHER_UNITS``).
 
 A parameter file may also state the standard uncertainty of nominal values, in one
 ``[standard_error]`` table after the values: ``name = SE`` with the same names and units (e.g.
@@ -44,6 +48,42 @@ _CHARGE_STROKE_ACC1_M = 137.27e-3
 _CHARGE_STROKE_ACC2_M = 34.31e-3
 
 
+#: plausible ranges (``ParamSpec.plausible_minimum``) of the quantities of a strut like the
+#: thesis prototype (32 mm piston, 0.04-0.16 l accumulators, 6.5 MPa), wide enough for any strut
+#: on a 25 kN bench: a value outside is far more likely a slip of unit than a real strut
+#: 5-200 mm piston
+_PLAUSIBLE_DIAMETER_M = (5e-3, 0.2)
+#: 1 cm3 to 20 l of gas or oil
+_PLAUSIBLE_VOLUME_M3 = (1e-6, 20e-3)
+#: a gas charge of 0.1-50 MPa (the transducers' 50 MPa range, DESIGN.md)
+_PLAUSIBLE_CHARGE_PA = (0.1e6, 50e6)
+#: ambient pressure from about 9 km altitude to a deep mine
+_PLAUSIBLE_ATMOSPHERE_PA = (30e3, 110e3)
+#: 0.1-3 GPa: mineral oil with entrained air up to steel-walled stiff oil
+_PLAUSIBLE_BULK_MODULUS_PA = (0.1e9, 3e9)
+#: mineral, synthetic and water-glycol hydraulic fluids
+_PLAUSIBLE_OIL_DENSITY_KG_M3 = (600.0, 1300.0)
+#: valve orifice areas of 0.001-100 mm2 (the piston itself is 804 mm2)
+_PLAUSIBLE_VALVE_AREA_M2 = (1e-9, 100e-6)
+#: a valve spring of 1-1000 N/mm
+_PLAUSIBLE_VALVE_SPRING_N_M = (1e3, 1e6)
+#: valve travels and preloads of up to 10 mm
+_PLAUSIBLE_VALVE_TRAVEL_M = (0.0, 10e-3)
+#: friction of up to 5 kN (a fifth of the 25 kN actuator)
+_PLAUSIBLE_FRICTION_N = (0.0, 5e3)
+#: a thermal time constant of 10 ms to 1000 s
+_PLAUSIBLE_TAU_S = (0.01, 1000.0)
+#: friction's static peak within 0.01-100 mm/s, its decay within 0.1-1000 mm/s (fig. 4.11: a few
+#: mm/s and 0.05-0.1 m/s)
+_PLAUSIBLE_PEAK_VELOCITY_M_S = (1e-5, 0.1)
+_PLAUSIBLE_DECAY_VELOCITY_M_S = (1e-4, 1.0)
+#: SV10 delay terms (eq. 4.18: 0.42 ms/MPa2, 0.20 ms/MPa, 41.9 ms) of at most a second each at
+#: a 10 MPa drop
+_PLAUSIBLE_SV10_C2_S_MPA2 = (0.0, 10e-3)
+_PLAUSIBLE_SV10_C1_S_MPA = (0.0, 0.1)
+_PLAUSIBLE_SV10_C0_S = (0.0, 1.0)
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """How one parameter is described, bounded and sourced."""
@@ -57,6 +97,12 @@ class ParamSpec:
     #: False: the minimum itself is not allowed (volume > 0, not >= 0)
     minimum_inclusive: bool = False
     maximum_inclusive: bool = True
+    #: the range a strut of this kind on a bench like this plausibly has (inclusive), a decade
+    #: or more either side of the thesis prototype: a value outside it is, most likely, written
+    #: in another unit (6.4 for 6.4 MPa), and a parameter file giving it is refused
+    #: (``plausible``, ``unit_hint``). None: the physical range is all there is
+    plausible_minimum: float | None = None
+    plausible_maximum: float | None = None
 
     def allowed(self) -> str:
         lo = (
@@ -85,6 +131,82 @@ class ParamSpec:
             and (value > self.maximum or (value == self.maximum and not self.maximum_inclusive))
         )
 
+    def plausible(self, value: float) -> bool:
+        """Within the physical range and the plausible one (``plausible_minimum``)."""
+        if not self.check(value):
+            return False
+        lo, hi = self.plausible_minimum, self.plausible_maximum
+        return (lo is None or value >= lo) and (hi is None or value <= hi)
+
+    def plausible_range(self) -> str:
+        """``1e+05 <= acc1_charge_pressure_Pa <= 5e+07 [Pa]``: the plausible range, within
+        the physical one (``allowed`` without a plausible range)."""
+        if self.plausible_minimum is None and self.plausible_maximum is None:
+            return self.allowed()
+        lo = self.plausible_minimum if self.plausible_minimum is not None else self.minimum
+        hi = self.plausible_maximum if self.plausible_maximum is not None else self.maximum
+        left = "" if lo is None else f"{_num(lo)} <= "
+        right = "" if hi is None else f" <= {_num(hi)}"
+        return f"{left}{self.name}{right}" + (f" [{self.unit}]" if self.unit else "")
+
+    def unit_hint(self, value: float) -> str | None:
+        """``did you mean 6.4 MPa = 6.4e6 Pa?``: the readings of ``value`` in the other units
+        of this parameter's unit (``OTHER_UNITS``) that are plausible, or None."""
+        if not math.isfinite(value):
+            return None
+        meant = []
+        for name, to_si in OTHER_UNITS.get(self.unit, ()):
+            si = to_si(value)
+            if self.plausible(si):
+                meant.append(f"{_num(value)} {name} = {_num(si)} {self.unit}")
+        return f"did you mean {' or '.join(meant)}?" if meant else None
+
+    def refusal(self, value: float) -> tuple[str, str, str | None] | None:
+        """None for a plausible value, else (problem, allowed range, unit hint or None)."""
+        if not self.check(value):
+            return "value outside its physical range", self.allowed(), self.unit_hint(value)
+        if not self.plausible(value):
+            return (
+                "value outside the plausible range of a strut like this (a value in another unit?)",
+                self.plausible_range(),
+                self.unit_hint(value),
+            )
+        return None
+
+
+def _num(x: float) -> str:
+    """``6.4e6``, ``0.032``, ``101325``: ``:g`` without its ``+`` and leading exponent 0."""
+    text = f"{x:g}"
+    mantissa, e, exponent = text.partition("e")
+    if not e:
+        return text
+    return f"{mantissa}e{int(exponent)}"
+
+
+def _scale(factor: float) -> Any:
+    return lambda value: value * factor
+
+
+#: other units a parameter's value may be written in by mistake, by its SI unit: (name, the
+#: value in that unit -> SI). Pressures as gauges and data sheets give them, lengths and
+#: volumes as drawings do, temperatures in °C
+OTHER_UNITS: dict[str, tuple[tuple[str, Any], ...]] = {
+    "Pa": (("MPa", _scale(1e6)), ("bar", _scale(1e5)), ("kPa", _scale(1e3)),
+           ("GPa", _scale(1e9)), ("mbar", _scale(1e2))),
+    "m": (("mm", _scale(1e-3)), ("cm", _scale(1e-2)), ("µm", _scale(1e-6))),
+    "m2": (("mm2", _scale(1e-6)), ("cm2", _scale(1e-4))),
+    "m3": (("l", _scale(1e-3)), ("cm3", _scale(1e-6)), ("mm3", _scale(1e-9))),
+    "N": (("kN", _scale(1e3)),),
+    "N/m": (("N/mm", _scale(1e3)),),
+    "m/s": (("mm/s", _scale(1e-3)), ("cm/s", _scale(1e-2))),
+    "s": (("ms", _scale(1e-3)),),
+    "s/MPa": (("ms/MPa", _scale(1e-3)),),
+    "s/MPa2": (("ms/MPa2", _scale(1e-3)),),
+    "A": (("mA", _scale(1e-3)),),
+    "K": (("°C", lambda value: value + 273.15),),
+    "kg/m3": (("g/cm3", _scale(1e3)),),
+}  # fmt: skip
+
 
 def _p(
     unit: str,
@@ -95,6 +217,7 @@ def _p(
     *,
     minimum_inclusive: bool = False,
     maximum_inclusive: bool = True,
+    plausible: tuple[float | None, float | None] = (None, None),
 ) -> dict[str, Any]:
     return {
         "unit": unit,
@@ -104,6 +227,8 @@ def _p(
         "maximum": maximum,
         "minimum_inclusive": minimum_inclusive,
         "maximum_inclusive": maximum_inclusive,
+        "plausible_minimum": plausible[0],
+        "plausible_maximum": plausible[1],
     }
 
 
@@ -118,17 +243,35 @@ class StrutParams:
     # --- geometry --------------------------------------------------------------------------
     piston_diameter_m: float = _field(
         _PISTON_DIAMETER_M,
-        **_p("m", "thesis 3.4, 4.1.3: 32 mm piston", "strut piston diameter", 0.0),
+        **_p(
+            "m",
+            "thesis 3.4, 4.1.3: 32 mm piston",
+            "strut piston diameter",
+            0.0,
+            plausible=_PLAUSIBLE_DIAMETER_M,
+        ),
     )
 
     # --- accumulators and charge -------------------------------------------------------------
     acc1_gas_volume_m3: float = _field(
         0.16e-3,
-        **_p("m3", "thesis 3.4: 0.16 l accumulator", "accumulator 1 gas volume at charge", 0.0),
+        **_p(
+            "m3",
+            "thesis 3.4: 0.16 l accumulator",
+            "accumulator 1 gas volume at charge",
+            0.0,
+            plausible=_PLAUSIBLE_VOLUME_M3,
+        ),
     )
     acc2_gas_volume_m3: float = _field(
         0.04e-3,
-        **_p("m3", "thesis 3.4: 0.04 l accumulator", "accumulator 2 gas volume at charge", 0.0),
+        **_p(
+            "m3",
+            "thesis 3.4: 0.04 l accumulator",
+            "accumulator 2 gas volume at charge",
+            0.0,
+            plausible=_PLAUSIBLE_VOLUME_M3,
+        ),
     )
     acc1_volume_m3: float = _field(
         0.16e-3 + _CHARGE_STROKE_ACC1_M * _PISTON_AREA_M2,
@@ -137,6 +280,7 @@ class StrutParams:
             "derived: thesis 3.4.1 step 7, 0.16 l + 137.27 mm x piston area",
             "accumulator 1 volume above the floating piston when it is at the bottom",
             0.0,
+            plausible=_PLAUSIBLE_VOLUME_M3,
         ),
     )
     acc2_volume_m3: float = _field(
@@ -146,15 +290,30 @@ class StrutParams:
             "derived: thesis 3.4.1 step 6, 0.04 l + 34.31 mm x piston area",
             "accumulator 2 volume above the floating piston when it is at the bottom",
             0.0,
+            plausible=_PLAUSIBLE_VOLUME_M3,
         ),
     )
     acc1_charge_pressure_Pa: float = _field(
         6.5e6,
-        **_p("Pa", "thesis 3.4.1 step 7: 6.5 MPa", "accumulator 1 charge pressure", 0.0, 50e6),
+        **_p(
+            "Pa",
+            "thesis 3.4.1 step 7: 6.5 MPa",
+            "accumulator 1 charge pressure",
+            0.0,
+            50e6,
+            plausible=_PLAUSIBLE_CHARGE_PA,
+        ),
     )
     acc2_charge_pressure_Pa: float = _field(
         6.5e6,
-        **_p("Pa", "thesis 3.4.1 step 6: 6.5 MPa", "accumulator 2 charge pressure", 0.0, 50e6),
+        **_p(
+            "Pa",
+            "thesis 3.4.1 step 6: 6.5 MPa",
+            "accumulator 2 charge pressure",
+            0.0,
+            50e6,
+            plausible=_PLAUSIBLE_CHARGE_PA,
+        ),
     )
     atmospheric_pressure_Pa: float = _field(
         101325.0,
@@ -165,6 +324,7 @@ class StrutParams:
             0.0,
             200e3,
             minimum_inclusive=True,
+            plausible=_PLAUSIBLE_ATMOSPHERE_PA,
         ),
     )
     charge_temperature_K: float = _field(
@@ -194,6 +354,7 @@ class StrutParams:
             "thesis 4.4: 6.5 s fitted to the prototype (4.3.2.1 used 3.2 s)",
             "thermal time constant tau of the energy equation, eq. 4.13",
             0.0,
+            plausible=_PLAUSIBLE_TAU_S,
         ),
     )
 
@@ -205,6 +366,7 @@ class StrutParams:
             "assumed: mineral hydraulic oil (ISO VG 32) at 20 °C, 850-880 kg/m3",
             "oil density rho in the orifice equations",
             0.0,
+            plausible=_PLAUSIBLE_OIL_DENSITY_KG_M3,
         ),
     )
     oil_bulk_modulus_Pa: float = _field(
@@ -214,6 +376,7 @@ class StrutParams:
             "assumed: effective bulk modulus of mineral oil with steel walls, 1.2-1.8 GPa",
             "bulk modulus beta, eq. 4.7",
             0.0,
+            plausible=_PLAUSIBLE_BULK_MODULUS_PA,
         ),
     )
     oil_volume_m3: float = _field(
@@ -223,6 +386,7 @@ class StrutParams:
             "assumed: strut cylinder, valve block and passages, about 0.3 l (not stated)",
             "oil volume V_oil compressed between the piston and the accumulators, eq. 4.7",
             0.0,
+            plausible=_PLAUSIBLE_VOLUME_M3,
         ),
     )
 
@@ -250,7 +414,13 @@ class StrutParams:
     )
     blowoff_parallel_area_m2: float = _field(
         1.33e-6,
-        **_p("m2", "thesis eq. 4.21: A_p = 1.33 mm2", "blow-off valve parallel orifice A_p", 0.0),
+        **_p(
+            "m2",
+            "thesis eq. 4.21: A_p = 1.33 mm2",
+            "blow-off valve parallel orifice A_p",
+            0.0,
+            plausible=_PLAUSIBLE_VALVE_AREA_M2,
+        ),
     )
     blowoff_area_compression_m2: float = _field(
         5.74e-6,
@@ -259,6 +429,7 @@ class StrutParams:
             "thesis eq. 4.21: A_v-compression = 5.74 mm2 (C_d included)",
             "blow-off annular area after opening, compression",
             0.0,
+            plausible=_PLAUSIBLE_VALVE_AREA_M2,
         ),
     )
     blowoff_area_rebound_m2: float = _field(
@@ -268,6 +439,7 @@ class StrutParams:
             "thesis eq. 4.21: A_v-rebound = 7.55 mm2 (C_d included)",
             "blow-off annular area after opening, rebound",
             0.0,
+            plausible=_PLAUSIBLE_VALVE_AREA_M2,
         ),
     )
     blowoff_seat_area_m2: float = _field(
@@ -277,11 +449,18 @@ class StrutParams:
             "thesis 4.1.3: A_m = 3 mm2",
             "area the pressure acts on to open the blow-off valve (A_m, eq. 4.4)",
             0.0,
+            plausible=_PLAUSIBLE_VALVE_AREA_M2,
         ),
     )
     blowoff_spring_rate_N_m: float = _field(
         21.99e3,
-        **_p("N/m", "thesis 3.3.1: 21.99 N/mm", "blow-off spring stiffness K, eq. 4.4", 0.0),
+        **_p(
+            "N/m",
+            "thesis 3.3.1: 21.99 N/mm",
+            "blow-off spring stiffness K, eq. 4.4",
+            0.0,
+            plausible=_PLAUSIBLE_VALVE_SPRING_N_M,
+        ),
     )
     blowoff_preload_compression_m: float = _field(
         0.60e-3,
@@ -291,6 +470,7 @@ class StrutParams:
             "blow-off spring preload, compression (eq. 4.4)",
             0.0,
             minimum_inclusive=True,
+            plausible=_PLAUSIBLE_VALVE_TRAVEL_M,
         ),
     )
     blowoff_preload_rebound_m: float = _field(
@@ -301,6 +481,7 @@ class StrutParams:
             "blow-off spring preload, rebound (eq. 4.4)",
             0.0,
             minimum_inclusive=True,
+            plausible=_PLAUSIBLE_VALVE_TRAVEL_M,
         ),
     )
     blowoff_opening_m: float = _field(
@@ -310,6 +491,7 @@ class StrutParams:
             "thesis 4.1.3: displacement to fully open = 0.1 mm (basic model, eq. 4.5)",
             "blow-off travel from cracking to fully open (basic valve model only)",
             0.0,
+            plausible=_PLAUSIBLE_VALVE_TRAVEL_M,
         ),
     )
     cvv_area_c3_m2_A3: float = _field(
@@ -350,6 +532,7 @@ class StrutParams:
             "SV10 delay, quadratic term",
             0.0,
             minimum_inclusive=True,
+            plausible=_PLAUSIBLE_SV10_C2_S_MPA2,
         ),
     )
     sv10_delay_c1_s_MPa: float = _field(
@@ -360,6 +543,7 @@ class StrutParams:
             "SV10 delay, linear term",
             0.0,
             minimum_inclusive=True,
+            plausible=_PLAUSIBLE_SV10_C1_S_MPA,
         ),
     )
     sv10_delay_c0_s: float = _field(
@@ -370,6 +554,7 @@ class StrutParams:
             "SV10 delay at zero pressure drop",
             0.0,
             minimum_inclusive=True,
+            plausible=_PLAUSIBLE_SV10_C0_S,
         ),
     )
 
@@ -382,6 +567,7 @@ class StrutParams:
             "friction peak, compression",
             0.0,
             minimum_inclusive=True,
+            plausible=_PLAUSIBLE_FRICTION_N,
         ),
     )
     friction_static_rebound_N: float = _field(
@@ -392,6 +578,7 @@ class StrutParams:
             "friction peak, rebound",
             0.0,
             minimum_inclusive=True,
+            plausible=_PLAUSIBLE_FRICTION_N,
         ),
     )
     friction_dynamic_compression_N: float = _field(
@@ -402,6 +589,7 @@ class StrutParams:
             "dynamic friction, compression",
             0.0,
             minimum_inclusive=True,
+            plausible=_PLAUSIBLE_FRICTION_N,
         ),
     )
     friction_dynamic_rebound_N: float = _field(
@@ -412,6 +600,7 @@ class StrutParams:
             "dynamic friction, rebound",
             0.0,
             minimum_inclusive=True,
+            plausible=_PLAUSIBLE_FRICTION_N,
         ),
     )
     friction_peak_velocity_m_s: float = _field(
@@ -421,6 +610,7 @@ class StrutParams:
             "assumed: read off fig. 4.11, the static peak sits within the first few mm/s",
             "velocity at which friction reaches its static peak",
             0.0,
+            plausible=_PLAUSIBLE_PEAK_VELOCITY_M_S,
         ),
     )
     friction_decay_velocity_m_s: float = _field(
@@ -430,6 +620,7 @@ class StrutParams:
             "assumed: read off fig. 4.11, dynamic friction is reached by about 0.05-0.1 m/s",
             "velocity scale over which friction falls from peak to dynamic value",
             0.0,
+            plausible=_PLAUSIBLE_DECAY_VELOCITY_M_S,
         ),
     )
 
@@ -493,10 +684,14 @@ class StrutParams:
         *,
         file: str | Path | None = None,
         text: str | None = None,
+        plausible: bool = False,
     ) -> StrutParams:
         """A validated copy with ``overrides`` applied.
 
         ``file`` and ``text`` (the file's contents) only serve the error message's location.
+        ``plausible``: also refuse a value outside its plausible range (``ParamSpec``), for
+        values a person wrote (a parameter or rig file); values rigctl computed (a fit's
+        iterate, a charge record) are held to the physical range only.
         """
         specs = self.specs()
         types = {f.name: f.type for f in dataclasses.fields(self)}
@@ -534,15 +729,13 @@ class StrutParams:
                     value=value,
                     allowed=spec.allowed(),
                 )
-            if not spec.check(float(value)):
+            refused = spec.refusal(float(value))
+            if refused is not None and (plausible or not spec.check(float(value))):
+                problem, allowed, hint = refused
                 raise ParameterError(
-                    "value outside its physical range",
-                    file=file,
-                    line=line,
-                    field=name,
-                    value=value,
-                    allowed=spec.allowed(),
-                )
+                    problem, file=file, line=line, field=name, value=value, allowed=allowed,
+                    hint=hint,
+                )  # fmt: skip
             clean[name] = float(value)
         new = dataclasses.replace(self, **clean)
         new._check_consistency(file)
@@ -566,7 +759,7 @@ class StrutParams:
         """Defaults (or ``base``) overridden by the flat ``name = value`` table in ``path``."""
         path = Path(path)
         values, text = read_param_file(path)
-        return (base or cls()).replace(values, file=path, text=text)
+        return (base or cls()).replace(values, file=path, text=text, plausible=True)
 
 
 #: the table of a parameter file that states standard uncertainties of its values

@@ -422,7 +422,7 @@ def _params(doc: TomlDoc, table: Table | None, base: StrutParams) -> StrutParams
     # StrutParams reports unknown names and ranges; give it the file for the location
     overrides: dict[str, Any] = dict(table.data)
     try:
-        return base.replace(overrides, file=doc.path, text=doc.text)
+        return base.replace(overrides, file=doc.path, text=doc.text, plausible=True)
     except Exception as exc:  # ParameterError -> ConfigError, same facts
         from rigctl.errors import ParameterError
 
