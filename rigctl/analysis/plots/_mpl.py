@@ -54,6 +54,9 @@ DEFAULT_FORMAT = "png"
 def save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` (format from the suffix: .png or .svg) and free it; the path written.
 
+    Laid out with ``tight_layout`` unless the figure has a layout of its own
+    (``new_figure(..., layout="constrained")``, which keeps a suptitle clear of its panels).
+
     A path without a suffix gets ``.png`` appended, as matplotlib does; the returned path is the
     file actually on disk, not the name asked for.
     """
@@ -62,7 +65,8 @@ def save(fig: Figure, path: str | Path) -> Path:
         path = path.with_name(f"{path.name}.{DEFAULT_FORMAT}")
     path.parent.mkdir(parents=True, exist_ok=True)
     with plt.rc_context(STYLE):
-        fig.tight_layout()
+        if fig.get_layout_engine() is None:  # a figure made with its own layout keeps it
+            fig.tight_layout()
         fig.savefig(path, format=path.suffix[1:].lower())
     plt.close(fig)
     return path

@@ -30,11 +30,22 @@ def group_figure(
     n = len(names)
     ncols = min(COLUMNS, n)
     nrows = math.ceil(n / ncols)
+    # constrained layout reserves the suptitle's height above the panels' two-line titles;
+    # tight_layout let it run into the top row's titles once the figure had several rows
     fig, axes = new_figure(
-        4.0 * ncols, 2.8 * nrows + 0.4, nrows=nrows, ncols=ncols, squeeze=False, sharex=True
+        4.0 * ncols,
+        2.8 * nrows + 0.4,
+        nrows=nrows,
+        ncols=ncols,
+        squeeze=False,
+        sharex=True,
+        layout="constrained",
     )
     for ax in axes.flat[n:]:
         ax.set_visible(False)
+    # sharex labels only the bottom row: a column whose last panels are hidden keeps its times
+    for ax in axes.flat[max(n - ncols, 0) : n]:
+        ax.tick_params(axis="x", labelbottom=True)
     for ax, (_, s) in zip(axes.flat, series.iterrows(), strict=False):
         p = points[points["series"] == s["series"]]
         p = p[p["started_utc"].notna()]
