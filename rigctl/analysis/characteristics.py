@@ -524,6 +524,15 @@ def friction_trace(samples: pd.DataFrame, piston_area_m2: float) -> np.ndarray:
     return ch.force - ch.p_strut * piston_area_m2
 
 
+def _region_current(measured: np.ndarray, region: Any) -> float:
+    """The CVV current of a friction row [A]: the mean measured current over the region, else
+    (a run that records none) the current its segment commands, else NaN."""
+    finite = measured[np.isfinite(measured)]
+    if finite.size:
+        return float(finite.mean())
+    return float(getattr(region, "cvv_current_command_A", math.nan))
+
+
 def friction_rows(
     samples: pd.DataFrame,
     regions: pd.DataFrame,
@@ -567,7 +576,7 @@ def friction_rows(
                 "friction_se_N": est.se,
                 "n_used": est.n_used,
                 "n_rejected": est.n_rejected,
-                "cvv_current_A": float(np.nanmean(ch.current[a:b])),
+                "cvv_current_A": _region_current(ch.current[a:b], r),
                 "accumulators": _accs(ch, a),
                 "region": first_region + i,
                 "t_start_s": float(r.t_start_s),

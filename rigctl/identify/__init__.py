@@ -41,11 +41,15 @@ from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
+import numpy as np
+
 from rigctl.errors import ParameterError
 from rigctl.identify._blowoff import identify_blowoff
 from rigctl.identify._cvv import identify_cvv
+from rigctl.identify._cvv_step import NAME as CVV_LAG_NAME
 from rigctl.identify._cvv_step import identify_cvv_response
 from rigctl.identify._friction import identify_friction
+from rigctl.identify._gas import PARAMETERS as GAS_PARAMETERS
 from rigctl.identify._gas import identify_gas
 from rigctl.identify._oil import identify_oil
 from rigctl.identify._result import (
@@ -85,6 +89,19 @@ _PRIOR_PARAMETERS = (
     "sv10_delay_c0_s",
     "oil_bulk_modulus_Pa",
 )
+
+#: the groups that read the measured CVV current (the samples' ``cvv_current``), and why: a
+#: run that records none (an imported run whose map gives no current channel) is not used by
+#: them, and the output says so, instead of a current taken as 0 A (the hardest damping)
+MEASURED_CURRENT = {
+    "gas": "its model is driven by the measured current, the damping of every stroke",
+    "cvv_response": "it times the spool against the measured coil current at each switch",
+}
+#: the groups whose points each need a CVV current: the commanded one of the segment markers,
+#: else the measured one (``rigctl.analysis.regions``)
+POINT_CURRENT = ("cvv", "blowoff")
+#: the parameters of the groups of ``MEASURED_CURRENT``, left nominal without a current
+_CURRENT_PARAMETERS = {"gas": GAS_PARAMETERS, "cvv_response": (CVV_LAG_NAME,)}
 
 _IDENTIFIERS: dict[str, Callable[[list[Run], dict[str, float]], GroupResult]] = {
     "gas": identify_gas,
@@ -179,6 +196,7 @@ def identify(
             raise IdentifyError("unknown group", field="--only", value=g, allowed=", ".join(GROUPS))
     fixed = dict(fix or {})
     runs, notes = load_runs(list(paths), progress, params)
+    no_measured, no_current = _without_current(runs, notes)
     say = progress or (lambda _s: None)
     done: dict[str, GroupResult] = {}
     #: values of the groups identified first, for the models of the groups after them
@@ -196,10 +214,16 @@ def identify(
             )
             continue
         say(f"identifying {name}")
-        if name in FIRST or not prior:
-            group_runs = runs
-        else:
-            group_runs = [replace(r, nominal=r.nominal.replace(prior)) for r in runs]
+        group_runs = runs
+        if name in MEASURED_CURRENT:
+            group_runs = [r for r in runs if r.name not in no_measured]
+        elif name in POINT_CURRENT:
+            group_runs = [r for r in runs if r.name not in no_current]
+        if not group_runs:
+            done[name] = _no_current_result(name, runs)
+            continue
+        if name not in FIRST and prior:
+            group_runs = [replace(r, nominal=r.nominal.replace(prior)) for r in group_runs]
         done[name] = identifier(group_runs, fixed)
         if name in FIRST:
             prior.update(
@@ -220,6 +244,67 @@ def identify(
         notes,
         runs,
     )
+
+
+def _measured_current(run: Run) -> bool:
+    s = run.analysis.samples
+    if "cvv_current" not in s.columns:
+        return False
+    return bool(np.isfinite(s["cvv_current"].to_numpy(dtype=float)).any())
+
+
+def _commanded_current(run: Run) -> bool:
+    seg = run.analysis.segments
+    if "cvv_current_A" not in seg.columns:
+        return False
+    return bool(np.isfinite(seg["cvv_current_A"].to_numpy(dtype=float)).any())
+
+
+def _without_current(runs: list[Run], notes: list[str]) -> tuple[set[str], set[str]]:
+    """The runs without a measured CVV current, and those without any (neither measured nor
+    commanded by segment markers); a note for each, naming the groups it is not used for."""
+    no_measured: set[str] = set()
+    no_current: set[str] = set()
+    for run in runs:
+        if _measured_current(run):
+            continue
+        no_measured.add(run.name)
+        why = "; ".join(f"{g}: {reason}" for g, reason in MEASURED_CURRENT.items())
+        note = (
+            f"{run.name}: no measured CVV current (its cvv_current channel holds no value, "
+            "e.g. an imported run whose map gives none): not used for "
+            f"{' and '.join(MEASURED_CURRENT)} ({why})"
+        )
+        if _commanded_current(run):
+            note += f"; {' and '.join(POINT_CURRENT)} take the current its segments command"
+        else:
+            no_current.add(run.name)
+            note += (
+                f"; nor for {' and '.join(POINT_CURRENT)}: their points are per CVV current "
+                "and no segment of the run commands one either"
+            )
+        notes.append(note)
+    return no_measured, no_current
+
+
+def _no_current_result(name: str, runs: list[Run]) -> GroupResult:
+    """The group's result when none of ``runs`` records the CVV current it needs."""
+    if name in MEASURED_CURRENT:
+        what, where, reason = "a measured CVV current", "channel", MEASURED_CURRENT[name]
+    else:
+        what, where, reason = "a CVV current", "channel or segment markers", "its points are per"
+        reason += " CVV current"
+    message = (
+        f"no run records {what} (cvv_current {where}): {reason}; record or import the current "
+        "to identify it"
+    )
+    nominal = runs[0].nominal
+    specs = nominal.specs()
+    undetermined = [
+        Undetermined(p, name, float(getattr(nominal, p)), specs[p].unit, f"no run records {what}")
+        for p in _CURRENT_PARAMETERS.get(name, ())
+    ]
+    return GroupResult(name, "refused", message, undetermined=undetermined)
 
 
 def companion_dir(out: Path) -> Path:
