@@ -161,6 +161,8 @@ def parse_fix(items: Sequence[str]) -> dict[str, float]:
         refused = specs[name].refusal(value)
         if refused is not None:
             problem, allowed, hint = refused
+            if not specs[name].check(value):
+                problem = "outside the parameter's range"
             raise ParameterError(
                 problem, field=f"--fix {name}", value=value, allowed=allowed, hint=hint
             )
