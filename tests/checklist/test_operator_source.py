@@ -50,3 +50,26 @@ def test_rigctl_toml_operator_is_said_to_be_from_it(tmp_path):
     lines, recorded, _ = _charge(tmp_path, operator=None, cwd=tmp_path)
     assert recorded == "T. Oml"
     assert lines == ["operator: T. Oml (from ./rigctl.toml:2)"]
+
+
+def _lines(res) -> list[str]:
+    return [" ".join(ln.split()) for ln in res.stderr.splitlines() if ln.startswith("operator:")]
+
+
+def test_a_typed_name_and_a_resumed_record_are_said_to_be_so(tmp_path):
+    out = tmp_path / "charge.json"
+    # the name at the prompt, then end of input at the first step: the record is kept
+    res = run_cli("checklist", "gas-charge", "--out", out, input="J. Typed\n", columns=200)
+    assert res.returncode == 130, res.stderr
+    assert _lines(res) == [
+        "operator: asked (no --operator, none in rigctl.toml, the answers file or the record)",
+        "operator: J. Typed (typed at the prompt)",
+    ]
+    res = run_cli("checklist", "gas-charge", "--resume", out, input="", columns=200)
+    assert _lines(res) == [f"operator: J. Typed (from the resumed record {out})"]
+    res = run_cli(
+        "checklist", "gas-charge", "--resume", out, "--operator", "K. Second", input="",
+        columns=200,
+    )  # fmt: skip
+    assert _lines(res) == ["operator: K. Second (from --operator; the record's: J. Typed)"]
+    assert json.loads(out.read_text(encoding="utf-8"))["operators"] == ["J. Typed", "K. Second"]
