@@ -84,3 +84,10 @@ def test_identify_fix_in_the_wrong_unit_is_refused_before_reading_runs(tmp_path)
     said = _said(res)
     assert "--fix acc2_charge_pressure_Pa:" in said
     assert "did you mean 6.5 MPa = 6.5e6 Pa" in said
+
+
+def test_model_params_lists_the_range_a_file_may_give(tmp_path):
+    res = run_cli("model", "params", columns=200)
+    assert res.returncode == 0, res.stderr
+    row = next(ln for ln in res.stdout.splitlines() if "acc1_charge_pressure_Pa" in ln)
+    assert "100000 <= x <= 5e+07" in row

@@ -151,14 +151,19 @@ def _check_positive(name: str, value: float, unit: str) -> None:
 
 
 def _allowed(spec: Any) -> str:
-    """The range of a ParamSpec as a short text: '> 0', '0 <= x <= 1.5'."""
+    """The range a parameter file may give, as a short text: '> 0', '0 <= x <= 1.5'; the
+    plausible range where the parameter has one (``ParamSpec.plausible_minimum``)."""
     lo, hi = spec.minimum, spec.maximum
-    if lo is None and hi is None:
-        return "any"
     lo_op = "<=" if spec.minimum_inclusive else "<"
     hi_op = "<=" if spec.maximum_inclusive else "<"
+    if spec.plausible_minimum is not None:
+        lo, lo_op = spec.plausible_minimum, "<="
+    if spec.plausible_maximum is not None:
+        hi, hi_op = spec.plausible_maximum, "<="
+    if lo is None and hi is None:
+        return "any"
     if hi is None:
-        return f"{'>=' if spec.minimum_inclusive else '>'} {lo:g}"
+        return f"{'>=' if lo_op == '<=' else '>'} {lo:g}"
     if lo is None:
         return f"{hi_op} {hi:g}"
     return f"{lo:g} {lo_op} x {hi_op} {hi:g}"
