@@ -59,8 +59,9 @@ _PLAUSIBLE_VOLUME_M3 = (1e-6, 20e-3)
 _PLAUSIBLE_CHARGE_PA = (0.1e6, 50e6)
 #: ambient pressure from about 9 km altitude to a deep mine
 _PLAUSIBLE_ATMOSPHERE_PA = (30e3, 110e3)
-#: 0.1-3 GPa: mineral oil with entrained air up to steel-walled stiff oil
-_PLAUSIBLE_BULK_MODULUS_PA = (0.1e9, 3e9)
+#: 0.1-10 GPa: mineral oil with entrained air (0.1 GPa) to well above any oil (about 2 GPa),
+#: so that an identified compliance a little stiff from noise is still written and read back
+_PLAUSIBLE_BULK_MODULUS_PA = (0.1e9, 10e9)
 #: mineral, synthetic and water-glycol hydraulic fluids
 _PLAUSIBLE_OIL_DENSITY_KG_M3 = (600.0, 1300.0)
 #: valve orifice areas of 0.001-100 mm2 (the piston itself is 804 mm2)
