@@ -109,7 +109,8 @@ def runs(
 ) -> None:
     """List the runs of the run folder, oldest first: procedure, UTC start, duration in s
     (first to last message, DAQ time), samples and result (completed, aborted and why, or
-    unfinished). Reads only each file's summary and metadata, never the samples.
+    unfinished). Reads only each file's summary and metadata, never the samples. A folder
+    without run files is not an error: it says so, exit 0.
 
     `rigctl runs index FOLDER` writes a catalogue of every run below a folder (Parquet) and
     `rigctl runs list` queries it by procedure, date, rig, result and operator."""
@@ -179,7 +180,10 @@ def index(
     duration, samples, result, operator, charge operator, backend, seed, DAQ rate, rigctl
     version) from each file's summary and metadata records only, never its samples. Files
     unchanged since the last index (same size and modification time) are not read again.
-    Query it with `rigctl runs list`; it is Parquet, for pandas, DuckDB or Spark too."""
+    Query it with `rigctl runs list`; it is Parquet, for pandas, DuckDB or Spark too.
+
+    A folder without run files is not an error (exit 0, as `rigctl runs` of an empty run
+    folder): it says that no run files were found there and writes an empty catalogue."""
     from rigctl.recording import catalogue as cat
 
     path = run_folder(None) if folder is None else folder
@@ -204,6 +208,13 @@ def index(
     except OSError as exc:
         raise ConfigError(f"cannot write the catalogue ({exc.strerror or exc})", file=target) \
             from None  # fmt: skip
+    if table.empty:
+        console.print(
+            f"no run files (*.mcap) found in {escape(str(path))} or below: the catalogue "
+            f"{escape(str(target))} lists no runs",
+            highlight=False,
+        )
+        return
     bad = int(table["result"].str.startswith("unfinished").sum())
     console.print(
         f"{len(table)} run(s) in {escape(str(target))}: {counts.read} read, {counts.kept} "
@@ -245,6 +256,31 @@ def _matches(values: Any, pattern: str | None) -> Any:
 
 
 RESULTS = ("completed", "aborted", "unfinished")
+#: how many near procedure names a --procedure that matches none is shown
+_SUGGESTIONS = 3
+
+
+def _suggest_procedure(pattern: str, procedures: Any, catalogue: Path) -> None:
+    """On stderr, when ``--procedure`` matches no procedure of the catalogue (a typo, most
+    likely): the nearest names it holds (difflib), else every name it holds."""
+    import difflib
+
+    if _matches(procedures, pattern).any():
+        return
+    known = sorted({str(p) for p in procedures if str(p)})
+    by_lower = {name.lower(): name for name in known}
+    close = difflib.get_close_matches(pattern.lower(), by_lower, n=_SUGGESTIONS, cutoff=0.6)
+    if close:
+        hint = "did you mean " + " or ".join(repr(by_lower[c]) for c in close) + "?"
+    elif known:
+        hint = "the procedures it holds: " + ", ".join(known)
+    else:
+        hint = "it holds no run with a procedure name"
+    err_console.print(
+        f"--procedure {escape(repr(pattern))}: no run in {escape(str(catalogue))} has this "
+        f"procedure; {escape(hint)}",
+        highlight=False,
+    )
 
 
 def list_runs(
@@ -255,7 +291,12 @@ def list_runs(
         ),
     ] = None,
     procedure: Annotated[
-        str | None, typer.Option("--procedure", help="Procedure name (wildcards * ? allowed).")
+        str | None,
+        typer.Option(
+            "--procedure",
+            help="Procedure name (wildcards * ? allowed); a name no run of the catalogue has "
+            "gets the nearest names it holds suggested.",
+        ),
     ] = None,
     since: Annotated[
         str | None, typer.Option("--since", help="Runs started on or after this UTC date/time.")
@@ -283,7 +324,8 @@ def list_runs(
     ] = False,
 ) -> None:
     """The runs of a catalogue (`rigctl runs index`) that match every filter given, oldest
-    first. Reads only the catalogue."""
+    first. Reads only the catalogue. No run matching (or none in the catalogue) is not an
+    error: it says so, exit 0 (as `rigctl runs` and `rigctl runs index` of an empty folder)."""
     import pandas as pd
     from rich.table import Table
 
@@ -325,11 +367,21 @@ def list_runs(
     if end is not None:
         keep &= started.notna() & (started < end)
     hits = table[keep.to_numpy(dtype=bool)]
+    if procedure is not None:
+        _suggest_procedure(procedure, table["procedure"], path)
     if as_json:
         out = hits.assign(
             started_utc=[None if pd.isna(t) else t.isoformat() for t in hits["started_utc"]]
         )
         typer.echo(out.to_json(orient="records", indent=2))
+        return
+    if hits.empty:
+        console.print(
+            f"no runs in {escape(str(path))} (it lists none; `rigctl runs index` finds them)"
+            if table.empty
+            else f"no run of the {len(table)} in {escape(str(path))} matches the filters",
+            highlight=False,
+        )
         return
     shown = Table(
         title=f"{len(hits)} of {len(table)} run(s) in {escape(str(path))}", title_justify="left"
