@@ -543,7 +543,44 @@ def analyze_samples(
     )
 
 
-def _analyze(
+class _Beside:
+    """One call run on a thread of its own beside the caller's work: ``start(fn, *args)``,
+    ``result()`` waits for it (and raises what it raised). Leaving the ``with`` waits for a
+    call still running: no thread outlives the analysis, also when the analysis fails."""
+
+    def __init__(self) -> None:
+        self._pool: Any = None
+        self._future: Any = None
+
+    def __enter__(self) -> _Beside:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+
+    def start(self, fn: Callable[..., Any], *args: Any) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="rigctl-model")
+        self._future = self._pool.submit(fn, *args)
+
+    def result(self) -> Any:
+        if self._future is None:
+            raise RuntimeError("nothing was started beside")
+        return self._future.result()
+
+
+def _analyze(held: list[pd.DataFrame], *args: Any, **kwargs: Any) -> Analysis:
+    """``analyze_samples`` of the one table in ``held``, taken out of it: when the caller keeps
+    no other reference (``analyze_run``), the recorded channels are freed as soon as their
+    conditioned copies exist (for an hour at 2 kHz, 58 MB a channel)."""
+    with _Beside() as beside:
+        return _analyze_beside(beside, held, *args, **kwargs)
+
+
+def _analyze_beside(
+    beside: _Beside,
     held: list[pd.DataFrame],
     segments: pd.DataFrame | None,
     metadata: dict[str, dict[str, str]],
@@ -557,9 +594,7 @@ def _analyze(
     progress: Progress | None = None,
     conditions: pd.DataFrame | None = None,
 ) -> Analysis:
-    """``analyze_samples`` of the one table in ``held``, taken out of it: when the caller keeps
-    no other reference (``analyze_run``), the recorded channels are freed as soon as their
-    conditioned copies exist (for an hour at 2 kHz, 58 MB a channel)."""
+    """``_analyze``, the reference model driven ``beside`` the regions and characteristics."""
     import time
 
     samples = held.pop()
@@ -630,6 +665,14 @@ def _analyze(
     say("velocity")
     kin = kinematics(samples, rate, opt.bandwidth_hz)
     lap("velocity")
+    model_on = opt.model and params is not None
+    has_current = bool(np.isfinite(samples["cvv_current"].to_numpy(dtype=float)).any())
+    if model_on and has_current and params is not None:
+        # the model is driven by the inputs alone (displacement, velocity, current, valves): it
+        # runs on another core while the regions and characteristics are found (its compiled
+        # loop does not hold the GIL); its findings are taken where they always were
+        setup = M.ModelSetup(params, consts.params_source, dict(consts.charge.overrides))
+        beside.start(M.run_model, samples, kin.velocity, kin.block, setup, rate)
     say("constant-velocity regions")
     measurable = measurement_mask(samples, seg, events, commands)
     findings += measurable.findings
@@ -673,8 +716,7 @@ def _analyze(
     model_run = None
     comparison = None
     model_fv = None
-    model_on = opt.model and params is not None
-    if model_on and not np.isfinite(samples["cvv_current"].to_numpy(dtype=float)).any():
+    if model_on and not has_current:
         model_on = False
         findings.append(
             Finding(
@@ -686,8 +728,7 @@ def _analyze(
         )
     if model_on and params is not None:
         say("reference model")
-        setup = M.ModelSetup(params, consts.params_source, dict(consts.charge.overrides))
-        model_run, f = M.run_model(samples, kin.velocity, kin.block, setup, rate)
+        model_run, f = beside.result()  # started when the velocity was known
         findings += f
         # what happened after the end of control is not a measurement: not scored either
         model_run.scored = model_run.scored & controlled

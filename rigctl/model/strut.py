@@ -389,7 +389,7 @@ def _cavitating_step(
     return p_oil, x
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _spool_current(current: FloatArray, t: FloatArray, last: FloatArray, tau: float) -> FloatArray:
     """The CVV spool's current: a first-order lag ``tau`` [s] of ``current`` (module docstring);
     updates ``last[_LAST_SPOOL]``."""
@@ -408,7 +408,7 @@ def _spool_current(current: FloatArray, t: FloatArray, last: FloatArray, tau: fl
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _strut_loop(
     gas_state: FloatArray,
     last: FloatArray,
@@ -538,7 +538,7 @@ def _drop_stale_caches() -> None:
 _drop_stale_caches()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _inputs_ok(t: FloatArray, x: FloatArray, current: FloatArray, v: FloatArray, imax: float,
                t_last: float, started: bool) -> bool:  # fmt: skip
     """One pass over a block's inputs: everything finite, the current within 0..``imax``, the
