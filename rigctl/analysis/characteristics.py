@@ -433,6 +433,17 @@ MIN_FRICTION_COUNT = 3
 MIN_BREAKAWAYS = 2
 #: largest standard error [N] of an "ok" friction value
 MAX_FRICTION_SE_N = 5.0
+#: the dynamic level is the intercept of the plateau regions' friction against their pressure
+#: rate (``pressure_rate_fit``) when there are at least this many regions (two parameters and a
+#: residual to judge them by) ...
+MIN_RATE_FIT_REGIONS = 3
+#: ... and their largest |A·dp_strut/dt| is at least this many times their smallest (else the
+#: slope on the rate is not determined)
+MIN_RATE_SPREAD = 1.5
+#: how ``dynamic_method`` begins when the fit removed the pressure-rate error, and what it says
+#: when it did not
+RATE_REMOVED = "intercept at zero pressure rate"
+RATE_NOT_REMOVED = "the pressure-rate error is not removed"
 #: when the channels' filter delays are not compensated (no filter recorded), the pressures may
 #: lag the load cell by up to this [s]: the group delay at DC of the slowest analogue filter of
 #: the thesis bench (pressures, 256 Hz; a 2nd-order Butterworth's is √2/(2π·256 Hz) = 0.88 ms),
@@ -453,6 +464,7 @@ FRICTION_COLUMNS = [
     "region",
     "t_start_s",
     "status",
+    "pressure_rate_N_s",
 ]
 FRICTION_SUMMARY_COLUMNS = [
     "direction",
@@ -468,6 +480,7 @@ FRICTION_SUMMARY_COLUMNS = [
     "dynamic_max_speed_m_s",
     "dynamic_status",
     "status",
+    "dynamic_method",
 ]
 
 
@@ -494,11 +507,12 @@ def friction_tables(
     ``velocity`` [m/s] (the samples around it must be finite and ``controlled``); the peak is
     that of the median of the onsets' friction traces (``breakaway_peaks``), its standard error
     1.2533·1.4826·MAD/√n of the single traces' own peaks (``MIN_BREAKAWAYS`` needed). Dynamic
-    friction is the level at low constant velocity: the median of the region values on the
-    plateau (``_friction_plateau``: the speed groups between ``DYNAMIC_FRICTION_MIN_M_S`` and
-    ``DYNAMIC_FRICTION_MAX_M_S`` within ``FRICTION_PLATEAU_N`` of the lowest), with the same kind
-    of standard error (at least that
-    of the region averages). A value is "ok" when it
+    friction is the level at low constant velocity, from the region values on the plateau
+    (``_friction_plateau``: the speed groups between ``DYNAMIC_FRICTION_MIN_M_S`` and
+    ``DYNAMIC_FRICTION_MAX_M_S`` within ``FRICTION_PLATEAU_N`` of the lowest): their intercept
+    at zero pressure rate (``friction_summary``: the regions' friction carries an error that
+    grows with it), or where the rates do not determine it their median, with the same kind
+    of standard error (at least that of the region averages). A value is "ok" when it
     rests on ``MIN_FRICTION_COUNT`` or more breakaways / regions and its standard error is
     within ``MAX_FRICTION_SE_N``. With ``delays_compensated`` false (the run records no channel
     filters), a region is "ok" only if a lag of ``UNALIGNED_LAG_BOUND_S`` between the load cell
@@ -513,9 +527,27 @@ def friction_tables(
         else None
     )
     summary, findings = friction_summary(
-        table, breakaway_table(traces), velocity is not None, bool(len(regions))
+        table,
+        breakaway_table(traces),
+        velocity is not None,
+        bool(len(regions)),
+        missing=missing_friction_channels(samples),
     )
     return table, summary, findings
+
+
+#: the sensors friction is formed from (load cell − p_strut·A), by channel
+FRICTION_CHANNELS = {"force": "load cell", "p_strut": "strut pressure sensor"}
+
+
+def missing_friction_channels(samples: pd.DataFrame) -> tuple[str, ...]:
+    """The channels of ``FRICTION_CHANNELS`` the samples do not have (no column, or not one
+    finite value): without either, no friction can be formed."""
+    return tuple(
+        name
+        for name in FRICTION_CHANNELS
+        if name not in samples.columns or not np.isfinite(samples[name].to_numpy(dtype=float)).any()
+    )
 
 
 def friction_trace(samples: pd.DataFrame, piston_area_m2: float) -> np.ndarray:
@@ -546,11 +578,8 @@ def friction_rows(
     starts = regions["start"].to_numpy(dtype=np.int64) if len(regions) else np.zeros(0, int)
     stops = regions["stop"].to_numpy(dtype=np.int64) if len(regions) else np.zeros(0, int)
     ests = robust_means(fr_all, starts, stops)
-    lags = (
-        _lag_errors_N(t_all, ch.p_strut * piston_area_m2, starts, stops)
-        if not delays_compensated
-        else None
-    )
+    rates = _line_slopes(t_all, ch.p_strut * piston_area_m2, starts, stops)
+    lags = np.abs(rates) * UNALIGNED_LAG_BOUND_S if not delays_compensated else None
     for i, r in enumerate(iter_rows(regions)):
         a, b = int(r.start), int(r.stop)
         seg = fr_all[a:b]
@@ -576,6 +605,7 @@ def friction_rows(
                 else "too few samples"
                 if est.n_eff < MIN_EFFECTIVE_SAMPLES
                 else "uncertain",
+                "pressure_rate_N_s": float(rates[i]),
             }
         )
         if not delays_compensated and rows[-1]["status"] == "ok":
@@ -591,17 +621,44 @@ def friction_rows(
 
 
 def friction_summary(
-    table: pd.DataFrame, peaks: pd.DataFrame, with_velocity: bool, any_regions: bool
+    table: pd.DataFrame,
+    peaks: pd.DataFrame,
+    with_velocity: bool,
+    any_regions: bool,
+    *,
+    missing: tuple[str, ...] = (),
 ) -> tuple[pd.DataFrame, list[Finding]]:
     """Static and dynamic friction per direction (``friction_tables``) from the regions' rows
-    (``friction_rows``) and the breakaways (``breakaway_table``)."""
+    (``friction_rows``) and the breakaways (``breakaway_table``); ``missing``: the channels of
+    ``FRICTION_CHANNELS`` the run lacks (``missing_friction_channels``), which the statuses
+    then name instead of the regions.
+
+    The dynamic level: the load cell and p_strut come through different filters, and what
+    their delay compensation leaves is a small relative time shift δ, with it an error
+    δ·A·dp_strut/dt of each region's friction that grows with the region's pressure rate (on
+    the simulated bench δ ≈ 30 µs: +3 N at 100 kN/s on accumulator 2, the sign of the rate).
+    So the plateau's regions are regressed on their pressure rate (``pressure_rate_fit``) and
+    the dynamic level is the intercept at zero rate, its standard error the regression's (at
+    least the regions' own carried through the fit); where the rates do not determine the
+    slope (fewer than ``MIN_RATE_FIT_REGIONS`` regions, less than ``MIN_RATE_SPREAD`` of
+    spread) it is the median of the plateau as before, and ``dynamic_method`` says the
+    pressure-rate error is not removed, and why."""
     findings: list[Finding] = []
+    lacking = " and ".join(
+        f"no {FRICTION_CHANNELS[c]} ({c} missing for the whole run)"
+        for c in missing
+        if c in FRICTION_CHANNELS
+    )
+    if lacking:
+        lacking += ": friction is the load cell less p_strut·A_piston"
     if any_regions and not len(table):
         findings.append(
             Finding(
                 "warning",
                 "friction",
-                "no friction values: the load cell or the strut pressure is missing",
+                f"no friction values: {lacking}"
+                if lacking
+                else "no friction values: the load cell or the strut pressure is missing",
             )
         )
     summary = []
@@ -617,7 +674,9 @@ def friction_summary(
             static_se_N=static_se,
             static_n_breakaways=n_static,
             static_velocity_m_s=float(np.median(p["velocity_m_s"])) if len(p) else math.nan,
-            static_status=_friction_status(static, static_se, n_static, "breakaway", MIN_BREAKAWAYS)
+            static_status=lacking
+            if lacking
+            else _friction_status(static, static_se, n_static, "breakaway", MIN_BREAKAWAYS)
             if with_velocity and (len(p) or not len(all_p))
             else "no velocity: breakaway not looked for"
             if not with_velocity
@@ -630,25 +689,45 @@ def friction_summary(
         fast = (speed >= DYNAMIC_FRICTION_MIN_M_S * (1.0 - SPEED_GROUP_REL)) & (
             speed <= DYNAMIC_FRICTION_MAX_M_S * (1.0 + SPEED_GROUP_REL)
         )
-        band = _friction_plateau(speed, values, fast)
+        band = _friction_plateau(speed, values, fast) & np.isfinite(values)
         v_lo = float(speed[band].min()) if band.any() else math.nan
-        dyn, dyn_se, n_dyn = _median_se(values[band])
-        if n_dyn:
-            region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
-            floor = float(np.sqrt(np.nanmean(region_se**2) / n_dyn))
-            dyn_se = max(dyn_se, floor) if math.isfinite(dyn_se) else floor
+        region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
+        rates = (
+            d["pressure_rate_N_s"].to_numpy(dtype=float)[band]
+            if "pressure_rate_N_s" in d.columns
+            else np.full(int(band.sum()), math.nan)
+        )
+        fit = pressure_rate_fit(values[band], rates, region_se)
+        if isinstance(fit, PressureRateFit):
+            dyn, dyn_se, n_dyn = fit.value, fit.se, fit.n
+            method = fit.words()
+        else:
+            dyn, dyn_se, n_dyn = _median_se(values[band])
+            if n_dyn:
+                floor = float(np.sqrt(np.nanmean(region_se**2) / n_dyn))
+                dyn_se = max(dyn_se, floor) if math.isfinite(dyn_se) else floor
+            method = (
+                f"median of {n_dyn} region(s) on the plateau; {RATE_NOT_REMOVED}: {fit}"
+                if n_dyn
+                else ""
+            )
         row.update(
             dynamic_N=dyn,
             dynamic_se_N=dyn_se,
             dynamic_n_regions=n_dyn,
             dynamic_min_speed_m_s=v_lo if band.any() else DYNAMIC_FRICTION_MIN_M_S,
             dynamic_max_speed_m_s=float(speed[band].max()) if n_dyn else math.nan,
-            dynamic_status=_friction_status(dyn, dyn_se, n_dyn, "region")
+            dynamic_status=lacking
+            if lacking
+            else _friction_status(dyn, dyn_se, n_dyn, "region")
             if fast.any()
             else f"no region between {DYNAMIC_FRICTION_MIN_M_S:g} and "
             f"{DYNAMIC_FRICTION_MAX_M_S:g} m/s",
+            dynamic_method=method or f"no value: {lacking or 'no region on the plateau'}",
         )
-        if len(d) == 0 and len(p) == 0:
+        if lacking:
+            row["status"] = lacking
+        elif len(d) == 0 and len(p) == 0:
             row["status"] = "no constant-velocity region in this direction"
         elif row["static_status"] == "ok" and row["dynamic_status"] == "ok":
             row["status"] = "ok"
@@ -660,6 +739,82 @@ def friction_summary(
             )
         summary.append(row)
     return pd.DataFrame(summary, columns=FRICTION_SUMMARY_COLUMNS), findings
+
+
+@dataclass(frozen=True)
+class PressureRateFit:
+    """The friction levels of k regions against their pressure rate, ``pressure_rate_fit``."""
+
+    value: float  # the intercept: the level at zero pressure rate [N]
+    se: float  # its standard error [N], dof = n − 2
+    slope: float  # δ [s]: the level's change per N/s of A·dp_strut/dt, the timing skew
+    residual_sd: float  # of the levels about the line [N]
+    n: int  # regions
+    rate_min_N_s: float  # the smallest and largest |A·dp_strut/dt| of them [N/s]
+    rate_max_N_s: float
+
+    def words(self) -> str:
+        """How the value was obtained, for a note or a table."""
+        return (
+            f"{RATE_REMOVED} of {self.n} regions (|A·dp_strut/dt| "
+            f"{self.rate_min_N_s / 1e3:.3g}-{self.rate_max_N_s / 1e3:.3g} kN/s), slope "
+            f"{self.slope * 1e6:.3g} N per MN/s (a load-cell/pressure timing skew of "
+            f"{self.slope * 1e6:.3g} µs), SD {self.residual_sd:.2g} N about the line, "
+            f"dof {self.n - 2}"
+        )
+
+
+def pressure_rate_fit(
+    levels: np.ndarray, rates: np.ndarray, level_se: np.ndarray | None = None
+) -> PressureRateFit | str:
+    """``levels = F + δ·rates`` by least squares over the regions: F the friction level at
+    zero pressure rate, δ the relative time shift of load cell and p_strut that their delay
+    compensation leaves (the error δ·A·dp_strut/dt of "load cell − p_strut·A" over a region
+    whose hydraulic force changes at ``rates`` = A·dp_strut/dt [N/s]).
+
+    ``levels`` and ``rates`` signed alike: friction and rate signed (both change sign with
+    the stroke), or their magnitudes (the error has the sign of the friction in both
+    directions). The standard error of F is the regression's, s·√((XᵀX)⁻¹)₀₀ with
+    s² = Σres²/(k − 2); with ``level_se`` (the regions' own standard errors) at least those
+    carried through the fit, √Σ(w_i·se_i)² with F = Σ w_i·level_i: three regions that
+    happen to lie on a line do not make F exact.
+
+    A string instead, saying why, when the rates do not determine δ: fewer than
+    ``MIN_RATE_FIT_REGIONS`` regions, a rate unknown (NaN) or zero, or the largest |rate|
+    under ``MIN_RATE_SPREAD`` times the smallest.
+    """
+    y = np.asarray(levels, dtype=float)
+    r = np.asarray(rates, dtype=float)
+    if y.size < MIN_RATE_FIT_REGIONS:
+        return f"{y.size} region(s), the fit on the pressure rate needs {MIN_RATE_FIT_REGIONS}"
+    if not (np.isfinite(r).all() and np.isfinite(y).all()):
+        return "a region's pressure rate is not known"
+    mag = np.abs(r)
+    if mag.min() <= 0 or mag.max() < MIN_RATE_SPREAD * mag.min():
+        return (
+            f"too little spread of rates (|A·dp_strut/dt| {mag.min() / 1e3:.3g}-"
+            f"{mag.max() / 1e3:.3g} kN/s, the fit needs the largest {MIN_RATE_SPREAD:g} "
+            "times the smallest)"
+        )
+    x = np.column_stack([np.ones(y.size), r])
+    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    res = y - x @ coef
+    s2 = float(res @ res) / (y.size - 2)
+    inv = np.linalg.inv(x.T @ x)
+    se = math.sqrt(s2 * float(inv[0, 0]))
+    if level_se is not None:
+        weights = (inv @ x.T)[0]  # F = weights · levels
+        carried = float(np.sqrt(np.nansum((weights * np.asarray(level_se, dtype=float)) ** 2)))
+        se = max(se, carried)
+    return PressureRateFit(
+        float(coef[0]),
+        se,
+        float(coef[1]),
+        math.sqrt(s2),
+        int(y.size),
+        float(mag.min()),
+        float(mag.max()),
+    )
 
 
 BREAKAWAY_COLUMNS = [
@@ -893,22 +1048,24 @@ def _lag_error_N(t: np.ndarray, hydraulic_force: np.ndarray) -> float:
     return abs(float(slope)) * UNALIGNED_LAG_BOUND_S
 
 
-def _lag_errors_N(
-    t: np.ndarray, hydraulic_force: np.ndarray, starts: np.ndarray, stops: np.ndarray
-) -> np.ndarray:
-    """``_lag_error_N`` of every range [start, stop) at once (the slope in closed form, two
-    passes: equal to ``np.polyfit``'s to rounding)."""
+def _line_slopes(t: np.ndarray, y: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """Least-squares slope dy/dt over every range [start, stop) at once, where both are finite
+    (closed form, two passes: equal to ``np.polyfit``'s to rounding); NaN with fewer than 3
+    such samples. Of the hydraulic force p_strut·A: the region's pressure rate [N/s], whose
+    product with a lag of ``UNALIGNED_LAG_BOUND_S`` is ``_lag_error_N``."""
     from rigctl.analysis._robust import line_slopes
 
     if len(starts) == 0:
         return np.zeros(0)
-    slope = line_slopes(
-        np.ascontiguousarray(t, dtype=np.float64),
-        np.ascontiguousarray(hydraulic_force, dtype=np.float64),
-        np.asarray(starts, dtype=np.int64),
-        np.asarray(stops, dtype=np.int64),
+    return np.asarray(
+        line_slopes(
+            np.ascontiguousarray(t, dtype=np.float64),
+            np.ascontiguousarray(y, dtype=np.float64),
+            np.asarray(starts, dtype=np.int64),
+            np.asarray(stops, dtype=np.int64),
+        ),
+        dtype=float,
     )
-    return np.abs(slope) * UNALIGNED_LAG_BOUND_S
 
 
 def _friction_status(

@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rigctl.analysis.characteristics import RATE_NOT_REMOVED, RATE_REMOVED
 from rigctl.analysis.constants import Constants
 from rigctl.analysis.findings import iter_rows
 
@@ -514,6 +515,11 @@ def friction_rows(summary: pd.DataFrame) -> pd.DataFrame:
             where = ""
             if kind == "static" and math.isfinite(float(getattr(r, "static_velocity_m_s", 0))):
                 where = f"at {float(r.static_velocity_m_s) * 1e3:.0f} mm/s"
+            method = str(getattr(r, "dynamic_method", "") or "") if kind == "dynamic" else ""
+            if method.startswith(RATE_REMOVED):
+                where = "at zero pressure rate"
+            elif RATE_NOT_REMOVED in method:
+                where = "pressure-rate error not removed"
             rows.append(
                 {
                     "friction": kind,

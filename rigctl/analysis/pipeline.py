@@ -954,6 +954,8 @@ def characterise_in_blocks(
     fv_parts: list[pd.DataFrame] = []
     gaps_parts: list[pd.DataFrame] = []
     friction_parts: list[pd.DataFrame] = []
+    # the friction channels missing from every block are missing from the run
+    friction_lacks = set(C.FRICTION_CHANNELS)
     loop_parts: list[pd.DataFrame] = []
     n_cycles = 0
     stride = drawn_stride(n_samples[0])
@@ -1003,6 +1005,7 @@ def characterise_in_blocks(
         # the rows from here on are conditioned and differentiated as in the whole run
         trusted = int(np.searchsorted(t, t[0] + overlap)) if shift else 0
         controlled = t < min(measurable.controlled_until_s, first_flag[0])
+        friction_lacks &= set(C.missing_friction_channels(samples))
         friction_parts.append(
             C.friction_rows(
                 samples,
@@ -1115,6 +1118,7 @@ def characterise_in_blocks(
         C.breakaway_table(onsets if len(regions) else None),
         True,
         bool(len(regions)),
+        missing=tuple(c for c in C.FRICTION_CHANNELS if c in friction_lacks),
     )
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
     findings += f + model_findings + C.loop_findings(loops)

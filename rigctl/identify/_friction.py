@@ -40,9 +40,12 @@ output), so each measured region value is turned into the level it implies:
   δ·A·ṗ_strut that grows with the pressure rate of the region (on the simulated bench
   δ ≈ 35 µs: +1 to +2 N at 30-50 kN/s, the same sign as the friction in both directions).
   So the levels are regressed on the region's |A·ṗ_strut| (its least-squares slope over the
-  region), ``F_d,i = F_d + β·|A·ṗ_strut,i|``, and F_d is the intercept (the level at zero
-  pressure rate) with its regression standard error, dof = k − 2. This needs three or more
-  regions whose rates differ by ``MIN_RATE_SPREAD`` or more; otherwise the mean of the levels
+  region, the analysis' ``pressure_rate_N_s``), ``F_d,i = F_d + β·|A·ṗ_strut,i|``, and F_d is
+  the intercept (the level at zero pressure rate) with its regression standard error,
+  dof = k − 2: the analysis' own fit (``analysis.characteristics.pressure_rate_fit``, which
+  ``rigctl analyze`` uses for its dynamic friction too). This needs its
+  ``MIN_RATE_FIT_REGIONS`` (three) or more regions whose rates differ by its
+  ``MIN_RATE_SPREAD`` (1.5 times) or more; otherwise the mean of the levels
   per test condition (run, accumulator selection, CVV current), its SE the SD of the k
   condition means over √k (k ≥ 2; with one condition, that of its regions; with one region,
   the region's own standard error as for static), and the note says the rate error is not
@@ -58,15 +61,16 @@ import math
 import numpy as np
 import pandas as pd
 
-from rigctl.analysis.characteristics import DYNAMIC_FRICTION_MIN_M_S
+from rigctl.analysis.characteristics import (
+    DYNAMIC_FRICTION_MIN_M_S,
+    PressureRateFit,
+    pressure_rate_fit,
+)
 from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
 from rigctl.identify._runs import CARRIED_STANDARD_ERRORS, Run
 from rigctl.model.params import StrutParams
 
 SAMPLES_PER_INDEPENDENT = 5
-#: the dynamic friction is regressed on the pressure rate when the regions' largest rate is at
-#: least this many times their smallest (else the rate's slope is not determined)
-MIN_RATE_SPREAD = 1.5
 
 #: the static friction is identified from a region that keeps at least this fraction of the
 #: stick-slip peak over the dynamic level, e(v) = exp(−(|v| − v_p)/v_d); below it F_s would
@@ -89,13 +93,7 @@ def _table(runs: list[Run]) -> pd.DataFrame:
         idx = fr["region"].to_numpy(dtype=int)
         start = reg["start"].to_numpy()[idx].astype(int)
         stop = reg["stop"].to_numpy()[idx].astype(int)
-        parts.append(
-            fr.assign(
-                run=run.name,
-                n_samples=stop - start,
-                force_rate=_force_rates(run, start, stop),
-            )
-        )
+        parts.append(fr.assign(run=run.name, n_samples=stop - start))
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
 
@@ -210,19 +208,19 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 )
                 continue
             vals = _dynamic(fast, f_s, nominal)
-            rates = np.abs(fast["force_rate"].to_numpy(dtype=float))
-            fit = _rate_fit(vals, rates)
+            rates = np.abs(fast["pressure_rate_N_s"].to_numpy(dtype=float))
+            fit = pressure_rate_fit(vals, rates)
             cond = fast.assign(
                 level=vals, cur=fast["cvv_current_A"].astype(float).round(2)
             ).groupby(["run", "accumulators", "cur"])["level"]
             means = cond.mean().to_numpy(dtype=float)
             how = f"mean over {len(vals)} region(s) faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s"
-            if fit is not None:
-                value, se, beta, s_res = fit
-                dof = len(vals) - 2
+            if isinstance(fit, PressureRateFit):
+                value, se, beta = fit.value, fit.se, fit.slope
+                dof = fit.n - 2
                 residual = (
-                    f"SD {s_res:.1f} N about the line over {len(vals)} regions "
-                    f"(|A*dp/dt| {rates.min() / 1e3:.3g}-{rates.max() / 1e3:.3g} kN/s)"
+                    f"SD {fit.residual_sd:.1f} N about the line over {fit.n} regions "
+                    f"(|A*dp/dt| {fit.rate_min_N_s / 1e3:.3g}-{fit.rate_max_N_s / 1e3:.3g} kN/s)"
                 )
                 how = (
                     f"intercept at zero pressure rate of the levels of {len(vals)} region(s) "
@@ -238,13 +236,13 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                     f"SD {np.std(means, ddof=1):.1f} N between {len(means)} test conditions "
                     f"({len(vals)} regions)"
                 )
-                how += "; the pressure-rate error is not removed (too little spread of rates)"
+                how += f"; the pressure-rate error is not removed: {fit}"
             elif len(vals) >= 2:
                 value = float(np.mean(vals))
                 se = float(np.std(vals, ddof=1) / math.sqrt(len(vals)))
                 dof = len(vals) - 1
                 residual = f"SD {np.std(vals, ddof=1):.1f} N between {len(vals)} regions"
-                how += "; the pressure-rate error is not removed (too little spread of rates)"
+                how += f"; the pressure-rate error is not removed: {fit}"
             else:
                 value = float(vals[0])
                 se, dof = _region_se(fast.iloc[0])
@@ -409,36 +407,6 @@ def _dynamic(fast: pd.DataFrame, f_s: float, nominal: StrutParams) -> np.ndarray
     mag = np.abs(fast["friction_N"].to_numpy(dtype=float))
     e = _decay(speed, nominal)
     return np.asarray((mag - f_s * e) / (1.0 - e), dtype=float)
-
-
-def _force_rates(run: Run, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
-    """A_piston·dp_strut/dt over each region (least-squares slope) [N/s]; NaN without it."""
-    samples = run.analysis.samples
-    out = np.full(start.size, math.nan)
-    if "p_strut" not in samples.columns:
-        return out
-    t = samples["time_s"].to_numpy(dtype=float)
-    p = samples["p_strut"].to_numpy(dtype=float)
-    for j, (a, b) in enumerate(zip(start, stop, strict=True)):
-        ok = np.isfinite(p[a:b])
-        if ok.sum() >= 3:
-            out[j] = np.polyfit(t[a:b][ok], p[a:b][ok], 1)[0] * run.analysis.piston_area_m2
-    return out
-
-
-def _rate_fit(levels: np.ndarray, rates: np.ndarray) -> tuple[float, float, float, float] | None:
-    """levels = F_d + β·rates by least squares: (F_d, SE(F_d), β, residual SD), or None when
-    the rates do not determine β (fewer than 3 regions, too little spread, a rate unknown)."""
-    if levels.size < 3 or not np.isfinite(rates).all() or rates.min() <= 0:
-        return None
-    if rates.max() < MIN_RATE_SPREAD * rates.min():
-        return None
-    x = np.column_stack([np.ones(levels.size), rates])
-    coef, *_ = np.linalg.lstsq(x, levels, rcond=None)
-    res = levels - x @ coef
-    s2 = float(res @ res) / (levels.size - 2)
-    cov = s2 * np.linalg.inv(x.T @ x)
-    return float(coef[0]), float(math.sqrt(cov[0, 0])), float(coef[1]), math.sqrt(s2)
 
 
 def _region_se(row: pd.Series) -> tuple[float, int]:
