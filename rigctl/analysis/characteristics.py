@@ -645,7 +645,7 @@ def friction_summary(
     pressure-rate error is not removed, and why."""
     findings: list[Finding] = []
     lacking = " and ".join(
-        f"no {FRICTION_CHANNELS[c]} ({c} missing for the whole run)"
+        f"no {FRICTION_CHANNELS[c]} reading ({c}: no valid sample in the run)"
         for c in missing
         if c in FRICTION_CHANNELS
     )

@@ -172,14 +172,14 @@ def test_without_strut_pressure_the_status_names_the_sensor(runs):
         assert row["dynamic_N"] == ""  # NaN: no value made up
         for column in ("static_status", "dynamic_status", "status"):
             assert row[column].startswith(
-                "no strut pressure sensor (p_strut missing for the whole run)"
+                "no strut pressure sensor reading (p_strut: no valid sample in the run)"
             ), row
             assert "region" not in row[column]
         assert "strut pressure sensor" in row["dynamic_method"]
     # the warning and the terminal's friction table say so (rich wraps lines: joined)
     said = " ".join(output.replace("│", " ").split())
     assert "no friction values: no strut pressure sensor" in said
-    assert said.count("no strut pressure sensor (p_strut missing for the whole run)") >= 5
+    assert said.count("no strut pressure sensor reading (p_strut: no valid sample in the run)") >= 5
 
 
 def test_pressure_rate_fit_against_the_textbook_intercept():
