@@ -16,8 +16,13 @@ thesis prototype in silence:
 
 Precedence: the rig file the user names wins over the run's records (an explicit choice, like
 ``--charge-record`` over the run's own charge record); where both give a value and they differ,
-a finding says so. A rig file's ``[model]`` table that leaves a parameter out means the thesis
-prototype value (``rigctl/data/prototype.toml``); the source column says that too.
+a finding says so. The DAQ rate is the exception: it is not a constant of the rig but what the
+samples were taken at, the run's own data (its 'rig' record, and the steps of its DAQ times),
+which no rig file can change: the run's rate is used, and a rig file that gives another is
+reported (a warning naming the file, ``[daq] rate_Hz``, both rates and the one used) instead
+of silently making every velocity wrong by their ratio. A rig file's ``[model]`` table that
+leaves a parameter out means the thesis prototype value (``rigctl/data/prototype.toml``); the
+source column says that too.
 """
 
 from __future__ import annotations
@@ -63,6 +68,11 @@ PROTOCOL_CURRENT_RESOLUTION_A = 1e-3
 PROTOCOL_CURRENT_SOURCE = "bench protocol (rig.dbc: CvvCurrent in 1 mA steps)"
 
 RIG_HINT = "give the rig file the run was made on: rigctl analyze RUN --rig FILE"
+
+#: a rig file's DAQ rate agrees with the steps of a run's DAQ times (when the run records no
+#: rate) within this fraction: a DAQ clock is good to well under 0.1 %, and a rate off by this
+#: much moves every velocity by as much
+DAQ_STEP_REL_TOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -323,22 +333,26 @@ def resolve_constants(
         )
     row("piston_area", area, "m2", area_source, "every force from a pressure (eq. 3.2)")
 
-    # --- DAQ rate ---------------------------------------------------------------------------
+    # --- DAQ rate: the run's own (module docstring) ----------------------------------------
+    rate, rate_source = _daq_rate(run_rig, time_ns, rig_file)
     rate_rig = _float(rig_file.rig, "daq_rate_Hz") if rig_file is not None else math.nan
-    rate_run = _float(run_rig, "daq_rate_Hz")
-    if math.isfinite(rate_rig) and rate_rig > 0:
-        rate, rate_source = rate_rig, rig_file.source if rig_file else ""
-        if math.isfinite(rate_run) and not math.isclose(rate_run, rate_rig):
-            disagree("DAQ rate", rate_run, rate_rig, "Hz")
-    elif math.isfinite(rate_run) and rate_run > 0:
-        rate, rate_source = rate_run, "run metadata 'rig'"
-    else:
-        if time_ns.size < 2:
-            raise AnalysisError("too few samples to find the DAQ rate", value=int(time_ns.size))
-        step = float(np.median(np.diff(time_ns)))
-        if step <= 0:
-            raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
-        rate, rate_source = 1e9 / step, "median step of the samples' DAQ times"
+    if (
+        rig_file is not None
+        and rate_rig > 0  # NaN when the rig file gives none
+        and rate_source != rig_file.source
+        and not math.isclose(rate_rig, rate, rel_tol=DAQ_STEP_REL_TOL)
+    ):
+        findings.append(
+            Finding(
+                "warning",
+                "constants",
+                f"DAQ rate: {rig_file.path} gives [daq] rate_Hz = {rate_rig:g} Hz, the run "
+                f"was recorded at {rate:g} Hz ({rate_source}); the run's {rate:g} Hz is "
+                f"used (the rig file's would scale every velocity by "
+                f"{rate_rig / rate:.3g}); is {rig_file.path} the rig file of this run?",
+            )
+        )
+        rate_source += f"; not {rig_file.source}'s {rate_rig:g} Hz, which contradicts it"
     row("daq_rate", rate, "Hz", rate_source, "velocity, contiguity, filter delays")
 
     # --- sensors: which are fitted, their filters and ranges -------------------------------
@@ -500,6 +514,30 @@ def resolve_constants(
         findings=findings,
         params_file=file_use,
     )
+
+
+def _daq_rate(
+    run_rig: Mapping[str, str], time_ns: np.ndarray, rig_file: RigFile | None
+) -> tuple[float, str]:
+    """(rate [Hz], its source): the rate the run records; without one, the rig file's where it
+    agrees with the steps of the samples' DAQ times (within ``DAQ_STEP_REL_TOL``), else the
+    rate those steps give (their median)."""
+    rate_run = _float(run_rig, "daq_rate_Hz")
+    if math.isfinite(rate_run) and rate_run > 0:
+        return rate_run, "run metadata 'rig'"
+    if time_ns.size < 2:
+        raise AnalysisError("too few samples to find the DAQ rate", value=int(time_ns.size))
+    step = float(np.median(np.diff(time_ns)))
+    if step <= 0:
+        raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
+    rate_rig = _float(rig_file.rig, "daq_rate_Hz") if rig_file is not None else math.nan
+    if (
+        rig_file is not None
+        and rate_rig > 0  # NaN when the rig file gives none
+        and math.isclose(rate_rig, 1e9 / step, rel_tol=DAQ_STEP_REL_TOL)
+    ):
+        return rate_rig, rig_file.source
+    return 1e9 / step, "median step of the samples' DAQ times"
 
 
 def _unit(channel: str) -> str:

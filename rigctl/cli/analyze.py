@@ -175,7 +175,9 @@ def _summary(an: Analysis) -> None:
     if warnings:
         err_console.print(f"[bold yellow]{len(warnings)} warning(s):[/]")
         for w in warnings[:20]:
-            err_console.print(f"  [yellow]{w.topic}[/]: {w.message}", highlight=False)
+            err_console.print(
+                f"  [yellow]{escape(w.topic)}[/]: {escape(w.message)}", highlight=False
+            )
         if len(warnings) > 20:
             err_console.print(f"  ... {len(warnings) - 20} more in findings.csv / report.html")
     pivot = damping_pivot(an.headline, res)

@@ -18,7 +18,7 @@ import pytest
 
 from rigctl.model.params import StrutParams
 from rigctl.rig.config import default_rig_path, load_rig
-from tests.conftest import run_cli
+from tests.conftest import ROOT, run_cli
 
 from . import _synth as S
 
@@ -268,3 +268,77 @@ def test_bad_lists_name_the_option(runs, tmp_path, option, value):
     assert res.returncode == 2
     assert res.stderr.startswith(f"error: {option}:"), res.stderr
     assert not (tmp_path / "o").exists()
+
+
+# --- the DAQ rate is the run's own --------------------------------------------------------------
+
+#: a sample run made at 1 kHz with sample_runs/rig-1kHz.toml (sample_runs/README.md): cycles at
+#: 0.1, 0.3 and 0.6 m/s (sample_runs/damping-short.toml)
+DAMPING_1K = ROOT / "sample_runs" / "20261216T190120Z-damping-short.mcap"
+DAMPING_SPEEDS = (0.1, 0.3, 0.6)
+
+
+def _rig_at(tmp_path, rate_hz: float):
+    """The rig file the sample run was made with, its DAQ rate edited to ``rate_hz``."""
+    text = (ROOT / "sample_runs" / "rig-1kHz.toml").read_text(encoding="utf-8")
+    assert "\nrate_Hz = 1000.0\n" in text
+    path = tmp_path / f"rig-{rate_hz:g}Hz.toml"
+    path.write_text(text.replace("\nrate_Hz = 1000.0\n", f"\nrate_Hz = {rate_hz!r}\n"))
+    return path
+
+
+def test_a_rig_file_at_another_rate_is_reported_and_the_runs_rate_used(tmp_path):
+    wrong = _rig_at(tmp_path, 2000.0)
+    res = run_cli(
+        "analyze", DAMPING_1K, "--rig", wrong, "--out", tmp_path / "wrong", "--no-model",
+        "--no-figures",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    said = " ".join(res.stderr.split())
+    assert (
+        f"DAQ rate: {wrong} gives [daq] rate_Hz = 2000 Hz, the run was recorded at 1000 Hz "
+        "(run metadata 'rig'); the run's 1000 Hz is used" in said
+    ), said
+    consts = pd.read_csv(tmp_path / "wrong" / "constants.csv").set_index("name")
+    assert float(consts.loc["daq_rate", "value"]) == 1000.0
+    source = consts.loc["daq_rate", "source"]
+    assert source.startswith("run metadata 'rig'") and f"--rig {wrong}'s 2000 Hz" in source
+    findings = pd.read_csv(tmp_path / "wrong" / "findings.csv")
+    assert findings["message"].str.contains(f"{wrong} gives \\[daq\\] rate_Hz = 2000 Hz").any()
+    # at the run's rate the F–V points sit at the speeds the procedure commanded (at the rig
+    # file's they would be twice those: before, no constant-velocity region was found at all)
+    fv = pd.read_csv(tmp_path / "wrong" / "fv.csv")
+    speeds = np.abs(fv["velocity_m_s"].to_numpy())
+    assert len(fv) >= 8
+    assert all(np.min(np.abs(speeds - v)) < 0.02 * v for v in DAMPING_SPEEDS)
+    assert np.all(np.min(np.abs(speeds[:, None] - np.array(DAMPING_SPEEDS)), axis=1) < 0.03)
+    # and equal to those with the rig file the run was made with
+    right = run_cli(
+        "analyze", DAMPING_1K, "--rig", _rig_at(tmp_path, 1000.0), "--out", tmp_path / "right",
+        "--no-model", "--no-figures",
+    )  # fmt: skip
+    assert right.returncode == 0, right.stderr
+    assert "DAQ rate" not in right.stderr
+    pd.testing.assert_frame_equal(fv, pd.read_csv(tmp_path / "right" / "fv.csv"))
+
+
+def test_without_a_recorded_rate_the_daq_times_win_over_a_contradicting_rig_file(tmp_path):
+    # a run that records no rate: its samples step by 0.5 ms (2 kHz, _synth); the rig file
+    # says 1 kHz
+    samples, segments = S.make_run([0.05, 0.2], stroke=0.04)
+    path = S.write_mcap(samples, segments, tmp_path / "no-rate.mcap", {"rig": {}})
+    rig = tmp_path / "rig-1kHz.toml"
+    text = PROTOTYPE.read_text(encoding="utf-8")
+    assert "\nrate_Hz = 2000.0\n" in text
+    rig.write_text(text.replace("\nrate_Hz = 2000.0\n", "\nrate_Hz = 1000.0\n"))
+    res = run_cli(
+        "analyze", path, "--rig", rig, "--out", tmp_path / "out", "--no-model", "--no-figures"
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    said = " ".join(res.stderr.split())
+    assert (
+        f"DAQ rate: {rig} gives [daq] rate_Hz = 1000 Hz, the run was recorded at 2000 Hz "
+        "(median step of the samples' DAQ times); the run's 2000 Hz is used" in said
+    ), said
+    consts = pd.read_csv(tmp_path / "out" / "constants.csv").set_index("name")
+    assert float(consts.loc["daq_rate", "value"]) == pytest.approx(S.RATE_HZ, rel=1e-9)
