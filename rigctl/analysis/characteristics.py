@@ -637,12 +637,13 @@ def friction_summary(
     their delay compensation leaves is a small relative time shift δ, with it an error
     δ·A·dp_strut/dt of each region's friction that grows with the region's pressure rate (on
     the simulated bench δ ≈ 30 µs: +3 N at 100 kN/s on accumulator 2, the sign of the rate).
-    So the plateau's regions are regressed on their pressure rate (``pressure_rate_fit``) and
-    the dynamic level is the intercept at zero rate, its standard error the regression's (at
-    least the regions' own carried through the fit); where the rates do not determine the
-    slope (fewer than ``MIN_RATE_FIT_REGIONS`` regions, less than ``MIN_RATE_SPREAD`` of
-    spread) it is the median of the plateau as before, and ``dynamic_method`` says the
-    pressure-rate error is not removed, and why."""
+    So the plateau's regions (judged less that error, ``_rate_plateau``: it would otherwise
+    leave out the regions of a large rate) are regressed on their pressure rate
+    (``pressure_rate_fit``) and the dynamic level is the intercept at zero rate, its standard
+    error the regression's (at least the regions' own carried through the fit); where the
+    rates do not determine the slope (fewer than ``MIN_RATE_FIT_REGIONS`` regions, less than
+    ``MIN_RATE_SPREAD`` of spread) it is the median of the plateau as before, and
+    ``dynamic_method`` says the pressure-rate error is not removed, and why."""
     findings: list[Finding] = []
     lacking = " and ".join(
         f"no {FRICTION_CHANNELS[c]} reading ({c}: no valid sample in the run)"
@@ -689,15 +690,15 @@ def friction_summary(
         fast = (speed >= DYNAMIC_FRICTION_MIN_M_S * (1.0 - SPEED_GROUP_REL)) & (
             speed <= DYNAMIC_FRICTION_MAX_M_S * (1.0 + SPEED_GROUP_REL)
         )
-        band = _friction_plateau(speed, values, fast) & np.isfinite(values)
+        all_rates = (
+            d["pressure_rate_N_s"].to_numpy(dtype=float)
+            if "pressure_rate_N_s" in d.columns
+            else np.full(len(d), math.nan)
+        )
+        band = _rate_plateau(speed, values, all_rates, fast)
         v_lo = float(speed[band].min()) if band.any() else math.nan
         region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
-        rates = (
-            d["pressure_rate_N_s"].to_numpy(dtype=float)[band]
-            if "pressure_rate_N_s" in d.columns
-            else np.full(int(band.sum()), math.nan)
-        )
-        fit = pressure_rate_fit(values[band], rates, region_se)
+        fit = pressure_rate_fit(values[band], all_rates[band], region_se)
         if isinstance(fit, PressureRateFit):
             dyn, dyn_se, n_dyn = fit.value, fit.se, fit.n
             method = fit.words()
@@ -1023,6 +1024,32 @@ def _friction_plateau(speed: np.ndarray, values: np.ndarray, candidate: np.ndarr
         if lv <= low + FRICTION_PLATEAU_N:
             out[g] = True
     return out
+
+
+def _rate_plateau(
+    speed: np.ndarray, values: np.ndarray, rates: np.ndarray, candidate: np.ndarray
+) -> np.ndarray:
+    """The plateau (``_friction_plateau``) judged on the friction less its pressure-rate
+    error: the error lifts the regions of a large rate (a fast stroke on the small
+    accumulator: +3 N at 100 kN/s on the simulated bench) by more than ``FRICTION_PLATEAU_N``
+    above those of a small one at the same speed, and the plain plateau would keep only the
+    latter. The slope is fitted (``pressure_rate_fit``) over the candidates as fast as the
+    plain plateau's slowest group or faster (past the stick-slip decay, which falls with
+    speed); the plateau of the values less slope·rate is taken where the fit on it is
+    determined, else the plain one."""
+    plain = _friction_plateau(speed, values, candidate) & np.isfinite(values)
+    if not plain.any():
+        return plain
+    past = candidate & np.isfinite(values)
+    past &= speed >= float(speed[plain].min()) * (1.0 - SPEED_GROUP_REL)
+    first = pressure_rate_fit(values[past], rates[past])
+    if not isinstance(first, PressureRateFit):
+        return plain
+    corrected = _friction_plateau(speed, values - first.slope * rates, candidate)
+    corrected &= np.isfinite(values)
+    if isinstance(pressure_rate_fit(values[corrected], rates[corrected]), PressureRateFit):
+        return corrected
+    return plain
 
 
 def _median_se(values: np.ndarray) -> tuple[float, float, int]:

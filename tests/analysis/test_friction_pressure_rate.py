@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from rigctl.analysis.characteristics import (
@@ -219,3 +220,49 @@ def test_pressure_rate_fit_says_why_it_cannot_fit():
     assert "50-70 kN/s" in flat
     unknown = pressure_rate_fit(np.array([30.0, 31.0, 30.5]), np.array([10e3, np.nan, 70e3]))
     assert unknown == "a region's pressure rate is not known"
+
+
+def test_the_plateau_keeps_the_regions_the_rate_error_lifts():
+    # rebound strokes as a friction run makes them: fast ones on accumulator 2 (90-120 kN/s)
+    # and a few on accumulator 1 (14-20 kN/s); friction −74 N exactly, plus the rate error of
+    # a 30 µs skew (−2.7 to −3.6 N on accumulator 2) and ±0.2 N of scatter, all written here
+    from rigctl.analysis.characteristics import (
+        FRICTION_COLUMNS,
+        _friction_plateau,
+        breakaway_table,
+        friction_summary,
+    )
+
+    speed = np.array([0.35, 0.35, 0.40, 0.40, 0.45, 0.50, 0.50, 0.425, 0.375, 0.50])
+    acc = ["2"] * 7 + ["1"] * 3
+    rate = -np.array([90e3, 92e3, 100e3, 101e3, 110e3, 120e3, 119e3, 17e3, 14e3, 20e3])
+    scatter = np.array([0.2, -0.1, 0.0, 0.1, -0.2, 0.1, -0.1, 0.0, 0.2, -0.2])
+    friction = -74.0 + 30e-6 * rate + scatter
+    table = pd.DataFrame(
+        {
+            "direction": "rebound",
+            "velocity_m_s": -speed,
+            "friction_N": friction,
+            "friction_std_N": 3.0,
+            "friction_se_N": 0.3,
+            "n_used": 800,
+            "n_rejected": 0,
+            "cvv_current_A": 1.5,
+            "accumulators": acc,
+            "region": np.arange(speed.size),
+            "t_start_s": np.arange(speed.size, dtype=float),
+            "status": "ok",
+            "pressure_rate_N_s": rate,
+        },
+        columns=FRICTION_COLUMNS,
+    )
+    # judged on the raw values, the plateau is two accumulator-1 regions (the speed groups of
+    # accumulator 2 lie 2.7-3.6 N further out): too few for a fit on the rate
+    plain = _friction_plateau(speed, friction, np.ones(speed.size, dtype=bool))
+    assert list(np.nonzero(plain)[0]) == [7, 8]
+    summary, _ = friction_summary(table, breakaway_table(None), True, True)
+    row = summary.set_index("direction").loc["rebound"]
+    assert row["dynamic_n_regions"] == speed.size
+    assert str(row["dynamic_method"]).startswith("intercept at zero pressure rate of 10 regions")
+    assert abs(row["dynamic_N"] - -74.0) <= 2 * row["dynamic_se_N"]
+    assert row["dynamic_se_N"] < 0.5
