@@ -25,9 +25,12 @@ output), so each measured region value is turned into the level it implies:
   it an error δ·A·ṗ_strut that grows with the pressure rate of the region (on the simulated
   bench δ ≈ 35 µs: +1 to +2 N at 30-50 kN/s, the same sign as the friction in both
   directions). So the levels are regressed on the region's |A·ṗ_strut| (its least-squares
-  slope over the region), ``F_d,i = F_d + β·|A·ṗ_strut,i|``, and F_d is the intercept (the
-  level at zero pressure rate) with its regression standard error, dof = k − 2. This needs
-  three or more regions whose rates differ by ``MIN_RATE_SPREAD`` or more; otherwise the
+  slope over the region, the analysis' ``pressure_rate_N_s``), ``F_d,i = F_d + β·|A·ṗ_strut,i|``,
+  and F_d is the intercept (the level at zero pressure rate) with its regression standard
+  error, dof = k − 2: the analysis' own fit (``analysis.characteristics.pressure_rate_fit``,
+  which ``rigctl analyze`` uses for its dynamic friction too). This needs
+  ``MIN_RATE_FIT_REGIONS`` (three) or more regions whose rates differ by ``MIN_RATE_SPREAD``
+  (1.5 times) or more; otherwise the
   mean of the levels per test condition (run, accumulator selection, CVV current), its SE
   the SD of the k condition means over √k (k ≥ 2; with one condition, that of its regions;
   with one region, the region's own standard error over 1 − e(v)), and the note says the
@@ -77,15 +80,17 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from rigctl.analysis.characteristics import DYNAMIC_FRICTION_MIN_M_S
+from rigctl.analysis.characteristics import (
+    DYNAMIC_FRICTION_MIN_M_S,
+    PressureRateFit,
+    pressure_rate_fit,
+    rate_fit_refusal,
+)
 from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
 from rigctl.identify._runs import CARRIED_STANDARD_ERRORS, Run
 from rigctl.model.params import StrutParams
 
 SAMPLES_PER_INDEPENDENT = 5
-#: the dynamic friction is regressed on the pressure rate when the regions' largest rate is at
-#: least this many times their smallest (else the rate's slope is not determined)
-MIN_RATE_SPREAD = 1.5
 
 #: the static friction is identified from a region that keeps at least this fraction of the
 #: stick-slip peak over the dynamic level, e(v) = exp(−(|v| − v_p)/v_d); below it F_s would
@@ -117,7 +122,6 @@ def _table(runs: list[Run]) -> pd.DataFrame:
             fr.assign(
                 run=run.name,
                 n_samples=stop - start,
-                force_rate=_force_rates(run, start, stop),
             )
         )
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
@@ -675,8 +679,8 @@ def _conditions(fast: pd.DataFrame) -> np.ndarray:
 def _estimator(fast: pd.DataFrame) -> str:
     """Which level estimator the fast regions allow: "fit" (regressed on the pressure rate),
     "conditions" (mean of the test conditions' means), "mean" or "one" (module docstring)."""
-    rates = np.abs(fast["force_rate"].to_numpy(dtype=float))
-    if _rates_determine_slope(rates):
+    rates = np.abs(fast["pressure_rate_N_s"].to_numpy(dtype=float))
+    if rate_fit_refusal(rates) is None:
         return "fit"
     if len(set(_conditions(fast))) >= 2:
         return "conditions"
@@ -689,7 +693,7 @@ def _level_weights(fast: pd.DataFrame) -> np.ndarray:
     kind = _estimator(fast)
     n = len(fast)
     if kind == "fit":
-        rates = np.abs(fast["force_rate"].to_numpy(dtype=float))
+        rates = np.abs(fast["pressure_rate_N_s"].to_numpy(dtype=float))
         x = np.column_stack([np.ones(n), rates])
         return np.asarray(np.linalg.pinv(x)[0], dtype=float)
     if kind == "conditions":
@@ -705,18 +709,18 @@ def _level_estimate(
     """F_d from the fast regions' levels at ``f_s``: (value, (SE, dof) of the estimator at
     that F_s, residual in words, how in words)."""
     vals = _dynamic(fast, f_s, nominal)
-    rates = np.abs(fast["force_rate"].to_numpy(dtype=float))
+    rates = np.abs(fast["pressure_rate_N_s"].to_numpy(dtype=float))
     kind = _estimator(fast)
     how = f"mean over {len(vals)} region(s) faster than {DYNAMIC_FRICTION_MIN_M_S:g} m/s"
-    unremoved = "; the pressure-rate error is not removed (too little spread of rates)"
+    fit = pressure_rate_fit(vals, rates)
+    unremoved = f"; the pressure-rate error is not removed: {fit}"
     if kind == "fit":
-        fit = _rate_fit(vals, rates)
-        assert fit is not None  # _estimator checked the rates
-        value, se, beta, s_res = fit
-        dof = len(vals) - 2
+        assert isinstance(fit, PressureRateFit)  # _estimator checked the rates
+        value, se, beta = fit.value, fit.se, fit.slope
+        dof = fit.n - 2
         residual = (
-            f"SD {s_res:.1f} N about the line over {len(vals)} regions "
-            f"(|A*dp/dt| {rates.min() / 1e3:.3g}-{rates.max() / 1e3:.3g} kN/s)"
+            f"SD {fit.residual_sd:.1f} N about the line over {fit.n} regions "
+            f"(|A*dp/dt| {fit.rate_min_N_s / 1e3:.3g}-{fit.rate_max_N_s / 1e3:.3g} kN/s)"
         )
         how = (
             f"intercept at zero pressure rate of the levels of {len(vals)} region(s) "
@@ -746,42 +750,6 @@ def _level_estimate(
         se /= 1.0 - float(_decay(np.abs(fast["velocity_m_s"].to_numpy(dtype=float)), nominal)[0])
         residual = f"sample SD {float(fast['friction_std_N'].iat[0]):.1f} N, one region"
     return value, (se, dof), residual, how
-
-
-def _force_rates(run: Run, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
-    """A_piston·dp_strut/dt over each region (least-squares slope) [N/s]; NaN without it."""
-    samples = run.analysis.samples
-    out = np.full(start.size, math.nan)
-    if "p_strut" not in samples.columns:
-        return out
-    t = samples["time_s"].to_numpy(dtype=float)
-    p = samples["p_strut"].to_numpy(dtype=float)
-    for j, (a, b) in enumerate(zip(start, stop, strict=True)):
-        ok = np.isfinite(p[a:b])
-        if ok.sum() >= 3:
-            out[j] = np.polyfit(t[a:b][ok], p[a:b][ok], 1)[0] * run.analysis.piston_area_m2
-    return out
-
-
-def _rates_determine_slope(rates: np.ndarray) -> bool:
-    """Whether the pressure rates determine the slope β (3 or more regions, every rate known
-    and positive, a spread of ``MIN_RATE_SPREAD`` or more)."""
-    if rates.size < 3 or not np.isfinite(rates).all() or rates.min() <= 0:
-        return False
-    return bool(rates.max() >= MIN_RATE_SPREAD * rates.min())
-
-
-def _rate_fit(levels: np.ndarray, rates: np.ndarray) -> tuple[float, float, float, float] | None:
-    """levels = F_d + β·rates by least squares: (F_d, SE(F_d), β, residual SD), or None when
-    the rates do not determine β (``_rates_determine_slope``)."""
-    if not _rates_determine_slope(rates):
-        return None
-    x = np.column_stack([np.ones(levels.size), rates])
-    coef, *_ = np.linalg.lstsq(x, levels, rcond=None)
-    res = levels - x @ coef
-    s2 = float(res @ res) / (levels.size - 2)
-    cov = s2 * np.linalg.inv(x.T @ x)
-    return float(coef[0]), float(math.sqrt(cov[0, 0])), float(coef[1]), math.sqrt(s2)
 
 
 def _region_se(row: pd.Series) -> tuple[float, int]:

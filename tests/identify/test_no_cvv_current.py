@@ -9,6 +9,8 @@ nominal model record of a sample run (read with the mcap library)."""
 
 from __future__ import annotations
 
+import tomllib
+
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -58,13 +60,9 @@ def test_missing_current_is_named_with_the_groups_it_affects(tmp_path):
     for name in ("acc1_charge_pressure_Pa", "thermal_time_constant_s", "cvv_time_constant_s"):
         assert f"{name} stays nominal: no run records a measured CVV current" in said
     # the friction does not need the current: identified, the hand-built strut's 30 N / 80 N
-    written = out.read_text()
-    assert "acc1_charge_pressure_Pa =" not in written
-    dyn = {
-        ln.split(" = ")[0]: float(ln.split(" = ")[1])
-        for ln in written.splitlines()
-        if ln.startswith("friction_dynamic_")
-    }
+    written = tomllib.loads(out.read_text())
+    assert "acc1_charge_pressure_Pa" not in written
+    dyn = {k: v for k, v in written.items() if k.startswith("friction_dynamic_")}
     assert dyn["friction_dynamic_compression_N"] == pytest.approx(_synth.FRICTION_C_N, abs=2)
     assert dyn["friction_dynamic_rebound_N"] == pytest.approx(_synth.FRICTION_R_N, abs=2)
 
