@@ -409,7 +409,7 @@ def damping_pivot(h: Headline, resolution_A: float) -> pd.DataFrame:
             row[f"{abs(r.reference_velocity_m_s) * 1e3:g}"] = _pm(r.force_N, r.force_u_N, r.status)
         first = g.iloc[0]
         row["c [N·s/m]"] = _pm(first.damping_Ns_m, first.damping_u_Ns_m, first.status)
-        row["n"] = int(g["n_samples"].sum())
+        row["samples"] = int(g["n_samples"].sum())
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -512,6 +512,9 @@ def friction_rows(summary: pd.DataFrame) -> pd.DataFrame:
                 "dynamic": ("dynamic_n", "dynamic_n_regions"),
             }
             n = next((getattr(r, c) for c in counts[kind] if getattr(r, c, None) is not None), None)
+            unit = "breakaway" if kind == "static" else "region"
+            count = "" if n is None or pd.isna(n) else f"{int(n)} {unit}"
+            count += "" if not count or count.startswith("1 ") else "s"
             where = ""
             if kind == "static" and math.isfinite(float(getattr(r, "static_velocity_m_s", 0))):
                 where = f"at {float(r.static_velocity_m_s) * 1e3:.0f} mm/s"
@@ -525,7 +528,7 @@ def friction_rows(summary: pd.DataFrame) -> pd.DataFrame:
                     "friction": kind,
                     "dir.": "C" if r.direction == "compression" else "R",
                     "force [N]": _pm1(value, u),
-                    "n": "" if n is None or pd.isna(n) else str(int(n)),
+                    "from": count,
                     "where": where,
                     "status": _status_of(r, u, value, kind),
                 }

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import re
 from collections.abc import Sequence
 from enum import StrEnum
 from pathlib import Path
@@ -194,10 +195,19 @@ def _f(value: Any, scale: float = 1.0, digits: int = 1) -> str:
     return "–" if not math.isfinite(value) else f"{value * scale:.{digits}f}"
 
 
+#: a cell of a number column: digits, signs, ±, the marks of a headline value (~ ? !), a dash
+#: for none, a percent sign
+_NUMBER_CELL = re.compile(r"[0-9.,+\-−–±~?!% e]*")
+
+
 def _frame_table(df: Any, title: str, caption: str | None = None) -> Table:
     """A rich table of a frame of display strings (``rigctl.analysis.headline``)."""
     from rich.markup import escape
 
+    df, notes = _status_notes(df)
+    if notes:
+        text = "\n".join(f"[{k}] {reason}" for k, reason in enumerate(notes, 1))
+        caption = f"{caption}\n{text}" if caption else text
     table = Table(
         title=escape(title),
         caption=escape(caption) if caption else None,
@@ -205,10 +215,38 @@ def _frame_table(df: Any, title: str, caption: str | None = None) -> Table:
         caption_justify="left",
     )
     for col in df.columns:
-        table.add_column(escape(str(col)), justify="right")
+        if all(_NUMBER_CELL.fullmatch(str(v)) for v in df[col]):
+            table.add_column(escape(str(col)), justify="right", overflow="fold")
+        else:  # words: left-aligned, a word longer than the column folded, never cut off
+            table.add_column(escape(str(col)), justify="left", overflow="fold")
     for row in df.itertuples(index=False):
         table.add_row(*[escape(str(v)) for v in row])
     return table
+
+
+#: a status longer than this is a sentence: printed under the table
+_SHORT_STATUS = 24
+
+
+def _status_notes(df: Any) -> tuple[Any, list[str]]:
+    """``df`` with each "status: reason" of its status column shortened to "status [k]", and
+    the reasons, numbered (one number for one reason however many rows give it): a reason is
+    a sentence, under the table it reads as one instead of a word per line in a column."""
+    if "status" not in df.columns:
+        return df, []
+    notes: list[str] = []
+    shown = []
+    for value in df["status"].astype(str):
+        head, sep, reason = value.partition(": ")
+        if not sep and len(value) <= _SHORT_STATUS:
+            shown.append(value)
+            continue
+        if not sep or "(" in head or len(head) > _SHORT_STATUS:
+            head, reason = "", value  # no short status word before the reason: all of it
+        if reason not in notes:
+            notes.append(reason)
+        shown.append(f"{head} [{notes.index(reason) + 1}]".strip())
+    return df.assign(status=shown), notes
 
 
 def _stated_standard_errors(an: Analysis) -> None:
@@ -255,9 +293,18 @@ def _summary(an: Analysis) -> None:
             err_console.print(f"  ... {len(warnings) - 20} more in findings.csv / report.html")
     pivot = damping_pivot(an.headline, res)
     if len(pivot):
-        more = ""
+        # a reference velocity no condition reaches: one line under the table, not a column
+        # of dashes (the terminal is narrow; the report and headline_fv.csv keep the column)
+        refs = [f"{v * 1e3:g}" for v in an.headline.reference_velocities_m_s]
+        empty = [c for c in refs if c in pivot.columns and (pivot[c] == "–").all()]
+        pivot = pivot.drop(columns=empty)
+        more = (
+            f"; {', '.join(empty)} mm/s: outside the measured range of every condition"
+            if empty
+            else ""
+        )
         if len(pivot) > MAX_SUMMARY_ROWS:
-            more = f"; {len(pivot) - MAX_SUMMARY_ROWS} more rows in headline_fv.csv"
+            more += f"; {len(pivot) - MAX_SUMMARY_ROWS} more rows in headline_fv.csv"
             pivot = pivot.head(MAX_SUMMARY_ROWS)
         console.print(
             _frame_table(
@@ -281,13 +328,20 @@ def _summary(an: Analysis) -> None:
     if an.sine is not None and len(an.sine.points):
         _sine_summary(an)
     if an.comparison is not None and len(an.comparison):
-        cmp = Table(title="Model comparison (measured - model)", title_justify="left")
-        for col in ("scope", "quantity", "segments", "n", "RMS [N]", "NRMS", "max [N]"):
-            cmp.add_column(col, justify="right")
+        cmp = Table(
+            title="Model comparison (measured - model)",
+            caption="n: samples, or F–V points where the scope is fv_points",
+            title_justify="left",
+            caption_justify="left",
+        )
+        for col in ("scope", "quantity", "segments"):
+            cmp.add_column(col, justify="left", overflow="fold")
+        for col in ("n", "RMS [N]", "NRMS", "max [N]"):
+            cmp.add_column(col, justify="right", overflow="fold")
         for r in an.comparison.itertuples(index=False):
             cmp.add_row(
                 str(r.scope),
-                str(r.quantity),
+                str(r.quantity).replace("_", " "),  # comparison.csv has the name
                 str(r.segment_kind),
                 str(r.n),
                 _f(r.rms_N, 1, 1),

@@ -180,7 +180,10 @@ def test_without_strut_pressure_the_status_names_the_sensor(runs):
     # the warning and the terminal's friction table say so (rich wraps lines: joined)
     said = " ".join(output.replace("│", " ").split())
     assert "no friction values: no strut pressure sensor" in said
-    assert said.count("no strut pressure sensor reading (p_strut: no valid sample in the run)") >= 5
+    # the table's four rows point to one note under it, which gives the reason in full
+    reason = "no strut pressure sensor reading (p_strut: no valid sample in the run)"
+    table = said[said.index("Friction") :]
+    assert table.count("[1]") >= 5 and f"[1] {reason}" in table
 
 
 def test_pressure_rate_fit_against_the_textbook_intercept():
