@@ -171,7 +171,10 @@ def identify(
         console.print(f"{name} = {value:g}: fixed by --fix (not identified)", highlight=False)
     for g in result.groups:
         style = "green" if g.status == "identified" else "yellow"
-        console.print(f"[{style}]{g.group}: {g.status}[/]. {escape(g.message)}", highlight=False)
+        first, *more = _clauses(g.message)
+        console.print(f"[{style}]{g.group}: {g.status}[/]. {escape(first)}", highlight=False)
+        for clause in more:  # a long message, one clause a line (the report has it whole)
+            console.print(escape(f"  · {clause}"), highlight=False)
         for u in g.undetermined:
             console.print(escape(f"  {u.name} stays nominal: {u.reason}"), highlight=False)
         for x in g.left_out:
@@ -180,6 +183,22 @@ def identify(
     console.print(f"wrote {files[0]} and {files[1].parent}/", highlight=False)
     if len(files) > 3:
         console.print(f"report: {files[3]}", highlight=False)
+
+
+def _clauses(message: str) -> list[str]:
+    """``message`` split at its "; " outside parentheses: the clauses a group's message is
+    made of (its summary, each run's own estimates, what was left out and why)."""
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(message):
+        if ch in "([":
+            depth += 1
+        elif ch in ")]":
+            depth = max(0, depth - 1)
+        elif depth == 0 and message.startswith("; ", i):
+            parts.append(message[start:i])
+            start = i + 2
+    parts.append(message[start:])
+    return [p for p in parts if p]
 
 
 def register(app: typer.Typer) -> None:

@@ -8,6 +8,7 @@ parameter file, not written as identified with a standard error larger than the 
 from __future__ import annotations
 
 import csv
+import itertools
 import re
 
 import pytest
@@ -98,7 +99,11 @@ def test_gas_fit_of_several_runs_gives_each_runs_misfit(tmp_path):
     out = tmp_path / "strut.toml"
     res = run_cli("identify", SMOKE, spring, "--only", "gas", "--out", out, columns=400)
     assert res.returncode == 0, res.stderr + res.stdout
-    gas = next(ln for ln in res.stdout.splitlines() if ln.startswith("gas: "))
+    lines = res.stdout.splitlines()
+    at = next(i for i, ln in enumerate(lines) if ln.startswith("gas: "))
+    # the group's line and its clauses, one a line below it ("  · ...")
+    clauses = itertools.takewhile(lambda ln: ln.startswith("  · "), lines[at + 1 :])
+    gas = " ".join([lines[at], *clauses])
     total = int(re.search(r"RMS [\d.]+ kPa of the gas pressures over (\d+) samples", gas)[1])
     per_run = dict(re.findall(r"(\S+\.mcap) RMS [\d.]+ kPa \((\d+) samples\)", gas))
     assert set(per_run) == {SMOKE.name, spring.name}
