@@ -224,7 +224,13 @@ def test_runs_of_one_rig_give_no_rig_warning(three):
 
 
 def test_runs_of_different_rigs_are_warned_about(runs, tmp_path):
-    res = run_cli("compare", runs["a"], runs["other_rig"], "--out", tmp_path / "o", columns=200)
+    # the rig warnings are said before any figure is drawn, and in the page either way: no
+    # figures in these three (this module's figures: the overlay test below; their files and
+    # page: tests/analysis/test_compare_no_figures.py)
+    res = run_cli(
+        "compare", runs["a"], runs["other_rig"], "--out", tmp_path / "o", "--no-figures",
+        columns=200,
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
     (w,) = _warnings(res)
     assert w.startswith("the runs come from different rigs:"), w
@@ -235,15 +241,19 @@ def test_runs_of_different_rigs_are_warned_about(runs, tmp_path):
 
 def test_one_rig_name_with_another_rig_file_is_warned_about(runs, tmp_path):
     res = run_cli(
-        "compare", runs["a"], runs["rig_file_changed"], "--out", tmp_path / "o", columns=200
-    )
+        "compare", runs["a"], runs["rig_file_changed"], "--out", tmp_path / "o", "--no-figures",
+        columns=200,
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
     (w,) = _warnings(res)
     assert "different rig files of the rig" in w and "sha256 cccccccccccc…" in w, w
 
 
 def test_a_file_that_does_not_say_its_rig_cannot_be_placed(runs, tmp_path):
-    res = run_cli("compare", runs["a"], runs["no_rig"], "--out", tmp_path / "o", columns=200)
+    res = run_cli(
+        "compare", runs["a"], runs["no_rig"], "--out", tmp_path / "o", "--no-figures",
+        columns=200,
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
     (w,) = _warnings(res)
     assert w.startswith("cannot tell whether run B (norig.mcap) comes from the same rig"), w
