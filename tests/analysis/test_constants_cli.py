@@ -162,7 +162,9 @@ def test_without_a_calibration_record_the_filter_correction_is_left_out_and_said
     path = d / "nocal.mcap"
     samples, segments = S.make_run(VELOCITIES, stroke=0.04)
     S.write_mcap(samples, segments, path, {"model_nominal": model})
-    res = run_cli("analyze", path, "--out", out, "--no-model")
+    # no figures: what is checked is the warning, the headline and the constants (the figures
+    # of this strut are drawn for the bare run with a rig file, and are the same without one)
+    res = run_cli("analyze", path, "--out", out, "--no-model", "--no-figures")
     assert res.returncode == 0, res.stderr
     assert "filter delays not compensated" in res.stderr
     page = (out / "report.html").read_text(encoding="utf-8")
