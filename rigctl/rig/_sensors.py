@@ -6,8 +6,9 @@ For each channel of the rig file (``SensorConfig``), in this order (thesis 3.2):
 2. the analogue anti-aliasing low-pass (400 Hz displacement/force through the National modular
    controller, 256 Hz pressures through the LTC1563): a Butterworth of ``filter_order`` with its
    −3 dB point at ``filter_Hz``, discretised by the bilinear transform at the DAQ rate with the
-   cut-off pre-warped (``scipy.signal.butter(..., fs=rate)``), so the digital response is −3 dB
-   at exactly the configured frequency. Its state is carried from block to block, and it starts
+   cut-off pre-warped, so the digital response is −3 dB at exactly the configured frequency
+   (``butter_lowpass_sos``: the coefficients of ``scipy.signal.butter(..., fs=rate,
+   output="sos")``, bit for bit). Its state is carried from block to block, and it starts
    in steady state on the first value (a bench that has been powered up for a while);
 3. electrical noise at the DAQ input, white and Gaussian with standard deviation ``noise_std``
    (added after the filter so that the configured figure is what a user measures at rest), and
@@ -20,15 +21,19 @@ A channel that is not fitted (``present = false``) reads NaN: never a made-up va
 
 All channels of a block go through one compiled loop (``_chain``): the filters are second-order
 sections in transposed direct form II, the same recursion as ``scipy.signal.sosfilt``.
+
+The filters are designed here with numpy rather than with ``scipy.signal``: importing that
+package (it imports most of scipy, scipy.stats among it) took about 1 s of CPU, some 40 % of a
+short ``rigctl run``'s start-up, for two small designs per channel.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 from numba import njit
-from scipy import signal
 
 from rigctl.rig.config import SensorConfig
 
@@ -93,6 +98,70 @@ def _chain(
             out[c, i] = gain * y + cal
 
 
+def butter_lowpass_sos(order: int, cutoff_hz: float, rate_hz: float) -> np.ndarray:
+    """Second-order sections (rows ``b0 b1 b2 1 a1 a2``) of a digital Butterworth low-pass of
+    ``order`` >= 1, −3 dB at ``cutoff_hz`` [Hz] at ``rate_hz`` [Hz] (0 < cutoff < rate/2).
+
+    The analogue prototype's poles ``-exp(jπm/2N)``, ``m = -N+1, -N+3, ..., N-1``, scaled to the
+    cut-off pre-warped for the bilinear transform, ``ω = 2·fs·tan(π·fc/rate)`` with the rate
+    normalised to fs = 2; each pole ``p`` maps to ``(2fs + p)/(2fs - p)`` and each of the N zeros
+    at infinity to ``z = -1``, the gain to ``ω^N / Π(2fs - p)`` (unit gain at DC). The sections
+    pair poles and zeros as ``scipy.signal.zpk2sos`` does by default (``"nearest"``): the pole
+    closest to the unit circle goes into the last section, with the zeros nearest to it; an odd
+    order gets an extra pole and zero at the origin; the gain goes into the first section.
+    """
+    n = int(order)
+    warped = 2 * 2.0 * math.tan(math.pi * (cutoff_hz / (rate_hz / 2.0)) / 2.0)
+    m = np.arange(-n + 1, n, 2, dtype=np.float64)
+    analogue = warped * -np.exp(1j * np.pi * m / (2 * n))
+    gain = float(warped**n * np.real(1.0 / np.prod(4.0 - analogue)))
+    digital = (4.0 + analogue) / (4.0 - analogue)
+    upper = digital[digital.imag > 0]
+    # the order zpk2sos sees them in: conjugate pairs by rising real part, then the real poles
+    poles = [complex(q) for q in upper[np.argsort(upper.real, kind="stable")]]
+    poles += [complex(r) for r in np.sort(digital[digital.imag == 0].real)]
+    zeros = [-1.0] * n
+    if n % 2:
+        poles.append(0j)
+        zeros.append(0.0)
+
+    def closest_to_unit_circle(candidates: list[complex]) -> int:
+        # the first of equals, as numpy's argmin
+        return int(np.argmin(np.abs(1 - np.abs(np.asarray(candidates)))))
+
+    def nearest_zero(to: complex) -> float:
+        return zeros.pop(int(np.argsort(np.abs(np.asarray(zeros) - to))[0]))
+
+    sos = np.zeros(((n + 1) // 2, 6))
+    for row in range(sos.shape[0] - 1, -1, -1):
+        p1 = poles.pop(closest_to_unit_circle(poles))
+        if p1.imag == 0:  # the real pole: with the other real one left (at the origin)
+            real = [i for i, q in enumerate(poles) if q.imag == 0]
+            p2 = poles.pop(real[closest_to_unit_circle([poles[i] for i in real])])
+        else:
+            p2 = p1.conjugate()
+        z1 = nearest_zero(p1)
+        z2 = nearest_zero(p1)
+        sos[row, :3] = np.convolve(np.convolve([1.0], [1.0, -z1]), [1.0, -z2])
+        sos[row, 3:] = np.convolve(np.convolve([1.0 + 0j], [1.0, -p1]), [1.0, -p2]).real
+    sos[0, :3] *= gain
+    return sos
+
+
+def sos_steady_state(sos: np.ndarray) -> np.ndarray:
+    """The state (transposed direct form II, two values per section) of ``sos`` after a long
+    unit input: ``zi`` with ``(I - Aᵀ)·zi = b[1:] - a[1:]·b0`` per section (A its companion
+    matrix), scaled by the DC gain of the sections before it (``scipy.signal.sosfilt_zi``)."""
+    zi = np.empty((sos.shape[0], 2))
+    scale = 1.0
+    for s in range(sos.shape[0]):
+        b, a = sos[s, :3], sos[s, 3:]
+        companion = np.array([[-a[1] / a[0], -a[2] / a[0]], [1.0, 0.0]])
+        zi[s] = scale * np.linalg.solve(np.eye(2) - companion.T, b[1:] - a[1:] * b[0])
+        scale *= b.sum() / a.sum()
+    return zi
+
+
 class SensorBank:
     """The filter states and conversions of several channels; ``measure`` turns true values
     (one row per channel) into readings."""
@@ -103,14 +172,7 @@ class SensorBank:
         designs = []
         for c in self.configs:
             if c.present and c.filter_hz < _NYQUIST_FRACTION * 0.5 * rate_hz:
-                designs.append(
-                    np.asarray(
-                        signal.butter(
-                            c.filter_order, c.filter_hz, btype="low", fs=rate_hz, output="sos"
-                        ),
-                        dtype=float,
-                    )
-                )
+                designs.append(butter_lowpass_sos(c.filter_order, c.filter_hz, rate_hz))
             else:
                 designs.append(np.zeros((0, 6)))
         max_s = max([d.shape[0] for d in designs] + [1])
@@ -122,7 +184,7 @@ class SensorBank:
             self._n_sections[i] = k
             if k:
                 self._sos[i, :k] = d
-                self._zi_unit[i, :k] = signal.sosfilt_zi(d)
+                self._zi_unit[i, :k] = sos_steady_state(d)
         self._zi = np.zeros((n_ch, max_s, 2))
         self._started = np.zeros(n_ch, np.bool_)
         self._par = np.zeros((n_ch, _N_PARAMS))
