@@ -36,6 +36,7 @@ Keeping the suite fast (``make test`` under 2 minutes on 2 cores):
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import signal
 import subprocess
@@ -239,6 +240,15 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     from tests._warm_up import warm_up
 
     warm_up()
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """Once the tests are collected, keep what is loaded by then out of the garbage collector's
+    way (``gc.freeze``): numba, scipy, pandas, matplotlib and rigctl are millions of objects
+    that live until the worker ends, and every full collection (a few hundred in a run of the
+    suite) walked them all, ~0.13 s each. Objects made by the tests are collected as before."""
+    gc.collect()
+    gc.freeze()
 
 
 #: what a test module that starts real processes (``rigctl`` as a user's shell runs it, a
