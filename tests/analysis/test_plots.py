@@ -325,3 +325,43 @@ def test_sine_loops_draw_the_loops_table(sine_run, captured, tmp_path):
             colours.add(mcolors.to_hex(ln.get_color()))
         assert {"compression", "rebound"} <= {t.get_text().split(" ")[0] for t in ax.texts}
     assert len(colours) == 3  # one colour per speed, the same in both rows
+
+
+def test_a_figure_is_drawn_once_when_saved_and_keeps_its_layout(tmp_path, monkeypatch):
+    """``save`` lays a figure out (tight_layout) and draws it into the file once: not a second
+    time for the placeholder layout engine tight_layout leaves behind. A figure with a layout of
+    its own (constrained) keeps it, and the file is the same PNG either way."""
+    import matplotlib.figure
+    import matplotlib.pyplot as plt
+
+    drawn = []
+    real = matplotlib.figure.Figure.draw
+    monkeypatch.setattr(
+        matplotlib.figure.Figure, "draw", lambda fig, r: drawn.append(fig) or real(fig, r)
+    )
+
+    def figure(**layout):
+        fig, ax = _mpl.new_figure(**layout)
+        ax.plot([0.0, 1.0], [0.0, 1500.0], label="compression")
+        ax.set_xlabel("velocity [m/s]")
+        ax.set_ylabel("force [N]")
+        ax.legend()
+        return fig
+
+    fig = figure()
+    _mpl.save(fig, tmp_path / "tight.png")
+    assert drawn == [fig]
+    # the layout tight_layout gives the same figure (in the house style, as save draws it),
+    # and no layout engine left behind
+    same = figure()
+    with plt.rc_context(_mpl.STYLE):
+        same.tight_layout()
+        assert vars(fig.subplotpars) == vars(same.subplotpars)
+        same.savefig(tmp_path / "reference.png")
+    assert fig.subplotpars.top > plt.rcParams["figure.subplot.top"]  # laid out, not default
+    assert fig.get_layout_engine() is None
+    assert (tmp_path / "tight.png").read_bytes() == (tmp_path / "reference.png").read_bytes()
+    drawn.clear()
+    own = figure(layout="constrained")
+    _mpl.save(own, tmp_path / "constrained.png")
+    assert own.get_layout_engine() is not None and own in drawn

@@ -67,6 +67,9 @@ def save(fig: Figure, path: str | Path) -> Path:
     with plt.rc_context(STYLE):
         if fig.get_layout_engine() is None:  # a figure made with its own layout keeps it
             fig.tight_layout()
+            # laid out once: tight_layout leaves a placeholder engine behind, and savefig then
+            # draws the whole figure once more before drawing it into the file
+            fig.set_layout_engine(None)
         fig.savefig(path, format=path.suffix[1:].lower())
     plt.close(fig)
     return path
