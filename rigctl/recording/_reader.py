@@ -848,6 +848,7 @@ class _Plan:
     uncompressed_bytes: int = 0
     #: per chunk read so far: sample count and the index's (log time, offset) u64 entries
     indexes: dict[int, tuple[int, memoryview]] = field(default_factory=dict)
+    _headers_read: int = 0
     _spans: dict[int, tuple[int, int] | None] = field(default_factory=dict)
 
     def _index(self, i: int) -> tuple[int, memoryview] | None:
@@ -880,7 +881,16 @@ class _Plan:
                 n,
                 self.buf[first : first + n * _mcapio.MESSAGE_INDEX_ENTRY_SIZE],
             )
+            self._read_since_drop()
         return known
+
+    def _read_since_drop(self) -> None:
+        """Count one more chunk header or message index read: each faults in the pages around
+        it (the kernel reads ahead), over every chunk of a long run most of the file (1.7 GB
+        of an 8-hour run's 4 GB), held until let go; every ``_CHUNKS_PER_DROP`` they are."""
+        self._headers_read += 1
+        if self._headers_read % _CHUNKS_PER_DROP == 0:
+            drop_pages(self.mapped)
 
     def samples_in(self, indices: Sequence[int]) -> list[int | None]:
         """Samples each of the chunks ``indices`` holds by its message index (None: none)."""
@@ -919,6 +929,7 @@ class _Plan:
                     file=self.path,
                 )
             self.parsed[i] = record
+            self._read_since_drop()
         return record
 
     def pick(self, indices: Sequence[int]) -> list[tuple[int, _mcapio.ChunkRecord]]:
