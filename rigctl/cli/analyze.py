@@ -40,9 +40,10 @@ class ReadMode(StrEnum):
     blocks = "blocks"
 
 
-#: peak memory of an analysis that holds the whole run, per byte of its file: 1.8 GB for the
-#: 0.5 GB of an hour at 2 kHz (benchmarks/analyze_memory.py, mode cli), rounded up
-WHOLE_RUN_MEMORY_PER_FILE_BYTE = 4.0
+#: peak memory of an analysis that holds the whole run, per byte of its file: 2.65 GB for the
+#: 0.50 GB of an hour at 2 kHz (`rigctl analyze --read whole` of benchmarks/analyze_memory.py's
+#: one-hour run, figures and report included), rounded up
+WHOLE_RUN_MEMORY_PER_FILE_BYTE = 5.5
 #: memory an analysis may take before ``--read auto`` reads the run in blocks [GB] (issue 15:
 #: an 8-hour run under 2 GB)
 MEMORY_BUDGET_GB = 2.0

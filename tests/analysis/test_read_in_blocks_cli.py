@@ -48,7 +48,7 @@ def test_a_run_read_in_blocks_gives_the_tables_and_report_of_the_whole_read(run,
 
 def test_auto_reads_in_blocks_over_the_budget_and_says_why(tmp_path):
     run = SAMPLE_RUNS / "20261216T190053Z-spring-short.mcap"
-    need_gb = run.stat().st_size * 4 / 1e9  # --help: about 4x the file's size
+    need_gb = run.stat().st_size * 5.5 / 1e9  # --help: about 5.5x the file's size
     assert 0.001 < need_gb < 2
     out = run_cli("analyze", run, "--out", tmp_path / "a", "--no-figures",
                   "--memory-budget-gb", "0.001")  # fmt: skip
