@@ -275,17 +275,7 @@ def line_sums(
     sy = np.zeros(nbins)
     sxx = np.zeros(nbins)
     sxy = np.zeros(nbins)
-    for i in range(inv.size):
-        b = inv[i]
-        if keep[i]:
-            w, xi, yi = 1.0, x[i], y[i]
-        else:
-            w, xi, yi = 0.0, 0.0, 0.0
-        n[b] += w
-        sx[b] += xi
-        sy[b] += yi
-        sxx[b] += xi * xi
-        sxy[b] += xi * yi
+    line_sums_into(inv, keep, x, y, n, sx, sy, sxx, sxy)
     return n, sx, sy, sxx, sxy
 
 

@@ -34,7 +34,7 @@ from rigctl.analysis.characteristics import (
 )
 from rigctl.analysis.model_comparison import params_from_record
 from rigctl.recording import load_run
-from rigctl.rig.config import default_rig_path
+from tests.analysis._rigfile import rig_file_with_truth
 from tests.conftest import run_cli
 
 pytestmark = pytest.mark.slow
@@ -73,12 +73,7 @@ accumulators = "1"
 
 
 def _rig_file(path: Path) -> Path:
-    text = default_rig_path().read_text()
-    head, rest = text.split("[sim.truth]", 1)
-    _, after = rest.split("\n[actuator]", 1)
-    truth = "\n".join(f"{k} = {v!r}" for k, v in TRUTH.items())
-    path.write_text(f"{head}[sim.truth]\n{truth}\n\n[actuator]{after}")
-    return path
+    return rig_file_with_truth(path, TRUTH)
 
 
 def _summary(folder: Path) -> dict[str, dict[str, str]]:
