@@ -322,14 +322,7 @@ def finite_sums(
     """Per bin: count and Σ of the finite values."""
     n = np.zeros(nbins)
     total = np.zeros(nbins)
-    for i in range(inv.size):
-        b = inv[i]
-        if np.isfinite(v[i]):
-            n[b] += 1.0
-            total[b] += v[i]
-        else:
-            n[b] += 0.0
-            total[b] += 0.0
+    finite_sums_into(inv, v, n, total)
     return n, total
 
 
