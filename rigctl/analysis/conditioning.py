@@ -163,6 +163,19 @@ SENSOR_CHANNELS = (
 CLIP_FRACTION = 1e-4
 
 
+def clipped_finding(name: str, k: int, span: tuple[float, float], first_s: float) -> Finding:
+    """The warning on ``k`` readings of channel ``name`` at the end of its range ``span``,
+    the first at ``first_s`` (the whole run's and a run read in blocks say it alike)."""
+    lo, hi = span
+    return Finding(
+        "warning",
+        "channel",
+        f"{name}: {k} readings at the end of the sensor's range "
+        f"[{lo:g}, {hi:g}] (clipped, first at t = {first_s:.3f} s): left out",
+        first_s,
+    )
+
+
 def condition_channels(
     samples: pd.DataFrame,
     rate_hz: float,
@@ -197,15 +210,7 @@ def condition_channels(
                 y = np.where(clipped, np.nan, y)
                 new[f"{name}_clipped"] = clipped
                 first = float(samples["time_s"].to_numpy()[np.argmax(clipped)])
-                findings.append(
-                    Finding(
-                        "warning",
-                        "channel",
-                        f"{name}: {k} readings at the end of the sensor's range "
-                        f"[{lo:g}, {hi:g}] (clipped, first at t = {first:.3f} s): left out",
-                        first,
-                    )
-                )
+                findings.append(clipped_finding(name, k, (lo, hi), first))
         if name in filters:
             fc, order = filters[name]
             delay = butterworth_group_delay_s(fc, int(order))

@@ -37,6 +37,7 @@ from rigctl.analysis import sine as S
 from rigctl.analysis.conditioning import (
     DEFAULT_VELOCITY_BANDWIDTH_HZ,
     Kinematics,
+    clipped_finding,
     condition_channels,
     kinematics,
 )
@@ -487,17 +488,7 @@ class SampleTally:
                 continue
             k = self.clipped.get(name, 0)
             if name in self.ranges and k:
-                lo, hi = self.ranges[name]
-                first = self.first_clipped_s[name]
-                out.append(
-                    Finding(
-                        "warning",
-                        "channel",
-                        f"{name}: {k} readings at the end of the sensor's range "
-                        f"[{lo:g}, {hi:g}] (clipped, first at t = {first:.3f} s): left out",
-                        first,
-                    )
-                )
+                out.append(clipped_finding(name, k, self.ranges[name], self.first_clipped_s[name]))
             if name in filters:
                 fc, order = filters[name]
                 delay = butterworth_group_delay_s(fc, int(order))
