@@ -203,7 +203,8 @@ def main() -> int:
             cpu0.append(time.process_time() - c)
             t, c = time.perf_counter(), time.process_time()
             an = analyze_run(run, options)
-            write_analysis(an, base / "out", "png", mat=False)
+            # as `rigctl analyze` writes it: figures shared with a forked child (two cores)
+            write_analysis(an, base / "out", "png", mat=False, processes=2)
             total.append(time.perf_counter() - t)
             cpu.append(time.process_time() - c)
         assert an is not None

@@ -623,12 +623,19 @@ def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -
 
 
 def write_analysis(
-    an: Any, out_dir: Path, fmt: str = "png", mat: bool = False, figures: bool = True
+    an: Any,
+    out_dir: Path,
+    fmt: str = "png",
+    mat: bool = False,
+    figures: bool = True,
+    processes: int = 1,
 ) -> dict[str, Path]:
     """Every output file of one analysis into ``out_dir``; name -> path.
 
     ``figures=False``: the tables and the report without figures (the report's title says so);
-    matplotlib is then not imported.
+    matplotlib is then not imported. ``processes=2``: the figures are shared with a forked
+    child process while this one writes the tables and draws the rest, where forking is safe
+    (``plots._parallel``; the files are the same).
     """
     if out_dir.exists() and not out_dir.is_dir():
         raise AnalysisError("is an existing file, not a folder", file=out_dir)
@@ -638,12 +645,18 @@ def write_analysis(
         raise AnalysisError(
             f"cannot create the output folder: {exc.strerror}", file=out_dir
         ) from None
-    files: dict[str, Path] = dict(write_tables(an.tables(), out_dir))
+    files: dict[str, Path] = {}
+
+    def tables() -> None:
+        files.update(write_tables(an.tables(), out_dir))
+
     drawn: dict[str, Path] = {}
     if figures:
         from rigctl.analysis.plots.analysis import write_all
 
-        drawn = write_all(an, out_dir, fmt)
+        drawn = write_all(an, out_dir, fmt, processes=processes, meanwhile=tables)
+    else:
+        tables()
     files.update({f"plot:{k}": v for k, v in drawn.items()})
     title = f"Analysis of {an.path.name}" if an.path else "Analysis"
     if not figures:

@@ -7,7 +7,8 @@ tables comes from all samples).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,7 @@ import numpy as np
 
 from rigctl.analysis.characteristics import valve_velocity
 from rigctl.analysis.findings import iter_rows
+from rigctl.analysis.plots import _parallel
 from rigctl.analysis.plots._mpl import COMPRESSION, CURRENT_CMAP, REBOUND, new_figure, save
 from rigctl.model.damping import damping_force
 
@@ -486,8 +488,35 @@ def _shade_spans(ax: Any, regions: Any) -> None:
         )
 
 
-def write_all(an: Any, out_dir: Path, fmt: str) -> dict[str, Path]:
-    """Every figure of one analysis, by name."""
+#: each figure's share of the time drawing them all takes (CPU seconds for an hour's analysis),
+#: to share the figures between two processes (``_parallel.draw``); the tables written meanwhile
+#: count ``TABLES_COST``
+FIGURE_COST = {
+    "overview": 0.42,
+    "fv_envelope": 0.67,
+    "blowoff": 0.2,
+    "flutter": 0.2,
+    "friction": 0.25,
+    "spring": 0.3,
+    "loops": 1.2,
+    "residuals": 0.36,
+    "sine_fv": 0.4,
+    "sine_loops": 0.8,
+}
+TABLES_COST = 0.37
+
+
+def write_all(
+    an: Any,
+    out_dir: Path,
+    fmt: str,
+    *,
+    processes: int = 1,
+    meanwhile: Callable[[], None] | None = None,
+) -> dict[str, Path]:
+    """Every figure of one analysis, by name. ``processes=2``: a share of them drawn in a
+    forked child where that is safe (``_parallel.draw``), the files and their content the
+    same; ``meanwhile`` (writing the tables) is called here while the child draws."""
     figures = {
         "overview": overview,
         "fv_envelope": fv_envelope,
@@ -507,7 +536,16 @@ def write_all(an: Any, out_dir: Path, fmt: str) -> dict[str, Path]:
 
         figures["sine_fv"] = sine_fv
         figures["sine_loops"] = sine_loops
-    return {name: fn(an, out_dir / f"{name}.{fmt}") for name, fn in figures.items()}
+    drawings = {
+        name: functools.partial(fn, an, out_dir / f"{name}.{fmt}") for name, fn in figures.items()
+    }
+    return _parallel.draw(
+        drawings,
+        FIGURE_COST,
+        processes=processes,
+        meanwhile=meanwhile,
+        meanwhile_cost=TABLES_COST,
+    )
 
 
 #: one marker per compared run (A, B, C, ...), drawn hollow so that no run hides another
