@@ -19,7 +19,8 @@ its own process.
 Printed: per case and mode the peak [MB], the peak per hour of run, and the growth per hour
 fitted over the cases; the 8-hour peak measured, or projected from that fit when 8 h is not
 among the cases (``--hours 8`` writes a 3.9 GB file). ``rigctl analyze`` reads a run whole
-while that fits its memory budget (``--read auto``, 2 GB: up to about half an hour here) and
+while that fits its memory budget (``--read auto``; 2 GB here, the least it has, given as
+``--memory-budget-gb 2``: up to about 20 minutes at 2 kHz) and
 in blocks above; ``--cli-max-hours`` limits the runs it is measured on. Each analysis runs
 under an address-space limit (``--limit-gb``) so that a case that would exhaust a shared
 machine fails instead (reported as over the limit). Exits non-zero when an 8-hour peak
@@ -170,7 +171,10 @@ def measure(
     if mode == "blocks":
         cmd = [sys.executable, "-c", BLOCKS_CODE, str(run)]
     else:
-        cmd = [sys.executable, "-m", "rigctl", "analyze", str(run), "--out", str(out), "--force"]
+        # the least budget --read auto has (its default is half the memory available, which
+        # differs between machines and moments): the same choice of read on every machine
+        cmd = [sys.executable, "-m", "rigctl", "analyze", str(run), "--out", str(out), "--force",
+               "--memory-budget-gb", "2"]  # fmt: skip
     t = time.perf_counter()
     child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=cap)
     assert child.stderr is not None

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import os
 import re
 from collections.abc import Sequence
 from enum import StrEnum
@@ -44,9 +45,63 @@ class ReadMode(StrEnum):
 #: 0.50 GB of an hour at 2 kHz (`rigctl analyze --read whole` of benchmarks/analyze_memory.py's
 #: one-hour run, figures and report included), rounded up
 WHOLE_RUN_MEMORY_PER_FILE_BYTE = 5.5
-#: memory an analysis may take before ``--read auto`` reads the run in blocks [GB] (issue 15:
-#: an 8-hour run under 2 GB)
+#: the least memory ``--read auto`` lets a whole read take [GB]: by default it may take half
+#: the memory available when the analysis starts, but never less than this (an analysis in
+#: blocks takes under 2 GB at any length: issue 15, 8 hours at 2 kHz)
 MEMORY_BUDGET_GB = 2.0
+#: ... the share of the available memory it may take
+MEMORY_BUDGET_SHARE = 0.5
+
+
+def available_memory_gb() -> float | None:
+    """The memory this process may still take now [GB], or None when unknown: the machine's
+    (Linux: ``MemAvailable``, which counts the page cache that can be dropped; elsewhere the
+    free pages), less where a container's memory limit (cgroup v2 ``memory.max``) or this
+    process' address-space limit (``RLIMIT_AS``) leaves less."""
+    found: list[float] = []
+    machine = _meminfo_available()
+    if machine is None:
+        with contextlib.suppress(AttributeError, ValueError, OSError):
+            machine = float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    if machine is not None:
+        found.append(machine)
+    with contextlib.suppress(OSError, ValueError):
+        cgroup = Path("/sys/fs/cgroup")
+        limit = (cgroup / "memory.max").read_text().strip()
+        if limit != "max":
+            found.append(int(limit) - int((cgroup / "memory.current").read_text()))
+    with contextlib.suppress(ImportError, OSError, ValueError):
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+        if soft != resource.RLIM_INFINITY:
+            with open("/proc/self/statm", encoding="ascii") as statm:
+                used = int(statm.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+            found.append(soft - used)
+    return max(0.0, min(found)) / 1e9 if found else None
+
+
+def _meminfo_available() -> float | None:
+    """``MemAvailable`` of /proc/meminfo [bytes], or None."""
+    with (
+        contextlib.suppress(OSError, ValueError, IndexError),
+        open("/proc/meminfo", encoding="ascii") as meminfo,
+    ):
+        for line in meminfo:
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024.0
+    return None
+
+
+def default_budget() -> tuple[float, str]:
+    """(``--memory-budget-gb``'s default [GB], where it comes from, in words)."""
+    available = available_memory_gb()
+    if available is None:
+        return MEMORY_BUDGET_GB, "the least budget: the available memory is unknown here"
+    share = MEMORY_BUDGET_SHARE * available
+    if share < MEMORY_BUDGET_GB:
+        return MEMORY_BUDGET_GB, f"the least budget; half the {available:.3g} GB available is less"
+    return share, f"half the {available:.3g} GB of memory available"
 
 
 #: the terminal summary lists at most this many F–V conditions (fv.csv has every point)
@@ -131,8 +186,13 @@ def _read_charge(path: Path | None) -> tuple[str | None, str]:
     return read_text(path), str(path)
 
 
-def _read_mode(run: Path, mode: ReadMode, budget_gb: float, mat: bool) -> bool:
-    """Whether to read ``run`` in blocks; when it is, why, printed (stderr)."""
+def _read_mode(run: Path, mode: ReadMode, budget: float | None, mat: bool) -> bool:
+    """Whether to read ``run`` in blocks; when it is, why, printed (stderr). ``budget`` [GB]:
+    ``--memory-budget-gb``, None for ``default_budget``."""
+    if budget is None:
+        budget_gb, source = default_budget()
+    else:
+        budget_gb, source = budget, "--memory-budget-gb"
     if not (math.isfinite(budget_gb) and budget_gb > 0):
         raise AnalysisError(
             "must be a positive number", field="--memory-budget-gb", value=budget_gb,
@@ -149,7 +209,9 @@ def _read_mode(run: Path, mode: ReadMode, budget_gb: float, mat: bool) -> bool:
     )
     if mode is ReadMode.auto:
         blocks = need_gb > budget_gb
-        why = f"{estimate}, {'over' if blocks else 'within'} the {budget_gb:g} GB budget"
+        why = (
+            f"{estimate}, {'over' if blocks else 'within'} the {budget_gb:.3g} GB budget ({source})"
+        )
     else:
         blocks = mode is ReadMode.blocks
         why = f"--read {mode.value}; {estimate}"
@@ -166,6 +228,18 @@ def _read_mode(run: Path, mode: ReadMode, budget_gb: float, mat: bool) -> bool:
     if blocks:  # a whole read is said by nothing, as before there were blocks
         err_console.print(escape(f"{run.name}: read in blocks ({why})"), highlight=False)
     return blocks
+
+
+def _saying(what: str) -> contextlib.AbstractContextManager[object]:
+    """``what`` on the terminal while the block runs, gone after it; nothing on a pipe (a
+    spinner there only leaves an empty line). Drawn once, not refreshed by a thread: the
+    figures are drawn in a forked child only when this process runs no other thread."""
+    if not err_console.is_terminal:
+        return contextlib.nullcontext()
+    from rich.live import Live
+    from rich.text import Text
+
+    return Live(Text(f"{what} …"), console=err_console, auto_refresh=False, transient=True)
 
 
 def _analyse_with_progress(run: Path, options: Any, in_blocks: bool = False) -> Analysis:
@@ -491,12 +565,14 @@ def analyze(
         ),
     ] = ReadMode.auto,
     budget: Annotated[
-        float,
+        float | None,
         typer.Option(
             "--memory-budget-gb",
-            help=f"Memory [GB] --read auto lets a whole read take (default {MEMORY_BUDGET_GB:g}).",
+            help="Memory [GB] --read auto lets a whole read take (default: half the memory "
+            f"available when the analysis starts, at least {MEMORY_BUDGET_GB:g}).",
+            show_default=False,
         ),
-    ] = MEMORY_BUDGET_GB,
+    ] = None,
 ) -> None:
     """Characteristics of a recorded run (F–V, blow-off, friction, spring, loops) vs the model.
 
@@ -569,19 +645,14 @@ def analyze(
                 "draws it)",
             )
         )
-    writing = (
-        err_console.status(
-            "writing tables, figures and the report" if figures else "writing tables and the report"
-        )
-        if err_console.is_terminal
-        else contextlib.nullcontext()  # a spinner on a pipe only leaves an empty line
-    )
-    with writing:
+    with _saying(
+        "writing tables, figures and the report" if figures else "writing tables and the report"
+    ):
         files = write_folder(
             out_dir,
             identity,
             "analysis",
-            lambda tmp: write_analysis(an, tmp, fmt.value, mat, figures=figures),
+            lambda tmp: write_analysis(an, tmp, fmt.value, mat, figures=figures, processes=2),
         )
     _summary(an)
     left_out = "" if figures else "; figures left out (--no-figures)"
