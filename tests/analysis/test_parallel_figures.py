@@ -1,6 +1,7 @@
 """Figures shared with a forked child (``rigctl.analysis.plots._parallel``): the child really
-draws a share, the files are those one process draws, a failing child loses nothing, an error
-here takes the child with it, and no child is forked where that is unsafe.
+draws a share, its files are those one process draws (matplotlib's PNGs byte for byte), a
+failing child loses nothing, an error here takes the child with it, and no child is forked where
+that is unsafe.
 
 The drawings write the pid of the process that drew them, which says who drew what. They run in
 a new interpreter, one thread, as ``rigctl analyze`` is when it writes (a test process may run
@@ -96,6 +97,26 @@ except ValueError as exc:
     raised = str(exc)
 seen["here_fails"] = {"raised": raised, "drew": drew(out), "reaped": no_child_left(),
                       "waited_s": time.monotonic() - start}
+import hashlib
+import numpy as np
+from rigctl.analysis.plots._mpl import new_figure, save
+
+def figure(out, k):
+    def draw():
+        fig, ax = new_figure(4, 3)
+        x = np.linspace(0, 1, 200)
+        ax.plot(x, np.sin((k + 1) * 6 * x), label=f"figure {k}")
+        ax.set_title(f"a real figure, number {k}")
+        ax.legend()
+        return save(fig, out / f"figure{k}.png")
+    return draw
+
+digests = {}
+for processes in (1, 2):
+    out = folder(f"png{processes}")
+    files = _parallel.draw({k: figure(out, k) for k in range(4)}, {}, processes=processes)
+    digests[processes] = [hashlib.sha256(p.read_bytes()).hexdigest() for p in files.values()]
+seen["png"] = {"one": digests[1], "two": digests[2], "reaped": no_child_left()}
 print(json.dumps(seen))
 """
 
@@ -160,35 +181,8 @@ def test_the_share_rule_keeps_the_order_and_counts_what_is_done_meanwhile():
     assert split({"x": 1.0, "y": 2.0, "z": 1.0}, 2.5) == (["z"], ["x", "y"])
 
 
-ANALYSIS = r"""
-import hashlib, json, os, sys
-from pathlib import Path
-from rigctl.analysis.pipeline import analyze_run
-from rigctl.analysis.report import write_analysis
-
-run, out = Path(sys.argv[1]), Path(sys.argv[2])
-forks = []
-real_fork = os.fork
-def fork():
-    pid = real_fork()
-    if pid:
-        forks.append(pid)
-    return pid
-os.fork = fork
-an = analyze_run(run)
-digests = {}
-for processes in (1, 2):
-    files = write_analysis(an, out / str(processes), processes=processes)
-    digests[processes] = {name: hashlib.sha256(path.read_bytes()).hexdigest()
-                          for name, path in files.items()
-                          if name != "report"}  # the report says when it was written
-print(json.dumps({"forks": len(forks), "one": digests[1], "two": digests[2]}))
-"""
-
-
-@pytest.mark.slow
-def test_an_analysis_drawn_in_two_processes_has_the_files_of_one(tmp_path):
-    got = _python(ANALYSIS, SAMPLE_RUNS / "20261216T190022Z-smoke.mcap", tmp_path)
-    assert got["forks"] == 1  # processes=1 drew here; processes=2 forked one child
-    assert sum(name.startswith("plot:") for name in got["one"]) >= 7
-    assert got["two"] == got["one"]
+def test_matplotlib_figures_drawn_by_the_child_are_the_bytes_drawn_here(seen):
+    png = seen["png"]
+    assert len(set(png["one"])) == 4  # four different figures
+    assert png["two"] == png["one"]
+    assert png["reaped"]
