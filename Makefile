@@ -48,8 +48,9 @@ typecheck: $(VENV)/.installed-test
 
 ## The whole suite: lint, types, import layering, tests (and the 15 slowest tests, to keep it fast).
 ## The first compile of the model, the bench and the analysis (tests/_warm_up.py, one core: no
-## worker compiles them then) runs beside lint and mypy (the other; ~40 s on a fresh clone: no
-## cache). The wall-clock tests (-m realtime) run afterwards on their own: any other process on
+## worker compiles them then; ~40 s on a fresh clone: no cache) starts once rigctl is installed
+## and runs beside the install of the test extras, lint and mypy (the other core): it needs
+## nothing of the extras (tests/helpers/cli.py imports no pytest). The wall-clock tests (-m realtime) run afterwards on their own: any other process on
 ## the machine, a worker or mypy, starves their 100 ms watchdogs and pacing bounds. Their node
 ## and host share one interpreter, and on a shared virtual machine that interpreter's threads
 ## can wait over 100 ms for each other even at load 1 (a "stall" no fault caused): the tests that
@@ -59,9 +60,10 @@ typecheck: $(VENV)/.installed-test
 ## Bytecode caches are written (even under PYTHONDONTWRITEBYTECODE): each of the `rigctl`
 ## processes the tests start then reads rigctl's modules instead of compiling them again.
 test: export PYTHONDONTWRITEBYTECODE =
-test: $(VENV)/.installed-test
+test: $(VENV)/.installed
 	$(BIN)/python -m tests._warm_up & warm=$$!; \
-	sh -xc '$(LINT_CMDS) && $(BIN)/mypy'; checked=$$?; \
+	$(MAKE) --no-print-directory $(VENV)/.installed-test && \
+		sh -xc '$(LINT_CMDS) && $(BIN)/mypy'; checked=$$?; \
 	wait $$warm && exit $$checked
 	$(PYTEST) --durations=15 -m "not realtime"
 	$(BIN)/python -m pytest -q -m realtime tests || \

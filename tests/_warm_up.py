@@ -53,7 +53,7 @@ PROCEDURE = textwrap.dedent(
 
 def warm_up() -> None:
     """Plan and run the short procedure; raise ``RuntimeError`` with the output if either fails."""
-    from tests.conftest import ROOT, run_cli
+    from tests.helpers.cli import ROOT, run_cli
 
     with tempfile.TemporaryDirectory(prefix="rigctl-warm-up-") as d:
         proc = Path(d) / "warm-up.toml"

@@ -1,17 +1,5 @@
-"""Shared test helpers: run the CLI as a user does.
-
-``run_cli`` runs ``rigctl ARGS`` in the test's own interpreter through typer's ``CliRunner``:
-the same argument parsing, command functions, error formatting and exit codes as the installed
-program, with stdout and stderr captured, the terminal ``columns`` wide, no colour, and the
-working directory and environment a subprocess would get. It returns what
-``subprocess.run`` would, so a test reads ``returncode``, ``stdout`` and ``stderr`` either way.
-Starting a process per call would import numba, pandas and matplotlib again for every case.
-
-``run_cli_process`` starts a real ``python -m rigctl``, for what only a real process shows:
-help as a user's shell prints it, signals, terminals, ``python -m rigctl`` itself.
-
-``RIGCTL_TEST_CLI=process`` makes ``run_cli`` start a real process too (the whole suite as a
-user's shell would run every command; several times slower).
+"""Shared test fixtures and the order the tests run in; ``run_cli`` and ``run_cli_process``
+(``tests/helpers/cli.py``: run the CLI as a user does) are imported from here too.
 
 Keeping the suite fast (``make test`` under 2 minutes on 2 cores):
 
@@ -35,175 +23,13 @@ Keeping the suite fast (``make test`` under 2 minutes on 2 cores):
 
 from __future__ import annotations
 
-import contextlib
 import gc
-import os
-import signal
-import subprocess
-import sys
-import threading
-import traceback
-import warnings
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers.cli import ROOT, run_cli, run_cli_process
 
-#: the program name click derives for ``python -m rigctl`` (usage lines name it)
-_PROG_NAME = "python -m rigctl"
-
-#: the handlers a command may install (put back after each in-process command)
-_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
-
-#: what rich.Console reads from the environment and the terminal when it is built; the CLI's
-#: module-level consoles were built when rigctl.cli was first imported, under pytest
-_CONSOLE_ENVIRONMENT = (
-    "is_jupyter",
-    "legacy_windows",
-    "_width",
-    "_height",
-    "_color_system",
-    "no_color",
-    "is_interactive",
-)
-
-
-def _environment(columns: int) -> dict[str, str]:
-    """What the command's environment adds to ours: terminal width, no colour."""
-    return {"COLUMNS": str(columns), "NO_COLOR": "1", "TERM": "dumb"}
-
-
-def run_cli_process(
-    *args: str | os.PathLike[str],
-    cwd: Path | None = None,
-    timeout: float = 300,
-    input: str | None = None,
-    columns: int = 160,
-) -> subprocess.CompletedProcess[str]:
-    """``python -m rigctl ARGS`` in a real subprocess, as a user types it.
-
-    ``columns`` is the terminal width the command sees (rich wraps its output to it).
-    """
-    return subprocess.run(
-        [sys.executable, "-m", "rigctl", *map(str, args)],
-        cwd=cwd or ROOT,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=dict(os.environ, **_environment(columns)),
-        input=input,
-    )
-
-
-@contextlib.contextmanager
-def _consoles_as_at_start_up() -> Iterator[None]:
-    """Give the CLI's shared consoles what they would read from this environment at start-up.
-
-    Run inside the command's environment (COLUMNS, NO_COLOR, TERM set, stdout a pipe)."""
-    from rich.console import Console
-
-    import rigctl.cli
-
-    consoles = (rigctl.cli.console, rigctl.cli.err_console)
-    saved = [{k: vars(c)[k] for k in _CONSOLE_ENVIRONMENT} for c in consoles]
-    for c in consoles:
-        fresh = vars(Console(stderr=c.stderr))
-        vars(c).update({k: fresh[k] for k in _CONSOLE_ENVIRONMENT})
-    try:
-        yield
-    finally:
-        for c, before in zip(consoles, saved, strict=True):
-            vars(c).update(before)
-
-
-@contextlib.contextmanager
-def _warnings_as_in_a_new_interpreter() -> Iterator[None]:
-    """Python's default warning filters, warnings printed to stderr: a warning in a command
-    is a line on stderr, as for a user, not an exception from pytest's ``error`` filter."""
-    with warnings.catch_warnings():
-        warnings.resetwarnings()
-        warnings.simplefilter("default")
-        for category in (
-            DeprecationWarning,
-            PendingDeprecationWarning,
-            ImportWarning,
-            ResourceWarning,
-        ):
-            warnings.simplefilter("ignore", category)
-
-        def show(message, category, filename, lineno, file=None, line=None):
-            sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
-
-        warnings.showwarning = show
-        yield
-
-
-def _run_in_process(
-    args: tuple[str | os.PathLike[str], ...],
-    cwd: Path | None,
-    input: str | None,
-    columns: int,
-) -> subprocess.CompletedProcess[str]:
-    from typer.testing import CliRunner
-
-    from rigctl.cli import app
-
-    argv = [str(a) for a in args]
-    handlers = {s: signal.getsignal(s) for s in _SIGNALS}
-    environ = dict(os.environ)
-    threads = set(threading.enumerate())
-    here = os.getcwd()
-    os.chdir(cwd or ROOT)
-    try:
-        runner = CliRunner()
-        with (
-            # the command's environment and pipes, set first so the consoles are built in them
-            runner.isolation(env=_environment(columns)),
-            _consoles_as_at_start_up(),
-            _warnings_as_in_a_new_interpreter(),
-        ):
-            result = runner.invoke(app, argv, input=input, prog_name=_PROG_NAME)
-    finally:
-        os.chdir(here)
-    stderr = result.stderr
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        # an unexpected exception: a real process prints its traceback and exits 1
-        stderr += "".join(traceback.format_exception(*result.exc_info))
-    # the process would end here, and its signal handlers with it: `rigctl run` ignores
-    # SIGINT/SIGTERM/SIGHUP from the moment its exit code is decided until it exits
-    for s, handler in handlers.items():
-        signal.signal(s, handler)
-    # a command must leave nothing else behind that a later command (or test) would see
-    assert dict(os.environ) == environ, f"{argv}: environment changed"
-    left = [t for t in threading.enumerate() if t not in threads]
-    for t in left:  # rich's display refresh and the bench threads are told to stop, not joined
-        t.join(timeout=5)
-    left = [t for t in left if t.is_alive()]
-    assert not left, f"{argv}: threads still running: {left}"
-    return subprocess.CompletedProcess(
-        [sys.executable, "-m", "rigctl", *argv], result.exit_code, result.stdout, stderr
-    )
-
-
-def run_cli(
-    *args: str | os.PathLike[str],
-    cwd: Path | None = None,
-    timeout: float = 300,
-    input: str | None = None,
-    columns: int = 160,
-) -> subprocess.CompletedProcess[str]:
-    """``rigctl ARGS`` as a user types it, run in this interpreter; returns what a completed
-    process would (``returncode``, ``stdout``, ``stderr``).
-
-    ``columns`` is the terminal width the command sees (rich wraps its output to it).
-    ``timeout`` applies to a real process (``RIGCTL_TEST_CLI=process``); in-process, the
-    per-test timeout (pytest-timeout) bounds the command.
-    """
-    if os.environ.get("RIGCTL_TEST_CLI") == "process":
-        return run_cli_process(*args, cwd=cwd, timeout=timeout, input=input, columns=columns)
-    return _run_in_process(args, cwd, input, columns)
+__all__ = ["ROOT", "run_cli", "run_cli_process"]
 
 
 @pytest.fixture
