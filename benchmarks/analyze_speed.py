@@ -11,7 +11,12 @@ gas spring and the friction look-up, with sensor noise. The baseline, timed in t
 ``load_run`` alone (reading the file into a table, the least any analysis must do): the report
 gives the analysis as a multiple of it, which is steadier than seconds on a shared machine.
 
-    .venv/bin/python benchmarks/analyze_speed.py [--minutes 60] [--repeat 1] [--keep DIR]
+The target is timed in this process, the libraries imported and the compiled loops loaded
+(``analyze_run`` and ``write_analysis`` as ``rigctl analyze`` calls them). ``--cli`` also times
+``python -m rigctl analyze RUN`` in a new process, as a user waits for it: the imports (pandas,
+scipy, numba's cached loops, matplotlib: about 3 s here) and the terminal summary on top.
+
+    .venv/bin/python benchmarks/analyze_speed.py [--minutes 60] [--repeat 1] [--keep DIR] [--cli]
 """
 
 from __future__ import annotations
@@ -153,6 +158,26 @@ def _profile(run: Path, options: object, out: Path, top: int) -> None:
     pstats.Stats(prof, stream=sys.stdout).sort_stats("cumulative").print_stats(top)
 
 
+def _time_cli(run: Path, out: Path, repeat: int) -> None:
+    """``python -m rigctl analyze RUN`` in a new process, ``repeat`` times: the median wall."""
+    import subprocess
+
+    cmd = [sys.executable, "-m", "rigctl", "analyze", str(run), "--out", str(out), "--force"]
+    walls = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        done = subprocess.run(cmd, capture_output=True, text=True)
+        walls.append(time.perf_counter() - t)
+        if done.returncode != 0:
+            print(f"rigctl analyze failed (exit {done.returncode}):\n{done.stderr}")
+            return
+    blocks = "read in blocks" in done.stderr
+    print(
+        f"rigctl analyze in a new process: {statistics.median(walls):.2f} s (median of {repeat}; "
+        f"imports and terminal summary included; read {'in blocks' if blocks else 'whole'})"
+    )
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--minutes", type=float, default=60.0, help="run length [min]")
@@ -166,6 +191,11 @@ def main() -> int:
         metavar="N",
         help="after the timing, analyse once more under cProfile (CPU time) and print the N "
         "functions with the most cumulative CPU time",
+    )
+    ap.add_argument(
+        "--cli",
+        action="store_true",
+        help="also time `python -m rigctl analyze RUN` in a new process (median of --repeat)",
     )
     args = ap.parse_args()
 
@@ -221,6 +251,8 @@ def main() -> int:
         for step, seconds in an.timings_s.items():
             print(f"  {step:<16} {seconds:6.2f} s")
         print(f"regions: {len(an.regions)}, F–V points: {len(an.fv)}, warnings: {len(an.warnings)}")
+        if args.cli:
+            _time_cli(run, base / "out-cli", args.repeat)
         if args.profile:
             _profile(run, options, base / "out-profile", args.profile)
         return 0 if med < TARGET_S else 1
