@@ -201,7 +201,9 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     ``KNEE_CI_FRACTION`` of the knee force that does not reach the end of the searched range.
     Valid for the steady F–V points of one CVV current and one direction.
     """
-    from scipy.stats import f as f_dist
+    # the F distribution's survival function and quantile, as scipy.stats.f computes them
+    # (f.sf and f.ppf call these), without importing scipy.stats (0.3 s of every analysis)
+    from scipy.special import fdtrc, fdtri
 
     ok = np.isfinite(speed) & np.isfinite(force) & (force > 0) & (speed > 0)
     v, f = speed[ok], force[ok]
@@ -243,7 +245,7 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     sse = knee.sse
     if sse > 0 and sse_single > sse:
         fstat = ((sse_single - sse) / (p - 3)) / (sse / dof)
-        p_value = float(f_dist.sf(fstat, p - 3, dof))
+        p_value = float(fdtrc(p - 3, dof, fstat))
     else:
         p_value = 0.0 if sse <= 0 < sse_single else 1.0
     below = int(np.sum(distinct < knee.vb))
@@ -270,7 +272,7 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
         )
     # profile-likelihood interval of v_b: the grid points inside, its edges by bisection
     uq, grid, sses = knee.upper_quadratic, knee.grid, knee.sses
-    limit = sse * (1.0 + float(f_dist.ppf(0.95, 1, dof)) / dof)
+    limit = sse * (1.0 + float(fdtri(1, dof, 0.95)) / dof)
     inside = sses <= limit
     inside_v = np.append(grid[inside], knee.vb)
     edges = []

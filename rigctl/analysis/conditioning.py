@@ -45,10 +45,37 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from scipy.ndimage import convolve1d
-from scipy.signal import savgol_coeffs
 
 from rigctl.analysis.findings import Finding
 from rigctl.errors import AnalysisError
+
+
+def savgol_coeffs(
+    window: int, polyorder: int, deriv: int = 0, delta: float = 1.0, use: str = "conv"
+) -> np.ndarray:
+    """Savitzky–Golay filter coefficients (Savitzky and Golay 1964): the weights that give the
+    ``deriv``-th derivative at the window's centre of the least-squares polynomial of degree
+    ``polyorder`` through ``window`` samples ``delta`` apart (odd ``window``; ``use="conv"``
+    in convolution order, ``"dot"`` in sample order).
+
+    The same least-squares problem as ``scipy.signal.savgol_coeffs``, solved the same way (the
+    minimum-norm ``lstsq`` of the Vandermonde system): the same coefficients to the bit for
+    every window the analysis uses (tests/analysis/test_savgol.py), without importing
+    scipy.signal, which brings scipy.stats with it (0.46 s of every ``rigctl analyze``).
+    """
+    if window < 1 or window % 2 == 0:
+        raise ValueError(f"window must be a positive odd number, not {window}")
+    if deriv > polyorder:
+        return np.zeros(window)
+    half = window // 2
+    x = np.arange(-half, window - half, dtype=float)
+    if use == "conv":
+        x = x[::-1]
+    design = x ** np.arange(polyorder + 1).reshape(-1, 1)
+    y = np.zeros(polyorder + 1)
+    y[deriv] = math.factorial(deriv) / delta**deriv
+    return np.linalg.lstsq(design, y, rcond=None)[0]
+
 
 #: default velocity bandwidth [Hz]: below the 400 Hz LVDT low-pass, above the 40 Hz servo
 #: (thesis 3.2)
