@@ -108,6 +108,8 @@ def _fill(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.interp(idx, idx[ok], values[ok]), ok
 
 
+#: the model outputs the analysis reads (``StrutModel.run_kept``)
+_KEPT = ("force", "delta_p", "p_strut", "p_acc1", "p_acc2", "friction")
 #: the inputs bridged over missing samples, by the sample column they come from
 _DRIVEN = ("displacement", "velocity", "cvv_current")
 
@@ -237,7 +239,8 @@ def run_model(
         )
     else:
         state = carry.state
-    result, state = model.run(state, t, x, cur, v1, v2, v=v)
+    # only the outputs read below are kept for every sample (an hour: 350 MB, not 860 MB)
+    result, state = model.run_kept(state, t, x, cur, v1, v2, v=v, keep=_KEPT)
     area = setup.params.piston_area_m2
     bridged = ~(ok_x & ok_v & ok_c)
     # samples after a block edge (gap or NaN) settle for GAP_GUARD_S
@@ -290,8 +293,8 @@ def run_model(
         hit = np.nonzero(ok)[0]
         if hit.size:
             last_finite[name] = (base + int(hit[-1]), float(values[hit[-1]]))
-    p_acc1 = np.asarray(result.p_acc1, dtype=float)
-    p_acc2 = np.asarray(result.p_acc2, dtype=float)
+    p_acc1 = result["p_acc1"]
+    p_acc2 = result["p_acc2"]
     # the connected accumulators' pressure: their mean when both are, NaN when neither is
     down = np.where(v2, p_acc2, p_acc1)
     both = v1 & v2
@@ -299,11 +302,11 @@ def run_model(
     down[~(v1 | v2)] = np.nan
     return (
         ModelRun(
-            force=np.asarray(result.force, dtype=float),
-            delta_p=np.asarray(result.delta_p, dtype=float),
-            p_strut=np.asarray(result.p_strut, dtype=float),
+            force=result["force"],
+            delta_p=result["delta_p"],
+            p_strut=result["p_strut"],
             spring_force=down * area,
-            friction=np.asarray(result.friction, dtype=float),
+            friction=result["friction"],
             scored=scored,
             setup=setup,
             carry=ModelCarry(

@@ -108,6 +108,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -387,6 +388,61 @@ def _cavitating_step(
                     xn = 0.5 * (a + b)
         x = xn
     return p_oil, x
+
+
+#: samples a piece of ``_strut_loop_kept`` (about 33 s at 2 kHz): its 13 outputs (7 MB) stay
+#: in the cache-sized scratch, only the kept ones are written for the whole run
+KEPT_PIECE = 1 << 16
+#: ``StrutResult`` fields by their ``_strut_loop`` output row
+OUTPUT_ROWS = {
+    "velocity": 0,
+    "force": 1,
+    "delta_p": 2,
+    "p_strut": 3,
+    "p_acc1": 4,
+    "p_acc2": 5,
+    "T_gas1": 6,
+    "T_gas2": 7,
+    "q_acc1": 8,
+    "q_acc2": 9,
+    "friction": 10,
+    "cavity_volume": 11,
+    "q_valve": 12,
+}
+
+
+@njit(cache=True, nogil=True)
+def _strut_loop_kept(
+    gas_state: FloatArray,
+    last: FloatArray,
+    gp: FloatArray,
+    dp: FloatArray,
+    fp: FloatArray,
+    area: float,
+    t: FloatArray,
+    x: FloatArray,
+    v_in: FloatArray,
+    has_v: bool,
+    current: FloatArray,
+    valve1: BoolArray,
+    valve2: BoolArray,
+    rows: npt.NDArray[np.int64],
+    kept: FloatArray,
+) -> None:
+    """``_strut_loop`` over ``KEPT_PIECE`` samples at a time into one scratch block, each
+    piece's output ``rows`` copied to ``kept`` (one row each): the same values as one call over
+    all samples (the loop continues from ``gas_state`` and ``last`` exactly), without writing
+    the outputs nobody reads for every sample."""
+    n = t.size
+    scratch = np.empty((N_LOOP_OUTPUTS, min(KEPT_PIECE, n)))
+    for a in range(0, n, KEPT_PIECE):
+        b = min(a + KEPT_PIECE, n)
+        _strut_loop(
+            gas_state, last, gp, dp, fp, area, t[a:b], x[a:b], v_in[a:b], has_v,
+            current[a:b], valve1[a:b], valve2[a:b], scratch,
+        )  # fmt: skip
+        for j in range(rows.size):
+            kept[j, a:b] = scratch[rows[j], : b - a]
 
 
 @njit(cache=True, nogil=True)
@@ -674,6 +730,82 @@ class StrutModel:
         A fresh state stands at the displacement given to :meth:`initial_state`; the first
         sample should be there too (a different ``x[0]`` is reached in one step, as a jump).
         """
+        new, t_arr, x_arr, v_arr, has_v, i_arr, v1, v2 = self._prepare(
+            state, t, x, current, valve1, valve2, v
+        )
+        n = t_arr.size
+        out = np.empty((N_LOOP_OUTPUTS, n))
+        _strut_loop(
+            new.gas, new.last, self._gp, self._dp, self._fp, self._area,
+            t_arr, x_arr, v_arr, has_v, i_arr, v1, v2, out,
+        )  # fmt: skip
+        result = StrutResult(
+            time=t_arr.copy(),
+            displacement=x_arr.copy(),
+            velocity=out[0],
+            force=out[1],
+            delta_p=out[2],
+            p_strut=out[3],
+            p_acc1=out[4],
+            p_acc2=out[5],
+            T_gas1=out[6],
+            T_gas2=out[7],
+            q_acc1=out[8],
+            q_acc2=out[9],
+            friction=out[10],
+            cavity_volume=out[11],
+            q_valve=out[12],
+        )
+        return result, new
+
+    def run_kept(
+        self,
+        state: StrutState,
+        t: npt.ArrayLike,
+        x: npt.ArrayLike,
+        current: npt.ArrayLike,
+        valve1: npt.ArrayLike,
+        valve2: npt.ArrayLike,
+        v: npt.ArrayLike | None = None,
+        *,
+        keep: Sequence[str],
+    ) -> tuple[dict[str, FloatArray], StrutState]:
+        """``run``, keeping only the ``StrutResult`` fields named in ``keep`` (of the model's
+        outputs; not ``time`` or ``displacement``, the inputs): the same values, by name, and
+        the state to continue from. For long series: the outputs not kept are never written
+        for every sample (an hour at 2 kHz: 58 MB an output)."""
+        unknown = [name for name in keep if name not in OUTPUT_ROWS]
+        if unknown:
+            raise ParameterError(
+                "not a model output", field="keep", value=", ".join(unknown),
+                allowed=", ".join(OUTPUT_ROWS),
+            )  # fmt: skip
+        new, t_arr, x_arr, v_arr, has_v, i_arr, v1, v2 = self._prepare(
+            state, t, x, current, valve1, valve2, v
+        )
+        names = list(dict.fromkeys(keep))
+        rows = np.array([OUTPUT_ROWS[name] for name in names], dtype=np.int64)
+        kept = np.empty((len(names), t_arr.size))
+        _strut_loop_kept(
+            new.gas, new.last, self._gp, self._dp, self._fp, self._area,
+            t_arr, x_arr, v_arr, has_v, i_arr, v1, v2, rows, kept,
+        )  # fmt: skip
+        return {name: kept[j] for j, name in enumerate(names)}, new
+
+    def _prepare(
+        self,
+        state: StrutState,
+        t: npt.ArrayLike,
+        x: npt.ArrayLike,
+        current: npt.ArrayLike,
+        valve1: npt.ArrayLike,
+        valve2: npt.ArrayLike,
+        v: npt.ArrayLike | None,
+    ) -> tuple[
+        StrutState, FloatArray, FloatArray, FloatArray, bool, FloatArray, BoolArray, BoolArray
+    ]:
+        """The inputs of ``run`` checked and as the compiled loop takes them: (the state to
+        step, t, x, v, whether v was given, the spool's current, valve1, valve2)."""
         t_arr = _writable(np.ascontiguousarray(np.asarray(t, dtype=np.float64).ravel()))
         n = t_arr.size
         if n == 0:
@@ -700,41 +832,7 @@ class StrutModel:
         new = state.copy()
         if self.params.cvv_time_constant_s > 0.0:
             i_arr = _spool_current(i_arr, t_arr, new.last, self.params.cvv_time_constant_s)
-        out = np.empty((N_LOOP_OUTPUTS, n))
-        _strut_loop(
-            new.gas,
-            new.last,
-            self._gp,
-            self._dp,
-            self._fp,
-            self._area,
-            t_arr,
-            x_arr,
-            v_arr,
-            has_v,
-            i_arr,
-            v1,
-            v2,
-            out,
-        )
-        result = StrutResult(
-            time=t_arr.copy(),
-            displacement=x_arr.copy(),
-            velocity=out[0],
-            force=out[1],
-            delta_p=out[2],
-            p_strut=out[3],
-            p_acc1=out[4],
-            p_acc2=out[5],
-            T_gas1=out[6],
-            T_gas2=out[7],
-            q_acc1=out[8],
-            q_acc2=out[9],
-            friction=out[10],
-            cavity_volume=out[11],
-            q_valve=out[12],
-        )
-        return result, new
+        return new, t_arr, x_arr, v_arr, has_v, i_arr, v1, v2
 
     def _check_inputs(
         self,

@@ -466,3 +466,34 @@ def test_strut_side_never_below_the_floor(
     assert r.cavity_volume.min() >= 0.0
     cav = r.cavity_volume > 0.0
     assert np.all(r.p_strut[cav] == P_FLOOR)
+
+
+@pytest.mark.parametrize("pieces", [0.5, 1.0, 3.2])
+def test_run_kept_gives_the_values_of_run_over_pieces_and_their_edges(pieces) -> None:
+    """The kept outputs are ``run``'s to the bit and the state continues as ``run``'s: over
+    half a piece, exactly one, and three pieces and a bit (valves switching and the current
+    moving across the piece edges)."""
+    from rigctl.model.strut import KEPT_PIECE
+
+    n = int(pieces * KEPT_PIECE)
+    t = np.arange(n) / 2000.0
+    x = 0.04 * np.sin(2 * np.pi * t / 1.3)
+    v = 0.04 * 2 * np.pi / 1.3 * np.cos(2 * np.pi * t / 1.3)
+    current = np.clip(0.6 + 0.4 * np.sin(t), 0.0, 1.5)
+    valve1, valve2 = (t % 3.0) < 2.0, (t % 5.0) < 1.0
+    state = MODEL.initial_state(displacement_m=float(x[0]))
+    keep = ("force", "p_acc1", "friction", "T_gas2", "q_valve")
+    full, after_run = MODEL.run(state, t, x, current, valve1, valve2, v=v)
+    kept, after_kept = MODEL.run_kept(state, t, x, current, valve1, valve2, v=v, keep=keep)
+    assert list(kept) == list(keep)
+    for name in keep:
+        assert np.array_equal(kept[name], getattr(full, name)), name
+    assert np.array_equal(after_kept.gas, after_run.gas)
+    assert np.array_equal(after_kept.last, after_run.last, equal_nan=True)
+
+
+def test_run_kept_refuses_what_is_not_a_model_output() -> None:
+    t, x = _stroke(0.1, n=10)
+    with pytest.raises(ParameterError, match="not a model output") as info:
+        MODEL.run_kept(MODEL.initial_state(), t, x, 0.5, True, False, keep=("force", "time"))
+    assert info.value.field == "keep" and info.value.value == "time"
