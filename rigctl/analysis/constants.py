@@ -334,7 +334,27 @@ def resolve_constants(
     row("piston_area", area, "m2", area_source, "every force from a pressure (eq. 3.2)")
 
     # --- DAQ rate: the run's own (module docstring) ----------------------------------------
-    rate, rate_source = _daq_rate(run_rig, time_ns, rig_file)
+    try:
+        rate, rate_source = _daq_rate(run_rig, time_ns, rig_file)
+    except _RecordedRateContradicted as bad:
+        # the samples' own clock says when they were taken; a record that says otherwise is
+        # wrong, and taking it would scale every velocity, filter and delay by the ratio
+        rate = bad.stepped
+        rate_source = (
+            "median step of the samples' DAQ times; not run metadata 'rig''s "
+            f"{bad.recorded:g} Hz, which contradicts them"
+        )
+        findings.append(
+            Finding(
+                "warning",
+                "constants",
+                f"DAQ rate: the run's 'rig' record gives daq_rate_Hz = {bad.recorded:g} Hz, "
+                f"but its DAQ times step by {bad.step_ns / 1e6:.6g} ms (their median step: "
+                f"{bad.stepped:.6g} Hz); the steps' {bad.stepped:.6g} Hz is "
+                f"used (the record's would scale every velocity by "
+                f"{bad.recorded / bad.stepped:.3g}); check the DAQ's rate setting",
+            )
+        )
     rate_rig = _float(rig_file.rig, "daq_rate_Hz") if rig_file is not None else math.nan
     if (
         rig_file is not None
@@ -516,15 +536,32 @@ def resolve_constants(
     )
 
 
+class _RecordedRateContradicted(Exception):
+    """The run's 'rig' record gives a DAQ rate its own DAQ times do not step at."""
+
+    def __init__(self, recorded: float, stepped: float, step_ns: float) -> None:
+        super().__init__(recorded, stepped)
+        self.recorded, self.stepped, self.step_ns = recorded, stepped, step_ns
+
+
 def _daq_rate(
     run_rig: Mapping[str, str], time_ns: np.ndarray, rig_file: RigFile | None
 ) -> tuple[float, str]:
-    """(rate [Hz], its source): the rate the run records; without one, the rig file's where it
-    agrees with the steps of the samples' DAQ times (within ``DAQ_STEP_REL_TOL``), else the
-    rate those steps give (their median)."""
+    """(rate [Hz], its source): the rate the run records, where the steps of its DAQ times
+    agree (within ``DAQ_STEP_REL_TOL``; ``_RecordedRateContradicted`` where they do not);
+    without one, the rig file's where it agrees with the steps, else the rate those steps
+    give (their median)."""
     rate_run = _float(run_rig, "daq_rate_Hz")
     if math.isfinite(rate_run) and rate_run > 0:
-        return rate_run, "run metadata 'rig'"
+        steps = np.diff(time_ns)
+        if steps.size == 0:  # no times to check it by (the analysis in blocks gives none)
+            return rate_run, "run metadata 'rig'"
+        step = float(np.median(steps))
+        if step > 0 and math.isclose(rate_run, 1e9 / step, rel_tol=DAQ_STEP_REL_TOL):
+            return rate_run, "run metadata 'rig'"
+        if step <= 0:
+            raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
+        raise _RecordedRateContradicted(rate_run, 1e9 / step, step)
     if time_ns.size < 2:
         raise AnalysisError("too few samples to find the DAQ rate", value=int(time_ns.size))
     step = float(np.median(np.diff(time_ns)))

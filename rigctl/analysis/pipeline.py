@@ -1027,7 +1027,7 @@ def characterise_in_blocks(
     """
     from dataclasses import replace
 
-    from rigctl.recording import iter_samples, load_records
+    from rigctl.recording import iter_samples, load_records, load_run
     from rigctl.recording.schema import FLAG_FAULT
 
     opt = options or AnalysisOptions()
@@ -1058,9 +1058,11 @@ def characterise_in_blocks(
         raise AnalysisError(
             "sine segments are not analysed in blocks yet: analyse the run whole", file=path
         )
+    # the DAQ times of the first seconds, to check the recorded rate by (resolve_constants)
+    first = load_run(path, columns=[], end_s=RATE_CHECK_S).samples["daq_time_ns"].to_numpy()
     consts = resolve_constants(
         metadata,
-        np.zeros(0, np.int64),
+        first,
         rig_file=opt.rig_file,
         model=opt.model,
         charge_record=opt.charge_record,
@@ -1444,6 +1446,11 @@ def characterise_in_blocks(
         duration_s=last_t,
         model_setup=setup,
     )
+
+
+#: an analysis in blocks checks the recorded DAQ rate by the steps of this many seconds of DAQ
+#: times at the start of the run (a whole analysis by every step)
+RATE_CHECK_S = 10.0
 
 
 def analyze_in_blocks(

@@ -65,3 +65,22 @@ def test_analyze_refuses_a_run_without_rig_record_naming_the_piston_area(tmp_pat
     said = res.stderr.lower()
     assert "piston" in said, res.stderr
     assert "--rig" in res.stderr, res.stderr  # how to give it
+
+
+def test_a_recorded_daq_rate_the_samples_contradict_is_not_used_and_said(tmp_path_factory):
+    """The rig record says 2000 Hz, the samples were taken at 1000 Hz (their DAQ times step by
+    1 ms): the steps' rate is used, the F–V points hold the truth, and a warning names both."""
+    run = runs.get("damping-1k-recorded-as-2k", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "rate.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    said = " ".join(res.stderr.split())
+    assert "the run's 'rig' record gives daq_rate_Hz = 2000 Hz" in said
+    assert "the steps' 1000 Hz is used" in said
+    consts = pd.read_csv(out / "constants.csv").set_index("name")
+    assert float(consts.loc["daq_rate", "value"]) == 1000.0
+    assert "contradicts" in consts.loc["daq_rate", "source"]
+    fv = pd.read_csv(out / "fv.csv")
+    assert len(fv) >= 4
+    misses = T.fv_misses(run, fv)
+    assert not misses, misses

@@ -133,6 +133,9 @@ class Artefacts:
     gap_samples: tuple[int, int] = (5, 60)
     abort: Abort | None = None
     rig_record: bool = True
+    #: the DAQ rate the rig record states [Hz]; None: the rate the samples were taken at (a
+    #: DAQ set up differently from its record states another)
+    recorded_rate_hz: float | None = None
     calibration_record: bool = True
     segment_markers: bool = True
 
@@ -501,7 +504,7 @@ def _metadata(run: GeneratedRun) -> dict[str, dict[str, str]]:
     art = run.artefacts
     meta: dict[str, dict[str, str]] = {}
     if art.rig_record:
-        meta["rig"] = _rig(run.strut, run.rate_hz)
+        meta["rig"] = _rig(run.strut, art.recorded_rate_hz or run.rate_hz)
     if art.calibration_record:
         meta["calibration"] = _calibration(run.rate_hz)
     if art.segment_markers:  # without markers the file is as another logger writes it

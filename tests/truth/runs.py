@@ -41,6 +41,12 @@ SPECS: dict[str, Spec] = {
         P.damping_plan, 2000.0, Artefacts(calibration_record=False), 6
     ),
     "damping-2k-no-rig": Spec(P.damping_plan, 2000.0, Artefacts(rig_record=False), 7),
+    "damping-1k-recorded-as-2k": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,)),
+        1000.0,
+        Artefacts(recorded_rate_hz=2000.0),
+        16,
+    ),
     "abort-runaway": Spec(
         lambda: P.damping_plan(currents=(0.75, 1.5)),
         2000.0,
