@@ -4,8 +4,12 @@ of the report, each value with its uncertainty, the count behind it and a status
 * **F–V at reference velocities**, per CVV current level, accumulator selection and direction:
   the force at each reference *piston* velocity (what a procedure commands and a damper
   specification quotes; the F–V figure's valve-flow velocity differs from it by the oil
-  compliance's share), measured there (a condition within ``REF_MATCH_REL`` of it) or else
-  interpolated between the two measured conditions that bracket it (nothing is extrapolated),
+  compliance's share), measured near it (a condition within ``REF_MATCH_REL`` of it, moved
+  to the reference along the power law to its neighbour: a bench runs a few tenths of a percent
+  to a few percent off its commanded speed, and a force read at 0.202 m/s is not the force at
+  0.2 m/s; the move's error, from the other neighbour's power law, is in the ±) or else
+  interpolated between the two measured conditions that bracket it (nothing is extrapolated
+  further than ``REF_MATCH_REL``),
   and the damping coefficient c = F/v there [N·s/m]. Uncertainty: the points' standard errors
   carried through, and for an interpolated value also the interpolation's own error.
 * **Interpolation** is by the power law through the two bracketing points, F = F₁·(v/v₁)ⁿ
@@ -17,7 +21,9 @@ of the report, each value with its uncertainty, the count behind it and a status
   parabola in (log v, log F) through the three points (the curvature of the curve in log–log,
   each neighbour tried, the larger taken); with none, the difference between the power law and
   the straight line. It is added to the points' uncertainty in quadrature
-  (``force_interp_u_N`` in the CSV is the interpolation's part). An interpolated value is
+  (``force_interp_u_N`` in the CSV is the interpolation's part, or the move's for a value
+  measured near the reference; ``velocity_measured_m_s`` the speed a value measured near the
+  reference was measured at, empty for an interpolated one). An interpolated value is
   never "ok": its status is "interpolated" (mark ``~``), or "uncertain" when its uncertainty
   misses the bar below. Where a bracketing force is not positive the straight line is used and
   its error is half the bracket.
@@ -80,6 +86,7 @@ HEADLINE_FV_COLUMNS = [
     "cvv_current_measured_A",
     "accumulators",
     "reference_velocity_m_s",
+    "velocity_measured_m_s",
     "force_N",
     "force_u_N",
     "force_interp_u_N",
@@ -195,19 +202,25 @@ def _conditions(g: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).sort_values("v").reset_index(drop=True)
 
 
-def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, float, int, int, bool, str]:
-    """(F, u, u_interp, points, samples, ok, how) at |v| = v_ref from the group's conditions:
-    ``u`` the whole uncertainty, ``u_interp`` its interpolation part (module docstring)."""
+def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, float, int, int, bool, str, float]:
+    """(F, u, u_interp, points, samples, ok, how, v_measured) at |v| = v_ref from the group's
+    conditions: ``u`` the whole uncertainty, ``u_interp`` its interpolation (or move) part,
+    ``v_measured`` the speed of the condition a value measured near v_ref rests on (NaN for an
+    interpolated one) (module docstring)."""
     v = cond["v"].to_numpy()
     near = np.abs(v - v_ref) <= REF_MATCH_REL * v_ref
     if near.any():
         j = int(np.argmin(np.abs(v - v_ref)))
         r = cond.iloc[j]
-        return float(r.f), float(r.u), 0.0, int(r.k), int(r.n), bool(r.ok), ""
+        f, u_move = _moved(cond, j, v_ref)
+        u_stat = float(r.u) * (f / float(r.f) if r.f > 0 else 1.0)
+        return (
+            f, math.hypot(u_stat, u_move), u_move, int(r.k), int(r.n), bool(r.ok), "", float(r.v)
+        )  # fmt: skip
     lo = np.nonzero(v < v_ref)[0]
     hi = np.nonzero(v > v_ref)[0]
     if not len(lo) or not len(hi):
-        return math.nan, math.nan, math.nan, 0, 0, False, "outside the measured range"
+        return math.nan, math.nan, math.nan, 0, 0, False, "outside the measured range", math.nan
     ia, ib = int(lo[-1]), int(hi[0])
     a, b = cond.iloc[ia], cond.iloc[ib]
     k, n, ok = int(a.k + b.k), int(a.n + b.n), bool(a.ok and b.ok)
@@ -216,7 +229,7 @@ def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, float, int, int
     if not (a.v > 0 and a.f > 0 and b.f > 0):
         u_stat = math.hypot((1 - w) * a.u, w * b.u)
         u_int = 0.5 * abs(b.f - a.f)
-        return linear, math.hypot(u_stat, u_int), u_int, k, n, ok, "interpolated"
+        return linear, math.hypot(u_stat, u_int), u_int, k, n, ok, "interpolated", math.nan
     # the power law through both points: log F linear in log v
     wl = math.log(v_ref / a.v) / math.log(b.v / a.v)
     f = math.exp((1 - wl) * math.log(a.f) + wl * math.log(b.f))
@@ -231,7 +244,34 @@ def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, float, int, int
         u_int = max(abs(_log_parabola((a, b, c), v_ref) - f) for c in third)
     else:
         u_int = abs(linear - f)
-    return f, math.hypot(u_stat, u_int), u_int, k, n, ok, "interpolated"
+    return f, math.hypot(u_stat, u_int), u_int, k, n, ok, "interpolated", math.nan
+
+
+def _moved(cond: pd.DataFrame, j: int, v_ref: float) -> tuple[float, float]:
+    """(F at v_ref, its error) from condition ``j``, measured near v_ref (within
+    ``REF_MATCH_REL``), moved to v_ref along the power law to a neighbour (module docstring):
+    the neighbour on v_ref's side where there is one, the error the difference from the move
+    along the other neighbour's; with one neighbour, half the move; with none, the move of a
+    force between constant and ∝ v² (a damper's force grows at most with v² below blow-off:
+    orifice flow), taken as ∝ v, its error half that span."""
+    r = cond.iloc[j]
+    f0, ratio = float(r.f), v_ref / float(r.v)
+    if ratio == 1.0 or not f0 > 0:
+        return f0, 0.0
+    toward = j + 1 if ratio > 1.0 else j - 1
+    away = j - 1 if ratio > 1.0 else j + 1
+    slopes = []
+    for i in (toward, away):
+        if 0 <= i < len(cond):
+            c = cond.iloc[i]
+            if c.v > 0 and c.f > 0 and c.v != r.v:
+                slopes.append(math.log(c.f / f0) / math.log(c.v / r.v))
+    if not slopes:
+        return f0 * ratio, 0.5 * f0 * abs(ratio**2 - 1.0)
+    f = f0 * ratio ** slopes[0]
+    if len(slopes) == 1:
+        return f, 0.5 * abs(f - f0)
+    return f, abs(f - f0 * ratio ** slopes[1])
 
 
 def _log_parabola(points: Sequence[Any], v_ref: float) -> float:
@@ -284,7 +324,7 @@ def fv_headline(
         sign = 1.0 if direction == "compression" else -1.0
         shown = float(np.nanmedian(g["measured"])) if np.isfinite(g["measured"]).any() else level
         for v_ref in references:
-            f, uf, u_int, k, n, ok, note = _at(cond, v_ref)
+            f, uf, u_int, k, n, ok, note, v_meas = _at(cond, v_ref)
             rows.append(
                 {
                     "direction": direction,
@@ -292,6 +332,7 @@ def fv_headline(
                     "cvv_current_measured_A": shown,
                     "accumulators": accs,
                     "reference_velocity_m_s": sign * v_ref,
+                    "velocity_measured_m_s": sign * v_meas,
                     "force_N": sign * f,
                     "force_u_N": uf,
                     "force_interp_u_N": u_int,

@@ -111,3 +111,58 @@ def test_an_interpolated_cell_is_never_ok_even_when_its_points_are():
     statuses = set(head["status"])
     assert statuses == {"interpolated"}
     assert np.allclose(np.abs(head["force_N"]), C_ORIFICE * 0.15**2, rtol=1e-9)
+
+
+def _fv_off(curve, nominal, actual, se=0.05) -> pd.DataFrame:
+    """Points commanded at ``nominal`` speeds but run at ``actual`` ones (a bench a little
+    slow or fast), their forces the curve's at the speeds run."""
+    fv = _fv(curve, speeds=actual, se=se)
+    sign = np.where(fv["direction"] == "compression", 1.0, -1.0)
+    fv["nominal_velocity_m_s"] = sign * np.tile(np.asarray(nominal, dtype=float), 2)
+    return fv
+
+
+def power(v, n=0.85, k=2200.0):
+    return k * np.abs(v) ** n
+
+
+@pytest.mark.parametrize("off", [0.98, 1.015])
+def test_a_value_measured_a_little_off_the_reference_is_moved_to_it(off):
+    """A bench 2 % slow (or 1.5 % fast): each reference's force is the curve's at the reference,
+    within its stated uncertainty, not the force at the speed run; the speed run is given."""
+    nominal = (0.05, 0.1, 0.2, 0.4)
+    actual = tuple(v * off for v in nominal)
+    head, _ = fv_headline(_fv_off(power, nominal, actual), CONSTS, nominal)  # type: ignore[arg-type]
+    comp = head[head["direction"] == "compression"].set_index("reference_velocity_m_s")
+    for v, run_at in zip(nominal, actual, strict=True):
+        cell = comp.loc[v]
+        truth = float(power(np.array(v)))
+        assert cell["velocity_measured_m_s"] == pytest.approx(run_at)
+        # the speed run's force would be off by (off^0.85 - 1): 1.7 % slow, 1.3 % fast
+        assert abs(float(power(np.array(run_at))) - truth) > 20 * 0.05
+        assert abs(cell["force_N"] - truth) <= 2 * cell["force_u_N"] + 1e-9, (v, cell.to_dict())
+        assert cell["status"] == "ok"
+    reb = head[head["direction"] == "rebound"].set_index("reference_velocity_m_s")
+    assert reb.loc[-0.1, "force_N"] == pytest.approx(-float(power(np.array(0.1))), rel=1e-6)
+
+
+def test_near_the_knee_the_move_s_error_covers_the_curvature():
+    """Measured 2.5 % above each reference on the knee damper: the move along the neighbour's
+    power law misses the truth by its curvature, and the stated error says so."""
+    nominal = MEASURED
+    actual = tuple(v * 1.025 for v in nominal)
+    head, _ = fv_headline(_fv_off(knee_damper, nominal, actual, se=0.05), CONSTS, nominal)  # type: ignore[arg-type]
+    comp = head[head["direction"] == "compression"].set_index("reference_velocity_m_s")
+    for v in nominal:
+        cell = comp.loc[v]
+        truth = float(knee_damper(np.array(v)))
+        assert abs(cell["force_N"] - truth) <= 2 * cell["force_u_N"], (v, cell.to_dict(), truth)
+        if v in (0.2, 0.4):  # its neighbours lie either side of the knee: the curve bends
+            assert cell["force_interp_u_N"] > 0
+
+
+def test_a_reference_at_a_condition_s_own_speed_is_taken_as_it_is():
+    head, _ = fv_headline(_fv(power, speeds=(0.1, 0.2)), CONSTS, (0.1,))  # type: ignore[arg-type]
+    cell = head[head["direction"] == "compression"].iloc[0]
+    assert cell["force_N"] == float(power(np.array(0.1)))
+    assert cell["force_interp_u_N"] == 0 and cell["velocity_measured_m_s"] == 0.1
