@@ -349,7 +349,8 @@ def fv_points(
     (``cvv_current_source`` = "commanded"), else the measured one ("measured");
     ``cvv_current_measured_A`` is always the measured mean. A region whose measured current
     differs from the commanded by more than ``max(TRACKING_TOL_A, TRACKING_REL_TOL·I)`` is a
-    tracking-error finding.
+    tracking-error finding, and its point is not "ok" ("current off its command"): its force
+    is the valve's at the current it had, not at the one it is listed and grouped at.
 
     ``valve_velocity_m_s`` is the flow through the valve block divided by the piston area: the
     piston's displacement rate less what the oil between piston and valve block takes up as it
@@ -485,6 +486,7 @@ def fv_points(
             v_valve -= compliance * rate / piston_area_m2
         cur = stat_cur[i]
         command = float(getattr(r, "cvv_current_command_A", math.nan))
+        off_command = False
         if math.isfinite(command):
             current, current_source = command, "commanded"
             if math.isfinite(cur.value) and abs(cur.value - command) > max(
@@ -492,10 +494,15 @@ def fv_points(
             ):
                 tracking.append((float(r.t_start_s), command, cur.value))
                 notes.append(f"measured CVV current {cur.value:.3f} A, commanded {command:.3f} A")
+                off_command = True
         else:
             current, current_source = cur.value, "measured"
         status = point_status(force_stat)
-        if status == "ok" and notes and source != "pressure":
+        if status == "ok" and off_command:
+            # the force is the valve's at the current it had, not at the one it is listed at
+            # (and grouped by, in the headline): a valve still settling, a driver off its command
+            status = "current off its command"
+        elif status == "ok" and notes and source != "pressure":
             status = "see notes"
         elif status == "ok" and clipped:
             status = "clipped"

@@ -125,6 +125,8 @@ class Artefacts:
 
     noise: bool = True
     current_noise_A: float = 1e-3
+    #: the coil's L/R time constant [s] (the driver's current follows its command through it)
+    coil_tau_s: float = COIL_TAU_S
     ripple_A_pp: float = 4e-3
     ripple_Hz: float = 2340.0
     spikes_per_s: float = 0.0
@@ -377,7 +379,7 @@ def generate(
         sel[k0:] = list(SELECTIONS).index("1")
         sp[k0:] = x[k0:] if art.abort and art.abort.after == "hold" else sp[k0]
     # coil: first order, exact for the steps of the command
-    alpha = math.exp(-dt_f / COIL_TAU_S)
+    alpha = math.exp(-dt_f / art.coil_tau_s)
     cur = signal.lfilter([1 - alpha], [1, -alpha], cur_cmd, zi=[alpha * cur_cmd[0]])[0]
     p1, p2, pc = _gas(strut, x, sel)
     atm = strut.atmospheric_Pa

@@ -59,6 +59,12 @@ SPECS: dict[str, Spec] = {
         Artefacts(abort=Abort(stroke=30, after="hold")),
         9,
     ),
+    "damping-2k-slow-coil": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.0, 1.5, 0.4), moves=False),
+        2000.0,
+        Artefacts(coil_tau_s=0.25),
+        17,
+    ),
     "friction-2k": Spec(P.friction_plan, 2000.0, REAL, 10),
     "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
