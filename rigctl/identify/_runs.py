@@ -9,7 +9,7 @@ from typing import Any
 
 from rigctl.analysis.constants import resolve_constants
 from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_run
-from rigctl.errors import RigctlError
+from rigctl.errors import AnalysisError, RigctlError
 from rigctl.model.params import StrutParams
 
 #: rig metadata that must agree between the runs of one identification: the same bench and
@@ -132,12 +132,26 @@ def _run_notes(path: Path, rec: Any) -> list[str]:
 def _pending(path: Path, rec: Any, params_file: Path | None = None) -> _Pending:
     """The run's nominal model (its model record, with its gas-charge record applied, and the
     values of ``params_file``)."""
-    consts = resolve_constants(
-        rec.metadata,
-        rec.samples["daq_time_ns"].to_numpy(),
-        model=True,
-        params_file=None if params_file is None else str(params_file),
-    )
+    try:
+        consts = resolve_constants(
+            rec.metadata,
+            rec.samples["daq_time_ns"].to_numpy(),
+            model=True,
+            params_file=None if params_file is None else str(params_file),
+        )
+    except AnalysisError as exc:
+        if exc.field != "model_nominal":
+            raise
+        # the analysis' own hint names its options (--rig, --no-model), which identify has not
+        raise IdentifyError(
+            "the run records no model of the strut (metadata 'model_nominal'): there is no "
+            "nominal to identify against",
+            file=path,
+            field="model_nominal",
+            hint="runs recorded by `rigctl run` carry it; a run of another bench gets it when "
+            "imported with the rig file of the strut (`rigctl import ... --rig FILE`, its "
+            "[model] table)",
+        ) from None
     if consts.params is None:
         raise IdentifyError(
             "the run records no model of the strut: there is no nominal to identify against",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import itertools
 import re
+from pathlib import Path
 
 import pytest
 
@@ -151,3 +152,23 @@ def test_nothing_determined_is_refused_with_exit_2(tmp_path):
         "these runs" in res.stderr
     )
     assert not out.exists()
+
+
+def test_a_run_without_a_model_record_is_refused_with_identify_s_own_hint(tmp_path):
+    """A run of another bench (here the independent truth bench's, which records no model):
+    the refusal names the missing record and how a run gets one, not analyze's options."""
+    from tests.truth import runs
+
+    class Factory:  # tmp_path_factory's one method runs.get uses
+        @staticmethod
+        def getbasetemp() -> Path:
+            return tmp_path
+
+    run = runs.get("quiet-2k", Factory())
+    res = run_cli("identify", run.path, "--only", "friction", "--out", tmp_path / "s.toml")
+    assert res.returncode == 2, res.stderr
+    said = " ".join(res.stderr.split())
+    assert "model_nominal" in said and "no nominal to identify against" in said
+    assert "rigctl import ... --rig FILE" in said
+    assert "--no-model" not in said and "Traceback" not in said
+    assert not (tmp_path / "s.toml").exists()
