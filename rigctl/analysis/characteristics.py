@@ -1077,8 +1077,15 @@ def _rate_plateau(
     return plain
 
 
+#: below this many values the spread behind a median's standard error is the larger of the
+#: MAD's and the standard deviation's: the MAD of a few values understates it (of three, it is
+#: the smaller of the two distances from the middle one, 0 when two agree)
+MAD_MIN_N = 10
+
+
 def _median_se(values: np.ndarray) -> tuple[float, float, int]:
-    """(median, its standard error 1.2533·1.4826·MAD/√n, n) of the finite values."""
+    """(median, its standard error 1.2533·σ/√n, n) of the finite values; σ is 1.4826·MAD,
+    or for fewer than ``MAD_MIN_N`` values the larger of that and the standard deviation."""
     v = values[np.isfinite(values)]
     if v.size == 0:
         return math.nan, math.nan, 0
@@ -1087,6 +1094,8 @@ def _median_se(values: np.ndarray) -> tuple[float, float, int]:
         return med, math.nan, 1
     mad = 1.4826 * float(np.median(np.abs(v - med)))
     sd = mad if mad > 0 else float(np.std(v, ddof=1))
+    if v.size < MAD_MIN_N:
+        sd = max(mad, float(np.std(v, ddof=1)))
     return med, 1.2533 * sd / math.sqrt(v.size), int(v.size)
 
 

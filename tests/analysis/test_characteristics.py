@@ -318,3 +318,21 @@ def test_spring_bins_reject_a_pressure_spike_and_carry_their_error(synth):
     np.testing.assert_allclose(se[straight], expected[straight], rtol=0.25)
     assert (se >= 0.75 * expected).all()
     assert (table0["status"] == "ok").all()
+
+
+@pytest.mark.parametrize("n", [3, 5, 9])
+def test_the_median_s_standard_error_of_a_few_values_covers_the_truth(n):
+    """Breakaway peaks are few (a friction procedure starts two or three strokes each way from
+    rest): their median's ±2 SE must hold the true centre about as often as a t interval of so
+    few values does (82 % for three, 88 % for five), not 65 % (the MAD of three values is the
+    smaller distance from the middle one). Truth: draws of N(0, 3 N), seed fixed."""
+    from rigctl.analysis.characteristics import _median_se
+
+    rng = np.random.default_rng(7)
+    draws = 4000
+    held = 0
+    for _ in range(draws):
+        median, se, count = _median_se(rng.normal(0.0, 3.0, n))
+        assert count == n
+        held += abs(median) <= 2 * se
+    assert held / draws >= 0.85
