@@ -197,3 +197,27 @@ def test_a_fixed_level_with_no_physical_solution_for_the_other_is_refused(tmp_pa
     assert "no physical solution" in row["note"] and "(--fix)" in row["note"]
     assert rows["friction_static_rebound_N"]["status"] == "identified"
     assert "Traceback" not in out
+
+
+def test_nominal_values_a_partial_model_record_leaves_out_are_named_as_the_prototype_s(
+    tmp_path,
+):
+    """A model record without the friction look-up (an imported run's, say): the parameter
+    file's nominal says which values are the thesis prototype's, not the record's."""
+    from rigctl.recording import load_run
+
+    samples, segments = S.make_run([0.02, 0.1, 0.2, 0.3, 0.4], stroke=0.04, seed=3)
+    smoke = load_run(SMOKE).metadata
+    meta = {k: dict(smoke[k]) for k in ("rig", "conventions", "model_nominal")}
+    meta["rig"]["daq_rate_Hz"] = f"{S.RATE_HZ:g}"
+    for name in list(meta["model_nominal"]):
+        if name.startswith("friction_"):
+            del meta["model_nominal"][name]
+    run = S.write_mcap(samples, segments, tmp_path / "partial.mcap", meta)
+    out = tmp_path / "partial.toml"
+    res = run_cli("identify", run, "--only", "friction", "--out", out)
+    assert res.returncode == 0, res.stderr + res.stdout
+    header = next(line for line in out.read_text().splitlines() if "# nominal model:" in line)
+    assert "thesis prototype values where it gives none:" in header
+    assert "friction_static_compression_N" in header and "friction_peak_velocity_m_s" in header
+    assert "acc1_gas_volume_m3" not in header  # the record gives it
