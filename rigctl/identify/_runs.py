@@ -160,9 +160,7 @@ def _pending(path: Path, rec: Any, params_file: Path | None = None) -> _Pending:
         )
     # a model record that leaves parameters out: those are the thesis prototype's, and every
     # "nominal" that rests on them says so (the header of the parameter file, the messages)
-    prototype = [
-        c.name for c in consts.table if str(c.source).startswith("thesis prototype value")
-    ]
+    prototype = [c.name for c in consts.table if str(c.source).startswith("thesis prototype value")]
     source = consts.params_source
     if prototype:
         source += f" (thesis prototype values where it gives none: {', '.join(prototype)})"
