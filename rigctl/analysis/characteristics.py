@@ -494,8 +494,10 @@ def friction_tables(
     controlled: np.ndarray | None = None,
     *,
     delays_compensated: bool,
+    fitted: frozenset[str] | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, list[Finding]]:
-    """Friction per constant-velocity region and its static/dynamic values per direction.
+    """Friction per constant-velocity region and its static/dynamic values per direction
+    (``fitted``: as ``friction_summary`` takes it).
 
     Friction = load cell - p_strut · A_piston (thesis 4.2): the load cell carries the whole strut
     force, the strut pressure times the piston area its hydraulic part (eq. 4.20), the rest is
@@ -534,6 +536,7 @@ def friction_tables(
         velocity is not None,
         bool(len(regions)),
         missing=missing_friction_channels(samples),
+        fitted=fitted,
     )
     return table, summary, findings
 
@@ -638,11 +641,14 @@ def friction_summary(
     any_regions: bool,
     *,
     missing: tuple[str, ...] = (),
+    fitted: frozenset[str] | None = None,
 ) -> tuple[pd.DataFrame, list[Finding]]:
     """Static and dynamic friction per direction (``friction_tables``) from the regions' rows
     (``friction_rows``) and the breakaways (``breakaway_table``); ``missing``: the channels of
     ``FRICTION_CHANNELS`` the run lacks (``missing_friction_channels``), which the statuses
-    then name instead of the regions.
+    then name instead of the regions; ``fitted``: the channels the run says have a sensor
+    (``Constants.present``; None when it does not say), to tell a sensor not fitted from one
+    whose every reading is invalid.
 
     The dynamic level: the load cell and p_strut come through different filters, and what
     their delay compensation leaves is a small relative time shift δ, with it an error
@@ -657,7 +663,9 @@ def friction_summary(
     ``dynamic_method`` says the pressure-rate error is not removed, and why."""
     findings: list[Finding] = []
     lacking = " and ".join(
-        f"no {FRICTION_CHANNELS[c]} reading ({c}: no valid sample in the run)"
+        f"no {FRICTION_CHANNELS[c]} fitted ({c}: not among the run's fitted sensors)"
+        if fitted is not None and c not in fitted
+        else f"no {FRICTION_CHANNELS[c]} reading ({c}: no valid sample in the run)"
         for c in missing
         if c in FRICTION_CHANNELS
     )

@@ -684,7 +684,13 @@ def _analyze_beside(
     say("friction")
     controlled = samples["time_s"].to_numpy(dtype=float) < measurable.controlled_until_s
     friction, friction_summary, f = C.friction_tables(
-        samples, regions, area, kin.velocity, controlled, delays_compensated=bool(consts.filters)
+        samples,
+        regions,
+        area,
+        kin.velocity,
+        controlled,
+        delays_compensated=bool(consts.filters),
+        fitted=consts.present,
     )
     findings += f
     say("force–velocity points")
@@ -1359,6 +1365,7 @@ def characterise_in_blocks(
         True,
         bool(len(regions)),
         missing=tuple(c for c in C.FRICTION_CHANNELS if c in friction_lacks),
+        fitted=consts.present,
     )
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
     friction_findings = list(f)

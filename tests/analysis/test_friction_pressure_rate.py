@@ -264,3 +264,29 @@ def test_the_plateau_keeps_the_regions_the_rate_error_lifts():
     assert str(row["dynamic_method"]).startswith("intercept at zero pressure rate of 10 regions")
     assert abs(row["dynamic_N"] - -74.0) <= 2 * row["dynamic_se_N"]
     assert row["dynamic_se_N"] < 0.5
+
+
+def test_a_strut_pressure_sensor_not_fitted_is_said_not_fitted(tmp_path):
+    """A rig whose strut pressure sensor is declared not fitted (``present = false``): the
+    friction statuses say it is not fitted, not that its readings were all invalid."""
+    from rigctl.rig.config import default_rig_path
+
+    head, rest = default_rig_path().read_text().split("[sensors.p_strut]\n", 1)
+    _, after = rest.split("\n\n", 1)
+    rig = tmp_path / "rig.toml"
+    rig.write_text(f"{head}[sensors.p_strut]\npresent = false\n\n{after}")
+    proc = tmp_path / "two.toml"
+    proc.write_text(
+        'name = "two-strokes"\n[defaults]\naccel_m_s2 = 5.0\ndwell_s = 0.2\n'
+        'cvv_current_A = 0.6\naccumulators = "1"\n'
+        '[[step]]\nkind = "sweep"\nbetween_mm = [-10, 10]\nvelocity_mm_s = [50, 100]\n'
+    )
+    res = run_cli("run", proc, "--rig", rig, "--out", tmp_path / "run", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    (path,) = (tmp_path / "run").glob("*.mcap")
+    a = run_cli("analyze", path, "--out", tmp_path / "a", "--no-figures", "--no-model")
+    assert a.returncode == 0, a.stderr + a.stdout
+    for row in _summary(tmp_path / "a").values():
+        assert row["status"].startswith(
+            "no strut pressure sensor fitted (p_strut: not among the run's fitted sensors)"
+        ), row
