@@ -32,8 +32,9 @@ its ``status`` says which.
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -667,3 +668,92 @@ def _line_fit(y: np.ndarray) -> tuple[float, float]:
     kc = k - k.mean()
     slope = _dot(kc, yy - yy.mean()) / _dot(kc, kc)
     return slope, float(np.std(yy - yy.mean() - slope * kc))
+
+
+# --- the pressure transducers' agreement at rest -----------------------------------------------
+
+#: a rest: the piston slower than this [m/s] (the velocity channel's noise is far below it) ...
+REST_SPEED_M_S = 1e-3
+#: ... for at least this long [s] once the flow through the valve block has settled ...
+REST_MIN_S = 0.1
+#: ... which it has this long [s] after the piston stops (the oil column's time constant is a
+#: few ms)
+REST_SETTLE_S = 0.05
+#: fewest rests the transducers' agreement is judged by
+MIN_RESTS = 3
+#: an offset is reported (and F–V points of the pressure drop are not "ok") when the force it
+#: moves them by, offset · A_piston, exceeds this [N] (the absolute part of the "ok" bar of a
+#: point's standard error, ``MAX_ABS_SE_N``) and three of its standard errors
+REST_OFFSET_N = MAX_ABS_SE_N
+
+
+def rest_drops(
+    samples: pd.DataFrame, velocity: np.ndarray, rate_hz: float, split_s: np.ndarray, rows: range
+) -> list[float]:
+    """p_strut − p_downstream [Pa] at each rest (``REST_SPEED_M_S`` for ``REST_MIN_S`` after
+    ``REST_SETTLE_S``, the valves unchanged, an accumulator connected) that starts in
+    ``rows``: its median. At rest no oil flows through the valve block, so the two sides read
+    the same pressure: what they differ by is the transducers' (a zero offset). Rests are split
+    at the times ``split_s`` (the segment starts: the analysis in blocks cuts there too, so
+    both find the same rests)."""
+    if not len(samples) or "p_strut" not in samples.columns:
+        return []
+    ch = ChannelView.of(samples)
+    t = samples["time_s"].to_numpy(dtype=float)
+    rest = (np.abs(velocity) < REST_SPEED_M_S) & np.isfinite(ch.p_strut)
+    cut = np.zeros(len(t), dtype=bool)
+    cut[np.clip(np.searchsorted(t, split_s), 0, len(t) - 1)] = True
+    edges = np.diff(np.r_[0, rest.astype(np.int8), 0])
+    starts, stops = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    settle, least = round(REST_SETTLE_S * rate_hz), round(REST_MIN_S * rate_hz)
+    drops = []
+    for a0, b0 in zip(starts.tolist(), stops.tolist(), strict=True):
+        inner = np.nonzero(cut[a0 + 1 : b0])[0]
+        bounds = [a0, *(a0 + 1 + inner).tolist(), b0]
+        for a, b in itertools.pairwise(bounds):
+            a += settle
+            if b - a < least or not (rows.start <= a - settle < rows.stop):
+                continue
+            if (ch.valve1[a:b] != ch.valve1[a]).any() or (ch.valve2[a:b] != ch.valve2[a]).any():
+                continue
+            if not (ch.valve1[a] or ch.valve2[a]):
+                continue
+            drop = ch.p_strut[a:b] - downstream_pressure(ch, a, b).values
+            if np.isfinite(drop).mean() >= 0.9:
+                drops.append(float(np.nanmedian(drop)))
+    return drops
+
+
+def rest_offset_check(
+    fv: pd.DataFrame, drops: Sequence[float], piston_area_m2: float
+) -> tuple[pd.DataFrame, list[Finding]]:
+    """The F–V points and a warning when the rests' pressure drops (``rest_drops``) say the
+    strut-side transducer reads off the accumulator side: their median, ± 1.2533·1.4826·MAD/√k,
+    moves every force from the pressure drop by offset · A_piston; above ``REST_OFFSET_N`` and
+    three standard errors, those points are not "ok" ("p_strut offset at rest")."""
+    values = np.asarray(drops, dtype=float)
+    if values.size < MIN_RESTS:
+        return fv, []
+    offset = float(np.median(values))
+    spread = 1.4826 * float(np.median(np.abs(values - offset)))
+    se = 1.2533 * spread / math.sqrt(values.size)
+    moved = abs(offset) * piston_area_m2
+    if not (moved > REST_OFFSET_N and abs(offset) > 3 * se):
+        return fv, []
+    marked = 0
+    if len(fv) and "force_source" in fv.columns:
+        hit = (fv["status"].astype(str) == "ok") & (fv["force_source"] == "pressure")
+        marked = int(hit.sum())
+        fv = fv.assign(status=fv["status"].where(~hit, "p_strut offset at rest"))
+    return fv, [
+        Finding(
+            "warning",
+            "fv",
+            f"at rest p_strut reads {offset / 1e3:+.3g} kPa (± {se / 1e3:.2g}) against the "
+            f"connected accumulator's oil-side pressure (the median of {values.size} rests, "
+            "where no oil flows through the valve block): a zero offset between the "
+            "transducers; every force from the pressure drop carries "
+            f"{offset * piston_area_m2:+.3g} N of it, and its {marked} F–V point(s) that were "
+            "ok are not: zero the transducers",
+        )
+    ]

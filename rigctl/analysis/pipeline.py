@@ -43,7 +43,13 @@ from rigctl.analysis.conditioning import (
 )
 from rigctl.analysis.constants import Constant, Constants, RigFile, resolve_constants
 from rigctl.analysis.findings import Finding, iter_rows
-from rigctl.analysis.fv import TRACKING_REL_TOL, TRACKING_TOL_A, fv_points
+from rigctl.analysis.fv import (
+    TRACKING_REL_TOL,
+    TRACKING_TOL_A,
+    fv_points,
+    rest_drops,
+    rest_offset_check,
+)
 from rigctl.analysis.headline import Headline, headline
 from rigctl.analysis.regions import (
     RegionSettings,
@@ -705,6 +711,9 @@ def _analyze_beside(
 
     fv, f = fv_points(samples, regions, area, friction_model, compliance)
     findings += f
+    drops = rest_drops(samples, kin.velocity, rate, _segment_starts(seg), range(len(samples)))
+    fv, f = rest_offset_check(fv, drops, area)
+    findings += f
     say("blow-off")
     blowoff, f = C.blowoff_table(fv, area)
     findings += f
@@ -1186,6 +1195,7 @@ def characterise_in_blocks(
     model_findings: list[Finding] = []
     spans: list[tuple[float, float]] = []
     before = 0  # samples of the whole run before the block's own rows
+    drops: list[float] = []  # the pressure drop of each rest (fv.rest_drops)
     n_regions = 0
     largest = 0
     for k, block in enumerate(iter_samples(path, cuts_s=cuts, overlap_s=overlap + lookback)):
@@ -1205,6 +1215,7 @@ def characterise_in_blocks(
             noise_std_m_s=noise_v,
             displacement_noise_m=noise_x,
         )
+        drops += rest_drops(samples, kin.velocity, rate, _segment_starts(seg), own)
         measurable = measurement_mask(samples, seg, records.events, records.commands)
         t = samples["time_s"].to_numpy(dtype=float)
         # a flag in another block ends control there too, as in the whole run
@@ -1357,6 +1368,7 @@ def characterise_in_blocks(
     regions, findings = match_segments(_concat(regions_parts), seg)
     match_findings = list(findings)
     fv = _concat(fv_parts)
+    fv, rest_findings = rest_offset_check(fv, drops, area)
     blowoff, blowoff_findings = C.blowoff_table(fv, area)
     friction = _concat(friction_parts)
     friction_summary, f = C.friction_summary(
@@ -1403,6 +1415,7 @@ def characterise_in_blocks(
         )
     said += friction_findings
     said += fv_channel_notes + fv_summary_findings(fv)
+    said += rest_findings
     said += blowoff_findings
     if opt.model and consts.params is not None and not any_current[0]:
         said.append(

@@ -104,3 +104,34 @@ def test_a_point_at_a_current_off_its_command_is_not_ok(tmp_path_factory):
     misses = T.fv_misses(run, ok)
     assert not misses, misses
     assert "CVV current tracking error" in " ".join(res.stderr.split())
+
+
+def test_a_strut_transducer_offset_seen_at_rest_is_said_and_its_points_are_not_ok(
+    tmp_path_factory,
+):
+    """p_strut reads 60 kPa high (a zero offset): at the rests between strokes, where no oil
+    flows, it reads that much above the accumulator. Said with its size and its force (60 kPa
+    · A), and no F–V point of the pressure drop is "ok"; the same run without the offset has
+    no such warning and ok points within the truth's bar."""
+    run = runs.get("damping-2k-p-strut-offset", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "offset.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    said = " ".join(res.stderr.split())
+    m = re.search(r"at rest p_strut reads \+([\d.]+) kPa .* carries \+([\d.]+) N", said)
+    assert m, said
+    assert float(m.group(1)) == pytest.approx(60.0, rel=0.02)
+    assert float(m.group(2)) == pytest.approx(60e3 * run.strut.area_m2, rel=0.02)
+    fv = pd.read_csv(out / "fv.csv")
+    pressure = fv[fv["force_source"] == "pressure"]
+    assert len(pressure) >= 4
+    assert not (pressure["status"] == "ok").any()
+    assert (pressure["status"] == "p_strut offset at rest").any()
+    clean = runs.get("quiet-2k", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "clean.analysis"
+    res = run_cli("analyze", clean.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert "at rest p_strut reads" not in " ".join(res.stderr.split())
+    fv = pd.read_csv(out / "fv.csv")
+    assert T.claims_ok(fv).sum() >= 4
+    assert not T.fv_misses(clean, fv[T.claims_ok(fv)])

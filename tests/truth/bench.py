@@ -135,6 +135,8 @@ class Artefacts:
     gap_samples: tuple[int, int] = (5, 60)
     abort: Abort | None = None
     rig_record: bool = True
+    #: what the strut-side pressure transducer reads above the truth [Pa] (a zero offset)
+    p_strut_offset_Pa: float = 0.0
     #: the DAQ rate the rig record states [Hz]; None: the rate the samples were taken at (a
     #: DAQ set up differently from its record states another)
     recorded_rate_hz: float | None = None
@@ -406,6 +408,7 @@ def generate(
         if art.noise:
             yf = yf + rng.normal(0.0, NOISE[name], yf.size)
         daq[name] = yf
+    daq["p_strut"] = daq["p_strut"] + art.p_strut_offset_Pa
     td = t[::k_over]
     spikes: list[float] = []
     if art.spikes_per_s > 0:

@@ -65,6 +65,12 @@ SPECS: dict[str, Spec] = {
         Artefacts(coil_tau_s=0.25),
         17,
     ),
+    "damping-2k-p-strut-offset": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
+        2000.0,
+        Artefacts(p_strut_offset_Pa=60e3),
+        18,
+    ),
     "friction-2k": Spec(P.friction_plan, 2000.0, REAL, 10),
     "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
