@@ -25,3 +25,12 @@ def rig_file_with_truth(path: Path, truth: dict[str, Any]) -> Path:
     table = "\n".join(f"{k} = {v!r}" for k, v in truth.items())
     path.write_text(f"{head}[sim.truth]\n{table}\n\n[actuator]{after}")
     return path
+
+
+def rig_file_without(path: Path, sensor: str) -> Path:
+    """The packaged rig file written to ``path`` with sensor ``sensor`` (a channel name)
+    declared not fitted (``[sensors.<sensor>] present = false``)."""
+    head, rest = default_rig_path().read_text().split(f"[sensors.{sensor}]\n", 1)
+    _, after = rest.split("\n\n", 1)
+    path.write_text(f"{head}[sensors.{sensor}]\npresent = false\n\n{after}")
+    return path

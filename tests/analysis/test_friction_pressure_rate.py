@@ -34,7 +34,7 @@ from rigctl.analysis.characteristics import (
 )
 from rigctl.analysis.model_comparison import params_from_record
 from rigctl.recording import load_run
-from tests.analysis._rigfile import rig_file_with_truth
+from tests.analysis._rigfile import rig_file_with_truth, rig_file_without
 from tests.conftest import run_cli
 
 pytestmark = pytest.mark.slow
@@ -269,12 +269,7 @@ def test_the_plateau_keeps_the_regions_the_rate_error_lifts():
 def test_a_strut_pressure_sensor_not_fitted_is_said_not_fitted(tmp_path):
     """A rig whose strut pressure sensor is declared not fitted (``present = false``): the
     friction statuses say it is not fitted, not that its readings were all invalid."""
-    from rigctl.rig.config import default_rig_path
-
-    head, rest = default_rig_path().read_text().split("[sensors.p_strut]\n", 1)
-    _, after = rest.split("\n\n", 1)
-    rig = tmp_path / "rig.toml"
-    rig.write_text(f"{head}[sensors.p_strut]\npresent = false\n\n{after}")
+    rig = rig_file_without(tmp_path / "rig.toml", "p_strut")
     proc = tmp_path / "two.toml"
     proc.write_text(
         'name = "two-strokes"\n[defaults]\naccel_m_s2 = 5.0\ndwell_s = 0.2\n'

@@ -20,6 +20,7 @@ from rigctl.analysis.model_comparison import params_from_record
 from rigctl.model.valves import switching_delay
 from rigctl.recording import load_run
 from rigctl.rig.config import default_rig_path
+from tests.analysis._rigfile import rig_file_without
 from tests.conftest import ROOT, run_cli
 from tests.helpers.procedures import short_cycle
 
@@ -198,11 +199,7 @@ def test_gas_fit_through_the_switches_uses_the_identified_delays(sv10_run):
 
 def test_a_run_without_a_gas_side_transducer_is_said_to_lack_it(tmp_path):
     # one opening at about 2.5 MPa, on a rig whose accumulator 2 has no gas-side transducer
-    text = default_rig_path().read_text()
-    head, rest = text.split("[sensors.p_acc2_gas]\n", 1)
-    _, after = rest.split("\n\n", 1)
-    rig = tmp_path / "rig.toml"
-    rig.write_text(f"{head}[sensors.p_acc2_gas]\npresent = false\n\n{after}")
+    rig = rig_file_without(tmp_path / "rig.toml", "p_acc2_gas")
     proc = tmp_path / "one.toml"
     proc.write_text(
         'name = "one-opening"\n[defaults]\naccel_m_s2 = 2.0\ndwell_s = 0.3\n'
