@@ -39,7 +39,10 @@ from rigctl.errors import AnalysisError
 MIN_POINTS_PER_BRANCH = 3
 #: velocities within this fraction of each other are one test velocity (repeats)
 DISTINCT_VELOCITY_REL = 0.02
-#: a knee is "ok" only when its 95 % interval is within this fraction of the knee force
+#: a knee is "ok" only when its 95 % interval is within this fraction of the knee force, and
+#: the interval of its velocity within this fraction of the knee velocity (a blow-off point is
+#: a force and a velocity: a force well determined where the curve is flat says little of
+#: where the valve opens)
 KNEE_CI_FRACTION = 0.05
 #: the two-regime fit must beat one smooth curve (a cubic through the origin) at this level ...
 KNEE_SIGNIFICANCE = 0.01
@@ -197,8 +200,9 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     distinct velocities on each side, a residual degree of freedom, a bend that matters (the
     slope above the knee at most ``KNEE_SLOPE_RATIO`` of the slope below, and one smooth curve
     missing the points by at least ``KNEE_MIN_BEND`` relative RMS) and is significant (F-test
-    against a cubic through the origin at ``KNEE_SIGNIFICANCE``), and an interval within
-    ``KNEE_CI_FRACTION`` of the knee force that does not reach the end of the searched range.
+    against a cubic through the origin at ``KNEE_SIGNIFICANCE``), and intervals within
+    ``KNEE_CI_FRACTION`` of the knee force and of the knee velocity that do not reach the end
+    of the searched range.
     Valid for the steady F–V points of one CVV current and one direction.
     """
     # the F distribution's survival function and quantile, as scipy.stats.f computes them
@@ -294,6 +298,11 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
         status = (
             f"uncertain: 95 % interval ±{half:.3g} N is more than {KNEE_CI_FRACTION:.0%} "
             "of the knee force"
+        )
+    elif not (knee.vb > 0 and 0.5 * (v_ci[1] - v_ci[0]) <= KNEE_CI_FRACTION * knee.vb):
+        status = (
+            f"uncertain: 95 % interval of the knee velocity ±{0.5 * (v_ci[1] - v_ci[0]):.3g} "
+            f"m/s is more than {KNEE_CI_FRACTION:.0%} of it"
         )
     return result(
         status,

@@ -336,3 +336,23 @@ def test_the_median_s_standard_error_of_a_few_values_covers_the_truth(n):
         assert count == n
         held += abs(median) <= 2 * se
     assert held / draws >= 0.85
+
+
+def power_knee(v: np.ndarray, k=3200.0, n=0.85, v_b=0.28, ratio=0.3) -> np.ndarray:
+    """F = k·v^n up to a sharp knee at v_b, then a straight line of ``ratio`` times the slope
+    below it: a damper of another shape than the fit's, with its knee between two test
+    speeds."""
+    f_b = k * v_b**n
+    return np.where(v <= v_b, k * v**n, f_b + ratio * n * k * v_b ** (n - 1) * (v - v_b))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_knee_whose_velocity_the_speeds_do_not_pin_down_is_not_ok(seed):
+    """Speeds 0.2 and 0.3 m/s either side of a knee at 0.28 m/s: the knee force is tight (the
+    curve is flat there) but its velocity is not (the fit puts it about 8 % high, its interval
+    ±12 %). Not "ok", and the interval holds the truth."""
+    speeds = np.array([0.01, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6])
+    rng = np.random.default_rng(seed)
+    fit = C.fit_blowoff(speeds, power_knee(speeds) + rng.normal(0.0, 0.5, speeds.size))
+    assert fit.status.startswith("uncertain: 95 % interval of the knee velocity"), fit.status
+    assert fit.velocity_ci_m_s[0] <= 0.28 <= fit.velocity_ci_m_s[1]
