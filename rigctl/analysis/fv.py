@@ -706,6 +706,10 @@ def rest_drops(
     edges = np.diff(np.r_[0, rest.astype(np.int8), 0])
     starts, stops = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
     settle, least = round(REST_SETTLE_S * rate_hz), round(REST_MIN_S * rate_hz)
+    # the long enough only (splitting shortens, never lengthens): a noisy velocity crosses
+    # the threshold in thousands of short stretches an hour
+    long = stops - starts >= settle + least
+    starts, stops = starts[long], stops[long]
     drops = []
     for a0, b0 in zip(starts.tolist(), stops.tolist(), strict=True):
         inner = np.nonzero(cut[a0 + 1 : b0])[0]
