@@ -69,6 +69,10 @@ PROTOCOL_CURRENT_SOURCE = "bench protocol (rig.dbc: CvvCurrent in 1 mA steps)"
 
 RIG_HINT = "give the rig file the run was made on: rigctl analyze RUN --rig FILE"
 
+#: how a model parameter's source begins when neither the run's model record nor the rig file's
+#: [model] table gives it (``rigctl/data/prototype.toml``)
+PROTOTYPE_SOURCE = "thesis prototype value"
+
 #: a rig file's DAQ rate agrees with the steps of a run's DAQ times (when the run records no
 #: rate) within this fraction: a DAQ clock is good to well under 0.1 %, and a rate off by this
 #: much moves every velocity by as much
@@ -105,7 +109,7 @@ class RigFile:
     def model_source(self, name: str) -> str:
         if name in self.model_keys:
             return f"{self.source} [model]"
-        return f"{self.source} (thesis prototype value: its [model] does not set it)"
+        return f"{self.source} ({PROTOTYPE_SOURCE}: its [model] does not set it)"
 
 
 @dataclass(frozen=True)
@@ -290,7 +294,7 @@ def resolve_constants(
         where = f"run metadata '{record_name}'"
         param_source = dict.fromkeys(StrutParams.specs(), where)
         for name in lacking:
-            param_source[name] = f"thesis prototype value (not in the run's '{record_name}')"
+            param_source[name] = f"{PROTOTYPE_SOURCE} (not in the run's '{record_name}')"
         if lacking:
             findings.append(
                 Finding(

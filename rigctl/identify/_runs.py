@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rigctl.analysis.constants import resolve_constants
+from rigctl.analysis.constants import PROTOTYPE_SOURCE, resolve_constants
 from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_run
 from rigctl.errors import AnalysisError, RigctlError
 from rigctl.model.params import StrutParams
@@ -160,7 +160,7 @@ def _pending(path: Path, rec: Any, params_file: Path | None = None) -> _Pending:
         )
     # a model record that leaves parameters out: those are the thesis prototype's, and every
     # "nominal" that rests on them says so (the header of the parameter file, the messages)
-    prototype = [c.name for c in consts.table if str(c.source).startswith("thesis prototype value")]
+    prototype = [c.name for c in consts.table if str(c.source).startswith(PROTOTYPE_SOURCE)]
     source = consts.params_source
     if prototype:
         source += f" (thesis prototype values where it gives none: {', '.join(prototype)})"
