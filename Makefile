@@ -20,16 +20,24 @@ LINT_CMDS := $(BIN)/ruff check $(LINT) && $(BIN)/ruff format --check $(LINT) && 
 
 .PHONY: demo test test-fast lint typecheck venv clean
 
+# The packages are installed by uv when it can reach the index (the same packages from the same
+# index, in ~5 s instead of ~55 s: it fetches and unpacks them in parallel), and by pip otherwise:
+# uv does not read pip's configuration, so a lab whose index is set only in pip.conf still gets
+# its install. --native-tls: the system's certificates, as pip uses them.
+UV_INSTALL  := $(BIN)/uv pip install --quiet --native-tls --python $(BIN)/python
+PIP_INSTALL := $(BIN)/python -m pip install --quiet
+install = $(UV_INSTALL) $(1) 2>/dev/null || $(PIP_INSTALL) $(1)
+
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet 'uv>=0.9,<1' || true
 
 $(VENV)/.installed: $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install --quiet -e .
+	$(call install,-e .)
 	touch $@
 
 $(VENV)/.installed-test: $(VENV)/.installed pyproject.toml
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(call install,-e '.[test]')
 	touch $@
 
 venv: $(VENV)/.installed
