@@ -227,6 +227,23 @@ def rig_warnings(infos: Sequence[RunInfo]) -> list[str]:
     return out
 
 
+def constant_warnings(analyses: Sequence[Any], infos: Sequence[RunInfo]) -> list[str]:
+    """Why the runs' forces may not be on one scale: runs whose piston areas differ (every
+    force from a pressure is that area times a pressure, so the differences of the forces are
+    partly the areas')."""
+    areas = [(r.key, an.piston_area_m2, an.constants.source_of("piston_area")) for an, r in
+             zip(analyses, infos, strict=True)]  # fmt: skip
+    first = areas[0][1]
+    if all(math.isclose(a, first, rel_tol=1e-6) for _, a, _ in areas):
+        return []
+    parts = "; ".join(f"{key}: {a * 1e6:.1f} mm² ({source})" for key, a, source in areas)
+    return [
+        f"the runs' piston areas differ ({parts}): their forces from the pressures are on "
+        "different scales, and their differences are partly the areas'. Check that the runs "
+        "are of the struts their rig records say"
+    ]
+
+
 def _fv_key(fv: pd.DataFrame) -> pd.DataFrame:
     v = fv["nominal_velocity_m_s"].where(
         np.isfinite(fv["nominal_velocity_m_s"]), fv["velocity_m_s"]
@@ -470,7 +487,7 @@ def write_compare(
     files = dict(write_tables(tables, out_dir))
     figs = _draw(analyses, infos, tables, out_dir, fmt) if figures else {}
     files.update({f"plot:{k}": v for k, v in figs.items()})
-    rig = rig_warnings(infos)
+    rig = rig_warnings(infos) + constant_warnings(analyses, infos)
     ref = infos[0]
     title = "Comparison of runs" + ("" if figures else " (figures left out)")
     head = [

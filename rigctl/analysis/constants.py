@@ -172,6 +172,10 @@ class Constants:
     #: the ``--params`` file and the parameters it set (the headlines say so)
     params_file: ParamsFileUse | None = None
 
+    def source_of(self, name: str) -> str:
+        """Where the constant ``name`` of the table came from ("" when the table has none)."""
+        return next((c.source for c in self.table if c.name == name), "")
+
     def table_rows(self) -> list[dict[str, Any]]:
         return [
             {

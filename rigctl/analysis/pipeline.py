@@ -43,6 +43,12 @@ from rigctl.analysis.conditioning import (
 )
 from rigctl.analysis.constants import Constant, Constants, RigFile, resolve_constants
 from rigctl.analysis.findings import Finding, iter_rows
+from rigctl.analysis.force_scale import (
+    RegionSlope,
+    demote,
+    force_scale_check,
+    region_slopes,
+)
 from rigctl.analysis.fv import (
     TRACKING_REL_TOL,
     TRACKING_TOL_A,
@@ -714,9 +720,16 @@ def _analyze_beside(
     drops = rest_drops(samples, kin.velocity, rate, _segment_starts(seg), range(len(samples)))
     fv, f = rest_offset_check(fv, drops, area)
     findings += f
+    scale, f = force_scale_check(
+        region_slopes(samples, regions, area), area, consts.source_of("piston_area")
+    )
+    findings += f
     say("blow-off")
     blowoff, f = C.blowoff_table(fv, area)
     findings += f
+    fv, blowoff = demote(scale, "fv", fv), demote(scale, "blowoff", blowoff)
+    friction = demote(scale, "friction", friction)
+    friction_summary = demote(scale, "friction_summary", friction_summary)
     lap("characteristics")
 
     model_run = None
@@ -750,6 +763,7 @@ def _analyze_beside(
     spring, f = C.spring_table(
         samples, regions, area, model_run.spring_force if model_run else None, iso
     )
+    spring = demote(scale, "spring", spring)
     findings += f
     loops, f = C.loop_table(samples, seg, model_run.force if model_run else None)
     findings += f
@@ -1196,6 +1210,7 @@ def characterise_in_blocks(
     spans: list[tuple[float, float]] = []
     before = 0  # samples of the whole run before the block's own rows
     drops: list[float] = []  # the pressure drop of each rest (fv.rest_drops)
+    slopes: list[RegionSlope] = []  # the load cell on p_strut·A, per region (force_scale)
     n_regions = 0
     largest = 0
     for k, block in enumerate(iter_samples(path, cuts_s=cuts, overlap_s=overlap + lookback)):
@@ -1265,6 +1280,7 @@ def characterise_in_blocks(
                 first_region=n_regions,
             )
         )
+        slopes += region_slopes(samples, matched, area, first_region=n_regions)
         C.breakaway_traces(
             C.friction_trace(samples, area),
             matched,
@@ -1369,7 +1385,9 @@ def characterise_in_blocks(
     match_findings = list(findings)
     fv = _concat(fv_parts)
     fv, rest_findings = rest_offset_check(fv, drops, area)
+    scale, scale_findings = force_scale_check(slopes, area, consts.source_of("piston_area"))
     blowoff, blowoff_findings = C.blowoff_table(fv, area)
+    fv, blowoff = demote(scale, "fv", fv), demote(scale, "blowoff", blowoff)
     friction = _concat(friction_parts)
     friction_summary, f = C.friction_summary(
         friction,
@@ -1379,6 +1397,8 @@ def characterise_in_blocks(
         missing=tuple(c for c in C.FRICTION_CHANNELS if c in friction_lacks),
         fitted=consts.present,
     )
+    friction = demote(scale, "friction", friction)
+    friction_summary = demote(scale, "friction_summary", friction_summary)
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
     friction_findings = list(f)
     loop_findings = C.loop_findings(loops)
@@ -1416,6 +1436,7 @@ def characterise_in_blocks(
     said += friction_findings
     said += fv_channel_notes + fv_summary_findings(fv)
     said += rest_findings
+    said += scale_findings
     said += blowoff_findings
     if opt.model and consts.params is not None and not any_current[0]:
         said.append(
@@ -1432,6 +1453,7 @@ def characterise_in_blocks(
         said.append(Finding("info", "charge", consts.charge.summary))
     iso = _isothermal_curves(consts.params if setup is not None else None, said)
     spring_tab, f = spring.table(iso)
+    spring_tab = demote(scale, "spring", spring_tab)
     findings += f
     said += f + loop_findings
     columns = [np.concatenate(c) for c in zip(*drawn_parts, strict=True)]

@@ -721,7 +721,13 @@ def compare(
     the runs come from different rigs, or when a file does not say. The folder is written
     complete or not at all.
     """
-    from rigctl.analysis.compare_runs import check_labels, rig_warnings, run_infos, write_compare
+    from rigctl.analysis.compare_runs import (
+        check_labels,
+        constant_warnings,
+        rig_warnings,
+        run_infos,
+        write_compare,
+    )
     from rigctl.analysis.output import RunIdentity, check_destination, write_folder
     from rigctl.analysis.pipeline import AnalysisOptions
 
@@ -740,7 +746,7 @@ def compare(
         "comparison",
         lambda tmp: write_compare(analyses, infos, tmp, fmt.value, figures=figures),
     )
-    for text in rig_warnings(infos):
+    for text in rig_warnings(infos) + constant_warnings(analyses, infos):
         err_console.print(f"[bold yellow]warning:[/] {escape(text)}", highlight=False)
     _compare_summary(files["compare_fv"], infos)
     for an, info in zip(analyses, infos, strict=True):

@@ -137,6 +137,13 @@ class Artefacts:
     rig_record: bool = True
     #: what the strut-side pressure transducer reads above the truth [Pa] (a zero offset)
     p_strut_offset_Pa: float = 0.0
+    #: every pressure transducer reads this times the truth (a sensitivity entered wrongly) ...
+    pressure_gain: float = 1.0
+    #: ... the load cell this times the truth
+    load_cell_gain: float = 1.0
+    #: the piston area the rig record states [m²]; None: the strut's (a rig file copied from
+    #: another strut states another)
+    recorded_area_m2: float | None = None
     #: the DAQ rate the rig record states [Hz]; None: the rate the samples were taken at (a
     #: DAQ set up differently from its record states another)
     recorded_rate_hz: float | None = None
@@ -409,6 +416,10 @@ def generate(
             yf = yf + rng.normal(0.0, NOISE[name], yf.size)
         daq[name] = yf
     daq["p_strut"] = daq["p_strut"] + art.p_strut_offset_Pa
+    for name in daq:
+        if name.startswith("p_"):
+            daq[name] = daq[name] * art.pressure_gain
+    daq["force"] = daq["force"] * art.load_cell_gain
     td = t[::k_over]
     spikes: list[float] = []
     if art.spikes_per_s > 0:
@@ -485,12 +496,12 @@ def _calibration(rate_hz: float) -> dict[str, str]:
     return out
 
 
-def _rig(strut: TruthStrut, rate_hz: float) -> dict[str, str]:
+def _rig(strut: TruthStrut, rate_hz: float, area_m2: float | None = None) -> dict[str, str]:
     return {
         "name": "analytic truth strut (tests/truth), 36 mm plunger",
         "source": "tests/truth/bench.py",
         "daq_rate_Hz": f"{rate_hz:g}",
-        "piston_area_m2": repr(strut.area_m2),
+        "piston_area_m2": repr(area_m2 or strut.area_m2),
         "stroke_min_m": "-0.1",
         "stroke_max_m": "0.1",
         "actuator_velocity_max_m_s": "1.2",
@@ -509,7 +520,7 @@ def _metadata(run: GeneratedRun) -> dict[str, dict[str, str]]:
     art = run.artefacts
     meta: dict[str, dict[str, str]] = {}
     if art.rig_record:
-        meta["rig"] = _rig(run.strut, art.recorded_rate_hz or run.rate_hz)
+        meta["rig"] = _rig(run.strut, art.recorded_rate_hz or run.rate_hz, art.recorded_area_m2)
     if art.calibration_record:
         meta["calibration"] = _calibration(run.rate_hz)
     if art.segment_markers:  # without markers the file is as another logger writes it

@@ -7,6 +7,7 @@ short: the whole set is written in a few seconds.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -70,6 +71,26 @@ SPECS: dict[str, Spec] = {
         2000.0,
         Artefacts(p_strut_offset_Pa=60e3),
         18,
+    ),
+    # the force scales: a rig record of the thesis' 32 mm piston for the 36 mm plunger, every
+    # pressure transducer 3 % high, the load cell 0.5 % high
+    "damping-2k-area-of-another-strut": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
+        2000.0,
+        Artefacts(recorded_area_m2=math.pi / 4 * 0.032**2),
+        19,
+    ),
+    "damping-2k-pressure-gain": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
+        2000.0,
+        Artefacts(pressure_gain=1.03),
+        20,
+    ),
+    "damping-2k-load-cell-gain": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
+        2000.0,
+        Artefacts(load_cell_gain=1.005),
+        21,
     ),
     "friction-2k": Spec(P.friction_plan, 2000.0, REAL, 10),
     "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
