@@ -689,13 +689,14 @@ REST_OFFSET_N = MAX_ABS_SE_N
 
 def rest_drops(
     samples: pd.DataFrame, velocity: np.ndarray, rate_hz: float, split_s: np.ndarray, rows: range
-) -> list[float]:
-    """p_strut − p_downstream [Pa] at each rest (``REST_SPEED_M_S`` for ``REST_MIN_S`` after
-    ``REST_SETTLE_S``, the valves unchanged, an accumulator connected) that starts in
-    ``rows``: its median. At rest no oil flows through the valve block, so the two sides read
-    the same pressure: what they differ by is the transducers' (a zero offset). Rests are split
-    at the times ``split_s`` (the segment starts: the analysis in blocks cuts there too, so
-    both find the same rests)."""
+) -> list[tuple[float, float]]:
+    """(p_strut − p_downstream, p_downstream) [Pa] at each rest (``REST_SPEED_M_S`` for
+    ``REST_MIN_S`` after ``REST_SETTLE_S``, the valves unchanged, an accumulator connected) that
+    starts in ``rows``: their medians. At rest no oil flows through the valve block, so the two
+    sides read the same pressure: what they differ by is the transducers' (a zero offset, or a
+    sensitivity error when it grows with the pressure). Rests are split at the times
+    ``split_s`` (the segment starts: the analysis in blocks cuts there too, so both find the
+    same rests)."""
     if not len(samples) or "p_strut" not in samples.columns:
         return []
     ch = ChannelView.of(samples)
@@ -722,20 +723,26 @@ def rest_drops(
                 continue
             if not (ch.valve1[a] or ch.valve2[a]):
                 continue
-            drop = ch.p_strut[a:b] - downstream_pressure(ch, a, b).values
+            down = downstream_pressure(ch, a, b).values
+            drop = ch.p_strut[a:b] - down
             if np.isfinite(drop).mean() >= 0.9:
-                drops.append(float(np.nanmedian(drop)))
+                drops.append((float(np.nanmedian(drop)), float(np.nanmedian(down))))
     return drops
 
 
 def rest_offset_check(
-    fv: pd.DataFrame, drops: Sequence[float], piston_area_m2: float
+    fv: pd.DataFrame, drops: Sequence[tuple[float, float]], piston_area_m2: float
 ) -> tuple[pd.DataFrame, list[Finding]]:
     """The F–V points and a warning when the rests' pressure drops (``rest_drops``) say the
     strut-side transducer reads off the accumulator side: their median, ± 1.2533·1.4826·MAD/√k,
     moves every force from the pressure drop by offset · A_piston; above ``REST_OFFSET_N`` and
-    three standard errors, those points are not "ok" ("p_strut offset at rest")."""
-    values = np.asarray(drops, dtype=float)
+    three standard errors, those points are not "ok" ("p_strut offset at rest").
+
+    What kind of error it is the rests' pressures tell, when they span at least
+    ``GAIN_SPAN`` of their median: the least-squares line of the drop on the pressure; a slope
+    beyond three of its standard errors and ``GAIN_TOL`` is a sensitivity (gain) error of one
+    transducer against the other, whose force error grows with the pressure, not an offset."""
+    values = np.asarray([d for d, _ in drops], dtype=float)
     if values.size < MIN_RESTS:
         return fv, []
     offset = float(np.median(values))
@@ -749,15 +756,63 @@ def rest_offset_check(
         hit = (fv["status"].astype(str) == "ok") & (fv["force_source"] == "pressure")
         marked = int(hit.sum())
         fv = fv.assign(status=fv["status"].where(~hit, "p_strut offset at rest"))
-    return fv, [
-        Finding(
-            "warning",
-            "fv",
-            f"at rest p_strut reads {offset / 1e3:+.3g} kPa (± {se / 1e3:.2g}) against the "
-            f"connected accumulator's oil-side pressure (the median of {values.size} rests, "
-            "where no oil flows through the valve block): a zero offset between the "
-            "transducers; every force from the pressure drop carries "
-            f"{offset * piston_area_m2:+.3g} N of it, and its {marked} F–V point(s) that were "
-            "ok are not: zero the transducers",
+    said = (
+        f"at rest p_strut reads {offset / 1e3:+.3g} kPa (± {se / 1e3:.2g}) against the "
+        f"connected accumulator's oil-side pressure (the median of {values.size} rests, "
+        "where no oil flows through the valve block): "
+    )
+    gain = _rest_gain(drops)
+    if gain is not None:
+        level = float(np.median([p for _, p in drops]))
+        said += (
+            f"it grows with the pressure, {gain:+.2%} of it (± {_rest_gain_se(drops):.2g}), "
+            "so it is a sensitivity error of one transducer against the other, not a zero "
+            f"offset; at the rests' {level / 1e6:.3g} MPa every force from the pressure drop "
+            f"carries {offset * piston_area_m2:+.3g} N of it, more at higher pressures, and "
+            f"its {marked} F–V point(s) that were ok are not: check the transducers' "
+            "sensitivities"
         )
-    ]
+    else:
+        said += (
+            "a zero offset between the transducers; every force from the pressure drop "
+            f"carries {offset * piston_area_m2:+.3g} N of it, and its {marked} F–V point(s) "
+            "that were ok are not: zero the transducers"
+        )
+    return fv, [Finding("warning", "fv", said)]
+
+
+#: the rests' pressures tell an offset from a gain error when they span at least this fraction
+#: of their median (the gas pressure at the stroke's ends and with each selection)
+GAIN_SPAN = 0.1
+#: ... and the drop's slope on the pressure is beyond this (a transducer's stated linearity)
+GAIN_TOL = 0.002
+
+
+def _rest_fit(drops: Sequence[tuple[float, float]]) -> tuple[float, float] | None:
+    """(slope, its standard error) of the rests' drops on their pressures, None when the
+    pressures span too little (``GAIN_SPAN``) or the rests are too few for a residual."""
+    d = np.array([x for x, _ in drops], dtype=float)
+    p = np.array([y for _, y in drops], dtype=float)
+    if d.size < MIN_RESTS or not np.isfinite(p).all():
+        return None
+    if not np.ptp(p) >= GAIN_SPAN * abs(float(np.median(p))):
+        return None
+    pc = p - p.mean()
+    slope = float(pc @ (d - d.mean())) / float(pc @ pc)
+    resid = d - d.mean() - slope * pc
+    se = math.sqrt(float(resid @ resid) / (d.size - 2) / float(pc @ pc)) if d.size > 2 else math.inf
+    return slope, se
+
+
+def _rest_gain(drops: Sequence[tuple[float, float]]) -> float | None:
+    """The gain error the rests show (``rest_offset_check``), None when they show none."""
+    fit = _rest_fit(drops)
+    if fit is None:
+        return None
+    slope, se = fit
+    return slope if abs(slope) > max(3 * se, GAIN_TOL) else None
+
+
+def _rest_gain_se(drops: Sequence[tuple[float, float]]) -> float:
+    fit = _rest_fit(drops)
+    return fit[1] if fit is not None else math.nan

@@ -1209,7 +1209,7 @@ def characterise_in_blocks(
     model_findings: list[Finding] = []
     spans: list[tuple[float, float]] = []
     before = 0  # samples of the whole run before the block's own rows
-    drops: list[float] = []  # the pressure drop of each rest (fv.rest_drops)
+    drops: list[tuple[float, float]] = []  # the pressure drop of each rest (fv.rest_drops)
     slopes: list[RegionSlope] = []  # the load cell on p_strut·A, per region (force_scale)
     n_regions = 0
     largest = 0

@@ -120,6 +120,7 @@ def test_a_strut_transducer_offset_seen_at_rest_is_said_and_its_points_are_not_o
     said = " ".join(res.stderr.split())
     m = re.search(r"at rest p_strut reads \+([\d.]+) kPa .* carries \+([\d.]+) N", said)
     assert m, said
+    assert "a zero offset between the transducers" in said and "sensitivity error" not in said
     assert float(m.group(1)) == pytest.approx(60.0, rel=0.02)
     assert float(m.group(2)) == pytest.approx(60e3 * run.strut.area_m2, rel=0.02)
     fv = pd.read_csv(out / "fv.csv")
@@ -135,3 +136,22 @@ def test_a_strut_transducer_offset_seen_at_rest_is_said_and_its_points_are_not_o
     fv = pd.read_csv(out / "fv.csv")
     assert T.claims_ok(fv).sum() >= 4
     assert not T.fv_misses(clean, fv[T.claims_ok(fv)])
+
+
+def test_a_strut_transducer_reading_2_percent_high_is_a_sensitivity_error_not_an_offset(
+    tmp_path_factory,
+):
+    """p_strut reads 2 % high: at the rests it reads above the accumulator by 2 % of the
+    pressure, more at the rests of higher pressure. Said as a sensitivity error of that size
+    (not an offset to zero), and no F–V point of the pressure drop is "ok"."""
+    run = runs.get("damping-2k-p-strut-gain", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "gain.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    said = " ".join(res.stderr.split())
+    m = re.search(r"it grows with the pressure, \+([\d.]+)% of it", said)
+    assert m, said
+    assert float(m.group(1)) == pytest.approx(2.0, abs=0.1)
+    assert "not a zero offset" in said and "zero the transducers" not in said
+    fv = pd.read_csv(out / "fv.csv")
+    assert not T.claims_ok(fv[fv["force_source"] == "pressure"]).any()

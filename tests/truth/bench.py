@@ -137,7 +137,9 @@ class Artefacts:
     rig_record: bool = True
     #: what the strut-side pressure transducer reads above the truth [Pa] (a zero offset)
     p_strut_offset_Pa: float = 0.0
-    #: every pressure transducer reads this times the truth (a sensitivity entered wrongly) ...
+    #: the strut-side pressure transducer reads this times the truth (a sensitivity error) ...
+    p_strut_gain: float = 1.0
+    #: ... every pressure transducer this times the truth (a sensitivity entered wrongly) ...
     pressure_gain: float = 1.0
     #: ... the load cell this times the truth
     load_cell_gain: float = 1.0
@@ -415,7 +417,7 @@ def generate(
         if art.noise:
             yf = yf + rng.normal(0.0, NOISE[name], yf.size)
         daq[name] = yf
-    daq["p_strut"] = daq["p_strut"] + art.p_strut_offset_Pa
+    daq["p_strut"] = daq["p_strut"] * art.p_strut_gain + art.p_strut_offset_Pa
     for name in daq:
         if name.startswith("p_"):
             daq[name] = daq[name] * art.pressure_gain

@@ -86,6 +86,12 @@ SPECS: dict[str, Spec] = {
         Artefacts(pressure_gain=1.03),
         20,
     ),
+    "damping-2k-p-strut-gain": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
+        2000.0,
+        Artefacts(p_strut_gain=1.02),
+        22,
+    ),
     "damping-2k-load-cell-gain": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
         2000.0,
