@@ -220,7 +220,16 @@ def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, float, int, int
     lo = np.nonzero(v < v_ref)[0]
     hi = np.nonzero(v > v_ref)[0]
     if not len(lo) or not len(hi):
-        return math.nan, math.nan, math.nan, 0, 0, False, "outside the measured range", math.nan
+        return (
+            math.nan,
+            math.nan,
+            math.nan,
+            0,
+            0,
+            False,
+            "outside the range of the F–V points",
+            math.nan,
+        )
     ia, ib = int(lo[-1]), int(hi[0])
     a, b = cond.iloc[ia], cond.iloc[ib]
     k, n, ok = int(a.k + b.k), int(a.n + b.n), bool(a.ok and b.ok)
@@ -459,7 +468,7 @@ def damping_pivot(h: Headline, resolution_A: float) -> pd.DataFrame:
 _MARKS = {
     "uncertain": "?",
     "point not ok": "!",
-    "outside the measured range": "–",
+    "outside the range of the F–V points": "–",
     "interpolated": "~",
 }
 

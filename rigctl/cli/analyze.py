@@ -374,7 +374,7 @@ def _summary(an: Analysis) -> None:
         empty = [c for c in refs if c in pivot.columns and (pivot[c] == "–").all()]
         pivot = pivot.drop(columns=empty)
         more = (
-            f"; {', '.join(empty)} mm/s: outside the measured range of every condition"
+            f"; {', '.join(empty)} mm/s: outside the range of every condition's F–V points"
             if empty
             else ""
         )

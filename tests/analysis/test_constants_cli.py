@@ -142,7 +142,7 @@ def _check_headline(out, stdout: str) -> None:
     # through the neighbouring 0.05 m/s condition, nil for a power law) is small but stated
     assert abs(cell["force_N"] - true) <= 2 * cell["force_u_N"]
     assert 0 <= cell["force_interp_u_N"] < 0.02 * true
-    assert comp.loc[1.0, "status"] == "outside the measured range"
+    assert comp.loc[1.0, "status"] == "outside the range of the F–V points"
     assert np.isnan(comp.loc[1.0, "force_N"])
     assert comp["n_samples"].loc[0.05] > 0
     rates = pd.read_csv(out / "spring_rate.csv", dtype={"accumulators": str})

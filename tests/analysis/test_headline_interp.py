@@ -70,7 +70,7 @@ def test_between_measured_speeds_the_truth_is_within_the_stated_uncertainty():
     assert comp.loc[0.05, "status"] == "ok" and comp.loc[0.05, "force_interp_u_N"] == 0
     assert comp.loc[0.05, "force_N"] == pytest.approx(C_ORIFICE * 0.05**2)
     # never extrapolated
-    assert comp.loc[1.2, "status"] == "outside the measured range"
+    assert comp.loc[1.2, "status"] == "outside the range of the F–V points"
     assert math.isnan(comp.loc[1.2, "force_N"])
 
 

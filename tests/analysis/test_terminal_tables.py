@@ -25,6 +25,6 @@ def test_at_80_columns_nothing_is_cut_and_reasons_are_notes(tmp_path):
         assert re.search(rf"\[{k}\] \d+ distinct velocities, a knee needs \d+", blowoff)
     # a reference velocity no condition reached is said once, not drawn as a column of dashes
     damping = out[out.index("Damping force") : out.index("Blow-off")]
-    assert "outside the measured range of every condition" in " ".join(damping.split())
+    assert "outside the range of every condition's F–V points" in " ".join(damping.split())
     header = next(line for line in damping.splitlines() if "I [A]" in line)
     assert "1000" not in header
