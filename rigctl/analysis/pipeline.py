@@ -269,7 +269,11 @@ def planned_segments(metadata: dict[str, dict[str, str]]) -> int | None:
 
 
 def normalise_segments(segments: pd.DataFrame | None) -> pd.DataFrame:
-    """Segments with ``nominal_velocity_m_s`` (the record may call it ``velocity_m_s``)."""
+    """Segments with ``nominal_velocity_m_s`` (the record may call it ``velocity_m_s``), and
+    an end for every segment whose end marker is missing but whose successor started: the
+    runner starts a segment where the last one ended, so it ended at its successor's start
+    (``end_inferred`` True; ``_plan_findings`` says so). A segment nothing followed keeps no
+    end: the run ended inside it."""
     if segments is None:
         return pd.DataFrame()
     seg = segments.copy()
@@ -278,6 +282,13 @@ def normalise_segments(segments: pd.DataFrame | None) -> pd.DataFrame:
     for col, default in (("kind", ""), ("label", ""), ("group", ""), ("repeat", -1)):
         if col not in seg.columns:
             seg[col] = default
+    if len(seg) and {"t_start_s", "t_end_s"} <= set(seg.columns):
+        start = seg["t_start_s"].to_numpy(dtype=float)
+        end = seg["t_end_s"].to_numpy(dtype=float)
+        following = np.r_[start[1:], np.nan]
+        inferred = ~np.isfinite(end) & np.isfinite(following) & (following >= start)
+        seg["t_end_s"] = np.where(inferred, following, end)
+        seg["end_inferred"] = inferred
     return seg
 
 
@@ -360,8 +371,21 @@ def _plan_findings(segments: pd.DataFrame, planned: int | None) -> list[Finding]
     if started and "t_end_s" in segments.columns:
         unfinished = segments[~np.isfinite(segments["t_end_s"].to_numpy(dtype=float))]
     never = planned - started if planned is not None and planned > started else 0
+    inferred = int(segments["end_inferred"].sum()) if "end_inferred" in segments.columns else 0
+    said = (
+        [
+            Finding(
+                "warning",
+                "run",
+                f"{inferred} segment(s) have no end marker: each is taken to end where the next "
+                "one started (the runner starts a segment where the last ended)",
+            )
+        ]
+        if inferred
+        else []
+    )
     if not len(unfinished) and not never:
-        return []
+        return said
     parts = []
     if len(unfinished):
         first = unfinished.iloc[0]
@@ -376,7 +400,10 @@ def _plan_findings(segments: pd.DataFrame, planned: int | None) -> list[Finding]
         )
     else:
         parts.append("the run records no planned segment count (procedure record)")
-    return [Finding("warning", "run", "; ".join(parts) + "; the analysis covers what was recorded")]
+    return [
+        *said,
+        Finding("warning", "run", "; ".join(parts) + "; the analysis covers what was recorded"),
+    ]
 
 
 def _last_index(segments: pd.DataFrame) -> int:

@@ -665,7 +665,11 @@ def match_segments(
         return out, findings
     seg = segments.sort_values("t_start_s").reset_index(drop=True)
     s_start = seg["t_start_s"].to_numpy(dtype=float)
+    # a segment without an end is the one the run ended inside (an abort, a file cut short):
+    # it holds what was recorded after its start (the measurement mask has left out what came
+    # after the end of control)
     s_end = seg["t_end_s"].to_numpy(dtype=float)
+    s_end = np.where(np.isnan(s_end), np.inf, s_end)
     s_nom = _column(seg, "nominal_velocity_m_s", np.nan).astype(float)
     s_acc = _column(seg, "accel_m_s2", np.nan).astype(float)
     accel = np.full(n, np.nan)

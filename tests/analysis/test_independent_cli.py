@@ -155,3 +155,22 @@ def test_a_strut_transducer_reading_2_percent_high_is_a_sensitivity_error_not_an
     assert "not a zero offset" in said and "zero the transducers" not in said
     fv = pd.read_csv(out / "fv.csv")
     assert not T.claims_ok(fv[fv["force_source"] == "pressure"]).any()
+
+
+def test_segments_without_end_markers_end_where_the_next_started(tmp_path_factory):
+    """Start markers only: each segment is taken to end where the next one started (said), so
+    every region lies in its segment, labelled, and the ok points hold the truth; the last
+    segment, which nothing followed, holds what was recorded after its start."""
+    run = runs.get("damping-2k-no-end-markers", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "no-ends.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    said = " ".join(res.stderr.split())
+    n = len(run.plan.segments)
+    assert f"{n - 1} segment(s) have no end marker: each is taken to end where the next" in said
+    assert "lies outside every recorded segment" not in said
+    assert "has no constant-velocity region" not in said
+    fv = pd.read_csv(out / "fv.csv")
+    assert len(fv) >= 4 and fv["label"].notna().all() and fv["agrees_with_segment"].all()
+    ok = fv[T.claims_ok(fv)]
+    assert len(ok) >= 4 and not T.fv_misses(run, ok)

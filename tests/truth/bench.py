@@ -151,6 +151,8 @@ class Artefacts:
     recorded_rate_hz: float | None = None
     calibration_record: bool = True
     segment_markers: bool = True
+    #: False: segment start markers only (a logger that lost the end markers)
+    end_markers: bool = True
 
 
 @dataclass
@@ -699,6 +701,8 @@ def _emit(writer: Any, ev: tuple[int, int, str, dict[str, Any]], art: Artefacts)
     elif art.segment_markers:  # a segment start or end: the bench's event and the marker
         s: Segment = payload["segment"]
         phase = what
+        if phase == "end" and not art.end_markers:
+            return
         if phase == "start":
             writer.write_event(_event(t_ns, "segment_start", f"segment {s.index} started",
                                       data={"index": s.index}))  # fmt: skip

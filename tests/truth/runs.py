@@ -38,6 +38,12 @@ SPECS: dict[str, Spec] = {
     "damping-5k": Spec(lambda: P.damping_plan(currents=(0.0, 1.5)), 5000.0, REAL, 3),
     "damping-2k-no-markers": Spec(P.damping_plan, 2000.0, Artefacts(segment_markers=False), 4),
     "damping-2k-spikes-gaps": Spec(P.damping_plan, 2000.0, Artefacts(spikes_per_s=2.0, gaps=6), 5),
+    "damping-2k-no-end-markers": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,)),
+        2000.0,
+        Artefacts(end_markers=False),
+        23,
+    ),
     "damping-2k-no-calibration": Spec(
         P.damping_plan, 2000.0, Artefacts(calibration_record=False), 6
     ),
