@@ -437,6 +437,28 @@ BREAKAWAY_ACCEL_S = 0.02
 #: a trace's samples further than OUTLIER_SIGMAS robust σ from its running median over this many
 #: samples are spikes (left out); the breakaway of a gentle onset lasts far longer
 BREAKAWAY_MEDIAN_SAMPLES = 9
+#: the onset of motion is the last sample at or below this speed [m/s] before the region,
+#: whatever the region's own speed (at most half of it): the same point of every breakaway
+#: (a threshold that grew with the cruise speed put the onset of a 100 mm/s stroke 8 ms later
+#: into its breakaway at 0.5 m/s² than that of a 10 mm/s one). 0.5 mm/s: above the velocity
+#: noise at rest of a 5 µm LVDT through the differentiator, within the first ms of a 0.5 m/s²
+#: start
+BREAKAWAY_STILL_M_S = 0.5e-3
+#: each breakaway's peak is the largest value of its trace's centred running mean over this
+#: time [s]: it averages the white noise of a few samples (whose maximum alone lies a standard
+#: deviation or two above the trace) and the overshoot of the load cell's low-pass on a sharp
+#: breakaway (a 2nd-order Butterworth at 350-400 Hz overshoots a step by 4 % for about 2 ms),
+#: and is short against the peak, which lasts 10 ms or more at BREAKAWAY_MAX_ACCEL_M_S2 or less
+#: (on the independent bench's breakaways, 4 mm/s Stribeck velocity at 0.5 m/s², 350 Hz load
+#: cell, the peak of the 1.5 ms mean is within 1.5 % of the friction law's; of the raw trace 3-4
+#: % above it)
+BREAKAWAY_MEAN_S = 1.5e-3
+#: the standard uncertainty of that peak measurement's bias, relative to the peak: what is
+#: left of the low-pass' overshoot and of the noise's maximum. On the independent bench
+#: (breakaways from 10-100 mm/s strokes, noise-free and with 0-25 µm encoder steps) the
+#: median peak lay 1.2 % below to 1.9 % above the law's, 0.9 % above without noise: 1 %, in
+#: the static standard error with the scatter (which alone falls as 1/√n, the bias does not)
+BREAKAWAY_BIAS_REL = 0.01
 #: fewest regions behind an "ok" dynamic friction (and traces for a median that stops a spike)
 MIN_FRICTION_COUNT = 3
 #: fewest resolved breakaways behind an "ok" static friction (a friction procedure starts two
@@ -516,10 +538,12 @@ def friction_tables(
     samples and a standard error within ``MAX_FRICTION_SE_N``.
 
     Static friction is the breakaway peak (fig. 4.11's stick-slip peak): for each region, the
-    onset of its motion is the last sample before it at standstill or of the other sign of
-    ``velocity`` [m/s] (the samples around it must be finite and ``controlled``); the peak is
-    that of the median of the onsets' friction traces (``breakaway_peaks``), its standard error
-    1.2533·1.4826·MAD/√n of the single traces' own peaks (``MIN_BREAKAWAYS`` needed). Dynamic
+    onset of its motion is the last sample before it at standstill (``BREAKAWAY_STILL_M_S``)
+    or of the other sign of ``velocity`` [m/s] (the samples around it must be finite and
+    ``controlled``); each onset's peak is measured on its own friction trace, the same way
+    whatever the stroke's speed (``breakaway_peaks``); the static value is their median, its
+    standard error that of the median of those peaks (``_median_se``: the scatter between the
+    breakaways, ``MIN_BREAKAWAYS`` needed). Dynamic
     friction is the level at low constant velocity, from the region values on the plateau
     (``_friction_plateau``: the speed groups between ``DYNAMIC_FRICTION_MIN_M_S`` and
     ``DYNAMIC_FRICTION_MAX_M_S`` within ``FRICTION_PLATEAU_N`` of the lowest): their intercept
@@ -532,6 +556,30 @@ def friction_tables(
     and the pressure moves its friction by no more than ``MAX_FRICTION_SE_N``: the change of
     p_strut · A over the region [N/s] times that lag.
     """
+    table, summary, findings, _ = friction_and_breakaways(
+        samples,
+        regions,
+        piston_area_m2,
+        velocity,
+        controlled,
+        delays_compensated=delays_compensated,
+        fitted=fitted,
+    )
+    return table, summary, findings
+
+
+def friction_and_breakaways(
+    samples: pd.DataFrame,
+    regions: pd.DataFrame,
+    piston_area_m2: float,
+    velocity: np.ndarray | None = None,
+    controlled: np.ndarray | None = None,
+    *,
+    delays_compensated: bool,
+    fitted: frozenset[str] | None = None,
+) -> tuple[pd.DataFrame, pd.DataFrame, list[Finding], pd.DataFrame]:
+    """``friction_tables`` and the breakaways behind its static values (``breakaway_peaks``:
+    one row per onset)."""
     table = friction_rows(samples, regions, piston_area_m2, delays_compensated=delays_compensated)
     fr_all = friction_trace(samples, piston_area_m2)
     traces = (
@@ -539,15 +587,16 @@ def friction_tables(
         if velocity is not None and len(regions)
         else None
     )
+    peaks = breakaway_table(traces)
     summary, findings = friction_summary(
         table,
-        breakaway_table(traces),
+        peaks,
         velocity is not None,
         bool(len(regions)),
         missing=missing_friction_channels(samples),
         fitted=fitted,
     )
-    return table, summary, findings
+    return table, summary, findings, peaks
 
 
 #: the sensors friction is formed from (load cell − p_strut·A), by channel
@@ -696,13 +745,12 @@ def friction_summary(
         all_p = peaks[peaks["direction"] == direction]
         p = all_p[all_p["resolved"].astype(bool)]
         row: dict[str, Any] = {"direction": direction}
-        _, static_se, n_static = _median_se(p["peak_N"].to_numpy(dtype=float))
-        static = float(p["static_N"].iat[0]) if len(p) else math.nan
+        static, static_se, n_static = static_friction(p["peak_N"].to_numpy(dtype=float))
         row.update(
             static_N=static,
             static_se_N=static_se,
             static_n_breakaways=n_static,
-            static_velocity_m_s=float(np.median(p["velocity_m_s"])) if len(p) else math.nan,
+            static_velocity_m_s=float(np.nanmedian(p["velocity_m_s"])) if len(p) else math.nan,
             static_status=lacking
             if lacking
             else _friction_status(static, static_se, n_static, "breakaway", MIN_BREAKAWAYS)
@@ -881,18 +929,22 @@ def breakaway_peaks(
 
     Onsets faster than ``BREAKAWAY_MAX_ACCEL_M_S2`` cannot show the peak through the sensors'
     low-passes; they are listed (``resolved`` False) but give no trace. Every other onset gives
-    a trace of friction from ``BREAKAWAY_PRE_S`` before it to
-    ``BREAKAWAY_POST_S`` after it (samples past ``BREAKAWAY_MAX_SPEED_M_S`` left out). The
-    traces of one direction are aligned at their onsets; spikes are left out of each
+    a trace of friction from ``BREAKAWAY_PRE_S`` before it to ``BREAKAWAY_POST_S`` after it
+    (samples past ``BREAKAWAY_MAX_SPEED_M_S`` left out); spikes are left out of it
     (``_despike``: beyond ``OUTLIER_SIGMAS`` robust σ of its ``BREAKAWAY_MEDIAN_SAMPLES`` running
-    median); the peak is the largest value, in the direction of motion, of their
-    sample-by-sample median where at least ``MIN_FRICTION_COUNT`` traces (or all, when fewer)
-    are left (noise falls by about √n, a disturbed stroke does not move it). The maximum of a
-    noisy trace lies above its mean by about one to two standard deviations of the median trace
-    (a few N on the thesis bench): a bias of the method, not in the standard error. Returns one
-    row per onset: ``direction``, ``peak_N`` (that onset's own peak: their spread is the static
-    value's uncertainty), ``velocity_m_s`` there, ``onset`` (sample), ``static_N`` (the median
-    trace's peak, the same for every row of a direction), ``accel_m_s2`` and ``resolved``.
+    median). Each onset's peak is the largest value, in the direction of motion, of its own
+    trace's centred running mean over ``BREAKAWAY_MEAN_S`` (``_running_mean``): measured the
+    same way on every breakaway, whatever the speed its stroke goes on to, and needing no
+    alignment of one trace to another (traces aligned at onsets found from a differentiated,
+    perhaps quantised displacement are off by several ms, and their sample-by-sample median
+    flattened a 10 ms peak by a fifth). The static value is the median of the peaks and its
+    standard error the scatter between them (``static_friction``): a stroke that disagrees
+    shows in it. The running mean's maximum still lies above the trace's by a fraction of the
+    noise left in it, and a filter's overshoot is not fully averaged (``BREAKAWAY_MEAN_S``):
+    a bias of the method of about 1 %, not in the standard error. Returns one row per onset:
+    ``direction``, ``peak_N`` (that onset's own peak), ``velocity_m_s`` at it, ``onset``
+    (sample), ``static_N`` (the median of the direction's peaks, the same for every row of
+    it), ``accel_m_s2`` and ``resolved``.
     """
     return breakaway_table(breakaway_traces(friction, regions, velocity, controlled))
 
@@ -904,6 +956,8 @@ class BreakawayTraces:
     others; ``seen``: the onsets taken [samples of the run]."""
 
     too_fast: list[dict[str, Any]]
+    #: direction -> (onset, the friction trace's running mean over ``BREAKAWAY_MEAN_S``, the
+    #: velocity) per onset
     traces: dict[str, list[tuple[int, np.ndarray, np.ndarray]]]
     seen: set[int]
 
@@ -977,7 +1031,8 @@ def breakaway_traces(
         trace = _despike(friction[pre:post])
         vel = velocity[pre:post].copy()  # not a view: a block's array is not kept
         trace = np.where(sign * vel > BREAKAWAY_MAX_SPEED_M_S, np.nan, trace)
-        traces[direction].append((onset + offset, trace, vel))
+        mean = _running_mean(trace, max(1, round(BREAKAWAY_MEAN_S * rate)))
+        traces[direction].append((onset + offset, mean, vel))
     return out
 
 
@@ -991,37 +1046,49 @@ def breakaway_table(gathered: BreakawayTraces | None) -> pd.DataFrame:
         for r in too_fast
     ]
     for direction, items in traces.items():
-        if not items:
-            continue
         sign = 1.0 if direction == "compression" else -1.0
-        length = min(t.size for _, t, _ in items)
-        stack = np.vstack([t[:length] for _, t, _ in items])
-        with np.errstate(all="ignore"):
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                med = np.nanmedian(stack, axis=0)
-        # the median of one or two traces where the others have ended is no median
-        count = np.isfinite(stack).sum(axis=0)
-        med = np.where(count >= min(MIN_FRICTION_COUNT, len(items)), med, np.nan)
-        if not np.isfinite(med).any():
-            continue
-        j = int(np.nanargmax(sign * med))
-        for (onset, _, vel), trace in zip(items, stack, strict=True):
-            own = sign * trace
-            rows.append(
+        own: list[dict[str, Any]] = []
+        for onset, mean, vel in items:
+            if not np.isfinite(mean).any():
+                continue
+            j = int(np.nanargmax(sign * mean))
+            own.append(
                 {
                     "direction": direction,
-                    "peak_N": sign * float(np.nanmax(own)) if np.isfinite(own).any() else math.nan,
+                    "peak_N": float(mean[j]),
                     "velocity_m_s": float(vel[j]),
                     "onset": onset,
-                    "static_N": float(med[j]),
                     "accel_m_s2": math.nan,
                     "resolved": True,
                 }
             )
+        static = static_friction(np.array([r["peak_N"] for r in own], dtype=float))[0]
+        rows += [{**r, "static_N": static} for r in own]
     return pd.DataFrame(rows, columns=BREAKAWAY_COLUMNS)
+
+
+def static_friction(peaks: np.ndarray) -> tuple[float, float, int]:
+    """(static friction [N], its standard error [N], n) from breakaway peaks [N, signed] of one
+    direction (``breakaway_peaks``): their median, and the median's standard error from their
+    scatter (``_median_se``: at least the standard deviation's for a few), so that breakaways
+    that disagree more than their noise widen it, with the method's bias
+    (``BREAKAWAY_BIAS_REL`` of the value) added in quadrature. ``rigctl analyze`` and
+    ``rigctl identify`` (over the runs' breakaways together) both take it from here."""
+    value, se, n = _median_se(np.asarray(peaks, dtype=float))
+    return value, math.hypot(se, BREAKAWAY_BIAS_REL * value), n
+
+
+def _running_mean(y: np.ndarray, k: int) -> np.ndarray:
+    """Centred running mean of ``y`` over ``k`` samples, of the finite ones; NaN where fewer
+    than half of a window's samples are finite (a spike left out, the end of the trace)."""
+    if k <= 1:
+        return y.copy()
+    ok = np.isfinite(y)
+    kernel = np.ones(k)
+    total = np.convolve(np.where(ok, y, 0.0), kernel, mode="same")
+    count = np.convolve(ok.astype(float), kernel, mode="same")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count >= 0.5 * k, total / count, np.nan)
 
 
 def _despike(y: np.ndarray) -> np.ndarray:
@@ -1041,9 +1108,10 @@ def _rate_of(region: Any) -> float:
 
 
 def _still_of(region: Any) -> float:
-    """Standstill threshold [m/s] for the onset before a region: a tenth of its speed, at most
-    the regions' still-stand threshold's 5 mm/s ceiling, at least 0.5 mm/s."""
-    return min(max(0.1 * abs(float(region.velocity_m_s)), 0.5e-3), 5e-3)
+    """Standstill threshold [m/s] for the onset before a region: ``BREAKAWAY_STILL_M_S``, the
+    same for every region, or half the region's speed where that is lower (a region slower
+    than 1 mm/s)."""
+    return min(BREAKAWAY_STILL_M_S, 0.5 * abs(float(region.velocity_m_s)))
 
 
 def _friction_plateau(speed: np.ndarray, values: np.ndarray, candidate: np.ndarray) -> np.ndarray:

@@ -148,6 +148,11 @@ class Analysis:
     findings: list[Finding]
     gaps: pd.DataFrame
     timings_s: dict[str, float] = field(default_factory=dict)
+    #: one row per onset of motion (``characteristics.breakaway_peaks``): the breakaways the
+    #: static friction is the median of
+    breakaways: pd.DataFrame = field(
+        default_factory=lambda: pd.DataFrame(columns=C.BREAKAWAY_COLUMNS)
+    )
     #: sinusoidal tests (``analysis.sine``); None when the run has no sine motion
     sine: S.SineResult | None = None
     #: the samples the figures draw, when gathered in blocks (None: from ``samples``)
@@ -197,6 +202,7 @@ class Analysis:
             "blowoff": self.blowoff,
             "friction": self.friction,
             "friction_summary": self.friction_summary,
+            "breakaways": self.breakaways,
             "spring": self.spring,
             "loops": self.loops,
             "findings": findings_table(self.findings),
@@ -689,7 +695,7 @@ def _analyze_beside(
 
     say("friction")
     controlled = samples["time_s"].to_numpy(dtype=float) < measurable.controlled_until_s
-    friction, friction_summary, f = C.friction_tables(
+    friction, friction_summary, f, breakaways = C.friction_and_breakaways(
         samples,
         regions,
         area,
@@ -772,6 +778,7 @@ def _analyze_beside(
         blowoff=blowoff,
         friction=friction,
         friction_summary=friction_summary,
+        breakaways=breakaways,
         spring=spring,
         loops=loops,
         comparison=comparison,
@@ -948,6 +955,8 @@ class BlockCharacteristics:
     blowoff: pd.DataFrame
     friction: pd.DataFrame
     friction_summary: pd.DataFrame
+    #: one row per onset of motion (``Analysis.breakaways``)
+    breakaways: pd.DataFrame
     loops: pd.DataFrame
     #: the spring table (``spring_stream``: equal to ``characteristics.spring_table``'s)
     spring: pd.DataFrame
@@ -1371,9 +1380,10 @@ def characterise_in_blocks(
     fv, rest_findings = rest_offset_check(fv, drops, area)
     blowoff, blowoff_findings = C.blowoff_table(fv, area)
     friction = _concat(friction_parts)
+    breakaways = C.breakaway_table(onsets if len(regions) else None)
     friction_summary, f = C.friction_summary(
         friction,
-        C.breakaway_table(onsets if len(regions) else None),
+        breakaways,
         True,
         bool(len(regions)),
         missing=tuple(c for c in C.FRICTION_CHANNELS if c in friction_lacks),
@@ -1453,6 +1463,7 @@ def characterise_in_blocks(
         blowoff=blowoff,
         friction=friction,
         friction_summary=friction_summary,
+        breakaways=breakaways,
         loops=loops,
         spring=spring_tab,
         comparison=comparison,
@@ -1528,6 +1539,7 @@ def analyze_in_blocks(
         blowoff=b.blowoff,
         friction=b.friction,
         friction_summary=b.friction_summary,
+        breakaways=b.breakaways,
         spring=b.spring,
         loops=b.loops,
         comparison=b.comparison,

@@ -16,7 +16,8 @@ The bench (all of it written here; nothing from ``rigctl.rig``):
   Butterworth of order n and cut-off ω_c delays by ``τ = 1 / (ω_c · sin(π / 2n))`` (its
   denominator's s-coefficient over ω_c; Butterworth polynomials have a_1 = 1/sin(π/2n)).
 * **DAQ**: white noise per channel (``NOISE``), 16-bit quantisation over the sensor's range,
-  readings clipped at the range ends; ``seq`` counts samples; ``daq_time_ns`` = k / rate.
+  readings clipped at the range ends (the displacement optionally in an encoder's coarser
+  steps instead, ``displacement_step_m``); ``seq`` counts samples; ``daq_time_ns`` = k / rate.
 * **Artefacts**, each switchable and seeded (``Artefacts``): load-cell spikes (EMI, one
   sample of ±2-4 kN), samples lost in transfer (``seq`` gaps, with ``gap`` events as rigctl's
   CAN backend writes them), an abort (a spike beyond the force limit trips it; the file then
@@ -142,6 +143,9 @@ class Artefacts:
     recorded_rate_hz: float | None = None
     calibration_record: bool = True
     segment_markers: bool = True
+    #: the displacement read in whole steps of this [m] (an encoder's step, after the filter
+    #: and the noise) instead of the ADC's 16 bits over the range; 0: the ADC
+    displacement_step_m: float = 0.0
 
 
 @dataclass
@@ -409,6 +413,7 @@ def generate(
             yf = yf + rng.normal(0.0, NOISE[name], yf.size)
         daq[name] = yf
     daq["p_strut"] = daq["p_strut"] + art.p_strut_offset_Pa
+    y_disp = daq["displacement"].copy()  # before the ADC: an encoder has its own step
     td = t[::k_over]
     spikes: list[float] = []
     if art.spikes_per_s > 0:
@@ -423,6 +428,10 @@ def generate(
         lo, hi = RANGES[name]
         step = (hi - lo) / (2**ADC_BITS - 1)
         daq[name] = np.clip(lo + np.round((y - lo) / step) * step, lo, hi)
+    if art.displacement_step_m > 0:
+        step = art.displacement_step_m
+        lo, hi = RANGES["displacement"]
+        daq["displacement"] = np.clip(np.round(y_disp / step) * step, lo, hi)
     meas = cur[::k_over].copy()
     on = cur_cmd[::k_over] > 0
     phase = (td * art.ripple_Hz) % 1.0

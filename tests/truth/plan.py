@@ -368,6 +368,50 @@ def friction_plan(current: float = 1.5, selection: str = "1") -> Plan:
     return timed("truth-friction", "friction of the analytic truth strut", segs)
 
 
+#: breakaway plan: cruise speeds [m/s] of the strokes from rest, their acceleration [m/s²]
+#: (gentle: the sensors' low-passes resolve the peak) and the cruise time [s]
+BREAKAWAY_SPEEDS = (0.01, 0.03, 0.1)
+BREAKAWAY_ACCEL = 0.5
+BREAKAWAY_CRUISE_S = 0.15
+
+
+def breakaway_plan(
+    speeds: tuple[float, ...] = BREAKAWAY_SPEEDS,
+    repeats: int = 2,
+    accel: float = BREAKAWAY_ACCEL,
+    current: float = 1.5,
+    selection: str = "1",
+) -> Plan:
+    """Breakaways from strokes at several speeds: per repeat and speed a compression stroke
+    from rest and a rebound stroke back, each accelerating at ``accel`` from standstill (the
+    dwell between them), so every stroke starts with a breakaway whose peak lies in its first
+    mm/s whatever its cruise speed."""
+    group = f"breakaway, {current:g} A"
+    segs = [_hold(0.0, 0.2, current, selection, group)]
+    for rep in range(repeats):
+        for v in speeds:
+            stroke = v * BREAKAWAY_CRUISE_S + v * v / accel
+            for sign in (1.0, -1.0):
+                x0, x1 = (0.0, stroke) if sign > 0 else (stroke, 0.0)
+                name = "compression" if sign > 0 else "rebound"
+                segs.append(
+                    Segment(
+                        "stroke",
+                        f"{group}: {name} {v * 1e3:g} mm/s",
+                        x0,
+                        x1,
+                        v,
+                        accel,
+                        0.2,
+                        current,
+                        selection,
+                        group,
+                        repeat=rep,
+                    )
+                )
+    return timed("truth-breakaway", "breakaways of the analytic truth strut", segs)
+
+
 SPRING_SPEED = 0.018
 SPRING_STROKES = {"1": 0.02, "both": 0.02, "2": 0.012}
 

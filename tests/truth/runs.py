@@ -8,11 +8,12 @@ short: the whole set is written in a few seconds.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from tests.truth import plan as P
 from tests.truth.bench import Abort, Artefacts, GeneratedRun, generate
+from tests.truth.strut import TRUTH, FrictionBranch, TruthStrut
 
 #: no noise of any kind: for checks of the physics against the formulas
 QUIET = Artefacts(noise=False, current_noise_A=0.0, ripple_A_pp=0.0)
@@ -26,6 +27,17 @@ class Spec:
     rate_hz: float
     artefacts: Artefacts
     seed: int
+    strut: TruthStrut = TRUTH
+
+
+#: the truth strut with a stick-slip peak within the first few mm/s, as the thesis' fig. 4.11
+#: has it (v_S 4 and 5 mm/s, not 12 and 16): a breakaway peak that lasts about 10 ms at
+#: 0.5 m/s², which a misalignment of a few ms between the strokes' traces cuts into
+SHARP_PEAK = replace(
+    TRUTH,
+    friction_compression=FrictionBranch(118.0, 52.0, 0.004),
+    friction_rebound=FrictionBranch(165.0, 80.0, 0.005),
+)
 
 
 #: a few fast strokes: enough for the constants that matter at speed (filter delays, area)
@@ -74,6 +86,14 @@ SPECS: dict[str, Spec] = {
     "friction-2k": Spec(P.friction_plan, 2000.0, REAL, 10),
     "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
+    # breakaways from strokes at 10, 30 and 100 mm/s, twice each way
+    "breakaway-2k": Spec(P.breakaway_plan, 2000.0, REAL, 19, SHARP_PEAK),
+    "breakaway-2k-encoder-10um": Spec(
+        P.breakaway_plan, 2000.0, Artefacts(displacement_step_m=1e-5), 20, SHARP_PEAK
+    ),
+    "breakaway-2k-encoder-25um": Spec(
+        P.breakaway_plan, 2000.0, Artefacts(displacement_step_m=2.5e-5), 21, SHARP_PEAK
+    ),
     "quiet-2k": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,)), 2000.0, QUIET, 13
     ),
@@ -91,6 +111,11 @@ def get(name: str, tmp_path_factory: Any) -> GeneratedRun:
         folder = tmp_path_factory.getbasetemp() / "truth-runs"
         folder.mkdir(exist_ok=True)
         _CACHE[name] = generate(
-            folder / f"{name}.mcap", spec.plan(), spec.rate_hz, spec.artefacts, seed=spec.seed
+            folder / f"{name}.mcap",
+            spec.plan(),
+            spec.rate_hz,
+            spec.artefacts,
+            strut=spec.strut,
+            seed=spec.seed,
         )
     return _CACHE[name]
