@@ -1186,8 +1186,14 @@ def _accs(ch: ChannelView, a: int) -> str:
 SPRING_MAX_SPEED_M_S = 0.02
 #: displacement bin of the spring table [m]
 SPRING_BIN_M = 2e-3
-#: room for the bin numbers of one (selection, direction) in the combined integer key
+#: room for the bin numbers of one (selection, direction, speed) in the combined integer key
 _BIN_SPAN = 1 << 32
+#: resolution [m/s] of the stroke speed a spring bin is keyed by: the bins of strokes at
+#: different speeds are never pooled, because a gas spring's force at one displacement depends
+#: on how fast it got there (heat exchange with the wall, thermal time constant τ: slow strokes
+#: are near isothermal, fast ones near adiabatic, up to γ = 1.4 times stiffer). 1 µm/s: far
+#: below any test speed's spacing, far above the rounding of a nominal speed
+SPRING_SPEED_STEP_M_S = 1e-6
 
 SPRING_COLUMNS = [
     "accumulators",
@@ -1204,6 +1210,7 @@ SPRING_COLUMNS = [
     "loadcell_force_N",
     "model_isothermal_N",
     "model_energy_N",
+    "speed_m_s",
 ]
 
 
@@ -1222,7 +1229,10 @@ def spring_table(
     ``model_energy_N``: the reference model's gas-spring force at the same samples, the model
     driven by the measured displacement (energy equation, eq. 4.13) when ``model_spring_force`` is
     given; ``model_isothermal_N``: ``isothermal[accumulators](displacement)`` (a callable) when
-    given. Bins of ``SPRING_BIN_M``. Locked strut ("none"): only the load cell.
+    given. Bins of ``SPRING_BIN_M``, per stroke speed ``speed_m_s`` (the segment's nominal
+    speed when recorded, else the region's measured one, to ``SPRING_SPEED_STEP_M_S``): strokes
+    at different speeds are different curves (the gas' heat exchange), never one bin. Locked
+    strut ("none"): only the load cell.
 
     Per bin, the spring force is the mean of the samples left after the outlier rule of
     ``fv.robust_mean`` (residuals about the bin's least-squares line in displacement beyond
@@ -1278,8 +1288,8 @@ def spring_samples(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The samples of the ``slow`` regions with a displacement, in region and sample order:
     (bin key, displacement, spring force, load cell, model spring force or NaN). The key is one
-    integer per (selection, direction, bin): ``(selection·2 + direction)·_BIN_SPAN + bin +
-    _BIN_SPAN/2``."""
+    integer per (speed, selection, direction, bin): ``((speed·4 + selection)·2 + direction)·
+    _BIN_SPAN + bin + _BIN_SPAN/2``, speed in steps of ``SPRING_SPEED_STEP_M_S``."""
     ch = ChannelView.of(samples)
     names = SPRING_SELECTIONS
     keys, xs, springs, loads, models = [], [], [], [], []
@@ -1291,7 +1301,8 @@ def spring_samples(
         sel = names.index(_accs(ch, a))
         direction = 0 if r.direction == "compression" else 1
         bins = np.round(x[ok] / SPRING_BIN_M).astype(np.int64)
-        keys.append((sel * 2 + direction) * _BIN_SPAN + bins + _BIN_SPAN // 2)
+        group = (spring_speed_step(r) * len(names) + sel) * 2 + direction
+        keys.append(group * _BIN_SPAN + bins + _BIN_SPAN // 2)
         xs.append(x[ok])
         springs.append((down.values * piston_area_m2)[ok])
         loads.append(ch.force[a:b][ok])
@@ -1314,6 +1325,20 @@ def spring_samples(
 
 #: the accumulator selections in the order of the spring table's bin keys
 SPRING_SELECTIONS = ("1", "2", "both", "none")
+
+
+def spring_speed_step(region: Any) -> int:
+    """A region's stroke speed in steps of ``SPRING_SPEED_STEP_M_S``: |nominal velocity| of its
+    segment when recorded (the strokes of one test speed share it exactly), else |measured
+    mean velocity|."""
+    nominal = getattr(region, "nominal_velocity_m_s", math.nan)
+    try:
+        v = abs(float(nominal))
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        v = abs(float(region.velocity_m_s))
+    return round(v / SPRING_SPEED_STEP_M_S)
 
 
 def finite_mean(n: np.ndarray, total: np.ndarray) -> np.ndarray:
@@ -1346,7 +1371,8 @@ def spring_frame(
             np.where(spring_se <= limit, "ok", "uncertain"),
         ),
     )
-    sel_dir = uniq // _BIN_SPAN
+    group = uniq // _BIN_SPAN
+    sel_dir = group % (2 * len(names))
     table = pd.DataFrame(
         {
             "accumulators": [names[k // 2] for k in sel_dir],
@@ -1362,6 +1388,7 @@ def spring_frame(
             "status": status,
             "loadcell_force_N": load_mean,
             "model_energy_N": model_mean,
+            "speed_m_s": (group // (2 * len(names))) * SPRING_SPEED_STEP_M_S,
         }
     )
     iso = np.full(len(table), np.nan)
@@ -1388,18 +1415,21 @@ def _unique_inverse(key: np.ndarray, span: int) -> tuple[np.ndarray, np.ndarray]
     (group, rest) grid counted, the present places numbered in order (the keys' order)."""
     if key.size == 0:
         return np.unique(key, return_inverse=True)
-    group = key // span
-    rest = key - group * span
-    g0, r0 = int(group.min()), int(rest.min())
+    # the groups (far apart: they carry the stroke speed) numbered densely, in order, by hash
+    group_code, groups = pd.factorize(key // span, sort=True)
+    group_code = np.asarray(group_code, dtype=np.int64)
+    groups = np.asarray(groups, dtype=np.int64)
+    rest = key - groups[group_code] * span
+    r0 = int(rest.min())
     width = int(rest.max()) - r0 + 1
-    cells = (int(group.max()) - g0 + 1) * width
+    cells = groups.size * width
     if cells > 4 * key.size + 1_000_000:  # sparse keys: the sort is the cheaper
         return np.unique(key, return_inverse=True)
-    code = (group - g0) * width + (rest - r0)
+    code = group_code * width + (rest - r0)
     present = np.bincount(code, minlength=cells) > 0
     rank = np.cumsum(present) - 1
     cell = np.nonzero(present)[0]
-    return (cell // width + g0) * span + cell % width + r0, rank[code]
+    return groups[cell // width] * span + cell % width + r0, rank[code]
 
 
 def bin_line(

@@ -9,7 +9,11 @@ file, procedure, start, rig).
 
 F–V points are matched by direction, CVV current (to 10 mA), accumulator selection and velocity
 (within ``VELOCITY_MATCH_REL`` of each other, the nominal velocity when recorded); spring bins by
-accumulator selection, direction and displacement bin; blow-off and friction by their keys. A
+accumulator selection, direction, stroke speed and displacement bin (a gas spring stroked at
+another speed gives another curve: slow strokes are near isothermal, fast ones stiffer by up to
+γ = 1.4, a difference a change of charge would also make, so bins of different speeds are
+never differenced and ``spring_warnings`` says the runs' spring curves are not comparable);
+blow-off and friction by their keys. A
 point of one run with no partner in another is listed with an empty partner, not dropped.
 Repeated strokes at one condition are averaged: the mean of the k points, its standard
 uncertainty u = sqrt(sum u_i²) / k from each point's standard error (the within-region noise;
@@ -227,6 +231,50 @@ def rig_warnings(infos: Sequence[RunInfo]) -> list[str]:
     return out
 
 
+def _spring_speeds(an: Any) -> dict[str, list[float]]:
+    """accumulators -> the stroke speeds [m/s] of a run's spring table (sorted)."""
+    sp = an.spring
+    if not len(sp) or "speed_m_s" not in sp.columns:
+        return {}
+    out: dict[str, list[float]] = {}
+    for accs, g in sp.groupby("accumulators", sort=True):
+        speeds = pd.to_numeric(g["speed_m_s"], errors="coerce").dropna()
+        out[str(accs)] = sorted(set(speeds.round(9).tolist()))
+    return out
+
+
+def _mm_s(speeds: Sequence[float]) -> str:
+    return ", ".join(f"{v * 1e3:g}" for v in speeds) + " mm/s"
+
+
+def spring_warnings(analyses: Sequence[Any], infos: Sequence[RunInfo]) -> list[str]:
+    """Why the runs' spring curves are not comparable: an accumulator selection whose spring
+    strokes were at speeds in one run that the reference run has not (the gas' heat exchange
+    makes the curve depend on the speed; those bins are not differenced)."""
+    out = []
+    ref = _spring_speeds(analyses[0])
+    for an, info in zip(analyses[1:], infos[1:], strict=True):
+        other = _spring_speeds(an)
+        for accs in sorted(set(ref) & set(other)):
+            a, b = ref[accs], other[accs]
+            if a == b:
+                continue
+            common = sorted(set(a) & set(b))
+            tail = (
+                f"only the bins at {_mm_s(common)} are differenced"
+                if common
+                else "no spring bin is differenced"
+            )
+            out.append(
+                f"spring curves not comparable: accumulators {accs} stroked at {_mm_s(a)} in "
+                f"run {infos[0].key}, {_mm_s(b)} in run {info.key}; a gas spring's force "
+                "depends on the stroke speed (heat exchange: slow strokes near isothermal, fast "
+                f"ones up to 1.4 times stiffer), so a difference there is not a change of charge; "
+                f"{tail}"
+            )
+    return out
+
+
 def _fv_key(fv: pd.DataFrame) -> pd.DataFrame:
     v = fv["nominal_velocity_m_s"].where(
         np.isfinite(fv["nominal_velocity_m_s"]), fv["velocity_m_s"]
@@ -363,7 +411,7 @@ def keyed_differences(
             part["_v"] = t[value].astype(float)
             part["_var"] = t[u].astype(float) ** 2 if u and u in t.columns else math.nan
             part["_n"] = t[n] if n and n in t.columns else 0
-            g = part.groupby(by, as_index=False).agg(
+            g = part.groupby(by, as_index=False, dropna=False).agg(
                 _v=("_v", "mean"), _var=("_var", "sum"), _k=("_v", "size"), _n=("_n", "sum")
             )
             g = g.rename(columns={"_v": f"{value}[{key}]"})
@@ -401,6 +449,8 @@ def compare_tables(analyses: Sequence[Any], keys: Sequence[str]) -> dict[str, pd
             sp["bin_m"] = (sp["displacement_m"] / SPRING_BIN_M).round() * SPRING_BIN_M
         else:
             sp["bin_m"] = []
+        if "speed_m_s" not in sp.columns:  # an analysis from before the speed was kept
+            sp["speed_m_s"] = math.nan
         spring.append(sp)
     return {
         "compare_fv": fv_differences(analyses, keys),
@@ -423,7 +473,7 @@ def compare_tables(analyses: Sequence[Any], keys: Sequence[str]) -> dict[str, pd
         "compare_spring": keyed_differences(
             spring,
             keys,
-            ["accumulators", "direction", "bin_m"],
+            ["accumulators", "direction", "speed_m_s", "bin_m"],
             "spring_force_N",
             u="spring_force_se_N",
             n="n_used",
@@ -471,6 +521,7 @@ def write_compare(
     figs = _draw(analyses, infos, tables, out_dir, fmt) if figures else {}
     files.update({f"plot:{k}": v for k, v in figs.items()})
     rig = rig_warnings(infos)
+    springs = spring_warnings(analyses, infos)
     ref = infos[0]
     title = "Comparison of runs" + ("" if figures else " (figures left out)")
     head = [
@@ -488,6 +539,9 @@ def write_compare(
             f"'{html.escape(ref.rig_name or '')}' ({html.escape(_short_hash(ref.rig_sha256))})."
             "</div>"
         )
+    if springs:
+        items = "".join(f"<li>{html.escape(w)}</li>" for w in springs)
+        head.append(f'<div class="warn"><b>Spring</b><ul>{items}</ul></div>')
     sections = [
         section("runs", "Runs", _legend_html(infos)),
         section(
@@ -505,7 +559,8 @@ def write_compare(
         section(
             "spring",
             "Spring",
-            f'<p class="small">Spring force per {SPRING_BIN_M * 1e3:g} mm displacement bin.</p>',
+            f'<p class="small">Spring force per {SPRING_BIN_M * 1e3:g} mm displacement bin '
+            "and stroke speed (bins of different speeds are not differenced).</p>",
             *(embed(figs[k]) for k in ("compare_spring", "compare_spring_diff") if k in figs),
             html_table(tables["compare_spring"]),
         ),

@@ -171,6 +171,8 @@ class Constants:
     findings: list[Finding] = field(default_factory=list)
     #: the ``--params`` file and the parameters it set (the headlines say so)
     params_file: ParamsFileUse | None = None
+    #: per strut parameter, where its value came from (empty without ``params``)
+    param_sources: dict[str, str] = field(default_factory=dict)
 
     def table_rows(self) -> list[dict[str, Any]]:
         return [
@@ -530,6 +532,7 @@ def resolve_constants(
         present=present,
         params=params,
         params_source=params_source,
+        param_sources=dict(param_source) if params is not None else {},
         oil_compliance_m3_Pa=compliance,
         current_resolution_A=res,
         charge=charge,

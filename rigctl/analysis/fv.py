@@ -701,6 +701,26 @@ def rest_drops(
     ch = ChannelView.of(samples)
     t = samples["time_s"].to_numpy(dtype=float)
     rest = (np.abs(velocity) < REST_SPEED_M_S) & np.isfinite(ch.p_strut)
+    drops = []
+    for a, b in rest_windows(t, rest, rate_hz, split_s, rows):
+        if (ch.valve1[a:b] != ch.valve1[a]).any() or (ch.valve2[a:b] != ch.valve2[a]).any():
+            continue
+        if not (ch.valve1[a] or ch.valve2[a]):
+            continue
+        drop = ch.p_strut[a:b] - downstream_pressure(ch, a, b).values
+        if np.isfinite(drop).mean() >= 0.9:
+            drops.append(float(np.nanmedian(drop)))
+    return drops
+
+
+def rest_windows(
+    t: np.ndarray, rest: np.ndarray, rate_hz: float, split_s: np.ndarray, rows: range
+) -> list[tuple[int, int]]:
+    """The (start, stop) rows of each stretch where ``rest`` holds for ``REST_MIN_S`` after
+    ``REST_SETTLE_S``, split at the times ``split_s``, whose start lies in ``rows``; the
+    settling time is left out of it."""
+    if not len(t):
+        return []
     cut = np.zeros(len(t), dtype=bool)
     cut[np.clip(np.searchsorted(t, split_s), 0, len(t) - 1)] = True
     edges = np.diff(np.r_[0, rest.astype(np.int8), 0])
@@ -710,7 +730,7 @@ def rest_drops(
     # the threshold in thousands of short stretches an hour
     long = stops - starts >= settle + least
     starts, stops = starts[long], stops[long]
-    drops = []
+    out = []
     for a0, b0 in zip(starts.tolist(), stops.tolist(), strict=True):
         inner = np.nonzero(cut[a0 + 1 : b0])[0]
         bounds = [a0, *(a0 + 1 + inner).tolist(), b0]
@@ -718,14 +738,8 @@ def rest_drops(
             a += settle
             if b - a < least or not (rows.start <= a - settle < rows.stop):
                 continue
-            if (ch.valve1[a:b] != ch.valve1[a]).any() or (ch.valve2[a:b] != ch.valve2[a]).any():
-                continue
-            if not (ch.valve1[a] or ch.valve2[a]):
-                continue
-            drop = ch.p_strut[a:b] - downstream_pressure(ch, a, b).values
-            if np.isfinite(drop).mean() >= 0.9:
-                drops.append(float(np.nanmedian(drop)))
-    return drops
+            out.append((a, b))
+    return out
 
 
 def rest_offset_check(

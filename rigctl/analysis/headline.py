@@ -36,7 +36,19 @@ of the report, each value with its uncertainty, the count behind it and a status
   apart, not the slope); uncertainty from the fit's covariance scaled by its residual. A cubic,
   not a quadratic: over a symmetric window the cubic term of a gas spring's curve would leak
   into a quadratic's slope by (3/5)·(A·h/V₀)² of it (2.4 % for 0.04 l, ±10 mm), the quartic
-  does not.
+  does not. One rate per stroke speed (``speed_m_s``), never one fit over strokes at different
+  speeds: the gas exchanges heat with the accumulator wall with a thermal time constant τ, so
+  a slow stroke meets the isothermal rate A²·p/V and a fast one up to γ = 1.4 times it (the
+  adiabatic rate). With Newtonian heat exchange (dT/dt = (T_w − T)/τ − (γ−1)·T·dV/(V·dt)) and
+  the gas settled at the stroke's start, the rate after a time t of stroking is
+  A²·p/V·(1 + (γ−1)·e^(−t/τ)): ``adiabatic_fraction`` = e^(−t/τ) at the charge position
+  reached after half the stroke time t_s = stroke / speed (``stroke_time_s``), 0 isothermal,
+  1 adiabatic. ``thermal_state`` says "near isothermal" at most ``THERMAL_STATE_FRACTION``,
+  "near adiabatic" at least 1 − it, "between isothermal and adiabatic" otherwise, and
+  "unknown" without τ. τ is the strut's parameter ``thermal_time_constant_s`` from the run's
+  model record or the rig file (``thermal_time_constant_source`` says which, and whether it is a
+  nominal value); without either the rate is still the measured one at its speed, and its
+  thermal state is "unknown".
 
 A value is "ok" only when it rests on a measured condition within ``REF_MATCH_REL`` of the
 reference velocity, every point it uses is itself "ok" (where the extraction says), and its
@@ -61,9 +73,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rigctl.analysis.characteristics import RATE_NOT_REMOVED, RATE_REMOVED
+from rigctl.analysis.characteristics import RATE_NOT_REMOVED, RATE_REMOVED, SPRING_BIN_M
 from rigctl.analysis.constants import Constants
-from rigctl.analysis.findings import iter_rows
+from rigctl.analysis.findings import Finding, iter_rows
+from rigctl.analysis.rest import CHARGE_DRIFT_STATUS
 
 #: a measured condition within this fraction of a reference velocity is taken as it is
 REF_MATCH_REL = 0.03
@@ -75,6 +88,9 @@ OK_ABS_N = 20.0
 SPRING_RATE_HALF_SPAN_M = 10e-3
 #: the spring-rate fit needs at least this many bins beyond its coefficients
 SPRING_MIN_BINS = 3
+#: the spring table's displacement bin [m] (``characteristics.SPRING_BIN_M``): a stroke's length
+#: is its bins' span plus one
+SPRING_BIN_WIDTH_M = SPRING_BIN_M
 #: two current readings closer than this many resolution steps are one level ...
 LEVEL_GAP_STEPS = 5
 #: ... and never closer than this [A]
@@ -104,7 +120,23 @@ SPRING_RATE_COLUMNS = [
     "n_bins",
     "n_samples",
     "status",
+    "speed_m_s",
+    "stroke_time_s",
+    "thermal_time_constant_s",
+    "thermal_time_constant_source",
+    "stroke_time_over_tau",
+    "adiabatic_fraction",
+    "thermal_state",
 ]
+#: a spring rate is "near isothermal" when the adiabatic part left at the charge position,
+#: e^(−t/τ), is at most this (5 %: the rate then lies within 2 % — ``OK_REL`` — of the
+#: isothermal one, (γ−1)·5 % = 2 %), "near adiabatic" when it is at least 1 − this
+THERMAL_STATE_FRACTION = 0.05
+#: γ of nitrogen near room temperature (ideal diatomic gas, c_p/c_v = 7/5): how much stiffer
+#: than the isothermal rate an adiabatic one is, for the findings' wording
+GAMMA_N2 = 1.4
+#: the thermal state of a rate without a thermal time constant (the source column says why)
+THERMAL_UNKNOWN = "unknown (no thermal time constant)"
 
 
 @dataclass
@@ -346,18 +378,91 @@ def fv_headline(
     return pd.DataFrame(rows, columns=HEADLINE_FV_COLUMNS), how
 
 
-def spring_rates(spring: pd.DataFrame) -> pd.DataFrame:
-    """Spring rate [N/mm] at the charge position per accumulator selection (module docstring)."""
+@dataclass(frozen=True)
+class ThermalTime:
+    """The gas' thermal time constant τ [s] the spring rates are set against, and its source
+    (NaN and the reason when unknown)."""
+
+    tau_s: float
+    source: str
+
+    @staticmethod
+    def of(consts: Constants | None) -> ThermalTime:
+        name = "thermal_time_constant_s"
+        if consts is None or consts.params is None:
+            why = consts.params_source if consts is not None else "no constants"
+            return ThermalTime(math.nan, f"unknown ({why})")
+        tau = float(getattr(consts.params, name))
+        source = consts.param_sources.get(name, consts.params_source)
+        return ThermalTime(tau, source)
+
+
+def thermal_state(stroke_time_s: float, tau_s: float) -> tuple[float, float, str]:
+    """(stroke time / τ, adiabatic fraction e^(−t_s/(2τ)), thermal state) (module docstring)."""
+    if not (math.isfinite(stroke_time_s) and math.isfinite(tau_s) and tau_s > 0):
+        return math.nan, math.nan, THERMAL_UNKNOWN
+    ratio = stroke_time_s / tau_s
+    frac = math.exp(-ratio / 2.0)
+    if frac <= THERMAL_STATE_FRACTION:
+        state = "near isothermal"
+    elif frac >= 1.0 - THERMAL_STATE_FRACTION:
+        state = "near adiabatic"
+    else:
+        state = "between isothermal and adiabatic"
+    return ratio, frac, state
+
+
+def spring_rates(spring: pd.DataFrame, thermal: ThermalTime | None = None) -> pd.DataFrame:
+    """Spring rate [N/mm] at the charge position per accumulator selection and stroke speed
+    (module docstring); ``thermal``: τ and its source (unknown when not given)."""
     rows = []
     if not len(spring):
         return pd.DataFrame(columns=SPRING_RATE_COLUMNS)
-    for accs, g in spring.groupby("accumulators", sort=True):
+    thermal = thermal or ThermalTime(math.nan, "unknown: not given")
+    if "speed_m_s" not in spring.columns:  # a table written before the speed was kept
+        spring = spring.assign(speed_m_s=math.nan)
+    keys = spring[["accumulators"]].assign(speed=spring["speed_m_s"].fillna(-1.0))
+    for (accs, key), g in spring.groupby([keys["accumulators"], keys["speed"]], sort=True):
+        speed_key = float(key)  # type: ignore[arg-type]
+        speed = speed_key if speed_key >= 0 else math.nan
+        x_all = g["displacement_m"].to_numpy(dtype=float)
+        span = float(np.nanmax(x_all) - np.nanmin(x_all)) if np.isfinite(x_all).any() else 0.0
+        # the bins' span is the stroke less one bin width (a bin's mean lies within it)
+        stroke = span + SPRING_BIN_WIDTH_M
+        t_stroke = stroke / speed if speed > 0 else math.nan
+        ratio, frac, state = thermal_state(t_stroke, thermal.tau_s)
+        extra = {
+            "speed_m_s": speed,
+            "stroke_time_s": t_stroke,
+            "thermal_time_constant_s": thermal.tau_s,
+            "thermal_time_constant_source": thermal.source,
+            "stroke_time_over_tau": ratio,
+            "adiabatic_fraction": frac,
+            "thermal_state": state,
+        }
         force = g["spring_force_N"].where(np.isfinite(g["spring_force_N"]), g["loadcell_force_N"])
         g = g.assign(force=force)
         g = g[np.isfinite(g["force"]) & np.isfinite(g["displacement_m"])]
+        drifting = False
         if "status" in g.columns:
-            g = g[g["status"].astype(str) == "ok"]
+            # a bin on a drifting charge is measured well but not of one charge: the rate is
+            # fitted, and says so in its status
+            status = g["status"].astype(str)
+            drifting = bool((status == CHARGE_DRIFT_STATUS).any())
+            g = g[(status == "ok") | (status == CHARGE_DRIFT_STATUS)]
         if not len(g):
+            rows.append(
+                {
+                    "accumulators": accs,
+                    "rate_N_mm": math.nan,
+                    "rate_u_N_mm": math.nan,
+                    "at_displacement_m": math.nan,
+                    "n_bins": 0,
+                    "n_samples": 0,
+                    "status": "no ok bin: " + _bin_statuses(spring_bins(spring, accs, speed_key)),
+                    **extra,
+                }
+            )
             continue
         x = g["displacement_m"].to_numpy()
         inside = x.min() <= 0.0 <= x.max()
@@ -371,6 +476,7 @@ def spring_rates(spring: pd.DataFrame) -> pd.DataFrame:
             "n_bins": len(w),
             "n_samples": int(w["n_samples"].sum()) if len(w) else 0,
             "status": "",
+            **extra,
         }
         dirs = sorted(set(w["direction"]))
         if len(w) < SPRING_MIN_BINS + 3 + len(dirs):
@@ -399,8 +505,80 @@ def spring_rates(spring: pd.DataFrame) -> pd.DataFrame:
             row["status"] = "ok"
         else:
             row["status"] = "uncertain"
+        if drifting:
+            row["status"] = f"{CHARGE_DRIFT_STATUS} ({row['status']})"
         rows.append(row)
     return pd.DataFrame(rows, columns=SPRING_RATE_COLUMNS)
+
+
+def spring_bins(spring: pd.DataFrame, accs: Any, speed_key: float) -> pd.DataFrame:
+    """The spring table's bins of one selection and speed (``speed_key`` −1: speed unknown)."""
+    speed = spring["speed_m_s"].fillna(-1.0)
+    return spring[(spring["accumulators"] == accs) & (speed == speed_key)]
+
+
+def _bin_statuses(g: pd.DataFrame) -> str:
+    """The statuses of bins in words: ``12 'too few samples', 3 'no value'``."""
+    if "status" not in g.columns or not len(g):
+        return "no bins"
+    counts = g["status"].astype(str).value_counts()
+    return ", ".join(f"{n} '{k}'" for k, n in counts.items())
+
+
+def spring_rate_findings(rates: pd.DataFrame) -> list[Finding]:
+    """What the spring rates say about the stroke speed: a warning when one selection has rates
+    at several speeds (they differ by the gas' heat exchange, not by its charge), an info
+    giving the thermal state of a single speed's rate."""
+    out: list[Finding] = []
+    if not len(rates) or "speed_m_s" not in rates.columns:
+        return out
+    for accs, g in rates.groupby("accumulators", sort=True):
+        g = g.sort_values("speed_m_s")
+        tau = g["thermal_time_constant_s"].iloc[0]
+        src = str(g["thermal_time_constant_source"].iloc[0])
+        tau_text = (
+            f"τ = {tau:.3g} s, {src}"
+            if math.isfinite(tau)
+            else f"its thermal time constant is {src}, so whether a speed is slow enough to be "
+            "isothermal is not known"
+        )
+
+        def at(r: Any) -> str:
+            rate = (
+                f"{r.rate_N_mm:.4g} ± {r.rate_u_N_mm:.2g} N/mm"
+                if math.isfinite(r.rate_N_mm)
+                else "no rate"
+            )
+            if r.thermal_state == THERMAL_UNKNOWN:
+                return f"{rate} at {r.speed_m_s * 1e3:g} mm/s"
+            return (
+                f"{rate} at {r.speed_m_s * 1e3:g} mm/s (stroke {r.stroke_time_s:.3g} s = "
+                f"{r.stroke_time_over_tau:.2g} τ: {r.thermal_state})"
+            )
+
+        parts = "; ".join(at(r) for r in iter_rows(g))
+        if len(g) > 1:
+            out.append(
+                Finding(
+                    "warning",
+                    "spring",
+                    f"accumulators {accs}: the spring rate depends on the stroke speed, "
+                    f"{parts}: the gas exchanges heat with the wall ({tau_text}), slow strokes "
+                    f"give the isothermal rate and fast ones up to γ = {GAMMA_N2:g} times it; "
+                    "each rate holds for its speed only (spring_rate.csv: one row per speed)",
+                )
+            )
+        else:
+            out.append(
+                Finding(
+                    "info",
+                    "spring",
+                    f"accumulators {accs}: spring rate {parts}, {tau_text}: it holds for this "
+                    "stroke speed (slow strokes give the isothermal rate, fast ones up to "
+                    f"γ = {GAMMA_N2:g} times it)",
+                )
+            )
+    return out
 
 
 def headline(
@@ -410,7 +588,7 @@ def headline(
     references: Sequence[float],
 ) -> Headline:
     table, how = fv_headline(fv, consts, references)
-    return Headline(table, spring_rates(spring), how, tuple(references))
+    return Headline(table, spring_rates(spring, ThermalTime.of(consts)), how, tuple(references))
 
 
 def params_file_text(consts: Constants) -> str | None:

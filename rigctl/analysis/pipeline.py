@@ -50,7 +50,13 @@ from rigctl.analysis.fv import (
     rest_drops,
     rest_offset_check,
 )
-from rigctl.analysis.headline import Headline, headline
+from rigctl.analysis.headline import (
+    Headline,
+    ThermalTime,
+    headline,
+    spring_rate_findings,
+    spring_rates,
+)
 from rigctl.analysis.regions import (
     RegionSettings,
     _stroke_mask,
@@ -59,6 +65,7 @@ from rigctl.analysis.regions import (
     match_segments,
     measurement_mask,
 )
+from rigctl.analysis.rest import GasRest, check_charge, gas_rests
 from rigctl.analysis.spring_stream import SpringStream
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
@@ -751,11 +758,17 @@ def _analyze_beside(
         samples, regions, area, model_run.spring_force if model_run else None, iso
     )
     findings += f
+    rests = gas_rests(
+        samples, kin.velocity, rate, _segment_starts(seg), range(len(samples)), metadata
+    )
+    spring, f = check_charge(spring, rests)
+    findings += f
     loops, f = C.loop_table(samples, seg, model_run.force if model_run else None)
     findings += f
     lap("spring_loops")
     consts.table += _setting_rows(opt)
     top = headline(fv, spring, consts, opt.reference_velocities_m_s)
+    findings += spring_rate_findings(top.spring)
     return Analysis(
         path=path,
         samples=samples,
@@ -1196,6 +1209,7 @@ def characterise_in_blocks(
     spans: list[tuple[float, float]] = []
     before = 0  # samples of the whole run before the block's own rows
     drops: list[float] = []  # the pressure drop of each rest (fv.rest_drops)
+    rests: list[GasRest] = []  # each accumulator's gas reading at each rest (rest.gas_rests)
     n_regions = 0
     largest = 0
     for k, block in enumerate(iter_samples(path, cuts_s=cuts, overlap_s=overlap + lookback)):
@@ -1216,6 +1230,7 @@ def characterise_in_blocks(
             displacement_noise_m=noise_x,
         )
         drops += rest_drops(samples, kin.velocity, rate, _segment_starts(seg), own)
+        rests += gas_rests(samples, kin.velocity, rate, _segment_starts(seg), own, metadata)
         measurable = measurement_mask(samples, seg, records.events, records.commands)
         t = samples["time_s"].to_numpy(dtype=float)
         # a flag in another block ends control there too, as in the whole run
@@ -1433,6 +1448,10 @@ def characterise_in_blocks(
     iso = _isothermal_curves(consts.params if setup is not None else None, said)
     spring_tab, f = spring.table(iso)
     findings += f
+    said += f
+    # the whole run's order: the spring table's, the charge's, the loops' findings
+    spring_tab, f = check_charge(spring_tab, rests)
+    findings += f
     said += f + loop_findings
     columns = [np.concatenate(c) for c in zip(*drawn_parts, strict=True)]
     drawn = Drawn(
@@ -1441,6 +1460,8 @@ def characterise_in_blocks(
         velocity=columns[2],
         residual=columns[3] if setup is not None else None,
     )
+    # the spring rates' findings, as the whole run's headline gives them (last)
+    said += spring_rate_findings(spring_rates(spring_tab, ThermalTime.of(consts)))
     return BlockCharacteristics(
         path=path,
         constants=consts,
@@ -1512,6 +1533,7 @@ def analyze_in_blocks(
         empty = np.zeros(0)
         model = M.ModelRun(empty, empty, empty, empty, empty, np.zeros(0, bool), b.model_setup)
         model_fv = M.model_fv(b.fv, b.model_setup.params)
+    top = headline(b.fv, b.spring, consts, opt.reference_velocities_m_s)
     return Analysis(
         path=path,
         samples=pd.DataFrame(),
@@ -1520,7 +1542,7 @@ def analyze_in_blocks(
         rate_hz=consts.rate_hz,
         piston_area_m2=consts.piston_area_m2,
         constants=consts,
-        headline=headline(b.fv, b.spring, consts, opt.reference_velocities_m_s),
+        headline=top,
         plot_currents_A=opt.plot_currents_A,
         kinematics=kin,
         regions=b.regions,

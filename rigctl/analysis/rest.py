@@ -24,10 +24,13 @@ oil moves into the lower-charged one and both read a shared pressure, not their 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from rigctl.analysis.findings import Finding
 
 #: the strut is at the charge position when its displacement is within this of 0 [m]
 REST_POSITION_TOL_M = 1e-3
@@ -172,3 +175,278 @@ def _refused(why: str) -> pd.DataFrame:
         row.update(accumulator=k, sensor=channel, n_samples=0, uncertainty_basis="", status=why)
         rows.append(row)
     return pd.DataFrame(rows, columns=REST_COLUMNS)
+
+
+# --- the charge through the run: a drift (a leak) ----------------------------------------------
+#
+# Every rest of the run (fv.rest_windows: the piston still, the valves unchanged) gives, per
+# accumulator with a gas-side sensor, its pressure p at the rest's middle and its rate dp/dt
+# (a least-squares line over the rest). A closed gas at rest only relaxes toward the wall's
+# temperature, with the thermal time constant τ (Newton's law of cooling; an ideal gas at fixed
+# volume: p' = (p_∞ − p)/τ), so p_∞ = p + τ·dp/dt is the pressure it settles to: the charge at
+# that position and the wall's temperature, whatever stroke came before. A leak (gas mass
+# m = m0·e^(−λt)) lowers p_∞ by λ per second. Over the rests i, in groups g of one position
+# (``DRIFT_GROUP_M``) and one valve state,
+#
+#     ln p_i = a_g − λ·t_i − τ·(dp/dt)_i / p_i + c·(x_i − x̄_g),
+#
+# a linear least-squares fit (weights from each rest's standard error; the covariance scaled by
+# the residual's χ²/dof when above 1). τ is fitted with λ (it is the strut's, not a nominal
+# value); a rest at a position met once fixes only its own a_g. The charge is "drifting" when
+# |λ| exceeds ``DRIFT_SIGMAS`` standard uncertainties and changes the charge by more than
+# ``DRIFT_MIN_REL`` over the rests' span: then the spring bins and rates of the selections that
+# include the accumulator are not ok (``CHARGE_DRIFT_STATUS``).
+
+#: rests closer than this in displacement [m] are one position (a servo holds a target to
+#: µm; the gas pressure changes by about 30 kPa per mm, so ``c`` takes up what is left)
+DRIFT_GROUP_M = 1e-3
+#: a rest's gas reading needs at least this many samples
+DRIFT_MIN_SAMPLES = 50
+#: fewest rests, and positions met at least twice, a drift is judged from
+DRIFT_MIN_RESTS = 4
+#: the drift is resolved beyond this many standard uncertainties ...
+DRIFT_SIGMAS = 3.0
+#: ... and only counts when it changes the charge by more than this fraction over the rests'
+#: span (0.5 %: a transducer's stability over a run; below it the spring is not moved beyond
+#: the 2 % "ok" bar of a rate)
+DRIFT_MIN_REL = 0.005
+#: status of a spring bin or rate that rests on a drifting charge
+CHARGE_DRIFT_STATUS = "gas charge drifting"
+
+
+@dataclass(frozen=True)
+class GasRest:
+    """One accumulator's gas-side reading over one rest."""
+
+    accumulator: int
+    t_s: float  # the rest's middle [s, run time]
+    x_m: float  # displacement (median)
+    valves: tuple[int, int]
+    p_Pa: float  # the line's value at the middle
+    p_u_Pa: float
+    slope_Pa_s: float
+    slope_u_Pa_s: float
+    n: int
+
+
+def gas_rests(
+    samples: pd.DataFrame,
+    velocity: np.ndarray,
+    rate_hz: float,
+    split_s: np.ndarray,
+    rows: range,
+    metadata: dict[str, dict[str, str]],
+) -> list[GasRest]:
+    """Each accumulator's gas reading at every rest that starts in ``rows`` (as
+    ``fv.rest_drops`` finds rests; the analysis in blocks gets the same ones)."""
+    from rigctl.analysis.fv import rest_windows
+
+    out: list[GasRest] = []
+    if not len(samples) or "displacement" not in samples.columns:
+        return out
+    t = samples["time_s"].to_numpy(dtype=float)
+    x = samples["displacement"].to_numpy(dtype=float)
+    v1 = samples["valve1"].to_numpy() if "valve1" in samples.columns else np.zeros(len(t))
+    v2 = samples["valve2"].to_numpy() if "valve2" in samples.columns else np.zeros(len(t))
+    channels = {
+        k: samples[ch].to_numpy(dtype=float)
+        for k, (ch, _) in ACCUMULATORS.items()
+        if ch in samples.columns
+    }
+    if not channels:
+        return out
+    still = np.abs(velocity) < _rest_speed()
+    for a, b in rest_windows(t, still, rate_hz, split_s, rows):
+        if (v1[a:b] != v1[a]).any() or (v2[a:b] != v2[a]).any():
+            continue
+        tt = t[a:b]
+        mid = 0.5 * (tt[0] + tt[-1])
+        for k, p in channels.items():
+            y = p[a:b]
+            ok = np.isfinite(y)
+            if ok.sum() < DRIFT_MIN_SAMPLES:
+                continue
+            fc = _cutoff_hz(metadata, ACCUMULATORS[k][0])
+            where = (float(np.nanmedian(x[a:b])), (int(v1[a]), int(v2[a])))
+            out.append(_line(k, tt[ok] - mid, y[ok], mid, where, fc))
+    return out
+
+
+def _rest_speed() -> float:
+    from rigctl.analysis.fv import REST_SPEED_M_S
+
+    return REST_SPEED_M_S
+
+
+def _line(
+    k: int,
+    dt: np.ndarray,
+    y: np.ndarray,
+    mid: float,
+    where: tuple[float, tuple[int, int]],
+    fc: float | None,
+) -> GasRest:
+    """The least-squares line of ``y`` over ``dt`` (s from the middle): value and slope with
+    their standard errors, n_eff = min(n, duration · 2 · f_c) (``rest_pressures``' rule)."""
+    n = y.size
+    sxx = float(np.sum((dt - dt.mean()) ** 2))
+    slope = float(np.sum((dt - dt.mean()) * (y - y.mean())) / sxx) if sxx > 0 else 0.0
+    value = float(y.mean() - slope * dt.mean())
+    resid = y - (value + slope * dt)
+    std = float(np.sqrt(np.sum(resid**2) / max(n - 2, 1)))
+    duration = float(dt[-1] - dt[0]) * n / max(n - 1, 1)
+    n_eff = float(np.clip(duration * 2.0 * fc, 2.0, n)) if fc else float(n)
+    inflate = math.sqrt(n / n_eff)
+    return GasRest(
+        k,
+        mid,
+        where[0],
+        where[1],
+        value,
+        std / math.sqrt(n) * inflate,
+        slope,
+        (std / math.sqrt(sxx) if sxx > 0 else math.inf) * inflate,
+        n,
+    )
+
+
+@dataclass(frozen=True)
+class ChargeDrift:
+    """One accumulator's charge through the run (the fit above)."""
+
+    accumulator: int
+    rate_per_s: float  # −λ: the charge's relative change per second (negative: it falls)
+    rate_u_per_s: float
+    tau_s: float
+    tau_u_s: float
+    p_Pa: float  # the settled charge at the first group's position, at the first rest
+    n_rests: int
+    span_s: float
+    drifting: bool
+    note: str  # why it was not judged, when not
+
+    @property
+    def kpa_per_min(self) -> float:
+        return self.rate_per_s * self.p_Pa * 60.0 / 1e3
+
+    @property
+    def pct_per_h(self) -> float:
+        return self.rate_per_s * 100.0 * 3600.0
+
+
+def charge_drift(rests: list[GasRest]) -> list[ChargeDrift]:
+    """Per accumulator with rests: the fit of the section comment."""
+    out = []
+    for k in sorted({r.accumulator for r in rests}):
+        rs = sorted((r for r in rests if r.accumulator == k), key=lambda r: r.t_s)
+        out.append(_drift_of(k, rs))
+    return out
+
+
+def _drift_of(k: int, rs: list[GasRest]) -> ChargeDrift:
+    nan = math.nan
+    keys = [(round(r.x_m / DRIFT_GROUP_M), *r.valves) for r in rs]
+    groups = sorted(set(keys), key=keys.index)
+    counts = [keys.count(g) for g in groups]
+    span = rs[-1].t_s - rs[0].t_s if rs else 0.0
+
+    def refuse(why: str) -> ChargeDrift:
+        return ChargeDrift(k, nan, nan, nan, nan, nan, len(rs), span, False, why)
+
+    repeated = sum(c for c in counts if c >= 2)
+    if len(rs) < DRIFT_MIN_RESTS or repeated < DRIFT_MIN_RESTS:
+        return refuse(
+            f"{len(rs)} rest(s), {repeated} at a position met more than once "
+            f"(needs {DRIFT_MIN_RESTS})"
+        )
+    p = np.array([r.p_Pa for r in rs])
+    if not (p > 0).all():
+        return refuse("a rest's gas pressure is not positive (a gauge reading near 0?)")
+    y = np.log(p)
+    sy = np.array([r.p_u_Pa for r in rs]) / p
+    t = np.array([r.t_s for r in rs]) - rs[0].t_s
+    z = np.array([r.slope_Pa_s for r in rs]) / p
+    gi = np.array([groups.index(g) for g in keys])
+    x = np.array([r.x_m for r in rs])
+    xm = np.array([x[gi == j].mean() for j in range(len(groups))])[gi]
+    cols = [(gi == j).astype(float) for j in range(len(groups))] + [-t, -z]
+    if np.ptp(x - xm) > 1e-6:
+        cols.append(x - xm)
+    design = np.column_stack(cols)
+    w = 1.0 / np.maximum(sy, 1e-12)
+    wd, wy = design * w[:, None], y * w
+    dof = len(y) - design.shape[1]
+    if dof < 1 or np.linalg.matrix_rank(wd) < design.shape[1]:
+        return refuse(f"the rests do not separate a drift from the gas' temperature ({dof} dof)")
+    coef, *_ = np.linalg.lstsq(wd, wy, rcond=None)
+    resid = wy - wd @ coef
+    chi2 = float(resid @ resid) / dof
+    cov = np.linalg.inv(wd.T @ wd) * max(1.0, chi2)
+    j = len(groups)
+    lam, lam_u = float(coef[j]), math.sqrt(float(cov[j, j]))
+    tau, tau_u = float(coef[j + 1]), math.sqrt(float(cov[j + 1, j + 1]))
+    settled = float(np.exp(coef[gi[0]]))
+    drifting = abs(lam) > DRIFT_SIGMAS * lam_u and abs(lam) * span > DRIFT_MIN_REL
+    return ChargeDrift(k, -lam, lam_u, tau, tau_u, settled, len(rs), span, drifting, "")
+
+
+def drift_findings(drifts: list[ChargeDrift]) -> list[Finding]:
+    """A warning per drifting accumulator, with the rate; an info per accumulator judged tight
+    or not judged (and why)."""
+    out = []
+    for d in drifts:
+        if d.note:
+            out.append(
+                Finding(
+                    "info",
+                    "charge",
+                    f"accumulator {d.accumulator}: its gas charge through the run is not "
+                    f"judged: {d.note}",
+                )
+            )
+            continue
+        said = (
+            f"{d.kpa_per_min:+.4g} kPa/min ({d.pct_per_h:+.4g} %/h, ± "
+            f"{d.rate_u_per_s * 360000:.2g} %/h) over {d.n_rests} rests in {d.span_s:.0f} s, "
+            f"each rest's settled pressure p + τ·dp/dt compared at one position "
+            f"(τ = {d.tau_s:.3g} ± {d.tau_u_s:.2g} s fitted with it)"
+        )
+        if d.drifting:
+            what = "falls: a leak" if d.rate_per_s < 0 else "rises"
+            out.append(
+                Finding(
+                    "warning",
+                    "charge",
+                    f"accumulator {d.accumulator}: the gas charge {what}, {said}; the spring "
+                    f"bins and rates with it connected are not ok ('{CHARGE_DRIFT_STATUS}')",
+                )
+            )
+        else:
+            out.append(
+                Finding(
+                    "info",
+                    "charge",
+                    f"accumulator {d.accumulator}: the gas charge holds through the run "
+                    f"within {DRIFT_SIGMAS:g} σ or {DRIFT_MIN_REL:.1%}: {said}",
+                )
+            )
+    return out
+
+
+#: accumulator -> the spring selections that include it
+_SELECTIONS_WITH = {1: ("1", "both"), 2: ("2", "both")}
+
+
+def mark_drifting(spring: pd.DataFrame, drifts: list[ChargeDrift]) -> pd.DataFrame:
+    """The spring table with the ok bins of a drifting accumulator's selections not ok."""
+    hit = [s for d in drifts if d.drifting for s in _SELECTIONS_WITH[d.accumulator]]
+    if not hit or not len(spring):
+        return spring
+    m = spring["accumulators"].astype(str).isin(hit) & (spring["status"].astype(str) == "ok")
+    return spring.assign(status=spring["status"].where(~m, CHARGE_DRIFT_STATUS))
+
+
+def check_charge(spring: pd.DataFrame, rests: list[GasRest]) -> tuple[pd.DataFrame, list[Finding]]:
+    """``charge_drift`` of the rests, its findings and the spring table marked by it."""
+    drifts = charge_drift(rests)
+    return mark_drifting(spring, drifts), drift_findings(drifts)

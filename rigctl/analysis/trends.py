@@ -10,7 +10,8 @@ headline value of one rig, followed over the runs by their start time (``started
 * static and dynamic friction per direction (``friction_summary``: ± their standard errors);
 * blow-off force per direction, CVV current and selection (``blowoff``: the knee force; its
   table gives a 95 % interval, taken here as ±1.96 standard uncertainties, u = half-width/1.96);
-* spring rate per accumulator selection (``spring_rate``: ± the fit's standard uncertainty);
+* spring rate per accumulator selection and stroke speed (``spring_rate``: ± the fit's
+  standard uncertainty);
 * each accumulator's gas pressure at rest at the charge position (``rest_pressure``, the
   charge pressure at the gas' rest temperature; only rows whose status is ``ok``).
 
@@ -177,7 +178,10 @@ GROUPS: tuple[Group, ...] = (
         "N/mm",
         _col("rate_u_N_mm"),
         "n_samples",
-        (_ACC,),
+        # one series per stroke speed: a gas spring stroked faster is stiffer (heat exchange),
+        # so rates at different speeds are not one characteristic (a dataset written before
+        # the speed was kept has no such column: one series per selection, as then)
+        (_ACC, ("speed_m_s", "{:g} m/s")),
     ),
     Group(
         "gas pressure at rest (charge position)",

@@ -6,7 +6,7 @@ the functions that command calls) into the run's own analysis folder, followed b
 characteristics as ``characteristics.parquet`` and a manifest, ``batch.json``, all written
 into a temporary folder that is renamed into place when complete (``write_folder``):
 
-    {"file": ..., "sha256": ..., "rigctl": ..., "characteristics_layout": 2,
+    {"file": ..., "sha256": ..., "rigctl": ..., "characteristics_layout": 3,
      "options": {...}, "analysed_utc": ...}
 
 A run is up to date, and skipped, when its manifest has the file's SHA-256, this rigctl's
@@ -56,8 +56,9 @@ CHARACTERISTIC_TABLES = (
 #: rest at the charge position before the first motion (``rigctl.analysis.rest``)
 REST_TABLE = "rest_pressure"
 #: the layout of ``characteristics.parquet`` (which tables it holds); a run analysed for an
-#: older layout is not up to date. 2: headline F–V, spring rates and rest pressures added
-CHARACTERISTICS_LAYOUT = 2
+#: older layout is not up to date. 2: headline F–V, spring rates and rest pressures added;
+#: 3: spring table and rates per stroke speed (``speed_m_s``), the rates' thermal state
+CHARACTERISTICS_LAYOUT = 3
 #: columns that identify the run on every row of the dataset
 ID_COLUMNS = ("run_id", "file", "rig", "procedure", "started_utc", "characteristic")
 _HASH_BLOCK = 1 << 20

@@ -717,11 +717,19 @@ def compare(
     Runs are keyed A (the reference), B, C, ... in every table, figure and header;
     compare_runs.csv is the legend. Differences are to run A: F–V force at matching direction,
     CVV current, accumulators and velocity (within 5 %); blow-off force; dynamic friction;
-    spring force per 2 mm bin; each ± its standard uncertainty. Forces in N. A warning says when
-    the runs come from different rigs, or when a file does not say. The folder is written
+    spring force per 2 mm bin and stroke speed; each ± its standard uncertainty. Forces in N. A
+    warning says when the runs come from different rigs, or when a file does not say, and when
+    their spring strokes were at different speeds (not comparable: a gas spring is stiffer when
+    stroked faster). The folder is written
     complete or not at all.
     """
-    from rigctl.analysis.compare_runs import check_labels, rig_warnings, run_infos, write_compare
+    from rigctl.analysis.compare_runs import (
+        check_labels,
+        rig_warnings,
+        run_infos,
+        spring_warnings,
+        write_compare,
+    )
     from rigctl.analysis.output import RunIdentity, check_destination, write_folder
     from rigctl.analysis.pipeline import AnalysisOptions
 
@@ -740,7 +748,7 @@ def compare(
         "comparison",
         lambda tmp: write_compare(analyses, infos, tmp, fmt.value, figures=figures),
     )
-    for text in rig_warnings(infos):
+    for text in rig_warnings(infos) + spring_warnings(analyses, infos):
         err_console.print(f"[bold yellow]warning:[/] {escape(text)}", highlight=False)
     _compare_summary(files["compare_fv"], infos)
     for an, info in zip(analyses, infos, strict=True):

@@ -142,6 +142,13 @@ class Artefacts:
     recorded_rate_hz: float | None = None
     calibration_record: bool = True
     segment_markers: bool = True
+    #: None: the strut's polytropic gas. A value τ [s]: accumulator 1 holds an *ideal* gas
+    #: that exchanges heat with its wall (Newton's law of cooling, wall at the charge
+    #: temperature) with this time constant, ``thermal_gas``; only selection "1" may move
+    gas_time_constant_s: float | None = None
+    #: fraction of accumulator 1's gas mass lost per second past its seal (a leak: m(t) =
+    #: m0·exp(−λ·t)); only with ``gas_time_constant_s``
+    gas_leak_per_s: float = 0.0
 
 
 @dataclass
@@ -307,6 +314,50 @@ def _gas(
     return p1, p2, pc
 
 
+#: c_p/c_v of an ideal diatomic gas (nitrogen near room temperature), for ``thermal_gas``
+GAMMA_IDEAL = 1.4
+
+
+def thermal_gas(
+    strut: TruthStrut,
+    x: np.ndarray,
+    sel: np.ndarray,
+    t: np.ndarray,
+    tau_s: float,
+    leak_per_s: float,
+    step: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Absolute pressures (accumulator 1, accumulator 2, connected) with accumulator 1 an ideal
+    gas exchanging heat with its wall: the energy equation of a closed ideal gas with Newton's
+    law of cooling (e.g. Çengel & Boles, *Thermodynamics*, ch. 4),
+
+        dT/dt = (T_w − T)/τ − (γ − 1)·T·(dV/dt)/V,     V = V_1 − A·x,
+
+    the wall at the charge temperature (the gas starts settled, T = T_w), and the gas mass
+    m(t) = m0·exp(−λ·t) (a leak, ``leak_per_s`` = λ), so p = p0·(V_1/V)·(T/T_w)·exp(−λ·t).
+    T is stepped every ``step`` samples of ``t`` by the exact solution of each part over the
+    step, heat exchange then compression (an error of order (Δt/τ)² a step), and interpolated
+    between. Accumulator 2 stays at its charge (selection "1" only)."""
+    names = list(SELECTIONS)
+    if any(names[int(c)] != "1" for c in np.unique(sel)):
+        raise ValueError("the thermal gas is written for selection '1' only")
+    p0 = strut.charge_pressure_Pa + strut.atmospheric_Pa
+    v1 = strut.acc1_volume_m3
+    tc, xc = t[::step], x[::step]
+    vol = v1 - strut.area_m2 * xc
+    decay = np.exp(-np.diff(tc) / tau_s)
+    squeeze = (vol[:-1] / vol[1:]) ** (GAMMA_IDEAL - 1.0)
+    rel = np.empty(tc.size)  # T / T_w
+    r = 1.0
+    rel[0] = r
+    for k, (d, q) in enumerate(zip(decay.tolist(), squeeze.tolist(), strict=True)):
+        r = (1.0 + (r - 1.0) * d) * q
+        rel[k + 1] = r
+    temp = np.interp(t, tc, rel)
+    p = p0 * (v1 / (v1 - strut.area_m2 * x)) * temp * np.exp(-leak_per_s * t)
+    return p, np.full(x.size, p0), p
+
+
 @functools.lru_cache(maxsize=64)
 def _discrete_butterworth(order: int, cutoff_hz: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     b, a = signal.butter(order, 2 * math.pi * cutoff_hz, analog=True)
@@ -383,7 +434,12 @@ def generate(
     # coil: first order, exact for the steps of the command
     alpha = math.exp(-dt_f / art.coil_tau_s)
     cur = signal.lfilter([1 - alpha], [1, -alpha], cur_cmd, zi=[alpha * cur_cmd[0]])[0]
-    p1, p2, pc = _gas(strut, x, sel)
+    if art.gas_time_constant_s is not None:
+        p1, p2, pc = thermal_gas(
+            strut, x, sel, t, art.gas_time_constant_s, art.gas_leak_per_s, k_over
+        )
+    else:
+        p1, p2, pc = _gas(strut, x, sel)
     atm = strut.atmospheric_Pa
     damping = strut.damping_force(v, cur)
     p_strut = np.where(np.isfinite(pc), pc - atm, p1 - atm) + damping / strut.area_m2

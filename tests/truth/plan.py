@@ -396,6 +396,47 @@ def spring_plan(current: float = 1.5, strokes: dict[str, float] | None = None) -
     return timed("truth-spring", "gas spring of the analytic truth strut", segs)
 
 
+def thermal_spring_plan(
+    speeds: tuple[float, ...] = (0.002, 0.02),
+    length: float = 0.015,
+    repeats: int = 1,
+    dwell_s: float = 0.5,
+    current: float = 1.5,
+) -> Plan:
+    """Accumulator 1 only: a hold at 0, a move to -L, then per repeat and speed a full cycle
+    -L → +L → -L (each displacement bin met once per direction and speed), with ``dwell_s`` at
+    rest after each stroke (the rests a charge drift is read at), and a move back to 0."""
+    sel = "1"
+    group = "thermal spring"
+    segs: list[Segment] = [
+        _hold(0.0, 0.5, current, sel, group),
+        Segment("move", f"{group}: to -L", 0.0, -length, 0.02, 0.5, dwell_s, current, sel, group),
+    ]
+    for rep in range(repeats):
+        for speed in speeds:
+            name = f"{group} {speed * 1e3:g} mm/s"
+            for x0, x1 in ((-length, length), (length, -length)):
+                segs.append(
+                    Segment(
+                        "stroke",
+                        f"{name}: {x0 * 1e3:+.0f} → {x1 * 1e3:+.0f} mm",
+                        x0,
+                        x1,
+                        speed,
+                        0.5,
+                        dwell_s,
+                        current,
+                        sel,
+                        name,
+                        repeat=rep,
+                    )
+                )
+    segs.append(
+        Segment("move", f"{group}: home", -length, 0.0, 0.02, 0.5, 0.3, current, sel, group)
+    )
+    return timed("truth-thermal-spring", "thermal gas spring of the truth strut", segs)
+
+
 SINE_TESTS = ((0.015, 1.0), (0.015, 2.0), (0.015, 4.0), (0.03, 2.0), (0.03, 4.0))
 
 

@@ -28,6 +28,10 @@ class Spec:
     seed: int
 
 
+#: the thermal gas' time constant [s] and leak [1/s] of the "thermal-*" runs
+THERMAL_TAU_S = 2.0
+LEAK_PER_S = 5e-4
+
 #: a few fast strokes: enough for the constants that matter at speed (filter delays, area)
 FAST = (0.13, 0.3, 0.55, 0.7)
 
@@ -76,6 +80,32 @@ SPECS: dict[str, Spec] = {
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
     "quiet-2k": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,)), 2000.0, QUIET, 13
+    ),
+    # an ideal gas with Newtonian heat exchange (τ = 2 s) in accumulator 1: strokes at 3 and
+    # 20 mm/s (stroke time 5 τ and 0.75 τ), tight and leaking 0.05 %/s (180 %/h)
+    "thermal-spring-1k": Spec(
+        lambda: P.thermal_spring_plan(speeds=(0.003, 0.02)),
+        1000.0,
+        Artefacts(gas_time_constant_s=THERMAL_TAU_S),
+        19,
+    ),
+    "thermal-leak-1k": Spec(
+        lambda: P.thermal_spring_plan(speeds=(0.003, 0.02)),
+        1000.0,
+        Artefacts(gas_time_constant_s=THERMAL_TAU_S, gas_leak_per_s=LEAK_PER_S),
+        20,
+    ),
+    "thermal-slow-1k": Spec(
+        lambda: P.thermal_spring_plan(speeds=(0.003,)),
+        1000.0,
+        Artefacts(gas_time_constant_s=THERMAL_TAU_S),
+        21,
+    ),
+    "thermal-fast-1k": Spec(
+        lambda: P.thermal_spring_plan(speeds=(0.02,), repeats=2),
+        1000.0,
+        Artefacts(gas_time_constant_s=THERMAL_TAU_S),
+        22,
     ),
     "sine-1k": Spec(P.sine_plan, 1000.0, REAL, 14),
     "sine-5k": Spec(P.sine_plan, 5000.0, REAL, 15),

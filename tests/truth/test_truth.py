@@ -307,3 +307,26 @@ def test_sine_run_truth(tmp_path_factory):
         assert row["rebound_crank_N"] == pytest.approx(
             float(TRUTH.damping_force(-vp, row["current_A"]) + TRUTH.friction(-vp))
         )
+
+
+def test_thermal_gas_is_adiabatic_when_fast_and_relaxes_with_tau_at_rest():
+    """``bench.thermal_gas`` against its two limits: a compression much faster than τ follows
+    p·V^γ = const; at rest the pressure relaxes to the isothermal p0·V1/V with e^(−t/τ)."""
+    from tests.truth.bench import GAMMA_IDEAL, thermal_gas
+    from tests.truth.strut import TRUTH
+
+    tau, dt = 2.0, 1e-4
+    t = np.arange(0.0, 10.0, dt)
+    x = np.clip(t / 0.01, 0.0, 1.0) * 0.02  # 20 mm in 10 ms, then at rest
+    sel = np.zeros(t.size, dtype=int)  # selection "1"
+    p, _, _ = thermal_gas(TRUTH, x, sel, t, tau, 0.0, 1)
+    p0 = TRUTH.charge_pressure_Pa + TRUTH.atmospheric_Pa
+    v1 = TRUTH.acc1_volume_m3
+    v = v1 - TRUTH.area_m2 * 0.02
+    k = int(0.01 / dt)
+    assert p[k] == pytest.approx(p0 * (v1 / v) ** GAMMA_IDEAL, rel=0.01)
+    settled = p0 * v1 / v
+    excess = (p[k:] - settled) / (p[k] - settled)
+    assert excess[int(tau / dt)] == pytest.approx(math.exp(-1.0), abs=0.01)
+    with_leak, _, _ = thermal_gas(TRUTH, x, sel, t, tau, 1e-3, 1)
+    assert with_leak[-1] / p[-1] == pytest.approx(math.exp(-1e-3 * t[-1]), rel=1e-9)
