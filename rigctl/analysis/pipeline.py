@@ -56,7 +56,13 @@ from rigctl.analysis.fv import (
     rest_drops,
     rest_offset_check,
 )
-from rigctl.analysis.headline import Headline, headline
+from rigctl.analysis.headline import (
+    Headline,
+    ThermalTime,
+    headline,
+    spring_rate_findings,
+    spring_rates,
+)
 from rigctl.analysis.regions import (
     RegionSettings,
     _stroke_mask,
@@ -65,6 +71,7 @@ from rigctl.analysis.regions import (
     match_segments,
     measurement_mask,
 )
+from rigctl.analysis.rest import GasRest, check_charge, gas_rests
 from rigctl.analysis.spring_stream import SpringStream
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
@@ -798,11 +805,17 @@ def _analyze_beside(
     )
     spring = demote(scale, "spring", spring)
     findings += f
+    rests = gas_rests(
+        samples, kin.velocity, rate, _segment_starts(seg), range(len(samples)), metadata
+    )
+    spring, f = check_charge(spring, rests)
+    findings += f
     loops, f = C.loop_table(samples, seg, model_run.force if model_run else None)
     findings += f
     lap("spring_loops")
     consts.table += _setting_rows(opt)
     top = headline(fv, spring, consts, opt.reference_velocities_m_s)
+    findings += spring_rate_findings(top.spring)
     return Analysis(
         path=path,
         samples=samples,
@@ -1247,6 +1260,7 @@ def characterise_in_blocks(
     before = 0  # samples of the whole run before the block's own rows
     drops: list[tuple[float, float]] = []  # the pressure drop of each rest (fv.rest_drops)
     slopes: list[RegionSlope] = []  # the load cell on p_strut·A, per region (force_scale)
+    rests: list[GasRest] = []  # each accumulator's gas reading at each rest (rest.gas_rests)
     n_regions = 0
     largest = 0
     for k, block in enumerate(iter_samples(path, cuts_s=cuts, overlap_s=overlap + lookback)):
@@ -1267,6 +1281,7 @@ def characterise_in_blocks(
             displacement_noise_m=noise_x,
         )
         drops += rest_drops(samples, kin.velocity, rate, _segment_starts(seg), own)
+        rests += gas_rests(samples, kin.velocity, rate, _segment_starts(seg), own, metadata)
         measurable = measurement_mask(samples, seg, records.events, records.commands)
         t = samples["time_s"].to_numpy(dtype=float)
         # a flag in another block ends control there too, as in the whole run
@@ -1492,6 +1507,10 @@ def characterise_in_blocks(
     spring_tab, f = spring.table(iso)
     spring_tab = demote(scale, "spring", spring_tab)
     findings += f
+    said += f
+    # the whole run's order: the spring table's, the charge's, the loops' findings
+    spring_tab, f = check_charge(spring_tab, rests)
+    findings += f
     said += f + loop_findings
     columns = [np.concatenate(c) for c in zip(*drawn_parts, strict=True)]
     drawn = Drawn(
@@ -1500,6 +1519,8 @@ def characterise_in_blocks(
         velocity=columns[2],
         residual=columns[3] if setup is not None else None,
     )
+    # the spring rates' findings, as the whole run's headline gives them (last)
+    said += spring_rate_findings(spring_rates(spring_tab, ThermalTime.of(consts)))
     return BlockCharacteristics(
         path=path,
         constants=consts,
@@ -1572,6 +1593,7 @@ def analyze_in_blocks(
         empty = np.zeros(0)
         model = M.ModelRun(empty, empty, empty, empty, empty, np.zeros(0, bool), b.model_setup)
         model_fv = M.model_fv(b.fv, b.model_setup.params)
+    top = headline(b.fv, b.spring, consts, opt.reference_velocities_m_s)
     return Analysis(
         path=path,
         samples=pd.DataFrame(),
@@ -1580,7 +1602,7 @@ def analyze_in_blocks(
         rate_hz=consts.rate_hz,
         piston_area_m2=consts.piston_area_m2,
         constants=consts,
-        headline=headline(b.fv, b.spring, consts, opt.reference_velocities_m_s),
+        headline=top,
         plot_currents_A=opt.plot_currents_A,
         kinematics=kin,
         regions=b.regions,
