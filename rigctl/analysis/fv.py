@@ -830,3 +830,137 @@ def _rest_gain(drops: Sequence[tuple[float, float]]) -> float | None:
 def _rest_gain_se(drops: Sequence[tuple[float, float]]) -> float:
     fit = _rest_fit(drops)
     return fit[1] if fit is not None else math.nan
+
+
+# --- the repeats of a condition: do they agree within their standard errors? ------------------
+
+#: the repeats of the run's conditions disagree when the χ² of their forces about their
+#: conditions' means is beyond chance at this level ...
+REPEAT_P = 1e-3
+#: ... and they scatter by more than this fraction of their force rms (half the largest
+#: relative standard error of an "ok" point: a smaller scatter changes no "ok")
+REPEAT_REL = MAX_REL_SE / 2
+#: fewest conditions measured more than once behind the check
+MIN_REPEATED = 2
+
+
+def repeat_scatter(fv: pd.DataFrame) -> list[Finding]:
+    """Whether the conditions measured more than once (the "ok" points of one direction, CVV
+    current, accumulator selection and nominal speed) agree within their standard errors, and
+    how their force moved with time.
+
+    A repeat is a stroke: the points of one segment (a stroke whose region was split) are
+    first one, their inverse-variance mean with the larger of its propagated standard error and
+    their scatter's; points without a segment are each their own. χ² = Σ (F_i − F̄_c)²/se_i²
+    over the repeats, F̄_c the inverse-variance mean of condition c,
+    on Σ(k_c − 1) degrees of freedom. Beyond chance (``REPEAT_P``) and by more than
+    ``REPEAT_REL`` rms, the force changed between repeats by more than a point's standard error
+    says (oil warming, wear, a drifting sensor): a
+    warning gives their rms scatter, the relative change per minute (the least-squares slope
+    of F_i/F̄_c − 1 on the time from the condition's mean time, ± its standard error from the
+    residuals), and that the ± of a condition measured once holds none of it. Within, an info
+    says the repeats agree."""
+    if not len(fv) or "status" not in fv.columns:
+        return []
+    ok = fv[(fv["status"].astype(str) == "ok") & np.isfinite(fv["force_N"].astype(float))]
+    ok = ok[ok["force_se_N"].astype(float) > 0]
+    if not len(ok):
+        return []
+    ok = _per_stroke(ok)
+    speed = ok["nominal_velocity_m_s"].where(
+        np.isfinite(ok["nominal_velocity_m_s"].astype(float)), ok["velocity_m_s"]
+    )
+    key = [ok["direction"], ok["cvv_current_A"].round(2), ok["accumulators"], speed.round(4)]
+    chi2, dof, conditions = 0.0, 0, 0
+    rel: list[float] = []
+    dt: list[float] = []
+    for _, g in ok.groupby(key):
+        if len(g) < 2:
+            continue
+        f = g["force_N"].to_numpy(dtype=float)
+        w = 1.0 / g["force_se_N"].to_numpy(dtype=float) ** 2
+        mean = float(np.sum(w * f) / np.sum(w))
+        chi2 += float(np.sum(w * (f - mean) ** 2))
+        dof += len(g) - 1
+        conditions += 1
+        t = 0.5 * (g["t_start_s"].to_numpy(dtype=float) + g["t_end_s"].to_numpy(dtype=float))
+        rel += (f / mean - 1.0).tolist()
+        dt += (t - t.mean()).tolist()
+    if conditions < MIN_REPEATED:
+        return []
+    from scipy.special import chdtrc
+
+    ratio = chi2 / dof
+    p = float(chdtrc(dof, chi2))
+    counted = f"{conditions} conditions measured more than once ({dof + conditions} strokes)"
+    r, x = np.asarray(rel), np.asarray(dt)
+    rms = math.sqrt(float(np.sum(r**2)) / dof)
+    if not p < REPEAT_P:
+        return [
+            Finding(
+                "info",
+                "fv",
+                f"the repeats agree within their standard errors: {counted}, χ²/dof "
+                f"= {ratio:.2g} (p = {p:.2g})",
+            )
+        ]
+    sxx = float(x @ x)
+    trend = ""
+    if sxx > 0 and r.size > 2:
+        slope = float(x @ r) / sxx
+        resid = r - slope * x
+        # the residuals' degrees of freedom: the points less the conditions' means and the slope
+        free = r.size - conditions - 1
+        se = math.sqrt(float(resid @ resid) / free / sxx) if free > 0 else math.inf
+        trend = (
+            f"; with time their force changed by {slope * 60:+.2%} per minute (± {se * 60:.2%})"
+            if abs(slope) > 3 * se
+            else f"; no trend with time ({slope * 60:+.2%} ± {se * 60:.2%} per minute)"
+        )
+    if not rms > REPEAT_REL:
+        return [
+            Finding(
+                "info",
+                "fv",
+                "the repeats scatter by more than their standard errors say, but by little: "
+                f"{counted}, {rms:.2%} rms about their means (χ²/dof = {ratio:.2g}, "
+                f"p = {p:.2g}), within {REPEAT_REL:.1%}{trend}",
+            )
+        ]
+    return [
+        Finding(
+            "warning",
+            "fv",
+            f"the repeats disagree beyond their standard errors: {counted} scatter "
+            f"{rms:.2%} rms about their means, χ²/dof = {ratio:.3g}{trend}. The force changed "
+            "between repeats (oil warming, wear, a drifting sensor): the headline's ± of a "
+            "repeated condition holds that scatter, the ± of a condition measured once does not",
+        )
+    ]
+
+
+def _per_stroke(ok: pd.DataFrame) -> pd.DataFrame:
+    """One row per stroke (``repeat_scatter``): the points of a segment combined."""
+    segment = ok["segment"] if "segment" in ok.columns else pd.Series(-1, index=ok.index)
+    own = segment.isna() | (segment.astype(float) < 0)
+    single = ok[own]
+    rows = []
+    for _, g in ok[~own].groupby(segment[~own]):
+        if len(g) == 1:
+            rows.append(g.iloc[0].to_dict())
+            continue
+        f = g["force_N"].to_numpy(dtype=float)
+        w = 1.0 / g["force_se_N"].to_numpy(dtype=float) ** 2
+        mean = float(np.sum(w * f) / np.sum(w))
+        scatter = float(np.std(f, ddof=1)) / math.sqrt(len(g))
+        row = g.iloc[0].to_dict()
+        row.update(
+            force_N=mean,
+            force_se_N=max(math.sqrt(1.0 / float(np.sum(w))), scatter),
+            t_start_s=float(g["t_start_s"].min()),
+            t_end_s=float(g["t_end_s"].max()),
+        )
+        rows.append(row)
+    if not rows:
+        return single
+    return pd.concat([single, pd.DataFrame(rows)], ignore_index=True)

@@ -174,3 +174,34 @@ def test_segments_without_end_markers_end_where_the_next_started(tmp_path_factor
     assert len(fv) >= 4 and fv["label"].notna().all() and fv["agrees_with_segment"].all()
     ok = fv[T.claims_ok(fv)]
     assert len(ok) >= 4 and not T.fv_misses(run, ok)
+
+
+def _findings(out) -> str:
+    return " ".join(" ".join(pd.read_csv(out / "findings.csv")["message"]).split())
+
+
+def test_repeats_of_a_strut_whose_damping_falls_with_time_disagree_and_say_how_fast(
+    tmp_path_factory,
+):
+    """Each condition twice, the damping force falling 0.5 % a second (30 % a minute, 2.3 %
+    over the short run: oil warming fast): the repeats disagree beyond their ±, and the change
+    with time is the truth's within its own ±; the same plan without the drift has repeats
+    that agree (χ²/dof near 1: the points' standard errors are honest)."""
+    said = {}
+    for name in ("damping-2k-repeats-warming", "damping-2k-repeats"):
+        run = runs.get(name, tmp_path_factory)
+        out = tmp_path_factory.mktemp("cli") / f"{name}.analysis"
+        res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+        assert res.returncode == 0, res.stderr
+        said[name] = _findings(out)
+    m = re.search(
+        r"the repeats disagree beyond their standard errors: 4 conditions .* force changed by "
+        r"([-+][\d.]+)% per minute \(± ([\d.]+)%\)",
+        said["damping-2k-repeats-warming"],
+    )
+    assert m, said["damping-2k-repeats-warming"]
+    rate, se = float(m.group(1)), float(m.group(2))
+    assert abs(rate - (-30.0)) < max(3 * se, 1.5)
+    m = re.search(r"the repeats agree within their standard errors: .* χ²/dof = ([\d.]+)",
+                  said["damping-2k-repeats"])  # fmt: skip
+    assert m and float(m.group(1)) < 2.5, said["damping-2k-repeats"]

@@ -154,6 +154,8 @@ class Artefacts:
     segment_markers: bool = True
     #: False: segment start markers only (a logger that lost the end markers)
     end_markers: bool = True
+    #: the damping force falls by this fraction per second of the run (oil warming)
+    damping_drift_per_s: float = 0.0
     #: the displacement read in whole steps of this [m] (an encoder's step, after the filter
     #: and the noise) instead of the ADC's 16 bits over the range; 0: the ADC
     displacement_step_m: float = 0.0
@@ -456,7 +458,7 @@ def generate(
     else:
         p1, p2, pc = _gas(strut, x, sel)
     atm = strut.atmospheric_Pa
-    damping = strut.damping_force(v, cur)
+    damping = strut.damping_force(v, cur) * (1.0 - art.damping_drift_per_s * t)
     p_strut = np.where(np.isfinite(pc), pc - atm, p1 - atm) + damping / strut.area_m2
     force = strut.area_m2 * p_strut + strut.friction(v)
     g1, g2 = p1 - atm, p2 - atm

@@ -114,6 +114,16 @@ SPECS: dict[str, Spec] = {
         Artefacts(p_strut_gain=1.02),
         22,
     ),
+    # each condition twice (the current's strokes again): with the oil warming, and without
+    "damping-2k-repeats": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75, 0.75)), 2000.0, REAL, 24
+    ),
+    "damping-2k-repeats-warming": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75, 0.75)),
+        2000.0,
+        Artefacts(damping_drift_per_s=5e-3),
+        25,
+    ),
     "damping-2k-load-cell-gain": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
         2000.0,
