@@ -745,7 +745,11 @@ def friction_summary(
         all_p = peaks[peaks["direction"] == direction]
         p = all_p[all_p["resolved"].astype(bool)]
         row: dict[str, Any] = {"direction": direction}
-        static, static_se, n_static = static_friction(p["peak_N"].to_numpy(dtype=float))
+        bias = p["noise_bias_N"] if "noise_bias_N" in p.columns else None
+        static, static_se, n_static = static_friction(
+            p["peak_N"].to_numpy(dtype=float),
+            bias.to_numpy(dtype=float) if bias is not None else None,
+        )
         row.update(
             static_N=static,
             static_se_N=static_se,
@@ -916,6 +920,7 @@ BREAKAWAY_COLUMNS = [
     "static_N",
     "accel_m_s2",
     "resolved",
+    "noise_bias_N",
 ]
 
 
@@ -939,10 +944,14 @@ def breakaway_peaks(
     perhaps quantised displacement are off by several ms, and their sample-by-sample median
     flattened a 10 ms peak by a fifth). The static value is the median of the peaks and its
     standard error the scatter between them (``static_friction``): a stroke that disagrees
-    shows in it. The running mean's maximum still lies above the trace's by a fraction of the
-    noise left in it, and a filter's overshoot is not fully averaged (``BREAKAWAY_MEAN_S``):
-    a bias of the method of about 1 %, not in the standard error. Returns one row per onset:
-    ``direction``, ``peak_N`` (that onset's own peak), ``velocity_m_s`` at it, ``onset``
+    shows in it. The running mean's maximum still lies above the friction by the maximum of
+    the noise left in it, the more the flatter the peak (on a plateau with no stick-slip peak,
+    a standard deviation or two of it): each peak has that expected excess taken off
+    (``_noise_max_bias``, from the trace's noise and shape; ``noise_bias_N``), half of it in
+    the standard error; the low-pass' overshoot is not fully averaged: a bias of the method of
+    about 1 %, in the standard error too (``static_friction``). Returns one row per onset:
+    ``direction``, ``peak_N`` (that onset's own peak, its noise's excess taken off),
+    ``velocity_m_s`` at it, ``onset``
     (sample), ``static_N`` (the median of the direction's peaks, the same for every row of
     it), ``accel_m_s2`` and ``resolved``.
     """
@@ -957,8 +966,8 @@ class BreakawayTraces:
 
     too_fast: list[dict[str, Any]]
     #: direction -> (onset, the friction trace's running mean over ``BREAKAWAY_MEAN_S``, the
-    #: velocity) per onset
-    traces: dict[str, list[tuple[int, np.ndarray, np.ndarray]]]
+    #: velocity, the running mean's noise [N], its window [samples]) per onset
+    traces: dict[str, list[tuple[int, np.ndarray, np.ndarray, float, int]]]
     seen: set[int]
 
     @classmethod
@@ -1031,8 +1040,14 @@ def breakaway_traces(
         trace = _despike(friction[pre:post])
         vel = velocity[pre:post].copy()  # not a view: a block's array is not kept
         trace = np.where(sign * vel > BREAKAWAY_MAX_SPEED_M_S, np.nan, trace)
-        mean = _running_mean(trace, max(1, round(BREAKAWAY_MEAN_S * rate)))
-        traces[direction].append((onset + offset, mean, vel))
+        width = max(1, round(BREAKAWAY_MEAN_S * rate))
+        mean = _running_mean(trace, width)
+        # the noise of the running mean: from its region (constant velocity: the friction
+        # constant, what moves is noise) where long enough, and about the trace's own median;
+        # the larger (a median over a few windows follows part of a filtered noise)
+        cruise = friction[a : min(int(r.stop), a + REGION_NOISE_SAMPLES)]
+        noise = float(np.nanmax([_trace_noise(mean, width), _region_noise(cruise, width)]))
+        traces[direction].append((onset + offset, mean, vel, noise, width))
     return out
 
 
@@ -1042,40 +1057,131 @@ def breakaway_table(gathered: BreakawayTraces | None) -> pd.DataFrame:
         return pd.DataFrame(columns=BREAKAWAY_COLUMNS)
     too_fast, traces = gathered.too_fast, gathered.traces
     rows: list[dict[str, Any]] = [
-        {**r, "peak_N": math.nan, "velocity_m_s": math.nan, "static_N": math.nan, "resolved": False}
+        {
+            **r,
+            "peak_N": math.nan,
+            "velocity_m_s": math.nan,
+            "static_N": math.nan,
+            "resolved": False,
+            "noise_bias_N": math.nan,
+        }
         for r in too_fast
     ]
     for direction, items in traces.items():
         sign = 1.0 if direction == "compression" else -1.0
         own: list[dict[str, Any]] = []
-        for onset, mean, vel in items:
+        for onset, mean, vel, noise, k in items:
             if not np.isfinite(mean).any():
                 continue
             j = int(np.nanargmax(sign * mean))
+            bias = _noise_max_bias(sign * mean, noise, k)
             own.append(
                 {
                     "direction": direction,
-                    "peak_N": float(mean[j]),
+                    "peak_N": float(mean[j]) - sign * bias,
                     "velocity_m_s": float(vel[j]),
                     "onset": onset,
                     "accel_m_s2": math.nan,
                     "resolved": True,
+                    "noise_bias_N": bias,
                 }
             )
-        static = static_friction(np.array([r["peak_N"] for r in own], dtype=float))[0]
+        static = static_friction(
+            np.array([r["peak_N"] for r in own], dtype=float),
+            np.array([r["noise_bias_N"] for r in own], dtype=float),
+        )[0]
         rows += [{**r, "static_N": static} for r in own]
     return pd.DataFrame(rows, columns=BREAKAWAY_COLUMNS)
 
 
-def static_friction(peaks: np.ndarray) -> tuple[float, float, int]:
+def static_friction(
+    peaks: np.ndarray, noise_bias: np.ndarray | None = None
+) -> tuple[float, float, int]:
     """(static friction [N], its standard error [N], n) from breakaway peaks [N, signed] of one
-    direction (``breakaway_peaks``): their median, and the median's standard error from their
-    scatter (``_median_se``: at least the standard deviation's for a few), so that breakaways
-    that disagree more than their noise widen it, with the method's bias
-    (``BREAKAWAY_BIAS_REL`` of the value) added in quadrature. ``rigctl analyze`` and
-    ``rigctl identify`` (over the runs' breakaways together) both take it from here."""
+    direction (``breakaway_peaks``, their noise's maximum taken off): their median, and the
+    median's standard error from their scatter (``_median_se``: at least the standard
+    deviation's for a few), so that breakaways that disagree more than their noise widen it,
+    with the method's bias (``BREAKAWAY_BIAS_REL`` of the value) and half the median noise
+    correction (``noise_bias``, per peak: ``_noise_max_bias``) added in quadrature. ``rigctl
+    analyze`` and ``rigctl identify`` (over the runs' breakaways together) both take it from
+    here."""
     value, se, n = _median_se(np.asarray(peaks, dtype=float))
-    return value, math.hypot(se, BREAKAWAY_BIAS_REL * value), n
+    bias = np.asarray(noise_bias if noise_bias is not None else [], dtype=float)
+    half = 0.5 * float(np.median(bias[np.isfinite(bias)])) if np.isfinite(bias).any() else 0.0
+    return value, math.sqrt(se**2 + (BREAKAWAY_BIAS_REL * value) ** 2 + half**2), n
+
+
+#: noise draws behind the expected bias of a breakaway's largest value (``_noise_max_bias``:
+#: its standard error is under 5 % of the bias with 400)
+BIAS_DRAWS = 400
+
+
+#: the noise of a breakaway trace's running mean is what is left of it about its running median
+#: over this many running-mean windows (short against a peak of 10 ms or more, long against
+#: the noise)
+NOISE_MEDIAN_WINDOWS = 5
+
+
+#: the region's noise is measured over at most this many of its first samples
+REGION_NOISE_SAMPLES = 4000
+
+
+def _region_noise(friction: np.ndarray, width: int) -> float:
+    """The standard deviation [N] of the running mean (``width`` samples) of a region's friction
+    about its least-squares line; NaN with fewer than 20 windows of finite samples."""
+    y = _running_mean(_despike(friction), width)
+    y = y[np.isfinite(y)]
+    if y.size < 20 * width:
+        return math.nan
+    k = np.arange(y.size, dtype=float)
+    k -= k.mean()
+    slope = float(k @ (y - y.mean())) / float(k @ k)
+    return float(np.std(y - y.mean() - slope * k, ddof=2))
+
+
+def _trace_noise(mean: np.ndarray, width: int) -> float:
+    """The standard deviation [N] of a breakaway trace's running mean (``width`` samples) about
+    its running median over ``NOISE_MEDIAN_WINDOWS`` windows: 1.4826·MAD of the residual (the
+    few samples of a sharp peak's top that the median cuts off do not move it); NaN with fewer
+    than 3 windows' worth of finite samples."""
+    y = mean[np.isfinite(mean)]
+    size = NOISE_MEDIAN_WINDOWS * width
+    if y.size < max(3 * width, 5):
+        return math.nan
+    r = y - median_filter(y, size=max(size, 3), mode="nearest")
+    return 1.4826 * float(np.median(np.abs(r - np.median(r))))
+
+
+def _smooth_shape(y: np.ndarray, k: int) -> np.ndarray:
+    """``y`` without its noise, its peak kept: the least-squares parabola through each
+    ``NOISE_MEDIAN_WINDOWS`` windows of ``k`` samples (Savitzky–Golay, order 2; a median over
+    as many cuts the top off a peak), the ends as they are."""
+    from rigctl.analysis.conditioning import savgol_coeffs
+
+    width = max(NOISE_MEDIAN_WINDOWS * k, 5) | 1
+    if y.size < width:
+        return y.copy()
+    out = y.copy()
+    half = width // 2
+    out[half : y.size - half] = np.convolve(y, savgol_coeffs(width, 2), mode="valid")
+    return out
+
+
+def _noise_max_bias(trace: np.ndarray, noise: float, k: int) -> float:
+    """How far above the friction the largest value of a noisy trace lies, expected [N].
+
+    For the trace's shape without its noise (``_smooth_shape``), one value per window of ``k``
+    samples (independent): the mean over ``BIAS_DRAWS`` draws of the largest of shape + normal
+    noise of the trace's standard deviation, less the shape's largest. On a flat plateau every
+    window competes and the maximum is mostly noise; a sharp peak well above the noise has few
+    competitors and almost no bias. ``trace`` is signed so that the peak is its maximum; 0 when
+    the noise is unknown. The draws are seeded: the same trace gives the same value."""
+    finite = trace[np.isfinite(trace)]
+    if finite.size < 3 or not math.isfinite(noise) or not noise > 0:
+        return 0.0
+    shape = _smooth_shape(finite, k)[::k]
+    draws = np.random.default_rng(0).normal(0.0, noise, (BIAS_DRAWS, shape.size))
+    return max(0.0, float(np.mean(np.max(shape + draws, axis=1))) - float(shape.max()))
 
 
 def _running_mean(y: np.ndarray, k: int) -> np.ndarray:

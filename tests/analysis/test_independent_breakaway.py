@@ -20,7 +20,20 @@ from tests.analysis import _independent as T
 
 #: the static friction within this fraction of the law's breakaway peak
 TOLERANCE = 0.05
-RUNS = ["breakaway-2k", "breakaway-2k-encoder-10um", "breakaway-2k-encoder-25um"]
+RUNS = [
+    "breakaway-2k",
+    "breakaway-2k-encoder-10um",
+    "breakaway-2k-encoder-25um",
+    # no peak, at 1 kHz: the largest value of each noisy trace lay 5 N (7-14 %) above the
+    # friction and was "ok" before its noise's expected excess was taken off
+    "breakaway-1k-flat",
+]
+
+
+#: on the flat friction the breakaway is a step, which the load cell's 2nd-order low-pass
+#: overshoots by 4 % for about 2 ms (only partly averaged by the 1.5 ms mean): a wider bar
+#: there; within 2 standard errors everywhere
+TOLERANCE_BY_RUN = {"breakaway-1k-flat": 0.08}
 
 
 @pytest.mark.parametrize("name", RUNS)
@@ -34,7 +47,8 @@ def test_static_friction_of_breakaways_at_several_speeds(tmp_path_factory, name)
         r = by.loc[direction]
         value, se = float(r["static_N"]), float(r["static_se_N"])
         assert r["static_status"] == "ok", (direction, r["static_status"])
-        assert abs(value - truth) <= TOLERANCE * abs(truth), (direction, value, truth)
+        bar = TOLERANCE_BY_RUN.get(name, TOLERANCE)
+        assert abs(value - truth) <= bar * abs(truth), (direction, value, truth)
         assert abs(value - truth) <= 2 * se, (direction, value, se, truth)
 
 

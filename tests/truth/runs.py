@@ -45,6 +45,16 @@ SHARP_PEAK = replace(
 THERMAL_TAU_S = 2.0
 LEAK_PER_S = 5e-4
 
+#: the truth strut with no stick-slip peak and no viscous rise: a Coulomb level from rest
+#: (F_S = F_C), as on a seal whose breakaway is its sliding friction
+FLAT_FRICTION = replace(
+    TRUTH,
+    friction_compression=FrictionBranch(48.0, 48.0, 0.012),
+    friction_rebound=FrictionBranch(72.0, 72.0, 0.016),
+    viscous_N_s_m=0.0,
+)
+
+
 #: a few fast strokes: enough for the constants that matter at speed (filter delays, area)
 FAST = (0.13, 0.3, 0.55, 0.7)
 
@@ -135,6 +145,8 @@ SPECS: dict[str, Spec] = {
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
     # breakaways from strokes at 10, 30 and 100 mm/s, twice each way
     "breakaway-2k": Spec(P.breakaway_plan, 2000.0, REAL, 19, SHARP_PEAK),
+    # no stick-slip peak (static = dynamic): a largest value of a noisy plateau is its noise's
+    "breakaway-1k-flat": Spec(P.breakaway_plan, 1000.0, REAL, 26, FLAT_FRICTION),
     "breakaway-2k-encoder-10um": Spec(
         P.breakaway_plan, 2000.0, Artefacts(displacement_step_m=1e-5), 20, SHARP_PEAK
     ),
