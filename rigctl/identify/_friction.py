@@ -1,5 +1,14 @@
 """Group ``friction``: static and dynamic seal friction per direction (thesis 4.2, fig. 4.11).
 
+The static friction written is the breakaway peak, measured as ``rigctl analyze`` measures it
+(``analysis.characteristics.static_friction`` over the resolved breakaways of all the runs
+pooled: the median of the peaks, SE from their scatter and the method's bias, dof n − 1); the
+look-up's peak is the breakaway peak, so no shape constant enters. With fewer than
+``MIN_BREAKAWAYS`` resolved breakaways in a direction it stays nominal, the reason printed,
+and the group is "partial". The static level of the region solve below rests on the assumed
+v_p, v_d and is not written (``_identify_from_regions`` keeps it for the dynamic levels'
+joint solve, whose notes give the shape's effect on them).
+
 From the analysis' friction table (``analysis.characteristics.friction_tables``: friction =
 load cell − p_strut·A_piston over each constant-velocity region) of every run:
 
@@ -81,10 +90,13 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.characteristics import (
+    BREAKAWAY_MAX_ACCEL_M_S2,
     DYNAMIC_FRICTION_MIN_M_S,
+    MIN_BREAKAWAYS,
     PressureRateFit,
     pressure_rate_fit,
     rate_fit_refusal,
+    static_friction,
 )
 from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
 from rigctl.identify._runs import CARRIED_STANDARD_ERRORS, Run
@@ -127,8 +139,125 @@ def _table(runs: list[Run]) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
 
+def _breakaways(runs: list[Run]) -> pd.DataFrame:
+    """The runs' breakaways (``Analysis.breakaways``: one row per onset), with their run."""
+    parts = [
+        run.analysis.breakaways.assign(run=run.name) for run in runs if len(run.analysis.breakaways)
+    ]
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+
+
+def _static_from_breakaways(
+    direction: str, found: pd.DataFrame, nominal: StrutParams
+) -> Estimate | Undetermined:
+    """F_s of ``direction`` from the runs' breakaways together, as ``rigctl analyze`` measures
+    them (``analysis.characteristics.static_friction``: the median of the peaks, its SE from
+    their scatter and the method's bias; dof n − 1), or why not."""
+    name = f"friction_static_{direction}_N"
+    rows = found[found["direction"] == direction] if len(found) else found
+    resolved = rows[rows["resolved"].astype(bool)] if len(rows) else rows
+    peaks = np.abs(resolved["peak_N"].to_numpy(dtype=float)) if len(resolved) else np.zeros(0)
+    value, se, n = static_friction(peaks)
+    if n < MIN_BREAKAWAYS:
+        too_fast = len(rows) - len(resolved)
+        why = f"{n} resolved {direction} breakaway(s) in these runs, {MIN_BREAKAWAYS} needed" + (
+            f" ({too_fast} onset(s) faster than {BREAKAWAY_MAX_ACCEL_M_S2:g} m/s²: the "
+            "sensors' low-passes flatten the peak)"
+            if too_fast
+            else ""
+        )
+        return Undetermined(
+            name,
+            "friction",
+            getattr(nominal, name),
+            "N",
+            f"not determined by these runs: the static friction is the breakaway peak, and {why} "
+            "(strokes from rest at a gentle acceleration, procedures/friction.toml, excite it); "
+            "from the constant-velocity regions it would rest on the look-up's assumed shape "
+            "(v_p, v_d), not on the data",
+        )
+    spec = StrutParams.specs()[name]
+    if not spec.check(value):
+        return Undetermined(
+            name,
+            "friction",
+            getattr(nominal, name),
+            "N",
+            f"the breakaways give {value:.4g} N, outside {spec.allowed()}",
+        )
+    low, high = interval(value, se, n - 1)
+    speeds = np.abs(resolved["velocity_m_s"].to_numpy(dtype=float)) * 1e3
+    return Estimate(
+        name,
+        "friction",
+        value,
+        se,
+        low,
+        high,
+        float(getattr(nominal, name)),
+        "N",
+        tuple(sorted(set(resolved["run"]))),
+        f"SD {float(np.std(peaks, ddof=1)):.1f} N between {n} breakaway peaks",
+        n,
+        f"the median of {n} breakaway peaks measured in the runs (as rigctl analyze measures "
+        "them: each onset's peak on its own friction trace), SE from their scatter and the "
+        "method's bias; the look-up's peak is the breakaway peak, so no shape constant enters "
+        f"(peaks at {np.nanmin(speeds):.2g}-{np.nanmax(speeds):.2g} mm/s); the dynamic level "
+        "is solved from the constant-velocity regions as before, not with this value",
+    )
+
+
 def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     """Static and dynamic friction per direction (module docstring)."""
+    result = _identify_from_regions(runs, fixed)
+    if _table(runs).empty:
+        return result
+    found = _breakaways(runs)
+    nominal = runs[0].nominal
+    statics = {
+        f"friction_static_{d}_N": _static_from_breakaways(d, found, nominal)
+        for d in _SIGN
+        if f"friction_static_{d}_N" not in fixed
+    }
+    estimates = [e for e in result.estimates if e.name not in statics]
+    undetermined = [u for u in result.undetermined if u.name not in statics]
+    for got in statics.values():
+        if isinstance(got, Estimate):
+            estimates.append(got)
+        else:
+            undetermined.append(got)
+    order = {
+        n: i
+        for i, n in enumerate(f"friction_{k}_{d}_N" for d in _SIGN for k in ("static", "dynamic"))
+    }
+    estimates.sort(key=lambda e: order.get(e.name, 99))
+    undetermined.sort(key=lambda u: order.get(u.name, 99))
+    names = [e.name for e in estimates]
+    corr = result.correlation
+    if len(corr):
+        keep = [n for n in corr.index if n in names and n not in statics]
+        corr = corr.loc[keep, keep] if len(keep) > 1 else pd.DataFrame()
+    if not undetermined:
+        status = "identified"
+    elif result.status == "ill-conditioned" and not estimates:
+        status = "ill-conditioned"
+    else:
+        status = "partial" if estimates else "not excited"
+    n_breaks = int(found["resolved"].astype(bool).sum()) if len(found) else 0
+    message = (
+        f"{len(estimates)} friction value(s) from {len(_table(runs))} constant-velocity regions "
+        f"and {n_breaks} breakaways"
+        if estimates
+        else "no friction value determined by these runs"
+    )
+    if ";" in result.message:
+        message += result.message[result.message.index(";") :]
+    return GroupResult("friction", status, message, estimates, undetermined, corr, runs=result.runs)
+
+
+def _identify_from_regions(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
+    """Friction per direction from the constant-velocity regions (module docstring); the
+    static values of this are replaced by the breakaways' (``identify_friction``)."""
     table = _table(runs)
     nominal = runs[0].nominal
     names = [

@@ -5,8 +5,9 @@ one (``[sim] truth_draw_seed``, ``rigctl.rig.truth.draw``: charges ±3 %, τ ±3
 ±30 %, blow-off and orifices ±5-10 %, the CVV curve ±5 %), with only that section under [sim]:
 the bench's strut is then the reference model with the drawn parameters, behind the sensors
 (noise, filters, ADC), so the drawn values are the truth to hold the identified ones to. One
-short run per seed (spring strokes with holds, slow friction strokes, an F–V sweep through the
-blow-off knees at 0 and 0.6 A), made by `rigctl run` as a user does (in the test's own
+short run per seed (spring strokes with holds, slow friction strokes from rest at 0.5 m/s², two
+each way at 5 and 10 mm/s: the breakaways the static friction is measured from, an F–V sweep
+through the blow-off knees at 0 and 0.6 A), made by `rigctl run` as a user does (in the test's own
 interpreter), once per session.
 
 What is checked, at the tolerances of issue 11 (τ ±10 %, charge pressure ±0.5 %, friction
@@ -52,7 +53,7 @@ start_mm = 0
 kind = "sweep"
 label = "friction"
 between_mm = [-6, 6]
-velocity_mm_s = [5]
+velocity_mm_s = [5, 10]
 accumulators = "2"
 accel_m_s2 = 0.5
 dwell_s = 0.3

@@ -16,6 +16,13 @@ Runs: the recorded smoke run (sample_runs/), and hand-built runs whose load cell
 friction made from the formula above with a known F_s, F_d (tests/analysis/_synth: a quadratic
 damper and an ideal-gas spring, recorded as real MCAP files), from which F_s, F_d are
 recovered within their noise; and the same with strokes that cannot separate them.
+
+``rigctl identify`` writes the dynamic levels of this solve; its static levels are the
+breakaway peaks measured in the runs (tests/identify/test_friction_breakaways.py), since the
+static level of the solve rests on the look-up's assumed shape. So the relations are checked
+on the solve itself (``_identify_from_regions``, tests/identify/_friction_regions.py), and
+the command on what it writes: the same dynamic levels, the static ones nominal with the
+reason (none of these runs starts gently enough to resolve a breakaway).
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ import pytest
 
 from tests.analysis import _synth as S
 from tests.conftest import ROOT, run_cli
+from tests.identify._friction_regions import region_solve, rows_of
 from tests.identify._friction_regions import regions as _regions
 
 SMOKE = ROOT / "sample_runs" / "20261216T190022Z-smoke.mcap"
@@ -106,37 +114,62 @@ def smoke(smoke_dir) -> dict[str, dict[str, str]]:
     return rows
 
 
-def test_smoke_run_levels_of_one_direction_are_correlated_by_their_solve(smoke, smoke_dir):
-    # c_s·F_s + c_d·F_d = |F_p| with c_s, c_d > 0: an error moves them in opposite senses
-    with (smoke_dir / f"{SMOKE.stem}-strut.identify" / "correlations.csv").open() as fh:
-        corr = {
-            (r["parameter_a"], r["parameter_b"]): float(r["correlation"])
-            for r in csv.DictReader(fh)
-        }
+@pytest.fixture(scope="module")
+def smoke_solve():
+    return region_solve(SMOKE)
+
+
+def _writes_the_solve_s_dynamic_levels_and_no_static_one(written, solve) -> None:
+    """The command writes the solve's dynamic levels, and no static level: the run's
+    breakaways are not resolved, said so."""
+    solved = rows_of(solve)
     for direction in SIGNS:
         s, d = (f"friction_{k}_{direction}_N" for k in ("static", "dynamic"))
-        assert -1.0 <= corr[(s, d)] < 0.0 and corr[(s, d)] == corr[(d, s)]
-        assert corr[(s, s)] == 1.0
-    assert corr[("friction_static_compression_N", "friction_static_rebound_N")] == 0.0
+        assert written[d]["status"] == "identified"
+        assert float(written[d]["value"]) == float(solved[d]["value"])
+        assert written[s]["status"] == "nominal", written[s]
+        assert "breakaway" in written[s]["note"] and "(v_p, v_d)" in written[s]["note"]
 
 
-def test_smoke_run_static_and_dynamic_satisfy_both_relations(smoke):
-    regions = _regions(SMOKE)
+def test_smoke_run_levels_of_one_direction_are_correlated_by_their_solve(
+    smoke, smoke_dir, smoke_solve
+):
+    # c_s·F_s + c_d·F_d = |F_p| with c_s, c_d > 0: an error moves them in opposite senses
+    corr = smoke_solve.correlation
     for direction in SIGNS:
-        f_s, se_s, f_d, se_d = _levels(smoke, direction)
+        s, d = (f"friction_{k}_{direction}_N" for k in ("static", "dynamic"))
+        assert -1.0 <= corr.loc[s, d] < 0.0 and corr.loc[s, d] == corr.loc[d, s]
+        assert corr.loc[s, s] == 1.0
+    assert corr.loc["friction_static_compression_N", "friction_static_rebound_N"] == 0.0
+    # the static levels written are not the solve's: the correlations written hold none
+    path = smoke_dir / f"{SMOKE.stem}-strut.identify" / "correlations.csv"
+    if path.exists():
+        with path.open() as fh:
+            names = {r["parameter_a"] for r in csv.DictReader(fh)}
+        assert not any(n.startswith("friction_static_") for n in names)
+    _writes_the_solve_s_dynamic_levels_and_no_static_one(smoke, smoke_solve)
+
+
+def test_smoke_run_static_and_dynamic_satisfy_both_relations(smoke, smoke_solve):
+    regions = _regions(SMOKE)
+    solved = rows_of(smoke_solve)
+    for direction in SIGNS:
+        f_s, se_s, f_d, se_d = _levels(solved, direction)
         static, dynamic = _residuals(regions[direction], f_s, f_d)
         assert abs(static) < 1e-9 and abs(dynamic) < 1e-9, (direction, static, dynamic)
         # the sim's true friction (sample_runs/rig-1kHz.toml [sim.truth]) within the interval
         truth_s, truth_d = {"compression": (100.0, 34.0), "rebound": (150.0, 76.0)}[direction]
         for value, se, truth in ((f_s, se_s, truth_s), (f_d, se_d, truth_d)):
             assert abs(value - truth) < 2.5 * se, (direction, value, se, truth)
-        note = smoke[f"friction_static_{direction}_N"]["note"]
+        note = solved[f"friction_static_{direction}_N"]["note"]
         assert "solved jointly and exactly" in note
+    _writes_the_solve_s_dynamic_levels_and_no_static_one(smoke, smoke_solve)
 
 
 def test_a_friction_made_from_the_look_up_is_recovered(tmp_path):
     run = _synthetic(tmp_path, "lookup", [0.02, 0.1, 0.2, 0.3, 0.4], seed=3)
-    rows, out = _identify(tmp_path, run)
+    solve = region_solve(run)
+    rows = rows_of(solve)
     regions = _regions(run)
     for direction, (truth_s, truth_d) in TRUTH.items():
         f_s, se_s, f_d, se_d = _levels(rows, direction)
@@ -145,7 +178,11 @@ def test_a_friction_made_from_the_look_up_is_recovered(tmp_path):
         assert 0 < se_s < 5 and 0 < se_d < 5
         assert abs(f_s - truth_s) < 3 * se_s, (direction, f_s, se_s)
         assert abs(f_d - truth_d) < 3 * se_d, (direction, f_d, se_d)
-    assert "friction: identified" in out
+    assert solve.status == "identified"
+    # the command: the dynamic levels, and the static ones not claimed (no breakaway)
+    written, out = _identify(tmp_path, run)
+    _writes_the_solve_s_dynamic_levels_and_no_static_one(written, solve)
+    assert "friction: partial" in out
 
 
 def test_strokes_all_near_one_speed_do_not_separate_the_levels(tmp_path):
@@ -158,20 +195,24 @@ def test_strokes_all_near_one_speed_do_not_separate_the_levels(tmp_path):
     assert "Traceback" not in res.stderr
     assert "friction: ill-conditioned." in text
     for direction in SIGNS:
-        for kind in ("static", "dynamic"):
-            said = text.split(f"friction_{kind}_{direction}_N stays nominal: ")[1]
-            assert said.startswith("not separable by these runs (ill-conditioned)")
-            assert "--fix one of the two levels" in said.split(" friction_")[0]
-    # a known dynamic level makes the static one solvable from its relation alone
-    rows, out = _identify(
-        tmp_path, run, "--fix", "friction_dynamic_compression_N=40", "--fix",
-        "friction_dynamic_rebound_N=70",
-    )  # fmt: skip
+        said = text.split(f"friction_dynamic_{direction}_N stays nominal: ")[1]
+        assert said.startswith("not separable by these runs (ill-conditioned)")
+        assert "--fix one of the two levels" in said.split(" friction_")[0]
+        said = text.split(f"friction_static_{direction}_N stays nominal: ")[1]
+        assert "the static friction is the breakaway peak" in said.split(" friction_")[0]
+    # the solve: a known dynamic level makes the static one solvable from its relation alone
+    fixed = {"friction_dynamic_compression_N": 40.0, "friction_dynamic_rebound_N": 70.0}
+    rows = rows_of(region_solve(run, fixed))
     for direction, (truth_s, _) in TRUTH.items():
         row = rows[f"friction_static_{direction}_N"]
         assert row["status"] == "identified"
         assert abs(float(row["value"]) - truth_s) < 3 * float(row["se"])
         assert "solved with F_d = " in row["note"] and "(--fix)" in row["note"]
+    rows = rows_of(region_solve(run))
+    for direction in SIGNS:
+        for kind in ("static", "dynamic"):
+            note = rows[f"friction_{kind}_{direction}_N"]["note"]
+            assert note.startswith("not separable by these runs (ill-conditioned)")
 
 
 def test_without_a_fast_stroke_the_static_level_is_not_printed_as_identified(tmp_path):
@@ -184,19 +225,29 @@ def test_without_a_fast_stroke_the_static_level_is_not_printed_as_identified(tmp
     assert "Traceback" not in res.stderr
     assert "friction: not excited" in text
     for direction in SIGNS:
-        assert f"friction_static_{direction}_N stays nominal: not determined" in text
-        assert "one relation for two levels" in text
+        said = text.split(f"friction_static_{direction}_N stays nominal: ")[1]
+        assert said.startswith("not determined by these runs: the static friction is the")
         assert f"friction_dynamic_{direction}_N stays nominal: not excited" in text
+    # the solve would not have claimed it either: one relation for two levels
+    rows = rows_of(region_solve(run))
+    for direction in SIGNS:
+        note = rows[f"friction_static_{direction}_N"]["note"]
+        assert rows[f"friction_static_{direction}_N"]["status"] == "nominal"
+        assert "one relation for two levels" in note
 
 
 def test_a_fixed_level_with_no_physical_solution_for_the_other_is_refused(tmp_path):
     # F_d = 150 N above the 61 N measured at 50 mm/s: the static relation would need F_s < 0
-    rows, out = _identify(tmp_path, SMOKE, "--fix", "friction_dynamic_compression_N=150")
+    rows = rows_of(region_solve(SMOKE, {"friction_dynamic_compression_N": 150.0}))
     row = rows["friction_static_compression_N"]
     assert row["status"] == "nominal"
     assert "no physical solution" in row["note"] and "(--fix)" in row["note"]
     assert rows["friction_static_rebound_N"]["status"] == "identified"
+    # the command with it: no traceback, the fixed value written, the rebound dynamic level
+    written, out = _identify(tmp_path, SMOKE, "--fix", "friction_dynamic_compression_N=150")
     assert "Traceback" not in out
+    assert written["friction_dynamic_rebound_N"]["status"] == "identified"
+    assert written["friction_static_compression_N"]["status"] == "nominal"
 
 
 def test_nominal_values_a_partial_model_record_leaves_out_are_named_as_the_prototype_s(

@@ -9,7 +9,9 @@ times the nominal peak velocity v_p = 5 mm/s: there F_s = F_d + (|F| − F_d)·e
 
 written here from the look-up by hand, with the region's |F|, |v| from the analysis' friction
 table and the F_d that the look-up and the F_s written imply, and compared with what the
-estimate's note says.
+estimate's note says. This is the region-based solve (``_identify_from_regions``): identify
+no longer writes its static level, which rests on the assumed shape; it measures the static
+friction from the breakaways.
 """
 
 from __future__ import annotations
@@ -25,11 +27,13 @@ SMOKE = ROOT / "sample_runs" / "20261216T190022Z-smoke.mcap"
 
 
 def test_static_friction_note_gives_its_sensitivity_to_the_nominal_shape():
-    from rigctl.identify._friction import identify_friction
+    from rigctl.identify._friction import _identify_from_regions
     from rigctl.identify._runs import load_runs
 
+    # the level solved from the regions (identify writes the breakaways' static level, and
+    # this solve's dynamic one, whose note gives its own sensitivity)
     runs, _ = load_runs([SMOKE])
-    group = identify_friction(runs, {})
+    group = _identify_from_regions(runs, {})
     est = {e.name: e for e in group.estimates}
     nominal = runs[0].nominal
     v_p, v_d = nominal.friction_peak_velocity_m_s, nominal.friction_decay_velocity_m_s

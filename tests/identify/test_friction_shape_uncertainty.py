@@ -18,7 +18,9 @@ too, which the derivative of the value written includes. Below v_p the static re
 |F|·v_p/|v| = F_s, does not involve F_d: dF_s/dv_p = |F|/|v|, dF_s/dv_d = 0.
 
 First-order propagation, SE² = SE_stat² + (dF/dv_p·σ_vp)² + (dF/dv_d·σ_vd)², with SE_stat the
-SE the same command writes without a stated σ.
+SE the same command writes without a stated σ. The static level is the region-based solve's
+(``_identify_from_regions``), which identify no longer writes (it rests on the shape: it is
+what this carries); identify writes the solve's dynamic level, checked to be the same.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import ROOT, run_cli
-from tests.identify._friction_regions import regions
+from tests.identify._friction_regions import region_solve, regions, rows_of
 
 SMOKE = ROOT / "sample_runs" / "20261216T190022Z-smoke.mcap"
 STATIC = ("friction_static_compression_N", "friction_static_rebound_N")
@@ -39,16 +41,29 @@ V_P, V_D = "friction_peak_velocity_m_s", "friction_decay_velocity_m_s"
 
 
 def _identify(tmp_path: Path, name: str, params: str | None) -> dict[str, dict[str, str]]:
+    """The rows of the region-based solve (``_identify_from_regions``: the relations above)
+    with ``params`` as ``--params FILE``; the dynamic rows checked against what the command
+    writes with the same FILE (identify writes the solve's dynamic levels; its static ones
+    from the breakaways, which the smoke run's fast starts do not resolve)."""
     args: list[str | Path] = ["identify", SMOKE, "--only", "friction"]
+    path = None
     if params is not None:
         path = tmp_path / f"{name}.toml"
         path.write_text(params, encoding="utf-8")
         args += ["--params", path]
+    rows = rows_of(region_solve(SMOKE, params_file=path))
     out = tmp_path / f"{name}-strut.toml"
     res = run_cli(*args, "--out", out)
     assert res.returncode == 0, res.stderr + res.stdout
     with (tmp_path / f"{name}-strut.identify" / "parameters.csv").open(encoding="utf-8") as fh:
-        return {r["parameter"]: r for r in csv.DictReader(fh)}
+        written = {r["parameter"]: r for r in csv.DictReader(fh)}
+    for n in ("friction_dynamic_compression_N", "friction_dynamic_rebound_N"):
+        if rows[n]["status"] == "identified":
+            assert float(written[n]["value"]) == float(rows[n]["value"])
+            assert float(written[n]["se"]) == pytest.approx(float(rows[n]["se"]), rel=1e-12)
+    for n in STATIC:
+        assert written[n]["status"] == "nominal" and "breakaway" in written[n]["note"]
+    return rows
 
 
 @pytest.fixture(scope="module")

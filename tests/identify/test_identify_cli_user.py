@@ -44,11 +44,16 @@ def test_spool_lag_from_one_step_is_not_determined(tmp_path):
     assert rows["cvv_time_constant_s"]["status"] != "identified"
 
 
-def test_table_fits_80_columns_with_uncertainty_and_count(tmp_path):
+def test_table_fits_80_columns_with_uncertainty_and_count(tmp_path, tmp_path_factory):
     """On an 80-column terminal (or a log) every value shows in full, with its SE, its 95 %
-    half-width and its sample count, to the precision of its SE."""
+    half-width and its sample count, to the precision of its SE. The truth bench's breakaway
+    run (strokes from rest at 0.5 m/s², tests/truth): all four friction levels identified,
+    the static ones from its breakaways (the smoke run's fast starts resolve none)."""
+    from tests.truth import runs
+
+    run = runs.get("breakaway-2k", tmp_path_factory)
     out = tmp_path / "strut.toml"
-    res = run_cli("identify", SMOKE, "--only", "friction", "--out", out, columns=80)
+    res = run_cli("identify", run.path, "--only", "friction", "--out", out, columns=80)
     assert res.returncode == 0, res.stderr + res.stdout
     assert "…" not in res.stdout
     with (tmp_path / "strut.identify" / "parameters.csv").open() as fh:

@@ -17,12 +17,17 @@ SMOKE = ROOT / "sample_runs" / "20261216T190022Z-smoke.mcap"
 FIXED = "friction_dynamic_rebound_N"
 
 
-def test_identify_writes_its_standard_errors_and_the_readers_take_them(tmp_path):
+def test_identify_writes_its_standard_errors_and_the_readers_take_them(tmp_path, tmp_path_factory):
+    """On the truth bench's breakaway run (strokes from rest at 0.5 m/s², tests/truth): its
+    static friction is identified from the breakaways, so three values are written with an
+    SE (the smoke run's fast starts resolve no breakaway: its static levels stay nominal)."""
     from rigctl.model.params import StrutParams, read_standard_errors
+    from tests.truth import runs
 
+    run = runs.get("breakaway-2k", tmp_path_factory).path
     out = tmp_path / "strut.toml"
     res = run_cli(
-        "identify", SMOKE, "--only", "friction", "--fix", f"{FIXED}=76", "--out", out
+        "identify", run, "--only", "friction", "--fix", f"{FIXED}=76", "--out", out
     )  # fmt: skip
     assert res.returncode == 0, res.stderr + res.stdout
     with (tmp_path / "strut.identify" / "parameters.csv").open(encoding="utf-8") as fh:
@@ -46,7 +51,7 @@ def test_identify_writes_its_standard_errors_and_the_readers_take_them(tmp_path)
     assert params.friction_dynamic_rebound_N == 76.0
 
     again = run_cli(
-        "identify", SMOKE, "--only", "friction", "--params", out, "--out", tmp_path / "b.toml"
+        "identify", run, "--only", "friction", "--params", out, "--out", tmp_path / "b.toml"
     )  # fmt: skip
     assert again.returncode == 0, again.stderr + again.stdout
     said = " ".join(again.stderr.split())
@@ -54,7 +59,7 @@ def test_identify_writes_its_standard_errors_and_the_readers_take_them(tmp_path)
     assert "identification carries no uncertainty of these nominal values" in said
 
     an = run_cli(
-        "analyze", SMOKE, "--no-figures", "--params", out, "--out", tmp_path / "an"
+        "analyze", run, "--no-figures", "--params", out, "--out", tmp_path / "an"
     )  # fmt: skip
     assert an.returncode == 0, an.stderr + an.stdout
     text = " ".join(an.stdout.split())

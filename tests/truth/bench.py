@@ -154,6 +154,10 @@ class Artefacts:
     segment_markers: bool = True
     #: False: segment start markers only (a logger that lost the end markers)
     end_markers: bool = True
+    #: write a ``model_nominal`` record (the strut's geometry and charges, as a run of
+    #: ``rigctl run`` carries its model; the rest left to rigctl's prototype values), which
+    #: ``rigctl identify`` needs as its nominal
+    model_record: bool = False
     #: the displacement read in whole steps of this [m] (an encoder's step, after the filter
     #: and the noise) instead of the ADC's 16 bits over the range; 0: the ADC
     displacement_step_m: float = 0.0
@@ -600,6 +604,14 @@ def _metadata(run: GeneratedRun) -> dict[str, dict[str, str]]:
             "segments": str(len(run.plan.segments)),
             "duration_s": f"{run.plan.end_s - PLAN_START_S:.6g}",
             "start_m": "0",
+        }
+    if art.model_record:
+        meta["model_nominal"] = {
+            "piston_diameter_m": repr(run.strut.piston_diameter_m),
+            "acc1_gas_volume_m3": repr(run.strut.acc1_volume_m3),
+            "acc1_charge_pressure_Pa": repr(run.strut.charge_pressure_Pa),
+            "acc2_gas_volume_m3": repr(run.strut.acc2_volume_m3),
+            "acc2_charge_pressure_Pa": repr(run.strut.charge_pressure_Pa),
         }
     meta["software"] = {"generator": "tests/truth (analytic truth strut)"}
     meta["conventions"] = dict(CONVENTIONS)

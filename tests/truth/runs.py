@@ -124,7 +124,11 @@ SPECS: dict[str, Spec] = {
     "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
     # breakaways from strokes at 10, 30 and 100 mm/s, twice each way
-    "breakaway-2k": Spec(P.breakaway_plan, 2000.0, REAL, 19, SHARP_PEAK),
+    "breakaway-2k": Spec(P.breakaway_plan, 2000.0, Artefacts(model_record=True), 19, SHARP_PEAK),
+    # the same strokes started at 25 m/s²: no breakaway the sensors resolve
+    "breakaway-2k-fast-starts": Spec(
+        lambda: P.breakaway_plan(accel=25.0), 2000.0, Artefacts(model_record=True), 22, SHARP_PEAK
+    ),
     "breakaway-2k-encoder-10um": Spec(
         P.breakaway_plan, 2000.0, Artefacts(displacement_step_m=1e-5), 20, SHARP_PEAK
     ),
@@ -146,6 +150,20 @@ SPECS: dict[str, Spec] = {
         lambda: P.thermal_spring_plan(speeds=(0.003, 0.02)),
         1000.0,
         Artefacts(gas_time_constant_s=THERMAL_TAU_S, gas_leak_per_s=LEAK_PER_S),
+        20,
+    ),
+    # the same two with a model record (the strut's geometry and charges), which identify
+    # takes as its nominal
+    "thermal-spring-1k-model": Spec(
+        lambda: P.thermal_spring_plan(speeds=(0.003, 0.02)),
+        1000.0,
+        Artefacts(gas_time_constant_s=THERMAL_TAU_S, model_record=True),
+        19,
+    ),
+    "thermal-leak-1k-model": Spec(
+        lambda: P.thermal_spring_plan(speeds=(0.003, 0.02)),
+        1000.0,
+        Artefacts(gas_time_constant_s=THERMAL_TAU_S, gas_leak_per_s=LEAK_PER_S, model_record=True),
         20,
     ),
     "thermal-slow-1k": Spec(

@@ -1,0 +1,46 @@
+"""``rigctl identify``'s static friction is the breakaway peak measured in the runs (the
+analysis' own measurement, ``characteristics.static_friction``), not the friction at the
+slowest constant velocity pushed through the look-up's assumed shape (v_p, v_d).
+
+Truth: the independent truth bench (``tests/truth``), strokes from rest at 10, 30 and
+100 mm/s (``breakaway-2k``); the static friction of its friction law
+(``TruthStrut.friction_static``, from its formula). Before, identify wrote the 10 mm/s
+region's friction through v_p = 5 mm/s, v_d = 50 mm/s as "identified" (about half the truth,
+with an interval of ±0.05 N).
+"""
+
+from __future__ import annotations
+
+from tests.truth import runs
+
+
+def test_static_friction_from_the_breakaways_holds_the_truth(tmp_path_factory):
+    from rigctl.identify import identify
+
+    run = runs.get("breakaway-2k", tmp_path_factory)
+    result = identify([run.path], only=("friction",))
+    (group,) = [g for g in result.groups if g.group == "friction"]
+    est = {e.name: e for e in group.estimates}
+    for direction in ("compression", "rebound"):
+        truth = abs(run.strut.friction_static(direction))
+        e = est[f"friction_static_{direction}_N"]
+        assert e.low <= truth <= e.high, (direction, e.value, e.low, e.high, truth)
+        assert abs(e.value - truth) <= 0.05 * truth, (direction, e.value, truth)
+        assert e.n == 6 and "breakaway" in e.note
+
+
+def test_without_breakaways_the_static_friction_is_not_claimed(tmp_path_factory):
+    """The same strokes started at 25 m/s²: no breakaway is resolved, so the static friction
+    stays nominal with the reason, and the group is not "identified"."""
+    from rigctl.identify import identify
+
+    run = runs.get("breakaway-2k-fast-starts", tmp_path_factory)
+    result = identify([run.path], only=("friction",))
+    (group,) = [g for g in result.groups if g.group == "friction"]
+    assert group.status != "identified"
+    names = {e.name for e in group.estimates}
+    reasons = {u.name: u.reason for u in group.undetermined}
+    for direction in ("compression", "rebound"):
+        name = f"friction_static_{direction}_N"
+        assert name not in names
+        assert "breakaway" in reasons[name], reasons
