@@ -166,6 +166,9 @@ class Analysis:
     breakaways: pd.DataFrame = field(
         default_factory=lambda: pd.DataFrame(columns=C.BREAKAWAY_COLUMNS)
     )
+    #: each accumulator's gas reading at every rest (``rest.gas_rests``): what the charge
+    #: drift (``rest.charge_drift``) is read from
+    gas_rests: list[GasRest] = field(default_factory=list)
     #: sinusoidal tests (``analysis.sine``); None when the run has no sine motion
     sine: S.SineResult | None = None
     #: the samples the figures draw, when gathered in blocks (None: from ``samples``)
@@ -841,6 +844,7 @@ def _analyze_beside(
         findings=findings,
         gaps=gaps if gaps is not None else pd.DataFrame(),
         timings_s=timings,
+        gas_rests=rests,
         sine=sine,
     )
 
@@ -1014,6 +1018,8 @@ class BlockCharacteristics:
     loops: pd.DataFrame
     #: the spring table (``spring_stream``: equal to ``characteristics.spring_table``'s)
     spring: pd.DataFrame
+    #: each accumulator's gas reading at every rest (``Analysis.gas_rests``)
+    gas_rests: list[GasRest]
     #: the model comparison (None when the model is not run: ``analyze_run`` says why)
     comparison: pd.DataFrame | None
     #: the samples the overview and residual figures draw (``Analysis.traces``)
@@ -1536,6 +1542,7 @@ def characterise_in_blocks(
         breakaways=breakaways,
         loops=loops,
         spring=spring_tab,
+        gas_rests=rests,
         comparison=comparison,
         drawn=drawn,
         findings=findings,
@@ -1612,6 +1619,7 @@ def analyze_in_blocks(
         friction_summary=b.friction_summary,
         breakaways=b.breakaways,
         spring=b.spring,
+        gas_rests=b.gas_rests,
         loops=b.loops,
         comparison=b.comparison,
         model=model,

@@ -227,6 +227,9 @@ class GasRest:
     slope_Pa_s: float
     slope_u_Pa_s: float
     n: int
+    #: the readings' SD about the line [Pa]: the transducer's noise (and what of the gas'
+    #: relaxation a line does not follow), an upper bound on the noise where none is stated
+    std_Pa: float = math.nan
 
 
 def gas_rests(
@@ -307,6 +310,7 @@ def _line(
         slope,
         (std / math.sqrt(sxx) if sxx > 0 else math.inf) * inflate,
         n,
+        std,
     )
 
 

@@ -109,6 +109,7 @@ from typing import Any
 import numpy as np
 from scipy import optimize, stats
 
+from rigctl.analysis.rest import ChargeDrift, charge_drift
 from rigctl.identify._result import Estimate, GroupResult, LeftOut, Undetermined, interval
 from rigctl.identify._runs import Run
 
@@ -141,6 +142,12 @@ P_OUTLIER = 1e-3
 #: more than this many times their SEs (the scale factor S), or the joint value lies further
 #: than this many of its SEs from their weighted mean
 MAX_SCALE = 3.0
+#: a residual is systematic, not noise, when its lag-one autocorrelation (at the decimated
+#: samples, ``DECIMATE``: the transducers' low-pass leaves their noise there nearly
+#: uncorrelated) exceeds this: more than half of each residual is carried into the next
+SYSTEMATIC_RHO1 = 0.5
+#: where a channel's noise SD comes from when the run states it
+STATED = "calibration record"
 #: model evaluations the fit may take (each runs every spring run through the model once)
 MAX_NFEV = 60
 #: a value this close (relative to the bound interval) to a bound counts as at the bound
@@ -162,8 +169,12 @@ class _Series:
     rate_hz: float
     #: ADC quantum of each gas-pressure channel [Pa] (NaN: not recorded)
     quantum: dict[int, float]
-    #: stated noise SD of each gas-pressure channel [Pa] (calibration record; NaN: none)
+    #: noise SD of each gas-pressure channel [Pa] (NaN: none known) and where it is from:
+    #: the calibration record, else the readings' SD about a line over the run's rests
     noise: dict[int, float]
+    noise_source: dict[int, str]
+    #: the charge drift of each accumulator read at the run's rests (``rest.charge_drift``)
+    drifts: list[ChargeDrift]
 
 
 def _series(run: Run) -> _Series | None:
@@ -188,7 +199,18 @@ def _series(run: Run) -> _Series | None:
     dt = np.diff(t)
     rate = 1.0 / float(np.median(dt)) if dt.size else math.nan
     quantum, noise = _channel_records(run)
-    return _Series(run, t, x, cur, v1, v2, meas, pick, rate, quantum, noise)
+    source = {k: STATED for k in noise if math.isfinite(noise[k])}
+    for k in (1, 2):
+        if k in source:
+            continue
+        sds = [r.std_Pa for r in run.analysis.gas_rests if r.accumulator == k]
+        sds = [v for v in sds if math.isfinite(v) and v > 0]
+        if sds:
+            # an upper bound: the SD about a line holds what of the relaxation a line misses
+            noise[k] = float(np.median(sds))
+            source[k] = f"none stated: the readings' median SD about a line at {len(sds)} rests"
+    drifts = charge_drift(run.analysis.gas_rests)
+    return _Series(run, t, x, cur, v1, v2, meas, pick, rate, quantum, noise, source, drifts)
 
 
 def _channel_records(run: Run) -> tuple[dict[int, float], dict[int, float]]:
@@ -297,10 +319,44 @@ def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             undetermined=undetermined,
         )
     active = [s for s in series if s.run.name in used]
+    left_out: list[LeftOut] = []
+    leaking = {s.run.name: d for s in active if (d := _drifting(s))}
+    if leaking:
+        # a charge that drifts through a run (a leak) is no one charge pressure: the run is
+        # not fitted, and a parameter only it excited stays nominal, said so with the rate
+        left_out += [_left_out_drifting(name, d) for name, d in leaking.items()]
+        words = "; ".join(f"{name}: {_drift_words(d)}" for name, d in leaking.items())
+        was_free = set(free)
+        active = [s for s in active if s.run.name not in leaking]
+        free, undetermined, used = _free_parameters(active, fixed, nominal)
+        undetermined = [
+            replace(
+                u,
+                reason=(
+                    "not determined by these runs: the gas charge drifts through the run(s) "
+                    f"that excite it ({words}): one charge pressure does not describe them, "
+                    "and the pressures' misfit would be read as the other gas parameters' "
+                    "(a tight accumulator's run determines it)"
+                ),
+            )
+            if u.name in was_free
+            else u
+            for u in undetermined
+        ]
+        if not free:
+            return GroupResult(
+                "gas",
+                "refused",
+                f"the gas charge drifts through every run that excites the gas group ({words}): "
+                "a leak; no single charge pressure describes them, no value is written",
+                undetermined=undetermined,
+                runs=tuple(sorted(leaking)),
+                left_out=left_out,
+            )
     fit = _fit_determined(active, nominal, free, undetermined, used, None)
     if isinstance(fit, GroupResult):
+        fit.left_out = left_out + fit.left_out
         return fit
-    left_out: list[LeftOut] = []
     # both tests on the joint fit's linearisation (no model evaluation), the second among the
     # runs the first keeps; then one fit of the runs kept
     checks = _run_checks(fit)
@@ -312,6 +368,18 @@ def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         gone = {c.name for c in drop}
         kept = [s for s in active if s.run.name not in gone]
         if not kept:
+            specs = nominal.specs()
+            undetermined = undetermined + [
+                Undetermined(
+                    n,
+                    "gas",
+                    getattr(nominal, n),
+                    specs[n].unit,
+                    "not determined by these runs: the model cannot follow the run(s) that "
+                    "excite it (left out: see the reason below); no value of it is claimed",
+                )
+                for n in fit.free
+            ]
             return GroupResult(
                 "gas",
                 "refused",
@@ -349,6 +417,32 @@ def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     return _result(fit, nominal, undetermined, used, left_out, checks)
 
 
+def _drifting(s: _Series) -> list[ChargeDrift]:
+    """The accumulators of ``s`` whose charge drifts through the run (``rest.charge_drift``
+    of its rests, as ``rigctl analyze`` reads it) and that the run strokes."""
+    stroked = [k for k, names in _excited([s]).items() if names]
+    return [d for d in s.drifts if d.drifting and d.accumulator in stroked]
+
+
+def _drift_words(drifts: list[ChargeDrift]) -> str:
+    return ", ".join(
+        f"accumulator {d.accumulator}'s charge {'falls' if d.rate_per_s < 0 else 'rises'} "
+        f"{abs(d.pct_per_h):.3g} %/h (± {d.rate_u_per_s * 360000:.2g} %/h; "
+        f"{abs(d.kpa_per_min):.3g} kPa/min) over {d.n_rests} rests in {d.span_s:.0f} s"
+        for d in drifts
+    )
+
+
+def _left_out_drifting(name: str, drifts: list[ChargeDrift]) -> LeftOut:
+    return LeftOut(
+        name,
+        f"its gas charge drifts through the run: {_drift_words(drifts)} (each rest's settled "
+        "pressure p + τ·dp/dt at one position, rigctl analyze's charge drift): a leak; one "
+        "charge pressure does not describe it",
+        "not fitted",
+    )
+
+
 def _fit_determined(
     active: list[_Series],
     nominal: Any,
@@ -360,7 +454,6 @@ def _fit_determined(
     """The fit in the parameters the runs determine (the others are dropped, stay nominal and
     are added to ``undetermined``, and the fit repeated)."""
     specs = nominal.specs()
-    tau = "thermal_time_constant_s"
     free = list(free)
     while True:
         fit = _fit(active, nominal, free, x0)
@@ -373,26 +466,14 @@ def _fit_determined(
         ]
         if not weak:
             return fit
+        at_noise = _noise_limited_rel_se(fit)
         for n in weak:
+            j = free.index(n)
+            reason = _weak_reason(fit, n, float(fit.rel_se[j]), float(at_noise[j]))
             if x0 is not None:
                 x0 = np.delete(x0, free.index(n))
             free.remove(n)
-            undetermined.append(
-                Undetermined(
-                    n,
-                    "gas",
-                    getattr(nominal, n),
-                    specs[n].unit,
-                    "not determined by these runs: the measured pressures hardly depend on it "
-                    f"(relative standard error above {MAX_RELATIVE_SE:.0%}"
-                    + (
-                        "; strokes faster than the gas's heat exchange and holds after them "
-                        "determine τ)"
-                        if n == tau
-                        else ")"
-                    ),
-                )
-            )
+            undetermined.append(Undetermined(n, "gas", getattr(nominal, n), specs[n].unit, reason))
         if not free:
             return GroupResult(
                 "gas",
@@ -425,6 +506,8 @@ class _Rows:
     noise: list[float]
     no_quantum: list[str]
     timing_sd_s: float
+    #: per channel: where its noise SD is from (``_Series.noise_source``)
+    noise_source: list[str] = field(default_factory=list)
 
 
 def _rows(series: list[_Series]) -> _Rows:
@@ -432,6 +515,7 @@ def _rows(series: list[_Series]) -> _Rows:
     names: list[str] = []
     quanta: list[float] = []
     noise: list[float] = []
+    noise_source: list[str] = []
     no_quantum: list[str] = []
     for i, s in enumerate(series):
         tp = s.t[s.pick]
@@ -447,6 +531,7 @@ def _rows(series: list[_Series]) -> _Rows:
                 no_quantum.append(names[-1])
             quanta.append(q if math.isfinite(q) else 0.0)
             noise.append(s.noise.get(k, math.nan))
+            noise_source.append(s.noise_source.get(k, "none"))
 
     def cat(parts: list[np.ndarray], dtype: Any) -> np.ndarray:
         return np.concatenate(parts) if parts else np.zeros(0, dtype)
@@ -455,7 +540,7 @@ def _rows(series: list[_Series]) -> _Rows:
         cat(runs, np.int64), cat(times, float), np.zeros(0, np.int64), cat(rates, float),
         cat(channels, np.int64),
         names, quanta, noise, no_quantum,
-        max(0.5 / (math.sqrt(3.0) * s.rate_hz) for s in series),
+        max(0.5 / (math.sqrt(3.0) * s.rate_hz) for s in series), noise_source,
     )  # fmt: skip
 
 
@@ -672,6 +757,8 @@ class _RunCheck:
     chi2: float = math.nan
     dof: int = 0
     p: float = math.nan
+    #: words for the worst channel's residual when far beyond the noise (``_systematic_words``)
+    systematic: str = ""
 
 
 def _run_checks(fit: _Fit) -> list[_RunCheck]:
@@ -685,20 +772,93 @@ def _run_checks(fit: _Fit) -> list[_RunCheck]:
         own = _determined(fit, mask)
         channel = fit.rows.channel[mask]
         ratio, worst, rms_all = math.nan, "", float(np.sqrt(np.mean(own.r**2)))
+        systematic = ""
         for c in np.unique(channel):
-            rms = float(np.sqrt(np.mean(own.r[channel == c] ** 2)))
+            part = own.r[channel == c]
+            rms = float(np.sqrt(np.mean(part**2)))
             noise = fit.rows.noise[c]
             k = fit.rows.channel_name[c].rsplit(" ", 1)[1]
             if math.isfinite(noise) and not (rms / noise <= ratio):
                 ratio = rms / noise
                 worst = (
-                    f"{k} RMS {rms / 1e3:.3g} kPa, {ratio:.1f}x its transducer's stated noise "
-                    f"{noise / 1e3:.3g} kPa (calibration record)"
+                    f"{k} RMS {rms / 1e3:.3g} kPa, {ratio:.1f}x its transducer's "
+                    f"{'stated ' if fit.rows.noise_source[c] == STATED else ''}noise "
+                    f"{noise / 1e3:.3g} kPa ({fit.rows.noise_source[c]})"
                 )
+                systematic = _systematic_words(part, ratio)
         if not worst:
             worst = f"RMS {rms_all / 1e3:.3g} kPa (no noise in the calibration record)"
-        out.append(_RunCheck(i, s.run.name, own.cols, own.value, own.cov, rms_all, ratio, worst))
+        out.append(
+            _RunCheck(
+                i, s.run.name, own.cols, own.value, own.cov, rms_all, ratio, worst,
+                systematic=systematic,
+            )
+        )  # fmt: skip
     return out
+
+
+def _systematic_words(r: np.ndarray, ratio: float) -> str:
+    """Words for a residual far beyond the noise (over ``MAX_NOISE_RATIO`` times) that is
+    systematic (lag-one autocorrelation over ``SYSTEMATIC_RHO1``); "" otherwise."""
+    if not ratio > MAX_NOISE_RATIO:
+        return ""
+    rho = _lag_one(r)
+    if rho <= SYSTEMATIC_RHO1:
+        return ", far beyond the noise"
+    return (
+        f", far beyond the noise and systematic (lag-one autocorrelation {rho:.2f}, over "
+        f"{SYSTEMATIC_RHO1:g}): a misfit of the model, not noise"
+    )
+
+
+def _noise_limited_rel_se(fit: _Fit) -> np.ndarray:
+    """Each parameter's relative SE if the residuals were the transducers' noise alone (white,
+    each channel's noise SD): (JᵀJ)⁻¹Jᵀ·diag(σ²)·J(JᵀJ)⁻¹. How much the pressures depend on
+    the parameter, apart from how well the model follows them; NaN without a noise SD."""
+    sigma = np.asarray(fit.rows.noise, dtype=float)[fit.rows.channel]
+    if not sigma.size or not np.isfinite(sigma).all():
+        return np.full(len(fit.free), math.nan)
+    try:
+        inv = np.linalg.inv(fit.jac.T @ fit.jac)
+    except np.linalg.LinAlgError:
+        return np.full(len(fit.free), math.nan)
+    cov = inv @ (fit.jac.T * sigma**2) @ fit.jac @ inv
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(np.sqrt(np.diag(cov)) / np.abs(fit.value), dtype=float)
+
+
+def _weak_reason(fit: _Fit, name: str, rel: float, noise_rel: float) -> str:
+    """Why ``name`` (relative SE ``rel`` over ``MAX_RELATIVE_SE``) is not determined: the
+    pressures hardly depend on it (its SE at the noise alone, ``noise_rel``, is over the
+    limit too), or the model does not follow the runs (the residual far beyond the noise)."""
+    tau = "thermal_time_constant_s"
+    noise = np.asarray(fit.rows.noise, dtype=float)
+    if math.isfinite(noise_rel) and noise_rel <= MAX_RELATIVE_SE:
+        ratio = fit.rms / float(np.sqrt(np.mean(noise**2)))
+        systematic = (
+            f", systematic (lag-one autocorrelation {fit.rho1:.2f})"
+            if fit.rho1 > SYSTEMATIC_RHO1
+            else ""
+        )
+        return (
+            f"not determined by these runs: its relative standard error is {rel:.0%}, above "
+            f"{MAX_RELATIVE_SE:.0%}, though the measured pressures do depend on it (with "
+            f"residuals at the transducers' noise it would be {noise_rel:.1%}): the fit leaves "
+            f"RMS {fit.rms / 1e3:.3g} kPa, {ratio:.1f}x the noise{systematic}, so the model "
+            "does not follow these runs with one value of it"
+        )
+    at_noise = (
+        f"; at the transducers' noise alone {noise_rel:.0%}" if math.isfinite(noise_rel) else ""
+    )
+    return (
+        "not determined by these runs: the measured pressures hardly depend on it "
+        f"(relative standard error above {MAX_RELATIVE_SE:.0%}{at_noise}"
+        + (
+            "; strokes faster than the gas's heat exchange and holds after them determine τ)"
+            if name == tau
+            else ")"
+        )
+    )
 
 
 def _against_others(fit: _Fit, checks: list[_RunCheck]) -> list[_RunCheck]:
@@ -756,7 +916,7 @@ def _left_out(check: _RunCheck, fit: _Fit, nominal: Any) -> LeftOut:
     if check.ratio > MAX_NOISE_RATIO:
         reason = (
             "the model cannot follow its gas pressures: fitted on its own, "
-            f"{check.worst}, above {MAX_NOISE_RATIO:g}x"
+            f"{check.worst}, above {MAX_NOISE_RATIO:g}x{check.systematic}"
         )
     else:
         reason = (
