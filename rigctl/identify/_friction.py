@@ -5,9 +5,12 @@ The static friction written is the breakaway peak, measured as ``rigctl analyze`
 pooled: the median of the peaks, SE from their scatter and the method's bias, dof n − 1); the
 look-up's peak is the breakaway peak, so no shape constant enters. With fewer than
 ``MIN_BREAKAWAYS`` resolved breakaways in a direction it stays nominal, the reason printed,
-and the group is "partial". The static level of the region solve below rests on the assumed
-v_p, v_d and is not written (``_identify_from_regions`` keeps it for the dynamic levels'
-joint solve, whose notes give the shape's effect on them).
+and the group is "partial". The dynamic level is solved with the breakaways' F_s where they
+give it (its SE, and its few degrees of freedom, carried into F_d's: Welch–Satterthwaite);
+where they do not, by the region solve below, whose static level rests on the assumed v_p,
+v_d and is not written; and when that one is not determined either (held nominal), F_d comes
+only from the regions where the decay leaves under ``NEGLIGIBLE_DECAY`` of F_s − F_d, the
+nominal F_s's whole value times its weight in F_d's SE, or F_d is not determined.
 
 From the analysis' friction table (``analysis.characteristics.friction_tables``: friction =
 load cell − p_strut·A_piston over each constant-velocity region) of every run:
@@ -108,6 +111,10 @@ SAMPLES_PER_INDEPENDENT = 5
 #: stick-slip peak over the dynamic level, e(v) = exp(−(|v| − v_p)/v_d); below it F_s would
 #: rest on the nominal v_d (a gain 1/e(v) on the region's value and on any error of v_d)
 MIN_PEAK_LEFT = 0.25
+#: with F_s undetermined (held nominal), F_d comes only from the regions whose decay
+#: e(v) = exp(−(|v| − v_p)/v_d) is at most this: the nominal F_s, wrong by its whole value,
+#: then moves F_d by at most this fraction of it
+NEGLIGIBLE_DECAY = 0.01
 
 #: F_s and F_d solved jointly move 1/|1 − g| times the error of either relation (g the
 #: coupling of the two, ``_coupling``): over this gain the runs do not tell them apart (fast
@@ -209,15 +216,14 @@ def _static_from_breakaways(
         "them: each onset's peak on its own friction trace), SE from their scatter and the "
         "method's bias; the look-up's peak is the breakaway peak, so no shape constant enters "
         f"(peaks at {np.nanmin(speeds):.2g}-{np.nanmax(speeds):.2g} mm/s); the dynamic level "
-        "is solved from the constant-velocity regions as before, not with this value",
+        "is solved with this value, its SE carried into the dynamic's",
     )
 
 
 def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     """Static and dynamic friction per direction (module docstring)."""
-    result = _identify_from_regions(runs, fixed)
     if _table(runs).empty:
-        return result
+        return _identify_from_regions(runs, fixed)
     found = _breakaways(runs)
     nominal = runs[0].nominal
     statics = {
@@ -225,6 +231,11 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         for d in _SIGN
         if f"friction_static_{d}_N" not in fixed
     }
+    # F_d is solved with the breakaways' F_s where they give it (its SE carried into F_d's)
+    measured = {
+        n: (e.value, e.se, max(e.n - 1, 1)) for n, e in statics.items() if isinstance(e, Estimate)
+    }
+    result = _identify_from_regions(runs, fixed, measured)
     estimates = [e for e in result.estimates if e.name not in statics]
     undetermined = [u for u in result.undetermined if u.name not in statics]
     for got in statics.values():
@@ -261,9 +272,16 @@ def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     return GroupResult("friction", status, message, estimates, undetermined, corr, runs=result.runs)
 
 
-def _identify_from_regions(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
+def _identify_from_regions(
+    runs: list[Run],
+    fixed: dict[str, float],
+    measured: dict[str, tuple[float, float, int]] | None = None,
+) -> GroupResult:
     """Friction per direction from the constant-velocity regions (module docstring); the
-    static values of this are replaced by the breakaways' (``identify_friction``)."""
+    static values of this are replaced by the breakaways' (``identify_friction``), and
+    ``measured`` (name -> (value, SE, dof)) gives the static levels the breakaways determined: F_d
+    is solved with them, their SE carried into its."""
+    measured = measured or {}
     table = _table(runs)
     nominal = runs[0].nominal
     names = [
@@ -312,9 +330,9 @@ def _identify_from_regions(runs: list[Run], fixed: dict[str, float]) -> GroupRes
         peak_left = float(_decay(np.array([peak_speed]), nominal)[0])
         # what each level is solved with when it is not solved for: --fix, or the nominal
         # value of one the runs leave undetermined (said so below)
-        known_s = fixed.get(static)
+        known_s = fixed.get(static, measured[static][0] if static in measured else None)
         known_d = fixed.get(dynamic)
-        static_free = static not in fixed
+        static_free = static not in fixed and static not in measured
         dynamic_free = dynamic not in fixed
         weights = _level_weights(fast) if len(fast) else None
         static_reason = ""
@@ -332,6 +350,32 @@ def _identify_from_regions(runs: list[Run], fixed: dict[str, float]) -> GroupRes
                 "(slow strokes from rest, procedures/friction.toml, excite it)"
             )
             known_s = float(getattr(nominal, static))
+            if dynamic_free and len(fast):
+                # F_d would rest on the nominal F_s through each region's decay e_i: only the
+                # regions where e_i is negligible give it
+                e = _decay(np.abs(fast["velocity_m_s"].to_numpy(dtype=float)), nominal)
+                if not (e <= NEGLIGIBLE_DECAY).any():
+                    reason = (
+                        f"not determined by these runs: F_s is not ({static} stays nominal), "
+                        f"and every {direction} region faster than "
+                        f"{DYNAMIC_FRICTION_MIN_M_S:g} m/s ({_speeds_mm_s(fast)} mm/s) keeps "
+                        f"more than {NEGLIGIBLE_DECAY:.0%} of F_s − F_d (e = exp(−(|v| − v_p)"
+                        f"/v_d), the nominal v_d = {nominal.friction_decay_velocity_m_s:g} "
+                        "m/s): F_d would rest on the nominal F_s (strokes faster than "
+                        f"{_negligible_speed_mm_s(nominal):.0f} mm/s, or gentle starts from "
+                        "rest for F_s, determine it)"
+                    )
+                    undetermined.append(
+                        Undetermined(dynamic, "friction", getattr(nominal, dynamic), "N", reason)
+                    )
+                    undetermined.append(
+                        Undetermined(
+                            static, "friction", getattr(nominal, static), "N", static_reason
+                        )
+                    )
+                    continue
+                fast = fast[e <= NEGLIGIBLE_DECAY]
+                weights = _level_weights(fast)
         rel = _relations(peak_row, fast, weights, nominal)
         if static_free and not static_reason and weights is None and known_d is None:
             if rel.c_d > 0:
@@ -371,7 +415,7 @@ def _identify_from_regions(runs: list[Run], fixed: dict[str, float]) -> GroupRes
                     )
             continue
         f_s, f_d = _solve(rel, known_s, known_d)
-        solve_words = _solve_words(rel, known_s, known_d, fixed, static, dynamic)
+        solve_words = _solve_words(rel, known_s, known_d, fixed, static, dynamic, measured)
         solved = {static: f_s} if known_s is None else {}
         if known_d is None:
             solved[dynamic] = f_d
@@ -467,6 +511,28 @@ def _identify_from_regions(runs: list[Run], fixed: dict[str, float]) -> GroupRes
             se, dof, shape, terms_d = _shape_uncertainty(
                 "F_d", solve.dynamic, None, peak_speed, runs[0], se, dof
             )
+            if static in measured and static not in fixed:
+                f_s_value, f_s_se, f_s_dof = measured[static]
+                held = abs(rel.b) * f_s_se
+                # the breakaways' few degrees of freedom carried with it (Welch–Satterthwaite)
+                dof = _welch([(se**2, dof), (held**2, f_s_dof)])
+                se = math.hypot(se, held)
+                how += (
+                    f"; F_s from the breakaways, {f_s_value:.4g} ± {f_s_se:.2g} N "
+                    f"({f_s_dof} dof): it moves F_d by {abs(rel.b):.2g} N per N, {held:.2g} N "
+                    "in the SE"
+                )
+            if static_reason and static_free:
+                # the nominal F_s it was solved with: its whole value as the error it may have
+                held = abs(rel.b) * abs(float(known_s or 0.0))
+                se = math.hypot(se, held)
+                how += (
+                    f"; F_s not determined: F_d from the {len(fast)} region(s) faster than "
+                    f"{_negligible_speed_mm_s(nominal):.0f} mm/s only, where the stick-slip "
+                    f"decay leaves under {NEGLIGIBLE_DECAY:.0%} of F_s − F_d; the nominal F_s "
+                    f"moves it by {abs(rel.b):.2g} N per N, {held:.2g} N (its whole value) "
+                    "in the SE"
+                )
             if static_free and not static_reason:
                 # both from one solve: correlated through it (and through a stated shape σ)
                 se_s = estimates[-1].se
@@ -517,6 +583,12 @@ def _identify_from_regions(runs: list[Run], fixed: dict[str, float]) -> GroupRes
         correlation if pairs else pd.DataFrame(),
         runs=tuple(sorted(set(table["run"]))),
     )
+
+
+def _negligible_speed_mm_s(nominal: StrutParams) -> float:
+    """The speed [mm/s] above which the decay is under ``NEGLIGIBLE_DECAY``."""
+    v_p, v_d = nominal.friction_peak_velocity_m_s, nominal.friction_decay_velocity_m_s
+    return (v_p - v_d * math.log(NEGLIGIBLE_DECAY)) * 1e3
 
 
 def _decay(speed: np.ndarray, nominal: StrutParams) -> np.ndarray:
@@ -613,7 +685,9 @@ def _solve_words(
     fixed: dict[str, float],
     static: str,
     dynamic: str,
+    measured: dict[str, tuple[float, float, int]] | None = None,
 ) -> str:
+    measured = measured or {}
     if known_s is None and known_d is None:
         gain = _coupling(rel)
         return (
@@ -628,8 +702,14 @@ def _solve_words(
         src = "--fix" if dynamic in fixed else "nominal: no region determines it"
         return f"F_s solved with F_d = {known_d:g} N ({src})"
     if known_d is None:
-        src = "--fix" if static in fixed else "nominal: not determined by these runs"
-        return f"F_d solved with F_s = {known_s:g} N ({src})"
+        src = (
+            "--fix"
+            if static in fixed
+            else "the breakaways'"
+            if static in measured
+            else "nominal: not determined by these runs"
+        )
+        return f"F_d solved with F_s = {known_s:.4g} N ({src})"
     return ""
 
 

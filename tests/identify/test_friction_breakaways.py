@@ -44,3 +44,26 @@ def test_without_breakaways_the_static_friction_is_not_claimed(tmp_path_factory)
         name = f"friction_static_{direction}_N"
         assert name not in names
         assert "breakaway" in reasons[name], reasons
+
+
+def test_without_the_static_friction_the_dynamic_comes_from_strokes_past_the_decay(
+    tmp_path_factory,
+):
+    """A damping envelope (fast starts: no breakaway resolved) on a strut whose friction is a
+    plain Coulomb level, 48 / 72 N: the static friction stays nominal, and the dynamic level
+    comes from the strokes where the look-up's decay leaves under 1 % of F_s − F_d, the nominal
+    F_s's effect in its SE. Before, it was solved with the nominal F_s through the decay of
+    every stroke from 40 mm/s: about a quarter of the truth, with an interval far from it."""
+    from rigctl.identify import identify
+
+    run = runs.get("damping-2k-flat-friction-model", tmp_path_factory)
+    result = identify([run.path], only=("friction",))
+    (group,) = [g for g in result.groups if g.group == "friction"]
+    est = {e.name: e for e in group.estimates}
+    reasons = {u.name: u.reason for u in group.undetermined}
+    for direction in ("compression", "rebound"):
+        assert f"friction_static_{direction}_N" in reasons
+        e = est[f"friction_dynamic_{direction}_N"]
+        truth = abs(run.strut.friction_dynamic(direction))
+        assert e.low <= truth <= e.high, (direction, e.value, e.low, e.high, truth)
+        assert "F_s not determined: F_d from the" in e.note

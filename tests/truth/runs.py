@@ -151,6 +151,14 @@ SPECS: dict[str, Spec] = {
     ),
     # no stick-slip peak (static = dynamic): a largest value of a noisy plateau is its noise's
     "breakaway-1k-flat": Spec(P.breakaway_plan, 1000.0, REAL, 26, FLAT_FRICTION),
+    # the damping envelope's fast starts (no breakaway resolved) on that strut, with its model
+    "damping-2k-flat-friction-model": Spec(
+        lambda: P.damping_plan(currents=(0.75,)),
+        2000.0,
+        Artefacts(model_record=True),
+        27,
+        FLAT_FRICTION,
+    ),
     "breakaway-2k-encoder-10um": Spec(
         P.breakaway_plan, 2000.0, Artefacts(displacement_step_m=1e-5), 20, SHARP_PEAK
     ),
