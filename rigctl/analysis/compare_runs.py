@@ -441,9 +441,12 @@ def keyed_differences(
     assert merged is not None
     ref = f"{value}[{keys[0]}]"
     for key in keys[1:]:
-        merged[f"diff[{key}]"] = merged[f"{value}[{key}]"] - merged[ref]
+        # as floats: a table no run has rows in is all object columns
+        merged[f"diff[{key}]"] = merged[f"{value}[{key}]"].astype(float) - merged[ref].astype(float)
         if u:
-            merged[f"diff_u[{key}]"] = np.hypot(merged[f"u[{keys[0]}]"], merged[f"u[{key}]"])
+            merged[f"diff_u[{key}]"] = np.hypot(
+                merged[f"u[{keys[0]}]"].astype(float), merged[f"u[{key}]"].astype(float)
+            )
     return _order_columns(merged, keys, len(by))
 
 
