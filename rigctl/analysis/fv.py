@@ -329,6 +329,7 @@ FV_COLUMNS = [
     "agrees_with_segment",
     "status",
     "notes",
+    "setpoint_velocity_m_s",
 ]
 
 
@@ -376,6 +377,11 @@ def fv_points(
     indicator of fig. 4.9.
     """
     ch = ChannelView.of(samples)
+    setpoint = (
+        samples["setpoint"].to_numpy(dtype=float)
+        if "setpoint" in samples.columns
+        else np.full(len(samples), np.nan)
+    )
     findings: list[Finding] = []
     rows = []
     missing_reported: set[str] = set()
@@ -482,6 +488,7 @@ def fv_points(
         ps_stat = stat_ps[i] if np.isfinite(ps).mean() >= 0.9 else RobustMean.empty()
         fluct = dp_stat.std_line if ok_p.mean() >= 0.9 else ps_stat.std_line
         rate = ps_stat.slope * piston_rate_hz(r)
+        v_setpoint = _line_fit(setpoint[a:b])[0] * piston_rate_hz(r)
         v_valve = float(r.velocity_m_s)
         if math.isfinite(rate):
             v_valve -= compliance * rate / piston_area_m2
@@ -527,6 +534,7 @@ def fv_points(
                 "velocity_std_m_s": float(r.velocity_std_m_s),
                 "valve_velocity_m_s": v_valve,
                 "p_strut_rate_Pa_s": rate,
+                "setpoint_velocity_m_s": v_setpoint,
                 "nominal_velocity_m_s": float(getattr(r, "nominal_velocity_m_s", math.nan)),
                 "t_start_s": float(r.t_start_s),
                 "t_end_s": float(r.t_end_s),
@@ -964,3 +972,55 @@ def _per_stroke(ok: pd.DataFrame) -> pd.DataFrame:
     if not rows:
         return single
     return pd.concat([single, pd.DataFrame(rows)], ignore_index=True)
+
+
+# --- the measured velocity against the setpoint's ---------------------------------------------
+
+#: the measured velocities are said to be off the setpoint's when their median ratio differs
+#: from 1 by more than this (and three of its standard errors): a servo follows a constant
+#: velocity (its lag shifts the position, not the slope), but a short region at speed still
+#: holds the tail of its settling after the acceleration (on the simulated bench +1.4 % at
+#: 400 mm/s over 50 ms, +0.3 % at 50 mm/s over 1.2 s; the median over a run +0.9 %); a
+#: displacement transducer's sensitivity off moves every velocity, and the F–V curve's speed
+#: axis, by its whole error
+VELOCITY_SCALE_TOL = 0.02
+#: regions whose setpoint moves slower than this [m/s] are left out of the ratio (its noise
+#: and the servo's creep weigh there)
+VELOCITY_SCALE_MIN_M_S = 5e-3
+
+
+def velocity_scale(fv: pd.DataFrame) -> list[Finding]:
+    """The constant-velocity regions' measured velocity against their setpoint's (the slope of
+    the ``setpoint`` channel over the region): the median of the ratios,
+    ± 1.2533·1.4826·MAD/√n. Off 1 by more than ``VELOCITY_SCALE_TOL`` and three standard
+    errors, a warning: either the servo does not run
+    at its setpoint, or the displacement transducer's sensitivity is off (then every velocity,
+    and the F–V curve's speed axis, is off by that ratio). Within, an info. Nothing without a
+    setpoint channel or with fewer than 3 regions."""
+    if not len(fv) or "setpoint_velocity_m_s" not in fv.columns:
+        return []
+    v = fv["velocity_m_s"].to_numpy(dtype=float)
+    sp = fv["setpoint_velocity_m_s"].to_numpy(dtype=float)
+    use = np.isfinite(v) & np.isfinite(sp) & (np.abs(sp) >= VELOCITY_SCALE_MIN_M_S)
+    if use.sum() < 3:
+        return []
+    ratio = v[use] / sp[use]
+    median = float(np.median(ratio))
+    se = 1.2533 * 1.4826 * float(np.median(np.abs(ratio - median))) / math.sqrt(ratio.size)
+    told = (
+        f"the measured velocity against the setpoint's over {ratio.size} constant-velocity "
+        f"regions: {median:.4f} ± {se:.2g} of it"
+    )
+    off = median - 1.0
+    if not (abs(off) > VELOCITY_SCALE_TOL and abs(off) > 3 * se):
+        return [Finding("info", "fv", f"{told}: the displacement and the setpoint agree")]
+    return [
+        Finding(
+            "warning",
+            "fv",
+            f"{told} ({off:+.1%}): either the servo does not run at its setpoint, or the "
+            "displacement transducer's sensitivity is off, and then every velocity, the F–V "
+            "curve's speed axis and the headline's reference speeds are off by that ratio: "
+            "check the displacement calibration",
+        )
+    ]

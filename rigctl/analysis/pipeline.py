@@ -56,6 +56,7 @@ from rigctl.analysis.fv import (
     repeat_scatter,
     rest_drops,
     rest_offset_check,
+    velocity_scale,
 )
 from rigctl.analysis.headline import (
     Headline,
@@ -763,7 +764,7 @@ def _analyze_beside(
     findings += f
     drops = rest_drops(samples, kin.velocity, rate, _segment_starts(seg), range(len(samples)))
     fv, f = rest_offset_check(fv, drops, area)
-    findings += f + repeat_scatter(fv)
+    findings += f + repeat_scatter(fv) + velocity_scale(fv)
     scale, f = force_scale_check(
         region_slopes(samples, regions, area), area, consts.source_of("piston_area")
     )
@@ -1443,7 +1444,7 @@ def characterise_in_blocks(
     match_findings = list(findings)
     fv = _concat(fv_parts)
     fv, rest_findings = rest_offset_check(fv, drops, area)
-    rest_findings += repeat_scatter(fv)
+    rest_findings += repeat_scatter(fv) + velocity_scale(fv)
     scale, scale_findings = force_scale_check(slopes, area, consts.source_of("piston_area"))
     blowoff, blowoff_findings = C.blowoff_table(fv, area)
     fv, blowoff = demote(scale, "fv", fv), demote(scale, "blowoff", blowoff)

@@ -205,3 +205,43 @@ def test_repeats_of_a_strut_whose_damping_falls_with_time_disagree_and_say_how_f
     m = re.search(r"the repeats agree within their standard errors: .* χ²/dof = ([\d.]+)",
                   said["damping-2k-repeats"])  # fmt: skip
     assert m and float(m.group(1)) < 2.5, said["damping-2k-repeats"]
+
+
+def test_a_displacement_transducer_reading_3_percent_high_is_said(tmp_path_factory):
+    """The displacement reads 3 % high (the setpoint channel is the command's): every
+    measured velocity is 3 % above its setpoint's, said as a sensitivity or servo error with
+    the ratio; the same plan read right agrees with its setpoint (an info, within 1 %)."""
+    said = {}
+    for name in ("damping-2k-displacement-gain", "damping-2k-repeats"):
+        run = runs.get(name, tmp_path_factory)
+        out = tmp_path_factory.mktemp("cli") / f"{name}.analysis"
+        res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+        assert res.returncode == 0, res.stderr
+        said[name] = _findings(out)
+    pattern = (
+        r"measured velocity against the setpoint's over \d+ constant-velocity regions: ([\d.]+)"
+    )
+    m = re.search(
+        pattern + r" .* \(\+([\d.]+)%\): either the servo", said["damping-2k-displacement-gain"]
+    )
+    assert m, said["damping-2k-displacement-gain"]
+    assert float(m.group(1)) == pytest.approx(1.03, abs=2e-3)
+    m = re.search(pattern + r" ± [\d.e+-]+ of it: the displacement and the setpoint agree",
+                  said["damping-2k-repeats"])  # fmt: skip
+    assert m and abs(float(m.group(1)) - 1.0) < 0.01, said["damping-2k-repeats"]
+
+
+def test_compare_of_runs_without_a_spring_stroke(tmp_path_factory):
+    """Two damping envelopes with no stroke slow enough for a spring curve: the spring
+    comparison is empty and said so by its table, not a traceback (an empty table's columns
+    were objects, and their uncertainties' hypot failed)."""
+    a = runs.get("damping-2k-repeats", tmp_path_factory)
+    b = runs.get("damping-2k-repeats-warming", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "compare"
+    res = run_cli("compare", a.path, b.path, "--out", out, "--no-model", "--no-figures")
+    assert res.returncode == 0, res.stderr
+    assert "Traceback" not in res.stderr
+    spring = pd.read_csv(out / "compare_spring.csv")
+    assert len(spring) == 0 and "diff_u[B]" in spring.columns
+    fv = pd.read_csv(out / "compare_fv.csv")
+    assert len(fv) >= 4 and (fv["diff_pct[B]"] < 0).all()  # B's damping fell with the warming

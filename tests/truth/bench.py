@@ -156,6 +156,9 @@ class Artefacts:
     end_markers: bool = True
     #: the damping force falls by this fraction per second of the run (oil warming)
     damping_drift_per_s: float = 0.0
+    #: the displacement transducer reads this times the truth (a sensitivity error; the
+    #: setpoint channel is the command's)
+    displacement_gain: float = 1.0
     #: write a ``model_nominal`` record (the strut's geometry and charges, as a run of
     #: ``rigctl run`` carries its model; the rest left to rigctl's prototype values), which
     #: ``rigctl identify`` needs as its nominal
@@ -490,6 +493,7 @@ def generate(
         if name.startswith("p_"):
             daq[name] = daq[name] * art.pressure_gain
     daq["force"] = daq["force"] * art.load_cell_gain
+    daq["displacement"] = daq["displacement"] * art.displacement_gain
     y_disp = daq["displacement"].copy()  # before the ADC: an encoder has its own step
     td = t[::k_over]
     spikes: list[float] = []

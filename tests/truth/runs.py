@@ -134,6 +134,12 @@ SPECS: dict[str, Spec] = {
         Artefacts(damping_drift_per_s=5e-3),
         25,
     ),
+    "damping-2k-displacement-gain": Spec(
+        lambda: P.damping_plan(velocities=(0.06, 0.1, 0.2), currents=(0.75,)),
+        2000.0,
+        Artefacts(displacement_gain=1.03),
+        28,
+    ),
     "damping-2k-load-cell-gain": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
         2000.0,
