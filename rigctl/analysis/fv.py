@@ -330,6 +330,8 @@ FV_COLUMNS = [
     "status",
     "notes",
     "setpoint_velocity_m_s",
+    "p_acc1_oil_rate_Pa_s",
+    "p_acc2_oil_rate_Pa_s",
 ]
 
 
@@ -489,6 +491,9 @@ def fv_points(
         fluct = dp_stat.std_line if ok_p.mean() >= 0.9 else ps_stat.std_line
         rate = ps_stat.slope * piston_rate_hz(r)
         v_setpoint = _line_fit(setpoint[a:b])[0] * piston_rate_hz(r)
+        acc_rates = [
+            _line_fit(p[a:b])[0] * piston_rate_hz(r) for p in (ch.p_acc1_oil, ch.p_acc2_oil)
+        ]
         v_valve = float(r.velocity_m_s)
         if math.isfinite(rate):
             v_valve -= compliance * rate / piston_area_m2
@@ -535,6 +540,8 @@ def fv_points(
                 "valve_velocity_m_s": v_valve,
                 "p_strut_rate_Pa_s": rate,
                 "setpoint_velocity_m_s": v_setpoint,
+                "p_acc1_oil_rate_Pa_s": acc_rates[0],
+                "p_acc2_oil_rate_Pa_s": acc_rates[1],
                 "nominal_velocity_m_s": float(getattr(r, "nominal_velocity_m_s", math.nan)),
                 "t_start_s": float(r.t_start_s),
                 "t_end_s": float(r.t_end_s),
@@ -1024,3 +1031,54 @@ def velocity_scale(fv: pd.DataFrame) -> list[Finding]:
             "check the displacement calibration",
         )
     ]
+
+
+# --- both accumulators open: do both oil sides move? ------------------------------------------
+
+#: with both SV10 open the two accumulators' oil sides are joined downstream of the valve block
+#: and move together (up to the passages' loss); one whose pressure moves at most this fraction
+#: of the other's rate (median over the regions) is not connected
+ACC_CLOSED_RATIO = 0.2
+#: regions whose larger oil-side rate is below this [Pa/s] are left out (a slow stroke whose gas
+#: hardly moves says nothing of it)
+ACC_RATE_MIN_PA_S = 20e3
+#: the status of a point or spring bin of "both" when one accumulator reads closed
+ACC_CLOSED_STATUS = "an accumulator reads closed"
+
+
+def accumulator_check(fv: pd.DataFrame) -> tuple[pd.DataFrame, list[Finding]]:
+    """The regions with both valves open: the median ratio of each accumulator's oil-side
+    pressure rate to the other's. At most ``ACC_CLOSED_RATIO`` (over 3 or more regions), that
+    accumulator is not connected whatever its valve record says (a valve stuck closed, a coil
+    wired to the other, a wrong record): a warning, and the F–V points of "both", whose
+    downstream pressure is the mean of the two oil sides, are not "ok"
+    (``ACC_CLOSED_STATUS``)."""
+    if not len(fv) or "p_acc2_oil_rate_Pa_s" not in fv.columns:
+        return fv, []
+    both = (fv["valve1"].astype(bool) & fv["valve2"].astype(bool)).to_numpy()
+    r1 = fv["p_acc1_oil_rate_Pa_s"].to_numpy(dtype=float)
+    r2 = fv["p_acc2_oil_rate_Pa_s"].to_numpy(dtype=float)
+    with np.errstate(invalid="ignore"):
+        use = both & np.isfinite(r1) & np.isfinite(r2)
+        use &= np.maximum(np.abs(r1), np.abs(r2)) >= ACC_RATE_MIN_PA_S
+    if use.sum() < 3:
+        return fv, []
+    for k, (mine, other) in enumerate(((r1, r2), (r2, r1)), start=1):
+        ratio = float(np.median(np.abs(mine[use]) / np.abs(other[use])))
+        if ratio <= ACC_CLOSED_RATIO:
+            hit = (fv["status"].astype(str) == "ok") & pd.Series(both, index=fv.index)
+            fv = fv.assign(status=fv["status"].where(~hit, ACC_CLOSED_STATUS))
+            return fv, [
+                Finding(
+                    "warning",
+                    "fv",
+                    f"accumulator {k} reads as closed while the valves are recorded open: over "
+                    f"{int(use.sum())} constant-velocity regions with both valves open its "
+                    f"oil-side pressure moves {ratio:.0%} as fast as accumulator {3 - k}'s "
+                    "(joined, they move together): a valve stuck closed, a coil wired to the "
+                    "other valve, or a wrong valve record. The results labelled 'both' are not "
+                    f"of both accumulators, and their {int(hit.sum())} F–V point(s) that were ok "
+                    "are not (their downstream pressure is the mean of the two)",
+                )
+            ]
+    return fv, []

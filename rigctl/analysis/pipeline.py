@@ -52,6 +52,7 @@ from rigctl.analysis.force_scale import (
 from rigctl.analysis.fv import (
     TRACKING_REL_TOL,
     TRACKING_TOL_A,
+    accumulator_check,
     fv_points,
     repeat_scatter,
     rest_drops,
@@ -765,6 +766,8 @@ def _analyze_beside(
     drops = rest_drops(samples, kin.velocity, rate, _segment_starts(seg), range(len(samples)))
     fv, f = rest_offset_check(fv, drops, area)
     findings += f + repeat_scatter(fv) + velocity_scale(fv)
+    fv, f = accumulator_check(fv)
+    findings += f
     scale, f = force_scale_check(
         region_slopes(samples, regions, area), area, consts.source_of("piston_area")
     )
@@ -1445,6 +1448,8 @@ def characterise_in_blocks(
     fv = _concat(fv_parts)
     fv, rest_findings = rest_offset_check(fv, drops, area)
     rest_findings += repeat_scatter(fv) + velocity_scale(fv)
+    fv, f = accumulator_check(fv)
+    rest_findings += f
     scale, scale_findings = force_scale_check(slopes, area, consts.source_of("piston_area"))
     blowoff, blowoff_findings = C.blowoff_table(fv, area)
     fv, blowoff = demote(scale, "fv", fv), demote(scale, "blowoff", blowoff)

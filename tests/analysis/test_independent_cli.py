@@ -245,3 +245,27 @@ def test_compare_of_runs_without_a_spring_stroke(tmp_path_factory):
     assert len(spring) == 0 and "diff_u[B]" in spring.columns
     fv = pd.read_csv(out / "compare_fv.csv")
     assert len(fv) >= 4 and (fv["diff_pct[B]"] < 0).all()  # B's damping fell with the warming
+
+
+def test_an_accumulator_recorded_open_that_does_not_move_is_said(tmp_path_factory):
+    """Both accumulators commanded and recorded open, valve 2 stuck closed: accumulator 2's
+    oil side stays at its charge while accumulator 1's moves. Said, and no F–V point of "both"
+    is ok (their downstream pressure would be the mean of the two); the same plan with both
+    open says nothing of it and has ok points within the truth's bar."""
+    stuck = runs.get("damping-2k-both-valve2-stuck", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "stuck.analysis"
+    res = run_cli("analyze", stuck.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    said = " ".join(res.stderr.split())
+    assert "accumulator 2 reads as closed while the valves are recorded open" in said, said
+    fv = pd.read_csv(out / "fv.csv")
+    assert len(fv) >= 4 and (fv["accumulators"] == "both").all()
+    assert not T.claims_ok(fv).any()
+    good = runs.get("damping-2k-both", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "both.analysis"
+    res = run_cli("analyze", good.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert "reads as closed" not in res.stderr
+    fv = pd.read_csv(out / "fv.csv")
+    ok = fv[T.claims_ok(fv)]
+    assert len(ok) >= 4 and not T.fv_misses(good, ok)

@@ -159,6 +159,9 @@ class Artefacts:
     #: the displacement transducer reads this times the truth (a sensitivity error; the
     #: setpoint channel is the command's)
     displacement_gain: float = 1.0
+    #: SV10 valve 2 never opens: where "both" is commanded (and recorded, as the runner records
+    #: the commanded valve states), the strut moves on accumulator 1 alone
+    valve2_stuck_closed: bool = False
     #: write a ``model_nominal`` record (the strut's geometry and charges, as a run of
     #: ``rigctl run`` carries its model; the rest left to rigctl's prototype values), which
     #: ``rigctl identify`` needs as its nominal
@@ -462,6 +465,11 @@ def generate(
         p1, p2, pc = thermal_gas(
             strut, x, sel, t, art.gas_time_constant_s, art.gas_leak_per_s, k_over
         )
+    elif art.valve2_stuck_closed:
+        # the strut moves on accumulator 1 alone where "both" is commanded (and recorded)
+        names = list(SELECTIONS)
+        alone = np.where(sel == names.index("both"), names.index("1"), sel)
+        p1, p2, pc = _gas(strut, x, alone)
     else:
         p1, p2, pc = _gas(strut, x, sel)
     atm = strut.atmospheric_Pa

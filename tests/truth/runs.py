@@ -140,6 +140,18 @@ SPECS: dict[str, Spec] = {
         Artefacts(displacement_gain=1.03),
         28,
     ),
+    "damping-2k-both-valve2-stuck": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), selection="both"),
+        2000.0,
+        Artefacts(valve2_stuck_closed=True),
+        29,
+    ),
+    "damping-2k-both": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), selection="both"),
+        2000.0,
+        REAL,
+        30,
+    ),
     "damping-2k-load-cell-gain": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
         2000.0,
