@@ -581,9 +581,14 @@ def _drift(temps: np.ndarray, forces: np.ndarray) -> dict[str, float]:
     tk, fk = temps[ok], forces[ok]
     if tk.size < MIN_CYCLES_FOR_DRIFT or np.ptp(tk) < MIN_DRIFT_SPAN_K:
         return {"force_temperature_slope_N_K": math.nan, "force_temperature_slope_se_N_K": math.nan}
-    coef, cov = np.polyfit(tk, fk, 1, cov=True) if tk.size > 3 else (np.polyfit(tk, fk, 1), None)
-    se = float(math.sqrt(cov[0, 0])) if cov is not None else math.nan
-    return {"force_temperature_slope_N_K": float(coef[0]), "force_temperature_slope_se_N_K": se}
+    # the least-squares line and its slope's standard error from the residuals (n − 2 dof),
+    # from three cycles on
+    tc = tk - tk.mean()
+    sxx = float(tc @ tc)
+    slope = float(tc @ (fk - fk.mean())) / sxx
+    resid = fk - fk.mean() - slope * tc
+    se = math.sqrt(float(resid @ resid) / (tk.size - 2) / sxx) if tk.size > 2 else math.nan
+    return {"force_temperature_slope_N_K": slope, "force_temperature_slope_se_N_K": se}
 
 
 def _loops(
