@@ -83,7 +83,7 @@ DEFAULT_VELOCITY_BANDWIDTH_HZ = 50.0
 #: order of the local polynomial; 2 keeps the slope unbiased through constant acceleration
 SAVGOL_POLYORDER = 2
 #: a step between samples more than this fraction off the nominal period ends a block
-_PERIOD_TOLERANCE = 0.25
+PERIOD_TOLERANCE = 0.25
 
 
 @dataclass(frozen=True)
@@ -293,7 +293,7 @@ def block_ids(
     time_i: np.ndarray = np.asarray(time_ns, dtype=np.int64)
     dseq = np.diff(seq_u) != 1
     dt = np.diff(time_i)
-    tol = _PERIOD_TOLERANCE * period_ns
+    tol = PERIOD_TOLERANCE * period_ns
     dtime = (dt < period_ns - tol) | (dt > period_ns + tol)
     brk = np.empty(n, dtype=bool)
     brk[0] = True

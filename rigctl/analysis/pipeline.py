@@ -431,10 +431,14 @@ def _last_index(segments: pd.DataFrame) -> int:
     return len(segments) - 1
 
 
-def sensor_findings(samples: pd.DataFrame, present: frozenset[str] | None) -> list[Finding]:
+def sensor_findings(
+    samples: pd.DataFrame, present: frozenset[str] | None, rate_hz: float = 0.0
+) -> list[Finding]:
     """Channels lost or partly missing. A channel NaN throughout is a warning (a sensor lost)
-    unless ``present`` (``rigctl.analysis.constants``) says no sensor is fitted there."""
-    tally = SampleTally()
+    unless ``present`` (``rigctl.analysis.constants``) says no sensor is fitted there. With
+    ``rate_hz``, the steps of the DAQ clock off its period where the sample counter ran on
+    (``SampleTally``)."""
+    tally = SampleTally(rate_hz=rate_hz)
     tally.add(samples)
     return tally.sensor_findings(present)
 
@@ -459,6 +463,18 @@ class SampleTally:
     first_nan_s: dict[str, float] = field(default_factory=dict)
     clipped: dict[str, int] = field(default_factory=dict)
     first_clipped_s: dict[str, float] = field(default_factory=dict)
+    #: the DAQ rate [Hz] the clock's steps are judged by (0: not judged)
+    rate_hz: float = 0.0
+    #: steps of the DAQ time off the period by more than conditioning.PERIOD_TOLERANCE where
+    #: the sample counter went on by one (the clock's, not lost samples), the largest [s]
+    #: signed, the time of the first; and Σ(Δt − period)² [ns²] over the steps with the counter
+    #: on by one, and their count (their rms: the time stamps' jitter)
+    clock_steps: int = 0
+    largest_clock_step_s: float = 0.0
+    first_clock_step_s: float = math.nan
+    _last: tuple[int, int] | None = None
+    _jitter_ss: float = 0.0
+    _jitter_n: int = 0
 
     def add(self, samples: pd.DataFrame) -> None:
         """The next samples of the run (recorded values, before conditioning)."""
@@ -467,6 +483,8 @@ class SampleTally:
         if self.columns is None:
             self.columns = tuple(samples.columns)
         self.n += len(samples)
+        if self.rate_hz > 0 and {"daq_time_ns", "seq"} <= set(samples.columns) and len(samples):
+            self._add_clock(samples)
         if "flags" in samples.columns:
             drop = (samples["flags"].to_numpy() & FLAG_DROPOUT) != 0
             self.dropouts = (self.dropouts or 0) + int(drop.sum())
@@ -482,6 +500,67 @@ class SampleTally:
                 margin = CLIP_FRACTION * (hi - lo)
                 hit = np.isfinite(y) & ((y <= lo + margin) | (y >= hi - margin))
                 self._count(self.clipped, self.first_clipped_s, name, hit, t)
+
+    def _add_clock(self, samples: pd.DataFrame) -> None:
+        """Count the clock's steps off its period (the counter going on by one)."""
+        from rigctl.analysis.conditioning import PERIOD_TOLERANCE
+
+        t = samples["daq_time_ns"].to_numpy(dtype=np.int64)
+        seq = samples["seq"].to_numpy().astype(np.uint32)
+        if self._last is not None:
+            t = np.r_[self._last[0], t]
+            seq = np.r_[np.uint32(self._last[1]), seq]
+        self._last = (int(t[-1]), int(seq[-1]))
+        if t.size < 2:
+            return
+        period = 1e9 / self.rate_hz
+        dt = np.diff(t).astype(float)
+        on = np.diff(seq) == 1
+        off = on & (np.abs(dt - period) > PERIOD_TOLERANCE * period)
+        self._jitter_ss += float(np.sum((dt[on] - period) ** 2))
+        self._jitter_n += int(on.sum())
+        k = int(off.sum())
+        if not k:
+            return
+        self.clock_steps += k
+        worst = float((dt[off] - period)[np.argmax(np.abs(dt[off] - period))]) / 1e9
+        if abs(worst) > abs(self.largest_clock_step_s):
+            self.largest_clock_step_s = worst
+        if not math.isfinite(self.first_clock_step_s) and "time_s" in samples.columns:
+            times = samples["time_s"].to_numpy(dtype=float)
+            where = int(np.argmax(off)) - (1 if len(times) < t.size else 0)
+            self.first_clock_step_s = float(times[max(where, 0)])
+
+    def clock_findings(self) -> list[Finding]:
+        """What the clock's steps off its period mean (``add``): each ends a contiguous block,
+        so no velocity or region spans it; many small ones are a logger's jittering time
+        stamps, a few large ones a clock that was set while the counter ran on."""
+        from rigctl.analysis.conditioning import PERIOD_TOLERANCE
+
+        k = self.clock_steps
+        if not k:
+            return []
+        rms = math.sqrt(self._jitter_ss / self._jitter_n) if self._jitter_n else 0.0
+        share = k / max(self.n - 1, 1)
+        what = (
+            f"time stamps that jitter ({rms / 1e3:.3g} µs rms about the period): if the "
+            "logger samples at a fixed rate and only its time stamps "
+            "jitter, import it with [time] rate_Hz instead of its time column"
+            if share > 0.01
+            else "a clock set or stepped while the sample counter ran on (no sample was lost)"
+        )
+        return [
+            Finding(
+                "warning",
+                "gap",
+                f"{k} step(s) of the DAQ time off its period ({1e3 / self.rate_hz:.4g} ms) by "
+                f"more than {PERIOD_TOLERANCE:.0%} where the sample counter went on by one "
+                f"({share:.2%} of the steps; the largest {self.largest_clock_step_s * 1e3:+.4g} "
+                f"ms, the first at t = {self.first_clock_step_s:.3f} s): {what}. Each ends a "
+                "contiguous block: no velocity, region or loop spans one",
+                self.first_clock_step_s if math.isfinite(self.first_clock_step_s) else None,
+            )
+        ]
 
     @staticmethod
     def _count(
@@ -532,7 +611,7 @@ class SampleTally:
                         first,
                     )
                 )
-        return out
+        return out + self.clock_findings()
 
     def conditioning_findings(self, filters: dict[str, tuple[float, int]]) -> list[Finding]:
         """The findings of ``conditioning.condition_channels`` over the samples added: the
@@ -697,7 +776,7 @@ def _analyze_beside(
     )
     findings += consts.findings
     findings += [Finding("warning", "constants", text) for text in consts.skipped]
-    findings += sensor_findings(samples, consts.present)
+    findings += sensor_findings(samples, consts.present, consts.rate_hz)
     params = consts.params
     area = consts.piston_area_m2
     rate = consts.rate_hz
@@ -1253,7 +1332,7 @@ def characterise_in_blocks(
     compared = M.ComparisonStats(seg, area) if setup is not None else None
     carry: M.ModelCarry | None = None
     spring = SpringStream(area)
-    tally = SampleTally(ranges=dict(consts.ranges))
+    tally = SampleTally(ranges=dict(consts.ranges), rate_hz=consts.rate_hz)
     reader_warnings: list[str] = []
     regions_parts: list[pd.DataFrame] = []
     fv_parts: list[pd.DataFrame] = []

@@ -270,6 +270,12 @@ def import_run(
         notes.append(
             f"{irregular} sample intervals differ from the median {median * 1e-6:.6g} ms by more "
             "than 25 %: the analysis treats them as breaks"
+            + (
+                f"; if the logger samples at a fixed rate and only its time stamps jitter, map "
+                f"[time] rate_Hz = {rate:.6g} instead of the time column"
+                if irregular > 0.01 * step.size
+                else ""
+            )
         )
     present = [name for name in mp.channels if name in rig.sensors]
     missing = [name for name in rig.sensors if name not in mp.channels]

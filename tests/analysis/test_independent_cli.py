@@ -269,3 +269,24 @@ def test_an_accumulator_recorded_open_that_does_not_move_is_said(tmp_path_factor
     fv = pd.read_csv(out / "fv.csv")
     ok = fv[T.claims_ok(fv)]
     assert len(ok) >= 4 and not T.fv_misses(good, ok)
+
+
+def test_a_clock_step_with_the_counter_running_on_is_said_not_a_gap(tmp_path_factory):
+    """The DAQ clock steps 5 ms forward at 2 s while the sample counter runs on: said as one
+    step of the clock (no sample lost), not as lost samples; the same plan without it says
+    nothing of the kind."""
+    run = runs.get("damping-2k-clock-step", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "clock.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    said = " ".join(res.stderr.split())
+    m = re.search(r"1 step\(s\) of the DAQ time off its period .* the largest \+([\d.]+) ms, "
+                  r"the first at t = ([\d.]+) s\): a clock set or stepped", said)  # fmt: skip
+    assert m, said
+    assert float(m.group(1)) == pytest.approx(5.0, abs=0.01)
+    assert float(m.group(2)) == pytest.approx(2.0, abs=0.01)
+    assert "samples lost" not in said
+    clean = runs.get("damping-2k-p-strut-offset", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "clean.analysis"
+    res = run_cli("analyze", clean.path, "--no-model", "--no-figures", "--out", out)
+    assert "of the DAQ time off its period" not in res.stderr

@@ -159,6 +159,9 @@ class Artefacts:
     #: the displacement transducer reads this times the truth (a sensitivity error; the
     #: setpoint channel is the command's)
     displacement_gain: float = 1.0
+    #: (time [s], step [s]): the DAQ clock steps by this from that time on, the sample counter
+    #: running on (a clock set while recording)
+    clock_step: tuple[float, float] | None = None
     #: SV10 valve 2 never opens: where "both" is commanded (and recorded, as the runner records
     #: the commanded valve states), the strut moves on accumulator 1 alone
     valve2_stuck_closed: bool = False
@@ -536,6 +539,9 @@ def generate(
     daq["valve2"] = open2.astype(np.uint8)  # coil energised = valve 2 open
     daq["seq"] = np.arange(n, dtype=np.uint32)
     daq["daq_time_ns"] = np.arange(n, dtype=np.int64) * round(1e9 / rate_hz)
+    if art.clock_step is not None:
+        at, by = art.clock_step
+        daq["daq_time_ns"][round(at * rate_hz) :] += round(by * 1e9)
     keep = np.ones(n, dtype=bool)
     gaps: list[tuple[float, int]] = []
     if art.gaps:

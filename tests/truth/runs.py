@@ -152,6 +152,12 @@ SPECS: dict[str, Spec] = {
         REAL,
         30,
     ),
+    "damping-2k-clock-step": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
+        2000.0,
+        Artefacts(clock_step=(2.0, 0.005)),
+        31,
+    ),
     "damping-2k-load-cell-gain": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
         2000.0,
