@@ -18,7 +18,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests.conftest import ROOT, run_cli, run_cli_process
+from tests.conftest import ROOT, run_cli
+from tests.helpers.cli import start_cli_process
 from tests.helpers.cluster import thread_cluster
 
 pytestmark = pytest.mark.slow
@@ -41,17 +42,26 @@ def batch(tmp_path_factory):
     smoke = (SAMPLES / "20261216T190022Z-smoke.mcap").read_bytes()
     (root / "runs" / "b" / "broken.mcap").write_bytes(smoke[: len(smoke) // 2])
     # a real process: the batch starts its cluster's worker processes, as for a user
-    first = run_cli_process(
+    batch = start_cli_process(
         "batch", "analyze", root / "runs" / "**" / "*.mcap", "--out", root / "results",
         "--workers", "2", "--no-model",
     )  # fmt: skip
-    # the truth: `rigctl analyze` on each good run (in this interpreter, run_cli)
-    for run_id in RUNS:
-        single = run_cli(
-            "analyze", root / "runs" / f"{run_id}.mcap", "--out", root / "single" / run_id,
-            "--no-model",
-        )  # fmt: skip
-        assert single.returncode == 0, (run_id, single.stderr)
+    with batch:
+        try:
+            # the truth, while the batch runs (it waits for its cluster's processes to start):
+            # `rigctl analyze` on each good run (in this interpreter, run_cli), into a folder
+            # of its own
+            for run_id in RUNS:
+                single = run_cli(
+                    "analyze", root / "runs" / f"{run_id}.mcap", "--out",
+                    root / "single" / run_id, "--no-model",
+                )  # fmt: skip
+                assert single.returncode == 0, (run_id, single.stderr)
+            stdout, stderr = batch.communicate(timeout=300)
+        finally:
+            if batch.poll() is None:
+                batch.kill()
+    first = subprocess.CompletedProcess(batch.args, batch.returncode, stdout, stderr)
     return root, first, {run_id: root / "single" / run_id for run_id in RUNS}
 
 

@@ -76,6 +76,24 @@ def run_cli_process(
     )
 
 
+def start_cli_process(
+    *args: str | os.PathLike[str],
+    cwd: Path | None = None,
+    columns: int = 160,
+) -> subprocess.Popen[str]:
+    """``python -m rigctl ARGS`` started in a real subprocess as ``run_cli_process`` starts it,
+    its output to pipes: the test does other work while it runs, then reads its output with
+    ``communicate``."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "rigctl", *map(str, args)],
+        cwd=cwd or ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, **_environment(columns)),
+    )
+
+
 @contextlib.contextmanager
 def _consoles_as_at_start_up() -> Iterator[None]:
     """Give the CLI's shared consoles what they would read from this environment at start-up.
