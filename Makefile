@@ -67,11 +67,15 @@ typecheck: $(VENV)/.installed-test
 ## imports every module of rigctl (~8 s of CPU on one core while the other has nothing to do).
 ## Bytecode caches are written (even under PYTHONDONTWRITEBYTECODE): each of the `rigctl`
 ## processes the tests start then reads rigctl's modules instead of compiling them again.
+## Once mypy is done, and while the compile still runs, the tests are collected once
+## (--collect-only, COLLECT): that writes the test modules as pytest rewrites their asserts, and
+## rigctl's modules, to those caches; each worker then collects in ~4 s of CPU instead of ~9.
+COLLECT := $(BIN)/python -m pytest --collect-only -q -p no:cacheprovider
 test: export PYTHONDONTWRITEBYTECODE =
 test: $(VENV)/.installed
 	$(BIN)/python -m tests._warm_up & warm=$$!; \
 	$(MAKE) --no-print-directory $(VENV)/.installed-test && \
-		sh -xc '$(LINT_CMDS) && $(BIN)/mypy'; checked=$$?; \
+		sh -xc '$(LINT_CMDS) && $(BIN)/mypy && $(COLLECT) >/dev/null'; checked=$$?; \
 	wait $$warm && exit $$checked
 	$(PYTEST) --durations=15 -m "not realtime"
 	$(BIN)/python -m pytest -q -m realtime tests || \
