@@ -432,19 +432,27 @@ def _last_index(segments: pd.DataFrame) -> int:
 
 
 def sensor_findings(
-    samples: pd.DataFrame, present: frozenset[str] | None, rate_hz: float = 0.0
+    samples: pd.DataFrame,
+    present: frozenset[str] | None,
+    rate_hz: float = 0.0,
+    ranges: dict[str, tuple[float, float]] | None = None,
 ) -> list[Finding]:
     """Channels lost or partly missing. A channel NaN throughout is a warning (a sensor lost)
     unless ``present`` (``rigctl.analysis.constants``) says no sensor is fitted there. With
-    ``rate_hz``, the steps of the DAQ clock off its period where the sample counter ran on
-    (``SampleTally``)."""
-    tally = SampleTally(rate_hz=rate_hz)
+    ``rate_hz``, the steps of the DAQ clock off its period where the sample counter ran on; a
+    noisy channel stopped at its largest value below its range (``ranges``) (``SampleTally``)."""
+    tally = SampleTally(ranges=dict(ranges or {}), rate_hz=rate_hz)
     tally.add(samples)
     return tally.sensor_findings(present)
 
 
 #: the channels whose loss ``sensor_findings`` reports
 CHECKED_CHANNELS = ("displacement", "force", *PRESSURE_FIELDS)
+
+
+#: a noisy channel reading its largest value this many times has saturated there (noise alone
+#: reaches a 16-bit ADC's top code of a run once or a few times)
+SATURATED_READINGS = 20
 
 
 @dataclass
@@ -475,6 +483,11 @@ class SampleTally:
     _last: tuple[int, int] | None = None
     _jitter_ss: float = 0.0
     _jitter_n: int = 0
+    #: per sensor channel: its largest reading, how many readings equal it, the time of the
+    #: first, and whether its readings are noisy anywhere (second differences with a spread):
+    #: a noisy channel that reads its largest value many times has stopped there
+    top: dict[str, tuple[float, int, float]] = field(default_factory=dict)
+    noisy: set[str] = field(default_factory=set)
 
     def add(self, samples: pd.DataFrame) -> None:
         """The next samples of the run (recorded values, before conditioning)."""
@@ -494,12 +507,60 @@ class SampleTally:
                 bad = ~np.isfinite(samples[name].to_numpy(dtype=float))
                 self._count(self.nan, self.first_nan_s, name, bad, t)
         for name in SENSOR_CHANNELS:
+            if name in samples.columns:
+                self._add_top(name, samples[name].to_numpy(dtype=float), t)
             if name in samples.columns and name in self.ranges:
                 lo, hi = self.ranges[name]
                 y = samples[name].to_numpy(dtype=float)
                 margin = CLIP_FRACTION * (hi - lo)
                 hit = np.isfinite(y) & ((y <= lo + margin) | (y >= hi - margin))
                 self._count(self.clipped, self.first_clipped_s, name, hit, t)
+
+    def _add_top(self, name: str, y: np.ndarray, t: np.ndarray | None) -> None:
+        """Track the channel's largest reading and its count (``top``, ``noisy``)."""
+        finite = y[np.isfinite(y)]
+        if finite.size < 3:
+            return
+        d2 = np.diff(finite, 2)
+        if float(np.median(np.abs(d2 - np.median(d2)))) > 0:
+            self.noisy.add(name)
+        m = float(finite.max())
+        at = y == m
+        first = float(t[np.argmax(at)]) if t is not None else math.nan
+        old = self.top.get(name)
+        if old is None or m > old[0]:
+            self.top[name] = (m, int(at.sum()), first)
+        elif m == old[0]:
+            self.top[name] = (m, old[1] + int(at.sum()), old[2])
+
+    def saturation_findings(self) -> list[Finding]:
+        """A noisy channel (``noisy``) that reads its largest value ``SATURATED_READINGS`` times
+        or more has stopped there: a sensor or its amplifier saturating (below its declared
+        range, which the clipping check covers). A warning: the regions where it saturates have
+        a flat reading, their forces are wrong and their points are only as good as their
+        statuses say (the readings are not left out: a saturation level below the range is
+        known only at the end of the run)."""
+        out = []
+        for name, (value, k, first) in self.top.items():
+            if name not in self.noisy or k < SATURATED_READINGS:
+                continue
+            lo, hi = self.ranges.get(name, (math.nan, math.nan))
+            if math.isfinite(hi) and value >= hi - 1e-3 * (hi - lo):
+                continue  # at the declared range's end: the clipping check says it
+            declared = f" (its declared range ends at {hi:g})" if math.isfinite(hi) else ""
+            out.append(
+                Finding(
+                    "warning",
+                    "channel",
+                    f"{name}: {k} readings at its largest value {value:g}{declared}, first at "
+                    f"t = {first:.3f} s, where its noise stops: a sensor or its amplifier "
+                    "saturating there. Whatever rests on those readings (the forces and "
+                    "points of the regions that reach it) is wrong: check the transducer's "
+                    "range and its amplifier's",
+                    first,
+                )
+            )
+        return out
 
     def _add_clock(self, samples: pd.DataFrame) -> None:
         """Count the clock's steps off its period (the counter going on by one)."""
@@ -611,7 +672,7 @@ class SampleTally:
                         first,
                     )
                 )
-        return out + self.clock_findings()
+        return out + self.clock_findings() + self.saturation_findings()
 
     def conditioning_findings(self, filters: dict[str, tuple[float, int]]) -> list[Finding]:
         """The findings of ``conditioning.condition_channels`` over the samples added: the
@@ -776,7 +837,7 @@ def _analyze_beside(
     )
     findings += consts.findings
     findings += [Finding("warning", "constants", text) for text in consts.skipped]
-    findings += sensor_findings(samples, consts.present, consts.rate_hz)
+    findings += sensor_findings(samples, consts.present, consts.rate_hz, consts.ranges)
     params = consts.params
     area = consts.piston_area_m2
     rate = consts.rate_hz

@@ -290,3 +290,21 @@ def test_a_clock_step_with_the_counter_running_on_is_said_not_a_gap(tmp_path_fac
     out = tmp_path_factory.mktemp("cli") / "clean.analysis"
     res = run_cli("analyze", clean.path, "--no-model", "--no-figures", "--out", out)
     assert "of the DAQ time off its period" not in res.stderr
+
+
+def test_a_strut_pressure_saturating_below_its_range_is_said(tmp_path_factory):
+    """The strut pressure's amplifier stops at 9 MPa (its range is wider): the many readings
+    at that one value, where the noise stops, are said as a saturation with the value; the
+    same plan read in full says nothing of it."""
+    run = runs.get("damping-2k-p-strut-saturates", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "saturated.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    said = " ".join(res.stderr.split())
+    m = re.search(r"p_strut: (\d+) readings at its largest value ([\d.e+]+) .* saturating", said)
+    assert m, said
+    assert float(m.group(2)) == pytest.approx(9.0e6, rel=1e-3) and int(m.group(1)) >= 20
+    clean = runs.get("damping-2k-p-strut-offset", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "clean.analysis"
+    res = run_cli("analyze", clean.path, "--no-model", "--no-figures", "--out", out)
+    assert "saturating" not in res.stderr

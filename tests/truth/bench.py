@@ -162,6 +162,8 @@ class Artefacts:
     #: (time [s], step [s]): the DAQ clock steps by this from that time on, the sample counter
     #: running on (a clock set while recording)
     clock_step: tuple[float, float] | None = None
+    #: the strut pressure's amplifier saturates at this reading [Pa] (below its range)
+    p_strut_saturates_Pa: float | None = None
     #: SV10 valve 2 never opens: where "both" is commanded (and recorded, as the runner records
     #: the commanded valve states), the strut moves on accumulator 1 alone
     valve2_stuck_closed: bool = False
@@ -505,6 +507,8 @@ def generate(
             daq[name] = daq[name] * art.pressure_gain
     daq["force"] = daq["force"] * art.load_cell_gain
     daq["displacement"] = daq["displacement"] * art.displacement_gain
+    if art.p_strut_saturates_Pa is not None:
+        daq["p_strut"] = np.minimum(daq["p_strut"], art.p_strut_saturates_Pa)
     y_disp = daq["displacement"].copy()  # before the ADC: an encoder has its own step
     td = t[::k_over]
     spikes: list[float] = []

@@ -158,6 +158,12 @@ SPECS: dict[str, Spec] = {
         Artefacts(clock_step=(2.0, 0.005)),
         31,
     ),
+    "damping-2k-p-strut-saturates": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
+        2000.0,
+        Artefacts(p_strut_saturates_Pa=9.0e6),
+        32,
+    ),
     "damping-2k-load-cell-gain": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),
         2000.0,
