@@ -52,7 +52,7 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.findings import Finding, iter_rows
-from rigctl.analysis.fv import MAX_REL_SE, OUTLIER_SIGMAS
+from rigctl.analysis.fv import MAX_REL_SE, OUTLIER_SIGMAS, _median
 
 #: the forces from the pressures (F–V points, spring forces) are not "ok" when the two scales
 #: differ by more than this fraction (and three standard errors): a scale error as large as the
@@ -71,6 +71,9 @@ MAX_REGION_SE = 0.05
 #: (what a parabola in time leaves: an upper bound): noise in the regressor biases the slope
 #: towards 0 by noise variance over total variance, then below 1 %
 MIN_SPAN_TO_NOISE = 10.0
+#: a region's slope is measured on at most this many of its samples, evenly spread (its
+#: standard error from them, the residuals' autocorrelation at their spacing)
+REGION_SUBSAMPLE = 1000
 #: fewest regions behind a verdict
 MIN_SLOPE_REGIONS = 3
 #: the status of what the check takes the "ok" from
@@ -110,16 +113,28 @@ def region_slopes(
 
 
 def _slope(x: np.ndarray, y: np.ndarray) -> tuple[float, float, int] | None:
-    """(slope, standard error, samples used) of y on x, or None when x does not determine it."""
+    """(slope, standard error, samples it rests on: the region's finite samples less the
+    outliers' share) of y on x, or None when x does not determine it."""
     finite = np.isfinite(x) & np.isfinite(y)
     x, y = x[finite], y[finite]
     if x.size < MIN_REGION_SAMPLES:
         return None
+    used = x.size
+    # at most REGION_SUBSAMPLE evenly spread samples: the slope is determined far beyond the
+    # check's need by them, and an hour's thousands of regions stay a fraction of a second
+    step = max(1, x.size // REGION_SUBSAMPLE)
+    x, y = x[::step], y[::step]
     # the noise of x, at most what a parabola in time leaves of it (the gas spring's ramp and
     # bend are the parabola; what the valves add beyond it counts as noise: an upper bound)
+    # (the least-squares parabola in an orthogonal basis of the even grid: 1, k, k² less its
+    # mean; no general solver for each of an hour's regions)
     k = np.linspace(-1.0, 1.0, x.size)
-    noise = float(np.std(x - np.polyval(np.polyfit(k, x, 2), k)))
+    k2 = k * k
+    k2 -= k2.mean()
     xc = x - x.mean()
+    left = xc - (float(k @ xc) / float(k @ k)) * k
+    left -= (float(k2 @ left) / float(k2 @ k2)) * k2
+    noise = math.sqrt(float(left @ left) / x.size)
     sxx = float(xc @ xc)
     if not sxx > 0 or math.sqrt(sxx / x.size) < MIN_SPAN_TO_NOISE * noise:
         return None
@@ -132,10 +147,13 @@ def _slope(x: np.ndarray, y: np.ndarray) -> tuple[float, float, int] | None:
             return None
         slope = float(xc @ yc) / sxx
         resid = y - yk.mean() - slope * (x - xk.mean())
-        sigma = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
+        centre = _median(resid)
+        sigma = 1.4826 * _median(np.abs(resid - centre))
         if not sigma > 0:
             break
-        keep = np.abs(resid - np.median(resid)) <= OUTLIER_SIGMAS * sigma
+        keep = np.abs(resid - centre) <= OUTLIER_SIGMAS * sigma
+        if keep.all():
+            break
     e = yc - slope * xc
     denom = float(e @ e)
     m = e.size
@@ -145,7 +163,7 @@ def _slope(x: np.ndarray, y: np.ndarray) -> tuple[float, float, int] | None:
     se = math.sqrt(denom / max(m - 2, 1) / sxx * inflation)
     if not se <= MAX_REGION_SE:
         return None
-    return slope, se, m
+    return slope, se, round(used * m / x.size)
 
 
 @dataclass(frozen=True)

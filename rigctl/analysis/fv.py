@@ -954,31 +954,49 @@ def repeat_scatter(fv: pd.DataFrame) -> list[Finding]:
     ]
 
 
+#: what ``repeat_scatter`` reads of a stroke besides its force
+_STROKE_KEYS = (
+    "direction",
+    "cvv_current_A",
+    "accumulators",
+    "nominal_velocity_m_s",
+    "velocity_m_s",
+)
+
+
 def _per_stroke(ok: pd.DataFrame) -> pd.DataFrame:
-    """One row per stroke (``repeat_scatter``): the points of a segment combined."""
-    segment = ok["segment"] if "segment" in ok.columns else pd.Series(-1, index=ok.index)
-    own = segment.isna() | (segment.astype(float) < 0)
-    single = ok[own]
-    rows = []
-    for _, g in ok[~own].groupby(segment[~own]):
-        if len(g) == 1:
-            rows.append(g.iloc[0].to_dict())
-            continue
-        f = g["force_N"].to_numpy(dtype=float)
-        w = 1.0 / g["force_se_N"].to_numpy(dtype=float) ** 2
-        mean = float(np.sum(w * f) / np.sum(w))
-        scatter = float(np.std(f, ddof=1)) / math.sqrt(len(g))
-        row = g.iloc[0].to_dict()
-        row.update(
-            force_N=mean,
-            force_se_N=max(math.sqrt(1.0 / float(np.sum(w))), scatter),
-            t_start_s=float(g["t_start_s"].min()),
-            t_end_s=float(g["t_end_s"].max()),
-        )
-        rows.append(row)
-    if not rows:
-        return single
-    return pd.concat([single, pd.DataFrame(rows)], ignore_index=True)
+    """One row per stroke (``repeat_scatter``): the points of a segment combined (in one
+    grouped pass: an hour's run has thousands of regions)."""
+    n = len(ok)
+    segment = ok["segment"].to_numpy(dtype=float) if "segment" in ok.columns else np.full(n, -1.0)
+    own = ~(segment >= 0)
+    f = ok["force_N"].to_numpy(dtype=float)
+    w = 1.0 / ok["force_se_N"].to_numpy(dtype=float) ** 2
+    frame = pd.DataFrame(
+        {
+            "g": np.where(own, -1.0 - np.arange(n), segment),
+            "f": f,
+            "w": w,
+            "wf": w * f,
+            "t0": ok["t_start_s"].to_numpy(dtype=float),
+            "t1": ok["t_end_s"].to_numpy(dtype=float),
+            **{c: ok[c].to_numpy() for c in _STROKE_KEYS},
+        }
+    )
+    agg = frame.groupby("g", sort=False).agg(
+        w=("w", "sum"),
+        wf=("wf", "sum"),
+        k=("f", "size"),
+        sd=("f", "std"),
+        t_start_s=("t0", "min"),
+        t_end_s=("t1", "max"),
+        **{c: (c, "first") for c in _STROKE_KEYS},
+    )
+    propagated = np.sqrt(1.0 / agg["w"].to_numpy())
+    scatter = agg["sd"].to_numpy(dtype=float) / np.sqrt(agg["k"].to_numpy(dtype=float))
+    return agg.assign(
+        force_N=agg["wf"] / agg["w"], force_se_N=np.fmax(propagated, scatter)
+    ).reset_index(drop=True)
 
 
 # --- the measured velocity against the setpoint's ---------------------------------------------

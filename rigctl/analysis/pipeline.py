@@ -453,6 +453,8 @@ CHECKED_CHANNELS = ("displacement", "force", *PRESSURE_FIELDS)
 #: a noisy channel reading its largest value this many times has saturated there (noise alone
 #: reaches a 16-bit ADC's top code of a run once or a few times)
 SATURATED_READINGS = 20
+#: whether a channel is noisy is read from this many samples of each block added
+NOISE_PROBE = 20_000
 
 
 @dataclass
@@ -521,9 +523,12 @@ class SampleTally:
         finite = y[np.isfinite(y)]
         if finite.size < 3:
             return
-        d2 = np.diff(finite, 2)
-        if float(np.median(np.abs(d2 - np.median(d2)))) > 0:
-            self.noisy.add(name)
+        if name not in self.noisy:
+            # noise shows in the second differences of any stretch (a ramp or a hold has
+            # none): the first NOISE_PROBE samples of the block tell
+            d2 = np.diff(finite[:NOISE_PROBE], 2)
+            if d2.size and float(np.median(np.abs(d2 - np.median(d2)))) > 0:
+                self.noisy.add(name)
         m = float(finite.max())
         at = y == m
         first = float(t[np.argmax(at)]) if t is not None else math.nan

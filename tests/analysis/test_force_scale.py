@@ -36,10 +36,14 @@ def _region(slope: float, n: int = 4000, seed: int = 0, spikes: int = 0):
 
 @pytest.mark.parametrize("slope", [1.0, 0.8789, 1.005])
 def test_a_regions_slope_holds_the_one_put_in(slope):
-    x, y = _region(slope, spikes=5)
+    x, y = _region(slope, n=FS.REGION_SUBSAMPLE, spikes=5)
     got, se, n = FS._slope(x, y)
     assert n == x.size - 5  # the spikes, and only they, left out
-    assert abs(got - slope) < 3 * se and se < 2e-4
+    assert abs(got - slope) < 3 * se and se < 5e-4
+    # a long region: measured on an even subsample, the count the region's
+    x, y = _region(slope, n=20 * FS.REGION_SUBSAMPLE, seed=1)
+    got, se, n = FS._slope(x, y)
+    assert n == x.size and abs(got - slope) < 3 * se
 
 
 def test_a_region_whose_pressure_hardly_moves_gives_no_slope():
