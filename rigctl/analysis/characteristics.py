@@ -25,6 +25,7 @@ from rigctl.analysis.fv import (
     MIN_EFFECTIVE_SAMPLES,
     OUTLIER_SIGMAS,
     ChannelView,
+    _line_fit,
     accumulator_label,
     downstream_pressure,
     robust_mean,
@@ -1133,10 +1134,8 @@ def _region_noise(friction: np.ndarray, width: int) -> float:
     y = y[np.isfinite(y)]
     if y.size < 20 * width:
         return math.nan
-    k = np.arange(y.size, dtype=float)
-    k -= k.mean()
-    slope = float(k @ (y - y.mean())) / float(k @ k)
-    return float(np.std(y - y.mean() - slope * k, ddof=2))
+    # fv's line fit gives the residuals' rms; n − 2 degrees of freedom
+    return _line_fit(y)[1] * math.sqrt(y.size / (y.size - 2))
 
 
 def _trace_noise(mean: np.ndarray, width: int) -> float:

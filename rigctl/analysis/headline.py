@@ -88,9 +88,6 @@ OK_ABS_N = 20.0
 SPRING_RATE_HALF_SPAN_M = 10e-3
 #: the spring-rate fit needs at least this many bins beyond its coefficients
 SPRING_MIN_BINS = 3
-#: the spring table's displacement bin [m] (``characteristics.SPRING_BIN_M``): a stroke's length
-#: is its bins' span plus one
-SPRING_BIN_WIDTH_M = SPRING_BIN_M
 #: two current readings closer than this many resolution steps are one level ...
 LEVEL_GAP_STEPS = 5
 #: ... and never closer than this [A]
@@ -437,7 +434,7 @@ def spring_rates(spring: pd.DataFrame, thermal: ThermalTime | None = None) -> pd
         x_all = g["displacement_m"].to_numpy(dtype=float)
         span = float(np.nanmax(x_all) - np.nanmin(x_all)) if np.isfinite(x_all).any() else 0.0
         # the bins' span is the stroke less one bin width (a bin's mean lies within it)
-        stroke = span + SPRING_BIN_WIDTH_M
+        stroke = span + SPRING_BIN_M  # a stroke's length: its bins' span plus one bin
         t_stroke = stroke / speed if speed > 0 else math.nan
         ratio, frac, state = thermal_state(t_stroke, thermal.tau_s)
         extra = {

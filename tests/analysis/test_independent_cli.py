@@ -138,17 +138,23 @@ def test_a_strut_transducer_offset_seen_at_rest_is_said_and_its_points_are_not_o
     assert not T.fv_misses(clean, fv[T.claims_ok(fv)])
 
 
+def _analysed(name, tmp_path_factory):
+    """(run, the command's result, its folder, what the terminal said in one line) of
+    ``rigctl analyze`` of the truth run ``name``, as a user runs it; exit 0 asserted."""
+    run = runs.get(name, tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / f"{name}.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    return run, res, out, " ".join(res.stderr.split())
+
+
 def test_a_strut_transducer_reading_2_percent_high_is_a_sensitivity_error_not_an_offset(
     tmp_path_factory,
 ):
     """p_strut reads 2 % high: at the rests it reads above the accumulator by 2 % of the
     pressure, more at the rests of higher pressure. Said as a sensitivity error of that size
     (not an offset to zero), and no F–V point of the pressure drop is "ok"."""
-    run = runs.get("damping-2k-p-strut-gain", tmp_path_factory)
-    out = tmp_path_factory.mktemp("cli") / "gain.analysis"
-    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
-    assert res.returncode == 0, res.stderr
-    said = " ".join(res.stderr.split())
+    _run, _res, out, said = _analysed("damping-2k-p-strut-gain", tmp_path_factory)
     m = re.search(r"it grows with the pressure, \+([\d.]+)% of it", said)
     assert m, said
     assert float(m.group(1)) == pytest.approx(2.0, abs=0.1)
@@ -161,11 +167,7 @@ def test_segments_without_end_markers_end_where_the_next_started(tmp_path_factor
     """Start markers only: each segment is taken to end where the next one started (said), so
     every region lies in its segment, labelled, and the ok points hold the truth; the last
     segment, which nothing followed, holds what was recorded after its start."""
-    run = runs.get("damping-2k-no-end-markers", tmp_path_factory)
-    out = tmp_path_factory.mktemp("cli") / "no-ends.analysis"
-    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
-    assert res.returncode == 0, res.stderr
-    said = " ".join(res.stderr.split())
+    run, _res, out, said = _analysed("damping-2k-no-end-markers", tmp_path_factory)
     n = len(run.plan.segments)
     assert f"{n - 1} segment(s) have no end marker: each is taken to end where the next" in said
     assert "lies outside every recorded segment" not in said
@@ -252,11 +254,7 @@ def test_an_accumulator_recorded_open_that_does_not_move_is_said(tmp_path_factor
     oil side stays at its charge while accumulator 1's moves. Said, and no F–V point of "both"
     is ok (their downstream pressure would be the mean of the two); the same plan with both
     open says nothing of it and has ok points within the truth's bar."""
-    stuck = runs.get("damping-2k-both-valve2-stuck", tmp_path_factory)
-    out = tmp_path_factory.mktemp("cli") / "stuck.analysis"
-    res = run_cli("analyze", stuck.path, "--no-model", "--no-figures", "--out", out)
-    assert res.returncode == 0, res.stderr
-    said = " ".join(res.stderr.split())
+    _stuck, res, out, said = _analysed("damping-2k-both-valve2-stuck", tmp_path_factory)
     assert "accumulator 2 reads as closed while the valves are recorded open" in said, said
     fv = pd.read_csv(out / "fv.csv")
     assert len(fv) >= 4 and (fv["accumulators"] == "both").all()
@@ -275,11 +273,7 @@ def test_a_clock_step_with_the_counter_running_on_is_said_not_a_gap(tmp_path_fac
     """The DAQ clock steps 5 ms forward at 2 s while the sample counter runs on: said as one
     step of the clock (no sample lost), not as lost samples; the same plan without it says
     nothing of the kind."""
-    run = runs.get("damping-2k-clock-step", tmp_path_factory)
-    out = tmp_path_factory.mktemp("cli") / "clock.analysis"
-    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
-    assert res.returncode == 0, res.stderr
-    said = " ".join(res.stderr.split())
+    _run, res, out, said = _analysed("damping-2k-clock-step", tmp_path_factory)
     m = re.search(r"1 step\(s\) of the DAQ time off its period .* the largest \+([\d.]+) ms, "
                   r"the first at t = ([\d.]+) s\): a clock set or stepped", said)  # fmt: skip
     assert m, said
@@ -296,11 +290,7 @@ def test_a_strut_pressure_saturating_below_its_range_is_said(tmp_path_factory):
     """The strut pressure's amplifier stops at 9 MPa (its range is wider): the many readings
     at that one value, where the noise stops, are said as a saturation with the value; the
     same plan read in full says nothing of it."""
-    run = runs.get("damping-2k-p-strut-saturates", tmp_path_factory)
-    out = tmp_path_factory.mktemp("cli") / "saturated.analysis"
-    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
-    assert res.returncode == 0, res.stderr
-    said = " ".join(res.stderr.split())
+    _run, res, out, said = _analysed("damping-2k-p-strut-saturates", tmp_path_factory)
     m = re.search(r"p_strut: (\d+) readings at its largest value ([\d.e+]+) .* saturating", said)
     assert m, said
     assert float(m.group(2)) == pytest.approx(9.0e6, rel=1e-3) and int(m.group(1)) >= 20
