@@ -24,15 +24,17 @@ refused with a pointer to ``rigctl recover``.
 from __future__ import annotations
 
 import contextlib
+import functools
 import itertools
 import json
 import math
 import mmap
 import re
 import struct
+import sys
 import zlib
 from collections import defaultdict
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -62,6 +64,11 @@ if TYPE_CHECKING:
 _NS = 1e-9  # ns -> s
 _SHOWN_BYTES = 60  # of a broken message, in an error
 _HOST = "host_time_ns"
+#: (uncompressed chunk, sample channel id, first row, row after the last) -> (rows written, the
+#: other records) or None: ``_unpack.fill_chunk`` bound to a run's columns
+_Filler = Callable[
+    [bytes | memoryview, int, int, int], "tuple[int, list[_mcapio.RawRecord]] | None"
+]
 COLUMN_NAMES: tuple[str, ...] = (*SAMPLE_DTYPE.names, _HOST)  # type: ignore[misc]
 _SCHEMA_LINE = re.compile(r"^\s*([A-Za-z0-9_/\[\]]+)\s+([A-Za-z_][A-Za-z0-9_]*)")
 
@@ -162,6 +169,17 @@ class Run:
         return float(1e9 / np.median(dt)) if len(dt) else float("nan")
 
 
+#: samples from which a read loads the compiled chunk filler (``_unpack``) when numba is not
+#: imported yet: numba's import and the filler's cache cost about 0.5 s, the filler saves about
+#: 0.1 s of CPU per 10^6 samples (one copy pass, no new pages a chunk) and copies on both cores
+_COMPILE_FROM_SAMPLES = 5_000_000
+
+
+def _use_compiled(samples: int) -> bool:
+    """Whether a read of ``samples`` samples fills its columns with the compiled filler."""
+    return "numba" in sys.modules or samples >= _COMPILE_FROM_SAMPLES
+
+
 # --- the sample columns ---------------------------------------------------------------------------
 
 
@@ -220,6 +238,18 @@ class SampleColumns:
             self._copy(columns, i, records)
             i += len(records)
         return i - start
+
+    def filler(self, samples: int) -> _Filler | None:
+        """The compiled chunk filler (``_unpack.fill_chunk`` bound to these columns) when it
+        pays for a read of ``samples`` samples into preallocated columns, else None."""
+        columns = self._columns
+        if columns is None or not self._keep:
+            return None
+        if not _use_compiled(samples):
+            return None
+        from rigctl.recording import _unpack
+
+        return functools.partial(_unpack.fill_chunk, columns=columns)
 
     @property
     def preallocated(self) -> int | None:
@@ -1441,6 +1471,27 @@ def _can_fill_in_parallel(scanner: Scanner, chunk_samples: list[int | None], n_c
 _JOB_BYTES = 1 << 20
 
 
+def _taken_whole(
+    filled: tuple[int, list[_mcapio.RawRecord]] | None, expected: int, sample_id: int
+) -> list[_mcapio.RawRecord] | None:
+    """The other records of a chunk whose ``expected`` samples the compiled filler took,
+    copied off the thread's buffer; None when the slow path must say what is wrong with the
+    chunk (another count, or a message on the samples channel that is not a sample record)."""
+    if filled is None or filled[0] != expected:
+        return None
+    others = []
+    for record in filled[1]:
+        if (
+            record.opcode == Opcode.MESSAGE
+            and record.length >= 2
+            and int.from_bytes(record.content[:2], "little") == sample_id
+        ):
+            return None
+        content = memoryview(bytes(record.content))
+        others.append(_mcapio.RawRecord(record.opcode, record.offset, record.length, content))
+    return others
+
+
 def _fill_in_parallel(
     scanner: Scanner,
     chunks: list[tuple[int, _mcapio.ChunkRecord]],
@@ -1464,9 +1515,20 @@ def _fill_in_parallel(
         jobs[-1][1].append((at, chunk, int(starts[i]), int(chunk_samples[i] or 0)))
         size += chunk.uncompressed_size
     columns = scanner.samples
+    fill = columns.filler(int(starts[-1]))
 
-    def one(chunk: _mcapio.ChunkRecord, start: int, expected: int) -> tuple[bytes, list]:
-        data = _mcapio.decompress_chunk(chunk, validate_crc=validate_crc)
+    def one(
+        chunk: _mcapio.ChunkRecord, start: int, expected: int
+    ) -> tuple[bytes, list[_mcapio.RawRecord]]:
+        if fill is not None and sample_id is not None:
+            view = _mcapio.decompress_chunk_in_place(chunk, validate_crc=validate_crc)
+            filled = fill(view, sample_id, start, start + expected)
+            taken = _taken_whole(filled, expected, sample_id)
+            if taken is not None:  # nothing refers to the thread's buffer any more
+                return b"", taken
+            data = bytes(view)  # split the slow way, which says what is wrong
+        else:
+            data = _mcapio.decompress_chunk(chunk, validate_crc=validate_crc)
         runs, others = _mcapio.split_chunk(data, sample_id)
         got = sum(len(run) for _, run in runs)
         if got != expected:

@@ -27,7 +27,7 @@ from mcap.records import Channel, Chunk, Message, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from rigctl.errors import RecordingError
-from rigctl.recording import RunWriter, load_run, recover
+from rigctl.recording import RunWriter, _reader, _unpack, load_run, recover
 from rigctl.recording.schema import (
     CDR_HEADER,
     COMMANDS_TOPIC,
@@ -207,10 +207,29 @@ def test_the_truth_sees_what_was_written(troubled):
     assert truth_gaps(expected.samples)[0][:2] == (4_999, 300)
 
 
+@pytest.fixture(params=["compiled", "numpy"])
+def filler(request, monkeypatch) -> list[int]:
+    """The chunks' samples copied by the compiled filler or by numpy (a short read in a
+    process without numba); yields the compiled filler's calls, counted."""
+    calls: list[int] = []
+    compiled = request.param == "compiled"
+    monkeypatch.setattr(_reader, "_use_compiled", lambda samples: compiled)
+    fill_chunk = _unpack.fill_chunk
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return fill_chunk(*args, **kwargs)
+
+    monkeypatch.setattr(_unpack, "fill_chunk", counted)
+    return calls
+
+
 @pytest.mark.parametrize("kwargs", SELECTIONS, ids=str)
-def test_a_written_run_reads_as_the_mcap_librarys_decode(troubled, kwargs):
+def test_a_written_run_reads_as_the_mcap_librarys_decode(troubled, kwargs, filler, request):
     path, expected = troubled
     check(path, expected, **kwargs)
+    if not kwargs:  # the whole read fills its columns in threads, by the filler asked for
+        assert bool(filler) == (request.node.callspec.params["filler"] == "compiled")
 
 
 def test_repeats_are_reported_as_the_truth_counts_them(troubled):
