@@ -598,7 +598,8 @@ def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -
                 "peak-velocity instant over the settled sinusoidal cycles, static (gas) force "
                 "removed where a rest at the centre measured it (static_removed). Sign: "
                 "compression > 0. Error bars: ±1 std over the cycles (force_std_N, "
-                "velocity_std_m_s); force_sem_N is the mean's standard error. Loops: the middle "
+                "velocity_std_m_s); force_sem_N is the mean's standard error, the static force's "
+                "error (static_force_se_N) included. Loops: the middle "
                 "used cycle of each point, one colour per peak speed, a column per CVV "
                 "current.</p>",
                 fig("sine_fv"),

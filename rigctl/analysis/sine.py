@@ -22,7 +22,11 @@ Peak velocity. The fitted sine gives the instants of peak compression and reboun
 instant of a quadratic fitted to the force over ``±PEAK_WINDOW_DEG`` of phase around it (at least
 ``PEAK_WINDOW_MIN_SAMPLES`` sample periods either side), which averages the noise without the bias
 a plain mean over the window would have; the linear interpolation at the instant when the window
-still holds fewer than three samples.
+still holds fewer than three samples. Load-cell spikes are taken out first: a sample further
+than ``fv.OUTLIER_SIGMAS`` robust σ from the median of the ``SPIKE_MEDIAN_SAMPLES`` around it
+(σ the larger of those samples' spread about it and the noise: a Hampel filter) is a spike; it
+and its neighbours are replaced by the straight line between the clean samples around them,
+and counted (one spike of 3 kN in a ±10° window moved a peak force by up to 300 N).
 
 Static (gas) force. A hydro-pneumatic strut or a gas damper pushes with its gas force at rest;
 crank-dyno practice measures it with the damper at rest at mid-stroke and subtracts it from every
@@ -31,13 +35,18 @@ point (velocity within ``V_REST_M_S`` for at least ``REST_MIN_S``) whose positio
 ``REST_POSITION_TOLERANCE`` of the sine's centre and whose valve state is the point's. Without
 such a rest the force is reported as measured, and the point says so (``static_removed`` False).
 Both peak forces of a cycle are taken at the centre, so the spring force there is the same in
-compression and rebound.
+compression and rebound. The rest's force is ``fv.robust_mean`` of its samples (spikes
+rejected), with its standard error from the effective sample count of the low-passed readings;
+that error is common to every cycle of the point, so it is added in quadrature to the point's
+standard error (``static_force_se_N`` beside it): without it three cycles claimed ±0.1–0.3 N
+for a force that the rest fixed only to ±0.3 N.
 
 Energy. The energy dissipated in a cycle is the loop area ``∮ F dx`` [J] (trapezoidal sum over
 the cycle's samples; the static force integrates to zero over a closed loop).
 
 Points. Per point and direction: mean peak velocity and force over the settled, sinusoidal
-cycles, the force's standard deviation and its standard error, the cycle count, the mean energy
+cycles, the force's standard deviation and its standard error (the cycles' scatter and the
+static force's error), the cycle count, the mean energy
 per cycle and, with a temperature channel (``/rig/conditions``), the mean temperature and the
 slope of peak force against cycle temperature with its standard error (the F–V drift with
 temperature, from at least ``MIN_CYCLES_FOR_DRIFT`` cycles spanning at least ``MIN_DRIFT_SPAN_K``).
@@ -57,7 +66,7 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.findings import Finding, iter_rows
-from rigctl.analysis.fv import accumulator_label
+from rigctl.analysis.fv import OUTLIER_SIGMAS, accumulator_label, robust_mean
 
 #: velocity hysteresis of the cycle detection [m/s]: far above the velocity noise of the bench
 #: (~3 mm/s at 50 Hz bandwidth), far below any crank-dyno peak velocity (>= 25 mm/s)
@@ -70,6 +79,12 @@ MIN_AMPLITUDE_M = 2e-4
 #: ``PEAK_WINDOW_MIN_SAMPLES`` sample periods, so that the quadratic has three points)
 PEAK_WINDOW_DEG = 10.0
 PEAK_WINDOW_MIN_SAMPLES = 1.6
+#: a force sample further than ``fv.OUTLIER_SIGMAS`` robust σ (their spread, at least the
+#: noise) from the median of the ``SPIKE_MEDIAN_SAMPLES`` around it is a spike (EMI on the load
+#: cell; one or two samples once the lag alignment has interpolated it); it and the samples
+#: either side are replaced by the straight line between the clean samples around them
+SPIKE_MEDIAN_SAMPLES = 7
+_HAMPEL_BLOCK = 1 << 16
 #: the fitted ω is searched within this fraction of 2π / (cycle length), on this many samples
 OMEGA_SEARCH = 0.1
 SEARCH_SAMPLES = 500
@@ -253,6 +268,40 @@ def _peak_force(t: np.ndarray, f: np.ndarray, t_peak: float, omega: float) -> tu
     return float(np.interp(t_peak, t[ok], f[ok])), 2
 
 
+def _despiked(f: np.ndarray) -> tuple[np.ndarray, int]:
+    """``f`` with its spikes replaced (module docstring) and their count."""
+    ok = np.isfinite(f)
+    if ok.sum() < SPIKE_MEDIAN_SAMPLES:
+        return f, 0
+    y = f[ok]
+    # a Hampel filter: the median of the samples around each and their spread about it
+    # (1.4826·MAD), so a steep or sharply turning force is not taken for a spike; never below
+    # the noise, from the second differences (6σ² for white noise)
+    noise = 1.4826 * float(np.median(np.abs(np.diff(y, 2)))) / math.sqrt(6.0)
+    half = SPIKE_MEDIAN_SAMPLES // 2
+    padded = np.pad(y, half, mode="edge")
+    spike = np.zeros(y.size, dtype=bool)
+    for a in range(0, y.size, _HAMPEL_BLOCK):  # in blocks: the windows are a copy 7 times the size
+        b = min(a + _HAMPEL_BLOCK, y.size)
+        windows = np.lib.stride_tricks.sliding_window_view(padded[a : b + 2 * half], 2 * half + 1)
+        centre = np.median(windows, axis=1)
+        spread = 1.4826 * np.median(np.abs(windows - centre[:, None]), axis=1)
+        spike[a:b] = np.abs(y[a:b] - centre) > OUTLIER_SIGMAS * np.maximum(spread, noise)
+    if not spike.any():
+        return f, 0
+    count = int(spike.sum())
+    # with their neighbours (the lag alignment's interpolation spreads a spike to them), drawn
+    # straight between the clean samples either side: on a steep force a median is biased
+    wide = spike.copy()
+    wide[1:] |= spike[:-1]
+    wide[:-1] |= spike[1:]
+    k = np.arange(y.size)
+    clean = np.where(wide, np.interp(k, k[~wide], y[~wide]), y)
+    out = f.copy()
+    out[ok] = clean
+    return out, count
+
+
 def _rests(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> list[tuple[int, int]]:
     """(start, end) sample ranges at rest for at least ``REST_MIN_S``."""
     still = np.isfinite(v) & (np.abs(v) < V_REST_M_S) & np.isfinite(x)
@@ -285,6 +334,7 @@ def analyze_sine(
         if "force" in samples.columns
         else np.full(t.size, np.nan)
     )
+    f, spikes = _despiked(f)
     cur = samples["cvv_current"].to_numpy(dtype=float)
     v1 = samples["valve1"].to_numpy().astype(bool)
     v2 = samples["valve2"].to_numpy().astype(bool)
@@ -300,12 +350,17 @@ def analyze_sine(
     if has_markers and len(sine_segs) == 0:
         return None
 
+    # a record written by another tool may lack the sine fields: the cycle's own length is then
+    # its period, and the settings' settling cycles count (both said in the findings)
+    seg_freqs = _record_field(sine_segs, "sine_frequency_Hz")
+    seg_settling = _record_field(sine_segs, "sine_settling_cycles")
     rows: list[dict[str, Any]] = []
     for i0, i1 in cycle_bounds(v):
         seg_index, cycle_no, settling = -1, -1, -1
         if len(sine_segs):
             # the whole cycle inside the segment, give or take a quarter period of servo lag
-            freqs = sine_segs["sine_frequency_Hz"].to_numpy(dtype=float)
+            length = float(t[i1] - t[i0])
+            freqs = np.where(np.isfinite(seg_freqs), seg_freqs, 1.0 / length if length > 0 else 0)
             inside = (sine_segs["t_start_s"].to_numpy(dtype=float) - 0.25 / freqs <= t[i0]) & (
                 t[i1] <= sine_segs["t_end_s"].to_numpy(dtype=float) + 0.25 / freqs
             )
@@ -315,7 +370,9 @@ def analyze_sine(
             freq = float(freqs[j])
             seg_index = int(sine_segs["index"].iat[j])
             cycle_no = math.floor((t[i0] - float(sine_segs["t_start_s"].iat[j])) * freq + 0.5)
-            settling = int(sine_segs["sine_settling_cycles"].iat[j])
+            settling = (
+                int(seg_settling[j]) if math.isfinite(seg_settling[j]) else cfg.settling_cycles
+            )
         found = fit_cycle(t, x, i0, i1)
         if found is None or found[0].amplitude < MIN_AMPLITUDE_M:
             continue
@@ -375,6 +432,24 @@ def analyze_sine(
     # test points: sine segments, or trains of like cycles found in the data
     if has_markers:
         cycles["point"] = cycles["segment"]
+        unsaid = [
+            what
+            for what, values in (
+                ("their frequency (sine_frequency_Hz): cycles are counted at the period each "
+                 "cycle lasted", seg_freqs),
+                (f"their settling cycles (sine_settling_cycles): the first "
+                 f"{cfg.settling_cycles} cycle(s) of each count as settling", seg_settling),
+            )
+            if not np.isfinite(values).all()
+        ]  # fmt: skip
+        if unsaid:
+            findings.append(
+                Finding(
+                    "warning",
+                    "sine",
+                    "the records of the sine segments do not give " + "; nor ".join(unsaid),
+                )
+            )
     else:
         point = np.full(len(cycles), -1, dtype=np.int64)
         ref: Any = None  # the train's last sinusoidal cycle
@@ -434,6 +509,17 @@ def analyze_sine(
             f"{100 * cfg.max_residual_fraction:g} % of the amplitude) or with a valve change",
         )
     )
+    if spikes:
+        findings.append(
+            Finding(
+                "info",
+                "sine",
+                f"{spikes} force sample(s) further than {OUTLIER_SIGMAS:g} robust σ from the "
+                f"median of the {SPIKE_MEDIAN_SAMPLES} around them (spikes) were replaced, with "
+                "their neighbours, by the line between the clean samples either side, for the "
+                "peak forces, the loops and the energies",
+            )
+        )
     removed = static[static["found"]] if len(static) else static
     if len(static):
         findings.append(
@@ -446,6 +532,13 @@ def analyze_sine(
             )
         )
     return SineResult(cycles, points, loops, static, findings)
+
+
+def _record_field(segments: pd.DataFrame, name: str) -> np.ndarray:
+    """A numeric field of the segment records, NaN where a record lacks it or is not a number."""
+    if name not in segments.columns:
+        return np.full(len(segments), math.nan)
+    return pd.to_numeric(segments[name], errors="coerce").to_numpy(dtype=float)
 
 
 def _alike(a: Any, b: Any) -> bool:
@@ -512,13 +605,17 @@ def _static_forces(
         row: dict[str, Any] = {"point": point, "centre_m": centre, "found": best is not None}
         if best is not None:
             s, e, xs, fs = best
+            mean = robust_mean(fs)
             row |= {
                 "t_start_s": t[s],
                 "t_end_s": t[e - 1],
                 "position_m": xs,
-                "force_N": float(fs.mean()),
+                "force_N": mean.value,
                 "force_std_N": float(fs.std(ddof=1)) if fs.size > 1 else math.nan,
                 "samples": int(fs.size),
+                "force_se_N": mean.se,
+                "effective_samples": mean.n_eff,
+                "samples_rejected": mean.n_rejected,
             }
         else:
             row |= {"force_N": math.nan, "samples": 0}
@@ -533,8 +630,12 @@ def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) 
         point: Any = key
         used = grp[grp["used"]]
         st = by_point.get(int(point))
-        f0 = float(st.force_N) if st is not None and bool(st.found) else 0.0
         removed = st is not None and bool(st.found)
+        # the static force's error is common to every cycle of the point: it adds to the
+        # standard error of the mean of the cycles, it does not average out with them
+        f0, f0_se = (
+            (float(st.force_N), float(st.force_se_N)) if st is not None and removed else (0.0, 0.0)
+        )
         for direction in ("compression", "rebound"):
             forces = used[f"force_{direction}_N"].to_numpy(dtype=float) - f0
             ok = np.isfinite(forces)
@@ -556,7 +657,7 @@ def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) 
                 "velocity_std_m_s": float(vel.std(ddof=1)) if n > 1 else math.nan,
                 "force_N": float(forces.mean()) if n else math.nan,
                 "force_std_N": std,
-                "force_sem_N": std / math.sqrt(n) if n > 1 else math.nan,
+                "force_sem_N": math.hypot(std / math.sqrt(n), f0_se) if n > 1 else math.nan,
                 "cycles": n,
                 "cycles_excluded": int(
                     (~grp["settling"] & ~(grp["sinusoidal"] & grp["uniform_state"])).sum()
@@ -571,6 +672,7 @@ def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) 
                 temps = used["temperature_K"].to_numpy(dtype=float)[ok]
                 row["temperature_K"] = float(np.mean(temps)) if n else math.nan
                 row |= _drift(temps, forces)
+            row["static_force_se_N"] = f0_se if removed else math.nan
             rows.append(row)
     return pd.DataFrame(rows)
 

@@ -491,10 +491,12 @@ def sine_plan(
     cycles: int = 3,
     settle_cycles: int = 1,
     centre_m: float = 0.0,
+    rest_s: float = 0.2,
 ) -> Plan:
-    """Crank-dyno tests: per (amplitude, frequency) a move to the bottom of the stroke and
+    """Crank-dyno tests: a rest of ``rest_s`` at the centre (where the static force is
+    measured), then per (amplitude, frequency) a move to the bottom of the stroke and
     ``cycles`` sine cycles (the first ``settle_cycles`` for settling), then back to the centre."""
-    segs: list[Segment] = [_hold(0.0, 0.2, current, selection, "sine")]
+    segs: list[Segment] = [_hold(0.0, rest_s, current, selection, "sine")]
     x = 0.0
     for amp, freq in tests:
         group = f"sine {amp * 1e3:g} mm {freq:g} Hz"

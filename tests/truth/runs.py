@@ -240,6 +240,11 @@ SPECS: dict[str, Spec] = {
     ),
     "sine-1k": Spec(P.sine_plan, 1000.0, REAL, 14),
     "sine-5k": Spec(P.sine_plan, 5000.0, REAL, 15),
+    # load-cell spikes (10 a second, ±2-4 kN) in the cycles and in the 1 s rest at the centre
+    # where the static force is measured; 4 cycles a test (1 settling)
+    "sine-1k-spikes": Spec(
+        lambda: P.sine_plan(cycles=4, rest_s=1.0), 1000.0, Artefacts(spikes_per_s=10.0), 16
+    ),
 }
 
 _CACHE: dict[str, GeneratedRun] = {}
