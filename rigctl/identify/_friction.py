@@ -10,7 +10,11 @@ give it (its SE, and its few degrees of freedom, carried into F_d's: Welch–Sat
 where they do not, by the region solve below, whose static level rests on the assumed v_p,
 v_d and is not written; and when that one is not determined either (held nominal), F_d comes
 only from the regions where the decay leaves under ``NEGLIGIBLE_DECAY`` of F_s − F_d, the
-nominal F_s's whole value times its weight in F_d's SE, or F_d is not determined.
+nominal F_s's whole value times its weight in F_d's SE, or F_d is not determined. With the
+breakaways' F_s the runs can also test the look-up's decay: the fast regions' levels solved
+through it must not change along it (``_shape_refused``, ``SHAPE_SIGMAS``); where they do (a
+strut whose stick-slip peak is spent within a few mm/s: levels 14-45 N for a flat 45 N), F_d
+comes only from the regions past ``NEGLIGIBLE_DECAY``, as without F_s, and the note says so.
 
 From the analysis' friction table (``analysis.characteristics.friction_tables``: friction =
 load cell − p_strut·A_piston over each constant-velocity region) of every run:
@@ -115,6 +119,11 @@ MIN_PEAK_LEFT = 0.25
 #: e(v) = exp(−(|v| − v_p)/v_d) is at most this: the nominal F_s, wrong by its whole value,
 #: then moves F_d by at most this fraction of it
 NEGLIGIBLE_DECAY = 0.01
+
+#: the nominal decay is refused by the data when the fast regions' levels, solved with it and
+#: the breakaways' F_s, change along its decay term e/(1 − e) by more than this many standard
+#: errors (weighted least squares, the pressure-rate term beside it where the rates allow)
+SHAPE_SIGMAS = 4.0
 
 #: F_s and F_d solved jointly move 1/|1 − g| times the error of either relation (g the
 #: coupling of the two, ``_coupling``): over this gain the runs do not tell them apart (fast
@@ -334,6 +343,31 @@ def _identify_from_regions(
         known_d = fixed.get(dynamic)
         static_free = static not in fixed and static not in measured
         dynamic_free = dynamic not in fixed
+        shape_words = ""
+        if static in measured and dynamic_free and known_s is not None and len(fast) >= 3:
+            refused = _shape_refused(fast, known_s, nominal)
+            if refused is not None:
+                e = _decay(np.abs(fast["velocity_m_s"].to_numpy(dtype=float)), nominal)
+                if not (e <= NEGLIGIBLE_DECAY).any():
+                    undetermined.append(
+                        Undetermined(
+                            dynamic,
+                            "friction",
+                            getattr(nominal, dynamic),
+                            "N",
+                            f"not determined by these runs: {refused}, and no {direction} "
+                            f"region is faster than {_negligible_speed_mm_s(nominal):.0f} mm/s, "
+                            f"where the decay would leave under {NEGLIGIBLE_DECAY:.0%} of "
+                            "F_s − F_d whatever its shape (faster strokes determine it)",
+                        )
+                    )
+                    continue
+                fast = fast[e <= NEGLIGIBLE_DECAY]
+                shape_words = (
+                    f"; {refused}: F_d from the {len(fast)} region(s) faster than "
+                    f"{_negligible_speed_mm_s(nominal):.0f} mm/s only, where the decay leaves "
+                    f"under {NEGLIGIBLE_DECAY:.0%} of F_s − F_d"
+                )
         weights = _level_weights(fast) if len(fast) else None
         static_reason = ""
         if (
@@ -522,6 +556,7 @@ def _identify_from_regions(
                     f"({f_s_dof} dof): it moves F_d by {abs(rel.b):.2g} N per N, {held:.2g} N "
                     "in the SE"
                 )
+            how += shape_words
             if static_reason and static_free:
                 # the nominal F_s it was solved with: its whole value as the error it may have
                 held = abs(rel.b) * abs(float(known_s or 0.0))
@@ -582,6 +617,49 @@ def _identify_from_regions(
         undetermined,
         correlation if pairs else pd.DataFrame(),
         runs=tuple(sorted(set(table["run"]))),
+    )
+
+
+def _shape_refused(fast: pd.DataFrame, f_s: float, nominal: StrutParams) -> str | None:
+    """Why the fast regions refuse the look-up's nominal decay (``SHAPE_SIGMAS``), in words;
+    None when they do not. With the right decay the levels F_d,i = (|F_i| − F_s·e_i)/(1 − e_i)
+    are one level (and the pressure-rate error); with a strut whose stick-slip peak decays
+    faster than the look-up's they fall as e_i/(1 − e_i) grows, by F_s − F_d per unit (a Stribeck
+    velocity of 10 mm/s against the nominal 50: levels from 14 to 45 N for a flat 45 N)."""
+    speed = np.abs(fast["velocity_m_s"].to_numpy(dtype=float))
+    e = _decay(speed, nominal)
+    x = e / (1.0 - e)
+    if float(np.ptp(x)) <= 0.0:
+        return None
+    levels = _dynamic(fast, f_s, nominal)
+    se = np.array([_region_se(row)[0] for _, row in fast.iterrows()]) / (1.0 - e)
+    ok = np.isfinite(levels) & np.isfinite(se) & (se > 0)
+    if ok.sum() < 3:
+        return None
+    rates = np.abs(fast["pressure_rate_N_s"].to_numpy(dtype=float))
+    columns = [np.ones(len(x)), x]
+    if rate_fit_refusal(rates[ok]) is None and ok.sum() >= 4:
+        columns.append(rates)
+    design = np.column_stack(columns)[ok] / se[ok, None]
+    y = levels[ok] / se[ok]
+    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+    resid = y - design @ coef
+    dof = len(y) - design.shape[1]
+    birge = max(1.0, float(resid @ resid) / dof) if dof > 0 else 1.0
+    cov = np.linalg.pinv(design.T @ design) * birge
+    slope, slope_se = float(coef[1]), math.sqrt(float(cov[1, 1]))
+    if not (math.isfinite(slope_se) and abs(slope) > SHAPE_SIGMAS * slope_se):
+        return None
+    measured = np.abs(fast["friction_N"].to_numpy(dtype=float))
+    slow, quick = int(np.argmin(speed)), int(np.argmax(speed))
+    return (
+        f"the nominal decay (v_p = {nominal.friction_peak_velocity_m_s:g} m/s, v_d = "
+        f"{nominal.friction_decay_velocity_m_s:g} m/s) does not fit these runs: solved with it, "
+        f"the levels of the {len(fast)} region(s) at {_speeds_mm_s(fast)} mm/s change by "
+        f"{slope * float(np.ptp(x)):.3g} N along its decay ({abs(slope) / slope_se:.1f} SE), "
+        f"while the friction measured there is {measured[slow]:.1f} N at "
+        f"{speed[slow] * 1e3:.3g} mm/s and {measured[quick]:.1f} N at {speed[quick] * 1e3:.3g} "
+        "mm/s"
     )
 
 

@@ -67,3 +67,29 @@ def test_without_the_static_friction_the_dynamic_comes_from_strokes_past_the_dec
         truth = abs(run.strut.friction_dynamic(direction))
         assert e.low <= truth <= e.high, (direction, e.value, e.low, e.high, truth)
         assert "F_s not determined: F_d from the" in e.note
+
+
+def test_a_decay_faster_than_the_look_ups_is_seen_and_left_out_of_the_dynamic_level(
+    tmp_path_factory,
+):
+    """Breakaways and a damping envelope of the strut whose stick-slip peak has decayed within
+    a few mm/s (``runs.SHARP_PEAK``): its friction is flat over the envelope's strokes, while
+    the look-up's nominal decay (v_d = 50 mm/s) says it still falls there. Solved through that
+    decay with the breakaways' F_s, the levels fell with it and pulled the dynamic level far
+    below the truth; now the data refuse the nominal decay, F_d comes from the strokes where any
+    decay is spent, and the note says why."""
+    from rigctl.identify import identify
+
+    runs_ = [
+        runs.get(name, tmp_path_factory) for name in ("breakaway-2k", "damping-2k-sharp-peak-model")
+    ]
+    result = identify([r.path for r in runs_], only=("friction",))
+    (group,) = [g for g in result.groups if g.group == "friction"]
+    est = {e.name: e for e in group.estimates}
+    strut = runs_[0].strut
+    for direction in ("compression", "rebound"):
+        e = est[f"friction_dynamic_{direction}_N"]
+        truth = abs(strut.friction_dynamic(direction))
+        assert e.low <= truth <= e.high, (direction, e.value, e.low, e.high, truth)
+        assert abs(e.value - truth) <= 0.05 * truth, (direction, e.value, truth)
+        assert "does not fit these runs" in e.note and "faster than" in e.note, e.note

@@ -189,6 +189,15 @@ SPECS: dict[str, Spec] = {
         27,
         FLAT_FRICTION,
     ),
+    # the damping envelope on the strut whose stick-slip peak decays within a few mm/s (the
+    # look-up's nominal decay is 50 mm/s), with its model: beside breakaway-2k for identify
+    "damping-2k-sharp-peak-model": Spec(
+        lambda: P.damping_plan(currents=(0.75,)),
+        2000.0,
+        Artefacts(model_record=True),
+        28,
+        SHARP_PEAK,
+    ),
     "breakaway-2k-encoder-10um": Spec(
         P.breakaway_plan, 2000.0, Artefacts(displacement_step_m=1e-5), 20, SHARP_PEAK
     ),
