@@ -248,6 +248,46 @@ def constant_warnings(analyses: Sequence[Any], infos: Sequence[RunInfo]) -> list
     ]
 
 
+#: runs whose oil temperatures over their F–V points differ by more than this [K] are said not
+#: to be at one condition (a damper's force falls by a few tenths of a per cent per kelvin
+#: as the oil thins: 5 K is a per cent or two)
+TEMPERATURE_TOLERANCE_K = 5.0
+
+
+def temperature_warnings(analyses: Sequence[Any], infos: Sequence[RunInfo]) -> list[str]:
+    """Why the runs' F–V points may not be at one oil temperature: their median temperatures
+    (``fv.temperature_K``, from each run's temperature channel) differ by more than
+    ``TEMPERATURE_TOLERANCE_K``, or some runs have a temperature channel and others not."""
+    temps = []
+    for an, info in zip(analyses, infos, strict=True):
+        fv = an.fv
+        values = (
+            pd.to_numeric(fv["temperature_K"], errors="coerce").dropna()
+            if len(fv) and "temperature_K" in fv.columns
+            else pd.Series(dtype=float)
+        )
+        temps.append((info.key, float(values.median()) if len(values) else math.nan))
+    known = [(k, t) for k, t in temps if math.isfinite(t)]
+    if not known:
+        return []
+    unknown = [k for k, t in temps if not math.isfinite(t)]
+    out = []
+    if unknown:
+        out.append(
+            f"run(s) {', '.join(unknown)} have no oil temperature (no temperature channel), "
+            f"the others do: whether their F–V points are at one temperature is not known"
+        )
+    values = [t for _, t in known]
+    if max(values) - min(values) > TEMPERATURE_TOLERANCE_K:
+        parts = "; ".join(f"{k}: {t - 273.15:.1f} °C" for k, t in known)
+        out.append(
+            f"the runs' oil temperatures differ ({parts}, the median over their F–V points), "
+            f"by more than {TEMPERATURE_TOLERANCE_K:g} K: a damper's force falls as the oil "
+            "warms, so their F–V differences are partly the temperature's"
+        )
+    return out
+
+
 def _spring_speeds(an: Any) -> dict[str, list[float]]:
     """accumulators -> the stroke speeds [m/s] of a run's spring table (sorted)."""
     sp = an.spring
@@ -540,7 +580,11 @@ def write_compare(
     files = dict(write_tables(tables, out_dir))
     figs = _draw(analyses, infos, tables, out_dir, fmt) if figures else {}
     files.update({f"plot:{k}": v for k, v in figs.items()})
-    rig = rig_warnings(infos) + constant_warnings(analyses, infos)
+    rig = (
+        rig_warnings(infos)
+        + constant_warnings(analyses, infos)
+        + temperature_warnings(analyses, infos)
+    )
     springs = spring_warnings(analyses, infos)
     ref = infos[0]
     title = "Comparison of runs" + ("" if figures else " (figures left out)")

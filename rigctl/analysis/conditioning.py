@@ -505,3 +505,32 @@ def _subsampled_residuals(
     coeffs = savgol_coeffs(diff.window, diff.polyorder, deriv=0, delta=1.0 / diff.rate_hz)
     smooth[inner] = convolve_at(x, coeffs, pos[inner])
     return x[pos] - smooth
+
+
+def temperature_channel(
+    conditions: pd.DataFrame | None,
+) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
+    """(times [s], temperatures [K]) of the run's slow test conditions (``/rig/conditions``:
+    ``t_s``, ``temperature_K``) where the temperature is a number; (None, None) without one.
+    A reading is the mean over its window (``window_s`` from ``t_s``): its time is the
+    window's middle."""
+    if conditions is None or "temperature_K" not in getattr(conditions, "columns", ()):
+        return None, None
+    tk = pd.to_numeric(conditions["temperature_K"], errors="coerce").to_numpy(dtype=float)
+    ts = conditions["t_s"].to_numpy(dtype=float)
+    if "window_s" in conditions.columns:
+        half = 0.5 * pd.to_numeric(conditions["window_s"], errors="coerce").to_numpy(dtype=float)
+        ts = ts + np.where(np.isfinite(half), half, 0.0)
+    ok = np.isfinite(tk)
+    if not ok.any():
+        return None, None
+    return ts[ok], tk[ok]
+
+
+def mean_between(ts: np.ndarray, vals: np.ndarray, a: float, b: float) -> float:
+    """The mean of ``vals`` at the times ``a <= ts < b``; where none falls inside (a slow
+    channel), its value interpolated at the middle of the span."""
+    sel = (ts >= a) & (ts < b)
+    if sel.any():
+        return float(vals[sel].mean())
+    return float(np.interp(0.5 * (a + b), ts, vals))

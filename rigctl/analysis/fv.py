@@ -1064,6 +1064,23 @@ ACC_RATE_MIN_PA_S = 20e3
 ACC_CLOSED_STATUS = "an accumulator reads closed"
 
 
+def attach_temperature(fv: pd.DataFrame, conditions: pd.DataFrame | None) -> pd.DataFrame:
+    """``fv`` with ``temperature_K``, the oil temperature over each point's region (the mean
+    of the run's ``/rig/conditions`` readings from ``t_start_s`` to ``t_end_s``; the reading
+    interpolated at its middle where the channel is slower than the region), when the run has
+    a temperature channel: damping force falls as the oil warms, so points of runs or repeats
+    at different temperatures are not the same condition. Unchanged without one."""
+    from rigctl.analysis.conditioning import mean_between, temperature_channel
+
+    ts, tk = temperature_channel(conditions)
+    if ts is None or tk is None or not len(fv):
+        return fv
+    starts = fv["t_start_s"].to_numpy(dtype=float)
+    ends = fv["t_end_s"].to_numpy(dtype=float)
+    temps = [mean_between(ts, tk, a, b) for a, b in zip(starts, ends, strict=True)]
+    return fv.assign(temperature_K=temps)
+
+
 def accumulator_check(fv: pd.DataFrame) -> tuple[pd.DataFrame, list[Finding]]:
     """The regions with both valves open: the median ratio of each accumulator's oil-side
     pressure rate to the other's. At most ``ACC_CLOSED_RATIO`` (over 3 or more regions), that

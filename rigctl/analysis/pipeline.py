@@ -53,6 +53,7 @@ from rigctl.analysis.fv import (
     TRACKING_REL_TOL,
     TRACKING_TOL_A,
     accumulator_check,
+    attach_temperature,
     fv_points,
     repeat_scatter,
     rest_drops,
@@ -921,6 +922,7 @@ def _analyze_beside(
     blowoff, f = C.blowoff_table(fv, area)
     findings += f
     fv, blowoff = demote(scale, "fv", fv), demote(scale, "blowoff", blowoff)
+    fv = attach_temperature(fv, conditions)
     friction = demote(scale, "friction", friction)
     friction_summary = demote(scale, "friction_summary", friction_summary)
     lap("characteristics")
@@ -1766,7 +1768,7 @@ def analyze_in_blocks(
         plot_currents_A=opt.plot_currents_A,
         kinematics=kin,
         regions=b.regions,
-        fv=b.fv,
+        fv=attach_temperature(b.fv, records.conditions),
         blowoff=b.blowoff,
         friction=b.friction,
         friction_summary=b.friction_summary,

@@ -65,6 +65,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rigctl.analysis.conditioning import mean_between, temperature_channel
 from rigctl.analysis.findings import Finding, iter_rows
 from rigctl.analysis.fv import OUTLIER_SIGMAS, accumulator_label, robust_mean
 
@@ -487,10 +488,10 @@ def analyze_sine(
         )
     cycles["used"] = cycles["sinusoidal"] & cycles["uniform_state"] & ~cycles["settling"]
 
-    temp_t, temp_k = _temperature(conditions)
+    temp_t, temp_k = temperature_channel(conditions)
     if temp_t is not None and temp_k is not None:
         cycles["temperature_K"] = [
-            _mean_between(temp_t, temp_k, a, b)
+            mean_between(temp_t, temp_k, a, b)
             for a, b in zip(cycles["t_start_s"], cycles["t_end_s"], strict=True)
         ]
 
@@ -552,26 +553,6 @@ def _alike(a: Any, b: Any) -> bool:
             or abs(b.cvv_current_A - a.cvv_current_A) <= CURRENT_TOLERANCE_A
         )
     )
-
-
-def _temperature(
-    conditions: pd.DataFrame | None,
-) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
-    if conditions is None or "temperature_K" not in getattr(conditions, "columns", ()):
-        return None, None
-    tk = pd.to_numeric(conditions["temperature_K"], errors="coerce").to_numpy(dtype=float)
-    ts = conditions["t_s"].to_numpy(dtype=float)
-    ok = np.isfinite(tk)
-    if not ok.any():
-        return None, None
-    return ts[ok], tk[ok]
-
-
-def _mean_between(ts: np.ndarray, vals: np.ndarray, a: float, b: float) -> float:
-    sel = (ts >= a) & (ts < b)
-    if sel.any():
-        return float(vals[sel].mean())
-    return float(np.interp(0.5 * (a + b), ts, vals))
 
 
 def _static_forces(

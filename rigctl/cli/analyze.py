@@ -729,6 +729,7 @@ def compare(
         rig_warnings,
         run_infos,
         spring_warnings,
+        temperature_warnings,
         write_compare,
     )
     from rigctl.analysis.output import RunIdentity, check_destination, write_folder
@@ -750,7 +751,10 @@ def compare(
         lambda tmp: write_compare(analyses, infos, tmp, fmt.value, figures=figures),
     )
     for text in (
-        rig_warnings(infos) + constant_warnings(analyses, infos) + spring_warnings(analyses, infos)
+        rig_warnings(infos)
+        + constant_warnings(analyses, infos)
+        + temperature_warnings(analyses, infos)
+        + spring_warnings(analyses, infos)
     ):
         err_console.print(f"[bold yellow]warning:[/] {escape(text)}", highlight=False)
     _compare_summary(files["compare_fv"], infos)

@@ -181,6 +181,14 @@ class Artefacts:
     #: fraction of accumulator 1's gas mass lost per second past its seal (a leak: m(t) =
     #: m0·exp(−λ·t)); only with ``gas_time_constant_s``
     gas_leak_per_s: float = 0.0
+    #: (start, end) [°C]: an oil thermometer read as a slow channel (``/rig/conditions``, one
+    #: mean every ``OIL_READING_S``, as an imported logger's), the oil warming linearly from
+    #: start to end over the run; the strut's forces do not depend on it
+    oil_temperature_C: tuple[float, float] | None = None
+
+
+#: the averaging window of the oil thermometer's readings [s]
+OIL_READING_S = 1.0
 
 
 @dataclass
@@ -214,6 +222,19 @@ class GeneratedRun:
     channels: dict[str, np.ndarray] = field(default_factory=dict)  # the DAQ samples written
 
     # --- truth ------------------------------------------------------------------------------
+
+    @property
+    def duration_s(self) -> float:
+        """From the first sample to the last."""
+        return (self.n_samples - 1) / self.rate_hz
+
+    def oil_temperature_K(self, t_s: float) -> float:
+        """The oil temperature at ``t_s`` (``Artefacts.oil_temperature_C``: linear over the
+        run); NaN without a thermometer."""
+        if self.artefacts.oil_temperature_C is None:
+            return math.nan
+        start, end = self.artefacts.oil_temperature_C
+        return 273.15 + start + (end - start) * t_s / self.duration_s
 
     def windows(self, kinds: Iterable[str] = ("stroke",)) -> list[Window]:
         """The constant-velocity windows of the plan's segments of ``kinds`` (strokes: the
@@ -740,6 +761,16 @@ def _write(
         if run.safe_s is not None and when > _ns(run.safe_s, rate):
             break
         submits.append((when, 0, "command", _submit(s, when)))
+    if art.oil_temperature_C is not None:
+        for start in np.arange(0.0, run.duration_s - OIL_READING_S, OIL_READING_S):
+            when = _ns(float(start), rate)
+            record = {
+                "daq_time_ns": when,
+                "window_s": OIL_READING_S,
+                "samples": round(OIL_READING_S * rate),
+                "temperature_K": run.oil_temperature_K(float(start) + 0.5 * OIL_READING_S),
+            }
+            events.append((when, 3, "condition", record))
     events = sorted(events + submits, key=lambda e: (e[0], e[1]))
     with RunWriter(run.path) as writer:
         for name, record in _metadata(run).items():
@@ -796,6 +827,8 @@ def _emit(writer: Any, ev: tuple[int, int, str, dict[str, Any]], art: Artefacts)
     t_ns, _, what, payload = ev
     if what == "event":
         writer.write_event(payload)
+    elif what == "condition":
+        writer.write_condition(payload)
     elif what == "command":
         if art.segment_markers:
             writer.write_command(payload)

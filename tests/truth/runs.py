@@ -198,6 +198,19 @@ SPECS: dict[str, Spec] = {
         28,
         SHARP_PEAK,
     ),
+    # an oil thermometer on /rig/conditions: warming 30 -> 70 °C over the run, and at 30 °C
+    "damping-2k-warming": Spec(
+        lambda: P.damping_plan(currents=(0.75,)),
+        2000.0,
+        Artefacts(oil_temperature_C=(30.0, 70.0)),
+        29,
+    ),
+    "damping-2k-cool": Spec(
+        lambda: P.damping_plan(currents=(0.75,)),
+        2000.0,
+        Artefacts(oil_temperature_C=(30.0, 30.0)),
+        30,
+    ),
     "breakaway-2k-encoder-10um": Spec(
         P.breakaway_plan, 2000.0, Artefacts(displacement_step_m=1e-5), 20, SHARP_PEAK
     ),
