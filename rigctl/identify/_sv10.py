@@ -51,6 +51,27 @@ round pressure drops ``REPORT_DROPS_MPA`` inside the range the switches covered 
 extrapolation), is reported with its SE from the covariance (``sv10_delay_at_<x>MPa_s``, a
 table value, not a ``--params`` name): the issue's target is on that delay (±3 ms).
 
+Whether a switch follows the law at all is tested before its delay is used: the law has one
+shape of transient for every T (an opening whose flow is limited only by f and the 1 ms scale,
+so a fully open valve equalises within about a millisecond), and a valve whose own flow
+conductance limits the flow (an orifice: the flow goes as √ΔP, the pressures approach each
+other over many milliseconds whatever the opening law), or that does not move for a dead time
+and then opens, gives another shape that a longer T only imitates. The fit's residual variance
+is compared with what the transducers alone leave: the opening accumulator's pressure about its
+line over the ``PRE_S`` before the command (it is closed and at rest there), its variance
+s_B², twice it for the residual (the fit subtracts a second transducer's reading, the open
+accumulator's, after the meeting). A residual variance above the F distribution's
+``FOLLOWS_QUANTILE`` quantile of that (n − 2 and m − 2 degrees of freedom, n and m the samples
+after and before the command) is more than noise: the transient is not eq. 4.19's, and the
+switch's delay is not used. On the simulated bench (which is eq. 4.19) the ratio is 0.5-1.0 at
+0.6-10 MPa; on an independent bench with an orifice of 3.7e-5 m² (C_d·A, 90 l/min at 0.7 MPa)
+after a 30 ms ramp it is 3-580, and the "delays" 77-421 ms for a 30 ms ramp. A switch whose
+search runs to the end of ``T_BOUNDS`` has no delay either; the message gives when the
+pressures began to move (10 % of the drop) and met (90 %), which shows a dead time: eq. 4.19
+with even the longest T moves them by 10 % within ``√(2·0.105·T·1 ms)`` ≈ 10 ms. When as many
+switches fail either way as follow, the valve is not the model's and the group is refused with
+what was seen; otherwise the failing ones are left out and counted.
+
 Not used: closings (an open valve has no pressure drop over it: eq. 4.18 is then c0 alone, and
 at rest the pressures stay equal, nothing to see), openings from the locked state (the oil's
 small compliance meets the accumulator's pressure in the first step, whatever T is), a valve
@@ -65,7 +86,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from scipy import optimize
+from scipy import optimize, stats
 
 from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
 from rigctl.identify._runs import Run
@@ -85,6 +106,12 @@ SETTLED_S = 0.2
 MIN_DROP_PA = 0.2e6
 #: search interval of each switch's delay T [s]
 T_BOUNDS = (2e-3, 0.5)
+#: quantile of the F distribution above which a switch's residual variance, against twice its
+#: transducer's variance before the command, is more than noise (module docstring)
+FOLLOWS_QUANTILE = 0.999
+#: fractions of the pressure drop gone at which the measured transient "began" and "met"
+ONSET_FRACTION = 0.1
+MEET_FRACTION = 0.9
 #: a coefficient with a larger relative SE is not determined by the switches (module docstring)
 MAX_RELATIVE_SE = 0.5
 #: pressure drops at which the identified delay is reported (inside the switches' range) [MPa]
@@ -109,6 +136,10 @@ class Switch:
     #: the opening accumulator's drift before the command [Pa/s]
     b_rate: float
     dt: float
+    #: the opening accumulator's noise about its line before the command [Pa], and the
+    #: number of samples it was taken from
+    noise_Pa: float = math.nan
+    noise_n: int = 0
     #: filled by the fit
     delay_s: float = math.nan
     se_s: float = math.nan
@@ -116,6 +147,23 @@ class Switch:
     zero_Pa: float = 0.0
     rms_Pa: float = math.nan
     timing_s: float = math.nan
+    rho: float = math.nan
+    #: residual variance over twice the pre-command noise variance, and the largest that is
+    #: still noise (``FOLLOWS_QUANTILE``)
+    excess: float = math.nan
+    excess_limit: float = math.nan
+
+    @property
+    def follows(self) -> bool:
+        """The fit's residual is the transducers' noise (module docstring)."""
+        return bool(self.excess <= self.excess_limit)
+
+    def gone_s(self, fraction: float) -> float:
+        """Time after the command [s] at which ``fraction`` of the measured drop is gone
+        (NaN: not within the window)."""
+        rel = (self.b - self.a) / (self.b0 - self.a0)
+        hit = np.flatnonzero(rel <= 1.0 - fraction)
+        return float(self.t[hit[0]]) if hit.size else math.nan
 
 
 def _simulate(sw: Switch, delay: float, shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -192,6 +240,12 @@ def _fit_switch(sw: Switch) -> bool:
     sw.zero_Pa = zero
     sw.drop_Pa = sw.a0 - sw.b0 + zero
     sw.rms_Pa = math.sqrt(s2)
+    sw.rho = rho
+    if sw.noise_n > 2 and sw.noise_Pa > 0.0:
+        sw.excess = s2 / (2.0 * sw.noise_Pa**2)
+        sw.excess_limit = float(stats.f.ppf(FOLLOWS_QUANTILE, n - 2, sw.noise_n - 2))
+    else:  # no noise to compare with (a noise-free record): the test cannot be made
+        sw.excess, sw.excess_limit = 0.0, math.inf
     return True
 
 
@@ -254,6 +308,7 @@ def switches(runs: list[Run]) -> tuple[list[Switch], dict[str, int]]:
                 if abs(float(ca[1] - cb[1])) < MIN_DROP_PA:
                     left["small drop"] += 1
                     continue
+                noise = b_all[:pre] - np.polyval(cb, tp)
                 sw = Switch(
                     run.name,
                     valve,
@@ -265,6 +320,8 @@ def switches(runs: list[Run]) -> tuple[list[Switch], dict[str, int]]:
                     float(cb[1]),
                     float(cb[0]),
                     dt,
+                    noise_Pa=float(np.sqrt(noise @ noise / max(pre - 2, 1))),
+                    noise_n=pre,
                 )
                 out.append(sw)
     return out, left
@@ -288,6 +345,62 @@ def _left_text(left: dict[str, int]) -> str:
     return ("; not used: " + ", ".join(parts)) if parts else ""
 
 
+def _span(values: list[float], scale: float = 1e3, fmt: str = ".3g") -> str:
+    """``lo-hi`` of finite ``values`` × ``scale`` (one number when they agree), or "-"."""
+    v = [x * scale for x in values if math.isfinite(x)]
+    if not v:
+        return "-"
+    lo, hi = format(min(v), fmt), format(max(v), fmt)
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
+def _not_the_law(
+    found: list[Switch], unbounded: list[Switch], strays: list[Switch], fitted: list[Switch]
+) -> str:
+    """What the failing switches showed, leading the refusal (module docstring)."""
+    parts = []
+    if strays:
+        parts.append(
+            f"{len(strays)} of {len(found)} valve opening(s) do not follow eq. 4.19's "
+            "transient: the fit leaves a residual variance "
+            f"{_span([sw.excess for sw in strays], 1.0, '.2g')} times the gas transducers' "
+            f"noise before the command (noise allows up to "
+            f"{_span([sw.excess_limit for sw in strays], 1.0, '.2g')}), systematic (lag-1 "
+            f"correlation {_span([sw.rho for sw in strays], 1.0, '.2f')}); the pressures "
+            f"begin to move {_span([sw.gone_s(ONSET_FRACTION) for sw in strays])} ms and "
+            f"meet {_span([sw.gone_s(MEET_FRACTION) for sw in strays])} ms after the command "
+            "(10 % and 90 % of the drop gone), where "
+            "eq. 4.19's fully open valve equalises within ~1 ms: a "
+            "flow-limited valve (its flow conductance, not its opening, sets how fast the "
+            "pressures equalise), which eq. 4.19 does not model; the delays fitted to them "
+            f"({_span([sw.delay_s for sw in strays])} ms) would not be the valve's"
+        )
+    if unbounded:
+        slowest = math.sqrt(2.0 * -math.log1p(-ONSET_FRACTION) * T_BOUNDS[1] * 1e-3)
+        onsets = [sw.gone_s(ONSET_FRACTION) for sw in unbounded]
+        late = [x for x in onsets if math.isfinite(x)]
+        cause = (
+            "where eq. 4.19's opening starts at the command and moves them by 10 % within "
+            f"{slowest * 1e3:.2g} ms even at the longest delay: a valve that does not open for "
+            "a dead time after its command, which the model does not have"
+            if late and float(np.median(late)) > slowest
+            else "a transient eq. 4.19 cannot make with any delay in that interval"
+        )
+        parts.append(
+            f"{len(unbounded)} of {len(found)} valve opening(s) have no delay eq. 4.19 can "
+            f"follow (the search over {T_BOUNDS[0] * 1e3:g}-{T_BOUNDS[1] * 1e3:g} ms ran to "
+            f"its end): the pressures begin to move {_span(onsets)} ms and meet "
+            f"{_span([sw.gone_s(MEET_FRACTION) for sw in unbounded])} ms after the command "
+            f"(10 % and 90 % of the drop gone), {cause}"
+        )
+    verdict = (
+        "no switch left to fit"
+        if len(fitted) < 2
+        else f"as many fail as the {len(fitted)} that follow: the valve is not the model's"
+    )
+    return "; ".join(parts) + f"; {verdict}"
+
+
 def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     """eq. 4.18's coefficients from valve openings (module docstring)."""
     nominal = runs[0].nominal
@@ -300,25 +413,33 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             f"least {MIN_DROP_PA / 1e6:g} MPa with the other valve open "
             "(procedures/identify-sv10.toml excites it)" + _left_text(left),
         )
-    fitted = [sw for sw in found if _fit_switch(sw)]
-    failed = len(found) - len(fitted)
-    if failed:
-        left["no fit (delay at the end of its search interval)"] = failed
+    searched = [sw for sw in found if _fit_switch(sw)]
+    unbounded = [sw for sw in found if sw not in searched]
+    strays = [sw for sw in searched if not sw.follows]
+    fitted = [sw for sw in searched if sw.follows]
+    if unbounded:
+        left["no fit (delay at the end of its search interval)"] = len(unbounded)
+    if strays:
+        left["transient not eq. 4.19's (residual above the noise)"] = len(strays)
     free = [n for n in NAMES if n not in fixed]
     if not free:
         return GroupResult(GROUP, "skipped", "every coefficient fixed by --fix")
-    if len(fitted) < 2:
-        result = _not_excited(
-            nominal,
-            fixed,
-            f"{len(found)} opening(s) found, {len(fitted)} switch(es) fitted: too few for "
-            "eq. 4.18's coefficients (at least 2; procedures/identify-sv10.toml has 10 at "
-            "1-10 MPa); they stay nominal" + _left_text(left),
-        )
+    failed = len(unbounded) + len(strays)
+    if len(fitted) < 2 or (failed and failed >= len(fitted)):
+        if failed:
+            why = _not_the_law(found, unbounded, strays, fitted)
+            reason = "the switches do not follow eq. 4.19"
+        else:
+            why = (
+                f"{len(found)} opening(s) found, {len(fitted)} switch(es) fitted: too few for "
+                "eq. 4.18's coefficients (at least 2; procedures/identify-sv10.toml has 10 at "
+                "1-10 MPa)"
+            )
+            reason = "too few switches"
+        result = _not_excited(nominal, fixed, why + "; they stay nominal" + _left_text(left))
         result.status = "refused"
         result.undetermined = [
-            Undetermined(u.name, GROUP, u.nominal, u.unit, "too few switches")
-            for u in result.undetermined
+            Undetermined(u.name, GROUP, u.nominal, u.unit, reason) for u in result.undetermined
         ]
         return result
     drops = np.array([abs(sw.drop_Pa) / _PA_PER_MPA for sw in fitted])

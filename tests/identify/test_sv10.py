@@ -136,7 +136,9 @@ def test_a_switch_that_does_not_follow_the_law_gives_no_value(sv10_run, monkeypa
     result = _sv10.identify_sv10(runs, {})
     assert result.status == "refused"
     assert not result.estimates
-    assert "0 switch(es) fitted" in result.message and "no fit" in result.message
+    # the message leads with what the switches showed, not with "too few switches"
+    assert result.message.startswith("10 of 10 valve opening(s) have no delay eq. 4.19 can")
+    assert "too few" not in result.message and "no fit" in result.message
     assert {u.name for u in result.undetermined} == set(COEFFS)
 
 

@@ -120,6 +120,24 @@ class Abort:
 
 
 @dataclass(frozen=True)
+class SV10Valve:
+    """An accumulator valve with a flow conductance of its own: an orifice,
+    ``Q = a·f·√(2|Δp|/ρ)`` (the turbulent orifice equation, e.g. Merritt, *Hydraulic Control
+    Systems*, 1967, sec. 3.2), with ``a`` = C_d·A fully open and the opening f(t) = 0 for
+    ``dead_time_s`` after the command, then rising linearly to 1 over ``opening_s``. A valve
+    closes at once. Only the opening of a valve onto an accumulator at another pressure, with
+    the other valve open and the strut at rest, is simulated through it (``_equalise``): the
+    open valve has the same orifice, the oil between them is incompressible, so the oil node's
+    pressure balances the two flows; elsewhere the connected accumulators share one pressure,
+    as without it."""
+
+    area_m2: float
+    dead_time_s: float = 0.0
+    opening_s: float = 0.03
+    oil_density_kg_m3: float = 860.0
+
+
+@dataclass(frozen=True)
 class Artefacts:
     """What of a real bench a run has. Defaults: sensor noise and a measured CVV current with
     1 mA rms noise and 4 mA peak-to-peak PWM ripple; no spikes, gaps or abort; all metadata."""
@@ -181,6 +199,9 @@ class Artefacts:
     #: fraction of accumulator 1's gas mass lost per second past its seal (a leak: m(t) =
     #: m0·exp(−λ·t)); only with ``gas_time_constant_s``
     gas_leak_per_s: float = 0.0
+    #: None: valves without flow resistance (accumulators connect only at equal pressure). A
+    #: ``SV10Valve``: an opening valve lets the pressures equalise through its orifice
+    sv10_valve: SV10Valve | None = None
 
 
 @dataclass
@@ -308,7 +329,11 @@ def _selection_codes(plan: Plan, idx: np.ndarray) -> np.ndarray:
 
 
 def _gas(
-    strut: TruthStrut, x: np.ndarray, sel: np.ndarray
+    strut: TruthStrut,
+    x: np.ndarray,
+    sel: np.ndarray,
+    t: np.ndarray | None = None,
+    valve: SV10Valve | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Absolute pressures (accumulator 1, accumulator 2, connected) along the path, piecewise
     per constant selection (``strut`` module: polytropic, equal pressures when connecting)."""
@@ -331,7 +356,21 @@ def _gas(
             continue
         ps = [state[k][0] for k in conn]
         if max(ps) - min(ps) > 1e-6 * max(ps):
-            raise ValueError("accumulators at different pressures connected")
+            if valve is None or t is None or a == 0:
+                raise ValueError("accumulators at different pressures connected")
+            prev = SELECTIONS[names[int(sel[a - 1])]]
+            opening = [k for k in conn if not prev[k - 1]]
+            if len(conn) != 2 or len(opening) != 1:
+                raise ValueError("the valve model opens one valve with the other open")
+            moving = np.flatnonzero(np.abs(x[a:b] - x[a]) > 1e-9)
+            rest = a + (int(moving[0]) if moving.size else b - a)
+            _equalise(strut, valve, t[a:rest] - t[a], state, opening[0], p1, p2, pc, a)
+            if rest == b:
+                continue
+            ps = [state[k][0] for k in conn]
+            if max(ps) - min(ps) > 1e-6 * max(ps):
+                raise ValueError("the valve model needs the strut at rest while equalising")
+            a = rest
         vs = sum(state[k][1] for k in conn)
         p = gas_pressure(x[a:b], float(x[a]), ps[0], vs, strut.area_m2, strut.polytropic_n)
         pc[a:b] = p
@@ -344,6 +383,52 @@ def _gas(
                 state[k][1] * (ps[0] / float(p[-1])) ** (1 / strut.polytropic_n),
             ]
     return p1, p2, pc
+
+
+def _equalise(
+    strut: TruthStrut,
+    valve: SV10Valve,
+    tl: np.ndarray,
+    state: dict[int, list[float]],
+    new: int,
+    p1: np.ndarray,
+    p2: np.ndarray,
+    pc: np.ndarray,
+    a: int,
+) -> None:
+    """Pressures over a hold after valve ``new`` opened (``SV10Valve``), filled into ``p1``,
+    ``p2``, ``pc`` from index ``a``; ``state`` updated to the end. Each accumulator keeps
+    ``p·V^n``; per step the oil node's pressure balances the two orifice flows
+    (g_o²·(P − p_o) = g_n²·(p_n − P) for flows g·√|Δp| at rest: P = (g_o² p_o + g_n² p_n) /
+    (g_o² + g_n²)), the flow into the opening one moves volume between them, never past the
+    volume at which their pressures are equal."""
+    n_poly = strut.polytropic_n
+    old = 3 - new
+    g_full = valve.area_m2 * math.sqrt(2.0 / valve.oil_density_kg_m3)
+    c = {k: state[k][0] * state[k][1] ** n_poly for k in (1, 2)}
+    vol = {k: state[k][1] for k in (1, 2)}
+    p = {k: state[k][0] for k in (1, 2)}
+    out = {1: p1, 2: p2}
+    f_all = np.clip((tl - valve.dead_time_s) / valve.opening_s, 0.0, 1.0)
+    dt = float(tl[1] - tl[0]) if tl.size > 1 else 0.0
+    for i, f in enumerate(f_all.tolist()):
+        g_new = g_full * f
+        node = (g_full**2 * p[old] + g_new**2 * p[new]) / (g_full**2 + g_new**2)
+        q = g_new * math.copysign(math.sqrt(abs(node - p[new])), node - p[new])
+        # the volume that would make the two pressures equal (linearised): never passed
+        stiff = n_poly * (p[new] / vol[new] + p[old] / vol[old])
+        dv_eq = (p[old] - p[new]) / stiff
+        dv = q * dt
+        if abs(dv) > abs(dv_eq):
+            dv = dv_eq
+        vol[new] -= dv
+        vol[old] += dv
+        for k in (1, 2):
+            p[k] = c[k] / vol[k] ** n_poly
+            out[k][a + i] = p[k]
+        pc[a + i] = (g_full**2 * p[old] + g_new**2 * p[new]) / (g_full**2 + g_new**2)
+    for k in (1, 2):
+        state[k] = [p[k], vol[k]]
 
 
 #: c_p/c_v of an ideal diatomic gas (nitrogen near room temperature), for ``thermal_gas``
@@ -476,7 +561,7 @@ def generate(
         alone = np.where(sel == names.index("both"), names.index("1"), sel)
         p1, p2, pc = _gas(strut, x, alone)
     else:
-        p1, p2, pc = _gas(strut, x, sel)
+        p1, p2, pc = _gas(strut, x, sel, t, art.sv10_valve)
     atm = strut.atmospheric_Pa
     damping = strut.damping_force(v, cur) * (1.0 - art.damping_drift_per_s * t)
     p_strut = np.where(np.isfinite(pc), pc - atm, p1 - atm) + damping / strut.area_m2

@@ -203,9 +203,13 @@ class Plan:
         return self.segments[-1].t_end_s
 
 
-def timed(name: str, description: str, segments: list[Segment]) -> Plan:
+def timed(
+    name: str, description: str, segments: list[Segment], switch_anywhere: bool = False
+) -> Plan:
     """Number the segments and lay them end to end from ``PLAN_START_S``; check that each one
-    starts where the previous ended and that valves switch only at the charge position."""
+    starts where the previous ended and that valves switch only at the charge position (unless
+    ``switch_anywhere``: for a bench whose valves let unequal pressures equalise,
+    ``bench.SV10Valve``)."""
     out = []
     t = PLAN_START_S
     x = 0.0
@@ -213,7 +217,7 @@ def timed(name: str, description: str, segments: list[Segment]) -> Plan:
     for i, s in enumerate(segments):
         if abs(s.start_m - x) > 1e-12:
             raise ValueError(f"segment {i} ({s.label}) starts at {s.start_m} m, not at {x} m")
-        if s.selection != sel and abs(x) > 1e-12:
+        if s.selection != sel and abs(x) > 1e-12 and not switch_anywhere:
             raise ValueError(f"segment {i} switches valves away from the charge position")
         if s.selection == "none" and s.kind != "hold":
             raise ValueError("a locked strut (no accumulator) cannot move")
@@ -523,3 +527,25 @@ def sine_plan(
         x = bottom
     segs.append(_move(x, 0.0, current, selection, "sine"))
     return timed("truth-sine", "sinusoidal (crank-dyno) tests of the analytic truth strut", segs)
+
+
+#: SV10 openings of ``sv10_plan``: (accumulator stroked alone, stroke [m]); on the truth strut
+#: about +1, +2 and -1 MPa over the valve when the other one opens
+SV10_STROKES = ((1, 0.023), (1, 0.041), (1, -0.030), (2, 0.006), (2, 0.011), (2, -0.008))
+
+
+def sv10_plan(current: float = 1.5) -> Plan:
+    """SV10 openings under a pressure drop (as ``procedures/identify-sv10.toml``): per entry of
+    ``SV10_STROKES``, one accumulator stroked alone and held 0.3 s, then the other valve opened
+    for 0.4 s at rest, both moved back to the charge position. Run it on a bench with an
+    ``SV10Valve`` (without one the pressures cannot equalise)."""
+    segs: list[Segment] = [_hold(0.0, 0.3, current, "both", "sv10")]
+    for acc, stroke in SV10_STROKES:
+        alone = str(acc)
+        group = f"sv10: accumulator {acc} to {stroke * 1e3:+.0f} mm, then both"
+        segs.append(_hold(0.0, 0.3, current, alone, group))
+        segs.append(_move(0.0, stroke, current, alone, group))
+        segs.append(_hold(stroke, 0.3, current, alone, group))
+        segs.append(_hold(stroke, 0.4, current, "both", group))
+        segs.append(_move(stroke, 0.0, current, "both", group))
+    return timed("truth-sv10", "SV10 openings under a pressure drop", segs, switch_anywhere=True)

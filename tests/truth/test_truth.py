@@ -330,3 +330,60 @@ def test_thermal_gas_is_adiabatic_when_fast_and_relaxes_with_tau_at_rest():
     assert excess[int(tau / dt)] == pytest.approx(math.exp(-1.0), abs=0.01)
     with_leak, _, _ = thermal_gas(TRUTH, x, sel, t, tau, 1e-3, 1)
     assert with_leak[-1] / p[-1] == pytest.approx(math.exp(-1e-3 * t[-1]), rel=1e-9)
+
+
+# --- the SV10 valve with its own conductance --------------------------------------------------
+
+
+def _one_opening(valve: B.SV10Valve) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Accumulator 1 at 8 MPa and accumulator 2 at 7 MPa (absolute), valve 2 opening at t=0
+    with the strut at rest; the pressures over 0.2 s on a 10 kHz grid."""
+    strut, n = TRUTH, 2000
+    t = np.arange(n) * 1e-4
+    p1, p2, pc = np.empty(n), np.empty(n), np.empty(n)
+    state = {1: [8.0e6, strut.acc1_volume_m3], 2: [7.0e6, strut.acc2_volume_m3]}
+    c = {k: state[k][0] * state[k][1] ** strut.polytropic_n for k in (1, 2)}
+    v0 = state[1][1] + state[2][1]
+    B._equalise(strut, valve, t, state, 2, p1, p2, pc, 0)
+    # each accumulator keeps p·V^n and the oil (incompressible, strut at rest) their total volume
+    vol = {k: (c[k] / p) ** (1 / strut.polytropic_n) for k, p in ((1, p1), (2, p2))}
+    assert np.allclose(vol[1] + vol[2], v0, rtol=1e-9)
+    return t, p1, p2, pc
+
+
+def test_an_opening_valve_equalises_the_pressures_by_the_orifice_law():
+    valve = B.SV10Valve(area_m2=3.7e-5, opening_s=0.03)
+    t, p1, p2, pc = _one_opening(valve)
+    assert abs(p1[-1] - p2[-1]) < 1.0 and p1[0] - p2[0] > 0.99e6
+    # approach, never overshoot (but for the linearised last step's mPa)
+    assert np.all(np.diff(p1 - p2) <= 0.1) and np.all(p1 - p2 >= -0.1)
+    # the first steps by hand: Q = a·f·√(2Δp/ρ) into accumulator 2, dp2 = n·p2/V2·Q·dt
+    k = 100  # 10 ms: f = 1/3
+    f = t[k] / valve.opening_s
+    g = valve.area_m2 * math.sqrt(2 / valve.oil_density_kg_m3)
+    node = (g**2 * p1[k - 1] + (f * g) ** 2 * p2[k - 1]) / (g**2 + (f * g) ** 2)
+    q = f * g * math.sqrt(node - p2[k - 1])
+    vol2 = TRUTH.acc2_volume_m3 * (7.0e6 / p2[k - 1]) ** (1 / TRUTH.polytropic_n)
+    expect = TRUTH.polytropic_n * p2[k - 1] / vol2 * q * 1e-4
+    assert p2[k] - p2[k - 1] == pytest.approx(expect, rel=1e-3)
+    assert np.all(pc <= p1 + 0.1) and np.all(pc >= p2 - 0.1)  # the node between them
+
+
+def test_a_dead_time_valve_moves_nothing_before_it_opens():
+    t, p1, p2, _ = _one_opening(B.SV10Valve(area_m2=1.9e-4, dead_time_s=0.03, opening_s=0.004))
+    before = t <= 0.03
+    assert np.all(p1[before] == 8.0e6) and np.all(p2[before] == 7.0e6)
+    assert abs(p1[-1] - p2[-1]) < 1.0
+
+
+def test_the_sv10_plan_switches_away_from_the_charge_position_on_such_a_valve(tmp_path):
+    plan = P.sv10_plan()
+    with pytest.raises(ValueError, match="different pressures"):
+        B.generate(tmp_path / "no-valve.mcap", plan, 1000.0, B.Artefacts(noise=False))
+    run = B.generate(
+        tmp_path / "valve.mcap",
+        plan,
+        1000.0,
+        B.Artefacts(noise=False, sv10_valve=B.SV10Valve(area_m2=3.7e-5)),
+    )
+    assert run.channels["p_acc1_gas"].max() > TRUTH.charge_pressure_Pa + 1.9e6
