@@ -14,9 +14,13 @@ s/√ΣF with s² = Σ(v − c√F)²/(n − 1), and
 
 with ρ of the nominal model (stated). At 0 A the CVV is shut (eq. 4.3 clipped at zero area), so
 A_tot(0 A) is the parallel orifice C_d·A_p as these runs measure it; without F–V points at 0 A
-the nominal C_d·A_p is taken instead, and the note says so (a strut's parallel drilling is
-known to some ±8 %, 0.07 mm², which then goes into every CVV area unseen). The SE of
-A_CVV(I) is that of A_tot(I) and A_tot(0 A) in quadrature. The regression's standard error only sees
+the nominal C_d·A_p is taken instead, and the note says so: a strut's parallel drilling and
+its discharge coefficient are known to some ±``PARALLEL_NOMINAL_TOLERANCE`` (8 %, 0.07 mm²),
+taken as uniform within it, so the nominal's SE is 8 %/√3 of it, which enters every CVV area
+(at 0.3 A, an area of a third of the parallel orifice's, that is ±14 % of the area at 95 %;
+an independent bench whose orifice was 3.6 % below the nominal had the 0.3 A area 8.6 % low
+outside an interval of ±6.6 % before). The SE of A_CVV(I) is that of A_tot(I) and A_tot(0 A)
+in quadrature. The regression's standard error only sees
 the scatter of the points about the orifice law; the analysis' F–V forces also carry a
 systematic error, stated as 2 % (``tests/analysis/test_accuracy.py`` holds the F–V points to
 2 % or 20 N of the true model). A force error of ±2 % is an area error of ±1 % (A ∝ F^−½); taken
@@ -48,6 +52,8 @@ from rigctl.identify._result import Estimate, GroupResult, Undetermined, interva
 from rigctl.identify._runs import Run
 
 KNEE_FRACTION = 0.85
+#: relative half-width of the nominal C_d·A_p's error when no 0 A run measures it (docstring)
+PARALLEL_NOMINAL_TOLERANCE = 0.08
 #: relative standard deviation of an area from the F–V force accuracy of the analysis (docstring)
 FV_AREA_SYSTEMATIC = 0.01 / math.sqrt(3.0)
 MIN_SPEED_M_S = 0.02
@@ -238,10 +244,11 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             f"(the parallel orifice), rho = {rho:g} kg/m3"
         )
     else:
-        base, base_se = a_par, 0.0
+        base, base_se = a_par, PARALLEL_NOMINAL_TOLERANCE * a_par / math.sqrt(3.0)
         base_note = (
             f"A_tot(I) - C_d*A_p with the nominal C_d*A_p = {a_par:g} m2 (no F-V points at "
-            f"0 A measure it; its error is not in the SE), rho = {rho:g} kg/m3"
+            f"0 A measure it: its error, taken as ±{PARALLEL_NOMINAL_TOLERANCE:.0%} uniform, "
+            f"SE {base_se:.2g} m2, is in the SE), rho = {rho:g} kg/m3"
         )
     above: list[_Area] = []
     for r in rows:
