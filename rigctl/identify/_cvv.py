@@ -32,6 +32,16 @@ current), else × the nominal opening pressure × A_piston (the message says whi
 whose strut pressure clipped (cavitation) and points slower than ``MIN_SPEED_M_S`` (friction
 and compressibility dominate) are left out.
 
+Between the transducers: ΔP is p_strut less the accumulator's oil pressure, read at the
+accumulator, so A_tot is the effective area of everything the oil passes between them: the
+valve block, and the SV10 and lines in series with it. Their drop grows as Q² as an orifice's
+does, so these points cannot tell it from the valve block's: it makes A_CVV read below the
+valve's own area, most at the largest openings (an independent bench whose SV10 dropped 15 kPa
+at 300 mm/s: −2 % at 1 A, −5 % at 1.5 A), and it stays in the areas written
+(``BETWEEN_TRANSDUCERS``, said in each note). The model drives the same ΔP between the same
+transducers, so its F–V follows the bench with them; a different SV10 or accumulator line
+changes them.
+
 What is written: the area at each current above 0 A (companion table and comments); at 0 A
 (CVV shut) ``blowoff_parallel_area_m2`` = A_tot(0)/C_d is identified (C_d nominal); with areas at
 four or more currents above 0 A the eq. 4.3 cubic is fitted (weighted by 1/SE) and its
@@ -54,6 +64,14 @@ from rigctl.identify._runs import Run
 KNEE_FRACTION = 0.85
 #: relative half-width of the nominal C_d·A_p's error when no 0 A run measures it (docstring)
 PARALLEL_NOMINAL_TOLERANCE = 0.08
+
+
+#: what every area written rests on (module docstring, "Between the transducers")
+BETWEEN_TRANSDUCERS = (
+    "an effective area between the strut and accumulator oil transducers: a drop across the "
+    "SV10 and lines in series (∝ Q², as the valve's) is in it, so the valve's own area may be "
+    "larger, most at the largest openings"
+)
 #: relative standard deviation of an area from the F–V force accuracy of the analysis (docstring)
 FV_AREA_SYSTEMATIC = 0.01 / math.sqrt(3.0)
 MIN_SPEED_M_S = 0.02
@@ -275,7 +293,7 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 r.runs,
                 f"relative RMS {r.rel_rms:.2%} of the valve velocity over {r.n} points",
                 r.n,
-                base_note + "; a table value, not a --params name",
+                base_note + "; " + BETWEEN_TRANSDUCERS + "; a table value, not a --params name",
             )
         )
     name = "blowoff_parallel_area_m2"
