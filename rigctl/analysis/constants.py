@@ -14,6 +14,12 @@ thesis prototype in silence:
   end, the friction look-up removed from the load-cell force) is left out when its constants
   are unknown, and ``Constants.skipped`` says so for the report's headline.
 
+A parameter the run's model record lacks is filled in with the thesis prototype's for the
+reference model only (its source says so); it is never taken for the record's own: the piston
+area comes from the record's ``piston_diameter_m`` only when the record holds it (else the
+refusal above), and the oil compliance and friction corrections are left out when the record
+lacks one of their parameters.
+
 Precedence: the rig file the user names wins over the run's records (an explicit choice, like
 ``--charge-record`` over the run's own charge record); where both give a value and they differ,
 a finding says so. The DAQ rate is the exception: it is not a constant of the rig but what the
@@ -28,8 +34,9 @@ source column says that too.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -62,6 +69,11 @@ FRICTION_PARAMS = (
     "friction_peak_velocity_m_s",
     "friction_decay_velocity_m_s",
 )
+#: the rig record's piston area and the model record's diameter agree within this fraction: both
+#: are written from one rig file with 9 significant digits, so more is a contradiction
+AREA_REL_TOL = 1e-6
+#: the oil compliance V_oil/β of the valve-flow velocity (eq. 4.7)
+OIL_PARAMS = ("oil_compressibility_enabled", "oil_volume_m3", "oil_bulk_modulus_Pa")
 #: the bench protocol carries the CVV current in steps of 1 mA (``rigctl/data/rig.dbc``,
 #: CvvCurrent signals): the resolution currents are printed to when a run records none
 PROTOCOL_CURRENT_RESOLUTION_A = 1e-3
@@ -173,6 +185,15 @@ class Constants:
     params_file: ParamsFileUse | None = None
     #: per strut parameter, where its value came from (empty without ``params``)
     param_sources: dict[str, str] = field(default_factory=dict)
+    #: the friction look-up is known (from the run's model record or the rig file, none of its
+    #: parameters filled in): it is removed from the load-cell force
+    friction_known: bool = False
+
+    @property
+    def friction_params(self) -> StrutParams | None:
+        """The parameters whose friction look-up is removed from the load-cell force (None:
+        it is not known, the force keeps its friction)."""
+        return self.params if self.friction_known else None
 
     def source_of(self, name: str) -> str:
         """Where the constant ``name`` of the table came from ("" when the table has none)."""
@@ -257,9 +278,11 @@ def resolve_constants(
     charge_record: str | None = None,
     charge_source: str = "",
     params_file: str | None = None,
+    run_path: str | Path | None = None,
 ) -> Constants:
     """Every constant of the analysis, with its source (module docstring).
 
+    ``run_path``: the run's file, which a refusal names.
     ``params_file``: a parameter file (``--params``, e.g. written by ``rigctl identify``) whose
     values win over the run's model and the charge record; each says it came from there.
     ``time_ns``: the samples' DAQ times, for the rate of a run that records none.
@@ -291,12 +314,16 @@ def resolve_constants(
     record_name = next((n for n in MODEL_RECORDS if metadata.get(n)), None)
     params: StrutParams | None = None
     param_source: dict[str, str] = {}
+    #: the model record, when it holds the piston diameter itself (not filled in)
+    from_record: set[str] = set()
     if rig_file is not None:
         params = rig_file.model
         param_source = {name: rig_file.model_source(name) for name in StrutParams.specs()}
         params_source = f"{rig_file.source} [model]"
     elif record_name is not None:
         params, lacking = model_from_record(metadata[record_name])
+        if "piston_diameter_m" not in lacking:
+            from_record.add(record_name)
         where = f"run metadata '{record_name}'"
         param_source = dict.fromkeys(StrutParams.specs(), where)
         for name in lacking:
@@ -317,6 +344,7 @@ def resolve_constants(
         raise AnalysisError(
             "the reference model needs the strut's parameters: the run has no model record "
             "(metadata 'model_nominal')",
+            file=run_path,
             field="model_nominal",
             hint="give them with --rig FILE (its [model] table), or leave the comparison out "
             "with --no-model",
@@ -331,13 +359,31 @@ def resolve_constants(
             disagree("piston area", area_run * 1e6, area * 1e6, "mm²")
     elif math.isfinite(area_run) and area_run > 0:
         area, area_source = area_run, "run metadata 'rig'"
-    elif params is not None and record_name is not None:
+        if (
+            params is not None
+            and record_name in from_record
+            and not math.isclose(area_run, params.piston_area_m2, rel_tol=AREA_REL_TOL)
+        ):
+            findings.append(
+                Finding(
+                    "warning",
+                    "constants",
+                    f"piston area: the run's 'rig' record gives piston_area_m2 = "
+                    f"{area_run * 1e6:.4g} mm², its '{record_name}' record piston_diameter_m = "
+                    f"{params.piston_diameter_m * 1e3:.4g} mm ({params.piston_area_m2 * 1e6:.4g} "
+                    "mm²); the rig record's area is used for every force from a pressure, the "
+                    "model record's for the reference model",
+                )
+            )
+    elif params is not None and record_name is not None and record_name in from_record:
+        # only a diameter the record holds: one it lacks is the thesis' 32 mm, not the run's
         area = params.piston_area_m2
         area_source = f"run metadata '{record_name}' (piston_diameter_m)"
     else:
         raise AnalysisError(
-            "the piston area is not known: the run has no 'rig' record with piston_area_m2 and "
-            "no model record; every force from a pressure needs it",
+            f"the piston area is not known: {_area_missing(run_rig, record_name)}; every "
+            "force from a pressure needs it, and the thesis prototype's 32 mm is not assumed",
+            file=run_path,
             field="piston_area_m2",
             hint=RIG_HINT,
         )
@@ -483,9 +529,32 @@ def resolve_constants(
             row(name, getattr(params, name), spec.unit, param_source[name], "reference model")
 
     # --- oil compliance and the friction look-up -------------------------------------------
+    # corrections that can be left out: with a constant the run's model record lacks (filled
+    # in with the thesis prototype's, e.g. its 0.3 l of oil) they are left out and said so,
+    # not applied with a value the run never gave
     compliance: float | None = None
+    friction_known = params is not None
+    oil_lacking = _filled_in(params, param_source, OIL_PARAMS, "oil_compressibility_enabled")
+    friction_lacking = _filled_in(params, param_source, FRICTION_PARAMS, "friction_enabled")
+    if params is not None and oil_lacking:
+        skipped.append(
+            "F–V velocity is the piston velocity, not the valve-flow velocity: the run's "
+            f"'{record_name}' record lacks {', '.join(oil_lacking)} of the oil compliance "
+            f"(the thesis prototype's is not assumed; {RIG_HINT})"
+        )
+    if params is not None and friction_lacking:
+        friction_known = False
+        skipped.append(
+            "the load-cell force estimate keeps the friction: the run's "
+            f"'{record_name}' record lacks {', '.join(friction_lacking)} of the friction "
+            f"look-up (the thesis prototype's is not assumed; {RIG_HINT})"
+        )
     if params is not None:
-        if params.oil_compressibility_enabled:
+        if oil_lacking:
+            for name in OIL_PARAMS:
+                spec = StrutParams.specs()[name]
+                row(name, getattr(params, name), spec.unit, param_source[name], "not used")
+        elif params.oil_compressibility_enabled:
             compliance = params.oil_volume_m3 / params.oil_bulk_modulus_Pa
             for name in ("oil_volume_m3", "oil_bulk_modulus_Pa"):
                 spec = StrutParams.specs()[name]
@@ -506,7 +575,9 @@ def resolve_constants(
                 getattr(params, name),
                 spec.unit,
                 param_source[name],
-                "friction look-up removed from the load-cell force",
+                "friction look-up removed from the load-cell force"
+                if friction_known
+                else "not used",
             )
     else:
         skipped.append(
@@ -544,7 +615,37 @@ def resolve_constants(
         skipped=skipped,
         findings=findings,
         params_file=file_use,
+        friction_known=friction_known and params is not None,
     )
+
+
+def _filled_in(
+    params: StrutParams | None, sources: Mapping[str, str], names: Sequence[str], switch: str
+) -> list[str]:
+    """Those of ``names`` (a correction's parameters, ``switch`` the one that turns it on) that
+    the run's model record lacks and no other source gave: filled in with the thesis
+    prototype's value (their source begins with ``PROTOTYPE_SOURCE``). When the switch is given
+    and off, the others are not needed."""
+    if params is None:
+        return []
+    filled = [n for n in names if sources.get(n, "").startswith(PROTOTYPE_SOURCE)]
+    if switch not in filled and not getattr(params, switch):
+        return []
+    return filled
+
+
+def _area_missing(run_rig: Mapping[str, str], record_name: str | None) -> str:
+    """Which records were looked in for the piston area, and what each lacks, in words."""
+    rig = (
+        "the run has no 'rig' record"
+        if not run_rig
+        else "the run's 'rig' record has no valid piston_area_m2"
+        if "piston_area_m2" in run_rig
+        else "the run's 'rig' record has no piston_area_m2"
+    )
+    if record_name is None:
+        return f"{rig} and no model record (metadata 'model_nominal')"
+    return f"{rig}, and its '{record_name}' record has no piston_diameter_m"
 
 
 class _RecordedRateContradicted(Exception):

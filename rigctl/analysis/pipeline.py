@@ -839,6 +839,7 @@ def _analyze_beside(
         charge_record=opt.charge_record,
         charge_source=opt.charge_source,
         params_file=opt.params_file,
+        run_path=path,
     )
     findings += consts.findings
     findings += [Finding("warning", "constants", text) for text in consts.skipped]
@@ -900,8 +901,8 @@ def _analyze_beside(
     from rigctl.model.friction import friction_force
 
     friction_model = None
-    if params is not None:
-        known = params
+    if consts.friction_params is not None:
+        known = consts.friction_params
 
         def friction_model(v: np.ndarray) -> np.ndarray:
             return friction_force(v, known)
@@ -1302,6 +1303,7 @@ def characterise_in_blocks(
         charge_record=opt.charge_record,
         charge_source=opt.charge_source,
         params_file=opt.params_file,
+        run_path=path,
     )
     rate, area = consts.rate_hz, consts.piston_area_m2
     filters = {name: (c.cutoff_hz, c.order) for name, c in consts.filters.items()}
@@ -1361,10 +1363,10 @@ def characterise_in_blocks(
         )
 
     friction_model = None
-    if consts.params is not None:
+    if consts.friction_params is not None:
         from rigctl.model.friction import friction_force
 
-        known = consts.params
+        known = consts.friction_params
 
         def friction_model(v: np.ndarray) -> np.ndarray:
             return friction_force(v, known)

@@ -171,6 +171,9 @@ class Artefacts:
     #: ``rigctl run`` carries its model; the rest left to rigctl's prototype values), which
     #: ``rigctl identify`` needs as its nominal
     model_record: bool = False
+    #: keys left out of the ``model_record`` (a record of another tool, or written before they
+    #: existed), e.g. ("piston_diameter_m",)
+    model_record_omit: tuple[str, ...] = ()
     #: the displacement read in whole steps of this [m] (an encoder's step, after the filter
     #: and the noise) instead of the ADC's 16 bits over the range; 0: the ADC
     displacement_step_m: float = 0.0
@@ -637,6 +640,8 @@ def _metadata(run: GeneratedRun) -> dict[str, dict[str, str]]:
             "acc2_gas_volume_m3": repr(run.strut.acc2_volume_m3),
             "acc2_charge_pressure_Pa": repr(run.strut.charge_pressure_Pa),
         }
+        for key in art.model_record_omit:
+            meta["model_nominal"].pop(key, None)
     meta["software"] = {"generator": "tests/truth (analytic truth strut)"}
     meta["conventions"] = dict(CONVENTIONS)
     meta["run"] = {
