@@ -133,8 +133,23 @@ def identify(
     table.add_column("parameter", no_wrap=True)
     for col in ("value", "SE", "95 %", "nominal", "n"):
         table.add_column(col, justify="right", overflow="fold")
+    #: what derived values rest on -> its mark (values resting on the same share one)
+    derived: dict[tuple[str, ...], int] = {}
     for g in result.groups:
         for e in g.estimates:
+            if e.rests_on:
+                # a value converted with a thesis prototype constant: no SE or interval, a
+                # mark that the lines under the table explain
+                mark = derived.setdefault(e.rests_on, len(derived) + 1)
+                table.add_row(
+                    e.name,
+                    _c(e.value, 5),
+                    "–",
+                    f"derived ({mark})",
+                    _c(e.nominal, 4, strip=True),
+                    str(e.n),
+                )
+                continue
             d = _digits(e.value, e.se)
             half = (e.high - e.low) / 2
             if math.isfinite(half) and math.isclose(e.low + half, e.value, rel_tol=1e-9):
@@ -152,6 +167,17 @@ def identify(
         for u in g.undetermined:
             table.add_row(u.name, "(nominal)", "", "", _c(u.nominal, 4, strip=True), "")
     console.print(table)
+    for rests_on, mark in derived.items():
+        names = [e.name for e in result.estimates if e.rests_on == rests_on]
+        console.print(
+            escape(
+                f"({mark}) {' and '.join(names)}: derived, not measured; "
+                f"{'it rests' if len(names) == 1 else 'they rest'} on "
+                f"{'; '.join(rests_on)}. Written so that the model reproduces what was "
+                "measured; no SE or interval: that constant's uncertainty is unknown"
+            ),
+            highlight=False,
+        )
     for g in result.groups:
         for x in g.left_out:  # what a run left out of the fit gives alone, for comparison
             alone = Table(

@@ -21,6 +21,12 @@ driven by the measured inputs:
 * ``oil``: ``oil_bulk_modulus_Pa`` (the compliance V_oil/β, with V_oil nominal), from strokes of
   the locked strut (``_oil``).
 
+A value converted with a nominal constant that is the thesis prototype's, not the run's or the
+user's (the oil volume for β, the blow-off spring and seat for the preload), is *derived*, not
+identified (``Estimate.rests_on``): written so that ``--params`` gives the model what was
+measured, but without an SE or interval, marked so in every output, and beside the quantity the
+data do determine (the compliance, the opening pressure), which carries them.
+
 The sv10 and oil groups are identified first: the other groups' models (the gas fit drives the
 strut model through every valve switch and locked stroke of its runs) use their values.
 
@@ -359,12 +365,18 @@ def write_results(result: Identification, out: Path) -> list[Path]:
     for g in result.groups:
         lines += ["", f"# --- {g.group}: {g.status}. {g.message}"]
         for e in g.estimates:
-            lines.append(
-                f"# {e.name}: SE {_g(e.se)} {e.unit}, {CONFIDENCE:.0%} interval "
-                f"[{_g(e.low)}, {_g(e.high)}] {e.unit}, nominal {_g(e.nominal)} {e.unit}; "
-                f"runs: {', '.join(e.runs)}; residual: {e.residual}"
-                + (f"; {e.note}" if e.note else "")
-            )
+            if e.rests_on:  # the value the model needs, not a measurement (Estimate)
+                lines.append(
+                    f"# {e.name}: no SE, no interval; "
+                    f"nominal {_g(e.nominal)} {e.unit}; runs: {', '.join(e.runs)}; {e.note}"
+                )
+            else:
+                lines.append(
+                    f"# {e.name}: SE {_g(e.se)} {e.unit}, {CONFIDENCE:.0%} interval "
+                    f"[{_g(e.low)}, {_g(e.high)}] {e.unit}, nominal {_g(e.nominal)} {e.unit}; "
+                    f"runs: {', '.join(e.runs)}; residual: {e.residual}"
+                    + (f"; {e.note}" if e.note else "")
+                )
             if e.name in StrutParams.specs():
                 lines.append(f"{e.name} = {e.value!r}")
             else:  # a table value (e.g. the CVV area at one current): no --params name
@@ -417,7 +429,7 @@ def write_results(result: Identification, out: Path) -> list[Path]:
             for e in g.estimates:
                 w.writerow(
                     [
-                        g.group, e.name, "identified", repr(e.value), e.unit, repr(e.se),
+                        g.group, e.name, e.status, repr(e.value), e.unit, repr(e.se),
                         repr(e.low), repr(e.high), repr(e.nominal), ";".join(e.runs),
                         e.residual, e.n, e.note,
                     ]

@@ -9,7 +9,10 @@ force is the damping force F_b = P_vfc·A_piston at cracking, whatever the curre
 
 and the model parameter is the spring preload of eq. 4.4, ``preload = P_vfc·A_m / K`` with the
 seat area A_m and spring rate K of the nominal model (written beside the value: they are not
-identified, only their product with the preload is).
+identified, only their product with the preload is). P_vfc itself is written beside it
+(``blowoff_opening_{direction}_Pa``, a table value); where A_m or K is the thesis prototype's
+(not in the run's model record nor ``--params``), the preload is *derived*, not measured
+(``Estimate.rests_on``: no SE or interval, the group "partial").
 
 With k ≥ 2 knees of a direction: P_vfc is their mean, its standard error their standard
 deviation over √k, the 95 % interval mean ± t(0.975, k − 1)·SE. With one knee the interval is the
@@ -43,12 +46,15 @@ import numpy as np
 import pandas as pd
 
 from rigctl.identify._cvv import FV_AREA_SYSTEMATIC
-from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
+from rigctl.identify._result import Estimate, GroupResult, Undetermined, derived, interval
 from rigctl.identify._runs import Run
 
 _DIRECTIONS = ("compression", "rebound")
 #: relative SD of a knee force from the analysis' F–V force accuracy (2 %, uniform; docstring)
 FV_FORCE_SYSTEMATIC = 2.0 * FV_AREA_SYSTEMATIC
+#: the name of the opening pressure P_vfc of a direction (a table value: the model's parameter
+#: is the preload, P_vfc·A_m/K)
+OPENING_PRESSURE = "blowoff_opening_{}_Pa"
 #: F–V points this far (relative) above the opening pressure determine the opening gradient
 ABOVE_MARGIN = 0.02
 #: fewest F–V points above the knee for the opening gradient of a direction
@@ -74,6 +80,8 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     estimates: list[Estimate] = []
     undetermined: list[Undetermined] = []
     k_spring, seat = nominal.blowoff_spring_rate_N_m, nominal.blowoff_seat_area_m2
+    #: the thesis prototype constants a preload was converted with (``Run.rests_on``)
+    derived_from: list[str] = []
     for direction in _DIRECTIONS:
         name = f"blowoff_preload_{direction}_m"
         if name in fixed:
@@ -131,27 +139,60 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             estimates.append(gradient)
         elif gradient is not None:
             undetermined.append(gradient)
+        used = tuple(sorted(set(d["run"])))
+        n_points = int(d["n_points"].sum())
+        preload = Estimate(
+            name,
+            "blowoff",
+            p_open * scale,
+            se_p * scale,
+            low * scale,
+            high * scale,
+            float(getattr(nominal, name)),
+            "m",
+            used,
+            residual,
+            n_points,
+            (
+                f"opening pressure {p_open / 1e6:.4g} MPa (nominal {nominal_p / 1e6:.4g} MPa"
+                + (f", SE {se_p / 1e3:.1f} kPa" if math.isfinite(se_p) else "")
+                + f"); preload = P·A_m/K with the nominal A_m = {seat:g} m2, "
+                f"K = {k_spring:g} N/m" + (f"; {note}" if note else "")
+            ),
+        )
+        # with the thesis' spring or seat the preload is the measured opening pressure
+        # converted by them: written so that --params gives the model that pressure
+        rests_on = runs[0].rests_on("blowoff_seat_area_m2", "blowoff_spring_rate_N_m")
+        preload = derived(
+            preload,
+            rests_on,
+            f"the runs determine only {OPENING_PRESSURE.format(direction)} (were A_m and K "
+            "exact, its interval would be the preload's); give the valve's spring rate and "
+            "seat area (the run's model record, or --params FILE) for a measured preload",
+        )
         estimates.append(
             Estimate(
-                name,
+                OPENING_PRESSURE.format(direction),
                 "blowoff",
-                p_open * scale,
-                se_p * scale,
-                low * scale,
-                high * scale,
-                float(getattr(nominal, name)),
-                "m",
-                tuple(sorted(set(d["run"]))),
+                p_open,
+                se_p,
+                low,
+                high,
+                nominal_p,
+                "Pa",
+                used,
                 residual,
-                int(d["n_points"].sum()),
-                (
-                    f"opening pressure {p_open / 1e6:.4g} MPa (nominal {nominal_p / 1e6:.4g} MPa"
-                    + (f", SE {se_p / 1e3:.1f} kPa" if math.isfinite(se_p) else "")
-                    + f"); preload = P·A_m/K with the nominal A_m = {seat:g} m2, "
-                    f"K = {k_spring:g} N/m" + (f"; {note}" if note else "")
-                ),
+                n_points,
+                "|F_b|/A_piston at the knee; a table value (P_vfc of eq. 4.4), not a --params "
+                "name" + (f"; {note}" if note else ""),
             )
         )
+        estimates.append(preload)
+        derived_from += [
+            n
+            for n in ("blowoff_seat_area_m2", "blowoff_spring_rate_N_m")
+            if runs[0].rests_on(n) and n not in derived_from
+        ]
     if not estimates:
         return GroupResult(
             "blowoff",
@@ -159,10 +200,16 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             "not excited by these runs: no blow-off knee in the F–V points",
             undetermined=undetermined,
         )
+    message = f"{len(knees)} blow-off knee(s)"
+    if derived_from:
+        message += (
+            "; the preloads are derived, not measured: the opening pressures converted with "
+            "the thesis prototype's " + " and ".join(derived_from) + " (the runs give none)"
+        )
     return GroupResult(
         "blowoff",
-        "identified" if not undetermined else "partial",
-        f"{len(knees)} blow-off knee(s)",
+        "identified" if not (undetermined or derived_from) else "partial",
+        message,
         estimates,
         undetermined,
         runs=tuple(sorted(set(knees["run"]))),

@@ -6,6 +6,11 @@ oil's compliance (``oil_volume_m3`` / ``oil_bulk_modulus_Pa``). Only the ratio i
 stroke that displaces A·Δx of oil cannot tell a larger volume from a softer oil. So what is
 identified is C; it is written as ``oil_bulk_modulus_Pa`` = V_oil / C with ``oil_volume_m3``
 kept at its nominal value (said in the note), which gives the model the same compliance.
+When that nominal volume is the thesis prototype's (the run's model record lacks it, no
+``--params`` gives it), β is *derived*, not measured (``Estimate.rests_on``): written for the
+model, without an SE or interval, the group "partial"; the compliance is the measured value.
+The piston area is the one the runs' analysis resolved (the rig record's first), as
+``analyze`` uses it, not the model record's diameter.
 
 What excites it: strokes with both valves closed (``accumulators = "none"``: the locked cycle
 of ``procedures/spring.toml`` and ``procedures/identify-sv10.toml``). The samples used are
@@ -37,7 +42,7 @@ import math
 
 import numpy as np
 
-from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
+from rigctl.identify._result import Estimate, GroupResult, Undetermined, derived, interval
 from rigctl.identify._runs import Run
 
 GROUP = "oil"
@@ -150,7 +155,7 @@ def identify_oil(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     se_k = math.sqrt(s2 * infl * stt) / abs(stx)
     dof = max(int(n / infl) - len(found) - 1, 1)
     used = tuple(sorted({name for name, _, _, _ in found}))
-    area = nominal.piston_area_m2
+    area = piston_area(runs)
     span = max(float(np.ptp(x)) for _, x, _, _ in found)
     resid = (
         f"RMS {math.sqrt(s2) / 1e3:.2g} kPa of p_strut about the line (with the LVDT's noise "
@@ -177,13 +182,24 @@ def identify_oil(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     b_lo, b_hi = interval(beta, beta_se, dof)
     nom_c = nominal.oil_volume_m3 / nominal.oil_bulk_modulus_Pa
     caveat = "a gain error of p_strut or of the LVDT moves it one for one (not seen in the data)"
+    rests_on = runs[0].rests_on("oil_volume_m3")
+    bulk = Estimate(
+        NAME, GROUP, beta, beta_se, b_lo, b_hi, nominal.oil_bulk_modulus_Pa, "Pa", used,
+        resid, n,
+        f"from the compliance V_oil/beta with oil_volume_m3 kept at its nominal "
+        f"{nominal.oil_volume_m3 * 1e3:g} l (only the ratio is seen); {caveat}",
+    )  # fmt: skip
+    # with the thesis' oil volume, beta is that volume over the measured compliance: written
+    # so that --params gives the model the measured V_oil/beta, not as a measured modulus
+    bulk = derived(
+        bulk,
+        rests_on,
+        f"the runs determine only oil_compliance_m3_Pa = V_oil/beta (its relative SE "
+        f"{se_k / k:.2%} would be beta's were the oil volume exact); give the strut's oil "
+        "volume (its model record, or --params FILE with oil_volume_m3) for a measured beta",
+    )
     estimates = [
-        Estimate(
-            NAME, GROUP, beta, beta_se, b_lo, b_hi, nominal.oil_bulk_modulus_Pa, "Pa", used,
-            resid, n,
-            f"from the compliance V_oil/beta with oil_volume_m3 kept at its nominal "
-            f"{nominal.oil_volume_m3 * 1e3:g} l (only the ratio is seen); {caveat}",
-        ),
+        bulk,
         Estimate(
             "oil_compliance_m3_Pa", GROUP, comp, comp_se, c_lo, c_hi, nom_c, "m3/Pa", used,
             resid, n,
@@ -191,11 +207,27 @@ def identify_oil(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             f"{span * 1e3:.2g} mm; a table value (V_oil/beta), not a --params name",
         ),
     ]  # fmt: skip
+    message = (
+        f"{len(found)} locked stroke(s): {k / 1e9:.4g} ± {se_k / 1e9:.2g} MPa/mm, compliance "
+        f"{comp:.4g} m3/Pa (nominal {nom_c:.4g}), with the piston area {area * 1e6:.4g} mm² "
+        f"({runs[0].analysis.constants.source_of('piston_area')})"
+    )
+    if rests_on:
+        message += (
+            f"; {NAME} is derived, not measured: V_oil/compliance with the thesis prototype's "
+            f"oil volume {nominal.oil_volume_m3 * 1e3:g} l (the runs give none)"
+        )
     return GroupResult(
         GROUP,
-        "identified",
-        f"{len(found)} locked stroke(s): {k / 1e9:.4g} ± {se_k / 1e9:.2g} MPa/mm, compliance "
-        f"{comp:.4g} m3/Pa (nominal {nom_c:.4g})",
+        "partial" if rests_on else "identified",
+        message,
         estimates,
         runs=used,
     )
+
+
+def piston_area(runs: list[Run]) -> float:
+    """The piston area [m²] the runs' analysis resolved (``resolve_constants``: the rig
+    record's, else the model record's own diameter): every run of one identification has the
+    same (``_runs.RIG_IDENTITY``)."""
+    return float(runs[0].analysis.piston_area_m2)

@@ -270,12 +270,9 @@ def _oil(runs: list[Any], result: Any) -> list[str]:
     if not found or _oil.NAME not in est:
         return []
     params = _identified(result)
-    k = result.nominal.piston_area_m2 * params.oil_bulk_modulus_Pa / params.oil_volume_m3
-    k_nom = (
-        result.nominal.piston_area_m2
-        * result.nominal.oil_bulk_modulus_Pa
-        / result.nominal.oil_volume_m3
-    )
+    area = _oil.piston_area(runs)  # the one the fit used, not the model record's diameter
+    k = area * params.oil_bulk_modulus_Pa / params.oil_volume_m3
+    k_nom = area * result.nominal.oil_bulk_modulus_Pa / result.nominal.oil_volume_m3
     dx = np.concatenate([x - x.mean() for _, x, _, _ in found])
     dp = np.concatenate([p - p.mean() for _, _, p, _ in found])
     grid = np.array([float(dx.min()), float(dx.max())])
@@ -328,12 +325,19 @@ def write_report(result: Any, runs: list[Any], path: Path) -> Path:
                         "<tr><th>parameter</th><th>value</th><th>SE</th><th>95 % interval</th>"
                         "<th>nominal</th><th>unit</th><th>n</th></tr>")  # fmt: skip
             for e in g.estimates:
+                ci = "derived, not measured" if e.rests_on else f"{e.low:.6g} … {e.high:.6g}"
                 body.append(
                     f"<tr><td>{html.escape(e.name)}</td><td>{e.value:.6g}</td><td>{e.se:.3g}</td>"
-                    f"<td>{e.low:.6g} … {e.high:.6g}</td><td>{e.nominal:.6g}</td>"
+                    f"<td>{ci}</td><td>{e.nominal:.6g}</td>"
                     f"<td>{html.escape(e.unit)}</td><td>{e.n}</td></tr>"
                 )
             body.append("</table>")
+            for e in g.estimates:
+                if e.rests_on:
+                    body.append(
+                        f"<p><b>{html.escape(e.name)} is derived, not measured</b>: it rests on "
+                        f"{html.escape('; '.join(e.rests_on))}. {html.escape(e.note)}</p>"
+                    )
         for u in g.undetermined:
             body.append(f"<p>{html.escape(u.name)} stays nominal: {html.escape(u.reason)}</p>")
         if g.left_out:

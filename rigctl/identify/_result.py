@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 
 import pandas as pd
 from scipy import stats
@@ -22,6 +23,14 @@ class Estimate:
     ``se``: standard error; ``low``/``high``: the 95 % interval value ± t(0.975, dof)·se (NaN
     when the spread is unknown, ``note`` says why); ``runs``: the run files it came from;
     ``residual``: what the fit left (RMS, units, sample count), in words.
+
+    ``rests_on``: the nominal constants the value is computed with that are the thesis
+    prototype's, not the run's or the user's (``Run.prototype``), in words (name = value,
+    source). Such a value is *derived*, not measured: the data determine another quantity (the
+    oil compliance V_oil/β, the blow-off opening pressure) and the value is that quantity
+    converted with a number nobody measured on this strut. It has no SE and no interval (the
+    prototype value's own uncertainty is unknown), its ``status`` says "derived", and the
+    quantity the data do determine is an estimate of its own beside it.
     """
 
     name: str
@@ -36,6 +45,13 @@ class Estimate:
     residual: str
     n: int
     note: str = ""
+    rests_on: tuple[str, ...] = ()
+
+    @property
+    def status(self) -> str:
+        """ "identified" (from the data, with the run's or the user's constants) or "derived"
+        (converted with a thesis prototype value, ``rests_on``)."""
+        return "derived" if self.rests_on else "identified"
 
 
 @dataclass(frozen=True)
@@ -77,6 +93,25 @@ class GroupResult:
     runs: tuple[str, ...] = ()
     #: runs that excite the group but were left out of its fit, each with the reason
     left_out: list[LeftOut] = field(default_factory=list)
+
+
+def derived(estimate: Estimate, rests_on: Sequence[str], conditional: str) -> Estimate:
+    """``estimate`` as a value derived with the thesis prototype constants ``rests_on``
+    (``Estimate``): its SE and interval dropped, ``conditional`` (what they would be were those
+    constants exact) and what to give for a measured value said in its note."""
+    if not rests_on:
+        return estimate
+    note = f"derived, not measured: rests on {'; '.join(rests_on)}; {conditional}" + (
+        f"; {estimate.note}" if estimate.note else ""
+    )
+    return replace(
+        estimate,
+        se=math.nan,
+        low=math.nan,
+        high=math.nan,
+        note=note,
+        rests_on=tuple(rests_on),
+    )
 
 
 def t_quantile(dof: int) -> float:

@@ -38,10 +38,24 @@ class Run:
     nominal_source: str
     stated_se: Mapping[str, float] = field(default_factory=dict)
     params_file: str | None = None
+    #: the nominal values that are the thesis prototype's, not the run's or the user's (the
+    #: run's model record lacks them and no --params gives them): name -> its source, in words
+    prototype: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
         return self.path.name
+
+    def rests_on(self, *names: str) -> list[str]:
+        """Of ``names`` (nominal values a result is computed with), those that are thesis
+        prototype values, as "name = value unit (source)" (``Estimate.rests_on``)."""
+        specs = StrutParams.specs()
+        return [
+            f"{n} = {getattr(self.nominal, n):g} {specs[n].unit}".rstrip()
+            + f", the {self.prototype[n]}"
+            for n in names
+            if n in self.prototype
+        ]
 
 
 def load_runs(
@@ -89,6 +103,8 @@ def load_runs(
         loaded.append((path, load_run(path)))
         notes += _run_notes(path, loaded[-1][1])
     runs = [_pending(path, rec, params_file) for path, rec in loaded]
+    for pending in runs:
+        notes += [f"{pending.name}: {text}" for text in pending.warnings]
     _check_one_rig(runs, notes)
     out: list[Run] = []
     del loaded  # the analysis reads each file itself
@@ -103,6 +119,7 @@ def load_runs(
                 pending.source,
                 stated,
                 None if params_file is None else str(params_file),
+                pending.prototype,
             )
         )
     return out, notes
@@ -140,6 +157,15 @@ def _pending(path: Path, rec: Any, params_file: Path | None = None) -> _Pending:
             params_file=None if params_file is None else str(params_file),
         )
     except AnalysisError as exc:
+        if exc.field == "piston_area_m2":
+            raise IdentifyError(
+                exc.message,
+                file=path,
+                field=exc.field,
+                hint="a run recorded by `rigctl run` carries it; a run of another bench gets "
+                "it when imported with the rig file of the strut (`rigctl import ... --rig "
+                "FILE`)",
+            ) from None
         if exc.field != "model_nominal":
             raise
         # the analysis' own hint names its options (--rig, --no-model), which identify has not
@@ -160,11 +186,20 @@ def _pending(path: Path, rec: Any, params_file: Path | None = None) -> _Pending:
         )
     # a model record that leaves parameters out: those are the thesis prototype's, and every
     # "nominal" that rests on them says so (the header of the parameter file, the messages)
-    prototype = [c.name for c in consts.table if str(c.source).startswith(PROTOTYPE_SOURCE)]
+    prototype = {
+        name: src
+        for name, src in consts.param_sources.items()
+        if str(src).startswith(PROTOTYPE_SOURCE)
+    }
     source = consts.params_source
     if prototype:
         source += f" (thesis prototype values where it gives none: {', '.join(prototype)})"
-    return _Pending(path, rec.metadata, consts.params, source)
+    # what the constants contradict (the rig record's piston area against the model record's
+    # diameter): identification uses the analysis' resolution, and says so
+    warnings = [
+        f.message for f in consts.findings if f.severity == "warning" and f.topic == "constants"
+    ]
+    return _Pending(path, rec.metadata, consts.params, source, prototype, warnings)
 
 
 @dataclass
@@ -173,6 +208,8 @@ class _Pending:
     metadata: dict[str, dict[str, str]]
     nominal: StrutParams
     source: str
+    prototype: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def name(self) -> str:

@@ -118,6 +118,12 @@ def _true_value(name: str, truth: StrutParams, nominal: StrutParams) -> tuple[fl
         current = float(name.removeprefix("cvv_area_at_").removesuffix("A_m2"))
         true = float(cvv_area(current, truth))
         return true, 0.03 * true
+    if name.startswith("blowoff_opening_"):
+        # the opening pressure itself (a table value): K·preload/A_m of the true strut, eq. 4.4
+        direction = name.removeprefix("blowoff_opening_").removesuffix("_Pa")
+        preload = getattr(truth, f"blowoff_preload_{direction}_m")
+        true = truth.blowoff_spring_rate_N_m * preload / truth.blowoff_seat_area_m2
+        return true, 0.03 * true
     true = float(getattr(truth, name))
     if name.startswith("blowoff_preload_"):
         # the opening pressure K·preload/A_m (eq. 4.4) is what the knee determines; identify
