@@ -111,7 +111,7 @@ def test_a_leaking_accumulator_shows_as_a_falling_trend(leak):
     assert acc1["slope_high_per_day"] < 0
     assert acc1["n_flagged"] == 0
     # nothing else of this strut changed: no other series rises or falls
-    moving = series[series["trend"].isin(["rising", "falling"])]
+    moving = series[series["trend"].str.startswith(("rising", "falling"))]
     assert list(moving["series"]) == [acc1["series"]], moving[["series", "trend"]]
     text = " ".join(trends.stdout.split())
     assert "falling" in text and "accumulator 1" in text

@@ -57,6 +57,13 @@ KNEE_MIN_BEND = 0.01
 FLUTTER_BAND = 0.15
 #: break-point candidates per fit (then refined by a bounded scalar search)
 _KNEE_GRID = 200
+#: relative standard deviation of a knee force from the F–V force accuracy, stated as 2 %
+#: (``tests/analysis/test_accuracy.py`` holds the F–V points to it) and taken as uniform: 2 %/√3.
+#: The same number as identify's ``FV_FORCE_SYSTEMATIC``; the points' own standard errors
+#: (0.1 N on 3 kN) say nothing of it
+KNEE_FORCE_SYSTEMATIC = 0.02 / math.sqrt(3.0)
+#: 95 % coverage factor of the systematic and shape terms (normal, as identify's intervals)
+KNEE_COVERAGE = 1.96
 
 
 @dataclass(frozen=True)
@@ -65,8 +72,10 @@ class KneeFit:
 
     force_N: float  # magnitude of the knee force, NaN when not resolved
     velocity_m_s: float  # magnitude of the velocity at the knee
-    force_ci_N: tuple[float, float]  # 95 % profile-likelihood interval of the knee force
+    force_ci_N: tuple[float, float]  # 95 % interval of the knee force (fit, shape, F–V accuracy)
     velocity_ci_m_s: tuple[float, float]
+    force_fit_ci_N: tuple[float, float]  # the fit's profile-likelihood interval alone (scatter)
+    velocity_fit_ci_m_s: tuple[float, float]
     n_points: int
     n_below: int  # distinct velocities below / above the knee
     n_above: int
@@ -138,6 +147,7 @@ class _Knee:
     grid: np.ndarray
     sses: np.ndarray
     slope_ratio: float  # slope above / slope below the knee
+    slope_below: float  # dF/dv of the closed regime at the knee [N·s/m]
 
 
 def _fit_knee(v: np.ndarray, f: np.ndarray, grid_n: int = _KNEE_GRID) -> _Knee | None:
@@ -173,7 +183,31 @@ def _fit_knee(v: np.ndarray, f: np.ndarray, grid_n: int = _KNEE_GRID) -> _Knee |
     fb = float(coef[0] * vb + coef[1] * vb * vb)
     below_slope = float(coef[0] + 2 * coef[1] * vb)
     ratio = float(coef[2]) / below_slope if below_slope > 0 else math.inf
-    return _Knee(vb, fb, sse, uq, grid, sses, ratio)
+    return _Knee(vb, fb, sse, uq, grid, sses, ratio, below_slope)
+
+
+def _knee_shape_error(v: np.ndarray, f: np.ndarray, knee: _Knee) -> tuple[float, float]:
+    """How far the knee (force [N], velocity [m/s]) moves when the distinct velocity next to it
+    on either side is left out (the larger move of the two refits). The knee is where two fitted
+    curves cross between two test speeds: what the points nearest the knee contribute is how
+    much of it rests on the branches' assumed shapes across the gap. A side is left one short
+    only when it keeps more than ``MIN_POINTS_PER_BRANCH`` velocities: with three left, a
+    parabola through them extrapolates freely and the move would measure the refit's freedom
+    (500 N on 1 %-noisy points whose knee the full fit puts 0.2 % from the truth), not the
+    shape."""
+    distinct = _distinct(v)
+    df = dv = 0.0
+    for side in (distinct[distinct < knee.vb], distinct[distinct > knee.vb]):
+        if side.size <= MIN_POINTS_PER_BRANCH + 1:
+            continue
+        nearest = float(side[-1] if side[0] < knee.vb else side[0])
+        keep = np.abs(v - nearest) > DISTINCT_VELOCITY_REL * nearest
+        refit = _fit_knee(v[keep], f[keep])
+        if refit is None or not (math.isfinite(refit.fb) and math.isfinite(refit.vb)):
+            continue
+        df = max(df, abs(refit.fb - knee.fb))
+        dv = max(dv, abs(refit.vb - knee.vb))
+    return df, dv
 
 
 def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
@@ -191,19 +225,36 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     the residual sum of squares S over a grid between the second and the second-last distinct
     velocity, refined by a bounded scalar search. The knee force is F(v_b).
 
-    Its 95 % interval is the profile-likelihood set
+    The fit's own 95 % interval is the profile-likelihood set
     {v_b : S(v_b) <= S_min·(1 + F_{1,n-p}(0.95)/(n - p))} (p the number of parameters with v_b)
-    mapped to F(v_b) (Bates & Watts, *Nonlinear Regression Analysis*, 1988, ch. 6). It covers
-    the scatter of the points, not a branch whose shape the fit does not follow; three
-    velocities per side keep that small (with two, the knee is where two guessed curves cross).
+    mapped to F(v_b) (Bates & Watts, *Nonlinear Regression Analysis*, 1988, ch. 6)
+    (``force_fit_ci_N``, ``velocity_fit_ci_m_s``). It covers only the scatter of the points about
+    the two curves, and steady F–V points scatter by 0.1 N on kN: on its own it put a knee found
+    between test speeds 20 mm/s apart to ±9 µm/s and ±0.14 N, while the true knee was 4 N and
+    1 mm/s away. Two things it leaves out are added, each side in quadrature, at 95 %
+    (``KNEE_COVERAGE``):
+
+    * shape: the knee is where two fitted curves cross in the gap between the last speed below
+      and the first above it, so it rests on the branches' assumed shapes across that gap.
+      The larger move of the knee's force and velocity when the distinct velocity next to the
+      knee is left out (below, then above; ``_knee_shape_error``) measures how much;
+    * the F–V force accuracy, 2 % uniform (``KNEE_FORCE_SYSTEMATIC`` = 2 %/√3, ×1.96 of it;
+      identify's blow-off group uses the same number), which the points' SEs do not see. A
+      force error that is not a pure scale (a curve that bends into the knee, a friction or
+      offset residue) moves the knee along the closed branch, so its velocity interval gets the
+      force term over the closed branch's slope at the knee, ``ΔF/(dF/dv)``: force and velocity
+      of a knee are not independent.
+
+    ``force_ci_N``/``velocity_ci_m_s`` are these total intervals. The fit's interval alone is what
+    a comparison of runs on one bench needs (the accuracy term is common to them).
 
     ``status`` is "ok" only when the knee is resolved: at least ``MIN_POINTS_PER_BRANCH``
     distinct velocities on each side, a residual degree of freedom, a bend that matters (the
     slope above the knee at most ``KNEE_SLOPE_RATIO`` of the slope below, and one smooth curve
     missing the points by at least ``KNEE_MIN_BEND`` relative RMS) and is significant (F-test
-    against a cubic through the origin at ``KNEE_SIGNIFICANCE``), and intervals within
-    ``KNEE_CI_FRACTION`` of the knee force and of the knee velocity that do not reach the end
-    of the searched range.
+    against a cubic through the origin at ``KNEE_SIGNIFICANCE``), and total intervals within
+    ``KNEE_CI_FRACTION`` of the knee force and of the knee velocity, the fit's own not reaching
+    the end of the searched range.
     Valid for the steady F–V points of one CVV current and one direction.
     """
     # the F distribution's survival function and quantile, as scipy.stats.f computes them
@@ -221,6 +272,8 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
             velocity_m_s=math.nan,
             force_ci_N=nan2,
             velocity_ci_m_s=nan2,
+            force_fit_ci_N=nan2,
+            velocity_fit_ci_m_s=nan2,
             n_points=n,
             n_below=0,
             n_above=0,
@@ -289,8 +342,19 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
         edges.append(edge)
     fine_v = np.concatenate((inside_v, edges))
     forces = np.array([_knee_force(v, f, g, uq) for g in fine_v])
-    f_lo, f_hi = float(forces.min()), float(forces.max())
-    v_ci = (float(fine_v.min()), float(fine_v.max()))
+    fit_f = (float(forces.min()), float(forces.max()))
+    fit_v = (float(fine_v.min()), float(fine_v.max()))
+    # the scatter's interval widened, each side in quadrature, by the F–V force systematic and
+    # the shape term; the force's share moves the knee along the closed branch (docstring)
+    shape_f, shape_v = _knee_shape_error(v, f, knee)
+    sys_f = KNEE_COVERAGE * KNEE_FORCE_SYSTEMATIC * knee.fb
+    sys_v = sys_f / knee.slope_below if knee.slope_below > 0 else math.inf
+    f_lo = knee.fb - math.hypot(knee.fb - fit_f[0], shape_f, sys_f)
+    f_hi = knee.fb + math.hypot(fit_f[1] - knee.fb, shape_f, sys_f)
+    v_ci = (
+        knee.vb - math.hypot(knee.vb - fit_v[0], shape_v, sys_v),
+        knee.vb + math.hypot(fit_v[1] - knee.vb, shape_v, sys_v),
+    )
     status = "ok"
     half = 0.5 * (f_hi - f_lo)
     if bool(inside[0]) or bool(inside[-1]):
@@ -311,6 +375,8 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
         velocity_m_s=knee.vb,
         force_ci_N=(f_lo, f_hi),
         velocity_ci_m_s=v_ci,
+        force_fit_ci_N=fit_f,
+        velocity_fit_ci_m_s=fit_v,
         **common,
     )
 
@@ -328,6 +394,8 @@ BLOWOFF_COLUMNS = [
     "blowoff_velocity_m_s",
     "blowoff_velocity_ci_low_m_s",
     "blowoff_velocity_ci_high_m_s",
+    "blowoff_force_fit_ci_low_N",
+    "blowoff_force_fit_ci_high_N",
     "fit_sse_ratio",
     "fit_p_value",
     "flutter_N",
@@ -354,7 +422,8 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
     flow, and uses only the F–V points whose ``status`` is "ok". The
     flutter indicator (fig. 4.9) is the largest pressure-drop fluctuation, as a force
     (std × A_piston), among the points within ±15 % of the blow-off force, and its ratio to the
-    median fluctuation of the other points.
+    median fluctuation of the other points. ``blowoff_force_ci_*`` is the knee's whole 95 %
+    interval, ``blowoff_force_fit_ci_*`` the fit's scatter alone (``fit_blowoff``).
     """
     rows: list[dict[str, Any]] = []
     findings: list[Finding] = []
@@ -388,6 +457,10 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
             * (fit.velocity_ci_m_s[0] if sign > 0 else fit.velocity_ci_m_s[1]),
             "blowoff_velocity_ci_high_m_s": sign
             * (fit.velocity_ci_m_s[1] if sign > 0 else fit.velocity_ci_m_s[0]),
+            "blowoff_force_fit_ci_low_N": sign
+            * (fit.force_fit_ci_N[0] if sign > 0 else fit.force_fit_ci_N[1]),
+            "blowoff_force_fit_ci_high_N": sign
+            * (fit.force_fit_ci_N[1] if sign > 0 else fit.force_fit_ci_N[0]),
             "fit_sse_ratio": fit.sse / fit.sse_single if fit.sse_single > 0 else math.nan,
             "fit_p_value": fit.p_value,
             "flutter_N": math.nan,
@@ -1357,6 +1430,12 @@ def _accs(ch: ChannelView, a: int) -> str:
 #: regions at or below this speed [m/s] are quasi-static: damping and gas heating are small
 #: (thesis 4.4: "operating the actuator at a very low velocity")
 SPRING_MAX_SPEED_M_S = 0.02
+#: ... and so are regions measured up to this fraction above it: a stroke commanded at the
+#: limit measures a hair either side of it (servo error, the velocity fit's noise: 1e-7 m/s
+#: on 0.02 m/s), so a strict cut kept or dropped the same stroke by noise. 1 % is far above
+#: that scatter and far below the next test speed (damping and gas heating change by per cent
+#: only over tens of per cent of speed)
+SPRING_SPEED_TOLERANCE = 0.01
 #: displacement bin of the spring table [m]
 SPRING_BIN_M = 2e-3
 #: room for the bin numbers of one (selection, direction, speed) in the combined integer key
@@ -1430,27 +1509,59 @@ def spring_table(
         return finite_mean(*_robust.finite_sums(inv, values, uniq.size))
 
     stats = _bin_line_stats(inv, uniq.size, xs, springs)
-    return spring_frame(uniq, count, mean(xs), stats, mean(loads), mean(models), isothermal)
+    table, findings = spring_frame(
+        uniq, count, mean(xs), stats, mean(loads), mean(models), isothermal
+    )
+    return table, spring_tolerance_findings(*spring_over_limit(slow)) + findings
 
 
 def spring_regions(regions: pd.DataFrame) -> pd.DataFrame:
-    """The quasi-static regions the spring table is made of (``SPRING_MAX_SPEED_M_S``)."""
+    """The quasi-static regions the spring table is made of: measured |velocity| at most
+    ``SPRING_MAX_SPEED_M_S`` · (1 + ``SPRING_SPEED_TOLERANCE``)."""
     if not len(regions):
         return regions
-    return regions[np.abs(regions["velocity_m_s"]) <= SPRING_MAX_SPEED_M_S]
+    limit = SPRING_MAX_SPEED_M_S * (1.0 + SPRING_SPEED_TOLERANCE)
+    return regions[np.abs(regions["velocity_m_s"]) <= limit]
+
+
+def spring_speed_words() -> str:
+    """The quasi-static rule in words, for findings."""
+    return (
+        f"|measured velocity| <= {SPRING_MAX_SPEED_M_S * 1e3:g} mm/s (within "
+        f"{SPRING_SPEED_TOLERANCE:.0%}: up to "
+        f"{SPRING_MAX_SPEED_M_S * (1.0 + SPRING_SPEED_TOLERANCE) * 1e3:.4g} mm/s)"
+    )
 
 
 def spring_empty_findings(n_regions: int) -> list[Finding]:
     """What the spring table says when no region is slow enough (``n_regions`` found)."""
     if not n_regions:
         return []
+    return [Finding("info", "spring", f"no region with {spring_speed_words()}: no spring curve")]
+
+
+def spring_tolerance_findings(n_over: int, fastest_m_s: float) -> list[Finding]:
+    """Which regions the tolerance let in: ``n_over`` slow regions measured above
+    ``SPRING_MAX_SPEED_M_S``, the fastest at ``fastest_m_s`` [m/s] (none: no finding)."""
+    if n_over <= 0:
+        return []
     return [
         Finding(
             "info",
             "spring",
-            f"no region at or below {SPRING_MAX_SPEED_M_S * 1e3:g} mm/s: no spring curve",
+            f"{n_over} region(s) measured above {SPRING_MAX_SPEED_M_S * 1e3:g} mm/s (the "
+            f"fastest at {fastest_m_s * 1e3:.7g} mm/s) used for the spring curve: quasi-static "
+            f"is {spring_speed_words()}, as a stroke commanded at the limit measures a hair "
+            "either side of it",
         )
     ]
+
+
+def spring_over_limit(slow: pd.DataFrame) -> tuple[int, float]:
+    """(count, fastest |velocity|) of the slow regions above ``SPRING_MAX_SPEED_M_S``."""
+    speed = np.abs(slow["velocity_m_s"].to_numpy(dtype=float))
+    over = speed[speed > SPRING_MAX_SPEED_M_S]
+    return int(over.size), float(over.max()) if over.size else math.nan
 
 
 def spring_samples(

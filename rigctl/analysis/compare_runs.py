@@ -451,12 +451,18 @@ def keyed_differences(
 
 
 def _blowoff_u(t: pd.DataFrame) -> pd.DataFrame:
-    """Blow-off with a standard uncertainty: half the knee's confidence interval (as the
-    headline quotes it)."""
-    if len(t) == 0 or "blowoff_force_ci_low_N" not in t.columns:
+    """Blow-off with an uncertainty: half the knee fit's own confidence interval (the scatter;
+    the F–V accuracy in the knee's whole interval is common to runs of one bench, see
+    ``characteristics.fit_blowoff``), or of the whole interval in a table without it."""
+    if len(t) == 0:
         return t
-    half = (t["blowoff_force_ci_high_N"] - t["blowoff_force_ci_low_N"]) / 2.0
-    return t.assign(blowoff_force_u_N=half)
+    for lo, hi in (
+        ("blowoff_force_fit_ci_low_N", "blowoff_force_fit_ci_high_N"),
+        ("blowoff_force_ci_low_N", "blowoff_force_ci_high_N"),
+    ):
+        if lo in t.columns and hi in t.columns:
+            return t.assign(blowoff_force_u_N=(t[hi] - t[lo]) / 2.0)
+    return t
 
 
 def compare_tables(analyses: Sequence[Any], keys: Sequence[str]) -> dict[str, pd.DataFrame]:

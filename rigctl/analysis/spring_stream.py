@@ -72,6 +72,9 @@ class SpringStream:
         self.samples = 0
         self.regions = 0  # regions seen in every block (not only slow ones)
         self.slow_regions = 0
+        #: slow regions measured above the limit, within its tolerance, and the fastest [m/s]
+        self.over_limit = 0
+        self.fastest = 0.0
         self._count = np.zeros(0, np.int64)
         self._line = [np.zeros(0) for _ in range(5)]  # n, Σx, Σy, Σx², Σxy of the good ones
         self._means = [np.zeros(0) for _ in range(6)]  # (n, Σ) of x, load cell, model
@@ -89,6 +92,11 @@ class SpringStream:
         self.regions += len(regions)
         slow = C.spring_regions(regions)
         self.slow_regions += len(slow)
+        if len(slow):
+            n_over, fastest = C.spring_over_limit(slow)
+            self.over_limit += n_over
+            if n_over:
+                self.fastest = max(self.fastest, fastest)
         if not len(slow):
             return
         keys, x, y, load, model = C.spring_samples(samples, slow, self.area, model_spring_force)
@@ -149,7 +157,7 @@ class SpringStream:
             xm, lm, mm = (
                 C.finite_mean(self._means[2 * k], self._means[2 * k + 1]) for k in range(3)
             )
-            return C.spring_frame(
+            table, findings = C.spring_frame(
                 keys[order],
                 self._count[order],
                 xm[order],
@@ -158,6 +166,7 @@ class SpringStream:
                 mm[order],
                 isothermal,
             )
+            return table, C.spring_tolerance_findings(self.over_limit, self.fastest) + findings
         finally:
             self.close()
 

@@ -33,7 +33,9 @@ span is slope · span; rising or falling when n >= MIN_RUNS, the 95 % interval o
 excludes 0, and both that change and the range of the values exceed the 95 % half-width of
 one run's value (1.96 · the median u: a drift smaller than what one run resolves is not called
 a trend, nor a slope extrapolated from runs close together in time). A leaking accumulator
-seal shows as a falling rest pressure.
+seal shows as a falling rest pressure. Rebound values are negative (the sign convention): for a
+series of negative values the words say what the magnitude does ("rising in magnitude" for a
+negative slope: a rebound friction going from -70 to -91 N), the slope columns keep the sign.
 """
 
 from __future__ import annotations
@@ -167,7 +169,7 @@ GROUPS: tuple[Group, ...] = (
         "blowoff",
         "blowoff_force_N",
         "N",
-        _half_ci("blowoff_force_ci_low_N", "blowoff_force_ci_high_N"),
+        _half_ci("blowoff_force_fit_ci_low_N", "blowoff_force_fit_ci_high_N"),
         "n_points",
         (_DIR, _CUR, _ACC),
     ),
@@ -278,6 +280,19 @@ def judge(values: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, float, float, 
     return z, median, spread, text
 
 
+def _direction_words(up: bool, negative: bool) -> str:
+    """ "rising"/"falling" for a slope up or down; for a series of negative values (a rebound
+    force, friction or blow-off point, signed by the convention: rebound negative) what the
+    magnitude does, which is what an engineer reads: a slope down is a force rising in
+    magnitude. The signed slope stays in its columns."""
+    if not negative:
+        return "rising" if up else "falling"
+    return (
+        f"{'falling' if up else 'rising'} in magnitude (negative values, signed slope "
+        f"{'positive' if up else 'negative'})"
+    )
+
+
 def trend(t_s: np.ndarray, values: np.ndarray, u: np.ndarray) -> dict[str, Any]:
     """Theil–Sen slope per day with its 95 % interval, the change over the span, the verdict
     (module docstring; ``u`` the runs' standard uncertainties)."""
@@ -309,10 +324,8 @@ def trend(t_s: np.ndarray, values: np.ndarray, u: np.ndarray) -> dict[str, Any]:
             f"no trend (a change of {change:+.3g}, values over {spanned:.3g}, is within one "
             f"run's ±{resolved:.3g})"
         )
-    elif low > 0:
-        verdict = "rising"
-    elif high < 0:
-        verdict = "falling"
+    elif low > 0 or high < 0:
+        verdict = _direction_words(low > 0, bool(np.all(values < 0)))
     return {
         "slope_per_day": float(slope),
         "slope_low_per_day": float(low),
@@ -378,10 +391,12 @@ RULE = (
     f"√((1.4826·MAD)² + u²) over the series' runs (the modified z-score of Iglewicz and Hoaglin "
     f"with the run's own uncertainty u added); a series with fewer than {MIN_RUNS} runs is not "
     "judged and no run of it is flagged. Trend: the Theil–Sen slope over the runs' start "
-    "times; rising or falling when its 95 % interval excludes 0 and both the change over the "
+    "times; rising or falling (in magnitude, for negative values such as rebound forces) when "
+    "its 95 % interval excludes 0 and both the change over the "
     "runs and the range of their values exceed one run's 95 % half-width (1.96 · median u). "
     "Bars: ±1 standard "
-    "uncertainty (the blow-off knee's 95 % interval / 1.96)."
+    "uncertainty (for a blow-off knee its fit's 95 % interval / 1.96: the F–V accuracy in its "
+    "whole interval is common to the runs of one bench)."
 )
 
 

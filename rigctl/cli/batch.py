@@ -329,7 +329,8 @@ def trends(
     A run is flagged outside the spread when |z| > 3.5, z = (x - median) / sqrt((1.4826 MAD)^2
     + u^2) over the series' runs; a series of fewer than 5 runs is "not enough runs to judge"
     and never flagged. A trend (Theil-Sen slope) is rising or falling when its 95 % interval
-    excludes 0: a leaking accumulator seal shows as a falling rest pressure.
+    excludes 0: a leaking accumulator seal shows as a falling rest pressure. For negative
+    (rebound) values it says what the magnitude does: "rising in magnitude".
 
     Writes trends.html, trends.csv (every run's value, z and flag), trend_series.csv and one
     figure per rig and group. Exit 0, 2 for a missing or unreadable dataset.
@@ -372,7 +373,8 @@ def trends(
             f"(|z| = {abs(row['z']):.1f} > {Z_FLAG:g})",
             highlight=False,
         )
-    for s in series[series["trend"].isin(["rising", "falling"])].to_dict("records"):
+    moving = series["trend"].astype(str).str.startswith(("rising", "falling"))
+    for s in series[moving].to_dict("records"):
         console.print(
             f"[bold]{s['trend']}[/] {s['rig']} / {s['series']}: {s['change_over_span']:+.4g} "
             f"{s['unit']} over {s['n_runs']} runs ({s['slope_low_per_day']:.3g} to "

@@ -14,8 +14,9 @@ identified, only their product with the preload is).
 With k ≥ 2 knees of a direction: P_vfc is their mean, its standard error their standard
 deviation over √k, the 95 % interval mean ± t(0.975, k − 1)·SE. With one knee the interval is the
 analysis' own 95 % interval of that knee (``blowoff_force_ci_low_N``/``_high_N``, SE taken as
-its half-width / 1.96); without one the value is written with "uncertainty unknown": give runs
-at two or more CVV currents, or repeats. Every knee force is an F–V force, and those carry the
+its half-width / 1.96; it holds the F–V systematic below already, so it is not added again);
+without one the value is written with "uncertainty unknown": give runs at two or more CVV
+currents, or repeats. Every knee force is an F–V force, and those carry the
 analysis' systematic error, stated as 2 % (``tests/analysis/test_accuracy.py``; the same as in
 ``_cvv``), common to all knees: taken as uniform, SD 2 %/√3 of P_vfc, it is added in
 quadrature to the SE, and to the interval as ±1.96 of it beside the t-quantile of the spread.
@@ -112,12 +113,18 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             )
         low, high = interval(p_open, se_p, k - 1)
         ci = _knee_interval(d)
+        with_systematic = False
         if k == 1 and ci is not None:
-            # one knee: the analysis' own 95 % interval of it (its fit's profile)
+            # one knee: the analysis' own 95 % interval of it, which holds the F–V force
+            # systematic already (``analysis.characteristics.fit_blowoff``)
             low, high = ci
             se_p = (high - low) / (2 * 1.96)
-            note = "one knee: the interval is the analysis' 95 % interval of that knee"
-        if math.isfinite(se_p):
+            note = (
+                "one knee: the interval is the analysis' 95 % interval of that knee (fit, "
+                f"shape and the F-V force systematic {FV_FORCE_SYSTEMATIC:.2%})"
+            )
+            with_systematic = True
+        if math.isfinite(se_p) and not with_systematic:
             sys_p = FV_FORCE_SYSTEMATIC * p_open
             half_low, half_high = p_open - low, high - p_open
             low = p_open - math.hypot(half_low, 1.96 * sys_p)

@@ -348,11 +348,27 @@ def power_knee(v: np.ndarray, k=3200.0, n=0.85, v_b=0.28, ratio=0.3) -> np.ndarr
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_a_knee_whose_velocity_the_speeds_do_not_pin_down_is_not_ok(seed):
-    """Speeds 0.2 and 0.3 m/s either side of a knee at 0.28 m/s: the knee force is tight (the
-    curve is flat there) but its velocity is not (the fit puts it about 8 % high, its interval
-    ±12 %). Not "ok", and the interval holds the truth."""
+    """Speeds 0.2 and 0.3 m/s either side of a knee at 0.28 m/s: the fit puts the knee about
+    8 % high in velocity and 2-3 % high in force (the power law is not the fit's shape); with
+    the shape across the gap the force interval is ±7-8 %, beyond the 5 % of an "ok" knee. Not
+    "ok", and both intervals hold the truth."""
     speeds = np.array([0.01, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6])
     rng = np.random.default_rng(seed)
     fit = C.fit_blowoff(speeds, power_knee(speeds) + rng.normal(0.0, 0.5, speeds.size))
-    assert fit.status.startswith("uncertain: 95 % interval of the knee velocity"), fit.status
+    assert fit.status.startswith("uncertain: 95 % interval"), fit.status
     assert fit.velocity_ci_m_s[0] <= 0.28 <= fit.velocity_ci_m_s[1]
+    f_true = float(power_knee(np.array([0.28]))[0])
+    assert fit.force_ci_N[0] <= f_true <= fit.force_ci_N[1]
+
+
+def test_strokes_commanded_at_the_quasi_static_limit_count_whichever_side_they_measure():
+    """Strokes at 20 mm/s measure 0.0200001 m/s one run and 0.0199999 m/s the next: both are
+    quasi-static (the 1 % tolerance); 20.5 mm/s and 40 mm/s are not. The regions let in above
+    the limit are named in a finding."""
+    regions = pd.DataFrame({"velocity_m_s": [0.0200001195, -0.0200002777, 0.0199999, 0.0205, 0.04]})
+    slow = C.spring_regions(regions)
+    assert list(slow.index) == [0, 1, 2]
+    n_over, fastest = C.spring_over_limit(slow)
+    assert n_over == 2 and fastest == pytest.approx(0.0200002777)
+    (finding,) = C.spring_tolerance_findings(n_over, fastest)
+    assert "2 region(s)" in finding.message and "20.2 mm/s" in finding.message

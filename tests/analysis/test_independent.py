@@ -188,3 +188,27 @@ def test_no_result_is_ok_that_misses_its_bar(tmp_path_factory, name):
     misses += [f"spring: {m}" for m in T.spring_misses(run, an.spring[T.claims_ok(an.spring)])]
     misses += [f"blow-off: {m}" for m in T.blowoff_misses(run, an.blowoff[T.claims_ok(an.blowoff)])]
     assert not misses, misses
+
+
+@pytest.mark.parametrize("name", ["damping-1k", "damping-2k", "damping-5k"])
+def test_blowoff_knee_intervals_hold_the_true_knee(tmp_path_factory, name):
+    """The 95 % interval of every ok knee holds ``strut.knee``, force and velocity. The fit's
+    scatter alone (``blowoff_force_fit_ci_*``) put the rebound knees (digressive, saturating
+    above the knee) 1.5-2x its half-width from the truth: the shape across the gap between two
+    test speeds and the F–V accuracy are in the whole interval."""
+    run, an = T.analysed(name, tmp_path_factory)
+    ok = an.blowoff[T.claims_ok(an.blowoff)]
+    assert len(ok) >= 4, an.blowoff.to_string()
+    misses = []
+    for r in ok.itertuples():
+        fk, vk = run.strut.knee(str(r.direction), T.nearest_current(run, r.cvv_current_A))
+        if not (r.blowoff_force_ci_low_N <= fk <= r.blowoff_force_ci_high_N):
+            misses.append(f"{r.direction} {r.cvv_current_A:g} A force {fk:.1f} N outside")
+        if not (r.blowoff_velocity_ci_low_m_s <= vk <= r.blowoff_velocity_ci_high_m_s):
+            misses.append(f"{r.direction} {r.cvv_current_A:g} A velocity {vk:.5f} m/s outside")
+        # not useless: within the 5 % an ok knee is held to
+        assert r.blowoff_force_ci_high_N - r.blowoff_force_ci_low_N <= 0.1 * abs(fk)
+        # the fit's own interval is the narrower part of it
+        assert r.blowoff_force_ci_low_N <= r.blowoff_force_fit_ci_low_N
+        assert r.blowoff_force_fit_ci_high_N <= r.blowoff_force_ci_high_N
+    assert not misses, misses

@@ -105,3 +105,18 @@ def test_one_low_run_is_not_a_trend():
     t = np.arange(6) * DAY_S
     values = np.array([6.55, 6.55, 6.55, 6.55, 6.20, 6.55])
     assert trend(t, values, np.full(6, 0.0006))["trend"].startswith("no trend")
+
+
+def test_a_rebound_force_growing_in_magnitude_is_called_rising_in_magnitude():
+    """Rebound friction signed by the convention (rebound negative): -70 N on day 0 to -91 N
+    on day 7, 3 N/day more. The words say what the magnitude does; the slope keeps its sign."""
+    days = np.arange(8.0)
+    values = -(70.0 + 3.0 * days)
+    out = trend(days * 86400.0, values, np.full(days.size, 0.3))
+    assert out["trend"].startswith("rising in magnitude"), out["trend"]
+    assert out["slope_per_day"] == pytest.approx(-3.0)
+    # a rebound force shrinking in magnitude, and a positive series, as before
+    assert trend(days * 86400.0, values[::-1], np.full(8, 0.3))["trend"].startswith(
+        "falling in magnitude"
+    )
+    assert trend(days * 86400.0, -values, np.full(8, 0.3))["trend"] == "rising"
