@@ -504,40 +504,6 @@ def decompress_chunk(chunk: ChunkRecord, *, validate_crc: bool) -> bytes:
     return data
 
 
-def decompress_chunk_in_place(chunk: ChunkRecord, *, validate_crc: bool) -> memoryview:
-    """The uncompressed records of a chunk, as ``decompress_chunk``, but in this thread's own
-    buffer: valid until this thread's next call. A new ``bytes`` a chunk is new memory each
-    time (a 1 s chunk at 2 kHz is 244 kB, above glibc's threshold for returning freed memory
-    to the kernel), and faulting those pages in again cost as much as the decompression
-    itself (10 minutes at 2 kHz: 0.14 s of CPU with new buffers, 0.077 s into one)."""
-    if chunk.compression != "zstd":
-        return memoryview(decompress_chunk(chunk, validate_crc=validate_crc))
-    size = chunk.uncompressed_size
-    out: bytearray | None = getattr(_local, "out", None)
-    if out is None or len(out) < size:
-        out = _local.out = bytearray(size)
-    view = memoryview(out)[:size]
-    got = 0
-    try:
-        reader = _zstd_decompressor().stream_reader(chunk.data)
-        while got < size:
-            n = reader.readinto(view[got:])
-            if not n:
-                break
-            got += n
-        extra = reader.read(1)
-    except zstandard.ZstdError as exc:
-        raise ValueError(f"zstd data is corrupt ({exc})") from None
-    if got != size or extra:
-        raise ValueError(
-            f"chunk decompresses to {'more than ' if extra else ''}{got} bytes, its header "
-            f"says {size}"
-        )
-    if validate_crc and chunk.uncompressed_crc and zlib.crc32(view) != chunk.uncompressed_crc:
-        raise ValueError("chunk CRC mismatch")
-    return view
-
-
 #: threads that decompress chunks ahead of the parser
 _DECOMPRESS_THREADS = 2
 #: chunks decompressed ahead of the one being parsed (bounds memory: about 250 kB each at 2 kHz)
@@ -609,7 +575,7 @@ _RUN_WINDOW = 4096
 
 
 def split_chunk(
-    data: bytes, sample_channel_id: int | None
+    data: bytes | memoryview, sample_channel_id: int | None
 ) -> tuple[list[tuple[int, np.ndarray]], list[RawRecord]]:
     """Split a chunk's records into runs of sample records ((offset, numpy view of
     ``SAMPLE_RECORD_DTYPE`` over ``data``) pairs) and the other records, in file order.

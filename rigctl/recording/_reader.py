@@ -171,7 +171,7 @@ class Run:
 
 #: samples from which a read loads the compiled chunk filler (``_unpack``) when numba is not
 #: imported yet: numba's import and the filler's cache cost about 0.5 s, the filler saves about
-#: 0.1 s of CPU per 10^6 samples (one copy pass, no new pages a chunk) and copies on both cores
+#: 0.05-0.1 s of CPU per 10^6 samples (one copy pass instead of fifteen) and copies on both cores
 _COMPILE_FROM_SAMPLES = 5_000_000
 
 
@@ -1471,27 +1471,6 @@ def _can_fill_in_parallel(scanner: Scanner, chunk_samples: list[int | None], n_c
 _JOB_BYTES = 1 << 20
 
 
-def _taken_whole(
-    filled: tuple[int, list[_mcapio.RawRecord]] | None, expected: int, sample_id: int
-) -> list[_mcapio.RawRecord] | None:
-    """The other records of a chunk whose ``expected`` samples the compiled filler took,
-    copied off the thread's buffer; None when the slow path must say what is wrong with the
-    chunk (another count, or a message on the samples channel that is not a sample record)."""
-    if filled is None or filled[0] != expected:
-        return None
-    others = []
-    for record in filled[1]:
-        if (
-            record.opcode == Opcode.MESSAGE
-            and record.length >= 2
-            and int.from_bytes(record.content[:2], "little") == sample_id
-        ):
-            return None
-        content = memoryview(bytes(record.content))
-        others.append(_mcapio.RawRecord(record.opcode, record.offset, record.length, content))
-    return others
-
-
 def _fill_in_parallel(
     scanner: Scanner,
     chunks: list[tuple[int, _mcapio.ChunkRecord]],
@@ -1504,6 +1483,7 @@ def _fill_in_parallel(
     consecutive chunks a job); the few other records are taken here, in file order (and the
     file's pages let go every ``_CHUNKS_PER_DROP`` chunks when ``mapped`` is given)."""
     sample_id = scanner.contents.sample_channel_id
+    assert sample_id is not None  # _decode reads a file without one chunk by chunk
     starts = np.concatenate([[0], np.cumsum([n or 0 for n in chunk_samples])]).astype(np.int64)
     Job = list[tuple[int, _mcapio.ChunkRecord, int, int]]  # (offset, chunk, first row, rows)
     jobs: list[tuple[int, Job]] = []
@@ -1520,15 +1500,11 @@ def _fill_in_parallel(
     def one(
         chunk: _mcapio.ChunkRecord, start: int, expected: int
     ) -> tuple[bytes, list[_mcapio.RawRecord]]:
-        if fill is not None and sample_id is not None:
-            view = _mcapio.decompress_chunk_in_place(chunk, validate_crc=validate_crc)
-            filled = fill(view, sample_id, start, start + expected)
-            taken = _taken_whole(filled, expected, sample_id)
-            if taken is not None:  # nothing refers to the thread's buffer any more
-                return b"", taken
-            data = bytes(view)  # split the slow way, which says what is wrong
-        else:
-            data = _mcapio.decompress_chunk(chunk, validate_crc=validate_crc)
+        data = _mcapio.decompress_chunk(chunk, validate_crc=validate_crc)
+        if fill is not None:
+            filled = fill(data, sample_id, start, start + expected)
+            if filled is not None and filled[0] == expected:
+                return data, filled[1]
         runs, others = _mcapio.split_chunk(data, sample_id)
         got = sum(len(run) for _, run in runs)
         if got != expected:
