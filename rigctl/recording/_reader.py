@@ -466,17 +466,50 @@ def check_magic(path: Path, buf: memoryview) -> None:
         )
 
 
+#: a read keeps numpy's huge-page hint only when the kernel has this many times the bytes it
+#: may allocate free in blocks of 2 MB or more (``/proc/buddyinfo``): a huge-page fault then
+#: takes a free block and compacts nothing
+HUGE_PAGE_MARGIN = 4
+#: a transparent huge page [bytes] (x86-64 and arm64 with 4 kB pages)
+_HUGE_PAGE = 2 << 20
+
+
+def free_huge_bytes(text: str | None = None, page: int = mmap.PAGESIZE) -> int:
+    """Free memory in blocks of at least a huge page (the buddy allocator's free lists,
+    ``/proc/buddyinfo``, or ``text`` in its format: per zone, the free blocks of 2^k pages of
+    ``page`` bytes); 0 where it cannot be read."""
+    if text is None:
+        try:
+            text = Path("/proc/buddyinfo").read_text()
+        except OSError:
+            return 0
+    total = 0
+    for line in text.splitlines():
+        counts = line.split()[4:]  # "Node 0, zone Normal" then the counts from order 0
+        for order, count in enumerate(counts):
+            if count.isdigit() and page << order >= _HUGE_PAGE:
+                total += int(count) * (page << order)
+    return total
+
+
 @contextlib.contextmanager
-def small_pages() -> Iterator[None]:
-    """Arrays allocated meanwhile on ordinary 4 kB pages, as without numpy's hint.
+def small_pages(needed_bytes: int | None = None) -> Iterator[None]:
+    """Arrays allocated meanwhile on ordinary 4 kB pages, as without numpy's hint, unless the
+    kernel has ``HUGE_PAGE_MARGIN`` times ``needed_bytes`` free in huge-page blocks.
 
     numpy advises the kernel to back every allocation of 4 MB or more with transparent huge
     pages (``madvise(MADV_HUGEPAGE)``; ``NUMPY_MADVISE_HUGEPAGE`` in numpy's documentation).
     Where the kernel's THP ``defrag`` setting is ``madvise`` (the default of many
-    distributions), each such fault compacts memory synchronously: filling the 750 MB of
-    columns of a one-hour run took 0.8-1.3 s of system time that way and 0.26 s on 4 kB
-    pages (a 2-core VM). The hint is process-wide; it is set back when the block ends.
+    distributions), a fault that finds no free 2 MB block compacts memory synchronously:
+    filling the 750 MB of columns of a one-hour run took 0.8-1.3 s of system time that way on
+    a machine whose memory was fragmented, and 0.26 s on 4 kB pages (a 2-core VM). Where the
+    blocks are free, the huge pages are the cheaper ones: one fault per 2 MB instead of 512
+    (the same read: 0.44-0.51 s of system time against 0.84-0.90 s on 4 kB pages, with 3.5 GB
+    free in such blocks). The hint is process-wide; it is set back when the block ends.
     """
+    if needed_bytes is not None and free_huge_bytes() >= HUGE_PAGE_MARGIN * needed_bytes:
+        yield
+        return
     setter = None
     for module in ("numpy._core.multiarray", "numpy.core.multiarray"):
         with contextlib.suppress(ImportError):
@@ -596,7 +629,8 @@ def load_run(
     window = _check_window(path, start_s, end_s)
     mapped, buf = open_mapped(path)
     try:
-        with small_pages():
+        # the columns take about 1.5 times the file's compressed bytes (every column read)
+        with small_pages(2 * len(buf)):
             if wanted is None and window is None:
                 run = _load_whole(path, buf, validate_crc=validate_crc, mapped=mapped)
             else:
