@@ -250,6 +250,8 @@ def test_clock_offset_and_jitter_are_reported_after_the_safe_state(channel):
         block = b.poll(0.02)
         events += block.events
         blocks.append((block.samples, block.host_time_ns))
+        if any(e.kind == "note" and "CAN clocks" in e.message for e in block.events):
+            break  # the note's fit covers every sample handed over up to this block, no more
     b.close()
     note = next(e for e in events if e.kind == "note" and "CAN clocks" in e.message)
     assert note.data["packets"] > 100
@@ -263,7 +265,7 @@ def test_clock_offset_and_jitter_are_reported_after_the_safe_state(channel):
     daq = np.concatenate([s["daq_time_ns"] for s, _ in blocks]).astype(np.float64)
     arrival = np.concatenate([h for _, h in blocks]).astype(np.float64)
     slope = np.polyfit(daq - daq[0], arrival - arrival[0], 1)[0]
-    assert stats["rate"] == pytest.approx(slope, rel=0.02)
+    assert note.data["rate"] == pytest.approx(slope, rel=0.02)
 
 
 def test_clock_fit_recovers_a_known_drift_and_jitter():
