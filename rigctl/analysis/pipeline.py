@@ -874,7 +874,9 @@ def _analyze_beside(
     findings += measurable.findings
     regions, _slow_kin = find_regions_two_pass(samples, kin, opt.regions, measurable)
     say("sine cycles")
-    sine = S.analyze_sine(samples, seg, kin.velocity, conditions)
+    sine = S.analyze_sine(
+        samples, seg, kin.velocity, conditions, controlled_until_s=measurable.controlled_until_s
+    )
     if sine is not None:
         findings += sine.findings
         regions = S.without_sine_regions(regions, sine)

@@ -46,10 +46,12 @@ the cycle's samples; the static force integrates to zero over a closed loop).
 
 Points. Per point and direction: mean peak velocity and force over the settled, sinusoidal
 cycles, the force's standard deviation and its standard error (the cycles' scatter and the
-static force's error), the cycle count, the mean energy
-per cycle and, with a temperature channel (``/rig/conditions``), the mean temperature and the
-slope of peak force against cycle temperature with its standard error (the F–V drift with
-temperature, from at least ``MIN_CYCLES_FOR_DRIFT`` cycles spanning at least ``MIN_DRIFT_SPAN_K``).
+static force's error), the cycle count, a ``status`` ("ok" from ``MIN_CYCLES_FOR_STATUS``
+cycles with a standard error within the F–V points' limit and the static force removed), the
+mean energy per cycle and, with a temperature channel (``/rig/conditions``), the mean
+temperature and the slope of peak force against cycle temperature with its standard error
+(the F–V drift with temperature, from at least ``MIN_CYCLES_FOR_DRIFT`` cycles spanning at
+least ``MIN_DRIFT_SPAN_K``).
 
 Reference: J. C. Dixon, *The Shock Absorber Handbook*, 2nd ed., Wiley 2007, §9 (testing: sine
 excitation, peak-velocity plots, work loops and gas-force compensation).
@@ -67,7 +69,13 @@ import pandas as pd
 
 from rigctl.analysis.conditioning import mean_between, temperature_channel
 from rigctl.analysis.findings import Finding, iter_rows
-from rigctl.analysis.fv import OUTLIER_SIGMAS, accumulator_label, robust_mean
+from rigctl.analysis.fv import (
+    MAX_ABS_SE_N,
+    MAX_REL_SE,
+    OUTLIER_SIGMAS,
+    accumulator_label,
+    robust_mean,
+)
 
 #: velocity hysteresis of the cycle detection [m/s]: far above the velocity noise of the bench
 #: (~3 mm/s at 50 Hz bandwidth), far below any crank-dyno peak velocity (>= 25 mm/s)
@@ -106,6 +114,8 @@ TRAIN_LENGTH_TOLERANCE = 0.25
 #: CVV currents closer than this are the same condition [A]
 CURRENT_TOLERANCE_A = 0.01
 MIN_CYCLES_FOR_DRIFT = 3
+#: fewest used cycles behind an "ok" peak-velocity point (one gives no scatter for its SE)
+MIN_CYCLES_FOR_STATUS = 2
 MIN_DRIFT_SPAN_K = 0.5
 
 
@@ -320,11 +330,14 @@ def analyze_sine(
     velocity: np.ndarray,
     conditions: pd.DataFrame | None = None,
     settings: SineSettings | None = None,
+    controlled_until_s: float = math.inf,
 ) -> SineResult | None:
     """The sine analysis of a run (module docstring); None when the run has no sine motion.
 
     ``samples`` as the pipeline conditions them (``time_s``, ``displacement``, ``force``,
-    ``cvv_current``, ``valve1``/``valve2`` as open states); ``velocity`` [m/s] per sample.
+    ``cvv_current``, ``valve1``/``valve2`` as open states); ``velocity`` [m/s] per sample;
+    ``controlled_until_s``: where control of the bench ended (an abort, the safe state:
+    ``regions.end_of_control``): a cycle that does not end before it is no measurement.
     """
     cfg = settings or SineSettings()
     findings: list[Finding] = []
@@ -356,7 +369,11 @@ def analyze_sine(
     seg_freqs = _record_field(sine_segs, "sine_frequency_Hz")
     seg_settling = _record_field(sine_segs, "sine_settling_cycles")
     rows: list[dict[str, Any]] = []
+    after_control = 0
     for i0, i1 in cycle_bounds(v):
+        if t[i1] >= controlled_until_s:
+            after_control += 1
+            continue
         seg_index, cycle_no, settling = -1, -1, -1
         if len(sine_segs):
             # the whole cycle inside the segment, give or take a quarter period of servo lag
@@ -415,6 +432,15 @@ def analyze_sine(
         row["energy_J"] = float(np.sum(fm[ok] * dx[ok])) if ok.all() else math.nan
         rows.append(row)
 
+    if after_control:
+        findings.append(
+            Finding(
+                "warning",
+                "sine",
+                f"{after_control} cycle(s) ending after control of the bench ended (at "
+                f"{controlled_until_s:.3f} s) are no measurements and were left out",
+            )
+        )
     cycles = pd.DataFrame(rows)
     if not len(cycles) or not cycles["sinusoidal"].any():
         if len(sine_segs):
@@ -654,8 +680,26 @@ def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) 
                 row["temperature_K"] = float(np.mean(temps)) if n else math.nan
                 row |= _drift(temps, forces)
             row["static_force_se_N"] = f0_se if removed else math.nan
+            row["status"] = _point_status(n, row["force_N"], row["force_sem_N"], removed)
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _point_status(n: int, force: float, sem: float, removed: bool) -> str:
+    """ "ok" for a peak-velocity point from at least ``MIN_CYCLES_FOR_STATUS`` used cycles whose
+    standard error is within ``max(fv.MAX_REL_SE·|F|, fv.MAX_ABS_SE_N)`` (as a constant-velocity
+    point's) with the static force removed; else what it lacks."""
+    if n < MIN_CYCLES_FOR_STATUS:
+        return (
+            f"too few cycles ({n} used < {MIN_CYCLES_FOR_STATUS}): no scatter between cycles "
+            "to give its standard error"
+        )
+    limit = max(MAX_REL_SE * abs(force), MAX_ABS_SE_N)
+    if not (math.isfinite(sem) and sem <= limit):
+        return f"uncertain: standard error {sem:.3g} N above {limit:.3g} N"
+    if not removed:
+        return "total force: no rest at the sine's centre measured the static force"
+    return "ok"
 
 
 def _drift(temps: np.ndarray, forces: np.ndarray) -> dict[str, float]:

@@ -6,7 +6,7 @@ the functions that command calls) into the run's own analysis folder, followed b
 characteristics as ``characteristics.parquet`` and a manifest, ``batch.json``, all written
 into a temporary folder that is renamed into place when complete (``write_folder``):
 
-    {"file": ..., "sha256": ..., "rigctl": ..., "characteristics_layout": 3,
+    {"file": ..., "sha256": ..., "rigctl": ..., "characteristics_layout": 4,
      "options": {...}, "analysed_utc": ...}
 
 A run is up to date, and skipped, when its manifest has the file's SHA-256, this rigctl's
@@ -57,8 +57,10 @@ CHARACTERISTIC_TABLES = (
 REST_TABLE = "rest_pressure"
 #: the layout of ``characteristics.parquet`` (which tables it holds); a run analysed for an
 #: older layout is not up to date. 2: headline F–V, spring rates and rest pressures added;
-#: 3: spring table and rates per stroke speed (``speed_m_s``), the rates' thermal state
-CHARACTERISTICS_LAYOUT = 3
+#: 3: spring table and rates per stroke speed (``speed_m_s``), the rates' thermal state;
+#: 4: blow-off knees with the fit's own interval beside the whole one (``blowoff_force_fit_ci_*``),
+#: F–V points with the oil temperature where a run has a thermometer (``temperature_K``)
+CHARACTERISTICS_LAYOUT = 4
 #: columns that identify the run on every row of the dataset
 ID_COLUMNS = ("run_id", "file", "rig", "procedure", "started_utc", "characteristic")
 _HASH_BLOCK = 1 << 20

@@ -431,14 +431,14 @@ def _sine_summary(an: Analysis) -> None:
     from rigctl.analysis.findings import iter_rows
 
     assert an.sine is not None
-    pts = an.sine.points
+    pts, notes = _status_notes(an.sine.points)
     removed = bool(pts["static_removed"].all())
     table = Table(
         title="Sine tests: force at peak velocity"
         + (" (static force removed)" if removed else " (static force removed where measured)")
     )
     for col in ("dir.", "current [A]", "acc.", "f [Hz]", "velocity [mm/s]", "n", "force [N]",
-                "± std [N]", "static [N]", "energy [J]"):  # fmt: skip
+                "± SE [N]", "static [N]", "energy [J]", "status"):  # fmt: skip
         table.add_column(col, justify="right")
     for r in iter_rows(pts.head(MAX_SUMMARY_ROWS)):
         table.add_row(
@@ -449,13 +449,16 @@ def _sine_summary(an: Analysis) -> None:
             _f(r.velocity_m_s, 1e3),
             str(r.cycles),
             _f(r.force_N, 1, 0),
-            _f(r.force_std_N, 1, 0),
+            _f(r.force_sem_N, 1, 1),
             _f(r.static_force_N, 1, 0) if r.static_removed else "not removed",
             _f(r.energy_per_cycle_J, 1, 2),
+            str(r.status),
         )
     if len(pts) > MAX_SUMMARY_ROWS:
         table.caption = f"{len(pts) - MAX_SUMMARY_ROWS} more points in sine_fv.csv"
     console.print(table)
+    for k, note in enumerate(notes, 1):
+        console.print(f"  [{k}] {escape(note)}", highlight=False)
 
 
 def analyze(

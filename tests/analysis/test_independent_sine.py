@@ -77,3 +77,27 @@ def test_the_spikes_and_the_missing_segment_fields_are_said(spiky):
     assert "spikes" in said and "the line between the clean samples" in said
     assert "do not give their frequency (sine_frequency_Hz)" in said
     assert "sine_settling_cycles" in said
+
+
+def test_every_point_of_the_spiky_run_earns_its_ok(spiky):
+    _, out = spiky
+    fv = pd.read_csv(out / "sine_fv.csv")
+    assert (fv["status"] == "ok").all(), fv[["velocity_m_s", "force_sem_N", "status"]]
+
+
+def test_no_cycle_after_an_abort_is_a_measurement(tmp_path_factory):
+    """The force limit trips in the third test's cycles (the actuator then holds): no cycle
+    that ends after it is used or listed, the finding says how many were left out, and the
+    test left with fewer than two cycles is not "ok"."""
+    run = runs.get("sine-1k-abort", tmp_path_factory)
+    out = tmp_path_factory.mktemp("sine") / "aborted.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    cycles = pd.read_csv(out / "sine_cycles.csv")
+    assert run.abort_s is not None and (cycles["t_end_s"] < run.abort_s).all()
+    said = " ".join(pd.read_csv(out / "findings.csv")["message"])
+    assert "ending after control of the bench ended" in said, said
+    fv = pd.read_csv(out / "sine_fv.csv")
+    few = fv[fv["cycles"] < 2]
+    assert len(few) and few["status"].str.startswith("too few cycles").all(), fv
+    assert (fv.loc[fv["cycles"] >= 2, "status"] == "ok").all(), fv

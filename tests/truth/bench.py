@@ -112,11 +112,13 @@ def butterworth_delay_s(order: int, cutoff_hz: float) -> float:
 @dataclass(frozen=True)
 class Abort:
     """Trip the force limit ``fraction`` of the way through the cruise of stroke ``stroke``
-    (the n-th stroke segment, 0-based); afterwards ``"hold"`` or ``"runaway"``."""
+    (the n-th stroke segment, 0-based; with ``kind = "sine"`` the n-th sine segment, from its
+    start to its end); afterwards ``"hold"`` or ``"runaway"``."""
 
     stroke: int
     fraction: float = 0.5
     after: str = "hold"
+    kind: str = "stroke"
 
 
 @dataclass(frozen=True)
@@ -549,9 +551,9 @@ def generate(
     dt_f = 1.0 / (rate_hz * k_over)
     abort_s = safe_s = None
     if art.abort is not None:
-        strokes = [s for s in plan.segments if s.kind == "stroke"]
+        strokes = [s for s in plan.segments if s.kind == art.abort.kind]
         seg = strokes[art.abort.stroke]
-        w = seg.cv_window()
+        w = seg.cv_window() if seg.kind == "stroke" else (seg.t_start_s, seg.t_end_s)
         assert w is not None
         # the limit trips on a DAQ sample; the safe state comes at the end of that block
         k_lim = math.ceil((w[0] + art.abort.fraction * (w[1] - w[0])) * rate_hz)

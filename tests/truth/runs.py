@@ -264,6 +264,10 @@ SPECS: dict[str, Spec] = {
     "sine-5k": Spec(P.sine_plan, 5000.0, REAL, 15),
     # load-cell spikes (10 a second, ±2-4 kN) in the cycles and in the 1 s rest at the centre
     # where the static force is measured; 4 cycles a test (1 settling)
+    # the force limit trips 60 % of the way through the third test's cycles; the actuator holds
+    "sine-1k-abort": Spec(
+        lambda: P.sine_plan(cycles=4), 1000.0, Artefacts(abort=Abort(2, 0.6, "hold", "sine")), 17
+    ),
     "sine-1k-spikes": Spec(
         lambda: P.sine_plan(cycles=4, rest_s=1.0), 1000.0, Artefacts(spikes_per_s=10.0), 16
     ),
