@@ -211,6 +211,7 @@ def identify(
     done: dict[str, GroupResult] = {}
     #: values of the groups identified first, for the models of the groups after them
     prior = {k: v for k, v in fixed.items() if k in _PRIOR_PARAMETERS}
+    derived_first: set[str] = set()
     for name in (*FIRST, *(g for g in GROUPS if g not in FIRST)):
         if only and name not in only:
             done[name] = GroupResult(name, "skipped", "not asked for (--only)")
@@ -239,11 +240,16 @@ def identify(
             prior.update(
                 {e.name: e.value for e in done[name].estimates if e.name in _PRIOR_PARAMETERS}
             )
+            derived_first.update(e.name for e in done[name].estimates if e.status == "derived")
     identified_first = sorted(k for k in prior if k not in fixed)
     if identified_first:
+        words = [
+            f"{k} (derived: rests on a thesis prototype value)" if k in derived_first else k
+            for k in identified_first
+        ]
         notes.append(
             "the models of the other groups (the gas fit drives it through every valve switch "
-            "and locked stroke) used the identified " + ", ".join(identified_first)
+            "and locked stroke) used the identified " + ", ".join(words)
         )
     return Identification(
         [r.name for r in runs],
