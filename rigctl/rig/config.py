@@ -62,6 +62,11 @@ _FORCE_MAX_N = 1e6
 #: a sensor whose noise is this fraction of its measuring range measures nothing
 _NOISE_MAX_OF_SPAN = 0.1
 
+#: the slowest DAQ a rig file may state [Hz]: another lab's logger (``rigctl import``) may run
+#: at a few hundred hertz; at 200 Hz the Nyquist frequency is twice the analysis' default
+#: velocity bandwidth (50 Hz)
+DAQ_RATE_MIN_HZ = 200.0
+
 
 @dataclass(frozen=True)
 class SensorConfig:
@@ -298,7 +303,7 @@ def parse_rig(doc: TomlDoc) -> RigConfig:
 
     daq = top.sub("daq", required=True)
     assert daq is not None
-    rate = daq.quantity("rate", ("Hz", "kHz"), minimum_si=1000.0, maximum_si=10000.0)
+    rate = daq.quantity("rate", ("Hz", "kHz"), minimum_si=DAQ_RATE_MIN_HZ, maximum_si=10000.0)
     daq.finish({"rate": ("Hz", "kHz")})
 
     lim = top.sub("limits", required=True)

@@ -8,6 +8,7 @@ physics; the physics through the real model is in ``test_sim_physics.py``.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -264,3 +265,24 @@ def test_safe_state_stops_a_fast_stroke_within_its_braking_distance(rig):
     # the actuator has come to rest there (within the LVDT's noise)
     assert np.ptp(after["displacement"][-100:]) < 1e-4
     assert after["displacement"][-1] == pytest.approx(after["setpoint"][-1], abs=1e-4)
+
+
+def test_a_logger_at_500_hz_is_a_rig_and_100_hz_is_refused_with_the_range(rig, tmp_path):
+    """Another lab's logger at 500 Hz (``rigctl import`` needs its rig file); below the
+    slowest rate the analysis can use, the field, the value and the range are named."""
+    from rigctl.errors import ConfigError
+    from rigctl.rig.config import DAQ_RATE_MIN_HZ
+    from rigctl.rig.config import load_rig as load
+
+    path = tmp_path / "rig.toml"
+    # its anti-aliasing filters below its Nyquist frequency (250 Hz), as the rig file demands
+    text = re.sub(r"filter_Hz = [\d.]+", "filter_Hz = 200.0", rig.source_text)
+    path.write_text(text.replace("rate_Hz = 2000.0", "rate_Hz = 500.0"))
+    b = _bench(load(path))
+    t = np.concatenate([b.poll(0.05).samples["daq_time_ns"] for _ in range(4)])
+    assert (np.diff(t) == 2_000_000).all()
+    path.write_text(rig.source_text.replace("rate_Hz = 2000.0", "rate_Hz = 100.0"))
+    with pytest.raises(ConfigError) as raised:
+        load(path)
+    text = str(raised.value)
+    assert "rate_Hz" in text and "100" in text and f"{DAQ_RATE_MIN_HZ:g}" in text, text
