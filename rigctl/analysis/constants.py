@@ -45,7 +45,7 @@ from rigctl._charge_record import CHARGE_PARAMETERS, GasCharge, override_rejecte
 from rigctl._charge_record import parse as parse_charge_record
 from rigctl.analysis.findings import Finding
 from rigctl.errors import AnalysisError, ChecklistError, RigctlError
-from rigctl.model.params import StrutParams
+from rigctl.model.params import PROTOTYPE_VALUES_KEY, StrutParams
 
 #: the sensor channels, in the order the rig file and the calibration record list them
 SENSOR_CHANNELS = (
@@ -326,6 +326,13 @@ def resolve_constants(
             from_record.add(record_name)
         where = f"run metadata '{record_name}'"
         param_source = dict.fromkeys(StrutParams.specs(), where)
+        listed = metadata[record_name].get(PROTOTYPE_VALUES_KEY, "")
+        for name in (n.strip() for n in listed.split(",")):
+            if name in param_source:  # written by the recorder, from its rig file's default
+                param_source[name] = (
+                    f"{where}: {PROTOTYPE_SOURCE} (the rig file it was recorded with does not "
+                    "set it)"
+                )
         for name in lacking:
             param_source[name] = f"{PROTOTYPE_SOURCE} (not in the run's '{record_name}')"
         if lacking:

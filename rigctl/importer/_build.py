@@ -234,7 +234,7 @@ def _rig_records(
     return {
         "rig": rig_record,
         "calibration": calibration,
-        "model_nominal": {name: repr(value) for name, value, _ in rig.model.items()},
+        "model_nominal": rig.model_record(),
     }
 
 

@@ -237,6 +237,12 @@ def _field(default: Any, **spec: Any) -> Any:
     return dataclasses.field(default=default, metadata=spec)
 
 
+#: the key of a run's ``model_nominal`` record that lists (comma-separated) the parameters the
+#: rig file's ``[model]`` table did not set: they hold the thesis prototype's values, and a
+#: reader of the record says so instead of crediting them to the rig
+PROTOTYPE_VALUES_KEY = "prototype_values"
+
+
 @dataclass(frozen=True)
 class StrutParams:
     """All parameters of the reference model. SI units; names carry the unit."""

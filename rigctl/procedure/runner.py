@@ -534,7 +534,7 @@ def run_metadata(
             "daq_rate_Hz": f"{rig.daq_rate_hz:g}",
             "planned_duration_s": f"{plan.duration_s:.6g}",
         },
-        "model_nominal": {name: repr(value) for name, value, _ in rig.model.items()},
+        "model_nominal": rig.model_record(),
         "backend": dict(info),
         "plausibility": _plausibility_monitor(rig).metadata(),
     }

@@ -17,7 +17,7 @@ from typing import Any
 
 from rigctl._toml import Table, TomlDoc
 from rigctl.errors import ConfigError
-from rigctl.model.params import StrutParams
+from rigctl.model.params import PROTOTYPE_VALUES_KEY, StrutParams
 from rigctl.recording.schema import PRESSURE_FIELDS
 from rigctl.rig._bench_config import (
     BenchEffects,
@@ -163,6 +163,20 @@ class RigConfig:
 
     def present_sensors(self) -> list[str]:
         return [name for name, s in self.sensors.items() if s.present]
+
+    def model_record(self) -> dict[str, str]:
+        """The ``model_nominal`` metadata record: every parameter of ``model`` and, under
+        ``PROTOTYPE_VALUES_KEY``, those the rig file's ``[model]`` does not set (the thesis
+        prototype's values, which the record must not pass off as the rig's)."""
+        import tomllib
+
+        table = tomllib.loads(self.source_text).get("model", {})
+        given = set(table) if isinstance(table, dict) else set()
+        record = {name: repr(value) for name, value, _ in self.model.items()}
+        unset = sorted(name for name in record if name not in given)
+        if unset:
+            record[PROTOTYPE_VALUES_KEY] = ", ".join(unset)
+        return record
 
     def metadata(self) -> dict[str, str]:
         """Flat string map for MCAP metadata (``rig`` record)."""

@@ -321,3 +321,34 @@ def test_mdf4_without_asammdf_says_what_to_install(dyno, tmp_path, monkeypatch):
         import_run(tmp_path / "x.mf4", mp, RIG, tmp_path / "x.mcap")
     assert "rigctl[mdf]" in str(err.value)
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_the_model_record_says_which_values_the_rig_file_left_at_the_prototypes(dyno):
+    """A rig file whose [model] sets only the piston and the charge: in the run it records,
+    those are the rig's, and every other parameter says it is the thesis prototype's (it was
+    labelled as the run's own record)."""
+    from rigctl.analysis import AnalysisOptions, analyze_run
+
+    d, _, csv, mp = dyno
+    rig = d / "lab-rig.toml"
+    text = RIG.read_text()
+    assert "\n[model]\n" in text
+    rig.write_text(
+        text.replace(
+            "\n[model]\n",
+            "\n[model]\npiston_diameter_m = 0.03\nacc1_charge_pressure_Pa = 5.5e6\n",
+            1,
+        )
+    )
+    out = d / "lab.mcap"
+    res = run_cli("import", csv, "--map", mp, "--rig", rig, "--out", out)
+    assert res.returncode == 0, res.stderr
+    record = load_run(out).metadata["model_nominal"]
+    listed = {n.strip() for n in record["prototype_values"].split(",")}
+    assert "piston_diameter_m" not in listed and "thermal_time_constant_s" in listed
+    table = analyze_run(out, AnalysisOptions(model=False)).constants.table
+    source = {r.name: r.source for r in table}
+    assert source["acc1_charge_pressure_Pa"] == "run metadata 'model_nominal'", source
+    assert source["acc1_gas_volume_m3"].endswith(
+        "thesis prototype value (the rig file it was recorded with does not set it)"
+    ), source
