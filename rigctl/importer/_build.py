@@ -10,8 +10,11 @@ when complete, so a failure at any point leaves no half file behind (and never t
 existing ``out``).
 
 Samples: ``daq_time_ns`` counts from the first source row (the source's own time of that row is
-in the import record); ``seq`` is the row number; ``host_time_ns`` equals ``daq_time_ns`` (an
-imported run has no host clock; the record says so); ``flags`` are 0. Channels the source does
+in the import record); ``seq`` counts the logger's samples: where every time step is a whole
+number of the median interval, rows that are missing are skipped in the count (the analysis
+then reports them as lost samples, the import record how many), else it is the row number;
+``host_time_ns`` equals ``daq_time_ns`` (an imported run has no host clock; the record says
+so); ``flags`` are 0. Channels the source does
 not have are NaN. Without valve columns or ``[conditions] accumulators`` the sample valve fields
 are 0 (both coils de-energised) and the import record says the valve state is unknown; without a
 CVV current the current is NaN.
@@ -144,6 +147,17 @@ def _condition_flags(mp: ImportMap) -> tuple[str, str]:
     return valves, current
 
 
+def sample_counts(step: np.ndarray, median: float) -> np.ndarray | None:
+    """How many sample intervals each time step spans, where every step is within
+    ``_JITTER_FRACTION`` of a whole number of the median interval (a fixed-rate logger that
+    lost rows: their count is the step less one); None where some step is not (an irregular
+    time base: then the row number is the sample number)."""
+    k = np.rint(step / median)
+    if k.size == 0 or k.min() < 1 or (np.abs(step - k * median) > _JITTER_FRACTION * median).any():
+        return None
+    return k.astype(np.int64)
+
+
 def build_samples(
     src: SourceTable, mp: ImportMap, t_ns: np.ndarray
 ) -> tuple[np.ndarray, dict[str, int], np.ndarray | None]:
@@ -264,8 +278,20 @@ def import_run(
     step = np.diff(t_ns)
     median = float(np.median(step))
     rate = _NS_PER_S / median
-    irregular = int(np.count_nonzero(np.abs(step - median) > _JITTER_FRACTION * median))
+    counts = sample_counts(step, median)
     notes = []
+    if counts is not None:
+        block["seq"] = np.concatenate([[0], np.cumsum(counts)]).astype(np.uint64).astype(np.uint32)
+        lost = int(np.sum(counts - 1))
+        if lost:
+            notes.append(
+                f"{lost} rows missing in {int(np.count_nonzero(counts > 1))} gap(s): the time "
+                f"steps there are whole multiples of the median interval {median * 1e-6:.6g} "
+                "ms, so the samples are numbered as the logger's counter would have them and "
+                "the analysis counts the missing ones as lost samples"
+            )
+        step = step / counts  # a gap of whole intervals is no irregular interval
+    irregular = int(np.count_nonzero(np.abs(step - median) > _JITTER_FRACTION * median))
     if irregular:
         notes.append(
             f"{irregular} sample intervals differ from the median {median * 1e-6:.6g} ms by more "

@@ -352,3 +352,41 @@ def test_the_model_record_says_which_values_the_rig_file_left_at_the_prototypes(
     assert source["acc1_gas_volume_m3"].endswith(
         "thesis prototype value (the rig file it was recorded with does not set it)"
     ), source
+
+
+def test_rows_missing_from_a_fixed_rate_log_are_lost_samples(dyno, tmp_path):
+    """Bursts of rows cut from a fixed-rate logger's CSV (a logger that dropped them): the
+    samples are numbered as its counter would have them, so the run has those gaps with the
+    samples lost in each, and the analysis says they were lost, not that the DAQ clock
+    stepped (it said "no sample was lost")."""
+    from rigctl.analysis import AnalysisOptions, analyze_run
+
+    _, frame, _, mp = dyno
+    cut = [(3000, 5), (6000, 10), (9000, 3)]
+    drop = np.concatenate([np.arange(a, a + k) for a, k in cut])
+    csv = tmp_path / "holes.csv"
+    frame.drop(index=drop).to_csv(csv, index=False)
+    out = tmp_path / "holes.mcap"
+    res = run_cli("import", csv, "--map", mp, "--rig", RIG, "--out", out)
+    assert res.returncode == 0, res.stderr
+    run = load_run(out)
+    assert run.gaps["missing"].tolist() == [k for _, k in cut], run.gaps
+    said = " ".join(f.message for f in analyze_run(out, AnalysisOptions(model=False)).findings)
+    assert "18 samples lost" in said, said
+    assert "no sample was lost" not in said, said
+
+
+def test_an_irregular_time_base_keeps_the_row_numbers(dyno, tmp_path):
+    """A time step that is not a whole number of intervals (a logger without a fixed rate):
+    the row number is the sample number, and nothing is said lost."""
+    _, frame, _, mp = dyno
+    odd = frame.copy()
+    odd.loc[4000:, "Time [s]"] += 0.5 / RATE  # half an interval once
+    csv = tmp_path / "odd.csv"
+    odd.to_csv(csv, index=False)
+    out = tmp_path / "odd.mcap"
+    res = run_cli("import", csv, "--map", mp, "--rig", RIG, "--out", out)
+    assert res.returncode == 0, res.stderr
+    run = load_run(out)
+    assert (np.diff(run.samples["seq"].to_numpy().astype(np.int64)) == 1).all()
+    assert len(run.gaps) == 0
