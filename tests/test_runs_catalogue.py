@@ -182,3 +182,22 @@ def test_bad_input_is_a_clear_error(indexed, tmp_path, args, words):
     text = " ".join(r.stderr.split())
     for word in words:
         assert word in text, text
+
+
+def test_without_pyarrow_the_catalogue_says_what_to_install(folder, tmp_path, monkeypatch):
+    """The catalogue is Parquet, and pyarrow is an optional part of rigctl: a user without it
+    is told what to install (it was a traceback), in a new interpreter that cannot import it."""
+    from tests.helpers.cli import run_cli_process
+
+    runs, written = tmp_path / "runs", tmp_path / "written"
+    shutil.copytree(folder, runs)
+    shutil.copytree(folder, written)
+    assert run_cli("runs", "index", written).returncode == 0  # a catalogue to read
+    shadow = tmp_path / "shadow" / "pyarrow"
+    shadow.mkdir(parents=True)  # a package that cannot be imported, first on the path
+    (shadow / "__init__.py").write_text("raise ImportError('no pyarrow here')\n")
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path / "shadow"))
+    for args in (("runs", "index", runs), ("runs", "list", written)):
+        r = run_cli_process(*args)
+        assert r.returncode == 2, (args, r.stdout + r.stderr)
+        assert "pip install 'rigctl[parquet]'" in r.stderr and "Traceback" not in r.stderr

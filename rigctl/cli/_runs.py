@@ -17,7 +17,7 @@ import typer
 from rich.markup import escape
 
 from rigctl.cli import console, err_console
-from rigctl.errors import ConfigError
+from rigctl.errors import ConfigError, RecordingError
 
 #: the name rigctl run gives a file: <UTC time>-<procedure>.mcap
 _STAMP = re.compile(r"^(\d{8}T\d{6}Z)-")
@@ -350,6 +350,8 @@ def list_runs(
         )
     try:
         table = cat.read(path)
+    except RecordingError:
+        raise  # says what to install
     except Exception as exc:
         raise ConfigError(f"cannot read the run catalogue ({' '.join(str(exc).split())[:160]})",
                           file=path, hint="write it again with `rigctl runs index --rebuild`") \

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from rigctl.errors import RecordingError
+
 if TYPE_CHECKING:
     import pandas as pd
 
@@ -210,8 +212,23 @@ def _frame(table: pd.DataFrame) -> pd.DataFrame:
     return out.sort_values(["started_utc", "file"], na_position="last", ignore_index=True)
 
 
+def _require_parquet(path: Path) -> None:
+    """``RecordingError`` saying what to install where pandas has no Parquet engine (pyarrow
+    is an optional part of rigctl: ``rigctl[parquet]``)."""
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        raise RecordingError(
+            "the run catalogue is a Parquet file, and Parquet needs the pyarrow package, an "
+            "optional part of rigctl",
+            file=path,
+            hint="pip install 'rigctl[parquet]' (or 'rigctl[batch]', which includes it)",
+        ) from None
+
+
 def write(table: pd.DataFrame, path: Path) -> None:
     """Write the catalogue whole, through a temporary file (a reader never sees half of it)."""
+    _require_parquet(path)
     tmp = path.with_name(path.name + ".tmp")
     table.to_parquet(tmp, index=False)
     os.replace(tmp, path)
@@ -221,6 +238,7 @@ def read(path: Path) -> pd.DataFrame:
     """A catalogue written by ``write``."""
     import pandas as pd
 
+    _require_parquet(path)
     table = pd.read_parquet(path)
     missing = [c for c in COLUMNS if c not in table.columns]
     if missing:
