@@ -86,6 +86,12 @@ def identify(
             "F_d are solved together). `identify --out` writes such a table of its own SEs.",
         ),
     ] = None,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force", help="Replace an existing parameter file (and its <out>.identify/ tables)."
+        ),
+    ] = False,
 ) -> None:
     """Identify the strut's parameters (gas, friction, blow-off, CVV, SV10, oil) from its runs.
 
@@ -101,6 +107,14 @@ def identify(
     if out.exists() and out.is_dir():
         raise IdentifyError(
             "is a folder; give the parameter file to write", file=out, field="--out"
+        )
+    if out.exists() and not force:
+        # a second identification (say --only one group) would lose the other groups' values
+        raise IdentifyError(
+            "exists; refusing to replace a parameter file",
+            file=out,
+            field="--out",
+            hint="give another --out, or --force to replace it",
         )
     fixed = parse_fix(fix or [])
     with Progress(

@@ -303,9 +303,10 @@ def test_fix_holds_a_parameter_and_bad_fix_is_refused(gas_run, sim_runs, tmp_pat
         with pytest.raises(RigctlError, match=words) as info:
             parse_fix([bad])
         assert info.value.exit_code == 2
-    res = run_cli("identify", sim_runs["gas"], "--fix", "tau=1", "--out", out)
+    fresh = tmp_path / "fresh.toml"  # (an existing --out is refused before anything else)
+    res = run_cli("identify", sim_runs["gas"], "--fix", "tau=1", "--out", fresh)
     assert res.returncode == 2 and "unknown parameter" in res.stderr and "tau" in res.stderr
-    res = run_cli("identify", sim_runs["gas"], "--only", "tyre", "--out", out)
+    res = run_cli("identify", sim_runs["gas"], "--only", "tyre", "--out", fresh)
     assert res.returncode == 2 and "unknown group" in res.stderr and "sv10, oil" in res.stderr
 
 

@@ -177,3 +177,19 @@ def test_a_run_without_a_model_record_is_refused_with_identify_s_own_hint(tmp_pa
     assert "rigctl import ... --rig FILE" in said
     assert "--no-model" not in said and "Traceback" not in said
     assert not (tmp_path / "s.toml").exists()
+
+
+def test_an_existing_parameter_file_is_not_replaced_without_force(tmp_path):
+    """A second identification into the same --out (say of one more group) would lose the
+    values of the first: it is refused before any work, and --force replaces the file."""
+    out = tmp_path / "strut.toml"
+    first = run_cli("identify", SMOKE, "--only", "friction", "--out", out)
+    assert first.returncode == 0, first.stderr
+    written = out.read_text()
+    again = run_cli("identify", SMOKE, "--only", "cvv_response", "--out", out)
+    assert again.returncode == 2 and "Traceback" not in again.stderr, again.stderr
+    assert "refusing to replace" in again.stderr and "--force" in again.stderr
+    assert out.read_text() == written
+    forced = run_cli("identify", SMOKE, "--only", "cvv_response", "--out", out, "--force")
+    assert forced.returncode in (0, 2), forced.stderr  # replaced (cvv_response may refuse)
+    assert "refusing to replace" not in forced.stderr
