@@ -662,7 +662,14 @@ class SampleTally:
                         )
                     )
                 else:
-                    out.append(Finding("info", "channel", f"{name}: no sensor fitted on this rig"))
+                    out.append(
+                        Finding(
+                            "info",
+                            "channel",
+                            f"{name}: no sensor fitted (the run's calibration record says so; "
+                            "an imported run's: no such column in its source)",
+                        )
+                    )
             elif k == n and n:
                 out.append(
                     Finding("warning", "channel", f"{name}: missing for the whole run (NaN)")

@@ -94,7 +94,7 @@ def test_a_faulty_run_in_blocks_says_what_the_whole_run_says_of_its_data(tmp_pat
     assert "force: 40 readings at the end of the sensor's range" in text
     assert f"p_acc1_oil: {2 * -(-600 // 7)} samples NaN" in text
     assert "p_acc2_gas: missing for the whole run (NaN)" in text
-    assert "p_acc2_oil: no sensor fitted on this rig" in text
+    assert "p_acc2_oil: no sensor fitted (the run's calibration record says so" in text
     assert "channels advanced by their filter's group delay: displacement" in text
 
 
