@@ -80,6 +80,10 @@ from rigctl.analysis.rest import CHARGE_DRIFT_STATUS
 
 #: a measured condition within this fraction of a reference velocity is taken as it is
 REF_MATCH_REL = 0.03
+#: without a nominal velocity (no segment markers), points whose measured speeds agree within
+#: this fraction are repeats of one test speed (a servo holds a speed to a few 0.1 %; test
+#: speeds differ by 10 % or more)
+REPEAT_SPEED_REL = 0.02
 #: "ok" needs the uncertainty within this fraction of the value ...
 OK_REL = 0.02
 #: ... or within this many N (the issue's accuracy bar: max(2 %, 20 N))
@@ -207,10 +211,29 @@ def _ok_points(fv: pd.DataFrame) -> np.ndarray:
     return ok
 
 
+def _speed_keys(speeds: np.ndarray) -> np.ndarray:
+    """One key per test speed: sorted, a speed within ``REPEAT_SPEED_REL`` of the first of the
+    current cluster joins it (repeats of one stroke speed measured 0.0501437 and 0.0501567 m/s,
+    which rounding to 0.1 mm/s split into two conditions), else starts the next; a key is its
+    cluster's first speed."""
+    order = np.argsort(speeds, kind="stable")
+    keys = np.empty(speeds.size)
+    first = math.nan
+    for i in order:
+        s = float(speeds[i])
+        if not (math.isfinite(first) and s - first <= REPEAT_SPEED_REL * first):
+            first = s
+        keys[i] = first
+    return keys
+
+
 def _conditions(g: pd.DataFrame) -> pd.DataFrame:
-    """One row per measured velocity of a group (repeats combined): |v|, |F|, u, n, ok."""
-    key = g["nominal_velocity_m_s"].where(np.isfinite(g["nominal_velocity_m_s"]), g["v"])
-    g = g.assign(key=np.abs(key).round(4))
+    """One row per measured velocity of a group (repeats combined): |v|, |F|, u, n, ok. A
+    repeat is a point of the same nominal velocity where the runs' segments give one, else of
+    a measured speed within ``REPEAT_SPEED_REL`` (``_speed_keys``)."""
+    nominal = np.abs(g["nominal_velocity_m_s"].to_numpy(dtype=float))
+    measured = _speed_keys(np.abs(g["v"].to_numpy(dtype=float)))
+    g = g.assign(key=np.where(np.isfinite(nominal), np.round(nominal, 6), measured))
     rows = []
     for _, c in g.groupby("key"):
         u = c["u"].to_numpy()

@@ -166,3 +166,34 @@ def test_a_reference_at_a_condition_s_own_speed_is_taken_as_it_is():
     cell = head[head["direction"] == "compression"].iloc[0]
     assert cell["force_N"] == float(power(np.array(0.1)))
     assert cell["force_interp_u_N"] == 0 and cell["velocity_measured_m_s"] == 0.1
+
+
+def test_repeats_of_a_run_without_nominal_speeds_are_one_condition():
+    """Another logger's file (no segment markers: no nominal velocity): two strokes at one
+    test speed measured 0.0501437 and 0.0501567 m/s are repeats of it, one condition of two
+    points, whose interpolation to 75 mm/s is then as tight as the marked run's. Rounded to
+    0.1 mm/s they were two conditions, and the log-log parabola through two almost equal
+    speeds gave ±259 N."""
+    marked = _fv(knee_damper, speeds=(0.05, 0.05, 0.1, 0.2))
+    speeds = np.array([0.0501437, 0.0501567, 0.1, 0.2])
+    bare = marked.copy()
+    for direction, sign in (("compression", 1.0), ("rebound", -1.0)):
+        rows = bare["direction"] == direction
+        bare.loc[rows, "velocity_m_s"] = sign * speeds
+        bare.loc[rows, "force_N"] = sign * knee_damper(speeds)
+    bare["nominal_velocity_m_s"] = np.nan
+    refs = (0.05, 0.075, 0.1)
+    with_markers, _ = fv_headline(marked, CONSTS, refs)  # type: ignore[arg-type]
+    without, _ = fv_headline(bare, CONSTS, refs)  # type: ignore[arg-type]
+    for head in (with_markers, without):
+        comp = head[head["direction"] == "compression"].set_index("reference_velocity_m_s")
+        assert comp.loc[0.05, "n_points"] == 2, comp
+        truth = float(knee_damper(np.array(0.075)))
+        assert abs(comp.loc[0.075, "force_N"] - truth) <= 2 * comp.loc[0.075, "force_u_N"]
+        assert comp.loc[0.075, "force_u_N"] < 0.05 * truth, comp.loc[0.075].to_dict()
+    # and test speeds 3 % apart stay two conditions
+    apart = bare.copy()
+    apart.loc[apart["direction"] == "compression", "velocity_m_s"] = [0.05, 0.0515, 0.1, 0.2]
+    head, _ = fv_headline(apart, CONSTS, refs)  # type: ignore[arg-type]
+    comp = head[head["direction"] == "compression"].set_index("reference_velocity_m_s")
+    assert comp.loc[0.05, "n_points"] == 1
