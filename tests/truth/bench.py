@@ -24,7 +24,8 @@ The bench (all of it written here; nothing from ``rigctl.rig``):
   has the runner's limit and abort events, the safe-state command and the cut segment; after
   it the actuator either holds or runs away at 0.6 m/s in rebound to 70 mm), and missing
   metadata (no rig record, no calibration record, no segment markers: then no segment
-  events, commands or procedure record either, as another logger's file).
+  events, commands or procedure record either, as another logger's file), and a skew of the
+  pressures against the load cell that no record states (``pressure_skew_s``).
 
 Files are written with ``rigctl.recording.RunWriter`` in the layout of
 ``rigctl.procedure.runner``: metadata records (rig, calibration, procedure, software,
@@ -211,6 +212,10 @@ class Artefacts:
     #: None: valves without flow resistance (accumulators connect only at equal pressure). A
     #: ``SV10Valve``: an opening valve lets the pressures equalise through its orifice
     sv10_valve: SV10Valve | None = None
+    #: every pressure channel reads the strut this much later [s] than the load cell, besides
+    #: its filter's delay, and no record says so (a multiplexed DAQ that samples the pressures
+    #: later, a transducer amplifier's own delay): a skew the calibration record does not state
+    pressure_skew_s: float = 0.0
 
 
 #: the averaging window of the oil thermometer's readings [s]
@@ -607,7 +612,11 @@ def generate(
     for name, y in analogue.items():
         order, fc = FILTERS[name]
         if id(y) not in filtered:
-            filtered[id(y)] = _butterworth(y, order, fc, dt_f)[::k_over]
+            src = y
+            if name.startswith("p_") and art.pressure_skew_s:
+                # y(t − skew), the first value held before the start
+                src = np.interp(t - art.pressure_skew_s, t, y)
+            filtered[id(y)] = _butterworth(src, order, fc, dt_f)[::k_over]
         yf = filtered[id(y)]
         if art.noise:
             yf = yf + rng.normal(0.0, NOISE[name], yf.size)

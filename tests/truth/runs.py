@@ -55,6 +55,9 @@ FLAT_FRICTION = replace(
 )
 
 
+#: the "*-skew" runs' pressures read this much later than the load cell [s], unrecorded
+PRESSURE_SKEW_S = 0.6e-3
+
 #: a few fast strokes: enough for the constants that matter at speed (filter delays, area)
 FAST = (0.13, 0.3, 0.55, 0.7)
 
@@ -172,6 +175,23 @@ SPECS: dict[str, Spec] = {
     ),
     "friction-2k": Spec(P.friction_plan, 2000.0, REAL, 10),
     "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
+    # the pressures 0.6 ms late against the load cell, beyond their recorded filters' delay
+    "friction-2k-flat-skew": Spec(
+        P.friction_plan, 2000.0, Artefacts(pressure_skew_s=PRESSURE_SKEW_S), 31, FLAT_FRICTION
+    ),
+    # no filters recorded: the pressures' 4th-order 200 Hz filter lags the load cell's
+    # 2nd-order 350 Hz by 1.44 ms, uncompensated
+    "friction-2k-flat-no-calibration": Spec(
+        P.friction_plan, 2000.0, Artefacts(calibration_record=False), 32, FLAT_FRICTION
+    ),
+    # the same with two strokes each way: too few for a fit on the pressure rate
+    "damping-2k-flat-two-speeds-no-calibration": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.2), currents=(1.5,)),
+        2000.0,
+        Artefacts(calibration_record=False),
+        33,
+        FLAT_FRICTION,
+    ),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
     # breakaways from strokes at 10, 30 and 100 mm/s, twice each way
     "breakaway-2k": Spec(P.breakaway_plan, 2000.0, Artefacts(model_record=True), 19, SHARP_PEAK),
@@ -219,6 +239,13 @@ SPECS: dict[str, Spec] = {
     ),
     "quiet-2k": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,)), 2000.0, QUIET, 13
+    ),
+    # the quiet run with the pressures read 0.6 ms late (``pressure_skew_s``)
+    "quiet-2k-pressure-skew": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,)),
+        2000.0,
+        replace(QUIET, pressure_skew_s=PRESSURE_SKEW_S),
+        13,
     ),
     # an ideal gas with Newtonian heat exchange (τ = 2 s) in accumulator 1: strokes at 3 and
     # 20 mm/s (stroke time 5 τ and 0.75 τ), tight and leaking 0.05 %/s (180 %/h)

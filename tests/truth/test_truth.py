@@ -138,6 +138,39 @@ def test_generated_force_and_pressures_equal_the_analytic_sum(tmp_path_factory):
     assert checked == 4
 
 
+def test_pressure_skew_delays_the_pressures_only(tmp_path_factory):
+    """``pressure_skew_s``: mid-cruise, the pressures are the formula one filter delay plus the
+    skew earlier, the load cell one filter delay earlier, as without it (the quiet run's
+    check, ``test_generated_force_and_pressures_equal_the_analytic_sum``); at 0.45 m/s the
+    0.6 ms skew is 10 kPa of p_strut, far above the check's 800 Pa."""
+    run = runs.get("quiet-2k-pressure-skew", tmp_path_factory)
+    assert run.artefacts.pressure_skew_s == runs.PRESSURE_SKEW_S
+    s = load_run(run.path).samples
+    t = s["time_s"].to_numpy()
+    area = TRUTH.area_m2
+    off = []
+    for w in run.windows():
+        seg = run.plan.segments[w.segment]
+        k = int(np.searchsorted(t, 0.5 * (w.t_start_s + w.t_end_s)))
+
+        def state(channel, extra=0.0, seg=seg, k=k):
+            local = t[k] - B.butterworth_delay_s(*B.FILTERS[channel]) - B.SERVO_LAG_S - extra
+            local -= seg.t_start_s
+            return seg.position(np.array([local]))[0], seg.velocity(np.array([local]))[0]
+
+        x, v = state("force")
+        force = TRUTH.spring_force(x, "1") + TRUTH.damping_force(v, 0.75) + TRUTH.friction(v)
+        assert s["force"].iat[k] == pytest.approx(float(force), abs=1.5)
+        x, v = state("p_strut", runs.PRESSURE_SKEW_S)
+        ps = TRUTH.spring_pressure(x, "1") + TRUTH.damping_force(v, 0.75) / area
+        assert s["p_strut"].iat[k] == pytest.approx(float(ps), abs=800.0)
+        x, v = state("p_strut")
+        unskewed = TRUTH.spring_pressure(x, "1") + TRUTH.damping_force(v, 0.75) / area
+        off.append(abs(float(s["p_strut"].iat[k]) - float(unskewed)))
+    assert len(off) == 4
+    assert max(off) > 5e3  # the fast strokes: the skew is there
+
+
 def test_file_has_the_recorded_layout(tmp_path_factory):
     run = runs.get("quiet-2k", tmp_path_factory)
     r = load_run(run.path)
