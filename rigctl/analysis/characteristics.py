@@ -551,13 +551,22 @@ MIN_RATE_SPREAD = 1.5
 #: when it did not
 RATE_REMOVED = "intercept at zero pressure rate"
 RATE_NOT_REMOVED = "the pressure-rate error is not removed"
-#: when the channels' filter delays are not compensated (no filter recorded), the pressures may
-#: lag the load cell by up to this [s]: the group delay at DC of the slowest analogue filter of
-#: the thesis bench (pressures, 256 Hz; a 2nd-order Butterworth's is √2/(2π·256 Hz) = 0.88 ms),
-#: rounded up. A region whose hydraulic force changes fast enough for that lag to move its
-#: friction by more than ``MAX_FRICTION_SE_N`` is not "ok"; the status says so.
-UNALIGNED_LAG_BOUND_S = 1e-3
-
+#: a region's friction is "ok" only if what a load-cell/pressure timing skew moves it by (the
+#: measured skew, or the largest one the run leaves possible) is at most this many of its
+#: standard errors: its root-mean-square error is then within √2 of the SE it states
+SKEW_BIAS_SE = 1.0
+#: the slope of ``pressure_rate_fit`` is a skew the run measures when it differs from zero by
+#: more than the two-sided Student-t quantile at this level (dof k − 2) times its standard
+#: error; within it, that quantile bounds the skew the run leaves possible
+SKEW_SIGNIFICANCE = 0.05
+#: when the channels' filter delays are not compensated (the run records no filters) and the
+#: regions' pressure rates do not determine the skew, the pressures may lag the load cell by up
+#: to this [s]: the group delay at DC of a 2nd-order Butterworth at 50 Hz, √2/(2π·50 Hz) =
+#: 4.5 ms, rounded up; 50 Hz is about the lowest corner an analogue pressure filter can have
+#: on a bench that tests to 20 Hz (it passes 20 Hz within 1.3 %). Slower than the thesis
+#: bench's 256 Hz (0.88 ms) and than a 1st-order 50 Hz filter (3.2 ms), which a bench does
+#: fit; a stated assumption, which the status names
+UNALIGNED_LAG_BOUND_S = 5e-3
 FRICTION_COLUMNS = [
     "direction",
     "velocity_m_s",
@@ -572,6 +581,9 @@ FRICTION_COLUMNS = [
     "t_start_s",
     "status",
     "pressure_rate_N_s",
+    "rate_error_N",
+    "friction_zero_rate_N",
+    "friction_zero_rate_se_N",
 ]
 FRICTION_SUMMARY_COLUMNS = [
     "direction",
@@ -625,10 +637,11 @@ def friction_tables(
     grows with it), or where the rates do not determine it their median, with the same kind
     of standard error (at least that of the region averages). A value is "ok" when it
     rests on ``MIN_FRICTION_COUNT`` or more breakaways / regions and its standard error is
-    within ``MAX_FRICTION_SE_N``. With ``delays_compensated`` false (the run records no channel
-    filters), a region is "ok" only if a lag of ``UNALIGNED_LAG_BOUND_S`` between the load cell
-    and the pressure moves its friction by no more than ``MAX_FRICTION_SE_N``: the change of
-    p_strut · A over the region [N/s] times that lag.
+    within ``MAX_FRICTION_SE_N``. The rows are then judged by the same pressure-rate fit as
+    the dynamic level (``friction_skew``, one rule for both): each carries its value at zero
+    pressure rate where the fit is determined, and is not "ok" where the skew the fit finds
+    (or, with ``delays_compensated`` false, the run records no channel filters, the largest
+    skew still possible) moves it by more than ``SKEW_BIAS_SE`` of its standard error.
     """
     table, summary, findings, _ = friction_and_breakaways(
         samples,
@@ -654,7 +667,7 @@ def friction_and_breakaways(
 ) -> tuple[pd.DataFrame, pd.DataFrame, list[Finding], pd.DataFrame]:
     """``friction_tables`` and the breakaways behind its static values (``breakaway_peaks``:
     one row per onset)."""
-    table = friction_rows(samples, regions, piston_area_m2, delays_compensated=delays_compensated)
+    table = friction_rows(samples, regions, piston_area_m2)
     fr_all = friction_trace(samples, piston_area_m2)
     traces = (
         breakaway_traces(fr_all, regions, velocity, controlled)
@@ -670,7 +683,8 @@ def friction_and_breakaways(
         missing=missing_friction_channels(samples),
         fitted=fitted,
     )
-    return table, summary, findings, peaks
+    table, skew = friction_skew(table, delays_compensated=delays_compensated)
+    return table, summary, findings + skew, peaks
 
 
 #: the sensors friction is formed from (load cell − p_strut·A), by channel
@@ -707,11 +721,12 @@ def friction_rows(
     regions: pd.DataFrame,
     piston_area_m2: float,
     *,
-    delays_compensated: bool,
     first_region: int = 0,
 ) -> pd.DataFrame:
     """The friction table's row of each region (``friction_tables``); ``first_region``: the
-    number of the first of ``regions`` (a block's regions continue the run's count)."""
+    number of the first of ``regions`` (a block's regions continue the run's count). Its
+    status judges the region's samples only; what a timing skew of the load cell and the
+    pressure does to it is judged over all the rows of a direction (``friction_skew``)."""
     ch = ChannelView.of(samples)
     t_all = samples["time_s"].to_numpy(dtype=float)
     clip = (
@@ -725,7 +740,6 @@ def friction_rows(
     stops = regions["stop"].to_numpy(dtype=np.int64) if len(regions) else np.zeros(0, int)
     ests = robust_means(fr_all, starts, stops)
     rates = _line_slopes(t_all, ch.p_strut * piston_area_m2, starts, stops)
-    lags = np.abs(rates) * UNALIGNED_LAG_BOUND_S if not delays_compensated else None
     for i, r in enumerate(iter_rows(regions)):
         a, b = int(r.start), int(r.stop)
         seg = fr_all[a:b]
@@ -752,17 +766,11 @@ def friction_rows(
                 if est.n_eff < MIN_EFFECTIVE_SAMPLES
                 else "uncertain",
                 "pressure_rate_N_s": float(rates[i]),
+                "rate_error_N": math.nan,
+                "friction_zero_rate_N": math.nan,
+                "friction_zero_rate_se_N": math.nan,
             }
         )
-        if not delays_compensated and rows[-1]["status"] == "ok":
-            assert lags is not None
-            lag_n = float(lags[i])
-            if not lag_n <= MAX_FRICTION_SE_N:
-                rows[-1]["status"] = (
-                    "uncertain: filter delays not compensated; a "
-                    f"{UNALIGNED_LAG_BOUND_S * 1e3:g} ms lag of the pressure moves this value "
-                    f"by up to {lag_n:.0f} N"
-                )
     return pd.DataFrame(rows, columns=FRICTION_COLUMNS)
 
 
@@ -841,18 +849,9 @@ def friction_summary(
         )
         speed = np.abs(d["velocity_m_s"].to_numpy(dtype=float))
         values = d["friction_N"].to_numpy(dtype=float)
-        fast = (speed >= DYNAMIC_FRICTION_MIN_M_S * (1.0 - SPEED_GROUP_REL)) & (
-            speed <= DYNAMIC_FRICTION_MAX_M_S * (1.0 + SPEED_GROUP_REL)
-        )
-        all_rates = (
-            d["pressure_rate_N_s"].to_numpy(dtype=float)
-            if "pressure_rate_N_s" in d.columns
-            else np.full(len(d), math.nan)
-        )
-        band = _rate_plateau(speed, values, all_rates, fast)
+        fast, band, fit = plateau_rate_fit(d)
         v_lo = float(speed[band].min()) if band.any() else math.nan
         region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
-        fit = pressure_rate_fit(values[band], all_rates[band], region_se)
         if isinstance(fit, PressureRateFit):
             dyn, dyn_se, n_dyn = fit.value, fit.se, fit.n
             method = fit.words()
@@ -896,6 +895,166 @@ def friction_summary(
     return pd.DataFrame(summary, columns=FRICTION_SUMMARY_COLUMNS), findings
 
 
+def friction_skew(
+    table: pd.DataFrame, *, delays_compensated: bool
+) -> tuple[pd.DataFrame, list[Finding]]:
+    """The friction rows (``friction_rows``) judged by the fit the dynamic level rests on: one
+    rule for the rows and the summary (``friction_summary``).
+
+    Friction is load cell − p_strut·A; a relative time shift δ of the two channels (what their
+    delay compensation leaves, or their whole filter delays where the run records no filters)
+    moves a region's value by δ·A·dp_strut/dt, its ``pressure_rate_N_s``. The summary fits δ
+    as the slope of the plateau's levels on that rate (``plateau_rate_fit``); per direction:
+
+    * where the fit is determined, every row of the direction gets ``rate_error_N`` = δ·rate
+      and ``friction_zero_rate_N`` = friction − δ·rate, its standard error
+      √(se² + (SE(δ)·rate)²): the region's level at zero pressure rate, the summary's
+      intercept in its terms (rows off the plateau, slower or faster, extrapolate the line,
+      which the SE(δ)·rate term carries);
+    * the skew is "found" when δ differs from zero by more than t(1 − ``SKEW_SIGNIFICANCE``/2,
+      k − 2)·SE(δ) (``PressureRateFit.skew_found``): then an "ok" row whose |δ·rate| exceeds
+      ``SKEW_BIAS_SE`` of its standard error is not "ok", and the status gives the skew in µs,
+      what it moves the row by and the row at zero pressure rate;
+    * with the channels' filter delays compensated and no skew found, the rows stand as they
+      are (the compensation is trusted where the run does not contradict it);
+    * with the delays not compensated (``delays_compensated`` false: no filters recorded) the
+      skew is unknown, and a row is "ok" only if the largest skew still possible moves it by
+      no more than ``SKEW_BIAS_SE`` of its standard error: |δ| + t·SE(δ) where the fit is
+      determined (and finds none), else ``UNALIGNED_LAG_BOUND_S`` (an assumed bound, which
+      the status names).
+
+    On one accumulator selection a friction that rises with speed rises with the pressure rate
+    too: the fit cannot tell it from a skew, and removes it with the skew (the summary's level
+    is then the friction without it); the finding says so.
+
+    Returns the table (a copy) and a finding per direction where rows lost their "ok"."""
+    out = table.copy()
+    findings: list[Finding] = []
+    if not len(out):
+        return out, findings
+    status = out["status"].astype(object).to_numpy().copy()
+    moved_all = out["rate_error_N"].to_numpy(dtype=float).copy()
+    zero_all = out["friction_zero_rate_N"].to_numpy(dtype=float).copy()
+    zero_se_all = out["friction_zero_rate_se_N"].to_numpy(dtype=float).copy()
+    direction_of = out["direction"].astype(str).to_numpy()
+    level = f"{1.0 - SKEW_SIGNIFICANCE:.0%}"
+    for direction in ("compression", "rebound"):
+        idx = np.flatnonzero(direction_of == direction)
+        if not idx.size:
+            continue
+        d = out.iloc[idx]
+        _, _, fit = plateau_rate_fit(d)
+        rates = d["pressure_rate_N_s"].to_numpy(dtype=float)
+        values = d["friction_N"].to_numpy(dtype=float)
+        se = d["friction_se_N"].to_numpy(dtype=float)
+        found = isinstance(fit, PressureRateFit) and fit.skew_found()
+        if isinstance(fit, PressureRateFit):
+            moved = fit.slope * rates
+            moved_all[idx] = moved
+            zero_all[idx] = values - moved
+            zero_se_all[idx] = np.sqrt(se**2 + (fit.slope_se * rates) ** 2)
+        if found:
+            assert isinstance(fit, PressureRateFit)
+            bound = np.abs(moved)
+        elif delays_compensated:
+            continue
+        elif isinstance(fit, PressureRateFit):
+            possible_s = abs(fit.slope) + fit.skew_limit()
+            bound = possible_s * np.abs(rates)
+        else:
+            bound = UNALIGNED_LAG_BOUND_S * np.abs(rates)
+        lost = 0
+        for j, i in enumerate(idx):
+            if status[i] != "ok" or bound[j] <= SKEW_BIAS_SE * se[j]:
+                continue
+            lost += 1
+            if not math.isfinite(bound[j]):
+                status[i] = (
+                    "uncertain: its pressure rate is not known, so what a load-cell/pressure "
+                    "timing skew moves it by is not either"
+                )
+            elif found:
+                assert isinstance(fit, PressureRateFit)
+                status[i] = (
+                    f"uncertain: a load-cell/pressure timing skew of {fit.slope * 1e6:.0f} ± "
+                    f"{fit.slope_se * 1e6:.0f} µs (the pressure-rate fit of the {direction} "
+                    f"plateau) moves this value by {moved[j]:+.3g} N ({moved[j] / se[j]:+.1f} "
+                    f"SE); at zero pressure rate {zero_all[i]:.4g} ± {zero_se_all[i]:.2g} N"
+                )
+            elif isinstance(fit, PressureRateFit):
+                status[i] = (
+                    "uncertain: filter delays not compensated; the pressure-rate fit of the "
+                    f"{direction} plateau leaves a load-cell/pressure timing skew of up to "
+                    f"{possible_s * 1e6:.0f} µs possible ({level}), which may move this value by "
+                    f"up to {bound[j]:.2g} N, over its standard error {se[j]:.2g} N"
+                )
+            else:
+                status[i] = (
+                    "uncertain: filter delays not compensated, and the pressure-rate fit does "
+                    f"not determine the skew ({fit}); a lag of the pressure of up to "
+                    f"{UNALIGNED_LAG_BOUND_S * 1e3:g} ms (assumed: a 2nd-order 50 Hz filter) "
+                    f"would move this value by up to {bound[j]:.2g} N, over its standard "
+                    f"error {se[j]:.2g} N"
+                )
+        if found:
+            assert isinstance(fit, PressureRateFit)
+            findings.append(
+                Finding(
+                    "warning",
+                    "friction",
+                    f"{direction}: the pressure-rate fit of the dynamic level finds a "
+                    f"load-cell/pressure timing skew of {fit.slope * 1e6:.0f} ± "
+                    f"{fit.slope_se * 1e6:.0f} µs"
+                    + (
+                        " (the channels' filter delays compensated)"
+                        if delays_compensated
+                        else " (the channels' filter delays not compensated: no filters recorded)"
+                    )
+                    + f"; it moves {lost} of the {idx.size} {direction} region rows by more "
+                    f"than {SKEW_BIAS_SE:g}× their standard error, which are not 'ok'. "
+                    "friction_zero_rate_N gives every row at zero pressure rate (a friction "
+                    "that rises with speed rises with the rate too on one accumulator "
+                    "selection, and is removed with the skew)",
+                )
+            )
+        elif lost:
+            findings.append(
+                Finding(
+                    "warning",
+                    "friction",
+                    f"{direction}: {lost} of the {idx.size} region rows are not 'ok': the "
+                    "channels' filter delays are not compensated (no filters recorded), and "
+                    "the skew still possible between the load cell and the pressure moves them "
+                    "by more than their standard error",
+                )
+            )
+    out["status"] = status
+    out["rate_error_N"] = moved_all
+    out["friction_zero_rate_N"] = zero_all
+    out["friction_zero_rate_se_N"] = zero_se_all
+    return out, findings
+
+
+def plateau_rate_fit(d: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, PressureRateFit | str]:
+    """The dynamic level's regions of one direction's friction rows ``d`` and their
+    ``pressure_rate_fit`` (``friction_summary``): (the rows between ``DYNAMIC_FRICTION_MIN_M_S``
+    and ``DYNAMIC_FRICTION_MAX_M_S``, the plateau among them (``_rate_plateau``), the fit over
+    the plateau with the regions' standard errors, or why there is none)."""
+    speed = np.abs(d["velocity_m_s"].to_numpy(dtype=float))
+    values = d["friction_N"].to_numpy(dtype=float)
+    fast = (speed >= DYNAMIC_FRICTION_MIN_M_S * (1.0 - SPEED_GROUP_REL)) & (
+        speed <= DYNAMIC_FRICTION_MAX_M_S * (1.0 + SPEED_GROUP_REL)
+    )
+    rates = (
+        d["pressure_rate_N_s"].to_numpy(dtype=float)
+        if "pressure_rate_N_s" in d.columns
+        else np.full(len(d), math.nan)
+    )
+    band = _rate_plateau(speed, values, rates, fast)
+    region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
+    return fast, band, pressure_rate_fit(values[band], rates[band], region_se)
+
+
 @dataclass(frozen=True)
 class PressureRateFit:
     """The friction levels of k regions against their pressure rate, ``pressure_rate_fit``."""
@@ -907,6 +1066,19 @@ class PressureRateFit:
     n: int  # regions
     rate_min_N_s: float  # the smallest and largest |A·dp_strut/dt| of them [N/s]
     rate_max_N_s: float
+    slope_se: float  # the standard error of the slope [s], dof = n − 2
+
+    def skew_limit(self) -> float:
+        """The two-sided Student-t quantile at ``SKEW_SIGNIFICANCE`` (dof n − 2) times the
+        slope's standard error [s]: a slope beyond it is a skew the run measures, within it
+        the largest skew the run leaves possible besides the slope itself."""
+        from scipy.special import stdtrit
+
+        return float(stdtrit(self.n - 2, 1.0 - SKEW_SIGNIFICANCE / 2)) * self.slope_se
+
+    def skew_found(self) -> bool:
+        """Whether the slope differs from zero significantly (``skew_limit``)."""
+        return abs(self.slope) > self.skew_limit()
 
     def words(self) -> str:
         """How the value was obtained, for a note or a table."""
@@ -951,7 +1123,8 @@ def pressure_rate_fit(
     directions). The standard error of F is the regression's, s·√((XᵀX)⁻¹)₀₀ with
     s² = Σres²/(k − 2); with ``level_se`` (the regions' own standard errors) at least those
     carried through the fit, √Σ(w_i·se_i)² with F = Σ w_i·level_i: three regions that
-    happen to lie on a line do not make F exact.
+    happen to lie on a line do not make F exact. The slope's the same way, s·√((XᵀX)⁻¹)₁₁
+    and at least √Σ(u_i·se_i)² with δ = Σ u_i·level_i.
 
     A string instead, saying why, when the rates do not determine δ: fewer than
     ``MIN_RATE_FIT_REGIONS`` regions, a rate unknown (NaN) or zero, or the largest |rate|
@@ -971,10 +1144,12 @@ def pressure_rate_fit(
     s2 = float(res @ res) / (y.size - 2)
     inv = np.linalg.inv(x.T @ x)
     se = math.sqrt(s2 * float(inv[0, 0]))
+    slope_se = math.sqrt(s2 * float(inv[1, 1]))
     if level_se is not None:
-        weights = (inv @ x.T)[0]  # F = weights · levels
-        carried = float(np.sqrt(np.nansum((weights * np.asarray(level_se, dtype=float)) ** 2)))
-        se = max(se, carried)
+        weights = inv @ x.T  # (F, δ) = weights · levels
+        own = np.asarray(level_se, dtype=float)
+        se = max(se, float(np.sqrt(np.nansum((weights[0] * own) ** 2))))
+        slope_se = max(slope_se, float(np.sqrt(np.nansum((weights[1] * own) ** 2))))
     return PressureRateFit(
         float(coef[0]),
         se,
@@ -983,6 +1158,7 @@ def pressure_rate_fit(
         int(y.size),
         float(mag.min()),
         float(mag.max()),
+        slope_se,
     )
 
 

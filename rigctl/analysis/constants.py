@@ -474,8 +474,9 @@ def resolve_constants(
         )
         skipped.append(
             f"channel filter delays not compensated: {what} ({RIG_HINT}); the pressures then "
-            "lag the load cell by a fraction of a millisecond, which reads as friction at high "
-            "velocity"
+            "lag the load cell by their filters' unknown delays (0.9 ms on the thesis bench, "
+            "several ms behind a 50 Hz filter), which reads as friction that grows with the "
+            "pressure rate"
         )
     ranges: dict[str, tuple[float, float]] = {}
     unknown_range: list[str] = []

@@ -1489,7 +1489,6 @@ def characterise_in_blocks(
                 samples,
                 matched,
                 area,
-                delays_compensated=bool(consts.filters),
                 first_region=n_regions,
             )
         )
@@ -1614,6 +1613,8 @@ def characterise_in_blocks(
         missing=tuple(c for c in C.FRICTION_CHANNELS if c in friction_lacks),
         fitted=consts.present,
     )
+    friction, skew_findings = C.friction_skew(friction, delays_compensated=bool(consts.filters))
+    f += skew_findings
     friction = demote(scale, "friction", friction)
     friction_summary = demote(scale, "friction_summary", friction_summary)
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
