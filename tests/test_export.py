@@ -125,6 +125,13 @@ def test_csv_reads_back_to_the_same_bits(sim_run, truth, tmp_path):
     channels = pd.read_csv(out / "channels.csv", keep_default_na=False)
     assert channels[channels["channel"] == "force"]["unit"].tolist() == ["N"]
     assert json.loads((out / "metadata.json").read_text())["run"]["backend"] == "sim"
+    # one name, two quantities: each table's valve1 says which it is
+    said = {
+        (r.table, r.channel): r.description for r in channels.itertuples() if r.channel == "valve1"
+    }
+    assert "1 = energised" in said[("samples", "valve1")]
+    segment = said[("segments", "valve1")]
+    assert "connected" in segment and "True = open" in segment
 
 
 def test_mat_holds_the_tables_units_and_metadata(sim_run, truth, tmp_path):

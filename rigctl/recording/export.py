@@ -54,7 +54,8 @@ TABLES = ("samples", "segments", "events", "commands", "frames")
 _TIME_UNITS = {"daq_time_ns": "ns", "host_time_ns": "ns", "t_s": "s"}
 _TIME_DESCRIPTIONS = {
     "daq_time_ns": "DAQ clock time",
-    "host_time_ns": "host wall-clock time, ns since 1970-01-01 UTC",
+    "host_time_ns": "host wall-clock time, ns since 1970-01-01 UTC (a simulated bench's run: "
+    "its simulated host clock, from 0 at the start; an imported run: the DAQ time)",
     "t_s": "time since the first sample's DAQ time",
 }
 _FRAME_FIELDS = {
@@ -195,6 +196,12 @@ def description_of(table: str, column: str) -> str:
         return _FRAME_FIELDS.get(column, ("", ""))[1]
     if table == "segments" and column in ("t_start_s", "t_end_s"):
         return f"measured segment {column[2:-2]}, since the first sample"
+    if table == "segments" and column in ("valve1", "valve2"):
+        # not the samples' coil command of the same name (valve 1 is normally open)
+        return (
+            f"accumulator {column[-1]} connected in the plan (True = open): not "
+            f"samples.{column}, the coil command (1 = energised)"
+        )
     return ""
 
 
