@@ -158,6 +158,8 @@ class Table:
 
     def __post_init__(self) -> None:
         self._seen: set[str] = set()
+        #: keys accepted without being read (``allow``), for the allowed list of an error
+        self._allowed: set[str] = set()
 
     # -- locating ------------------------------------------------------------------------------
     def where(self, key: str | None = None) -> dict[str, Any]:
@@ -413,6 +415,11 @@ class Table:
                         key, f"unit {unit!r} is not accepted for {stem}", allowed=spellings
                     )
 
+    def allow(self, *names: str) -> None:
+        """Count ``names`` among the keys this table accepts, read or not: the allowed list of
+        an unknown key's error names every key a user may write here, not only those given."""
+        self._allowed.update(names)
+
     def finish(self, units: dict[str, tuple[str, ...]] | None = None) -> None:
         """Reject every key that was never read: typos are errors, not silently ignored.
 
@@ -424,7 +431,7 @@ class Table:
         unknown = self.unread()
         if unknown:
             key = unknown[0]
-            known = sorted(self._seen)
+            known = sorted(self._seen | self._allowed)
             close = difflib.get_close_matches(key, known, n=1)
             err = self.fail(key, "unknown key", allowed=", ".join(known) if known else "none")
             if close:

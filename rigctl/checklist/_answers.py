@@ -93,6 +93,7 @@ class AnswersFile:
             if table is None:
                 continue
             inputs = {inp.name: inp for inp in step.all_inputs()}
+            table.allow(*inputs, _OVERRIDE_TABLE, _NOTE_KEY)
             repeat_name = step.repeat.input.name if step.repeat else None
             out.answers[step.id] = {}
             if _NOTE_KEY in table:

@@ -257,3 +257,16 @@ def test_resume_of_something_else_is_an_error(tmp_path: Path):
     result = run_inprocess("checklist", "gas-charge", "--resume", other)
     assert result.returncode == 2
     assert "not a gas-charge record" in result.stderr
+
+
+def test_an_unknown_key_lists_every_key_its_step_accepts(tmp_path: Path):
+    """A stroke answered in inches: the allowed list names ``stroke_mm``, the key to write,
+    though the file does not give it (the list named only the keys the file had)."""
+    answers = full()
+    answers["acc1_stroke"].pop("stroke_mm", None)
+    answers["acc1_stroke"]["stroke_in"] = 1.35
+    result, _, out = _run(tmp_path, answers)
+    assert result.returncode == 2 and "unknown key" in result.stderr
+    allowed = " ".join(result.stderr.split())
+    assert "stroke_mm" in allowed[allowed.index("allowed") :], result.stderr
+    assert not out.exists()
