@@ -208,7 +208,7 @@ def headline_html(an: Any) -> str:
         "C compression, R rebound; currents as measured, to the driver's resolution "
         f"({res * 1e3:g} mA). Every cell: headline_fv.csv.</p>",
         _frame_html(damping_pivot(h, res)),
-        "<h3>Blow-off per CVV current (± half its confidence interval)</h3>",
+        "<h3>Blow-off per CVV current (± half its 95 % interval, not a standard uncertainty)</h3>",
         _frame_html(blowoff_rows(an.blowoff, res)),
         "<h3>Friction</h3>",
         _frame_html(friction_rows(an.friction_summary)),

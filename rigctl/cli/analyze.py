@@ -394,7 +394,10 @@ def _summary(an: Analysis) -> None:
     else:
         console.print("no F–V point: no damping table", highlight=False)
     for df, title in (
-        (blowoff_rows(an.blowoff, res), "Blow-off per CVV current (± half its interval)"),
+        (
+            blowoff_rows(an.blowoff, res),
+            "Blow-off per CVV current (± half its 95 % interval, not a standard uncertainty)",
+        ),
         (friction_rows(an.friction_summary), "Friction"),
         (spring_rows(an.headline.spring), "Spring rate at the charge position"),
     ):
