@@ -114,10 +114,16 @@ class TerminalOperator:
         self.console.print(
             f"  [bold yellow]{escape(shown)} is outside the accepted range {escape(allowed)}.[/]"
         )
-        choice = self._input(
-            escape("  Type r to re-enter it, or o to override with a reason [r/o] > ")
-        )
-        if choice.strip().lower() not in ("o", "override"):
+        while True:
+            choice = self._input(
+                escape("  Type r to re-enter it, or o to override with a reason [r/o] > ")
+            )
+            answer = choice.strip().lower()
+            if answer in ("r", "re-enter", "o", "override"):
+                break
+            # anything else (a "y", a number typed too early) is neither: asked again
+            self.console.print(f"  [bold red]refused:[/] answer r or o (got {escape(choice)!r})")
+        if answer in ("r", "re-enter"):
             return None
         reason = self._input("  Reason for accepting it (recorded) > ").strip()
         if not reason:

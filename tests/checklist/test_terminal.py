@@ -197,6 +197,8 @@ def test_refused_values_then_corrected(tmp_path: Path):
     see(child, "refused: give it in mbar, not bar")
     answer(child, "Vacuum at the gas side", "260")  # plausible, but outside 150-200 mbar
     see(child, "260 mbar is outside the accepted range 150.00 to 200.00 mbar")
+    answer(child, "[r/o]", "y")  # neither: asked again (it was taken for "re-enter")
+    see(child, "refused: answer r or o")
     answer(child, "[r/o]", "r")
     answer(child, "Vacuum at the gas side", "175 mbar")
     answer(child, "Accumulator 1 (0.16 l): end cap", "25")
