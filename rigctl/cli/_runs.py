@@ -255,7 +255,7 @@ def _matches(values: Any, pattern: str | None) -> Any:
     return values.astype(str).str.lower().map(lambda v: rx.fullmatch(v) is not None)
 
 
-RESULTS = ("completed", "aborted", "unfinished")
+RESULTS = ("completed", "aborted", "unfinished", "recovered")
 #: how many near procedure names a --procedure that matches none is shown
 _SUGGESTIONS = 3
 
@@ -310,7 +310,7 @@ def list_runs(
     ] = None,
     result: Annotated[
         str | None,
-        typer.Option("--result", help="completed, aborted or unfinished."),
+        typer.Option("--result", help="completed, aborted, unfinished or recovered."),
     ] = None,
     operator: Annotated[
         str | None,

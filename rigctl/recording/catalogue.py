@@ -91,8 +91,15 @@ def read_header(path: Path) -> Header:
 
 
 def result_of(metadata: dict[str, dict[str, str]]) -> str:
-    """completed, aborted: why, or unfinished, from the ``recording`` record."""
+    """completed, aborted: why, or unfinished, from the ``recording`` record; a file written
+    by ``rigctl recover`` from one whose writer never finished: "recovered: ..." with the span
+    and samples it kept (its ``recovery`` record)."""
     closed = metadata.get("recording", {}).get("closed")
+    recovery = metadata.get("recovery", {})
+    if closed is None and recovery:
+        kept = recovery.get("samples_kept", "?")
+        span = recovery.get("span_s", "?")
+        return f"recovered: writer killed, {span} s and {kept} samples kept"
     if closed is None:
         return UNFINISHED
     if closed == "normally":
@@ -101,7 +108,9 @@ def result_of(metadata: dict[str, dict[str, str]]) -> str:
 
 
 def samples_of(metadata: dict[str, dict[str, str]]) -> int | None:
-    text = metadata.get("recording", {}).get("samples", "")
+    text = metadata.get("recording", {}).get("samples", "") or metadata.get("recovery", {}).get(
+        "samples_kept", ""
+    )
     return int(text) if text.isdigit() else None
 
 
