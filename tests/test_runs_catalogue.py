@@ -201,3 +201,24 @@ def test_without_pyarrow_the_catalogue_says_what_to_install(folder, tmp_path, mo
         r = run_cli_process(*args)
         assert r.returncode == 2, (args, r.stdout + r.stderr)
         assert "pip install 'rigctl[parquet]'" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_recovered_file_is_listed_as_recovered_with_what_it_kept(tmp_path):
+    """A writer killed mid-run, its file recovered: the catalogue reads the recovered file as
+    recovered, with the samples it kept (it read 'unfinished (rigctl recover)', no samples)."""
+    from rigctl.recording import RunWriter, recover
+    from rigctl.recording.catalogue import row
+    from tests.recording._samples import block, host_times
+
+    killed = tmp_path / "killed.mcap"
+    writer = RunWriter(killed).start()
+    writer.add_metadata("run", {"started_utc": "2026-12-25T09:47:24+00:00"})
+    for start in range(0, 6_000, 100):
+        b = block(start, 100)
+        writer.write_samples(b, host_times(b))
+    assert writer._file is not None
+    writer._file.close()  # no summary, no footer: as on disk after a SIGKILL
+    report = recover(killed, tmp_path / "killed.recovered.mcap")
+    got = row(report.destination, tmp_path)
+    assert got["result"].startswith("recovered: writer killed"), got
+    assert got["samples"] == report.samples_kept > 0, got
