@@ -35,7 +35,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rigctl.cli._batch import Job, analyze_one, local_cluster, options_dict, write_dataset
+from rigctl.cli._batch import (
+    Job,
+    RigctlCode,
+    analyze_one,
+    local_cluster,
+    options_dict,
+    write_dataset,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 #: complete sample runs (the aborted smoke run is left out: it analyses in a fraction of the time)
@@ -109,10 +116,11 @@ def main() -> int:
                 for i in range(args.runs)
             ]
 
-        warm = analyze_one(jobs("warm-up")[0], options, True)
+        code = RigctlCode.of_this_process()
+        warm = analyze_one(jobs("warm-up")[0], options, code, True)
         assert warm.status == "analysed", warm
         t, c = time.perf_counter(), time.process_time()
-        serial = [analyze_one(job, options, True) for job in jobs("serial")]
+        serial = [analyze_one(job, options, code, True) for job in jobs("serial")]
         serial_s = time.perf_counter() - t
         serial_cpu = time.process_time() - c
         assert all(o.status == "analysed" for o in serial), serial
@@ -122,7 +130,8 @@ def main() -> int:
             started_s = time.perf_counter() - t
             cluster_jobs = jobs("cluster")
             futures = [
-                client.submit(analyze_one, job, options, True, pure=False) for job in cluster_jobs
+                client.submit(analyze_one, job, options, code, True, pure=False)
+                for job in cluster_jobs
             ]
             outcomes = client.gather(futures)
             cluster_cpu = tree_cpu_s() - c

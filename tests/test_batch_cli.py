@@ -3,6 +3,9 @@
 Three runs: two sample runs (a damping and a spring procedure, in two folders) and a truncated
 file. The truth for each good run is `rigctl analyze` on it, run separately: every table the
 batch writes must be byte for byte the same, and the Parquet dataset must hold the same values.
+The batch runs from the console script (as installed: its own folder first on the path, not
+the working directory) in a working directory that holds an older checkout of rigctl, one whose
+default velocity bandwidth is 40 Hz instead of 50 Hz: its workers must not run that one.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import pandas as pd
 import pytest
 
 from tests.conftest import ROOT, run_cli
-from tests.helpers.cli import start_cli_process
+from tests.helpers.cli import console_script, start_cli_process
 from tests.helpers.cluster import thread_cluster
 
 pytestmark = pytest.mark.slow
@@ -30,6 +33,25 @@ RUNS = {
     "b/spring-short": SAMPLES / "20261216T190053Z-spring-short.mcap",
 }
 TABLES = ("fv", "friction_summary", "spring", "blowoff", "headline_fv", "spring_rate")
+#: the line of the older checkout that makes its numbers differ (its velocity bandwidth)
+CURRENT_BANDWIDTH = "DEFAULT_VELOCITY_BANDWIDTH_HZ = 50.0"
+OLDER_BANDWIDTH = "DEFAULT_VELOCITY_BANDWIDTH_HZ = 40.0"
+
+
+def _older_checkout(folder: Path) -> Path:
+    """A checkout of rigctl in ``folder`` (its ``rigctl/`` package) that computes other numbers:
+    this rigctl with the default velocity bandwidth of 40 Hz."""
+    import rigctl
+
+    package = folder / "rigctl"
+    shutil.copytree(
+        Path(rigctl.__file__).parent, package, ignore=shutil.ignore_patterns("__pycache__")
+    )
+    conditioning = package / "analysis" / "conditioning.py"
+    text = conditioning.read_text()
+    assert text.count(CURRENT_BANDWIDTH) == 1
+    conditioning.write_text(text.replace(CURRENT_BANDWIDTH, OLDER_BANDWIDTH))
+    return folder
 
 
 @pytest.fixture(scope="module")
@@ -41,10 +63,12 @@ def batch(tmp_path_factory):
         shutil.copy(source, root / "runs" / f"{run_id}.mcap")
     smoke = (SAMPLES / "20261216T190022Z-smoke.mcap").read_bytes()
     (root / "runs" / "b" / "broken.mcap").write_bytes(smoke[: len(smoke) // 2])
-    # a real process: the batch starts its cluster's worker processes, as for a user
+    # a real process: the batch starts its cluster's worker processes, as for a user, from
+    # the installed program, in a folder that holds an older checkout
     batch = start_cli_process(
         "batch", "analyze", root / "runs" / "**" / "*.mcap", "--out", root / "results",
         "--workers", "2", "--no-model",
+        cwd=_older_checkout(root / "older"), script=console_script(root / "bin"),
     )  # fmt: skip
     with batch:
         try:
@@ -94,6 +118,104 @@ def test_each_run_has_exactly_the_tables_of_rigctl_analyze(batch):
             for p in folder.iterdir()
             if p.name not in ("batch.json", "characteristics.parquet")
         )
+
+
+def test_the_workers_ran_the_rigctl_of_the_batch_not_the_one_in_its_working_directory(batch):
+    from rigctl.cli._batch import code_sha256, package_sha256
+
+    root, _, singles = batch
+    # the tables are those of `rigctl analyze` (the test above); the manifest names the code
+    assert package_sha256(root / "older" / "rigctl") != code_sha256()
+    for run_id in singles:
+        folder = root / "results" / f"{run_id}.analysis"
+        manifest = json.loads((folder / "batch.json").read_text())
+        assert manifest["rigctl_code_sha256"] == code_sha256(), run_id
+
+
+def test_a_worker_with_other_rigctl_code_fails_the_run_and_writes_nothing(tmp_path):
+    from rigctl.cli._batch import Job, RigctlCode, analyze_one, code_sha256, options_dict
+
+    job = Job(str(RUNS["a/damping-short"]), str(tmp_path / "run.analysis"), "run")
+    starter = RigctlCode(str(tmp_path / "elsewhere" / "rigctl"), "0" * 64)
+    options = options_dict(fmt="png", model=False, mat=False, bandwidth_hz=None)
+    outcome = analyze_one(job, options, starter)
+    assert outcome.status == "failed"
+    message = outcome.message
+    assert str(tmp_path / "elsewhere" / "rigctl") in message and "code 000000000000" in message
+    assert f"code {code_sha256()[:12]}" in message
+    assert not (tmp_path / "run.analysis").exists()
+
+
+def test_a_results_folder_accumulates_the_runs_of_every_batch(batch, tmp_path):
+    root, _, singles = batch
+    results = tmp_path / "results"
+    shutil.copytree(root / "results", results)  # the first batch's, left as it is
+    (tmp_path / "more").mkdir()
+    smoke = tmp_path / "more" / "smoke.mcap"
+    shutil.copy(SAMPLES / "20261216T190220Z-smoke.mcap", smoke)
+    runs = {*singles, "smoke"}
+
+    def dataset() -> pd.DataFrame:
+        return pd.read_parquet(results / "characteristics")
+
+    with thread_cluster() as address:
+
+        def batch_of(folder: Path) -> tuple[int, str]:
+            r = run_cli(
+                "batch", "analyze", folder, "--out", results, "--scheduler", address,
+                "--no-model", "--no-figures",
+            )  # fmt: skip
+            assert "Traceback" not in r.stderr
+            return r.returncode, " ".join(r.stdout.split())
+
+        # another run, another day, into the same results folder
+        code, said = batch_of(tmp_path / "more")
+        assert code == 0, said
+        assert (
+            "1 analysed, 0 up to date (skipped), 0 failed; characteristics of 3 run(s) (1 of "
+            "this batch, 2 from earlier batches)" in said
+        )
+        assert set(dataset()["run_id"]) == runs
+        # since then: the smoke run's file moved away; an older rigctl's analysis (layout 3)
+        # of the damping run and an older analysis of the spring run under another run id
+        # were put into the results folder
+        smoke.rename(tmp_path / "moved.mcap")
+        for source, copy, change in (
+            ("a/damping-short", "old/damping-short", {"characteristics_layout": 3}),
+            ("b/spring-short", "c/spring-short", {"analysed_utc": "2026-01-01T00:00:00+00:00"}),
+        ):
+            shutil.copytree(results / f"{source}.analysis", results / f"{copy}.analysis")
+            manifest = results / f"{copy}.analysis" / "batch.json"
+            manifest.write_text(json.dumps(json.loads(manifest.read_text()) | change))
+        code, said = batch_of(root / "runs")
+    assert code == 2, said  # the broken file fails again
+    assert (
+        "0 analysed, 2 up to date (skipped), 1 failed; characteristics of 3 run(s) (2 of this "
+        "batch, 1 from earlier batches)" in said
+    )
+    assert (
+        "dataset: kept 1 run(s) whose file is no longer at the path it was analysed from "
+        "(their analysis folders remain): smoke.analysis" in said
+    )
+    assert (
+        "dataset: left out 1 run folder(s) of another characteristics layout (3; this rigctl "
+        "writes 4): old/damping-short.analysis; analyse their runs again" in said
+    )
+    assert (
+        "dataset: left out 1 older analysis folder(s) of a file whose newest analysis is in the "
+        "dataset (the same SHA-256): c/spring-short.analysis" in said
+    )
+    table = dataset()
+    assert set(table["run_id"]) == runs
+    for run_id in runs:
+        own = pd.read_parquet(results / f"{run_id}.analysis" / "characteristics.parquet")
+        rows = table[table["run_id"] == run_id]
+        assert len(rows) == len(own) > 0, run_id
+        assert set(rows["file"]) == set(own["file"]), run_id
+    assert set(table.loc[table["run_id"] == "smoke", "file"]) == {str(smoke)}
+    trends = run_cli("batch", "trends", results)
+    assert trends.returncode == 0, trends.stderr
+    assert " ".join(trends.stdout.split()).startswith("3 run(s), ")
 
 
 def test_the_dataset_holds_every_runs_characteristics_by_rig_and_procedure(batch):
@@ -174,10 +296,19 @@ def test_up_to_date_needs_the_same_file_rigctl_and_options(batch):
     unsaid = {k: v for k, v in manifest["options"].items() if k != "figures"}
     (bare / "batch.json").write_text(json.dumps(manifest | {"options": unsaid}))
     assert not is_up_to_date(bare_job, sha, options | {"figures": False})
-    older = root / "older"
+    older = root / "older-layout"
     shutil.copytree(Path(job.out_dir), older)
     (older / "batch.json").write_text(json.dumps(manifest | {"characteristics_layout": 1}))
     assert not is_up_to_date(Job(job.path, str(older), job.run_id), sha, options)
+    # the same rigctl version from other code (another checkout): not up to date
+    other = root / "other-code"
+    shutil.copytree(Path(job.out_dir), other)
+    (other / "batch.json").write_text(json.dumps(manifest | {"rigctl_code_sha256": "0" * 64}))
+    assert manifest["rigctl"] == json.loads((other / "batch.json").read_text())["rigctl"]
+    assert not is_up_to_date(Job(job.path, str(other), job.run_id), sha, options)
+    unnamed = {k: v for k, v in manifest.items() if k != "rigctl_code_sha256"}
+    (other / "batch.json").write_text(json.dumps(unnamed))
+    assert not is_up_to_date(Job(job.path, str(other), job.run_id), sha, options)
 
 
 def _figures(folder: Path) -> list[str]:

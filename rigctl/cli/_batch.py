@@ -6,12 +6,24 @@ the functions that command calls) into the run's own analysis folder, followed b
 characteristics as ``characteristics.parquet`` and a manifest, ``batch.json``, all written
 into a temporary folder that is renamed into place when complete (``write_folder``):
 
-    {"file": ..., "sha256": ..., "rigctl": ..., "characteristics_layout": 4,
-     "options": {...}, "analysed_utc": ...}
+    {"file": ..., "sha256": ..., "rigctl": ..., "rigctl_code_sha256": ...,
+     "characteristics_layout": 4, "options": {...}, "analysed_utc": ...}
 
-A run is up to date, and skipped, when its manifest has the file's SHA-256, this rigctl's
-version, the same characteristics layout and the same options, and its characteristics file is
-there; for the figures, a folder with figures serves a batch without them, never the reverse.
+``rigctl_code_sha256`` is a hash of the rigctl package's own files (``code_sha256``): two
+checkouts of one version (the same ``rigctl`` version string) that compute different numbers
+have different hashes. A run is up to date, and skipped, when its manifest has the file's
+SHA-256, this rigctl's version and code hash, the same characteristics layout and the same
+options, and its characteristics file is there; for the figures, a folder with figures serves a
+batch without them, never the reverse.
+
+A task runs only on the rigctl that started the batch: the batch hands each task its own code
+hash (``RigctlCode``), and a worker whose imported rigctl hashes otherwise (another checkout
+first on its ``sys.path``, another install on a cluster's machine) fails the run with both
+packages' folders named, instead of analysing it with other code. The local cluster's worker
+processes are started with the batch's own ``sys.path`` and without the working directory in
+front of it (``local_cluster``): a Python started with ``-c``, as the forkserver is, puts the
+working directory first, and a ``rigctl/`` folder there (an older checkout) won over the
+installed package.
 A run whose analysis fails or is killed half-way leaves its earlier folder as it was.
 A task never raises: a bad file comes back as a ``failed`` outcome with the reason in one line.
 
@@ -20,16 +32,26 @@ rig and procedure (hive layout ``rig=.../procedure=...``, readable by pandas, Da
 Spark): one row per F–V point, friction summary direction, spring point, blow-off result,
 headline force at a reference velocity, spring rate and accumulator rest pressure (the
 ``characteristic`` column names the table), with the run's id, file, rig, procedure and start
-time. It is derived data, rebuilt whole
-from the per-run files each time.
+time. It is derived data, rebuilt whole each time from every run folder in the results folder
+(``gather_runs``), those of this batch and those of earlier batches into the same folder: a
+results folder accumulates. An earlier run is kept when its file has gone from its path since
+(its analysis is all the dataset needs; the summary says how many); a folder of another
+characteristics layout is left out and named (its columns differ; re-analyse its run to bring it
+back), and of two folders that analysed the same file (the same SHA-256, e.g. under two run ids)
+only the newest analysis is in the dataset, so that no run is counted twice in the trends.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
+import os
 import shutil
-from dataclasses import asdict, dataclass
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -66,6 +88,49 @@ ID_COLUMNS = ("run_id", "file", "rig", "procedure", "started_utc", "characterist
 _HASH_BLOCK = 1 << 20
 #: the option (a key of the manifest's options) that says whether the figures were drawn
 FIGURES = "figures"
+#: what is not the package's code in its folder: Python's and numba's caches, derived from the
+#: sources and written by whoever imports them (they differ between two copies of one code)
+_CACHE_DIR = "__pycache__"
+_CACHE_SUFFIXES = (".pyc", ".pyo", ".nbi", ".nbc")
+
+
+def code_sha256() -> str:
+    """SHA-256 of the rigctl package this process imported (``package_sha256``)."""
+    import rigctl
+
+    return package_sha256(Path(rigctl.__file__).resolve().parent)
+
+
+@functools.cache
+def package_sha256(root: Path) -> str:
+    """SHA-256 of a package folder: every file in it (sources, the packaged rig file and DBC)
+    but the caches, each as its path in the package, its size and its bytes, in path order.
+    Computed once per process and folder (rigctl: about 2.5 MB, a few ms)."""
+    digest = hashlib.sha256()
+    files = (
+        p
+        for p in root.rglob("*")
+        if p.is_file() and _CACHE_DIR not in p.parts and p.suffix not in _CACHE_SUFFIXES
+    )
+    for path in sorted(files, key=lambda p: p.relative_to(root).as_posix()):
+        data = path.read_bytes()
+        digest.update(f"{path.relative_to(root).as_posix()}\0{len(data)}\0".encode())
+        digest.update(data)
+    return digest.hexdigest()
+
+
+@dataclass(frozen=True)
+class RigctlCode:
+    """The rigctl of the process that starts a batch: its package folder and code hash."""
+
+    package: str
+    sha256: str
+
+    @classmethod
+    def of_this_process(cls) -> RigctlCode:
+        import rigctl
+
+        return cls(str(Path(rigctl.__file__).resolve().parent), code_sha256())
 
 
 @dataclass(frozen=True)
@@ -105,16 +170,44 @@ LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
 FORKSERVER_PRELOAD = ("distributed", "rigctl.cli._batch_preload")
 
 
+@contextmanager
+def _imports_as_this_process() -> Iterator[None]:
+    """The environment of a Python started now imports what this process imports: its
+    ``sys.path`` (the working directory for an empty entry, as ``multiprocessing.spawn`` does)
+    as ``PYTHONPATH`` and ``PYTHONSAFEPATH`` set, so that nothing goes in front of it.
+
+    The forkserver of the local cluster is such a Python (``python -c``), and Python 3.11's
+    forkserver does not take the parent's path it is handed: without this it imported rigctl
+    (its preload, ``FORKSERVER_PRELOAD``) from a ``rigctl/`` folder in the working directory,
+    and every worker forked from it ran that code. Put back as it was on leaving."""
+    names = ("PYTHONPATH", "PYTHONSAFEPATH")
+    saved = {name: os.environ.get(name) for name in names}
+    path = [entry or os.getcwd() for entry in sys.path]
+    os.environ["PYTHONPATH"] = os.pathsep.join(path)
+    os.environ["PYTHONSAFEPATH"] = "1"
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
 def local_cluster(n_workers: int) -> Any:
     """A ``LocalCluster`` of ``n_workers`` single-threaded worker processes on loopback, set
-    up for the batch (``LOCAL_CLUSTER_CONFIG``); no dashboard. The caller closes it."""
+    up for the batch (``LOCAL_CLUSTER_CONFIG``); no dashboard. The caller closes it.
+
+    Its processes import the rigctl of this process, not one in the working directory
+    (``_imports_as_this_process``; each task checks it too, ``analyze_one``)."""
     import logging
 
     import dask
     from dask.distributed import LocalCluster
     from distributed.utils import get_mp_context
 
-    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+    with dask.config.set(LOCAL_CLUSTER_CONFIG), _imports_as_this_process():
         # dask sets its own preload list on first use of the forkserver context; ours replaces
         # it (set before the forkserver starts: it starts with the first worker)
         get_mp_context().set_forkserver_preload(list(FORKSERVER_PRELOAD))
@@ -143,13 +236,15 @@ def _manifest_of(job: Job, sha256: str, options: dict[str, Any]) -> dict[str, An
         "file": job.path,
         "sha256": sha256,
         "rigctl": __version__,
+        "rigctl_code_sha256": code_sha256(),
         "characteristics_layout": CHARACTERISTICS_LAYOUT,
         "options": options,
     }
 
 
 def is_up_to_date(job: Job, sha256: str, options: dict[str, Any]) -> bool:
-    """The manifest in the run's analysis folder matches the file, rigctl and the options.
+    """The manifest in the run's analysis folder matches the file, rigctl (its version and its
+    code hash) and the options.
 
     The figures option matches when the folder has at least what is asked: a folder with
     figures is up to date for a batch without (the tables are the same either way), a folder
@@ -160,7 +255,7 @@ def is_up_to_date(job: Job, sha256: str, options: dict[str, Any]) -> bool:
     except (OSError, ValueError):
         return False
     wanted = _manifest_of(job, sha256, options)
-    keys = ("sha256", "rigctl", "characteristics_layout")
+    keys = ("sha256", "rigctl", "rigctl_code_sha256", "characteristics_layout")
     same = all(manifest.get(key) == wanted[key] for key in keys)
     had = manifest.get("options")
     if not isinstance(had, dict) or not isinstance(had.get(FIGURES), bool):
@@ -171,12 +266,28 @@ def is_up_to_date(job: Job, sha256: str, options: dict[str, Any]) -> bool:
     return same and figures and (out / CHARACTERISTICS).is_file()
 
 
-def analyze_one(job: Job, options: dict[str, Any], force: bool = False) -> Outcome:
-    """Analyse one run as ``rigctl analyze`` does, unless it is up to date; never raises."""
+def analyze_one(
+    job: Job, options: dict[str, Any], code: RigctlCode, force: bool = False
+) -> Outcome:
+    """Analyse one run as ``rigctl analyze`` does, unless it is up to date; never raises.
+
+    ``code`` is the rigctl of the process that started the batch: a worker that imported other
+    rigctl code fails the run (nothing written) and says which two packages differ."""
     import time
 
     start = time.perf_counter()
     try:
+        here = RigctlCode.of_this_process()
+        if here.sha256 != code.sha256:
+            return Outcome(
+                job.run_id,
+                job.path,
+                "failed",
+                f"this worker's rigctl ({here.package}, code {here.sha256[:12]}) is not the "
+                f"rigctl that started the batch ({code.package}, code {code.sha256[:12]}); "
+                "give the workers the same rigctl (a rigctl/ folder in a worker's working "
+                "directory comes first on its path)",
+            )
         sha256 = file_sha256(Path(job.path))
         if not force and is_up_to_date(job, sha256, options):
             return Outcome(job.run_id, job.path, "skipped")
@@ -277,16 +388,93 @@ def characteristics(
     return pd.concat(parts, ignore_index=True, sort=False)
 
 
-def write_dataset(out: Path, run_dirs: list[Path]) -> tuple[Path, int]:
-    """(dataset folder, rows): the characteristics of ``run_dirs`` as one Parquet dataset
-    under ``out``, partitioned by rig and procedure; the previous dataset is replaced."""
+#: the suffix of a run's analysis folder in a results folder (``out/<run id>.analysis``)
+RUN_FOLDER_SUFFIX = ".analysis"
+
+
+@dataclass(frozen=True)
+class Gathered:
+    """The run folders of a results folder: those whose characteristics go into the dataset,
+    and those left out, each with why (``gather_runs``)."""
+
+    #: into the dataset: every run folder of the current layout, one per run file
+    folders: list[Path]
+    #: of ``folders``, those neither analysed nor found up to date by this batch
+    earlier: list[Path] = field(default_factory=list)
+    #: of ``folders``, those whose run file is not at the path its manifest names any more
+    file_gone: list[Path] = field(default_factory=list)
+    #: left out: (folder, its layout) of another characteristics layout
+    other_layout: list[tuple[Path, Any]] = field(default_factory=list)
+    #: left out: an older analysis of a file whose newest analysis is in another folder
+    same_file: list[Path] = field(default_factory=list)
+    #: left out: no readable manifest or no characteristics file
+    unreadable: list[Path] = field(default_factory=list)
+
+
+def _manifest(folder: Path) -> dict[str, Any] | None:
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(manifest, dict) or not (folder / CHARACTERISTICS).is_file():
+        return None
+    return manifest
+
+
+def gather_runs(out: Path, this_batch: list[Path]) -> Gathered:
+    """Every run folder below ``out`` (``<run id>.analysis`` with a manifest), sorted into those
+    that go into the dataset and those left out (``Gathered``). ``this_batch``: the folders this
+    batch analysed or found up to date; the others are from earlier batches.
+
+    Of two folders with the same file SHA-256 the one analysed last stays (this batch's first):
+    a run analysed under two run ids (two batches given different roots) is one run."""
+    mine = {folder.resolve() for folder in this_batch}
+    folders = sorted(
+        path.parent
+        for path in out.rglob(MANIFEST)
+        if path.parent.name.endswith(RUN_FOLDER_SUFFIX)
+        and not path.parent.name.startswith(".")  # a write_folder temporary folder
+    )
+    kept: dict[str, tuple[Path, tuple[bool, str]]] = {}
+    gathered = Gathered(folders=[])
+    for folder in folders:
+        manifest = _manifest(folder)
+        if manifest is None:
+            gathered.unreadable.append(folder)
+            continue
+        layout = manifest.get("characteristics_layout")
+        if layout != CHARACTERISTICS_LAYOUT:
+            gathered.other_layout.append((folder, layout))
+            continue
+        rank = (folder.resolve() in mine, str(manifest.get("analysed_utc", "")))
+        key = str(manifest.get("sha256") or folder)
+        if key in kept:
+            older, newer = sorted([kept[key], (folder, rank)], key=lambda item: item[1])
+            gathered.same_file.append(older[0])
+            kept[key] = newer
+        else:
+            kept[key] = (folder, rank)
+    for folder, (in_this_batch, _) in sorted(kept.values()):
+        gathered.folders.append(folder)
+        if not in_this_batch:
+            gathered.earlier.append(folder)
+        file = (_manifest(folder) or {}).get("file")
+        if not isinstance(file, str) or not Path(file).is_file():
+            gathered.file_gone.append(folder)
+    gathered.same_file.sort()
+    return gathered
+
+
+def write_dataset(out: Path, this_batch: list[Path]) -> tuple[Path, int, Gathered]:
+    """(dataset folder, rows, the run folders in it and left out): the characteristics of every
+    run folder in ``out`` (``gather_runs``: this batch's and earlier batches') as one Parquet
+    dataset under ``out``, partitioned by rig and procedure; the previous dataset is replaced."""
     import pyarrow as pa
     import pyarrow.dataset as ds
     import pyarrow.parquet as pq
 
-    tables = [
-        pq.read_table(d / CHARACTERISTICS) for d in run_dirs if (d / CHARACTERISTICS).is_file()
-    ]
+    gathered = gather_runs(out, this_batch)
+    tables = [pq.read_table(d / CHARACTERISTICS) for d in gathered.folders]
     tables = [t for t in tables if t.num_rows]
     target = out / DATASET
     staging = out / (DATASET + ".new")
@@ -307,7 +495,7 @@ def write_dataset(out: Path, run_dirs: list[Path]) -> tuple[Path, int]:
         staging.mkdir(parents=True)
     shutil.rmtree(target, ignore_errors=True)
     staging.replace(target)
-    return target, rows
+    return target, rows, gathered
 
 
 def options_dict(

@@ -21,7 +21,7 @@ from rigctl.cli.analyze import PlotFormat, _check_bandwidth
 from rigctl.errors import AnalysisError, RigctlError
 
 if TYPE_CHECKING:
-    from rigctl.cli._batch import Job, Outcome
+    from rigctl.cli._batch import Gathered, Job, Outcome
 
 _GLOB_CHARS = set("*?[")
 #: how long to wait for the scheduler given with --scheduler [s]
@@ -55,7 +55,7 @@ def _root_of(pattern: str) -> Path:
 def find_runs(patterns: list[str], out: Path) -> list[Job]:
     """Every ``.mcap`` file the patterns match (a folder: the files in it and below), each
     with its analysis folder ``out/<run id>.analysis``; ``AnalysisError`` when none match."""
-    from rigctl.cli._batch import Job
+    from rigctl.cli._batch import RUN_FOLDER_SUFFIX, Job
 
     jobs: dict[Path, Job] = {}
     for pattern in patterns:
@@ -70,7 +70,11 @@ def find_runs(patterns: list[str], out: Path) -> list[Job]:
                 continue
             relative = path.relative_to(root) if path.is_relative_to(root) else Path(path.name)
             run_id = relative.with_suffix("").as_posix()
-            jobs[path.resolve()] = Job(str(path), str(out / f"{run_id}.analysis"), run_id)
+            # the manifest and the dataset name the file by its absolute path: a later batch
+            # (from another folder) or a worker elsewhere finds it there, or knows it has gone
+            jobs[path.resolve()] = Job(
+                str(path.absolute()), str(out / f"{run_id}{RUN_FOLDER_SUFFIX}"), run_id
+            )
     if not jobs:
         raise AnalysisError(
             "no run file matches",
@@ -124,10 +128,11 @@ def _run_all(client: Any, jobs: list[Job], options: dict[str, Any], force: bool)
         TimeRemainingColumn,
     )
 
-    from rigctl.cli._batch import Outcome, analyze_one
+    from rigctl.cli._batch import Outcome, RigctlCode, analyze_one
 
+    code = RigctlCode.of_this_process()  # each task checks that its worker runs this code
     futures = {
-        client.submit(analyze_one, job, options, force, pure=False, key=f"analyze-{i}"): job
+        client.submit(analyze_one, job, options, code, force, pure=False, key=f"analyze-{i}"): job
         for i, job in enumerate(jobs)
     }
     outcomes: list[Outcome] = []
@@ -234,11 +239,14 @@ def analyze(
 
     Each run gets its analysis folder as `rigctl analyze --out` writes it (tables, figures
     unless --no-figures, report.html), plus characteristics.parquet and a manifest (batch.json:
-    file SHA-256, rigctl version, options). A run whose manifest matches is up to date and
-    skipped. A run that fails is reported in one line and the batch goes on. Then every run's
-    F–V points, friction, spring and blow-off results go into one Parquet dataset (the
-    characteristics folder in --out), partitioned by rig and procedure, with the run's id,
-    file, rig, procedure and start time.
+    file SHA-256, rigctl version and a hash of its code, options). A run whose manifest matches
+    is up to date and skipped. A run that fails is reported in one line and the batch goes on.
+    Then the F–V points, friction, spring and blow-off results of every run analysed into --out,
+    by this batch and by earlier ones, go into one Parquet dataset (the characteristics folder
+    in --out), partitioned by rig and procedure, with the run's id, file, rig, procedure and
+    start time: a results folder accumulates runs. A run whose file has gone since stays in it;
+    a folder of an older characteristics layout is left out and named (analyse its run again).
+    batch.csv lists the outcomes of this batch.
 
     Exit 0 when every run is analysed or up to date, 2 when a run failed or the input is bad.
     """
@@ -277,21 +285,76 @@ def analyze(
         client.close()
         if cluster is not None:
             cluster.close()
-    done = [o for o in outcomes if o.status != "failed"]
     by_id = {job.run_id: job for job in jobs}
-    dataset, rows = write_dataset(out, [Path(by_id[o.run_id].out_dir) for o in done])
+    folder_of = {o.run_id: Path(by_id[o.run_id].out_dir) for o in outcomes}
+    done = [folder_of[o.run_id] for o in outcomes if o.status != "failed"]
+    failed = {folder_of[o.run_id].resolve() for o in outcomes if o.status == "failed"}
+    dataset, rows, gathered = write_dataset(out, done)
     _write_outcomes(out, outcomes)
     counts = {s: sum(o.status == s for o in outcomes) for s in ("analysed", "skipped", "failed")}
     left_out = "" if figures else "; figures left out (--no-figures)"
     console.print(
         f"{counts['analysed']} analysed, {counts['skipped']} up to date (skipped), "
-        f"{counts['failed']} failed; characteristics of {len(done)} run(s): {rows} rows in "
-        f"{dataset}/ (partitioned by rig, procedure); outcomes in {out / 'batch.csv'}"
-        f"{left_out}",
+        f"{counts['failed']} failed; characteristics of {len(gathered.folders)} run(s) "
+        f"({len(gathered.folders) - len(gathered.earlier)} of this batch, "
+        f"{len(gathered.earlier)} from earlier batches): {rows} rows in "
+        f"{dataset}/ (partitioned by rig, procedure); outcomes of this batch in "
+        f"{out / 'batch.csv'}{left_out}",
         highlight=False,
     )
+    _say_what_the_dataset_kept(out, gathered, failed)
     if counts["failed"]:
         raise typer.Exit(2)
+
+
+#: how many folders a note on the dataset names before it says "and N more"
+_NAMED_FOLDERS = 3
+
+
+def _folders(out: Path, folders: list[Path]) -> str:
+    names = [folder.relative_to(out).as_posix() for folder in folders]
+    more = len(names) - _NAMED_FOLDERS
+    return ", ".join(names[:_NAMED_FOLDERS]) + (f" and {more} more" if more > 0 else "")
+
+
+def _say_what_the_dataset_kept(out: Path, gathered: Gathered, failed: set[Path]) -> None:
+    """One line for each kind of run folder the dataset kept from before or left out."""
+    from rigctl.cli._batch import CHARACTERISTICS, CHARACTERISTICS_LAYOUT, MANIFEST
+
+    notes = []
+    failed_kept = [f for f in gathered.earlier if f.resolve() in failed]
+    if failed_kept:
+        notes.append(
+            f"kept the earlier analysis of {len(failed_kept)} run(s) that failed in this "
+            f"batch: {_folders(out, failed_kept)}"
+        )
+    if gathered.file_gone:
+        notes.append(
+            f"kept {len(gathered.file_gone)} run(s) whose file is no longer at the path "
+            f"it was analysed from (their analysis folders remain): "
+            f"{_folders(out, gathered.file_gone)}"
+        )
+    if gathered.other_layout:
+        layouts = sorted({str(layout) for _, layout in gathered.other_layout})
+        notes.append(
+            f"left out {len(gathered.other_layout)} run folder(s) of another characteristics "
+            f"layout ({', '.join(layouts)}; this rigctl writes {CHARACTERISTICS_LAYOUT}): "
+            f"{_folders(out, [f for f, _ in gathered.other_layout])}; analyse their runs "
+            "again into this folder to bring them back"
+        )
+    if gathered.same_file:
+        notes.append(
+            f"left out {len(gathered.same_file)} older analysis folder(s) of a file whose "
+            f"newest analysis is in the dataset (the same SHA-256): "
+            f"{_folders(out, gathered.same_file)}"
+        )
+    if gathered.unreadable:
+        notes.append(
+            f"left out {len(gathered.unreadable)} run folder(s) without a readable "
+            f"{MANIFEST} or {CHARACTERISTICS}: {_folders(out, gathered.unreadable)}"
+        )
+    for note in notes:
+        console.print(f"dataset: {note}", highlight=False, soft_wrap=True)
 
 
 def _write_outcomes(out: Path, outcomes: list[Outcome]) -> None:

@@ -76,16 +76,32 @@ def run_cli_process(
     )
 
 
+def console_script(folder: Path) -> Path:
+    """A ``rigctl`` script in ``folder`` as pip writes it for ``[project.scripts]``: a process
+    started from it has the script's folder first on its path, not its working directory (as
+    ``python -m rigctl`` has)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    script = folder / "rigctl"
+    # the guard, as in pip's scripts: a process that multiprocessing starts imports the script
+    script.write_text(
+        "import sys\n\nfrom rigctl.cli import main\n\n"
+        "if __name__ == '__main__':\n    sys.exit(main())\n"
+    )
+    return script
+
+
 def start_cli_process(
     *args: str | os.PathLike[str],
     cwd: Path | None = None,
     columns: int = 160,
+    script: Path | None = None,
 ) -> subprocess.Popen[str]:
     """``python -m rigctl ARGS`` started in a real subprocess as ``run_cli_process`` starts it,
     its output to pipes: the test does other work while it runs, then reads its output with
-    ``communicate``."""
+    ``communicate``. ``script``: ``python SCRIPT ARGS`` instead (``console_script``)."""
+    program = [str(script)] if script is not None else ["-m", "rigctl"]
     return subprocess.Popen(
-        [sys.executable, "-m", "rigctl", *map(str, args)],
+        [sys.executable, *program, *map(str, args)],
         cwd=cwd or ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
