@@ -1482,7 +1482,8 @@ def spring_table(
     driven by the measured displacement (energy equation, eq. 4.13) when ``model_spring_force`` is
     given; ``model_isothermal_N``: ``isothermal[accumulators](displacement)`` (a callable) when
     given. Bins of ``SPRING_BIN_M``, per stroke speed ``speed_m_s`` (the segment's nominal
-    speed when recorded, else the region's measured one, to ``SPRING_SPEED_STEP_M_S``): strokes
+    speed when recorded, else that of its group of measured speeds, ``spring_speed_steps``, to
+    ``SPRING_SPEED_STEP_M_S``): strokes
     at different speeds are different curves (the gas' heat exchange), never one bin. Locked
     strut ("none"): only the load cell.
 
@@ -1577,7 +1578,8 @@ def spring_samples(
     ch = ChannelView.of(samples)
     names = SPRING_SELECTIONS
     keys, xs, springs, loads, models = [], [], [], [], []
-    for r in iter_rows(slow):
+    steps = spring_speed_steps(slow)
+    for r, step in zip(iter_rows(slow), steps.tolist(), strict=True):
         a, b = int(r.start), int(r.stop)
         down = downstream_pressure(ch, a, b)
         x = ch.displacement[a:b]
@@ -1585,7 +1587,7 @@ def spring_samples(
         sel = names.index(_accs(ch, a))
         direction = 0 if r.direction == "compression" else 1
         bins = np.round(x[ok] / SPRING_BIN_M).astype(np.int64)
-        group = (spring_speed_step(r) * len(names) + sel) * 2 + direction
+        group = (step * len(names) + sel) * 2 + direction
         keys.append(group * _BIN_SPAN + bins + _BIN_SPAN // 2)
         xs.append(x[ok])
         springs.append((down.values * piston_area_m2)[ok])
@@ -1611,18 +1613,38 @@ def spring_samples(
 SPRING_SELECTIONS = ("1", "2", "both", "none")
 
 
-def spring_speed_step(region: Any) -> int:
-    """A region's stroke speed in steps of ``SPRING_SPEED_STEP_M_S``: |nominal velocity| of its
-    segment when recorded (the strokes of one test speed share it exactly), else |measured
-    mean velocity|."""
-    nominal = getattr(region, "nominal_velocity_m_s", math.nan)
-    try:
-        v = abs(float(nominal))
-    except (TypeError, ValueError):
-        v = math.nan
-    if not (math.isfinite(v) and v > 0):
-        v = abs(float(region.velocity_m_s))
-    return round(v / SPRING_SPEED_STEP_M_S)
+def spring_speed_steps(slow: pd.DataFrame) -> np.ndarray:
+    """Each region's stroke speed in steps of ``SPRING_SPEED_STEP_M_S``: |nominal velocity| of
+    its segment when recorded (the strokes of one test speed share it exactly); else one speed
+    per group of measured speeds that agree within ``SPEED_GROUP_REL``: the regions sorted by
+    |measured mean velocity|, a group starting where a speed lies more than that fraction above
+    its group's slowest, and every region of a group keyed by the group's median speed. Without
+    markers one stroke cut into pieces by lost samples, or a test speed repeated, measures a few
+    µm/s differently each time (19.991-20.002 mm/s for one 20 mm/s test): as its own speed each
+    piece would make its own spring curve, with a stroke time of the piece, not of the stroke."""
+    n = len(slow)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    nominal = (
+        np.abs(pd.to_numeric(slow["nominal_velocity_m_s"], errors="coerce").to_numpy(dtype=float))
+        if "nominal_velocity_m_s" in slow.columns
+        else np.full(n, np.nan)
+    )
+    measured = np.abs(slow["velocity_m_s"].to_numpy(dtype=float))
+    has_nominal = np.isfinite(nominal) & (nominal > 0)
+    speed = np.where(has_nominal, nominal, measured)
+    free = np.nonzero(~has_nominal & np.isfinite(measured))[0]
+    if free.size:
+        order = free[np.argsort(measured[free], kind="stable")]
+        first = 0
+        for k in range(1, order.size + 1):
+            if k == order.size or measured[order[k]] > measured[order[first]] * (
+                1.0 + SPEED_GROUP_REL
+            ):
+                members = order[first:k]
+                speed[members] = float(np.median(measured[members]))
+                first = k
+    return np.round(speed / SPRING_SPEED_STEP_M_S).astype(np.int64)
 
 
 def finite_mean(n: np.ndarray, total: np.ndarray) -> np.ndarray:

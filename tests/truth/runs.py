@@ -173,6 +173,10 @@ SPECS: dict[str, Spec] = {
     "friction-2k": Spec(P.friction_plan, 2000.0, REAL, 10),
     "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
+    # the spring cycles without segment markers, strokes cut by lost samples
+    "spring-2k-no-markers-gaps": Spec(
+        P.spring_plan, 2000.0, Artefacts(segment_markers=False, gaps=10, gap_samples=(3, 8)), 26
+    ),
     # breakaways from strokes at 10, 30 and 100 mm/s, twice each way
     "breakaway-2k": Spec(P.breakaway_plan, 2000.0, Artefacts(model_record=True), 19, SHARP_PEAK),
     # the same strokes started at 25 m/s²: no breakaway the sensors resolve
