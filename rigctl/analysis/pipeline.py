@@ -70,6 +70,7 @@ from rigctl.analysis.headline import (
 from rigctl.analysis.regions import (
     RegionSettings,
     _stroke_mask,
+    current_level_noise,
     end_of_control,
     find_regions_two_pass,
     match_segments,
@@ -872,6 +873,10 @@ def _analyze_beside(
     say("constant-velocity regions")
     measurable = measurement_mask(samples, seg, events, commands)
     findings += measurable.findings
+    if not measurable.from_markers and has_current:
+        # the regions are split at levels of the measured current: say what noise set them
+        levels = current_level_noise(samples["cvv_current"].to_numpy(dtype=float), rate)
+        findings.append(Finding("info", "regions", levels.describe()))
     regions, _slow_kin = find_regions_two_pass(samples, kin, opt.regions, measurable)
     say("sine cycles")
     sine = S.analyze_sine(

@@ -28,10 +28,17 @@ A region has one CVV current and one valve state. With segment markers the curre
 entry), the valves are the recorded SV10 commands. Without them the current is the measured
 one, and a level detector splits it (``current_levels``): the mean over the ``LEVEL_WINDOW_S``
 after a sample against the mean over the same time before it; a change of more than half of
-``CURRENT_STEP_A`` is a new level, placed at the largest difference. Over 25 ms at 2 kHz the
-difference of two means has 0.3 mA of noise for 1 mA rms of shunt noise, and PWM ripple above
-a few tens of Hz averages out, so neither noise nor ripple make levels (a sample-to-sample step
-test would break at every quantisation step).
+``CURRENT_STEP_A``, or of ``LEVEL_NOISE_FACTOR`` times the noise of that difference when it is
+larger, is a new level, placed at the largest difference. Over 25 ms at 2 kHz the difference
+of two means has 0.3 mA of noise for 1 mA rms of shunt noise, and PWM ripple above a few tens
+of Hz mostly averages out; but a noisier current channel (12 mA rms at 1 kHz: 3.4 mA on the
+difference, plus what is left of an aliased PWM ripple) would cross 5 mA every few tenths of a
+second and chop every stroke into pieces. So the noise of the difference is measured from the
+run itself, robustly (1.4826 × the median absolute deviation of the difference over the whole
+run: the level changes are a few windows in thousands, which the median ignores), and the
+threshold scales with it (``current_level_noise``); a finding states the channel's noise (from
+its sample-to-sample differences), that of the difference, and the smallest current change
+resolved (a sample-to-sample step test would break at every quantisation step).
 
 Regions in the data
 -------------------
@@ -89,6 +96,11 @@ CURRENT_STEP_A = 0.01
 #: the level detector compares the mean current over this time [s] after a sample with the mean
 #: over the same time before it
 LEVEL_WINDOW_S = 0.025
+#: a level change is at least this many times the measured noise of the level detector's
+#: difference of means: a correlated noise (one window long) over an hour at 10 kHz has about
+#: 10^5 independent values, whose largest is 4.5 σ; a sinusoidal residue of PWM ripple has a
+#: robust σ of about its amplitude
+LEVEL_NOISE_FACTOR = 6.0
 #: segment kinds that are measurements (the others position the strut)
 MEASURING_KINDS = ("stroke",)
 #: region velocity vs segment nominal: reported when off by more than this fraction ...
@@ -137,18 +149,43 @@ def condition_ids(
     return np.cumsum(brk)
 
 
-def current_levels(
-    current: np.ndarray, rate_hz: float, step_a: float = CURRENT_STEP_A
-) -> np.ndarray:
-    """Level number of every sample of a measured CVV current (module docstring, "Conditions").
+@dataclass(frozen=True)
+class CurrentLevelNoise:
+    """The measured noise of a CVV current channel and the level detector's threshold."""
 
-    A new level starts where the mean over ``LEVEL_WINDOW_S`` after a sample differs from the
-    mean over the same time before it by more than ``step_a / 2``, at the sample of the largest
-    difference within each such stretch. NaN readings are left out of the means.
-    """
+    #: robust rms of the channel's sample-to-sample noise [A] (MAD of its differences / √2)
+    sample_noise_A: float
+    #: robust std of the level detector's difference of means [A] (its MAD × 1.4826)
+    difference_noise_A: float
+    #: a difference of means beyond this [A] starts a new level
+    threshold_A: float
+    #: samples per mean (``LEVEL_WINDOW_S`` at the rate)
+    window: int
+
+    @property
+    def noise_limited(self) -> bool:
+        """Whether the noise, not ``CURRENT_STEP_A``, sets the threshold."""
+        return self.threshold_A > CURRENT_STEP_A / 2
+
+    def describe(self) -> str:
+        return (
+            f"the measured CVV current has {self.sample_noise_A * 1e3:.1f} mA rms of noise and "
+            f"ripple from sample to sample, {self.difference_noise_A * 1e3:.2f} mA on the "
+            f"difference of two {self.window}-sample means; a new current level needs a change "
+            f"of more than {self.threshold_A * 1e3:.1f} mA ("
+            + (
+                f"{LEVEL_NOISE_FACTOR:g} × that noise"
+                if self.noise_limited
+                else f"half of the {CURRENT_STEP_A * 1e3:g} mA step"
+            )
+            + ")"
+        )
+
+
+def _level_differences(current: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """(d, enough, h): the mean over ``h`` samples after each sample minus the mean over ``h``
+    before it (NaN readings left out), and whether both means hold at least ``h // 2``."""
     n = current.size
-    if n < 2:
-        return np.zeros(n, dtype=np.int64)
     h = max(2, round(LEVEL_WINDOW_S * rate_hz))
     finite = np.isfinite(current)
     cs = np.concatenate(([0.0], np.cumsum(np.where(finite, current, 0.0))))
@@ -161,7 +198,50 @@ def current_levels(
     with np.errstate(invalid="ignore", divide="ignore"):
         d = (cs[hi] - cs[k]) / n_after - (cs[k] - cs[lo]) / n_before
     enough = (n_before >= h // 2) & (n_after >= h // 2)
-    over = enough & (np.abs(np.where(np.isfinite(d), d, 0.0)) > step_a / 2)
+    return d, enough, h
+
+
+def _robust_std(values: np.ndarray) -> float:
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(values - np.median(values))))
+
+
+def current_level_noise(
+    current: np.ndarray, rate_hz: float, step_a: float = CURRENT_STEP_A
+) -> CurrentLevelNoise:
+    """The noise of a measured CVV current and the level threshold it sets (module docstring,
+    "Conditions"): ``max(step_a / 2, LEVEL_NOISE_FACTOR · σ_d)``, σ_d the robust std of the
+    level detector's difference of means over the whole run."""
+    current = np.asarray(current, dtype=float)
+    d, enough, h = _level_differences(current, rate_hz) if current.size >= 2 else (
+        np.zeros(0), np.zeros(0, dtype=bool), max(2, round(LEVEL_WINDOW_S * rate_hz))
+    )  # fmt: skip
+    sigma_d = _robust_std(d[enough]) if d.size else 0.0
+    sigma_1 = _robust_std(np.diff(current)) / math.sqrt(2.0) if current.size >= 2 else 0.0
+    return CurrentLevelNoise(sigma_1, sigma_d, max(step_a / 2, LEVEL_NOISE_FACTOR * sigma_d), h)
+
+
+def current_levels(
+    current: np.ndarray,
+    rate_hz: float,
+    step_a: float = CURRENT_STEP_A,
+    noise: CurrentLevelNoise | None = None,
+) -> np.ndarray:
+    """Level number of every sample of a measured CVV current (module docstring, "Conditions").
+
+    A new level starts where the mean over ``LEVEL_WINDOW_S`` after a sample differs from the
+    mean over the same time before it by more than the threshold of ``noise`` (measured by
+    ``current_level_noise`` when not given), at the sample of the largest difference within
+    each such stretch. NaN readings are left out of the means.
+    """
+    n = current.size
+    if n < 2:
+        return np.zeros(n, dtype=np.int64)
+    d, enough, _h = _level_differences(current, rate_hz)
+    threshold = (noise or current_level_noise(current, rate_hz, step_a)).threshold_A
+    over = enough & (np.abs(np.where(np.isfinite(d), d, 0.0)) > threshold)
     brk = np.zeros(n, dtype=bool)
     if over.any():
         change = np.diff(np.concatenate(([0], over.astype(np.int8), [0])))

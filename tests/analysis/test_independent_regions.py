@@ -1,17 +1,47 @@
 """Constant-velocity regions on independent runs with a bench's imperfections (``tests/truth``):
-spring strokes without markers cut by lost samples.
+a noisy CVV current monitor without segment markers, and spring strokes without markers cut
+by lost samples.
 
 The truth is the plan: each stroke's constant-velocity part (``GeneratedRun.windows``) is one
-region; the servo ripple's frequency and amplitude are the bench's (``Artefacts``); the stroke
-length and speed of the spring cycles are the plan's.
+region; the stroke length and speed of the spring cycles are the plan's.
 """
 
 from __future__ import annotations
+
+import re
 
 import pytest
 
 from tests.analysis import _independent as T
 from tests.truth.plan import SPRING_SPEED, SPRING_STROKES
+
+
+def _regions_per_window(run, regions) -> tuple[set[int], dict[int, int]]:
+    """(the measuring windows, the regions lying in each)."""
+    kinds = T.kinds(run)
+    hit: dict[int, int] = {}
+    for r in regions.itertuples():
+        w = run.window_of(float(r.t_start_s), float(r.t_end_s), kinds=kinds)
+        if w is not None:
+            hit[w.segment] = hit.get(w.segment, 0) + 1
+    return {w.segment for w in run.windows(kinds)}, hit
+
+
+@pytest.mark.slow
+def test_noisy_current_without_markers_does_not_cut_strokes(tmp_path_factory):
+    """12 mA rms and 50 mA peak-to-peak PWM ripple on the measured current, no segment
+    markers: the level detector's threshold follows the measured noise, so each stroke (and
+    constant-velocity move) is one region, and a finding says which noise was used."""
+    run, an = T.analysed("damping-1k-no-markers-noisy-current", tmp_path_factory)
+    wanted, hit = _regions_per_window(run, an.regions)
+    assert all(n == 1 for n in hit.values()), {k: n for k, n in hit.items() if n > 1}
+    assert set(hit) == wanted, f"windows without a region: {sorted(wanted - set(hit))}"
+    said = [f.message for f in an.findings if "measured CVV current has" in f.message]
+    assert len(said) == 1, said
+    # the channel's noise as measured: 12 mA of white noise and a 50 mA triangle (14.4 mA
+    # rms) seen through sample-to-sample differences, between the two and their sum
+    m = re.search(r"has ([\d.]+) mA rms", said[0])
+    assert m is not None and 12.0 <= float(m.group(1)) <= 12.0 + 14.4, said[0]
 
 
 def test_spring_without_markers_has_one_rate_per_selection(tmp_path_factory):

@@ -173,6 +173,16 @@ SPECS: dict[str, Spec] = {
     "friction-2k": Spec(P.friction_plan, 2000.0, REAL, 10),
     "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
+    # a noisy current monitor without segment markers: 12 mA rms and 50 mA peak-to-peak PWM
+    # ripple at 1130 Hz (aliased to 130 Hz at 1 kHz)
+    "damping-1k-no-markers-noisy-current": Spec(
+        lambda: P.damping_plan(velocities=(0.05, 0.1, 0.2, 0.4), currents=(0.3, 1.2)),
+        1000.0,
+        Artefacts(
+            segment_markers=False, current_noise_A=12e-3, ripple_A_pp=50e-3, ripple_Hz=1130.0
+        ),
+        25,
+    ),
     # the spring cycles without segment markers, strokes cut by lost samples
     "spring-2k-no-markers-gaps": Spec(
         P.spring_plan, 2000.0, Artefacts(segment_markers=False, gaps=10, gap_samples=(3, 8)), 26
