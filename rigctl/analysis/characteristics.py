@@ -835,9 +835,11 @@ def friction_summary(
             if with_velocity and (len(p) or not len(all_p))
             else "no velocity: breakaway not looked for"
             if not with_velocity
-            else f"not resolved: {len(all_p)} onset(s) faster than "
-            f"{BREAKAWAY_MAX_ACCEL_M_S2:g} m/s² (the sensors' low-passes flatten the peak); "
-            "strokes from rest at a gentle acceleration are needed",
+            else f"not resolved: the onsets of motion examined are those before the "
+            f"{direction} constant-velocity regions found, and all {len(all_p)} of them start "
+            f"faster than {BREAKAWAY_MAX_ACCEL_M_S2:g} m/s² (the sensors' low-passes flatten "
+            "the peak); a stroke with no region is not examined (the regions' findings name "
+            "them); strokes from rest at a gentle acceleration are needed",
         )
         speed = np.abs(d["velocity_m_s"].to_numpy(dtype=float))
         values = d["friction_N"].to_numpy(dtype=float)

@@ -75,6 +75,8 @@ from rigctl.analysis.regions import (
     find_regions_two_pass,
     match_segments,
     measurement_mask,
+    region_explainer,
+    velocity_ripple,
 )
 from rigctl.analysis.rest import GasRest, check_charge, gas_rests
 from rigctl.analysis.spring_stream import SpringStream
@@ -877,7 +879,10 @@ def _analyze_beside(
         # the regions are split at levels of the measured current: say what noise set them
         levels = current_level_noise(samples["cvv_current"].to_numpy(dtype=float), rate)
         findings.append(Finding("info", "regions", levels.describe()))
-    regions, _slow_kin = find_regions_two_pass(samples, kin, opt.regions, measurable)
+    ripple = velocity_ripple(kin)
+    if ripple is not None:
+        findings.append(Finding("info", "regions", ripple.describe()))
+    regions, _slow_kin = find_regions_two_pass(samples, kin, opt.regions, measurable, ripple)
     say("sine cycles")
     sine = S.analyze_sine(
         samples, seg, kin.velocity, conditions, controlled_until_s=measurable.controlled_until_s
@@ -885,7 +890,9 @@ def _analyze_beside(
     if sine is not None:
         findings += sine.findings
         regions = S.without_sine_regions(regions, sine)
-    regions, f = match_segments(regions, seg)
+    regions, f = match_segments(
+        regions, seg, region_explainer(samples, kin, opt.regions, measurable, ripple)
+    )
     findings += f
     if len(regions) == 0:
         findings.append(

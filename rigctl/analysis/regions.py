@@ -59,16 +59,20 @@ the main pass' noise floor; a second pass with a tenth of the bandwidth finds th
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from rigctl.analysis._ripple import RippleLine, find_ripple, period_average
 from rigctl.analysis.conditioning import (
+    Differentiator,
     Kinematics,
     _ranges,
     design_differentiator,
+    savgol_coeffs,
     smooth_derivative,
 )
 from rigctl.analysis.findings import Finding
@@ -450,17 +454,34 @@ def _actions(value: Any) -> list[dict[str, Any]]:
     return []
 
 
+def differentiator_gain(d: Differentiator, freq_hz: float) -> float:
+    """|H(f)| / (2πf) of the differentiator ``d`` at ``freq_hz``: its gain against the ideal."""
+    h = savgol_coeffs(d.window, d.polyorder, deriv=1, delta=1.0 / d.rate_hz, use="dot")
+    k = np.arange(-(d.window // 2), d.window // 2 + 1)
+    w = 2 * math.pi * freq_hz
+    return float(abs(np.exp(1j * w * k / d.rate_hz) @ h) / w)
+
+
+def velocity_ripple(kin: Kinematics) -> RippleLine | None:
+    """The periodic ripple of the main velocity (``rigctl.analysis._ripple``), or None."""
+    d = kin.differentiator
+    return find_ripple(kin.velocity, kin.block, d.rate_hz, lambda f: differentiator_gain(d, f))
+
+
 def find_regions(
     samples: pd.DataFrame,
     kin: Kinematics,
     settings: RegionSettings | None = None,
     cond: np.ndarray | None = None,
     measurable: Measurable | None = None,
+    ripple: RippleLine | None = None,
 ) -> pd.DataFrame:
     """Constant-velocity regions found from the data (module docstring, "Regions in the data").
 
     ``measurable`` (``measurement_mask``) limits them to the samples that may carry a
-    measurement and gives the commanded current; without it every sample may.
+    measurement and gives the commanded current; without it every sample may. With a
+    ``ripple`` (``velocity_ripple``) the steadiness is judged on the velocity averaged over its
+    period (``rigctl.analysis._ripple``).
     Returns one row per region: ``start``, ``stop`` (sample indices, stop exclusive),
     ``t_start_s``, ``t_end_s``, ``velocity_m_s`` (mean), ``velocity_std_m_s``, ``direction``
     ("compression" | "rebound"), ``n_samples``, ``cvv_current_command_A`` (NaN when the run
@@ -475,7 +496,8 @@ def find_regions(
     # the spread (max - min) over one window against max(rel_tol·|v|, abs_tol), compiled
     from rigctl.analysis._steady import steady_samples
 
-    steady, moving, sign = steady_samples(v, win, s.rel_tol, abs_tol, s.still_m_s)
+    v_test = v if ripple is None else period_average(v, kin.block, rate, ripple.frequency_hz)
+    steady, moving, sign = steady_samples(v_test, win, s.rel_tol, abs_tol, s.still_m_s)
     commanded = measurable.commanded_current if measurable is not None else None
     if cond is None:
         cond = condition_ids(samples, commanded, rate)
@@ -599,6 +621,7 @@ def find_regions_two_pass(
     kin: Kinematics,
     settings: RegionSettings | None = None,
     measurable: Measurable | None = None,
+    ripple: RippleLine | None = None,
 ) -> tuple[pd.DataFrame, Kinematics | None]:
     """Regions from the main differentiator plus the slow strokes it cannot resolve.
 
@@ -607,13 +630,15 @@ def find_regions_two_pass(
     procedure uses. A second pass with a tenth of the bandwidth (a ten times longer window, about
     thirty times less noise) finds those; it contributes only regions slower than
     ``SLOW_PASS_SPEED_FACTOR`` main-pass tolerances that overlap no main-pass region. Returns the
-    merged regions (with ``pass`` = "main" | "slow") and the slow pass' kinematics.
+    merged regions (with ``pass`` = "main" | "slow") and the slow pass' kinematics. A
+    ``ripple`` (``velocity_ripple``) is averaged out of the main pass' steadiness test; the slow
+    pass' bandwidth is far below any ripple.
     """
     s = settings or RegionSettings()
     cond = condition_ids(
         samples, measurable.commanded_current if measurable else None, kin.differentiator.rate_hz
     )
-    main = find_regions(samples, kin, s, cond, measurable)
+    main = find_regions(samples, kin, s, cond, measurable, ripple)
     main["pass"] = "main"
     d = kin.differentiator
     bw = d.bandwidth_hz * SLOW_PASS_BANDWIDTH_FRACTION
@@ -710,14 +735,89 @@ def _find_regions_within(
     return found
 
 
+def region_explainer(
+    samples: pd.DataFrame,
+    kin: Kinematics,
+    settings: RegionSettings | None = None,
+    measurable: Measurable | None = None,
+    ripple: RippleLine | None = None,
+) -> Callable[[Any], str]:
+    """A function of a segment row that says why its constant-velocity phase gave no region:
+    whether it was measurable, the gaps in it, and its velocity's spread over one steadiness
+    window (the median over the phase, on the velocity the test judged) against the tolerance
+    ``max(rel_tol·|v|, abs_tol)``, with the longest steady stretch against what a region needs
+    and the option that smooths the velocity when the spread is the reason."""
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    s = settings or RegionSettings()
+    d = kin.differentiator
+    rate = d.rate_hz
+    t = samples["time_s"].to_numpy(dtype=float)
+    v = kin.velocity
+    v_test = v if ripple is None else period_average(v, kin.block, rate, ripple.frequency_hz)
+    abs_tol = max(s.abs_tol_m_s, NOISE_TOL_FACTOR * kin.noise_std_m_s)
+    need = s.min_duration_s + 2 * s.trim_s + d.window / rate
+
+    def explain(r: Any) -> str:
+        t_start = _float(getattr(r, "t_start_s", math.nan))
+        t_end = _float(getattr(r, "t_end_s", math.nan))
+        nominal = _float(getattr(r, "nominal_velocity_m_s", math.nan))
+        if not (math.isfinite(t_start) and math.isfinite(nominal)):
+            return ""
+        lo, hi = _cruise(r, t_start, t_end if math.isfinite(t_end) else math.inf, abs(nominal))
+        a, b = int(np.searchsorted(t, lo)), int(np.searchsorted(t, hi))
+        if b - a < 2:
+            return "its commanded constant-velocity phase holds no sample"
+        allowed = measurable.allowed[a:b] if measurable is not None else np.ones(b - a, bool)
+        if not allowed.any():
+            return (
+                "its constant-velocity phase lies where no measurement is (after the end of "
+                "control)"
+            )
+        seg = v_test[a:b]
+        fin = np.isfinite(seg)
+        if fin.sum() < d.window:
+            return "its velocity is missing over most of its constant-velocity phase (gaps)"
+        filled = np.where(fin, seg, np.nanmedian(seg))
+        spread = maximum_filter1d(filled, d.window) - minimum_filter1d(filled, d.window)
+        tol = max(s.rel_tol * abs(nominal), abs_tol)
+        steady = (spread < tol) & fin & allowed
+        change = np.diff(np.concatenate(([0], steady.astype(np.int8), [0])))
+        runs = np.nonzero(change == -1)[0] - np.nonzero(change == 1)[0]
+        longest = float(runs.max()) / rate if runs.size else 0.0
+        gaps = int(np.count_nonzero(np.diff(kin.block[a:b]) != 0))
+        typical = float(np.median(spread[fin]))
+        words = (
+            f"over its constant-velocity phase ({(b - a) / rate:.2f} s) the velocity varies by "
+            f"{typical * 1e3:.2f} mm/s within a {d.window / rate * 1e3:.0f} ms "
+            f"window (median) against a tolerance of {tol * 1e3:.2f} mm/s (the larger of "
+            f"{s.rel_tol * 100:g} % of {abs(nominal) * 1e3:g} mm/s and the noise floor "
+            f"{abs_tol * 1e3:.2f} mm/s); its longest steady stretch is {longest * 1e3:.0f} ms, "
+            f"a region needs {need * 1e3:.0f} ms"
+        )
+        if gaps:
+            words += f"; {gaps} gap(s) cut it"
+        if typical >= tol:
+            words += (
+                "; a lower --velocity-bandwidth-hz (the velocity's bandwidth is "
+                f"{d.bandwidth_hz:.0f} Hz) smooths the fluctuation above it"
+            )
+        return words
+
+    return explain
+
+
 def match_segments(
-    regions: pd.DataFrame, segments: pd.DataFrame
+    regions: pd.DataFrame,
+    segments: pd.DataFrame,
+    explain: Callable[[Any], str] | None = None,
 ) -> tuple[pd.DataFrame, list[Finding]]:
     """Attach each region to the recorded segment containing it; report disagreements.
 
     Adds ``segment`` (index, -1 when none), ``kind``, ``label``, ``nominal_velocity_m_s``,
     ``accel_m_s2`` (commanded, NaN when not recorded), ``group``, ``repeat`` and ``agrees``
-    (bool) to a copy of ``regions``.
+    (bool) to a copy of ``regions``. ``explain`` (``region_explainer``) says why a segment
+    had no region; without it the finding names the possible causes.
     """
     out = regions.copy()
     findings: list[Finding] = []
@@ -825,13 +925,14 @@ def match_segments(
     for j in range(len(seg)):
         idx = int(_value(seg, "index", j, j))
         if is_measuring(str(_value(seg, "kind", j, "")), float(s_nom[j])) and idx not in found:
+            why = explain(seg.iloc[j]) if explain is not None else ""
             findings.append(
                 Finding(
                     "warning",
                     "regions",
                     f"segment {idx} ({s_nom[j] * 1e3:+.1f} mm/s, {_value(seg, 'label', j, '')}) "
-                    "has no constant-velocity region in the data (too short, disturbed, or cut "
-                    "by a gap)",
+                    "has no constant-velocity region in the data "
+                    + (f"({why})" if why else "(too short, disturbed, or cut by a gap)"),
                     float(s_start[j]),
                 )
             )

@@ -1,9 +1,10 @@
 """Constant-velocity regions on independent runs with a bench's imperfections (``tests/truth``):
-a noisy CVV current monitor without segment markers, and spring strokes without markers cut
-by lost samples.
+a servo valve's ripple on the actuator, a noisy CVV current monitor without segment markers,
+and spring strokes without markers cut by lost samples.
 
 The truth is the plan: each stroke's constant-velocity part (``GeneratedRun.windows``) is one
-region; the stroke length and speed of the spring cycles are the plan's.
+region; the servo ripple's frequency and amplitude are the bench's (``Artefacts``); the stroke
+length and speed of the spring cycles are the plan's.
 """
 
 from __future__ import annotations
@@ -25,6 +26,29 @@ def _regions_per_window(run, regions) -> tuple[set[int], dict[int, int]]:
         if w is not None:
             hit[w.segment] = hit.get(w.segment, 0) + 1
     return {w.segment for w in run.windows(kinds)}, hit
+
+
+@pytest.mark.slow
+def test_servo_ripple_keeps_every_stroke_one_region(tmp_path_factory):
+    """5 µm at 73 Hz (±2.3 mm/s): every stroke at 18-100 mm/s is one region, not lost or cut
+    into pieces, and a finding names the ripple (frequency within 0.5 Hz, displacement
+    amplitude within 15 %: the sensor's filter and the estimate's leakage)."""
+    run, an = T.analysed("ripple-1k", tmp_path_factory)
+    wanted, hit = _regions_per_window(run, an.regions)
+    assert set(hit) == wanted, f"strokes without a region: {sorted(wanted - set(hit))}"
+    assert all(n == 1 for n in hit.values()), {k: n for k, n in hit.items() if n > 1}
+    said = [f.message for f in an.findings if "periodic ripple" in f.message]
+    assert len(said) == 1, said
+    m = re.search(r"at ([\d.]+) Hz .*±([\d.]+) µm", said[0])
+    assert m is not None, said[0]
+    art = run.artefacts
+    assert abs(float(m.group(1)) - art.servo_ripple_Hz) <= 0.5
+    assert abs(float(m.group(2)) * 1e-6 - art.servo_ripple_m) <= 0.15 * art.servo_ripple_m
+    rates = an.headline.spring
+    assert list(rates["status"]) == ["ok"], rates
+    # and none on a run without one
+    _, plain = T.analysed("spring-2k", tmp_path_factory)
+    assert not [f for f in plain.findings if "periodic ripple" in f.message]
 
 
 @pytest.mark.slow

@@ -4,8 +4,10 @@ files, with the exact truth of every characteristic.
 The bench (all of it written here; nothing from ``rigctl.rig``):
 
 * **Motion**: the plan's setpoint (``plan``), followed by the actuator with a pure servo lag
-  ``SERVO_LAG_S`` (4 ms). The physics runs on a fine grid, ``OVERSAMPLE_HZ`` (≥ 8 kHz) or
-  more, an integer multiple of the DAQ rate.
+  ``SERVO_LAG_S`` (4 ms), optionally plus a servo ripple (a sine of ``servo_ripple_m`` at
+  ``servo_ripple_Hz``, all the time: a servo valve's dither), which the strut's damping and
+  friction feel with the rest of the motion. The physics runs on a fine grid,
+  ``OVERSAMPLE_HZ`` (≥ 8 kHz) or more, an integer multiple of the DAQ rate.
 * **Coil current**: the driver's current follows the command through the coil's L/R time
   constant (first order, ``COIL_TAU_S``); the valve sees that current. The DAQ records the
   *measured* current: that plus PWM ripple (a triangle of ``ripple_A_pp`` at ``ripple_Hz``,
@@ -150,6 +152,10 @@ class Artefacts:
     coil_tau_s: float = COIL_TAU_S
     ripple_A_pp: float = 4e-3
     ripple_Hz: float = 2340.0
+    #: amplitude [m] and frequency [Hz] of a periodic ripple of the actuator's position (a
+    #: servo valve's dither; 5 µm at 73 Hz is ±2.3 mm/s of velocity); 0: none
+    servo_ripple_m: float = 0.0
+    servo_ripple_Hz: float = 73.0
     spikes_per_s: float = 0.0
     spike_N: tuple[float, float] = (2000.0, 4000.0)
     gaps: int = 0
@@ -567,6 +573,10 @@ def generate(
     sp, _, cur_cmd, idx = _setpoint(plan, t)
     x, v, _, _ = _setpoint(plan, t - SERVO_LAG_S)
     x[t < SERVO_LAG_S], v[t < SERVO_LAG_S] = 0.0, 0.0
+    if art.servo_ripple_m > 0:
+        w_r = 2 * math.pi * art.servo_ripple_Hz
+        x = x + art.servo_ripple_m * np.sin(w_r * t)
+        v = v + art.servo_ripple_m * w_r * np.cos(w_r * t)
     sel = _selection_codes(plan, idx)
     if safe_s is not None:
         k0 = round(safe_s / dt_f)

@@ -173,6 +173,21 @@ SPECS: dict[str, Spec] = {
     "friction-2k": Spec(P.friction_plan, 2000.0, REAL, 10),
     "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
+    # a servo valve's dither: 5 µm at 73 Hz (±2.3 mm/s), at 1 kHz, on 18 mm/s strokes and a
+    # slow damping sweep
+    "ripple-1k": Spec(
+        lambda: P.timed(
+            "truth-ripple",
+            "spring cycle and a slow damping sweep",
+            [
+                *P.spring_plan(strokes={"1": 0.02}).segments,
+                *P.damping_plan(velocities=(0.03, 0.05, 0.1), currents=(0.75,)).segments,
+            ],
+        ),
+        1000.0,
+        Artefacts(servo_ripple_m=5e-6, servo_ripple_Hz=73.0),
+        24,
+    ),
     # a noisy current monitor without segment markers: 12 mA rms and 50 mA peak-to-peak PWM
     # ripple at 1130 Hz (aliased to 130 Hz at 1 kHz)
     "damping-1k-no-markers-noisy-current": Spec(
