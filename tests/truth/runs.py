@@ -193,6 +193,35 @@ SPECS: dict[str, Spec] = {
         FLAT_FRICTION,
     ),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
+    # a servo valve's dither: 5 µm at 73 Hz (±2.3 mm/s), at 1 kHz, on 18 mm/s strokes and a
+    # slow damping sweep
+    "ripple-1k": Spec(
+        lambda: P.timed(
+            "truth-ripple",
+            "spring cycle and a slow damping sweep",
+            [
+                *P.spring_plan(strokes={"1": 0.02}).segments,
+                *P.damping_plan(velocities=(0.03, 0.05, 0.1), currents=(0.75,)).segments,
+            ],
+        ),
+        1000.0,
+        Artefacts(servo_ripple_m=5e-6, servo_ripple_Hz=73.0),
+        24,
+    ),
+    # a noisy current monitor without segment markers: 12 mA rms and 50 mA peak-to-peak PWM
+    # ripple at 1130 Hz (aliased to 130 Hz at 1 kHz)
+    "damping-1k-no-markers-noisy-current": Spec(
+        lambda: P.damping_plan(velocities=(0.05, 0.1, 0.2, 0.4), currents=(0.3, 1.2)),
+        1000.0,
+        Artefacts(
+            segment_markers=False, current_noise_A=12e-3, ripple_A_pp=50e-3, ripple_Hz=1130.0
+        ),
+        25,
+    ),
+    # the spring cycles without segment markers, strokes cut by lost samples
+    "spring-2k-no-markers-gaps": Spec(
+        P.spring_plan, 2000.0, Artefacts(segment_markers=False, gaps=10, gap_samples=(3, 8)), 26
+    ),
     # breakaways from strokes at 10, 30 and 100 mm/s, twice each way
     "breakaway-2k": Spec(P.breakaway_plan, 2000.0, Artefacts(model_record=True), 19, SHARP_PEAK),
     # the same strokes started at 25 m/s²: no breakaway the sensors resolve
