@@ -100,3 +100,34 @@ def test_a_list_argument_shows_its_elements_type(command, argument, shown):
     assert result.returncode == 0, result.stderr
     row = next(line for line in result.stdout.splitlines() if f" {argument} " in line)
     assert row.split()[2:4] == [argument, shown], row
+
+
+def test_no_help_text_loses_a_bracketed_word_to_markup():
+    """Help is rendered as rich markup, where "[model]" or "[mm/s]" (a word in brackets that
+    starts in lower case) is taken for a style tag and vanishes from what the user reads: every
+    such bracket in a help text or a command's docstring must be escaped ("\\\\[model]")."""
+    import ast
+    from pathlib import Path
+
+    tag = re.compile(r"(?<!\\)\[[a-z#/@][^\[\]]*\]")
+    found = []
+    for path in sorted((Path(__file__).parents[1] / "rigctl" / "cli").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            texts = []
+            if isinstance(node, ast.keyword) and node.arg == "help":
+                try:
+                    texts.append(ast.literal_eval(node.value))
+                except ValueError:
+                    continue  # an f-string: checked where it is rendered
+            if isinstance(node, ast.FunctionDef) and any(
+                isinstance(d, ast.Call) and getattr(d.func, "attr", "") == "command"
+                for d in node.decorator_list
+            ):
+                texts.append(ast.get_docstring(node) or "")
+            found += [
+                (path.name, node.lineno, m)
+                for t in texts
+                if isinstance(t, str)
+                for m in tag.findall(t)
+            ]
+    assert not found, found

@@ -482,7 +482,7 @@ def analyze(
         typer.Option(
             "--rig",
             help="Rig file the run was made on: its piston area, sensors (which are fitted, "
-            "filters, ranges) and [model] replace the run's own records. Needed for a run "
+            "filters, ranges) and \\[model] replace the run's own records. Needed for a run "
             "that records none.",
         ),
     ] = None,
@@ -531,7 +531,7 @@ def analyze(
         str | None,
         typer.Option(
             "--ref-velocities-mm-s",
-            help="Reference velocities of the headline table [mm/s], comma-separated "
+            help="Reference velocities of the headline table \\[mm/s], comma-separated "
             "(default 50,100,300,500,1000).",
         ),
     ] = None,

@@ -80,7 +80,7 @@ def identify(
         typer.Option(
             "--params",
             help="Parameter file (as analyze --params) whose values the nominal model takes "
-            "over the runs' model record; its [standard_error] table (name = SE) states "
+            "over the runs' model record; its \\[standard_error] table (name = SE) states "
             "uncertainties of nominal values: those of friction_peak_velocity_m_s and "
             "friction_decay_velocity_m_s are carried into the friction levels' SEs (F_s and "
             "F_d are solved together). `identify --out` writes such a table of its own SEs.",
