@@ -141,6 +141,8 @@ def test_the_progress_display_ends_where_the_run_ended(tmp_path):
     )
     assert proc.returncode == 4, proc.stderr
     frame = proc.stderr[: proc.stderr.index("run aborted")]
-    # the first stroke, where the limit tripped: #1 in the plan table, the 2nd of 18 segments
-    assert "#1 (2/18) stroke" in frame, frame
+    # the first stroke, where the limit tripped: #1 in the plan table, the 2nd of 18 segments;
+    # the bench is in its safe state by the last frame, and it says so (its CVV 0 A and valve
+    # state are the hold's, not the segment's)
+    assert "safe state after #1 (2/18)" in frame, frame
     assert "0.0 s elapsed" not in frame

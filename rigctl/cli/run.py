@@ -587,7 +587,11 @@ class _Display:
             # "#" is the segment's index in `rigctl plan` and `rigctl inspect` (0-based), the
             # bracket how far into the plan that is
             description=(
-                f"#{p.segment - 1} ({p.segment}/{p.segments}) {p.kind}" if p.segment else "starting"
+                f"safe state after #{p.segment - 1} ({p.segment}/{p.segments})"
+                if p.safe
+                else f"#{p.segment - 1} ({p.segment}/{p.segments}) {p.kind}"
+                if p.segment
+                else "starting"
             ),
             times=f"{p.elapsed_s:.1f} s elapsed, {p.remaining_s:.1f} s left",
         )

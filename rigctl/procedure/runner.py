@@ -195,6 +195,9 @@ class RunProgress:
     elapsed_s: float  # DAQ time since the first sample
     remaining_s: float  # plan time left
     samples: int
+    #: the bench is in its safe state (the run's end or an abort): the values are the hold's,
+    #: no longer the segment's
+    safe: bool = False
 
 
 @dataclass
@@ -919,6 +922,7 @@ class _Loop:
             elapsed_s=elapsed,
             remaining_s=max(self.plan.duration_s - done_s, 0.0),
             samples=self.result.samples,
+            safe=self.safe,
         )
 
     # --- the ways out --------------------------------------------------------------------------
