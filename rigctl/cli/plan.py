@@ -121,12 +121,25 @@ def plan(
             )
         elif low.size and float(low.min()) < 0.0:
             worst = int(np.argmin(low))
-            console.print(
-                f"note: the model predicts a strut pressure below zero in "
-                f"{int(np.sum(low < 0.0))} segments (lowest {low[worst] / 1e6:.2f} MPa, "
-                f"segment {worst}): the oil would cavitate there, which the model does not "
-                "include; forces in those rebound strokes are less certain"
+            absolute = low[worst] + rig.model.atmospheric_pressure_Pa
+            below = (
+                f"note: the model predicts a strut pressure below atmospheric in "
+                f"{int(np.sum(low < 0.0))} segments (lowest {low[worst] / 1e6:.2f} MPa gauge, "
+                f"{absolute / 1e3:.0f} kPa abs, segment {worst})"
             )
+            if rig.model.cavitation_enabled:
+                tail = (
+                    ": above its cavitation floor of "
+                    f"{rig.model.cavitation_pressure_Pa / 1e3:g} kPa abs, so the model does not "
+                    "cavitate there, but air dissolved in the oil may come out of it; forces in "
+                    "those rebound strokes are less certain"
+                )
+            else:
+                tail = (
+                    ": the oil may cavitate there, and this rig's model has cavitation off; "
+                    "forces in those rebound strokes are less certain"
+                )
+            console.print(below + tail)
     else:
         console.print(model_note)
 

@@ -259,3 +259,18 @@ def test_the_segment_table_fits_the_terminal_without_cutting_numbers(cli, column
     # CVV, duration, peak force and peak pressure: four numbers with two decimals at least
     # (the CVV change may sit on the cell's second line)
     assert len(re.findall(r"(?<![\d.])\d+\.\d\d(?![\d.])", row12)) >= 4, row12
+
+
+def test_a_pressure_below_atmospheric_is_not_called_cavitation_the_model_leaves_out(cli):
+    """The blow-off procedure's fast rebound takes the strut side below atmospheric but not
+    down to the model's cavitation floor: the note gives the absolute pressure and says the
+    model does not cavitate there (it said the model 'does not include' cavitation, which the
+    envelope's note said it does)."""
+    from rigctl.rig.config import load_rig
+
+    r = cli("plan", ROOT / "procedures" / "blowoff.toml")
+    text = " ".join(r.stdout.split())
+    assert "below atmospheric" in text and "kPa abs" in text, text
+    floor = load_rig().model.cavitation_pressure_Pa / 1e3
+    assert f"above its cavitation floor of {floor:g} kPa abs" in text
+    assert "does not include" not in text
