@@ -794,15 +794,21 @@ def _compare_summary(diff_csv: Path, infos: Sequence[RunInfo]) -> None:
     table = pd.read_csv(diff_csv)
     ref = infos[0].key
     others = [r.key for r in infos[1:]]
+    table["velocity_mm_s"] = table["velocity_m_s"] * 1e3  # as analyze prints speeds
+    for k in others:  # a difference beyond COMPARE_SIGMAS of its uncertainty is marked
+        d, u = table[f"diff_N[{k}]"], table[f"diff_u_N[{k}]"]
+        table[f"diff_N[{k}]"] = [
+            _difference(a, b) for a, b in zip(d.astype(float), u.astype(float), strict=True)
+        ]
     cond = [
         ("direction", "direction"),
         ("cvv_current_A", "I [A]"),
         ("accumulators", "acc."),
-        ("velocity_m_s", "v [m/s]"),
+        ("velocity_mm_s", "v [mm/s]"),
     ]
     forces = [(f"force_N[{k}]", f"F {k} [N]") for k in (ref, *others)]
     diffs = [(f"diff_N[{k}]", f"ΔF {k} [N]") for k in others]
-    uncert = [(f"diff_u_N[{k}]", f"±u {k}") for k in others]
+    uncert = [(f"diff_u_N[{k}]", f"±u(ΔF {k})") for k in others]
     # the widest layout that fits: everything, then without the uncertainties, then the
     # reference's force and the differences only
     layouts = [
@@ -817,8 +823,12 @@ def _compare_summary(diff_csv: Path, infos: Sequence[RunInfo]) -> None:
         wide = Measurement.get(console, console.options.update_width(UNBOUNDED_WIDTH), t)
         if wide.maximum <= console.width:
             break
+    t.caption = (
+        f"ΔF: run − run {ref}, ± the standard uncertainty of the difference; "
+        f"* beyond {COMPARE_SIGMAS:g} of it"
+    )
     if left_out:
-        t.caption = f"{left_out} left out to fit the terminal: all in {diff_csv.name}"
+        t.caption += f"; {left_out} left out to fit the terminal: all in {diff_csv.name}"
     if len(table) > MAX_SUMMARY_ROWS:
         more = f"{len(table) - MAX_SUMMARY_ROWS} more rows in {diff_csv.name}"
         t.caption = f"{t.caption}; {more}" if t.caption else more
@@ -834,6 +844,21 @@ def _fv_table(table: Any, cols: Sequence[tuple[str, str]], ref: str) -> Table:
     for row in iter_rows(table[[c for c, _ in cols]].head(MAX_SUMMARY_ROWS)):
         t.add_row(*[_cell(v) for v in row])
     return t
+
+
+#: a difference of two runs this many times its standard uncertainty is marked in compare's table
+COMPARE_SIGMAS = 3.0
+
+
+def _difference(diff: float, u: float) -> str:
+    """A difference of two runs [N] to 0.01 N (never ``-0.00``), marked ``*`` beyond
+    ``COMPARE_SIGMAS`` of its uncertainty ``u``."""
+    if not math.isfinite(diff):
+        return "–"
+    text = f"{diff:.2f}"
+    if float(text) == 0:
+        text = "0.00"
+    return text + (" *" if math.isfinite(u) and abs(diff) > COMPARE_SIGMAS * u else "")
 
 
 def _cell(value: Any) -> str:

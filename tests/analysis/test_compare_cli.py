@@ -120,9 +120,21 @@ def test_headers_are_whole_at_120_columns(three):
     assert all(len(line) <= 120 for line in lines), max(map(len, lines))
     head = next(i for i, line in enumerate(lines) if "direction" in line)
     header = lines[head]
-    for text in ("I [A]", "v [m/s]", "F A [N]", "F B [N]", "F C [N]", "ΔF B [N]", "ΔF C [N]"):
+    for text in ("I [A]", "v [mm/s]", "F A [N]", "F B [N]", "F C [N]", "ΔF B [N]", "ΔF C [N]"):
         assert text in header, header
+    assert "±u(ΔF B)" in header  # the uncertainty of the difference, not of B's force
     assert "…" not in res.stdout
+    # a difference beyond 3 of its uncertainty is marked, and the caption says what * means
+    said = " ".join(res.stdout.split())
+    assert "* beyond 3 of it" in said
+    from rigctl.cli.analyze import MAX_SUMMARY_ROWS
+
+    shown = pd.read_csv(three[1] / "compare_fv.csv").head(MAX_SUMMARY_ROWS)
+    marked = sum(
+        int((shown[f"diff_N[{k}]"].abs() > 3 * shown[f"diff_u_N[{k}]"]).sum()) for k in "BC"
+    )
+    body = "\n".join(line for line in lines[head + 1 :] if line.startswith("│"))
+    assert body.count(" *") == marked, (marked, body)
 
 
 def test_many_runs_leave_columns_to_the_csv_and_say_so(runs):
