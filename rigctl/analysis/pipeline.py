@@ -78,7 +78,7 @@ from rigctl.analysis.regions import (
     region_explainer,
     velocity_ripple,
 )
-from rigctl.analysis.rest import GasRest, check_charge, gas_rests, read_accumulators
+from rigctl.analysis.rest import GasRest, check_charge, gas_rests
 from rigctl.analysis.spring_stream import SpringStream
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
@@ -985,7 +985,7 @@ def _analyze_beside(
     rests = gas_rests(
         samples, kin.velocity, rate, _segment_starts(seg), range(len(samples)), metadata
     )
-    spring, f = check_charge(spring, rests, read_accumulators(samples))
+    spring, f = check_charge(spring, rests)
     findings += f
     loops, f = C.loop_table(samples, seg, model_run.force if model_run else None)
     findings += f
@@ -1442,7 +1442,6 @@ def characterise_in_blocks(
     drops: list[tuple[float, float]] = []  # the pressure drop of each rest (fv.rest_drops)
     slopes: list[RegionSlope] = []  # the load cell on p_strut·A, per region (force_scale)
     rests: list[GasRest] = []  # each accumulator's gas reading at each rest (rest.gas_rests)
-    read: set[int] = set()  # the accumulators whose gas sensor read (rest.read_accumulators)
     n_regions = 0
     largest = 0
     for k, block in enumerate(iter_samples(path, cuts_s=cuts, overlap_s=overlap + lookback)):
@@ -1464,7 +1463,6 @@ def characterise_in_blocks(
         )
         drops += rest_drops(samples, kin.velocity, rate, _segment_starts(seg), own)
         rests += gas_rests(samples, kin.velocity, rate, _segment_starts(seg), own, metadata)
-        read |= set(read_accumulators(samples))
         measurable = measurement_mask(samples, seg, records.events, records.commands)
         t = samples["time_s"].to_numpy(dtype=float)
         # a flag in another block ends control there too, as in the whole run
@@ -1696,7 +1694,7 @@ def characterise_in_blocks(
     findings += f
     said += f
     # the whole run's order: the spring table's, the charge's, the loops' findings
-    spring_tab, f = check_charge(spring_tab, rests, tuple(sorted(read)))
+    spring_tab, f = check_charge(spring_tab, rests)
     findings += f
     said += f + loop_findings
     columns = [np.concatenate(c) for c in zip(*drawn_parts, strict=True)]

@@ -202,13 +202,6 @@ def _refused(why: str) -> pd.DataFrame:
 DRIFT_GROUP_M = 1e-3
 #: a rest's gas reading needs at least this many samples
 DRIFT_MIN_SAMPLES = 50
-#: the velocity is averaged over this [s] before it is held against ``fv.REST_SPEED_M_S``: a
-#: servo holding a position lets the measured velocity scatter by 0.5-1.5 mm/s rms (sensor
-#: noise through the differentiator, the servo's own hunting), which crosses a 1 mm/s bar
-#: every few ms, so no stretch of 0.15 s passes it; averaged over 50 ms that scatter falls
-#: to a few 0.1 mm/s while the piston's settling creep (0.1-1 mm/s, a few kPa/s of the gas
-#: pressure) is kept
-DRIFT_SMOOTH_S = 0.05
 #: fewest rests, and positions met at least twice, a drift is judged from
 DRIFT_MIN_RESTS = 4
 #: the drift is resolved beyond this many standard uncertainties ...
@@ -265,7 +258,7 @@ def gas_rests(
     }
     if not channels:
         return out
-    still = np.abs(_moving_mean(velocity, max(1, round(DRIFT_SMOOTH_S * rate_hz)))) < _rest_speed()
+    still = np.abs(velocity) < _rest_speed()
     for a, b in rest_windows(t, still, rate_hz, split_s, rows):
         if (v1[a:b] != v1[a]).any() or (v2[a:b] != v2[a]).any():
             continue
@@ -279,20 +272,6 @@ def gas_rests(
             fc = _cutoff_hz(metadata, ACCUMULATORS[k][0])
             where = (float(np.nanmedian(x[a:b])), (int(v1[a]), int(v2[a])))
             out.append(_line(k, tt[ok] - mid, y[ok], mid, where, fc))
-    return out
-
-
-def _moving_mean(y: np.ndarray, width: int) -> np.ndarray:
-    """The centred mean of ``y`` over ``width`` samples; NaN where the window is not whole or
-    holds a NaN (no reading is not rest)."""
-    out = np.full(y.size, np.nan)
-    if width <= 1 or y.size < width:
-        return y.astype(float) if width <= 1 else out
-    c = np.cumsum(np.r_[0.0, np.nan_to_num(np.asarray(y, dtype=float), nan=np.inf)])
-    with np.errstate(invalid="ignore"):
-        mean = (c[width:] - c[:-width]) / width
-    half = width // 2
-    out[half : half + mean.size] = mean
     return out
 
 
@@ -410,44 +389,9 @@ def _drift_of(k: int, rs: list[GasRest]) -> ChargeDrift:
     j = len(groups)
     lam, lam_u = float(coef[j]), math.sqrt(float(cov[j, j]))
     tau, tau_u = float(coef[j + 1]), math.sqrt(float(cov[j + 1, j + 1]))
-    lam_u *= _group_spread(design, w, y, gi, counts, j)
     settled = float(np.exp(coef[gi[0]]))
     drifting = abs(lam) > DRIFT_SIGMAS * lam_u and abs(lam) * span > DRIFT_MIN_REL
     return ChargeDrift(k, -lam, lam_u, tau, tau_u, settled, len(rs), span, drifting, "")
-
-
-def _group_spread(
-    design: np.ndarray, w: np.ndarray, y: np.ndarray, gi: np.ndarray, counts: list[int], j: int
-) -> float:
-    """The Birge ratio (≥ 1) of the drift each position met more than once gives on its own
-    (the fit with one λ per such group, τ shared): what a common λ's standard uncertainty is
-    scaled by when the groups disagree beyond their errors. A leak lowers every position's
-    charge alike; what a single τ does not follow (the piston's settling creep at rest, a
-    relaxation that is not one exponential) moves the settled pressures of a compressed and
-    an extended position in opposite directions, so the groups' disagreement measures it."""
-    many = [g for g, c in enumerate(counts) if c >= 2]
-    if len(many) < 2:
-        return 1.0
-    t = -design[:, j]
-    cols = (
-        [design[:, g] for g in range(j)]
-        + [np.where(gi == g, -t, 0.0) for g in many]
-        + [design[:, k] for k in range(j + 1, design.shape[1])]
-    )
-    d2 = np.column_stack(cols) * w[:, None]
-    if len(y) <= d2.shape[1] or np.linalg.matrix_rank(d2) < d2.shape[1]:
-        return 1.0
-    coef, *_ = np.linalg.lstsq(d2, y * w, rcond=None)
-    resid = y * w - d2 @ coef
-    chi2 = max(1.0, float(resid @ resid) / (len(y) - d2.shape[1]))
-    cov = np.linalg.inv(d2.T @ d2) * chi2
-    lam = coef[j : j + len(many)]
-    c = cov[j : j + len(many), j : j + len(many)]
-    ones = np.ones(len(many))
-    ci = np.linalg.inv(c)
-    mean = float(ones @ ci @ lam) / float(ones @ ci @ ones)
-    dev = lam - mean
-    return max(1.0, math.sqrt(float(dev @ ci @ dev) / (len(many) - 1)))
 
 
 def drift_findings(drifts: list[ChargeDrift]) -> list[Finding]:
@@ -506,36 +450,7 @@ def mark_drifting(spring: pd.DataFrame, drifts: list[ChargeDrift]) -> pd.DataFra
     return spring.assign(status=spring["status"].where(~m, CHARGE_DRIFT_STATUS))
 
 
-def read_accumulators(samples: pd.DataFrame) -> tuple[int, ...]:
-    """The accumulators whose gas-side sensor read at all in ``samples``."""
-    return tuple(
-        k
-        for k, (ch, _) in ACCUMULATORS.items()
-        if ch in samples.columns and np.isfinite(samples[ch].to_numpy(dtype=float)).any()
-    )
-
-
-def check_charge(
-    spring: pd.DataFrame, rests: list[GasRest], read: tuple[int, ...] = ()
-) -> tuple[pd.DataFrame, list[Finding]]:
-    """``charge_drift`` of the rests, its findings and the spring table marked by it; an
-    accumulator of ``read`` (its gas sensor read) with no rest at all is said not judged, so
-    that a run whose rests were all missed does not pass for a tight charge."""
-    from rigctl.analysis.fv import REST_MIN_S, REST_SETTLE_S
-
+def check_charge(spring: pd.DataFrame, rests: list[GasRest]) -> tuple[pd.DataFrame, list[Finding]]:
+    """``charge_drift`` of the rests, its findings and the spring table marked by it."""
     drifts = charge_drift(rests)
-    findings = drift_findings(drifts)
-    seen = {d.accumulator for d in drifts}
-    for k in read:
-        if k not in seen:
-            findings.append(
-                Finding(
-                    "info",
-                    "charge",
-                    f"accumulator {k}: its gas charge through the run is not judged: no rest "
-                    f"(|velocity| averaged over {DRIFT_SMOOTH_S * 1e3:g} ms below "
-                    f"{_rest_speed() * 1e3:g} mm/s for {REST_SETTLE_S + REST_MIN_S:g} s, the "
-                    f"valves unchanged, {DRIFT_MIN_SAMPLES} readings) was found",
-                )
-            )
-    return mark_drifting(spring, drifts), findings
+    return mark_drifting(spring, drifts), drift_findings(drifts)

@@ -211,9 +211,6 @@ class Artefacts:
     #: fraction of accumulator 1's gas mass lost per second past its seal (a leak: m(t) =
     #: m0·exp(−λ·t)); only with ``gas_time_constant_s``
     gas_leak_per_s: float = 0.0
-    #: the displacement's white noise at the DAQ [m]; None: ``NOISE``'s. A noisier LVDT makes
-    #: the measured velocity at rest scatter as a servo-held actuator's does
-    displacement_noise_m: float | None = None
     #: (start, end) [°C]: an oil thermometer read as a slow channel (``/rig/conditions``, one
     #: mean every ``OIL_READING_S``, as an imported logger's), the oil warming linearly from
     #: start to end over the run; the strut's forces do not depend on it
@@ -632,10 +629,7 @@ def generate(
             filtered[id(y)] = _butterworth(src, order, fc, dt_f)[::k_over]
         yf = filtered[id(y)]
         if art.noise:
-            sd = NOISE[name]
-            if name == "displacement" and art.displacement_noise_m is not None:
-                sd = art.displacement_noise_m
-            yf = yf + rng.normal(0.0, sd, yf.size)
+            yf = yf + rng.normal(0.0, NOISE[name], yf.size)
         daq[name] = yf
     daq["p_strut"] = daq["p_strut"] * art.p_strut_gain + art.p_strut_offset_Pa
     for name in daq:

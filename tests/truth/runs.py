@@ -44,13 +44,6 @@ SHARP_PEAK = replace(
 #: the thermal gas' time constant [s] and leak [1/s] of the "thermal-*" runs
 THERMAL_TAU_S = 2.0
 LEAK_PER_S = 5e-4
-#: ... and of the "thermal-smoke-*" runs: the simulated bench's τ, and its ``gas-leak`` fault
-#: at ``rate_pct_s=0.5`` (about 12 % of the gas over a smoke run)
-SMOKE_TAU_S = 5.8
-SMOKE_LEAK_PER_S = 5e-3
-#: ... with an LVDT noisier than ``bench.NOISE``'s (the measured velocity at rest scattering by
-#: about 1 mm/s rms, as the simulated bench's servo-held actuator's does)
-SMOKE_LVDT_NOISE_M = 30e-6
 
 #: the truth strut with no stick-slip peak and no viscous rise: a Coulomb level from rest
 #: (F_S = F_C), as on a seal whose breakaway is its sliding friction
@@ -310,25 +303,6 @@ SPECS: dict[str, Spec] = {
         1000.0,
         Artefacts(gas_time_constant_s=THERMAL_TAU_S, gas_leak_per_s=LEAK_PER_S, model_record=True),
         20,
-    ),
-    # a smoke-like run (strokes to ±30 mm at 50, 200 and 400 mm/s, twice, 0.5 s at rest after
-    # each) at 2 kHz with the sensors' noise, whose measured velocity at rest scatters past
-    # the 1 mm/s rest bar: accumulator 1 leaking 0.5 %/s, and tight
-    "thermal-smoke-leak-2k": Spec(
-        lambda: P.thermal_spring_plan(speeds=(0.05, 0.2, 0.4), length=0.03, repeats=2),
-        2000.0,
-        Artefacts(
-            gas_time_constant_s=SMOKE_TAU_S,
-            gas_leak_per_s=SMOKE_LEAK_PER_S,
-            displacement_noise_m=SMOKE_LVDT_NOISE_M,
-        ),
-        23,
-    ),
-    "thermal-smoke-2k": Spec(
-        lambda: P.thermal_spring_plan(speeds=(0.05, 0.2, 0.4), length=0.03, repeats=2),
-        2000.0,
-        Artefacts(gas_time_constant_s=SMOKE_TAU_S, displacement_noise_m=SMOKE_LVDT_NOISE_M),
-        24,
     ),
     "thermal-slow-1k": Spec(
         lambda: P.thermal_spring_plan(speeds=(0.003,)),
