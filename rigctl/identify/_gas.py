@@ -66,7 +66,11 @@ step from the joint solution on its residuals alone, in the parameters it determ
 * a run whose residual RMS on a gas channel, fitted on its own, exceeds ``MAX_NOISE_RATIO``
   times that transducer's stated noise SD (the run's calibration record; without one the run
   is not judged so, and the message says the RMS only) is one the model cannot follow: left
-  out (misfit² = RMS² − noise²: at 3x the model's error has 8 times the noise's variance);
+  out (misfit² = RMS² − noise²: at 3x the model's error has 8 times the noise's variance).
+  On the channel of an accumulator whose charge these runs leave at its nominal (closed and at
+  rest, say) the residual's mean is taken out first: that level is the nominal charge's
+  error, not the model's (a sealed accumulator 2 at 6.55 MPa against 6.5 vetoed the charge of
+  accumulator 1, the only one stroked);
 * of the others, with three or more runs, the one whose own estimates differ most from those
   of the other runs together (χ² = dᵀ(C_run + C_others)⁻¹d over the parameters both determine)
   is left out when its χ² probability is below ``P_OUTLIER`` over the number of runs tested
@@ -103,6 +107,7 @@ while the piston moved (``MIN_STROKE_M``).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -775,9 +780,13 @@ def _run_checks(fit: _Fit) -> list[_RunCheck]:
         systematic = ""
         for c in np.unique(channel):
             part = own.r[channel == c]
+            k = fit.rows.channel_name[c].rsplit(" ", 1)[1]
+            if _charge_of(k) not in fit.free:
+                # the accumulator's charge is held (not excited: closed and at rest, say): its
+                # level is the nominal charge's error, no misfit of the model; its shape is
+                part = part - float(np.mean(part))
             rms = float(np.sqrt(np.mean(part**2)))
             noise = fit.rows.noise[c]
-            k = fit.rows.channel_name[c].rsplit(" ", 1)[1]
             if math.isfinite(noise) and not (rms / noise <= ratio):
                 ratio = rms / noise
                 worst = (
@@ -795,6 +804,13 @@ def _run_checks(fit: _Fit) -> list[_RunCheck]:
             )
         )  # fmt: skip
     return out
+
+
+def _charge_of(channel: str) -> str:
+    """The charge parameter of a gas channel's accumulator (``p_acc2_gas`` ->
+    ``acc2_charge_pressure_Pa``); "" for another channel."""
+    match = re.fullmatch(r"p_acc(\d)_gas", channel)
+    return f"acc{match.group(1)}_charge_pressure_Pa" if match else ""
 
 
 def _systematic_words(r: np.ndarray, ratio: float) -> str:

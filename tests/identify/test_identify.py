@@ -347,3 +347,43 @@ def test_zero_current_area_carries_its_standard_error(identified):
     assert re.search(
         r"C_d\*A_p = A_tot\(0 A\) = [\d.]+ mm2 \(SE [\d.e+-]+ mm2, \d+ points\)", words
     )
+
+
+ACC1_ONLY = """
+name = "id-acc1"
+description = "Accumulator 1 stroked slow and fast; accumulator 2 closed and at rest throughout"
+start_mm = 0
+[defaults]
+accel_m_s2 = 5.0
+dwell_s = 2.0
+cvv_current_A = 1.5
+accumulators = "1"
+[[step]]
+kind = "cycle"
+label = "accumulator 1 slow"
+between_mm = [-30, 30]
+velocity_mm_s = 20
+[[step]]
+kind = "cycle"
+label = "accumulator 1 fast"
+between_mm = [-30, 30]
+velocity_mm_s = 200
+"""
+
+
+def test_a_closed_accumulator_off_its_nominal_charge_does_not_veto_the_other(sim_runs, tmp_path):
+    """A run on accumulator 1 alone, accumulator 2 closed and at rest at its true charge
+    (6.62 MPa against the nominal 6.5): its gas reading misses the nominal by 120 kPa, a
+    constant the runs do not excite. It must not make the model 'unable to follow' the run:
+    accumulator 1's charge is identified and holds the truth, accumulator 2's stays nominal."""
+    from rigctl.identify import identify
+
+    rig = sorted(sim_runs["gas"].parents[1].glob("rig.toml"))[0]
+    run = _run(tmp_path, "acc1", ACC1_ONLY, 11, rig)
+    result = identify([run], only=("gas",))
+    (gas,) = [g for g in result.groups if g.group == "gas"]
+    est = {e.name: e for e in gas.estimates}
+    assert not gas.left_out, gas.left_out  # (it was left out: "the model cannot follow")
+    e = est["acc1_charge_pressure_Pa"]
+    assert e.low <= TRUTH["acc1_charge_pressure_Pa"] <= e.high, (e.value, e.low, e.high)
+    assert "acc2_charge_pressure_Pa" in {u.name for u in gas.undetermined}
