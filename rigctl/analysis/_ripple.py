@@ -15,7 +15,8 @@ to look past it.
 How
 ---
 The velocity of each contiguous block is cut into pieces of ``RIPPLE_SEGMENT_S`` (half
-overlapping, each detrended: a constant velocity or a steady ramp leaves nothing), each piece's
+overlapping, each detrended: a constant velocity or a steady ramp leaves nothing; at most
+``RIPPLE_MAX_PIECES``, evenly spread), each piece's
 Hann-windowed periodogram taken, and the median over the pieces kept (a median, not Welch's
 mean: the pieces with a reversal carry a broad spectrum that would bury a line, and they are a
 minority). A *ripple line* is the strongest bin between ``RIPPLE_MIN_HZ`` and a quarter of the
@@ -56,6 +57,9 @@ RIPPLE_NEIGHBOUR_FRACTION = 0.25
 RIPPLE_LINE_BINS = 3
 #: fewest pieces for a median spectrum
 RIPPLE_MIN_PIECES = 8
+#: most pieces taken (evenly spread over the run): the median of 400 spectra is as sure of a
+#: line as that of 7200 (an hour at 2 kHz), which took 1.1 s and 230 MB
+RIPPLE_MAX_PIECES = 400
 
 
 @dataclass(frozen=True)
@@ -116,6 +120,9 @@ def find_ripple(
             starts.extend(range(a, b - n_piece + 1, hop))
     if len(starts) < RIPPLE_MIN_PIECES:
         return None
+    if len(starts) > RIPPLE_MAX_PIECES:
+        pick = np.linspace(0, len(starts) - 1, RIPPLE_MAX_PIECES).round().astype(int)
+        starts = [starts[i] for i in pick]
     idx = np.asarray(starts)[:, None] + np.arange(n_piece)[None, :]
     pieces = velocity[idx]
     # detrend each piece (least-squares line)

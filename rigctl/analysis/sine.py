@@ -348,7 +348,6 @@ def analyze_sine(
         if "force" in samples.columns
         else np.full(t.size, np.nan)
     )
-    f, spikes = _despiked(f)
     cur = samples["cvv_current"].to_numpy(dtype=float)
     v1 = samples["valve1"].to_numpy().astype(bool)
     v2 = samples["valve2"].to_numpy().astype(bool)
@@ -363,6 +362,7 @@ def analyze_sine(
     )
     if has_markers and len(sine_segs) == 0:
         return None
+    f, spikes = _despiked(f)  # (a Hampel filter of the whole run: only where sines may be)
 
     # a record written by another tool may lack the sine fields: the cycle's own length is then
     # its period, and the settings' settling cycles count (both said in the findings)
