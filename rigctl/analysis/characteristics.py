@@ -1470,6 +1470,20 @@ def _still_of(region: Any) -> float:
     return min(BREAKAWAY_STILL_M_S, 0.5 * abs(float(region.velocity_m_s)))
 
 
+def speed_groups(speed: np.ndarray, rel: float) -> list[np.ndarray]:
+    """The indices of ``speed`` (finite, ≥ 0) in groups of one test speed, slowest first: sorted,
+    a speed at most ``rel`` above its group's slowest joins the group, else starts the next (the
+    repeats of one commanded speed, or the pieces of one stroke, measure a few µm/s apart)."""
+    order = np.argsort(speed, kind="stable")
+    groups: list[list[int]] = []
+    for i in order.tolist():
+        if groups and speed[i] <= speed[groups[-1][0]] * (1.0 + rel):
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    return [np.asarray(g, dtype=np.int64) for g in groups]
+
+
 def _friction_plateau(speed: np.ndarray, values: np.ndarray, candidate: np.ndarray) -> np.ndarray:
     """The regions of the speed groups (``SPEED_GROUP_REL``) whose median |friction| lies within
     ``FRICTION_PLATEAU_N`` of the lowest group's: the dynamic level's plateau."""
@@ -1477,13 +1491,7 @@ def _friction_plateau(speed: np.ndarray, values: np.ndarray, candidate: np.ndarr
     idx = np.nonzero(candidate & np.isfinite(values))[0]
     if idx.size == 0:
         return out
-    order = idx[np.argsort(speed[idx])]
-    groups: list[list[int]] = []
-    for i in order:
-        if groups and speed[i] <= speed[groups[-1][0]] * (1.0 + SPEED_GROUP_REL):
-            groups[-1].append(int(i))
-        else:
-            groups.append([int(i)])
+    groups = [idx[g] for g in speed_groups(speed[idx], SPEED_GROUP_REL)]
     level = [float(np.median(np.abs(values[g]))) for g in groups]
     low = min(level)
     for g, lv in zip(groups, level, strict=True):
@@ -1812,16 +1820,9 @@ def spring_speed_steps(slow: pd.DataFrame) -> np.ndarray:
     has_nominal = np.isfinite(nominal) & (nominal > 0)
     speed = np.where(has_nominal, nominal, measured)
     free = np.nonzero(~has_nominal & np.isfinite(measured))[0]
-    if free.size:
-        order = free[np.argsort(measured[free], kind="stable")]
-        first = 0
-        for k in range(1, order.size + 1):
-            if k == order.size or measured[order[k]] > measured[order[first]] * (
-                1.0 + SPEED_GROUP_REL
-            ):
-                members = order[first:k]
-                speed[members] = float(np.median(measured[members]))
-                first = k
+    for group in speed_groups(measured[free], SPEED_GROUP_REL):
+        members = free[group]
+        speed[members] = float(np.median(measured[members]))
     return np.round(speed / SPRING_SPEED_STEP_M_S).astype(np.int64)
 
 

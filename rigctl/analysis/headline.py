@@ -73,7 +73,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rigctl.analysis.characteristics import RATE_NOT_REMOVED, RATE_REMOVED, SPRING_BIN_M
+from rigctl.analysis.characteristics import (
+    RATE_NOT_REMOVED,
+    RATE_REMOVED,
+    SPRING_BIN_M,
+    speed_groups,
+)
 from rigctl.analysis.constants import Constants
 from rigctl.analysis.findings import Finding, iter_rows
 from rigctl.analysis.rest import CHARGE_DRIFT_STATUS
@@ -212,18 +217,12 @@ def _ok_points(fv: pd.DataFrame) -> np.ndarray:
 
 
 def _speed_keys(speeds: np.ndarray) -> np.ndarray:
-    """One key per test speed: sorted, a speed within ``REPEAT_SPEED_REL`` of the first of the
-    current cluster joins it (repeats of one stroke speed measured 0.0501437 and 0.0501567 m/s,
-    which rounding to 0.1 mm/s split into two conditions), else starts the next; a key is its
-    cluster's first speed."""
-    order = np.argsort(speeds, kind="stable")
+    """One key per test speed (``characteristics.speed_groups`` within ``REPEAT_SPEED_REL``:
+    repeats of one stroke speed measured 0.0501437 and 0.0501567 m/s, which rounding to
+    0.1 mm/s split into two conditions): the group's slowest speed."""
     keys = np.empty(speeds.size)
-    first = math.nan
-    for i in order:
-        s = float(speeds[i])
-        if not (math.isfinite(first) and s - first <= REPEAT_SPEED_REL * first):
-            first = s
-        keys[i] = first
+    for group in speed_groups(speeds, REPEAT_SPEED_REL):
+        keys[group] = speeds[group[0]]
     return keys
 
 
