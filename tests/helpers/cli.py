@@ -27,6 +27,7 @@ import traceback
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -153,6 +154,30 @@ def _warnings_as_in_a_new_interpreter() -> Iterator[None]:
         yield
 
 
+def _command_built_once() -> None:
+    """Make typer's ``CliRunner`` build rigctl's click command once per interpreter.
+
+    ``CliRunner.invoke`` turns the typer app into a click command on every call: it reads
+    every command function's signature and type hints (~50 ms), which over the suite's
+    thousand in-process commands was a minute of CPU. The command is the same object
+    ``rigctl`` builds at start-up (``typer.main.get_command``), built from the same
+    functions; only the rebuilding is skipped."""
+    import typer.testing
+
+    build = typer.testing._get_command
+    if getattr(build, "rigctl_once", False):
+        return
+    built: dict[int, Any] = {}
+
+    def once(app: Any) -> Any:
+        if id(app) not in built:
+            built[id(app)] = (app, build(app))
+        return built[id(app)][1]
+
+    once.rigctl_once = True  # type: ignore[attr-defined]
+    typer.testing._get_command = once
+
+
 def _run_in_process(
     args: tuple[str | os.PathLike[str], ...],
     cwd: Path | None,
@@ -163,6 +188,7 @@ def _run_in_process(
 
     from rigctl.cli import app
 
+    _command_built_once()
     argv = [str(a) for a in args]
     handlers = {s: signal.getsignal(s) for s in _SIGNALS}
     environ = dict(os.environ)
