@@ -268,7 +268,7 @@ def test_a_second_batch_skips_the_runs_that_are_up_to_date(batch):
     assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before
 
 
-def test_up_to_date_needs_the_same_file_rigctl_and_options(batch):
+def test_up_to_date_needs_the_same_file_rigctl_libraries_and_options(batch):
     from rigctl.cli._batch import Job, file_sha256, is_up_to_date, options_dict
 
     root, _, _ = batch
@@ -309,6 +309,20 @@ def test_up_to_date_needs_the_same_file_rigctl_and_options(batch):
     unnamed = {k: v for k, v in manifest.items() if k != "rigctl_code_sha256"}
     (other / "batch.json").write_text(json.dumps(unnamed))
     assert not is_up_to_date(Job(job.path, str(other), job.run_id), sha, options)
+    # the same code under another numpy (an upgrade between two batches): not up to date
+    from importlib.metadata import version
+
+    assert manifest["libraries"]["numpy"] == version("numpy")
+    assert set(manifest["libraries"]) == {"numpy", "scipy", "pandas", "numba"}
+    libs = root / "other-libraries"
+    shutil.copytree(Path(job.out_dir), libs)
+    upgraded = manifest | {"libraries": manifest["libraries"] | {"numpy": "0.0.1"}}
+    (libs / "batch.json").write_text(json.dumps(upgraded))
+    assert not is_up_to_date(Job(job.path, str(libs), job.run_id), sha, options)
+    (libs / "batch.json").write_text(
+        json.dumps({k: v for k, v in manifest.items() if k != "libraries"})
+    )
+    assert not is_up_to_date(Job(job.path, str(libs), job.run_id), sha, options)
 
 
 def _figures(folder: Path) -> list[str]:

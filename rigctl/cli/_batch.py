@@ -7,14 +7,17 @@ characteristics as ``characteristics.parquet`` and a manifest, ``batch.json``, a
 into a temporary folder that is renamed into place when complete (``write_folder``):
 
     {"file": ..., "sha256": ..., "rigctl": ..., "rigctl_code_sha256": ...,
-     "characteristics_layout": 4, "options": {...}, "analysed_utc": ...}
+     "libraries": {"numpy": ..., ...}, "characteristics_layout": 4, "options": {...},
+     "analysed_utc": ...}
 
 ``rigctl_code_sha256`` is a hash of the rigctl package's own files (``code_sha256``): two
 checkouts of one version (the same ``rigctl`` version string) that compute different numbers
-have different hashes. A run is up to date, and skipped, when its manifest has the file's
-SHA-256, this rigctl's version and code hash, the same characteristics layout and the same
-options, and its characteristics file is there; for the figures, a folder with figures serves a
-batch without them, never the reverse.
+have different hashes. ``libraries`` are the versions of the numerical libraries the analysis
+computes with (``NUMERIC_LIBRARIES``: their filters, fits, medians and compiled loops are part
+of every number). A run is up to date, and skipped, when its manifest has the file's
+SHA-256, this rigctl's version and code hash, the same library versions, the same
+characteristics layout and the same options, and its characteristics file is there; for the
+figures, a folder with figures serves a batch without them, never the reverse.
 
 A task runs only on the rigctl that started the batch: the batch hands each task its own code
 hash (``RigctlCode``), and a worker whose imported rigctl hashes otherwise (another checkout
@@ -92,6 +95,12 @@ FIGURES = "figures"
 #: sources and written by whoever imports them (they differ between two copies of one code)
 _CACHE_DIR = "__pycache__"
 _CACHE_SUFFIXES = (".pyc", ".pyo", ".nbi", ".nbc")
+#: the distributions whose numerics are in every number an analysis writes (numpy's and scipy's
+#: filters, fits and linear algebra, pandas' group statistics, numba's compiled loops); a run
+#: analysed under another version of any of them is not up to date: an upgrade that changes a
+#: median's tie rule or a filter's edge handling changes the results, and a batch re-analyses
+#: the runs rather than mix two versions' numbers in one dataset
+NUMERIC_LIBRARIES = ("numpy", "scipy", "pandas", "numba")
 
 
 def code_sha256() -> str:
@@ -99,6 +108,15 @@ def code_sha256() -> str:
     import rigctl
 
     return package_sha256(Path(rigctl.__file__).resolve().parent)
+
+
+@functools.cache
+def library_versions() -> dict[str, str]:
+    """The installed version of each of ``NUMERIC_LIBRARIES`` (distribution metadata, as pip
+    reports it), in that order."""
+    from importlib.metadata import version
+
+    return {name: version(name) for name in NUMERIC_LIBRARIES}
 
 
 @functools.cache
@@ -237,6 +255,7 @@ def _manifest_of(job: Job, sha256: str, options: dict[str, Any]) -> dict[str, An
         "sha256": sha256,
         "rigctl": __version__,
         "rigctl_code_sha256": code_sha256(),
+        "libraries": library_versions(),
         "characteristics_layout": CHARACTERISTICS_LAYOUT,
         "options": options,
     }
@@ -244,7 +263,7 @@ def _manifest_of(job: Job, sha256: str, options: dict[str, Any]) -> dict[str, An
 
 def is_up_to_date(job: Job, sha256: str, options: dict[str, Any]) -> bool:
     """The manifest in the run's analysis folder matches the file, rigctl (its version and its
-    code hash) and the options.
+    code hash), the numerical libraries' versions and the options.
 
     The figures option matches when the folder has at least what is asked: a folder with
     figures is up to date for a batch without (the tables are the same either way), a folder
@@ -255,7 +274,7 @@ def is_up_to_date(job: Job, sha256: str, options: dict[str, Any]) -> bool:
     except (OSError, ValueError):
         return False
     wanted = _manifest_of(job, sha256, options)
-    keys = ("sha256", "rigctl", "rigctl_code_sha256", "characteristics_layout")
+    keys = ("sha256", "rigctl", "rigctl_code_sha256", "libraries", "characteristics_layout")
     same = all(manifest.get(key) == wanted[key] for key in keys)
     had = manifest.get("options")
     if not isinstance(had, dict) or not isinstance(had.get(FIGURES), bool):

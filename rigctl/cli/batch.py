@@ -239,7 +239,8 @@ def analyze(
 
     Each run gets its analysis folder as `rigctl analyze --out` writes it (tables, figures
     unless --no-figures, report.html), plus characteristics.parquet and a manifest (batch.json:
-    file SHA-256, rigctl version and a hash of its code, options). A run whose manifest matches
+    file SHA-256, rigctl version and a hash of its code, the numpy, scipy, pandas and numba
+    versions, options). A run whose manifest matches
     is up to date and skipped. A run that fails is reported in one line and the batch goes on.
     Then the F–V points, friction, spring and blow-off results of every run analysed into --out,
     by this batch and by earlier ones, go into one Parquet dataset (the characteristics folder
