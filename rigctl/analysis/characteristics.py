@@ -1684,7 +1684,7 @@ def spring_table(
     slow = spring_regions(regions)
     if len(slow) == 0:
         return pd.DataFrame(columns=SPRING_COLUMNS), spring_empty_findings(len(regions))
-    keys, xs, springs, loads, models = spring_samples(
+    keys, xs, springs, loads, models, crossed = spring_samples(
         samples, slow, piston_area_m2, model_spring_force
     )
     from rigctl.analysis import _robust
@@ -1696,8 +1696,9 @@ def spring_table(
         return finite_mean(*_robust.finite_sums(inv, values, uniq.size))
 
     stats = _bin_line_stats(inv, uniq.size, xs, springs)
+    regions_per_bin = np.bincount(np.searchsorted(uniq, crossed), minlength=uniq.size)
     table, findings = spring_frame(
-        uniq, count, mean(xs), stats, mean(loads), mean(models), isothermal
+        uniq, count, mean(xs), stats, mean(loads), mean(models), isothermal, regions_per_bin
     )
     return table, spring_tolerance_findings(*spring_over_limit(slow)) + findings
 
@@ -1756,14 +1757,15 @@ def spring_samples(
     slow: pd.DataFrame,
     piston_area_m2: float,
     model_spring_force: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The samples of the ``slow`` regions with a displacement, in region and sample order:
-    (bin key, displacement, spring force, load cell, model spring force or NaN). The key is one
-    integer per (speed, selection, direction, bin): ``((speed·4 + selection)·2 + direction)·
-    _BIN_SPAN + bin + _BIN_SPAN/2``, speed in steps of ``SPRING_SPEED_STEP_M_S``."""
+    (bin key, displacement, spring force, load cell, model spring force or NaN), and the bin
+    keys each region crosses, once per region (how many regions a bin's samples come from).
+    The key is one integer per (speed, selection, direction, bin): ``((speed·4 + selection)·2
+    + direction)·_BIN_SPAN + bin + _BIN_SPAN/2``, speed in steps of ``SPRING_SPEED_STEP_M_S``."""
     ch = ChannelView.of(samples)
     names = SPRING_SELECTIONS
-    keys, xs, springs, loads, models = [], [], [], [], []
+    keys, xs, springs, loads, models, crossed = [], [], [], [], [], []
     steps = spring_speed_steps(slow)
     for r, step in zip(iter_rows(slow), steps.tolist(), strict=True):
         a, b = int(r.start), int(r.stop)
@@ -1775,6 +1777,7 @@ def spring_samples(
         bins = np.round(x[ok] / SPRING_BIN_M).astype(np.int64)
         group = (step * len(names) + sel) * 2 + direction
         keys.append(group * _BIN_SPAN + bins + _BIN_SPAN // 2)
+        crossed.append(np.unique(keys[-1]))
         xs.append(x[ok])
         springs.append((down.values * piston_area_m2)[ok])
         loads.append(ch.force[a:b][ok])
@@ -1785,16 +1788,20 @@ def spring_samples(
         )
     if not keys:
         empty = np.zeros(0)
-        return np.zeros(0, np.int64), empty, empty, empty, empty
+        return np.zeros(0, np.int64), empty, empty, empty, empty, np.zeros(0, np.int64)
     return (
         np.concatenate(keys),
         np.concatenate(xs),
         np.concatenate(springs),
         np.concatenate(loads),
         np.concatenate(models),
+        np.concatenate(crossed),
     )
 
 
+#: a spring bin's residuals are "autocorrelated" in its status' words from this lag-1 ρ on:
+#: n_eff is then at most a ninth of the samples (n·(1 − ρ)/(1 + ρ), ρ = 0.8)
+STRONG_AUTOCORRELATION = 0.8
 #: the accumulator selections in the order of the spring table's bin keys
 SPRING_SELECTIONS = ("1", "2", "both", "none")
 
@@ -1826,6 +1833,28 @@ def spring_speed_steps(slow: pd.DataFrame) -> np.ndarray:
     return np.round(speed / SPRING_SPEED_STEP_M_S).astype(np.int64)
 
 
+def too_few_samples_status(n_used: float, n_eff: float, n_regions: int) -> str:
+    """Why a spring bin has too few samples, in words. Its standard error counts the kept
+    samples as n_eff = n·(1 − ρ)/(1 + ρ) independent ones (ρ the lag-1 autocorrelation of the
+    residuals about the bin's line, in sample order: ``bin_line_finish``), so ρ follows from
+    n and n_eff: ρ = (n − n_eff)/(n + n_eff). A bin crossed by a few strokes whose forces
+    differ from stroke to stroke (the gas' temperature, friction) has residuals that are one
+    offset per stroke, ρ near 1 and n_eff of the order of the strokes; a bin of a few samples
+    (the stroke's ends) has a small n."""
+    rho = (n_used - n_eff) / (n_used + n_eff) if n_used + n_eff > 0 else 0.0
+    crossed = f"crossed by {n_regions} stroke{'s' if n_regions != 1 else ''}"
+    why = (
+        f"its residuals are autocorrelated (lag-1 ρ = {rho:.2f}: offsets from stroke to "
+        f"stroke), {crossed}"
+        if rho >= STRONG_AUTOCORRELATION
+        else crossed
+    )
+    return (
+        f"too few samples ({n_eff:.1f} effective of {n_used:.0f} < {MIN_EFFECTIVE_SAMPLES:g}: "
+        f"{why})"
+    )
+
+
 def finite_mean(n: np.ndarray, total: np.ndarray) -> np.ndarray:
     """Per bin: the mean of the finite values from their count and sum (NaN without one)."""
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -1841,8 +1870,10 @@ def spring_frame(
     load_mean: np.ndarray,
     model_mean: np.ndarray,
     isothermal: Mapping[str, Any] | None,
+    regions_per_bin: np.ndarray,
 ) -> tuple[pd.DataFrame, list[Finding]]:
-    """The spring table of bins ``uniq`` (sorted keys) from their per-bin figures."""
+    """The spring table of bins ``uniq`` (sorted keys) from their per-bin figures;
+    ``regions_per_bin``: how many slow regions each bin's samples come from."""
     findings: list[Finding] = []
     names = SPRING_SELECTIONS
     spring_mean, spring_std, spring_se, n_used, n_rejected, n_eff = stats
@@ -1855,7 +1886,12 @@ def spring_frame(
             "too few samples",
             np.where(spring_se <= limit, "ok", "uncertain"),
         ),
-    )
+    ).astype(object)
+    few = np.nonzero(status == "too few samples")[0]
+    status[few] = [
+        too_few_samples_status(float(n_used[i]), float(n_eff[i]), int(regions_per_bin[i]))
+        for i in few
+    ]
     group = uniq // _BIN_SPAN
     sel_dir = group % (2 * len(names))
     table = pd.DataFrame(

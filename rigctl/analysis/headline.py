@@ -30,16 +30,31 @@ of the report, each value with its uncertainty, the count behind it and a status
 * **Blow-off** per current: force and velocity of the knee, ± half the confidence interval
   the blow-off table gives.
 * **Friction** static and dynamic per direction.
-* **Spring rate** [N/mm] per accumulator selection: the slope at the charge position (x = 0)
-  of a cubic fitted to the spring table's bins within ``SPRING_RATE_HALF_SPAN_M`` of it, one
-  intercept per direction (the friction and the gas hysteresis shift compression and rebound
-  apart, not the slope); uncertainty from the fit's covariance scaled by its residual. A cubic,
-  not a quadratic: over a symmetric window the cubic term of a gas spring's curve would leak
-  into a quadratic's slope by (3/5)·(A·h/V₀)² of it (2.4 % for 0.04 l, ±10 mm), the quartic
-  does not. One rate per stroke speed (``speed_m_s``), never one fit over strokes at different
-  speeds: the gas exchanges heat with the accumulator wall with a thermal time constant τ, so
-  a slow stroke meets the isothermal rate A²·p/V and a fast one up to γ = 1.4 times it (the
-  adiabatic rate). With Newtonian heat exchange (dT/dt = (T_w − T)/τ − (γ−1)·T·dV/(V·dt)) and
+* **Spring rate** [N/mm] per accumulator selection, stroke speed and direction: the slope at
+  the charge position (x = 0) of a cubic in dx = x − x0 fitted to one direction's "ok" bins of
+  the spring table within ``SPRING_RATE_HALF_SPAN_M`` of it (weighted by their sample counts),
+  each direction on its own: the gas' thermal hysteresis does not only shift compression and
+  rebound apart, it changes their slopes (between isothermal and adiabatic the gas is warmer
+  than the wall on the way in and cooler on the way out, by more the smaller its volume: on
+  the truth bench's ideal gas with τ = 2 s the compression branch is 6 % stiffer than the
+  rebound one at x = 0 for a 5 τ stroke, 2.4 % softer for a 0.75 τ one), and so does a
+  pressure transducer that lags the displacement; one slope shared by both directions lay
+  between the branches, its ± the misfit of two curves to one slope. Uncertainty: the fit's
+  covariance scaled by its residual (``SPRING_FIT_COEFFICIENTS`` coefficients, at least
+  ``SPRING_MIN_BINS`` bins beyond them, or the status says "too few bins"). Where a
+  direction's ok bins do not reach x = 0 its rate is taken at their median and says so in its
+  status, never "ok"; a direction without an ok bin says which statuses its bins have and why
+  (the spring table's "too few samples" names the effective count, the residuals' lag-1
+  autocorrelation and the strokes that cross the bin). Where both directions have a rate at
+  the same displacement and they differ by more than ``SPRING_DIFF_SIGMAS`` times the
+  difference's uncertainty, a finding states the difference ± its uncertainty (a warning when
+  it also exceeds ``OK_REL`` of their mean). A cubic, not a quadratic: over a symmetric
+  window the cubic term of a gas spring's curve would leak into a quadratic's slope by
+  (3/5)·(A·h/V₀)² of it (2.4 % for 0.04 l, ±10 mm), the quartic does not. One rate per
+  stroke speed (``speed_m_s``), never one fit over strokes at different speeds: the gas
+  exchanges heat with the accumulator wall with a thermal time constant τ, so a slow stroke
+  meets the isothermal rate A²·p/V and a fast one up to γ = 1.4 times it (the adiabatic
+  rate). With Newtonian heat exchange (dT/dt = (T_w − T)/τ − (γ−1)·T·dV/(V·dt)) and
   the gas settled at the stroke's start, the rate after a time t of stroking is
   A²·p/V·(1 + (γ−1)·e^(−t/τ)): ``adiabatic_fraction`` = e^(−t/τ) at the charge position
   reached after half the stroke time t_s = stroke / speed (``stroke_time_s``), 0 isothermal,
@@ -97,6 +112,14 @@ OK_ABS_N = 20.0
 SPRING_RATE_HALF_SPAN_M = 10e-3
 #: the spring-rate fit needs at least this many bins beyond its coefficients
 SPRING_MIN_BINS = 3
+#: the coefficients of that fit: a cubic in dx (module docstring: why cubic)
+SPRING_FIT_COEFFICIENTS = 4
+#: each direction's bins make their own rate, in this order
+SPRING_DIRECTIONS = ("compression", "rebound")
+#: a compression–rebound difference of the rates at one selection, speed and displacement is
+#: stated when it exceeds this many of its standard uncertainties (noise exceeds 3 σ once in
+#: 370: a finding on every run that has both rates would otherwise say noise) ...
+SPRING_DIFF_SIGMAS = 3.0
 #: two current readings closer than this many resolution steps are one level ...
 LEVEL_GAP_STEPS = 5
 #: ... and never closer than this [A]
@@ -120,6 +143,7 @@ HEADLINE_FV_COLUMNS = [
 ]
 SPRING_RATE_COLUMNS = [
     "accumulators",
+    "direction",
     "rate_N_mm",
     "rate_u_N_mm",
     "at_displacement_m",
@@ -441,9 +465,9 @@ def thermal_state(stroke_time_s: float, tau_s: float) -> tuple[float, float, str
 
 
 def spring_rates(spring: pd.DataFrame, thermal: ThermalTime | None = None) -> pd.DataFrame:
-    """Spring rate [N/mm] at the charge position per accumulator selection and stroke speed
-    (module docstring); ``thermal``: τ and its source (unknown when not given)."""
-    rows = []
+    """Spring rate [N/mm] at the charge position per accumulator selection, stroke speed and
+    direction (module docstring); ``thermal``: τ and its source (unknown when not given)."""
+    rows: list[dict[str, Any]] = []
     if not len(spring):
         return pd.DataFrame(columns=SPRING_RATE_COLUMNS)
     thermal = thermal or ThermalTime(math.nan, "unknown: not given")
@@ -468,100 +492,108 @@ def spring_rates(spring: pd.DataFrame, thermal: ThermalTime | None = None) -> pd
             "adiabatic_fraction": frac,
             "thermal_state": state,
         }
-        force = g["spring_force_N"].where(np.isfinite(g["spring_force_N"]), g["loadcell_force_N"])
-        g = g.assign(force=force)
-        g = g[np.isfinite(g["force"]) & np.isfinite(g["displacement_m"])]
-        drifting = False
-        if "status" in g.columns:
-            # a bin on a drifting charge is measured well but not of one charge: the rate is
-            # fitted, and says so in its status
-            status = g["status"].astype(str)
-            drifting = bool((status == CHARGE_DRIFT_STATUS).any())
-            g = g[(status == "ok") | (status == CHARGE_DRIFT_STATUS)]
-        if not len(g):
-            rows.append(
-                {
-                    "accumulators": accs,
-                    "rate_N_mm": math.nan,
-                    "rate_u_N_mm": math.nan,
-                    "at_displacement_m": math.nan,
-                    "n_bins": 0,
-                    "n_samples": 0,
-                    "status": "no ok bin: " + _bin_statuses(spring_bins(spring, accs, speed_key)),
-                    **extra,
-                }
-            )
-            continue
-        x = g["displacement_m"].to_numpy()
-        inside = x.min() <= 0.0 <= x.max()
-        x0 = 0.0 if inside else float(np.median(x))
-        w = g[np.abs(x - x0) <= SPRING_RATE_HALF_SPAN_M]
-        row: dict[str, Any] = {
-            "accumulators": accs,
-            "rate_N_mm": math.nan,
-            "rate_u_N_mm": math.nan,
-            "at_displacement_m": x0,
-            "n_bins": len(w),
-            "n_samples": int(w["n_samples"].sum()) if len(w) else 0,
-            "status": "",
-            **extra,
-        }
-        dirs = sorted(set(w["direction"]))
-        if len(w) < SPRING_MIN_BINS + 3 + len(dirs):
-            row["status"] = f"too few bins near x = {_num(x0 * 1e3, 0)} mm ({len(w)})"
-            rows.append(row)
-            continue
-        dx = w["displacement_m"].to_numpy() - x0
-        cols = [(w["direction"] == d).to_numpy(dtype=float) for d in dirs]
-        design = np.column_stack([*cols, dx, dx**2, dx**3])
-        weights = np.sqrt(w["n_samples"].to_numpy(dtype=float))
-        y = w["force"].to_numpy()
-        coef, *_ = np.linalg.lstsq(design * weights[:, None], y * weights, rcond=None)
-        resid = (y - design @ coef) * weights
-        dof = max(len(y) - design.shape[1], 1)
-        s2 = float(resid @ resid) / dof
-        wd = design * weights[:, None]
-        cov = s2 * np.linalg.pinv(wd.T @ wd)
-        k = len(dirs)
-        rate = float(coef[k]) * 1e-3
-        u = math.sqrt(max(float(cov[k, k]), 0.0)) * 1e-3
-        row["rate_N_mm"] = rate
-        row["rate_u_N_mm"] = u
-        if not inside:
-            row["status"] = "charge position not in the measured range: rate at the median"
-        elif u <= OK_REL * abs(rate):
-            row["status"] = "ok"
-        else:
-            row["status"] = "uncertain"
-        if drifting:
-            row["status"] = f"{CHARGE_DRIFT_STATUS} ({row['status']})"
-        rows.append(row)
+        for direction in SPRING_DIRECTIONS:
+            bins = g[g["direction"] == direction]
+            if len(bins):
+                row = _direction_rate(bins)
+                rows.append({"accumulators": accs, "direction": direction, **row, **extra})
     return pd.DataFrame(rows, columns=SPRING_RATE_COLUMNS)
 
 
-def spring_bins(spring: pd.DataFrame, accs: Any, speed_key: float) -> pd.DataFrame:
-    """The spring table's bins of one selection and speed (``speed_key`` −1: speed unknown)."""
-    speed = spring["speed_m_s"].fillna(-1.0)
-    return spring[(spring["accumulators"] == accs) & (speed == speed_key)]
+def _direction_rate(bins: pd.DataFrame) -> dict[str, Any]:
+    """rate_N_mm, rate_u_N_mm, at_displacement_m, n_bins, n_samples and status of one
+    direction's bins of one selection and speed: the slope at x0 of the cubic in dx = x − x0
+    through the bins within ``SPRING_RATE_HALF_SPAN_M`` of x0 (x0 = 0, the charge position,
+    where the bins reach it, else their median), weighted by √n_samples, its standard error
+    from the fit's covariance scaled by its residual (module docstring)."""
+    force = bins["spring_force_N"].where(
+        np.isfinite(bins["spring_force_N"]), bins["loadcell_force_N"]
+    )
+    g = bins.assign(force=force)
+    g = g[np.isfinite(g["force"]) & np.isfinite(g["displacement_m"])]
+    drifting = False
+    if "status" in g.columns:
+        # a bin on a drifting charge is measured well but not of one charge: the rate is
+        # fitted, and says so in its status
+        status = g["status"].astype(str)
+        drifting = bool((status == CHARGE_DRIFT_STATUS).any())
+        g = g[(status == "ok") | (status == CHARGE_DRIFT_STATUS)]
+    row: dict[str, Any] = {
+        "rate_N_mm": math.nan,
+        "rate_u_N_mm": math.nan,
+        "at_displacement_m": math.nan,
+        "n_bins": 0,
+        "n_samples": 0,
+        "status": "",
+    }
+    if not len(g):
+        row["status"] = "no ok bin: " + _bin_statuses(bins)
+        return row
+    x = g["displacement_m"].to_numpy()
+    inside = x.min() <= 0.0 <= x.max()
+    x0 = 0.0 if inside else float(np.median(x))
+    w = g[np.abs(x - x0) <= SPRING_RATE_HALF_SPAN_M]
+    row["at_displacement_m"] = x0
+    row["n_bins"] = len(w)
+    row["n_samples"] = int(w["n_samples"].sum()) if len(w) else 0
+    if len(w) < SPRING_MIN_BINS + SPRING_FIT_COEFFICIENTS:
+        row["status"] = f"too few bins near x = {_num(x0 * 1e3, 0)} mm ({len(w)})"
+        return row
+    dx = w["displacement_m"].to_numpy() - x0
+    design = np.column_stack([np.ones_like(dx), dx, dx**2, dx**3])
+    weights = np.sqrt(w["n_samples"].to_numpy(dtype=float))
+    y = w["force"].to_numpy()
+    wd = design * weights[:, None]
+    coef, *_ = np.linalg.lstsq(wd, y * weights, rcond=None)
+    resid = (y - design @ coef) * weights
+    dof = max(len(y) - design.shape[1], 1)
+    s2 = float(resid @ resid) / dof
+    cov = s2 * np.linalg.pinv(wd.T @ wd)
+    rate = float(coef[1]) * 1e-3
+    u = math.sqrt(max(float(cov[1, 1]), 0.0)) * 1e-3
+    row["rate_N_mm"] = rate
+    row["rate_u_N_mm"] = u
+    if not inside:
+        row["status"] = (
+            f"charge position outside the ok bins ({_num(x.min() * 1e3, 0)} to "
+            f"{_num(x.max() * 1e3, 0)} mm): rate at their median"
+        )
+    elif u <= OK_REL * abs(rate):
+        row["status"] = "ok"
+    else:
+        row["status"] = "uncertain"
+    if drifting:
+        row["status"] = f"{CHARGE_DRIFT_STATUS} ({row['status']})"
+    return row
 
 
 def _bin_statuses(g: pd.DataFrame) -> str:
-    """The statuses of bins in words: ``12 'too few samples', 3 'no value'``."""
+    """The statuses of bins in words, counted by their kind (the words before a reason in
+    brackets), the reason of the median bin of the most common kind as an example:
+    ``51 'too few samples', 3 'no value'; e.g. too few samples (2.0 effective of 400 < 10:
+    ...)``."""
     if "status" not in g.columns or not len(g):
         return "no bins"
-    counts = g["status"].astype(str).value_counts()
-    return ", ".join(f"{n} '{k}'" for k, n in counts.items())
+    status = g["status"].astype(str)
+    kind = status.str.split(" (", n=1, regex=False).str[0]
+    counts = kind.value_counts()
+    text = ", ".join(f"{n} '{k}'" for k, n in counts.items())
+    common = status[kind == counts.index[0]]
+    example = common.iloc[len(common) // 2]
+    return text + (f"; e.g. {example}" if example != counts.index[0] else "")
 
 
 def spring_rate_findings(rates: pd.DataFrame) -> list[Finding]:
-    """What the spring rates say about the stroke speed: a warning when one selection has rates
-    at several speeds (they differ by the gas' heat exchange, not by its charge), an info
-    giving the thermal state of a single speed's rate."""
+    """What the spring rates say: a warning when one selection has rates at several stroke
+    speeds (they differ by the gas' heat exchange, not by its charge), an info giving the
+    thermal state of a single speed's rates, and where compression and rebound both have a
+    rate at the same displacement and they differ by more than ``SPRING_DIFF_SIGMAS`` of the
+    difference's uncertainty, that difference (``spring_direction_findings``)."""
     out: list[Finding] = []
     if not len(rates) or "speed_m_s" not in rates.columns:
         return out
     for accs, g in rates.groupby("accumulators", sort=True):
-        g = g.sort_values("speed_m_s")
+        g = g.sort_values(["speed_m_s", "direction"])
         tau = g["thermal_time_constant_s"].iloc[0]
         src = str(g["thermal_time_constant_source"].iloc[0])
         tau_text = (
@@ -571,21 +603,24 @@ def spring_rate_findings(rates: pd.DataFrame) -> list[Finding]:
             "isothermal is not known"
         )
 
-        def at(r: Any) -> str:
-            rate = (
-                f"{r.rate_N_mm:.4g} ± {r.rate_u_N_mm:.2g} N/mm"
-                if math.isfinite(r.rate_N_mm)
-                else "no rate"
-            )
+        def rate(r: Any) -> str:
+            if not math.isfinite(r.rate_N_mm):
+                return f"{r.direction} no rate"
+            return f"{r.direction} {r.rate_N_mm:.4g} ± {r.rate_u_N_mm:.2g} N/mm"
+
+        def at(s: pd.DataFrame) -> str:
+            r = s.iloc[0]
+            both = ", ".join(rate(d) for d in iter_rows(s))
             if r.thermal_state == THERMAL_UNKNOWN:
-                return f"{rate} at {r.speed_m_s * 1e3:g} mm/s"
+                return f"{both} at {r.speed_m_s * 1e3:g} mm/s"
             return (
-                f"{rate} at {r.speed_m_s * 1e3:g} mm/s (stroke {r.stroke_time_s:.3g} s = "
+                f"{both} at {r.speed_m_s * 1e3:g} mm/s (stroke {r.stroke_time_s:.3g} s = "
                 f"{r.stroke_time_over_tau:.2g} τ: {r.thermal_state})"
             )
 
-        parts = "; ".join(at(r) for r in iter_rows(g))
-        if len(g) > 1:
+        speeds = [s for _, s in g.groupby(g["speed_m_s"].fillna(-1.0), sort=True)]
+        parts = "; ".join(at(s) for s in speeds)
+        if len(speeds) > 1:
             out.append(
                 Finding(
                     "warning",
@@ -593,7 +628,8 @@ def spring_rate_findings(rates: pd.DataFrame) -> list[Finding]:
                     f"accumulators {accs}: the spring rate depends on the stroke speed, "
                     f"{parts}: the gas exchanges heat with the wall ({tau_text}), slow strokes "
                     f"give the isothermal rate and fast ones up to γ = {GAMMA_N2:g} times it; "
-                    "each rate holds for its speed only (spring_rate.csv: one row per speed)",
+                    "each rate holds for its speed only (spring_rate.csv: one row per speed "
+                    "and direction)",
                 )
             )
         else:
@@ -606,6 +642,52 @@ def spring_rate_findings(rates: pd.DataFrame) -> list[Finding]:
                     f"γ = {GAMMA_N2:g} times it)",
                 )
             )
+    return out + spring_direction_findings(rates)
+
+
+def spring_direction_findings(rates: pd.DataFrame) -> list[Finding]:
+    """The compression–rebound difference d = k_C − k_R of the rates of one selection and
+    speed, at the same displacement, ± √(u_C² + u_R²) (the two fits share no bin): stated when
+    |d| exceeds ``SPRING_DIFF_SIGMAS`` times that, as a warning when it also exceeds ``OK_REL``
+    of their mean (one rate for both directions would then miss the headline's bar), else as an
+    info. A gas spring stroked between isothermal and adiabatic is stiffer on the way in than on
+    the way out at the same displacement (thermal hysteresis), and a pressure transducer that
+    lags the displacement shifts the two branches apart in a way that changes their slopes."""
+    out: list[Finding] = []
+    if not len(rates) or "direction" not in rates.columns:
+        return out
+    speed = rates["speed_m_s"].fillna(-1.0)
+    for (accs, _key), g in rates.groupby([rates["accumulators"], speed], sort=True):
+        by = {str(r.direction): r for r in iter_rows(g)}
+        if set(by) != set(SPRING_DIRECTIONS):
+            continue
+        c, r = by["compression"], by["rebound"]
+        values = (c.rate_N_mm, r.rate_N_mm, c.rate_u_N_mm, r.rate_u_N_mm)
+        if not all(math.isfinite(float(v)) for v in values):
+            continue
+        if abs(float(c.at_displacement_m) - float(r.at_displacement_m)) > 0.5 * SPRING_BIN_M:
+            continue  # not at one displacement: a difference of two places, not of directions
+        d = float(c.rate_N_mm - r.rate_N_mm)
+        u = math.hypot(float(c.rate_u_N_mm), float(r.rate_u_N_mm))
+        if not abs(d) > SPRING_DIFF_SIGMAS * u:
+            continue
+        mean = 0.5 * float(c.rate_N_mm + r.rate_N_mm)
+        severe = abs(d) > OK_REL * abs(mean)
+        where = f"x = {_num(float(c.at_displacement_m) * 1e3, 0)} mm"
+        at_speed = f" at {c.speed_m_s * 1e3:g} mm/s" if math.isfinite(float(c.speed_m_s)) else ""
+        out.append(
+            Finding(
+                "warning" if severe else "info",
+                "spring",
+                f"accumulators {accs}{at_speed}: the compression rate differs from the rebound "
+                f"rate at {where} by {d:+.3g} ± {u:.2g} N/mm ({d / mean:+.1%} of their mean; "
+                f"compression {c.rate_N_mm:.4g} ± {c.rate_u_N_mm:.2g}, rebound "
+                f"{r.rate_N_mm:.4g} ± {r.rate_u_N_mm:.2g} N/mm): the gas' thermal hysteresis "
+                "(a stroke between isothermal and adiabatic) or a pressure transducer lagging "
+                "the displacement shows as such a difference; each direction's rate holds for "
+                "its direction only",
+            )
+        )
     return out
 
 
@@ -784,12 +866,14 @@ def friction_rows(summary: pd.DataFrame) -> pd.DataFrame:
 
 
 def spring_rows(rates: pd.DataFrame) -> pd.DataFrame:
-    """Spring rate per accumulator selection, for reading."""
+    """Spring rate per accumulator selection, stroke speed and direction, for reading."""
     rows = []
     for r in iter_rows(rates):
         rows.append(
             {
                 "acc.": str(r.accumulators),
+                "dir.": "C" if r.direction == "compression" else "R",
+                "speed [mm/s]": _num(float(r.speed_m_s) * 1e3, 1),
                 "rate [N/mm]": _pm1(float(r.rate_N_mm), float(r.rate_u_N_mm)),
                 "at x [mm]": _num(float(r.at_displacement_m) * 1e3, 0),
                 "n (bins / samples)": f"{int(r.n_bins)} / {int(r.n_samples)}",

@@ -76,6 +76,7 @@ class SpringStream:
         self.over_limit = 0
         self.fastest = 0.0
         self._count = np.zeros(0, np.int64)
+        self._regions = np.zeros(0, np.int64)  # slow regions per bin
         self._line = [np.zeros(0) for _ in range(5)]  # n, Σx, Σy, Σx², Σxy of the good ones
         self._means = [np.zeros(0) for _ in range(6)]  # (n, Σ) of x, load cell, model
 
@@ -99,7 +100,9 @@ class SpringStream:
                 self.fastest = max(self.fastest, fastest)
         if not len(slow):
             return
-        keys, x, y, load, model = C.spring_samples(samples, slow, self.area, model_spring_force)
+        keys, x, y, load, model, crossed = C.spring_samples(
+            samples, slow, self.area, model_spring_force
+        )
         if not keys.size:
             return
         local, local_inv = np.unique(keys, return_inverse=True)
@@ -110,6 +113,8 @@ class SpringStream:
         lut = np.array([self._ids[k] for k in local.tolist()], dtype=np.int64)
         inv = lut[local_inv.reshape(-1)]
         self._count += np.bincount(inv, minlength=self._count.size)
+        crossed_bins = lut[np.searchsorted(local, crossed)]
+        self._regions += np.bincount(crossed_bins, minlength=self._regions.size)
         good = np.isfinite(y) & np.isfinite(x)
         _robust.line_sums_into(inv, good, x, y, *self._line)
         for k, values in enumerate((x, load, model)):
@@ -125,6 +130,7 @@ class SpringStream:
         if extra <= 0:
             return
         self._count = np.concatenate([self._count, np.zeros(extra, np.int64)])
+        self._regions = np.concatenate([self._regions, np.zeros(extra, np.int64)])
         self._line = [np.concatenate([a, np.zeros(extra)]) for a in self._line]
         self._means = [np.concatenate([a, np.zeros(extra)]) for a in self._means]
 
@@ -165,6 +171,7 @@ class SpringStream:
                 lm[order],
                 mm[order],
                 isothermal,
+                self._regions[order],
             )
             return table, C.spring_tolerance_findings(self.over_limit, self.fastest) + findings
         finally:

@@ -146,13 +146,15 @@ def _check_headline(out, stdout: str) -> None:
     assert np.isnan(comp.loc[1.0, "force_N"])
     assert comp["n_samples"].loc[0.05] > 0
     rates = pd.read_csv(out / "spring_rate.csv", dtype={"accumulators": str})
-    rate = rates.set_index("accumulators").loc["2"]
-    # p = p0·V0/(V0 - A·x): dF/dx at x = 0 is p0·A²/V0
+    rates = rates[rates["accumulators"] == "2"].set_index("direction")
+    assert sorted(rates.index) == ["compression", "rebound"]
+    # p = p0·V0/(V0 - A·x): dF/dx at x = 0 is p0·A²/V0, in each direction (isothermal)
     true_rate = S.P0_PA * S.AREA_M2**2 / S.V0_M3 * 1e-3
-    assert rate["rate_N_mm"] == pytest.approx(true_rate, rel=0.01)
-    assert rate["rate_u_N_mm"] < 0.01 * true_rate and rate["n_samples"] > 1000
+    for rate in (rates.loc["compression"], rates.loc["rebound"]):
+        assert rate["rate_N_mm"] == pytest.approx(true_rate, rel=0.01)
+        assert rate["rate_u_N_mm"] < 0.01 * true_rate and rate["n_samples"] > 1000
+        assert "Spring rate" in stdout and f"{rate['rate_N_mm']:.4g}"[:4] in stdout
     assert "Damping force [N] at velocity [mm/s]" in stdout
-    assert "Spring rate" in stdout and f"{rate['rate_N_mm']:.4g}"[:4] in stdout
 
 
 def test_without_a_calibration_record_the_filter_correction_is_left_out_and_said(runs):

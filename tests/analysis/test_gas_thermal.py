@@ -7,7 +7,9 @@ refuses to difference spring curves stroked at different speeds."""
 from __future__ import annotations
 
 import math
+import re
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -24,24 +26,104 @@ def _rates(name, tmp_path_factory):
     s = run.strut
     p0 = s.charge_pressure_Pa + s.atmospheric_Pa
     iso = s.area_m2**2 * p0 / s.acc1_volume_m3 * 1e-3  # N/mm at x = 0, t = 0
-    return run, an, an.headline.spring.set_index("speed_m_s"), iso
+    return run, an, an.headline.spring.set_index(["speed_m_s", "direction"]), iso
+
+
+#: the time step [s] the true gas state is followed on for ``_true_rates`` (τ / 16000: the
+#: stepping's error of order (Δt/τ)² is nil)
+TRUE_STEP_S = 1.25e-4
+#: the true rate at the charge position is the slope of the true spring force over this
+#: half-width of x = 0 [m] (the force's curvature moves a slope over ±0.5 mm by 1e-6 of it)
+TRUE_SLOPE_HALF_M = 0.5e-3
+#: each direction's rate within 2 of its standard uncertainties of the truth, and this
+#: fraction of it besides: the pressure transducer's filter (4th order, 200 Hz: 2.1 ms) and the
+#: displacement's (3rd order, 300 Hz) lag the strut by different times, which moves the two
+#: branches' slopes by (curvature · speed · lag) ≈ 0.05 % at 20 mm/s, and the 2 mm bins and
+#: the cubic over ±10 mm follow a curve that is not a cubic (the heat exchange) to 0.1-0.2 %
+RATE_TOL_REL = 0.005
+
+
+def _true_rates(run) -> dict[tuple[float, str], float]:
+    """(speed, direction) -> the true spring rate [N/mm] at x = 0, as the truth bench's gas
+    state gives it along the strut's true motion (``bench._setpoint`` of the plan, the servo's
+    lag, ``bench.thermal_gas``: the energy equation of the ideal gas with Newton's cooling):
+    the slope of A·p_gauge against x within ``TRUE_SLOPE_HALF_M`` of 0, in each stroke, the
+    mean over the strokes of one speed and direction."""
+    from tests.truth import bench
+
+    s, plan = run.strut, run.plan
+    t = np.arange(0.0, plan.end_s, TRUE_STEP_S)
+    x, _, _, idx = bench._setpoint(plan, t - bench.SERVO_LAG_S)
+    x[t < bench.SERVO_LAG_S] = 0.0
+    p, _, _ = bench.thermal_gas(
+        s, x, np.zeros(t.size, int), t, run.artefacts.gas_time_constant_s, 0.0, 1
+    )
+    force = s.area_m2 * (p - s.atmospheric_Pa)
+    slopes: dict[tuple[float, str], list[float]] = {}
+    for k, seg in enumerate(plan.segments):
+        if seg.kind != "stroke":
+            continue
+        near = (idx == k) & (np.abs(x) <= TRUE_SLOPE_HALF_M)
+        direction = "compression" if seg.target_m > seg.start_m else "rebound"
+        slope = float(np.polyfit(x[near], force[near], 1)[0]) * 1e-3
+        slopes.setdefault((round(seg.speed_m_s, 6), direction), []).append(slope)
+    return {key: float(np.mean(v)) for key, v in slopes.items()}
 
 
 def test_one_spring_rate_per_stroke_speed_between_isothermal_and_adiabatic(tmp_path_factory):
     _, an, rates, iso = _rates("thermal-spring-1k", tmp_path_factory)
-    assert sorted(rates.index) == [0.003, 0.02]
-    slow, fast = rates.loc[0.003], rates.loc[0.02]
-    # the truth's bounds: isothermal A²p/V and adiabatic γ times it
-    assert iso * 0.99 < slow.rate_N_mm < fast.rate_N_mm < GAMMA_IDEAL * iso * 1.01
-    assert fast.rate_N_mm > 1.1 * slow.rate_N_mm  # not one rate: the fast one is stiffer
+    assert sorted(rates.index) == [
+        (0.003, "compression"),
+        (0.003, "rebound"),
+        (0.02, "compression"),
+        (0.02, "rebound"),
+    ]
+    for direction in ("compression", "rebound"):
+        slow, fast = rates.loc[(0.003, direction)], rates.loc[(0.02, direction)]
+        # the truth's bounds: isothermal A²p/V and adiabatic γ times it
+        assert iso * 0.99 < slow.rate_N_mm < fast.rate_N_mm < GAMMA_IDEAL * iso * 1.01
+        assert fast.rate_N_mm > 1.1 * slow.rate_N_mm  # not one rate: the fast one is stiffer
+        assert math.isclose(slow.stroke_time_s, 0.03 / 0.003, rel_tol=0.15)
     # the table never pooled the speeds into one bin
     assert set(an.spring["speed_m_s"].round(6)) == {0.003, 0.02}
     # τ is not known to the analysis (no model record): said so, not assumed
     assert rates["thermal_state"].str.startswith("unknown").all()
     assert rates["thermal_time_constant_source"].str.contains("unknown").all()
-    assert math.isclose(slow.stroke_time_s, 0.03 / 0.003, rel_tol=0.15)
     said = [f.message for f in an.findings if f.topic == "spring" and f.severity == "warning"]
     assert any("depends on the stroke speed" in m and "3 mm/s" in m for m in said), said
+
+
+def test_each_directions_rate_holds_its_own_truth_and_their_difference_is_said(
+    tmp_path_factory,
+):
+    """Between isothermal and adiabatic the gas is warmer than the wall on the way in and
+    cooler on the way out, and by more the smaller its volume: at x = 0 the compression branch
+    is 6 % stiffer than the rebound one at 3 mm/s (stroke 5 τ), and 2.4 % softer at 20 mm/s
+    (0.75 τ: the rebound starts from a gas still warm from the compression). One slope shared
+    by both directions read 36.4 ± 1.1 and 45.9 ± 0.7 N/mm there: between the branches, its ±
+    the misfit of two curves to one slope, the difference not said."""
+    run, an, rates, _ = _rates("thermal-spring-1k", tmp_path_factory)
+    truth = _true_rates(run)
+    assert set(truth) == set(rates.index)
+    for key, true_rate in truth.items():
+        r = rates.loc[key]
+        assert r.status == "ok", (key, r.status)
+        assert abs(r.rate_N_mm - true_rate) <= 2 * r.rate_u_N_mm + RATE_TOL_REL * true_rate, (
+            key,
+            r.rate_N_mm,
+            r.rate_u_N_mm,
+            true_rate,
+        )
+    said = [f.message for f in an.findings if "differs from the rebound rate" in f.message]
+    assert len(said) == 2, said
+    for speed in (0.003, 0.02):
+        d_true = truth[(speed, "compression")] - truth[(speed, "rebound")]
+        assert abs(d_true) > 0.02 * truth[(speed, "rebound")]  # the truth's own hysteresis
+        m = next(m for m in said if f"at {speed * 1e3:g} mm/s" in m)
+        found = re.search(r"by ([+-][\d.]+) ± ([\d.]+) N/mm", m)
+        assert found is not None, m
+        d, u = float(found.group(1)), float(found.group(2))
+        assert abs(d - d_true) <= 2 * u + RATE_TOL_REL * abs(truth[(speed, "rebound")]), m
 
 
 def test_tight_accumulator_gives_no_leak_warning(tmp_path_factory):

@@ -165,6 +165,32 @@ def test_spring_within_1pct_for_every_selection(tmp_path_factory):
         assert x.size and np.ptp(x) > 1.5 * length, (sel, x)
 
 
+#: a spring rate within 2 of its standard uncertainties of the truth and this fraction of it
+#: besides: the pressure filter's lag (2.1 ms) against the displacement's moves each branch's
+#: slope by curvature · speed · lag (0.05 % at 18 mm/s), and the cubic over ±10 mm of 2 mm bins
+#: follows a polytropic curve, which is not a cubic, to about 0.1 %
+SPRING_RATE_TOL_REL = 0.005
+
+
+def test_spring_rate_per_direction_is_the_polytropic_slope(tmp_path_factory):
+    """Each selection's rate in each direction against the truth strut's polytropic gas,
+    p = p0·(V0/(V0 − A·x))^n: dF/dx at x = 0 is n·p0·A²/V0 (p0 absolute), the same in both
+    directions (no heat exchange, no hysteresis), and no difference between them is said."""
+    run, an = T.analysed("spring-2k", tmp_path_factory)
+    s = run.strut
+    p0 = s.charge_pressure_Pa + s.atmospheric_Pa
+    rates = an.headline.spring
+    assert len(rates) == 6, rates  # three selections, two directions
+    for r in rates.itertuples():
+        truth = s.polytropic_n * p0 * s.area_m2**2 / s.volumes(r.accumulators) * 1e-3
+        assert r.status == "ok" and r.at_displacement_m == 0.0, r
+        assert abs(r.rate_N_mm - truth) <= 2 * r.rate_u_N_mm + SPRING_RATE_TOL_REL * truth, (
+            r,
+            truth,
+        )
+    assert not [f for f in an.findings if "differs from the rebound rate" in f.message]
+
+
 # --- no result is "ok" that misses its bar ----------------------------------------------------
 
 

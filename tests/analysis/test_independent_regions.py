@@ -45,7 +45,8 @@ def test_servo_ripple_keeps_every_stroke_one_region(tmp_path_factory):
     assert abs(float(m.group(1)) - art.servo_ripple_Hz) <= 0.5
     assert abs(float(m.group(2)) * 1e-6 - art.servo_ripple_m) <= 0.15 * art.servo_ripple_m
     rates = an.headline.spring
-    assert list(rates["status"]) == ["ok"], rates
+    assert list(rates["direction"]) == ["compression", "rebound"], rates
+    assert list(rates["status"]) == ["ok", "ok"], rates
     # and none on a run without one
     _, plain = T.analysed("spring-2k", tmp_path_factory)
     assert not [f for f in plain.findings if "periodic ripple" in f.message]
@@ -75,7 +76,10 @@ def test_spring_without_markers_has_one_rate_per_selection(tmp_path_factory):
     run, an = T.analysed("spring-2k-no-markers-gaps", tmp_path_factory)
     assert run.gaps, "the run must have lost samples"
     rates = an.headline.spring
-    assert sorted(rates["accumulators"]) == sorted(SPRING_STROKES), rates
+    assert sorted(rates["accumulators"].unique()) == sorted(SPRING_STROKES), rates
+    # one rate per selection and direction
+    assert len(rates) == 2 * len(SPRING_STROKES), rates
+    assert (rates.groupby("accumulators")["direction"].nunique() == 2).all(), rates
     for r in rates.itertuples():
         assert r.speed_m_s == pytest.approx(SPRING_SPEED, rel=1e-3)
         stroke_s = 2 * SPRING_STROKES[r.accumulators] / SPRING_SPEED
