@@ -199,7 +199,7 @@ def test_a_results_folder_accumulates_the_runs_of_every_batch(batch, tmp_path):
     )
     assert (
         "dataset: left out 1 run folder(s) of another characteristics layout (3; this rigctl "
-        "writes 4): old/damping-short.analysis; analyse their runs again" in said
+        "writes 5): old/damping-short.analysis; analyse their runs again" in said
     )
     assert (
         "dataset: left out 1 older analysis folder(s) of a file whose newest analysis is in the "

@@ -10,8 +10,9 @@ headline value of one rig, followed over the runs by their start time (``started
 * static and dynamic friction per direction (``friction_summary``: ± their standard errors);
 * blow-off force per direction, CVV current and selection (``blowoff``: the knee force; its
   table gives a 95 % interval, taken here as ±1.96 standard uncertainties, u = half-width/1.96);
-* spring rate per accumulator selection and stroke speed (``spring_rate``: ± the fit's
-  standard uncertainty);
+* spring rate per accumulator selection, stroke speed and direction (``spring_rate``: ± the
+  fit's standard uncertainty; compression and rebound are fitted apart, the gas' thermal
+  hysteresis makes them differ);
 * each accumulator's gas pressure at rest at the charge position (``rest_pressure``, the
   charge pressure at the gas' rest temperature; only rows whose status is ``ok``).
 
@@ -182,8 +183,10 @@ GROUPS: tuple[Group, ...] = (
         "n_samples",
         # one series per stroke speed: a gas spring stroked faster is stiffer (heat exchange),
         # so rates at different speeds are not one characteristic (a dataset written before
-        # the speed was kept has no such column: one series per selection, as then)
-        (_ACC, ("speed_m_s", "{:g} m/s")),
+        # the speed was kept has no such column: one series per selection, as then); and per
+        # direction: between isothermal and adiabatic the compression branch is stiffer or
+        # softer than the rebound one (thermal hysteresis), each its own characteristic
+        (_ACC, ("speed_m_s", "{:g} m/s"), _DIR),
     ),
     Group(
         "gas pressure at rest (charge position)",

@@ -7,7 +7,7 @@ characteristics as ``characteristics.parquet`` and a manifest, ``batch.json``, a
 into a temporary folder that is renamed into place when complete (``write_folder``):
 
     {"file": ..., "sha256": ..., "rigctl": ..., "rigctl_code_sha256": ...,
-     "characteristics_layout": 4, "options": {...}, "analysed_utc": ...}
+     "characteristics_layout": 5, "options": {...}, "analysed_utc": ...}
 
 ``rigctl_code_sha256`` is a hash of the rigctl package's own files (``code_sha256``): two
 checkouts of one version (the same ``rigctl`` version string) that compute different numbers
@@ -81,8 +81,9 @@ REST_TABLE = "rest_pressure"
 #: older layout is not up to date. 2: headline F–V, spring rates and rest pressures added;
 #: 3: spring table and rates per stroke speed (``speed_m_s``), the rates' thermal state;
 #: 4: blow-off knees with the fit's own interval beside the whole one (``blowoff_force_fit_ci_*``),
-#: F–V points with the oil temperature where a run has a thermometer (``temperature_K``)
-CHARACTERISTICS_LAYOUT = 4
+#: F–V points with the oil temperature where a run has a thermometer (``temperature_K``);
+#: 5: spring rates per direction (``direction``: compression and rebound fitted apart)
+CHARACTERISTICS_LAYOUT = 5
 #: columns that identify the run on every row of the dataset
 ID_COLUMNS = ("run_id", "file", "rig", "procedure", "started_utc", "characteristic")
 _HASH_BLOCK = 1 << 20

@@ -386,8 +386,9 @@ def trends(
 ) -> None:
     """Each headline value of each rig over the runs' start times, from the characteristics
     dataset of `rigctl batch analyze`: force at the reference velocities per current, static
-    and dynamic friction, blow-off per direction, spring rate per accumulator selection and
-    each accumulator's gas pressure at rest at the charge position, each with its uncertainty.
+    and dynamic friction, blow-off per direction, spring rate per accumulator selection, stroke
+    speed and direction and each accumulator's gas pressure at rest at the charge position,
+    each with its uncertainty.
 
     A run is flagged outside the spread when |z| > 3.5, z = (x - median) / sqrt((1.4826 MAD)^2
     + u^2) over the series' runs; a series of fewer than 5 runs is "not enough runs to judge"
