@@ -155,3 +155,37 @@ def test_a_bin_of_few_strokes_with_offsets_says_why_it_has_too_few_samples(two_s
         assert r.status.startswith("too few samples ("), r.status
         assert "autocorrelated" in r.status and "crossed by 2 strokes" in r.status, r.status
         assert r.n_effective < MIN_EFFECTIVE_SAMPLES
+
+
+def test_trends_follow_each_directions_rate_as_its_own_series():
+    """Five runs' spring rates, compression 30 and rebound 24 N/mm: two series of a rig (one
+    per direction), each with its own runs' values, never one series mixing the two."""
+    from rigctl.analysis.trends import points
+
+    rows = []
+    for i in range(5):
+        for direction, rate in (("compression", 30.0), ("rebound", 24.0)):
+            rows.append(
+                {
+                    "characteristic": "spring_rate",
+                    "rig": "bench",
+                    "run_id": f"r{i}",
+                    "file": f"r{i}.mcap",
+                    "procedure": "spring",
+                    "started_utc": f"2026-12-0{i + 1}T10:00:00Z",
+                    "accumulators": "1",
+                    "direction": direction,
+                    "speed_m_s": 0.02,
+                    "rate_N_mm": rate + 0.01 * i,
+                    "rate_u_N_mm": 0.05,
+                    "n_samples": 4000,
+                    "status": "ok",
+                }
+            )
+    pts = points(pd.DataFrame(rows))
+    series = pts.groupby("series")["value"]
+    assert sorted(series.groups) == [
+        "spring rate: accumulators 1, 0.02 m/s, compression",
+        "spring rate: accumulators 1, 0.02 m/s, rebound",
+    ]
+    assert series.mean().round(2).tolist() == [30.02, 24.02]
