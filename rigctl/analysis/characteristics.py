@@ -1838,14 +1838,16 @@ def too_few_samples_status(n_used: float, n_eff: float, n_regions: int) -> str:
     samples as n_eff = n·(1 − ρ)/(1 + ρ) independent ones (ρ the lag-1 autocorrelation of the
     residuals about the bin's line, in sample order: ``bin_line_finish``), so ρ follows from
     n and n_eff: ρ = (n − n_eff)/(n + n_eff). A bin crossed by a few strokes whose forces
-    differ from stroke to stroke (the gas' temperature, friction) has residuals that are one
-    offset per stroke, ρ near 1 and n_eff of the order of the strokes; a bin of a few samples
-    (the stroke's ends) has a small n."""
+    differ from stroke to stroke (the gas' temperature, the charge) has residuals that are one
+    offset per stroke, ρ near 1 and n_eff of the order of the strokes, and so has a bin whose
+    force wavers slower than the bin is crossed; a bin of a few samples (the stroke's ends)
+    has a small n. ``n_regions`` counts slow regions: a stroke cut by lost samples counts once
+    per piece."""
     rho = (n_used - n_eff) / (n_used + n_eff) if n_used + n_eff > 0 else 0.0
     crossed = f"crossed by {n_regions} stroke{'s' if n_regions != 1 else ''}"
     why = (
-        f"its residuals are autocorrelated (lag-1 ρ = {rho:.2f}: offsets from stroke to "
-        f"stroke), {crossed}"
+        f"its residuals are autocorrelated (lag-1 ρ = {rho:.2f}: they change slowly, an "
+        f"offset between strokes or a slow wave, not from sample to sample), {crossed}"
         if rho >= STRONG_AUTOCORRELATION
         else crossed
     )
