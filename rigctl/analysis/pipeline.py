@@ -117,6 +117,11 @@ class Drawn:
     residual: np.ndarray | None
 
 
+#: ``AnalysisOptions.bandwidth_source`` of rigctl's own default (it alone gives way to a slow
+#: DAQ rate: ``effective_bandwidth``)
+DEFAULT_BANDWIDTH_SOURCE = "rigctl default"
+
+
 @dataclass
 class AnalysisOptions:
     """How to analyse. Physical constants are not options: they come from the run's records or
@@ -133,7 +138,7 @@ class AnalysisOptions:
     #: a parameter file (``--params FILE``); its values win over the model of the run/rig file
     params_file: str | None = None
     #: where ``bandwidth_hz`` came from (the provenance table says)
-    bandwidth_source: str = "rigctl default"
+    bandwidth_source: str = DEFAULT_BANDWIDTH_SOURCE
     #: velocities [m/s] of the headline's force table, and where they came from
     reference_velocities_m_s: tuple[float, ...] = REFERENCE_VELOCITIES_M_S
     reference_source: str = "rigctl default"
@@ -858,6 +863,8 @@ def _analyze_beside(
     params = consts.params
     area = consts.piston_area_m2
     rate = consts.rate_hz
+    opt, f = effective_bandwidth(opt, rate)
+    findings += f
     samples, f = condition_channels(
         samples,
         rate,
@@ -1329,6 +1336,7 @@ def characterise_in_blocks(
         run_path=path,
     )
     rate, area = consts.rate_hz, consts.piston_area_m2
+    opt, bandwidth_findings = effective_bandwidth(opt, rate)
     filters = {name: (c.cutoff_hz, c.order) for name, c in consts.filters.items()}
     overlap = block_overlap_s(consts, opt.bandwidth_hz)
     # the rows read beyond that are the whole run's; a block's regions look for the onset of
@@ -1651,6 +1659,7 @@ def characterise_in_blocks(
     data_findings += consts.findings
     data_findings += [Finding("warning", "constants", text) for text in consts.skipped]
     data_findings += tally.sensor_findings(consts.present)
+    data_findings += bandwidth_findings
     data_findings += tally.conditioning_findings(filters)
     # every finding, in the order of analyze_run's
     said = list(data_findings)
@@ -1765,6 +1774,7 @@ def analyze_in_blocks(
 
     records = load_records(path)
     consts = b.constants
+    opt, _ = effective_bandwidth(opt, consts.rate_hz)  # said by characterise_in_blocks
     consts.table += _setting_rows(opt)
     kin = Kinematics(
         velocity=np.zeros(0),
@@ -1810,6 +1820,43 @@ def analyze_in_blocks(
         run_samples=b.n_samples,
         run_duration_s=b.duration_s,
     )
+
+
+#: the default velocity bandwidth of a run whose DAQ rate is too slow for
+#: ``DEFAULT_VELOCITY_BANDWIDTH_HZ`` (the differentiator needs a bandwidth below a quarter of the
+#: rate): this fraction of the rate, the ratio the default has at 500 Hz (50 Hz), so a slow
+#: logger's velocity is as smooth relative to its rate as a 500 Hz run's
+LOW_RATE_BANDWIDTH_FRACTION = 0.1
+
+
+def effective_bandwidth(
+    opt: AnalysisOptions, rate_hz: float
+) -> tuple[AnalysisOptions, list[Finding]]:
+    """``opt`` with the velocity bandwidth this run's DAQ rate allows, and what was said.
+
+    Only rigctl's own default gives way: at a rate of 200 Hz or less the default 50 Hz is not
+    below a quarter of it, and the bandwidth becomes ``LOW_RATE_BANDWIDTH_FRACTION`` of the rate,
+    its source and a finding saying so. A bandwidth the user gave is kept, and refused by the
+    differentiator's design with the allowed range when the rate does not allow it."""
+    from dataclasses import replace
+
+    if opt.bandwidth_source != DEFAULT_BANDWIDTH_SOURCE or opt.bandwidth_hz < rate_hz / 4:
+        return opt, []
+    bandwidth = LOW_RATE_BANDWIDTH_FRACTION * rate_hz
+    source = (
+        f"rigctl default for a {rate_hz:g} Hz DAQ rate ({LOW_RATE_BANDWIDTH_FRACTION:g} of "
+        f"the rate; {DEFAULT_VELOCITY_BANDWIDTH_HZ:g} Hz needs a rate above "
+        f"{4 * DEFAULT_VELOCITY_BANDWIDTH_HZ:g} Hz)"
+    )
+    said = Finding(
+        "info",
+        "velocity",
+        f"velocity bandwidth {bandwidth:g} Hz: the default {DEFAULT_VELOCITY_BANDWIDTH_HZ:g} Hz "
+        f"is not below a quarter of this run's {rate_hz:g} Hz DAQ rate, so "
+        f"{LOW_RATE_BANDWIDTH_FRACTION:g} of the rate is used (--velocity-bandwidth-hz sets it, "
+        f"below {rate_hz / 4:g} Hz)",
+    )
+    return replace(opt, bandwidth_hz=bandwidth, bandwidth_source=source), [said]
 
 
 def _setting_rows(opt: AnalysisOptions) -> list[Constant]:

@@ -327,7 +327,7 @@ def _analyze(job: Job, sha256: str, options: dict[str, Any]) -> None:
     written into the same temporary folder, so that the folder is swapped in whole."""
     from rigctl.analysis.conditioning import DEFAULT_VELOCITY_BANDWIDTH_HZ
     from rigctl.analysis.output import RunIdentity, check_destination, write_folder
-    from rigctl.analysis.pipeline import AnalysisOptions, analyze_run
+    from rigctl.analysis.pipeline import DEFAULT_BANDWIDTH_SOURCE, AnalysisOptions, analyze_run
     from rigctl.analysis.report import write_analysis
 
     run, out = Path(job.path), Path(job.out_dir)
@@ -338,7 +338,9 @@ def _analyze(job: Job, sha256: str, options: dict[str, Any]) -> None:
         run,
         AnalysisOptions(
             bandwidth_hz=DEFAULT_VELOCITY_BANDWIDTH_HZ if bandwidth is None else bandwidth,
-            bandwidth_source="rigctl default" if bandwidth is None else "--velocity-bandwidth-hz",
+            bandwidth_source=(
+                DEFAULT_BANDWIDTH_SOURCE if bandwidth is None else "--velocity-bandwidth-hz"
+            ),
             model=options["model"],
         ),
     )

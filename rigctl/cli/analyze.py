@@ -524,7 +524,9 @@ def analyze(
         typer.Option(
             "--velocity-bandwidth-hz",
             help="Bandwidth of the velocity "
-            "differentiation [Hz] (default 50: below the 400 Hz LVDT filter).",
+            "differentiation [Hz], below a quarter of the DAQ rate (default 50: below the "
+            "400 Hz LVDT filter; a tenth of the rate for a run of 200 Hz or less, said in the "
+            "findings).",
         ),
     ] = None,
     ref_velocities: Annotated[
@@ -595,7 +597,7 @@ def analyze(
 
     from rigctl.analysis.conditioning import DEFAULT_VELOCITY_BANDWIDTH_HZ
     from rigctl.analysis.output import RunIdentity, check_destination, write_folder
-    from rigctl.analysis.pipeline import AnalysisOptions
+    from rigctl.analysis.pipeline import DEFAULT_BANDWIDTH_SOURCE, AnalysisOptions
     from rigctl.analysis.report import write_analysis
     from rigctl.cli._defaults import resolve
     from rigctl.cli._runs import choose
@@ -617,7 +619,9 @@ def analyze(
     text, source = _read_charge(charge_record)
     options = AnalysisOptions(
         bandwidth_hz=DEFAULT_VELOCITY_BANDWIDTH_HZ if bandwidth is None else bandwidth,
-        bandwidth_source="rigctl default" if bandwidth is None else "--velocity-bandwidth-hz",
+        bandwidth_source=(
+            DEFAULT_BANDWIDTH_SOURCE if bandwidth is None else "--velocity-bandwidth-hz"
+        ),
         model=not no_model,
         charge_record=text,
         charge_source=source,

@@ -217,7 +217,8 @@ def analyze(
         float | None,
         typer.Option(
             "--velocity-bandwidth-hz",
-            help="Bandwidth of the velocity differentiation [Hz] (default 50, as analyze).",
+            help="Bandwidth of the velocity differentiation [Hz] (default as analyze: 50, a "
+            "tenth of the DAQ rate at 200 Hz or less).",
         ),
     ] = None,
     force: Annotated[

@@ -56,6 +56,32 @@ def test_analyze_never_prints_a_measured_0_A_as_minus_0_00(aborted):
         assert not re.search(r"(^|,)-0(\.0*)?(e[-+]?\d+)?(,|$)", text, re.MULTILINE), name
 
 
+def test_a_200_hz_run_gets_a_velocity_bandwidth_it_allows_and_says_so(tmp_path_factory):
+    """At 200 Hz the default 50 Hz is not below a quarter of the rate: the analysis uses a
+    tenth of the rate, says so, and lists it in constants.csv as its own default; the F–V
+    points stay within their bar of the truth. A bandwidth the user gives is never replaced."""
+    run = runs.get("damping-200", tmp_path_factory)
+    out = tmp_path_factory.mktemp("cli") / "slow.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    findings = pd.read_csv(out / "findings.csv")
+    said = " ".join(findings["message"])
+    assert "velocity bandwidth 20 Hz: the default 50 Hz is not below a quarter" in said, said
+    consts = pd.read_csv(out / "constants.csv").set_index("name")
+    assert float(consts.loc["velocity_bandwidth", "value"]) == 20.0
+    assert consts.loc["velocity_bandwidth", "source"].startswith("rigctl default for a 200 Hz")
+    fv = pd.read_csv(out / "fv.csv")
+    inside = [i for i, r in enumerate(fv.itertuples()) if run.window_of(r.t_start_s, r.t_end_s)]
+    assert inside, "no F–V point inside a measuring stroke"
+    assert not T.fv_misses(run, fv.iloc[inside])
+    given = run_cli(
+        "analyze", run.path, "--no-model", "--no-figures", "--out",
+        tmp_path_factory.mktemp("cli") / "given", "--velocity-bandwidth-hz", "60",
+    )  # fmt: skip
+    assert given.returncode == 2
+    assert "--velocity-bandwidth-hz" in given.stderr and "< 50 Hz" in given.stderr, given.stderr
+
+
 def test_analyze_refuses_a_run_without_rig_record_naming_the_piston_area(tmp_path_factory):
     run = runs.get("damping-2k-no-rig", tmp_path_factory)
     out = tmp_path_factory.mktemp("cli") / "norig.analysis"

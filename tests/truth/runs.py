@@ -65,6 +65,11 @@ SPECS: dict[str, Spec] = {
     "damping-1k": Spec(lambda: P.damping_plan(currents=(0.0, 1.5)), 1000.0, REAL, 1),
     "damping-2k": Spec(P.damping_plan, 2000.0, REAL, 2),
     "damping-5k": Spec(lambda: P.damping_plan(currents=(0.0, 1.5)), 5000.0, REAL, 3),
+    # a slow logger: 200 Hz, where rigctl's default velocity bandwidth (50 Hz) is not below a
+    # quarter of the rate
+    "damping-200": Spec(
+        lambda: P.damping_plan(velocities=(0.05, 0.1, 0.2), currents=(0.75,)), 200.0, REAL, 41
+    ),
     "damping-2k-no-markers": Spec(P.damping_plan, 2000.0, Artefacts(segment_markers=False), 4),
     "damping-2k-spikes-gaps": Spec(P.damping_plan, 2000.0, Artefacts(spikes_per_s=2.0, gaps=6), 5),
     "damping-2k-no-end-markers": Spec(
