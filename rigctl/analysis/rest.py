@@ -416,7 +416,14 @@ def drift_findings(drifts: list[ChargeDrift]) -> list[Finding]:
             f"(τ = {d.tau_s:.3g} ± {d.tau_u_s:.2g} s fitted with it)"
         )
         if d.drifting:
-            what = "falls: a leak" if d.rate_per_s < 0 else "rises"
+            # the settled pressure at one position is the gas' mass over its volume there: gas
+            # lost, or the accumulator's oil changed (oil passing a closed SV10 valve moves the
+            # floating piston), or its temperature (the wall) changed
+            what = (
+                "falls: a leak (gas escaping, or oil leaving it past a closed valve)"
+                if d.rate_per_s < 0
+                else "rises (oil entering it past a closed valve, or its wall warming)"
+            )
             out.append(
                 Finding(
                     "warning",
@@ -434,6 +441,19 @@ def drift_findings(drifts: list[ChargeDrift]) -> list[Finding]:
                     f"within {DRIFT_SIGMAS:g} σ or {DRIFT_MIN_REL:.1%}: {said}",
                 )
             )
+    falling = [d.accumulator for d in drifts if d.drifting and not d.note and d.rate_per_s < 0]
+    rising = [d.accumulator for d in drifts if d.drifting and not d.note and d.rate_per_s > 0]
+    if falling and rising:
+        out.append(
+            Finding(
+                "warning",
+                "charge",
+                f"accumulator {falling[0]}'s settled pressure falls while accumulator "
+                f"{rising[0]}'s rises: oil passing from one to the other through a closed SV10 "
+                "valve (a valve that leaks when closed) does that; a gas leak would not raise "
+                "the other's",
+            )
+        )
     return out
 
 

@@ -163,3 +163,21 @@ def test_compare_refuses_spring_curves_of_different_speeds(tmp_path_factory):
     assert res.returncode == 0 and "not comparable" not in res.stderr
     again = pd.read_csv(same / "compare_spring.csv")
     assert again["diff[B]"].notna().any() and (again["diff[B]"].dropna().abs() < 1e-9).all()
+
+
+def test_opposite_drifts_of_the_two_accumulators_point_at_a_closed_valve_that_leaks():
+    """Oil passing a closed SV10 from one accumulator to the other lowers one settled gas
+    pressure and raises the other's with no gas lost; two gas leaks lower both. Only the
+    first names the valve, and each drift names both of its possible causes."""
+    from rigctl.analysis.rest import ChargeDrift, drift_findings
+
+    def drift(acc: int, rate: float) -> ChargeDrift:
+        return ChargeDrift(acc, rate, 1e-6, 3.0, 0.2, 6.5e6, 12, 300.0, True, "")
+
+    opposite = drift_findings([drift(1, 8e-5), drift(2, -3e-4)])
+    said = [f.message for f in opposite if f.severity == "warning"]
+    assert any("oil leaving it past a closed valve" in m for m in said if "accumulator 2:" in m)
+    assert any("oil entering it past a closed valve" in m for m in said if "accumulator 1:" in m)
+    assert sum("through a closed SV10 valve" in m for m in said) == 1, said
+    both_fall = drift_findings([drift(1, -8e-5), drift(2, -3e-4)])
+    assert not any("through a closed SV10 valve" in f.message for f in both_fall)
