@@ -109,8 +109,14 @@ LEVEL_NOISE_FACTOR = 6.0
 MEASURING_KINDS = ("stroke",)
 #: region velocity vs segment nominal: reported when off by more than this fraction ...
 NOMINAL_REL_TOL = 0.05
-#: ... and more than this [m/s]
+#: ... and more than this [m/s] (the servo's error and the velocity noise of a slow stroke) ...
 NOMINAL_ABS_TOL_M_S = 2e-3
+#: ... but never more than this fraction of the nominal speed: a 1 mm/s stroke measured at
+#: 3 mm/s (the slip phases of a stick-slip motion) does not agree with its plan
+NOMINAL_MAX_REL_TOL = 0.5
+#: a segment with more regions than this that disagree with its nominal speed gets one finding
+#: for them all (a stick-slip motion cuts a slow stroke into a slip per period: hundreds)
+MAX_DISAGREEMENTS_LISTED = 3
 
 
 @dataclass(frozen=True)
@@ -807,6 +813,61 @@ def region_explainer(
     return explain
 
 
+def nominal_tolerance(nominal_m_s: float) -> float:
+    """How far [m/s] a region's velocity may be from its segment's nominal one and agree."""
+    return min(
+        max(NOMINAL_REL_TOL * abs(nominal_m_s), NOMINAL_ABS_TOL_M_S),
+        NOMINAL_MAX_REL_TOL * abs(nominal_m_s),
+    )
+
+
+def _disagreement_findings(
+    segment: int,
+    nominal: float,
+    rows: list[int],
+    r_start: np.ndarray,
+    r_vel: np.ndarray,
+    regions: pd.DataFrame,
+) -> list[Finding]:
+    """A warning per region of ``segment`` off its nominal speed, or one for them all when
+    they are many (``MAX_DISAGREEMENTS_LISTED``): short regions well above a slow stroke's
+    speed are the slip phases of a stick-slip motion."""
+    tol = nominal_tolerance(nominal)
+    if len(rows) <= MAX_DISAGREEMENTS_LISTED:
+        return [
+            Finding(
+                "warning",
+                "regions",
+                f"segment {segment}: measured {r_vel[i] * 1e3:+.1f} mm/s, nominal "
+                f"{nominal * 1e3:+.1f} mm/s (off by more than {tol * 1e3:.1f} mm/s)",
+                float(r_start[i]),
+            )
+            for i in rows
+        ]
+    v = r_vel[rows] * 1e3
+    duration = (
+        regions["t_end_s"].to_numpy(dtype=float)[rows]
+        - regions["t_start_s"].to_numpy(dtype=float)[rows]
+    )
+    faster = bool(np.all(np.abs(v) > abs(nominal) * 1e3))
+    why = (
+        ": the piston sticks and slips (stick-slip), each region is one slip, faster than "
+        "the stroke; their F–V points are slips, not the stroke's constant velocity"
+        if faster
+        else ": the stroke's velocity is not held (a servo that hunts, or the plan was not run)"
+    )
+    return [
+        Finding(
+            "warning",
+            "regions",
+            f"segment {segment} ({nominal * 1e3:+.1f} mm/s): {len(rows)} regions of "
+            f"{np.median(duration) * 1e3:.0f} ms (median) measured at {v.min():+.1f} to "
+            f"{v.max():+.1f} mm/s, off the nominal speed by more than {tol * 1e3:.1f} mm/s" + why,
+            float(r_start[rows[0]]),
+        )
+    ]
+
+
 def match_segments(
     regions: pd.DataFrame,
     segments: pd.DataFrame,
@@ -872,6 +933,7 @@ def match_segments(
     r_vel = out["velocity_m_s"].to_numpy(dtype=float) if n else np.zeros(0)
     mid = 0.5 * (out["t_start_s"].to_numpy(dtype=float) + out["t_end_s"].to_numpy(dtype=float))
     pos = np.searchsorted(s_start, mid, side="right") - 1
+    off: dict[int, list[int]] = {}  # segment row -> its regions off the nominal speed
     for i in range(n):
         j = int(pos[i])
         if j < 0 or not (mid[i] <= s_end[j]):
@@ -897,19 +959,10 @@ def match_segments(
         accel[i] = s_acc[j]
         vm = float(r_vel[i])
         if np.isfinite(s_nom[j]) and s_nom[j] != 0.0:
-            tol = max(NOMINAL_REL_TOL * abs(s_nom[j]), NOMINAL_ABS_TOL_M_S)
+            tol = nominal_tolerance(float(s_nom[j]))
             if abs(vm - s_nom[j]) > tol:
                 agrees[i] = False
-                findings.append(
-                    Finding(
-                        "warning",
-                        "regions",
-                        f"segment {seg_idx[i]}: measured {vm * 1e3:+.1f} mm/s, nominal "
-                        f"{s_nom[j] * 1e3:+.1f} mm/s (off by more than "
-                        f"{tol * 1e3:.1f} mm/s)",
-                        float(r_start[i]),
-                    )
-                )
+                off.setdefault(j, []).append(i)
         elif np.isfinite(s_nom[j]) and s_nom[j] == 0.0:
             agrees[i] = False
             findings.append(
@@ -920,6 +973,11 @@ def match_segments(
                     float(r_start[i]),
                 )
             )
+    for j, rows in off.items():
+        findings += _disagreement_findings(
+            int(_value(seg, "index", j, j)), float(s_nom[j]), rows, r_start, r_vel, out
+        )
+    findings.sort(key=lambda f: -math.inf if f.t_s is None else f.t_s)
     # constant-velocity segments without a region
     found = set(seg_idx[seg_idx >= 0].tolist())
     for j in range(len(seg)):

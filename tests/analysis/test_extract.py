@@ -573,3 +573,35 @@ def test_a_point_on_too_few_samples_is_not_ok():
     assert point_status(robust_mean(1000.0 + rng.normal(0, 1.0, 400))) == "ok"
     assert point_status(robust_mean(1000.0 + rng.normal(0, 1.0, 8))).startswith("too few")
     assert point_status(robust_mean(100.0 + rng.normal(0, 200.0, 400))).startswith("uncertain")
+
+
+def test_stick_slip_of_a_slow_stroke_is_one_finding_and_no_slip_agrees_with_the_plan():
+    """A 1 mm/s stroke whose piston sticks for 60 % of every 0.25 s and slips at 2.5 mm/s in
+    between: the slips are regions at 2.5 times the stroke's speed. None of them agrees with
+    the plan (off by more than half its speed), and one finding names the stick-slip instead
+    of a warning per slip; the 0.2 m/s strokes of the same run agree, with no finding."""
+    v_nom, period, stick = 0.001, 0.25, 0.6
+    samples, segments = S.make_run([v_nom, 0.2], stroke=0.012, noise_x=1e-6)
+    t = samples["time_s"].to_numpy()
+    seg = segments.iloc[0]
+    a, b = float(seg["t_start_s"]) + 0.2, float(seg["t_end_s"]) - 0.3
+    inside = (t >= a) & (t < b)
+    # the same mean speed, in steps: still, then 1/(1 - stick) times the stroke's speed
+    phase = ((t[inside] - a) / period) % 1.0
+    rate = np.where(phase < stick, 0.0, v_nom / (1.0 - stick))
+    x = samples["displacement"].to_numpy().copy()
+    x0 = float(x[inside][0])
+    x[inside] = x0 + np.cumsum(rate) / S.RATE_HZ
+    samples["displacement"] = x
+    samples = open_states(samples)
+    kin = kinematics(samples, S.RATE_HZ, 50.0)
+    regions, _ = find_regions_two_pass(samples, kin)
+    regions, findings = match_segments(regions, segments)
+    slips = regions[(regions["t_start_s"] >= a) & (regions["t_end_s"] <= b)]
+    assert len(slips) >= 5 and (slips["segment"] == 0).all(), regions[["segment", "t_start_s"]]
+    assert not slips["agrees"].any()
+    np.testing.assert_allclose(slips["velocity_m_s"], v_nom / (1.0 - stick), rtol=0.2)
+    said = [f.message for f in findings if "segment 0" in f.message]
+    assert len(said) == 1 and "stick-slip" in said[0], said
+    assert regions.loc[regions["segment"].isin([2, 3]), "agrees"].all()
+    assert not [f for f in findings if "segment 2" in f.message or "segment 3" in f.message]
