@@ -101,7 +101,7 @@ def identify(
     """
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
-    from rigctl.identify import IdentifyError, parse_fix, write_results
+    from rigctl.identify import N_OF_SHORT, IdentifyError, parse_fix, write_results
     from rigctl.identify import identify as run_identify
 
     if out.exists() and out.is_dir():
@@ -145,12 +145,20 @@ def identify(
         pad_edge=False,
     )
     table.add_column("parameter", no_wrap=True)
-    for col in ("value", "SE", "95 %", "nominal", "n"):
-        table.add_column(col, justify="right", overflow="fold")
+    for col in ("value", "SE", "95 %", "nominal"):
+        table.add_column(col, justify="right", overflow="fold", no_wrap=True)
+    # the count and what it counts ("16630 rdg"): on a narrow terminal the one column that
+    # wraps, at its space, so that no number is cut
+    table.add_column("n", justify="right", overflow="fold")
     #: what derived values rest on -> its mark (values resting on the same share one)
     derived: dict[tuple[str, ...], int] = {}
+    #: the short forms of what the counts count (column n) -> the words, for the legend
+    counted: dict[str, str] = {}
     for g in result.groups:
         for e in g.estimates:
+            short = N_OF_SHORT.get(e.n_of, e.n_of)
+            counted[short] = e.n_of
+            n = f"{e.n} {short}"
             if e.rests_on:
                 # a value converted with a thesis prototype constant: no SE or interval, a
                 # mark that the lines under the table explain
@@ -161,7 +169,7 @@ def identify(
                     "–",
                     f"derived ({mark})",
                     _c(e.nominal, 4, strip=True),
-                    str(e.n),
+                    n,
                 )
                 continue
             d = _digits(e.value, e.se)
@@ -176,11 +184,14 @@ def identify(
                 _c(e.se, 2),
                 ci,
                 _c(e.nominal, 4, strip=True),
-                str(e.n),
+                n,
             )
         for u in g.undetermined:
             table.add_row(u.name, "(nominal)", "", "", _c(u.nominal, 4, strip=True), "")
     console.print(table)
+    legend = [f"{short} = {words}" for short, words in counted.items() if short != words]
+    if legend:
+        console.print(escape("n counts: " + ", ".join(legend)), highlight=False)
     for rests_on, mark in derived.items():
         names = [e.name for e in result.estimates if e.rests_on == rests_on]
         console.print(

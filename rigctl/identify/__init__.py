@@ -35,7 +35,9 @@ the residual of its fit (``Estimate``); a parameter the runs do not determine st
 is listed with the reason (``Undetermined``). ``write_results`` writes the parameter file that
 ``--params`` reads (``StrutParams.from_toml``: flat ``name = value``, then the standard error of
 each identified value in a ``[standard_error]`` table, ``read_standard_errors``; everything else
-is TOML comments) and, in ``<out>.identify/``, every value as CSV, the correlations and
+is TOML comments) and, in ``<out>.identify/``, every value as CSV (``parameters.csv``: group,
+parameter, status, value, unit, se, ci95_low, ci95_high, nominal, runs, residual, n, n_of, note;
+``n`` the count the value's SE rests on and ``n_of`` what it counts), the correlations and
 ``report.html`` (each fit: data, identified and nominal model, residuals; ``_report``).
 """
 
@@ -62,6 +64,8 @@ from rigctl.identify._oil import identify_oil
 from rigctl.identify._result import (
     CONFIDENCE,
     GROUPS,
+    N_OF_SHORT,
+    NOMINAL_N_OF,
     Estimate,
     GroupResult,
     Undetermined,
@@ -73,6 +77,8 @@ from rigctl.model.params import STANDARD_ERROR_TABLE, StrutParams, read_standard
 __all__ = [
     "CONFIDENCE",
     "GROUPS",
+    "NOMINAL_N_OF",
+    "N_OF_SHORT",
     "Estimate",
     "GroupResult",
     "Identification",
@@ -426,24 +432,26 @@ def write_results(result: Identification, out: Path) -> list[Path]:
         w.writerow(
             [
                 "group", "parameter", "status", "value", "unit", "se", "ci95_low", "ci95_high",
-                "nominal", "runs", "residual", "n", "note",
+                "nominal", "runs", "residual", "n", "n_of", "note",
             ]
         )  # fmt: skip
         for name, value in result.fixed.items():
-            w.writerow(["", name, "fixed", repr(value), "", "", "", "", "", "", "", "", "--fix"])
+            w.writerow(
+                ["", name, "fixed", repr(value), "", "", "", "", "", "", "", "", "", "--fix"]
+            )
         for g in result.groups:
             for e in g.estimates:
                 w.writerow(
                     [
                         g.group, e.name, e.status, repr(e.value), e.unit, repr(e.se),
                         repr(e.low), repr(e.high), repr(e.nominal), ";".join(e.runs),
-                        e.residual, e.n, e.note,
+                        e.residual, e.n, e.n_of, e.note,
                     ]
                 )  # fmt: skip
             for u in g.undetermined:
                 w.writerow(
                     [g.group, u.name, "nominal", repr(u.nominal), u.unit, "", "", "",
-                     repr(u.nominal), "", "", 0, u.reason]
+                     repr(u.nominal), "", "", 0, NOMINAL_N_OF, u.reason]
                 )  # fmt: skip
     corr_csv = comp / "correlations.csv"
     with corr_csv.open("w", newline="", encoding="utf-8") as fh:

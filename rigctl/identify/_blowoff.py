@@ -15,9 +15,11 @@ identified, only their product with the preload is). P_vfc itself is written bes
 (``Estimate.rests_on``: no SE or interval, the group "partial").
 
 With k ≥ 2 knees of a direction: P_vfc is their mean, its standard error their standard
-deviation over √k, the 95 % interval mean ± t(0.975, k − 1)·SE. With one knee the interval is the
-analysis' own 95 % interval of that knee (``blowoff_force_ci_low_N``/``_high_N``, SE taken as
-its half-width / 1.96; it holds the F–V systematic below already, so it is not added again);
+deviation over √k, the 95 % interval mean ± t(0.975, k − 1)·SE; its count ``n`` is the k
+knees (``KNEES``), the F–V points the analysis fitted them to are said in the residual. With
+one knee the interval is the analysis' own 95 % interval of that knee
+(``blowoff_force_ci_low_N``/``_high_N``, SE taken as its half-width / 1.96; it holds the F–V
+systematic below already, so it is not added again);
 without one the value is written with "uncertainty unknown": give runs at two or more CVV
 currents, or repeats. Every knee force is an F–V force, and those carry the
 analysis' systematic error, stated as 2 % (``tests/analysis/test_accuracy.py``; the same as in
@@ -47,7 +49,15 @@ import numpy as np
 import pandas as pd
 
 from rigctl.identify._cvv import FV_AREA_SYSTEMATIC
-from rigctl.identify._result import Estimate, GroupResult, Undetermined, derived, interval
+from rigctl.identify._result import (
+    FV_POINTS,
+    KNEES,
+    Estimate,
+    GroupResult,
+    Undetermined,
+    derived,
+    interval,
+)
 from rigctl.identify._runs import Run
 
 _DIRECTIONS = ("compression", "rebound")
@@ -108,6 +118,10 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         where = ", ".join(
             f"{c:g} A/{a}" for c, a in zip(d["cvv_current_A"], d["accumulators"], strict=True)
         )
+        # the value is the mean of the k knees and its SE their scatter: n counts knees; the
+        # F–V points the analysis fitted them to are said beside it
+        n_points = int(d["n_points"].sum())
+        where += f"; {n_points} {FV_POINTS} in their fits"
         if k >= 2:
             se_p = float(np.std(p, ddof=1) / math.sqrt(k))
             residual = f"SD {np.std(p, ddof=1) / 1e3:.1f} kPa between {k} knees ({where})"
@@ -147,7 +161,6 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         elif gradient is not None:
             undetermined.append(gradient)
         used = tuple(sorted(set(d["run"])))
-        n_points = int(d["n_points"].sum())
         preload = Estimate(
             name,
             "blowoff",
@@ -159,7 +172,8 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             "m",
             used,
             residual,
-            n_points,
+            k,
+            KNEES,
             (
                 f"opening pressure {p_open / 1e6:.4g} MPa (nominal {nominal_p / 1e6:.4g} MPa"
                 + (f", SE {se_p / 1e3:.1f} kPa" if math.isfinite(se_p) else "")
@@ -189,7 +203,8 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 "Pa",
                 used,
                 residual,
-                n_points,
+                k,
+                KNEES,
                 "|F_b|/A_piston at the knee; a table value (P_vfc of eq. 4.4), not a --params "
                 "name" + (f"; {note}" if note else ""),
             )
@@ -286,6 +301,7 @@ def _opening_area(
         tuple(sorted(set(pts["run"]))),
         f"regression SE {se_reg:.3g} m2 over {n} F–V points above the knee at {currents} A",
         n,
+        FV_POINTS,
         f"slope of eq. 4.21 above the opening pressure {p_open / 1e6:.4g} MPa, with the "
         f"measured A_tot(I) below the knee and rho = {rho:g} kg/m3; the SE includes the "
         "opening pressure's and the areas' errors",

@@ -58,7 +58,14 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.characteristics import valve_velocity
-from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
+from rigctl.identify._result import (
+    CVV_CURRENTS,
+    FV_POINTS,
+    Estimate,
+    GroupResult,
+    Undetermined,
+    interval,
+)
 from rigctl.identify._runs import Run
 
 KNEE_FRACTION = 0.85
@@ -293,6 +300,7 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 r.runs,
                 f"relative RMS {r.rel_rms:.2%} of the valve velocity over {r.n} points",
                 r.n,
+                FV_POINTS,
                 base_note + "; " + BETWEEN_TRANSDUCERS + "; a table value, not a --params name",
             )
         )
@@ -319,6 +327,7 @@ def identify_cvv(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
                 r.runs,
                 f"relative RMS {r.rel_rms:.2%} over {r.n} points at 0 A",
                 r.n,
+                FV_POINTS,
                 f"A_tot(0 A)/C_d, C_d = {cd:g} nominal (the CVV is shut at 0 A)",
             )
         )
@@ -387,6 +396,7 @@ def _cubic(above: list[_Area], nominal: object) -> list[Estimate]:
                 runs,
                 f"chi-square {chi:.2f} over {len(above)} currents (4 coefficients)",
                 len(above),
+                CVV_CURRENTS,
                 "eq. 4.3 weighted by 1/SE of each current's area",
             )
         )

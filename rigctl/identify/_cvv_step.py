@@ -44,7 +44,14 @@ from typing import Any
 import numpy as np
 from scipy import optimize
 
-from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
+from rigctl.identify._result import (
+    CVV_STEPS,
+    SAMPLES,
+    Estimate,
+    GroupResult,
+    Undetermined,
+    interval,
+)
 from rigctl.identify._runs import Run
 
 #: window before and after the command time [s]
@@ -293,6 +300,7 @@ def identify_cvv_response(runs: list[Run], fixed: dict[str, float]) -> GroupResu
                         f"RMS {math.sqrt(s2):.1f} N of the force over {n} samples in "
                         f"{len(windows)} windows (lag-one autocorrelation {rho:.2f})",
                         n,
+                        SAMPLES,
                         f"spool t10/t63/t90 = {tau * math.log(10 / 9) * 1e3:.3g}/{tau * 1e3:.3g}/"
                         f"{tau * math.log(10) * 1e3:.3g} ms behind the measured coil current; SE "
                         f"includes {timing * 1e3:.2g} ms for the current-force timing",
@@ -322,6 +330,7 @@ def identify_cvv_response(runs: list[Run], fixed: dict[str, float]) -> GroupResu
                     used,
                     f"SD {arr[:, j].std(ddof=1) * 1e3:.2g} ms between {k} steps ({where})",
                     k,
+                    CVV_STEPS,
                     "force response from the command (coil and spool); a table value, "
                     "not a --params name",
                 )

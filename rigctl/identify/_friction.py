@@ -85,6 +85,8 @@ output), so each measured region value is turned into the level it implies:
   infinite): ν = SE⁴ / (SE_stat⁴ / ν_stat).
 
 95 % intervals: value ± t(0.975, dof)·SE with the dof above (n/5 − 1 for one region).
+Counts (``Estimate.n``): F_s from the breakaways counts them; F_d counts the fast regions its
+estimator combines (the samples in them are said in the residual).
 """
 
 from __future__ import annotations
@@ -105,7 +107,15 @@ from rigctl.analysis.characteristics import (
     rate_fit_refusal,
     static_friction,
 )
-from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
+from rigctl.identify._result import (
+    BREAKAWAYS,
+    REGIONS,
+    SAMPLES,
+    Estimate,
+    GroupResult,
+    Undetermined,
+    interval,
+)
 from rigctl.identify._runs import CARRIED_STANDARD_ERRORS, Run
 from rigctl.model.params import StrutParams
 
@@ -221,6 +231,7 @@ def _static_from_breakaways(
         tuple(sorted(set(resolved["run"]))),
         f"SD {float(np.std(peaks, ddof=1)):.1f} N between {n} breakaway peaks",
         n,
+        BREAKAWAYS,
         f"the median of {n} breakaway peaks measured in the runs (as rigctl analyze measures "
         "them: each onset's peak on its own friction trace), SE from their scatter and the "
         "method's bias; the look-up's peak is the breakaway peak, so no shape constant enters "
@@ -517,6 +528,7 @@ def _identify_from_regions(
                     f"sample SD {float(peak_row['friction_std_N']):.1f} N over "
                     f"{int(peak_row['n_samples'])} samples of the region",
                     int(peak_row["n_samples"]),
+                    SAMPLES,
                     f"from the largest {direction} friction over the velocities tested, "
                     f"{abs(float(peak_row['friction_N'])):.1f} N at "
                     f"{peak_speed * 1e3:.3g} mm/s, with the nominal "
@@ -585,8 +597,11 @@ def _identify_from_regions(
                     float(getattr(nominal, dynamic)),
                     "N",
                     tuple(sorted(set(fast["run"]))),
-                    residual,
-                    int(fast["n_samples"].sum()),
+                    f"{residual}; {int(fast['n_samples'].sum())} {SAMPLES} in the regions",
+                    # the levels of the regions are what the estimator combines, its SE and
+                    # dof are theirs: n counts regions (the samples are said in the residual)
+                    len(fast),
+                    REGIONS,
                     how + "; " + solve_words + "; " + shape,
                 )
             )

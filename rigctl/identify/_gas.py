@@ -115,7 +115,14 @@ import numpy as np
 from scipy import optimize, stats
 
 from rigctl.analysis.rest import ChargeDrift, charge_drift
-from rigctl.identify._result import Estimate, GroupResult, LeftOut, Undetermined, interval
+from rigctl.identify._result import (
+    GAS_READINGS,
+    Estimate,
+    GroupResult,
+    LeftOut,
+    Undetermined,
+    interval,
+)
 from rigctl.identify._runs import Run
 
 #: every DECIMATE-th sample is a residual (2 kHz sampling, 256 Hz transducer filter)
@@ -1049,8 +1056,9 @@ def _result(
     free = fit.free
     specs = nominal.specs()
     residual = (
-        f"RMS {fit.rms / 1e3:.2f} kPa of the gas pressures over {fit.n} samples "
-        f"(lag-one autocorrelation {fit.rho1:.2f}; {fit.blocks} blocks of "
+        f"RMS {fit.rms / 1e3:.2f} kPa of the gas pressures over {fit.n} {GAS_READINGS} "
+        f"(every {DECIMATE}th sample of each gas channel; lag-one autocorrelation "
+        f"{fit.rho1:.2f}; {fit.blocks} blocks of "
         f"{min(fit.block_s):.3g}-{max(fit.block_s):.3g} s)"
     )
     estimates = []
@@ -1116,6 +1124,7 @@ def _result(
                 runs=tuple(used),
                 residual=residual,
                 n=fit.n,
+                n_of=GAS_READINGS,
                 note=(
                     f"SE includes {fit.se_timing[j]:.3g} {specs[name].unit} for a "
                     f"pressure-displacement timing uncertainty of "
@@ -1141,7 +1150,7 @@ def _result(
     message = f"least squares on the gas pressures: {residual}"
     if len(fit.per_run) > 1:
         message += "; per run: " + ", ".join(
-            f"{name} RMS {rms / 1e3:.3g} kPa ({c} samples)" for name, rms, c in fit.per_run
+            f"{name} RMS {rms / 1e3:.3g} kPa ({c} readings)" for name, rms, c in fit.per_run
         )
     if len(checks) > 1:
         message += "; each run fitted on its own: " + ", ".join(

@@ -42,7 +42,14 @@ import math
 
 import numpy as np
 
-from rigctl.identify._result import Estimate, GroupResult, Undetermined, derived, interval
+from rigctl.identify._result import (
+    SAMPLES,
+    Estimate,
+    GroupResult,
+    Undetermined,
+    derived,
+    interval,
+)
 from rigctl.identify._runs import Run
 
 GROUP = "oil"
@@ -185,7 +192,7 @@ def identify_oil(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     rests_on = runs[0].rests_on("oil_volume_m3")
     bulk = Estimate(
         NAME, GROUP, beta, beta_se, b_lo, b_hi, nominal.oil_bulk_modulus_Pa, "Pa", used,
-        resid, n,
+        resid, n, SAMPLES,
         f"from the compliance V_oil/beta with oil_volume_m3 kept at its nominal "
         f"{nominal.oil_volume_m3 * 1e3:g} l (only the ratio is seen); {caveat}",
     )  # fmt: skip
@@ -202,7 +209,7 @@ def identify_oil(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         bulk,
         Estimate(
             "oil_compliance_m3_Pa", GROUP, comp, comp_se, c_lo, c_hi, nom_c, "m3/Pa", used,
-            resid, n,
+            resid, n, SAMPLES,
             f"locked pressure rate {k / 1e9:.4g} MPa/mm over strokes of up to "
             f"{span * 1e3:.2g} mm; a table value (V_oil/beta), not a --params name",
         ),

@@ -329,7 +329,7 @@ def write_report(result: Any, runs: list[Any], path: Path) -> Path:
                 body.append(
                     f"<tr><td>{html.escape(e.name)}</td><td>{e.value:.6g}</td><td>{e.se:.3g}</td>"
                     f"<td>{ci}</td><td>{e.nominal:.6g}</td>"
-                    f"<td>{html.escape(e.unit)}</td><td>{e.n}</td></tr>"
+                    f"<td>{html.escape(e.unit)}</td><td>{e.n} {html.escape(e.n_of)}</td></tr>"
                 )
             body.append("</table>")
             for e in g.estimates:

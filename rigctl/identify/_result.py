@@ -15,6 +15,47 @@ GROUPS = ("gas", "friction", "blowoff", "cvv", "cvv_response", "sv10", "oil")
 #: confidence level of every interval written
 CONFIDENCE = 0.95
 
+# What an estimate's count ``n`` counts (``Estimate.n_of``): the units its standard error and
+# degrees of freedom rest on, a plural noun each. The groups count different things (a gas
+# fit over 16 000 readings, an opening pressure from 2 knees), and a bare "n" next to another
+# says nothing of which value rests on more.
+#: the DAQ samples of one channel a fit's residuals are taken at
+SAMPLES = "samples"
+#: the gas-side pressure readings of the gas fit: every ``_gas.DECIMATE``-th sample of each
+#: accumulator's gas channel (two channels: up to two readings a sample)
+GAS_READINGS = "gas-pressure readings"
+#: the analysis' steady F–V points (one per constant-velocity region of a sweep)
+FV_POINTS = "F–V points"
+#: the analysis' blow-off knees (one per direction, CVV current and accumulator selection)
+KNEES = "knees"
+#: the analysis' resolved breakaways (one per stroke started from rest)
+BREAKAWAYS = "breakaways"
+#: the analysis' constant-velocity regions of the friction table
+REGIONS = "constant-velocity regions"
+#: the CVV currents an area was measured at
+CVV_CURRENTS = "CVV currents"
+#: CVV current switches inside a constant-velocity stroke
+CVV_STEPS = "CVV steps"
+#: SV10 valves opened under a pressure drop whose transient follows the valve law
+SV10_OPENINGS = "SV10 openings"
+#: each count's short form for the console's table (80 columns: "16630 gas-pressure readings"
+#: would not fit beside the value, SE, interval and nominal); the CLI spells out under the
+#: table the ones it used
+N_OF_SHORT = {
+    SAMPLES: "smp",
+    GAS_READINGS: "rdg",
+    FV_POINTS: "pts",
+    KNEES: "knees",
+    BREAKAWAYS: "brk",
+    REGIONS: "reg",
+    CVV_CURRENTS: "cur",
+    CVV_STEPS: "steps",
+    SV10_OPENINGS: "open",
+}
+#: the count of a parameter left at its nominal value (``Undetermined``): n = 0, no
+#: observation of these runs went into it
+NOMINAL_N_OF = "none used (nominal)"
+
 
 @dataclass(frozen=True)
 class Estimate:
@@ -22,7 +63,10 @@ class Estimate:
 
     ``se``: standard error; ``low``/``high``: the 95 % interval value ± t(0.975, dof)·se (NaN
     when the spread is unknown, ``note`` says why); ``runs``: the run files it came from;
-    ``residual``: what the fit left (RMS, units, sample count), in words.
+    ``residual``: what the fit left (RMS, units, sample count), in words; ``n``: the count
+    the SE and interval rest on, ``n_of`` what it counts (a plural noun: ``SAMPLES``,
+    ``FV_POINTS``, ``KNEES``, ...), so that "12 F–V points" and "16 630 gas-pressure readings"
+    are not read as the same kind of n.
 
     ``rests_on``: the nominal constants the value is computed with that are the thesis
     prototype's, not the run's or the user's (``Run.prototype``), in words (name = value,
@@ -44,6 +88,7 @@ class Estimate:
     runs: tuple[str, ...]
     residual: str
     n: int
+    n_of: str
     note: str = ""
     rests_on: tuple[str, ...] = ()
 

@@ -88,7 +88,7 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, stats
 
-from rigctl.identify._result import Estimate, GroupResult, Undetermined, interval
+from rigctl.identify._result import SV10_OPENINGS, Estimate, GroupResult, Undetermined, interval
 from rigctl.identify._runs import Run
 from rigctl.model.valves import blend_factor, switching_delay
 
@@ -539,7 +539,7 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
         estimates.append(
             Estimate(
                 name, GROUP, value, s_j, low, high, float(getattr(nominal, name)), UNITS[name],
-                used, resid_text, len(fitted),
+                used, resid_text, len(fitted), SV10_OPENINGS,
                 f"eq. 4.18 with ΔP in MPa; from {len(fitted)} openings at "
                 f"{drops.min():.2g}-{drops.max():.2g} MPa",
             )
@@ -559,7 +559,7 @@ def identify_sv10(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             Estimate(
                 f"sv10_delay_at_{p_mpa:g}MPa_s", GROUP, val, s_d, low, high,
                 float(switching_delay(p_mpa * _PA_PER_MPA, *(getattr(nominal, n) for n in NAMES))),
-                "s", used, resid_text, len(fitted),
+                "s", used, resid_text, len(fitted), SV10_OPENINGS,
                 "switching delay at this pressure drop; a table value, not a --params name",
             )
         )  # fmt: skip

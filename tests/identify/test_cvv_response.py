@@ -14,8 +14,10 @@ from __future__ import annotations
 import csv
 import re
 
+import numpy as np
 import pytest
 
+from rigctl.recording import load_run
 from rigctl.rig.config import default_rig_path
 from tests.conftest import ROOT, run_cli
 
@@ -45,12 +47,18 @@ def step_run(tmp_path_factory):
     return sorted(tmp.glob("*.mcap"))[-1]
 
 
-def test_spool_lag_and_response_times(step_run, tmp_path):
-    out = tmp_path / "strut.toml"
+@pytest.fixture(scope="module")
+def identified(step_run, tmp_path_factory):
+    out = tmp_path_factory.mktemp("cvv-step-id") / "strut.toml"
     res = run_cli("identify", step_run, "--only", "cvv_response", "--out", out)
     assert res.returncode == 0, res.stderr + res.stdout
-    with (tmp_path / "strut.identify" / "parameters.csv").open() as fh:
+    with (out.parent / "strut.identify" / "parameters.csv").open() as fh:
         rows = {r["parameter"]: r for r in csv.DictReader(fh)}
+    return out, rows
+
+
+def test_spool_lag_and_response_times(identified):
+    out, rows = identified
     lag = rows["cvv_time_constant_s"]
     assert lag["status"] == "identified"
     value = float(lag["value"])
@@ -65,7 +73,7 @@ def test_spool_lag_and_response_times(step_run, tmp_path):
     from rigctl.model.params import StrutParams
 
     assert StrutParams.from_toml(out).cvv_time_constant_s == pytest.approx(value)
-    report = (tmp_path / "strut.identify" / "report.html").read_text()
+    report = (out.parent / "strut.identify" / "report.html").read_text()
     assert "step 1, 0.3 -> 1 A" in report and "time after the command [ms]" in report
 
 
@@ -76,3 +84,31 @@ def test_run_without_current_steps_is_not_excited(tmp_path):
     assert "cvv_response: not excited" in res.stdout
     assert "identify-cvv-step.toml" in res.stdout
     assert not (tmp_path / "s.toml").exists()
+
+
+def test_counts_are_the_commanded_steps_and_their_window_samples(identified, step_run):
+    """The response times count CVV steps: one per current switch the run commanded (the
+    procedure's two cycles of two strokes, each switching at 0 mm, opening and closing: 8);
+    the spool lag counts the force samples it was fitted to, the window of every step, 40 ms
+    before the command to 250 ms after it (``_cvv_step.PRE_S``/``POST_S``) at the run's DAQ
+    rate."""
+    _, rows = identified
+    commands = load_run(step_run).commands
+    switches = sum(
+        1
+        for actions in commands.loc[commands["kind"] == "submit", "actions"]
+        if isinstance(actions, list)
+        for act in actions
+        if act.get("cvv_current_A") is not None
+    )
+    assert switches == 8
+    for k in ("t10", "t63", "t90"):
+        row = rows[f"cvv_force_{k}_s"]
+        assert (row["n_of"], int(row["n"])) == ("CVV steps", switches)
+    t = load_run(step_run).samples["time_s"].to_numpy()
+    per_window = 0.29 * (1.0 / float(np.median(np.diff(t)))) + 1
+    lag = rows["cvv_time_constant_s"]
+    assert lag["n_of"] == "samples"
+    # each window's ends fall within one sample of its 290 ms
+    assert abs(int(lag["n"]) - switches * per_window) <= switches
+    assert f"over {lag['n']} samples in {switches} windows" in lag["residual"]

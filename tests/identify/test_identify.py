@@ -17,6 +17,7 @@ can be held to the truth itself. The runs are made once per session.
 from __future__ import annotations
 
 import csv
+import math
 import re
 from pathlib import Path
 
@@ -170,13 +171,14 @@ def test_the_runs_simulated_our_truth(sim_runs):
         assert getattr(recorded, k) == pytest.approx(v)
 
 
-def _check(rows, name, true, *, rel=None, abs_=None):
+def _check(rows, name, true, *, rel=None, abs_=None, min_n=2):
+    """``min_n``: the fewest of what the row's n counts (``n_of``) it may rest on."""
     row = rows[name]
     assert row["status"] == "identified", row
     value, low, high = float(row["value"]), float(row["ci95_low"]), float(row["ci95_high"])
     assert value == pytest.approx(true, rel=rel, abs=abs_), row
     assert low <= true <= high, row  # the truth inside the 95 % interval
-    assert float(row["se"]) > 0 and int(row["n"]) > 1 and row["runs"]
+    assert float(row["se"]) > 0 and int(row["n"]) >= min_n and row["runs"]
 
 
 def test_gas_charge_and_thermal_time_constant(identified):
@@ -209,7 +211,9 @@ def test_blowoff_opening_pressure(identified):
         assert true_p == pytest.approx(blowoff_pressure(k, TRUTH[name], am))
         identified_p = k * float(rows[name]["value"]) / am
         assert identified_p == pytest.approx(true_p, rel=0.03)
-        _check(rows, name, TRUTH[name], rel=0.03)
+        # n counts knees: one knee (a direction resolved at one current) carries the
+        # analysis' own interval of it
+        _check(rows, name, TRUTH[name], rel=0.03, min_n=1)
 
 
 def test_cvv_areas(identified):
@@ -387,3 +391,106 @@ def test_a_closed_accumulator_off_its_nominal_charge_does_not_veto_the_other(sim
     e = est["acc1_charge_pressure_Pa"]
     assert e.low <= TRUTH["acc1_charge_pressure_Pa"] <= e.high, (e.value, e.low, e.high)
     assert "acc2_charge_pressure_Pa" in {u.name for u in gas.undetermined}
+
+
+#: what each group's counts count (``Estimate.n_of``), as parameters.csv writes them
+N_OF = {
+    "acc1_charge_pressure_Pa": "gas-pressure readings",
+    "acc2_charge_pressure_Pa": "gas-pressure readings",
+    "thermal_time_constant_s": "gas-pressure readings",
+    "friction_static_compression_N": "breakaways",
+    "friction_static_rebound_N": "breakaways",
+    "friction_dynamic_compression_N": "constant-velocity regions",
+    "friction_dynamic_rebound_N": "constant-velocity regions",
+    "blowoff_opening_compression_Pa": "knees",
+    "blowoff_opening_rebound_Pa": "knees",
+    "blowoff_preload_compression_m": "knees",
+    "blowoff_preload_rebound_m": "knees",
+    "blowoff_area_compression_m2": "F–V points",
+    "blowoff_area_rebound_m2": "F–V points",
+    "blowoff_parallel_area_m2": "F–V points",
+    "cvv_area_at_0.6A_m2": "F–V points",
+    # the gas and friction runs' strokes at 1.5 A, below the knee
+    "cvv_area_at_1.5A_m2": "F–V points",
+}
+
+
+def test_each_count_says_what_it_counts(identified, sim_runs):
+    """Every row of parameters.csv says what its n counts, and n is that count: the gas fit's
+    readings (every 8th sample of each gas channel of the runs it used, counted in the recorded
+    files), the static friction's breakaways (one per gentle stroke from rest: the friction
+    run's two sweep velocities, each stroked once each way), the opening pressure's knees (at
+    most one per direction and CVV current of the F–V sweep, two currents, each fitted to its
+    nine velocities), the dynamic friction's constant-velocity regions (the analysis' friction
+    table, faster than 40 mm/s)."""
+    from rigctl.identify._runs import load_runs
+
+    out, rows, stdout = identified
+    for name, row in rows.items():
+        if row["status"] == "nominal":
+            assert (row["n"], row["n_of"]) == ("0", "none used (nominal)"), row
+        elif row["status"] != "fixed":
+            assert row["n_of"] == N_OF[name], row
+            assert int(row["n"]) > 0
+    assert {n for n, r in rows.items() if r["status"] != "nominal"} == set(N_OF)
+    by_name = {p.name: p for p in sim_runs.values()}
+    readings = 0
+    for run in rows["thermal_time_constant_s"]["runs"].split(";"):
+        s = load_run(by_name[run]).samples
+        readings += sum(int(s[f"p_acc{k}_gas"].iloc[::8].notna().sum()) for k in (1, 2))
+    assert int(rows["thermal_time_constant_s"]["n"]) == readings
+    for direction in ("compression", "rebound"):
+        # FRICTION: velocity_mm_s = [5, 15] at 0.5 m/s², each a stroke from rest each way
+        assert int(rows[f"friction_static_{direction}_N"]["n"]) == 2
+        # FV: cvv_current_A = [0.0, 0.6], accumulators "both": a knee per current at most,
+        # each from the nine velocities of the sweep (less those not "ok"; two per branch at
+        # least, ``MIN_POINTS_PER_BRANCH``)
+        knees = int(rows[f"blowoff_opening_{direction}_Pa"]["n"])
+        assert 1 <= knees <= 2 and int(rows[f"blowoff_preload_{direction}_m"]["n"]) == knees
+        residual = rows[f"blowoff_opening_{direction}_Pa"]["residual"]
+        points = int(re.search(r"; (\d+) F–V points in their fits", residual)[1])
+        assert 6 * knees <= points <= 9 * knees  # at most the sweep's nine per knee
+        if knees == 1:
+            assert residual.startswith("one knee (")
+        else:
+            assert f"between {knees} knees (" in residual
+    assert int(rows["blowoff_opening_compression_Pa"]["n"]) == 2  # both currents resolve it
+    runs, _ = load_runs([sim_runs["gas"], sim_runs["friction"], sim_runs["fv"]])
+    nominal = runs[0].nominal
+    v_p, v_d = nominal.friction_peak_velocity_m_s, nominal.friction_decay_velocity_m_s
+    for direction in ("compression", "rebound"):
+        row = rows[f"friction_dynamic_{direction}_N"]
+        # regions past 40 mm/s and v_p; where the runs refuse the look-up's decay (the note
+        # says so: these runs' strut decays faster), only those where exp(-(v - v_p)/v_d) has
+        # fallen under 1 %: v > v_p + v_d·ln 100
+        slowest = max(0.04, v_p)
+        if "where the decay leaves under 1%" in row["note"]:
+            slowest = v_p + v_d * math.log(100.0)
+        fast = 0
+        for run in runs:
+            fr = run.analysis.friction
+            if fr is None or not len(fr):
+                continue
+            speed = fr["velocity_m_s"].abs()
+            fast += int(((fr["direction"] == direction) & (speed > slowest)).sum())
+        assert int(row["n"]) == fast > 2
+        samples = int(re.search(r"; (\d+) samples in the regions", row["residual"])[1])
+        assert samples > 50 * fast
+        breakaways = sum(
+            int(((b["direction"] == direction) & b["resolved"].astype(bool)).sum())
+            for b in (r.analysis.breakaways for r in runs)
+            if len(b)
+        )
+        assert breakaways == int(rows[f"friction_static_{direction}_N"]["n"])
+        knees = sum(
+            int(((k["direction"] == direction) & (k["status"] == "ok")).sum())
+            for k in (r.analysis.blowoff for r in runs)
+            if k is not None and len(k)
+        )
+        assert knees == int(rows[f"blowoff_opening_{direction}_Pa"]["n"])
+    # the console's table: the count and its short form, spelled out under the table
+    said = " ".join(stdout.split())
+    assert "n counts: rdg = gas-pressure readings" in said
+    assert re.search(r"blowoff_opening_compression_Pa .* 2 knees", stdout)
+    report = (out.parent / "strut.identify" / "report.html").read_text()
+    assert "<td>2 knees</td>" in report and "<td>2 breakaways</td>" in report

@@ -46,7 +46,9 @@ def test_spool_lag_from_one_step_is_not_determined(tmp_path):
 
 def test_table_fits_80_columns_with_uncertainty_and_count(tmp_path, tmp_path_factory):
     """On an 80-column terminal (or a log) every value shows in full, with its SE, its 95 %
-    half-width and its sample count, to the precision of its SE. The truth bench's breakaway
+    half-width and its count with what it counts (short form, spelled out under the table: the
+    static levels count breakaways, the dynamic ones constant-velocity regions), to the
+    precision of its SE. The truth bench's breakaway
     run (strokes from rest at 0.5 m/s², tests/truth): all four friction levels identified,
     the static ones from its breakaways (the smoke run's fast starts resolve none)."""
     from tests.truth import runs
@@ -60,14 +62,20 @@ def test_table_fits_80_columns_with_uncertainty_and_count(tmp_path, tmp_path_fac
         rows = [r for r in csv.DictReader(fh) if r["status"] == "identified"]
     assert len(rows) == 4
     lines = {ln.split()[0]: ln.split() for ln in res.stdout.splitlines() if ln.strip()}
+    nouns = {"breakaways": "brk", "constant-velocity regions": "reg"}
     for r in rows:
-        _name, value, se, half, _nominal, n = lines[r["parameter"]]
+        _name, value, se, half, _nominal, n, short = lines[r["parameter"]]
         assert float(value) == pytest.approx(float(r["value"]), abs=float(r["se"]) / 5)
         assert float(se) == pytest.approx(float(r["se"]), rel=0.05)
         width = (float(r["ci95_high"]) - float(r["ci95_low"])) / 2
         assert half.startswith("±")
         assert float(half[1:]) == pytest.approx(width, rel=0.05)
         assert int(n) == int(r["n"]) > 0
+        kind = "static" if "_static_" in r["parameter"] else "dynamic"
+        assert r["n_of"] == ("breakaways" if kind == "static" else "constant-velocity regions")
+        assert short == nouns[r["n_of"]]
+    said = " ".join(res.stdout.split())
+    assert "n counts: brk = breakaways, reg = constant-velocity regions" in said
 
 
 def test_an_aborted_run_with_an_injected_fault_is_said_to_be_so(tmp_path):
@@ -110,8 +118,10 @@ def test_gas_fit_of_several_runs_gives_each_runs_misfit(tmp_path):
     # the group's line and its clauses, one a line below it ("  · ...")
     clauses = itertools.takewhile(lambda ln: ln.startswith("  · "), lines[at + 1 :])
     gas = " ".join([lines[at], *clauses])
-    total = int(re.search(r"RMS [\d.]+ kPa of the gas pressures over (\d+) samples", gas)[1])
-    per_run = dict(re.findall(r"(\S+\.mcap) RMS [\d.]+ kPa \((\d+) samples\)", gas))
+    total = int(
+        re.search(r"RMS [\d.]+ kPa of the gas pressures over (\d+) gas-pressure readings", gas)[1]
+    )
+    per_run = dict(re.findall(r"(\S+\.mcap) RMS [\d.]+ kPa \((\d+) readings\)", gas))
     assert set(per_run) == {SMOKE.name, spring.name}
     assert sum(map(int, per_run.values())) == total
 

@@ -140,3 +140,25 @@ def test_a_locked_stroke_whose_pressure_does_not_rise_is_refused(runs, monkeypat
     assert not result.estimates
     assert "does not rise with compression" in result.message
     assert [u.name for u in result.undetermined] == ["oil_bulk_modulus_Pa"]
+
+
+def test_the_count_is_the_locked_stroke_samples(identified, runs):
+    """Compliance and modulus count samples: those of the locked strokes, counted here in the
+    recorded file by the rule ``_oil`` states (both SV10 closed for more than 0.2 s: from 0.2 s
+    after the first segment that commands both closed to the end of the last, the set point
+    moving faster than 0.2 mm/s). The cycle's two 2 mm strokes at 1 mm/s less those 0.2 s:
+    about 3.8 s at the DAQ rate."""
+    _, rows, _ = identified
+    run = load_run(runs["locked"])
+    seg = run.segments
+    locked = seg[~seg["valve1"].astype(bool) & ~seg["valve2"].astype(bool)]
+    t = run.samples["time_s"].to_numpy()
+    rate = 1.0 / float(np.median(np.diff(t)))
+    speed = np.abs(np.gradient(run.samples["setpoint"].to_numpy(), 1.0 / rate))
+    inside = (t > locked["t_start_s"].min() + 0.2) & (t < locked["t_end_s"].max())
+    counted = int(np.sum(inside & (speed > 0.2e-3)))
+    assert counted == pytest.approx(3.8 * rate, rel=0.02)
+    for name in ("oil_compliance_m3_Pa", "oil_bulk_modulus_Pa"):
+        assert rows[name]["n_of"] == "samples", rows[name]
+        # the valves' state changes on the sample after the command: a sample either way
+        assert abs(int(rows[name]["n"]) - counted) <= 2, (rows[name]["n"], counted)

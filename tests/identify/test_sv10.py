@@ -217,3 +217,28 @@ def test_a_run_without_a_gas_side_transducer_is_said_to_lack_it(tmp_path):
     assert res.returncode == 2, res.stdout
     assert "sv10: not excited" in res.stdout
     assert "1 run(s) without both gas-side pressures" in res.stdout.replace("\n", " ")
+
+
+def test_the_count_is_the_openings_the_run_commanded(identified, sv10_run):
+    """Every sv10 value counts SV10 openings: the valves the run's commands opened while the
+    other stayed open (each hold of the procedure after one accumulator alone: ten, at
+    1-10 MPa), counted in the recorded submit commands; closings and openings from the
+    locked state are not counted."""
+    _, rows, _ = identified
+    c = load_run(sv10_run).commands
+    c = c[c["kind"] == "submit"]
+    v1, v2 = c["valve1"].astype(bool).tolist(), c["valve2"].astype(bool).tolist()
+    openings = sum(
+        1
+        for i in range(1, len(c))
+        for a, b in ((v1, v2), (v2, v1))
+        if a[i] and not a[i - 1] and b[i] and b[i - 1]
+    )
+    assert openings == 10
+    written = [r for r in rows.values() if r["status"] == "identified"]
+    assert len(written) >= 4
+    for r in written:
+        assert (r["n_of"], int(r["n"])) == ("SV10 openings", openings), r
+    for r in rows.values():
+        if r["status"] == "nominal":
+            assert (r["n"], r["n_of"]) == ("0", "none used (nominal)"), r
