@@ -26,8 +26,10 @@ The bench (all of it written here; nothing from ``rigctl.rig``):
   has the runner's limit and abort events, the safe-state command and the cut segment; after
   it the actuator either holds or runs away at 0.6 m/s in rebound to 70 mm), and missing
   metadata (no rig record, no calibration record, no segment markers: then no segment
-  events, commands or procedure record either, as another logger's file), and a skew of the
-  pressures against the load cell that no record states (``pressure_skew_s``).
+  events, commands or procedure record either, as another logger's file), a skew of the
+  pressures against the load cell that no record states (``pressure_skew_s``), a load cell
+  whose zero drifts (``load_cell_zero_drift_N_s``) and a seal friction that changes with time
+  (``friction_drift_per_s``).
 
 Files are written with ``rigctl.recording.RunWriter`` in the layout of
 ``rigctl.procedure.runner``: metadata records (rig, calibration, procedure, software,
@@ -222,6 +224,14 @@ class Artefacts:
     #: its filter's delay, and no record says so (a multiplexed DAQ that samples the pressures
     #: later, a transducer amplifier's own delay): a skew the calibration record does not state
     pressure_skew_s: float = 0.0
+    #: the load cell's zero rises by this [N/s] from the first sample on, linearly (the early
+    #: part of an amplifier's warm-up); the pressures do not drift, so friction (load cell −
+    #: p_strut·A) rises by it in both directions alike
+    load_cell_zero_drift_N_s: float = 0.0
+    #: the seal friction's magnitude rises by this fraction per second of the run, in both
+    #: directions alike (friction that changes with the oil's temperature); the load cell reads
+    #: it as it is
+    friction_drift_per_s: float = 0.0
 
 
 #: the averaging window of the oil thermometer's readings [s]
@@ -606,7 +616,7 @@ def generate(
     atm = strut.atmospheric_Pa
     damping = strut.damping_force(v, cur) * (1.0 - art.damping_drift_per_s * t)
     p_strut = np.where(np.isfinite(pc), pc - atm, p1 - atm) + damping / strut.area_m2
-    force = strut.area_m2 * p_strut + strut.friction(v)
+    force = strut.area_m2 * p_strut + strut.friction(v) * (1.0 + art.friction_drift_per_s * t)
     g1, g2 = p1 - atm, p2 - atm
     analogue = {
         "displacement": x,
@@ -636,6 +646,7 @@ def generate(
         if name.startswith("p_"):
             daq[name] = daq[name] * art.pressure_gain
     daq["force"] = daq["force"] * art.load_cell_gain
+    daq["force"] = daq["force"] + art.load_cell_zero_drift_N_s * t[::k_over]
     daq["displacement"] = daq["displacement"] * art.displacement_gain
     if art.p_strut_saturates_Pa is not None:
         daq["p_strut"] = np.minimum(daq["p_strut"], art.p_strut_saturates_Pa)

@@ -324,9 +324,10 @@ FRICTION_SLOW = ((0.002, 0.004), (0.005, 0.005))  # (speed, stroke)
 FRICTION_FAST = (0.05, 0.1, 0.2, 0.35)
 
 
-def friction_plan(current: float = 1.5, selection: str = "1") -> Plan:
+def friction_plan(current: float = 1.5, selection: str = "1", repeats: int = 1) -> Plan:
     """Slow strokes (2 and 5 mm/s, gentle reversals at 0.5 m/s²) for the breakaway friction,
-    then 40 mm strokes at 0.05-0.35 m/s for the dynamic level."""
+    then 40 mm strokes at 0.05-0.35 m/s for the dynamic level, ``repeats`` times (the same
+    strokes again, each time with the segments' ``repeat`` counting)."""
     group = f"friction, {current:g} A"
     segs = [_hold(0.0, 0.2, current, selection, group)]
     x = 0.0
@@ -350,24 +351,26 @@ def friction_plan(current: float = 1.5, selection: str = "1") -> Plan:
             x = x1
     segs.append(_move(x, -0.02, current, selection, group))
     x = -0.02
-    for v in FRICTION_FAST:
-        for sign in (1.0, -1.0):
-            x1 = x + sign * 0.04
-            segs.append(
-                Segment(
-                    "stroke",
-                    f"{group}: {v * 1e3:g} mm/s",
-                    x,
-                    x1,
-                    v,
-                    STROKE_ACCEL,
-                    0.08,
-                    current,
-                    selection,
-                    group,
+    for rep in range(repeats):
+        for v in FRICTION_FAST:
+            for sign in (1.0, -1.0):
+                x1 = x + sign * 0.04
+                segs.append(
+                    Segment(
+                        "stroke",
+                        f"{group}: {v * 1e3:g} mm/s",
+                        x,
+                        x1,
+                        v,
+                        STROKE_ACCEL,
+                        0.08,
+                        current,
+                        selection,
+                        group,
+                        repeat=rep,
+                    )
                 )
-            )
-            x = x1
+                x = x1
     segs.append(_move(x, 0.0, current, selection, group))
     return timed("truth-friction", "friction of the analytic truth strut", segs)
 

@@ -58,6 +58,13 @@ FLAT_FRICTION = replace(
 #: the "*-skew" runs' pressures read this much later than the load cell [s], unrecorded
 PRESSURE_SKEW_S = 0.6e-3
 
+#: the "friction-2k-repeats-zero-drift" run's load-cell zero rises by this [N/s] (1 N/s:
+#: 3.7 N between a stroke and its repeat, 15 N over the run) ...
+LOAD_CELL_DRIFT_N_S = 1.0
+#: ... and the "friction-2k-repeats-friction-drift" run's friction by this fraction per second
+#: (2 %/s: 3.6 N of the 48 N compression level, 5.3 N of the 72 N rebound one between repeats)
+FRICTION_DRIFT_PER_S = 0.02
+
 #: a few fast strokes: enough for the constants that matter at speed (filter delays, area)
 FAST = (0.13, 0.3, 0.55, 0.7)
 
@@ -190,6 +197,26 @@ SPECS: dict[str, Spec] = {
         2000.0,
         Artefacts(calibration_record=False),
         33,
+        FLAT_FRICTION,
+    ),
+    # the fast friction strokes twice (on the flat-friction strut, whose level is the same at
+    # every speed): repeats that agree, a load cell whose zero drifts
+    # between them, a friction that changes between them
+    "friction-2k-repeats": Spec(
+        lambda: P.friction_plan(repeats=2), 2000.0, REAL, 34, FLAT_FRICTION
+    ),
+    "friction-2k-repeats-zero-drift": Spec(
+        lambda: P.friction_plan(repeats=2),
+        2000.0,
+        Artefacts(load_cell_zero_drift_N_s=LOAD_CELL_DRIFT_N_S),
+        35,
+        FLAT_FRICTION,
+    ),
+    "friction-2k-repeats-friction-drift": Spec(
+        lambda: P.friction_plan(repeats=2),
+        2000.0,
+        Artefacts(friction_drift_per_s=FRICTION_DRIFT_PER_S),
+        36,
         FLAT_FRICTION,
     ),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),

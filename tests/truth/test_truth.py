@@ -420,3 +420,46 @@ def test_the_sv10_plan_switches_away_from_the_charge_position_on_such_a_valve(tm
         B.Artefacts(noise=False, sv10_valve=B.SV10Valve(area_m2=3.7e-5)),
     )
     assert run.channels["p_acc1_gas"].max() > TRUTH.charge_pressure_Pa + 1.9e6
+
+
+def test_load_cell_zero_drift_and_friction_drift_move_the_load_cell_only(tmp_path):
+    """``load_cell_zero_drift_N_s``: the load cell reads its zero rising linearly, to the
+    ADC's step (1.5 N over ±50 kN); ``friction_drift_per_s``: mid-cruise, the load cell
+    reads the friction at the velocity one filter delay earlier times 1 + rate·t more; in
+    both, the pressures are those of the run without."""
+    plan = P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,))
+    base = B.generate(tmp_path / "base.mcap", plan, 2000.0, runs.QUIET, seed=1)
+    zero = B.generate(
+        tmp_path / "zero.mcap",
+        plan,
+        2000.0,
+        B.Artefacts(
+            noise=False, current_noise_A=0.0, ripple_A_pp=0.0, load_cell_zero_drift_N_s=2.0
+        ),
+        seed=1,
+    )
+    fric = B.generate(
+        tmp_path / "fric.mcap",
+        plan,
+        2000.0,
+        B.Artefacts(noise=False, current_noise_A=0.0, ripple_A_pp=0.0, friction_drift_per_s=0.05),
+        seed=1,
+    )
+    s0, sz, sf = (load_run(r.path).samples for r in (base, zero, fric))
+    t = s0["time_s"].to_numpy()
+    step = 100_000.0 / (2**B.ADC_BITS - 1)
+    moved = sz["force"].to_numpy() - s0["force"].to_numpy()
+    assert np.abs(moved - 2.0 * t).max() <= step
+    checked = 0
+    for w in fric.windows():
+        seg = fric.plan.segments[w.segment]
+        k = int(np.searchsorted(t, 0.5 * (w.t_start_s + w.t_end_s)))
+        local = t[k] - B.butterworth_delay_s(*B.FILTERS["force"]) - B.SERVO_LAG_S
+        v = seg.velocity(np.array([local - seg.t_start_s]))[0]
+        extra = float(TRUTH.friction(v)) * 0.05 * t[k]
+        assert sf["force"].iat[k] - s0["force"].iat[k] == pytest.approx(extra, abs=1.5 * step)
+        checked += 1
+    assert checked == 4
+    for name in ("p_strut", "p_acc1_oil", "p_acc2_gas"):
+        assert np.array_equal(sz[name].to_numpy(), s0[name].to_numpy())
+        assert np.array_equal(sf[name].to_numpy(), s0[name].to_numpy())
