@@ -19,6 +19,7 @@ from scipy.ndimage import median_filter
 from scipy.optimize import brentq, minimize_scalar
 
 from rigctl.analysis.findings import Finding, iter_rows
+from rigctl.analysis.friction_drift import friction_repeats
 from rigctl.analysis.fv import (
     MAX_ABS_SE_N,
     MAX_REL_SE,
@@ -641,7 +642,10 @@ def friction_tables(
     the dynamic level (``friction_skew``, one rule for both): each carries its value at zero
     pressure rate where the fit is determined, and is not "ok" where the skew the fit finds
     (or, with ``delays_compensated`` false, the run records no channel filters, the largest
-    skew still possible) moves it by more than ``SKEW_BIAS_SE`` of its standard error.
+    skew still possible) moves it by more than ``SKEW_BIAS_SE`` of its standard error. Last,
+    the rows and the summary are judged by the strokes repeated at another time
+    (``friction_drift.friction_repeats``): where those disagree (a load-cell zero drift, a
+    friction that changes with the oil's temperature), the rows and the summary are not "ok".
     """
     table, summary, findings, _ = friction_and_breakaways(
         samples,
@@ -684,7 +688,8 @@ def friction_and_breakaways(
         fitted=fitted,
     )
     table, skew = friction_skew(table, delays_compensated=delays_compensated)
-    return table, summary, findings + skew, peaks
+    table, summary, repeats = friction_repeats(table, summary, regions)
+    return table, summary, findings + skew + repeats, peaks
 
 
 #: the sensors friction is formed from (load cell − p_strut·A), by channel

@@ -49,6 +49,7 @@ from rigctl.analysis.force_scale import (
     force_scale_check,
     region_slopes,
 )
+from rigctl.analysis.friction_drift import friction_repeats
 from rigctl.analysis.fv import (
     TRACKING_REL_TOL,
     TRACKING_TOL_A,
@@ -1634,6 +1635,10 @@ def characterise_in_blocks(
     )
     friction, skew_findings = C.friction_skew(friction, delays_compensated=bool(consts.filters))
     f += skew_findings
+    friction, friction_summary, repeat_findings = friction_repeats(
+        friction, friction_summary, regions
+    )
+    f += repeat_findings
     friction = demote(scale, "friction", friction)
     friction_summary = demote(scale, "friction_summary", friction_summary)
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
