@@ -222,6 +222,8 @@ class Artefacts:
     #: its filter's delay, and no record says so (a multiplexed DAQ that samples the pressures
     #: later, a transducer amplifier's own delay): a skew the calibration record does not state
     pressure_skew_s: float = 0.0
+    #: False: the CVV current is not measured (the channel reads NaN throughout)
+    current_measured: bool = True
 
 
 #: the averaging window of the oil thermometer's readings [s]
@@ -292,6 +294,41 @@ class GeneratedRun:
             )
         return out
 
+    @functools.cached_property
+    def _fine(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, actuator velocity, valve current) on the physics' fine grid, as ``generate``
+        makes them (no servo ripple, no abort)."""
+        k_over = max(1, math.ceil(OVERSAMPLE_HZ / self.rate_hz))
+        dt_f = 1.0 / (self.rate_hz * k_over)
+        t = np.arange((self.n_samples - 1) * k_over + 1) * dt_f
+        _, _, cmd, _ = _setpoint(self.plan, t)
+        _, v, _, _ = _setpoint(self.plan, t - SERVO_LAG_S)
+        v[t < SERVO_LAG_S] = 0.0
+        alpha = math.exp(-dt_f / self.artefacts.coil_tau_s)
+        cur = signal.lfilter([1 - alpha], [1, -alpha], cmd, zi=[alpha * cmd[0]])[0]
+        return t, v, cur
+
+    def coil_current(self, t_s: np.ndarray | float) -> np.ndarray:
+        """The valve's true current [A] (the command through the coil's L/R lag) at ``t_s``."""
+        t, _, cur = self._fine
+        return np.interp(t_s, t, cur)
+
+    def damping_truth(self, t0_s: float, t1_s: float) -> float:
+        """The true pressure-drop force Δp·A [N] averaged over [t0, t1] (actuator time): the
+        strut's damping at the actuator's velocity and the valve's current."""
+        t, v, cur = self._fine
+        inside = (t >= t0_s) & (t <= t1_s)
+        return float(np.mean(self.strut.damping_force(v[inside], cur[inside])))
+
+    def switches(self) -> list[tuple[float, float, float]]:
+        """(time [s], from, to [A]) of the plan's mid-motion CVV current changes."""
+        out = []
+        for s in self.plan.segments:
+            t_sw = s.switch_time_s()
+            if t_sw is not None:
+                out.append((t_sw, s.current_A, s.switch_current_A))
+        return out
+
     def segment_at(self, t_s: float) -> Segment | None:
         for s in self.plan.segments:
             if s.t_start_s <= t_s < s.t_end_s:
@@ -356,6 +393,9 @@ def _setpoint(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     for s, a, b in zip(segs, bounds[:-1], bounds[1:], strict=True):
         local = t[a:b] - s.t_start_s
         x[a:b], v[a:b] = s.position(local), s.velocity(local)
+        t_sw = s.switch_time_s()
+        if t_sw is not None:  # the command changes as the setpoint passes the position
+            cur[a + int(np.searchsorted(t[a:b], t_sw)) : b] = s.switch_current_A
     return x, v, cur, idx
 
 
@@ -663,7 +703,7 @@ def generate(
     phase = (td * art.ripple_Hz) % 1.0
     meas += on * art.ripple_A_pp * (2 * np.abs(2 * phase - 1) - 1) / 2
     meas += rng.normal(0.0, art.current_noise_A, n) if art.current_noise_A > 0 else 0.0
-    daq["cvv_current"] = meas
+    daq["cvv_current"] = meas if art.current_measured else np.full(n, np.nan)
     daq["setpoint"] = sp[::k_over]
     names = list(SELECTIONS)
     sel_d = sel[::k_over]
@@ -930,7 +970,7 @@ def _submit(s: Segment, t_ns: int) -> dict[str, Any]:
         "cvv_current_A": s.current_A,
         "valve1": v1,
         "valve2": v2,
-        "actions": [],
+        "actions": s.actions(),
     }
 
 

@@ -46,6 +46,13 @@ class Segment:
     settle_cycles: int = 0
     index: int = -1
     t_start_s: float = math.nan
+    #: a CVV current change inside the motion: to ``switch_current_A`` once the setpoint has
+    #: passed ``switch_at_m`` (NaN: none); ``switch_recorded`` False leaves it out of the
+    #: segment's ``actions`` (a change the recording does not state: only the measured current
+    #: shows it)
+    switch_at_m: float = math.nan
+    switch_current_A: float = math.nan
+    switch_recorded: bool = True
 
     # --- motion ---------------------------------------------------------------------------
 
@@ -152,6 +159,21 @@ class Segment:
         )
         return s * v
 
+    def switch_time_s(self) -> float | None:
+        """Absolute time [s] at which the setpoint passes ``switch_at_m`` (the command
+        changes), or None without a switch."""
+        if not math.isfinite(self.switch_at_m) or self.kind not in ("stroke", "move"):
+            return None
+        t = np.linspace(0.0, self.motion_s, max(2, round(self.motion_s * 1e5) + 1))
+        past = np.nonzero(self.sign * (self.position(t) - self.switch_at_m) >= 0)[0]
+        return self.t_start_s + float(t[past[0]]) if past.size else None
+
+    def actions(self) -> list[dict[str, float]]:
+        """The segment's recorded mid-motion actions (as the runner writes them)."""
+        if not math.isfinite(self.switch_at_m) or not self.switch_recorded:
+            return []
+        return [{"at_position_m": self.switch_at_m, "cvv_current_A": self.switch_current_A}]
+
     def record(self) -> dict[str, object]:
         """The segment's fields as rigctl's runner writes them on the segments channel
         (valve1/valve2 = accumulator connected)."""
@@ -178,7 +200,7 @@ class Segment:
             "repeat": self.repeat,
             "step": 1,
             "line": 0,
-            "actions": [],
+            "actions": self.actions(),
         }
         if self.kind == "sine":
             rec |= {
@@ -549,3 +571,43 @@ def sv10_plan(current: float = 1.5) -> Plan:
         segs.append(_hold(stroke, 0.4, current, "both", group))
         segs.append(_move(stroke, 0.0, current, "both", group))
     return timed("truth-sv10", "SV10 openings under a pressure drop", segs, switch_anywhere=True)
+
+
+#: the strokes of ``cvv_switch_plan`` [m/s] and their currents either side of the switch [A]
+SWITCH_VELOCITIES = (0.06, 0.13)
+SWITCH_CURRENTS = (0.75, 1.5)
+
+
+def cvv_switch_plan(recorded: bool = True) -> Plan:
+    """Strokes over the whole travel whose CVV current changes at the charge position (x = 0):
+    0.75 → 1.5 A in compression, 1.5 → 0.75 A in rebound (the thesis' CVV step test, a
+    ``[[step.switch]]``). ``recorded`` False leaves the change out of the segments' actions:
+    the recording says 0.75 A (1.5 A) for the whole stroke, and only the measured current
+    shows the change."""
+    low, high = SWITCH_CURRENTS
+    group = "cvv switch"
+    segs: list[Segment] = [_hold(0.0, 0.25, low, "1", group), _move(0.0, BASE_M, low, "1", group)]
+    for v in SWITCH_VELOCITIES:
+        for sign in (1.0, -1.0):
+            x0, x1 = (BASE_M, -BASE_M) if sign > 0 else (-BASE_M, BASE_M)
+            start, end = (low, high) if sign > 0 else (high, low)
+            segs.append(
+                Segment(
+                    "stroke",
+                    f"{group}: {'compression' if sign > 0 else 'rebound'} {v * 1e3:g} mm/s",
+                    x0,
+                    x1,
+                    v,
+                    STROKE_ACCEL,
+                    0.08,
+                    start,
+                    "1",
+                    group,
+                    switch_at_m=0.0,
+                    switch_current_A=end,
+                    switch_recorded=recorded,
+                )
+            )
+    segs.append(_move(BASE_M, 0.0, low, "1", group))
+    name = "truth-cvv-switch" + ("" if recorded else "-unrecorded")
+    return timed(name, "CVV current changes in the middle of strokes", segs)

@@ -64,6 +64,13 @@ FAST = (0.13, 0.3, 0.55, 0.7)
 SPECS: dict[str, Spec] = {
     "damping-1k": Spec(lambda: P.damping_plan(currents=(0.0, 1.5)), 1000.0, REAL, 1),
     "damping-2k": Spec(P.damping_plan, 2000.0, REAL, 2),
+    # CVV current changes in the middle of strokes: recorded in the segments' actions, shown
+    # only by the measured current, and recorded but not measured
+    "cvv-switch-2k": Spec(P.cvv_switch_plan, 2000.0, REAL, 41),
+    "cvv-switch-2k-unrecorded": Spec(lambda: P.cvv_switch_plan(recorded=False), 2000.0, REAL, 42),
+    "cvv-switch-2k-unmeasured": Spec(
+        P.cvv_switch_plan, 2000.0, Artefacts(current_measured=False), 43
+    ),
     "damping-5k": Spec(lambda: P.damping_plan(currents=(0.0, 1.5)), 5000.0, REAL, 3),
     "damping-2k-no-markers": Spec(P.damping_plan, 2000.0, Artefacts(segment_markers=False), 4),
     "damping-2k-spikes-gaps": Spec(P.damping_plan, 2000.0, Artefacts(spikes_per_s=2.0, gaps=6), 5),
