@@ -188,6 +188,12 @@ class Constants:
     #: the friction look-up is known (from the run's model record or the rig file, none of its
     #: parameters filled in): it is removed from the load-cell force
     friction_known: bool = False
+    #: the CVV spool's lag behind the coil current [s] (``cvv_time_constant_s``) when the run's
+    #: model record, the rig file or ``--params`` states it; None when only the thesis
+    #: prototype's value would give it (the settling after a current change then rests on the
+    #: measured current alone, ``rigctl.analysis.regions``)
+    cvv_time_constant_s: float | None = None
+    cvv_time_constant_source: str = ""
 
     @property
     def friction_params(self) -> StrutParams | None:
@@ -597,6 +603,25 @@ def resolve_constants(
             f"({RIG_HINT})"
         )
 
+    # --- the CVV's response: the settling after a current change ---------------------------
+    spool_tau: float | None = None
+    spool_source = ""
+    if params is not None:
+        spool_source = param_source["cvv_time_constant_s"]
+        stated = PROTOTYPE_SOURCE not in spool_source
+        if stated:
+            spool_tau = float(params.cvv_time_constant_s)
+        row(
+            "cvv_time_constant_s",
+            params.cvv_time_constant_s,
+            "s",
+            spool_source,
+            "the CVV's settling after a current change (regions)"
+            if stated
+            else "not used: the thesis prototype's value is not this valve's; the settling "
+            "after a current change rests on the measured current alone",
+        )
+
     # --- CVV current resolution (how currents are printed) ---------------------------------
     res = _float(run_rig, "cvv_current_resolution_A")
     if rig_file is not None and math.isfinite(_float(rig_file.rig, "cvv_current_resolution_A")):
@@ -624,6 +649,8 @@ def resolve_constants(
         findings=findings,
         params_file=file_use,
         friction_known=friction_known and params is not None,
+        cvv_time_constant_s=spool_tau,
+        cvv_time_constant_source=spool_source,
     )
 
 

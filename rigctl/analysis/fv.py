@@ -42,6 +42,7 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.findings import Finding, iter_rows
+from rigctl.analysis.regions import CURRENT_STEP_A
 
 #: a sample further than this many robust standard deviations from the region's robust line is
 #: an outlier (5σ: a Gaussian sample crosses it once in 1.7 million)
@@ -58,6 +59,11 @@ MAX_ABS_SE_N = 5.0
 TRACKING_TOL_A = 0.01
 #: ... and this fraction of the commanded current
 TRACKING_REL_TOL = 0.02
+#: a region's measured CVV current changed within it when the means of its first and its last
+#: quarter differ by more than the level step that starts a new region (``CURRENT_STEP_A``) ...
+CHANGE_FRACTION = 0.25
+#: ... and by more than this many standard errors of that difference
+CHANGE_NOISE_FACTOR = 6.0
 
 
 @dataclass(frozen=True)
@@ -510,8 +516,23 @@ def fv_points(
                 off_command = True
         else:
             current, current_source = cur.value, "measured"
+        changed = current_change(ch.current[a:b])
+        if changed is not None:
+            notes.append(
+                f"the measured CVV current changed within the region ({changed[0]:.2f} → "
+                f"{changed[1]:.2f} A)"
+            )
+        settling = str(getattr(r, "cvv_settling", "") or "")
+        if settling:
+            notes.append(settling)
         status = point_status(force_stat)
-        if status == "ok" and off_command:
+        if changed is not None:
+            # a mix of two valve settings: the force belongs to neither current (and a status
+            # of "uncertain" would blame the scatter, not the current)
+            status = "current changed in the region"
+        elif status == "ok" and settling:
+            status = "CVV settling not known"
+        elif status == "ok" and off_command:
             # the force is the valve's at the current it had, not at the one it is listed at
             # (and grouped by, in the headline): a valve still settling, a driver off its command
             status = "current off its command"
@@ -593,6 +614,32 @@ def fv_points(
         )
     out = pd.DataFrame(rows, columns=FV_COLUMNS)
     return out, findings
+
+
+def current_change(current: np.ndarray) -> tuple[float, float] | None:
+    """(first, last) mean measured CVV current [A] of a region whose current changed within
+    it, else None.
+
+    The means are over the first and the last ``CHANGE_FRACTION`` of the region's samples. The
+    current changed when they differ by more than the level step ``CURRENT_STEP_A`` (what
+    starts a new region, ``rigctl.analysis.regions``) and by more than
+    ``CHANGE_NOISE_FACTOR`` standard errors of that difference, from the scatter of the
+    samples about the line through the region (``CHANGE_FRACTION`` of a region's samples are
+    neighbours, so the plain standard error of a mean holds only for white noise; the
+    factor's margin covers the correlation of a filtered current monitor).
+    """
+    y = current[np.isfinite(current)]
+    k = int(CHANGE_FRACTION * y.size)
+    if k < 2:
+        return None
+    first, last = float(np.mean(y[:k])), float(np.mean(y[-k:]))
+    x = np.arange(y.size, dtype=float)
+    slope, level = np.polyfit(x, y, 1)
+    scatter = float(np.std(y - (slope * x + level)))
+    se = scatter * math.sqrt(2.0 / k)
+    if abs(last - first) > max(CURRENT_STEP_A, CHANGE_NOISE_FACTOR * se):
+        return first, last
+    return None
 
 
 class RangeStats:

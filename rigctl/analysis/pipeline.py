@@ -68,6 +68,7 @@ from rigctl.analysis.headline import (
     spring_rates,
 )
 from rigctl.analysis.regions import (
+    CvvSettling,
     RegionSettings,
     _stroke_mask,
     current_level_noise,
@@ -880,7 +881,14 @@ def _analyze_beside(
         setup = M.ModelSetup(params, consts.params_source, dict(consts.charge.overrides))
         beside.start(M.run_model, samples, kin.velocity, kin.block, setup, rate)
     say("constant-velocity regions")
-    measurable = measurement_mask(samples, seg, events, commands)
+    measurable = measurement_mask(
+        samples,
+        seg,
+        events,
+        commands,
+        consts.cvv_time_constant_s,
+        consts.cvv_time_constant_source,
+    )
     findings += measurable.findings
     if not measurable.from_markers and has_current:
         # the regions are split at levels of the measured current: say what noise set them
@@ -1413,6 +1421,7 @@ def characterise_in_blocks(
     cut_loses = False  # whether any of them lies in a stroke's constant-velocity phase
     fv_channel_notes: list[Finding] = []
     positioning: list[Finding] = []
+    settled: CvvSettling | None = None  # the CVV settling of every block, for one finding
     last_t = math.nan
     model_on = opt.model and consts.params is not None and any_current[0]
     setup = (
@@ -1463,10 +1472,20 @@ def characterise_in_blocks(
         )
         drops += rest_drops(samples, kin.velocity, rate, _segment_starts(seg), own)
         rests += gas_rests(samples, kin.velocity, rate, _segment_starts(seg), own, metadata)
-        measurable = measurement_mask(samples, seg, records.events, records.commands)
+        measurable = measurement_mask(
+            samples,
+            seg,
+            records.events,
+            records.commands,
+            consts.cvv_time_constant_s,
+            consts.cvv_time_constant_source,
+        )
         t = samples["time_s"].to_numpy(dtype=float)
         # a flag in another block ends control there too, as in the whole run
         measurable = replace(measurable, allowed=measurable.allowed & (t < first_flag[0]))
+        if measurable.settling is not None:
+            mine_settling = measurable.settling.within(own.start, own.stop)
+            settled = mine_settling if settled is None else settled.merged(mine_settling)
         if k == 0:
             # which segments are not measured: from the segments alone, the same in any block
             positioning = [
@@ -1665,6 +1684,7 @@ def characterise_in_blocks(
             )
         )
     said += positioning
+    said += settled.findings() if settled is not None else []
     said += match_findings
     if len(regions) == 0:
         said.append(

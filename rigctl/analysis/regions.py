@@ -40,6 +40,31 @@ threshold scales with it (``current_level_noise``); a finding states the channel
 its sample-to-sample differences), that of the difference, and the smallest current change
 resolved (a sample-to-sample step test would break at every quantisation step).
 
+Settling after a CVV current change
+-----------------------------------
+A region is the valve at one current, so it starts only once the valve has settled after a
+change and ends before it leaves its old current (``cvv_settling``). The changes are the level
+changes of the *measured* current (``current_levels``), whether a command (a segment's current,
+an ``actions`` entry) or nothing recorded made them; the commanded ones split the regions as
+well (see "Conditions"), and a change the measured current shows breaks a region even where no
+command does (its rows then carry the commanded current and fail the tracking check of
+``rigctl.analysis.fv``). About each change the current is judged by its mean over
+``SETTLE_MEAN_S`` against the medians of the levels before and after, within a band of the
+larger of half ``CURRENT_STEP_A`` (a region's current is known to that, as a smaller change
+makes no new region) and ``LEVEL_NOISE_FACTOR`` times that mean's noise, measured from the run
+(robustly, about each level's median): the current has left its old level after the last
+sample whose mean over the next ``SETTLE_MEAN_S`` is still within the band, and has settled at
+the first sample from which its mean over the last ``SETTLE_MEAN_S`` stays within the band of
+the new level for ``SETTLE_HOLD_S``. A coil's L/R lag of τ = 8-15 ms settles to 5 mA of a
+0.7 A step in τ·ln(0.7/0.005) ≈ 5 τ, 40-75 ms. The measured current is the coil's; the spool
+lags it (``cvv_time_constant_s``, τ_v of ``rigctl.model.strut``, which ``rigctl identify``
+measures). When the run's model record, the rig file or ``--params`` states τ_v, the test is
+made on the measured current passed through that first-order lag; when none does (only the
+thesis prototype's 0 s, which is no valve's measurement), on the measured current alone, and
+the finding says that the spool's lag is not in the settling. A change commanded on a bench
+whose current is not measured has no known settling: the first region after it is not "ok"
+and says why (``CvvSettling.unknown``).
+
 Regions in the data
 -------------------
 A sample is *steady* when, over a centred window of one differentiator length, the velocity
@@ -60,7 +85,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -127,12 +152,15 @@ def condition_ids(
     samples: pd.DataFrame,
     commanded_current: np.ndarray | None = None,
     rate_hz: float | None = None,
+    measured_breaks: np.ndarray | None = None,
 ) -> np.ndarray:
     """A number that changes whenever the CVV current or a valve state changes.
 
     The current is ``commanded_current`` [A] per sample when given (exact values: any change
     counts), else the measured ``cvv_current`` split by ``current_levels`` (``rate_hz`` needed,
-    else the median sample step).
+    else the median sample step). ``measured_breaks`` (sample indices: the level changes of
+    the measured current, ``CvvSettling.breaks``) break it too: a current that changed without
+    a command (a driver, a timed change no segment records) is another condition.
     """
     v1 = samples["valve1"].to_numpy()
     v2 = samples["valve2"].to_numpy()
@@ -150,6 +178,9 @@ def condition_ids(
             rate_hz = 1e9 / step if step > 0 else 1.0
         levels = current_levels(samples["cvv_current"].to_numpy(dtype=float), rate_hz)
         brk[1:] |= levels[1:] != levels[:-1]
+    if measured_breaks is not None and measured_breaks.size:
+        k = measured_breaks[(measured_breaks > 0) & (measured_breaks < n)]
+        brk[k] = True
     return np.cumsum(brk)
 
 
@@ -258,6 +289,237 @@ def current_levels(
     return np.cumsum(brk)
 
 
+#: the settling test after a CVV current change judges the mean current over this time [s]
+#: (backward from each sample): long enough to average the shunt's noise and PWM ripple of a
+#: few kHz, short against the coil's L/R lag (8-15 ms) and a stroke
+SETTLE_MEAN_S = 0.005
+#: ... which must stay within the tolerance of the new level for this long [s] before the
+#: current counts as settled (a lag approaches its level monotonically; an overshoot or a ripple
+#: that touches the band once must not end the settling early)
+SETTLE_HOLD_S = 0.01
+
+
+@dataclass(frozen=True)
+class CvvSettling:
+    """Where the CVV is still settling after a current change (module docstring, "Settling
+    after a CVV current change"), and what the regions must say where that is not known."""
+
+    #: True per sample from the current's departure from its old level to its settling at the
+    #: new one: no region uses these samples
+    unsettled: np.ndarray
+    #: sample indices of the level changes of the measured current (region breaks)
+    breaks: np.ndarray
+    #: (sample index, why): changes whose settling is not known; the first region after each
+    #: carries the text and is not "ok"
+    unknown: tuple[tuple[int, str], ...] = ()
+    #: settling times [s] of the changes, from the current's departure
+    settle_s: tuple[float, ...] = ()
+    #: the tolerance about the new level [A] and the measured noise of the mean it judges [A]
+    tolerance_A: float = math.nan
+    mean_noise_A: float = math.nan
+    #: the spool lag applied to the measured current [s] and its source (None: not stated)
+    spool_tau_s: float | None = None
+    spool_source: str = ""
+    #: the sample index of the level change each of ``settle_s`` belongs to
+    changes: tuple[int, ...] = ()
+
+    def within(self, lo: int, hi: int) -> CvvSettling:
+        """Only the changes (and unknown settlings) at samples ``lo`` to ``hi`` (exclusive):
+        what a block of a run read in blocks reports as its own."""
+        keep = [i for i, k in enumerate(self.changes) if lo <= k < hi]
+        return replace(
+            self,
+            settle_s=tuple(self.settle_s[i] for i in keep),
+            changes=tuple(self.changes[i] for i in keep),
+            unknown=tuple((k, text) for k, text in self.unknown if lo <= k < hi),
+        )
+
+    def merged(self, other: CvvSettling) -> CvvSettling:
+        """The changes of both (another block's), for one finding."""
+        return replace(
+            self,
+            settle_s=self.settle_s + other.settle_s,
+            changes=self.changes + other.changes,
+            unknown=self.unknown + other.unknown,
+            tolerance_A=max(self.tolerance_A, other.tolerance_A),
+            mean_noise_A=max(self.mean_noise_A, other.mean_noise_A),
+        )
+
+    def subset(self, where: np.ndarray) -> CvvSettling:
+        """The same for the samples ``where`` (ascending indices)."""
+        pos = np.searchsorted(where, self.breaks)
+        inside = (pos < where.size) & (where[np.minimum(pos, where.size - 1)] == self.breaks)
+        unknown = tuple(
+            (int(np.searchsorted(where, k)), text)
+            for k, text in self.unknown
+            if np.searchsorted(where, k) < where.size
+        )
+        return replace(self, unsettled=self.unsettled[where], breaks=pos[inside], unknown=unknown)
+
+    def findings(self) -> list[Finding]:
+        out: list[Finding] = []
+        if self.settle_s:
+            ms = np.asarray(self.settle_s) * 1e3
+            spool = (
+                f"; the spool's lag τ_v = {self.spool_tau_s * 1e3:.3g} ms ({self.spool_source}) "
+                "is applied to the measured current before the test"
+                if self.spool_tau_s is not None and self.spool_tau_s > 0
+                else f"; the spool follows the coil current at once ({self.spool_source})"
+                if self.spool_tau_s is not None
+                else "; the spool's own lag behind the coil current (cvv_time_constant_s) is "
+                "stated neither by the run's model record nor by a rig file, so it is not in "
+                "the settling (rigctl identify measures it, group cvv_response; give it in the "
+                "rig file's [model] table)"
+            )
+            band = (
+                f"{LEVEL_NOISE_FACTOR:g} × that mean's measured noise of "
+                f"{self.mean_noise_A * 1e3:.2f} mA"
+                if self.tolerance_A > CURRENT_STEP_A / 2
+                else f"half the {CURRENT_STEP_A * 1e3:g} mA level step; that mean's measured "
+                f"noise is below a {LEVEL_NOISE_FACTOR:g}th of it"
+            )
+            out.append(
+                Finding(
+                    "info",
+                    "regions",
+                    f"CVV settling: after each of {len(ms)} CVV current change(s) a region "
+                    "starts only once the measured current has settled, its "
+                    f"{SETTLE_MEAN_S * 1e3:g} ms mean within ±{self.tolerance_A * 1e3:.1f} mA of "
+                    f"its new level for {SETTLE_HOLD_S * 1e3:g} ms ({band}), and a region "
+                    "ends before it leaves its old level; the settling took "
+                    f"{ms.min():.0f}-{ms.max():.0f} ms (median {np.median(ms):.0f} ms) from "
+                    "the current's departure" + spool,
+                )
+            )
+        if self.unknown:
+            out.append(
+                Finding(
+                    "warning",
+                    "regions",
+                    f"{len(self.unknown)} commanded CVV current change(s) whose settling is not "
+                    f"known (e.g. {self.unknown[0][1]}): the first region after each is not "
+                    "ok",
+                )
+            )
+        return out
+
+
+def _window_means(y: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """(backward, forward): the mean of the finite values of ``y[k-w+1 : k+1]`` and of
+    ``y[k : k+w]`` per sample (NaN where a window holds none)."""
+    n = y.size
+    finite = np.isfinite(y)
+    cs = np.concatenate(([0.0], np.cumsum(np.where(finite, y, 0.0))))
+    ws = np.concatenate(([0], np.cumsum(finite.astype(np.int64))))
+    k = np.arange(n)
+    lo, hi = np.maximum(k - w + 1, 0), np.minimum(k + w, n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        back = (cs[k + 1] - cs[lo]) / (ws[k + 1] - ws[lo])
+        fwd = (cs[hi] - cs[k]) / (ws[hi] - ws[k])
+    return back, fwd
+
+
+def _spool(current: np.ndarray, rate_hz: float, tau_s: float) -> np.ndarray:
+    """The spool's current: a first-order lag ``tau_s`` behind the measured coil current,
+    ``i_s[k] = i[k] + (i_s[k-1] - i[k])·e^(-dt/τ)`` (``rigctl.identify._cvv_step``); a missing
+    reading holds the last one."""
+    from scipy.signal import lfilter
+
+    held = pd.Series(current).ffill().bfill().to_numpy(dtype=float)
+    if tau_s <= 0 or held.size == 0:
+        return held
+    alpha = math.exp(-1.0 / (rate_hz * tau_s))
+    out, _ = lfilter([1.0 - alpha], [1.0, -alpha], held, zi=[alpha * held[0]])
+    return np.asarray(out, dtype=float)
+
+
+def cvv_settling(
+    current: np.ndarray,
+    commanded: np.ndarray | None,
+    rate_hz: float,
+    time_s: np.ndarray,
+    spool_tau_s: float | None = None,
+    spool_source: str = "",
+) -> CvvSettling:
+    """Where the CVV settles after each current change (module docstring, "Settling after a
+    CVV current change").
+
+    ``current``: the measured coil current [A] per sample (NaN where not measured);
+    ``commanded``: the commanded current per sample (NaN outside segments) or None;
+    ``spool_tau_s``: the spool's lag behind the coil current [s] when a source states it
+    (``spool_source``), else None.
+    """
+    current = np.asarray(current, dtype=float)
+    n = current.size
+    unsettled = np.zeros(n, dtype=bool)
+    finite = np.isfinite(current)
+    measured = n >= 2 and int(finite.sum()) >= n // 2
+    unknown: list[tuple[int, str]] = []
+    if not measured:
+        if commanded is not None and n >= 2:
+            held = pd.Series(commanded).ffill().to_numpy(dtype=float)
+            change = np.nonzero(np.abs(np.diff(held)) > 1e-9)[0] + 1
+            for k in change.tolist():
+                unknown.append(
+                    (
+                        k,
+                        f"the CVV current was commanded from {held[k - 1]:.2f} to "
+                        f"{held[k]:.2f} A at t = {time_s[k]:.3f} s and is not measured, so "
+                        "when the valve settled is not known",
+                    )
+                )
+        return CvvSettling(unsettled, np.zeros(0, dtype=np.int64), tuple(unknown))
+    levels = current_levels(current, rate_hz)
+    breaks = np.nonzero(np.diff(levels) != 0)[0] + 1
+    w = max(1, round(SETTLE_MEAN_S * rate_hz))
+    hold = max(1, round(SETTLE_HOLD_S * rate_hz))
+    bounds = np.concatenate(([0], breaks, [n]))
+    back, fwd = _window_means(current, w)
+    # the noise of the judged mean, measured about each level's median (the transitions are a
+    # few windows in thousands, which the median absolute deviation ignores)
+    medians = np.array(
+        [
+            float(np.nanmedian(current[a:b])) if finite[a:b].any() else math.nan
+            for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True)
+        ]
+    )
+    dev = back - np.repeat(medians, np.diff(bounds))
+    sigma = _robust_std(dev)
+    tol = max(CURRENT_STEP_A / 2, LEVEL_NOISE_FACTOR * sigma)
+    judged = back
+    if spool_tau_s is not None and spool_tau_s > 0:
+        judged, _ = _window_means(_spool(current, rate_hz, spool_tau_s), w)
+    settle: list[float] = []
+    changed: list[int] = []
+    for j, c in enumerate(breaks.tolist()):
+        p, q = int(bounds[j]), int(bounds[j + 2])
+        old, new = medians[j], medians[j + 1]
+        if not (math.isfinite(old) and math.isfinite(new)):
+            continue
+        # the current leaves its old level after the last forward mean still within the band
+        near_old = np.abs(fwd[p:c] - old) <= tol
+        e = p + int(np.nonzero(near_old)[0][-1]) + 1 if near_old.any() else p
+        # it has settled where its (spool's) mean stays within the band for ``hold`` samples
+        within = np.abs(judged[c:q] - new) <= tol
+        run = np.convolve(within.astype(np.int64), np.ones(hold, dtype=np.int64), "valid")
+        full = np.nonzero(run == hold)[0]
+        s = c + int(full[0]) if full.size else q
+        unsettled[e:s] = True
+        settle.append((s - e) / rate_hz)
+        changed.append(c)
+    return CvvSettling(
+        unsettled,
+        breaks.astype(np.int64),
+        tuple(unknown),
+        tuple(settle),
+        tol,
+        sigma,
+        spool_tau_s,
+        spool_source,
+        tuple(changed),
+    )
+
+
 @dataclass
 class Measurable:
     """Which samples may carry a measurement (module docstring, "Only measurements")."""
@@ -268,6 +530,8 @@ class Measurable:
     end_reason: str  # what ended control ("" when it ran to the end)
     from_markers: bool  # True: segment markers chose the strokes; False: the data alone
     findings: list[Finding] = field(default_factory=list)
+    #: where the CVV settles after a current change (``cvv_settling``); None: not looked at
+    settling: CvvSettling | None = None
 
 
 def end_of_control(
@@ -328,8 +592,12 @@ def measurement_mask(
     segments: pd.DataFrame | None,
     events: pd.DataFrame | None = None,
     commands: pd.DataFrame | None = None,
+    spool_tau_s: float | None = None,
+    spool_source: str = "",
 ) -> Measurable:
-    """The samples a region may use, and the commanded CVV current (module docstring)."""
+    """The samples a region may use, the commanded CVV current and where the CVV is still
+    settling after a current change (module docstring); ``spool_tau_s`` is the spool's lag
+    behind the coil current [s] when ``spool_source`` states it (None: not stated)."""
     n = len(samples)
     t = samples["time_s"].to_numpy(dtype=float)
     findings: list[Finding] = []
@@ -367,7 +635,9 @@ def measurement_mask(
                 "be told apart",
             )
         )
-        return Measurable(allowed, None, until, reason, False, findings)
+        settling = _settling(samples, None, spool_tau_s, spool_source)
+        findings += settling.findings()
+        return Measurable(allowed, None, until, reason, False, findings, settling)
     x = samples["displacement"].to_numpy(dtype=float)
     has_current = "cvv_current_A" in seg.columns
     commanded = np.full(n, np.nan) if has_current else None
@@ -405,7 +675,27 @@ def measurement_mask(
                 "comes from them",
             )
         )
-    return Measurable(allowed & stroke, commanded, until, reason, True, findings)
+    settling = _settling(samples, commanded, spool_tau_s, spool_source)
+    findings += settling.findings()
+    return Measurable(allowed & stroke, commanded, until, reason, True, findings, settling)
+
+
+def _settling(
+    samples: pd.DataFrame,
+    commanded: np.ndarray | None,
+    spool_tau_s: float | None,
+    spool_source: str,
+) -> CvvSettling:
+    n = len(samples)
+    current = (
+        samples["cvv_current"].to_numpy(dtype=float)
+        if "cvv_current" in samples.columns
+        else np.full(n, np.nan)
+    )
+    step = float(np.median(np.diff(samples["daq_time_ns"].to_numpy()))) if n > 1 else 0.0
+    rate_hz = 1e9 / step if step > 0 else 1.0
+    t = samples["time_s"].to_numpy(dtype=float)
+    return cvv_settling(current, commanded, rate_hz, t, spool_tau_s, spool_source)
 
 
 def is_measuring(kind: str, nominal_velocity_m_s: float) -> bool:
@@ -485,7 +775,10 @@ def find_regions(
     Returns one row per region: ``start``, ``stop`` (sample indices, stop exclusive),
     ``t_start_s``, ``t_end_s``, ``velocity_m_s`` (mean), ``velocity_std_m_s``, ``direction``
     ("compression" | "rebound"), ``n_samples``, ``cvv_current_command_A`` (NaN when the run
-    records no commanded current).
+    records no commanded current), ``cvv_settling`` (why the CVV's settling before the region
+    is not known, for the first region after such a change; "" otherwise). The samples where
+    ``measurable.settling`` says the CVV is still settling after a current change are in no
+    region.
     """
     s = settings or RegionSettings()
     v = kin.velocity
@@ -499,11 +792,17 @@ def find_regions(
     v_test = v if ripple is None else period_average(v, kin.block, rate, ripple.frequency_hz)
     steady, moving, sign = steady_samples(v_test, win, s.rel_tol, abs_tol, s.still_m_s)
     commanded = measurable.commanded_current if measurable is not None else None
+    settling = measurable.settling if measurable is not None else None
     if cond is None:
-        cond = condition_ids(samples, commanded, rate)
+        cond = condition_ids(
+            samples, commanded, rate, settling.breaks if settling is not None else None
+        )
     steady = _fill_short_holes(steady, moving, win, kin.block, cond, sign)
     if measurable is not None:
         steady &= measurable.allowed
+    if settling is not None:
+        # the CVV still settling after a current change: not the valve at its current
+        steady &= ~settling.unsettled
     # one region never spans a gap, a direction change or a change of CVV current / valves
     key = steady.astype(np.int8)
     brk = np.ones(n, dtype=bool)
@@ -555,8 +854,16 @@ def find_regions(
                     "cvv_current_command_A": float(commanded[a2])
                     if commanded is not None
                     else math.nan,
+                    "cvv_settling": "",
                 }
             )
+    if settling is not None and settling.unknown and rows:
+        # the first region after a change whose settling is not known says so
+        first_at = np.array([r["start"] for r in rows])
+        for at, text in settling.unknown:
+            j = int(np.searchsorted(first_at, at))
+            if j < len(rows):
+                rows[j]["cvv_settling"] = text
     return pd.DataFrame(
         rows,
         columns=[
@@ -569,6 +876,7 @@ def find_regions(
             "direction",
             "n_samples",
             "cvv_current_command_A",
+            "cvv_settling",
         ],
     )
 
@@ -636,7 +944,10 @@ def find_regions_two_pass(
     """
     s = settings or RegionSettings()
     cond = condition_ids(
-        samples, measurable.commanded_current if measurable else None, kin.differentiator.rate_hz
+        samples,
+        measurable.commanded_current if measurable else None,
+        kin.differentiator.rate_hz,
+        measurable.settling.breaks if measurable and measurable.settling else None,
     )
     main = find_regions(samples, kin, s, cond, measurable, ripple)
     main["pass"] = "main"
@@ -727,6 +1038,7 @@ def _find_regions_within(
             measurable.controlled_until_s,
             measurable.end_reason,
             measurable.from_markers,
+            settling=measurable.settling.subset(where) if measurable.settling else None,
         )
     found = find_regions(part, sub_kin, settings, cond[where], sub_meas)
     if len(found):
@@ -774,6 +1086,21 @@ def region_explainer(
                 "its constant-velocity phase lies where no measurement is (after the end of "
                 "control)"
             )
+        settling = measurable.settling if measurable is not None else None
+        if settling is not None and settling.unsettled[a:b].any():
+            free = allowed & ~settling.unsettled[a:b]
+            change = np.diff(np.concatenate(([0], free.astype(np.int8), [0])))
+            runs = np.nonzero(change == -1)[0] - np.nonzero(change == 1)[0]
+            longest = float(runs.max()) / rate if runs.size else 0.0
+            if longest < need:
+                return (
+                    "the CVV was still settling after a current change over "
+                    f"{int(settling.unsettled[a:b].sum()) / rate * 1e3:.0f} ms of its "
+                    f"{(b - a) / rate * 1e3:.0f} ms constant-velocity phase (the measured "
+                    f"current not yet within ±{settling.tolerance_A * 1e3:.1f} mA of its new "
+                    f"level); the longest settled stretch is {longest * 1e3:.0f} ms, a region "
+                    f"needs {need * 1e3:.0f} ms"
+                )
         seg = v_test[a:b]
         fin = np.isfinite(seg)
         if fin.sum() < d.window:

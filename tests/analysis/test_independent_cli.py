@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -88,22 +89,27 @@ def test_a_recorded_daq_rate_the_samples_contradict_is_not_used_and_said(tmp_pat
 
 def test_a_point_at_a_current_off_its_command_is_not_ok(tmp_path_factory):
     """A coil 30 times slower than the bench's (0.25 s) and the current stepping between
-    strokes: the first strokes after a step run at a current still on its way. Their points
-    are not "ok" (their force is the valve's at the current it had, not the one listed), and
-    every point that is "ok" holds the truth at its listed current."""
+    strokes: the first strokes after a step run at a current still on its way (1.4 s to
+    within 5 mA of a 1.5 A step). They give no "ok" point: the regions wait for the measured
+    current to settle, and a stroke that ends before it has no region and says why (a point
+    of one would be "current off its command"). Every point that is "ok" holds the truth at
+    its listed current, and the valve's true current over its window is that current."""
     run = runs.get("damping-2k-slow-coil", tmp_path_factory)
     out = tmp_path_factory.mktemp("cli") / "coil.analysis"
     res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
     assert res.returncode == 0, res.stderr
     fv = pd.read_csv(out / "fv.csv")
     off = fv[fv["status"] == "current off its command"]
-    assert len(off) >= 1
     assert (abs(off["cvv_current_measured_A"] - off["cvv_current_A"]) > 0.01).all()
     ok = fv[T.claims_ok(fv)]
     assert len(ok) >= 4  # the strokes after the current settled
     misses = T.fv_misses(run, ok)
     assert not misses, misses
-    assert "CVV current tracking error" in " ".join(res.stderr.split())
+    for r in ok.itertuples():
+        true = run.coil_current(np.array([r.t_start_s, r.t_end_s]))
+        assert abs(true - r.cvv_current_A).max() <= 0.01, r
+    said = " ".join(res.stderr.split())
+    assert "the CVV was still settling after a current change" in said, said
 
 
 def test_a_strut_transducer_offset_seen_at_rest_is_said_and_its_points_are_not_ok(
