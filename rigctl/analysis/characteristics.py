@@ -1684,7 +1684,7 @@ def spring_table(
     slow = spring_regions(regions)
     if len(slow) == 0:
         return pd.DataFrame(columns=SPRING_COLUMNS), spring_empty_findings(len(regions))
-    keys, xs, springs, loads, models, crossed = spring_samples(
+    keys, xs, springs, loads, models, crossed, _ = spring_samples(
         samples, slow, piston_area_m2, model_spring_force
     )
     from rigctl.analysis import _robust
@@ -1701,6 +1701,81 @@ def spring_table(
         uniq, count, mean(xs), stats, mean(loads), mean(models), isothermal, regions_per_bin
     )
     return table, spring_tolerance_findings(*spring_over_limit(slow)) + findings
+
+
+#: the columns of the per-stroke spring bins (``spring_strokes``): one row per slow region
+#: ("stroke") and displacement bin
+SPRING_STROKE_COLUMNS = [
+    "accumulators",
+    "direction",
+    "speed_m_s",
+    "stroke",
+    "displacement_m",
+    "spring_force_N",
+    "spring_force_se_N",
+    "n_used",
+    "n_effective",
+]
+
+
+def spring_strokes(
+    samples: pd.DataFrame, regions: pd.DataFrame, piston_area_m2: float, first_stroke: int = 0
+) -> pd.DataFrame:
+    """The spring table's bins kept apart per stroke: for each slow region (``spring_regions``,
+    numbered from ``first_stroke`` in region order) and each ``SPRING_BIN_M`` bin it crosses,
+    the same figures as ``spring_table``'s (``_bin_line_stats``: mean spring force after the
+    outlier rule about the bin's line, its standard error with the AR(1) effective size of the
+    residuals) from that stroke's samples alone.
+
+    Why: strokes of one selection, speed and direction need not lie on one curve. The gas'
+    temperature at a displacement depends on the stroke's thermal history (what the gas did in
+    the last few τ: an approach, a dwell, the stroke before), so two repeats of one slow stroke
+    can differ by tens of N at every displacement (an independent bench: 47 N at −20 mm, τ 5 s,
+    1 s dwell) while each has a well-determined slope. A pooled bin's residuals are then one
+    offset per stroke (lag-1 ρ near 1, a few effective samples: "too few samples", rightly
+    for a pooled mean), and the spring rate (``headline.spring_rates``) is fitted per stroke
+    from these bins instead, each stroke with its own intercept.
+
+    Each stroke's bins depend on its own samples only, so a run read in blocks (each region in
+    one block) gets the same rows, to the bit (``spring_stream``)."""
+    slow = spring_regions(regions)
+    if not len(slow):
+        return pd.DataFrame(columns=SPRING_STROKE_COLUMNS)
+    keys, xs, springs, _, _, _, stroke = spring_samples(samples, slow, piston_area_m2, None)
+    from rigctl.analysis import _robust
+
+    names = SPRING_SELECTIONS
+    parts: list[pd.DataFrame] = []
+    bounds = np.searchsorted(stroke, np.arange(len(slow) + 1))
+    for k in range(len(slow)):
+        a, b = int(bounds[k]), int(bounds[k + 1])
+        if b <= a:
+            continue
+        uniq, inv = np.unique(keys[a:b], return_inverse=True)
+        mean_y, _, se, n_used, _, n_eff = _bin_line_stats(
+            inv.reshape(-1), uniq.size, xs[a:b], springs[a:b]
+        )
+        n_x, sum_x = _robust.finite_sums(inv.reshape(-1), xs[a:b], uniq.size)
+        group = uniq // _BIN_SPAN
+        sel_dir = group % (2 * len(names))
+        parts.append(
+            pd.DataFrame(
+                {
+                    "accumulators": [names[q // 2] for q in sel_dir],
+                    "direction": np.where(sel_dir % 2 == 0, "compression", "rebound"),
+                    "speed_m_s": (group // (2 * len(names))) * SPRING_SPEED_STEP_M_S,
+                    "stroke": first_stroke + k,
+                    "displacement_m": finite_mean(n_x, sum_x),
+                    "spring_force_N": mean_y,
+                    "spring_force_se_N": se,
+                    "n_used": n_used,
+                    "n_effective": n_eff,
+                }
+            )
+        )
+    if not parts:
+        return pd.DataFrame(columns=SPRING_STROKE_COLUMNS)
+    return pd.concat(parts, ignore_index=True)[SPRING_STROKE_COLUMNS]
 
 
 def spring_regions(regions: pd.DataFrame) -> pd.DataFrame:
@@ -1757,17 +1832,18 @@ def spring_samples(
     slow: pd.DataFrame,
     piston_area_m2: float,
     model_spring_force: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The samples of the ``slow`` regions with a displacement, in region and sample order:
-    (bin key, displacement, spring force, load cell, model spring force or NaN), and the bin
-    keys each region crosses, once per region (how many regions a bin's samples come from).
+    (bin key, displacement, spring force, load cell, model spring force or NaN), the bin
+    keys each region crosses, once per region (how many regions a bin's samples come from),
+    and each sample's region (its row number in ``slow``).
     The key is one integer per (speed, selection, direction, bin): ``((speed·4 + selection)·2
     + direction)·_BIN_SPAN + bin + _BIN_SPAN/2``, speed in steps of ``SPRING_SPEED_STEP_M_S``."""
     ch = ChannelView.of(samples)
     names = SPRING_SELECTIONS
-    keys, xs, springs, loads, models, crossed = [], [], [], [], [], []
+    keys, xs, springs, loads, models, crossed, stroke = [], [], [], [], [], [], []
     steps = spring_speed_steps(slow)
-    for r, step in zip(iter_rows(slow), steps.tolist(), strict=True):
+    for k, (r, step) in enumerate(zip(iter_rows(slow), steps.tolist(), strict=True)):
         a, b = int(r.start), int(r.stop)
         down = downstream_pressure(ch, a, b)
         x = ch.displacement[a:b]
@@ -1779,6 +1855,7 @@ def spring_samples(
         keys.append(group * _BIN_SPAN + bins + _BIN_SPAN // 2)
         crossed.append(np.unique(keys[-1]))
         xs.append(x[ok])
+        stroke.append(np.full(int(ok.sum()), k, np.int64))
         springs.append((down.values * piston_area_m2)[ok])
         loads.append(ch.force[a:b][ok])
         models.append(
@@ -1788,7 +1865,8 @@ def spring_samples(
         )
     if not keys:
         empty = np.zeros(0)
-        return np.zeros(0, np.int64), empty, empty, empty, empty, np.zeros(0, np.int64)
+        none = np.zeros(0, np.int64)
+        return none, empty, empty, empty, empty, none, none
     return (
         np.concatenate(keys),
         np.concatenate(xs),
@@ -1796,6 +1874,7 @@ def spring_samples(
         np.concatenate(loads),
         np.concatenate(models),
         np.concatenate(crossed),
+        np.concatenate(stroke),
     )
 
 

@@ -92,6 +92,7 @@ from rigctl.analysis.characteristics import (
     RATE_NOT_REMOVED,
     RATE_REMOVED,
     SPRING_BIN_M,
+    SPRING_SPEED_STEP_M_S,
     speed_groups,
 )
 from rigctl.analysis.constants import Constants
@@ -149,6 +150,8 @@ SPRING_RATE_COLUMNS = [
     "at_displacement_m",
     "n_bins",
     "n_samples",
+    "n_strokes",
+    "rate_spread_N_mm",
     "status",
     "speed_m_s",
     "stroke_time_s",
@@ -464,12 +467,20 @@ def thermal_state(stroke_time_s: float, tau_s: float) -> tuple[float, float, str
     return ratio, frac, state
 
 
-def spring_rates(spring: pd.DataFrame, thermal: ThermalTime | None = None) -> pd.DataFrame:
+def spring_rates(
+    spring: pd.DataFrame,
+    thermal: ThermalTime | None = None,
+    strokes: pd.DataFrame | None = None,
+) -> pd.DataFrame:
     """Spring rate [N/mm] at the charge position per accumulator selection, stroke speed and
-    direction (module docstring); ``thermal``: τ and its source (unknown when not given)."""
+    direction (module docstring); ``thermal``: τ and its source (unknown when not given);
+    ``strokes``: the spring bins per stroke (``characteristics.spring_strokes``), from which
+    each rate is fitted stroke by stroke (``_stroke_rate``) where they have spring forces;
+    without them (a spring table alone) from the table's "ok" bins (``_direction_rate``)."""
     rows: list[dict[str, Any]] = []
     if not len(spring):
         return pd.DataFrame(columns=SPRING_RATE_COLUMNS)
+    per_stroke = _stroke_groups(strokes)
     thermal = thermal or ThermalTime(math.nan, "unknown: not given")
     if "speed_m_s" not in spring.columns:  # a table written before the speed was kept
         spring = spring.assign(speed_m_s=math.nan)
@@ -495,9 +506,159 @@ def spring_rates(spring: pd.DataFrame, thermal: ThermalTime | None = None) -> pd
         for direction in SPRING_DIRECTIONS:
             bins = g[g["direction"] == direction]
             if len(bins):
-                row = _direction_rate(bins)
+                mine = per_stroke.get((str(accs), direction, _speed_key(speed)))
+                row = _direction_rate(bins) if mine is None else _stroke_rate(mine, bins)
                 rows.append({"accumulators": accs, "direction": direction, **row, **extra})
     return pd.DataFrame(rows, columns=SPRING_RATE_COLUMNS)
+
+
+def _speed_key(speed_m_s: float) -> int:
+    """A stroke speed [m/s] as the integer steps of ``SPRING_SPEED_STEP_M_S`` it was binned by
+    (-1: unknown), so that the spring table's and the strokes' speeds match exactly."""
+    if not math.isfinite(speed_m_s):
+        return -1
+    return round(speed_m_s / SPRING_SPEED_STEP_M_S)
+
+
+def _stroke_groups(strokes: pd.DataFrame | None) -> dict[tuple[str, str, int], pd.DataFrame]:
+    """The per-stroke bins with a finite spring force, by (selection, direction, speed key);
+    none for a table without them (the locked strut's "none": the load cell only)."""
+    if strokes is None or not len(strokes):
+        return {}
+    s = strokes[
+        np.isfinite(strokes["spring_force_N"].to_numpy(dtype=float))
+        & np.isfinite(strokes["displacement_m"].to_numpy(dtype=float))
+    ]
+    if not len(s):
+        return {}
+    speed = [_speed_key(float(v)) for v in s["speed_m_s"]]
+    groups = s.groupby([s["accumulators"].astype(str), s["direction"].astype(str), speed])
+    return {(str(a), str(d), int(k)): g for (a, d, k), g in groups}
+
+
+def _cubic_slope(
+    dx: np.ndarray, y: np.ndarray, n: np.ndarray, se: np.ndarray
+) -> tuple[float, float]:
+    """(slope at dx = 0 [N/m], its standard error) of the cubic in dx through one stroke's bins
+    (forces ``y``, weighted by their kept sample counts ``n``): the larger of the error from
+    the residual-scaled covariance (6-7 degrees of freedom: itself uncertain by a quarter or
+    more) and the bins' own standard errors ``se`` carried through the fit (the floor the
+    samples' noise sets, independent from bin to bin)."""
+    design = np.column_stack([np.ones_like(dx), dx, dx**2, dx**3])
+    w = np.sqrt(n)
+    wd = design * w[:, None]
+    coef, *_ = np.linalg.lstsq(wd, y * w, rcond=None)
+    resid = (y - design @ coef) * w
+    dof = max(len(y) - design.shape[1], 1)
+    inv = np.linalg.pinv(wd.T @ wd)
+    var_fit = float(resid @ resid) / dof * float(inv[1, 1])
+    # the estimate is linear in y: slope = g·y, g = row 1 of (XᵀWX)⁻¹XᵀW, var = Σ g²·se²
+    gain = (inv @ (design * n[:, None]).T)[1]
+    se_ok = np.where(np.isfinite(se), se, 0.0)
+    var_bins = float(np.sum(gain**2 * se_ok**2))
+    return float(coef[1]), math.sqrt(max(var_fit, var_bins, 0.0))
+
+
+def _stroke_rate(strokes: pd.DataFrame, bins: pd.DataFrame) -> dict[str, Any]:
+    """``_direction_rate``'s figures of one direction, selection and speed from its strokes'
+    own bins (``characteristics.spring_strokes``): each stroke that crosses x0 (x = 0, the
+    charge position, where a stroke's bins reach it, else the median of every stroke's bins)
+    with at least ``SPRING_MIN_BINS`` + ``SPRING_FIT_COEFFICIENTS`` bins within
+    ``SPRING_RATE_HALF_SPAN_M`` of it gets its own cubic (its own intercept: strokes offset by
+    their thermal history each keep their slope, ``_cubic_slope``), and the rate is the
+    inverse-variance mean of the strokes' slopes. Its uncertainty is the larger of the
+    internal one, (Σ 1/u_k²)^(-1/2), and, with several strokes, the external one, the same
+    times √(χ²/(K − 1)) of the slopes about their mean: strokes whose slopes differ by more
+    than their errors (the gas' thermal history changes the slope as well as the level) widen
+    it to their spread over √K. ``n_strokes`` says how many strokes it rests on (with one
+    there is no stroke-to-stroke spread in the ±) and ``rate_spread_N_mm`` their slopes'
+    standard deviation. The spring table's bins (``bins``) only pass on what they say of the
+    run beyond their own statistics (a drifting charge, a force scale off): their "too few
+    samples" is a pooled mean's, not the rate's."""
+    row: dict[str, Any] = {
+        "rate_N_mm": math.nan,
+        "rate_u_N_mm": math.nan,
+        "at_displacement_m": math.nan,
+        "n_bins": 0,
+        "n_samples": 0,
+        "status": "",
+        "n_strokes": 0,
+        "rate_spread_N_mm": math.nan,
+    }
+    x_all = strokes["displacement_m"].to_numpy(dtype=float)
+    spans = strokes.groupby("stroke")["displacement_m"].agg(["min", "max"])
+    crosses = (spans["min"] <= 0.0) & (spans["max"] >= 0.0)
+    inside = bool(crosses.any())
+    x0 = 0.0 if inside else float(np.median(x_all))
+    row["at_displacement_m"] = x0
+    slopes, errors = [], []
+    n_bins = n_samples = 0
+    for _, g in strokes.groupby("stroke", sort=True):
+        x = g["displacement_m"].to_numpy(dtype=float)
+        if not x.min() <= x0 <= x.max():
+            continue  # a stroke that does not reach x0 would extrapolate its cubic
+        w = g[np.abs(x - x0) <= SPRING_RATE_HALF_SPAN_M]
+        if len(w) < SPRING_MIN_BINS + SPRING_FIT_COEFFICIENTS:
+            continue
+        slope, u = _cubic_slope(
+            w["displacement_m"].to_numpy(dtype=float) - x0,
+            w["spring_force_N"].to_numpy(dtype=float),
+            w["n_used"].to_numpy(dtype=float),
+            w["spring_force_se_N"].to_numpy(dtype=float),
+        )
+        if not (math.isfinite(slope) and math.isfinite(u) and u > 0):
+            continue
+        slopes.append(slope)
+        errors.append(u)
+        n_bins += len(w)
+        n_samples += int(w["n_used"].sum())
+    row["n_bins"], row["n_samples"], row["n_strokes"] = n_bins, n_samples, len(slopes)
+    if not slopes:
+        row["status"] = (
+            f"too few bins near x = {_num(x0 * 1e3, 0)} mm: no stroke crosses it with "
+            f"{SPRING_MIN_BINS + SPRING_FIT_COEFFICIENTS} bins within "
+            f"{_num(SPRING_RATE_HALF_SPAN_M * 1e3, 0)} mm ({strokes['stroke'].nunique()} "
+            "stroke(s))"
+        )
+        return _flagged(row, bins)
+    k = np.asarray(slopes)
+    wk = 1.0 / np.asarray(errors) ** 2
+    mean = float(np.sum(wk * k) / np.sum(wk))
+    u = float(1.0 / math.sqrt(float(np.sum(wk))))
+    if k.size > 1:
+        chi2 = float(np.sum(wk * (k - mean) ** 2))
+        u = max(u, u * math.sqrt(chi2 / (k.size - 1)))
+        row["rate_spread_N_mm"] = float(np.std(k, ddof=1)) * 1e-3
+    row["rate_N_mm"] = mean * 1e-3
+    row["rate_u_N_mm"] = u * 1e-3
+    if not inside:
+        row["status"] = (
+            f"charge position outside the strokes' bins ({_num(x_all.min() * 1e3, 0)} to "
+            f"{_num(x_all.max() * 1e3, 0)} mm): rate at their median"
+        )
+    elif u <= OK_REL * abs(mean):
+        row["status"] = "ok"
+    else:
+        row["status"] = "uncertain"
+    return _flagged(row, bins)
+
+
+#: the spring bins' statuses that say how well a pooled bin's mean is determined: the
+#: per-stroke rate does not inherit them (``_stroke_rate``); any other status of a bin (a
+#: drifting charge, a force scale off) is about the run and is carried to the rate
+SPRING_BIN_STATISTICAL = ("ok", "too few samples", "uncertain", "no value")
+
+
+def _flagged(row: dict[str, Any], bins: pd.DataFrame) -> dict[str, Any]:
+    """``row`` with its status behind the first of the bins' statuses that is not a statistical
+    one (``SPRING_BIN_STATISTICAL``), as ``_direction_rate`` marks a drifting charge."""
+    if "status" not in bins.columns:
+        return row
+    kind = bins["status"].astype(str).str.split(" (", n=1, regex=False).str[0]
+    other = bins["status"].astype(str)[~kind.isin(SPRING_BIN_STATISTICAL)]
+    if len(other):
+        row["status"] = f"{other.iloc[0]} ({row['status']})"
+    return row
 
 
 def _direction_rate(bins: pd.DataFrame) -> dict[str, Any]:
@@ -525,6 +686,8 @@ def _direction_rate(bins: pd.DataFrame) -> dict[str, Any]:
         "n_bins": 0,
         "n_samples": 0,
         "status": "",
+        "n_strokes": math.nan,  # not known from a pooled table
+        "rate_spread_N_mm": math.nan,
     }
     if not len(g):
         row["status"] = "no ok bin: " + _bin_statuses(bins)
@@ -696,9 +859,11 @@ def headline(
     spring: pd.DataFrame,
     consts: Constants,
     references: Sequence[float],
+    strokes: pd.DataFrame | None = None,
 ) -> Headline:
     table, how = fv_headline(fv, consts, references)
-    return Headline(table, spring_rates(spring, ThermalTime.of(consts)), how, tuple(references))
+    rates = spring_rates(spring, ThermalTime.of(consts), strokes)
+    return Headline(table, rates, how, tuple(references))
 
 
 def params_file_text(consts: Constants) -> str | None:

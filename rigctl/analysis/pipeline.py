@@ -991,7 +991,8 @@ def _analyze_beside(
     findings += f
     lap("spring_loops")
     consts.table += _setting_rows(opt)
-    top = headline(fv, spring, consts, opt.reference_velocities_m_s)
+    strokes = C.spring_strokes(samples, regions, area)
+    top = headline(fv, spring, consts, opt.reference_velocities_m_s, strokes)
     findings += spring_rate_findings(top.spring)
     return Analysis(
         path=path,
@@ -1192,6 +1193,8 @@ class BlockCharacteristics:
     loops: pd.DataFrame
     #: the spring table (``spring_stream``: equal to ``characteristics.spring_table``'s)
     spring: pd.DataFrame
+    #: its bins per stroke (equal to ``characteristics.spring_strokes``'), the spring rates'
+    spring_strokes: pd.DataFrame
     #: each accumulator's gas reading at every rest (``Analysis.gas_rests``)
     gas_rests: list[GasRest]
     #: the model comparison (None when the model is not run: ``analyze_run`` says why)
@@ -1705,7 +1708,8 @@ def characterise_in_blocks(
         residual=columns[3] if setup is not None else None,
     )
     # the spring rates' findings, as the whole run's headline gives them (last)
-    said += spring_rate_findings(spring_rates(spring_tab, ThermalTime.of(consts)))
+    spring_strokes = spring.strokes()
+    said += spring_rate_findings(spring_rates(spring_tab, ThermalTime.of(consts), spring_strokes))
     return BlockCharacteristics(
         path=path,
         constants=consts,
@@ -1721,6 +1725,7 @@ def characterise_in_blocks(
         breakaways=breakaways,
         loops=loops,
         spring=spring_tab,
+        spring_strokes=spring_strokes,
         gas_rests=rests,
         comparison=comparison,
         drawn=drawn,
@@ -1779,7 +1784,7 @@ def analyze_in_blocks(
         empty = np.zeros(0)
         model = M.ModelRun(empty, empty, empty, empty, empty, np.zeros(0, bool), b.model_setup)
         model_fv = M.model_fv(b.fv, b.model_setup.params)
-    top = headline(b.fv, b.spring, consts, opt.reference_velocities_m_s)
+    top = headline(b.fv, b.spring, consts, opt.reference_velocities_m_s, b.spring_strokes)
     return Analysis(
         path=path,
         samples=pd.DataFrame(),

@@ -79,6 +79,15 @@ class SpringStream:
         self._regions = np.zeros(0, np.int64)  # slow regions per bin
         self._line = [np.zeros(0) for _ in range(5)]  # n, Σx, Σy, Σx², Σxy of the good ones
         self._means = [np.zeros(0) for _ in range(6)]  # (n, Σ) of x, load cell, model
+        self._strokes: list[pd.DataFrame] = []  # each block's per-stroke bins
+
+    def strokes(self) -> pd.DataFrame:
+        """``characteristics.spring_strokes`` of the whole run (each region is in one block,
+        and its bins depend on its own samples only: the same rows, to the bit)."""
+        parts = [p for p in self._strokes if len(p)]
+        if not parts:
+            return pd.DataFrame(columns=C.SPRING_STROKE_COLUMNS)
+        return pd.concat(parts, ignore_index=True)[C.SPRING_STROKE_COLUMNS]
 
     # --- gathering --------------------------------------------------------------------------
 
@@ -92,7 +101,6 @@ class SpringStream:
         region given once, in the block that holds it) and its conditioned samples."""
         self.regions += len(regions)
         slow = C.spring_regions(regions)
-        self.slow_regions += len(slow)
         if len(slow):
             n_over, fastest = C.spring_over_limit(slow)
             self.over_limit += n_over
@@ -100,7 +108,9 @@ class SpringStream:
                 self.fastest = max(self.fastest, fastest)
         if not len(slow):
             return
-        keys, x, y, load, model, crossed = C.spring_samples(
+        self._strokes.append(C.spring_strokes(samples, slow, self.area, self.slow_regions))
+        self.slow_regions += len(slow)
+        keys, x, y, load, model, crossed, _ = C.spring_samples(
             samples, slow, self.area, model_spring_force
         )
         if not keys.size:

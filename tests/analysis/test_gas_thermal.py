@@ -126,6 +126,59 @@ def test_each_directions_rate_holds_its_own_truth_and_their_difference_is_said(
         assert abs(d - d_true) <= 2 * u + RATE_TOL_REL * abs(truth[(speed, "rebound")]), m
 
 
+def _true_stroke_rates(run) -> dict[str, list[float]]:
+    """direction -> each stroke's true rate [N/mm] at x = 0 (``_true_rates`` before the mean)."""
+    from tests.truth import bench
+
+    s, plan = run.strut, run.plan
+    t = np.arange(0.0, plan.end_s, TRUE_STEP_S)
+    x, _, _, idx = bench._setpoint(plan, t - bench.SERVO_LAG_S)
+    x[t < bench.SERVO_LAG_S] = 0.0
+    p, _, _ = bench.thermal_gas(
+        s, x, np.zeros(t.size, int), t, run.artefacts.gas_time_constant_s, 0.0, 1
+    )
+    force = s.area_m2 * (p - s.atmospheric_Pa)
+    out: dict[str, list[float]] = {}
+    for k, seg in enumerate(plan.segments):
+        if seg.kind == "stroke":
+            near = (idx == k) & (np.abs(x) <= TRUE_SLOPE_HALF_M)
+            direction = "compression" if seg.target_m > seg.start_m else "rebound"
+            out.setdefault(direction, []).append(float(np.polyfit(x[near], force[near], 1)[0]))
+    return {d: [v * 1e-3 for v in vals] for d, vals in out.items()}
+
+
+@pytest.mark.parametrize("name", ["thermal-repeat-2k", "thermal-repeat-5k"])
+def test_repeated_strokes_offset_by_their_thermal_history_each_give_the_rate(
+    tmp_path_factory, name
+):
+    """Two repeats of one 20 mm/s cycle, the first from a gas rested 4 s (2 τ), the second
+    right after a rebound: at every displacement they differ by tens of N, so every spring bin
+    that pools them is "too few samples" (one offset per stroke), and the rate (fitted stroke
+    by stroke) must still be there, at the charge position, in both directions, at 2 kHz as at
+    5 kHz, within 2 of its ± of the truth's mean over the strokes; the ± covers the strokes'
+    own spread of slopes (their thermal history changes the slope too)."""
+    run, an, rates, _ = _rates(name, tmp_path_factory)
+    truth = _true_rates(run)
+    per_stroke = _true_stroke_rates(run)
+    inner = an.spring[np.abs(an.spring["displacement_m"]) <= 0.01]
+    assert not (inner["status"] == "ok").all()  # the pooled bins are not all determined
+    for direction in ("compression", "rebound"):
+        r = rates.loc[(0.02, direction)]
+        true_rate = truth[(0.02, direction)]
+        assert r.status == "ok" and r.at_displacement_m == 0.0, (direction, r.status)
+        assert r.n_strokes == 2, r
+        assert abs(r.rate_N_mm - true_rate) <= 2 * r.rate_u_N_mm + RATE_TOL_REL * true_rate, (
+            direction,
+            r.rate_N_mm,
+            r.rate_u_N_mm,
+            true_rate,
+        )
+        # the two strokes' true slopes differ; the ± is not below their standard error
+        spread = float(np.std(per_stroke[direction], ddof=1))
+        assert spread > 0.005 * true_rate, per_stroke
+        assert r.rate_u_N_mm >= 0.5 * spread / math.sqrt(2), (r.rate_u_N_mm, spread)
+
+
 def test_tight_accumulator_gives_no_leak_warning(tmp_path_factory):
     _, an, rates, _ = _rates("thermal-spring-1k", tmp_path_factory)
     charge = [f for f in an.findings if f.topic == "charge" and "accumulator 1" in f.message]

@@ -80,6 +80,10 @@ def test_blocks_and_chunks_give_the_spring_table_of_the_whole(seed, chunk, colle
     got, findings = stream.table()
     _assert_same(got, want)
     assert findings == want_findings
+    # the bins per stroke, which the spring rates are fitted from, to the bit as well
+    strokes = C.spring_strokes(samples, regions, AREA)
+    assert strokes["stroke"].nunique() == len(C.spring_regions(regions))
+    _assert_same(stream.strokes(), strokes)
 
 
 def _median_of(values_by_bin: list[np.ndarray], collect: int, chunk: int) -> np.ndarray:
@@ -139,6 +143,9 @@ def test_a_sample_run_in_blocks_and_small_chunks_has_the_whole_runs_spring_table
     blocks = characterise_in_blocks(name, block_s=2.0)
     assert len(blocks.blocks) >= 3 and len(whole.spring) > 20
     _assert_same(blocks.spring, whole.spring)
+    _assert_same(
+        blocks.spring_strokes, C.spring_strokes(whole.samples, whole.regions, whole.piston_area_m2)
+    )
 
 
 def test_the_scratch_file_is_removed(tmp_path):

@@ -450,15 +450,21 @@ def thermal_spring_plan(
     repeats: int = 1,
     dwell_s: float = 0.5,
     current: float = 1.5,
+    approach_dwell_s: float | None = None,
 ) -> Plan:
     """Accumulator 1 only: a hold at 0, a move to -L, then per repeat and speed a full cycle
     -L → +L → -L (each displacement bin met once per direction and speed), with ``dwell_s`` at
-    rest after each stroke (the rests a charge drift is read at), and a move back to 0."""
+    rest after each stroke (the rests a charge drift is read at), and a move back to 0.
+    ``approach_dwell_s`` (``dwell_s`` unless given): the rest after the move to -L. Longer
+    than ``dwell_s`` on a thermal gas, the first cycle starts from a gas nearer the wall's
+    temperature than the repeats, which start from one cooled by the rebound before: repeated
+    strokes then differ by an offset at every displacement (their thermal history)."""
     sel = "1"
     group = "thermal spring"
+    first = dwell_s if approach_dwell_s is None else approach_dwell_s
     segs: list[Segment] = [
         _hold(0.0, 0.5, current, sel, group),
-        Segment("move", f"{group}: to -L", 0.0, -length, 0.02, 0.5, dwell_s, current, sel, group),
+        Segment("move", f"{group}: to -L", 0.0, -length, 0.02, 0.5, first, current, sel, group),
     ]
     for rep in range(repeats):
         for speed in speeds:

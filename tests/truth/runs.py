@@ -316,6 +316,21 @@ SPECS: dict[str, Spec] = {
         Artefacts(gas_time_constant_s=THERMAL_TAU_S),
         22,
     ),
+    # two repeated 20 mm/s cycles, the first after a 4 s rest at -L (the gas near the wall's
+    # temperature), the second right after the first's rebound (0.5 s): the repeats differ by
+    # their thermal history, tens of N at every displacement and in their slopes; at 2 and 5 kHz
+    "thermal-repeat-2k": Spec(
+        lambda: P.thermal_spring_plan(speeds=(0.02,), repeats=2, approach_dwell_s=4.0),
+        2000.0,
+        Artefacts(gas_time_constant_s=THERMAL_TAU_S),
+        23,
+    ),
+    "thermal-repeat-5k": Spec(
+        lambda: P.thermal_spring_plan(speeds=(0.02,), repeats=2, approach_dwell_s=4.0),
+        5000.0,
+        Artefacts(gas_time_constant_s=THERMAL_TAU_S),
+        23,
+    ),
     "sine-1k": Spec(P.sine_plan, 1000.0, REAL, 14),
     "sine-5k": Spec(P.sine_plan, 5000.0, REAL, 15),
     # load-cell spikes (10 a second, ±2-4 kN) in the cycles and in the 1 s rest at the centre
