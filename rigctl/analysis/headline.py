@@ -31,17 +31,23 @@ of the report, each value with its uncertainty, the count behind it and a status
   the blow-off table gives.
 * **Friction** static and dynamic per direction.
 * **Spring rate** [N/mm] per accumulator selection, stroke speed and direction: the slope at
-  the charge position (x = 0) of a cubic in dx = x − x0 fitted to one direction's "ok" bins of
-  the spring table within ``SPRING_RATE_HALF_SPAN_M`` of it (weighted by their sample counts),
-  each direction on its own: the gas' thermal hysteresis does not only shift compression and
+  the charge position (x = 0) of a cubic in dx = x − x0 fitted, stroke by stroke, to each
+  slow stroke's own bins within ``SPRING_RATE_HALF_SPAN_M`` of it (``_stroke_rate``; each
+  stroke its own intercept: repeats offset by their thermal history each keep their slope,
+  where a bin pooling them is a poorly determined mean), the strokes' slopes combined by
+  their inverse variances, the ± widened to their spread where there are several
+  (``n_strokes``, ``rate_spread_N_mm``); from a spring table alone (no strokes), a cubic
+  through one direction's "ok" bins (weighted by their sample counts); each direction on
+  its own: the gas' thermal hysteresis does not only shift compression and
   rebound apart, it changes their slopes (between isothermal and adiabatic the gas is warmer
   than the wall on the way in and cooler on the way out, by more the smaller its volume: on
   the truth bench's ideal gas with τ = 2 s the compression branch is 6 % stiffer than the
   rebound one at x = 0 for a 5 τ stroke, 2.4 % softer for a 0.75 τ one), and so does a
   pressure transducer that lags the displacement; one slope shared by both directions lay
-  between the branches, its ± the misfit of two curves to one slope. Uncertainty: the fit's
-  covariance scaled by its residual (``SPRING_FIT_COEFFICIENTS`` coefficients, at least
-  ``SPRING_MIN_BINS`` bins beyond them, or the status says "too few bins"). Where a
+  between the branches, its ± the misfit of two curves to one slope. Uncertainty of a fit:
+  its covariance scaled by its residual (``SPRING_FIT_COEFFICIENTS`` coefficients, at least
+  ``SPRING_MIN_BINS`` bins beyond them, or the status says "too few bins"), for a stroke's
+  fit at least the bins' own standard errors carried through it. Where a
   direction's ok bins do not reach x = 0 its rate is taken at their median and says so in its
   status, never "ok"; a direction without an ok bin says which statuses its bins have and why
   (the spring table's "too few samples" names the effective count, the residuals' lag-1
@@ -565,7 +571,8 @@ def _stroke_rate(strokes: pd.DataFrame, bins: pd.DataFrame) -> dict[str, Any]:
     charge position, where a stroke's bins reach it, else the median of every stroke's bins)
     with at least ``SPRING_MIN_BINS`` + ``SPRING_FIT_COEFFICIENTS`` bins within
     ``SPRING_RATE_HALF_SPAN_M`` of it gets its own cubic (its own intercept: strokes offset by
-    their thermal history each keep their slope, ``_cubic_slope``), and the rate is the
+    their thermal history each keep their slope, ``_cubic_slope``; where no stroke does, the
+    pooled table's "ok" bins give the rate, ``_direction_rate``), and the rate is the
     inverse-variance mean of the strokes' slopes. Its uncertainty is the larger of the
     internal one, (Σ 1/u_k²)^(-1/2), and, with several strokes, the external one, the same
     times √(χ²/(K − 1)) of the slopes about their mean: strokes whose slopes differ by more
@@ -614,13 +621,10 @@ def _stroke_rate(strokes: pd.DataFrame, bins: pd.DataFrame) -> dict[str, Any]:
         n_samples += int(w["n_used"].sum())
     row["n_bins"], row["n_samples"], row["n_strokes"] = n_bins, n_samples, len(slopes)
     if not slopes:
-        row["status"] = (
-            f"too few bins near x = {_num(x0 * 1e3, 0)} mm: no stroke crosses it with "
-            f"{SPRING_MIN_BINS + SPRING_FIT_COEFFICIENTS} bins within "
-            f"{_num(SPRING_RATE_HALF_SPAN_M * 1e3, 0)} mm ({strokes['stroke'].nunique()} "
-            "stroke(s))"
-        )
-        return _flagged(row, bins)
+        # no single stroke spans the window (a direction's pass cut into strokes that meet at
+        # x0, e.g. -L → 0 and 0 → +L): the pooled table's "ok" bins, where each bin is met by
+        # one stroke and so is no mean of offset strokes
+        return _direction_rate(bins)
     k = np.asarray(slopes)
     wk = 1.0 / np.asarray(errors) ** 2
     mean = float(np.sum(wk * k) / np.sum(wk))
