@@ -7,7 +7,7 @@ characteristics as ``characteristics.parquet`` and a manifest, ``batch.json``, a
 into a temporary folder that is renamed into place when complete (``write_folder``):
 
     {"file": ..., "sha256": ..., "rigctl": ..., "rigctl_code_sha256": ...,
-     "libraries": {"numpy": ..., ...}, "characteristics_layout": 5, "options": {...},
+     "libraries": {"numpy": ..., ...}, "characteristics_layout": 6, "options": {...},
      "analysed_utc": ...}
 
 ``rigctl_code_sha256`` is a hash of the rigctl package's own files (``code_sha256``): two
@@ -85,8 +85,9 @@ REST_TABLE = "rest_pressure"
 #: 3: spring table and rates per stroke speed (``speed_m_s``), the rates' thermal state;
 #: 4: blow-off knees with the fit's own interval beside the whole one (``blowoff_force_fit_ci_*``),
 #: F–V points with the oil temperature where a run has a thermometer (``temperature_K``);
-#: 5: spring rates per direction (``direction``: compression and rebound fitted apart)
-CHARACTERISTICS_LAYOUT = 5
+#: 5: spring rates per direction (``direction``: compression and rebound fitted apart);
+#: 6: spring rates fitted stroke by stroke (``n_strokes``, ``rate_spread_N_mm``)
+CHARACTERISTICS_LAYOUT = 6
 #: columns that identify the run on every row of the dataset
 ID_COLUMNS = ("run_id", "file", "rig", "procedure", "started_utc", "characteristic")
 _HASH_BLOCK = 1 << 20
