@@ -147,6 +147,8 @@ def test_a_worker_with_other_rigctl_code_fails_the_run_and_writes_nothing(tmp_pa
 
 
 def test_a_results_folder_accumulates_the_runs_of_every_batch(batch, tmp_path):
+    from rigctl.cli._batch import CHARACTERISTICS_LAYOUT
+
     root, _, singles = batch
     results = tmp_path / "results"
     shutil.copytree(root / "results", results)  # the first batch's, left as it is
@@ -199,7 +201,8 @@ def test_a_results_folder_accumulates_the_runs_of_every_batch(batch, tmp_path):
     )
     assert (
         "dataset: left out 1 run folder(s) of another characteristics layout (3; this rigctl "
-        "writes 5): old/damping-short.analysis; analyse their runs again" in said
+        f"writes {CHARACTERISTICS_LAYOUT}): old/damping-short.analysis; analyse their runs again"
+        in said
     )
     assert (
         "dataset: left out 1 older analysis folder(s) of a file whose newest analysis is in the "
