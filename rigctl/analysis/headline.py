@@ -635,15 +635,7 @@ def _stroke_rate(strokes: pd.DataFrame, bins: pd.DataFrame) -> dict[str, Any]:
         row["rate_spread_N_mm"] = float(np.std(k, ddof=1)) * 1e-3
     row["rate_N_mm"] = mean * 1e-3
     row["rate_u_N_mm"] = u * 1e-3
-    if not inside:
-        row["status"] = (
-            f"charge position outside the strokes' bins ({_num(x_all.min() * 1e3, 0)} to "
-            f"{_num(x_all.max() * 1e3, 0)} mm): rate at their median"
-        )
-    elif u <= OK_REL * abs(mean):
-        row["status"] = "ok"
-    else:
-        row["status"] = "uncertain"
+    row["status"] = _rate_status(mean, u, inside, "the strokes' bins", x_all)
     return _flagged(row, bins)
 
 
@@ -651,6 +643,18 @@ def _stroke_rate(strokes: pd.DataFrame, bins: pd.DataFrame) -> dict[str, Any]:
 #: per-stroke rate does not inherit them (``_stroke_rate``); any other status of a bin (a
 #: drifting charge, a force scale off) is about the run and is carried to the rate
 SPRING_BIN_STATISTICAL = ("ok", "too few samples", "uncertain", "no value")
+
+
+def _rate_status(rate: float, u: float, inside: bool, bins: str, x: np.ndarray) -> str:
+    """A spring rate's status: "ok" within ``OK_REL`` at the charge position, "uncertain"
+    beyond it, and where it was taken when the ``bins`` (their displacements ``x`` [m]) do not
+    reach the charge position."""
+    if not inside:
+        return (
+            f"charge position outside {bins} ({_num(x.min() * 1e3, 0)} to "
+            f"{_num(x.max() * 1e3, 0)} mm): rate at their median"
+        )
+    return "ok" if u <= OK_REL * abs(rate) else "uncertain"
 
 
 def _flagged(row: dict[str, Any], bins: pd.DataFrame) -> dict[str, Any]:
@@ -720,15 +724,7 @@ def _direction_rate(bins: pd.DataFrame) -> dict[str, Any]:
     u = math.sqrt(max(float(cov[1, 1]), 0.0)) * 1e-3
     row["rate_N_mm"] = rate
     row["rate_u_N_mm"] = u
-    if not inside:
-        row["status"] = (
-            f"charge position outside the ok bins ({_num(x.min() * 1e3, 0)} to "
-            f"{_num(x.max() * 1e3, 0)} mm): rate at their median"
-        )
-    elif u <= OK_REL * abs(rate):
-        row["status"] = "ok"
-    else:
-        row["status"] = "uncertain"
+    row["status"] = _rate_status(rate, u, inside, "the ok bins", x)
     if drifting:
         row["status"] = f"{CHARGE_DRIFT_STATUS} ({row['status']})"
     return row

@@ -43,12 +43,11 @@ TRUE_SLOPE_HALF_M = 0.5e-3
 RATE_TOL_REL = 0.005
 
 
-def _true_rates(run) -> dict[tuple[float, str], float]:
-    """(speed, direction) -> the true spring rate [N/mm] at x = 0, as the truth bench's gas
+def _true_stroke_slopes(run) -> list[tuple[float, str, float]]:
+    """(speed, direction, true rate [N/mm] at x = 0) of each stroke, as the truth bench's gas
     state gives it along the strut's true motion (``bench._setpoint`` of the plan, the servo's
     lag, ``bench.thermal_gas``: the energy equation of the ideal gas with Newton's cooling):
-    the slope of A·p_gauge against x within ``TRUE_SLOPE_HALF_M`` of 0, in each stroke, the
-    mean over the strokes of one speed and direction."""
+    the slope of A·p_gauge against x within ``TRUE_SLOPE_HALF_M`` of 0."""
     from tests.truth import bench
 
     s, plan = run.strut, run.plan
@@ -59,14 +58,23 @@ def _true_rates(run) -> dict[tuple[float, str], float]:
         s, x, np.zeros(t.size, int), t, run.artefacts.gas_time_constant_s, 0.0, 1
     )
     force = s.area_m2 * (p - s.atmospheric_Pa)
-    slopes: dict[tuple[float, str], list[float]] = {}
+    out = []
     for k, seg in enumerate(plan.segments):
         if seg.kind != "stroke":
             continue
         near = (idx == k) & (np.abs(x) <= TRUE_SLOPE_HALF_M)
         direction = "compression" if seg.target_m > seg.start_m else "rebound"
         slope = float(np.polyfit(x[near], force[near], 1)[0]) * 1e-3
-        slopes.setdefault((round(seg.speed_m_s, 6), direction), []).append(slope)
+        out.append((round(seg.speed_m_s, 6), direction, slope))
+    return out
+
+
+def _true_rates(run) -> dict[tuple[float, str], float]:
+    """(speed, direction) -> the true spring rate [N/mm] at x = 0: the mean over the strokes of
+    one speed and direction of ``_true_stroke_slopes``."""
+    slopes: dict[tuple[float, str], list[float]] = {}
+    for speed, direction, slope in _true_stroke_slopes(run):
+        slopes.setdefault((speed, direction), []).append(slope)
     return {key: float(np.mean(v)) for key, v in slopes.items()}
 
 
@@ -127,24 +135,11 @@ def test_each_directions_rate_holds_its_own_truth_and_their_difference_is_said(
 
 
 def _true_stroke_rates(run) -> dict[str, list[float]]:
-    """direction -> each stroke's true rate [N/mm] at x = 0 (``_true_rates`` before the mean)."""
-    from tests.truth import bench
-
-    s, plan = run.strut, run.plan
-    t = np.arange(0.0, plan.end_s, TRUE_STEP_S)
-    x, _, _, idx = bench._setpoint(plan, t - bench.SERVO_LAG_S)
-    x[t < bench.SERVO_LAG_S] = 0.0
-    p, _, _ = bench.thermal_gas(
-        s, x, np.zeros(t.size, int), t, run.artefacts.gas_time_constant_s, 0.0, 1
-    )
-    force = s.area_m2 * (p - s.atmospheric_Pa)
+    """direction -> each stroke's true rate [N/mm] at x = 0 (``_true_stroke_slopes``)."""
     out: dict[str, list[float]] = {}
-    for k, seg in enumerate(plan.segments):
-        if seg.kind == "stroke":
-            near = (idx == k) & (np.abs(x) <= TRUE_SLOPE_HALF_M)
-            direction = "compression" if seg.target_m > seg.start_m else "rebound"
-            out.setdefault(direction, []).append(float(np.polyfit(x[near], force[near], 1)[0]))
-    return {d: [v * 1e-3 for v in vals] for d, vals in out.items()}
+    for _, direction, slope in _true_stroke_slopes(run):
+        out.setdefault(direction, []).append(slope)
+    return out
 
 
 @pytest.mark.parametrize("name", ["thermal-repeat-2k", "thermal-repeat-5k"])
