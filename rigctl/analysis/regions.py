@@ -231,15 +231,23 @@ def _level_differences(current: np.ndarray, rate_hz: float) -> tuple[np.ndarray,
     finite = np.isfinite(current)
     cs = np.concatenate(([0.0], np.cumsum(np.where(finite, current, 0.0))))
     ws = np.concatenate(([0], np.cumsum(finite.astype(np.int64))))
-    k = np.arange(n)
-    lo = np.maximum(k - h, 0)
-    hi = np.minimum(k + h, n)
-    n_before = ws[k] - ws[lo]
-    n_after = ws[hi] - ws[k]
+    # the sums at k, min(k + h, n) and max(k - h, 0) for every sample k, as shifted slices
+    n_before = ws[:n] - _shifted(ws, n, -h)
+    n_after = _shifted(ws, n, h) - ws[:n]
     with np.errstate(invalid="ignore", divide="ignore"):
-        d = (cs[hi] - cs[k]) / n_after - (cs[k] - cs[lo]) / n_before
+        d = (_shifted(cs, n, h) - cs[:n]) / n_after - (cs[:n] - _shifted(cs, n, -h)) / n_before
     enough = (n_before >= h // 2) & (n_after >= h // 2)
     return d, enough, h
+
+
+def _shifted(cs: np.ndarray, n: int, by: int) -> np.ndarray:
+    """``cs[clip(k + by, 0, n)]`` for k in 0..n-1 (``cs`` holds n + 1 running sums), as slices
+    instead of a gather: the same elements, several times faster on a long run."""
+    if by >= 0:
+        head = cs[min(by, n) : n + 1][:n]
+        return np.concatenate((head, np.full(n - head.size, cs[n], dtype=cs.dtype)))
+    tail = cs[1 : n + by] if n + by > 1 else cs[:0]
+    return np.concatenate((np.full(n - tail.size, cs[0], dtype=cs.dtype), tail))
 
 
 def _robust_std(values: np.ndarray) -> float:
@@ -250,15 +258,22 @@ def _robust_std(values: np.ndarray) -> float:
 
 
 def current_level_noise(
-    current: np.ndarray, rate_hz: float, step_a: float = CURRENT_STEP_A
+    current: np.ndarray,
+    rate_hz: float,
+    step_a: float = CURRENT_STEP_A,
+    differences: tuple[np.ndarray, np.ndarray, int] | None = None,
 ) -> CurrentLevelNoise:
     """The noise of a measured CVV current and the level threshold it sets (module docstring,
     "Conditions"): ``max(step_a / 2, LEVEL_NOISE_FACTOR · σ_d)``, σ_d the robust std of the
-    level detector's difference of means over the whole run."""
+    level detector's difference of means over the whole run (``differences``: those of
+    ``_level_differences``, when already at hand)."""
     current = np.asarray(current, dtype=float)
-    d, enough, h = _level_differences(current, rate_hz) if current.size >= 2 else (
-        np.zeros(0), np.zeros(0, dtype=bool), max(2, round(LEVEL_WINDOW_S * rate_hz))
-    )  # fmt: skip
+    if differences is not None:
+        d, enough, h = differences
+    elif current.size >= 2:
+        d, enough, h = _level_differences(current, rate_hz)
+    else:
+        d, enough, h = np.zeros(0), np.zeros(0, dtype=bool), max(2, round(LEVEL_WINDOW_S * rate_hz))
     sigma_d = _robust_std(d[enough]) if d.size else 0.0
     sigma_1 = _robust_std(np.diff(current)) / math.sqrt(2.0) if current.size >= 2 else 0.0
     return CurrentLevelNoise(sigma_1, sigma_d, max(step_a / 2, LEVEL_NOISE_FACTOR * sigma_d), h)
@@ -280,8 +295,10 @@ def current_levels(
     n = current.size
     if n < 2:
         return np.zeros(n, dtype=np.int64)
-    d, enough, _h = _level_differences(current, rate_hz)
-    threshold = (noise or current_level_noise(current, rate_hz, step_a)).threshold_A
+    d, enough, h = _level_differences(current, rate_hz)
+    if noise is None:
+        noise = current_level_noise(current, rate_hz, step_a, (d, enough, h))
+    threshold = noise.threshold_A
     over = enough & (np.abs(np.where(np.isfinite(d), d, 0.0)) > threshold)
     brk = np.zeros(n, dtype=bool)
     if over.any():
@@ -417,11 +434,11 @@ def _window_means(y: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
     finite = np.isfinite(y)
     cs = np.concatenate(([0.0], np.cumsum(np.where(finite, y, 0.0))))
     ws = np.concatenate(([0], np.cumsum(finite.astype(np.int64))))
-    k = np.arange(n)
-    lo, hi = np.maximum(k - w + 1, 0), np.minimum(k + w, n)
+    cs_lo, ws_lo = _shifted(cs, n, 1 - w), _shifted(ws, n, 1 - w)
+    cs_hi, ws_hi = _shifted(cs, n, w), _shifted(ws, n, w)
     with np.errstate(invalid="ignore", divide="ignore"):
-        back = (cs[k + 1] - cs[lo]) / (ws[k + 1] - ws[lo])
-        fwd = (cs[hi] - cs[k]) / (ws[hi] - ws[k])
+        back = (cs[1 : n + 1] - cs_lo) / (ws[1 : n + 1] - ws_lo)
+        fwd = (cs_hi - cs[:n]) / (ws_hi - ws[:n])
     return back, fwd
 
 
@@ -507,8 +524,8 @@ def cvv_settling(
         e = p + int(np.nonzero(near_old)[0][-1]) + 1 if near_old.any() else p
         # it has settled where its (spool's) mean stays within the band for ``hold`` samples
         within = np.abs(judged[c:q] - new) <= tol
-        run = np.convolve(within.astype(np.int64), np.ones(hold, dtype=np.int64), "valid")
-        full = np.nonzero(run == hold)[0]
+        counts = np.concatenate(([0], np.cumsum(within, dtype=np.int64)))
+        full = np.nonzero(counts[hold:] - counts[:-hold] == hold)[0]
         s = c + int(full[0]) if full.size else q
         unsettled[e:s] = True
         settle.append((s - e) / rate_hz)
