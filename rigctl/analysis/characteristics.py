@@ -1750,37 +1750,35 @@ def spring_strokes(
     from rigctl.analysis import _robust
 
     names = SPRING_SELECTIONS
-    parts: list[pd.DataFrame] = []
-    bounds = np.searchsorted(stroke, np.arange(len(slow) + 1))
-    for k in range(len(slow)):
-        a, b = int(bounds[k]), int(bounds[k + 1])
-        if b <= a:
-            continue
-        uniq, inv = np.unique(keys[a:b], return_inverse=True)
-        mean_y, _, se, n_used, _, n_eff = _bin_line_stats(
-            inv.reshape(-1), uniq.size, xs[a:b], springs[a:b]
-        )
-        n_x, sum_x = _robust.finite_sums(inv.reshape(-1), xs[a:b], uniq.size)
-        group = uniq // _BIN_SPAN
-        sel_dir = group % (2 * len(names))
-        parts.append(
-            pd.DataFrame(
-                {
-                    "accumulators": [names[q // 2] for q in sel_dir],
-                    "direction": np.where(sel_dir % 2 == 0, "compression", "rebound"),
-                    "speed_m_s": (group // (2 * len(names))) * SPRING_SPEED_STEP_M_S,
-                    "stroke": first_stroke + k,
-                    "displacement_m": finite_mean(n_x, sum_x),
-                    "spring_force_N": mean_y,
-                    "spring_force_se_N": se,
-                    "n_used": n_used,
-                    "n_effective": n_eff,
-                }
-            )
-        )
-    if not parts:
+    if not keys.size:
         return pd.DataFrame(columns=SPRING_STROKE_COLUMNS)
-    return pd.concat(parts, ignore_index=True)[SPRING_STROKE_COLUMNS]
+    # the bins of every stroke at once, numbered in (stroke, key) order: a bin holds samples of
+    # one stroke only, so its sums, median and neighbour pairs are those of the stroke alone
+    order = np.lexsort((keys, stroke))
+    sorted_keys, sorted_strokes = keys[order], stroke[order]
+    new = np.ones(order.size, dtype=bool)
+    new[1:] = (sorted_keys[1:] != sorted_keys[:-1]) | (sorted_strokes[1:] != sorted_strokes[:-1])
+    inv = np.empty(order.size, dtype=np.int64)
+    inv[order] = np.cumsum(new) - 1
+    uniq, strokes_of = sorted_keys[new], sorted_strokes[new]
+    mean_y, _, se, n_used, _, n_eff = _bin_line_stats(inv, uniq.size, xs, springs)
+    n_x, sum_x = _robust.finite_sums(inv, xs, uniq.size)
+    group = uniq // _BIN_SPAN
+    sel_dir = group % (2 * len(names))
+    table = pd.DataFrame(
+        {
+            "accumulators": [names[q // 2] for q in sel_dir],
+            "direction": np.where(sel_dir % 2 == 0, "compression", "rebound"),
+            "speed_m_s": (group // (2 * len(names))) * SPRING_SPEED_STEP_M_S,
+            "stroke": first_stroke + strokes_of.astype(np.int64),
+            "displacement_m": finite_mean(n_x, sum_x),
+            "spring_force_N": mean_y,
+            "spring_force_se_N": se,
+            "n_used": n_used,
+            "n_effective": n_eff,
+        }
+    )
+    return table[SPRING_STROKE_COLUMNS]
 
 
 def spring_regions(regions: pd.DataFrame) -> pd.DataFrame:

@@ -633,6 +633,8 @@ def current_change(current: np.ndarray) -> tuple[float, float] | None:
     if k < 2:
         return None
     first, last = float(np.mean(y[:k])), float(np.mean(y[-k:]))
+    if not abs(last - first) > CURRENT_STEP_A:
+        return None  # within one level step: no change, whatever the noise (the fit not needed)
     x = np.arange(y.size, dtype=float)
     slope, level = np.polyfit(x, y, 1)
     scatter = float(np.std(y - (slope * x + level)))
