@@ -438,3 +438,13 @@ def finite_sums_into(
         else:
             n[b] += 0.0
             total[b] += 0.0
+
+
+def median_step(t: np.ndarray) -> float:
+    """``float(np.median(np.diff(t)))``, the same value, without the partition when it is not
+    needed: a DAQ clock's steps are nearly all one value, and when more than half of them equal
+    the first, the median (the middle one, or the mean of the two middle ones) is that value."""
+    steps = np.diff(t)
+    if steps.size and 2 * int(np.count_nonzero(steps == steps[0])) > steps.size:
+        return float(steps[0])
+    return float(np.median(steps))

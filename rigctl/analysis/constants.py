@@ -711,7 +711,9 @@ def _daq_rate(
         raise _RecordedRateContradicted(rate_run, 1e9 / step, step)
     if time_ns.size < 2:
         raise AnalysisError("too few samples to find the DAQ rate", value=int(time_ns.size))
-    step = float(np.median(np.diff(time_ns)))
+    from rigctl.analysis._robust import median_step  # numba: not for every importer of this
+
+    step = median_step(time_ns)
     if step <= 0:
         raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
     rate_rig = _float(rig_file.rig, "daq_rate_Hz") if rig_file is not None else math.nan

@@ -92,6 +92,7 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis._ripple import RippleLine, find_ripple, period_average
+from rigctl.analysis._robust import median_step
 from rigctl.analysis.conditioning import (
     Differentiator,
     Kinematics,
@@ -180,7 +181,7 @@ def condition_ids(
         brk[1:] |= np.abs(np.diff(cur)) > 1e-9
     else:
         if rate_hz is None:
-            step = float(np.median(np.diff(samples["daq_time_ns"].to_numpy())))
+            step = median_step(samples["daq_time_ns"].to_numpy())
             rate_hz = 1e9 / step if step > 0 else 1.0
         levels = current_levels(samples["cvv_current"].to_numpy(dtype=float), rate_hz)
         brk[1:] |= levels[1:] != levels[:-1]
@@ -715,7 +716,7 @@ def _settling(
         if "cvv_current" in samples.columns
         else np.full(n, np.nan)
     )
-    step = float(np.median(np.diff(samples["daq_time_ns"].to_numpy()))) if n > 1 else 0.0
+    step = median_step(samples["daq_time_ns"].to_numpy()) if n > 1 else 0.0
     rate_hz = 1e9 / step if step > 0 else 1.0
     t = samples["time_s"].to_numpy(dtype=float)
     return cvv_settling(current, commanded, rate_hz, t, spool_tau_s, spool_source)
