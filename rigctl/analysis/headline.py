@@ -35,8 +35,10 @@ of the report, each value with its uncertainty, the count behind it and a status
   slow stroke's own bins within ``SPRING_RATE_HALF_SPAN_M`` of it (``_stroke_rate``; each
   stroke its own intercept: repeats offset by their thermal history each keep their slope,
   where a bin pooling them is a poorly determined mean), the strokes' slopes combined by
-  their inverse variances, the ± widened to their spread where there are several
-  (``n_strokes``, ``rate_spread_N_mm``); from a spring table alone (no strokes), a cubic
+  their inverse variances, the ± widened to their spread where there are several, or to
+  the excess scatter the strokes of both directions show together when that is larger (two
+  strokes that happen to agree do not hide it) (``n_strokes``, ``rate_spread_N_mm``); from a
+  spring table alone (no strokes), a cubic
   through one direction's "ok" bins (weighted by their sample counts); each direction on
   its own: the gas' thermal hysteresis does not only shift compression and
   rebound apart, it changes their slopes (between isothermal and adiabatic the gas is warmer
@@ -509,11 +511,17 @@ def spring_rates(
             "adiabatic_fraction": frac,
             "thermal_state": state,
         }
+        mine = {
+            d: _stroke_slopes(per_stroke[(str(accs), d, _speed_key(speed))])
+            for d in SPRING_DIRECTIONS
+            if (str(accs), d, _speed_key(speed)) in per_stroke
+        }
+        pooled = _pooled_birge(list(mine.values()))
         for direction in SPRING_DIRECTIONS:
             bins = g[g["direction"] == direction]
             if len(bins):
-                mine = per_stroke.get((str(accs), direction, _speed_key(speed)))
-                row = _direction_rate(bins) if mine is None else _stroke_rate(mine, bins)
+                ss = mine.get(direction)
+                row = _direction_rate(bins) if ss is None else _stroke_rate(ss, bins, pooled)
                 rows.append({"accumulators": accs, "direction": direction, **row, **extra})
     return pd.DataFrame(rows, columns=SPRING_RATE_COLUMNS)
 
@@ -565,39 +573,34 @@ def _cubic_slope(
     return float(coef[1]), math.sqrt(max(var_fit, var_bins, 0.0))
 
 
-def _stroke_rate(strokes: pd.DataFrame, bins: pd.DataFrame) -> dict[str, Any]:
-    """``_direction_rate``'s figures of one direction, selection and speed from its strokes'
-    own bins (``characteristics.spring_strokes``): each stroke that crosses x0 (x = 0, the
-    charge position, where a stroke's bins reach it, else the median of every stroke's bins)
-    with at least ``SPRING_MIN_BINS`` + ``SPRING_FIT_COEFFICIENTS`` bins within
-    ``SPRING_RATE_HALF_SPAN_M`` of it gets its own cubic (its own intercept: strokes offset by
-    their thermal history each keep their slope, ``_cubic_slope``; where no stroke does, the
-    pooled table's "ok" bins give the rate, ``_direction_rate``), and the rate is the
-    inverse-variance mean of the strokes' slopes. Its uncertainty is the larger of the
-    internal one, (Σ 1/u_k²)^(-1/2), and, with several strokes, the external one, the same
-    times √(χ²/(K − 1)) of the slopes about their mean: strokes whose slopes differ by more
-    than their errors (the gas' thermal history changes the slope as well as the level) widen
-    it to their spread over √K. ``n_strokes`` says how many strokes it rests on (with one
-    there is no stroke-to-stroke spread in the ±) and ``rate_spread_N_mm`` their slopes'
-    standard deviation. The spring table's bins (``bins``) only pass on what they say of the
-    run beyond their own statistics (a drifting charge, a force scale off): their "too few
-    samples" is a pooled mean's, not the rate's."""
-    row: dict[str, Any] = {
-        "rate_N_mm": math.nan,
-        "rate_u_N_mm": math.nan,
-        "at_displacement_m": math.nan,
-        "n_bins": 0,
-        "n_samples": 0,
-        "status": "",
-        "n_strokes": 0,
-        "rate_spread_N_mm": math.nan,
-    }
+@dataclass(frozen=True)
+class StrokeSlopes:
+    """The per-stroke slopes of one direction, selection and speed (``_stroke_slopes``)."""
+
+    slopes: np.ndarray  # [N/m]
+    errors: np.ndarray  # [N/m]
+    n_bins: int
+    n_samples: int
+    inside: bool  # some stroke's bins reach the charge position
+    x0: float  # where the slopes are taken [m]
+    x_all: np.ndarray  # every stroke bin's displacement [m]
+
+    def chi2(self) -> tuple[float, int]:
+        """(χ² of the slopes about their inverse-variance mean, its degrees of freedom)."""
+        if self.slopes.size < 2:
+            return 0.0, 0
+        wk = 1.0 / self.errors**2
+        mean = float(np.sum(wk * self.slopes) / np.sum(wk))
+        return float(np.sum(wk * (self.slopes - mean) ** 2)), self.slopes.size - 1
+
+
+def _stroke_slopes(strokes: pd.DataFrame) -> StrokeSlopes:
+    """Each stroke's slope at x0 and its error (``_stroke_rate``'s docstring)."""
     x_all = strokes["displacement_m"].to_numpy(dtype=float)
     spans = strokes.groupby("stroke")["displacement_m"].agg(["min", "max"])
     crosses = (spans["min"] <= 0.0) & (spans["max"] >= 0.0)
     inside = bool(crosses.any())
     x0 = 0.0 if inside else float(np.median(x_all))
-    row["at_displacement_m"] = x0
     slopes, errors = [], []
     n_bins = n_samples = 0
     for _, g in strokes.groupby("stroke", sort=True):
@@ -619,23 +622,66 @@ def _stroke_rate(strokes: pd.DataFrame, bins: pd.DataFrame) -> dict[str, Any]:
         errors.append(u)
         n_bins += len(w)
         n_samples += int(w["n_used"].sum())
-    row["n_bins"], row["n_samples"], row["n_strokes"] = n_bins, n_samples, len(slopes)
-    if not slopes:
+    return StrokeSlopes(
+        np.asarray(slopes), np.asarray(errors), n_bins, n_samples, inside, x0, x_all
+    )
+
+
+def _pooled_birge(slopes: list[StrokeSlopes]) -> float:
+    """√(Σχ²/Σdof) of the strokes' slopes over the directions given (1 without any dof)."""
+    chi2 = [s.chi2() for s in slopes]
+    dof = sum(d for _, d in chi2)
+    return math.sqrt(sum(c for c, _ in chi2) / dof) if dof else 1.0
+
+
+def _stroke_rate(ss: StrokeSlopes, bins: pd.DataFrame, pooled: float) -> dict[str, Any]:
+    """``_direction_rate``'s figures of one direction, selection and speed from its strokes'
+    own bins (``characteristics.spring_strokes``): each stroke that crosses x0 (x = 0, the
+    charge position, where a stroke's bins reach it, else the median of every stroke's bins)
+    with at least ``SPRING_MIN_BINS`` + ``SPRING_FIT_COEFFICIENTS`` bins within
+    ``SPRING_RATE_HALF_SPAN_M`` of it gets its own cubic (its own intercept: strokes offset by
+    their thermal history each keep their slope, ``_cubic_slope``; where no stroke does, the
+    pooled table's "ok" bins give the rate, ``_direction_rate``), and the rate is the
+    inverse-variance mean of the strokes' slopes. Its uncertainty is the larger of the
+    internal one, (Σ 1/u_k²)^(-1/2), and, with several strokes, the external one, the same
+    times the larger of √(χ²/(K − 1)) of the slopes about their mean and the same ratio pooled
+    over both directions of the selection and speed (``pooled``, from ``_pooled_birge``):
+    strokes whose slopes differ by more than their errors (the gas' thermal history changes
+    the slope as well as the level; a transducer's slow error changes it from stroke to
+    stroke) widen it to their spread over √K, and two strokes that happen to agree do not
+    hide a scatter the other direction's strokes show. ``n_strokes`` says how many strokes it
+    rests on (with one there is no spread of its own in the ±, only the other direction's) and
+    ``rate_spread_N_mm`` their slopes' standard deviation. The spring table's bins (``bins``)
+    only pass on what they say of the run beyond their own statistics (a drifting charge, a
+    force scale off): their "too few samples" is a pooled mean's, not the rate's."""
+    row: dict[str, Any] = {
+        "rate_N_mm": math.nan,
+        "rate_u_N_mm": math.nan,
+        "at_displacement_m": ss.x0,
+        "n_bins": ss.n_bins,
+        "n_samples": ss.n_samples,
+        "status": "",
+        "n_strokes": int(ss.slopes.size),
+        "rate_spread_N_mm": math.nan,
+    }
+    if not ss.slopes.size:
         # no single stroke spans the window (a direction's pass cut into strokes that meet at
         # x0, e.g. -L → 0 and 0 → +L): the pooled table's "ok" bins, where each bin is met by
         # one stroke and so is no mean of offset strokes
         return _direction_rate(bins)
-    k = np.asarray(slopes)
-    wk = 1.0 / np.asarray(errors) ** 2
+    k = ss.slopes
+    wk = 1.0 / ss.errors**2
     mean = float(np.sum(wk * k) / np.sum(wk))
-    u = float(1.0 / math.sqrt(float(np.sum(wk))))
+    u_internal = float(1.0 / math.sqrt(float(np.sum(wk))))
+    factor = max(1.0, pooled)
     if k.size > 1:
-        chi2 = float(np.sum(wk * (k - mean) ** 2))
-        u = max(u, u * math.sqrt(chi2 / (k.size - 1)))
+        chi2, dof = ss.chi2()
+        factor = max(factor, math.sqrt(chi2 / dof))
         row["rate_spread_N_mm"] = float(np.std(k, ddof=1)) * 1e-3
+    u = u_internal * factor
     row["rate_N_mm"] = mean * 1e-3
     row["rate_u_N_mm"] = u * 1e-3
-    row["status"] = _rate_status(mean, u, inside, "the strokes' bins", x_all)
+    row["status"] = _rate_status(mean, u, ss.inside, "the strokes' bins", ss.x_all)
     return _flagged(row, bins)
 
 

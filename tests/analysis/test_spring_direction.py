@@ -189,3 +189,54 @@ def test_trends_follow_each_directions_rate_as_its_own_series():
         "spring rate: accumulators 1, 0.02 m/s, rebound",
     ]
     assert series.mean().round(2).tolist() == [30.02, 24.02]
+
+
+def _strokes(direction: str, rates_N_mm: list[float], first: int, rng) -> pd.DataFrame:
+    """Per-stroke bins (``characteristics.spring_strokes``' columns) of one direction: stroke k
+    a quadratic with slope ``rates_N_mm[k]`` at x = 0 and its own offset, 0.5 N of bin noise."""
+    rows = []
+    for k, rate in enumerate(rates_N_mm):
+        force = 5000.0 + 40.0 * k + rate * 1e3 * BINS_M + 2e5 * BINS_M**2
+        rows.append(
+            pd.DataFrame(
+                {
+                    "accumulators": "1",
+                    "direction": direction,
+                    "speed_m_s": 0.01,
+                    "stroke": first + k,
+                    "displacement_m": BINS_M,
+                    "spring_force_N": force + rng.normal(0.0, BIN_NOISE_N, BINS_M.size),
+                    "spring_force_se_N": BIN_NOISE_N,
+                    "n_used": BIN_SAMPLES,
+                    "n_effective": BIN_SAMPLES,
+                }
+            )
+        )
+    return pd.concat(rows, ignore_index=True)[C.SPRING_STROKE_COLUMNS]
+
+
+def test_two_strokes_that_happen_to_agree_take_the_scatter_the_other_directions_show():
+    """Compression's two strokes differ by 1 N/mm (a slope that changes from stroke to stroke
+    by far more than the bins' noise explains); rebound's two agree to a fraction of that. The
+    stroke-to-stroke scatter is the measurement's, not one direction's: rebound's ± is at
+    least compression's excess scatter applied to its own errors, not its internal error
+    alone, and compression's ± covers its own strokes' spread."""
+    rng = np.random.default_rng(11)
+    strokes = pd.concat(
+        [
+            _strokes("compression", [30.0, 31.0], 0, rng),
+            _strokes("rebound", [25.0, 25.02], 2, rng),
+        ],
+        ignore_index=True,
+    )
+    rates = spring_rates(_table(30.5, 25.01), strokes=strokes).set_index("direction")
+    c, r = rates.loc["compression"], rates.loc["rebound"]
+    assert int(c.n_strokes) == 2 and int(r.n_strokes) == 2
+    # the mean of its strokes within its ±, about their spread over √2 (0.71/√2 = 0.5 N/mm)
+    assert abs(c.rate_N_mm - 30.5) <= c.rate_u_N_mm and c.rate_u_N_mm >= 0.45
+    # rebound alone: an internal error of a few 0.01 N/mm; with the pooled scatter, the excess
+    # of compression's (about 1 N/mm against 0.02) lifts it several times
+    alone = spring_rates(_table(30.5, 25.01), strokes=strokes[strokes.direction == "rebound"])
+    u_alone = float(alone.set_index("direction").loc["rebound", "rate_u_N_mm"])
+    assert r.rate_u_N_mm > 3 * u_alone, (r.rate_u_N_mm, u_alone)
+    assert abs(r.rate_N_mm - 25.01) <= r.rate_u_N_mm
