@@ -34,6 +34,7 @@ import pandas as pd
 from rigctl.analysis import characteristics as C
 from rigctl.analysis import model_comparison as M
 from rigctl.analysis import sine as S
+from rigctl.analysis._ripple import RippleLine
 from rigctl.analysis.conditioning import (
     DEFAULT_VELOCITY_BANDWIDTH_HZ,
     Kinematics,
@@ -1245,6 +1246,23 @@ DEFAULT_BLOCK_S = 600.0
 MODEL_PIECE_SAMPLES = 200_000
 
 
+def _ripple_findings(ripples: list[RippleLine], blocks: int) -> list[Finding]:
+    """What a run read in blocks says of its ripple: the whole run's finding when one block
+    holds it all, else the strongest block's line and in how many blocks one was found (each
+    block's steadiness test averages over its own line's period)."""
+    if not ripples:
+        return []
+    strongest = max(ripples, key=lambda r: r.ratio)
+    text = strongest.describe()
+    if blocks > 1:
+        f = [r.frequency_hz for r in ripples]
+        text += (
+            f"; found in {len(ripples)} of {blocks} blocks, each judged by its own line "
+            f"({min(f):.1f}-{max(f):.1f} Hz)"
+        )
+    return [Finding("info", "regions", text)]
+
+
 def block_cuts(segments: pd.DataFrame, block_s: float) -> list[float]:
     """Block boundaries [s]: segment starts, each at least ``block_s`` after the one before
     (and after 0), so that every segment lies in one block; not inside a force–displacement
@@ -1433,6 +1451,7 @@ def characterise_in_blocks(
     cut_loses = False  # whether any of them lies in a stroke's constant-velocity phase
     fv_channel_notes: list[Finding] = []
     positioning: list[Finding] = []
+    ripples: list[RippleLine] = []  # the blocks' ripple lines (velocity_ripple)
     settled: CvvSettling | None = None  # the CVV settling of every block, for one finding
     last_t = math.nan
     model_on = opt.model and consts.params is not None and any_current[0]
@@ -1507,7 +1526,11 @@ def characterise_in_blocks(
         past = ~(t_own < until)
         lost_after += int(past.sum())
         cut_loses = cut_loses or bool((_stroke_mask(seg, t_own) & past).any())
-        found, _ = find_regions_two_pass(samples, kin, opt.regions, measurable)
+        # each block's own ripple line (one block of a long run has hundreds of pieces)
+        ripple = velocity_ripple(kin)
+        if ripple is not None:
+            ripples.append(ripple)
+        found, _ = find_regions_two_pass(samples, kin, opt.regions, measurable, ripple)
         starts = found["start"].to_numpy()
         mine = found[(starts >= own.start) & (starts < own.stop)].reset_index(drop=True)
         edge = len(samples) - kin.differentiator.window
@@ -1702,6 +1725,7 @@ def characterise_in_blocks(
         )
     said += positioning
     said += settled.findings() if settled is not None else []
+    said += _ripple_findings(ripples, len(cuts) + 1)
     said += match_findings
     if len(regions) == 0:
         said.append(

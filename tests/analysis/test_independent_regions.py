@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 
+import pandas as pd
 import pytest
 
 from tests.analysis import _independent as T
@@ -50,6 +51,24 @@ def test_servo_ripple_keeps_every_stroke_one_region(tmp_path_factory):
     # and none on a run without one
     _, plain = T.analysed("spring-2k", tmp_path_factory)
     assert not [f for f in plain.findings if "periodic ripple" in f.message]
+
+
+def test_a_run_read_in_blocks_finds_the_ripple_as_the_whole_run_does(tmp_path_factory):
+    """The same ripple run read in blocks: each block finds the ripple in its own velocity and
+    judges steadiness on its period, so the strokes are the same regions and the F–V table is
+    the whole run's (before, the blocks looked for no ripple and cut every stroke)."""
+    from rigctl.analysis.pipeline import AnalysisOptions, analyze_in_blocks
+
+    run, whole = T.analysed("ripple-1k", tmp_path_factory)
+    blocks = analyze_in_blocks(run.path, AnalysisOptions(model=False))
+    wanted, hit = _regions_per_window(run, blocks.regions)
+    assert set(hit) == wanted and all(n == 1 for n in hit.values()), hit
+    cols = ["t_start_s", "t_end_s", "velocity_m_s", "force_N", "force_se_N", "status"]
+    pd.testing.assert_frame_equal(
+        blocks.fv[cols].reset_index(drop=True), whole.fv[cols].reset_index(drop=True)
+    )
+    said = [f.message for f in blocks.findings if "periodic ripple" in f.message]
+    assert said == [f.message for f in whole.findings if "periodic ripple" in f.message]
 
 
 @pytest.mark.slow
