@@ -70,7 +70,7 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.findings import Finding
-from rigctl.analysis.fv import REPEAT_P, _per_stroke
+from rigctl.analysis.fv import REPEAT_P, _per_stroke, repeat_condition
 
 #: the friction repeats of a direction disagree when the χ² of their values about their
 #: conditions' means is beyond chance at this level (the F–V repeats' ``fv.REPEAT_P``) ...
@@ -173,10 +173,7 @@ def direction_repeats(strokes: pd.DataFrame, direction: str) -> DirectionRepeats
     d = strokes[strokes["direction"] == direction]
     if not len(d):
         return None
-    speed = d["nominal_velocity_m_s"].where(
-        np.isfinite(d["nominal_velocity_m_s"].astype(float)), d["velocity_m_s"]
-    )
-    key = [d["cvv_current_A"].round(2), d["accumulators"], speed.round(4)]
+    key = repeat_condition(d)
     chi2, dof, conditions, strokes_n = 0.0, 0, 0, 0
     resid: list[float] = []
     dt: list[float] = []

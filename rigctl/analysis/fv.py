@@ -908,6 +908,17 @@ REPEAT_REL = MAX_REL_SE / 2
 MIN_REPEATED = 2
 
 
+def repeat_condition(strokes: pd.DataFrame) -> list[pd.Series]:
+    """The keys that make strokes repeats of one condition (``repeat_scatter``, and the
+    friction repeats of ``friction_drift``): the CVV current to 0.01 A, the accumulator
+    selection and the speed to 0.1 mm/s, the nominal one where the segment records it, else
+    the measured one."""
+    speed = strokes["nominal_velocity_m_s"].where(
+        np.isfinite(strokes["nominal_velocity_m_s"].astype(float)), strokes["velocity_m_s"]
+    )
+    return [strokes["cvv_current_A"].round(2), strokes["accumulators"], speed.round(4)]
+
+
 def repeat_scatter(fv: pd.DataFrame) -> list[Finding]:
     """Whether the conditions measured more than once (the "ok" points of one direction, CVV
     current, accumulator selection and nominal speed) agree within their standard errors, and
@@ -931,10 +942,7 @@ def repeat_scatter(fv: pd.DataFrame) -> list[Finding]:
     if not len(ok):
         return []
     ok = _per_stroke(ok)
-    speed = ok["nominal_velocity_m_s"].where(
-        np.isfinite(ok["nominal_velocity_m_s"].astype(float)), ok["velocity_m_s"]
-    )
-    key = [ok["direction"], ok["cvv_current_A"].round(2), ok["accumulators"], speed.round(4)]
+    key = [ok["direction"], *repeat_condition(ok)]
     chi2, dof, conditions = 0.0, 0, 0
     rel: list[float] = []
     dt: list[float] = []
