@@ -93,6 +93,7 @@ import pandas as pd
 
 from rigctl.analysis._ripple import RippleLine, find_ripple, period_average
 from rigctl.analysis._robust import median_step
+from rigctl.analysis._windows import level_differences, window_means
 from rigctl.analysis.conditioning import (
     Differentiator,
     Kinematics,
@@ -226,29 +227,11 @@ class CurrentLevelNoise:
 
 def _level_differences(current: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray, int]:
     """(d, enough, h): the mean over ``h`` samples after each sample minus the mean over ``h``
-    before it (NaN readings left out), and whether both means hold at least ``h // 2``."""
-    n = current.size
+    before it (NaN readings left out), and whether both means hold at least ``h // 2``
+    (``_windows.level_differences``)."""
     h = max(2, round(LEVEL_WINDOW_S * rate_hz))
-    finite = np.isfinite(current)
-    cs = np.concatenate(([0.0], np.cumsum(np.where(finite, current, 0.0))))
-    ws = np.concatenate(([0], np.cumsum(finite.astype(np.int64))))
-    # the sums at k, min(k + h, n) and max(k - h, 0) for every sample k, as shifted slices
-    n_before = ws[:n] - _shifted(ws, n, -h)
-    n_after = _shifted(ws, n, h) - ws[:n]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        d = (_shifted(cs, n, h) - cs[:n]) / n_after - (cs[:n] - _shifted(cs, n, -h)) / n_before
-    enough = (n_before >= h // 2) & (n_after >= h // 2)
+    d, enough = level_differences(current, h)
     return d, enough, h
-
-
-def _shifted(cs: np.ndarray, n: int, by: int) -> np.ndarray:
-    """``cs[clip(k + by, 0, n)]`` for k in 0..n-1 (``cs`` holds n + 1 running sums), as slices
-    instead of a gather: the same elements, several times faster on a long run."""
-    if by >= 0:
-        head = cs[min(by, n) : n + 1][:n]
-        return np.concatenate((head, np.full(n - head.size, cs[n], dtype=cs.dtype)))
-    tail = cs[1 : n + by] if n + by > 1 else cs[:0]
-    return np.concatenate((np.full(n - tail.size, cs[0], dtype=cs.dtype), tail))
 
 
 def _robust_std(values: np.ndarray) -> float:
@@ -428,21 +411,6 @@ class CvvSettling:
         return out
 
 
-def _window_means(y: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
-    """(backward, forward): the mean of the finite values of ``y[k-w+1 : k+1]`` and of
-    ``y[k : k+w]`` per sample (NaN where a window holds none)."""
-    n = y.size
-    finite = np.isfinite(y)
-    cs = np.concatenate(([0.0], np.cumsum(np.where(finite, y, 0.0))))
-    ws = np.concatenate(([0], np.cumsum(finite.astype(np.int64))))
-    cs_lo, ws_lo = _shifted(cs, n, 1 - w), _shifted(ws, n, 1 - w)
-    cs_hi, ws_hi = _shifted(cs, n, w), _shifted(ws, n, w)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        back = (cs[1 : n + 1] - cs_lo) / (ws[1 : n + 1] - ws_lo)
-        fwd = (cs_hi - cs[:n]) / (ws_hi - ws[:n])
-    return back, fwd
-
-
 def _spool(current: np.ndarray, rate_hz: float, tau_s: float) -> np.ndarray:
     """The spool's current: a first-order lag ``tau_s`` behind the measured coil current,
     ``i_s[k] = i[k] + (i_s[k-1] - i[k])·e^(-dt/τ)`` (``rigctl.identify._cvv_step``); a missing
@@ -498,7 +466,7 @@ def cvv_settling(
     w = max(1, round(SETTLE_MEAN_S * rate_hz))
     hold = max(1, round(SETTLE_HOLD_S * rate_hz))
     bounds = np.concatenate(([0], breaks, [n]))
-    back, fwd = _window_means(current, w)
+    back, fwd = window_means(current, w)
     # the noise of the judged mean, measured about each level's median (the transitions are a
     # few windows in thousands, which the median absolute deviation ignores)
     medians = np.array(
@@ -512,7 +480,7 @@ def cvv_settling(
     tol = max(CURRENT_STEP_A / 2, LEVEL_NOISE_FACTOR * sigma)
     judged = back
     if spool_tau_s is not None and spool_tau_s > 0:
-        judged, _ = _window_means(_spool(current, rate_hz, spool_tau_s), w)
+        judged, _ = window_means(_spool(current, rate_hz, spool_tau_s), w)
     settle: list[float] = []
     changed: list[int] = []
     for j, c in enumerate(breaks.tolist()):
