@@ -22,8 +22,9 @@ lacks one of their parameters.
 
 Precedence: the rig file the user names wins over the run's records (an explicit choice, like
 ``--charge-record`` over the run's own charge record); where both give a value and they differ,
-a finding says so. The DAQ rate is the exception: it is not a constant of the rig but what the
-samples were taken at, the run's own data (its 'rig' record, and the steps of its DAQ times),
+a finding says so (for the sensors: which are fitted, each filter and range). The DAQ rate is
+the exception: it is not a constant of the rig but what the samples were taken at, the run's
+own data (its 'rig' record, and the steps of its DAQ times),
 which no rig file can change: the run's rate is used, and a rig file that gives another is
 reported (a warning naming the file, ``[daq] rate_Hz``, both rates and the one used) instead
 of silently making every velocity wrong by their ratio. A rig file's ``[model]`` table that
@@ -450,6 +451,8 @@ def resolve_constants(
         f"{rig_file.source} [sensors]" if rig_file is not None else "run metadata 'calibration'"
     )
     present = _present(cal, rig_file.rig if rig_file is not None else run_rig)
+    if rig_file is not None:
+        findings += _sensor_disagreements(run_cal, run_rig, cal, present, rig_file.source)
     if present is None:
         row(
             "sensors_fitted",
@@ -740,6 +743,68 @@ def _present(cal: Mapping[str, str], rig: Mapping[str, str]) -> frozenset[str] |
     if listed is not None:
         return frozenset(s for s in listed.split(",") if s)
     return None
+
+
+#: the calibration record's per-sensor keys that ``--rig FILE`` replaces, with their meaning
+SENSOR_RECORD_KEYS = {
+    "filter_Hz": ("filter cut-off", "Hz"),
+    "filter_order": ("filter order", ""),
+    "range_min": ("range minimum", ""),  # in the channel's unit
+    "range_max": ("range maximum", ""),
+}
+
+
+def _sensor_disagreements(
+    run_cal: Mapping[str, str],
+    run_rig: Mapping[str, str],
+    cal: Mapping[str, str],
+    present: frozenset[str] | None,
+    source: str,
+) -> list[Finding]:
+    """Where the run's own sensor records (its calibration record, its rig record's
+    ``sensors_present``) say otherwise than the rig file given, which wins (module docstring,
+    "Precedence"): one warning per difference, naming both values."""
+    out: list[Finding] = []
+    run_present = _present(run_cal, run_rig)
+    if run_present is not None and present is not None and run_present != present:
+        parts = []
+        if present - run_present:
+            parts.append(
+                f"{', '.join(c for c in SENSOR_CHANNELS if c in present - run_present)} fitted "
+                "by the rig file and not by the run's records (such a channel then reads as "
+                "lost)"
+            )
+        if run_present - present:
+            parts.append(
+                f"{', '.join(c for c in SENSOR_CHANNELS if c in run_present - present)} fitted "
+                "by the run's records and not by the rig file (its readings are then not used)"
+            )
+        out.append(
+            Finding(
+                "warning",
+                "constants",
+                f"sensors fitted: {'; '.join(parts)}; {source}'s list is used: is it the rig "
+                "file of this run?",
+            )
+        )
+    if not run_cal:
+        return out
+    for name in SENSOR_CHANNELS:
+        if present is not None and name not in present:
+            continue
+        for key, (what, unit) in SENSOR_RECORD_KEYS.items():
+            ran, given = _float(run_cal, f"{name}.{key}"), _float(cal, f"{name}.{key}")
+            if math.isfinite(ran) and math.isfinite(given) and ran != given:
+                u = f" {_unit(name)}" if key.startswith("range") else f" {unit}" if unit else ""
+                out.append(
+                    Finding(
+                        "warning",
+                        "constants",
+                        f"{name} {what}: the run's calibration record gives {ran:g}{u}, "
+                        f"{source} gives {given:g}{u}; the rig file's value is used",
+                    )
+                )
+    return out
 
 
 def _charge_summary(charge: ChargeUse, record: GasCharge) -> str:

@@ -18,7 +18,10 @@ from __future__ import annotations
 
 import csv
 import math
+import tempfile
+from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -127,3 +130,48 @@ def test_identify_gives_the_opening_pressure_and_the_preload_as_derived(runs, tm
     assert "blowoff_preload_compression_m = " in text
     table = text.split("[standard_error]")[-1] if "[standard_error]" in text else ""
     assert "blowoff_preload" not in table
+
+
+def test_a_rig_file_whose_sensors_differ_from_the_runs_records_is_said_to() -> None:
+    """``--rig FILE`` wins over the run's records, and every difference is a warning: a sensor
+    the run's calibration record declares not fitted would otherwise read as a lost channel."""
+    import re
+
+    from rigctl.analysis.constants import RigFile, resolve_constants
+    from rigctl.model.params import StrutParams
+    from rigctl.rig.config import default_rig_path, load_rig
+
+    text = default_rig_path().read_text(encoding="utf-8")
+    rig = load_rig(default_rig_path())
+    # the run's record: accumulator 2 without sensors, the strut pressure behind a 100 Hz filter
+    run_text = re.sub(
+        r"\[sensors\.(p_acc2_oil|p_acc2_gas)\]\n(?:[^\[\n].*\n)*",
+        lambda m: f"[sensors.{m[1]}]\npresent = false\n",
+        text,
+    )
+    path = Path(tempfile.mkdtemp()) / "run-rig.toml"
+    path.write_text(run_text, encoding="utf-8")
+    run_cal = dict(load_rig(path).calibration_metadata())
+    run_cal["p_strut.filter_Hz"] = "100"
+    metadata = {"rig": dict(rig.metadata()), "calibration": run_cal}
+    given = RigFile("lab.toml", rig.metadata(), rig.calibration_metadata(), StrutParams())
+    time_ns = np.arange(1000, dtype=np.int64) * 500_000
+    consts = resolve_constants(metadata, time_ns, rig_file=given, model=False)
+    texts = [f.message for f in consts.findings if f.topic == "constants"]
+    fitted = [t for t in texts if t.startswith("sensors fitted")]
+    assert len(fitted) == 1
+    assert "p_acc2_oil, p_acc2_gas fitted by the rig file and not by the run's records" in fitted[0]
+    cutoff = [t for t in texts if t.startswith("p_strut filter cut-off")]
+    assert cutoff == [
+        "p_strut filter cut-off: the run's calibration record gives 100 Hz, --rig lab.toml gives "
+        f"{float(rig.calibration_metadata()['p_strut.filter_Hz']):g} Hz; the rig file's value is "
+        "used"
+    ]
+    # the same records with the same rig file: nothing to say
+    same = resolve_constants(
+        {"rig": dict(rig.metadata()), "calibration": dict(rig.calibration_metadata())},
+        time_ns,
+        rig_file=given,
+        model=False,
+    )
+    assert not [f for f in same.findings if f.topic == "constants"]
