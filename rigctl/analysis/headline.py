@@ -1087,11 +1087,21 @@ def spring_rows(rates: pd.DataFrame) -> pd.DataFrame:
                 "speed [mm/s]": _num(float(r.speed_m_s) * 1e3, 1),
                 "rate [N/mm]": _pm1(float(r.rate_N_mm), float(r.rate_u_N_mm)),
                 "at x [mm]": _num(float(r.at_displacement_m) * 1e3, 0),
-                "n (bins / samples)": f"{int(r.n_bins)} / {int(r.n_samples)}",
+                "n (strokes / bins / samples)": f"{_count(getattr(r, 'n_strokes', math.nan))} "
+                f"/ {int(r.n_bins)} / {int(r.n_samples)}",
                 "status": str(r.status),
             }
         )
     return pd.DataFrame(rows)
+
+
+def _count(value: Any) -> str:
+    """A count for reading: "–" where there is none (NaN)."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return "–"
+    return str(int(number)) if math.isfinite(number) else "–"
 
 
 def _num(value: float, digits: int) -> str:

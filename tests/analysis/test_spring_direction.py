@@ -87,6 +87,12 @@ def test_each_direction_has_its_own_rate_and_the_difference_is_stated():
     # the table a person reads says which direction each rate is
     rows = spring_rows(rates)
     assert list(rows["dir."]) == ["C", "R"]
+    # ... and what each rests on: strokes ("–": the bins were not fitted stroke by stroke
+    # here), bins, samples
+    assert (
+        list(rows["n (strokes / bins / samples)"])
+        == [f"– / {WINDOW_BINS} / {WINDOW_BINS * BIN_SAMPLES}"] * 2
+    )
 
 
 def test_equal_slopes_and_offset_branches_give_no_difference_finding():
@@ -232,6 +238,8 @@ def test_two_strokes_that_happen_to_agree_take_the_scatter_the_other_directions_
     rates = spring_rates(_table(30.5, 25.01), strokes=strokes).set_index("direction")
     c, r = rates.loc["compression"], rates.loc["rebound"]
     assert int(c.n_strokes) == 2 and int(r.n_strokes) == 2
+    shown = spring_rows(rates.reset_index())["n (strokes / bins / samples)"]
+    assert all(text.startswith("2 / ") for text in shown), list(shown)
     # the mean of its strokes within its ±, about their spread over √2 (0.71/√2 = 0.5 N/mm)
     assert abs(c.rate_N_mm - 30.5) <= c.rate_u_N_mm and c.rate_u_N_mm >= 0.45
     # rebound alone: an internal error of a few 0.01 N/mm; with the pooled scatter, the excess
