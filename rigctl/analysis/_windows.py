@@ -21,50 +21,38 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def _take(y: np.ndarray, j: int, s: float, c: int) -> tuple[float, int]:  # pragma: no cover
+    """A running sum and count of the finite values with ``y[j]`` added (when finite)."""
+    v = y[j]
+    if v == v:
+        return s + v, c + 1
+    return s, c
+
+
 @njit(cache=True, error_model="numpy")
 def _window_means_kernel(
     y: np.ndarray, w: int, back: np.ndarray, fwd: np.ndarray
 ) -> None:  # pragma: no cover - compiled
     n = y.size
-    # s_j, c_j: the running sum and count of the finite values before index j (cs[j], ws[j])
-    s_hi = 0.0  # cs[k + 1]
-    c_hi = 0
-    s_lo = 0.0  # cs[max(0, k + 1 - w)]
-    c_lo = 0
+    # (s, c) pairs: the running sum and count of the finite values before an index j (cs[j],
+    # ws[j] of the NumPy form), one pair per index the windows need
+    s_hi, c_hi = 0.0, 0  # cs[k + 1]
+    s_lo, c_lo = 0.0, 0  # cs[max(0, k + 1 - w)]
     for k in range(n):
-        v = y[k]
-        if v == v:
-            s_hi += v
-            c_hi += 1
-        j = k + 1 - w
-        if j > 0:
-            u = y[j - 1]
-            if u == u:
-                s_lo += u
-                c_lo += 1
+        s_hi, c_hi = _take(y, k, s_hi, c_hi)
+        if k + 1 - w > 0:
+            s_lo, c_lo = _take(y, k - w, s_lo, c_lo)
         back[k] = (s_hi - s_lo) / (c_hi - c_lo)
-    s_k = 0.0  # cs[k]
-    c_k = 0
-    s_w = 0.0  # cs[min(k + w, n)]
-    c_w = 0
-    m = min(w, n)
-    for i in range(m):
-        v = y[i]
-        if v == v:
-            s_w += v
-            c_w += 1
+    s_k, c_k = 0.0, 0  # cs[k]
+    s_w, c_w = 0.0, 0  # cs[min(k + w, n)]
+    for i in range(min(w, n)):
+        s_w, c_w = _take(y, i, s_w, c_w)
     for k in range(n):
         fwd[k] = (s_w - s_k) / (c_w - c_k)
-        v = y[k]
-        if v == v:
-            s_k += v
-            c_k += 1
-        j = k + w
-        if j < n:
-            u = y[j]
-            if u == u:
-                s_w += u
-                c_w += 1
+        s_k, c_k = _take(y, k, s_k, c_k)
+        if k + w < n:
+            s_w, c_w = _take(y, k + w, s_w, c_w)
 
 
 @njit(cache=True, error_model="numpy")
@@ -73,38 +61,21 @@ def _level_differences_kernel(
 ) -> None:  # pragma: no cover - compiled
     n = y.size
     half = h // 2
-    s_b = 0.0  # cs[max(0, k - h)]
-    c_b = 0
-    s_k = 0.0  # cs[k]
-    c_k = 0
-    s_a = 0.0  # cs[min(k + h, n)]
-    c_a = 0
+    s_b, c_b = 0.0, 0  # cs[max(0, k - h)]
+    s_k, c_k = 0.0, 0  # cs[k]
+    s_a, c_a = 0.0, 0  # cs[min(k + h, n)]
     for i in range(min(h, n)):
-        v = y[i]
-        if v == v:
-            s_a += v
-            c_a += 1
+        s_a, c_a = _take(y, i, s_a, c_a)
     for k in range(n):
         n_after = c_a - c_k
         n_before = c_k - c_b
         d[k] = (s_a - s_k) / n_after - (s_k - s_b) / n_before
         enough[k] = n_before >= half and n_after >= half
-        v = y[k]
-        if v == v:
-            s_k += v
-            c_k += 1
-        j = k + h
-        if j < n:
-            u = y[j]
-            if u == u:
-                s_a += u
-                c_a += 1
-        j = k + 1 - h
-        if j > 0:
-            u = y[j - 1]
-            if u == u:
-                s_b += u
-                c_b += 1
+        s_k, c_k = _take(y, k, s_k, c_k)
+        if k + h < n:
+            s_a, c_a = _take(y, k + h, s_a, c_a)
+        if k + 1 - h > 0:
+            s_b, c_b = _take(y, k - h, s_b, c_b)
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
