@@ -54,6 +54,20 @@ KNEE_SLOPE_RATIO = 0.7
 #: ... and one smooth curve miss the points by at least this relative RMS (steady F–V points
 #: are repeatable to ~0.1 %; a real blow-off bends the curve by tens of per cent)
 KNEE_MIN_BEND = 0.01
+#: a blow-off point is a knee: the slope falls within one gap between test speeds. The secant
+#: slope of the F–V points across the gap after the knee's must be at most this fraction of the
+#: one across the gap before it. A preloaded valve drops the slope there to 0.01-0.34 of it (the
+#: truth bench 0.16-0.21, the thesis model 0.02-0.28, a sharp knee between speeds 0.2 and 0.3
+#: m/s 0.34); a valve that opens progressively over a wide pressure range (an independent
+#: bench: 5 % to 95 % open over 1.9-4.5 kN) spreads the fall over several gaps, 0.72 in the
+#: knee's. Half: the slope halves within one gap or the curve bends gradually
+KNEE_GAP_DROP = 0.5
+#: a gradual bend is described by the range vb ± GRADUAL_HALF_WIDTHS·γ of the Bacon–Watts fit
+#: (``_bent_hyperbola``): its slope there is 5 % and 95 % of the way from the one below to the
+#: one above ((1 ∓ 2/√5)/2)
+GRADUAL_HALF_WIDTHS = 2.0
+#: transition half-widths γ tried, as fractions of the fastest test speed (0 = the sharp knee)
+_WIDTH_GRID = np.concatenate(([0.0], np.geomspace(1e-3, 1.0, 60)))
 #: points within this fraction of the blow-off force count as "near" it for the flutter indicator
 FLUTTER_BAND = 0.15
 #: break-point candidates per fit (then refined by a bounded scalar search)
@@ -84,6 +98,9 @@ class KneeFit:
     sse_single: float  # of the one-regime curve
     p_value: float  # of the F-test two regimes vs one
     status: str  # "ok" or why not
+    #: secant slope across the gap after the knee's over the one before (``KNEE_GAP_DROP``)
+    gap_slope_ratio: float = math.nan
+    bend: GradualBend | None = None  # where a curve without a knee bends (status "gradual")
 
     @property
     def ok(self) -> bool:
@@ -211,6 +228,131 @@ def _knee_shape_error(v: np.ndarray, f: np.ndarray, knee: _Knee) -> tuple[float,
     return df, dv
 
 
+def _gap_drop(v: np.ndarray, f: np.ndarray, vb: float) -> float:
+    """The secant slope of the F–V points across the gap after the one holding ``vb`` over the
+    secant slope across the gap before it (repeats at one test speed averaged): how far the
+    slope falls within the knee's gap. NaN where a side has no gap."""
+    d = _distinct(v)
+    fm = np.array([float(np.mean(f[np.abs(v - x) <= DISTINCT_VELOCITY_REL * x])) for x in d])
+    sec = np.diff(fm) / np.diff(d)
+    i = int(np.searchsorted(d, vb))  # d[i-1] < vb <= d[i]: the knee's gap is sec[i-1]
+    if i - 2 < 0 or i >= sec.size or not sec[i - 2] > 0:
+        return math.nan
+    return float(sec[i] / sec[i - 2])
+
+
+@dataclass(frozen=True)
+class GradualBend:
+    """Where a curve without a knee bends (``_bent_hyperbola``); ``*_pm`` are 95 % half-widths."""
+
+    centre_m_s: float
+    half_width_m_s: float  # γ
+    half_width_pm_m_s: float
+    velocity_m_s: tuple[float, float]  # the range vb ∓ 2γ (its low end at least 0)
+    velocity_pm_m_s: tuple[float, float]
+    force_N: tuple[float, float]  # the fitted curve at the range's ends
+    force_pm_N: tuple[float, float]
+
+
+def _hyperbola_design(v: np.ndarray, vb: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Columns (G, n, 3) of the bent hyperbola through the origin for break points ``vb`` and
+    half-widths ``g`` (both shape (G,)): the sharp knee's min(v, v_b) and max(v - v_b, 0) with
+    |v - v_b| replaced by sqrt((v - v_b)² + γ²) (``_bent_hyperbola``)."""
+    s = np.sqrt((v[None, :] - vb[:, None]) ** 2 + g[:, None] ** 2)
+    s0 = np.sqrt(vb * vb + g * g)[:, None]
+    hi = 0.5 * (v[None, :] + s - s0)
+    lo = v[None, :] - hi
+    return np.stack((lo, lo * lo, hi), axis=2)
+
+
+def _bent_hyperbola(v: np.ndarray, f: np.ndarray) -> GradualBend | None:
+    """Bacon & Watts' bent hyperbola (*Biometrika* 58, 1971, 525-534), through the origin with
+    the closed branch a parabola as in ``fit_blowoff``::
+
+        F = a_1·lo + a_2·lo² + c_1·hi,   hi = (v + s(v) - s(0))/2,   lo = v - hi,
+        s(v) = sqrt((v - v_b)² + γ²)
+
+    which is the two-regime curve for γ = 0 and bends over a width set by γ otherwise: the
+    slope is halfway from the closed branch's to c_1 at v_b, 5 % and 95 % of the way at
+    v_b ∓ 2γ. (v_b, γ) minimise the residual sum of squares S on a grid (linear least squares
+    for the rest); their joint 95 % set is {S <= S_min·(1 + 2·F_{2,n-5}(0.95)/(n - 5))} (Bates &
+    Watts 1988, ch. 6), over which the range's ends and their forces vary; the forces' ± adds
+    the F–V force accuracy (``KNEE_FORCE_SYSTEMATIC``) in quadrature. None with fewer than six
+    points (no residual degree of freedom)."""
+    from scipy.special import fdtri
+
+    n = v.size
+    d = _distinct(v)
+    if n < 6 or d.size < 4:
+        return None
+    vbs = np.linspace(float(d[1]), float(d[-2]), 120)
+    gs = _WIDTH_GRID * float(d[-1])
+    vb_all = np.repeat(vbs, gs.size)
+    g_all = np.tile(gs, vbs.size)
+    x = _hyperbola_design(v, vb_all, g_all)
+    norm = np.sqrt(np.sum(x * x, axis=1, keepdims=True))
+    xs = x / np.where(norm > 0, norm, 1.0)
+    xtx = np.einsum("gnp,gnq->gpq", xs, xs) + 1e-12 * np.eye(3)[None, :, :]
+    coef = np.linalg.solve(xtx, np.einsum("gnp,n->gp", xs, f)[..., None])[..., 0]
+    fitted = np.einsum("gnp,gp->gn", xs, coef)
+    sse = np.einsum("gn,gn->g", f[None, :] - fitted, f[None, :] - fitted)
+    k = int(np.argmin(sse))
+    dof = n - 5
+    inside = sse <= sse[k] * (1.0 + 2.0 * float(fdtri(2, dof, 0.95)) / dof)
+    lo_v = np.maximum(vb_all - GRADUAL_HALF_WIDTHS * g_all, 0.0)
+    hi_v = vb_all + GRADUAL_HALF_WIDTHS * g_all
+
+    def at(j: np.ndarray, vv: np.ndarray) -> np.ndarray:
+        # the fitted curves of grid points j, each at its own velocity vv
+        vb_j, g_j = vb_all[j], g_all[j]
+        sq = np.sqrt((vv - vb_j) ** 2 + g_j**2)
+        hi = 0.5 * (vv + sq - np.sqrt(vb_j * vb_j + g_j * g_j))
+        lo = vv - hi
+        cols = np.stack((lo, lo * lo, hi), axis=1) / norm[j, 0, :]
+        return np.asarray(np.sum(cols * coef[j], axis=1))
+
+    idx = np.flatnonzero(inside)
+    f_lo, f_hi = at(idx, lo_v[idx]), at(idx, hi_v[idx])
+    best = int(np.searchsorted(idx, k))
+    sys_f = KNEE_COVERAGE * KNEE_FORCE_SYSTEMATIC
+
+    def pm(values: np.ndarray, centre: float) -> float:
+        return float(np.max(np.abs(values - centre)))
+
+    fb_lo, fb_hi = float(f_lo[best]), float(f_hi[best])
+    return GradualBend(
+        centre_m_s=float(vb_all[k]),
+        half_width_m_s=float(g_all[k]),
+        half_width_pm_m_s=pm(g_all[idx], float(g_all[k])),
+        velocity_m_s=(float(lo_v[k]), float(hi_v[k])),
+        velocity_pm_m_s=(pm(lo_v[idx], float(lo_v[k])), pm(hi_v[idx], float(hi_v[k]))),
+        force_N=(fb_lo, fb_hi),
+        force_pm_N=(
+            math.hypot(pm(f_lo, fb_lo), sys_f * fb_lo),
+            math.hypot(pm(f_hi, fb_hi), sys_f * fb_hi),
+        ),
+    )
+
+
+def gradual_words(bend: GradualBend, fastest_m_s: float, drop: float) -> str:
+    """The status of a curve that bends gradually, with the bend's range and its ±."""
+    (v0, v1), (dv0, dv1) = bend.velocity_m_s, bend.velocity_pm_m_s
+    (f0, f1), (df0, df1) = bend.force_N, bend.force_pm_N
+    beyond = (
+        f" (beyond the fastest test speed, {fastest_m_s:.3g} m/s: extrapolated)"
+        if v1 > fastest_m_s
+        else ""
+    )
+    return (
+        "gradual: no single blow-off point, the valve opens progressively: the curve bends "
+        f"over {v0:.3g} ± {dv0:.2g} to {v1:.3g} ± {dv1:.2g} m/s{beyond}, "
+        f"{f0:.4g} ± {df0:.2g} to {f1:.4g} ± {df1:.2g} N (bent-hyperbola half-width "
+        f"{bend.half_width_m_s:.3g} ± {bend.half_width_pm_m_s:.2g} m/s about "
+        f"{bend.centre_m_s:.3g} m/s); across the gap after the best break the slope is still "
+        f"{drop:.2f} of the one before it (a knee drops it to {KNEE_GAP_DROP:g} or less)"
+    )
+
+
 def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     """Blow-off point of one direction's F–V points (magnitudes ``speed`` [m/s], ``force`` [N]).
 
@@ -249,11 +391,23 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     ``force_ci_N``/``velocity_ci_m_s`` are these total intervals. The fit's interval alone is what
     a comparison of runs on one bench needs (the accuracy term is common to them).
 
-    ``status`` is "ok" only when the knee is resolved: at least ``MIN_POINTS_PER_BRANCH``
-    distinct velocities on each side, a residual degree of freedom, a bend that matters (the
-    slope above the knee at most ``KNEE_SLOPE_RATIO`` of the slope below, and one smooth curve
-    missing the points by at least ``KNEE_MIN_BEND`` relative RMS) and is significant (F-test
-    against a cubic through the origin at ``KNEE_SIGNIFICANCE``), and total intervals within
+    A blow-off point is only meaningful where the curve has a knee: a change of slope over a
+    short range of velocity compared with the knee's. A valve that opens progressively over a
+    wide pressure range makes a digressive curve that the two-regime fit, the F-test and the
+    slope ratio all accept, with a tight interval about a break that moves with the test
+    speeds. So the fall of the slope must happen within the knee's gap between test speeds:
+    the secant slope across the next gap at most ``KNEE_GAP_DROP`` of the one across the gap
+    before (``_gap_drop``); otherwise the status is "gradual" and says over which velocity and
+    force range the curve bends, from Bacon & Watts' bent hyperbola (``_bent_hyperbola``, its
+    transition half-width γ), with their ±, and no blow-off force is given.
+
+    ``status`` is "ok" only when the knee is resolved: a bend that matters (the slope above the
+    knee at most ``KNEE_SLOPE_RATIO`` of the slope below, and one smooth curve missing the
+    points by at least ``KNEE_MIN_BEND`` relative RMS) and is significant (F-test against a
+    cubic through the origin at ``KNEE_SIGNIFICANCE``), checked first (without a bend, more
+    test speeds would not show one), then at least ``MIN_POINTS_PER_BRANCH`` distinct
+    velocities on each side, a residual degree of freedom, a sharp knee (``KNEE_GAP_DROP``),
+    and total intervals within
     ``KNEE_CI_FRACTION`` of the knee force and of the knee velocity, the fit's own not reaching
     the end of the searched range.
     Valid for the steady F–V points of one CVV current and one direction.
@@ -312,12 +466,7 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     common: dict[str, Any] = dict(
         n_below=below, n_above=above, sse=sse, sse_single=sse_single, p_value=p_value
     )
-    if below < MIN_POINTS_PER_BRANCH or above < MIN_POINTS_PER_BRANCH:
-        return result(
-            f"not resolved: {below} distinct velocities below and {above} above the best "
-            f"break, {MIN_POINTS_PER_BRANCH} needed on each side",
-            **common,
-        )
+    # is there a bend at all? Only then can more test speeds on one side resolve it
     bend = math.sqrt(sse_single / n) / float(np.mean(f))
     if not (
         p_value < KNEE_SIGNIFICANCE
@@ -327,6 +476,26 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
         return result(
             "not reached or not resolved: no clear change of slope "
             f"(slope ratio {knee.slope_ratio:.2f}, p = {p_value:.2g})",
+            **common,
+        )
+    if below < MIN_POINTS_PER_BRANCH or above < MIN_POINTS_PER_BRANCH:
+        return result(
+            f"not resolved: the curve bends (slope ratio {knee.slope_ratio:.2f}) near "
+            f"{knee.vb:.3g} m/s, but {below} distinct velocities lie below and {above} above "
+            f"it, {MIN_POINTS_PER_BRANCH} needed on each side",
+            **common,
+        )
+    # a knee or a gradual bend: does the slope fall within the knee's gap between test speeds?
+    drop = _gap_drop(v, f, knee.vb)
+    common["gap_slope_ratio"] = drop
+    if math.isfinite(drop) and drop > KNEE_GAP_DROP:
+        gradual = _bent_hyperbola(v, f)
+        if gradual is not None:
+            return result(gradual_words(gradual, float(distinct[-1]), drop), bend=gradual, **common)
+        return result(
+            f"gradual: no single blow-off point: across the gap after the best break the slope "
+            f"is still {drop:.2f} of the one before it (a knee drops it to {KNEE_GAP_DROP:g} or "
+            "less)",
             **common,
         )
     # profile-likelihood interval of v_b: the grid points inside, its edges by bisection
@@ -399,11 +568,28 @@ BLOWOFF_COLUMNS = [
     "blowoff_force_fit_ci_high_N",
     "fit_sse_ratio",
     "fit_p_value",
+    "gap_slope_ratio",
+    "bend_velocity_low_m_s",
+    "bend_velocity_high_m_s",
+    "bend_force_low_N",
+    "bend_force_high_N",
     "flutter_N",
     "flutter_baseline_N",
     "flutter_ratio",
     "status",
 ]
+
+
+#: the bend columns of a row that has no gradual bend
+_NO_BEND = GradualBend(
+    math.nan,
+    math.nan,
+    math.nan,
+    (math.nan, math.nan),
+    (math.nan, math.nan),
+    (math.nan, math.nan),
+    (math.nan, math.nan),
+)
 
 
 def valve_velocity(fv: pd.DataFrame) -> np.ndarray:
@@ -441,6 +627,7 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
         speed = sign * valve_velocity(grp)
         force = sign * grp["force_N"].to_numpy()
         fit = fit_blowoff(speed, force)
+        bend = fit.bend or _NO_BEND
         fluct = grp["p_strut_fluctuation_Pa"].to_numpy() * piston_area_m2
         row: dict[str, Any] = {
             "direction": direction,
@@ -464,6 +651,12 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
             * (fit.force_fit_ci_N[1] if sign > 0 else fit.force_fit_ci_N[0]),
             "fit_sse_ratio": fit.sse / fit.sse_single if fit.sse_single > 0 else math.nan,
             "fit_p_value": fit.p_value,
+            "gap_slope_ratio": fit.gap_slope_ratio,
+            # a gradual bend's range (status "gradual"), ordered as the other intervals
+            "bend_velocity_low_m_s": sign * bend.velocity_m_s[0 if sign > 0 else 1],
+            "bend_velocity_high_m_s": sign * bend.velocity_m_s[1 if sign > 0 else 0],
+            "bend_force_low_N": sign * bend.force_N[0 if sign > 0 else 1],
+            "bend_force_high_N": sign * bend.force_N[1 if sign > 0 else 0],
             "flutter_N": math.nan,
             "flutter_baseline_N": math.nan,
             "flutter_ratio": math.nan,

@@ -8,6 +8,8 @@ blow-off within 3 %; and no result is "ok" that misses its bar.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -238,3 +240,22 @@ def test_blowoff_knee_intervals_hold_the_true_knee(tmp_path_factory, name):
         assert r.blowoff_force_ci_low_N <= r.blowoff_force_fit_ci_low_N
         assert r.blowoff_force_fit_ci_high_N <= r.blowoff_force_ci_high_N
     assert not misses, misses
+
+
+def test_progressive_blowoff_is_not_a_point(tmp_path_factory):
+    """The truth bench's main stage opening progressively (``runs.PROGRESSIVE``: 5 % to 95 %
+    open over ±74 % of u_k) has no knee: no blow-off row is "ok", and where the curve bends
+    within the tested speeds (1.5 A, both directions) the status says it bends gradually,
+    with a velocity range that holds the truth's mid-point u_k and no blow-off force."""
+    run, an = T.analysed("damping-2k-progressive", tmp_path_factory)
+    table = an.blowoff
+    assert len(table) >= 6, table.to_string()
+    assert not T.claims_ok(table).any(), table[["direction", "cvv_current_A", "status"]]
+    gradual = table[table["status"].astype(str).str.startswith("gradual")]
+    assert {str(d) for d in gradual["direction"]} == {"compression", "rebound"}, table.status
+    for r in gradual.itertuples(index=False):
+        _, vk = run.strut.knee(str(r.direction), T.nearest_current(run, r.cvv_current_A))
+        lo, hi = sorted((r.bend_velocity_low_m_s, r.bend_velocity_high_m_s))
+        assert lo <= vk <= hi, (vk, lo, hi)
+        assert math.isnan(r.blowoff_force_N)
+        assert "opens progressively" in str(r.status)

@@ -41,6 +41,16 @@ SHARP_PEAK = replace(
 )
 
 
+#: w/u_k of the "damping-2k-progressive" runs' main stages: 5 % to 95 % open over
+#: u_k ∓ 2.94·0.25·u_k, about ±74 % of the knee velocity (a valve with no knee)
+PROGRESSIVE_WIDTH_REL = 0.25
+PROGRESSIVE = replace(
+    TRUTH,
+    compression=replace(TRUTH.compression, opening_width_rel=PROGRESSIVE_WIDTH_REL),
+    rebound=replace(TRUTH.rebound, opening_width_rel=PROGRESSIVE_WIDTH_REL),
+)
+
+
 #: the thermal gas' time constant [s] and leak [1/s] of the "thermal-*" runs
 THERMAL_TAU_S = 2.0
 LEAK_PER_S = 5e-4
@@ -78,6 +88,8 @@ SPECS: dict[str, Spec] = {
     "cvv-switch-2k-unmeasured": Spec(
         P.cvv_switch_plan, 2000.0, Artefacts(current_measured=False), 43
     ),
+    # a main stage that opens progressively: no knee, no single blow-off point
+    "damping-2k-progressive": Spec(P.damping_plan, 2000.0, REAL, 44, PROGRESSIVE),
     "damping-5k": Spec(lambda: P.damping_plan(currents=(0.0, 1.5)), 5000.0, REAL, 3),
     # a slow logger: 200 Hz, where rigctl's default velocity bandwidth (50 Hz) is not below a
     # quarter of the rate

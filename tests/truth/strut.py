@@ -29,6 +29,10 @@ rigctl); every law is a textbook one, written out with its units:
   the knee; so the knee ``(u_k, F_k)`` is a sharp change of slope (by ``r`` ≈ 0.2), at a
   velocity solved exactly from the quadratic. 0 A is the hardest setting. Compression is thus
   progressive-then-linear, rebound linear-then-saturating; neither is an orifice law.
+  ``ValveBranch.opening_width_rel`` > 0 makes the main stage open *progressively* instead
+  (``TruthStrut._progressive``): the slope falls from the bleed's to ``r·s_k`` along a logistic
+  in velocity, 5 % to 95 % of the way over ``u_k ∓ 2.94·w`` with ``w = opening_width_rel·u_k``;
+  such a curve has no knee and no single blow-off point.
 * **Friction**: Coulomb + Stribeck + viscous (Armstrong-Hélouvry, *Control of Machines with
   Friction*, 1991; the exponent-2 Stribeck curve), regularised at zero speed with a tanh::
 
@@ -49,6 +53,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -75,6 +80,8 @@ class ValveBranch:
     knee_current_drop: float  # β: fraction of F_k0 the full 1.5 A takes off
     slope_ratio: float  # r: slope above / slope below the knee
     saturation_m_s: float  # u_sat [m/s]; inf = linear above the knee
+    #: w/u_k of a main stage that opens progressively (module docstring); 0 = the sharp knee
+    opening_width_rel: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -153,12 +160,32 @@ class TruthStrut:
             c1, c2 = b.c1_N_s_m / a, b.c2_N_s2_m2 / a**2
             fk, uk = self._knee_mag(direction, i)
             below = c1 * u + c2 * u * u
-            du = np.maximum(u - uk, 0.0)
             slope = b.slope_ratio * (c1 + 2.0 * c2 * uk)
-            above = fk + slope * du / (1.0 + du / b.saturation_m_s)
-            f = np.where(u <= uk, below, above)
+            if b.opening_width_rel > 0.0:
+                f = self._progressive(u, uk, c1, c2, slope, b.opening_width_rel * uk)
+            else:
+                du = np.maximum(u - uk, 0.0)
+                above = fk + slope * du / (1.0 + du / b.saturation_m_s)
+                f = np.where(u <= uk, below, above)
             out[mask] = f if direction == "compression" else -f
         return out
+
+    @staticmethod
+    def _progressive(
+        u: np.ndarray, uk: np.ndarray, c1: np.ndarray, c2: np.ndarray, slope: np.ndarray, w: Any
+    ) -> np.ndarray:
+        """A main stage that opens progressively: the sharp knee's split of the velocity into
+        the bleed's share min(u, u_k) and the open stage's max(u - u_k, 0) with max(x, 0)
+        replaced by the softplus w·ln(1 + e^(x/w)) (zero at u = 0), so the slope falls from
+        the bleed's to ``slope`` along a logistic in u: 5 % of the way at u_k - 2.94·w, 95 % at
+        u_k + 2.94·w (ln 19 = 2.94). Linear above (``saturation_m_s`` is not used)."""
+
+        def softplus(x: np.ndarray) -> np.ndarray:
+            return w * np.logaddexp(0.0, x / w)
+
+        opened = softplus(u - uk) - softplus(-uk)
+        closed = u - opened
+        return np.asarray(c1 * closed + c2 * closed * closed + slope * opened)
 
     def fv(self, direction: str, current_A: float, v: np.ndarray | float) -> np.ndarray:
         """The F–V truth: damping force [N] at velocity ``v`` (signed; its sign must match
