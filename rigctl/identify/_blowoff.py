@@ -84,6 +84,22 @@ def _knees(runs: list[Run]) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
 
+def _gradual(runs: list[Run], direction: str) -> list[str]:
+    """Where the analysis found the ``direction`` curve bending gradually (no knee: the valve
+    opens progressively; ``characteristics.fit_blowoff``): "I A in RUN" per row."""
+    out = []
+    for run in runs:
+        table = run.analysis.blowoff
+        if table is None or not len(table):
+            continue
+        rows = table[
+            (table["direction"] == direction)
+            & table["status"].astype(str).str.startswith("gradual")
+        ]
+        out += [f"{float(c):g} A in {run.name}" for c in rows["cvv_current_A"]]
+    return out
+
+
 def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     """Opening pressure per direction, as the preload of eq. 4.4 (module docstring)."""
     nominal = runs[0].nominal
@@ -99,16 +115,16 @@ def identify_blowoff(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
             continue
         d = knees[knees["direction"] == direction] if len(knees) else knees
         if not len(d):
-            undetermined.append(
-                Undetermined(
-                    name,
-                    "blowoff",
-                    getattr(nominal, name),
-                    "m",
-                    f"not excited by these runs: no {direction} blow-off knee in the F–V points "
-                    "(a blow-off sweep, procedures/blowoff.toml, excites it)",
-                )
+            gradual = _gradual(runs, direction)
+            why = (
+                f"not determined by these runs: the {direction} F–V curve bends gradually, "
+                f"with no knee ({', '.join(gradual)}: the valve opens progressively, "
+                "blowoff.csv gives the range), so no single opening pressure is measured"
+                if gradual
+                else f"not excited by these runs: no {direction} blow-off knee in the F–V "
+                "points (a blow-off sweep, procedures/blowoff.toml, excites it)"
             )
+            undetermined.append(Undetermined(name, "blowoff", getattr(nominal, name), "m", why))
             continue
         p = np.abs(d["blowoff_force_N"].to_numpy(dtype=float)) / d["area"].to_numpy(dtype=float)
         k = len(p)
