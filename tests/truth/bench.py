@@ -93,6 +93,8 @@ RANGES: dict[str, tuple[float, float]] = {
     "p_acc2_gas": (0.0, 50e6),
 }
 UNITS = {"displacement": "m", "force": "N"}
+#: the accumulators' pressure channels (``Artefacts.accumulator_pressures``)
+ACCUMULATOR_CHANNELS = ("p_acc1_oil", "p_acc1_gas", "p_acc2_oil", "p_acc2_gas")
 ADC_BITS = 16
 FORCE_LIMIT_N = 22_000.0
 
@@ -234,6 +236,10 @@ class Artefacts:
     friction_drift_per_s: float = 0.0
     #: False: the CVV current is not measured (the channel reads NaN throughout)
     current_measured: bool = True
+    #: False: no accumulator pressure transducer is fitted (p_acc*_oil and p_acc*_gas read
+    #: NaN, the calibration record says ``present = false``, the rig record's sensors leave
+    #: them out), as on a crank dyno that logs only the load cell, the displacement and p_strut
+    accumulator_pressures: bool = True
 
 
 #: the averaging window of the oil thermometer's readings [s]
@@ -269,6 +275,9 @@ class GeneratedRun:
     gaps: list[tuple[float, int]] = field(default_factory=list)  # (time, samples lost)
     spikes_s: list[float] = field(default_factory=list)
     channels: dict[str, np.ndarray] = field(default_factory=dict)  # the DAQ samples written
+    #: (time [s] on the physics' fine grid, the connected gas volume's force: gauge pressure ×
+    #: area [N]), unfiltered; ``gas_force``
+    gas_path: tuple[np.ndarray, np.ndarray] | None = None
 
     # --- truth ------------------------------------------------------------------------------
 
@@ -357,6 +366,14 @@ class GeneratedRun:
     def conditions(self) -> list[tuple[str, float, str]]:
         """(direction, commanded current, selection) of every measuring stroke."""
         return sorted({(w.direction, w.current_A, w.selection) for w in self.windows()})
+
+    def gas_force(self, t_s: np.ndarray | float) -> np.ndarray:
+        """The true gas spring force [N] (the connected accumulator's gauge pressure × piston
+        area, no filter, no noise) at ``t_s`` (actuator time): with a thermal gas it depends on
+        the gas' temperature history, not on the displacement alone."""
+        assert self.gas_path is not None
+        t, g = self.gas_path
+        return np.interp(t_s, t, g)
 
     def sine_tests(self) -> list[dict[str, Any]]:
         """Per sine segment: amplitude, frequency, peak velocity, current, selection, and the
@@ -658,6 +675,7 @@ def generate(
     p_strut = np.where(np.isfinite(pc), pc - atm, p1 - atm) + damping / strut.area_m2
     force = strut.area_m2 * p_strut + strut.friction(v) * (1.0 + art.friction_drift_per_s * t)
     g1, g2 = p1 - atm, p2 - atm
+    gas_path = (t, strut.area_m2 * np.where(np.isfinite(pc), pc - atm, g1))
     analogue = {
         "displacement": x,
         "force": force,
@@ -715,6 +733,9 @@ def generate(
     meas += on * art.ripple_A_pp * (2 * np.abs(2 * phase - 1) - 1) / 2
     meas += rng.normal(0.0, art.current_noise_A, n) if art.current_noise_A > 0 else 0.0
     daq["cvv_current"] = meas if art.current_measured else np.full(n, np.nan)
+    if not art.accumulator_pressures:
+        for name in ACCUMULATOR_CHANNELS:
+            daq[name] = np.full(n, np.nan)
     daq["setpoint"] = sp[::k_over]
     names = list(SELECTIONS)
     sel_d = sel[::k_over]
@@ -746,6 +767,7 @@ def generate(
         Path(path), plan, strut, rate_hz, art, seed, int(keep.sum()), abort_s, safe_s, gaps, spikes
     )
     run.channels = {k: v[keep] for k, v in daq.items()}
+    run.gas_path = gas_path
     _write(run, daq, keep)
     return run
 
@@ -753,11 +775,14 @@ def generate(
 # --- the file -------------------------------------------------------------------------------
 
 
-def _calibration(rate_hz: float) -> dict[str, str]:
+def _calibration(rate_hz: float, absent: tuple[str, ...] = ()) -> dict[str, str]:
     out: dict[str, str] = {}
     for name, (order, fc) in FILTERS.items():
         lo, hi = RANGES[name]
         p = f"{name}."
+        if name in absent:
+            out[p + "present"] = "false"
+            continue
         out |= {
             p + "present": "true",
             p + "unit": UNITS.get(name, "Pa"),
@@ -774,7 +799,12 @@ def _calibration(rate_hz: float) -> dict[str, str]:
     return out
 
 
-def _rig(strut: TruthStrut, rate_hz: float, area_m2: float | None = None) -> dict[str, str]:
+def _rig(
+    strut: TruthStrut,
+    rate_hz: float,
+    area_m2: float | None = None,
+    absent: tuple[str, ...] = (),
+) -> dict[str, str]:
     return {
         "name": "analytic truth strut (tests/truth), 36 mm plunger",
         "source": "tests/truth/bench.py",
@@ -790,17 +820,20 @@ def _rig(strut: TruthStrut, rate_hz: float, area_m2: float | None = None) -> dic
         "limit_pressure_max_Pa": "3.5e+07",
         "limit_velocity_max_m_s": "1.1",
         "limit_cvv_current_max_A": "1.5",
-        "sensors_present": ",".join(FILTERS),
+        "sensors_present": ",".join(name for name in FILTERS if name not in absent),
     }
 
 
 def _metadata(run: GeneratedRun) -> dict[str, dict[str, str]]:
     art = run.artefacts
     meta: dict[str, dict[str, str]] = {}
+    absent = () if art.accumulator_pressures else ACCUMULATOR_CHANNELS
     if art.rig_record:
-        meta["rig"] = _rig(run.strut, art.recorded_rate_hz or run.rate_hz, art.recorded_area_m2)
+        meta["rig"] = _rig(
+            run.strut, art.recorded_rate_hz or run.rate_hz, art.recorded_area_m2, absent
+        )
     if art.calibration_record:
-        meta["calibration"] = _calibration(run.rate_hz)
+        meta["calibration"] = _calibration(run.rate_hz, absent)
     if art.segment_markers:  # without markers the file is as another logger writes it
         meta["procedure"] = {
             "name": run.plan.name,

@@ -381,6 +381,17 @@ SPECS: dict[str, Spec] = {
     "sine-1k-spikes": Spec(
         lambda: P.sine_plan(cycles=4, rest_s=1.0), 1000.0, Artefacts(spikes_per_s=10.0), 16
     ),
+    # accumulator 1 an ideal gas with Newtonian heat exchange (τ = 2 s): the gas force at the
+    # centre crossings is not the rest's (the gas' temperature lags), and it drifts from cycle
+    # to cycle; recorded with the accumulator pressures, and without them (a crank dyno's
+    # channels: load cell, displacement, p_strut)
+    "sine-1k-thermal": Spec(P.sine_plan, 1000.0, Artefacts(gas_time_constant_s=THERMAL_TAU_S), 44),
+    "sine-1k-thermal-no-acc": Spec(
+        P.sine_plan,
+        1000.0,
+        Artefacts(gas_time_constant_s=THERMAL_TAU_S, accumulator_pressures=False),
+        44,
+    ),
 }
 
 _CACHE: dict[str, GeneratedRun] = {}

@@ -365,6 +365,39 @@ def test_thermal_gas_is_adiabatic_when_fast_and_relaxes_with_tau_at_rest():
     assert with_leak[-1] / p[-1] == pytest.approx(math.exp(-1e-3 * t[-1]), rel=1e-9)
 
 
+def test_sine_runs_with_a_thermal_gas_and_without_accumulator_pressures(tmp_path_factory):
+    """The thermal sine runs: the gas force truth is p_acc1 × area where the pressures are
+    recorded (the unfiltered truth within the filter's lag and the noise at a rest), the no-acc
+    run's accumulator channels read NaN and its records say no transducer is fitted, and the
+    gas force at the centre crossings is not the rest's (which is what the analysis must not
+    assume): tens of N, different in compression and rebound."""
+    run = runs.get("sine-1k-thermal", tmp_path_factory)
+    bare = runs.get("sine-1k-thermal-no-acc", tmp_path_factory)
+    r, rb = load_run(run.path), load_run(bare.path)
+    s = r.samples
+    rest = (s["time_s"] > 0.05) & (s["time_s"] < 0.2)
+    truth = run.gas_force(s.loc[rest, "time_s"].to_numpy())
+    assert truth == pytest.approx(TRUTH.charge_pressure_Pa * TRUTH.area_m2, rel=1e-9)
+    measured = s.loc[rest, "p_acc1_oil"].to_numpy() * TRUTH.area_m2
+    assert measured.mean() == pytest.approx(truth.mean(), abs=1.0)
+    for name in B.ACCUMULATOR_CHANNELS:
+        assert rb.samples[name].isna().all(), name
+        assert rb.metadata["calibration"][f"{name}.present"] == "false"
+        assert name not in rb.metadata["rig"]["sensors_present"].split(",")
+    assert np.array_equal(rb.samples["force"].to_numpy(), s["force"].to_numpy())
+    offsets = []
+    for test in run.sine_tests():
+        w = 2 * math.pi * test["frequency_Hz"]
+        # the sine x = bottom + A(1 − cos ωt'): centre crossings at ωt' = π/2 (compression)
+        # and 3π/2 (rebound) of the last cycle
+        t_last = test["t_start_s"] + (test["cycles"] - 1) * 2 * math.pi / w
+        crossings = t_last + np.array([0.5 * math.pi, 1.5 * math.pi]) / w
+        offsets.append(run.gas_force(crossings) - truth.mean())
+    offsets_arr = np.array(offsets)
+    assert np.abs(offsets_arr).max() > 20.0
+    assert np.abs(offsets_arr[:, 0] - offsets_arr[:, 1]).max() > 10.0
+
+
 # --- the SV10 valve with its own conductance --------------------------------------------------
 
 
