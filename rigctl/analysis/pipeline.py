@@ -909,7 +909,12 @@ def _analyze_beside(
     regions, _slow_kin = find_regions_two_pass(samples, kin, opt.regions, measurable, ripple)
     say("sine cycles")
     sine = S.analyze_sine(
-        samples, seg, kin.velocity, conditions, controlled_until_s=measurable.controlled_until_s
+        samples,
+        seg,
+        kin.velocity,
+        conditions,
+        controlled_until_s=measurable.controlled_until_s,
+        piston_area_m2=area,
     )
     if sine is not None:
         findings += sine.findings

@@ -595,12 +595,16 @@ def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -
                 "Sine tests: peak-velocity F–V and loops",
                 "<p>Crank-dyno style sine tests (sine_fv.csv, sine_cycles.csv, sine_loops.csv): "
                 "per point and direction the mean peak velocity ωX and the force at the "
-                "peak-velocity instant over the settled sinusoidal cycles, static (gas) force "
-                "removed where a rest at the centre measured it (static_removed). Sign: "
+                "peak-velocity instant over the settled sinusoidal cycles, less the gas spring "
+                "force measured at each peak (accumulator pressure × piston area), or, where no "
+                "accumulator pressure is recorded, less the force of a rest at the centre "
+                "(crank-dyno convention) with the gas force that may leave in "
+                "(gas_force_left_bound_N) in the ± (gas_force_method says which). Sign: "
                 "compression > 0. Error bars: ±1 std over the cycles (force_std_N, "
-                "velocity_std_m_s); force_sem_N is the mean's standard error, the static force's "
-                "error (static_force_se_N) included. Loops: the middle "
-                "used cycle of each point, one colour per peak speed, a column per CVV "
+                "velocity_std_m_s); force_sem_N is the mean's standard error, the rest's error "
+                "(static_force_se_N) and the bound included where the rest is used. Loops: the "
+                "middle used cycle of each point less the rest's force (a constant shift: the "
+                "spring's slope stays), one colour per peak speed, a column per CVV "
                 "current.</p>",
                 fig("sine_fv"),
                 fig("sine_loops"),

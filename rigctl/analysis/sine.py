@@ -28,26 +28,56 @@ than ``fv.OUTLIER_SIGMAS`` robust σ from the median of the ``SPIKE_MEDIAN_SAMPL
 and its neighbours are replaced by the straight line between the clean samples around them,
 and counted (one spike of 3 kN in a ±10° window moved a peak force by up to 300 N).
 
-Static (gas) force. A hydro-pneumatic strut or a gas damper pushes with its gas force at rest;
-crank-dyno practice measures it with the damper at rest at mid-stroke and subtracts it from every
-force reading ("gas force compensation"). Here it is the mean force of the last rest before the
-point (velocity within ``V_REST_M_S`` for at least ``REST_MIN_S``) whose position is within
-``REST_POSITION_TOLERANCE`` of the sine's centre and whose valve state is the point's. Without
-such a rest the force is reported as measured, and the point says so (``static_removed`` False).
-Both peak forces of a cycle are taken at the centre, so the spring force there is the same in
-compression and rebound. The rest's force is ``fv.robust_mean`` of its samples (spikes
-rejected), with its standard error from the effective sample count of the low-passed readings;
-that error is common to every cycle of the point, so it is added in quadrature to the point's
-standard error (``static_force_se_N`` beside it): without it three cycles claimed ±0.1–0.3 N
-for a force that the rest fixed only to ±0.3 N.
+Gas (spring) force. A hydro-pneumatic strut pushes with its gas spring's force besides its
+damping and friction, and the F–V point is the force less it. The gas force at a centre crossing
+is *not* the force at rest there: a gas whose temperature lags (the energy equation of thesis
+ch. 4: nitrogen heats in compression and gives the heat to its wall with the time constant τ)
+is hotter or cooler at the crossing than in the rest, by an amount that differs between
+compression and rebound and drifts from cycle to cycle (on an independent bench with τ = 4 s,
+83 N above the rest's in the compression crossing of a first measured cycle). So where the run
+records the accumulator pressure, the gas force is measured at each peak: the connected
+accumulator(s)' oil-side pressure (``fv.downstream_pressure``, the rule of the constant-velocity
+F–V: the mean of both when both are open, the gas side where an oil side is missing) times the
+piston area, and the peak force is the same quadratic fitted to ``F − p_acc·A`` over the peak's
+window (``gas_force_method`` "accumulator pressure"; what the constant-velocity F–V's load-cell
+force is). Where no accumulator pressure is recorded (a crank dyno that logs the load cell
+only), the crank-dyno convention stands ("gas force compensation", Dixon §9): the mean force of
+the last rest before the point (velocity within ``V_REST_M_S`` for at least ``REST_MIN_S``)
+whose position is within ``REST_POSITION_TOLERANCE`` of the sine's centre and whose valve state
+is the point's is subtracted (``gas_force_method`` "rest force (crank-dyno)"). The gas force
+that leaves in is not known, but the run bounds it: at a centre crossing the gas force lies
+between its values at the stroke's ends (it rises monotonically through a compression stroke
+and falls through a rebound one, whatever its temperature), and there the velocity and the
+damping are zero, so the mean offset from the rest's force is at most the larger of (the mean
+force at the top end − the rest's) and (the rest's − the mean force at the bottom end)
+(``gas_force_left_bound_N``, the end forces per cycle in ``sine_cycles.csv``, each the
+quadratic over ``±PEAK_WINDOW_DEG`` around the fitted end: the friction's flip there moves it
+by about half its step, and a damping that differs between compression and rebound by what
+that asymmetry makes in the window, a few per cent of the bound on a bench's data). That bound
+enters the point's ± in quadrature, and a row whose bound exceeds the F–V points' limit is not
+"ok" and says why: on a gas spring the bound is the spring force's swing, hundreds of N, which
+is what the convention cannot exclude; on a gas damper with a nearly constant gas force it is
+small and the point earns its "ok". Without a rest either, the force is reported as measured
+(``gas_force_method`` "none (total force)"). The rest's force is ``fv.robust_mean`` of its
+samples (spikes rejected), with its standard error from the effective sample count of the
+low-passed readings (``static_force_N``, ``static_force_se_N``, reported wherever a rest was
+found); where it is subtracted its error is common to every cycle of the point, so it is added
+in quadrature to the point's standard error: without it three cycles claimed ±0.1–0.3 N for a
+force that the rest fixed only to ±0.3 N.
 
-Energy. The energy dissipated in a cycle is the loop area ``∮ F dx`` [J] (trapezoidal sum over
-the cycle's samples; the static force integrates to zero over a closed loop).
+Energy. The energy dissipated in a cycle is the loop area ``∮ F dx`` [J] of the measured force
+(trapezoidal sum over the cycle's samples; a constant force integrates to zero over a closed
+loop, and the gas force is not subtracted: its thermal hysteresis is energy the strut
+dissipates too).
 
 Points. Per point and direction: mean peak velocity and force over the settled, sinusoidal
-cycles, the force's standard deviation and its standard error (the cycles' scatter and the
-static force's error), the cycle count, a ``status`` ("ok" from ``MIN_CYCLES_FOR_STATUS``
-cycles with a standard error within the F–V points' limit and the static force removed), the
+cycles, the force's standard deviation and its standard error (the cycles' scatter, at least
+what each cycle's own quadratic leaves from its residuals, ``_peak_fit``: two cycles that agree
+by chance are not a measurement of the noise; with the rest's error and the gas-force bound
+where the crank-dyno convention is used), the cycle count, how the gas force was taken out
+(``gas_force_method``, ``gas_force_source``, the mean gas force subtracted ``gas_force_N``), a
+``status`` ("ok" from ``MIN_CYCLES_FOR_STATUS`` cycles with a standard error within the F–V
+points' limit and the gas force removed), the
 mean energy per cycle and, with a temperature channel (``/rig/conditions``), the mean
 temperature and the slope of peak force against cycle temperature with its standard error
 (the F–V drift with temperature, from at least ``MIN_CYCLES_FOR_DRIFT`` cycles spanning at
@@ -73,7 +103,9 @@ from rigctl.analysis.fv import (
     MAX_ABS_SE_N,
     MAX_REL_SE,
     OUTLIER_SIGMAS,
+    ChannelView,
     accumulator_label,
+    downstream_pressure,
     robust_mean,
 )
 
@@ -94,6 +126,9 @@ PEAK_WINDOW_MIN_SAMPLES = 1.6
 #: either side are replaced by the straight line between the clean samples around them
 SPIKE_MEDIAN_SAMPLES = 7
 _HAMPEL_BLOCK = 1 << 16
+#: the largest lag-1 autocorrelation of a peak fit's residuals credited (``_peak_fit``): beyond
+#: it the window holds too few independent readings to say more
+MAX_RESIDUAL_RHO = 0.9
 #: the fitted ω is searched within this fraction of 2π / (cycle length), on this many samples
 OMEGA_SEARCH = 0.1
 SEARCH_SAMPLES = 500
@@ -117,6 +152,14 @@ MIN_CYCLES_FOR_DRIFT = 3
 #: fewest used cycles behind an "ok" peak-velocity point (one gives no scatter for its SE)
 MIN_CYCLES_FOR_STATUS = 2
 MIN_DRIFT_SPAN_K = 0.5
+#: a peak's gas force is measured when the accumulator pressure is finite in at least this
+#: fraction of the samples its force used (as a constant-velocity region's downstream pressure)
+MIN_GAS_FRACTION = 0.9
+#: ``gas_force_method`` of a row: the gas force measured at each peak, the rest's force
+#: subtracted (crank-dyno convention), or nothing subtracted
+METHOD_PRESSURE = "accumulator pressure"
+METHOD_REST = "rest force (crank-dyno)"
+METHOD_NONE = "none (total force)"
 
 
 @dataclass
@@ -266,17 +309,44 @@ def fit_cycle(t: np.ndarray, x: np.ndarray, i0: int, i1: int) -> tuple[_Fit, int
 
 def _peak_force(t: np.ndarray, f: np.ndarray, t_peak: float, omega: float) -> tuple[float, int]:
     """Force at ``t_peak`` (module docstring) and the samples it used."""
+    value, n, _ = _peak_fit(t, f, t_peak, omega)
+    return value, n
+
+
+def _peak_fit(
+    t: np.ndarray, f: np.ndarray, t_peak: float, omega: float
+) -> tuple[float, int, float]:
+    """``_peak_force`` and the standard error of its value from the quadratic's residuals
+    (NaN from fewer than four samples), widened for their lag-1 autocorrelation ρ by
+    √((1 + ρ)/(1 − ρ)): the readings are low-passed, so neighbours are not independent."""
     half = math.radians(PEAK_WINDOW_DEG) / omega
     sel = (np.abs(t - t_peak) <= half) & np.isfinite(f)
     n = int(sel.sum())
     if n >= 3:
-        dt = t[sel] - t_peak
-        coef = np.polyfit(dt, f[sel], 2)
-        return float(coef[-1]), n
+        design = np.vander(t[sel] - t_peak, 3)
+        y = f[sel]
+        coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+        se = math.nan
+        if n > 3:
+            r = y - design @ coef
+            rr = float(r @ r)
+            rho = min(max(float(r[1:] @ r[:-1]) / rr, 0.0), MAX_RESIDUAL_RHO) if rr > 0 else 0.0
+            var = rr / (n - 3) * (1.0 + rho) / (1.0 - rho)
+            se = math.sqrt(var * float(np.linalg.inv(design.T @ design)[2, 2]))
+        return float(coef[2]), n, se
     ok = np.isfinite(f)
     if ok.sum() < 2 or not (t[ok][0] <= t_peak <= t[ok][-1]):
-        return math.nan, 0
-    return float(np.interp(t_peak, t[ok], f[ok])), 2
+        return math.nan, 0, math.nan
+    return float(np.interp(t_peak, t[ok], f[ok])), 2, math.nan
+
+
+def _force_near(t: np.ndarray, f: np.ndarray, t0: float, omega: float) -> float:
+    """``_peak_force`` at ``t0`` on the whole run's samples (a stroke end's window reaches
+    into the cycle before or after)."""
+    half = math.radians(PEAK_WINDOW_DEG) / omega
+    a = max(int(np.searchsorted(t, t0 - half)) - 2, 0)
+    b = min(int(np.searchsorted(t, t0 + half)) + 2, t.size)
+    return _peak_force(t[a:b], f[a:b], t0, omega)[0] if b - a >= 2 else math.nan
 
 
 def _despiked(f: np.ndarray) -> tuple[np.ndarray, int]:
@@ -331,13 +401,17 @@ def analyze_sine(
     conditions: pd.DataFrame | None = None,
     settings: SineSettings | None = None,
     controlled_until_s: float = math.inf,
+    piston_area_m2: float | None = None,
 ) -> SineResult | None:
     """The sine analysis of a run (module docstring); None when the run has no sine motion.
 
     ``samples`` as the pipeline conditions them (``time_s``, ``displacement``, ``force``,
-    ``cvv_current``, ``valve1``/``valve2`` as open states); ``velocity`` [m/s] per sample;
+    ``cvv_current``, ``valve1``/``valve2`` as open states, the accumulator pressures
+    ``p_acc1_oil`` … where recorded); ``velocity`` [m/s] per sample;
     ``controlled_until_s``: where control of the bench ended (an abort, the safe state:
-    ``regions.end_of_control``): a cycle that does not end before it is no measurement.
+    ``regions.end_of_control``): a cycle that does not end before it is no measurement;
+    ``piston_area_m2``: the area the gas pressure acts on (None: the gas force is not measured,
+    every point takes the crank-dyno convention).
     """
     cfg = settings or SineSettings()
     findings: list[Finding] = []
@@ -352,6 +426,7 @@ def analyze_sine(
     v1 = samples["valve1"].to_numpy().astype(bool)
     v2 = samples["valve2"].to_numpy().astype(bool)
     v = np.asarray(velocity, dtype=float)
+    channels = ChannelView.of(samples)
 
     seg = segments if segments is not None else pd.DataFrame()
     has_markers = len(seg) > 0 and "t_start_s" in seg.columns
@@ -417,15 +492,40 @@ def analyze_sine(
         # peak compression velocity where ω(t - t_mid) - phase = -π/2 (x rising through c)
         tt, ff = t[i0 : i1 + 1], f[i0 : i1 + 1]
         period = 2.0 * math.pi / fit.omega
+        # the gas spring force: the connected accumulator(s)' oil pressure × area, chosen as
+        # the constant-velocity F–V chooses its downstream pressure
+        gas = downstream_pressure(channels, i0, i1 + 1) if piston_area_m2 is not None else None
+        gg = piston_area_m2 * gas.values if gas is not None and piston_area_m2 else None
+        row["gas_force_source"] = gas.source if gas is not None else "no piston area"
         for direction, target in (("compression", -0.5 * math.pi), ("rebound", 0.5 * math.pi)):
             tp = fit.t_mid + (target + fit.phase) / fit.omega
             tp = tt[0] + (tp - tt[0]) % period
-            force, n_used = _peak_force(tt, ff, tp, fit.omega)
+            force, n_used, force_se = _peak_fit(tt, ff, tp, fit.omega)
             sign = 1.0 if direction == "compression" else -1.0
             row[f"t_peak_{direction}_s"] = tp
             row[f"velocity_{direction}_m_s"] = sign * fit.omega * fit.amplitude
             row[f"force_{direction}_N"] = force
             row[f"force_samples_{direction}"] = n_used
+            # the gas force at the same instant, and the force less it (one quadratic over
+            # the samples where both are finite: the same window, the same smoothing)
+            g_peak, less, less_se = math.nan, math.nan, math.nan
+            if gg is not None:
+                g_peak, n_gas = _peak_force(tt, gg, tp, fit.omega)
+                if n_used and n_gas >= MIN_GAS_FRACTION * n_used:
+                    less, _, less_se = _peak_fit(tt, ff - gg, tp, fit.omega)
+                else:
+                    g_peak = math.nan
+            row[f"force_{direction}_se_N"] = force_se
+            row[f"gas_force_{direction}_N"] = g_peak
+            row[f"force_{direction}_less_gas_N"] = less
+            row[f"force_{direction}_less_gas_se_N"] = less_se
+        # the force at the stroke's ends (velocity zero: no damping), the bound on the gas
+        # force the crank-dyno convention may leave in (module docstring)
+        t_bottom = fit.t_mid + (fit.phase + math.pi) / fit.omega
+        t_bottom = tt[0] + (t_bottom - tt[0] + 0.25 * period) % period - 0.25 * period
+        ends = [_force_near(t, f, tb, fit.omega) for tb in (t_bottom, t_bottom + period)]
+        row["force_bottom_N"] = float(np.mean(ends)) if np.isfinite(ends).all() else math.nan
+        row["force_top_N"] = _force_near(t, f, t_bottom + 0.5 * period, fit.omega)
         dx = np.diff(x[i0 : i1 + 1])
         fm = 0.5 * (ff[1:] + ff[:-1])
         ok = np.isfinite(dx) & np.isfinite(fm)
@@ -547,18 +647,42 @@ def analyze_sine(
                 "peak forces, the loops and the energies",
             )
         )
-    removed = static[static["found"]] if len(static) else static
-    if len(static):
-        findings.append(
-            Finding(
-                "info" if len(removed) == len(static) else "warning",
-                "sine",
-                f"static (gas) force subtracted from the peak forces as crank-dyno practice does "
-                f"(measured at rest at the sine centre) for {len(removed)} of {len(static)} "
-                "point(s); the others are total forces (static_removed = false)",
-            )
-        )
+    if len(points):
+        findings.append(_gas_force_finding(points))
     return SineResult(cycles, points, loops, static, findings)
+
+
+def _gas_force_finding(points: pd.DataFrame) -> Finding:
+    """How the gas spring force was taken out of the peak forces, row by row."""
+    method = points["gas_force_method"]
+    n_p, n_r = int((method == METHOD_PRESSURE).sum()), int((method == METHOD_REST).sum())
+    n_none = len(points) - n_p - n_r
+    parts = []
+    if n_p:
+        sources = sorted(set(points.loc[method == METHOD_PRESSURE, "gas_force_source"]))
+        parts.append(
+            f"measured at each peak ({', '.join(sources)}, as the constant-velocity F–V takes "
+            f"it) for {n_p}"
+        )
+    if n_r:
+        rest = points[method == METHOD_REST]
+        bound = rest["gas_force_left_bound_N"].to_numpy(dtype=float)
+        worst = f"{np.nanmax(bound):.3g} N" if np.isfinite(bound).any() else "unknown"
+        parts.append(
+            f"the rest's force at the sine centre (crank-dyno convention: no accumulator "
+            f"pressure recorded) for {n_r}, whose gas force at the centre crossings need not be "
+            "the rest's (a gas whose temperature lags): the gas force it may leave in, up to "
+            f"the spring force's range over the cycle (at most {worst}), is in their ± "
+            "(gas_force_left_bound_N)"
+        )
+    if n_none:
+        parts.append(f"nothing (no accumulator pressure, no rest at the centre) for {n_none}")
+    return Finding(
+        "info" if n_p == len(points) else "warning",
+        "sine",
+        f"gas (spring) force taken out of the peak forces of the {len(points)} sine F–V row(s) "
+        "(gas_force_method): " + "; ".join(parts),
+    )
 
 
 def _record_field(segments: pd.DataFrame, name: str) -> np.ndarray:
@@ -637,16 +761,42 @@ def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) 
         point: Any = key
         used = grp[grp["used"]]
         st = by_point.get(int(point))
-        removed = st is not None and bool(st.found)
-        # the static force's error is common to every cycle of the point: it adds to the
-        # standard error of the mean of the cycles, it does not average out with them
+        rest = st is not None and bool(st.found)
         f0, f0_se = (
-            (float(st.force_N), float(st.force_se_N)) if st is not None and removed else (0.0, 0.0)
+            (float(st.force_N), float(st.force_se_N))
+            if st is not None and rest
+            else (math.nan, math.nan)
         )
         for direction in ("compression", "rebound"):
-            forces = used[f"force_{direction}_N"].to_numpy(dtype=float) - f0
-            ok = np.isfinite(forces)
-            forces = forces[ok]
+            total = used[f"force_{direction}_N"].to_numpy(dtype=float)
+            less = used[f"force_{direction}_less_gas_N"].to_numpy(dtype=float)
+            ok = np.isfinite(total)
+            # the gas force measured at every used peak: subtracted there; else the rest's
+            # force (the crank-dyno convention), with the bound on what it leaves in
+            fit_se = used[f"force_{direction}_se_N"].to_numpy(dtype=float)[ok]
+            if ok.any() and np.isfinite(less[ok]).all():
+                method = METHOD_PRESSURE
+                forces = less[ok]
+                fit_se = used[f"force_{direction}_less_gas_se_N"].to_numpy(dtype=float)[ok]
+                gas = used[f"gas_force_{direction}_N"].to_numpy(dtype=float)[ok]
+                gas_mean, common_se, bound = float(gas.mean()), 0.0, math.nan
+                sources = sorted(set(used["gas_force_source"].astype(str)))
+                source = "+".join(sources) + " × piston area"
+            elif rest:
+                method = METHOD_REST
+                forces = total[ok] - f0
+                gas_mean = f0
+                bound = _gas_left_bound(used[ok], f0)
+                # the rest's error and the gas force left in are common to every cycle of the
+                # point: they add to the standard error of the mean of the cycles, they do not
+                # average out with them
+                common_se = math.hypot(f0_se, bound) if math.isfinite(bound) else f0_se
+                source = "rest at the sine's centre"
+            else:
+                method, forces, gas_mean, common_se, bound = (
+                    METHOD_NONE, total[ok], math.nan, 0.0, math.nan
+                )  # fmt: skip
+                source = "none"
             n = int(forces.size)
             vel = used[f"velocity_{direction}_m_s"].to_numpy(dtype=float)[ok]
             std = float(forces.std(ddof=1)) if n > 1 else math.nan
@@ -664,14 +814,16 @@ def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) 
                 "velocity_std_m_s": float(vel.std(ddof=1)) if n > 1 else math.nan,
                 "force_N": float(forces.mean()) if n else math.nan,
                 "force_std_N": std,
-                "force_sem_N": math.hypot(std / math.sqrt(n), f0_se) if n > 1 else math.nan,
+                "force_sem_N": math.hypot(_cycles_se(std, fit_se), common_se)
+                if n > 1
+                else math.nan,
                 "cycles": n,
                 "cycles_excluded": int(
                     (~grp["settling"] & ~(grp["sinusoidal"] & grp["uniform_state"])).sum()
                 ),
                 "cycles_settling": int(grp["settling"].sum()),
-                "static_force_N": f0 if removed else math.nan,
-                "static_removed": removed,
+                "static_force_N": f0,
+                "static_removed": method == METHOD_REST,
                 "energy_per_cycle_J": float(used["energy_J"].mean()) if n else math.nan,
                 "energy_std_J": float(used["energy_J"].std(ddof=1)) if n > 1 else math.nan,
             }
@@ -679,26 +831,66 @@ def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) 
                 temps = used["temperature_K"].to_numpy(dtype=float)[ok]
                 row["temperature_K"] = float(np.mean(temps)) if n else math.nan
                 row |= _drift(temps, forces)
-            row["static_force_se_N"] = f0_se if removed else math.nan
-            row["status"] = _point_status(n, row["force_N"], row["force_sem_N"], removed)
+            row["static_force_se_N"] = f0_se
+            row["gas_force_method"] = method
+            row["gas_force_source"] = source
+            row["gas_force_N"] = gas_mean
+            row["gas_force_left_bound_N"] = bound
+            row["status"] = _point_status(n, row["force_N"], row["force_sem_N"], method, bound)
             rows.append(row)
     return pd.DataFrame(rows)
 
 
-def _point_status(n: int, force: float, sem: float, removed: bool) -> str:
+def _cycles_se(std: float, fit_se: np.ndarray) -> float:
+    """Standard error of the mean of ``fit_se.size`` cycles' peak forces: their scatter
+    (std/√n), at least what each cycle's own fit leaves (√Σse²/n): two or three cycles that
+    happen to agree say little about the noise in each."""
+    n = fit_se.size
+    own = math.sqrt(float(np.sum(fit_se**2))) / n if np.isfinite(fit_se).all() else 0.0
+    return max(std / math.sqrt(n), own)
+
+
+def _gas_left_bound(used: pd.DataFrame, f0: float) -> float:
+    """The most gas force the crank-dyno convention may leave in a point's peak forces [N]:
+    the gas force at a centre crossing lies between its values at the stroke's ends, so the
+    mean offset from the rest's force is at most the larger of (mean top-end force − rest)
+    and (rest − mean bottom-end force) (module docstring); NaN without both ends."""
+    top = used["force_top_N"].to_numpy(dtype=float)
+    bottom = used["force_bottom_N"].to_numpy(dtype=float)
+    if not (top.size and np.isfinite(top).all() and np.isfinite(bottom).all()):
+        return math.nan
+    return max(float(top.mean()) - f0, f0 - float(bottom.mean()), 0.0)
+
+
+def _point_status(n: int, force: float, sem: float, method: str, bound: float) -> str:
     """ "ok" for a peak-velocity point from at least ``MIN_CYCLES_FOR_STATUS`` used cycles whose
-    standard error is within ``max(fv.MAX_REL_SE·|F|, fv.MAX_ABS_SE_N)`` (as a constant-velocity
-    point's) with the static force removed; else what it lacks."""
+    standard error (with the rest's and the gas-force bound where the crank-dyno convention
+    is used) is within ``max(fv.MAX_REL_SE·|F|, fv.MAX_ABS_SE_N)`` (as a constant-velocity
+    point's), with the gas force subtracted; else what it lacks."""
     if n < MIN_CYCLES_FOR_STATUS:
         return (
             f"too few cycles ({n} used < {MIN_CYCLES_FOR_STATUS}): no scatter between cycles "
             "to give its standard error"
         )
     limit = max(MAX_REL_SE * abs(force), MAX_ABS_SE_N)
+    if method == METHOD_REST and not (math.isfinite(bound) and bound <= limit):
+        said = (
+            f"up to {bound:.3g} N (the spring force's range over the cycle)"
+            if math.isfinite(bound)
+            else "an unknown amount (the stroke's ends not measured)"
+        )
+        return (
+            "uncertain: no accumulator pressure recorded, the rest's force subtracted "
+            "(crank-dyno convention): the gas force at the centre crossings may differ from "
+            f"the rest's by {said}, above {limit:.3g} N (in the ± {sem:.3g} N)"
+        )
     if not (math.isfinite(sem) and sem <= limit):
         return f"uncertain: standard error {sem:.3g} N above {limit:.3g} N"
-    if not removed:
-        return "total force: no rest at the sine's centre measured the static force"
+    if method == METHOD_NONE:
+        return (
+            "total force: no accumulator pressure recorded and no rest at the sine's centre "
+            "measured the static force"
+        )
     return "ok"
 
 

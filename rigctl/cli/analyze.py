@@ -434,14 +434,20 @@ def _sine_summary(an: Analysis) -> None:
     from rigctl.analysis.findings import iter_rows
 
     assert an.sine is not None
+    from rigctl.analysis.sine import METHOD_PRESSURE, METHOD_REST
+
     pts, notes = _status_notes(an.sine.points)
-    removed = bool(pts["static_removed"].all())
+    methods = set(pts["gas_force_method"])
     table = Table(
         title="Sine tests: force at peak velocity"
-        + (" (static force removed)" if removed else " (static force removed where measured)")
+        + (
+            " (gas force measured at each peak: accumulator pressure × area)"
+            if methods == {METHOD_PRESSURE}
+            else " (gas force: see the gas column and sine_fv.csv gas_force_method)"
+        )
     )
     for col in ("dir.", "current [A]", "acc.", "f [Hz]", "velocity [mm/s]", "n", "force [N]",
-                "± SE [N]", "static [N]", "energy [J]", "status"):  # fmt: skip
+                "± SE [N]", "gas [N]", "energy [J]", "status"):  # fmt: skip
         table.add_column(col, justify="right")
     for r in iter_rows(pts.head(MAX_SUMMARY_ROWS)):
         table.add_row(
@@ -453,7 +459,13 @@ def _sine_summary(an: Analysis) -> None:
             str(r.cycles),
             _f(r.force_N, 1, 0),
             _f(r.force_sem_N, 1, 1),
-            _f(r.static_force_N, 1, 0) if r.static_removed else "not removed",
+            (
+                f"{_f(r.gas_force_N, 1, 0)} (p·A)"
+                if r.gas_force_method == METHOD_PRESSURE
+                else f"{_f(r.gas_force_N, 1, 0)} (rest)"
+                if r.gas_force_method == METHOD_REST
+                else "not removed"
+            ),
             _f(r.energy_per_cycle_J, 1, 2),
             str(r.status),
         )

@@ -414,8 +414,9 @@ class _Builder:
         frequency = peak / (2.0 * math.pi * a)
         start = step.centre_m - a
         if step.static_hold_s > 0.0:
-            # at rest at the centre in the point's valve state: the static (gas) force the
-            # analysis subtracts, as crank-dyno practice does
+            # at rest at the centre in the point's valve state: the static (gas) force, which
+            # the analysis subtracts (as crank-dyno practice does) where the run records no
+            # accumulator pressure to measure the gas force at each peak
             self.approach(step, step.centre_m, 0, point)
             self.add(
                 step,

@@ -1,12 +1,15 @@
 """`rigctl analyze` of crank-dyno sine tests on the independent truth bench (``tests/truth``):
 the peak-velocity forces against the truth's ``sine_tests()`` (load cell minus the gas force at
-the centre: damping plus friction), with load-cell spikes in the cycles and in the rest where the
-static force is measured. The truth bench's sine segment records are not rigctl's own (they
-lack ``sine_frequency_Hz`` and ``sine_settling_cycles``), as another tool's would be.
+the same instant: damping plus friction), with load-cell spikes in the cycles and in the rest
+where the static force is measured, and with a gas whose temperature lags (its force at the
+centre crossings is not the rest's), recorded with and without the accumulator pressures. The
+truth bench's sine segment records are not rigctl's own (they lack ``sine_frequency_Hz`` and
+``sine_settling_cycles``), as another tool's would be.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -61,14 +64,18 @@ def test_peak_forces_hold_the_truth_through_spikes(spiky):
     assert not misses, misses
 
 
-def test_the_static_force_is_robust_and_its_error_is_in_the_points(spiky):
+def test_the_static_force_is_robust_and_the_gas_force_measured(spiky):
+    """The rest's force is found without its spikes; the points take the gas force from the
+    accumulator pressure the run records, not from the rest."""
     _, out = spiky
     static = pd.read_csv(out / "sine_static.csv")
     assert static["found"].all()
     assert (static["samples_rejected"] > 0).any()  # the rest holds spikes; they are left out
     fv = pd.read_csv(out / "sine_fv.csv")
     assert (fv["static_force_se_N"] > 0).all()
-    assert (fv["force_sem_N"] >= fv["static_force_se_N"]).all()
+    assert (fv["gas_force_method"] == "accumulator pressure").all(), fv["gas_force_method"]
+    assert (fv["gas_force_source"] == "p_acc1_oil × piston area").all()
+    assert not fv["static_removed"].any()
 
 
 def test_the_spikes_and_the_missing_segment_fields_are_said(spiky):
@@ -101,3 +108,110 @@ def test_no_cycle_after_an_abort_is_a_measurement(tmp_path_factory):
     few = fv[fv["cycles"] < 2]
     assert len(few) and few["status"].str.startswith("too few cycles").all(), fv
     assert (fv.loc[fv["cycles"] >= 2, "status"] == "ok").all(), fv
+
+
+# --- a gas whose temperature lags ---------------------------------------------------------------
+
+#: a peak force within this many of its standard errors of the truth, plus ABS_TOL_N for the
+#: 16-bit steps of a pressure reading (0.78 N on the 36 mm piston) the fit cannot average away
+THERMAL_SE_FACTOR = 4.0
+ABS_TOL_N = 0.5
+
+
+def _analysed(name, tmp_path_factory):
+    run = runs.get(name, tmp_path_factory)
+    out = tmp_path_factory.mktemp("sine") / f"{name}.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    return run, out
+
+
+@pytest.fixture(scope="module")
+def thermal(tmp_path_factory):
+    return _analysed("sine-1k-thermal", tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def thermal_bare(tmp_path_factory):
+    return _analysed("sine-1k-thermal-no-acc", tmp_path_factory)
+
+
+def _gas_left_in(run, out):
+    """Per sine_fv.csv row: the true gas force at its used cycles' peak instants less the
+    true gas force of the rest it would be compared with (what the crank-dyno convention
+    leaves in the peak force), from the truth bench's own gas path."""
+    fv = pd.read_csv(out / "sine_fv.csv")
+    cycles = pd.read_csv(out / "sine_cycles.csv")
+    static = pd.read_csv(out / "sine_static.csv").set_index("point")
+    left = []
+    for r in fv.itertuples():
+        st = static.loc[r.point]
+        rest = float(run.gas_force(np.linspace(st.t_start_s, st.t_end_s, 200)).mean())
+        used = cycles[(cycles["point"] == r.point) & cycles["used"]]
+        left.append(float(run.gas_force(used[f"t_peak_{r.direction}_s"].to_numpy()).mean()) - rest)
+    return fv, np.array(left)
+
+
+def test_peak_forces_less_the_measured_gas_force_hold_the_truth(thermal):
+    """With the accumulator pressure recorded, every row is within its ± of the true damping +
+    friction at peak velocity, although the true gas force at the crossings is tens of N (many
+    of those ±) from the rest's: subtracting the rest's force would miss."""
+    run, out = thermal
+    fv, left = _gas_left_in(run, out)
+    misses = []
+    for direction, row, truth in _pairs(run, out):
+        if row.cycles < 2:
+            continue
+        dev = row.force_N - truth
+        if abs(dev) > THERMAL_SE_FACTOR * row.force_sem_N + ABS_TOL_N:
+            misses.append((direction, round(row.velocity_m_s, 3), round(dev, 2), row.force_sem_N))
+    assert not misses, misses
+    assert (fv["gas_force_method"] == "accumulator pressure").all()
+    ok = fv["status"] == "ok"
+    assert ok.sum() >= 6
+    # the truth this run poses: the rest's force would have been 20-60 N (10-60 ±) off
+    assert (np.abs(left[ok]) > THERMAL_SE_FACTOR * fv.loc[ok, "force_sem_N"]).sum() >= 6
+
+
+def test_without_accumulator_pressure_the_gas_force_left_in_is_in_the_plus_minus(thermal_bare):
+    """No accumulator pressure: the rest's force is subtracted (crank-dyno convention), the
+    gas force that leaves in is bounded from the run (the spring force's range over the cycle),
+    every row is within that ± of the truth, and no row whose true gas force left in exceeds
+    the cycles' own standard error is "ok"; the status and the findings say why."""
+    run, out = thermal_bare
+    fv, left = _gas_left_in(run, out)
+    for (_, row, truth), gas_left in zip(_pairs(run, out), left, strict=True):
+        if row.cycles < 2:
+            continue
+        assert abs(row.force_N - truth) <= row.force_sem_N, row
+        statistical = row.force_std_N / np.sqrt(row.cycles)
+        if abs(gas_left) > statistical:
+            assert row.status != "ok", row
+            assert "no accumulator pressure recorded" in row.status, row.status
+            assert "crank-dyno" in row.status, row.status
+    assert (np.abs(left) > fv["force_std_N"] / np.sqrt(fv["cycles"])).sum() >= 6
+    assert (fv["gas_force_method"] == "rest force (crank-dyno)").all()
+    assert fv["static_removed"].all()
+    bound = fv["gas_force_left_bound_N"].to_numpy()
+    assert (bound >= np.abs(left)).all(), (bound, left)
+    said = " ".join(pd.read_csv(out / "findings.csv")["message"])
+    assert "crank-dyno convention: no accumulator pressure recorded" in said, said
+
+
+def test_the_energy_per_cycle_does_not_depend_on_the_gas_force_method(thermal, thermal_bare):
+    """The loop area is of the measured force: the same with and without the accumulator
+    pressures (the same force channel), and the truth's ∮F dx over each used cycle."""
+    run, out = thermal
+    with_p = pd.read_csv(out / "sine_fv.csv")
+    without = pd.read_csv(thermal_bare[1] / "sine_fv.csv")
+    assert np.array_equal(with_p["energy_per_cycle_J"], without["energy_per_cycle_J"])
+    cycles = pd.read_csv(out / "sine_cycles.csv")
+    t, v, cur = run._fine
+    for c in cycles[cycles["used"]].itertuples():
+        inside = (t >= c.t_start_s) & (t <= c.t_end_s)
+        tt, vv = t[inside], v[inside]
+        force = (
+            run.strut.damping_force(vv, cur[inside]) + run.strut.friction(vv) + run.gas_force(tt)
+        )
+        truth = float(np.trapezoid(force * vv, tt))
+        assert c.energy_J == pytest.approx(truth, rel=2e-3), (c.point, c.cycle)

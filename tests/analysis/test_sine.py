@@ -43,7 +43,18 @@ def test_peak_velocity_fv_of_an_analytic_damper(rate_hz, tmp_path):
         assert r.velocity_m_s == pytest.approx(nominal, rel=0.01)
         truth = float(D.damping_force(np.array([r.velocity_m_s]))[0])
         assert abs(r.force_N - truth) <= _tolerance(truth), (rate_hz, r)
-        assert np.isfinite(r.force_std_N) and r.force_sem_N < _tolerance(truth)
+        assert np.isfinite(r.force_std_N)
+        assert r.force_std_N / np.sqrt(r.cycles) < _tolerance(truth)
+        # a load cell only: the rest's force is subtracted (crank-dyno convention), and the
+        # gas force that may leave in is bounded by the spring force's range over the cycle,
+        # k·X for this linear spring (up to 16 % more: the stroke ends' ±10° windows hold the
+        # damping's compression/rebound asymmetry, at 300 Hz 2 samples either side); that is in
+        # the ± and keeps the point from "ok"
+        assert r.gas_force_method == "rest force (crank-dyno)"
+        k_x = D.K_SPRING_N_M * D.AMPLITUDE_M
+        assert 0.98 * k_x <= r.gas_force_left_bound_N <= 1.2 * k_x
+        assert r.force_sem_N >= r.gas_force_left_bound_N
+        assert r.status.startswith("uncertain: no accumulator pressure recorded"), r.status
         # energy per cycle: ∮F dx of the damping law over the sine, by quadrature here
         omega = SPEEDS[r.point] / D.AMPLITUDE_M
         ph = np.linspace(0, 2 * np.pi, 20001)
@@ -56,7 +67,8 @@ def test_peak_velocity_fv_of_an_analytic_damper(rate_hz, tmp_path):
     assert set(loops["point"]) == set(range(len(SPEEDS)))
     assert {"displacement_m", "velocity_m_s", "force_N"} <= set(loops.columns)
     assert any(
-        f.topic == "sine" and "static (gas) force subtracted" in f.message for f in an.findings
+        f.topic == "sine" and "the rest's force at the sine centre (crank-dyno" in f.message
+        for f in an.findings
     )
 
 
@@ -134,7 +146,8 @@ def test_csv_and_its_mcap_import_give_the_same_numbers(tmp_path):
 @pytest.mark.slow
 def test_sine_sweep_on_the_simulated_bench(tmp_path):
     """A sine procedure run with `rigctl run` and read with `rigctl analyze`: the segment markers
-    say which cycles settle; the static force is the gas force at the centre."""
+    say which cycles settle; the static force is the gas force at the centre, and the peak
+    forces have the gas force the accumulator pressure measures at each peak taken out."""
     (tmp_path / "sine.toml").write_text(
         """
 name = "sine-short"
@@ -159,7 +172,9 @@ cvv_current_A = 0.6
     cycles = pd.read_csv(tmp_path / "an" / "sine_cycles.csv")
     assert len(fv) == 4
     assert (fv["cycles"] == 3).all() and (fv["cycles_settling"] == 1).all()
-    assert (fv["cycles_excluded"] == 0).all() and fv["static_removed"].all()
+    assert (fv["cycles_excluded"] == 0).all()
+    assert (fv["gas_force_method"] == "accumulator pressure").all()
+    assert (fv["gas_force_source"] == "p_acc1_oil × piston area").all()
     assert (cycles["segment"] >= 0).all()
     # 6.5 MPa on a 32 mm piston: 5.23 kN (the thesis' "static force of 5 kN")
     assert fv["static_force_N"].to_numpy() == pytest.approx(6.5e6 * np.pi / 4 * 0.032**2, rel=0.03)

@@ -2,9 +2,12 @@
 
 Both take an ``Analysis`` whose ``sine`` result has points (``analysis.sine``) and a path, write
 one figure and return the path. Sign convention as everywhere in rigctl: displacement, velocity
-and force positive in compression; the force has the static (gas) force removed where the point
-found a rest to measure it (``static_removed``). Reference: J. C. Dixon, *The Shock Absorber
-Handbook*, 2nd ed., Wiley 2007, §9 (peak-velocity plots, work loops).
+and force positive in compression. The peak-velocity forces have the gas spring force removed
+as ``gas_force_method`` says (measured at each peak from the accumulator pressure, else the
+rest's force); the loops have the rest's force removed where a rest at the centre measured it
+(a constant shift: the loops keep the spring's slope and its thermal hysteresis). Reference:
+J. C. Dixon, *The Shock Absorber Handbook*, 2nd ed., Wiley 2007, §9 (peak-velocity plots, work
+loops).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.plots._mpl import CURRENT_CMAP, new_figure, save
-from rigctl.analysis.sine import CURRENT_TOLERANCE_A
+from rigctl.analysis.sine import CURRENT_TOLERANCE_A, METHOD_PRESSURE, METHOD_REST
 
 #: at most this many current panels in the loops figure (spread over the measured currents)
 MAX_LOOP_PANELS = 4
@@ -48,6 +51,16 @@ def _spread(levels: Sequence[float], n: int) -> list[float]:
         return uniq
     pick = np.unique(np.linspace(0, len(uniq) - 1, n).round().astype(int))
     return [uniq[int(i)] for i in pick]
+
+
+def _gas_words(pts: pd.DataFrame) -> str:
+    """How the points' gas force was taken out (``sine_fv.csv`` ``gas_force_method``)."""
+    methods = set(pts["gas_force_method"]) if len(pts) else set()
+    if methods == {METHOD_PRESSURE}:
+        return "gas force measured at each peak, p_acc × area, removed"
+    if methods == {METHOD_REST}:
+        return "rest force removed (crank-dyno): gas force left in, in the ±"
+    return "gas force removed by " + ", ".join(sorted(methods))
 
 
 def sine_fv(an: Any, path: Path) -> Path:
@@ -82,8 +95,7 @@ def sine_fv(an: Any, path: Path) -> Path:
         ax.text(0.98, 0.96, "compression", ha="right", va="top", transform=ax.transAxes)
         ax.text(0.02, 0.04, "rebound", ha="left", va="bottom", transform=ax.transAxes)
         ax.legend(fontsize=7, loc="upper left")
-        removed = bool(pts["static_removed"].all())
-        force = "static (gas) force removed" if removed else "static force not removed everywhere"
+        force = _gas_words(pts)
     else:
         ax.text(0.5, 0.5, "no sine point", ha="center", transform=ax.transAxes)
         force = "–"
@@ -96,8 +108,8 @@ def sine_fv(an: Any, path: Path) -> Path:
 def sine_loops(an: Any, path: Path) -> Path:
     """F–D (top row) and F–V (bottom row) loops of the sine tests: a column per CVV current
     (at most ``MAX_LOOP_PANELS``, spread over the measured ones), one colour per peak speed.
-    Each loop is the middle used cycle of its point (``sine_loops``), static force removed where
-    the point measured it (the title says whether every point did)."""
+    Each loop is the middle used cycle of its point (``sine_loops``), the rest's force removed
+    where a rest at the point's centre measured it (the title says whether every point had one)."""
     lp = an.sine.loops
     pts = an.sine.points
     levels = sorted(set(_level(lp["cvv_current_A"]))) if len(lp) else []
@@ -134,8 +146,9 @@ def sine_loops(an: Any, path: Path) -> Path:
             ax.axhline(0.0, color="k", lw=0.6)
             ax.set_ylabel("force [kN] (compression > 0)")
         fd.legend(fontsize=7, title="peak speed", loc="best")
-    removed = bool(len(pts)) and bool(pts["static_removed"].all())
-    static = "static (gas) force removed" if removed else "static force not removed everywhere"
+    st = an.sine.static
+    removed = bool(len(st)) and bool(st["found"].all())
+    static = "rest (static) force removed" if removed else "rest force not removed everywhere"
     title = f"Sine loops: middle used cycle of each point,\n{static}"
     if len(shown) < len(levels):
         title += f" ({len(shown)} of {len(levels)} currents)"
