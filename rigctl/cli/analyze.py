@@ -443,6 +443,9 @@ def _sine_summary(an: Analysis) -> None:
         + (
             " (gas force measured at each peak: accumulator pressure × area)"
             if methods == {METHOD_PRESSURE}
+            else " (rest force removed, crank-dyno: no accumulator pressure; gas force left in "
+            "in the ±)"
+            if methods == {METHOD_REST}
             else " (gas force: see the gas column and sine_fv.csv gas_force_method)"
         )
     )
