@@ -269,6 +269,8 @@ class GeneratedRun:
     gaps: list[tuple[float, int]] = field(default_factory=list)  # (time, samples lost)
     spikes_s: list[float] = field(default_factory=list)
     channels: dict[str, np.ndarray] = field(default_factory=dict)  # the DAQ samples written
+    #: "friction", "p_strut" [N, Pa]: the physics at the DAQ instants, "time_s" (``generate``)
+    truth_traces: dict[str, np.ndarray] = field(default_factory=dict)
 
     # --- truth ------------------------------------------------------------------------------
 
@@ -322,6 +324,17 @@ class GeneratedRun:
         """The valve's true current [A] (the command through the coil's L/R lag) at ``t_s``."""
         t, _, cur = self._fine
         return np.interp(t_s, t, cur)
+
+    def friction_truth(self, t0_s: float, t1_s: float) -> tuple[float, float]:
+        """(the true seal friction [N], the true strut pressure [Pa]) averaged over the DAQ
+        instants in [t0, t1] (with ``friction_pressure_N_Pa`` the friction depends on the
+        pressure there, not on the velocity alone)."""
+        t = self.truth_traces["time_s"]
+        inside = (t >= t0_s) & (t <= t1_s)
+        return (
+            float(np.mean(self.truth_traces["friction"][inside])),
+            float(np.mean(self.truth_traces["p_strut"][inside])),
+        )
 
     def damping_truth(self, t0_s: float, t1_s: float) -> float:
         """The true pressure-drop force Δp·A [N] averaged over [t0, t1] (actuator time): the
@@ -656,7 +669,8 @@ def generate(
     atm = strut.atmospheric_Pa
     damping = strut.damping_force(v, cur) * (1.0 - art.damping_drift_per_s * t)
     p_strut = np.where(np.isfinite(pc), pc - atm, p1 - atm) + damping / strut.area_m2
-    force = strut.area_m2 * p_strut + strut.friction(v) * (1.0 + art.friction_drift_per_s * t)
+    friction = strut.friction_at(v, p_strut)
+    force = strut.area_m2 * p_strut + friction * (1.0 + art.friction_drift_per_s * t)
     g1, g2 = p1 - atm, p2 - atm
     analogue = {
         "displacement": x,
@@ -746,6 +760,12 @@ def generate(
         Path(path), plan, strut, rate_hz, art, seed, int(keep.sum()), abort_s, safe_s, gaps, spikes
     )
     run.channels = {k: v[keep] for k, v in daq.items()}
+    # the true friction and strut pressure at the DAQ instants (before filters and noise)
+    run.truth_traces = {
+        "friction": friction[::k_over][keep],
+        "p_strut": p_strut[::k_over][keep],
+        "time_s": td[keep],
+    }
     _write(run, daq, keep)
     return run
 

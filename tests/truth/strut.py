@@ -37,7 +37,9 @@ rigctl); every law is a textbook one, written out with its units:
   with its own ``F_S``, ``F_C``, ``v_S`` per direction. The static (breakaway) friction is
   the supremum of ``|F_f|`` in that direction (≈ ``F_S``), the dynamic friction the Coulomb
   level ``F_C`` (the plateau at low constant speed, where the Stribeck term has died out;
-  the viscous term adds σ·|v|, 8 N at 1 m/s).
+  the viscous term adds σ·|v|, 8 N at 1 m/s). Optionally (``friction_pressure_N_Pa``) the
+  magnitude grows with the strut pressure by ``k·p_strut`` (a lip seal pressed on by the oil,
+  ``friction_at``); 0 by default.
 * **Load cell**: at the fixed end, so it reads ``F = A·p_strut,gauge + F_f(v)``; no moving
   mass between it and the strut.
 
@@ -103,6 +105,9 @@ class TruthStrut:
     friction_rebound: FrictionBranch = FrictionBranch(170.0, 72.0, 0.016)
     viscous_N_s_m: float = 8.0
     friction_regularisation_m_s: float = 1e-4  # ε
+    #: (compression, rebound) [N/Pa]: the seal friction's magnitude grows by k·p_strut (gauge),
+    #: the strut pressure pressing the lips onto the plunger (``friction_at``); 0: it does not
+    friction_pressure_N_Pa: tuple[float, float] = (0.0, 0.0)
     notes: dict[str, str] = field(default_factory=dict, compare=False)
 
     # --- geometry ---------------------------------------------------------------------------
@@ -182,6 +187,16 @@ class TruthStrut:
             )
             out[mask] = np.tanh(v[mask] / self.friction_regularisation_m_s) * level
         return out + self.viscous_N_s_m * v
+
+    def friction_at(self, v: np.ndarray | float, p_strut_Pa: np.ndarray | float) -> np.ndarray:
+        """Seal friction [N] at the strut (gauge) pressure ``p_strut_Pa``: ``friction(v)`` plus
+        ``tanh(v/ε)·k·p_strut``, ``k`` of ``friction_pressure_N_Pa`` for the direction of ``v``
+        (a lip seal whose contact force grows with the pressure behind it: F = F0 + k·p)."""
+        v = np.asarray(v, dtype=float)
+        p = np.broadcast_to(np.asarray(p_strut_Pa, dtype=float), v.shape)
+        k_c, k_r = self.friction_pressure_N_Pa
+        k = np.where(v >= 0, k_c, k_r)
+        return self.friction(v) + np.tanh(v / self.friction_regularisation_m_s) * k * p
 
     def friction_static(self, direction: str) -> float:
         """Breakaway friction [N], signed: the largest |F_f| in that direction."""

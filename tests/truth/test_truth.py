@@ -463,3 +463,37 @@ def test_load_cell_zero_drift_and_friction_drift_move_the_load_cell_only(tmp_pat
     for name in ("p_strut", "p_acc1_oil", "p_acc2_gas"):
         assert np.array_equal(sz[name].to_numpy(), s0[name].to_numpy())
         assert np.array_equal(sf[name].to_numpy(), s0[name].to_numpy())
+
+
+def test_pressure_friction_adds_k_times_the_strut_pressure_to_the_load_cell_only(tmp_path):
+    """``friction_pressure_N_Pa``: mid-cruise, the load cell reads k·p_strut more than the same
+    strut without it (k of the stroke's direction, p_strut the formula's: spring pressure plus
+    the valve's pressure drop one filter delay earlier), to the ADC's step and the filter's
+    settling; the pressures are those of the run without; the truth traces hold the same."""
+    from dataclasses import replace
+
+    plan = P.damping_plan(velocities=(0.1, 0.3), currents=(0.75,))
+    k_c, k_r = 4e-6, 6e-6
+    strut = replace(TRUTH, friction_pressure_N_Pa=(k_c, k_r))
+    base = B.generate(tmp_path / "base.mcap", plan, 2000.0, runs.QUIET, seed=1)
+    fric = B.generate(tmp_path / "fric.mcap", plan, 2000.0, runs.QUIET, strut=strut, seed=1)
+    s0, sf = (load_run(r.path).samples for r in (base, fric))
+    t = s0["time_s"].to_numpy()
+    step = 100_000.0 / (2**B.ADC_BITS - 1)
+    checked = 0
+    for w in fric.windows():
+        k = int(np.searchsorted(t, 0.5 * (w.t_start_s + w.t_end_s)))
+        p = float(sf["p_strut"].iat[k])  # the same in both runs, a smooth ramp mid-cruise
+        slope = k_c if w.direction == "compression" else k_r
+        sign = 1.0 if w.direction == "compression" else -1.0
+        extra = float(sf["force"].iat[k] - s0["force"].iat[k])
+        # the pressure channel lags the load cell's filter by ~1.4 ms: ≤ 0.05 MPa at these rates
+        assert extra == pytest.approx(sign * slope * p, abs=2 * step + slope * 5e4)
+        truth_f, truth_p = fric.friction_truth(w.t_start_s, w.t_end_s)
+        base_f, _ = base.friction_truth(w.t_start_s, w.t_end_s)
+        assert truth_f - base_f == pytest.approx(sign * slope * truth_p, rel=1e-9)
+        checked += 1
+    assert checked == 4
+    for name in ("p_strut", "p_acc1_oil", "p_acc2_gas"):
+        assert np.array_equal(sf[name].to_numpy(), s0[name].to_numpy())
+    assert np.array_equal(s0["force"].to_numpy(), base.channels["force"])
