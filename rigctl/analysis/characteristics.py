@@ -548,6 +548,16 @@ MIN_RATE_FIT_REGIONS = 3
 #: ... and their largest |A·dp_strut/dt| is at least this many times their smallest (else the
 #: slope on the rate is not determined)
 MIN_RATE_SPREAD = 1.5
+#: a seal's friction may also grow with the strut pressure (the pressure presses the lips onto
+#: the rod: F = F0 + k·p_strut), and across regions of different speed the pressure and the
+#: pressure rate rise together. k is fitted from the regions at one speed and different
+#: pressures (two CVV currents or accumulator selections) between ``DYNAMIC_FRICTION_MIN_M_S``
+#: and ``DYNAMIC_FRICTION_MAX_M_S`` (``pressure_friction_fit``), when there are at least this
+#: many regions with a known pressure (two speeds at two pressures each)
+MIN_PRESSURE_FIT_REGIONS = 4
+#: a pressure dependence is found when its slope differs from zero by more than the two-sided
+#: Student-t quantile at this level times its standard error, as a skew is
+PRESSURE_SIGNIFICANCE = 0.05
 #: how ``dynamic_method`` begins when the fit removed the pressure-rate error, and what it says
 #: when it did not
 RATE_REMOVED = "intercept at zero pressure rate"
@@ -585,6 +595,7 @@ FRICTION_COLUMNS = [
     "rate_error_N",
     "friction_zero_rate_N",
     "friction_zero_rate_se_N",
+    "p_strut_mean_Pa",
 ]
 FRICTION_SUMMARY_COLUMNS = [
     "direction",
@@ -601,6 +612,9 @@ FRICTION_SUMMARY_COLUMNS = [
     "dynamic_status",
     "status",
     "dynamic_method",
+    "dynamic_pressure_Pa",
+    "pressure_slope_N_Pa",
+    "pressure_slope_se_N_Pa",
 ]
 
 
@@ -745,6 +759,7 @@ def friction_rows(
     stops = regions["stop"].to_numpy(dtype=np.int64) if len(regions) else np.zeros(0, int)
     ests = robust_means(fr_all, starts, stops)
     rates = _line_slopes(t_all, ch.p_strut * piston_area_m2, starts, stops)
+    p_strut = ch.p_strut
     for i, r in enumerate(iter_rows(regions)):
         a, b = int(r.start), int(r.stop)
         seg = fr_all[a:b]
@@ -774,9 +789,16 @@ def friction_rows(
                 "rate_error_N": math.nan,
                 "friction_zero_rate_N": math.nan,
                 "friction_zero_rate_se_N": math.nan,
+                "p_strut_mean_Pa": _finite_mean(p_strut[a:b]),
             }
         )
     return pd.DataFrame(rows, columns=FRICTION_COLUMNS)
+
+
+def _finite_mean(y: np.ndarray) -> float:
+    """The mean of the finite values of ``y``, NaN when there are none."""
+    v = y[np.isfinite(y)]
+    return float(v.mean()) if v.size else math.nan
 
 
 def friction_summary(
@@ -805,7 +827,16 @@ def friction_summary(
     error the regression's (at least the regions' own carried through the fit); where the
     rates do not determine the slope (fewer than ``MIN_RATE_FIT_REGIONS`` regions, less than
     ``MIN_RATE_SPREAD`` of spread) it is the median of the plateau as before, and
-    ``dynamic_method`` says the pressure-rate error is not removed, and why."""
+    ``dynamic_method`` says the pressure-rate error is not removed, and why.
+
+    A seal friction that grows with the strut pressure also rises with the rate across a
+    sweep: the explanation the run supports (``explain_friction``) decides. A pressure
+    dependence found: the level at ``dynamic_pressure_Pa`` (the band's median pressure) of
+    the values less k·(p − p_ref), with k and its standard error (``pressure_slope_N_Pa``,
+    ``pressure_slope_se_N_Pa``); the two confounded: the intercept at zero rate all the same,
+    which is the friction there under either explanation, stated at the pressure the regions'
+    own reaches at zero rate (``dynamic_pressure_Pa``: with one pressure-rate relation across
+    the regions, F0 + k·p at zero rate is F0 + k·p₀), and ``dynamic_method`` says why."""
     findings: list[Finding] = []
     lacking = " and ".join(
         f"no {FRICTION_CHANNELS[c]} fitted ({c}: not among the run's fitted sensors)"
@@ -827,6 +858,7 @@ def friction_summary(
             )
         )
     summary = []
+    explained = explain_friction(table)
     for direction in ("compression", "rebound"):
         d = table[table["direction"] == direction]
         all_p = peaks[peaks["direction"] == direction]
@@ -856,13 +888,37 @@ def friction_summary(
         )
         speed = np.abs(d["velocity_m_s"].to_numpy(dtype=float))
         values = d["friction_N"].to_numpy(dtype=float)
-        fast, band, fit = plateau_rate_fit(d)
-        v_lo = float(speed[band].min()) if band.any() else math.nan
-        region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
-        if isinstance(fit, PressureRateFit):
+        ex = explained[direction]
+        fast, band, fit, pfit = ex.fast, ex.band, ex.rate_fit, ex.pressure_fit
+        pressure_cols = {
+            "dynamic_pressure_Pa": math.nan,
+            "pressure_slope_N_Pa": math.nan,
+            "pressure_slope_se_N_Pa": math.nan,
+        }
+        if ex.kind == "pressure":
+            assert isinstance(pfit, PressureFrictionFit)
+            band = pfit.band
+            dyn, dyn_se, n_dyn = pfit.value, pfit.se, pfit.n
+            method = pfit.words()
+            pressure_cols = {
+                "dynamic_pressure_Pa": pfit.p_ref_Pa,
+                "pressure_slope_N_Pa": pfit.k_N_Pa,
+                "pressure_slope_se_N_Pa": pfit.k_se_N_Pa,
+            }
+        elif isinstance(fit, PressureRateFit):
             dyn, dyn_se, n_dyn = fit.value, fit.se, fit.n
             method = fit.words()
+            if ex.kind == "confounded":
+                # the intercept is the friction at zero rate either way: at the pressure the
+                # regions' own pressure reaches there, which the level is stated at
+                p0 = _pressure_at_zero_rate(d, band)
+                pressure_cols["dynamic_pressure_Pa"] = p0
+                method += (
+                    f"; the level at zero rate, where the regions' strut pressure is "
+                    f"{p0 / 1e6:.3g} MPa, whichever explains the slope: " + _confounded_words(ex)
+                )
         else:
+            region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
             dyn, dyn_se, n_dyn = _median_se(values[band])
             if n_dyn:
                 floor = float(np.sqrt(np.nanmean(region_se**2) / n_dyn))
@@ -872,6 +928,8 @@ def friction_summary(
                 if n_dyn
                 else ""
             )
+        v_lo = float(speed[band].min()) if band.any() else math.nan
+        dyn_status = _friction_status(dyn, dyn_se, n_dyn, "region")
         row.update(
             dynamic_N=dyn,
             dynamic_se_N=dyn_se,
@@ -880,11 +938,12 @@ def friction_summary(
             dynamic_max_speed_m_s=float(speed[band].max()) if n_dyn else math.nan,
             dynamic_status=lacking
             if lacking
-            else _friction_status(dyn, dyn_se, n_dyn, "region")
+            else dyn_status
             if fast.any()
             else f"no region between {DYNAMIC_FRICTION_MIN_M_S:g} and "
             f"{DYNAMIC_FRICTION_MAX_M_S:g} m/s",
             dynamic_method=method or f"no value: {lacking or 'no region on the plateau'}",
+            **pressure_cols,
         )
         if lacking:
             row["status"] = lacking
@@ -900,6 +959,30 @@ def friction_summary(
             )
         summary.append(row)
     return pd.DataFrame(summary, columns=FRICTION_SUMMARY_COLUMNS), findings
+
+
+def _pressure_at_zero_rate(d: pd.DataFrame, band: np.ndarray) -> float:
+    """The regions' mean strut pressure [Pa] extrapolated to zero pressure rate: the
+    intercept of their pressures on their rates over ``band`` (NaN where not determined)."""
+    p = d["p_strut_mean_Pa"].to_numpy(dtype=float)[band]
+    r = d["pressure_rate_N_s"].to_numpy(dtype=float)[band]
+    ok = np.isfinite(p) & np.isfinite(r)
+    if ok.sum() < 2 or np.ptp(r[ok]) <= 0:
+        return math.nan
+    return float(np.polyfit(r[ok], p[ok], 1)[1])
+
+
+def _confounded_words(ex: FrictionExplanation) -> str:
+    """Why a "confounded" direction's slope on the pressure rate is not removed."""
+    fit = ex.rate_fit
+    assert isinstance(fit, PressureRateFit)
+    return (
+        f"its friction rises with the pressure rate ({fit.slope * 1e6:.0f} ± "
+        f"{fit.slope_se * 1e6:.0f} µs as a load-cell/pressure timing skew) and the regions' "
+        "strut pressure rises with it: a timing skew, or a friction that grows with the "
+        f"pressure, and the run cannot tell them apart ({ex.why}; regions at one speed and "
+        "two CVV currents or accumulator selections would)"
+    )
 
 
 def friction_skew(
@@ -930,9 +1013,14 @@ def friction_skew(
       determined (and finds none), else ``UNALIGNED_LAG_BOUND_S`` (an assumed bound, which
       the status names).
 
-    On one accumulator selection a friction that rises with speed rises with the pressure rate
-    too: the fit cannot tell it from a skew, and removes it with the skew (the summary's level
-    is then the friction without it); the finding says so.
+    Which skew, if any, is the one ``explain_friction`` supports: where the friction grows
+    with the strut pressure, that of the pressure-rate fit of the values less the pressure
+    dependence (and a finding gives the dependence); where a skew and a pressure dependence are
+    confounded, none is removed, and the rows a skew would move by more than ``SKEW_BIAS_SE``
+    of their standard error are not "ok" (their value depends on which it is). On one
+    accumulator selection a friction that rises with speed rises with the pressure rate too:
+    the fit cannot tell it from a skew, and removes it with the skew (the summary's level is
+    then the friction without it); the finding says so.
 
     Returns the table (a copy) and a finding per direction where rows lost their "ok"."""
     out = table.copy()
@@ -945,28 +1033,78 @@ def friction_skew(
     zero_se_all = out["friction_zero_rate_se_N"].to_numpy(dtype=float).copy()
     direction_of = out["direction"].astype(str).to_numpy()
     level = f"{1.0 - SKEW_SIGNIFICANCE:.0%}"
+    explained = explain_friction(out)
     for direction in ("compression", "rebound"):
         idx = np.flatnonzero(direction_of == direction)
         if not idx.size:
             continue
         d = out.iloc[idx]
-        _, _, fit = plateau_rate_fit(d)
+        ex = explained[direction]
+        fit, pfit = ex.rate_fit, ex.pressure_fit
         rates = d["pressure_rate_N_s"].to_numpy(dtype=float)
         values = d["friction_N"].to_numpy(dtype=float)
         se = d["friction_se_N"].to_numpy(dtype=float)
-        found = isinstance(fit, PressureRateFit) and fit.skew_found()
-        if isinstance(fit, PressureRateFit):
-            moved = fit.slope * rates
+        # the skew the rows are judged by: of the fit on both where the friction depends on
+        # the pressure, of the pressure-rate fit where a skew alone explains the slope, none
+        # where the two are confounded
+        skew: tuple[float, float, float, bool, str] | None = None
+        if ex.kind == "pressure":
+            assert isinstance(pfit, PressureFrictionFit)
+            if isinstance(pfit.rate_fit, PressureRateFit):
+                skew = (
+                    pfit.rate_fit.slope,
+                    pfit.rate_fit.slope_se,
+                    pfit.rate_fit.skew_limit(),
+                    pfit.rate_fit.skew_found(),
+                    f"the pressure-rate fit of the {direction} plateau less its pressure "
+                    "dependence",
+                )
+            findings.append(_pressure_finding(direction, pfit, fit))
+        elif ex.kind != "confounded" and isinstance(fit, PressureRateFit):
+            skew = (
+                fit.slope,
+                fit.slope_se,
+                fit.skew_limit(),
+                fit.skew_found(),
+                f"the pressure-rate fit of the {direction} plateau",
+            )
+        found = skew is not None and skew[3]
+        if skew is not None:
+            moved = skew[0] * rates
             moved_all[idx] = moved
             zero_all[idx] = values - moved
-            zero_se_all[idx] = np.sqrt(se**2 + (fit.slope_se * rates) ** 2)
-        if found:
+            zero_se_all[idx] = np.sqrt(se**2 + (skew[1] * rates) ** 2)
+        if ex.kind == "confounded":
             assert isinstance(fit, PressureRateFit)
+            would = np.abs(fit.slope * rates)
+            words = _confounded_words(ex)
+            lost = 0
+            for j, i in enumerate(idx):
+                if status[i] != "ok" or would[j] <= SKEW_BIAS_SE * se[j]:
+                    continue
+                lost += 1
+                status[i] = (
+                    f"uncertain: a timing skew would move this value by {would[j]:.3g} N "
+                    f"({would[j] / se[j]:.1f} SE), a friction that grows with the pressure not "
+                    "at all; " + words
+                )
+            findings.append(
+                Finding(
+                    "warning",
+                    "friction",
+                    f"{direction}: {words}. {lost} of the {idx.size} {direction} region rows, "
+                    "whose value depends on which it is by more than their standard error, are "
+                    "not 'ok'; nothing is removed from them",
+                )
+            )
+            continue
+        if found:
+            assert skew is not None
             bound = np.abs(moved)
         elif delays_compensated:
             continue
-        elif isinstance(fit, PressureRateFit):
-            possible_s = abs(fit.slope) + fit.skew_limit()
+        elif skew is not None:
+            possible_s = abs(skew[0]) + skew[2]
             bound = possible_s * np.abs(rates)
         else:
             bound = UNALIGNED_LAG_BOUND_S * np.abs(rates)
@@ -981,19 +1119,19 @@ def friction_skew(
                     "timing skew moves it by is not either"
                 )
             elif found:
-                assert isinstance(fit, PressureRateFit)
+                assert skew is not None
                 status[i] = (
-                    f"uncertain: a load-cell/pressure timing skew of {fit.slope * 1e6:.0f} ± "
-                    f"{fit.slope_se * 1e6:.0f} µs (the pressure-rate fit of the {direction} "
-                    f"plateau) moves this value by {moved[j]:+.3g} N ({moved[j] / se[j]:+.1f} "
-                    f"SE); at zero pressure rate {zero_all[i]:.4g} ± {zero_se_all[i]:.2g} N"
+                    f"uncertain: a load-cell/pressure timing skew of {skew[0] * 1e6:.0f} ± "
+                    f"{skew[1] * 1e6:.0f} µs ({skew[4]}) moves this value by {moved[j]:+.3g} N "
+                    f"({moved[j] / se[j]:+.1f} SE); at zero pressure rate {zero_all[i]:.4g} ± "
+                    f"{zero_se_all[i]:.2g} N"
                 )
-            elif isinstance(fit, PressureRateFit):
+            elif skew is not None:
                 status[i] = (
-                    "uncertain: filter delays not compensated; the pressure-rate fit of the "
-                    f"{direction} plateau leaves a load-cell/pressure timing skew of up to "
-                    f"{possible_s * 1e6:.0f} µs possible ({level}), which may move this value by "
-                    f"up to {bound[j]:.2g} N, over its standard error {se[j]:.2g} N"
+                    f"uncertain: filter delays not compensated; {skew[4]} leaves a "
+                    f"load-cell/pressure timing skew of up to {possible_s * 1e6:.0f} µs possible "
+                    f"({level}), which may move this value by up to {bound[j]:.2g} N, over its "
+                    f"standard error {se[j]:.2g} N"
                 )
             else:
                 status[i] = (
@@ -1004,24 +1142,28 @@ def friction_skew(
                     f"error {se[j]:.2g} N"
                 )
         if found:
-            assert isinstance(fit, PressureRateFit)
+            assert skew is not None
             findings.append(
                 Finding(
                     "warning",
                     "friction",
-                    f"{direction}: the pressure-rate fit of the dynamic level finds a "
-                    f"load-cell/pressure timing skew of {fit.slope * 1e6:.0f} ± "
-                    f"{fit.slope_se * 1e6:.0f} µs"
+                    f"{direction}: {skew[4]} finds a load-cell/pressure timing skew of "
+                    f"{skew[0] * 1e6:.0f} ± {skew[1] * 1e6:.0f} µs"
                     + (
                         " (the channels' filter delays compensated)"
                         if delays_compensated
                         else " (the channels' filter delays not compensated: no filters recorded)"
                     )
+                    + (f"; {ex.why}" if ex.why else "")
                     + f"; it moves {lost} of the {idx.size} {direction} region rows by more "
                     f"than {SKEW_BIAS_SE:g}× their standard error, which are not 'ok'. "
-                    "friction_zero_rate_N gives every row at zero pressure rate (a friction "
-                    "that rises with speed rises with the rate too on one accumulator "
-                    "selection, and is removed with the skew)",
+                    "friction_zero_rate_N gives every row at zero pressure rate"
+                    + (
+                        ""
+                        if ex.kind == "pressure"
+                        else " (a friction that rises with speed rises with the rate too on one "
+                        "accumulator selection, and is removed with the skew)"
+                    ),
                 )
             )
         elif lost:
@@ -1040,6 +1182,37 @@ def friction_skew(
     out["friction_zero_rate_N"] = zero_all
     out["friction_zero_rate_se_N"] = zero_se_all
     return out, findings
+
+
+def _pressure_finding(
+    direction: str, pfit: PressureFrictionFit, rate_fit: PressureRateFit | str
+) -> Finding:
+    """The finding of a friction that grows with the strut pressure (``explain_friction``)."""
+    alone = (
+        f"; the pressure-rate fit alone would read it as a load-cell/pressure timing skew of "
+        f"{rate_fit.slope * 1e6:.0f} ± {rate_fit.slope_se * 1e6:.0f} µs"
+        if isinstance(rate_fit, PressureRateFit) and rate_fit.skew_found()
+        else ""
+    )
+    return Finding(
+        "info",
+        "friction",
+        f"{direction}: the seal friction grows with the strut pressure, "
+        f"{pfit.k_N_Pa * 1e6:.3g} ± {pfit.k_se_N_Pa * 1e6:.2g} N/MPa over p_strut "
+        f"{pfit.p_min_Pa / 1e6:.3g}-{pfit.p_max_Pa / 1e6:.3g} MPa (from {pfit.n_k} regions in "
+        f"{pfit.groups} speed groups at different pressures: CVV currents or accumulator "
+        f"selections){alone}; "
+        + (
+            f"less the pressure dependence the skew is {pfit.rate_fit.slope * 1e6:.0f} ± "
+            f"{pfit.rate_fit.slope_se * 1e6:.0f} µs"
+            + ("" if pfit.rate_fit.skew_found() else " (not significant)")
+            if isinstance(pfit.rate_fit, PressureRateFit)
+            else f"the skew is not fitted ({pfit.rate_fit})"
+        )
+        + f". The dynamic friction is stated at {pfit.p_ref_Pa / 1e6:.3g} MPa "
+        "(friction_summary dynamic_pressure_Pa, pressure_slope_N_Pa); each region's row "
+        "is its friction at its own pressure",
+    )
 
 
 def plateau_rate_fit(d: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, PressureRateFit | str]:
@@ -1167,6 +1340,276 @@ def pressure_rate_fit(
         float(mag.max()),
         slope_se,
     )
+
+
+@dataclass(frozen=True)
+class PressureFrictionFit:
+    """One direction's friction against the strut pressure, ``pressure_friction_fit``: the
+    slope k from regions at one speed and different pressures, then the level at p_ref and
+    zero pressure rate of the values less k·(p − p_ref) (``plateau_rate_fit``)."""
+
+    value: float  # the level at p_ref (and zero pressure rate where fitted) [N], signed
+    se: float  # its standard error [N]
+    p_ref_Pa: float  # the pressure the value is stated at: the plateau's median mean p_strut
+    k_N_Pa: float  # the friction's rise with the strut pressure [N/Pa]
+    k_se_N_Pa: float
+    n_k: int  # regions in speed groups of two or more, behind k
+    groups: int  # those speed groups
+    dof_k: int  # n_k − groups − 1
+    p_min_Pa: float  # the regions' smallest and largest mean p_strut
+    p_max_Pa: float
+    rate_fit: PressureRateFit | str  # of the corrected plateau: the skew, or why none
+    band: np.ndarray  # the corrected plateau (rows of the direction)
+    n: int  # regions behind the level
+
+    def pressure_found(self) -> bool:
+        """k beyond the two-sided Student-t quantile at ``PRESSURE_SIGNIFICANCE`` (dof
+        ``dof_k``) times its standard error."""
+        from scipy.special import stdtrit
+
+        t = float(stdtrit(self.dof_k, 1.0 - PRESSURE_SIGNIFICANCE / 2))
+        return abs(self.k_N_Pa) > t * self.k_se_N_Pa
+
+    def excludes(self, k_N_Pa: float) -> bool:
+        """Whether k is known well enough to rule out a slope of ``k_N_Pa`` (the same
+        quantile)."""
+        from scipy.special import stdtrit
+
+        t = float(stdtrit(self.dof_k, 1.0 - PRESSURE_SIGNIFICANCE / 2))
+        return abs(k_N_Pa - self.k_N_Pa) > t * self.k_se_N_Pa
+
+    def words(self) -> str:
+        """How the dynamic level was obtained, for ``dynamic_method``."""
+        rate = (
+            self.rate_fit.words()
+            if isinstance(self.rate_fit, PressureRateFit)
+            else f"median, {RATE_NOT_REMOVED}: {self.rate_fit}"
+        )
+        return (
+            f"level at {self.p_ref_Pa / 1e6:.3g} MPa strut pressure: friction rises "
+            f"{self.k_N_Pa * 1e6:.3g} ± {self.k_se_N_Pa * 1e6:.2g} N/MPa with the pressure "
+            f"(from {self.n_k} regions in {self.groups} speed groups at different pressures, "
+            f"p_strut {self.p_min_Pa / 1e6:.3g}-{self.p_max_Pa / 1e6:.3g} MPa, dof {self.dof_k}); "
+            f"of the values less that: {rate}"
+        )
+
+
+def _within_group_slope(
+    speed: np.ndarray, y: np.ndarray, p: np.ndarray, r: np.ndarray, se: np.ndarray
+) -> tuple[float, float, int, int, int] | str:
+    """(k, SE(k), regions, groups, dof) of ``y = g_j + k·p (+ δ·r)`` with a free level g_j
+    per speed group (``speed_groups``): k from the differences between regions at one speed
+    alone, so a friction that changes with speed (a Stribeck decay, a viscous rise) does not
+    enter it. Where the rates ``r`` differ within a group (two accumulator selections: the
+    largest |rate| of a group ``MIN_RATE_SPREAD`` times its smallest) a skew δ·r is fitted
+    with it, so that a skew between the regions at one speed is not read as a pressure
+    dependence. SE the regression's, at least the regions' own carried through; a string with
+    fewer than two groups of two or a dof under 1."""
+    groups = [g for g in speed_groups(speed, SPEED_GROUP_REL) if g.size >= 2]
+    if len(groups) < 2:
+        return "fewer than two speeds measured at two pressures or more"
+    idx = np.concatenate(groups)
+    yd = np.concatenate([y[g] - y[g].mean() for g in groups])
+    cols = [np.concatenate([p[g] - p[g].mean() for g in groups])]
+    mag = np.abs(r)
+    if any(mag[g].min() > 0 and mag[g].max() >= MIN_RATE_SPREAD * mag[g].min() for g in groups):
+        cols.append(np.concatenate([r[g] - r[g].mean() for g in groups]))
+    x = np.column_stack(cols)
+    dof = idx.size - len(groups) - x.shape[1]
+    if dof < 1 or float(cols[0] @ cols[0]) <= 0:
+        return "the regions at one speed do not differ in pressure"
+    xtx = x.T @ x
+    if np.linalg.cond(xtx) > 1e12:
+        return "the regions at one speed differ in pressure only as their rates do"
+    inv = np.linalg.inv(xtx)
+    coef = inv @ x.T @ yd
+    res = yd - x @ coef
+    s2 = float(res @ res) / dof
+    own = float(np.sqrt(np.nansum(((inv @ x.T)[0] * se[idx]) ** 2)))
+    k = float(coef[0])
+    return k, max(math.sqrt(s2 * float(inv[0, 0])), own), int(idx.size), len(groups), dof
+
+
+def pressure_friction_fit(
+    d: pd.DataFrame, fast: np.ndarray, sign: float
+) -> PressureFrictionFit | str:
+    """The strut pressure's part in one direction's friction rows ``d`` (``sign`` +1
+    compression, −1 rebound; ``fast`` the rows in the dynamic level's speed band).
+
+    A seal friction F0 + k·p_strut and a timing skew δ (an error δ·A·dp_strut/dt) both make
+    the regions' friction rise with speed in compression, where pressure and rate rise
+    together. At one speed, though, two CVV currents give two damping pressures at about one
+    rate: k is fitted from the regions' differences within their speed groups
+    (``_within_group_slope``: any dependence on speed itself drops out), and the dynamic level
+    is then the pressure-rate fit (``plateau_rate_fit``: the skew, the plateau) of the values
+    less k·(p − p_ref), p_ref the median pressure of the band, its standard error widened by
+    SE(k)·|p̄ − p_ref| of the plateau's mean pressure. A string, saying why, when the rows do
+    not determine k."""
+    values = d["friction_N"].to_numpy(dtype=float)
+    p = d["p_strut_mean_Pa"].to_numpy(dtype=float)
+    se = d["friction_se_N"].to_numpy(dtype=float)
+    speed = np.abs(d["velocity_m_s"].to_numpy(dtype=float))
+    finite = (
+        np.isfinite(values)
+        & np.isfinite(p)
+        & np.isfinite(d["pressure_rate_N_s"].to_numpy(dtype=float))
+    )
+    use = np.flatnonzero(fast & finite)
+    if use.size < MIN_PRESSURE_FIT_REGIONS:
+        return (
+            f"{use.size} region(s) with a known pressure, the fit on the strut pressure needs "
+            f"{MIN_PRESSURE_FIT_REGIONS}"
+        )
+    rates = sign * d["pressure_rate_N_s"].to_numpy(dtype=float)
+    within = _within_group_slope(speed[use], sign * values[use], p[use], rates[use], se[use])
+    if isinstance(within, str):
+        return within
+    k, k_se, n_k, groups, dof = within
+    p_ref = float(np.median(p[use]))
+    corrected = d.copy()
+    corrected["friction_N"] = values - sign * k * (p - p_ref)
+    _, band, rate_fit = plateau_rate_fit(corrected)
+    if isinstance(rate_fit, PressureRateFit):
+        value = rate_fit.value
+        p_mean = float(np.mean(p[band]))
+        level_se = math.hypot(rate_fit.se, k_se * abs(p_mean - p_ref))
+    else:
+        med, med_se, n = _median_se(corrected["friction_N"].to_numpy(dtype=float)[band])
+        value = med
+        floor = float(np.sqrt(np.nanmean(se[band] ** 2) / n)) if n else math.nan
+        level_se = max(med_se, floor) if math.isfinite(med_se) else floor
+    return PressureFrictionFit(
+        value,
+        level_se,
+        p_ref,
+        k,
+        k_se,
+        n_k,
+        groups,
+        dof,
+        float(p[use].min()),
+        float(p[use].max()),
+        rate_fit,
+        band,
+        int(rate_fit.n) if isinstance(rate_fit, PressureRateFit) else int(band.sum()),
+    )
+
+
+@dataclass(frozen=True)
+class FrictionExplanation:
+    """What one direction's friction levels, correlated with the pressure rate, are taken for
+    (``explain_friction``): ``kind`` "pressure" (a friction that grows with the strut
+    pressure, with or without a skew: ``pressure_fit``), "skew" (a timing skew alone:
+    ``rate_fit``), "confounded" (one or the other, the run cannot tell) or "none"."""
+
+    kind: str
+    rate_fit: PressureRateFit | str
+    pressure_fit: PressureFrictionFit | str
+    fast: np.ndarray  # the rows in the dynamic level's speed band
+    band: np.ndarray  # the plateau of the pressure-rate fit among them
+    why: str  # for "confounded" and "skew": what decided it
+
+
+def _pressure_slope_alone(d: pd.DataFrame, band: np.ndarray, sign: float) -> float:
+    """The slope [N/Pa] of the plateau's |friction| on its regions' pressure alone: the k a
+    friction growing with the pressure would need to explain the slope on the rate."""
+    y = sign * d["friction_N"].to_numpy(dtype=float)[band]
+    p = d["p_strut_mean_Pa"].to_numpy(dtype=float)[band]
+    ok = np.isfinite(y) & np.isfinite(p)
+    if ok.sum() < 2 or np.ptp(p[ok]) <= 0:
+        return math.nan
+    return float(np.polyfit(p[ok], y[ok], 1)[0])
+
+
+def _pressures_known(d: pd.DataFrame) -> bool:
+    """Whether the rows carry any region's mean strut pressure (``p_strut_mean_Pa``)."""
+    if "p_strut_mean_Pa" not in d.columns:
+        return False
+    return bool(np.isfinite(d["p_strut_mean_Pa"].to_numpy(dtype=float)).any())
+
+
+def explain_friction(table: pd.DataFrame) -> dict[str, FrictionExplanation]:
+    """Per direction of the friction rows, which explanation of friction that correlates with
+    the pressure rate across regions the run supports; one rule for the summary
+    (``friction_summary``) and the rows (``friction_skew``):
+
+    * regions at one speed and different pressures give a pressure dependence
+      (``pressure_friction_fit``): "pressure" (the friction is real; a skew only as far as the
+      pressure-rate fit of the values less it finds one);
+    * the pressure-rate fit (``plateau_rate_fit``) finds a skew, and either those regions rule
+      out the slope on the pressure a friction would need to give it (the plateau's |friction|
+      on its pressure alone, ``_pressure_slope_alone``), or the other direction's pressure-rate
+      fit finds the same skew (within t·√(SE₁² + SE₂²)): "skew". A skew moves both directions'
+      signed friction by one δ·rate; a friction that grows with the pressure makes the
+      rebound's magnitude fall with its rate (the pressure falls as the rebound speed grows),
+      the opposite sign of slope;
+    * the pressure-rate fit finds a slope the run cannot attribute: "confounded" (rows
+      without the regions' pressures, ``p_strut_mean_Pa`` all NaN, as tables made before
+      they were kept: "skew", as they were judged then);
+    * else "none" (no slope: the rows stand as the compensation leaves them)."""
+    out: dict[str, FrictionExplanation] = {}
+    parts: dict[str, tuple[pd.DataFrame, np.ndarray, np.ndarray, Any, Any]] = {}
+    for direction, sign in (("compression", 1.0), ("rebound", -1.0)):
+        d = table[table["direction"] == direction]
+        fast, band, rate_fit = plateau_rate_fit(d)
+        pfit: PressureFrictionFit | str = (
+            pressure_friction_fit(d, fast, sign)
+            if _pressures_known(d)
+            else "the regions' pressures are not known"
+        )
+        parts[direction] = (d, fast, band, rate_fit, pfit)
+    for direction, other in (("compression", "rebound"), ("rebound", "compression")):
+        d, fast, band, rate_fit, pfit = parts[direction]
+        sign = 1.0 if direction == "compression" else -1.0
+        other_fit = parts[other][3]
+        kind, why = "none", ""
+        if isinstance(pfit, PressureFrictionFit) and pfit.pressure_found():
+            kind = "pressure"
+        elif isinstance(rate_fit, PressureRateFit) and rate_fit.skew_found():
+            agree = (
+                isinstance(other_fit, PressureRateFit)
+                and other_fit.skew_found()
+                and abs(other_fit.slope - rate_fit.slope)
+                <= math.hypot(rate_fit.skew_limit(), other_fit.skew_limit())
+            )
+            needed = _pressure_slope_alone(d, band, sign)
+            if not _pressures_known(d):
+                kind = "skew"  # rows from before the pressures were kept: not weighed
+            elif isinstance(pfit, PressureFrictionFit) and pfit.excludes(needed):
+                kind, why = (
+                    "skew",
+                    f"the regions at one speed and different pressures give "
+                    f"{pfit.k_N_Pa * 1e6:.2g} ± {pfit.k_se_N_Pa * 1e6:.2g} N/MPa, which rules "
+                    f"out the {needed * 1e6:.2g} N/MPa a friction growing with the pressure "
+                    "would need",
+                )
+            elif agree:
+                assert isinstance(other_fit, PressureRateFit)
+                kind, why = (
+                    "skew",
+                    f"the {other} regions find the same skew ({other_fit.slope * 1e6:.0f} ± "
+                    f"{other_fit.slope_se * 1e6:.0f} µs), which a friction growing with the "
+                    "pressure would not give",
+                )
+            else:
+                kind = "confounded"
+                why = (
+                    f"the regions at one speed and different pressures give "
+                    f"{pfit.k_N_Pa * 1e6:.2g} ± {pfit.k_se_N_Pa * 1e6:.2g} N/MPa, which does "
+                    f"not rule out the {needed * 1e6:.2g} N/MPa a friction growing with the "
+                    "pressure would need"
+                    if isinstance(pfit, PressureFrictionFit)
+                    else f"no pressure dependence can be fitted apart from it: {pfit}"
+                ) + (
+                    f"; the {other} regions do not find the same skew"
+                    + (
+                        f" ({other_fit.slope * 1e6:.0f} ± {other_fit.slope_se * 1e6:.0f} µs)"
+                        if isinstance(other_fit, PressureRateFit)
+                        else f" ({other_fit})"
+                    )
+                )
+        out[direction] = FrictionExplanation(kind, rate_fit, pfit, fast, band, why)
+    return out
 
 
 BREAKAWAY_COLUMNS = [

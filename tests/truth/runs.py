@@ -58,6 +58,15 @@ FLAT_FRICTION = replace(
 #: the "*-skew" runs' pressures read this much later than the load cell [s], unrecorded
 PRESSURE_SKEW_S = 0.6e-3
 
+#: (compression, rebound) [N/Pa]: the "*-pressure-friction" runs' seal friction grows by this
+#: times p_strut (4 and 6 N/MPa: +24 N and +36 N at 6 MPa over the flat 48 / 72 N)
+FRICTION_PRESSURE_N_PA = (4e-6, 6e-6)
+#: the flat-friction strut whose friction grows with the strut pressure
+PRESSURE_FRICTION = replace(FLAT_FRICTION, friction_pressure_N_Pa=FRICTION_PRESSURE_N_PA)
+#: the damping sweep of the pressure-friction runs: three currents (three damping pressures at
+#: each speed), speeds over the dynamic friction's band
+PRESSURE_FRICTION_VELOCITIES = (0.05, 0.09, 0.13, 0.18, 0.24, 0.30, 0.37, 0.45)
+
 #: the "friction-2k-repeats-zero-drift" run's load-cell zero rises by this [N/s] (1 N/s:
 #: 3.7 N between a stroke and its repeat, 15 N over the run) ...
 LOAD_CELL_DRIFT_N_S = 1.0
@@ -202,6 +211,22 @@ SPECS: dict[str, Spec] = {
     # 2nd-order 350 Hz by 1.44 ms, uncompensated
     "friction-2k-flat-no-calibration": Spec(
         P.friction_plan, 2000.0, Artefacts(calibration_record=False), 32, FLAT_FRICTION
+    ),
+    # a seal friction that grows with the strut pressure, on a sweep at three currents; and a
+    # pure skew (0.6 ms) on the same sweep with a flat friction
+    "damping-2k-pressure-friction": Spec(
+        lambda: P.damping_plan(velocities=PRESSURE_FRICTION_VELOCITIES),
+        2000.0,
+        REAL,
+        37,
+        PRESSURE_FRICTION,
+    ),
+    "damping-2k-flat-skew": Spec(
+        lambda: P.damping_plan(velocities=PRESSURE_FRICTION_VELOCITIES),
+        2000.0,
+        Artefacts(pressure_skew_s=PRESSURE_SKEW_S),
+        38,
+        FLAT_FRICTION,
     ),
     # the same with two strokes each way: too few for a fit on the pressure rate
     "damping-2k-flat-two-speeds-no-calibration": Spec(

@@ -1,0 +1,157 @@
+"""Seal friction that grows with the strut pressure, against a timing skew of the load cell
+and the pressure, on runs of the independent truth strut (``tests/truth``).
+
+Friction is load cell − p_strut·A. Across a sweep, a friction F0 + k·p_strut and a skew δ
+(an error δ·A·dp_strut/dt) both rise with speed in compression; at one speed, the three CVV
+currents of a damping sweep give three damping pressures at about one pressure rate, which
+tells them apart. The runs (``runs.PRESSURE_FRICTION_VELOCITIES`` at 0, 0.75 and 1.5 A, on
+accumulator 1, flat Coulomb friction 48 / 72 N):
+
+* ``damping-2k-pressure-friction``: the friction grows by 4 N/MPa (compression) and 6 N/MPa
+  (rebound) with p_strut (``runs.FRICTION_PRESSURE_N_PA``), no skew. Read as a skew before
+  this fit, its rows lost their "ok" and their zero-rate values removed a real friction;
+* ``damping-2k-flat-skew``: no pressure dependence, the pressures read 0.6 ms late (a pure
+  skew), which must still be found and removed.
+
+The single-current ``friction-2k-flat-skew`` run (rates and pressures rise together, one
+current) is in ``test_independent_friction_skew.py``: there the rebound's slope, of the same
+sign and size as the compression's, decides for the skew.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tests.analysis import _independent as T
+from tests.truth import runs
+
+#: an "ok" row misses when it is further than this many of its SE from the truth ...
+OK_SE = 4.0
+#: ... and further than this [N]
+OK_N = 0.5
+#: a fitted value holds its truth within this many of its standard errors
+WITHIN_SE = 3.0
+
+
+def _truth(run, an) -> tuple[np.ndarray, np.ndarray]:
+    """(true friction [N], true p_strut [Pa]) of every friction row over its region."""
+    regions = an.regions.set_index("region") if "region" in an.regions.columns else an.regions
+    out_f, out_p = [], []
+    for r in an.friction.itertuples(index=False):
+        reg = regions.loc[int(r.region)]
+        f, p = run.friction_truth(float(reg["t_start_s"]), float(reg["t_end_s"]))
+        out_f.append(f)
+        out_p.append(p)
+    return np.asarray(out_f), np.asarray(out_p)
+
+
+def _misses(table: pd.DataFrame, truth: np.ndarray) -> list[str]:
+    ok = T.claims_ok(table)
+    err = table["friction_N"].to_numpy(dtype=float) - truth
+    se = table["friction_se_N"].to_numpy(dtype=float)
+    return [
+        f"{v * 1e3:+.0f} mm/s {c:.2f} A: {e:+.2f} N ({e / s:+.1f} SE)"
+        for v, c, e, s, o in zip(
+            table["velocity_m_s"], table["cvv_current_A"], err, se, ok, strict=True
+        )
+        if o and abs(e) > OK_SE * s and abs(e) > OK_N
+    ]
+
+
+def test_pressure_friction_rows_stay_ok_and_right(tmp_path_factory):
+    run, an = T.analysed("damping-2k-pressure-friction", tmp_path_factory)
+    table = an.friction
+    truth, _ = _truth(run, an)
+    assert not _misses(table, truth)
+    speed = np.abs(table["velocity_m_s"].to_numpy(dtype=float))
+    band = (speed >= 0.04) & (speed <= 0.5)
+    assert band.sum() >= 40
+    ok = T.claims_ok(table)
+    # none of them is taken for a skew: all in the band keep their "ok"
+    assert ok[band].all(), table.loc[band & ~ok, "status"].tolist()
+    # the premise: the friction really grows with the pressure (8-20 N over the sweep)
+    for direction in ("compression", "rebound"):
+        mine = truth[(table["direction"] == direction).to_numpy() & band]
+        assert np.ptp(mine) > 5.0
+    # no row's zero-rate value removes the friction: it stays within its ± of the truth
+    zero = table["friction_zero_rate_N"].to_numpy(dtype=float)
+    zero_se = table["friction_zero_rate_se_N"].to_numpy(dtype=float)
+    z = (zero[band] - truth[band]) / np.hypot(zero_se[band], 0.5)
+    assert (np.abs(z) <= OK_SE).all(), z
+
+
+def test_pressure_dependence_is_found_with_the_true_slope(tmp_path_factory):
+    run, an = T.analysed("damping-2k-pressure-friction", tmp_path_factory)
+    summary = an.friction_summary.set_index("direction")
+    said = [f.message for f in an.findings if f.topic == "friction"]
+    for direction, k_true in zip(
+        ("compression", "rebound"), runs.FRICTION_PRESSURE_N_PA, strict=True
+    ):
+        row = summary.loc[direction]
+        k, k_se = float(row["pressure_slope_N_Pa"]), float(row["pressure_slope_se_N_Pa"])
+        assert abs(k - k_true) <= WITHIN_SE * k_se, (direction, k, k_se)
+        assert k_se < 0.25 * k_true
+        # the finding states it in N/MPa with its ±, which hold the truth
+        m = [
+            re.search(r"grows with the strut pressure, (-?[\d.]+) ± ([\d.]+) N/MPa", s)
+            for s in said
+            if s.startswith(f"{direction}: the seal friction grows")
+        ]
+        assert m and m[0], said
+        value, pm = float(m[0].group(1)), float(m[0].group(2))
+        assert abs(value - k_true * 1e6) <= WITHIN_SE * pm
+        # the dynamic level is stated at a pressure, and holds the truth there
+        p_ref = float(row["dynamic_pressure_Pa"])
+        sign = 1.0 if direction == "compression" else -1.0
+        branch = run.strut.friction_compression if sign > 0 else run.strut.friction_rebound
+        level = sign * (branch.coulomb_N + k_true * p_ref)
+        assert row["dynamic_status"] == "ok"
+        assert abs(float(row["dynamic_N"]) - level) <= WITHIN_SE * float(row["dynamic_se_N"]) + 0.5
+        assert f"{p_ref / 1e6:.3g} MPa" in str(row["dynamic_method"])
+    assert not any("finds a load-cell/pressure timing skew" in s for s in said), said
+
+
+def test_a_pure_skew_on_the_same_sweep_is_still_a_skew(tmp_path_factory):
+    """Three currents, flat friction, pressures 0.6 ms late: no pressure dependence is found,
+    the skew is, within 3 of its SE, and the rows' zero-rate values hold the truth."""
+    run, an = T.analysed("damping-2k-flat-skew", tmp_path_factory)
+    table = an.friction
+    truth, _ = _truth(run, an)
+    assert not _misses(table, truth)
+    summary = an.friction_summary.set_index("direction")
+    assert summary["pressure_slope_N_Pa"].isna().all()
+    said = [f.message for f in an.findings if f.topic == "friction"]
+    assert not any("grows with the strut pressure" in s for s in said), said
+    skews = [
+        re.search(r"timing skew of (-?\d+) ± (\d+) µs", s)
+        for s in said
+        if "finds a load-cell/pressure timing skew" in s
+    ]
+    assert len(skews) == 2, said
+    for m in skews:
+        assert m
+        assert abs(float(m.group(1)) - runs.PRESSURE_SKEW_S * 1e6) <= WITHIN_SE * float(m.group(2))
+    speed = np.abs(table["velocity_m_s"].to_numpy(dtype=float))
+    band = (speed >= 0.04) & (speed <= 0.5)
+    zero = table["friction_zero_rate_N"].to_numpy(dtype=float)[band]
+    zero_se = table["friction_zero_rate_se_N"].to_numpy(dtype=float)[band]
+    assert (np.abs(zero - truth[band]) <= OK_SE * zero_se + OK_N).all()
+    for direction in ("compression", "rebound"):
+        assert summary.loc[direction, "dynamic_status"] == "ok"
+
+
+@pytest.mark.parametrize("name", ["damping-2k-pressure-friction", "damping-2k-flat-skew"])
+def test_truth_traces_are_those_of_the_run(tmp_path_factory, name):
+    """The truth the tests take: the mean friction over a region is the strut's at the true
+    pressure (a check of the truth traces, not of the analysis)."""
+    run = runs.get(name, tmp_path_factory)
+    w = run.windows()[3]
+    f, p = run.friction_truth(w.t_start_s, w.t_end_s)
+    sign = 1.0 if w.direction == "compression" else -1.0
+    k = run.strut.friction_pressure_N_Pa[0 if sign > 0 else 1]
+    flat = run.strut.friction_compression if sign > 0 else run.strut.friction_rebound
+    assert f == pytest.approx(sign * (flat.coulomb_N + k * p), abs=0.05)
