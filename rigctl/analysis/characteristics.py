@@ -1572,8 +1572,9 @@ def explain_friction(table: pd.DataFrame) -> dict[str, FrictionExplanation]:
                 and abs(other_fit.slope - rate_fit.slope)
                 <= math.hypot(rate_fit.skew_limit(), other_fit.skew_limit())
             )
-            needed = _pressure_slope_alone(d, band, sign)
-            if not _pressures_known(d):
+            known = _pressures_known(d)
+            needed = _pressure_slope_alone(d, band, sign) if known else math.nan
+            if not known:
                 kind = "skew"  # rows from before the pressures were kept: not weighed
             elif isinstance(pfit, PressureFrictionFit) and pfit.excludes(needed):
                 kind, why = (

@@ -155,3 +155,65 @@ def test_truth_traces_are_those_of_the_run(tmp_path_factory, name):
     k = run.strut.friction_pressure_N_Pa[0 if sign > 0 else 1]
     flat = run.strut.friction_compression if sign > 0 else run.strut.friction_rebound
     assert f == pytest.approx(sign * (flat.coulomb_N + k * p), abs=0.05)
+
+
+def _one_current_table(direction: str, friction: np.ndarray, rates: np.ndarray, p: np.ndarray):
+    from rigctl.analysis.characteristics import FRICTION_COLUMNS
+
+    n = rates.size
+    sign = 1.0 if direction == "compression" else -1.0
+    return pd.DataFrame(
+        {
+            "direction": direction,
+            "velocity_m_s": sign * np.linspace(0.05, 0.45, n),
+            "friction_N": sign * friction,
+            "friction_std_N": 3.0,
+            "friction_se_N": 0.1,
+            "n_used": 800,
+            "n_rejected": 0,
+            "cvv_current_A": 1.0,
+            "accumulators": "1",
+            "region": np.arange(n),
+            "t_start_s": np.arange(n, dtype=float),
+            "status": "ok",
+            "pressure_rate_N_s": sign * rates,
+            "rate_error_N": np.nan,
+            "friction_zero_rate_N": np.nan,
+            "friction_zero_rate_se_N": np.nan,
+            "p_strut_mean_Pa": p,
+        },
+        columns=FRICTION_COLUMNS,
+    )
+
+
+def test_one_current_one_direction_says_confounded_and_removes_nothing():
+    """Compression alone, one current: the pressure rises in proportion to the rate
+    (p = 5 MPa + 200 Pa per N/s), and the friction 40 N + 5 N/MPa·p (written here) is as
+    well a 1 ms skew on a 65 N level. Nothing tells them apart: the rows a skew would move
+    lose their "ok" with a status that says so, no zero-rate value is offered, no skew or
+    pressure dependence is claimed, and the level at zero rate is stated at 5 MPa."""
+    from rigctl.analysis.characteristics import (
+        breakaway_table,
+        friction_skew,
+        friction_summary,
+    )
+
+    rates = np.linspace(1e3, 16e3, 8)
+    p = 5e6 + 200.0 * rates
+    friction = 40.0 + 5e-6 * p + np.array([0.05, -0.05, 0.0, 0.05, -0.05, 0.0, 0.05, -0.05])
+    table = _one_current_table("compression", friction, rates, p)
+    out, findings = friction_skew(table, delays_compensated=True)
+    statuses = out["status"].tolist()
+    assert all(s.startswith("uncertain: a timing skew would move") for s in statuses[1:])
+    assert "cannot tell them apart" in statuses[-1]
+    assert out["friction_zero_rate_N"].isna().all()
+    said = [f.message for f in findings]
+    assert len(said) == 1 and "cannot tell them apart" in said[0]
+    assert "nothing is removed" in said[0]
+    summary, _ = friction_summary(table, breakaway_table(None), True, True)
+    row = summary.set_index("direction").loc["compression"]
+    assert np.isnan(row["pressure_slope_N_Pa"])
+    assert row["dynamic_pressure_Pa"] == pytest.approx(5e6, rel=1e-3)
+    # the friction at 5 MPa, whichever explanation: 40 + 25 N
+    assert row["dynamic_N"] == pytest.approx(65.0, abs=0.2)
+    assert "whichever explains the slope" in str(row["dynamic_method"])
