@@ -67,6 +67,24 @@ step from the joint solution on its residuals alone, in the parameters it determ
   times that transducer's stated noise SD (the run's calibration record; without one the run
   is not judged so, and the message says the RMS only) is one the model cannot follow: left
   out (misfit² = RMS² − noise²: at 3x the model's error has 8 times the noise's variance).
+  What the misfit most likely is, is read from its shape (``_misfit_shape``): the worst
+  channel's residual (fitted on its own) is regressed, with the fitted parameters' Jacobian
+  columns free, on one candidate shape at a time, from the model at the joint solution:
+  its pressures' sensitivity to the *gas volume* at the charge position, ∂p/∂ln V0 (a gas
+  volume, piston area or oil compliance off: a stiffness error; one more model run), its
+  *thermal part* p·(1 − T_w/T) (the pressure its gas's heating adds: a gas whose heating
+  on compression is not the model's nitrogen, e.g. an ideal gas with γ = 1.4, whose
+  isentropic exponent is 1.40 where BWR nitrogen's is 1.49 at 5 MPa and 20 °C, scales it, and
+  no τ takes that out), the *measured pressure's rate* (a time shift between pressure and
+  displacement) and a *constant* (a transducer zero). The shape that takes the largest
+  fraction R² = 1 − Σe²/Σr² of the residual is named, with its coefficient and the others'
+  R²; under ``MIN_SHAPE_R2`` none is, and under ``SINGLE_SHAPE_SHARE`` of what all shapes
+  take together (two misfits at once) it is said to be more than one, with each R². The
+  samples where the model's strut side cavitates (its nominal damping's doing: its gas then
+  does not follow the piston) are left out of this comparison and counted. On an
+  independent bench's run (ideal N₂, γ = 1.4, τ = 4 s, 5 MPa) the thermal part took 99 % of
+  the residual (the gas volume 97 %), coefficient 0.19: the run's thermal part is
+  (1 − 0.19) of the model's, an exponent 1 + 0.81·0.49 ≈ 1.39;
   On the channel of an accumulator whose charge these runs leave at its nominal (closed and at
   rest, say) the residual's mean is taken out first: that level is the nominal charge's
   error, not the model's (a sealed accumulator 2 at 6.55 MPa against 6.5 vetoed the charge of
@@ -158,6 +176,14 @@ MAX_SCALE = 3.0
 #: samples, ``DECIMATE``: the transducers' low-pass leaves their noise there nearly
 #: uncorrelated) exceeds this: more than half of each residual is carried into the next
 SYSTEMATIC_RHO1 = 0.5
+#: a misfit shape (``_misfit_shape``) is named when it takes at least this fraction of the
+#: residual's sum of squares (with the fitted parameters free): more than half of the misfit
+MIN_SHAPE_R2 = 0.5
+#: one shape is named alone when it takes at least this share of what all the shapes together
+#: take (``_misfit_shape``); else the misfit is said to be more than one, with each's R²
+SINGLE_SHAPE_SHARE = 0.8
+#: relative step of the gas volume for the pressures' sensitivity to it (``_misfit_shape``)
+_VOLUME_STEP = 1e-3
 #: where a channel's noise SD comes from when the run states it
 STATED = "calibration record"
 #: model evaluations the fit may take (each runs every spring run through the model once)
@@ -376,6 +402,12 @@ def identify_gas(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     kept_checks = [c for c in checks if c.index not in {d.index for d in drop}]
     drop += _to_leave_out(_against_others(fit, kept_checks), "estimates")
     if drop:
+        drop = [
+            replace(c, systematic=c.systematic + _misfit_shape(fit, c, nominal))
+            if c.ratio > MAX_NOISE_RATIO and c.systematic.endswith("not noise")
+            else c
+            for c in drop
+        ]
         left_out += [_left_out(c, fit, nominal) for c in drop]
         gone = {c.name for c in drop}
         kept = [s for s in active if s.run.name not in gone]
@@ -769,8 +801,11 @@ class _RunCheck:
     chi2: float = math.nan
     dof: int = 0
     p: float = math.nan
-    #: words for the worst channel's residual when far beyond the noise (``_systematic_words``)
+    #: words for the worst channel's residual when far beyond the noise (``_systematic_words``,
+    #: and for a run left out for it, ``_misfit_shape``'s)
     systematic: str = ""
+    #: the worst channel (an index into the fit's rows' channels; -1: none judged)
+    worst_channel: int = -1
 
 
 def _run_checks(fit: _Fit) -> list[_RunCheck]:
@@ -785,6 +820,7 @@ def _run_checks(fit: _Fit) -> list[_RunCheck]:
         channel = fit.rows.channel[mask]
         ratio, worst, rms_all = math.nan, "", float(np.sqrt(np.mean(own.r**2)))
         systematic = ""
+        worst_channel = -1
         for c in np.unique(channel):
             part = own.r[channel == c]
             k = fit.rows.channel_name[c].rsplit(" ", 1)[1]
@@ -802,12 +838,13 @@ def _run_checks(fit: _Fit) -> list[_RunCheck]:
                     f"{noise / 1e3:.3g} kPa ({fit.rows.noise_source[c]})"
                 )
                 systematic = _systematic_words(part, ratio)
+                worst_channel = int(c)
         if not worst:
             worst = f"RMS {rms_all / 1e3:.3g} kPa (no noise in the calibration record)"
         out.append(
             _RunCheck(
                 i, s.run.name, own.cols, own.value, own.cov, rms_all, ratio, worst,
-                systematic=systematic,
+                systematic=systematic, worst_channel=worst_channel,
             )
         )  # fmt: skip
     return out
@@ -832,6 +869,161 @@ def _systematic_words(r: np.ndarray, ratio: float) -> str:
         f", far beyond the noise and systematic (lag-one autocorrelation {rho:.2f}, over "
         f"{SYSTEMATIC_RHO1:g}): a misfit of the model, not noise"
     )
+
+
+def _model_trace(s: _Series, params: Any, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The model's gas pressure [Pa gauge] and temperature [K] of accumulator ``k`` and its
+    strut-side cavity volume [m³] at the run's decimated samples (as ``_model_pressures``)."""
+    from rigctl.analysis.model_comparison import SAFE_VALVE1_OPEN, SAFE_VALVE2_OPEN
+    from rigctl.model.strut import StrutModel
+
+    model = StrutModel(params)
+    state = model.initial_state(
+        valve1=SAFE_VALVE1_OPEN, valve2=SAFE_VALVE2_OPEN, displacement_m=float(s.x[0])
+    )
+    result, _ = model.run(state, s.t, s.x, s.current, s.valve1, s.valve2)
+    p = np.asarray(result.p_acc1 if k == 1 else result.p_acc2, dtype=float)
+    temp = np.asarray(result.T_gas1 if k == 1 else result.T_gas2, dtype=float)
+    cavity = np.asarray(result.cavity_volume, dtype=float)
+    return p[s.pick], temp[s.pick], cavity[s.pick]
+
+
+def _isentropic_exponent(params: Any, k: int) -> float:
+    """κ = −(v/p)·(∂p/∂v)_s = −(v/p)·[(∂p/∂v)_T − T·(∂p/∂T)_v²/cv] of the model's nitrogen
+    (BWR) at accumulator ``k``'s charge state (1.4 for an ideal diatomic gas; 1.49 for
+    nitrogen at 5 MPa gauge and 20 °C by Span et al., J. Phys. Chem. Ref. Data 29, 2000)."""
+    from rigctl.model import nitrogen as n2
+
+    p = getattr(params, f"acc{k}_charge_pressure_Pa") + params.atmospheric_pressure_Pa
+    temp = params.charge_temperature_K
+    v = n2.specific_volume_s(p, temp)
+    dpdt = n2.dp_dT_s(v, temp)
+    return float(-(v / p) * (n2.dp_dv_s(v, temp) - temp * dpdt**2 / n2.cv_s(v, temp)))
+
+
+def _misfit_shape(fit: _Fit, check: _RunCheck, nominal: Any) -> str:
+    """Words for what the worst channel's misfit most likely is, from its shape (module
+    docstring: isothermal swing, thermal part, time shift, constant); "" when it cannot be
+    read (no channel judged, too few samples)."""
+    c = check.worst_channel
+    if c < 0:
+        return ""
+    s = fit.series[check.index]
+    name = fit.rows.channel_name[c].rsplit(" ", 1)[1]
+    k = int(name[len("p_acc")])
+    mask = fit.rows.run == check.index
+    own = _determined(fit, mask)
+    sel = fit.rows.channel[mask] == c
+    r = own.r[sel]
+    jac = fit.jac[mask][sel][:, own.cols]
+    rate = fit.rows.rate[mask][sel]
+    params = nominal.replace(dict(zip(fit.free, map(float, fit.value), strict=True)))
+    p_gauge, temp, cavity = _model_trace(s, params, k)
+    ok = np.isfinite(s.meas[k])
+    p_abs = p_gauge[ok] + params.atmospheric_pressure_Pa
+    temp, cavity = temp[ok], cavity[ok]
+    if not (p_abs.size == r.size and np.isfinite(temp).all()):
+        return ""
+    keep = cavity <= 0.0
+    iso = p_abs * params.ambient_temperature_K / temp
+    vol_name = f"acc{k}_gas_volume_m3"
+    vol = getattr(params, vol_name)
+    bigger = params.replace({vol_name: vol * (1.0 + _VOLUME_STEP)})
+    # the pressures' sensitivity to the gas volume, d p / d ln V0: a stiffness error
+    p_vol = (_model_trace(s, bigger, k)[0][ok] - p_gauge[ok]) / _VOLUME_STEP
+    shapes = {
+        "volume": p_vol,
+        "thermal": p_abs - iso,
+        "lag": rate,
+        "offset": np.ones_like(r),
+    }
+    r, jac = r[keep], jac[keep]
+    if r.size <= jac.shape[1] + 1:
+        return ""
+    total = float(r @ r)
+    fits: dict[str, tuple[float, float]] = {}
+    for key, shape in shapes.items():
+        x = np.column_stack([jac, shape[keep]])
+        norm = np.linalg.norm(x, axis=0)
+        norm[norm == 0] = 1.0
+        coef = np.linalg.lstsq(x / norm, r, rcond=None)[0] / norm
+        e = r - x @ coef
+        fits[key] = (1.0 - float(e @ e) / total, float(coef[-1]))
+    x_all = np.column_stack([jac] + [shape[keep] for shape in shapes.values()])
+    norm_all = np.linalg.norm(x_all, axis=0)
+    norm_all[norm_all == 0] = 1.0
+    coef_all = np.linalg.lstsq(x_all / norm_all, r, rcond=None)[0] / norm_all
+    e_all = r - x_all @ coef_all
+    r2_all = 1.0 - float(e_all @ e_all) / total
+    best = max(fits, key=lambda key: fits[key][0])
+    r2, coef = fits[best]
+    others = ", ".join(f"{_SHAPE_NAMES[key]} {fits[key][0]:.2f}" for key in fits if key != best)
+    cavitates = int((~keep).sum())
+    note = (
+        f"; {cavitates} sample(s) where the model's strut side cavitates (its nominal damping; "
+        "its gas does not follow the piston there) left out of this comparison"
+        if cavitates
+        else ""
+    )
+    if r2 < MIN_SHAPE_R2:
+        return (
+            f"; its shape is no one of the misfits weighed (R² of the residual, with the fitted "
+            f"parameters free: {_SHAPE_NAMES[best]} {r2:.2f}, {others}; each under "
+            f"{MIN_SHAPE_R2:g}){note}"
+        )
+    if r2 < SINGLE_SHAPE_SHARE * r2_all:
+        # the shapes are far from orthogonal to each other and to the fitted parameters'
+        # columns, so the joint coefficients are not each misfit's size: only the R² are said
+        return (
+            f"; its shape is more than one of the misfits weighed: alone each takes R² "
+            f"{_SHAPE_NAMES[best]} {r2:.2f}, {others}; all together {r2_all:.2f} (with the "
+            f"fitted parameters free): check the gas volume at the charge position ({vol_name} "
+            f"= {vol * 1e3:.4g} l), the piston area, the oil compliance and that the gas is "
+            f"nitrogen{note}"
+        )
+    head = f"; most likely, from its shape (R² {r2:.2f} of the residual, with the fitted "
+    head += f"parameters free; {others}): "
+    if best == "thermal":
+        kappa = _isentropic_exponent(params, k)
+        words = (
+            f"the gas heats {'less' if coef > 0 else 'more'} on compression than the model's "
+            f"nitrogen: the run's thermal part of the pressure (the pressure above the "
+            f"isothermal one at the same gas volume) is {1 - coef:.0%} of the model's, an "
+            f"isentropic exponent of about {1 + (1 - coef) * (kappa - 1):.3g} "
+            f"against BWR nitrogen's {kappa:.3g} at the charge state, which no τ takes out: "
+            "check that the accumulator gas is nitrogen (a bench or simulator with an ideal "
+            "gas of γ = 1.4 gives this) and the energy equation's heat capacity"
+        )
+    elif best == "volume":
+        compliance = params.oil_volume_m3 / params.oil_bulk_modulus_Pa
+        words = (
+            f"a stiffness error: the run's pressures follow a gas volume {-coef:+.1%} "
+            f"against the model's {vol * 1e3:.4g} l at the charge position: check the gas "
+            f"volume at the charge position ({vol_name} = {vol * 1e3:.4g} l), the "
+            f"piston area ({params.piston_area_m2 * 1e6:.6g} mm²) and the oil compliance "
+            f"(oil_volume_m3 / oil_bulk_modulus_Pa = {compliance * 1e18:.4g} mm³/MPa)"
+        )
+    elif best == "lag":
+        words = (
+            f"a time shift: the measured pressure {'lags' if coef > 0 else 'leads'} the model "
+            f"by {abs(coef) * 1e3:.3g} ms (the residual follows its rate): check the pressure "
+            "transducer's and the displacement's filters against the calibration record"
+        )
+    else:
+        words = (
+            f"a constant: the transducer reads {-coef / 1e3:+.4g} kPa against the model "
+            "throughout: check its zero"
+        )
+    return head + words + note
+
+
+#: the candidate misfit shapes of ``_misfit_shape``, in words
+_SHAPE_NAMES = {
+    "volume": "gas volume (stiffness)",
+    "thermal": "thermal part (the gas's heating)",
+    "lag": "pressure rate (a time shift)",
+    "offset": "a constant (a zero)",
+}
 
 
 def _noise_limited_rel_se(fit: _Fit) -> np.ndarray:
