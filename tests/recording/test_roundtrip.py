@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from hypothesis.extra import numpy as hnp
 from mcap.reader import make_reader
 
 from rigctl.errors import RecordingError
-from rigctl.recording import RunWriter, load_run
+from rigctl.recording import RunWriter, _writer, load_run
 from rigctl.recording.schema import (
     COMMANDS_TOPIC,
     EVENTS_TOPIC,
@@ -322,14 +323,19 @@ def test_any_block_round_trips(tmp_path_factory, values, seq0, small, blocks):
     samples["seq"] = (seq0 + np.arange(n)) % 2**32
     samples["valve1"], samples["valve2"], samples["flags"] = small
     path = tmp_path_factory.mktemp("prop") / "run.mcap"
-    # 10 ms chunks: blocks are cut at chunk boundaries (300 samples at 4 kHz span 75 ms)
-    with RunWriter(path, chunk_duration_s=0.01) as writer:
+    # 10 ms chunks: blocks are cut at chunk boundaries (300 samples at 4 kHz span 75 ms). The
+    # writer also closes a chunk after 10 ms of wall time, and then takes everything it holds
+    # when no block came meanwhile (a stalled bench): the wall clock stands still here, so
+    # that what is tested is the DAQ-time rule, on a loaded machine too
+    with (
+        mock.patch.object(_writer, "_wall_clock", lambda: 0.0),
+        RunWriter(path, chunk_duration_s=0.01) as writer,
+    ):
         for part in np.array_split(samples, blocks):
             writer.write_samples(part, part["daq_time_ns"] + 7)
     run = load_run(path)
     assert len(run.samples) == n
-    # at least one chunk per 10 ms of DAQ time (more if a slow machine let 10 ms of wall time
-    # pass between two blocks: the writer also closes chunks on the wall clock)
+    # at least one chunk per 10 ms of DAQ time
     assert run.chunk_count >= len(np.unique((samples["daq_time_ns"] - 2**62) // 10_000_000))
     for name in SAMPLE_DTYPE.names or ():
         got = run.samples[name].to_numpy()
