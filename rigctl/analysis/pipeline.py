@@ -81,7 +81,7 @@ from rigctl.analysis.regions import (
     region_explainer,
     velocity_ripple,
 )
-from rigctl.analysis.rest import GasRest, check_charge, gas_rests
+from rigctl.analysis.rest import GasRest, ValveHistory, check_charge, gas_rests
 from rigctl.analysis.spring_stream import SpringStream
 from rigctl.errors import AnalysisError
 from rigctl.model.params import StrutParams
@@ -1487,6 +1487,7 @@ def characterise_in_blocks(
     drops: list[tuple[float, float]] = []  # the pressure drop of each rest (fv.rest_drops)
     slopes: list[RegionSlope] = []  # the load cell on p_strut·A, per region (force_scale)
     rests: list[GasRest] = []  # each accumulator's gas reading at each rest (rest.gas_rests)
+    valves_seen = ValveHistory()  # the valves followed through the blocks (rest.gas_rests)
     n_regions = 0
     largest = 0
     for k, block in enumerate(iter_samples(path, cuts_s=cuts, overlap_s=overlap + lookback)):
@@ -1507,7 +1508,9 @@ def characterise_in_blocks(
             displacement_noise_m=noise_x,
         )
         drops += rest_drops(samples, kin.velocity, rate, _segment_starts(seg), own)
-        rests += gas_rests(samples, kin.velocity, rate, _segment_starts(seg), own, metadata)
+        rests += gas_rests(
+            samples, kin.velocity, rate, _segment_starts(seg), own, metadata, valves_seen
+        )
         measurable = measurement_mask(
             samples,
             seg,

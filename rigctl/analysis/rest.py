@@ -24,7 +24,7 @@ oil moves into the lower-charged one and both read a shared pressure, not their 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -192,7 +192,23 @@ def _refused(why: str) -> pd.DataFrame:
 #
 # a linear least-squares fit (weights from each rest's standard error; the covariance scaled by
 # the residual's χ²/dof when above 1). τ is fitted with λ (it is the strut's, not a nominal
-# value); a rest at a position met once fixes only its own a_g. The charge is "drifting" when
+# value); a rest at a position met once fixes only its own a_g.
+#
+# One position and valve state is not enough to make two rests comparable once a valve has
+# switched: a closed accumulator keeps the oil (and so the gas volume) it held when its valve
+# closed, while the other moves on, and what it held depends on where the piston was and on
+# both gases' temperatures at that moment (the valve also closes 30-50 ms after its coil, during
+# the next stroke when one starts at once); a valve that opens onto the other accumulator joins
+# two gases at different temperatures, whose shared pressure then relaxes with two time
+# constants, not the one τ above. So a group is also one *history* (``GasRest.history``,
+# ``ValveHistory``): for an accumulator closed at the rest, the closing it has been closed
+# since (its gas volume is fixed from then on, whatever the piston does, so its rests within
+# one closed interval are comparable at any position and ``c`` is not used for them); for a
+# connected one, the last valve change before the rest. Rests before any valve change are
+# history-free. A rest that a position and history meets once is not comparable with any
+# other; when fewer than ``DRIFT_MIN_RESTS`` are, the charge is "not judged" and the finding
+# says so (a run that switches the valves at every stroke is judged across runs, in
+# ``batch trends``' rest pressures at the charge position). The charge is "drifting" when
 # |λ| exceeds ``DRIFT_SIGMAS`` standard uncertainties and changes the charge by more than
 # ``DRIFT_MIN_REL`` over the rests' span: then the spring bins and rates of the selections that
 # include the accumulator are not ok (``CHARGE_DRIFT_STATUS``).
@@ -230,6 +246,52 @@ class GasRest:
     #: the readings' SD about the line [Pa]: the transducer's noise (and what of the gas'
     #: relaxation a line does not follow), an upper bound on the noise where none is stated
     std_Pa: float = math.nan
+    #: what the accumulator's oil content rests on besides the position (``ValveHistory.key``):
+    #: rests are compared only within one history; () is history-free
+    history: tuple[Any, ...] = ()
+
+
+#: a closed accumulator's closing: "since the start" (never connected: it holds its charge)
+SINCE_START = "start"
+
+
+@dataclass
+class ValveHistory:
+    """The valves' open states through the run, followed in time order (the analysis in
+    blocks passes one through every block): for each accumulator the time [s, run time] of the
+    closing it has been closed since, ``SINCE_START`` when it has been closed since the start,
+    None while connected."""
+
+    closed_since: dict[int, float | str | None] = field(default_factory=dict)
+    #: the open states of the last sample followed, and its time
+    state: tuple[bool, bool] | None = None
+    t_done: float = -math.inf
+    #: the time [s, run time] of the last valve change followed; None before any
+    last_change: float | None = None
+
+    def follow(self, t: np.ndarray, o1: np.ndarray, o2: np.ndarray, upto: int) -> None:
+        """Take in the samples before row ``upto`` that are later than those followed."""
+        start = int(np.searchsorted(t, self.t_done, side="right"))
+        for i in range(start, max(upto, start)):
+            now = (bool(o1[i]), bool(o2[i]))
+            if self.state is None:
+                self.closed_since = {k: (None if now[k - 1] else SINCE_START) for k in ACCUMULATORS}
+            else:
+                for k in ACCUMULATORS:
+                    if now[k - 1] != self.state[k - 1]:
+                        self.closed_since[k] = None if now[k - 1] else float(t[i])
+                        self.last_change = float(t[i])
+            self.state = now
+        if upto > start:
+            self.t_done = float(t[upto - 1])
+
+    def key(self, k: int) -> tuple[Any, ...]:
+        """Accumulator ``k``'s history at the present state (see the section comment)."""
+        assert self.state is not None
+        if not self.state[k - 1]:
+            since = self.closed_since[k]
+            return () if since == SINCE_START else ("closed", since)
+        return () if self.last_change is None else ("since", self.last_change)
 
 
 def gas_rests(
@@ -239,12 +301,17 @@ def gas_rests(
     split_s: np.ndarray,
     rows: range,
     metadata: dict[str, dict[str, str]],
+    history: ValveHistory | None = None,
 ) -> list[GasRest]:
     """Each accumulator's gas reading at every rest that starts in ``rows`` (as
-    ``fv.rest_drops`` finds rests; the analysis in blocks gets the same ones)."""
+    ``fv.rest_drops`` finds rests; the analysis in blocks gets the same ones), with the
+    history it rests on (``history``: the valves followed so far, carried from block to block;
+    a new one for a whole run). ``valve1``/``valve2`` are open states
+    (``pipeline.valve_open_states``)."""
     from rigctl.analysis.fv import rest_windows
 
     out: list[GasRest] = []
+    hist = history if history is not None else ValveHistory()
     if not len(samples) or "displacement" not in samples.columns:
         return out
     t = samples["time_s"].to_numpy(dtype=float)
@@ -259,7 +326,9 @@ def gas_rests(
     if not channels:
         return out
     still = np.abs(velocity) < _rest_speed()
+    o1, o2 = v1.astype(bool), v2.astype(bool)
     for a, b in rest_windows(t, still, rate_hz, split_s, rows):
+        hist.follow(t, o1, o2, a + 1)
         if (v1[a:b] != v1[a]).any() or (v2[a:b] != v2[a]).any():
             continue
         tt = t[a:b]
@@ -271,7 +340,8 @@ def gas_rests(
                 continue
             fc = _cutoff_hz(metadata, ACCUMULATORS[k][0])
             where = (float(np.nanmedian(x[a:b])), (int(v1[a]), int(v2[a])))
-            out.append(_line(k, tt[ok] - mid, y[ok], mid, where, fc))
+            out.append(replace(_line(k, tt[ok] - mid, y[ok], mid, where, fc), history=hist.key(k)))
+    hist.follow(t, o1, o2, rows.stop)
     return out
 
 
@@ -349,7 +419,12 @@ def charge_drift(rests: list[GasRest]) -> list[ChargeDrift]:
 
 def _drift_of(k: int, rs: list[GasRest]) -> ChargeDrift:
     nan = math.nan
-    keys = [(round(r.x_m / DRIFT_GROUP_M), *r.valves) for r in rs]
+    # a closed accumulator's volume does not follow the piston: its rests group by history
+    connected = [bool(r.valves[k - 1]) for r in rs]
+    keys = [
+        (round(r.x_m / DRIFT_GROUP_M) if on else None, *r.valves, r.history)
+        for r, on in zip(rs, connected, strict=True)
+    ]
     groups = sorted(set(keys), key=keys.index)
     counts = [keys.count(g) for g in groups]
     span = rs[-1].t_s - rs[0].t_s if rs else 0.0
@@ -360,8 +435,11 @@ def _drift_of(k: int, rs: list[GasRest]) -> ChargeDrift:
     repeated = sum(c for c in counts if c >= 2)
     if len(rs) < DRIFT_MIN_RESTS or repeated < DRIFT_MIN_RESTS:
         return refuse(
-            f"{len(rs)} rest(s), {repeated} at a position met more than once "
-            f"(needs {DRIFT_MIN_RESTS})"
+            f"{len(rs)} rest(s), {repeated} comparable with another (at one position with no "
+            "valve change between them, or, closed, within one closed interval; needs "
+            f"{DRIFT_MIN_RESTS}): a closed accumulator keeps the oil it held when its valve "
+            "closed and an opening valve joins gases at different temperatures, so rests "
+            "either side of a valve change are not compared"
         )
     p = np.array([r.p_Pa for r in rs])
     if not (p > 0).all():
@@ -371,7 +449,7 @@ def _drift_of(k: int, rs: list[GasRest]) -> ChargeDrift:
     t = np.array([r.t_s for r in rs]) - rs[0].t_s
     z = np.array([r.slope_Pa_s for r in rs]) / p
     gi = np.array([groups.index(g) for g in keys])
-    x = np.array([r.x_m for r in rs])
+    x = np.where(connected, [r.x_m for r in rs], 0.0)
     xm = np.array([x[gi == j].mean() for j in range(len(groups))])[gi]
     cols = [(gi == j).astype(float) for j in range(len(groups))] + [-t, -z]
     if np.ptp(x - xm) > 1e-6:
@@ -412,7 +490,7 @@ def drift_findings(drifts: list[ChargeDrift]) -> list[Finding]:
         said = (
             f"{d.kpa_per_min:+.4g} kPa/min ({d.pct_per_h:+.4g} %/h, ± "
             f"{d.rate_u_per_s * 360000:.2g} %/h) over {d.n_rests} rests in {d.span_s:.0f} s, "
-            f"each rest's settled pressure p + τ·dp/dt compared at one position "
+            f"each rest's settled pressure p + τ·dp/dt compared at one position and valve history "
             f"(τ = {d.tau_s:.3g} ± {d.tau_u_s:.2g} s fitted with it)"
         )
         if d.drifting:
