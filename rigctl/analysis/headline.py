@@ -704,14 +704,16 @@ def _rate_status(rate: float, u: float, inside: bool, bins: str, x: np.ndarray) 
 
 
 def _flagged(row: dict[str, Any], bins: pd.DataFrame) -> dict[str, Any]:
-    """``row`` with its status behind the first of the bins' statuses that is not a statistical
-    one (``SPRING_BIN_STATISTICAL``), as ``_direction_rate`` marks a drifting charge."""
+    """``row`` with the first of the bins' statuses that is not a statistical one
+    (``SPRING_BIN_STATISTICAL``) as its status, what the fit alone gives after it ("...; the
+    fit alone: ok"), as ``_direction_rate`` marks a drifting charge: a rate on bins that are not
+    ok is not ok, whatever its fit."""
     if "status" not in bins.columns:
         return row
     kind = bins["status"].astype(str).str.split(" (", n=1, regex=False).str[0]
     other = bins["status"].astype(str)[~kind.isin(SPRING_BIN_STATISTICAL)]
     if len(other):
-        row["status"] = f"{other.iloc[0]} ({row['status']})"
+        row["status"] = f"{other.iloc[0]}; the fit alone: {row['status']}"
     return row
 
 

@@ -248,3 +248,22 @@ def test_two_strokes_that_happen_to_agree_take_the_scatter_the_other_directions_
     u_alone = float(alone.set_index("direction").loc["rebound", "rate_u_N_mm"])
     assert r.rate_u_N_mm > 3 * u_alone, (r.rate_u_N_mm, u_alone)
     assert abs(r.rate_N_mm - 25.01) <= r.rate_u_N_mm
+
+
+def test_a_rate_on_bins_a_run_check_took_the_ok_from_does_not_read_ok():
+    """A force scale off (a piston area from another strut) takes "ok" from every spring bin;
+    the rate fitted through them leads with that reason and says what the fit alone gives,
+    never a bare "(ok)" at the end that reads as if the rate were ok."""
+    rng = np.random.default_rng(5)
+    strokes = pd.concat(
+        [_strokes("compression", [30.0, 30.1], 0, rng), _strokes("rebound", [24.0, 24.1], 2, rng)],
+        ignore_index=True,
+    )
+    table = _table(30.05, 24.05)
+    reason = "force scales disagree (load cell vs p_strut·A)"
+    table["status"] = reason
+    rates = spring_rates(table, strokes=strokes)
+    assert len(rates) == 2
+    for status in rates["status"]:
+        assert status.startswith(reason + "; the fit alone: "), status
+        assert not status.endswith("(ok)"), status
