@@ -774,7 +774,7 @@ def _direction_rate(bins: pd.DataFrame) -> dict[str, Any]:
     row["rate_u_N_mm"] = u
     row["status"] = _rate_status(rate, u, inside, "the ok bins", x)
     if drifting:
-        row["status"] = f"{CHARGE_DRIFT_STATUS} ({row['status']})"
+        row["status"] = f"{CHARGE_DRIFT_STATUS}; the fit alone: {row['status']}"
     return row
 
 

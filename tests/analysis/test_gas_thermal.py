@@ -191,7 +191,7 @@ def test_leak_through_the_run_is_reported_with_its_rate(tmp_path_factory):
     tau = float(warn[0].message.split("τ = ")[1].split(" ")[0])
     assert tau == pytest.approx(THERMAL_TAU_S, rel=0.3)
     # every spring result on the leaking charge says so, none is "ok"
-    assert rates["status"].str.startswith("gas charge drifting").all()
+    assert rates["status"].str.startswith("gas charge drifting; the fit alone: ").all()
     assert not (an.spring["status"] == "ok").any()
 
 
