@@ -601,6 +601,30 @@ def valve_velocity(fv: pd.DataFrame) -> np.ndarray:
     return np.where(np.isfinite(vv), vv, v)
 
 
+def _no_ok_point(direction: str, current: float, accs: Any, points: pd.DataFrame) -> dict[str, Any]:
+    """The blow-off row of a condition none of whose F–V points is "ok": no fit, its status
+    counting the points' statuses by their kind (the words before a reason in brackets), the
+    most common one's first reason as an example."""
+    status = points["status"].astype(str)
+    kind = status.str.split(" (", n=1, regex=False).str[0].str.split(":", n=1).str[0]
+    counts = kind.value_counts()
+    said = ", ".join(f"{n} '{k}'" for k, n in counts.items())
+    example = status[kind == counts.index[0]].iloc[0]
+    if example != counts.index[0]:
+        said += f"; e.g. {example}"
+    row: dict[str, Any] = {c: math.nan for c in BLOWOFF_COLUMNS}
+    row.update(
+        direction=direction,
+        cvv_current_A=current,
+        accumulators=accs,
+        n_points=0,
+        n_below=0,
+        n_above=0,
+        status=f"no ok F–V point of {len(points)} ({said}): no fit",
+    )
+    return row
+
+
 def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame, list[Finding]]:
     """Blow-off point and flutter indicator per direction, CVV current and accumulator selection.
 
@@ -615,14 +639,17 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
     rows: list[dict[str, Any]] = []
     findings: list[Finding] = []
     pts = fv[np.isfinite(fv["force_N"])] if len(fv) else fv
-    if "status" in pts.columns and len(pts):
-        # only points that earned their "ok" (enough samples, small uncertainty) enter a fit
-        pts = pts[pts["status"] == "ok"]
     if len(pts) == 0:
         return pd.DataFrame(columns=BLOWOFF_COLUMNS), findings
     cur = pts["cvv_current_A"].round(2)
     groups: Any = pts.groupby([pts["direction"], cur, "accumulators"])
-    for (direction, current, accs), grp in groups:
+    for (direction, current, accs), every in groups:
+        # only points that earned their "ok" (enough samples, small uncertainty) enter a fit;
+        # a condition without one still gets its row, whose status says why
+        grp = every[every["status"] == "ok"] if "status" in every.columns else every
+        if not len(grp):
+            rows.append(_no_ok_point(str(direction), float(current), accs, every))
+            continue
         sign = 1.0 if direction == "compression" else -1.0
         speed = sign * valve_velocity(grp)
         force = sign * grp["force_N"].to_numpy()

@@ -52,6 +52,7 @@ import numpy as np
 import pandas as pd
 
 from rigctl.analysis.findings import Finding, iter_rows
+from rigctl.analysis.findings import demote as demote_faults
 from rigctl.analysis.fv import MAX_REL_SE, OUTLIER_SIGMAS, _median
 
 #: the forces from the pressures (F–V points, spring forces) are not "ok" when the two scales
@@ -191,6 +192,41 @@ class ForceScale:
         the difference is not significant."""
         return abs(self.slope - 1.0) * abs(hydraulic_N) if self.significant else 0.0
 
+    def reasons(self, table: str, frame: pd.DataFrame) -> dict[str, pd.Series]:
+        """The rows of ``frame`` that rest on the force scale, with their reason, when it is off
+        (``findings.Fault``): "fv" (its points from the pressure drop), "blowoff" and "spring"
+        (every row), when the forces are off their bar (``forces_off``); "friction" (a row
+        whose friction the scale difference moves by more than ``FRICTION_SCALE_N``, at its
+        region's hydraulic force) and "friction_summary" (its ``static_status``,
+        ``dynamic_status`` and ``status``, at the median hydraulic force of the regions)."""
+        if not self.significant or not len(frame):
+            return {}
+        off = self.slope - 1.0
+        if table in ("fv", "blowoff", "spring"):
+            if not self.forces_off:
+                return {}
+            every = pd.Series(STATUS, index=frame.index)
+            if table != "fv":
+                return {"status": every}
+            return {"status": every.where(frame["force_source"] == "pressure", "")}
+        if table == "friction":
+            error = np.array(
+                [
+                    self.friction_error_N(self.hydraulic_N.get(int(k), math.nan))
+                    for k in frame["region"]
+                ]
+            )
+            said = [f"{STATUS}: {off:+.2%} of p_strut·A, {e:.0f} N here" for e in error]
+            moved = ~(error <= FRICTION_SCALE_N)
+            return {"status": pd.Series(said, index=frame.index).where(moved, "")}
+        if table != "friction_summary":
+            return {}
+        typical = self.friction_error_N(_typical(self))
+        if not typical > FRICTION_SCALE_N:
+            return {}
+        summary = pd.Series(f"{STATUS}: {off:+.2%} of p_strut·A, ~{typical:.0f} N", frame.index)
+        return {column: summary for column in ("static_status", "dynamic_status", "status")}
+
 
 def force_scale(slopes: Sequence[RegionSlope]) -> ForceScale | None:
     """The weighted mean of the regions' slopes, None with fewer than ``MIN_SLOPE_REGIONS``."""
@@ -278,38 +314,6 @@ def _typical(scale: ForceScale) -> float:
 
 
 def demote(scale: ForceScale | None, table: str, frame: pd.DataFrame) -> pd.DataFrame:
-    """``frame`` with its "ok" rows that rest on the force scale marked when the scale is off.
-
-    ``table``: "fv" (its points from the pressure drop), "blowoff" and "spring" (every row),
-    when the forces are off their bar (``ForceScale.forces_off``); "friction" (a row whose
-    friction the scale difference moves by more than ``FRICTION_SCALE_N``, at its region's
-    hydraulic force) and "friction_summary" (its ``static_status``, ``dynamic_status`` and
-    ``status``, at the median hydraulic force of the regions)."""
-    if scale is None or not scale.significant or not len(frame):
-        return frame
-    off = scale.slope - 1.0
-    if table in ("fv", "blowoff", "spring"):
-        if not scale.forces_off:
-            return frame
-        hit = frame["status"].astype(str) == "ok"
-        if table == "fv":
-            hit &= frame["force_source"] == "pressure"
-        return frame.assign(status=frame["status"].where(~hit, STATUS))
-    if table == "friction":
-        error = np.array(
-            [
-                scale.friction_error_N(scale.hydraulic_N.get(int(k), math.nan))
-                for k in frame["region"]
-            ]
-        )
-        hit = (frame["status"].astype(str) == "ok") & ~(error <= FRICTION_SCALE_N)
-        status = [f"{STATUS}: {off:+.2%} of p_strut·A, {e:.0f} N here" for e in error]
-        return frame.assign(status=frame["status"].where(~hit, pd.Series(status, frame.index)))
-    typical = scale.friction_error_N(_typical(scale))
-    if not typical > FRICTION_SCALE_N:
-        return frame
-    said = f"{STATUS}: {off:+.2%} of p_strut·A, ~{typical:.0f} N"
-    for column in ("static_status", "dynamic_status", "status"):
-        hit = frame[column].astype(str) == "ok"
-        frame = frame.assign(**{column: frame[column].where(~hit, said)})
-    return frame
+    """``frame`` with its "ok" rows that rest on the force scale marked when the scale is off
+    (``ForceScale.reasons``, through ``findings.demote``)."""
+    return demote_faults([scale], table, frame)

@@ -743,40 +743,6 @@ REST_MIN_S = 0.1
 #: ... which it has this long [s] after the piston stops (the oil column's time constant is a
 #: few ms)
 REST_SETTLE_S = 0.05
-#: fewest rests the transducers' agreement is judged by
-MIN_RESTS = 3
-#: an offset is reported (and F–V points of the pressure drop are not "ok") when the force it
-#: moves them by, offset · A_piston, exceeds this [N] (the absolute part of the "ok" bar of a
-#: point's standard error, ``MAX_ABS_SE_N``) and three of its standard errors
-REST_OFFSET_N = MAX_ABS_SE_N
-
-
-def rest_drops(
-    samples: pd.DataFrame, velocity: np.ndarray, rate_hz: float, split_s: np.ndarray, rows: range
-) -> list[tuple[float, float]]:
-    """(p_strut − p_downstream, p_downstream) [Pa] at each rest (``REST_SPEED_M_S`` for
-    ``REST_MIN_S`` after ``REST_SETTLE_S``, the valves unchanged, an accumulator connected) that
-    starts in ``rows``: their medians. At rest no oil flows through the valve block, so the two
-    sides read the same pressure: what they differ by is the transducers' (a zero offset, or a
-    sensitivity error when it grows with the pressure). Rests are split at the times
-    ``split_s`` (the segment starts: the analysis in blocks cuts there too, so both find the
-    same rests)."""
-    if not len(samples) or "p_strut" not in samples.columns:
-        return []
-    ch = ChannelView.of(samples)
-    t = samples["time_s"].to_numpy(dtype=float)
-    rest = (np.abs(velocity) < REST_SPEED_M_S) & np.isfinite(ch.p_strut)
-    drops = []
-    for a, b in rest_windows(t, rest, rate_hz, split_s, rows):
-        if (ch.valve1[a:b] != ch.valve1[a]).any() or (ch.valve2[a:b] != ch.valve2[a]).any():
-            continue
-        if not (ch.valve1[a] or ch.valve2[a]):
-            continue
-        down = downstream_pressure(ch, a, b).values
-        drop = ch.p_strut[a:b] - down
-        if np.isfinite(drop).mean() >= 0.9:
-            drops.append((float(np.nanmedian(drop)), float(np.nanmedian(down))))
-    return drops
 
 
 def rest_windows(
@@ -808,55 +774,360 @@ def rest_windows(
     return out
 
 
+#: fewest rests the transducers' agreement is judged by
+MIN_RESTS = 3
+#: an offset is reported (and what rests on the transducer it names is not "ok") when the force
+#: it moves the F–V points by, offset · A_piston, exceeds this [N] (the absolute part of the
+#: "ok" bar of a point's standard error, ``MAX_ABS_SE_N``) and three of its standard errors
+REST_OFFSET_N = MAX_ABS_SE_N
+#: a row that loses its "ok" to an offset is given its value without the offset beside it when
+#: the offset's force is known to this [N] (a fifth of an "ok" point's absolute bar: the
+#: correction then adds little to the row's own uncertainty); it is said, never applied
+REST_CORRECTED_SE_N = MAX_ABS_SE_N / 5
+#: the words of a status an offset at rest gives (after the channel's name): an offset moves a
+#: level, not a slope, so the spring rates do not inherit it from their bins (``headline``)
+REST_OFFSET_STATUS = "offset at rest"
+#: ... and a sensitivity error's (it moves slopes too)
+REST_GAIN_STATUS = "sensitivity off at rest"
+
+
+@dataclass(frozen=True)
+class RestReading:
+    """The pressures at one rest (``rest_drops``): the median of each transducer that reads the
+    strut's one oil pressure there (p_strut and each connected accumulator's oil and gas sides:
+    no oil flows through the valve block, and the floating piston's friction is negligible,
+    thesis 4.2.1, fig. 4.12), and the F–V points' downstream pressure (``downstream_pressure``)."""
+
+    pressures: dict[str, float]  # channel -> [Pa]
+    drop_Pa: float  # the median of p_strut − the downstream pressure (the F–V points' drop)
+    downstream_Pa: float  # the median of the downstream pressure
+
+
+def rest_drops(
+    samples: pd.DataFrame, velocity: np.ndarray, rate_hz: float, split_s: np.ndarray, rows: range
+) -> list[RestReading]:
+    """The pressures (``RestReading``) at each rest (``REST_SPEED_M_S`` for ``REST_MIN_S``
+    after ``REST_SETTLE_S``, the valves unchanged, an accumulator connected) that starts in
+    ``rows``: their medians. At rest no oil flows through the valve block, so every transducer
+    of the strut's oil reads the same pressure: what they differ by is the transducers' (a zero
+    offset, or a sensitivity error when it grows with the pressure). Rests are split at the
+    times ``split_s`` (the segment starts: the analysis in blocks cuts there too, so both find
+    the same rests)."""
+    if not len(samples) or "p_strut" not in samples.columns:
+        return []
+    ch = ChannelView.of(samples)
+    t = samples["time_s"].to_numpy(dtype=float)
+    rest = (np.abs(velocity) < REST_SPEED_M_S) & np.isfinite(ch.p_strut)
+    out = []
+    for a, b in rest_windows(t, rest, rate_hz, split_s, rows):
+        if (ch.valve1[a:b] != ch.valve1[a]).any() or (ch.valve2[a:b] != ch.valve2[a]).any():
+            continue
+        if not (ch.valve1[a] or ch.valve2[a]):
+            continue
+        down = downstream_pressure(ch, a, b).values
+        drop = ch.p_strut[a:b] - down
+        if not np.isfinite(drop).mean() >= 0.9:
+            continue
+        pressures = {"p_strut": float(np.nanmedian(ch.p_strut[a:b]))}
+        for on, k, oil, gas in ((ch.valve1[a], 1, ch.p_acc1_oil, ch.p_acc1_gas),
+                                (ch.valve2[a], 2, ch.p_acc2_oil, ch.p_acc2_gas)):  # fmt: skip
+            for side, y in (("oil", oil), ("gas", gas)):
+                if on and np.isfinite(y[a:b]).mean() >= 0.9:
+                    pressures[f"p_acc{k}_{side}"] = float(np.nanmedian(y[a:b]))
+        out.append(RestReading(pressures, float(np.nanmedian(drop)), float(np.nanmedian(down))))
+    return out
+
+
+def _median_se(values: np.ndarray) -> tuple[float, float]:
+    """(median, its standard error 1.2533·1.4826·MAD/√k) of the rests' values."""
+    centre = float(np.median(values))
+    spread = 1.4826 * float(np.median(np.abs(values - centre)))
+    return centre, 1.2533 * spread / math.sqrt(values.size)
+
+
+def _accumulators_of(label: str) -> tuple[int, ...]:
+    """The accumulators a selection label ("1", "2", "both", "none") connects."""
+    return {"1": (1,), "2": (2,), "both": (1, 2)}.get(str(label), ())
+
+
+@dataclass(frozen=True)
+class RestOffset:
+    """What the rests say is off (``rest_offset_check``): the transducer, when the rests tell
+    it, and what that moves. A ``findings.Fault``: its ``reasons`` name the rows it moves.
+
+    ``channels``: the transducer(s) it may be, one when the rests tell it (the one that
+    disagrees with the others, which agree with each other), p_strut and the downstream oil
+    side(s) when they cannot. ``offset_Pa``: what ``channels[0]`` reads above the others (when
+    it is told), else p_strut above the downstream pressure. ``gain``: a sensitivity error of it
+    (a fraction of the pressure) when the rests' disagreement grows with their pressure, else
+    None (a zero offset)."""
+
+    channels: tuple[str, ...]
+    offset_Pa: float
+    se_Pa: float
+    n_rests: int
+    gain: float | None
+    piston_area_m2: float
+
+    @property
+    def told(self) -> bool:
+        return len(self.channels) == 1
+
+    @property
+    def label(self) -> str:
+        return " or ".join(self.channels)
+
+    def _strut(self) -> bool:
+        return "p_strut" in self.channels
+
+    def _oil(self) -> tuple[int, ...]:
+        """The accumulators whose oil side it may be."""
+        return tuple(k for k in (1, 2) if f"p_acc{k}_oil" in self.channels)
+
+    def fv_force_N(self, accumulators: str) -> float:
+        """What it adds to an F–V force of this selection, (p_strut − p_downstream)·A [N]."""
+        if not self.told:
+            return self.offset_Pa * self.piston_area_m2  # the drop's, whichever side it is
+        if self._strut():
+            return self.offset_Pa * self.piston_area_m2
+        accs = _accumulators_of(accumulators)
+        share = sum(k in self._oil() for k in accs) / len(accs) if accs else 0.0
+        # the downstream pressure is the mean of the connected accumulators' oil sides
+        return -self.offset_Pa * self.piston_area_m2 * share
+
+    def spring_force_N(self, accumulators: str) -> float:
+        """What it adds to a spring force of this selection, p_acc,oil·A [N] (0: none)."""
+        accs = _accumulators_of(accumulators)
+        if not accs or not self._oil():
+            return 0.0
+        if not self.told:
+            return -self.offset_Pa * self.piston_area_m2  # if it is the accumulator side's
+        share = sum(k in self._oil() for k in accs) / len(accs)
+        return self.offset_Pa * self.piston_area_m2 * share
+
+    def _words(self, moved_N: float, value: float, se: float, whose: str = "") -> str:
+        """A row's status: the transducer, what it moves this row by (``whose``: the side it
+        is, for a row that only one side moves, when the rests cannot tell it) and, for an
+        offset known well enough (``REST_CORRECTED_SE_N``) that moves the row whichever side it
+        is, the row's value without it (said, not applied)."""
+        if self.gain is not None:
+            return f"{self.label} {REST_GAIN_STATUS} ({self.gain:+.2%} of its pressure)"
+        said = (
+            f"{self.label} {REST_OFFSET_STATUS} ({self.offset_Pa / 1e3:+.3g} kPa: {moved_N:+.1f} N"
+        )
+        if whose:
+            return said + f" if it is {whose}'s)"
+        u = self.se_Pa * self.piston_area_m2
+        if u <= REST_CORRECTED_SE_N and math.isfinite(value):
+            pm = f" ± {math.hypot(se, u):.2g}" if math.isfinite(se) else ""
+            said += f"; {value - moved_N:.2f}{pm} N without it"
+        return said + ")"
+
+    def reasons(self, table: str, frame: pd.DataFrame) -> dict[str, pd.Series]:
+        """The rows it moves (``findings.Fault``): the F–V points of the pressure drop and the
+        blow-off points of every selection whose drop it is in (all, when it is p_strut's or
+        cannot be told), the friction rows and the friction summary (load cell − p_strut·A)
+        when it is or may be p_strut's, the spring bins (p_acc,oil·A) of the selections with
+        an accumulator whose oil side it is or may be."""
+        if not len(frame):
+            return {}
+        a = self.piston_area_m2
+        if table in ("fv", "blowoff"):
+            force = "force_N" if table == "fv" else "blowoff_force_N"
+            words = []
+            for r in iter_rows(frame):
+                moved = self.fv_force_N(str(r.accumulators))
+                if not (table == "blowoff" or r.force_source == "pressure") or moved == 0.0:
+                    words.append("")
+                    continue
+                # a knee's uncertainty is its interval (the columns beside it): no ± here
+                se = float(r.force_se_N) if table == "fv" else math.nan
+                words.append(self._words(moved, float(getattr(r, force)), se))
+            return {"status": pd.Series(words, index=frame.index)}
+        if table == "spring":
+            words = []
+            for r in iter_rows(frame):
+                moved = self.spring_force_N(str(r.accumulators))
+                value, se = float(r.spring_force_N), float(r.spring_force_se_N)
+                whose = "" if self.told else "the accumulator side"
+                words.append(self._words(moved, value, se, whose) if moved != 0.0 else "")
+            return {"status": pd.Series(words, index=frame.index)}
+        if not self._strut():
+            return {}
+        # friction = load cell − p_strut·A carries −(p_strut's offset)·A
+        moved = -self.offset_Pa * a
+        whose = "" if self.told else "p_strut"
+        if table == "friction":
+            said = [
+                self._words(moved, float(r.friction_N), float(r.friction_se_N), whose)
+                for r in iter_rows(frame)
+            ]
+            return {"status": pd.Series(said, index=frame.index)}
+        if table != "friction_summary":
+            return {}
+        out: dict[str, pd.Series] = {}
+        for column, v_col, u_col in (("static_status", "static_N", "static_se_N"),
+                                     ("dynamic_status", "dynamic_N", "dynamic_se_N")):  # fmt: skip
+            pairs = zip(frame[v_col], frame[u_col], strict=True)
+            words = [self._words(moved, float(v), float(u), whose) for v, u in pairs]
+            out[column] = pd.Series(words, index=frame.index)
+        out["status"] = pd.Series(self._words(moved, math.nan, 0.0, whose), index=frame.index)
+        return out
+
+
+def _pair(readings: Sequence[RestReading], i: str, j: str) -> tuple[float, float, int] | None:
+    """(median, its standard error, rests) of p_i − p_j over the rests that read both, None
+    with fewer than ``MIN_RESTS``."""
+    d = np.array([r.pressures[i] - r.pressures[j] for r in readings
+                  if i in r.pressures and j in r.pressures])  # fmt: skip
+    if d.size < MIN_RESTS:
+        return None
+    return (*_median_se(d), d.size)
+
+
+def _odd_one(readings: Sequence[RestReading], area: float) -> tuple[str | None, str]:
+    """The transducer that disagrees at rest with every other one it was read with (at least
+    two), where those others agree with each other (``REST_OFFSET_N`` and three standard
+    errors, as the drop's check): (its name, ""), or (None, why the rests cannot tell it)."""
+    names = sorted({c for r in readings for c in r.pressures})
+    pairs = {}
+    for i, j in itertools.combinations(names, 2):
+        p = _pair(readings, i, j)
+        if p is not None:
+            pairs[(i, j)] = abs(p[0]) * area > REST_OFFSET_N and abs(p[0]) > 3 * p[1]
+    odd = []
+    for c in names:
+        mine = [off for (i, j), off in pairs.items() if c in (i, j)]
+        rest = [off for (i, j), off in pairs.items() if c not in (i, j)]
+        if len(mine) >= 2 and all(mine) and rest and not any(rest):
+            odd.append(c)
+    if len(odd) == 1:
+        return odd[0], ""
+    if len(names) < 3 or len(pairs) < 3:
+        missing = [f"p_acc{k}_gas" for k in (1, 2) if f"p_acc{k}_oil" in names
+                   and f"p_acc{k}_gas" not in names]  # fmt: skip
+        lacks = f" ({', '.join(missing)} not read)" if missing else ""
+        return None, f"no third transducer reads the pressure at rest{lacks}"
+    return None, "the transducers disagree in more than one pair"
+
+
 def rest_offset_check(
-    fv: pd.DataFrame, drops: Sequence[tuple[float, float]], piston_area_m2: float
-) -> tuple[pd.DataFrame, list[Finding]]:
-    """The F–V points and a warning when the rests' pressure drops (``rest_drops``) say the
-    strut-side transducer reads off the accumulator side: their median, ± 1.2533·1.4826·MAD/√k,
-    moves every force from the pressure drop by offset · A_piston; above ``REST_OFFSET_N`` and
-    three standard errors, those points are not "ok" ("p_strut offset at rest").
+    drops: Sequence[RestReading], piston_area_m2: float
+) -> tuple[RestOffset | None, list[Finding]]:
+    """What the rests (``rest_drops``) say of the pressure transducers: the fault (a
+    ``findings.Fault`` whose rows ``findings.demote`` takes the "ok" from) and a warning, or
+    (None, []) when they agree.
+
+    The check is the F–V points' own: the median of the rests' pressure drops p_strut − p_1,
+    ± 1.2533·1.4826·MAD/√k, moves every force from the pressure drop by drop · A_piston; above
+    ``REST_OFFSET_N`` and three standard errors it is said. Which transducer is off the
+    others tell: at rest p_strut, the connected accumulators' oil sides and their gas sides
+    read one pressure, so with three or more of them the one that disagrees with all others,
+    which agree among themselves, is the one off (``_odd_one``); its offset is the median of
+    its reading less the mean of the others'. With two only (no gas-side transducer) it
+    cannot be told, and what rests on either side is not "ok". What each table carries of it:
+    the F–V points and blow-off points the drop (or the downstream side's share of it, half
+    with both accumulators open), friction (load cell − p_strut·A) −A·offset when it is
+    p_strut's, the spring bins (p_acc,oil·A) +A·offset when it is an oil side's; the spring
+    rates, slopes, are not moved by an offset.
 
     What kind of error it is the rests' pressures tell, when they span at least
-    ``GAIN_SPAN`` of their median: the least-squares line of the drop on the pressure; a slope
-    beyond three of its standard errors and ``GAIN_TOL`` is a sensitivity (gain) error of one
-    transducer against the other, whose force error grows with the pressure, not an offset."""
-    values = np.asarray([d for d, _ in drops], dtype=float)
+    ``GAIN_SPAN`` of their median: the least-squares line of the disagreement on the pressure;
+    a slope beyond three of its standard errors and ``GAIN_TOL`` is a sensitivity (gain) error
+    of one transducer against the others, whose force error grows with the pressure (and which
+    moves slopes too: the spring rates lose their "ok"), not an offset."""
+    values = np.asarray([r.drop_Pa for r in drops], dtype=float)
     if values.size < MIN_RESTS:
-        return fv, []
-    offset = float(np.median(values))
-    spread = 1.4826 * float(np.median(np.abs(values - offset)))
-    se = 1.2533 * spread / math.sqrt(values.size)
-    moved = abs(offset) * piston_area_m2
-    if not (moved > REST_OFFSET_N and abs(offset) > 3 * se):
-        return fv, []
-    marked = 0
-    if len(fv) and "force_source" in fv.columns:
-        hit = (fv["status"].astype(str) == "ok") & (fv["force_source"] == "pressure")
-        marked = int(hit.sum())
-        fv = fv.assign(status=fv["status"].where(~hit, "p_strut offset at rest"))
-    said = (
-        f"at rest p_strut reads {offset / 1e3:+.3g} kPa (± {se / 1e3:.2g}) against the "
-        f"connected accumulator's oil-side pressure (the median of {values.size} rests, "
-        "where no oil flows through the valve block): "
-    )
-    gain = _rest_gain(drops)
-    if gain is not None:
-        level = float(np.median([p for _, p in drops]))
-        said += (
-            f"it grows with the pressure, {gain:+.2%} of it (± {_rest_gain_se(drops):.2g}), "
-            "so it is a sensitivity error of one transducer against the other, not a zero "
-            f"offset; at the rests' {level / 1e6:.3g} MPa every force from the pressure drop "
-            f"carries {offset * piston_area_m2:+.3g} N of it, more at higher pressures, and "
-            f"its {marked} F–V point(s) that were ok are not: check the transducers' "
-            "sensitivities"
+        return None, []
+    drop, drop_se = _median_se(values)
+    a = piston_area_m2
+    if not (abs(drop) * a > REST_OFFSET_N and abs(drop) > 3 * drop_se):
+        return None, []
+    odd, why = _odd_one(drops, a)
+    if odd is not None:
+        # the odd one's reading less the mean of the others' at each rest that reads it
+        points = [
+            (r.pressures[odd] - level, level)
+            for r in drops
+            if odd in r.pressures
+            for level in [float(np.mean([p for c, p in r.pressures.items() if c != odd]))]
+        ]
+        offset, se = _median_se(np.array([d for d, _ in points]))
+        channels: tuple[str, ...] = (odd,)
+    else:
+        points = [(r.drop_Pa, r.downstream_Pa) for r in drops]
+        offset, se = drop, drop_se
+        oil = sorted({c for r in drops for c in r.pressures if c.endswith("_oil")})
+        channels = ("p_strut", *oil)
+    gain = _rest_gain(points)
+    fault = RestOffset(channels, offset, se, values.size, gain, a)
+    return fault, [Finding("warning", "fv", _rest_words(fault, points, why))]
+
+
+def _rest_words(fault: RestOffset, points: Sequence[tuple[float, float]], why: str) -> str:
+    """The warning of ``rest_offset_check``: what reads off, what kind of error, which tables
+    lose their "ok" and by how much."""
+    a = fault.piston_area_m2
+    ch = fault.channels[0]
+    told = f"(± {fault.se_Pa / 1e3:.2g}) "
+    counted = f"the median of {fault.n_rests} rests, where no oil flows through the valve block"
+    if fault.told:
+        others = "p_strut" if ch != "p_strut" else "the connected accumulator's oil side"
+        said = (
+            f"at rest {ch} reads {fault.offset_Pa / 1e3:+.3g} kPa {told}against {others} and "
+            f"the other transducers of the strut's oil, which agree with each other ({counted}): "
         )
     else:
-        said += (
-            "a zero offset between the transducers; every force from the pressure drop "
-            f"carries {offset * piston_area_m2:+.3g} N of it, and its {marked} F–V point(s) "
-            "that were ok are not: zero the transducers"
+        said = (
+            f"at rest p_strut reads {fault.offset_Pa / 1e3:+.3g} kPa {told}against the "
+            f"connected accumulator's oil-side pressure ({counted}): "
         )
-    return fv, [Finding("warning", "fv", said)]
+    level = float(np.median([p for _, p in points]))
+    if fault.gain is not None:
+        whose = ch if fault.told else "one transducer against the other"
+        kind = (
+            f"it grows with the pressure, {fault.gain:+.2%} of it "
+            f"(± {_rest_gain_se(points):.2g}), so it is a sensitivity error of {whose}, not a "
+            f"zero offset; at the rests' {level / 1e6:.3g} MPa"
+        )
+        fix = "check the transducers' sensitivities"
+    else:
+        kind = f"a zero offset of {ch}" if fault.told else "a zero offset between the transducers"
+        fix = f"zero {ch}" if fault.told else "zero the transducers"
+    drop_N = fault.offset_Pa * a if (not fault.told or ch == "p_strut") else -fault.offset_Pa * a
+    carries = f"every force from the pressure drop carries {drop_N:+.3g} N of it"
+    if fault.told and ch != "p_strut":
+        carries += " (half of it with both accumulators open)"
+    if not fault.told:
+        tables = (
+            f"which transducer is off the run cannot tell ({why}): friction (load cell − "
+            f"p_strut·A) carries {-fault.offset_Pa * a:+.3g} N if it is p_strut, the spring "
+            f"forces {-fault.offset_Pa * a:+.3g} N if it is the accumulator side; the F–V "
+            "points of the pressure drop, the blow-off points, the friction rows, the static "
+            "and dynamic friction and the spring bins are not ok"
+        )
+    elif ch == "p_strut":
+        tables = (
+            f"friction (load cell − p_strut·A) {-fault.offset_Pa * a:+.3g} N: the F–V points "
+            "of the pressure drop, the blow-off points, the friction rows and the static and "
+            "dynamic friction are not ok; the spring forces do not rest on p_strut"
+        )
+    else:
+        tables = (
+            f"every spring force {fault.offset_Pa * a:+.3g} N: the F–V points, blow-off "
+            "points and spring bins of the selections it is connected in are not ok; friction "
+            "rests on p_strut and is not moved"
+        )
+        if fault.gain is None:
+            tables += ", nor are the spring rates (an offset moves no slope)"
+    said += f"{kind}; {carries}, {tables}"
+    if fault.gain is None and fault.se_Pa * a <= REST_CORRECTED_SE_N:
+        said += (
+            " (each row's status gives its value without it)"
+            if fault.told
+            else " (the F–V and blow-off points' status gives their value without it)"
+        )
+    return said + f": {fix}"
 
 
 #: the rests' pressures tell an offset from a gain error when they span at least this fraction
@@ -1138,15 +1409,33 @@ def attach_temperature(fv: pd.DataFrame, conditions: pd.DataFrame | None) -> pd.
     return fv.assign(temperature_K=temps)
 
 
-def accumulator_check(fv: pd.DataFrame) -> tuple[pd.DataFrame, list[Finding]]:
+@dataclass(frozen=True)
+class ClosedAccumulator:
+    """An accumulator that reads closed while both valves are recorded open
+    (``accumulator_check``). A ``findings.Fault``: every row of the selection "both" is not
+    of both accumulators, whatever it measures (the F–V points' and blow-off points' downstream
+    pressure and the spring force are the mean of a moving and a frozen oil side; friction is
+    measured right, but of a strut on one accumulator, not on the selection its row names)."""
+
+    accumulator: int
+    ratio: float
+
+    def reasons(self, table: str, frame: pd.DataFrame) -> dict[str, pd.Series]:
+        """The rows of "both" in the F–V, blow-off, friction and spring tables."""
+        if table not in ("fv", "blowoff", "friction", "spring") or not len(frame):
+            return {}
+        both = frame["accumulators"].astype(str) == "both"
+        return {"status": pd.Series(ACC_CLOSED_STATUS, index=frame.index).where(both, "")}
+
+
+def accumulator_check(fv: pd.DataFrame) -> tuple[ClosedAccumulator | None, list[Finding]]:
     """The regions with both valves open: the median ratio of each accumulator's oil-side
     pressure rate to the other's. At most ``ACC_CLOSED_RATIO`` (over 3 or more regions), that
     accumulator is not connected whatever its valve record says (a valve stuck closed, a coil
-    wired to the other, a wrong record): a warning, and the F–V points of "both", whose
-    downstream pressure is the mean of the two oil sides, are not "ok"
-    (``ACC_CLOSED_STATUS``)."""
+    wired to the other, a wrong record): a warning, and the fault (``ClosedAccumulator``) that
+    takes the "ok" from every row of "both" (``ACC_CLOSED_STATUS``, ``findings.demote``)."""
     if not len(fv) or "p_acc2_oil_rate_Pa_s" not in fv.columns:
-        return fv, []
+        return None, []
     both = (fv["valve1"].astype(bool) & fv["valve2"].astype(bool)).to_numpy()
     r1 = fv["p_acc1_oil_rate_Pa_s"].to_numpy(dtype=float)
     r2 = fv["p_acc2_oil_rate_Pa_s"].to_numpy(dtype=float)
@@ -1154,13 +1443,11 @@ def accumulator_check(fv: pd.DataFrame) -> tuple[pd.DataFrame, list[Finding]]:
         use = both & np.isfinite(r1) & np.isfinite(r2)
         use &= np.maximum(np.abs(r1), np.abs(r2)) >= ACC_RATE_MIN_PA_S
     if use.sum() < 3:
-        return fv, []
+        return None, []
     for k, (mine, other) in enumerate(((r1, r2), (r2, r1)), start=1):
         ratio = float(np.median(np.abs(mine[use]) / np.abs(other[use])))
         if ratio <= ACC_CLOSED_RATIO:
-            hit = (fv["status"].astype(str) == "ok") & pd.Series(both, index=fv.index)
-            fv = fv.assign(status=fv["status"].where(~hit, ACC_CLOSED_STATUS))
-            return fv, [
+            return ClosedAccumulator(k, ratio), [
                 Finding(
                     "warning",
                     "fv",
@@ -1169,8 +1456,10 @@ def accumulator_check(fv: pd.DataFrame) -> tuple[pd.DataFrame, list[Finding]]:
                     f"oil-side pressure moves {ratio:.0%} as fast as accumulator {3 - k}'s "
                     "(joined, they move together): a valve stuck closed, a coil wired to the "
                     "other valve, or a wrong valve record. The results labelled 'both' are not "
-                    f"of both accumulators, and their {int(hit.sum())} F–V point(s) that were ok "
-                    "are not (their downstream pressure is the mean of the two)",
+                    "of both accumulators: their F–V and blow-off points (whose downstream "
+                    "pressure is the mean of the two oil sides), spring bins and rates (the "
+                    "same mean) and friction rows are not ok "
+                    f"('{ACC_CLOSED_STATUS}')",
                 )
             ]
-    return fv, []
+    return None, []

@@ -105,6 +105,7 @@ from rigctl.analysis.characteristics import (
 )
 from rigctl.analysis.constants import Constants
 from rigctl.analysis.findings import Finding, iter_rows
+from rigctl.analysis.fv import REST_OFFSET_STATUS
 from rigctl.analysis.rest import CHARGE_DRIFT_STATUS
 
 #: a measured condition within this fraction of a reference velocity is taken as it is
@@ -703,13 +704,21 @@ def _rate_status(rate: float, u: float, inside: bool, bins: str, x: np.ndarray) 
     return "ok" if u <= OK_REL * abs(rate) else "uncertain"
 
 
+def _level_only(kind: pd.Series) -> pd.Series:
+    """The bins whose status (its words before a reason in brackets, ``kind``) says a
+    transducer's zero offset at rest moves them (``fv.REST_OFFSET_STATUS``): one force added to
+    every bin of the selection, a level and no slope, so a rate fitted through them is not
+    moved (each stroke's cubic has its own intercept) and does not inherit it."""
+    return kind.str.endswith(REST_OFFSET_STATUS)
+
+
 def _flagged(row: dict[str, Any], bins: pd.DataFrame) -> dict[str, Any]:
     """``row`` with its status behind the first of the bins' statuses that is not a statistical
     one (``SPRING_BIN_STATISTICAL``), as ``_direction_rate`` marks a drifting charge."""
     if "status" not in bins.columns:
         return row
     kind = bins["status"].astype(str).str.split(" (", n=1, regex=False).str[0]
-    other = bins["status"].astype(str)[~kind.isin(SPRING_BIN_STATISTICAL)]
+    other = bins["status"].astype(str)[~kind.isin(SPRING_BIN_STATISTICAL) & ~_level_only(kind)]
     if len(other):
         row["status"] = f"{other.iloc[0]} ({row['status']})"
     return row
@@ -732,7 +741,8 @@ def _direction_rate(bins: pd.DataFrame) -> dict[str, Any]:
         # fitted, and says so in its status
         status = g["status"].astype(str)
         drifting = bool((status == CHARGE_DRIFT_STATUS).any())
-        g = g[(status == "ok") | (status == CHARGE_DRIFT_STATUS)]
+        level = _level_only(status.str.split(" (", n=1, regex=False).str[0])
+        g = g[(status == "ok") | (status == CHARGE_DRIFT_STATUS) | level]
     row: dict[str, Any] = {
         "rate_N_mm": math.nan,
         "rate_u_N_mm": math.nan,

@@ -43,10 +43,9 @@ from rigctl.analysis.conditioning import (
     kinematics,
 )
 from rigctl.analysis.constants import Constant, Constants, RigFile, resolve_constants
-from rigctl.analysis.findings import Finding, iter_rows
+from rigctl.analysis.findings import Finding, demote, iter_rows
 from rigctl.analysis.force_scale import (
     RegionSlope,
-    demote,
     force_scale_check,
     region_slopes,
 )
@@ -54,6 +53,7 @@ from rigctl.analysis.friction_drift import friction_repeats
 from rigctl.analysis.fv import (
     TRACKING_REL_TOL,
     TRACKING_TOL_A,
+    RestReading,
     accumulator_check,
     attach_temperature,
     fv_points,
@@ -954,21 +954,24 @@ def _analyze_beside(
     fv, f = fv_points(samples, regions, area, friction_model, compliance)
     findings += f
     drops = rest_drops(samples, kin.velocity, rate, _segment_starts(seg), range(len(samples)))
-    fv, f = rest_offset_check(fv, drops, area)
+    offset, f = rest_offset_check(drops, area)
     findings += f + repeat_scatter(fv) + velocity_scale(fv)
-    fv, f = accumulator_check(fv)
+    closed, f = accumulator_check(fv)
     findings += f
     scale, f = force_scale_check(
         region_slopes(samples, regions, area), area, consts.source_of("piston_area")
     )
     findings += f
+    # what the checks found takes the "ok" from every row it moves, once the tables are made
+    # (a knee is fitted on the points as measured, and its status says what moves it)
+    faults = (offset, closed, scale)
     say("blow-off")
     blowoff, f = C.blowoff_table(fv, area)
     findings += f
-    fv, blowoff = demote(scale, "fv", fv), demote(scale, "blowoff", blowoff)
+    fv, blowoff = demote(faults, "fv", fv), demote(faults, "blowoff", blowoff)
     fv = attach_temperature(fv, conditions)
-    friction = demote(scale, "friction", friction)
-    friction_summary = demote(scale, "friction_summary", friction_summary)
+    friction = demote(faults, "friction", friction)
+    friction_summary = demote(faults, "friction_summary", friction_summary)
     lap("characteristics")
 
     model_run = None
@@ -1002,7 +1005,7 @@ def _analyze_beside(
     spring, f = C.spring_table(
         samples, regions, area, model_run.spring_force if model_run else None, iso
     )
-    spring = demote(scale, "spring", spring)
+    spring = demote(faults, "spring", spring)
     findings += f
     rests = gas_rests(
         samples, kin.velocity, rate, _segment_starts(seg), range(len(samples)), metadata
@@ -1484,7 +1487,7 @@ def characterise_in_blocks(
     model_findings: list[Finding] = []
     spans: list[tuple[float, float]] = []
     before = 0  # samples of the whole run before the block's own rows
-    drops: list[tuple[float, float]] = []  # the pressure drop of each rest (fv.rest_drops)
+    drops: list[RestReading] = []  # the pressures at each rest (fv.rest_drops)
     slopes: list[RegionSlope] = []  # the load cell on p_strut·A, per region (force_scale)
     rests: list[GasRest] = []  # each accumulator's gas reading at each rest (rest.gas_rests)
     n_regions = 0
@@ -1674,13 +1677,14 @@ def characterise_in_blocks(
     regions, findings = match_segments(_concat(regions_parts), seg)
     match_findings = list(findings)
     fv = _concat(fv_parts)
-    fv, rest_findings = rest_offset_check(fv, drops, area)
+    offset, rest_findings = rest_offset_check(drops, area)
     rest_findings += repeat_scatter(fv) + velocity_scale(fv)
-    fv, f = accumulator_check(fv)
+    closed, f = accumulator_check(fv)
     rest_findings += f
     scale, scale_findings = force_scale_check(slopes, area, consts.source_of("piston_area"))
+    faults = (offset, closed, scale)  # as analyze_run's
     blowoff, blowoff_findings = C.blowoff_table(fv, area)
-    fv, blowoff = demote(scale, "fv", fv), demote(scale, "blowoff", blowoff)
+    fv, blowoff = demote(faults, "fv", fv), demote(faults, "blowoff", blowoff)
     friction = _concat(friction_parts)
     breakaways = C.breakaway_table(onsets if len(regions) else None)
     friction_summary, f = C.friction_summary(
@@ -1697,8 +1701,8 @@ def characterise_in_blocks(
         friction, friction_summary, regions
     )
     f += repeat_findings
-    friction = demote(scale, "friction", friction)
-    friction_summary = demote(scale, "friction_summary", friction_summary)
+    friction = demote(faults, "friction", friction)
+    friction_summary = demote(faults, "friction_summary", friction_summary)
     loops = _concat(loop_parts) if cycles else pd.DataFrame(columns=C.LOOP_COLUMNS)
     friction_findings = list(f)
     loop_findings = C.loop_findings(loops)
@@ -1756,7 +1760,7 @@ def characterise_in_blocks(
         said.append(Finding("info", "charge", consts.charge.summary))
     iso = _isothermal_curves(consts.params if setup is not None else None, said)
     spring_tab, f = spring.table(iso)
-    spring_tab = demote(scale, "spring", spring_tab)
+    spring_tab = demote(faults, "spring", spring_tab)
     findings += f
     said += f
     # the whole run's order: the spring table's, the charge's, the loops' findings

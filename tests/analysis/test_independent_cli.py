@@ -152,14 +152,14 @@ def test_a_strut_transducer_offset_seen_at_rest_is_said_and_its_points_are_not_o
     said = " ".join(res.stderr.split())
     m = re.search(r"at rest p_strut reads \+([\d.]+) kPa .* carries \+([\d.]+) N", said)
     assert m, said
-    assert "a zero offset between the transducers" in said and "sensitivity error" not in said
+    assert "a zero offset of p_strut" in said and "sensitivity error" not in said
     assert float(m.group(1)) == pytest.approx(60.0, rel=0.02)
     assert float(m.group(2)) == pytest.approx(60e3 * run.strut.area_m2, rel=0.02)
     fv = pd.read_csv(out / "fv.csv")
     pressure = fv[fv["force_source"] == "pressure"]
     assert len(pressure) >= 4
     assert not (pressure["status"] == "ok").any()
-    assert (pressure["status"] == "p_strut offset at rest").any()
+    assert pressure["status"].str.startswith("p_strut offset at rest").all()
     clean = runs.get("quiet-2k", tmp_path_factory)
     out = tmp_path_factory.mktemp("cli") / "clean.analysis"
     res = run_cli("analyze", clean.path, "--no-model", "--no-figures", "--out", out)
