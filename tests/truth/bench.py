@@ -169,6 +169,9 @@ class Artefacts:
     rig_record: bool = True
     #: what the strut-side pressure transducer reads above the truth [Pa] (a zero offset)
     p_strut_offset_Pa: float = 0.0
+    #: what each accumulator's oil-side transducer (1, 2) reads above the truth [Pa] (a zero
+    #: offset; the gas sides read true)
+    p_acc_oil_offset_Pa: tuple[float, float] = (0.0, 0.0)
     #: the strut-side pressure transducer reads this times the truth (a sensitivity error) ...
     p_strut_gain: float = 1.0
     #: ... every pressure transducer this times the truth (a sensitivity entered wrongly) ...
@@ -714,6 +717,8 @@ def generate(
             yf = yf + rng.normal(0.0, NOISE[name], yf.size)
         daq[name] = yf
     daq["p_strut"] = daq["p_strut"] * art.p_strut_gain + art.p_strut_offset_Pa
+    for k, off in enumerate(art.p_acc_oil_offset_Pa, start=1):
+        daq[f"p_acc{k}_oil"] = daq[f"p_acc{k}_oil"] + off  # a new array: the gas side's stays
     for name in daq:
         if name.startswith("p_"):
             daq[name] = daq[name] * art.pressure_gain

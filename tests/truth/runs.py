@@ -189,6 +189,37 @@ SPECS: dict[str, Spec] = {
         Artefacts(valve2_stuck_closed=True),
         29,
     ),
+    # one slow spring cycle and a damping sweep with rests between the strokes: accumulator
+    # 1's oil-side transducer reads 50 kPa low (its gas side and p_strut read true) ...
+    "spring-damping-2k-acc1-oil-offset": Spec(
+        lambda: P.timed(
+            "truth-spring-damping",
+            "spring cycle and a damping sweep",
+            [
+                *P.spring_plan(strokes={"1": 0.02}).segments,
+                *P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3).segments,
+            ],
+        ),
+        2000.0,
+        Artefacts(p_acc_oil_offset_Pa=(-50e3, 0.0)),
+        45,
+    ),
+    # ... and on "both" (recorded open) with valve 2 stuck closed
+    "spring-damping-2k-both-valve2-stuck": Spec(
+        lambda: P.timed(
+            "truth-spring-damping-both",
+            "spring cycle and a damping sweep on both accumulators",
+            [
+                *P.spring_plan(strokes={"both": 0.02}).segments,
+                *P.damping_plan(
+                    velocities=(0.1, 0.45), currents=(0.75,), selection="both", dwell_s=0.3
+                ).segments,
+            ],
+        ),
+        2000.0,
+        Artefacts(valve2_stuck_closed=True),
+        46,
+    ),
     "damping-2k-both": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), selection="both"),
         2000.0,
