@@ -1093,10 +1093,25 @@ def region_explainer(
                     f"level); the longest settled stretch is {longest * 1e3:.0f} ms, a region "
                     f"needs {need * 1e3:.0f} ms"
                 )
+        phase_s = (b - a) / rate
+        if phase_s < need:
+            # too short to hold a region, whatever the data: say by how much, and what helps
+            return (
+                f"its commanded constant-velocity phase lasts {phase_s * 1e3:.0f} ms, shorter "
+                f"than the {need * 1e3:.0f} ms a region needs ({s.min_duration_s * 1e3:.0f} ms "
+                f"of steady velocity, {s.trim_s * 1e3:.0f} ms trimmed at each end and the "
+                f"{d.window / rate * 1e3:.0f} ms velocity window): a longer stroke or a lower "
+                "speed gives a point; a wider --velocity-bandwidth-hz shortens the window"
+            )
         seg = v_test[a:b]
         fin = np.isfinite(seg)
         if fin.sum() < d.window:
-            return "its velocity is missing over most of its constant-velocity phase (gaps)"
+            gaps = int(np.count_nonzero(np.diff(kin.block[a:b]) != 0))
+            return (
+                "its velocity is missing over most of its constant-velocity phase ("
+                + (f"{gaps} gap(s) in it" if gaps else "no velocity where the readings are invalid")
+                + ")"
+            )
         filled = np.where(fin, seg, np.nanmedian(seg))
         spread = maximum_filter1d(filled, d.window) - minimum_filter1d(filled, d.window)
         tol = max(s.rel_tol * abs(nominal), abs_tol)
