@@ -463,8 +463,14 @@ CHECKED_CHANNELS = ("displacement", "force", *PRESSURE_FIELDS)
 
 
 #: a noisy channel reading its largest value this many times has saturated there (noise alone
-#: reaches a 16-bit ADC's top code of a run once or a few times)
+#: reaches a 16-bit ADC's top code of a run once or a few times) ...
 SATURATED_READINGS = 20
+#: ... when it reads it this many times in a row somewhere: a saturated sensor stays at its
+#: value while the signal is beyond it, whereas noise about a dwell at the channel's largest
+#: position touches the top code now and then (k times in a row with probability p^k, p the
+#: share of top-code readings there, under ½ for noise of an LSB or more: an independent run
+#: read one top code 20 times over five dwells, never 10 in a row)
+SATURATED_RUN = 10
 #: whether a channel is noisy is read from this many samples of each block added
 NOISE_PROBE = 20_000
 
@@ -498,9 +504,10 @@ class SampleTally:
     _jitter_ss: float = 0.0
     _jitter_n: int = 0
     #: per sensor channel: its largest reading, how many readings equal it, the time of the
-    #: first, and whether its readings are noisy anywhere (second differences with a spread):
-    #: a noisy channel that reads its largest value many times has stopped there
-    top: dict[str, tuple[float, int, float]] = field(default_factory=dict)
+    #: first, the longest run of consecutive readings at it and the run the last block ended
+    #: in; and whether its readings are noisy anywhere (second differences with a spread): a
+    #: noisy channel that reads its largest value many times, many in a row, has stopped there
+    top: dict[str, tuple[float, int, float, int, int]] = field(default_factory=dict)
     noisy: set[str] = field(default_factory=set)
 
     def add(self, samples: pd.DataFrame) -> None:
@@ -544,22 +551,34 @@ class SampleTally:
         m = float(finite.max())
         at = y == m
         first = float(t[np.argmax(at)]) if t is not None else math.nan
+        edges = np.diff(np.concatenate(([0], at.astype(np.int8), [0])))
+        starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        lengths = stops - starts
+        trailing = int(lengths[-1]) if lengths.size and stops[-1] == at.size else 0
         old = self.top.get(name)
         if old is None or m > old[0]:
-            self.top[name] = (m, int(at.sum()), first)
+            self.top[name] = (m, int(at.sum()), first, int(lengths.max()), trailing)
         elif m == old[0]:
-            self.top[name] = (m, old[1] + int(at.sum()), old[2])
+            # a run at the top that the last block ended in goes on into this one
+            joined = old[4] + int(lengths[0]) if at[0] else 0
+            if trailing == at.size:  # the whole block at the top
+                trailing = old[4] + at.size
+            longest = max(old[3], int(lengths.max()), joined)
+            self.top[name] = (m, old[1] + int(at.sum()), old[2], longest, trailing)
+        elif old is not None:
+            self.top[name] = (*old[:4], 0)  # the last block's run at the top ended
 
     def saturation_findings(self) -> list[Finding]:
         """A noisy channel (``noisy``) that reads its largest value ``SATURATED_READINGS`` times
-        or more has stopped there: a sensor or its amplifier saturating (below its declared
+        or more, ``SATURATED_RUN`` of them in a row somewhere, has stopped there: a sensor or
+        its amplifier saturating (below its declared
         range, which the clipping check covers). A warning: the regions where it saturates have
         a flat reading, their forces are wrong and their points are only as good as their
         statuses say (the readings are not left out: a saturation level below the range is
         known only at the end of the run)."""
         out = []
-        for name, (value, k, first) in self.top.items():
-            if name not in self.noisy or k < SATURATED_READINGS:
+        for name, (value, k, first, longest, _) in self.top.items():
+            if name not in self.noisy or k < SATURATED_READINGS or longest < SATURATED_RUN:
                 continue
             lo, hi = self.ranges.get(name, (math.nan, math.nan))
             if math.isfinite(hi) and value >= hi - 1e-3 * (hi - lo):
