@@ -300,9 +300,10 @@ def force_scale_check(
             f"cell's says {area_true * 1e6:.1f} mm², a diameter of "
             f"{math.sqrt(4 * area_true / math.pi) * 1e3:.2f} mm) or a sensitivity of the "
             "pressure transducers or the load cell is (or the seal friction grows with the "
-            "pressure). Every force from the pressures is off by that ratio: the F–V points of "
-            "the pressure drop, the blow-off points, the friction and the spring forces are "
-            "not ok. Check the piston diameter and the sensors' calibration",
+            "pressure). Which one the run cannot tell, and every force from the pressures may "
+            "be off by that ratio: the F–V points of the pressure drop, the blow-off points, "
+            "the friction and the spring forces are not ok. Check the piston diameter and the "
+            "sensors' calibration",
         )
     ]
 
