@@ -491,7 +491,12 @@ def drift_findings(drifts: list[ChargeDrift]) -> list[Finding]:
             f"{d.kpa_per_min:+.4g} kPa/min ({d.pct_per_h:+.4g} %/h, ± "
             f"{d.rate_u_per_s * 360000:.2g} %/h) over {d.n_rests} rests in {d.span_s:.0f} s, "
             f"each rest's settled pressure p + τ·dp/dt compared at one position and valve history "
-            f"(τ = {d.tau_s:.3g} ± {d.tau_u_s:.2g} s fitted with it)"
+            + (
+                f"(τ = {d.tau_s:.3g} ± {d.tau_u_s:.2g} s fitted with it)"
+                if d.tau_s > 2.0 * d.tau_u_s
+                else f"(τ fitted with it is not determined, {d.tau_s:.2g} ± {d.tau_u_s:.2g} s: "
+                "the rests hardly relax, so the settled pressure is nearly the pressure itself)"
+            )
         )
         if d.drifting:
             # the settled pressure at one position is the gas' mass over its volume there: gas
