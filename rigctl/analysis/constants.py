@@ -411,18 +411,19 @@ def resolve_constants(
         # wrong, and taking it would scale every velocity, filter and delay by the ratio
         rate = bad.stepped
         rate_source = (
-            "median step of the samples' DAQ times; not run metadata 'rig''s "
+            "mean step of the samples' DAQ times; not run metadata 'rig''s "
             f"{bad.recorded:g} Hz, which contradicts them"
         )
+        ratio = bad.recorded / bad.stepped
         findings.append(
             Finding(
                 "warning",
                 "constants",
                 f"DAQ rate: the run's 'rig' record gives daq_rate_Hz = {bad.recorded:g} Hz, "
-                f"but its DAQ times step by {bad.step_ns / 1e6:.6g} ms (their median step: "
+                f"but its DAQ times step by {bad.step_ns / 1e6:.6g} ms (their mean step: "
                 f"{bad.stepped:.6g} Hz); the steps' {bad.stepped:.6g} Hz is "
-                f"used (the record's would scale every velocity by "
-                f"{bad.recorded / bad.stepped:.3g}); check the DAQ's rate setting",
+                f"used (the record's would scale every velocity by {ratio:.6f}, "
+                f"{(ratio - 1) * 100:+.3g} %); check the DAQ's rate setting",
             )
         )
     rate_rig = _float(rig_file.rig, "daq_rate_Hz") if rig_file is not None else math.nan
@@ -439,7 +440,7 @@ def resolve_constants(
                 f"DAQ rate: {rig_file.path} gives [daq] rate_Hz = {rate_rig:g} Hz, the run "
                 f"was recorded at {rate:g} Hz ({rate_source}); the run's {rate:g} Hz is "
                 f"used (the rig file's would scale every velocity by "
-                f"{rate_rig / rate:.3g}); is {rig_file.path} the rig file of this run?",
+                f"{rate_rig / rate:.6f}); is {rig_file.path} the rig file of this run?",
             )
         )
         rate_source += f"; not {rig_file.source}'s {rate_rig:g} Hz, which contradicts it"
@@ -694,30 +695,52 @@ class _RecordedRateContradicted(Exception):
         self.recorded, self.stepped, self.step_ns = recorded, stepped, step_ns
 
 
+#: a step of the DAQ times longer than this many median steps (or not positive) is a gap or a
+#: clock jump, left out of the mean step: stamps that jitter or are rounded keep their steps
+#: within one period of it
+GAP_STEPS = 2.0
+
+
+def mean_step_ns(time_ns: np.ndarray) -> float:
+    """The DAQ times' mean step [ns] over their regular steps: (Σ Δt) / count, leaving out
+    steps that are gaps or jumps (not positive, or longer than ``GAP_STEPS`` median steps).
+
+    Within a stretch without gaps Σ Δt is the span from its first to its last time, so the mean
+    step is good to the times' resolution over the whole stretch: stamps rounded to float32
+    (3.8 µs at t = 60 s) or jittering by 0.2 ms give the period to parts in 10⁸ over a minute.
+    Their median step is not: the steps of rounded stamps take a few values, and the median is
+    one of them (0.200271 ms for 0.2 ms stamped in float32 seconds, 0.13 % off)."""
+    steps: np.ndarray = np.diff(np.asarray(time_ns, dtype=np.int64)).astype(float)
+    if steps.size == 0:
+        return math.nan
+    median = float(np.median(steps))
+    regular = (steps > 0) & (steps <= GAP_STEPS * median)
+    if not regular.any():
+        return math.nan
+    return float(steps[regular].sum()) / int(regular.sum())
+
+
 def _daq_rate(
     run_rig: Mapping[str, str], time_ns: np.ndarray, rig_file: RigFile | None
 ) -> tuple[float, str]:
-    """(rate [Hz], its source): the rate the run records, where the steps of its DAQ times
-    agree (within ``DAQ_STEP_REL_TOL``; ``_RecordedRateContradicted`` where they do not);
-    without one, the rig file's where it agrees with the steps, else the rate those steps
-    give (their median)."""
+    """(rate [Hz], its source): the rate the run records, where the mean step of its DAQ times
+    (``mean_step_ns``) agrees (within ``DAQ_STEP_REL_TOL``; ``_RecordedRateContradicted``
+    where it does not); without one, the rig file's where it agrees with that step, else the
+    rate that step gives."""
     rate_run = _float(run_rig, "daq_rate_Hz")
     if math.isfinite(rate_run) and rate_run > 0:
-        steps = np.diff(time_ns)
-        if steps.size == 0:  # no times to check it by (the analysis in blocks gives none)
+        if time_ns.size < 2:  # no times to check it by (the analysis in blocks gives none)
             return rate_run, "run metadata 'rig'"
-        step = float(np.median(steps))
-        if step > 0 and math.isclose(rate_run, 1e9 / step, rel_tol=DAQ_STEP_REL_TOL):
-            return rate_run, "run metadata 'rig'"
-        if step <= 0:
+        step = mean_step_ns(time_ns)
+        if not step > 0:
             raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
+        if math.isclose(rate_run, 1e9 / step, rel_tol=DAQ_STEP_REL_TOL):
+            return rate_run, "run metadata 'rig'"
         raise _RecordedRateContradicted(rate_run, 1e9 / step, step)
     if time_ns.size < 2:
         raise AnalysisError("too few samples to find the DAQ rate", value=int(time_ns.size))
-    from rigctl.analysis._robust import median_step  # numba: not for every importer of this
-
-    step = median_step(time_ns)
-    if step <= 0:
+    step = mean_step_ns(time_ns)
+    if not step > 0:
         raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
     rate_rig = _float(rig_file.rig, "daq_rate_Hz") if rig_file is not None else math.nan
     if (
@@ -726,7 +749,7 @@ def _daq_rate(
         and math.isclose(rate_rig, 1e9 / step, rel_tol=DAQ_STEP_REL_TOL)
     ):
         return rate_rig, rig_file.source
-    return 1e9 / step, "median step of the samples' DAQ times"
+    return 1e9 / step, "mean step of the samples' DAQ times"
 
 
 def _unit(channel: str) -> str:

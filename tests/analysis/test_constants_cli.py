@@ -342,7 +342,7 @@ def test_without_a_recorded_rate_the_daq_times_win_over_a_contradicting_rig_file
     said = " ".join(res.stderr.split())
     assert (
         f"DAQ rate: {rig} gives [daq] rate_Hz = 1000 Hz, the run was recorded at 2000 Hz "
-        "(median step of the samples' DAQ times); the run's 2000 Hz is used" in said
+        "(mean step of the samples' DAQ times); the run's 2000 Hz is used" in said
     ), said
     consts = pd.read_csv(tmp_path / "out" / "constants.csv").set_index("name")
     assert float(consts.loc["daq_rate", "value"]) == pytest.approx(S.RATE_HZ, rel=1e-9)
