@@ -726,6 +726,24 @@ class SampleTally:
         return out
 
 
+def _stamp_time_base(
+    samples: pd.DataFrame, consts: Constants
+) -> tuple[pd.DataFrame, list[Finding]]:
+    """The samples on the sample counter's time base where their DAQ time stamps jitter about
+    a uniform clock (``timebase.stamp_time_base``: ``daq_time_ns`` and ``time_s`` replaced, on
+    the same origin as the segment markers'), with the finding that says so; else as they are."""
+    from rigctl.analysis.timebase import stamp_time_base
+
+    t_ns = samples["daq_time_ns"].to_numpy()
+    tb = stamp_time_base(t_ns, samples["seq"].to_numpy(), consts.rate_hz)
+    if tb is None:
+        return samples, []
+    t0 = int(t_ns[0]) - round(float(samples["time_s"].iloc[0]) * 1e9)
+    samples = samples.assign(daq_time_ns=tb.time_ns, time_s=(tb.time_ns - t0) * 1e-9)
+    source = next((c.source for c in consts.table if c.name == "daq_rate"), "the run")
+    return samples, [Finding("info", "gap", tb.describe(source), None)]
+
+
 def analyze_samples(
     samples: pd.DataFrame,
     segments: pd.DataFrame | None,
@@ -862,6 +880,8 @@ def _analyze_beside(
     )
     findings += consts.findings
     findings += [Finding("warning", "constants", text) for text in consts.skipped]
+    samples, f = _stamp_time_base(samples, consts)
+    findings += f
     findings += sensor_findings(samples, consts.present, consts.rate_hz, consts.ranges)
     params = consts.params
     area = consts.piston_area_m2
@@ -1319,11 +1339,12 @@ def characterise_in_blocks(
     ``BREAKAWAY_MAX_S`` longer on each side for the onsets of motion before them); the
     reference model continues from block to block (``model_comparison.run_model``) and its
     error figures accumulate (``ComparisonStats``). ``AnalysisError`` for a run that records
-    no DAQ rate (it would come from the median step of every sample), no segment markers, sine
-    segments (their analysis is not done in blocks yet), a block length that is not positive,
-    a region that runs past the samples read for its block or missing model inputs longer
-    than the overlap (then a whole-run analysis is needed); ``RecordingError`` for an
-    unreadable file.
+    no DAQ rate (it would come from the mean step of every sample), no segment markers, sine
+    segments (their analysis is not done in blocks yet), DAQ time stamps that jitter about
+    the sample clock (their time base is fitted to the whole run: ``timebase``), a block
+    length that is not positive, a region that runs past the samples read for its block or
+    missing model inputs longer than the overlap (then a whole-run analysis is needed);
+    ``RecordingError`` for an unreadable file.
     """
     from dataclasses import replace
 
@@ -1344,7 +1365,7 @@ def characterise_in_blocks(
     if not (_positive(rig_rate) or _positive(metadata.get("rig", {}).get("daq_rate_Hz", ""))):
         raise AnalysisError(
             "a run analysed in blocks needs its DAQ rate recorded (rig record daq_rate_Hz or "
-            "--rig FILE): the median step of every sample would need the whole run",
+            "--rig FILE): the mean step of every sample would need the whole run",
             file=path,
             field="daq_rate_Hz",
         )
@@ -1359,7 +1380,8 @@ def characterise_in_blocks(
             "sine segments are not analysed in blocks yet: analyse the run whole", file=path
         )
     # the DAQ times of the first seconds, to check the recorded rate by (resolve_constants)
-    first = load_run(path, columns=[], end_s=RATE_CHECK_S).samples["daq_time_ns"].to_numpy()
+    head = load_run(path, columns=["seq"], end_s=RATE_CHECK_S).samples
+    first = head["daq_time_ns"].to_numpy()
     consts = resolve_constants(
         metadata,
         first,
@@ -1371,6 +1393,18 @@ def characterise_in_blocks(
         run_path=path,
     )
     rate, area = consts.rate_hz, consts.piston_area_m2
+    from rigctl.analysis.timebase import stamp_time_base
+
+    if stamp_time_base(first, head["seq"].to_numpy(), rate) is not None:
+        # the counter's line is fitted to the whole run's stamps (timebase): blocks fitted
+        # apart would each have their own
+        raise AnalysisError(
+            "the run's DAQ time stamps jitter about its sample clock (a logger stamping in "
+            "software): its time base is fitted to the whole run's stamps, which the analysis "
+            "in blocks does not hold: analyse it whole (--read whole)",
+            file=path,
+            field="daq_time_ns",
+        )
     opt, bandwidth_findings = effective_bandwidth(opt, rate)
     filters = {name: (c.cutoff_hz, c.order) for name, c in consts.filters.items()}
     overlap = block_overlap_s(consts, opt.bandwidth_hz)

@@ -193,6 +193,15 @@ class Artefacts:
     #: (time [s], step [s]): the DAQ clock steps by this from that time on, the sample counter
     #: running on (a clock set while recording)
     clock_step: tuple[float, float] | None = None
+    #: rms [s] of a normal jitter added to every DAQ time stamp, clipped at
+    #: ``STAMP_JITTER_CLIP`` periods (a logger that samples on its ADC's clock and stamps each
+    #: sample in software, on arrival; the stamps stay in order); the counter and the rate
+    #: record are exact; 0: exact stamps
+    stamp_jitter_s: float = 0.0
+    #: None: exact integer-ns stamps. A value s0 [s]: the logger keeps its stamps as float32
+    #: seconds since it started, s0 before the first sample (the stamps' resolution is float32's
+    #: at s0 + t: 3.8 µs at 60 s), and the file holds them converted to ns
+    stamps_float32_since_s: float | None = None
     #: the strut pressure's amplifier saturates at this reading [Pa] (below its range)
     p_strut_saturates_Pa: float | None = None
     #: SV10 valve 2 never opens: where "both" is commanded (and recorded, as the runner records
@@ -241,6 +250,10 @@ class Artefacts:
     #: them out), as on a crank dyno that logs only the load cell, the displacement and p_strut
     accumulator_pressures: bool = True
 
+
+#: a stamp's jitter is clipped at this many periods (``Artefacts.stamp_jitter_s``): below a
+#: half, so that consecutive stamps never swap, as a logger's do not
+STAMP_JITTER_CLIP = 0.44
 
 #: the averaging window of the oil thermometer's readings [s]
 OIL_READING_S = 1.0
@@ -759,6 +772,15 @@ def generate(
     daq["valve2"] = open2.astype(np.uint8)  # coil energised = valve 2 open
     daq["seq"] = np.arange(n, dtype=np.uint32)
     daq["daq_time_ns"] = np.arange(n, dtype=np.int64) * round(1e9 / rate_hz)
+    if art.stamp_jitter_s > 0:
+        clip = STAMP_JITTER_CLIP / rate_hz
+        jitter = np.clip(rng.normal(0.0, art.stamp_jitter_s, n), -clip, clip)
+        jitter[0] = abs(jitter[0])  # MCAP times are unsigned: the first stamp is not before 0
+        daq["daq_time_ns"] += np.rint(jitter * 1e9).astype(np.int64)
+    if art.stamps_float32_since_s is not None:
+        s0 = art.stamps_float32_since_s
+        held = (s0 + daq["daq_time_ns"] * 1e-9).astype(np.float32).astype(np.float64)
+        daq["daq_time_ns"] = np.rint((held - s0) * 1e9).astype(np.int64)
     if art.clock_step is not None:
         at, by = art.clock_step
         daq["daq_time_ns"][round(at * rate_hz) :] += round(by * 1e9)

@@ -84,6 +84,9 @@ LOAD_CELL_DRIFT_N_S = 1.0
 #: (2 %/s: 3.6 N of the 48 N compression level, 5.3 N of the 72 N rebound one between repeats)
 FRICTION_DRIFT_PER_S = 0.02
 
+#: the "*-stamp-jitter*" runs' time-stamp jitter [s rms] (clipped at bench.STAMP_JITTER_CLIP)
+STAMP_JITTER_S = 2e-4
+
 #: a few fast strokes: enough for the constants that matter at speed (filter delays, area)
 FAST = (0.13, 0.3, 0.55, 0.7)
 
@@ -194,6 +197,27 @@ SPECS: dict[str, Spec] = {
         2000.0,
         REAL,
         30,
+    ),
+    # a logger that samples on its ADC's clock and stamps in software: 0.2 ms rms on 1 ms;
+    # the same with a clock set while recording and samples lost; float32-second stamps at
+    # 5 kHz, 60 s after the logger started (3.8 µs resolution)
+    "damping-1k-stamp-jitter": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.3, 0.6), currents=(0.75,)),
+        1000.0,
+        Artefacts(stamp_jitter_s=STAMP_JITTER_S),
+        51,
+    ),
+    "damping-1k-stamp-jitter-clock-step-gaps": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.3, 0.6), currents=(0.75,)),
+        1000.0,
+        Artefacts(stamp_jitter_s=STAMP_JITTER_S, clock_step=(2.0, 0.005), gaps=3),
+        52,
+    ),
+    "damping-5k-float32-stamps": Spec(
+        lambda: P.damping_plan(velocities=(0.1, 0.3, 0.6), currents=(0.75,)),
+        5000.0,
+        Artefacts(stamps_float32_since_s=60.0),
+        53,
     ),
     "damping-2k-clock-step": Spec(
         lambda: P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3),

@@ -530,3 +530,27 @@ def test_pressure_friction_adds_k_times_the_strut_pressure_to_the_load_cell_only
     for name in ("p_strut", "p_acc1_oil", "p_acc2_gas"):
         assert np.array_equal(sf[name].to_numpy(), s0[name].to_numpy())
     assert np.array_equal(s0["force"].to_numpy(), base.channels["force"])
+
+
+def test_stamp_jitter_and_float32_stamps(tmp_path_factory):
+    """The jittering logger's stamps: the counter and the rate exact, each stamp its sample's
+    time k/rate plus a normal jitter of the stated rms clipped at STAMP_JITTER_CLIP periods (so
+    in order). The float32 logger's: k/rate rounded to float32 seconds since it started, which
+    makes the median step differ from the period while the span over the steps does not."""
+    run = runs.get("damping-1k-stamp-jitter", tmp_path_factory)
+    s = load_run(run.path).samples
+    k = s["seq"].to_numpy().astype(np.int64)
+    assert (np.diff(k) == 1).all()
+    off = s["daq_time_ns"].to_numpy() * 1e-9 - k / run.rate_hz
+    assert np.abs(off).max() <= B.STAMP_JITTER_CLIP / run.rate_hz + 1e-9
+    # a normal's rms within ±2.2 σ is 0.94 σ; 2940 samples give it to 2 %
+    assert np.sqrt(np.mean(off**2)) == pytest.approx(0.94 * runs.STAMP_JITTER_S, rel=0.06)
+    assert (np.diff(s["daq_time_ns"].to_numpy()) > 0).all()
+    f32 = runs.get("damping-5k-float32-stamps", tmp_path_factory)
+    t = load_run(f32.path).samples["daq_time_ns"].to_numpy()
+    steps = np.diff(t)
+    s0 = f32.artefacts.stamps_float32_since_s
+    ulp = np.spacing(np.float32(s0 + t[-1] * 1e-9)) * 1e9
+    assert np.abs(t * 1e-9 - np.arange(t.size) / f32.rate_hz).max() <= ulp * 1e-9
+    assert abs(np.median(steps) * f32.rate_hz * 1e-9 - 1.0) > 1e-3
+    assert (t[-1] - t[0]) / (t.size - 1) == pytest.approx(1e9 / f32.rate_hz, rel=1e-6)
