@@ -286,13 +286,15 @@ def resolve_constants(
     charge_source: str = "",
     params_file: str | None = None,
     run_path: str | Path | None = None,
+    seq: np.ndarray | None = None,
 ) -> Constants:
     """Every constant of the analysis, with its source (module docstring).
 
     ``run_path``: the run's file, which a refusal names.
     ``params_file``: a parameter file (``--params``, e.g. written by ``rigctl identify``) whose
     values win over the run's model and the charge record; each says it came from there.
-    ``time_ns``: the samples' DAQ times, for the rate of a run that records none.
+    ``time_ns``: the samples' DAQ times, for the rate of a run that records none; ``seq``
+    their sample counter, which tells the steps over lost samples (``mean_step_ns``).
     ``model``: the reference model is wanted (its parameters are then required).
     ``AnalysisError`` (exit 2) for a required constant that no source gives.
     """
@@ -405,7 +407,7 @@ def resolve_constants(
 
     # --- DAQ rate: the run's own (module docstring) ----------------------------------------
     try:
-        rate, rate_source = _daq_rate(run_rig, time_ns, rig_file)
+        rate, rate_source = _daq_rate(run_rig, time_ns, rig_file, seq)
     except _RecordedRateContradicted as bad:
         # the samples' own clock says when they were taken; a record that says otherwise is
         # wrong, and taking it would scale every velocity, filter and delay by the ratio
@@ -695,33 +697,47 @@ class _RecordedRateContradicted(Exception):
         self.recorded, self.stepped, self.step_ns = recorded, stepped, step_ns
 
 
-#: a step of the DAQ times longer than this many median steps (or not positive) is a gap or a
-#: clock jump, left out of the mean step: stamps that jitter or are rounded keep their steps
-#: within one period of it
-GAP_STEPS = 2.0
+#: without a sample counter, a step of the DAQ times longer than this many median steps (or not
+#: positive) is taken as a gap and left out of the mean step: one lost sample makes a step of
+#: two periods
+GAP_STEPS = 1.5
+#: with a sample counter, a step where it went on by one and the time by more than this many
+#: median steps (or not forward) is a clock jump, left out of the mean step: stamps that jitter
+#: or are rounded keep their steps within one period of it
+JUMP_STEPS = 2.0
 
 
-def mean_step_ns(time_ns: np.ndarray) -> float:
-    """The DAQ times' mean step [ns] over their regular steps: (Σ Δt) / count, leaving out
-    steps that are gaps or jumps (not positive, or longer than ``GAP_STEPS`` median steps).
+def mean_step_ns(time_ns: np.ndarray, seq: np.ndarray | None = None) -> float:
+    """The DAQ times' mean step [ns] over their regular steps: (Σ Δt) / count. With the
+    sample counter ``seq``, the steps where it went on by one, less clock jumps (not forward,
+    or longer than ``JUMP_STEPS`` median steps); without it, the steps up to ``GAP_STEPS``
+    median steps.
 
     Within a stretch without gaps Σ Δt is the span from its first to its last time, so the mean
     step is good to the times' resolution over the whole stretch: stamps rounded to float32
-    (3.8 µs at t = 60 s) or jittering by 0.2 ms give the period to parts in 10⁸ over a minute.
+    (3.8 µs at t = 60 s) or jittering by 0.2 ms give the period to parts in 10⁷ over a minute.
     Their median step is not: the steps of rounded stamps take a few values, and the median is
     one of them (0.200271 ms for 0.2 ms stamped in float32 seconds, 0.13 % off)."""
     steps: np.ndarray = np.diff(np.asarray(time_ns, dtype=np.int64)).astype(float)
     if steps.size == 0:
         return math.nan
-    median = float(np.median(steps))
-    regular = (steps > 0) & (steps <= GAP_STEPS * median)
+    if seq is not None and len(seq) == len(time_ns):
+        on = np.diff(np.asarray(seq, dtype=np.uint32)) == 1  # wraps as the counter does
+        median = float(np.median(steps[on])) if on.any() else math.nan
+        regular = on & (steps > 0) & (steps <= JUMP_STEPS * median)
+    else:
+        median = float(np.median(steps))
+        regular = (steps > 0) & (steps <= GAP_STEPS * median)
     if not regular.any():
         return math.nan
     return float(steps[regular].sum()) / int(regular.sum())
 
 
 def _daq_rate(
-    run_rig: Mapping[str, str], time_ns: np.ndarray, rig_file: RigFile | None
+    run_rig: Mapping[str, str],
+    time_ns: np.ndarray,
+    rig_file: RigFile | None,
+    seq: np.ndarray | None = None,
 ) -> tuple[float, str]:
     """(rate [Hz], its source): the rate the run records, where the mean step of its DAQ times
     (``mean_step_ns``) agrees (within ``DAQ_STEP_REL_TOL``; ``_RecordedRateContradicted``
@@ -731,7 +747,7 @@ def _daq_rate(
     if math.isfinite(rate_run) and rate_run > 0:
         if time_ns.size < 2:  # no times to check it by (the analysis in blocks gives none)
             return rate_run, "run metadata 'rig'"
-        step = mean_step_ns(time_ns)
+        step = mean_step_ns(time_ns, seq)
         if not step > 0:
             raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
         if math.isclose(rate_run, 1e9 / step, rel_tol=DAQ_STEP_REL_TOL):
@@ -739,7 +755,7 @@ def _daq_rate(
         raise _RecordedRateContradicted(rate_run, 1e9 / step, step)
     if time_ns.size < 2:
         raise AnalysisError("too few samples to find the DAQ rate", value=int(time_ns.size))
-    step = mean_step_ns(time_ns)
+    step = mean_step_ns(time_ns, seq)
     if not step > 0:
         raise AnalysisError("DAQ time does not increase", field="daq_time_ns")
     rate_rig = _float(rig_file.rig, "daq_rate_Hz") if rig_file is not None else math.nan

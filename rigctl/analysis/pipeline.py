@@ -877,6 +877,7 @@ def _analyze_beside(
         charge_source=opt.charge_source,
         params_file=opt.params_file,
         run_path=path,
+        seq=samples["seq"].to_numpy(),
     )
     findings += consts.findings
     findings += [Finding("warning", "constants", text) for text in consts.skipped]
@@ -1391,6 +1392,7 @@ def characterise_in_blocks(
         charge_source=opt.charge_source,
         params_file=opt.params_file,
         run_path=path,
+        seq=head["seq"].to_numpy(),
     )
     rate, area = consts.rate_hz, consts.piston_area_m2
     from rigctl.analysis.timebase import stamp_time_base

@@ -154,6 +154,7 @@ def _pending(path: Path, rec: Any, params_file: Path | None = None) -> _Pending:
             rec.metadata,
             rec.samples["daq_time_ns"].to_numpy(),
             model=True,
+            seq=rec.samples["seq"].to_numpy() if "seq" in rec.samples.columns else None,
             params_file=None if params_file is None else str(params_file),
         )
     except AnalysisError as exc:
