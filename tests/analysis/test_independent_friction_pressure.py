@@ -27,6 +27,7 @@ import pandas as pd
 import pytest
 
 from tests.analysis import _independent as T
+from tests.analysis._friction_rows import friction_table
 from tests.truth import runs
 
 #: an "ok" row misses when it is further than this many of its SE from the truth ...
@@ -158,31 +159,10 @@ def test_truth_traces_are_those_of_the_run(tmp_path_factory, name):
 
 
 def _one_current_table(direction: str, friction: np.ndarray, rates: np.ndarray, p: np.ndarray):
-    from rigctl.analysis.characteristics import FRICTION_COLUMNS
-
-    n = rates.size
     sign = 1.0 if direction == "compression" else -1.0
-    return pd.DataFrame(
-        {
-            "direction": direction,
-            "velocity_m_s": sign * np.linspace(0.05, 0.45, n),
-            "friction_N": sign * friction,
-            "friction_std_N": 3.0,
-            "friction_se_N": 0.1,
-            "n_used": 800,
-            "n_rejected": 0,
-            "cvv_current_A": 1.0,
-            "accumulators": "1",
-            "region": np.arange(n),
-            "t_start_s": np.arange(n, dtype=float),
-            "status": "ok",
-            "pressure_rate_N_s": sign * rates,
-            "rate_error_N": np.nan,
-            "friction_zero_rate_N": np.nan,
-            "friction_zero_rate_se_N": np.nan,
-            "p_strut_mean_Pa": p,
-        },
-        columns=FRICTION_COLUMNS,
+    v = sign * np.linspace(0.05, 0.45, rates.size)
+    return friction_table(
+        direction, v, sign * friction, sign * rates, n_used=800, p_strut_mean_Pa=p
     )
 
 

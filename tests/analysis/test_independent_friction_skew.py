@@ -30,11 +30,11 @@ import pandas as pd
 import pytest
 
 from rigctl.analysis.characteristics import (
-    FRICTION_COLUMNS,
     UNALIGNED_LAG_BOUND_S,
     friction_skew,
 )
 from tests.analysis import _independent as T
+from tests.analysis._friction_rows import friction_table
 from tests.truth import bench as B
 from tests.truth import runs
 
@@ -131,28 +131,8 @@ def test_unknown_delays_and_no_fit_assume_a_bound_and_say_so(tmp_path_factory):
 
 
 def _table(rates: np.ndarray, friction: np.ndarray, se: float) -> pd.DataFrame:
-    n = rates.size
-    return pd.DataFrame(
-        {
-            "direction": "compression",
-            "velocity_m_s": np.linspace(0.1, 0.4, n),
-            "friction_N": friction,
-            "friction_std_N": 3.0,
-            "friction_se_N": se,
-            "n_used": 500,
-            "n_rejected": 0,
-            "cvv_current_A": 1.0,
-            "accumulators": "1",
-            "region": np.arange(n),
-            "t_start_s": np.arange(n, dtype=float),
-            "status": "ok",
-            "pressure_rate_N_s": rates,
-            "rate_error_N": np.nan,
-            "friction_zero_rate_N": np.nan,
-            "friction_zero_rate_se_N": np.nan,
-        },
-        columns=FRICTION_COLUMNS,
-    )
+    v = np.linspace(0.1, 0.4, rates.size)
+    return friction_table("compression", v, friction, rates, se_N=se)
 
 
 def test_no_skew_found_with_delays_compensated_leaves_the_rows_ok():
