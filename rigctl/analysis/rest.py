@@ -272,17 +272,25 @@ class ValveHistory:
     def follow(self, t: np.ndarray, o1: np.ndarray, o2: np.ndarray, upto: int) -> None:
         """Take in the samples before row ``upto`` that are later than those followed."""
         start = int(np.searchsorted(t, self.t_done, side="right"))
-        for i in range(start, max(upto, start)):
-            now = (bool(o1[i]), bool(o2[i]))
+        if upto > start:
+            a1, a2 = o1[start:upto].astype(bool), o2[start:upto].astype(bool)
             if self.state is None:
-                self.closed_since = {k: (None if now[k - 1] else SINCE_START) for k in ACCUMULATORS}
-            else:
+                first = (bool(a1[0]), bool(a2[0]))
+                self.closed_since = {
+                    k: (None if first[k - 1] else SINCE_START) for k in ACCUMULATORS
+                }
+                self.state = first
+            # only the samples where a valve changes move the history (an hour holds millions
+            # of samples and a few hundred changes)
+            before1 = np.concatenate(([self.state[0]], a1[:-1]))
+            before2 = np.concatenate(([self.state[1]], a2[:-1]))
+            for j in np.flatnonzero((a1 != before1) | (a2 != before2)).tolist():
+                now = (bool(a1[j]), bool(a2[j]))
                 for k in ACCUMULATORS:
                     if now[k - 1] != self.state[k - 1]:
-                        self.closed_since[k] = None if now[k - 1] else float(t[i])
-                        self.last_change = float(t[i])
-            self.state = now
-        if upto > start:
+                        self.closed_since[k] = None if now[k - 1] else float(t[start + j])
+                        self.last_change = float(t[start + j])
+                self.state = now
             self.t_done = float(t[upto - 1])
 
     def key(self, k: int) -> tuple[Any, ...]:
