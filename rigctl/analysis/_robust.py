@@ -441,10 +441,14 @@ def finite_sums_into(
 
 
 def median_step(t: np.ndarray) -> float:
-    """``float(np.median(np.diff(t)))``, the same value, without the partition when it is not
+    """``float(np.median(np.diff(t)))``, the same value (``majority_median``)."""
+    return majority_median(np.diff(t))
+
+
+def majority_median(values: np.ndarray) -> float:
+    """``float(np.median(values))``, the same value, without the partition when it is not
     needed: a DAQ clock's steps are nearly all one value, and when more than half of them equal
     the first, the median (the middle one, or the mean of the two middle ones) is that value."""
-    steps = np.diff(t)
-    if steps.size and 2 * int(np.count_nonzero(steps == steps[0])) > steps.size:
-        return float(steps[0])
-    return float(np.median(steps))
+    if values.size and 2 * int(np.count_nonzero(values == values[0])) > values.size:
+        return float(values[0])
+    return float(np.median(values))

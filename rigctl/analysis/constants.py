@@ -44,6 +44,7 @@ import numpy as np
 
 from rigctl._charge_record import CHARGE_PARAMETERS, GasCharge, override_rejected
 from rigctl._charge_record import parse as parse_charge_record
+from rigctl.analysis._robust import majority_median
 from rigctl.analysis.findings import Finding
 from rigctl.errors import AnalysisError, ChecklistError, RigctlError
 from rigctl.model.params import PROTOTYPE_VALUES_KEY, StrutParams
@@ -723,10 +724,10 @@ def mean_step_ns(time_ns: np.ndarray, seq: np.ndarray | None = None) -> float:
         return math.nan
     if seq is not None and len(seq) == len(time_ns):
         on = np.diff(np.asarray(seq, dtype=np.uint32)) == 1  # wraps as the counter does
-        median = float(np.median(steps[on])) if on.any() else math.nan
+        median = majority_median(steps[on]) if on.any() else math.nan
         regular = on & (steps > 0) & (steps <= JUMP_STEPS * median)
     else:
-        median = float(np.median(steps))
+        median = majority_median(steps)
         regular = (steps > 0) & (steps <= GAP_STEPS * median)
     if not regular.any():
         return math.nan
