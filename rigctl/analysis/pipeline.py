@@ -551,10 +551,11 @@ class SampleTally:
         m = float(finite.max())
         at = y == m
         first = float(t[np.argmax(at)]) if t is not None else math.nan
-        edges = np.diff(np.concatenate(([0], at.astype(np.int8), [0])))
-        starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        lengths = stops - starts
-        trailing = int(lengths[-1]) if lengths.size and stops[-1] == at.size else 0
+        # the runs of readings at the top, from their indices (a few among millions)
+        idx = np.flatnonzero(at)
+        cut = np.flatnonzero(np.diff(idx) != 1)
+        lengths = idx[np.r_[cut, idx.size - 1]] - idx[np.r_[0, cut + 1]] + 1
+        trailing = int(lengths[-1]) if idx[-1] == at.size - 1 else 0
         old = self.top.get(name)
         if old is None or m > old[0]:
             self.top[name] = (m, int(at.sum()), first, int(lengths.max()), trailing)
