@@ -108,14 +108,19 @@ def stamp_time_base(time_ns: np.ndarray, seq: np.ndarray, rate_hz: float) -> Sta
         return None
     period = 1e9 / rate_hz
     # uint32 differences wrap exactly as the counter does (mod 2**32)
-    dseq = np.diff(np.asarray(seq, dtype=np.uint32)).astype(np.int64)
-    dt = np.diff(t).astype(float)
-    on = dseq == 1
-    d = dt - period
-    off = on & (np.abs(d) > PERIOD_TOLERANCE * period)
-    steps = int(on.sum())
-    if steps == 0 or int(off.sum()) <= JITTER_SHARE * steps:
+    dseq_u = np.diff(np.asarray(seq, dtype=np.uint32))
+    on = dseq_u == 1
+    steps = int(np.count_nonzero(on))
+    if steps == 0:
         return None
+    # the common case first, in integers (an hour is 7 million steps): few steps off the period
+    step_ns = np.diff(t)
+    tol = PERIOD_TOLERANCE * period
+    off = on & ((step_ns < period - tol) | (step_ns > period + tol))
+    if int(np.count_nonzero(off)) <= JITTER_SHARE * steps:
+        return None
+    dseq = dseq_u.astype(np.int64)
+    d = step_ns.astype(float) - period
     small = on & (np.abs(d) <= period)
     if not small.any():
         return None
