@@ -240,6 +240,38 @@ def _static_from_breakaways(
     )
 
 
+#: a run's pressure dependence of friction (``characteristics.explain_friction``) is said
+#: beside the dynamic level when it lies this many of its standard errors from zero
+PRESSURE_DEPENDENCE_SIGMAS = 2.0
+
+
+def pressure_dependence(runs: list[Run], direction: str) -> str:
+    """Where the runs' analyses find the ``direction`` friction growing with the strut
+    pressure (``friction_summary``'s ``pressure_slope_N_Pa``, beyond
+    ``PRESSURE_DEPENDENCE_SIGMAS`` of its SE), the words that say so beside the dynamic level:
+    the model's friction has no pressure term, so the value holds at the regions' pressures
+    only; "" where none does."""
+    said = []
+    for run in runs:
+        table = getattr(run.analysis, "friction_summary", None)
+        if table is None or "pressure_slope_N_Pa" not in table.columns:
+            continue
+        for r in table[table["direction"] == direction].itertuples(index=False):
+            k = float(getattr(r, "pressure_slope_N_Pa", math.nan))
+            u = float(getattr(r, "pressure_slope_se_N_Pa", math.nan))
+            if math.isfinite(k) and math.isfinite(u) and abs(k) > PRESSURE_DEPENDENCE_SIGMAS * u:
+                p = float(getattr(r, "dynamic_pressure_Pa", math.nan))
+                at = f", its level stated at {p / 1e6:.3g} MPa" if math.isfinite(p) else ""
+                said.append(f"{k * 1e6:+.3g} ± {u * 1e6:.2g} N/MPa in {run.name}{at}")
+    if not said:
+        return ""
+    return (
+        f"the analysis finds this friction growing with the strut pressure ({'; '.join(said)}): "
+        "the model's friction has no pressure term, so this value holds at the pressures of "
+        "the regions it comes from"
+    )
+
+
 def identify_friction(runs: list[Run], fixed: dict[str, float]) -> GroupResult:
     """Static and dynamic friction per direction (module docstring)."""
     if _table(runs).empty:
@@ -602,7 +634,12 @@ def _identify_from_regions(
                     # dof are theirs: n counts regions (the samples are said in the residual)
                     len(fast),
                     REGIONS,
-                    how + "; " + solve_words + "; " + shape,
+                    how
+                    + "; "
+                    + solve_words
+                    + "; "
+                    + shape
+                    + (f"; {depends}" if (depends := pressure_dependence(runs, direction)) else ""),
                 )
             )
     if not undetermined:
