@@ -908,7 +908,13 @@ def friction_and_breakaways(
     table = friction_rows(samples, regions, piston_area_m2)
     fr_all = friction_trace(samples, piston_area_m2)
     traces = (
-        breakaway_traces(fr_all, regions, velocity, controlled)
+        breakaway_traces(
+            fr_all,
+            regions,
+            velocity,
+            controlled,
+            pressure_force=pressure_force(samples, piston_area_m2),
+        )
         if velocity is not None and len(regions)
         else None
     )
@@ -922,8 +928,9 @@ def friction_and_breakaways(
         fitted=fitted,
     )
     table, skew = friction_skew(table, delays_compensated=delays_compensated)
+    summary, lag = static_lag(summary, peaks, table, delays_compensated=delays_compensated)
     table, summary, repeats = friction_repeats(table, summary, regions)
-    return table, summary, findings + skew + repeats, peaks
+    return table, summary, findings + skew + lag + repeats, peaks
 
 
 #: the sensors friction is formed from (load cell − p_strut·A), by channel
@@ -938,6 +945,11 @@ def missing_friction_channels(samples: pd.DataFrame) -> tuple[str, ...]:
         for name in FRICTION_CHANNELS
         if name not in samples.columns or not np.isfinite(samples[name].to_numpy(dtype=float)).any()
     )
+
+
+def pressure_force(samples: pd.DataFrame, piston_area_m2: float) -> np.ndarray:
+    """p_strut · A_piston at every sample [N] (NaN where p_strut is not recorded)."""
+    return np.asarray(ChannelView.of(samples).p_strut * piston_area_m2, dtype=float)
 
 
 def friction_trace(samples: pd.DataFrame, piston_area_m2: float) -> np.ndarray:
@@ -1435,6 +1447,73 @@ def _pressure_finding(
     )
 
 
+def static_lag(
+    summary: pd.DataFrame,
+    peaks: pd.DataFrame,
+    table: pd.DataFrame,
+    *,
+    delays_compensated: bool,
+) -> tuple[pd.DataFrame, list[Finding]]:
+    """The static friction of ``summary`` judged for a lag of the pressure behind the load cell
+    where the channels' filter delays are not compensated (no filters recorded), as
+    ``friction_skew`` judges the rows: a breakaway peak is load cell − p_strut·A at the moment
+    the stroke starts, when the damper's pressure drop builds, so a lag δ of the pressure moves
+    it by δ·A·dp_strut/dt there (``pressure_rate_N_s`` of each peak, ``breakaway_table``; on an
+    independent bench 1.5-3.5 kN/s, 5-11 N behind an unrecorded 50 Hz filter). The lag still
+    possible is the one the direction's pressure-rate fit leaves (|δ| + t·SE(δ)) where it is
+    determined, else ``UNALIGNED_LAG_BOUND_S`` (assumed); a static value it may move by more
+    than ``SKEW_BIAS_SE`` of its standard error is not "ok", and says so. With the delays
+    compensated the peaks stand as they are. Returns the summary (a copy) and a finding per
+    direction whose static value lost its "ok"."""
+    out = summary.copy()
+    findings: list[Finding] = []
+    if delays_compensated or not len(out) or not len(peaks):
+        return out, findings
+    resolved = peaks[peaks["resolved"].astype(bool)]
+    for i, row in out.iterrows():
+        direction = str(row["direction"])
+        if row.get("static_status") != "ok":
+            continue
+        rates = resolved.loc[resolved["direction"] == direction, "pressure_rate_N_s"]
+        rates = np.abs(rates.to_numpy(dtype=float))
+        rates = rates[np.isfinite(rates)]
+        se = float(row["static_se_N"])
+        d = table[table["direction"] == direction] if len(table) else table
+        _, _, fit = plateau_rate_fit(d) if len(d) else (None, None, "no region")
+        if isinstance(fit, PressureRateFit):
+            lag, words = abs(fit.slope) + fit.skew_limit(), "the pressure-rate fit leaves"
+        else:
+            lag, words = UNALIGNED_LAG_BOUND_S, "assumed (a 2nd-order 50 Hz filter):"
+        if not rates.size:
+            status = (
+                "uncertain: filter delays not compensated, and the pressure rate at the "
+                "breakaways is not known, so what a lag of the pressure moves them by is not either"
+            )
+        else:
+            moved = lag * float(np.median(rates))
+            if moved <= SKEW_BIAS_SE * se:
+                continue
+            status = (
+                f"uncertain: filter delays not compensated; a lag of the pressure of up to "
+                f"{lag * 1e3:.2g} ms ({words.rstrip(':')}) may move the breakaway peaks by up to "
+                f"{moved:.2g} N (A·dp/dt at the peaks, median {np.median(rates) / 1e3:.3g} "
+                f"kN/s), over their standard error {se:.2g} N"
+            )
+        out.at[i, "static_status"] = status
+        parts = [f"static: {status}"]
+        if row.get("dynamic_status") != "ok":
+            parts.append(f"dynamic: {row.get('dynamic_status')}")
+        out.at[i, "status"] = "; ".join(parts)
+        findings.append(
+            Finding(
+                "warning",
+                "friction",
+                f"{direction}: the static friction (breakaway peaks) is not 'ok': {status}",
+            )
+        )
+    return out, findings
+
+
 def plateau_rate_fit(d: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, PressureRateFit | str]:
     """The dynamic level's regions of one direction's friction rows ``d`` and their
     ``pressure_rate_fit`` (``friction_summary``): (the rows between ``DYNAMIC_FRICTION_MIN_M_S``
@@ -1842,6 +1921,7 @@ BREAKAWAY_COLUMNS = [
     "accel_m_s2",
     "resolved",
     "noise_bias_N",
+    "pressure_rate_N_s",
 ]
 
 
@@ -1887,8 +1967,9 @@ class BreakawayTraces:
 
     too_fast: list[dict[str, Any]]
     #: direction -> (onset, the friction trace's running mean over ``BREAKAWAY_MEAN_S``, the
-    #: velocity, the running mean's noise [N], its window [samples]) per onset
-    traces: dict[str, list[tuple[int, np.ndarray, np.ndarray, float, int]]]
+    #: velocity, the running mean's noise [N], its window [samples], p_strut·A through the same
+    #: running mean times the rate [N/s per sample] or None without a pressure) per onset
+    traces: dict[str, list[tuple[int, np.ndarray, np.ndarray, float, int, np.ndarray | None]]]
     seen: set[int]
 
     @classmethod
@@ -1905,8 +1986,12 @@ def breakaway_traces(
     into: BreakawayTraces | None = None,
     offset: int = 0,
     first_row: int = 0,
+    pressure_force: np.ndarray | None = None,
 ) -> BreakawayTraces:
-    """The onsets before ``regions`` and their traces (``breakaway_peaks``), added to ``into``.
+    """The onsets before ``regions`` and their traces (``breakaway_peaks``), added to ``into``;
+    ``pressure_force``: p_strut·A_piston per sample [N], whose rate at each peak the table
+    gives (``pressure_rate_N_s``: what a lag of the pressure behind the load cell moves the
+    peak by, per second of lag; ``static_lag``).
 
     In blocks: the arrays are a block read with overlap, ``offset`` the run's sample number of
     its first row and ``first_row`` the first row whose values are the run's; a region whose
@@ -1968,7 +2053,14 @@ def breakaway_traces(
         # the larger (a median over a few windows follows part of a filtered noise)
         cruise = friction[a : min(int(r.stop), a + REGION_NOISE_SAMPLES)]
         noise = float(np.nanmax([_trace_noise(mean, width), _region_noise(cruise, width)]))
-        traces[direction].append((onset + offset, mean, vel, noise, width))
+        # p_strut·A through the same running mean: its rate at the peak is what a relative lag
+        # of the pressure and the load cell moves the peak by per second of lag
+        pa = (
+            _running_mean(np.asarray(pressure_force[pre:post], dtype=float), width) * rate
+            if pressure_force is not None
+            else None
+        )
+        traces[direction].append((onset + offset, mean, vel, noise, width, pa))
     return out
 
 
@@ -1991,11 +2083,15 @@ def breakaway_table(gathered: BreakawayTraces | None) -> pd.DataFrame:
     for direction, items in traces.items():
         sign = 1.0 if direction == "compression" else -1.0
         own: list[dict[str, Any]] = []
-        for onset, mean, vel, noise, k in items:
+        for onset, mean, vel, noise, k, pa in items:
             if not np.isfinite(mean).any():
                 continue
             j = int(np.nanargmax(sign * mean))
             bias = _noise_max_bias(sign * mean, noise, k)
+            # the rate of p_strut·A at the peak [N/s]: its running mean's difference over one
+            # window either side (``pa`` is that mean times the rate, so per sample → per second)
+            lo, hi = max(j - k, 0), min(j + k, len(mean) - 1)
+            rate_at = float(pa[hi] - pa[lo]) / (hi - lo) if pa is not None and hi > lo else math.nan
             own.append(
                 {
                     "direction": direction,
@@ -2005,6 +2101,7 @@ def breakaway_table(gathered: BreakawayTraces | None) -> pd.DataFrame:
                     "accel_m_s2": math.nan,
                     "resolved": True,
                     "noise_bias_N": bias,
+                    "pressure_rate_N_s": rate_at,
                 }
             )
         static = static_friction(

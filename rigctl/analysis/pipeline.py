@@ -1641,6 +1641,7 @@ def characterise_in_blocks(
             into=onsets,
             offset=shift,
             first_row=trusted,
+            pressure_force=C.pressure_force(samples, area),
         )
         if setup is not None and compared is not None:
             reach = max(own.stop, int(np.searchsorted(t, t[-1] - overlap)))
@@ -1755,7 +1756,10 @@ def characterise_in_blocks(
         fitted=consts.present,
     )
     friction, skew_findings = C.friction_skew(friction, delays_compensated=bool(consts.filters))
-    f += skew_findings
+    friction_summary, lag_findings = C.static_lag(
+        friction_summary, breakaways, friction, delays_compensated=bool(consts.filters)
+    )
+    f += skew_findings + lag_findings
     friction, friction_summary, repeat_findings = friction_repeats(
         friction, friction_summary, regions
     )

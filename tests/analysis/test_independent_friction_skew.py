@@ -151,3 +151,32 @@ def test_no_skew_found_with_delays_compensated_leaves_the_rows_ok():
     assert out["status"].iat[0] == "ok"
     last = out["status"].iat[-1]
     assert last.startswith("uncertain: filter delays not compensated; the pressure-rate fit")
+
+
+@pytest.mark.parametrize("name", list(SKEWED))
+def test_a_static_friction_a_lag_may_move_off_its_se_is_not_ok(tmp_path_factory, name):
+    """A breakaway peak is load cell − p_strut·A where the damper's drop builds: a lag of the
+    pressure moves it by δ·A·dp/dt at the peak (``breakaways.csv`` ``pressure_rate_N_s``).
+    Without filters recorded (the 1.44 ms of the bench's filters not compensated) a static value
+    the lag still possible may move by more than its SE is not "ok"; the level from rest is the
+    Coulomb level (no Stribeck peak), and an "ok" static value lies within 3 SE of it."""
+    run, an = T.analysed(name, tmp_path_factory)
+    peaks = an.breakaways[an.breakaways["resolved"].astype(bool)]
+    assert np.isfinite(peaks["pressure_rate_N_s"].to_numpy(dtype=float)).all()
+    for r in an.friction_summary.itertuples():
+        truth = float(
+            run.strut.friction(np.array([1e-3 if r.direction == "compression" else -1e-3]))[0]
+        )
+        if r.static_status == "ok":
+            assert abs(r.static_N - truth) <= 3 * r.static_se_N, (r.direction, r.static_N, truth)
+        elif name == "friction-2k-flat-no-calibration":
+            assert r.static_status.startswith("uncertain: filter delays not compensated"), r
+    if name == "friction-2k-flat-no-calibration":
+        lagged = an.friction_summary.set_index("direction").loc["rebound", "static_status"]
+        m = re.search(r"may move the breakaway peaks by up to ([\d.]+) N", lagged)
+        assert m is not None, lagged
+        assert any(
+            "static friction (breakaway peaks) is not 'ok'" in f.message for f in an.findings
+        )
+    else:  # the filters recorded: the rows' skew rule, not this one
+        assert not any("breakaway peaks) is not 'ok'" in f.message for f in an.findings)
