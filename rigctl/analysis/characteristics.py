@@ -254,15 +254,21 @@ class GradualBend:
     force_pm_N: tuple[float, float]
 
 
+def _hyperbola_columns(v: np.ndarray, vb: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """The bent hyperbola's columns (lo, lo², hi) at velocities ``v`` for break points ``vb``
+    and half-widths ``g`` (broadcast together; the columns on a last axis of 3): the sharp
+    knee's min(v, v_b) and max(v - v_b, 0) with |v - v_b| replaced by sqrt((v - v_b)² + γ²)
+    (``_bent_hyperbola``)."""
+    s = np.sqrt((v - vb) ** 2 + g**2)
+    hi = 0.5 * (v + s - np.sqrt(vb * vb + g * g))
+    lo = v - hi
+    return np.stack((lo, lo * lo, hi), axis=-1)
+
+
 def _hyperbola_design(v: np.ndarray, vb: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """Columns (G, n, 3) of the bent hyperbola through the origin for break points ``vb`` and
-    half-widths ``g`` (both shape (G,)): the sharp knee's min(v, v_b) and max(v - v_b, 0) with
-    |v - v_b| replaced by sqrt((v - v_b)² + γ²) (``_bent_hyperbola``)."""
-    s = np.sqrt((v[None, :] - vb[:, None]) ** 2 + g[:, None] ** 2)
-    s0 = np.sqrt(vb * vb + g * g)[:, None]
-    hi = 0.5 * (v[None, :] + s - s0)
-    lo = v[None, :] - hi
-    return np.stack((lo, lo * lo, hi), axis=2)
+    """Columns (G, n, 3) of the bent hyperbola through the origin at the points' velocities
+    ``v`` (n) for break points ``vb`` and half-widths ``g`` (both shape (G,))."""
+    return _hyperbola_columns(v[None, :], vb[:, None], g[:, None])
 
 
 def _bent_hyperbola(v: np.ndarray, f: np.ndarray) -> GradualBend | None:
@@ -304,11 +310,7 @@ def _bent_hyperbola(v: np.ndarray, f: np.ndarray) -> GradualBend | None:
 
     def at(j: np.ndarray, vv: np.ndarray) -> np.ndarray:
         # the fitted curves of grid points j, each at its own velocity vv
-        vb_j, g_j = vb_all[j], g_all[j]
-        sq = np.sqrt((vv - vb_j) ** 2 + g_j**2)
-        hi = 0.5 * (vv + sq - np.sqrt(vb_j * vb_j + g_j * g_j))
-        lo = vv - hi
-        cols = np.stack((lo, lo * lo, hi), axis=1) / norm[j, 0, :]
+        cols = _hyperbola_columns(vv, vb_all[j], g_all[j]) / norm[j, 0, :]
         return np.asarray(np.sum(cols * coef[j], axis=1))
 
     idx = np.flatnonzero(inside)
