@@ -32,6 +32,7 @@ its ``status`` says which.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Callable, Sequence
@@ -89,6 +90,11 @@ class RobustMean:
         """From one row of ``robust_means`` (``_robust.FIELDS``)."""
         value, se, n, n_used, n_rejected, n_eff, std, std_line, slope = row.tolist()
         return cls(value, se, int(n), int(n_used), int(n_rejected), n_eff, std, std_line, slope)
+
+    def widened(self, bound: float) -> RobustMean:
+        """The same average with a systematic ``bound`` [its unit] added to its standard error
+        in quadrature (a bound the data cannot resolve, as ``sine`` adds its gas-force bound)."""
+        return dataclasses.replace(self, se=math.hypot(self.se, bound))
 
     def scaled(self, factor: float) -> RobustMean:
         """The same average of ``factor·y``."""
@@ -254,15 +260,25 @@ class DownstreamPressure:
     values: np.ndarray  # [Pa], NaN where unknown
     source: str  # which channels were used
     notes: list[str] = field(default_factory=list)
+    #: both accumulators open: half the mean difference of their two pressures [Pa], the most
+    #: by which the pressure the flow works against can differ from their mean; else 0
+    split_bound_Pa: float = 0.0
 
 
 def downstream_pressure(ch: ChannelView, a: int, b: int) -> DownstreamPressure:
     """p_1 of eq. 3.2 over samples a:b: the connected accumulator(s)' oil-side pressure.
 
     Both accumulators open: their mean (they are joined downstream of the valve block; the flow
-    split of eq. 4.15-4.17 makes them differ only by the SV10 passages' loss). A missing oil-side
-    channel falls back to the same accumulator's gas-side pressure: the floating piston's friction
-    is negligible (thesis 4.2.1, fig. 4.12), and the fallback is reported.
+    split of eq. 4.15-4.17 makes them differ only by the SV10 passages' loss). With one
+    accumulator the force rests on its oil-side pressure, so its passage's loss counts as
+    damping; the same convention with two makes the pressure the flow works against their mean
+    weighted by the two passages' conductances, which the run does not record. The weights lie
+    between 0 and 1, so that pressure lies between the two readings, and the plain mean is off
+    it by at most half their mean difference over the region: ``split_bound_Pa`` (0 with one
+    accumulator; at the thesis' 0.1 m/s about 0.1 kPa, at 0.6 m/s through unequal passages
+    about 50 kPa, 2 % of the force). A missing oil-side channel falls back to the same
+    accumulator's gas-side pressure: the floating piston's friction is negligible (thesis 4.2.1,
+    fig. 4.12), and the fallback is reported.
     """
     v1, v2 = bool(ch.valve1[a]), bool(ch.valve2[a])
     parts: list[np.ndarray] = []
@@ -289,7 +305,12 @@ def downstream_pressure(ch: ChannelView, a: int, b: int) -> DownstreamPressure:
     if not parts:
         return DownstreamPressure(np.full(b - a, np.nan), "none (both valves closed)", notes)
     values = np.mean(np.vstack(parts), axis=0)
-    return DownstreamPressure(values, "+".join(names), notes)
+    bound = 0.0
+    if len(parts) == 2:
+        gap = parts[0] - parts[1]
+        if np.isfinite(gap).any():
+            bound = 0.5 * abs(float(np.nanmean(gap)))
+    return DownstreamPressure(values, "+".join(names), notes, bound)
 
 
 FV_COLUMNS = [
@@ -338,6 +359,7 @@ FV_COLUMNS = [
     "setpoint_velocity_m_s",
     "p_acc1_oil_rate_Pa_s",
     "p_acc2_oil_rate_Pa_s",
+    "downstream_split_bound_N",
 ]
 
 
@@ -383,6 +405,11 @@ def fv_points(
     ``p_strut_fluctuation_Pa`` is the std of the pressure drop (of the strut pressure when the
     downstream pressure is unknown) about its linear trend over the region: the flutter
     indicator of fig. 4.9.
+    ``downstream_split_bound_N`` is, with both accumulators open, the most by which the mean of
+    their two pressures may miss the one the flow works against, times the area
+    (``downstream_pressure``'s ``split_bound_Pa``; 0 with one): it is added to ``force_se_N``
+    (and the two forces' ``_se_N``) in quadrature, and a point that is "ok" only without it is
+    "uncertain" and says why.
     """
     ch = ChannelView.of(samples)
     setpoint = (
@@ -483,6 +510,12 @@ def fv_points(
                 fl_value -= fr
             else:
                 notes.append("load-cell force includes friction (no friction estimate)")
+        # both accumulators open: the pressure the flow works against is known only to lie
+        # between the two readings (``downstream_pressure``); that bound is in the ±
+        split_N = down.split_bound_Pa * piston_area_m2
+        alone = fp if math.isfinite(fp.value) else fl
+        if split_N > 0:
+            fp, fl = fp.widened(split_N), fl.widened(split_N)
         if math.isfinite(fp.value):
             force, force_stat, source = fp.value, fp, "pressure"
         elif math.isfinite(fl_value):
@@ -526,6 +559,13 @@ def fv_points(
         if settling:
             notes.append(settling)
         status = point_status(force_stat)
+        if status != "ok" and split_N > 0 and point_status(alone) == "ok":
+            apart_kPa = 2e-3 * down.split_bound_Pa
+            status = (
+                f"uncertain: both accumulators open, their oil sides {apart_kPa:.3g} kPa"
+                " apart; the pressure the flow works against lies between them (weighted by"
+                f" the SV10 passages' conductances, not recorded): ± {split_N:.3g} N"
+            )
         if changed is not None:
             # a mix of two valve settings: the force belongs to neither current (and a status
             # of "uncertain" would blame the scatter, not the current)
@@ -585,6 +625,7 @@ def fv_points(
                 "p_strut_mean_Pa": float(ps_mean[i]),
                 "p_downstream_mean_Pa": float(down_mean[i]),
                 "p_strut_fluctuation_Pa": fluct,
+                "downstream_split_bound_N": split_N,
                 "agrees_with_segment": bool(getattr(r, "agrees", True)),
                 "status": status,
                 "notes": "; ".join(notes),

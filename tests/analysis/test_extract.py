@@ -263,6 +263,43 @@ def test_missing_accumulator_pressures_give_no_number(extracted, run):
     assert any("p_acc2_oil and p_acc2_gas missing" in f.message for f in findings)
 
 
+def test_both_accumulators_open_through_unequal_passages_bound_the_downstream_pressure(
+    extracted, run
+):
+    # two accumulators behind passages of conductance 4:1, each oil side off the pressure the
+    # flow works against (their conductance-weighted mean, the damper-plus-passage convention of
+    # one accumulator) by the passage losses: p1 = p + w2·d, p2 = p − w1·d with d = K·v, so
+    # w1·p1 + w2·p2 = p and the plain mean of the two is off p by (w2 − w1)/2 · d
+    samples, _ = run
+    _, regions, _ = extracted
+    w1, w2, k_pa_per_m_s = 0.8, 0.2, 2e5
+    s = samples.copy()
+    x = s["setpoint"].to_numpy()
+    v = np.gradient(x, 1.0 / S.RATE_HZ)
+    p = S.spring_pressure(x)
+    d = k_pa_per_m_s * v
+    rng = np.random.default_rng(7)
+    s["valve1"] = True
+    s["p_acc1_oil"] = p + w2 * d + rng.normal(0, 4e3, len(s))
+    s["p_acc2_oil"] = p - w1 * d + rng.normal(0, 4e3, len(s))
+    s["p_acc1_gas"] = s["p_acc2_gas"]
+    fv, _ = fv_points(s, regions, S.AREA_M2, S.friction, 0.0)
+    assert (fv["accumulators"] == "both").all()
+    true = S.damping(fv["velocity_m_s"].to_numpy())
+    err = (fv["force_N"] - true).abs()
+    # the bias (up to 48 N at 1 m/s, 1.2 %) is within each point's ±, which carries the bound
+    # |d|/2 · A (80 N at 1 m/s) ...
+    bound = 0.5 * k_pa_per_m_s * fv["velocity_m_s"].abs() * S.AREA_M2
+    np.testing.assert_allclose(fv["downstream_split_bound_N"], bound, rtol=0.02, atol=0.5)
+    assert (err <= fv["force_se_N"]).all()
+    # ... so a point the bound makes too uncertain says why, and a slow one stays "ok"
+    limit = np.maximum(0.01 * np.abs(true), 5.0)
+    wide = fv["downstream_split_bound_N"] > limit
+    assert wide.any() and (~wide).any()
+    assert fv.loc[wide, "status"].str.startswith("uncertain: both accumulators open").all()
+    assert (fv.loc[~wide, "status"] == "ok").all()
+
+
 def test_locked_strut_has_no_valve_block_force(extracted, run):
     samples, _ = run
     _, regions, _ = extracted
