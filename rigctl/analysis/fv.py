@@ -260,9 +260,17 @@ class DownstreamPressure:
     values: np.ndarray  # [Pa], NaN where unknown
     source: str  # which channels were used
     notes: list[str] = field(default_factory=list)
-    #: both accumulators open: half the mean difference of their two pressures [Pa], the most
-    #: by which the pressure the flow works against can differ from their mean; else 0
-    split_bound_Pa: float = 0.0
+    #: both accumulators open: half the difference of their two pressures [Pa] per sample (the
+    #: most by which the pressure the flow works against can differ from their mean); else None
+    half_gap: np.ndarray | None = None
+
+    @property
+    def split_bound_Pa(self) -> float:
+        """``half_gap``'s magnitude over the region [Pa] (its mean: a region's flow, and so its
+        passages' loss, is steady); 0 with one accumulator."""
+        if self.half_gap is None or not np.isfinite(self.half_gap).any():
+            return 0.0
+        return abs(float(np.nanmean(self.half_gap)))
 
 
 def downstream_pressure(ch: ChannelView, a: int, b: int) -> DownstreamPressure:
@@ -305,12 +313,8 @@ def downstream_pressure(ch: ChannelView, a: int, b: int) -> DownstreamPressure:
     if not parts:
         return DownstreamPressure(np.full(b - a, np.nan), "none (both valves closed)", notes)
     values = np.mean(np.vstack(parts), axis=0)
-    bound = 0.0
-    if len(parts) == 2:
-        gap = parts[0] - parts[1]
-        if np.isfinite(gap).any():
-            bound = 0.5 * abs(float(np.nanmean(gap)))
-    return DownstreamPressure(values, "+".join(names), notes, bound)
+    half_gap = 0.5 * (parts[0] - parts[1]) if len(parts) == 2 else None
+    return DownstreamPressure(values, "+".join(names), notes, half_gap)
 
 
 FV_COLUMNS = [

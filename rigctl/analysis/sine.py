@@ -40,8 +40,13 @@ accumulator(s)' oil-side pressure (``fv.downstream_pressure``, the rule of the c
 F–V: the mean of both when both are open, the gas side where an oil side is missing) times the
 piston area, and the peak force is the same quadratic fitted to ``F − p_acc·A`` over the peak's
 window (``gas_force_method`` "accumulator pressure"; what the constant-velocity F–V's load-cell
-force is). Where no accumulator pressure is recorded (a crank dyno that logs the load cell
-only), the crank-dyno convention stands ("gas force compensation", Dixon §9): the mean force of
+force is). With both accumulators open the pressure the flow works against lies between their
+two oil sides, off their mean by at most half their difference (``fv.downstream_pressure``);
+that difference's peak value (``downstream_split_{direction}_N`` per cycle) is the same at every
+like peak, so its mean over the point's cycles (``downstream_split_bound_N``) enters the
+point's ± in quadrature as an error common to them, and a point "ok" only without it says so.
+Where no accumulator pressure is recorded (a crank dyno that logs the load cell only), the
+crank-dyno convention stands ("gas force compensation", Dixon §9): the mean force of
 the last rest before the point (velocity within ``V_REST_M_S`` for at least ``REST_MIN_S``)
 whose position is within ``REST_POSITION_TOLERANCE`` of the sine's centre and whose valve state
 is the point's is subtracted (``gas_force_method`` "rest force (crank-dyno)"). The gas force
@@ -496,6 +501,13 @@ def analyze_sine(
         # the constant-velocity F–V chooses its downstream pressure
         gas = downstream_pressure(channels, i0, i1 + 1) if piston_area_m2 is not None else None
         gg = piston_area_m2 * gas.values if gas is not None and piston_area_m2 else None
+        # both accumulators open: the most by which their mean misses the pressure the flow
+        # works against (``fv.downstream_pressure``), as a force
+        gap = (
+            piston_area_m2 * gas.half_gap
+            if gas is not None and gas.half_gap is not None and piston_area_m2
+            else None
+        )
         row["gas_force_source"] = gas.source if gas is not None else "no piston area"
         for direction, target in (("compression", -0.5 * math.pi), ("rebound", 0.5 * math.pi)):
             tp = fit.t_mid + (target + fit.phase) / fit.omega
@@ -519,6 +531,9 @@ def analyze_sine(
             row[f"gas_force_{direction}_N"] = g_peak
             row[f"force_{direction}_less_gas_N"] = less
             row[f"force_{direction}_less_gas_se_N"] = less_se
+            row[f"downstream_split_{direction}_N"] = (
+                abs(_peak_force(tt, gap, tp, fit.omega)[0]) if gap is not None else 0.0
+            )
         # the force at the stroke's ends (velocity zero: no damping), the bound on the gas
         # force the crank-dyno convention may leave in (module docstring)
         t_bottom = fit.t_mid + (fit.phase + math.pi) / fit.omega
@@ -779,7 +794,11 @@ def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) 
                 forces = less[ok]
                 fit_se = used[f"force_{direction}_less_gas_se_N"].to_numpy(dtype=float)[ok]
                 gas = used[f"gas_force_{direction}_N"].to_numpy(dtype=float)[ok]
-                gas_mean, common_se, bound = float(gas.mean()), 0.0, math.nan
+                # both accumulators open: the split's bound is the same at every like peak,
+                # common to the cycles (it does not average out with them)
+                split = used[f"downstream_split_{direction}_N"].to_numpy(dtype=float)[ok]
+                split_bound = float(np.nanmean(split)) if np.isfinite(split).any() else 0.0
+                gas_mean, common_se, bound = float(gas.mean()), split_bound, math.nan
                 sources = sorted(set(used["gas_force_source"].astype(str)))
                 source = "+".join(sources) + " × piston area"
             elif rest:
@@ -836,7 +855,20 @@ def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) 
             row["gas_force_source"] = source
             row["gas_force_N"] = gas_mean
             row["gas_force_left_bound_N"] = bound
+            split_bound = common_se if method == METHOD_PRESSURE else 0.0
+            row["downstream_split_bound_N"] = split_bound
             row["status"] = _point_status(n, row["force_N"], row["force_sem_N"], method, bound)
+            alone = math.sqrt(max(row["force_sem_N"] ** 2 - split_bound**2, 0.0))
+            if (
+                split_bound > 0
+                and row["status"] != "ok"
+                and _point_status(n, row["force_N"], alone, method, bound) == "ok"
+            ):
+                row["status"] = (
+                    "uncertain: both accumulators open, the pressure the flow works against "
+                    "lies between their oil sides (weighted by the SV10 passages' conductances, "
+                    f"not recorded): ± {split_bound:.3g} N at the peaks"
+                )
             rows.append(row)
     return pd.DataFrame(rows)
 

@@ -72,6 +72,48 @@ def test_peak_velocity_fv_of_an_analytic_damper(rate_hz, tmp_path):
     )
 
 
+def test_both_accumulators_through_unequal_passages_bound_the_gas_force(tmp_path):
+    # the lab's CSV with both accumulators' oil sides: the gas force the flow works against is
+    # the spring's, p·A, and the two readings sit off p by the passages' losses, d = K·v, in the
+    # ratio of conductances 4:1 (p1 = p + w2·d, p2 = p − w1·d, so w1·p1 + w2·p2 = p); their plain
+    # mean is off p by (w2 − w1)/2 · d, 39 N at 0.6 m/s
+    w1, w2, k_pa_per_m_s = 0.8, 0.2, 2e5
+    area = np.pi / 4 * 0.032**2  # the prototype rig file's piston
+    frame = D.dyno_frame([0.05, 0.6], 1000.0, seed=3, temperature=False)
+    _, x, v = D.motion([0.05, 0.6], 1000.0, 4)
+    p = (D.F_STATIC_N + D.K_SPRING_N_M * (x - D.CENTRE_M)) / area
+    rng = np.random.default_rng(4)
+    frame["P1 [bar]"] = (p + w2 * k_pa_per_m_s * v + rng.normal(0, 3e3, v.size)) * 1e-5
+    frame["P2 [bar]"] = (p - w1 * k_pa_per_m_s * v + rng.normal(0, 3e3, v.size)) * 1e-5
+    frame.to_csv(tmp_path / "two.csv", index=False)
+    (tmp_path / "map.toml").write_text(
+        D.MAP_TOML.replace(
+            '[channel.temperature]\ncolumn = "Oil T [degC]"\nunit = "degC"\n', ""
+        ).replace('accumulators = "1"', 'accumulators = "both"')
+        + '[channel.p_acc1_oil]\ncolumn = "P1 [bar]"\nunit = "bar"\n'
+        + '[channel.p_acc2_oil]\ncolumn = "P2 [bar]"\nunit = "bar"\n'
+    )
+    import_run(tmp_path / "two.csv", tmp_path / "map.toml", RIG, tmp_path / "two.mcap")
+    an = analyze_run(tmp_path / "two.mcap", AnalysisOptions(model=False))
+    assert an.sine is not None
+    pts = an.sine.points
+    assert len(pts) == 4 and (pts["accumulators"] == "both").all()
+    assert (pts["gas_force_method"] == "accumulator pressure").all()
+    for r in pts.itertuples(index=False):
+        truth = float(D.damping_force(np.array([r.velocity_m_s]))[0])
+        # the bound is half the passages' loss at the peak, as a force, and the bias is in the ±
+        assert r.downstream_split_bound_N == pytest.approx(
+            0.5 * k_pa_per_m_s * abs(r.velocity_m_s) * area, rel=0.05, abs=0.3
+        )
+        assert abs(r.force_N - truth) <= r.force_sem_N, r
+        fast = abs(r.velocity_m_s) > 0.3
+        if fast:
+            # 48 N of bound against a 1 % limit of 10–25 N: not "ok", and why
+            assert r.status.startswith("uncertain: both accumulators open"), r.status
+        else:
+            assert r.status == "ok", r.status
+
+
 def test_a_distorted_cycle_is_excluded_and_counted(tmp_path):
     rate = 1000.0
     frame = D.dyno_frame([0.3], rate, temperature=False)
