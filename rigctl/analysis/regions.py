@@ -67,17 +67,18 @@ and says why (``CvvSettling.unknown``).
 
 Regions in the data
 -------------------
-A sample is *steady* when, over a centred window of one differentiator length, the velocity
-varies by less than ``max(rel_tol·|v|, abs_tol)`` and ``|v|`` exceeds the still-stand threshold;
-``abs_tol`` is raised to a multiple of the velocity noise estimated from the displacement
-residual, so noisy data cannot produce false plateaux. Contiguous runs of steady, allowed samples
-with one condition form a region; each region is trimmed by ``trim_s`` at both ends (the
-reversal transient, the 256 Hz pressure filter and the SV10 delay after a switch are outside the
-average) and kept when at least ``min_duration_s`` remains. The regions are then cross-checked
-with the recorded segment markers: a region outside any segment, a region whose velocity differs
-from its segment's nominal velocity, and a constant-velocity segment with no region are reported
-as ``Finding``s, never dropped silently. Strokes of a few mm/s (the friction procedure) are below
-the main pass' noise floor; a second pass with a tenth of the bandwidth finds them
+A sample is *steady* when, over a centred window of one differentiator length, the velocity varies
+by less than ``max(rel_tol·|v|, abs_tol)`` and ``|v|`` exceeds the still-stand threshold;
+``abs_tol`` is raised to a multiple of the velocity noise estimated from the displacement residual,
+so noisy data cannot produce false plateaux. Contiguous runs of steady, allowed samples with one
+condition form a region; each region is trimmed by ``trim_s`` at both ends (the reversal transient,
+the 256 Hz pressure filter and the SV10 delay after a switch are outside the average) and kept when
+at least ``min_duration_s``, and at least one window of the differentiator that measured its
+velocity, remains (a shorter region's velocity rests on samples outside it). The regions are then
+cross-checked with the recorded segment markers: a region outside any segment, a region whose
+velocity differs from its segment's nominal velocity, and a constant-velocity segment with no region
+are reported as ``Finding``s, never dropped silently. Strokes of a few mm/s (the friction procedure)
+are below the main pass' noise floor; a second pass with a tenth of the bandwidth finds them
 (``find_regions_two_pass``).
 """
 
@@ -811,7 +812,10 @@ def find_regions(
     v1 = samples["valve1"].to_numpy()
     v2 = samples["valve2"].to_numpy()
     switch_idx = np.nonzero((v1[1:] != v1[:-1]) | (v2[1:] != v2[:-1]))[0] + 1
-    min_len = max(round(s.min_duration_s * rate), 2)
+    # at least one window of the differentiator that measured the velocity: a shorter region's
+    # velocity (and its steadiness) rests mostly on samples outside it (the slow pass' window
+    # is ten times the main one's: a 30 ms creep after a stroke's end is no slow stroke)
+    min_len = max(round(s.min_duration_s * rate), kin.differentiator.window, 2)
     rows = []
     t = samples["time_s"].to_numpy(dtype=float)
     if starts.size:

@@ -369,6 +369,34 @@ def test_slow_strokes_found_by_the_second_pass():
     np.testing.assert_allclose(np.abs(slow["velocity_m_s"]), 0.002, rtol=0.02)
 
 
+def test_a_creep_after_a_stroke_is_no_slow_stroke():
+    # after each 50 mm/s stroke the strut settles back 0.5 mm, 0.5·(1 − e^(−t/0.3 s)) (a servo
+    # yielding to the gas force): its speed falls from 1.7 mm/s through the slow pass' plateau
+    # test for a few tens of ms, shorter than that pass' window (117 ms), so the velocity of
+    # such a "region" rests on samples outside it. No region there, and the two 1.2 mm/s strokes
+    # of 4 s are still found at their speed
+    samples, segments = S.make_run([0.0012, 0.05], stroke=0.005, dwell=0.6, noise_x=5e-6)
+    samples = open_states(samples)
+    t = samples["time_s"].to_numpy()
+    x = samples["displacement"].to_numpy().copy()
+    creeps = []
+    for seg in segments[segments["nominal_velocity_m_s"].abs() > 0.01].itertuples():
+        t0 = seg.t_end_s - 0.6  # the hold after the stroke
+        sign = -np.sign(seg.nominal_velocity_m_s)
+        x += np.where(t > t0, sign * 0.5e-3 * (1 - np.exp(-(t - t0) / 0.3)), 0.0)
+        creeps.append((t0, t0 + 0.6))
+    samples["displacement"] = x
+    kin = kinematics(samples, S.RATE_HZ, 50.0)
+    regions, slow_kin = find_regions_two_pass(samples, kin)
+    assert slow_kin is not None
+    for a, b in creeps:
+        assert not ((regions["t_end_s"] > a) & (regions["t_start_s"] < b)).any(), regions
+    slow = regions[regions["pass"] == "slow"]
+    assert len(slow) == 2
+    np.testing.assert_allclose(np.abs(slow["velocity_m_s"]), 0.0012, rtol=0.02)
+    assert (slow["t_end_s"] - slow["t_start_s"] > 3.5).all()
+
+
 def test_slow_pass_searched_on_its_part_of_the_run_finds_what_the_whole_run_gives():
     # a long run of 50 mm/s strokes with two 2 mm/s strokes among them: the slow pass has a
     # velocity on a small part of the run only, and is searched on that part alone
