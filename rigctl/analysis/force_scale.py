@@ -55,6 +55,8 @@ from rigctl.analysis.findings import Finding, iter_rows
 from rigctl.analysis.findings import demote as demote_faults
 from rigctl.analysis.fv import MAX_REL_SE, OUTLIER_SIGMAS, _median
 
+#: the status of what rests on a load cell whose sign is the reverse of rigctl's
+REVERSED_STATUS = "the load cell's sign is reversed (force scale)"
 #: the forces from the pressures (F–V points, spring forces) are not "ok" when the two scales
 #: differ by more than this fraction (and three standard errors): a scale error as large as the
 #: largest relative standard error an "ok" F–V point may have (``fv.MAX_REL_SE``)
@@ -187,6 +189,12 @@ class ForceScale:
         """The forces from the pressures are off their "ok" bar (``FORCE_SCALE_TOL``)."""
         return self.significant and abs(self.slope - 1.0) > FORCE_SCALE_TOL
 
+    @property
+    def reversed(self) -> bool:
+        """The load cell falls as p_strut·A rises: its sign is the reverse of rigctl's (a
+        logger counting tension positive whose record does not say so), not a scale error."""
+        return self.slope < 0.0 and abs(self.slope) > 3.0 * self.se
+
     def friction_error_N(self, hydraulic_N: float) -> float:
         """What the scale difference makes of a friction at this hydraulic force [N]; 0 when
         the difference is not significant."""
@@ -200,6 +208,16 @@ class ForceScale:
         region's hydraulic force) and "friction_summary" (its ``static_status``,
         ``dynamic_status`` and ``status``, at the median hydraulic force of the regions)."""
         if not self.significant or not len(frame):
+            return {}
+        if self.reversed:
+            # the pressures are right; what rests on the load cell is of the wrong sign
+            flipped = pd.Series(REVERSED_STATUS, index=frame.index)
+            if table == "fv":
+                return {"status": flipped.where(frame["force_source"] == "loadcell", "")}
+            if table == "friction":
+                return {"status": flipped}
+            if table == "friction_summary":
+                return {c: flipped for c in ("static_status", "dynamic_status", "status")}
             return {}
         off = self.slope - 1.0
         if table in ("fv", "blowoff", "spring"):
@@ -266,6 +284,21 @@ def force_scale_check(
         f"regions ({scale.n_samples} samples): slope {scale.slope:.4f} ± {scale.se:.2g}"
     )
     area = f"{piston_area_m2 * 1e6:.1f} mm², {area_source}"
+    if scale.reversed:
+        return scale, [
+            Finding(
+                "warning",
+                "force scale",
+                f"{told}: the load cell falls as the strut pressure times the piston area "
+                f"({area}) rises, so it counts the force the other way round from rigctl "
+                "(positive when the strut pushes back in compression): a logger counting "
+                "tension positive, and the run's conventions record does not say so. The F–V "
+                "points from the pressure drop stand; the friction, the breakaways and the "
+                "load-cell forces are of the wrong sign and not ok. Import the run with a map "
+                "that negates the force (rigctl import --map, scale = -1), or record its "
+                'convention ("force": "positive in tension")',
+            )
+        ]
     typical = _typical(scale)
     friction_off = scale.friction_error_N(typical) > FRICTION_SCALE_N
     if not scale.forces_off and not friction_off:

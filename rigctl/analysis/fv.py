@@ -1508,3 +1508,75 @@ def accumulator_check(fv: pd.DataFrame) -> tuple[ClosedAccumulator | None, list[
                 )
             ]
     return None, []
+
+
+#: a point's pressure drop counts for the direction check when it exceeds this many of its
+#: standard errors ...
+DIRECTION_SE = 5.0
+#: ... and this force [N] (a transducer's zero offset of a few kPa makes a few N at rest)
+DIRECTION_MIN_N = 10.0
+#: the displacement reads reversed when at least this fraction of those points have a pressure
+#: drop of the opposite sign to their velocity (oil leaves the strut for the accumulators when
+#: it shortens: p_strut > p_acc in compression, whatever the valves) ...
+DIRECTION_REVERSED_SHARE = 0.9
+#: ... out of at least this many
+DIRECTION_MIN_POINTS = 3
+#: the status of every row when the displacement reads reversed
+REVERSED_STATUS = "the displacement reads reversed (pressure drop against velocity)"
+
+
+@dataclass(frozen=True)
+class ReversedDisplacement:
+    """F–V points whose pressure drop has the opposite sign of their velocity
+    (``direction_check``). A ``findings.Fault``: every direction the analysis names is the
+    other one, so every row of every table is not "ok"."""
+
+    against: int
+    points: int
+
+    def reasons(self, table: str, frame: pd.DataFrame) -> dict[str, pd.Series]:
+        """Every row; the friction summary's three statuses."""
+        if not len(frame):
+            return {}
+        said = pd.Series(REVERSED_STATUS, index=frame.index)
+        if table == "friction_summary":
+            return {c: said for c in ("static_status", "dynamic_status", "status")}
+        return {"status": said}
+
+
+def direction_check(fv: pd.DataFrame) -> tuple[ReversedDisplacement | None, list[Finding]]:
+    """The sign of the pressure drop against the velocity over the F–V points: a strut that
+    shortens pushes oil through the valve block into the accumulators, so p_strut − p_acc is
+    positive in compression and negative in rebound (eq. 3.2). Where at least
+    ``DIRECTION_REVERSED_SHARE`` of the points whose drop is well determined
+    (``DIRECTION_SE`` standard errors and ``DIRECTION_MIN_N``) have it of the opposite sign,
+    the displacement counts the other way round from the run's records (or the strut and
+    accumulator pressure channels are swapped): a warning, and the fault that takes the "ok"
+    from every table (``ReversedDisplacement``)."""
+    if not len(fv) or "force_pressure_N" not in fv.columns:
+        return None, []
+    force = fv["force_pressure_N"].to_numpy(dtype=float)
+    se = fv["force_pressure_se_N"].to_numpy(dtype=float)
+    v = fv["velocity_m_s"].to_numpy(dtype=float)
+    with np.errstate(invalid="ignore"):
+        use = np.isfinite(force) & np.isfinite(se) & np.isfinite(v) & (v != 0)
+        use &= np.abs(force) > np.maximum(DIRECTION_SE * se, DIRECTION_MIN_N)
+    n = int(use.sum())
+    against = int(np.sum(np.sign(force[use]) != np.sign(v[use])))
+    if n < DIRECTION_MIN_POINTS or against < DIRECTION_REVERSED_SHARE * n:
+        return None, []
+    return ReversedDisplacement(against, n), [
+        Finding(
+            "warning",
+            "fv",
+            f"{against} of {n} F–V points have a pressure drop across the valve block of the "
+            "opposite sign to their velocity: a strut that shortens pushes oil into the "
+            "accumulators (p_strut above p_acc in compression), so the displacement counts the "
+            "other way round from rigctl's positive in compression (a logger counting extension "
+            "positive, and the run's conventions record does not say so), or the strut and "
+            "accumulator pressure channels are swapped. Every direction named is then the other "
+            "one: no result is ok. Import the run with a map that negates the displacement "
+            '(rigctl import --map, scale = -1), or record its convention ("displacement": '
+            '"positive in extension")',
+        )
+    ]

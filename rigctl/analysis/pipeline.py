@@ -43,6 +43,7 @@ from rigctl.analysis.conditioning import (
     kinematics,
 )
 from rigctl.analysis.constants import Constant, Constants, RigFile, resolve_constants
+from rigctl.analysis.conventions import read_signs, segments_to_rigctl, to_rigctl
 from rigctl.analysis.findings import Finding, demote, iter_rows
 from rigctl.analysis.force_scale import (
     RegionSlope,
@@ -56,6 +57,7 @@ from rigctl.analysis.fv import (
     RestReading,
     accumulator_check,
     attach_temperature,
+    direction_check,
     fv_points,
     repeat_scatter,
     rest_drops,
@@ -878,9 +880,14 @@ def _analyze_beside(
         t_ns = samples["daq_time_ns"].to_numpy()
         samples = samples.assign(time_s=(t_ns - t_ns[0]) * 1e-9)
     seg = normalise_segments(segments)
+    # the displacement, force and the markers in rigctl's sign convention (refused where the
+    # run's conventions record cannot be read)
+    signs = read_signs(metadata, seg, path)
+    samples, seg = to_rigctl(samples, signs), segments_to_rigctl(seg, signs)
     findings = run_findings(
         samples, seg, events, gaps, reader_warnings or [], planned_segments(metadata)
     )
+    findings += signs.findings
     samples, note = valve_open_states(samples, metadata)
     if note is not None:
         findings.append(note)
@@ -999,13 +1006,15 @@ def _analyze_beside(
     findings += f + repeat_scatter(fv) + velocity_scale(fv)
     closed, f = accumulator_check(fv)
     findings += f
+    reversed_, f = direction_check(fv)
+    findings += f
     scale, f = force_scale_check(
         region_slopes(samples, regions, area), area, consts.source_of("piston_area")
     )
     findings += f
     # what the checks found takes the "ok" from every row it moves, once the tables are made
     # (a knee is fitted on the points as measured, and its status says what moves it)
-    faults = (offset, closed, scale)
+    faults = (reversed_, offset, closed, scale)
     say("blow-off")
     blowoff, f = C.blowoff_table(fv, area)
     findings += f
@@ -1394,6 +1403,8 @@ def characterise_in_blocks(
             field="daq_rate_Hz",
         )
     seg = normalise_segments(records.segments)
+    signs = read_signs(metadata, seg, path)
+    seg = segments_to_rigctl(seg, signs)
     if not len(_segment_starts(seg)):
         raise AnalysisError(
             "a run analysed in blocks needs segment markers: blocks are cut at segment starts",
@@ -1551,7 +1562,7 @@ def characterise_in_blocks(
     largest = 0
     for k, block in enumerate(iter_samples(path, cuts_s=cuts, overlap_s=overlap + lookback)):
         say(f"block {block.start_s:.0f}-{block.end_s:.0f} s")
-        samples = block.samples
+        samples = to_rigctl(block.samples, signs)
         own = range(len(samples))[block.core]
         largest = max(largest, len(samples))
         final = k == len(cuts)
@@ -1741,8 +1752,10 @@ def characterise_in_blocks(
     rest_findings += repeat_scatter(fv) + velocity_scale(fv)
     closed, f = accumulator_check(fv)
     rest_findings += f
+    reversed_, f = direction_check(fv)
+    rest_findings += f
     scale, scale_findings = force_scale_check(slopes, area, consts.source_of("piston_area"))
-    faults = (offset, closed, scale)  # as analyze_run's
+    faults = (reversed_, offset, closed, scale)  # as analyze_run's
     blowoff, blowoff_findings = C.blowoff_table(fv, area)
     fv, blowoff = demote(faults, "fv", fv), demote(faults, "blowoff", blowoff)
     friction = _concat(friction_parts)
@@ -1777,6 +1790,7 @@ def characterise_in_blocks(
         planned_segments(metadata),
     )  # fmt: skip
     _, note = valve_open_states(pd.DataFrame({"valve1": [], "valve2": []}), metadata)
+    data_findings += signs.findings
     data_findings += [note] if note is not None else []
     data_findings += consts.findings
     data_findings += [Finding("warning", "constants", text) for text in consts.skipped]

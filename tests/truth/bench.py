@@ -252,6 +252,15 @@ class Artefacts:
     #: NaN, the calibration record says ``present = false``, the rig record's sensors leave
     #: them out), as on a crank dyno that logs only the load cell, the displacement and p_strut
     accumulator_pressures: bool = True
+    #: the file counts displacement (and setpoint, segment velocities and positions) positive
+    #: in extension, as another tool may: the samples and markers are written negated, and the
+    #: conventions record says so (``conventions_record``)
+    displacement_in_extension: bool = False
+    #: the file counts the force positive in tension: the load cell written negated, the
+    #: conventions record says so
+    force_in_tension: bool = False
+    #: False: no conventions record (the file says nothing of how it counts)
+    conventions_record: bool = True
 
 
 #: a stamp's jitter is clipped at this many periods (``Artefacts.stamp_jitter_s``): below a
@@ -901,7 +910,15 @@ def _metadata(run: GeneratedRun) -> dict[str, dict[str, str]]:
         for key in art.model_record_omit:
             meta["model_nominal"].pop(key, None)
     meta["software"] = {"generator": "tests/truth (analytic truth strut)"}
-    meta["conventions"] = dict(CONVENTIONS)
+    if art.conventions_record:
+        meta["conventions"] = dict(CONVENTIONS)
+        if art.displacement_in_extension:
+            meta["conventions"] |= {
+                "displacement": "positive in extension (strut lengthening); 0 = charge position",
+                "velocity": "positive in extension",
+            }
+        if art.force_in_tension:
+            meta["conventions"]["force"] = "positive in tension (the strut pulling)"
     meta["run"] = {
         "started_utc": "2026-12-01T09:00:00+00:00",
         "backend": "truth-generator",
@@ -932,6 +949,11 @@ def _write(
     for name in SAMPLE_DTYPE.names:
         if name in daq:
             block_all[name] = daq[name]
+    # another tool's sign conventions (``Artefacts.displacement_in_extension``, ``…_in_tension``)
+    for name in ("displacement", "setpoint") if art.displacement_in_extension else ():
+        block_all[name] = -block_all[name]
+    if art.force_in_tension:
+        block_all["force"] = -block_all["force"]
     # events (daq_time_ns, order, kind, payload) in DAQ time order
     events: list[tuple[int, int, str, dict[str, Any]]] = [
         (0, 0, "event", _event(0, "state", "armed: servo on, tracking the current position"))
@@ -1099,6 +1121,10 @@ def _emit(writer: Any, ev: tuple[int, int, str, dict[str, Any]], art: Artefacts)
             "phase": phase,
             "velocity_m_s": s.nominal_velocity_m_s,
         }
+        if art.displacement_in_extension:  # the markers' velocities and positions too
+            for key in ("nominal_velocity_m_s", "velocity_m_s", "start_m", "target_m"):
+                record[key] = -float(str(record[key]))
+            record["actions"] = [{**a, "at_position_m": -a["at_position_m"]} for a in s.actions()]
         if phase == "end":
             record["completed"] = bool(payload["completed"])
         writer.write_segment(record)

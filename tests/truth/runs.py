@@ -90,6 +90,20 @@ STAMP_JITTER_S = 2e-4
 #: a few fast strokes: enough for the constants that matter at speed (filter delays, area)
 FAST = (0.13, 0.3, 0.55, 0.7)
 
+
+def _spring_damping_plan() -> P.Plan:
+    """One slow spring cycle on accumulator 1 and a damping sweep with rests between the
+    strokes."""
+    return P.timed(
+        "truth-spring-damping",
+        "spring cycle and a damping sweep",
+        [
+            *P.spring_plan(strokes={"1": 0.02}).segments,
+            *P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3).segments,
+        ],
+    )
+
+
 SPECS: dict[str, Spec] = {
     "damping-1k": Spec(lambda: P.damping_plan(currents=(0.0, 1.5)), 1000.0, REAL, 1),
     "damping-2k": Spec(P.damping_plan, 2000.0, REAL, 2),
@@ -195,17 +209,23 @@ SPECS: dict[str, Spec] = {
     # one slow spring cycle and a damping sweep with rests between the strokes: accumulator
     # 1's oil-side transducer reads 50 kPa low (its gas side and p_strut read true) ...
     "spring-damping-2k-acc1-oil-offset": Spec(
-        lambda: P.timed(
-            "truth-spring-damping",
-            "spring cycle and a damping sweep",
-            [
-                *P.spring_plan(strokes={"1": 0.02}).segments,
-                *P.damping_plan(velocities=(0.1, 0.45), currents=(0.75,), dwell_s=0.3).segments,
-            ],
-        ),
+        _spring_damping_plan, 2000.0, Artefacts(p_acc_oil_offset_Pa=(-50e3, 0.0)), 45
+    ),
+    # the same plan and noise (one seed) in rigctl's sign conventions, written by a tool that
+    # counts displacement positive in extension and force in tension and says so in its
+    # conventions record, and the same without the record
+    "spring-damping-2k": Spec(_spring_damping_plan, 2000.0, REAL, 60),
+    "spring-damping-2k-extension-tension": Spec(
+        _spring_damping_plan,
         2000.0,
-        Artefacts(p_acc_oil_offset_Pa=(-50e3, 0.0)),
-        45,
+        Artefacts(displacement_in_extension=True, force_in_tension=True),
+        60,
+    ),
+    "spring-damping-2k-extension-no-record": Spec(
+        _spring_damping_plan,
+        2000.0,
+        Artefacts(displacement_in_extension=True, conventions_record=False),
+        60,
     ),
     # ... and on "both" (recorded open) with valve 2 stuck closed
     "spring-damping-2k-both-valve2-stuck": Spec(
