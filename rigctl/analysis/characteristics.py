@@ -1139,7 +1139,7 @@ def friction_summary(
                 "pressure_slope_N_Pa": pfit.k_N_Pa,
                 "pressure_slope_se_N_Pa": pfit.k_se_N_Pa,
             }
-        elif isinstance(fit, PressureRateFit):
+        elif isinstance(fit, PressureRateFit) and ex.kind != "falling":
             dyn, dyn_se, n_dyn = fit.value, fit.se, fit.n
             method = fit.words()
             if ex.kind == "confounded":
@@ -1162,8 +1162,19 @@ def friction_summary(
                 if n_dyn
                 else ""
             )
+            if ex.kind == "falling" and n_dyn:
+                assert isinstance(fit, PressureRateFit)
+                method = (
+                    f"median of {n_dyn} region(s) on the plateau; its slope on the pressure "
+                    f"rate ({fit.slope * 1e6:.0f} ± {fit.slope_se * 1e6:.0f} µs as a timing "
+                    f"skew) is not removed: {ex.why}; at zero rate {fit.value:.2f} ± "
+                    f"{fit.se:.2f} N"
+                )
         v_lo = float(speed[band].min()) if band.any() else math.nan
         dyn_status = _friction_status(dyn, dyn_se, n_dyn, "region")
+        if ex.kind == "falling" and dyn_status == "ok":
+            assert isinstance(fit, PressureRateFit)
+            dyn_status = _falling_status(d, band, fit, dyn_se)
         row.update(
             dynamic_N=dyn,
             dynamic_se_N=dyn_se,
@@ -1193,6 +1204,31 @@ def friction_summary(
             )
         summary.append(row)
     return pd.DataFrame(summary, columns=FRICTION_SUMMARY_COLUMNS), findings
+
+
+def _falling_status(d: pd.DataFrame, band: np.ndarray, fit: PressureRateFit, se: float) -> str:
+    """The dynamic level's status where the plateau's friction magnitude falls as its pressure
+    rate grows ("falling" in ``explain_friction``): "ok" when the two readings of it, the
+    fastest regions' level (a friction still falling with speed has its level at or below it)
+    and the level at zero pressure rate (a load cell lagging the pressures), are within the
+    median's standard error, or ``FALLING_SIGMAS`` of their own, of each other (a slope the
+    noise makes moves the intercept within its own error); else "uncertain" with both."""
+    v = np.abs(d["velocity_m_s"].to_numpy(dtype=float))[band]
+    f = d["friction_N"].to_numpy(dtype=float)[band]
+    region_se = d["friction_se_N"].to_numpy(dtype=float)[band]
+    top = v >= (1.0 - SPEED_GROUP_REL) * v.max()
+    fastest = float(np.mean(f[top]))
+    fastest_se = math.sqrt(float(np.sum(region_se[top] ** 2))) / int(top.sum())
+    apart = abs(fit.value - fastest)
+    if apart <= se or apart <= FALLING_SIGMAS * math.hypot(fit.se, fastest_se):
+        return "ok"
+    return (
+        f"uncertain: the friction's magnitude falls with speed over the plateau, {fastest:.1f} N "
+        f"at {float(np.mean(v[top])):.2f} m/s and {fit.value:.1f} N at zero pressure rate: what "
+        "is left of the stick-slip peak (its level at or below the fastest regions') or a load "
+        "cell lagging the pressures (its level at zero rate); the run cannot tell them apart "
+        "(regions at one speed on two accumulator selections would)"
+    )
 
 
 def _pressure_at_zero_rate(d: pd.DataFrame, band: np.ndarray) -> float:
@@ -1295,13 +1331,33 @@ def friction_skew(
                 )
             findings.append(_pressure_finding(direction, pfit, fit))
         elif ex.kind != "confounded" and isinstance(fit, PressureRateFit):
+            # "falling": the slope may be the friction's own, so no skew is found from it (the
+            # rows stand where the delays are compensated; else the skew still possible bounds
+            # them, as for any run without compensation)
+            falling = ex.kind == "falling"
             skew = (
                 fit.slope,
                 fit.slope_se,
                 fit.skew_limit(),
-                fit.skew_found(),
+                fit.skew_found() and not falling,
                 f"the pressure-rate fit of the {direction} plateau",
             )
+            if falling and fit.skew_found():
+                findings.append(
+                    Finding(
+                        "info",
+                        "friction",
+                        f"{direction}: the friction's magnitude falls as the pressure rate "
+                        f"grows ({fit.slope * 1e6:.0f} ± {fit.slope_se * 1e6:.0f} µs as a "
+                        f"load-cell/pressure timing skew), not taken for a skew: {ex.why}; "
+                        + (
+                            "the channels' filter delays are compensated, and the rows stand "
+                            "as measured"
+                            if delays_compensated
+                            else "the rows a skew that large would move are not 'ok'"
+                        ),
+                    )
+                )
         found = skew is not None and skew[3]
         if skew is not None:
             moved = skew[0] * rates
@@ -1801,7 +1857,9 @@ class FrictionExplanation:
     """What one direction's friction levels, correlated with the pressure rate, are taken for
     (``explain_friction``): ``kind`` "pressure" (a friction that grows with the strut
     pressure, with or without a skew: ``pressure_fit``), "skew" (a timing skew alone:
-    ``rate_fit``), "confounded" (one or the other, the run cannot tell) or "none"."""
+    ``rate_fit``), "confounded" (one or the other, the run cannot tell), "falling" (a
+    magnitude that falls as the rate grows, on rates that grow with the speed alone: a
+    friction still falling with speed, or a load cell lagging the pressures) or "none"."""
 
     kind: str
     rate_fit: PressureRateFit | str
@@ -1820,6 +1878,45 @@ def _pressure_slope_alone(d: pd.DataFrame, band: np.ndarray, sign: float) -> flo
     if ok.sum() < 2 or np.ptp(p[ok]) <= 0:
         return math.nan
     return float(np.polyfit(p[ok], y[ok], 1)[0])
+
+
+def _rates_differ_at_one_speed(d: pd.DataFrame, band: np.ndarray) -> bool:
+    """Whether two of the plateau's regions at one speed (within ``SPEED_GROUP_REL``) have
+    pressure rates ``MIN_RATE_SPREAD`` apart (two accumulator selections: two spring
+    stiffnesses), so that a slope on the rate is not a slope on the speed."""
+    v = np.abs(d["velocity_m_s"].to_numpy(dtype=float))[band]
+    r = np.abs(d["pressure_rate_N_s"].to_numpy(dtype=float))[band]
+    ok = np.isfinite(v) & np.isfinite(r) & (r > 0)
+    v, r = v[ok], r[ok]
+    for i in range(v.size):
+        same = np.abs(v - v[i]) <= SPEED_GROUP_REL * v[i]
+        if same.sum() > 1 and r[same].max() >= MIN_RATE_SPREAD * r[same].min():
+            return True
+    return False
+
+
+def _falls_with_speed(d: pd.DataFrame, band: np.ndarray, fit: PressureRateFit | str) -> bool:
+    """The plateau's friction magnitude falls as its pressure rate grows (a negative slope in
+    either direction: the rate's sign is the direction's), on rates that grow with the speed
+    alone (``_rates_differ_at_one_speed`` false): what a friction still falling with speed
+    gives (``FALLING_WORDS``), as well as a load cell lagging the pressures."""
+    return (
+        isinstance(fit, PressureRateFit)
+        and fit.slope < 0
+        and not _rates_differ_at_one_speed(d, band)
+    )
+
+
+#: the two readings of a "falling" plateau's level (the fastest regions', at zero pressure
+#: rate) differ when they are this many standard errors of their difference apart (95 %)
+FALLING_SIGMAS = 2.0
+#: why a magnitude that falls with the pressure rate is not taken for a timing skew
+FALLING_WORDS = (
+    "on one accumulator selection the pressure rate grows with the speed alone, so a friction "
+    "that still falls with speed (the tail of the stick-slip peak, thesis fig. 4.11) gives "
+    "that slope as well as a load cell lagging the pressures; regions at one speed on two "
+    "accumulator selections would tell them apart"
+)
 
 
 def _pressures_known(d: pd.DataFrame) -> bool:
@@ -1847,6 +1944,11 @@ def explain_friction(table: pd.DataFrame) -> dict[str, FrictionExplanation]:
     * the pressure-rate fit finds a slope the run cannot attribute: "confounded" (rows
       without the regions' pressures, ``p_strut_mean_Pa`` all NaN, as tables made before
       they were kept: "skew", as they were judged then);
+    * the magnitude falls as the rate grows, and no two regions at one speed have different
+      rates (``_falls_with_speed``): "falling", a friction still falling with speed or a load
+      cell lagging the pressures (a friction that grows with speed on one selection is taken
+      with the skew: both give the Coulomb level at zero rate; one that falls has no level
+      there);
     * else "none" (no slope: the rows stand as the compensation leaves them)."""
     out: dict[str, FrictionExplanation] = {}
     parts: dict[str, tuple[pd.DataFrame, np.ndarray, np.ndarray, Any, Any]] = {}
@@ -1866,6 +1968,8 @@ def explain_friction(table: pd.DataFrame) -> dict[str, FrictionExplanation]:
         kind, why = "none", ""
         if isinstance(pfit, PressureFrictionFit) and pfit.pressure_found():
             kind = "pressure"
+        elif _pressures_known(d) and _falls_with_speed(d, band, rate_fit):
+            kind, why = "falling", FALLING_WORDS
         elif isinstance(rate_fit, PressureRateFit) and rate_fit.skew_found():
             agree = (
                 isinstance(other_fit, PressureRateFit)

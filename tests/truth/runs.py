@@ -65,6 +65,18 @@ FLAT_FRICTION = replace(
 )
 
 
+#: a friction whose stick-slip tail lasts into the dynamic band: 3 N above the Coulomb level
+#: at rest, 1.5 N at 0.1 m/s, 0.2 N at 0.2 m/s, nothing at 0.35 m/s (v_S 0.12 m/s), no viscous
+#: rise: on one accumulator selection its magnitude falls as the pressure rate grows, which a
+#: load cell lagging the pressures would give too
+SLOW_TAIL = replace(
+    TRUTH,
+    friction_compression=FrictionBranch(51.0, 48.0, 0.12),
+    friction_rebound=FrictionBranch(75.0, 72.0, 0.12),
+    viscous_N_s_m=0.0,
+)
+
+
 #: the "*-skew" runs' pressures read this much later than the load cell [s], unrecorded
 PRESSURE_SKEW_S = 0.6e-3
 
@@ -290,6 +302,7 @@ SPECS: dict[str, Spec] = {
     ),
     "friction-2k": Spec(P.friction_plan, 2000.0, REAL, 10),
     "friction-2k-spikes": Spec(P.friction_plan, 2000.0, Artefacts(spikes_per_s=3.0), 11),
+    "friction-2k-slow-tail": Spec(P.friction_plan, 2000.0, REAL, 61, SLOW_TAIL),
     # the pressures 0.6 ms late against the load cell, beyond their recorded filters' delay
     "friction-2k-flat-skew": Spec(
         P.friction_plan, 2000.0, Artefacts(pressure_skew_s=PRESSURE_SKEW_S), 31, FLAT_FRICTION
