@@ -169,9 +169,18 @@ def test_fewer_than_five_runs_are_not_judged(leak, tmp_path):
     r = run_cli("batch", "trends", tmp_path)
     assert r.returncode == 0, r.stderr
     series = pd.read_csv(tmp_path / "trends" / "trend_series.csv")
-    assert (series["judgement"] == "not enough runs to judge: 3 run(s), 5 needed").all()
-    assert series["trend"].str.startswith("not enough runs").all()
     points = pd.read_csv(tmp_path / "trends" / "trends.csv")
+    # every series of the three runs: its ok values counted (a value not ok is shown, not
+    # judged, and named in the judgement), never enough to judge
+    for s in series.to_dict("records"):
+        shown = points[(points["rig"] == s["rig"]) & (points["series"] == s["series"])]
+        assert s["n_runs"] == shown["ok"].sum() and s["n_not_ok"] == (~shown["ok"]).sum()
+        assert s["n_runs"] + s["n_not_ok"] <= 3
+        assert s["judgement"].startswith(
+            f"not enough runs to judge: {s['n_runs']} run(s), 5 needed"
+        ), s
+    assert (series["n_runs"] == 3).any()
+    assert series["trend"].str.startswith("not enough runs").all()
     assert not points["flagged"].any() and points["z"].isna().all()
     assert "outside the spread" not in r.stdout
 

@@ -14,9 +14,17 @@ headline value of one rig, followed over the runs by their start time (``started
   fit's standard uncertainty; compression and rebound are fitted apart, the gas' thermal
   hysteresis makes them differ);
 * each accumulator's gas pressure at rest at the charge position (``rest_pressure``, the
-  charge pressure at the gas' rest temperature; only rows whose status is ``ok``).
+  charge pressure at the gas' rest temperature).
 
-A run's value enters its series when it is finite; its uncertainty and sample count go with it.
+Every finite value is a point of its series, with its uncertainty, its sample count and its own
+status: the status column of that value (``static_status`` for static friction,
+``dynamic_status`` for dynamic friction, ``status`` for the other tables; a friction row's
+``status`` joins both, and a dynamic value is not made "not ok" by its static neighbour or the
+reverse). Only a value whose status is ``ok`` enters its series' median, spread, outlier flags
+and trend (``ok`` True in ``trends.csv``): a value the analysis did not call ok (too few
+regions, interpolated, uncertain, ...) is shown, marked not ok with its status, and never
+judged nor used to judge the others. A dataset without a status column for a value (a
+hand-made table) has nothing that earned the "ok": its values are not ok.
 
 **Outside the spread** (the modified z-score of Iglewicz and Hoaglin, *How to Detect and Handle
 Outliers*, ASQC 1993, with the point's own uncertainty added): over the n runs of a series with
@@ -74,6 +82,7 @@ POINT_COLUMNS = [
     "u",
     "n_samples",
     "run_status",
+    "ok",
     "z",
     "flagged",
 ]
@@ -84,6 +93,7 @@ SERIES_COLUMNS = [
     "series",
     "unit",
     "n_runs",
+    "n_not_ok",
     "median",
     "spread",
     "n_flagged",
@@ -112,8 +122,9 @@ class Group:
     #: the columns that tell series apart, and how each reads in the series' name
     keys: tuple[tuple[str, str], ...]
     scale: float = 1.0
-    #: only rows whose status is "ok" (values the analysis refused are never trended)
-    only_ok: bool = False
+    #: the column holding this value's own status (a friction row holds two values, each with
+    #: its status, and a ``status`` joining both); ``status`` when the table has no such column
+    status: str = "status"
 
 
 def _col(name: str, scale: float = 1.0) -> Callable[[pd.DataFrame], pd.Series]:
@@ -155,6 +166,7 @@ GROUPS: tuple[Group, ...] = (
         _col("static_se_N"),
         "static_n_breakaways",
         (_DIR,),
+        status="static_status",
     ),
     Group(
         "dynamic friction",
@@ -164,6 +176,7 @@ GROUPS: tuple[Group, ...] = (
         _col("dynamic_se_N"),
         "dynamic_n_regions",
         (_DIR,),
+        status="dynamic_status",
     ),
     Group(
         "blow-off force",
@@ -197,7 +210,6 @@ GROUPS: tuple[Group, ...] = (
         "n_samples",
         (("accumulator", "accumulator {}"),),
         scale=1e-6,
-        only_ok=True,
     ),
 )
 
@@ -211,8 +223,24 @@ def _label(value: Any, fmt: str) -> str:
         return fmt.replace("{:g}", "{}").format(value)
 
 
+#: the status of a value in a dataset with no status column for it (nothing earned the "ok")
+NO_STATUS = "no status recorded"
+#: the status that lets a value into its series' judgement
+OK = "ok"
+
+
+def _status(rows: pd.DataFrame, group: Group) -> pd.Series:
+    """Each row's status of ``group``'s value: its own column, else the table's ``status``,
+    else ``NO_STATUS``; a missing entry is ``NO_STATUS`` too."""
+    for column in (group.status, "status"):
+        if column in rows.columns:
+            return rows[column].astype("string").fillna(NO_STATUS).astype(str)
+    return pd.Series(NO_STATUS, index=rows.index, dtype=object)
+
+
 def points(data: pd.DataFrame) -> pd.DataFrame:
-    """Every run's value of every series (``POINT_COLUMNS`` without the judgement)."""
+    """Every run's finite value of every series (``POINT_COLUMNS`` without the judgement), with
+    the value's own status and whether it is ``ok`` (module docstring)."""
     frames = []
     if data.empty or "characteristic" not in data.columns:
         return pd.DataFrame(columns=POINT_COLUMNS)
@@ -220,13 +248,12 @@ def points(data: pd.DataFrame) -> pd.DataFrame:
         rows = data[data["characteristic"].astype(str) == group.characteristic]
         if rows.empty or group.value not in rows.columns:
             continue
-        if group.only_ok and "status" in rows.columns:
-            rows = rows[rows["status"].astype(str) == "ok"]
         value = pd.to_numeric(rows[group.value], errors="coerce") * group.scale
         keep = np.isfinite(value.to_numpy(dtype=float))
         rows, value = rows[keep], value[keep]
         if rows.empty:
             continue
+        status = _status(rows, group)
         names = []
         for _, row in rows.iterrows():
             parts = [_label(row[c], f) for c, f in group.keys if c in rows.columns]
@@ -244,9 +271,8 @@ def points(data: pd.DataFrame) -> pd.DataFrame:
                 "value": value.to_numpy(dtype=float),
                 "u": group.uncertainty(rows).to_numpy(dtype=float),
                 "n_samples": pd.to_numeric(rows.get(group.count), errors="coerce").to_numpy(),
-                "run_status": rows["status"].astype(str).to_numpy()
-                if "status" in rows.columns
-                else "",
+                "run_status": status.to_numpy(),
+                "ok": (status == OK).to_numpy(dtype=bool),
             }
         )
         frames.append(frame)
@@ -341,9 +367,10 @@ def trend(t_s: np.ndarray, values: np.ndarray, u: np.ndarray) -> dict[str, Any]:
 
 def trends(data: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(points, series): every run's value of every series with its z and flag, and one row
-    per series with its judgement and trend (``POINT_COLUMNS``, ``SERIES_COLUMNS``). Runs
-    without a start time have no place in time: they are left out, and counted in the
-    series' judgement."""
+    per series with its judgement and trend (``POINT_COLUMNS``, ``SERIES_COLUMNS``). Only the
+    ``ok`` values are judged (``n_runs``); the others keep z NaN and no flag, are counted in
+    ``n_not_ok`` and named in the judgement. Runs without a start time have no place in time:
+    they are left out, and counted in the series' judgement."""
     pts = points(data)
     if pts.empty:
         return pts, pd.DataFrame(columns=SERIES_COLUMNS)
@@ -352,6 +379,10 @@ def trends(data: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     rows = []
     for key, part in pts.groupby(["rig", "group", "series"], sort=True):
         rig, group, series = (str(k) for k in key)
+        unit = str(part["unit"].iloc[0])
+        ok = part["ok"].to_numpy(dtype=bool)
+        not_ok = int((~ok).sum())
+        part = part[ok]
         timed = part["started_utc"].notna().to_numpy()
         undated = int((~timed).sum())
         part = part[timed]
@@ -362,6 +393,8 @@ def trends(data: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
         pts.loc[part.index, "flagged"] = flagged
         if undated:
             judgement += f"; {undated} run(s) without a start time left out"
+        if not_ok:
+            judgement += f"; {not_ok} value(s) not ok left out (shown, not judged)"
         # seconds since the epoch, whatever the stored time unit (ns, us or ms)
         epoch = pd.Timestamp(0, tz="UTC")
         t_s = (part["started_utc"] - epoch).dt.total_seconds().to_numpy(dtype=float)
@@ -370,8 +403,9 @@ def trends(data: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
                 "rig": rig,
                 "group": group,
                 "series": series,
-                "unit": part["unit"].iloc[0] if len(part) else "",
+                "unit": unit,
                 "n_runs": len(part),
+                "n_not_ok": not_ok,
                 "median": median,
                 "spread": spread,
                 "n_flagged": int(flagged.sum()),
@@ -381,6 +415,7 @@ def trends(data: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
             | trend(t_s, values, part["u"].to_numpy(dtype=float))
         )
     pts["flagged"] = pts["flagged"].astype(bool)
+    pts["ok"] = pts["ok"].astype(bool)
     return pts[POINT_COLUMNS], pd.DataFrame(rows, columns=SERIES_COLUMNS)
 
 
@@ -393,7 +428,10 @@ RULE = (
     f"A run is outside the spread of a series when |z| > {Z_FLAG:g}, z = (x − median) / "
     f"√((1.4826·MAD)² + u²) over the series' runs (the modified z-score of Iglewicz and Hoaglin "
     f"with the run's own uncertainty u added); a series with fewer than {MIN_RUNS} runs is not "
-    "judged and no run of it is flagged. Trend: the Theil–Sen slope over the runs' start "
+    "judged and no run of it is flagged. Only values whose status is ok are judged or used to "
+    "judge: a value the analysis did not call ok is shown (hollow grey in the figures, listed "
+    "with its status below) and left out of the median, the spread, the flags and the trend. "
+    "Trend: the Theil–Sen slope over the runs' start "
     "times; rising or falling (in magnitude, for negative values such as rebound forces) when "
     "its 95 % interval excludes 0 and both the change over the "
     "runs and the range of their values exceed one run's 95 % half-width (1.96 · median u). "
@@ -444,6 +482,7 @@ def write_trends(
                 "do not measure it; each run's report says why).</p>"
             )
         flagged = rig_points[rig_points["flagged"]]
+        not_ok = rig_points[~rig_points["ok"]]
         if len(flagged):
             body.append('<div class="warn"><b>Runs outside the spread</b>')
             body.append(
@@ -457,6 +496,7 @@ def write_trends(
                     "series",
                     "unit",
                     "n_runs",
+                    "n_not_ok",
                     "median",
                     "spread",
                     "judgement",
@@ -467,6 +507,16 @@ def write_trends(
                 "series",
             )
         )
+        if len(not_ok):
+            body.append(
+                f"<p><b>{len(not_ok)} value(s) not ok</b>, shown but not judged (each with the "
+                "status its analysis gave it):</p>"
+            )
+            body.append(
+                html_table(
+                    not_ok, ["run_id", "series", "value", "u", "unit", "run_status"], "not ok"
+                )
+            )
         for group in dict.fromkeys(rig_series["group"]):
             g_series = rig_series[rig_series["group"] == group]
             path = out_dir / f"{_slug(str(rig))}-{_slug(str(group))}.{fmt}"

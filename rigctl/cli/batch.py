@@ -394,7 +394,9 @@ def trends(
 
     A run is flagged outside the spread when |z| > 3.5, z = (x - median) / sqrt((1.4826 MAD)^2
     + u^2) over the series' runs; a series of fewer than 5 runs is "not enough runs to judge"
-    and never flagged. A trend (Theil-Sen slope) is rising or falling when its 95 % interval
+    and never flagged. Only values whose status is "ok" are judged or used to judge: the others
+    are shown, marked not ok with their status, outside the median, spread, flags and trend.
+    A trend (Theil-Sen slope) is rising or falling when its 95 % interval
     excludes 0: a leaking accumulator seal shows as a falling rest pressure. For negative
     (rebound) values it says what the magnitude does: "rising in magnitude".
 
@@ -432,6 +434,13 @@ def trends(
         f"{len(series) - len(judged)} not enough runs to judge",
         highlight=False,
     )
+    not_ok = points[~points["ok"].astype(bool)]
+    if len(not_ok):
+        console.print(
+            f"{len(not_ok)} value(s) not ok (status in trends.csv) shown but left out of their "
+            "series' median, spread, flags and trend",
+            highlight=False,
+        )
     for row in points[points["flagged"]].to_dict("records"):
         console.print(
             f"[bold red]outside the spread[/] {row['rig']} / {row['series']}: run "

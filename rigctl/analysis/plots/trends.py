@@ -3,7 +3,8 @@
 One figure per rig and group (force at reference velocity, friction, blow-off, spring rate,
 rest pressure), one panel per series: each run's value with its ±1 standard-uncertainty bar,
 the series' median and its spread (median ± 3.5 · 1.4826 MAD, the band outside which a run is
-flagged when the series has enough runs), flagged runs in red.
+flagged when the series has enough runs), flagged runs in red; values that are not ok (their
+status in ``trends.csv``) as hollow grey circles, outside the judgement.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from rigctl.analysis.plots._mpl import new_figure, save
 COLUMNS = 3
 FLAGGED = "#d62728"
 POINT = "#1f77b4"
+#: a value that is not ok: shown, not judged
+NOT_OK = "0.55"
 
 
 def group_figure(
@@ -53,8 +56,13 @@ def group_figure(
         y = p["value"].to_numpy(dtype=float)
         u = np.where(np.isfinite(p["u"].to_numpy(dtype=float)), p["u"].to_numpy(dtype=float), 0)
         flagged = p["flagged"].to_numpy(dtype=bool)
-        ax.errorbar(t[~flagged], y[~flagged], yerr=u[~flagged], fmt="o", ms=3.5, color=POINT,
+        ok = p["ok"].to_numpy(dtype=bool)
+        plain = ok & ~flagged
+        ax.errorbar(t[plain], y[plain], yerr=u[plain], fmt="o", ms=3.5, color=POINT,
                     capsize=2, lw=0.8, label="run ± u")  # fmt: skip
+        if (~ok).any():
+            ax.errorbar(t[~ok], y[~ok], yerr=u[~ok], fmt="o", ms=4, color=NOT_OK, mfc="none",
+                        capsize=2, lw=0.8, label="not ok (not judged)")  # fmt: skip
         if flagged.any():
             ax.errorbar(t[flagged], y[flagged], yerr=u[flagged], fmt="s", ms=5, color=FLAGGED,
                         capsize=2, lw=0.8, label="outside the spread")  # fmt: skip
