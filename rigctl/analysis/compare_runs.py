@@ -18,7 +18,16 @@ point of one run with no partner in another is listed with an empty partner, not
 Repeated strokes at one condition are averaged: the mean of the k points, its standard
 uncertainty u = sqrt(sum u_i²) / k from each point's standard error (the within-region noise;
 stroke-to-stroke scatter is not in it) and the samples used, summed. A difference d = F_X - F_A
-carries u_d = sqrt(u_A² + u_X²) (GUM, uncorrelated inputs).
+carries u_d = sqrt(u_A² + u_X²) (GUM, uncorrelated inputs) and d / u_d (``diff_z[X]``).
+
+Every value carries its status (``status[X]``: the analysis' own, ``dynamic_status`` for
+dynamic friction; the status of repeated strokes averaged into one value is "ok" only when
+every one of them is) and every difference one (``diff_status[X]``): "ok" when both values are
+there and ok; "not ok: …" naming the side that is not, with its status, when either is not:
+such a difference is not a significant difference whatever its size in u_d (a value that rests
+on too few regions, say, has a ± that does not hold what it may be off by); "no difference: …"
+when a side has no value (its status says why) or no row at that condition. Only an "ok"
+difference beyond ``SIGNIFICANT_SIGMAS`` of its u_d is significant.
 
 The runs' rigs are compared by the ``rig`` record's ``name`` and ``sha256`` (the rig file's
 hash): runs of different rigs, or of one rig name with different rig files, give a warning; a
@@ -55,6 +64,13 @@ VELOCITY_MATCH_REL = 0.05
 SPRING_BIN_M = 2e-3
 #: a label given with --label is at most this long (it heads legends and tables)
 MAX_LABEL_CHARS = 60
+#: a difference of two ok values is significant beyond this many of its standard uncertainties
+#: (for normal errors about 0.3 % of the differences of two runs of one strut pass it by chance)
+SIGNIFICANT_SIGMAS = 3.0
+#: the status of a value whose table has no status for it (nothing earned its "ok")
+NO_STATUS = "no status recorded"
+#: the status of a value, or of a difference, that is good to use
+OK = "ok"
 
 
 @dataclass(frozen=True)
@@ -332,6 +348,53 @@ def spring_warnings(analyses: Sequence[Any], infos: Sequence[RunInfo]) -> list[s
     return out
 
 
+def _joint_status(statuses: pd.Series) -> str:
+    """The status of one condition's value from its rows' (repeated strokes averaged into one):
+    "ok" when every row is, else their distinct reasons, joined."""
+    texts = [s if isinstance(s, str) else NO_STATUS for s in statuses]
+    bad = list(dict.fromkeys(s for s in texts if s != OK))
+    return "; ".join(bad) if bad else OK
+
+
+def _statuses(table: pd.DataFrame, column: str) -> pd.Series:
+    """``table``'s status column as text (``NO_STATUS`` where it has none)."""
+    if column not in table.columns:
+        return pd.Series(NO_STATUS, index=table.index, dtype=object)
+    return table[column].where(table[column].notna(), NO_STATUS).astype(str)
+
+
+def difference_status(
+    key_a: str, value_a: float, status_a: Any, key_x: str, value_x: float, status_x: Any
+) -> str:
+    """The status of the difference X − A of two runs' values (module docstring): ``status_*``
+    the values' statuses, not text (NaN) where the run has no row at that condition."""
+
+    def side(key: str, value: float, status: Any) -> tuple[str, str]:
+        if not isinstance(status, str):
+            return "missing", f"run {key} has no row at this condition"
+        if not math.isfinite(float(value)):
+            return "missing", f"run {key} has no value ({status})"
+        if status != OK:
+            return "not ok", f"run {key} is not ok ({status})"
+        return OK, ""
+
+    sides = [side(key_a, value_a, status_a), side(key_x, value_x, status_x)]
+    missing = [text for kind, text in sides if kind == "missing"]
+    if missing:
+        return "no difference: " + "; ".join(missing)
+    not_ok = [text for kind, text in sides if kind == "not ok"]
+    if not_ok:
+        return "not ok: " + "; ".join(not_ok) + ": not a significant difference, whatever its size"
+    return OK
+
+
+def _z(diff: Any, u: Any) -> Any:
+    """diff / u, NaN where u is not a positive number."""
+    d, uu = np.asarray(diff, dtype=float), np.asarray(u, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(uu > 0, d / uu, np.nan)
+
+
 def _fv_key(fv: pd.DataFrame) -> pd.DataFrame:
     v = fv["nominal_velocity_m_s"].where(
         np.isfinite(fv["nominal_velocity_m_s"]), fv["velocity_m_s"]
@@ -346,6 +409,7 @@ def _fv_key(fv: pd.DataFrame) -> pd.DataFrame:
             "force_N": fv["force_N"],
             "force_var": fv["force_se_N"].astype(float) ** 2,
             "n_used": fv["n_used"],
+            "status": _statuses(fv, "status"),
         }
     )
     # repeated strokes at one condition: their mean, u = sqrt(sum u_i^2) / k
@@ -357,6 +421,7 @@ def _fv_key(fv: pd.DataFrame) -> pd.DataFrame:
             force_var=("force_var", "sum"),
             n_used=("n_used", "sum"),
             k=("force_N", "size"),
+            status=("status", _joint_status),
         )
         .reset_index()
     )
@@ -367,9 +432,11 @@ def _fv_key(fv: pd.DataFrame) -> pd.DataFrame:
 def fv_differences(analyses: Sequence[Any], keys: Sequence[str]) -> pd.DataFrame:
     """One row per F–V condition of the reference run (first) and of the others' unmatched ones:
     per run X its force ``force_N[X]``, standard uncertainty ``force_u_N[X]``, samples used
-    ``n[X]``; per run X after the first its difference to the reference ``diff_N[X]``, the
-    difference's uncertainty ``diff_u_N[X]`` and ``diff_pct[X]`` = 100·(F_X - F_A)/F_A (+5 %:
-    5 % more force than A in that direction, compression or rebound)."""
+    ``n[X]`` and status ``status[X]``; per run X after the first its difference to the
+    reference ``diff_N[X]``, the difference's uncertainty ``diff_u_N[X]``, ``diff_z[X]`` =
+    diff / u, its status ``diff_status[X]`` (``difference_status``) and ``diff_pct[X]`` =
+    100·(F_X - F_A)/F_A (+5 %: 5 % more force than A in that direction, compression or
+    rebound)."""
     tables = [_fv_key(an.fv) for an in analyses]
     ref = tables[0]
     rows = []
@@ -379,6 +446,7 @@ def fv_differences(analyses: Sequence[Any], keys: Sequence[str]) -> pd.DataFrame
         row[f"force_N[{key}]"] = r.force_N if r is not None else math.nan
         row[f"force_u_N[{key}]"] = r.force_u_N if r is not None else math.nan
         row[f"n[{key}]"] = int(r.n_used) if r is not None else 0
+        row[f"status[{key}]"] = r.status if r is not None else math.nan
 
     for i, r in enumerate(iter_rows(ref)):
         row: dict[str, Any] = {
@@ -396,6 +464,12 @@ def fv_differences(analyses: Sequence[Any], keys: Sequence[str]) -> pd.DataFrame
             f = row[f"force_N[{keys[k]}]"]
             row[f"diff_N[{keys[k]}]"] = f - r.force_N
             row[f"diff_u_N[{keys[k]}]"] = math.hypot(r.force_u_N, row[f"force_u_N[{keys[k]}]"])
+            row[f"diff_z[{keys[k]}]"] = float(
+                _z(row[f"diff_N[{keys[k]}]"], row[f"diff_u_N[{keys[k]}]"])
+            )
+            row[f"diff_status[{keys[k]}]"] = difference_status(
+                keys[0], r.force_N, r.status, keys[k], f, row[f"status[{keys[k]}]"]
+            )
             row[f"diff_pct[{keys[k]}]"] = (
                 100.0 * (f - r.force_N) / r.force_N if r.force_N else math.nan
             )
@@ -450,14 +524,23 @@ def keyed_differences(
     value: str,
     u: str | None = None,
     n: str | None = None,
+    status: str | None = None,
 ) -> pd.DataFrame:
     """Outer join of ``value`` by the columns ``by`` over the runs: ``value[X]`` (the mean of
-    the rows at one key), with its uncertainty ``u[X]`` (column ``u``, as for F–V points) and
-    count ``n[X]`` (column ``n``, summed) where the tables have them, and per run after the first
-    ``diff[X]`` = X - A with ``diff_u[X]``."""
+    the rows at one key), with its uncertainty ``u[X]`` (column ``u``, as for F–V points; NaN
+    where no row states one), count ``n[X]`` (column ``n``, summed) and status ``status[X]``
+    (column ``status``, ``_joint_status`` of the rows; ``NO_STATUS`` in a table without it)
+    where asked, and per run after the first ``diff[X]`` = X - A with ``diff_u[X]``,
+    ``diff_z[X]`` = diff / diff_u and, with ``status``, ``diff_status[X]``
+    (``difference_status``)."""
     merged: Any = None
     for t, key in zip(tables, keys, strict=True):
-        cols = [f"{value}[{key}]"] + ([f"u[{key}]"] if u else []) + ([f"n[{key}]"] if n else [])
+        cols = (
+            [f"{value}[{key}]"]
+            + ([f"u[{key}]"] if u else [])
+            + ([f"n[{key}]"] if n else [])
+            + ([f"status[{key}]"] if status else [])
+        )
         if len(t) == 0 or value not in t.columns:
             part = pd.DataFrame(columns=[*by, *cols])
         else:
@@ -468,14 +551,23 @@ def keyed_differences(
             part["_v"] = t[value].astype(float)
             part["_var"] = t[u].astype(float) ** 2 if u and u in t.columns else math.nan
             part["_n"] = t[n] if n and n in t.columns else 0
+            part["_s"] = _statuses(t, status) if status else NO_STATUS
+            # a sum of no variance is none (NaN), not 0: a value without an uncertainty (a
+            # blow-off without a knee) must not read as exact
             g = part.groupby(by, as_index=False, dropna=False).agg(
-                _v=("_v", "mean"), _var=("_var", "sum"), _k=("_v", "size"), _n=("_n", "sum")
+                _v=("_v", "mean"),
+                _var=("_var", lambda x: x.sum(min_count=1)),
+                _k=("_v", "size"),
+                _n=("_n", "sum"),
+                _s=("_s", _joint_status),
             )
             g = g.rename(columns={"_v": f"{value}[{key}]"})
             if u:
                 g[f"u[{key}]"] = np.sqrt(g["_var"]) / g["_k"]
             if n:
                 g[f"n[{key}]"] = g["_n"]
+            if status:
+                g[f"status[{key}]"] = g["_s"]
             part = g[[*by, *cols]]
         merged = part if merged is None else merged.merge(part, on=by, how="outer")
     assert merged is not None
@@ -487,6 +579,18 @@ def keyed_differences(
             merged[f"diff_u[{key}]"] = np.hypot(
                 merged[f"u[{keys[0]}]"].astype(float), merged[f"u[{key}]"].astype(float)
             )
+            merged[f"diff_z[{key}]"] = _z(merged[f"diff[{key}]"], merged[f"diff_u[{key}]"])
+        if status:
+            merged[f"diff_status[{key}]"] = [
+                difference_status(keys[0], va, sa, key, vx, sx)
+                for va, sa, vx, sx in zip(
+                    merged[ref].astype(float),
+                    merged[f"status[{keys[0]}]"],
+                    merged[f"{value}[{key}]"].astype(float),
+                    merged[f"status[{key}]"],
+                    strict=True,
+                )
+            ]
     return _order_columns(merged, keys, len(by))
 
 
@@ -527,6 +631,7 @@ def compare_tables(analyses: Sequence[Any], keys: Sequence[str]) -> dict[str, pd
             "blowoff_force_N",
             u="blowoff_force_u_N",
             n="n_points",
+            status="status",
         ),
         "compare_friction": keyed_differences(
             [an.friction_summary for an in analyses],
@@ -535,6 +640,7 @@ def compare_tables(analyses: Sequence[Any], keys: Sequence[str]) -> dict[str, pd
             "dynamic_N",
             u="dynamic_se_N",
             n="dynamic_n_regions",
+            status="dynamic_status",
         ),
         "compare_spring": keyed_differences(
             spring,
@@ -543,6 +649,7 @@ def compare_tables(analyses: Sequence[Any], keys: Sequence[str]) -> dict[str, pd
             "spring_force_N",
             u="spring_force_se_N",
             n="n_used",
+            status="status",
         ),
     }
 

@@ -742,7 +742,9 @@ def compare(
     Runs are keyed A (the reference), B, C, ... in every table, figure and header;
     compare_runs.csv is the legend. Differences are to run A: F–V force at matching direction,
     CVV current, accumulators and velocity (within 5 %); blow-off force; dynamic friction;
-    spring force per 2 mm bin and stroke speed; each ± its standard uncertainty. Forces in N. A
+    spring force per 2 mm bin and stroke speed; each ± its standard uncertainty, each value with
+    its status and each difference with its own (a difference of values that are not both ok is
+    not a significant one, whatever its size). Forces in N. A
     warning says when the runs come from different rigs, or when a file does not say, and when
     their spring strokes were at different speeds (not comparable: a gas spring is stiffer when
     stroked faster). The folder is written
@@ -783,6 +785,11 @@ def compare(
     ):
         err_console.print(f"[bold yellow]warning:[/] {escape(text)}", highlight=False)
     _compare_summary(files["compare_fv"], infos)
+    for name, what in (
+        ("compare_friction", "dynamic friction"),
+        ("compare_blowoff", "blow-off force"),
+    ):
+        _keyed_summary(files[name], what, infos)
     for an, info in zip(analyses, infos, strict=True):
         if an.warnings:
             err_console.print(
@@ -814,10 +821,12 @@ def _compare_summary(diff_csv: Path, infos: Sequence[RunInfo]) -> None:
     ref = infos[0].key
     others = [r.key for r in infos[1:]]
     table["velocity_mm_s"] = table["velocity_m_s"] * 1e3  # as analyze prints speeds
-    for k in others:  # a difference beyond COMPARE_SIGMAS of its uncertainty is marked
+    for k in others:  # a difference beyond _sigmas() of its uncertainty is marked
         d, u = table[f"diff_N[{k}]"], table[f"diff_u_N[{k}]"]
+        ok = table[f"diff_status[{k}]"].astype(str) == "ok"
         table[f"diff_N[{k}]"] = [
-            _difference(a, b) for a, b in zip(d.astype(float), u.astype(float), strict=True)
+            _difference(a, b, good)
+            for a, b, good in zip(d.astype(float), u.astype(float), ok, strict=True)
         ]
     cond = [
         ("direction", "direction"),
@@ -844,7 +853,8 @@ def _compare_summary(diff_csv: Path, infos: Sequence[RunInfo]) -> None:
             break
     t.caption = (
         f"ΔF: run − run {ref}, ± the standard uncertainty of the difference; "
-        f"* beyond {COMPARE_SIGMAS:g} of it"
+        f"* beyond {_sigmas():g} of it; ? a point not ok (diff_status in "
+        f"{diff_csv.name}): not judged"
     )
     if left_out:
         t.caption += f"; {left_out} left out to fit the terminal: all in {diff_csv.name}"
@@ -865,19 +875,70 @@ def _fv_table(table: Any, cols: Sequence[tuple[str, str]], ref: str) -> Table:
     return t
 
 
-#: a difference of two runs this many times its standard uncertainty is marked in compare's table
-COMPARE_SIGMAS = 3.0
+def _sigmas() -> float:
+    """The bar beyond which a difference of two ok values is significant, in its standard
+    uncertainties (``compare_runs.SIGNIFICANT_SIGMAS``; imported when a comparison is printed,
+    not with the command line)."""
+    from rigctl.analysis.compare_runs import SIGNIFICANT_SIGMAS
+
+    return SIGNIFICANT_SIGMAS
 
 
-def _difference(diff: float, u: float) -> str:
+def _difference(diff: float, u: float, ok: bool = True) -> str:
     """A difference of two runs [N] to 0.01 N (never ``-0.00``), marked ``*`` beyond
-    ``COMPARE_SIGMAS`` of its uncertainty ``u``."""
+    ``_sigmas()`` of its uncertainty ``u`` when both values are ok (``ok``), ``?`` when
+    they are not: not judged, whatever its size."""
     if not math.isfinite(diff):
         return "–"
     text = f"{diff:.2f}"
     if float(text) == 0:
         text = "0.00"
-    return text + (" *" if math.isfinite(u) and abs(diff) > COMPARE_SIGMAS * u else "")
+    if not ok:
+        return text + " ?"
+    return text + (" *" if math.isfinite(u) and abs(diff) > _sigmas() * u else "")
+
+
+def _keyed_summary(csv: Path, what: str, infos: Sequence[RunInfo]) -> None:
+    """The differences of a keyed table (``compare_friction.csv``, ``compare_blowoff.csv``) to
+    run A on the terminal: each significant one (both values ok, beyond ``_sigmas()`` of
+    its uncertainty) and each of values not both ok, with its σ and why; how many are within
+    the bar and how many conditions have no difference (with their reasons)."""
+    import pandas as pd
+
+    table = pd.read_csv(csv)
+    ref = infos[0].key
+    fixed = [c for c in table.columns if "[" not in c]
+    lines: list[str] = []
+    for info in infos[1:]:
+        k = info.key
+        if table.empty or f"diff_status[{k}]" not in table.columns:
+            continue
+        within = 0
+        missing: dict[str, int] = {}
+        for row in table.to_dict("records"):
+            status = str(row[f"diff_status[{k}]"])
+            cond = ", ".join(_cell(row[c]) for c in fixed)
+            d, u, z = (float(row[f"{c}[{k}]"]) for c in ("diff", "diff_u", "diff_z"))
+            if status.startswith("no difference"):
+                reason = status.removeprefix("no difference: ")
+                missing[reason] = missing.get(reason, 0) + 1
+                continue
+            sized = f"{k} − {ref} = {d:+.2f} ± {u:.2f} N ({abs(z):.1f} σ)"
+            if status != "ok":
+                lines.append(f"  {cond}: {sized}: [yellow]{escape(status)}[/]")
+            elif math.isfinite(z) and abs(z) > _sigmas():
+                lines.append(f"  {cond}: {sized}: [bold]significant[/] (> {_sigmas():g} σ)")
+            else:
+                within += 1
+        if within:
+            lines.append(f"  {within} difference(s) of {k} within {_sigmas():g} σ")
+        for reason, count in missing.items():
+            lines.append(f"  {count} condition(s) without a difference: {escape(reason)}")
+    if not lines:
+        return
+    console.print(f"{what} differences to run {ref}:", highlight=False)
+    for line in lines:
+        console.print(line, highlight=False)
 
 
 def _cell(value: Any) -> str:
