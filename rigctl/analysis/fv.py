@@ -1393,8 +1393,12 @@ def velocity_scale(fv: pd.DataFrame) -> list[Finding]:
     ± 1.2533·1.4826·MAD/√n. Off 1 by more than ``VELOCITY_SCALE_TOL`` and three standard
     errors, a warning: either the servo does not run
     at its setpoint, or the displacement transducer's sensitivity is off (then every velocity,
-    and the F–V curve's speed axis, is off by that ratio). Within, an info. Nothing without a
-    setpoint channel or with fewer than 3 regions."""
+    and the F–V curve's speed axis, is off by that ratio). Otherwise an info that says which
+    held: within three standard errors of 1 (agree); off 1 beyond them but within the tolerance
+    (agree within it only: the settling tail the tolerance allows for, or a scale difference
+    between the displacement transducer and the setpoint of that size; how many σ it is off);
+    or off by more than the tolerance but within three standard errors (too scattered to
+    tell). Nothing without a setpoint channel or with fewer than 3 regions."""
     if not len(fv) or "setpoint_velocity_m_s" not in fv.columns:
         return []
     v = fv["velocity_m_s"].to_numpy(dtype=float)
@@ -1410,8 +1414,38 @@ def velocity_scale(fv: pd.DataFrame) -> list[Finding]:
         f"regions: {median:.4f} ± {se:.2g} of it"
     )
     off = median - 1.0
-    if not (abs(off) > VELOCITY_SCALE_TOL and abs(off) > 3 * se):
-        return [Finding("info", "fv", f"{told}: the displacement and the setpoint agree")]
+    beyond_tol, beyond_se = abs(off) > VELOCITY_SCALE_TOL, abs(off) > 3 * se
+    tol = f"the {VELOCITY_SCALE_TOL:.0%} tolerance"
+    beyond = f"{abs(off) / se:.0f} σ beyond its ±" if se > 0 else "beyond its ± of 0"
+    if not beyond_se and not beyond_tol:
+        return [
+            Finding(
+                "info",
+                "fv",
+                f"{told}: the displacement and the setpoint agree, within its ± and {tol}",
+            )
+        ]
+    if not beyond_tol:
+        return [
+            Finding(
+                "info",
+                "fv",
+                f"{told}: the displacement and the setpoint agree within {tol} (what a "
+                f"region's settling after its acceleration may add) but are {off:+.1%} apart, "
+                f"{beyond}: a scale difference between the displacement transducer "
+                "and the setpoint, or the servo's settling, of that size",
+            )
+        ]
+    if not beyond_se:
+        return [
+            Finding(
+                "info",
+                "fv",
+                f"{told} ({off:+.1%}): off by more than {tol} but within 3 of its ±: the "
+                "regions scatter too much to tell whether the displacement and the setpoint "
+                "agree",
+            )
+        ]
     return [
         Finding(
             "warning",
