@@ -28,6 +28,7 @@ from rigctl.analysis.fv import (
     ChannelView,
     _line_fit,
     accumulator_label,
+    below_limit_words,
     downstream_pressure,
     robust_mean,
     robust_means,
@@ -2696,10 +2697,8 @@ def too_few_samples_status(n_used: float, n_eff: float, n_regions: int) -> str:
         if rho >= STRONG_AUTOCORRELATION
         else crossed
     )
-    return (
-        f"too few samples ({n_eff:.1f} effective of {n_used:.0f} < {MIN_EFFECTIVE_SAMPLES:g}: "
-        f"{why})"
-    )
+    eff = below_limit_words(n_eff, MIN_EFFECTIVE_SAMPLES, decimals=1)
+    return f"too few samples ({eff} effective of {n_used:.0f} < {MIN_EFFECTIVE_SAMPLES:g}: {why})"
 
 
 def finite_mean(n: np.ndarray, total: np.ndarray) -> np.ndarray:

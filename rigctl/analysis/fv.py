@@ -197,12 +197,30 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.einsum("i,i->", a, b))
 
 
+#: most decimals a count is printed with to show that it lies below its limit (9.96 against
+#: 10 needs two; closer than that the count is printed to 6 significant digits)
+_BELOW_LIMIT_MAX_DECIMALS = 3
+
+
+def below_limit_words(value: float, limit: float, decimals: int = 0) -> str:
+    """``value`` printed with at least ``decimals`` decimals and as many more as it takes for the
+    printed number to be below ``limit`` (the reason a count fails its limit must show on the
+    page: an effective sample count of 9.6 rounds to "10", and "10 effective < 10" reads as a
+    contradiction). ``value`` at or above ``limit`` is printed with ``decimals``."""
+    for d in range(decimals, max(decimals, _BELOW_LIMIT_MAX_DECIMALS) + 1):
+        words = f"{value:.{d}f}"
+        if not value < limit or float(words) < limit:
+            return words
+    return f"{value:.6g}"
+
+
 def point_status(force: RobustMean) -> str:
     """ "ok", or why a force average is not good enough (module docstring, step 3)."""
     if not math.isfinite(force.value):
         return "no value"
     if force.n_eff < MIN_EFFECTIVE_SAMPLES:
-        return f"too few samples ({force.n_eff:.0f} effective < {MIN_EFFECTIVE_SAMPLES:g})"
+        n_eff = below_limit_words(force.n_eff, MIN_EFFECTIVE_SAMPLES)
+        return f"too few samples ({n_eff} effective < {MIN_EFFECTIVE_SAMPLES:g})"
     limit = max(MAX_REL_SE * abs(force.value), MAX_ABS_SE_N)
     if not force.se <= limit:
         return f"uncertain (standard error {force.se:.3g} N > {limit:.3g} N)"

@@ -640,6 +640,20 @@ def test_a_point_on_too_few_samples_is_not_ok():
     assert point_status(robust_mean(100.0 + rng.normal(0, 200.0, 400))).startswith("uncertain")
 
 
+def test_a_count_just_below_its_limit_prints_the_digits_that_show_it_fails():
+    """An effective count of 9.6 (or 9.96) is below the 10 a point needs; rounded to "10" the
+    status read "10 effective < 10". The count is printed with the decimals it takes."""
+    from rigctl.analysis.characteristics import too_few_samples_status
+    from rigctl.analysis.fv import MIN_EFFECTIVE_SAMPLES, RobustMean, point_status
+
+    assert MIN_EFFECTIVE_SAMPLES == 10.0
+    for n_eff, shown in ((9.6, "9.6"), (9.96, "9.96"), (3.2, "3"), (9.4, "9")):
+        est = RobustMean(1000.0, 0.1, 400, 400, 0, n_eff)
+        assert point_status(est) == f"too few samples ({shown} effective < 10)"
+    assert too_few_samples_status(400, 9.97, 2).startswith("too few samples (9.97 effective of")
+    assert too_few_samples_status(400, 2.04, 2).startswith("too few samples (2.0 effective of")
+
+
 def test_stick_slip_of_a_slow_stroke_is_one_finding_and_no_slip_agrees_with_the_plan():
     """A 1 mm/s stroke whose piston sticks for 60 % of every 0.25 s and slips at 2.5 mm/s in
     between: the slips are regions at 2.5 times the stroke's speed. None of them agrees with
