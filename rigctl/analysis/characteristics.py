@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -63,6 +63,22 @@ KNEE_MIN_BEND = 0.01
 #: bench: 5 % to 95 % open over 1.9-4.5 kN) spreads the fall over several gaps, 0.72 in the
 #: knee's. Half: the slope halves within one gap or the curve bends gradually
 KNEE_GAP_DROP = 0.5
+#: a damper's steady force rises with speed; one that falls between two test speeds by more
+#: than FALL_SIGMAS combined standard errors of their mean forces ... (4: the fall is looked
+#: for in every gap of a sweep, ~20 of them, so 3 would be reached by chance in one sweep
+#: in 30)
+FALL_SIGMAS = 4.0
+#: ... and by more than this fraction of the higher force (the same 1 % that a bend must make
+#: to count, ``KNEE_MIN_BEND``: F–V points repeat to ~0.1 %, and a force that drifts with the
+#: oil's temperature from stroke to stroke moves neighbouring speeds by less; a valve that
+#: reseats below its opening pressure drops the force by the difference, tens of per cent) is
+#: not one curve with a knee (``fit_blowoff``). A fall from the slowest test speed is not
+#: counted: below it the curve is not measured, and a load-cell force's friction can still
+#: be decaying there (Stribeck), which says nothing of a valve
+FALL_REL = KNEE_MIN_BEND
+#: fewest distinct velocities, up to the highest force before a fall, that show the closed
+#: branch as one smooth curve (a cubic through the origin, three parameters, and one check)
+FALL_BOUND_MIN_SPEEDS = 4
 #: a gradual bend is described by the range vb ± GRADUAL_HALF_WIDTHS·γ of the Bacon–Watts fit
 #: (``_bent_hyperbola``): its slope there is 5 % and 95 % of the way from the one below to the
 #: one above ((1 ∓ 2/√5)/2)
@@ -102,6 +118,9 @@ class KneeFit:
     #: secant slope across the gap after the knee's over the one before (``KNEE_GAP_DROP``)
     gap_slope_ratio: float = math.nan
     bend: GradualBend | None = None  # where a curve without a knee bends (status "gradual")
+    #: where the force falls with speed (status "not single-valued"): the highest force before
+    #: the fall, a lower bound of the opening force when the data determine it (``_fall``)
+    fall: ForceFall | None = None
 
     @property
     def ok(self) -> bool:
@@ -227,6 +246,130 @@ def _knee_shape_error(v: np.ndarray, f: np.ndarray, knee: _Knee) -> tuple[float,
         df = max(df, abs(refit.fb - knee.fb))
         dv = max(dv, abs(refit.vb - knee.vb))
     return df, dv
+
+
+@dataclass(frozen=True)
+class ForceFall:
+    """The first fall of the force with speed in one direction's F–V points (``_fall``):
+    magnitudes, the mean force of the points at each of the two test speeds with its standard
+    error (scatter only) and their counts; ``bound_*`` the lower bound of the valve's opening
+    force, NaN where the data do not determine it (``bound_why`` says why)."""
+
+    velocity_m_s: tuple[float, float]  # the test speeds before and after the fall
+    force_N: tuple[float, float]
+    force_se_N: tuple[float, float]
+    n_points: tuple[int, int]
+    bound_N: float  # the highest force the closed valve carried, NaN if not determined
+    bound_se_N: float  # its standard uncertainty: scatter and the F–V force accuracy
+    bound_velocity_m_s: float
+    bound_n_points: int
+    bound_why: str  # how the bound is known, or why there is none
+    #: the points up to the highest force already bend: the fall is above a knee (``_fall``)
+    above_bend: bool = False
+
+
+def _speed_means(
+    v: np.ndarray, f: np.ndarray, se: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per distinct test speed (``_distinct``): the speed, the mean force of its points, the
+    standard error of that mean (sqrt(Σ se²)/k of the points' own standard errors; NaN without
+    them) and the count k."""
+    d = _distinct(v)
+    fm, sm, nm = [], [], []
+    for x in d:
+        at = np.abs(v - x) <= DISTINCT_VELOCITY_REL * x
+        fm.append(float(np.mean(f[at])))
+        sm.append(float(np.sqrt(np.sum(se[at] ** 2)) / at.sum()) if se is not None else math.nan)
+        nm.append(int(at.sum()))
+    return d, np.asarray(fm), np.asarray(sm), np.asarray(nm)
+
+
+def _fall(v: np.ndarray, f: np.ndarray, se: np.ndarray | None) -> ForceFall | None:
+    """The first fall of the force between two neighbouring test speeds beyond their errors
+    (``FALL_SIGMAS`` combined standard errors and ``FALL_REL`` of the higher force), from the
+    second-slowest test speed on; None where the force never falls.
+
+    A steady damper force is a single-valued, rising function of the flow, so a fall means the
+    points lie on two branches: a blow-off valve that opens at a higher pressure than it
+    reseats (hysteresis: the strokes that opened it run on the open branch, those that did not
+    on the closed one), or strokes that reached the knee from either side. A knee fitted
+    through both branches lands where the open branch extrapolates to, the reseat point, below
+    forces the closed valve was measured at. What the data do determine: the valve carried the
+    highest force before the fall closed, so the opening force is at least that, provided the
+    points up to it lie on one smooth curve through the origin (a cubic misses them by less
+    than ``KNEE_MIN_BEND`` relative RMS: the closed branch, no opening below it), from
+    ``FALL_BOUND_MIN_SPEEDS`` distinct speeds. The bound's standard uncertainty adds the F–V
+    force accuracy (``KNEE_FORCE_SYSTEMATIC``) to the mean's scatter in quadrature."""
+    d, fm, sm, nm = _speed_means(v, f, se)
+    for i in range(1, d.size - 1):
+        fall = fm[i] - fm[i + 1]
+        sigma = math.hypot(sm[i], sm[i + 1]) if se is not None else 0.0
+        if not (fall > FALL_SIGMAS * sigma and fall > FALL_REL * fm[i]):
+            continue
+        top = int(np.argmax(fm[: i + 1]))
+        below = v <= d[top] * (1.0 + DISTINCT_VELOCITY_REL)
+        bound = bound_se = math.nan
+        above_bend = False
+        if top + 1 < FALL_BOUND_MIN_SPEEDS:
+            why = (
+                f"the opening force is not bounded: {top + 1} test speeds up to the highest "
+                f"force, {FALL_BOUND_MIN_SPEEDS} needed to show the closed branch"
+            )
+        else:
+            vb, fb = v[below], f[below]
+            x1 = np.column_stack((vb, vb * vb, vb**3))
+            c1, *_ = np.linalg.lstsq(x1, fb, rcond=None)
+            rms = math.sqrt(float(np.mean((fb - x1 @ c1) ** 2))) / float(np.mean(fb))
+            if rms < KNEE_MIN_BEND:
+                bound = float(fm[top])
+                bound_se = math.hypot(float(sm[top]), KNEE_FORCE_SYSTEMATIC * bound)
+                why = (
+                    f"the opening force is at least {bound:.5g} ± {bound_se:.2g} N, the "
+                    f"highest force the closed valve carried ({int(nm[top])} point(s) at "
+                    f"{d[top]:.4g} m/s; the {top + 1} test speeds up to it lie on one smooth "
+                    "curve)"
+                )
+            else:
+                above_bend = True
+                why = (
+                    "the points up to the highest force already bend (a smooth curve misses "
+                    f"them by {rms:.1%}): the valve opened below it"
+                )
+        return ForceFall(
+            velocity_m_s=(float(d[i]), float(d[i + 1])),
+            force_N=(float(fm[i]), float(fm[i + 1])),
+            force_se_N=(float(sm[i]), float(sm[i + 1])),
+            n_points=(int(nm[i]), int(nm[i + 1])),
+            bound_N=bound,
+            bound_se_N=bound_se,
+            bound_velocity_m_s=float(d[top]) if math.isfinite(bound) else math.nan,
+            bound_n_points=int(nm[top]) if math.isfinite(bound) else 0,
+            bound_why=why,
+            above_bend=above_bend,
+        )
+    return None
+
+
+def fall_words(fall: ForceFall) -> str:
+    """The status of a branch whose force falls with speed (``_fall``): at the knee (the
+    closed branch up to the fall) no blow-off point; above a knee, what the fall is."""
+    (v0, v1), (f0, f1), (s0, s1) = fall.velocity_m_s, fall.force_N, fall.force_se_N
+    pm0, pm1 = (f" ± {s:.2g}" if math.isfinite(s) else "" for s in (s0, s1))
+    seen = (
+        f"the force falls with speed, from {f0:.5g}{pm0} N at {v0:.4g} m/s to {f1:.5g}{pm1} N "
+        f"at {v1:.4g} m/s ({f0 - f1:.3g} N, {(f0 - f1) / f0:.1%})"
+    )
+    if fall.above_bend:
+        return (
+            f"not single-valued above the knee: {seen}; {fall.bound_why} (a valve that "
+            "reseats below its opening pressure, an open branch that falls with flow, or "
+            "strokes that reached it from either side)"
+        )
+    return (
+        f"not single-valued: {seen}: a valve that opens at a higher pressure than it reseats "
+        "(hysteresis), or strokes that reached the knee from either side; no single blow-off "
+        f"point; {fall.bound_why}"
+    )
 
 
 def _gap_drop(v: np.ndarray, f: np.ndarray, vb: float) -> float:
@@ -356,8 +499,12 @@ def gradual_words(bend: GradualBend, fastest_m_s: float, drop: float) -> str:
     )
 
 
-def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
-    """Blow-off point of one direction's F–V points (magnitudes ``speed`` [m/s], ``force`` [N]).
+def fit_blowoff(
+    speed: np.ndarray, force: np.ndarray, force_se: np.ndarray | None = None
+) -> KneeFit:
+    """Blow-off point of one direction's F–V points (magnitudes ``speed`` [m/s], ``force`` [N],
+    the points' standard errors ``force_se`` [N]; None where they are not known, and then a
+    fall of the force, below, is judged by ``FALL_REL`` alone).
 
     Shape-agnostic: two regimes joined at a free break point ``v_b`` (the valve opening), the
     closed regime a general curve through the origin, the open one a line or, when three or more
@@ -404,6 +551,11 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     force range the curve bends, from Bacon & Watts' bent hyperbola (``_bent_hyperbola``, its
     transition half-width γ), with their ±, and no blow-off force is given.
 
+    A force that falls with speed between two test speeds beyond their errors (``_fall``) is
+    no single-valued knee: the status is "not single-valued", says where the force fell and
+    by how much, and gives the highest closed-valve force as a lower bound of the opening
+    force when the data determine it (``fall``); no blow-off force is given.
+
     ``status`` is "ok" only when the knee is resolved: a bend that matters (the slope above the
     knee at most ``KNEE_SLOPE_RATIO`` of the slope below, and one smooth curve missing the
     points by at least ``KNEE_MIN_BEND`` relative RMS) and is significant (F-test against a
@@ -420,7 +572,10 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     from scipy.special import fdtrc, fdtri
 
     ok = np.isfinite(speed) & np.isfinite(force) & (force > 0) & (speed > 0)
+    if force_se is not None:
+        ok &= np.isfinite(force_se)
     v, f = speed[ok], force[ok]
+    se = force_se[ok] if force_se is not None else None
     n = int(v.size)
     nan2 = (math.nan, math.nan)
 
@@ -469,6 +624,22 @@ def fit_blowoff(speed: np.ndarray, force: np.ndarray) -> KneeFit:
     common: dict[str, Any] = dict(
         n_below=below, n_above=above, sse=sse, sse_single=sse_single, p_value=p_value
     )
+    # a force that falls with speed lies on two branches: no single knee to fit
+    fall = _fall(v, f, se)
+    if fall is not None and fall.above_bend:
+        # the curve bent before the force fell: the knee is the rising part's, never "ok"
+        rising = v <= fall.velocity_m_s[0] * (1.0 + DISTINCT_VELOCITY_REL)
+        part = fit_blowoff(v[rising], f[rising], se[rising] if se is not None else None)
+        why = "" if part.ok else f"{part.status}; "
+        return replace(
+            part,
+            n_points=n,
+            status=f"{why}{fall_words(fall)}; the knee is fitted on the "
+            f"{_distinct(v[rising]).size} test speeds up to {fall.velocity_m_s[0]:.4g} m/s",
+            fall=fall,
+        )
+    if fall is not None:
+        return result(fall_words(fall), fall=fall, **common)
     # is there a bend at all? Only then can more test speeds on one side resolve it
     bend = math.sqrt(sse_single / n) / float(np.mean(f))
     if not (
@@ -576,6 +747,10 @@ BLOWOFF_COLUMNS = [
     "bend_velocity_high_m_s",
     "bend_force_low_N",
     "bend_force_high_N",
+    "opening_force_at_least_N",
+    "opening_force_at_least_se_N",
+    "opening_force_at_least_velocity_m_s",
+    "opening_force_at_least_n_points",
     "flutter_N",
     "flutter_baseline_N",
     "flutter_ratio",
@@ -656,7 +831,10 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
         sign = 1.0 if direction == "compression" else -1.0
         speed = sign * valve_velocity(grp)
         force = sign * grp["force_N"].to_numpy()
-        fit = fit_blowoff(speed, force)
+        # a table without standard errors (written by hand) judges a fall by its size alone
+        se = grp["force_se_N"].to_numpy(dtype=float) if "force_se_N" in grp.columns else None
+        fit = fit_blowoff(speed, force, se)
+        fall = fit.fall
         bend = fit.bend or _NO_BEND
         fluct = grp["p_strut_fluctuation_Pa"].to_numpy() * piston_area_m2
         row: dict[str, Any] = {
@@ -687,11 +865,27 @@ def blowoff_table(fv: pd.DataFrame, piston_area_m2: float) -> tuple[pd.DataFrame
             "bend_velocity_high_m_s": sign * bend.velocity_m_s[1 if sign > 0 else 0],
             "bend_force_low_N": sign * bend.force_N[0 if sign > 0 else 1],
             "bend_force_high_N": sign * bend.force_N[1 if sign > 0 else 0],
+            # a branch whose force falls with speed: the opening force is at least this
+            "opening_force_at_least_N": sign * fall.bound_N if fall else math.nan,
+            "opening_force_at_least_se_N": fall.bound_se_N if fall else math.nan,
+            "opening_force_at_least_velocity_m_s": sign * fall.bound_velocity_m_s
+            if fall
+            else math.nan,
+            "opening_force_at_least_n_points": fall.bound_n_points if fall else 0,
             "flutter_N": math.nan,
             "flutter_baseline_N": math.nan,
             "flutter_ratio": math.nan,
             "status": fit.status,
         }
+        if fall is not None:
+            findings.append(
+                Finding(
+                    "warning",
+                    "blowoff",
+                    f"blow-off, {direction} {float(current):.2f} A, accumulators {accs}: "
+                    f"{fit.status}",
+                )
+            )
         if math.isfinite(fit.force_N):
             near = np.abs(force - fit.force_N) <= FLUTTER_BAND * fit.force_N
             if near.any() and np.isfinite(fluct[near]).any():

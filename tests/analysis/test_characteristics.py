@@ -81,6 +81,73 @@ def test_blowoff_table_signs_and_flutter():
     assert comp.blowoff_velocity_m_s > 0 > reb.blowoff_velocity_m_s
 
 
+#: a rebound valve with hysteresis, stated in closed form (magnitudes): the closed branch
+#: F = a·v + b·v² (a CVV orifice and a laminar passage) until the force reaches the opening
+#: force; a stroke that opened the valve runs on the open branch, a line from the reseat force
+#: (where the closed branch reaches it) with a small slope. Steady strokes at one speed each:
+#: closed while F_closed(v) < opening, open from there on
+HYST_A, HYST_B = 3000.0, 1.5e5  # N·s/m, N·s²/m²
+HYST_OPEN_N, HYST_RESEAT_N = 2200.0, 1800.0
+HYST_OPEN_SLOPE = 600.0  # N·s/m
+HYST_SPEEDS = np.array(
+    [0.015, 0.04, 0.06, 0.08, 0.1, 0.104, 0.108, 0.112, 0.12, 0.14, 0.2, 0.3, 0.4, 0.5, 0.6, 0.85]
+)
+HYST_SE_N = 0.2
+
+
+def _hysteretic_rebound(opening_N: float, seed: int) -> pd.DataFrame:
+    closed = HYST_A * HYST_SPEEDS + HYST_B * HYST_SPEEDS**2
+    v_reseat = (-HYST_A + math.sqrt(HYST_A**2 + 4 * HYST_B * HYST_RESEAT_N)) / (2 * HYST_B)
+    opened = HYST_RESEAT_N + HYST_OPEN_SLOPE * (HYST_SPEEDS - v_reseat)
+    force = np.where(closed < opening_N, closed, opened)
+    force = force + np.random.default_rng(seed).normal(0.0, HYST_SE_N, force.size)
+    return pd.DataFrame(
+        {
+            "direction": "rebound",
+            "cvv_current_A": 0.4,
+            "accumulators": "1",
+            "velocity_m_s": -HYST_SPEEDS,
+            "force_N": -force,
+            "force_se_N": HYST_SE_N,
+            "status": "ok",
+            "p_strut_fluctuation_Pa": 5e3,
+        }
+    )
+
+
+def test_a_force_that_falls_with_speed_is_no_knee_and_bounds_the_opening_force():
+    """Hysteresis: the closed valve carries 2073.6 N at 108 mm/s (its highest point below the
+    2200 N opening), the strokes from 112 mm/s on run open at 1807 N and up. A knee fitted
+    through both branches is the reseat point, below a force the closed valve carried; the
+    row is not "ok", says where the force fell and gives 2073.6 N as the least opening force."""
+    closed_top = HYST_A * 0.108 + HYST_B * 0.108**2
+    assert closed_top == pytest.approx(2073.6)
+    table, findings = C.blowoff_table(_hysteretic_rebound(HYST_OPEN_N, 1), 1e-3)
+    row = table.iloc[0]
+    assert row.status.startswith("not single-valued: the force falls with speed, from 2073")
+    assert "at 0.108 m/s to 1807" in row.status and "hysteresis" in row.status
+    assert math.isnan(row.blowoff_force_N)
+    assert row.opening_force_at_least_N == pytest.approx(-closed_top, abs=4 * HYST_SE_N)
+    assert row.opening_force_at_least_N >= -HYST_OPEN_N
+    # the F–V force accuracy (2 %/√3) is in its ±
+    accuracy = 0.02 / math.sqrt(3) * closed_top
+    assert row.opening_force_at_least_se_N == pytest.approx(accuracy, rel=0.01)
+    assert row.opening_force_at_least_velocity_m_s == pytest.approx(-0.108)
+    assert row.opening_force_at_least_n_points == 1
+    assert [f.topic for f in findings] == ["blowoff"]
+    assert "2073" in findings[0].message and "rebound 0.40 A" in findings[0].message
+
+
+def test_the_same_valve_without_hysteresis_keeps_its_knee():
+    """Control: opening at the reseat force, the curve has one knee at 1800 N (0.1 m/s)."""
+    table, findings = C.blowoff_table(_hysteretic_rebound(HYST_RESEAT_N, 1), 1e-3)
+    row = table.iloc[0]
+    assert row.status == "ok"
+    assert row.blowoff_force_N == pytest.approx(-HYST_RESEAT_N, rel=0.005)
+    assert math.isnan(row.opening_force_at_least_N)
+    assert findings == []
+
+
 @pytest.fixture(scope="module")
 def synth():
     samples, segments = S.make_run([0.01, 0.05, 0.2, 0.5], stroke=0.08)
@@ -254,7 +321,14 @@ def test_blowoff_of_a_curve_that_is_not_orifice_shaped(f_b, v_b):
     force = orifice_free_curve(ENVELOPE_SPEEDS, f_b, v_b)
     noisy = force + rng.normal(0, 2.0, force.size)
     fit = C.fit_blowoff(ENVELOPE_SPEEDS, noisy)
-    assert fit.status == "ok", fit.status
+    # the softening branch's slope 0.3·f_b/v_b - 0.1·f_b/v_b²·(v - v_b) turns negative past
+    # v = 4·v_b: the 1170 N curve falls from 0.48 m/s on (to 598 N at 1 m/s), no damper's
+    # steady force; its knee is still the rising part's, but not "ok"
+    if ENVELOPE_SPEEDS[-1] > 4 * v_b:
+        assert fit.status.startswith("not single-valued above the knee"), fit.status
+        assert "the knee is fitted on the 10 test speeds up to 0.5 m/s" in fit.status
+    else:
+        assert fit.status == "ok", fit.status
     assert fit.force_N == pytest.approx(f_b, rel=0.03)
     assert fit.velocity_m_s == pytest.approx(v_b, rel=0.05)
     assert fit.force_ci_N[1] - fit.force_ci_N[0] <= 2 * C.KNEE_CI_FRACTION * fit.force_N
