@@ -60,6 +60,20 @@ MAX_ABS_SE_N = 5.0
 TRACKING_TOL_A = 0.01
 #: ... and this fraction of the commanded current
 TRACKING_REL_TOL = 0.02
+#: a measured current off its command by one amount at every commanded level is an offset
+#: (of the current sensor's zero, or of the driver), not a tracking error: the levels' mean
+#: differences agree with their weighted mean within OFFSET_AGREE_SIGMAS combined standard
+#: errors ...
+OFFSET_AGREE_SIGMAS = 3.0
+#: ... or within this [A] (a fifth of ``TRACKING_TOL_A``: a region's mean current repeats to
+#: a fraction of a mA, and a gain error shows as a difference that grows with the current,
+#: 14 mA between 0.4 and 1.1 A at 2 %)
+OFFSET_AGREE_A = 2e-3
+#: fewest commanded levels that show the difference to be one amount
+OFFSET_MIN_LEVELS = 2
+#: a commanded current below this [A] is the zero level: the driver's output is off there, so
+#: what the sensor reads is its zero (``current_offset``)
+ZERO_LEVEL_A = 1e-3
 #: a region's measured CVV current changed within it when the means of its first and its last
 #: quarter differ by more than the level step that starts a new region (``CURRENT_STEP_A``) ...
 CHANGE_FRACTION = 0.25
@@ -385,12 +399,189 @@ FV_COLUMNS = [
 ]
 
 
+@dataclass(frozen=True)
+class CurrentOffset:
+    """One difference, measured less commanded CVV current, at every commanded level
+    (``current_offset``)."""
+
+    offset_A: float  # the levels' weighted mean difference
+    se_A: float  # its standard error
+    levels_A: tuple[float, ...]  # the commanded levels it was read at
+    n_regions: int
+    zero_level: bool  # a 0 A level is among them: the sensor's zero (the valve at its command)
+
+    def words(self) -> str:
+        levels = ", ".join(f"{x:g}" for x in self.levels_A)
+        return (
+            f"{1e3 * self.offset_A:+.1f} ± {1e3 * self.se_A:.2g} mA at every commanded level "
+            f"({len(self.levels_A)} levels: {levels} A; {self.n_regions} regions)"
+        )
+
+
+def _tolerance(command: np.ndarray) -> np.ndarray:
+    """The tracking tolerance of each commanded current [A]."""
+    return np.maximum(TRACKING_TOL_A, TRACKING_REL_TOL * np.abs(command))
+
+
+def _commanded(fv: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The F–V rows listed at a commanded current with a measured one (mask), their commanded
+    and their measured currents."""
+    command = fv["cvv_current_A"].to_numpy(dtype=float)
+    measured = fv["cvv_current_measured_A"].to_numpy(dtype=float)
+    use = (
+        (fv["cvv_current_source"] == "commanded").to_numpy()
+        & np.isfinite(command)
+        & np.isfinite(measured)
+    )
+    return use, command, measured
+
+
+def current_offset(fv: pd.DataFrame) -> CurrentOffset | None:
+    """The CVV current's offset when the measured current is off its command by one amount at
+    every commanded level; None when no region is off its command, with fewer than
+    ``OFFSET_MIN_LEVELS`` levels, or when the levels' differences disagree (a tracking or gain
+    error, a valve that had not settled).
+
+    Per commanded level (rounded to 1 mA) the mean of its regions' differences d = measured −
+    commanded and its standard error (their spread over √k; none from one region); the offset
+    is their weighted mean (weights 1/SE², equal where a level has no SE), and the levels agree
+    when each is within ``OFFSET_AGREE_SIGMAS`` combined SEs of it or ``OFFSET_AGREE_A``. A
+    driver that tracks its command badly, or a sensor with a gain error, makes d grow with the
+    current; a sensor's zero offset, or a driver's, makes it one amount. At a 0 A command the
+    driver's output is off, so a 0 A level that reads the offset too shows the sensor's zero
+    (``zero_level``); without one the run cannot tell a sensor's zero (the valve at its command)
+    from a driver's offset (the valve at the measured current)."""
+    if not len(fv):
+        return None
+    use, command, measured = _commanded(fv)
+    d = measured - command
+    if not (use & (np.abs(d) > _tolerance(command))).any():
+        return None
+    key = np.round(command[use], 3)
+    du = d[use]
+    levels = np.unique(key)
+    if levels.size < OFFSET_MIN_LEVELS:
+        return None
+    means, ses = [], []
+    for level in levels:
+        at = du[key == level]
+        means.append(float(np.mean(at)))
+        ses.append(float(np.std(at, ddof=1) / math.sqrt(at.size)) if at.size > 1 else math.nan)
+    m, se = np.asarray(means), np.asarray(ses)
+    known = np.isfinite(se) & (se > 0)
+    if known.all():
+        w = 1.0 / se**2
+        offset, offset_se = float(np.sum(w * m) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))
+    else:
+        offset = float(np.mean(m))
+        offset_se = float(np.std(du, ddof=1) / math.sqrt(du.size)) if du.size > 1 else math.nan
+    spread = OFFSET_AGREE_SIGMAS * np.hypot(np.where(known, se, 0.0), np.nan_to_num(offset_se))
+    if not np.all(np.abs(m - offset) <= np.maximum(spread, OFFSET_AGREE_A)):
+        return None
+    return CurrentOffset(
+        offset_A=offset,
+        se_A=offset_se,
+        levels_A=tuple(float(x) for x in levels),
+        n_regions=int(du.size),
+        zero_level=bool(np.any(np.abs(levels) < ZERO_LEVEL_A)),
+    )
+
+
+#: the status of a point whose measured CVV current is off its command (``fv_points``)
+OFF_COMMAND_STATUS = "current off its command"
+
+
+def forgive_current_offset(fv: pd.DataFrame) -> pd.DataFrame:
+    """``fv`` with the points that are off their command only by the current sensor's zero
+    offset back at their status without it (``current_offset`` with a 0 A level: a sensor's
+    zero does not change the valve's current): a point whose measured current less the
+    offset is within the tracking tolerance of its command is "ok" again (or "see notes" for
+    a load-cell force, "clipped" for a clipped one, as ``fv_points`` rules), and its note says
+    the offset. Without a 0 A level nothing changes (the offset may be the driver's)."""
+    off = current_offset(fv)
+    if off is None or not off.zero_level:
+        return fv
+    use, command, measured = _commanded(fv)
+    status = fv["status"].astype(str).to_numpy()
+    back = (
+        use
+        & (status == OFF_COMMAND_STATUS)
+        & (np.abs(measured - off.offset_A - command) <= _tolerance(command))
+    )
+    if not back.any():
+        return fv
+    out = fv.copy()
+    notes = out["notes"].astype(str).to_numpy()
+    source = out["force_source"].astype(str).to_numpy()
+    said = (
+        f" (the current sensor's zero offset, {1e3 * off.offset_A:+.1f} mA: the valve at its "
+        "command)"
+    )
+    for i in np.flatnonzero(back):
+        note = f"measured CVV current {measured[i]:.3f} A, commanded {command[i]:.3f} A"
+        notes[i] = notes[i].replace(note, note + said)
+        if source[i] != "pressure":
+            status[i] = "see notes"
+        elif "clipped at the sensor range" in notes[i]:
+            status[i] = "clipped"
+        else:
+            status[i] = "ok"
+    out["notes"], out["status"] = notes, status
+    return out
+
+
+def tracking_findings(fv: pd.DataFrame) -> list[Finding]:
+    """The run-wide finding on the regions whose measured CVV current is off its command:
+    one offset at every level (``current_offset``: the sensor's zero with a 0 A level, else a
+    sensor's or a driver's zero that the run cannot tell apart), else a tracking error with
+    the worst region."""
+    if not len(fv):
+        return []
+    use, command, measured = _commanded(fv)
+    off_rows = use & (np.abs(measured - command) > _tolerance(command))
+    if not off_rows.any():
+        return []
+    k = np.flatnonzero(off_rows)
+    # the first of the largest differences, as max() over the regions in order
+    worst = int(k[np.argmax(np.abs(measured[k] - command[k]))])
+    t0 = float(fv["t_start_s"].iat[worst])
+    off = current_offset(fv)
+    if off is None:
+        message = (
+            f"CVV current tracking error in {k.size} region(s): measured differs "
+            f"from commanded by more than max({TRACKING_TOL_A * 1e3:g} mA, "
+            f"{TRACKING_REL_TOL:.0%}); worst {measured[worst]:.3f} A for "
+            f"{command[worst]:.3f} A at t = {t0:.3f} s"
+        )
+    elif off.zero_level:
+        message = (
+            f"CVV current sensor zero offset: the measured current reads {off.words()}, the "
+            "0 A level included (the driver's output is off there): a zero offset of the "
+            "current sensor, not a tracking error. The points keep their commanded current "
+            "(a sensor's zero does not change the valve's current), their measured current "
+            "less the offset checked against the tracking tolerance "
+            f"(max({TRACKING_TOL_A * 1e3:g} mA, {TRACKING_REL_TOL:.0%}))"
+        )
+    else:
+        message = (
+            f"CVV current off its command by the same {off.words()}, {k.size} of them beyond "
+            f"the tracking tolerance (max({TRACKING_TOL_A * 1e3:g} mA, "
+            f"{TRACKING_REL_TOL:.0%})): a zero offset of the current sensor or of the CVV "
+            "driver, not a tracking error. Without a 0 A level the run cannot tell them apart "
+            "(a sensor's zero leaves the valve at its command, a driver's offset does not), so "
+            f"the points stay '{OFF_COMMAND_STATUS}'; a region at 0 A (the driver off) would "
+            "show which"
+        )
+    return [Finding("warning", "fv", message, t0)]
+
+
 def fv_points(
     samples: pd.DataFrame,
     regions: pd.DataFrame,
     piston_area_m2: float,
     friction_model: Callable[[np.ndarray], np.ndarray] | None = None,
     oil_compliance_m3_Pa: float | None = None,
+    judge_offset: bool = True,
 ) -> tuple[pd.DataFrame, list[Finding]]:
     """One force–velocity point per region (module docstring, steps 3-5).
 
@@ -405,6 +596,12 @@ def fv_points(
     differs from the commanded by more than ``max(TRACKING_TOL_A, TRACKING_REL_TOL·I)`` is a
     tracking-error finding, and its point is not "ok" ("current off its command"): its force
     is the valve's at the current it had, not at the one it is listed and grouped at.
+
+    When the measured current is off its command by one amount at every commanded level, a
+    0 A level among them, that is the current sensor's zero offset, and the points it alone
+    moved off their command keep their status (``forgive_current_offset``; ``judge_offset``
+    False leaves that to the caller, who sees the whole run's regions); the finding says
+    which (``tracking_findings``).
 
     ``valve_velocity_m_s`` is the flow through the valve block divided by the piston area: the
     piston's displacement rate less what the oil between piston and valve block takes up as it
@@ -464,7 +661,6 @@ def fv_points(
         if friction_model is not None and len(regions)
         else None
     )
-    tracking: list[tuple[float, float, float]] = []
     rejected_total = 0
     # the downstream pressure of every region first, then each channel's robust averages over
     # all regions in one pass (``robust_means``) over the regions' samples laid side by side
@@ -566,7 +762,6 @@ def fv_points(
             if math.isfinite(cur.value) and abs(cur.value - command) > max(
                 TRACKING_TOL_A, TRACKING_REL_TOL * abs(command)
             ):
-                tracking.append((float(r.t_start_s), command, cur.value))
                 notes.append(f"measured CVV current {cur.value:.3f} A, commanded {command:.3f} A")
                 off_command = True
         else:
@@ -597,7 +792,7 @@ def fv_points(
         elif status == "ok" and off_command:
             # the force is the valve's at the current it had, not at the one it is listed at
             # (and grouped by, in the headline): a valve still settling, a driver off its command
-            status = "current off its command"
+            status = OFF_COMMAND_STATUS
         elif status == "ok" and notes and source != "pressure":
             status = "see notes"
         elif status == "ok" and clipped:
@@ -653,19 +848,10 @@ def fv_points(
                 "notes": "; ".join(notes),
             }
         )
-    if tracking:
-        worst = max(tracking, key=lambda x: abs(x[2] - x[1]))
-        findings.append(
-            Finding(
-                "warning",
-                "fv",
-                f"CVV current tracking error in {len(tracking)} region(s): measured differs "
-                f"from commanded by more than max({TRACKING_TOL_A * 1e3:g} mA, "
-                f"{TRACKING_REL_TOL:.0%}); worst {worst[2]:.3f} A for {worst[1]:.3f} A at "
-                f"t = {worst[0]:.3f} s",
-                worst[0],
-            )
-        )
+    out = pd.DataFrame(rows, columns=FV_COLUMNS)
+    if judge_offset:
+        out = forgive_current_offset(out)
+    findings += tracking_findings(out)
     if rejected_total:
         findings.append(
             Finding(
@@ -675,7 +861,6 @@ def fv_points(
                 f"{OUTLIER_SIGMAS:g} robust σ from their region's line)",
             )
         )
-    out = pd.DataFrame(rows, columns=FV_COLUMNS)
     return out, findings
 
 

@@ -51,15 +51,15 @@ from rigctl.analysis.force_scale import (
 )
 from rigctl.analysis.friction_drift import friction_repeats
 from rigctl.analysis.fv import (
-    TRACKING_REL_TOL,
-    TRACKING_TOL_A,
     RestReading,
     accumulator_check,
     attach_temperature,
+    forgive_current_offset,
     fv_points,
     repeat_scatter,
     rest_drops,
     rest_offset_check,
+    tracking_findings,
     velocity_scale,
 )
 from rigctl.analysis.headline import (
@@ -1613,7 +1613,10 @@ def characterise_in_blocks(
         # the F–V points need the segment of each region; the findings of matching (a
         # segment without a region, ...) come from all regions together below
         matched, _ = match_segments(mine, seg)
-        points, f = fv_points(samples, matched, area, friction_model, compliance)
+        # the current's offset is judged on the whole run's regions (below)
+        points, f = fv_points(
+            samples, matched, area, friction_model, compliance, judge_offset=False
+        )
         # a missing channel is said once, at its first region; the counts are the whole run's
         # (below)
         seen = {g.message for g in fv_channel_notes}
@@ -1736,7 +1739,7 @@ def characterise_in_blocks(
         del samples, kin, measurable, block
     regions, findings = match_segments(_concat(regions_parts), seg)
     match_findings = list(findings)
-    fv = _concat(fv_parts)
+    fv = forgive_current_offset(_concat(fv_parts))
     offset, rest_findings = rest_offset_check(drops, area)
     rest_findings += repeat_scatter(fv) + velocity_scale(fv)
     closed, f = accumulator_check(fv)
@@ -2014,35 +2017,7 @@ def fv_summary_findings(fv: pd.DataFrame) -> list[Finding]:
     out: list[Finding] = []
     if not len(fv):
         return out
-    command = fv["cvv_current_A"].to_numpy(dtype=float)
-    measured = fv["cvv_current_measured_A"].to_numpy(dtype=float)
-    commanded = (fv["cvv_current_source"] == "commanded").to_numpy()
-    with np.errstate(invalid="ignore"):
-        off = (
-            commanded
-            & np.isfinite(command)
-            & np.isfinite(measured)
-            & (
-                np.abs(measured - command)
-                > np.maximum(TRACKING_TOL_A, TRACKING_REL_TOL * np.abs(command))
-            )
-        )
-    if off.any():
-        k = np.nonzero(off)[0]
-        # the first of the largest differences, as max() over the regions in order
-        worst = int(k[np.argmax(np.abs(measured[k] - command[k]))])
-        t0 = float(fv["t_start_s"].iat[worst])
-        out.append(
-            Finding(
-                "warning",
-                "fv",
-                f"CVV current tracking error in {k.size} region(s): measured differs "
-                f"from commanded by more than max({TRACKING_TOL_A * 1e3:g} mA, "
-                f"{TRACKING_REL_TOL:.0%}); worst {measured[worst]:.3f} A for "
-                f"{command[worst]:.3f} A at t = {t0:.3f} s",
-                t0,
-            )
-        )
+    out += tracking_findings(fv)
     rejected = int(fv["n_rejected"].sum())
     if rejected:
         out.append(
