@@ -78,6 +78,7 @@ from rigctl.analysis.regions import (
     find_regions_two_pass,
     match_segments,
     measurement_mask,
+    plateaus_outside_phase,
     region_explainer,
     velocity_ripple,
 )
@@ -964,6 +965,7 @@ def _analyze_beside(
         regions, seg, region_explainer(samples, kin, opt.regions, measurable, ripple)
     )
     findings += f
+    findings += plateaus_outside_phase(samples, kin, seg, opt.regions, measurable, ripple)
     if len(regions) == 0:
         findings.append(
             Finding("warning", "regions", "no constant-velocity region found: no F–V points")

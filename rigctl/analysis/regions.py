@@ -1145,6 +1145,123 @@ def region_explainer(
     return explain
 
 
+#: a steady stretch of a stroke segment counts as a plateau outside its commanded
+#: constant-velocity phase when more than this fraction of it lies outside that phase (the
+#: servo's lag carries the commanded plateau a few ms past the phase's end: that is its tail)
+OUTSIDE_PHASE_FRACTION = 0.5
+#: ... and it is a plateau of the stroke when it moves the segment's way at at least this
+#: fraction of its nominal speed: the strut creeping back at a few mm/s while the servo holds
+#: after a stroke of hundreds (sample runs: 2-4 mm/s for 60-200 ms after 200-600 mm/s
+#: strokes) is settling, not a step of the plan (an independent bench's staircase starts at
+#: 1/8 of its top speed)
+PLATEAU_MIN_FRACTION = 0.05
+
+
+def plateaus_outside_phase(
+    samples: pd.DataFrame,
+    kin: Kinematics,
+    segments: pd.DataFrame,
+    settings: RegionSettings | None = None,
+    measurable: Measurable | None = None,
+    ripple: RippleLine | None = None,
+) -> list[Finding]:
+    """Constant-velocity plateaus that a stroke segment's data show outside the phase its
+    nominal speed, stroke and acceleration command (``_cruise``: one trapezoid), which no
+    region is looked for in: a staircase of speeds in one segment, a stroke run at another
+    speed than recorded. One warning for all such segments: how many plateaus, at which
+    speeds and for how long, and why they are not measured.
+
+    A plateau is a stretch whose velocity spread over one differentiator window stays within
+    ``max(rel_tol·|v|, noise floor)`` of the region test (at its own speed, not the nominal)
+    while moving, at least as long as a region needs, inside the segment and the measurable
+    samples, with more than ``OUTSIDE_PHASE_FRACTION`` of it outside the commanded phase, in
+    the segment's direction at ``PLATEAU_MIN_FRACTION`` of its nominal speed at least.
+
+    Why they are not made into F–V points: a region belongs to its segment, whose nominal
+    speed, CVV current, group and repeat label its point; the headline, the repeat checks and
+    compare key on them, so points of three speeds under one segment's labels would be taken
+    for one condition's repeats. Recording one segment per plateau measures them."""
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    if not len(segments) or "t_start_s" not in segments.columns:
+        return []
+    s = settings or RegionSettings()
+    d = kin.differentiator
+    rate = d.rate_hz
+    t = samples["time_s"].to_numpy(dtype=float)
+    v = kin.velocity
+    v_test = v if ripple is None else period_average(v, kin.block, rate, ripple.frequency_hz)
+    abs_tol = max(s.abs_tol_m_s, NOISE_TOL_FACTOR * kin.noise_std_m_s)
+    need = round((s.min_duration_s + 2 * s.trim_s) * rate) + d.window
+    controlled = (
+        t < measurable.controlled_until_s if measurable is not None else np.ones(t.size, bool)
+    )
+    found: list[tuple[int, Any, list[tuple[float, float]]]] = []
+    # numbered as ``match_segments`` numbers them: in time order
+    ordered = segments.sort_values("t_start_s").reset_index(drop=True)
+    for j, r in enumerate(ordered.itertuples(index=False)):
+        t_start = _float(getattr(r, "t_start_s", math.nan))
+        t_end = _float(getattr(r, "t_end_s", math.nan))
+        nominal = _float(getattr(r, "nominal_velocity_m_s", math.nan))
+        if not (
+            math.isfinite(t_start) and is_measuring(str(getattr(r, "kind", "") or ""), nominal)
+        ):
+            continue
+        t_end = t_end if math.isfinite(t_end) else math.inf
+        lo, hi = _cruise(r, t_start, t_end, abs(nominal))
+        a, b = int(np.searchsorted(t, t_start)), int(np.searchsorted(t, t_end))
+        if b - a < need:
+            continue
+        seg = v_test[a:b]
+        fin = np.isfinite(seg)
+        filled = np.where(fin, seg, 0.0)
+        spread = maximum_filter1d(filled, d.window) - minimum_filter1d(filled, d.window)
+        tol = np.maximum(s.rel_tol * np.abs(filled), abs_tol)
+        steady = (spread < tol) & fin & (np.abs(filled) > s.still_m_s) & controlled[a:b]
+        steady &= kin.block[a:b] == kin.block[a]  # no plateau across a gap
+        change = np.diff(np.concatenate(([0], steady.astype(np.int8), [0])))
+        starts, stops = np.nonzero(change == 1)[0], np.nonzero(change == -1)[0]
+        inside = (t[a:b] >= lo) & (t[a:b] < hi)
+        plateaus = []
+        for p0, p1 in zip(starts.tolist(), stops.tolist(), strict=True):
+            if p1 - p0 < need or inside[p0:p1].mean() >= OUTSIDE_PHASE_FRACTION:
+                continue
+            mean = float(np.mean(seg[p0:p1]))
+            if mean * nominal < PLATEAU_MIN_FRACTION * nominal * nominal:
+                continue  # against the stroke's direction, or a creep
+            plateaus.append((mean, (p1 - p0) / rate))
+        if plateaus:
+            found.append((j, r, plateaus))
+    if not found:
+        return []
+    listed = []
+    for j, r, plateaus in found[:MAX_DISAGREEMENTS_LISTED]:
+        nominal = _float(getattr(r, "nominal_velocity_m_s", math.nan))
+        label = str(getattr(r, "label", "") or "")
+        at = ", ".join(f"{m * 1e3:+.1f} mm/s for {dt * 1e3:.0f} ms" for m, dt in plateaus)
+        listed.append(
+            f"segment {j}{f' ({label})' if label else ''}, nominal {nominal * 1e3:+.1f} mm/s: {at}"
+        )
+    more = len(found) - len(listed)
+    n_plateaus = sum(len(p) for _, _, p in found)
+    return [
+        Finding(
+            "warning",
+            "regions",
+            f"{len(found)} stroke segment(s) hold {n_plateaus} constant-velocity plateau(s) "
+            "outside the constant-velocity phase their nominal speed, stroke and acceleration "
+            "command (one trapezoid): "
+            + "; ".join(listed)
+            + (f"; and {more} more segment(s)" if more else "")
+            + ". They give no F–V point: a region is looked for in the commanded phase only, "
+            "and a point is labelled with its segment's nominal speed, current, group and "
+            "repeat, so plateaus at other speeds would pass for that segment's repeats; record "
+            "one segment per plateau to measure them",
+            _float(getattr(found[0][1], "t_start_s", math.nan)),
+        )
+    ]
+
+
 def nominal_tolerance(nominal_m_s: float) -> float:
     """How far [m/s] a region's velocity may be from its segment's nominal one and agree."""
     return min(
