@@ -86,8 +86,10 @@ REST_TABLE = "rest_pressure"
 #: 4: blow-off knees with the fit's own interval beside the whole one (``blowoff_force_fit_ci_*``),
 #: F–V points with the oil temperature where a run has a thermometer (``temperature_K``);
 #: 5: spring rates per direction (``direction``: compression and rebound fitted apart);
-#: 6: spring rates fitted stroke by stroke (``n_strokes``, ``rate_spread_N_mm``)
-CHARACTERISTICS_LAYOUT = 6
+#: 6: spring rates fitted stroke by stroke (``n_strokes``, ``rate_spread_N_mm``);
+#: 7: F–V points with both accumulators' split bound (``downstream_split_bound_N``), blow-off
+#: rows with the lower bound of a valve that is not single-valued (``opening_force_at_least_*``)
+CHARACTERISTICS_LAYOUT = 7
 #: columns that identify the run on every row of the dataset
 ID_COLUMNS = ("run_id", "file", "rig", "procedure", "started_utc", "characteristic")
 _HASH_BLOCK = 1 << 20
