@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rigctl.analysis.characteristics import KNEE_COVERAGE
 from rigctl.analysis.findings import iter_rows
 from rigctl.analysis.report import (
     embed,
@@ -595,9 +596,11 @@ def keyed_differences(
 
 
 def _blowoff_u(t: pd.DataFrame) -> pd.DataFrame:
-    """Blow-off with an uncertainty: half the knee fit's own confidence interval (the scatter;
+    """Blow-off with a standard uncertainty: the knee fit's own 95 % interval (the scatter;
     the F–V accuracy in the knee's whole interval is common to runs of one bench, see
-    ``characteristics.fit_blowoff``), or of the whole interval in a table without it."""
+    ``characteristics.fit_blowoff``), or the whole interval in a table without it, as half its
+    width over the coverage factor it was built with (``characteristics.KNEE_COVERAGE``, 1.96:
+    the other tables' u are standard uncertainties, and the 3σ bar is one bar for all)."""
     if len(t) == 0:
         return t
     for lo, hi in (
@@ -605,7 +608,7 @@ def _blowoff_u(t: pd.DataFrame) -> pd.DataFrame:
         ("blowoff_force_ci_low_N", "blowoff_force_ci_high_N"),
     ):
         if lo in t.columns and hi in t.columns:
-            return t.assign(blowoff_force_u_N=(t[hi] - t[lo]) / 2.0)
+            return t.assign(blowoff_force_u_N=(t[hi] - t[lo]) / 2.0 / KNEE_COVERAGE)
     return t
 
 

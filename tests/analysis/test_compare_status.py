@@ -152,3 +152,17 @@ def test_the_console_says_why_no_blowoff_is_differenced(samples):
         said
     )
     assert "run A has no value (not resolved:" in said
+
+
+def test_a_blowoff_difference_is_judged_in_standard_uncertainties():
+    # each knee's fit gives a 95 % interval of ±10 N (characteristics.KNEE_COVERAGE = 1.96
+    # standard errors): u = 10/1.96 = 5.10 N each, so 40 N apart is 40/√2/5.10 = 5.5 σ, a
+    # significant difference by the 3σ bar every compare table uses (as ±10 N it read 2.8 σ)
+    a = _analysis(_friction((36.0, 0.3, "ok"), (-77.0, 0.3, "ok")), _fv(["ok"], 144.0),
+                  _blowoff(2000.0, "ok"))  # fmt: skip
+    b = _analysis(_friction((36.0, 0.3, "ok"), (-77.0, 0.3, "ok")), _fv(["ok"], 144.0),
+                  _blowoff(2040.0, "ok"))  # fmt: skip
+    (row,) = compare_tables([a, b], ["A", "B"])["compare_blowoff"].to_dict("records")
+    assert row["u[A]"] == pytest.approx(10.0 / 1.959964, rel=1e-4)
+    assert row["diff_z[B]"] == pytest.approx(40.0 / math.hypot(row["u[A]"], row["u[B]"]))
+    assert abs(row["diff_z[B]"]) > 3 and row["diff_status[B]"] == "ok"
