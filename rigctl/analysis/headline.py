@@ -84,6 +84,10 @@ The points' own uncertainty is the extraction's standard error when it gives one
 (``force_se_N``); otherwise the within-region standard deviation over √n_eff, with n_eff the
 number of independent samples the force channel's low-pass allows in the region
 (duration · 2 · f_c; all samples when no filter is known), and the table says which.
+
+Counts: ``n_points`` and ``n_samples`` are the points (and their samples) a reference
+velocity's value rests on; two neighbouring values may rest on the same points.
+``condition_n_samples`` counts every point of the condition once (the console's "samples").
 """
 
 from __future__ import annotations
@@ -150,6 +154,7 @@ HEADLINE_FV_COLUMNS = [
     "n_points",
     "n_samples",
     "status",
+    "condition_n_samples",
 ]
 SPRING_RATE_COLUMNS = [
     "accumulators",
@@ -419,6 +424,9 @@ def fv_headline(
         cond = _conditions(g)
         sign = 1.0 if direction == "compression" else -1.0
         shown = float(np.nanmedian(g["measured"])) if np.isfinite(g["measured"]).any() else level
+        # every F–V point of the condition, once (a reference velocity's value may rest on
+        # the same points as its neighbour's)
+        condition_n = int(g["n_samples"].sum())
         for v_ref in references:
             f, uf, u_int, k, n, ok, note, v_meas = _at(cond, v_ref)
             rows.append(
@@ -437,6 +445,7 @@ def fv_headline(
                     "n_points": k,
                     "n_samples": n,
                     "status": _status(f, uf, ok, note),
+                    "condition_n_samples": condition_n,
                 }
             )
     return pd.DataFrame(rows, columns=HEADLINE_FV_COLUMNS), how
@@ -961,7 +970,12 @@ def damping_pivot(h: Headline, resolution_A: float) -> pd.DataFrame:
             row[f"{abs(r.reference_velocity_m_s) * 1e3:g}"] = _pm(r.force_N, r.force_u_N, r.status)
         first = g.iloc[0]
         row["c [N·s/m]"] = _pm(first.damping_Ns_m, first.damping_u_Ns_m, first.status)
-        row["samples"] = int(g["n_samples"].sum())
+        # the condition's F–V points once: the reference velocities' counts overlap
+        row["samples"] = (
+            int(first.condition_n_samples)
+            if "condition_n_samples" in g.columns
+            else int(g["n_samples"].sum())
+        )
         rows.append(row)
     return pd.DataFrame(rows)
 
