@@ -13,12 +13,21 @@ process is gone). SIGTERM or SIGHUP while writing is handled as Ctrl-C.
 Output errors are one line each: a folder that cannot be written (read-only, permissions, not a
 folder) is ``AnalysisError`` (exit 2, choose another ``--out``); a full disk or an I/O error is
 ``OutputError`` (exit 3).
+
+A folder is written by one rigctl at a time: ``claim`` holds an OS lock (``fcntl.flock``) on
+``.<name>.lock`` beside the folder from ``check_destination`` until the folder is swapped in,
+and ``write_folder`` takes it too and checks the folder again under it. A second command that
+would write the same folder meanwhile is refused at once (``AnalysisError``, exit 2) naming the
+folder; waiting would only make it refused later (the folder then holds the other run's
+analysis) or replace what the first wrote. The lock goes with the process that holds it, a
+crash included; the lock file is removed on release (a crash leaves an unlocked one, reused).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import errno
+import fcntl
 import functools
 import json
 import os
@@ -26,7 +35,7 @@ import shutil
 import signal
 import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +47,8 @@ from rigctl.errors import AnalysisError, OutputError
 MANIFEST = "analysis.json"
 PARTIAL = ".partial-"
 _STORAGE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EFBIG}
+#: the lock file beside a folder (or file) being written: ``.<name>`` + this
+LOCK_SUFFIX = ".lock"
 
 
 @dataclass(frozen=True)
@@ -86,6 +97,95 @@ def _manifest(folder: Path) -> dict[str, Any] | None:
     except (OSError, ValueError):
         return None
     return data if isinstance(data, dict) else None
+
+
+#: the locks this process holds, by lock file and thread: ``claim`` is re-entrant in the thread
+#: that holds it (``write_folder`` inside ``claim``), exclusive to every other
+_HELD: dict[tuple[str, int], int] = {}
+_HELD_GUARD = threading.Lock()
+
+
+def lock_path(out: Path) -> Path:
+    """The lock file of the folder (or file) ``out``: beside it, as the folder itself is
+    renamed into place."""
+    return out.parent / f".{out.name}{LOCK_SUFFIX}"
+
+
+def _busy(out: Path, field: str, what: str, holder: str) -> AnalysisError:
+    who = f" (process {holder})" if holder.isdigit() else ""
+    return AnalysisError(
+        f"another rigctl{who} is writing {what} now; nothing was written: wait until it "
+        f"has finished, or give another {field}",
+        file=out,
+        field=field,
+    )
+
+
+@contextmanager
+def claim(out: Path, field: str = "--out", what: str = "this folder") -> Iterator[None]:
+    """Hold the OS lock of ``out`` (``lock_path``) for the block: another rigctl that claims
+    the same ``out`` meanwhile gets ``AnalysisError`` at once (module docstring), saying it is
+    writing ``what``."""
+    path = lock_path(out)
+    key = (str(path.resolve()), threading.get_ident())
+    with _HELD_GUARD:
+        if key in _HELD:
+            _HELD[key] += 1
+            mine = False
+        else:
+            mine = True
+    if not mine:
+        try:
+            yield
+        finally:
+            with _HELD_GUARD:
+                _HELD[key] -= 1
+        return
+    fd = _lock(path, out, field, what)
+    with _HELD_GUARD:
+        _HELD[key] = 1
+    try:
+        yield
+    finally:
+        with _HELD_GUARD:
+            del _HELD[key]
+        # removed while still locked: a process waiting on the old file finds it gone and
+        # opens a new one (``_lock``)
+        with suppress(OSError):
+            path.unlink()
+        os.close(fd)
+
+
+def _lock(path: Path, out: Path, field: str, what: str) -> int:
+    """The locked descriptor of ``path`` (created when missing), or ``_busy``."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(exc, out, "the output folder") from None
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise output_error(exc, out, "the output folder's lock file") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            try:
+                holder = os.read(fd, 32).decode("ascii", "replace").strip()
+            except OSError:
+                holder = ""
+            os.close(fd)
+            raise _busy(out, field, what, holder) from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(path).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the holder removed it as we opened it: lock the new one
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode("ascii"))
+    return fd
 
 
 def check_destination(
@@ -153,12 +253,26 @@ def write_folder(
     runs: Sequence[RunIdentity],
     kind: str,
     write: Callable[[Path], dict[str, Path]],
+    *,
+    force: bool = False,
 ) -> dict[str, Path]:
     """``write(tmp)`` into a temporary folder, then that folder renamed to ``out_dir``.
 
     Returns ``write``'s name -> path map, the paths inside ``out_dir``. ``check_destination``
-    must have passed.
+    must have passed; it is checked again (with ``force``) under the folder's lock (``claim``),
+    which is held until the folder is in place: what another rigctl wrote since is not lost.
     """
+    with claim(out_dir):
+        check_destination(out_dir, runs, kind, force=force)
+        return _write_claimed(out_dir, runs, kind, write)
+
+
+def _write_claimed(
+    out_dir: Path,
+    runs: Sequence[RunIdentity],
+    kind: str,
+    write: Callable[[Path], dict[str, Path]],
+) -> dict[str, Path]:
     parent = out_dir.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)

@@ -110,6 +110,14 @@ MAX_SUMMARY_ROWS = 40
 UNBOUNDED_WIDTH = 1_000_000
 
 
+def _claim(ctx: typer.Context, out_dir: Path) -> None:
+    """Hold ``out_dir``'s lock until the command ends (``rigctl.analysis.output.claim``): a
+    second rigctl writing the same folder is refused before it analyses anything."""
+    from rigctl.analysis.output import claim
+
+    ctx.with_resource(claim(out_dir))
+
+
 def _default_out(run: Path) -> Path:
     return run.with_name(run.stem + ".analysis")
 
@@ -480,6 +488,7 @@ def _sine_summary(an: Analysis) -> None:
 
 
 def analyze(
+    ctx: typer.Context,
     run: Annotated[Path | None, typer.Argument(help="Recorded run (.mcap) to analyse.")] = None,
     last: Annotated[
         bool,
@@ -606,7 +615,8 @@ def analyze(
     (gaps, missing channels, an aborted run, corrections left out) are stated, never hidden.
 
     The folder is written complete or not at all (a temporary folder renamed when done); an
-    earlier analysis of the same run is replaced, one of another run only with --force.
+    earlier analysis of the same run is replaced, one of another run only with --force. A
+    folder another rigctl is writing at the same time is refused at once (exit 2).
     """
     from rich.markup import escape
 
@@ -620,6 +630,7 @@ def analyze(
     run = choose(run, last)
     out_dir = out or _default_out(run)
     identity = [RunIdentity.of(run)]
+    _claim(ctx, out_dir)
     check_destination(out_dir, identity, "analysis", force=force)
     if bandwidth is not None:
         _check_bandwidth(bandwidth)
@@ -678,6 +689,7 @@ def analyze(
             identity,
             "analysis",
             lambda tmp: write_analysis(an, tmp, fmt.value, mat, figures=figures, processes=2),
+            force=force,
         )
     _summary(an)
     left_out = "" if figures else "; figures left out (--no-figures)"
@@ -688,6 +700,7 @@ def analyze(
 
 
 def compare(
+    ctx: typer.Context,
     runs: Annotated[
         list[Path],
         typer.Argument(help="Two or more recorded runs (.mcap); the first is the reference."),
@@ -765,6 +778,7 @@ def compare(
     labels = check_labels(label, len(runs))
     out_dir = out or runs[0].with_name("compare.analysis")
     identity = [RunIdentity.of(r) for r in runs]
+    _claim(ctx, out_dir)
     check_destination(out_dir, identity, "comparison", force=force)
     options = AnalysisOptions(model=model, rig_file=read_rig_file(rig))
     analyses = [_analyse_with_progress(r, options) for r in runs]
@@ -774,6 +788,7 @@ def compare(
         identity,
         "comparison",
         lambda tmp: write_compare(analyses, infos, tmp, fmt.value, figures=figures),
+        force=force,
     )
     for text in (
         rig_warnings(infos)

@@ -45,6 +45,7 @@ def _digits(value: float, se: float) -> int:
 
 
 def identify(
+    ctx: typer.Context,
     runs: Annotated[
         list[Path],
         typer.Argument(metavar="RUN.mcap", help="Recorded runs (.mcap) of one strut on one rig."),
@@ -108,6 +109,7 @@ def identify(
         raise IdentifyError(
             "is a folder; give the parameter file to write", file=out, field="--out"
         )
+    _claim(ctx, out)
     if out.exists() and not force:
         # a second identification (say --only one group) would lose the other groups' values
         raise IdentifyError(
@@ -250,6 +252,15 @@ def _clauses(message: str) -> list[str]:
             start = i + 2
     parts.append(message[start:])
     return [p for p in parts if p]
+
+
+def _claim(ctx: typer.Context, out: Path) -> None:
+    """Hold the lock of ``out`` until the command ends (``rigctl.analysis.output.claim``): two
+    identifications into one parameter file would mix its companion tables."""
+    from rigctl.analysis.output import claim
+
+    what = f"this parameter file (and {out.stem}.identify/)"
+    ctx.with_resource(claim(out, what=what))
 
 
 def register(app: typer.Typer) -> None:
