@@ -23,22 +23,37 @@ from rigctl.errors import ConfigError, RecordingError
 _STAMP = re.compile(r"^(\d{8}T\d{6}Z)-")
 
 
-def run_folder(given: Path | None) -> Path:
-    """The run folder, saying where it came from."""
-    from rigctl.cli._defaults import resolve
+#: what a command without an option for the run folder can do instead (``--last``)
+_NO_FOLDER_OPTION = 'set out = "..." in rigctl.toml, or name the run file instead of --last'
+
+
+def run_folder(given: Path | None, option: str | None = None) -> Path:
+    """The run folder, saying where it came from: ``given`` is the value of the command's
+    ``option`` (``--dir``, or ``FOLDER`` for an argument), None when not given."""
+    from rigctl.cli._defaults import Setting, resolve
 
     setting = resolve("out", given, default=Path("runs"), default_source="built-in default")
     assert setting is not None
+    if given is not None and option is not None:
+        setting = Setting(given, option)
     err_console.print(escape(setting.describe("run folder")), highlight=False)
     return Path(setting.value)
 
 
-def _files(folder: Path) -> list[Path]:
+def _files(folder: Path, option: str | None = None) -> list[Path]:
+    """The run files of ``folder``; a folder missing says how the command's ``option`` (None:
+    the command has none, only ``--last``) or rigctl.toml gives another."""
     if not folder.is_dir():
+        if option is None:
+            hint = _NO_FOLDER_OPTION
+        elif option.startswith("-"):
+            hint = f'give it with {option}, or set out = "..." in rigctl.toml'
+        else:
+            hint = f'give it as the {option} argument, or set out = "..." in rigctl.toml'
         raise ConfigError(
             "the run folder does not exist" if not folder.exists() else "is not a folder",
             file=folder,
-            hint='give it with --dir, or set out = "..." in rigctl.toml',
+            hint=hint,
         )
     return [p for p in folder.glob("*.mcap") if p.is_file()]
 
@@ -124,8 +139,8 @@ def runs(
         return
     from rich.table import Table
 
-    path = run_folder(folder)
-    entries = [entry(p) for p in sorted(_files(path), key=_newest_key)]
+    path = run_folder(folder, "--dir")
+    entries = [entry(p) for p in sorted(_files(path, "--dir"), key=_newest_key)]
     if as_json:
         typer.echo(json.dumps([asdict(e) for e in entries], indent=2))
         return
@@ -187,7 +202,7 @@ def index(
     from rigctl.recording import catalogue as cat
 
     path = run_folder(None) if folder is None else folder
-    _files(path)  # the folder must exist and be a folder
+    _files(path, "FOLDER")  # the folder must exist and be a folder
     target = _catalogue_path(path, catalogue)
     if target.is_dir():
         raise ConfigError("is a folder; give a file for the catalogue", file=target,
