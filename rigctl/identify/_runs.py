@@ -200,7 +200,8 @@ def _pending(path: Path, rec: Any, params_file: Path | None = None) -> _Pending:
     warnings = [
         f.message for f in consts.findings if f.severity == "warning" and f.topic == "constants"
     ]
-    return _Pending(path, rec.metadata, consts.params, source, prototype, warnings)
+    sources = {name: str(src) for name, src in consts.param_sources.items()}
+    return _Pending(path, rec.metadata, consts.params, source, prototype, warnings, sources)
 
 
 @dataclass
@@ -211,10 +212,26 @@ class _Pending:
     source: str
     prototype: dict[str, str] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    #: where each nominal value came from (``Constants.param_sources``)
+    sources: dict[str, str] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
         return self.path.name
+
+
+#: the most significant digits ``_apart`` shows (a float's repr needs 17 at most)
+_MAX_DIGITS = 17
+#: the fewest it shows
+_MIN_DIGITS = 4
+
+
+def _apart(a: float, b: float) -> tuple[str, str]:
+    """``a`` and ``b`` with the fewest significant digits (4 at least) that tell them apart."""
+    digits = _MIN_DIGITS
+    while digits < _MAX_DIGITS and f"{a:.{digits}g}" == f"{b:.{digits}g}":
+        digits += 1
+    return f"{a:.{digits}g}", f"{b:.{digits}g}"
 
 
 def _check_one_rig(runs: list[_Pending], notes: list[str]) -> None:
@@ -243,11 +260,17 @@ def _check_one_rig(runs: list[_Pending], notes: list[str]) -> None:
             if getattr(first.nominal, n) != value and not n.endswith("_charge_pressure_Pa")
         ]
         if diff:
+            name = diff[0]
+            unit = run.nominal.specs()[name].unit
+            mine, theirs = _apart(getattr(run.nominal, name), getattr(first.nominal, name))
             raise IdentifyError(
-                "the run's nominal model differs from that of the first run "
-                f"({first.name}); the nominal values would be ambiguous",
+                f"the run's nominal model differs from that of the first run: "
+                f"{mine} {unit} here ({run.sources.get(name, run.source)}), {theirs} {unit} "
+                f"in {first.name} ({first.sources.get(name, first.source)})"
+                + (f"; {', '.join(diff[1:])} differ too" if len(diff) > 1 else "")
+                + "; identification needs one nominal model for all its runs",
                 file=run.path,
-                field=diff[0],
-                value=getattr(run.nominal, diff[0]),
-                allowed=repr(getattr(first.nominal, diff[0])),
+                field=name,
+                hint="identify these runs apart, or give one nominal model for all of them with "
+                "--params FILE (its values win over each run's records)",
             )
