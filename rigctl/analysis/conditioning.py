@@ -190,15 +190,48 @@ SENSOR_CHANNELS = (
 CLIP_FRACTION = 1e-4
 
 
-def clipped_finding(name: str, k: int, span: tuple[float, float], first_s: float) -> Finding:
-    """The warning on ``k`` readings of channel ``name`` at the end of its range ``span``,
-    the first at ``first_s`` (the whole run's and a run read in blocks say it alike)."""
+#: how a clipped channel's range ends are written: channel prefix -> (SI per unit, unit)
+_RANGE_UNITS = {"p_": (1e6, "MPa"), "displacement": (1e-3, "mm"), "force": (1e3, "kN")}
+#: what readings of the strut pressure at the low end of its range are when that end is 0 gauge
+#: (atmospheric, as the transducers read gauge): the strut side's oil pulled down to it, cavitating
+_CAVITATION = (
+    "the strut side's pressure at or below 0 MPa gauge (atmospheric): the oil there cavitates"
+)
+
+
+def _in_units(name: str, value: float) -> str:
+    for prefix, (scale, unit) in _RANGE_UNITS.items():
+        if name.startswith(prefix):
+            return f"{value / scale:g} {unit}"
+    return f"{value:g}"
+
+
+def clipped_finding(
+    name: str, k: int, span: tuple[float, float], first_s: float, low: int | None = None
+) -> Finding:
+    """The warning on ``k`` readings of channel ``name`` at the ends of its range ``span``
+    [SI], ``low`` of them at the low end (None: not counted apart), the first at ``first_s``
+    (the whole run's and a run read in blocks say it alike). It names the end (or both) in the
+    channel's unit, and for the strut pressure at a low end of 0 gauge, cavitation."""
     lo, hi = span
+    rng = f"range {_in_units(name, lo)} to {_in_units(name, hi)}"
+    if low is None:
+        where = f"at the ends of the sensor's range ({rng})"
+    elif low == k:
+        where = f"at the low end of the sensor's range ({_in_units(name, lo)}; {rng})"
+    elif low == 0:
+        where = f"at the high end of the sensor's range ({_in_units(name, hi)}; {rng})"
+    else:
+        where = (
+            f"at the ends of the sensor's range: {low} at the low end ({_in_units(name, lo)}), "
+            f"{k - low} at the high end ({_in_units(name, hi)}; {rng})"
+        )
+    cavitation = name == "p_strut" and lo == 0.0 and bool(low)
     return Finding(
         "warning",
         "channel",
-        f"{name}: {k} readings at the end of the sensor's range "
-        f"[{lo:g}, {hi:g}] (clipped, first at t = {first_s:.3f} s): left out",
+        f"{name}: {k} readings {where} (clipped, first at t = {first_s:.3f} s): left out"
+        + (f"; {_CAVITATION}" if cavitation else ""),
         first_s,
     )
 
@@ -231,13 +264,15 @@ def condition_channels(
         if name in ranges:
             lo, hi = ranges[name]
             margin = CLIP_FRACTION * (hi - lo)
-            clipped = np.isfinite(y) & ((y <= lo + margin) | (y >= hi - margin))
+            at_low = np.isfinite(y) & (y <= lo + margin)
+            clipped = at_low | (np.isfinite(y) & (y >= hi - margin))
             k = int(clipped.sum())
             if k:
                 y = np.where(clipped, np.nan, y)
                 new[f"{name}_clipped"] = clipped
                 first = float(samples["time_s"].to_numpy()[np.argmax(clipped)])
-                findings.append(clipped_finding(name, k, (lo, hi), first))
+                low = int(at_low.sum())
+                findings.append(clipped_finding(name, k, (lo, hi), first, low))
         if name in filters:
             fc, order = filters[name]
             delay = butterworth_group_delay_s(fc, int(order))

@@ -490,6 +490,8 @@ class SampleTally:
     nan: dict[str, int] = field(default_factory=dict)
     first_nan_s: dict[str, float] = field(default_factory=dict)
     clipped: dict[str, int] = field(default_factory=dict)
+    #: of ``clipped``, the readings at the low end of the range
+    clipped_low: dict[str, int] = field(default_factory=dict)
     first_clipped_s: dict[str, float] = field(default_factory=dict)
     #: the DAQ rate [Hz] the clock's steps are judged by (0: not judged)
     rate_hz: float = 0.0
@@ -534,8 +536,10 @@ class SampleTally:
                 lo, hi = self.ranges[name]
                 y = samples[name].to_numpy(dtype=float)
                 margin = CLIP_FRACTION * (hi - lo)
-                hit = np.isfinite(y) & ((y <= lo + margin) | (y >= hi - margin))
+                at_low = np.isfinite(y) & (y <= lo + margin)
+                hit = at_low | (np.isfinite(y) & (y >= hi - margin))
                 self._count(self.clipped, self.first_clipped_s, name, hit, t)
+                self.clipped_low[name] = self.clipped_low.get(name, 0) + int(at_low.sum())
 
     def _add_top(self, name: str, y: np.ndarray, t: np.ndarray | None) -> None:
         """Track the channel's largest reading and its count (``top``, ``noisy``)."""
@@ -730,7 +734,15 @@ class SampleTally:
                 continue
             k = self.clipped.get(name, 0)
             if name in self.ranges and k:
-                out.append(clipped_finding(name, k, self.ranges[name], self.first_clipped_s[name]))
+                out.append(
+                    clipped_finding(
+                        name,
+                        k,
+                        self.ranges[name],
+                        self.first_clipped_s[name],
+                        self.clipped_low.get(name, 0),
+                    )
+                )
             if name in filters:
                 fc, order = filters[name]
                 delay = butterworth_group_delay_s(fc, int(order))

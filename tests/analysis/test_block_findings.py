@@ -91,7 +91,7 @@ def test_a_faulty_run_in_blocks_says_what_the_whole_run_says_of_its_data(tmp_pat
     # each fault is said, with its count (the generator's)
     assert "1 gap(s) in the sample sequence, 30 samples lost" in text
     assert "60 samples flagged sensor dropout" in text
-    assert "force: 40 readings at the end of the sensor's range" in text
+    assert "force: 40 readings at the high end of the sensor's range" in text
     assert f"p_acc1_oil: {2 * -(-600 // 7)} samples NaN" in text
     assert "p_acc2_gas: missing for the whole run (NaN)" in text
     assert "p_acc2_oil: no sensor fitted (the run's calibration record says so" in text

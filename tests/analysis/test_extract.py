@@ -418,7 +418,7 @@ def test_channels_advanced_by_their_filter_delay_and_clipping_removed():
     assert not ok[-2:].any()  # the last samples would need samples after the run
     assert np.isnan(y[48:51]).any() and out["p_strut_clipped"].sum() == 1
     text = " ".join(f.message for f in findings)
-    assert "p_strut: 1 readings at the end of the sensor's range" in text
+    assert "p_strut: 1 readings at the low end of the sensor's range (0 MPa" in text
     assert "p_strut 0.88 ms" in text
 
 
