@@ -401,7 +401,8 @@ def recover(
     Every complete chunk, metadata record and attachment of the source (no footer, maybe a
     cut-off last chunk) goes into a new complete file; the source is never modified. What was
     kept and lost is reported: samples, time span in s, chunks, bytes, gaps in the sample
-    counter.
+    counter. A file without one complete chunk of samples has nothing to recover: it is said,
+    nothing is written, exit 2.
     """
     from rigctl.recording import recover as do_recover
 

@@ -18,6 +18,10 @@ damaged middle is never reported as a missing footer. Samples that repeat an ear
 ``seq`` and DAQ time: a chunk written twice, a copied range) are dropped, the first kept; a
 chunk that holds nothing but repeats is dropped whole; both are counted.
 
+A recovery that keeps no sample (the writer was killed before it completed its first chunk) is
+refused and writes nothing: a file of metadata alone is no run (analysis refuses it, the run
+listings would show it), and the source still holds what there was.
+
 The source is only read, never modified; the new file is written beside it under a temporary
 name and renamed when complete.
 """
@@ -163,6 +167,8 @@ def recover(
             report = _rebuild(src, dst, buf, stream)
         finally:
             stream.close()
+        if report.samples_kept == 0:
+            raise _nothing_recovered(report)
         os.replace(tmp, dst)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -172,6 +178,22 @@ def recover(
         close_mapped(mapped)
     report.destination_bytes = dst.stat().st_size
     return report
+
+
+def _nothing_recovered(report: RecoveryReport) -> RecordingError:
+    """The refusal of a recovery that kept no sample: such a file is no run (``analyze``
+    refuses it, ``runs`` would list it), and the source, never modified, still holds what
+    little there was."""
+    kept = ", ".join(report.metadata_kept) or "none"
+    tail = "".join(f"; {p}" for p in report.problems)
+    return RecordingError(
+        f"nothing to recover: no complete chunk of samples in the file (metadata records: "
+        f"{kept}; {report.bytes_lost} of {report.source_bytes} bytes lost{tail}); no file "
+        "written, the source is unchanged",
+        file=report.source,
+        hint="a writer killed before it completed its first chunk of samples (about 1 s) "
+        "leaves none; the run must be recorded again",
+    )
 
 
 #: opcodes a data section holds (the summary's records come after data end)
