@@ -10,7 +10,7 @@ from typing import Any
 from rigctl.analysis.constants import PROTOTYPE_SOURCE, resolve_constants
 from rigctl.analysis.pipeline import Analysis, AnalysisOptions, analyze_run
 from rigctl.errors import AnalysisError, RigctlError
-from rigctl.model.params import StrutParams
+from rigctl.model.params import NOMINAL_STANDARD_ERRORS, StrutParams
 
 #: rig metadata that must agree between the runs of one identification: the same bench and
 #: strut geometry (a different rig file hash alone is allowed and reported: a rig file is edited)
@@ -19,7 +19,7 @@ RIG_IDENTITY = ("name", "piston_area_m2")
 
 #: nominal values whose stated standard error (``--params FILE`` [standard_error]) a group
 #: carries into its estimates: the friction look-up's shape, into the friction levels
-CARRIED_STANDARD_ERRORS = ("friction_peak_velocity_m_s", "friction_decay_velocity_m_s")
+CARRIED_STANDARD_ERRORS = NOMINAL_STANDARD_ERRORS
 
 
 class IdentifyError(RigctlError):

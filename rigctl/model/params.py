@@ -17,9 +17,11 @@ parameter or rig file or ``--fix``: far more often a slip of unit (6.4 written f
 than a real strut, so the error offers the readings of the value in the other units of the
 field's unit that would be plausible ("did you mean 6.4 MPa = 6.4e6 Pa?", ``OTHER_UNITS``).
 
-A parameter file may also state the standard uncertainty of nominal values, in one
-``[standard_error]`` table after the values: ``name = SE`` with the same names and units (e.g.
-``friction_peak_velocity_m_s = 0.002``), a finite number >= 0 (``read_standard_errors``). It
+A parameter file may also state the standard uncertainty of its values, in one
+``[standard_error]`` table after the values: ``name = SE`` with the same names and units, a
+finite number >= 0 (``read_standard_errors``), each of a value the file gives, except the
+friction look-up's shape (``NOMINAL_STANDARD_ERRORS``: e.g. ``friction_peak_velocity_m_s =
+0.002`` alone states the SE of the nominal v_p). It
 is read only by what carries an uncertainty of a nominal value into a result (``rigctl
 identify --params``: v_p and v_d into the static friction); the model itself takes the values.
 """
@@ -771,6 +773,11 @@ class StrutParams:
 
 #: the table of a parameter file that states standard uncertainties of its values
 STANDARD_ERROR_TABLE = "standard_error"
+#: the parameters whose standard error a file may state without giving the value: the SE of
+#: the nominal value, which ``rigctl identify --params`` carries into its estimates (the
+#: friction look-up's shape v_p, v_d, into the friction levels). Any other SE belongs to a
+#: value the same file gives: without it the value used is another's, which the SE is not of.
+NOMINAL_STANDARD_ERRORS = ("friction_peak_velocity_m_s", "friction_decay_velocity_m_s")
 
 
 def read_param_file(path: str | Path) -> tuple[dict[str, Any], str]:
@@ -821,6 +828,7 @@ def _standard_errors(data: Mapping[str, Any], path: Path, text: str) -> dict[str
         )
     specs = StrutParams.specs()
     types = {f.name: f.type for f in dataclasses.fields(StrutParams)}
+    given = _flatten(data, path, text)
     out: dict[str, float] = {}
     for name, value in table.items():
         line = _line_of(text, name, after=f"[{STANDARD_ERROR_TABLE}]")
@@ -842,6 +850,20 @@ def _standard_errors(data: Mapping[str, Any], path: Path, text: str) -> dict[str
                 line=line,
                 field=field,
                 value=value,
+            )
+        if name not in given and name not in NOMINAL_STANDARD_ERRORS:
+            raise ParameterError(
+                f"a standard error of a value the file does not give (no `{name} = ...` "
+                "above the table): the value used would be the nominal one, which this SE is "
+                "not of",
+                file=path,
+                line=line,
+                field=field,
+                value=value,
+                hint=f"give the value it is the SE of (`{name} = VALUE` before "
+                f"[{STANDARD_ERROR_TABLE}]) or remove the line; only "
+                f"{' and '.join(NOMINAL_STANDARD_ERRORS)} take an SE of the nominal value "
+                "(identify --params carries it into the friction levels)",
             )
         unit = f" [{specs[name].unit}]" if specs[name].unit else ""
         allowed = f"0 <= SE of {name}{unit}, finite"
