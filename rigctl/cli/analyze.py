@@ -364,6 +364,11 @@ def _summary(an: Analysis) -> None:
     res = an.constants.current_resolution_A
     if (given := params_file_text(an.constants)) is not None:
         console.print(escape(given), highlight=False)
+        use = an.constants.params_file
+        if use is not None and use.others is not None:
+            from rigctl.cli._params import nominal_text
+
+            console.print(escape(nominal_text(use.file, use.names, use.others)), highlight=False)
         _stated_standard_errors(an)
     warnings = an.warnings
     if warnings:

@@ -77,12 +77,19 @@ def _load_params(path: Path | None) -> StrutParams:
     if path is None:
         err_console.print("model parameters: the thesis prototype's (no --params)")
         return StrutParams()
+    from rich.markup import escape
+
+    from rigctl.cli._params import nominal_text
+
     params = StrutParams.from_toml(path)
     names = sorted(read_param_file(path)[0])
     err_console.print(
         f"model parameters: {len(names)} from {path} ({', '.join(names) or 'none'}), "
         "the others the thesis prototype's",
         highlight=False,
+    )
+    err_console.print(
+        escape(nominal_text(str(path), names, "the thesis prototype")), highlight=False
     )
     return params
 
