@@ -491,6 +491,31 @@ def charge_html(an: Any) -> str:
     return "".join(parts)
 
 
+def _friction_text() -> str:
+    """The Friction section's text: how ``characteristics.friction_tables`` and
+    ``friction_summary`` get the values its tables hold, with their own limits."""
+    from rigctl.analysis.characteristics import (
+        DYNAMIC_FRICTION_MAX_M_S,
+        DYNAMIC_FRICTION_MIN_M_S,
+        FRICTION_PLATEAU_N,
+        MIN_BREAKAWAYS,
+    )
+
+    return (
+        "<p>Friction = load cell − p_strut × piston area, per constant-velocity region "
+        "(friction.csv). Static: per direction the median of the breakaway peaks "
+        "(breakaways.csv: each motion started from standstill or a reversal, its peak "
+        f"measured on its own friction trace; at least {MIN_BREAKAWAYS}). Dynamic: the regions "
+        f"on the low-speed plateau (between {DYNAMIC_FRICTION_MIN_M_S * 1e3:g} and "
+        f"{DYNAMIC_FRICTION_MAX_M_S * 1e3:g} mm/s, within {FRICTION_PLATEAU_N:g} N of the "
+        "slowest) regressed on their pressure rate, the level their intercept at zero "
+        "pressure rate (a load-cell/pressure timing skew moves each region's friction in "
+        "proportion to its rate); where the rates do not determine it, their median; with a "
+        "seal friction found to grow with the strut pressure, the level at "
+        "dynamic_pressure_Pa (dynamic_method says which).</p>"
+    )
+
+
 def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -> Path:
     """``report.html`` for one analysis."""
     d = an.kinematics.differentiator
@@ -567,9 +592,7 @@ def write_report(an: Any, out_dir: Path, figures: dict[str, Path], title: str) -
         section(
             "friction",
             "Friction (fig. 4.11)",
-            "<p>Load cell - p_strut × piston area, per constant-velocity region. Static: the "
-            "largest value per direction (as far as the velocities tested resolve the peak); "
-            "dynamic: median above 0.2 m/s.</p>",
+            _friction_text(),
             fig("friction"),
             html_table(an.friction_summary, title="friction_summary.csv"),
         ),
