@@ -239,19 +239,32 @@ def index(
     )
 
 
+#: what --since / --until take: a date year first (YYYY-MM-DD), optionally a time after T or
+#: a space; pandas would also read 25.12.2026 and 12/26/2026, whose day and month order a
+#: reader cannot tell
+_ISO_DATE = re.compile(r"^\d{4}-\d{2}-\d{2}(?:[T ]\S.*)?$")
+
+
 def _since(text: str | None, option: str, end_of_day: bool = False) -> Any:
     """A UTC time stamp from YYYY-MM-DD or an ISO 8601 time (UTC unless it says otherwise)."""
     import pandas as pd
 
     if text is None:
         return None
-    try:
-        stamp = pd.Timestamp(text)
-    except ValueError:
-        stamp = None
+    stamp = None
+    year_first = _ISO_DATE.match(text.strip()) is not None
+    if year_first:
+        try:
+            stamp = pd.Timestamp(text)
+        except ValueError:
+            stamp = None
     if stamp is None or pd.isna(stamp):
         raise ConfigError(
-            "is not a date", field=option, value=text,
+            "is not a date written year first (a day and month in another order, 25.12.2026 "
+            "or 12/26/2026, is ambiguous)"
+            if not year_first and re.search(r"\d", text)
+            else "is not a date",
+            field=option, value=text,
             allowed="YYYY-MM-DD or an ISO 8601 time, e.g. 2026-12-01 or 2026-12-01T14:30Z",
         )  # fmt: skip
     stamp = stamp.tz_localize("UTC") if stamp.tzinfo is None else stamp.tz_convert("UTC")
