@@ -208,7 +208,8 @@ def damping(
 
     Velocity > 0 is compression (oil from the strut to the accumulators), and gives a positive
     pressure drop and force. Steady strokes: the valve block's characteristic (thesis eq. 4.21,
-    CVV area eq. 4.3) times the 32 mm piston area; no spring, no friction.
+    CVV area eq. 4.3) times the piston area of the parameters (piston_diameter_m: 32 mm
+    nominal, else --params FILE's); no spring, no friction.
 
     CSV columns (SI): velocity_m_s, delta_p_Pa, force_N.
     """
