@@ -309,12 +309,33 @@ def _frame_table(df: Any, title: str, caption: str | None = None) -> Table:
 
 #: a status longer than this is a sentence: printed under the table
 _SHORT_STATUS = 24
+#: the status word of a long status that has none before its reason (a sentence such as "no
+#: region between 0.04 and 0.5 m/s"): whatever is not "ok" is not ok
+_NOT_OK = "not ok"
+#: the longest status word a cell shows before its note's number ("not reached or not
+#: resolved" is one); a longer head is cut to its first words
+_STATUS_WORD = 28
+
+
+def _status_word(text: str) -> str:
+    """The status word a cell starts with: ``text`` up to its first parenthesis, comma or
+    colon, cut to whole words within ``_STATUS_WORD`` characters (one word at least)."""
+    head = re.split(r"[(,:]", text, maxsplit=1)[0].strip()
+    words = head.split()
+    kept = words[:1]
+    for word in words[1:]:
+        if len(" ".join([*kept, word])) > _STATUS_WORD:
+            break
+        kept.append(word)
+    return " ".join(kept)
 
 
 def _status_notes(df: Any) -> tuple[Any, list[str]]:
     """``df`` with each "status: reason" of its status column shortened to "status [k]", and
     the reasons, numbered (one number for one reason however many rows give it): a reason is
-    a sentence, under the table it reads as one instead of a word per line in a column."""
+    a sentence, under the table it reads as one instead of a word per line in a column. Every
+    shortened cell starts with its status word (``_status_word``), a long one too; a sentence
+    without one reads "not ok [k]"."""
     if "status" not in df.columns:
         return df, []
     notes: list[str] = []
@@ -324,8 +345,10 @@ def _status_notes(df: Any) -> tuple[Any, list[str]]:
         if not sep and len(value) <= _SHORT_STATUS:
             shown.append(value)
             continue
-        if not sep or "(" in head or len(head) > _SHORT_STATUS:
-            head, reason = "", value  # no short status word before the reason: all of it
+        if not sep:
+            head, reason = _NOT_OK, value  # a sentence without a status word: the note
+        elif "(" in head or len(head) > _STATUS_WORD:
+            head, reason = _status_word(value), value  # the whole status is the note
         if reason not in notes:
             notes.append(reason)
         shown.append(f"{head} [{notes.index(reason) + 1}]".strip())
