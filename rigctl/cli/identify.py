@@ -18,6 +18,13 @@ from rich.table import Table
 from rigctl.cli import console, err_console
 from rigctl.cli._options import ListParamsCommand
 
+#: the value column of a parameter these runs do not determine: the nominal model's value
+_NOMINAL = "(nominal)"
+#: ... or the gas-charge record's (a charge pressure of a charge record the run carries)
+_CHARGED = "(charge record)"
+#: how ``Constants.param_sources`` starts the source of a value the gas-charge record gives
+_CHARGE_SOURCE = "charge record"
+
 
 def _g(value: float, unit: str = "", digits: int = 6) -> str:
     return "–" if not math.isfinite(value) else f"{value:.{digits}g} {unit}".strip()
@@ -154,6 +161,10 @@ def identify(
     table.add_column("n", justify="right", overflow="fold")
     #: what derived values rest on -> its mark (values resting on the same share one)
     derived: dict[tuple[str, ...], int] = {}
+    #: the first run's source of each nominal value: a value not identified that its gas-charge
+    #: record gives is labelled as such, not as the model's nominal one
+    first_run = result.loaded[0] if result.loaded else None
+    charged: dict[str, list[str]] = {}
     #: the short forms of what the counts count (column n) -> the words, for the legend
     counted: dict[str, str] = {}
     for g in result.groups:
@@ -189,8 +200,21 @@ def identify(
                 n,
             )
         for u in g.undetermined:
-            table.add_row(u.name, "(nominal)", "", "", _c(u.nominal, 4, strip=True), "")
+            source = first_run.sources.get(u.name, "") if first_run is not None else ""
+            label = _NOMINAL
+            if source.startswith(_CHARGE_SOURCE):
+                label = _CHARGED
+                charged.setdefault(source, []).append(u.name)
+            table.add_row(u.name, label, "", "", _c(u.nominal, 4, strip=True), "")
     console.print(table)
+    for source, names in charged.items():
+        console.print(
+            escape(
+                f"{_CHARGED} = not identified: the value of the gas-charge record "
+                f"({source.removeprefix(_CHARGE_SOURCE).strip()}) for {', '.join(names)}"
+            ),
+            highlight=False,
+        )
     legend = [f"{short} = {words}" for short, words in counted.items() if short != words]
     if legend:
         console.print(escape("n counts: " + ", ".join(legend)), highlight=False)

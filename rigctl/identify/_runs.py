@@ -41,6 +41,9 @@ class Run:
     #: the nominal values that are the thesis prototype's, not the run's or the user's (the
     #: run's model record lacks them and no --params gives them): name -> its source, in words
     prototype: Mapping[str, str] = field(default_factory=dict)
+    #: where each nominal value came from (``Constants.param_sources``: the model record, the
+    #: gas-charge record, --params FILE, the thesis prototype)
+    sources: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -120,6 +123,7 @@ def load_runs(
                 stated,
                 None if params_file is None else str(params_file),
                 pending.prototype,
+                pending.sources,
             )
         )
     return out, notes
