@@ -23,22 +23,37 @@ from rigctl.errors import ConfigError, RecordingError
 _STAMP = re.compile(r"^(\d{8}T\d{6}Z)-")
 
 
-def run_folder(given: Path | None) -> Path:
-    """The run folder, saying where it came from."""
-    from rigctl.cli._defaults import resolve
+#: what a command without an option for the run folder can do instead (``--last``)
+_NO_FOLDER_OPTION = 'set out = "..." in rigctl.toml, or name the run file instead of --last'
+
+
+def run_folder(given: Path | None, option: str | None = None) -> Path:
+    """The run folder, saying where it came from: ``given`` is the value of the command's
+    ``option`` (``--dir``, or ``FOLDER`` for an argument), None when not given."""
+    from rigctl.cli._defaults import Setting, resolve
 
     setting = resolve("out", given, default=Path("runs"), default_source="built-in default")
     assert setting is not None
+    if given is not None and option is not None:
+        setting = Setting(given, option)
     err_console.print(escape(setting.describe("run folder")), highlight=False)
     return Path(setting.value)
 
 
-def _files(folder: Path) -> list[Path]:
+def _files(folder: Path, option: str | None = None) -> list[Path]:
+    """The run files of ``folder``; a folder missing says how the command's ``option`` (None:
+    the command has none, only ``--last``) or rigctl.toml gives another."""
     if not folder.is_dir():
+        if option is None:
+            hint = _NO_FOLDER_OPTION
+        elif option.startswith("-"):
+            hint = f'give it with {option}, or set out = "..." in rigctl.toml'
+        else:
+            hint = f'give it as the {option} argument, or set out = "..." in rigctl.toml'
         raise ConfigError(
             "the run folder does not exist" if not folder.exists() else "is not a folder",
             file=folder,
-            hint='give it with --dir, or set out = "..." in rigctl.toml',
+            hint=hint,
         )
     return [p for p in folder.glob("*.mcap") if p.is_file()]
 
@@ -124,8 +139,8 @@ def runs(
         return
     from rich.table import Table
 
-    path = run_folder(folder)
-    entries = [entry(p) for p in sorted(_files(path), key=_newest_key)]
+    path = run_folder(folder, "--dir")
+    entries = [entry(p) for p in sorted(_files(path, "--dir"), key=_newest_key)]
     if as_json:
         typer.echo(json.dumps([asdict(e) for e in entries], indent=2))
         return
@@ -187,7 +202,7 @@ def index(
     from rigctl.recording import catalogue as cat
 
     path = run_folder(None) if folder is None else folder
-    _files(path)  # the folder must exist and be a folder
+    _files(path, "FOLDER")  # the folder must exist and be a folder
     target = _catalogue_path(path, catalogue)
     if target.is_dir():
         raise ConfigError("is a folder; give a file for the catalogue", file=target,
@@ -224,19 +239,32 @@ def index(
     )
 
 
+#: what --since / --until take: a date year first (YYYY-MM-DD), optionally a time after T or
+#: a space; pandas would also read 25.12.2026 and 12/26/2026, whose day and month order a
+#: reader cannot tell
+_ISO_DATE = re.compile(r"^\d{4}-\d{2}-\d{2}(?:[T ]\S.*)?$")
+
+
 def _since(text: str | None, option: str, end_of_day: bool = False) -> Any:
     """A UTC time stamp from YYYY-MM-DD or an ISO 8601 time (UTC unless it says otherwise)."""
     import pandas as pd
 
     if text is None:
         return None
-    try:
-        stamp = pd.Timestamp(text)
-    except ValueError:
-        stamp = None
+    stamp = None
+    year_first = _ISO_DATE.match(text.strip()) is not None
+    if year_first:
+        try:
+            stamp = pd.Timestamp(text)
+        except ValueError:
+            stamp = None
     if stamp is None or pd.isna(stamp):
         raise ConfigError(
-            "is not a date", field=option, value=text,
+            "is not a date written year first (a day and month in another order, 25.12.2026 "
+            "or 12/26/2026, is ambiguous)"
+            if not year_first and re.search(r"\d", text)
+            else "is not a date",
+            field=option, value=text,
             allowed="YYYY-MM-DD or an ISO 8601 time, e.g. 2026-12-01 or 2026-12-01T14:30Z",
         )  # fmt: skip
     stamp = stamp.tz_localize("UTC") if stamp.tzinfo is None else stamp.tz_convert("UTC")

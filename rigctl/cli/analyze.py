@@ -110,6 +110,14 @@ MAX_SUMMARY_ROWS = 40
 UNBOUNDED_WIDTH = 1_000_000
 
 
+def _claim(ctx: typer.Context, out_dir: Path) -> None:
+    """Hold ``out_dir``'s lock until the command ends (``rigctl.analysis.output.claim``): a
+    second rigctl writing the same folder is refused before it analyses anything."""
+    from rigctl.analysis.output import claim
+
+    ctx.with_resource(claim(out_dir))
+
+
 def _default_out(run: Path) -> Path:
     return run.with_name(run.stem + ".analysis")
 
@@ -301,12 +309,33 @@ def _frame_table(df: Any, title: str, caption: str | None = None) -> Table:
 
 #: a status longer than this is a sentence: printed under the table
 _SHORT_STATUS = 24
+#: the status word of a long status that has none before its reason (a sentence such as "no
+#: region between 0.04 and 0.5 m/s"): whatever is not "ok" is not ok
+_NOT_OK = "not ok"
+#: the longest status word a cell shows before its note's number ("not reached or not
+#: resolved" is one); a longer head is cut to its first words
+_STATUS_WORD = 28
+
+
+def _status_word(text: str) -> str:
+    """The status word a cell starts with: ``text`` up to its first parenthesis, comma or
+    colon, cut to whole words within ``_STATUS_WORD`` characters (one word at least)."""
+    head = re.split(r"[(,:]", text, maxsplit=1)[0].strip()
+    words = head.split()
+    kept = words[:1]
+    for word in words[1:]:
+        if len(" ".join([*kept, word])) > _STATUS_WORD:
+            break
+        kept.append(word)
+    return " ".join(kept)
 
 
 def _status_notes(df: Any) -> tuple[Any, list[str]]:
     """``df`` with each "status: reason" of its status column shortened to "status [k]", and
     the reasons, numbered (one number for one reason however many rows give it): a reason is
-    a sentence, under the table it reads as one instead of a word per line in a column."""
+    a sentence, under the table it reads as one instead of a word per line in a column. Every
+    shortened cell starts with its status word (``_status_word``), a long one too; a sentence
+    without one reads "not ok [k]"."""
     if "status" not in df.columns:
         return df, []
     notes: list[str] = []
@@ -316,8 +345,10 @@ def _status_notes(df: Any) -> tuple[Any, list[str]]:
         if not sep and len(value) <= _SHORT_STATUS:
             shown.append(value)
             continue
-        if not sep or "(" in head or len(head) > _SHORT_STATUS:
-            head, reason = "", value  # no short status word before the reason: all of it
+        if not sep:
+            head, reason = _NOT_OK, value  # a sentence without a status word: the note
+        elif "(" in head or len(head) > _STATUS_WORD:
+            head, reason = _status_word(value), value  # the whole status is the note
         if reason not in notes:
             notes.append(reason)
         shown.append(f"{head} [{notes.index(reason) + 1}]".strip())
@@ -356,6 +387,11 @@ def _summary(an: Analysis) -> None:
     res = an.constants.current_resolution_A
     if (given := params_file_text(an.constants)) is not None:
         console.print(escape(given), highlight=False)
+        use = an.constants.params_file
+        if use is not None and use.others is not None:
+            from rigctl.cli._params import nominal_text
+
+            console.print(escape(nominal_text(use.file, use.names, use.others)), highlight=False)
         _stated_standard_errors(an)
     warnings = an.warnings
     if warnings:
@@ -480,6 +516,7 @@ def _sine_summary(an: Analysis) -> None:
 
 
 def analyze(
+    ctx: typer.Context,
     run: Annotated[Path | None, typer.Argument(help="Recorded run (.mcap) to analyse.")] = None,
     last: Annotated[
         bool,
@@ -606,7 +643,8 @@ def analyze(
     (gaps, missing channels, an aborted run, corrections left out) are stated, never hidden.
 
     The folder is written complete or not at all (a temporary folder renamed when done); an
-    earlier analysis of the same run is replaced, one of another run only with --force.
+    earlier analysis of the same run is replaced, one of another run only with --force. A
+    folder another rigctl is writing at the same time is refused at once (exit 2).
     """
     from rich.markup import escape
 
@@ -620,6 +658,7 @@ def analyze(
     run = choose(run, last)
     out_dir = out or _default_out(run)
     identity = [RunIdentity.of(run)]
+    _claim(ctx, out_dir)
     check_destination(out_dir, identity, "analysis", force=force)
     if bandwidth is not None:
         _check_bandwidth(bandwidth)
@@ -678,6 +717,7 @@ def analyze(
             identity,
             "analysis",
             lambda tmp: write_analysis(an, tmp, fmt.value, mat, figures=figures, processes=2),
+            force=force,
         )
     _summary(an)
     left_out = "" if figures else "; figures left out (--no-figures)"
@@ -688,6 +728,7 @@ def analyze(
 
 
 def compare(
+    ctx: typer.Context,
     runs: Annotated[
         list[Path],
         typer.Argument(help="Two or more recorded runs (.mcap); the first is the reference."),
@@ -767,6 +808,7 @@ def compare(
     labels = check_labels(label, len(runs))
     out_dir = out or runs[0].with_name("compare.analysis")
     identity = [RunIdentity.of(r) for r in runs]
+    _claim(ctx, out_dir)
     check_destination(out_dir, identity, "comparison", force=force)
     options = AnalysisOptions(model=model, rig_file=read_rig_file(rig))
     analyses = [_analyse_with_progress(r, options) for r in runs]
@@ -776,6 +818,7 @@ def compare(
         identity,
         "comparison",
         lambda tmp: write_compare(analyses, infos, tmp, fmt.value, figures=figures),
+        force=force,
     )
     for text in (
         rig_warnings(infos)

@@ -77,12 +77,19 @@ def _load_params(path: Path | None) -> StrutParams:
     if path is None:
         err_console.print("model parameters: the thesis prototype's (no --params)")
         return StrutParams()
+    from rich.markup import escape
+
+    from rigctl.cli._params import nominal_text
+
     params = StrutParams.from_toml(path)
     names = sorted(read_param_file(path)[0])
     err_console.print(
         f"model parameters: {len(names)} from {path} ({', '.join(names) or 'none'}), "
         "the others the thesis prototype's",
         highlight=False,
+    )
+    err_console.print(
+        escape(nominal_text(str(path), names, "the thesis prototype")), highlight=False
     )
     return params
 
@@ -201,7 +208,8 @@ def damping(
 
     Velocity > 0 is compression (oil from the strut to the accumulators), and gives a positive
     pressure drop and force. Steady strokes: the valve block's characteristic (thesis eq. 4.21,
-    CVV area eq. 4.3) times the 32 mm piston area; no spring, no friction.
+    CVV area eq. 4.3) times the piston area of the parameters (piston_diameter_m: 32 mm
+    nominal, else --params FILE's); no spring, no friction.
 
     CSV columns (SI): velocity_m_s, delta_p_Pa, force_N.
     """
