@@ -24,8 +24,9 @@ of the report, each value with its uncertainty, the count behind it and a status
   (``force_interp_u_N`` in the CSV is the interpolation's part, or the move's for a value
   measured near the reference; ``velocity_measured_m_s`` the speed a value measured near the
   reference was measured at, empty for an interpolated one). An interpolated value is
-  never "ok": its status is "interpolated" (mark ``~``), or "uncertain" when its uncertainty
-  misses the bar below. Where a bracketing force is not positive the straight line is used and
+  never "ok": its status is "interpolated" (mark ``~``), or "uncertain; interpolated" when its
+  uncertainty misses the bar below ("point not ok; interpolated" from a point not ok: marks
+  ``?~``, ``!~``). Where a bracketing force is not positive the straight line is used and
   its error is half the bracket.
 * **Blow-off** per current: force and velocity of the knee, ± half the confidence interval
   the blow-off table gives.
@@ -391,12 +392,15 @@ def _log_parabola(points: Sequence[Any], v_ref: float) -> float:
 
 
 def _status(f: float, u: float, ok: bool, how: str) -> str:
+    """A headline value's status; an interpolated value that is also not ok for another
+    reason says both ("point not ok; interpolated"), so its mark keeps the ``~``."""
     if not math.isfinite(f):
         return how or "not measured"
+    also = "; interpolated" if how == "interpolated" else ""
     if not ok:
-        return "point not ok"
+        return "point not ok" + also
     if not (math.isfinite(u) and u <= max(OK_REL * abs(f), OK_ABS_N)):
-        return "uncertain"
+        return "uncertain" + also
     return how or "ok"
 
 
@@ -996,7 +1000,10 @@ def _pm(value: float, u: float, status: str) -> str:
     text = _num(value, 0)
     if math.isfinite(u):
         text += f"±{_num(u, 1 if u < 10 else 0)}"
-    return text if status == "ok" else f"{text}{_MARKS.get(status, '?')}"
+    if status == "ok":
+        return text
+    marks = "".join(mark for word, mark in _MARKS.items() if word in status.split("; "))
+    return f"{text}{marks or '?'}"
 
 
 def force_title(fv: pd.DataFrame) -> str:

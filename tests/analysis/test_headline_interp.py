@@ -60,7 +60,7 @@ def test_between_measured_speeds_the_truth_is_within_the_stated_uncertainty():
         cell = comp.loc[v]
         truth = float(knee_damper(np.array(v)))
         # never "ok"; "uncertain" where the stated error misses the bar (next to the knee)
-        assert cell["status"] in ("interpolated", "uncertain"), v
+        assert cell["status"] in ("interpolated", "uncertain; interpolated"), v
         assert abs(cell["force_N"] - truth) <= 2 * cell["force_u_N"], (v, cell.to_dict())
         # and the uncertainty is not so wide that it says nothing: within 25 % of the force
         assert cell["force_u_N"] < 0.25 * truth, (v, cell["force_u_N"], truth)
@@ -100,7 +100,7 @@ def test_a_power_law_is_followed_where_the_straight_line_would_be_far_off():
     # with no third speed the power law's error is taken as its distance from the straight
     # line: wide (23 % of 502 N, over the 2 % bar), and said
     assert cell["force_interp_u_N"] == pytest.approx(chord - truth, rel=1e-9)
-    assert cell["status"] == "uncertain"
+    assert cell["status"] == "uncertain; interpolated"
 
 
 def test_an_interpolated_cell_is_never_ok_even_when_its_points_are():
@@ -197,3 +197,23 @@ def test_repeats_of_a_run_without_nominal_speeds_are_one_condition():
     head, _ = fv_headline(apart, CONSTS, refs)  # type: ignore[arg-type]
     comp = head[head["direction"] == "compression"].set_index("reference_velocity_m_s")
     assert comp.loc[0.05, "n_points"] == 1
+
+
+def test_an_interpolated_value_not_ok_for_another_reason_keeps_its_mark():
+    from rigctl.analysis.headline import Headline, damping_pivot
+
+    fv = _fv(knee_damper)
+    # the compression point at 0.1 m/s is not ok: the value at 0.075 m/s, between it and the
+    # 0.05 m/s point, is interpolated and rests on a point not ok; both say so
+    bad = (fv["direction"] == "compression") & np.isclose(fv["velocity_m_s"], 0.1)
+    fv.loc[bad, "status"] = "uncertain (standard error 9 N > 5 N)"
+    head, how = fv_headline(fv, CONSTS, REFERENCES)  # type: ignore[arg-type]
+    comp = head[head["direction"] == "compression"].set_index("reference_velocity_m_s")
+    assert comp.loc[0.075, "status"] == "point not ok; interpolated"
+    assert comp.loc[0.15, "status"] == "point not ok; interpolated"
+    pivot = damping_pivot(Headline(head, pd.DataFrame(), how, REFERENCES), 0.01)
+    cells = pivot[pivot["dir."] == "C"].iloc[0]
+    assert cells["75"].endswith("!~") and cells["150"].endswith("!~")
+    assert cells["300"].endswith("~") and not cells["300"].endswith("!~")
+    # every condition's points once: 5 speeds of 400 samples
+    assert int(cells["samples"]) == 5 * 400
