@@ -817,6 +817,11 @@ def _bin_statuses(g: pd.DataFrame) -> str:
     return text + (f"; e.g. {example}" if example != counts.index[0] else "")
 
 
+#: spring rates of several speeds more than this apart in displacement [m] are said to be at
+#: different places (a spring bin's width, ``characteristics.SPRING_BIN_M``)
+SPRING_PLACE_M = 2e-3
+
+
 def spring_rate_findings(rates: pd.DataFrame) -> list[Finding]:
     """What the spring rates say: a warning when one selection has rates at several stroke
     speeds (they differ by the gas' heat exchange, not by its charge), an info giving the
@@ -842,9 +847,13 @@ def spring_rate_findings(rates: pd.DataFrame) -> list[Finding]:
                 return f"{r.direction} no rate"
             return f"{r.direction} {r.rate_N_mm:.4g} ± {r.rate_u_N_mm:.2g} N/mm"
 
-        def at(s: pd.DataFrame) -> str:
+        def at(s: pd.DataFrame, apart: bool) -> str:
             r = s.iloc[0]
             both = ", ".join(rate(d) for d in iter_rows(s))
+            if apart:
+                x = s["at_displacement_m"].to_numpy(dtype=float)
+                x = x[np.isfinite(x)]
+                both += f" (at {x[0] * 1e3:+.1f} mm)" if x.size else ""
             if r.thermal_state == THERMAL_UNKNOWN:
                 return f"{both} at {r.speed_m_s * 1e3:g} mm/s"
             return (
@@ -853,17 +862,31 @@ def spring_rate_findings(rates: pd.DataFrame) -> list[Finding]:
             )
 
         speeds = [s for _, s in g.groupby(g["speed_m_s"].fillna(-1.0), sort=True)]
-        parts = "; ".join(at(s) for s in speeds)
+        # the speeds' rates at different places: a gas spring stiffens as it is compressed, so
+        # their difference is not the speed's alone
+        where = np.asarray(
+            g["at_displacement_m"] if "at_displacement_m" in g.columns else [], dtype=float
+        )
+        where = where[np.isfinite(where)]
+        apart = len(speeds) > 1 and where.size > 1 and float(np.ptp(where)) > SPRING_PLACE_M
+        parts = "; ".join(at(s, apart) for s in speeds)
         if len(speeds) > 1:
             out.append(
                 Finding(
                     "warning",
                     "spring",
-                    f"accumulators {accs}: the spring rate depends on the stroke speed, "
+                    f"accumulators {accs}: spring rates at {len(speeds)} stroke speeds, "
                     f"{parts}: the gas exchanges heat with the wall ({tau_text}), slow strokes "
-                    f"give the isothermal rate and fast ones up to γ = {GAMMA_N2:g} times it; "
-                    "each rate holds for its speed only (spring_rate.csv: one row per speed "
-                    "and direction)",
+                    f"give the isothermal rate and fast ones up to γ = {GAMMA_N2:g} times it"
+                    + (
+                        ", and the rates are at different displacements, where a gas spring's "
+                        "rate differs too (it stiffens as it is compressed): the speeds' rates "
+                        "differ by both"
+                        if apart
+                        else ""
+                    )
+                    + "; each rate holds for its speed (and place) only (spring_rate.csv: one "
+                    "row per speed and direction)",
                 )
             )
         else:

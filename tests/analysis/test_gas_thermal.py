@@ -98,7 +98,7 @@ def test_one_spring_rate_per_stroke_speed_between_isothermal_and_adiabatic(tmp_p
     assert rates["thermal_state"].str.startswith("unknown").all()
     assert rates["thermal_time_constant_source"].str.contains("unknown").all()
     said = [f.message for f in an.findings if f.topic == "spring" and f.severity == "warning"]
-    assert any("depends on the stroke speed" in m and "3 mm/s" in m for m in said), said
+    assert any("spring rates at 2 stroke speeds" in m and "3 mm/s" in m for m in said), said
 
 
 def test_each_directions_rate_holds_its_own_truth_and_their_difference_is_said(
@@ -229,3 +229,33 @@ def test_opposite_drifts_of_the_two_accumulators_point_at_a_closed_valve_that_le
     assert sum("through a closed SV10 valve" in m for m in said) == 1, said
     both_fall = drift_findings([drift(1, -8e-5), drift(2, -3e-4)])
     assert not any("through a closed SV10 valve" in f.message for f in both_fall)
+
+
+def test_rates_of_two_speeds_at_two_places_are_not_blamed_on_the_speed_alone():
+    # an independent bench without markers: 20 mm/s approach moves give a rate at −22 mm, the
+    # 15 mm/s strokes one at 0 mm; an isothermal gas stiffens as it is compressed (its rate
+    # A²·p0·V0/(V0 − A·x)² is 15 % lower at −22 mm for these volumes), so the two differ by
+    # their place as much as by their speed
+    from rigctl.analysis.headline import spring_rate_findings
+
+    def rates(x20: float) -> pd.DataFrame:
+        rows = [
+            (0.015, 35.27, 0.0),
+            (0.02, 30.57, x20),
+        ]
+        return pd.DataFrame(
+            [
+                {"accumulators": "1", "direction": "compression", "rate_N_mm": r,
+                 "rate_u_N_mm": 0.05, "speed_m_s": v, "at_displacement_m": x,
+                 "thermal_time_constant_s": 4.0, "thermal_time_constant_source": "run record",
+                 "thermal_state": "between isothermal and adiabatic", "stroke_time_s": 3.0,
+                 "stroke_time_over_tau": 0.75, "status": "ok"}
+                for v, r, x in rows
+            ]
+        )  # fmt: skip
+
+    (apart,) = [f.message for f in spring_rate_findings(rates(-0.022)) if f.severity == "warning"]
+    assert "spring rates at 2 stroke speeds" in apart and "different displacements" in apart
+    assert "(at -22.0 mm)" in apart and "(at +0.0 mm)" in apart
+    (same,) = [f.message for f in spring_rate_findings(rates(0.0)) if f.severity == "warning"]
+    assert "different displacements" not in same and "(at " not in same
