@@ -78,7 +78,9 @@ def test_a_velocity_list_in_m_s_written_as_mm_s_is_refused_with_the_slip_named(t
     with pytest.raises(ProcedureError) as caught:
         load_procedure(proc)
     err = caught.value
-    assert err.field == "step 1.velocity_mm_s" and err.line == 24
+    # the line of the edited key in the file (1-based), as an editor shows it
+    line = 1 + proc.read_text().splitlines().index("velocity_mm_s = [0.05, 0.2, 0.4]")
+    assert err.field == "step 1.velocity_mm_s" and err.line == line
     assert "these look like m/s written as mm/s: velocity_mm_s = [50, 200, 400]" in (err.hint or "")
     # the command says the same, once, and moves nothing (exit 2)
     done = run_cli("run", proc, "--out", tmp_path / "runs")
