@@ -1043,6 +1043,23 @@ def _find_regions_within(
     return found
 
 
+def _steadiness_inputs(
+    samples: pd.DataFrame,
+    kin: Kinematics,
+    settings: RegionSettings | None,
+    ripple: RippleLine | None,
+) -> tuple[RegionSettings, np.ndarray, np.ndarray, float]:
+    """What the steadiness test judges, as ``find_regions`` has it: (the settings, the sample
+    times, the velocity (averaged over a ripple's period where there is one), the absolute
+    tolerance ``max(abs_tol_m_s, NOISE_TOL_FACTOR · velocity noise)``)."""
+    s = settings or RegionSettings()
+    rate = kin.differentiator.rate_hz
+    t = samples["time_s"].to_numpy(dtype=float)
+    v = kin.velocity
+    v_test = v if ripple is None else period_average(v, kin.block, rate, ripple.frequency_hz)
+    return s, t, v_test, max(s.abs_tol_m_s, NOISE_TOL_FACTOR * kin.noise_std_m_s)
+
+
 def region_explainer(
     samples: pd.DataFrame,
     kin: Kinematics,
@@ -1057,13 +1074,9 @@ def region_explainer(
     and the option that smooths the velocity when the spread is the reason."""
     from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
-    s = settings or RegionSettings()
+    s, t, v_test, abs_tol = _steadiness_inputs(samples, kin, settings, ripple)
     d = kin.differentiator
     rate = d.rate_hz
-    t = samples["time_s"].to_numpy(dtype=float)
-    v = kin.velocity
-    v_test = v if ripple is None else period_average(v, kin.block, rate, ripple.frequency_hz)
-    abs_tol = max(s.abs_tol_m_s, NOISE_TOL_FACTOR * kin.noise_std_m_s)
     need = s.min_duration_s + 2 * s.trim_s + d.window / rate
 
     def explain(r: Any) -> str:
@@ -1185,13 +1198,9 @@ def plateaus_outside_phase(
 
     if not len(segments) or "t_start_s" not in segments.columns:
         return []
-    s = settings or RegionSettings()
+    s, t, v_test, abs_tol = _steadiness_inputs(samples, kin, settings, ripple)
     d = kin.differentiator
     rate = d.rate_hz
-    t = samples["time_s"].to_numpy(dtype=float)
-    v = kin.velocity
-    v_test = v if ripple is None else period_average(v, kin.block, rate, ripple.frequency_hz)
-    abs_tol = max(s.abs_tol_m_s, NOISE_TOL_FACTOR * kin.noise_std_m_s)
     need = round((s.min_duration_s + 2 * s.trim_s) * rate) + d.window
     controlled = (
         t < measurable.controlled_until_s if measurable is not None else np.ones(t.size, bool)
