@@ -701,7 +701,11 @@ def fit_blowoff(
     )
     status = "ok"
     half = 0.5 * (f_hi - f_lo)
-    if bool(inside[0]) or bool(inside[-1]):
+    # the profile's least value at an end of the searched velocities: the best knee lies there
+    # or beyond, where the branches' points no longer determine it (points so exact that no
+    # other grid velocity is inside the interval left only the refined knee there)
+    at_end = int(np.argmin(sses)) in (0, sses.size - 1)
+    if bool(inside[0]) or bool(inside[-1]) or at_end:
         status = "not resolved: the interval reaches the end of the tested velocities"
     elif not (knee.fb > 0 and half <= KNEE_CI_FRACTION * knee.fb):
         status = (

@@ -446,3 +446,19 @@ def test_strokes_commanded_at_the_quasi_static_limit_count_whichever_side_they_m
     assert n_over == 2 and fastest == pytest.approx(0.0200002777)
     (finding,) = C.spring_tolerance_findings(n_over, fastest)
     assert "2 region(s)" in finding.message and "20.2 mm/s" in finding.message
+
+
+def test_a_knee_beyond_the_searchable_speeds_of_exact_points_is_not_resolved():
+    # an independent bench's 20 kHz run, rebound at 1.1 A: its F–V points as measured (|v| m/s,
+    # |F| N), scatter about 0.2 N; its valve's knee is at 0.4377 m/s, 2352.7 N, so only two
+    # speeds lie above it and a parabola there needs three: the fit's best break sits at the
+    # end of the speeds it may search, the 0.42 m/s point below the knee. With points this
+    # exact no other velocity was inside the fit's interval, and the knee came out "ok" at
+    # that point's force, 2170.4 N [2121, 2219], 180 N off (at 2.5 kHz the same speeds give
+    # "not resolved")
+    speeds = np.array([0.0400011, 0.0800032, 0.1300110, 0.2000235, 0.3000548, 0.4201116,
+                       0.6002574, 0.8506838])  # fmt: skip
+    force = np.array([29.10546, 95.50912, 231.17555, 519.32751, 1129.73390, 2170.49225,
+                      2432.14618, 2552.95783])  # fmt: skip
+    fit = C.fit_blowoff(speeds, force, np.full(speeds.size, 0.2))
+    assert fit.status.startswith("not resolved"), (fit.status, fit.force_N)
