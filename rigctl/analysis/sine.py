@@ -508,6 +508,10 @@ def analyze_sine(
             if gas is not None and gas.half_gap is not None and piston_area_m2
             else None
         )
+        # the friction at each peak, load cell − p_strut·A (what a load-cell zero drift moves
+        # alike in both directions: ``_zero_drift``)
+        ps = channels.p_strut[i0 : i1 + 1]
+        friction = ff - piston_area_m2 * ps if piston_area_m2 and np.isfinite(ps).any() else None
         row["gas_force_source"] = gas.source if gas is not None else "no piston area"
         for direction, target in (("compression", -0.5 * math.pi), ("rebound", 0.5 * math.pi)):
             tp = fit.t_mid + (target + fit.phase) / fit.omega
@@ -533,6 +537,9 @@ def analyze_sine(
             row[f"force_{direction}_less_gas_se_N"] = less_se
             row[f"downstream_split_{direction}_N"] = (
                 abs(_peak_force(tt, gap, tp, fit.omega)[0]) if gap is not None else 0.0
+            )
+            row[f"friction_{direction}_N"] = (
+                _peak_force(tt, friction, tp, fit.omega)[0] if friction is not None else math.nan
             )
         # the force at the stroke's ends (velocity zero: no damping), the bound on the gas
         # force the crank-dyno convention may leave in (module docstring)
@@ -638,6 +645,10 @@ def analyze_sine(
 
     static = _static_forces(t, x, v, f, v1, v2, cycles)
     points = _points(cycles, static, temp_t is not None)
+    drift = _zero_drift(cycles)
+    if drift is not None:
+        points, said = drift.judge(points, cycles)
+        findings.append(said)
     loops = _loops(t, x, v, f, cycles, static)
     bad = ~cycles["settling"] & ~(cycles["sinusoidal"] & cycles["uniform_state"])
     n_bad = int(bad.sum())
@@ -871,6 +882,89 @@ def _points(cycles: pd.DataFrame, static: pd.DataFrame, with_temperature: bool) 
                 )
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+#: a load-cell zero drift is found when the slope of the peaks' friction sum on time differs from
+#: zero by more than this many of its standard errors (a line through a few hundred cycles: 4 σ
+#: keeps a chance find below 1 in 10 000)
+ZERO_DRIFT_SIGMAS = 4.0
+#: ... and moves a peak by more than this [N] over the run (below it the points' own ± cover it)
+ZERO_DRIFT_MIN_N = 1.0
+#: fewest used cycles behind a drift
+ZERO_DRIFT_MIN_CYCLES = 6
+
+
+@dataclass(frozen=True)
+class ZeroDrift:
+    """A load-cell zero that moves over the run (``_zero_drift``): the slope of its peaks'
+    friction on time [N/s] with its standard error, from ``n`` cycles, and the time [s] from
+    which the change is counted: the run's first sample (a zero set before the run; the line
+    through the cycles says nothing of when it was right, and the run's start is the earliest
+    it can have been)."""
+
+    slope_N_s: float
+    se_N_s: float
+    n: int
+    t0_s: float
+
+    def judge(self, points: pd.DataFrame, cycles: pd.DataFrame) -> tuple[pd.DataFrame, Finding]:
+        """The points with the drift since the run's start at each point's mean time
+        (``zero_drift_N``); an "ok" point it moves by more than its ± is "uncertain"."""
+        used = cycles[cycles["used"]]
+        t_mid = used.groupby("point")["t_start_s"].mean()
+        moved = self.slope_N_s * (points["point"].map(t_mid).to_numpy(dtype=float) - self.t0_s)
+        out = points.assign(zero_drift_N=moved)
+        sem = out["force_sem_N"].to_numpy(dtype=float)
+        hit = (out["status"] == "ok").to_numpy() & ~(np.abs(moved) <= sem)
+        words = [
+            f"uncertain: the load cell's zero drifts ({self.slope_N_s * 60:+.3g} N/min), "
+            f"{m:+.3g} N at this point since the run's start, beyond its ± {e:.2g} N"
+            for m, e in zip(moved, sem, strict=True)
+        ]
+        out["status"] = np.where(hit, words, out["status"])
+        finding = Finding(
+            "warning",
+            "sine",
+            f"the load cell's zero drifts by {self.slope_N_s * 60:+.3g} ± {self.se_N_s * 60:.2g} "
+            f"N/min over the sine cycles: the friction at the peaks (load cell − p_strut·A) "
+            f"moves alike in compression and rebound over {self.n} cycles, which a friction "
+            "that changes with speed or temperature does not (it grows or falls in magnitude "
+            "in both). Every peak force carries the drift since it was right: "
+            f"{int(hit.sum())} point(s) it moves by more than their ± are not 'ok' "
+            "(sine_fv.csv zero_drift_N: since the run's start). Zero the load cell, or "
+            "measure the drift at rests between the points",
+        )
+        return out, finding
+
+
+def _zero_drift(cycles: pd.DataFrame) -> ZeroDrift | None:
+    """The load cell's zero drift from the used cycles' friction at the two peaks: their sum
+    (compression + rebound, signed) is the friction's asymmetry plus twice the zero; a friction
+    that changes with speed or temperature changes both magnitudes alike and leaves the sum,
+    a zero drift moves it by twice the drift. The least-squares slope of half the sum on the
+    cycle's time, its standard error from the residuals (at least ``ZERO_DRIFT_MIN_CYCLES``
+    cycles); found when beyond ``ZERO_DRIFT_SIGMAS`` of it and ``ZERO_DRIFT_MIN_N`` over the
+    cycles' span, else None."""
+    if "friction_compression_N" not in cycles.columns:
+        return None
+    used = cycles[cycles["used"]]
+    half = 0.5 * (
+        used["friction_compression_N"].to_numpy(dtype=float)
+        + used["friction_rebound_N"].to_numpy(dtype=float)
+    )
+    t = used["t_start_s"].to_numpy(dtype=float)
+    ok = np.isfinite(half) & np.isfinite(t)
+    if ok.sum() < ZERO_DRIFT_MIN_CYCLES or np.ptp(t[ok]) <= 0:
+        return None
+    t, half = t[ok], half[ok]
+    tc = t - t.mean()
+    slope = float(np.sum(tc * (half - half.mean())) / np.sum(tc * tc))
+    resid = half - half.mean() - slope * tc
+    se = math.sqrt(float(np.sum(resid**2)) / (t.size - 2) / float(np.sum(tc * tc)))
+    span = abs(slope) * float(np.ptp(t))
+    if not (abs(slope) > ZERO_DRIFT_SIGMAS * se and span > ZERO_DRIFT_MIN_N):
+        return None
+    return ZeroDrift(slope, se, int(t.size), 0.0)
 
 
 def _cycles_se(std: float, fit_se: np.ndarray) -> float:

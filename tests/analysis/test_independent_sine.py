@@ -215,3 +215,40 @@ def test_the_energy_per_cycle_does_not_depend_on_the_gas_force_method(thermal, t
         )
         truth = float(np.trapezoid(force * vv, tt))
         assert c.energy_J == pytest.approx(truth, rel=2e-3), (c.point, c.cycle)
+
+
+def test_a_load_cell_zero_drift_is_found_and_takes_the_ok_from_the_peaks_it_moves(
+    tmp_path_factory,
+):
+    """The sine tests with the load cell's zero rising by 2 N/s from the first sample
+    (``sine-1k-zero-drift``): every peak force carries the drift at its time, alike in both
+    directions. Before, every point was "ok" with it (the same drift through an independent
+    bench's sine run: 27 points up to 34 SE off). The friction at the peaks (load cell −
+    p_strut·A) moves alike in compression and rebound, which finds the drift; a point it moves
+    beyond its ± is not "ok", and none that is "ok" misses the truth."""
+    run = runs.get("sine-1k-zero-drift", tmp_path_factory)
+    out = tmp_path_factory.mktemp("sine") / "drift.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    said = pd.read_csv(out / "findings.csv")["message"]
+    drift = said[said.str.contains("the load cell's zero drifts by")]
+    assert len(drift) == 1, list(said)
+    per_min = float(drift.iloc[0].split("drifts by ")[1].split(" ±")[0])
+    assert per_min == pytest.approx(runs.SINE_ZERO_DRIFT_N_S * 60.0, rel=0.25)
+    fv = pd.read_csv(out / "sine_fv.csv")
+    assert (fv["status"] != "ok").any() and "zero_drift_N" in fv.columns
+    misses = [
+        (direction, round(row.velocity_m_s, 3), round(row.force_N, 1), round(truth, 1))
+        for direction, row, truth in _pairs(run, out)
+        if row.status == "ok" and abs(row.force_N - truth) > 4 * row.force_sem_N + 0.5
+    ]
+    assert not misses, misses
+
+
+def test_no_zero_drift_is_found_in_the_clean_sine_run(tmp_path_factory):
+    run = runs.get("sine-1k", tmp_path_factory)
+    out = tmp_path_factory.mktemp("sine") / "clean.analysis"
+    res = run_cli("analyze", run.path, "--no-model", "--no-figures", "--out", out)
+    assert res.returncode == 0, res.stderr
+    said = pd.read_csv(out / "findings.csv")["message"]
+    assert not said.str.contains("zero drifts").any()

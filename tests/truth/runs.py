@@ -96,6 +96,9 @@ LOAD_CELL_DRIFT_N_S = 1.0
 #: (2 %/s: 3.6 N of the 48 N compression level, 5.3 N of the 72 N rebound one between repeats)
 FRICTION_DRIFT_PER_S = 0.02
 
+#: the "sine-1k-zero-drift" run's load-cell zero drift [N/s]
+SINE_ZERO_DRIFT_N_S = 2.0
+
 #: the "*-stamp-jitter*" runs' time-stamp jitter [s rms] (clipped at bench.STAMP_JITTER_CLIP)
 STAMP_JITTER_S = 2e-4
 
@@ -511,6 +514,10 @@ SPECS: dict[str, Spec] = {
     # to cycle; recorded with the accumulator pressures, and without them (a crank dyno's
     # channels: load cell, displacement, p_strut)
     "sine-1k-thermal": Spec(P.sine_plan, 1000.0, Artefacts(gas_time_constant_s=THERMAL_TAU_S), 44),
+    # the sine tests with the load cell's zero rising from the first sample on
+    "sine-1k-zero-drift": Spec(
+        P.sine_plan, 1000.0, Artefacts(load_cell_zero_drift_N_s=SINE_ZERO_DRIFT_N_S), 62
+    ),
     "sine-1k-thermal-no-acc": Spec(
         P.sine_plan,
         1000.0,
