@@ -1524,7 +1524,8 @@ def friction_skew(
                     pfit.rate_fit.slope,
                     pfit.rate_fit.slope_se,
                     pfit.rate_fit.skew_limit(),
-                    pfit.rate_fit.skew_found(),
+                    pfit.rate_fit.skew_found()
+                    and not _falls_with_speed(d, pfit.band, pfit.rate_fit),
                     f"the pressure-rate fit of the {direction} plateau less its pressure "
                     "dependence",
                 )
@@ -2025,7 +2026,9 @@ def pressure_friction_fit(
     corrected = d.copy()
     corrected["friction_N"] = values - sign * k * (p - p_ref)
     _, band, rate_fit = plateau_rate_fit(corrected)
-    if isinstance(rate_fit, PressureRateFit):
+    # a magnitude that still falls with speed on rates that grow with it alone is not taken
+    # for a skew (``_falls_with_speed``): the plateau's median then, as ``friction_summary``
+    if isinstance(rate_fit, PressureRateFit) and not _falls_with_speed(corrected, band, rate_fit):
         value = rate_fit.value
         p_mean = float(np.mean(p[band]))
         level_se = math.hypot(rate_fit.se, k_se * abs(p_mean - p_ref))

@@ -85,6 +85,25 @@ def test_pressure_friction_rows_stay_ok_and_right(tmp_path_factory):
     assert (np.abs(z) <= OK_SE).all(), z
 
 
+def test_a_friction_growing_with_pressure_and_falling_with_speed_is_not_taken_for_a_skew(
+    tmp_path_factory,
+):
+    """The same sweep on a strut whose friction also still falls with speed through the band
+    (``SLOW_TAIL``: 1.5 N at 0.1 m/s, 0.2 N at 0.2 m/s above its Coulomb level): less its
+    pressure dependence, its magnitude falls as the pressure rate grows, on rates that grow with
+    the speed alone. Taken for a skew (an independent bench: −148 ± 38 µs), it took the "ok"
+    from right rows; now the rows stand as measured and stay right."""
+    run, an = T.analysed("damping-2k-pressure-friction-slow-tail", tmp_path_factory)
+    table = an.friction
+    truth, _ = _truth(run, an)
+    assert not _misses(table, truth)
+    speed = np.abs(table["velocity_m_s"].to_numpy(dtype=float))
+    band = (speed >= 0.04) & (speed <= 0.5)
+    ok = T.claims_ok(table)
+    assert ok[band].all(), table.loc[band & ~ok, "status"].tolist()
+    assert not any("timing skew of" in f.message and "finds" in f.message for f in an.findings)
+
+
 def test_pressure_dependence_is_found_with_the_true_slope(tmp_path_factory):
     run, an = T.analysed("damping-2k-pressure-friction", tmp_path_factory)
     summary = an.friction_summary.set_index("direction")

@@ -85,6 +85,8 @@ PRESSURE_SKEW_S = 0.6e-3
 FRICTION_PRESSURE_N_PA = (4e-6, 6e-6)
 #: the flat-friction strut whose friction grows with the strut pressure
 PRESSURE_FRICTION = replace(FLAT_FRICTION, friction_pressure_N_Pa=FRICTION_PRESSURE_N_PA)
+#: ... and the strut whose friction's stick-slip tail still falls through the dynamic band
+SLOW_TAIL_PRESSURE_FRICTION = replace(SLOW_TAIL, friction_pressure_N_Pa=FRICTION_PRESSURE_N_PA)
 #: the damping sweep of the pressure-friction runs: three currents (three damping pressures at
 #: each speed), speeds over the dynamic friction's band
 PRESSURE_FRICTION_VELOCITIES = (0.05, 0.09, 0.13, 0.18, 0.24, 0.30, 0.37, 0.45)
@@ -323,6 +325,13 @@ SPECS: dict[str, Spec] = {
         REAL,
         37,
         PRESSURE_FRICTION,
+    ),
+    "damping-2k-pressure-friction-slow-tail": Spec(
+        lambda: P.damping_plan(velocities=PRESSURE_FRICTION_VELOCITIES),
+        2000.0,
+        REAL,
+        63,
+        SLOW_TAIL_PRESSURE_FRICTION,
     ),
     "damping-2k-flat-skew": Spec(
         lambda: P.damping_plan(velocities=PRESSURE_FRICTION_VELOCITIES),
