@@ -3075,7 +3075,10 @@ def spring_frame(
             Finding(
                 "warning",
                 "spring",
-                "accumulator pressures missing: the spring table has the load cell only",
+                "accumulator pressures missing: no spring force and no spring rate (both "
+                "are the connected accumulator's pressure × the piston area); spring.csv's "
+                "loadcell_force_N is the whole strut force, with the stroke's damping and "
+                "friction in it",
             )
         )
     return table[SPRING_COLUMNS], findings
