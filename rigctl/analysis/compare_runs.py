@@ -88,6 +88,8 @@ class RunInfo:
     started_utc: str | None
     rig_name: str | None
     rig_sha256: str | None
+    #: the file's whole rig record (its items, sorted); empty without one
+    rig_record: tuple[tuple[str, str], ...] = ()
 
     @property
     def legend(self) -> str:
@@ -182,6 +184,7 @@ def run_infos(
                 started,
                 _record(meta, "rig", "name"),
                 _record(meta, "rig", "sha256"),
+                tuple(sorted((str(k), str(v)) for k, v in (meta.get("rig") or {}).items())),
             )
         )
     # two derived labels alike (one file given twice, two runs started in one second)
@@ -217,9 +220,13 @@ def _short_hash(sha: str | None) -> str:
 
 def rig_warnings(infos: Sequence[RunInfo]) -> list[str]:
     """Why the runs may not be comparable as recorded on one rig: runs of different rig names
-    or rig files (``rig`` record ``name``/``sha256``), and runs whose file does not say."""
+    or rig files (``rig`` record ``name``/``sha256``), and runs whose file does not say (unless
+    every run's whole rig record is the same: one rig as recorded, whether or not a hash of its
+    file is among it)."""
     out = []
-    unknown = [r for r in infos if not (r.rig_name and r.rig_sha256)]
+    records = {r.rig_record for r in infos}
+    same_record = len(records) == 1 and bool(next(iter(records)))
+    unknown = [r for r in infos if not (r.rig_name and r.rig_sha256) and not same_record]
     for r in unknown:
         lacks = " or ".join(
             w for w, v in (("rig name", r.rig_name), ("rig file hash", r.rig_sha256)) if not v

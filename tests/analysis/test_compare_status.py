@@ -166,3 +166,19 @@ def test_a_blowoff_difference_is_judged_in_standard_uncertainties():
     assert row["u[A]"] == pytest.approx(10.0 / 1.959964, rel=1e-4)
     assert row["diff_z[B]"] == pytest.approx(40.0 / math.hypot(row["u[A]"], row["u[B]"]))
     assert abs(row["diff_z[B]"]) > 3 and row["diff_status[B]"] == "ok"
+
+
+def test_runs_whose_rig_records_are_the_same_need_no_rig_file_hash():
+    # two runs of another tool's writer: the same rig record, name and sensors, no rig file's
+    # hash in it. Before, each was "cannot tell whether run A comes from the same rig"
+    from rigctl.analysis.compare_runs import RunInfo, rig_warnings
+
+    record = (("daq_rate_Hz", "2500"), ("name", "lab rig"), ("piston_diameter_m", "0.036"))
+
+    def info(key: str, rec: tuple[tuple[str, str], ...]) -> RunInfo:
+        return RunInfo(key, key, "--label", f"{key}.mcap", None, None, "lab rig", None, rec)
+
+    assert rig_warnings([info("A", record), info("B", record)]) == []
+    other = (*record[:2], ("piston_diameter_m", "0.040"))
+    said = rig_warnings([info("A", record), info("B", other)])
+    assert len(said) == 2 and all(w.startswith("cannot tell whether run") for w in said)
