@@ -2789,7 +2789,11 @@ SPRING_STROKE_COLUMNS = [
     "spring_force_se_N",
     "n_used",
     "n_effective",
+    "force_source",
 ]
+#: a per-stroke spring bin's force from the load cell (no accumulator pressure recorded): the
+#: stroke's damping and friction in it, which its own intercept takes
+SPRING_FROM_LOAD_CELL = "load cell"
 
 
 def spring_strokes(
@@ -2815,12 +2819,20 @@ def spring_strokes(
     slow = spring_regions(regions)
     if not len(slow):
         return pd.DataFrame(columns=SPRING_STROKE_COLUMNS)
-    keys, xs, springs, _, _, _, stroke = spring_samples(samples, slow, piston_area_m2, None)
+    keys, xs, springs, loads, _, _, stroke = spring_samples(samples, slow, piston_area_m2, None)
     from rigctl.analysis import _robust
 
     names = SPRING_SELECTIONS
     if not keys.size:
         return pd.DataFrame(columns=SPRING_STROKE_COLUMNS)
+    # a stroke with an accumulator connected but no pressure of it recorded: its load cell,
+    # whose damping and friction are constant over a constant-velocity stroke, so the stroke's
+    # own intercept takes them and its slope is the spring's (``headline.spring_rates``
+    # fits each stroke with its own intercept); not the locked strut's ("none": the oil's)
+    selection = ((keys // _BIN_SPAN) % (2 * len(names))) // 2
+    has_gas = np.bincount(stroke, weights=np.isfinite(springs), minlength=int(stroke.max()) + 1)
+    from_load = (has_gas[stroke] == 0) & (selection != names.index("none"))
+    springs = np.where(from_load, loads, springs)
     # the bins of every stroke at once, numbered in (stroke, key) order: a bin holds samples of
     # one stroke only, so its sums, median and neighbour pairs are those of the stroke alone
     order = np.lexsort((keys, stroke))
@@ -2831,6 +2843,7 @@ def spring_strokes(
     inv[order] = np.cumsum(new) - 1
     uniq, strokes_of = sorted_keys[new], sorted_strokes[new]
     mean_y, _, se, n_used, _, n_eff = _bin_line_stats(inv, uniq.size, xs, springs)
+    load_bin = np.bincount(inv, weights=from_load, minlength=uniq.size) > 0
     n_x, sum_x = _robust.finite_sums(inv, xs, uniq.size)
     group = uniq // _BIN_SPAN
     sel_dir = group % (2 * len(names))
@@ -2845,6 +2858,7 @@ def spring_strokes(
             "spring_force_se_N": se,
             "n_used": n_used,
             "n_effective": n_eff,
+            "force_source": np.where(load_bin, SPRING_FROM_LOAD_CELL, "pressure"),
         }
     )
     return table[SPRING_STROKE_COLUMNS]
@@ -3075,10 +3089,12 @@ def spring_frame(
             Finding(
                 "warning",
                 "spring",
-                "accumulator pressures missing: no spring force and no spring rate (both "
-                "are the connected accumulator's pressure × the piston area); spring.csv's "
-                "loadcell_force_N is the whole strut force, with the stroke's damping and "
-                "friction in it",
+                "accumulator pressures missing: no spring force (the connected "
+                "accumulator's pressure × the piston area); the spring rates are the load "
+                "cell's slope stroke by stroke, each stroke's intercept taking its damping and "
+                "friction (spring_rate.csv force_source; a friction that grows with the "
+                "pressure adds to the slope); spring.csv's loadcell_force_N is the whole strut "
+                "force",
             )
         )
     return table[SPRING_COLUMNS], findings

@@ -105,6 +105,7 @@ from rigctl.analysis.characteristics import (
     RATE_NOT_REMOVED,
     RATE_REMOVED,
     SPRING_BIN_M,
+    SPRING_FROM_LOAD_CELL,
     SPRING_SPEED_STEP_M_S,
     speed_groups,
 )
@@ -175,7 +176,18 @@ SPRING_RATE_COLUMNS = [
     "stroke_time_over_tau",
     "adiabatic_fraction",
     "thermal_state",
+    "force_source",
 ]
+#: what a spring rate's forces are (``force_source``): the connected accumulator's pressure ×
+#: the piston area, or, where the run records no accumulator pressure, the load cell stroke by
+#: stroke (``characteristics.spring_strokes``: each stroke's own intercept takes its constant
+#: damping and friction; a friction that changes along the stroke, with the position or the
+#: pressure, is in the slope)
+RATE_FROM_PRESSURE = "p_acc × A"
+RATE_FROM_LOAD_CELL = (
+    "load cell, stroke by stroke (no accumulator pressure: each stroke's intercept takes its "
+    "damping and friction)"
+)
 #: a spring rate is "near isothermal" when the adiabatic part left at the charge position,
 #: e^(−t/τ), is at most this (5 %: the rate then lies within 2 % — ``OK_REL`` — of the
 #: isothermal one, (γ−1)·5 % = 2 %), "near adiabatic" when it is at least 1 − this
@@ -536,6 +548,16 @@ def spring_rates(
             if len(bins):
                 ss = mine.get(direction)
                 row = _direction_rate(bins) if ss is None else _stroke_rate(ss, bins, pooled)
+                group = per_stroke.get((str(accs), direction, _speed_key(speed)))
+                from_load = (
+                    group is not None
+                    and "force_source" in group.columns
+                    and bool((group["force_source"] == SPRING_FROM_LOAD_CELL).any())
+                ) or (
+                    bins["spring_force_N"].isna().all()
+                    and bool(np.isfinite(bins["loadcell_force_N"].to_numpy(dtype=float)).any())
+                )
+                row["force_source"] = RATE_FROM_LOAD_CELL if from_load else RATE_FROM_PRESSURE
                 rows.append({"accumulators": accs, "direction": direction, **row, **extra})
     return pd.DataFrame(rows, columns=SPRING_RATE_COLUMNS)
 
@@ -757,7 +779,15 @@ def _direction_rate(bins: pd.DataFrame) -> dict[str, Any]:
         status = g["status"].astype(str)
         drifting = bool((status == CHARGE_DRIFT_STATUS).any())
         level = _level_only(status.str.split(" (", n=1, regex=False).str[0])
-        g = g[(status == "ok") | (status == CHARGE_DRIFT_STATUS) | level]
+        # no accumulator pressure recorded (an accumulator connected, not the locked strut's
+        # oil): the bin's load cell, its damping and friction alike at each bin of one
+        # direction and speed, which the cubic's intercept takes
+        load_only = (
+            (status == "no value")
+            & ~np.isfinite(g["spring_force_N"].to_numpy(dtype=float))
+            & (g["accumulators"].astype(str) != "none").to_numpy()
+        )
+        g = g[(status == "ok") | (status == CHARGE_DRIFT_STATUS) | level | load_only]
     row: dict[str, Any] = {
         "rate_N_mm": math.nan,
         "rate_u_N_mm": math.nan,

@@ -193,6 +193,31 @@ def test_spring_rate_per_direction_is_the_polytropic_slope(tmp_path_factory):
     assert not [f for f in an.findings if "differs from the rebound rate" in f.message]
 
 
+def test_without_accumulator_pressures_the_rate_is_the_load_cells_stroke_by_stroke(
+    tmp_path_factory,
+):
+    """The same strokes on a bench with no accumulator pressure transducer: no spring force
+    (the accumulator's pressure × area), but each constant-velocity stroke's load cell is the
+    spring force plus a damping and a friction constant along it, so with its own intercept
+    its slope is the polytropic rate; before, every rate was "no ok bin"."""
+    run, an = T.analysed("spring-2k-no-acc", tmp_path_factory)
+    s = run.strut
+    p0 = s.charge_pressure_Pa + s.atmospheric_Pa
+    rates = an.headline.spring
+    assert len(rates) == 6, rates
+    assert an.spring["spring_force_N"].isna().all()
+    for r in rates.itertuples():
+        truth = s.polytropic_n * p0 * s.area_m2**2 / s.volumes(r.accumulators) * 1e-3
+        assert r.force_source.startswith("load cell, stroke by stroke"), r
+        assert r.status == "ok" and r.at_displacement_m == 0.0, r
+        assert abs(r.rate_N_mm - truth) <= 2 * r.rate_u_N_mm + SPRING_RATE_TOL_REL * truth, (
+            r,
+            truth,
+        )
+    said = [f.message for f in an.findings if f.message.startswith("accumulator pressures miss")]
+    assert len(said) == 1 and "the load cell's slope stroke by stroke" in said[0]
+
+
 # --- no result is "ok" that misses its bar ----------------------------------------------------
 
 

@@ -369,6 +369,8 @@ SPECS: dict[str, Spec] = {
         FLAT_FRICTION,
     ),
     "spring-2k": Spec(P.spring_plan, 2000.0, REAL, 12),
+    # ... on a bench with no accumulator pressure transducer (the load cell and p_strut only)
+    "spring-2k-no-acc": Spec(P.spring_plan, 2000.0, Artefacts(accumulator_pressures=False), 12),
     # a servo valve's dither: 5 µm at 73 Hz (±2.3 mm/s), at 1 kHz, on 18 mm/s strokes and a
     # slow damping sweep
     "ripple-1k": Spec(
