@@ -64,6 +64,32 @@ def _valves(row: dict[str, Any]) -> str:
     return f"{'1' if v1 else '-'}{'2' if v2 else '-'}"
 
 
+def _changes(row: dict[str, Any]) -> tuple[str, str]:
+    """(CVV, valves) changes inside a segment at a position, as ``rigctl plan`` shows them
+    (``→1.20@0mm``, ``→both@0mm``), from the marker's recorded ``actions``."""
+    from rigctl.procedure import accumulators_of
+
+    cvv, acc = "", ""
+    state = (row.get("cvv_current_A"), _valves(row))
+    actions = row.get("actions")
+    for a in actions if isinstance(actions, list | tuple) else ():
+        if not isinstance(a, dict):
+            continue
+        where = f"@{_num(a.get('at_position_m'), 'g', 1e3)}mm"
+        current = a.get("cvv_current_A", state[0])
+        valves = (
+            accumulators_of(bool(a["valve1"]), bool(a["valve2"]))
+            if "valve1" in a and "valve2" in a
+            else state[1]
+        )
+        if current != state[0] and _num(current, ".3f"):
+            cvv += f"→{_num(current, '.3f')}{where}"
+        if valves != state[1]:
+            acc += f"→{valves}{where}"
+        state = (current, valves)
+    return cvv, acc
+
+
 def _key_fields(values: dict[str, str]) -> str:
     """The few telling key=value pairs of a metadata record."""
     keys = sorted(values, key=lambda k: (not any(h in k.lower() for h in _KEY_HINTS), k))
@@ -190,13 +216,14 @@ def _print_run(run: Run, max_rows: int) -> None:
         shown = ("kind",) if narrow else ("kind", "label")
         label = " / ".join(str(row[k]) for k in shown if row.get(k))
         velocity = row.get("velocity_m_s", row.get("nominal_velocity_m_s"))
+        cvv_change, valve_change = _changes(row)
         _add(
             segments,
             str(row.get("index", "")),
             label,
             _num(velocity, "+.1f", 1e3),
-            _num(row.get("cvv_current_A"), ".3f"),
-            _valves(row),
+            _num(row.get("cvv_current_A"), ".3f") + cvv_change,
+            _valves(row) + valve_change,
             _num(row.get("t_start_s"), ".3f"),
             _num(row.get("t_end_s"), ".3f"),
         )
