@@ -96,12 +96,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from rigctl.analysis.characteristics import (
+    KNEE_COVERAGE,
     RATE_NOT_REMOVED,
     RATE_REMOVED,
     SPRING_BIN_M,
@@ -307,7 +309,28 @@ def _conditions(g: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).sort_values("v").reset_index(drop=True)
 
 
-def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, float, int, int, bool, str, float]:
+def _knees(blowoff: pd.DataFrame | None, resolution_A: float) -> dict[tuple[str, float, str], Any]:
+    """The "ok" blow-off knees by (direction, current level, accumulators): |v|, |F| and the
+    force's standard uncertainty (its whole 95 % interval over ``KNEE_COVERAGE``)."""
+    out: dict[tuple[str, float, str], Any] = {}
+    if blowoff is None or not len(blowoff) or "status" not in blowoff.columns:
+        return out
+    ok = blowoff[blowoff["status"].astype(str) == "ok"]
+    levels: np.ndarray = (
+        current_levels(ok["cvv_current_A"].to_numpy(), resolution_A) if len(ok) else np.zeros(0)
+    )
+    for r, level in zip(iter_rows(ok), levels, strict=True):
+        v, f = abs(float(r.blowoff_velocity_m_s)), abs(float(r.blowoff_force_N))
+        half = 0.5 * abs(float(r.blowoff_force_ci_high_N) - float(r.blowoff_force_ci_low_N))
+        if v > 0 and f > 0 and math.isfinite(half):
+            key = (str(r.direction), round(float(level), 6), str(r.accumulators))
+            out[key] = SimpleNamespace(v=v, f=f, u=half / KNEE_COVERAGE)
+    return out
+
+
+def _at(
+    cond: pd.DataFrame, v_ref: float, knee: Any = None
+) -> tuple[float, float, float, int, int, bool, str, float]:
     """(F, u, u_interp, points, samples, ok, how, v_measured) at |v| = v_ref from the group's
     conditions: ``u`` the whole uncertainty, ``u_interp`` its interpolation (or move) part,
     ``v_measured`` the speed of the condition a value measured near v_ref rests on (NaN for an
@@ -344,6 +367,8 @@ def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, float, int, int
         u_stat = math.hypot((1 - w) * a.u, w * b.u)
         u_int = 0.5 * abs(b.f - a.f)
         return linear, math.hypot(u_stat, u_int), u_int, k, n, ok, "interpolated", math.nan
+    if knee is not None and a.v < knee.v < b.v and a.v > 0 and a.f > 0 and b.f > 0:
+        return _through_knee(a, b, knee, v_ref, k, n, ok)
     # the power law through both points: log F linear in log v
     wl = math.log(v_ref / a.v) / math.log(b.v / a.v)
     f = math.exp((1 - wl) * math.log(a.f) + wl * math.log(b.f))
@@ -358,6 +383,25 @@ def _at(cond: pd.DataFrame, v_ref: float) -> tuple[float, float, float, int, int
         u_int = max(abs(_log_parabola((a, b, c), v_ref) - f) for c in third)
     else:
         u_int = abs(linear - f)
+    return f, math.hypot(u_stat, u_int), u_int, k, n, ok, "interpolated", math.nan
+
+
+def _through_knee(
+    a: Any, b: Any, knee: Any, v_ref: float, k: int, n: int, ok: bool
+) -> tuple[float, float, float, int, int, bool, str, float]:
+    """The value between two conditions with the blow-off knee between them: the power law
+    from the bracket's point on v_ref's side to the knee (the curve bends there, not along
+    one power law across the gap), its error the knee's force uncertainty by its weight and
+    the difference from the straight line over that part (as with no third condition)."""
+    p = a if v_ref <= knee.v else b
+    lo, hi = (p, knee) if v_ref <= knee.v else (knee, p)
+    wl = math.log(v_ref / lo.v) / math.log(hi.v / lo.v)
+    f = math.exp((1 - wl) * math.log(lo.f) + wl * math.log(hi.f))
+    w_knee = wl if v_ref <= knee.v else 1 - wl
+    u_point = float(p.u) * f / float(p.f) * (1 - w_knee)
+    u_stat = math.hypot(u_point, w_knee * f / knee.f * knee.u)
+    linear = lo.f + (v_ref - lo.v) / (hi.v - lo.v) * (hi.f - lo.f)
+    u_int = abs(linear - f)
     return f, math.hypot(u_stat, u_int), u_int, k, n, ok, "interpolated", math.nan
 
 
@@ -417,11 +461,16 @@ def _status(f: float, u: float, ok: bool, how: str) -> str:
 
 
 def fv_headline(
-    fv: pd.DataFrame, consts: Constants, references: Sequence[float]
+    fv: pd.DataFrame,
+    consts: Constants,
+    references: Sequence[float],
+    blowoff: pd.DataFrame | None = None,
 ) -> tuple[pd.DataFrame, str]:
-    """Force and damping coefficient at each reference velocity (module docstring)."""
+    """Force and damping coefficient at each reference velocity (module docstring);
+    ``blowoff``: the blow-off table, whose "ok" knees the interpolation bends at."""
     if not len(fv):
         return pd.DataFrame(columns=HEADLINE_FV_COLUMNS), ""
+    knees = _knees(blowoff, consts.current_resolution_A)
     u, how = _point_uncertainty(fv, consts)
     measured = fv.get("cvv_current_measured_A", fv["cvv_current_A"])
     pts = fv.assign(
@@ -443,8 +492,9 @@ def fv_headline(
         # every F–V point of the condition, once (a reference velocity's value may rest on
         # the same points as its neighbour's)
         condition_n = int(g["n_samples"].sum())
+        knee = knees.get((str(direction), round(float(level), 6), str(accs)))
         for v_ref in references:
-            f, uf, u_int, k, n, ok, note, v_meas = _at(cond, v_ref)
+            f, uf, u_int, k, n, ok, note, v_meas = _at(cond, v_ref, knee)
             rows.append(
                 {
                     "direction": direction,
@@ -984,8 +1034,9 @@ def headline(
     consts: Constants,
     references: Sequence[float],
     strokes: pd.DataFrame | None = None,
+    blowoff: pd.DataFrame | None = None,
 ) -> Headline:
-    table, how = fv_headline(fv, consts, references)
+    table, how = fv_headline(fv, consts, references, blowoff)
     rates = spring_rates(spring, ThermalTime.of(consts), strokes)
     return Headline(table, rates, how, tuple(references))
 

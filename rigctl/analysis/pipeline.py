@@ -1081,7 +1081,7 @@ def _analyze_beside(
     lap("spring_loops")
     consts.table += _setting_rows(opt)
     strokes = C.spring_strokes(samples, regions, area)
-    top = headline(fv, spring, consts, opt.reference_velocities_m_s, strokes)
+    top = headline(fv, spring, consts, opt.reference_velocities_m_s, strokes, blowoff)
     findings += spring_rate_findings(top.spring)
     return Analysis(
         path=path,
@@ -1946,7 +1946,9 @@ def analyze_in_blocks(
         empty = np.zeros(0)
         model = M.ModelRun(empty, empty, empty, empty, empty, np.zeros(0, bool), b.model_setup)
         model_fv = M.model_fv(b.fv, b.model_setup.params)
-    top = headline(b.fv, b.spring, consts, opt.reference_velocities_m_s, b.spring_strokes)
+    top = headline(
+        b.fv, b.spring, consts, opt.reference_velocities_m_s, b.spring_strokes, b.blowoff
+    )
     return Analysis(
         path=path,
         samples=pd.DataFrame(),

@@ -217,3 +217,35 @@ def test_an_interpolated_value_not_ok_for_another_reason_keeps_its_mark():
     assert cells["300"].endswith("~") and not cells["300"].endswith("!~")
     # every condition's points once: 5 speeds of 400 samples
     assert int(cells["samples"]) == 5 * 400
+
+
+def test_between_speeds_either_side_of_a_resolved_knee_the_value_bends_at_the_knee():
+    # the knee damper's knee (0.25 m/s, 375 N) lies between the measured 0.2 and 0.4 m/s: the
+    # power law through those two is 373 N at 0.3 m/s where the curve is 420 N (11 % low, 1.6
+    # of its ±, 30 N); with the blow-off table's "ok" knee the value follows the power law from
+    # the knee to 0.4 m/s, within its ± of the truth (a 1 % knee force uncertainty)
+    f_k = float(knee_damper(np.array(V_KNEE)))
+    rows = []
+    for direction, sign in (("compression", 1.0), ("rebound", -1.0)):
+        half = 1.96 * 0.01 * f_k
+        rows.append(
+            {"direction": direction, "cvv_current_A": 0.4, "accumulators": "2",
+             "blowoff_velocity_m_s": sign * V_KNEE, "blowoff_force_N": sign * f_k,
+             "blowoff_force_ci_low_N": sign * f_k - half,
+             "blowoff_force_ci_high_N": sign * f_k + half, "status": "ok"}
+        )  # fmt: skip
+    knees = pd.DataFrame(rows)
+    plain, _ = fv_headline(_fv(knee_damper), CONSTS, REFERENCES)  # type: ignore[arg-type]
+    bent, _ = fv_headline(_fv(knee_damper), CONSTS, REFERENCES, knees)  # type: ignore[arg-type]
+    plain = plain.set_index(["direction", "reference_velocity_m_s"])
+    bent = bent.set_index(["direction", "reference_velocity_m_s"])
+    truth = float(knee_damper(np.array(0.3)))
+    before = plain.loc[("compression", 0.3)]
+    after = bent.loc[("compression", 0.3)]
+    assert abs(before.force_N - truth) > before.force_u_N  # the plain power law misses
+    assert abs(after.force_N - truth) <= after.force_u_N, after
+    assert after.status.endswith("interpolated")
+    assert bent.loc[("rebound", -0.3), "force_N"] == pytest.approx(-after.force_N)
+    # values whose bracket holds no knee are the plain power law's
+    for v in (0.075, 0.15, 0.6):
+        assert bent.loc[("compression", v), "force_N"] == plain.loc[("compression", v), "force_N"]
