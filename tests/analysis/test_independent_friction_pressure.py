@@ -21,6 +21,7 @@ sign and size as the compression's, decides for the skew.
 from __future__ import annotations
 
 import re
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -63,17 +64,25 @@ def _misses(table: pd.DataFrame, truth: np.ndarray) -> list[str]:
     ]
 
 
-def test_pressure_friction_rows_stay_ok_and_right(tmp_path_factory):
-    run, an = T.analysed("damping-2k-pressure-friction", tmp_path_factory)
+def _band_rows_ok_and_right(name: str, tmp_path_factory) -> tuple[Any, Any, np.ndarray]:
+    """(run, analysis, the rows in the dynamic band) of a pressure-friction run whose every
+    "ok" row is right and every row in the band keeps its "ok" (none taken for a skew)."""
+    run, an = T.analysed(name, tmp_path_factory)
     table = an.friction
     truth, _ = _truth(run, an)
     assert not _misses(table, truth)
     speed = np.abs(table["velocity_m_s"].to_numpy(dtype=float))
     band = (speed >= 0.04) & (speed <= 0.5)
-    assert band.sum() >= 40
     ok = T.claims_ok(table)
-    # none of them is taken for a skew: all in the band keep their "ok"
     assert ok[band].all(), table.loc[band & ~ok, "status"].tolist()
+    return run, an, band
+
+
+def test_pressure_friction_rows_stay_ok_and_right(tmp_path_factory):
+    run, an, band = _band_rows_ok_and_right("damping-2k-pressure-friction", tmp_path_factory)
+    table = an.friction
+    truth, _ = _truth(run, an)
+    assert band.sum() >= 40
     # the premise: the friction really grows with the pressure (8-20 N over the sweep)
     for direction in ("compression", "rebound"):
         mine = truth[(table["direction"] == direction).to_numpy() & band]
@@ -93,14 +102,7 @@ def test_a_friction_growing_with_pressure_and_falling_with_speed_is_not_taken_fo
     pressure dependence, its magnitude falls as the pressure rate grows, on rates that grow with
     the speed alone. Taken for a skew (an independent bench: −148 ± 38 µs), it took the "ok"
     from right rows; now the rows stand as measured and stay right."""
-    run, an = T.analysed("damping-2k-pressure-friction-slow-tail", tmp_path_factory)
-    table = an.friction
-    truth, _ = _truth(run, an)
-    assert not _misses(table, truth)
-    speed = np.abs(table["velocity_m_s"].to_numpy(dtype=float))
-    band = (speed >= 0.04) & (speed <= 0.5)
-    ok = T.claims_ok(table)
-    assert ok[band].all(), table.loc[band & ~ok, "status"].tolist()
+    _, an, _ = _band_rows_ok_and_right("damping-2k-pressure-friction-slow-tail", tmp_path_factory)
     assert not any("timing skew of" in f.message and "finds" in f.message for f in an.findings)
 
 
