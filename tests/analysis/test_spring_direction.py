@@ -215,6 +215,7 @@ def _strokes(direction: str, rates_N_mm: list[float], first: int, rng) -> pd.Dat
                     "spring_force_se_N": BIN_NOISE_N,
                     "n_used": BIN_SAMPLES,
                     "n_effective": BIN_SAMPLES,
+                    "force_source": "pressure",
                 }
             )
         )
