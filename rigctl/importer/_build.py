@@ -115,6 +115,10 @@ def _time_ns(src: SourceTable, mp: ImportMap) -> tuple[np.ndarray, str]:
             raise SourceDataError(
                 f"{where}: no time at {src.row_name(i)}", file=src.path, value=str(raw[i])
             )
+        if tm.wrap is not None and raw.size > 1:
+            # a counter that wraps: each fall by more than half the wrap is one wrap
+            wraps = np.concatenate(([0.0], np.cumsum(np.diff(raw) < -0.5 * tm.wrap)))
+            raw = raw + tm.wrap * wraps
         ns = np.round((raw - raw[0]) * (tm.unit.factor * 1e9)).astype(np.int64)
         first = f"{raw[0]:.9g} {tm.unit.name}"
     ns = ns - ns[0]
@@ -126,7 +130,13 @@ def _time_ns(src: SourceTable, mp: ImportMap) -> tuple[np.ndarray, str]:
             f"{where}: {src.row_name(i)} {what}",
             file=src.path,
             value=f"{src.row_name(i - 1)}: {raw[i - 1]}, {src.row_name(i)}: {raw[i]}",
-            hint="time must increase strictly from row to row",
+            hint="time must increase strictly from row to row"
+            + (
+                "; a counter that wraps (a 16-bit ms counter at 65536) is read with "
+                "[time] wrap = its wrap value"
+                if step[i - 1] < 0 and tm.wrap is None and tm.unit is not None
+                else ""
+            ),
         )
     return ns, first
 

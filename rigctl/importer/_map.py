@@ -81,6 +81,9 @@ class TimeMap:
     iso8601: bool
     rate_hz: float | None
     line: int | None
+    #: the column is a counter that wraps at this value [its unit] (a logger's 16-bit ms
+    #: counter: 65536): each fall by more than half of it is a wrap, and the wraps are added
+    wrap: float | None = None
 
     def describe(self) -> str:
         if self.rate_hz is not None:
@@ -88,7 +91,8 @@ class TimeMap:
         if self.iso8601:
             return f"column {self.column!r}, ISO 8601 timestamps"
         assert self.unit is not None
-        return f"column {self.column!r} [{self.unit.name}]"
+        wraps = f", wrapping at {self.wrap:g} {self.unit.name}" if self.wrap is not None else ""
+        return f"column {self.column!r} [{self.unit.name}]{wraps}"
 
 
 @dataclass(frozen=True)
@@ -196,8 +200,11 @@ def load_map(path: str | Path) -> ImportMap:
                 None, "[time] column needs its unit", allowed='unit = "s" | "ms" | "us" | "ns"'
             )
         unit = _unit(tt, "unit", "time")
+    wrap = tt.number("wrap", None, minimum=0.0, exclusive_minimum=True)
+    if wrap is not None and (rate is not None or iso):
+        raise tt.fail("wrap", "a wrapping counter is a time column with a unit", wrap)
     tt.finish({"rate": ("Hz", "kHz")})
-    time = TimeMap(column, unit, iso, rate, time_line)
+    time = TimeMap(column, unit, iso, rate, time_line, wrap)
 
     channels: dict[str, ChannelMap] = {}
     chan = top.sub("channel", required=True)

@@ -390,3 +390,33 @@ def test_an_irregular_time_base_keeps_the_row_numbers(dyno, tmp_path):
     run = load_run(out)
     assert (np.diff(run.samples["seq"].to_numpy().astype(np.int64)) == 1).all()
     assert len(run.gaps) == 0
+
+
+def test_a_wrapping_millisecond_counter_is_unwrapped(dyno, tmp_path):
+    # a logger's time column as a 16-bit millisecond counter: it wraps at 65536 ms, so a run of
+    # the dyno's length at 1 kHz would wrap several times; here the counter starts near its top
+    # so it wraps within the first 2000 rows
+    _, frame, _, _ = dyno
+    small = frame.iloc[:3000].copy()
+    ms = (64536.0 + small["Time [s]"] * 1e3) % 65536.0
+    small["Counter [ms]"] = ms
+    small.to_csv(tmp_path / "wrap.csv", index=False)
+    plain = D.MAP_TOML.replace(
+        'column = "Time [s]"\nunit = "s"', 'column = "Counter [ms]"\nunit = "ms"'
+    )
+    (tmp_path / "plain.toml").write_text(plain)
+    # without saying so: the wrap is a step back in time, refused, and the hint names the key
+    res = _import(tmp_path / "wrap.csv", tmp_path / "plain.toml", tmp_path / "plain.mcap")
+    assert res.returncode == 2 and "goes back in time" in res.stderr, res.stderr
+    assert "[time] wrap" in " ".join(res.stderr.split())
+    (tmp_path / "wrap.toml").write_text(plain.replace('unit = "ms"', 'unit = "ms"\nwrap = 65536'))
+    res = _import(tmp_path / "wrap.csv", tmp_path / "wrap.toml", tmp_path / "wrap.mcap")
+    assert res.returncode == 0, res.stderr
+    run = load_run(tmp_path / "wrap.mcap")
+    np.testing.assert_array_equal(run.samples["daq_time_ns"], np.arange(3000) * 1_000_000)
+    # a wrap with a fixed rate (no counter) is refused, naming the key
+    (tmp_path / "bad.toml").write_text(
+        D.MAP_TOML.replace('column = "Time [s]"\nunit = "s"', "rate_Hz = 250\nwrap = 65536")
+    )
+    res = _import(tmp_path / "wrap.csv", tmp_path / "bad.toml", tmp_path / "bad.mcap")
+    assert res.returncode == 2 and "wrap" in res.stderr and "Traceback" not in res.stderr
