@@ -1817,3 +1817,52 @@ def direction_check(fv: pd.DataFrame) -> tuple[ReversedDisplacement | None, list
             '"positive in extension")',
         )
     ]
+
+
+#: a periodic line this close to 50 or 60 Hz [Hz] is named as the mains frequency
+MAINS_TOLERANCE_HZ = 0.5
+#: the pressure channels looked at for a periodic line, with their names in the finding
+LINE_CHANNELS = ("p_strut", "p_acc1_oil", "p_acc2_oil")
+
+
+def pressure_lines(
+    samples: pd.DataFrame, block: np.ndarray, rate_hz: float, piston_area_m2: float
+) -> list[Finding]:
+    """A periodic line in a pressure channel (``_ripple.find_ripple``: the median spectrum of
+    the run's contiguous pieces, a bin standing ``RIPPLE_LINE_RATIO`` above its neighbours),
+    named with its frequency and amplitude, and as mains hum at 50 or 60 Hz: it is in every
+    force from the pressures, averaged over each region, so the F–V points' ± grow with it
+    (their residuals are correlated: fewer effective samples), and it is said rather than left
+    for the reader to find in the points lost."""
+    from rigctl.analysis._ripple import find_ripple
+
+    out: list[Finding] = []
+    for name in LINE_CHANNELS:
+        if name not in samples.columns:
+            continue
+        y = samples[name].to_numpy(dtype=float)
+        if not np.isfinite(y).any():
+            continue
+        line = find_ripple(y, block, rate_hz)
+        if line is None:
+            continue
+        f, amp = line.frequency_hz, line.velocity_amplitude_m_s  # here in Pa
+        mains = next((m for m in (50.0, 60.0) if abs(f - m) <= MAINS_TOLERANCE_HZ), None)
+        out.append(
+            Finding(
+                "warning",
+                "channel",
+                f"{name} carries a periodic line at {f:.2f} Hz, {amp * 1e-3:.3g} kPa amplitude "
+                f"({amp * piston_area_m2:.3g} N at the piston; the median spectrum of "
+                f"{line.pieces} pieces of the run, {line.ratio:.0f}× its neighbours)"
+                + (
+                    f": the {mains:g} Hz mains, hum on the transducer's supply or signal"
+                    if mains
+                    else ""
+                )
+                + ". It is in every force from the pressures, averaged over each region: the "
+                "F–V points' ± hold it (their residuals are correlated, fewer effective samples), "
+                "and a region a few of its periods long keeps more of it",
+            )
+        )
+    return out

@@ -58,6 +58,7 @@ from rigctl.analysis.fv import (
     direction_check,
     forgive_current_offset,
     fv_points,
+    pressure_lines,
     repeat_scatter,
     rest_drops,
     rest_offset_check,
@@ -1022,6 +1023,7 @@ def _analyze_beside(
     findings += f
     reversed_, f = direction_check(fv)
     findings += f
+    findings += pressure_lines(samples, kin.block, rate, area)
     scale, f = force_scale_check(
         region_slopes(samples, regions, area), area, consts.source_of("piston_area")
     )

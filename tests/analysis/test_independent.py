@@ -284,3 +284,22 @@ def test_progressive_blowoff_is_not_a_point(tmp_path_factory):
         assert lo <= vk <= hi, (vk, lo, hi)
         assert math.isnan(r.blowoff_force_N)
         assert "opens progressively" in str(r.status)
+
+
+def test_mains_hum_on_the_pressures_is_named(tmp_path_factory):
+    """20 kPa of 50 Hz on every pressure channel (``damping-2k-hum``, each its own phase,
+    after the filters: pick-up on the signal lines) is said with its frequency and amplitude,
+    for the accumulators' channels at least (p_strut's line sits in the broadband pressure
+    changes of the damping strokes, found only where they leave enough quiet pieces), and the
+    F–V points stay right; the same run without it says nothing of a line."""
+    run, an = T.analysed("damping-2k-hum", tmp_path_factory)
+    said = [f.message for f in an.findings if "carries a periodic line" in f.message]
+    assert {m.split()[0] for m in said} >= {"p_acc1_oil", "p_acc2_oil"}, said
+    for message in said:
+        freq = float(message.split(" at ")[1].split(" Hz")[0])
+        amp_kpa = float(message.split("Hz, ")[1].split(" kPa")[0])
+        assert freq == pytest.approx(50.0, abs=0.2) and "50 Hz mains" in message
+        assert amp_kpa == pytest.approx(20.0, rel=0.15)
+    assert not T.fv_misses(run, an.fv[T.claims_ok(an.fv)])
+    _, clean = T.analysed("damping-2k", tmp_path_factory)
+    assert not [f for f in clean.findings if "carries a periodic line" in f.message]

@@ -261,6 +261,9 @@ class Artefacts:
     force_in_tension: bool = False
     #: False: no conventions record (the file says nothing of how it counts)
     conventions_record: bool = True
+    #: (amplitude [Pa], frequency [Hz]): every pressure channel picks up this sinusoid after
+    #: its filter (mains hum on the transducers' signal lines), each with its own phase
+    pressure_hum: tuple[float, float] | None = None
 
 
 #: a stamp's jitter is clipped at this many periods (``Artefacts.stamp_jitter_s``): below a
@@ -744,6 +747,11 @@ def generate(
     for name in daq:
         if name.startswith("p_"):
             daq[name] = daq[name] * art.pressure_gain
+    if art.pressure_hum is not None:
+        amp_hum, f_hum = art.pressure_hum
+        for name in sorted(n for n in daq if n.startswith("p_")):
+            phase = rng.uniform(0.0, 2.0 * np.pi)
+            daq[name] = daq[name] + amp_hum * np.sin(2.0 * np.pi * f_hum * t[::k_over] + phase)
     daq["force"] = daq["force"] * art.load_cell_gain
     daq["force"] = daq["force"] + art.load_cell_zero_drift_N_s * t[::k_over]
     daq["displacement"] = daq["displacement"] * art.displacement_gain

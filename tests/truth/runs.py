@@ -124,6 +124,8 @@ def _spring_damping_plan() -> P.Plan:
 SPECS: dict[str, Spec] = {
     "damping-1k": Spec(lambda: P.damping_plan(currents=(0.0, 1.5)), 1000.0, REAL, 1),
     "damping-2k": Spec(P.damping_plan, 2000.0, REAL, 2),
+    # ... with 20 kPa of 50 Hz mains hum on every pressure channel
+    "damping-2k-hum": Spec(P.damping_plan, 2000.0, Artefacts(pressure_hum=(20e3, 50.0)), 64),
     # CVV current changes in the middle of strokes: recorded in the segments' actions, shown
     # only by the measured current, and recorded but not measured
     "cvv-switch-2k": Spec(P.cvv_switch_plan, 2000.0, REAL, 41),
