@@ -228,13 +228,10 @@ def _negated(frame: pd.DataFrame, columns: Iterable[str]) -> dict[str, Any]:
 
 def to_rigctl(samples: pd.DataFrame, signs: Signs) -> pd.DataFrame:
     """``samples`` with the displacement, setpoint and force in rigctl's convention."""
-    change: dict[str, Any] = {}
-    if signs.displacement < 0:
-        change |= {
-            c: -samples[c].to_numpy(dtype=float) for c in DISPLACEMENT_COLUMNS if c in samples
-        }
-    if signs.force < 0:
-        change |= {c: -samples[c].to_numpy(dtype=float) for c in FORCE_COLUMNS if c in samples}
+    columns = (DISPLACEMENT_COLUMNS if signs.displacement < 0 else ()) + (
+        FORCE_COLUMNS if signs.force < 0 else ()
+    )
+    change = _negated(samples, columns)
     return samples.assign(**change) if change else samples
 
 

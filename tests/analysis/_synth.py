@@ -164,3 +164,12 @@ def _segment_markers(writer, row, t0: int) -> None:
     writer.write_segment(
         {**fields, "phase": "end", "daq_time_ns": t0 + round(row["t_end_s"] * 1e9)}
     )
+
+
+def two_runs(folder):
+    """Two small recorded runs in ``folder`` (a.mcap, b.mcap: the second's load cell 5 N
+    higher), for tests of what commands do with their output folders: (folder, a, b)."""
+    samples, segments = make_run([0.1, 0.3], stroke=0.03)
+    a = write_mcap(samples, segments, folder / "a.mcap")
+    b = write_mcap(samples.assign(force=samples["force"] + 5.0), segments, folder / "b.mcap")
+    return folder, a, b

@@ -28,11 +28,7 @@ from . import _synth as S
 
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory):
-    d = tmp_path_factory.mktemp("output")
-    samples, segments = S.make_run([0.1, 0.3], stroke=0.03)
-    a = S.write_mcap(samples, segments, d / "a.mcap")
-    b = S.write_mcap(samples.assign(force=samples["force"] + 5.0), segments, d / "b.mcap")
-    return d, a, b
+    return S.two_runs(tmp_path_factory.mktemp("output"))
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:

@@ -34,11 +34,7 @@ with claim(Path(sys.argv[1])):
 
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory):
-    d = tmp_path_factory.mktemp("lock")
-    samples, segments = S.make_run([0.1, 0.3], stroke=0.03)
-    a = S.write_mcap(samples, segments, d / "a.mcap")
-    b = S.write_mcap(samples.assign(force=samples["force"] + 5.0), segments, d / "b.mcap")
-    return d, a, b
+    return S.two_runs(tmp_path_factory.mktemp("lock"))
 
 
 def _hold(out: Path) -> subprocess.Popen[str]:
